@@ -1,0 +1,385 @@
+//! `cargo xtask test`: every stage, announced by name, with one tally of
+//! every test of every stage. The last line printed is `N passed, N failed`.
+//!
+//! Counting: a lint stage (fmt, clippy) is one check; a cargo test stage
+//! counts the `test result:` lines of libtest and wasm-bindgen-test-runner; the
+//! browser stage counts the TAP summary of `node --test`. A stage that fails
+//! without reporting a failed test (a compile error, a crash) counts as one
+//! failure, so a broken stage can never read as green.
+
+use crate::{Result, tools, web};
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+#[derive(Debug, Default)]
+struct Tally {
+    passed: u64,
+    failed: u64,
+    failed_stages: Vec<String>,
+}
+
+/// What one stage's output said about its tests.
+#[derive(Debug, Default, PartialEq, Eq)]
+struct Counts {
+    passed: u64,
+    failed: u64,
+}
+
+impl Tally {
+    fn record(&mut self, stage: &str, success: bool, counts: Counts) {
+        self.passed += counts.passed;
+        self.failed += counts.failed;
+        if !success {
+            if counts.failed == 0 {
+                self.failed += 1;
+            }
+            self.failed_stages.push(stage.to_string());
+        }
+    }
+}
+
+fn announce(stage: &str, what: &str) {
+    println!("\n==> stage {stage}: {what}");
+}
+
+/// Runs a command, streaming its stdout through while parsing it.
+/// Returns whether it succeeded and what its output counted.
+fn run_counted(
+    root: &Path,
+    program: &str,
+    args: &[&str],
+    envs: &[(&str, String)],
+    parse: fn(&str, &mut Counts),
+) -> (bool, Counts) {
+    let mut counts = Counts::default();
+    let child = Command::new(program)
+        .args(args)
+        .envs(envs.iter().map(|(k, v)| (*k, v.as_str())))
+        .current_dir(root)
+        .stdout(Stdio::piped())
+        .spawn();
+    let mut child = match child {
+        Ok(child) => child,
+        Err(e) => {
+            eprintln!("xtask: cannot run {program}: {e}");
+            return (false, counts);
+        }
+    };
+    if let Some(stdout) = child.stdout.take() {
+        for line in BufReader::new(stdout)
+            .lines()
+            .map_while(std::io::Result::ok)
+        {
+            println!("{line}");
+            parse(&line, &mut counts);
+        }
+    }
+    let success = child.wait().map(|s| s.success()).unwrap_or(false);
+    (success, counts)
+}
+
+/// libtest and wasm-bindgen-test-runner both end each binary with
+/// `test result: ok. 12 passed; 0 failed; 0 ignored; ...`.
+fn parse_libtest(line: &str, counts: &mut Counts) {
+    let Some(rest) = line.trim().strip_prefix("test result: ") else {
+        return;
+    };
+    for part in rest.split(';') {
+        let words: Vec<&str> = part.split_whitespace().collect();
+        let number = |i: usize| words.get(i).and_then(|w| w.parse::<u64>().ok());
+        match words.as_slice() {
+            [.., _, "passed"] => counts.passed += number(words.len() - 2).unwrap_or(0),
+            [.., _, "failed"] => counts.failed += number(words.len() - 2).unwrap_or(0),
+            _ => {}
+        }
+    }
+}
+
+/// `node --test --test-reporter=tap` ends with `# pass N` and `# fail N`.
+fn parse_tap(line: &str, counts: &mut Counts) {
+    let line = line.trim();
+    if let Some(n) = line.strip_prefix("# pass ") {
+        counts.passed += n.trim().parse::<u64>().unwrap_or(0);
+    } else if let Some(n) = line.strip_prefix("# fail ") {
+        counts.failed += n.trim().parse::<u64>().unwrap_or(0);
+    }
+}
+
+fn parse_nothing(_: &str, _: &mut Counts) {}
+
+/// A command whose only outcome is its exit status (a lint, a build).
+fn check(tally: &mut Tally, root: &Path, stage: &str, args: &[&str]) {
+    announce(stage, &format!("cargo {}", args.join(" ")));
+    let (success, _) = run_counted(root, "cargo", args, &[], parse_nothing);
+    let counts = if success {
+        Counts {
+            passed: 1,
+            failed: 0,
+        }
+    } else {
+        Counts::default()
+    };
+    tally.record(stage, success, counts);
+}
+
+fn wasm_test_env() -> Vec<(&'static str, String)> {
+    vec![
+        (
+            "CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER",
+            "wasm-bindgen-test-runner".to_string(),
+        ),
+        ("CHROMEDRIVER", tools::CHROMEDRIVER.to_string()),
+        // wasm-bindgen-test-runner: headless Chrome, never a downloaded one.
+        ("WASM_BINDGEN_TEST_TIMEOUT", "120".to_string()),
+    ]
+}
+
+pub fn test(root: &Path) -> Result {
+    announce("setup", "install what is missing");
+    tools::ensure_rust_components()?;
+    tools::ensure_wasm_toolchain(root)?;
+    tools::ensure_browser()?;
+    tools::ensure_npm_packages(root)?;
+
+    let mut tally = Tally::default();
+    check(&mut tally, root, "fmt", &["fmt", "--all", "--check"]);
+    check(
+        &mut tally,
+        root,
+        "clippy",
+        &[
+            "clippy",
+            "--workspace",
+            "--all-targets",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    );
+    check(
+        &mut tally,
+        root,
+        "clippy-wasm",
+        &[
+            "clippy",
+            "-p",
+            "specula-web",
+            "-p",
+            "specula-brdf",
+            "-p",
+            "specula-fit",
+            "--target",
+            "wasm32-unknown-unknown",
+            "--lib",
+            "--tests",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    );
+
+    let args = ["test", "--workspace"];
+    announce("test", &format!("cargo {}", args.join(" ")));
+    let (ok, counts) = run_counted(root, "cargo", &args, &[], parse_libtest);
+    tally.record("test", ok, counts);
+
+    // Every crate's in-browser suite is its `tests/wasm.rs`.
+    let args = [
+        "test",
+        "--target",
+        "wasm32-unknown-unknown",
+        "-p",
+        "specula-web",
+        "-p",
+        "specula-fit",
+        "--test",
+        "wasm",
+    ];
+    announce(
+        "wasm",
+        &format!(
+            "cargo {} (wasm-bindgen-test in headless Chromium)",
+            args.join(" ")
+        ),
+    );
+    let (ok, counts) = run_counted(root, "cargo", &args, &wasm_test_env(), parse_libtest);
+    tally.record("wasm", ok, counts);
+
+    announce(
+        "e2e",
+        "Playwright (playwright-core, Debian Chromium) against a bridge",
+    );
+    match e2e(root) {
+        Ok((ok, counts)) => tally.record("e2e", ok, counts),
+        Err(e) => {
+            eprintln!("xtask: e2e: {e}");
+            tally.record("e2e", false, Counts::default());
+        }
+    }
+
+    println!();
+    if !tally.failed_stages.is_empty() {
+        println!("failed stages: {}", tally.failed_stages.join(", "));
+    }
+    println!("{} passed, {} failed", tally.passed, tally.failed);
+    if tally.failed_stages.is_empty() && tally.failed == 0 {
+        Ok(())
+    } else {
+        Err("some tests failed".to_string())
+    }
+}
+
+/// A bridge started for the browser tests on a free loopback port, stopped
+/// when dropped.
+struct Bridge {
+    child: Child,
+    url: String,
+}
+
+impl Bridge {
+    fn start(binary: &Path, root: &Path) -> Result<Bridge> {
+        let mut child = Command::new(binary)
+            .args(["--port", "0", "--listen", "127.0.0.1", "--root"])
+            .arg(root)
+            .stdout(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("cannot start {}: {e}", binary.display()))?;
+        let stdout = child.stdout.take().ok_or("bridge stdout not captured")?;
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout)
+                .lines()
+                .map_while(std::io::Result::ok)
+            {
+                println!("bridge: {line}");
+                let _ = tx.send(line);
+            }
+        });
+        let mut bridge = Bridge {
+            child,
+            url: String::new(),
+        };
+        loop {
+            match rx.recv_timeout(Duration::from_secs(30)) {
+                Ok(line) => {
+                    if let Some(i) = line.find("http://") {
+                        bridge.url = line[i..]
+                            .split_whitespace()
+                            .next()
+                            .unwrap_or("")
+                            .to_string();
+                        return Ok(bridge);
+                    }
+                }
+                Err(_) => return Err("the bridge did not print its URL within 30 s".to_string()),
+            }
+        }
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn e2e(root: &Path) -> Result<(bool, Counts)> {
+    web::build_pkg(root, web::Profile::Release)?;
+    let binary = web::build_bridge(root, web::Profile::Debug)?;
+    let bridge = Bridge::start(&binary, root)?;
+    let tests_dir = root.join("tests");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(tests_dir.join("e2e"))
+        .map_err(|e| format!("tests/e2e: {e}"))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.to_string_lossy().ends_with(".test.mjs"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err("no tests/e2e/*.test.mjs".to_string());
+    }
+    let mut args = vec!["--test".to_string(), "--test-reporter=tap".to_string()];
+    args.extend(files.iter().map(|p| p.display().to_string()));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let envs = [
+        ("SPECULA_URL", bridge.url.clone()),
+        ("SPECULA_CHROMIUM", tools::CHROMIUM.to_string()),
+        (
+            "SPECULA_E2E_OUT",
+            web::target_dir(root).join("e2e").display().to_string(),
+        ),
+    ];
+    let result = run_counted(&tests_dir, "node", &args, &envs, parse_tap);
+    drop(bridge);
+    Ok(result)
+}
+
+/// A stage outside the test tally (benchmarks).
+pub fn run_plain(root: &Path, stage: &str, program: &str, args: &[&str]) -> Result {
+    announce(stage, &format!("{program} {}", args.join(" ")));
+    let (ok, _) = run_counted(root, program, args, &[], parse_nothing);
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("stage {stage} failed"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn libtest_summary_lines_are_counted() {
+        let mut c = Counts::default();
+        parse_libtest(
+            "test result: ok. 12 passed; 0 failed; 1 ignored; 0 measured; 0 filtered out; finished in 0.01s",
+            &mut c,
+        );
+        parse_libtest(
+            "test result: FAILED. 3 passed; 2 failed; 0 ignored; 0 measured; 0 filtered out",
+            &mut c,
+        );
+        parse_libtest("running 5 tests", &mut c);
+        assert_eq!(
+            c,
+            Counts {
+                passed: 15,
+                failed: 2
+            }
+        );
+    }
+
+    #[test]
+    fn tap_summary_lines_are_counted() {
+        let mut c = Counts::default();
+        for line in ["# tests 4", "# pass 3", "# fail 1", "ok 1 - page loads"] {
+            parse_tap(line, &mut c);
+        }
+        assert_eq!(
+            c,
+            Counts {
+                passed: 3,
+                failed: 1
+            }
+        );
+    }
+
+    #[test]
+    fn a_stage_failing_without_a_failed_test_counts_as_a_failure() {
+        let mut t = Tally::default();
+        t.record(
+            "wasm",
+            false,
+            Counts {
+                passed: 4,
+                failed: 0,
+            },
+        );
+        assert_eq!((t.passed, t.failed), (4, 1));
+        assert_eq!(t.failed_stages, vec!["wasm".to_string()]);
+    }
+}

@@ -1,0 +1,113 @@
+//! Building the two deliverables the page needs: the web crate's wasm bundle
+//! in `web/pkg/`, and the bridge binary that serves it.
+
+use crate::Result;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Profile {
+    Debug,
+    Release,
+}
+
+impl Profile {
+    fn dir(self) -> &'static str {
+        match self {
+            Profile::Debug => "debug",
+            Profile::Release => "release",
+        }
+    }
+    fn flag(self) -> Option<&'static str> {
+        (self == Profile::Release).then_some("--release")
+    }
+}
+
+pub fn target_dir(root: &Path) -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target"))
+}
+
+fn cargo(root: &Path, args: &[&str]) -> Result {
+    println!("xtask: cargo {}", args.join(" "));
+    let status = Command::new("cargo")
+        .args(args)
+        .current_dir(root)
+        .status()
+        .map_err(|e| format!("cannot run cargo: {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("`cargo {}` failed with {status}", args.join(" ")))
+    }
+}
+
+/// Compiles the web crate to wasm32 and runs `wasm-bindgen --target web`,
+/// writing `web/pkg/specula_web.js` and `web/pkg/specula_web_bg.wasm`.
+pub fn build_pkg(root: &Path, profile: Profile) -> Result {
+    let mut args = vec![
+        "build",
+        "-p",
+        "specula-web",
+        "--lib",
+        "--target",
+        "wasm32-unknown-unknown",
+    ];
+    args.extend(profile.flag());
+    cargo(root, &args)?;
+    let wasm = target_dir(root)
+        .join("wasm32-unknown-unknown")
+        .join(profile.dir())
+        .join("specula_web.wasm");
+    let out = root.join("web").join("pkg");
+    println!("xtask: wasm-bindgen --target web -> {}", out.display());
+    let status = Command::new("wasm-bindgen")
+        .arg("--target")
+        .arg("web")
+        .arg("--no-typescript")
+        .arg("--out-dir")
+        .arg(&out)
+        .arg(&wasm)
+        .status()
+        .map_err(|e| format!("cannot run wasm-bindgen: {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("wasm-bindgen failed with {status}"))
+    }
+}
+
+/// Builds `specula-bridge` and returns the path of the binary.
+pub fn build_bridge(root: &Path, profile: Profile) -> Result<PathBuf> {
+    let mut args = vec!["build", "-p", "specula-bridge", "--bin", "specula-bridge"];
+    args.extend(profile.flag());
+    cargo(root, &args)?;
+    Ok(target_dir(root).join(profile.dir()).join("specula-bridge"))
+}
+
+/// The files of `web/` the page loads (scripts, styles, the wasm bundle):
+/// everything but the crate's sources and tests.
+pub fn site_files(root: &Path) -> Result<Vec<PathBuf>> {
+    fn walk(dir: &Path, top: bool, out: &mut Vec<PathBuf>) -> Result {
+        let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        for entry in entries {
+            let path = entry.map_err(|e| e.to_string())?.path();
+            let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            if path.is_dir() {
+                if !(top && matches!(name, "src" | "tests")) {
+                    walk(&path, false, out)?;
+                }
+            } else if matches!(
+                path.extension().and_then(|e| e.to_str()),
+                Some("js" | "css" | "wasm" | "html" | "svg")
+            ) {
+                out.push(path);
+            }
+        }
+        Ok(())
+    }
+    let mut files = Vec::new();
+    walk(&root.join("web"), true, &mut files)?;
+    Ok(files)
+}

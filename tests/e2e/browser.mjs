@@ -1,0 +1,61 @@
+// Shared set-up of the browser tests: Debian's Chromium driven by
+// playwright-core (never a downloaded browser), and the bridge URL that
+// `cargo xtask test` started.
+import { chromium } from 'playwright-core';
+import { mkdirSync } from 'node:fs';
+import { join } from 'node:path';
+
+export const baseUrl = process.env.SPECULA_URL ?? 'http://127.0.0.1:8080/';
+export const outDir = process.env.SPECULA_E2E_OUT ?? new URL('../../target/e2e/', import.meta.url).pathname;
+mkdirSync(outDir, { recursive: true });
+
+export function screenshotPath(name) {
+  return join(outDir, `${name}.png`);
+}
+
+export async function launch() {
+  return chromium.launch({
+    executablePath: process.env.SPECULA_CHROMIUM ?? '/usr/bin/chromium',
+    args: [
+      '--headless',
+      '--no-sandbox',
+      '--disable-gpu',
+      '--disable-quic',
+      '--disable-background-networking',
+      '--disable-component-update',
+      '--disable-sync',
+      '--no-first-run',
+    ],
+  });
+}
+
+// A page that records every console error and uncaught exception.
+export async function openPage(browser, options = {}) {
+  const context = await browser.newContext(options);
+  const page = await context.newPage();
+  const errors = [];
+  page.on('console', (msg) => {
+    if (msg.type() === 'error') errors.push(`console: ${msg.text()}`);
+  });
+  page.on('pageerror', (err) => errors.push(`pageerror: ${err.message}`));
+  page.on('requestfailed', (req) => errors.push(`requestfailed: ${req.url()}`));
+  return { context, page, errors };
+}
+
+// Counts canvas pixels by kind, inside the page.
+export async function canvasStats(page, selector) {
+  return page.$eval(selector, (canvas) => {
+    const { width, height } = canvas;
+    const data = canvas.getContext('2d').getImageData(0, 0, width, height).data;
+    let opaque = 0;
+    let nonWhite = 0;
+    const colours = new Set();
+    for (let i = 0; i < data.length; i += 4) {
+      if (data[i + 3] === 0) continue;
+      opaque += 1;
+      if (data[i] < 235 || data[i + 1] < 235 || data[i + 2] < 235) nonWhite += 1;
+      colours.add((data[i] << 16) | (data[i + 1] << 8) | data[i + 2]);
+    }
+    return { width, height, opaque, nonWhite, colours: colours.size };
+  });
+}
