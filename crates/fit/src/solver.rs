@@ -1,0 +1,917 @@
+//! The Levenberg–Marquardt driver: bounds, fixed parameters, weights,
+//! finite differences, covariance and statistics around the MINPACK port of
+//! the `levenberg-marquardt` crate.
+
+use core::cell::{Cell, RefCell};
+
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt, TerminationReason};
+use nalgebra::{DMatrix, DVector, Dyn, storage::Owned};
+
+use crate::multistart::{self, SplitMix64};
+use crate::{
+    FitError, FitOptions, FitReport, FittedParameter, JacobianMode, Model, MultiStartSummary,
+    Parameter, StartOutcome, Termination, Transform,
+};
+
+/// Residual value substituted for a non-finite residual at a trial step when
+/// [`FitOptions::reject_nonfinite_steps`] is set: large enough that the step
+/// is always rejected, small enough that the norm does not overflow.
+const REJECT_VALUE: f64 = 1e150;
+
+/// Finite-difference scheme actually used.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Jac {
+    Analytic,
+    Forward,
+    Central,
+}
+
+impl Jac {
+    fn label(self) -> &'static str {
+        match self {
+            Self::Analytic => "analytic",
+            Self::Forward => "forward differences",
+            Self::Central => "central differences",
+        }
+    }
+}
+
+/// Validated, start-independent description of the problem.
+struct Setup<'a> {
+    n: usize,
+    m: usize,
+    /// External indices of the free parameters.
+    free: Vec<usize>,
+    /// Transform of each free parameter.
+    transforms: Vec<Transform>,
+    weights: Option<&'a [f64]>,
+    /// Jacobian source; starts as `Analytic` in `Auto` mode and falls back
+    /// to central differences the first time the model declines.
+    jac: Cell<Jac>,
+    /// `JacobianMode::Auto` (fallback allowed).
+    auto: bool,
+    params: &'a [Parameter],
+}
+
+impl Setup<'_> {
+    fn k(&self) -> usize {
+        self.free.len()
+    }
+
+    /// External parameters from internal `q` (fixed ones from `base`).
+    fn fill_external(&self, q: &[f64], base: &[f64], p: &mut [f64]) {
+        p.copy_from_slice(base);
+        for ((&e, t), &qj) in self.free.iter().zip(&self.transforms).zip(q) {
+            p[e] = t.to_external(qj);
+        }
+    }
+}
+
+/// Reusable buffers (no allocation inside the iteration apart from the
+/// vectors the MINPACK port requires to be returned by value).
+struct Scratch {
+    /// External parameters.
+    p: Vec<f64>,
+    /// Weighted residuals at `p_r`.
+    r: Vec<f64>,
+    /// The parameters at which `r` was computed (`None`: invalid).
+    p_r: Option<Vec<f64>>,
+    /// Displaced residuals for finite differences.
+    r_plus: Vec<f64>,
+    r_minus: Vec<f64>,
+    /// Analytic Jacobian, row-major `m × n`.
+    j_full: Vec<f64>,
+    /// Weighted Jacobian w.r.t. the free external parameters, column-major `m × k`.
+    j_ext: Vec<f64>,
+}
+
+/// Evaluates weighted residuals; `Err(i)` = index of the first non-finite one.
+fn eval_weighted<M: Model + ?Sized>(
+    model: &M,
+    weights: Option<&[f64]>,
+    p: &[f64],
+    out: &mut [f64],
+) -> Result<(), usize> {
+    out.fill(f64::NAN);
+    model.residuals(p, out);
+    if let Some(w) = weights {
+        for (o, &wi) in out.iter_mut().zip(w) {
+            *o *= wi;
+        }
+    }
+    match out.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(i),
+        None => Ok(()),
+    }
+}
+
+/// Why no Jacobian.
+enum JacError {
+    NonFinite,
+    NotSupplied,
+}
+
+/// Fills `s.j_ext` (weighted, external, free columns) at `s.p`.
+/// Returns the number of extra residual evaluations.
+fn external_jacobian<M: Model + ?Sized>(
+    model: &M,
+    setup: &Setup<'_>,
+    s: &mut Scratch,
+) -> Result<usize, JacError> {
+    let (m, n) = (setup.m, setup.n);
+    let mut extra = 0;
+    if setup.jac.get() == Jac::Analytic {
+        if s.j_full.len() != m * n {
+            s.j_full = vec![0.0; m * n];
+        }
+        s.j_full.fill(f64::NAN);
+        if !model.jacobian(&s.p, &mut s.j_full) {
+            if !setup.auto {
+                return Err(JacError::NotSupplied);
+            }
+            setup.jac.set(Jac::Central);
+            s.j_full = Vec::new();
+        }
+    }
+    match setup.jac.get() {
+        Jac::Analytic => {
+            for (j, &e) in setup.free.iter().enumerate() {
+                let col = &mut s.j_ext[j * m..(j + 1) * m];
+                for (i, c) in col.iter_mut().enumerate() {
+                    let w = setup.weights.map_or(1.0, |w| w[i]);
+                    *c = s.j_full[i * n + e] * w;
+                }
+            }
+        }
+        Jac::Forward | Jac::Central => {
+            let central = setup.jac.get() == Jac::Central;
+            // Base residuals, reused if already computed at this point.
+            if s.p_r.as_deref() != Some(&s.p[..]) {
+                extra += 1;
+                if eval_weighted(model, setup.weights, &s.p, &mut s.r).is_err() {
+                    return Err(JacError::NonFinite);
+                }
+                s.p_r = Some(s.p.clone());
+            }
+            let rel = if central {
+                f64::EPSILON.cbrt()
+            } else {
+                f64::EPSILON.sqrt()
+            };
+            for (j, (&e, t)) in setup.free.iter().zip(&setup.transforms).enumerate() {
+                let pe = s.p[e];
+                let h0 = rel * if pe == 0.0 { 1.0 } else { pe.abs() };
+                let (lo, hi) = (t.lower(), t.upper());
+                let up_ok = pe + h0 <= hi;
+                let down_ok = pe - h0 >= lo;
+                let col = &mut s.j_ext[j * m..(j + 1) * m];
+                if central && up_ok && down_ok {
+                    let (pp, pm) = (pe + h0, pe - h0);
+                    s.p[e] = pp;
+                    let a = eval_weighted(model, setup.weights, &s.p, &mut s.r_plus);
+                    s.p[e] = pm;
+                    let b = eval_weighted(model, setup.weights, &s.p, &mut s.r_minus);
+                    s.p[e] = pe;
+                    extra += 2;
+                    if a.is_err() || b.is_err() {
+                        return Err(JacError::NonFinite);
+                    }
+                    let h = pp - pm;
+                    for ((c, &rp), &rm) in col.iter_mut().zip(&s.r_plus).zip(&s.r_minus) {
+                        *c = (rp - rm) / h;
+                    }
+                } else {
+                    // One-sided, into the feasible region.
+                    let pd = if up_ok || !down_ok { pe + h0 } else { pe - h0 };
+                    s.p[e] = pd;
+                    let a = eval_weighted(model, setup.weights, &s.p, &mut s.r_plus);
+                    s.p[e] = pe;
+                    extra += 1;
+                    if a.is_err() {
+                        return Err(JacError::NonFinite);
+                    }
+                    let h = pd - pe;
+                    for ((c, &rp), &r0) in col.iter_mut().zip(&s.r_plus).zip(&s.r) {
+                        *c = (rp - r0) / h;
+                    }
+                }
+            }
+        }
+    }
+    if s.j_ext.iter().all(|v| v.is_finite()) {
+        Ok(extra)
+    } else {
+        Err(JacError::NonFinite)
+    }
+}
+
+/// The problem as seen by the MINPACK port (internal parameters `q`).
+struct Problem<'a, M: ?Sized> {
+    model: &'a M,
+    setup: &'a Setup<'a>,
+    base: &'a [f64],
+    q: DVector<f64>,
+    scratch: RefCell<Scratch>,
+    n_evals: Cell<usize>,
+    n_jac: Cell<usize>,
+    n_fd: Cell<usize>,
+    failure: RefCell<Option<FitError>>,
+    /// The most recent evaluation was non-finite (and rejected as a step).
+    last_nonfinite: RefCell<Option<FitError>>,
+    reject_nonfinite: bool,
+}
+
+impl<M: Model + ?Sized> LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_, M> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, Dyn>;
+    type ParameterStorage = Owned<f64, Dyn>;
+
+    fn set_params(&mut self, x: &DVector<f64>) {
+        self.q.copy_from(x);
+    }
+
+    fn params(&self) -> DVector<f64> {
+        self.q.clone()
+    }
+
+    fn residuals(&self) -> Option<DVector<f64>> {
+        let eval = self.n_evals.get() + 1;
+        self.n_evals.set(eval);
+        let mut guard = self.scratch.borrow_mut();
+        let s = &mut *guard;
+        self.setup
+            .fill_external(self.q.as_slice(), self.base, &mut s.p);
+        match eval_weighted(self.model, self.setup.weights, &s.p, &mut s.r) {
+            Ok(()) => {
+                match &mut s.p_r {
+                    Some(v) => v.copy_from_slice(&s.p),
+                    None => s.p_r = Some(s.p.clone()),
+                }
+                *self.last_nonfinite.borrow_mut() = None;
+                Some(DVector::from_column_slice(&s.r))
+            }
+            Err(point) => {
+                s.p_r = None;
+                let err = FitError::NonFiniteResidual {
+                    at_eval: eval,
+                    point,
+                    params: s.p.clone(),
+                };
+                if self.reject_nonfinite && eval > 1 {
+                    *self.last_nonfinite.borrow_mut() = Some(err);
+                    Some(DVector::from_element(self.setup.m, REJECT_VALUE))
+                } else {
+                    *self.failure.borrow_mut() = Some(err);
+                    None
+                }
+            }
+        }
+    }
+
+    fn jacobian(&self) -> Option<DMatrix<f64>> {
+        self.n_jac.set(self.n_jac.get() + 1);
+        let mut guard = self.scratch.borrow_mut();
+        let s = &mut *guard;
+        self.setup
+            .fill_external(self.q.as_slice(), self.base, &mut s.p);
+        match external_jacobian(self.model, self.setup, s) {
+            Ok(extra) => self.n_fd.set(self.n_fd.get() + extra),
+            Err(e) => {
+                *self.failure.borrow_mut() = Some(jac_error(e, &s.p));
+                return None;
+            }
+        }
+        let (m, k) = (self.setup.m, self.setup.k());
+        let mut jac = DMatrix::from_column_slice(m, k, &s.j_ext);
+        for (j, t) in self.setup.transforms.iter().enumerate() {
+            let d = t.dp_dq(self.q[j]);
+            jac.column_mut(j).scale_mut(d);
+        }
+        Some(jac)
+    }
+}
+
+fn jac_error(e: JacError, p: &[f64]) -> FitError {
+    match e {
+        JacError::NonFinite => FitError::NonFiniteJacobian { params: p.to_vec() },
+        JacError::NotSupplied => {
+            invalid("JacobianMode::Analytic requested but the model supplies no Jacobian")
+        }
+    }
+}
+
+fn invalid(message: impl Into<String>) -> FitError {
+    FitError::InvalidInput {
+        message: message.into(),
+    }
+}
+
+/// Sum of squares with Neumaier compensation.
+fn sum_sq(v: &[f64]) -> f64 {
+    let (mut sum, mut c) = (0.0f64, 0.0f64);
+    for &x in v {
+        let t = x * x;
+        let s = sum + t;
+        c += if sum.abs() >= t {
+            (sum - s) + t
+        } else {
+            (t - s) + sum
+        };
+        sum = s;
+    }
+    sum + c
+}
+
+/// Covariance-type result: `(JᵀJ)⁻¹` or the rank deficiency.
+enum Inverse {
+    Ok(Vec<Vec<f64>>),
+    Singular { rank: usize, involved: Vec<usize> },
+    Failed,
+}
+
+/// `(JᵀJ)⁻¹` for the column-major `m × k` Jacobian, via the SVD of the
+/// column-equilibrated matrix `J D⁻¹ = U S Vᵀ`:
+/// `(JᵀJ)⁻¹ = D⁻¹ V S⁻² Vᵀ D⁻¹` (Golub & Van Loan, *Matrix Computations*,
+/// §5.5; the equilibration makes the rank test scale-invariant).
+fn inverse_normal(j: &[f64], m: usize, k: usize, rtol: f64) -> Inverse {
+    let mut d = vec![0.0; k];
+    let mut a = DMatrix::from_column_slice(m, k, j);
+    let mut zero_cols = Vec::new();
+    for (c, dc) in d.iter_mut().enumerate() {
+        let norm = a.column(c).norm();
+        if norm == 0.0 || !norm.is_finite() {
+            zero_cols.push(c);
+            *dc = 1.0;
+        } else {
+            *dc = norm;
+            a.column_mut(c).unscale_mut(norm);
+        }
+    }
+    if !zero_cols.is_empty() {
+        return Inverse::Singular {
+            rank: k - zero_cols.len(),
+            involved: zero_cols,
+        };
+    }
+    let Some(svd) = a.try_svd(false, true, f64::EPSILON, 100_000) else {
+        return Inverse::Failed;
+    };
+    let Some(vt) = svd.v_t else {
+        return Inverse::Failed;
+    };
+    let s = &svd.singular_values;
+    let smax = s.iter().copied().fold(0.0, f64::max);
+    let tol = rtol * smax;
+    let rank = s.iter().filter(|&&v| v > tol).count();
+    if rank < k {
+        let mut involved = Vec::new();
+        for (r, &sv) in s.iter().enumerate() {
+            if sv <= tol {
+                for c in 0..k {
+                    if vt[(r, c)].abs() > 0.1 && !involved.contains(&c) {
+                        involved.push(c);
+                    }
+                }
+            }
+        }
+        involved.sort_unstable();
+        return Inverse::Singular { rank, involved };
+    }
+    let mut cov = vec![vec![0.0; k]; k];
+    for (a_, row) in cov.iter_mut().enumerate() {
+        for (b_, c) in row.iter_mut().enumerate() {
+            let mut acc = 0.0;
+            for (r, &sv) in s.iter().enumerate() {
+                acc += vt[(r, a_)] * vt[(r, b_)] / (sv * sv);
+            }
+            *c = acc / (d[a_] * d[b_]);
+        }
+    }
+    Inverse::Ok(cov)
+}
+
+/// Outcome of one start.
+fn fit_from<M: Model + ?Sized>(
+    model: &M,
+    setup: &Setup<'_>,
+    start: &[f64],
+    opts: &FitOptions,
+) -> Result<FitReport, FitError> {
+    let (m, n, k) = (setup.m, setup.n, setup.k());
+    let q0: Vec<f64> = setup
+        .free
+        .iter()
+        .zip(&setup.transforms)
+        .map(|(&e, t)| t.to_internal(start[e]))
+        .collect();
+    let scratch = Scratch {
+        p: start.to_vec(),
+        r: vec![0.0; m],
+        p_r: None,
+        r_plus: vec![0.0; m],
+        r_minus: vec![0.0; m],
+        j_full: if setup.jac.get() == Jac::Analytic {
+            vec![0.0; m * n]
+        } else {
+            Vec::new()
+        },
+        j_ext: vec![0.0; m * k],
+    };
+    let problem = Problem {
+        model,
+        setup,
+        base: start,
+        q: DVector::from_vec(q0),
+        scratch: RefCell::new(scratch),
+        n_evals: Cell::new(0),
+        n_jac: Cell::new(0),
+        n_fd: Cell::new(0),
+        failure: RefCell::new(None),
+        last_nonfinite: RefCell::new(None),
+        reject_nonfinite: opts.reject_nonfinite_steps,
+    };
+    let max_evals = opts.max_evals.unwrap_or(1000 * (k + 1)).max(1);
+    let patience = max_evals.div_ceil(k + 1).max(1);
+    let lm = LevenbergMarquardt::new()
+        .with_ftol(opts.ftol)
+        .with_xtol(opts.xtol)
+        .with_gtol(opts.gtol)
+        .with_stepbound(opts.stepbound)
+        .with_patience(patience)
+        .with_scale_diag(true);
+    let (problem, lm_report) = lm.minimize(problem);
+
+    let termination = match lm_report.termination {
+        TerminationReason::User(what) => {
+            return Err(problem.failure.borrow_mut().take().unwrap_or_else(|| {
+                FitError::NumericalBreakdown {
+                    message: format!("model evaluation failed ({what})"),
+                }
+            }));
+        }
+        TerminationReason::Numerical(what) => {
+            if let Some(f) = problem.failure.borrow_mut().take() {
+                return Err(f);
+            }
+            return Err(FitError::NumericalBreakdown {
+                message: what.to_string(),
+            });
+        }
+        TerminationReason::NoParameters
+        | TerminationReason::NoResiduals
+        | TerminationReason::WrongDimensions(_) => {
+            return Err(invalid(format!(
+                "the optimiser rejected the problem dimensions ({:?})",
+                lm_report.termination
+            )));
+        }
+        TerminationReason::LostPatience => Termination::IterationLimit,
+        TerminationReason::ResidualsZero => Termination::ResidualsZero,
+        TerminationReason::Orthogonal => Termination::Orthogonal,
+        TerminationReason::Converged { ftol, xtol } => Termination::Converged { ftol, xtol },
+        TerminationReason::NoImprovementPossible(c) => Termination::MachinePrecision {
+            criterion: c.to_string(),
+        },
+    };
+
+    // A trust region that collapsed against a non-finite region is not a
+    // convergence.
+    if let Some(e) = problem.last_nonfinite.borrow_mut().take() {
+        if termination != Termination::IterationLimit {
+            return Err(e);
+        }
+    }
+
+    // Statistics at the solution, in external parameters.
+    let n_iterations = problem.n_jac.get();
+    let n_evals = problem.n_evals.get();
+    let mut n_fd = problem.n_fd.get();
+    let mut s = problem.scratch.into_inner();
+    setup.fill_external(problem.q.as_slice(), start, &mut s.p);
+    if let Err(point) = eval_weighted(model, setup.weights, &s.p, &mut s.r) {
+        return Err(FitError::NonFiniteResidual {
+            at_eval: n_evals + 1,
+            point,
+            params: s.p.clone(),
+        });
+    }
+    s.p_r = Some(s.p.clone());
+    let sse = sum_sq(&s.r);
+    match external_jacobian(model, setup, &mut s) {
+        Ok(extra) => n_fd += extra,
+        Err(e) => return Err(jac_error(e, &s.p)),
+    }
+    let rtol = opts.singular_rtol.unwrap_or(m.max(k) as f64 * f64::EPSILON);
+    let inv = inverse_normal(&s.j_ext, m, k, rtol);
+
+    let dof = (m - k) as f64;
+    let reduced = sse / dof;
+    let scale = if opts.scale_covar { reduced } else { 1.0 };
+    let covariance = match &inv {
+        Inverse::Ok(c) => Some(
+            c.iter()
+                .map(|row| row.iter().map(|v| v * scale).collect::<Vec<_>>())
+                .collect::<Vec<_>>(),
+        ),
+        _ => None,
+    };
+    let correlation = covariance.as_ref().map(|c| {
+        (0..k)
+            .map(|a| {
+                (0..k)
+                    .map(|b| {
+                        let d = (c[a][a] * c[b][b]).sqrt();
+                        if a == b {
+                            1.0
+                        } else if d > 0.0 {
+                            (c[a][b] / d).clamp(-1.0, 1.0)
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect::<Vec<_>>()
+    });
+
+    let nf = m as f64;
+    let chi = sse.max(1e-250 * nf);
+    let neg2ll = nf * (chi / nf).ln();
+    let aic = neg2ll + 2.0 * k as f64;
+    let bic = neg2ll + nf.ln() * k as f64;
+    let r_squared = model.observations().and_then(|y| {
+        if y.len() != m {
+            return None;
+        }
+        let w2 = |i: usize| setup.weights.map_or(1.0, |w| w[i] * w[i]);
+        let sw: f64 = (0..m).map(w2).sum();
+        let ybar = (0..m).map(|i| w2(i) * y[i]).sum::<f64>() / sw;
+        let sst: f64 = (0..m).map(|i| w2(i) * (y[i] - ybar).powi(2)).sum();
+        (sst > 0.0 && sst.is_finite()).then(|| 1.0 - sse / sst)
+    });
+
+    let mut free_pos = 0;
+    let params = setup
+        .params
+        .iter()
+        .enumerate()
+        .map(|(e, par)| {
+            let value = s.p[e];
+            let stderr = if par.fixed {
+                None
+            } else {
+                let j = free_pos;
+                free_pos += 1;
+                covariance.as_ref().map(|c| c[j][j].sqrt())
+            };
+            let near = |b: Option<f64>| {
+                b.is_some_and(|b| b.is_finite() && (value - b).abs() <= 1e-9 * b.abs().max(1.0))
+            };
+            FittedParameter {
+                name: par.name.clone(),
+                value,
+                init: start[e],
+                stderr,
+                min: par.min,
+                max: par.max,
+                fixed: par.fixed,
+                at_bound: !par.fixed && (near(par.min) || near(par.max)),
+            }
+        })
+        .collect();
+
+    let report = FitReport {
+        params,
+        n_points: m,
+        n_free: k,
+        sse,
+        reduced_chi_square: reduced,
+        rmse: (sse / nf).sqrt(),
+        r_squared,
+        aic,
+        bic,
+        covariance,
+        correlation,
+        scale_covar: opts.scale_covar,
+        weighted: setup.weights.is_some(),
+        n_iterations,
+        n_evals,
+        n_fd_evals: n_fd,
+        jacobian: setup.jac.get().label().to_string(),
+        termination,
+        multistart: None,
+    };
+    if report.termination == Termination::IterationLimit {
+        return Err(FitError::IterationLimit {
+            report_so_far: Box::new(report),
+        });
+    }
+    match inv {
+        Inverse::Ok(_) => Ok(report),
+        Inverse::Singular { rank, involved } => Err(FitError::SingularJacobian {
+            rank,
+            n_free: k,
+            involved: involved
+                .into_iter()
+                .map(|j| setup.params[setup.free[j]].name.clone())
+                .collect(),
+            params: s.p.clone(),
+            sse,
+        }),
+        Inverse::Failed => Err(FitError::NumericalBreakdown {
+            message: "the SVD of the Jacobian at the solution did not converge".into(),
+        }),
+    }
+}
+
+fn validate<'a, M: Model + ?Sized>(
+    model: &M,
+    params: &'a [Parameter],
+    weights: Option<&'a [f64]>,
+    opts: &FitOptions,
+) -> Result<Setup<'a>, FitError> {
+    let n = model.n_params();
+    let m = model.n_points();
+    if params.len() != n {
+        return Err(invalid(format!(
+            "the model has {n} parameters but {} were given",
+            params.len()
+        )));
+    }
+    if let Some(w) = weights {
+        if w.len() != m {
+            return Err(invalid(format!("{} weights for {m} points", w.len())));
+        }
+        if let Some(i) = w.iter().position(|&v| !(v.is_finite() && v > 0.0)) {
+            return Err(invalid(format!(
+                "weight {i} is {} (weights must be finite and > 0)",
+                w[i]
+            )));
+        }
+    }
+    let mut free = Vec::new();
+    let mut transforms = Vec::new();
+    for (e, p) in params.iter().enumerate() {
+        if !p.value.is_finite() {
+            return Err(invalid(format!(
+                "parameter {} has value {}",
+                p.name, p.value
+            )));
+        }
+        if p.min.is_some_and(f64::is_nan) || p.max.is_some_and(f64::is_nan) {
+            return Err(invalid(format!("parameter {} has a NaN bound", p.name)));
+        }
+        let (lo, hi) = (
+            p.min.unwrap_or(f64::NEG_INFINITY),
+            p.max.unwrap_or(f64::INFINITY),
+        );
+        if lo >= hi && !p.fixed {
+            return Err(invalid(format!(
+                "parameter {}: min {lo} must be < max {hi} (use fixed for a constant)",
+                p.name
+            )));
+        }
+        if !(lo..=hi).contains(&p.value) && !p.fixed {
+            return Err(invalid(format!(
+                "parameter {} = {} lies outside its bounds [{lo}, {hi}]",
+                p.name, p.value
+            )));
+        }
+        if let Some((a, b)) = p.search_range {
+            if !(a.is_finite() && b.is_finite() && a < b) {
+                return Err(invalid(format!(
+                    "parameter {}: search range ({a}, {b}) must be finite with lo < hi",
+                    p.name
+                )));
+            }
+        }
+        if !p.fixed {
+            free.push(e);
+            transforms.push(p.transform());
+        }
+    }
+    let k = free.len();
+    if k == 0 {
+        return Err(invalid("no free parameters"));
+    }
+    if m <= k {
+        return Err(invalid(format!(
+            "{m} points for {k} free parameters: need more points than parameters"
+        )));
+    }
+    for (name, v) in [
+        ("ftol", opts.ftol),
+        ("xtol", opts.xtol),
+        ("gtol", opts.gtol),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(invalid(format!("{name} = {v} must be finite and >= 0")));
+        }
+    }
+    if !(opts.stepbound.is_finite() && opts.stepbound > 0.0) {
+        return Err(invalid("stepbound must be finite and > 0"));
+    }
+    if let Some(r) = opts.singular_rtol {
+        if !(r.is_finite() && r >= 0.0) {
+            return Err(invalid("singular_rtol must be finite and >= 0"));
+        }
+    }
+    if opts
+        .max_evals
+        .is_some_and(|v| v > usize::MAX / (2 * (k + 1)))
+    {
+        return Err(invalid("max_evals is too large"));
+    }
+    if let Some(ms) = &opts.multistart {
+        if ms.n_starts == 0 {
+            return Err(invalid("multistart.n_starts must be >= 1"));
+        }
+        let ok = |v: f64, positive: bool| v.is_finite() && (v > 0.0 || (!positive && v == 0.0));
+        if !(ok(ms.spread, false) && ok(ms.scale_floor, true) && ok(ms.sse_rtol, false)) {
+            return Err(invalid(
+                "multistart: spread and sse_rtol must be finite >= 0, scale_floor finite > 0",
+            ));
+        }
+    }
+    let jac = match opts.jacobian {
+        JacobianMode::Auto | JacobianMode::Analytic => Jac::Analytic,
+        JacobianMode::Central => Jac::Central,
+        JacobianMode::Forward => Jac::Forward,
+    };
+    Ok(Setup {
+        n,
+        m,
+        free,
+        transforms,
+        weights,
+        jac: Cell::new(jac),
+        auto: opts.jacobian == JacobianMode::Auto,
+        params,
+    })
+}
+
+/// Fits `model` to its data by Levenberg–Marquardt.
+///
+/// * `params`: one [`Parameter`] per model parameter (starting value, bounds,
+///   fixed flag);
+/// * `weights`: optional per-point weights `w_i = 1/σ_i`; the solver
+///   minimises `χ² = Σ (w_i r_i)²`;
+/// * `opts`: tolerances, Jacobian mode, multi-start, covariance scaling.
+///
+/// # Errors
+/// Every failure is a typed [`FitError`]: invalid input, non-finite
+/// residuals or Jacobian, evaluation limit, singular Jacobian at the
+/// solution, numerical breakdown. With multi-start the best converged start
+/// is returned, and the error of the given start if none converged.
+pub fn fit<M: Model + ?Sized>(
+    model: &M,
+    params: &[Parameter],
+    weights: Option<&[f64]>,
+    opts: &FitOptions,
+) -> Result<FitReport, FitError> {
+    let setup = validate(model, params, weights, opts)?;
+    let start: Vec<f64> = params.iter().map(|p| p.value).collect();
+    let Some(ms) = opts.multistart.filter(|ms| ms.n_starts > 1) else {
+        return fit_from(model, &setup, &start, opts);
+    };
+
+    let mut rng = SplitMix64::new(ms.seed);
+    let ranges: Vec<(f64, f64)> = setup
+        .free
+        .iter()
+        .map(|&e| multistart::search_range(&params[e], &ms))
+        .collect();
+    let design = multistart::latin_hypercube(&mut rng, ms.n_starts - 1, &ranges);
+    let mut starts = vec![start.clone()];
+    for row in design {
+        let mut s = start.clone();
+        for (&e, v) in setup.free.iter().zip(row) {
+            s[e] = v;
+        }
+        starts.push(s);
+    }
+
+    let mut results = Vec::with_capacity(starts.len());
+    for s in &starts {
+        results.push(fit_from(model, &setup, s, opts));
+    }
+    let best = results
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| r.as_ref().ok().map(|r| (i, r.sse)))
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    let Some((best_i, best_sse)) = best else {
+        return Err(results
+            .into_iter()
+            .next()
+            .and_then(Result::err)
+            .unwrap_or_else(|| invalid("no start converged")));
+    };
+    let at_best: Vec<&FitReport> = results
+        .iter()
+        .filter_map(|r| r.as_ref().ok())
+        .filter(|r| r.sse - best_sse <= ms.sse_rtol * best_sse.abs())
+        .collect();
+    let param_spread = setup
+        .free
+        .iter()
+        .map(|&e| {
+            let (lo, hi) = at_best
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |a, r| {
+                    (a.0.min(r.params[e].value), a.1.max(r.params[e].value))
+                });
+            hi - lo
+        })
+        .collect();
+    let n_at_best = at_best.len();
+    let sse_max = results
+        .iter()
+        .filter_map(|r| r.as_ref().ok().map(|r| r.sse))
+        .fold(best_sse, f64::max);
+    let outcomes: Vec<StartOutcome> = starts
+        .iter()
+        .zip(&results)
+        .map(|(s, r)| match r {
+            Ok(r) => StartOutcome {
+                start: s.clone(),
+                sse: Some(r.sse),
+                params: Some(r.values()),
+                outcome: "converged".into(),
+            },
+            Err(e) => StartOutcome {
+                start: s.clone(),
+                sse: None,
+                params: None,
+                outcome: e.to_string(),
+            },
+        })
+        .collect();
+    let n_converged = results.iter().filter(|r| r.is_ok()).count();
+    let mut report = match results.into_iter().nth(best_i) {
+        Some(Ok(r)) => r,
+        _ => return Err(invalid("internal: best start lost")),
+    };
+    report.multistart = Some(MultiStartSummary {
+        n_starts: starts.len(),
+        n_converged,
+        n_at_best,
+        sse_rtol: ms.sse_rtol,
+        best_start: best_i,
+        sse_max,
+        param_spread,
+        starts: outcomes,
+    });
+    Ok(report)
+}
+
+/// The finite-difference Jacobian `∂r_i/∂p_j` of `model` at `p`
+/// (row-major `n_points × n_params`, unweighted, no bounds), with the same
+/// steps the solver uses: central (`h = ε^(1/3)|p|`) if `central`, else
+/// forward (`h = sqrt(ε)|p|`). Use it to check an analytic Jacobian.
+///
+/// # Errors
+/// [`FitError::InvalidInput`] if `p` has the wrong length,
+/// [`FitError::NonFiniteJacobian`] if a residual is not finite.
+pub fn numerical_jacobian<M: Model + ?Sized>(
+    model: &M,
+    p: &[f64],
+    central: bool,
+) -> Result<Vec<f64>, FitError> {
+    let (n, m) = (model.n_params(), model.n_points());
+    if p.len() != n {
+        return Err(invalid(format!("{} values for {n} parameters", p.len())));
+    }
+    let params: Vec<Parameter> = p
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| Parameter::new(format!("p{i}"), v))
+        .collect();
+    let setup = Setup {
+        n,
+        m,
+        free: (0..n).collect(),
+        transforms: vec![Transform::Identity; n],
+        weights: None,
+        jac: Cell::new(if central { Jac::Central } else { Jac::Forward }),
+        auto: false,
+        params: &params,
+    };
+    let mut s = Scratch {
+        p: p.to_vec(),
+        r: vec![0.0; m],
+        p_r: None,
+        r_plus: vec![0.0; m],
+        r_minus: vec![0.0; m],
+        j_full: Vec::new(),
+        j_ext: vec![0.0; m * n],
+    };
+    external_jacobian(model, &setup, &mut s).map_err(|e| jac_error(e, p))?;
+    let mut out = vec![0.0; m * n];
+    for i in 0..m {
+        for j in 0..n {
+            out[i * n + j] = s.j_ext[j * m + i];
+        }
+    }
+    Ok(out)
+}

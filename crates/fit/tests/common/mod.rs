@@ -1,0 +1,2 @@
+pub mod dd;
+pub mod nist;

@@ -1,0 +1,671 @@
+//! Behavioural tests of the solver: bounds, fixed parameters, weights,
+//! typed failures, finite differences, multi-start, report and JSON.
+
+mod common;
+
+use approx::assert_relative_eq;
+use common::nist;
+use specula_fit::{
+    Curve, CurveWithGradient, FitError, FitOptions, FitReport, JacobianMode, Model, MultiStart,
+    Parameter, Termination, Transform, fit, numerical_jacobian,
+};
+
+fn exp_data() -> (Vec<f64>, Vec<f64>) {
+    let x: Vec<f64> = (0..40).map(|i| f64::from(i) * 0.1).collect();
+    // Deterministic "noise".
+    let y = x
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| 3.0 * (-0.5 * x).exp() + 0.01 * ((i * 7 % 11) as f64 - 5.0) / 5.0)
+        .collect();
+    (x, y)
+}
+
+fn exp_model<'a>(
+    x: &'a [f64],
+    y: &'a [f64],
+) -> CurveWithGradient<'a, impl Fn(f64, &[f64], &mut [f64]) -> f64> {
+    CurveWithGradient::new(x, y, 2, |x, p, g| {
+        let e = (-p[1] * x).exp();
+        g[0] = e;
+        g[1] = -p[0] * x * e;
+        p[0] * e
+    })
+    .unwrap()
+}
+
+#[test]
+fn transform_round_trip_and_derivative() {
+    let transforms = [
+        Transform::Both { lo: -2.0, hi: 5.0 },
+        Transform::Lower { lo: 1.5 },
+        Transform::Upper { hi: -3.0 },
+        Transform::Identity,
+    ];
+    for t in transforms {
+        for &q in &[-2.5, -1.0, -0.3, 0.2, 0.7, 1.3, 4.0] {
+            let p = t.to_external(q);
+            assert!(p >= t.lower() && p <= t.upper(), "{t:?} q={q} p={p}");
+            // Round trip p -> q -> p (q itself is only defined modulo the
+            // branch of asin / the sign of q).
+            let p2 = t.to_external(t.to_internal(p));
+            assert_relative_eq!(p, p2, epsilon = 1e-12, max_relative = 1e-12);
+            // Derivative against a central difference.
+            let h = 1e-6;
+            let fd = (t.to_external(q + h) - t.to_external(q - h)) / (2.0 * h);
+            assert_relative_eq!(t.dp_dq(q), fd, epsilon = 1e-8, max_relative = 1e-7);
+        }
+        // Internal value of interior points maps back exactly.
+        if let Transform::Both { lo, hi } = t {
+            for &p in &[lo, lo + 0.1, 0.0, hi - 1e-3, hi] {
+                assert_relative_eq!(t.to_external(t.to_internal(p)), p, epsilon = 1e-12);
+            }
+        }
+    }
+    assert_eq!(
+        Transform::from_bounds(None, Some(f64::INFINITY)),
+        Transform::Identity
+    );
+    assert_eq!(
+        Transform::from_bounds(Some(0.0), None),
+        Transform::Lower { lo: 0.0 }
+    );
+}
+
+#[test]
+fn optimum_at_a_bound() {
+    let (x, y) = exp_data();
+    let model = exp_model(&x, &y);
+    // The unconstrained optimum has k ≈ 0.5; cap it at 0.3.
+    let params = [
+        Parameter::new("a", 1.0).with_min(0.0),
+        Parameter::new("k", 0.1).with_bounds(0.0, 0.3),
+    ];
+    let r = fit(&model, &params, None, &FitOptions::default()).unwrap();
+    let k = r.param("k").unwrap();
+    assert!((k.value - 0.3).abs() < 1e-6, "k = {}", k.value);
+    assert!(k.at_bound);
+    assert!(k.stderr.unwrap().is_finite() && k.stderr.unwrap() > 0.0);
+    // With k pinned at 0.3, a must be the 1-D least-squares amplitude.
+    let (num, den) = x.iter().zip(&y).fold((0.0, 0.0), |(n, d), (&x, &y)| {
+        let e = (-0.3 * x).exp();
+        (n + e * y, d + e * e)
+    });
+    assert_relative_eq!(r.value("a").unwrap(), num / den, max_relative = 1e-5);
+    assert!(format!("{r}").contains("at boundary"));
+}
+
+#[test]
+fn bounds_do_not_change_an_interior_optimum_or_its_errors() {
+    let (x, y) = exp_data();
+    let model = exp_model(&x, &y);
+    let free = [Parameter::new("a", 1.0), Parameter::new("k", 0.1)];
+    let r0 = fit(&model, &free, None, &FitOptions::default()).unwrap();
+    let k0 = r0.value("k").unwrap();
+    // Two-sided on a, one-sided on k, with the optimum close to the bound:
+    // standard errors must be those of the unconstrained fit (they are
+    // computed in external parameters, not through dp/dq).
+    for params in [
+        [
+            Parameter::new("a", 1.0).with_bounds(0.0, 10.0),
+            Parameter::new("k", 0.6).with_min(k0 - 1e-3),
+        ],
+        [
+            Parameter::new("a", 1.0).with_max(3.2),
+            Parameter::new("k", 0.1).with_max(k0 + 1e-3),
+        ],
+    ] {
+        let r = fit(&model, &params, None, &FitOptions::default()).unwrap();
+        for name in ["a", "k"] {
+            assert_relative_eq!(
+                r.value(name).unwrap(),
+                r0.value(name).unwrap(),
+                max_relative = 1e-9
+            );
+            assert_relative_eq!(
+                r.stderr(name).unwrap(),
+                r0.stderr(name).unwrap(),
+                max_relative = 1e-6
+            );
+        }
+    }
+}
+
+#[test]
+fn fixed_parameter_stays_fixed() {
+    let (x, y) = exp_data();
+    let model = exp_model(&x, &y);
+    let params = [Parameter::new("a", 2.5).fixed(), Parameter::new("k", 0.1)];
+    let r = fit(&model, &params, None, &FitOptions::default()).unwrap();
+    let a = r.param("a").unwrap();
+    assert_eq!(a.value, 2.5);
+    assert!(a.fixed && a.stderr.is_none());
+    assert_eq!(r.n_free, 1);
+    assert_eq!(r.covariance.as_ref().unwrap().len(), 1);
+    // Same as fitting the one-parameter model directly.
+    let one = CurveWithGradient::new(&x, &y, 1, |x, p, g| {
+        let e = (-p[0] * x).exp();
+        g[0] = -2.5 * x * e;
+        2.5 * e
+    })
+    .unwrap();
+    let r1 = fit(
+        &one,
+        &[Parameter::new("k", 0.1)],
+        None,
+        &FitOptions::default(),
+    )
+    .unwrap();
+    assert_relative_eq!(
+        r.value("k").unwrap(),
+        r1.value("k").unwrap(),
+        max_relative = 1e-10
+    );
+    assert_relative_eq!(
+        r.stderr("k").unwrap(),
+        r1.stderr("k").unwrap(),
+        max_relative = 1e-8
+    );
+    assert!(format!("{r}").contains("a:"));
+    assert!(format!("{r}").contains("(fixed)"));
+}
+
+#[test]
+fn weighted_linear_fit_matches_closed_form() {
+    let x: Vec<f64> = (0..25).map(|i| f64::from(i) * 0.4).collect();
+    let y: Vec<f64> = x
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| 1.5 + 0.8 * x + 0.3 * ((i * 5 % 7) as f64 - 3.0))
+        .collect();
+    let sigma: Vec<f64> = (0..25).map(|i| 0.1 + 0.05 * f64::from(i % 5)).collect();
+    let w: Vec<f64> = sigma.iter().map(|s| 1.0 / s).collect();
+    let model = Curve::new(&x, &y, 2, |x, p| p[0] + p[1] * x).unwrap();
+    let params = [Parameter::new("a", 0.0), Parameter::new("b", 0.0)];
+    let opts = FitOptions {
+        scale_covar: false,
+        ..Default::default()
+    };
+    let r = fit(&model, &params, Some(&w), &opts).unwrap();
+
+    // Closed-form weighted least squares: normal equations with W = 1/σ².
+    let (mut s, mut sx, mut sxx, mut sy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..x.len() {
+        let wi = 1.0 / (sigma[i] * sigma[i]);
+        s += wi;
+        sx += wi * x[i];
+        sxx += wi * x[i] * x[i];
+        sy += wi * y[i];
+        sxy += wi * x[i] * y[i];
+    }
+    let det = s * sxx - sx * sx;
+    let a = (sxx * sy - sx * sxy) / det;
+    let b = (s * sxy - sx * sy) / det;
+    assert_relative_eq!(r.value("a").unwrap(), a, max_relative = 1e-9);
+    assert_relative_eq!(r.value("b").unwrap(), b, max_relative = 1e-9);
+    // Unscaled covariance = (XᵀWX)⁻¹.
+    let cov = r.covariance.as_ref().unwrap();
+    assert_relative_eq!(cov[0][0], sxx / det, max_relative = 1e-8);
+    assert_relative_eq!(cov[1][1], s / det, max_relative = 1e-8);
+    assert_relative_eq!(cov[0][1], -sx / det, max_relative = 1e-8);
+    let chi2: f64 = (0..x.len())
+        .map(|i| ((y[i] - a - b * x[i]) / sigma[i]).powi(2))
+        .sum();
+    assert_relative_eq!(r.sse, chi2, max_relative = 1e-10);
+    assert!(r.weighted && !r.scale_covar);
+
+    // Scaled covariance differs by exactly χ²/(N − k).
+    let rs = fit(&model, &params, Some(&w), &FitOptions::default()).unwrap();
+    let s2 = chi2 / (x.len() - 2) as f64;
+    assert_relative_eq!(
+        rs.covariance.unwrap()[1][1],
+        s2 * s / det,
+        max_relative = 1e-8
+    );
+
+    // And the weights matter: the unweighted answer is different.
+    let ru = fit(&model, &params, None, &FitOptions::default()).unwrap();
+    assert!((ru.value("b").unwrap() - b).abs() > 1e-4);
+}
+
+struct Nasty {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    nan_above: f64,
+}
+
+impl Model for Nasty {
+    fn n_params(&self) -> usize {
+        1
+    }
+    fn n_points(&self) -> usize {
+        self.x.len()
+    }
+    fn residuals(&self, p: &[f64], out: &mut [f64]) {
+        for ((o, &x), &y) in out.iter_mut().zip(&self.x).zip(&self.y) {
+            *o = if p[0] > self.nan_above {
+                f64::NAN
+            } else {
+                p[0] * x - y
+            };
+        }
+    }
+    fn jacobian(&self, _p: &[f64], out: &mut [f64]) -> bool {
+        out.copy_from_slice(&self.x);
+        true
+    }
+}
+
+#[test]
+fn nan_residuals_are_typed_errors() {
+    let x: Vec<f64> = (1..10).map(f64::from).collect();
+    let y: Vec<f64> = x.iter().map(|x| 2.0 * x).collect();
+    // NaN at the start point.
+    let m = Nasty {
+        x: x.clone(),
+        y: y.clone(),
+        nan_above: 0.0,
+    };
+    let e = fit(
+        &m,
+        &[Parameter::new("s", 1.0)],
+        None,
+        &FitOptions::default(),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(e, FitError::NonFiniteResidual { at_eval: 1, point: 0, ref params } if params == &[1.0]),
+        "{e:?}"
+    );
+    // The optimum (s = 2) lies in the NaN region: the iteration presses
+    // against it and must not report a fit, whatever the policy.
+    let m = Nasty {
+        x,
+        y,
+        nan_above: 1.5,
+    };
+    for reject in [true, false] {
+        let opts = FitOptions {
+            reject_nonfinite_steps: reject,
+            ..Default::default()
+        };
+        let e = fit(&m, &[Parameter::new("s", 1.0)], None, &opts).unwrap_err();
+        match &e {
+            FitError::NonFiniteResidual {
+                at_eval, params, ..
+            } => {
+                assert!(*at_eval > 1 && params[0] > 1.5, "{e:?}");
+            }
+            other => panic!("expected NonFiniteResidual, got {other:?}"),
+        }
+        assert!(e.to_string().contains("not finite"));
+    }
+}
+
+#[test]
+fn iteration_limit_is_a_typed_error() {
+    let p = nist::problem("MGH17");
+    let model = nist::NistModel::new(&p, true);
+    let opts = FitOptions {
+        max_evals: Some(12),
+        ..Default::default()
+    };
+    let e = fit(&model, &nist::params_from(&p, 0), None, &opts).unwrap_err();
+    let FitError::IterationLimit { report_so_far } = &e else {
+        panic!("expected IterationLimit, got {e:?}");
+    };
+    assert_eq!(report_so_far.termination, Termination::IterationLimit);
+    assert!(!report_so_far.termination.is_converged());
+    assert!(report_so_far.n_evals >= 12 && report_so_far.n_evals <= 12 + 6);
+    assert!(report_so_far.sse.is_finite());
+    assert!(e.to_string().contains("no convergence"));
+}
+
+#[test]
+fn rank_deficient_model_reports_singular_jacobian() {
+    // a and b only appear as the product a·b.
+    let x: Vec<f64> = (0..20).map(f64::from).collect();
+    let y: Vec<f64> = x.iter().map(|x| 6.0 * x + 1.0).collect();
+    let model = CurveWithGradient::new(&x, &y, 3, |x, p, g| {
+        g[0] = p[1] * x;
+        g[1] = p[0] * x;
+        g[2] = 1.0;
+        p[0] * p[1] * x + p[2]
+    })
+    .unwrap();
+    let params = [
+        Parameter::new("a", 1.0),
+        Parameter::new("b", 1.0),
+        Parameter::new("c", 0.0),
+    ];
+    let e = fit(&model, &params, None, &FitOptions::default()).unwrap_err();
+    match &e {
+        FitError::SingularJacobian {
+            rank,
+            n_free,
+            involved,
+            params,
+            sse,
+        } => {
+            assert_eq!((*rank, *n_free), (2, 3));
+            assert_eq!(involved, &["a".to_string(), "b".to_string()]);
+            assert_relative_eq!(params[0] * params[1], 6.0, max_relative = 1e-9);
+            assert!(*sse < 1e-20);
+        }
+        other => panic!("expected SingularJacobian, got {other:?}"),
+    }
+    assert!(e.to_string().contains("a, b"));
+    // Fixing one of them makes the problem well posed.
+    let params = [
+        Parameter::new("a", 2.0).fixed(),
+        Parameter::new("b", 1.0),
+        Parameter::new("c", 0.0),
+    ];
+    let r = fit(&model, &params, None, &FitOptions::default()).unwrap();
+    assert_relative_eq!(r.value("b").unwrap(), 3.0, max_relative = 1e-10);
+}
+
+#[test]
+fn finite_difference_jacobian_matches_analytic() {
+    for name in ["Gauss1", "Eckerle4", "Hahn1", "ENSO"] {
+        let p = nist::problem(name);
+        let model = nist::NistModel::new(&p, true);
+        for b in [&p.starts[0], &p.certified] {
+            let (m, n) = (model.n_points(), model.n_params());
+            let mut exact = vec![0.0; m * n];
+            assert!(model.jacobian(b, &mut exact));
+            let scale: Vec<f64> = (0..n)
+                .map(|j| (0..m).map(|i| exact[i * n + j].abs()).fold(0.0, f64::max))
+                .collect();
+            for (central, tol) in [(true, 1e-6), (false, 1e-5)] {
+                let fd = numerical_jacobian(&model, b, central).unwrap();
+                for i in 0..m {
+                    for j in 0..n {
+                        let err = (fd[i * n + j] - exact[i * n + j]).abs() / scale[j];
+                        assert!(err < tol, "{name} ({i},{j}) central={central}: {err:e}");
+                    }
+                }
+            }
+        }
+    }
+    // And through the fit: Misra1a with central differences vs analytic.
+    let p = nist::problem("Misra1a");
+    let a = nist::certify(&p, 0, &FitOptions::default()).unwrap();
+    let c = nist::certify(
+        &p,
+        0,
+        &FitOptions {
+            jacobian: JacobianMode::Central,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(a.report.jacobian, "analytic");
+    assert_eq!(c.report.jacobian, "central differences");
+    for (x, y) in a.report.params.iter().zip(&c.report.params) {
+        assert_relative_eq!(x.value, y.value, max_relative = 1e-8);
+        assert_relative_eq!(x.stderr.unwrap(), y.stderr.unwrap(), max_relative = 1e-6);
+    }
+}
+
+#[test]
+fn analytic_mode_requires_a_jacobian() {
+    let (x, y) = exp_data();
+    let model = Curve::new(&x, &y, 2, |x, p| p[0] * (-p[1] * x).exp()).unwrap();
+    let params = [Parameter::new("a", 1.0), Parameter::new("k", 0.1)];
+    let auto = fit(&model, &params, None, &FitOptions::default()).unwrap();
+    assert_eq!(auto.jacobian, "central differences");
+    let opts = FitOptions {
+        jacobian: JacobianMode::Analytic,
+        ..Default::default()
+    };
+    assert!(matches!(
+        fit(&model, &params, None, &opts),
+        Err(FitError::InvalidInput { .. })
+    ));
+}
+
+#[test]
+fn invalid_inputs_are_rejected_without_panicking() {
+    let (x, y) = exp_data();
+    let model = exp_model(&x, &y);
+    let ok = [Parameter::new("a", 1.0), Parameter::new("k", 0.1)];
+    let cases: Vec<(Vec<Parameter>, Option<Vec<f64>>, FitOptions)> = vec![
+        (vec![Parameter::new("a", 1.0)], None, FitOptions::default()),
+        (
+            vec![
+                Parameter::new("a", 1.0).with_bounds(2.0, 3.0),
+                Parameter::new("k", 0.1),
+            ],
+            None,
+            FitOptions::default(),
+        ),
+        (
+            vec![Parameter::new("a", f64::NAN), Parameter::new("k", 0.1)],
+            None,
+            FitOptions::default(),
+        ),
+        (
+            vec![
+                Parameter::new("a", 1.0).with_bounds(1.0, 1.0),
+                Parameter::new("k", 0.1),
+            ],
+            None,
+            FitOptions::default(),
+        ),
+        (ok.to_vec(), Some(vec![1.0; 3]), FitOptions::default()),
+        (
+            ok.to_vec(),
+            Some(vec![-1.0; x.len()]),
+            FitOptions::default(),
+        ),
+        (
+            ok.to_vec(),
+            None,
+            FitOptions {
+                ftol: -1.0,
+                ..Default::default()
+            },
+        ),
+        (
+            ok.to_vec(),
+            None,
+            FitOptions {
+                xtol: f64::NAN,
+                ..Default::default()
+            },
+        ),
+        (
+            ok.to_vec(),
+            None,
+            FitOptions {
+                multistart: Some(MultiStart::new(0, 1)),
+                ..Default::default()
+            },
+        ),
+        (
+            vec![
+                Parameter::new("a", 1.0).fixed(),
+                Parameter::new("k", 0.1).fixed(),
+            ],
+            None,
+            FitOptions::default(),
+        ),
+    ];
+    for (params, w, opts) in cases {
+        let r = fit(&model, &params, w.as_deref(), &opts);
+        assert!(matches!(r, Err(FitError::InvalidInput { .. })), "{r:?}");
+    }
+    // Too few points.
+    let model = exp_model(&x[..2], &y[..2]);
+    assert!(matches!(
+        fit(&model, &ok, None, &FitOptions::default()),
+        Err(FitError::InvalidInput { .. })
+    ));
+    assert!(Curve::new(&x, &y[..3], 1, |x, p| p[0] * x).is_err());
+}
+
+/// A sinusoid whose frequency has many local minima: from a poor start a
+/// single fit lands in a local minimum, the multi-start finds the global one.
+#[test]
+fn multistart_escapes_a_local_minimum_deterministically() {
+    let x: Vec<f64> = (0..80).map(|i| f64::from(i) * 0.1).collect();
+    let y: Vec<f64> = x
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| 2.0 * (3.0 * x).sin() + 0.01 * ((i * 7 % 11) as f64 - 5.0) / 5.0)
+        .collect();
+    let model = CurveWithGradient::new(&x, &y, 2, |x, p, g| {
+        let (s, c) = (p[1] * x).sin_cos();
+        g[0] = s;
+        g[1] = p[0] * x * c;
+        p[0] * s
+    })
+    .unwrap();
+    let params = [
+        Parameter::new("amp", 1.0).with_bounds(0.0, 5.0),
+        Parameter::new("omega", 0.7).with_bounds(0.1, 6.0),
+    ];
+    let single = fit(&model, &params, None, &FitOptions::default()).unwrap();
+    assert!(
+        single.sse > 1.0,
+        "single start should be trapped: {}",
+        single.sse
+    );
+    let opts = FitOptions {
+        multistart: Some(MultiStart::new(24, 7)),
+        ..Default::default()
+    };
+    let r = fit(&model, &params, None, &opts).unwrap();
+    assert!(r.sse < 0.01, "sse {}", r.sse);
+    assert_relative_eq!(r.value("omega").unwrap(), 3.0, max_relative = 1e-3);
+    let ms = r.multistart.as_ref().unwrap();
+    assert_eq!(ms.n_starts, 24);
+    assert!(ms.n_at_best >= 1 && ms.n_at_best <= ms.n_converged);
+    assert_ne!(ms.best_start, 0);
+    assert!(ms.sse_max >= single.sse * 0.999);
+    assert!(ms.param_spread.iter().all(|&s| s < 1e-6));
+    assert_eq!(ms.starts.len(), 24);
+    assert_eq!(ms.starts[0].start, vec![1.0, 0.7]);
+    // All LHS starts lie within the bounds.
+    for s in &ms.starts {
+        assert!((0.0..=5.0).contains(&s.start[0]) && (0.1..=6.0).contains(&s.start[1]));
+    }
+    // The best start's initial values are reported as `init`.
+    assert_eq!(
+        r.param("omega").unwrap().init,
+        ms.starts[ms.best_start].start[1]
+    );
+    // Deterministic.
+    let again = fit(&model, &params, None, &opts).unwrap();
+    assert_eq!(r, again);
+    assert!(format!("{r}").contains("multi-start"));
+}
+
+#[test]
+fn multistart_on_unbounded_parameters_uses_the_documented_range() {
+    let p = nist::problem("MGH17");
+    let model = nist::NistModel::new(&p, true);
+    let opts = FitOptions {
+        multistart: Some(MultiStart::new(8, 3)),
+        ..Default::default()
+    };
+    let params = nist::params_from(&p, 1);
+    let r = fit(&model, &params, None, &opts).unwrap();
+    let ms = r.multistart.as_ref().unwrap();
+    for s in &ms.starts[1..] {
+        for (v, par) in s.start.iter().zip(&params) {
+            let half = par.value.abs().max(1.0);
+            assert!((par.value - half..=par.value + half).contains(v));
+        }
+    }
+    assert!(nist::lre(r.sse, p.certified_sse) >= 6.0);
+}
+
+fn misra1a_report() -> FitReport {
+    let p = nist::problem("Misra1a");
+    nist::certify(&p, 0, &FitOptions::default()).unwrap().report
+}
+
+#[test]
+fn report_display_has_lmfit_sections() {
+    let r = misra1a_report();
+    let text = r.to_string();
+    for needle in [
+        "[[Fit Statistics]]",
+        "# function evals   =",
+        "# data points      = 14",
+        "# variables        = 2",
+        "chi-square         = 0.1245514",
+        "reduced chi-square =",
+        "Akaike info crit   =",
+        "Bayesian info crit =",
+        "R-squared          =",
+        "[[Variables]]",
+        "b1:  238.9421 +/- 2.707008 (1.13%) (init = 500)",
+        "b2:  0.0005501564 +/- 7.266869e-06 (1.32%) (init = 0.0001)",
+        "[[Correlations]] (unreported correlations are < 0.100)",
+        "C(b1, b2) = -0.99",
+    ] {
+        assert!(text.contains(needle), "missing {needle:?} in\n{text}");
+    }
+    // A high threshold suppresses the correlation section.
+    assert!(
+        !r.display_with(0.9999)
+            .to_string()
+            .contains("[[Correlations]]")
+    );
+    // AIC/BIC by their definitions.
+    let n = 14.0f64;
+    assert_relative_eq!(r.aic, n * (r.sse / n).ln() + 4.0, max_relative = 1e-12);
+    assert_relative_eq!(
+        r.bic,
+        n * (r.sse / n).ln() + 2.0 * n.ln(),
+        max_relative = 1e-12
+    );
+    assert_relative_eq!(r.rmse, (r.sse / n).sqrt(), max_relative = 1e-12);
+    assert_relative_eq!(r.reduced_chi_square, r.sse / 12.0, max_relative = 1e-12);
+    let corr = r.correlation.as_ref().unwrap();
+    assert_eq!(corr[0][0], 1.0);
+    assert!(corr[0][1] < -0.99 && corr[0][1] == corr[1][0]);
+    println!("{r}");
+}
+
+#[test]
+fn report_json_round_trip() {
+    let mut r = misra1a_report();
+    let json = serde_json::to_string_pretty(&r).unwrap();
+    assert!(json.contains("\"sse\""));
+    let back: FitReport = serde_json::from_str(&json).unwrap();
+    assert_eq!(r, back);
+    // Also with a multi-start summary and bounds.
+    let p = nist::problem("Misra1a");
+    let model = nist::NistModel::new(&p, true);
+    let params = [
+        Parameter::new("b1", 500.0).with_min(0.0),
+        Parameter::new("b2", 1e-4).with_bounds(0.0, 1.0),
+    ];
+    let opts = FitOptions {
+        multistart: Some(MultiStart::new(4, 11)),
+        ..Default::default()
+    };
+    r = fit(&model, &params, None, &opts).unwrap();
+    let back: FitReport = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+    assert_eq!(r, back);
+    let e = FitError::NonFiniteJacobian { params: vec![1.0] };
+    let back: FitError = serde_json::from_str(&serde_json::to_string(&e).unwrap()).unwrap();
+    assert_eq!(e, back);
+}
+
+#[test]
+fn format_g_matches_c() {
+    use specula_fit::format_g;
+    assert_eq!(format_g(238.94212918, 7), "238.9421");
+    assert_eq!(format_g(5.5015643181e-4, 7), "0.0005501564");
+    assert_eq!(format_g(7.2668688436e-06, 7), "7.266869e-06");
+    assert_eq!(format_g(500.0, 7), "500");
+    assert_eq!(format_g(1e-4, 7), "0.0001");
+    assert_eq!(format_g(1.5e12, 7), "1.5e+12");
+    assert_eq!(format_g(0.0, 7), "0");
+    assert_eq!(format_g(-2.5, 7), "-2.5");
+}
