@@ -1,0 +1,121 @@
+//! ns per in-plane BRDF evaluation, for each facet distribution (standard normalization,
+//! V-cavity, complex Fresnel index of Al at 1.55 µm), plus a few other configurations.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use specula_brdf::{
+    Distribution, Geometry, Index, Lobe, Model, ModelParams, Normalization, Polarization, Shadowing,
+};
+use std::hint::black_box;
+
+fn model(distribution: Distribution, shadowing: Shadowing, index: Index) -> Model {
+    Model::new(ModelParams {
+        rho_d: 0.01,
+        lobe: Lobe {
+            rho_s: 0.9,
+            distribution,
+            m: 0.2,
+        },
+        lobe2: None,
+        index,
+        shadowing,
+        normalization: Normalization::Microfacet,
+        coherent: None,
+    })
+    .expect("valid benchmark model")
+}
+
+/// 64 θr values spread over the scan so that branch prediction sees a realistic mix.
+fn theta_r_scan() -> Vec<f64> {
+    (0..64).map(|i| -80.0 + 2.5 * f64::from(i)).collect()
+}
+
+fn bench_in_plane(c: &mut Criterion) {
+    let al = Index::Complex {
+        n: 1.5399,
+        k: 15.368,
+    };
+    let scan = theta_r_scan();
+    let mut group = c.benchmark_group("eval_in_plane");
+    for d in Distribution::ALL {
+        let m = model(d, Shadowing::VCavity, al);
+        group.bench_function(format!("{}/v-cavity/complex", d.name()), |b| {
+            let mut i = 0usize;
+            b.iter(|| {
+                i = (i + 1) & 63;
+                m.eval_in_plane(
+                    black_box(30.0),
+                    black_box(scan[i]),
+                    black_box(1550.0),
+                    black_box(Polarization::S),
+                )
+            })
+        });
+    }
+    let m = model(Distribution::Beckmann, Shadowing::SmithBeckmann, al);
+    group.bench_function("beckmann/smith-beckmann/complex", |b| {
+        let mut i = 0usize;
+        b.iter(|| {
+            i = (i + 1) & 63;
+            m.eval_in_plane(black_box(30.0), black_box(scan[i]), 1550.0, Polarization::S)
+        })
+    });
+    let m = model(
+        Distribution::Beckmann,
+        Shadowing::VCavity,
+        Index::AluminiumRakic,
+    );
+    group.bench_function("beckmann/v-cavity/al-rakic-table", |b| {
+        let mut i = 0usize;
+        b.iter(|| {
+            i = (i + 1) & 63;
+            m.eval_in_plane(black_box(30.0), black_box(scan[i]), 1550.0, Polarization::S)
+        })
+    });
+    let m = Model::beckmann(0.01, 0.9, 0.2, 1.6).expect("valid");
+    group.bench_function("paper-beckmann (Eq. 2, real n)", |b| {
+        let mut i = 0usize;
+        b.iter(|| {
+            i = (i + 1) & 63;
+            m.eval_in_plane(black_box(30.0), black_box(scan[i]), 1550.0, Polarization::S)
+        })
+    });
+    group.finish();
+
+    // A whole 64-point θr scan (the fitter's access pattern); time per point = time / 64.
+    let mut group = c.benchmark_group("eval_in_plane_scan_64_points");
+    group.throughput(criterion::Throughput::Elements(64));
+    for (name, index) in [("complex", al), ("al-rakic-table", Index::AluminiumRakic)] {
+        let m = model(Distribution::Beckmann, Shadowing::VCavity, index);
+        let mut out = vec![0.0; scan.len()];
+        group.bench_function(format!("beckmann/v-cavity/{name}"), |b| {
+            b.iter(|| {
+                m.eval_in_plane_scan(black_box(30.0), &scan, 1550.0, Polarization::S, &mut out)
+            })
+        });
+    }
+    group.finish();
+
+    let m = model(Distribution::Beckmann, Shadowing::VCavity, al);
+    let geoms: Vec<Geometry> = (0..64)
+        .map(|i| Geometry::new(30.0, 0.0, 40.0, 100.0 + 2.0 * f64::from(i)).expect("valid"))
+        .collect();
+    let mut group = c.benchmark_group("out_of_plane");
+    group.bench_function("eval S (rotated Jones)", |b| {
+        let mut i = 0usize;
+        b.iter(|| {
+            i = (i + 1) & 63;
+            m.eval(black_box(&geoms[i]), 1550.0, Polarization::S)
+        })
+    });
+    group.bench_function("mueller", |b| {
+        let mut i = 0usize;
+        b.iter(|| {
+            i = (i + 1) & 63;
+            m.mueller(black_box(&geoms[i]), 1550.0)
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_in_plane);
+criterion_main!(benches);

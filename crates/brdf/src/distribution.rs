@@ -1,0 +1,239 @@
+//! Facet-normal distributions D(α; m), each normalized so that
+//!
+//! ```text
+//! ∫_hemisphere D(α) cos α dω = 2π ∫_0^{π/2} D(α) cos α sin α dα = 1,
+//! ```
+//!
+//! i.e. the projected facet area per unit macroscopic area is 1. α is the angle between the
+//! facet normal (the half vector h) and the mean surface normal; D is zero for α outside
+//! \[0, π/2) (the paper's χ\[0,π/2\](α)).
+//!
+//! Each distribution of "slope form" is D(α) = P(tan α) / cos⁴α, where P is a probability
+//! density of the facet slope vector over the plane (∫ P(t) 2πt dt = 1); the sec⁴α is the
+//! Jacobian from slope space to solid angle. The paper's exponential form is the exception;
+//! see [`paper_exponential`].
+//!
+//! The functions take t² = tan²α (with 1/cos⁴α = (1 + t²)²) rather than α: the model gets t²
+//! directly from the half vector, without a square root or an inverse trigonometric function,
+//! and accurately at both ends of the range. [`Distribution::d`] is the form in radians.
+
+use core::f64::consts::PI;
+
+/// The facet-normal distributions offered. New variants can be added without touching
+/// callers, who go through [`Distribution::d`] / [`Distribution::d_tan2`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[non_exhaustive]
+pub enum Distribution {
+    /// Beckmann–Spizzichino (Gaussian slopes), [`beckmann`]. m = rms slope.
+    Beckmann,
+    /// The paper's "exponential" distribution c/(π(4 tan²α + m²)), [`paper_exponential`].
+    PaperExponential,
+    /// NIST SCATMECH's exponential slope distribution, [`scatmech_exponential`]. m = rms slope.
+    ScatmechExponential,
+    /// GGX / Trowbridge–Reitz (Walter et al. 2007), [`ggx`]. m = the width parameter α_g.
+    Ggx,
+}
+
+impl Distribution {
+    /// Every distribution, for iteration in tests, benchmarks and user interfaces.
+    pub const ALL: [Distribution; 4] = [
+        Distribution::Beckmann,
+        Distribution::PaperExponential,
+        Distribution::ScatmechExponential,
+        Distribution::Ggx,
+    ];
+
+    /// A short stable name (`"beckmann"`, `"paper-exponential"`, …).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Beckmann => "beckmann",
+            Self::PaperExponential => "paper-exponential",
+            Self::ScatmechExponential => "scatmech-exponential",
+            Self::Ggx => "ggx",
+        }
+    }
+
+    /// The distribution called `name` (as returned by [`Distribution::name`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|d| d.name() == name)
+    }
+
+    /// D(α; m) for α in radians; 0 outside [0, π/2). `m` must be finite and > 0 (the model
+    /// validates it; here a non-positive `m` gives NaN or 0, never a panic).
+    pub fn d(&self, alpha_rad: f64, m: f64) -> f64 {
+        if !(0.0..PI / 2.0).contains(&alpha_rad) {
+            return 0.0;
+        }
+        let t = alpha_rad.tan();
+        self.d_tan2(t * t, m)
+    }
+
+    /// D(α; m) from t² = tan²α ≥ 0 (α ∈ [0, π/2)).
+    pub fn d_tan2(&self, tan2_alpha: f64, m: f64) -> f64 {
+        Prepared::new(*self, m).d_tan2(tan2_alpha)
+    }
+}
+
+/// A distribution with its m-dependent constants precomputed, for evaluating D many times at
+/// one m (a model keeps one per lobe). `Prepared::new(d, m).d_tan2(t²)` is D(α; m) of
+/// [`beckmann`], [`paper_exponential`], [`scatmech_exponential`] or [`ggx`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prepared {
+    distribution: Distribution,
+    /// The leading constant of each form (see [`Prepared::d_tan2`]).
+    k0: f64,
+    /// The width constant of each form.
+    k1: f64,
+}
+
+impl Prepared {
+    /// Precompute the constants of `distribution` at roughness `m`.
+    pub fn new(distribution: Distribution, m: f64) -> Self {
+        let m2 = m * m;
+        let (k0, k1) = match distribution {
+            Distribution::Beckmann => (1.0 / (PI * m2), 1.0 / m2),
+            Distribution::PaperExponential => (paper_exponential_c(m) / PI, m2),
+            Distribution::ScatmechExponential => (3.0 / (PI * m2), 6.0_f64.sqrt() / m),
+            Distribution::Ggx => (m2 / PI, m2),
+        };
+        Self {
+            distribution,
+            k0,
+            k1,
+        }
+    }
+
+    /// D from t² = tan²α, with sec⁴α = (1 + t²)².
+    #[inline]
+    pub fn d_tan2(&self, t2: f64) -> f64 {
+        let (k0, k1) = (self.k0, self.k1);
+        let sec2 = 1.0 + t2;
+        match self.distribution {
+            // exp(−t²/m²) sec⁴α / (π m²)
+            Distribution::Beckmann => k0 * (-t2 * k1).exp() * (sec2 * sec2),
+            // (c/π) / (4t² + m²)
+            Distribution::PaperExponential => k0 / (4.0 * t2 + k1),
+            // (3/(π m²)) exp(−√6 t / m) sec⁴α
+            Distribution::ScatmechExponential => k0 * (-k1 * t2.sqrt()).exp() * (sec2 * sec2),
+            // (m²/π) (sec²α / (m² + t²))²
+            Distribution::Ggx => {
+                let r = sec2 / (k1 + t2);
+                k0 * r * r
+            }
+        }
+    }
+}
+
+/// Beckmann distribution (Beckmann & Spizzichino 1963; Walter et al. 2007 Eq. 25):
+///
+/// ```text
+/// D(α) = exp(−tan²α / m²) / (π m² cos⁴α)
+/// ```
+///
+/// The paper prints P(x) = exp(−x²/m²)/(π m²) with x = tan²α, which would make the exponent
+/// tan⁴α; that is a typographical slip — the standard form, used here, has x = tan α (a
+/// Gaussian density of the slope vector, P(t) = exp(−t²/m²)/(π m²), times the sec⁴α
+/// Jacobian). m is the rms slope: ⟨tan²α⟩ = m². Computed as exp(−t²/m²) (1 + t²)² / (π m²).
+pub fn beckmann(tan2_alpha: f64, m: f64) -> f64 {
+    Prepared::new(Distribution::Beckmann, m).d_tan2(tan2_alpha)
+}
+
+/// The normalization constant c(m) of the paper's exponential distribution
+/// [`paper_exponential`], c = 1 / I(m), with I(m) in closed form (derived there).
+///
+/// With x = (m² − 4)/4: I(m) = (x − ln(1 + x)) / (4x²) (and ln(1 + x) = 2 ln(m/2)); for
+/// |x| < 0.1 the cancellation is avoided with the series I = ¼ Σ_k (−x)^k/(k + 2), so that
+/// I(2) = 1/8 exactly.
+pub fn paper_exponential_c(m: f64) -> f64 {
+    let x = (m - 2.0) * (m + 2.0) / 4.0;
+    let i = if x.abs() < 0.1 {
+        let mut sum = 0.0;
+        let mut pow = 1.0; // (−x)^k
+        for k in 0..24 {
+            sum += pow / f64::from(k + 2);
+            pow *= -x;
+        }
+        0.25 * sum
+    } else {
+        (x - 2.0 * (m / 2.0).ln()) / (4.0 * x * x)
+    };
+    1.0 / i
+}
+
+/// The paper's exponential distribution, Eq. (2) text, made a density:
+///
+/// ```text
+/// D_e(α) = c(m) / (π (4 tan²α + m²)),     α ∈ [0, π/2)
+/// ```
+///
+/// **How it is made a density.** As printed it has no sec⁴α factor. Read as a slope density
+/// P(t) = c/(π(4t² + m²)) times the sec⁴α Jacobian (like Beckmann), it cannot be normalized:
+/// ∫_0^∞ P(t) 2πt dt = (c/4) [ln(4t² + m²)]_0^∞ diverges logarithmically. So the printed form
+/// is used directly as D(α), for which the normalization integral converges. With
+/// u = cos²α (du = −2 cos α sin α dα, tan²α = (1 − u)/u):
+///
+/// ```text
+/// 2π ∫_0^{π/2} D_e cos α sin α dα = c ∫_0^1 u du / (4(1 − u) + m² u) = c · I(m),
+/// I(m) = 1/(m² − 4) − 4 ln(m²/4) / (m² − 4)²        (I(2) = 1/8),
+/// ```
+///
+/// and c(m) = 1/I(m) ([`paper_exponential_c`]); e.g. c(1) = 3.53610, c(0.1) = 0.796967 (the tests
+/// check c against quadrature of the printed form). The constant c is
+/// degenerate with ρs in the paper's fit; fixing it by normalization removes that
+/// degeneracy. `c` is passed in so that a model can compute it once.
+pub fn paper_exponential(tan2_alpha: f64, m: f64, c: f64) -> f64 {
+    c / (PI * (4.0 * tan2_alpha + m * m))
+}
+
+/// [`paper_exponential`] normalized, c = c(m) ([`paper_exponential_c`]).
+pub fn paper_exponential_normalized(tan2_alpha: f64, m: f64) -> f64 {
+    Prepared::new(Distribution::PaperExponential, m).d_tan2(tan2_alpha)
+}
+
+/// NIST SCATMECH's exponential slope distribution, in the same sec⁴ form as Beckmann:
+///
+/// ```text
+/// D(α) = (3 / (π m²)) exp(−√6 tan α / m) / cos⁴α
+/// ```
+///
+/// Normalized: ∫_0^∞ P(t) 2πt dt = (3/(πm²)) · 2π · (m/√6)² = 1; m is the rms slope
+/// (⟨tan²α⟩ = m²). (SCATMECH, `Exponential_Distribution` in the microfacet BRDF model.)
+pub fn scatmech_exponential(tan2_alpha: f64, m: f64) -> f64 {
+    Prepared::new(Distribution::ScatmechExponential, m).d_tan2(tan2_alpha)
+}
+
+/// GGX / Trowbridge–Reitz distribution (Walter et al. 2007, Eq. 33):
+///
+/// ```text
+/// D(α) = m² / (π cos⁴α (m² + tan²α)²) = m² (1 + t²)² / (π (m² + t²)²)
+/// ```
+pub fn ggx(tan2_alpha: f64, m: f64) -> f64 {
+    Prepared::new(Distribution::Ggx, m).d_tan2(tan2_alpha)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zero_outside_hemisphere() {
+        for d in Distribution::ALL {
+            assert_eq!(d.d(-0.1, 0.3), 0.0);
+            assert_eq!(d.d(PI / 2.0, 0.3), 0.0);
+            assert_eq!(d.d(2.0, 0.3), 0.0);
+        }
+    }
+
+    #[test]
+    fn paper_c_series_and_closed_form_meet() {
+        // Either side of the switch at |x| = 0.1, i.e. m² = 4 ± 0.4.
+        let lo = paper_exponential_c((3.6_f64 - 1e-9).sqrt());
+        let lo2 = paper_exponential_c((3.6_f64 + 1e-9).sqrt());
+        assert!((lo / lo2 - 1.0).abs() < 1e-9);
+        let hi = paper_exponential_c((4.4_f64 - 1e-9).sqrt());
+        let hi2 = paper_exponential_c((4.4_f64 + 1e-9).sqrt());
+        assert!((hi / hi2 - 1.0).abs() < 1e-9);
+        assert!((paper_exponential_c(2.0) - 8.0).abs() < 1e-14);
+    }
+}

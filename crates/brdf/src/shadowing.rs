@@ -1,0 +1,163 @@
+//! Shadowing/masking functions G(ωi, ωr).
+//!
+//! All take the [`LocalAngles`] of the geometry; cosines are with respect to the mean surface
+//! normal (θi, θr, α) or the half vector (θ0 = ∠(ωi, h) = ∠(ωr, h)).
+
+use crate::geometry::LocalAngles;
+use core::f64::consts::PI;
+
+/// The shadowing/masking functions offered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[non_exhaustive]
+pub enum Shadowing {
+    /// Torrance–Sparrow V-cavity (classic Cook–Torrance), [`v_cavity`]. Independent of m.
+    VCavity,
+    /// Height-correlated Smith with the Beckmann Λ, [`smith_lambda_beckmann`].
+    SmithBeckmann,
+    /// Height-correlated Smith with the GGX Λ, [`smith_lambda_ggx`].
+    SmithGgx,
+    /// G = 1 (no shadowing), for comparison.
+    Unity,
+}
+
+impl Shadowing {
+    /// Every shadowing function, for iteration.
+    pub const ALL: [Shadowing; 4] = [
+        Shadowing::VCavity,
+        Shadowing::SmithBeckmann,
+        Shadowing::SmithGgx,
+        Shadowing::Unity,
+    ];
+
+    /// A short stable name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::VCavity => "v-cavity",
+            Self::SmithBeckmann => "smith-beckmann",
+            Self::SmithGgx => "smith-ggx",
+            Self::Unity => "unity",
+        }
+    }
+
+    /// The shadowing function called `name` (as returned by [`Shadowing::name`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|g| g.name() == name)
+    }
+
+    /// G for the geometry `a` and roughness `m` (the lobe's m; unused by the V-cavity).
+    pub fn g(&self, a: &LocalAngles, m: f64) -> f64 {
+        match self {
+            Self::VCavity => v_cavity(a.cos_i, a.cos_r, a.cos_alpha, a.cos_theta0),
+            Self::SmithBeckmann => smith_height_correlated(
+                smith_lambda_beckmann(a.sin_i, a.cos_i, m),
+                smith_lambda_beckmann(a.sin_r, a.cos_r, m),
+            ),
+            Self::SmithGgx => smith_height_correlated(
+                smith_lambda_ggx(a.sin_i, a.cos_i, m),
+                smith_lambda_ggx(a.sin_r, a.cos_r, m),
+            ),
+            Self::Unity => 1.0,
+        }
+    }
+}
+
+/// Torrance–Sparrow V-cavity shadowing/masking (Torrance & Sparrow 1967; Cook & Torrance
+/// 1982, Eq. 4; Walter et al. 2007 Eq. 22 discusses it):
+///
+/// ```text
+/// G = min(1, 2 cos α cos θi / cos θ0, 2 cos α cos θr / cos θ0)
+/// ```
+///
+/// with cos α = n·h, cos θi = n·ωi, cos θr = n·ωr and cos θ0 = ωi·h = ωr·h.
+pub fn v_cavity(cos_i: f64, cos_r: f64, cos_alpha: f64, cos_theta0: f64) -> f64 {
+    let k = 2.0 * cos_alpha / cos_theta0;
+    1.0_f64.min(k * cos_i).min(k * cos_r).max(0.0)
+}
+
+/// Smith's Λ for the Beckmann distribution (Walter et al. 2007, Eq. 27 and the text after it;
+/// Heitz 2014, "Understanding the masking-shadowing function", Eq. 72), exact erf form:
+///
+/// ```text
+/// a = 1 / (m tan θ),   Λ(a) = (erf(a) − 1)/2 + exp(−a²) / (2a√π)
+///                          = (exp(−a²)/(a√π) − erfc(a)) / 2
+/// ```
+///
+/// The erfc form is used to avoid the cancellation of erf(a) − 1 at large a. Λ = 0 at normal
+/// incidence (a = ∞).
+pub fn smith_lambda_beckmann(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
+    if sin_theta <= 0.0 {
+        return 0.0;
+    }
+    let a = cos_theta / (m * sin_theta);
+    0.5 * ((-a * a).exp() / (a * PI.sqrt()) - libm::erfc(a))
+}
+
+/// Smith's Λ for GGX (Walter et al. 2007, Eq. 34 in Λ form; Heitz 2014, Eq. 72):
+///
+/// ```text
+/// Λ(θ) = (−1 + √(1 + m² tan²θ)) / 2
+/// ```
+pub fn smith_lambda_ggx(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
+    if sin_theta <= 0.0 {
+        return 0.0;
+    }
+    let t = m * sin_theta / cos_theta;
+    let t2 = t * t;
+    // (√(1 + t²) − 1)/2 = t² / (2(√(1 + t²) + 1)), free of cancellation at small t.
+    t2 / (2.0 * ((1.0 + t2).sqrt() + 1.0))
+}
+
+/// Height-correlated Smith masking-shadowing (Heitz 2014, Eq. 99; Walter et al. 2007 note
+/// after Eq. 23):
+///
+/// ```text
+/// G2(ωi, ωr) = 1 / (1 + Λ(ωi) + Λ(ωr))
+/// ```
+///
+/// (the χ⁺(ω·h) factors are 1 for reflection, where ωi·h = ωr·h = cos θ0 > 0).
+pub fn smith_height_correlated(lambda_i: f64, lambda_r: f64) -> f64 {
+    1.0 / (1.0 + lambda_i + lambda_r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn beckmann_lambda_hand_value() {
+        // a = 1: Λ = (erf(1) − 1)/2 + e^{−1}/(2√π) = (0.8427007929 − 1)/2 + 0.1037768
+        //         = −0.0786496 + 0.1037768 = 0.0251272 (erf(1) from tables).
+        let m = 1.0;
+        let theta = f64::to_radians(45.0); // tan θ = 1 → a = 1
+        let l = smith_lambda_beckmann(theta.sin(), theta.cos(), m);
+        let erf1 = 0.842_700_792_949_715;
+        let expected = (erf1 - 1.0) / 2.0 + (-1.0_f64).exp() / (2.0 * PI.sqrt());
+        assert!((l - expected).abs() < 1e-15, "{l} vs {expected}");
+        assert!((l - 0.025_127_2).abs() < 1e-7);
+    }
+
+    #[test]
+    fn ggx_lambda_hand_value() {
+        // m tan θ = 0.75 → √(1 + 0.5625) = 1.25 → Λ = 0.125.
+        let theta = f64::atan(1.5);
+        let l = smith_lambda_ggx(theta.sin(), theta.cos(), 0.5);
+        assert!((l - 0.125).abs() < 1e-15);
+    }
+
+    #[test]
+    fn v_cavity_is_one_near_normal_and_falls_at_grazing() {
+        assert_eq!(v_cavity(1.0, 1.0, 1.0, 1.0), 1.0);
+        // In plane θi = 80°, θr = 80° forward: α = 0, θ0 = 80° → 2·1·cos80/cos80 = 2 → 1.
+        let c = f64::to_radians(80.0).cos();
+        assert_eq!(v_cavity(c, c, 1.0, c), 1.0);
+        // θi = 80°, θr = 0°: α = 40°, θ0 = 40° → 2 cos40 cos80 / cos40 = 2 cos 80° = 0.347.
+        let g = v_cavity(
+            c,
+            1.0,
+            f64::to_radians(40.0).cos(),
+            f64::to_radians(40.0).cos(),
+        );
+        assert!((g - 2.0 * c).abs() < 1e-15);
+    }
+}

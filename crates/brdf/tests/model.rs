@@ -1,0 +1,493 @@
+//! The model family: hand-computed values of Eq. (2) as printed and of the standard
+//! normalization, reciprocity, energy, the fast in-plane path, mixtures, the flat parameter
+//! vector and serialization.
+
+mod common;
+use common::{albedo, beta_breaks, rel};
+use specula_brdf::{
+    BrdfError, Distribution, Geometry, InPlanePoint, Index, Lobe, Model, ModelParams,
+    Normalization, Polarization, Shadowing,
+};
+
+fn params(
+    distribution: Distribution,
+    shadowing: Shadowing,
+    normalization: Normalization,
+    index: Index,
+    m: f64,
+) -> ModelParams {
+    ModelParams {
+        rho_d: 0.05,
+        lobe: Lobe {
+            rho_s: 0.9,
+            distribution,
+            m,
+        },
+        lobe2: None,
+        index,
+        shadowing,
+        normalization,
+        coherent: None,
+    }
+}
+
+const AL: Index = Index::Complex {
+    n: 1.5399,
+    k: 15.368,
+};
+
+#[test]
+fn eq2_as_printed_hand_value() {
+    // ρd = 0.1, ρs = 0.5, m = 0.3, n = 1.5, Beckmann, V-cavity, θi = 30°, θr = 40° (in plane):
+    //   θ0 = 35°, α = 5°.
+    //   F: cos θt = √(1 − sin²35°/2.25) = 0.9240034; Rs = 0.0660788, Rp = 0.0200371.
+    //   D = exp(−tan²5°/0.09)/(π·0.09·cos⁴5°) = 3.2983375.
+    //   G = min(1, 2 cos5° cos30°/cos35° = 2.106, 2 cos5° cos40°/cos35° = 1.863) = 1.
+    //   cos30° cos40° sin70° = 0.6234040.
+    //   f_s = 0.1/π + (0.5/π)·0.0660788·3.2983375/0.6234040 = 0.0318310 + 0.0556425 = 0.0874735.
+    let m = Model::beckmann(0.1, 0.5, 0.3, 1.5).unwrap();
+    let s = m
+        .eval_in_plane(30.0, 40.0, 1550.0, Polarization::S)
+        .unwrap();
+    let p = m
+        .eval_in_plane(30.0, 40.0, 1550.0, Polarization::P)
+        .unwrap();
+    let u = m
+        .eval_in_plane(30.0, 40.0, 1550.0, Polarization::Unpolarized)
+        .unwrap();
+    assert!((s - 0.087_473_494_8).abs() < 1e-9, "{s}");
+    assert!((p - 0.048_703_524_8).abs() < 1e-9, "{p}");
+    assert!((u - 0.068_088_509_8).abs() < 1e-9, "{u}");
+    assert!((u - 0.5 * (s + p)).abs() < 1e-15);
+}
+
+#[test]
+fn standard_normalization_hand_values() {
+    // Same point with ρs F D G / (4 cos θi cos θr): f_s = 0.1/π + 0.5·0.0660788·3.2983375/
+    // (4·0.6634139) = 0.0728970.
+    let mut p = ModelParams::paper(Distribution::Beckmann, 0.1, 0.5, 0.3, 1.5);
+    p.normalization = Normalization::Microfacet;
+    let m = Model::new(p).unwrap();
+    let s = m
+        .eval_in_plane(30.0, 40.0, 1550.0, Polarization::S)
+        .unwrap();
+    assert!((s - 0.072_896_986_5).abs() < 1e-9, "{s}");
+
+    // Grazing, where Smith matters: θi = 70°, θr = 75°, m = 0.5, ρd = 0, ρs = 1, Al index.
+    //   θ0 = 72.5°, α = 2.5°; F_unpol = 0.9565337; D_Beckmann = 1.2683899;
+    //   Λ(70°) = 0.0764913, Λ(75°) = 0.1707295 (a = 1/(m tan θ), erf form) → G2 = 0.8017826;
+    //   f = F D G2 / (4 cos70° cos75°) = 2.7472730.
+    let mk = |d, g| {
+        let mut p = params(d, g, Normalization::Microfacet, AL, 0.5);
+        p.rho_d = 0.0;
+        p.lobe.rho_s = 1.0;
+        Model::new(p).unwrap()
+    };
+    let f = mk(Distribution::Beckmann, Shadowing::SmithBeckmann)
+        .eval_in_plane(70.0, 75.0, 1550.0, Polarization::Unpolarized)
+        .unwrap();
+    assert!((f - 2.747_272_98).abs() < 1e-7, "{f}");
+    //   GGX: D = 1.2588279, Λ_GGX → G2 = 0.5240748, f = 1.7821817.
+    let f = mk(Distribution::Ggx, Shadowing::SmithGgx)
+        .eval_in_plane(70.0, 75.0, 1550.0, Polarization::Unpolarized)
+        .unwrap();
+    assert!((f - 1.782_181_74).abs() < 1e-7, "{f}");
+}
+
+#[test]
+fn printed_eq2_on_the_back_scatter_side() {
+    // θi = 30°, θr = −50°: the printed sin(θi + θr) = sin(−20°) < 0 would make f negative; the
+    // crate uses |sin(θi + θr)| = sin 2θ0 (documented), so f equals the value with the
+    // denominator's sign flipped.
+    let m = Model::beckmann(0.0, 0.5, 0.3, 1.5).unwrap();
+    let f = m
+        .eval_in_plane(30.0, -50.0, 1550.0, Polarization::S)
+        .unwrap();
+    assert!(f > 0.0);
+    let mut std = ModelParams::paper(Distribution::Beckmann, 0.0, 0.5, 0.3, 1.5);
+    std.normalization = Normalization::Microfacet;
+    let g = Model::new(std)
+        .unwrap()
+        .eval_in_plane(30.0, -50.0, 1550.0, Polarization::S)
+        .unwrap();
+    // paper / standard = 4 / (π |sin(−20°)|).
+    let ratio = 4.0 / (std::f64::consts::PI * f64::to_radians(20.0).sin());
+    assert!(rel(f / g, ratio) < 1e-13);
+    // Exact retro-reflection is singular for the printed form: a typed error, not inf.
+    let e = m
+        .eval_in_plane(30.0, -30.0, 1550.0, Polarization::S)
+        .unwrap_err();
+    assert!(matches!(e, BrdfError::SingularGeometry { .. }), "{e}");
+}
+
+/// Deterministic pseudo-random numbers in [0, 1) (xorshift), so the test is reproducible.
+fn rng(state: &mut u64) -> f64 {
+    *state ^= *state << 13;
+    *state ^= *state >> 7;
+    *state ^= *state << 17;
+    (*state >> 11) as f64 / (1u64 << 53) as f64
+}
+
+#[test]
+fn reciprocity() {
+    let mut s = 0x9E37_79B9_7F4A_7C15u64;
+    for d in Distribution::ALL {
+        for g in Shadowing::ALL {
+            for norm in [Normalization::Microfacet, Normalization::Paper] {
+                let m = Model::new(params(d, g, norm, AL, 0.3)).unwrap();
+                for _ in 0..25 {
+                    let geom = Geometry::new(
+                        85.0 * rng(&mut s),
+                        360.0 * rng(&mut s),
+                        85.0 * rng(&mut s),
+                        360.0 * rng(&mut s),
+                    )
+                    .unwrap();
+                    let a = m.eval(&geom, 1550.0, Polarization::Unpolarized).unwrap();
+                    let b = m
+                        .eval(&geom.swapped(), 1550.0, Polarization::Unpolarized)
+                        .unwrap();
+                    assert!(
+                        rel(a, b) < 1e-12,
+                        "{} {} {norm:?}: {a} vs {b}",
+                        d.name(),
+                        g.name()
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn albedo_at_most_one_for_standard_normalization() {
+    for d in Distribution::ALL {
+        for (g, ti, m) in [
+            (Shadowing::VCavity, 10.0, 0.1),
+            (Shadowing::VCavity, 45.0, 0.3),
+            (Shadowing::SmithBeckmann, 60.0, 0.3),
+            (Shadowing::SmithGgx, 75.0, 0.6),
+        ] {
+            let mut p = params(
+                d,
+                g,
+                Normalization::Microfacet,
+                Index::Complex { n: 1e3, k: 1e3 },
+                m,
+            );
+            p.rho_d = 0.1;
+            p.lobe.rho_s = 0.9;
+            let model = Model::new(p).unwrap();
+            let f = |geom: &Geometry| model.eval(geom, 1550.0, Polarization::Unpolarized);
+            let a = albedo(&f, ti, &beta_breaks(m, 0.0, ti), 1e-7);
+            // The diffuse term alone gives exactly ρd = 0.1; the lobe adds at most ρs·F ≤ 0.9.
+            assert!(
+                a <= 1.0 + 1e-6,
+                "{} {} θi={ti} m={m}: albedo {a}",
+                d.name(),
+                g.name()
+            );
+            assert!(
+                a > 0.5,
+                "{} {}: albedo {a} implausibly small",
+                d.name(),
+                g.name()
+            );
+        }
+    }
+}
+
+#[test]
+fn diffuse_albedo_is_rho_d() {
+    // Independent check of the quadrature itself: a Lambertian BRDF ρd/π integrates to ρd.
+    let mut p = params(
+        Distribution::Beckmann,
+        Shadowing::VCavity,
+        Normalization::Microfacet,
+        AL,
+        0.3,
+    );
+    p.lobe.rho_s = 0.0;
+    p.rho_d = 0.37;
+    let model = Model::new(p).unwrap();
+    let f = |geom: &Geometry| model.eval(geom, 1550.0, Polarization::Unpolarized);
+    let a = albedo(&f, 40.0, &beta_breaks(0.3, 0.0, 40.0), 1e-9);
+    assert!((a - 0.37).abs() < 1e-7, "{a}");
+}
+
+#[test]
+fn fast_in_plane_path_equals_general_path() {
+    for d in Distribution::ALL {
+        for g in Shadowing::ALL {
+            for norm in [Normalization::Microfacet, Normalization::Paper] {
+                let m = Model::new(params(d, g, norm, Index::AluminiumRakic, 0.25)).unwrap();
+                for (ti, tr) in [
+                    (30.0, 30.0),
+                    (10.0, 70.0),
+                    (60.0, -20.0),
+                    (-40.0, 10.0),
+                    (80.0, 85.0),
+                ] {
+                    for pol in [Polarization::S, Polarization::P, Polarization::Unpolarized] {
+                        let a = m.eval_in_plane(ti, tr, 1800.0, pol).unwrap();
+                        let geom = Geometry::in_plane(ti, tr).unwrap();
+                        let b = m.eval(&geom, 1800.0, pol).unwrap();
+                        assert!(rel(a, b) < 1e-12, "{ti} {tr} {pol:?}: {a} vs {b}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn s_exceeds_p_and_peak_is_specular() {
+    // The paper's findings 1 and 6 for a metal-like model.
+    let mut p = params(
+        Distribution::Beckmann,
+        Shadowing::VCavity,
+        Normalization::Paper,
+        Index::AluminiumRakic,
+        0.15,
+    );
+    p.rho_d = 0.01;
+    let m = Model::new(p).unwrap();
+    let s = m
+        .eval_in_plane(30.0, 30.0, 1550.0, Polarization::S)
+        .unwrap();
+    let pp = m
+        .eval_in_plane(30.0, 30.0, 1550.0, Polarization::P)
+        .unwrap();
+    assert!(s > pp);
+    for tr in [0.0, 10.0, 20.0, 25.0, 35.0, 40.0, 60.0] {
+        assert!(m.eval_in_plane(30.0, tr, 1550.0, Polarization::S).unwrap() < s);
+    }
+}
+
+#[test]
+fn two_lobes_add() {
+    let lobe1 = Lobe {
+        rho_s: 0.4,
+        distribution: Distribution::PaperExponential,
+        m: 0.4,
+    };
+    let lobe2 = Lobe {
+        rho_s: 0.3,
+        distribution: Distribution::Beckmann,
+        m: 0.1,
+    };
+    let base = ModelParams {
+        rho_d: 0.02,
+        lobe: lobe1,
+        lobe2: Some(lobe2),
+        index: AL,
+        shadowing: Shadowing::SmithBeckmann,
+        normalization: Normalization::Paper,
+        coherent: None,
+    };
+    let both = Model::new(base).unwrap();
+    let one = Model::new(ModelParams {
+        lobe2: None,
+        ..base
+    })
+    .unwrap();
+    let two = Model::new(ModelParams {
+        lobe: lobe2,
+        lobe2: None,
+        rho_d: 0.0,
+        ..base
+    })
+    .unwrap();
+    for tr in [-60.0, -10.0, 5.0, 30.0, 33.0, 70.0] {
+        let a = both
+            .eval_in_plane(30.0, tr, 1550.0, Polarization::S)
+            .unwrap();
+        let b = one
+            .eval_in_plane(30.0, tr, 1550.0, Polarization::S)
+            .unwrap()
+            + two
+                .eval_in_plane(30.0, tr, 1550.0, Polarization::S)
+                .unwrap();
+        assert!(rel(a, b) < 1e-14);
+    }
+}
+
+#[test]
+fn flat_parameter_vector_round_trip() {
+    let m = Model::beckmann(0.02, 0.8, 0.15, 1.6).unwrap();
+    assert_eq!(m.param_names(), vec!["rho_d", "rho_s", "m", "n"]);
+    assert_eq!(m.param_values(), vec![0.02, 0.8, 0.15, 1.6]);
+    let m2 = m.with_params(&[0.03, 0.7, 0.2, 1.7]).unwrap();
+    assert_eq!(m2.params().lobe.m, 0.2);
+    assert_eq!(m2.params().index, Index::Real(1.7));
+    assert_eq!(m2.with_params(&m.param_values()).unwrap(), m);
+
+    let full = ModelParams {
+        rho_d: 0.01,
+        lobe: Lobe {
+            rho_s: 0.5,
+            distribution: Distribution::Ggx,
+            m: 0.2,
+        },
+        lobe2: Some(Lobe {
+            rho_s: 0.2,
+            distribution: Distribution::Beckmann,
+            m: 0.05,
+        }),
+        index: Index::Complex { n: 1.5, k: 15.0 },
+        shadowing: Shadowing::SmithGgx,
+        normalization: Normalization::Microfacet,
+        coherent: Some(specula_brdf::CoherentSpecular {
+            rms_height_nm: 100.0,
+            resolution_deg: 0.1,
+        }),
+    };
+    assert_eq!(
+        full.param_names(),
+        vec![
+            "rho_d",
+            "rho_s",
+            "m",
+            "rho_s2",
+            "m2",
+            "n",
+            "k",
+            "rms_height_nm"
+        ]
+    );
+    let v = full.params();
+    assert_eq!(full.with_params(&v).unwrap(), full);
+    // Wrong length and out-of-domain values are typed errors.
+    assert_eq!(
+        full.with_params(&v[..3]).unwrap_err(),
+        BrdfError::ParamCount {
+            expected: 8,
+            got: 3
+        }
+    );
+    let mut bad = v.clone();
+    bad[4] = -0.1;
+    assert_eq!(
+        full.with_params(&bad).unwrap_err().to_string(),
+        "m2 must be finite and > 0, got -0.1"
+    );
+    let aluminium = ModelParams {
+        index: Index::AluminiumRakic,
+        ..full
+    };
+    assert_eq!(aluminium.param_names().len(), 6);
+}
+
+#[test]
+fn batch_and_scan_match_single_evaluations() {
+    let m = Model::paper_exponential(0.02, 0.8, 0.3, 1.6).unwrap();
+    let points: Vec<InPlanePoint> = (0..20)
+        .map(|i| InPlanePoint {
+            theta_i_deg: 30.0,
+            theta_r_deg: -80.0 + 8.0 * f64::from(i),
+            lambda_nm: 1200.0 + 50.0 * f64::from(i),
+            pol: if i % 2 == 0 {
+                Polarization::S
+            } else {
+                Polarization::P
+            },
+        })
+        .collect();
+    let mut out = vec![0.0; points.len()];
+    m.eval_in_plane_batch(&points, &mut out).unwrap();
+    for (p, o) in points.iter().zip(&out) {
+        assert_eq!(
+            *o,
+            m.eval_in_plane(p.theta_i_deg, p.theta_r_deg, p.lambda_nm, p.pol)
+                .unwrap()
+        );
+    }
+    let trs: Vec<f64> = points.iter().map(|p| p.theta_r_deg).collect();
+    let mut scan = vec![0.0; trs.len()];
+    m.eval_in_plane_scan(30.0, &trs, 1550.0, Polarization::S, &mut scan)
+        .unwrap();
+    assert_eq!(
+        scan[3],
+        m.eval_in_plane(30.0, trs[3], 1550.0, Polarization::S)
+            .unwrap()
+    );
+    assert!(m.eval_in_plane_batch(&points, &mut out[..3]).is_err());
+}
+
+#[test]
+fn invalid_models_and_inputs_are_typed_errors() {
+    assert!(matches!(
+        Model::beckmann(0.1, 0.5, -0.1, 1.5).unwrap_err(),
+        BrdfError::InvalidParameter { name: "m", .. }
+    ));
+    assert_eq!(
+        Model::beckmann(0.1, 0.5, -0.1, 1.5)
+            .unwrap_err()
+            .to_string(),
+        "m must be finite and > 0, got -0.1"
+    );
+    assert!(Model::beckmann(-0.1, 0.5, 0.1, 1.5).is_err());
+    assert!(Model::beckmann(0.1, f64::NAN, 0.1, 1.5).is_err());
+    assert!(Model::beckmann(0.1, 0.5, 0.1, 0.0).is_err());
+    let m = Model::beckmann(0.1, 0.5, 0.2, 1.5).unwrap();
+    assert!(matches!(
+        m.eval_in_plane(90.0, 10.0, 1550.0, Polarization::S)
+            .unwrap_err(),
+        BrdfError::ZenithOutOfRange {
+            name: "theta_i_deg",
+            ..
+        }
+    ));
+    assert!(
+        m.eval_in_plane(10.0, -91.0, 1550.0, Polarization::S)
+            .is_err()
+    );
+    assert!(m.eval_in_plane(10.0, 10.0, 0.0, Polarization::S).is_err());
+    assert!(
+        m.eval_in_plane(10.0, 10.0, f64::NAN, Polarization::S)
+            .is_err()
+    );
+    let al = Model::new(ModelParams {
+        index: Index::AluminiumRakic,
+        ..*m.params()
+    })
+    .unwrap();
+    assert!(matches!(
+        al.eval_in_plane(10.0, 10.0, 800.0, Polarization::S)
+            .unwrap_err(),
+        BrdfError::WavelengthOutOfRange { .. }
+    ));
+}
+
+#[cfg(feature = "serde")]
+#[test]
+fn serde_round_trip_and_validation() {
+    let m = Model::beckmann(0.02, 0.8, 0.15, 1.6).unwrap();
+    let json = serde_json::to_string(&m).unwrap();
+    let back: Model = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, m);
+    let p: ModelParams = serde_json::from_str(&json).unwrap();
+    assert_eq!(&p, m.params());
+    // Optional fields may be omitted; invalid values are refused on deserialization.
+    let minimal = r#"{"rho_d":0.1,"lobe":{"rho_s":0.5,"distribution":"Ggx","m":0.2},
+        "index":{"Complex":{"n":1.5,"k":15.0}},"shadowing":"SmithGgx","normalization":"Microfacet"}"#;
+    let p: ModelParams = serde_json::from_str(minimal).unwrap();
+    assert!(p.lobe2.is_none() && p.coherent.is_none());
+    let bad = minimal.replace("\"m\":0.2", "\"m\":-0.2");
+    assert!(serde_json::from_str::<Model>(&bad).is_err());
+    assert!(serde_json::from_str::<ModelParams>(&bad).is_ok());
+}
+
+#[test]
+fn names_round_trip() {
+    for d in Distribution::ALL {
+        assert_eq!(Distribution::from_name(d.name()), Some(d));
+    }
+    for g in Shadowing::ALL {
+        assert_eq!(Shadowing::from_name(g.name()), Some(g));
+    }
+    for p in Polarization::ALL {
+        assert_eq!(Polarization::from_name(p.name()), Some(p));
+    }
+    assert_eq!(Distribution::from_name("nope"), None);
+}
