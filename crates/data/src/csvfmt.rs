@@ -1,0 +1,749 @@
+//! The project's CSV format (`specula-data CSV v1`), read with the `csv` crate.
+//!
+//! ```text
+//! # specula-data CSV v1
+//! #@sample {"id":"1#","material":"aluminium","ra_um":0.465}
+//! sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr,sigma_sr
+//! 1#,30,0,29,180,1550,s,0.82,
+//! ```
+//!
+//! Every column, unit and default is documented in `docs/formats.md`.
+
+use crate::ReadOptions;
+use crate::dataset::{Dataset, DatasetBuilder, Field, Point, Sample, SampleIdx};
+use crate::error::{DataError, ReadReport, WarningKind, Warnings};
+use crate::polarization::Polarization;
+use crate::text::{parse_num_bytes, shown, warn_brdf};
+use std::io::{BufRead, Read, Write};
+
+/// The sample id used when the CSV has no `sample` column.
+pub const DEFAULT_SAMPLE_ID: &str = "sample";
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Col {
+    F(Field),
+    Material,
+    RaUm,
+    Notes,
+    Unknown,
+}
+
+fn column_of(name: &str) -> Col {
+    let n = name.trim().to_ascii_lowercase();
+    for f in Field::ALL {
+        if n == f.csv_name() {
+            return Col::F(f);
+        }
+    }
+    match n.as_str() {
+        "material" => Col::Material,
+        "ra_um" => Col::RaUm,
+        "notes" => Col::Notes,
+        _ => Col::Unknown,
+    }
+}
+
+struct NumCache {
+    raw: Vec<u8>,
+    val: f64,
+    valid: bool,
+}
+
+impl NumCache {
+    fn new() -> Self {
+        NumCache {
+            raw: Vec::new(),
+            val: 0.0,
+            valid: false,
+        }
+    }
+    #[inline]
+    fn get(&mut self, b: &[u8]) -> Result<f64, String> {
+        if self.valid && self.raw == b {
+            return Ok(self.val);
+        }
+        let v = parse_field(b)?;
+        self.raw.resize(b.len(), 0);
+        self.raw.copy_from_slice(b);
+        self.val = v;
+        self.valid = true;
+        Ok(v)
+    }
+}
+
+/// Reads the project CSV from a buffered reader. `name` is used in messages.
+pub fn read_csv<R: BufRead>(
+    input: R,
+    name: &str,
+    opts: &ReadOptions,
+) -> Result<ReadReport, DataError> {
+    read_csv_sized(input, name, opts, 0)
+}
+
+/// [`read_csv`] with the input size in bytes when known (0 if not), to reserve room.
+pub(crate) fn read_csv_sized<R: BufRead>(
+    input: R,
+    name: &str,
+    opts: &ReadOptions,
+    size: u64,
+) -> Result<ReadReport, DataError> {
+    match read_csv_impl(input, name, opts, true, size)? {
+        Scanned::Read(r) => Ok(*r),
+        Scanned::Scan(_) => Err(DataError::new("internal: scan result from a read").in_file(name)),
+    }
+}
+
+/// What a streaming check of a file found: the rows are range-checked and
+/// counted but not stored, so memory stays constant whatever the file size.
+#[derive(Debug, Clone)]
+pub struct ScanReport {
+    /// Number of data rows (all valid).
+    pub rows: u64,
+    /// The samples (from `#@sample` lines and the sample column).
+    pub samples: Vec<Sample>,
+    /// Warnings kept (see [`ReadReport::warnings`]).
+    pub warnings: Vec<crate::Warning>,
+    /// Warnings counted per kind.
+    pub counts: std::collections::BTreeMap<WarningKind, u64>,
+}
+
+/// Checks a project CSV without storing it (streaming; same errors and warnings
+/// as [`read_csv`], except duplicate points, which need the stored table).
+pub fn scan_csv<R: BufRead>(
+    input: R,
+    name: &str,
+    opts: &ReadOptions,
+) -> Result<ScanReport, DataError> {
+    match read_csv_impl(input, name, opts, false, 0)? {
+        Scanned::Scan(r) => Ok(r),
+        Scanned::Read(_) => Err(DataError::new("internal: read result from a scan").in_file(name)),
+    }
+}
+
+enum Scanned {
+    Read(Box<ReadReport>),
+    Scan(ScanReport),
+}
+
+fn read_csv_impl<R: BufRead>(
+    input: R,
+    name: &str,
+    opts: &ReadOptions,
+    store: bool,
+    size: u64,
+) -> Result<Scanned, DataError> {
+    let mut warnings = Warnings::new(opts.max_warnings_per_kind);
+    // About 30 bytes a row at the least: reserve for the rows the input can hold.
+    let mut b = if store {
+        DatasetBuilder::with_capacity((size / 30).min(1 << 27) as usize)
+    } else {
+        DatasetBuilder::new()
+    };
+    let mut rows = 0u64;
+    let err = |line: u64, msg: String| DataError::new(msg).in_file(name).at_line(line);
+
+    // Leading comments (with `#@sample` metadata) and the header line.
+    let mut recs = Records::new(input, name);
+    let header_line = loop {
+        match recs.next()? {
+            None => {
+                return Err(DataError::new(
+                    "empty file: no header line (expected a line naming the columns, e.g. \"sample,theta_i_deg,...\")",
+                )
+                .in_file(name)
+                .at_line(recs.line.max(1)));
+            }
+            Some(Item::Meta(ln, meta)) => {
+                let s = parse_sample_meta(&meta).map_err(|m| err(ln, m))?;
+                b.add_sample(s).map_err(|m| err(ln, m))?;
+            }
+            Some(Item::Record(ln)) => break ln,
+        }
+    };
+    let names: Vec<String> = (0..recs.rec.len())
+        .map(|i| String::from_utf8_lossy(&recs.rec[i]).into_owned())
+        .collect();
+    let cols: Vec<Col> = names.iter().map(|n| column_of(n)).collect();
+    let mut pos = [None::<usize>; 9];
+    let mut meta_pos = [None::<usize>; 3];
+    for (i, c) in cols.iter().enumerate() {
+        let slot = match c {
+            Col::F(f) => &mut pos[Field::ALL.iter().position(|g| g == f).unwrap_or(0)],
+            Col::Material => &mut meta_pos[0],
+            Col::RaUm => &mut meta_pos[1],
+            Col::Notes => &mut meta_pos[2],
+            Col::Unknown => {
+                let n = names[i].clone();
+                warnings.push(Some(header_line), WarningKind::UnknownColumn, || {
+                    format!("unknown column \"{}\" ignored", shown(&n))
+                });
+                continue;
+            }
+        };
+        if slot.is_some() {
+            return Err(err(
+                header_line,
+                format!("column \"{}\" appears twice", names[i]),
+            )
+            .at_column(i as u64 + 1)
+            .with_field(&names[i]));
+        }
+        *slot = Some(i);
+    }
+    let p = |f: Field| pos[Field::ALL.iter().position(|g| *g == f).unwrap_or(0)];
+    for f in [Field::ThetaI, Field::ThetaR, Field::Lambda, Field::Brdf] {
+        if p(f).is_none() {
+            let found = if names.iter().all(|n| n.parse::<f64>().is_ok()) {
+                " (the first line holds numbers: is the header missing?)".to_string()
+            } else {
+                String::new()
+            };
+            return Err(err(header_line, format!(
+                "bad header: required column \"{}\" is missing; the header must name at least theta_i_deg, theta_r_deg, lambda_nm, brdf_sr{found}",
+                f.csv_name()
+            ))
+            .with_field(f.csv_name()));
+        }
+    }
+    let ncols = names.len();
+    let (c_sample, c_ti, c_pi, c_tr, c_pr, c_l, c_pol, c_f, c_s) = (
+        p(Field::Sample),
+        p(Field::ThetaI).unwrap_or(0),
+        p(Field::PhiI),
+        p(Field::ThetaR).unwrap_or(0),
+        p(Field::PhiR),
+        p(Field::Lambda).unwrap_or(0),
+        p(Field::Polarization),
+        p(Field::Brdf).unwrap_or(0),
+        p(Field::Sigma),
+    );
+
+    let mut caches: Vec<NumCache> = (0..ncols).map(|_| NumCache::new()).collect();
+    let mut last_sample: Option<(Vec<u8>, SampleIdx)> = None;
+    let mut last_pol: Option<(Vec<u8>, Polarization)> = None;
+    let default_sample = if c_sample.is_none() {
+        Some(match b.find_sample(DEFAULT_SAMPLE_ID) {
+            Some(i) => i,
+            None => b
+                .sample_index(DEFAULT_SAMPLE_ID)
+                .map_err(|m| err(header_line, m))?,
+        })
+    } else {
+        None
+    };
+    loop {
+        let line = match recs.next()? {
+            None => break,
+            Some(Item::Meta(ln, meta)) => {
+                let s = parse_sample_meta(&meta).map_err(|m| err(ln, m))?;
+                b.add_sample(s).map_err(|m| err(ln, m))?;
+                continue;
+            }
+            Some(Item::Record(ln)) => ln,
+        };
+        let rec = &recs.rec;
+        if rec.len() != ncols {
+            let (col, field) = if rec.len() < ncols {
+                (rec.len() as u64 + 1, Some(names[rec.len()].as_str()))
+            } else {
+                (ncols as u64 + 1, None)
+            };
+            let mut e = err(
+                line,
+                format!(
+                    "wrong number of fields: expected {ncols} (as in the header), found {}",
+                    rec.len()
+                ),
+            )
+            .at_column(col);
+            if let Some(f) = field {
+                e = e.with_field(f);
+            }
+            return Err(e);
+        }
+        let fe =
+            |i: usize, msg: String| err(line, msg).at_column(i as u64 + 1).with_field(&names[i]);
+        let num = |caches: &mut Vec<NumCache>, i: usize| -> Result<f64, DataError> {
+            caches[i].get(&rec[i]).map_err(|m| fe(i, m))
+        };
+        let opt_num = |caches: &mut Vec<NumCache>,
+                       i: Option<usize>,
+                       default: f64|
+         -> Result<f64, DataError> {
+            match i {
+                Some(i) if !rec[i].is_empty() => caches[i].get(&rec[i]).map_err(|m| fe(i, m)),
+                _ => Ok(default),
+            }
+        };
+        let sample = match c_sample {
+            None => default_sample.unwrap_or(0),
+            Some(i) => {
+                let raw = &rec[i];
+                match &last_sample {
+                    Some((r, s)) if r.as_slice() == raw => *s,
+                    _ => {
+                        let id = std::str::from_utf8(raw)
+                            .map_err(|_| fe(i, "sample id is not valid UTF-8".into()))?;
+                        let id = if id.is_empty() { DEFAULT_SAMPLE_ID } else { id };
+                        let s = b.sample_index(id).map_err(|m| fe(i, m))?;
+                        last_sample = Some((raw.to_vec(), s));
+                        s
+                    }
+                }
+            }
+        };
+        // Per-row sample metadata columns.
+        for (k, mp) in meta_pos.iter().enumerate() {
+            let Some(i) = *mp else { continue };
+            if rec[i].is_empty() {
+                continue;
+            }
+            let v = String::from_utf8_lossy(&rec[i]).into_owned();
+            let sm = b
+                .sample_mut(sample)
+                .ok_or_else(|| fe(i, "no sample".into()))?;
+            let id = sm.id.clone();
+            let conflict = |old: &str| {
+                fe(
+                    i,
+                    format!(
+                        "sample \"{id}\" has {} \"{}\" here but \"{}\" earlier",
+                        names[i],
+                        shown(&v),
+                        shown(old)
+                    ),
+                )
+            };
+            match k {
+                0 => match &sm.material {
+                    None => sm.material = Some(v.clone()),
+                    Some(o) if *o != v => return Err(conflict(o)),
+                    _ => {}
+                },
+                1 => {
+                    let r = parse_num_bytes(&rec[i]).map_err(|m| fe(i, m))?;
+                    if r < 0.0 {
+                        return Err(fe(i, format!("Ra must be ≥ 0 µm, found {r}")));
+                    }
+                    match sm.ra_um {
+                        None => sm.ra_um = Some(r),
+                        Some(o) if o != r => return Err(conflict(&o.to_string())),
+                        _ => {}
+                    }
+                }
+                _ => match &sm.notes {
+                    None => sm.notes = Some(v.clone()),
+                    Some(o) if *o != v => return Err(conflict(o)),
+                    _ => {}
+                },
+            }
+        }
+        let polarization = match c_pol {
+            None => Polarization::Unpolarized,
+            Some(i) => {
+                let raw = &rec[i];
+                match &last_pol {
+                    Some((r, p)) if r.as_slice() == raw => *p,
+                    _ => {
+                        let p = if raw.is_empty() {
+                            Polarization::Unpolarized
+                        } else {
+                            crate::polarization::parse_polarization(raw).ok_or_else(|| {
+                                fe(
+                                    i,
+                                    format!(
+                                        "expected s, p or unpolarized, found \"{}\"",
+                                        shown(&String::from_utf8_lossy(raw))
+                                    ),
+                                )
+                            })?
+                        };
+                        last_pol = Some((raw.to_vec(), p));
+                        p
+                    }
+                }
+            }
+        };
+        let sigma = match c_s {
+            Some(i) if !rec[i].is_empty() => Some(num(&mut caches, i)?),
+            _ => None,
+        };
+        let pt = Point {
+            sample,
+            theta_i_deg: num(&mut caches, c_ti)?,
+            phi_i_deg: opt_num(&mut caches, c_pi, 0.0)?,
+            theta_r_deg: num(&mut caches, c_tr)?,
+            phi_r_deg: opt_num(&mut caches, c_pr, 180.0)?,
+            lambda_nm: num(&mut caches, c_l)?,
+            polarization,
+            brdf: num(&mut caches, c_f)?,
+            sigma,
+        };
+        let brdf = pt.brdf;
+        let res = if store {
+            b.push(pt)
+        } else {
+            let mut pt = pt;
+            pt.check()
+        };
+        rows += 1;
+        res.map_err(|e| {
+            let i = match e.field {
+                Field::ThetaI => Some(c_ti),
+                Field::PhiI => c_pi,
+                Field::ThetaR => Some(c_tr),
+                Field::PhiR => c_pr,
+                Field::Lambda => Some(c_l),
+                Field::Brdf => Some(c_f),
+                Field::Sigma => c_s,
+                Field::Sample => c_sample,
+                Field::Polarization => c_pol,
+            };
+            match i {
+                Some(i) => fe(i, e.message),
+                None => err(line, e.message).with_field(e.field.csv_name()),
+            }
+        })?;
+        warn_brdf(&mut warnings, Some(line), brdf, opts.brdf_floor);
+    }
+    if !store {
+        let samples = b.finish().samples().to_vec();
+        return Ok(Scanned::Scan(ScanReport {
+            rows,
+            samples,
+            warnings: warnings.list,
+            counts: warnings.counts,
+        }));
+    }
+    let ds = b.finish();
+    crate::warn_duplicates(&ds, &mut warnings);
+    Ok(Scanned::Read(Box::new(warnings.into_report(ds))))
+}
+
+/// The index of the next byte at or after `i` that is a comma, a quote or a
+/// control byte (tab included), or `b.len()`. Eight bytes at a time: this runs
+/// once per field and dominates unoptimized builds.
+#[inline]
+fn next_special(b: &[u8], mut i: usize) -> usize {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    let n = b.len();
+    while i + 8 <= n {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(&b[i..i + 8]);
+        let x = u64::from_le_bytes(w);
+        let comma = x ^ (LO * b',' as u64);
+        let quote = x ^ (LO * b'"' as u64);
+        let t = (comma.wrapping_sub(LO) & !comma)
+            | (quote.wrapping_sub(LO) & !quote)
+            | (x.wrapping_sub(LO * 0x20) & !x);
+        if t & HI != 0 {
+            break;
+        }
+        i += 8;
+    }
+    while i < n {
+        let c = b[i];
+        if c == b',' || c == b'"' || c < 0x20 {
+            return i;
+        }
+        i += 1;
+    }
+    n
+}
+
+/// Parses an already trimmed field as a finite number.
+#[inline]
+fn parse_field(b: &[u8]) -> Result<f64, String> {
+    match std::str::from_utf8(b) {
+        Ok(s) => match s.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => crate::text::parse_num(s),
+        },
+        Err(_) => parse_num_bytes(b),
+    }
+}
+
+/// One record: the bytes and the spans of its fields.
+#[derive(Default)]
+struct Rec {
+    buf: Vec<u8>,
+    spans: Vec<(usize, usize)>,
+}
+
+impl Rec {
+    fn len(&self) -> usize {
+        self.spans.len()
+    }
+}
+
+impl std::ops::Index<usize> for Rec {
+    type Output = [u8];
+    fn index(&self, i: usize) -> &[u8] {
+        let (a, z) = self.spans[i];
+        &self.buf[a..z]
+    }
+}
+
+enum Item {
+    /// A `#@sample` line: its line and the JSON after the tag.
+    Meta(u64, String),
+    /// A record starting on this line, now in `Records::rec`.
+    Record(u64),
+}
+
+/// Streams records line by line. Lines without a `"` are split on commas here
+/// (the fast path); a record with quotes (possibly over several lines) is parsed
+/// by the `csv` crate. Comment lines start with `#`; blank lines are skipped.
+struct Records<'n, R> {
+    r: R,
+    name: &'n str,
+    raw: Vec<u8>,
+    rec: Rec,
+    line: u64,
+}
+
+fn trim_span(b: &[u8], mut a: usize, mut z: usize) -> (usize, usize) {
+    while a < z && (b[a] == b' ' || b[a] == b'\t') {
+        a += 1;
+    }
+    while z > a && (b[z - 1] == b' ' || b[z - 1] == b'\t') {
+        z -= 1;
+    }
+    (a, z)
+}
+
+impl<'n, R: BufRead> Records<'n, R> {
+    fn new(r: R, name: &'n str) -> Self {
+        Records {
+            r,
+            name,
+            raw: Vec::with_capacity(256),
+            rec: Rec::default(),
+            line: 0,
+        }
+    }
+
+    fn err(&self, line: u64, msg: String) -> DataError {
+        DataError::new(msg).in_file(self.name).at_line(line)
+    }
+
+    /// Reads one physical line into `raw` (appending); false at the end.
+    fn read_line(&mut self) -> Result<bool, DataError> {
+        let start = self.raw.len();
+        let n = (&mut self.r)
+            .take(crate::text::MAX_LINE as u64 + 1)
+            .read_until(b'\n', &mut self.raw)
+            .map_err(|e| self.err(self.line + 1, format!("read error: {e}")))?;
+        if n == 0 {
+            return Ok(false);
+        }
+        self.line += 1;
+        if n > crate::text::MAX_LINE {
+            return Err(self.err(
+                self.line,
+                format!(
+                    "line is longer than {} MiB; this is not a text data file",
+                    crate::text::MAX_LINE >> 20
+                ),
+            ));
+        }
+        if self.raw.last() == Some(&b'\n') {
+            self.raw.pop();
+        }
+        if self.raw.last() == Some(&b'\r') {
+            self.raw.pop();
+        }
+        if self.line == 1 && self.raw.starts_with(b"\xEF\xBB\xBF") {
+            self.raw.drain(..3);
+        }
+        let l = &self.raw[start..];
+        if std::str::from_utf8(l).is_err()
+            && let Err((col, msg)) = crate::text::check_text(l)
+        {
+            return Err(self.err(self.line, msg).at_column(col));
+        }
+        Ok(true)
+    }
+
+    fn next(&mut self) -> Result<Option<Item>, DataError> {
+        loop {
+            self.raw.clear();
+            if !self.read_line()? {
+                return Ok(None);
+            }
+            let first = self.line;
+            let t = self.raw.trim_ascii_start();
+            if t.is_empty() {
+                continue;
+            }
+            if t[0] == b'#' {
+                if let Some(m) = t.strip_prefix(b"#@sample") {
+                    return Ok(Some(Item::Meta(
+                        first,
+                        String::from_utf8_lossy(m).into_owned(),
+                    )));
+                }
+                continue;
+            }
+            let rec = &mut self.rec;
+            rec.spans.clear();
+            rec.buf.clear();
+            // One pass: field spans, quotes, control bytes (a plain loop: `memchr`
+            // per field costs more than it saves on short lines).
+            let mut quoted = false;
+            let mut a = 0;
+            let mut i = 0;
+            let n = self.raw.len();
+            while i < n {
+                i = next_special(&self.raw, i);
+                if i >= n {
+                    break;
+                }
+                let c = self.raw[i];
+                i += 1;
+                let i = i - 1;
+                if c == b',' {
+                    rec.spans.push(trim_span(&self.raw, a, i));
+                    a = i + 1;
+                } else if c == b'"' {
+                    quoted = true;
+                    break;
+                } else if c < 0x20 && c != b'\t' {
+                    let col = crate::text::check_text(&self.raw)
+                        .err()
+                        .map(|e| e.0)
+                        .unwrap_or(i as u64 + 1);
+                    return Err(self
+                        .err(
+                            first,
+                            format!(
+                                "binary data: control byte 0x{c:02x}; this is not a text data file"
+                            ),
+                        )
+                        .at_column(col));
+                }
+            }
+            if !quoted {
+                rec.spans.push(trim_span(&self.raw, a, self.raw.len()));
+                std::mem::swap(&mut rec.buf, &mut self.raw);
+                return Ok(Some(Item::Record(first)));
+            }
+            rec.spans.clear();
+            // Quoted fields: gather lines until the quotes balance.
+            while self.raw.iter().filter(|&&c| c == b'"').count() % 2 == 1 {
+                self.raw.push(b'\n');
+                if !self.read_line()? {
+                    return Err(self.err(
+                        first,
+                        "unterminated quoted field: a \" opened on this line is never closed"
+                            .into(),
+                    ));
+                }
+            }
+            let mut rdr = csv::ReaderBuilder::new()
+                .has_headers(false)
+                .flexible(true)
+                .trim(csv::Trim::All)
+                .from_reader(self.raw.as_slice());
+            let mut br = csv::ByteRecord::new();
+            match rdr.read_byte_record(&mut br) {
+                Ok(true) => {}
+                Ok(false) => continue,
+                Err(e) => return Err(self.err(first, format!("bad CSV: {e}"))),
+            }
+            let rec = &mut self.rec;
+            for f in br.iter() {
+                let a = rec.buf.len();
+                rec.buf.extend_from_slice(f);
+                rec.spans.push((a, rec.buf.len()));
+            }
+            return Ok(Some(Item::Record(first)));
+        }
+    }
+}
+
+/// Parses the JSON of a `#@sample {...}` line.
+pub(crate) fn parse_sample_meta(meta: &str) -> Result<Sample, String> {
+    let s: Sample = serde_json::from_str(meta.trim()).map_err(|e| {
+        let m = e.to_string();
+        let m = match m.rfind(" at line ") {
+            Some(i) => m[..i].to_string(),
+            None => m,
+        };
+        format!("bad #@sample line: {m} (expected #@sample {{\"id\":\"...\", \"material\":\"...\", \"ra_um\":0.1, \"notes\":\"...\"}})")
+    })?;
+    if s.id.is_empty() {
+        return Err("bad #@sample line: empty id".into());
+    }
+    if let Some(r) = s.ra_um
+        && !(r.is_finite() && r >= 0.0)
+    {
+        return Err(format!(
+            "bad #@sample line: ra_um must be a finite number ≥ 0, found {r}"
+        ));
+    }
+    Ok(s)
+}
+
+/// Formats a number so that it reads back to the same `f64` (shortest form;
+/// exponent notation for very small or large magnitudes).
+pub(crate) fn fmt_num(out: &mut String, v: f64) {
+    use std::fmt::Write as _;
+    let a = v.abs();
+    if v == 0.0 || (1e-4..1e15).contains(&a) {
+        let _ = write!(out, "{v}");
+    } else {
+        let _ = write!(out, "{v:e}");
+    }
+}
+
+/// Writes the project CSV.
+pub fn write_csv<W: Write>(ds: &Dataset, w: W) -> Result<(), DataError> {
+    let io = |e: std::io::Error| DataError::new(format!("write error: {e}"));
+    let mut w = std::io::BufWriter::new(w);
+    writeln!(
+        w,
+        "# specula-data CSV v1 (columns and units: docs/formats.md)"
+    )
+    .map_err(io)?;
+    for s in ds.samples() {
+        let j =
+            serde_json::to_string(s).map_err(|e| DataError::new(format!("write error: {e}")))?;
+        writeln!(w, "#@sample {j}").map_err(io)?;
+    }
+    let mut cw = csv::WriterBuilder::new().from_writer(w);
+    let cerr = |e: csv::Error| DataError::new(format!("write error: {e}"));
+    cw.write_record(Field::ALL.iter().map(|f| f.csv_name()))
+        .map_err(cerr)?;
+    let mut buf = String::new();
+    let mut rec = csv::ByteRecord::new();
+    for r in 0..ds.len() {
+        let p = ds.point(r);
+        rec.clear();
+        rec.push_field(ds.samples()[p.sample as usize].id.as_bytes());
+        for v in [
+            p.theta_i_deg,
+            p.phi_i_deg,
+            p.theta_r_deg,
+            p.phi_r_deg,
+            p.lambda_nm,
+        ] {
+            buf.clear();
+            fmt_num(&mut buf, v);
+            rec.push_field(buf.as_bytes());
+        }
+        rec.push_field(p.polarization.name().as_bytes());
+        buf.clear();
+        fmt_num(&mut buf, p.brdf);
+        rec.push_field(buf.as_bytes());
+        buf.clear();
+        if let Some(s) = p.sigma {
+            fmt_num(&mut buf, s);
+        }
+        rec.push_field(buf.as_bytes());
+        cw.write_byte_record(&rec).map_err(cerr)?;
+    }
+    cw.flush().map_err(io)?;
+    Ok(())
+}

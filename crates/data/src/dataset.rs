@@ -1,0 +1,818 @@
+//! The dataset: a columnar table of measured points with an index by curve.
+
+use crate::error::DataError;
+use crate::polarization::Polarization;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
+
+/// A measured sample (a disc in the paper: 1#–4#).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Sample {
+    /// Identifier, unique in a dataset (e.g. `1#`).
+    pub id: String,
+    /// Material (e.g. `aluminium`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub material: Option<String>,
+    /// Arithmetic mean roughness Ra, µm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ra_um: Option<f64>,
+    /// Free text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub notes: Option<String>,
+}
+
+impl Sample {
+    /// A sample with only an id.
+    pub fn new(id: impl Into<String>) -> Self {
+        Sample {
+            id: id.into(),
+            ..Sample::default()
+        }
+    }
+}
+
+/// Index of a sample in [`Dataset::samples`].
+pub type SampleIdx = u16;
+
+/// One measured point. Angles in degrees, λ in nm, BRDF and σ in sr⁻¹.
+///
+/// Geometry: θ are zenith angles from the surface normal, φ azimuths. θr is signed:
+/// the in-plane convention of the paper's instrument stores a point of the plane of
+/// incidence as (θr, φr = φi + 180°), with θr < 0 on the side of the source.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// Index of the sample in the dataset's sample table.
+    pub sample: SampleIdx,
+    /// Incident zenith θi, degrees, in [0, 90).
+    pub theta_i_deg: f64,
+    /// Incident azimuth φi, degrees, normalized to [0, 360).
+    pub phi_i_deg: f64,
+    /// Reflected zenith θr, degrees, in [−90, 90].
+    pub theta_r_deg: f64,
+    /// Reflected azimuth φr, degrees, normalized to [0, 360).
+    pub phi_r_deg: f64,
+    /// Wavelength λ, nm, > 0.
+    pub lambda_nm: f64,
+    /// Analysed polarization.
+    pub polarization: Polarization,
+    /// BRDF, sr⁻¹, finite (≤ 0 is accepted with a warning).
+    pub brdf: f64,
+    /// Standard uncertainty of the BRDF, sr⁻¹, > 0, if known.
+    pub sigma: Option<f64>,
+}
+
+/// Which value of a point a range check concerns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Field {
+    /// The sample id.
+    Sample,
+    /// θi.
+    ThetaI,
+    /// φi.
+    PhiI,
+    /// θr.
+    ThetaR,
+    /// φr.
+    PhiR,
+    /// λ.
+    Lambda,
+    /// The polarization.
+    Polarization,
+    /// The BRDF value.
+    Brdf,
+    /// σ.
+    Sigma,
+}
+
+impl Field {
+    /// Every field, in the order of the project CSV's columns.
+    pub const ALL: [Field; 9] = [
+        Field::Sample,
+        Field::ThetaI,
+        Field::PhiI,
+        Field::ThetaR,
+        Field::PhiR,
+        Field::Lambda,
+        Field::Polarization,
+        Field::Brdf,
+        Field::Sigma,
+    ];
+    /// The column name in the project CSV and key in JSON (`theta_r_deg`, …).
+    pub fn csv_name(self) -> &'static str {
+        match self {
+            Field::Sample => "sample",
+            Field::ThetaI => "theta_i_deg",
+            Field::PhiI => "phi_i_deg",
+            Field::ThetaR => "theta_r_deg",
+            Field::PhiR => "phi_r_deg",
+            Field::Lambda => "lambda_nm",
+            Field::Polarization => "polarization",
+            Field::Brdf => "brdf_sr",
+            Field::Sigma => "sigma_sr",
+        }
+    }
+    /// The short name used in column mappings (`theta_r`, `brdf`, …).
+    pub fn short_name(self) -> &'static str {
+        match self {
+            Field::Sample => "sample",
+            Field::ThetaI => "theta_i",
+            Field::PhiI => "phi_i",
+            Field::ThetaR => "theta_r",
+            Field::PhiR => "phi_r",
+            Field::Lambda => "lambda",
+            Field::Polarization => "polarization",
+            Field::Brdf => "brdf",
+            Field::Sigma => "sigma",
+        }
+    }
+}
+
+/// What a range check found wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RangeError {
+    /// The field.
+    pub field: Field,
+    /// The message (e.g. `θi must be in [0, 90) degrees, found 95`).
+    pub message: String,
+}
+
+/// Normalizes an azimuth in degrees to [0, 360).
+pub fn normalize_azimuth_deg(phi: f64) -> f64 {
+    let r = phi.rem_euclid(360.0);
+    if r >= 360.0 || r == 0.0 { 0.0 } else { r }
+}
+
+impl Point {
+    /// Checks the ranges of the issue (θi ∈ [0, 90), θr ∈ [−90, 90], φ finite,
+    /// λ > 0, σ > 0 if present, BRDF finite) and normalizes φi, φr to [0, 360).
+    /// BRDF ≤ 0 is not an error here (readers warn).
+    pub fn check(&mut self) -> Result<(), RangeError> {
+        fn err(field: Field, message: String) -> Result<(), RangeError> {
+            Err(RangeError { field, message })
+        }
+        let t = self.theta_i_deg;
+        if !t.is_finite() {
+            return err(
+                Field::ThetaI,
+                format!("θi must be a finite number, found {t}"),
+            );
+        }
+        if !(0.0..90.0).contains(&t) {
+            return err(
+                Field::ThetaI,
+                format!("θi must be in [0, 90) degrees, found {t}"),
+            );
+        }
+        let t = self.theta_r_deg;
+        if !t.is_finite() {
+            return err(
+                Field::ThetaR,
+                format!("θr must be a finite number, found {t}"),
+            );
+        }
+        if !(-90.0..=90.0).contains(&t) {
+            return err(
+                Field::ThetaR,
+                format!("θr must be in [-90, 90] degrees, found {t}"),
+            );
+        }
+        if !self.phi_i_deg.is_finite() {
+            return err(
+                Field::PhiI,
+                format!("φi must be a finite number, found {}", self.phi_i_deg),
+            );
+        }
+        if !self.phi_r_deg.is_finite() {
+            return err(
+                Field::PhiR,
+                format!("φr must be a finite number, found {}", self.phi_r_deg),
+            );
+        }
+        let l = self.lambda_nm;
+        if !(l.is_finite() && l > 0.0) {
+            return err(
+                Field::Lambda,
+                format!("λ must be a finite number > 0 nm, found {l}"),
+            );
+        }
+        if !self.brdf.is_finite() {
+            return err(
+                Field::Brdf,
+                format!("BRDF must be a finite number, found {}", self.brdf),
+            );
+        }
+        if let Some(s) = self.sigma
+            && !(s.is_finite() && s > 0.0)
+        {
+            return err(
+                Field::Sigma,
+                format!("σ must be a finite number > 0, found {s}"),
+            );
+        }
+        self.phi_i_deg = normalize_azimuth_deg(self.phi_i_deg);
+        self.phi_r_deg = normalize_azimuth_deg(self.phi_r_deg);
+        Ok(())
+    }
+}
+
+/// Rounds a λ (nm) or θi (deg) to the integer key of the index (1e-6 units).
+pub fn value_key(v: f64) -> i64 {
+    (v * 1e6).round() as i64
+}
+
+/// The key of one curve: sample, polarization, λ key, θi key (see [`value_key`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct CurveKey {
+    /// Sample index.
+    pub sample: SampleIdx,
+    /// Polarization.
+    pub polarization: Polarization,
+    /// `value_key(λ)`.
+    pub lambda_key: i64,
+    /// `value_key(θi)`.
+    pub theta_i_key: i64,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Curve {
+    key: Option<CurveKey>,
+    lambda_nm: f64,
+    theta_i_deg: f64,
+    rows: Vec<u32>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Index {
+    curves: Vec<Curve>,
+    by_key: HashMap<CurveKey, u32>,
+    by_sample: Vec<Vec<u32>>,
+    by_pol: [Vec<u32>; 3],
+    by_lambda: BTreeMap<i64, (f64, Vec<u32>)>,
+    by_theta_i: BTreeMap<i64, (f64, Vec<u32>)>,
+}
+
+/// A slice request; `None` means "any".
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Selection {
+    /// Sample index.
+    pub sample: Option<SampleIdx>,
+    /// Polarization.
+    pub polarization: Option<Polarization>,
+    /// λ, nm (matched to 1e-6 nm).
+    pub lambda_nm: Option<f64>,
+    /// θi, degrees (matched to 1e-6°).
+    pub theta_i_deg: Option<f64>,
+}
+
+/// A measured dataset: columnar storage plus an index by curve
+/// (sample, polarization, λ, θi), built once when the dataset is made.
+#[derive(Clone, Default)]
+pub struct Dataset {
+    samples: Vec<Sample>,
+    sample: Vec<SampleIdx>,
+    theta_i: Vec<f64>,
+    phi_i: Vec<f64>,
+    theta_r: Vec<f64>,
+    phi_r: Vec<f64>,
+    lambda: Vec<f64>,
+    pol: Vec<Polarization>,
+    brdf: Vec<f64>,
+    /// NaN where σ is absent.
+    sigma: Vec<f64>,
+    index: Index,
+    duplicates: Vec<u32>,
+}
+
+impl std::fmt::Debug for Dataset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Dataset")
+            .field("points", &self.len())
+            .field("curves", &self.index.curves.len())
+            .field("samples", &self.samples)
+            .field("wavelengths_nm", &self.index.by_lambda.len())
+            .field("theta_i", &self.index.by_theta_i.len())
+            .finish()
+    }
+}
+
+impl PartialEq for Dataset {
+    fn eq(&self, o: &Self) -> bool {
+        fn same(a: &[f64], b: &[f64]) -> bool {
+            a.len() == b.len()
+                && a.iter()
+                    .zip(b)
+                    .all(|(x, y)| x == y || (x.is_nan() && y.is_nan()))
+        }
+        self.samples == o.samples
+            && self.sample == o.sample
+            && same(&self.theta_i, &o.theta_i)
+            && same(&self.phi_i, &o.phi_i)
+            && same(&self.theta_r, &o.theta_r)
+            && same(&self.phi_r, &o.phi_r)
+            && same(&self.lambda, &o.lambda)
+            && self.pol == o.pol
+            && same(&self.brdf, &o.brdf)
+            && same(&self.sigma, &o.sigma)
+    }
+}
+
+/// Builds a [`Dataset`] row by row; [`DatasetBuilder::finish`] builds the index.
+#[derive(Debug, Clone, Default)]
+pub struct DatasetBuilder {
+    ds: Dataset,
+    ids: HashMap<String, SampleIdx>,
+}
+
+impl DatasetBuilder {
+    /// An empty builder.
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// An empty builder with room for `n` rows.
+    pub fn with_capacity(n: usize) -> Self {
+        let mut b = Self::default();
+        let d = &mut b.ds;
+        d.sample.reserve(n);
+        d.theta_i.reserve(n);
+        d.phi_i.reserve(n);
+        d.theta_r.reserve(n);
+        d.phi_r.reserve(n);
+        d.lambda.reserve(n);
+        d.pol.reserve(n);
+        d.brdf.reserve(n);
+        d.sigma.reserve(n);
+        b
+    }
+    /// Adds a sample; an id already present is an error.
+    pub fn add_sample(&mut self, sample: Sample) -> Result<SampleIdx, String> {
+        if self.ids.contains_key(&sample.id) {
+            return Err(format!("sample \"{}\" is defined twice", sample.id));
+        }
+        if self.ds.samples.len() > SampleIdx::MAX as usize {
+            return Err(format!("more than {} samples", SampleIdx::MAX as usize + 1));
+        }
+        let i = self.ds.samples.len() as SampleIdx;
+        self.ids.insert(sample.id.clone(), i);
+        self.ds.samples.push(sample);
+        Ok(i)
+    }
+    /// The index of a sample id, adding a bare sample if it is new.
+    pub fn sample_index(&mut self, id: &str) -> Result<SampleIdx, String> {
+        match self.ids.get(id) {
+            Some(&i) => Ok(i),
+            None => self.add_sample(Sample::new(id)),
+        }
+    }
+    /// The index of a sample id, if present.
+    pub fn find_sample(&self, id: &str) -> Option<SampleIdx> {
+        self.ids.get(id).copied()
+    }
+    /// Mutable access to a sample's metadata.
+    pub fn sample_mut(&mut self, i: SampleIdx) -> Option<&mut Sample> {
+        self.ds.samples.get_mut(i as usize)
+    }
+    /// The number of samples so far.
+    pub fn sample_count(&self) -> usize {
+        self.ds.samples.len()
+    }
+    /// The number of rows so far.
+    pub fn len(&self) -> usize {
+        self.ds.brdf.len()
+    }
+    /// True if no rows yet.
+    pub fn is_empty(&self) -> bool {
+        self.ds.brdf.is_empty()
+    }
+    /// Range-checks (see [`Point::check`]) and appends a point.
+    pub fn push(&mut self, mut p: Point) -> Result<(), RangeError> {
+        p.check()?;
+        if p.sample as usize >= self.ds.samples.len() {
+            return Err(RangeError {
+                field: Field::Sample,
+                message: format!("no sample with index {}", p.sample),
+            });
+        }
+        if self.ds.brdf.len() >= u32::MAX as usize {
+            return Err(RangeError {
+                field: Field::Brdf,
+                message: "more than 2^32 - 1 points".into(),
+            });
+        }
+        self.push_unchecked(p);
+        Ok(())
+    }
+    pub(crate) fn push_unchecked(&mut self, p: Point) {
+        let d = &mut self.ds;
+        d.sample.push(p.sample);
+        d.theta_i.push(p.theta_i_deg);
+        d.phi_i.push(p.phi_i_deg);
+        d.theta_r.push(p.theta_r_deg);
+        d.phi_r.push(p.phi_r_deg);
+        d.lambda.push(p.lambda_nm);
+        d.pol.push(p.polarization);
+        d.brdf.push(p.brdf);
+        d.sigma.push(p.sigma.unwrap_or(f64::NAN));
+    }
+    /// Builds the index and returns the dataset.
+    pub fn finish(mut self) -> Dataset {
+        self.ds.build_index();
+        self.ds
+    }
+}
+
+impl Dataset {
+    /// Builds a dataset from samples and points (each range-checked).
+    pub fn from_points(
+        samples: Vec<Sample>,
+        points: impl IntoIterator<Item = Point>,
+    ) -> Result<Dataset, DataError> {
+        let mut b = DatasetBuilder::new();
+        for s in samples {
+            b.add_sample(s).map_err(DataError::new)?;
+        }
+        for (i, p) in points.into_iter().enumerate() {
+            b.push(p).map_err(|e| {
+                DataError::new(format!("point {i}: {}", e.message)).with_field(e.field.csv_name())
+            })?;
+        }
+        Ok(b.finish())
+    }
+
+    fn build_index(&mut self) {
+        let mut idx = Index {
+            by_sample: vec![Vec::new(); self.samples.len()],
+            ..Index::default()
+        };
+        let mut last: Option<(CurveKey, u32)> = None;
+        for row in 0..self.brdf.len() {
+            let key = CurveKey {
+                sample: self.sample[row],
+                polarization: self.pol[row],
+                lambda_key: value_key(self.lambda[row]),
+                theta_i_key: value_key(self.theta_i[row]),
+            };
+            let ci = match last {
+                Some((k, c)) if k == key => c,
+                _ => {
+                    let next = idx.curves.len() as u32;
+                    let c = *idx.by_key.entry(key).or_insert(next);
+                    if c == next {
+                        idx.curves.push(Curve {
+                            key: Some(key),
+                            lambda_nm: self.lambda[row],
+                            theta_i_deg: self.theta_i[row],
+                            rows: Vec::new(),
+                        });
+                    }
+                    last = Some((key, c));
+                    c
+                }
+            };
+            idx.curves[ci as usize].rows.push(row as u32);
+        }
+        let mut dups = Vec::new();
+        for (ci, c) in idx.curves.iter_mut().enumerate() {
+            let tr = &self.theta_r;
+            let pr = &self.phi_r;
+            let pi = &self.phi_i;
+            let ord = |a: &u32, b: &u32| {
+                let (a, b) = (*a as usize, *b as usize);
+                tr[a]
+                    .total_cmp(&tr[b])
+                    .then(pr[a].total_cmp(&pr[b]))
+                    .then(pi[a].total_cmp(&pi[b]))
+            };
+            if !c.rows.is_sorted_by(|a, b| ord(a, b).is_le()) {
+                c.rows.sort_by(ord);
+            }
+            for w in c.rows.windows(2) {
+                if ord(&w[0], &w[1]).is_eq() {
+                    dups.push(w[1]);
+                }
+            }
+            let key = c.key.expect("curve key set on creation");
+            let ci = ci as u32;
+            idx.by_sample[key.sample as usize].push(ci);
+            idx.by_pol[crate::polarization::polarization_index(key.polarization)].push(ci);
+            idx.by_lambda
+                .entry(key.lambda_key)
+                .or_insert_with(|| (c.lambda_nm, Vec::new()))
+                .1
+                .push(ci);
+            idx.by_theta_i
+                .entry(key.theta_i_key)
+                .or_insert_with(|| (c.theta_i_deg, Vec::new()))
+                .1
+                .push(ci);
+        }
+        dups.sort_unstable();
+        self.duplicates = dups;
+        self.index = idx;
+    }
+
+    /// Rows that repeat an earlier row's sample, polarization, λ, θi, θr, φr and φi.
+    pub fn duplicate_rows(&self) -> &[u32] {
+        &self.duplicates
+    }
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.brdf.len()
+    }
+    /// True if there are no points.
+    pub fn is_empty(&self) -> bool {
+        self.brdf.is_empty()
+    }
+    /// The sample table.
+    pub fn samples(&self) -> &[Sample] {
+        &self.samples
+    }
+    /// The index of the sample with this id.
+    pub fn sample_by_id(&self, id: &str) -> Option<SampleIdx> {
+        self.samples
+            .iter()
+            .position(|s| s.id == id)
+            .map(|i| i as SampleIdx)
+    }
+    /// One point.
+    ///
+    /// # Panics
+    /// If `row >= self.len()`.
+    pub fn point(&self, row: usize) -> Point {
+        Point {
+            sample: self.sample[row],
+            theta_i_deg: self.theta_i[row],
+            phi_i_deg: self.phi_i[row],
+            theta_r_deg: self.theta_r[row],
+            phi_r_deg: self.phi_r[row],
+            lambda_nm: self.lambda[row],
+            polarization: self.pol[row],
+            brdf: self.brdf[row],
+            sigma: self.sigma(row),
+        }
+    }
+    /// Every point, in row order.
+    pub fn points(&self) -> impl Iterator<Item = Point> + '_ {
+        (0..self.len()).map(|r| self.point(r))
+    }
+    /// Sample index column.
+    pub fn sample_column(&self) -> &[SampleIdx] {
+        &self.sample
+    }
+    /// θi column, degrees.
+    pub fn theta_i_deg(&self) -> &[f64] {
+        &self.theta_i
+    }
+    /// φi column, degrees in [0, 360).
+    pub fn phi_i_deg(&self) -> &[f64] {
+        &self.phi_i
+    }
+    /// θr column, degrees.
+    pub fn theta_r_deg(&self) -> &[f64] {
+        &self.theta_r
+    }
+    /// φr column, degrees in [0, 360).
+    pub fn phi_r_deg(&self) -> &[f64] {
+        &self.phi_r
+    }
+    /// λ column, nm.
+    pub fn lambda_nm(&self) -> &[f64] {
+        &self.lambda
+    }
+    /// Polarization column.
+    pub fn polarization(&self) -> &[Polarization] {
+        &self.pol
+    }
+    /// BRDF column, sr⁻¹.
+    pub fn brdf(&self) -> &[f64] {
+        &self.brdf
+    }
+    /// σ of one row, if known.
+    pub fn sigma(&self, row: usize) -> Option<f64> {
+        let s = self.sigma[row];
+        if s.is_nan() { None } else { Some(s) }
+    }
+    /// True if any row has a σ.
+    pub fn has_sigma(&self) -> bool {
+        self.sigma.iter().any(|s| !s.is_nan())
+    }
+
+    /// Distinct wavelengths (nm), ascending.
+    pub fn wavelengths_nm(&self) -> Vec<f64> {
+        self.index.by_lambda.values().map(|v| v.0).collect()
+    }
+    /// Distinct θi (degrees), ascending.
+    pub fn theta_i_values_deg(&self) -> Vec<f64> {
+        self.index.by_theta_i.values().map(|v| v.0).collect()
+    }
+    /// Distinct polarizations present.
+    pub fn polarizations_present(&self) -> Vec<Polarization> {
+        Polarization::ALL
+            .into_iter()
+            .filter(|p| !self.index.by_pol[crate::polarization::polarization_index(*p)].is_empty())
+            .collect()
+    }
+    /// Samples that have at least one point.
+    pub fn samples_present(&self) -> Vec<SampleIdx> {
+        (0..self.samples.len())
+            .filter(|&i| !self.index.by_sample[i].is_empty())
+            .map(|i| i as SampleIdx)
+            .collect()
+    }
+    /// Number of curves (distinct (sample, polarization, λ, θi)).
+    pub fn curve_count(&self) -> usize {
+        self.index.curves.len()
+    }
+
+    /// The curve for one (sample, polarization, λ, θi): its rows sorted by θr.
+    /// O(1) lookup.
+    pub fn curve(
+        &self,
+        sample: SampleIdx,
+        polarization: Polarization,
+        lambda_nm: f64,
+        theta_i_deg: f64,
+    ) -> Option<CurveView<'_>> {
+        let key = CurveKey {
+            sample,
+            polarization,
+            lambda_key: value_key(lambda_nm),
+            theta_i_key: value_key(theta_i_deg),
+        };
+        self.index.by_key.get(&key).map(|&c| self.curve_view(c))
+    }
+
+    fn curve_view(&self, c: u32) -> CurveView<'_> {
+        let c = &self.index.curves[c as usize];
+        let key = c.key.expect("curve key set on creation");
+        CurveView {
+            ds: self,
+            key,
+            lambda_nm: c.lambda_nm,
+            theta_i_deg: c.theta_i_deg,
+            rows: &c.rows,
+        }
+    }
+
+    /// Every curve, in order of first appearance.
+    pub fn curves(&self) -> impl Iterator<Item = CurveView<'_>> + '_ {
+        (0..self.index.curves.len() as u32).map(|c| self.curve_view(c))
+    }
+
+    /// The curves matching a selection. Cost: the number of curves in the most
+    /// selective given dimension, plus the result; never a scan of the rows.
+    pub fn select_curves(&self, sel: &Selection) -> Vec<CurveView<'_>> {
+        let idx = &self.index;
+        let mut lists: Vec<&[u32]> = Vec::with_capacity(4);
+        if let Some(s) = sel.sample {
+            match idx.by_sample.get(s as usize) {
+                Some(l) => lists.push(l),
+                None => return Vec::new(),
+            }
+        }
+        if let Some(p) = sel.polarization {
+            lists.push(&idx.by_pol[crate::polarization::polarization_index(p)]);
+        }
+        if let Some(l) = sel.lambda_nm {
+            match idx.by_lambda.get(&value_key(l)) {
+                Some(v) => lists.push(&v.1),
+                None => return Vec::new(),
+            }
+        }
+        if let Some(t) = sel.theta_i_deg {
+            match idx.by_theta_i.get(&value_key(t)) {
+                Some(v) => lists.push(&v.1),
+                None => return Vec::new(),
+            }
+        }
+        let lk = sel.lambda_nm.map(value_key);
+        let tk = sel.theta_i_deg.map(value_key);
+        let matches = |c: u32| {
+            let k = idx.curves[c as usize]
+                .key
+                .expect("curve key set on creation");
+            sel.sample.is_none_or(|s| s == k.sample)
+                && sel.polarization.is_none_or(|p| p == k.polarization)
+                && lk.is_none_or(|l| l == k.lambda_key)
+                && tk.is_none_or(|t| t == k.theta_i_key)
+        };
+        let all: Vec<u32>;
+        let base: &[u32] = match lists.iter().min_by_key(|l| l.len()) {
+            Some(l) => l,
+            None => {
+                all = (0..idx.curves.len() as u32).collect();
+                &all
+            }
+        };
+        base.iter()
+            .copied()
+            .filter(|&c| matches(c))
+            .map(|c| self.curve_view(c))
+            .collect()
+    }
+
+    /// The rows matching a selection, curve by curve, each curve sorted by θr.
+    pub fn select(&self, sel: &Selection) -> Vec<u32> {
+        let curves = self.select_curves(sel);
+        let n = curves.iter().map(|c| c.len()).sum();
+        let mut out = Vec::with_capacity(n);
+        for c in curves {
+            out.extend_from_slice(c.rows());
+        }
+        out
+    }
+
+    /// A new dataset with the given rows (in that order) and the samples they use.
+    pub fn subset(&self, rows: &[u32]) -> Dataset {
+        let mut used = vec![None::<SampleIdx>; self.samples.len()];
+        let mut b = DatasetBuilder::with_capacity(rows.len());
+        for &r in rows {
+            let mut p = self.point(r as usize);
+            let s = p.sample as usize;
+            let ns = match used[s] {
+                Some(ns) => ns,
+                None => {
+                    let ns = b.ds.samples.len() as SampleIdx;
+                    b.ds.samples.push(self.samples[s].clone());
+                    b.ids.insert(self.samples[s].id.clone(), ns);
+                    used[s] = Some(ns);
+                    ns
+                }
+            };
+            p.sample = ns;
+            b.push_unchecked(p);
+        }
+        b.finish()
+    }
+}
+
+/// One curve: the rows of one (sample, polarization, λ, θi), sorted by θr
+/// (then φr, φi).
+#[derive(Debug, Clone, Copy)]
+pub struct CurveView<'a> {
+    ds: &'a Dataset,
+    key: CurveKey,
+    lambda_nm: f64,
+    theta_i_deg: f64,
+    rows: &'a [u32],
+}
+
+impl<'a> CurveView<'a> {
+    /// The curve's key.
+    pub fn key(&self) -> CurveKey {
+        self.key
+    }
+    /// Sample index.
+    pub fn sample(&self) -> SampleIdx {
+        self.key.sample
+    }
+    /// Polarization.
+    pub fn polarization(&self) -> Polarization {
+        self.key.polarization
+    }
+    /// λ (nm) of the curve's first row.
+    pub fn lambda_nm(&self) -> f64 {
+        self.lambda_nm
+    }
+    /// θi (degrees) of the curve's first row.
+    pub fn theta_i_deg(&self) -> f64 {
+        self.theta_i_deg
+    }
+    /// Row ids, sorted by θr.
+    pub fn rows(&self) -> &'a [u32] {
+        self.rows
+    }
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+    /// True if empty (never, for a curve of a dataset).
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+    /// θr values (degrees), ascending.
+    pub fn theta_r_deg(&self) -> Vec<f64> {
+        self.rows
+            .iter()
+            .map(|&r| self.ds.theta_r[r as usize])
+            .collect()
+    }
+    /// BRDF values (sr⁻¹), in θr order.
+    pub fn brdf(&self) -> Vec<f64> {
+        self.rows
+            .iter()
+            .map(|&r| self.ds.brdf[r as usize])
+            .collect()
+    }
+    /// σ values, in θr order.
+    pub fn sigma(&self) -> Vec<Option<f64>> {
+        self.rows
+            .iter()
+            .map(|&r| self.ds.sigma(r as usize))
+            .collect()
+    }
+    /// The points, in θr order.
+    pub fn points(&self) -> impl Iterator<Item = Point> + 'a {
+        let ds = self.ds;
+        self.rows.iter().map(move |&r| ds.point(r as usize))
+    }
+}
