@@ -14,7 +14,7 @@ function draw() {
 try {
   await init();
   const ms = draw();
-  status.textContent = `Paper's Cook–Torrance model with Beckmann facets, computed in wasm (${ms.toFixed(1)} ms).`;
+  status.textContent = `The paper's Fig. 1 on the demo dataset (s solid, p dashed), generated and drawn in wasm in ${ms.toFixed(0)} ms.`;
   document.body.dataset.ready = 'true';
   let pending = 0;
   new ResizeObserver(() => {

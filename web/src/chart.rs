@@ -3,80 +3,87 @@
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use specula_brdf::{Model, Polarization};
+use specula_data::{Dataset, Polarization};
+use specula_demo::{DemoConfig, generate};
+use specula_protocol::Steps;
 
 /// One drawn line: a label for the legend and (θr in degrees, BRDF in sr⁻¹).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Curve {
     pub label: String,
     pub color: RGBColor,
+    /// Drawn dashed (the p analyzer, as in the paper's figures).
+    pub dashed: bool,
     pub points: Vec<(f64, f64)>,
 }
 
-/// What the demo chart shows: the paper's model (Beckmann facets, V-cavity
-/// shadowing, Eq. (2) normalization, real index n) for a smooth sample.
+/// The paper's Fig. 1 geometry: θi = 30°, λ = 1550 nm.
 #[derive(Clone, Debug, PartialEq)]
-pub struct DemoSettings {
+pub struct Figure1 {
     pub theta_i_deg: f64,
     pub lambda_nm: f64,
-    pub rho_d: f64,
-    pub rho_s: f64,
-    pub m: f64,
-    pub n: f64,
 }
 
-impl Default for DemoSettings {
+impl Default for Figure1 {
     fn default() -> Self {
-        DemoSettings {
+        Figure1 {
             theta_i_deg: 30.0,
             lambda_nm: 1550.0,
-            rho_d: 0.002,
-            rho_s: 0.8,
-            m: 0.15,
-            n: 4.0,
         }
     }
 }
 
-impl DemoSettings {
+impl Figure1 {
     pub fn title(&self) -> String {
         format!(
-            "Beckmann model, θi = {}°, λ = {} nm",
+            "Demo samples 1#–4#, θi = {}°, λ = {} nm",
             self.theta_i_deg, self.lambda_nm
         )
     }
+
+    /// The demo dataset at this geometry only: the same generator and seed
+    /// as the full dataset, restricted to one λ and one θi.
+    pub fn dataset(&self) -> Result<Dataset, String> {
+        let mut config = DemoConfig::default();
+        config.plan.wavelengths_nm = Steps::List(vec![self.lambda_nm]);
+        config.plan.theta_i_deg = Steps::List(vec![self.theta_i_deg]);
+        generate(&config).map_err(|e| e.to_string())
+    }
 }
 
-/// θr from 0° to 88° in 1° steps: the paper's figures show θr > 0, and the
-/// model is undefined at grazing θr = 90°.
-fn theta_r_grid_deg() -> impl Iterator<Item = f64> {
-    (0..=88).map(f64::from)
-}
+/// One colour per sample (a colour-blind-safe palette, Okabe & Ito 2008).
+pub const SAMPLE_COLORS: [RGBColor; 4] = [
+    RGBColor(0xd5, 0x5e, 0x00),
+    RGBColor(0x00, 0x72, 0xb2),
+    RGBColor(0x00, 0x9e, 0x73),
+    RGBColor(0xcc, 0x79, 0xa7),
+];
 
-/// BRDF^s and BRDF^p against θr for the demo settings.
-pub fn demo_curves(s: &DemoSettings) -> Result<Vec<Curve>, String> {
-    let model = Model::beckmann(s.rho_d, s.rho_s, s.m, s.n).map_err(|e| e.to_string())?;
-    [
-        ("BRDF^s", Polarization::S, RGBColor(0x1f, 0x77, 0xb4)),
-        ("BRDF^p", Polarization::P, RGBColor(0xd6, 0x27, 0x28)),
-    ]
-    .into_iter()
-    .map(|(label, pol, color)| {
-        let points = theta_r_grid_deg()
-            .map(|theta_r_deg| {
-                model
-                    .eval_in_plane(s.theta_i_deg, theta_r_deg, s.lambda_nm, pol)
-                    .map(|f| (theta_r_deg, f))
-                    .map_err(|e| e.to_string())
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(Curve {
-            label: label.to_string(),
-            color,
-            points,
-        })
-    })
-    .collect()
+/// BRDF^s and BRDF^p against θr > 0 for every sample of `ds` at (λ, θi),
+/// as in the paper's Fig. 1.
+pub fn figure1_curves(ds: &Dataset, fig: &Figure1) -> Vec<Curve> {
+    let mut curves = Vec::new();
+    for (i, sample) in ds.samples().iter().enumerate() {
+        let Ok(idx) = u16::try_from(i) else { break };
+        for (pol, name, dashed) in [(Polarization::S, "s", false), (Polarization::P, "p", true)] {
+            let Some(c) = ds.curve(idx, pol, fig.lambda_nm, fig.theta_i_deg) else {
+                continue;
+            };
+            let points = c
+                .theta_r_deg()
+                .into_iter()
+                .zip(c.brdf())
+                .filter(|&(t, f)| t > 0.0 && f > 0.0)
+                .collect();
+            curves.push(Curve {
+                label: format!("{} BRDF^{name}", sample.id),
+                color: SAMPLE_COLORS[i % SAMPLE_COLORS.len()],
+                dashed,
+                points,
+            });
+        }
+    }
+    curves
 }
 
 /// The y range of a log axis: whole decades around the positive values.
@@ -132,12 +139,20 @@ pub fn draw_log_brdf_chart<DB: DrawingBackend>(
     for curve in curves {
         let style = ShapeStyle::from(curve.color).stroke_width(px(2.0).max(1));
         let color = curve.color;
-        chart
-            .draw_series(LineSeries::new(curve.points.iter().copied(), style))
+        let points = curve.points.iter().copied();
+        let series = if curve.dashed {
+            let (dash, gap) = (px(6.0).max(1), px(4.0).max(1));
+            chart.draw_series(DashedLineSeries::new(points, dash, gap, style))
+        } else {
+            chart.draw_series(LineSeries::new(points, style))
+        };
+        let dashed = curve.dashed;
+        series
             .map_err(err)?
             .label(curve.label.clone())
             .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                let w = if dashed { 8 } else { 20 };
+                PathElement::new(vec![(x, y), (x + w, y)], color.stroke_width(2))
             });
     }
     chart
@@ -154,31 +169,62 @@ pub fn draw_log_brdf_chart<DB: DrawingBackend>(
 mod tests {
     use super::*;
 
+    fn peak(c: &Curve) -> (f64, f64) {
+        c.points
+            .iter()
+            .copied()
+            .fold((0.0, f64::MIN), |a, p| if p.1 > a.1 { p } else { a })
+    }
+
     #[test]
-    fn demo_curves_peak_near_the_specular_angle_and_s_exceeds_p() {
-        let settings = DemoSettings::default();
-        let curves = demo_curves(&settings).unwrap();
-        assert_eq!(curves.len(), 2);
-        for curve in &curves {
-            assert_eq!(curve.points.len(), 89);
-            assert!(curve.points.iter().all(|p| p.1.is_finite() && p.1 > 0.0));
-            let peak = curve
-                .points
-                .iter()
-                .copied()
-                .fold((0.0, 0.0), |a, p| if p.1 > a.1 { p } else { a });
-            // The printed Eq. (2) divides by cos θr sin(θi + θr), which leans
-            // the lobe slightly past specular; the peak stays within 2°.
+    fn figure1_has_s_and_p_for_every_sample_peaking_at_specular() {
+        let fig = Figure1::default();
+        let curves = figure1_curves(&fig.dataset().unwrap(), &fig);
+        let labels: Vec<&str> = curves.iter().map(|c| c.label.as_str()).collect();
+        assert_eq!(
+            labels,
+            [
+                "1# BRDF^s",
+                "1# BRDF^p",
+                "2# BRDF^s",
+                "2# BRDF^p",
+                "3# BRDF^s",
+                "3# BRDF^p",
+                "4# BRDF^s",
+                "4# BRDF^p"
+            ]
+        );
+        for c in &curves {
             assert!(
-                (peak.0 - settings.theta_i_deg).abs() <= 2.0,
-                "{} peaks near θr = θi, not at {}",
-                curve.label,
-                peak.0
+                c.points
+                    .iter()
+                    .all(|p| p.0 > 0.0 && p.1 > 0.0 && p.1.is_finite())
+            );
+            // θr > 0 of the −88..88 grid at θi = 30°: 2..18 and 42..88 coarse
+            // (9 + 24), 20..40 fine (21).
+            assert_eq!(c.points.len(), 54, "{}", c.label);
+            // The 1# peak may lean up to 1° past specular (docs/demo-data.md).
+            assert!(
+                (peak(c).0 - fig.theta_i_deg).abs() <= 1.0,
+                "{} peaks at {}",
+                c.label,
+                peak(c).0
             );
         }
-        // Paper finding 6: BRDF^s > BRDF^p at the specular peak.
-        let at = |c: &Curve| c.points[30].1;
-        assert!(at(&curves[0]) > at(&curves[1]));
+        // The paper's findings 2 and 6 at this geometry: smoother peaks
+        // higher, and s above p.
+        let peaks: Vec<f64> = curves.iter().map(|c| peak(c).1).collect();
+        for pair in peaks.chunks(2) {
+            assert!(pair[0] > pair[1], "s above p: {pair:?}");
+        }
+        assert!(
+            peaks
+                .chunks(2)
+                .map(|p| p[0])
+                .collect::<Vec<_>>()
+                .windows(2)
+                .all(|w| w[0] < w[1])
+        );
     }
 
     #[test]
@@ -186,6 +232,7 @@ mod tests {
         let c = Curve {
             label: String::new(),
             color: BLACK,
+            dashed: false,
             points: vec![(0.0, 0.004), (1.0, 23.0), (2.0, -1.0)],
         };
         assert_eq!(log_range(&[c]), (1e-3, 100.0));

@@ -1,5 +1,6 @@
-//! The Specula explorer's wasm module: a thin shell that computes with
-//! `specula-brdf` and draws with plotters on an HTML canvas.
+//! The Specula explorer's wasm module: a thin shell that computes with the
+//! workspace crates (`specula-demo` for the embedded demo data, on
+//! `specula-brdf`) and draws with plotters on an HTML canvas.
 //!
 //! Architecture invariant: no physics here. Every number drawn comes from
 //! `specula-brdf` (and, with the fitting views, `specula-fit`); this crate only
@@ -7,7 +8,7 @@
 
 mod chart;
 
-pub use chart::{Curve, DemoSettings, demo_curves, draw_log_brdf_chart};
+pub use chart::{Curve, Figure1, SAMPLE_COLORS, draw_log_brdf_chart, figure1_curves};
 
 use plotters::prelude::*;
 use plotters_canvas::CanvasBackend;
@@ -40,16 +41,18 @@ fn fit_backing_store(canvas: &HtmlCanvasElement) -> f64 {
     }
 }
 
-/// Draws the demo chart — log BRDF^s and BRDF^p against θr (paper Fig. 1
-/// style) for the paper's Beckmann model at θi = 30°, 1550 nm — into `canvas`.
+/// Draws the demo chart — log BRDF^s and BRDF^p against θr for the four
+/// demo samples at θi = 30°, 1550 nm, the paper's Fig. 1 — into `canvas`.
+/// The data are generated here, in wasm, by the demo generator.
 #[wasm_bindgen]
 pub fn draw_demo_chart(canvas: &HtmlCanvasElement) -> Result<(), JsError> {
     let scale = fit_backing_store(canvas);
-    let settings = DemoSettings::default();
-    let curves = demo_curves(&settings).map_err(|e| JsError::new(&e))?;
+    let fig = Figure1::default();
+    let ds = fig.dataset().map_err(|e| JsError::new(&e))?;
+    let curves = figure1_curves(&ds, &fig);
     let backend = CanvasBackend::with_canvas_object(canvas.clone())
         .ok_or_else(|| JsError::new("the canvas has no 2D context"))?;
     let root = backend.into_drawing_area();
-    draw_log_brdf_chart(&root, &settings.title(), &curves, scale).map_err(|e| JsError::new(&e))?;
+    draw_log_brdf_chart(&root, &fig.title(), &curves, scale).map_err(|e| JsError::new(&e))?;
     root.present().map_err(|e| JsError::new(&e.to_string()))
 }

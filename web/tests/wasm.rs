@@ -51,7 +51,7 @@ fn count_near(px: &[u8], rgb: [u8; 3]) -> usize {
 }
 
 #[wasm_bindgen_test]
-fn demo_chart_draws_axes_and_both_curves() {
+fn demo_chart_draws_axes_and_every_samples_curves() {
     let canvas = new_canvas(640, 400);
     let before = pixels(&canvas);
     assert!(
@@ -69,10 +69,10 @@ fn demo_chart_draws_axes_and_both_curves() {
     assert_eq!(changed, w * h, "the background covers the whole canvas");
     let white = count_near(&after, [255, 255, 255]);
     let dark = count_near(&after, [0, 0, 0]);
-    let blue = count_near(&after, [0x1f, 0x77, 0xb4]);
-    let red = count_near(&after, [0xd6, 0x27, 0x28]);
     assert!(white > w * h / 2, "mostly background: {white}");
     assert!(dark > 500, "axes, ticks and labels are drawn: {dark}");
-    assert!(blue > 200, "the s curve is drawn: {blue}");
-    assert!(red > 200, "the p curve is drawn: {red}");
+    for (i, c) in specula_web::SAMPLE_COLORS.iter().enumerate() {
+        let n = count_near(&after, [c.0, c.1, c.2]);
+        assert!(n > 200, "sample {}#'s curves are drawn: {n} pixels", i + 1);
+    }
 }
