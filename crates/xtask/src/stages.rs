@@ -138,13 +138,18 @@ fn wasm_test_env() -> Vec<(&'static str, String)> {
 }
 
 pub fn test(root: &Path) -> Result {
-    announce("setup", "install what is missing");
-    tools::ensure_rust_components()?;
-    tools::ensure_wasm_toolchain(root)?;
-    tools::ensure_browser()?;
-    tools::ensure_npm_packages(root)?;
-
     let mut tally = Tally::default();
+    announce("setup", "install what is missing");
+    let setup = tools::ensure_rust_components()
+        .and_then(|()| tools::ensure_wasm_toolchain(root))
+        .and_then(|()| tools::ensure_browser())
+        .and_then(|()| tools::ensure_npm_packages(root));
+    if let Err(e) = setup {
+        eprintln!("xtask: setup: {e}");
+        tally.record("setup", false, Counts::default());
+        return finish(&tally);
+    }
+
     check(&mut tally, root, "fmt", &["fmt", "--all", "--check"]);
     check(
         &mut tally,
@@ -159,6 +164,9 @@ pub fn test(root: &Path) -> Result {
             "warnings",
         ],
     );
+    // The crates that run in the browser, linted for wasm32: the libraries,
+    // plus the in-browser test suites of the two crates that have them (the
+    // others' native test dependencies, such as proptest, do not build there).
     check(
         &mut tally,
         root,
@@ -167,8 +175,6 @@ pub fn test(root: &Path) -> Result {
             "clippy",
             "-p",
             "specula-web",
-            "-p",
-            "specula-brdf",
             "-p",
             "specula-fit",
             "--target",
@@ -180,8 +186,30 @@ pub fn test(root: &Path) -> Result {
             "warnings",
         ],
     );
+    check(
+        &mut tally,
+        root,
+        "clippy-wasm-libs",
+        &[
+            "clippy",
+            "-p",
+            "specula-brdf",
+            "-p",
+            "specula-data",
+            "-p",
+            "specula-demo",
+            "-p",
+            "specula-protocol",
+            "--target",
+            "wasm32-unknown-unknown",
+            "--lib",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    );
 
-    let args = ["test", "--workspace"];
+    let args = ["test", "--workspace", "--no-fail-fast"];
     announce("test", &format!("cargo {}", args.join(" ")));
     let (ok, counts) = run_counted(root, "cargo", &args, &[], parse_libtest);
     tally.record("test", ok, counts);
@@ -189,6 +217,7 @@ pub fn test(root: &Path) -> Result {
     // Every crate's in-browser suite is its `tests/wasm.rs`.
     let args = [
         "test",
+        "--no-fail-fast",
         "--target",
         "wasm32-unknown-unknown",
         "-p",
@@ -220,6 +249,11 @@ pub fn test(root: &Path) -> Result {
         }
     }
 
+    finish(&tally)
+}
+
+/// Prints the summary, which is always the last line of `cargo xtask test`.
+fn finish(tally: &Tally) -> Result {
     println!();
     if !tally.failed_stages.is_empty() {
         println!("failed stages: {}", tally.failed_stages.join(", "));
@@ -228,7 +262,7 @@ pub fn test(root: &Path) -> Result {
     if tally.failed_stages.is_empty() && tally.failed == 0 {
         Ok(())
     } else {
-        Err("some tests failed".to_string())
+        Err(String::new())
     }
 }
 
