@@ -1,0 +1,946 @@
+//! [`Instrument`]: every operation of every device, carried out through the profile over
+//! the open ports.
+
+use crate::error::DeviceError;
+use crate::port::{Exchange, ExchangeError, Port};
+use crate::profile::{Constants, Device, DeviceKind, ErrorCheck, Op, Profile};
+use crate::reply::{Matcher, capture, parse_number};
+use serde::Serialize;
+use specula_protocol::{Axis, Polarization};
+use std::collections::BTreeMap;
+use std::time::Duration;
+use tokio::time::Instant;
+
+/// Soft limits of one axis, degrees.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Limits {
+    /// Smallest accepted position.
+    pub min_deg: f64,
+    /// Largest accepted position.
+    pub max_deg: f64,
+}
+
+impl Limits {
+    /// True if `deg` is within the limits (inclusive).
+    pub fn contains(&self, deg: f64) -> bool {
+        deg.is_finite() && deg >= self.min_deg && deg <= self.max_deg
+    }
+}
+
+/// What each port answered to its identification query at open.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Identity {
+    /// Port name → identification string (ports without an `identify` query are absent).
+    pub ports: BTreeMap<String, String>,
+}
+
+impl Identity {
+    /// All identification strings joined with `; `.
+    pub fn summary(&self) -> String {
+        self.ports
+            .iter()
+            .map(|(p, id)| format!("{p}: {id}"))
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+}
+
+/// The four goniometer positions, degrees.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Positions {
+    /// θi.
+    pub theta_i: f64,
+    /// φi.
+    pub phi_i: f64,
+    /// θr.
+    pub theta_r: f64,
+    /// φr.
+    pub phi_r: f64,
+}
+
+impl Positions {
+    /// The position of `axis`.
+    pub fn get(&self, axis: Axis) -> f64 {
+        match axis {
+            Axis::ThetaI => self.theta_i,
+            Axis::PhiI => self.phi_i,
+            Axis::ThetaR => self.theta_r,
+            Axis::PhiR => self.phi_r,
+        }
+    }
+
+    /// Set the position of `axis`.
+    pub fn set(&mut self, axis: Axis, deg: f64) {
+        match axis {
+            Axis::ThetaI => self.theta_i = deg,
+            Axis::PhiI => self.phi_i = deg,
+            Axis::ThetaR => self.theta_r = deg,
+            Axis::PhiR => self.phi_r = deg,
+        }
+    }
+}
+
+/// A snapshot of the instrument. Fields the profile cannot query are `None` (for the
+/// analyzer and shutter, the last value set through this driver is reported instead when
+/// known).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct InstrumentStatus {
+    /// Goniometer positions (fixed axes report their fixed value).
+    pub positions: Option<Positions>,
+    /// Wavelength, nm.
+    pub wavelength_nm: Option<f64>,
+    /// Analyzer setting.
+    pub analyzer: Option<Polarization>,
+    /// Shutter open?
+    pub shutter_open: Option<bool>,
+    /// Detector integration time last set, ms.
+    pub integration_ms: Option<f64>,
+    /// Detector averages last set.
+    pub averages: Option<u32>,
+}
+
+/// The instrument: the profile and its open ports.
+#[derive(Debug)]
+pub struct Instrument {
+    profile: Profile,
+    ports: BTreeMap<String, Port>,
+    identity: Identity,
+    integration_ms: Option<f64>,
+    averages: Option<u32>,
+    analyzer: Option<Polarization>,
+    shutter_open: Option<bool>,
+}
+
+fn pol_key(a: Polarization) -> &'static str {
+    match a {
+        Polarization::S => "s",
+        Polarization::P => "p",
+        Polarization::Unpolarized => "none",
+    }
+}
+
+impl Instrument {
+    /// Open every port of `profile` (all at `port_override` if given, e.g. the simulator's
+    /// pty), send each port's `on_open` commands and ask its identification.
+    pub async fn open(
+        profile: Profile,
+        port_override: Option<String>,
+    ) -> Result<Instrument, DeviceError> {
+        let mut ports = BTreeMap::new();
+        for (name, spec) in &profile.ports {
+            let path = port_override.clone().unwrap_or_else(|| spec.path.clone());
+            let port = Port::open(name, spec, &path).await?;
+            ports.insert(name.clone(), port);
+        }
+        let mut inst = Instrument {
+            profile,
+            ports,
+            identity: Identity::default(),
+            integration_ms: None,
+            averages: None,
+            analyzer: None,
+            shutter_open: None,
+        };
+        inst.init_ports().await?;
+        Ok(inst)
+    }
+
+    async fn init_ports(&mut self) -> Result<(), DeviceError> {
+        let names: Vec<String> = self.ports.keys().cloned().collect();
+        self.identity = Identity::default();
+        for name in names {
+            let spec = self.profile.ports[&name].clone();
+            let port = self
+                .ports
+                .get_mut(&name)
+                .ok_or_else(|| DeviceError::Disconnected {
+                    device: name.clone(),
+                })?;
+            for cmd in &spec.on_open {
+                port.send_raw(&name, cmd).await?;
+            }
+            if let Some(op) = &spec.identify {
+                let timeout = Duration::from_millis(op.timeout_ms.unwrap_or(2000));
+                let retries = op.retries.unwrap_or(2);
+                let text = op.send.render("", "");
+                let term = op
+                    .terminator
+                    .clone()
+                    .unwrap_or_else(|| spec.write_terminator.clone());
+                let matcher = Matcher {
+                    reply: op.reply.as_ref(),
+                    ..Default::default()
+                };
+                let mut attempt = 0;
+                let line = loop {
+                    let ex = Exchange {
+                        device: &name,
+                        op: "identify",
+                        text: &text,
+                        terminator: &term,
+                        matcher,
+                        timeout,
+                    };
+                    match port.exchange(&ex).await {
+                        Ok(Some(l)) => break l,
+                        Ok(None) => break String::new(),
+                        Err(e) => {
+                            let e = to_device_error(&name, "identify", timeout, e, None);
+                            if e.is_transient() && attempt < retries {
+                                attempt += 1;
+                                continue;
+                            }
+                            return Err(e);
+                        }
+                    }
+                };
+                let id = op
+                    .reply
+                    .as_ref()
+                    .and_then(|re| capture(re, &line, None))
+                    .unwrap_or(&line)
+                    .to_string();
+                self.identity.ports.insert(name.clone(), id);
+            }
+        }
+        Ok(())
+    }
+
+    /// Close every port and open it again (after a disconnect), then re-identify.
+    pub async fn reconnect(&mut self) -> Result<(), DeviceError> {
+        for port in self.ports.values_mut() {
+            port.reopen().await?;
+        }
+        self.init_ports().await
+    }
+
+    /// Send a raw command line on port `port` (e.g. `SIM:FAULT GARBLE`), reading no reply.
+    pub async fn send_raw(&mut self, port: &str, text: &str) -> Result<(), DeviceError> {
+        self.raw_port(port)?
+            .raw(text, None, Duration::from_secs(2))
+            .await
+            .map(|_| ())
+    }
+
+    /// Send a raw command line on port `port` and collect the reply lines until one matches
+    /// the regular expression `until` (included, last), within `timeout`.
+    pub async fn query_raw(
+        &mut self,
+        port: &str,
+        text: &str,
+        until: &str,
+        timeout: Duration,
+    ) -> Result<Vec<String>, DeviceError> {
+        let re = regex::Regex::new(until).map_err(|e| {
+            DeviceError::Profile(crate::error::ProfileError::new(
+                "query_raw",
+                "until",
+                None,
+                format!("invalid regular expression: {e}"),
+            ))
+        })?;
+        self.raw_port(port)?.raw(text, Some(&re), timeout).await
+    }
+
+    fn raw_port(&mut self, port: &str) -> Result<&mut Port, DeviceError> {
+        self.ports
+            .get_mut(port)
+            .ok_or_else(|| DeviceError::Unsupported {
+                device: format!("port {port}"),
+                op: "raw".into(),
+            })
+    }
+
+    /// True if every port is open (none known to be disconnected).
+    pub fn is_connected(&self) -> bool {
+        self.ports.values().all(Port::is_open)
+    }
+
+    /// The profile in use.
+    pub fn profile(&self) -> &Profile {
+        &self.profile
+    }
+
+    /// What the ports answered to their identification queries.
+    pub fn identity(&self) -> &Identity {
+        &self.identity
+    }
+
+    /// The instrument constants (Ω_r, angular resolution, wavelength range).
+    pub fn constants(&self) -> &Constants {
+        &self.profile.constants
+    }
+
+    /// The soft limits of `axis` (unbounded if the profile has no goniometer).
+    pub fn limits(&self, axis: Axis) -> Limits {
+        self.profile
+            .device(DeviceKind::Goniometer)
+            .and_then(|g| g.axes.get(&axis))
+            .map_or(
+                Limits {
+                    min_deg: f64::NEG_INFINITY,
+                    max_deg: f64::INFINITY,
+                },
+                |a| Limits {
+                    min_deg: a.min_deg,
+                    max_deg: a.max_deg,
+                },
+            )
+    }
+
+    fn device(&self, kind: DeviceKind) -> Result<&Device, DeviceError> {
+        self.profile
+            .device(kind)
+            .ok_or_else(|| DeviceError::Unsupported {
+                device: kind.name().to_string(),
+                op: "any".to_string(),
+            })
+    }
+
+    fn op(&self, kind: DeviceKind, name: &str) -> Result<(&Device, &Op), DeviceError> {
+        let d = self.device(kind)?;
+        let op = d.op(name).ok_or_else(|| DeviceError::Unsupported {
+            device: kind.name().to_string(),
+            op: name.to_string(),
+        })?;
+        Ok((d, op))
+    }
+
+    /// Run one operation with the profile's retries; returns the reply line, if any.
+    async fn run(
+        &mut self,
+        kind: DeviceKind,
+        op_name: &str,
+        op: &Op,
+        axis_code: &str,
+        value: &str,
+        extra_timeout: Duration,
+    ) -> Result<Option<String>, DeviceError> {
+        let device = self.device(kind)?.clone();
+        let retries = op.retries.unwrap_or(device.retries);
+        let timeout =
+            Duration::from_millis(op.timeout_ms.unwrap_or(device.timeout_ms)) + extra_timeout;
+        let text = op.send.render(axis_code, value);
+        let mut attempt = 0;
+        loop {
+            match self.attempt(&device, op_name, op, &text, timeout).await {
+                Ok(r) => return Ok(r),
+                Err(e) if e.is_transient() && attempt < retries => {
+                    attempt += 1;
+                    tracing::warn!(device = kind.name(), op = op_name, attempt, error = %e, "retrying");
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    async fn attempt(
+        &mut self,
+        device: &Device,
+        op_name: &str,
+        op: &Op,
+        text: &str,
+        timeout: Duration,
+    ) -> Result<Option<String>, DeviceError> {
+        let dname = device.kind.name();
+        let spec = &self.profile.ports[&device.port];
+        let terminator = op
+            .terminator
+            .clone()
+            .unwrap_or_else(|| spec.write_terminator.clone());
+        let acked = op.ack.unwrap_or(device.ack_reply.is_some());
+        let matcher = Matcher {
+            reply: op.reply.as_ref(),
+            ack: if acked {
+                device.ack_reply.as_ref()
+            } else {
+                None
+            },
+            error: device.error_reply.as_ref(),
+            ignore: device.ignore_reply.as_ref(),
+        };
+        let port = self
+            .ports
+            .get_mut(&device.port)
+            .ok_or_else(|| DeviceError::Disconnected {
+                device: dname.to_string(),
+            })?;
+        let ex = Exchange {
+            device: dname,
+            op: op_name,
+            text,
+            terminator: &terminator,
+            matcher,
+            timeout,
+        };
+        let result = port.exchange(&ex).await;
+        let has_reply = op.reply.is_some();
+        match result {
+            Ok(reply) => {
+                let check = match device.error_check {
+                    ErrorCheck::Never => false,
+                    ErrorCheck::AfterSet => !has_reply,
+                    ErrorCheck::Always => true,
+                };
+                if check {
+                    self.check_errors(device, op_name).await?;
+                }
+                Ok(reply)
+            }
+            Err(ExchangeError::Timeout) if device.error_check != ErrorCheck::Never => {
+                // A query that got no answer: ask the error queue why (SCPI devices answer a
+                // failed query with silence and an error-queue entry).
+                self.check_errors(device, op_name).await?;
+                Err(DeviceError::Timeout {
+                    device: dname.to_string(),
+                    op: op_name.to_string(),
+                    after_ms: timeout.as_millis() as u64,
+                })
+            }
+            Err(e) => Err(to_device_error(dname, op_name, timeout, e, Some(device))),
+        }
+    }
+
+    /// Read the error queue; the first nonzero entry becomes a [`DeviceError::Device`] (the
+    /// queue is drained, up to 16 entries).
+    async fn check_errors(&mut self, device: &Device, op_name: &str) -> Result<(), DeviceError> {
+        let Some(q) = &device.error_query else {
+            return Ok(());
+        };
+        let dname = device.kind.name();
+        let spec = &self.profile.ports[&device.port];
+        let terminator = q
+            .terminator
+            .clone()
+            .unwrap_or_else(|| spec.write_terminator.clone());
+        let timeout = Duration::from_millis(q.timeout_ms.unwrap_or(device.timeout_ms));
+        let text = q.send.render("", "");
+        let port = self
+            .ports
+            .get_mut(&device.port)
+            .ok_or_else(|| DeviceError::Disconnected {
+                device: dname.to_string(),
+            })?;
+        let mut first: Option<(i64, String)> = None;
+        for _ in 0..16 {
+            let ex = Exchange {
+                device: dname,
+                op: "error_query",
+                text: &text,
+                terminator: &terminator,
+                matcher: Matcher {
+                    reply: q.reply.as_ref(),
+                    ..Default::default()
+                },
+                timeout,
+            };
+            let line = match port.exchange(&ex).await {
+                Ok(Some(l)) => l,
+                Ok(None) => String::new(),
+                Err(e) => return Err(to_device_error(dname, op_name, timeout, e, Some(device))),
+            };
+            let Some(re) = &q.reply else { break };
+            let Some(c) = re.captures(&line) else { break };
+            let code = c
+                .name("code")
+                .and_then(|g| parse_number(g.as_str()))
+                .map(|v| v as i64);
+            let Some(code) = code else {
+                return Err(DeviceError::Garbled {
+                    device: dname.to_string(),
+                    op: "error_query".into(),
+                    reply: line,
+                });
+            };
+            if code == device.no_error_code {
+                break;
+            }
+            let message = c
+                .name("message")
+                .map(|g| g.as_str().to_string())
+                .filter(|m| !m.is_empty())
+                .or_else(|| device.error_messages.get(&code.to_string()).cloned())
+                .unwrap_or_else(|| line.clone());
+            if first.is_none() {
+                first = Some((code, message));
+            }
+        }
+        match first {
+            None => Ok(()),
+            Some((code, message)) => Err(DeviceError::Device {
+                device: dname.to_string(),
+                op: op_name.to_string(),
+                code,
+                message,
+            }),
+        }
+    }
+
+    /// Wait until the device's `done` query reports completion, then its `settle_ms`.
+    async fn wait_done(&mut self, kind: DeviceKind) -> Result<(), DeviceError> {
+        let device = self.device(kind)?.clone();
+        let Some(done) = &device.done else {
+            return Ok(());
+        };
+        let start = Instant::now();
+        let limit = Duration::from_millis(done.settle_timeout_ms);
+        loop {
+            let reply = self
+                .run(kind, "done", &done.op, "", "", Duration::ZERO)
+                .await?
+                .unwrap_or_default();
+            if done.done_when.is_match(&reply) {
+                break;
+            }
+            if start.elapsed() >= limit {
+                return Err(DeviceError::Timeout {
+                    device: kind.name().to_string(),
+                    op: "done".into(),
+                    after_ms: done.settle_timeout_ms,
+                });
+            }
+            tokio::time::sleep(Duration::from_millis(done.poll_interval_ms.max(1))).await;
+        }
+        if device.settle_ms > 0 {
+            tokio::time::sleep(Duration::from_millis(device.settle_ms)).await;
+        }
+        Ok(())
+    }
+
+    /// Wait until the goniometer has stopped (its `done` query).
+    pub async fn wait_settled(&mut self) -> Result<(), DeviceError> {
+        self.wait_done(DeviceKind::Goniometer).await
+    }
+
+    fn check_limits(&self, axis: Axis, deg: f64) -> Result<Option<String>, DeviceError> {
+        let g = self.device(DeviceKind::Goniometer)?;
+        let spec = g.axes.get(&axis).ok_or_else(|| DeviceError::Unsupported {
+            device: "goniometer".into(),
+            op: format!("move {axis}"),
+        })?;
+        let lim = Limits {
+            min_deg: spec.min_deg,
+            max_deg: spec.max_deg,
+        };
+        let within = match spec.code {
+            Some(_) => lim.contains(deg),
+            // A fixed axis "moves" only to where it is.
+            None => deg.is_finite() && (deg - spec.min_deg).abs() <= 1e-9,
+        };
+        if !within {
+            return Err(DeviceError::Limit {
+                axis,
+                requested: deg,
+                min: lim.min_deg,
+                max: lim.max_deg,
+            });
+        }
+        Ok(spec.code.clone())
+    }
+
+    /// Start a move of `axis` to `deg` without waiting for it to finish. The soft limits are
+    /// checked first: outside them, [`DeviceError::Limit`] and nothing is written.
+    pub async fn start_move(&mut self, axis: Axis, deg: f64) -> Result<(), DeviceError> {
+        let Some(code) = self.check_limits(axis, deg)? else {
+            return Ok(()); // fixed axis, already there
+        };
+        let (_, op) = self.op(DeviceKind::Goniometer, "move")?;
+        let op = op.clone();
+        let value = format!("{:.*}", op.precision, deg);
+        self.run(
+            DeviceKind::Goniometer,
+            "move",
+            &op,
+            &code,
+            &value,
+            Duration::ZERO,
+        )
+        .await?;
+        Ok(())
+    }
+
+    /// Move `axis` to `deg` and (if the profile's move has `wait_done`) wait until it has
+    /// settled. The soft limits are checked first: outside them, [`DeviceError::Limit`] and
+    /// nothing is written to the port.
+    pub async fn move_axis(&mut self, axis: Axis, deg: f64) -> Result<(), DeviceError> {
+        self.start_move(axis, deg).await?;
+        let (_, op) = self.op(DeviceKind::Goniometer, "move")?;
+        if op.wait_done {
+            self.wait_settled().await?;
+        }
+        Ok(())
+    }
+
+    /// Move several axes (all limits are checked before anything is written), then wait once.
+    pub async fn move_to(&mut self, targets: &[(Axis, f64)]) -> Result<(), DeviceError> {
+        for &(axis, deg) in targets {
+            self.check_limits(axis, deg)?;
+        }
+        for &(axis, deg) in targets {
+            self.start_move(axis, deg).await?;
+        }
+        let (_, op) = self.op(DeviceKind::Goniometer, "move")?;
+        if op.wait_done {
+            self.wait_settled().await?;
+        }
+        Ok(())
+    }
+
+    /// The position of `axis`, degrees (a fixed axis reports its fixed value).
+    pub async fn position(&mut self, axis: Axis) -> Result<f64, DeviceError> {
+        let g = self.device(DeviceKind::Goniometer)?;
+        let spec = g
+            .axes
+            .get(&axis)
+            .cloned()
+            .ok_or_else(|| DeviceError::Unsupported {
+                device: "goniometer".into(),
+                op: format!("position {axis}"),
+            })?;
+        let Some(code) = spec.code else {
+            return Ok(spec.min_deg);
+        };
+        let (_, op) = self.op(DeviceKind::Goniometer, "position")?;
+        let op = op.clone();
+        let line = self
+            .run(
+                DeviceKind::Goniometer,
+                "position",
+                &op,
+                &code,
+                "",
+                Duration::ZERO,
+            )
+            .await?
+            .unwrap_or_default();
+        number_from(&op, &line, Some(axis.name()), "goniometer", "position")
+    }
+
+    /// All four positions.
+    pub async fn positions(&mut self) -> Result<Positions, DeviceError> {
+        let mut p = Positions::default();
+        for axis in Axis::ALL {
+            p.set(axis, self.position(axis).await?);
+        }
+        Ok(p)
+    }
+
+    /// Home `axis` (and wait, if the profile's home has `wait_done`).
+    pub async fn home(&mut self, axis: Axis) -> Result<(), DeviceError> {
+        let g = self.device(DeviceKind::Goniometer)?;
+        let Some(code) = g.axes.get(&axis).and_then(|a| a.code.clone()) else {
+            return Ok(());
+        };
+        let (_, op) = self.op(DeviceKind::Goniometer, "home")?;
+        let op = op.clone();
+        self.run(
+            DeviceKind::Goniometer,
+            "home",
+            &op,
+            &code,
+            "",
+            Duration::ZERO,
+        )
+        .await?;
+        if op.wait_done {
+            self.wait_settled().await?;
+        }
+        Ok(())
+    }
+
+    /// Set the wavelength (nm), checked against the constants' range first.
+    pub async fn set_wavelength(&mut self, nm: f64) -> Result<(), DeviceError> {
+        let c = &self.profile.constants;
+        if !(nm.is_finite() && nm >= c.wavelength_min_nm && nm <= c.wavelength_max_nm) {
+            return Err(DeviceError::OutOfRange {
+                quantity: "wavelength_nm",
+                requested: nm,
+                min: c.wavelength_min_nm,
+                max: c.wavelength_max_nm,
+            });
+        }
+        let (_, op) = self.op(DeviceKind::Wavelength, "set")?;
+        let op = op.clone();
+        let value = format!("{:.*}", op.precision, nm);
+        self.run(
+            DeviceKind::Wavelength,
+            "set",
+            &op,
+            "",
+            &value,
+            Duration::ZERO,
+        )
+        .await?;
+        if op.wait_done {
+            self.wait_done(DeviceKind::Wavelength).await?;
+        }
+        Ok(())
+    }
+
+    /// The wavelength, nm.
+    pub async fn wavelength(&mut self) -> Result<f64, DeviceError> {
+        let (_, op) = self.op(DeviceKind::Wavelength, "get")?;
+        let op = op.clone();
+        let line = self
+            .run(DeviceKind::Wavelength, "get", &op, "", "", Duration::ZERO)
+            .await?
+            .unwrap_or_default();
+        number_from(&op, &line, None, "wavelength", "get")
+    }
+
+    async fn set_enum(&mut self, kind: DeviceKind, key: &str) -> Result<(), DeviceError> {
+        let (dev, op) = self.op(kind, "set")?;
+        let value = dev
+            .values
+            .get(key)
+            .cloned()
+            .ok_or_else(|| DeviceError::Unsupported {
+                device: kind.name().to_string(),
+                op: format!("set {key}"),
+            })?;
+        let op = op.clone();
+        self.run(kind, "set", &op, "", &value, Duration::ZERO)
+            .await?;
+        if op.wait_done {
+            self.wait_done(kind).await?;
+        }
+        Ok(())
+    }
+
+    async fn get_enum(&mut self, kind: DeviceKind) -> Result<String, DeviceError> {
+        let (dev, op) = self.op(kind, "get")?;
+        let values = dev.values.clone();
+        let op = op.clone();
+        let line = self
+            .run(kind, "get", &op, "", "", Duration::ZERO)
+            .await?
+            .unwrap_or_default();
+        let text = op
+            .reply
+            .as_ref()
+            .and_then(|re| capture(re, &line, None))
+            .unwrap_or(&line)
+            .trim()
+            .to_string();
+        values
+            .iter()
+            .find(|(_, v)| v.eq_ignore_ascii_case(&text))
+            .map(|(k, _)| k.clone())
+            .ok_or(DeviceError::Garbled {
+                device: kind.name().to_string(),
+                op: "get".into(),
+                reply: line,
+            })
+    }
+
+    /// Set the analyzer (s, p, or none = [`Polarization::Unpolarized`]).
+    pub async fn set_analyzer(&mut self, a: Polarization) -> Result<(), DeviceError> {
+        self.set_enum(DeviceKind::Analyzer, pol_key(a)).await?;
+        self.analyzer = Some(a);
+        Ok(())
+    }
+
+    /// The analyzer setting as the device reports it.
+    pub async fn analyzer(&mut self) -> Result<Polarization, DeviceError> {
+        let k = self.get_enum(DeviceKind::Analyzer).await?;
+        let a = match k.as_str() {
+            "s" => Polarization::S,
+            "p" => Polarization::P,
+            _ => Polarization::Unpolarized,
+        };
+        self.analyzer = Some(a);
+        Ok(a)
+    }
+
+    /// Open or close the shutter.
+    pub async fn set_shutter(&mut self, open: bool) -> Result<(), DeviceError> {
+        self.set_enum(DeviceKind::Shutter, if open { "open" } else { "closed" })
+            .await?;
+        self.shutter_open = Some(open);
+        Ok(())
+    }
+
+    /// Whether the shutter is open, as the device reports it.
+    pub async fn shutter(&mut self) -> Result<bool, DeviceError> {
+        let open = self.get_enum(DeviceKind::Shutter).await? == "open";
+        self.shutter_open = Some(open);
+        Ok(open)
+    }
+
+    /// Set the detector's integration time (ms) and number of averages per reading.
+    pub async fn configure_detector(
+        &mut self,
+        integration_ms: f64,
+        averages: u32,
+    ) -> Result<(), DeviceError> {
+        let d = self.device(DeviceKind::Detector)?;
+        if !(integration_ms.is_finite()
+            && integration_ms >= d.integration_min_ms
+            && integration_ms <= d.integration_max_ms)
+        {
+            return Err(DeviceError::OutOfRange {
+                quantity: "integration_ms",
+                requested: integration_ms,
+                min: d.integration_min_ms,
+                max: d.integration_max_ms,
+            });
+        }
+        if averages < 1 || averages > d.averages_max {
+            return Err(DeviceError::OutOfRange {
+                quantity: "averages",
+                requested: f64::from(averages),
+                min: 1.0,
+                max: f64::from(d.averages_max),
+            });
+        }
+        let set_int = d.op("set_integration").cloned();
+        let set_avg = d.op("set_averages").cloned();
+        if let Some(op) = set_int {
+            let v = format!("{:.*}", op.precision, integration_ms);
+            self.run(
+                DeviceKind::Detector,
+                "set_integration",
+                &op,
+                "",
+                &v,
+                Duration::ZERO,
+            )
+            .await?;
+        } else {
+            return Err(DeviceError::Unsupported {
+                device: "detector".into(),
+                op: "set_integration".into(),
+            });
+        }
+        if let Some(op) = set_avg {
+            let v = averages.to_string();
+            self.run(
+                DeviceKind::Detector,
+                "set_averages",
+                &op,
+                "",
+                &v,
+                Duration::ZERO,
+            )
+            .await?;
+        } else if averages != 1 {
+            return Err(DeviceError::Unsupported {
+                device: "detector".into(),
+                op: "set_averages".into(),
+            });
+        }
+        self.integration_ms = Some(integration_ms);
+        self.averages = Some(averages);
+        Ok(())
+    }
+
+    /// One detector reading. The timeout is the profile's plus integration time × averages.
+    pub async fn read_detector(&mut self) -> Result<f64, DeviceError> {
+        let (_, op) = self.op(DeviceKind::Detector, "read")?;
+        let op = op.clone();
+        let acq_ms = self.integration_ms.unwrap_or(0.0) * f64::from(self.averages.unwrap_or(1));
+        let extra = Duration::from_secs_f64((acq_ms / 1000.0).clamp(0.0, 86_400.0));
+        let line = self
+            .run(DeviceKind::Detector, "read", &op, "", "", extra)
+            .await?
+            .unwrap_or_default();
+        number_from(&op, &line, None, "detector", "read")
+    }
+
+    /// Positions, wavelength, analyzer, shutter (each as far as the profile can query it).
+    pub async fn status(&mut self) -> Result<InstrumentStatus, DeviceError> {
+        let positions = match self.profile.device(DeviceKind::Goniometer) {
+            Some(g) if g.op("position").is_some() || g.axes.values().all(|a| a.code.is_none()) => {
+                Some(self.positions().await?)
+            }
+            _ => None,
+        };
+        let has = |p: &Profile, k: DeviceKind| p.device(k).is_some_and(|d| d.op("get").is_some());
+        let wavelength_nm = if has(&self.profile, DeviceKind::Wavelength) {
+            Some(self.wavelength().await?)
+        } else {
+            None
+        };
+        let analyzer = if has(&self.profile, DeviceKind::Analyzer) {
+            Some(self.analyzer().await?)
+        } else {
+            self.analyzer
+        };
+        let shutter_open = if has(&self.profile, DeviceKind::Shutter) {
+            Some(self.shutter().await?)
+        } else {
+            self.shutter_open
+        };
+        Ok(InstrumentStatus {
+            positions,
+            wavelength_nm,
+            analyzer,
+            shutter_open,
+            integration_ms: self.integration_ms,
+            averages: self.averages,
+        })
+    }
+}
+
+fn number_from(
+    op: &Op,
+    line: &str,
+    preferred: Option<&str>,
+    device: &str,
+    op_name: &str,
+) -> Result<f64, DeviceError> {
+    op.reply
+        .as_ref()
+        .and_then(|re| capture(re, line, preferred))
+        .and_then(parse_number)
+        .ok_or_else(|| DeviceError::Garbled {
+            device: device.to_string(),
+            op: op_name.to_string(),
+            reply: line.to_string(),
+        })
+}
+
+fn to_device_error(
+    device: &str,
+    op: &str,
+    timeout: Duration,
+    e: ExchangeError,
+    dev: Option<&Device>,
+) -> DeviceError {
+    match e {
+        ExchangeError::Timeout => DeviceError::Timeout {
+            device: device.to_string(),
+            op: op.to_string(),
+            after_ms: timeout.as_millis() as u64,
+        },
+        ExchangeError::Garbled(reply) => DeviceError::Garbled {
+            device: device.to_string(),
+            op: op.to_string(),
+            reply,
+        },
+        ExchangeError::Device {
+            code,
+            message,
+            line,
+        } => {
+            let message = if !message.is_empty() {
+                message
+            } else {
+                dev.and_then(|d| {
+                    d.error_messages
+                        .get(&line)
+                        .or_else(|| d.error_messages.get(&code.to_string()))
+                        .cloned()
+                })
+                .map_or(line.clone(), |m| format!("{line}: {m}"))
+            };
+            DeviceError::Device {
+                device: device.to_string(),
+                op: op.to_string(),
+                code,
+                message,
+            }
+        }
+        ExchangeError::Other(e) => e,
+    }
+}

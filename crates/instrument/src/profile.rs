@@ -1,0 +1,1355 @@
+//! Instrument profiles: the TOML file that maps every operation of every device to the text
+//! a lab's controllers understand. See `docs/instrument-protocol.md` for the format; the
+//! built-in [`Profile::default_sim`] is `profiles/default.toml`.
+//!
+//! Parsing happens in two steps. The `toml` crate deserializes the text into plain structs
+//! (unknown keys and wrong types are errors, with their line and column); then every value is
+//! checked and compiled (regular expressions, command templates, limits, port references),
+//! and each error names its dotted key path and line.
+
+use crate::error::ProfileError;
+use regex::Regex;
+use serde::Deserialize;
+use specula_protocol::Axis;
+use std::collections::BTreeMap;
+use std::fmt;
+use toml::Spanned;
+
+/// The devices an instrument may have. Each maps to one `[devices.NAME]` table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum DeviceKind {
+    /// The four-axis goniometer (θi, φi, θr, φr).
+    Goniometer,
+    /// The wavelength selector (monochromator or filter wheel).
+    Wavelength,
+    /// The analyzer on the reflected beam (s, p, none).
+    Analyzer,
+    /// The shutter in the source beam.
+    Shutter,
+    /// The detector (InGaAs: integration time, averaging, read).
+    Detector,
+}
+
+impl DeviceKind {
+    /// Every device kind.
+    pub const ALL: [DeviceKind; 5] = [
+        DeviceKind::Goniometer,
+        DeviceKind::Wavelength,
+        DeviceKind::Analyzer,
+        DeviceKind::Shutter,
+        DeviceKind::Detector,
+    ];
+
+    /// The table name under `[devices]`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Goniometer => "goniometer",
+            Self::Wavelength => "wavelength",
+            Self::Analyzer => "analyzer",
+            Self::Shutter => "shutter",
+            Self::Detector => "detector",
+        }
+    }
+
+    /// The operations (sub-tables) this device accepts, and whether each is required.
+    fn ops(self) -> &'static [(&'static str, bool)] {
+        match self {
+            Self::Goniometer => &[("move", true), ("position", false), ("home", false)],
+            Self::Wavelength | Self::Analyzer | Self::Shutter => &[("set", true), ("get", false)],
+            Self::Detector => &[
+                ("read", true),
+                ("set_integration", false),
+                ("set_averages", false),
+            ],
+        }
+    }
+}
+
+impl fmt::Display for DeviceKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Instrument constants from the `[constants]` table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Constants {
+    /// Ω_r, the detector's solid angle in sr (Eq. (1)).
+    pub omega_r_sr: f64,
+    /// The goniometer's angular resolution in degrees (the paper's 2′ = 0.0333°).
+    pub angular_resolution_deg: f64,
+    /// The shortest wavelength the selector accepts, nm.
+    pub wavelength_min_nm: f64,
+    /// The longest wavelength the selector accepts, nm.
+    pub wavelength_max_nm: f64,
+    /// Free-text description of the detector.
+    pub detector: String,
+    /// Free-text description of the light source.
+    pub source: String,
+}
+
+/// Parity of a serial port.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Parity {
+    /// No parity bit.
+    None,
+    /// Odd parity.
+    Odd,
+    /// Even parity.
+    Even,
+}
+
+/// Flow control of a serial port.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlowControl {
+    /// None.
+    None,
+    /// XON/XOFF.
+    Software,
+    /// RTS/CTS.
+    Hardware,
+}
+
+/// One serial port from `[ports.NAME]`.
+#[derive(Clone, Debug)]
+pub struct PortSpec {
+    /// Device path (`/dev/ttyUSB0`, `/dev/serial/by-id/…`, a simulator's pty).
+    pub path: String,
+    /// Baud rate.
+    pub baud: u32,
+    /// Data bits, 5–8.
+    pub data_bits: u8,
+    /// Parity.
+    pub parity: Parity,
+    /// Stop bits, 1 or 2.
+    pub stop_bits: u8,
+    /// Flow control.
+    pub flow_control: FlowControl,
+    /// Appended to every command (unless the operation overrides it).
+    pub write_terminator: String,
+    /// Ends every reply line.
+    pub read_terminator: String,
+    /// Wait this long after opening before the first command (controllers that reset on open).
+    pub open_delay_ms: u64,
+    /// Quiet time that ends a resynchronization after a timeout or a cancelled exchange.
+    pub resync_quiet_ms: u64,
+    /// Commands sent once after opening, without waiting for a reply.
+    pub on_open: Vec<String>,
+    /// The identification query (`*IDN?`, `$I`).
+    pub identify: Option<Op>,
+}
+
+/// A command template: literal text with `{axis}` and `{value}` placeholders
+/// (`{{` and `}}` are literal braces).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Template {
+    parts: Vec<Part>,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+enum Part {
+    Lit(String),
+    Axis,
+    Value,
+}
+
+impl Template {
+    /// Parse a template; `allowed` lists the placeholders this operation may use.
+    pub fn parse(text: &str, allowed: &[&str]) -> Result<Template, String> {
+        let mut parts = Vec::new();
+        let mut lit = String::new();
+        let mut chars = text.chars().peekable();
+        while let Some(c) = chars.next() {
+            match c {
+                '{' if chars.peek() == Some(&'{') => {
+                    chars.next();
+                    lit.push('{');
+                }
+                '}' if chars.peek() == Some(&'}') => {
+                    chars.next();
+                    lit.push('}');
+                }
+                '{' => {
+                    let mut name = String::new();
+                    let mut closed = false;
+                    for c in chars.by_ref() {
+                        if c == '}' {
+                            closed = true;
+                            break;
+                        }
+                        name.push(c);
+                    }
+                    if !closed {
+                        return Err(format!("unclosed placeholder `{{{name}` in \"{text}\""));
+                    }
+                    if !allowed.contains(&name.as_str()) {
+                        let allowed = if allowed.is_empty() {
+                            "none".to_string()
+                        } else {
+                            allowed
+                                .iter()
+                                .map(|a| format!("{{{a}}}"))
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        };
+                        return Err(format!(
+                            "unknown placeholder `{{{name}}}` (this operation allows {allowed})"
+                        ));
+                    }
+                    if !lit.is_empty() {
+                        parts.push(Part::Lit(std::mem::take(&mut lit)));
+                    }
+                    parts.push(if name == "axis" {
+                        Part::Axis
+                    } else {
+                        Part::Value
+                    });
+                }
+                '}' => return Err(format!("unmatched `}}` in \"{text}\" (write `}}}}`)")),
+                c => lit.push(c),
+            }
+        }
+        if !lit.is_empty() {
+            parts.push(Part::Lit(lit));
+        }
+        Ok(Template { parts })
+    }
+
+    /// The command text with the placeholders filled in.
+    pub fn render(&self, axis: &str, value: &str) -> String {
+        let mut out = String::new();
+        for p in &self.parts {
+            match p {
+                Part::Lit(s) => out.push_str(s),
+                Part::Axis => out.push_str(axis),
+                Part::Value => out.push_str(value),
+            }
+        }
+        out
+    }
+}
+
+/// One operation: the command to send and what to expect back.
+#[derive(Clone, Debug)]
+pub struct Op {
+    /// The dotted key of this operation in the profile (for messages).
+    pub key: String,
+    /// The command template.
+    pub send: Template,
+    /// Overrides the port's write terminator (e.g. `""` for GRBL's real-time `?`).
+    pub terminator: Option<String>,
+    /// The reply line to wait for; `None`: the command has no reply.
+    pub reply: Option<Regex>,
+    /// Overrides the device's per-attempt timeout.
+    pub timeout_ms: Option<u64>,
+    /// Overrides the device's retry count.
+    pub retries: Option<u32>,
+    /// Decimal places of `{value}`.
+    pub precision: usize,
+    /// Wait for the device's `done` query after this command.
+    pub wait_done: bool,
+    /// Whether the command is acknowledged by the device's `ack_reply` line (default: yes if
+    /// the device has an `ack_reply`).
+    pub ack: Option<bool>,
+}
+
+/// The device's completion query: repeated until a reply matches `done_when`.
+#[derive(Clone, Debug)]
+pub struct DoneOp {
+    /// The query itself.
+    pub op: Op,
+    /// A reply matching this means "done"; any other valid reply means "busy, ask again".
+    pub done_when: Regex,
+    /// Pause between two busy replies.
+    pub poll_interval_ms: u64,
+    /// Give up after this long in total.
+    pub settle_timeout_ms: u64,
+}
+
+/// When to read the device's error queue.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ErrorCheck {
+    /// Never.
+    Never,
+    /// After every command that has no reply (set commands), and after a query timed out.
+    AfterSet,
+    /// After every command.
+    Always,
+}
+
+/// One goniometer axis from `[devices.goniometer.axes.NAME]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisSpec {
+    /// The axis's name in commands (`{axis}`); `None` for an axis that is not motorized.
+    pub code: Option<String>,
+    /// Soft limit minimum, degrees.
+    pub min_deg: f64,
+    /// Soft limit maximum, degrees.
+    pub max_deg: f64,
+}
+
+/// One device from `[devices.NAME]`.
+#[derive(Clone, Debug)]
+pub struct Device {
+    /// Which device.
+    pub kind: DeviceKind,
+    /// The port it is on (a key of [`Profile::ports`]).
+    pub port: String,
+    /// Per-attempt timeout.
+    pub timeout_ms: u64,
+    /// Retries after a timeout or a garbled reply.
+    pub retries: u32,
+    /// When to read the error queue.
+    pub error_check: ErrorCheck,
+    /// The error-queue query; its reply has a `code` group (and optionally `message`).
+    pub error_query: Option<Op>,
+    /// The error code that means "no error".
+    pub no_error_code: i64,
+    /// An inline error reply (GRBL `error:N`); has a `code` group.
+    pub error_reply: Option<Regex>,
+    /// The acknowledgement line that ends every command's reply (GRBL `ok`).
+    pub ack_reply: Option<Regex>,
+    /// Lines to skip (banners, `[MSG:…]`).
+    pub ignore_reply: Option<Regex>,
+    /// Messages for error codes or whole error lines.
+    pub error_messages: BTreeMap<String, String>,
+    /// The completion query.
+    pub done: Option<DoneOp>,
+    /// Extra settling pause after `done`.
+    pub settle_ms: u64,
+    /// The operations by name (`move`, `position`, `set`, `read`, …).
+    pub ops: BTreeMap<String, Op>,
+    /// Goniometer axes.
+    pub axes: BTreeMap<Axis, AxisSpec>,
+    /// Enumerated values (`s`/`p`/`none`, `open`/`closed`) → command text.
+    pub values: BTreeMap<String, String>,
+    /// Detector: shortest integration time, ms.
+    pub integration_min_ms: f64,
+    /// Detector: longest integration time, ms.
+    pub integration_max_ms: f64,
+    /// Detector: most averages.
+    pub averages_max: u32,
+}
+
+impl Device {
+    /// The operation `name`, if the profile defines it.
+    pub fn op(&self, name: &str) -> Option<&Op> {
+        self.ops.get(name)
+    }
+}
+
+/// A parsed, validated instrument profile.
+#[derive(Clone, Debug)]
+pub struct Profile {
+    /// Display name (`[profile] name`).
+    pub name: String,
+    /// Free text (`[profile] description`).
+    pub description: String,
+    /// Where the profile came from (the `source_name` it was parsed with).
+    pub source: String,
+    /// Instrument constants.
+    pub constants: Constants,
+    /// Serial ports by name.
+    pub ports: BTreeMap<String, PortSpec>,
+    /// Devices.
+    pub devices: BTreeMap<DeviceKind, Device>,
+}
+
+/// The text of the built-in default profile (`profiles/default.toml`).
+pub const DEFAULT_PROFILE_TOML: &str = include_str!("../profiles/default.toml");
+/// The text of the example GRBL profile (`profiles/grbl.toml`).
+pub const GRBL_PROFILE_TOML: &str = include_str!("../profiles/grbl.toml");
+
+impl Profile {
+    /// Parse and validate a profile. `source_name` (usually the file path) prefixes every
+    /// error message.
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Profile, ProfileError> {
+        let raw: RawProfile = toml::from_str(text).map_err(|e| {
+            let pos = e.span().map(|s| line_col(text, s.start));
+            let context = e
+                .span()
+                .and_then(|s| text.get(s.clone()))
+                .map(|s| s.lines().next().unwrap_or("").trim().to_string())
+                .unwrap_or_default();
+            let mut message = e.message().trim().to_string();
+            // Name the key where the context tells it: a table header (`[devices.detector]`:
+            // a missing field of that table) or a key (`retires = 2`: an unknown field).
+            let key =
+                if let Some(inner) = context.strip_prefix('[').and_then(|c| c.strip_suffix(']')) {
+                    inner.trim_matches(['[', ']', ' ']).to_string()
+                } else if message.starts_with("unknown field") {
+                    context.split(['=', ' ']).next().unwrap_or("").to_string()
+                } else {
+                    String::new()
+                };
+            if key.is_empty() && !context.is_empty() && context.len() <= 80 {
+                message = format!("{message} (at `{context}`)");
+            }
+            ProfileError::new(source_name, key, pos, message)
+        })?;
+        Validator {
+            text,
+            source: source_name,
+        }
+        .profile(raw)
+    }
+
+    /// Read and parse a profile file.
+    pub fn from_file(path: &std::path::Path) -> Result<Profile, ProfileError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ProfileError::new(&name, "", None, format!("cannot read: {e}")))?;
+        Self::from_toml_str(&text, &name)
+    }
+
+    /// The built-in default profile: the simulator's SCPI dialect, every device on one port.
+    pub fn default_sim() -> Profile {
+        Self::from_toml_str(DEFAULT_PROFILE_TOML, "profiles/default.toml")
+            .expect("the built-in default profile is valid (checked by the crate's tests)")
+    }
+
+    /// The example GRBL profile: the goniometer on a GRBL-style motion controller (port
+    /// `motion`), the optics on a SCPI port (`optics`).
+    pub fn example_grbl() -> Profile {
+        Self::from_toml_str(GRBL_PROFILE_TOML, "profiles/grbl.toml")
+            .expect("the built-in GRBL profile is valid (checked by the crate's tests)")
+    }
+
+    /// The device `kind`, if the profile has it.
+    pub fn device(&self, kind: DeviceKind) -> Option<&Device> {
+        self.devices.get(&kind)
+    }
+
+    /// Point port `name` at `path` (e.g. a simulator's pty).
+    pub fn set_port_path(&mut self, name: &str, path: &str) -> Result<(), ProfileError> {
+        match self.ports.get_mut(name) {
+            Some(p) => {
+                p.path = path.to_string();
+                Ok(())
+            }
+            None => Err(ProfileError::new(
+                &self.source,
+                format!("ports.{name}"),
+                None,
+                "no such port",
+            )),
+        }
+    }
+
+    /// Set the per-attempt timeout and retry count of every device and every operation
+    /// (handy in tests; the `done` queries keep their own, longer timeouts).
+    pub fn set_timeouts(&mut self, timeout_ms: u64, retries: u32) {
+        for d in self.devices.values_mut() {
+            d.timeout_ms = timeout_ms;
+            d.retries = retries;
+            for op in d.ops.values_mut() {
+                op.timeout_ms = None;
+                op.retries = None;
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The raw TOML shape.
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawProfile {
+    profile: RawMeta,
+    constants: Spanned<RawConstants>,
+    ports: Spanned<BTreeMap<String, Spanned<RawPort>>>,
+    devices: Spanned<RawDevices>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMeta {
+    name: String,
+    #[serde(default)]
+    description: String,
+    #[serde(default = "one")]
+    format: Spanned<u32>,
+}
+
+fn one() -> Spanned<u32> {
+    Spanned::new(0..0, 1)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawConstants {
+    omega_r_sr: Spanned<f64>,
+    angular_resolution_deg: Spanned<f64>,
+    wavelength_min_nm: Spanned<f64>,
+    wavelength_max_nm: Spanned<f64>,
+    #[serde(default)]
+    detector: String,
+    #[serde(default)]
+    source: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPort {
+    path: String,
+    #[serde(default)]
+    baud: Option<Spanned<u32>>,
+    #[serde(default)]
+    data_bits: Option<Spanned<u8>>,
+    #[serde(default)]
+    parity: Option<Spanned<String>>,
+    #[serde(default)]
+    stop_bits: Option<Spanned<u8>>,
+    #[serde(default)]
+    flow_control: Option<Spanned<String>>,
+    #[serde(default)]
+    write_terminator: Option<String>,
+    #[serde(default)]
+    read_terminator: Option<Spanned<String>>,
+    #[serde(default)]
+    open_delay_ms: u64,
+    #[serde(default)]
+    resync_quiet_ms: Option<u64>,
+    #[serde(default)]
+    on_open: Vec<String>,
+    #[serde(default)]
+    identify: Option<Spanned<RawOp>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDevices {
+    goniometer: Option<Spanned<RawDevice>>,
+    wavelength: Option<Spanned<RawDevice>>,
+    analyzer: Option<Spanned<RawDevice>>,
+    shutter: Option<Spanned<RawDevice>>,
+    detector: Option<Spanned<RawDevice>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDevice {
+    port: Spanned<String>,
+    timeout_ms: Option<u64>,
+    retries: Option<u32>,
+    error_check: Option<Spanned<String>>,
+    error_query: Option<Spanned<RawOp>>,
+    no_error_code: Option<i64>,
+    error_reply: Option<Spanned<String>>,
+    ack_reply: Option<Spanned<String>>,
+    ignore_reply: Option<Spanned<String>>,
+    #[serde(default)]
+    error_messages: BTreeMap<String, String>,
+    done: Option<Spanned<RawOp>>,
+    #[serde(default)]
+    settle_ms: u64,
+    #[serde(rename = "move")]
+    move_: Option<Spanned<RawOp>>,
+    position: Option<Spanned<RawOp>>,
+    home: Option<Spanned<RawOp>>,
+    set: Option<Spanned<RawOp>>,
+    get: Option<Spanned<RawOp>>,
+    read: Option<Spanned<RawOp>>,
+    set_integration: Option<Spanned<RawOp>>,
+    set_averages: Option<Spanned<RawOp>>,
+    axes: Option<Spanned<BTreeMap<String, Spanned<RawAxis>>>>,
+    values: Option<Spanned<BTreeMap<String, String>>>,
+    integration_min_ms: Option<Spanned<f64>>,
+    integration_max_ms: Option<Spanned<f64>>,
+    averages_max: Option<u32>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOp {
+    send: Spanned<String>,
+    terminator: Option<String>,
+    reply: Option<Spanned<String>>,
+    timeout_ms: Option<u64>,
+    retries: Option<u32>,
+    precision: Option<Spanned<usize>>,
+    wait_done: Option<bool>,
+    ack: Option<bool>,
+    done_when: Option<Spanned<String>>,
+    poll_interval_ms: Option<u64>,
+    settle_timeout_ms: Option<u64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAxis {
+    code: Option<Spanned<String>>,
+    min_deg: Option<Spanned<f64>>,
+    max_deg: Option<Spanned<f64>>,
+    fixed_deg: Option<Spanned<f64>>,
+}
+
+// ---------------------------------------------------------------------------------------
+// Validation.
+
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = text.get(..offset).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let col = before
+        .rfind('\n')
+        .map_or(before.chars().count(), |i| before[i + 1..].chars().count())
+        + 1;
+    (line, col)
+}
+
+struct Validator<'a> {
+    text: &'a str,
+    source: &'a str,
+}
+
+type R<T> = Result<T, ProfileError>;
+
+impl Validator<'_> {
+    fn err<T>(
+        &self,
+        key: &str,
+        span: Option<std::ops::Range<usize>>,
+        msg: impl Into<String>,
+    ) -> R<T> {
+        let pos = span
+            .filter(|s| s.end > 0)
+            .map(|s| line_col(self.text, s.start));
+        Err(ProfileError::new(self.source, key, pos, msg))
+    }
+
+    fn regex(&self, key: &str, s: &Spanned<String>) -> R<Regex> {
+        Regex::new(s.get_ref()).or_else(|e| {
+            let msg = e
+                .to_string()
+                .lines()
+                .last()
+                .unwrap_or("")
+                .trim()
+                .to_string();
+            self.err(
+                key,
+                Some(s.span()),
+                format!("invalid regular expression: {msg}"),
+            )
+        })
+    }
+
+    fn opt_regex(&self, key: &str, s: &Option<Spanned<String>>) -> R<Option<Regex>> {
+        s.as_ref().map(|s| self.regex(key, s)).transpose()
+    }
+
+    fn positive(&self, key: &str, v: &Spanned<f64>) -> R<f64> {
+        let x = *v.get_ref();
+        if x.is_finite() && x > 0.0 {
+            Ok(x)
+        } else {
+            self.err(
+                key,
+                Some(v.span()),
+                format!("must be a finite number > 0, got {x}"),
+            )
+        }
+    }
+
+    fn finite(&self, key: &str, v: &Spanned<f64>) -> R<f64> {
+        let x = *v.get_ref();
+        if x.is_finite() {
+            Ok(x)
+        } else {
+            self.err(key, Some(v.span()), format!("must be finite, got {x}"))
+        }
+    }
+
+    fn profile(&self, raw: RawProfile) -> R<Profile> {
+        let fmt = &raw.profile.format;
+        if *fmt.get_ref() != 1 {
+            return self.err(
+                "profile.format",
+                Some(fmt.span()),
+                format!(
+                    "unsupported profile format {} (this build reads format 1)",
+                    fmt.get_ref()
+                ),
+            );
+        }
+        let c = raw.constants.get_ref();
+        let constants = Constants {
+            omega_r_sr: self.positive("constants.omega_r_sr", &c.omega_r_sr)?,
+            angular_resolution_deg: self.positive(
+                "constants.angular_resolution_deg",
+                &c.angular_resolution_deg,
+            )?,
+            wavelength_min_nm: self
+                .positive("constants.wavelength_min_nm", &c.wavelength_min_nm)?,
+            wavelength_max_nm: self
+                .positive("constants.wavelength_max_nm", &c.wavelength_max_nm)?,
+            detector: c.detector.clone(),
+            source: c.source.clone(),
+        };
+        if constants.wavelength_max_nm < constants.wavelength_min_nm {
+            return self.err(
+                "constants.wavelength_max_nm",
+                Some(c.wavelength_max_nm.span()),
+                "must be >= constants.wavelength_min_nm",
+            );
+        }
+
+        if raw.ports.get_ref().is_empty() {
+            return self.err(
+                "ports",
+                Some(raw.ports.span()),
+                "at least one port is required",
+            );
+        }
+        let mut ports = BTreeMap::new();
+        for (name, p) in raw.ports.get_ref() {
+            ports.insert(name.clone(), self.port(&format!("ports.{name}"), p)?);
+        }
+
+        let d = raw.devices.get_ref();
+        let mut devices = BTreeMap::new();
+        for (kind, dev) in [
+            (DeviceKind::Goniometer, &d.goniometer),
+            (DeviceKind::Wavelength, &d.wavelength),
+            (DeviceKind::Analyzer, &d.analyzer),
+            (DeviceKind::Shutter, &d.shutter),
+            (DeviceKind::Detector, &d.detector),
+        ] {
+            if let Some(dev) = dev {
+                let device = self.device(kind, dev, &ports)?;
+                devices.insert(kind, device);
+            }
+        }
+        if devices.is_empty() {
+            return self.err(
+                "devices",
+                Some(raw.devices.span()),
+                "at least one device is required",
+            );
+        }
+        Ok(Profile {
+            name: raw.profile.name,
+            description: raw.profile.description,
+            source: self.source.to_string(),
+            constants,
+            ports,
+            devices,
+        })
+    }
+
+    fn port(&self, key: &str, p: &Spanned<RawPort>) -> R<PortSpec> {
+        let r = p.get_ref();
+        let baud = match &r.baud {
+            Some(b) if *b.get_ref() == 0 => {
+                return self.err(&format!("{key}.baud"), Some(b.span()), "must be > 0");
+            }
+            Some(b) => *b.get_ref(),
+            None => 9600,
+        };
+        let data_bits = match &r.data_bits {
+            Some(b) if !(5..=8).contains(b.get_ref()) => {
+                return self.err(
+                    &format!("{key}.data_bits"),
+                    Some(b.span()),
+                    "must be 5, 6, 7 or 8",
+                );
+            }
+            Some(b) => *b.get_ref(),
+            None => 8,
+        };
+        let stop_bits = match &r.stop_bits {
+            Some(b) if !(1..=2).contains(b.get_ref()) => {
+                return self.err(
+                    &format!("{key}.stop_bits"),
+                    Some(b.span()),
+                    "must be 1 or 2",
+                );
+            }
+            Some(b) => *b.get_ref(),
+            None => 1,
+        };
+        let parity = match r
+            .parity
+            .as_ref()
+            .map(|s| (s.get_ref().to_ascii_lowercase(), s.span()))
+        {
+            None => Parity::None,
+            Some((s, span)) => match s.as_str() {
+                "none" => Parity::None,
+                "odd" => Parity::Odd,
+                "even" => Parity::Even,
+                _ => {
+                    return self.err(
+                        &format!("{key}.parity"),
+                        Some(span),
+                        format!("must be \"none\", \"odd\" or \"even\", got \"{s}\""),
+                    );
+                }
+            },
+        };
+        let flow_control = match r
+            .flow_control
+            .as_ref()
+            .map(|s| (s.get_ref().to_ascii_lowercase(), s.span()))
+        {
+            None => FlowControl::None,
+            Some((s, span)) => match s.as_str() {
+                "none" => FlowControl::None,
+                "software" | "xonxoff" => FlowControl::Software,
+                "hardware" | "rtscts" => FlowControl::Hardware,
+                _ => {
+                    return self.err(
+                        &format!("{key}.flow_control"),
+                        Some(span),
+                        format!("must be \"none\", \"software\" or \"hardware\", got \"{s}\""),
+                    );
+                }
+            },
+        };
+        let read_terminator = match &r.read_terminator {
+            Some(t) if t.get_ref().is_empty() => {
+                return self.err(
+                    &format!("{key}.read_terminator"),
+                    Some(t.span()),
+                    "must not be empty (replies are read line by line)",
+                );
+            }
+            Some(t) => t.get_ref().clone(),
+            None => "\n".to_string(),
+        };
+        let identify = r
+            .identify
+            .as_ref()
+            .map(|op| self.op(&format!("{key}.identify"), op, &[], None))
+            .transpose()?;
+        if let Some(op) = &identify
+            && op.reply.is_none()
+        {
+            return self.err(
+                &format!("{key}.identify.reply"),
+                r.identify.as_ref().map(|s| s.span()),
+                "missing: the identification query needs a reply pattern",
+            );
+        }
+        Ok(PortSpec {
+            path: r.path.clone(),
+            baud,
+            data_bits,
+            parity,
+            stop_bits,
+            flow_control,
+            write_terminator: r
+                .write_terminator
+                .clone()
+                .unwrap_or_else(|| "\n".to_string()),
+            read_terminator,
+            open_delay_ms: r.open_delay_ms,
+            resync_quiet_ms: r.resync_quiet_ms.unwrap_or(50),
+            on_open: r.on_open.clone(),
+            identify,
+        })
+    }
+
+    fn op(
+        &self,
+        key: &str,
+        raw: &Spanned<RawOp>,
+        placeholders: &[&str],
+        default_wait: Option<bool>,
+    ) -> R<Op> {
+        let r = raw.get_ref();
+        let send = Template::parse(r.send.get_ref(), placeholders)
+            .or_else(|m| self.err(&format!("{key}.send"), Some(r.send.span()), m))?;
+        if r.send.get_ref().is_empty() {
+            return self.err(
+                &format!("{key}.send"),
+                Some(r.send.span()),
+                "must not be empty",
+            );
+        }
+        let reply = self.opt_regex(&format!("{key}.reply"), &r.reply)?;
+        for (name, present) in [
+            ("done_when", r.done_when.is_some()),
+            ("poll_interval_ms", r.poll_interval_ms.is_some()),
+            ("settle_timeout_ms", r.settle_timeout_ms.is_some()),
+        ] {
+            if present && !key.ends_with(".done") {
+                return self.err(
+                    &format!("{key}.{name}"),
+                    Some(raw.span()),
+                    "only the `done` operation takes this key",
+                );
+            }
+        }
+        let precision = match &r.precision {
+            Some(p) if *p.get_ref() > 12 => {
+                return self.err(
+                    &format!("{key}.precision"),
+                    Some(p.span()),
+                    "must be 0..=12",
+                );
+            }
+            Some(p) => *p.get_ref(),
+            None => 3,
+        };
+        if r.wait_done.is_some() && default_wait.is_none() {
+            return self.err(
+                &format!("{key}.wait_done"),
+                Some(raw.span()),
+                "this operation cannot wait for `done`",
+            );
+        }
+        Ok(Op {
+            key: key.to_string(),
+            send,
+            terminator: r.terminator.clone(),
+            reply,
+            timeout_ms: r.timeout_ms,
+            retries: r.retries,
+            precision,
+            wait_done: r.wait_done.or(default_wait).unwrap_or(false),
+            ack: r.ack,
+        })
+    }
+
+    fn device(
+        &self,
+        kind: DeviceKind,
+        raw: &Spanned<RawDevice>,
+        ports: &BTreeMap<String, PortSpec>,
+    ) -> R<Device> {
+        let key = format!("devices.{}", kind.name());
+        let r = raw.get_ref();
+        if !ports.contains_key(r.port.get_ref()) {
+            let known: Vec<_> = ports.keys().cloned().collect();
+            return self.err(
+                &format!("{key}.port"),
+                Some(r.port.span()),
+                format!(
+                    "no port named \"{}\" (the profile defines: {})",
+                    r.port.get_ref(),
+                    known.join(", ")
+                ),
+            );
+        }
+        let error_query = r
+            .error_query
+            .as_ref()
+            .map(|op| self.op(&format!("{key}.error_query"), op, &[], None))
+            .transpose()?;
+        if let (Some(op), Some(raw_op)) = (&error_query, &r.error_query) {
+            let ok = op
+                .reply
+                .as_ref()
+                .is_some_and(|re| re.capture_names().flatten().any(|n| n == "code"));
+            if !ok {
+                return self.err(
+                    &format!("{key}.error_query.reply"),
+                    Some(raw_op.span()),
+                    "must be a pattern with a named group `code`, e.g. '^(?P<code>[+-]?\\d+),\"(?P<message>.*)\"$'",
+                );
+            }
+        }
+        let error_reply = self.opt_regex(&format!("{key}.error_reply"), &r.error_reply)?;
+        if let (Some(re), Some(s)) = (&error_reply, &r.error_reply)
+            && !re.capture_names().flatten().any(|n| n == "code")
+        {
+            return self.err(
+                &format!("{key}.error_reply"),
+                Some(s.span()),
+                "must have a named group `code`, e.g. '^error:(?P<code>\\d+)$'",
+            );
+        }
+        let error_check = match &r.error_check {
+            None => {
+                if error_query.is_some() {
+                    ErrorCheck::AfterSet
+                } else {
+                    ErrorCheck::Never
+                }
+            }
+            Some(s) => match s.get_ref().as_str() {
+                "never" => ErrorCheck::Never,
+                "after_set" => ErrorCheck::AfterSet,
+                "always" => ErrorCheck::Always,
+                other => {
+                    return self.err(
+                        &format!("{key}.error_check"),
+                        Some(s.span()),
+                        format!("must be \"never\", \"after_set\" or \"always\", got \"{other}\""),
+                    );
+                }
+            },
+        };
+        if error_check != ErrorCheck::Never && error_query.is_none() {
+            return self.err(
+                &format!("{key}.error_check"),
+                r.error_check.as_ref().map(|s| s.span()),
+                "needs an error_query",
+            );
+        }
+
+        let done = match &r.done {
+            None => None,
+            Some(raw_done) => {
+                let dk = format!("{key}.done");
+                let op = self.op(&dk, raw_done, &[], None)?;
+                let rd = raw_done.get_ref();
+                let done_when = match (&rd.done_when, &op.reply) {
+                    (Some(s), _) => self.regex(&format!("{dk}.done_when"), s)?,
+                    (None, Some(re)) => re.clone(),
+                    (None, None) => {
+                        return self.err(
+                            &format!("{dk}.reply"),
+                            Some(raw_done.span()),
+                            "missing: the done query needs a reply pattern",
+                        );
+                    }
+                };
+                if op.reply.is_none() {
+                    return self.err(
+                        &format!("{dk}.reply"),
+                        Some(raw_done.span()),
+                        "missing: the done query needs a reply pattern",
+                    );
+                }
+                Some(DoneOp {
+                    op,
+                    done_when,
+                    poll_interval_ms: rd.poll_interval_ms.unwrap_or(50),
+                    settle_timeout_ms: rd.settle_timeout_ms.unwrap_or(120_000),
+                })
+            }
+        };
+
+        // Which raw tables are present, by op name.
+        let present: [(&str, &Option<Spanned<RawOp>>); 8] = [
+            ("move", &r.move_),
+            ("position", &r.position),
+            ("home", &r.home),
+            ("set", &r.set),
+            ("get", &r.get),
+            ("read", &r.read),
+            ("set_integration", &r.set_integration),
+            ("set_averages", &r.set_averages),
+        ];
+        let allowed = kind.ops();
+        let mut ops = BTreeMap::new();
+        for (name, raw_op) in present {
+            let Some(raw_op) = raw_op else { continue };
+            let Some(_) = allowed.iter().find(|(n, _)| *n == name) else {
+                let names: Vec<_> = allowed.iter().map(|(n, _)| *n).collect();
+                return self.err(
+                    &format!("{key}.{name}"),
+                    Some(raw_op.span()),
+                    format!(
+                        "`{name}` is not an operation of the {} (it has: {})",
+                        kind.name(),
+                        names.join(", ")
+                    ),
+                );
+            };
+            let (placeholders, wait): (&[&str], Option<bool>) = match name {
+                "move" => (&["axis", "value"], Some(true)),
+                "home" => (&["axis"], Some(true)),
+                "position" => (&["axis"], None),
+                "set" => (
+                    &["value"],
+                    Some(kind == DeviceKind::Wavelength && done.is_some()),
+                ),
+                "set_integration" | "set_averages" => (&["value"], None),
+                _ => (&[], None),
+            };
+            let mut op = self.op(&format!("{key}.{name}"), raw_op, placeholders, wait)?;
+            if op.wait_done && done.is_none() {
+                if raw_op.get_ref().wait_done == Some(true) {
+                    return self.err(
+                        &format!("{key}.{name}.wait_done"),
+                        Some(raw_op.span()),
+                        format!("is true but {key}.done is missing"),
+                    );
+                }
+                op.wait_done = false;
+            }
+            let is_query = matches!(name, "position" | "get" | "read");
+            if is_query && op.reply.is_none() {
+                return self.err(
+                    &format!("{key}.{name}.reply"),
+                    Some(raw_op.span()),
+                    "missing: a query needs a reply pattern",
+                );
+            }
+            ops.insert(name.to_string(), op);
+        }
+        for (name, required) in allowed {
+            if *required && !ops.contains_key(*name) {
+                return self.err(
+                    &format!("{key}.{name}"),
+                    Some(raw.span()),
+                    format!("missing: the {} needs a `{name}` operation", kind.name()),
+                );
+            }
+        }
+
+        // Axes.
+        let mut axes = BTreeMap::new();
+        match (&r.axes, kind) {
+            (Some(a), DeviceKind::Goniometer) => {
+                for (name, spec) in a.get_ref() {
+                    let ak = format!("{key}.axes.{name}");
+                    let Some(axis) = Axis::from_name(name) else {
+                        return self.err(
+                            &ak,
+                            Some(spec.span()),
+                            "unknown axis (the axes are theta_i, phi_i, theta_r, phi_r)",
+                        );
+                    };
+                    axes.insert(axis, self.axis(&ak, spec)?);
+                }
+                for axis in Axis::ALL {
+                    if !axes.contains_key(&axis) {
+                        return self.err(
+                            &format!("{key}.axes.{axis}"),
+                            Some(a.span()),
+                            "missing: every axis needs a table (use fixed_deg for an axis that does not move)",
+                        );
+                    }
+                }
+                if let Some(pos) = ops.get("position")
+                    && let Some(re) = &pos.reply
+                {
+                    let names: Vec<&str> = re.capture_names().flatten().collect();
+                    for (axis, spec) in &axes {
+                        if spec.code.is_some()
+                            && !names.contains(&"value")
+                            && !names.contains(&axis.name())
+                        {
+                            return self.err(
+                                &format!("{key}.position.reply"),
+                                r.position.as_ref().map(|s| s.span()),
+                                format!(
+                                    "needs a named group `value` or `{}` for the axis {}",
+                                    axis.name(),
+                                    axis.name()
+                                ),
+                            );
+                        }
+                    }
+                }
+            }
+            (None, DeviceKind::Goniometer) => {
+                return self.err(
+                    &format!("{key}.axes"),
+                    Some(raw.span()),
+                    "missing: the goniometer needs [devices.goniometer.axes.theta_i] etc.",
+                );
+            }
+            (Some(a), _) => {
+                return self.err(
+                    &format!("{key}.axes"),
+                    Some(a.span()),
+                    "only the goniometer has axes",
+                );
+            }
+            (None, _) => {}
+        }
+
+        // Values.
+        let values = r
+            .values
+            .as_ref()
+            .map(|v| v.get_ref().clone())
+            .unwrap_or_default();
+        let needed: &[&str] = match kind {
+            DeviceKind::Analyzer => &["s", "p"],
+            DeviceKind::Shutter => &["open", "closed"],
+            _ => &[],
+        };
+        let allowed_values: &[&str] = match kind {
+            DeviceKind::Analyzer => &["s", "p", "none"],
+            DeviceKind::Shutter => &["open", "closed"],
+            _ => &[],
+        };
+        if let Some(v) = &r.values {
+            if allowed_values.is_empty() {
+                return self.err(
+                    &format!("{key}.values"),
+                    Some(v.span()),
+                    "only the analyzer and the shutter have values",
+                );
+            }
+            for name in v.get_ref().keys() {
+                if !allowed_values.contains(&name.as_str()) {
+                    return self.err(
+                        &format!("{key}.values.{name}"),
+                        Some(v.span()),
+                        format!("unknown value (allowed: {})", allowed_values.join(", ")),
+                    );
+                }
+            }
+        }
+        for n in needed {
+            if !values.contains_key(*n) {
+                return self.err(
+                    &format!("{key}.values.{n}"),
+                    r.values
+                        .as_ref()
+                        .map_or(Some(raw.span()), |v| Some(v.span())),
+                    "missing",
+                );
+            }
+        }
+        for (name, requires_value) in [("get", true)] {
+            if let Some(op) = ops.get(name)
+                && requires_value
+                && !values.is_empty()
+                && op
+                    .reply
+                    .as_ref()
+                    .is_some_and(|re| !re.capture_names().flatten().any(|n| n == "value"))
+            {
+                return self.err(
+                    &format!("{key}.{name}.reply"),
+                    None,
+                    "needs a named group `value`",
+                );
+            }
+        }
+
+        let integration_min_ms = match &r.integration_min_ms {
+            Some(v) => self.positive(&format!("{key}.integration_min_ms"), v)?,
+            None => 0.01,
+        };
+        let integration_max_ms = match &r.integration_max_ms {
+            Some(v) => self.positive(&format!("{key}.integration_max_ms"), v)?,
+            None => 100_000.0,
+        };
+        if integration_max_ms < integration_min_ms {
+            return self.err(
+                &format!("{key}.integration_max_ms"),
+                r.integration_max_ms.as_ref().map(|s| s.span()),
+                "must be >= integration_min_ms",
+            );
+        }
+
+        Ok(Device {
+            kind,
+            port: r.port.get_ref().clone(),
+            timeout_ms: r.timeout_ms.unwrap_or(2000),
+            retries: r.retries.unwrap_or(2),
+            error_check,
+            error_query,
+            no_error_code: r.no_error_code.unwrap_or(0),
+            error_reply,
+            ack_reply: self.opt_regex(&format!("{key}.ack_reply"), &r.ack_reply)?,
+            ignore_reply: self.opt_regex(&format!("{key}.ignore_reply"), &r.ignore_reply)?,
+            error_messages: r.error_messages.clone(),
+            done,
+            settle_ms: r.settle_ms,
+            ops,
+            axes,
+            values,
+            integration_min_ms,
+            integration_max_ms,
+            averages_max: r.averages_max.unwrap_or(100_000).max(1),
+        })
+    }
+
+    fn axis(&self, key: &str, spec: &Spanned<RawAxis>) -> R<AxisSpec> {
+        let a = spec.get_ref();
+        match (&a.code, &a.fixed_deg) {
+            (Some(code), None) => {
+                let (Some(min), Some(max)) = (&a.min_deg, &a.max_deg) else {
+                    return self.err(
+                        &format!(
+                            "{key}.{}",
+                            if a.min_deg.is_none() {
+                                "min_deg"
+                            } else {
+                                "max_deg"
+                            }
+                        ),
+                        Some(spec.span()),
+                        "missing: a motorized axis needs min_deg and max_deg (its soft limits)",
+                    );
+                };
+                let min_deg = self.finite(&format!("{key}.min_deg"), min)?;
+                let max_deg = self.finite(&format!("{key}.max_deg"), max)?;
+                if max_deg < min_deg {
+                    return self.err(
+                        &format!("{key}.max_deg"),
+                        Some(max.span()),
+                        "must be >= min_deg",
+                    );
+                }
+                if code.get_ref().is_empty() {
+                    return self.err(
+                        &format!("{key}.code"),
+                        Some(code.span()),
+                        "must not be empty",
+                    );
+                }
+                Ok(AxisSpec {
+                    code: Some(code.get_ref().clone()),
+                    min_deg,
+                    max_deg,
+                })
+            }
+            (None, Some(fixed)) => {
+                if a.min_deg.is_some() || a.max_deg.is_some() {
+                    return self.err(
+                        key,
+                        Some(spec.span()),
+                        "a fixed axis takes fixed_deg only (no min_deg/max_deg)",
+                    );
+                }
+                let v = self.finite(&format!("{key}.fixed_deg"), fixed)?;
+                Ok(AxisSpec {
+                    code: None,
+                    min_deg: v,
+                    max_deg: v,
+                })
+            }
+            (Some(_), Some(f)) => self.err(
+                &format!("{key}.fixed_deg"),
+                Some(f.span()),
+                "an axis has either `code` (motorized) or `fixed_deg` (not motorized), not both",
+            ),
+            (None, None) => self.err(
+                &format!("{key}.code"),
+                Some(spec.span()),
+                "missing: give `code` (the axis's name in commands) or `fixed_deg`",
+            ),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn templates_parse_and_render() {
+        let t = Template::parse("MOVE:{axis} {value}", &["axis", "value"]).unwrap();
+        assert_eq!(t.render("THETAR", "30.000"), "MOVE:THETAR 30.000");
+        let t = Template::parse("a{{b}}c", &[]).unwrap();
+        assert_eq!(t.render("", ""), "a{b}c");
+        assert!(
+            Template::parse("X{nope}", &["axis"])
+                .unwrap_err()
+                .contains("nope")
+        );
+        assert!(Template::parse("X{axis", &["axis"]).is_err());
+        assert!(Template::parse("X}", &[]).is_err());
+    }
+
+    #[test]
+    fn line_and_column_are_one_based() {
+        let t = "ab\ncd\nef";
+        assert_eq!(line_col(t, 0), (1, 1));
+        assert_eq!(line_col(t, 4), (2, 2));
+        assert_eq!(line_col(t, 100), (3, 3));
+    }
+}

@@ -1,0 +1,389 @@
+//! The simulated instrument's state and physics: axis motion, the lamp, the detector.
+
+use super::{Fault, Sample, SimConfig, sample_model};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+use specula_brdf::{Geometry, Model, Polarization};
+use std::collections::VecDeque;
+use std::time::Duration;
+use tokio::time::Instant;
+
+/// Hardware limits of the simulated goniometer (wider than any sane soft limit).
+pub(crate) const ZENITH_LIMIT_DEG: f64 = 90.0;
+/// Hardware azimuth range ±360°.
+pub(crate) const AZIMUTH_LIMIT_DEG: f64 = 360.0;
+/// Hardware wavelength range of the simulated monochromator, nm.
+pub(crate) const WAVELENGTH_RANGE_NM: (f64, f64) = (250.0, 2500.0);
+/// Detector integration range, ms.
+pub(crate) const INTEGRATION_RANGE_MS: (f64, f64) = (0.1, 10_000.0);
+/// Most averages per reading.
+pub(crate) const AVERAGES_MAX: u32 = 1000;
+/// Length of the SCPI error queue.
+const ERROR_QUEUE_LEN: usize = 16;
+
+/// A linear motion from `from` to `to`, started at `start`, lasting `dur`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Motion {
+    from: f64,
+    to: f64,
+    start: Instant,
+    dur: Duration,
+}
+
+impl Motion {
+    fn at(pos: f64, now: Instant) -> Self {
+        Self {
+            from: pos,
+            to: pos,
+            start: now,
+            dur: Duration::ZERO,
+        }
+    }
+
+    pub fn pos(&self, now: Instant) -> f64 {
+        let t = now.saturating_duration_since(self.start);
+        if t >= self.dur || self.dur.is_zero() {
+            self.to
+        } else {
+            let frac = t.as_secs_f64() / self.dur.as_secs_f64();
+            self.from + (self.to - self.from) * frac
+        }
+    }
+
+    pub fn target(&self) -> f64 {
+        self.to
+    }
+
+    pub fn end(&self) -> Instant {
+        self.start + self.dur
+    }
+
+    pub fn moving(&self, now: Instant) -> bool {
+        now < self.end()
+    }
+
+    /// Start a new motion from wherever this one is now, at `speed` units per second.
+    fn retarget(&mut self, to: f64, speed: f64, now: Instant) {
+        let from = self.pos(now);
+        let secs = ((to - from).abs() / speed).min(1.0e6);
+        *self = Self {
+            from,
+            to,
+            start: now,
+            dur: Duration::from_secs_f64(secs),
+        };
+    }
+}
+
+/// One line the simulator received.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Received {
+    /// The port index (0 for the first port).
+    pub port: usize,
+    /// The line, without its terminator (GRBL real-time bytes are logged as one-character
+    /// lines, e.g. `?`).
+    pub text: String,
+}
+
+/// The whole simulated instrument.
+#[derive(Debug)]
+pub(crate) struct State {
+    pub cfg: SimConfig,
+    pub axes: [Motion; 4],
+    pub wavelength: Motion,
+    pub analyzer: Polarization,
+    pub shutter_open: bool,
+    pub integration_ms: f64,
+    pub averages: u32,
+    pub sample: Sample,
+    pub model: Model,
+    pub errors: VecDeque<(i32, String)>,
+    pub fault: Fault,
+    pub fault_left: Option<u32>,
+    pub disconnect_until: Option<Instant>,
+    pub rng: Pcg64,
+    pub t0: Instant,
+    pub log: Vec<Received>,
+    pub grbl_alarm: bool,
+    pub grbl_relative: bool,
+    pub device_paths: Vec<String>,
+}
+
+/// SCPI error messages by code.
+pub(crate) fn scpi_message(code: i32) -> &'static str {
+    match code {
+        0 => "No error",
+        -100 => "Command error",
+        -102 => "Syntax error",
+        -104 => "Data type error",
+        -108 => "Parameter not allowed",
+        -109 => "Missing parameter",
+        -113 => "Undefined header",
+        -200 => "Execution error",
+        -221 => "Settings conflict",
+        -222 => "Data out of range",
+        -224 => "Illegal parameter value",
+        -240 => "Hardware error",
+        -241 => "Hardware missing",
+        -300 => "Device-specific error",
+        -350 => "Queue overflow",
+        -363 => "Input buffer overrun",
+        _ => "Simulated error",
+    }
+}
+
+impl State {
+    pub fn new(cfg: SimConfig) -> Self {
+        let now = Instant::now();
+        let sample = cfg.sample;
+        Self {
+            axes: [Motion::at(0.0, now); 4],
+            wavelength: Motion::at(1550.0, now),
+            analyzer: Polarization::Unpolarized,
+            shutter_open: false,
+            integration_ms: 100.0,
+            averages: 1,
+            sample,
+            model: sample_model(sample),
+            errors: VecDeque::new(),
+            fault: cfg.fault,
+            fault_left: None,
+            disconnect_until: None,
+            rng: Pcg64::seed_from_u64(cfg.seed),
+            t0: now,
+            log: Vec::new(),
+            grbl_alarm: false,
+            grbl_relative: false,
+            device_paths: Vec::new(),
+            cfg,
+        }
+    }
+
+    /// Reset the settings (`*RST`); positions stay where they are.
+    pub fn reset(&mut self) {
+        let now = Instant::now();
+        for a in &mut self.axes {
+            *a = Motion::at(a.pos(now), now);
+        }
+        let wl = self.wavelength.pos(now);
+        self.wavelength = Motion::at(wl, now);
+        self.analyzer = Polarization::Unpolarized;
+        self.shutter_open = false;
+        self.integration_ms = 100.0;
+        self.averages = 1;
+        self.errors.clear();
+        self.grbl_alarm = false;
+    }
+
+    pub fn push_error(&mut self, code: i32) {
+        if self.errors.len() >= ERROR_QUEUE_LEN {
+            if let Some(last) = self.errors.back_mut() {
+                *last = (-350, scpi_message(-350).to_string());
+            }
+            return;
+        }
+        self.errors
+            .push_back((code, scpi_message(code).to_string()));
+    }
+
+    pub fn pop_error(&mut self) -> (i32, String) {
+        self.errors
+            .pop_front()
+            .unwrap_or((0, scpi_message(0).to_string()))
+    }
+
+    fn speed(&self) -> f64 {
+        self.cfg.speed_deg_s * self.cfg.time_scale
+    }
+
+    pub fn axis_in_range(idx: usize, deg: f64) -> bool {
+        let lim = if idx % 2 == 0 {
+            ZENITH_LIMIT_DEG
+        } else {
+            AZIMUTH_LIMIT_DEG
+        };
+        deg.is_finite() && deg.abs() <= lim
+    }
+
+    pub fn move_axis(&mut self, idx: usize, deg: f64) {
+        let speed = self.speed();
+        if let Some(a) = self.axes.get_mut(idx) {
+            a.retarget(deg, speed, Instant::now());
+        }
+    }
+
+    pub fn stop_axes(&mut self) {
+        let now = Instant::now();
+        for a in &mut self.axes {
+            *a = Motion::at(a.pos(now), now);
+        }
+    }
+
+    pub fn set_wavelength(&mut self, nm: f64) {
+        let speed = self.cfg.wavelength_speed_nm_s * self.cfg.time_scale;
+        self.wavelength.retarget(nm, speed, Instant::now());
+    }
+
+    pub fn positions(&self, now: Instant) -> [f64; 4] {
+        [
+            self.axes[0].pos(now),
+            self.axes[1].pos(now),
+            self.axes[2].pos(now),
+            self.axes[3].pos(now),
+        ]
+    }
+
+    pub fn axes_moving(&self, now: Instant) -> bool {
+        self.axes.iter().any(|a| a.moving(now))
+    }
+
+    /// When every motion (axes and wavelength) has finished.
+    pub fn all_done_at(&self) -> Instant {
+        self.axes
+            .iter()
+            .map(Motion::end)
+            .chain(std::iter::once(self.wavelength.end()))
+            .max()
+            .unwrap_or_else(Instant::now)
+    }
+
+    /// The time one reading takes (integration × averages, scaled).
+    pub fn acquisition_time(&self) -> Duration {
+        let ms = self.integration_ms * f64::from(self.averages) / self.cfg.time_scale;
+        Duration::from_secs_f64((ms / 1000.0).clamp(0.0, 1.0e5))
+    }
+
+    /// L_o − L_dark at `lambda_nm`: the lamp (a 3000 K grey body) seen by an extended-InGaAs
+    /// detector, peak-normalized to `cfg.source_signal`, times the lamp drift.
+    pub fn source_signal(&self, lambda_nm: f64, now: Instant) -> f64 {
+        let planck = |l: f64| {
+            let c2 = 1.438_777e7; // nm·K
+            1.0 / (l.powi(5) * ((c2 / (l * 3000.0)).exp_m1()))
+        };
+        let logistic = |x: f64| 1.0 / (1.0 + (-x).exp());
+        let rel = planck(lambda_nm) / planck(966.0);
+        let resp = logistic((lambda_nm - 950.0) / 30.0) * logistic((2550.0 - lambda_nm) / 40.0);
+        self.cfg.source_signal * rel * resp * self.drift(now)
+    }
+
+    fn drift(&self, now: Instant) -> f64 {
+        if !self.cfg.drift || self.cfg.drift_rel == 0.0 {
+            return 1.0;
+        }
+        let t = now.saturating_duration_since(self.t0).as_secs_f64() * self.cfg.time_scale;
+        let period = self.cfg.drift_period_s.max(1e-3);
+        1.0 + self.cfg.drift_rel * (std::f64::consts::TAU * t / period).sin()
+    }
+
+    /// True when the goniometer is at the reference position (0, 0, 0, 0), where the
+    /// reference mirror is in the beam.
+    pub fn at_reference(p: &[f64; 4]) -> bool {
+        let near0 = |x: f64| x.abs() < 1e-3;
+        let near0_mod360 = |x: f64| {
+            let r = x.rem_euclid(360.0);
+            r < 1e-3 || 360.0 - r < 1e-3
+        };
+        near0(p[0]) && near0(p[2]) && near0_mod360(p[1]) && near0_mod360(p[3])
+    }
+
+    /// The BRDF of the sample at the current geometry (0 where the model is undefined, e.g.
+    /// at grazing ±90°).
+    pub fn brdf(&self, p: &[f64; 4], lambda_nm: f64) -> f64 {
+        Geometry::new(p[0], p[1], p[2], p[3])
+            .and_then(|g| self.model.eval(&g, lambda_nm, self.analyzer))
+            .unwrap_or(0.0)
+    }
+
+    /// The noiseless reading at `now`:
+    /// L = L_dark + (L_o − L_dark) · f · Ω_r · cos θi, the mirror's L_o at (0,0,0,0), the dark
+    /// signal with the shutter closed.
+    pub fn ideal_reading(&self, now: Instant) -> f64 {
+        let dark = self.cfg.dark_signal;
+        if !self.shutter_open {
+            return dark;
+        }
+        let p = self.positions(now);
+        let lambda = self.wavelength.pos(now);
+        let s = self.source_signal(lambda, now);
+        if Self::at_reference(&p) {
+            return dark + s;
+        }
+        let cos_i = p[0].to_radians().cos().max(0.0);
+        dark + s * self.brdf(&p, lambda) * self.cfg.omega_r_sr * cos_i
+    }
+
+    /// A reading with noise: Gaussian, σ = √((rel·signal)² + abs²) / √averages.
+    pub fn reading(&mut self, now: Instant) -> f64 {
+        let ideal = self.ideal_reading(now);
+        if !self.cfg.noise {
+            return ideal;
+        }
+        let signal = (ideal - self.cfg.dark_signal).abs();
+        let sigma = ((self.cfg.noise_rel * signal).powi(2) + self.cfg.noise_abs.powi(2)).sqrt()
+            / f64::from(self.averages.max(1)).sqrt();
+        // Box–Muller.
+        let u1: f64 = self.rng.random::<f64>().max(1e-300);
+        let u2: f64 = self.rng.random::<f64>();
+        let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+        ideal + sigma * z
+    }
+
+    /// The fault that applies to the next reply, counting it down.
+    pub fn take_reply_fault(&mut self) -> Fault {
+        match self.fault {
+            Fault::Garble | Fault::Stall(_) | Fault::Slow(_) => self.consume(),
+            _ => Fault::None,
+        }
+    }
+
+    /// The error code that replaces the execution of the next command, counting it down.
+    pub fn take_command_error(&mut self) -> Option<i32> {
+        match self.fault {
+            Fault::Error(_) => match self.consume() {
+                Fault::Error(code) => Some(code),
+                _ => None,
+            },
+            _ => None,
+        }
+    }
+
+    fn consume(&mut self) -> Fault {
+        let f = self.fault;
+        if let Some(n) = self.fault_left.as_mut() {
+            *n = n.saturating_sub(1);
+            if *n == 0 {
+                self.fault = Fault::None;
+                self.fault_left = None;
+            }
+        }
+        f
+    }
+
+    pub fn set_fault(&mut self, fault: Fault, times: Option<u32>) {
+        self.fault = fault;
+        self.fault_left = times.filter(|_| fault != Fault::None);
+        self.disconnect_until = match fault {
+            Fault::Disconnect {
+                reconnect_after_s: Some(s),
+            } if s.is_finite() && s >= 0.0 => {
+                Some(Instant::now() + Duration::from_secs_f64(s.min(1.0e6)))
+            }
+            _ => None,
+        };
+    }
+
+    /// True while the ports are (to be) disconnected; ends an expired timed disconnect.
+    pub fn disconnected(&mut self) -> bool {
+        if let Fault::Disconnect { .. } = self.fault {
+            if let Some(until) = self.disconnect_until
+                && Instant::now() >= until
+            {
+                self.fault = Fault::None;
+                self.disconnect_until = None;
+                return false;
+            }
+            return true;
+        }
+        false
+    }
+}
