@@ -1,0 +1,506 @@
+//! The WebSocket messages, page ↔ bridge. JSON text frames, one message each.
+//!
+//! ```text
+//! page → bridge   {"v":1,"id":7,"cmd":"move","axis":"theta_r","deg":30.0}
+//! bridge → page   {"type":"reply","v":1,"id":7,"ok":{"reply":"done"}}
+//!                 {"type":"reply","v":1,"id":8,"error":{"code":"limit","message":"…"}}
+//!                 {"type":"event","v":1,"event":"point","scan_id":"…","point":{…}}
+//! ```
+//!
+//! Every request carries an `id` and gets exactly one reply with that id.
+//! State changes and data are broadcast to every client as events.
+
+use crate::{Axis, PROTOCOL_VERSION, Polarization, ScanPlan};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// The largest message the bridge accepts, in bytes. Larger frames get a
+/// `too_large` error and the connection stays open.
+pub const MAX_MESSAGE_BYTES: usize = 256 * 1024;
+
+/// A request from the page.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Request {
+    /// Protocol version; must equal [`PROTOCOL_VERSION`].
+    pub v: u32,
+    /// Chosen by the client; echoed in the reply.
+    pub id: u64,
+    #[serde(flatten)]
+    pub command: Command,
+}
+
+impl Request {
+    pub fn new(id: u64, command: Command) -> Request {
+        Request {
+            v: PROTOCOL_VERSION,
+            id,
+            command,
+        }
+    }
+}
+
+/// What a request asks for.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "cmd", rename_all = "snake_case")]
+pub enum Command {
+    /// Identify; with the token from the bridge's start URL the client may
+    /// control the instrument, without it (when the bridge allows) only view.
+    Hello {
+        #[serde(default)]
+        token: Option<String>,
+    },
+    /// The current instrument status (positions, λ, analyzer, shutter).
+    GetStatus,
+    /// Become the controlling client (explicit take-over).
+    TakeControl,
+    /// Move one goniometer axis to an absolute angle, within its soft limits.
+    Move {
+        axis: Axis,
+        deg: f64,
+    },
+    /// Home one axis.
+    Home {
+        axis: Axis,
+    },
+    /// Set the wavelength selector.
+    SetWavelength {
+        nm: f64,
+    },
+    /// Set the analyzer on the reflected beam (`unpolarized` = no analyzer).
+    SetAnalyzer {
+        analyzer: Polarization,
+    },
+    /// Open or close the shutter.
+    SetShutter {
+        open: bool,
+    },
+    /// One detector reading with the current settings.
+    ReadDetector,
+    /// The number of points and the estimated duration of a plan.
+    EstimateScan {
+        plan: ScanPlan,
+    },
+    /// Start a scan; the reply carries its id.
+    StartScan {
+        plan: ScanPlan,
+    },
+    PauseScan,
+    /// Resume the paused scan, or an interrupted one by id.
+    ResumeScan {
+        #[serde(default)]
+        scan_id: Option<String>,
+    },
+    AbortScan,
+    /// Past, running and interrupted scans.
+    ListScans,
+    /// Points of a scan from sequence number `from_seq` on (a resync), at
+    /// most `limit` of them (the bridge caps it at [`MAX_POINTS_PER_REPLY`]);
+    /// when the reply says `more`, ask again from its `next_seq`.
+    GetPoints {
+        scan_id: String,
+        #[serde(default)]
+        from_seq: u64,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        limit: Option<u64>,
+    },
+    /// One scan's summary, plan and reference readings.
+    GetScan {
+        scan_id: String,
+    },
+}
+
+/// The most points one `get_points` reply carries.
+pub const MAX_POINTS_PER_REPLY: u64 = 10_000;
+
+/// A message from the bridge.
+// Wire values live for one frame; boxing variants would only make them
+// clumsier to build and match on both sides.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ServerMessage {
+    /// The answer to request `id` (`None` when the request was unreadable).
+    Reply {
+        v: u32,
+        id: Option<u64>,
+        #[serde(flatten)]
+        outcome: Outcome,
+    },
+    /// A broadcast.
+    Event {
+        v: u32,
+        #[serde(flatten)]
+        event: Event,
+    },
+}
+
+impl ServerMessage {
+    pub fn ok(id: u64, reply: Reply) -> ServerMessage {
+        ServerMessage::Reply {
+            v: PROTOCOL_VERSION,
+            id: Some(id),
+            outcome: Outcome::Ok(reply),
+        }
+    }
+    pub fn error(id: Option<u64>, error: ProtocolError) -> ServerMessage {
+        ServerMessage::Reply {
+            v: PROTOCOL_VERSION,
+            id,
+            outcome: Outcome::Error(error),
+        }
+    }
+    pub fn event(event: Event) -> ServerMessage {
+        ServerMessage::Event {
+            v: PROTOCOL_VERSION,
+            event,
+        }
+    }
+}
+
+/// A reply's result: `"ok": {…}` or `"error": {…}`.
+// Wire values live for one frame; boxing variants would only make them
+// clumsier to build and match on both sides.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    Ok(Reply),
+    Error(ProtocolError),
+}
+
+/// The payload of a successful reply.
+// Wire values live for one frame; boxing variants would only make them
+// clumsier to build and match on both sides.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "reply", rename_all = "snake_case")]
+pub enum Reply {
+    /// The answer to `hello`.
+    Welcome {
+        protocol: u32,
+        client_id: u64,
+        role: Role,
+        controller: Option<u64>,
+        /// The scan that is running or paused in this bridge, if any.
+        #[serde(default)]
+        active_scan: Option<ScanSummary>,
+    },
+    /// The command was carried out.
+    Done,
+    Status {
+        status: InstrumentStatus,
+    },
+    Reading {
+        value: f64,
+    },
+    Estimate {
+        points: u64,
+        duration_s: f64,
+    },
+    ScanStarted {
+        scan_id: String,
+    },
+    Control {
+        controller: Option<u64>,
+    },
+    Scans {
+        scans: Vec<ScanSummary>,
+    },
+    /// Points `from_seq ..` of a scan; `next_seq` is the seq after the last
+    /// one returned, `more` says whether stored points remain past it.
+    Points {
+        scan_id: String,
+        points: Vec<ScanPoint>,
+        next_seq: u64,
+        more: bool,
+    },
+    /// The answer to `get_scan`.
+    Scan {
+        scan: ScanSummary,
+        plan: ScanPlan,
+        references: Vec<ReferenceReading>,
+    },
+}
+
+/// The reference readings of Eq. (1) for one wavelength and analyzer
+/// setting, taken before a scan's points: the mirror at (0, 0, 0, 0) with the
+/// shutter open (L_o), then the shutter closed (L_dark).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceReading {
+    pub lambda_nm: f64,
+    pub polarization: Polarization,
+    /// L_o: the reference-mirror signal.
+    pub l_o: f64,
+    /// L_dark: the dark signal (shutter closed).
+    pub l_dark: f64,
+}
+
+/// What a client may do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Holds the token: may take control and send commands.
+    Operator,
+    /// Read-only: sees status and scans, may not send commands.
+    Viewer,
+}
+
+/// A broadcast.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    Status {
+        status: InstrumentStatus,
+    },
+    /// Control changed hands (`None`: nobody controls).
+    Control {
+        controller: Option<u64>,
+    },
+    /// A scan changed state.
+    Scan {
+        scan: ScanSummary,
+    },
+    /// A measured point, already on disk.
+    Point {
+        scan_id: String,
+        point: ScanPoint,
+    },
+    Progress {
+        scan_id: String,
+        done: u64,
+        total: u64,
+        eta_s: f64,
+    },
+    /// The client fell behind and events were dropped for it: re-fetch the
+    /// scan's points from `from_seq` with `get_points`.
+    Resync {
+        scan_id: String,
+        from_seq: u64,
+    },
+}
+
+/// What the instrument is doing.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct InstrumentStatus {
+    pub identity: String,
+    pub theta_i_deg: f64,
+    pub phi_i_deg: f64,
+    pub theta_r_deg: f64,
+    pub phi_r_deg: f64,
+    pub wavelength_nm: f64,
+    pub analyzer: Option<Polarization>,
+    pub shutter_open: bool,
+    pub last_reading: Option<f64>,
+    /// Soft limits per axis, `[min, max]` in degrees.
+    pub limits: Vec<AxisLimits>,
+    /// The last device error, if any.
+    pub error: Option<String>,
+}
+
+/// The soft limits of one axis.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AxisLimits {
+    pub axis: Axis,
+    pub min_deg: f64,
+    pub max_deg: f64,
+}
+
+/// A scan's life: idle → running ⇄ paused → finished / aborted / failed;
+/// `interrupted` is a scan found unfinished on disk after a bridge restart.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScanState {
+    Running,
+    Paused,
+    Finished,
+    Aborted,
+    Failed,
+    Interrupted,
+}
+
+impl ScanState {
+    /// A scan in this state can still gain points.
+    pub fn is_open(self) -> bool {
+        matches!(
+            self,
+            ScanState::Running | ScanState::Paused | ScanState::Interrupted
+        )
+    }
+}
+
+/// A scan as listed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScanSummary {
+    pub scan_id: String,
+    pub name: String,
+    pub sample: String,
+    pub state: ScanState,
+    /// Why the scan paused, failed or was aborted.
+    pub reason: Option<String>,
+    /// Points on disk (seq 0..done).
+    pub done: u64,
+    pub total: u64,
+    /// When the scan was created, milliseconds since the Unix epoch.
+    #[serde(default)]
+    pub created_unix_ms: u64,
+}
+
+/// One measured point. `seq` numbers the plan's points from 0; a resumed
+/// scan continues at the first missing `seq`, so a point is never measured
+/// twice or skipped.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScanPoint {
+    pub seq: u64,
+    pub theta_i_deg: f64,
+    pub phi_i_deg: f64,
+    pub theta_r_deg: f64,
+    pub phi_r_deg: f64,
+    pub lambda_nm: f64,
+    pub polarization: Polarization,
+    pub repeat: u32,
+    /// Detector reading L_r.
+    pub signal: f64,
+    /// Dark reading at this λ (shutter closed).
+    pub dark: f64,
+    /// Reference mirror reading L_o at this λ.
+    pub reference: f64,
+    /// Eq. (1): (L_r − L_dark) / ((L_o − L_dark) Ω_r cos θi), sr⁻¹.
+    pub brdf: f64,
+}
+
+impl ScanState {
+    /// The wire name (`running`, `paused`, …).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ScanState::Running => "running",
+            ScanState::Paused => "paused",
+            ScanState::Finished => "finished",
+            ScanState::Aborted => "aborted",
+            ScanState::Failed => "failed",
+            ScanState::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// Why a request failed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProtocolError {
+    pub code: ErrorCode,
+    pub message: String,
+}
+
+impl ProtocolError {
+    pub fn new(code: ErrorCode, message: impl Into<String>) -> ProtocolError {
+        ProtocolError {
+            code,
+            message: message.into(),
+        }
+    }
+}
+
+impl fmt::Display for ProtocolError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.code.as_str(), self.message)
+    }
+}
+
+impl std::error::Error for ProtocolError {}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
+    /// Not JSON, or not a known request.
+    BadMessage,
+    UnsupportedVersion,
+    TooLarge,
+    /// A control command without a valid token.
+    Unauthorized,
+    /// Another client holds control; take it over explicitly first.
+    NotController,
+    /// Outside an axis's soft limits; nothing was sent to the instrument.
+    Limit,
+    /// The instrument reported or caused an error.
+    Device,
+    /// Not possible in the scan's current state.
+    ScanState,
+    /// An invalid scan plan.
+    BadPlan,
+    NotFound,
+    Internal,
+}
+
+impl ErrorCode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ErrorCode::BadMessage => "bad_message",
+            ErrorCode::UnsupportedVersion => "unsupported_version",
+            ErrorCode::TooLarge => "too_large",
+            ErrorCode::Unauthorized => "unauthorized",
+            ErrorCode::NotController => "not_controller",
+            ErrorCode::Limit => "limit",
+            ErrorCode::Device => "device",
+            ErrorCode::ScanState => "scan_state",
+            ErrorCode::BadPlan => "bad_plan",
+            ErrorCode::NotFound => "not_found",
+            ErrorCode::Internal => "internal",
+        }
+    }
+}
+
+/// Decodes a request frame. Never panics; every failure is an error reply
+/// the bridge can send back, with the request id when one could be read.
+pub fn decode_request(frame: &[u8]) -> Result<Request, (Option<u64>, ProtocolError)> {
+    if frame.len() > MAX_MESSAGE_BYTES {
+        return Err((
+            None,
+            ProtocolError::new(
+                ErrorCode::TooLarge,
+                format!(
+                    "message of {} bytes; the limit is {MAX_MESSAGE_BYTES}",
+                    frame.len()
+                ),
+            ),
+        ));
+    }
+    let value: serde_json::Value = serde_json::from_slice(frame).map_err(|e| {
+        (
+            None,
+            ProtocolError::new(ErrorCode::BadMessage, format!("not JSON: {e}")),
+        )
+    })?;
+    let id = value.get("id").and_then(serde_json::Value::as_u64);
+    match value.get("v").and_then(serde_json::Value::as_u64) {
+        Some(v) if v == u64::from(PROTOCOL_VERSION) => {}
+        Some(v) => {
+            return Err((
+                id,
+                ProtocolError::new(
+                    ErrorCode::UnsupportedVersion,
+                    format!("protocol version {v}; this bridge speaks {PROTOCOL_VERSION}"),
+                ),
+            ));
+        }
+        None => {
+            return Err((
+                id,
+                ProtocolError::new(
+                    ErrorCode::BadMessage,
+                    "missing protocol version field \"v\"",
+                ),
+            ));
+        }
+    }
+    serde_json::from_value(value)
+        .map_err(|e| (id, ProtocolError::new(ErrorCode::BadMessage, e.to_string())))
+}
+
+/// Encodes a message as one JSON text frame.
+pub fn encode(message: &ServerMessage) -> String {
+    // Serializing these plain data types cannot fail: no maps with non-string
+    // keys, no custom serializers. Non-finite floats serialize as null.
+    serde_json::to_string(message).unwrap_or_else(|e| {
+        format!(
+            r#"{{"type":"reply","v":{PROTOCOL_VERSION},"id":null,"error":{{"code":"internal","message":"encode: {e}"}}}}"#
+        )
+    })
+}

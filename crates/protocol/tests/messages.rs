@@ -1,0 +1,275 @@
+//! The wire format as documented in docs/protocol.md: every example there
+//! decodes, and what the bridge sends is what the page reads.
+
+use specula_protocol::*;
+
+fn round_trip(message: &ServerMessage) -> ServerMessage {
+    serde_json::from_str(&encode(message)).unwrap()
+}
+
+#[test]
+fn requests_decode_from_their_documented_form() {
+    let r = decode_request(br#"{"v":1,"id":7,"cmd":"move","axis":"theta_r","deg":30.0}"#).unwrap();
+    assert_eq!(
+        r,
+        Request::new(
+            7,
+            Command::Move {
+                axis: Axis::ThetaR,
+                deg: 30.0
+            }
+        )
+    );
+    let r = decode_request(br#"{"v":1,"id":1,"cmd":"hello","token":"abc"}"#).unwrap();
+    assert_eq!(
+        r.command,
+        Command::Hello {
+            token: Some("abc".into())
+        }
+    );
+    let r = decode_request(br#"{"v":1,"id":2,"cmd":"hello"}"#).unwrap();
+    assert_eq!(r.command, Command::Hello { token: None });
+    let r = decode_request(br#"{"v":1,"id":3,"cmd":"set_analyzer","analyzer":"s"}"#).unwrap();
+    assert_eq!(
+        r.command,
+        Command::SetAnalyzer {
+            analyzer: Polarization::S
+        }
+    );
+    let r = decode_request(br#"{"v":1,"id":4,"cmd":"get_points","scan_id":"x"}"#).unwrap();
+    assert_eq!(
+        r.command,
+        Command::GetPoints {
+            scan_id: "x".into(),
+            from_seq: 0,
+            limit: None
+        }
+    );
+    let r = decode_request(
+        br#"{"v":1,"id":5,"cmd":"get_points","scan_id":"x","from_seq":3,"limit":50}"#,
+    )
+    .unwrap();
+    assert_eq!(
+        r.command,
+        Command::GetPoints {
+            scan_id: "x".into(),
+            from_seq: 3,
+            limit: Some(50)
+        }
+    );
+    let r = decode_request(br#"{"v":1,"id":6,"cmd":"get_scan","scan_id":"x"}"#).unwrap();
+    assert_eq!(
+        r.command,
+        Command::GetScan {
+            scan_id: "x".into()
+        }
+    );
+}
+
+#[test]
+fn every_request_round_trips() {
+    let plan = ScanPlan::quick_survey_1550("4#");
+    let commands = vec![
+        Command::Hello { token: None },
+        Command::GetStatus,
+        Command::TakeControl,
+        Command::Move {
+            axis: Axis::PhiI,
+            deg: -12.5,
+        },
+        Command::Home { axis: Axis::ThetaI },
+        Command::SetWavelength { nm: 1550.0 },
+        Command::SetAnalyzer {
+            analyzer: Polarization::Unpolarized,
+        },
+        Command::SetShutter { open: true },
+        Command::ReadDetector,
+        Command::EstimateScan { plan: plan.clone() },
+        Command::StartScan { plan },
+        Command::PauseScan,
+        Command::ResumeScan {
+            scan_id: Some("20261214-1".into()),
+        },
+        Command::AbortScan,
+        Command::ListScans,
+        Command::GetPoints {
+            scan_id: "s".into(),
+            from_seq: 12,
+            limit: None,
+        },
+        Command::GetPoints {
+            scan_id: "s".into(),
+            from_seq: 0,
+            limit: Some(7),
+        },
+        Command::GetScan {
+            scan_id: "s".into(),
+        },
+    ];
+    for (i, command) in commands.into_iter().enumerate() {
+        let request = Request::new(i as u64, command);
+        let json = serde_json::to_vec(&request).unwrap();
+        assert_eq!(decode_request(&json).unwrap(), request);
+    }
+}
+
+#[test]
+fn replies_and_events_have_their_documented_shape() {
+    let done = encode(&ServerMessage::ok(7, Reply::Done));
+    assert_eq!(
+        done,
+        r#"{"type":"reply","v":1,"id":7,"ok":{"reply":"done"}}"#
+    );
+    let err = encode(&ServerMessage::error(
+        Some(8),
+        ProtocolError::new(ErrorCode::Limit, "theta_r 120 is outside [-90, 90]"),
+    ));
+    assert_eq!(
+        err,
+        r#"{"type":"reply","v":1,"id":8,"error":{"code":"limit","message":"theta_r 120 is outside [-90, 90]"}}"#
+    );
+    let ev = encode(&ServerMessage::event(Event::Control {
+        controller: Some(3),
+    }));
+    assert_eq!(
+        ev,
+        r#"{"type":"event","v":1,"event":"control","controller":3}"#
+    );
+
+    let point = ScanPoint {
+        seq: 5,
+        theta_i_deg: 30.0,
+        phi_i_deg: 0.0,
+        theta_r_deg: 31.0,
+        phi_r_deg: 180.0,
+        lambda_nm: 1550.0,
+        polarization: Polarization::P,
+        repeat: 0,
+        signal: 1.5,
+        dark: 0.01,
+        reference: 100.0,
+        brdf: 3.2,
+    };
+    let summary = ScanSummary {
+        scan_id: "a".into(),
+        name: "n".into(),
+        sample: "4#".into(),
+        state: ScanState::Paused,
+        reason: Some("detector: read: no reply within 200 ms".into()),
+        done: 3,
+        total: 9,
+        created_unix_ms: 1_700_000_000_000,
+    };
+    let ev = encode(&ServerMessage::event(Event::Scan {
+        scan: summary.clone(),
+    }));
+    assert!(
+        ev.starts_with(r#"{"type":"event","v":1,"event":"scan","scan":{"scan_id":"a","#),
+        "{ev}"
+    );
+    assert!(ev.contains(r#""state":"paused""#), "{ev}");
+    for message in [
+        ServerMessage::event(Event::Point {
+            scan_id: "a".into(),
+            point: point.clone(),
+        }),
+        ServerMessage::ok(
+            1,
+            Reply::Points {
+                scan_id: "a".into(),
+                points: vec![point],
+                next_seq: 6,
+                more: false,
+            },
+        ),
+        ServerMessage::ok(
+            2,
+            Reply::Welcome {
+                protocol: PROTOCOL_VERSION,
+                client_id: 4,
+                role: Role::Viewer,
+                controller: None,
+                active_scan: None,
+            },
+        ),
+        ServerMessage::ok(
+            2,
+            Reply::Welcome {
+                protocol: PROTOCOL_VERSION,
+                client_id: 4,
+                role: Role::Operator,
+                controller: Some(4),
+                active_scan: Some(summary.clone()),
+            },
+        ),
+        ServerMessage::ok(
+            4,
+            Reply::Scan {
+                scan: summary.clone(),
+                plan: ScanPlan::quick_survey_1550("4#"),
+                references: vec![ReferenceReading {
+                    lambda_nm: 1550.0,
+                    polarization: Polarization::S,
+                    l_o: 100.0,
+                    l_dark: 0.5,
+                }],
+            },
+        ),
+        ServerMessage::event(Event::Scan { scan: summary }),
+        ServerMessage::ok(
+            3,
+            Reply::Status {
+                status: InstrumentStatus::default(),
+            },
+        ),
+        ServerMessage::event(Event::Progress {
+            scan_id: "a".into(),
+            done: 3,
+            total: 9,
+            eta_s: 1.5,
+        }),
+        ServerMessage::event(Event::Resync {
+            scan_id: "a".into(),
+            from_seq: 4,
+        }),
+        ServerMessage::error(None, ProtocolError::new(ErrorCode::BadMessage, "x")),
+    ] {
+        assert_eq!(round_trip(&message), message);
+    }
+}
+
+#[test]
+fn bad_frames_get_typed_errors_with_the_id_when_readable() {
+    let code = |frame: &[u8]| decode_request(frame).unwrap_err();
+    assert_eq!(code(b"not json").1.code, ErrorCode::BadMessage);
+    assert_eq!(code(b"not json").0, None);
+    let (id, e) = code(br#"{"v":2,"id":9,"cmd":"get_status"}"#);
+    assert_eq!((id, e.code), (Some(9), ErrorCode::UnsupportedVersion));
+    let (id, e) = code(br#"{"id":9,"cmd":"get_status"}"#);
+    assert_eq!((id, e.code), (Some(9), ErrorCode::BadMessage));
+    assert!(e.message.contains("\"v\""), "{}", e.message);
+    let (id, e) = code(br#"{"v":1,"id":10,"cmd":"fly"}"#);
+    assert_eq!((id, e.code), (Some(10), ErrorCode::BadMessage));
+    assert!(e.message.contains("fly"), "{}", e.message);
+    let (_, e) = code(br#"{"v":1,"id":11,"cmd":"move","axis":"theta_r","deg":"far"}"#);
+    assert_eq!(e.code, ErrorCode::BadMessage);
+    let big = vec![b' '; MAX_MESSAGE_BYTES + 1];
+    assert_eq!(code(&big).1.code, ErrorCode::TooLarge);
+}
+
+mod decoder_never_panics {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn on_arbitrary_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
+            let _ = decode_request(&bytes);
+        }
+
+        #[test]
+        fn on_json_like_text(text in r#"\{("(v|id|cmd|axis|deg|token|plan)":(1|-1|1e999|"[a-z_]{0,8}"|null|\[\]|\{\}),?){0,6}\}"#) {
+            let _ = decode_request(text.as_bytes());
+        }
+    }
+}

@@ -1,0 +1,178 @@
+//! Scan plans expand to the paper's grid, count without expanding, and
+//! refuse what cannot be measured.
+
+use specula_protocol::*;
+
+#[test]
+fn theta_r_grid_is_fine_near_specular_and_coarse_elsewhere() {
+    let plan = ScanPlan::paper_full_grid("1#");
+    let v = plan.theta_r.values(30.0);
+    // Independent count: coarse −90..90 step 2 is 91 angles, of which the 11
+    // even angles 20..40 fall in the fine window; the fine window 20..40 step 1
+    // is 21 angles. 91 − 11 + 21 = 101.
+    assert_eq!(v.len(), 101);
+    assert_eq!(v.first(), Some(&-90.0));
+    assert_eq!(v.last(), Some(&90.0));
+    assert!(
+        v.windows(2).all(|w| w[0] < w[1]),
+        "ascending, no duplicates"
+    );
+    let steps: Vec<f64> = v.windows(2).map(|w| w[1] - w[0]).collect();
+    let near = |x: f64| (x - 30.0).abs() <= 10.0;
+    for (w, step) in v.windows(2).zip(&steps) {
+        let expected = if near(w[0]) && near(w[1]) { 1.0 } else { 2.0 };
+        assert!((step - expected).abs() < 1e-9, "{} -> {}", w[0], w[1]);
+    }
+}
+
+#[test]
+fn the_paper_grid_has_the_expected_size() {
+    let plan = ScanPlan::paper_full_grid("1#");
+    plan.validate().unwrap();
+    assert_eq!(plan.wavelengths_nm.values().len(), 241);
+    assert_eq!(
+        plan.theta_i_deg.values(),
+        (1..=15).map(|k| 5.0 * k as f64).collect::<Vec<_>>()
+    );
+    // θi = 5..75: the fine window ±10° around θi sits on the odd/even grid the
+    // same way for every multiple of 5: odd θi keeps 10 coarse evens inside
+    // (e.g. 5: −4..14), even θi 11 (e.g. 10: 0..20). 8 odd, 7 even θi:
+    // 8·(91−10+21) + 7·(91−11+21) = 816 + 707 = 1523 θr per (λ, pol).
+    let per_lambda_pol = 1523u64;
+    assert_eq!(plan.count(), per_lambda_pol * 241 * 2);
+}
+
+#[test]
+fn points_follow_the_loop_order_and_count_matches() {
+    let mut plan = ScanPlan::quick_survey_1550("4#");
+    plan.wavelengths_nm = Steps::List(vec![1500.0, 1600.0]);
+    plan.repeats = 2;
+    let points = plan.points();
+    assert_eq!(points.len() as u64, plan.count());
+    assert!(points.iter().enumerate().all(|(i, p)| p.seq == i as u64));
+    // Default order: θi, φi, θr, polarization, wavelength, then repeats.
+    assert_eq!((points[0].lambda_nm, points[0].repeat), (1500.0, 0));
+    assert_eq!((points[1].lambda_nm, points[1].repeat), (1500.0, 1));
+    assert_eq!(points[2].lambda_nm, 1600.0);
+    assert_eq!(points[4].polarization, Polarization::P);
+    assert_eq!(points[8].theta_r_deg, points[0].theta_r_deg + 2.0);
+    assert!(
+        points
+            .iter()
+            .all(|p| p.phi_r_deg == 180.0 && p.phi_i_deg == 0.0)
+    );
+}
+
+#[test]
+fn the_estimate_adds_integration_moves_and_changes() {
+    let plan = ScanPlan {
+        name: String::new(),
+        sample: "x".into(),
+        wavelengths_nm: Steps::List(vec![1550.0]),
+        theta_i_deg: Steps::List(vec![30.0]),
+        theta_r: ThetaRGrid {
+            min_deg: 0.0,
+            max_deg: 4.0,
+            fine_step_deg: 1.0,
+            coarse_step_deg: 2.0,
+            fine_half_width_deg: 0.0,
+        },
+        phi_i_deg: Steps::List(vec![0.0]),
+        polarizations: vec![Polarization::S],
+        order: vec![
+            Dim::ThetaI,
+            Dim::PhiI,
+            Dim::ThetaR,
+            Dim::Polarization,
+            Dim::Wavelength,
+        ],
+        integration_ms: 100.0,
+        averages: 2,
+        repeats: 1,
+    };
+    // θr = 0, 2, 4 (30 is outside 0..4, so no fine window).
+    assert_eq!(plan.theta_r.values(30.0), vec![0.0, 2.0, 4.0]);
+    let t = Timing {
+        axis_deg_per_s: 10.0,
+        settle_s: 0.5,
+        wavelength_change_s: 1.0,
+        analyzer_change_s: 3.0,
+        read_overhead_s: 0.05,
+    };
+    let read = 0.2 + 0.05;
+    // Reference + dark for one (λ, pol): 2 reads + one λ change; 3 points;
+    // two 2° moves at 10°/s with settle.
+    let expected = (2.0 * read + 1.0) + 3.0 * read + 2.0 * (0.2 + 0.5);
+    assert!((plan.estimate_s(&t, 0) - expected).abs() < 1e-12);
+    // From seq 1 on: no reference phase, two reads and one move.
+    assert!((plan.estimate_s(&t, 1) - (2.0 * read + 0.7)).abs() < 1e-12);
+}
+
+#[test]
+fn invalid_plans_name_their_field() {
+    let base = ScanPlan::quick_survey_1550("4#");
+    let field = |f: &dyn Fn(&mut ScanPlan)| {
+        let mut p = base.clone();
+        f(&mut p);
+        p.validate().unwrap_err().field
+    };
+    assert_eq!(field(&|p| p.sample = " ".into()), "sample");
+    assert_eq!(
+        field(&|p| p.wavelengths_nm = Steps::List(vec![-5.0])),
+        "wavelengths_nm"
+    );
+    assert_eq!(
+        field(&|p| p.wavelengths_nm = Steps::Range {
+            start: 1.0,
+            stop: 2.0,
+            step: 0.0
+        }),
+        "wavelengths_nm"
+    );
+    assert_eq!(
+        field(&|p| p.theta_i_deg = Steps::List(vec![90.0])),
+        "theta_i_deg"
+    );
+    assert_eq!(field(&|p| p.theta_r.max_deg = 95.0), "theta_r");
+    assert_eq!(field(&|p| p.polarizations.clear()), "polarizations");
+    assert_eq!(
+        field(&|p| p.order = vec![
+            Dim::ThetaR,
+            Dim::ThetaI,
+            Dim::PhiI,
+            Dim::Polarization,
+            Dim::Wavelength
+        ]),
+        "order"
+    );
+    assert_eq!(field(&|p| p.order.pop().map(drop).unwrap_or(())), "order");
+    assert_eq!(field(&|p| p.integration_ms = f64::NAN), "integration_ms");
+    assert_eq!(field(&|p| p.repeats = 0), "repeats");
+    assert_eq!(
+        field(&|p| p.wavelengths_nm = Steps::Range {
+            start: 1.0,
+            stop: 1e12,
+            step: 1e-3
+        }),
+        "wavelengths_nm"
+    );
+}
+
+#[test]
+fn plans_round_trip_through_json_and_read_ranges_and_lists() {
+    let plan = ScanPlan::paper_full_grid("2#");
+    let json = serde_json::to_string(&plan).unwrap();
+    assert_eq!(serde_json::from_str::<ScanPlan>(&json).unwrap(), plan);
+    let minimal: ScanPlan = serde_json::from_str(
+        r#"{"sample":"3#","wavelengths_nm":{"start":1200,"stop":1210,"step":5},"theta_i_deg":[30],
+            "theta_r":{"min_deg":0,"max_deg":10,"fine_step_deg":1,"coarse_step_deg":2,"fine_half_width_deg":0},
+            "polarizations":["s"],"integration_ms":10}"#,
+    )
+    .unwrap();
+    assert_eq!(
+        minimal.wavelengths_nm.values(),
+        vec![1200.0, 1205.0, 1210.0]
+    );
+    assert_eq!((minimal.averages, minimal.repeats), (1, 1));
+    assert_eq!(minimal.count(), 3 * 6);
+}
