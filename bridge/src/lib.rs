@@ -1,57 +1,90 @@
 //! The lab bridge: a small axum server on the lab PC.
 //!
-//! Today it serves the explorer page (`index.html` and `web/`); the WebSocket
-//! relay to the serial instruments and the scan engine arrive with the
-//! instrument and protocol crates (see ARCHITECTURE.md).
+//! It serves the explorer page (`index.html` and `web/`, from disk), speaks
+//! the `specula-protocol` messages over the WebSocket `GET /ws`, drives the
+//! serial instruments through `specula-instrument`, and owns the running
+//! scan (the browser only watches and commands it). Scans live under the
+//! data directory and export at `GET /scans/<id>/export.csv` and `.json`.
+//!
+//! Modules: [`config`] (settings), [`security`] (Host/Origin/token),
+//! [`ws`] (one task per connection), [`hub`] (event broadcast and resync),
+//! [`control`] (who controls), [`device`] (the instrument behind a mutex),
+//! [`instrument`] (the real driver and the in-process simulator),
+//! [`scan`] (state machine, run loop, files, export).
 //!
 //! Architecture invariant: the bridge is a thin shell. Physics lives in
-//! `specula-brdf`, wire messages in `specula-protocol`; nothing here computes
-//! a BRDF or defines a message of its own.
+//! `specula-brdf`, wire messages in `specula-protocol`, file formats in
+//! `specula-data`; nothing here computes a BRDF or defines a message of its
+//! own.
+
+pub mod config;
+pub mod control;
+pub mod device;
+pub mod hub;
+pub mod instrument;
+pub mod scan;
+pub mod security;
+pub mod ws;
+
+pub use config::Config;
 
 use axum::Router;
-use std::path::PathBuf;
+use axum::extract::{Path, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, Uri, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use device::{Device, DeviceSlot};
+use std::sync::Arc;
 use tower_http::services::{ServeDir, ServeFile};
 use tower_http::trace::TraceLayer;
 
-/// Everything the router needs, fixed at start-up.
-#[derive(Clone, Debug)]
-pub struct Config {
-    /// The directory holding `index.html` and `web/` (the repository root in
-    /// development).
-    pub root: PathBuf,
+/// The one state struct every handler shares.
+#[derive(Debug)]
+pub struct AppState {
+    pub config: Config,
+    pub hub: hub::Hub,
+    pub control: control::Control,
+    pub device: Arc<DeviceSlot>,
+    pub engine: Arc<scan::Engine>,
 }
 
-impl Config {
-    /// Checks that `root` holds the page, so a wrong `--root` fails at start
-    /// with a clear message instead of serving 404s.
-    pub fn new(root: impl Into<PathBuf>) -> anyhow::Result<Config> {
-        let root = root.into();
-        let index = root.join("index.html");
-        if !index.is_file() {
-            anyhow::bail!(
-                "{}: no index.html here; pass --root with the directory that holds index.html and web/",
-                root.display()
-            );
-        }
-        Ok(Config { root })
-    }
-
-    fn index(&self) -> PathBuf {
-        self.root.join("index.html")
-    }
-
-    fn web_dir(&self) -> PathBuf {
-        self.root.join("web")
+impl AppState {
+    /// Loads the stored scans (marking open ones interrupted) and wraps the
+    /// instrument, if any.
+    pub fn new(config: Config, device: Option<Box<dyn Device>>) -> anyhow::Result<Arc<AppState>> {
+        let hub = hub::Hub::new(config.event_capacity);
+        let device = DeviceSlot::new(device);
+        let engine = scan::Engine::open(config.data_dir.clone(), hub.clone(), device.clone())
+            .map_err(|e| anyhow::anyhow!("data directory {}: {e}", config.data_dir.display()))?;
+        Ok(Arc::new(AppState {
+            config,
+            hub,
+            control: control::Control::default(),
+            device,
+            engine,
+        }))
     }
 }
 
-/// The HTTP application: the page at `/`, its assets under `/web/`.
-pub fn app(config: &Config) -> Router {
+/// The HTTP application: the page at `/`, its assets under `/web/`, the
+/// WebSocket at `/ws`, exports under `/scans/`; all behind the Host/Origin
+/// guard.
+pub fn router(state: Arc<AppState>) -> Router {
+    let guard = Arc::new(security::Guard::new(&state.config));
     Router::new()
-        .route_service("/", ServeFile::new(config.index()))
-        .route_service("/index.html", ServeFile::new(config.index()))
-        .nest_service("/web", ServeDir::new(config.web_dir()))
+        .route_service("/", ServeFile::new(state.config.index()))
+        .route_service("/index.html", ServeFile::new(state.config.index()))
+        .nest_service("/web", ServeDir::new(state.config.web_dir()))
+        .route("/ws", get(ws::handler))
+        .route("/scans/{id}/{file}", get(export))
+        .with_state(state)
+        .layer(axum::middleware::from_fn_with_state(guard, security::guard))
         .layer(TraceLayer::new_for_http())
+}
+
+/// The application without an instrument (the page, stored scans).
+pub fn app(config: &Config) -> anyhow::Result<Router> {
+    Ok(router(AppState::new(config.clone(), None)?))
 }
 
 /// The URL a browser on this machine should open for a bound address.
@@ -65,4 +98,87 @@ pub fn page_url(addr: std::net::SocketAddr) -> String {
         }
     };
     format!("http://{host}:{}/", addr.port())
+}
+
+/// The start URL with the token, Jupyter style: `http://127.0.0.1:8080/?token=…`.
+pub fn start_url(addr: std::net::SocketAddr, token: &str) -> String {
+    format!("{}?token={token}", page_url(addr))
+}
+
+fn query_token(uri: &Uri) -> Option<&str> {
+    uri.query()?
+        .split('&')
+        .find_map(|kv| kv.strip_prefix("token="))
+}
+
+/// `GET /scans/<id>/export.csv` and `/export.json`: the scan's points in
+/// the explorer's formats. Needs the token (`?token=` or
+/// `Authorization: Bearer`) unless anonymous viewers are allowed.
+async fn export(
+    State(state): State<Arc<AppState>>,
+    Path((id, file)): Path<(String, String)>,
+    headers: HeaderMap,
+    uri: Uri,
+) -> Response {
+    if !state.config.allow_anonymous_viewers {
+        let bearer = headers
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        let given = query_token(&uri).or(bearer).unwrap_or("");
+        if !security::token_matches(&state.config.token, given) {
+            return (
+                StatusCode::UNAUTHORIZED,
+                "export needs ?token= from the bridge's start URL\n",
+            )
+                .into_response();
+        }
+    }
+    let (format, mime, ext) = match file.as_str() {
+        "export.csv" => (
+            scan::export::ExportFormat::Csv,
+            "text/csv; charset=utf-8",
+            "csv",
+        ),
+        "export.json" => (scan::export::ExportFormat::Json, "application/json", "json"),
+        _ => {
+            return (
+                StatusCode::NOT_FOUND,
+                "no such export; try export.csv or export.json\n",
+            )
+                .into_response();
+        }
+    };
+    let Ok((dir, run)) = state.engine.run_file(&id) else {
+        return (StatusCode::NOT_FOUND, format!("no scan {id:?}\n")).into_response();
+    };
+    let done = run.done;
+    let sample = run.plan.sample.clone();
+    let result = tokio::task::spawn_blocking(move || {
+        let points =
+            scan::store::read_points(&dir, 0, done, u64::MAX).map_err(|e| e.to_string())?;
+        scan::export::export(&sample, &points, format).map_err(|e| e.to_string())
+    })
+    .await;
+    match result {
+        Ok(Ok(bytes)) => {
+            let mut r = bytes.into_response();
+            r.headers_mut()
+                .insert(header::CONTENT_TYPE, HeaderValue::from_static(mime));
+            if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{id}.{ext}\"")) {
+                r.headers_mut().insert(header::CONTENT_DISPOSITION, v);
+            }
+            r
+        }
+        Ok(Err(e)) => (
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("export of {id}: {e}\n"),
+        )
+            .into_response(),
+        Err(e) => (
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("export of {id}: {e}\n"),
+        )
+            .into_response(),
+    }
 }

@@ -1,7 +1,10 @@
-//! `specula-bridge`: serves the Specula page and (with the instrument crate)
-//! relays it to the lab's serial instruments.
+//! `specula-bridge`: serves the Specula page and relays it to the lab's
+//! serial instruments (or to the in-process simulator with `--simulate`).
 
 use clap::Parser;
+use specula_bridge::instrument::{InstrumentDevice, parse_sample, simulate};
+use specula_bridge::{AppState, Config, device::Device};
+use specula_instrument::{Profile, SimConfig};
 use std::io::Write;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::PathBuf;
@@ -20,6 +23,52 @@ struct Args {
     /// Directory holding index.html and web/.
     #[arg(long, default_value = ".")]
     root: PathBuf,
+    /// The instrument profile (TOML). Without it (and without --simulate)
+    /// the bridge serves the page and stored scans only.
+    #[arg(long, value_name = "FILE")]
+    profile: Option<PathBuf>,
+    /// Open every port of the profile at this device path instead.
+    #[arg(long, value_name = "PATH", requires = "profile")]
+    serial: Option<String>,
+    /// Where scans are stored.
+    #[arg(long, value_name = "DIR", default_value = "scans")]
+    data_dir: PathBuf,
+    /// Run the simulated instrument in-process on a pseudo-terminal (the
+    /// bridge still talks to it through the serial driver).
+    #[arg(long, conflicts_with = "profile")]
+    simulate: bool,
+    /// The simulated sample: 1# … 4# (the paper's, roughest first).
+    #[arg(
+        long,
+        value_name = "SAMPLE",
+        default_value = "3#",
+        requires = "simulate"
+    )]
+    sim_sample: String,
+    /// Divide every simulated duration by this (e.g. 50 for demos and tests).
+    #[arg(
+        long,
+        value_name = "FACTOR",
+        default_value_t = 1.0,
+        requires = "simulate"
+    )]
+    sim_fast: f64,
+    /// No simulated noise or drift (exact readings).
+    #[arg(long, requires = "simulate")]
+    sim_exact: bool,
+    /// Also accept WebSocket connections from pages of this origin, e.g.
+    /// http://localhost:5173 (repeatable).
+    #[arg(long, value_name = "ORIGIN")]
+    allow_origin: Vec<String>,
+    /// Also accept this Host header (a name for a non-loopback --listen).
+    #[arg(long, value_name = "HOST")]
+    allow_host: Vec<String>,
+    /// Let clients without the token connect read-only.
+    #[arg(long)]
+    allow_anonymous_viewers: bool,
+    /// Use this token instead of a random one (tests, automation).
+    #[arg(long, value_name = "TOKEN")]
+    token: Option<String>,
 }
 
 #[tokio::main]
@@ -29,19 +78,66 @@ async fn main() -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .init();
     let args = Args::parse();
-    let config = specula_bridge::Config::new(&args.root)?;
+    let mut config = Config::new(&args.root)?;
+    config.data_dir = args.data_dir.clone();
+    config.allow_origins = args.allow_origin.clone();
+    config.allow_hosts = args.allow_host.clone();
+    config.allow_anonymous_viewers = args.allow_anonymous_viewers;
+    if let Some(t) = &args.token {
+        if t.len() < 16 {
+            anyhow::bail!("--token: use at least 16 characters");
+        }
+        config.token = t.clone();
+    }
+    let mut _sim = None;
+    let device: Option<Box<dyn Device>> = if args.simulate {
+        let sample = parse_sample(&args.sim_sample).ok_or_else(|| {
+            anyhow::anyhow!("--sim-sample {}: use 1#, 2#, 3# or 4#", args.sim_sample)
+        })?;
+        if !(args.sim_fast.is_finite() && args.sim_fast > 0.0) {
+            anyhow::bail!("--sim-fast must be > 0");
+        }
+        let base = if args.sim_exact {
+            SimConfig::exact()
+        } else {
+            SimConfig::default()
+        };
+        let (sim, dev) = simulate(SimConfig { sample, ..base }.fast(args.sim_fast)).await?;
+        _sim = Some(sim);
+        Some(Box::new(dev))
+    } else if let Some(path) = &args.profile {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let name = path.display().to_string();
+        let profile = Profile::from_toml_str(&text, &name).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let dev = InstrumentDevice::open(
+            profile,
+            args.serial.clone(),
+            name,
+            Some(text),
+            Default::default(),
+        )
+        .await?;
+        Some(Box::new(dev))
+    } else {
+        tracing::warn!("no --profile and no --simulate: serving the page and stored scans only");
+        None
+    };
     let listener = tokio::net::TcpListener::bind(SocketAddr::new(args.listen, args.port))
         .await
         .map_err(|e| anyhow::anyhow!("cannot listen on {}:{}: {e}", args.listen, args.port))?;
     let addr = listener.local_addr()?;
+    config.listen = addr;
+    let token = config.token.clone();
+    let state = AppState::new(config, device)?;
     // The start line goes to stdout, where `cargo xtask` looks for the URL.
     println!(
         "Specula bridge listening on {}",
-        specula_bridge::page_url(addr)
+        specula_bridge::start_url(addr, &token)
     );
     std::io::stdout().flush()?;
-    tracing::info!(root = %config.root.display(), %addr, "serving");
-    axum::serve(listener, specula_bridge::app(&config))
+    tracing::info!(root = %state.config.root.display(), data = %state.config.data_dir.display(), %addr, "serving");
+    axum::serve(listener, specula_bridge::router(state))
         .with_graceful_shutdown(shutdown_signal())
         .await?;
     Ok(())

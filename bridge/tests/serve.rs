@@ -12,9 +12,21 @@ fn repo_root() -> PathBuf {
 }
 
 async fn get(path: &str) -> (StatusCode, String, String) {
-    let config = specula_bridge::Config::new(repo_root()).unwrap();
+    get_with_host(path, "127.0.0.1:8080").await
+}
+
+async fn get_with_host(path: &str, host: &str) -> (StatusCode, String, String) {
+    let data = tempfile::tempdir().unwrap();
+    let mut config = specula_bridge::Config::new(repo_root()).unwrap();
+    config.data_dir = data.path().to_path_buf();
     let response = specula_bridge::app(&config)
-        .oneshot(Request::get(path).body(Body::empty()).unwrap())
+        .unwrap()
+        .oneshot(
+            Request::get(path)
+                .header("host", host)
+                .body(Body::empty())
+                .unwrap(),
+        )
         .await
         .unwrap();
     let status = response.status();
@@ -67,4 +79,15 @@ async fn files_outside_the_page_are_not_served() {
 fn a_root_without_the_page_is_refused_at_start() {
     let err = specula_bridge::Config::new(repo_root().join("bridge")).unwrap_err();
     assert!(err.to_string().contains("no index.html"), "{err}");
+}
+
+#[tokio::test]
+async fn a_foreign_host_is_refused_even_for_the_page() {
+    for host in ["evil.example:8080", "127.0.0.1:9999", "localhost"] {
+        let (status, _, body) = get_with_host("/", host).await;
+        assert_eq!(status, StatusCode::FORBIDDEN, "{host}");
+        assert!(body.contains("DNS rebinding"), "{body}");
+    }
+    let (status, _, _) = get_with_host("/", "localhost:8080").await;
+    assert_eq!(status, StatusCode::OK);
 }

@@ -41,7 +41,8 @@ fn main() -> ExitCode {
     }
 }
 
-const USAGE: &str = "usage: cargo xtask <serve [--port N] [--listen ADDR] | test | bench | dist>";
+const USAGE: &str =
+    "usage: cargo xtask <serve [--port N] [--listen ADDR] [bridge options] | test | bench | dist>";
 
 /// Errors of the xtask are human-readable sentences.
 pub type Result<T = ()> = std::result::Result<T, String>;
@@ -55,18 +56,30 @@ fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// `cargo xtask serve`: the explorer with the bridge, on 127.0.0.1:8080 by default.
-/// Extra arguments (`--port`, `--listen`) go to the bridge.
+/// `cargo xtask serve`: the explorer with the bridge and a simulated instrument,
+/// on 127.0.0.1:8080 by default. Extra arguments (`--port`, `--listen`,
+/// `--profile`, …) go to the bridge.
 fn serve(root: &Path, bridge_args: &[String]) -> Result {
     tools::ensure_wasm_toolchain(root)?;
     web::build_pkg(root, web::Profile::Release)?;
     let bridge = web::build_bridge(root, web::Profile::Release)?;
+    let given = |flag: &str| {
+        bridge_args
+            .iter()
+            .any(|a| a == flag || a.starts_with(&format!("{flag}=")))
+    };
     let mut args = vec!["--root".to_string(), root.display().to_string()];
-    if !bridge_args
-        .iter()
-        .any(|a| a == "--port" || a.starts_with("--port="))
-    {
+    if !given("--port") {
         args.extend(["--port".to_string(), "8080".to_string()]);
+    }
+    // The simulated instrument unless a real one is described by a profile.
+    if !given("--profile") && !given("--simulate") {
+        args.push("--simulate".to_string());
+    }
+    // Scans of a development session stay out of the source tree.
+    if !given("--data-dir") {
+        let scans = web::target_dir(root).join("scans");
+        args.extend(["--data-dir".to_string(), scans.display().to_string()]);
     }
     args.extend(bridge_args.iter().cloned());
     println!("xtask: starting {} {}", bridge.display(), args.join(" "));

@@ -275,9 +275,21 @@ struct Bridge {
 
 impl Bridge {
     fn start(binary: &Path, root: &Path) -> Result<Bridge> {
+        // A fresh data directory per run: scans of an earlier run would show
+        // up as interrupted ones.
+        let scans = std::env::temp_dir().join(format!("specula-e2e-{}", std::process::id()));
         let mut child = Command::new(binary)
-            .args(["--port", "0", "--listen", "127.0.0.1", "--root"])
+            .args([
+                "--port",
+                "0",
+                "--listen",
+                "127.0.0.1",
+                "--simulate",
+                "--root",
+            ])
             .arg(root)
+            .arg("--data-dir")
+            .arg(&scans)
             .stdout(Stdio::piped())
             .spawn()
             .map_err(|e| format!("cannot start {}: {e}", binary.display()))?;

@@ -1,0 +1,66 @@
+//! The bridge's settings, fixed at start-up (from the command line in
+//! `main.rs`, or built directly by tests and benchmarks).
+
+use std::net::{IpAddr, Ipv4Addr, SocketAddr};
+use std::path::PathBuf;
+
+/// Everything the server needs besides the instrument, fixed at start-up.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// The directory holding `index.html` and `web/` (the repository root in
+    /// development).
+    pub root: PathBuf,
+    /// Where scans are stored, one directory per scan (`--data-dir`).
+    pub data_dir: PathBuf,
+    /// The address the server is bound to. Its port is the one the `Host`
+    /// and `Origin` checks accept; set it from the listener after binding.
+    pub listen: SocketAddr,
+    /// The secret that `hello{token}` must present before any control
+    /// command. Random (≥128 bits from the OS) unless given with `--token`.
+    pub token: String,
+    /// Allow clients without the token to connect read-only.
+    pub allow_anonymous_viewers: bool,
+    /// Extra origins (besides the bridge's own) whose pages may open the
+    /// WebSocket, e.g. `http://localhost:5173` (`--allow-origin`).
+    pub allow_origins: Vec<String>,
+    /// Extra `Host` header values accepted (`--allow-host`), for a bridge
+    /// listening on a non-loopback address and reached by a name.
+    pub allow_hosts: Vec<String>,
+    /// Capacity of the broadcast channel: how many events a slow client
+    /// may fall behind before it is told to resync.
+    pub event_capacity: usize,
+}
+
+impl Config {
+    /// Checks that `root` holds the page, so a wrong `--root` fails at start
+    /// with a clear message instead of serving 404s. Other fields get their
+    /// defaults: data in `./scans`, loopback port 8080, a random token.
+    pub fn new(root: impl Into<PathBuf>) -> anyhow::Result<Config> {
+        let root = root.into();
+        let index = root.join("index.html");
+        if !index.is_file() {
+            anyhow::bail!(
+                "{}: no index.html here; pass --root with the directory that holds index.html and web/",
+                root.display()
+            );
+        }
+        Ok(Config {
+            root,
+            data_dir: PathBuf::from("scans"),
+            listen: SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), 8080),
+            token: crate::security::random_token()?,
+            allow_anonymous_viewers: false,
+            allow_origins: Vec::new(),
+            allow_hosts: Vec::new(),
+            event_capacity: 1024,
+        })
+    }
+
+    pub(crate) fn index(&self) -> PathBuf {
+        self.root.join("index.html")
+    }
+
+    pub(crate) fn web_dir(&self) -> PathBuf {
+        self.root.join("web")
+    }
+}

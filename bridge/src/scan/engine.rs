@@ -1,0 +1,925 @@
+//! The scan state machine and its run loop.
+//!
+//! ```text
+//!            start                 pause (after the current point) / device fault
+//!   idle ───────────► running ◄──────────────────────────────► paused
+//!                       │  ▲            resume (reconnects the port after a fault)
+//!                       │  └──────────────────────────── interrupted (found open on disk
+//!                       │          resume{scan_id}              after a restart)
+//!                       ├──► finished   (every point stored)
+//!                       ├──► aborted    (abort; also from paused)
+//!                       └──► failed     (disk error, invalid reference, plan outside limits)
+//! ```
+//!
+//! One scan is open (running or paused) at a time; it runs in its own task,
+//! so it does not depend on any client: closing every tab changes nothing.
+//! Each run (start or resume) first configures the detector, measures the
+//! references if the scan has none yet, then measures the plan's points from
+//! the first one not on disk. A device fault after the driver's retries
+//! pauses the scan with the fault as the reason; the point being measured is
+//! not stored and is measured again on resume, so no point is lost or
+//! duplicated.
+//!
+//! References (Eq. (1)): for every wavelength and analyzer setting of the
+//! plan, with all four axes at 0° (the reference mirror at (0, 0, 0, 0)):
+//! L_o with the shutter open, then L_dark with it closed. L_o is taken per
+//! analyzer setting because the analyzer's transmittance differs between s,
+//! p and none, and dividing by an L_o taken through the same analyzer cancels
+//! it; the dark signal is a detector property, but is read alongside (it
+//! costs one read and catches stray light that leaks past the analyzer).
+
+use super::store::{self, EventLog, RunFile};
+use crate::device::{DevError, DevErrorKind, DeviceSlot};
+use crate::hub::Hub;
+use specula_brdf::Eq1Reference;
+use specula_protocol::{
+    Axis, ErrorCode, Event, PlanPoint, Polarization, ProtocolError, ReferenceReading, ScanPlan,
+    ScanPoint, ScanState, ScanSummary,
+};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const GO: u8 = 0;
+const PAUSE: u8 = 1;
+const ABORT: u8 = 2;
+
+/// How often `run.json` gets a fresh `done` count while running.
+const RUN_FILE_EVERY: Duration = Duration::from_secs(2);
+/// The most progress events per second.
+const PROGRESS_EVERY: Duration = Duration::from_millis(100);
+
+type PResult<T> = Result<T, ProtocolError>;
+
+fn perr(code: ErrorCode, message: impl Into<String>) -> ProtocolError {
+    ProtocolError::new(code, message)
+}
+
+/// What a client asked the running task to do at its next check.
+#[derive(Debug)]
+struct RunControl {
+    flag: AtomicU8,
+    reason: Mutex<String>,
+}
+
+impl RunControl {
+    fn new() -> Arc<RunControl> {
+        Arc::new(RunControl {
+            flag: AtomicU8::new(GO),
+            reason: Mutex::new(String::new()),
+        })
+    }
+    fn request(&self, what: u8, reason: String) {
+        if let Ok(mut r) = self.reason.lock() {
+            *r = reason;
+        }
+        // Abort wins over pause.
+        let _ = self.flag.fetch_max(what, Ordering::SeqCst);
+    }
+    fn reason(&self) -> String {
+        self.reason.lock().map(|r| r.clone()).unwrap_or_default()
+    }
+}
+
+#[derive(Debug)]
+struct Entry {
+    dir: PathBuf,
+    run: RunFile,
+}
+
+/// The open scan.
+#[derive(Debug)]
+struct Active {
+    id: String,
+    /// A run task is alive (state running, or about to be).
+    task: bool,
+    /// The last run ended in a device fault: reconnect before resuming.
+    needs_reconnect: bool,
+    ctl: Arc<RunControl>,
+}
+
+#[derive(Debug, Default)]
+struct Inner {
+    scans: BTreeMap<String, Entry>,
+    active: Option<Active>,
+    /// The scan most recently started or resumed in this process.
+    latest: Option<String>,
+}
+
+/// How a run ended.
+#[derive(Debug)]
+enum End {
+    Finished,
+    Paused { reason: String, reconnect: bool },
+    Aborted(String),
+    Failed(String),
+}
+
+/// Everything a run task needs, copied out of the registry at its start.
+struct Job {
+    id: String,
+    dir: PathBuf,
+    plan: ScanPlan,
+    start_seq: u64,
+    total: u64,
+    omega_r_sr: f64,
+    references: Vec<ReferenceReading>,
+    ctl: Arc<RunControl>,
+}
+
+/// The scans of this bridge: the registry of stored scans and the open one.
+#[derive(Debug)]
+pub struct Engine {
+    data_dir: PathBuf,
+    hub: Hub,
+    device: Arc<DeviceSlot>,
+    inner: Mutex<Inner>,
+}
+
+fn lock(m: &Mutex<Inner>) -> std::sync::MutexGuard<'_, Inner> {
+    // A panic while holding the lock cannot leave Inner half-updated in a way
+    // that matters more than refusing every request forever would.
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> std::io::Result<T> + Send + 'static,
+) -> std::io::Result<T> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(std::io::Error::other)?
+}
+
+impl Engine {
+    /// Loads the scans stored in `data_dir` (marking open ones interrupted).
+    pub fn open(
+        data_dir: PathBuf,
+        hub: Hub,
+        device: Arc<DeviceSlot>,
+    ) -> std::io::Result<Arc<Engine>> {
+        std::fs::create_dir_all(&data_dir)?;
+        let mut inner = Inner::default();
+        for (dir, run) in store::load_all(&data_dir)? {
+            if run.state == ScanState::Interrupted {
+                tracing::info!(scan = %run.scan_id, done = run.done, total = run.total, "interrupted scan found");
+            }
+            inner.scans.insert(run.scan_id.clone(), Entry { dir, run });
+        }
+        Ok(Arc::new(Engine {
+            data_dir,
+            hub,
+            device,
+            inner: Mutex::new(inner),
+        }))
+    }
+
+    /// Every stored scan, oldest first.
+    pub fn list(&self) -> Vec<ScanSummary> {
+        let inner = lock(&self.inner);
+        let mut v: Vec<ScanSummary> = inner.scans.values().map(|e| e.run.summary()).collect();
+        v.sort_by(|a, b| {
+            a.created_unix_ms
+                .cmp(&b.created_unix_ms)
+                .then(a.scan_id.cmp(&b.scan_id))
+        });
+        v
+    }
+
+    /// One scan's summary, plan and references.
+    pub fn get(&self, scan_id: &str) -> PResult<(ScanSummary, ScanPlan, Vec<ReferenceReading>)> {
+        let inner = lock(&self.inner);
+        let e = inner.scans.get(scan_id).ok_or_else(|| not_found(scan_id))?;
+        Ok((
+            e.run.summary(),
+            e.run.plan.clone(),
+            e.run.references.clone(),
+        ))
+    }
+
+    /// The stored `run.json` content and directory of a scan.
+    pub fn run_file(&self, scan_id: &str) -> PResult<(PathBuf, RunFile)> {
+        let inner = lock(&self.inner);
+        let e = inner.scans.get(scan_id).ok_or_else(|| not_found(scan_id))?;
+        Ok((e.dir.clone(), e.run.clone()))
+    }
+
+    /// The open (running or paused) scan.
+    pub fn active(&self) -> Option<ScanSummary> {
+        let inner = lock(&self.inner);
+        let a = inner.active.as_ref()?;
+        inner.scans.get(&a.id).map(|e| e.run.summary())
+    }
+
+    /// The scan most recently run here, if any (for resyncs).
+    pub fn latest(&self) -> Option<String> {
+        lock(&self.inner).latest.clone()
+    }
+
+    /// True while a scan's task holds the instrument.
+    pub fn is_running(&self) -> bool {
+        lock(&self.inner).active.as_ref().is_some_and(|a| a.task)
+    }
+
+    /// Validates `plan` against itself and the instrument's soft limits and
+    /// returns its size and estimated duration in seconds.
+    pub async fn estimate(&self, plan: &ScanPlan) -> PResult<(u64, f64)> {
+        plan.validate()
+            .map_err(|e| perr(ErrorCode::BadPlan, e.to_string()))?;
+        let timing = match self.device.lock().await {
+            Ok(d) => {
+                check_limits(plan, |a| d.limits(a))?;
+                d.timing()
+            }
+            Err(_) => specula_protocol::Timing::default(),
+        };
+        Ok((plan.count(), plan.estimate_s(&timing, 0)))
+    }
+
+    /// Starts a new scan; returns its id.
+    pub async fn start(self: &Arc<Self>, plan: ScanPlan, by: u64) -> PResult<String> {
+        plan.validate()
+            .map_err(|e| perr(ErrorCode::BadPlan, e.to_string()))?;
+        let (omega_r_sr, timing, instrument) = {
+            let d = self.device.lock().await.map_err(|e| e.to_protocol())?;
+            check_limits(&plan, |a| d.limits(a))?;
+            (d.omega_r_sr(), d.timing(), d.describe())
+        };
+        let id = store::new_scan_id();
+        let now = store::now_ms();
+        let run = RunFile {
+            format: store::RUN_FORMAT.into(),
+            scan_id: id.clone(),
+            created_unix_ms: now,
+            updated_unix_ms: now,
+            state: ScanState::Running,
+            reason: None,
+            done: 0,
+            total: plan.count(),
+            plan,
+            instrument,
+            omega_r_sr,
+            timing,
+            references: Vec::new(),
+        };
+        let ctl = RunControl::new();
+        {
+            let mut inner = lock(&self.inner);
+            if let Some(a) = &inner.active {
+                return Err(open_scan_error(&inner, a));
+            }
+            if inner.scans.contains_key(&id) {
+                return Err(perr(
+                    ErrorCode::Internal,
+                    format!("scan id {id} exists; try again"),
+                ));
+            }
+            inner.active = Some(Active {
+                id: id.clone(),
+                task: true,
+                needs_reconnect: false,
+                ctl: ctl.clone(),
+            });
+            inner.latest = Some(id.clone());
+            inner.scans.insert(
+                id.clone(),
+                Entry {
+                    dir: self.data_dir.join(&id),
+                    run: run.clone(),
+                },
+            );
+        }
+        let data_dir = self.data_dir.clone();
+        let run2 = run.clone();
+        if let Err(e) = blocking(move || store::create_scan(&data_dir, &run2)).await {
+            let mut inner = lock(&self.inner);
+            inner.active = None;
+            inner.scans.remove(&id);
+            return Err(perr(
+                ErrorCode::Internal,
+                format!("cannot create the scan in {}: {e}", self.data_dir.display()),
+            ));
+        }
+        tracing::info!(scan = %id, by, points = run.total, "scan started");
+        self.hub.send(Event::Scan {
+            scan: run.summary(),
+        });
+        let job = Job {
+            id: id.clone(),
+            dir: self.data_dir.join(&id),
+            total: run.total,
+            plan: run.plan,
+            start_seq: 0,
+            omega_r_sr,
+            references: Vec::new(),
+            ctl,
+        };
+        tokio::spawn(self.clone().run(job));
+        Ok(id)
+    }
+
+    /// Asks the running scan to pause after the current point.
+    pub fn pause(&self, by: u64) -> PResult<()> {
+        let inner = lock(&self.inner);
+        match &inner.active {
+            Some(a) if a.task => {
+                a.ctl.request(PAUSE, format!("paused by client {by}"));
+                Ok(())
+            }
+            Some(a) => Err(perr(
+                ErrorCode::ScanState,
+                format!("scan {} is already paused", a.id),
+            )),
+            None => Err(perr(ErrorCode::ScanState, "no scan is running")),
+        }
+    }
+
+    /// Aborts the open scan: a running one after the current point, a paused
+    /// one at once.
+    pub async fn abort(&self, by: u64) -> PResult<()> {
+        let reason = format!("aborted by client {by}");
+        let (dir, run) = {
+            let mut inner = lock(&self.inner);
+            let Some(a) = &inner.active else {
+                return Err(perr(ErrorCode::ScanState, "no scan is open"));
+            };
+            if a.task {
+                a.ctl.request(ABORT, reason);
+                return Ok(());
+            }
+            let id = a.id.clone();
+            inner.active = None;
+            let e = inner.scans.get_mut(&id).ok_or_else(|| not_found(&id))?;
+            e.run.state = ScanState::Aborted;
+            e.run.reason = Some(reason);
+            e.run.updated_unix_ms = store::now_ms();
+            (e.dir.clone(), e.run.clone())
+        };
+        let summary = run.summary();
+        if let Err(e) = blocking(move || store::write_run(&dir, &run)).await {
+            tracing::error!(scan = %summary.scan_id, "cannot write run.json: {e}");
+        }
+        self.hub.send(Event::Scan { scan: summary });
+        Ok(())
+    }
+
+    /// Resumes the paused scan, or (with its id) an interrupted one. After a
+    /// device fault the port is reopened first.
+    pub async fn resume(self: &Arc<Self>, scan_id: Option<&str>, by: u64) -> PResult<String> {
+        let ctl = RunControl::new();
+        let (id, reconnect) = {
+            let mut inner = lock(&self.inner);
+            let (id, reconnect) = match (&inner.active, scan_id) {
+                (Some(a), _) if a.task => {
+                    return Err(perr(
+                        ErrorCode::ScanState,
+                        format!("scan {} is already running", a.id),
+                    ));
+                }
+                (Some(a), Some(want)) if a.id != want => {
+                    return Err(perr(
+                        ErrorCode::ScanState,
+                        format!(
+                            "scan {} is paused; resume or abort it before resuming {want}",
+                            a.id
+                        ),
+                    ));
+                }
+                (Some(a), _) => (a.id.clone(), a.needs_reconnect),
+                (None, None) => {
+                    return Err(perr(
+                        ErrorCode::ScanState,
+                        "no paused scan; give scan_id to resume an interrupted one",
+                    ));
+                }
+                (None, Some(want)) => {
+                    let e = inner.scans.get(want).ok_or_else(|| not_found(want))?;
+                    if e.run.state != ScanState::Interrupted {
+                        return Err(perr(
+                            ErrorCode::ScanState,
+                            format!(
+                                "scan {want} is {}; only a paused or interrupted scan resumes",
+                                e.run.state.as_str()
+                            ),
+                        ));
+                    }
+                    (want.to_string(), false)
+                }
+            };
+            inner.active = Some(Active {
+                id: id.clone(),
+                task: true,
+                needs_reconnect: reconnect,
+                ctl: ctl.clone(),
+            });
+            inner.latest = Some(id.clone());
+            (id, reconnect)
+        };
+        if reconnect || !self.device.present() {
+            let result = match self.device.lock().await {
+                Ok(mut d) => d.reconnect().await,
+                Err(e) => Err(e),
+            };
+            if let Err(e) = result {
+                let reason = format!("resume failed: reconnect: {e}");
+                let summary = {
+                    let mut inner = lock(&self.inner);
+                    if let Some(a) = inner.active.as_mut() {
+                        a.task = false;
+                    }
+                    // An interrupted scan stays interrupted (not open here).
+                    let interrupted = inner
+                        .scans
+                        .get(&id)
+                        .is_some_and(|e| e.run.state == ScanState::Interrupted);
+                    if interrupted {
+                        inner.active = None;
+                    }
+                    inner.scans.get_mut(&id).map(|e| {
+                        e.run.reason = Some(reason.clone());
+                        e.run.summary()
+                    })
+                };
+                if let Some(s) = summary {
+                    self.hub.send(Event::Scan { scan: s });
+                }
+                return Err(perr(ErrorCode::Device, reason));
+            }
+        }
+        let (job, dir, run) = {
+            let mut inner = lock(&self.inner);
+            let e = inner.scans.get_mut(&id).ok_or_else(|| not_found(&id))?;
+            e.run.state = ScanState::Running;
+            e.run.reason = None;
+            e.run.updated_unix_ms = store::now_ms();
+            let job = Job {
+                id: id.clone(),
+                dir: e.dir.clone(),
+                plan: e.run.plan.clone(),
+                start_seq: e.run.done,
+                total: e.run.total,
+                omega_r_sr: e.run.omega_r_sr,
+                references: e.run.references.clone(),
+                ctl,
+            };
+            (job, e.dir.clone(), e.run.clone())
+        };
+        let summary = run.summary();
+        if let Err(e) = blocking(move || store::write_run(&dir, &run)).await {
+            tracing::error!(scan = %id, "cannot write run.json: {e}");
+        }
+        tracing::info!(scan = %id, by, from = job.start_seq, "scan resumed");
+        self.hub.send(Event::Scan { scan: summary });
+        tokio::spawn(self.clone().run(job));
+        Ok(id)
+    }
+
+    /// Stored points `from_seq ..` of a scan (at most `limit`), the next seq
+    /// and whether more are stored.
+    pub async fn points(
+        &self,
+        scan_id: &str,
+        from_seq: u64,
+        limit: u64,
+    ) -> PResult<(Vec<ScanPoint>, u64, bool)> {
+        let (dir, done) = {
+            let inner = lock(&self.inner);
+            let e = inner.scans.get(scan_id).ok_or_else(|| not_found(scan_id))?;
+            (e.dir.clone(), e.run.done)
+        };
+        let limit = limit.max(1);
+        let points = blocking(move || store::read_points(&dir, from_seq, done, limit))
+            .await
+            .map_err(|e| perr(ErrorCode::Internal, format!("reading scan {scan_id}: {e}")))?;
+        let next = points.last().map_or(from_seq.min(done), |p| p.seq + 1);
+        Ok((points, next, next < done))
+    }
+
+    /// The run task: measure, then record how it ended.
+    async fn run(self: Arc<Self>, job: Job) {
+        let end = self.measure(&job).await;
+        self.finish(&job, end).await;
+    }
+
+    async fn finish(&self, job: &Job, end: End) {
+        let (state, reason, reconnect) = match end {
+            End::Finished => (ScanState::Finished, None, false),
+            End::Paused { reason, reconnect } => (ScanState::Paused, Some(reason), reconnect),
+            End::Aborted(r) => (ScanState::Aborted, Some(r), false),
+            End::Failed(r) => (ScanState::Failed, Some(r), false),
+        };
+        let (dir, run) = {
+            let mut inner = lock(&self.inner);
+            if state == ScanState::Paused {
+                if let Some(a) = inner.active.as_mut().filter(|a| a.id == job.id) {
+                    a.task = false;
+                    a.needs_reconnect = reconnect;
+                }
+            } else if inner.active.as_ref().is_some_and(|a| a.id == job.id) {
+                inner.active = None;
+            }
+            let Some(e) = inner.scans.get_mut(&job.id) else {
+                return;
+            };
+            e.run.state = state;
+            e.run.reason = reason.clone();
+            e.run.updated_unix_ms = store::now_ms();
+            (e.dir.clone(), e.run.clone())
+        };
+        match state {
+            ScanState::Finished => {
+                tracing::info!(scan = %job.id, points = run.done, "scan finished")
+            }
+            _ => {
+                tracing::warn!(scan = %job.id, state = state.as_str(), reason = reason.as_deref().unwrap_or(""), "scan stopped")
+            }
+        }
+        let summary = run.summary();
+        if let Err(e) = blocking(move || store::write_run(&dir, &run)).await {
+            tracing::error!(scan = %job.id, "cannot write run.json: {e}");
+        }
+        self.hub.send(Event::Progress {
+            scan_id: job.id.clone(),
+            done: summary.done,
+            total: summary.total,
+            eta_s: 0.0,
+        });
+        self.hub.send(Event::Scan { scan: summary });
+        self.hub.send(Event::Status {
+            status: self.device.cached_status(),
+        });
+    }
+
+    /// Sets the stored references of a scan (and writes `run.json`).
+    async fn store_references(&self, id: &str, refs: &[ReferenceReading]) -> std::io::Result<()> {
+        let (dir, run) = {
+            let mut inner = lock(&self.inner);
+            let Some(e) = inner.scans.get_mut(id) else {
+                return Ok(());
+            };
+            e.run.references = refs.to_vec();
+            e.run.updated_unix_ms = store::now_ms();
+            (e.dir.clone(), e.run.clone())
+        };
+        blocking(move || store::write_run(&dir, &run)).await
+    }
+
+    /// Records a stored point; returns the summary when `run.json` is due.
+    fn point_stored(&self, id: &str, seq: u64, write_run: bool) -> Option<(PathBuf, RunFile)> {
+        let mut inner = lock(&self.inner);
+        let e = inner.scans.get_mut(id)?;
+        e.run.done = e.run.done.max(seq + 1);
+        if write_run {
+            e.run.updated_unix_ms = store::now_ms();
+            Some((e.dir.clone(), e.run.clone()))
+        } else {
+            None
+        }
+    }
+
+    fn check(&self, job: &Job) -> Option<End> {
+        match job.ctl.flag.load(Ordering::SeqCst) {
+            GO => None,
+            PAUSE => Some(End::Paused {
+                reason: job.ctl.reason(),
+                reconnect: false,
+            }),
+            _ => Some(End::Aborted(job.ctl.reason())),
+        }
+    }
+
+    async fn measure(&self, job: &Job) -> End {
+        let fault = |what: String, e: DevError| -> End {
+            if matches!(e.kind, DevErrorKind::Limit | DevErrorKind::OutOfRange) {
+                End::Failed(format!("{what}: {e}"))
+            } else {
+                End::Paused {
+                    reason: format!("device fault {what}: {e}; fix it and resume"),
+                    reconnect: e.wants_reconnect(),
+                }
+            }
+        };
+        let dir = job.dir.clone();
+        let mut log = match blocking(move || EventLog::open(&dir)).await {
+            Ok(l) => l,
+            Err(e) => {
+                return End::Failed(format!(
+                    "cannot open {}: {e}",
+                    job.dir.join(store::EVENTS_FILE).display()
+                ));
+            }
+        };
+        let plan = &job.plan;
+        let mut pos: [Option<f64>; 4] = [None; 4];
+        let mut lambda: Option<f64> = None;
+        let mut analyzer: Option<Polarization> = None;
+        {
+            let mut d = match self.device.lock().await {
+                Ok(d) => d,
+                Err(e) => return fault("before the first point".into(), e),
+            };
+            if let Err(e) = d
+                .configure_detector(plan.integration_ms, plan.averages)
+                .await
+            {
+                return fault("configuring the detector".into(), e);
+            }
+        }
+        // References, unless this scan has them all.
+        let mut refs = job.references.clone();
+        let pairs = reference_pairs(plan);
+        if !pairs.iter().all(|(l, p)| find_ref(&refs, *l, *p).is_some()) {
+            refs.clear();
+            for (l, p) in pairs {
+                if let Some(end) = self.check(job) {
+                    return end;
+                }
+                let mut d = match self.device.lock().await {
+                    Ok(d) => d,
+                    Err(e) => return fault("before the references".into(), e),
+                };
+                let what = format!(
+                    "measuring the reference at {l} nm, analyzer {}",
+                    pol_name(p)
+                );
+                let r: Result<ReferenceReading, DevError> = async {
+                    for (i, axis) in Axis::ALL.into_iter().enumerate() {
+                        if pos[i] != Some(0.0) {
+                            d.move_axis(axis, 0.0).await?;
+                            pos[i] = Some(0.0);
+                        }
+                    }
+                    if lambda != Some(l) {
+                        d.set_wavelength(l).await?;
+                        lambda = Some(l);
+                    }
+                    if analyzer != Some(p) {
+                        d.set_analyzer(p).await?;
+                        analyzer = Some(p);
+                    }
+                    d.set_shutter(true).await?;
+                    let l_o = d.read_detector().await?;
+                    d.set_shutter(false).await?;
+                    let l_dark = d.read_detector().await?;
+                    Ok(ReferenceReading {
+                        lambda_nm: l,
+                        polarization: p,
+                        l_o,
+                        l_dark,
+                    })
+                }
+                .await;
+                drop(d);
+                match r {
+                    Ok(r) => {
+                        if let Err(e) = Eq1Reference::new(r.l_o, r.l_dark, job.omega_r_sr) {
+                            return End::Failed(format!(
+                                "unusable reference at {l} nm, analyzer {}: L_o = {}, L_dark = {}: {e}",
+                                pol_name(p),
+                                r.l_o,
+                                r.l_dark
+                            ));
+                        }
+                        refs.push(r);
+                    }
+                    Err(e) => return fault(what, e),
+                }
+            }
+            if let Err(e) = self.store_references(&job.id, &refs).await {
+                return End::Failed(format!("cannot store the references in run.json: {e}"));
+            }
+        }
+        // The points.
+        {
+            let mut d = match self.device.lock().await {
+                Ok(d) => d,
+                Err(e) => return fault("before the first point".into(), e),
+            };
+            if let Err(e) = d.set_shutter(true).await {
+                return fault("opening the shutter".into(), e);
+            }
+        }
+        let mut todo: Vec<PlanPoint> = Vec::new();
+        plan.for_each_point(|p| {
+            if p.seq >= job.start_seq {
+                todo.push(p);
+            }
+        });
+        let started = Instant::now();
+        let mut last_progress = Instant::now() - PROGRESS_EVERY;
+        let mut last_run_write = Instant::now();
+        let n_todo = todo.len() as u64;
+        for (k, p) in todo.into_iter().enumerate() {
+            if let Some(end) = self.check(job) {
+                return end;
+            }
+            let Some(reference) = find_ref(&refs, p.lambda_nm, p.polarization) else {
+                return End::Failed(format!(
+                    "no reference for {} nm, analyzer {}",
+                    p.lambda_nm,
+                    pol_name(p.polarization)
+                ));
+            };
+            let signal = {
+                let mut d = match self.device.lock().await {
+                    Ok(d) => d,
+                    Err(e) => return fault(format!("at point {}", p.seq), e),
+                };
+                let target = [p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg];
+                let r: Result<f64, DevError> = async {
+                    for (i, axis) in Axis::ALL.into_iter().enumerate() {
+                        if pos[i] != Some(target[i]) {
+                            pos[i] = None;
+                            d.move_axis(axis, target[i]).await?;
+                            pos[i] = Some(target[i]);
+                        }
+                    }
+                    if lambda != Some(p.lambda_nm) {
+                        lambda = None;
+                        d.set_wavelength(p.lambda_nm).await?;
+                        lambda = Some(p.lambda_nm);
+                    }
+                    if analyzer != Some(p.polarization) {
+                        analyzer = None;
+                        d.set_analyzer(p.polarization).await?;
+                        analyzer = Some(p.polarization);
+                    }
+                    d.read_detector().await
+                }
+                .await;
+                match r {
+                    Ok(v) => v,
+                    Err(e) => return fault(format!("at point {}", p.seq), e),
+                }
+            };
+            let brdf = match Eq1Reference::new(reference.l_o, reference.l_dark, job.omega_r_sr)
+                .and_then(|r| r.brdf(signal, p.theta_i_deg))
+            {
+                Ok(f) => f,
+                Err(e) => {
+                    return End::Paused {
+                        reason: format!(
+                            "at point {}: reading {signal} cannot be reduced: {e}",
+                            p.seq
+                        ),
+                        reconnect: true,
+                    };
+                }
+            };
+            let point = ScanPoint {
+                seq: p.seq,
+                theta_i_deg: p.theta_i_deg,
+                phi_i_deg: p.phi_i_deg,
+                theta_r_deg: p.theta_r_deg,
+                phi_r_deg: p.phi_r_deg,
+                lambda_nm: p.lambda_nm,
+                polarization: p.polarization,
+                repeat: p.repeat,
+                signal,
+                dark: reference.l_dark,
+                reference: reference.l_o,
+                brdf,
+            };
+            // On disk before anybody hears of it.
+            let stored = {
+                let pt = point.clone();
+                tokio::task::spawn_blocking(move || {
+                    let r = log.append(&pt);
+                    (log, r)
+                })
+                .await
+            };
+            match stored {
+                Ok((l, Ok(()))) => log = l,
+                Ok((_, Err(e))) => {
+                    return End::Failed(format!("cannot store point {}: {e}", p.seq));
+                }
+                Err(e) => return End::Failed(format!("cannot store point {}: {e}", p.seq)),
+            }
+            let due = last_run_write.elapsed() >= RUN_FILE_EVERY;
+            if let Some((dir, run)) = self.point_stored(&job.id, p.seq, due) {
+                last_run_write = Instant::now();
+                if let Err(e) = blocking(move || store::write_run(&dir, &run)).await {
+                    tracing::warn!(scan = %job.id, "cannot refresh run.json: {e}");
+                }
+            }
+            self.device.update_status(|s| {
+                s.theta_i_deg = p.theta_i_deg;
+                s.phi_i_deg = p.phi_i_deg;
+                s.theta_r_deg = p.theta_r_deg;
+                s.phi_r_deg = p.phi_r_deg;
+                s.wavelength_nm = p.lambda_nm;
+                s.analyzer = Some(p.polarization);
+                s.shutter_open = true;
+                s.last_reading = Some(signal);
+            });
+            self.hub.send(Event::Point {
+                scan_id: job.id.clone(),
+                point,
+            });
+            let done_here = k as u64 + 1;
+            if last_progress.elapsed() >= PROGRESS_EVERY || done_here == n_todo {
+                last_progress = Instant::now();
+                let per_point = started.elapsed().as_secs_f64() / done_here as f64;
+                self.hub.send(Event::Progress {
+                    scan_id: job.id.clone(),
+                    done: p.seq + 1,
+                    total: job.total,
+                    eta_s: per_point * (n_todo - done_here) as f64,
+                });
+            }
+        }
+        End::Finished
+    }
+}
+
+fn not_found(scan_id: &str) -> ProtocolError {
+    perr(ErrorCode::NotFound, format!("no scan {scan_id:?}"))
+}
+
+fn open_scan_error(inner: &Inner, a: &Active) -> ProtocolError {
+    let state = inner
+        .scans
+        .get(&a.id)
+        .map_or("open", |e| e.run.state.as_str());
+    perr(
+        ErrorCode::ScanState,
+        format!(
+            "scan {} is {state}; abort it (or let it finish) before starting another",
+            a.id
+        ),
+    )
+}
+
+fn pol_name(p: Polarization) -> &'static str {
+    match p {
+        Polarization::S => "s",
+        Polarization::P => "p",
+        Polarization::Unpolarized => "none",
+    }
+}
+
+/// Every (λ, analyzer) pair of a plan, λ-major.
+fn reference_pairs(plan: &ScanPlan) -> Vec<(f64, Polarization)> {
+    let mut out = Vec::new();
+    for l in plan.wavelengths_nm.values() {
+        for &p in &plan.polarizations {
+            if !out
+                .iter()
+                .any(|(l2, p2): &(f64, Polarization)| same(*l2, l) && *p2 == p)
+            {
+                out.push((l, p));
+            }
+        }
+    }
+    out
+}
+
+fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(1.0)
+}
+
+fn find_ref(
+    refs: &[ReferenceReading],
+    lambda_nm: f64,
+    p: Polarization,
+) -> Option<ReferenceReading> {
+    refs.iter()
+        .copied()
+        .find(|r| same(r.lambda_nm, lambda_nm) && r.polarization == p)
+}
+
+/// Refuses a plan that would move an axis outside its soft limits (the
+/// references need 0° on every axis).
+fn check_limits(plan: &ScanPlan, limits: impl Fn(Axis) -> (f64, f64)) -> PResult<()> {
+    let mut lo = [0.0f64; 4];
+    let mut hi = [0.0f64; 4];
+    plan.for_each_point(|p| {
+        for (i, v) in [p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg]
+            .into_iter()
+            .enumerate()
+        {
+            lo[i] = lo[i].min(v);
+            hi[i] = hi[i].max(v);
+        }
+    });
+    for (i, axis) in Axis::ALL.into_iter().enumerate() {
+        let (min, max) = limits(axis);
+        if lo[i] < min - 1e-9 || hi[i] > max + 1e-9 {
+            return Err(perr(
+                ErrorCode::Limit,
+                format!(
+                    "the plan moves {axis} over [{}°, {}°] (including 0° for the reference), outside its soft limits [{min}°, {max}°]",
+                    lo[i], hi[i]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Where a scan's directory is (for the export handlers).
+pub fn scan_dir(data_dir: &Path, scan_id: &str) -> Option<PathBuf> {
+    store::is_valid_id(scan_id).then(|| data_dir.join(scan_id))
+}

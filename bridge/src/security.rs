@@ -1,0 +1,204 @@
+//! The bridge's three locks: `Host` (DNS rebinding), `Origin` on WebSocket
+//! upgrades (cross-site WebSocket hijacking) and the start-up token (control).
+//!
+//! - Every HTTP request whose `Host` is not a loopback name with the bridge's
+//!   port (`localhost`, `127.0.0.1`, `[::1]`), the configured listen address,
+//!   or an `--allow-host` value gets 403. A page on an attacker's domain that
+//!   rebinds its name to 127.0.0.1 sends its own name as `Host` and is refused
+//!   (cf. Vite CVE-2025-24010).
+//! - A WebSocket upgrade whose `Origin` is neither the bridge's own
+//!   (`http://` + the accepted `Host`, or a loopback name with the port) nor an
+//!   `--allow-origin` value gets 403. Requests without `Origin` (not from a
+//!   browser) pass; they still need the token to control anything.
+//! - The token: ≥128 bits from the OS RNG, printed in the start URL; compared
+//!   in constant time.
+
+use crate::config::Config;
+use axum::extract::{Request, State};
+use axum::http::{StatusCode, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use std::net::IpAddr;
+use std::sync::Arc;
+
+/// A fresh random token: 24 bytes (192 bits) from the OS RNG, as hex.
+pub fn random_token() -> anyhow::Result<String> {
+    let mut bytes = [0u8; 24];
+    getrandom::fill(&mut bytes)
+        .map_err(|e| anyhow::anyhow!("no OS randomness for the token: {e}"))?;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Compares two secrets without an early exit on the first difference.
+pub fn token_matches(expected: &str, given: &str) -> bool {
+    let (a, b) = (expected.as_bytes(), given.as_bytes());
+    let mut diff = a.len() ^ b.len();
+    for (i, x) in a.iter().enumerate() {
+        diff |= usize::from(x ^ b.get(i).copied().unwrap_or(0));
+    }
+    diff == 0 && !a.is_empty()
+}
+
+/// The accepted `Host` and `Origin` values, computed once.
+#[derive(Debug)]
+pub struct Guard {
+    hosts: Vec<String>,
+    origins: Vec<String>,
+}
+
+fn normalize(s: &str) -> String {
+    s.trim().trim_end_matches('/').to_ascii_lowercase()
+}
+
+impl Guard {
+    /// The lists for `config` (its `listen` port is the one accepted).
+    pub fn new(config: &Config) -> Guard {
+        let port = config.listen.port();
+        let mut names = vec![
+            "localhost".to_string(),
+            "127.0.0.1".to_string(),
+            "[::1]".to_string(),
+        ];
+        let ip = config.listen.ip();
+        if !ip.is_unspecified() {
+            names.push(match ip {
+                IpAddr::V4(a) => a.to_string(),
+                IpAddr::V6(a) => format!("[{a}]"),
+            });
+        }
+        let mut hosts: Vec<String> = Vec::new();
+        for n in &names {
+            hosts.push(format!("{n}:{port}"));
+            if port == 80 {
+                hosts.push(n.clone());
+            }
+        }
+        for h in &config.allow_hosts {
+            let h = normalize(h);
+            if !h.contains(':') || h.ends_with(']') {
+                hosts.push(format!("{h}:{port}"));
+            }
+            hosts.push(h);
+        }
+        let mut origins: Vec<String> = names.iter().map(|n| format!("http://{n}:{port}")).collect();
+        origins.extend(config.allow_origins.iter().map(|o| normalize(o)));
+        Guard { hosts, origins }
+    }
+
+    /// True when `host` (a `Host` header value) names this bridge.
+    pub fn host_allowed(&self, host: &str) -> bool {
+        let host = normalize(host);
+        self.hosts.contains(&host)
+    }
+
+    /// True when a WebSocket upgrade with this `Origin` may proceed; `host`
+    /// is the request's (already accepted) `Host`.
+    pub fn origin_allowed(&self, host: &str, origin: &str) -> bool {
+        let origin = normalize(origin);
+        origin == format!("http://{}", normalize(host)) || self.origins.contains(&origin)
+    }
+}
+
+fn forbidden(why: String) -> Response {
+    tracing::warn!("403: {why}");
+    (StatusCode::FORBIDDEN, why).into_response()
+}
+
+/// The middleware applying the `Host` check to every request and the
+/// `Origin` check to WebSocket upgrades.
+pub async fn guard(State(guard): State<Arc<Guard>>, request: Request, next: Next) -> Response {
+    let host = request
+        .headers()
+        .get(header::HOST)
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_string)
+        .or_else(|| request.uri().authority().map(|a| a.to_string()));
+    let Some(host) = host else {
+        return forbidden("no Host header".into());
+    };
+    if !guard.host_allowed(&host) {
+        return forbidden(format!(
+            "Host {host:?} is not this bridge (DNS rebinding guard)"
+        ));
+    }
+    let is_upgrade = request
+        .headers()
+        .get(header::UPGRADE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.eq_ignore_ascii_case("websocket"));
+    if is_upgrade {
+        if let Some(origin) = request.headers().get(header::ORIGIN) {
+            let origin = origin.to_str().unwrap_or("<not text>");
+            if !guard.origin_allowed(&host, origin) {
+                return forbidden(format!(
+                    "WebSocket from Origin {origin:?} refused (not this bridge's page; see --allow-origin)"
+                ));
+            }
+        }
+    }
+    next.run(request).await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn guard_for(listen: &str) -> Guard {
+        let mut c = Config::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).unwrap();
+        c.listen = listen.parse().unwrap();
+        c.allow_origins = vec!["http://localhost:5173/".into()];
+        Guard::new(&c)
+    }
+
+    #[test]
+    fn loopback_names_with_the_port_are_the_only_hosts() {
+        let g = guard_for("127.0.0.1:8123");
+        for ok in [
+            "127.0.0.1:8123",
+            "localhost:8123",
+            "LOCALHOST:8123",
+            "[::1]:8123",
+        ] {
+            assert!(g.host_allowed(ok), "{ok}");
+        }
+        for bad in [
+            "evil.example:8123",
+            "127.0.0.1:8124",
+            "localhost",
+            "127.0.0.1",
+            "127.0.0.2:8123",
+            "",
+        ] {
+            assert!(!g.host_allowed(bad), "{bad}");
+        }
+    }
+
+    #[test]
+    fn own_and_allowed_origins_only() {
+        let g = guard_for("127.0.0.1:8123");
+        assert!(g.origin_allowed("127.0.0.1:8123", "http://127.0.0.1:8123"));
+        assert!(g.origin_allowed("localhost:8123", "http://localhost:8123"));
+        assert!(g.origin_allowed("localhost:8123", "http://localhost:5173"));
+        for bad in [
+            "http://evil.example",
+            "null",
+            "https://127.0.0.1:8123.evil",
+            "http://127.0.0.1:9999",
+        ] {
+            assert!(!g.origin_allowed("127.0.0.1:8123", bad), "{bad}");
+        }
+    }
+
+    #[test]
+    fn tokens_are_long_random_and_compared_exactly() {
+        let a = random_token().unwrap();
+        let b = random_token().unwrap();
+        assert_eq!(a.len(), 48);
+        assert_ne!(a, b);
+        assert!(token_matches(&a, &a.clone()));
+        assert!(!token_matches(&a, &b));
+        assert!(!token_matches(&a, &a[..47]));
+        assert!(!token_matches(&a, ""));
+        assert!(!token_matches("", ""));
+    }
+}

@@ -1,0 +1,499 @@
+//! `GET /ws`: one task per connection.
+//!
+//! The reader decodes each frame ([`specula_protocol::decode_request`], which
+//! never panics), checks the client's role, dispatches, and queues exactly one
+//! reply per request. A writer task sends the queued replies (a bounded mpsc:
+//! a client that floods requests waits for its own replies) and the hub's
+//! broadcast events (a bounded broadcast receiver: a client that cannot keep
+//! up lags and gets a `resync`, the scan never waits for it).
+//!
+//! Roles: a connection starts with none. `hello{token}` with the start-up
+//! token makes it an operator (and the controller if nobody controls);
+//! `hello` without a token makes it a viewer only with
+//! `--allow-anonymous-viewers`. With `--allow-anonymous-viewers` a connection
+//! is a viewer from the start. Only a role-holder receives events.
+
+use crate::AppState;
+use crate::device::DevError;
+use crate::hub::{Forwarder, Frame};
+use crate::security::token_matches;
+use axum::extract::State;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::response::Response;
+use futures_util::{SinkExt, StreamExt};
+use specula_protocol::{
+    Axis, Command, ErrorCode, Event, InstrumentStatus, MAX_MESSAGE_BYTES, MAX_POINTS_PER_REPLY,
+    PROTOCOL_VERSION, ProtocolError, Reply, Request, Role, ServerMessage, decode_request, encode,
+};
+use std::sync::Arc;
+use tokio::sync::{broadcast, mpsc};
+
+/// Frames larger than this close the connection (the WebSocket layer's
+/// limit). Between [`MAX_MESSAGE_BYTES`] and this, a frame gets a
+/// `too_large` error reply and the connection stays open.
+pub const WS_MAX_FRAME_BYTES: usize = 16 * 1024 * 1024;
+
+/// Replies queued per connection before its reader waits.
+const REPLY_QUEUE: usize = 64;
+
+enum Outgoing {
+    Text(String),
+    Subscribe(broadcast::Receiver<Arc<Frame>>, Forwarder),
+}
+
+/// The upgrade handler (the `Host` and `Origin` checks ran before it).
+pub async fn handler(ws: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
+    ws.max_message_size(WS_MAX_FRAME_BYTES)
+        .max_frame_size(WS_MAX_FRAME_BYTES)
+        .on_upgrade(move |socket| connection(socket, state))
+}
+
+struct Session {
+    client: u64,
+    role: Option<Role>,
+    subscribed: bool,
+}
+
+async fn connection(socket: WebSocket, state: Arc<AppState>) {
+    let client = state.control.new_client();
+    tracing::debug!(client, "connected");
+    let (sink, mut stream) = socket.split();
+    let (tx, rx) = mpsc::channel::<Outgoing>(REPLY_QUEUE);
+    let writer = tokio::spawn(writer(sink, rx, state.clone()));
+    let mut session = Session {
+        client,
+        role: None,
+        subscribed: false,
+    };
+    if state.config.allow_anonymous_viewers {
+        session.role = Some(Role::Viewer);
+        subscribe(&state, &mut session, &tx).await;
+    }
+    while let Some(message) = stream.next().await {
+        let bytes = match message {
+            Ok(Message::Text(t)) => t.as_bytes().to_vec(),
+            Ok(Message::Binary(b)) => b.to_vec(),
+            Ok(Message::Close(_)) | Err(_) => break,
+            Ok(_) => continue,
+        };
+        let reply = match decode_request(&bytes) {
+            Ok(request) => handle(&state, &mut session, request).await,
+            Err((id, error)) => ServerMessage::error(id, error),
+        };
+        if tx.send(Outgoing::Text(encode(&reply))).await.is_err() {
+            break;
+        }
+        if session.role.is_some() && !session.subscribed {
+            subscribe(&state, &mut session, &tx).await;
+        }
+    }
+    if state.control.release(client) {
+        state.hub.send(Event::Control { controller: None });
+    }
+    drop(tx);
+    let _ = writer.await;
+    tracing::debug!(client, "disconnected");
+}
+
+/// Starts the flow of events to this client.
+async fn subscribe(state: &AppState, session: &mut Session, tx: &mpsc::Sender<Outgoing>) {
+    // Subscribe first, then read the active scan's count: every point at or
+    // past that count is broadcast after this subscription.
+    let rx = state.hub.subscribe();
+    let active = state.engine.active().map(|s| (s.scan_id, s.done));
+    let _ = tx
+        .send(Outgoing::Subscribe(rx, Forwarder::new(active)))
+        .await;
+    session.subscribed = true;
+}
+
+enum Next {
+    Out(Option<Outgoing>),
+    Event(Result<Arc<Frame>, broadcast::error::RecvError>),
+}
+
+async fn writer(
+    mut sink: futures_util::stream::SplitSink<WebSocket, Message>,
+    mut rx: mpsc::Receiver<Outgoing>,
+    state: Arc<AppState>,
+) {
+    let mut events: Option<(broadcast::Receiver<Arc<Frame>>, Forwarder)> = None;
+    loop {
+        let next = {
+            let event = async {
+                match events.as_mut() {
+                    Some((r, _)) => r.recv().await,
+                    None => std::future::pending().await,
+                }
+            };
+            tokio::select! {
+                biased;
+                m = rx.recv() => Next::Out(m),
+                e = event => Next::Event(e),
+            }
+        };
+        let texts: Vec<String> = match next {
+            Next::Out(None) => break,
+            Next::Out(Some(Outgoing::Text(t))) => vec![t],
+            Next::Out(Some(Outgoing::Subscribe(r, f))) => {
+                events = Some((r, f));
+                continue;
+            }
+            Next::Event(Ok(frame)) => {
+                if let Some((_, fwd)) = events.as_mut() {
+                    fwd.sent(&frame);
+                }
+                vec![frame.text.clone()]
+            }
+            Next::Event(Err(broadcast::error::RecvError::Lagged(n))) => {
+                let Some((_, fwd)) = events.as_ref() else {
+                    continue;
+                };
+                tracing::debug!(missed = n, "client lagged; sending resync");
+                let mut out = Vec::new();
+                let latest = state.engine.latest();
+                for e in fwd.resyncs(latest.as_deref()) {
+                    out.push(encode(&ServerMessage::event(e)));
+                }
+                if let Some(id) = latest {
+                    if let Ok((scan, _, _)) = state.engine.get(&id) {
+                        out.push(encode(&ServerMessage::event(Event::Scan { scan })));
+                    }
+                }
+                out.push(encode(&ServerMessage::event(Event::Control {
+                    controller: state.control.controller(),
+                })));
+                out.push(encode(&ServerMessage::event(Event::Status {
+                    status: state.device.cached_status(),
+                })));
+                out
+            }
+            Next::Event(Err(broadcast::error::RecvError::Closed)) => {
+                events = None;
+                continue;
+            }
+        };
+        for t in texts {
+            if sink.send(Message::Text(t.into())).await.is_err() {
+                return;
+            }
+        }
+    }
+    let _ = sink.close().await;
+}
+
+fn err(code: ErrorCode, message: impl Into<String>) -> ProtocolError {
+    ProtocolError::new(code, message)
+}
+
+/// One request → one reply.
+async fn handle(state: &Arc<AppState>, session: &mut Session, request: Request) -> ServerMessage {
+    let id = request.id;
+    match dispatch(state, session, request.command).await {
+        Ok(reply) => ServerMessage::ok(id, reply),
+        Err(e) => ServerMessage::error(Some(id), e),
+    }
+}
+
+/// What a command needs.
+enum Need {
+    Nothing,
+    View,
+    Operator,
+    Control,
+}
+
+fn need(command: &Command) -> Need {
+    match command {
+        Command::Hello { .. } => Need::Nothing,
+        Command::GetStatus
+        | Command::EstimateScan { .. }
+        | Command::ListScans
+        | Command::GetPoints { .. }
+        | Command::GetScan { .. } => Need::View,
+        Command::TakeControl => Need::Operator,
+        _ => Need::Control,
+    }
+}
+
+fn name(command: &Command) -> String {
+    // The wire name, from the serialized tag.
+    serde_json::to_value(command)
+        .ok()
+        .and_then(|v| v.get("cmd").and_then(|c| c.as_str().map(str::to_string)))
+        .unwrap_or_else(|| "command".into())
+}
+
+async fn dispatch(
+    state: &Arc<AppState>,
+    session: &mut Session,
+    command: Command,
+) -> Result<Reply, ProtocolError> {
+    let client = session.client;
+    match need(&command) {
+        Need::Nothing => {}
+        Need::View => {
+            if session.role.is_none() {
+                return Err(err(
+                    ErrorCode::Unauthorized,
+                    format!(
+                        "{}: say hello with the token from the bridge's start URL first",
+                        name(&command)
+                    ),
+                ));
+            }
+        }
+        Need::Operator | Need::Control => {
+            if session.role != Some(Role::Operator) {
+                return Err(err(
+                    ErrorCode::Unauthorized,
+                    format!(
+                        "{}: control needs the token from the bridge's start URL (hello with token); this client is {}",
+                        name(&command),
+                        if session.role.is_some() {
+                            "a read-only viewer"
+                        } else {
+                            "not identified"
+                        }
+                    ),
+                ));
+            }
+            if matches!(need(&command), Need::Control) && !state.control.is_controller(client) {
+                return Err(err(
+                    ErrorCode::NotController,
+                    format!(
+                        "{}: client {} controls the instrument; send take_control to take over",
+                        name(&command),
+                        state
+                            .control
+                            .controller()
+                            .map_or("nobody".to_string(), |c| c.to_string())
+                    ),
+                ));
+            }
+        }
+    }
+    match command {
+        Command::Hello { token } => hello(state, session, token),
+        Command::GetStatus => Ok(Reply::Status {
+            status: status(state).await,
+        }),
+        Command::TakeControl => {
+            if state.control.take(client) {
+                state.hub.send(Event::Control {
+                    controller: Some(client),
+                });
+            }
+            Ok(Reply::Control {
+                controller: Some(client),
+            })
+        }
+        Command::Move { axis, deg } => {
+            manual(state, "move", |d| {
+                Box::pin(async move {
+                    if !deg.is_finite() {
+                        return Err(DevError::new(crate::device::DevErrorKind::OutOfRange, format!("{axis}: {deg} is not a number")));
+                    }
+                    let (min, max) = d.limits(axis);
+                    if !(min..=max).contains(&deg) {
+                        return Err(DevError::new(
+                            crate::device::DevErrorKind::Limit,
+                            format!("{axis}: {deg}° is outside the soft limits [{min}°, {max}°]; nothing was sent"),
+                        ));
+                    }
+                    d.move_axis(axis, deg).await
+                })
+            })
+            .await?;
+            set_status(state, |s| *axis_field(s, axis) = deg);
+            Ok(Reply::Done)
+        }
+        Command::Home { axis } => {
+            manual(state, "home", |d| d.home(axis)).await?;
+            set_status(state, |s| *axis_field(s, axis) = 0.0);
+            Ok(Reply::Done)
+        }
+        Command::SetWavelength { nm } => {
+            if !(nm.is_finite() && nm > 0.0) {
+                return Err(err(
+                    ErrorCode::Limit,
+                    format!("set_wavelength: {nm} nm is not a wavelength; nothing was sent"),
+                ));
+            }
+            manual(state, "set_wavelength", |d| d.set_wavelength(nm)).await?;
+            set_status(state, |s| s.wavelength_nm = nm);
+            Ok(Reply::Done)
+        }
+        Command::SetAnalyzer { analyzer } => {
+            manual(state, "set_analyzer", |d| d.set_analyzer(analyzer)).await?;
+            set_status(state, |s| s.analyzer = Some(analyzer));
+            Ok(Reply::Done)
+        }
+        Command::SetShutter { open } => {
+            manual(state, "set_shutter", |d| d.set_shutter(open)).await?;
+            set_status(state, |s| s.shutter_open = open);
+            Ok(Reply::Done)
+        }
+        Command::ReadDetector => {
+            let value = manual(state, "read_detector", |d| d.read_detector()).await?;
+            state.device.update_status(|s| s.last_reading = Some(value));
+            Ok(Reply::Reading { value })
+        }
+        Command::EstimateScan { plan } => {
+            let (points, duration_s) = state.engine.estimate(&plan).await?;
+            Ok(Reply::Estimate { points, duration_s })
+        }
+        Command::StartScan { plan } => Ok(Reply::ScanStarted {
+            scan_id: state.engine.start(plan, client).await?,
+        }),
+        Command::PauseScan => {
+            state.engine.pause(client)?;
+            Ok(Reply::Done)
+        }
+        Command::ResumeScan { scan_id } => Ok(Reply::ScanStarted {
+            scan_id: state.engine.resume(scan_id.as_deref(), client).await?,
+        }),
+        Command::AbortScan => {
+            state.engine.abort(client).await?;
+            Ok(Reply::Done)
+        }
+        Command::ListScans => Ok(Reply::Scans {
+            scans: state.engine.list(),
+        }),
+        Command::GetPoints {
+            scan_id,
+            from_seq,
+            limit,
+        } => {
+            let limit = limit
+                .unwrap_or(MAX_POINTS_PER_REPLY)
+                .min(MAX_POINTS_PER_REPLY);
+            let (points, next_seq, more) = state.engine.points(&scan_id, from_seq, limit).await?;
+            Ok(Reply::Points {
+                scan_id,
+                points,
+                next_seq,
+                more,
+            })
+        }
+        Command::GetScan { scan_id } => {
+            let (scan, plan, references) = state.engine.get(&scan_id)?;
+            Ok(Reply::Scan {
+                scan,
+                plan,
+                references,
+            })
+        }
+    }
+}
+
+fn hello(
+    state: &Arc<AppState>,
+    session: &mut Session,
+    token: Option<String>,
+) -> Result<Reply, ProtocolError> {
+    match token {
+        Some(t) if token_matches(&state.config.token, &t) => {
+            session.role = Some(Role::Operator);
+            let (_, changed) = state.control.claim_if_free(session.client);
+            if changed {
+                state.hub.send(Event::Control {
+                    controller: Some(session.client),
+                });
+            }
+        }
+        Some(_) => {
+            return Err(err(
+                ErrorCode::Unauthorized,
+                "hello: wrong token (use the one in the bridge's start URL)",
+            ));
+        }
+        None if state.config.allow_anonymous_viewers || session.role.is_some() => {
+            session.role = session.role.or(Some(Role::Viewer));
+        }
+        None => {
+            return Err(err(
+                ErrorCode::Unauthorized,
+                "hello: this bridge needs the token from its start URL (anonymous viewers are not enabled)",
+            ));
+        }
+    }
+    Ok(Reply::Welcome {
+        protocol: PROTOCOL_VERSION,
+        client_id: session.client,
+        role: session.role.unwrap_or(Role::Viewer),
+        controller: state.control.controller(),
+        active_scan: state.engine.active(),
+    })
+}
+
+fn axis_field(s: &mut InstrumentStatus, axis: Axis) -> &mut f64 {
+    match axis {
+        Axis::ThetaI => &mut s.theta_i_deg,
+        Axis::PhiI => &mut s.phi_i_deg,
+        Axis::ThetaR => &mut s.theta_r_deg,
+        Axis::PhiR => &mut s.phi_r_deg,
+    }
+}
+
+fn set_status(state: &AppState, f: impl FnOnce(&mut InstrumentStatus)) {
+    let status = state.device.update_status(|s| {
+        f(s);
+        s.error = None;
+    });
+    state.hub.send(Event::Status { status });
+}
+
+/// The status: from the instrument when no scan holds it, else the last known.
+async fn status(state: &AppState) -> InstrumentStatus {
+    if state.engine.is_running() || !state.device.present() {
+        return state.device.cached_status();
+    }
+    let fresh = match state.device.lock().await {
+        Ok(mut d) => d.status().await,
+        Err(e) => Err(e),
+    };
+    match fresh {
+        Ok(s) => state.device.update_status(|c| *c = s),
+        Err(e) => state
+            .device
+            .update_status(|c| c.error = Some(e.message.clone())),
+    }
+}
+
+/// A manual device command: refused while a scan runs; device errors are
+/// recorded in the status.
+async fn manual<T>(
+    state: &AppState,
+    what: &str,
+    op: impl for<'a> FnOnce(&'a mut Box<dyn crate::device::Device>) -> crate::device::DevFuture<'a, T>,
+) -> Result<T, ProtocolError> {
+    if state.engine.is_running() {
+        return Err(err(
+            ErrorCode::ScanState,
+            format!("{what}: a scan is running; pause it first"),
+        ));
+    }
+    let mut d = state.device.lock().await.map_err(|e| e.to_protocol())?;
+    // Re-check under the device lock: a scan may have started meanwhile.
+    if state.engine.is_running() {
+        return Err(err(
+            ErrorCode::ScanState,
+            format!("{what}: a scan is running; pause it first"),
+        ));
+    }
+    let r = op(&mut d).await;
+    drop(d);
+    r.map_err(|e| {
+        let message = format!("{what}: {e}");
+        if e.wants_reconnect() {
+            let status = state
+                .device
+                .update_status(|s| s.error = Some(message.clone()));
+            state.hub.send(Event::Status { status });
+        }
+        ProtocolError::new(e.to_protocol().code, message)
+    })
+}
+
+const _: () = assert!(WS_MAX_FRAME_BYTES > MAX_MESSAGE_BYTES);

@@ -1,0 +1,388 @@
+//! Test harness: a real bridge (in-process axum server on a loopback port)
+//! driving the real simulator over a pty through the real serial driver, and
+//! a tokio-tungstenite client speaking the protocol.
+#![allow(dead_code)]
+
+use futures_util::{SinkExt, StreamExt};
+use specula_bridge::instrument::InstrumentDevice;
+use specula_bridge::{AppState, Config};
+use specula_instrument::{Profile, Sample, SimConfig, SimHandle, spawn_simulator};
+use specula_protocol::*;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::net::TcpStream;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::tungstenite::{self, Message};
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
+
+pub const TOKEN: &str = "test-token-0123456789abcdef";
+/// Generous: a step that hangs fails the test instead of the suite.
+pub const WAIT: Duration = Duration::from_secs(30);
+
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The built-in simulator profile with short timeouts, so that injected
+/// stalls turn into timeouts in a fraction of a second.
+pub fn fast_profile() -> Profile {
+    let path = repo_root().join("crates/instrument/profiles/default.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = text
+        .replace("timeout_ms = 60000", "timeout_ms = 400")
+        .replace("timeout_ms = 30000", "timeout_ms = 400")
+        .replace("timeout_ms = 2000\n", "timeout_ms = 150\n")
+        .replace("timeout_ms = 2000 ", "timeout_ms = 150 ");
+    Profile::from_toml_str(&text, "fast test profile").unwrap()
+}
+
+pub struct Options {
+    pub anonymous_viewers: bool,
+    pub event_capacity: usize,
+    pub sample: Sample,
+    pub fast: f64,
+    /// Tiny kernel send buffers on the server's sockets, so that a client
+    /// that stops reading makes the server's writer block (and lag).
+    pub tiny_send_buffers: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            anonymous_viewers: false,
+            event_capacity: 1024,
+            sample: Sample::S4,
+            fast: 1000.0,
+            tiny_send_buffers: false,
+        }
+    }
+}
+
+pub struct Bridge {
+    pub addr: SocketAddr,
+    pub state: Arc<AppState>,
+    pub sim: SimHandle,
+    pub data: tempfile::TempDir,
+    server: tokio::task::JoinHandle<()>,
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        self.server.abort();
+    }
+}
+
+pub async fn start(opts: Options) -> Bridge {
+    let sim = spawn_simulator(
+        SimConfig {
+            sample: opts.sample,
+            ..SimConfig::exact()
+        }
+        .fast(opts.fast),
+    )
+    .await
+    .unwrap();
+    let dev = InstrumentDevice::open(
+        fast_profile(),
+        Some(sim.path()),
+        "test".into(),
+        None,
+        Timing::default(),
+    )
+    .await
+    .unwrap();
+    let data = tempfile::tempdir().unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let mut config = Config::new(repo_root()).unwrap();
+    config.data_dir = data.path().join("scans");
+    config.listen = addr;
+    config.token = TOKEN.into();
+    config.allow_anonymous_viewers = opts.anonymous_viewers;
+    config.event_capacity = opts.event_capacity;
+    let state = AppState::new(config, Some(Box::new(dev))).unwrap();
+    let router = specula_bridge::router(state.clone());
+    let tiny = opts.tiny_send_buffers;
+    let server = tokio::spawn(async move {
+        use axum::serve::ListenerExt;
+        let listener = listener.tap_io(move |tcp| {
+            if tiny {
+                let _ = socket2::SockRef::from(&*tcp).set_send_buffer_size(4096);
+            }
+        });
+        let _ = axum::serve(listener, router).await;
+    });
+    Bridge {
+        addr,
+        state,
+        sim,
+        data,
+        server,
+    }
+}
+
+pub type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
+
+pub struct Client {
+    pub ws: Ws,
+    next_id: u64,
+    /// Events received while waiting for replies, not yet taken.
+    pub backlog: std::collections::VecDeque<Event>,
+}
+
+pub fn ws_url(addr: SocketAddr) -> String {
+    format!("ws://{addr}/ws")
+}
+
+/// Opens `/ws` with extra headers; the HTTP status on refusal.
+pub async fn connect_with(addr: SocketAddr, headers: &[(&str, &str)]) -> Result<Client, u16> {
+    let mut req = ws_url(addr).into_client_request().unwrap();
+    for (k, v) in headers {
+        req.headers_mut().insert(
+            tungstenite::http::HeaderName::from_bytes(k.as_bytes()).unwrap(),
+            v.parse().unwrap(),
+        );
+    }
+    match tokio_tungstenite::connect_async(req).await {
+        Ok((ws, _)) => Ok(Client {
+            ws,
+            next_id: 1,
+            backlog: Default::default(),
+        }),
+        Err(tungstenite::Error::Http(r)) => Err(r.status().as_u16()),
+        Err(e) => panic!("connect: {e}"),
+    }
+}
+
+/// A client whose socket has a tiny receive buffer (to stall the server's
+/// writer when this client stops reading).
+pub async fn connect_tiny(addr: SocketAddr) -> Client {
+    let sock = socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::STREAM, None).unwrap();
+    sock.set_recv_buffer_size(4096).unwrap();
+    sock.connect(&addr.into()).unwrap();
+    sock.set_nonblocking(true).unwrap();
+    let stream = TcpStream::from_std(std::net::TcpStream::from(sock)).unwrap();
+    let (ws, _) = tokio_tungstenite::client_async(ws_url(addr), MaybeTlsStream::Plain(stream))
+        .await
+        .unwrap();
+    Client {
+        ws,
+        next_id: 1,
+        backlog: Default::default(),
+    }
+}
+
+pub async fn connect(addr: SocketAddr) -> Client {
+    connect_with(addr, &[]).await.unwrap()
+}
+
+impl Client {
+    /// The next server message.
+    pub async fn recv(&mut self) -> ServerMessage {
+        loop {
+            let m = tokio::time::timeout(WAIT, self.ws.next())
+                .await
+                .expect("no message in time");
+            match m {
+                Some(Ok(Message::Text(t))) => {
+                    return serde_json::from_str(t.as_str())
+                        .unwrap_or_else(|e| panic!("bad server message {t}: {e}"));
+                }
+                Some(Ok(Message::Ping(_) | Message::Pong(_))) => continue,
+                other => panic!("connection ended: {other:?}"),
+            }
+        }
+    }
+
+    pub async fn send_raw(&mut self, m: Message) {
+        self.ws.send(m).await.unwrap();
+    }
+
+    /// The reply to the next raw frame (events are kept in the backlog).
+    pub async fn reply_raw(&mut self, m: Message) -> (Option<u64>, Outcome) {
+        self.send_raw(m).await;
+        loop {
+            match self.recv().await {
+                ServerMessage::Reply { id, outcome, .. } => return (id, outcome),
+                ServerMessage::Event { event, .. } => self.backlog.push_back(event),
+            }
+        }
+    }
+
+    /// Sends `command` and returns its reply's outcome.
+    pub async fn request(&mut self, command: Command) -> Outcome {
+        let id = self.next_id;
+        self.next_id += 1;
+        let text = serde_json::to_string(&Request::new(id, command)).unwrap();
+        let (rid, outcome) = self.reply_raw(Message::text(text)).await;
+        assert_eq!(rid, Some(id), "reply id");
+        outcome
+    }
+
+    pub async fn ok(&mut self, command: Command) -> Reply {
+        match self.request(command.clone()).await {
+            Outcome::Ok(r) => r,
+            Outcome::Error(e) => panic!("{command:?} failed: {e}"),
+        }
+    }
+
+    pub async fn err(&mut self, command: Command) -> ProtocolError {
+        match self.request(command.clone()).await {
+            Outcome::Ok(r) => panic!("{command:?} should fail, got {r:?}"),
+            Outcome::Error(e) => e,
+        }
+    }
+
+    pub async fn hello(&mut self, token: Option<&str>) -> Reply {
+        self.ok(Command::Hello {
+            token: token.map(str::to_string),
+        })
+        .await
+    }
+
+    /// The next event (from the backlog first).
+    pub async fn event(&mut self) -> Event {
+        if let Some(e) = self.backlog.pop_front() {
+            return e;
+        }
+        loop {
+            if let ServerMessage::Event { event, .. } = self.recv().await {
+                return event;
+            }
+        }
+    }
+
+    /// Events until one matches; returns it and everything before it.
+    pub async fn until(&mut self, mut pred: impl FnMut(&Event) -> bool) -> (Event, Vec<Event>) {
+        let mut seen = Vec::new();
+        loop {
+            let e = self.event().await;
+            if pred(&e) {
+                return (e, seen);
+            }
+            seen.push(e);
+        }
+    }
+
+    /// Waits for the scan event with `state`; returns it and the events before.
+    pub async fn until_state(&mut self, state: ScanState) -> (ScanSummary, Vec<Event>) {
+        let (e, seen) = self
+            .until(|e| matches!(e, Event::Scan { scan } if scan.state == state))
+            .await;
+        match e {
+            Event::Scan { scan } => (scan, seen),
+            _ => unreachable!(),
+        }
+    }
+
+    /// Every stored point of a scan, paging through get_points.
+    pub async fn all_points(&mut self, scan_id: &str) -> Vec<ScanPoint> {
+        let mut out = Vec::new();
+        let mut from = 0;
+        loop {
+            match self
+                .ok(Command::GetPoints {
+                    scan_id: scan_id.into(),
+                    from_seq: from,
+                    limit: Some(5000),
+                })
+                .await
+            {
+                Reply::Points {
+                    points,
+                    next_seq,
+                    more,
+                    ..
+                } => {
+                    out.extend(points);
+                    from = next_seq;
+                    if !more {
+                        return out;
+                    }
+                }
+                r => panic!("{r:?}"),
+            }
+        }
+    }
+}
+
+/// An operator that controls the instrument.
+pub async fn operator(addr: SocketAddr) -> Client {
+    let mut c = connect(addr).await;
+    match c.hello(Some(TOKEN)).await {
+        Reply::Welcome {
+            role: Role::Operator,
+            ..
+        } => {}
+        r => panic!("{r:?}"),
+    }
+    let _ = c.ok(Command::TakeControl).await;
+    c
+}
+
+/// A small in-plane plan: θi = 30°, θr from 0 by 2° (`n` angles, no fine
+/// window), one λ per entry of `lambdas`, s and p.
+pub fn plan(n_theta_r: usize, lambdas: &[f64]) -> ScanPlan {
+    ScanPlan {
+        name: "test".into(),
+        sample: "4#".into(),
+        wavelengths_nm: Steps::List(lambdas.to_vec()),
+        theta_i_deg: Steps::List(vec![30.0]),
+        theta_r: ThetaRGrid {
+            min_deg: 0.0,
+            max_deg: 2.0 * (n_theta_r as f64 - 1.0),
+            fine_step_deg: 1.0,
+            coarse_step_deg: 2.0,
+            fine_half_width_deg: 0.0,
+        },
+        phi_i_deg: Steps::List(vec![0.0]),
+        polarizations: vec![Polarization::S, Polarization::P],
+        order: vec![
+            Dim::Wavelength,
+            Dim::ThetaI,
+            Dim::PhiI,
+            Dim::Polarization,
+            Dim::ThetaR,
+        ],
+        integration_ms: 1.0,
+        averages: 1,
+        repeats: 1,
+    }
+}
+
+pub async fn start_scan(c: &mut Client, plan: ScanPlan) -> String {
+    match c.ok(Command::StartScan { plan }).await {
+        Reply::ScanStarted { scan_id } => scan_id,
+        r => panic!("{r:?}"),
+    }
+}
+
+/// The points in `events.jsonl`, parsed line by line.
+pub fn file_points(dir: &Path) -> Vec<ScanPoint> {
+    let text = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    text.lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+pub fn points_of(events: &[Event]) -> Vec<ScanPoint> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Point { point, .. } => Some(point.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Asserts seqs are exactly 0..n, in order.
+pub fn assert_exact_seqs(points: &[ScanPoint], n: u64) {
+    let seqs: Vec<u64> = points.iter().map(|p| p.seq).collect();
+    assert_eq!(
+        seqs,
+        (0..n).collect::<Vec<_>>(),
+        "every seq exactly once, in order"
+    );
+}

@@ -1,0 +1,152 @@
+//! kill -9 of the real `specula-bridge` binary mid-scan: a restarted bridge
+//! on the same data directory lists the scan as interrupted, cuts a torn last
+//! line, and resume completes it with points 0..N−1 exactly once.
+
+mod common;
+
+use common::*;
+use specula_protocol::*;
+use std::io::{BufRead, BufReader, Write};
+use std::net::SocketAddr;
+use std::path::Path;
+use std::process::{Child, Command as Proc, Stdio};
+
+struct Running {
+    child: Child,
+    addr: SocketAddr,
+    _stdout: Option<BufReader<std::process::ChildStdout>>,
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        // Never leave a bridge behind, whatever the test did.
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn spawn_bridge(data: &Path) -> Running {
+    let child = Proc::new(env!("CARGO_BIN_EXE_specula-bridge"))
+        .args([
+            "--simulate",
+            "--sim-exact",
+            "--sim-sample",
+            "4#",
+            "--sim-fast",
+            "100",
+            "--port",
+            "0",
+            "--token",
+            TOKEN,
+        ])
+        .arg("--root")
+        .arg(repo_root())
+        .arg("--data-dir")
+        .arg(data)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    // From here on, Drop kills and reaps the child whatever happens.
+    let mut running = Running {
+        child,
+        addr: ([0, 0, 0, 0], 0).into(),
+        _stdout: None,
+    };
+    let mut stdout = BufReader::new(running.child.stdout.take().unwrap());
+    let mut line = String::new();
+    loop {
+        line.clear();
+        assert!(
+            stdout.read_line(&mut line).unwrap() > 0,
+            "the bridge exited before printing its URL"
+        );
+        if let Some(url) = line.split_whitespace().find(|w| w.starts_with("http://")) {
+            // http://127.0.0.1:PORT/?token=…
+            assert!(url.ends_with(&format!("/?token={TOKEN}")), "{url}");
+            let hostport = url.trim_start_matches("http://").split('/').next().unwrap();
+            running.addr = hostport.parse().unwrap();
+            running._stdout = Some(stdout);
+            return running;
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn kill_9_mid_scan_then_restart_and_resume_loses_and_duplicates_nothing() {
+    let data = tempfile::tempdir().unwrap();
+    let mut bridge = spawn_bridge(data.path());
+    let mut c = operator(bridge.addr).await;
+    let plan = plan(45, &[1300.0, 1550.0]);
+    let total = plan.count();
+    let id = start_scan(&mut c, plan).await;
+    let (p, mut before) = c
+        .until(|e| matches!(e, Event::Point { point, .. } if point.seq == 20))
+        .await;
+    before.push(p);
+    bridge.child.kill().unwrap(); // SIGKILL
+    bridge.child.wait().unwrap();
+    drop(c);
+    let seen = points_of(&before);
+
+    let dir = data.path().join(&id);
+    let stored = file_points(&dir);
+    assert!(
+        stored.len() as u64 >= 21 && (stored.len() as u64) < total,
+        "{} stored",
+        stored.len()
+    );
+    // Everything a client was told of is on disk.
+    assert_eq!(&stored[..seen.len()], &seen[..]);
+    // A crash mid-write leaves a torn line; it must be cut on restart.
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(dir.join("events.jsonl"))
+        .unwrap();
+    f.write_all(br#"{"seq":999999,"theta_i_deg":30.0,"ph"#)
+        .unwrap();
+    drop(f);
+
+    let bridge = spawn_bridge(data.path());
+    let mut c = operator(bridge.addr).await;
+    let listed = match c.ok(Command::ListScans).await {
+        Reply::Scans { scans } => scans,
+        r => panic!("{r:?}"),
+    };
+    assert_eq!(listed.len(), 1);
+    assert_eq!(listed[0].scan_id, id);
+    assert_eq!(listed[0].state, ScanState::Interrupted);
+    assert_eq!(listed[0].done, stored.len() as u64);
+    assert_eq!(c.all_points(&id).await, stored);
+    let e = c.err(Command::ResumeScan { scan_id: None }).await;
+    assert_eq!(
+        e.code,
+        ErrorCode::ScanState,
+        "an interrupted scan resumes by id"
+    );
+    let _ = c
+        .ok(Command::ResumeScan {
+            scan_id: Some(id.clone()),
+        })
+        .await;
+    let (s, events) = c.until_state(ScanState::Finished).await;
+    assert_eq!(s.done, total);
+    let resumed = points_of(&events);
+    assert_eq!(
+        resumed.first().map(|p| p.seq),
+        Some(stored.len() as u64),
+        "resume starts at the first missing point"
+    );
+    let all = file_points(&dir);
+    assert_exact_seqs(&all, total);
+    assert_eq!(
+        &all[..stored.len()],
+        &stored[..],
+        "nothing stored before the crash changed"
+    );
+    assert_eq!(&all[stored.len()..], &resumed[..]);
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["state"], "finished");
+}
