@@ -7,9 +7,8 @@ use std::path::PathBuf;
 /// Everything the server needs besides the instrument, fixed at start-up.
 #[derive(Clone, Debug)]
 pub struct Config {
-    /// The directory holding `index.html` and `web/` (the repository root in
-    /// development).
-    pub root: PathBuf,
+    /// Where the page comes from.
+    pub site: Site,
     /// Where scans are stored, one directory per scan (`--data-dir`).
     pub data_dir: PathBuf,
     /// The address the server is bound to. Its port is the one the `Host`
@@ -31,6 +30,26 @@ pub struct Config {
     pub event_capacity: usize,
 }
 
+/// Where the page (`index.html` and `web/`) is served from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Site {
+    /// A directory holding `index.html` and `web/` (the repository root in
+    /// development).
+    Dir(PathBuf),
+    /// The copy embedded in the binary (built with the `embed-site` feature,
+    /// as `cargo xtask dist` does).
+    Embedded,
+}
+
+impl std::fmt::Display for Site {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Site::Dir(root) => write!(f, "{}", root.display()),
+            Site::Embedded => f.write_str("(embedded)"),
+        }
+    }
+}
+
 impl Config {
     /// Checks that `root` holds the page, so a wrong `--root` fails at start
     /// with a clear message instead of serving 404s. Other fields get their
@@ -44,8 +63,23 @@ impl Config {
                 root.display()
             );
         }
+        Config::with_site(Site::Dir(root))
+    }
+
+    /// The page embedded in this binary; an error when the binary was built
+    /// without it.
+    pub fn embedded() -> anyhow::Result<Config> {
+        if !crate::site::EMBEDDED {
+            anyhow::bail!(
+                "this specula-bridge has no embedded page (it is built by `cargo xtask dist`); pass --root with the directory that holds index.html and web/"
+            );
+        }
+        Config::with_site(Site::Embedded)
+    }
+
+    fn with_site(site: Site) -> anyhow::Result<Config> {
         Ok(Config {
-            root,
+            site,
             data_dir: PathBuf::from("scans"),
             listen: SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), 8080),
             token: crate::security::random_token()?,
@@ -54,13 +88,5 @@ impl Config {
             allow_hosts: Vec::new(),
             event_capacity: 1024,
         })
-    }
-
-    pub(crate) fn index(&self) -> PathBuf {
-        self.root.join("index.html")
-    }
-
-    pub(crate) fn web_dir(&self) -> PathBuf {
-        self.root.join("web")
     }
 }

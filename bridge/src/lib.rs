@@ -1,6 +1,7 @@
 //! The lab bridge: a small axum server on the lab PC.
 //!
-//! It serves the explorer page (`index.html` and `web/`, from disk), speaks
+//! It serves the explorer page (`index.html` and `web/`, from disk or
+//! embedded in the binary — [`site`]), speaks
 //! the `specula-protocol` messages over the WebSocket `GET /ws`, drives the
 //! serial instruments through `specula-instrument`, and owns the running
 //! scan (the browser only watches and commands it). Scans live under the
@@ -24,6 +25,7 @@ pub mod hub;
 pub mod instrument;
 pub mod scan;
 pub mod security;
+pub mod site;
 pub mod ws;
 
 pub use config::Config;
@@ -35,7 +37,6 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use device::{Device, DeviceSlot};
 use std::sync::Arc;
-use tower_http::services::{ServeDir, ServeFile};
 use tower_http::trace::TraceLayer;
 
 /// The one state struct every handler shares.
@@ -71,10 +72,7 @@ impl AppState {
 /// guard.
 pub fn router(state: Arc<AppState>) -> Router {
     let guard = Arc::new(security::Guard::new(&state.config));
-    Router::new()
-        .route_service("/", ServeFile::new(state.config.index()))
-        .route_service("/index.html", ServeFile::new(state.config.index()))
-        .nest_service("/web", ServeDir::new(state.config.web_dir()))
+    site::routes(&state.config.site)
         .route("/ws", get(ws::handler))
         .route("/scans/{id}/{file}", get(export))
         .with_state(state)

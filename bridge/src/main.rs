@@ -20,9 +20,10 @@ struct Args {
     /// hardware and must not be reachable from the network unless asked.
     #[arg(long, default_value_t = IpAddr::V4(Ipv4Addr::LOCALHOST))]
     listen: IpAddr,
-    /// Directory holding index.html and web/.
-    #[arg(long, default_value = ".")]
-    root: PathBuf,
+    /// Directory holding index.html and web/. Default: the page embedded in
+    /// the binary when it has one (`cargo xtask dist` builds), else ".".
+    #[arg(long)]
+    root: Option<PathBuf>,
     /// The instrument profile (TOML). Without it (and without --simulate)
     /// the bridge serves the page and stored scans only.
     #[arg(long, value_name = "FILE")]
@@ -78,7 +79,11 @@ async fn main() -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .init();
     let args = Args::parse();
-    let mut config = Config::new(&args.root)?;
+    let mut config = match &args.root {
+        Some(root) => Config::new(root)?,
+        None if specula_bridge::site::EMBEDDED => Config::embedded()?,
+        None => Config::new(".")?,
+    };
     config.data_dir = args.data_dir.clone();
     config.allow_origins = args.allow_origin.clone();
     config.allow_hosts = args.allow_host.clone();
@@ -136,7 +141,7 @@ async fn main() -> anyhow::Result<()> {
         specula_bridge::start_url(addr, &token)
     );
     std::io::stdout().flush()?;
-    tracing::info!(root = %state.config.root.display(), data = %state.config.data_dir.display(), %addr, "serving");
+    tracing::info!(site = %state.config.site, data = %state.config.data_dir.display(), %addr, "serving");
     axum::serve(listener, specula_bridge::router(state))
         .with_graceful_shutdown(shutdown_signal())
         .await?;

@@ -5,7 +5,7 @@
 //! cargo xtask serve [--port N]   build the explorer and serve it with the bridge
 //! cargo xtask test               install what is missing, then run every test stage
 //! cargo xtask bench              run the benchmarks
-//! cargo xtask dist               release builds under dist/
+//! cargo xtask dist               dist/specula-bridge, the page embedded
 //! ```
 
 mod stages;
@@ -107,27 +107,26 @@ fn bench(root: &Path) -> Result {
     )
 }
 
-/// `cargo xtask dist`: release builds of the binaries and the web bundle,
-/// collected under `dist/`.
+/// `cargo xtask dist`: `dist/specula-bridge`, one release binary with the
+/// page (index.html, the scripts, styles and the wasm bundle) embedded, so a
+/// lab PC needs that one file. Returns the binary's path.
 fn dist(root: &Path) -> Result {
+    dist_bridge(root).map(drop)
+}
+
+pub(crate) fn dist_bridge(root: &Path) -> Result<PathBuf> {
     tools::ensure_wasm_toolchain(root)?;
     web::build_pkg(root, web::Profile::Release)?;
-    let bridge = web::build_bridge(root, web::Profile::Release)?;
-    let dist = root.join("dist");
-    let copy = |from: &Path, to: &Path| {
-        if let Some(parent) = to.parent() {
-            std::fs::create_dir_all(parent).map_err(|e| format!("{}: {e}", parent.display()))?;
-        }
-        std::fs::copy(from, to)
-            .map(drop)
-            .map_err(|e| format!("copy {} -> {}: {e}", from.display(), to.display()))
-    };
-    copy(&bridge, &dist.join("specula-bridge"))?;
-    copy(&root.join("index.html"), &dist.join("index.html"))?;
-    for entry in web::site_files(root)? {
-        let rel = entry.strip_prefix(root).map_err(|e| e.to_string())?;
-        copy(&entry, &dist.join(rel))?;
-    }
-    println!("xtask: release build written to {}", dist.display());
-    Ok(())
+    let site = web::stage_site(root)?;
+    let bridge = web::build_embedded_bridge(root, &site)?;
+    let out = root.join("dist").join("specula-bridge");
+    std::fs::create_dir_all(root.join("dist")).map_err(|e| format!("dist/: {e}"))?;
+    std::fs::copy(&bridge, &out)
+        .map_err(|e| format!("copy {} -> {}: {e}", bridge.display(), out.display()))?;
+    println!(
+        "xtask: {} (page embedded from {})",
+        out.display(),
+        site.display()
+    );
+    Ok(out)
 }

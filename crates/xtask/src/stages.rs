@@ -249,7 +249,110 @@ pub fn test(root: &Path) -> Result {
         }
     }
 
+    announce(
+        "dist",
+        "cargo xtask dist, then the one-file bridge serves its embedded page",
+    );
+    match dist_smoke(root) {
+        Ok(counts) => {
+            let ok = counts.failed == 0;
+            tally.record("dist", ok, counts);
+        }
+        Err(e) => {
+            eprintln!("xtask: dist: {e}");
+            tally.record("dist", false, Counts::default());
+        }
+    }
+
     finish(&tally)
+}
+
+/// A plain HTTP/1.1 GET on loopback: the status code and the body.
+fn http_get(base_url: &str, path: &str) -> Result<(u16, Vec<u8>)> {
+    use std::io::{Read, Write};
+    let authority = base_url
+        .strip_prefix("http://")
+        .and_then(|rest| rest.split('/').next())
+        .ok_or_else(|| format!("not an http URL: {base_url}"))?;
+    let mut stream =
+        std::net::TcpStream::connect(authority).map_err(|e| format!("{authority}: {e}"))?;
+    stream
+        .set_read_timeout(Some(Duration::from_secs(30)))
+        .map_err(|e| e.to_string())?;
+    write!(
+        stream,
+        "GET {path} HTTP/1.1\r\nHost: {authority}\r\nConnection: close\r\n\r\n"
+    )
+    .map_err(|e| e.to_string())?;
+    let mut response = Vec::new();
+    stream
+        .read_to_end(&mut response)
+        .map_err(|e| e.to_string())?;
+    let split = response
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .ok_or("no end of headers in the response")?;
+    let head = String::from_utf8_lossy(&response[..split]).to_string();
+    if head
+        .to_ascii_lowercase()
+        .contains("transfer-encoding: chunked")
+    {
+        return Err(format!("GET {path}: chunked response not expected"));
+    }
+    let status = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .ok_or_else(|| format!("GET {path}: bad status line"))?;
+    Ok((status, response[split + 4..].to_vec()))
+}
+
+/// Builds `dist/specula-bridge`, starts it from an empty directory with no
+/// `--root`, and checks that it serves the staged page byte for byte and
+/// nothing else.
+fn dist_smoke(root: &Path) -> Result<Counts> {
+    let binary = crate::dist_bridge(root)?;
+    let site = web::target_dir(root).join("site");
+    let cwd = std::env::temp_dir().join(format!("specula-dist-{}", std::process::id()));
+    std::fs::create_dir_all(&cwd).map_err(|e| format!("{}: {e}", cwd.display()))?;
+    let mut command = Command::new(&binary);
+    command.current_dir(&cwd);
+    let bridge = Bridge::start(command)?;
+    let mut counts = Counts::default();
+    let mut check = |what: &str, ok: bool| {
+        println!("{} dist: {what}", if ok { "ok" } else { "FAILED" });
+        if ok {
+            counts.passed += 1;
+        } else {
+            counts.failed += 1;
+        }
+    };
+    for (path, file) in [
+        ("/", "index.html"),
+        ("/web/app.js", "web/app.js"),
+        ("/web/pkg/specula_web.js", "web/pkg/specula_web.js"),
+        (
+            "/web/pkg/specula_web_bg.wasm",
+            "web/pkg/specula_web_bg.wasm",
+        ),
+    ] {
+        let expected = std::fs::read(site.join(file)).map_err(|e| format!("{file}: {e}"))?;
+        let got = http_get(&bridge.url, path)?;
+        check(
+            &format!(
+                "GET {path} is the embedded {file} ({} bytes)",
+                expected.len()
+            ),
+            got == (200, expected),
+        );
+    }
+    for path in ["/Cargo.toml", "/web/src/lib.rs", "/web/../Cargo.toml"] {
+        let (status, _) = http_get(&bridge.url, path)?;
+        check(&format!("GET {path} is 404 (got {status})"), status == 404);
+    }
+    drop(bridge);
+    let _ = std::fs::remove_dir_all(&cwd);
+    Ok(counts)
 }
 
 /// Prints the summary, which is always the last line of `cargo xtask test`.
@@ -266,6 +369,8 @@ fn finish(tally: &Tally) -> Result {
     }
 }
 
+static NEXT_BRIDGE: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+
 /// A bridge started for the browser tests on a free loopback port, stopped
 /// when dropped.
 struct Bridge {
@@ -274,25 +379,28 @@ struct Bridge {
 }
 
 impl Bridge {
-    fn start(binary: &Path, root: &Path) -> Result<Bridge> {
-        // A fresh data directory per run: scans of an earlier run would show
-        // up as interrupted ones.
-        let scans = std::env::temp_dir().join(format!("specula-e2e-{}", std::process::id()));
-        let mut child = Command::new(binary)
-            .args([
-                "--port",
-                "0",
-                "--listen",
-                "127.0.0.1",
-                "--simulate",
-                "--root",
-            ])
-            .arg(root)
-            .arg("--data-dir")
+    /// The development bridge: the page from `root`, the simulator on a pty.
+    fn start_dev(binary: &Path, root: &Path) -> Result<Bridge> {
+        let mut command = Command::new(binary);
+        command.arg("--root").arg(root).arg("--simulate");
+        Bridge::start(command)
+    }
+
+    /// Starts `command` on a free loopback port with a fresh data directory
+    /// (scans of an earlier run would show up as interrupted ones) and waits
+    /// for its start URL.
+    fn start(mut command: Command) -> Result<Bridge> {
+        let scans = std::env::temp_dir().join(format!(
+            "specula-xtask-{}-{}",
+            std::process::id(),
+            NEXT_BRIDGE.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+        ));
+        let mut child = command
+            .args(["--port", "0", "--listen", "127.0.0.1", "--data-dir"])
             .arg(&scans)
             .stdout(Stdio::piped())
             .spawn()
-            .map_err(|e| format!("cannot start {}: {e}", binary.display()))?;
+            .map_err(|e| format!("cannot start the bridge: {e}"))?;
         let stdout = child.stdout.take().ok_or("bridge stdout not captured")?;
         let (tx, rx) = mpsc::channel();
         std::thread::spawn(move || {
@@ -336,7 +444,7 @@ impl Drop for Bridge {
 fn e2e(root: &Path) -> Result<(bool, Counts)> {
     web::build_pkg(root, web::Profile::Release)?;
     let binary = web::build_bridge(root, web::Profile::Debug)?;
-    let bridge = Bridge::start(&binary, root)?;
+    let bridge = Bridge::start_dev(&binary, root)?;
     let tests_dir = root.join("tests");
     let mut files: Vec<PathBuf> = std::fs::read_dir(tests_dir.join("e2e"))
         .map_err(|e| format!("tests/e2e: {e}"))?

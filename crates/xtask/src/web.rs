@@ -86,6 +86,57 @@ pub fn build_bridge(root: &Path, profile: Profile) -> Result<PathBuf> {
     Ok(target_dir(root).join(profile.dir()).join("specula-bridge"))
 }
 
+/// Copies the page — `index.html` and [`site_files`] — into
+/// `target/site/`, fresh, and returns that directory.
+pub fn stage_site(root: &Path) -> Result<PathBuf> {
+    let site = target_dir(root).join("site");
+    if site.exists() {
+        std::fs::remove_dir_all(&site).map_err(|e| format!("{}: {e}", site.display()))?;
+    }
+    let mut files = site_files(root)?;
+    files.push(root.join("index.html"));
+    for from in files {
+        let rel = from.strip_prefix(root).map_err(|e| e.to_string())?;
+        let to = site.join(rel);
+        if let Some(parent) = to.parent() {
+            std::fs::create_dir_all(parent).map_err(|e| format!("{}: {e}", parent.display()))?;
+        }
+        std::fs::copy(&from, &to)
+            .map_err(|e| format!("copy {} -> {}: {e}", from.display(), to.display()))?;
+    }
+    Ok(site)
+}
+
+/// Builds the release bridge with the staged `site` embedded (the
+/// `embed-site` feature reads `SPECULA_SITE_DIR` at compile time).
+pub fn build_embedded_bridge(root: &Path, site: &Path) -> Result<PathBuf> {
+    let args = [
+        "build",
+        "-p",
+        "specula-bridge",
+        "--bin",
+        "specula-bridge",
+        "--release",
+        "--features",
+        "embed-site",
+    ];
+    println!(
+        "xtask: SPECULA_SITE_DIR={} cargo {}",
+        site.display(),
+        args.join(" ")
+    );
+    let status = Command::new("cargo")
+        .args(args)
+        .env("SPECULA_SITE_DIR", site)
+        .current_dir(root)
+        .status()
+        .map_err(|e| format!("cannot run cargo: {e}"))?;
+    if !status.success() {
+        return Err(format!("building the embedded bridge failed with {status}"));
+    }
+    Ok(target_dir(root).join("release").join("specula-bridge"))
+}
+
 /// The files of `web/` the page loads (scripts, styles, the wasm bundle):
 /// everything but the crate's sources and tests.
 pub fn site_files(root: &Path) -> Result<Vec<PathBuf>> {
