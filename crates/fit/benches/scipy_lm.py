@@ -159,6 +159,52 @@ def _roszman1(b, X):
     return b[0] - b[1] * x - np.arctan(u) / np.pi, J
 
 
+def _paper_ln(b, tr_deg, exponential):
+    """ln f of the paper's Eq. (2) model at theta_i = 30 deg, 1550 nm, s analyzer: specula-brdf's
+    formula (V-cavity G, the printed normalization pi cos(ti) cos(tr) sin(ti + tr), real n)."""
+    rho_d, rho_s, m, n = b
+    ti = np.radians(30.0)
+    tr = np.radians(tr_deg)
+    theta0 = np.abs(ti + tr) / 2
+    alpha = np.abs(ti - tr) / 2
+    ci, cr, c0, ca = np.cos(ti), np.cos(tr), np.cos(theta0), np.cos(alpha)
+    t2 = np.tan(alpha) ** 2
+    if exponential:
+        x = (m * m - 4) / 4
+        integral = (x - 2 * np.log(m / 2)) / (4 * x * x)
+        d = (1 / integral) / np.pi / (4 * t2 + m * m)
+    else:
+        d = np.exp(-t2 / (m * m)) * (1 + t2) ** 2 / (np.pi * m * m)
+    g = np.clip(np.minimum(1.0, np.minimum(2 * ca * ci / c0, 2 * ca * cr / c0)), 0.0, None)
+    w = np.sqrt(n * n - 1 + c0 * c0)
+    rs = ((c0 - w) / (c0 + w)) ** 2
+    norm = np.pi * ci * cr * 2 * np.sin(theta0) * c0
+    with np.errstate(all="ignore"):
+        return np.log(rho_d / np.pi + rho_s * rs * d * g / norm)
+
+
+def _paper_ln_grad(b, X, exponential):
+    """Value and central-difference Jacobian with specula-fit's step h = eps^(1/3)|p|."""
+    tr = X[:, 0]
+    f = _paper_ln(b, tr, exponential)
+    cols = []
+    for j in range(4):
+        h = np.finfo(float).eps ** (1 / 3) * (abs(b[j]) if b[j] != 0 else 1.0)
+        bp, bm = np.array(b, dtype=float), np.array(b, dtype=float)
+        bp[j] += h
+        bm[j] -= h
+        cols.append((_paper_ln(bp, tr, exponential) - _paper_ln(bm, tr, exponential)) / (bp[j] - bm[j]))
+    return f, np.column_stack(cols)
+
+
+def _paper_beckmann(b, X):
+    return _paper_ln_grad(b, X, False)
+
+
+def _paper_exp(b, X):
+    return _paper_ln_grad(b, X, True)
+
+
 MODELS = {
     "Misra1a": _misra1a, "Misra1b": _misra1b, "Misra1d": _misra1d,
     "Chwirut1": _chwirut1, "DanWood": _danwood, "ENSO": _enso,
@@ -166,7 +212,8 @@ MODELS = {
     "Hahn1": _hahn1, "Kirby2": _kirby2,
     "Lanczos1": _lanczos, "Lanczos2": _lanczos, "Lanczos3": _lanczos,
     "MGH17": _mgh17, "Nelson": _nelson, "Rat42": _rat42, "Roszman1": _roszman1,
-    # BRDF curves: add "model-name": function here (see module docstring).
+    # BRDF curves (log space, see vs_scipy.rs): one demo curve, two distributions.
+    "paper_beckmann": _paper_beckmann, "paper_exp": _paper_exp,
 }
 
 

@@ -50,7 +50,7 @@ struct Case {
 
 /// The benchmark set. BRDF curves go here (one `Case` each).
 fn cases() -> Vec<Case> {
-    nist::all()
+    let mut cases: Vec<Case> = nist::all()
         .into_iter()
         .map(|p| Case {
             model: p.name.clone(),
@@ -63,7 +63,184 @@ fn cases() -> Vec<Case> {
             ],
             name: p.name,
         })
-        .collect()
+        .collect();
+    cases.extend(brdf_cases());
+    cases
+}
+
+// ---- BRDF curves -------------------------------------------------------------------------
+//
+// One demo curve (sample 2#, BRDF^s, θi = 30°, λ = 1550 nm; `specula demo --samples 2#
+// --wavelengths 1550 --theta-i 30`, default seed; the retro-reflection point θr = −30°, where
+// the paper's Eq. (2) is undefined, left out) fitted with the paper's four-parameter model
+// (ρd, ρs, m, real n; V-cavity shadowing, the printed Eq. (2) normalization) with the
+// Beckmann and with the paper's exponential distribution, in log space: the response is
+// ln f and the model ln f_model, as specula-analysis fits. Both sides use the same start and
+// central-difference gradients with specula-fit's step h = ε^(1/3)|p|; the Python model is
+// the same formula, numpy-vectorized (`_paper_beckmann`, `_paper_exp` in scipy_lm.py).
+
+/// (θr in degrees, BRDF^s in sr⁻¹).
+#[rustfmt::skip]
+const DEMO_CURVE: [(f64, f64); 98] = [
+    (-88.0, 0.004803855671964442),
+    (-86.0, 0.004651332173595976),
+    (-84.0, 0.004667126429900425),
+    (-82.0, 0.0048194162708950885),
+    (-80.0, 0.004867174101507602),
+    (-78.0, 0.004821274048734817),
+    (-76.0, 0.004711411922428291),
+    (-74.0, 0.004981582786068049),
+    (-72.0, 0.004824126616595016),
+    (-70.0, 0.004703777293257717),
+    (-68.0, 0.00473196614168007),
+    (-66.0, 0.004892504909477547),
+    (-64.0, 0.004746521180469163),
+    (-62.0, 0.004917335107694364),
+    (-60.0, 0.0048116432900780735),
+    (-58.0, 0.004942727840214949),
+    (-56.0, 0.004968618737792021),
+    (-54.0, 0.004880361183179164),
+    (-52.0, 0.004825035202568462),
+    (-50.0, 0.004862996639057033),
+    (-48.0, 0.004907448751642359),
+    (-46.0, 0.004881488906779433),
+    (-44.0, 0.005017018785049196),
+    (-42.0, 0.005049988853296375),
+    (-40.0, 0.005081208569399729),
+    (-38.0, 0.005120313280285792),
+    (-36.0, 0.005110866326238432),
+    (-34.0, 0.005341369879050545),
+    (-32.0, 0.0053794968622039255),
+    (-28.0, 0.005831013842039824),
+    (-26.0, 0.006162910644572604),
+    (-24.0, 0.0063286195341433595),
+    (-22.0, 0.006848254280683304),
+    (-20.0, 0.0074592433359653605),
+    (-18.0, 0.008238180972008697),
+    (-16.0, 0.009652638782661316),
+    (-14.0, 0.01130866038833599),
+    (-12.0, 0.013641470316418595),
+    (-10.0, 0.016800761444387274),
+    (-8.0, 0.021382925690799633),
+    (-6.0, 0.027854735017156722),
+    (-4.0, 0.03793636657984438),
+    (-2.0, 0.051717189280042854),
+    (0.0, 0.07287822146014236),
+    (2.0, 0.10517811329483301),
+    (4.0, 0.1525150336513745),
+    (6.0, 0.2244491420654103),
+    (8.0, 0.333778824703452),
+    (10.0, 0.5011393017686361),
+    (12.0, 0.75098946069947),
+    (14.0, 1.1238264069433785),
+    (16.0, 1.658311302908343),
+    (18.0, 2.4222685961455013),
+    (20.0, 3.4440606565559606),
+    (21.0, 4.025979142232135),
+    (22.0, 4.70054503485009),
+    (23.0, 5.401503442898489),
+    (24.0, 6.113960968709342),
+    (25.0, 6.833483150505761),
+    (26.0, 7.526747176025823),
+    (27.0, 8.91717160714108),
+    (28.0, 17.785112639148316),
+    (29.0, 51.8120926863023),
+    (30.0, 80.64858631031332),
+    (31.0, 52.67761280657701),
+    (32.0, 18.825053324585507),
+    (33.0, 9.378349474971422),
+    (34.0, 8.156925880392526),
+    (35.0, 7.555928767363831),
+    (36.0, 6.917273449252701),
+    (37.0, 6.21607475272947),
+    (38.0, 5.536837030560768),
+    (39.0, 4.847774116767688),
+    (40.0, 4.228425644549313),
+    (42.0, 3.1024030298405414),
+    (44.0, 2.223118785145294),
+    (46.0, 1.5682495773575242),
+    (48.0, 1.0960166050374147),
+    (50.0, 0.7644222371221072),
+    (52.0, 0.5341408264010632),
+    (54.0, 0.37858767676979455),
+    (56.0, 0.2690609027098454),
+    (58.0, 0.1943048585800699),
+    (60.0, 0.14249080950155055),
+    (62.0, 0.10573896721102183),
+    (64.0, 0.07997055831418612),
+    (66.0, 0.06183267533230068),
+    (68.0, 0.04857393875944431),
+    (70.0, 0.03913159308888612),
+    (72.0, 0.0303258700281504),
+    (74.0, 0.02356717763044255),
+    (76.0, 0.01893850588071155),
+    (78.0, 0.015818050720415696),
+    (80.0, 0.012827113191037846),
+    (82.0, 0.011128734915771153),
+    (84.0, 0.009727885941638882),
+    (86.0, 0.008622445520171591),
+    (88.0, 0.007582185920302545),
+];
+
+/// ln f of the paper's model with `d` at θi = 30°, λ = 1550 nm, s analyzer (NaN where the
+/// parameters are invalid, which the solver rejects as a step).
+fn paper_ln(d: specula_brdf::Distribution, theta_r_deg: f64, p: &[f64]) -> f64 {
+    use specula_brdf::{Model, ModelParams, Polarization};
+    let params = ModelParams::paper(d, p[0], p[1], p[2], p[3]);
+    match Model::new(params)
+        .and_then(|m| m.eval_in_plane(30.0, theta_r_deg, 1550.0, Polarization::S))
+    {
+        Ok(f) if f > 0.0 => f.ln(),
+        _ => f64::NAN,
+    }
+}
+
+/// ln f and its central-difference gradient (specula-fit's step).
+fn paper_ln_grad(d: specula_brdf::Distribution, x: &[f64], p: &[f64], g: &mut [f64]) -> f64 {
+    let mut q = [p[0], p[1], p[2], p[3]];
+    for j in 0..4 {
+        let h = f64::EPSILON.cbrt() * if p[j] == 0.0 { 1.0 } else { p[j].abs() };
+        let (pp, pm) = (p[j] + h, p[j] - h);
+        q[j] = pp;
+        let a = paper_ln(d, x[0], &q);
+        q[j] = pm;
+        let b = paper_ln(d, x[0], &q);
+        q[j] = p[j];
+        g[j] = (a - b) / (pp - pm);
+    }
+    paper_ln(d, x[0], p)
+}
+
+fn paper_beckmann(x: &[f64], p: &[f64], g: &mut [f64]) -> f64 {
+    paper_ln_grad(specula_brdf::Distribution::Beckmann, x, p, g)
+}
+
+fn paper_exp(x: &[f64], p: &[f64], g: &mut [f64]) -> f64 {
+    paper_ln_grad(specula_brdf::Distribution::PaperExponential, x, p, g)
+}
+
+fn brdf_cases() -> Vec<Case> {
+    let x: Vec<Vec<f64>> = DEMO_CURVE.iter().map(|&(t, _)| vec![t]).collect();
+    let y: Vec<f64> = DEMO_CURVE.iter().map(|&(_, f)| f.ln()).collect();
+    vec![
+        Case {
+            name: "BRDF-Beck".into(),
+            model: "paper_beckmann".into(),
+            f: paper_beckmann,
+            x: x.clone(),
+            y: y.clone(),
+            // ρd, ρs, m, n.
+            starts: vec![("start 1".into(), vec![0.015, 10.0, 0.1, 2.0])],
+        },
+        Case {
+            name: "BRDF-Exp".into(),
+            model: "paper_exp".into(),
+            f: paper_exp,
+            x,
+            y,
+            starts: vec![("start 1".into(), vec![0.005, 2.0, 0.02, 2.0])],
+        },
+    ]
 }
 
 struct CaseModel<'a>(&'a Case);

@@ -1,0 +1,205 @@
+//! One measured θr scan ([`CurveData`]) and the points a fit must leave out ([`Exclusions`]).
+
+use serde::{Deserialize, Serialize};
+use specula_brdf::Polarization;
+use specula_data::{CurveView, Dataset, Selection};
+
+use crate::AnalysisError;
+
+/// Which curve: sample id, analyzer, λ and θi.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CurveId {
+    /// Sample id (e.g. `1#`).
+    pub sample: String,
+    /// Analyzer on the reflected beam.
+    pub polarization: Polarization,
+    /// Wavelength, nm.
+    pub lambda_nm: f64,
+    /// Incidence zenith θi, degrees.
+    pub theta_i_deg: f64,
+}
+
+impl std::fmt::Display for CurveId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} {} λ={} nm θi={}°",
+            self.sample,
+            self.polarization.name(),
+            self.lambda_nm,
+            self.theta_i_deg
+        )
+    }
+}
+
+/// One in-plane θr scan at fixed sample, analyzer, λ and θi, in specula-brdf's in-plane
+/// convention: signed θr, θr = θi the specular peak, θr < 0 the source's side.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CurveData {
+    /// Which curve.
+    pub id: CurveId,
+    /// Signed reflection zeniths θr, degrees.
+    pub theta_r_deg: Vec<f64>,
+    /// Measured BRDF, sr⁻¹.
+    pub brdf: Vec<f64>,
+    /// Standard uncertainty of each BRDF value, sr⁻¹ (`None` where unknown).
+    pub sigma: Vec<Option<f64>>,
+    /// Points of the source curve left out when it was extracted because they are out of
+    /// the plane of incidence (φr ≠ φi ± 180°, φr ≠ φi).
+    pub out_of_plane: usize,
+}
+
+impl CurveData {
+    /// A curve from plain vectors. `sigma` may be empty (no σ) or one entry per point.
+    ///
+    /// # Errors
+    /// [`AnalysisError::InvalidInput`] if the lengths differ.
+    pub fn new(
+        id: CurveId,
+        theta_r_deg: Vec<f64>,
+        brdf: Vec<f64>,
+        sigma: Vec<Option<f64>>,
+    ) -> Result<Self, AnalysisError> {
+        if theta_r_deg.len() != brdf.len() {
+            return Err(AnalysisError::InvalidInput(format!(
+                "{} θr values but {} BRDF values",
+                theta_r_deg.len(),
+                brdf.len()
+            )));
+        }
+        let sigma = if sigma.is_empty() {
+            vec![None; brdf.len()]
+        } else if sigma.len() == brdf.len() {
+            sigma
+        } else {
+            return Err(AnalysisError::InvalidInput(format!(
+                "{} σ values for {} points",
+                sigma.len(),
+                brdf.len()
+            )));
+        };
+        Ok(Self {
+            id,
+            theta_r_deg,
+            brdf,
+            sigma,
+            out_of_plane: 0,
+        })
+    }
+
+    /// Number of points (after the out-of-plane ones were left out).
+    pub fn len(&self) -> usize {
+        self.brdf.len()
+    }
+
+    /// True if the curve has no point.
+    pub fn is_empty(&self) -> bool {
+        self.brdf.is_empty()
+    }
+
+    /// The in-plane points of a dataset curve. specula-data stores an in-plane point as
+    /// (θr, φr = φi + 180°) with θr signed; a point stored at φr = φi (the source's side with
+    /// θr ≥ 0) becomes θr → −θr; any other azimuth is out of plane, left out and counted in
+    /// [`CurveData::out_of_plane`].
+    pub fn from_view(ds: &Dataset, view: &CurveView<'_>) -> Self {
+        let sample = ds
+            .samples()
+            .get(view.sample() as usize)
+            .map_or_else(|| format!("#{}", view.sample()), |s| s.id.clone());
+        let n = view.len();
+        let mut theta_r_deg = Vec::with_capacity(n);
+        let mut brdf = Vec::with_capacity(n);
+        let mut sigma = Vec::with_capacity(n);
+        let mut out_of_plane = 0;
+        for p in view.points() {
+            let dphi = (p.phi_r_deg - p.phi_i_deg).rem_euclid(360.0);
+            let near = |a: f64| (dphi - a).abs() < 1e-6;
+            let tr = if near(180.0) {
+                p.theta_r_deg
+            } else if near(0.0) || near(360.0) {
+                -p.theta_r_deg
+            } else {
+                out_of_plane += 1;
+                continue;
+            };
+            theta_r_deg.push(tr);
+            brdf.push(p.brdf);
+            sigma.push(p.sigma);
+        }
+        Self {
+            id: CurveId {
+                sample,
+                polarization: view.polarization(),
+                lambda_nm: view.lambda_nm(),
+                theta_i_deg: view.theta_i_deg(),
+            },
+            theta_r_deg,
+            brdf,
+            sigma,
+            out_of_plane,
+        }
+    }
+}
+
+/// Every curve of `ds` matching `sel`, in the dataset's curve order.
+pub fn curves(ds: &Dataset, sel: &Selection) -> Vec<CurveData> {
+    ds.select_curves(sel)
+        .iter()
+        .map(|v| CurveData::from_view(ds, v))
+        .collect()
+}
+
+/// Points a fit left out, by reason. Nothing is dropped silently: every fit result carries
+/// this record.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Exclusions {
+    /// Measured BRDF ≤ 0 (no logarithm; log-space residuals only).
+    pub non_positive: usize,
+    /// Measured BRDF or θr not finite.
+    pub non_finite: usize,
+    /// Geometries where the model is undefined: |θ| ≥ 90°, or the retro-reflection point
+    /// θr = −θi of the paper's Eq. (2) normalization (its denominator vanishes there).
+    pub undefined_geometry: usize,
+    /// Out of the plane of incidence (counted when the curve was extracted).
+    pub out_of_plane: usize,
+}
+
+impl Exclusions {
+    /// Total number of points left out.
+    pub fn total(&self) -> usize {
+        self.non_positive + self.non_finite + self.undefined_geometry + self.out_of_plane
+    }
+
+    /// Adds another record.
+    pub fn add(&mut self, o: &Exclusions) {
+        self.non_positive += o.non_positive;
+        self.non_finite += o.non_finite;
+        self.undefined_geometry += o.undefined_geometry;
+        self.out_of_plane += o.out_of_plane;
+    }
+}
+
+impl std::fmt::Display for Exclusions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.total() == 0 {
+            return f.write_str("none");
+        }
+        let mut parts = Vec::new();
+        if self.non_positive > 0 {
+            parts.push(format!("{} with BRDF ≤ 0", self.non_positive));
+        }
+        if self.non_finite > 0 {
+            parts.push(format!("{} not finite", self.non_finite));
+        }
+        if self.undefined_geometry > 0 {
+            parts.push(format!(
+                "{} at geometries where the model is undefined",
+                self.undefined_geometry
+            ));
+        }
+        if self.out_of_plane > 0 {
+            parts.push(format!("{} out of plane", self.out_of_plane));
+        }
+        f.write_str(&parts.join(", "))
+    }
+}

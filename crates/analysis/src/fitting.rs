@@ -1,0 +1,985 @@
+//! Fitting one curve ([`fit_curve`]) or several curves with shared parameters
+//! ([`fit_joint`], e.g. s + p), through specula-fit.
+//!
+//! ## The objective
+//!
+//! specula-fit minimises Σ (wᵢ rᵢ)². With [`ResidualScale::Log`] (the default: a BRDF spans
+//! several decades between the specular peak and the diffuse floor, and linear residuals
+//! would fit the peak only)
+//!
+//! ```text
+//! rᵢ = ln f_model(θr,i) − ln f_measured,i,      wᵢ = f_measured,i / σᵢ,
+//! ```
+//!
+//! for f_measured > 0; points with f ≤ 0 have no logarithm and are excluded and counted
+//! ([`Exclusions::non_positive`]). The weight is 1/σ of ln f by the delta method,
+//! σ_ln f ≈ σ_f / f (first-order propagation, e.g. JCGM 100:2008 (GUM) §5.1.2). With
+//! [`ResidualScale::Linear`], rᵢ = f_model − f_measured and wᵢ = 1/σᵢ. Weights are used
+//! when [`FitConfig::use_sigma`] is set and every used point has a σ; otherwise the fit is
+//! unweighted (the result's `weighted` says which). A model value below 10⁻³⁰⁰ sr⁻¹
+//! (underflow far outside a very narrow lobe) is taken as 10⁻³⁰⁰ in the logarithm, so the
+//! residual stays finite and merely large.
+//!
+//! Points at geometries where the model is undefined (|θ| ≥ 90°, the retro-reflection
+//! point θr = −θi of the paper's normalization) are excluded and counted
+//! ([`Exclusions::undefined_geometry`]); so are non-finite values.
+//!
+//! ## The evaluation path
+//!
+//! Each residual evaluation builds a [`Model`] from the flat parameters on the stack
+//! ([`crate::apply_params`], [`Model::new`]: no allocation) and evaluates the scan with
+//! [`Model::eval_in_plane_scan`] into the solver's buffer, then takes logarithms in place.
+//! The Jacobian is semi-analytic: ∂f/∂ρd = 1/π exactly (the diffuse term is ρd/π), and for a
+//! single lobe without a coherent term ∂f/∂ρs = (f − ρd/π)/ρs exactly (f is linear in ρs);
+//! the other columns are central differences with specula-fit's step h = ε^(1/3)·|p|
+//! (one-sided into the box at a bound). The buffers are allocated once per fit.
+
+use core::cell::{Cell, RefCell};
+use core::f64::consts::FRAC_1_PI;
+
+use serde::{Deserialize, Serialize};
+use specula_brdf::{BrdfError, Model, ModelParams, Polarization};
+use specula_fit::{FitError, FitOptions, FitReport, Parameter};
+
+use crate::spec::default_bounds;
+use crate::start::estimate_start_from;
+use crate::{AnalysisError, CurveData, CurveId, Exclusions, ModelSpec, apply_params};
+
+/// Model values are floored at this before the logarithm.
+pub const LOG_FLOOR: f64 = 1e-300;
+
+/// Residuals in log space (default) or linear space.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ResidualScale {
+    /// r = ln f_model − ln f_measured, w = f/σ.
+    #[default]
+    Log,
+    /// r = f_model − f_measured, w = 1/σ.
+    Linear,
+}
+
+/// How to fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitConfig {
+    /// Log (default) or linear residuals.
+    pub scale: ResidualScale,
+    /// Weight by the measured σ when every used point has one (default true).
+    pub use_sigma: bool,
+    /// Solver options. The default here is specula-fit's with `ftol = xtol = gtol = 1e-8`
+    /// (eight digits of SSE are plenty to rank models, and on an exact curve the iteration
+    /// converges quadratically, so the parameters are still found to ~1e-8; the solver's own
+    /// default of 30 ε spends iterations polishing noise). Set `multistart` for a
+    /// multi-start fit.
+    pub options: FitOptions,
+    /// Finite differences for the columns without an exact derivative (default central).
+    pub differences: Differences,
+}
+
+/// Finite-difference scheme of the Jacobian columns that have no exact form.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Differences {
+    /// (r(p + h) − r(p − h))/2h, h = ε^(1/3)|p|: two scans per column, ~10 digits.
+    #[default]
+    Central,
+    /// (r(p + h) − r(p))/h, h = √ε|p|: one scan per column, ~8 digits.
+    Forward,
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        Self {
+            scale: ResidualScale::Log,
+            use_sigma: true,
+            options: FitOptions {
+                ftol: 1e-8,
+                xtol: 1e-8,
+                gtol: 1e-8,
+                ..FitOptions::default()
+            },
+            differences: Differences::Central,
+        }
+    }
+}
+
+/// The result of fitting one curve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CurveFit {
+    /// Which curve.
+    pub id: CurveId,
+    /// [`ModelSpec::name`] of the model.
+    pub model_name: String,
+    /// The model family.
+    pub spec: ModelSpec,
+    /// The fitted parameters (a [`Model`] via [`CurveFit::model`]).
+    pub params: ModelParams,
+    /// The starting values (estimated from the data unless given).
+    pub start: ModelParams,
+    /// Residual scale.
+    pub scale: ResidualScale,
+    /// Whether σ weights were used.
+    pub weighted: bool,
+    /// Points used.
+    pub n_used: usize,
+    /// Points left out, by reason.
+    pub excluded: Exclusions,
+    /// specula-fit's report (parameters ± standard errors, SSE, χ², AIC, BIC, …).
+    pub report: FitReport,
+}
+
+impl CurveFit {
+    /// The fitted model.
+    ///
+    /// # Errors
+    /// Never for a fit produced by this crate (the parameters were validated).
+    pub fn model(&self) -> Result<Model, BrdfError> {
+        Model::new(self.params)
+    }
+    /// Sum of squared (weighted) residuals of the objective.
+    pub fn sse(&self) -> f64 {
+        self.report.sse
+    }
+    /// Akaike information criterion (specula-fit's, lmfit's definition).
+    pub fn aic(&self) -> f64 {
+        self.report.aic
+    }
+    /// Bayesian information criterion.
+    pub fn bic(&self) -> f64 {
+        self.report.bic
+    }
+}
+
+/// The result of a joint fit of several curves with one parameter set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointFit {
+    /// The curves, in input order (the residual vector is their concatenation).
+    pub ids: Vec<CurveId>,
+    /// [`ModelSpec::name`].
+    pub model_name: String,
+    /// The model family.
+    pub spec: ModelSpec,
+    /// The fitted, shared parameters.
+    pub params: ModelParams,
+    /// The starting values.
+    pub start: ModelParams,
+    /// Residual scale.
+    pub scale: ResidualScale,
+    /// Whether σ weights were used.
+    pub weighted: bool,
+    /// Points used per curve.
+    pub n_used: Vec<usize>,
+    /// Points left out, per curve.
+    pub excluded: Vec<Exclusions>,
+    /// The report.
+    pub report: FitReport,
+}
+
+/// A curve's usable points.
+#[derive(Debug, Clone)]
+pub(crate) struct Prepared {
+    pub theta_i_deg: f64,
+    pub lambda_nm: f64,
+    pub pol: Polarization,
+    pub theta_r: Vec<f64>,
+    pub y: Vec<f64>,
+    /// ln y (log scale) or y.
+    pub target: Vec<f64>,
+    /// σ of each used point, if every one has a usable σ.
+    pub sigma: Option<Vec<f64>>,
+    pub excluded: Exclusions,
+}
+
+impl Prepared {
+    fn weights(&self, scale: ResidualScale) -> Option<Vec<f64>> {
+        let s = self.sigma.as_ref()?;
+        Some(match scale {
+            ResidualScale::Log => self.y.iter().zip(s).map(|(y, s)| y / s).collect(),
+            ResidualScale::Linear => s.iter().map(|s| 1.0 / s).collect(),
+        })
+    }
+}
+
+/// Classifies every point of `curve` for `template`'s normalization and keeps the usable ones.
+pub(crate) fn prepare(
+    curve: &CurveData,
+    template: &ModelParams,
+    cfg: &FitConfig,
+) -> Result<Prepared, AnalysisError> {
+    let model = Model::new(*template)?;
+    let id = &curve.id;
+    let log = cfg.scale == ResidualScale::Log;
+    let mut ex = Exclusions {
+        out_of_plane: curve.out_of_plane,
+        ..Exclusions::default()
+    };
+    let n = curve.len();
+    let (mut theta_r, mut y, mut sigma) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
+    for i in 0..n {
+        let (tr, f) = (curve.theta_r_deg[i], curve.brdf[i]);
+        if !(tr.is_finite() && f.is_finite()) {
+            ex.non_finite += 1;
+            continue;
+        }
+        if log && f <= 0.0 {
+            ex.non_positive += 1;
+            continue;
+        }
+        match model.eval_in_plane(id.theta_i_deg, tr, id.lambda_nm, id.polarization) {
+            Ok(_) => {}
+            Err(BrdfError::ZenithOutOfRange { .. } | BrdfError::SingularGeometry { .. }) => {
+                ex.undefined_geometry += 1;
+                continue;
+            }
+            Err(e) => return Err(AnalysisError::Model(e)),
+        }
+        theta_r.push(tr);
+        y.push(f);
+        sigma.push(curve.sigma.get(i).copied().flatten());
+    }
+    let sigma = if cfg.use_sigma
+        && sigma
+            .iter()
+            .all(|s| s.is_some_and(|s| s.is_finite() && s > 0.0))
+    {
+        Some(sigma.into_iter().map(|s| s.unwrap_or(1.0)).collect())
+    } else {
+        None
+    };
+    let target = if log {
+        y.iter().map(|v| v.ln()).collect()
+    } else {
+        y.clone()
+    };
+    Ok(Prepared {
+        theta_i_deg: id.theta_i_deg,
+        lambda_nm: id.lambda_nm,
+        pol: id.polarization,
+        theta_r,
+        y,
+        target,
+        sigma,
+        excluded: ex,
+    })
+}
+
+/// Reusable buffers of an [`Objective`].
+struct Scratch {
+    /// Model values at `p_cache` (the last residual evaluation), if `cached`.
+    f_cache: Vec<f64>,
+    p_cache: Vec<f64>,
+    cached: bool,
+    /// Model values at the Jacobian's point.
+    f: Vec<f64>,
+    r_plus: Vec<f64>,
+    r_minus: Vec<f64>,
+    q: Vec<f64>,
+}
+
+/// The least-squares problem for specula-fit: one or more prepared curves, one model.
+pub(crate) struct Objective<'a> {
+    template: ModelParams,
+    segments: &'a [Prepared],
+    n_points: usize,
+    n_params: usize,
+    log: bool,
+    central: bool,
+    /// ρs (index 1) has the exact derivative (f − ρd/π)/ρs: one lobe, no coherent term.
+    rho_s_exact: bool,
+    /// Bounds of each parameter, for one-sided differences at a bound.
+    bounds: Vec<(f64, f64)>,
+    /// The map from the solver's unbounded variables to the parameters.
+    tf: Vec<Tf>,
+    /// Parameters pinned exactly on a bound (their solver variable is ignored).
+    pins: Vec<Cell<Option<f64>>>,
+    observations: Vec<f64>,
+    scratch: RefCell<Scratch>,
+}
+
+/// Largest flat parameter vector of a [`ModelParams`] (ρd, ρs, m, ρs2, m2, n, k, σ_h).
+const MAX_PARAMS: usize = 8;
+
+/// The change of variables between a bounded parameter p and the unbounded variable u the
+/// solver iterates on:
+///
+/// * lower bound only: p = lo + eᵘ;
+/// * both bounds: the logistic p = lo + (hi − lo)/(1 + e⁻ᵘ);
+/// * none: p = u.
+///
+/// Unlike the MINUIT transforms (p = lo − 1 + √(u² + 1), p = lo + (sin u + 1)(hi − lo)/2),
+/// whose dp/du vanishes *at* the bound — so that Levenberg–Marquardt creeps towards a bound
+/// for thousands of evaluations when the optimum lies on it (ρd → 0 when a heavy-tailed lobe
+/// explains the floor, m → 0.005 when a lobe fits a coherent spike) — these approach the
+/// bound geometrically and the iteration stops on ftol within a few steps. The bounds are
+/// never exceeded (eᵘ ≥ 0); the report is converted back to p (values, standard errors and
+/// covariance by the chain rule, C_p = D C_u D with D = diag(dp/du) — exactly the
+/// covariance from the Jacobian in p, since J_u = J_p D).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Tf {
+    Identity,
+    Exp { lo: f64 },
+    Logistic { lo: f64, hi: f64 },
+}
+
+impl Tf {
+    /// The weights ρd, ρs, ρs2 (and the rms height) get p = lo + eᵘ and the roughness m, m2
+    /// the logistic; the index n, k keeps specula-fit's own (MINUIT) bounds — its bounded,
+    /// periodic transform keeps the iteration from leaping between the metal (n ≈ 1.5,
+    /// k ≈ 15) and dielectric (n → 20, k → 0) branches of the Fresnel factor, which an
+    /// unbounded variable lets it do.
+    fn for_param(name: &str, lo: f64, hi: f64) -> Self {
+        match name {
+            "n" | "k" => Self::Identity,
+            _ => match (lo.is_finite(), hi.is_finite()) {
+                (true, true) => Self::Logistic { lo, hi },
+                (true, false) => Self::Exp { lo },
+                _ => Self::Identity,
+            },
+        }
+    }
+    #[inline]
+    fn to_p(self, u: f64) -> f64 {
+        match self {
+            Self::Identity => u,
+            Self::Exp { lo } => lo + u.exp(),
+            Self::Logistic { lo, hi } => lo + (hi - lo) / (1.0 + (-u).exp()),
+        }
+    }
+    #[inline]
+    fn dp_du(self, u: f64) -> f64 {
+        match self {
+            Self::Identity => 1.0,
+            Self::Exp { .. } => u.exp(),
+            Self::Logistic { lo, hi } => {
+                let e = (-u.abs()).exp();
+                (hi - lo) * e / ((1.0 + e) * (1.0 + e))
+            }
+        }
+    }
+    /// u of a p strictly inside the box.
+    fn to_u(self, p: f64) -> f64 {
+        match self {
+            Self::Identity => p,
+            Self::Exp { lo } => (p - lo).ln(),
+            Self::Logistic { lo, hi } => ((p - lo) / (hi - p)).ln(),
+        }
+    }
+}
+
+impl<'a> Objective<'a> {
+    pub(crate) fn new(
+        template: ModelParams,
+        segments: &'a [Prepared],
+        log: bool,
+        central: bool,
+    ) -> Self {
+        let n_points = segments.iter().map(|s| s.theta_r.len()).sum();
+        let names = template.param_names();
+        let n_params = names.len();
+        let bounds: Vec<(f64, f64)> = names
+            .iter()
+            .map(|n| default_bounds(n).unwrap_or((f64::NEG_INFINITY, f64::INFINITY)))
+            .collect();
+        let tf = names
+            .iter()
+            .zip(&bounds)
+            .map(|(name, &(lo, hi))| Tf::for_param(name, lo, hi))
+            .collect();
+        let observations = segments
+            .iter()
+            .flat_map(|s| s.target.iter().copied())
+            .collect();
+        Self {
+            template,
+            segments,
+            n_points,
+            n_params,
+            log,
+            central,
+            rho_s_exact: template.lobe2.is_none() && template.coherent.is_none(),
+            bounds,
+            tf,
+            pins: vec![Cell::new(None); n_params],
+            observations,
+            scratch: RefCell::new(Scratch {
+                f_cache: vec![0.0; n_points],
+                p_cache: vec![f64::NAN; n_params],
+                cached: false,
+                f: vec![0.0; n_points],
+                r_plus: vec![0.0; n_points],
+                r_minus: vec![0.0; n_points],
+                q: vec![0.0; n_params],
+            }),
+        }
+    }
+
+    /// The parameters of the solver's variables `u`, in `buf`.
+    fn params_of<'b>(&self, u: &[f64], buf: &'b mut [f64; MAX_PARAMS]) -> &'b [f64] {
+        let n = u.len().min(MAX_PARAMS);
+        for (((b, tf), &uj), pin) in buf.iter_mut().zip(&self.tf).zip(&u[..n]).zip(&self.pins) {
+            *b = pin.get().unwrap_or_else(|| tf.to_p(uj));
+        }
+        &buf[..n]
+    }
+
+    /// Pins parameter `j` at `value`; returns the (ignored) solver variable to hold fixed.
+    fn pin(&self, j: usize, value: f64) -> f64 {
+        if let Some(c) = self.pins.get(j) {
+            c.set(Some(value));
+        }
+        0.0
+    }
+
+    /// Model values (not residuals) at `p` into `out`; false if the model is invalid there.
+    fn values(&self, p: &[f64], out: &mut [f64]) -> bool {
+        let Ok(model) = Model::new(apply_params(&self.template, p)) else {
+            return false;
+        };
+        let mut off = 0;
+        for seg in self.segments {
+            let len = seg.theta_r.len();
+            let o = &mut out[off..off + len];
+            if model
+                .eval_in_plane_scan(seg.theta_i_deg, &seg.theta_r, seg.lambda_nm, seg.pol, o)
+                .is_err()
+            {
+                return false;
+            }
+            off += len;
+        }
+        true
+    }
+
+    /// Residuals from model values, in place.
+    fn to_residuals(&self, out: &mut [f64]) {
+        let mut off = 0;
+        for seg in self.segments {
+            let len = seg.theta_r.len();
+            let o = &mut out[off..off + len];
+            if self.log {
+                for (v, t) in o.iter_mut().zip(&seg.target) {
+                    *v = v.max(LOG_FLOOR).ln() - t;
+                }
+            } else {
+                for (v, t) in o.iter_mut().zip(&seg.target) {
+                    *v -= t;
+                }
+            }
+            off += len;
+        }
+    }
+}
+
+impl specula_fit::Model for Objective<'_> {
+    fn n_params(&self) -> usize {
+        self.n_params
+    }
+    fn n_points(&self) -> usize {
+        self.n_points
+    }
+    fn residuals(&self, u: &[f64], out: &mut [f64]) {
+        let mut s = self.scratch.borrow_mut();
+        let mut buf = [0.0; MAX_PARAMS];
+        let p = self.params_of(u, &mut buf);
+        if self.values(p, out) {
+            s.f_cache.copy_from_slice(out);
+            s.p_cache.copy_from_slice(u);
+            s.cached = true;
+            self.to_residuals(out);
+        } else {
+            s.cached = false;
+            out.fill(f64::NAN);
+        }
+    }
+    fn jacobian(&self, u: &[f64], out: &mut [f64]) -> bool {
+        let n = self.n_params;
+        let mut guard = self.scratch.borrow_mut();
+        let s = &mut *guard;
+        let mut buf = [0.0; MAX_PARAMS];
+        let p = self.params_of(u, &mut buf);
+        // The solver asks for the Jacobian where it last evaluated the residuals: reuse f.
+        if s.cached && s.p_cache == u {
+            s.f.copy_from_slice(&s.f_cache);
+        } else if !self.values(p, &mut s.f) {
+            out.fill(f64::NAN);
+            return true;
+        }
+        s.q.copy_from_slice(p);
+        // Exact columns: ρd (index 0; the diffuse term is ρd/π) and, for one lobe, ρs.
+        let rho_d = p[0];
+        let rho_s = p[1];
+        let exact_rho_s = self.rho_s_exact && rho_s > 0.0;
+        for (i, &fi) in s.f.iter().enumerate() {
+            // In log space ∂ ln f/∂p = (∂f/∂p) / f.
+            let scale = if self.log {
+                1.0 / fi.max(LOG_FLOOR)
+            } else {
+                1.0
+            };
+            out[i * n] = FRAC_1_PI * scale;
+            if exact_rho_s {
+                out[i * n + 1] = (fi - rho_d * FRAC_1_PI) / rho_s * scale;
+            }
+        }
+        let first_fd = if exact_rho_s { 2 } else { 1 };
+        // specula-fit's steps: ε^(1/3)|p| central, √ε|p| forward.
+        let rel = if self.central {
+            f64::EPSILON.cbrt()
+        } else {
+            f64::EPSILON.sqrt()
+        };
+        for j in first_fd..n {
+            let pj = p[j];
+            let h0 = rel * if pj == 0.0 { 1.0 } else { pj.abs() };
+            let (lo, hi) = self.bounds[j];
+            let up_ok = pj + h0 <= hi;
+            let down_ok = pj - h0 >= lo;
+            let (h, ok) = if self.central && up_ok && down_ok {
+                let (pp, pm) = (pj + h0, pj - h0);
+                s.q[j] = pp;
+                let a = self.values(&s.q, &mut s.r_plus);
+                s.q[j] = pm;
+                let b = self.values(&s.q, &mut s.r_minus);
+                (pp - pm, a && b)
+            } else {
+                // Forward (or one-sided into the box at a bound).
+                let pd = if up_ok || !down_ok { pj + h0 } else { pj - h0 };
+                s.q[j] = pd;
+                let a = self.values(&s.q, &mut s.r_plus);
+                s.r_minus.copy_from_slice(&s.f);
+                (pd - pj, a)
+            };
+            s.q[j] = pj;
+            if !ok {
+                out.fill(f64::NAN);
+                return true;
+            }
+            self.to_residuals(&mut s.r_plus);
+            self.to_residuals(&mut s.r_minus);
+            for i in 0..self.n_points {
+                out[i * n + j] = (s.r_plus[i] - s.r_minus[i]) / h;
+            }
+        }
+        // Chain rule to the solver's variables.
+        for (j, (tf, &uj)) in self.tf.iter().zip(u).enumerate() {
+            let d = tf.dp_du(uj);
+            if d != 1.0 {
+                for i in 0..self.n_points {
+                    out[i * n + j] *= d;
+                }
+            }
+        }
+        true
+    }
+    fn observations(&self) -> Option<&[f64]> {
+        Some(&self.observations)
+    }
+}
+
+/// Keeps a starting value strictly inside its box.
+fn interior(v: f64, lo: f64, hi: f64) -> f64 {
+    if hi.is_finite() && lo.is_finite() {
+        let span = hi - lo;
+        v.clamp(lo + 1e-4 * span, hi - 1e-4 * span)
+    } else if lo.is_finite() && v <= lo {
+        lo + 1e-9 * lo.abs().max(1.0)
+    } else {
+        v
+    }
+}
+
+/// Converts the solver's report in the unbounded variables u back to the parameters p
+/// (see [`Tf`]): values, starting values, standard errors σ_p = (dp/du) σ_u, covariance
+/// C_p = D C_u D; correlations are unchanged (dp/du > 0). `at_bound` is set when a value is
+/// within 10⁻⁶ of its bound (relative to the box width, or to its starting value for a
+/// one-sided bound).
+fn to_parameter_space(mut r: FitReport, obj: &Objective<'_>) -> FitReport {
+    let (tf, bounds) = (&obj.tf[..], &obj.bounds[..]);
+    let d: Vec<f64> = r
+        .params
+        .iter()
+        .zip(tf)
+        .map(|(p, t)| t.dp_du(p.value))
+        .collect();
+    for ((((p, t), d), &(lo, hi)), pin) in r
+        .params
+        .iter_mut()
+        .zip(tf)
+        .zip(&d)
+        .zip(bounds)
+        .zip(&obj.pins)
+    {
+        if let Some(v) = pin.get() {
+            p.value = v;
+            p.init = v;
+            p.stderr = None;
+            p.min = lo.is_finite().then_some(lo);
+            p.max = hi.is_finite().then_some(hi);
+            p.at_bound = true;
+            continue;
+        }
+        let init = t.to_p(p.init);
+        p.value = t.to_p(p.value);
+        p.init = init;
+        p.stderr = p.stderr.map(|s| s * d);
+        p.min = lo.is_finite().then_some(lo);
+        p.max = hi.is_finite().then_some(hi);
+        let scale = if hi.is_finite() && lo.is_finite() {
+            hi - lo
+        } else {
+            init.abs().max(1e-12)
+        };
+        p.at_bound = !p.fixed
+            && ((lo.is_finite() && p.value - lo <= 1e-6 * scale)
+                || (hi.is_finite() && hi - p.value <= 1e-6 * scale));
+    }
+    let free: Vec<f64> = r
+        .params
+        .iter()
+        .zip(&d)
+        .filter(|(p, _)| !p.fixed)
+        .map(|(_, &d)| d)
+        .collect();
+    if let Some(c) = &mut r.covariance {
+        for (a, row) in c.iter_mut().enumerate() {
+            for (b, v) in row.iter_mut().enumerate() {
+                *v *= free.get(a).copied().unwrap_or(1.0) * free.get(b).copied().unwrap_or(1.0);
+            }
+        }
+    }
+    if let Some(ms) = &mut r.multistart {
+        let conv = |v: &mut Vec<f64>| {
+            for ((x, t), pin) in v.iter_mut().zip(tf).zip(&obj.pins) {
+                *x = pin.get().unwrap_or_else(|| t.to_p(*x));
+            }
+        };
+        for st in &mut ms.starts {
+            conv(&mut st.start);
+            if let Some(p) = &mut st.params {
+                conv(p);
+            }
+        }
+    }
+    r
+}
+
+/// The fit: the solver works on unbounded variables u (see [`Tf`]); the report is
+/// returned in the parameters.
+fn run(
+    start: &ModelParams,
+    segments: &[Prepared],
+    cfg: &FitConfig,
+) -> Result<(FitReport, ModelParams, bool), AnalysisError> {
+    let names = start.param_names();
+    let n_free = names.len();
+    let n_used: usize = segments.iter().map(|s| s.theta_r.len()).sum();
+    if n_used <= n_free {
+        let mut excluded = Exclusions::default();
+        for s in segments {
+            excluded.add(&s.excluded);
+        }
+        return Err(AnalysisError::TooFewPoints {
+            used: n_used,
+            n_free,
+            excluded,
+        });
+    }
+    let weights: Option<Vec<f64>> = segments
+        .iter()
+        .map(|s| s.weights(cfg.scale))
+        .collect::<Option<Vec<Vec<f64>>>>()
+        .map(|w| w.concat());
+    let objective = Objective::new(
+        *start,
+        segments,
+        cfg.scale == ResidualScale::Log,
+        cfg.differences == Differences::Central,
+    );
+    let mut params: Vec<Parameter> = names
+        .iter()
+        .zip(start.params())
+        .zip(objective.tf.iter().zip(&objective.bounds))
+        .map(|((name, v), (tf, &(lo, hi)))| {
+            let p = Parameter::new(*name, tf.to_u(interior(v, lo, hi)));
+            if *tf == Tf::Identity {
+                match (lo.is_finite(), hi.is_finite()) {
+                    (true, true) => p.with_bounds(lo, hi),
+                    (true, false) => p.with_min(lo),
+                    (false, true) => p.with_max(hi),
+                    (false, false) => p,
+                }
+            } else {
+                p
+            }
+        })
+        .collect();
+    let scales: Vec<f64> = start.params();
+    let mut attempt = 0;
+    let report = loop {
+        attempt += 1;
+        match specula_fit::fit(&objective, &params, weights.as_deref(), &cfg.options) {
+            Ok(r) => break r,
+            // A parameter driven onto its bound (ρd → 0, n → 20, m → 0.005) has a vanishing
+            // column in u: pin it exactly on the bound (fixed: no standard error, not free)
+            // and refit the others from the point reached.
+            Err(FitError::SingularJacobian {
+                involved,
+                params: reached,
+                rank,
+                n_free,
+                sse,
+            }) if attempt <= 3 => {
+                let mut pinned = 0;
+                for (j, par) in params.iter_mut().enumerate() {
+                    let (lo, hi) = objective.bounds[j];
+                    let p = objective.tf[j].to_p(reached[j]);
+                    let tol = 1e-4
+                        * if lo.is_finite() && hi.is_finite() {
+                            hi - lo
+                        } else {
+                            scales[j].abs().max(1e-12)
+                        };
+                    if involved.contains(&par.name) && !par.fixed {
+                        let on = if lo.is_finite() && p - lo <= tol {
+                            Some(lo)
+                        } else if hi.is_finite() && hi - p <= tol {
+                            Some(hi)
+                        } else {
+                            None
+                        };
+                        if let Some(b) = on {
+                            // The variable of a value exactly on the bound is ±∞; the
+                            // parameter map takes the fixed value through `pin`.
+                            par.value = objective.pin(j, b);
+                            par.fixed = true;
+                            pinned += 1;
+                            continue;
+                        }
+                    }
+                    par.value = reached[j];
+                }
+                if pinned == 0 {
+                    return Err(AnalysisError::Fit(FitError::SingularJacobian {
+                        involved,
+                        params: reached
+                            .iter()
+                            .zip(&objective.tf)
+                            .map(|(&u, t)| t.to_p(u))
+                            .collect(),
+                        rank,
+                        n_free,
+                        sse,
+                    }));
+                }
+            }
+            Err(e) => {
+                return Err(AnalysisError::Fit(match e {
+                    FitError::IterationLimit { report_so_far } => FitError::IterationLimit {
+                        report_so_far: Box::new(to_parameter_space(*report_so_far, &objective)),
+                    },
+                    FitError::SingularJacobian {
+                        rank,
+                        n_free,
+                        involved,
+                        params,
+                        sse,
+                    } => FitError::SingularJacobian {
+                        rank,
+                        n_free,
+                        involved,
+                        params: params
+                            .iter()
+                            .zip(&objective.tf)
+                            .map(|(&u, t)| t.to_p(u))
+                            .collect(),
+                        sse,
+                    },
+                    other => other,
+                }));
+            }
+        }
+    };
+    let report = to_parameter_space(report, &objective);
+    let fitted = start.with_params(&report.values())?;
+    Ok((report, fitted, weights.is_some()))
+}
+
+/// Fits `spec` to `curve`, starting from values estimated from the data
+/// ([`crate::estimate_start_from`]).
+///
+/// # Errors
+/// [`AnalysisError::TooFewPoints`], [`AnalysisError::NoPeak`], [`AnalysisError::Model`] or
+/// the fitter's [`AnalysisError::Fit`].
+pub fn fit_curve(
+    curve: &CurveData,
+    spec: &ModelSpec,
+    cfg: &FitConfig,
+) -> Result<CurveFit, AnalysisError> {
+    let template = spec.template();
+    let prepared = prepare(curve, &template, cfg)?;
+    let n_free = template.param_names().len();
+    if prepared.theta_r.len() <= n_free {
+        return Err(AnalysisError::TooFewPoints {
+            used: prepared.theta_r.len(),
+            n_free,
+            excluded: prepared.excluded,
+        });
+    }
+    let start = estimate_start_from(
+        spec,
+        prepared.theta_i_deg,
+        prepared.lambda_nm,
+        prepared.pol,
+        &prepared.theta_r,
+        &prepared.y,
+    )?;
+    finish_curve(curve, spec, start, prepared, cfg)
+}
+
+/// [`fit_curve`] from given starting values (`start` also fixes the family: its
+/// distributions, index model, shadowing and normalization).
+///
+/// # Errors
+/// As [`fit_curve`]; [`AnalysisError::Model`] if `start` is invalid.
+pub fn fit_curve_from(
+    curve: &CurveData,
+    start: &ModelParams,
+    cfg: &FitConfig,
+) -> Result<CurveFit, AnalysisError> {
+    let spec = spec_of(start);
+    let prepared = prepare(curve, start, cfg)?;
+    finish_curve(curve, &spec, *start, prepared, cfg)
+}
+
+/// The [`ModelSpec`] a parameter set belongs to.
+pub fn spec_of(p: &ModelParams) -> ModelSpec {
+    use crate::{Family, FresnelSpec};
+    use specula_brdf::Index;
+    ModelSpec {
+        family: match p.lobe2 {
+            None => Family::Single(p.lobe.distribution),
+            Some(l2) => Family::Mix(p.lobe.distribution, l2.distribution),
+        },
+        normalization: p.normalization,
+        fresnel: match p.index {
+            Index::Real(_) => FresnelSpec::RealN,
+            Index::Complex { .. } => FresnelSpec::ComplexNk,
+            Index::AluminiumRakic | Index::AluminiumRakicLd => FresnelSpec::AluminiumRakic,
+        },
+        shadowing: p.shadowing,
+    }
+}
+
+fn finish_curve(
+    curve: &CurveData,
+    spec: &ModelSpec,
+    start: ModelParams,
+    prepared: Prepared,
+    cfg: &FitConfig,
+) -> Result<CurveFit, AnalysisError> {
+    let segments = [prepared];
+    let (report, params, weighted) = run(&start, &segments, cfg)?;
+    let [prepared] = segments;
+    Ok(CurveFit {
+        id: curve.id.clone(),
+        model_name: spec.name(),
+        spec: *spec,
+        params,
+        start,
+        scale: cfg.scale,
+        weighted,
+        n_used: prepared.theta_r.len(),
+        excluded: prepared.excluded,
+        report,
+    })
+}
+
+/// Fits one parameter set of `spec` to several curves at once — typically the s and p
+/// curves of one sample, λ and θi, which share ρd, ρs, the roughness m and the index
+/// (n + ik with [`crate::FresnelSpec::ComplexNk`]); only the analyzer differs (the
+/// paper fits them separately). The starting values are the geometric means of the
+/// per-curve estimates.
+///
+/// # Errors
+/// [`AnalysisError::InvalidInput`] for no curves; otherwise as [`fit_curve`].
+pub fn fit_joint(
+    curves: &[CurveData],
+    spec: &ModelSpec,
+    cfg: &FitConfig,
+) -> Result<JointFit, AnalysisError> {
+    if curves.is_empty() {
+        return Err(AnalysisError::InvalidInput(
+            "a joint fit needs curves".into(),
+        ));
+    }
+    let template = spec.template();
+    let prepared: Vec<Prepared> = curves
+        .iter()
+        .map(|c| prepare(c, &template, cfg))
+        .collect::<Result<_, _>>()?;
+    let mut log_sum: Vec<f64> = vec![0.0; template.param_names().len()];
+    let mut count = 0usize;
+    let mut first = None;
+    for p in &prepared {
+        if let Ok(s) =
+            estimate_start_from(spec, p.theta_i_deg, p.lambda_nm, p.pol, &p.theta_r, &p.y)
+        {
+            for (acc, v) in log_sum.iter_mut().zip(s.params()) {
+                *acc += v.max(1e-300).ln();
+            }
+            count += 1;
+            first.get_or_insert(s);
+        }
+    }
+    let first = first.ok_or(AnalysisError::NoPeak)?;
+    let mean: Vec<f64> = log_sum.iter().map(|s| (s / count as f64).exp()).collect();
+    let start = first.with_params(&mean)?;
+    finish_joint(curves, spec, start, prepared, cfg)
+}
+
+/// [`fit_joint`] from given starting values (which also fix the family).
+///
+/// # Errors
+/// As [`fit_joint`].
+pub fn fit_joint_from(
+    curves: &[CurveData],
+    start: &ModelParams,
+    cfg: &FitConfig,
+) -> Result<JointFit, AnalysisError> {
+    if curves.is_empty() {
+        return Err(AnalysisError::InvalidInput(
+            "a joint fit needs curves".into(),
+        ));
+    }
+    let prepared: Vec<Prepared> = curves
+        .iter()
+        .map(|c| prepare(c, start, cfg))
+        .collect::<Result<_, _>>()?;
+    finish_joint(curves, &spec_of(start), *start, prepared, cfg)
+}
+
+fn finish_joint(
+    curves: &[CurveData],
+    spec: &ModelSpec,
+    start: ModelParams,
+    prepared: Vec<Prepared>,
+    cfg: &FitConfig,
+) -> Result<JointFit, AnalysisError> {
+    let (report, params, weighted) = run(&start, &prepared, cfg)?;
+    Ok(JointFit {
+        ids: curves.iter().map(|c| c.id.clone()).collect(),
+        model_name: spec.name(),
+        spec: *spec,
+        params,
+        start,
+        scale: cfg.scale,
+        weighted,
+        n_used: prepared.iter().map(|p| p.theta_r.len()).collect(),
+        excluded: prepared.iter().map(|p| p.excluded).collect(),
+        report,
+    })
+}

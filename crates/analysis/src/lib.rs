@@ -1,0 +1,123 @@
+//! # specula-analysis — BRDF fitting and model comparison
+//!
+//! Fits the models of [`specula_brdf`] to measured curves of [`specula_data`] through the
+//! generic least-squares solver [`specula_fit`], and compares models the way the founding
+//! paper does (Liu, Liu & Zhou 2024, Fig. 5: the SSE of each facet distribution per sample),
+//! and by AIC and BIC.
+//!
+//! * **A curve** ([`CurveData`]) is one in-plane θr scan at fixed sample, analyzer, λ and θi
+//!   ([`curves`] extracts them from a [`specula_data::Dataset`] for any
+//!   [`specula_data::Selection`]: one curve, a slice, or the whole cube).
+//! * **A model family** ([`ModelSpec`]) is a distribution or two-lobe mixture ([`Family`]),
+//!   a normalization (the paper's Eq. (2) or the standard microfacet one), an index model
+//!   ([`FresnelSpec`]: real n, complex n + ik, or aluminium from Rakić 1998) and a shadowing
+//!   function.
+//! * **Fitting** ([`fit_curve`], [`fit_joint`]): log-space residuals by default
+//!   (r = ln f_model − ln f_measured, weight f/σ — the delta-method σ of ln f; see
+//!   "The objective" below), σ weights when present, the bounds of
+//!   [`default_bounds`] (ρd, ρs ≥ 0; m ∈ [0.005, 2]; n ∈ [1, 20]; k ∈ [0, 200]), and
+//!   starting values estimated from the curve's floor, peak height and peak width
+//!   ([`estimate_start_from`]). Points where f ≤ 0 (log space) or where the model is
+//!   undefined (|θ| ≥ 90°, θr = −θi under the paper's normalization) are excluded and
+//!   counted in [`Exclusions`] — never silently.
+//! * **Joint s + p fits** ([`fit_joint`], [`pair_sp`]) share every parameter — ρd, ρs, the
+//!   roughness m and the index n + ik — across both analyzers (the paper fits them apart).
+//! * **Comparison** ([`compare`]) per curve, per sample × analyzer and per sample by ΣSSE,
+//!   ΣAIC and ΣBIC, with the best model per sample; [`Comparison::table`] prints it.
+//! * **Parameter spectra** ([`parameter_spectra`]) m(λ), n(λ), ρd(λ), ρs(λ) from per-λ fits.
+//! * **Batches** ([`fit_curves`], [`fit_curves_models`], [`fit_joint_groups`],
+//!   [`run_batch`]) run on all cores with the `parallel` feature (rayon, on by default),
+//!   stop promptly when a [`BatchControl::cancel`] flag is set and report progress through
+//!   a callback with strictly increasing counts.
+//!
+//! ## The objective
+//!
+//! specula-fit minimises Σ (wᵢ rᵢ)². With [`ResidualScale::Log`] (default)
+//! rᵢ = ln f_model(θr,i) − ln f_measured,i and wᵢ = f_measured,i/σᵢ for f_measured > 0 (points
+//! with f ≤ 0 are excluded and counted): by first-order propagation (JCGM 100:2008, GUM
+//! §5.1.2) σ(ln f) ≈ σ_f/f, so wᵢ = 1/σ(ln fᵢ). With [`ResidualScale::Linear`],
+//! rᵢ = f_model − f_measured, wᵢ = 1/σᵢ. σ weights are used when [`FitConfig::use_sigma`] is set
+//! and every used point has a σ (the result's `weighted` says which). Model values below
+//! [`LOG_FLOOR`] are floored before the logarithm (finite, merely large residuals).
+//!
+//! Each residual evaluation builds the [`specula_brdf::Model`] on the stack
+//! ([`apply_params`]; no allocation) and evaluates the whole scan with
+//! `eval_in_plane_scan` into the solver's buffer. The Jacobian is semi-analytic:
+//! ∂f/∂ρd = 1/π and, for one lobe without a coherent term, ∂f/∂ρs = (f − ρd/π)/ρs exactly;
+//! the other columns are central (or, with [`Differences::Forward`], forward) differences
+//! with specula-fit's steps, and the model values at the solver's current point are reused.
+//! ρd, ρs (ρs2) are iterated as p = eᵘ and m (m2) through a logistic map onto [0.005, 2], so a
+//! parameter whose optimum is on its bound converges geometrically onto it instead of
+//! creeping (the MINUIT transforms' dp/dq vanishes at the bound); a parameter that ends on its
+//! bound is held there (reported `at_bound`, no standard error, not counted as free) and the
+//! rest refitted. The index n, k keeps specula-fit's bounded transform.
+//!
+//! No I/O. Builds for `wasm32-unknown-unknown` with `--no-default-features` (no rayon:
+//! batches run sequentially, with the same cancellation and progress).
+//!
+//! ## Example
+//!
+//! ```
+//! use specula_analysis::{CurveData, CurveId, FitConfig, ModelSpec, fit_curve};
+//! use specula_brdf::{Distribution, Model, Polarization};
+//! let truth = Model::beckmann(0.02, 0.8, 0.15, 1.6)?;
+//! let theta_r: Vec<f64> = (0..=80).map(|i| i as f64).collect();
+//! let mut f = vec![0.0; theta_r.len()];
+//! truth.eval_in_plane_scan(30.0, &theta_r, 1550.0, Polarization::S, &mut f)?;
+//! let id = CurveId { sample: "x".into(), polarization: Polarization::S, lambda_nm: 1550.0, theta_i_deg: 30.0 };
+//! let curve = CurveData::new(id, theta_r, f, vec![]).unwrap();
+//! let fit = fit_curve(&curve, &ModelSpec::paper(Distribution::Beckmann), &FitConfig::default()).unwrap();
+//! assert!((fit.params.lobe.m - 0.15).abs() < 1e-6);
+//! # Ok::<(), specula_brdf::BrdfError>(())
+//! ```
+
+mod batch;
+mod compare;
+mod curve;
+mod error;
+mod fitting;
+mod spec;
+mod spectra;
+mod start;
+
+pub use batch::{
+    BatchControl, BatchOutcome, ProgressFn, fit_curves, fit_curves_models, fit_joint_groups,
+    run_batch,
+};
+pub use compare::{
+    Comparison, CurveComparison, GroupSummary, ModelOutcome, ModelTotals, compare,
+    comparison_from_fits,
+};
+pub use curve::{CurveData, CurveId, Exclusions, curves};
+pub use error::AnalysisError;
+pub use fitting::{
+    CurveFit, Differences, FitConfig, JointFit, LOG_FLOOR, ResidualScale, fit_curve,
+    fit_curve_from, fit_joint, fit_joint_from, spec_of,
+};
+pub use spec::{
+    Family, FresnelSpec, K_MAX, M_BOUNDS, ModelSpec, N_BOUNDS, apply_params, default_bounds,
+    distribution_from_short_name, distribution_short_name,
+};
+pub use spectra::{
+    ParameterSeries, ParameterSpectrum, joint_parameter_spectra, pair_sp, parameter_spectra,
+};
+pub use start::{CurveShape, N0_REAL, curve_shape, estimate_start_from, m_from_width};
+
+/// Starting values for `spec` on `curve` from its shape (its usable points only).
+///
+/// # Errors
+/// As [`estimate_start_from`].
+pub fn estimate_start(
+    curve: &CurveData,
+    spec: &ModelSpec,
+) -> Result<specula_brdf::ModelParams, AnalysisError> {
+    let id = &curve.id;
+    estimate_start_from(
+        spec,
+        id.theta_i_deg,
+        id.lambda_nm,
+        id.polarization,
+        &curve.theta_r_deg,
+        &curve.brdf,
+    )
+}

@@ -1,0 +1,290 @@
+//! Which model to fit: [`ModelSpec`] (distribution family, normalization, Fresnel index,
+//! shadowing), the default parameter bounds, and the allocation-free map from the flat
+//! parameter vector to [`ModelParams`].
+
+use serde::{Deserialize, Serialize};
+use specula_brdf::{Distribution, Index, Lobe, ModelParams, Normalization, Shadowing};
+
+/// The facet-distribution family of a model: one lobe, or a two-lobe mixture (the paper's
+/// "multi-model combination"), each lobe with its own ρs and m.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Family {
+    /// One lobe with this distribution.
+    Single(Distribution),
+    /// Two lobes: a narrow first lobe and a broad second lobe.
+    Mix(Distribution, Distribution),
+}
+
+/// How the refractive index in the Fresnel factor is modelled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FresnelSpec {
+    /// A real index n, fitted (the paper's fourth parameter).
+    RealN,
+    /// A complex index n + ik, both fitted.
+    ComplexNk,
+    /// Aluminium from the Rakić (1998) table at the curve's wavelength; nothing fitted.
+    AluminiumRakic,
+}
+
+impl FresnelSpec {
+    /// `"n"`, `"nk"`, `"al-rakic"` (the CLI's `--fresnel` values).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::RealN => "n",
+            Self::ComplexNk => "nk",
+            Self::AluminiumRakic => "al-rakic",
+        }
+    }
+
+    /// The inverse of [`FresnelSpec::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "n" => Some(Self::RealN),
+            "nk" => Some(Self::ComplexNk),
+            "al-rakic" => Some(Self::AluminiumRakic),
+            _ => None,
+        }
+    }
+}
+
+/// A model family to fit: everything about a model except its parameter values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct ModelSpec {
+    /// Distribution(s).
+    pub family: Family,
+    /// Denominator of the specular lobe.
+    pub normalization: Normalization,
+    /// Index model.
+    pub fresnel: FresnelSpec,
+    /// Shadowing/masking.
+    pub shadowing: Shadowing,
+}
+
+/// A short name for a distribution (the CLI's `--distribution` values):
+/// `beckmann`, `paper-exp`, `scatmech-exp`, `ggx`.
+pub fn distribution_short_name(d: Distribution) -> &'static str {
+    match d {
+        Distribution::Beckmann => "beckmann",
+        Distribution::PaperExponential => "paper-exp",
+        Distribution::ScatmechExponential => "scatmech-exp",
+        Distribution::Ggx => "ggx",
+        // `Distribution` is non-exhaustive; a future variant goes by its own name.
+        _ => d.name(),
+    }
+}
+
+/// The inverse of [`distribution_short_name`]; also accepts [`Distribution::name`].
+pub fn distribution_from_short_name(s: &str) -> Option<Distribution> {
+    match s {
+        "beckmann" => Some(Distribution::Beckmann),
+        "paper-exp" => Some(Distribution::PaperExponential),
+        "scatmech-exp" => Some(Distribution::ScatmechExponential),
+        "ggx" => Some(Distribution::Ggx),
+        other => Distribution::from_name(other),
+    }
+}
+
+impl ModelSpec {
+    /// The paper's model with `distribution`: one lobe, V-cavity shadowing, the printed
+    /// Eq. (2) normalization and a real index n — parameters ρd, ρs, m, n.
+    pub fn paper(distribution: Distribution) -> Self {
+        Self {
+            family: Family::Single(distribution),
+            normalization: Normalization::Paper,
+            fresnel: FresnelSpec::RealN,
+            shadowing: Shadowing::VCavity,
+        }
+    }
+
+    /// The paper's "multi-model combination": a Beckmann lobe plus a paper-exponential lobe
+    /// (otherwise as [`ModelSpec::paper`]) — parameters ρd, ρs, m, ρs2, m2, n.
+    pub fn paper_mix() -> Self {
+        Self {
+            family: Family::Mix(Distribution::Beckmann, Distribution::PaperExponential),
+            ..Self::paper(Distribution::Beckmann)
+        }
+    }
+
+    /// The two distributions the paper compares (its Fig. 5): Beckmann and its exponential.
+    pub fn paper_pair() -> [Self; 2] {
+        [
+            Self::paper(Distribution::Beckmann),
+            Self::paper(Distribution::PaperExponential),
+        ]
+    }
+
+    /// With another normalization.
+    #[must_use]
+    pub fn with_normalization(mut self, n: Normalization) -> Self {
+        self.normalization = n;
+        self
+    }
+
+    /// With another index model.
+    #[must_use]
+    pub fn with_fresnel(mut self, f: FresnelSpec) -> Self {
+        self.fresnel = f;
+        self
+    }
+
+    /// The distribution name of the family: `beckmann`, …, or `mix(beckmann+paper-exp)`.
+    pub fn family_name(&self) -> String {
+        match self.family {
+            Family::Single(d) => distribution_short_name(d).to_string(),
+            Family::Mix(a, b) => format!(
+                "mix({}+{})",
+                distribution_short_name(a),
+                distribution_short_name(b)
+            ),
+        }
+    }
+
+    /// A readable, unique name: the family name, followed by `/standard` for the microfacet
+    /// normalization, `/nk` or `/al-rakic` for the index, `/<shadowing>` if not V-cavity.
+    /// The paper's models are just `beckmann`, `paper-exp`, ….
+    pub fn name(&self) -> String {
+        let mut s = self.family_name();
+        if self.normalization == Normalization::Microfacet {
+            s.push_str("/standard");
+        }
+        if self.fresnel != FresnelSpec::RealN {
+            s.push('/');
+            s.push_str(self.fresnel.name());
+        }
+        if self.shadowing != Shadowing::VCavity {
+            s.push('/');
+            s.push_str(self.shadowing.name());
+        }
+        s
+    }
+
+    /// The distribution(s) of the lobes.
+    pub fn distributions(&self) -> (Distribution, Option<Distribution>) {
+        match self.family {
+            Family::Single(d) => (d, None),
+            Family::Mix(a, b) => (a, Some(b)),
+        }
+    }
+
+    /// A [`ModelParams`] of this family with placeholder values (ρd = 0.01, ρs = 0.5,
+    /// m = 0.2 (m2 = 0.6), n = 2 / n + ik = 1.5 + 15i); [`crate::estimate_start`] gives
+    /// values from the data.
+    pub fn template(&self) -> ModelParams {
+        let (d1, d2) = self.distributions();
+        ModelParams {
+            rho_d: 0.01,
+            lobe: Lobe {
+                rho_s: 0.5,
+                distribution: d1,
+                m: 0.2,
+            },
+            lobe2: d2.map(|d| Lobe {
+                rho_s: 0.2,
+                distribution: d,
+                m: 0.6,
+            }),
+            index: match self.fresnel {
+                FresnelSpec::RealN => Index::Real(2.0),
+                FresnelSpec::ComplexNk => Index::Complex { n: 1.5, k: 15.0 },
+                FresnelSpec::AluminiumRakic => Index::AluminiumRakic,
+            },
+            shadowing: self.shadowing,
+            normalization: self.normalization,
+            coherent: None,
+        }
+    }
+}
+
+/// Lower and upper bound of m (and m2): the open interval (0.005, 2), applied as the
+/// closed box [0.005, 2] of the MINUIT transform (a fit that ends on a bound is flagged
+/// `at_bound` in its report).
+pub const M_BOUNDS: (f64, f64) = (0.005, 2.0);
+/// Bounds of a real n (and of the real part of n + ik): [1, 20].
+pub const N_BOUNDS: (f64, f64) = (1.0, 20.0);
+/// Upper bound of the extinction coefficient k (aluminium has k ≈ 24 at 2.4 µm).
+pub const K_MAX: f64 = 200.0;
+
+/// The default bounds of a flat parameter by name (see [`ModelParams::param_names`]):
+/// ρd, ρs, ρs2 ≥ 0; m, m2 ∈ [0.005, 2]; n ∈ [1, 20]; k ∈ [0, 200]; rms height ≥ 0.
+/// `None` for an unknown name.
+pub fn default_bounds(name: &str) -> Option<(f64, f64)> {
+    match name {
+        "rho_d" | "rho_s" | "rho_s2" | "rms_height_nm" => Some((0.0, f64::INFINITY)),
+        "m" | "m2" => Some(M_BOUNDS),
+        "n" => Some(N_BOUNDS),
+        "k" => Some((0.0, K_MAX)),
+        _ => None,
+    }
+}
+
+/// Writes the flat parameters `p` into a copy of `template`, in the order of
+/// [`ModelParams::param_names`] (`rho_d, rho_s, m, [rho_s2, m2], [n | n, k],
+/// [rms_height_nm]`), without allocating and without validating (the caller builds a
+/// [`specula_brdf::Model`], which validates). Missing values leave the template's.
+pub fn apply_params(template: &ModelParams, p: &[f64]) -> ModelParams {
+    let mut out = *template;
+    let mut it = p.iter().copied();
+    let mut set = |v: &mut f64| {
+        if let Some(x) = it.next() {
+            *v = x;
+        }
+    };
+    set(&mut out.rho_d);
+    set(&mut out.lobe.rho_s);
+    set(&mut out.lobe.m);
+    if let Some(l) = &mut out.lobe2 {
+        set(&mut l.rho_s);
+        set(&mut l.m);
+    }
+    match &mut out.index {
+        Index::Real(n) => set(n),
+        Index::Complex { n, k } => {
+            set(n);
+            set(k);
+        }
+        Index::AluminiumRakic | Index::AluminiumRakicLd => {}
+    }
+    if let Some(c) = &mut out.coherent {
+        set(&mut c.rms_height_nm);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn apply_matches_with_params() {
+        for spec in [
+            ModelSpec::paper(Distribution::Ggx),
+            ModelSpec::paper_mix().with_fresnel(FresnelSpec::ComplexNk),
+            ModelSpec::paper(Distribution::Beckmann).with_fresnel(FresnelSpec::AluminiumRakic),
+        ] {
+            let t = spec.template();
+            let p: Vec<f64> = (0..t.param_names().len()).map(|i| 0.1 + i as f64).collect();
+            assert_eq!(apply_params(&t, &p), t.with_params(&p).unwrap());
+            assert_eq!(apply_params(&t, &t.params()), t);
+        }
+    }
+
+    #[test]
+    fn names_round_trip() {
+        for d in Distribution::ALL {
+            assert_eq!(
+                distribution_from_short_name(distribution_short_name(d)),
+                Some(d)
+            );
+        }
+        assert_eq!(ModelSpec::paper_mix().name(), "mix(beckmann+paper-exp)");
+        assert_eq!(
+            ModelSpec::paper(Distribution::Ggx)
+                .with_normalization(Normalization::Microfacet)
+                .with_fresnel(FresnelSpec::ComplexNk)
+                .name(),
+            "ggx/standard/nk"
+        );
+    }
+}

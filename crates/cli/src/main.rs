@@ -1,0 +1,285 @@
+//! `specula` — the command line of Specula.
+//!
+//! ```text
+//! specula demo    --out FILE [--wavelengths LIST] [--theta-i LIST] [--samples LIST] [--seed N] [--no-noise]
+//! specula fit     FILE [selection] [model] [--linear] [--unweighted] [--json]
+//! specula compare FILE [selection] [--distributions LIST] [--normalization N] [--fresnel F] [--json]
+//! specula plot    FILE --figure 1|2|3|4|5 [--sample S] [--wavelength NM] [--theta-i DEG] --out fig.png|fig.svg
+//! specula convert IN OUT
+//! specula eval    --model MODEL.json --theta-i DEG --theta-r DEG[,DEG…] --wavelength NM [--pol s|p|u] [--json]
+//! ```
+//!
+//! selection: `--sample S --pol s|p|u --wavelength NM --theta-i DEG` (each optional; the
+//! curves matching all given ones). model: `--distribution beckmann|paper-exp|scatmech-exp|ggx|mix
+//! --normalization paper|standard --fresnel n|nk|al-rakic`.
+//!
+//! Exit status: 0 success; 2 bad input (one line on stderr, `file:line:col: what` where the
+//! input has a place); 1 internal failure. The `--json` outputs are documented in
+//! `docs/cli.md`.
+
+mod commands;
+mod plot;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// Why a command failed.
+#[derive(Debug)]
+pub enum CliError {
+    /// Bad input: exit status 2.
+    Input(String),
+    /// Internal failure: exit status 1.
+    Internal(String),
+}
+
+impl CliError {
+    fn code(&self) -> u8 {
+        match self {
+            Self::Input(_) => 2,
+            Self::Internal(_) => 1,
+        }
+    }
+    fn message(&self) -> &str {
+        match self {
+            Self::Input(m) | Self::Internal(m) => m,
+        }
+    }
+}
+
+impl From<specula_data::DataError> for CliError {
+    fn from(e: specula_data::DataError) -> Self {
+        Self::Input(e.to_string())
+    }
+}
+
+/// Specula: spectral polarized BRDF data, fits and model comparison.
+#[derive(Debug, Parser)]
+#[command(name = "specula", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Write the demo dataset (4 aluminium samples on the paper's grid); format by extension.
+    Demo(DemoArgs),
+    /// Fit a model to every selected curve.
+    Fit(FitArgs),
+    /// Compare distributions per curve, per sample × polarization and per sample.
+    Compare(CompareArgs),
+    /// Draw one of the paper's figures (PNG or SVG by extension).
+    Plot(PlotArgs),
+    /// Convert a dataset between formats (by extension).
+    Convert(ConvertArgs),
+    /// Evaluate a model file (as `fit --json` writes it) at given geometries.
+    Eval(EvalArgs),
+}
+
+#[derive(Debug, Args)]
+struct DemoArgs {
+    /// Output file (.csv, .json, .txt, .bsdf).
+    #[arg(long)]
+    out: PathBuf,
+    /// Wavelengths in nm, comma-separated (default: the paper's 1200–2400 step 5).
+    #[arg(long, value_delimiter = ',')]
+    wavelengths: Option<Vec<f64>>,
+    /// Incidence angles in degrees, comma-separated (default: 5–75 step 5).
+    #[arg(long = "theta-i", value_delimiter = ',')]
+    theta_i: Option<Vec<f64>>,
+    /// Samples to include, comma-separated ids (default: 1#,2#,3#,4#).
+    #[arg(long, value_delimiter = ',')]
+    samples: Option<Vec<String>>,
+    /// Generator seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Store the generator's exact values (σ still reported).
+    #[arg(long)]
+    no_noise: bool,
+}
+
+/// Polarization on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PolArg {
+    S,
+    P,
+    U,
+}
+
+impl PolArg {
+    fn pol(self) -> specula_brdf::Polarization {
+        match self {
+            Self::S => specula_brdf::Polarization::S,
+            Self::P => specula_brdf::Polarization::P,
+            Self::U => specula_brdf::Polarization::Unpolarized,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum NormArg {
+    /// The paper's Eq. (2): π cos θi cos θr sin(θi + θr).
+    Paper,
+    /// The standard microfacet 4 cos θi cos θr.
+    Standard,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum FresnelArg {
+    /// A real index n, fitted.
+    N,
+    /// A complex index n + ik, fitted.
+    Nk,
+    /// Aluminium (Rakić 1998 table), nothing fitted.
+    #[value(name = "al-rakic")]
+    AlRakic,
+}
+
+#[derive(Debug, Args, Clone)]
+struct SelectionArgs {
+    /// Sample id (e.g. 1#).
+    #[arg(long)]
+    sample: Option<String>,
+    /// Analyzer.
+    #[arg(long, value_enum)]
+    pol: Option<PolArg>,
+    /// Wavelength, nm.
+    #[arg(long)]
+    wavelength: Option<f64>,
+    /// Incidence angle θi, degrees.
+    #[arg(long = "theta-i")]
+    theta_i: Option<f64>,
+}
+
+#[derive(Debug, Args, Clone)]
+struct FitOpts {
+    /// Normalization of the specular lobe.
+    #[arg(long, value_enum, default_value = "paper")]
+    normalization: NormArg,
+    /// Refractive-index model in the Fresnel factor.
+    #[arg(long, value_enum, default_value = "n")]
+    fresnel: FresnelArg,
+    /// Linear residuals instead of log-space residuals.
+    #[arg(long)]
+    linear: bool,
+    /// Ignore σ (unweighted fit).
+    #[arg(long)]
+    unweighted: bool,
+    /// Multi-start: number of starts (1 = the estimated start only).
+    #[arg(long, default_value_t = 1)]
+    starts: usize,
+    /// Print JSON on stdout instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct FitArgs {
+    /// Dataset file.
+    file: PathBuf,
+    #[command(flatten)]
+    select: SelectionArgs,
+    /// Distribution: beckmann, paper-exp, scatmech-exp, ggx, or mix (Beckmann + paper-exp).
+    #[arg(long, default_value = "beckmann")]
+    distribution: String,
+    /// Fit the s and p curves of each sample, λ and θi jointly (shared ρd, ρs, m, index).
+    #[arg(long)]
+    joint: bool,
+    #[command(flatten)]
+    opts: FitOpts,
+}
+
+#[derive(Debug, Args)]
+struct CompareArgs {
+    /// Dataset file.
+    file: PathBuf,
+    #[command(flatten)]
+    select: SelectionArgs,
+    /// Distributions to compare, comma-separated (default: the paper's beckmann,paper-exp;
+    /// `all` = the four distributions and mix).
+    #[arg(long, value_delimiter = ',', default_value = "beckmann,paper-exp")]
+    distributions: Vec<String>,
+    #[command(flatten)]
+    opts: FitOpts,
+}
+
+#[derive(Debug, Args)]
+struct PlotArgs {
+    /// Dataset file.
+    file: PathBuf,
+    /// The paper's figure number.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=5))]
+    figure: u8,
+    /// Only this sample (default: all).
+    #[arg(long)]
+    sample: Option<String>,
+    /// Wavelength, nm (default: the figure's: 1550 for Figs. 1, 5; 1500 for Figs. 3, 4).
+    #[arg(long)]
+    wavelength: Option<f64>,
+    /// Incidence angle, degrees (default 30° for Figs. 1, 2, 5).
+    #[arg(long = "theta-i")]
+    theta_i: Option<f64>,
+    /// Output file: .png or .svg.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct ConvertArgs {
+    /// Input dataset.
+    input: PathBuf,
+    /// Output dataset (format by extension).
+    output: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct EvalArgs {
+    /// Model file: the output of `fit --json` (its first fit), a fit object, or bare model
+    /// parameters.
+    #[arg(long)]
+    model: PathBuf,
+    /// Which fit of a `fit --json` file (0-based).
+    #[arg(long, default_value_t = 0)]
+    index: usize,
+    /// Incidence angle θi, degrees.
+    #[arg(long = "theta-i", allow_negative_numbers = true)]
+    theta_i: f64,
+    /// Reflection angles θr, degrees, comma-separated (signed; θr = θi is specular).
+    #[arg(
+        long = "theta-r",
+        value_delimiter = ',',
+        required = true,
+        allow_hyphen_values = true
+    )]
+    theta_r: Vec<f64>,
+    /// Wavelength, nm.
+    #[arg(long)]
+    wavelength: f64,
+    /// Analyzer (default u: no analyzer).
+    #[arg(long, value_enum, default_value = "u")]
+    pol: PolArg,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Demo(a) => commands::demo(&a),
+        Command::Fit(a) => commands::fit(&a),
+        Command::Compare(a) => commands::compare(&a),
+        Command::Plot(a) => plot::plot(&a),
+        Command::Convert(a) => commands::convert(&a),
+        Command::Eval(a) => commands::eval(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{}", e.message());
+            ExitCode::from(e.code())
+        }
+    }
+}
