@@ -2,7 +2,7 @@
 //! (≈ 3.38 M rows), generated in memory. Run: `cargo bench -p specula-data`.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use specula_data::{Format, ReadOptions, read_bytes};
+use specula_data::{Format, ReadOptions, read_bytes, write};
 use std::fmt::Write;
 
 fn demo_csv() -> (Vec<u8>, usize) {
@@ -51,6 +51,28 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 let r = read_bytes(&csv, "demo.csv", Some(Format::Csv), &ReadOptions::default())
                     .unwrap();
+                assert_eq!(r.dataset.len(), rows);
+                r
+            })
+        },
+    );
+    // The same table as JSON (the web's and the bridge's format), read back.
+    let ds = read_bytes(&csv, "demo.csv", Some(Format::Csv), &ReadOptions::default())
+        .unwrap()
+        .dataset;
+    let mut json = Vec::new();
+    write(&ds, Format::Json, &mut json).unwrap();
+    g.bench_function(
+        format!("demo_json_{rows}_rows_{}_MB", json.len() >> 20),
+        |b| {
+            b.iter(|| {
+                let r = read_bytes(
+                    &json,
+                    "demo.json",
+                    Some(Format::Json),
+                    &ReadOptions::default(),
+                )
+                .unwrap();
                 assert_eq!(r.dataset.len(), rows);
                 r
             })

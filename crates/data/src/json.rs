@@ -64,6 +64,45 @@ fn line_col(text: &[u8], offset: usize) -> (u64, u64) {
     (line, col)
 }
 
+/// Line and column of increasing offsets, counting only the bytes between
+/// one offset and the next: locating every point of a file is O(file), not
+/// O(points × file) as calling [`line_col`] for each would be.
+struct LineCounter<'a> {
+    text: &'a [u8],
+    offset: usize,
+    line: u64,
+    line_start: usize,
+}
+
+impl<'a> LineCounter<'a> {
+    fn new(text: &'a [u8]) -> Self {
+        LineCounter {
+            text,
+            offset: 0,
+            line: 1,
+            line_start: 0,
+        }
+    }
+
+    fn at(&mut self, offset: usize) -> (u64, u64) {
+        let offset = offset.min(self.text.len());
+        if offset < self.offset {
+            return line_col(self.text, offset);
+        }
+        let span = &self.text[self.offset..offset];
+        self.line += memchr::memchr_iter(b'\n', span).count() as u64;
+        if let Some(i) = memchr::memrchr(b'\n', span) {
+            self.line_start = self.offset + i + 1;
+        }
+        self.offset = offset;
+        let col = String::from_utf8_lossy(&self.text[self.line_start..offset])
+            .chars()
+            .count() as u64
+            + 1;
+        (self.line, col)
+    }
+}
+
 fn key_of(msg: &str) -> Option<String> {
     // serde messages: "missing field `brdf_sr`", "unknown field `x`, expected ..."
     if !(msg.contains("missing field")
@@ -144,9 +183,10 @@ pub fn read_json(bytes: &[u8], name: &str, opts: &ReadOptions) -> Result<ReadRep
     }
     let declared = b.sample_count();
     let base = text.as_ptr() as usize;
+    let mut lines = LineCounter::new(text);
     for (i, raw) in top.points.iter().enumerate() {
         let off = (raw.get().as_ptr() as usize).saturating_sub(base);
-        let (line, col) = line_col(text, off);
+        let (line, col) = lines.at(off);
         let loc = |msg: String| {
             DataError::new(format!("point {i}: {msg}"))
                 .in_file(name)
