@@ -217,13 +217,22 @@ MODELS = {
 }
 
 
+# Values without the Jacobian, for models where computing both costs more than
+# the values alone (the BRDF curves; the Rust side uses whole-curve values too).
+VALUES = {
+    "paper_beckmann": lambda b, X: _paper_ln(b, X[:, 0], False),
+    "paper_exp": lambda b, X: _paper_ln(b, X[:, 0], True),
+}
+
+
 def run_case(case, settings):
     model = MODELS[case["model"]]
+    values = VALUES.get(case["model"])
     X = np.asarray(case["x"], dtype=float)
     y = np.asarray(case["y"], dtype=float)
 
     def fun(b):
-        return model(b, X)[0] - y
+        return (values(b, X) if values else model(b, X)[0]) - y
 
     def jac(b):
         return model(b, X)[1]

@@ -32,6 +32,12 @@ const MAX_EVALS_PER_PARAM: usize = 1000;
 /// `f(x_row, params, grad) -> value`, writing `∂f/∂p` into `grad`.
 type ModelFn = fn(&[f64], &[f64], &mut [f64]) -> f64;
 
+/// `f(params, out)`: the model's values at every point of the case at once,
+/// for models that evaluate a whole curve faster than point by point (the
+/// BRDF models: one validated model and one `eval_in_plane_scan`). Such a
+/// case gets specula-fit's own central-difference Jacobian.
+type CurveFn = fn(&[f64], &mut [f64]);
+
 /// One benchmark problem.
 struct Case {
     /// Display name.
@@ -40,6 +46,8 @@ struct Case {
     model: String,
     /// Rust model (value + analytic gradient).
     f: ModelFn,
+    /// Whole-curve values, when the case has them (see [`CurveFn`]).
+    curve: Option<CurveFn>,
     /// Predictors, one row per point.
     x: Vec<Vec<f64>>,
     /// Response (already transformed if the model is for a transform).
@@ -55,6 +63,7 @@ fn cases() -> Vec<Case> {
         .map(|p| Case {
             model: p.name.clone(),
             f: nist::model_fn(&p.name),
+            curve: None,
             y: p.y.iter().map(|&y| nist::response(&p.name, y)).collect(),
             x: p.x.clone(),
             starts: vec![
@@ -219,6 +228,30 @@ fn paper_exp(x: &[f64], p: &[f64], g: &mut [f64]) -> f64 {
     paper_ln_grad(specula_brdf::Distribution::PaperExponential, x, p, g)
 }
 
+/// ln f of the paper's model with `d` over the whole demo curve: one model,
+/// one scan (NaN everywhere when the parameters are invalid).
+fn paper_ln_curve(d: specula_brdf::Distribution, p: &[f64], out: &mut [f64]) {
+    use specula_brdf::{Model, ModelParams, Polarization};
+    let theta_r: [f64; DEMO_CURVE.len()] = std::array::from_fn(|i| DEMO_CURVE[i].0);
+    let ok = Model::new(ModelParams::paper(d, p[0], p[1], p[2], p[3]))
+        .and_then(|m| m.eval_in_plane_scan(30.0, &theta_r, 1550.0, Polarization::S, out));
+    for v in out.iter_mut() {
+        *v = if ok.is_ok() && *v > 0.0 {
+            v.ln()
+        } else {
+            f64::NAN
+        };
+    }
+}
+
+fn paper_beckmann_curve(p: &[f64], out: &mut [f64]) {
+    paper_ln_curve(specula_brdf::Distribution::Beckmann, p, out);
+}
+
+fn paper_exp_curve(p: &[f64], out: &mut [f64]) {
+    paper_ln_curve(specula_brdf::Distribution::PaperExponential, p, out);
+}
+
 fn brdf_cases() -> Vec<Case> {
     let x: Vec<Vec<f64>> = DEMO_CURVE.iter().map(|&(t, _)| vec![t]).collect();
     let y: Vec<f64> = DEMO_CURVE.iter().map(|&(_, f)| f.ln()).collect();
@@ -227,6 +260,7 @@ fn brdf_cases() -> Vec<Case> {
             name: "BRDF-Beck".into(),
             model: "paper_beckmann".into(),
             f: paper_beckmann,
+            curve: Some(paper_beckmann_curve),
             x: x.clone(),
             y: y.clone(),
             // ρd, ρs, m, n.
@@ -236,6 +270,7 @@ fn brdf_cases() -> Vec<Case> {
             name: "BRDF-Exp".into(),
             model: "paper_exp".into(),
             f: paper_exp,
+            curve: Some(paper_exp_curve),
             x,
             y,
             starts: vec![("start 1".into(), vec![0.005, 2.0, 0.02, 2.0])],
@@ -253,6 +288,13 @@ impl Model for CaseModel<'_> {
         self.0.y.len()
     }
     fn residuals(&self, p: &[f64], out: &mut [f64]) {
+        if let Some(curve) = self.0.curve {
+            curve(p, out);
+            for (o, &y) in out.iter_mut().zip(&self.0.y) {
+                *o -= y;
+            }
+            return;
+        }
         let mut g = [0.0; 32];
         let n = self.n_params();
         for ((o, x), &y) in out.iter_mut().zip(&self.0.x).zip(&self.0.y) {
@@ -260,6 +302,10 @@ impl Model for CaseModel<'_> {
         }
     }
     fn jacobian(&self, p: &[f64], out: &mut [f64]) -> bool {
+        if self.0.curve.is_some() {
+            // specula-fit's central differences over whole-curve evaluations.
+            return false;
+        }
         let n = self.n_params();
         for (row, x) in out.chunks_exact_mut(n).zip(&self.0.x) {
             (self.0.f)(x, p, row);
