@@ -109,11 +109,32 @@ async fn resume_while_the_port_is_still_gone_fails_and_stays_paused() {
         Some(ScanState::Paused)
     );
     b.sim.clear_fault();
-    let _ = c
-        .ok(Command::ResumeScan {
-            scan_id: Some(id.clone()),
-        })
-        .await;
+    // The simulator comes back on a new pty and re-creates its link
+    // asynchronously; resume once the port is there again.
+    let deadline = tokio::time::Instant::now() + std::time::Duration::from_secs(10);
+    while !std::path::Path::new(&b.sim.path()).exists() {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "the simulator's port did not come back"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    let mut attempts = 0;
+    loop {
+        attempts += 1;
+        match c
+            .request(Command::ResumeScan {
+                scan_id: Some(id.clone()),
+            })
+            .await
+        {
+            Outcome::Ok(Reply::ScanStarted { .. }) => break,
+            Outcome::Error(e) if e.code == ErrorCode::Device && attempts < 20 => {
+                tokio::time::sleep(std::time::Duration::from_millis(250)).await;
+            }
+            other => panic!("{other:?}"),
+        }
+    }
     let (s, _) = c.until_state(ScanState::Finished).await;
     assert_exact_seqs(
         &file_points(&b.data.path().join("scans").join(&id)),
