@@ -1,0 +1,177 @@
+//! The in-plane BRDF as a polar plot: the direction is θr from the surface normal (up),
+//! signed (positive on the specular side), and the radius is log₁₀ BRDF in decades above
+//! the chart's floor.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::{Hover, Mark, Series, Theme, err, fmt_value, log_range};
+
+/// A polar chart of curves whose points are (θr in degrees, BRDF in sr⁻¹).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PolarChart {
+    pub title: String,
+    pub series: Vec<Series>,
+    /// The incidence direction, drawn as an arrow on the incident side (−θi).
+    pub theta_i_deg: Option<f64>,
+}
+
+/// Radius in [0, 1] of value `f` on a log axis from `lo` to `hi` (0 below `lo`).
+pub fn polar_radius(f: f64, lo: f64, hi: f64) -> f64 {
+    if !(f > 0.0 && f.is_finite()) {
+        return 0.0;
+    }
+    ((f.log10() - lo.log10()) / (hi.log10() - lo.log10())).clamp(0.0, 1.0)
+}
+
+/// The chart coordinates of (θr, f): x = r sin θr, y = r cos θr.
+fn to_xy(theta_r_deg: f64, f: f64, lo: f64, hi: f64) -> (f64, f64) {
+    let r = polar_radius(f, lo, hi);
+    let t = theta_r_deg.to_radians();
+    (r * t.sin(), r * t.cos())
+}
+
+/// Draws `chart` on `area`.
+///
+/// # Errors
+/// The backend's drawing errors, as text.
+pub fn draw_polar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    theme: &Theme,
+    chart: &PolarChart,
+) -> Result<Vec<Hover>, String> {
+    area.fill(&theme.background).map_err(err)?;
+    let (lo, hi) = log_range(
+        chart
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1)),
+    );
+    // At most five decades: the floor of a measured curve is noise.
+    let lo = lo.max(hi / 1e5);
+    let (w, h) = area.dim_in_pixel();
+    let (w, h) = (
+        f64::from(w.max(1)),
+        f64::from(h.max(1)) - 40.0 * theme.scale,
+    );
+    let (mut xs, mut ys) = (2.5, 1.3);
+    if xs / ys > w / h.max(1.0) {
+        ys = xs * h / w;
+    } else {
+        xs = ys * w / h.max(1.0);
+    }
+    let mut cc = ChartBuilder::on(area)
+        .caption(&chart.title, theme.text(16.0))
+        .margin(theme.px(10.0))
+        .build_cartesian_2d(-xs / 2.0..xs / 2.0, -0.12..ys - 0.12)
+        .map_err(err)?;
+    let grid = theme.grid.stroke_width(theme.px(1.0));
+    let decades = (hi.log10() - lo.log10()).round().max(1.0) as i32;
+    for k in 1..=decades {
+        let r = f64::from(k) / f64::from(decades);
+        let ring = (0..=180).map(|i| {
+            let t = (f64::from(i) - 90.0).to_radians();
+            (r * t.sin(), r * t.cos())
+        });
+        cc.draw_series(LineSeries::new(ring, grid)).map_err(err)?;
+        let v = lo * 10f64.powi(k);
+        cc.draw_series([Text::new(
+            format!("{v:.0e}"),
+            (r, -0.06),
+            theme.text_centered(11.0),
+        )])
+        .map_err(err)?;
+    }
+    for deg in (-90..=90).step_by(30) {
+        let t = f64::from(deg).to_radians();
+        cc.draw_series(LineSeries::new([(0.0, 0.0), (t.sin(), t.cos())], grid))
+            .map_err(err)?;
+        let label = (1.08 * t.sin(), 1.06 * t.cos());
+        cc.draw_series([Text::new(
+            format!("{deg}°"),
+            label,
+            theme.text_centered(11.0),
+        )])
+        .map_err(err)?;
+    }
+    cc.draw_series([Text::new(
+        format!("θr; radius log₁₀ BRDF (sr⁻¹) from {lo:.0e}"),
+        (0.0, -0.1),
+        theme.text_centered(12.0),
+    )])
+    .map_err(err)?;
+    if let Some(ti) = chart.theta_i_deg {
+        let t = (-ti).to_radians();
+        let fg = theme.foreground.stroke_width(theme.px(2.0));
+        let tip = (0.15 * t.sin(), 0.15 * t.cos());
+        cc.draw_series(LineSeries::new([(t.sin(), t.cos()), tip], fg))
+            .map_err(err)?;
+        cc.draw_series([Circle::new(tip, theme.px(3.0), theme.foreground.filled())])
+            .map_err(err)?;
+        cc.draw_series([Text::new(
+            format!("incident, θi = {}°", fmt_value(ti)),
+            (1.0 * t.sin(), 1.0 * t.cos() + 0.05),
+            theme.text_centered(11.0),
+        )])
+        .map_err(err)?;
+    }
+    let mut hovers = Vec::new();
+    for s in &chart.series {
+        let style = s.color.stroke_width(theme.px(2.0));
+        let pts = s.points.iter().map(|&(t, f)| to_xy(t, f, lo, hi));
+        let anno = match s.mark {
+            Mark::Line => cc.draw_series(LineSeries::new(pts, style)).map_err(err)?,
+            Mark::Dashed => cc
+                .draw_series(DashedLineSeries::new(
+                    pts,
+                    theme.px(6.0),
+                    theme.px(4.0),
+                    style,
+                ))
+                .map_err(err)?,
+            Mark::Markers => cc
+                .draw_series(pts.map(|p| Circle::new(p, theme.px(2.5), s.color.filled())))
+                .map_err(err)?,
+        };
+        let c = s.color;
+        let w = theme.px(20.0) as i32;
+        anno.label(s.label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + w, y)], c.stroke_width(2)));
+        for &(t, f) in &s.points {
+            let (bx, by) = cc.backend_coord(&to_xy(t, f, lo, hi));
+            hovers.push(Hover {
+                x: bx,
+                y: by,
+                text: format!(
+                    "{}: θr = {}°, BRDF = {} sr⁻¹",
+                    s.label,
+                    fmt_value(t),
+                    fmt_value(f)
+                ),
+            });
+        }
+    }
+    if !chart.series.is_empty() {
+        cc.configure_series_labels()
+            .label_font(theme.text(12.0))
+            .background_style(theme.background.mix(0.85))
+            .border_style(theme.foreground)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(err)?;
+    }
+    Ok(hovers)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn radius_is_decades_above_the_floor() {
+        assert_eq!(polar_radius(1e-3, 1e-3, 10.0), 0.0);
+        assert!((polar_radius(1e-1, 1e-3, 10.0) - 0.5).abs() < 1e-12);
+        assert_eq!(polar_radius(100.0, 1e-3, 10.0), 1.0);
+        assert_eq!(polar_radius(-1.0, 1e-3, 10.0), 0.0);
+    }
+}
