@@ -1,14 +1,25 @@
-//! The Specula explorer's wasm module: a thin shell that computes with the
-//! workspace crates (`specula-demo` for the embedded demo data, on
-//! `specula-brdf`) and draws with plotters on an HTML canvas.
+//! The Specula explorer's wasm module: a thin shell over the workspace crates.
 //!
-//! Architecture invariant: no physics here. Every number drawn comes from
-//! `specula-brdf` (and, with the fitting views, `specula-fit`); this crate only
-//! turns them into pixels and JS values.
+//! * [`Explorer`] (the page's instance) holds the open datasets and the fits shown, draws
+//!   every view with specula-charts into a canvas (or SVG), and answers the hover read-out.
+//! * [`work`] (the Web Workers' instances) parses files and generates the demo dataset
+//!   ([`transfer`] carries the result to the page as one transferable buffer), and fits
+//!   batches of curves with specula-analysis.
+//! * [`draw_demo_chart`] draws the paper's Fig. 1 from a one-wavelength slice of the demo,
+//!   generated on the spot — the page's first paint, before the worker delivers the rest.
+//!
+//! Architecture invariant: no physics and no fitting here. Every number drawn comes from
+//! `specula-brdf`, `specula-analysis` and `specula-data`; this crate turns them into pixels
+//! and JSON for the page.
 
 mod chart;
+pub mod explorer;
+pub mod transfer;
+pub mod work;
 
-pub use chart::{Curve, Figure1, SAMPLE_COLORS, draw_log_brdf_chart, figure1_curves};
+pub use chart::{Figure1, figure1_series};
+pub use explorer::{Explorer, View};
+pub use specula_charts::PALETTE as SAMPLE_COLORS;
 
 use plotters::prelude::*;
 use plotters_canvas::CanvasBackend;
@@ -22,9 +33,13 @@ pub fn start() {
     console_error_panic_hook::set_once();
 }
 
+pub(crate) fn js_error<E: std::fmt::Display>(e: E) -> JsError {
+    JsError::new(&e.to_string())
+}
+
 /// Sizes the canvas backing store to its CSS size × devicePixelRatio, so the
 /// chart is crisp on high-DPI screens, and returns that ratio.
-fn fit_backing_store(canvas: &HtmlCanvasElement) -> f64 {
+pub(crate) fn fit_backing_store(canvas: &HtmlCanvasElement) -> f64 {
     let dpr = web_sys::window()
         .map(|w| w.device_pixel_ratio())
         .filter(|r| r.is_finite() && *r > 0.0)
@@ -45,14 +60,19 @@ fn fit_backing_store(canvas: &HtmlCanvasElement) -> f64 {
 /// demo samples at θi = 30°, 1550 nm, the paper's Fig. 1 — into `canvas`.
 /// The data are generated here, in wasm, by the demo generator.
 #[wasm_bindgen]
-pub fn draw_demo_chart(canvas: &HtmlCanvasElement) -> Result<(), JsError> {
+pub fn draw_demo_chart(canvas: &HtmlCanvasElement, dark: bool) -> Result<(), JsError> {
     let scale = fit_backing_store(canvas);
     let fig = Figure1::default();
     let ds = fig.dataset().map_err(|e| JsError::new(&e))?;
-    let curves = figure1_curves(&ds, &fig);
+    let chart = specula_charts::CurvesChart::log_brdf_vs_theta_r(fig.title(), figure1_series(&ds, &fig));
+    let theme = if dark {
+        specula_charts::Theme::dark(scale)
+    } else {
+        specula_charts::Theme::light(scale)
+    };
     let backend = CanvasBackend::with_canvas_object(canvas.clone())
         .ok_or_else(|| JsError::new("the canvas has no 2D context"))?;
     let root = backend.into_drawing_area();
-    draw_log_brdf_chart(&root, &fig.title(), &curves, scale).map_err(|e| JsError::new(&e))?;
-    root.present().map_err(|e| JsError::new(&e.to_string()))
+    specula_charts::draw_curves(&root, &theme, &chart).map_err(|e| JsError::new(&e))?;
+    root.present().map_err(js_error)
 }

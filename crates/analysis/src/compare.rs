@@ -248,44 +248,59 @@ pub fn comparison_from_fits(
             }
         })
         .collect();
-    // Groups in order of first appearance.
-    let mut group_keys: Vec<(String, Polarization)> = Vec::new();
-    let mut sample_keys: Vec<String> = Vec::new();
-    for c in &per_curve {
-        let key = (c.id.sample.clone(), c.id.polarization);
-        if !group_keys.contains(&key) {
-            group_keys.push(key);
+    Comparison::from_curves(models, per_curve, fits.n_done, fits.n_total, fits.cancelled)
+}
+
+impl Comparison {
+    /// The comparison of per-curve outcomes, with the per sample × analyzer and per
+    /// sample summaries recomputed — how batches fitted in parts (the explorer's worker
+    /// pool) are joined: concatenate the parts' [`Comparison::curves`] and call this.
+    pub fn from_curves(
+        models: Vec<String>,
+        per_curve: Vec<CurveComparison>,
+        n_done: usize,
+        n_total: usize,
+        cancelled: bool,
+    ) -> Comparison {
+        // Groups in order of first appearance.
+        let mut group_keys: Vec<(String, Polarization)> = Vec::new();
+        let mut sample_keys: Vec<String> = Vec::new();
+        for c in &per_curve {
+            let key = (c.id.sample.clone(), c.id.polarization);
+            if !group_keys.contains(&key) {
+                group_keys.push(key);
+            }
+            if !sample_keys.contains(&c.id.sample) {
+                sample_keys.push(c.id.sample.clone());
+            }
         }
-        if !sample_keys.contains(&c.id.sample) {
-            sample_keys.push(c.id.sample.clone());
+        let groups = group_keys
+            .iter()
+            .map(|(s, p)| {
+                let members: Vec<&CurveComparison> = per_curve
+                    .iter()
+                    .filter(|c| &c.id.sample == s && c.id.polarization == *p)
+                    .collect();
+                summarize(&models, s, Some(*p), &members)
+            })
+            .collect();
+        let samples = sample_keys
+            .iter()
+            .map(|s| {
+                let members: Vec<&CurveComparison> =
+                    per_curve.iter().filter(|c| &c.id.sample == s).collect();
+                summarize(&models, s, None, &members)
+            })
+            .collect();
+        Comparison {
+            models,
+            curves: per_curve,
+            groups,
+            samples,
+            n_done,
+            n_total,
+            cancelled,
         }
-    }
-    let groups = group_keys
-        .iter()
-        .map(|(s, p)| {
-            let members: Vec<&CurveComparison> = per_curve
-                .iter()
-                .filter(|c| &c.id.sample == s && c.id.polarization == *p)
-                .collect();
-            summarize(&models, s, Some(*p), &members)
-        })
-        .collect();
-    let samples = sample_keys
-        .iter()
-        .map(|s| {
-            let members: Vec<&CurveComparison> =
-                per_curve.iter().filter(|c| &c.id.sample == s).collect();
-            summarize(&models, s, None, &members)
-        })
-        .collect();
-    Comparison {
-        models,
-        curves: per_curve,
-        groups,
-        samples,
-        n_done: fits.n_done,
-        n_total: fits.n_total,
-        cancelled: fits.cancelled,
     }
 }
 

@@ -288,3 +288,16 @@ mod tests {
         );
     }
 }
+
+impl ModelSpec {
+    /// The paper's model with the distribution or mixture `name` — `beckmann`, `paper-exp`,
+    /// `scatmech-exp`, `ggx` ([`distribution_from_short_name`]) or `mix`
+    /// ([`ModelSpec::paper_mix`]) — as the CLI's `--distribution` and the explorer name them.
+    pub fn named(name: &str) -> Option<ModelSpec> {
+        if name == "mix" {
+            Some(ModelSpec::paper_mix())
+        } else {
+            distribution_from_short_name(name).map(ModelSpec::paper)
+        }
+    }
+}

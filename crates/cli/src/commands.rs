@@ -7,7 +7,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 use specula_analysis::{
     BatchControl, CurveData, FitConfig, FresnelSpec, ModelSpec, ResidualScale,
-    comparison_from_fits, curves, distribution_from_short_name, fit_curves, fit_curves_models,
+    comparison_from_fits, curves, fit_curves, fit_curves_models,
     fit_joint_groups, pair_sp,
 };
 use specula_brdf::{Distribution, Model, ModelParams, Normalization};
@@ -81,16 +81,11 @@ fn fresnel(f: FresnelArg) -> FresnelSpec {
 
 /// The model spec named `name` (`beckmann`, `paper-exp`, `scatmech-exp`, `ggx`, `mix`).
 pub fn spec_named(name: &str, opts: &FitOpts) -> Result<ModelSpec, CliError> {
-    let base = if name == "mix" {
-        ModelSpec::paper_mix()
-    } else {
-        let d = distribution_from_short_name(name).ok_or_else(|| {
-            CliError::Input(format!(
-                "unknown distribution {name:?} (beckmann, paper-exp, scatmech-exp, ggx, mix)"
-            ))
-        })?;
-        ModelSpec::paper(d)
-    };
+    let base = ModelSpec::named(name).ok_or_else(|| {
+        CliError::Input(format!(
+            "unknown distribution {name:?} (beckmann, paper-exp, scatmech-exp, ggx, mix)"
+        ))
+    })?;
     Ok(base
         .with_normalization(normalization(opts.normalization))
         .with_fresnel(fresnel(opts.fresnel)))

@@ -43,8 +43,10 @@ fn cargo(root: &Path, args: &[&str]) -> Result {
     }
 }
 
-/// Compiles the web crate to wasm32 and runs `wasm-bindgen --target web`,
-/// writing `web/pkg/specula_web.js` and `web/pkg/specula_web_bg.wasm`.
+/// Compiles the web crate to wasm32 and runs `wasm-bindgen --target no-modules`,
+/// writing `web/pkg/specula_web.js` and `web/pkg/specula_web_bg.wasm`. The classic-script
+/// form (a global `wasm_bindgen`) loads the same way in the page, in a worker
+/// (`importScripts`) and inlined in the single-file explorer.
 pub fn build_pkg(root: &Path, profile: Profile) -> Result {
     let mut args = vec![
         "build",
@@ -61,10 +63,10 @@ pub fn build_pkg(root: &Path, profile: Profile) -> Result {
         .join(profile.dir())
         .join("specula_web.wasm");
     let out = root.join("web").join("pkg");
-    println!("xtask: wasm-bindgen --target web -> {}", out.display());
+    println!("xtask: wasm-bindgen --target no-modules -> {}", out.display());
     let status = Command::new("wasm-bindgen")
         .arg("--target")
-        .arg("web")
+        .arg("no-modules")
         .arg("--no-typescript")
         .arg("--out-dir")
         .arg(&out)

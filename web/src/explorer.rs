@@ -1,0 +1,596 @@
+//! The page's state: the open datasets, the fits shown, and what was last drawn (for the
+//! hover read-out). Views are described by JSON from the page ([`View`]) and drawn by
+//! specula-charts.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters_canvas::CanvasBackend;
+use serde::{Deserialize, Serialize};
+use specula_analysis::{CurveData, CurveFit, ParameterSpectrum, parameter_spectra};
+use specula_brdf::{Model, ModelParams, Polarization};
+use specula_charts::scenes::{
+    brdf_vs_theta_r, curve_points, family_over_theta_i, nearest, sample_label,
+    theta_r_lambda_cells,
+};
+use specula_charts::{
+    Axis, CurvesChart, Hover, MapChart, Mark, PolarChart, Series, Theme, color, draw_curves,
+    draw_map, draw_polar, nearest_hover,
+};
+use specula_data::{Dataset, SampleIdx, Selection};
+use wasm_bindgen::prelude::*;
+use web_sys::HtmlCanvasElement;
+
+use crate::{fit_backing_store, js_error};
+
+/// One view of the explorer, as the page describes it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default)]
+pub struct View {
+    /// `curves` (Fig. 1), `map` (Fig. 2), `family` (Figs. 3–4), `fit` (Fig. 5 / S4),
+    /// `spectra` (parameter spectra) or `polar`.
+    pub kind: String,
+    /// Dataset handle.
+    pub dataset: u32,
+    /// Sample ids; empty = every sample.
+    pub samples: Vec<String>,
+    /// Analyzers (`s`, `p`, `unpolarized`); empty = every one present.
+    pub pols: Vec<String>,
+    pub lambda_nm: f64,
+    pub theta_i_deg: f64,
+    /// Smallest θr drawn (the paper draws θr ≥ 0).
+    pub theta_r_min_deg: f64,
+    /// Dark theme.
+    pub dark: bool,
+    /// A model drawn over the data (the parameter sliders), for the first sample and
+    /// analyzer of the view.
+    pub model: Option<ModelParams>,
+    /// The parameter of the spectra view (`rho_d`, `rho_s`, `m`, `n`, `k`, …).
+    pub param: String,
+}
+
+impl Default for View {
+    fn default() -> Self {
+        View {
+            kind: "curves".into(),
+            dataset: 0,
+            samples: Vec::new(),
+            pols: Vec::new(),
+            lambda_nm: 1550.0,
+            theta_i_deg: 30.0,
+            theta_r_min_deg: 0.0,
+            dark: false,
+            model: None,
+            param: "m".into(),
+        }
+    }
+}
+
+/// What [`Explorer::draw`] resolved: the grid point drawn and how many series.
+#[derive(Debug, Clone, Serialize)]
+pub struct Drawn {
+    pub lambda_nm: f64,
+    pub theta_i_deg: f64,
+    pub series: usize,
+    pub points: usize,
+}
+
+/// A dataset's summary for the page's controls.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub handle: u32,
+    pub name: String,
+    pub points: usize,
+    pub curves: usize,
+    pub samples: Vec<specula_data::Sample>,
+    pub polarizations: Vec<&'static str>,
+    pub wavelengths_nm: Vec<f64>,
+    pub theta_i_deg: Vec<f64>,
+    pub has_sigma: bool,
+    /// The reader's warnings, summarized ("" when none).
+    pub warnings: String,
+}
+
+#[derive(Debug)]
+struct Entry {
+    handle: u32,
+    name: String,
+    ds: Dataset,
+    warnings: String,
+    /// Fits of this dataset's curves (the last batch the page ran).
+    fits: Vec<CurveFit>,
+}
+
+/// The explorer's state in the page's wasm instance.
+#[wasm_bindgen]
+#[derive(Debug)]
+pub struct Explorer {
+    sets: Vec<Entry>,
+    next: u32,
+    hovers: Vec<Hover>,
+    /// Backend pixels per CSS pixel of the last drawing.
+    scale: f64,
+}
+
+impl Default for Explorer {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+fn pol_named(s: &str) -> Option<Polarization> {
+    specula_data::parse_polarization(s.as_bytes())
+}
+
+impl Explorer {
+    /// Adds a dataset; its handle.
+    pub fn add(&mut self, name: &str, ds: Dataset, warnings: String) -> u32 {
+        let handle = self.next;
+        self.next += 1;
+        self.sets.push(Entry {
+            handle,
+            name: name.to_string(),
+            ds,
+            warnings,
+            fits: Vec::new(),
+        });
+        handle
+    }
+
+    fn entry(&self, handle: u32) -> Result<&Entry, String> {
+        self.sets
+            .iter()
+            .find(|e| e.handle == handle)
+            .ok_or_else(|| format!("no dataset {handle} is open"))
+    }
+
+    /// The dataset of `handle`.
+    ///
+    /// # Errors
+    /// When no such dataset is open.
+    pub fn dataset(&self, handle: u32) -> Result<&Dataset, String> {
+        self.entry(handle).map(|e| &e.ds)
+    }
+
+    /// The summary of `handle`.
+    ///
+    /// # Errors
+    /// When no such dataset is open.
+    pub fn summary_of(&self, handle: u32) -> Result<Summary, String> {
+        let e = self.entry(handle)?;
+        Ok(Summary {
+            handle,
+            name: e.name.clone(),
+            points: e.ds.len(),
+            curves: e.ds.curve_count(),
+            samples: e.ds.samples().to_vec(),
+            polarizations: e.ds.polarizations_present().iter().map(|p| p.name()).collect(),
+            wavelengths_nm: e.ds.wavelengths_nm(),
+            theta_i_deg: e.ds.theta_i_values_deg(),
+            has_sigma: e.ds.has_sigma(),
+            warnings: e.warnings.clone(),
+        })
+    }
+
+    /// Replaces the fits shown for `handle`.
+    ///
+    /// # Errors
+    /// When no such dataset is open.
+    pub fn set_fits_of(&mut self, handle: u32, fits: Vec<CurveFit>) -> Result<(), String> {
+        let e = self
+            .sets
+            .iter_mut()
+            .find(|e| e.handle == handle)
+            .ok_or_else(|| format!("no dataset {handle} is open"))?;
+        e.fits = fits;
+        Ok(())
+    }
+
+    /// The curves of `handle` matching `sel` (sample ids, analyzers, λ, θi; empty or
+    /// absent = all).
+    ///
+    /// # Errors
+    /// When no such dataset is open or a sample id or analyzer is unknown.
+    pub fn curves_of(&self, handle: u32, sel: &CurveSelection) -> Result<Vec<CurveData>, String> {
+        let ds = self.dataset(handle)?;
+        let samples = resolve_samples(ds, &sel.samples)?;
+        let pols = resolve_pols(ds, &sel.pols)?;
+        let mut out = Vec::new();
+        for &s in &samples {
+            for &p in &pols {
+                let selection = Selection {
+                    sample: Some(s),
+                    polarization: Some(p),
+                    lambda_nm: sel.lambda_nm,
+                    theta_i_deg: sel.theta_i_deg,
+                };
+                out.extend(specula_analysis::curves(ds, &selection));
+            }
+        }
+        Ok(out)
+    }
+
+    /// Draws `view` on `root`; the hover targets and what was drawn.
+    ///
+    /// # Errors
+    /// An unknown view, dataset, sample or analyzer, or a drawing failure.
+    pub fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        view: &View,
+        scale: f64,
+    ) -> Result<(Vec<Hover>, Drawn), String> {
+        let e = self.entry(view.dataset)?;
+        let ds = &e.ds;
+        let theme = if view.dark { Theme::dark(scale) } else { Theme::light(scale) };
+        let samples = resolve_samples(ds, &view.samples)?;
+        let pols = resolve_pols(ds, &view.pols)?;
+        let l = nearest(&ds.wavelengths_nm(), view.lambda_nm).ok_or("the dataset is empty")?;
+        let ti = nearest(&ds.theta_i_values_deg(), view.theta_i_deg).ok_or("the dataset is empty")?;
+        let tmin = view.theta_r_min_deg;
+        let first = samples.first().copied().ok_or("no sample selected")?;
+        let pol = pols.first().copied().ok_or("no analyzer selected")?;
+        let name = sample_label(ds, first);
+        let hovers;
+        let mut series_count = 0;
+        let mut points = 0;
+        let mut count = |s: &[Series]| {
+            series_count += s.len();
+            points += s.iter().map(|s| s.points.len()).sum::<usize>();
+        };
+        match view.kind.as_str() {
+            "curves" | "polar" => {
+                let mut series = brdf_vs_theta_r(ds, &samples, &pols, l, ti, tmin);
+                if let Some(p) = &view.model {
+                    series.push(model_series(p, ti, l, pol, tmin, &theme)?);
+                }
+                count(&series);
+                if view.kind == "curves" {
+                    let title = format!("BRDF vs θr — θi = {ti}°, λ = {l} nm");
+                    let mut chart = CurvesChart::log_brdf_vs_theta_r(title, series);
+                    chart.x_range = Some((tmin.max(-90.0), 90.0));
+                    hovers = draw_curves(root, &theme, &chart)?;
+                } else {
+                    let chart = PolarChart {
+                        title: format!("In-plane BRDF — θi = {ti}°, λ = {l} nm"),
+                        series,
+                        theta_i_deg: Some(ti),
+                    };
+                    hovers = draw_polar(root, &theme, &chart)?;
+                }
+            }
+            "family" => {
+                let tis = ds.theta_i_values_deg();
+                let series = family_over_theta_i(ds, first, pol, l, &tis, tmin);
+                count(&series);
+                let title = format!("{name} BRDF^{} vs θr over θi — λ = {l} nm", pol.name());
+                let mut chart = CurvesChart::log_brdf_vs_theta_r(title, series);
+                chart.x_range = Some((tmin.max(-90.0), 90.0));
+                hovers = draw_curves(root, &theme, &chart)?;
+            }
+            "map" => {
+                let cells = theta_r_lambda_cells(ds, first, pol, ti, tmin);
+                points = cells.len();
+                series_count = 1;
+                let chart = MapChart {
+                    title: format!("{name} log₁₀ BRDF^{} over θr × λ — θi = {ti}°", pol.name()),
+                    x: Axis::new("θr", "°"),
+                    y: Axis::new("λ", "nm"),
+                    value: Axis::new("log₁₀ BRDF", "log₁₀ sr⁻¹"),
+                    cells,
+                    v_range: None,
+                    colour_bar: true,
+                };
+                hovers = draw_map(root, &theme, &chart)?;
+            }
+            "fit" => {
+                let chart = fit_chart(ds, &e.fits, first, pol, l, ti, tmin, view.model.as_ref(), &theme)?;
+                count(&chart.series);
+                hovers = draw_curves(root, &theme, &chart)?;
+            }
+            "spectra" => {
+                let chart = spectra_chart(&e.fits, &ds.samples()[first as usize].id, pol, ti, &view.param)?;
+                count(&chart.series);
+                hovers = draw_curves(root, &theme, &chart)?;
+            }
+            other => return Err(format!("no view {other:?} (curves, map, family, fit, spectra, polar)")),
+        }
+        Ok((
+            hovers,
+            Drawn {
+                lambda_nm: l,
+                theta_i_deg: ti,
+                series: series_count,
+                points,
+            },
+        ))
+    }
+}
+
+/// A selection of curves as the page sends it.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default)]
+pub struct CurveSelection {
+    pub samples: Vec<String>,
+    pub pols: Vec<String>,
+    pub lambda_nm: Option<f64>,
+    pub theta_i_deg: Option<f64>,
+}
+
+fn resolve_samples(ds: &Dataset, ids: &[String]) -> Result<Vec<SampleIdx>, String> {
+    if ids.is_empty() {
+        return Ok(ds.samples_present());
+    }
+    ids.iter()
+        .map(|id| ds.sample_by_id(id).ok_or_else(|| format!("no sample {id:?} in the dataset")))
+        .collect()
+}
+
+fn resolve_pols(ds: &Dataset, names: &[String]) -> Result<Vec<Polarization>, String> {
+    if names.is_empty() {
+        return Ok(ds.polarizations_present());
+    }
+    names
+        .iter()
+        .map(|n| pol_named(n).ok_or_else(|| format!("no analyzer {n:?} (s, p, unpolarized)")))
+        .collect()
+}
+
+/// The model curve over θr from `tmin` to 89.5° in 0.5° steps (points where the model is
+/// undefined, such as retro-reflection under the paper's normalization, are skipped).
+fn model_curve(m: &Model, ti: f64, l: f64, pol: Polarization, tmin: f64) -> Vec<(f64, f64)> {
+    let n = ((89.5 - tmin.max(-89.5)) / 0.5).floor().max(0.0) as usize;
+    (0..=n)
+        .map(|i| tmin.max(-89.5) + 0.5 * i as f64)
+        .filter_map(|tr| {
+            m.eval_in_plane(ti, tr, l, pol)
+                .ok()
+                .filter(|f| *f > 0.0 && f.is_finite())
+                .map(|f| (tr, f))
+        })
+        .collect()
+}
+
+fn model_series(
+    p: &ModelParams,
+    ti: f64,
+    l: f64,
+    pol: Polarization,
+    tmin: f64,
+    theme: &Theme,
+) -> Result<Series, String> {
+    let m = Model::new(*p).map_err(|e| e.to_string())?;
+    Ok(Series {
+        label: "model (sliders)".into(),
+        color: theme.foreground,
+        mark: Mark::Line,
+        points: model_curve(&m, ti, l, pol, tmin),
+    })
+}
+
+/// Measured points, each fit of this curve (with its SSE) and the slider model, and the
+/// log residuals ln f_model − ln f_measured of each below — the paper's Fig. 5 / S4.
+#[allow(clippy::too_many_arguments)]
+fn fit_chart(
+    ds: &Dataset,
+    fits: &[CurveFit],
+    s: SampleIdx,
+    pol: Polarization,
+    l: f64,
+    ti: f64,
+    tmin: f64,
+    slider: Option<&ModelParams>,
+    theme: &Theme,
+) -> Result<CurvesChart, String> {
+    let id = &ds.samples()[s as usize].id;
+    let measured = curve_points(ds, s, pol, l, ti, tmin).unwrap_or_default();
+    let mut series = vec![Series {
+        label: "measured".into(),
+        color: theme.foreground,
+        mark: Mark::Markers,
+        points: measured.clone(),
+    }];
+    let mut residuals = Vec::new();
+    let mut models: Vec<(String, Model)> = fits
+        .iter()
+        .filter(|f| &f.id.sample == id && f.id.polarization == pol && f.id.lambda_nm == l && f.id.theta_i_deg == ti)
+        .filter_map(|f| Some((format!("{} (SSE {:.4e})", f.model_name, f.sse()), f.model().ok()?)))
+        .collect();
+    if let Some(p) = slider {
+        models.push(("model (sliders)".into(), Model::new(*p).map_err(|e| e.to_string())?));
+    }
+    for (k, (label, m)) in models.iter().enumerate() {
+        let c = color(k);
+        series.push(Series {
+            label: label.clone(),
+            color: c,
+            mark: Mark::Line,
+            points: model_curve(m, ti, l, pol, tmin),
+        });
+        let r: Vec<(f64, f64)> = measured
+            .iter()
+            .filter_map(|&(tr, f)| {
+                let fm = m.eval_in_plane(ti, tr, l, pol).ok().filter(|v| *v > 0.0)?;
+                Some((tr, fm.ln() - f.ln()))
+            })
+            .collect();
+        residuals.push(Series {
+            label: String::new(),
+            color: c,
+            mark: Mark::Markers,
+            points: r,
+        });
+    }
+    let mut chart = CurvesChart::log_brdf_vs_theta_r(
+        format!("{} BRDF^{} and fits — θi = {ti}°, λ = {l} nm", sample_label(ds, s), pol.name()),
+        series,
+    );
+    chart.x_range = Some((tmin.max(-90.0), 90.0));
+    chart.residuals = Some((Axis::new("ln f_model − ln f", ""), residuals));
+    Ok(chart)
+}
+
+/// One parameter against λ for each model fitted to this sample, analyzer and θi, from
+/// the per-λ fits ("Fit all λ"), with ±1 standard error as a thin band of markers.
+fn spectra_chart(
+    fits: &[CurveFit],
+    sample: &str,
+    pol: Polarization,
+    ti: f64,
+    param: &str,
+) -> Result<CurvesChart, String> {
+    let spectra: Vec<ParameterSpectrum> = parameter_spectra(fits.iter())
+        .into_iter()
+        .filter(|s| s.sample == sample && s.polarization == Some(pol) && s.theta_i_deg == ti)
+        .collect();
+    let mut series = Vec::new();
+    for (k, sp) in spectra.iter().enumerate() {
+        let Some(p) = sp.params.iter().find(|p| p.name == param) else {
+            continue;
+        };
+        let c = color(k);
+        series.push(Series {
+            label: sp.model.clone(),
+            color: c,
+            mark: Mark::Line,
+            points: sp.lambda_nm.iter().copied().zip(p.value.iter().copied()).collect(),
+        });
+        let band: Vec<(f64, f64)> = sp
+            .lambda_nm
+            .iter()
+            .zip(p.value.iter().zip(&p.stderr))
+            .filter_map(|(&l, (&v, e))| e.map(|e| [(l, v - e), (l, v + e)]))
+            .flatten()
+            .collect();
+        if !band.is_empty() {
+            series.push(Series {
+                label: format!("{} ± 1 s.e.", sp.model),
+                color: c,
+                mark: Mark::Markers,
+                points: band,
+            });
+        }
+    }
+    Ok(CurvesChart {
+        title: format!("{param}(λ) — {sample} {}, θi = {ti}° (per-λ fits)", pol.name()),
+        x: Axis::new("λ", "nm"),
+        y: Axis::new(param, ""),
+        log_y: false,
+        x_range: None,
+        series,
+        residuals: None,
+    })
+}
+
+#[wasm_bindgen]
+impl Explorer {
+    #[wasm_bindgen(constructor)]
+    pub fn new() -> Explorer {
+        Explorer {
+            sets: Vec::new(),
+            next: 0,
+            hovers: Vec::new(),
+            scale: 1.0,
+        }
+    }
+
+    /// Opens a dataset encoded by the worker (`transfer`); returns its handle.
+    ///
+    /// # Errors
+    /// Bytes that are not such an encoding.
+    pub fn open_encoded(&mut self, name: &str, bytes: &[u8]) -> Result<u32, JsError> {
+        let (ds, warnings) = crate::transfer::decode(bytes).map_err(|e| JsError::new(&e))?;
+        Ok(self.add(name, ds, warnings))
+    }
+
+    /// Closes a dataset.
+    pub fn close(&mut self, handle: u32) {
+        self.sets.retain(|e| e.handle != handle);
+    }
+
+    /// The summary of a dataset (JSON).
+    ///
+    /// # Errors
+    /// When no such dataset is open.
+    pub fn summary(&self, handle: u32) -> Result<String, JsError> {
+        let s = self.summary_of(handle).map_err(|e| JsError::new(&e))?;
+        serde_json::to_string(&s).map_err(js_error)
+    }
+
+    /// The curves matching a selection (JSON `{samples, pols, lambda_nm, theta_i_deg}`),
+    /// as the JSON array of curves the fitting worker takes.
+    ///
+    /// # Errors
+    /// Bad JSON, no such dataset, an unknown sample or analyzer.
+    pub fn curves_json(&self, handle: u32, selection: &str) -> Result<String, JsError> {
+        let sel: CurveSelection = serde_json::from_str(selection).map_err(js_error)?;
+        let cs = self.curves_of(handle, &sel).map_err(|e| JsError::new(&e))?;
+        serde_json::to_string(&cs).map_err(js_error)
+    }
+
+    /// Shows these fits (a JSON array of fits, as the worker returns them) in the fit
+    /// and spectra views of `handle`.
+    ///
+    /// # Errors
+    /// Bad JSON or no such dataset.
+    pub fn set_fits(&mut self, handle: u32, fits: &str) -> Result<(), JsError> {
+        let fits: Vec<CurveFit> = serde_json::from_str(fits).map_err(js_error)?;
+        self.set_fits_of(handle, fits).map_err(|e| JsError::new(&e))
+    }
+
+    /// Draws a view (JSON, see [`View`]) into `canvas`, sized to its CSS box × the
+    /// device-pixel ratio; returns what was drawn (JSON: the λ and θi of the grid, the
+    /// numbers of series and points).
+    ///
+    /// # Errors
+    /// Bad JSON, an unknown view, dataset, sample or analyzer, or a drawing failure.
+    pub fn draw(&mut self, canvas: &HtmlCanvasElement, view: &str) -> Result<String, JsError> {
+        let view: View = serde_json::from_str(view).map_err(js_error)?;
+        let scale = fit_backing_store(canvas);
+        let backend = CanvasBackend::with_canvas_object(canvas.clone())
+            .ok_or_else(|| JsError::new("the canvas has no 2D context"))?;
+        let root = backend.into_drawing_area();
+        let (hovers, drawn) = self.draw_on(&root, &view, scale).map_err(|e| JsError::new(&e))?;
+        root.present().map_err(js_error)?;
+        self.hovers = hovers;
+        self.scale = scale;
+        serde_json::to_string(&drawn).map_err(js_error)
+    }
+
+    /// The view as an SVG document of `width` × `height` px.
+    ///
+    /// # Errors
+    /// As [`Explorer::draw`].
+    pub fn svg(&self, view: &str, width: u32, height: u32) -> Result<String, JsError> {
+        let view: View = serde_json::from_str(view).map_err(js_error)?;
+        let mut out = String::new();
+        {
+            let root = SVGBackend::with_string(&mut out, (width, height)).into_drawing_area();
+            self.draw_on(&root, &view, 1.0).map_err(|e| JsError::new(&e))?;
+            root.present().map_err(js_error)?;
+        }
+        Ok(out)
+    }
+
+    /// The value under the pointer at CSS pixel (x, y) of the last drawn canvas, if a
+    /// drawn point is within 12 px.
+    pub fn hover(&self, css_x: f64, css_y: f64) -> Option<String> {
+        let s = self.scale;
+        nearest_hover(&self.hovers, css_x * s, css_y * s, 12.0 * s).map(|h| h.text.clone())
+    }
+
+    /// The dataset as a file: `csv` (the project's CSV) or `json`.
+    ///
+    /// # Errors
+    /// No such dataset or an unknown format.
+    pub fn export_dataset(&self, handle: u32, format: &str) -> Result<Vec<u8>, JsError> {
+        let ds = self.dataset(handle).map_err(|e| JsError::new(&e))?;
+        let mut out = Vec::new();
+        match format {
+            "csv" => specula_data::csvfmt::write_csv(ds, &mut out),
+            "json" => specula_data::json::write_json(ds, &mut out),
+            other => return Err(JsError::new(&format!("no dataset format {other:?} (csv, json)"))),
+        }
+        .map_err(js_error)?;
+        Ok(out)
+    }
+}

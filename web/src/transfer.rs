@@ -1,0 +1,163 @@
+//! Datasets between wasm instances: the explorer parses files and generates the demo in a
+//! Web Worker, then hands the result to the page's instance as one `ArrayBuffer`
+//! (transferred, not copied, by `postMessage`). The layout is private to the explorer —
+//! both ends are this crate — and versioned by its magic:
+//!
+//! `SPECULA-DS1\n`, u32 LE header length, the header (JSON: samples, point count, whether
+//! σ is present, the read report's summary), then the columns: sample (u16 LE), analyzer
+//! (u8: 0 s, 1 p, 2 unpolarized), and θi, φi, θr, φr, λ, BRDF, σ (f64 LE; σ only when
+//! present, NaN where unknown).
+
+use serde::{Deserialize, Serialize};
+use specula_data::{Dataset, DatasetBuilder, Point, Polarization, Sample, polarization_index};
+
+const MAGIC: &[u8] = b"SPECULA-DS1\n";
+
+#[derive(Serialize, Deserialize)]
+struct Header {
+    samples: Vec<Sample>,
+    n: usize,
+    sigma: bool,
+    summary: String,
+}
+
+/// Encodes `ds` (and the reader's warning summary, shown by the page).
+pub fn encode(ds: &Dataset, summary: &str) -> Vec<u8> {
+    let n = ds.len();
+    let header = Header {
+        samples: ds.samples().to_vec(),
+        n,
+        sigma: ds.has_sigma(),
+        summary: summary.to_string(),
+    };
+    let h = serde_json::to_vec(&header).unwrap_or_default();
+    let cols = 6 + usize::from(header.sigma);
+    let mut out = Vec::with_capacity(MAGIC.len() + 4 + h.len() + n * (3 + 8 * cols));
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&u32::try_from(h.len()).unwrap_or(u32::MAX).to_le_bytes());
+    out.extend_from_slice(&h);
+    for &s in ds.sample_column() {
+        out.extend_from_slice(&s.to_le_bytes());
+    }
+    for &p in ds.polarization() {
+        out.push(polarization_index(p) as u8);
+    }
+    for col in [
+        ds.theta_i_deg(),
+        ds.phi_i_deg(),
+        ds.theta_r_deg(),
+        ds.phi_r_deg(),
+        ds.lambda_nm(),
+        ds.brdf(),
+    ] {
+        for v in col {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    if header.sigma {
+        for r in 0..n {
+            out.extend_from_slice(&ds.sigma(r).unwrap_or(f64::NAN).to_le_bytes());
+        }
+    }
+    out
+}
+
+/// Decodes what [`encode`] wrote: the dataset and the warning summary.
+///
+/// # Errors
+/// A message if the bytes are not such an encoding (wrong magic, truncated, a point out
+/// of range).
+pub fn decode(bytes: &[u8]) -> Result<(Dataset, String), String> {
+    let bad = |what: &str| format!("not an explorer dataset transfer: {what}");
+    let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| bad("magic"))?;
+    let (len, rest) = rest.split_at_checked(4).ok_or_else(|| bad("truncated header"))?;
+    let len = u32::from_le_bytes([len[0], len[1], len[2], len[3]]) as usize;
+    let (h, mut rest) = rest.split_at_checked(len).ok_or_else(|| bad("truncated header"))?;
+    let header: Header = serde_json::from_slice(h).map_err(|e| bad(&e.to_string()))?;
+    let n = header.n;
+    let cols = 6 + usize::from(header.sigma);
+    if rest.len() != n * (3 + 8 * cols) {
+        return Err(bad("wrong length"));
+    }
+    let mut take = |k: usize| {
+        let (a, b) = rest.split_at(k);
+        rest = b;
+        a
+    };
+    let samples_col = take(2 * n);
+    let pols = take(n);
+    let f64s: Vec<&[u8]> = (0..cols).map(|_| take(8 * n)).collect();
+    let at = |c: usize, r: usize| {
+        let b = &f64s[c][8 * r..8 * r + 8];
+        f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
+    };
+    let mut builder = DatasetBuilder::with_capacity(n);
+    for s in header.samples {
+        builder.add_sample(s).map_err(|e| bad(&e))?;
+    }
+    for r in 0..n {
+        let polarization = match pols[r] {
+            0 => Polarization::S,
+            1 => Polarization::P,
+            _ => Polarization::Unpolarized,
+        };
+        let sigma = if header.sigma { Some(at(6, r)).filter(|s| !s.is_nan()) } else { None };
+        builder
+            .push(Point {
+                sample: u16::from_le_bytes([samples_col[2 * r], samples_col[2 * r + 1]]),
+                theta_i_deg: at(0, r),
+                phi_i_deg: at(1, r),
+                theta_r_deg: at(2, r),
+                phi_r_deg: at(3, r),
+                lambda_nm: at(4, r),
+                polarization,
+                brdf: at(5, r),
+                sigma,
+            })
+            .map_err(|e| bad(&format!("row {}: {}", r + 1, e.message)))?;
+    }
+    Ok((builder.finish(), header.summary))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_dataset_survives_the_transfer_exactly() {
+        let mut b = DatasetBuilder::new();
+        let mut s = Sample::new("A");
+        s.ra_um = Some(0.1);
+        let a = b.add_sample(s).unwrap();
+        let c = b.add_sample(Sample::new("B")).unwrap();
+        for (i, pol) in [Polarization::S, Polarization::P, Polarization::Unpolarized].into_iter().enumerate() {
+            b.push(Point {
+                sample: if i == 1 { c } else { a },
+                theta_i_deg: 30.0,
+                phi_i_deg: 0.0,
+                theta_r_deg: 10.0 + i as f64,
+                phi_r_deg: 180.0,
+                lambda_nm: 1550.0,
+                polarization: pol,
+                brdf: 0.1 / (i as f64 + 1.0),
+                sigma: (i != 2).then_some(0.01),
+            })
+            .unwrap();
+        }
+        let ds = b.finish();
+        let (back, summary) = decode(&encode(&ds, "2 warnings")).unwrap();
+        assert_eq!(summary, "2 warnings");
+        assert_eq!(back.samples(), ds.samples());
+        assert_eq!(back.points().collect::<Vec<_>>(), ds.points().collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn other_bytes_are_refused() {
+        assert!(decode(b"id,theta\n").unwrap_err().contains("magic"));
+        let mut b = DatasetBuilder::new();
+        b.add_sample(Sample::new("A")).unwrap();
+        let mut bytes = encode(&b.finish(), "");
+        bytes.push(0);
+        assert!(decode(&bytes).unwrap_err().contains("length"));
+    }
+}

@@ -1,0 +1,351 @@
+//! The worker's entry points: parse a file or generate the demo (returning the
+//! [`crate::transfer`] encoding), and fit batches of curves. Each worker runs its own wasm
+//! instance; everything here is stateless and takes and returns JSON or bytes.
+
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use specula_analysis::{
+    BatchControl, Comparison, CurveComparison, CurveData, CurveFit, FitConfig, FresnelSpec,
+    ModelSpec, ResidualScale, comparison_from_fits, estimate_start, fit_curves_models,
+};
+use specula_brdf::{Model, ModelParams, Normalization, Polarization};
+use specula_data::{AngleUnit, ColumnMapping, Format, ReadOptions};
+use specula_fit::MultiStart;
+use wasm_bindgen::prelude::*;
+
+use crate::js_error;
+
+/// How to read a file, as the page's "Open" form gives it (every field optional).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default)]
+pub struct ParseOptions {
+    /// `csv`, `columns`, `json`, `bsdf`, `astm`; absent = by extension and content.
+    pub format: Option<String>,
+    /// Column mapping for column files, as the CLI's `--columns` (e.g. `theta_r=1,brdf=2`).
+    pub columns: Option<String>,
+    /// Angle unit of column files: `deg` (default) or `rad`.
+    pub angle_unit: Option<String>,
+    /// Defaults for fields a column file lacks.
+    pub sample: Option<String>,
+    pub theta_i_deg: Option<f64>,
+    pub lambda_nm: Option<f64>,
+    pub polarization: Option<String>,
+}
+
+impl ParseOptions {
+    fn read_options(&self) -> Result<(Option<Format>, ReadOptions), String> {
+        let format = match self.format.as_deref() {
+            None | Some("" | "auto") => None,
+            Some("csv") => Some(Format::Csv),
+            Some("columns") => Some(Format::Columns),
+            Some("json") => Some(Format::Json),
+            Some("bsdf") => Some(Format::ZemaxBsdf),
+            Some("astm") => Some(Format::Astm),
+            Some(other) => return Err(format!("unknown format {other:?} (csv, columns, json, bsdf, astm)")),
+        };
+        let mut opts = ReadOptions::default();
+        let c = &mut opts.columns;
+        if let Some(m) = self.columns.as_deref().filter(|m| !m.trim().is_empty()) {
+            c.mapping = Some(m.parse::<ColumnMapping>().map_err(|e| format!("column mapping: {e}"))?);
+        }
+        c.angle_unit = match self.angle_unit.as_deref() {
+            None | Some("" | "deg") => AngleUnit::Degrees,
+            Some("rad") => AngleUnit::Radians,
+            Some(other) => return Err(format!("unknown angle unit {other:?} (deg, rad)")),
+        };
+        if let Some(s) = self.sample.as_deref().filter(|s| !s.is_empty()) {
+            c.defaults.sample = s.to_string();
+        }
+        c.defaults.theta_i_deg = self.theta_i_deg.or(c.defaults.theta_i_deg);
+        c.defaults.lambda_nm = self.lambda_nm.or(c.defaults.lambda_nm);
+        if let Some(p) = self.polarization.as_deref().filter(|p| !p.is_empty()) {
+            c.defaults.polarization = specula_data::parse_polarization(p.as_bytes())
+                .ok_or_else(|| format!("unknown analyzer {p:?} (s, p, unpolarized)"))?;
+        }
+        Ok((format, opts))
+    }
+}
+
+/// Parses a file of any supported format; the dataset in the transfer encoding.
+///
+/// # Errors
+/// The reader's located error (file, line, column, field, what is wrong) or bad options.
+#[wasm_bindgen]
+pub fn parse_file(name: &str, bytes: &[u8], options: &str) -> Result<Vec<u8>, JsError> {
+    let o: ParseOptions = if options.trim().is_empty() {
+        ParseOptions::default()
+    } else {
+        serde_json::from_str(options).map_err(js_error)?
+    };
+    let (format, opts) = o.read_options().map_err(|e| JsError::new(&format!("{name}: {e}")))?;
+    let report = specula_data::read_bytes(bytes, name, format, &opts).map_err(js_error)?;
+    let summary = if report.total_warnings() > 0 { report.summary() } else { String::new() };
+    Ok(crate::transfer::encode(&report.dataset, &summary))
+}
+
+/// The full demo dataset (docs/demo-data.md), in the transfer encoding.
+///
+/// # Errors
+/// Never for the built-in configuration.
+#[wasm_bindgen]
+pub fn generate_demo() -> Result<Vec<u8>, JsError> {
+    let ds = specula_demo::generate(&specula_demo::DemoConfig::default()).map_err(js_error)?;
+    Ok(crate::transfer::encode(&ds, ""))
+}
+
+/// Which models to fit and how, as the page's fit controls give it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default)]
+pub struct FitRequest {
+    /// `beckmann`, `paper-exp`, `scatmech-exp`, `ggx`, `mix`.
+    pub models: Vec<String>,
+    /// `paper` (Eq. 2 as printed) or `standard` (microfacet).
+    pub normalization: String,
+    /// `n`, `nk` or `al-rakic`.
+    pub fresnel: String,
+    /// `log` or `linear` residuals.
+    pub scale: String,
+    /// Weight by σ where the data have it.
+    pub weighted: bool,
+    /// Starts (1 = the data-estimated start only).
+    pub starts: usize,
+}
+
+impl Default for FitRequest {
+    fn default() -> Self {
+        FitRequest {
+            models: vec!["beckmann".into()],
+            normalization: "paper".into(),
+            fresnel: "n".into(),
+            scale: "log".into(),
+            weighted: true,
+            starts: 1,
+        }
+    }
+}
+
+impl FitRequest {
+    /// The model specs and the fit configuration — the same as `specula fit` builds from
+    /// the same choices, so the page's SSE equals the CLI's.
+    ///
+    /// # Errors
+    /// An unknown model, normalization, Fresnel model or residual scale.
+    pub fn resolve(&self) -> Result<(Vec<ModelSpec>, FitConfig), String> {
+        let normalization = match self.normalization.as_str() {
+            "paper" => Normalization::Paper,
+            "standard" => Normalization::Microfacet,
+            o => return Err(format!("unknown normalization {o:?} (paper, standard)")),
+        };
+        let fresnel = FresnelSpec::from_name(&self.fresnel)
+            .ok_or_else(|| format!("unknown Fresnel model {:?} (n, nk, al-rakic)", self.fresnel))?;
+        let specs = self
+            .models
+            .iter()
+            .map(|m| {
+                ModelSpec::named(m)
+                    .map(|s| s.with_normalization(normalization).with_fresnel(fresnel))
+                    .ok_or_else(|| format!("unknown model {m:?} (beckmann, paper-exp, scatmech-exp, ggx, mix)"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        if specs.is_empty() {
+            return Err("choose at least one model".into());
+        }
+        let mut cfg = FitConfig {
+            scale: match self.scale.as_str() {
+                "log" => ResidualScale::Log,
+                "linear" => ResidualScale::Linear,
+                o => return Err(format!("unknown residual scale {o:?} (log, linear)")),
+            },
+            use_sigma: self.weighted,
+            ..FitConfig::default()
+        };
+        if self.starts > 1 {
+            cfg.options.multistart = Some(MultiStart::new(self.starts, 0x5EED));
+        }
+        Ok((specs, cfg))
+    }
+}
+
+/// The result of one [`fit_batch`] call.
+#[derive(Debug, Serialize)]
+struct BatchResult {
+    fits: Vec<CurveFit>,
+    failures: Vec<serde_json::Value>,
+    /// Per-curve comparison of the models (join the parts with [`join_comparison`]).
+    comparison: Vec<CurveComparison>,
+    models: Vec<String>,
+}
+
+/// Fits every requested model to every curve (a JSON array of curves, as
+/// `Explorer::curves_json` gives them); the fits, failures and per-curve comparison (JSON).
+///
+/// # Errors
+/// Bad JSON or a bad request.
+#[wasm_bindgen]
+pub fn fit_batch(curves: &str, request: &str) -> Result<String, JsError> {
+    let curves: Vec<CurveData> = serde_json::from_str(curves).map_err(js_error)?;
+    let request: FitRequest = serde_json::from_str(request).map_err(js_error)?;
+    let (specs, cfg) = request.resolve().map_err(|e| JsError::new(&e))?;
+    let out = fit_curves_models(&curves, &specs, &cfg, &BatchControl::none());
+    let comparison = comparison_from_fits(&curves, &specs, &out);
+    let k = specs.len();
+    let mut fits = Vec::new();
+    let mut failures = Vec::new();
+    for (i, r) in out.results.into_iter().enumerate() {
+        match r {
+            Some(Ok(f)) => fits.push(f),
+            Some(Err(e)) => failures.push(json!({
+                "curve": curves[i / k].id,
+                "model": specs[i % k].name(),
+                "error": e.to_string(),
+            })),
+            None => {}
+        }
+    }
+    serde_json::to_string(&BatchResult {
+        fits,
+        failures,
+        comparison: comparison.curves,
+        models: comparison.models,
+    })
+    .map_err(js_error)
+}
+
+/// Joins the per-curve comparisons of several [`fit_batch`] calls (a JSON array of their
+/// `comparison` arrays, flattened) into the whole comparison: JSON with the per sample ×
+/// analyzer and per sample summaries, and the printed table under `table`.
+///
+/// # Errors
+/// Bad JSON.
+#[wasm_bindgen]
+pub fn join_comparison(models: &str, curves: &str, n_total: usize, cancelled: bool) -> Result<String, JsError> {
+    let models: Vec<String> = serde_json::from_str(models).map_err(js_error)?;
+    let curves: Vec<CurveComparison> = serde_json::from_str(curves).map_err(js_error)?;
+    let n_done = curves.len() * models.len();
+    let c = Comparison::from_curves(models, curves, n_done, n_total, cancelled);
+    let table = c.table();
+    let mut v = serde_json::to_value(&c).map_err(js_error)?;
+    v["table"] = json!(table);
+    Ok(v.to_string())
+}
+
+/// Starting parameters for `model` on a curve (JSON), estimated from its shape — where the
+/// sliders start.
+///
+/// # Errors
+/// Bad JSON, a bad request, or a curve too poor to estimate from.
+#[wasm_bindgen]
+pub fn start_params(curve: &str, request: &str) -> Result<String, JsError> {
+    let curve: CurveData = serde_json::from_str(curve).map_err(js_error)?;
+    let request: FitRequest = serde_json::from_str(request).map_err(js_error)?;
+    let (specs, _) = request.resolve().map_err(|e| JsError::new(&e))?;
+    let p = estimate_start(&curve, &specs[0]).map_err(js_error)?;
+    serde_json::to_string(&p).map_err(js_error)
+}
+
+/// The free parameters of a model (JSON): `{"names": [...], "values": [...]}`.
+///
+/// # Errors
+/// Bad JSON or an invalid model.
+#[wasm_bindgen]
+pub fn model_parameters(params: &str) -> Result<String, JsError> {
+    let p: ModelParams = serde_json::from_str(params).map_err(js_error)?;
+    Ok(json!({"names": p.param_names(), "values": p.params()}).to_string())
+}
+
+/// The model with its free parameters replaced by `values` (validated), as JSON.
+///
+/// # Errors
+/// Bad JSON, the wrong number of values or a value out of its domain.
+#[wasm_bindgen]
+pub fn model_with(params: &str, values: &[f64]) -> Result<String, JsError> {
+    let p: ModelParams = serde_json::from_str(params).map_err(js_error)?;
+    let p = p.with_params(values).map_err(js_error)?;
+    Model::new(p).map_err(js_error)?;
+    serde_json::to_string(&p).map_err(js_error)
+}
+
+/// A fitted model tabulated as a Zemax/Ansys `.bsdf` (θi 0–80° step 5, azimuth 0–180°
+/// step 5 about the specular direction, radial angle 0–89° step 1) at `lambda_nm` for one
+/// analyzer — for optical design software.
+///
+/// # Errors
+/// Bad JSON, an invalid model or analyzer.
+#[wasm_bindgen]
+pub fn model_bsdf(params: &str, lambda_nm: f64, pol: &str) -> Result<String, JsError> {
+    let p: ModelParams = serde_json::from_str(params).map_err(js_error)?;
+    let model = Model::new(p).map_err(js_error)?;
+    let pol: Polarization = specula_data::parse_polarization(pol.as_bytes())
+        .ok_or_else(|| JsError::new(&format!("unknown analyzer {pol:?}")))?;
+    let aoi: Vec<f64> = (0..=16).map(|i| f64::from(i) * 5.0).collect();
+    let az: Vec<f64> = (0..=36).map(|i| f64::from(i) * 5.0).collect();
+    let radial: Vec<f64> = (0..=89).map(f64::from).collect();
+    let table = specula_data::BsdfTable::from_model(
+        &aoi,
+        &az,
+        &radial,
+        specula_data::RadialConvention::AngleDeg,
+        specula_data::zemax::Symmetry::PlaneSymmetrical,
+        |ti, pi, tr, pr| {
+            specula_brdf::Geometry::new(ti, pi, tr, pr)
+                .and_then(|g| model.eval(&g, lambda_nm, pol))
+                .unwrap_or(0.0)
+        },
+    );
+    let mut out = Vec::new();
+    table.write(&mut out).map_err(js_error)?;
+    String::from_utf8(out).map_err(js_error)
+}
+
+/// Fits as CSV, one row per fit: the curve, the model, each parameter and its standard
+/// error, and the statistics.
+///
+/// # Errors
+/// Bad JSON.
+#[wasm_bindgen]
+pub fn fits_csv(fits: &str) -> Result<String, JsError> {
+    let fits: Vec<CurveFit> = serde_json::from_str(fits).map_err(js_error)?;
+    let mut names: Vec<String> = Vec::new();
+    for f in &fits {
+        for p in &f.report.params {
+            if !names.contains(&p.name) {
+                names.push(p.name.clone());
+            }
+        }
+    }
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut header = vec!["sample", "polarization", "lambda_nm", "theta_i_deg", "model"]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+    for n in &names {
+        header.push(n.clone());
+        header.push(format!("{n}_stderr"));
+    }
+    header.extend(["sse", "rmse", "aic", "bic", "n_used"].map(String::from));
+    w.write_record(&header).map_err(js_error)?;
+    for f in &fits {
+        let mut row = vec![
+            f.id.sample.clone(),
+            f.id.polarization.name().to_string(),
+            f.id.lambda_nm.to_string(),
+            f.id.theta_i_deg.to_string(),
+            f.model_name.clone(),
+        ];
+        for n in &names {
+            let p = f.report.params.iter().find(|p| &p.name == n);
+            row.push(p.map_or(String::new(), |p| p.value.to_string()));
+            row.push(p.and_then(|p| p.stderr).map_or(String::new(), |e| e.to_string()));
+        }
+        row.extend([
+            f.report.sse.to_string(),
+            f.report.rmse.to_string(),
+            f.report.aic.to_string(),
+            f.report.bic.to_string(),
+            f.n_used.to_string(),
+        ]);
+        w.write_record(&row).map_err(js_error)?;
+    }
+    let bytes = w.into_inner().map_err(|e| JsError::new(&e.to_string()))?;
+    String::from_utf8(bytes).map_err(js_error)
+}
