@@ -1,28 +1,631 @@
-// The page's only script: loads the wasm module and hands it the canvas.
-// Everything computed is Rust (web/src); this file only wires the page.
-import init, { draw_demo_chart } from './pkg/specula_web.js';
+// The explorer's page script: wires the controls to the wasm module. Everything computed
+// — parsing, the demo dataset, fits, charts, read-outs, exports — is Rust (web/src); this
+// file keeps the page's state, talks to the workers and moves bytes around.
+/* global wasm_bindgen */
+'use strict';
 
-const canvas = document.getElementById('chart-brdf');
-const status = document.getElementById('status');
+(() => {
+  const $ = (id) => document.getElementById(id);
+  const canvas = $('chart-brdf');
+  const status = $('status');
+  const message = $('message');
+  const dark = window.matchMedia('(prefers-color-scheme: dark)');
+  const inline = window.SPECULA_INLINE;
 
-function draw() {
-  const t0 = performance.now();
-  draw_demo_chart(canvas);
-  return performance.now() - t0;
-}
+  // ---- wasm in the page and in workers ------------------------------------------------
+  function wasmBytes() {
+    const bin = atob(inline.wasm);
+    const bytes = new Uint8Array(bin.length);
+    for (let i = 0; i < bin.length; i += 1) bytes[i] = bin.charCodeAt(i);
+    return bytes;
+  }
+  const wasmUrl = new URL('web/pkg/specula_web_bg.wasm', document.baseURI).href;
+  let workerUrl = null;
 
-try {
-  await init();
-  const ms = draw();
-  status.textContent = `The paper's Fig. 1 on the demo dataset (s solid, p dashed), generated and drawn in wasm in ${ms.toFixed(0)} ms.`;
-  document.body.dataset.ready = 'true';
-  let pending = 0;
-  new ResizeObserver(() => {
-    cancelAnimationFrame(pending);
-    pending = requestAnimationFrame(draw);
-  }).observe(canvas);
-} catch (error) {
-  status.textContent = `The explorer failed to start: ${error}`;
-  document.body.dataset.ready = 'error';
-  throw error;
-}
+  // A worker with its own wasm instance, ready when the promise resolves.
+  function makeWorker() {
+    let worker;
+    if (inline) {
+      workerUrl ??= URL.createObjectURL(new Blob([inline.pkg, '\n', inline.worker], { type: 'text/javascript' }));
+      worker = new Worker(workerUrl);
+      worker.postMessage({ type: 'init', wasm: wasmBytes().buffer });
+    } else {
+      worker = new Worker(new URL('web/worker.js', document.baseURI));
+      worker.postMessage({ type: 'init', url: wasmUrl });
+    }
+    const pending = new Map();
+    let nextId = 0;
+    const ready = new Promise((resolve, reject) => {
+      worker.onmessage = (e) => {
+        const m = e.data;
+        if (m.type === 'ready') return resolve();
+        if (m.type === 'failed') return reject(new Error(m.error));
+        const p = pending.get(m.id);
+        pending.delete(m.id);
+        if (p) (m.ok ? p.resolve(m.result) : p.reject(new Error(m.error)));
+      };
+      worker.onerror = (e) => reject(new Error(e.message));
+    });
+    return {
+      ready,
+      call(msg, transfer = []) {
+        const id = nextId++;
+        return new Promise((resolve, reject) => {
+          pending.set(id, { resolve, reject });
+          worker.postMessage({ ...msg, id }, transfer);
+        });
+      },
+      terminate() {
+        worker.terminate();
+        for (const p of pending.values()) p.reject(new Error('cancelled'));
+        pending.clear();
+      },
+    };
+  }
+
+  // ---- state ----------------------------------------------------------------------------
+  let explorer = null;
+  const sets = new Map(); // handle -> summary
+  const state = {
+    dataset: null,
+    samples: [],
+    pols: [],
+    lambda: 1550,
+    thetaI: 30,
+    view: 'curves',
+    param: 'm',
+    model: null, // slider model (JSON string)
+  };
+  let fits = []; // fits shown (objects), of state.dataset
+  let comparison = null;
+
+  function readHash() {
+    const h = new URLSearchParams(location.hash.slice(1));
+    if (h.has('view')) state.view = h.get('view');
+    if (h.has('samples')) state.samples = h.get('samples').split(',').filter(Boolean);
+    if (h.has('pols')) state.pols = h.get('pols').split(',').filter(Boolean);
+    if (h.has('lambda')) state.lambda = Number(h.get('lambda'));
+    if (h.has('theta_i')) state.thetaI = Number(h.get('theta_i'));
+    if (h.has('param')) state.param = h.get('param');
+    if (h.has('models')) {
+      const want = h.get('models').split(',');
+      for (const box of document.querySelectorAll('input[name=model]')) box.checked = want.includes(box.value);
+    }
+  }
+  function writeHash() {
+    const h = new URLSearchParams({
+      view: state.view,
+      samples: state.samples.join(','),
+      pols: state.pols.join(','),
+      lambda: String(state.lambda),
+      theta_i: String(state.thetaI),
+      param: state.param,
+      models: selectedModels().join(','),
+    });
+    history.replaceState(null, '', `#${h}`);
+  }
+
+  function selectedModels() {
+    return [...document.querySelectorAll('input[name=model]:checked')].map((b) => b.value);
+  }
+  function request(models = selectedModels()) {
+    return JSON.stringify({
+      models,
+      normalization: $('normalization').value,
+      fresnel: $('fresnel').value,
+      scale: $('scale').value,
+      weighted: $('weighted').checked,
+      starts: Math.max(1, Number($('starts').value) || 1),
+    });
+  }
+  function view(extra = {}) {
+    return JSON.stringify({
+      kind: state.view,
+      dataset: state.dataset,
+      samples: state.samples,
+      pols: state.pols,
+      lambda_nm: state.lambda,
+      theta_i_deg: state.thetaI,
+      theta_r_min_deg: state.view === 'polar' ? -90 : 0,
+      dark: dark.matches,
+      model: state.model ? JSON.parse(state.model) : null,
+      param: state.param,
+      ...extra,
+    });
+  }
+
+  function say(text) {
+    message.textContent = text;
+  }
+
+  // ---- drawing --------------------------------------------------------------------------
+  let frame = 0;
+  function redraw() {
+    cancelAnimationFrame(frame);
+    frame = requestAnimationFrame(drawNow);
+  }
+  function drawNow() {
+    if (state.dataset === null) {
+      wasm_bindgen.draw_demo_chart(canvas, dark.matches);
+      return;
+    }
+    const t0 = performance.now();
+    try {
+      const drawn = JSON.parse(explorer.draw(canvas, view()));
+      const ms = performance.now() - t0;
+      canvas.dataset.drawMs = ms.toFixed(1);
+      const s = sets.get(state.dataset);
+      status.textContent = `${s.name}: ${drawn.series} series, ${drawn.points} points at θi = ${drawn.theta_i_deg}°, λ = ${drawn.lambda_nm} nm (drawn in ${ms.toFixed(0)} ms).`;
+    } catch (error) {
+      say(`Cannot draw this view: ${error.message ?? error}`);
+    }
+    writeHash();
+  }
+
+  // ---- datasets and selection controls --------------------------------------------------
+  function choiceBoxes(container, values, chosen, labelOf, onChange) {
+    container.replaceChildren(
+      ...values.map((v) => {
+        const label = document.createElement('label');
+        const box = document.createElement('input');
+        box.type = 'checkbox';
+        box.value = v;
+        box.checked = chosen.includes(v);
+        box.addEventListener('change', () => onChange([...container.querySelectorAll('input:checked')].map((b) => b.value)));
+        label.append(box, ` ${labelOf(v)}`);
+        return label;
+      }),
+    );
+  }
+
+  function showDataset(handle) {
+    state.dataset = handle;
+    const s = sets.get(handle);
+    $('dataset').value = String(handle);
+    const ids = s.samples.map((x) => x.id);
+    state.samples = state.samples.filter((x) => ids.includes(x));
+    if (!state.samples.length) state.samples = ids;
+    state.pols = state.pols.filter((p) => s.polarizations.includes(p));
+    if (!state.pols.length) state.pols = s.polarizations.slice(0, 2);
+    const near = (vals, t) => vals.reduce((a, b) => (Math.abs(b - t) < Math.abs(a - t) ? b : a), vals[0]);
+    state.lambda = near(s.wavelengths_nm, state.lambda);
+    state.thetaI = near(s.theta_i_deg, state.thetaI);
+    choiceBoxes($('samples'), ids, state.samples, (id) => {
+      const m = s.samples.find((x) => x.id === id);
+      return m.ra_um != null ? `${id} (Ra ${m.ra_um} µm)` : id;
+    }, (v) => { state.samples = v; redraw(); });
+    choiceBoxes($('pols'), s.polarizations, state.pols, (p) => p, (v) => { state.pols = v; redraw(); });
+    const lam = $('lambda');
+    lam.min = 0;
+    lam.max = s.wavelengths_nm.length - 1;
+    lam.value = s.wavelengths_nm.indexOf(state.lambda);
+    $('lambda-out').textContent = `${state.lambda} nm`;
+    $('theta-i').replaceChildren(...s.theta_i_deg.map((t) => new Option(`${t}°`, t, false, t === state.thetaI)));
+    $('weighted').checked = s.has_sigma && $('weighted').dataset.touched !== 'true';
+    fits = [];
+    comparison = null;
+    renderResults();
+    redraw();
+  }
+
+  function addDataset(name, bytes) {
+    const handle = explorer.open_encoded(name, new Uint8Array(bytes));
+    const summary = JSON.parse(explorer.summary(handle));
+    sets.set(handle, summary);
+    $('dataset').append(new Option(`${name} (${summary.points.toLocaleString()} points)`, handle));
+    if (summary.warnings) say(`${name}: ${summary.warnings}`);
+    return handle;
+  }
+
+  function readOptions() {
+    const num = (id) => ($(id).value === '' ? undefined : Number($(id).value));
+    return JSON.stringify({
+      format: $('opt-format').value || undefined,
+      columns: $('opt-columns').value || undefined,
+      angle_unit: $('opt-angles').value,
+      sample: $('opt-sample').value || undefined,
+      theta_i_deg: num('opt-theta-i'),
+      lambda_nm: num('opt-lambda'),
+      polarization: $('opt-pol').value || undefined,
+    });
+  }
+
+  // Parses in a fresh worker (a large file never blocks the page) and opens the result.
+  async function openBytes(name, bytes) {
+    const progress = $('read-progress');
+    progress.hidden = false;
+    progress.removeAttribute('value');
+    const w = makeWorker();
+    try {
+      await w.ready;
+      const encoded = await w.call({ op: 'parse', name, bytes, options: readOptions() }, [bytes.buffer ?? bytes]);
+      const handle = addDataset(name, encoded);
+      say(sets.get(handle).warnings ? `${name}: ${sets.get(handle).warnings}` : `${name} opened.`);
+      showDataset(handle);
+      return handle;
+    } catch (error) {
+      // The previous dataset stays loaded and shown.
+      say(`Cannot open ${error.message ?? error}`);
+      throw error;
+    } finally {
+      w.terminate();
+      progress.hidden = true;
+    }
+  }
+
+  function readFile(file) {
+    return new Promise((resolve, reject) => {
+      const reader = new FileReader();
+      const progress = $('read-progress');
+      if (file.size >= 50e6) {
+        progress.hidden = false;
+        progress.max = file.size;
+      }
+      reader.onprogress = (e) => { progress.value = e.loaded; };
+      reader.onload = () => resolve(reader.result);
+      reader.onerror = () => reject(reader.error);
+      reader.readAsArrayBuffer(file);
+    });
+  }
+  async function openFiles(files) {
+    for (const f of files) {
+      try {
+        await openBytes(f.name, new Uint8Array(await readFile(f)));
+      } catch {
+        // Shown in the message line.
+      }
+    }
+  }
+
+  // ---- fitting --------------------------------------------------------------------------
+  let pool = [];
+  function cancelAll() {
+    for (const w of pool) w.terminate();
+    pool = [];
+  }
+  function busy(on, text = '') {
+    for (const id of ['fit', 'compare', 'fit-all-lambda']) $(id).disabled = on;
+    $('cancel').disabled = !on;
+    $('fit-progress').hidden = !on;
+    $('fit-status').textContent = text;
+  }
+
+  // Fits `curves` (JSON array) with every selected model on a pool of workers, in chunks,
+  // with progress; resolves to the merged batch results.
+  async function runBatch(curvesJson, models = selectedModels()) {
+    const curves = JSON.parse(curvesJson);
+    if (!curves.length) throw new Error('no curve matches the selection');
+    const req = request(models);
+    const n = Math.max(1, Math.min(navigator.hardwareConcurrency || 2, 8, curves.length));
+    cancelAll();
+    pool = Array.from({ length: n }, makeWorker);
+    const chunk = Math.max(1, Math.min(16, Math.ceil(curves.length / (4 * n))));
+    const jobs = [];
+    for (let i = 0; i < curves.length; i += chunk) jobs.push(curves.slice(i, i + chunk));
+    const out = { fits: [], failures: [], comparison: [], models: [] };
+    const parts = new Array(jobs.length);
+    let done = 0;
+    const bar = $('fit-progress');
+    bar.max = curves.length;
+    bar.value = 0;
+    const t0 = performance.now();
+    let next = 0;
+    const mine = pool;
+    await Promise.all(mine.map(async (w) => {
+      await w.ready;
+      while (next < jobs.length && pool === mine) {
+        const j = next++;
+        parts[j] = JSON.parse(await w.call({ op: 'fit', curves: JSON.stringify(jobs[j]), request: req }));
+        done += jobs[j].length;
+        bar.value = done;
+        $('fit-status').textContent = `${done} / ${curves.length} curves, ${((performance.now() - t0) / 1000).toFixed(1)} s`;
+      }
+    }));
+    for (const p of parts) {
+      if (!p) continue;
+      out.fits.push(...p.fits);
+      out.failures.push(...p.failures);
+      out.comparison.push(...p.comparison);
+      out.models = p.models;
+    }
+    out.total = curves.length * models.length;
+    out.ms = performance.now() - t0;
+    cancelAll();
+    return out;
+  }
+
+  async function fitAction(kind) {
+    if (state.dataset === null) return;
+    const s0 = state.samples[0];
+    const p0 = state.pols[0];
+    let sel;
+    if (kind === 'one') sel = { samples: [s0], pols: [p0], lambda_nm: state.lambda, theta_i_deg: state.thetaI };
+    else if (kind === 'lambda') sel = { samples: [s0], pols: [p0], theta_i_deg: state.thetaI };
+    else sel = { samples: state.samples, pols: state.pols, theta_i_deg: state.thetaI };
+    busy(true, 'fitting…');
+    try {
+      const out = await runBatch(explorer.curves_json(state.dataset, JSON.stringify(sel)));
+      fits = out.fits;
+      explorer.set_fits(state.dataset, JSON.stringify(fits));
+      comparison = kind === 'one' ? null : JSON.parse(wasm_bindgen.join_comparison(
+        JSON.stringify(out.models), JSON.stringify(out.comparison), out.total, false));
+      renderResults(out);
+      $('fit-status').textContent = `${out.fits.length} fits, ${out.failures.length} failed, in ${(out.ms / 1000).toFixed(2)} s`;
+      $('fit-status').dataset.ms = out.ms.toFixed(0);
+      setView(kind === 'lambda' ? 'spectra' : 'fit');
+      if (kind === 'one' && fits.length) startSliders(JSON.stringify(fits[0].params));
+    } catch (error) {
+      $('fit-status').textContent = error.message === 'cancelled' ? 'Cancelled.' : `Fit failed: ${error.message ?? error}`;
+    } finally {
+      busy(false, $('fit-status').textContent);
+    }
+  }
+
+  function cell(tag, text, cls) {
+    const c = document.createElement(tag);
+    c.textContent = text;
+    if (cls) c.className = cls;
+    return c;
+  }
+  const num = (v) => (v == null ? '—' : Math.abs(v) >= 1e4 || (Math.abs(v) < 1e-3 && v !== 0) ? v.toExponential(4) : v.toPrecision(5));
+
+  function renderResults(out) {
+    const box = $('results');
+    box.replaceChildren();
+    if (comparison) {
+      const t = document.createElement('table');
+      t.id = 'comparison';
+      t.append(cell('caption', `Model comparison over ${comparison.curves.length} curves (Σ over curves fitted by every model)`));
+      const head = document.createElement('tr');
+      head.append(cell('th', 'sample'), ...comparison.models.flatMap((m) => [cell('th', `${m} ΣSSE`), cell('th', 'ΣAIC'), cell('th', 'ΣBIC')]), cell('th', 'best (SSE)'));
+      t.append(head);
+      for (const g of comparison.samples) {
+        const r = document.createElement('tr');
+        r.append(cell('td', g.sample));
+        g.totals.forEach((tot) => {
+          r.append(cell('td', num(tot.sse), tot.model === g.best_sse ? 'best' : ''), cell('td', num(tot.aic)), cell('td', num(tot.bic)));
+        });
+        r.append(cell('td', g.best_sse ?? '—', 'best'));
+        t.append(r);
+      }
+      box.append(t);
+    }
+    if (fits.length && fits.length <= 12) {
+      for (const f of fits) {
+        const t = document.createElement('table');
+        t.className = 'fit';
+        t.append(cell('caption', `${f.id.sample} ${f.id.polarization}, λ ${f.id.lambda_nm} nm, θi ${f.id.theta_i_deg}° — ${f.model_name}`));
+        const head = document.createElement('tr');
+        head.append(cell('th', 'parameter'), cell('th', 'value'), cell('th', '± s.e.'));
+        t.append(head);
+        for (const p of f.report.params) {
+          const r = document.createElement('tr');
+          r.append(cell('td', p.name), cell('td', num(p.value)), cell('td', num(p.stderr)));
+          t.append(r);
+        }
+        const stats = document.createElement('tr');
+        const td = cell('td', `SSE ${num(f.report.sse)} · RMSE ${num(f.report.rmse)} · AIC ${num(f.report.aic)} · BIC ${num(f.report.bic)} · ${f.n_used} points`);
+        td.colSpan = 3;
+        td.className = 'stats';
+        td.dataset.sse = String(f.report.sse);
+        stats.append(td);
+        t.append(stats);
+        const corr = f.report.correlation;
+        if (corr) {
+          const names = f.report.params.map((p) => p.name);
+          const strong = [];
+          corr.forEach((row, i) => row.forEach((c, j) => { if (j > i && Math.abs(c) > 0.5) strong.push(`${names[i]}–${names[j]} ${c.toFixed(3)}`); }));
+          if (strong.length) {
+            const cr = document.createElement('tr');
+            const c = cell('td', `correlations > 0.5: ${strong.join(', ')}`);
+            c.colSpan = 3;
+            cr.append(c);
+            t.append(cr);
+          }
+        }
+        box.append(t);
+      }
+    } else if (fits.length) {
+      box.append(cell('p', `${fits.length} fits; see the Fit and Spectra views, or export them.`));
+    }
+    if (out?.failures?.length) box.append(cell('p', `${out.failures.length} fits failed, e.g. ${out.failures[0].model} on ${out.failures[0].curve.sample}: ${out.failures[0].error}`));
+  }
+
+  // ---- sliders ----------------------------------------------------------------------------
+  const logParams = new Set(['rho_d', 'rho_s', 'rho_s2', 'm', 'm2', 'rms_height_nm']);
+  function startSliders(paramsJson) {
+    state.model = paramsJson;
+    const { names, values } = JSON.parse(wasm_bindgen.model_parameters(paramsJson));
+    const box = $('sliders');
+    box.replaceChildren(...names.map((name, i) => {
+      const label = document.createElement('label');
+      const input = document.createElement('input');
+      input.type = 'range';
+      input.dataset.param = name;
+      const v = values[i];
+      if (logParams.has(name)) {
+        const lv = Math.log10(Math.max(v, 1e-9));
+        input.min = lv - 2;
+        input.max = lv + 2;
+        input.step = 0.005;
+        input.value = lv;
+      } else {
+        input.min = name === 'k' ? 0 : 1;
+        input.max = name === 'k' ? Math.max(20, 2 * v) : Math.max(6, 2 * v);
+        input.step = 0.001;
+        input.value = v;
+      }
+      const out = document.createElement('output');
+      out.textContent = num(v);
+      input.addEventListener('input', () => {
+        const vals = [...box.querySelectorAll('input')].map((x) => (logParams.has(x.dataset.param) ? 10 ** Number(x.value) : Number(x.value)));
+        try {
+          state.model = wasm_bindgen.model_with(state.model, new Float64Array(vals));
+          out.textContent = num(vals[i]);
+          redraw();
+        } catch (error) {
+          say(`Parameter out of range: ${error.message ?? error}`);
+        }
+      });
+      label.append(`${name} `, input, ' ', out);
+      return label;
+    }));
+  }
+  function slidersFromData() {
+    if (state.dataset === null) return;
+    try {
+      const curves = explorer.curves_json(state.dataset, JSON.stringify({ samples: [state.samples[0]], pols: [state.pols[0]], lambda_nm: state.lambda, theta_i_deg: state.thetaI }));
+      const c = JSON.parse(curves)[0];
+      if (c) startSliders(wasm_bindgen.start_params(JSON.stringify(c), request([selectedModels()[0] ?? 'beckmann'])));
+    } catch (error) {
+      say(`No starting model for this curve: ${error.message ?? error}`);
+    }
+  }
+
+  // ---- views and exports ------------------------------------------------------------------
+  function setView(v) {
+    state.view = v;
+    for (const b of document.querySelectorAll('[data-view]')) b.setAttribute('aria-selected', String(b.dataset.view === v));
+    $('param-choice').hidden = v !== 'spectra';
+    if (v === 'spectra') {
+      const names = new Set(fits.flatMap((f) => f.report.params.map((p) => p.name)));
+      if (!names.size) ['rho_d', 'rho_s', 'm', 'n'].forEach((n) => names.add(n));
+      $('param').replaceChildren(...[...names].map((n) => new Option(n, n, false, n === state.param)));
+      if (!names.has(state.param)) state.param = [...names][0];
+    }
+    redraw();
+  }
+
+  function download(name, data, type) {
+    const url = URL.createObjectURL(data instanceof Blob ? data : new Blob([data], { type }));
+    const a = document.createElement('a');
+    a.href = url;
+    a.download = name;
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(url), 10000);
+  }
+  function exportAs(kind) {
+    if (state.dataset === null) return say('Nothing to export yet.');
+    const base = sets.get(state.dataset).name.replace(/\.[^.]*$/, '');
+    try {
+      switch (kind) {
+        case 'fits-json': return download(`${base}-fits.json`, JSON.stringify({ fits, comparison }, null, 1), 'application/json');
+        case 'fits-csv': return download(`${base}-fits.csv`, wasm_bindgen.fits_csv(JSON.stringify(fits)), 'text/csv');
+        case 'png': return canvas.toBlob((b) => download(`${base}-${state.view}.png`, b, 'image/png'), 'image/png');
+        case 'svg': return download(`${base}-${state.view}.svg`, explorer.svg(view({ dark: false }), 1200, 750), 'image/svg+xml');
+        case 'bsdf': {
+          const model = fits[0] ? JSON.stringify(fits[0].params) : state.model;
+          if (!model) return say('Fit a curve (or start the sliders) first: the .bsdf tabulates a model.');
+          const pol = fits[0]?.id.polarization ?? state.pols[0] ?? 's';
+          const lam = fits[0]?.id.lambda_nm ?? state.lambda;
+          return download(`${base}-model.bsdf`, wasm_bindgen.model_bsdf(model, lam, pol), 'text/plain');
+        }
+        case 'csv': return download(`${base}.csv`, explorer.export_dataset(state.dataset, 'csv'), 'text/csv');
+        case 'json': return download(`${base}.json`, explorer.export_dataset(state.dataset, 'json'), 'application/json');
+        default: return undefined;
+      }
+    } catch (error) {
+      return say(`Export failed: ${error.message ?? error}`);
+    }
+  }
+
+  // ---- wiring -------------------------------------------------------------------------------
+  function wire() {
+    for (const tab of document.querySelectorAll('nav [role=tab]')) {
+      tab.addEventListener('click', () => showTab(tab.getAttribute('aria-controls')));
+    }
+    for (const b of document.querySelectorAll('[data-view]')) b.addEventListener('click', () => setView(b.dataset.view));
+    for (const b of document.querySelectorAll('[data-export]')) b.addEventListener('click', () => exportAs(b.dataset.export));
+    $('param').addEventListener('change', () => { state.param = $('param').value; redraw(); });
+    $('dataset').addEventListener('change', () => showDataset(Number($('dataset').value)));
+    $('lambda').addEventListener('input', () => {
+      const s = sets.get(state.dataset);
+      state.lambda = s.wavelengths_nm[Number($('lambda').value)];
+      $('lambda-out').textContent = `${state.lambda} nm`;
+      redraw();
+    });
+    $('theta-i').addEventListener('change', () => { state.thetaI = Number($('theta-i').value); redraw(); });
+    $('weighted').addEventListener('change', () => { $('weighted').dataset.touched = 'true'; });
+    $('file').addEventListener('change', () => openFiles([...$('file').files]));
+    const drop = $('drop');
+    drop.addEventListener('dragover', (e) => { e.preventDefault(); drop.classList.add('over'); });
+    drop.addEventListener('dragleave', () => drop.classList.remove('over'));
+    drop.addEventListener('drop', (e) => { e.preventDefault(); drop.classList.remove('over'); openFiles([...e.dataTransfer.files]); });
+    drop.addEventListener('keydown', (e) => { if (e.key === 'Enter' || e.key === ' ') $('file').click(); });
+    $('fit').addEventListener('click', () => fitAction('one'));
+    $('compare').addEventListener('click', () => fitAction('all'));
+    $('fit-all-lambda').addEventListener('click', () => fitAction('lambda'));
+    $('cancel').addEventListener('click', () => { cancelAll(); busy(false, 'Cancelled.'); });
+    for (const id of ['normalization', 'fresnel']) $(id).addEventListener('change', slidersFromData);
+    for (const box of document.querySelectorAll('input[name=model]')) box.addEventListener('change', writeHash);
+    canvas.addEventListener('mousemove', (e) => {
+      if (state.dataset === null) return;
+      const r = canvas.getBoundingClientRect();
+      $('readout').textContent = explorer.hover(e.clientX - r.left, e.clientY - r.top) ?? '';
+    });
+    canvas.addEventListener('mouseleave', () => { $('readout').textContent = ''; });
+    dark.addEventListener('change', redraw);
+    new ResizeObserver(redraw).observe(canvas);
+    window.addEventListener('hashchange', () => { readHash(); if (state.dataset !== null) showDataset(state.dataset); });
+  }
+
+  function showTab(id) {
+    for (const tab of document.querySelectorAll('nav [role=tab]')) {
+      const mine = tab.getAttribute('aria-controls') === id;
+      tab.setAttribute('aria-selected', String(mine));
+      $(tab.getAttribute('aria-controls')).hidden = !mine;
+    }
+    if (id === 'explorer') redraw();
+  }
+
+  async function main() {
+    readHash();
+    await wasm_bindgen({ module_or_path: inline ? wasmBytes() : wasmUrl });
+    explorer = new wasm_bindgen.Explorer();
+    resolveWasm();
+    wire();
+    // First paint: Fig. 1 from a one-wavelength slice of the demo, made on the spot.
+    const t0 = performance.now();
+    wasm_bindgen.draw_demo_chart(canvas, dark.matches);
+    const ms = performance.now() - t0;
+    status.textContent = `The paper's Fig. 1 on the demo dataset (s solid, p dashed), generated and drawn in wasm in ${ms.toFixed(0)} ms. Generating the full demo dataset…`;
+    document.body.dataset.firstPaintMs = ms.toFixed(0);
+    document.body.dataset.ready = 'true';
+    // The full demo (2.9 M points) in a worker.
+    const w = makeWorker();
+    try {
+      await w.ready;
+      const bytes = await w.call({ op: 'demo' });
+      const handle = addDataset('demo', bytes);
+      if (state.dataset === null) showDataset(handle);
+      if (!state.model) slidersFromData();
+      setView(state.view);
+      document.body.dataset.demo = 'true';
+    } finally {
+      w.terminate();
+    }
+  }
+
+  let resolveWasm;
+  const wasmReady = new Promise((resolve) => { resolveWasm = resolve; });
+  const ready = main();
+  window.specula = {
+    // The wasm module is initialised (the global `wasm_bindgen` is usable).
+    ready: wasmReady,
+    // Resolves when the full demo dataset is open.
+    demo: ready,
+    async openFile(name, bytes) {
+      await wasmReady;
+      const handle = await openBytes(name, bytes);
+      showTab('explorer');
+      return handle;
+    },
+  };
+  ready.catch((error) => {
+    status.textContent = `The explorer failed to start: ${error.message ?? error}`;
+    document.body.dataset.ready = 'error';
+    console.error(error);
+  });
+})();

@@ -73,9 +73,18 @@ mod tests {
         let fig = Figure1::default();
         let curves = figure1_series(&fig.dataset().unwrap(), &fig);
         let labels: Vec<&str> = curves.iter().map(|c| c.label.as_str()).collect();
-        assert_eq!(labels, ["1# s", "1# p", "2# s", "2# p", "3# s", "3# p", "4# s", "4# p"]);
+        assert_eq!(
+            labels,
+            [
+                "1# s", "1# p", "2# s", "2# p", "3# s", "3# p", "4# s", "4# p"
+            ]
+        );
         for c in &curves {
-            assert!(c.points.iter().all(|p| p.0 > 0.0 && p.1 > 0.0 && p.1.is_finite()));
+            assert!(
+                c.points
+                    .iter()
+                    .all(|p| p.0 > 0.0 && p.1 > 0.0 && p.1.is_finite())
+            );
             // θr > 0 of the −88..88 grid at θi = 30°: 2..18 and 42..88 coarse
             // (9 + 24), 20..40 fine (21).
             assert_eq!(c.points.len(), 54, "{}", c.label);

@@ -9,8 +9,7 @@ use serde::{Deserialize, Serialize};
 use specula_analysis::{CurveData, CurveFit, ParameterSpectrum, parameter_spectra};
 use specula_brdf::{Model, ModelParams, Polarization};
 use specula_charts::scenes::{
-    brdf_vs_theta_r, curve_points, family_over_theta_i, nearest, sample_label,
-    theta_r_lambda_cells,
+    brdf_vs_theta_r, curve_points, family_over_theta_i, nearest, sample_label, theta_r_lambda_cells,
 };
 use specula_charts::{
     Axis, CurvesChart, Hover, MapChart, Mark, PolarChart, Series, Theme, color, draw_curves,
@@ -163,7 +162,12 @@ impl Explorer {
             points: e.ds.len(),
             curves: e.ds.curve_count(),
             samples: e.ds.samples().to_vec(),
-            polarizations: e.ds.polarizations_present().iter().map(|p| p.name()).collect(),
+            polarizations: e
+                .ds
+                .polarizations_present()
+                .iter()
+                .map(|p| p.name())
+                .collect(),
             wavelengths_nm: e.ds.wavelengths_nm(),
             theta_i_deg: e.ds.theta_i_values_deg(),
             has_sigma: e.ds.has_sigma(),
@@ -221,11 +225,16 @@ impl Explorer {
     ) -> Result<(Vec<Hover>, Drawn), String> {
         let e = self.entry(view.dataset)?;
         let ds = &e.ds;
-        let theme = if view.dark { Theme::dark(scale) } else { Theme::light(scale) };
+        let theme = if view.dark {
+            Theme::dark(scale)
+        } else {
+            Theme::light(scale)
+        };
         let samples = resolve_samples(ds, &view.samples)?;
         let pols = resolve_pols(ds, &view.pols)?;
         let l = nearest(&ds.wavelengths_nm(), view.lambda_nm).ok_or("the dataset is empty")?;
-        let ti = nearest(&ds.theta_i_values_deg(), view.theta_i_deg).ok_or("the dataset is empty")?;
+        let ti =
+            nearest(&ds.theta_i_values_deg(), view.theta_i_deg).ok_or("the dataset is empty")?;
         let tmin = view.theta_r_min_deg;
         let first = samples.first().copied().ok_or("no sample selected")?;
         let pol = pols.first().copied().ok_or("no analyzer selected")?;
@@ -283,16 +292,36 @@ impl Explorer {
                 hovers = draw_map(root, &theme, &chart)?;
             }
             "fit" => {
-                let chart = fit_chart(ds, &e.fits, first, pol, l, ti, tmin, view.model.as_ref(), &theme)?;
+                let chart = fit_chart(
+                    ds,
+                    &e.fits,
+                    first,
+                    pol,
+                    l,
+                    ti,
+                    tmin,
+                    view.model.as_ref(),
+                    &theme,
+                )?;
                 count(&chart.series);
                 hovers = draw_curves(root, &theme, &chart)?;
             }
             "spectra" => {
-                let chart = spectra_chart(&e.fits, &ds.samples()[first as usize].id, pol, ti, &view.param)?;
+                let chart = spectra_chart(
+                    &e.fits,
+                    &ds.samples()[first as usize].id,
+                    pol,
+                    ti,
+                    &view.param,
+                )?;
                 count(&chart.series);
                 hovers = draw_curves(root, &theme, &chart)?;
             }
-            other => return Err(format!("no view {other:?} (curves, map, family, fit, spectra, polar)")),
+            other => {
+                return Err(format!(
+                    "no view {other:?} (curves, map, family, fit, spectra, polar)"
+                ));
+            }
         }
         Ok((
             hovers,
@@ -321,7 +350,10 @@ fn resolve_samples(ds: &Dataset, ids: &[String]) -> Result<Vec<SampleIdx>, Strin
         return Ok(ds.samples_present());
     }
     ids.iter()
-        .map(|id| ds.sample_by_id(id).ok_or_else(|| format!("no sample {id:?} in the dataset")))
+        .map(|id| {
+            ds.sample_by_id(id)
+                .ok_or_else(|| format!("no sample {id:?} in the dataset"))
+        })
         .collect()
 }
 
@@ -362,7 +394,7 @@ fn model_series(
     Ok(Series {
         label: "model (sliders)".into(),
         color: theme.foreground,
-        mark: Mark::Line,
+        mark: Mark::Dashed,
         points: model_curve(&m, ti, l, pol, tmin),
     })
 }
@@ -392,18 +424,37 @@ fn fit_chart(
     let mut residuals = Vec::new();
     let mut models: Vec<(String, Model)> = fits
         .iter()
-        .filter(|f| &f.id.sample == id && f.id.polarization == pol && f.id.lambda_nm == l && f.id.theta_i_deg == ti)
-        .filter_map(|f| Some((format!("{} (SSE {:.4e})", f.model_name, f.sse()), f.model().ok()?)))
+        .filter(|f| {
+            &f.id.sample == id
+                && f.id.polarization == pol
+                && f.id.lambda_nm == l
+                && f.id.theta_i_deg == ti
+        })
+        .filter_map(|f| {
+            Some((
+                format!("{} (SSE {:.4e})", f.model_name, f.sse()),
+                f.model().ok()?,
+            ))
+        })
         .collect();
     if let Some(p) = slider {
-        models.push(("model (sliders)".into(), Model::new(*p).map_err(|e| e.to_string())?));
+        models.push((
+            "model (sliders)".into(),
+            Model::new(*p).map_err(|e| e.to_string())?,
+        ));
     }
+    let n_fits = models.len() - usize::from(slider.is_some());
     for (k, (label, m)) in models.iter().enumerate() {
-        let c = color(k);
+        let is_slider = k == n_fits;
+        let c = if is_slider {
+            theme.foreground
+        } else {
+            color(k)
+        };
         series.push(Series {
             label: label.clone(),
             color: c,
-            mark: Mark::Line,
+            mark: if is_slider { Mark::Dashed } else { Mark::Line },
             points: model_curve(m, ti, l, pol, tmin),
         });
         let r: Vec<(f64, f64)> = measured
@@ -421,7 +472,11 @@ fn fit_chart(
         });
     }
     let mut chart = CurvesChart::log_brdf_vs_theta_r(
-        format!("{} BRDF^{} and fits — θi = {ti}°, λ = {l} nm", sample_label(ds, s), pol.name()),
+        format!(
+            "{} BRDF^{} and fits — θi = {ti}°, λ = {l} nm",
+            sample_label(ds, s),
+            pol.name()
+        ),
         series,
     );
     chart.x_range = Some((tmin.max(-90.0), 90.0));
@@ -452,7 +507,12 @@ fn spectra_chart(
             label: sp.model.clone(),
             color: c,
             mark: Mark::Line,
-            points: sp.lambda_nm.iter().copied().zip(p.value.iter().copied()).collect(),
+            points: sp
+                .lambda_nm
+                .iter()
+                .copied()
+                .zip(p.value.iter().copied())
+                .collect(),
         });
         let band: Vec<(f64, f64)> = sp
             .lambda_nm
@@ -471,7 +531,10 @@ fn spectra_chart(
         }
     }
     Ok(CurvesChart {
-        title: format!("{param}(λ) — {sample} {}, θi = {ti}° (per-λ fits)", pol.name()),
+        title: format!(
+            "{param}(λ) — {sample} {}, θi = {ti}° (per-λ fits)",
+            pol.name()
+        ),
         x: Axis::new("λ", "nm"),
         y: Axis::new(param, ""),
         log_y: false,
@@ -549,7 +612,9 @@ impl Explorer {
         let backend = CanvasBackend::with_canvas_object(canvas.clone())
             .ok_or_else(|| JsError::new("the canvas has no 2D context"))?;
         let root = backend.into_drawing_area();
-        let (hovers, drawn) = self.draw_on(&root, &view, scale).map_err(|e| JsError::new(&e))?;
+        let (hovers, drawn) = self
+            .draw_on(&root, &view, scale)
+            .map_err(|e| JsError::new(&e))?;
         root.present().map_err(js_error)?;
         self.hovers = hovers;
         self.scale = scale;
@@ -565,7 +630,8 @@ impl Explorer {
         let mut out = String::new();
         {
             let root = SVGBackend::with_string(&mut out, (width, height)).into_drawing_area();
-            self.draw_on(&root, &view, 1.0).map_err(|e| JsError::new(&e))?;
+            self.draw_on(&root, &view, 1.0)
+                .map_err(|e| JsError::new(&e))?;
             root.present().map_err(js_error)?;
         }
         Ok(out)
@@ -588,7 +654,11 @@ impl Explorer {
         match format {
             "csv" => specula_data::csvfmt::write_csv(ds, &mut out),
             "json" => specula_data::json::write_json(ds, &mut out),
-            other => return Err(JsError::new(&format!("no dataset format {other:?} (csv, json)"))),
+            other => {
+                return Err(JsError::new(&format!(
+                    "no dataset format {other:?} (csv, json)"
+                )));
+            }
         }
         .map_err(js_error)?;
         Ok(out)

@@ -64,7 +64,8 @@ pub fn draw_demo_chart(canvas: &HtmlCanvasElement, dark: bool) -> Result<(), JsE
     let scale = fit_backing_store(canvas);
     let fig = Figure1::default();
     let ds = fig.dataset().map_err(|e| JsError::new(&e))?;
-    let chart = specula_charts::CurvesChart::log_brdf_vs_theta_r(fig.title(), figure1_series(&ds, &fig));
+    let chart =
+        specula_charts::CurvesChart::log_brdf_vs_theta_r(fig.title(), figure1_series(&ds, &fig));
     let theme = if dark {
         specula_charts::Theme::dark(scale)
     } else {

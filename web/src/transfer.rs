@@ -70,9 +70,13 @@ pub fn encode(ds: &Dataset, summary: &str) -> Vec<u8> {
 pub fn decode(bytes: &[u8]) -> Result<(Dataset, String), String> {
     let bad = |what: &str| format!("not an explorer dataset transfer: {what}");
     let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| bad("magic"))?;
-    let (len, rest) = rest.split_at_checked(4).ok_or_else(|| bad("truncated header"))?;
+    let (len, rest) = rest
+        .split_at_checked(4)
+        .ok_or_else(|| bad("truncated header"))?;
     let len = u32::from_le_bytes([len[0], len[1], len[2], len[3]]) as usize;
-    let (h, mut rest) = rest.split_at_checked(len).ok_or_else(|| bad("truncated header"))?;
+    let (h, mut rest) = rest
+        .split_at_checked(len)
+        .ok_or_else(|| bad("truncated header"))?;
     let header: Header = serde_json::from_slice(h).map_err(|e| bad(&e.to_string()))?;
     let n = header.n;
     let cols = 6 + usize::from(header.sigma);
@@ -101,7 +105,11 @@ pub fn decode(bytes: &[u8]) -> Result<(Dataset, String), String> {
             1 => Polarization::P,
             _ => Polarization::Unpolarized,
         };
-        let sigma = if header.sigma { Some(at(6, r)).filter(|s| !s.is_nan()) } else { None };
+        let sigma = if header.sigma {
+            Some(at(6, r)).filter(|s| !s.is_nan())
+        } else {
+            None
+        };
         builder
             .push(Point {
                 sample: u16::from_le_bytes([samples_col[2 * r], samples_col[2 * r + 1]]),
@@ -130,7 +138,10 @@ mod tests {
         s.ra_um = Some(0.1);
         let a = b.add_sample(s).unwrap();
         let c = b.add_sample(Sample::new("B")).unwrap();
-        for (i, pol) in [Polarization::S, Polarization::P, Polarization::Unpolarized].into_iter().enumerate() {
+        for (i, pol) in [Polarization::S, Polarization::P, Polarization::Unpolarized]
+            .into_iter()
+            .enumerate()
+        {
             b.push(Point {
                 sample: if i == 1 { c } else { a },
                 theta_i_deg: 30.0,
@@ -148,7 +159,10 @@ mod tests {
         let (back, summary) = decode(&encode(&ds, "2 warnings")).unwrap();
         assert_eq!(summary, "2 warnings");
         assert_eq!(back.samples(), ds.samples());
-        assert_eq!(back.points().collect::<Vec<_>>(), ds.points().collect::<Vec<_>>());
+        assert_eq!(
+            back.points().collect::<Vec<_>>(),
+            ds.points().collect::<Vec<_>>()
+        );
     }
 
     #[test]

@@ -41,12 +41,19 @@ impl ParseOptions {
             Some("json") => Some(Format::Json),
             Some("bsdf") => Some(Format::ZemaxBsdf),
             Some("astm") => Some(Format::Astm),
-            Some(other) => return Err(format!("unknown format {other:?} (csv, columns, json, bsdf, astm)")),
+            Some(other) => {
+                return Err(format!(
+                    "unknown format {other:?} (csv, columns, json, bsdf, astm)"
+                ));
+            }
         };
         let mut opts = ReadOptions::default();
         let c = &mut opts.columns;
         if let Some(m) = self.columns.as_deref().filter(|m| !m.trim().is_empty()) {
-            c.mapping = Some(m.parse::<ColumnMapping>().map_err(|e| format!("column mapping: {e}"))?);
+            c.mapping = Some(
+                m.parse::<ColumnMapping>()
+                    .map_err(|e| format!("column mapping: {e}"))?,
+            );
         }
         c.angle_unit = match self.angle_unit.as_deref() {
             None | Some("" | "deg") => AngleUnit::Degrees,
@@ -77,9 +84,15 @@ pub fn parse_file(name: &str, bytes: &[u8], options: &str) -> Result<Vec<u8>, Js
     } else {
         serde_json::from_str(options).map_err(js_error)?
     };
-    let (format, opts) = o.read_options().map_err(|e| JsError::new(&format!("{name}: {e}")))?;
+    let (format, opts) = o
+        .read_options()
+        .map_err(|e| JsError::new(&format!("{name}: {e}")))?;
     let report = specula_data::read_bytes(bytes, name, format, &opts).map_err(js_error)?;
-    let summary = if report.total_warnings() > 0 { report.summary() } else { String::new() };
+    let summary = if report.total_warnings() > 0 {
+        report.summary()
+    } else {
+        String::new()
+    };
     Ok(crate::transfer::encode(&report.dataset, &summary))
 }
 
@@ -144,7 +157,9 @@ impl FitRequest {
             .map(|m| {
                 ModelSpec::named(m)
                     .map(|s| s.with_normalization(normalization).with_fresnel(fresnel))
-                    .ok_or_else(|| format!("unknown model {m:?} (beckmann, paper-exp, scatmech-exp, ggx, mix)"))
+                    .ok_or_else(|| {
+                        format!("unknown model {m:?} (beckmann, paper-exp, scatmech-exp, ggx, mix)")
+                    })
             })
             .collect::<Result<Vec<_>, _>>()?;
         if specs.is_empty() {
@@ -218,7 +233,12 @@ pub fn fit_batch(curves: &str, request: &str) -> Result<String, JsError> {
 /// # Errors
 /// Bad JSON.
 #[wasm_bindgen]
-pub fn join_comparison(models: &str, curves: &str, n_total: usize, cancelled: bool) -> Result<String, JsError> {
+pub fn join_comparison(
+    models: &str,
+    curves: &str,
+    n_total: usize,
+    cancelled: bool,
+) -> Result<String, JsError> {
     let models: Vec<String> = serde_json::from_str(models).map_err(js_error)?;
     let curves: Vec<CurveComparison> = serde_json::from_str(curves).map_err(js_error)?;
     let n_done = curves.len() * models.len();
@@ -314,10 +334,16 @@ pub fn fits_csv(fits: &str) -> Result<String, JsError> {
         }
     }
     let mut w = csv::Writer::from_writer(Vec::new());
-    let mut header = vec!["sample", "polarization", "lambda_nm", "theta_i_deg", "model"]
-        .into_iter()
-        .map(String::from)
-        .collect::<Vec<_>>();
+    let mut header = vec![
+        "sample",
+        "polarization",
+        "lambda_nm",
+        "theta_i_deg",
+        "model",
+    ]
+    .into_iter()
+    .map(String::from)
+    .collect::<Vec<_>>();
     for n in &names {
         header.push(n.clone());
         header.push(format!("{n}_stderr"));
@@ -335,7 +361,10 @@ pub fn fits_csv(fits: &str) -> Result<String, JsError> {
         for n in &names {
             let p = f.report.params.iter().find(|p| &p.name == n);
             row.push(p.map_or(String::new(), |p| p.value.to_string()));
-            row.push(p.and_then(|p| p.stderr).map_or(String::new(), |e| e.to_string()));
+            row.push(
+                p.and_then(|p| p.stderr)
+                    .map_or(String::new(), |e| e.to_string()),
+            );
         }
         row.extend([
             f.report.sse.to_string(),

@@ -5,7 +5,7 @@ use plotters::coord::Shift;
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::prelude::*;
 
-use crate::{Hover, Mark, Series, Theme, err, fmt_value, linear_range, log_range};
+use crate::{Hover, Mark, Series, Theme, err, fmt_tick, fmt_value, linear_range, log_range};
 
 /// A named axis with its unit: labelled "name (unit)", read out as "name = v unit".
 #[derive(Clone, Debug, PartialEq)]
@@ -152,7 +152,7 @@ pub fn draw_curves<DB: DrawingBackend>(
             .y_label_area_size(theme.px(64.0))
             .build_cartesian_2d(x_range.0..x_range.1, lo..hi)
             .map_err(err)?;
-        mesh(&mut cc, theme, &chart.x, axis, false, |v| fmt_value(*v))?;
+        mesh(&mut cc, theme, &chart.x, axis, false, |v| fmt_tick(*v))?;
         cc.draw_series(LineSeries::new(
             [(x_range.0, 0.0), (x_range.1, 0.0)],
             theme.foreground.mix(0.6).stroke_width(theme.px(1.0)),
@@ -200,7 +200,7 @@ where
         .axis_style(theme.foreground.stroke_width(theme.px(1.0)))
         .bold_line_style(theme.grid.stroke_width(theme.px(1.0)))
         .light_line_style(theme.grid.mix(0.35).stroke_width(theme.px(1.0)))
-        .x_label_formatter(&|v| fmt_value(*v))
+        .x_label_formatter(&|v| fmt_tick(*v))
         .y_label_formatter(&y_fmt)
         .draw()
         .map_err(err)

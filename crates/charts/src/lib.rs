@@ -27,7 +27,7 @@ mod polar;
 pub mod scenes;
 
 pub use curves::{Axis, CurvesChart, draw_curves};
-pub use map::{MapCell, MapChart, cell_edges, draw_colour_bar, draw_map};
+pub use map::{MapCell, MapChart, cell_edges, draw_colour_bar, draw_map, merge_runs};
 pub use polar::{PolarChart, draw_polar, polar_radius};
 
 use plotters::prelude::*;
@@ -224,6 +224,18 @@ pub fn fmt_value(v: f64) -> String {
     }
 }
 
+/// A tick label: at most four decimals, trailing zeros dropped, "0" for values that are
+/// zero to rounding (a tick at −2.2e-16 reads "0"); exponent form outside [1e-3, 1e5).
+pub fn fmt_tick(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && a.is_finite() && !(1e-3..1e5).contains(&a) && a > 1e-12 {
+        return format!("{v:.1e}");
+    }
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.into() }
+}
+
 /// A chart-drawing error as text.
 pub(crate) fn err<E: std::fmt::Display>(e: E) -> String {
     format!("drawing failed: {e}")
@@ -294,6 +306,15 @@ mod tests {
         ];
         assert_eq!(nearest_hover(&t, 7.0, 1.0, 5.0).unwrap().text, "b");
         assert!(nearest_hover(&t, 50.0, 50.0, 5.0).is_none());
+    }
+
+    #[test]
+    fn ticks_drop_trailing_zeros_and_rounding_noise() {
+        assert_eq!(fmt_tick(10.0), "10");
+        assert_eq!(fmt_tick(0.25), "0.25");
+        assert_eq!(fmt_tick(-2.220446049250313e-16), "0");
+        assert_eq!(fmt_tick(-0.4), "-0.4");
+        assert_eq!(fmt_tick(2.5e5), "2.5e5");
     }
 
     #[test]

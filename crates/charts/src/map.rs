@@ -3,7 +3,7 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::{Axis, Hover, Theme, err, fmt_value, viridis};
+use crate::{Axis, Hover, Theme, err, fmt_tick, fmt_value, viridis};
 
 /// One rectangle of the map: x from x0 to x1, y from y0 to y1, value v.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -48,6 +48,42 @@ impl MapChart {
             (lo.min(0.0).max(-3.0), lo.max(0.0) + 1.0)
         }
     }
+}
+
+/// The colour of a value in [0, 1] as one of 256 levels (what a screen shows apart).
+fn colour_level(t: f64) -> u8 {
+    if t.is_finite() {
+        (t.clamp(0.0, 1.0) * 255.0).round() as u8
+    } else {
+        0
+    }
+}
+
+/// Cells sharing a column (same x0, x1), adjoining in y and of the same colour level, drawn
+/// as one rectangle: the same picture with far fewer fills (a smooth spectrum repeats its
+/// colour down a column), which keeps a 241-wavelength map within a frame's budget.
+pub fn merge_runs(cells: &[MapCell], level: impl Fn(f64) -> u8) -> Vec<(MapCell, u8)> {
+    let mut sorted: Vec<(MapCell, u8)> = cells.iter().map(|c| (*c, level(c.v))).collect();
+    sorted.sort_by(|a, b| {
+        (a.0.x0, a.0.x1, a.0.y0)
+            .partial_cmp(&(b.0.x0, b.0.x1, b.0.y0))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let mut out: Vec<(MapCell, u8)> = Vec::with_capacity(sorted.len() / 4 + 1);
+    for (c, l) in sorted {
+        if let Some((last, ll)) = out.last_mut() {
+            if *ll == l
+                && last.x0 == c.x0
+                && last.x1 == c.x1
+                && (last.y1 - c.y0).abs() <= 1e-9 * c.y0.abs().max(1.0)
+            {
+                last.y1 = c.y1;
+                continue;
+            }
+        }
+        out.push((c, l));
+    }
+    out
 }
 
 /// The cell edges of sorted centres `v`: midpoints, and half a step beyond each end.
@@ -116,14 +152,15 @@ pub fn draw_map<DB: DrawingBackend>(
         .label_style(theme.text(12.0))
         .axis_desc_style(theme.text(13.0))
         .axis_style(theme.foreground.stroke_width(theme.px(1.0)))
-        .x_label_formatter(&|v| fmt_value(*v))
-        .y_label_formatter(&|v| fmt_value(*v))
+        .x_label_formatter(&|v| fmt_tick(*v))
+        .y_label_formatter(&|v| fmt_tick(*v))
         .draw()
         .map_err(err)?;
-    cc.draw_series(chart.cells.iter().map(|c| {
+    let runs = merge_runs(&chart.cells, |v| colour_level((v - vmin) / span));
+    cc.draw_series(runs.iter().map(|&(c, level)| {
         Rectangle::new(
             [(c.x0, c.y0), (c.x1, c.y1)],
-            viridis((c.v - vmin) / span).filled(),
+            viridis(f64::from(level) / 255.0).filled(),
         )
     }))
     .map_err(err)?;
@@ -182,7 +219,7 @@ pub fn draw_colour_bar<DB: DrawingBackend>(
         .label_style(theme.text(12.0))
         .axis_desc_style(theme.text(13.0))
         .axis_style(theme.foreground.stroke_width(theme.px(1.0)))
-        .y_label_formatter(&|v| fmt_value(*v))
+        .y_label_formatter(&|v| fmt_tick(*v))
         .draw()
         .map_err(err)?;
     let steps = 128;
@@ -201,6 +238,37 @@ pub fn draw_colour_bar<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn runs_merge_only_same_colour_neighbours_in_a_column() {
+        let c = |x0: f64, y0: f64, v: f64| MapCell {
+            x0,
+            x1: x0 + 1.0,
+            y0,
+            y1: y0 + 1.0,
+            v,
+        };
+        let cells = [
+            c(0.0, 1.0, 0.5),
+            c(0.0, 0.0, 0.5),
+            c(0.0, 2.0, 0.9),
+            c(1.0, 0.0, 0.5),
+            c(0.0, 4.0, 0.9),
+        ];
+        let runs = merge_runs(&cells, |v| colour_level(v));
+        let got: Vec<(f64, f64, f64, u8)> =
+            runs.iter().map(|(m, l)| (m.x0, m.y0, m.y1, *l)).collect();
+        // (0, 0..2) merged; (0, 2..3) another colour; (0, 4..5) not adjoining; (1, 0..1) another column.
+        assert_eq!(
+            got,
+            vec![
+                (0.0, 0.0, 2.0, 128),
+                (0.0, 2.0, 3.0, 230),
+                (0.0, 4.0, 5.0, 230),
+                (1.0, 0.0, 1.0, 128)
+            ]
+        );
+    }
 
     #[test]
     fn edges_are_midpoints_and_half_steps() {

@@ -149,6 +149,7 @@ pub struct FitReport {
     /// Sum of squared (weighted) residuals `χ²`.
     pub sse: f64,
     /// `χ²/(N − k)`.
+    #[serde(deserialize_with = "null_as_nan")]
     pub reduced_chi_square: f64,
     /// `sqrt(χ²/N)`.
     pub rmse: f64,
@@ -156,13 +157,17 @@ pub struct FitReport {
     /// and they are not constant.
     pub r_squared: Option<f64>,
     /// Akaike information criterion.
+    #[serde(deserialize_with = "null_as_nan")]
     pub aic: f64,
     /// Bayesian information criterion.
+    #[serde(deserialize_with = "null_as_nan")]
     pub bic: f64,
     /// Covariance of the free parameters (`k × k`, rows in the order of the
     /// free parameters in `params`). Always `Some` in an `Ok` report.
+    #[serde(deserialize_with = "matrix_null_as_nan")]
     pub covariance: Option<Vec<Vec<f64>>>,
     /// Correlation matrix, same layout. Always `Some` in an `Ok` report.
+    #[serde(deserialize_with = "matrix_null_as_nan")]
     pub correlation: Option<Vec<Vec<f64>>>,
     /// Whether the covariance was scaled by `χ²/(N − k)`.
     pub scale_covar: bool,
@@ -180,6 +185,25 @@ pub struct FitReport {
     pub termination: Termination,
     /// Multi-start summary, if multi-start was used.
     pub multistart: Option<MultiStartSummary>,
+}
+
+/// JSON has no NaN or infinity: serde_json writes them as `null`. Reading a report back
+/// (the explorer's workers hand reports to the page as JSON) turns `null` into NaN again,
+/// so a report with a singular covariance entry or an infinite χ²/(N − k) round-trips.
+fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// [`null_as_nan`] for every entry of a matrix.
+fn matrix_null_as_nan<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<Vec<Vec<f64>>>, D::Error> {
+    let m = Option::<Vec<Vec<Option<f64>>>>::deserialize(d)?;
+    Ok(m.map(|rows| {
+        rows.into_iter()
+            .map(|r| r.into_iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+            .collect()
+    }))
 }
 
 impl FitReport {

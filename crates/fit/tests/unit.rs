@@ -632,6 +632,29 @@ fn report_display_has_lmfit_sections() {
 }
 
 #[test]
+fn non_finite_report_values_round_trip_through_json_null() {
+    let mut r = misra1a_report();
+    r.reduced_chi_square = f64::INFINITY;
+    r.covariance.as_mut().unwrap()[0][1] = f64::NAN;
+    r.correlation.as_mut().unwrap()[1][0] = f64::NAN;
+    let json = serde_json::to_string(&r).unwrap();
+    assert!(
+        json.contains("\"reduced_chi_square\":null"),
+        "JSON has no infinity"
+    );
+    let back: FitReport = serde_json::from_str(&json).unwrap();
+    // null reads back as NaN (JSON cannot tell NaN from ±∞).
+    assert!(back.reduced_chi_square.is_nan());
+    assert!(back.covariance.as_ref().unwrap()[0][1].is_nan());
+    assert!(back.correlation.as_ref().unwrap()[1][0].is_nan());
+    assert_eq!(
+        back.covariance.as_ref().unwrap()[0][0],
+        r.covariance.as_ref().unwrap()[0][0]
+    );
+    assert_eq!(back.sse, r.sse);
+}
+
+#[test]
 fn report_json_round_trip() {
     let mut r = misra1a_report();
     let json = serde_json::to_string_pretty(&r).unwrap();

@@ -1,0 +1,54 @@
+// The explorer's worker: one wasm instance that parses files, generates the demo dataset
+// and fits batches of curves, so the page never blocks. Everything computed is Rust
+// (web/src/work.rs); this file only passes messages.
+//
+// In: {type: 'init', wasm: ArrayBuffer | undefined, url: string | undefined}, then
+//     {id, op: 'parse', name, bytes, options} | {id, op: 'demo'} | {id, op: 'fit', curves, request}.
+// Out: {type: 'ready'} | {type: 'failed', error}, then {id, ok: true, result} | {id, ok: false, error}.
+// Dataset results are transferred (an ArrayBuffer), not copied.
+/* global wasm_bindgen, importScripts */
+'use strict';
+
+if (typeof wasm_bindgen === 'undefined') {
+  importScripts('pkg/specula_web.js');
+}
+
+let ready = null;
+
+function run(msg) {
+  switch (msg.op) {
+    case 'parse': {
+      const out = wasm_bindgen.parse_file(msg.name, new Uint8Array(msg.bytes), msg.options || '{}');
+      return { value: out.buffer, transfer: [out.buffer] };
+    }
+    case 'demo': {
+      const out = wasm_bindgen.generate_demo();
+      return { value: out.buffer, transfer: [out.buffer] };
+    }
+    case 'fit':
+      return { value: wasm_bindgen.fit_batch(msg.curves, msg.request), transfer: [] };
+    default:
+      throw new Error(`unknown operation ${msg.op}`);
+  }
+}
+
+self.onmessage = async (event) => {
+  const msg = event.data;
+  if (msg.type === 'init') {
+    ready = wasm_bindgen({ module_or_path: msg.wasm ?? msg.url });
+    try {
+      await ready;
+      self.postMessage({ type: 'ready' });
+    } catch (error) {
+      self.postMessage({ type: 'failed', error: String(error) });
+    }
+    return;
+  }
+  await ready;
+  try {
+    const { value, transfer } = run(msg);
+    self.postMessage({ id: msg.id, ok: true, result: value }, transfer);
+  } catch (error) {
+    self.postMessage({ id: msg.id, ok: false, error: error?.message ?? String(error) });
+  }
+};
