@@ -1,7 +1,12 @@
 //! Serving the page: from a directory (development: the repository root),
 //! or from the copy embedded in the binary (`cargo xtask dist`: the
 //! `embed-site` feature with `SPECULA_SITE_DIR` set at build time), so a lab
-//! PC needs one file. Either way only `/`, `/index.html` and `/web/…` exist.
+//! PC needs one file. Either way only `/`, `/index.html`, `/sw.js` and
+//! `/web/…` exist.
+//!
+//! `/sw.js` is `web/sw.js`, the page's service worker (offline use), served
+//! at the root because a worker's scope cannot reach above the directory its
+//! script is served from: from `/web/sw.js` it could not control `/`.
 
 use crate::AppState;
 use crate::config::Site;
@@ -12,6 +17,9 @@ use tower_http::services::{ServeDir, ServeFile};
 /// Whether this binary carries the page.
 pub const EMBEDDED: bool = cfg!(feature = "embed-site");
 
+/// The service worker's file in the site, served at `/sw.js`.
+pub const SERVICE_WORKER: &str = "web/sw.js";
+
 /// The page's routes for `site`.
 pub fn routes(site: &Site) -> Router<Arc<AppState>> {
     match site {
@@ -20,6 +28,7 @@ pub fn routes(site: &Site) -> Router<Arc<AppState>> {
             Router::new()
                 .route_service("/", ServeFile::new(&index))
                 .route_service("/index.html", ServeFile::new(&index))
+                .route_service("/sw.js", ServeFile::new(root.join(SERVICE_WORKER)))
                 .nest_service("/web", ServeDir::new(root.join("web")))
         }
         Site::Embedded => embedded::routes(),
@@ -57,6 +66,7 @@ mod embedded {
         Router::new()
             .route("/", get(|| async { file("index.html") }))
             .route("/index.html", get(|| async { file("index.html") }))
+            .route("/sw.js", get(|| async { file(super::SERVICE_WORKER) }))
             .route(
                 "/web/{*path}",
                 get(|Path(path): Path<String>| async move { file(&format!("web/{path}")) }),

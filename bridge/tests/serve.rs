@@ -59,7 +59,24 @@ async fn web_assets_are_served_with_their_types() {
     let (status, content_type, body) = get("/web/app.js").await;
     assert_eq!(status, StatusCode::OK);
     assert!(content_type.contains("javascript"), "{content_type}");
-    assert!(body.contains("import"), "app.js is the page's module");
+    assert_eq!(
+        body,
+        std::fs::read_to_string(repo_root().join("web/app.js")).unwrap()
+    );
+    let (status, content_type, _) = get("/web/style.css").await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(content_type.starts_with("text/css"), "{content_type}");
+}
+
+#[tokio::test]
+async fn the_service_worker_is_served_at_the_root_to_control_the_whole_page() {
+    let (status, content_type, body) = get("/sw.js").await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(content_type.contains("javascript"), "{content_type}");
+    assert_eq!(
+        body,
+        std::fs::read_to_string(repo_root().join("web/sw.js")).unwrap()
+    );
 }
 
 #[tokio::test]

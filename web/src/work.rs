@@ -198,9 +198,18 @@ struct BatchResult {
 /// Bad JSON or a bad request.
 #[wasm_bindgen]
 pub fn fit_batch(curves: &str, request: &str) -> Result<String, JsError> {
+    fit_batch_native(curves, request).map_err(|e| JsError::new(&e))
+}
+
+/// [`fit_batch`] with a plain error (native tests and benches call it).
+///
+/// # Errors
+/// Bad JSON or a bad request.
+pub fn fit_batch_native(curves: &str, request: &str) -> Result<String, String> {
+    let js_error = |e: serde_json::Error| e.to_string();
     let curves: Vec<CurveData> = serde_json::from_str(curves).map_err(js_error)?;
     let request: FitRequest = serde_json::from_str(request).map_err(js_error)?;
-    let (specs, cfg) = request.resolve().map_err(|e| JsError::new(&e))?;
+    let (specs, cfg) = request.resolve()?;
     let out = fit_curves_models(&curves, &specs, &cfg, &BatchControl::none());
     let comparison = comparison_from_fits(&curves, &specs, &out);
     let k = specs.len();

@@ -5,7 +5,8 @@
 //! cargo xtask serve [--port N]   build the explorer and serve it with the bridge
 //! cargo xtask test               install what is missing, then run every test stage
 //! cargo xtask bench              run the benchmarks
-//! cargo xtask dist               dist/specula-bridge, the page embedded
+//! cargo xtask dist               dist/specula-bridge, the page embedded, and
+//!                                dist/specula-explorer.html, the page as one file
 //! ```
 
 mod stages;
@@ -109,11 +110,34 @@ fn bench(root: &Path) -> Result {
 
 /// `cargo xtask dist`: `dist/specula-bridge`, one release binary with the
 /// page (index.html, the scripts, styles and the wasm bundle) embedded, so a
-/// lab PC needs that one file. Returns the binary's path.
+/// lab PC needs that one file; and `dist/specula-explorer.html`, the explorer
+/// as one self-contained HTML file that works opened from disk.
 fn dist(root: &Path) -> Result {
-    dist_bridge(root).map(drop)
+    dist_bridge(root)?;
+    dist_single_file(root).map(drop)
 }
 
+/// `dist/specula-explorer.html` from the `web/pkg/` that [`dist_bridge`]
+/// built (see [`web::write_single_file`]). Returns its path.
+pub(crate) fn dist_single_file(root: &Path) -> Result<PathBuf> {
+    let out = root.join("dist").join("specula-explorer.html");
+    let size = web::write_single_file(root, &out)?;
+    println!(
+        "xtask: {} ({size} bytes; budget {})",
+        out.display(),
+        web::SINGLE_FILE_BUDGET
+    );
+    if size > web::SINGLE_FILE_BUDGET {
+        return Err(format!(
+            "{} is {size} bytes, over its budget of {} bytes",
+            out.display(),
+            web::SINGLE_FILE_BUDGET
+        ));
+    }
+    Ok(out)
+}
+
+/// `dist/specula-bridge` (see [`dist`]). Returns the binary's path.
 pub(crate) fn dist_bridge(root: &Path) -> Result<PathBuf> {
     tools::ensure_wasm_toolchain(root)?;
     web::build_pkg(root, web::Profile::Release)?;

@@ -251,7 +251,7 @@ pub fn test(root: &Path) -> Result {
 
     announce(
         "dist",
-        "cargo xtask dist, then the one-file bridge serves its embedded page",
+        "cargo xtask dist, then the one-file bridge serves its embedded page and the single-file explorer is self-contained",
     );
     match dist_smoke(root) {
         Ok(counts) => {
@@ -350,8 +350,59 @@ fn dist_smoke(root: &Path) -> Result<Counts> {
         let (status, _) = http_get(&bridge.url, path)?;
         check(&format!("GET {path} is 404 (got {status})"), status == 404);
     }
+    // The service worker, at the root so that it controls the whole page,
+    // carries the staged site's content hash as its cache version.
+    let staged_sw = std::fs::read(site.join(web::SERVICE_WORKER))
+        .map_err(|e| format!("{}: {e}", web::SERVICE_WORKER))?;
+    let version = web::site_version(&site)?;
+    check(
+        &format!("the staged {} has VERSION {version}", web::SERVICE_WORKER),
+        String::from_utf8_lossy(&staged_sw).contains(&format!("const VERSION = '{version}';")),
+    );
+    let got = http_get(&bridge.url, "/sw.js")?;
+    check(
+        &format!("GET /sw.js is the embedded {}", web::SERVICE_WORKER),
+        got == (200, staged_sw),
+    );
     drop(bridge);
     let _ = std::fs::remove_dir_all(&cwd);
+
+    // The single-file explorer: written, self-contained, within budget.
+    let written = crate::dist_single_file(root);
+    if let Err(e) = &written {
+        println!("xtask: {e}");
+    }
+    check("dist/specula-explorer.html is written", written.is_ok());
+    let single = root.join("dist").join("specula-explorer.html");
+    match std::fs::read_to_string(&single) {
+        Ok(html) => {
+            let problems = web::single_file_problems(&html);
+            check(
+                &format!(
+                    "the single file has no src/href to other files ({})",
+                    if problems.is_empty() {
+                        "none".to_string()
+                    } else {
+                        problems.join("; ")
+                    }
+                ),
+                problems.is_empty(),
+            );
+            check(
+                "the single file defines SPECULA_INLINE and leaves out offline.js",
+                html.contains("window.SPECULA_INLINE = {") && !html.contains("web/offline.js"),
+            );
+            let size = html.len() as u64;
+            check(
+                &format!(
+                    "the single file is {size} bytes, within its budget of {}",
+                    web::SINGLE_FILE_BUDGET
+                ),
+                size <= web::SINGLE_FILE_BUDGET,
+            );
+        }
+        Err(e) => check(&format!("{}: {e}", single.display()), false),
+    }
     Ok(counts)
 }
 
@@ -443,6 +494,16 @@ impl Drop for Bridge {
 
 fn e2e(root: &Path) -> Result<(bool, Counts)> {
     web::build_pkg(root, web::Profile::Release)?;
+    // The single-file explorer, for the test that opens it from file://.
+    let single = web::target_dir(root)
+        .join("e2e-single")
+        .join("specula-explorer.html");
+    // A failure here fails that test (the file is missing), not the stage.
+    let _ = std::fs::remove_file(&single);
+    match web::write_single_file(root, &single) {
+        Ok(size) => println!("xtask: {} ({size} bytes)", single.display()),
+        Err(e) => eprintln!("xtask: the single-file explorer: {e}"),
+    }
     let binary = web::build_bridge(root, web::Profile::Debug)?;
     let bridge = Bridge::start_dev(&binary, root)?;
     let tests_dir = root.join("tests");
@@ -465,6 +526,7 @@ fn e2e(root: &Path) -> Result<(bool, Counts)> {
             "SPECULA_E2E_OUT",
             web::target_dir(root).join("e2e").display().to_string(),
         ),
+        ("SPECULA_SINGLE_FILE", single.display().to_string()),
     ];
     let result = run_counted(&tests_dir, "node", &args, &envs, parse_tap);
     drop(bridge);
