@@ -134,8 +134,10 @@
     });
   }
 
-  function say(text) {
+  // The message line: errors (the default) in the alert colour, news plainly.
+  function say(text, kind = 'error') {
     message.textContent = text;
+    message.dataset.kind = kind;
   }
 
   // ---- drawing --------------------------------------------------------------------------
@@ -213,7 +215,7 @@
     const summary = JSON.parse(explorer.summary(handle));
     sets.set(handle, summary);
     $('dataset').append(new Option(`${name} (${summary.points.toLocaleString()} points)`, handle));
-    if (summary.warnings) say(`${name}: ${summary.warnings}`);
+    if (summary.warnings) say(`${name}: ${summary.warnings}`, 'warning');
     return handle;
   }
 
@@ -240,7 +242,7 @@
       await w.ready;
       const encoded = await w.call({ op: 'parse', name, bytes, options: readOptions() }, [bytes.buffer ?? bytes]);
       const handle = addDataset(name, encoded);
-      say(sets.get(handle).warnings ? `${name}: ${sets.get(handle).warnings}` : `${name} opened.`);
+      say(sets.get(handle).warnings ? `${name}: ${sets.get(handle).warnings}` : `${name} opened.`, sets.get(handle).warnings ? 'warning' : 'info');
       showDataset(handle);
       return handle;
     } catch (error) {
@@ -533,9 +535,6 @@
 
   // ---- wiring -------------------------------------------------------------------------------
   function wire() {
-    for (const tab of document.querySelectorAll('nav [role=tab]')) {
-      tab.addEventListener('click', () => showTab(tab.getAttribute('aria-controls')));
-    }
     for (const b of document.querySelectorAll('[data-view]')) b.addEventListener('click', () => setView(b.dataset.view));
     for (const b of document.querySelectorAll('[data-export]')) b.addEventListener('click', () => exportAs(b.dataset.export));
     $('param').addEventListener('change', () => { state.param = $('param').value; redraw(); });
@@ -577,7 +576,12 @@
       tab.setAttribute('aria-selected', String(mine));
       $(tab.getAttribute('aria-controls')).hidden = !mine;
     }
-    if (id === 'explorer') redraw();
+    if (id === 'explorer' && explorer) redraw();
+  }
+
+  // The tabs work before (and without) wasm: the Lab view needs no explorer.
+  for (const tab of document.querySelectorAll('nav [role=tab]')) {
+    tab.addEventListener('click', () => showTab(tab.getAttribute('aria-controls')));
   }
 
   async function main() {

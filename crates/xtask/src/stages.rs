@@ -504,6 +504,7 @@ fn e2e(root: &Path) -> Result<(bool, Counts)> {
         Ok(size) => println!("xtask: {} ({size} bytes)", single.display()),
         Err(e) => eprintln!("xtask: the single-file explorer: {e}"),
     }
+    let cli = web::build_cli(root, web::Profile::Debug)?;
     let binary = web::build_bridge(root, web::Profile::Debug)?;
     let bridge = Bridge::start_dev(&binary, root)?;
     let tests_dir = root.join("tests");
@@ -527,6 +528,8 @@ fn e2e(root: &Path) -> Result<(bool, Counts)> {
             web::target_dir(root).join("e2e").display().to_string(),
         ),
         ("SPECULA_SINGLE_FILE", single.display().to_string()),
+        ("SPECULA_CLI", cli.display().to_string()),
+        ("SPECULA_BRIDGE", binary.display().to_string()),
     ];
     let result = run_counted(&tests_dir, "node", &args, &envs, parse_tap);
     drop(bridge);

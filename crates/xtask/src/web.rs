@@ -83,6 +83,15 @@ pub fn build_pkg(root: &Path, profile: Profile) -> Result {
     }
 }
 
+/// Builds the `specula` CLI and returns the path of the binary (the browser tests compare
+/// the page's fits with `specula fit --json`).
+pub fn build_cli(root: &Path, profile: Profile) -> Result<PathBuf> {
+    let mut args = vec!["build", "-p", "specula-cli", "--bin", "specula"];
+    args.extend(profile.flag());
+    cargo(root, &args)?;
+    Ok(target_dir(root).join(profile.dir()).join("specula"))
+}
+
 /// Builds `specula-bridge` and returns the path of the binary.
 pub fn build_bridge(root: &Path, profile: Profile) -> Result<PathBuf> {
     let mut args = vec!["build", "-p", "specula-bridge", "--bin", "specula-bridge"];

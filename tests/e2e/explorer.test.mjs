@@ -1,0 +1,180 @@
+// The explorer end to end in real Chromium: the demo opens, a file uploaded through the
+// file input is fitted in a worker and gives the same SSE as `specula fit --json` on that
+// file, a malformed file shows where it is wrong and the page keeps working, the sliders
+// move the model curve, every export downloads a file of its type, and the URL hash
+// restores the view.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { execFileSync } from 'node:child_process';
+import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { baseUrl, launch, openPage, canvasStats, screenshotPath } from './browser.mjs';
+
+const cli = process.env.SPECULA_CLI ?? new URL('../../target/debug/specula', import.meta.url).pathname;
+const work = mkdtempSync(join(tmpdir(), 'specula-explorer-'));
+let browser;
+
+before(async () => {
+  browser = await launch();
+});
+after(async () => {
+  await browser?.close();
+});
+
+async function openExplorer(options = {}) {
+  const opened = await openPage(browser, { viewport: { width: 1200, height: 900 }, acceptDownloads: true, ...options });
+  const t0 = Date.now();
+  await opened.page.goto(options.url ?? baseUrl);
+  await opened.page.waitForFunction(() => document.body.dataset.ready, null, { timeout: 20000 });
+  opened.readyMs = Date.now() - t0;
+  await opened.page.waitForFunction(() => document.body.dataset.demo, null, { timeout: 60000 });
+  return opened;
+}
+
+async function upload(page, path) {
+  const before = await page.$$eval('#dataset option', (o) => o.length);
+  await page.setInputFiles('#file', path);
+  await page.waitForFunction(
+    (n) => document.querySelectorAll('#dataset option').length > n || /Cannot open/.test(document.getElementById('message').textContent),
+    before,
+    { timeout: 30000 },
+  );
+}
+
+async function fitAndWait(page, button = '#fit') {
+  await page.click(button);
+  await page.waitForFunction(
+    () => !document.getElementById('fit').disabled && /fits, \d+ failed|failed:/.test(document.getElementById('fit-status').textContent),
+    null,
+    { timeout: 120000 },
+  );
+}
+
+test('the demo opens and every view draws', async () => {
+  const { context, page, errors, readyMs } = await openExplorer();
+  assert.ok(readyMs < 10000, `first chart in ${readyMs} ms`);
+  assert.match(await page.$eval('#dataset option', (o) => o.textContent), /demo \(2,878,504 points\)/);
+  for (const v of ['curves', 'map', 'family', 'polar']) {
+    await page.click(`[data-view=${v}]`);
+    await page.waitForFunction((k) => location.hash.includes(`view=${k}`), v);
+    await page.waitForTimeout(200);
+    const stats = await canvasStats(page, '#chart-brdf');
+    assert.ok(stats.colours > 20, `${v}: ${stats.colours} colours`);
+    await page.screenshot({ path: screenshotPath(`explorer-${v}`) });
+  }
+  // The hover read-out names the value under the pointer.
+  await page.click('[data-view=curves]');
+  const box = await page.$eval('#chart-brdf', (c) => { const r = c.getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; });
+  let readout = '';
+  for (let i = 0; i < 60 && !readout; i += 1) {
+    await page.mouse.move(box[0] + box[2] * (0.1 + 0.8 * (i / 60)), box[1] + box[3] * 0.5);
+    readout = await page.textContent('#readout');
+  }
+  assert.match(readout, /θr = .*BRDF = .* sr⁻¹/);
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('an uploaded CSV fits to the SSE of `specula fit --json`', async () => {
+  const csv = join(work, 'demo-4.csv');
+  execFileSync(cli, ['demo', '--out', csv, '--samples', '4#', '--wavelengths', '1550', '--theta-i', '30']);
+  const native = JSON.parse(execFileSync(cli, [
+    'fit', csv, '--sample', '4#', '--pol', 's', '--wavelength', '1550', '--theta-i', '30',
+    '--distribution', 'beckmann', '--json',
+  ]).toString());
+  const want = native.fits[0].report.sse;
+
+  const { context, page, errors } = await openExplorer();
+  await upload(page, csv);
+  assert.match(await page.textContent('#message'), /demo-4\.csv opened/);
+  assert.match(await page.$eval('#dataset', (s) => s.selectedOptions[0].textContent), /demo-4\.csv/);
+  await page.uncheck('input[name=model][value=paper-exp]');
+  await fitAndWait(page);
+  const got = Number(await page.$eval('#results td.stats', (td) => td.dataset.sse));
+  assert.ok(Math.abs(got - want) / want <= 1e-9, `page SSE ${got}, CLI SSE ${want}`);
+  assert.match(await page.textContent('#results caption'), /4# s, λ 1550 nm, θi 30° — beckmann/);
+
+  // The sliders move the model curve.
+  await page.click('[data-view=fit]');
+  await page.waitForTimeout(200);
+  const before = await page.$eval('#chart-brdf', (c) => c.toDataURL());
+  const slider = await page.$('#sliders input[data-param=m]');
+  await slider.focus();
+  for (let i = 0; i < 40; i += 1) await page.keyboard.press('ArrowRight');
+  await page.waitForTimeout(200);
+  const after = await page.$eval('#chart-brdf', (c) => c.toDataURL());
+  assert.notEqual(after, before, 'dragging m redraws the model');
+  const drawMs = Number(await page.$eval('#chart-brdf', (c) => c.dataset.drawMs));
+  assert.ok(drawMs < 100, `a slider redraw takes ${drawMs} ms`);
+  await page.screenshot({ path: screenshotPath('explorer-fit'), fullPage: true });
+
+  // Every export downloads a file of its type.
+  const expect = {
+    'fits-json': [/\.json$/, (t) => JSON.parse(t).fits[0].report.sse === got],
+    'fits-csv': [/\.csv$/, (t) => t.startsWith('sample,polarization,lambda_nm,theta_i_deg,model')],
+    png: [/\.png$/, (t, b) => b.subarray(1, 4).toString() === 'PNG'],
+    svg: [/\.svg$/, (t) => t.startsWith('<svg')],
+    bsdf: [/\.bsdf$/, (t) => /AngleOfIncidence/.test(t) && /DataBegin/.test(t)],
+    csv: [/\.csv$/, (t) => t.includes('theta_r_deg')],
+    json: [/\.json$/, (t) => JSON.parse(t) !== null],
+  };
+  for (const [kind, [name, check]] of Object.entries(expect)) {
+    const [download] = await Promise.all([page.waitForEvent('download'), page.click(`[data-export=${kind}]`)]);
+    assert.match(download.suggestedFilename(), name, kind);
+    const path = join(work, download.suggestedFilename());
+    await download.saveAs(path);
+    const bytes = readFileSync(path);
+    assert.ok(check(bytes.toString(), bytes), `${kind}: ${download.suggestedFilename()} has the right content`);
+  }
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('a malformed file shows its line and the page keeps working', async () => {
+  const bad = join(work, 'bad.csv');
+  writeFileSync(bad, 'sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr\nA,30,0,10,180,1550,s,0.5\nA,30,0,abc,180,1550,s,0.5\n');
+  const { context, page, errors } = await openExplorer();
+  await upload(page, bad);
+  const msg = await page.textContent('#message');
+  assert.match(msg, /bad\.csv:3:4: field "theta_r_deg": expected a number, found "abc"/);
+  // The demo stays loaded and drawn.
+  assert.equal(await page.$$eval('#dataset option', (o) => o.length), 1);
+  await page.click('[data-view=family]');
+  await page.waitForTimeout(200);
+  assert.match(await page.textContent('#status'), /^demo: 15 series/);
+  await page.screenshot({ path: screenshotPath('explorer-malformed') });
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('the URL hash restores the view on reload', async () => {
+  const url = new URL(baseUrl);
+  url.hash = 'view=map&samples=2%23&pols=p&lambda=2000&theta_i=45';
+  const { context, page, errors } = await openExplorer({ url: url.href });
+  await page.waitForTimeout(300);
+  assert.match(await page.textContent('#status'), /θi = 45°, λ = 2000 nm/);
+  assert.equal(await page.$eval('[data-view=map]', (b) => b.getAttribute('aria-selected')), 'true');
+  assert.deepEqual(await page.$$eval('#samples input:checked', (b) => b.map((x) => x.value)), ['2#']);
+  await page.reload();
+  await page.waitForFunction(() => document.body.dataset.demo, null, { timeout: 60000 });
+  await page.waitForTimeout(300);
+  assert.match(await page.textContent('#status'), /θi = 45°, λ = 2000 nm/);
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('Compare all ranks the models per sample', async () => {
+  const { context, page, errors } = await openExplorer();
+  await fitAndWait(page, '#compare');
+  const rows = await page.$$eval('#comparison tr', (r) => r.map((x) => x.textContent));
+  assert.equal(rows.length, 5, rows.join('\n'));
+  const best = await page.$$eval('#comparison td:last-child', (t) => t.map((x) => x.textContent));
+  assert.equal(best.length, 4);
+  for (const b of best) assert.match(b, /beckmann|paper-exp/);
+  const ms = Number(await page.$eval('#fit-status', (s) => s.dataset.ms));
+  console.log(`# Compare all (4 samples × 2 analyzers × 241 λ × 2 models at θi = 30°): ${ms} ms`);
+  await page.screenshot({ path: screenshotPath('explorer-compare'), fullPage: true });
+  assert.deepEqual(errors, []);
+  await context.close();
+});

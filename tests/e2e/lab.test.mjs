@@ -1,0 +1,404 @@
+// The Lab view end to end: real Chromium, the real bridge with the simulator
+// on a pty. Most tests use the bridge `cargo xtask test` started
+// (SPECULA_URL); the restart test starts (and kills) its own.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { existsSync, mkdtempSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { createInterface } from 'node:readline';
+import { baseUrl, launch, openPage, canvasStats, screenshotPath } from './browser.mjs';
+
+const repoRoot = new URL('../../', import.meta.url).pathname;
+const bridgeBinary = process.env.SPECULA_BRIDGE ??
+  join(process.env.CARGO_TARGET_DIR ?? join(repoRoot, 'target'), 'debug', 'specula-bridge');
+
+let browser;
+before(async () => {
+  browser = await launch();
+});
+after(async () => {
+  await browser?.close();
+});
+
+// Errors the page may log that are not the Lab view's fault: a WebSocket to a
+// bridge that was killed on purpose.
+function realErrors(errors) {
+  return errors.filter((e) => !/WebSocket connection to .* failed|ERR_CONNECTION_REFUSED/.test(e));
+}
+
+async function snapshot(page) {
+  return page.evaluate(() => window.speculaLab.snapshot());
+}
+
+// Opens the page, shows the Lab tab and waits for the bridge's welcome.
+async function openLab(url = baseUrl, options = {}) {
+  const opened = await openPage(browser, { viewport: { width: 1280, height: 1700 }, ...options });
+  const { page } = opened;
+  const response = await page.goto(url);
+  assert.equal(response.status(), 200);
+  await showLab(page);
+  return opened;
+}
+
+async function showLab(page) {
+  await showLabTab(page);
+  await page.waitForFunction(() => window.speculaLab?.snapshot().connected, null, { timeout: 15000 });
+}
+
+async function showLabTab(page) {
+  // The explorer (app.js) wires the tabs once its wasm module is up: click
+  // until the Lab view shows.
+  for (let i = 0; i < 60; i++) {
+    await page.click('#tab-lab');
+    if (!(await page.$eval('#lab', (el) => el.hidden))) break;
+    await page.waitForTimeout(500);
+  }
+  assert.equal(await page.$eval('#lab', (el) => el.hidden), false, 'the Lab tab shows the Lab view');
+}
+
+async function ensureControl(page) {
+  const s = await snapshot(page);
+  if (s.controller !== s.clientId) {
+    await page.click('#lab-take-control');
+  }
+  await page.waitForFunction(() => {
+    const s = window.speculaLab.snapshot();
+    return s.controller === s.clientId;
+  });
+  await page.waitForSelector('#lab-role[data-role="controller"]');
+}
+
+// A small in-plane plan: λ 1550 nm, θi 30°, θr min..max in `step`° steps, s
+// then p (the analyzer is the slow loop, so it changes once).
+async function fillSmallPlan(page, { name, min, max, step = 2, integration = 10 }) {
+  await page.selectOption('#lab-preset', 'quick');
+  await page.click('#lab-apply-preset');
+  await page.fill('#lab-plan-name', name);
+  await page.fill('#lab-plan-sample', '3#');
+  await page.fill('#lab-plan-lambda', '1550');
+  await page.fill('#lab-plan-theta-i', '30');
+  await page.fill('#lab-plan-tr-min', String(min));
+  await page.fill('#lab-plan-tr-max', String(max));
+  await page.fill('#lab-plan-tr-coarse', String(step));
+  await page.fill('#lab-plan-tr-fine', '1');
+  await page.fill('#lab-plan-tr-half', '0');
+  await page.fill('#lab-plan-order', 'polarization, theta_i, phi_i, theta_r, wavelength');
+  await page.fill('#lab-plan-integration', String(integration));
+  const n = (Math.floor((max - min) / step) + 1) * 2;
+  // The page's own count, then the bridge's estimate with this instrument.
+  await page.waitForFunction((n) => {
+    const e = document.getElementById('lab-estimate');
+    return e.dataset.points === String(n) && /about/.test(e.textContent);
+  }, n, { timeout: 10000 });
+  return n;
+}
+
+// Starts the plan in the form and waits until the page shows that scan running.
+async function startScan(page, name) {
+  await page.click('#lab-start');
+  await page.waitForFunction((name) => {
+    const s = window.speculaLab.snapshot().shown;
+    return s && s.state === 'running' && document.getElementById('lab-scan-title').textContent.startsWith(name);
+  }, name, { timeout: 15000 });
+  return (await snapshot(page)).shown.id;
+}
+
+async function waitForState(page, state, timeout = 60000) {
+  await page.waitForFunction((st) => window.speculaLab.snapshot().shown?.state === st, state, { timeout });
+}
+
+async function waitForPoints(page, n, timeout = 60000) {
+  await page.waitForFunction((n) => (window.speculaLab.snapshot().shown?.have ?? 0) >= n, n, { timeout });
+}
+
+function assertComplete(shown, total) {
+  assert.equal(shown.total, total);
+  assert.equal(shown.have, total, 'every point of the plan is in the page');
+  assert.deepEqual(shown.seqs, [...Array(total).keys()], 'seq 0..total-1, each once');
+}
+
+test('a small scan from the page: estimate, the plot grows, pause and resume, completes', async () => {
+  const { context, page, errors } = await openLab();
+  await ensureControl(page);
+  const total = await fillSmallPlan(page, { name: 'lab e2e small', min: 10, max: 50, step: 2 });
+  assert.equal(total, 42);
+  assert.match(await page.textContent('#lab-estimate'), /^42 points · about /);
+
+  await startScan(page, 'lab e2e small');
+
+  // The chart grows as points arrive.
+  await page.waitForFunction(() => Number(document.getElementById('lab-chart').dataset.points || 0) >= 3, null, { timeout: 30000 });
+  const early = Number(await page.getAttribute('#lab-chart', 'data-points'));
+  const earlyStats = await canvasStats(page, '#lab-chart');
+  await page.waitForFunction((n) => Number(document.getElementById('lab-chart').dataset.points || 0) >= n + 6, early, { timeout: 30000 });
+  const later = Number(await page.getAttribute('#lab-chart', 'data-points'));
+  const laterStats = await canvasStats(page, '#lab-chart');
+  assert.ok(later > early, `the plot grew from ${early} to ${later} points`);
+  assert.ok(laterStats.nonWhite > 2000, `axes and curves are drawn (${laterStats.nonWhite} non-white pixels)`);
+  assert.notEqual(laterStats.nonWhite, earlyStats.nonWhite, 'the drawing changed as points arrived');
+  await page.screenshot({ path: screenshotPath('lab-scan-running'), fullPage: true });
+
+  // The status follows the scan: θr of the last point.
+  assert.notEqual(await page.textContent('#lab-pos-theta_r'), '0°', 'θr in the status moves with the scan');
+
+  // Progress: done / total and an ETA.
+  assert.match(await page.textContent('#lab-progress-text'), /^\d+ \/ 42 points · ETA /);
+
+  // Pause: no more points arrive; resume: they do again.
+  await page.click('#lab-pause');
+  await waitForState(page, 'paused', 15000);
+  assert.equal(await page.isDisabled('#lab-pause'), true);
+  assert.equal(await page.isEnabled('#lab-resume'), true);
+  const paused = (await snapshot(page)).shown.have;
+  assert.ok(paused < total, `paused before the end (${paused} of ${total})`);
+  await page.waitForTimeout(1500);
+  assert.equal((await snapshot(page)).shown.have, paused, 'no points while paused');
+  await page.screenshot({ path: screenshotPath('lab-scan-paused'), fullPage: true });
+  await page.click('#lab-resume');
+  await waitForState(page, 'running', 15000);
+  await waitForState(page, 'finished', 90000);
+
+  const shown = (await snapshot(page)).shown;
+  assertComplete(shown, total);
+  assert.match(await page.textContent('#lab-progress-text'), /^42 \/ 42 points/);
+  // The scan is listed, with its downloads.
+  const row = page.locator(`#lab-scans-body tr[data-scan-id="${shown.id}"]`);
+  assert.equal(await row.getAttribute('data-state'), 'finished');
+  const csvHref = await row.locator('a', { hasText: 'CSV' }).getAttribute('href');
+  const csv = await page.request.get(new URL(csvHref, page.url()).href);
+  assert.equal(csv.status(), 200);
+  const lines = (await csv.text()).split('\n').filter((l) => l && !l.startsWith('#'));
+  assert.equal(lines[0], 'sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr,sigma_sr');
+  assert.equal(lines.length - 1, total, 'the CSV export has every point');
+  await page.screenshot({ path: screenshotPath('lab-scan-finished'), fullPage: true });
+
+  // Open in explorer: the explorer tab shows the scan as a dataset.
+  const hasExplorer = await page.evaluate(() => typeof window.specula?.openFile === 'function');
+  if (hasExplorer) {
+    await row.locator('button[data-open]').click();
+    await page.waitForFunction(() => document.getElementById('tab-explorer').getAttribute('aria-selected') === 'true', null, { timeout: 30000 });
+    await page.waitForFunction((id) => [...document.querySelectorAll('#dataset option')].some((o) => o.textContent.includes(id)), shown.id, { timeout: 30000 });
+    // …and fits it at once.
+    await page.click('#fit');
+    await page.waitForSelector('#results [data-sse]', { timeout: 60000 });
+    const sse = Number(await page.getAttribute('#results [data-sse]', 'data-sse'));
+    assert.ok(Number.isFinite(sse) && sse >= 0, `a fit of the measured curve (SSE ${sse})`);
+    await page.screenshot({ path: screenshotPath('lab-open-in-explorer'), fullPage: true });
+  }
+  assert.deepEqual(realErrors(errors), []);
+  await context.close();
+});
+
+test('reloading mid-scan continues with the same points', async () => {
+  const { context, page, errors } = await openLab();
+  await ensureControl(page);
+  const total = await fillSmallPlan(page, { name: 'lab e2e reload', min: 0, max: 60, step: 2 });
+  await startScan(page, 'lab e2e reload');
+  await waitForPoints(page, 6, 30000);
+  const before = (await snapshot(page)).shown;
+  assert.equal(before.state, 'running');
+
+  await page.reload();
+  await showLab(page);
+  // The same scan, its points fetched again from seq 0 and then live.
+  await page.waitForFunction((n) => {
+    const s = window.speculaLab.snapshot().shown;
+    return s && s.have > n;
+  }, before.have, { timeout: 30000 });
+  const after = (await snapshot(page)).shown;
+  assert.equal(after.id, before.id);
+  for (const seq of before.seqs) {
+    assert.equal(after.brdf[seq], before.brdf[seq], `point ${seq} is the same after the reload`);
+  }
+  await waitForState(page, 'finished', 90000);
+  assertComplete((await snapshot(page)).shown, total);
+  assert.deepEqual(realErrors(errors), []);
+  await context.close();
+});
+
+test('a second browser is view-only until it takes over', async () => {
+  const a = await openLab();
+  await ensureControl(a.page);
+  const b = await openLab();
+  const sa = await snapshot(a.page);
+  const sb = await snapshot(b.page);
+  assert.notEqual(sa.clientId, sb.clientId);
+  assert.equal(sb.controller, sa.clientId);
+  assert.match(await b.page.textContent('#lab-role'), new RegExp(`View only: client ${sa.clientId} controls`));
+  for (const sel of ['#lab-start', '#lab-move-theta_r', '#lab-set-lambda', '#lab-shutter-open', '#lab-read']) {
+    assert.equal(await b.page.isDisabled(sel), true, `${sel} is disabled for a viewer`);
+  }
+  assert.equal(await b.page.isEnabled('#lab-take-control'), true);
+
+  // A watches B's view of A's scan: B sees the points live.
+  await fillSmallPlan(a.page, { name: 'lab e2e viewers', min: 20, max: 40, step: 2 });
+  const id = await startScan(a.page, 'lab e2e viewers');
+  await b.page.waitForFunction((id) => {
+    const s = window.speculaLab.snapshot().shown;
+    return s && s.id === id && s.have >= 4;
+  }, id, { timeout: 30000 });
+  assert.match(await b.page.textContent('#lab-scan-title'), /lab e2e viewers/);
+  await b.page.screenshot({ path: screenshotPath('lab-viewer'), fullPage: true });
+
+  // Explicit take-over: B controls, A becomes the viewer.
+  await b.page.click('#lab-take-control');
+  await b.page.waitForSelector('#lab-role[data-role="controller"]');
+  await a.page.waitForSelector('#lab-role[data-role="viewer"]');
+  assert.match(await a.page.textContent('#lab-role'), new RegExp(`client ${sb.clientId} controls`));
+  assert.equal(await b.page.isEnabled('#lab-pause'), true);
+  assert.equal(await a.page.isDisabled('#lab-pause'), true);
+  // B, now in control, finishes the job: abort the scan.
+  b.page.once('dialog', (d) => d.accept());
+  await b.page.click('#lab-abort');
+  await waitForState(b.page, 'aborted', 30000);
+  await waitForState(a.page, 'aborted', 30000);
+  assert.deepEqual(realErrors(a.errors), []);
+  assert.deepEqual(realErrors(b.errors), []);
+  await a.context.close();
+  await b.context.close();
+});
+
+test('an out-of-limit jog shows the refusal next to the control', async () => {
+  const { context, page, errors } = await openLab();
+  await ensureControl(page);
+  await page.waitForFunction(() => /\[/.test(document.getElementById('lab-lim-theta_r').textContent));
+  assert.equal(await page.textContent('#lab-lim-theta_r'), '[-90°, 90°]');
+  // A jog within the limits moves the axis.
+  await page.fill('#lab-jog-step', '5');
+  await page.click('[data-jog="theta_r+"]');
+  await page.waitForFunction(() => document.getElementById('lab-msg-theta_r').textContent === 'done', null, { timeout: 15000 });
+  const moved = await page.textContent('#lab-pos-theta_r');
+  // A jog past the limit is refused by the bridge, and the page says so.
+  await page.fill('#lab-jog-step', '200');
+  await page.click('[data-jog="theta_r+"]');
+  await page.waitForFunction(() => /outside the soft limits/.test(document.getElementById('lab-msg-theta_r').textContent), null, { timeout: 15000 });
+  const msg = await page.textContent('#lab-msg-theta_r');
+  assert.match(msg, /^Refused \(outside the limits\): move: theta_r: .*outside the soft limits \[-90°, 90°\]; nothing was sent/);
+  assert.match(await page.getAttribute('#lab-msg-theta_r', 'class'), /lab-msg-error/);
+  assert.equal(await page.textContent('#lab-pos-theta_r'), moved, 'the axis did not move');
+  // The same for a typed target.
+  await page.fill('#lab-target-theta_i', '-120');
+  await page.click('#lab-move-theta_i');
+  await page.waitForFunction(() => /outside the soft limits/.test(document.getElementById('lab-msg-theta_i').textContent), null, { timeout: 15000 });
+  await page.locator('#lab-msg-theta_r').scrollIntoViewIfNeeded();
+  await page.screenshot({ path: screenshotPath('lab-limit-refused'), fullPage: true });
+  // Keyboard: the jog button is reachable and shows a focus ring.
+  await page.fill('#lab-jog-step', '5');
+  await page.focus('#lab-target-theta_r');
+  await page.keyboard.press('Shift+Tab');
+  await page.keyboard.press('Shift+Tab');
+  assert.equal(await page.evaluate(() => document.activeElement.dataset.jog), 'theta_r-');
+  const outline = await page.$eval('[data-jog="theta_r-"]', (b) => getComputedStyle(b).outlineStyle);
+  assert.notEqual(outline, 'none');
+  await page.keyboard.press('Enter');
+  await page.waitForFunction(() => document.getElementById('lab-msg-theta_r').textContent === 'done', null, { timeout: 15000 });
+  await page.waitForFunction((moved) => document.getElementById('lab-pos-theta_r').textContent !== moved, moved);
+  assert.deepEqual(realErrors(errors), []);
+  await context.close();
+});
+
+test('without the token the page asks for it, then keeps it for the tab', async () => {
+  const bare = new URL(baseUrl);
+  const token = bare.searchParams.get('token');
+  bare.searchParams.delete('token');
+  const { context, page, errors } = await openPage(browser, { viewport: { width: 1280, height: 1200 } });
+  await page.goto(bare.href);
+  await showLabTab(page);
+  await page.waitForSelector('#lab-token-form', { state: 'visible', timeout: 15000 });
+  assert.match(await page.textContent('#lab-connection'), /refused this page: hello: this bridge needs the token/);
+  assert.equal(await page.isDisabled('#lab-start'), true);
+  await page.screenshot({ path: screenshotPath('lab-token-needed'), fullPage: true });
+  await page.fill('#lab-token', token);
+  await page.press('#lab-token', 'Enter');
+  await page.waitForFunction(() => window.speculaLab.snapshot().connected, null, { timeout: 15000 });
+  assert.equal((await snapshot(page)).role, 'operator');
+  assert.equal(await page.isHidden('#lab-token-form'), true);
+  // Kept for the tab: a reload connects again without asking.
+  await page.reload();
+  await showLab(page);
+  assert.equal((await snapshot(page)).role, 'operator');
+  assert.equal(await page.isHidden('#lab-token-form'), true);
+  assert.deepEqual(realErrors(errors), []);
+  await context.close();
+});
+
+test('opened without a bridge, the Lab view says how to start one', async () => {
+  const { context, page } = await openPage(browser, { viewport: { width: 1100, height: 900 } });
+  await page.goto(`file://${repoRoot}index.html`);
+  await page.click('#tab-lab').catch(() => {});
+  await page.evaluate(() => { document.getElementById('lab').hidden = false; });
+  await page.waitForSelector('#lab-no-bridge', { state: 'visible' });
+  const help = await page.textContent('#lab-no-bridge');
+  assert.match(help, /cargo xtask serve/);
+  assert.match(help, /specula-bridge --profile lab\.toml/);
+  assert.match(await page.textContent('#lab-connection'), /opened from file/);
+  assert.equal(await page.isDisabled('#lab-start'), true);
+  await page.screenshot({ path: screenshotPath('lab-no-bridge'), fullPage: true });
+  await context.close();
+});
+
+// ------------------------------------------------------------ own bridge
+
+// Starts the bridge binary with the simulator; resolves with its start URL.
+function startBridge(args) {
+  return new Promise((resolve, reject) => {
+    const child = spawn(bridgeBinary, args, { cwd: repoRoot, stdio: ['ignore', 'pipe', 'ignore'] });
+    const timer = setTimeout(() => reject(new Error('the bridge did not print its URL within 30 s')), 30000);
+    child.on('error', (e) => { clearTimeout(timer); reject(e); });
+    createInterface({ input: child.stdout }).on('line', (line) => {
+      const m = line.match(/http:\/\/\S+/);
+      if (m) { clearTimeout(timer); resolve({ child, url: m[0] }); }
+    });
+  });
+}
+
+function stop(child) {
+  return new Promise((resolve) => {
+    if (child.exitCode !== null || child.signalCode !== null) return resolve();
+    child.once('exit', () => resolve());
+    child.kill('SIGKILL');
+  });
+}
+
+test('the bridge killed and restarted mid-scan: the page reconnects, resumes and completes', { skip: !existsSync(bridgeBinary) && `no bridge binary at ${bridgeBinary}` }, async () => {
+  const data = mkdtempSync(join(tmpdir(), 'specula-lab-e2e-'));
+  const token = 'lab-e2e-token-0123456789abcdef';
+  const common = ['--root', repoRoot, '--simulate', '--sim-fast', '2', '--listen', '127.0.0.1', '--data-dir', data, '--token', token];
+  let bridge = await startBridge([...common, '--port', '0']);
+  const port = new URL(bridge.url).port;
+  try {
+    const { context, page, errors } = await openLab(bridge.url);
+    await ensureControl(page);
+    const total = await fillSmallPlan(page, { name: 'lab e2e restart', min: 0, max: 80, step: 2 });
+    await startScan(page, 'lab e2e restart');
+    await waitForPoints(page, 8, 30000);
+
+    await stop(bridge.child);
+    await page.waitForFunction(() => !window.speculaLab.snapshot().connected);
+    await page.waitForFunction(() => /reconnecting in/.test(document.getElementById('lab-connection').textContent));
+    const before = (await snapshot(page)).shown;
+    await page.screenshot({ path: screenshotPath('lab-bridge-lost'), fullPage: true });
+
+    bridge = await startBridge([...common, '--port', port]);
+    // The page reconnects by itself (backoff), finds the scan interrupted.
+    await page.waitForFunction(() => window.speculaLab.snapshot().connected, null, { timeout: 30000 });
+    await waitForState(page, 'interrupted', 15000);
+    await ensureControl(page);
+    const afterRestart = (await snapshot(page)).shown;
+    assert.equal(afterRestart.id, before.id);
+    for (const seq of before.seqs) assert.equal(afterRestart.brdf[seq], before.brdf[seq], `point ${seq} kept`);
+    assert.equal(await page.isEnabled('#lab-resume'), true);
+    await page.click('#lab-resume');
+    await waitForState(page, 'running', 15000);
+    await waitForState(page, 'finished', 120000);
+    assertComplete((await snapshot(page)).shown, total);
+    await page.screenshot({ path: screenshotPath('lab-resumed-after-restart'), fullPage: true });
+    assert.deepEqual(realErrors(errors), []);
+    await context.close();
+  } finally {
+    await stop(bridge.child);
+    rmSync(data, { recursive: true, force: true });
+  }
+});

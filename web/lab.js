@@ -1,0 +1,1289 @@
+// The Lab view: run and watch scans on the instrument through specula-bridge
+// (docs/protocol.md). A classic script: it builds its own markup inside
+// <section id="lab">, talks to the bridge over one WebSocket, and draws the
+// live charts with the explorer's wasm module (window.specula / wasm_bindgen).
+// It must work even when the explorer failed to start: every use of the wasm
+// module is optional.
+/* global wasm_bindgen */
+(function () {
+  'use strict';
+
+  const root = document.getElementById('lab');
+  if (!root) return;
+
+  const PROTOCOL = 1;
+  const TOKEN_KEY = 'specula.token';
+  const AXES = [
+    { axis: 'theta_i', label: 'θi', field: 'theta_i_deg' },
+    { axis: 'phi_i', label: 'φi', field: 'phi_i_deg' },
+    { axis: 'theta_r', label: 'θr', field: 'theta_r_deg' },
+    { axis: 'phi_r', label: 'φr', field: 'phi_r_deg' },
+  ];
+  const DEFAULT_ORDER = ['theta_i', 'phi_i', 'theta_r', 'polarization', 'wavelength'];
+  const CSV_HEADER = 'sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr,sigma_sr';
+  const REDRAW_MS = 500; // at most two redraws per second
+
+  // ---------------------------------------------------------------- helpers
+
+  function h(tag, attrs, ...children) {
+    const el = document.createElement(tag);
+    for (const [k, v] of Object.entries(attrs || {})) {
+      if (v === undefined || v === null || v === false) continue;
+      if (k === 'class') el.className = v;
+      else if (k === 'text') el.textContent = v;
+      else if (k.startsWith('on')) el.addEventListener(k.slice(2), v);
+      else if (k === 'dataset') Object.assign(el.dataset, v);
+      else el.setAttribute(k, v === true ? '' : String(v));
+    }
+    for (const c of children.flat()) {
+      if (c === null || c === undefined || c === false) continue;
+      el.append(c instanceof Node ? c : document.createTextNode(String(c)));
+    }
+    return el;
+  }
+
+  function fmtNum(v, digits) {
+    if (v === null || v === undefined || !Number.isFinite(v)) return '—';
+    return Number(v.toFixed(digits ?? 2)).toString();
+  }
+
+  function fmtReading(v) {
+    if (v === null || v === undefined || !Number.isFinite(v)) return '—';
+    return v.toPrecision(5);
+  }
+
+  function fmtDuration(s) {
+    if (!Number.isFinite(s) || s < 0) return '—';
+    s = Math.round(s);
+    const d = Math.floor(s / 86400);
+    const hh = Math.floor((s % 86400) / 3600);
+    const mm = Math.floor((s % 3600) / 60);
+    const ss = s % 60;
+    if (d > 0) return `${d} d ${hh} h`;
+    if (hh > 0) return `${hh} h ${mm} min`;
+    if (mm > 0) return `${mm} min ${ss} s`;
+    return `${ss} s`;
+  }
+
+  function fmtDate(ms) {
+    if (!ms) return '';
+    const d = new Date(ms);
+    const p = (n) => String(n).padStart(2, '0');
+    return `${d.getFullYear()}-${p(d.getMonth() + 1)}-${p(d.getDate())} ${p(d.getHours())}:${p(d.getMinutes())}`;
+  }
+
+  // A message next to a control: '' clears it.
+  function say(el, text, kind) {
+    if (!el) return;
+    el.textContent = text || '';
+    el.className = 'lab-msg' + (kind ? ` lab-msg-${kind}` : '');
+  }
+
+  function errorText(e) {
+    if (e && e.code) {
+      const lead = {
+        limit: 'Refused (outside the limits)',
+        not_controller: 'Refused (not in control)',
+        unauthorized: 'Refused (no access)',
+        scan_state: 'Not now',
+        device: 'Instrument error',
+        bad_plan: 'Plan error',
+        not_found: 'Not found',
+        disconnected: 'Not sent',
+      }[e.code] || `Error (${e.code})`;
+      return `${lead}: ${e.message}`;
+    }
+    return String(e && e.message ? e.message : e);
+  }
+
+  // ------------------------------------------------------------ plan maths
+  // Ports of crates/protocol/src/plan.rs, so the form shows the point count
+  // (and an estimate with default speeds) even before the bridge answers.
+
+  function stepsValues(s) {
+    if (Array.isArray(s)) return s.slice();
+    if (s && typeof s === 'object') {
+      const n = Math.floor((s.stop - s.start) / s.step + 1e-9);
+      if (!(Number.isFinite(n) && n >= 0)) return [];
+      const out = [];
+      for (let i = 0; i <= n; i++) out.push(s.start + s.step * i);
+      return out;
+    }
+    return [];
+  }
+
+  function thetaRValues(g, ti) {
+    const lo = ti - g.fine_half_width_deg;
+    const hi = ti + g.fine_half_width_deg;
+    const inRange = (v) => v >= g.min_deg - 1e-9 && v <= g.max_deg + 1e-9;
+    const out = stepsValues({ start: g.min_deg, stop: g.max_deg, step: g.coarse_step_deg })
+      .filter((v) => v < lo - 1e-9 || v > hi + 1e-9);
+    const nFine = Math.floor((2 * g.fine_half_width_deg) / g.fine_step_deg + 1e-9);
+    for (let i = 0; i <= nFine; i++) {
+      const v = lo + g.fine_step_deg * i;
+      if (inRange(v)) out.push(v);
+    }
+    out.sort((a, b) => a - b);
+    const key = (v) => Math.round(v * 1e6);
+    return out.filter((v, i) => i === 0 || key(v) !== key(out[i - 1]));
+  }
+
+  function planCount(plan) {
+    let nTr = 0;
+    for (const ti of stepsValues(plan.theta_i_deg)) nTr += thetaRValues(plan.theta_r, ti).length;
+    return nTr * stepsValues(plan.wavelengths_nm).length * stepsValues(plan.phi_i_deg).length *
+      plan.polarizations.length * (plan.repeats || 1);
+  }
+
+  // ---------------------------------------------------------------- markup
+
+  const ui = {};
+  function build() {
+    const axisRows = AXES.map((a) => {
+      const pos = h('output', { id: `lab-pos-${a.axis}`, class: 'lab-value', text: '—' });
+      const lim = h('span', { id: `lab-lim-${a.axis}`, class: 'lab-limits', text: '' });
+      const target = h('input', {
+        id: `lab-target-${a.axis}`, type: 'number', step: 'any', inputmode: 'decimal',
+        'aria-label': `${a.label} target (°)`, size: 7,
+      });
+      const msg = h('span', { id: `lab-msg-${a.axis}`, class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+      const jog = (sign) => () => {
+        const step = Number(ui.jogStep.value);
+        const cur = state.status ? state.status[a.field] : NaN;
+        if (!Number.isFinite(step) || !Number.isFinite(cur)) {
+          say(msg, 'Jog: need a step and a known position', 'error');
+          return;
+        }
+        command(msg, 'move', { axis: a.axis, deg: Math.round((cur + sign * step) * 1e6) / 1e6 });
+      };
+      const row = h('div', { class: 'lab-axis', role: 'group', 'aria-label': `axis ${a.label}` },
+        h('span', { class: 'lab-axis-name', text: a.label }), pos, lim,
+        h('button', { type: 'button', class: 'lab-jog', dataset: { needs: 'manual', jog: `${a.axis}-` }, 'aria-label': `jog ${a.label} down`, onclick: jog(-1) }, '−'),
+        h('button', { type: 'button', class: 'lab-jog', dataset: { needs: 'manual', jog: `${a.axis}+` }, 'aria-label': `jog ${a.label} up`, onclick: jog(1) }, '+'),
+        target,
+        h('button', {
+          type: 'button', dataset: { needs: 'manual' }, id: `lab-move-${a.axis}`,
+          onclick: () => {
+            const deg = Number(target.value);
+            if (target.value.trim() === '' || !Number.isFinite(deg)) {
+              say(msg, 'Move: enter a target angle in degrees', 'error');
+              return;
+            }
+            command(msg, 'move', { axis: a.axis, deg });
+          },
+        }, 'Move'),
+        h('button', { type: 'button', dataset: { needs: 'manual' }, onclick: () => command(msg, 'home', { axis: a.axis }) }, 'Home'),
+        msg);
+      return row;
+    });
+
+    ui.jogStep = h('input', { id: 'lab-jog-step', type: 'number', value: '1', min: '0', step: 'any', size: 5 });
+    ui.lambdaIn = h('input', { id: 'lab-lambda-in', type: 'number', step: 'any', min: '0', size: 7, 'aria-label': 'wavelength (nm)' });
+    ui.lambdaMsg = h('span', { class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+    ui.analyzerIn = h('select', { id: 'lab-analyzer-in', 'aria-label': 'analyzer' },
+      h('option', { value: 's' }, 's'), h('option', { value: 'p' }, 'p'), h('option', { value: 'unpolarized' }, 'none (unpolarized)'));
+    ui.analyzerMsg = h('span', { class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+    ui.shutterMsg = h('span', { class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+    ui.readMsg = h('span', { class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+
+    // Status card.
+    const dd = (id) => h('dd', { id, text: '—' });
+    ui.status = h('dl', { class: 'lab-status' },
+      h('dt', {}, 'Instrument'), dd('lab-identity'),
+      h('dt', {}, 'θi, φi'), dd('lab-st-incidence'),
+      h('dt', {}, 'θr, φr'), dd('lab-st-reflection'),
+      h('dt', {}, 'λ'), dd('lab-st-lambda'),
+      h('dt', {}, 'Analyzer'), dd('lab-st-analyzer'),
+      h('dt', {}, 'Shutter'), dd('lab-st-shutter'),
+      h('dt', {}, 'Last reading'), dd('lab-st-reading'));
+    ui.deviceError = h('p', { id: 'lab-device-error', class: 'lab-msg lab-msg-error', role: 'alert', hidden: true });
+    ui.role = h('p', { id: 'lab-role', class: 'lab-role', role: 'status', 'aria-live': 'polite', text: 'Not connected.' });
+    ui.takeControl = h('button', { type: 'button', id: 'lab-take-control', dataset: { needs: 'operator' }, onclick: takeControl }, 'Take control');
+    ui.controlMsg = h('span', { class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+
+    // Plan form.
+    const field = (id, label, attrs, help) => {
+      const input = h('input', Object.assign({ id, name: id }, attrs));
+      return [h('label', { for: id }, label), h('span', { class: 'lab-field' }, input, help ? h('small', {}, help) : null)];
+    };
+    ui.preset = h('select', { id: 'lab-preset', 'aria-label': 'preset' },
+      h('option', { value: 'quick' }, 'Quick 1550 nm survey'),
+      h('option', { value: 'paper' }, 'Paper’s full grid'),
+      h('option', { value: 'custom' }, 'Custom'));
+    ui.pol = {};
+    const pols = h('span', { class: 'lab-field lab-pols', role: 'group', 'aria-label': 'analyzers' },
+      ...['s', 'p', 'unpolarized'].map((p) => {
+        ui.pol[p] = h('input', { type: 'checkbox', id: `lab-plan-pol-${p}`, value: p });
+        return h('label', {}, ui.pol[p], p === 'unpolarized' ? ' none' : ` ${p}`);
+      }));
+    ui.planForm = h('form', { id: 'lab-plan', class: 'lab-plan', novalidate: true, onsubmit: (e) => { e.preventDefault(); startScan(); } },
+      h('div', { class: 'lab-plan-presets' },
+        h('label', { for: 'lab-preset' }, 'Preset '), ui.preset,
+        h('button', { type: 'button', id: 'lab-apply-preset', onclick: () => applyPreset(ui.preset.value) }, 'Apply'),
+        h('button', { type: 'button', id: 'lab-save-plan', onclick: savePlan }, 'Save plan…'),
+        h('label', { class: 'lab-file', for: 'lab-load-plan' }, 'Load plan…'),
+        h('input', { type: 'file', id: 'lab-load-plan', accept: '.json,application/json', class: 'lab-visually-hidden', onchange: loadPlanFile })),
+      h('div', { class: 'lab-plan-grid' },
+        ...field('lab-plan-name', 'Name', { type: 'text' }),
+        ...field('lab-plan-sample', 'Sample', { type: 'text', required: true }),
+        ...field('lab-plan-lambda', 'λ (nm)', { type: 'text', spellcheck: 'false' }, 'list “1310, 1550” or range “1200:2400:5”'),
+        ...field('lab-plan-theta-i', 'θi (°)', { type: 'text', spellcheck: 'false' }, 'list or start:stop:step'),
+        ...field('lab-plan-phi-i', 'φi (°)', { type: 'text', spellcheck: 'false' }),
+        ...field('lab-plan-tr-min', 'θr min (°)', { type: 'number', step: 'any' }),
+        ...field('lab-plan-tr-max', 'θr max (°)', { type: 'number', step: 'any' }),
+        ...field('lab-plan-tr-fine', 'θr fine step (°)', { type: 'number', step: 'any', min: '0' }),
+        ...field('lab-plan-tr-half', '… within ± (°) of specular', { type: 'number', step: 'any', min: '0' }),
+        ...field('lab-plan-tr-coarse', 'θr coarse step (°)', { type: 'number', step: 'any', min: '0' }),
+        h('span', { class: 'lab-label' }, 'Analyzers'), pols,
+        ...field('lab-plan-order', 'Loop order', { type: 'text', spellcheck: 'false' }, 'slowest first; θr after θi'),
+        ...field('lab-plan-integration', 'Integration (ms)', { type: 'number', step: 'any', min: '0' }),
+        ...field('lab-plan-averages', 'Averages', { type: 'number', step: '1', min: '1' }),
+        ...field('lab-plan-repeats', 'Repeats', { type: 'number', step: '1', min: '1' })),
+      ui.estimate = h('p', { id: 'lab-estimate', class: 'lab-estimate', role: 'status', 'aria-live': 'polite' }),
+      ui.planMsg = h('p', { id: 'lab-plan-msg', class: 'lab-msg', role: 'status', 'aria-live': 'polite' }));
+    ui.planForm.addEventListener('input', (e) => {
+      if (e.target !== ui.preset && e.target.id !== 'lab-load-plan') ui.preset.value = 'custom';
+      planChanged();
+    });
+
+    // Scan card.
+    ui.scanTitle = h('p', { id: 'lab-scan-title', class: 'lab-scan-title', text: 'No scan yet.' });
+    ui.scanState = h('p', { id: 'lab-scan-state', class: 'lab-scan-state', role: 'status', 'aria-live': 'polite' });
+    ui.progress = h('progress', { id: 'lab-progress', max: '1', value: '0', 'aria-label': 'scan progress' });
+    ui.progressText = h('output', { id: 'lab-progress-text', class: 'lab-progress-text' });
+    ui.scanMsg = h('p', { id: 'lab-scan-msg', class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+    ui.start = h('button', { type: 'button', id: 'lab-start', dataset: { needs: 'control' }, onclick: startScan }, 'Start scan');
+    ui.pause = h('button', { type: 'button', id: 'lab-pause', dataset: { needs: 'control' }, onclick: () => scanCommand('pause_scan', {}) }, 'Pause');
+    ui.resume = h('button', { type: 'button', id: 'lab-resume', dataset: { needs: 'control' }, onclick: resumeShown }, 'Resume');
+    ui.abort = h('button', { type: 'button', id: 'lab-abort', dataset: { needs: 'control' }, onclick: abortScan }, 'Abort');
+
+    // Live plots.
+    ui.canvas = h('canvas', { id: 'lab-chart', role: 'img', 'aria-label': 'live chart of the scan' });
+    ui.chartCaption = h('figcaption', { id: 'lab-chart-caption', 'aria-live': 'polite', text: 'Points appear here as they are measured.' });
+    ui.viewCurves = h('button', { type: 'button', role: 'tab', id: 'lab-view-curves', 'aria-selected': 'true', onclick: () => setView('curves') }, 'BRDF vs θr');
+    ui.viewMap = h('button', { type: 'button', role: 'tab', id: 'lab-view-map', 'aria-selected': 'false', onclick: () => setView('map') }, 'θr × λ map');
+    ui.chartLambda = h('select', { id: 'lab-chart-lambda', 'aria-label': 'chart wavelength', onchange: scheduleDraw }, h('option', { value: '' }, 'latest'));
+    ui.chartThetaI = h('select', { id: 'lab-chart-theta-i', 'aria-label': 'chart θi', onchange: scheduleDraw }, h('option', { value: '' }, 'latest'));
+    ui.chartPol = h('select', { id: 'lab-chart-pol', 'aria-label': 'analyzer of the map', onchange: scheduleDraw },
+      h('option', { value: '' }, 'first'), h('option', { value: 's' }, 's'), h('option', { value: 'p' }, 'p'), h('option', { value: 'unpolarized' }, 'none'));
+
+    // Scans list.
+    ui.scansBody = h('tbody', { id: 'lab-scans-body' });
+    ui.scansMsg = h('p', { id: 'lab-scans-msg', class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+
+    ui.banner = h('div', { id: 'lab-connection', class: 'lab-banner', role: 'status', 'aria-live': 'polite', text: 'Connecting to the bridge…' });
+    ui.help = h('div', { id: 'lab-no-bridge', class: 'lab-help', hidden: true },
+      h('h2', {}, 'No bridge connected'),
+      h('p', {}, 'The Lab view drives the instrument through ', h('code', {}, 'specula-bridge'),
+        ', the small server on the lab PC. The Explorer tab works without it.'),
+      h('p', {}, 'To start one from a checkout of Specula (with a simulated instrument):'),
+      h('pre', {}, h('code', {}, 'cargo xtask serve')),
+      h('p', {}, 'or, on the lab PC, the one-file binary built by ', h('code', {}, 'cargo xtask dist'), ':'),
+      h('pre', {}, h('code', {}, './specula-bridge --profile lab.toml     # the real instrument\n./specula-bridge --simulate             # the simulator')),
+      h('p', {}, 'Then open the address it prints (', h('code', {}, 'http://127.0.0.1:8080/?token=…'), '): the token in it gives this tab control.'));
+    ui.tokenInput = h('input', { id: 'lab-token', type: 'password', autocomplete: 'off', size: 40, 'aria-label': 'access token' });
+    ui.tokenForm = h('form', {
+      id: 'lab-token-form', class: 'lab-token-form', hidden: true,
+      onsubmit: (e) => { e.preventDefault(); setToken(ui.tokenInput.value.trim()); reconnectNow(); },
+    },
+    h('p', {}, 'This bridge needs its access token: open the start URL it printed (', h('code', {}, '…/?token=…'), ') or paste the token.'),
+    h('label', { for: 'lab-token' }, 'Token '), ui.tokenInput, ' ', h('button', { type: 'submit' }, 'Connect'));
+
+    root.replaceChildren(h('div', { class: 'lab' },
+      h('h2', { class: 'lab-visually-hidden' }, 'Lab'),
+      ui.banner, ui.help, ui.tokenForm,
+      h('div', { class: 'lab-grid' },
+        h('section', { class: 'lab-card', 'aria-labelledby': 'lab-h-status' },
+          h('h3', { id: 'lab-h-status' }, 'Instrument'),
+          ui.status, ui.deviceError,
+          h('div', { class: 'lab-control' }, ui.role, ui.takeControl, ui.controlMsg)),
+        h('section', { class: 'lab-card', 'aria-labelledby': 'lab-h-manual' },
+          h('h3', { id: 'lab-h-manual' }, 'Manual control'),
+          h('p', { class: 'lab-hint' }, 'Soft limits are shown in brackets; the bridge refuses moves outside them. ',
+            h('label', { for: 'lab-jog-step' }, 'Jog step (°) '), ui.jogStep),
+          ...axisRows,
+          h('div', { class: 'lab-row' },
+            h('label', { for: 'lab-lambda-in' }, 'λ (nm) '), ui.lambdaIn,
+            h('button', { type: 'button', id: 'lab-set-lambda', dataset: { needs: 'manual' }, onclick: () => {
+              const nm = Number(ui.lambdaIn.value);
+              if (ui.lambdaIn.value.trim() === '' || !Number.isFinite(nm)) { say(ui.lambdaMsg, 'Enter a wavelength in nm', 'error'); return; }
+              command(ui.lambdaMsg, 'set_wavelength', { nm });
+            } }, 'Set λ'), ui.lambdaMsg),
+          h('div', { class: 'lab-row' },
+            h('label', { for: 'lab-analyzer-in' }, 'Analyzer '), ui.analyzerIn,
+            h('button', { type: 'button', id: 'lab-set-analyzer', dataset: { needs: 'manual' }, onclick: () => command(ui.analyzerMsg, 'set_analyzer', { analyzer: ui.analyzerIn.value }) }, 'Set analyzer'),
+            ui.analyzerMsg),
+          h('div', { class: 'lab-row' },
+            h('span', {}, 'Shutter '),
+            h('button', { type: 'button', id: 'lab-shutter-open', dataset: { needs: 'manual' }, onclick: () => command(ui.shutterMsg, 'set_shutter', { open: true }) }, 'Open'),
+            h('button', { type: 'button', id: 'lab-shutter-close', dataset: { needs: 'manual' }, onclick: () => command(ui.shutterMsg, 'set_shutter', { open: false }) }, 'Close'),
+            ui.shutterMsg),
+          h('div', { class: 'lab-row' },
+            h('button', { type: 'button', id: 'lab-read', dataset: { needs: 'manual' }, onclick: () => command(ui.readMsg, 'read_detector', {}, (r) => `Reading: ${fmtReading(r.value)}`) }, 'Read detector'),
+            ui.readMsg)),
+        h('section', { class: 'lab-card', 'aria-labelledby': 'lab-h-plan' },
+          h('h3', { id: 'lab-h-plan' }, 'Scan plan'), ui.planForm),
+        h('section', { class: 'lab-card', 'aria-labelledby': 'lab-h-scan' },
+          h('h3', { id: 'lab-h-scan' }, 'Scan'),
+          ui.scanTitle, ui.scanState,
+          h('div', { class: 'lab-progress' }, ui.progress, ui.progressText),
+          h('div', { class: 'lab-row' }, ui.start, ui.pause, ui.resume, ui.abort),
+          ui.scanMsg),
+        h('section', { class: 'lab-card lab-wide', 'aria-labelledby': 'lab-h-plots' },
+          h('h3', { id: 'lab-h-plots' }, 'Live plots'),
+          h('div', { class: 'lab-row' },
+            h('span', { role: 'tablist', 'aria-label': 'chart kind', class: 'lab-views' }, ui.viewCurves, ui.viewMap),
+            h('label', {}, 'λ ', ui.chartLambda), h('label', {}, 'θi ', ui.chartThetaI), h('label', {}, 'map analyzer ', ui.chartPol)),
+          h('figure', { class: 'lab-chart' }, ui.canvas, ui.chartCaption)),
+        h('section', { class: 'lab-card lab-wide', 'aria-labelledby': 'lab-h-scans' },
+          h('h3', { id: 'lab-h-scans' }, 'Scans'),
+          h('div', { class: 'lab-table-wrap' },
+            h('table', { class: 'lab-scans' },
+              h('thead', {}, h('tr', {}, ...['Created', 'Name', 'Sample', 'State', 'Points', ''].map((t) => h('th', { scope: 'col' }, t)))),
+              ui.scansBody)),
+          ui.scansMsg))));
+  }
+
+  // ----------------------------------------------------------------- state
+
+  const state = {
+    ws: null,
+    connected: false, // welcome received on the current socket
+    everConnected: false,
+    attempts: 0,
+    reconnectTimer: 0,
+    nextId: 1,
+    pending: new Map(),
+    clientId: null,
+    role: null, // 'operator' | 'viewer'
+    controller: null,
+    status: null,
+    scans: new Map(), // scan_id → ScanSummary
+    active: null, // the open (running/paused) scan's summary, if any
+    shown: null, // the scan in the plots: {id, summary, plan, pts, have, contig, ...}
+    pinned: false, // the user chose the shown scan from the list
+    progress: null, // {scan_id, done, total, eta_s}
+    view: 'curves',
+  };
+
+  function token() {
+    try { return sessionStorage.getItem(TOKEN_KEY) || ''; } catch { return ''; }
+  }
+  function setToken(t) {
+    try {
+      if (t) sessionStorage.setItem(TOKEN_KEY, t); else sessionStorage.removeItem(TOKEN_KEY);
+    } catch { /* storage disabled: the token lives only in this page */ }
+    memoryToken = t;
+  }
+  let memoryToken = '';
+  function currentToken() { return token() || memoryToken; }
+
+  // Take the token from the start URL, keep it for the tab, and drop it from
+  // the address bar (it would otherwise end up in bookmarks and screenshots).
+  function adoptUrlToken() {
+    const url = new URL(location.href);
+    const t = url.searchParams.get('token');
+    if (t) {
+      setToken(t);
+      url.searchParams.delete('token');
+      try { history.replaceState(history.state, '', url.pathname + url.search + url.hash); } catch { /* ignore */ }
+    }
+  }
+
+  // ------------------------------------------------------------ connection
+
+  function wsUrl() {
+    const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
+    return `${proto}//${location.host}/ws`;
+  }
+
+  function connect() {
+    clearTimeout(state.reconnectTimer);
+    state.reconnectTimer = 0;
+    if (location.protocol !== 'http:' && location.protocol !== 'https:') {
+      showNoBridge(`This page was opened from ${location.protocol.replace(':', '')}, not from a bridge.`);
+      return;
+    }
+    let ws;
+    try {
+      ws = new WebSocket(wsUrl());
+    } catch (e) {
+      showNoBridge(`Cannot open a WebSocket: ${e.message}`);
+      return;
+    }
+    state.ws = ws;
+    banner(state.everConnected ? 'Reconnecting to the bridge…' : 'Connecting to the bridge…', 'busy');
+    ws.onopen = () => {
+      if (ws !== state.ws) return;
+      const t = currentToken();
+      request('hello', t ? { token: t } : {}).then(welcome, (e) => {
+        if (e.code === 'unauthorized') {
+          state.role = null;
+          ui.tokenForm.hidden = false;
+          banner(`Connected, but the bridge refused this page: ${e.message}`, 'error');
+          updateControls();
+        } else {
+          banner(errorText(e), 'error');
+        }
+      });
+    };
+    ws.onmessage = (m) => {
+      if (ws !== state.ws) return;
+      let msg;
+      try { msg = JSON.parse(m.data); } catch { return; }
+      if (msg.type === 'reply') onReply(msg);
+      else if (msg.type === 'event') onEvent(msg);
+    };
+    ws.onclose = () => {
+      if (ws !== state.ws) return;
+      state.ws = null;
+      const was = state.connected;
+      state.connected = false;
+      for (const [, p] of state.pending) p.reject({ code: 'disconnected', message: 'the connection to the bridge was lost' });
+      state.pending.clear();
+      updateControls();
+      scheduleReconnect(was);
+    };
+    ws.onerror = () => { /* onclose follows */ };
+  }
+
+  function scheduleReconnect() {
+    const delay = Math.min(10000, 500 * 2 ** Math.min(state.attempts, 5)) * (0.8 + 0.4 * Math.random());
+    state.attempts += 1;
+    const secs = Math.max(1, Math.round(delay / 1000));
+    if (state.everConnected) {
+      banner(`Lost the connection to the bridge; reconnecting in ${secs} s (attempt ${state.attempts}).`, 'error', true);
+    } else {
+      showNoBridge(`The bridge at ${location.host} does not answer; retrying in ${secs} s.`);
+    }
+    state.reconnectTimer = setTimeout(connect, delay);
+  }
+
+  function reconnectNow() {
+    state.attempts = 0;
+    clearTimeout(state.reconnectTimer);
+    for (const [, p] of state.pending) p.reject({ code: 'disconnected', message: 'reconnecting' });
+    state.pending.clear();
+    if (state.ws) {
+      const ws = state.ws;
+      state.ws = null;
+      state.connected = false;
+      ws.close();
+    }
+    connect();
+  }
+
+  function showNoBridge(why) {
+    ui.help.hidden = false;
+    banner(why, 'error', !location.protocol.startsWith('file'));
+    updateControls();
+  }
+
+  function banner(text, kind, retry) {
+    ui.banner.replaceChildren(text);
+    if (retry) {
+      ui.banner.append(' ', h('button', { type: 'button', id: 'lab-retry', onclick: reconnectNow }, 'Retry now'));
+    }
+    ui.banner.className = `lab-banner lab-banner-${kind || 'ok'}`;
+  }
+
+  function request(cmd, fields) {
+    return new Promise((resolve, reject) => {
+      const ws = state.ws;
+      if (!ws || ws.readyState !== WebSocket.OPEN) {
+        reject({ code: 'disconnected', message: 'not connected to the bridge' });
+        return;
+      }
+      const id = state.nextId++;
+      state.pending.set(id, { resolve, reject });
+      ws.send(JSON.stringify(Object.assign({ v: PROTOCOL, id, cmd }, fields)));
+    });
+  }
+
+  function onReply(msg) {
+    if (msg.id === null || msg.id === undefined) {
+      console.warn('bridge:', msg.error);
+      return;
+    }
+    const p = state.pending.get(msg.id);
+    if (!p) return;
+    state.pending.delete(msg.id);
+    if (msg.error) p.reject(msg.error); else p.resolve(msg.ok);
+  }
+
+  async function welcome(w) {
+    state.connected = true;
+    state.everConnected = true;
+    state.attempts = 0;
+    state.clientId = w.client_id;
+    state.role = w.role;
+    state.controller = w.controller;
+    ui.help.hidden = true;
+    ui.tokenForm.hidden = true;
+    banner(`Connected to the bridge at ${location.host}.`, 'ok');
+    if (w.active_scan) noteScan(w.active_scan);
+    else state.active = null;
+    updateControls();
+    try {
+      const [st, list] = await Promise.all([request('get_status', {}), request('list_scans', {})]);
+      setStatus(st.status);
+      state.scans = new Map(list.scans.map((s) => [s.scan_id, s]));
+      for (const s of list.scans) noteScan(s, true);
+      renderScans();
+      // Resync what the plots show: refetch the shown scan from its first
+      // missing point (events carry the rest; duplicates are dropped by seq).
+      const target = !state.pinned && state.active ? state.active.scan_id : state.shown?.id;
+      if (target) await show(target, state.pinned);
+      else if (list.scans.length && !state.shown) await show(latestScan().scan_id, false);
+    } catch (e) {
+      if (e.code !== 'disconnected') say(ui.scanMsg, errorText(e), 'error');
+    }
+    planChanged();
+  }
+
+  function latestScan() {
+    let best = null;
+    for (const s of state.scans.values()) {
+      if (!best || s.created_unix_ms > best.created_unix_ms) best = s;
+    }
+    return best;
+  }
+
+  // ---------------------------------------------------------------- events
+
+  function onEvent(msg) {
+    switch (msg.event) {
+      case 'status':
+        setStatus(msg.status);
+        break;
+      case 'control':
+        state.controller = msg.controller;
+        updateControls();
+        break;
+      case 'scan':
+        noteScan(msg.scan);
+        renderScans();
+        if (state.active && state.active.scan_id === msg.scan.scan_id && !state.pinned &&
+            (!state.shown || state.shown.id !== msg.scan.scan_id)) {
+          show(msg.scan.scan_id, false);
+        }
+        break;
+      case 'point': {
+        livePosition(msg.point);
+        const s = state.shown;
+        if (s && s.id === msg.scan_id) addPoint(s, msg.point, true);
+        else if (!state.pinned && (!s || s.id !== msg.scan_id)) show(msg.scan_id, false);
+        break;
+      }
+      case 'progress': {
+        state.progress = msg;
+        const listed = state.scans.get(msg.scan_id);
+        if (listed) {
+          listed.done = msg.done;
+          listed.total = msg.total;
+          const cell = ui.scansBody.querySelector(`tr[data-scan-id="${CSS.escape(msg.scan_id)}"] .lab-num`);
+          if (cell) cell.textContent = `${msg.done} / ${msg.total}`;
+        }
+        if (state.shown && state.shown.id === msg.scan_id) {
+          state.shown.summary = Object.assign({}, state.shown.summary, { done: msg.done, total: msg.total });
+        }
+        renderScan();
+        break;
+      }
+      case 'resync':
+        if (state.shown && state.shown.id === msg.scan_id) fill(state.shown);
+        break;
+      default:
+        break;
+    }
+  }
+
+  function noteScan(s, quiet) {
+    state.scans.set(s.scan_id, s);
+    if (s.state === 'running' || s.state === 'paused') state.active = s;
+    else if (state.active && state.active.scan_id === s.scan_id) state.active = null;
+    if (state.shown && state.shown.id === s.scan_id) {
+      state.shown.summary = s;
+      if (s.state !== 'running' && state.progress && state.progress.scan_id === s.scan_id) state.progress = null;
+    }
+    if (!quiet) {
+      renderScan();
+      updateControls();
+    }
+  }
+
+  function setStatus(st) {
+    state.status = st;
+    const txt = (id, t) => { document.getElementById(id).textContent = t; };
+    txt('lab-identity', st.identity || '—');
+    txt('lab-st-incidence', `${fmtNum(st.theta_i_deg)}°, ${fmtNum(st.phi_i_deg)}°`);
+    txt('lab-st-reflection', `${fmtNum(st.theta_r_deg)}°, ${fmtNum(st.phi_r_deg)}°`);
+    txt('lab-st-lambda', `${fmtNum(st.wavelength_nm, 3)} nm`);
+    txt('lab-st-analyzer', st.analyzer ? (st.analyzer === 'unpolarized' ? 'none' : st.analyzer) : '—');
+    txt('lab-st-shutter', st.shutter_open ? 'open' : 'closed');
+    txt('lab-st-reading', fmtReading(st.last_reading));
+    for (const a of AXES) {
+      document.getElementById(`lab-pos-${a.axis}`).textContent = `${fmtNum(st[a.field])}°`;
+      const lim = (st.limits || []).find((l) => l.axis === a.axis);
+      const limEl = document.getElementById(`lab-lim-${a.axis}`);
+      const target = document.getElementById(`lab-target-${a.axis}`);
+      if (lim) {
+        limEl.textContent = `[${fmtNum(lim.min_deg)}°, ${fmtNum(lim.max_deg)}°]`;
+        limEl.title = `soft limits of ${a.label}`;
+        target.setAttribute('min', lim.min_deg);
+        target.setAttribute('max', lim.max_deg);
+      }
+    }
+    if (document.activeElement !== ui.lambdaIn && !ui.lambdaIn.value) ui.lambdaIn.value = st.wavelength_nm || '';
+    ui.deviceError.hidden = !st.error;
+    ui.deviceError.textContent = st.error ? `Device error: ${st.error}` : '';
+  }
+
+  // While a scan runs the bridge sends no status events (the scan holds the
+  // instrument); each measured point says where the axes, λ and analyzer are.
+  function livePosition(p) {
+    if (!state.status) return;
+    const st = Object.assign({}, state.status, {
+      theta_i_deg: p.theta_i_deg,
+      phi_i_deg: p.phi_i_deg,
+      theta_r_deg: p.theta_r_deg,
+      phi_r_deg: p.phi_r_deg,
+      wavelength_nm: p.lambda_nm,
+      analyzer: p.polarization,
+      shutter_open: true,
+      last_reading: p.signal,
+    });
+    setStatus(st);
+  }
+
+  // ---------------------------------------------------------- role/control
+
+  function isController() {
+    return state.connected && state.role === 'operator' && state.controller === state.clientId;
+  }
+
+  function updateControls() {
+    const ctl = isController();
+    const running = !!(state.active && state.active.state === 'running');
+    for (const el of root.querySelectorAll('[data-needs]')) {
+      const need = el.dataset.needs;
+      let on = false;
+      if (need === 'control') on = ctl;
+      else if (need === 'manual') on = ctl && !running;
+      else if (need === 'operator') on = state.connected && state.role === 'operator' && !ctl;
+      el.disabled = !on;
+    }
+    // Scan buttons by the state of the open or shown scan.
+    const shown = state.shown?.summary;
+    const open = state.active;
+    ui.start.disabled = !ctl || !!open;
+    ui.pause.disabled = !ctl || !(open && open.state === 'running');
+    ui.resume.disabled = !ctl || !((open && open.state === 'paused') || (!open && shown && shown.state === 'interrupted'));
+    ui.abort.disabled = !ctl || !open;
+    for (const b of ui.scansBody.querySelectorAll('button[data-resume]')) b.disabled = !ctl || !!open;
+
+    let text;
+    if (!state.connected) text = 'Not connected.';
+    else if (state.role !== 'operator') text = 'Read-only viewer (this page has no token): you see scans live but cannot control the instrument.';
+    else if (ctl) text = `You control the instrument (client ${state.clientId}).`;
+    else if (state.controller === null || state.controller === undefined) text = 'View only: nobody controls the instrument. Take control to use it.';
+    else text = `View only: client ${state.controller} controls the instrument. Take control to use it.`;
+    ui.role.textContent = text;
+    ui.role.dataset.role = !state.connected ? 'none' : ctl ? 'controller' : 'viewer';
+    root.dataset.role = ui.role.dataset.role;
+  }
+
+  async function takeControl() {
+    say(ui.controlMsg, '');
+    try {
+      const r = await request('take_control', {});
+      state.controller = r.controller;
+      updateControls();
+      say(ui.controlMsg, 'You took control.', 'ok');
+    } catch (e) {
+      say(ui.controlMsg, errorText(e), 'error');
+    }
+  }
+
+  // A device command; its outcome is shown in `msg` next to the control.
+  async function command(msg, cmd, fields, okText) {
+    say(msg, '…', 'busy');
+    try {
+      const r = await request(cmd, fields);
+      say(msg, okText ? okText(r) : 'done', 'ok');
+      if (r.reply === 'reading' && state.status) {
+        state.status.last_reading = r.value;
+        setStatus(state.status);
+      }
+    } catch (e) {
+      say(msg, errorText(e), 'error');
+    }
+  }
+
+  // ------------------------------------------------------------------ plan
+
+  function stepsText(s) {
+    if (Array.isArray(s)) return s.join(', ');
+    if (s && typeof s === 'object') return `${s.start}:${s.stop}:${s.step}`;
+    return '';
+  }
+
+  function parseSteps(text, name) {
+    const t = text.trim();
+    if (!t) throw new Error(`${name}: enter a value, a list “a, b” or a range “start:stop:step”`);
+    if (t.includes(':')) {
+      const parts = t.split(':').map((x) => Number(x.trim()));
+      if (parts.length !== 3 || parts.some((x) => !Number.isFinite(x))) throw new Error(`${name}: a range is start:stop:step, got “${t}”`);
+      if (!(parts[2] > 0)) throw new Error(`${name}: the step must be > 0`);
+      return { start: parts[0], stop: parts[1], step: parts[2] };
+    }
+    const vals = t.split(/[,;\s]+/).filter(Boolean).map(Number);
+    if (vals.some((x) => !Number.isFinite(x))) throw new Error(`${name}: not a list of numbers: “${t}”`);
+    return vals;
+  }
+
+  const PRESETS = {
+    quick: (sample) => ({
+      name: `quick 1550 nm survey, ${sample}`, sample,
+      wavelengths_nm: [1550], theta_i_deg: [30], phi_i_deg: [0],
+      theta_r: { min_deg: 0, max_deg: 88, fine_step_deg: 1, coarse_step_deg: 2, fine_half_width_deg: 10 },
+      polarizations: ['s', 'p'], order: DEFAULT_ORDER.slice(), integration_ms: 50, averages: 1, repeats: 1,
+    }),
+    paper: (sample) => ({
+      name: `paper full grid, ${sample}`, sample,
+      wavelengths_nm: { start: 1200, stop: 2400, step: 5 }, theta_i_deg: { start: 5, stop: 75, step: 5 }, phi_i_deg: [0],
+      theta_r: { min_deg: -90, max_deg: 90, fine_step_deg: 1, coarse_step_deg: 2, fine_half_width_deg: 10 },
+      polarizations: ['s', 'p'], order: DEFAULT_ORDER.slice(), integration_ms: 100, averages: 1, repeats: 1,
+    }),
+  };
+
+  function val(id) { return document.getElementById(id).value; }
+  function setVal(id, v) { document.getElementById(id).value = v ?? ''; }
+
+  function fillForm(plan) {
+    setVal('lab-plan-name', plan.name || '');
+    setVal('lab-plan-sample', plan.sample || '');
+    setVal('lab-plan-lambda', stepsText(plan.wavelengths_nm));
+    setVal('lab-plan-theta-i', stepsText(plan.theta_i_deg));
+    setVal('lab-plan-phi-i', stepsText(plan.phi_i_deg ?? [0]));
+    const g = plan.theta_r || {};
+    setVal('lab-plan-tr-min', g.min_deg);
+    setVal('lab-plan-tr-max', g.max_deg);
+    setVal('lab-plan-tr-fine', g.fine_step_deg);
+    setVal('lab-plan-tr-half', g.fine_half_width_deg);
+    setVal('lab-plan-tr-coarse', g.coarse_step_deg);
+    for (const p of Object.keys(ui.pol)) ui.pol[p].checked = (plan.polarizations || []).includes(p);
+    setVal('lab-plan-order', (plan.order || DEFAULT_ORDER).join(', '));
+    setVal('lab-plan-integration', plan.integration_ms);
+    setVal('lab-plan-averages', plan.averages ?? 1);
+    setVal('lab-plan-repeats', plan.repeats ?? 1);
+  }
+
+  function readForm() {
+    const num = (id, name) => {
+      const v = val(id).trim();
+      const n = Number(v);
+      if (v === '' || !Number.isFinite(n)) throw new Error(`${name}: enter a number`);
+      return n;
+    };
+    const sample = val('lab-plan-sample').trim();
+    if (!sample) throw new Error('Sample: enter the sample’s id, e.g. 4#');
+    const polarizations = Object.keys(ui.pol).filter((p) => ui.pol[p].checked);
+    if (!polarizations.length) throw new Error('Analyzers: choose at least one');
+    return {
+      name: val('lab-plan-name').trim(),
+      sample,
+      wavelengths_nm: parseSteps(val('lab-plan-lambda'), 'λ'),
+      theta_i_deg: parseSteps(val('lab-plan-theta-i'), 'θi'),
+      phi_i_deg: parseSteps(val('lab-plan-phi-i') || '0', 'φi'),
+      theta_r: {
+        min_deg: num('lab-plan-tr-min', 'θr min'),
+        max_deg: num('lab-plan-tr-max', 'θr max'),
+        fine_step_deg: num('lab-plan-tr-fine', 'θr fine step'),
+        coarse_step_deg: num('lab-plan-tr-coarse', 'θr coarse step'),
+        fine_half_width_deg: num('lab-plan-tr-half', 'θr fine half-width'),
+      },
+      polarizations,
+      order: val('lab-plan-order').split(/[,\s]+/).filter(Boolean),
+      integration_ms: num('lab-plan-integration', 'Integration'),
+      averages: Math.round(num('lab-plan-averages', 'Averages')),
+      repeats: Math.round(num('lab-plan-repeats', 'Repeats')),
+    };
+  }
+
+  function applyPreset(name) {
+    const f = PRESETS[name];
+    if (!f) return;
+    fillForm(f(val('lab-plan-sample').trim() || '4#'));
+    ui.preset.value = name;
+    planChanged();
+  }
+
+  let estimateTimer = 0;
+  let estimateSeq = 0;
+  function planChanged() {
+    clearTimeout(estimateTimer);
+    let plan;
+    try {
+      plan = readForm();
+    } catch (e) {
+      ui.estimate.textContent = '';
+      say(ui.planMsg, e.message, 'error');
+      return;
+    }
+    say(ui.planMsg, '');
+    const n = planCount(plan);
+    ui.estimate.dataset.points = String(n);
+    ui.estimate.textContent = `${n.toLocaleString('en')} points${state.connected ? ' · estimating the duration…' : ''}`;
+    if (!state.connected) return;
+    const mine = ++estimateSeq;
+    estimateTimer = setTimeout(async () => {
+      try {
+        const r = await request('estimate_scan', { plan });
+        if (mine !== estimateSeq) return;
+        ui.estimate.dataset.points = String(r.points);
+        ui.estimate.dataset.durationS = String(r.duration_s);
+        ui.estimate.textContent = `${r.points.toLocaleString('en')} points · about ${fmtDuration(r.duration_s)} with this instrument`;
+      } catch (e) {
+        if (mine !== estimateSeq) return;
+        ui.estimate.textContent = `${n.toLocaleString('en')} points`;
+        say(ui.planMsg, errorText(e), 'error');
+      }
+    }, 250);
+  }
+
+  function savePlan() {
+    let plan;
+    try { plan = readForm(); } catch (e) { say(ui.planMsg, e.message, 'error'); return; }
+    const blob = new Blob([JSON.stringify(plan, null, 2) + '\n'], { type: 'application/json' });
+    const a = h('a', { href: URL.createObjectURL(blob), download: `${(plan.name || 'plan').replace(/[^\w.-]+/g, '_')}.json` });
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+    say(ui.planMsg, 'Plan saved.', 'ok');
+  }
+
+  async function loadPlanFile(e) {
+    const file = e.target.files && e.target.files[0];
+    e.target.value = '';
+    if (!file) return;
+    try {
+      const plan = JSON.parse(await file.text());
+      if (!plan || typeof plan !== 'object' || !plan.theta_r) throw new Error('not a scan plan (no theta_r)');
+      fillForm(plan);
+      ui.preset.value = 'custom';
+      planChanged();
+      say(ui.planMsg, `Loaded ${file.name}.`, 'ok');
+    } catch (err) {
+      say(ui.planMsg, `${file.name}: ${err.message}`, 'error');
+    }
+  }
+
+  // ----------------------------------------------------------------- scans
+
+  async function startScan() {
+    let plan;
+    try { plan = readForm(); } catch (e) { say(ui.scanMsg, e.message, 'error'); return; }
+    say(ui.scanMsg, 'Starting…', 'busy');
+    try {
+      const r = await request('start_scan', { plan });
+      say(ui.scanMsg, `Scan ${r.scan_id} started.`, 'ok');
+      state.pinned = false;
+      await show(r.scan_id, false);
+    } catch (e) {
+      say(ui.scanMsg, errorText(e), 'error');
+    }
+  }
+
+  async function scanCommand(cmd, fields) {
+    say(ui.scanMsg, '…', 'busy');
+    try {
+      const r = await request(cmd, fields);
+      say(ui.scanMsg, {
+        pause_scan: 'Pausing after the current point.',
+        abort_scan: 'Aborted.',
+        resume_scan: 'Resumed.',
+      }[cmd] || 'done', 'ok');
+      if (r.reply === 'scan_started') {
+        state.pinned = false;
+        await show(r.scan_id, false);
+      }
+    } catch (e) {
+      say(ui.scanMsg, errorText(e), 'error');
+    }
+  }
+
+  function resumeShown() {
+    const open = state.active;
+    if (open && open.state === 'paused') scanCommand('resume_scan', { scan_id: open.scan_id });
+    else if (state.shown) scanCommand('resume_scan', { scan_id: state.shown.id });
+  }
+
+  function abortScan() {
+    if (!window.confirm('Abort the scan? The points measured so far are kept.')) return;
+    scanCommand('abort_scan', {});
+  }
+
+  // Shows a scan in the plots: its summary and plan, and all its points.
+  async function show(id, pinned) {
+    state.pinned = pinned;
+    let s = state.shown;
+    if (!s || s.id !== id) {
+      s = { id, summary: state.scans.get(id) || null, plan: null, pts: [], have: 0, contig: 0, max: -1, lambdas: new Set(), thetaIs: new Set(), filling: false, again: false };
+      state.shown = s;
+      resetChartOptions();
+      renderScan();
+      scheduleDraw();
+    }
+    if (!state.connected) return;
+    try {
+      const r = await request('get_scan', { scan_id: id });
+      if (state.shown !== s) return;
+      s.summary = r.scan;
+      s.plan = r.plan;
+      state.scans.set(id, r.scan);
+      renderScan();
+      renderScans();
+      updateControls();
+    } catch (e) {
+      if (e.code !== 'disconnected') say(ui.scanMsg, errorText(e), 'error');
+      return;
+    }
+    await fill(s);
+  }
+
+  // Fetches every stored point of `s` from its first missing one, paging on
+  // next_seq while `more`. One fill at a time per scan; a request made while
+  // one runs makes it go round again.
+  async function fill(s) {
+    if (s.filling) { s.again = true; return; }
+    s.filling = true;
+    try {
+      let rounds = 0;
+      do {
+        s.again = false;
+        let seq = s.contig;
+        for (;;) {
+          const r = await request('get_points', { scan_id: s.id, from_seq: seq, limit: 5000 });
+          if (state.shown !== s) return;
+          for (const p of r.points) addPoint(s, p, false);
+          seq = r.next_seq;
+          if (!r.more) break;
+        }
+        rounds += 1;
+        // A point event past a hole (a dropped event) asks for another round.
+      } while ((s.again || s.contig <= s.max) && rounds < 5 && state.shown === s);
+      renderScan();
+      scheduleDraw();
+    } catch (e) {
+      // Lost the connection: the reconnect fills from s.contig again.
+      if (e.code !== 'disconnected') say(ui.scanMsg, errorText(e), 'error');
+    } finally {
+      s.filling = false;
+    }
+  }
+
+  function csvField(v) {
+    const t = String(v);
+    return /[",\n]/.test(t) ? `"${t.replace(/"/g, '""')}"` : t;
+  }
+
+  function addPoint(s, p, live) {
+    if (s.pts[p.seq] !== undefined) return; // already have it (de-duplicate by seq)
+    s.pts[p.seq] = p;
+    s.have += 1;
+    if (p.seq > s.max) s.max = p.seq;
+    while (s.pts[s.contig] !== undefined) s.contig += 1;
+    s.lambdas.add(p.lambda_nm);
+    s.thetaIs.add(p.theta_i_deg);
+    s.last = p;
+    if (live && s.contig <= s.max) fill(s); // a hole before this point: fetch it
+    if (live) { renderScan(); scheduleDraw(); }
+  }
+
+  // ------------------------------------------------------------- rendering
+
+  function renderScan() {
+    const s = state.shown;
+    if (!s) {
+      ui.scanTitle.textContent = 'No scan yet. Fill in a plan and start one.';
+      ui.scanState.textContent = '';
+      ui.progress.value = 0;
+      ui.progressText.textContent = '';
+      updateControls();
+      return;
+    }
+    const sum = s.summary || {};
+    ui.scanTitle.textContent = `${sum.name || 'scan'} — ${sum.sample || ''} (${s.id})`;
+    const st = sum.state || 'unknown';
+    ui.scanState.dataset.state = st;
+    ui.scanState.textContent = `State: ${st}${sum.reason ? ` — ${sum.reason}` : ''}`;
+    ui.scanState.className = 'lab-scan-state' + (sum.reason && st !== 'finished' ? ' lab-msg-error' : '');
+    const total = sum.total || (state.progress && state.progress.scan_id === s.id ? state.progress.total : 0) || 0;
+    const done = Math.max(s.have, sum.done || 0);
+    ui.progress.max = Math.max(1, total);
+    ui.progress.value = Math.min(done, total || 1);
+    let eta = '';
+    if (st === 'running' && state.progress && state.progress.scan_id === s.id) eta = ` · ETA ${fmtDuration(state.progress.eta_s)}`;
+    ui.progressText.textContent = `${done.toLocaleString('en')} / ${total.toLocaleString('en')} points${eta}`;
+    ui.progressText.dataset.done = String(done);
+    ui.progressText.dataset.total = String(total);
+    ui.progressText.dataset.have = String(s.have);
+    updateControls();
+  }
+
+  function renderScans() {
+    const list = [...state.scans.values()].sort((a, b) => b.created_unix_ms - a.created_unix_ms);
+    const t = encodeURIComponent(currentToken());
+    const rows = list.map((s) => {
+      const base = `scans/${encodeURIComponent(s.scan_id)}/export`;
+      const q = t ? `?token=${t}` : '';
+      const resumable = s.state === 'interrupted' || s.state === 'paused';
+      return h('tr', { dataset: { scanId: s.scan_id, state: s.state }, class: state.shown && state.shown.id === s.scan_id ? 'lab-current' : '' },
+        h('td', {}, fmtDate(s.created_unix_ms)),
+        h('td', {}, s.name || s.scan_id),
+        h('td', {}, s.sample),
+        h('td', { class: `lab-state lab-state-${s.state}`, title: s.reason || '' }, s.state, s.reason ? h('small', {}, ` — ${s.reason}`) : null),
+        h('td', { class: 'lab-num' }, `${s.done} / ${s.total}`),
+        h('td', { class: 'lab-actions' },
+          h('button', { type: 'button', 'data-show': s.scan_id, onclick: () => show(s.scan_id, true) }, 'Show'),
+          resumable ? h('button', { type: 'button', 'data-resume': s.scan_id, onclick: () => scanCommand('resume_scan', { scan_id: s.scan_id }) }, 'Resume') : null,
+          h('a', { href: `${base}.csv${q}`, download: `${s.scan_id}.csv` }, 'CSV'),
+          h('a', { href: `${base}.json${q}`, download: `${s.scan_id}.json` }, 'JSON'),
+          h('button', { type: 'button', 'data-open': s.scan_id, onclick: () => openInExplorer(s) }, 'Open in explorer')));
+    });
+    if (!rows.length) rows.push(h('tr', {}, h('td', { colspan: 6, class: 'lab-empty' }, 'No scans stored on this bridge yet.')));
+    ui.scansBody.replaceChildren(...rows);
+    updateControls();
+  }
+
+  async function openInExplorer(s) {
+    const sp = window.specula;
+    if (!sp || typeof sp.openFile !== 'function') {
+      say(ui.scansMsg, 'The explorer is not available in this page (it failed to start); download the CSV and open it there.', 'error');
+      return;
+    }
+    say(ui.scansMsg, `Fetching ${s.scan_id}…`, 'busy');
+    try {
+      const t = currentToken();
+      const res = await fetch(`scans/${encodeURIComponent(s.scan_id)}/export.csv`, {
+        headers: t ? { Authorization: `Bearer ${t}` } : {},
+        cache: 'no-store',
+      });
+      if (!res.ok) throw new Error(`export: HTTP ${res.status}: ${(await res.text()).trim()}`);
+      const bytes = new Uint8Array(await res.arrayBuffer());
+      await sp.openFile(`${s.scan_id}.csv`, bytes);
+      say(ui.scansMsg, `Opened ${s.scan_id} in the explorer.`, 'ok');
+    } catch (e) {
+      say(ui.scansMsg, `Open in explorer: ${errorText(e)}`, 'error');
+    }
+  }
+
+  // ----------------------------------------------------------------- chart
+
+  function resetChartOptions() {
+    ui.chartLambda.replaceChildren(h('option', { value: '' }, 'latest'));
+    ui.chartThetaI.replaceChildren(h('option', { value: '' }, 'latest'));
+  }
+
+  function syncOptions(select, values, unit) {
+    const have = new Set([...select.options].map((o) => o.value));
+    const sorted = [...values].sort((a, b) => a - b);
+    let added = false;
+    for (const v of sorted) {
+      if (!have.has(String(v))) { added = true; break; }
+    }
+    if (!added) return;
+    const cur = select.value;
+    select.replaceChildren(h('option', { value: '' }, 'latest'), ...sorted.map((v) => h('option', { value: String(v) }, `${v} ${unit}`)));
+    select.value = cur;
+  }
+
+  function setView(v) {
+    state.view = v;
+    ui.viewCurves.setAttribute('aria-selected', String(v === 'curves'));
+    ui.viewMap.setAttribute('aria-selected', String(v === 'map'));
+    scheduleDraw();
+  }
+
+  let wasm = null; // {ex, handle}
+  let wasmFailed = '';
+  let wasmStarting = null;
+  function startWasm() {
+    if (wasmStarting) return wasmStarting;
+    wasmStarting = (async () => {
+      // The explorer's promise when it is there; else initialise the module
+      // ourselves (the explorer may have failed to start).
+      // wasm_bindgen() returns the pending initialisation when the explorer
+      // started one, so falling back to it after a while is safe.
+      // (`let wasm_bindgen` in a classic script: a global binding, not a
+      // property of window.)
+      if (typeof wasm_bindgen !== 'function') throw new Error('the wasm module (web/pkg) is missing');
+      const own = new Promise((r) => setTimeout(r, 3000)).then(() => wasm_bindgen());
+      const sp = window.specula;
+      await (sp && sp.ready ? Promise.race([sp.ready, own]) : wasm_bindgen());
+      wasm = { ex: new wasm_bindgen.Explorer(), handle: null };
+    })().catch((e) => {
+      wasmFailed = String(e && e.message ? e.message : e);
+      scheduleDraw();
+    });
+    return wasmStarting;
+  }
+
+  let drawTimer = 0;
+  let lastDraw = 0;
+  function scheduleDraw() {
+    if (drawTimer) return;
+    const wait = Math.max(0, REDRAW_MS - (performance.now() - lastDraw));
+    drawTimer = setTimeout(() => {
+      drawTimer = 0;
+      lastDraw = performance.now();
+      draw();
+    }, wait);
+  }
+
+  function pick(select, values, latest) {
+    const v = select.value;
+    if (v !== '' && values.has(Number(v))) return Number(v);
+    return latest;
+  }
+
+  function draw() {
+    const s = state.shown;
+    if (root.hidden || !s) {
+      if (!s) ui.chartCaption.textContent = 'Points appear here as they are measured.';
+      return;
+    }
+    syncOptions(ui.chartLambda, s.lambdas, 'nm');
+    syncOptions(ui.chartThetaI, s.thetaIs, '°');
+    if (!s.have) {
+      ui.chartCaption.textContent = 'No points yet: the plot fills as they are measured.';
+      ui.canvas.dataset.points = '0';
+      return;
+    }
+    if (wasmFailed) {
+      ui.chartCaption.textContent = `${s.have} points; the charts are unavailable: ${wasmFailed}`;
+      return;
+    }
+    if (!wasm) {
+      ui.chartCaption.textContent = `${s.have} points; loading the charts…`;
+      startWasm().then(scheduleDraw);
+      return;
+    }
+    const last = s.last || {};
+    const lambda = pick(ui.chartLambda, s.lambdas, last.lambda_nm);
+    const thetaI = pick(ui.chartThetaI, s.thetaIs, last.theta_i_deg);
+    const sample = (s.summary && s.summary.sample) || (s.plan && s.plan.sample) || 'sample';
+    const kind = state.view;
+    const lines = [CSV_HEADER];
+    let n = 0;
+    const sampleField = csvField(sample);
+    for (const p of s.pts) {
+      if (!p || !(p.brdf > 0) || !Number.isFinite(p.brdf)) continue; // log axes
+      if (p.theta_i_deg !== thetaI) continue;
+      if (kind === 'curves' && p.lambda_nm !== lambda) continue;
+      lines.push(`${sampleField},${p.theta_i_deg},${p.phi_i_deg},${p.theta_r_deg},${p.phi_r_deg},${p.lambda_nm},${p.polarization},${p.brdf},`);
+      n += 1;
+    }
+    if (!n) {
+      ui.chartCaption.textContent = `${s.have} points; none positive to draw at this λ and θi yet.`;
+      return;
+    }
+    try {
+      const bytes = wasm_bindgen.parse_file('scan.csv', new TextEncoder().encode(lines.join('\n') + '\n'), '{}');
+      const handle = wasm.ex.open_encoded(`scan ${s.id}`, bytes);
+      if (wasm.handle !== null) wasm.ex.close(wasm.handle);
+      wasm.handle = handle;
+      const pol = ui.chartPol.value;
+      const dark = window.matchMedia && window.matchMedia('(prefers-color-scheme: dark)').matches;
+      const trMin = s.plan && s.plan.theta_r ? s.plan.theta_r.min_deg : -90;
+      const drawn = JSON.parse(wasm.ex.draw(ui.canvas, JSON.stringify({
+        kind, dataset: handle, samples: [], pols: kind === 'map' && pol ? [pol] : [],
+        lambda_nm: lambda, theta_i_deg: thetaI, theta_r_min_deg: Math.max(-90, Math.min(0, trMin)), dark,
+      })));
+      ui.canvas.dataset.points = String(drawn.points);
+      ui.canvas.dataset.draws = String(Number(ui.canvas.dataset.draws || 0) + 1);
+      ui.chartCaption.textContent = kind === 'curves'
+        ? `${drawn.points} of ${s.have} points drawn: log BRDF vs θr at θi = ${drawn.theta_i_deg}°, λ = ${drawn.lambda_nm} nm (s solid, p dashed).`
+        : `${drawn.points} cells of ${s.have} points: θr × λ at θi = ${drawn.theta_i_deg}°.`;
+    } catch (e) {
+      ui.chartCaption.textContent = `${s.have} points; the chart failed: ${e && e.message ? e.message : e}`;
+    }
+  }
+
+  // ------------------------------------------------------------------ init
+
+  // The tabs are the explorer's (app.js), which wires them once its wasm
+  // module is up. Until then, or when it failed, a click on a tab that
+  // nobody handled switches the sections here, so the Lab view stays usable.
+  function tabFallback() {
+    const tabs = [...document.querySelectorAll('[role=tab][aria-controls]')]
+      .filter((t) => t.closest('header'));
+    for (const tab of tabs) {
+      tab.addEventListener('click', () => {
+        setTimeout(() => {
+          const target = document.getElementById(tab.getAttribute('aria-controls'));
+          if (!target || !target.hidden || document.body.dataset.ready === 'true') return;
+          for (const t of tabs) {
+            const mine = t === tab;
+            t.setAttribute('aria-selected', String(mine));
+            const sec = document.getElementById(t.getAttribute('aria-controls'));
+            if (sec) sec.hidden = !mine;
+          }
+        }, 0);
+      });
+    }
+  }
+
+  function init() {
+    build();
+    adoptUrlToken();
+    applyPreset('quick');
+    renderScan();
+    renderScans();
+    updateControls();
+    // Redraw when the Lab tab is shown (a hidden canvas has no size), on
+    // resize and on a colour-scheme change.
+    // Connect when the Lab view is first shown: a page used only as the
+    // explorer does not say hello (and so never takes control).
+    let started = false;
+    const shown = () => {
+      if (root.hidden) return;
+      if (!started) { started = true; connect(); }
+      scheduleDraw();
+    };
+    new MutationObserver(shown).observe(root, { attributes: true, attributeFilter: ['hidden'] });
+    if (window.ResizeObserver) new ResizeObserver(() => scheduleDraw()).observe(ui.canvas);
+    if (window.matchMedia) {
+      const mq = window.matchMedia('(prefers-color-scheme: dark)');
+      if (mq.addEventListener) mq.addEventListener('change', scheduleDraw);
+    }
+    // The tab's own switching is app.js's; open the Lab tab directly with #lab.
+    window.speculaLab = {
+      // For tests and the console: what the page holds.
+      snapshot: () => ({
+        connected: state.connected,
+        clientId: state.clientId,
+        role: state.role,
+        controller: state.controller,
+        shown: state.shown && {
+          id: state.shown.id,
+          state: state.shown.summary && state.shown.summary.state,
+          have: state.shown.have,
+          contig: state.shown.contig,
+          total: state.shown.summary && state.shown.summary.total,
+          seqs: state.shown.pts.map((p, i) => (p ? i : -1)).filter((i) => i >= 0),
+          brdf: state.shown.pts.map((p) => (p ? p.brdf : null)),
+        },
+      }),
+      reconnect: reconnectNow,
+    };
+    tabFallback();
+    banner('Not connected yet.', 'busy');
+    shown();
+  }
+
+  if (document.readyState === 'loading') document.addEventListener('DOMContentLoaded', init);
+  else init();
+})();
