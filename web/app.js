@@ -75,6 +75,7 @@
     view: 'curves',
     param: 'm',
     model: null, // slider model (JSON string)
+    overlay: null, // another dataset drawn over this one
   };
   let fits = []; // fits shown (objects), of state.dataset
   let comparison = null;
@@ -130,6 +131,7 @@
       dark: dark.matches,
       model: state.model ? JSON.parse(state.model) : null,
       param: state.param,
+      overlay: state.overlay,
       ...extra,
     });
   }
@@ -215,6 +217,7 @@
     const summary = JSON.parse(explorer.summary(handle));
     sets.set(handle, summary);
     $('dataset').append(new Option(`${name} (${summary.points.toLocaleString()} points)`, handle));
+    $('overlay').append(new Option(name, handle));
     if (summary.warnings) say(`${name}: ${summary.warnings}`, 'warning');
     return handle;
   }
@@ -539,6 +542,10 @@
     for (const b of document.querySelectorAll('[data-export]')) b.addEventListener('click', () => exportAs(b.dataset.export));
     $('param').addEventListener('change', () => { state.param = $('param').value; redraw(); });
     $('dataset').addEventListener('change', () => showDataset(Number($('dataset').value)));
+    $('overlay').addEventListener('change', () => {
+      state.overlay = $('overlay').value === '' ? null : Number($('overlay').value);
+      redraw();
+    });
     $('lambda').addEventListener('input', () => {
       const s = sets.get(state.dataset);
       state.lambda = s.wavelengths_nm[Number($('lambda').value)];

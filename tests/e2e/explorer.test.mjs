@@ -127,6 +127,14 @@ test('an uploaded CSV fits to the SSE of `specula fit --json`', async () => {
     const bytes = readFileSync(path);
     assert.ok(check(bytes.toString(), bytes), `${kind}: ${download.suggestedFilename()} has the right content`);
   }
+  // Two datasets compared: the demo's 4# curves over the uploaded ones.
+  await page.click('[data-view=curves]');
+  await page.waitForTimeout(200);
+  assert.match(await page.textContent('#status'), /^demo-4\.csv: 3 series/);
+  await page.selectOption('#overlay', { label: 'demo' });
+  await page.waitForTimeout(300);
+  assert.match(await page.textContent('#status'), /^demo-4\.csv: 5 series/);
+  await page.screenshot({ path: screenshotPath('explorer-overlay') });
   assert.deepEqual(errors, []);
   await context.close();
 });

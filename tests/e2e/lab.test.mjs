@@ -3,8 +3,8 @@
 // (SPECULA_URL); the restart test starts (and kills) its own.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
-import { existsSync, mkdtempSync, rmSync } from 'node:fs';
+import { execFileSync, spawn } from 'node:child_process';
+import { existsSync, mkdtempSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { createInterface } from 'node:readline';
@@ -176,7 +176,8 @@ test('a small scan from the page: estimate, the plot grows, pause and resume, co
 
   // Open in explorer: the explorer tab shows the scan as a dataset.
   const hasExplorer = await page.evaluate(() => typeof window.specula?.openFile === 'function');
-  if (hasExplorer) {
+  assert.ok(hasExplorer, 'the explorer is up');
+  {
     await row.locator('button[data-open]').click();
     await page.waitForFunction(() => document.getElementById('tab-explorer').getAttribute('aria-selected') === 'true', null, { timeout: 30000 });
     await page.waitForFunction((id) => [...document.querySelectorAll('#dataset option')].some((o) => o.textContent.includes(id)), shown.id, { timeout: 30000 });
@@ -185,6 +186,20 @@ test('a small scan from the page: estimate, the plot grows, pause and resume, co
     await page.waitForSelector('#results [data-sse]', { timeout: 60000 });
     const sse = Number(await page.getAttribute('#results [data-sse]', 'data-sse'));
     assert.ok(Number.isFinite(sse) && sse >= 0, `a fit of the measured curve (SSE ${sse})`);
+    // The same SSE as `specula fit --json` on the exported CSV, for the curve and model
+    // the page fitted (its caption: "sample pol, λ L nm, θi T° — model").
+    const caption = await page.textContent('#results caption');
+    const m = caption.match(/^(\S+) (\S+), λ (\S+) nm, θi (\S+)° — (\S+)$/);
+    assert.ok(m, caption);
+    const file = join(mkdtempSync(join(tmpdir(), 'specula-lab-fit-')), 'scan.csv');
+    writeFileSync(file, await csv.text());
+    const cli = process.env.SPECULA_CLI ?? join(repoRoot, 'target/debug/specula');
+    const native = JSON.parse(execFileSync(cli, [
+      'fit', file, '--sample', m[1], '--pol', m[2], '--wavelength', m[3], '--theta-i', m[4],
+      '--distribution', m[5], '--json',
+    ]).toString());
+    const want = native.fits[0].report.sse;
+    assert.ok(Math.abs(sse - want) <= 1e-9 * Math.abs(want), `page SSE ${sse}, specula fit --json ${want}`);
     await page.screenshot({ path: screenshotPath('lab-open-in-explorer'), fullPage: true });
   }
   assert.deepEqual(realErrors(errors), []);

@@ -45,6 +45,9 @@ pub struct View {
     pub model: Option<ModelParams>,
     /// The parameter of the spectra view (`rho_d`, `rho_s`, `m`, `n`, `k`, …).
     pub param: String,
+    /// Another open dataset whose curves of the same samples, analyzers, λ and θi are
+    /// drawn as markers over these (curves and polar views): comparing datasets.
+    pub overlay: Option<u32>,
 }
 
 impl Default for View {
@@ -60,6 +63,7 @@ impl Default for View {
             dark: false,
             model: None,
             param: "m".into(),
+            overlay: None,
         }
     }
 }
@@ -249,6 +253,9 @@ impl Explorer {
         match view.kind.as_str() {
             "curves" | "polar" => {
                 let mut series = brdf_vs_theta_r(ds, &samples, &pols, l, ti, tmin);
+                if let Some(other) = view.overlay.filter(|o| *o != view.dataset) {
+                    series.extend(self.overlay_series(other, &view.samples, &pols, l, ti, tmin)?);
+                }
                 if let Some(p) = &view.model {
                     series.push(model_series(p, ti, l, pol, tmin, &theme)?);
                 }
@@ -332,6 +339,40 @@ impl Explorer {
                 points,
             },
         ))
+    }
+}
+
+impl Explorer {
+    /// The curves of dataset `other` for the same sample ids (those it has), analyzers and
+    /// (nearest) λ and θi, as markers labelled with its name.
+    fn overlay_series(
+        &self,
+        other: u32,
+        ids: &[String],
+        pols: &[Polarization],
+        l: f64,
+        ti: f64,
+        tmin: f64,
+    ) -> Result<Vec<Series>, String> {
+        let e = self.entry(other)?;
+        let ds = &e.ds;
+        let samples: Vec<SampleIdx> = if ids.is_empty() {
+            ds.samples_present()
+        } else {
+            ids.iter().filter_map(|id| ds.sample_by_id(id)).collect()
+        };
+        let (Some(l), Some(ti)) = (
+            nearest(&ds.wavelengths_nm(), l),
+            nearest(&ds.theta_i_values_deg(), ti),
+        ) else {
+            return Ok(Vec::new());
+        };
+        let mut series = brdf_vs_theta_r(ds, &samples, pols, l, ti, tmin);
+        for s in &mut series {
+            s.label = format!("{}: {}", e.name, s.label);
+            s.mark = Mark::Markers;
+        }
+        Ok(series)
     }
 }
 

@@ -22,7 +22,11 @@ fn native_fit() -> serde_json::Value {
     };
     let curves = ex.curves_of(h, &sel).unwrap();
     assert_eq!(curves.len(), 1);
-    let out = work::fit_batch_native(&serde_json::to_string(&curves).unwrap(), r#"{"models":["beckmann"]}"#).unwrap();
+    let out = work::fit_batch_native(
+        &serde_json::to_string(&curves).unwrap(),
+        r#"{"models":["beckmann"]}"#,
+    )
+    .unwrap();
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let fit = &v["fits"][0];
     serde_json::json!({
@@ -39,11 +43,20 @@ fn the_browser_reference_is_the_native_fit() {
     if std::env::var_os("SPECULA_BLESS").is_some() {
         std::fs::write(path, serde_json::to_string_pretty(&now).unwrap() + "\n").unwrap();
     }
-    let file: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let rel = |a: f64, b: f64| ((a - b) / b).abs();
     let (a, b) = (now["sse"].as_f64().unwrap(), file["sse"].as_f64().unwrap());
-    assert!(rel(a, b) <= 1e-9, "native SSE {a} vs reference {b}: regenerate with SPECULA_BLESS=1");
-    for (x, y) in now["values"].as_array().unwrap().iter().zip(file["values"].as_array().unwrap()) {
+    assert!(
+        rel(a, b) <= 1e-9,
+        "native SSE {a} vs reference {b}: regenerate with SPECULA_BLESS=1"
+    );
+    for (x, y) in now["values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(file["values"].as_array().unwrap())
+    {
         let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
         assert!(rel(x, y) <= 1e-6, "native parameter {x} vs reference {y}");
     }

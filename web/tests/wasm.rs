@@ -158,7 +158,10 @@ fn every_format_parses_in_the_browser() {
     assert_eq!(back.len(), 2);
     let p = back.point(0);
     assert!((p.theta_r_deg - 0.5f64.to_degrees()).abs() < 1e-12);
-    assert_eq!((p.lambda_nm, p.polarization, p.theta_i_deg), (1310.0, Polarization::P, 30.0));
+    assert_eq!(
+        (p.lambda_nm, p.polarization, p.theta_i_deg),
+        (1310.0, Polarization::P, 30.0)
+    );
     assert_eq!(back.samples()[0].id, "X");
 }
 
@@ -166,7 +169,10 @@ fn every_format_parses_in_the_browser() {
 fn a_malformed_file_is_refused_with_its_location() {
     let bad = "sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr\nA,30,0,10,180,1550,s,0.5\nA,30,0,abc,180,1550,s,0.5\n";
     let err = work::parse_file("bad.csv", bad.as_bytes(), "{}").unwrap_err();
-    let msg = js_sys::Error::from(wasm_bindgen::JsValue::from(err)).message().as_string().unwrap();
+    let msg = js_sys::Error::from(wasm_bindgen::JsValue::from(err))
+        .message()
+        .as_string()
+        .unwrap();
     // file:line:column, the field and what is wrong.
     assert!(msg.starts_with("bad.csv:3:4:"), "{msg}");
     assert!(msg.contains("theta_r_deg") && msg.contains("abc"), "{msg}");
@@ -179,15 +185,22 @@ fn the_demo_4s_fit_equals_the_native_one() {
     let mut ex = Explorer::new();
     let h = ex.add("demo", Figure1::default().dataset().unwrap(), String::new());
     let curves = ex
-        .curves_json(h, r#"{"samples":["4#"],"pols":["s"],"lambda_nm":1550,"theta_i_deg":30}"#)
+        .curves_json(
+            h,
+            r#"{"samples":["4#"],"pols":["s"],"lambda_nm":1550,"theta_i_deg":30}"#,
+        )
         .unwrap();
     let out = work::fit_batch(&curves, r#"{"models":["beckmann"]}"#).unwrap();
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let sse = v["fits"][0]["report"]["sse"].as_f64().unwrap();
     let want = reference["sse"].as_f64().unwrap();
-    assert!(((sse - want) / want).abs() <= 1e-9, "wasm SSE {sse}, native {want}");
+    assert!(
+        ((sse - want) / want).abs() <= 1e-9,
+        "wasm SSE {sse}, native {want}"
+    );
     // And the page's instance takes the worker's fits back.
-    ex.set_fits(h, &serde_json::to_string(&v["fits"]).unwrap()).unwrap();
+    ex.set_fits(h, &serde_json::to_string(&v["fits"]).unwrap())
+        .unwrap();
 }
 
 #[wasm_bindgen_test]
@@ -200,33 +213,46 @@ fn every_view_draws_into_a_canvas() {
     let curves = ex
         .curves_json(h, r#"{"samples":["2#"],"pols":["s"],"theta_i_deg":30}"#)
         .unwrap();
-    let out: serde_json::Value =
-        serde_json::from_str(&work::fit_batch(&curves, r#"{"models":["beckmann","paper-exp"]}"#).unwrap()).unwrap();
+    let out: serde_json::Value = serde_json::from_str(
+        &work::fit_batch(&curves, r#"{"models":["beckmann","paper-exp"]}"#).unwrap(),
+    )
+    .unwrap();
     ex.set_fits(h, &out["fits"].to_string()).unwrap();
     for kind in ["curves", "map", "family", "fit", "spectra", "polar"] {
         let canvas = new_canvas(600, 380);
         let view = format!(
             r#"{{"kind":"{kind}","dataset":{h},"samples":["2#"],"pols":["s"],"lambda_nm":1550,"theta_i_deg":30,"param":"m"}}"#
         );
-        let drawn: serde_json::Value = serde_json::from_str(&ex.draw(&canvas, &view).unwrap()).unwrap();
+        let drawn: serde_json::Value =
+            serde_json::from_str(&ex.draw(&canvas, &view).unwrap()).unwrap();
         assert!(drawn["points"].as_u64().unwrap() > 2, "{kind}: {drawn}");
         let px = pixels(&canvas);
         assert!(colours(&px) > 8, "{kind} is not blank");
-        assert!(count_near(&px, [0x1b, 0x1b, 0x1b]) > 300, "{kind} has axes and labels");
+        assert!(
+            count_near(&px, [0x1b, 0x1b, 0x1b]) > 300,
+            "{kind} has axes and labels"
+        );
         let svg = ex.svg(&view, 600, 380).unwrap();
         assert!(svg.starts_with("<svg") && svg.len() > 2000, "{kind} SVG");
     }
     // A model drawn from slider values changes the curves view.
     let start = work::start_params(
-        &serde_json::to_string(&serde_json::from_str::<serde_json::Value>(&curves).unwrap()[1]).unwrap(),
+        &serde_json::to_string(&serde_json::from_str::<serde_json::Value>(&curves).unwrap()[1])
+            .unwrap(),
         r#"{"models":["beckmann"]}"#,
     )
     .unwrap();
     let canvas = new_canvas(600, 380);
-    let base = format!(r#""dataset":{h},"samples":["2#"],"pols":["s"],"lambda_nm":1550,"theta_i_deg":30"#);
-    ex.draw(&canvas, &format!("{{\"kind\":\"curves\",{base}}}")).unwrap();
+    let base =
+        format!(r#""dataset":{h},"samples":["2#"],"pols":["s"],"lambda_nm":1550,"theta_i_deg":30"#);
+    ex.draw(&canvas, &format!("{{\"kind\":\"curves\",{base}}}"))
+        .unwrap();
     let without = pixels(&canvas);
-    ex.draw(&canvas, &format!("{{\"kind\":\"curves\",{base},\"model\":{start}}}")).unwrap();
+    ex.draw(
+        &canvas,
+        &format!("{{\"kind\":\"curves\",{base},\"model\":{start}}}"),
+    )
+    .unwrap();
     let with = pixels(&canvas);
     assert_ne!(without, with, "the slider model is drawn");
     // The hover read-out names a drawn point somewhere on the chart, and nothing far away.

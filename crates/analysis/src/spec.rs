@@ -252,9 +252,36 @@ pub fn apply_params(template: &ModelParams, p: &[f64]) -> ModelParams {
     out
 }
 
+impl ModelSpec {
+    /// The paper's model with the distribution or mixture `name` — `beckmann`, `paper-exp`,
+    /// `scatmech-exp`, `ggx` ([`distribution_from_short_name`]) or `mix`
+    /// ([`ModelSpec::paper_mix`]) — as the CLI's `--distribution` and the explorer name them.
+    pub fn named(name: &str) -> Option<ModelSpec> {
+        if name == "mix" {
+            Some(ModelSpec::paper_mix())
+        } else {
+            distribution_from_short_name(name).map(ModelSpec::paper)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn models_are_named_as_the_cli_and_the_explorer_name_them() {
+        assert_eq!(ModelSpec::named("mix"), Some(ModelSpec::paper_mix()));
+        assert_eq!(
+            ModelSpec::named("paper-exp"),
+            Some(ModelSpec::paper(Distribution::PaperExponential))
+        );
+        assert_eq!(
+            ModelSpec::named("ggx"),
+            Some(ModelSpec::paper(Distribution::Ggx))
+        );
+        assert_eq!(ModelSpec::named("nope"), None);
+    }
 
     #[test]
     fn apply_matches_with_params() {
@@ -286,18 +313,5 @@ mod tests {
                 .name(),
             "ggx/standard/nk"
         );
-    }
-}
-
-impl ModelSpec {
-    /// The paper's model with the distribution or mixture `name` — `beckmann`, `paper-exp`,
-    /// `scatmech-exp`, `ggx` ([`distribution_from_short_name`]) or `mix`
-    /// ([`ModelSpec::paper_mix`]) — as the CLI's `--distribution` and the explorer name them.
-    pub fn named(name: &str) -> Option<ModelSpec> {
-        if name == "mix" {
-            Some(ModelSpec::paper_mix())
-        } else {
-            distribution_from_short_name(name).map(ModelSpec::paper)
-        }
     }
 }

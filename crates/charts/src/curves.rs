@@ -206,6 +206,15 @@ where
         .map_err(err)
 }
 
+/// The legend sample of a mark: a dot, a short dash, or a line segment.
+fn legend_path(mark: Mark, x: i32, y: i32, w: i32) -> Vec<(i32, i32)> {
+    match mark {
+        Mark::Markers => vec![(x + w / 2 - 1, y), (x + w / 2 + 1, y)],
+        Mark::Dashed => vec![(x, y), (x + w / 2, y)],
+        Mark::Line => vec![(x, y), (x + w, y)],
+    }
+}
+
 fn draw_series<'a, DB: DrawingBackend + 'a, X, Y>(
     cc: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
     theme: &Theme,
@@ -246,16 +255,12 @@ where
             labelled = true;
             let w = theme.px(20.0) as i32;
             // Markers: a short thick stroke, reading as a dot.
-            let (path, style): (fn(i32, i32, i32) -> Vec<(i32, i32)>, ShapeStyle) = match s.mark {
-                Mark::Markers => (
-                    |x, y, w| vec![(x + w / 2 - 1, y), (x + w / 2 + 1, y)],
-                    c.stroke_width(theme.px(5.0)),
-                ),
-                Mark::Dashed => (|x, y, w| vec![(x, y), (x + w / 2, y)], style),
-                Mark::Line => (|x, y, w| vec![(x, y), (x + w, y)], style),
+            let (mark, legend_style) = match s.mark {
+                Mark::Markers => (Mark::Markers, c.stroke_width(theme.px(5.0))),
+                m => (m, style),
             };
             anno.label(s.label.clone())
-                .legend(move |(x, y)| PathElement::new(path(x, y, w), style));
+                .legend(move |(x, y)| PathElement::new(legend_path(mark, x, y, w), legend_style));
         }
         for &(px, py) in &s.points {
             if px.is_finite() && py.is_finite() {

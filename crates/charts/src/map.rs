@@ -44,8 +44,11 @@ impl MapChart {
         }
         if lo.is_finite() && hi > lo {
             (lo, hi)
+        } else if lo.is_finite() {
+            // One value: a unit range around it.
+            (lo - 0.5, lo + 0.5)
         } else {
-            (lo.min(0.0).max(-3.0), lo.max(0.0) + 1.0)
+            (-3.0, 1.0)
         }
     }
 }
@@ -255,7 +258,7 @@ mod tests {
             c(1.0, 0.0, 0.5),
             c(0.0, 4.0, 0.9),
         ];
-        let runs = merge_runs(&cells, |v| colour_level(v));
+        let runs = merge_runs(&cells, colour_level);
         let got: Vec<(f64, f64, f64, u8)> =
             runs.iter().map(|(m, l)| (m.x0, m.y0, m.y1, *l)).collect();
         // (0, 0..2) merged; (0, 2..3) another colour; (0, 4..5) not adjoining; (1, 0..1) another column.

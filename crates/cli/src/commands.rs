@@ -7,8 +7,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 use specula_analysis::{
     BatchControl, CurveData, FitConfig, FresnelSpec, ModelSpec, ResidualScale,
-    comparison_from_fits, curves, fit_curves, fit_curves_models,
-    fit_joint_groups, pair_sp,
+    comparison_from_fits, curves, fit_curves, fit_curves_models, fit_joint_groups, pair_sp,
 };
 use specula_brdf::{Distribution, Model, ModelParams, Normalization};
 use specula_data::{Dataset, Selection};

@@ -105,7 +105,15 @@ fn bench(root: &Path) -> Result {
         "benchmarks",
         "cargo",
         &["bench", "--workspace", "--exclude", "specula-web"],
-    )
+    )?;
+    // The explorer: natively through the workers' entry points, then in headless Chromium.
+    stages::run_plain(
+        root,
+        "explorer (native)",
+        "cargo",
+        &["bench", "-p", "specula-web", "--bench", "fit"],
+    )?;
+    stages::browser_bench(root)
 }
 
 /// `cargo xtask dist`: `dist/specula-bridge`, one release binary with the

@@ -536,6 +536,30 @@ fn e2e(root: &Path) -> Result<(bool, Counts)> {
     Ok(result)
 }
 
+/// The explorer's browser benchmark (`tests/bench/explorer.mjs`) against a development
+/// bridge serving a release build of the page.
+pub fn browser_bench(root: &Path) -> Result {
+    tools::ensure_browser()?;
+    tools::ensure_npm_packages(root)?;
+    web::build_pkg(root, web::Profile::Release)?;
+    let binary = web::build_bridge(root, web::Profile::Debug)?;
+    let bridge = Bridge::start_dev(&binary, root)?;
+    announce("explorer (Chromium)", "node tests/bench/explorer.mjs");
+    let status = Command::new("node")
+        .arg("bench/explorer.mjs")
+        .current_dir(root.join("tests"))
+        .env("SPECULA_URL", &bridge.url)
+        .env("SPECULA_CHROMIUM", tools::CHROMIUM)
+        .status()
+        .map_err(|e| format!("cannot run node: {e}"))?;
+    drop(bridge);
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("the browser benchmark failed with {status}"))
+    }
+}
+
 /// A stage outside the test tally (benchmarks).
 pub fn run_plain(root: &Path, stage: &str, program: &str, args: &[&str]) -> Result {
     announce(stage, &format!("{program} {}", args.join(" ")));

@@ -1,0 +1,51 @@
+// The browser side of the explorer's speed targets (issue #7), in headless Chromium:
+// one in-plane fit in wasm (the demo 4# s curve, as web/benches/fit.rs natively), "Compare
+// all" on the demo cube at θi = 30° through the page's worker pool, the first chart after
+// load, and the wasm bundle's gzip size. Run by `cargo xtask bench` against a bridge
+// serving the page (SPECULA_URL).
+import { gzipSync } from 'node:zlib';
+import { readFileSync } from 'node:fs';
+import { launch } from '../e2e/browser.mjs';
+
+const url = process.env.SPECULA_URL ?? 'http://127.0.0.1:8080/';
+const pkg = new URL('../../web/pkg/', import.meta.url);
+const wasm = readFileSync(new URL('specula_web_bg.wasm', pkg));
+const js = readFileSync(new URL('specula_web.js', pkg));
+console.log(`explorer/bundle: wasm ${wasm.length} B, gzip ${gzipSync(wasm, { level: 9 }).length} B; glue js gzip ${gzipSync(js, { level: 9 }).length} B`);
+
+const browser = await launch();
+const page = await (await browser.newContext({ viewport: { width: 1200, height: 900 } })).newPage();
+const t0 = Date.now();
+await page.goto(url);
+await page.waitForFunction(() => document.body.dataset.ready, null, { timeout: 30000 });
+console.log(`explorer/first chart after load: ${Date.now() - t0} ms (generated and drawn in wasm: ${await page.evaluate(() => document.body.dataset.firstPaintMs)} ms)`);
+await page.waitForFunction(() => document.body.dataset.demo, null, { timeout: 120000 });
+/* global wasm_bindgen */
+const fitMs = await page.evaluate(async () => {
+  const sel = JSON.stringify({ samples: ['4#'], pols: ['s'], lambda_nm: 1550, theta_i_deg: 30 });
+  // The page's own explorer is private; make a one-curve dataset the same way the page does.
+  const bytes = wasm_bindgen.generate_demo();
+  const ex = new wasm_bindgen.Explorer();
+  const h = ex.open_encoded('demo', bytes);
+  const curve = ex.curves_json(h, sel);
+  const times = [];
+  for (let i = 0; i < 60; i += 1) {
+    const t = performance.now();
+    wasm_bindgen.fit_batch(curve, '{"models":["beckmann"]}');
+    times.push(performance.now() - t);
+  }
+  ex.free();
+  times.sort((a, b) => a - b);
+  return times[times.length >> 1];
+});
+console.log(`explorer/one in-plane fit in wasm (demo 4# s, Beckmann): median ${fitMs.toFixed(3)} ms`);
+const runs = [];
+for (let i = 0; i < 3; i += 1) {
+  await page.click('#compare');
+  await page.waitForFunction(() => !document.getElementById('compare').disabled && /fits, \d+ failed/.test(document.getElementById('fit-status').textContent), null, { timeout: 300000 });
+  runs.push(Number(await page.$eval('#fit-status', (s) => s.dataset.ms)));
+}
+runs.sort((a, b) => a - b);
+const workers = await page.evaluate(() => navigator.hardwareConcurrency);
+console.log(`explorer/Compare all at θi = 30° (3856 fits, ${workers} workers): median ${runs[1]} ms (runs ${runs.join(', ')} ms)`);
+await browser.close();
