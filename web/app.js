@@ -213,7 +213,10 @@
   }
 
   function addDataset(name, bytes) {
+    const t0 = performance.now();
     const handle = explorer.open_encoded(name, new Uint8Array(bytes));
+    // The one main-thread step of opening (building the index in the page's instance).
+    document.body.dataset.openMs = (performance.now() - t0).toFixed(0);
     const summary = JSON.parse(explorer.summary(handle));
     sets.set(handle, summary);
     $('dataset').append(new Option(`${name} (${summary.points.toLocaleString()} points)`, handle));

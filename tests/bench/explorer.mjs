@@ -20,6 +20,19 @@ await page.goto(url);
 await page.waitForFunction(() => document.body.dataset.ready, null, { timeout: 30000 });
 console.log(`explorer/first chart after load: ${Date.now() - t0} ms (generated and drawn in wasm: ${await page.evaluate(() => document.body.dataset.firstPaintMs)} ms)`);
 await page.waitForFunction(() => document.body.dataset.demo, null, { timeout: 120000 });
+console.log(`explorer/full demo ready after load: ${Date.now() - t0} ms; opening it in the page (main thread): ${await page.evaluate(() => document.body.dataset.openMs)} ms`);
+for (const view of ['curves', 'map', 'fit', 'polar']) {
+  await page.click(`[data-view=${view}]`);
+  const ms = [];
+  for (let i = 0; i < 9; i += 1) {
+    await page.evaluate(() => window.dispatchEvent(new Event('resize')));
+    await page.click(`[data-view=${view}]`);
+    await page.waitForTimeout(120);
+    ms.push(Number(await page.$eval('#chart-brdf', (c) => c.dataset.drawMs)));
+  }
+  ms.sort((a, b) => a - b);
+  console.log(`explorer/redraw ${view}: median ${ms[4]} ms`);
+}
 /* global wasm_bindgen */
 const fitMs = await page.evaluate(async () => {
   const sel = JSON.stringify({ samples: ['4#'], pols: ['s'], lambda_nm: 1550, theta_i_deg: 30 });

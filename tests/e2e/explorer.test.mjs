@@ -186,3 +186,21 @@ test('Compare all ranks the models per sample', async () => {
   assert.deepEqual(errors, []);
   await context.close();
 });
+
+test('Fit all λ fills the parameter spectra', async () => {
+  const { context, page, errors } = await openExplorer();
+  await fitAndWait(page, '#fit-all-lambda');
+  assert.match(await page.textContent('#fit-status'), /^482 fits, 0 failed/);
+  assert.equal(await page.$eval('[data-view=spectra]', (b) => b.getAttribute('aria-selected')), 'true');
+  await page.selectOption('#param', 'm');
+  await page.waitForTimeout(300);
+  // m(λ) for both models (line + ±1 s.e. markers each): 2 × 241 values and their bands.
+  const status = await page.textContent('#status');
+  const n = Number(status.match(/(\d+) points/)[1]);
+  assert.ok(n >= 2 * 241, status);
+  const stats = await canvasStats(page, '#chart-brdf');
+  assert.ok(stats.colours > 20, `the spectra are drawn (${stats.colours} colours)`);
+  await page.screenshot({ path: screenshotPath('explorer-spectra') });
+  assert.deepEqual(errors, []);
+  await context.close();
+});
