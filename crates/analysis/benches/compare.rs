@@ -1,6 +1,7 @@
 //! `specula compare` over the demo cube at θi = 30°: 4 samples × 2 analyzers × 241 λ ×
 //! 2 distributions (the paper's Beckmann and exponential) = 3856 curve fits, on all cores
-//! (the `parallel` feature). Also one curve fit, and the batch on one thread.
+//! (the `parallel` feature), with the analytic Jacobian (the default) and with the
+//! semi-analytic finite-difference ones. Also one curve fit.
 //!
 //! Run: `cargo bench -p specula-analysis --bench compare`.
 
@@ -30,14 +31,21 @@ fn bench(c: &mut Criterion) {
         use_sigma: false,
         ..FitConfig::default()
     };
+    let central = FitConfig {
+        differences: Differences::Central,
+        ..FitConfig::default()
+    };
     let forward = FitConfig {
         differences: Differences::Forward,
         ..FitConfig::default()
     };
     let mut g = c.benchmark_group("compare demo θi=30°");
     g.sample_size(10);
-    g.bench_function("3856 fits, σ-weighted (default)", |b| {
+    g.bench_function("3856 fits, σ-weighted (default: analytic Jacobian)", |b| {
         b.iter(|| compare(&cs, &specs, &cfg, &BatchControl::none()))
+    });
+    g.bench_function("3856 fits, central differences", |b| {
+        b.iter(|| compare(&cs, &specs, &central, &BatchControl::none()))
     });
     g.bench_function("3856 fits, unweighted", |b| {
         b.iter(|| compare(&cs, &specs, &unweighted, &BatchControl::none()))

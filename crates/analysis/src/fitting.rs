@@ -26,19 +26,25 @@
 //!
 //! ## The evaluation path
 //!
-//! Each residual evaluation builds a [`Model`] from the flat parameters on the stack
+//! Each curve's angles are computed once, when it is prepared ([`InPlaneScan`]). Each
+//! residual evaluation builds a [`Model`] from the flat parameters on the stack
 //! ([`crate::apply_params`], [`Model::new`]: no allocation) and evaluates the scan with
-//! [`Model::eval_in_plane_scan`] into the solver's buffer, then takes logarithms in place.
-//! The Jacobian is semi-analytic: ∂f/∂ρd = 1/π exactly (the diffuse term is ρd/π), and for a
+//! [`Model::eval_scan`] into the solver's buffer, then takes logarithms in place.
+//! The Jacobian is analytic ([`Differences::Analytic`], the default): one
+//! [`Model::eval_scan_with_gradient`] per curve gives ∂f/∂p for every parameter
+//! (ρd, ρs, m, ρs2, m2, n, k, the rms height), and ∂ ln f/∂p = (∂f/∂p)/f in log space.
+//! [`Differences::Central`] and [`Differences::Forward`] keep the earlier semi-analytic
+//! Jacobian for comparison: ∂f/∂ρd = 1/π exactly (the diffuse term is ρd/π), and for a
 //! single lobe without a coherent term ∂f/∂ρs = (f − ρd/π)/ρs exactly (f is linear in ρs);
-//! the other columns are central differences with specula-fit's step h = ε^(1/3)·|p|
-//! (one-sided into the box at a bound). The buffers are allocated once per fit.
+//! the other columns central (forward) differences with specula-fit's step
+//! h = ε^(1/3)·|p| (√ε·|p|), one-sided into the box at a bound. The buffers are allocated
+//! once per fit.
 
 use core::cell::{Cell, RefCell};
 use core::f64::consts::FRAC_1_PI;
 
 use serde::{Deserialize, Serialize};
-use specula_brdf::{BrdfError, Model, ModelParams, Polarization};
+use specula_brdf::{BrdfError, InPlaneScan, Model, ModelParams, Polarization};
 use specula_fit::{FitError, FitOptions, FitReport, Parameter};
 
 use crate::spec::default_bounds;
@@ -72,16 +78,19 @@ pub struct FitConfig {
     /// default of 30 ε spends iterations polishing noise). Set `multistart` for a
     /// multi-start fit.
     pub options: FitOptions,
-    /// Finite differences for the columns without an exact derivative (default central).
+    /// How the Jacobian is computed (default analytic).
     pub differences: Differences,
 }
 
-/// Finite-difference scheme of the Jacobian columns that have no exact form.
+/// How the Jacobian is computed: analytically (the default), or — for comparison and as a
+/// cross-check — with finite differences for the columns other than ρd (and ρs of one lobe).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Differences {
-    /// (r(p + h) − r(p − h))/2h, h = ε^(1/3)|p|: two scans per column, ~10 digits.
+    /// Every column analytic: one [`Model::eval_in_plane_scan_with_gradient`] per curve.
     #[default]
+    Analytic,
+    /// (r(p + h) − r(p − h))/2h, h = ε^(1/3)|p|: two scans per column, ~10 digits.
     Central,
     /// (r(p + h) − r(p))/h, h = √ε|p|: one scan per column, ~8 digits.
     Forward,
@@ -98,7 +107,7 @@ impl Default for FitConfig {
                 gtol: 1e-8,
                 ..FitOptions::default()
             },
-            differences: Differences::Central,
+            differences: Differences::Analytic,
         }
     }
 }
@@ -182,6 +191,8 @@ pub(crate) struct Prepared {
     pub lambda_nm: f64,
     pub pol: Polarization,
     pub theta_r: Vec<f64>,
+    /// The used points' angles, computed once for all the fit's evaluations.
+    pub scan: InPlaneScan,
     pub y: Vec<f64>,
     /// ln y (log scale) or y.
     pub target: Vec<f64>,
@@ -255,11 +266,19 @@ pub(crate) fn prepare(
     } else {
         y.clone()
     };
+    // Every kept θr (and θi, if a point is kept) passed the model's zenith check above; with
+    // none kept the fit fails later with `TooFewPoints`, so the scan's θi does not matter.
+    let scan = if theta_r.is_empty() {
+        InPlaneScan::new(0.0, &[])?
+    } else {
+        InPlaneScan::new(id.theta_i_deg, &theta_r)?
+    };
     Ok(Prepared {
         theta_i_deg: id.theta_i_deg,
         lambda_nm: id.lambda_nm,
         pol: id.polarization,
         theta_r,
+        scan,
         y,
         target,
         sigma,
@@ -287,7 +306,7 @@ pub(crate) struct Objective<'a> {
     n_points: usize,
     n_params: usize,
     log: bool,
-    central: bool,
+    differences: Differences,
     /// ρs (index 1) has the exact derivative (f − ρd/π)/ρs: one lobe, no coherent term.
     rho_s_exact: bool,
     /// Bounds of each parameter, for one-sided differences at a bound.
@@ -375,7 +394,7 @@ impl<'a> Objective<'a> {
         template: ModelParams,
         segments: &'a [Prepared],
         log: bool,
-        central: bool,
+        differences: Differences,
     ) -> Self {
         let n_points = segments.iter().map(|s| s.theta_r.len()).sum();
         let names = template.param_names();
@@ -399,7 +418,7 @@ impl<'a> Objective<'a> {
             n_points,
             n_params,
             log,
-            central,
+            differences,
             rho_s_exact: template.lobe2.is_none() && template.coherent.is_none(),
             bounds,
             tf,
@@ -444,7 +463,7 @@ impl<'a> Objective<'a> {
             let len = seg.theta_r.len();
             let o = &mut out[off..off + len];
             if model
-                .eval_in_plane_scan(seg.theta_i_deg, &seg.theta_r, seg.lambda_nm, seg.pol, o)
+                .eval_scan(&seg.scan, seg.lambda_nm, seg.pol, o)
                 .is_err()
             {
                 return false;
@@ -486,9 +505,12 @@ impl specula_fit::Model for Objective<'_> {
         let mut buf = [0.0; MAX_PARAMS];
         let p = self.params_of(u, &mut buf);
         if self.values(p, out) {
-            s.f_cache.copy_from_slice(out);
-            s.p_cache.copy_from_slice(u);
-            s.cached = true;
+            // The finite-difference Jacobians reuse these values (the analytic one has its own).
+            if self.differences != Differences::Analytic {
+                s.f_cache.copy_from_slice(out);
+                s.p_cache.copy_from_slice(u);
+                s.cached = true;
+            }
             self.to_residuals(out);
         } else {
             s.cached = false;
@@ -496,17 +518,80 @@ impl specula_fit::Model for Objective<'_> {
         }
     }
     fn jacobian(&self, u: &[f64], out: &mut [f64]) -> bool {
-        let n = self.n_params;
         let mut guard = self.scratch.borrow_mut();
         let s = &mut *guard;
         let mut buf = [0.0; MAX_PARAMS];
         let p = self.params_of(u, &mut buf);
+        if self.differences == Differences::Analytic {
+            if !self.gradient(p, &mut s.f, out) {
+                out.fill(f64::NAN);
+                return true;
+            }
+        } else if !self.differences_jacobian(u, p, s, out) {
+            out.fill(f64::NAN);
+            return true;
+        }
+        self.chain_rule(u, out);
+        true
+    }
+    fn observations(&self) -> Option<&[f64]> {
+        Some(&self.observations)
+    }
+}
+
+impl Objective<'_> {
+    /// The analytic Jacobian ∂r/∂p at `p` into `out` (model values into `f`); false if the
+    /// model is invalid there. In log space ∂ ln f/∂p = (∂f/∂p)/f (0 below [`LOG_FLOOR`],
+    /// where the floored residual is constant).
+    fn gradient(&self, p: &[f64], f: &mut [f64], out: &mut [f64]) -> bool {
+        let n = self.n_params;
+        let Ok(model) = Model::new(apply_params(&self.template, p)) else {
+            return false;
+        };
+        let mut off = 0;
+        for seg in self.segments {
+            let len = seg.theta_r.len();
+            let (fs, js) = (&mut f[off..off + len], &mut out[off * n..(off + len) * n]);
+            if model
+                .eval_scan_with_gradient(&seg.scan, seg.lambda_nm, seg.pol, fs, js)
+                .is_err()
+            {
+                return false;
+            }
+            off += len;
+        }
+        if self.log {
+            for (row, &fi) in out.chunks_exact_mut(n).zip(f.iter()) {
+                let inv = if fi > LOG_FLOOR { 1.0 / fi } else { 0.0 };
+                row.iter_mut().for_each(|v| *v *= inv);
+            }
+        }
+        true
+    }
+
+    /// Chain rule from ∂r/∂p to the solver's variables: column j times dp_j/du_j.
+    fn chain_rule(&self, u: &[f64], out: &mut [f64]) {
+        let n = self.n_params;
+        for (j, (tf, &uj)) in self.tf.iter().zip(u).enumerate() {
+            let d = tf.dp_du(uj);
+            if d != 1.0 {
+                for i in 0..self.n_points {
+                    out[i * n + j] *= d;
+                }
+            }
+        }
+    }
+
+    /// The semi-analytic Jacobian ∂r/∂p of [`Differences::Central`] and
+    /// [`Differences::Forward`]; false if the model is invalid at `p` or a step.
+    fn differences_jacobian(&self, u: &[f64], p: &[f64], s: &mut Scratch, out: &mut [f64]) -> bool {
+        let n = self.n_params;
+        let central = self.differences == Differences::Central;
         // The solver asks for the Jacobian where it last evaluated the residuals: reuse f.
         if s.cached && s.p_cache == u {
             s.f.copy_from_slice(&s.f_cache);
         } else if !self.values(p, &mut s.f) {
-            out.fill(f64::NAN);
-            return true;
+            return false;
         }
         s.q.copy_from_slice(p);
         // Exact columns: ρd (index 0; the diffuse term is ρd/π) and, for one lobe, ρs.
@@ -527,7 +612,7 @@ impl specula_fit::Model for Objective<'_> {
         }
         let first_fd = if exact_rho_s { 2 } else { 1 };
         // specula-fit's steps: ε^(1/3)|p| central, √ε|p| forward.
-        let rel = if self.central {
+        let rel = if central {
             f64::EPSILON.cbrt()
         } else {
             f64::EPSILON.sqrt()
@@ -538,7 +623,7 @@ impl specula_fit::Model for Objective<'_> {
             let (lo, hi) = self.bounds[j];
             let up_ok = pj + h0 <= hi;
             let down_ok = pj - h0 >= lo;
-            let (h, ok) = if self.central && up_ok && down_ok {
+            let (h, ok) = if central && up_ok && down_ok {
                 let (pp, pm) = (pj + h0, pj - h0);
                 s.q[j] = pp;
                 let a = self.values(&s.q, &mut s.r_plus);
@@ -555,8 +640,7 @@ impl specula_fit::Model for Objective<'_> {
             };
             s.q[j] = pj;
             if !ok {
-                out.fill(f64::NAN);
-                return true;
+                return false;
             }
             self.to_residuals(&mut s.r_plus);
             self.to_residuals(&mut s.r_minus);
@@ -564,19 +648,7 @@ impl specula_fit::Model for Objective<'_> {
                 out[i * n + j] = (s.r_plus[i] - s.r_minus[i]) / h;
             }
         }
-        // Chain rule to the solver's variables.
-        for (j, (tf, &uj)) in self.tf.iter().zip(u).enumerate() {
-            let d = tf.dp_du(uj);
-            if d != 1.0 {
-                for i in 0..self.n_points {
-                    out[i * n + j] *= d;
-                }
-            }
-        }
         true
-    }
-    fn observations(&self) -> Option<&[f64]> {
-        Some(&self.observations)
     }
 }
 
@@ -697,7 +769,7 @@ fn run(
         *start,
         segments,
         cfg.scale == ResidualScale::Log,
-        cfg.differences == Differences::Central,
+        cfg.differences,
     );
     let mut params: Vec<Parameter> = names
         .iter()

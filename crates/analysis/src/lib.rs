@@ -40,12 +40,15 @@
 //! and every used point has a σ (the result's `weighted` says which). Model values below
 //! [`LOG_FLOOR`] are floored before the logarithm (finite, merely large residuals).
 //!
-//! Each residual evaluation builds the [`specula_brdf::Model`] on the stack
-//! ([`apply_params`]; no allocation) and evaluates the whole scan with
-//! `eval_in_plane_scan` into the solver's buffer. The Jacobian is semi-analytic:
-//! ∂f/∂ρd = 1/π and, for one lobe without a coherent term, ∂f/∂ρs = (f − ρd/π)/ρs exactly;
-//! the other columns are central (or, with [`Differences::Forward`], forward) differences
-//! with specula-fit's steps, and the model values at the solver's current point are reused.
+//! Each curve's angles are computed once ([`specula_brdf::InPlaneScan`]); each residual
+//! evaluation builds the [`specula_brdf::Model`] on the stack ([`apply_params`]; no
+//! allocation) and evaluates the whole scan with `eval_scan` into the solver's buffer. The
+//! Jacobian is analytic ([`Differences::Analytic`], the default): one
+//! `eval_scan_with_gradient` per curve gives ∂f/∂p for every parameter (ρd, ρs, m, ρs2, m2,
+//! n, k, the rms height) from specula-brdf's closed-form derivatives. [`Differences::Central`]
+//! and [`Differences::Forward`] are the earlier semi-analytic Jacobian (∂f/∂ρd = 1/π and, for
+//! one lobe without a coherent term, ∂f/∂ρs = (f − ρd/π)/ρs exactly; the other columns
+//! central or forward differences with specula-fit's steps), kept as a cross-check.
 //! ρd, ρs (ρs2) are iterated as p = eᵘ and m (m2) through a logistic map onto [0.005, 2], so a
 //! parameter whose optimum is on its bound converges geometrically onto it instead of
 //! creeping (the MINUIT transforms' dp/dq vanishes at the bound); a parameter that ends on its

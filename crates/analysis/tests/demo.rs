@@ -4,7 +4,8 @@
 //! printed for the report).
 
 use specula_analysis::{
-    BatchControl, FitConfig, ModelSpec, compare, curves, fit_curve, fit_joint, pair_sp,
+    BatchControl, Differences, FitConfig, FresnelSpec, ModelSpec, compare, curves, fit_curve,
+    fit_joint, pair_sp,
 };
 use specula_brdf::Polarization;
 use specula_data::Selection;
@@ -88,5 +89,70 @@ fn joint_sp_fit_runs_on_the_demo_data() {
             ),
             Err(e) => println!("{}: joint s+p fit failed: {e}", g[0].id.sample),
         }
+    }
+}
+
+/// The analytic Jacobian (the default) and the finite-difference one reach the same fits:
+/// two independent derivatives of one objective, so the same SSE to the solver's tolerance
+/// (ftol = 1e-8) and the same winner per sample — for the paper's models, the two-lobe mix
+/// and a complex index with the standard normalization (every parameter kind but the rms
+/// height, which the brdf crate's gradient tests cover).
+#[test]
+fn analytic_and_finite_difference_jacobians_reach_the_same_fits() {
+    let curves = demo_curves(&[1250.0, 1800.0]);
+    let mut specs = ModelSpec::paper_pair().to_vec();
+    specs.push(ModelSpec::paper_mix());
+    specs.push(
+        ModelSpec::paper(specula_brdf::Distribution::Ggx)
+            .with_normalization(specula_brdf::Normalization::Microfacet)
+            .with_fresnel(FresnelSpec::ComplexNk),
+    );
+    let analytic = compare(
+        &curves,
+        &specs,
+        &FitConfig::default(),
+        &BatchControl::none(),
+    );
+    let central = FitConfig {
+        differences: Differences::Central,
+        ..FitConfig::default()
+    };
+    let fd = compare(&curves, &specs, &central, &BatchControl::none());
+    let mut compared = 0;
+    for (a, c) in analytic.curves.iter().zip(&fd.curves) {
+        for (x, y) in a.outcomes.iter().zip(&c.outcomes) {
+            match (x.sse, y.sse) {
+                (Some(s1), Some(s2)) => {
+                    // n + ik of a metal is weakly determined by one curve (a long flat valley
+                    // of the SSE), where ftol = 1e-8 stops the two a little apart.
+                    let tol = if x.model.contains("/nk") { 1e-5 } else { 1e-6 };
+                    assert!(
+                        (s1 - s2).abs() <= tol * s2,
+                        "{} {}: SSE {s1} (analytic) vs {s2} (central)",
+                        a.id,
+                        x.model
+                    );
+                    compared += 1;
+                }
+                (s1, s2) => assert_eq!(
+                    s1.is_some(),
+                    s2.is_some(),
+                    "{} {}: {:?} vs {:?}",
+                    a.id,
+                    x.model,
+                    x.error,
+                    y.error
+                ),
+            }
+        }
+    }
+    assert!(compared >= 14 * specs.len(), "{compared}");
+    for (a, c) in analytic.samples.iter().zip(&fd.samples) {
+        assert_eq!(
+            (&a.best_sse, &a.best_aic),
+            (&c.best_sse, &c.best_aic),
+            "{}",
+            a.sample
+        );
     }
 }

@@ -3,7 +3,8 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use specula_brdf::{
-    Distribution, Geometry, Index, Lobe, Model, ModelParams, Normalization, Polarization, Shadowing,
+    Distribution, Geometry, InPlaneScan, Index, Lobe, Model, ModelParams, Normalization,
+    Polarization, Shadowing,
 };
 use std::hint::black_box;
 
@@ -90,6 +91,58 @@ fn bench_in_plane(c: &mut Criterion) {
         group.bench_function(format!("beckmann/v-cavity/{name}"), |b| {
             b.iter(|| {
                 m.eval_in_plane_scan(black_box(30.0), &scan, 1550.0, Polarization::S, &mut out)
+            })
+        });
+    }
+    group.finish();
+
+    // A scan with the angles computed once (`InPlaneScan`, as a fit uses it), values alone
+    // and with the analytic gradient (ρd, ρs, m, n, k), against the gradient with the angles
+    // computed per call. Shifted by 1.25° to miss θr = −30°, where Eq. (2) is singular.
+    let mut group = c.benchmark_group("eval_scan_64_points");
+    group.throughput(criterion::Throughput::Elements(64));
+    let scan: Vec<f64> = scan.iter().map(|t| t + 1.25).collect();
+    let prepared = InPlaneScan::new(30.0, &scan).expect("valid angles");
+    for (name, m) in [
+        (
+            "complex",
+            model(Distribution::Beckmann, Shadowing::VCavity, al),
+        ),
+        (
+            "paper-real-n",
+            Model::beckmann(0.01, 0.9, 0.2, 1.6).expect("valid"),
+        ),
+    ] {
+        let n = m.params().n_params();
+        let (mut out, mut jac) = (vec![0.0; scan.len()], vec![0.0; scan.len() * n]);
+        assert!(
+            m.eval_scan(&prepared, 1550.0, Polarization::S, &mut out)
+                .is_ok()
+        );
+        group.bench_function(format!("beckmann/{name}/values, angles once"), |b| {
+            b.iter(|| m.eval_scan(black_box(&prepared), 1550.0, Polarization::S, &mut out))
+        });
+        group.bench_function(format!("beckmann/{name}/gradient, angles once"), |b| {
+            b.iter(|| {
+                m.eval_scan_with_gradient(
+                    black_box(&prepared),
+                    1550.0,
+                    Polarization::S,
+                    &mut out,
+                    &mut jac,
+                )
+            })
+        });
+        group.bench_function(format!("beckmann/{name}/gradient, angles per call"), |b| {
+            b.iter(|| {
+                m.eval_in_plane_scan_with_gradient(
+                    black_box(30.0),
+                    &scan,
+                    1550.0,
+                    Polarization::S,
+                    &mut out,
+                    &mut jac,
+                )
             })
         });
     }

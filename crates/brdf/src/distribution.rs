@@ -123,6 +123,59 @@ impl Prepared {
             }
         }
     }
+
+    /// The constants of ∂ ln D/∂m at roughness `m` (the `m` this was prepared with), for
+    /// the analytic Jacobian of a fit ([`PreparedDm::dln_d_dm`]).
+    pub fn dm(&self, m: f64) -> PreparedDm {
+        let c = match self.distribution {
+            Distribution::PaperExponential => paper_exponential_dln_c_dm(m),
+            _ => 0.0,
+        };
+        PreparedDm {
+            distribution: self.distribution,
+            m,
+            inv_m: 1.0 / m,
+            k1: self.k1,
+            dln_c: c,
+        }
+    }
+}
+
+/// The per-m constants of ∂ ln D(α; m)/∂m for one distribution ([`Prepared::dm`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreparedDm {
+    distribution: Distribution,
+    m: f64,
+    inv_m: f64,
+    /// The width constant of [`Prepared`].
+    k1: f64,
+    /// d ln c/dm of the paper's exponential ([`paper_exponential_dln_c_dm`]).
+    dln_c: f64,
+}
+
+impl PreparedDm {
+    /// ∂ ln D/∂m at t² = tan²α, so that ∂D/∂m = D · this (finite wherever D is):
+    ///
+    /// * Beckmann ([`beckmann`]): ln D = −t²/m² − 2 ln m + const, so 2(t²/m² − 1)/m;
+    /// * the paper's exponential ([`paper_exponential`]): ln D = ln c(m) − ln(4t² + m²) +
+    ///   const, so c′/c − 2m/(4t² + m²) ([`paper_exponential_dln_c_dm`]);
+    /// * SCATMECH exponential ([`scatmech_exponential`]): ln D = −2 ln m − √6 t/m + const,
+    ///   so (√6 t/m − 2)/m;
+    /// * GGX ([`ggx`]): ln D = 2 ln m − 2 ln(m² + t²) + const, so 2/m − 4m/(m² + t²).
+    #[inline]
+    pub fn dln_d_dm(&self, t2: f64) -> f64 {
+        let m = self.m;
+        match self.distribution {
+            // k1 = 1/m².
+            Distribution::Beckmann => 2.0 * (t2 * self.k1 - 1.0) * self.inv_m,
+            // k1 = m².
+            Distribution::PaperExponential => self.dln_c - 2.0 * m / (4.0 * t2 + self.k1),
+            // k1 = √6/m.
+            Distribution::ScatmechExponential => (self.k1 * t2.sqrt() - 2.0) * self.inv_m,
+            // k1 = m².
+            Distribution::Ggx => 2.0 * self.inv_m - 4.0 * m / (self.k1 + t2),
+        }
+    }
 }
 
 /// Beckmann distribution (Beckmann & Spizzichino 1963; Walter et al. 2007 Eq. 25):
@@ -159,6 +212,41 @@ pub fn paper_exponential_c(m: f64) -> f64 {
         (x - 2.0 * (m / 2.0).ln()) / (4.0 * x * x)
     };
     1.0 / i
+}
+
+/// d ln c/dm of the normalization constant c(m) = 1/I(m) of the paper's exponential
+/// distribution ([`paper_exponential_c`]), for the analytic ∂D/∂m.
+///
+/// With x = (m² − 4)/4 (dx/dm = m/2), L = ln(1 + x) = 2 ln(m/2) and I = (x − L)/(4x²):
+///
+/// ```text
+/// dI/dx = (x²/(1 + x) − 2(x − L)) / (4x³),
+/// d ln c/dm = −(m/2) (dI/dx)/I = −(m/2) (x²/(1 + x) − 2(x − L)) / (x (x − L)),
+/// ```
+///
+/// with 1 + x = m²/4 formed directly. For |x| < 0.1 (the same switch as
+/// [`paper_exponential_c`]) both I and dI/dx come from the series I = ¼ Σ_k (−x)^k/(k + 2),
+/// dI/dx = ¼ Σ_{k≥1} k (−1)^k x^(k−1)/(k + 2), free of the cancellation (dI/dx(0) = −1/12).
+pub fn paper_exponential_dln_c_dm(m: f64) -> f64 {
+    let x = (m - 2.0) * (m + 2.0) / 4.0;
+    if x.abs() < 0.1 {
+        let (mut i, mut di) = (0.0, 0.0);
+        let mut pow = 1.0; // (−x)^k
+        let mut pow_d = 0.0; // d(−x)^k/dx = −k (−x)^(k−1)
+        for k in 0..24 {
+            let kk = f64::from(k + 2);
+            i += pow / kk;
+            di += pow_d / kk;
+            pow_d = -f64::from(k + 1) * pow;
+            pow *= -x;
+        }
+        -0.5 * m * di / i
+    } else {
+        let l = 2.0 * (m / 2.0).ln();
+        let one_plus_x = 0.25 * m * m;
+        let xl = x - l;
+        -0.5 * m * (x * x / one_plus_x - 2.0 * xl) / (x * xl)
+    }
 }
 
 /// The paper's exponential distribution, Eq. (2) text, made a density:

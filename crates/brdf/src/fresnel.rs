@@ -145,6 +145,98 @@ pub fn reflectance_p_w(c: f64, eps: Complex64, w: Complex64) -> f64 {
     ((a - u) * (a - u) + (b - v) * (b - v)) / ((a + u) * (a + u) + (b + v) * (b + v))
 }
 
+/// R_s and its derivative with respect to ε = N², for the analytic Jacobian of a fit.
+///
+/// r_s = (c − w)/(c + w) is holomorphic in ε (w = √(ε − sin²θ), dw/dε = 1/(2w)), with
+///
+/// ```text
+/// dr_s/dε = −2c/(c + w)² · 1/(2w) = −c / (w (c + w)²),
+/// ```
+///
+/// so for any real parameter t of ε (n or k of N = n + ik), dR_s/dt = 2 Re(r̄_s r_s′ ε′(t)).
+/// Returned: (R_s, g) with g = 2 r̄_s dr_s/dε, i.e. dR_s/dt = Re(g · dε/dt). R_s is
+/// bit-for-bit [`fresnel_reflectance_s_eps`]. Singular only where w = 0 (ε = sin²θ: the
+/// critical angle of a real n < 1).
+pub fn fresnel_reflectance_s_deps(cos_theta: f64, eps: Complex64) -> (f64, Complex64) {
+    let c = cos_theta.clamp(0.0, 1.0);
+    let w = transmitted_w(c, eps);
+    (reflectance_s_w(c, w), reflectance_s_deps_w(c, w))
+}
+
+/// R_p and its derivative with respect to ε = N² (as [`fresnel_reflectance_s_deps`]):
+///
+/// ```text
+/// dr_p/dε = [(c − w′)(εc + w) − (εc − w)(c + w′)] / (εc + w)²,   w′ = 1/(2w)
+///         = 2c (w − ε w′) / (εc + w)² = c (ε − 2 sin²θ) / (w (εc + w)²)
+/// ```
+///
+/// (using w² = ε − sin²θ). Returned: (R_p, 2 r̄_p dr_p/dε); R_p is bit-for-bit
+/// [`fresnel_reflectance_p_eps`].
+pub fn fresnel_reflectance_p_deps(cos_theta: f64, eps: Complex64) -> (f64, Complex64) {
+    let c = cos_theta.clamp(0.0, 1.0);
+    let w = transmitted_w(c, eps);
+    (reflectance_p_w(c, eps, w), reflectance_p_deps_w(c, eps, w))
+}
+
+/// The unpolarized (R_s + R_p)/2 and its derivative with respect to ε (the mean of
+/// [`fresnel_reflectance_s_deps`] and [`fresnel_reflectance_p_deps`]); the value is
+/// bit-for-bit [`fresnel_reflectance_eps`]`.unpolarized()`.
+pub fn fresnel_reflectance_unpolarized_deps(cos_theta: f64, eps: Complex64) -> (f64, Complex64) {
+    let c = cos_theta.clamp(0.0, 1.0);
+    let w = transmitted_w(c, eps);
+    let r = Reflectance {
+        s: reflectance_s_w(c, w),
+        p: reflectance_p_w(c, eps, w),
+    };
+    let g = 0.5 * (reflectance_s_deps_w(c, w) + reflectance_p_deps_w(c, eps, w));
+    (r.unpolarized(), g)
+}
+
+/// 2 r̄_s dr_s/dε at w = √(ε − sin²θ) ([`fresnel_reflectance_s_deps`]), without a
+/// complex division: with z = w (c + w),
+///
+/// ```text
+/// 2 r̄_s dr_s/dε = −2c (c − w)‾ / ((c + w)‾ w (c + w)²) = −2c (c − w)‾ z̄ / (|c + w|² |z|²).
+/// ```
+#[inline]
+fn reflectance_s_deps_w(c: f64, w: Complex64) -> Complex64 {
+    if w.im == 0.0 {
+        // A real w (a dielectric below its critical angle): r_s and dr_s/dε are real.
+        let (u, cpu) = (w.re, c + w.re);
+        return Complex64::new(-2.0 * c * (c - u) / (u * cpu * cpu * cpu), 0.0);
+    }
+    let cpw = c + w;
+    let z = w * cpw;
+    let k = -2.0 * c / (cpw.norm_sqr() * z.norm_sqr());
+    (c - w).conj() * z.conj() * k
+}
+
+/// 2 r̄_p dr_p/dε at w = √(ε − sin²θ) ([`fresnel_reflectance_p_deps`]), without a
+/// complex division: with z = w (εc + w),
+///
+/// ```text
+/// 2 r̄_p dr_p/dε = 2c (εc − w)‾ (ε − 2 sin²θ) z̄ / (|εc + w|² |z|²).
+/// ```
+#[inline]
+fn reflectance_p_deps_w(c: f64, eps: Complex64, w: Complex64) -> Complex64 {
+    if w.im == 0.0 && eps.im == 0.0 {
+        // Real ε and w (a dielectric below its critical angle): everything is real.
+        let (u, e) = (w.re, eps.re);
+        let (ec, sin2) = (e * c, (1.0 - c * c).max(0.0));
+        let epu = ec + u;
+        return Complex64::new(
+            2.0 * c * (ec - u) * (e - 2.0 * sin2) / (u * epu * epu * epu),
+            0.0,
+        );
+    }
+    let ec = eps * c;
+    let epw = ec + w;
+    let z = w * epw;
+    let sin2 = (1.0 - c * c).max(0.0);
+    let k = 2.0 * c / (epw.norm_sqr() * z.norm_sqr());
+    (ec - w).conj() * (eps - 2.0 * sin2) * z.conj() * k
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

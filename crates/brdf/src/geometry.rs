@@ -208,6 +208,68 @@ impl LocalAngles {
     }
 }
 
+/// An in-plane θr scan at fixed θi with its angles computed once: the geometry of a measured
+/// curve, for evaluating many models on it (a fit evaluates the same curve hundreds of times;
+/// [`crate::Model::eval_scan`], [`crate::Model::eval_scan_with_gradient`]). The values are
+/// bit for bit those of [`crate::Model::eval_in_plane_scan`] on the same angles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InPlaneScan {
+    theta_i_deg: f64,
+    /// Per θr: the [`LocalAngles`] and the angle β = |θr − θi| to the specular direction (rad).
+    points: Vec<(LocalAngles, f64)>,
+}
+
+impl InPlaneScan {
+    /// The scan at incidence `theta_i_deg` over `theta_r_deg` (signed, degrees, each in
+    /// (−90°, 90°); the in-plane convention of [`Geometry::in_plane`]).
+    ///
+    /// # Errors
+    /// [`BrdfError::ZenithOutOfRange`] for the first zenith out of range.
+    pub fn new(theta_i_deg: f64, theta_r_deg: &[f64]) -> Result<Self, BrdfError> {
+        let ti = error::zenith_deg("theta_i_deg", theta_i_deg)?;
+        let ti_rad = ti.to_radians();
+        let points = theta_r_deg
+            .iter()
+            .map(|&tr| {
+                let tr = error::zenith_deg("theta_r_deg", tr)?;
+                Ok(in_plane_point(ti, ti_rad, tr))
+            })
+            .collect::<Result<_, BrdfError>>()?;
+        Ok(Self {
+            theta_i_deg: ti,
+            points,
+        })
+    }
+
+    /// θi in degrees.
+    pub fn theta_i_deg(&self) -> f64 {
+        self.theta_i_deg
+    }
+
+    /// Number of θr.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// No θr at all.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The angles and β of each point.
+    pub(crate) fn points(&self) -> &[(LocalAngles, f64)] {
+        &self.points
+    }
+}
+
+/// The [`LocalAngles`] and β (rad) of the in-plane pair (θi, θr), θi also in radians.
+#[inline]
+pub(crate) fn in_plane_point(ti_deg: f64, ti_rad: f64, tr_deg: f64) -> (LocalAngles, f64) {
+    let a = LocalAngles::in_plane(ti_rad, tr_deg.to_radians());
+    // In plane the angle between ωr and the specular direction is |θr − θi|.
+    (a, (tr_deg - ti_deg).abs().to_radians())
+}
+
 /// A measurement geometry (θi, φi, θr, φr), validated, with its derived vectors and angles.
 ///
 /// Build it from degrees with [`Geometry::new`] (out of plane) or [`Geometry::in_plane`].

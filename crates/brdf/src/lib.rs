@@ -43,7 +43,17 @@
 //! [`Model::eval_in_plane`] is the in-plane fast path (two `sincos`, one `exp` and one complex
 //! square root for Beckmann + V-cavity + complex index). [`Model::eval_in_plane_scan`] evaluates
 //! a θr scan at fixed θi, λ and analyzer (the index is looked up once) and
-//! [`Model::eval_in_plane_batch`] a slice of arbitrary [`InPlanePoint`]s.
+//! [`Model::eval_in_plane_batch`] a slice of arbitrary [`InPlanePoint`]s. For a fit, which
+//! evaluates one curve's geometry hundreds of times, [`InPlaneScan`] computes the angles once
+//! and [`Model::eval_scan`] evaluates a model on it.
+//!
+//! ## Gradients
+//!
+//! [`Model::eval_in_plane_with_gradient`], [`Model::eval_in_plane_scan_with_gradient`] and
+//! [`Model::eval_scan_with_gradient`] return, with the values, the analytic derivatives with
+//! respect to the flat parameter vector ([`ModelParams::param_names`]): ∂/∂ρd, ∂/∂ρs, ∂D/∂m of
+//! every distribution, ∂G/∂m of the Smith functions, ∂R_s,p/∂n and ∂/∂k of the complex
+//! Fresnel factor, and the coherent term's ∂/∂σ — the Jacobian of a fit in one pass.
 //!
 //! ## Features
 //!
@@ -78,7 +88,7 @@ pub use coherent::CoherentSpecular;
 pub use distribution::Distribution;
 pub use error::BrdfError;
 pub use fresnel::{FresnelAmplitudes, Reflectance};
-pub use geometry::{Geometry, Vec3};
+pub use geometry::{Geometry, InPlaneScan, Vec3};
 pub use model::{
     BrdfParts, InPlanePoint, Index, Lobe, Model, ModelParams, Normalization, Polarization,
 };

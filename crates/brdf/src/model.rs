@@ -16,12 +16,14 @@ use crate::coherent::CoherentSpecular;
 use crate::distribution::{self, Distribution};
 use crate::error::{self, BrdfError};
 use crate::fresnel::{self, Reflectance};
-use crate::geometry::{Geometry, LocalAngles};
+use crate::geometry::{self, Geometry, InPlaneScan, LocalAngles};
 use crate::mueller::{self, Mueller};
 use crate::optical_constants;
 use crate::shadowing::Shadowing;
 use core::f64::consts::{FRAC_1_PI, PI};
 use num_complex::Complex64;
+
+mod gradient;
 
 /// Which BRDF is asked for: the paper's s- or p-analysed BRDF (unpolarized illumination), or
 /// the unpolarized BRDF = (BRDF^s + BRDF^p)/2.
@@ -495,10 +497,10 @@ impl Model {
         }
     }
 
-    /// Σ_j ρs_j D_j G_j / N: the microfacet lobes without F and without (1 − DW).
+    /// The denominator N of the specular lobes ([`Normalization`]).
     #[inline]
-    fn lobe_scale(&self, a: &LocalAngles) -> Result<f64, BrdfError> {
-        let denom = match self.params.normalization {
+    fn denominator(&self, a: &LocalAngles) -> Result<f64, BrdfError> {
+        Ok(match self.params.normalization {
             Normalization::Microfacet => 4.0 * a.cos_i * a.cos_r,
             Normalization::Paper => {
                 let s = a.sin_two_theta0();
@@ -510,7 +512,13 @@ impl Model {
                 }
                 PI * a.cos_i * a.cos_r * s
             }
-        };
+        })
+    }
+
+    /// Σ_j ρs_j D_j G_j / N: the microfacet lobes without F and without (1 − DW).
+    #[inline]
+    fn lobe_scale(&self, a: &LocalAngles) -> Result<f64, BrdfError> {
+        let denom = self.denominator(a)?;
         // The reciprocal is independent of the lobes, so it is computed alongside them.
         let inv_denom = 1.0 / denom;
         let shadowing = self.params.shadowing;
@@ -536,6 +544,7 @@ impl Model {
     }
 
     /// Assemble the parts and refuse a non-finite result.
+    #[inline]
     fn parts(
         &self,
         a: &LocalAngles,
@@ -606,11 +615,22 @@ impl Model {
         eps: Complex64,
         pol: Polarization,
     ) -> Result<BrdfParts, BrdfError> {
-        let a = LocalAngles::in_plane(ti.to_radians(), tr.to_radians());
+        let (a, beta) = geometry::in_plane_point(ti, ti.to_radians(), tr);
+        self.in_plane_at(&a, beta, lambda_nm, eps, pol)
+    }
+
+    /// The in-plane evaluation at known angles `a` and β.
+    #[inline]
+    fn in_plane_at(
+        &self,
+        a: &LocalAngles,
+        beta: f64,
+        lambda_nm: f64,
+        eps: Complex64,
+        pol: Polarization,
+    ) -> Result<BrdfParts, BrdfError> {
         let lobe_f = pol.fresnel(a.cos_theta0, eps);
-        // In plane the angle between ωr and the specular direction is |θr − θi|.
-        let beta = (tr - ti).abs().to_radians();
-        self.parts(&a, beta, lambda_nm, lobe_f, || pol.fresnel(a.cos_i, eps))
+        self.parts(a, beta, lambda_nm, lobe_f, || pol.fresnel(a.cos_i, eps))
     }
 
     /// The BRDF (sr⁻¹) at a general geometry. For [`Polarization::S`] / [`Polarization::P`]
@@ -691,6 +711,30 @@ impl Model {
         for (tr, o) in theta_r_deg.iter().zip(out.iter_mut()) {
             let tr = error::zenith_deg("theta_r_deg", *tr)?;
             *o = self.in_plane_with_eps(ti, tr, lambda_nm, eps, pol)?.total();
+        }
+        Ok(())
+    }
+
+    /// Evaluate a prepared in-plane scan ([`InPlaneScan`]: its angles computed once) at
+    /// `lambda_nm` and analyzer `pol` into `out` (same length as the scan): bit for bit
+    /// [`Model::eval_in_plane_scan`] on the scan's angles, without recomputing them.
+    pub fn eval_scan(
+        &self,
+        scan: &InPlaneScan,
+        lambda_nm: f64,
+        pol: Polarization,
+        out: &mut [f64],
+    ) -> Result<(), BrdfError> {
+        if scan.len() != out.len() {
+            return Err(BrdfError::LengthMismatch {
+                inputs: scan.len(),
+                outputs: out.len(),
+            });
+        }
+        let lambda_nm = error::wavelength_nm(lambda_nm)?;
+        let eps = self.eps(lambda_nm)?;
+        for ((a, beta), o) in scan.points().iter().zip(out.iter_mut()) {
+            *o = self.in_plane_at(a, *beta, lambda_nm, eps, pol)?.total();
         }
         Ok(())
     }

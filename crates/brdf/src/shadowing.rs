@@ -60,6 +60,30 @@ impl Shadowing {
             Self::Unity => 1.0,
         }
     }
+
+    /// G and ∂G/∂m for the geometry `a` and roughness `m`, for the analytic Jacobian of a
+    /// fit. G is bit-for-bit [`Shadowing::g`]. The V-cavity and G = 1 do not depend on m
+    /// (∂G/∂m = 0); for the height-correlated Smith G2 = 1/(1 + Λi + Λr),
+    /// ∂G2/∂m = −G2² (∂Λi/∂m + ∂Λr/∂m) ([`smith_lambda_beckmann_dm`],
+    /// [`smith_lambda_ggx_dm`]).
+    #[inline]
+    pub fn g_and_dm(&self, a: &LocalAngles, m: f64) -> (f64, f64) {
+        let g = self.g(a, m);
+        let dg = match self {
+            Self::VCavity | Self::Unity => 0.0,
+            Self::SmithBeckmann => {
+                -g * g
+                    * (smith_lambda_beckmann_dm(a.sin_i, a.cos_i, m)
+                        + smith_lambda_beckmann_dm(a.sin_r, a.cos_r, m))
+            }
+            Self::SmithGgx => {
+                -g * g
+                    * (smith_lambda_ggx_dm(a.sin_i, a.cos_i, m)
+                        + smith_lambda_ggx_dm(a.sin_r, a.cos_r, m))
+            }
+        };
+        (g, dg)
+    }
 }
 
 /// Torrance–Sparrow V-cavity shadowing/masking (Torrance & Sparrow 1967; Cook & Torrance
@@ -93,6 +117,22 @@ pub fn smith_lambda_beckmann(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
     0.5 * ((-a * a).exp() / (a * PI.sqrt()) - libm::erfc(a))
 }
 
+/// ∂Λ/∂m of the Beckmann Λ ([`smith_lambda_beckmann`]). With a = 1/(m tan θ):
+///
+/// ```text
+/// dΛ/da = −exp(−a²) / (2√π a²)   (the erfc and exp terms' derivatives cancel but one),
+/// da/dm = −a/m,   so   ∂Λ/∂m = exp(−a²) / (2√π a m).
+/// ```
+///
+/// 0 at normal incidence (Λ ≡ 0 there).
+pub fn smith_lambda_beckmann_dm(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
+    if sin_theta <= 0.0 {
+        return 0.0;
+    }
+    let a = cos_theta / (m * sin_theta);
+    (-a * a).exp() / (2.0 * PI.sqrt() * a * m)
+}
+
 /// Smith's Λ for GGX (Walter et al. 2007, Eq. 34 in Λ form; Heitz 2014, Eq. 72):
 ///
 /// ```text
@@ -106,6 +146,20 @@ pub fn smith_lambda_ggx(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
     let t2 = t * t;
     // (√(1 + t²) − 1)/2 = t² / (2(√(1 + t²) + 1)), free of cancellation at small t.
     t2 / (2.0 * ((1.0 + t2).sqrt() + 1.0))
+}
+
+/// ∂Λ/∂m of the GGX Λ ([`smith_lambda_ggx`]). With t = m tan θ, Λ = (√(1 + t²) − 1)/2:
+///
+/// ```text
+/// ∂Λ/∂m = (t / (2√(1 + t²))) · tan θ = t² / (2m √(1 + t²)).
+/// ```
+pub fn smith_lambda_ggx_dm(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
+    if sin_theta <= 0.0 {
+        return 0.0;
+    }
+    let tan = sin_theta / cos_theta;
+    let t = m * tan;
+    0.5 * t * tan / (1.0 + t * t).sqrt()
 }
 
 /// Height-correlated Smith masking-shadowing (Heitz 2014, Eq. 99; Walter et al. 2007 note

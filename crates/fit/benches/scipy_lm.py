@@ -13,7 +13,8 @@ results on stdout.
 Adding a problem: add a function to MODELS with the same name as the
 `model` field of the Rust case; it maps (b, X) to (f, J) where X is the
 (m, n_predictors) array of predictors, f the model values (m,) and J the
-(m, n_params) Jacobian of f.
+(m, n_params) Jacobian of f. A model that prepares its predictors once (the
+BRDF curves) goes in CURVES instead: X -> (values(b), jac(b)).
 
 Exit status 3 (with a message on stderr) if numpy/scipy are missing.
 """
@@ -159,50 +160,60 @@ def _roszman1(b, X):
     return b[0] - b[1] * x - np.arctan(u) / np.pi, J
 
 
-def _paper_ln(b, tr_deg, exponential):
-    """ln f of the paper's Eq. (2) model at theta_i = 30 deg, 1550 nm, s analyzer: specula-brdf's
-    formula (V-cavity G, the printed normalization pi cos(ti) cos(tr) sin(ti + tr), real n)."""
-    rho_d, rho_s, m, n = b
+def _paper_geometry(tr_deg):
+    """What the paper's model needs of the curve's angles (theta_i = 30 deg): cos(theta0),
+    tan^2(alpha), the V-cavity G over Eq. (2)'s denominator pi cos(ti) cos(tr) sin(ti + tr),
+    cos^2(theta0) - 1 and a column of 1/pi."""
     ti = np.radians(30.0)
     tr = np.radians(tr_deg)
     theta0 = np.abs(ti + tr) / 2
     alpha = np.abs(ti - tr) / 2
     ci, cr, c0, ca = np.cos(ti), np.cos(tr), np.cos(theta0), np.cos(alpha)
     t2 = np.tan(alpha) ** 2
-    if exponential:
-        x = (m * m - 4) / 4
-        integral = (x - 2 * np.log(m / 2)) / (4 * x * x)
-        d = (1 / integral) / np.pi / (4 * t2 + m * m)
-    else:
-        d = np.exp(-t2 / (m * m)) * (1 + t2) ** 2 / (np.pi * m * m)
     g = np.clip(np.minimum(1.0, np.minimum(2 * ca * ci / c0, 2 * ca * cr / c0)), 0.0, None)
-    w = np.sqrt(n * n - 1 + c0 * c0)
-    rs = ((c0 - w) / (c0 + w)) ** 2
-    norm = np.pi * ci * cr * 2 * np.sin(theta0) * c0
-    with np.errstate(all="ignore"):
-        return np.log(rho_d / np.pi + rho_s * rs * d * g / norm)
+    g_norm = g / (np.pi * ci * cr * 2 * np.sin(theta0) * c0)
+    return c0, t2, g_norm, c0 * c0 - 1, np.full_like(t2, 1 / np.pi)
 
 
-def _paper_ln_grad(b, X, exponential):
-    """Value and central-difference Jacobian with specula-fit's step h = eps^(1/3)|p|."""
-    tr = X[:, 0]
-    f = _paper_ln(b, tr, exponential)
-    cols = []
-    for j in range(4):
-        h = np.finfo(float).eps ** (1 / 3) * (abs(b[j]) if b[j] != 0 else 1.0)
-        bp, bm = np.array(b, dtype=float), np.array(b, dtype=float)
-        bp[j] += h
-        bm[j] -= h
-        cols.append((_paper_ln(bp, tr, exponential) - _paper_ln(bm, tr, exponential)) / (bp[j] - bm[j]))
-    return f, np.column_stack(cols)
+def _paper_curve(X, exponential, once):
+    """(values, jac) of ln f of the paper's Eq. (2) model over the curve X at theta_i = 30 deg,
+    1550 nm, s analyzer: specula-brdf's formula (V-cavity G, the printed normalization
+    pi cos(ti) cos(tr) sin(ti + tr), real n); `jac` is the analytic Jacobian
+    d ln f / d(rho_d, rho_s, m, n), the same derivatives as specula-brdf's
+    `eval_scan_with_gradient`. With `once` the angles (`_paper_geometry`) are computed once
+    per curve, as the Rust side does with an `InPlaneScan`; without, in every call, as the
+    Rust side does with `eval_in_plane_scan`."""
+    geometry = _paper_geometry(X[:, 0]) if once else None
 
+    def terms(b, want_jac):
+        c0, t2, g_norm, c02m1, inv_pi = geometry if once else _paper_geometry(X[:, 0])
+        rho_d, rho_s, m, n = b
+        if exponential:
+            x = (m * m - 4) / 4
+            lg = 2 * np.log(m / 2)
+            q = 4 * t2 + m * m
+            d = (4 * x * x / (x - lg)) / np.pi / q
+        else:
+            d = np.exp(-t2 / (m * m)) * (1 + t2) ** 2 / (np.pi * m * m)
+        w = np.sqrt(n * n + c02m1)
+        r = (c0 - w) / (c0 + w)
+        rs = r * r
+        dg_norm = d * g_norm
+        with np.errstate(all="ignore"):
+            f = rho_d / np.pi + rho_s * rs * dg_norm
+            if not want_jac:
+                return np.log(f)
+            if exponential:
+                # d ln D/dm = d ln c/dm - 2m/(4 t2 + m^2), d ln c/dm = -(m/2) I'(x)/I(x).
+                dlnd = -0.5 * m * (x * x / (m * m / 4) - 2 * (x - lg)) / (x * (x - lg)) - 2 * m / q
+            else:
+                dlnd = 2 * (t2 / (m * m) - 1) / m
+            # dR_s/dn = 2 r dr/dw dw/dn, dr/dw = -2 c0/(c0 + w)^2, dw/dn = n/w.
+            drs = -4 * n * r * c0 / ((c0 + w) ** 2 * w)
+            sd = rho_s * dg_norm
+            return np.column_stack([inv_pi, rs * dg_norm, sd * rs * dlnd, sd * drs]) / f[:, None]
 
-def _paper_beckmann(b, X):
-    return _paper_ln_grad(b, X, False)
-
-
-def _paper_exp(b, X):
-    return _paper_ln_grad(b, X, True)
+    return (lambda b: terms(b, False)), (lambda b: terms(b, True))
 
 
 MODELS = {
@@ -212,30 +223,35 @@ MODELS = {
     "Hahn1": _hahn1, "Kirby2": _kirby2,
     "Lanczos1": _lanczos, "Lanczos2": _lanczos, "Lanczos3": _lanczos,
     "MGH17": _mgh17, "Nelson": _nelson, "Rat42": _rat42, "Roszman1": _roszman1,
-    # BRDF curves (log space, see vs_scipy.rs): one demo curve, two distributions.
-    "paper_beckmann": _paper_beckmann, "paper_exp": _paper_exp,
 }
 
 
-# Values without the Jacobian, for models where computing both costs more than
-# the values alone (the BRDF curves; the Rust side uses whole-curve values too).
-VALUES = {
-    "paper_beckmann": lambda b, X: _paper_ln(b, X[:, 0], False),
-    "paper_exp": lambda b, X: _paper_ln(b, X[:, 0], True),
+# Models that prepare a curve once: X -> (values(b), jac(b)). The BRDF curves (log space, see
+# vs_scipy.rs): one demo curve, two distributions.
+CURVES = {
+    "paper_beckmann": lambda X: _paper_curve(X, False, False),
+    "paper_exp": lambda X: _paper_curve(X, True, False),
+    "paper_beckmann_once": lambda X: _paper_curve(X, False, True),
+    "paper_exp_once": lambda X: _paper_curve(X, True, True),
 }
 
 
 def run_case(case, settings):
-    model = MODELS[case["model"]]
-    values = VALUES.get(case["model"])
     X = np.asarray(case["x"], dtype=float)
     y = np.asarray(case["y"], dtype=float)
+    if case["model"] in CURVES:
+        values, jac = CURVES[case["model"]](X)
 
-    def fun(b):
-        return (values(b, X) if values else model(b, X)[0]) - y
+        def fun(b):
+            return values(b) - y
+    else:
+        model = MODELS[case["model"]]
 
-    def jac(b):
-        return model(b, X)[1]
+        def fun(b):
+            return model(b, X)[0] - y
+
+        def jac(b):
+            return model(b, X)[1]
 
     out = []
     for label, start in case["starts"]:

@@ -13,7 +13,13 @@
 //! (name, predictors, data, starts, and a Rust model fn with its gradient)
 //! plus a function of the same `model` name in `MODELS` of `scipy_lm.py`.
 //!
-//! Run: `cargo bench -p specula-fit --bench vs_scipy`.
+//! The BRDF curves use specula-brdf's analytic gradient
+//! (`Model::eval_scan_with_gradient`, the curve's angles computed once) on the
+//! Rust side and the same derivatives written in NumPy, with the angle arrays
+//! computed once, on the SciPy side.
+//!
+//! Run: `cargo bench -p specula-fit --bench vs_scipy` (append `-- BRDF` to run only the
+//! problems whose name contains `BRDF`).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -34,9 +40,12 @@ type ModelFn = fn(&[f64], &[f64], &mut [f64]) -> f64;
 
 /// `f(params, out)`: the model's values at every point of the case at once,
 /// for models that evaluate a whole curve faster than point by point (the
-/// BRDF models: one validated model and one `eval_in_plane_scan`). Such a
-/// case gets specula-fit's own central-difference Jacobian.
+/// BRDF models: one validated model and one `eval_scan`).
 type CurveFn = fn(&[f64], &mut [f64]);
+
+/// `jac(params, out)`: the whole curve's Jacobian, row-major (the BRDF models:
+/// one `eval_scan_with_gradient`).
+type CurveJacFn = fn(&[f64], &mut [f64]);
 
 /// One benchmark problem.
 struct Case {
@@ -46,8 +55,8 @@ struct Case {
     model: String,
     /// Rust model (value + analytic gradient).
     f: ModelFn,
-    /// Whole-curve values, when the case has them (see [`CurveFn`]).
-    curve: Option<CurveFn>,
+    /// Whole-curve values and Jacobian, when the case has them (see [`CurveFn`]).
+    curve: Option<(CurveFn, CurveJacFn)>,
     /// Predictors, one row per point.
     x: Vec<Vec<f64>>,
     /// Response (already transformed if the model is for a transform).
@@ -85,8 +94,11 @@ fn cases() -> Vec<Case> {
 // (ρd, ρs, m, real n; V-cavity shadowing, the printed Eq. (2) normalization) with the
 // Beckmann and with the paper's exponential distribution, in log space: the response is
 // ln f and the model ln f_model, as specula-analysis fits. Both sides use the same start and
-// central-difference gradients with specula-fit's step h = ε^(1/3)|p|; the Python model is
-// the same formula, numpy-vectorized (`_paper_beckmann`, `_paper_exp` in scipy_lm.py).
+// analytic Jacobians: specula-brdf's `eval_scan_with_gradient` here, the same derivatives of
+// the same formula, numpy-vectorized, in scipy_lm.py (`_paper_curve`). Each side evaluates
+// the whole curve per call, and computes the curve's angles (everything that does not depend
+// on the parameters, here cos θi, cos θr, θ0, tan²α, the V-cavity G and Eq. (2)'s
+// denominator on the SciPy side) once per curve: the Rust side with an `InPlaneScan`.
 
 /// (θr in degrees, BRDF^s in sr⁻¹).
 #[rustfmt::skip]
@@ -191,33 +203,47 @@ const DEMO_CURVE: [(f64, f64); 98] = [
     (88.0, 0.007582185920302545),
 ];
 
-/// ln f of the paper's model with `d` at θi = 30°, λ = 1550 nm, s analyzer (NaN where the
-/// parameters are invalid, which the solver rejects as a step).
-fn paper_ln(d: specula_brdf::Distribution, theta_r_deg: f64, p: &[f64]) -> f64 {
-    use specula_brdf::{Model, ModelParams, Polarization};
-    let params = ModelParams::paper(d, p[0], p[1], p[2], p[3]);
-    match Model::new(params)
-        .and_then(|m| m.eval_in_plane(30.0, theta_r_deg, 1550.0, Polarization::S))
-    {
-        Ok(f) if f > 0.0 => f.ln(),
-        _ => f64::NAN,
+/// The demo curve's θr.
+const DEMO_THETA_R: [f64; DEMO_CURVE.len()] = {
+    let mut t = [0.0; DEMO_CURVE.len()];
+    let mut i = 0;
+    while i < t.len() {
+        t[i] = DEMO_CURVE[i].0;
+        i += 1;
     }
+    t
+};
+
+/// The demo curve's geometry, computed once ([`specula_brdf::InPlaneScan`]); the SciPy side
+/// likewise computes its angle arrays once per curve.
+fn demo_scan() -> &'static specula_brdf::InPlaneScan {
+    static SCAN: std::sync::OnceLock<specula_brdf::InPlaneScan> = std::sync::OnceLock::new();
+    SCAN.get_or_init(|| specula_brdf::InPlaneScan::new(30.0, &DEMO_THETA_R).expect("valid angles"))
 }
 
-/// ln f and its central-difference gradient (specula-fit's step).
+fn paper_model(d: specula_brdf::Distribution, p: &[f64]) -> Option<specula_brdf::Model> {
+    use specula_brdf::{Model, ModelParams};
+    Model::new(ModelParams::paper(d, p[0], p[1], p[2], p[3])).ok()
+}
+
+/// ln f of the paper's model with `d` at θi = 30°, λ = 1550 nm, s analyzer, and its
+/// analytic gradient ∂ ln f/∂p = (∂f/∂p)/f (NaN where the parameters are invalid, which the
+/// solver rejects as a step).
 fn paper_ln_grad(d: specula_brdf::Distribution, x: &[f64], p: &[f64], g: &mut [f64]) -> f64 {
-    let mut q = [p[0], p[1], p[2], p[3]];
-    for j in 0..4 {
-        let h = f64::EPSILON.cbrt() * if p[j] == 0.0 { 1.0 } else { p[j].abs() };
-        let (pp, pm) = (p[j] + h, p[j] - h);
-        q[j] = pp;
-        let a = paper_ln(d, x[0], &q);
-        q[j] = pm;
-        let b = paper_ln(d, x[0], &q);
-        q[j] = p[j];
-        g[j] = (a - b) / (pp - pm);
+    let f = paper_model(d, p).and_then(|m| {
+        m.eval_in_plane_with_gradient(30.0, x[0], 1550.0, specula_brdf::Polarization::S, g)
+            .ok()
+    });
+    match f {
+        Some(f) if f > 0.0 => {
+            g.iter_mut().for_each(|v| *v /= f);
+            f.ln()
+        }
+        _ => {
+            g.fill(f64::NAN);
+            f64::NAN
+        }
     }
-    paper_ln(d, x[0], p)
 }
 
 fn paper_beckmann(x: &[f64], p: &[f64], g: &mut [f64]) -> f64 {
@@ -228,53 +254,115 @@ fn paper_exp(x: &[f64], p: &[f64], g: &mut [f64]) -> f64 {
     paper_ln_grad(specula_brdf::Distribution::PaperExponential, x, p, g)
 }
 
-/// ln f of the paper's model with `d` over the whole demo curve: one model,
-/// one scan (NaN everywhere when the parameters are invalid).
-fn paper_ln_curve(d: specula_brdf::Distribution, p: &[f64], out: &mut [f64]) {
-    use specula_brdf::{Model, ModelParams, Polarization};
-    let theta_r: [f64; DEMO_CURVE.len()] = std::array::from_fn(|i| DEMO_CURVE[i].0);
-    let ok = Model::new(ModelParams::paper(d, p[0], p[1], p[2], p[3]))
-        .and_then(|m| m.eval_in_plane_scan(30.0, &theta_r, 1550.0, Polarization::S, out));
-    for v in out.iter_mut() {
-        *v = if ok.is_ok() && *v > 0.0 {
-            v.ln()
+/// ln f of the paper's model with `d` over the whole demo curve: one model and one scan
+/// (NaN everywhere when the parameters are invalid). With `ONCE`, the curve's angles come
+/// from the [`demo_scan`] computed once (`eval_scan`); without, every call computes them
+/// (`eval_in_plane_scan`).
+fn paper_ln_curve<const ONCE: bool>(d: specula_brdf::Distribution, p: &[f64], out: &mut [f64]) {
+    use specula_brdf::Polarization::S;
+    let ok = paper_model(d, p).is_some_and(|m| {
+        if ONCE {
+            m.eval_scan(demo_scan(), 1550.0, S, out).is_ok()
         } else {
-            f64::NAN
-        };
+            m.eval_in_plane_scan(30.0, &DEMO_THETA_R, 1550.0, S, out)
+                .is_ok()
+        }
+    });
+    for v in out.iter_mut() {
+        *v = if ok && *v > 0.0 { v.ln() } else { f64::NAN };
     }
 }
 
-fn paper_beckmann_curve(p: &[f64], out: &mut [f64]) {
-    paper_ln_curve(specula_brdf::Distribution::Beckmann, p, out);
+/// The Jacobian of [`paper_ln_curve`]: one analytic-gradient scan (`eval_scan_with_gradient`
+/// or `eval_in_plane_scan_with_gradient`), ∂ ln f/∂p = (∂f/∂p)/f.
+fn paper_ln_curve_jac<const ONCE: bool>(d: specula_brdf::Distribution, p: &[f64], jac: &mut [f64]) {
+    use specula_brdf::Polarization::S;
+    let mut f = [0.0; DEMO_CURVE.len()];
+    let ok = paper_model(d, p).is_some_and(|m| {
+        if ONCE {
+            m.eval_scan_with_gradient(demo_scan(), 1550.0, S, &mut f, jac)
+                .is_ok()
+        } else {
+            m.eval_in_plane_scan_with_gradient(30.0, &DEMO_THETA_R, 1550.0, S, &mut f, jac)
+                .is_ok()
+        }
+    });
+    for (row, &fi) in jac.chunks_exact_mut(p.len()).zip(&f) {
+        let inv = if ok && fi > 0.0 { 1.0 / fi } else { f64::NAN };
+        row.iter_mut().for_each(|v| *v *= inv);
+    }
 }
 
-fn paper_exp_curve(p: &[f64], out: &mut [f64]) {
-    paper_ln_curve(specula_brdf::Distribution::PaperExponential, p, out);
+fn paper_beckmann_curve<const ONCE: bool>(p: &[f64], out: &mut [f64]) {
+    paper_ln_curve::<ONCE>(specula_brdf::Distribution::Beckmann, p, out);
 }
 
+fn paper_beckmann_curve_jac<const ONCE: bool>(p: &[f64], jac: &mut [f64]) {
+    paper_ln_curve_jac::<ONCE>(specula_brdf::Distribution::Beckmann, p, jac);
+}
+
+fn paper_exp_curve<const ONCE: bool>(p: &[f64], out: &mut [f64]) {
+    paper_ln_curve::<ONCE>(specula_brdf::Distribution::PaperExponential, p, out);
+}
+
+fn paper_exp_curve_jac<const ONCE: bool>(p: &[f64], jac: &mut [f64]) {
+    paper_ln_curve_jac::<ONCE>(specula_brdf::Distribution::PaperExponential, p, jac);
+}
+
+/// The demo curve with both distributions, each twice: `BRDF-Beck`, `BRDF-Exp` compute the
+/// curve's angles in every call (on both sides), `BRDF-Beck-once`, `BRDF-Exp-once` once per
+/// curve (on both sides).
 fn brdf_cases() -> Vec<Case> {
     let x: Vec<Vec<f64>> = DEMO_CURVE.iter().map(|&(t, _)| vec![t]).collect();
     let y: Vec<f64> = DEMO_CURVE.iter().map(|&(_, f)| f.ln()).collect();
-    vec![
-        Case {
-            name: "BRDF-Beck".into(),
-            model: "paper_beckmann".into(),
-            f: paper_beckmann,
-            curve: Some(paper_beckmann_curve),
+    // ρd, ρs, m, n.
+    let beck_start = vec![("start 1".to_string(), vec![0.015, 10.0, 0.1, 2.0])];
+    let exp_start = vec![("start 1".to_string(), vec![0.005, 2.0, 0.02, 2.0])];
+    let case =
+        |name: &str, model: &str, f: ModelFn, curve, starts: &Vec<(String, Vec<f64>)>| Case {
+            name: name.into(),
+            model: model.into(),
+            f,
+            curve: Some(curve),
             x: x.clone(),
             y: y.clone(),
-            // ρd, ρs, m, n.
-            starts: vec![("start 1".into(), vec![0.015, 10.0, 0.1, 2.0])],
-        },
-        Case {
-            name: "BRDF-Exp".into(),
-            model: "paper_exp".into(),
-            f: paper_exp,
-            curve: Some(paper_exp_curve),
-            x,
-            y,
-            starts: vec![("start 1".into(), vec![0.005, 2.0, 0.02, 2.0])],
-        },
+            starts: starts.clone(),
+        };
+    vec![
+        case(
+            "BRDF-Beck",
+            "paper_beckmann",
+            paper_beckmann,
+            (
+                paper_beckmann_curve::<false>,
+                paper_beckmann_curve_jac::<false>,
+            ),
+            &beck_start,
+        ),
+        case(
+            "BRDF-Exp",
+            "paper_exp",
+            paper_exp,
+            (paper_exp_curve::<false>, paper_exp_curve_jac::<false>),
+            &exp_start,
+        ),
+        case(
+            "BRDF-Beck-once",
+            "paper_beckmann_once",
+            paper_beckmann,
+            (
+                paper_beckmann_curve::<true>,
+                paper_beckmann_curve_jac::<true>,
+            ),
+            &beck_start,
+        ),
+        case(
+            "BRDF-Exp-once",
+            "paper_exp_once",
+            paper_exp,
+            (paper_exp_curve::<true>, paper_exp_curve_jac::<true>),
+            &exp_start,
+        ),
     ]
 }
 
@@ -288,7 +376,7 @@ impl Model for CaseModel<'_> {
         self.0.y.len()
     }
     fn residuals(&self, p: &[f64], out: &mut [f64]) {
-        if let Some(curve) = self.0.curve {
+        if let Some((curve, _)) = self.0.curve {
             curve(p, out);
             for (o, &y) in out.iter_mut().zip(&self.0.y) {
                 *o -= y;
@@ -302,9 +390,9 @@ impl Model for CaseModel<'_> {
         }
     }
     fn jacobian(&self, p: &[f64], out: &mut [f64]) -> bool {
-        if self.0.curve.is_some() {
-            // specula-fit's central differences over whole-curve evaluations.
-            return false;
+        if let Some((_, jac)) = self.0.curve {
+            jac(p, out);
+            return true;
         }
         let n = self.n_params();
         for (row, x) in out.chunks_exact_mut(n).zip(&self.0.x) {
@@ -394,9 +482,17 @@ fn fmt_time(s: f64) -> String {
 }
 
 fn main() {
-    // `cargo bench` passes `--bench`; ignore arguments.
+    // `cargo bench` passes `--bench`; any other argument is a filter on the problem name
+    // (`cargo bench -p specula-fit --bench vs_scipy -- BRDF`).
+    let filters: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
     let opts = FitOptions::default();
-    let cases = cases();
+    let mut cases = cases();
+    if !filters.is_empty() {
+        cases.retain(|c| filters.iter().any(|f| c.name.contains(f.as_str())));
+    }
     let rust: Vec<RustResult> = cases.iter().flat_map(|c| run_rust(c, &opts)).collect();
 
     let spec = json!({
@@ -430,7 +526,7 @@ fn main() {
         );
     }
     println!(
-        "{:<9} {:<7} {:>11} {:>5} {:>11} {:>5} {:>8} {:>10}",
+        "{:<14} {:<7} {:>11} {:>5} {:>11} {:>5} {:>8} {:>10}",
         "problem", "start", "specula", "nfev", "scipy", "nfev", "ratio", "rel dSSE"
     );
     let mut log_sum = 0.0;
@@ -453,7 +549,7 @@ fn main() {
             _ => format!("{:>10}", "-"),
         };
         println!(
-            "{:<9} {:<7} {} {:>5} {} {:>5} {:>8} {}",
+            "{:<14} {:<7} {} {:>5} {} {:>5} {:>8} {}",
             r.name,
             r.start,
             fmt_time(r.seconds),

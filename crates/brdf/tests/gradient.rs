@@ -1,0 +1,280 @@
+//! The analytic gradient of the in-plane BRDF against Richardson-extrapolated central
+//! differences of the values alone (computed here, not by the library): every distribution,
+//! shadowing function, normalization, index model and analyzer, mixtures and the coherent
+//! term, over a grid of angles and roughnesses.
+
+use specula_brdf::distribution::{paper_exponential_c, paper_exponential_dln_c_dm};
+use specula_brdf::{
+    BrdfError, CoherentSpecular, Distribution, InPlaneScan, Index, Lobe, Model, ModelParams,
+    Normalization, Polarization, Shadowing,
+};
+
+/// ∂f/∂p_j by central differences on a Richardson tableau (steps h, h/2, h/4, h/8 with
+/// h = 0.004|p_j|), extrapolated to O(h⁸); with the last correction as an error estimate.
+fn richardson<F: Fn(f64) -> f64>(f: &F, x: f64, h0: f64) -> (f64, f64) {
+    const LEVELS: usize = 4;
+    let mut t = [[0.0; LEVELS]; LEVELS];
+    let mut h = h0;
+    for i in 0..LEVELS {
+        t[i][0] = (f(x + h) - f(x - h)) / (2.0 * h);
+        let mut p4 = 1.0;
+        for k in 1..=i {
+            p4 *= 4.0;
+            t[i][k] = t[i][k - 1] + (t[i][k - 1] - t[i - 1][k - 1]) / (p4 - 1.0);
+        }
+        h /= 2.0;
+    }
+    let best = t[LEVELS - 1][LEVELS - 1];
+    (best, (best - t[LEVELS - 2][LEVELS - 2]).abs())
+}
+
+/// Checks every gradient component of `params` at (θi, θr) against [`richardson`]. The
+/// tolerance is 1e-7 relative, or 1e-10 · f/|p_j| for a component much smaller than f/|p_j|
+/// (where the derivative crosses zero).
+fn check(params: &ModelParams, ti: f64, tr: f64, lambda: f64, pol: Polarization) -> usize {
+    let model = Model::new(*params).unwrap();
+    let names = params.param_names();
+    let mut grad = vec![f64::NAN; params.n_params()];
+    assert_eq!(grad.len(), names.len());
+    let f = match model.eval_in_plane_with_gradient(ti, tr, lambda, pol, &mut grad) {
+        Ok(f) => f,
+        Err(BrdfError::SingularGeometry { .. }) => return 0,
+        Err(e) => panic!("{e}"),
+    };
+    // The value is the fast path's, bit for bit.
+    assert_eq!(f, model.eval_in_plane(ti, tr, lambda, pol).unwrap());
+    let p0 = params.params();
+    for (j, name) in names.iter().enumerate() {
+        let value_at = |x: f64| {
+            let mut p = p0.clone();
+            p[j] = x;
+            model
+                .with_params(&p)
+                .and_then(|m| m.eval_in_plane(ti, tr, lambda, pol))
+                .unwrap()
+        };
+        let (fd, est) = richardson(&value_at, p0[j], 0.004 * p0[j].abs());
+        let tol = 1e-7 * fd.abs() + 1e-10 * f / p0[j].abs();
+        assert!(
+            est < 0.1 * tol.max(1e-300) || est < 1e-13 * f / p0[j].abs(),
+            "reference not converged: {name} {params:?} θi {ti} θr {tr} {pol:?}: {fd} ± {est}"
+        );
+        assert!(
+            (grad[j] - fd).abs() <= tol,
+            "∂f/∂{name} = {} vs {fd} (rel {:.1e}) for {params:?} θi {ti} θr {tr} {pol:?}",
+            grad[j],
+            (grad[j] - fd).abs() / fd.abs()
+        );
+    }
+    names.len()
+}
+
+fn one_lobe(
+    distribution: Distribution,
+    m: f64,
+    shadowing: Shadowing,
+    normalization: Normalization,
+    index: Index,
+) -> ModelParams {
+    ModelParams {
+        rho_d: 0.02,
+        lobe: Lobe {
+            rho_s: 0.8,
+            distribution,
+            m,
+        },
+        lobe2: None,
+        index,
+        shadowing,
+        normalization,
+        coherent: None,
+    }
+}
+
+const THETA_I: [f64; 4] = [-35.0, 10.0, 30.0, 65.0];
+
+fn theta_r() -> impl Iterator<Item = f64> {
+    (0..=24).map(|i| -84.0 + 7.0 * f64::from(i))
+}
+
+const INDICES: [Index; 3] = [
+    Index::Real(1.6),
+    Index::Complex {
+        n: 1.5399,
+        k: 15.368,
+    },
+    Index::AluminiumRakic,
+];
+
+#[test]
+fn every_distribution_normalization_index_and_analyzer() {
+    let mut checked = 0;
+    for d in Distribution::ALL {
+        // 1.95 and 2.1 are either side of the paper exponential's series switch (m² = 4 ± 0.4).
+        for m in [0.03, 0.2, 0.7, 1.95, 2.1] {
+            for norm in [Normalization::Paper, Normalization::Microfacet] {
+                for index in INDICES {
+                    for pol in Polarization::ALL {
+                        let p = one_lobe(d, m, Shadowing::VCavity, norm, index);
+                        for ti in THETA_I {
+                            for tr in theta_r() {
+                                checked += check(&p, ti, tr, 1550.0, pol);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 50_000, "{checked}");
+}
+
+#[test]
+fn every_shadowing_function() {
+    for g in Shadowing::ALL {
+        for d in [Distribution::Beckmann, Distribution::Ggx] {
+            for m in [0.05, 0.3, 1.2] {
+                let p = one_lobe(
+                    d,
+                    m,
+                    g,
+                    Normalization::Microfacet,
+                    Index::Complex { n: 1.3, k: 11.6 },
+                );
+                for pol in [Polarization::S, Polarization::P] {
+                    for ti in THETA_I {
+                        for tr in theta_r() {
+                            check(&p, ti, tr, 1200.0, pol);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn two_lobes_and_the_coherent_term() {
+    let mut p = one_lobe(
+        Distribution::Beckmann,
+        0.08,
+        Shadowing::SmithBeckmann,
+        Normalization::Paper,
+        Index::Complex { n: 2.2, k: 20.0 },
+    );
+    p.lobe2 = Some(Lobe {
+        rho_s: 0.15,
+        distribution: Distribution::PaperExponential,
+        m: 0.5,
+    });
+    p.coherent = Some(CoherentSpecular {
+        rms_height_nm: 120.0,
+        // A wide spike, so that the angle grid samples it.
+        resolution_deg: 3.0,
+    });
+    assert_eq!(
+        p.param_names(),
+        [
+            "rho_d",
+            "rho_s",
+            "m",
+            "rho_s2",
+            "m2",
+            "n",
+            "k",
+            "rms_height_nm"
+        ]
+    );
+    let mut real = p;
+    real.index = Index::Real(1.8);
+    for params in [p, real] {
+        for pol in Polarization::ALL {
+            for ti in THETA_I {
+                for tr in theta_r().chain([ti - 1.0, ti + 0.5, ti]) {
+                    check(&params, ti, tr, 2000.0, pol);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn scans_match_points_and_check_lengths() {
+    let model = Model::new(one_lobe(
+        Distribution::ScatmechExponential,
+        0.25,
+        Shadowing::SmithGgx,
+        Normalization::Microfacet,
+        Index::Complex { n: 1.5, k: 15.0 },
+    ))
+    .unwrap();
+    let tr: Vec<f64> = theta_r().collect();
+    let n = model.params().n_params();
+    let (mut f, mut jac) = (vec![0.0; tr.len()], vec![0.0; tr.len() * n]);
+    model
+        .eval_in_plane_scan_with_gradient(40.0, &tr, 1550.0, Polarization::P, &mut f, &mut jac)
+        .unwrap();
+    let mut plain = vec![0.0; tr.len()];
+    model
+        .eval_in_plane_scan(40.0, &tr, 1550.0, Polarization::P, &mut plain)
+        .unwrap();
+    assert_eq!(f, plain);
+    // The prepared scan gives the same values and gradient, bit for bit.
+    let scan = InPlaneScan::new(40.0, &tr).unwrap();
+    assert_eq!((scan.len(), scan.theta_i_deg()), (tr.len(), 40.0));
+    let (mut f2, mut jac2) = (vec![0.0; tr.len()], vec![0.0; tr.len() * n]);
+    model
+        .eval_scan(&scan, 1550.0, Polarization::P, &mut f2)
+        .unwrap();
+    assert_eq!(f2, plain);
+    model
+        .eval_scan_with_gradient(&scan, 1550.0, Polarization::P, &mut f2, &mut jac2)
+        .unwrap();
+    assert_eq!((&f2, &jac2), (&f, &jac));
+    assert!(matches!(
+        InPlaneScan::new(40.0, &[10.0, 90.0]),
+        Err(BrdfError::ZenithOutOfRange { .. })
+    ));
+    assert!(matches!(
+        model.eval_scan(&scan, 1550.0, Polarization::P, &mut f2[1..]),
+        Err(BrdfError::LengthMismatch { .. })
+    ));
+    let mut g = vec![0.0; n];
+    for (i, &t) in tr.iter().enumerate() {
+        model
+            .eval_in_plane_with_gradient(40.0, t, 1550.0, Polarization::P, &mut g)
+            .unwrap();
+        assert_eq!(g, jac[i * n..(i + 1) * n]);
+    }
+    let err = model.eval_in_plane_scan_with_gradient(
+        40.0,
+        &tr,
+        1550.0,
+        Polarization::P,
+        &mut f,
+        &mut jac[1..],
+    );
+    assert!(matches!(err, Err(BrdfError::LengthMismatch { .. })));
+    // The retro-reflection point of the printed Eq. (2) is an error, as for the values.
+    let paper = Model::beckmann(0.02, 0.8, 0.2, 1.6).unwrap();
+    let mut g = [0.0; 4];
+    assert!(matches!(
+        paper.eval_in_plane_with_gradient(30.0, -30.0, 1550.0, Polarization::S, &mut g),
+        Err(BrdfError::SingularGeometry { .. })
+    ));
+}
+
+#[test]
+fn paper_exponential_dln_c_against_differences() {
+    for m in [
+        0.005, 0.05, 0.5, 1.0, 1.8974, 1.9, 2.0, 2.0976, 2.1, 3.0, 10.0,
+    ] {
+        let lnc = |x: f64| paper_exponential_c(x).ln();
+        let (fd, _) = richardson(&lnc, m, 0.01 * m);
+        let got = paper_exponential_dln_c_dm(m);
+        assert!(
+            (got - fd).abs() <= 1e-9 * fd.abs().max(1.0),
+            "m {m}: {got} vs {fd}"
+        );
+    }
+}
