@@ -40,6 +40,7 @@
         const m = e.data;
         if (m.type === 'ready') return resolve();
         if (m.type === 'failed') return reject(new Error(m.error));
+        if (m.type === 'progress') return pending.get(m.id)?.progress?.(m.done, m.total);
         const p = pending.get(m.id);
         pending.delete(m.id);
         if (p) (m.ok ? p.resolve(m.result) : p.reject(new Error(m.error)));
@@ -48,10 +49,10 @@
     });
     return {
       ready,
-      call(msg, transfer = []) {
+      call(msg, transfer = [], progress = undefined) {
         const id = nextId++;
         return new Promise((resolve, reject) => {
-          pending.set(id, { resolve, reject });
+          pending.set(id, { resolve, reject, progress });
           worker.postMessage({ ...msg, id }, transfer);
         });
       },
@@ -114,6 +115,7 @@
       models,
       normalization: $('normalization').value,
       fresnel: $('fresnel').value,
+      shadowing: $('shadowing').value,
       scale: $('scale').value,
       weighted: $('weighted').checked,
       starts: Math.max(1, Number($('starts').value) || 1),
@@ -246,7 +248,9 @@
     const w = makeWorker();
     try {
       await w.ready;
-      const encoded = await w.call({ op: 'parse', name, bytes, options: readOptions() }, [bytes.buffer ?? bytes]);
+      // Large files: the bar follows the parser through the file.
+      const onProgress = bytes.byteLength >= 50e6 ? (done, total) => { progress.max = total; progress.value = done; } : undefined;
+      const encoded = await w.call({ op: 'parse', name, bytes, options: readOptions() }, [bytes.buffer ?? bytes], onProgress);
       const handle = addDataset(name, encoded);
       say(sets.get(handle).warnings ? `${name}: ${sets.get(handle).warnings}` : `${name} opened.`, sets.get(handle).warnings ? 'warning' : 'info');
       showDataset(handle);
@@ -567,7 +571,7 @@
     $('compare').addEventListener('click', () => fitAction('all'));
     $('fit-all-lambda').addEventListener('click', () => fitAction('lambda'));
     $('cancel').addEventListener('click', () => { cancelAll(); busy(false, 'Cancelled.'); });
-    for (const id of ['normalization', 'fresnel']) $(id).addEventListener('change', slidersFromData);
+    for (const id of ['normalization', 'fresnel', 'shadowing']) $(id).addEventListener('change', slidersFromData);
     for (const box of document.querySelectorAll('input[name=model]')) box.addEventListener('change', writeHash);
     canvas.addEventListener('mousemove', (e) => {
       if (state.dataset === null) return;

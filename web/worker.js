@@ -4,7 +4,8 @@
 //
 // In: {type: 'init', wasm: ArrayBuffer | undefined, url: string | undefined}, then
 //     {id, op: 'parse', name, bytes, options} | {id, op: 'demo'} | {id, op: 'fit', curves, request}.
-// Out: {type: 'ready'} | {type: 'failed', error}, then {id, ok: true, result} | {id, ok: false, error}.
+// Out: {type: 'ready'} | {type: 'failed', error}, then {type: 'progress', id, done, total}…
+//      and {id, ok: true, result} | {id, ok: false, error}.
 // Dataset results are transferred (an ArrayBuffer), not copied.
 /* global wasm_bindgen, importScripts */
 'use strict';
@@ -18,7 +19,8 @@ let ready = null;
 function run(msg) {
   switch (msg.op) {
     case 'parse': {
-      const out = wasm_bindgen.parse_file(msg.name, new Uint8Array(msg.bytes), msg.options || '{}');
+      const progress = (done, total) => self.postMessage({ type: 'progress', id: msg.id, done, total });
+      const out = wasm_bindgen.parse_file_with_progress(msg.name, new Uint8Array(msg.bytes), msg.options || '{}', progress);
       return { value: out.buffer, transfer: [out.buffer] };
     }
     case 'demo': {

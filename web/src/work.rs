@@ -79,15 +79,87 @@ impl ParseOptions {
 /// The reader's located error (file, line, column, field, what is wrong) or bad options.
 #[wasm_bindgen]
 pub fn parse_file(name: &str, bytes: &[u8], options: &str) -> Result<Vec<u8>, JsError> {
+    parse_with(name, bytes, options, &mut |_| {}).map_err(|e| JsError::new(&e))
+}
+
+/// Counts the bytes the reader has consumed and reports every `step` of them.
+struct Progress<'a, R> {
+    inner: R,
+    done: usize,
+    next: usize,
+    last: usize,
+    step: usize,
+    report: &'a mut dyn FnMut(usize),
+}
+
+impl<R: std::io::Read> std::io::Read for Progress<'_, R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.done += n;
+        // Every step, and once at the end of the input.
+        if (self.done >= self.next && n > 0) || (n == 0 && self.next != usize::MAX) {
+            if self.done != self.last {
+                (self.report)(self.done);
+                self.last = self.done;
+            }
+            self.next = if n == 0 {
+                usize::MAX
+            } else {
+                self.done + self.step
+            };
+        }
+        Ok(n)
+    }
+}
+
+/// [`parse_file`], calling `on_progress(bytes_read, total)` as the reader goes (every
+/// 4 MiB) — the worker's progress bar for large files.
+///
+/// # Errors
+/// As [`parse_file`].
+#[wasm_bindgen]
+pub fn parse_file_with_progress(
+    name: &str,
+    bytes: &[u8],
+    options: &str,
+    on_progress: &js_sys::Function,
+) -> Result<Vec<u8>, JsError> {
+    let total = bytes.len() as f64;
+    let mut report = |done: usize| {
+        let _ = on_progress.call2(
+            &wasm_bindgen::JsValue::NULL,
+            &(done as f64).into(),
+            &total.into(),
+        );
+    };
+    parse_with(name, bytes, options, &mut report).map_err(|e| JsError::new(&e))
+}
+
+/// Parses `bytes` as [`parse_file`] does, reporting the bytes read to `report`.
+///
+/// # Errors
+/// As [`parse_file`], as text.
+pub fn parse_with(
+    name: &str,
+    bytes: &[u8],
+    options: &str,
+    report: &mut dyn FnMut(usize),
+) -> Result<Vec<u8>, String> {
     let o: ParseOptions = if options.trim().is_empty() {
         ParseOptions::default()
     } else {
-        serde_json::from_str(options).map_err(js_error)?
+        serde_json::from_str(options).map_err(|e| format!("{name}: reading options: {e}"))?
     };
-    let (format, opts) = o
-        .read_options()
-        .map_err(|e| JsError::new(&format!("{name}: {e}")))?;
-    let report = specula_data::read_bytes(bytes, name, format, &opts).map_err(js_error)?;
+    let (format, opts) = o.read_options().map_err(|e| format!("{name}: {e}"))?;
+    let input = Progress {
+        inner: bytes,
+        done: 0,
+        next: 0,
+        last: 0,
+        step: 4 << 20,
+        report,
+    };
+    let report = specula_data::read(input, name, format, &opts).map_err(|e| e.to_string())?;
     let summary = if report.total_warnings() > 0 {
         report.summary()
     } else {
@@ -116,6 +188,9 @@ pub struct FitRequest {
     pub normalization: String,
     /// `n`, `nk` or `al-rakic`.
     pub fresnel: String,
+    /// Shadowing/masking G: `v-cavity` (the paper's), `smith-beckmann`, `smith-ggx`,
+    /// `unity`.
+    pub shadowing: String,
     /// `log` or `linear` residuals.
     pub scale: String,
     /// Weight by σ where the data have it.
@@ -130,6 +205,7 @@ impl Default for FitRequest {
             models: vec!["beckmann".into()],
             normalization: "paper".into(),
             fresnel: "n".into(),
+            shadowing: "v-cavity".into(),
             scale: "log".into(),
             weighted: true,
             starts: 1,
@@ -151,12 +227,21 @@ impl FitRequest {
         };
         let fresnel = FresnelSpec::from_name(&self.fresnel)
             .ok_or_else(|| format!("unknown Fresnel model {:?} (n, nk, al-rakic)", self.fresnel))?;
+        let shadowing = specula_brdf::Shadowing::from_name(&self.shadowing).ok_or_else(|| {
+            format!(
+                "unknown shadowing {:?} (v-cavity, smith-beckmann, smith-ggx, unity)",
+                self.shadowing
+            )
+        })?;
         let specs = self
             .models
             .iter()
             .map(|m| {
                 ModelSpec::named(m)
-                    .map(|s| s.with_normalization(normalization).with_fresnel(fresnel))
+                    .map(|s| ModelSpec {
+                        shadowing,
+                        ..s.with_normalization(normalization).with_fresnel(fresnel)
+                    })
                     .ok_or_else(|| {
                         format!("unknown model {m:?} (beckmann, paper-exp, scatmech-exp, ggx, mix)")
                     })
@@ -386,4 +471,79 @@ pub fn fits_csv(fits: &str) -> Result<String, JsError> {
     }
     let bytes = w.into_inner().map_err(|e| JsError::new(&e.to_string()))?;
     String::from_utf8(bytes).map_err(js_error)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_request_resolves_to_the_cli_s_specs_and_config() {
+        let r: FitRequest = serde_json::from_str(
+            r#"{"models":["beckmann","mix"],"normalization":"standard","fresnel":"nk","shadowing":"smith-ggx","scale":"linear","weighted":false,"starts":4}"#,
+        )
+        .unwrap();
+        let (specs, cfg) = r.resolve().unwrap();
+        assert_eq!(specs.len(), 2);
+        assert_eq!(specs[1].family, ModelSpec::paper_mix().family);
+        for s in &specs {
+            assert_eq!(s.normalization, Normalization::Microfacet);
+            assert_eq!(s.fresnel, FresnelSpec::ComplexNk);
+            assert_eq!(s.shadowing, specula_brdf::Shadowing::SmithGgx);
+        }
+        assert_eq!(cfg.scale, ResidualScale::Linear);
+        assert!(!cfg.use_sigma);
+        assert_eq!(cfg.options.multistart.map(|m| m.n_starts), Some(4));
+        // The defaults are `specula fit`'s.
+        let (specs, cfg) = FitRequest::default().resolve().unwrap();
+        assert_eq!(
+            specs,
+            vec![ModelSpec::paper(specula_brdf::Distribution::Beckmann)]
+        );
+        assert_eq!(cfg, FitConfig::default());
+    }
+
+    #[test]
+    fn parsing_reports_its_progress_to_the_end() {
+        let mut text = String::from(
+            "sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr\n",
+        );
+        for i in 0..200_000 {
+            text.push_str(&format!(
+                "A,30,0,{},180,1550,s,0.5\n",
+                f64::from(i % 170) * 0.5 - 42.0 + f64::from(i / 170) * 1e-6
+            ));
+        }
+        let mut seen = Vec::new();
+        let out = parse_with("big.csv", text.as_bytes(), "", &mut |n| seen.push(n)).unwrap();
+        let (ds, _) = crate::transfer::decode(&out).unwrap();
+        assert_eq!(ds.len(), 200_000);
+        assert!(seen.len() >= 2, "{seen:?}");
+        assert!(seen.windows(2).all(|w| w[0] < w[1]), "increasing");
+        assert_eq!(
+            *seen.last().unwrap(),
+            text.len(),
+            "the last report is the whole file"
+        );
+    }
+
+    #[test]
+    fn unknown_choices_are_named_in_the_error() {
+        for (field, bad) in [
+            ("models", r#"["voigt"]"#),
+            ("normalization", r#""odd""#),
+            ("fresnel", r#""x""#),
+            ("shadowing", r#""y""#),
+            ("scale", r#""z""#),
+        ] {
+            let r: FitRequest = serde_json::from_str(&format!("{{\"{field}\":{bad}}}")).unwrap();
+            let e = r.resolve().unwrap_err();
+            assert!(e.contains("unknown"), "{field}: {e}");
+        }
+        let r = FitRequest {
+            models: vec![],
+            ..FitRequest::default()
+        };
+        assert!(r.resolve().unwrap_err().contains("at least one"));
+    }
 }
