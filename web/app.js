@@ -119,7 +119,20 @@
       scale: $('scale').value,
       weighted: $('weighted').checked,
       starts: Math.max(1, Number($('starts').value) || 1),
+      limits: limits(),
     });
+  }
+  // Bounds and fixed values from the parameter rows: {name: {min, max, fixed}}.
+  function limits() {
+    const out = {};
+    for (const row of document.querySelectorAll('#sliders .param')) {
+      const name = row.dataset.param;
+      const val = (sel) => { const v = row.querySelector(sel).value; return v === '' ? undefined : Number(v); };
+      const l = { min: val('.min'), max: val('.max') };
+      if (row.querySelector('.fixed').checked) l.fixed = Number(row.querySelector('output').dataset.value);
+      if (l.min !== undefined || l.max !== undefined || l.fixed !== undefined) out[name] = l;
+    }
+    return out;
   }
   function view(extra = {}) {
     return JSON.stringify({
@@ -449,11 +462,17 @@
     state.model = paramsJson;
     const { names, values } = JSON.parse(wasm_bindgen.model_parameters(paramsJson));
     const box = $('sliders');
+    // Keep the user's bounds and fixed choices across refits.
+    const kept = limits();
     box.replaceChildren(...names.map((name, i) => {
+      const row = document.createElement('div');
+      row.className = 'param';
+      row.dataset.param = name;
       const label = document.createElement('label');
       const input = document.createElement('input');
       input.type = 'range';
       input.dataset.param = name;
+      input.setAttribute('aria-label', `${name} value`);
       const v = values[i];
       if (logParams.has(name)) {
         const lv = Math.log10(Math.max(v, 1e-9));
@@ -469,18 +488,39 @@
       }
       const out = document.createElement('output');
       out.textContent = num(v);
+      out.dataset.value = String(v);
       input.addEventListener('input', () => {
-        const vals = [...box.querySelectorAll('input')].map((x) => (logParams.has(x.dataset.param) ? 10 ** Number(x.value) : Number(x.value)));
+        const vals = [...box.querySelectorAll('input[type=range]')].map((x) => (logParams.has(x.dataset.param) ? 10 ** Number(x.value) : Number(x.value)));
         try {
           state.model = wasm_bindgen.model_with(state.model, new Float64Array(vals));
           out.textContent = num(vals[i]);
+          out.dataset.value = String(vals[i]);
           redraw();
         } catch (error) {
           say(`Parameter out of range: ${error.message ?? error}`);
         }
       });
       label.append(`${name} `, input, ' ', out);
-      return label;
+      const bound = (cls, text) => {
+        const l = document.createElement('label');
+        const b = document.createElement('input');
+        b.type = 'number';
+        b.step = 'any';
+        b.className = cls;
+        b.size = 6;
+        const k = kept[name]?.[cls];
+        if (k !== undefined) b.value = k;
+        l.append(`${text} `, b);
+        return l;
+      };
+      const fixedLabel = document.createElement('label');
+      const fixed = document.createElement('input');
+      fixed.type = 'checkbox';
+      fixed.className = 'fixed';
+      fixed.checked = kept[name]?.fixed !== undefined;
+      fixedLabel.append(fixed, ' fixed');
+      row.append(label, bound('min', 'min'), bound('max', 'max'), fixedLabel);
+      return row;
     }));
   }
   function slidersFromData() {

@@ -204,3 +204,21 @@ test('Fit all λ fills the parameter spectra', async () => {
   assert.deepEqual(errors, []);
   await context.close();
 });
+
+test('bounds and fixed parameters constrain the fit', async () => {
+  const { context, page, errors } = await openExplorer();
+  await page.uncheck('input[name=model][value=paper-exp]');
+  await fitAndWait(page);
+  const n0 = Number(await page.$eval('#sliders .param[data-param=n] output', (o) => o.dataset.value));
+  await page.check('#sliders .param[data-param=n] .fixed');
+  await page.fill('#sliders .param[data-param=m] .max', '0.1');
+  await fitAndWait(page);
+  const rows = await page.$$eval('#results table.fit tr', (r) => r.map((x) => [...x.children].map((c) => c.textContent)));
+  const row = (name) => rows.find((r) => r[0] === name);
+  assert.equal(Number(row('n')[1]), Number(n0.toPrecision(5)), 'n stays where it was held');
+  assert.equal(row('n')[2], '—', 'a held parameter has no standard error');
+  assert.ok(Number(row('m')[1]) <= 0.1, `m within its bound: ${row('m')[1]}`);
+  assert.notEqual(row('rho_s')[2], '—', 'the others are fitted');
+  assert.deepEqual(errors, []);
+  await context.close();
+});

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 use specula_analysis::{
     BatchControl, Comparison, CurveComparison, CurveData, CurveFit, FitConfig, FresnelSpec,
-    ModelSpec, ResidualScale, comparison_from_fits, estimate_start, fit_curves_models,
+    ModelSpec, ParamLimits, ResidualScale, comparison_from_fits, estimate_start, fit_curves_models,
 };
 use specula_brdf::{Model, ModelParams, Normalization, Polarization};
 use specula_data::{AngleUnit, ColumnMapping, Format, ReadOptions};
@@ -197,6 +197,9 @@ pub struct FitRequest {
     pub weighted: bool,
     /// Starts (1 = the data-estimated start only).
     pub starts: usize,
+    /// Bounds replacing the defaults and parameters held fixed, by name
+    /// (`{"m": {"max": 0.3}, "n": {"fixed": 1.5}}`).
+    pub limits: ParamLimits,
 }
 
 impl Default for FitRequest {
@@ -209,6 +212,7 @@ impl Default for FitRequest {
             scale: "log".into(),
             weighted: true,
             starts: 1,
+            limits: ParamLimits::default(),
         }
     }
 }
@@ -257,6 +261,7 @@ impl FitRequest {
                 o => return Err(format!("unknown residual scale {o:?} (log, linear)")),
             },
             use_sigma: self.weighted,
+            limits: self.limits,
             ..FitConfig::default()
         };
         if self.starts > 1 {
@@ -494,6 +499,12 @@ mod tests {
         assert_eq!(cfg.scale, ResidualScale::Linear);
         assert!(!cfg.use_sigma);
         assert_eq!(cfg.options.multistart.map(|m| m.n_starts), Some(4));
+        let r: FitRequest =
+            serde_json::from_str(r#"{"limits":{"m":{"max":0.3},"n":{"fixed":1.5}}}"#).unwrap();
+        let (_, cfg) = r.resolve().unwrap();
+        assert_eq!(cfg.limits.m.max, Some(0.3));
+        assert_eq!(cfg.limits.n.fixed, Some(1.5));
+        assert_eq!(cfg.limits.rho_d, specula_analysis::Limit::default());
         // The defaults are `specula fit`'s.
         let (specs, cfg) = FitRequest::default().resolve().unwrap();
         assert_eq!(

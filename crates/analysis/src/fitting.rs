@@ -47,7 +47,7 @@ use serde::{Deserialize, Serialize};
 use specula_brdf::{BrdfError, InPlaneScan, Model, ModelParams, Polarization};
 use specula_fit::{FitError, FitOptions, FitReport, Parameter};
 
-use crate::spec::default_bounds;
+use crate::spec::ParamLimits;
 use crate::start::estimate_start_from;
 use crate::{AnalysisError, CurveData, CurveId, Exclusions, ModelSpec, apply_params};
 
@@ -80,6 +80,9 @@ pub struct FitConfig {
     pub options: FitOptions,
     /// How the Jacobian is computed (default analytic).
     pub differences: Differences,
+    /// Per-parameter bounds replacing [`crate::default_bounds`], and parameters held fixed
+    /// (default none).
+    pub limits: ParamLimits,
 }
 
 /// How the Jacobian is computed: analytically (the default), or — for comparison and as a
@@ -108,6 +111,7 @@ impl Default for FitConfig {
                 ..FitOptions::default()
             },
             differences: Differences::Analytic,
+            limits: ParamLimits::default(),
         }
     }
 }
@@ -315,6 +319,8 @@ pub(crate) struct Objective<'a> {
     tf: Vec<Tf>,
     /// Parameters pinned exactly on a bound (their solver variable is ignored).
     pins: Vec<Cell<Option<f64>>>,
+    /// Held at the user's value ([`ParamLimits`]), not pinned on a bound by the fit.
+    held: Vec<bool>,
     observations: Vec<f64>,
     scratch: RefCell<Scratch>,
 }
@@ -395,14 +401,16 @@ impl<'a> Objective<'a> {
         segments: &'a [Prepared],
         log: bool,
         differences: Differences,
-    ) -> Self {
+        limits: &ParamLimits,
+    ) -> Result<Self, AnalysisError> {
         let n_points = segments.iter().map(|s| s.theta_r.len()).sum();
         let names = template.param_names();
         let n_params = names.len();
         let bounds: Vec<(f64, f64)> = names
             .iter()
-            .map(|n| default_bounds(n).unwrap_or((f64::NEG_INFINITY, f64::INFINITY)))
-            .collect();
+            .map(|n| limits.bounds(n))
+            .collect::<Result<_, _>>()
+            .map_err(AnalysisError::InvalidInput)?;
         let tf = names
             .iter()
             .zip(&bounds)
@@ -412,7 +420,7 @@ impl<'a> Objective<'a> {
             .iter()
             .flat_map(|s| s.target.iter().copied())
             .collect();
-        Self {
+        Ok(Self {
             template,
             segments,
             n_points,
@@ -422,7 +430,14 @@ impl<'a> Objective<'a> {
             rho_s_exact: template.lobe2.is_none() && template.coherent.is_none(),
             bounds,
             tf,
-            pins: vec![Cell::new(None); n_params],
+            pins: names
+                .iter()
+                .map(|n| Cell::new(limits.get(n).fixed))
+                .collect(),
+            held: names
+                .iter()
+                .map(|n| limits.get(n).fixed.is_some())
+                .collect(),
             observations,
             scratch: RefCell::new(Scratch {
                 f_cache: vec![0.0; n_points],
@@ -433,7 +448,7 @@ impl<'a> Objective<'a> {
                 r_minus: vec![0.0; n_points],
                 q: vec![0.0; n_params],
             }),
-        }
+        })
     }
 
     /// The parameters of the solver's variables `u`, in `buf`.
@@ -677,13 +692,14 @@ fn to_parameter_space(mut r: FitReport, obj: &Objective<'_>) -> FitReport {
         .zip(tf)
         .map(|(p, t)| t.dp_du(p.value))
         .collect();
-    for ((((p, t), d), &(lo, hi)), pin) in r
+    for (((((p, t), d), &(lo, hi)), pin), &held) in r
         .params
         .iter_mut()
         .zip(tf)
         .zip(&d)
         .zip(bounds)
         .zip(&obj.pins)
+        .zip(&obj.held)
     {
         if let Some(v) = pin.get() {
             p.value = v;
@@ -691,7 +707,8 @@ fn to_parameter_space(mut r: FitReport, obj: &Objective<'_>) -> FitReport {
             p.stderr = None;
             p.min = lo.is_finite().then_some(lo);
             p.max = hi.is_finite().then_some(hi);
-            p.at_bound = true;
+            p.fixed = true;
+            p.at_bound = !held;
             continue;
         }
         let init = t.to_p(p.init);
@@ -747,7 +764,10 @@ fn run(
     cfg: &FitConfig,
 ) -> Result<(FitReport, ModelParams, bool), AnalysisError> {
     let names = start.param_names();
-    let n_free = names.len();
+    let n_free = names
+        .iter()
+        .filter(|n| cfg.limits.get(n).fixed.is_none())
+        .count();
     let n_used: usize = segments.iter().map(|s| s.theta_r.len()).sum();
     if n_used <= n_free {
         let mut excluded = Exclusions::default();
@@ -770,7 +790,8 @@ fn run(
         segments,
         cfg.scale == ResidualScale::Log,
         cfg.differences,
-    );
+        &cfg.limits,
+    )?;
     let mut params: Vec<Parameter> = names
         .iter()
         .zip(start.params())
@@ -789,6 +810,11 @@ fn run(
             }
         })
         .collect();
+    for (par, &held) in params.iter_mut().zip(&objective.held) {
+        if held {
+            par.fixed = true;
+        }
+    }
     let scales: Vec<f64> = start.params();
     let mut attempt = 0;
     let report = loop {
@@ -893,7 +919,11 @@ pub fn fit_curve(
 ) -> Result<CurveFit, AnalysisError> {
     let template = spec.template();
     let prepared = prepare(curve, &template, cfg)?;
-    let n_free = template.param_names().len();
+    let n_free = template
+        .param_names()
+        .iter()
+        .filter(|n| cfg.limits.get(n).fixed.is_none())
+        .count();
     if prepared.theta_r.len() <= n_free {
         return Err(AnalysisError::TooFewPoints {
             used: prepared.theta_r.len(),

@@ -98,8 +98,8 @@ pub use fitting::{
     fit_curve_from, fit_joint, fit_joint_from, spec_of,
 };
 pub use spec::{
-    Family, FresnelSpec, K_MAX, M_BOUNDS, ModelSpec, N_BOUNDS, apply_params, default_bounds,
-    distribution_from_short_name, distribution_short_name,
+    Family, FresnelSpec, K_MAX, Limit, M_BOUNDS, ModelSpec, N_BOUNDS, ParamLimits, apply_params,
+    default_bounds, distribution_from_short_name, distribution_short_name,
 };
 pub use spectra::{
     ParameterSeries, ParameterSpectrum, joint_parameter_spectra, pair_sp, parameter_spectra,

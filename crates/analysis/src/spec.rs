@@ -219,6 +219,83 @@ pub fn default_bounds(name: &str) -> Option<(f64, f64)> {
     }
 }
 
+/// A user's limit on one parameter: tighter (or wider) bounds than [`default_bounds`], or a
+/// value it is held at.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Limit {
+    /// Lower bound (replaces the default one).
+    pub min: Option<f64>,
+    /// Upper bound (replaces the default one).
+    pub max: Option<f64>,
+    /// Hold the parameter at this value (not fitted: no standard error, not counted free).
+    pub fixed: Option<f64>,
+}
+
+/// Limits by parameter name (the names of [`ModelParams::param_names`]). A limit on a
+/// parameter the model does not have is ignored.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ParamLimits {
+    pub rho_d: Limit,
+    pub rho_s: Limit,
+    pub m: Limit,
+    pub rho_s2: Limit,
+    pub m2: Limit,
+    pub n: Limit,
+    pub k: Limit,
+    pub rms_height_nm: Limit,
+}
+
+impl ParamLimits {
+    /// The limit of parameter `name`.
+    pub fn get(&self, name: &str) -> Limit {
+        match name {
+            "rho_d" => self.rho_d,
+            "rho_s" => self.rho_s,
+            "m" => self.m,
+            "rho_s2" => self.rho_s2,
+            "m2" => self.m2,
+            "n" => self.n,
+            "k" => self.k,
+            "rms_height_nm" => self.rms_height_nm,
+            _ => Limit::default(),
+        }
+    }
+
+    /// The bounds of `name`: the default ones with the user's min and max in their place.
+    ///
+    /// # Errors
+    /// A message when the bounds are empty (min ≥ max), not numbers, or leave the
+    /// parameter's physical domain (ρ, k ≥ 0; m > 0; n ≥ 1), or a fixed value is outside
+    /// them.
+    pub fn bounds(&self, name: &str) -> Result<(f64, f64), String> {
+        let (dlo, dhi) = default_bounds(name).unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+        let l = self.get(name);
+        let lo = l.min.unwrap_or(dlo);
+        let hi = l.max.unwrap_or(dhi);
+        let domain_lo = match name {
+            "m" | "m2" => 1e-6,
+            "n" => 1.0,
+            _ => dlo,
+        };
+        if lo.is_nan() || hi.is_nan() || lo >= hi {
+            return Err(format!("{name}: the bounds [{lo}, {hi}] are empty"));
+        }
+        if lo < domain_lo {
+            return Err(format!("{name}: the lower bound {lo} is below {domain_lo}"));
+        }
+        if let Some(v) = l.fixed {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return Err(format!(
+                    "{name}: the fixed value {v} is outside [{lo}, {hi}]"
+                ));
+            }
+        }
+        Ok((lo, hi))
+    }
+}
+
 /// Writes the flat parameters `p` into a copy of `template`, in the order of
 /// [`ModelParams::param_names`] (`rho_d, rho_s, m, [rho_s2, m2], [n | n, k],
 /// [rms_height_nm]`), without allocating and without validating (the caller builds a
