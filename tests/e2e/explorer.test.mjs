@@ -222,3 +222,19 @@ test('bounds and fixed parameters constrain the fit', async () => {
   assert.deepEqual(errors, []);
   await context.close();
 });
+
+test('Cancel stops a batch and the page keeps working', async () => {
+  const { context, page, errors } = await openExplorer();
+  await page.click('#compare');
+  await page.waitForFunction(() => !document.getElementById('cancel').disabled);
+  await page.waitForTimeout(300);
+  await page.click('#cancel');
+  await page.waitForFunction(() => !document.getElementById('compare').disabled, null, { timeout: 5000 });
+  assert.match(await page.textContent('#fit-status'), /Cancelled/);
+  assert.equal(await page.isDisabled('#cancel'), true);
+  // A fit right after runs to its end.
+  await fitAndWait(page);
+  assert.match(await page.textContent('#fit-status'), /^2 fits, 0 failed/);
+  assert.deepEqual(errors, []);
+  await context.close();
+});
