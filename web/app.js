@@ -35,7 +35,9 @@
     }
     const pending = new Map();
     let nextId = 0;
+    let failReady;
     const ready = new Promise((resolve, reject) => {
+      failReady = reject;
       worker.onmessage = (e) => {
         const m = e.data;
         if (m.type === 'ready') return resolve();
@@ -58,6 +60,7 @@
       },
       terminate() {
         worker.terminate();
+        failReady(new Error('cancelled')); // no effect once ready
         for (const p of pending.values()) p.reject(new Error('cancelled'));
         pending.clear();
       },
@@ -78,7 +81,9 @@
     model: null, // slider model (JSON string)
     overlay: null, // another dataset drawn over this one
   };
-  let fits = []; // fits shown (objects), of state.dataset
+  let fits = []; // the fits shown in the results table (at most 12)
+  let firstFit = null; // the first fit of the last batch (sliders, .bsdf export)
+  let fitNames = []; // its parameter names (the spectra view's choices)
   let comparison = null;
 
   function readHash() {
@@ -222,6 +227,8 @@
     $('theta-i').replaceChildren(...s.theta_i_deg.map((t) => new Option(`${t}°`, t, false, t === state.thetaI)));
     $('weighted').checked = s.has_sigma && $('weighted').dataset.touched !== 'true';
     fits = [];
+    firstFit = null;
+    fitNames = [];
     comparison = null;
     renderResults();
     redraw();
@@ -315,45 +322,45 @@
     $('fit-status').textContent = text;
   }
 
-  // Fits `curves` (JSON array) with every selected model on a pool of workers, in chunks,
-  // with progress; resolves to the merged batch results.
-  async function runBatch(curvesJson, models = selectedModels()) {
-    const curves = JSON.parse(curvesJson);
-    if (!curves.length) throw new Error('no curve matches the selection');
+  // Fits the curves of `sel` with every selected model on a pool of workers. The page's
+  // instance hands the curves out in chunks and gathers the results part by part, so no
+  // step on this thread handles the whole batch at once.
+  async function runBatch(sel, models = selectedModels()) {
+    const total = explorer.batch_begin(state.dataset, JSON.stringify(sel));
+    if (!total) throw new Error('no curve matches the selection');
     const req = request(models);
-    const n = Math.max(1, Math.min(navigator.hardwareConcurrency || 2, 8, curves.length));
+    const n = Math.max(1, Math.min(navigator.hardwareConcurrency || 2, 8, total));
     cancelAll();
     pool = Array.from({ length: n }, makeWorker);
-    const chunk = Math.max(1, Math.min(16, Math.ceil(curves.length / (4 * n))));
-    const jobs = [];
-    for (let i = 0; i < curves.length; i += chunk) jobs.push(curves.slice(i, i + chunk));
-    const out = { fits: [], failures: [], comparison: [], models: [] };
-    const parts = new Array(jobs.length);
+    const chunk = Math.max(1, Math.min(16, Math.ceil(total / (4 * n))));
     let done = 0;
     const bar = $('fit-progress');
-    bar.max = curves.length;
+    bar.max = total;
     bar.value = 0;
     const t0 = performance.now();
     let next = 0;
     const mine = pool;
-    await Promise.all(mine.map(async (w) => {
-      await w.ready;
-      while (next < jobs.length && pool === mine) {
-        const j = next++;
-        parts[j] = JSON.parse(await w.call({ op: 'fit', curves: JSON.stringify(jobs[j]), request: req }));
-        done += jobs[j].length;
-        bar.value = done;
-        $('fit-status').textContent = `${done} / ${curves.length} curves, ${((performance.now() - t0) / 1000).toFixed(1)} s`;
-      }
-    }));
-    for (const p of parts) {
-      if (!p) continue;
-      out.fits.push(...p.fits);
-      out.failures.push(...p.failures);
-      out.comparison.push(...p.comparison);
-      out.models = p.models;
+    let cancelled = false;
+    try {
+      await Promise.all(mine.map(async (w) => {
+        await w.ready;
+        while (next < total && pool === mine) {
+          const start = next;
+          next += chunk;
+          const count = Math.min(chunk, total - start);
+          const part = await w.call({ op: 'fit', curves: explorer.batch_curves(start, count), request: req });
+          explorer.batch_add(part);
+          done += count;
+          bar.value = done;
+          $('fit-status').textContent = `${done} / ${total} curves, ${((performance.now() - t0) / 1000).toFixed(1)} s`;
+        }
+      }));
+    } catch (error) {
+      if (error.message !== 'cancelled') throw error;
+      cancelled = true;
     }
-    out.total = curves.length * models.length;
+    const out = JSON.parse(explorer.batch_end(12, cancelled));
+    out.cancelled = cancelled;
     out.ms = performance.now() - t0;
     cancelAll();
     return out;
@@ -369,18 +376,19 @@
     else sel = { samples: state.samples, pols: state.pols, theta_i_deg: state.thetaI };
     busy(true, 'fitting…');
     try {
-      const out = await runBatch(explorer.curves_json(state.dataset, JSON.stringify(sel)));
-      fits = out.fits;
-      explorer.set_fits(state.dataset, JSON.stringify(fits));
-      comparison = kind === 'one' ? null : JSON.parse(wasm_bindgen.join_comparison(
-        JSON.stringify(out.models), JSON.stringify(out.comparison), out.total, false));
+      const out = await runBatch(sel);
+      fits = out.fits ?? [];
+      firstFit = out.first;
+      fitNames = firstFit ? firstFit.report.params.map((p) => p.name) : [];
+      comparison = out.comparison;
       renderResults(out);
-      $('fit-status').textContent = `${out.fits.length} fits, ${out.failures.length} failed, in ${(out.ms / 1000).toFixed(2)} s`;
+      const what = `${out.n_fits} fits, ${out.n_failures} failed, in ${(out.ms / 1000).toFixed(2)} s`;
+      $('fit-status').textContent = out.cancelled ? `Cancelled: ${what}` : what;
       $('fit-status').dataset.ms = out.ms.toFixed(0);
       setView(kind === 'lambda' ? 'spectra' : 'fit');
-      if (kind === 'one' && fits.length) startSliders(JSON.stringify(fits[0].params));
+      if (kind === 'one' && firstFit) startSliders(JSON.stringify(firstFit.params));
     } catch (error) {
-      $('fit-status').textContent = error.message === 'cancelled' ? 'Cancelled.' : `Fit failed: ${error.message ?? error}`;
+      $('fit-status').textContent = `Fit failed: ${error.message ?? error}`;
     } finally {
       busy(false, $('fit-status').textContent);
     }
@@ -400,7 +408,7 @@
     if (comparison) {
       const t = document.createElement('table');
       t.id = 'comparison';
-      t.append(cell('caption', `Model comparison over ${comparison.curves.length} curves (Σ over curves fitted by every model)`));
+      t.append(cell('caption', `Model comparison over ${comparison.n_curves} curves (Σ over curves fitted by every model)`));
       const head = document.createElement('tr');
       head.append(cell('th', 'sample'), ...comparison.models.flatMap((m) => [cell('th', `${m} ΣSSE`), cell('th', 'ΣAIC'), cell('th', 'ΣBIC')]), cell('th', 'best (SSE)'));
       t.append(head);
@@ -450,10 +458,10 @@
         }
         box.append(t);
       }
-    } else if (fits.length) {
-      box.append(cell('p', `${fits.length} fits; see the Fit and Spectra views, or export them.`));
+    } else if (out?.n_fits) {
+      box.append(cell('p', `${out.n_fits} fits; see the Fit and Spectra views, or export them.`));
     }
-    if (out?.failures?.length) box.append(cell('p', `${out.failures.length} fits failed, e.g. ${out.failures[0].model} on ${out.failures[0].curve.sample}: ${out.failures[0].error}`));
+    if (out?.n_failures) box.append(cell('p', `${out.n_failures} fits failed, e.g. ${out.failures[0].model} on ${out.failures[0].curve.sample}: ${out.failures[0].error}`));
   }
 
   // ---- sliders ----------------------------------------------------------------------------
@@ -540,7 +548,7 @@
     for (const b of document.querySelectorAll('[data-view]')) b.setAttribute('aria-selected', String(b.dataset.view === v));
     $('param-choice').hidden = v !== 'spectra';
     if (v === 'spectra') {
-      const names = new Set(fits.flatMap((f) => f.report.params.map((p) => p.name)));
+      const names = new Set(fitNames);
       if (!names.size) ['rho_d', 'rho_s', 'm', 'n'].forEach((n) => names.add(n));
       $('param').replaceChildren(...[...names].map((n) => new Option(n, n, false, n === state.param)));
       if (!names.has(state.param)) state.param = [...names][0];
@@ -563,15 +571,15 @@
     const base = sets.get(state.dataset).name.replace(/\.[^.]*$/, '');
     try {
       switch (kind) {
-        case 'fits-json': return download(`${base}-fits.json`, JSON.stringify({ fits, comparison }, null, 1), 'application/json');
-        case 'fits-csv': return download(`${base}-fits.csv`, wasm_bindgen.fits_csv(JSON.stringify(fits)), 'text/csv');
+        case 'fits-json': return download(`${base}-fits.json`, explorer.export_fits(state.dataset, 'json'), 'application/json');
+        case 'fits-csv': return download(`${base}-fits.csv`, explorer.export_fits(state.dataset, 'csv'), 'text/csv');
         case 'png': return canvas.toBlob((b) => download(`${base}-${state.view}.png`, b, 'image/png'), 'image/png');
         case 'svg': return download(`${base}-${state.view}.svg`, explorer.svg(view({ dark: false }), 1200, 750), 'image/svg+xml');
         case 'bsdf': {
-          const model = fits[0] ? JSON.stringify(fits[0].params) : state.model;
+          const model = firstFit ? JSON.stringify(firstFit.params) : state.model;
           if (!model) return say('Fit a curve (or start the sliders) first: the .bsdf tabulates a model.');
-          const pol = fits[0]?.id.polarization ?? state.pols[0] ?? 's';
-          const lam = fits[0]?.id.lambda_nm ?? state.lambda;
+          const pol = firstFit?.id.polarization ?? state.pols[0] ?? 's';
+          const lam = firstFit?.id.lambda_nm ?? state.lambda;
           return download(`${base}-model.bsdf`, wasm_bindgen.model_bsdf(model, lam, pol), 'text/plain');
         }
         case 'csv': return download(`${base}.csv`, explorer.export_dataset(state.dataset, 'csv'), 'text/csv');

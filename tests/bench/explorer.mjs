@@ -52,6 +52,13 @@ const fitMs = await page.evaluate(async () => {
   return times[times.length >> 1];
 });
 console.log(`explorer/one in-plane fit in wasm (demo 4# s, Beckmann): median ${fitMs.toFixed(3)} ms`);
+// The page's thread during a batch: its longest tasks (the Long Tasks API reports > 50 ms).
+await page.evaluate(() => {
+  window.benchLongTasks = [];
+  new PerformanceObserver((list) => {
+    for (const e of list.getEntries()) window.benchLongTasks.push(Math.round(e.duration));
+  }).observe({ type: 'longtask' });
+});
 const runs = [];
 for (let i = 0; i < 3; i += 1) {
   await page.click('#compare');
@@ -61,4 +68,6 @@ for (let i = 0; i < 3; i += 1) {
 runs.sort((a, b) => a - b);
 const workers = await page.evaluate(() => navigator.hardwareConcurrency);
 console.log(`explorer/Compare all at θi = 30° (3856 fits, ${workers} workers): median ${runs[1]} ms (runs ${runs.join(', ')} ms)`);
+const long = await page.evaluate(() => window.benchLongTasks);
+console.log(`explorer/main-thread tasks over 50 ms during the three Compare all runs: ${long.length ? long.join(', ') + ' ms' : 'none'}`);
 await browser.close();

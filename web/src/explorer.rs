@@ -103,12 +103,35 @@ struct Entry {
     fits: Vec<CurveFit>,
 }
 
+/// A batch of fits being gathered from the workers, part by part, so that no step on the
+/// page's thread handles the whole batch as JSON at once.
+#[derive(Debug, Default)]
+struct Batch {
+    handle: u32,
+    /// The selected curves, handed out in chunks.
+    curves: Vec<CurveData>,
+    fits: Vec<CurveFit>,
+    failures: Vec<serde_json::Value>,
+    comparison: Vec<specula_analysis::CurveComparison>,
+    models: Vec<String>,
+}
+
+/// One part of a batch as a worker returns it (`work::fit_batch`).
+#[derive(Deserialize)]
+struct BatchPart {
+    fits: Vec<CurveFit>,
+    failures: Vec<serde_json::Value>,
+    comparison: Vec<specula_analysis::CurveComparison>,
+    models: Vec<String>,
+}
+
 /// The explorer's state in the page's wasm instance.
 #[wasm_bindgen]
 #[derive(Debug)]
 pub struct Explorer {
     sets: Vec<Entry>,
     next: u32,
+    batch: Batch,
     hovers: Vec<Hover>,
     /// Backend pixels per CSS pixel of the last drawing.
     scale: f64,
@@ -592,6 +615,7 @@ impl Explorer {
         Explorer {
             sets: Vec::new(),
             next: 0,
+            batch: Batch::default(),
             hovers: Vec::new(),
             scale: 1.0,
         }
@@ -683,6 +707,116 @@ impl Explorer {
     pub fn hover(&self, css_x: f64, css_y: f64) -> Option<String> {
         let s = self.scale;
         nearest_hover(&self.hovers, css_x * s, css_y * s, 12.0 * s).map(|h| h.text.clone())
+    }
+
+    /// Starts a batch over the curves matching `selection` (as [`Explorer::curves_json`]);
+    /// returns how many curves there are. Fetch them in chunks with
+    /// [`Explorer::batch_curves`], add each worker's result with [`Explorer::batch_add`],
+    /// and close with [`Explorer::batch_end`].
+    ///
+    /// # Errors
+    /// Bad JSON, no such dataset, an unknown sample or analyzer.
+    pub fn batch_begin(&mut self, handle: u32, selection: &str) -> Result<usize, JsError> {
+        let sel: CurveSelection = serde_json::from_str(selection).map_err(js_error)?;
+        let curves = self.curves_of(handle, &sel).map_err(|e| JsError::new(&e))?;
+        let n = curves.len();
+        self.batch = Batch {
+            handle,
+            curves,
+            ..Batch::default()
+        };
+        Ok(n)
+    }
+
+    /// Curves `start .. start + count` of the batch, as the JSON array a worker fits.
+    ///
+    /// # Errors
+    /// Never for a range inside the batch (it is clipped).
+    pub fn batch_curves(&self, start: usize, count: usize) -> Result<String, JsError> {
+        let c = &self.batch.curves;
+        let a = start.min(c.len());
+        let b = start.saturating_add(count).min(c.len());
+        serde_json::to_string(&c[a..b]).map_err(js_error)
+    }
+
+    /// Adds one worker's result (`work::fit_batch`'s JSON); returns the fits and failures
+    /// gathered so far (JSON `{fits, failures}` counts).
+    ///
+    /// # Errors
+    /// Bad JSON.
+    pub fn batch_add(&mut self, part: &str) -> Result<String, JsError> {
+        let p: BatchPart = serde_json::from_str(part).map_err(js_error)?;
+        let b = &mut self.batch;
+        b.fits.extend(p.fits);
+        b.failures.extend(p.failures);
+        b.comparison.extend(p.comparison);
+        b.models = p.models;
+        Ok(serde_json::json!({"fits": b.fits.len(), "failures": b.failures.len()}).to_string())
+    }
+
+    /// Ends the batch: its fits become those the fit and spectra views show, and the result
+    /// is returned as JSON — `fits` (only when there are at most `detail_up_to`),
+    /// `n_fits`, `failures` (the first few), `n_failures` and `comparison` (the per sample
+    /// × analyzer and per sample summaries, without the per-curve rows; `null` for a
+    /// one-curve batch).
+    ///
+    /// # Errors
+    /// When the batch's dataset was closed.
+    pub fn batch_end(&mut self, detail_up_to: usize, cancelled: bool) -> Result<String, JsError> {
+        let b = std::mem::take(&mut self.batch);
+        let n_total = b.curves.len() * b.models.len().max(1);
+        let comparison = (b.curves.len() > 1).then(|| {
+            let n_done = b.comparison.len() * b.models.len();
+            let c = specula_analysis::Comparison::from_curves(
+                b.models.clone(),
+                b.comparison,
+                n_done,
+                n_total,
+                cancelled,
+            );
+            serde_json::json!({
+                "models": c.models,
+                "groups": c.groups,
+                "samples": c.samples,
+                "n_curves": c.curves.len(),
+                "n_done": c.n_done,
+                "n_total": c.n_total,
+                "cancelled": c.cancelled,
+                "table": c.table(),
+            })
+        });
+        let out = serde_json::json!({
+            "fits": if b.fits.len() <= detail_up_to { serde_json::to_value(&b.fits).map_err(js_error)? } else { serde_json::Value::Null },
+            "first": b.fits.first(),
+            "n_fits": b.fits.len(),
+            "failures": b.failures.iter().take(5).collect::<Vec<_>>(),
+            "n_failures": b.failures.len(),
+            "comparison": comparison,
+        });
+        self.set_fits_of(b.handle, b.fits)
+            .map_err(|e| JsError::new(&e))?;
+        Ok(out.to_string())
+    }
+
+    /// The fits shown for `handle`, as JSON (the export) or CSV (`format` `json` | `csv`).
+    ///
+    /// # Errors
+    /// No such dataset or an unknown format.
+    pub fn export_fits(&self, handle: u32, format: &str) -> Result<String, JsError> {
+        let e = self.entry(handle).map_err(|e| JsError::new(&e))?;
+        match format {
+            "json" => serde_json::to_string_pretty(&serde_json::json!({
+                "schema": "specula-fit",
+                "version": 1,
+                "input": e.name,
+                "fits": e.fits,
+            }))
+            .map_err(js_error),
+            "csv" => crate::work::fits_csv_of(&e.fits).map_err(|e| JsError::new(&e)),
+            other => Err(JsError::new(&format!(
+                "no fits format {other:?} (json, csv)"
+            ))),
+        }
     }
 
     /// The dataset as a file: `csv` (the project's CSV) or `json`.

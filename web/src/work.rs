@@ -5,8 +5,8 @@
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 use specula_analysis::{
-    BatchControl, Comparison, CurveComparison, CurveData, CurveFit, FitConfig, FresnelSpec,
-    ModelSpec, ParamLimits, ResidualScale, comparison_from_fits, estimate_start, fit_curves_models,
+    BatchControl, CurveComparison, CurveData, CurveFit, FitConfig, FresnelSpec, ModelSpec,
+    ParamLimits, ResidualScale, comparison_from_fits, estimate_start, fit_curves_models,
 };
 use specula_brdf::{Model, ModelParams, Normalization, Polarization};
 use specula_data::{AngleUnit, ColumnMapping, Format, ReadOptions};
@@ -325,29 +325,6 @@ pub fn fit_batch_native(curves: &str, request: &str) -> Result<String, String> {
     .map_err(js_error)
 }
 
-/// Joins the per-curve comparisons of several [`fit_batch`] calls (a JSON array of their
-/// `comparison` arrays, flattened) into the whole comparison: JSON with the per sample ×
-/// analyzer and per sample summaries, and the printed table under `table`.
-///
-/// # Errors
-/// Bad JSON.
-#[wasm_bindgen]
-pub fn join_comparison(
-    models: &str,
-    curves: &str,
-    n_total: usize,
-    cancelled: bool,
-) -> Result<String, JsError> {
-    let models: Vec<String> = serde_json::from_str(models).map_err(js_error)?;
-    let curves: Vec<CurveComparison> = serde_json::from_str(curves).map_err(js_error)?;
-    let n_done = curves.len() * models.len();
-    let c = Comparison::from_curves(models, curves, n_done, n_total, cancelled);
-    let table = c.table();
-    let mut v = serde_json::to_value(&c).map_err(js_error)?;
-    v["table"] = json!(table);
-    Ok(v.to_string())
-}
-
 /// Starting parameters for `model` on a curve (JSON), estimated from its shape — where the
 /// sliders start.
 ///
@@ -420,12 +397,11 @@ pub fn model_bsdf(params: &str, lambda_nm: f64, pol: &str) -> Result<String, JsE
 /// error, and the statistics.
 ///
 /// # Errors
-/// Bad JSON.
-#[wasm_bindgen]
-pub fn fits_csv(fits: &str) -> Result<String, JsError> {
-    let fits: Vec<CurveFit> = serde_json::from_str(fits).map_err(js_error)?;
+/// Never in practice (writing into memory).
+pub fn fits_csv_of(fits: &[CurveFit]) -> Result<String, String> {
+    let js_error = |e: csv::Error| e.to_string();
     let mut names: Vec<String> = Vec::new();
-    for f in &fits {
+    for f in fits {
         for p in &f.report.params {
             if !names.contains(&p.name) {
                 names.push(p.name.clone());
@@ -449,7 +425,7 @@ pub fn fits_csv(fits: &str) -> Result<String, JsError> {
     }
     header.extend(["sse", "rmse", "aic", "bic", "n_used"].map(String::from));
     w.write_record(&header).map_err(js_error)?;
-    for f in &fits {
+    for f in fits {
         let mut row = vec![
             f.id.sample.clone(),
             f.id.polarization.name().to_string(),
@@ -474,8 +450,8 @@ pub fn fits_csv(fits: &str) -> Result<String, JsError> {
         ]);
         w.write_record(&row).map_err(js_error)?;
     }
-    let bytes = w.into_inner().map_err(|e| JsError::new(&e.to_string()))?;
-    String::from_utf8(bytes).map_err(js_error)
+    let bytes = w.into_inner().map_err(|e| e.to_string())?;
+    String::from_utf8(bytes).map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
