@@ -41,11 +41,13 @@ const fitMs = await page.evaluate(async () => {
   const ex = new wasm_bindgen.Explorer();
   const h = ex.open_encoded('demo', bytes);
   const curve = ex.curves_json(h, sel);
+  // performance.now() is coarse (0.1 ms) without cross-origin isolation: time 40 fits
+  // together, 9 times, and take the median per fit.
   const times = [];
-  for (let i = 0; i < 60; i += 1) {
+  for (let r = 0; r < 9; r += 1) {
     const t = performance.now();
-    wasm_bindgen.fit_batch(curve, '{"models":["beckmann"]}');
-    times.push(performance.now() - t);
+    for (let i = 0; i < 40; i += 1) wasm_bindgen.fit_batch(curve, '{"models":["beckmann"]}');
+    times.push((performance.now() - t) / 40);
   }
   ex.free();
   times.sort((a, b) => a - b);
