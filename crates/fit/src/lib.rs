@@ -65,6 +65,7 @@
 //! ```
 
 mod error;
+mod lm;
 mod model;
 mod multistart;
 mod options;

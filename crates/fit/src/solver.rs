@@ -1,11 +1,12 @@
 //! The Levenberg–Marquardt driver: bounds, fixed parameters, weights,
-//! finite differences, covariance and statistics around the MINPACK port of
-//! the `levenberg-marquardt` crate.
+//! finite differences, covariance and statistics around the MINPACK `lmder`
+//! core of [`crate::lm`].
 
-use core::cell::{Cell, RefCell};
+use core::cell::Cell;
 
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt, TerminationReason};
-use nalgebra::{DMatrix, DVector, Dyn, storage::Owned};
+use nalgebra::DMatrix;
+
+use crate::lm::{Lm, LmConfig, LmProblem, LmStop};
 
 use crate::multistart::{self, SplitMix64};
 use crate::{
@@ -67,8 +68,7 @@ impl Setup<'_> {
     }
 }
 
-/// Reusable buffers (no allocation inside the iteration apart from the
-/// vectors the MINPACK port requires to be returned by value).
+/// Reusable buffers (no allocation inside the iteration).
 struct Scratch {
     /// External parameters.
     p: Vec<f64>,
@@ -135,11 +135,11 @@ fn external_jacobian<M: Model + ?Sized>(
     }
     match setup.jac.get() {
         Jac::Analytic => {
-            for (j, &e) in setup.free.iter().enumerate() {
-                let col = &mut s.j_ext[j * m..(j + 1) * m];
-                for (i, c) in col.iter_mut().enumerate() {
-                    let w = setup.weights.map_or(1.0, |w| w[i]);
-                    *c = s.j_full[i * n + e] * w;
+            // Row-major m × n → weighted column-major m × k, row by row.
+            for (i, row) in s.j_full.chunks_exact(n).enumerate() {
+                let w = setup.weights.map_or(1.0, |w| w[i]);
+                for (j, &e) in setup.free.iter().enumerate() {
+                    s.j_ext[j * m + i] = row[e] * w;
                 }
             }
         }
@@ -205,50 +205,37 @@ fn external_jacobian<M: Model + ?Sized>(
     }
 }
 
-/// The problem as seen by the MINPACK port (internal parameters `q`).
+/// The problem as seen by the Levenberg–Marquardt core (internal
+/// parameters `q`).
 struct Problem<'a, M: ?Sized> {
     model: &'a M,
     setup: &'a Setup<'a>,
     base: &'a [f64],
-    q: DVector<f64>,
-    scratch: RefCell<Scratch>,
-    n_evals: Cell<usize>,
-    n_jac: Cell<usize>,
-    n_fd: Cell<usize>,
-    failure: RefCell<Option<FitError>>,
+    scratch: Scratch,
+    n_evals: usize,
+    n_jac: usize,
+    n_fd: usize,
+    failure: Option<FitError>,
     /// The most recent evaluation was non-finite (and rejected as a step).
-    last_nonfinite: RefCell<Option<FitError>>,
+    last_nonfinite: Option<FitError>,
     reject_nonfinite: bool,
 }
 
-impl<M: Model + ?Sized> LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_, M> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, Dyn>;
-    type ParameterStorage = Owned<f64, Dyn>;
-
-    fn set_params(&mut self, x: &DVector<f64>) {
-        self.q.copy_from(x);
-    }
-
-    fn params(&self) -> DVector<f64> {
-        self.q.clone()
-    }
-
-    fn residuals(&self) -> Option<DVector<f64>> {
-        let eval = self.n_evals.get() + 1;
-        self.n_evals.set(eval);
-        let mut guard = self.scratch.borrow_mut();
-        let s = &mut *guard;
-        self.setup
-            .fill_external(self.q.as_slice(), self.base, &mut s.p);
+impl<M: Model + ?Sized> LmProblem for Problem<'_, M> {
+    fn residuals(&mut self, q: &[f64], fvec: &mut [f64]) -> bool {
+        self.n_evals += 1;
+        let eval = self.n_evals;
+        let s = &mut self.scratch;
+        self.setup.fill_external(q, self.base, &mut s.p);
         match eval_weighted(self.model, self.setup.weights, &s.p, &mut s.r) {
             Ok(()) => {
                 match &mut s.p_r {
                     Some(v) => v.copy_from_slice(&s.p),
                     None => s.p_r = Some(s.p.clone()),
                 }
-                *self.last_nonfinite.borrow_mut() = None;
-                Some(DVector::from_column_slice(&s.r))
+                self.last_nonfinite = None;
+                fvec.copy_from_slice(&s.r);
+                true
             }
             Err(point) => {
                 s.p_r = None;
@@ -258,36 +245,37 @@ impl<M: Model + ?Sized> LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_, M> {
                     params: s.p.clone(),
                 };
                 if self.reject_nonfinite && eval > 1 {
-                    *self.last_nonfinite.borrow_mut() = Some(err);
-                    Some(DVector::from_element(self.setup.m, REJECT_VALUE))
+                    self.last_nonfinite = Some(err);
+                    fvec.fill(REJECT_VALUE);
+                    true
                 } else {
-                    *self.failure.borrow_mut() = Some(err);
-                    None
+                    self.failure = Some(err);
+                    false
                 }
             }
         }
     }
 
-    fn jacobian(&self) -> Option<DMatrix<f64>> {
-        self.n_jac.set(self.n_jac.get() + 1);
-        let mut guard = self.scratch.borrow_mut();
-        let s = &mut *guard;
-        self.setup
-            .fill_external(self.q.as_slice(), self.base, &mut s.p);
+    fn jacobian(&mut self, q: &[f64], fjac: &mut [f64]) -> bool {
+        self.n_jac += 1;
+        let s = &mut self.scratch;
+        self.setup.fill_external(q, self.base, &mut s.p);
         match external_jacobian(self.model, self.setup, s) {
-            Ok(extra) => self.n_fd.set(self.n_fd.get() + extra),
+            Ok(extra) => self.n_fd += extra,
             Err(e) => {
-                *self.failure.borrow_mut() = Some(jac_error(e, &s.p));
-                return None;
+                self.failure = Some(jac_error(e, &s.p));
+                return false;
             }
         }
-        let (m, k) = (self.setup.m, self.setup.k());
-        let mut jac = DMatrix::from_column_slice(m, k, &s.j_ext);
-        for (j, t) in self.setup.transforms.iter().enumerate() {
-            let d = t.dp_dq(self.q[j]);
-            jac.column_mut(j).scale_mut(d);
+        let m = self.setup.m;
+        for (j, (t, &qj)) in self.setup.transforms.iter().zip(q).enumerate() {
+            let d = t.dp_dq(qj);
+            let src = &s.j_ext[j * m..(j + 1) * m];
+            for (o, &v) in fjac[j * m..(j + 1) * m].iter_mut().zip(src) {
+                *o = v * d;
+            }
         }
-        Some(jac)
+        true
     }
 }
 
@@ -417,78 +405,77 @@ fn fit_from<M: Model + ?Sized>(
         },
         j_ext: vec![0.0; m * k],
     };
-    let problem = Problem {
+    let mut problem = Problem {
         model,
         setup,
         base: start,
-        q: DVector::from_vec(q0),
-        scratch: RefCell::new(scratch),
-        n_evals: Cell::new(0),
-        n_jac: Cell::new(0),
-        n_fd: Cell::new(0),
-        failure: RefCell::new(None),
-        last_nonfinite: RefCell::new(None),
+        scratch,
+        n_evals: 0,
+        n_jac: 0,
+        n_fd: 0,
+        failure: None,
+        last_nonfinite: None,
         reject_nonfinite: opts.reject_nonfinite_steps,
     };
     let max_evals = opts.max_evals.unwrap_or(1000 * (k + 1)).max(1);
     let patience = max_evals.div_ceil(k + 1).max(1);
-    let lm = LevenbergMarquardt::new()
-        .with_ftol(opts.ftol)
-        .with_xtol(opts.xtol)
-        .with_gtol(opts.gtol)
-        .with_stepbound(opts.stepbound)
-        .with_patience(patience)
-        .with_scale_diag(true);
-    let (problem, lm_report) = lm.minimize(problem);
+    let cfg = LmConfig {
+        ftol: opts.ftol,
+        xtol: opts.xtol,
+        gtol: opts.gtol,
+        stepbound: opts.stepbound,
+        max_fev: patience * (k + 1),
+    };
+    let mut q = q0;
+    let mut lm = Lm::new(m, k);
+    let outcome = lm.minimize(&mut problem, &mut q, &cfg);
 
-    let termination = match lm_report.termination {
-        TerminationReason::User(what) => {
-            return Err(problem.failure.borrow_mut().take().unwrap_or_else(|| {
+    let termination = match outcome.stop {
+        LmStop::User => {
+            return Err(problem.failure.take().unwrap_or_else(|| {
                 FitError::NumericalBreakdown {
-                    message: format!("model evaluation failed ({what})"),
+                    message: "model evaluation failed".into(),
                 }
             }));
         }
-        TerminationReason::Numerical(what) => {
-            if let Some(f) = problem.failure.borrow_mut().take() {
+        LmStop::Numerical(what) => {
+            if let Some(f) = problem.failure.take() {
                 return Err(f);
             }
             return Err(FitError::NumericalBreakdown {
                 message: what.to_string(),
             });
         }
-        TerminationReason::NoParameters
-        | TerminationReason::NoResiduals
-        | TerminationReason::WrongDimensions(_) => {
-            return Err(invalid(format!(
-                "the optimiser rejected the problem dimensions ({:?})",
-                lm_report.termination
-            )));
-        }
-        TerminationReason::LostPatience => Termination::IterationLimit,
-        TerminationReason::ResidualsZero => Termination::ResidualsZero,
-        TerminationReason::Orthogonal => Termination::Orthogonal,
-        TerminationReason::Converged { ftol, xtol } => Termination::Converged { ftol, xtol },
-        TerminationReason::NoImprovementPossible(c) => Termination::MachinePrecision {
+        LmStop::MaxEvals => Termination::IterationLimit,
+        LmStop::ResidualsZero => Termination::ResidualsZero,
+        LmStop::Orthogonal => Termination::Orthogonal,
+        LmStop::Converged { ftol, xtol } => Termination::Converged { ftol, xtol },
+        LmStop::MachinePrecision(c) => Termination::MachinePrecision {
             criterion: c.to_string(),
         },
     };
 
     // A trust region that collapsed against a non-finite region is not a
     // convergence.
-    if let Some(e) = problem.last_nonfinite.borrow_mut().take() {
+    if let Some(e) = problem.last_nonfinite.take() {
         if termination != Termination::IterationLimit {
             return Err(e);
         }
     }
 
     // Statistics at the solution, in external parameters.
-    let n_iterations = problem.n_jac.get();
-    let n_evals = problem.n_evals.get();
-    let mut n_fd = problem.n_fd.get();
-    let mut s = problem.scratch.into_inner();
-    setup.fill_external(problem.q.as_slice(), start, &mut s.p);
-    if let Err(point) = eval_weighted(model, setup.weights, &s.p, &mut s.r) {
+    let n_iterations = problem.n_jac;
+    let n_evals = problem.n_evals;
+    let mut n_fd = problem.n_fd;
+    let mut s = problem.scratch;
+    setup.fill_external(&q, start, &mut s.p);
+    // The core keeps the residuals of the point it returns (finite: the start
+    // is checked, and a step is accepted only if it reduced the norm); reuse
+    // them instead of evaluating the model again.
+    let fvec = lm.fvec();
+    if outcome.fnorm.is_finite() && fvec.iter().all(|v| v.is_finite()) {
+        s.r.copy_from_slice(fvec);
+    } else if let Err(point) = eval_weighted(model, setup.weights, &s.p, &mut s.r) {
         return Err(FitError::NonFiniteResidual {
             at_eval: n_evals + 1,
             point,

@@ -1,0 +1,896 @@
+//! The project's own Levenberg–Marquardt core: MINPACK `lmder` on plain
+//! column-major slices.
+//!
+//! A line-by-line port of the MINPACK-1 routines `lmder`, `lmpar`, `qrfac`,
+//! `qrsolv` and `enorm` (J. J. Moré, B. S. Garbow, K. E. Hillstrom, *User
+//! Guide for MINPACK-1*, Argonne National Laboratory report ANL-80-74, 1980),
+//! which implement the algorithm of J. J. Moré, "The Levenberg–Marquardt
+//! algorithm: implementation and theory", in G. A. Watson (ed.), *Numerical
+//! Analysis*, Lecture Notes in Mathematics 630, Springer, 1978, pp. 105–116.
+//!
+//! Scaling is MINPACK's `mode = 1` (the diagonal `D` from the Jacobian's column
+//! norms, never decreasing). The arithmetic follows the MINPACK code (and the
+//! `levenberg-marquardt` crate 0.14, itself a MINPACK port, including its
+//! extra checks for non-finite quantities), so the iterates agree with it to
+//! rounding; `tests/cross_check.rs` compares the two on the NIST problems.
+//!
+//! Every buffer is allocated once, in [`Lm::new`], for an `m × n` problem;
+//! nothing is allocated inside the iteration.
+
+/// The problem seen by the core: residuals and Jacobian at `x`.
+pub(crate) trait LmProblem {
+    /// Writes the `m` residuals at `x` into `fvec`; `false` stops the
+    /// iteration ([`LmStop::User`]).
+    fn residuals(&mut self, x: &[f64], fvec: &mut [f64]) -> bool;
+    /// Writes the `m × n` Jacobian `∂r_i/∂x_j` at `x` into `fjac`,
+    /// column-major (`fjac[i + j·m]`); `false` stops the iteration.
+    fn jacobian(&mut self, x: &[f64], fjac: &mut [f64]) -> bool;
+}
+
+/// Tolerances and limits, with the meaning of `lmder`'s arguments.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LmConfig {
+    /// `ftol`: relative reduction of the sum of squares.
+    pub ftol: f64,
+    /// `xtol`: relative change of the scaled parameters.
+    pub xtol: f64,
+    /// `gtol`: cosine of the angle between `r` and the Jacobian columns.
+    pub gtol: f64,
+    /// `factor`: initial step bound `Δ₀ = factor·‖D x₀‖`.
+    pub stepbound: f64,
+    /// `maxfev`: residual evaluations (the initial one included).
+    pub max_fev: usize,
+}
+
+/// Why `lmder` stopped (MINPACK's `info`, plus the non-finite checks).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum LmStop {
+    /// The problem returned `false` (`info` < 0 in MINPACK: `iflag` < 0).
+    User,
+    /// A non-finite norm, step or reduction; where.
+    Numerical(&'static str),
+    /// The residuals are (numerically) zero.
+    ResidualsZero,
+    /// `info` = 4: `gnorm ≤ gtol`.
+    Orthogonal,
+    /// `info` = 1, 2, 3.
+    Converged {
+        /// The `ftol` test passed.
+        ftol: bool,
+        /// The `xtol` test passed.
+        xtol: bool,
+    },
+    /// `info` = 6, 7, 8: the named test passes with machine epsilon.
+    MachinePrecision(&'static str),
+    /// `info` = 5: `nfev ≥ maxfev`.
+    MaxEvals,
+}
+
+/// Outcome of [`Lm::minimize`].
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LmOutcome {
+    pub stop: LmStop,
+    /// Residual evaluations, the initial one included.
+    pub nfev: usize,
+    /// Jacobian evaluations (= outer iterations).
+    pub njev: usize,
+    /// `‖r‖` at the returned `x` (NaN if never finite).
+    pub fnorm: f64,
+}
+
+/// MINPACK's machine constants (`dpmpar`): ε, the smallest positive normal
+/// number and the largest finite one.
+const EPSMCH: f64 = f64::EPSILON;
+const DWARF: f64 = f64::MIN_POSITIVE;
+
+/// The Euclidean norm with MINPACK `enorm`'s three sums (small,
+/// intermediate, large components), so it neither overflows nor underflows;
+/// NaN if any component is NaN. Constants `rdwarf = √dwarf`,
+/// `rgiant = √giant / n` (MINPACK `enorm`).
+pub(crate) fn enorm(v: &[f64]) -> f64 {
+    let agiant = f64::MAX.sqrt() / v.len() as f64;
+    let rdwarf = DWARF.sqrt();
+    // Fast path: when every nonzero component is intermediate, MINPACK's
+    // result is exactly `sqrt(s2)` with `s2` summed in this order.
+    let (mut s2, mut amax, mut tiny) = (0.0f64, 0.0f64, false);
+    for &xi in v {
+        let xabs = xi.abs();
+        s2 += xabs * xabs;
+        amax = amax.max(xabs);
+        tiny |= xabs <= rdwarf && xabs != 0.0;
+    }
+    if s2.is_nan() {
+        return f64::NAN;
+    }
+    if amax < agiant && !tiny {
+        return s2.sqrt();
+    }
+    enorm_scaled(v, agiant, rdwarf)
+}
+
+/// MINPACK `enorm`'s general case (large or small components present).
+fn enorm_scaled(v: &[f64], agiant: f64, rdwarf: f64) -> f64 {
+    let (mut s1, mut s2, mut s3) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut x1max, mut x3max) = (0.0f64, 0.0f64);
+    for &xi in v {
+        let xabs = xi.abs();
+        if xabs.is_nan() {
+            return xabs;
+        }
+        if xabs >= agiant || xabs <= rdwarf {
+            if xabs > rdwarf {
+                // Sum for large components.
+                if xabs > x1max {
+                    let r = x1max / xabs;
+                    s1 = 1.0 + s1 * (r * r);
+                    x1max = xabs;
+                } else {
+                    let r = xabs / x1max;
+                    s1 += r * r;
+                }
+            } else if xabs > x3max {
+                // Sum for small components.
+                let r = x3max / xabs;
+                s3 = 1.0 + s3 * (r * r);
+                x3max = xabs;
+            } else if xabs != 0.0 {
+                let r = xabs / x3max;
+                s3 += r * r;
+            }
+        } else {
+            // Sum for intermediate components.
+            s2 += xabs * xabs;
+        }
+    }
+    if s1 != 0.0 {
+        x1max * (s1 + (s2 / x1max) / x1max).sqrt()
+    } else if s2 != 0.0 {
+        if s2 >= x3max {
+            (s2 * (1.0 + (x3max / s2) * (x3max * s3))).sqrt()
+        } else {
+            (x3max * ((s2 / x3max) + (x3max * s3))).sqrt()
+        }
+    } else {
+        x3max * s3.sqrt()
+    }
+}
+
+/// Plain left-to-right dot product (MINPACK's loops; no reassociation).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        s += x * y;
+    }
+    s
+}
+
+/// MINPACK `qrfac` with pivoting: Householder QR with column pivoting of the
+/// column-major `m × n` matrix `a` (`m ≥ n`), `A P = Q R`.
+///
+/// On return the strict upper triangle of `a` holds R's off-diagonal part,
+/// the lower trapezoid the Householder vectors `v_j` (scaled so that
+/// `v_j[j]` is the `j`-th diagonal of the returned `a`; `Q_j = I − v vᵀ/v_j`),
+/// `rdiag` the diagonal of R, `acnorm` the norms of the columns of the input
+/// `a`, and `ipvt[j]` the column of `A` in column `j` of `A P`. Column norms
+/// are downdated after each reflection and recomputed when cancellation has
+/// cost them half their digits (the test of MINPACK `qrfac`; LAPACK Working
+/// Note 176 analyses it). `wa`: scratch of length `n`. (Moré 1978, §3;
+/// MINPACK `qrfac`.)
+#[allow(clippy::too_many_arguments)]
+fn qrfac(
+    m: usize,
+    n: usize,
+    a: &mut [f64],
+    ipvt: &mut [usize],
+    rdiag: &mut [f64],
+    acnorm: &mut [f64],
+    wa: &mut [f64],
+) {
+    for j in 0..n {
+        acnorm[j] = enorm(&a[j * m..(j + 1) * m]);
+        rdiag[j] = acnorm[j];
+        wa[j] = rdiag[j];
+        ipvt[j] = j;
+    }
+    for j in 0..m.min(n) {
+        // Bring the column of largest remaining norm into the pivot position.
+        let mut kmax = j;
+        for k in j + 1..n {
+            if rdiag[k] > rdiag[kmax] {
+                kmax = k;
+            }
+        }
+        if kmax != j {
+            let (left, right) = a.split_at_mut(kmax * m);
+            left[j * m..(j + 1) * m].swap_with_slice(&mut right[..m]);
+            ipvt.swap(j, kmax);
+            rdiag[kmax] = rdiag[j];
+            wa[kmax] = wa[j];
+        }
+        // The Householder transformation that reduces column j of R to a
+        // multiple of the j-th unit vector.
+        let (head, tail) = a.split_at_mut((j + 1) * m);
+        let vj = &mut head[j * m + j..];
+        let mut ajnorm = enorm(vj);
+        if ajnorm == 0.0 {
+            rdiag[j] = 0.0;
+            continue;
+        }
+        if vj[0] < 0.0 {
+            ajnorm = -ajnorm;
+        }
+        for v in vj.iter_mut() {
+            *v /= ajnorm;
+        }
+        vj[0] += 1.0;
+        let vjj = vj[0];
+        // Apply it to the remaining columns and update their norms.
+        for k in j + 1..n {
+            let ak = &mut tail[(k - j - 1) * m + j..(k - j) * m];
+            let temp = -(dot(ak, vj) / vjj);
+            for (c, &w) in ak.iter_mut().zip(vj.iter()) {
+                *c += temp * w;
+            }
+            if rdiag[k] == 0.0 {
+                continue;
+            }
+            let t = ak[0] / rdiag[k];
+            rdiag[k] *= (1.0 - t * t).max(0.0).sqrt();
+            let r = rdiag[k] / wa[k];
+            if 0.05 * (r * r) <= EPSMCH {
+                rdiag[k] = enorm(&ak[1..]);
+                wa[k] = rdiag[k];
+            }
+        }
+        rdiag[j] = -ajnorm;
+    }
+}
+
+/// MINPACK `qrsolv`: given the pivoted QR factors `A P = Q R` (R in the upper
+/// triangle of the `n × n` leading block of `r`, leading dimension `ldr`),
+/// a diagonal `D` (`diag`, in the original column order) and `qtb = (Qᵀ b)₁..ₙ`,
+/// solves the least-squares problem `min ‖(A; D) x − (b; 0)‖` by eliminating
+/// `D` with Givens rotations: `Pᵀ(AᵀA + DD)P = SᵀS` with S lower triangular,
+/// stored in the strict lower triangle of `r` and in `sdiag`. R's upper
+/// triangle and diagonal are left intact. A singular S gets a least-squares
+/// solution (components past the first zero of `sdiag` set to zero).
+/// `wa`, `rsave`: scratch of length `n`. (Moré 1978, §3, eq. (3.4)–(3.5);
+/// MINPACK `qrsolv`.)
+#[allow(clippy::too_many_arguments)]
+fn qrsolv(
+    n: usize,
+    r: &mut [f64],
+    ldr: usize,
+    ipvt: &[usize],
+    diag: &[f64],
+    qtb: &[f64],
+    x: &mut [f64],
+    sdiag: &mut [f64],
+    wa: &mut [f64],
+    rsave: &mut [f64],
+) {
+    // Copy R into the lower triangle (Rᵀ), save R's diagonal and Qᵀb.
+    for j in 0..n {
+        for i in j + 1..n {
+            r[i + j * ldr] = r[j + i * ldr];
+        }
+        rsave[j] = r[j + j * ldr];
+        wa[j] = qtb[j];
+    }
+    // Eliminate the diagonal matrix D with Givens rotations.
+    for j in 0..n {
+        let dj = diag[ipvt[j]];
+        if dj != 0.0 {
+            sdiag[j] = dj;
+            for s in &mut sdiag[j + 1..n] {
+                *s = 0.0;
+            }
+            // The rotations modify only one element of Qᵀb beyond the first n,
+            // which is initially zero.
+            let mut qtbpj = 0.0;
+            for k in j..n {
+                if sdiag[k] == 0.0 {
+                    continue;
+                }
+                let rkk = r[k + k * ldr];
+                let (sin, cos) = if rkk.abs() < sdiag[k].abs() {
+                    let cotan = rkk / sdiag[k];
+                    let sin = 0.5 / (0.25 + 0.25 * (cotan * cotan)).sqrt();
+                    (sin, sin * cotan)
+                } else {
+                    let tan = sdiag[k] / rkk;
+                    let cos = 0.5 / (0.25 + 0.25 * (tan * tan)).sqrt();
+                    (cos * tan, cos)
+                };
+                r[k + k * ldr] = cos * rkk + sin * sdiag[k];
+                let temp = cos * wa[k] + sin * qtbpj;
+                qtbpj = -sin * wa[k] + cos * qtbpj;
+                wa[k] = temp;
+                for i in k + 1..n {
+                    let rik = r[i + k * ldr];
+                    let temp = cos * rik + sin * sdiag[i];
+                    sdiag[i] = -sin * rik + cos * sdiag[i];
+                    r[i + k * ldr] = temp;
+                }
+            }
+        }
+        // Store the diagonal of S and restore that of R.
+        sdiag[j] = r[j + j * ldr];
+        r[j + j * ldr] = rsave[j];
+    }
+    // Solve S z = Qᵀb (least squares if S is singular), then x = P z.
+    let nsing = sdiag[..n].iter().position(|&s| s == 0.0).unwrap_or(n);
+    for w in &mut wa[nsing..n] {
+        *w = 0.0;
+    }
+    for j in (0..nsing).rev() {
+        let sum = dot(&r[j * ldr + j + 1..j * ldr + nsing], &wa[j + 1..nsing]);
+        wa[j] = (wa[j] - sum) / sdiag[j];
+    }
+    for j in 0..n {
+        x[ipvt[j]] = wa[j];
+    }
+}
+
+/// Scratch of [`lmpar`].
+struct LmparWork {
+    wa1: Vec<f64>,
+    wa2: Vec<f64>,
+    sdiag: Vec<f64>,
+    rsave: Vec<f64>,
+}
+
+/// MINPACK `lmpar`: the Levenberg–Marquardt parameter λ ≥ 0 and the step
+/// `x = (JᵀJ + λDD)⁻¹ Jᵀr` with `‖D x‖` within 10 % of `Δ` (or λ = 0 and
+/// `‖D x‖ ≤ 1.1 Δ`), by Moré's safeguarded Newton iteration on
+/// `φ(λ) = ‖D x(λ)‖ − Δ` with bounds `[parl, paru]` (Moré 1978, §5 and
+/// Algorithm 5.5; at most 10 iterations, as in MINPACK). `r`, `ipvt`, `qtb`:
+/// the pivoted QR of `J` and `(Qᵀr)₁..ₙ`; `par`: the previous λ (start value).
+/// Returns `(λ, ‖D x‖)`; the step is in `x` (the new point is `x₀ − x`).
+#[allow(clippy::too_many_arguments)]
+fn lmpar(
+    n: usize,
+    r: &mut [f64],
+    ldr: usize,
+    ipvt: &[usize],
+    diag: &[f64],
+    qtb: &[f64],
+    delta: f64,
+    par: f64,
+    x: &mut [f64],
+    w: &mut LmparWork,
+) -> (f64, f64) {
+    let LmparWork {
+        wa1,
+        wa2,
+        sdiag,
+        rsave,
+    } = w;
+    // The Gauss–Newton direction (least squares if J is rank-deficient).
+    let nsing = (0..n).position(|j| r[j + j * ldr] == 0.0).unwrap_or(n);
+    wa1[..n].copy_from_slice(&qtb[..n]);
+    for v in &mut wa1[nsing..n] {
+        *v = 0.0;
+    }
+    for j in (0..nsing).rev() {
+        wa1[j] /= r[j + j * ldr];
+        let temp = wa1[j];
+        for i in 0..j {
+            wa1[i] -= r[i + j * ldr] * temp;
+        }
+    }
+    for j in 0..n {
+        x[ipvt[j]] = wa1[j];
+    }
+    // Accept it if ‖D x‖ is within 10 % of Δ or below.
+    for j in 0..n {
+        wa2[j] = diag[j] * x[j];
+    }
+    let mut dxnorm = enorm(&wa2[..n]);
+    let mut fp = dxnorm - delta;
+    if fp <= 0.1 * delta {
+        return (0.0, dxnorm);
+    }
+    // Lower bound parl on λ from the Newton step at λ = 0 (if J has full
+    // rank), else zero.
+    let mut parl = 0.0;
+    if nsing == n {
+        for j in 0..n {
+            let l = ipvt[j];
+            wa1[j] = diag[l] * (wa2[l] / dxnorm);
+        }
+        for j in 0..n {
+            let sum = dot(&r[j * ldr..j * ldr + j], &wa1[..j]);
+            wa1[j] = (wa1[j] - sum) / r[j + j * ldr];
+        }
+        let temp = enorm(&wa1[..n]);
+        parl = ((fp / delta) / temp) / temp;
+    }
+    // Upper bound paru = ‖(J D⁻¹)ᵀ r‖ / Δ.
+    for j in 0..n {
+        let sum = dot(&r[j * ldr..j * ldr + j + 1], &qtb[..=j]);
+        wa1[j] = sum / diag[ipvt[j]];
+    }
+    let gnorm = enorm(&wa1[..n]);
+    let mut paru = gnorm / delta;
+    if paru == 0.0 {
+        paru = DWARF / delta.min(0.1);
+    }
+    // Start inside [parl, paru]; closest to the previous λ.
+    let mut par = par.max(parl).min(paru);
+    if par == 0.0 {
+        par = gnorm / dxnorm;
+    }
+    for iter in 1.. {
+        if par == 0.0 {
+            par = DWARF.max(0.001 * paru);
+        }
+        let sq = par.sqrt();
+        for j in 0..n {
+            wa1[j] = sq * diag[j];
+        }
+        qrsolv(n, r, ldr, ipvt, wa1, qtb, x, sdiag, wa2, rsave);
+        for j in 0..n {
+            wa2[j] = diag[j] * x[j];
+        }
+        dxnorm = enorm(&wa2[..n]);
+        if iter == 10 {
+            break;
+        }
+        let temp = fp;
+        fp = dxnorm - delta;
+        // Done if ‖D x‖ is within 10 % of Δ, or if parl = 0 and φ is
+        // negative and did not increase.
+        if fp.abs() <= 0.1 * delta || (parl == 0.0 && fp <= temp && temp < 0.0) {
+            break;
+        }
+        // The Newton correction, with S from qrsolv.
+        for j in 0..n {
+            let l = ipvt[j];
+            wa1[j] = diag[l] * (wa2[l] / dxnorm);
+        }
+        for j in 0..n {
+            wa1[j] /= sdiag[j];
+            let temp = wa1[j];
+            for i in j + 1..n {
+                wa1[i] -= r[i + j * ldr] * temp;
+            }
+        }
+        let temp = enorm(&wa1[..n]);
+        let parc = ((fp / delta) / temp) / temp;
+        // Tighten the bounds, then the next estimate.
+        if fp > 0.0 {
+            parl = parl.max(par);
+        } else {
+            paru = paru.min(par);
+        }
+        par = parl.max(par + parc);
+    }
+    (par, dxnorm)
+}
+
+/// The Levenberg–Marquardt iteration of MINPACK `lmder` with its buffers,
+/// sized once for an `m × n` problem (`m ≥ n ≥ 1`).
+pub(crate) struct Lm {
+    m: usize,
+    n: usize,
+    /// Residuals at the current point.
+    fvec: Vec<f64>,
+    /// Residuals at the trial point; also `Qᵀr` in the making.
+    ftrial: Vec<f64>,
+    /// The Jacobian, then its QR factors (column-major `m × n`).
+    fjac: Vec<f64>,
+    /// The trial point.
+    xtrial: Vec<f64>,
+    /// The scaling `D`.
+    diag: Vec<f64>,
+    /// `(Qᵀr)₁..ₙ`.
+    qtf: Vec<f64>,
+    ipvt: Vec<usize>,
+    rdiag: Vec<f64>,
+    acnorm: Vec<f64>,
+    /// The step from lmpar.
+    step: Vec<f64>,
+    wa3: Vec<f64>,
+    par_work: LmparWork,
+}
+
+impl Lm {
+    /// Buffers for `m` residuals and `n` parameters.
+    pub(crate) fn new(m: usize, n: usize) -> Self {
+        let v = |k: usize| vec![0.0; k];
+        Self {
+            m,
+            n,
+            fvec: v(m),
+            ftrial: v(m),
+            fjac: v(m * n),
+            xtrial: v(n),
+            diag: v(n),
+            qtf: v(n),
+            ipvt: vec![0; n],
+            rdiag: v(n),
+            acnorm: v(n),
+            step: v(n),
+            wa3: v(n),
+            par_work: LmparWork {
+                wa1: v(n),
+                wa2: v(n),
+                sdiag: v(n),
+                rsave: v(n),
+            },
+        }
+    }
+
+    /// The residuals at the point [`Lm::minimize`] returned (valid when its
+    /// outcome's `fnorm` is finite).
+    pub(crate) fn fvec(&self) -> &[f64] {
+        &self.fvec
+    }
+
+    /// `‖D_scaled(x)‖` with the current `diag`.
+    fn scaled_norm(&mut self, x: &[f64]) -> f64 {
+        for ((w, &d), &xj) in self.wa3.iter_mut().zip(&self.diag).zip(x) {
+            *w = d * xj;
+        }
+        enorm(&self.wa3)
+    }
+
+    /// `‖R Pᵀ p‖` = `‖J p‖` from the factors (MINPACK `lmder`'s `wa3`).
+    fn jac_step_norm(&mut self) -> f64 {
+        let (m, n) = (self.m, self.n);
+        self.wa3.fill(0.0);
+        for j in 0..n {
+            let temp = self.step[self.ipvt[j]];
+            for i in 0..=j {
+                self.wa3[i] += self.fjac[i + j * m] * temp;
+            }
+        }
+        enorm(&self.wa3)
+    }
+
+    /// MINPACK `lmder`: minimises `‖r(x)‖²` from `x` (overwritten with the
+    /// best point found). Moré 1978, Algorithm 7.1, with `mode = 1` scaling
+    /// (§6) and MINPACK's convergence tests (§8): `ftol` on the actual and
+    /// predicted relative reductions, `xtol` on `Δ ≤ xtol·‖D x‖`, `gtol` on
+    /// the largest cosine between `r` and a column of `J`, and the same three
+    /// at machine precision.
+    pub(crate) fn minimize<P: LmProblem + ?Sized>(
+        &mut self,
+        prob: &mut P,
+        x: &mut [f64],
+        cfg: &LmConfig,
+    ) -> LmOutcome {
+        let (m, n) = (self.m, self.n);
+        assert!(x.len() == n && m >= n && n > 0, "lm: bad dimensions");
+        let mut out = LmOutcome {
+            stop: LmStop::ResidualsZero,
+            nfev: 1,
+            njev: 0,
+            fnorm: f64::NAN,
+        };
+        if !prob.residuals(x, &mut self.fvec) {
+            out.stop = LmStop::User;
+            return out;
+        }
+        let mut fnorm = enorm(&self.fvec);
+        out.fnorm = fnorm;
+        if !fnorm.is_finite() {
+            out.stop = LmStop::Numerical("residuals norm");
+            return out;
+        }
+        if fnorm <= DWARF {
+            return out;
+        }
+        self.diag.fill(1.0);
+        let mut first = true;
+        let mut first_step = true;
+        let (mut delta, mut par, mut xnorm) = (0.0f64, 0.0f64, 0.0f64);
+        loop {
+            // The Jacobian and its pivoted QR.
+            out.njev += 1;
+            if !prob.jacobian(x, &mut self.fjac) {
+                out.stop = LmStop::User;
+                return out;
+            }
+            qrfac(
+                m,
+                n,
+                &mut self.fjac,
+                &mut self.ipvt,
+                &mut self.rdiag,
+                &mut self.acnorm,
+                &mut self.par_work.wa1,
+            );
+            // Qᵀr, first n components; R's diagonal into fjac.
+            self.ftrial.copy_from_slice(&self.fvec);
+            for j in 0..n {
+                let col = &self.fjac[j * m + j..(j + 1) * m];
+                if col[0] != 0.0 {
+                    let temp = -dot(&self.ftrial[j..], col) / col[0];
+                    for (f, &c) in self.ftrial[j..].iter_mut().zip(col) {
+                        *f += temp * c;
+                    }
+                }
+                self.qtf[j] = self.ftrial[j];
+            }
+            for j in 0..n {
+                self.fjac[j + j * m] = self.rdiag[j];
+            }
+            // The norm of the scaled gradient (cosine test).
+            let mut gnorm = 0.0f64;
+            for j in 0..n {
+                let scale = self.acnorm[self.ipvt[j]];
+                if scale == 0.0 {
+                    continue;
+                }
+                let mut sum = 0.0;
+                for i in 0..=j {
+                    sum += self.fjac[i + j * m] * (self.qtf[i] / fnorm);
+                }
+                let temp = (sum / scale).abs();
+                if temp.is_nan() {
+                    out.stop = LmStop::Numerical("jacobian");
+                    return out;
+                }
+                gnorm = gnorm.max(temp);
+            }
+            if gnorm <= cfg.gtol {
+                out.stop = LmStop::Orthogonal;
+                return out;
+            }
+            // Scaling (mode 1) and, on the first iteration, Δ₀.
+            if first {
+                for (d, &c) in self.diag.iter_mut().zip(&self.acnorm) {
+                    *d = if c == 0.0 { 1.0 } else { c };
+                }
+                xnorm = self.scaled_norm(x);
+                if !xnorm.is_finite() {
+                    out.stop = LmStop::Numerical("subproblem x");
+                    return out;
+                }
+                delta = if xnorm == 0.0 {
+                    cfg.stepbound
+                } else {
+                    cfg.stepbound * xnorm
+                };
+                first = false;
+            } else {
+                for (d, &c) in self.diag.iter_mut().zip(&self.acnorm) {
+                    *d = d.max(c);
+                }
+            }
+            // The inner loop: trial steps until one is accepted.
+            loop {
+                let (lambda, pnorm) = lmpar(
+                    n,
+                    &mut self.fjac,
+                    m,
+                    &self.ipvt,
+                    &self.diag,
+                    &self.qtf,
+                    delta,
+                    par,
+                    &mut self.step,
+                    &mut self.par_work,
+                );
+                par = lambda;
+                if !pnorm.is_finite() {
+                    out.stop = LmStop::Numerical("subproblem ||Dp||");
+                    return out;
+                }
+                // Predicted reduction and directional derivative.
+                let t1 = self.jac_step_norm() / fnorm;
+                let temp1 = t1 * t1;
+                if !temp1.is_finite() {
+                    out.stop = LmStop::Numerical("trust-region reduction");
+                    return out;
+                }
+                let t2 = (par.sqrt() * pnorm) / fnorm;
+                let temp2 = t2 * t2;
+                if !temp2.is_finite() {
+                    out.stop = LmStop::Numerical("trust-region reduction");
+                    return out;
+                }
+                let prered = temp1 + temp2 / 0.5;
+                let dirder = -(temp1 + temp2);
+                if first_step && pnorm < delta {
+                    delta = pnorm;
+                }
+                first_step = false;
+                // The trial point x − p and its residuals.
+                for ((t, &xj), &pj) in self.xtrial.iter_mut().zip(x.iter()).zip(&self.step) {
+                    *t = xj - pj;
+                }
+                out.nfev += 1;
+                if !prob.residuals(&self.xtrial, &mut self.ftrial) {
+                    out.stop = LmStop::User;
+                    return out;
+                }
+                let fnorm1 = enorm(&self.ftrial);
+                // Actual reduction and its ratio to the predicted one.
+                let actred = if 0.1 * fnorm1 < fnorm {
+                    let t = fnorm1 / fnorm;
+                    1.0 - t * t
+                } else {
+                    -1.0
+                };
+                let ratio = if prered == 0.0 { 0.0 } else { actred / prered };
+                // Update the step bound.
+                if ratio <= 0.25 {
+                    let mut temp = if actred >= 0.0 || actred.is_nan() {
+                        0.5
+                    } else {
+                        0.5 * dirder / (dirder + 0.5 * actred)
+                    };
+                    if 0.1 * fnorm1 >= fnorm || temp < 0.1 {
+                        temp = 0.1;
+                    }
+                    delta = temp * delta.min(pnorm * 10.0);
+                    par /= temp;
+                } else if par == 0.0 || ratio >= 0.75 {
+                    delta = pnorm / 0.5;
+                    par *= 0.5;
+                }
+                // Accept a step that reduced the sum of squares enough.
+                let good = ratio >= 1e-4;
+                if good {
+                    x.copy_from_slice(&self.xtrial);
+                    core::mem::swap(&mut self.fvec, &mut self.ftrial);
+                    xnorm = self.scaled_norm(x);
+                    if !xnorm.is_finite() {
+                        out.stop = LmStop::Numerical("new x");
+                        return out;
+                    }
+                    fnorm = fnorm1;
+                    out.fnorm = fnorm;
+                }
+                // Convergence tests.
+                if fnorm <= DWARF {
+                    out.stop = LmStop::ResidualsZero;
+                    return out;
+                }
+                let ftol_ok =
+                    actred.abs() <= cfg.ftol && prered <= cfg.ftol && 0.5 * ratio <= 1.0;
+                let xtol_ok = delta <= cfg.xtol * xnorm;
+                if ftol_ok || xtol_ok {
+                    out.stop = LmStop::Converged {
+                        ftol: ftol_ok,
+                        xtol: xtol_ok,
+                    };
+                    return out;
+                }
+                // Termination tests.
+                if out.nfev >= cfg.max_fev {
+                    out.stop = LmStop::MaxEvals;
+                    return out;
+                }
+                if actred.abs() <= EPSMCH && prered <= EPSMCH && 0.5 * ratio <= 1.0 {
+                    out.stop = LmStop::MachinePrecision("ftol");
+                    return out;
+                }
+                if delta <= EPSMCH * xnorm {
+                    out.stop = LmStop::MachinePrecision("xtol");
+                    return out;
+                }
+                if gnorm <= EPSMCH {
+                    out.stop = LmStop::MachinePrecision("gtol");
+                    return out;
+                }
+                if good {
+                    break;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The `lmpar` cases of the `levenberg-marquardt` crate's
+    /// `trust_region.rs` tests (values from MINPACK).
+    fn lmpar_case(j: [f64; 12], r: [f64; 4], diag: [f64; 3]) -> (f64, Vec<f64>) {
+        let (m, n) = (4, 3);
+        let mut a = j.to_vec();
+        let (mut ipvt, mut rdiag, mut acnorm, mut wa) = (vec![0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        qrfac(m, n, &mut a, &mut ipvt, &mut rdiag, &mut acnorm, &mut wa);
+        let mut b = r.to_vec();
+        let mut qtb = vec![0.0; n];
+        for jj in 0..n {
+            let col = a[jj * m + jj..(jj + 1) * m].to_vec();
+            if col[0] != 0.0 {
+                let temp = -dot(&b[jj..], &col) / col[0];
+                for (f, &c) in b[jj..].iter_mut().zip(&col) {
+                    *f += temp * c;
+                }
+            }
+            qtb[jj] = b[jj];
+        }
+        for jj in 0..n {
+            a[jj + jj * m] = rdiag[jj];
+        }
+        let mut w = LmparWork {
+            wa1: vec![0.0; n],
+            wa2: vec![0.0; n],
+            sdiag: vec![0.0; n],
+            rsave: vec![0.0; n],
+        };
+        let mut x = vec![0.0; n];
+        let (par, _) = lmpar(n, &mut a, m, &ipvt, &diag, &qtb, 0.5, 0.2, &mut x, &mut w);
+        (par, x)
+    }
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol * a.abs().max(b.abs()).max(1e-300) || (a - b).abs() <= 1e-14
+    }
+
+    #[test]
+    fn lmpar_matches_minpack_cases() {
+        let cases: [([f64; 12], [f64; 4], [f64; 3], f64, [f64; 3]); 4] = [
+            (
+                [33., -40., 44., -43., -37., -1., -40., 48., 43., -11., -40., 43.],
+                [7., -1., 0., -1.],
+                [18.2, 18.2, 3.2],
+                34.628643558156341,
+                [0.017591648698939, -0.020395135814051, 0.059285196018896],
+            ),
+            (
+                [-7., 28., -40., 29., 7., -49., -39., 43., -25., -47., -11., 34.],
+                [-7., -8., -8., -10.],
+                [10.2, 13.2, 1.2],
+                0.0,
+                [-0.048474221517806, -0.007207732068190, 0.083138659283539],
+            ),
+            (
+                [8., -42., -34., -31., -30., -15., -36., -1., 27., 22., 44., 6.],
+                [1., -5., 2., 7.],
+                [4.2, 8.2, 11.2],
+                0.017646940861467262,
+                [-0.008462374169585, 0.033658082419054, 0.037230479167632],
+            ),
+            (
+                [14., -12., 20., -11., 19., 38., -4., -11., -14., 12., -20., 11.],
+                [-5., 3., -2., 7.],
+                [6.2, 1.2, 0.2],
+                0.0,
+                [-0.000277548738904, -0.046232379576219, 0.266724338086713],
+            ),
+        ];
+        for (j, r, d, par_ref, x_ref) in cases {
+            let (par, x) = lmpar_case(j, r, d);
+            assert!(close(par, par_ref, 1e-12), "par {par} vs {par_ref}");
+            for (a, b) in x.iter().zip(x_ref) {
+                assert!((a - b).abs() <= 1e-14, "x {x:?} vs {x_ref:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn qrfac_matches_minpack_case() {
+        // Column-major 4 × 3 from the crate's `test_pivoted_qr`.
+        let mut a = vec![2.0, 0.0, 0.0, 1.0, 1.0, 10.0, 4.0, 0.0, 4.0, -1.0, 0.5, 0.0];
+        let (mut ipvt, mut rdiag, mut acnorm, mut wa) = (vec![0; 3], vec![0.0; 3], vec![0.0; 3], vec![0.0; 3]);
+        qrfac(4, 3, &mut a, &mut ipvt, &mut rdiag, &mut acnorm, &mut wa);
+        assert_eq!(ipvt, [1, 2, 0]);
+        let acn = [2.23606797749979, 10.816653826391969, 4.153311931459037];
+        let rd = [-10.816653826391967, 4.1368161505254095, 1.0778765953488594];
+        for k in 0..3 {
+            assert!(close(acnorm[k], acn[k], 1e-14));
+            assert!(close(rdiag[k], rd[k], 1e-14));
+        }
+    }
+
+    #[test]
+    fn enorm_handles_extremes() {
+        assert_eq!(enorm(&[3.0, 4.0]), 5.0);
+        let big = enorm(&[1e200, 1e200]);
+        assert!(close(big, 1e200 * 2f64.sqrt(), 1e-15));
+        let small = enorm(&[1e-200, 1e-200]);
+        assert!(close(small, 1e-200 * 2f64.sqrt(), 1e-15));
+        assert!(enorm(&[1.0, f64::NAN]).is_nan());
+        assert_eq!(enorm(&[0.0, 0.0]), 0.0);
+    }
+}
