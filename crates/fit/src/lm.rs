@@ -87,25 +87,24 @@ const DWARF: f64 = f64::MIN_POSITIVE;
 /// intermediate, large components), so it neither overflows nor underflows;
 /// NaN if any component is NaN. Constants `rdwarf = √dwarf`,
 /// `rgiant = √giant / n` (MINPACK `enorm`).
+///
+/// Fast path: the plain sum of squares `s`, left to right as MINPACK sums
+/// the intermediate components. If `1e-280 ≤ s < ∞`, no square overflowed
+/// and the components MINPACK would sum separately as small (each square
+/// below `dwarf`) change the result by less than `n·1e-28` relative, so
+/// `sqrt(s)` is MINPACK's result — bit for bit when every nonzero component
+/// is intermediate, the usual case. Otherwise (overflow, NaN, or only tiny
+/// components) MINPACK's algorithm as written ([`enorm_scaled`]).
 pub(crate) fn enorm(v: &[f64]) -> f64 {
+    let mut s = 0.0f64;
+    for &x in v {
+        s += x * x;
+    }
+    if s.is_finite() && s >= 1e-280 {
+        return s.sqrt();
+    }
     let agiant = f64::MAX.sqrt() / v.len() as f64;
-    let rdwarf = DWARF.sqrt();
-    // Fast path: when every nonzero component is intermediate, MINPACK's
-    // result is exactly `sqrt(s2)` with `s2` summed in this order.
-    let (mut s2, mut amax, mut tiny) = (0.0f64, 0.0f64, false);
-    for &xi in v {
-        let xabs = xi.abs();
-        s2 += xabs * xabs;
-        amax = amax.max(xabs);
-        tiny |= xabs <= rdwarf && xabs != 0.0;
-    }
-    if s2.is_nan() {
-        return f64::NAN;
-    }
-    if amax < agiant && !tiny {
-        return s2.sqrt();
-    }
-    enorm_scaled(v, agiant, rdwarf)
+    enorm_scaled(v, agiant, DWARF.sqrt())
 }
 
 /// MINPACK `enorm`'s general case (large or small components present).
@@ -155,9 +154,11 @@ fn enorm_scaled(v: &[f64], agiant: f64, rdwarf: f64) -> f64 {
     }
 }
 
-/// Plain left-to-right dot product (MINPACK's loops; no reassociation).
+/// Plain left-to-right dot product (MINPACK's loops; no reassociation, so
+/// the iterates keep MINPACK's rounding).
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
+    debug_assert_eq!(a.len(), b.len());
     let mut s = 0.0;
     for (x, y) in a.iter().zip(b) {
         s += x * y;

@@ -99,10 +99,19 @@ fn eval_weighted<M: Model + ?Sized>(
             *o *= wi;
         }
     }
-    match out.iter().position(|v| !v.is_finite()) {
-        Some(i) => Err(i),
-        None => Ok(()),
+    if all_finite(out) {
+        return Ok(());
     }
+    Err(out.iter().position(|v| !v.is_finite()).unwrap_or(0))
+}
+
+/// `true` if no element is NaN or infinite (branch-free, so it vectorises).
+fn all_finite(v: &[f64]) -> bool {
+    let mut bad = false;
+    for &x in v {
+        bad |= !x.is_finite();
+    }
+    !bad
 }
 
 /// Why no Jacobian.
@@ -135,11 +144,17 @@ fn external_jacobian<M: Model + ?Sized>(
     }
     match setup.jac.get() {
         Jac::Analytic => {
-            // Row-major m × n → weighted column-major m × k, row by row.
-            for (i, row) in s.j_full.chunks_exact(n).enumerate() {
-                let w = setup.weights.map_or(1.0, |w| w[i]);
-                for (j, &e) in setup.free.iter().enumerate() {
-                    s.j_ext[j * m + i] = row[e] * w;
+            // Row-major m × n → weighted column-major m × k.
+            let src = &s.j_full[..m * n];
+            for (j, &e) in setup.free.iter().enumerate() {
+                let col = &mut s.j_ext[j * m..(j + 1) * m];
+                for (c, row) in col.iter_mut().zip(src.chunks_exact(n)) {
+                    *c = row[e];
+                }
+                if let Some(w) = setup.weights {
+                    for (c, &wi) in col.iter_mut().zip(w) {
+                        *c *= wi;
+                    }
                 }
             }
         }
@@ -198,7 +213,7 @@ fn external_jacobian<M: Model + ?Sized>(
             }
         }
     }
-    if s.j_ext.iter().all(|v| v.is_finite()) {
+    if all_finite(&s.j_ext) {
         Ok(extra)
     } else {
         Err(JacError::NonFinite)
