@@ -279,6 +279,7 @@ def run_case(case, settings):
         out.append({
             "name": case["name"], "start": label,
             "seconds": statistics.median(samples),
+            "best_seconds": min(samples),
             "sse": sse if math.isfinite(sse) else None,
             "nfev": int(res.nfev), "status": int(res.status),
             "params": [float(v) for v in res.x],

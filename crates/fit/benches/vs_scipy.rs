@@ -411,6 +411,8 @@ struct RustResult {
     name: String,
     start: String,
     seconds: f64,
+    /// The fastest batch (less sensitive to other processes' load).
+    best_seconds: f64,
     sse: Option<f64>,
     nfev: usize,
 }
@@ -438,10 +440,12 @@ fn run_rust(case: &Case, opts: &FitOptions) -> Vec<RustResult> {
                 }
                 samples.push(t0.elapsed().as_secs_f64() / inner as f64);
             }
+            let best_seconds = samples.iter().copied().fold(f64::INFINITY, f64::min);
             RustResult {
                 name: case.name.clone(),
                 start: label.clone(),
                 seconds: median(samples),
+                best_seconds,
                 sse: res.as_ref().ok().map(|r| r.sse),
                 nfev: res.as_ref().map_or(0, |r| r.n_evals),
             }
@@ -517,31 +521,49 @@ fn main() {
     };
     if let Ok(v) = &scipy {
         println!(
-            "specula-fit (levenberg-marquardt crate, MINPACK lmder port) vs scipy {} least_squares(method='lm')",
+            "specula-fit (own MINPACK lmder core) vs scipy {} least_squares(method='lm')",
             v["scipy"].as_str().unwrap_or("?")
         );
         println!(
-            "same data, starts, analytic Jacobians, x_scale='jac', ftol=xtol=gtol={:.2e}; median of {SAMPLES} batches\n",
+            "same data, starts, analytic Jacobians, x_scale='jac', ftol=xtol=gtol={:.2e}; median (and fastest) of {SAMPLES} batches\n",
             opts.ftol
         );
     }
     println!(
-        "{:<14} {:<7} {:>11} {:>5} {:>11} {:>5} {:>8} {:>10}",
-        "problem", "start", "specula", "nfev", "scipy", "nfev", "ratio", "rel dSSE"
+        "{:<14} {:<7} {:>11} {:>5} {:>11} {:>5} {:>8} {:>10} {:>11} {:>11} {:>8}",
+        "problem",
+        "start",
+        "specula",
+        "nfev",
+        "scipy",
+        "nfev",
+        "ratio",
+        "rel dSSE",
+        "specula min",
+        "scipy min",
+        "ratio min"
     );
     let mut log_sum = 0.0;
+    let mut log_sum_best = 0.0;
     let mut count = 0usize;
     for r in &rust {
         let py = py_results
             .iter()
             .find(|p| p["name"] == r.name.as_str() && p["start"] == r.start.as_str());
-        let (py_t, py_n, py_sse) = match py {
-            Some(p) => (p["seconds"].as_f64(), p["nfev"].as_u64(), p["sse"].as_f64()),
-            None => (None, None, None),
+        let (py_t, py_best, py_n, py_sse) = match py {
+            Some(p) => (
+                p["seconds"].as_f64(),
+                p["best_seconds"].as_f64(),
+                p["nfev"].as_u64(),
+                p["sse"].as_f64(),
+            ),
+            None => (None, None, None, None),
         };
         let ratio = py_t.map(|t| t / r.seconds);
-        if let Some(q) = ratio {
+        let ratio_best = py_best.map(|t| t / r.best_seconds);
+        if let (Some(q), Some(qb)) = (ratio, ratio_best) {
             log_sum += q.ln();
+            log_sum_best += qb.ln();
             count += 1;
         }
         let dsse = match (r.sse, py_sse) {
@@ -549,7 +571,7 @@ fn main() {
             _ => format!("{:>10}", "-"),
         };
         println!(
-            "{:<14} {:<7} {} {:>5} {} {:>5} {:>8} {}",
+            "{:<14} {:<7} {} {:>5} {} {:>5} {:>8} {} {} {} {:>8}",
             r.name,
             r.start,
             fmt_time(r.seconds),
@@ -557,7 +579,10 @@ fn main() {
             py_t.map_or(format!("{:>11}", "-"), fmt_time),
             py_n.map_or("-".to_string(), |n| n.to_string()),
             ratio.map_or("-".to_string(), |q| format!("{q:.1}x")),
-            dsse
+            dsse,
+            fmt_time(r.best_seconds),
+            py_best.map_or(format!("{:>11}", "-"), fmt_time),
+            ratio_best.map_or("-".to_string(), |q| format!("{q:.1}x")),
         );
         if r.sse.is_none() {
             println!("          (specula-fit did not converge)");
@@ -565,8 +590,9 @@ fn main() {
     }
     if count > 0 {
         println!(
-            "\ngeometric-mean speed ratio scipy/specula over {count} fits: {:.1}x",
-            (log_sum / count as f64).exp()
+            "\ngeometric-mean speed ratio scipy/specula over {count} fits: {:.1}x (fastest batches: {:.1}x)",
+            (log_sum / count as f64).exp(),
+            (log_sum_best / count as f64).exp()
         );
     }
 }

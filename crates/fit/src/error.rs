@@ -55,7 +55,7 @@ pub enum FitError {
     /// The Levenberg–Marquardt iteration broke down numerically
     /// (overflow in the trust-region subproblem).
     NumericalBreakdown {
-        /// Where (from the MINPACK port).
+        /// Where (from the Levenberg–Marquardt core).
         message: String,
     },
 }

@@ -9,10 +9,12 @@
 //!
 //! * **Iteration.** The trust-region Levenberg–Marquardt of MINPACK `lmder`
 //!   (J. J. Moré, "The Levenberg–Marquardt algorithm: implementation and
-//!   theory", *Lecture Notes in Mathematics* 630, 1978), through the
-//!   `levenberg-marquardt` crate (a faithful, `no_std` port on `nalgebra`).
-//!   MINPACK's scaled trust region and pivoted-QR subproblem are what make
-//!   the NIST StRD problems converge from both certified starting points.
+//!   theory", *Lecture Notes in Mathematics* 630, 1978), in the crate's own
+//!   port of `lmder`, `lmpar`, `qrfac` and `qrsolv` on preallocated
+//!   column-major slices (`src/lm.rs`; cross-checked against the
+//!   `levenberg-marquardt` crate in `tests/cross_check.rs`). MINPACK's scaled
+//!   trust region and pivoted-QR subproblem are what make the NIST StRD
+//!   problems converge from both certified starting points.
 //! * **Bounds** by the MINUIT/lmfit change of variables ([`Transform`]); the
 //!   iteration is unconstrained in the internal variables.
 //! * **Fixed parameters** are removed from the iteration altogether.
@@ -34,9 +36,9 @@
 //!   the evaluation limit and singular Jacobians are all `Err`s; an
 //!   `Ok(FitReport)` is always a converged, full-rank fit.
 //! * **No I/O**, no clocks, no threads: the same code runs natively and in
-//!   `wasm32-unknown-unknown`. Inside the iteration the only allocations
-//!   are the residual vector and Jacobian matrix that the MINPACK port
-//!   takes by value; all other buffers are reused.
+//!   `wasm32-unknown-unknown`. Every buffer of the iteration is sized once
+//!   per start; inside it, only the record of a non-finite trial step (the
+//!   parameters, for the typed error) allocates.
 //!
 //! ## Certification
 //!

@@ -9,13 +9,19 @@
 //! Analysis*, Lecture Notes in Mathematics 630, Springer, 1978, pp. 105–116.
 //!
 //! Scaling is MINPACK's `mode = 1` (the diagonal `D` from the Jacobian's column
-//! norms, never decreasing). The arithmetic follows the MINPACK code (and the
-//! `levenberg-marquardt` crate 0.14, itself a MINPACK port, including its
-//! extra checks for non-finite quantities), so the iterates agree with it to
-//! rounding; `tests/cross_check.rs` compares the two on the NIST problems.
+//! norms, never decreasing); the tolerances, the step-bound updates and the
+//! termination tests (`info` 1–8) are MINPACK's. The arithmetic follows the
+//! MINPACK code operation for operation (and the `levenberg-marquardt` crate
+//! 0.14, itself a MINPACK port, including its extra checks for non-finite
+//! quantities), so the iterates are the crate's bit for bit except where
+//! [`enorm`]'s fast path rounds differently (vectors with components below
+//! `√dwarf`); `tests/cross_check.rs` compares the two on all NIST problems.
 //!
-//! Every buffer is allocated once, in [`Lm::new`], for an `m × n` problem;
-//! nothing is allocated inside the iteration.
+//! Storage is column-major (`a[i + j·m]`, as in Fortran); every buffer is
+//! allocated once, in [`Lm::new`], for an `m × n` problem, and nothing is
+//! allocated inside the iteration. This is what the project's own core buys
+//! over the crate: the crate's nalgebra matrices are reallocated and copied
+//! for every Jacobian, QR and trust-region subproblem (see BENCHMARKS.md).
 
 /// The problem seen by the core: residuals and Jacobian at `x`.
 pub(crate) trait LmProblem {
@@ -752,8 +758,7 @@ impl Lm {
                     out.stop = LmStop::ResidualsZero;
                     return out;
                 }
-                let ftol_ok =
-                    actred.abs() <= cfg.ftol && prered <= cfg.ftol && 0.5 * ratio <= 1.0;
+                let ftol_ok = actred.abs() <= cfg.ftol && prered <= cfg.ftol && 0.5 * ratio <= 1.0;
                 let xtol_ok = delta <= cfg.xtol * xnorm;
                 if ftol_ok || xtol_ok {
                     out.stop = LmStop::Converged {
@@ -796,7 +801,8 @@ mod tests {
     fn lmpar_case(j: [f64; 12], r: [f64; 4], diag: [f64; 3]) -> (f64, Vec<f64>) {
         let (m, n) = (4, 3);
         let mut a = j.to_vec();
-        let (mut ipvt, mut rdiag, mut acnorm, mut wa) = (vec![0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let (mut ipvt, mut rdiag, mut acnorm, mut wa) =
+            (vec![0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         qrfac(m, n, &mut a, &mut ipvt, &mut rdiag, &mut acnorm, &mut wa);
         let mut b = r.to_vec();
         let mut qtb = vec![0.0; n];
@@ -828,32 +834,44 @@ mod tests {
         (a - b).abs() <= tol * a.abs().max(b.abs()).max(1e-300) || (a - b).abs() <= 1e-14
     }
 
+    /// Jacobian (column-major 4 × 3), residuals, diag, λ and step.
+    type LmparCase = ([f64; 12], [f64; 4], [f64; 3], f64, [f64; 3]);
+
     #[test]
+    #[allow(clippy::excessive_precision)]
     fn lmpar_matches_minpack_cases() {
-        let cases: [([f64; 12], [f64; 4], [f64; 3], f64, [f64; 3]); 4] = [
+        let cases: [LmparCase; 4] = [
             (
-                [33., -40., 44., -43., -37., -1., -40., 48., 43., -11., -40., 43.],
+                [
+                    33., -40., 44., -43., -37., -1., -40., 48., 43., -11., -40., 43.,
+                ],
                 [7., -1., 0., -1.],
                 [18.2, 18.2, 3.2],
                 34.628643558156341,
                 [0.017591648698939, -0.020395135814051, 0.059285196018896],
             ),
             (
-                [-7., 28., -40., 29., 7., -49., -39., 43., -25., -47., -11., 34.],
+                [
+                    -7., 28., -40., 29., 7., -49., -39., 43., -25., -47., -11., 34.,
+                ],
                 [-7., -8., -8., -10.],
                 [10.2, 13.2, 1.2],
                 0.0,
                 [-0.048474221517806, -0.007207732068190, 0.083138659283539],
             ),
             (
-                [8., -42., -34., -31., -30., -15., -36., -1., 27., 22., 44., 6.],
+                [
+                    8., -42., -34., -31., -30., -15., -36., -1., 27., 22., 44., 6.,
+                ],
                 [1., -5., 2., 7.],
                 [4.2, 8.2, 11.2],
                 0.017646940861467262,
                 [-0.008462374169585, 0.033658082419054, 0.037230479167632],
             ),
             (
-                [14., -12., 20., -11., 19., 38., -4., -11., -14., 12., -20., 11.],
+                [
+                    14., -12., 20., -11., 19., 38., -4., -11., -14., 12., -20., 11.,
+                ],
                 [-5., 3., -2., 7.],
                 [6.2, 1.2, 0.2],
                 0.0,
@@ -873,7 +891,8 @@ mod tests {
     fn qrfac_matches_minpack_case() {
         // Column-major 4 × 3 from the crate's `test_pivoted_qr`.
         let mut a = vec![2.0, 0.0, 0.0, 1.0, 1.0, 10.0, 4.0, 0.0, 4.0, -1.0, 0.5, 0.0];
-        let (mut ipvt, mut rdiag, mut acnorm, mut wa) = (vec![0; 3], vec![0.0; 3], vec![0.0; 3], vec![0.0; 3]);
+        let (mut ipvt, mut rdiag, mut acnorm, mut wa) =
+            (vec![0; 3], vec![0.0; 3], vec![0.0; 3], vec![0.0; 3]);
         qrfac(4, 3, &mut a, &mut ipvt, &mut rdiag, &mut acnorm, &mut wa);
         assert_eq!(ipvt, [1, 2, 0]);
         let acn = [2.23606797749979, 10.816653826391969, 4.153311931459037];

@@ -166,7 +166,10 @@ fn external_jacobian<M: Model + ?Sized>(
                 if eval_weighted(model, setup.weights, &s.p, &mut s.r).is_err() {
                     return Err(JacError::NonFinite);
                 }
-                s.p_r = Some(s.p.clone());
+                match &mut s.p_r {
+                    Some(v) => v.copy_from_slice(&s.p),
+                    None => s.p_r = Some(s.p.clone()),
+                }
             }
             let rel = if central {
                 f64::EPSILON.cbrt()
@@ -447,11 +450,12 @@ fn fit_from<M: Model + ?Sized>(
 
     let termination = match outcome.stop {
         LmStop::User => {
-            return Err(problem.failure.take().unwrap_or_else(|| {
-                FitError::NumericalBreakdown {
+            return Err(problem
+                .failure
+                .take()
+                .unwrap_or_else(|| FitError::NumericalBreakdown {
                     message: "model evaluation failed".into(),
-                }
-            }));
+                }));
         }
         LmStop::Numerical(what) => {
             if let Some(f) = problem.failure.take() {
