@@ -172,8 +172,52 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
+/// Four dot products `v·a`, `v·b`, `v·c`, `v·d` in one pass, each summed
+/// left to right (so each equals [`dot`] bit for bit; the four independent
+/// sums only hide each other's latency).
+#[inline]
+fn dot4(v: &[f64], a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> [f64; 4] {
+    let n = v.len();
+    let (a, b, c, d) = (&a[..n], &b[..n], &c[..n], &d[..n]);
+    let mut s = [0.0f64; 4];
+    for i in 0..n {
+        let vi = v[i];
+        s[0] += a[i] * vi;
+        s[1] += b[i] * vi;
+        s[2] += c[i] * vi;
+        s[3] += d[i] * vi;
+    }
+    s
+}
+
+/// [`enorm`] of four vectors of equal length in one pass (each bit for bit
+/// [`enorm`]'s result).
+fn enorm4(a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> [f64; 4] {
+    let n = a.len();
+    let (b, c, d) = (&b[..n], &c[..n], &d[..n]);
+    let mut s = [0.0f64; 4];
+    for i in 0..n {
+        s[0] += a[i] * a[i];
+        s[1] += b[i] * b[i];
+        s[2] += c[i] * c[i];
+        s[3] += d[i] * d[i];
+    }
+    let mut out = [0.0; 4];
+    for (k, v) in [a, b, c, d].into_iter().enumerate() {
+        out[k] = if s[k].is_finite() && s[k] >= 1e-280 {
+            s[k].sqrt()
+        } else {
+            enorm(v)
+        };
+    }
+    out
+}
+
 /// MINPACK `qrfac` with pivoting: Householder QR with column pivoting of the
-/// column-major `m × n` matrix `a` (`m ≥ n`), `A P = Q R`.
+/// column-major `m × n` matrix `a` (`m ≥ n`), `A P = Q R`; and, as MINPACK
+/// `lmder` does right after `qrfac`, `b ← Qᵀ b` (here inside the same loop,
+/// with the same operations: the reflection `j` is applied to `b` as to a
+/// column of `a`).
 ///
 /// On return the strict upper triangle of `a` holds R's off-diagonal part,
 /// the lower trapezoid the Householder vectors `v_j` (scaled so that
@@ -182,20 +226,33 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// `a`, and `ipvt[j]` the column of `A` in column `j` of `A P`. Column norms
 /// are downdated after each reflection and recomputed when cancellation has
 /// cost them half their digits (the test of MINPACK `qrfac`; LAPACK Working
-/// Note 176 analyses it). `wa`: scratch of length `n`. (Moré 1978, §3;
-/// MINPACK `qrfac`.)
+/// Note 176 analyses it). The dot products of one reflection with the columns
+/// (and `b`) are taken four at a time ([`dot4`]), each still summed in
+/// MINPACK's order. `wa`: scratch of length `n`; `temp`: of length `n + 1`.
+/// (Moré 1978, §3; MINPACK `qrfac`, `lmder`.)
 #[allow(clippy::too_many_arguments)]
 fn qrfac(
     m: usize,
     n: usize,
     a: &mut [f64],
+    b: &mut [f64],
     ipvt: &mut [usize],
     rdiag: &mut [f64],
     acnorm: &mut [f64],
     wa: &mut [f64],
+    temp: &mut [f64],
 ) {
+    // The column norms, four columns per pass.
+    let mut j = 0;
+    while j < n {
+        let col = |k: usize| &a[k.min(n - 1) * m..(k.min(n - 1) + 1) * m];
+        let norms = enorm4(col(j), col(j + 1), col(j + 2), col(j + 3));
+        for (k, &v) in norms.iter().enumerate().take(n - j) {
+            acnorm[j + k] = v;
+        }
+        j += 4;
+    }
     for j in 0..n {
-        acnorm[j] = enorm(&a[j * m..(j + 1) * m]);
         rdiag[j] = acnorm[j];
         wa[j] = rdiag[j];
         ipvt[j] = j;
@@ -231,13 +288,35 @@ fn qrfac(
             *v /= ajnorm;
         }
         vj[0] += 1.0;
+        let vj: &[f64] = vj;
         let vjj = vj[0];
+        // Its dot products with the remaining columns and with b (index
+        // `nk`), four at a time.
+        let nk = n - j - 1;
+        {
+            let src = |k: usize| {
+                let k = k.min(nk);
+                if k < nk {
+                    &tail[k * m + j..(k + 1) * m]
+                } else {
+                    &b[j..]
+                }
+            };
+            let mut k = 0;
+            while k <= nk {
+                let d = dot4(vj, src(k), src(k + 1), src(k + 2), src(k + 3));
+                for (t, &dk) in d.iter().enumerate().take(nk + 1 - k) {
+                    temp[k + t] = -(dk / vjj);
+                }
+                k += 4;
+            }
+        }
         // Apply it to the remaining columns and update their norms.
         for k in j + 1..n {
             let ak = &mut tail[(k - j - 1) * m + j..(k - j) * m];
-            let temp = -(dot(ak, vj) / vjj);
+            let t = temp[k - j - 1];
             for (c, &w) in ak.iter_mut().zip(vj.iter()) {
-                *c += temp * w;
+                *c += t * w;
             }
             if rdiag[k] == 0.0 {
                 continue;
@@ -249,6 +328,11 @@ fn qrfac(
                 rdiag[k] = enorm(&ak[1..]);
                 wa[k] = rdiag[k];
             }
+        }
+        // And to b.
+        let t = temp[nk];
+        for (c, &w) in b[j..].iter_mut().zip(vj.iter()) {
+            *c += t * w;
         }
         rdiag[j] = -ajnorm;
     }
@@ -500,6 +584,8 @@ pub(crate) struct Lm {
     /// The step from lmpar.
     step: Vec<f64>,
     wa3: Vec<f64>,
+    /// qrfac's reflection coefficients (`n + 1`).
+    temp: Vec<f64>,
     par_work: LmparWork,
 }
 
@@ -521,6 +607,7 @@ impl Lm {
             acnorm: v(n),
             step: v(n),
             wa3: v(n),
+            temp: v(n + 1),
             par_work: LmparWork {
                 wa1: v(n),
                 wa2: v(n),
@@ -601,27 +688,21 @@ impl Lm {
                 out.stop = LmStop::User;
                 return out;
             }
+            // The pivoted QR of J and Qᵀr (first n components into qtf);
+            // R's diagonal into fjac.
+            self.ftrial.copy_from_slice(&self.fvec);
             qrfac(
                 m,
                 n,
                 &mut self.fjac,
+                &mut self.ftrial,
                 &mut self.ipvt,
                 &mut self.rdiag,
                 &mut self.acnorm,
                 &mut self.par_work.wa1,
+                &mut self.temp,
             );
-            // Qᵀr, first n components; R's diagonal into fjac.
-            self.ftrial.copy_from_slice(&self.fvec);
-            for j in 0..n {
-                let col = &self.fjac[j * m + j..(j + 1) * m];
-                if col[0] != 0.0 {
-                    let temp = -dot(&self.ftrial[j..], col) / col[0];
-                    for (f, &c) in self.ftrial[j..].iter_mut().zip(col) {
-                        *f += temp * c;
-                    }
-                }
-                self.qtf[j] = self.ftrial[j];
-            }
+            self.qtf.copy_from_slice(&self.ftrial[..n]);
             for j in 0..n {
                 self.fjac[j + j * m] = self.rdiag[j];
             }
@@ -803,19 +884,20 @@ mod tests {
         let mut a = j.to_vec();
         let (mut ipvt, mut rdiag, mut acnorm, mut wa) =
             (vec![0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        qrfac(m, n, &mut a, &mut ipvt, &mut rdiag, &mut acnorm, &mut wa);
         let mut b = r.to_vec();
-        let mut qtb = vec![0.0; n];
-        for jj in 0..n {
-            let col = a[jj * m + jj..(jj + 1) * m].to_vec();
-            if col[0] != 0.0 {
-                let temp = -dot(&b[jj..], &col) / col[0];
-                for (f, &c) in b[jj..].iter_mut().zip(&col) {
-                    *f += temp * c;
-                }
-            }
-            qtb[jj] = b[jj];
-        }
+        let mut temp = vec![0.0; n + 1];
+        qrfac(
+            m,
+            n,
+            &mut a,
+            &mut b,
+            &mut ipvt,
+            &mut rdiag,
+            &mut acnorm,
+            &mut wa,
+            &mut temp,
+        );
+        let qtb = b[..n].to_vec();
         for jj in 0..n {
             a[jj + jj * m] = rdiag[jj];
         }
@@ -893,7 +975,18 @@ mod tests {
         let mut a = vec![2.0, 0.0, 0.0, 1.0, 1.0, 10.0, 4.0, 0.0, 4.0, -1.0, 0.5, 0.0];
         let (mut ipvt, mut rdiag, mut acnorm, mut wa) =
             (vec![0; 3], vec![0.0; 3], vec![0.0; 3], vec![0.0; 3]);
-        qrfac(4, 3, &mut a, &mut ipvt, &mut rdiag, &mut acnorm, &mut wa);
+        let (mut b, mut temp) = (vec![0.0; 4], vec![0.0; 4]);
+        qrfac(
+            4,
+            3,
+            &mut a,
+            &mut b,
+            &mut ipvt,
+            &mut rdiag,
+            &mut acnorm,
+            &mut wa,
+            &mut temp,
+        );
         assert_eq!(ipvt, [1, 2, 0]);
         let acn = [2.23606797749979, 10.816653826391969, 4.153311931459037];
         let rd = [-10.816653826391967, 4.1368161505254095, 1.0778765953488594];
