@@ -1,7 +1,7 @@
 //! specula-fit vs `scipy.optimize.least_squares(method='lm')`.
 //!
 //! Fits a fixed set of curves (the 18 NIST StRD problems from both starts)
-//! with specula-fit, timing each (median of `SAMPLES` batches), writes the
+//! with specula-fit, timing each (median and fastest of 15 batches), writes the
 //! identical data, starts and tolerances as JSON to a temp dir, runs
 //! `python3 benches/scipy_lm.py <json>` (same MINPACK algorithm, same
 //! Jacobian scaling, same analytic Jacobians), and prints per problem:
@@ -18,8 +18,13 @@
 //! Rust side and the same derivatives written in NumPy, with the angle arrays
 //! computed once, on the SciPy side.
 //!
+//! For the BRDF curves it also times the model alone (the same number of residual and
+//! Jacobian evaluations) and prints the difference, the fitter's own share.
+//!
 //! Run: `cargo bench -p specula-fit --bench vs_scipy` (append `-- BRDF` to run only the
-//! problems whose name contains `BRDF`).
+//! problems whose name contains `BRDF`). Environment: `VS_SCIPY_SAMPLES=n` times `n`
+//! batches instead of 15 (on a loaded machine the fastest of many batches is the
+//! steadier figure); `VS_SCIPY_RUST_ONLY=1` skips the SciPy side.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -31,7 +36,8 @@ use common::nist;
 use serde_json::{Value, json};
 use specula_fit::{FitOptions, Model, Parameter, fit};
 
-const SAMPLES: usize = 15;
+/// Default number of timed batches per fit (`VS_SCIPY_SAMPLES` overrides it).
+const DEFAULT_SAMPLES: usize = 15;
 const MIN_BATCH_SECONDS: f64 = 0.01;
 const MAX_EVALS_PER_PARAM: usize = 1000;
 
@@ -402,6 +408,15 @@ impl Model for CaseModel<'_> {
     }
 }
 
+/// Timed batches per fit: `VS_SCIPY_SAMPLES`, else [`DEFAULT_SAMPLES`].
+fn samples_n() -> usize {
+    std::env::var("VS_SCIPY_SAMPLES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or(DEFAULT_SAMPLES)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -415,6 +430,9 @@ struct RustResult {
     best_seconds: f64,
     sse: Option<f64>,
     nfev: usize,
+    /// BRDF curves: (fastest batch of the model's evaluations alone, residual
+    /// evaluations, Jacobian evaluations).
+    model_seconds: Option<(f64, usize, usize)>,
 }
 
 fn run_rust(case: &Case, opts: &FitOptions) -> Vec<RustResult> {
@@ -432,15 +450,39 @@ fn run_rust(case: &Case, opts: &FitOptions) -> Vec<RustResult> {
             let mut res = once();
             let t1 = t0.elapsed().as_secs_f64();
             let inner = ((MIN_BATCH_SECONDS / t1.max(1e-9)) as usize).max(1);
-            let mut samples = Vec::with_capacity(SAMPLES);
-            for _ in 0..SAMPLES {
+            // The BRDF curves: also the model's share of the fit, i.e. the same number
+            // of residual and Jacobian evaluations (the iteration's, plus the final
+            // Jacobian for the covariance) at the start point, timed in a batch right
+            // after each batch of fits (so both see the same load).
+            let counts = match (&res, case.curve) {
+                (Ok(r), Some(_)) => Some((r.n_evals, r.n_iterations + 1)),
+                _ => None,
+            };
+            let (m, n) = (model.n_points(), model.n_params());
+            let (mut out, mut jac) = (vec![0.0; m], vec![0.0; m * n]);
+            let mut samples = Vec::with_capacity(samples_n());
+            let mut model_best = f64::INFINITY;
+            for _ in 0..samples_n() {
                 let t0 = Instant::now();
                 for _ in 0..inner {
                     res = std::hint::black_box(once());
                 }
                 samples.push(t0.elapsed().as_secs_f64() / inner as f64);
+                if let Some((ne, nj)) = counts {
+                    let t0 = Instant::now();
+                    for _ in 0..inner {
+                        for _ in 0..ne {
+                            model.residuals(std::hint::black_box(start), &mut out);
+                        }
+                        for _ in 0..nj {
+                            model.jacobian(std::hint::black_box(start), &mut jac);
+                        }
+                    }
+                    model_best = model_best.min(t0.elapsed().as_secs_f64() / inner as f64);
+                }
             }
             let best_seconds = samples.iter().copied().fold(f64::INFINITY, f64::min);
+            let model_seconds = counts.map(|(ne, nj)| (model_best, ne, nj));
             RustResult {
                 name: case.name.clone(),
                 start: label.clone(),
@@ -448,6 +490,7 @@ fn run_rust(case: &Case, opts: &FitOptions) -> Vec<RustResult> {
                 best_seconds,
                 sse: res.as_ref().ok().map(|r| r.sse),
                 nfev: res.as_ref().map_or(0, |r| r.n_evals),
+                model_seconds,
             }
         })
         .collect()
@@ -503,19 +546,26 @@ fn main() {
         "settings": {
             "ftol": opts.ftol, "xtol": opts.xtol, "gtol": opts.gtol,
             "max_evals_per_param": MAX_EVALS_PER_PARAM,
-            "samples": SAMPLES, "min_batch_seconds": MIN_BATCH_SECONDS,
+            "samples": samples_n(), "min_batch_seconds": MIN_BATCH_SECONDS,
         },
         "cases": cases.iter().map(|c| json!({
             "name": c.name, "model": c.model, "x": c.x, "y": c.y,
             "starts": c.starts,
         })).collect::<Vec<_>>(),
     });
-    let scipy = run_scipy(&spec);
+    let scipy = if std::env::var_os("VS_SCIPY_RUST_ONLY").is_some() {
+        Err("VS_SCIPY_RUST_ONLY is set".to_string())
+    } else {
+        run_scipy(&spec)
+    };
     let py_results: Vec<Value> = match &scipy {
         Ok(v) => v["results"].as_array().cloned().unwrap_or_default(),
         Err(e) => {
             println!("scipy comparison skipped: {e}");
-            println!("(install scipy with `pip install scipy numpy` to compare)\n");
+            if std::env::var_os("VS_SCIPY_RUST_ONLY").is_none() {
+                println!("(install scipy with `pip install scipy numpy` to compare)");
+            }
+            println!();
             Vec::new()
         }
     };
@@ -525,8 +575,9 @@ fn main() {
             v["scipy"].as_str().unwrap_or("?")
         );
         println!(
-            "same data, starts, analytic Jacobians, x_scale='jac', ftol=xtol=gtol={:.2e}; median (and fastest) of {SAMPLES} batches\n",
-            opts.ftol
+            "same data, starts, analytic Jacobians, x_scale='jac', ftol=xtol=gtol={:.2e}; median (and fastest) of {} batches\n",
+            opts.ftol,
+            samples_n()
         );
     }
     println!(
@@ -586,6 +637,25 @@ fn main() {
         );
         if r.sse.is_none() {
             println!("          (specula-fit did not converge)");
+        }
+    }
+    let split: Vec<&RustResult> = rust.iter().filter(|r| r.model_seconds.is_some()).collect();
+    if !split.is_empty() {
+        println!(
+            "\nwhere specula's time goes (fastest batches; the model alone = the same evaluations at the start):"
+        );
+        for r in split {
+            let Some((t, ne, nj)) = r.model_seconds else {
+                continue;
+            };
+            println!(
+                "{:<14} {:<7} fit {}  model alone {} ({ne} residual + {nj} Jacobian evaluations)  fitter {}",
+                r.name,
+                r.start,
+                fmt_time(r.best_seconds),
+                fmt_time(t),
+                fmt_time(r.best_seconds - t)
+            );
         }
     }
     if count > 0 {
