@@ -13,9 +13,11 @@
 //! termination tests (`info` 1–8) are MINPACK's. The arithmetic follows the
 //! MINPACK code operation for operation (and the `levenberg-marquardt` crate
 //! 0.14, itself a MINPACK port, including its extra checks for non-finite
-//! quantities), so the iterates are the crate's bit for bit except where
-//! [`enorm`]'s fast path rounds differently (vectors with components below
-//! `√dwarf`); `tests/cross_check.rs` compares the two on all NIST problems.
+//! quantities), in MINPACK's summation order, so the iterates are mostly the
+//! crate's bit for bit: `tests/cross_check.rs` compares the two on all 36 NIST
+//! fits (34 bit-identical; MGH17 agrees to 1e-13 in the sum of squares).
+//! [`enorm`]'s fast path can round differently from MINPACK's `enorm` only
+//! for vectors with components beyond `√dwarf` or `√giant / n`.
 //!
 //! Storage is column-major (`a[i + j·m]`, as in Fortran); every buffer is
 //! allocated once, in [`Lm::new`], for an `m × n` problem, and nothing is
