@@ -1,7 +1,7 @@
 //! specula-fit vs `scipy.optimize.least_squares(method='lm')`.
 //!
 //! Fits a fixed set of curves (the 18 NIST StRD problems from both starts)
-//! with specula-fit, timing each (median of `SAMPLES` batches), writes the
+//! with specula-fit, timing each (median and fastest of 15 batches), writes the
 //! identical data, starts and tolerances as JSON to a temp dir, runs
 //! `python3 benches/scipy_lm.py <json>` (same MINPACK algorithm, same
 //! Jacobian scaling, same analytic Jacobians), and prints per problem:
@@ -18,8 +18,13 @@
 //! Rust side and the same derivatives written in NumPy, with the angle arrays
 //! computed once, on the SciPy side.
 //!
+//! For the BRDF curves it also times the model alone (the same number of residual and
+//! Jacobian evaluations) and prints the difference, the fitter's own share.
+//!
 //! Run: `cargo bench -p specula-fit --bench vs_scipy` (append `-- BRDF` to run only the
-//! problems whose name contains `BRDF`).
+//! problems whose name contains `BRDF`). Environment: `VS_SCIPY_SAMPLES=n` times `n`
+//! batches instead of 15 (on a loaded machine the fastest of many batches is the
+//! steadier figure); `VS_SCIPY_RUST_ONLY=1` skips the SciPy side.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -31,7 +36,8 @@ use common::nist;
 use serde_json::{Value, json};
 use specula_fit::{FitOptions, Model, Parameter, fit};
 
-const SAMPLES: usize = 15;
+/// Default number of timed batches per fit (`VS_SCIPY_SAMPLES` overrides it).
+const DEFAULT_SAMPLES: usize = 15;
 const MIN_BATCH_SECONDS: f64 = 0.01;
 const MAX_EVALS_PER_PARAM: usize = 1000;
 
@@ -402,6 +408,15 @@ impl Model for CaseModel<'_> {
     }
 }
 
+/// Timed batches per fit: `VS_SCIPY_SAMPLES`, else [`DEFAULT_SAMPLES`].
+fn samples_n() -> usize {
+    std::env::var("VS_SCIPY_SAMPLES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or(DEFAULT_SAMPLES)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -411,8 +426,13 @@ struct RustResult {
     name: String,
     start: String,
     seconds: f64,
+    /// The fastest batch (less sensitive to other processes' load).
+    best_seconds: f64,
     sse: Option<f64>,
     nfev: usize,
+    /// BRDF curves: (fastest batch of the model's evaluations alone, residual
+    /// evaluations, Jacobian evaluations).
+    model_seconds: Option<(f64, usize, usize)>,
 }
 
 fn run_rust(case: &Case, opts: &FitOptions) -> Vec<RustResult> {
@@ -430,20 +450,47 @@ fn run_rust(case: &Case, opts: &FitOptions) -> Vec<RustResult> {
             let mut res = once();
             let t1 = t0.elapsed().as_secs_f64();
             let inner = ((MIN_BATCH_SECONDS / t1.max(1e-9)) as usize).max(1);
-            let mut samples = Vec::with_capacity(SAMPLES);
-            for _ in 0..SAMPLES {
+            // The BRDF curves: also the model's share of the fit, i.e. the same number
+            // of residual and Jacobian evaluations (the iteration's, plus the final
+            // Jacobian for the covariance) at the start point, timed in a batch right
+            // after each batch of fits (so both see the same load).
+            let counts = match (&res, case.curve) {
+                (Ok(r), Some(_)) => Some((r.n_evals, r.n_iterations + 1)),
+                _ => None,
+            };
+            let (m, n) = (model.n_points(), model.n_params());
+            let (mut out, mut jac) = (vec![0.0; m], vec![0.0; m * n]);
+            let mut samples = Vec::with_capacity(samples_n());
+            let mut model_best = f64::INFINITY;
+            for _ in 0..samples_n() {
                 let t0 = Instant::now();
                 for _ in 0..inner {
                     res = std::hint::black_box(once());
                 }
                 samples.push(t0.elapsed().as_secs_f64() / inner as f64);
+                if let Some((ne, nj)) = counts {
+                    let t0 = Instant::now();
+                    for _ in 0..inner {
+                        for _ in 0..ne {
+                            model.residuals(std::hint::black_box(start), &mut out);
+                        }
+                        for _ in 0..nj {
+                            model.jacobian(std::hint::black_box(start), &mut jac);
+                        }
+                    }
+                    model_best = model_best.min(t0.elapsed().as_secs_f64() / inner as f64);
+                }
             }
+            let best_seconds = samples.iter().copied().fold(f64::INFINITY, f64::min);
+            let model_seconds = counts.map(|(ne, nj)| (model_best, ne, nj));
             RustResult {
                 name: case.name.clone(),
                 start: label.clone(),
                 seconds: median(samples),
+                best_seconds,
                 sse: res.as_ref().ok().map(|r| r.sse),
                 nfev: res.as_ref().map_or(0, |r| r.n_evals),
+                model_seconds,
             }
         })
         .collect()
@@ -499,49 +546,75 @@ fn main() {
         "settings": {
             "ftol": opts.ftol, "xtol": opts.xtol, "gtol": opts.gtol,
             "max_evals_per_param": MAX_EVALS_PER_PARAM,
-            "samples": SAMPLES, "min_batch_seconds": MIN_BATCH_SECONDS,
+            "samples": samples_n(), "min_batch_seconds": MIN_BATCH_SECONDS,
         },
         "cases": cases.iter().map(|c| json!({
             "name": c.name, "model": c.model, "x": c.x, "y": c.y,
             "starts": c.starts,
         })).collect::<Vec<_>>(),
     });
-    let scipy = run_scipy(&spec);
+    let scipy = if std::env::var_os("VS_SCIPY_RUST_ONLY").is_some() {
+        Err("VS_SCIPY_RUST_ONLY is set".to_string())
+    } else {
+        run_scipy(&spec)
+    };
     let py_results: Vec<Value> = match &scipy {
         Ok(v) => v["results"].as_array().cloned().unwrap_or_default(),
         Err(e) => {
             println!("scipy comparison skipped: {e}");
-            println!("(install scipy with `pip install scipy numpy` to compare)\n");
+            if std::env::var_os("VS_SCIPY_RUST_ONLY").is_none() {
+                println!("(install scipy with `pip install scipy numpy` to compare)");
+            }
+            println!();
             Vec::new()
         }
     };
     if let Ok(v) = &scipy {
         println!(
-            "specula-fit (levenberg-marquardt crate, MINPACK lmder port) vs scipy {} least_squares(method='lm')",
+            "specula-fit (own MINPACK lmder core) vs scipy {} least_squares(method='lm')",
             v["scipy"].as_str().unwrap_or("?")
         );
         println!(
-            "same data, starts, analytic Jacobians, x_scale='jac', ftol=xtol=gtol={:.2e}; median of {SAMPLES} batches\n",
-            opts.ftol
+            "same data, starts, analytic Jacobians, x_scale='jac', ftol=xtol=gtol={:.2e}; median (and fastest) of {} batches\n",
+            opts.ftol,
+            samples_n()
         );
     }
     println!(
-        "{:<14} {:<7} {:>11} {:>5} {:>11} {:>5} {:>8} {:>10}",
-        "problem", "start", "specula", "nfev", "scipy", "nfev", "ratio", "rel dSSE"
+        "{:<14} {:<7} {:>11} {:>5} {:>11} {:>5} {:>8} {:>10} {:>11} {:>11} {:>8}",
+        "problem",
+        "start",
+        "specula",
+        "nfev",
+        "scipy",
+        "nfev",
+        "ratio",
+        "rel dSSE",
+        "specula min",
+        "scipy min",
+        "ratio min"
     );
     let mut log_sum = 0.0;
+    let mut log_sum_best = 0.0;
     let mut count = 0usize;
     for r in &rust {
         let py = py_results
             .iter()
             .find(|p| p["name"] == r.name.as_str() && p["start"] == r.start.as_str());
-        let (py_t, py_n, py_sse) = match py {
-            Some(p) => (p["seconds"].as_f64(), p["nfev"].as_u64(), p["sse"].as_f64()),
-            None => (None, None, None),
+        let (py_t, py_best, py_n, py_sse) = match py {
+            Some(p) => (
+                p["seconds"].as_f64(),
+                p["best_seconds"].as_f64(),
+                p["nfev"].as_u64(),
+                p["sse"].as_f64(),
+            ),
+            None => (None, None, None, None),
         };
         let ratio = py_t.map(|t| t / r.seconds);
-        if let Some(q) = ratio {
+        let ratio_best = py_best.map(|t| t / r.best_seconds);
+        if let (Some(q), Some(qb)) = (ratio, ratio_best) {
             log_sum += q.ln();
+            log_sum_best += qb.ln();
             count += 1;
         }
         let dsse = match (r.sse, py_sse) {
@@ -549,7 +622,7 @@ fn main() {
             _ => format!("{:>10}", "-"),
         };
         println!(
-            "{:<14} {:<7} {} {:>5} {} {:>5} {:>8} {}",
+            "{:<14} {:<7} {} {:>5} {} {:>5} {:>8} {} {} {} {:>8}",
             r.name,
             r.start,
             fmt_time(r.seconds),
@@ -557,16 +630,39 @@ fn main() {
             py_t.map_or(format!("{:>11}", "-"), fmt_time),
             py_n.map_or("-".to_string(), |n| n.to_string()),
             ratio.map_or("-".to_string(), |q| format!("{q:.1}x")),
-            dsse
+            dsse,
+            fmt_time(r.best_seconds),
+            py_best.map_or(format!("{:>11}", "-"), fmt_time),
+            ratio_best.map_or("-".to_string(), |q| format!("{q:.1}x")),
         );
         if r.sse.is_none() {
             println!("          (specula-fit did not converge)");
         }
     }
+    let split: Vec<&RustResult> = rust.iter().filter(|r| r.model_seconds.is_some()).collect();
+    if !split.is_empty() {
+        println!(
+            "\nwhere specula's time goes (fastest batches; the model alone = the same evaluations at the start):"
+        );
+        for r in split {
+            let Some((t, ne, nj)) = r.model_seconds else {
+                continue;
+            };
+            println!(
+                "{:<14} {:<7} fit {}  model alone {} ({ne} residual + {nj} Jacobian evaluations)  fitter {}",
+                r.name,
+                r.start,
+                fmt_time(r.best_seconds),
+                fmt_time(t),
+                fmt_time(r.best_seconds - t)
+            );
+        }
+    }
     if count > 0 {
         println!(
-            "\ngeometric-mean speed ratio scipy/specula over {count} fits: {:.1}x",
-            (log_sum / count as f64).exp()
+            "\ngeometric-mean speed ratio scipy/specula over {count} fits: {:.1}x (fastest batches: {:.1}x)",
+            (log_sum / count as f64).exp(),
+            (log_sum_best / count as f64).exp()
         );
     }
 }
