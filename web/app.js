@@ -234,11 +234,31 @@
     redraw();
   }
 
+  // Opens a dataset the worker encoded, 100 000 rows per turn of the event loop so the
+  // page stays responsive while a large one (the demo: 2.9 M rows) is indexed.
+  // One at a time: the page's instance opens one dataset in chunks.
+  let opening = Promise.resolve();
   function addDataset(name, bytes) {
+    const run = opening.then(() => openInChunks(name, bytes));
+    opening = run.catch(() => {});
+    return run;
+  }
+  async function openInChunks(name, bytes) {
+    const total = explorer.open_begin(name, new Uint8Array(bytes));
+    let longest = 0;
+    for (let done = 0; done < total;) {
+      const t0 = performance.now();
+      done = explorer.open_step(100000);
+      longest = Math.max(longest, performance.now() - t0);
+      await new Promise((resolve) => { setTimeout(resolve, 0); });
+    }
     const t0 = performance.now();
-    const handle = explorer.open_encoded(name, new Uint8Array(bytes));
-    // The one main-thread step of opening (building the index in the page's instance).
-    document.body.dataset.openMs = (performance.now() - t0).toFixed(0);
+    const handle = explorer.open_finish();
+    const finish = performance.now() - t0;
+    // The longest main-thread steps of opening (the browser bench reports them).
+    document.body.dataset.openMs = Math.max(longest, finish).toFixed(0);
+    document.body.dataset.openStepMs = longest.toFixed(0);
+    document.body.dataset.openFinishMs = finish.toFixed(0);
     const summary = JSON.parse(explorer.summary(handle));
     sets.set(handle, summary);
     $('dataset').append(new Option(`${name} (${summary.points.toLocaleString()} points)`, handle));
@@ -271,7 +291,7 @@
       // Large files: the bar follows the parser through the file.
       const onProgress = bytes.byteLength >= 50e6 ? (done, total) => { progress.max = total; progress.value = done; } : undefined;
       const encoded = await w.call({ op: 'parse', name, bytes, options: readOptions() }, [bytes.buffer ?? bytes], onProgress);
-      const handle = addDataset(name, encoded);
+      const handle = await addDataset(name, encoded);
       say(sets.get(handle).warnings ? `${name}: ${sets.get(handle).warnings}` : `${name} opened.`, sets.get(handle).warnings ? 'warning' : 'info');
       showDataset(handle);
       return handle;
@@ -664,7 +684,7 @@
     try {
       await w.ready;
       const bytes = await w.call({ op: 'demo' });
-      const handle = addDataset('demo', bytes);
+      const handle = await addDataset('demo', bytes);
       if (state.dataset === null) showDataset(handle);
       if (!state.model) slidersFromData();
       setView(state.view);

@@ -20,7 +20,7 @@ await page.goto(url);
 await page.waitForFunction(() => document.body.dataset.ready, null, { timeout: 30000 });
 console.log(`explorer/first chart after load: ${Date.now() - t0} ms (generated and drawn in wasm: ${await page.evaluate(() => document.body.dataset.firstPaintMs)} ms)`);
 await page.waitForFunction(() => document.body.dataset.demo, null, { timeout: 120000 });
-console.log(`explorer/full demo ready after load: ${Date.now() - t0} ms; opening it in the page (main thread): ${await page.evaluate(() => document.body.dataset.openMs)} ms`);
+console.log(`explorer/full demo ready after load: ${Date.now() - t0} ms; the longest main-thread step of opening it: ${await page.evaluate(() => document.body.dataset.openMs)} ms (rows: ${await page.evaluate(() => document.body.dataset.openStepMs)} ms per step, index: ${await page.evaluate(() => document.body.dataset.openFinishMs)} ms)`);
 for (const view of ['curves', 'map', 'fit', 'polar']) {
   await page.click(`[data-view=${view}]`);
   const ms = [];

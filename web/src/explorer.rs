@@ -132,6 +132,8 @@ pub struct Explorer {
     sets: Vec<Entry>,
     next: u32,
     batch: Batch,
+    /// A dataset being opened a chunk at a time (`open_begin` … `open_finish`).
+    opening: Option<(String, crate::transfer::Decoder)>,
     hovers: Vec<Hover>,
     /// Backend pixels per CSS pixel of the last drawing.
     scale: f64,
@@ -616,6 +618,7 @@ impl Explorer {
             sets: Vec::new(),
             next: 0,
             batch: Batch::default(),
+            opening: None,
             hovers: Vec::new(),
             scale: 1.0,
         }
@@ -628,6 +631,45 @@ impl Explorer {
     pub fn open_encoded(&mut self, name: &str, bytes: &[u8]) -> Result<u32, JsError> {
         let (ds, warnings) = crate::transfer::decode(bytes).map_err(|e| JsError::new(&e))?;
         Ok(self.add(name, ds, warnings))
+    }
+
+    /// Starts opening a dataset encoded by the worker a chunk at a time (a large one would
+    /// hold the page's thread for most of a second at once): returns its number of rows.
+    /// Then call [`Explorer::open_step`] until it returns that number, and
+    /// [`Explorer::open_finish`].
+    ///
+    /// # Errors
+    /// Bytes that are not such an encoding.
+    pub fn open_begin(&mut self, name: &str, bytes: Vec<u8>) -> Result<usize, JsError> {
+        let d = crate::transfer::Decoder::new(bytes).map_err(|e| JsError::new(&e))?;
+        let n = d.len();
+        self.opening = Some((name.to_string(), d));
+        Ok(n)
+    }
+
+    /// Decodes up to `max_rows` more rows of the dataset being opened; rows done so far.
+    ///
+    /// # Errors
+    /// Nothing is being opened, or a row is out of range.
+    pub fn open_step(&mut self, max_rows: usize) -> Result<usize, JsError> {
+        let (_, d) = self
+            .opening
+            .as_mut()
+            .ok_or_else(|| JsError::new("no dataset is being opened"))?;
+        d.step(max_rows).map_err(|e| JsError::new(&e))
+    }
+
+    /// Finishes opening (builds the index); the new dataset's handle.
+    ///
+    /// # Errors
+    /// Nothing is being opened, or rows are left.
+    pub fn open_finish(&mut self) -> Result<u32, JsError> {
+        let (name, d) = self
+            .opening
+            .take()
+            .ok_or_else(|| JsError::new("no dataset is being opened"))?;
+        let (ds, warnings) = d.finish().map_err(|e| JsError::new(&e))?;
+        Ok(self.add(&name, ds, warnings))
     }
 
     /// Closes a dataset.

@@ -62,69 +62,147 @@ pub fn encode(ds: &Dataset, summary: &str) -> Vec<u8> {
     out
 }
 
+/// A decoding in progress: [`Decoder::step`] adds rows a chunk at a time, so that the
+/// page's thread can open a large dataset across several turns of its event loop.
+#[derive(Debug)]
+pub struct Decoder {
+    bytes: Vec<u8>,
+    n: usize,
+    sigma: bool,
+    /// Offsets of the columns in `bytes`: samples, analyzers, then the f64 columns.
+    samples_at: usize,
+    pols_at: usize,
+    f64_at: usize,
+    next: usize,
+    builder: DatasetBuilder,
+    summary: String,
+}
+
+impl Decoder {
+    /// Checks the header and lengths of what [`encode`] wrote and starts decoding.
+    ///
+    /// # Errors
+    /// A message if the bytes are not such an encoding (wrong magic, truncated).
+    pub fn new(bytes: Vec<u8>) -> Result<Decoder, String> {
+        let bad = |what: &str| format!("not an explorer dataset transfer: {what}");
+        let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| bad("magic"))?;
+        let (len, rest) = rest
+            .split_at_checked(4)
+            .ok_or_else(|| bad("truncated header"))?;
+        let len = u32::from_le_bytes([len[0], len[1], len[2], len[3]]) as usize;
+        let (h, rest) = rest
+            .split_at_checked(len)
+            .ok_or_else(|| bad("truncated header"))?;
+        let header: Header = serde_json::from_slice(h).map_err(|e| bad(&e.to_string()))?;
+        let n = header.n;
+        let cols = 6 + usize::from(header.sigma);
+        if rest.len() != n * (3 + 8 * cols) {
+            return Err(bad("wrong length"));
+        }
+        let samples_at = MAGIC.len() + 4 + len;
+        let mut builder = DatasetBuilder::with_capacity(n);
+        for s in header.samples {
+            builder.add_sample(s).map_err(|e| bad(&e))?;
+        }
+        Ok(Decoder {
+            bytes,
+            n,
+            sigma: header.sigma,
+            samples_at,
+            pols_at: samples_at + 2 * n,
+            f64_at: samples_at + 3 * n,
+            next: 0,
+            builder,
+            summary: header.summary,
+        })
+    }
+
+    /// Rows in the dataset.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether the dataset has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Rows decoded so far.
+    pub fn done(&self) -> usize {
+        self.next
+    }
+
+    fn f64_at(&self, col: usize, row: usize) -> f64 {
+        let at = self.f64_at + 8 * (col * self.n + row);
+        let b = &self.bytes[at..at + 8];
+        f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
+    }
+
+    /// Decodes up to `max_rows` more rows; the rows decoded so far.
+    ///
+    /// # Errors
+    /// A row out of range (the encoding was not made by [`encode`]).
+    pub fn step(&mut self, max_rows: usize) -> Result<usize, String> {
+        let end = self.next.saturating_add(max_rows).min(self.n);
+        for r in self.next..end {
+            let polarization = match self.bytes[self.pols_at + r] {
+                0 => Polarization::S,
+                1 => Polarization::P,
+                _ => Polarization::Unpolarized,
+            };
+            let sigma = if self.sigma {
+                Some(self.f64_at(6, r)).filter(|s| !s.is_nan())
+            } else {
+                None
+            };
+            let sa = self.samples_at + 2 * r;
+            let point = Point {
+                sample: u16::from_le_bytes([self.bytes[sa], self.bytes[sa + 1]]),
+                theta_i_deg: self.f64_at(0, r),
+                phi_i_deg: self.f64_at(1, r),
+                theta_r_deg: self.f64_at(2, r),
+                phi_r_deg: self.f64_at(3, r),
+                lambda_nm: self.f64_at(4, r),
+                polarization,
+                brdf: self.f64_at(5, r),
+                sigma,
+            };
+            self.builder.push(point).map_err(|e| {
+                format!(
+                    "not an explorer dataset transfer: row {}: {}",
+                    r + 1,
+                    e.message
+                )
+            })?;
+        }
+        self.next = end;
+        Ok(end)
+    }
+
+    /// The dataset (every row must have been decoded) and the warning summary.
+    ///
+    /// # Errors
+    /// When rows are left.
+    pub fn finish(self) -> Result<(Dataset, String), String> {
+        if self.next < self.n {
+            return Err(format!(
+                "the transfer is decoded up to row {} of {}",
+                self.next, self.n
+            ));
+        }
+        Ok((self.builder.finish(), self.summary))
+    }
+}
+
 /// Decodes what [`encode`] wrote: the dataset and the warning summary.
 ///
 /// # Errors
 /// A message if the bytes are not such an encoding (wrong magic, truncated, a point out
 /// of range).
 pub fn decode(bytes: &[u8]) -> Result<(Dataset, String), String> {
-    let bad = |what: &str| format!("not an explorer dataset transfer: {what}");
-    let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| bad("magic"))?;
-    let (len, rest) = rest
-        .split_at_checked(4)
-        .ok_or_else(|| bad("truncated header"))?;
-    let len = u32::from_le_bytes([len[0], len[1], len[2], len[3]]) as usize;
-    let (h, mut rest) = rest
-        .split_at_checked(len)
-        .ok_or_else(|| bad("truncated header"))?;
-    let header: Header = serde_json::from_slice(h).map_err(|e| bad(&e.to_string()))?;
-    let n = header.n;
-    let cols = 6 + usize::from(header.sigma);
-    if rest.len() != n * (3 + 8 * cols) {
-        return Err(bad("wrong length"));
-    }
-    let mut take = |k: usize| {
-        let (a, b) = rest.split_at(k);
-        rest = b;
-        a
-    };
-    let samples_col = take(2 * n);
-    let pols = take(n);
-    let f64s: Vec<&[u8]> = (0..cols).map(|_| take(8 * n)).collect();
-    let at = |c: usize, r: usize| {
-        let b = &f64s[c][8 * r..8 * r + 8];
-        f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
-    };
-    let mut builder = DatasetBuilder::with_capacity(n);
-    for s in header.samples {
-        builder.add_sample(s).map_err(|e| bad(&e))?;
-    }
-    for r in 0..n {
-        let polarization = match pols[r] {
-            0 => Polarization::S,
-            1 => Polarization::P,
-            _ => Polarization::Unpolarized,
-        };
-        let sigma = if header.sigma {
-            Some(at(6, r)).filter(|s| !s.is_nan())
-        } else {
-            None
-        };
-        builder
-            .push(Point {
-                sample: u16::from_le_bytes([samples_col[2 * r], samples_col[2 * r + 1]]),
-                theta_i_deg: at(0, r),
-                phi_i_deg: at(1, r),
-                theta_r_deg: at(2, r),
-                phi_r_deg: at(3, r),
-                lambda_nm: at(4, r),
-                polarization,
-                brdf: at(5, r),
-                sigma,
-            })
-            .map_err(|e| bad(&format!("row {}: {}", r + 1, e.message)))?;
-    }
-    Ok((builder.finish(), header.summary))
+    let mut d = Decoder::new(bytes.to_vec())?;
+    d.step(usize::MAX)?;
+    d.finish()
 }
 
 #[cfg(test)]
@@ -158,6 +236,22 @@ mod tests {
         let ds = b.finish();
         let (back, summary) = decode(&encode(&ds, "2 warnings")).unwrap();
         assert_eq!(summary, "2 warnings");
+        // The same, a row at a time.
+        let mut d = Decoder::new(encode(&ds, "")).unwrap();
+        assert_eq!(d.len(), 3);
+        assert!(
+            Decoder::new(encode(&ds, "")).unwrap().finish().is_err(),
+            "unfinished"
+        );
+        while d.done() < d.len() {
+            d.step(1).unwrap();
+        }
+        let (stepped, _) = d.finish().unwrap();
+        assert_eq!(
+            stepped.points().collect::<Vec<_>>(),
+            ds.points().collect::<Vec<_>>()
+        );
+        assert_eq!(stepped.curve_count(), ds.curve_count());
         assert_eq!(back.samples(), ds.samples());
         assert_eq!(
             back.points().collect::<Vec<_>>(),

@@ -316,11 +316,15 @@ impl PartialEq for Dataset {
     }
 }
 
-/// Builds a [`Dataset`] row by row; [`DatasetBuilder::finish`] builds the index.
+/// Builds a [`Dataset`] row by row. Each row joins its curve as it is pushed (so the work
+/// of indexing is spread over the pushes); [`DatasetBuilder::finish`] orders each curve and
+/// builds the lookup tables.
 #[derive(Debug, Clone, Default)]
 pub struct DatasetBuilder {
     ds: Dataset,
     ids: HashMap<String, SampleIdx>,
+    /// The curve of the last row pushed (consecutive rows are usually the same curve).
+    last: Option<(CurveKey, u32)>,
 }
 
 impl DatasetBuilder {
@@ -412,10 +416,12 @@ impl DatasetBuilder {
         d.pol.push(p.polarization);
         d.brdf.push(p.brdf);
         d.sigma.push(p.sigma.unwrap_or(f64::NAN));
+        let row = d.brdf.len() - 1;
+        self.last = Some(d.index_row(row, self.last));
     }
-    /// Builds the index and returns the dataset.
+    /// Orders each curve, builds the lookup tables and returns the dataset.
     pub fn finish(mut self) -> Dataset {
-        self.ds.build_index();
+        self.ds.finish_index();
         self.ds
     }
 }
@@ -438,38 +444,44 @@ impl Dataset {
         Ok(b.finish())
     }
 
-    fn build_index(&mut self) {
-        let mut idx = Index {
-            by_sample: vec![Vec::new(); self.samples.len()],
-            ..Index::default()
+    /// Puts `row` into its curve (creating the curve on its first row); `last` is the
+    /// previous row's curve, returned updated.
+    fn index_row(&mut self, row: usize, last: Option<(CurveKey, u32)>) -> (CurveKey, u32) {
+        let key = CurveKey {
+            sample: self.sample[row],
+            polarization: self.pol[row],
+            lambda_key: value_key(self.lambda[row]),
+            theta_i_key: value_key(self.theta_i[row]),
         };
-        let mut last: Option<(CurveKey, u32)> = None;
-        for row in 0..self.brdf.len() {
-            let key = CurveKey {
-                sample: self.sample[row],
-                polarization: self.pol[row],
-                lambda_key: value_key(self.lambda[row]),
-                theta_i_key: value_key(self.theta_i[row]),
-            };
-            let ci = match last {
-                Some((k, c)) if k == key => c,
-                _ => {
-                    let next = idx.curves.len() as u32;
-                    let c = *idx.by_key.entry(key).or_insert(next);
-                    if c == next {
-                        idx.curves.push(Curve {
-                            key: Some(key),
-                            lambda_nm: self.lambda[row],
-                            theta_i_deg: self.theta_i[row],
-                            rows: Vec::new(),
-                        });
-                    }
-                    last = Some((key, c));
-                    c
+        let idx = &mut self.index;
+        let ci = match last {
+            Some((k, c)) if k == key => c,
+            _ => {
+                let next = idx.curves.len() as u32;
+                let c = *idx.by_key.entry(key).or_insert(next);
+                if c == next {
+                    idx.curves.push(Curve {
+                        key: Some(key),
+                        lambda_nm: self.lambda[row],
+                        theta_i_deg: self.theta_i[row],
+                        rows: Vec::new(),
+                    });
                 }
-            };
-            idx.curves[ci as usize].rows.push(row as u32);
-        }
+                c
+            }
+        };
+        idx.curves[ci as usize].rows.push(row as u32);
+        (key, ci)
+    }
+
+    /// After every row is in its curve ([`Dataset::index_row`]): sorts each curve by θr,
+    /// φr, φi, finds the duplicate rows and builds the lookups by sample, analyzer, λ, θi.
+    fn finish_index(&mut self) {
+        let mut idx = std::mem::take(&mut self.index);
+        idx.by_sample = vec![Vec::new(); self.samples.len()];
+        idx.by_pol = Default::default();
+        idx.by_lambda.clear();
+        idx.by_theta_i.clear();
         let mut dups = Vec::new();
         for (ci, c) in idx.curves.iter_mut().enumerate() {
             let tr = &self.theta_r;
