@@ -142,6 +142,7 @@ pub fn test(root: &Path) -> Result {
     announce("setup", "install what is missing");
     let setup = tools::ensure_rust_components()
         .and_then(|()| tools::ensure_wasm_toolchain(root))
+        .and_then(|()| tools::ensure_wasm_pack())
         .and_then(|()| tools::ensure_browser())
         .and_then(|()| tools::ensure_npm_packages(root));
     if let Err(e) = setup {
@@ -214,14 +215,13 @@ pub fn test(root: &Path) -> Result {
     let (ok, counts) = run_counted(root, "cargo", &args, &[], parse_libtest);
     tally.record("test", ok, counts);
 
-    // Every crate's in-browser suite is its `tests/wasm.rs`.
+    // The fitter's in-browser suite, `crates/fit/tests/wasm.rs`, through
+    // cargo and wasm-bindgen-test-runner.
     let args = [
         "test",
         "--no-fail-fast",
         "--target",
         "wasm32-unknown-unknown",
-        "-p",
-        "specula-web",
         "-p",
         "specula-fit",
         "--test",
@@ -236,6 +236,20 @@ pub fn test(root: &Path) -> Result {
     );
     let (ok, counts) = run_counted(root, "cargo", &args, &wasm_test_env(), parse_libtest);
     tally.record("wasm", ok, counts);
+
+    // The web crate's suites, exactly as a user runs them: every test target
+    // of `web/` (its `tests/wasm.rs` runs in headless Chromium).
+    let args = [
+        "test",
+        "--headless",
+        "--chrome",
+        "--chromedriver",
+        tools::CHROMEDRIVER,
+        "web",
+    ];
+    announce("wasm-pack", &format!("wasm-pack {}", args.join(" ")));
+    let (ok, counts) = run_counted(root, "wasm-pack", &args, &wasm_test_env(), parse_libtest);
+    tally.record("wasm-pack", ok, counts);
 
     announce(
         "e2e",

@@ -78,6 +78,16 @@ pub fn ensure_wasm_toolchain(root: &Path) -> Result {
     Ok(())
 }
 
+/// `wasm-pack`, the tool users run the web crate's browser tests with
+/// (`wasm-pack test --headless --chrome web`); it finds the matching
+/// `wasm-bindgen` and Debian's ChromeDriver on PATH instead of downloading.
+pub fn ensure_wasm_pack() -> Result {
+    if output_of("wasm-pack", &["--version"]).is_some() {
+        return Ok(());
+    }
+    run("cargo", &["install", "wasm-pack"])
+}
+
 /// The version of a package as Cargo.lock records it.
 pub fn locked_version(root: &Path, package: &str) -> Result<String> {
     let lock_path = root.join("Cargo.lock");
