@@ -11,7 +11,8 @@
 //! [`ws`] (one task per connection), [`hub`] (event broadcast and resync),
 //! [`control`] (who controls), [`device`] (the instrument behind a mutex),
 //! [`instrument`] (the real driver and the in-process simulator),
-//! [`scan`] (state machine, run loop, files, export).
+//! [`scan`] (state machine, run loop, files, export), [`sim`] (the
+//! simulator's fault control, with `--simulate` only).
 //!
 //! Architecture invariant: the bridge is a thin shell. Physics lives in
 //! `specula-brdf`, wire messages in `specula-protocol`, file formats in
@@ -25,6 +26,7 @@ pub mod hub;
 pub mod instrument;
 pub mod scan;
 pub mod security;
+pub mod sim;
 pub mod site;
 pub mod ws;
 
@@ -47,12 +49,25 @@ pub struct AppState {
     pub control: control::Control,
     pub device: Arc<DeviceSlot>,
     pub engine: Arc<scan::Engine>,
+    /// The in-process simulator (`--simulate`), whose faults `/sim/fault`
+    /// sets; `None` with a real instrument.
+    pub sim: Option<specula_instrument::SimHandle>,
 }
 
 impl AppState {
     /// Loads the stored scans (marking open ones interrupted) and wraps the
     /// instrument, if any.
     pub fn new(config: Config, device: Option<Box<dyn Device>>) -> anyhow::Result<Arc<AppState>> {
+        AppState::with_sim(config, device, None)
+    }
+
+    /// As [`AppState::new`], with the simulator that `device` talks to (its
+    /// fault control is then served at `/sim/fault`).
+    pub fn with_sim(
+        config: Config,
+        device: Option<Box<dyn Device>>,
+        sim: Option<specula_instrument::SimHandle>,
+    ) -> anyhow::Result<Arc<AppState>> {
         let hub = hub::Hub::new(config.event_capacity);
         let device = DeviceSlot::new(device);
         let engine = scan::Engine::open(config.data_dir.clone(), hub.clone(), device.clone())
@@ -63,18 +78,23 @@ impl AppState {
             control: control::Control::default(),
             device,
             engine,
+            sim,
         }))
     }
 }
 
 /// The HTTP application: the page at `/`, its assets under `/web/`, the
-/// WebSocket at `/ws`, exports under `/scans/`; all behind the Host/Origin
-/// guard.
+/// WebSocket at `/ws`, exports under `/scans/`, and with the simulator its
+/// fault control at `/sim/fault`; all behind the Host/Origin guard.
 pub fn router(state: Arc<AppState>) -> Router {
     let guard = Arc::new(security::Guard::new(&state.config));
-    site::routes(&state.config.site)
+    let mut routes = site::routes(&state.config.site)
         .route("/ws", get(ws::handler))
-        .route("/scans/{id}/{file}", get(export))
+        .route("/scans/{id}/{file}", get(export));
+    if state.sim.is_some() {
+        routes = routes.route("/sim/fault", get(sim::get_fault).post(sim::set_fault));
+    }
+    routes
         .with_state(state)
         .layer(axum::middleware::from_fn_with_state(guard, security::guard))
         .layer(TraceLayer::new_for_http())
@@ -109,6 +129,17 @@ fn query_token(uri: &Uri) -> Option<&str> {
         .find_map(|kv| kv.strip_prefix("token="))
 }
 
+/// True when an HTTP request carries the start-up token, as `?token=` or
+/// `Authorization: Bearer`.
+pub(crate) fn has_token(state: &AppState, headers: &HeaderMap, uri: &Uri) -> bool {
+    let bearer = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "));
+    let given = query_token(uri).or(bearer).unwrap_or("");
+    security::token_matches(&state.config.token, given)
+}
+
 /// `GET /scans/<id>/export.csv` and `/export.json`: the scan's points in
 /// the explorer's formats. Needs the token (`?token=` or
 /// `Authorization: Bearer`) unless anonymous viewers are allowed.
@@ -118,19 +149,12 @@ async fn export(
     headers: HeaderMap,
     uri: Uri,
 ) -> Response {
-    if !state.config.allow_anonymous_viewers {
-        let bearer = headers
-            .get(header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
-        let given = query_token(&uri).or(bearer).unwrap_or("");
-        if !security::token_matches(&state.config.token, given) {
-            return (
-                StatusCode::UNAUTHORIZED,
-                "export needs ?token= from the bridge's start URL\n",
-            )
-                .into_response();
-        }
+    if !state.config.allow_anonymous_viewers && !has_token(&state, &headers, &uri) {
+        return (
+            StatusCode::UNAUTHORIZED,
+            "export needs ?token= from the bridge's start URL\n",
+        )
+            .into_response();
     }
     let (format, mime, ext) = match file.as_str() {
         "export.csv" => (

@@ -35,7 +35,8 @@ struct Args {
     #[arg(long, value_name = "DIR", default_value = "scans")]
     data_dir: PathBuf,
     /// Run the simulated instrument in-process on a pseudo-terminal (the
-    /// bridge still talks to it through the serial driver).
+    /// bridge still talks to it through the serial driver). Its faults are
+    /// set with `POST /sim/fault` (docs/protocol.md).
     #[arg(long, conflicts_with = "profile")]
     simulate: bool,
     /// The simulated sample: 1# … 4# (the paper's, roughest first).
@@ -70,6 +71,18 @@ struct Args {
     /// Use this token instead of a random one (tests, automation).
     #[arg(long, value_name = "TOKEN")]
     token: Option<String>,
+    /// How many events a slow client may fall behind before the bridge drops
+    /// the oldest for it and sends it a `resync` (the page then refetches
+    /// the points it missed).
+    #[arg(long, value_name = "EVENTS", default_value_t = 1024,
+          value_parser = clap::value_parser!(u32).range(1..=1_048_576))]
+    event_capacity: u32,
+    /// The kernel send buffer of each connection, in bytes (default: the
+    /// OS's, which grows to several MB). It bounds what a stalled client can
+    /// have queued; past that it falls behind the events and is resynced.
+    #[arg(long, value_name = "BYTES",
+          value_parser = clap::value_parser!(u32).range(4096..=67_108_864))]
+    send_buffer: Option<u32>,
 }
 
 #[tokio::main]
@@ -88,13 +101,14 @@ async fn main() -> anyhow::Result<()> {
     config.allow_origins = args.allow_origin.clone();
     config.allow_hosts = args.allow_host.clone();
     config.allow_anonymous_viewers = args.allow_anonymous_viewers;
+    config.event_capacity = args.event_capacity as usize;
     if let Some(t) = &args.token {
         if t.len() < 16 {
             anyhow::bail!("--token: use at least 16 characters");
         }
         config.token = t.clone();
     }
-    let mut _sim = None;
+    let mut sim = None;
     let device: Option<Box<dyn Device>> = if args.simulate {
         let sample = parse_sample(&args.sim_sample).ok_or_else(|| {
             anyhow::anyhow!("--sim-sample {}: use 1#, 2#, 3# or 4#", args.sim_sample)
@@ -107,8 +121,8 @@ async fn main() -> anyhow::Result<()> {
         } else {
             SimConfig::default()
         };
-        let (sim, dev) = simulate(SimConfig { sample, ..base }.fast(args.sim_fast)).await?;
-        _sim = Some(sim);
+        let (handle, dev) = simulate(SimConfig { sample, ..base }.fast(args.sim_fast)).await?;
+        sim = Some(handle);
         Some(Box::new(dev))
     } else if let Some(path) = &args.profile {
         let text = std::fs::read_to_string(path)
@@ -128,13 +142,12 @@ async fn main() -> anyhow::Result<()> {
         tracing::warn!("no --profile and no --simulate: serving the page and stored scans only");
         None
     };
-    let listener = tokio::net::TcpListener::bind(SocketAddr::new(args.listen, args.port))
-        .await
+    let listener = listen(SocketAddr::new(args.listen, args.port), args.send_buffer)
         .map_err(|e| anyhow::anyhow!("cannot listen on {}:{}: {e}", args.listen, args.port))?;
     let addr = listener.local_addr()?;
     config.listen = addr;
     let token = config.token.clone();
-    let state = AppState::new(config, device)?;
+    let state = AppState::with_sim(config, device, sim)?;
     // The start line goes to stdout, where `cargo xtask` looks for the URL.
     println!(
         "Specula bridge listening on {}",
@@ -146,6 +159,24 @@ async fn main() -> anyhow::Result<()> {
         .with_graceful_shutdown(shutdown_signal())
         .await?;
     Ok(())
+}
+
+/// The listening socket; with `send_buffer`, every connection accepted on it
+/// inherits that kernel send buffer (instead of the OS's autotuned one).
+fn listen(addr: SocketAddr, send_buffer: Option<u32>) -> std::io::Result<tokio::net::TcpListener> {
+    let socket = if addr.is_ipv4() {
+        tokio::net::TcpSocket::new_v4()?
+    } else {
+        tokio::net::TcpSocket::new_v6()?
+    };
+    // As TcpListener::bind does: a restarted bridge gets its port back at once.
+    #[cfg(unix)]
+    socket.set_reuseaddr(true)?;
+    if let Some(bytes) = send_buffer {
+        socket.set_send_buffer_size(bytes)?;
+    }
+    socket.bind(addr)?;
+    socket.listen(1024)
 }
 
 /// Ctrl-C or SIGTERM.

@@ -28,6 +28,11 @@ async fn fault_mid_scan(fault: Fault, expect_in_reason: &[&str]) {
         "{fault:?}: reason {reason:?} should name the fault ({expect_in_reason:?})"
     );
     assert!(paused.done < total, "{paused:?}");
+    assert_eq!(
+        b.state.device.cached_status().error.as_deref(),
+        Some(reason.as_str()),
+        "the instrument's status carries the fault"
+    );
     b.sim.clear_fault();
     // Resume reconnects; replies a stalled device still owes may make the
     // first attempt fail (a clear device error, the scan stays paused): the
@@ -54,6 +59,13 @@ async fn fault_mid_scan(fault: Fault, expect_in_reason: &[&str]) {
     let (finished, after) = c.until_state(ScanState::Finished).await;
     events.extend(after);
     assert_eq!(finished.done, total);
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(e, Event::Status { status } if status.error.is_none())),
+        "a status without the fault once the instrument answers again"
+    );
+    assert_eq!(b.state.device.cached_status().error, None);
     let received = points_of(&events);
     assert_exact_seqs(&received, total);
     let file = file_points(&b.data.path().join("scans").join(&id));

@@ -423,6 +423,7 @@ impl Engine {
             };
             if let Err(e) = result {
                 let reason = format!("resume failed: reconnect: {e}");
+                self.device_error(Some(reason.clone()));
                 let summary = {
                     let mut inner = lock(&self.inner);
                     if let Some(a) = inner.active.as_mut() {
@@ -445,6 +446,10 @@ impl Engine {
                     self.hub.send(Event::Scan { scan: s });
                 }
                 return Err(perr(ErrorCode::Device, reason));
+            }
+            if reconnect {
+                // The instrument answers again: its fault is over.
+                self.device_error(None);
             }
         }
         let (job, dir, run) = {
@@ -502,6 +507,13 @@ impl Engine {
         self.finish(&job, end).await;
     }
 
+    /// Records (or clears) a device fault in the status viewers see, and
+    /// tells them.
+    fn device_error(&self, error: Option<String>) {
+        let status = self.device.update_status(|s| s.error = error);
+        self.hub.send(Event::Status { status });
+    }
+
     async fn finish(&self, job: &Job, end: End) {
         let (state, reason, reconnect) = match end {
             End::Finished => (ScanState::Finished, None, false),
@@ -509,6 +521,11 @@ impl Engine {
             End::Aborted(r) => (ScanState::Aborted, Some(r), false),
             End::Failed(r) => (ScanState::Failed, Some(r), false),
         };
+        if reconnect {
+            // A device fault: the instrument's status says so too (the
+            // closing status event below carries it).
+            self.device.update_status(|s| s.error.clone_from(&reason));
+        }
         let (dir, run) = {
             let mut inner = lock(&self.inner);
             if state == ScanState::Paused {

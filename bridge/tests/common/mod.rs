@@ -74,13 +74,15 @@ impl Drop for Bridge {
     }
 }
 
-pub async fn start(opts: Options) -> Bridge {
+/// The exact simulator with `sample` on the stage, `fast` times faster, and
+/// the real driver opened on its pty with [`fast_profile`].
+pub async fn simulated_instrument(sample: Sample, fast: f64) -> (SimHandle, InstrumentDevice) {
     let sim = spawn_simulator(
         SimConfig {
-            sample: opts.sample,
+            sample,
             ..SimConfig::exact()
         }
-        .fast(opts.fast),
+        .fast(fast),
     )
     .await
     .unwrap();
@@ -93,6 +95,11 @@ pub async fn start(opts: Options) -> Bridge {
     )
     .await
     .unwrap();
+    (sim, dev)
+}
+
+pub async fn start(opts: Options) -> Bridge {
+    let (sim, dev) = simulated_instrument(opts.sample, opts.fast).await;
     let data = tempfile::tempdir().unwrap();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
