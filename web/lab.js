@@ -252,6 +252,9 @@
     ui.progress = h('progress', { id: 'lab-progress', max: '1', value: '0', 'aria-label': 'scan progress' });
     ui.progressText = h('output', { id: 'lab-progress-text', class: 'lab-progress-text' });
     ui.scanMsg = h('p', { id: 'lab-scan-msg', class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+    // Why the bridge stopped the scan (a device fault, a failed resume), by
+    // the buttons that resume or abort it.
+    ui.scanFault = h('p', { id: 'lab-scan-fault', class: 'lab-msg lab-msg-error', role: 'alert', hidden: true });
     ui.start = h('button', { type: 'button', id: 'lab-start', dataset: { needs: 'control' }, onclick: startScan }, 'Start scan');
     ui.pause = h('button', { type: 'button', id: 'lab-pause', dataset: { needs: 'control' }, onclick: () => scanCommand('pause_scan', {}) }, 'Pause');
     ui.resume = h('button', { type: 'button', id: 'lab-resume', dataset: { needs: 'control' }, onclick: resumeShown }, 'Resume');
@@ -328,7 +331,7 @@
           ui.scanTitle, ui.scanState,
           h('div', { class: 'lab-progress' }, ui.progress, ui.progressText),
           h('div', { class: 'lab-row' }, ui.start, ui.pause, ui.resume, ui.abort),
-          ui.scanMsg),
+          ui.scanFault, ui.scanMsg),
         h('section', { class: 'lab-card lab-wide', 'aria-labelledby': 'lab-h-plots' },
           h('h3', { id: 'lab-h-plots' }, 'Live plots'),
           h('div', { class: 'lab-row' },
@@ -364,6 +367,7 @@
     pinned: false, // the user chose the shown scan from the list
     progress: null, // {scan_id, done, total, eta_s}
     view: 'curves',
+    resyncs: 0, // resync events received (the bridge dropped events for this page)
   };
 
   function token() {
@@ -591,6 +595,8 @@
         break;
       }
       case 'resync':
+        // Events were dropped for this page: refetch what it misses.
+        state.resyncs += 1;
         if (state.shown && state.shown.id === msg.scan_id) fill(state.shown);
         break;
       default:
@@ -997,7 +1003,9 @@
     while (s.pts[s.contig] !== undefined) s.contig += 1;
     s.lambdas.add(p.lambda_nm);
     s.thetaIs.add(p.theta_i_deg);
-    s.last = p;
+    // The newest measured point (the chart's "latest" λ and θi), not the
+    // last one fetched: a refill after a resync or a reload adds older ones.
+    if (!s.last || p.seq > s.last.seq) s.last = p;
     if (live && s.contig <= s.max) fill(s); // a hole before this point: fetch it
     if (live) { renderScan(); scheduleDraw(); }
   }
@@ -1009,6 +1017,7 @@
     if (!s) {
       ui.scanTitle.textContent = 'No scan yet. Fill in a plan and start one.';
       ui.scanState.textContent = '';
+      ui.scanFault.hidden = true;
       ui.progress.value = 0;
       ui.progressText.textContent = '';
       updateControls();
@@ -1018,8 +1027,19 @@
     ui.scanTitle.textContent = `${sum.name || 'scan'} — ${sum.sample || ''} (${s.id})`;
     const st = sum.state || 'unknown';
     ui.scanState.dataset.state = st;
-    ui.scanState.textContent = `State: ${st}${sum.reason ? ` — ${sum.reason}` : ''}`;
-    ui.scanState.className = 'lab-scan-state' + (sum.reason && st !== 'finished' ? ' lab-msg-error' : '');
+    // A reason that is not a person's pause or abort is a problem the bridge
+    // met (a device fault, a failed resume, a disk error): it goes by the
+    // scan's buttons, as an alert.
+    const byClient = /^(paused|aborted) by client \d+$/.test(sum.reason || '');
+    const problem = sum.reason && !byClient && st !== 'finished' && st !== 'running' ? sum.reason : '';
+    ui.scanState.textContent = `State: ${st}${sum.reason && !problem ? ` — ${sum.reason}` : ''}`;
+    ui.scanState.className = 'lab-scan-state';
+    if (problem && problem !== s.problem && /lab-msg-ok/.test(ui.scanMsg.className)) {
+      say(ui.scanMsg, ''); // "Scan … started." is no longer the news
+    }
+    s.problem = problem;
+    ui.scanFault.hidden = !problem;
+    ui.scanFault.textContent = problem ? `Scan ${st}: ${problem}` : '';
     const total = sum.total || (state.progress && state.progress.scan_id === s.id ? state.progress.total : 0) || 0;
     const done = Math.max(s.have, sum.done || 0);
     ui.progress.max = Math.max(1, total);
@@ -1267,6 +1287,7 @@
         clientId: state.clientId,
         role: state.role,
         controller: state.controller,
+        resyncs: state.resyncs,
         shown: state.shown && {
           id: state.shown.id,
           state: state.shown.summary && state.shown.summary.state,

@@ -4,7 +4,7 @@
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { execFileSync, spawn } from 'node:child_process';
-import { existsSync, mkdtempSync, rmSync, writeFileSync } from 'node:fs';
+import { existsSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { createInterface } from 'node:readline';
@@ -70,14 +70,14 @@ async function ensureControl(page) {
   await page.waitForSelector('#lab-role[data-role="controller"]');
 }
 
-// A small in-plane plan: λ 1550 nm, θi 30°, θr min..max in `step`° steps, s
-// then p (the analyzer is the slow loop, so it changes once).
-async function fillSmallPlan(page, { name, min, max, step = 2, integration = 10 }) {
+// A small in-plane plan: λ 1550 nm (or `lambdas`), θi 30°, θr min..max in
+// `step`° steps, s then p (the analyzer is the slow loop, so it changes once).
+async function fillSmallPlan(page, { name, min, max, step = 2, integration = 10, lambdas = [1550] }) {
   await page.selectOption('#lab-preset', 'quick');
   await page.click('#lab-apply-preset');
   await page.fill('#lab-plan-name', name);
   await page.fill('#lab-plan-sample', '3#');
-  await page.fill('#lab-plan-lambda', '1550');
+  await page.fill('#lab-plan-lambda', lambdas.join(', '));
   await page.fill('#lab-plan-theta-i', '30');
   await page.fill('#lab-plan-tr-min', String(min));
   await page.fill('#lab-plan-tr-max', String(max));
@@ -86,7 +86,7 @@ async function fillSmallPlan(page, { name, min, max, step = 2, integration = 10 
   await page.fill('#lab-plan-tr-half', '0');
   await page.fill('#lab-plan-order', 'polarization, theta_i, phi_i, theta_r, wavelength');
   await page.fill('#lab-plan-integration', String(integration));
-  const n = (Math.floor((max - min) / step) + 1) * 2;
+  const n = (Math.floor((max - min) / step) + 1) * 2 * lambdas.length;
   // The page's own count, then the bridge's estimate with this instrument.
   await page.waitForFunction((n) => {
     const e = document.getElementById('lab-estimate');
@@ -377,10 +377,72 @@ function stop(child) {
   });
 }
 
-test('the bridge killed and restarted mid-scan: the page reconnects, resumes and completes', { skip: !existsSync(bridgeBinary) && `no bridge binary at ${bridgeBinary}` }, async () => {
+const noBridge = !existsSync(bridgeBinary) && `no bridge binary at ${bridgeBinary}`;
+const ownToken = 'lab-e2e-token-0123456789abcdef';
+
+// The arguments of a simulating bridge of the test's own, storing in `data`.
+function ownArgs(data, extra = []) {
+  return ['--root', repoRoot, '--simulate', '--listen', '127.0.0.1', '--data-dir', data, '--token', ownToken, ...extra];
+}
+
+// Runs `body({url, data})` against a bridge of its own (simulator options in
+// `extra`), then stops it and removes its data.
+async function withOwnBridge(extra, body) {
   const data = mkdtempSync(join(tmpdir(), 'specula-lab-e2e-'));
-  const token = 'lab-e2e-token-0123456789abcdef';
-  const common = ['--root', repoRoot, '--simulate', '--sim-fast', '2', '--listen', '127.0.0.1', '--data-dir', data, '--token', token];
+  const bridge = await startBridge([...ownArgs(data, extra), '--port', '0']);
+  try {
+    await body({ url: bridge.url, data });
+  } finally {
+    await stop(bridge.child);
+    rmSync(data, { recursive: true, force: true });
+  }
+}
+
+// Sets the simulator's fault (`ERROR -240`, `NONE`, …) over the bridge's
+// `POST /sim/fault`; resolves with the fault then in force.
+async function simFault(url, fault) {
+  const res = await fetch(new URL('sim/fault', url), {
+    method: 'POST',
+    headers: { Authorization: `Bearer ${ownToken}` },
+    body: fault,
+  });
+  const text = await res.text();
+  assert.equal(res.status, 200, `POST /sim/fault ${fault}: ${text}`);
+  return text.trim();
+}
+
+// The points the bridge stored for a scan (its events.jsonl), in file order.
+function storedPoints(data, scanId) {
+  return readFileSync(join(data, scanId, 'events.jsonl'), 'utf8')
+    .split('\n').filter(Boolean).map((line) => JSON.parse(line));
+}
+
+// The page holds exactly the stored points: each seq once, none missing, the
+// same values; and the chart draws those at its wavelength (the last point's).
+// Returns how many there are.
+async function assertSameAsStored(page, data) {
+  const shown = (await snapshot(page)).shown;
+  const stored = storedPoints(data, shown.id);
+  const n = stored.length;
+  assert.deepEqual(stored.map((p) => p.seq), [...Array(n).keys()], 'the file has seq 0..n-1, each once');
+  assert.equal(shown.have, n, 'the page has as many points as the file');
+  assert.deepEqual(shown.seqs, [...Array(n).keys()], 'the page has seq 0..n-1, each once');
+  for (const p of stored) assert.equal(shown.brdf[p.seq], p.brdf, `point ${p.seq}: the page's BRDF is the stored one`);
+  const lambda = stored[n - 1].lambda_nm;
+  // Log axes: a zero BRDF (θr = −θi, where the detector shadows the beam) is
+  // not drawn.
+  const drawn = stored.filter((p) => p.lambda_nm === lambda && p.brdf > 0).length;
+  await page.waitForFunction((d) => document.getElementById('lab-chart').dataset.points === String(d), drawn, { timeout: 15000 })
+    .catch(() => {});
+  assert.equal(await page.getAttribute('#lab-chart', 'data-points'), String(drawn),
+    `the chart draws the ${drawn} points at ${lambda} nm: ${await page.textContent('#lab-chart-caption')}`);
+  assert.match(await page.textContent('#lab-chart-caption'), new RegExp(`^${drawn} of ${n} points drawn: .* λ = ${lambda} nm`));
+  return n;
+}
+
+test('the bridge killed and restarted mid-scan: the page reconnects, resumes and completes', { skip: noBridge }, async () => {
+  const data = mkdtempSync(join(tmpdir(), 'specula-lab-e2e-'));
+  const common = ownArgs(data, ['--sim-fast', '2']);
   let bridge = await startBridge([...common, '--port', '0']);
   const port = new URL(bridge.url).port;
   try {
@@ -416,4 +478,138 @@ test('the bridge killed and restarted mid-scan: the page reconnects, resumes and
     await stop(bridge.child);
     rmSync(data, { recursive: true, force: true });
   }
+});
+
+test('a device fault mid-scan pauses it with the fault by the scan controls; cleared, Resume completes with every point once', { skip: noBridge }, async () => {
+  await withOwnBridge(['--sim-fast', '2', '--sim-exact'], async ({ url, data }) => {
+    const { context, page, errors } = await openLab(url);
+    await ensureControl(page);
+    const total = await fillSmallPlan(page, { name: 'lab e2e fault', min: 0, max: 60, step: 2 });
+    await startScan(page, 'lab e2e fault');
+    await waitForPoints(page, 5, 30000);
+
+    assert.equal(await simFault(url, 'ERROR -240'), 'ERROR -240');
+    await waitForState(page, 'paused', 30000);
+    const paused = (await snapshot(page)).shown;
+    assert.ok(paused.have < total, `paused before the end (${paused.have} of ${total})`);
+    // In the scan card, by its buttons: the device, the operation and the
+    // device's error, and the point that was being measured (the first one
+    // not stored: nothing is lost).
+    const fault = page.locator('section[aria-labelledby="lab-h-scan"] #lab-scan-fault');
+    await fault.waitFor({ state: 'visible', timeout: 5000 });
+    const text = await fault.textContent();
+    const m = text.match(/^Scan paused: device fault at point (\d+): (goniometer|detector|wavelength|analyzer|shutter): [a-z_]+: device error -240: Hardware error; fix it and resume$/);
+    assert.ok(m, text);
+    assert.equal(Number(m[1]), paused.have, 'the fault was at the first point not stored');
+    assert.match(await fault.getAttribute('class'), /lab-msg-error/);
+    assert.equal(await fault.getAttribute('role'), 'alert');
+    assert.equal(await page.textContent('#lab-scan-state'), 'State: paused', 'the reason is said once, by the buttons');
+    // The instrument's status says it too.
+    await page.waitForSelector('#lab-device-error', { state: 'visible', timeout: 5000 });
+    assert.equal(await page.textContent('#lab-device-error'), `Device error: ${text.replace(/^Scan paused: /, '')}`);
+    assert.equal(await page.isEnabled('#lab-resume'), true);
+    assert.equal(await page.isDisabled('#lab-pause'), true);
+    await page.waitForTimeout(1000);
+    assert.equal((await snapshot(page)).shown.have, paused.have, 'no points while paused');
+    await page.locator('#lab-resume').scrollIntoViewIfNeeded();
+    await page.screenshot({ path: screenshotPath('lab-device-fault-paused'), fullPage: true });
+
+    // Resume while the instrument still fails: refused, said by the Resume
+    // button, and the scan stays paused.
+    await page.click('#lab-resume');
+    await page.waitForFunction(() => /resume failed/.test(document.getElementById('lab-scan-msg').textContent), null, { timeout: 30000 });
+    assert.match(await page.textContent('#lab-scan-msg'), /^Instrument error: resume failed: reconnect: /);
+    assert.match(await page.getAttribute('#lab-scan-msg', 'class'), /lab-msg-error/);
+    assert.equal((await snapshot(page)).shown.state, 'paused');
+    assert.equal((await snapshot(page)).shown.have, paused.have);
+
+    // The fault cleared, Resume completes the scan.
+    assert.equal(await simFault(url, 'NONE'), 'NONE');
+    await page.click('#lab-resume');
+    await waitForState(page, 'running', 30000);
+    assert.equal(await fault.isHidden(), true, 'the fault message goes once the scan runs again');
+    await page.waitForSelector('#lab-device-error', { state: 'hidden', timeout: 5000 });
+    await waitForState(page, 'finished', 120000);
+    assertComplete((await snapshot(page)).shown, total);
+    assert.equal(await assertSameAsStored(page, data), total);
+    await page.screenshot({ path: screenshotPath('lab-device-fault-resumed'), fullPage: true });
+    assert.deepEqual(realErrors(errors), []);
+    await context.close();
+  });
+});
+
+test('a device fault on a jog shows by the jog control and in the instrument status; cleared, the jog works', { skip: noBridge }, async () => {
+  await withOwnBridge(['--sim-fast', '20', '--sim-exact'], async ({ url }) => {
+    const { context, page, errors } = await openLab(url);
+    await ensureControl(page);
+    await page.waitForFunction(() => /\[/.test(document.getElementById('lab-lim-theta_r').textContent));
+    const before = await page.textContent('#lab-pos-theta_r');
+    await page.fill('#lab-jog-step', '5');
+
+    assert.equal(await simFault(url, 'ERROR -240'), 'ERROR -240');
+    await page.click('[data-jog="theta_r+"]');
+    await page.waitForFunction(() => /error/.test(document.getElementById('lab-msg-theta_r').textContent), null, { timeout: 15000 });
+    assert.equal(await page.textContent('#lab-msg-theta_r'), 'Instrument error: move: goniometer: move: device error -240: Hardware error');
+    assert.match(await page.getAttribute('#lab-msg-theta_r', 'class'), /lab-msg-error/);
+    for (const other of ['theta_i', 'phi_i', 'phi_r']) {
+      assert.equal(await page.textContent(`#lab-msg-${other}`), '', `nothing by the ${other} controls`);
+    }
+    await page.waitForSelector('#lab-device-error', { state: 'visible', timeout: 5000 });
+    assert.equal(await page.textContent('#lab-device-error'), 'Device error: move: goniometer: move: device error -240: Hardware error');
+    assert.equal(await page.textContent('#lab-pos-theta_r'), before, 'the axis did not move');
+    await page.locator('#lab-msg-theta_r').scrollIntoViewIfNeeded();
+    await page.screenshot({ path: screenshotPath('lab-device-fault-jog'), fullPage: true });
+
+    assert.equal(await simFault(url, 'NONE'), 'NONE');
+    await page.click('[data-jog="theta_r+"]');
+    await page.waitForFunction(() => document.getElementById('lab-msg-theta_r').textContent === 'done', null, { timeout: 15000 });
+    await page.waitForSelector('#lab-device-error', { state: 'hidden', timeout: 5000 });
+    await page.waitForFunction((before) => document.getElementById('lab-pos-theta_r').textContent !== before, before);
+    assert.deepEqual(realErrors(errors), []);
+    await context.close();
+  });
+});
+
+test('a page that falls behind the events to the end of a scan is resynced to exactly the stored points', { skip: noBridge }, async (t) => {
+  // Two events buffered per client and a small kernel send buffer: a page
+  // that stops reading soon makes the bridge drop events for it. Held until
+  // the scan is over, the page gets no point after its gap, only the resync:
+  // that alone must bring it every point it missed.
+  await withOwnBridge(['--sim-fast', '1000', '--sim-exact', '--event-capacity', '2', '--send-buffer', '8192'], async ({ url, data }) => {
+    const { context, page, errors } = await openLab(url);
+    await ensureControl(page);
+    const total = await fillSmallPlan(page, { name: 'lab e2e resync', min: -80, max: 80, step: 0.125, integration: 1 });
+    assert.equal(total, 2562);
+    const id = await startScan(page, 'lab e2e resync');
+    await waitForPoints(page, 20, 30000);
+    const stored = () => storedPoints(data, id).length;
+    const finished = () => JSON.parse(readFileSync(join(data, id, 'run.json'), 'utf8')).state === 'finished';
+    // Hold the page's main thread (its WebSocket is then not read): first
+    // for 3 s, to learn how fast the scan runs meanwhile, then for as long as
+    // the rest of it takes at that rate (again if that was not enough).
+    const hold = (ms) => page.evaluate((ms) => {
+      const end = performance.now() + ms;
+      while (performance.now() < end) { /* busy: no event is handled */ }
+    }, ms);
+    const n0 = stored();
+    const t0 = Date.now();
+    await hold(3000);
+    const perS = Math.max(1, (stored() - n0) / ((Date.now() - t0) / 1000));
+    let held = 3000;
+    for (let round = 0; round < 3 && !finished(); round++) {
+      const ms = Math.min(60000, Math.ceil(((total - stored()) / perS) * 1200) + 2000);
+      await hold(ms);
+      held += ms;
+      t.diagnostic(`held the page ${ms} ms (the scan stores ${perS.toFixed(0)} points/s); ${stored()} of ${total} stored`);
+    }
+    assert.ok(finished(), `the scan finished while the page was held (${held} ms)`);
+    await waitForState(page, 'finished', 30000);
+    await page.waitForFunction((n) => window.speculaLab.snapshot().shown.have >= n, total, { timeout: 30000 }).catch(() => {});
+    assert.ok((await snapshot(page)).resyncs > 0, 'the bridge sent a resync');
+    assertComplete((await snapshot(page)).shown, total);
+    assert.equal(await assertSameAsStored(page, data), total);
+    await page.screenshot({ path: screenshotPath('lab-resynced'), fullPage: true });
+    assert.deepEqual(realErrors(errors), []);
+    await context.close();
+  });
 });
