@@ -47,7 +47,8 @@
         pending.delete(m.id);
         if (p) (m.ok ? p.resolve(m.result) : p.reject(new Error(m.error)));
       };
-      worker.onerror = (e) => reject(new Error(e.message));
+      // Firefox reports a worker script that cannot load with a plain Event (no message).
+      worker.onerror = (e) => reject(new Error(e.message || 'a worker could not start (its script did not load)'));
     });
     return {
       ready,

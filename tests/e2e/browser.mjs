@@ -2,11 +2,31 @@
 // playwright-core (never a downloaded browser), and the bridge URL that
 // `cargo xtask test` started.
 import { chromium } from 'playwright-core';
+import { execFileSync } from 'node:child_process';
 import { mkdirSync } from 'node:fs';
 import { join } from 'node:path';
 
 export const baseUrl = process.env.SPECULA_URL ?? 'http://127.0.0.1:8080/';
 export const outDir = process.env.SPECULA_E2E_OUT ?? new URL('../../target/e2e/', import.meta.url).pathname;
+// The `specula` command line, which the tests compare the page's fits with.
+export const cli =
+  process.env.SPECULA_CLI ??
+  join(process.env.CARGO_TARGET_DIR ?? new URL('../../target', import.meta.url).pathname, 'debug', 'specula');
+// Writes `csv`, the demo's 4# curves at 1550 nm and θi = 30° (`specula demo`), and
+// returns the SSE `specula fit --json` gives its s curve with the Beckmann model: what
+// the page's fit of the same file must show.
+export function nativeDemoFit(csv) {
+  execFileSync(cli, ['demo', '--out', csv, '--samples', '4#', '--wavelengths', '1550', '--theta-i', '30']);
+  const native = JSON.parse(execFileSync(cli, [
+    'fit', csv, '--sample', '4#', '--pol', 's', '--wavelength', '1550', '--theta-i', '30',
+    '--distribution', 'beckmann', '--json',
+  ]).toString());
+  return native.fits[0].report.sse;
+}
+// The single-file explorer: `cargo xtask test` writes one for the tests and names it in
+// SPECULA_SINGLE_FILE; run by hand, the one `cargo xtask dist` writes.
+export const singleFile =
+  process.env.SPECULA_SINGLE_FILE ?? new URL('../../dist/specula-explorer.html', import.meta.url).pathname;
 mkdirSync(outDir, { recursive: true });
 
 export function screenshotPath(name) {
@@ -42,20 +62,23 @@ export async function openPage(browser, options = {}) {
   return { context, page, errors };
 }
 
-// Counts canvas pixels by kind, inside the page.
+// Counts a canvas's pixels by kind. Runs inside the page: Playwright passes it by
+// source (canvasStats below), and the Firefox test sends the same source over WebDriver.
+export function countPixels(canvas) {
+  const { width, height } = canvas;
+  const data = canvas.getContext('2d').getImageData(0, 0, width, height).data;
+  let opaque = 0;
+  let nonWhite = 0;
+  const colours = new Set();
+  for (let i = 0; i < data.length; i += 4) {
+    if (data[i + 3] === 0) continue;
+    opaque += 1;
+    if (data[i] < 235 || data[i + 1] < 235 || data[i + 2] < 235) nonWhite += 1;
+    colours.add((data[i] << 16) | (data[i + 1] << 8) | data[i + 2]);
+  }
+  return { width, height, opaque, nonWhite, colours: colours.size };
+}
+
 export async function canvasStats(page, selector) {
-  return page.$eval(selector, (canvas) => {
-    const { width, height } = canvas;
-    const data = canvas.getContext('2d').getImageData(0, 0, width, height).data;
-    let opaque = 0;
-    let nonWhite = 0;
-    const colours = new Set();
-    for (let i = 0; i < data.length; i += 4) {
-      if (data[i + 3] === 0) continue;
-      opaque += 1;
-      if (data[i] < 235 || data[i + 1] < 235 || data[i + 2] < 235) nonWhite += 1;
-      colours.add((data[i] << 16) | (data[i + 1] << 8) | data[i + 2]);
-    }
-    return { width, height, opaque, nonWhite, colours: colours.size };
-  });
+  return page.$eval(selector, countPixels);
 }

@@ -5,13 +5,11 @@
 // restores the view.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { execFileSync } from 'node:child_process';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { baseUrl, launch, openPage, canvasStats, screenshotPath } from './browser.mjs';
+import { baseUrl, launch, nativeDemoFit, openPage, canvasStats, screenshotPath } from './browser.mjs';
 
-const cli = process.env.SPECULA_CLI ?? new URL('../../target/debug/specula', import.meta.url).pathname;
 const work = mkdtempSync(join(tmpdir(), 'specula-explorer-'));
 let browser;
 
@@ -78,12 +76,7 @@ test('the demo opens and every view draws', async () => {
 
 test('an uploaded CSV fits to the SSE of `specula fit --json`', async () => {
   const csv = join(work, 'demo-4.csv');
-  execFileSync(cli, ['demo', '--out', csv, '--samples', '4#', '--wavelengths', '1550', '--theta-i', '30']);
-  const native = JSON.parse(execFileSync(cli, [
-    'fit', csv, '--sample', '4#', '--pol', 's', '--wavelength', '1550', '--theta-i', '30',
-    '--distribution', 'beckmann', '--json',
-  ]).toString());
-  const want = native.fits[0].report.sse;
+  const want = nativeDemoFit(csv);
 
   const { context, page, errors } = await openExplorer();
   await upload(page, csv);

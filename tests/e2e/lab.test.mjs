@@ -8,7 +8,7 @@ import { existsSync, mkdtempSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { createInterface } from 'node:readline';
-import { baseUrl, launch, openPage, canvasStats, screenshotPath } from './browser.mjs';
+import { baseUrl, cli, launch, openPage, canvasStats, screenshotPath } from './browser.mjs';
 
 const repoRoot = new URL('../../', import.meta.url).pathname;
 const bridgeBinary = process.env.SPECULA_BRIDGE ??
@@ -193,7 +193,6 @@ test('a small scan from the page: estimate, the plot grows, pause and resume, co
     assert.ok(m, caption);
     const file = join(mkdtempSync(join(tmpdir(), 'specula-lab-fit-')), 'scan.csv');
     writeFileSync(file, await csv.text());
-    const cli = process.env.SPECULA_CLI ?? join(repoRoot, 'target/debug/specula');
     const native = JSON.parse(execFileSync(cli, [
       'fit', file, '--sample', m[1], '--pol', m[2], '--wavelength', m[3], '--theta-i', m[4],
       '--distribution', m[5], '--json',

@@ -10,7 +10,7 @@ import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { existsSync, statSync } from 'node:fs';
 import { pathToFileURL } from 'node:url';
-import { baseUrl, launch, openPage, canvasStats, screenshotPath } from './browser.mjs';
+import { baseUrl, launch, openPage, canvasStats, screenshotPath, singleFile } from './browser.mjs';
 
 let browser;
 before(async () => {
@@ -92,8 +92,6 @@ test('after one visit the page reloads and works with the network gone', async (
   await context.close();
 });
 
-const singleFile =
-  process.env.SPECULA_SINGLE_FILE ?? new URL('../../dist/specula-explorer.html', import.meta.url).pathname;
 const skipSingle =
   !process.env.SPECULA_SINGLE_FILE && !existsSync(singleFile)
     ? `${singleFile} is absent: run \`cargo xtask dist\` first`

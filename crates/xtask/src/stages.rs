@@ -144,6 +144,7 @@ pub fn test(root: &Path) -> Result {
         .and_then(|()| tools::ensure_wasm_toolchain(root))
         .and_then(|()| tools::ensure_wasm_pack())
         .and_then(|()| tools::ensure_browser())
+        .and_then(|()| tools::ensure_firefox())
         .and_then(|()| tools::ensure_npm_packages(root));
     if let Err(e) = setup {
         eprintln!("xtask: setup: {e}");
@@ -508,7 +509,8 @@ impl Drop for Bridge {
 
 fn e2e(root: &Path) -> Result<(bool, Counts)> {
     web::build_pkg(root, web::Profile::Release)?;
-    // The single-file explorer, for the test that opens it from file://.
+    // The single-file explorer, for the tests that open it from file:// (in
+    // Chromium and in Firefox).
     let single = web::target_dir(root)
         .join("e2e-single")
         .join("specula-explorer.html");
@@ -537,6 +539,8 @@ fn e2e(root: &Path) -> Result<(bool, Counts)> {
     let envs = [
         ("SPECULA_URL", bridge.url.clone()),
         ("SPECULA_CHROMIUM", tools::CHROMIUM.to_string()),
+        ("SPECULA_FIREFOX", tools::FIREFOX.to_string()),
+        ("SPECULA_GECKODRIVER", tools::GECKODRIVER.to_string()),
         (
             "SPECULA_E2E_OUT",
             web::target_dir(root).join("e2e").display().to_string(),

@@ -7,10 +7,15 @@ use std::process::{Command, Stdio};
 
 const WASM_TARGET: &str = "wasm32-unknown-unknown";
 
-/// Paths of the Debian browser the tests drive. Nothing is ever downloaded by
-/// a test tool: Playwright and wasm-bindgen-test-runner both use these.
+/// Paths of the Debian browsers the tests drive. Nothing is ever downloaded by
+/// a test tool: Playwright and wasm-bindgen-test-runner both use Chromium,
+/// geckodriver the Firefox below.
 pub const CHROMIUM: &str = "/usr/bin/chromium";
 pub const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
+/// Debian's Firefox ESR, which the single-file explorer's Firefox test drives
+/// through geckodriver (found on PATH, installed by `cargo install`).
+pub const FIREFOX: &str = "/usr/bin/firefox-esr";
+pub const GECKODRIVER: &str = "geckodriver";
 
 /// Runs a command quietly and returns its stdout when it succeeds.
 fn output_of(program: &str, args: &[&str]) -> Option<String> {
@@ -120,21 +125,48 @@ pub fn ensure_browser() -> Result {
     if Path::new(CHROMIUM).exists() && Path::new(CHROMEDRIVER).exists() {
         return Ok(());
     }
+    apt_install(&["chromium", "chromium-driver"])
+}
+
+/// Debian's Firefox ESR (via apt-get) and geckodriver, the WebDriver server the
+/// Firefox test drives it through. Debian bookworm packages no geckodriver, so it
+/// comes from crates.io by `cargo install` (a build of several minutes, once); it
+/// drives the Debian binary, never a downloaded one.
+pub fn ensure_firefox() -> Result {
+    if !Path::new(FIREFOX).exists() {
+        apt_install(&["firefox-esr"])?;
+    }
+    if output_of(GECKODRIVER, &["--version"]).is_some() {
+        return Ok(());
+    }
+    // The versions its lock file names, when the registry has them all.
+    if let Err(e) = run("cargo", &["install", "geckodriver", "--locked"]) {
+        eprintln!("xtask: {e}; trying again without --locked");
+        run("cargo", &["install", "geckodriver"])?;
+    }
+    if output_of(GECKODRIVER, &["--version"]).is_none() {
+        return Err(
+            "geckodriver is installed but does not run from PATH (is ~/.cargo/bin on PATH?)"
+                .to_string(),
+        );
+    }
+    Ok(())
+}
+
+fn apt_install(packages: &[&str]) -> Result {
     run("apt-get", &["update"])?;
+    let mut args = vec!["install", "-y", "--no-install-recommends"];
+    args.extend(packages);
+    println!("xtask: installing: apt-get {}", args.join(" "));
     let status = Command::new("apt-get")
-        .args([
-            "install",
-            "-y",
-            "--no-install-recommends",
-            "chromium",
-            "chromium-driver",
-        ])
+        .args(&args)
         .env("DEBIAN_FRONTEND", "noninteractive")
         .status()
         .map_err(|e| format!("cannot run apt-get: {e}"))?;
     if !status.success() {
         return Err(format!(
-            "apt-get install chromium chromium-driver failed with {status}"
+            "apt-get install {} failed with {status}",
+            packages.join(" ")
         ));
     }
     Ok(())
