@@ -254,7 +254,8 @@ pub fn test(root: &Path) -> Result {
 
     announce(
         "e2e",
-        "Playwright (playwright-core, Debian Chromium) against a bridge",
+        "Playwright (playwright-core, Debian Chromium) against a bridge; the single \
+         file from file:// in Debian Firefox ESR through geckodriver",
     );
     match e2e(root) {
         Ok((ok, counts)) => tally.record("e2e", ok, counts),
