@@ -33,6 +33,10 @@
 //! The Jacobian is analytic ([`Differences::Analytic`], the default): one
 //! [`Model::eval_scan_with_gradient`] per curve gives ∂f/∂p for every parameter
 //! (ρd, ρs, m, ρs2, m2, n, k, the rms height), and ∂ ln f/∂p = (∂f/∂p)/f in log space.
+//! Its values are those of [`Model::eval_scan`] bit for bit, so with the analytic Jacobian
+//! every residual evaluation is that scan, and the Jacobian is kept for the solver
+//! ([`specula_fit::Model::residuals_and_jacobian`]): the Jacobian the iteration then asks
+//! for at the same point costs nothing more.
 //! [`Differences::Central`] and [`Differences::Forward`] keep the earlier semi-analytic
 //! Jacobian for comparison: ∂f/∂ρd = 1/π exactly (the diffuse term is ρd/π), and for a
 //! single lobe without a coherent term ∂f/∂ρs = (f − ρd/π)/ρs exactly (f is linear in ρs);
@@ -547,6 +551,23 @@ impl specula_fit::Model for Objective<'_> {
             return true;
         }
         self.chain_rule(u, out);
+        true
+    }
+    /// With the analytic Jacobian, both from the one gradient scan per segment (its values
+    /// are `eval_scan`'s bit for bit, so the residuals are those of `residuals`).
+    fn residuals_and_jacobian(&self, u: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
+        if self.differences != Differences::Analytic {
+            return false;
+        }
+        let mut buf = [0.0; MAX_PARAMS];
+        let p = self.params_of(u, &mut buf);
+        if self.gradient(p, out, jac) {
+            self.to_residuals(out);
+            self.chain_rule(u, jac);
+        } else {
+            out.fill(f64::NAN);
+            jac.fill(f64::NAN);
+        }
         true
     }
     fn observations(&self) -> Option<&[f64]> {

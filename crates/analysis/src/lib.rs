@@ -45,7 +45,9 @@
 //! allocation) and evaluates the whole scan with `eval_scan` into the solver's buffer. The
 //! Jacobian is analytic ([`Differences::Analytic`], the default): one
 //! `eval_scan_with_gradient` per curve gives ∂f/∂p for every parameter (ρd, ρs, m, ρs2, m2,
-//! n, k, the rms height) from specula-brdf's closed-form derivatives. [`Differences::Central`]
+//! n, k, the rms height) from specula-brdf's closed-form derivatives; its values are
+//! `eval_scan`'s, so each residual evaluation is that one scan and keeps the Jacobian for the
+//! solver (`specula_fit::Model::residuals_and_jacobian`). [`Differences::Central`]
 //! and [`Differences::Forward`] are the earlier semi-analytic Jacobian (∂f/∂ρd = 1/π and, for
 //! one lobe without a coherent term, ∂f/∂ρs = (f − ρd/π)/ρs exactly; the other columns
 //! central or forward differences with specula-fit's steps), kept as a cross-check.

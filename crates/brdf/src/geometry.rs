@@ -217,6 +217,9 @@ pub struct InPlaneScan {
     theta_i_deg: f64,
     /// Per θr: the [`LocalAngles`] and the angle β = |θr − θi| to the specular direction (rad).
     points: Vec<(LocalAngles, f64)>,
+    /// The parameter-independent factors of each point, in columns, for the fast kernel of
+    /// the one-lobe model ([`crate::model::ScanColumns`]).
+    columns: crate::model::ScanColumns,
 }
 
 impl InPlaneScan {
@@ -234,10 +237,12 @@ impl InPlaneScan {
                 let tr = error::zenith_deg("theta_r_deg", tr)?;
                 Ok(in_plane_point(ti, ti_rad, tr))
             })
-            .collect::<Result<_, BrdfError>>()?;
+            .collect::<Result<Vec<_>, BrdfError>>()?;
+        let columns = crate::model::ScanColumns::new(points.iter().map(|(a, _)| a));
         Ok(Self {
             theta_i_deg: ti,
             points,
+            columns,
         })
     }
 
@@ -259,6 +264,11 @@ impl InPlaneScan {
     /// The angles and β of each point.
     pub(crate) fn points(&self) -> &[(LocalAngles, f64)] {
         &self.points
+    }
+
+    /// The points' parameter-independent factors, in columns.
+    pub(crate) fn columns(&self) -> &crate::model::ScanColumns {
+        &self.columns
     }
 }
 

@@ -24,6 +24,9 @@ use core::f64::consts::{FRAC_1_PI, PI};
 use num_complex::Complex64;
 
 mod gradient;
+mod scan;
+
+pub(crate) use scan::ScanColumns;
 
 /// Which BRDF is asked for: the paper's s- or p-analysed BRDF (unpolarized illumination), or
 /// the unpolarized BRDF = (BRDF^s + BRDF^p)/2.
@@ -103,6 +106,28 @@ pub enum Normalization {
     /// f_spec = ρs F D G / (4 cos θi cos θr). Reciprocal, and with ρd + ρs ≤ 1 its directional
     /// albedo is ≤ 1.
     Microfacet,
+}
+
+impl Normalization {
+    /// The denominator N at the angles `a`: π cos θi cos θr sin 2θ0 (the paper's Eq. (2),
+    /// sin(θi + θr) generalized as in [`Normalization::Paper`]) or 4 cos θi cos θr (Walter et
+    /// al. 2007 Eq. 20). Eq. (2)'s N vanishes at retro-reflection, an error.
+    #[inline]
+    pub(crate) fn denominator(&self, a: &LocalAngles) -> Result<f64, BrdfError> {
+        Ok(match self {
+            Normalization::Microfacet => 4.0 * a.cos_i * a.cos_r,
+            Normalization::Paper => {
+                let s = a.sin_two_theta0();
+                if s <= 0.0 {
+                    return Err(BrdfError::SingularGeometry {
+                        reason: "the printed Eq. (2) denominator sin(theta_i + theta_r) is 0 \
+                                 at retro-reflection (theta_r = -theta_i)",
+                    });
+                }
+                PI * a.cos_i * a.cos_r * s
+            }
+        })
+    }
 }
 
 /// Refractive index of the surface (the ambient medium is air, index 1).
@@ -497,22 +522,10 @@ impl Model {
         }
     }
 
-    /// The denominator N of the specular lobes ([`Normalization`]).
+    /// The denominator N of the specular lobes ([`Normalization::denominator`]).
     #[inline]
     fn denominator(&self, a: &LocalAngles) -> Result<f64, BrdfError> {
-        Ok(match self.params.normalization {
-            Normalization::Microfacet => 4.0 * a.cos_i * a.cos_r,
-            Normalization::Paper => {
-                let s = a.sin_two_theta0();
-                if s <= 0.0 {
-                    return Err(BrdfError::SingularGeometry {
-                        reason: "the printed Eq. (2) denominator sin(theta_i + theta_r) is 0 \
-                                 at retro-reflection (theta_r = -theta_i)",
-                    });
-                }
-                PI * a.cos_i * a.cos_r * s
-            }
-        })
+        self.params.normalization.denominator(a)
     }
 
     /// Σ_j ρs_j D_j G_j / N: the microfacet lobes without F and without (1 − DW).
@@ -733,6 +746,10 @@ impl Model {
         }
         let lambda_nm = error::wavelength_nm(lambda_nm)?;
         let eps = self.eps(lambda_nm)?;
+        // The one-lobe model of a fit: the kernel of `scan` (the same values).
+        if self.scan_kernel::<false>(scan.columns(), eps, pol, out, &mut []) {
+            return Ok(());
+        }
         for ((a, beta), o) in scan.points().iter().zip(out.iter_mut()) {
             *o = self.in_plane_at(a, *beta, lambda_nm, eps, pol)?.total();
         }

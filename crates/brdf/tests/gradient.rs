@@ -278,3 +278,70 @@ fn paper_exponential_dln_c_against_differences() {
         );
     }
 }
+
+/// The prepared scan's kernel for the one-lobe V-cavity model (real-arithmetic Fresnel for a
+/// real n ≥ 1, the complex one otherwise) gives the values and gradients of the general
+/// point-by-point path, bit for bit: every distribution, normalization, index and analyzer,
+/// with and without retro-reflection in the scan (Eq. (2) is singular there), a real n < 1
+/// (total reflection at some points) and a scan longer than the kernel's chunk.
+#[test]
+fn scan_kernel_matches_the_general_path_bit_for_bit() {
+    let long: Vec<f64> = (0..=178).map(|i| -89.0 + f64::from(i)).collect();
+    let scans: [(f64, Vec<f64>); 3] = [
+        (30.0, theta_r().collect()),
+        (30.0, long.iter().copied().filter(|&t| t != -30.0).collect()),
+        (-20.0, long),
+    ];
+    let indices = [
+        Index::Real(1.6),
+        Index::Real(0.7),
+        Index::Real(1.0),
+        Index::Complex { n: 1.4, k: 0.0 },
+        Index::Complex {
+            n: 1.5399,
+            k: 15.368,
+        },
+        Index::AluminiumRakic,
+    ];
+    let mut checked = 0;
+    for (ti, tr) in &scans {
+        let scan = InPlaneScan::new(*ti, tr).unwrap();
+        for d in Distribution::ALL {
+            for norm in [Normalization::Paper, Normalization::Microfacet] {
+                for index in indices {
+                    for pol in Polarization::ALL {
+                        let params = one_lobe(d, 0.23, Shadowing::VCavity, norm, index);
+                        let model = Model::new(params).unwrap();
+                        let n = params.n_params();
+                        let len = tr.len();
+                        let (mut f, mut jac) = (vec![0.0; len], vec![0.0; len * n]);
+                        let general = model
+                            .eval_in_plane_scan_with_gradient(
+                                *ti, tr, 1550.0, pol, &mut f, &mut jac,
+                            )
+                            .map(|()| (f.clone(), jac.clone()));
+                        let (mut f2, mut jac2) = (vec![0.0; len], vec![0.0; len * n]);
+                        let kernel = model
+                            .eval_scan_with_gradient(&scan, 1550.0, pol, &mut f2, &mut jac2)
+                            .map(|()| (f2.clone(), jac2.clone()));
+                        let mut v = vec![0.0; len];
+                        let values = model.eval_scan(&scan, 1550.0, pol, &mut v).map(|()| v);
+                        match (general, kernel, values) {
+                            (Ok(g), Ok(k), Ok(v)) => {
+                                assert_eq!(g, k, "{params:?} {pol:?} θi {ti}");
+                                assert_eq!(g.0, v, "{params:?} {pol:?} θi {ti}");
+                                checked += 1;
+                            }
+                            (Err(a), Err(b), Err(c)) => {
+                                assert_eq!(a, b);
+                                assert_eq!(a, c);
+                            }
+                            other => panic!("{params:?} {pol:?} θi {ti}: {other:?}"),
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 200, "{checked}");
+}

@@ -14,7 +14,15 @@ Adding a problem: add a function to MODELS with the same name as the
 `model` field of the Rust case; it maps (b, X) to (f, J) where X is the
 (m, n_predictors) array of predictors, f the model values (m,) and J the
 (m, n_params) Jacobian of f. A model that prepares its predictors once (the
-BRDF curves) goes in CURVES instead: X -> (values(b), jac(b)).
+BRDF curves) goes in CURVES instead: X -> (values(b), jac(b), both(b)), where
+both(b) = (values(b), jac(b)) from one pass.
+
+For the CURVES the Jacobian is reused as specula-fit reuses it
+(`Model::residuals_and_jacobian`): each residual evaluation computes the
+values and the Jacobian together and keeps the Jacobian, and the jac call at
+the same point returns it (MINPACK asks for the Jacobian only where it has
+just evaluated the residuals); settings "reuse_jacobian": false (the bench's
+VS_SCIPY_SEPARATE_JAC=1) calls values and jac separately instead.
 
 Exit status 3 (with a message on stderr) if numpy/scipy are missing.
 """
@@ -185,7 +193,7 @@ def _paper_curve(X, exponential, once):
     Rust side does with `eval_in_plane_scan`."""
     geometry = _paper_geometry(X[:, 0]) if once else None
 
-    def terms(b, want_jac):
+    def terms(b, want_jac, want_values=False):
         c0, t2, g_norm, c02m1, inv_pi = geometry if once else _paper_geometry(X[:, 0])
         rho_d, rho_s, m, n = b
         if exponential:
@@ -211,9 +219,10 @@ def _paper_curve(X, exponential, once):
             # dR_s/dn = 2 r dr/dw dw/dn, dr/dw = -2 c0/(c0 + w)^2, dw/dn = n/w.
             drs = -4 * n * r * c0 / ((c0 + w) ** 2 * w)
             sd = rho_s * dg_norm
-            return np.column_stack([inv_pi, rs * dg_norm, sd * rs * dlnd, sd * drs]) / f[:, None]
+            J = np.column_stack([inv_pi, rs * dg_norm, sd * rs * dlnd, sd * drs]) / f[:, None]
+            return (np.log(f), J) if want_values else J
 
-    return (lambda b: terms(b, False)), (lambda b: terms(b, True))
+    return (lambda b: terms(b, False)), (lambda b: terms(b, True)), (lambda b: terms(b, True, True))
 
 
 MODELS = {
@@ -240,10 +249,24 @@ def run_case(case, settings):
     X = np.asarray(case["x"], dtype=float)
     y = np.asarray(case["y"], dtype=float)
     if case["model"] in CURVES:
-        values, jac = CURVES[case["model"]](X)
+        values, jac_alone, both = CURVES[case["model"]](X)
+        if settings.get("reuse_jacobian", True):
+            kept = {}
 
-        def fun(b):
-            return values(b) - y
+            def fun(b):
+                v, J = both(b)
+                kept["x"], kept["J"] = b.copy(), J
+                return v - y
+
+            def jac(b):
+                if "x" in kept and np.array_equal(kept["x"], b):
+                    return kept["J"]
+                return jac_alone(b)
+        else:
+            jac = jac_alone
+
+            def fun(b):
+                return values(b) - y
     else:
         model = MODELS[case["model"]]
 

@@ -16,19 +16,25 @@
 //! The BRDF curves use specula-brdf's analytic gradient
 //! (`Model::eval_scan_with_gradient`, the curve's angles computed once) on the
 //! Rust side and the same derivatives written in NumPy, with the angle arrays
-//! computed once, on the SciPy side.
+//! computed once, on the SciPy side. Both sides evaluate the values with the
+//! Jacobian in one pass and reuse that Jacobian when the solver asks for it at
+//! the same point (`Model::residuals_and_jacobian`; in `scipy_lm.py`, a `fun`
+//! that keeps its Jacobian for `jac`).
 //!
-//! For the BRDF curves it also times the model alone (the same number of residual and
-//! Jacobian evaluations) and prints the difference, the fitter's own share.
+//! For the BRDF curves it also times the model alone (the same calls of the model as the
+//! fit made) and prints the difference, the fitter's own share.
 //!
 //! Run: `cargo bench -p specula-fit --bench vs_scipy` (append `-- BRDF` to run only the
 //! problems whose name contains `BRDF`). Environment: `VS_SCIPY_SAMPLES=n` times `n`
 //! batches instead of 15 (on a loaded machine the fastest of many batches is the
-//! steadier figure); `VS_SCIPY_RUST_ONLY=1` skips the SciPy side.
+//! steadier figure); `VS_SCIPY_RUST_ONLY=1` skips the SciPy side;
+//! `VS_SCIPY_SEPARATE_JAC=1` has the SciPy side compute values and Jacobian in
+//! separate calls (no reuse), as the bench did before specula-fit reused them.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
+use std::cell::Cell;
 use std::process::Command;
 use std::time::Instant;
 
@@ -53,6 +59,19 @@ type CurveFn = fn(&[f64], &mut [f64]);
 /// one `eval_scan_with_gradient`).
 type CurveJacFn = fn(&[f64], &mut [f64]);
 
+/// `both(params, values, jac)`: [`CurveFn`] and [`CurveJacFn`] in one pass (the BRDF
+/// models: the values of the same `eval_scan_with_gradient`), for
+/// `Model::residuals_and_jacobian`.
+type CurveBothFn = fn(&[f64], &mut [f64], &mut [f64]);
+
+/// The whole-curve functions of a case.
+#[derive(Clone, Copy)]
+struct CurveFns {
+    values: CurveFn,
+    jac: CurveJacFn,
+    both: CurveBothFn,
+}
+
 /// One benchmark problem.
 struct Case {
     /// Display name.
@@ -62,7 +81,7 @@ struct Case {
     /// Rust model (value + analytic gradient).
     f: ModelFn,
     /// Whole-curve values and Jacobian, when the case has them (see [`CurveFn`]).
-    curve: Option<(CurveFn, CurveJacFn)>,
+    curve: Option<CurveFns>,
     /// Predictors, one row per point.
     x: Vec<Vec<f64>>,
     /// Response (already transformed if the model is for a transform).
@@ -282,20 +301,33 @@ fn paper_ln_curve<const ONCE: bool>(d: specula_brdf::Distribution, p: &[f64], ou
 /// The Jacobian of [`paper_ln_curve`]: one analytic-gradient scan (`eval_scan_with_gradient`
 /// or `eval_in_plane_scan_with_gradient`), ∂ ln f/∂p = (∂f/∂p)/f.
 fn paper_ln_curve_jac<const ONCE: bool>(d: specula_brdf::Distribution, p: &[f64], jac: &mut [f64]) {
+    let mut values = [0.0; DEMO_CURVE.len()];
+    paper_ln_curve_both::<ONCE>(d, p, &mut values, jac);
+}
+
+/// [`paper_ln_curve`] and [`paper_ln_curve_jac`] from the one analytic-gradient scan (its
+/// values are those of `eval_scan`, bit for bit).
+fn paper_ln_curve_both<const ONCE: bool>(
+    d: specula_brdf::Distribution,
+    p: &[f64],
+    out: &mut [f64],
+    jac: &mut [f64],
+) {
     use specula_brdf::Polarization::S;
-    let mut f = [0.0; DEMO_CURVE.len()];
     let ok = paper_model(d, p).is_some_and(|m| {
         if ONCE {
-            m.eval_scan_with_gradient(demo_scan(), 1550.0, S, &mut f, jac)
+            m.eval_scan_with_gradient(demo_scan(), 1550.0, S, out, jac)
                 .is_ok()
         } else {
-            m.eval_in_plane_scan_with_gradient(30.0, &DEMO_THETA_R, 1550.0, S, &mut f, jac)
+            m.eval_in_plane_scan_with_gradient(30.0, &DEMO_THETA_R, 1550.0, S, out, jac)
                 .is_ok()
         }
     });
-    for (row, &fi) in jac.chunks_exact_mut(p.len()).zip(&f) {
-        let inv = if ok && fi > 0.0 { 1.0 / fi } else { f64::NAN };
+    for (row, f) in jac.chunks_exact_mut(p.len()).zip(out.iter_mut()) {
+        let good = ok && *f > 0.0;
+        let inv = if good { 1.0 / *f } else { f64::NAN };
         row.iter_mut().for_each(|v| *v *= inv);
+        *f = if good { f.ln() } else { f64::NAN };
     }
 }
 
@@ -313,6 +345,14 @@ fn paper_exp_curve<const ONCE: bool>(p: &[f64], out: &mut [f64]) {
 
 fn paper_exp_curve_jac<const ONCE: bool>(p: &[f64], jac: &mut [f64]) {
     paper_ln_curve_jac::<ONCE>(specula_brdf::Distribution::PaperExponential, p, jac);
+}
+
+fn paper_beckmann_curve_both<const ONCE: bool>(p: &[f64], out: &mut [f64], jac: &mut [f64]) {
+    paper_ln_curve_both::<ONCE>(specula_brdf::Distribution::Beckmann, p, out, jac);
+}
+
+fn paper_exp_curve_both<const ONCE: bool>(p: &[f64], out: &mut [f64], jac: &mut [f64]) {
+    paper_ln_curve_both::<ONCE>(specula_brdf::Distribution::PaperExponential, p, out, jac);
 }
 
 /// The demo curve with both distributions, each twice: `BRDF-Beck`, `BRDF-Exp` compute the
@@ -339,70 +379,116 @@ fn brdf_cases() -> Vec<Case> {
             "BRDF-Beck",
             "paper_beckmann",
             paper_beckmann,
-            (
-                paper_beckmann_curve::<false>,
-                paper_beckmann_curve_jac::<false>,
-            ),
+            CurveFns {
+                values: paper_beckmann_curve::<false>,
+                jac: paper_beckmann_curve_jac::<false>,
+                both: paper_beckmann_curve_both::<false>,
+            },
             &beck_start,
         ),
         case(
             "BRDF-Exp",
             "paper_exp",
             paper_exp,
-            (paper_exp_curve::<false>, paper_exp_curve_jac::<false>),
+            CurveFns {
+                values: paper_exp_curve::<false>,
+                jac: paper_exp_curve_jac::<false>,
+                both: paper_exp_curve_both::<false>,
+            },
             &exp_start,
         ),
         case(
             "BRDF-Beck-once",
             "paper_beckmann_once",
             paper_beckmann,
-            (
-                paper_beckmann_curve::<true>,
-                paper_beckmann_curve_jac::<true>,
-            ),
+            CurveFns {
+                values: paper_beckmann_curve::<true>,
+                jac: paper_beckmann_curve_jac::<true>,
+                both: paper_beckmann_curve_both::<true>,
+            },
             &beck_start,
         ),
         case(
             "BRDF-Exp-once",
             "paper_exp_once",
             paper_exp,
-            (paper_exp_curve::<true>, paper_exp_curve_jac::<true>),
+            CurveFns {
+                values: paper_exp_curve::<true>,
+                jac: paper_exp_curve_jac::<true>,
+                both: paper_exp_curve_both::<true>,
+            },
             &exp_start,
         ),
     ]
 }
 
-struct CaseModel<'a>(&'a Case);
+/// A case as a [`Model`], counting the calls of each kind (for timing the model alone).
+struct CaseModel<'a> {
+    case: &'a Case,
+    /// Calls of `residuals`, `jacobian`, `residuals_and_jacobian`.
+    calls: [Cell<usize>; 3],
+}
+
+impl<'a> CaseModel<'a> {
+    fn new(case: &'a Case) -> Self {
+        Self {
+            case,
+            calls: Default::default(),
+        }
+    }
+
+    fn count(&self, kind: usize) {
+        self.calls[kind].set(self.calls[kind].get() + 1);
+    }
+
+    /// The calls so far (and resets the counts).
+    fn take_calls(&self) -> [usize; 3] {
+        self.calls.each_ref().map(Cell::take)
+    }
+}
 
 impl Model for CaseModel<'_> {
     fn n_params(&self) -> usize {
-        self.0.starts[0].1.len()
+        self.case.starts[0].1.len()
     }
     fn n_points(&self) -> usize {
-        self.0.y.len()
+        self.case.y.len()
     }
     fn residuals(&self, p: &[f64], out: &mut [f64]) {
-        if let Some((curve, _)) = self.0.curve {
-            curve(p, out);
-            for (o, &y) in out.iter_mut().zip(&self.0.y) {
+        self.count(0);
+        if let Some(c) = self.case.curve {
+            (c.values)(p, out);
+            for (o, &y) in out.iter_mut().zip(&self.case.y) {
                 *o -= y;
             }
             return;
         }
         let mut g = [0.0; 32];
         let n = self.n_params();
-        for ((o, x), &y) in out.iter_mut().zip(&self.0.x).zip(&self.0.y) {
-            *o = (self.0.f)(x, p, &mut g[..n]) - y;
+        for ((o, x), &y) in out.iter_mut().zip(&self.case.x).zip(&self.case.y) {
+            *o = (self.case.f)(x, p, &mut g[..n]) - y;
         }
     }
     fn jacobian(&self, p: &[f64], out: &mut [f64]) -> bool {
-        if let Some((_, jac)) = self.0.curve {
-            jac(p, out);
+        self.count(1);
+        if let Some(c) = self.case.curve {
+            (c.jac)(p, out);
             return true;
         }
         let n = self.n_params();
-        for (row, x) in out.chunks_exact_mut(n).zip(&self.0.x) {
-            (self.0.f)(x, p, row);
+        for (row, x) in out.chunks_exact_mut(n).zip(&self.case.x) {
+            (self.case.f)(x, p, row);
+        }
+        true
+    }
+    fn residuals_and_jacobian(&self, p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
+        let Some(c) = self.case.curve else {
+            return false;
+        };
+        self.count(2);
+        (c.both)(p, out, jac);
+        for (o, &y) in out.iter_mut().zip(&self.case.y) {
+            *o -= y;
         }
         true
     }
@@ -430,13 +516,13 @@ struct RustResult {
     best_seconds: f64,
     sse: Option<f64>,
     nfev: usize,
-    /// BRDF curves: (fastest batch of the model's evaluations alone, residual
-    /// evaluations, Jacobian evaluations).
-    model_seconds: Option<(f64, usize, usize)>,
+    /// BRDF curves: (fastest batch of the model's evaluations alone, the fit's calls of
+    /// `residuals`, `jacobian` and `residuals_and_jacobian`).
+    model_seconds: Option<(f64, [usize; 3])>,
 }
 
 fn run_rust(case: &Case, opts: &FitOptions) -> Vec<RustResult> {
-    let model = CaseModel(case);
+    let model = CaseModel::new(case);
     case.starts
         .iter()
         .map(|(label, start)| {
@@ -446,16 +532,19 @@ fn run_rust(case: &Case, opts: &FitOptions) -> Vec<RustResult> {
                 .map(|(i, &v)| Parameter::new(format!("b{}", i + 1), v))
                 .collect();
             let once = || fit(&model, &params, None, opts);
+            model.take_calls();
             let t0 = Instant::now();
             let mut res = once();
             let t1 = t0.elapsed().as_secs_f64();
+            let calls = model.take_calls();
             let inner = ((MIN_BATCH_SECONDS / t1.max(1e-9)) as usize).max(1);
-            // The BRDF curves: also the model's share of the fit, i.e. the same number
-            // of residual and Jacobian evaluations (the iteration's, plus the final
-            // Jacobian for the covariance) at the start point, timed in a batch right
-            // after each batch of fits (so both see the same load).
+            // The BRDF curves: also the model's share of the fit, i.e. the same calls of
+            // the model as the fit made (residuals, Jacobians, residuals with Jacobian:
+            // the iteration's, plus the final Jacobian for the covariance unless the
+            // solver kept it) at the start point, timed in a batch right after each batch
+            // of fits (so both see the same load).
             let counts = match (&res, case.curve) {
-                (Ok(r), Some(_)) => Some((r.n_evals, r.n_iterations + 1)),
+                (Ok(_), Some(_)) => Some(calls),
                 _ => None,
             };
             let (m, n) = (model.n_points(), model.n_params());
@@ -468,21 +557,28 @@ fn run_rust(case: &Case, opts: &FitOptions) -> Vec<RustResult> {
                     res = std::hint::black_box(once());
                 }
                 samples.push(t0.elapsed().as_secs_f64() / inner as f64);
-                if let Some((ne, nj)) = counts {
+                if let Some([nr, nj, nb]) = counts {
                     let t0 = Instant::now();
                     for _ in 0..inner {
-                        for _ in 0..ne {
+                        for _ in 0..nr {
                             model.residuals(std::hint::black_box(start), &mut out);
                         }
                         for _ in 0..nj {
                             model.jacobian(std::hint::black_box(start), &mut jac);
+                        }
+                        for _ in 0..nb {
+                            model.residuals_and_jacobian(
+                                std::hint::black_box(start),
+                                &mut out,
+                                &mut jac,
+                            );
                         }
                     }
                     model_best = model_best.min(t0.elapsed().as_secs_f64() / inner as f64);
                 }
             }
             let best_seconds = samples.iter().copied().fold(f64::INFINITY, f64::min);
-            let model_seconds = counts.map(|(ne, nj)| (model_best, ne, nj));
+            let model_seconds = counts.map(|c| (model_best, c));
             RustResult {
                 name: case.name.clone(),
                 start: label.clone(),
@@ -547,6 +643,7 @@ fn main() {
             "ftol": opts.ftol, "xtol": opts.xtol, "gtol": opts.gtol,
             "max_evals_per_param": MAX_EVALS_PER_PARAM,
             "samples": samples_n(), "min_batch_seconds": MIN_BATCH_SECONDS,
+            "reuse_jacobian": std::env::var_os("VS_SCIPY_SEPARATE_JAC").is_none(),
         },
         "cases": cases.iter().map(|c| json!({
             "name": c.name, "model": c.model, "x": c.x, "y": c.y,
@@ -645,11 +742,11 @@ fn main() {
             "\nwhere specula's time goes (fastest batches; the model alone = the same evaluations at the start):"
         );
         for r in split {
-            let Some((t, ne, nj)) = r.model_seconds else {
+            let Some((t, [nr, nj, nb])) = r.model_seconds else {
                 continue;
             };
             println!(
-                "{:<14} {:<7} fit {}  model alone {} ({ne} residual + {nj} Jacobian evaluations)  fitter {}",
+                "{:<14} {:<7} fit {}  model alone {} ({nb} residual+Jacobian, {nr} residual, {nj} Jacobian evaluations)  fitter {}",
                 r.name,
                 r.start,
                 fmt_time(r.best_seconds),

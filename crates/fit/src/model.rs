@@ -35,6 +35,27 @@ pub trait Model {
         false
     }
 
+    /// Optionally writes the residuals into `out` **and** the analytic Jacobian
+    /// into `jac` (as [`Model::residuals`] and [`Model::jacobian`] would, and
+    /// with the same values) in one call, for models that compute both in one
+    /// pass for little more than the residuals alone. Returns `false` (the
+    /// default) if the model does not offer it; then it must write nothing, and
+    /// the solver calls [`Model::residuals`] and [`Model::jacobian`] separately
+    /// from then on.
+    ///
+    /// With an analytic Jacobian the solver then evaluates every trial point
+    /// this way and keeps the Jacobian: the Levenberg–Marquardt iteration asks
+    /// for the Jacobian only at a point whose residuals it has just evaluated
+    /// (an accepted step), and there the kept one is used instead of calling
+    /// [`Model::jacobian`] again. A rejected step wastes the Jacobian part of
+    /// its evaluation, so this pays when the Jacobian costs less than the
+    /// residuals alone (one shared pass) — not, say, for a Jacobian by
+    /// finite differences inside the model.
+    fn residuals_and_jacobian(&self, p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
+        let _ = (p, out, jac);
+        false
+    }
+
     /// The observations `y_i`, if the model knows them. Only used for the
     /// coefficient of determination R² in the report.
     fn observations(&self) -> Option<&[f64]> {
@@ -54,6 +75,9 @@ impl<M: Model + ?Sized> Model for &M {
     }
     fn jacobian(&self, p: &[f64], out: &mut [f64]) -> bool {
         (**self).jacobian(p, out)
+    }
+    fn residuals_and_jacobian(&self, p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
+        (**self).residuals_and_jacobian(p, out, jac)
     }
     fn observations(&self) -> Option<&[f64]> {
         (**self).observations()
@@ -183,6 +207,22 @@ impl<F: Fn(f64, &[f64], &mut [f64]) -> f64> Model for CurveWithGradient<'_, F> {
         }
         for (row, &x) in out.chunks_exact_mut(n).zip(self.x) {
             (self.f)(x, p, row);
+        }
+        true
+    }
+    /// The closure computes the gradient with every value anyway: keep it.
+    fn residuals_and_jacobian(&self, p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
+        let n = self.n_params;
+        if n == 0 {
+            return false;
+        }
+        for (((o, row), &x), &y) in out
+            .iter_mut()
+            .zip(jac.chunks_exact_mut(n))
+            .zip(self.x)
+            .zip(self.y)
+        {
+            *o = (self.f)(x, p, row) - y;
         }
         true
     }

@@ -81,6 +81,10 @@ struct Scratch {
     r_minus: Vec<f64>,
     /// Analytic Jacobian, row-major `m × n`.
     j_full: Vec<f64>,
+    /// The parameters at which `j_full` holds the model's Jacobian from a
+    /// [`Model::residuals_and_jacobian`] evaluation, valid if `j_kept`.
+    p_j: Vec<f64>,
+    j_kept: bool,
     /// Weighted Jacobian w.r.t. the free external parameters, column-major `m × k`.
     j_ext: Vec<f64>,
 }
@@ -101,6 +105,32 @@ fn eval_weighted<M: Model + ?Sized>(
     }
     if all_finite(out) {
         return Ok(());
+    }
+    Err(out.iter().position(|v| !v.is_finite()).unwrap_or(0))
+}
+
+/// [`eval_weighted`] through [`Model::residuals_and_jacobian`]: `Ok(false)`
+/// if the model does not offer it (nothing evaluated), `Ok(true)` with the
+/// residuals weighted and the (unweighted) Jacobian in `jac`.
+fn eval_weighted_with_jacobian<M: Model + ?Sized>(
+    model: &M,
+    weights: Option<&[f64]>,
+    p: &[f64],
+    out: &mut [f64],
+    jac: &mut [f64],
+) -> Result<bool, usize> {
+    out.fill(f64::NAN);
+    jac.fill(f64::NAN);
+    if !model.residuals_and_jacobian(p, out, jac) {
+        return Ok(false);
+    }
+    if let Some(w) = weights {
+        for (o, &wi) in out.iter_mut().zip(w) {
+            *o *= wi;
+        }
+    }
+    if all_finite(out) {
+        return Ok(true);
     }
     Err(out.iter().position(|v| !v.is_finite()).unwrap_or(0))
 }
@@ -133,8 +163,13 @@ fn external_jacobian<M: Model + ?Sized>(
         if s.j_full.len() != m * n {
             s.j_full = vec![0.0; m * n];
         }
-        s.j_full.fill(f64::NAN);
-        if !model.jacobian(&s.p, &mut s.j_full) {
+        // The Jacobian kept from the residual evaluation at this point, if any.
+        let kept = s.j_kept && s.p_j == s.p;
+        s.j_kept = false;
+        if !kept {
+            s.j_full.fill(f64::NAN);
+        }
+        if !kept && !model.jacobian(&s.p, &mut s.j_full) {
             if !setup.auto {
                 return Err(JacError::NotSupplied);
             }
@@ -237,6 +272,9 @@ struct Problem<'a, M: ?Sized> {
     /// The most recent evaluation was non-finite (and rejected as a step).
     last_nonfinite: Option<FitError>,
     reject_nonfinite: bool,
+    /// Evaluate residuals and Jacobian together ([`Model::residuals_and_jacobian`])
+    /// while the Jacobian is analytic and the model has not declined.
+    with_jacobian: bool,
 }
 
 impl<M: Model + ?Sized> LmProblem for Problem<'_, M> {
@@ -245,8 +283,36 @@ impl<M: Model + ?Sized> LmProblem for Problem<'_, M> {
         let eval = self.n_evals;
         let s = &mut self.scratch;
         self.setup.fill_external(q, self.base, &mut s.p);
-        match eval_weighted(self.model, self.setup.weights, &s.p, &mut s.r) {
+        s.j_kept = false;
+        // With an analytic Jacobian, the residuals and the Jacobian together if the
+        // model offers it (the Jacobian kept for `jacobian` at this point).
+        let together = self.with_jacobian && self.setup.jac.get() == Jac::Analytic;
+        if together && s.j_full.len() != self.setup.m * self.setup.n {
+            s.j_full = vec![0.0; self.setup.m * self.setup.n];
+        }
+        let weights = self.setup.weights;
+        let mut kept_jacobian = false;
+        let result = match together.then(|| {
+            eval_weighted_with_jacobian(self.model, weights, &s.p, &mut s.r, &mut s.j_full)
+        }) {
+            Some(Ok(true)) => {
+                kept_jacobian = true;
+                Ok(())
+            }
+            Some(Err(point)) => Err(point),
+            declined => {
+                if declined.is_some() {
+                    self.with_jacobian = false;
+                }
+                eval_weighted(self.model, weights, &s.p, &mut s.r)
+            }
+        };
+        match result {
             Ok(()) => {
+                if kept_jacobian {
+                    s.p_j.copy_from_slice(&s.p);
+                    s.j_kept = true;
+                }
                 match &mut s.p_r {
                     Some(v) => v.copy_from_slice(&s.p),
                     None => s.p_r = Some(s.p.clone()),
@@ -422,6 +488,8 @@ fn fit_from<M: Model + ?Sized>(
             Vec::new()
         },
         j_ext: vec![0.0; m * k],
+        p_j: vec![0.0; n],
+        j_kept: false,
     };
     let mut problem = Problem {
         model,
@@ -434,6 +502,7 @@ fn fit_from<M: Model + ?Sized>(
         failure: None,
         last_nonfinite: None,
         reject_nonfinite: opts.reject_nonfinite_steps,
+        with_jacobian: true,
     };
     let max_evals = opts.max_evals.unwrap_or(1000 * (k + 1)).max(1);
     let patience = max_evals.div_ceil(k + 1).max(1);
@@ -911,6 +980,8 @@ pub fn numerical_jacobian<M: Model + ?Sized>(
         r_minus: vec![0.0; m],
         j_full: Vec::new(),
         j_ext: vec![0.0; m * n],
+        p_j: Vec::new(),
+        j_kept: false,
     };
     external_jacobian(model, &setup, &mut s).map_err(|e| jac_error(e, p))?;
     let mut out = vec![0.0; m * n];

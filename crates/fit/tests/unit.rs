@@ -692,3 +692,99 @@ fn format_g_matches_c() {
     assert_eq!(format_g(0.0, 7), "0");
     assert_eq!(format_g(-2.5, 7), "-2.5");
 }
+
+/// A model that offers its residuals and Jacobian in one call, counting the calls of each
+/// kind; `together = false` declines that call.
+struct Counted<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    together: bool,
+    calls: [std::cell::Cell<usize>; 3],
+}
+
+impl Counted<'_> {
+    fn value_and_gradient(&self, x: f64, p: &[f64], g: &mut [f64]) -> f64 {
+        let e = (-p[1] * x).exp();
+        g[0] = e;
+        g[1] = -p[0] * x * e;
+        p[0] * e
+    }
+    fn count(&self, kind: usize) {
+        self.calls[kind].set(self.calls[kind].get() + 1);
+    }
+}
+
+impl Model for Counted<'_> {
+    fn n_params(&self) -> usize {
+        2
+    }
+    fn n_points(&self) -> usize {
+        self.x.len()
+    }
+    fn residuals(&self, p: &[f64], out: &mut [f64]) {
+        self.count(0);
+        let mut g = [0.0; 2];
+        for ((o, &x), &y) in out.iter_mut().zip(self.x).zip(self.y) {
+            *o = self.value_and_gradient(x, p, &mut g) - y;
+        }
+    }
+    fn jacobian(&self, p: &[f64], out: &mut [f64]) -> bool {
+        self.count(1);
+        for (row, &x) in out.chunks_exact_mut(2).zip(self.x) {
+            self.value_and_gradient(x, p, row);
+        }
+        true
+    }
+    fn residuals_and_jacobian(&self, p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
+        if !self.together {
+            return false;
+        }
+        self.count(2);
+        for (((o, row), &x), &y) in out
+            .iter_mut()
+            .zip(jac.chunks_exact_mut(2))
+            .zip(self.x)
+            .zip(self.y)
+        {
+            *o = self.value_and_gradient(x, p, row) - y;
+        }
+        true
+    }
+}
+
+/// With `residuals_and_jacobian` the solver calls nothing else for the iteration (every
+/// Jacobian it needs is at a point it has just evaluated) and at most one `jacobian` for the
+/// covariance (when the last trial step was rejected), and the fit is the separate calls'
+/// fit bit for bit.
+#[test]
+fn residuals_with_jacobian_are_reused_and_change_nothing() {
+    let (x, y) = exp_data();
+    let params = [
+        Parameter::new("a", 1.0),
+        Parameter::new("k", 0.1).with_min(0.0),
+    ];
+    let sigma: Vec<f64> = (0..x.len()).map(|i| 0.01 + 0.001 * i as f64).collect();
+    let run = |together: bool| {
+        let model = Counted {
+            x: &x,
+            y: &y,
+            together,
+            calls: Default::default(),
+        };
+        let report = fit(&model, &params, Some(&sigma), &FitOptions::default()).unwrap();
+        (report, model.calls.map(|c| c.get()))
+    };
+    let (separate, calls_separate) = run(false);
+    let (together, calls_together) = run(true);
+    assert_eq!(calls_separate[2], 0);
+    assert_eq!(calls_together[0], 0);
+    assert!(calls_together[1] <= 1, "{calls_together:?}");
+    assert_eq!(calls_together[2], together.n_evals);
+    assert_eq!(calls_separate[0], separate.n_evals);
+    assert_eq!(calls_separate[1], separate.n_iterations + 1);
+    assert_eq!(separate.sse, together.sse);
+    assert_eq!(separate.n_evals, together.n_evals);
+    for (a, b) in separate.params.iter().zip(&together.params) {
+        assert_eq!((a.value, a.stderr), (b.value, b.stderr));
+    }
+}

@@ -51,6 +51,22 @@ impl ModelParams {
     }
 }
 
+impl Index {
+    /// ∂ε/∂n and ∂ε/∂k of ε = N² (None for a tabulated index; ∂ε/∂k None for a real n).
+    pub(crate) fn deps(&self) -> (Option<Complex64>, Option<Complex64>) {
+        match *self {
+            // ε = n²: ∂ε/∂n = 2n.
+            Index::Real(n) => (Some(Complex64::new(2.0 * n, 0.0)), None),
+            // ε = (n + ik)²: ∂ε/∂n = 2(n + ik), ∂ε/∂k = 2i(n + ik).
+            Index::Complex { n, k } => (
+                Some(Complex64::new(2.0 * n, 2.0 * k)),
+                Some(Complex64::new(-2.0 * k, 2.0 * n)),
+            ),
+            Index::AluminiumRakic | Index::AluminiumRakicLd => (None, None),
+        }
+    }
+}
+
 impl Polarization {
     /// The reflectance this analyzer sees at `cos_theta` for ε = N² (bit-for-bit
     /// [`Polarization::fresnel`]) and its ε-derivative g, such that ∂F/∂t = Re(g · ∂ε/∂t)
@@ -83,16 +99,7 @@ impl Model {
     fn gradient_setup(&self, lambda_nm: f64) -> Result<Setup, BrdfError> {
         let p = &self.params;
         let eps = self.eps(lambda_nm)?;
-        let (deps_dn, deps_dk) = match p.index {
-            // ε = n²: ∂ε/∂n = 2n.
-            Index::Real(n) => (Some(Complex64::new(2.0 * n, 0.0)), None),
-            // ε = (n + ik)²: ∂ε/∂n = 2(n + ik), ∂ε/∂k = 2i(n + ik).
-            Index::Complex { n, k } => (
-                Some(Complex64::new(2.0 * n, 2.0 * k)),
-                Some(Complex64::new(-2.0 * k, 2.0 * n)),
-            ),
-            Index::AluminiumRakic | Index::AluminiumRakicLd => (None, None),
-        };
+        let (deps_dn, deps_dk) = p.index.deps();
         let [l1, l2] = &self.lobes;
         let col_n = if p.lobe2.is_some() { 5 } else { 3 };
         let n_index = usize::from(deps_dn.is_some()) + usize::from(deps_dk.is_some());
@@ -197,6 +204,10 @@ impl Model {
         }
         let lambda_nm = error::wavelength_nm(lambda_nm)?;
         let setup = self.gradient_setup(lambda_nm)?;
+        // The one-lobe model of a fit: the kernel of `scan` (the same values and gradient).
+        if self.scan_kernel::<true>(scan.columns(), setup.eps, pol, out, jac) {
+            return Ok(());
+        }
         for (((a, beta), o), row) in scan
             .points()
             .iter()

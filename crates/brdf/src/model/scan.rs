@@ -1,0 +1,256 @@
+//! The fast kernel of [`Model::eval_scan`] and [`Model::eval_scan_with_gradient`] for the
+//! common one-lobe model of a fit: one lobe, no coherent term, V-cavity shadowing, either
+//! normalization, any distribution, index and analyzer.
+//!
+//! It evaluates the same formulas as the general path, operation for operation, so its
+//! values and gradients are bit for bit those of [`Model::eval_in_plane_scan`] and
+//! [`Model::eval_in_plane_scan_with_gradient`] on the same angles (`tests/gradient.rs`).
+//! What it saves is work that does not depend on the parameters: everything the angles
+//! alone determine is computed once per scan into [`ScanColumns`] — the V-cavity G
+//! ([`crate::shadowing::v_cavity`], Torrance & Sparrow 1967), 1/N of both normalizations
+//! (the paper's Eq. (2), N = π cos θi cos θr sin(θi + θr); Walter et al. 2007 Eq. 20,
+//! N = 4 cos θi cos θr), the Fresnel functions' c = cos θ0 and sin²θ0 — and the points are
+//! evaluated in chunks, first D (and ∂ ln D/∂m) for the chunk (the `exp` calls), then the
+//! rest in loops over the columns without data-dependent branches.
+//!
+//! For a real ε = n² above sin²θ0 at every point of the scan (any real n ≥ 1, every
+//! dielectric below its critical angle) the Fresnel reflectance is real arithmetic:
+//! w = √(ε − sin²θ0) is real, so (Born & Wolf §1.5.2)
+//!
+//! ```text
+//! R_s = (c − w)² / (c + w)²,        R_p = (εc − w)² / (εc + w)²,
+//! dR_s/dε = −2c (c − w) / (w (c + w)³),
+//! dR_p/dε = 2c (εc − w)(ε − 2 sin²θ0) / (w (εc + w)³)
+//! ```
+//!
+//! — [`crate::fresnel::reflectance_s_w`], [`crate::fresnel::reflectance_p_w`] and the real
+//! branches of their ε-derivatives with the imaginary parts zero. (The complex square root
+//! [`crate::fresnel::csqrt`] of a positive real x is √x to the last bit: √(x²) = |x| in
+//! binary floating point, so u = √((|x| + x)/2) = √x.) Otherwise the general complex
+//! Fresnel functions are called per point.
+
+use super::{Model, Normalization, Polarization};
+use crate::geometry::LocalAngles;
+use crate::shadowing::{self, Shadowing};
+use core::f64::consts::FRAC_1_PI;
+use num_complex::Complex64;
+
+/// Points per chunk (the stack buffers of D and ∂ ln D/∂m).
+const CHUNK: usize = 64;
+
+/// Below this margin ε − sin²θ0 is not taken as safely positive for the real Fresnel path
+/// (x² would underflow in the complex square root, which is then no longer √x exactly).
+const REAL_MARGIN: f64 = 1e-150;
+
+/// The parameter-independent factors of each point of an in-plane scan, in columns
+/// (one `Vec` per quantity), for the fast kernel.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub(crate) struct ScanColumns {
+    /// c = cos θ0 clamped to [0, 1], as the Fresnel functions take it.
+    c0: Vec<f64>,
+    /// sin²θ0 = max(0, 1 − c²), as the Fresnel functions form it (w = √(ε − sin²θ0)).
+    sin2: Vec<f64>,
+    /// tan²α.
+    t2: Vec<f64>,
+    /// The V-cavity G ([`shadowing::v_cavity`]).
+    g_vcavity: Vec<f64>,
+    /// 1/N of the paper's Eq. (2) (NaN where N ≤ 0: retro-reflection).
+    inv_n_paper: Vec<f64>,
+    /// 1/N of the microfacet normalization, 1/(4 cos θi cos θr).
+    inv_n_microfacet: Vec<f64>,
+    /// Eq. (2)'s N > 0 at every point.
+    paper_ok: bool,
+    /// The largest sin²θ0 of the scan.
+    sin2_max: f64,
+}
+
+impl ScanColumns {
+    /// The columns of the points `points` (their [`LocalAngles`]).
+    pub(crate) fn new<'a>(points: impl ExactSizeIterator<Item = &'a LocalAngles>) -> Self {
+        let mut s = Self {
+            paper_ok: true,
+            ..Self::default()
+        };
+        for a in points {
+            let c = a.cos_theta0.clamp(0.0, 1.0);
+            let sin2 = (1.0 - c * c).max(0.0);
+            s.c0.push(c);
+            s.sin2.push(sin2);
+            s.sin2_max = s.sin2_max.max(sin2);
+            s.t2.push(a.tan2_alpha);
+            s.g_vcavity.push(shadowing::v_cavity(
+                a.cos_i,
+                a.cos_r,
+                a.cos_alpha,
+                a.cos_theta0,
+            ));
+            // The reciprocals exactly as the general path forms them (`Model::denominator`).
+            match Normalization::Paper.denominator(a) {
+                Ok(n) => s.inv_n_paper.push(1.0 / n),
+                Err(_) => {
+                    s.paper_ok = false;
+                    s.inv_n_paper.push(f64::NAN);
+                }
+            }
+            let n = Normalization::Microfacet.denominator(a).unwrap_or(f64::NAN);
+            s.inv_n_microfacet.push(1.0 / n);
+        }
+        s
+    }
+}
+
+/// R_s = (c − w)²/(c + w)² for a real w ([`crate::fresnel::reflectance_s_w`] with v = 0).
+#[inline(always)]
+fn rs(c: f64, w: f64) -> f64 {
+    ((c - w) * (c - w)) / ((c + w) * (c + w))
+}
+
+/// dR_s/dε = −2c (c − w)/(w (c + w)³) for a real w (the real branch of
+/// [`crate::fresnel::fresnel_reflectance_s_deps`]).
+#[inline(always)]
+fn drs(c: f64, w: f64) -> f64 {
+    let cpw = c + w;
+    -2.0 * c * (c - w) / (w * cpw * cpw * cpw)
+}
+
+/// R_p = (εc − w)²/(εc + w)² for a real ε and w ([`crate::fresnel::reflectance_p_w`]).
+#[inline(always)]
+fn rp(c: f64, eps: f64, w: f64) -> f64 {
+    let a = eps * c;
+    ((a - w) * (a - w)) / ((a + w) * (a + w))
+}
+
+/// dR_p/dε = 2c (εc − w)(ε − 2 sin²θ0)/(w (εc + w)³) for a real ε and w (the real branch of
+/// [`crate::fresnel::fresnel_reflectance_p_deps`]).
+#[inline(always)]
+fn drp(c: f64, eps: f64, w: f64, sin2: f64) -> f64 {
+    let ec = eps * c;
+    let epw = ec + w;
+    2.0 * c * (ec - w) * (eps - 2.0 * sin2) / (w * epw * epw * epw)
+}
+
+impl Model {
+    /// The kernel's values into `out` (and with `GRAD` the gradient into `jac`, row-major, as
+    /// [`Model::eval_scan_with_gradient`]), or `false` if the model is not of the kernel's
+    /// kind or a value or derivative is not finite; then the caller takes the general path
+    /// (which reports the point's error).
+    pub(super) fn scan_kernel<const GRAD: bool>(
+        &self,
+        cols: &ScanColumns,
+        eps: Complex64,
+        pol: Polarization,
+        out: &mut [f64],
+        jac: &mut [f64],
+    ) -> bool {
+        let p = &self.params;
+        if self.n_lobes != 1 || p.coherent.is_some() || p.shadowing != Shadowing::VCavity {
+            return false;
+        }
+        let inv_n = match p.normalization {
+            Normalization::Paper if cols.paper_ok => &cols.inv_n_paper,
+            Normalization::Paper => return false,
+            Normalization::Microfacet => &cols.inv_n_microfacet,
+        };
+        // A real ε above every sin²θ0: real w and the real-arithmetic Fresnel.
+        let real = eps.im == 0.0 && eps.re - cols.sin2_max > REAL_MARGIN;
+        // ∂ε/∂n, ∂ε/∂k as the general gradient forms them.
+        let (deps_n, deps_k) = p.index.deps();
+        let n_params = p.n_params();
+        let lobe = &self.lobes[0];
+        let dm = lobe.d.dm(lobe.m);
+        let (rho_s, diffuse) = (lobe.rho_s, p.rho_d * FRAC_1_PI);
+        let mut bad = false;
+        let (mut d, mut dlnd, mut f0, mut df) = (
+            [0.0; CHUNK],
+            [0.0; CHUNK],
+            [0.0; CHUNK],
+            [Complex64::ZERO; CHUNK],
+        );
+        let mut start = 0;
+        while start < out.len() {
+            let len = CHUNK.min(out.len() - start);
+            let r = start..start + len;
+            let (t2, c0, sin2) = (
+                &cols.t2[r.clone()],
+                &cols.c0[r.clone()],
+                &cols.sin2[r.clone()],
+            );
+            let (g, inv_n) = (&cols.g_vcavity[r.clone()], &inv_n[r.clone()]);
+            let (d, dlnd, f0, df) = (
+                &mut d[..len],
+                &mut dlnd[..len],
+                &mut f0[..len],
+                &mut df[..len],
+            );
+            // D (the forms of `crate::distribution`, e.g. Beckmann, Walter et al. 2007
+            // Eq. 25) and for the gradient ∂ ln D/∂m: the calls (exp) that do not vectorise.
+            for (di, &t) in d.iter_mut().zip(t2) {
+                *di = lobe.d.d_tan2(t);
+            }
+            if GRAD {
+                for (li, &t) in dlnd.iter_mut().zip(t2) {
+                    *li = dm.dln_d_dm(t);
+                }
+            }
+            // F0 = F(θ0) and g_F with ∂F/∂t = Re(g_F ∂ε/∂t).
+            if real {
+                let e = eps.re;
+                for (((fi, dfi), &c), &s2) in f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(sin2) {
+                    let w = (e - s2).sqrt();
+                    let (v, dv) = match pol {
+                        Polarization::S => (rs(c, w), if GRAD { drs(c, w) } else { 0.0 }),
+                        Polarization::P => (rp(c, e, w), if GRAD { drp(c, e, w, s2) } else { 0.0 }),
+                        Polarization::Unpolarized => (
+                            0.5 * (rs(c, w) + rp(c, e, w)),
+                            if GRAD {
+                                0.5 * (drs(c, w) + drp(c, e, w, s2))
+                            } else {
+                                0.0
+                            },
+                        ),
+                    };
+                    *fi = v;
+                    *dfi = Complex64::new(dv, 0.0);
+                }
+            } else {
+                for ((fi, dfi), &c) in f0.iter_mut().zip(df.iter_mut()).zip(c0) {
+                    if GRAD {
+                        (*fi, *dfi) = pol.fresnel_deps(c, eps);
+                    } else {
+                        *fi = pol.fresnel(c, eps);
+                    }
+                }
+            }
+            // f = ρd/π + S F0 with S = ρs D G / N (the model's docs).
+            let o = &mut out[r.clone()];
+            for i in 0..len {
+                let scale = rho_s * d[i] * g[i] * inv_n[i];
+                let f = diffuse + scale * f0[i];
+                o[i] = f;
+                bad |= !f.is_finite();
+            }
+            if GRAD {
+                // ∂f/∂ρd = 1/π, ∂f/∂ρs = D G F0/N, ∂f/∂m = ρs D (∂ ln D/∂m) G F0/N and
+                // ∂f/∂t = S Re(g_F ∂ε/∂t) (`gradient`'s docs; ∂G/∂m = 0 for the V-cavity).
+                let rows = &mut jac[start * n_params..(start + len) * n_params];
+                for (i, row) in rows.chunks_exact_mut(n_params).enumerate() {
+                    let scale = rho_s * d[i] * g[i] * inv_n[i];
+                    row[0] = FRAC_1_PI;
+                    row[1] = d[i] * g[i] * inv_n[i] * f0[i];
+                    row[2] = rho_s * (d[i] * dlnd[i] * g[i]) * inv_n[i] * f0[i];
+                    if let Some(e) = deps_n {
+                        row[3] = scale * (df[i] * e).re;
+                    }
+                    if let Some(e) = deps_k {
+                        row[4] = scale * (df[i] * e).re;
+                    }
+                    for v in row.iter() {
+                        bad |= !v.is_finite();
+                    }
+                }
+            }
+            start += len;
+        }
+        !bad
+    }
+}
