@@ -1030,7 +1030,7 @@
     // A reason that is not a person's pause or abort is a problem the bridge
     // met (a device fault, a failed resume, a disk error): it goes by the
     // scan's buttons, as an alert.
-    const byClient = /^(paused|aborted) by client \d+$/.test(sum.reason || '');
+    const byClient = sum.stopped_by_client != null;
     const problem = sum.reason && !byClient && st !== 'finished' && st !== 'running' ? sum.reason : '';
     ui.scanState.textContent = `State: ${st}${sum.reason && !problem ? ` — ${sum.reason}` : ''}`;
     ui.scanState.className = 'lab-scan-state';

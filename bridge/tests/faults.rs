@@ -23,6 +23,7 @@ async fn fault_mid_scan(fault: Fault, expect_in_reason: &[&str]) {
     events.extend(more);
     let reason = paused.reason.clone().unwrap_or_default();
     assert!(reason.starts_with("device fault"), "{fault:?}: {reason}");
+    assert_eq!(paused.stopped_by_client, None, "no person paused it");
     assert!(
         expect_in_reason.iter().any(|s| reason.contains(s)),
         "{fault:?}: reason {reason:?} should name the fault ({expect_in_reason:?})"

@@ -153,6 +153,10 @@ async fn pause_then_resume_completes_with_every_point_once() {
             .contains("paused by client"),
         "{paused:?}"
     );
+    assert!(
+        paused.stopped_by_client.is_some(),
+        "a person paused it: {paused:?}"
+    );
     assert!(paused.done >= 4 && paused.done < total, "{paused:?}");
     // Manual commands while a scan runs are refused; while paused they work.
     assert!(!b.state.engine.is_running());
@@ -182,6 +186,7 @@ async fn pause_then_resume_completes_with_every_point_once() {
     );
     let (done, after) = c.until_state(ScanState::Finished).await;
     assert_eq!(done.done, total);
+    assert_eq!(done.stopped_by_client, None, "{done:?}");
     // Events carry every point once, in order, across the pause.
     let mut received = points_of(&before);
     received.extend(points_of(&events));
@@ -210,6 +215,7 @@ async fn abort_stops_the_scan_and_keeps_what_was_measured() {
             .unwrap()
             .contains("aborted by client")
     );
+    assert!(aborted.stopped_by_client.is_some(), "{aborted:?}");
     assert!(aborted.done < total);
     let file = file_points(&b.data.path().join("scans").join(&id));
     assert_exact_seqs(&file, aborted.done);

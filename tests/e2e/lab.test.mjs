@@ -155,6 +155,9 @@ test('a small scan from the page: estimate, the plot grows, pause and resume, co
   assert.ok(paused < total, `paused before the end (${paused} of ${total})`);
   await page.waitForTimeout(1500);
   assert.equal((await snapshot(page)).shown.have, paused, 'no points while paused');
+  // A person's pause is news in the state line, not an alert by the buttons.
+  assert.match(await page.textContent('#lab-scan-state'), /^State: paused — paused by client \d+$/);
+  assert.equal(await page.isHidden('#lab-scan-fault'), true, 'no fault alert for a pause');
   await page.screenshot({ path: screenshotPath('lab-scan-paused'), fullPage: true });
   await page.click('#lab-resume');
   await waitForState(page, 'running', 15000);

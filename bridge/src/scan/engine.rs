@@ -61,24 +61,25 @@ fn perr(code: ErrorCode, message: impl Into<String>) -> ProtocolError {
 #[derive(Debug)]
 struct RunControl {
     flag: AtomicU8,
-    reason: Mutex<String>,
+    /// The reason, and the client that asked.
+    reason: Mutex<(String, Option<u64>)>,
 }
 
 impl RunControl {
     fn new() -> Arc<RunControl> {
         Arc::new(RunControl {
             flag: AtomicU8::new(GO),
-            reason: Mutex::new(String::new()),
+            reason: Mutex::new((String::new(), None)),
         })
     }
-    fn request(&self, what: u8, reason: String) {
+    fn request(&self, what: u8, reason: String, by: u64) {
         if let Ok(mut r) = self.reason.lock() {
-            *r = reason;
+            *r = (reason, Some(by));
         }
         // Abort wins over pause.
         let _ = self.flag.fetch_max(what, Ordering::SeqCst);
     }
-    fn reason(&self) -> String {
+    fn reason(&self) -> (String, Option<u64>) {
         self.reason.lock().map(|r| r.clone()).unwrap_or_default()
     }
 }
@@ -112,8 +113,16 @@ struct Inner {
 #[derive(Debug)]
 enum End {
     Finished,
-    Paused { reason: String, reconnect: bool },
-    Aborted(String),
+    /// `by`: the client that paused it, if a person did.
+    Paused {
+        reason: String,
+        reconnect: bool,
+        by: Option<u64>,
+    },
+    Aborted {
+        reason: String,
+        by: Option<u64>,
+    },
     Failed(String),
 }
 
@@ -255,6 +264,7 @@ impl Engine {
             updated_unix_ms: now,
             state: ScanState::Running,
             reason: None,
+            stopped_by_client: None,
             done: 0,
             total: plan.count(),
             plan,
@@ -324,7 +334,7 @@ impl Engine {
         let inner = lock(&self.inner);
         match &inner.active {
             Some(a) if a.task => {
-                a.ctl.request(PAUSE, format!("paused by client {by}"));
+                a.ctl.request(PAUSE, format!("paused by client {by}"), by);
                 Ok(())
             }
             Some(a) => Err(perr(
@@ -345,7 +355,7 @@ impl Engine {
                 return Err(perr(ErrorCode::ScanState, "no scan is open"));
             };
             if a.task {
-                a.ctl.request(ABORT, reason);
+                a.ctl.request(ABORT, reason, by);
                 return Ok(());
             }
             let id = a.id.clone();
@@ -353,6 +363,7 @@ impl Engine {
             let e = inner.scans.get_mut(&id).ok_or_else(|| not_found(&id))?;
             e.run.state = ScanState::Aborted;
             e.run.reason = Some(reason);
+            e.run.stopped_by_client = Some(by);
             e.run.updated_unix_ms = store::now_ms();
             (e.dir.clone(), e.run.clone())
         };
@@ -439,6 +450,7 @@ impl Engine {
                     }
                     inner.scans.get_mut(&id).map(|e| {
                         e.run.reason = Some(reason.clone());
+                        e.run.stopped_by_client = None;
                         e.run.summary()
                     })
                 };
@@ -457,6 +469,7 @@ impl Engine {
             let e = inner.scans.get_mut(&id).ok_or_else(|| not_found(&id))?;
             e.run.state = ScanState::Running;
             e.run.reason = None;
+            e.run.stopped_by_client = None;
             e.run.updated_unix_ms = store::now_ms();
             let job = Job {
                 id: id.clone(),
@@ -515,11 +528,15 @@ impl Engine {
     }
 
     async fn finish(&self, job: &Job, end: End) {
-        let (state, reason, reconnect) = match end {
-            End::Finished => (ScanState::Finished, None, false),
-            End::Paused { reason, reconnect } => (ScanState::Paused, Some(reason), reconnect),
-            End::Aborted(r) => (ScanState::Aborted, Some(r), false),
-            End::Failed(r) => (ScanState::Failed, Some(r), false),
+        let (state, reason, reconnect, by) = match end {
+            End::Finished => (ScanState::Finished, None, false, None),
+            End::Paused {
+                reason,
+                reconnect,
+                by,
+            } => (ScanState::Paused, Some(reason), reconnect, by),
+            End::Aborted { reason, by } => (ScanState::Aborted, Some(reason), false, by),
+            End::Failed(r) => (ScanState::Failed, Some(r), false, None),
         };
         if reconnect {
             // A device fault: the instrument's status says so too (the
@@ -541,6 +558,7 @@ impl Engine {
             };
             e.run.state = state;
             e.run.reason = reason.clone();
+            e.run.stopped_by_client = by;
             e.run.updated_unix_ms = store::now_ms();
             (e.dir.clone(), e.run.clone())
         };
@@ -598,11 +616,18 @@ impl Engine {
     fn check(&self, job: &Job) -> Option<End> {
         match job.ctl.flag.load(Ordering::SeqCst) {
             GO => None,
-            PAUSE => Some(End::Paused {
-                reason: job.ctl.reason(),
-                reconnect: false,
-            }),
-            _ => Some(End::Aborted(job.ctl.reason())),
+            PAUSE => {
+                let (reason, by) = job.ctl.reason();
+                Some(End::Paused {
+                    reason,
+                    reconnect: false,
+                    by,
+                })
+            }
+            _ => {
+                let (reason, by) = job.ctl.reason();
+                Some(End::Aborted { reason, by })
+            }
         }
     }
 
@@ -614,6 +639,7 @@ impl Engine {
                 End::Paused {
                     reason: format!("device fault {what}: {e}; fix it and resume"),
                     reconnect: e.wants_reconnect(),
+                    by: None,
                 }
             }
         };
@@ -781,6 +807,7 @@ impl Engine {
                             p.seq
                         ),
                         reconnect: true,
+                        by: None,
                     };
                 }
             };

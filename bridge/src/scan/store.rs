@@ -38,6 +38,9 @@ pub struct RunFile {
     pub updated_unix_ms: u64,
     pub state: ScanState,
     pub reason: Option<String>,
+    /// The client that paused or aborted the scan (see [`ScanSummary`]).
+    #[serde(default)]
+    pub stopped_by_client: Option<u64>,
     /// Points stored (as of `updated_unix_ms`; `events.jsonl` is the truth).
     pub done: u64,
     pub total: u64,
@@ -61,6 +64,7 @@ impl RunFile {
             sample: self.plan.sample.clone(),
             state: self.state,
             reason: self.reason.clone(),
+            stopped_by_client: self.stopped_by_client,
             done: self.done,
             total: self.total,
             created_unix_ms: self.created_unix_ms,
@@ -298,6 +302,7 @@ pub fn load_all(data_dir: &Path) -> io::Result<Vec<(PathBuf, RunFile)>> {
         run.done = count;
         if matches!(run.state, ScanState::Running | ScanState::Paused) {
             run.state = ScanState::Interrupted;
+            run.stopped_by_client = None;
             run.reason = Some(format!(
                 "the bridge stopped while the scan was open; resume continues at point {count} of {}",
                 run.total
@@ -348,6 +353,7 @@ mod tests {
             updated_unix_ms: 1,
             state: ScanState::Running,
             reason: None,
+            stopped_by_client: None,
             done: 0,
             total: 10,
             plan: ScanPlan::quick_survey_1550("4#"),

@@ -337,6 +337,11 @@ pub struct ScanSummary {
     pub state: ScanState,
     /// Why the scan paused, failed or was aborted.
     pub reason: Option<String>,
+    /// The client that paused or aborted the scan, when a person did; when
+    /// `None`, a `reason` is a problem the bridge met (a device fault, a failed
+    /// resume, a disk error, the bridge stopping mid-scan).
+    #[serde(default)]
+    pub stopped_by_client: Option<u64>,
     /// Points on disk (seq 0..done).
     pub done: u64,
     pub total: u64,

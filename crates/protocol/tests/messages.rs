@@ -156,6 +156,7 @@ fn replies_and_events_have_their_documented_shape() {
         sample: "4#".into(),
         state: ScanState::Paused,
         reason: Some("detector: read: no reply within 200 ms".into()),
+        stopped_by_client: None,
         done: 3,
         total: 9,
         created_unix_ms: 1_700_000_000_000,
