@@ -235,8 +235,9 @@
     redraw();
   }
 
-  // Opens a dataset the worker encoded, 100 000 rows per turn of the event loop so the
-  // page stays responsive while a large one (the demo: 2.9 M rows) is indexed.
+  // Opens a dataset the worker encoded a step per turn of the event loop, each sized to
+  // take about 20 ms by the last one's rate, so the page stays responsive while a large
+  // one (the demo: 2.9 M rows) is indexed, on a slow or busy machine too.
   // One at a time: the page's instance opens one dataset in chunks.
   let opening = Promise.resolve();
   function addDataset(name, bytes) {
@@ -247,10 +248,13 @@
   async function openInChunks(name, bytes) {
     const total = explorer.open_begin(name, new Uint8Array(bytes));
     let longest = 0;
+    let rows = 10000;
     for (let done = 0; done < total;) {
       const t0 = performance.now();
-      done = explorer.open_step(100000);
-      longest = Math.max(longest, performance.now() - t0);
+      done = explorer.open_step(rows);
+      const ms = performance.now() - t0;
+      longest = Math.max(longest, ms);
+      rows = Math.min(200000, Math.max(5000, Math.round(rows * 20 / Math.max(ms, 1))));
       await new Promise((resolve) => { setTimeout(resolve, 0); });
     }
     const t0 = performance.now();
@@ -331,10 +335,19 @@
   }
 
   // ---- fitting --------------------------------------------------------------------------
+  // The fitting workers, kept from one batch to the next: each keeps its wasm instance
+  // and the code V8 optimised while it fitted (a fresh worker runs its first few hundred
+  // fits in baseline code, several times slower). Cancel terminates them.
   let pool = [];
+  let batchRun = 0; // bumped by Cancel: a running batch stops handing out curves
   function cancelAll() {
+    batchRun += 1;
     for (const w of pool) w.terminate();
     pool = [];
+  }
+  function fitWorkers(n) {
+    while (pool.length < n) pool.push(makeWorker());
+    return pool.slice(0, n);
   }
   function busy(on, text = '') {
     for (const id of ['fit', 'compare', 'fit-all-lambda']) $(id).disabled = on;
@@ -351,8 +364,8 @@
     if (!total) throw new Error('no curve matches the selection');
     const req = request(models);
     const n = Math.max(1, Math.min(navigator.hardwareConcurrency || 2, 8, total));
-    cancelAll();
-    pool = Array.from({ length: n }, makeWorker);
+    const run = batchRun;
+    const mine = fitWorkers(n);
     const chunk = Math.max(1, Math.min(16, Math.ceil(total / (4 * n))));
     let done = 0;
     const bar = $('fit-progress');
@@ -360,12 +373,11 @@
     bar.value = 0;
     const t0 = performance.now();
     let next = 0;
-    const mine = pool;
     let cancelled = false;
     try {
       await Promise.all(mine.map(async (w) => {
         await w.ready;
-        while (next < total && pool === mine) {
+        while (next < total && run === batchRun) {
           const start = next;
           next += chunk;
           const count = Math.min(chunk, total - start);
@@ -377,13 +389,15 @@
         }
       }));
     } catch (error) {
-      if (error.message !== 'cancelled') throw error;
+      if (error.message !== 'cancelled') {
+        cancelAll(); // the other workers stop too; the next batch starts fresh ones
+        throw error;
+      }
       cancelled = true;
     }
     const out = JSON.parse(explorer.batch_end(12, cancelled));
     out.cancelled = cancelled;
     out.ms = performance.now() - t0;
-    cancelAll();
     return out;
   }
 

@@ -34,26 +34,35 @@ for (const view of ['curves', 'map', 'fit', 'polar']) {
   console.log(`explorer/redraw ${view}: median ${ms[4]} ms`);
 }
 /* global wasm_bindgen */
-const fitMs = await page.evaluate(async () => {
+const fit = await page.evaluate(async () => {
   const sel = JSON.stringify({ samples: ['4#'], pols: ['s'], lambda_nm: 1550, theta_i_deg: 30 });
   // The page's own explorer is private; make a one-curve dataset the same way the page does.
   const bytes = wasm_bindgen.generate_demo();
   const ex = new wasm_bindgen.Explorer();
   const h = ex.open_encoded('demo', bytes);
   const curve = ex.curves_json(h, sel);
-  // performance.now() is coarse (0.1 ms) without cross-origin isolation: time 40 fits
-  // together, 9 times, and take the median per fit.
-  const times = [];
-  for (let r = 0; r < 9; r += 1) {
+  const cfg = '{"models":["beckmann"]}';
+  // performance.now() is coarse (0.1 ms) without cross-origin isolation: time batches of
+  // 40 fits and take the median per fit.
+  const batch = () => {
     const t = performance.now();
-    for (let i = 0; i < 40; i += 1) wasm_bindgen.fit_batch(curve, '{"models":["beckmann"]}');
-    times.push((performance.now() - t) / 40);
-  }
+    for (let i = 0; i < 40; i += 1) wasm_bindgen.fit_batch(curve, cfg);
+    return (performance.now() - t) / 40;
+  };
+  // Cold: the first batch this instance runs, in V8's baseline (Liftoff) code.
+  const cold = batch();
+  // Warm: V8 compiles hot functions again with its optimising compiler (TurboFan) in the
+  // background while they run; fit for 2 s first so that the timed batches run that code,
+  // as every fit after the first few hundred does (one "Compare all" is 3856 fits).
+  const until = performance.now() + 2000;
+  while (performance.now() < until) batch();
+  const times = [];
+  for (let r = 0; r < 15; r += 1) times.push(batch());
   ex.free();
   times.sort((a, b) => a - b);
-  return times[times.length >> 1];
+  return { cold, warm: times[times.length >> 1] };
 });
-console.log(`explorer/one in-plane fit in wasm (demo 4# s, Beckmann): median ${fitMs.toFixed(3)} ms`);
+console.log(`explorer/one in-plane fit in wasm (demo 4# s, Beckmann): median ${fit.warm.toFixed(3)} ms after a 2 s warm-up (the first 40 fits: ${fit.cold.toFixed(3)} ms each)`);
 // The page's thread during a batch: its longest tasks (the Long Tasks API reports > 50 ms).
 await page.evaluate(() => {
   window.benchLongTasks = [];

@@ -22,6 +22,16 @@ after(async () => {
 
 async function openExplorer(options = {}) {
   const opened = await openPage(browser, { viewport: { width: 1200, height: 900 }, acceptDownloads: true, ...options });
+  // Counts the workers the page starts (window.workersMade).
+  await opened.page.addInitScript(() => {
+    window.workersMade = 0;
+    window.Worker = class extends window.Worker {
+      constructor(...args) {
+        super(...args);
+        window.workersMade += 1;
+      }
+    };
+  });
   const t0 = Date.now();
   await opened.page.goto(options.url ?? baseUrl);
   await opened.page.waitForFunction(() => document.body.dataset.ready, null, { timeout: 20000 });
@@ -216,7 +226,7 @@ test('bounds and fixed parameters constrain the fit', async () => {
   await context.close();
 });
 
-test('Cancel stops a batch and the page keeps working', async () => {
+test('Cancel stops a batch, the page keeps working, and later batches reuse their workers', async () => {
   const { context, page, errors } = await openExplorer();
   await page.click('#compare');
   await page.waitForFunction(() => !document.getElementById('cancel').disabled);
@@ -225,9 +235,20 @@ test('Cancel stops a batch and the page keeps working', async () => {
   await page.waitForFunction(() => !document.getElementById('compare').disabled, null, { timeout: 5000 });
   assert.match(await page.textContent('#fit-status'), /Cancelled/);
   assert.equal(await page.isDisabled('#cancel'), true);
-  // A fit right after runs to its end.
+  // A fit right after runs to its end, in a new worker (Cancel ended the pool's).
+  const made = await page.evaluate(() => window.workersMade);
   await fitAndWait(page);
   assert.match(await page.textContent('#fit-status'), /^2 fits, 0 failed/);
+  assert.equal(await page.evaluate(() => window.workersMade), made + 1);
+  // The next batches keep that worker (and the code V8 optimised in it): a fit starts
+  // none, Compare all only the rest of the pool.
+  await fitAndWait(page);
+  assert.equal(await page.evaluate(() => window.workersMade), made + 1);
+  const cores = await page.evaluate(() => Math.min(navigator.hardwareConcurrency || 2, 8));
+  await fitAndWait(page, '#compare');
+  assert.equal(await page.evaluate(() => window.workersMade), made + cores);
+  await fitAndWait(page, '#compare');
+  assert.equal(await page.evaluate(() => window.workersMade), made + cores);
   assert.deepEqual(errors, []);
   await context.close();
 });

@@ -36,7 +36,13 @@ fn main() {
         .expect("curve");
     let curve = serde_json::to_string(&curve).expect("json");
     let beckmann = r#"{"models":["beckmann"]}"#;
-    let times: Vec<f64> = (0..60)
+    // Warm up as the browser side does (there, for V8 to finish optimising the hot
+    // functions; here, caches and branch predictors), then time 200 fits.
+    let until = Instant::now() + std::time::Duration::from_secs(1);
+    while Instant::now() < until {
+        work::fit_batch_native(&curve, beckmann).expect("fit");
+    }
+    let times: Vec<f64> = (0..200)
         .map(|_| {
             let t = Instant::now();
             work::fit_batch_native(&curve, beckmann).expect("fit");

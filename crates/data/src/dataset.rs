@@ -3,6 +3,7 @@
 use crate::error::DataError;
 use crate::polarization::Polarization;
 use serde::{Deserialize, Serialize};
+use std::cmp::Ordering;
 use std::collections::{BTreeMap, HashMap};
 
 /// A measured sample (a disc in the paper: 1#–4#).
@@ -239,6 +240,9 @@ struct Curve {
     lambda_nm: f64,
     theta_i_deg: f64,
     rows: Vec<u32>,
+    /// Whether `rows` arrived in order (θr, φr, φi), so far; the common case, which
+    /// [`Dataset::finish_index`] then need not sort or scan again.
+    in_order: bool,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -249,6 +253,8 @@ struct Index {
     by_pol: [Vec<u32>; 3],
     by_lambda: BTreeMap<i64, (f64, Vec<u32>)>,
     by_theta_i: BTreeMap<i64, (f64, Vec<u32>)>,
+    /// Duplicate rows found as the rows arrived, with their curve: (curve, row).
+    arrived_dups: Vec<(u32, u32)>,
 }
 
 /// A slice request; `None` means "any".
@@ -465,42 +471,62 @@ impl Dataset {
                         lambda_nm: self.lambda[row],
                         theta_i_deg: self.theta_i[row],
                         rows: Vec::new(),
+                        in_order: true,
                     });
                 }
                 c
             }
         };
+        let curve = &idx.curves[ci as usize];
+        let prev = curve.rows.last().copied().filter(|_| curve.in_order);
+        let order = prev.map(|prev| self.row_order(prev, row as u32));
+        let idx = &mut self.index;
+        match order {
+            Some(Ordering::Equal) => idx.arrived_dups.push((ci, row as u32)),
+            Some(Ordering::Greater) => idx.curves[ci as usize].in_order = false,
+            Some(Ordering::Less) | None => {}
+        }
         idx.curves[ci as usize].rows.push(row as u32);
         (key, ci)
     }
 
-    /// After every row is in its curve ([`Dataset::index_row`]): sorts each curve by θr,
-    /// φr, φi, finds the duplicate rows and builds the lookups by sample, analyzer, λ, θi.
+    /// The order of two rows within a curve: by θr, then φr, then φi.
+    fn row_order(&self, a: u32, b: u32) -> Ordering {
+        let (a, b) = (a as usize, b as usize);
+        self.theta_r[a]
+            .total_cmp(&self.theta_r[b])
+            .then(self.phi_r[a].total_cmp(&self.phi_r[b]))
+            .then(self.phi_i[a].total_cmp(&self.phi_i[b]))
+    }
+
+    /// After every row is in its curve ([`Dataset::index_row`]): sorts each curve whose
+    /// rows did not arrive in order by θr, φr, φi, collects the duplicate rows and builds
+    /// the lookups by sample, analyzer, λ, θi. Work per curve, not per row, when the rows
+    /// arrived in order (as a scan writes them), so that the explorer can open a large
+    /// dataset in steps of a bounded number of rows without a long last step.
     fn finish_index(&mut self) {
         let mut idx = std::mem::take(&mut self.index);
         idx.by_sample = vec![Vec::new(); self.samples.len()];
         idx.by_pol = Default::default();
         idx.by_lambda.clear();
         idx.by_theta_i.clear();
-        let mut dups = Vec::new();
+        // Curves whose rows arrived in order already know their duplicates (the later
+        // row of each equal pair); the others are sorted (stably: equal rows keep their
+        // order) and scanned here.
+        let mut dups: Vec<u32> = std::mem::take(&mut idx.arrived_dups)
+            .into_iter()
+            .filter(|&(ci, _)| idx.curves[ci as usize].in_order)
+            .map(|(_, row)| row)
+            .collect();
         for (ci, c) in idx.curves.iter_mut().enumerate() {
-            let tr = &self.theta_r;
-            let pr = &self.phi_r;
-            let pi = &self.phi_i;
-            let ord = |a: &u32, b: &u32| {
-                let (a, b) = (*a as usize, *b as usize);
-                tr[a]
-                    .total_cmp(&tr[b])
-                    .then(pr[a].total_cmp(&pr[b]))
-                    .then(pi[a].total_cmp(&pi[b]))
-            };
-            if !c.rows.is_sorted_by(|a, b| ord(a, b).is_le()) {
-                c.rows.sort_by(ord);
-            }
-            for w in c.rows.windows(2) {
-                if ord(&w[0], &w[1]).is_eq() {
-                    dups.push(w[1]);
+            if !c.in_order {
+                c.rows.sort_by(|&a, &b| self.row_order(a, b));
+                for w in c.rows.windows(2) {
+                    if self.row_order(w[0], w[1]).is_eq() {
+                        dups.push(w[1]);
+                    }
                 }
+                c.in_order = true;
             }
             let key = c.key.expect("curve key set on creation");
             let ci = ci as u32;

@@ -448,6 +448,27 @@ fn unsorted_input_and_duplicates() {
 }
 
 #[test]
+fn duplicates_are_found_once_whether_rows_arrive_in_order_or_not() {
+    // Curve at 1550 nm: in order, row 3 repeats row 2. Curve at 1600 nm: row 6 repeats
+    // row 5 while still in order, then row 7 comes out of order (so the curve is sorted
+    // and scanned again: still one duplicate, row 6). Row 8 repeats row 6 at 1600 nm.
+    let text = "theta_i_deg,theta_r_deg,lambda_nm,brdf_sr\n\
+        30,10,1550,1\n30,20,1550,2\n30,20,1550,3\n30,30,1550,4\n\
+        30,10,1600,1\n30,10,1600,2\n30,5,1600,3\n30,10,1600,4\n";
+    let rep = read_bytes(text.as_bytes(), "d.csv", None, &ReadOptions::default()).unwrap();
+    assert_eq!(rep.count(WarningKind::DuplicatePoint), 3);
+    assert_eq!(rep.dataset.duplicate_rows(), &[2, 5, 7]);
+    let at = |lambda| {
+        rep.dataset
+            .curve(0, Polarization::Unpolarized, lambda, 30.0)
+            .unwrap()
+            .theta_r_deg()
+    };
+    assert_eq!(at(1550.0), vec![10.0, 20.0, 20.0, 30.0]);
+    assert_eq!(at(1600.0), vec![5.0, 10.0, 10.0, 10.0]);
+}
+
+#[test]
 fn azimuth_normalization() {
     let text =
         "theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,brdf_sr\n30,-90,20,540,1550,1\n";
