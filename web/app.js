@@ -236,7 +236,7 @@
   }
 
   // Opens a dataset the worker encoded a step per turn of the event loop, each sized to
-  // take about 20 ms by the last one's rate, so the page stays responsive while a large
+  // take about 16 ms by the last one's rate, so the page stays responsive while a large
   // one (the demo: 2.9 M rows) is indexed, on a slow or busy machine too.
   // One at a time: the page's instance opens one dataset in chunks.
   let opening = Promise.resolve();
@@ -254,7 +254,7 @@
       done = explorer.open_step(rows);
       const ms = performance.now() - t0;
       longest = Math.max(longest, ms);
-      rows = Math.min(200000, Math.max(5000, Math.round(rows * 20 / Math.max(ms, 1))));
+      rows = Math.min(200000, Math.max(5000, Math.round(rows * 16 / Math.max(ms, 1))));
       await new Promise((resolve) => { setTimeout(resolve, 0); });
     }
     const t0 = performance.now();

@@ -56,8 +56,11 @@ const fit = await page.evaluate(async () => {
   // as every fit after the first few hundred does (one "Compare all" is 3856 fits).
   const until = performance.now() + 2000;
   while (performance.now() < until) batch();
+  // Then time batches for 1.5 s (some 200): the median resists another process taking a
+  // core for a moment.
   const times = [];
-  for (let r = 0; r < 15; r += 1) times.push(batch());
+  const end = performance.now() + 1500;
+  while (performance.now() < end) times.push(batch());
   ex.free();
   times.sort((a, b) => a - b);
   return { cold, warm: times[times.length >> 1] };
