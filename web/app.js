@@ -390,7 +390,9 @@
       }));
     } catch (error) {
       if (error.message !== 'cancelled') {
-        cancelAll(); // the other workers stop too; the next batch starts fresh ones
+        // The other workers stop too, and no instance that failed is reused: the next
+        // batch starts fresh workers.
+        cancelAll();
         throw error;
       }
       cancelled = true;
