@@ -52,20 +52,31 @@ const fit = await page.evaluate(async () => {
   // Cold: the first batch this instance runs, in V8's baseline (Liftoff) code.
   const cold = batch();
   // Warm: V8 compiles hot functions again with its optimising compiler (TurboFan) in the
-  // background while they run; fit for 2 s first so that the timed batches run that code,
-  // as every fit after the first few hundred does (one "Compare all" is 3856 fits).
-  const until = performance.now() + 2000;
-  while (performance.now() < until) batch();
-  // Then time batches for 1.5 s (some 200): the median resists another process taking a
-  // core for a moment.
+  // background while they run, and on this 2-core machine the last of them can take
+  // seconds to arrive (the fit ran at 1.8× its final time for up to 4 s in some runs).
+  // Fit for 5 s first, so that the timed batches run that code, as every fit after the
+  // first few seconds does (one "Compare all" is 3856 fits).
+  const t0 = performance.now();
+  while (performance.now() < t0 + 5000) batch();
+  const warmupS = (performance.now() - t0) / 1000;
+  // Then time batches for 3 s in six windows of 0.5 s: the median of all of them, and the
+  // quietest window's median (this shared machine has phases of several seconds in which
+  // everything runs ~1.7× slower; web/benches/fit.rs reports the native side the same way).
   const times = [];
-  const end = performance.now() + 1500;
-  while (performance.now() < end) times.push(batch());
+  const windows = [];
+  for (let k = 0; k < 6; k += 1) {
+    const w = [];
+    const end = performance.now() + 500;
+    while (performance.now() < end) w.push(batch());
+    w.sort((a, b) => a - b);
+    windows.push(w[w.length >> 1]);
+    times.push(...w);
+  }
   ex.free();
   times.sort((a, b) => a - b);
-  return { cold, warm: times[times.length >> 1] };
+  return { cold, warm: times[times.length >> 1], quiet: Math.min(...windows), warmupS };
 });
-console.log(`explorer/one in-plane fit in wasm (demo 4# s, Beckmann): median ${fit.warm.toFixed(3)} ms after a 2 s warm-up (the first 40 fits: ${fit.cold.toFixed(3)} ms each)`);
+console.log(`explorer/one in-plane fit in wasm (demo 4# s, Beckmann): median ${fit.warm.toFixed(3)} ms, quietest 0.5 s window ${fit.quiet.toFixed(3)} ms, after ${fit.warmupS.toFixed(1)} s of warm-up (the first 40 fits: ${fit.cold.toFixed(3)} ms each)`);
 // The page's thread during a batch: its longest tasks (the Long Tasks API reports > 50 ms).
 await page.evaluate(() => {
   window.benchLongTasks = [];

@@ -6,7 +6,7 @@
 //! on one core (each of the page's workers is one core). The browser side is
 //! `tests/bench/explorer.mjs`; `cargo xtask bench` runs both.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use specula_web::explorer::CurveSelection;
 use specula_web::{Explorer, work};
@@ -37,21 +37,33 @@ fn main() {
     let curve = serde_json::to_string(&curve).expect("json");
     let beckmann = r#"{"models":["beckmann"]}"#;
     // Warm up as the browser side does (there, for V8 to finish optimising the hot
-    // functions; here, caches and branch predictors), then time 200 fits.
-    let until = Instant::now() + std::time::Duration::from_secs(1);
-    while Instant::now() < until {
+    // functions; here, caches and branch predictors), then time fits for 3 s in six
+    // windows of 0.5 s: the median of all, and the quietest window's median, as
+    // tests/bench/explorer.mjs reports the wasm side.
+    let fit_ms = || {
+        let t = Instant::now();
         work::fit_batch_native(&curve, beckmann).expect("fit");
+        t.elapsed().as_secs_f64() * 1e3
+    };
+    let until = Instant::now() + Duration::from_secs(1);
+    while Instant::now() < until {
+        fit_ms();
     }
-    let times: Vec<f64> = (0..200)
-        .map(|_| {
-            let t = Instant::now();
-            work::fit_batch_native(&curve, beckmann).expect("fit");
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
+    let mut all = Vec::new();
+    let mut windows = Vec::new();
+    for _ in 0..6 {
+        let end = Instant::now() + Duration::from_millis(500);
+        let mut w = Vec::new();
+        while Instant::now() < end {
+            w.push(fit_ms());
+        }
+        all.extend_from_slice(&w);
+        windows.push(median(w));
+    }
     println!(
-        "explorer/one in-plane fit (demo 4# s, Beckmann): median {:.3} ms",
-        median(times)
+        "explorer/one in-plane fit (demo 4# s, Beckmann): median {:.3} ms, quietest 0.5 s window {:.3} ms",
+        median(all),
+        windows.iter().copied().fold(f64::INFINITY, f64::min)
     );
 
     let all = ex.curves_of(h, &one(vec![], vec![], None)).expect("curves");
