@@ -52,10 +52,11 @@ const fit = await page.evaluate(async () => {
   // Cold: the first batch this instance runs, in V8's baseline (Liftoff) code.
   const cold = batch();
   // Warm: V8 compiles hot functions again with its optimising compiler (TurboFan) in the
-  // background while they run, and on this 2-core machine the last of them can take
-  // seconds to arrive (the fit ran at 1.8× its final time for up to 4 s in some runs).
-  // Fit for 5 s first, so that the timed batches run that code, as every fit after the
-  // first few seconds does (one "Compare all" is 3856 fits).
+  // background while they run; on a blank page the fit reached its final time after 1–2 s
+  // of fitting (and, in some runs, after slower phases of several seconds more, which
+  // --no-liftoff did not remove: the machine's, see below). Fit for 5 s first, so that the
+  // timed batches run that code, as every fit after the first few seconds does (one
+  // "Compare all" is 3856 fits).
   const t0 = performance.now();
   while (performance.now() < t0 + 5000) batch();
   const warmupS = (performance.now() - t0) / 1000;
