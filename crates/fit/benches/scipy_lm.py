@@ -24,6 +24,12 @@ the same point returns it (MINPACK asks for the Jacobian only where it has
 just evaluated the residuals); settings "reuse_jacobian": false (the bench's
 VS_SCIPY_SEPARATE_JAC=1) calls values and jac separately instead.
 
+Settings "call": "default" fits the CURVES only (the other cases are skipped)
+the way the function is called when nothing but the method is given --
+least_squares(fun, x0, method='lm'), where fun computes the values alone --
+so with SciPy's defaults: jac='2-point' (forward differences; MINPACK lmdif),
+x_scale=1, ftol = xtol = gtol = 1e-8, its default max_nfev.
+
 Exit status 3 (with a message on stderr) if numpy/scipy are missing.
 """
 
@@ -248,9 +254,15 @@ CURVES = {
 def run_case(case, settings):
     X = np.asarray(case["x"], dtype=float)
     y = np.asarray(case["y"], dtype=float)
+    default_call = settings.get("call") == "default"
+    if default_call and case["model"] not in CURVES:
+        return []
     if case["model"] in CURVES:
         values, jac_alone, both = CURVES[case["model"]](X)
-        if settings.get("reuse_jacobian", True):
+        if default_call:
+            def fun(b):
+                return values(b) - y
+        elif settings.get("reuse_jacobian", True):
             kept = {}
 
             def fun(b):
@@ -282,6 +294,8 @@ def run_case(case, settings):
         n = len(b0)
 
         def fit():
+            if default_call:
+                return least_squares(fun, b0, method="lm")
             return least_squares(
                 fun, b0, jac=jac, method="lm", x_scale="jac",
                 ftol=settings["ftol"], xtol=settings["xtol"], gtol=settings["gtol"],

@@ -22,7 +22,11 @@
 //! that keeps its Jacobian for `jac`).
 //!
 //! For the BRDF curves it also times the model alone (the same calls of the model as the
-//! fit made) and prints the difference, the fitter's own share.
+//! fit made) and prints the difference, the fitter's own share; and then compares the same
+//! specula fits of the BRDF curves with SciPy called as nothing but the method is given,
+//! `least_squares(fun, x0, method='lm')` with `fun` computing the values alone (SciPy's
+//! defaults: forward-difference Jacobian, `x_scale=1`, `ftol = xtol = gtol = 1e-8`) — what
+//! a user who does not write out the model's derivatives gets.
 //!
 //! Run: `cargo bench -p specula-fit --bench vs_scipy` (append `-- BRDF` to run only the
 //! problems whose name contains `BRDF`). Environment: `VS_SCIPY_SAMPLES=n` times `n`
@@ -508,6 +512,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+#[derive(Clone)]
 struct RustResult {
     name: String,
     start: String,
@@ -650,7 +655,8 @@ fn main() {
             "starts": c.starts,
         })).collect::<Vec<_>>(),
     });
-    let scipy = if std::env::var_os("VS_SCIPY_RUST_ONLY").is_some() {
+    let rust_only = std::env::var_os("VS_SCIPY_RUST_ONLY").is_some();
+    let scipy = if rust_only {
         Err("VS_SCIPY_RUST_ONLY is set".to_string())
     } else {
         run_scipy(&spec)
@@ -659,7 +665,7 @@ fn main() {
         Ok(v) => v["results"].as_array().cloned().unwrap_or_default(),
         Err(e) => {
             println!("scipy comparison skipped: {e}");
-            if std::env::var_os("VS_SCIPY_RUST_ONLY").is_none() {
+            if !rust_only {
                 println!("(install scipy with `pip install scipy numpy` to compare)");
             }
             println!();
@@ -672,11 +678,62 @@ fn main() {
             v["scipy"].as_str().unwrap_or("?")
         );
         println!(
-            "same data, starts, analytic Jacobians, x_scale='jac', ftol=xtol=gtol={:.2e}; median (and fastest) of {} batches\n",
+            "like with like: same data, starts, analytic Jacobians, x_scale='jac', ftol=xtol=gtol={:.2e}; median (and fastest) of {} batches\n",
             opts.ftol,
             samples_n()
         );
     }
+    print_table(&rust, &py_results);
+
+    let split: Vec<&RustResult> = rust.iter().filter(|r| r.model_seconds.is_some()).collect();
+    if !split.is_empty() {
+        println!(
+            "\nwhere specula's time goes (fastest batches; the model alone = the same evaluations at the start):"
+        );
+        for r in &split {
+            let Some((t, [nr, nj, nb])) = r.model_seconds else {
+                continue;
+            };
+            println!(
+                "{:<14} {:<7} fit {}  model alone {} ({nb} residual+Jacobian, {nr} residual, {nj} Jacobian evaluations)  fitter {}",
+                r.name,
+                r.start,
+                fmt_time(r.best_seconds),
+                fmt_time(t),
+                fmt_time(r.best_seconds - t)
+            );
+        }
+    }
+
+    // The BRDF curves against SciPy as called with nothing but the method: what a user
+    // who does not write out the model's derivatives gets.
+    if scipy.is_ok() && !split.is_empty() {
+        let mut spec = spec;
+        spec["settings"]["call"] = json!("default");
+        match run_scipy(&spec) {
+            Ok(v) => {
+                let py: Vec<Value> = v["results"].as_array().cloned().unwrap_or_default();
+                println!(
+                    "\nthe BRDF curves against SciPy as called by default: least_squares(fun, x0, method='lm'),"
+                );
+                println!(
+                    "fun computing the values only (jac='2-point': forward differences, x_scale=1, ftol=xtol=gtol=1e-8);"
+                );
+                println!(
+                    "specula as above (its defaults: the model's analytic gradient, ftol=xtol=gtol={:.2e})\n",
+                    opts.ftol
+                );
+                let curves: Vec<RustResult> = split.into_iter().cloned().collect();
+                print_table(&curves, &py);
+            }
+            Err(e) => println!("\nscipy default-call comparison failed: {e}"),
+        }
+    }
+}
+
+/// Prints one row per Rust result with the SciPy result of the same name and start (if
+/// any), then the geometric-mean ratio.
+fn print_table(rust: &[RustResult], py_results: &[Value]) {
     println!(
         "{:<14} {:<7} {:>11} {:>5} {:>11} {:>5} {:>8} {:>10} {:>11} {:>11} {:>8}",
         "problem",
@@ -694,7 +751,7 @@ fn main() {
     let mut log_sum = 0.0;
     let mut log_sum_best = 0.0;
     let mut count = 0usize;
-    for r in &rust {
+    for r in rust {
         let py = py_results
             .iter()
             .find(|p| p["name"] == r.name.as_str() && p["start"] == r.start.as_str());
@@ -734,25 +791,6 @@ fn main() {
         );
         if r.sse.is_none() {
             println!("          (specula-fit did not converge)");
-        }
-    }
-    let split: Vec<&RustResult> = rust.iter().filter(|r| r.model_seconds.is_some()).collect();
-    if !split.is_empty() {
-        println!(
-            "\nwhere specula's time goes (fastest batches; the model alone = the same evaluations at the start):"
-        );
-        for r in split {
-            let Some((t, [nr, nj, nb])) = r.model_seconds else {
-                continue;
-            };
-            println!(
-                "{:<14} {:<7} fit {}  model alone {} ({nb} residual+Jacobian, {nr} residual, {nj} Jacobian evaluations)  fitter {}",
-                r.name,
-                r.start,
-                fmt_time(r.best_seconds),
-                fmt_time(t),
-                fmt_time(r.best_seconds - t)
-            );
         }
     }
     if count > 0 {

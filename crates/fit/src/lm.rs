@@ -13,11 +13,15 @@
 //! termination tests (`info` 1–8) are MINPACK's. The arithmetic follows the
 //! MINPACK code operation for operation (and the `levenberg-marquardt` crate
 //! 0.14, itself a MINPACK port, including its extra checks for non-finite
-//! quantities), in MINPACK's summation order, so the iterates are mostly the
-//! crate's bit for bit: `tests/cross_check.rs` compares the two on all 36 NIST
-//! fits (34 bit-identical; MGH17 agrees to 1e-13 in the sum of squares).
-//! [`enorm`]'s fast path can round differently from MINPACK's `enorm` only
-//! for vectors with components beyond `√dwarf` or `√giant / n`.
+//! quantities) with one exception: the long sums — the dot products and
+//! norms over the `m` residuals — are taken in eight interleaved partial sums
+//! ([`dot`]) instead of left to right, which shortens their dependent chains
+//! eightfold and tightens their error bound. The iterates therefore differ
+//! from the crate's in the last digits: `tests/cross_check.rs` compares the
+//! two on all 36 NIST fits (sums of squares to 1e-10, parameters to 1e-6),
+//! and `tests/nist.rs` certifies them. [`enorm`]'s fast path can round
+//! differently from MINPACK's `enorm` beyond that only for vectors with
+//! components beyond `√dwarf` or `√giant / n`.
 //!
 //! Storage is column-major (`a[i + j·m]`, as in Fortran); every buffer is
 //! allocated once, in [`Lm::new`], for an `m × n` problem, and nothing is
@@ -96,18 +100,14 @@ const DWARF: f64 = f64::MIN_POSITIVE;
 /// NaN if any component is NaN. Constants `rdwarf = √dwarf`,
 /// `rgiant = √giant / n` (MINPACK `enorm`).
 ///
-/// Fast path: the plain sum of squares `s`, left to right as MINPACK sums
-/// the intermediate components. If `1e-280 ≤ s < ∞`, no square overflowed
-/// and the components MINPACK would sum separately as small (each square
-/// below `dwarf`) change the result by less than `n·1e-28` relative, so
-/// `sqrt(s)` is MINPACK's result — bit for bit when every nonzero component
-/// is intermediate, the usual case. Otherwise (overflow, NaN, or only tiny
-/// components) MINPACK's algorithm as written ([`enorm_scaled`]).
+/// Fast path: the plain sum of squares `s` ([`sum_sq`]). If
+/// `1e-280 ≤ s < ∞`, no square overflowed and the components MINPACK would
+/// sum separately as small (each square below `dwarf`) change the result by
+/// less than `n·1e-28` relative, so `sqrt(s)` is MINPACK's result up to the
+/// order of summation. Otherwise (overflow, NaN, or only tiny components)
+/// MINPACK's algorithm as written ([`enorm_scaled`]).
 pub(crate) fn enorm(v: &[f64]) -> f64 {
-    let mut s = 0.0f64;
-    for &x in v {
-        s += x * x;
-    }
+    let s = sum_sq(v);
     if s.is_finite() && s >= 1e-280 {
         return s.sqrt();
     }
@@ -162,57 +162,47 @@ fn enorm_scaled(v: &[f64], agiant: f64, rdwarf: f64) -> f64 {
     }
 }
 
-/// Plain left-to-right dot product (MINPACK's loops; no reassociation, so
-/// the iterates keep MINPACK's rounding).
+/// Number of partial sums in [`dot`] and [`sum_sq`].
+const LANES: usize = 8;
+
+/// The dot product `a·b` summed in [`LANES`] interleaved partial sums
+/// (element `i` into sum `i mod 8`), combined pairwise, then the tail left to
+/// right. A sum of `m` terms then has a dependent chain of about `m/8`
+/// additions instead of `m` (the chain, not the arithmetic, bounds a
+/// left-to-right sum of 100 terms), and its rounding error bound is about
+/// `(m/8 + 3)·ε` instead of `m·ε` (Higham, *Accuracy and Stability of
+/// Numerical Algorithms*, 2nd ed., 2002, §4.2). This is the one place where
+/// the core departs from MINPACK's arithmetic, which sums left to right.
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     debug_assert_eq!(a.len(), b.len());
-    let mut s = 0.0;
-    for (x, y) in a.iter().zip(b) {
-        s += x * y;
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    let mut s = [0.0f64; LANES];
+    for (x, y) in ca.zip(cb) {
+        for k in 0..LANES {
+            s[k] += x[k] * y[k];
+        }
     }
-    s
+    let mut t = combine(s);
+    for (x, y) in ra.iter().zip(rb) {
+        t += x * y;
+    }
+    t
 }
 
-/// Four dot products `v·a`, `v·b`, `v·c`, `v·d` in one pass, each summed
-/// left to right (so each equals [`dot`] bit for bit; the four independent
-/// sums only hide each other's latency).
+/// `Σ vᵢ²` summed as [`dot`] sums.
 #[inline]
-fn dot4(v: &[f64], a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> [f64; 4] {
-    let n = v.len();
-    let (a, b, c, d) = (&a[..n], &b[..n], &c[..n], &d[..n]);
-    let mut s = [0.0f64; 4];
-    for i in 0..n {
-        let vi = v[i];
-        s[0] += a[i] * vi;
-        s[1] += b[i] * vi;
-        s[2] += c[i] * vi;
-        s[3] += d[i] * vi;
-    }
-    s
+fn sum_sq(v: &[f64]) -> f64 {
+    dot(v, v)
 }
 
-/// [`enorm`] of four vectors of equal length in one pass (each bit for bit
-/// [`enorm`]'s result).
-fn enorm4(a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> [f64; 4] {
-    let n = a.len();
-    let (b, c, d) = (&b[..n], &c[..n], &d[..n]);
-    let mut s = [0.0f64; 4];
-    for i in 0..n {
-        s[0] += a[i] * a[i];
-        s[1] += b[i] * b[i];
-        s[2] += c[i] * c[i];
-        s[3] += d[i] * d[i];
-    }
-    let mut out = [0.0; 4];
-    for (k, v) in [a, b, c, d].into_iter().enumerate() {
-        out[k] = if s[k].is_finite() && s[k] >= 1e-280 {
-            s[k].sqrt()
-        } else {
-            enorm(v)
-        };
-    }
-    out
+/// The [`LANES`] partial sums added pairwise.
+#[inline]
+fn combine(s: [f64; LANES]) -> f64 {
+    ((s[0] + s[4]) + (s[2] + s[6])) + ((s[1] + s[5]) + (s[3] + s[7]))
 }
 
 /// MINPACK `qrfac` with pivoting: Householder QR with column pivoting of the
@@ -228,9 +218,8 @@ fn enorm4(a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> [f64; 4] {
 /// `a`, and `ipvt[j]` the column of `A` in column `j` of `A P`. Column norms
 /// are downdated after each reflection and recomputed when cancellation has
 /// cost them half their digits (the test of MINPACK `qrfac`; LAPACK Working
-/// Note 176 analyses it). The dot products of one reflection with the columns
-/// (and `b`) are taken four at a time ([`dot4`]), each still summed in
-/// MINPACK's order. `wa`: scratch of length `n`; `temp`: of length `n + 1`.
+/// Note 176 analyses it). Norms and dot products are summed as [`dot`] sums.
+/// `wa`: scratch of length `n`; `temp`: of length `n + 1`.
 /// (Moré 1978, §3; MINPACK `qrfac`, `lmder`.)
 #[allow(clippy::too_many_arguments)]
 fn qrfac(
@@ -244,17 +233,8 @@ fn qrfac(
     wa: &mut [f64],
     temp: &mut [f64],
 ) {
-    // The column norms, four columns per pass.
-    let mut j = 0;
-    while j < n {
-        let col = |k: usize| &a[k.min(n - 1) * m..(k.min(n - 1) + 1) * m];
-        let norms = enorm4(col(j), col(j + 1), col(j + 2), col(j + 3));
-        for (k, &v) in norms.iter().enumerate().take(n - j) {
-            acnorm[j + k] = v;
-        }
-        j += 4;
-    }
     for j in 0..n {
+        acnorm[j] = enorm(&a[j * m..(j + 1) * m]);
         rdiag[j] = acnorm[j];
         wa[j] = rdiag[j];
         ipvt[j] = j;
@@ -293,26 +273,12 @@ fn qrfac(
         let vj: &[f64] = vj;
         let vjj = vj[0];
         // Its dot products with the remaining columns and with b (index
-        // `nk`), four at a time.
+        // `nk`).
         let nk = n - j - 1;
-        {
-            let src = |k: usize| {
-                let k = k.min(nk);
-                if k < nk {
-                    &tail[k * m + j..(k + 1) * m]
-                } else {
-                    &b[j..]
-                }
-            };
-            let mut k = 0;
-            while k <= nk {
-                let d = dot4(vj, src(k), src(k + 1), src(k + 2), src(k + 3));
-                for (t, &dk) in d.iter().enumerate().take(nk + 1 - k) {
-                    temp[k + t] = -(dk / vjj);
-                }
-                k += 4;
-            }
+        for k in 0..nk {
+            temp[k] = -(dot(vj, &tail[k * m + j..(k + 1) * m]) / vjj);
         }
+        temp[nk] = -(dot(vj, &b[j..]) / vjj);
         // Apply it to the remaining columns and update their norms.
         for k in j + 1..n {
             let ak = &mut tail[(k - j - 1) * m + j..(k - j) * m];
