@@ -172,7 +172,9 @@ const LANES: usize = 8;
 /// left-to-right sum of 100 terms), and its rounding error bound is about
 /// `(m/8 + 3)·ε` instead of `m·ε` (Higham, *Accuracy and Stability of
 /// Numerical Algorithms*, 2nd ed., 2002, §4.2). This is the one place where
-/// the core departs from MINPACK's arithmetic, which sums left to right.
+/// the core departs from MINPACK's arithmetic, which sums left to right. The
+/// core's short sums (`lmpar`, `qrsolv`: at most `n` terms) go through it too;
+/// below eight terms they are all tail, i.e. MINPACK's order.
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     debug_assert_eq!(a.len(), b.len());
