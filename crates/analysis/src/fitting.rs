@@ -851,6 +851,7 @@ fn run(
                 rank,
                 n_free,
                 sse,
+                report_so_far,
             }) if attempt <= 3 => {
                 let mut pinned = 0;
                 for (j, par) in params.iter_mut().enumerate() {
@@ -892,6 +893,7 @@ fn run(
                         rank,
                         n_free,
                         sse,
+                        report_so_far: Box::new(to_parameter_space(*report_so_far, &objective)),
                     }));
                 }
             }
@@ -906,6 +908,7 @@ fn run(
                         involved,
                         params,
                         sse,
+                        report_so_far,
                     } => FitError::SingularJacobian {
                         rank,
                         n_free,
@@ -916,6 +919,7 @@ fn run(
                             .map(|(&u, t)| t.to_p(u))
                             .collect(),
                         sse,
+                        report_so_far: Box::new(to_parameter_space(*report_so_far, &objective)),
                     },
                     other => other,
                 }));

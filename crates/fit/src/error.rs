@@ -44,6 +44,11 @@ pub enum FitError {
         params: Vec<f64>,
         /// Sum of squares there.
         sse: f64,
+        /// The statistics of the point reached (SSE, χ², AIC, BIC, the
+        /// termination of the iteration, evaluation counts) without a
+        /// covariance: `covariance` and `correlation` are `None` and no
+        /// parameter has a standard error.
+        report_so_far: Box<FitReport>,
     },
     /// The evaluation budget ran out before convergence. The statistics of
     /// the last accepted point are attached (covariance if computable).

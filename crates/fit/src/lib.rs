@@ -28,7 +28,8 @@
 //!   correct even where `dp/dq` is ill-conditioned (near a bound), and from
 //!   an SVD rather than forming `JᵀJ`, which keeps ill-conditioned problems
 //!   (Lanczos, Hahn1, Kirby2) accurate; a rank-deficient Jacobian is an
-//!   error ([`FitError::SingularJacobian`]), never a covariance full of
+//!   error ([`FitError::SingularJacobian`], which carries the statistics of
+//!   the point reached without a covariance), never a covariance full of
 //!   garbage. See [`FitReport`] for every statistic's formula.
 //! * **Multi-start** ([`MultiStart`]): the given start plus a seeded Latin
 //!   hypercube; the best SSE wins and the spread is reported.

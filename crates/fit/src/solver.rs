@@ -692,6 +692,7 @@ fn fit_from<M: Model + ?Sized>(
                 .collect(),
             params: s.p.clone(),
             sse,
+            report_so_far: Box::new(report),
         }),
         Inverse::Failed => Err(FitError::NumericalBreakdown {
             message: "the SVD of the Jacobian at the solution did not converge".into(),

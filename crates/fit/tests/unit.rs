@@ -346,8 +346,13 @@ fn rank_deficient_model_reports_singular_jacobian() {
             involved,
             params,
             sse,
+            report_so_far,
         } => {
             assert_eq!((*rank, *n_free), (2, 3));
+            // The point reached is reported, without a covariance.
+            assert_eq!(report_so_far.sse, *sse);
+            assert!(report_so_far.covariance.is_none());
+            assert!(report_so_far.params.iter().all(|p| p.stderr.is_none()));
             assert_eq!(involved, &["a".to_string(), "b".to_string()]);
             assert_relative_eq!(params[0] * params[1], 6.0, max_relative = 1e-9);
             assert!(*sse < 1e-20);
