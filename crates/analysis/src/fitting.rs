@@ -51,6 +51,8 @@ use serde::{Deserialize, Serialize};
 use specula_brdf::{BrdfError, InPlaneScan, Model, ModelParams, Polarization};
 use specula_fit::{FitError, FitOptions, FitReport, Parameter};
 
+use crate::diagnose::{FitWarning, diagnose};
+use crate::search::{Problem, Search, SearchSummary, StartOrigin, search};
 use crate::spec::ParamLimits;
 use crate::start::estimate_start_from;
 use crate::{AnalysisError, CurveData, CurveId, Exclusions, ModelSpec, apply_params};
@@ -87,6 +89,10 @@ pub struct FitConfig {
     /// Per-parameter bounds replacing [`crate::default_bounds`], and parameters held fixed
     /// (default none).
     pub limits: ParamLimits,
+    /// How the global minimum is searched for (default: [`Search::default`], the global
+    /// stage of [`crate::search`]). `options.multistart` is not used: each start of the
+    /// search is one local fit.
+    pub search: Search,
 }
 
 /// How the Jacobian is computed: analytically (the default), or — for comparison and as a
@@ -116,6 +122,7 @@ impl Default for FitConfig {
             },
             differences: Differences::Analytic,
             limits: ParamLimits::default(),
+            search: Search::default(),
         }
     }
 }
@@ -141,8 +148,16 @@ pub struct CurveFit {
     pub n_used: usize,
     /// Points left out, by reason.
     pub excluded: Exclusions,
-    /// specula-fit's report (parameters ± standard errors, SSE, χ², AIC, BIC, …).
+    /// specula-fit's report (parameters ± standard errors, SSE, χ², AIC, BIC, …) of the
+    /// result kept; its iteration and evaluation counts are totals over the whole search.
+    /// Without a covariance (no standard errors) when the Jacobian is singular there.
     pub report: FitReport,
+    /// What the reader must know before trusting the parameters (empty: nothing).
+    #[serde(default)]
+    pub warnings: Vec<FitWarning>,
+    /// The starts of the search and where each ended.
+    #[serde(default)]
+    pub search: SearchSummary,
 }
 
 impl CurveFit {
@@ -188,8 +203,14 @@ pub struct JointFit {
     pub n_used: Vec<usize>,
     /// Points left out, per curve.
     pub excluded: Vec<Exclusions>,
-    /// The report.
+    /// The report (as [`CurveFit::report`]).
     pub report: FitReport,
+    /// As [`CurveFit::warnings`].
+    #[serde(default)]
+    pub warnings: Vec<FitWarning>,
+    /// As [`CurveFit::search`].
+    #[serde(default)]
+    pub search: SearchSummary,
 }
 
 /// A curve's usable points.
@@ -464,6 +485,15 @@ impl<'a> Objective<'a> {
         &buf[..n]
     }
 
+    /// The parameters of solver variables `u` (pinned ones at their pin).
+    fn p_of_u(&self, u: &[f64]) -> Vec<f64> {
+        u.iter()
+            .zip(&self.tf)
+            .zip(&self.pins)
+            .map(|((&u, t), pin)| pin.get().unwrap_or_else(|| t.to_p(u)))
+            .collect()
+    }
+
     /// Pins parameter `j` at `value`; returns the (ignored) solver variable to hold fixed.
     fn pin(&self, j: usize, value: f64) -> f64 {
         if let Some(c) = self.pins.get(j) {
@@ -703,8 +733,8 @@ fn interior(v: f64, lo: f64, hi: f64) -> f64 {
 /// Converts the solver's report in the unbounded variables u back to the parameters p
 /// (see [`Tf`]): values, starting values, standard errors σ_p = (dp/du) σ_u, covariance
 /// C_p = D C_u D; correlations are unchanged (dp/du > 0). `at_bound` is set when a value is
-/// within 10⁻⁶ of its bound (relative to the box width, or to its starting value for a
-/// one-sided bound).
+/// within [`AT_BOUND_RTOL`] ([`AT_BOUND_RTOL_INDEX`] for n, k) of its bound (relative to the
+/// box width, or to its starting value for a one-sided bound).
 fn to_parameter_space(mut r: FitReport, obj: &Objective<'_>) -> FitReport {
     let (tf, bounds) = (&obj.tf[..], &obj.bounds[..]);
     let d: Vec<f64> = r
@@ -743,9 +773,14 @@ fn to_parameter_space(mut r: FitReport, obj: &Objective<'_>) -> FitReport {
         } else {
             init.abs().max(1e-12)
         };
+        let rel = if *t == Tf::Identity {
+            AT_BOUND_RTOL_INDEX
+        } else {
+            AT_BOUND_RTOL
+        };
         p.at_bound = !p.fixed
-            && ((lo.is_finite() && p.value - lo <= 1e-6 * scale)
-                || (hi.is_finite() && hi - p.value <= 1e-6 * scale));
+            && ((lo.is_finite() && p.value - lo <= rel * scale)
+                || (hi.is_finite() && hi - p.value <= rel * scale));
     }
     let free: Vec<f64> = r
         .params
@@ -777,35 +812,63 @@ fn to_parameter_space(mut r: FitReport, obj: &Objective<'_>) -> FitReport {
     r
 }
 
-/// The fit: the solver works on unbounded variables u (see [`Tf`]); the report is
-/// returned in the parameters.
-fn run(
-    start: &ModelParams,
-    segments: &[Prepared],
-    cfg: &FitConfig,
-) -> Result<(FitReport, ModelParams, bool), AnalysisError> {
-    let names = start.param_names();
-    let n_free = names
+/// The weights of the concatenated segments (`None`: unweighted).
+pub(crate) fn weights_of(segments: &[Prepared], scale: ResidualScale) -> Option<Vec<f64>> {
+    segments
         .iter()
-        .filter(|n| cfg.limits.get(n).fixed.is_none())
-        .count();
-    let n_used: usize = segments.iter().map(|s| s.theta_r.len()).sum();
-    if n_used <= n_free {
-        let mut excluded = Exclusions::default();
-        for s in segments {
-            excluded.add(&s.excluded);
-        }
-        return Err(AnalysisError::TooFewPoints {
-            used: n_used,
-            n_free,
-            excluded,
-        });
-    }
-    let weights: Option<Vec<f64>> = segments
-        .iter()
-        .map(|s| s.weights(cfg.scale))
+        .map(|s| s.weights(scale))
         .collect::<Option<Vec<Vec<f64>>>>()
-        .map(|w| w.concat());
+        .map(|w| w.concat())
+}
+
+/// One local fit: Levenberg–Marquardt from one start, with every parameter that ends on its
+/// bound held there and the others refitted (see [`polish`]).
+#[derive(Debug, Clone)]
+pub(crate) struct Local {
+    /// The report in the parameters, counts totalled over the refits.
+    pub report: FitReport,
+    /// The fitted parameters.
+    pub fitted: ModelParams,
+    /// Rank and the parameters not separately determined, if the Jacobian at the point
+    /// reached is singular even with the bounded ones held (`report` then has no covariance).
+    pub singular: Option<(usize, Vec<String>)>,
+    /// Parameters held at the value reached because the data do not determine them (the
+    /// roughness of a lobe whose weight went to 0).
+    pub undetermined: Vec<String>,
+}
+
+/// Is `p` on a bound of `(lo, hi)` within `tol`? The bound if so.
+fn on_bound(p: f64, (lo, hi): (f64, f64), tol: f64) -> Option<f64> {
+    if lo.is_finite() && p - lo <= tol {
+        Some(lo)
+    } else if hi.is_finite() && hi - p <= tol {
+        Some(hi)
+    } else {
+        None
+    }
+}
+
+/// A local fit from `start`, with the parameters `pins` (index, value) held on a bound from
+/// the outset. The solver works on unbounded variables u (see [`Tf`]); the report is in
+/// the parameters.
+///
+/// Bounds are handled as docs/cli.md states: a parameter that ends on its bound (`at_bound`:
+/// within 10⁻⁶ of the box width for ρ and m, 10⁻⁴ for n and k, whose bounded transform
+/// creeps) is held exactly there — `fixed`, no standard error, not counted in `n_free` — and
+/// the others are refitted from the point reached. A singular Jacobian at the point reached
+/// pins the parameters it involves that are near a bound (10⁻⁴), and holds at its value the
+/// roughness of a lobe whose weight is held at 0 (the data cannot determine the shape of a
+/// lobe that is not there); if nothing can be held, the point reached is returned with its
+/// SSE, without a covariance, and `singular` says which parameters are not determined.
+/// `n_iterations`, `n_evals` and `n_fd_evals` are totals over every refit.
+pub(crate) fn polish(
+    start: &ModelParams,
+    pins: &[(usize, f64)],
+    segments: &[Prepared],
+    weights: Option<&[f64]>,
+    cfg: &FitConfig,
+) -> Result<Local, AnalysisError> {
+    let names = start.param_names();
     let objective = Objective::new(
         *start,
         segments,
@@ -836,107 +899,219 @@ fn run(
             par.fixed = true;
         }
     }
-    let scales: Vec<f64> = start.params();
-    let mut attempt = 0;
-    let report = loop {
-        attempt += 1;
-        match specula_fit::fit(&objective, &params, weights.as_deref(), &cfg.options) {
-            Ok(r) => break r,
-            // A parameter driven onto its bound (ρd → 0, n → 20, m → 0.005) has a vanishing
-            // column in u: pin it exactly on the bound (fixed: no standard error, not free)
-            // and refit the others from the point reached.
-            Err(FitError::SingularJacobian {
-                involved,
-                params: reached,
-                rank,
-                n_free,
-                sse,
-                report_so_far,
-            }) if attempt <= 3 => {
-                let mut pinned = 0;
-                for (j, par) in params.iter_mut().enumerate() {
-                    let (lo, hi) = objective.bounds[j];
-                    let p = objective.tf[j].to_p(reached[j]);
-                    let tol = 1e-4
-                        * if lo.is_finite() && hi.is_finite() {
-                            hi - lo
-                        } else {
-                            scales[j].abs().max(1e-12)
-                        };
-                    if involved.contains(&par.name) && !par.fixed {
-                        let on = if lo.is_finite() && p - lo <= tol {
-                            Some(lo)
-                        } else if hi.is_finite() && hi - p <= tol {
-                            Some(hi)
-                        } else {
-                            None
-                        };
-                        if let Some(b) = on {
-                            // The variable of a value exactly on the bound is ±∞; the
-                            // parameter map takes the fixed value through `pin`.
-                            par.value = objective.pin(j, b);
-                            par.fixed = true;
-                            pinned += 1;
-                            continue;
-                        }
-                    }
-                    par.value = reached[j];
-                }
-                if pinned == 0 {
-                    return Err(AnalysisError::Fit(FitError::SingularJacobian {
-                        involved,
-                        params: reached
-                            .iter()
-                            .zip(&objective.tf)
-                            .map(|(&u, t)| t.to_p(u))
-                            .collect(),
-                        rank,
-                        n_free,
-                        sse,
-                        report_so_far: Box::new(to_parameter_space(*report_so_far, &objective)),
-                    }));
-                }
-            }
-            Err(e) => {
-                return Err(AnalysisError::Fit(match e {
-                    FitError::IterationLimit { report_so_far } => FitError::IterationLimit {
-                        report_so_far: Box::new(to_parameter_space(*report_so_far, &objective)),
-                    },
-                    FitError::SingularJacobian {
-                        rank,
-                        n_free,
-                        involved,
-                        params,
-                        sse,
-                        report_so_far,
-                    } => FitError::SingularJacobian {
-                        rank,
-                        n_free,
-                        involved,
-                        params: params
-                            .iter()
-                            .zip(&objective.tf)
-                            .map(|(&u, t)| t.to_p(u))
-                            .collect(),
-                        sse,
-                        report_so_far: Box::new(to_parameter_space(*report_so_far, &objective)),
-                    },
-                    other => other,
-                }));
+    for &(j, v) in pins {
+        if let Some(par) = params.get_mut(j) {
+            if !par.fixed {
+                par.value = objective.pin(j, v);
+                par.fixed = true;
             }
         }
+    }
+    // specula-analysis runs its own search (crate::search); each local fit is one start.
+    let opts = FitOptions {
+        multistart: None,
+        ..cfg.options
     };
-    let report = to_parameter_space(report, &objective);
-    let fitted = start.with_params(&report.values())?;
-    Ok((report, fitted, weights.is_some()))
+    let scales: Vec<f64> = start.params();
+    let tol_of = |j: usize, rel: f64| {
+        let (lo, hi) = objective.bounds[j];
+        rel * if lo.is_finite() && hi.is_finite() {
+            hi - lo
+        } else {
+            scales[j].abs().max(1e-12)
+        }
+    };
+    let rho_of_m = |name: &str| match name {
+        "m" => names.iter().position(|n| *n == "rho_s"),
+        "m2" => names.iter().position(|n| *n == "rho_s2"),
+        _ => None,
+    };
+    let (mut iterations, mut evals, mut fd_evals) = (0, 0, 0);
+    let mut undetermined: Vec<String> = Vec::new();
+    let mut previous: Option<Previous> = None;
+    let finish = |mut r: FitReport,
+                  singular: Option<(usize, Vec<String>)>,
+                  undetermined: Vec<String>,
+                  iterations,
+                  evals,
+                  fd_evals| {
+        r.n_iterations = iterations;
+        r.n_evals = evals;
+        r.n_fd_evals = fd_evals;
+        for p in &mut r.params {
+            if undetermined.contains(&p.name) {
+                p.at_bound = false;
+            }
+        }
+        let fitted = start.with_params(&r.values())?;
+        Ok(Local {
+            report: r,
+            fitted,
+            singular,
+            undetermined,
+        })
+    };
+    loop {
+        let (r_u, singular) =
+            match specula_fit::fit(&objective, &params, weights, &opts) {
+                Ok(r) => (r, None),
+                Err(FitError::SingularJacobian {
+                    rank,
+                    involved,
+                    report_so_far,
+                    ..
+                }) => (*report_so_far, Some((rank, involved))),
+                Err(FitError::IterationLimit { report_so_far }) => (*report_so_far, None),
+                Err(e) => return Err(AnalysisError::Fit(fit_error_to_p(e, &objective))),
+            };
+        iterations += r_u.n_iterations;
+        evals += r_u.n_evals;
+        fd_evals += r_u.n_fd_evals;
+        let reached = r_u.values();
+        let r_p = to_parameter_space(r_u, &objective);
+        // Holding a parameter on its bound must not cost SSE: if it does, it was not on its
+        // bound in the sense of the optimum (n → 1, where ρs grows as F → 0 and n = 1 exactly
+        // removes the lobe), and the fit before the hold is the result.
+        if let Some(prev) = previous.take() {
+            if r_p.sse > prev.report.sse * (1.0 + PIN_RTOL) {
+                let Previous {
+                    mut report,
+                    singular,
+                    just_pinned,
+                    undetermined: und,
+                } = prev;
+                for p in &mut report.params {
+                    if just_pinned.contains(&p.name) {
+                        p.at_bound = false;
+                    }
+                }
+                return finish(report, singular, und, iterations, evals, fd_evals);
+            }
+        }
+        let involved = |name: &str| singular.as_ref().is_some_and(|(_, v)| v.iter().any(|n| n == name));
+        let mut pinned = 0;
+        if r_p.termination.is_converged() {
+            for j in 0..params.len() {
+                if params[j].fixed {
+                    continue;
+                }
+                let p = r_p.params[j].value;
+                let rel = if involved(&params[j].name) {
+                    1e-4
+                } else if objective.tf[j] == Tf::Identity {
+                    AT_BOUND_RTOL_INDEX
+                } else {
+                    AT_BOUND_RTOL
+                };
+                if let Some(b) = on_bound(p, objective.bounds[j], tol_of(j, rel)) {
+                    // The variable of a value exactly on the bound is ±∞; the parameter map
+                    // takes the fixed value through `pin`.
+                    params[j].value = objective.pin(j, b);
+                    params[j].fixed = true;
+                    pinned += 1;
+                } else {
+                    params[j].value = reached[j];
+                }
+            }
+            if pinned == 0 && singular.is_some() {
+                // The roughness of a lobe whose weight is held at 0 is not determined.
+                for j in 0..params.len() {
+                    let name = params[j].name.clone();
+                    let Some(rj) = rho_of_m(&name) else { continue };
+                    if !params[j].fixed && involved(&name) && params[rj].fixed && r_p.params[rj].value == 0.0 {
+                        params[j].value = objective.pin(j, r_p.params[j].value);
+                        params[j].fixed = true;
+                        undetermined.push(name);
+                        pinned += 1;
+                    }
+                }
+            }
+        }
+        if pinned == 0 {
+            return finish(r_p, singular, undetermined, iterations, evals, fd_evals);
+        }
+        let just_pinned = params
+            .iter()
+            .zip(&r_p.params)
+            .filter(|(now, before)| now.fixed && !before.fixed)
+            .map(|(now, _)| now.name.clone())
+            .collect();
+        previous = Some(Previous {
+            report: r_p,
+            singular,
+            just_pinned,
+            undetermined: undetermined.clone(),
+        });
+    }
 }
 
-/// Fits `spec` to `curve`, starting from values estimated from the data
-/// ([`crate::estimate_start_from`]).
+/// Holding parameters on their bounds may raise the SSE by at most this (relative).
+const PIN_RTOL: f64 = 1e-6;
+
+/// A local fit before the last hold on a bound.
+struct Previous {
+    report: FitReport,
+    singular: Option<(usize, Vec<String>)>,
+    just_pinned: Vec<String>,
+    undetermined: Vec<String>,
+}
+
+/// `at_bound` tolerance of ρ, m (relative to the box width; to the start for a one-sided
+/// bound): their transforms reach a bound geometrically.
+pub(crate) const AT_BOUND_RTOL: f64 = 1e-6;
+/// `at_bound` tolerance of n and k (relative to the box width): specula-fit's bounded
+/// transform approaches a bound slowly, and an index 10⁻⁴ of its range from a bound is on it
+/// for every purpose of a fit.
+pub(crate) const AT_BOUND_RTOL_INDEX: f64 = 1e-4;
+
+/// A fitter error with its parameters converted from the solver's variables.
+fn fit_error_to_p(e: FitError, objective: &Objective<'_>) -> FitError {
+    match e {
+        FitError::IterationLimit { report_so_far } => FitError::IterationLimit {
+            report_so_far: Box::new(to_parameter_space(*report_so_far, objective)),
+        },
+        FitError::SingularJacobian {
+            rank,
+            n_free,
+            involved,
+            params,
+            sse,
+            report_so_far,
+        } => FitError::SingularJacobian {
+            rank,
+            n_free,
+            involved,
+            params: params
+                .iter()
+                .zip(&objective.tf)
+                .map(|(&u, t)| t.to_p(u))
+                .collect(),
+            sse,
+            report_so_far: Box::new(to_parameter_space(*report_so_far, objective)),
+        },
+        FitError::NonFiniteResidual {
+            at_eval,
+            point,
+            params,
+        } => FitError::NonFiniteResidual {
+            at_eval,
+            point,
+            params: objective.p_of_u(&params),
+        },
+        FitError::NonFiniteJacobian { params } => FitError::NonFiniteJacobian {
+            params: objective.p_of_u(&params),
+        },
+        other => other,
+    }
+}
+
+/// Fits `spec` to `curve`: the search of [`FitConfig::search`] (by default the global stage
+/// of [`crate::search`]) from values estimated from the data ([`crate::estimate_start_from`])
+/// and the other starts it makes, the lowest SSE kept.
 ///
 /// # Errors
 /// [`AnalysisError::TooFewPoints`], [`AnalysisError::NoPeak`], [`AnalysisError::Model`] or
-/// the fitter's [`AnalysisError::Fit`].
+/// the fitter's [`AnalysisError::Fit`] when no start produced a result.
 pub fn fit_curve(
     curve: &CurveData,
     spec: &ModelSpec,
@@ -944,31 +1119,14 @@ pub fn fit_curve(
 ) -> Result<CurveFit, AnalysisError> {
     let template = spec.template();
     let prepared = prepare(curve, &template, cfg)?;
-    let n_free = template
-        .param_names()
-        .iter()
-        .filter(|n| cfg.limits.get(n).fixed.is_none())
-        .count();
-    if prepared.theta_r.len() <= n_free {
-        return Err(AnalysisError::TooFewPoints {
-            used: prepared.theta_r.len(),
-            n_free,
-            excluded: prepared.excluded,
-        });
-    }
-    let start = estimate_start_from(
-        spec,
-        prepared.theta_i_deg,
-        prepared.lambda_nm,
-        prepared.pol,
-        &prepared.theta_r,
-        &prepared.y,
-    )?;
-    finish_curve(curve, spec, start, prepared, cfg)
+    check_points(std::slice::from_ref(&prepared), &template, cfg)?;
+    let start = estimate_for(spec, std::slice::from_ref(&prepared));
+    finish_curve(curve, spec, start.map(|s| (StartOrigin::Estimate, s)), prepared, cfg)
 }
 
 /// [`fit_curve`] from given starting values (`start` also fixes the family: its
-/// distributions, index model, shadowing and normalization).
+/// distributions, index model, shadowing and normalization); the search's other starts are
+/// made as in [`fit_curve`] (`Search::single()` for this start only).
 ///
 /// # Errors
 /// As [`fit_curve`]; [`AnalysisError::Model`] if `start` is invalid.
@@ -979,7 +1137,78 @@ pub fn fit_curve_from(
 ) -> Result<CurveFit, AnalysisError> {
     let spec = spec_of(start);
     let prepared = prepare(curve, start, cfg)?;
-    finish_curve(curve, &spec, *start, prepared, cfg)
+    check_points(std::slice::from_ref(&prepared), start, cfg)?;
+    finish_curve(curve, &spec, Ok((StartOrigin::Given, *start)), prepared, cfg)
+}
+
+/// `TooFewPoints` unless the used points outnumber the free parameters.
+fn check_points(
+    segments: &[Prepared],
+    template: &ModelParams,
+    cfg: &FitConfig,
+) -> Result<(), AnalysisError> {
+    let n_free = template
+        .param_names()
+        .iter()
+        .filter(|n| cfg.limits.get(n).fixed.is_none())
+        .count();
+    let used: usize = segments.iter().map(|s| s.theta_r.len()).sum();
+    if used <= n_free {
+        let mut excluded = Exclusions::default();
+        for s in segments {
+            excluded.add(&s.excluded);
+        }
+        return Err(AnalysisError::TooFewPoints {
+            used,
+            n_free,
+            excluded,
+        });
+    }
+    Ok(())
+}
+
+/// Starting values of `spec` from prepared curves: the estimate of the one curve, or the
+/// geometric means of the per-curve estimates of several (a joint fit).
+fn estimate_for(spec: &ModelSpec, segments: &[Prepared]) -> Result<ModelParams, AnalysisError> {
+    if let [p] = segments {
+        return estimate_start_from(spec, p.theta_i_deg, p.lambda_nm, p.pol, &p.theta_r, &p.y);
+    }
+    let template = spec.template();
+    let mut log_sum: Vec<f64> = vec![0.0; template.param_names().len()];
+    let mut count = 0usize;
+    let mut first = None;
+    for p in segments {
+        if let Ok(s) =
+            estimate_start_from(spec, p.theta_i_deg, p.lambda_nm, p.pol, &p.theta_r, &p.y)
+        {
+            for (acc, v) in log_sum.iter_mut().zip(s.params()) {
+                *acc += v.max(1e-300).ln();
+            }
+            count += 1;
+            first.get_or_insert(s);
+        }
+    }
+    let first = first.ok_or(AnalysisError::NoPeak)?;
+    let mean: Vec<f64> = log_sum.iter().map(|s| (s / count as f64).exp()).collect();
+    Ok(first.with_params(&mean)?)
+}
+
+/// The search over `segments` from `start0`, and the diagnosis of its result.
+fn run(
+    spec: &ModelSpec,
+    start0: Result<(StartOrigin, ModelParams), AnalysisError>,
+    segments: &[Prepared],
+    cfg: &FitConfig,
+) -> Result<(Local, SearchSummary, Vec<FitWarning>), AnalysisError> {
+    let estimate = |s: &ModelSpec| estimate_for(s, segments);
+    let problem = Problem {
+        segments,
+        cfg,
+        estimate: &estimate,
+    };
+    let (local, summary) = search(&problem, spec, start0)?;
+    let warnings = diagnose(&local, segments, cfg);
+    Ok((local, summary, warnings))
 }
 
 /// The [`ModelSpec`] a parameter set belongs to.
@@ -1004,32 +1233,44 @@ pub fn spec_of(p: &ModelParams) -> ModelSpec {
 fn finish_curve(
     curve: &CurveData,
     spec: &ModelSpec,
-    start: ModelParams,
+    start0: Result<(StartOrigin, ModelParams), AnalysisError>,
     prepared: Prepared,
     cfg: &FitConfig,
 ) -> Result<CurveFit, AnalysisError> {
     let segments = [prepared];
-    let (report, params, weighted) = run(&start, &segments, cfg)?;
+    let (local, search, warnings) = run(spec, start0, &segments, cfg)?;
     let [prepared] = segments;
+    let weighted = local.report.weighted;
     Ok(CurveFit {
         id: curve.id.clone(),
         model_name: spec.name(),
         spec: *spec,
-        params,
-        start,
+        params: local.fitted,
+        start: start_of(&search, &local.fitted),
         scale: cfg.scale,
         weighted,
         n_used: prepared.theta_r.len(),
         excluded: prepared.excluded,
-        report,
+        report: local.report,
+        warnings,
+        search,
     })
+}
+
+/// The starting values of the kept start.
+fn start_of(search: &SearchSummary, fitted: &ModelParams) -> ModelParams {
+    search
+        .starts
+        .get(search.best)
+        .and_then(|s| fitted.with_params(&s.start).ok())
+        .unwrap_or(*fitted)
 }
 
 /// Fits one parameter set of `spec` to several curves at once — typically the s and p
 /// curves of one sample, λ and θi, which share ρd, ρs, the roughness m and the index
 /// (n + ik with [`crate::FresnelSpec::ComplexNk`]); only the analyzer differs (the
-/// paper fits them separately). The starting values are the geometric means of the
-/// per-curve estimates.
+/// paper fits them separately). The estimated start is the geometric means of the
+/// per-curve estimates; the search is [`fit_curve`]'s.
 ///
 /// # Errors
 /// [`AnalysisError::InvalidInput`] for no curves; otherwise as [`fit_curve`].
@@ -1048,24 +1289,9 @@ pub fn fit_joint(
         .iter()
         .map(|c| prepare(c, &template, cfg))
         .collect::<Result<_, _>>()?;
-    let mut log_sum: Vec<f64> = vec![0.0; template.param_names().len()];
-    let mut count = 0usize;
-    let mut first = None;
-    for p in &prepared {
-        if let Ok(s) =
-            estimate_start_from(spec, p.theta_i_deg, p.lambda_nm, p.pol, &p.theta_r, &p.y)
-        {
-            for (acc, v) in log_sum.iter_mut().zip(s.params()) {
-                *acc += v.max(1e-300).ln();
-            }
-            count += 1;
-            first.get_or_insert(s);
-        }
-    }
-    let first = first.ok_or(AnalysisError::NoPeak)?;
-    let mean: Vec<f64> = log_sum.iter().map(|s| (s / count as f64).exp()).collect();
-    let start = first.with_params(&mean)?;
-    finish_joint(curves, spec, start, prepared, cfg)
+    check_points(&prepared, &template, cfg)?;
+    let start = estimate_for(spec, &prepared);
+    finish_joint(curves, spec, start.map(|s| (StartOrigin::Estimate, s)), prepared, cfg)
 }
 
 /// [`fit_joint`] from given starting values (which also fix the family).
@@ -1086,27 +1312,30 @@ pub fn fit_joint_from(
         .iter()
         .map(|c| prepare(c, start, cfg))
         .collect::<Result<_, _>>()?;
-    finish_joint(curves, &spec_of(start), *start, prepared, cfg)
+    check_points(&prepared, start, cfg)?;
+    finish_joint(curves, &spec_of(start), Ok((StartOrigin::Given, *start)), prepared, cfg)
 }
 
 fn finish_joint(
     curves: &[CurveData],
     spec: &ModelSpec,
-    start: ModelParams,
+    start0: Result<(StartOrigin, ModelParams), AnalysisError>,
     prepared: Vec<Prepared>,
     cfg: &FitConfig,
 ) -> Result<JointFit, AnalysisError> {
-    let (report, params, weighted) = run(&start, &prepared, cfg)?;
+    let (local, search, warnings) = run(spec, start0, &prepared, cfg)?;
     Ok(JointFit {
         ids: curves.iter().map(|c| c.id.clone()).collect(),
         model_name: spec.name(),
         spec: *spec,
-        params,
-        start,
+        params: local.fitted,
+        start: start_of(&search, &local.fitted),
         scale: cfg.scale,
-        weighted,
+        weighted: local.report.weighted,
         n_used: prepared.iter().map(|p| p.theta_r.len()).collect(),
         excluded: prepared.iter().map(|p| p.excluded).collect(),
-        report,
+        report: local.report,
+        warnings,
+        search,
     })
 }

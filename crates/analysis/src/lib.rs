@@ -79,8 +79,10 @@
 mod batch;
 mod compare;
 mod curve;
+mod diagnose;
 mod error;
 mod fitting;
+pub mod search;
 mod spec;
 mod spectra;
 mod start;
@@ -94,6 +96,10 @@ pub use compare::{
     comparison_from_fits,
 };
 pub use curve::{CurveData, CurveId, Exclusions, curves};
+pub use diagnose::{
+    COLLAPSED_SHARE, CORRELATION_LIMIT, F0_NEAR_ONE, FitWarning, N_NEAR_ONE, POOR_FIT_CHI2,
+    WarningKind, f0_of,
+};
 pub use error::AnalysisError;
 pub use fitting::{
     CurveFit, Differences, FitConfig, JointFit, LOG_FLOOR, ResidualScale, fit_curve,
@@ -103,6 +109,7 @@ pub use spec::{
     Family, FresnelSpec, K_MAX, Limit, M_BOUNDS, ModelSpec, N_BOUNDS, ParamLimits, apply_params,
     default_bounds, distribution_from_short_name, distribution_short_name,
 };
+pub use search::{AT_BEST_RTOL, Search, SearchStart, SearchSummary, StartOrigin};
 pub use spectra::{
     ParameterSeries, ParameterSpectrum, joint_parameter_spectra, pair_sp, parameter_spectra,
 };

@@ -1,0 +1,966 @@
+//! The global stage of every fit: which starts Levenberg–Marquardt is run from, and which
+//! result is kept ([`Search`]).
+//!
+//! A single start from the curve's shape ([`crate::estimate_start_from`]) is a local method:
+//! on real curves it ends in a collapsed lobe (ρs → 0 with m on a bound: a pure Lambertian)
+//! when the peak is narrower than the sampling, or with n stuck on its bound. The search is
+//! cheap and deterministic:
+//!
+//! 1. **Start 0** is the estimate from the data (or the caller's start).
+//! 2. **Nested models** (with [`Search::nested`]): the optimum of the simpler model the family
+//!    contains is a start, and also a result held exactly on the simpler model — the real-n
+//!    optimum for n + ik (as n + 0i: k held on its bound 0), the optimum of each single lobe
+//!    for a two-lobe mixture (the other lobe's weight held at 0). So an n + ik fit is never
+//!    worse than the real-n fit, nor a mixture worse than either of its lobes alone.
+//! 3. **Screen** (with [`Search::screen`]): the model is linear in its weights,
+//!    f = ρd/π + ρs g₁(m, n) [+ ρs2 g₂(m2, n)], so for every point of a grid of the other
+//!    parameters — m (and m2) log-spaced over their bounds, n (or n + ik) over a fixed
+//!    set of values — the weights follow from one scan per lobe and a non-negative least
+//!    squares solve of the linearised objective (variable projection: Golub & Pereyra,
+//!    *SIAM J. Numer. Anal.* 10, 1973; in log space the residual (f − y)/y, the first-order
+//!    term of ln f − ln y). Each candidate costs one model scan per lobe; the best by the
+//!    true objective, at least two grid steps apart, are starts 1, 2, ….
+//! 4. **Fill** (more starts than distinct candidates): points of a Halton sequence
+//!    (bases 2, 3, 5; Halton 1960) over the same box, weights again from the linear solve.
+//!
+//! Every start is polished by Levenberg–Marquardt ([`crate::fitting::polish`]); the lowest
+//! SSE is kept. The list of starts for N is a prefix of the list for N + 1, so more starts
+//! are never worse, and the result is never worse than any start's. The report's
+//! iteration counts are totals over every start; [`SearchSummary`] lists the starts, how
+//! many reached the best SSE (within [`AT_BEST_RTOL`]) and how many candidates were screened.
+
+use serde::{Deserialize, Serialize};
+use specula_brdf::{Index, Model, ModelParams};
+
+use crate::fitting::{FitConfig, LOG_FLOOR, Local, Prepared, ResidualScale, polish, weights_of};
+use crate::spec::{K_MAX, Limit, M_BOUNDS, N_BOUNDS, ParamLimits};
+use crate::{AnalysisError, Family, FresnelSpec, ModelSpec};
+
+/// How a fit looks for the global minimum (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Search {
+    /// Levenberg–Marquardt runs from the estimate, the screen and the fill (≥ 1; the
+    /// nested models' starts come on top). Default 4.
+    pub starts: usize,
+    /// Screen a grid of the nonlinear parameters (default true).
+    pub screen: bool,
+    /// Start from, and compare with, the optima of the nested simpler models (default true).
+    pub nested: bool,
+    /// Stop once this many of the search's own starts (estimate, screen, fill) have reached
+    /// the best SSE within [`AGREE_RTOL`] (default 2; 0 runs every start).
+    pub agree: usize,
+}
+
+impl Default for Search {
+    fn default() -> Self {
+        Self {
+            starts: 4,
+            screen: true,
+            nested: true,
+            agree: 2,
+        }
+    }
+}
+
+impl Search {
+    /// One Levenberg–Marquardt run from the estimated (or given) start: no screen, no
+    /// nested models.
+    pub fn single() -> Self {
+        Self {
+            starts: 1,
+            screen: false,
+            nested: false,
+            agree: 0,
+        }
+    }
+
+    /// The default search with `n` starts (`n` = 1: the estimate and the nested models),
+    /// every one of them run (no early stop).
+    pub fn with_starts(n: usize) -> Self {
+        Self {
+            starts: n.max(1),
+            agree: 0,
+            ..Self::default()
+        }
+    }
+}
+
+/// Starts within this relative SSE of the best count as having reached it.
+pub const AT_BEST_RTOL: f64 = 1e-9;
+/// Starts within this relative SSE of the best agree on it, for the early stop of
+/// [`Search::agree`] (looser than [`AT_BEST_RTOL`]: two local fits of the same minimum stop
+/// on `ftol` at slightly different points).
+pub const AGREE_RTOL: f64 = 1e-6;
+
+/// Where a start came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartOrigin {
+    /// Estimated from the curve's shape.
+    Estimate,
+    /// Given by the caller.
+    Given,
+    /// The optimum of a nested model (its name), free to leave it.
+    Nested(String),
+    /// The optimum of a nested model held exactly on it (its name).
+    NestedExact(String),
+    /// A grid point of the screen.
+    Screen,
+    /// A point of the fill sequence.
+    Fill,
+}
+
+/// One start of a search and where it ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SearchStart {
+    /// Where it came from.
+    pub origin: StartOrigin,
+    /// The starting parameters (flat, in [`ModelParams::param_names`] order).
+    pub start: Vec<f64>,
+    /// SSE reached (`None` if the local fit failed).
+    pub sse: Option<f64>,
+    /// `"converged"`, `"singular: …"`, `"iteration limit"`, or the error.
+    pub outcome: String,
+}
+
+/// What the search did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SearchSummary {
+    /// Grid candidates evaluated by the screen.
+    pub screened: usize,
+    /// Every local fit, in the order run.
+    pub starts: Vec<SearchStart>,
+    /// Index in `starts` of the result kept.
+    pub best: usize,
+    /// Starts whose SSE is within `sse_rtol` (relative) of the best.
+    pub n_at_best: usize,
+    /// [`AT_BEST_RTOL`].
+    pub sse_rtol: f64,
+}
+
+/// m grid points per lobe of one-lobe and two-lobe screens.
+const M_GRID_SINGLE: usize = 10;
+const M_GRID_MIX: usize = 7;
+/// Real indices of the screen.
+const N_GRID: [f64; 5] = [1.05, 1.3, 1.8, 3.0, 8.0];
+/// Complex indices of the screen (besides aluminium's at the curve's λ).
+const NK_GRID: [(f64, f64); 4] = [(1.3, 0.5), (2.0, 3.0), (1.5, 10.0), (3.0, 30.0)];
+/// Candidates kept from the screen, best first.
+const KEEP: usize = 24;
+
+/// A fit problem the search works on: the prepared curves and how to fit them.
+pub(crate) struct Problem<'a> {
+    pub segments: &'a [Prepared],
+    pub cfg: &'a FitConfig,
+    /// Starting values of a family from the data (the estimate of start 0).
+    pub estimate: &'a dyn Fn(&ModelSpec) -> Result<ModelParams, AnalysisError>,
+}
+
+/// The search for `spec` from `start0` (estimated or given).
+pub(crate) fn search(
+    p: &Problem<'_>,
+    spec: &ModelSpec,
+    start0: Result<(StartOrigin, ModelParams), AnalysisError>,
+) -> Result<(Local, SearchSummary), AnalysisError> {
+    let cfg = p.cfg;
+    let weights = weights_of(p.segments, cfg.scale);
+    // Without a start of its own (no peak to estimate from), the screen's best is start 0.
+    let (start0, no_start) = match start0 {
+        Ok(s) => (s, None),
+        Err(e) if cfg.search.screen && cfg.search.starts > 1 => {
+            ((StartOrigin::Screen, spec.template()), Some(e))
+        }
+        Err(e) => return Err(e),
+    };
+    let template = start0.1;
+    let names = template.param_names();
+    let idx = |n: &str| names.iter().position(|x| *x == n);
+    let mut plan: Vec<(StartOrigin, ModelParams, Vec<(usize, f64)>)> = Vec::new();
+    let mut nested_counts = (0, 0, 0);
+    if no_start.is_none() {
+        plan.push((start0.0, template, Vec::new()));
+    }
+    if cfg.search.nested {
+        for (name, sub_spec, limits) in nested_models(spec, &cfg.limits) {
+            let sub_cfg = FitConfig {
+                limits,
+                search: Search {
+                    nested: false,
+                    ..cfg.search
+                },
+                ..*cfg
+            };
+            let sub = Problem {
+                segments: p.segments,
+                cfg: &sub_cfg,
+                estimate: p.estimate,
+            };
+            let est = (p.estimate)(&sub_spec).map(|e| (StartOrigin::Estimate, e));
+            let Ok((local, _)) = search(&sub, &sub_spec, est) else {
+                continue;
+            };
+            nested_counts.0 += local.report.n_iterations;
+            nested_counts.1 += local.report.n_evals;
+            nested_counts.2 += local.report.n_fd_evals;
+            for (exact, start, pins) in embed(&template, &local.fitted, &cfg.limits) {
+                let origin = if exact {
+                    StartOrigin::NestedExact(name.clone())
+                } else {
+                    StartOrigin::Nested(name.clone())
+                };
+                let pins = pins.iter().filter_map(|(n, v)| idx(n).map(|j| (j, *v))).collect();
+                plan.push((origin, start, pins));
+            }
+        }
+    }
+    let mut screened = 0;
+    let wanted = cfg.search.starts.max(1);
+    let mut own = usize::from(no_start.is_none());
+    if wanted > 1 {
+        let grid = Grid::new(&template, &cfg.limits, p.segments);
+        let mut picked: Vec<Vec<i32>> = Vec::new();
+        if cfg.search.screen {
+            let cands = grid.screen(&template, p.segments, weights.as_deref(), cfg);
+            screened = cands.total;
+            // Distinct grid points first (two grid steps apart in some parameter), then
+            // the rest in order.
+            let mut rest = Vec::new();
+            for c in cands.ranked {
+                if own >= wanted {
+                    break;
+                }
+                if picked
+                    .iter()
+                    .all(|k| k.iter().zip(&c.key).any(|(a, b)| (a - b).abs() >= 2))
+                {
+                    picked.push(c.key.clone());
+                    plan.push((StartOrigin::Screen, c.params, Vec::new()));
+                    own += 1;
+                } else {
+                    rest.push(c);
+                }
+            }
+            for c in rest {
+                if own >= wanted {
+                    break;
+                }
+                plan.push((StartOrigin::Screen, c.params, Vec::new()));
+                own += 1;
+            }
+        }
+        let mut h = 0u64;
+        let mut misses = 0;
+        while own < wanted && misses < 4 * wanted {
+            h += 1;
+            match grid.fill_point(h, &template, p.segments, weights.as_deref(), cfg) {
+                Some(start) => {
+                    plan.push((StartOrigin::Fill, start, Vec::new()));
+                    own += 1;
+                }
+                None => misses += 1,
+            }
+        }
+    }
+
+    let mut starts = Vec::with_capacity(plan.len());
+    let mut best: Option<(usize, Local)> = None;
+    let mut first_err = None;
+    let (mut iterations, mut evals, mut fd_evals) = nested_counts;
+    let mut own_sse: Vec<f64> = Vec::new();
+    for (origin, start, pins) in plan {
+        if cfg.search.agree > 0 {
+            if let Some((_, b)) = &best {
+                let b = b.report.sse;
+                let agreeing = own_sse.iter().filter(|&&s| s - b <= AGREE_RTOL * b.abs()).count();
+                if agreeing >= cfg.search.agree {
+                    break;
+                }
+            }
+        }
+        let own_start = matches!(
+            origin,
+            StartOrigin::Estimate | StartOrigin::Given | StartOrigin::Screen | StartOrigin::Fill
+        );
+        let outcome = polish(&start, &pins, p.segments, weights.as_deref(), cfg);
+        // A local fit that ended singular (a collapsed lobe, an undetermined index) is no
+        // evidence for the minimum: it does not count towards the early stop.
+        if let (true, Ok(l)) = (own_start, &outcome) {
+            if l.singular.is_none() {
+                own_sse.push(l.report.sse);
+            }
+        }
+        let (sse, text) = match &outcome {
+            Ok(l) => {
+                iterations += l.report.n_iterations;
+                evals += l.report.n_evals;
+                fd_evals += l.report.n_fd_evals;
+                let text = match (&l.singular, l.report.termination.is_converged()) {
+                    (_, false) => "iteration limit".to_string(),
+                    (Some((rank, inv)), _) => {
+                        format!("singular: rank {rank}, not determined: {}", inv.join(", "))
+                    }
+                    (None, true) => "converged".to_string(),
+                };
+                (Some(l.report.sse), text)
+            }
+            Err(e) => (None, e.to_string()),
+        };
+        starts.push(SearchStart {
+            origin,
+            start: start.params(),
+            sse,
+            outcome: text,
+        });
+        match outcome {
+            Ok(l) => {
+                let better = best.as_ref().is_none_or(|(_, b)| l.report.sse < b.report.sse);
+                if better && l.report.sse.is_finite() {
+                    best = Some((starts.len() - 1, l));
+                }
+            }
+            Err(e) => {
+                first_err.get_or_insert(e);
+            }
+        }
+    }
+    let Some((best_i, mut local)) = best else {
+        return Err(first_err.or(no_start).unwrap_or(AnalysisError::NoPeak));
+    };
+    let best_sse = local.report.sse;
+    let n_at_best = starts
+        .iter()
+        .filter(|s| s.sse.is_some_and(|v| v - best_sse <= AT_BEST_RTOL * best_sse.abs()))
+        .count();
+    local.report.n_iterations = iterations;
+    local.report.n_evals = evals;
+    local.report.n_fd_evals = fd_evals;
+    Ok((
+        local,
+        SearchSummary {
+            screened,
+            starts,
+            best: best_i,
+            n_at_best,
+            sse_rtol: AT_BEST_RTOL,
+        },
+    ))
+}
+
+/// The nested models of `spec` with the limits they inherit: real n inside n + ik, each
+/// lobe alone inside a two-lobe mixture.
+fn nested_models(spec: &ModelSpec, limits: &ParamLimits) -> Vec<(String, ModelSpec, ParamLimits)> {
+    let mut out = Vec::new();
+    match spec.family {
+        Family::Single(_) => {
+            if spec.fresnel == FresnelSpec::ComplexNk {
+                let s = spec.with_fresnel(FresnelSpec::RealN);
+                out.push((s.name(), s, *limits));
+            }
+        }
+        Family::Mix(a, b) => {
+            // A mixture n + ik nests its lobes with n + ik (whose own search nests nothing
+            // further here: `nested` is off inside).
+            let sa = ModelSpec {
+                family: Family::Single(a),
+                ..*spec
+            };
+            out.push((sa.name(), sa, *limits));
+            let sb = ModelSpec {
+                family: Family::Single(b),
+                ..*spec
+            };
+            let lb = ParamLimits {
+                rho_s: limits.rho_s2,
+                m: limits.m2,
+                rho_s2: Limit::default(),
+                m2: Limit::default(),
+                ..*limits
+            };
+            out.push((sb.name(), sb, lb));
+        }
+    }
+    out
+}
+
+/// Starts of `template`'s family from the optimum `q` of a nested model: (exact, start,
+/// pins by name). The exact one holds the extra parameters where the nested model is.
+fn embed(
+    template: &ModelParams,
+    q: &ModelParams,
+    limits: &ParamLimits,
+) -> Vec<(bool, ModelParams, Vec<(&'static str, f64)>)> {
+    let mut out = Vec::new();
+    match (template.lobe2, q.lobe2) {
+        (None, None) => {
+            // Real n inside n + ik: n + 0i is the nested model exactly.
+            if let (Index::Complex { .. }, Index::Real(n)) = (template.index, q.index) {
+                let k0 = limits.k.fixed;
+                let mut s = *template;
+                s.rho_d = q.rho_d;
+                s.lobe = q.lobe;
+                s.index = Index::Complex {
+                    n,
+                    k: k0.unwrap_or(0.0),
+                };
+                if k0.is_none() {
+                    out.push((true, s, vec![("k", 0.0)]));
+                    // Free from the same point, k a little inside its box.
+                    s.index = Index::Complex { n, k: 0.05 };
+                }
+                out.push((false, s, Vec::new()));
+            }
+        }
+        (Some(l2), None) => {
+            let mut s = *template;
+            s.rho_d = q.rho_d;
+            s.index = q.index;
+            if q.lobe.distribution == template.lobe.distribution {
+                // The first lobe alone; the second starts broader and small.
+                s.lobe = q.lobe;
+                let mut b = l2;
+                b.m = (2.0 * q.lobe.m).clamp(M_BOUNDS.0 * 1.5, M_BOUNDS.1 * 0.9);
+                b.rho_s = 0.0;
+                s.lobe2 = Some(b);
+                if limits.rho_s2.fixed.is_none() {
+                    out.push((true, s, vec![("rho_s2", 0.0)]));
+                }
+                b.rho_s = 0.05 * q.lobe.rho_s;
+                s.lobe2 = Some(b);
+                out.push((false, s, Vec::new()));
+            }
+            if q.lobe.distribution == l2.distribution {
+                // The second lobe alone; the first starts narrower and small.
+                let mut s = *template;
+                s.rho_d = q.rho_d;
+                s.index = q.index;
+                s.lobe2 = Some(q.lobe);
+                let mut a = template.lobe;
+                a.m = (0.5 * q.lobe.m).clamp(M_BOUNDS.0 * 1.5, M_BOUNDS.1 * 0.9);
+                a.rho_s = 0.0;
+                s.lobe = a;
+                if limits.rho_s.fixed.is_none() {
+                    out.push((true, s, vec![("rho_s", 0.0)]));
+                }
+                a.rho_s = 0.05 * q.lobe.rho_s;
+                s.lobe = a;
+                out.push((false, s, Vec::new()));
+            }
+        }
+        _ => {}
+    }
+    out
+}
+
+/// A screened candidate.
+struct Candidate {
+    params: ModelParams,
+    /// Grid indices (index, m, m2).
+    key: Vec<i32>,
+}
+
+struct Screened {
+    total: usize,
+    ranked: Vec<Candidate>,
+}
+
+/// The screen's grid over the nonlinear parameters.
+struct Grid {
+    indices: Vec<Index>,
+    m: Vec<f64>,
+    m2: Vec<f64>,
+    /// log m box of the fill.
+    m_box: (f64, f64),
+    m2_box: (f64, f64),
+    /// Box of n (and k) for the fill, if fitted.
+    n_box: Option<(f64, f64)>,
+    k_box: Option<(f64, f64)>,
+    n_points: usize,
+}
+
+fn log_grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    let (a, b) = (lo.ln(), hi.ln());
+    (0..n)
+        .map(|i| (a + (b - a) * (i as f64 + 0.5) / n as f64).exp())
+        .collect()
+}
+
+/// The box of a limit inside `default`, finite.
+fn limit_box(l: &Limit, default: (f64, f64)) -> (f64, f64) {
+    (l.min.unwrap_or(default.0), l.max.unwrap_or(default.1))
+}
+
+impl Grid {
+    fn new(template: &ModelParams, limits: &ParamLimits, segments: &[Prepared]) -> Self {
+        let mix = template.lobe2.is_some();
+        let count = if mix { M_GRID_MIX } else { M_GRID_SINGLE };
+        let m_axis = |l: &Limit| -> ((f64, f64), Vec<f64>) {
+            let (lo, hi) = limit_box(l, M_BOUNDS);
+            let bx = (lo.max(1e-6), hi.min(1e3));
+            match l.fixed {
+                Some(v) => (bx, vec![v]),
+                None => (bx, log_grid(bx.0, bx.1, count)),
+            }
+        };
+        let (m_box, m) = m_axis(&limits.m);
+        let (m2_box, m2) = if mix {
+            m_axis(&limits.m2)
+        } else {
+            ((1.0, 1.0), Vec::new())
+        };
+        let n_lim = limit_box(&limits.n, N_BOUNDS);
+        let inside = |v: f64, (lo, hi): (f64, f64)| v > lo && v < hi;
+        let (indices, n_box, k_box) = match template.index {
+            Index::Real(_) => {
+                let vals: Vec<Index> = match limits.n.fixed {
+                    Some(v) => vec![Index::Real(v)],
+                    None => {
+                        let v: Vec<Index> = N_GRID
+                            .iter()
+                            .filter(|&&v| inside(v, n_lim))
+                            .map(|&v| Index::Real(v))
+                            .collect();
+                        if v.is_empty() {
+                            vec![Index::Real(0.5 * (n_lim.0 + n_lim.1.min(40.0)))]
+                        } else {
+                            v
+                        }
+                    }
+                };
+                (vals, limits.n.fixed.is_none().then_some(n_lim), None)
+            }
+            Index::Complex { .. } => {
+                let k_lim = limit_box(&limits.k, (0.0, K_MAX));
+                let lambda = segments.first().map_or(1550.0, |s| s.lambda_nm);
+                let mut pairs: Vec<(f64, f64)> = Vec::new();
+                if let Ok(z) = specula_brdf::aluminium_rakic_ld(lambda) {
+                    pairs.push((z.re, z.im));
+                }
+                pairs.extend(NK_GRID);
+                let vals = pairs
+                    .into_iter()
+                    .map(|(n, k)| {
+                        let n = limits.n.fixed.unwrap_or(n.clamp(
+                            n_lim.0 + 1e-3 * (n_lim.1 - n_lim.0),
+                            n_lim.1 - 1e-3 * (n_lim.1 - n_lim.0),
+                        ));
+                        let k = limits.k.fixed.unwrap_or(k.clamp(
+                            k_lim.0 + 1e-3 * (k_lim.1 - k_lim.0),
+                            k_lim.1 - 1e-3 * (k_lim.1 - k_lim.0),
+                        ));
+                        Index::Complex { n, k }
+                    })
+                    .collect();
+                (
+                    vals,
+                    limits.n.fixed.is_none().then_some(n_lim),
+                    limits.k.fixed.is_none().then_some(k_lim),
+                )
+            }
+            other => (vec![other], None, None),
+        };
+        Self {
+            indices,
+            m,
+            m2,
+            m_box,
+            m2_box,
+            n_box,
+            k_box,
+            n_points: segments.iter().map(|s| s.theta_r.len()).sum(),
+        }
+    }
+
+    /// The unit-weight lobe `which` (0 or 1) of `template` with roughness `m` and `index`,
+    /// over every point of the segments, into `out`; false where the model fails.
+    fn lobe_values(
+        template: &ModelParams,
+        which: usize,
+        m: f64,
+        index: Index,
+        segments: &[Prepared],
+        out: &mut [f64],
+    ) -> bool {
+        let mut q = *template;
+        q.rho_d = 0.0;
+        q.index = index;
+        q.coherent = None;
+        if which == 0 {
+            q.lobe.rho_s = 1.0;
+            q.lobe.m = m;
+            if let Some(l2) = &mut q.lobe2 {
+                l2.rho_s = 0.0;
+            }
+        } else if let Some(l2) = &mut q.lobe2 {
+            q.lobe.rho_s = 0.0;
+            l2.rho_s = 1.0;
+            l2.m = m;
+        }
+        let Ok(model) = Model::new(q) else {
+            return false;
+        };
+        let mut off = 0;
+        for seg in segments {
+            let len = seg.theta_r.len();
+            if model
+                .eval_scan(&seg.scan, seg.lambda_nm, seg.pol, &mut out[off..off + len])
+                .is_err()
+            {
+                return false;
+            }
+            off += len;
+        }
+        out.iter().all(|v| v.is_finite())
+    }
+
+    fn screen(
+        &self,
+        template: &ModelParams,
+        segments: &[Prepared],
+        weights: Option<&[f64]>,
+        cfg: &FitConfig,
+    ) -> Screened {
+        let n = self.n_points;
+        let lin = Linear::new(segments, weights, cfg);
+        let mut g1 = vec![vec![0.0; n]; self.m.len()];
+        let mut g2 = vec![vec![0.0; n]; self.m2.len()];
+        let mut scored: Vec<(f64, ModelParams, Vec<i32>)> = Vec::new();
+        let mut total = 0;
+        for (ii, &index) in self.indices.iter().enumerate() {
+            let ok1: Vec<bool> = self
+                .m
+                .iter()
+                .zip(g1.iter_mut())
+                .map(|(&m, g)| Self::lobe_values(template, 0, m, index, segments, g))
+                .collect();
+            let ok2: Vec<bool> = self
+                .m2
+                .iter()
+                .zip(g2.iter_mut())
+                .map(|(&m, g)| Self::lobe_values(template, 1, m, index, segments, g))
+                .collect();
+            for (j1, &m1) in self.m.iter().enumerate() {
+                if !ok1[j1] {
+                    continue;
+                }
+                if template.lobe2.is_none() {
+                    total += 1;
+                    if let Some((_, x)) = lin.solve(&g1[j1], None, cfg) {
+                        let mut q = *template;
+                        q.index = index;
+                        q.lobe.m = m1;
+                        let x = lin.apply(&mut q, &x);
+                        if let Some(sse) = lin.objective_from(&x, &g1[j1], None) {
+                            scored.push((sse, q, vec![ii as i32, j1 as i32]));
+                        }
+                    }
+                    continue;
+                }
+                for (j2, &m2) in self.m2.iter().enumerate() {
+                    if !ok2[j2] || (template.lobe.distribution == template.lobe2.map_or(template.lobe.distribution, |l| l.distribution) && m2 <= m1) {
+                        continue;
+                    }
+                    total += 1;
+                    if let Some((_, x)) = lin.solve(&g1[j1], Some(&g2[j2]), cfg) {
+                        let mut q = *template;
+                        q.index = index;
+                        q.lobe.m = m1;
+                        if let Some(l2) = &mut q.lobe2 {
+                            l2.m = m2;
+                        }
+                        let x = lin.apply(&mut q, &x);
+                        if let Some(sse) = lin.objective_from(&x, &g1[j1], Some(&g2[j2])) {
+                            scored.push((sse, q, vec![ii as i32, j1 as i32, j2 as i32]));
+                        }
+                    }
+                }
+            }
+        }
+        scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+        scored.truncate(KEEP);
+        Screened {
+            total,
+            ranked: scored
+                .into_iter()
+                .map(|(_, params, key)| Candidate { params, key })
+                .collect(),
+        }
+    }
+
+    /// Point `h` of the fill: the nonlinear parameters from the Halton sequence over the
+    /// box (log m, n, k), the weights from the linear solve.
+    fn fill_point(
+        &self,
+        h: u64,
+        template: &ModelParams,
+        segments: &[Prepared],
+        weights: Option<&[f64]>,
+        cfg: &FitConfig,
+    ) -> Option<ModelParams> {
+        let mut q = *template;
+        let log_in = |(lo, hi): (f64, f64), u: f64| (lo.ln() + u * (hi.ln() - lo.ln())).exp();
+        let lin_in = |(lo, hi): (f64, f64), u: f64| lo + u * (hi - lo);
+        q.lobe.m = if cfg.limits.m.fixed.is_some() {
+            self.m[0]
+        } else {
+            log_in(self.m_box, halton(h, 2))
+        };
+        if let Some(l2) = &mut q.lobe2 {
+            l2.m = if cfg.limits.m2.fixed.is_some() {
+                self.m2[0]
+            } else {
+                log_in(self.m2_box, halton(h, 3))
+            };
+        }
+        q.index = match (self.indices.first().copied()?, self.n_box, self.k_box) {
+            (Index::Real(v), nb, _) => Index::Real(nb.map_or(v, |b| {
+                // n − 1 log-spaced: the Fresnel factor changes fastest near 1.
+                let (lo, hi) = (b.0 - 1.0 + 1e-3, b.1.min(40.0) - 1.0);
+                1.0 + log_in((lo, hi), halton(h, 5))
+            })),
+            (Index::Complex { n, k }, nb, kb) => Index::Complex {
+                n: nb.map_or(n, |b| lin_in((b.0 + 1e-3, b.1.min(40.0)), halton(h, 5))),
+                k: kb.map_or(k, |b| log_in((b.0.max(1e-2), b.1.max(1e-1)), halton(h, 7))),
+            },
+            (other, _, _) => other,
+        };
+        let n = self.n_points;
+        let mut g1 = vec![0.0; n];
+        if !Self::lobe_values(template, 0, q.lobe.m, q.index, segments, &mut g1) {
+            return None;
+        }
+        let lin = Linear::new(segments, weights, cfg);
+        let x = if let Some(l2) = q.lobe2 {
+            let mut g2 = vec![0.0; n];
+            if !Self::lobe_values(template, 1, l2.m, q.index, segments, &mut g2) {
+                return None;
+            }
+            lin.solve(&g1, Some(&g2), cfg)?.1
+        } else {
+            lin.solve(&g1, None, cfg)?.1
+        };
+        lin.apply(&mut q, &x);
+        Some(q)
+    }
+}
+
+/// Element `i` (≥ 1) of the van der Corput sequence in `base` (one axis of Halton's).
+fn halton(mut i: u64, base: u64) -> f64 {
+    let mut f = 1.0;
+    let mut r = 0.0;
+    while i > 0 {
+        f /= base as f64;
+        r += f * (i % base) as f64;
+        i /= base;
+    }
+    r
+}
+
+/// The linearised objective in the weights ρd, ρs, ρs2: Σ cᵢ² (Σⱼ xⱼ Aⱼᵢ + offᵢ − yᵢ)², with
+/// cᵢ = wᵢ / yᵢ in log space (the first-order term of ln f − ln y, times the weight) and
+/// cᵢ = wᵢ in linear space; parameters held by the user enter the offset.
+struct Linear {
+    y: Vec<f64>,
+    /// ln y (log space) or y: the fit's targets.
+    t: Vec<f64>,
+    log: bool,
+    c2: Vec<f64>,
+    w: Option<Vec<f64>>,
+    rho_d: Limit,
+    rho_s: Limit,
+    rho_s2: Limit,
+}
+
+impl Linear {
+    fn new(segments: &[Prepared], weights: Option<&[f64]>, cfg: &FitConfig) -> Self {
+        let y: Vec<f64> = segments.iter().flat_map(|s| s.y.iter().copied()).collect();
+        let log = cfg.scale == ResidualScale::Log;
+        let c2 = y
+            .iter()
+            .enumerate()
+            .map(|(i, &yi)| {
+                let w = weights.map_or(1.0, |w| w[i]);
+                let c = if log { w / yi } else { w };
+                c * c
+            })
+            .collect();
+        let t = segments.iter().flat_map(|s| s.target.iter().copied()).collect();
+        Self {
+            y,
+            t,
+            log,
+            c2,
+            w: weights.map(<[f64]>::to_vec),
+            rho_d: cfg.limits.rho_d,
+            rho_s: cfg.limits.rho_s,
+            rho_s2: cfg.limits.rho_s2,
+        }
+    }
+
+    /// Non-negative least squares for (ρd, ρs[, ρs2]) with unit-weight lobes `g1`, `g2`:
+    /// every subset of the free weights solved by its normal equations, the best whose
+    /// solution is positive kept (with ≤ 3 unknowns this enumeration is the exact NNLS).
+    /// The lobes must keep a positive weight (a start without its lobe is no start).
+    /// Returns the linearised SSE and (ρd, ρs, ρs2).
+    fn solve(&self, g1: &[f64], g2: Option<&[f64]>, _cfg: &FitConfig) -> Option<(f64, [f64; 3])> {
+        let inv_pi = core::f64::consts::FRAC_1_PI;
+        let n = self.y.len();
+        let fixed = [self.rho_d.fixed, self.rho_s.fixed, g2.and(self.rho_s2.fixed)];
+        let present = [true, true, g2.is_some()];
+        let col = |j: usize, i: usize| match j {
+            0 => inv_pi,
+            1 => g1[i],
+            _ => g2.map_or(0.0, |g| g[i]),
+        };
+        let free: Vec<usize> = (0..3).filter(|&j| present[j] && fixed[j].is_none()).collect();
+        let mut gram = [[0.0; 3]; 3];
+        let mut h = [0.0; 3];
+        let mut bb = 0.0;
+        for i in 0..n {
+            let mut b = self.y[i];
+            for j in 0..3 {
+                if let (true, Some(v)) = (present[j], fixed[j]) {
+                    b -= v * col(j, i);
+                }
+            }
+            let c2 = self.c2[i];
+            bb += c2 * b * b;
+            for (a, &ja) in free.iter().enumerate() {
+                let ca = col(ja, i) * c2;
+                h[a] += ca * b;
+                for (bi, &jb) in free.iter().enumerate().skip(a) {
+                    gram[a][bi] += ca * col(jb, i);
+                }
+            }
+        }
+        for a in 0..free.len() {
+            for b in 0..a {
+                gram[a][b] = gram[b][a];
+            }
+        }
+        let k = free.len();
+        let mut best: Option<(f64, [f64; 3])> = None;
+        for mask in 1u32..(1 << k) {
+            let sel: Vec<usize> = (0..k).filter(|a| mask & (1 << a) != 0).collect();
+            // The lobes stay in.
+            if free
+                .iter()
+                .enumerate()
+                .any(|(a, &j)| j > 0 && mask & (1 << a) == 0)
+            {
+                continue;
+            }
+            let Some(x) = solve_small(&gram, &h, &sel) else {
+                continue;
+            };
+            if x.iter().any(|&v| !(v > 0.0)) {
+                continue;
+            }
+            let sse = bb - sel.iter().zip(&x).map(|(&a, v)| v * h[a]).sum::<f64>();
+            if best.as_ref().is_none_or(|(s, _)| sse < *s) {
+                let mut out = [0.0; 3];
+                for j in 0..3 {
+                    out[j] = fixed[j].unwrap_or(0.0);
+                }
+                for (&a, v) in sel.iter().zip(&x) {
+                    out[free[a]] = *v;
+                }
+                best = Some((sse, out));
+            }
+        }
+        if k == 0 {
+            let mut out = [0.0; 3];
+            for j in 0..3 {
+                out[j] = fixed[j].unwrap_or(0.0);
+            }
+            best = Some((bb, out));
+        }
+        best
+    }
+
+    /// Writes the weights into `q`, kept inside the user's bounds; returns them.
+    fn apply(&self, q: &mut ModelParams, x: &[f64; 3]) -> [f64; 3] {
+        let clamp = |v: f64, l: &Limit| {
+            let lo = l.min.unwrap_or(0.0);
+            let hi = l.max.unwrap_or(f64::INFINITY);
+            v.clamp(lo, hi.max(lo))
+        };
+        q.rho_d = clamp(x[0], &self.rho_d);
+        q.lobe.rho_s = clamp(x[1], &self.rho_s);
+        if let Some(l2) = &mut q.lobe2 {
+            l2.rho_s = clamp(x[2], &self.rho_s2);
+        }
+        [q.rho_d, q.lobe.rho_s, q.lobe2.map_or(0.0, |l| l.rho_s)]
+    }
+
+    /// The fit's objective Σ (wᵢ rᵢ)² of the weights `x` on the unit lobes `g1`, `g2`
+    /// (f = ρd/π + ρs g₁ + ρs2 g₂: no model evaluation).
+    fn objective_from(&self, x: &[f64; 3], g1: &[f64], g2: Option<&[f64]>) -> Option<f64> {
+        let d = x[0] * core::f64::consts::FRAC_1_PI;
+        let mut sse = 0.0;
+        for i in 0..self.t.len() {
+            let f = d + x[1] * g1[i] + g2.map_or(0.0, |g| x[2] * g[i]);
+            let r = if self.log {
+                f.max(LOG_FLOOR).ln() - self.t[i]
+            } else {
+                f - self.t[i]
+            };
+            let w = self.w.as_ref().map_or(1.0, |w| w[i]);
+            sse += (w * r) * (w * r);
+        }
+        sse.is_finite().then_some(sse)
+    }
+}
+
+/// Solves the normal equations of the selected unknowns (Gaussian elimination with partial
+/// pivoting on at most 3 × 3); `None` if singular.
+fn solve_small(gram: &[[f64; 3]; 3], h: &[f64; 3], sel: &[usize]) -> Option<Vec<f64>> {
+    let k = sel.len();
+    let mut a = [[0.0; 4]; 3];
+    for (r, &i) in sel.iter().enumerate() {
+        for (c, &j) in sel.iter().enumerate() {
+            a[r][c] = gram[i][j];
+        }
+        a[r][k] = h[i];
+    }
+    let scale = (0..k).map(|r| a[r][r].abs()).fold(0.0, f64::max);
+    for col in 0..k {
+        let piv = (col..k).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))?;
+        if !(a[piv][col].abs() > 1e-14 * scale) {
+            return None;
+        }
+        a.swap(col, piv);
+        for r in 0..k {
+            if r != col {
+                let f = a[r][col] / a[col][col];
+                for c in col..=k {
+                    a[r][c] -= f * a[col][c];
+                }
+            }
+        }
+    }
+    Some((0..k).map(|r| a[r][k] / a[r][r]).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn halton_is_van_der_corput() {
+        // Base 2: 1/2, 1/4, 3/4, 1/8; base 3: 1/3, 2/3, 1/9.
+        let b2: Vec<f64> = (1..=4).map(|i| halton(i, 2)).collect();
+        assert_eq!(b2, [0.5, 0.25, 0.75, 0.125]);
+        let b3: Vec<f64> = (1..=3).map(|i| halton(i, 3)).collect();
+        assert!((b3[0] - 1.0 / 3.0).abs() < 1e-15 && (b3[2] - 1.0 / 9.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn small_normal_equations_by_hand() {
+        // [[2, 1], [1, 3]] x = [3, 5] → x = (4/5, 7/5).
+        let g = [[2.0, 1.0, 0.0], [1.0, 3.0, 0.0], [0.0, 0.0, 1.0]];
+        let x = solve_small(&g, &[3.0, 5.0, 0.0], &[0, 1]).unwrap();
+        assert!((x[0] - 0.8).abs() < 1e-15 && (x[1] - 1.4).abs() < 1e-15);
+        assert!(solve_small(&[[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0; 3]], &[1.0, 1.0, 0.0], &[0, 1]).is_none());
+    }
+}
