@@ -20,9 +20,11 @@
 //! * **Fixed parameters** are removed from the iteration altogether.
 //! * **Jacobian**: the model's analytic one when it supplies it
 //!   ([`JacobianMode::Auto`]), otherwise central differences
-//!   (`h = ε^(1/3)|p|`), or forward differences on request. Derivatives are
-//!   always taken with respect to the external parameters and chained with
-//!   `dp/dq` for the iteration.
+//!   (`h = ε^(1/3)|p|`), or forward differences on request; a difference
+//!   column that comes out exactly zero or not finite (a model flat in
+//!   floating point over `h`) is retried with steps `h·10^k` up to `0.9|p|`.
+//!   Derivatives are always taken with respect to the external parameters
+//!   and chained with `dp/dq` for the iteration.
 //! * **Uncertainties** come from the Jacobian with respect to the
 //!   *external* parameters at the solution (lmfit's approach), so they are
 //!   correct even where `dp/dq` is ill-conditioned (near a bound), and from

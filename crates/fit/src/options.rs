@@ -15,7 +15,9 @@ pub enum JacobianMode {
     /// Forward differences, `∂r/∂p ≈ (r(p + h) − r(p))/h` with
     /// `h = sqrt(ε)·|p|` (`h = sqrt(ε)` at `p = 0`), as in MINPACK `fdjac2`
     /// (Moré, Garbow, Hillstrom, *User Guide for MINPACK-1*, ANL-80-74, 1980).
-    /// Truncation error O(h): about 8 significant digits.
+    /// Truncation error O(h): about 8 significant digits. A column that is
+    /// exactly zero or not finite is retried with larger steps, as described
+    /// under [`JacobianMode::Central`].
     Forward,
     /// Central differences, `∂r/∂p ≈ (r(p + h) − r(p − h))/(2h)` with
     /// `h = ε^(1/3)·|p|` (`h = ε^(1/3)` at `p = 0`), the step that balances
@@ -23,6 +25,20 @@ pub enum JacobianMode {
     /// *Numerical Optimization*, 2nd ed., §8.1). About 10–11 significant
     /// digits; costs 2 evaluations per parameter instead of 1. Near a bound
     /// the difference is taken one-sided, into the feasible region.
+    ///
+    /// With either scheme, a column that comes out exactly zero or not
+    /// finite (the model is flat in floating point over `h`, e.g.
+    /// `1 − exp(−b·x)` once `b·x > 37`, or a displaced residual is not
+    /// finite) is retried with the steps `h·10^k`, k = 1, 2, …, up to
+    /// `0.9·|p|` (0.9 at `p = 0`; the last step is the cap): central if both
+    /// sides lie within the bounds and the scheme is central, otherwise
+    /// one-sided into the box, upward first; the first finite, non-zero
+    /// column is kept (Gill, Murray & Wright, *Practical Optimization*,
+    /// §8.6). A column that is zero at every step stays zero, so a parameter
+    /// the model does not depend on still makes the Jacobian singular; one
+    /// that is never finite is [`crate::FitError::NonFiniteJacobian`]. Every
+    /// other column is the standard difference, bit for bit. The retries'
+    /// evaluations count in [`crate::FitReport::n_fd_evals`].
     Central,
 }
 

@@ -19,6 +19,14 @@ use crate::{
 /// is always rejected, small enough that the norm does not overflow.
 const REJECT_VALUE: f64 = 1e150;
 
+/// The largest step of the zero-column retry of the finite differences
+/// ([`retry_column`]), relative to `|p|` (to 1 at `p = 0`): the displaced
+/// parameter stays within `[0.1 p, 1.9 p]`, on the side of zero where `p`
+/// is, within a decade of it. (A step of `|p|` would put it at 0, where a
+/// model such as `1 − exp(−b·x)` is constant in `x` and its difference
+/// column is collinear with another.)
+const RETRY_CAP: f64 = 0.9;
+
 /// Finite-difference scheme actually used.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Jac {
@@ -217,36 +225,40 @@ fn external_jacobian<M: Model + ?Sized>(
                 let (lo, hi) = (t.lower(), t.upper());
                 let up_ok = pe + h0 <= hi;
                 let down_ok = pe - h0 >= lo;
-                let col = &mut s.j_ext[j * m..(j + 1) * m];
-                if central && up_ok && down_ok {
-                    let (pp, pm) = (pe + h0, pe - h0);
-                    s.p[e] = pp;
-                    let a = eval_weighted(model, setup.weights, &s.p, &mut s.r_plus);
-                    s.p[e] = pm;
-                    let b = eval_weighted(model, setup.weights, &s.p, &mut s.r_minus);
-                    s.p[e] = pe;
-                    extra += 2;
-                    if a.is_err() || b.is_err() {
-                        return Err(JacError::NonFinite);
-                    }
-                    let h = pp - pm;
-                    for ((c, &rp), &rm) in col.iter_mut().zip(&s.r_plus).zip(&s.r_minus) {
-                        *c = (rp - rm) / h;
-                    }
-                } else {
+                let diff = if central && up_ok && down_ok {
+                    Diff::Central
+                } else if up_ok || !down_ok {
                     // One-sided, into the feasible region.
-                    let pd = if up_ok || !down_ok { pe + h0 } else { pe - h0 };
-                    s.p[e] = pd;
-                    let a = eval_weighted(model, setup.weights, &s.p, &mut s.r_plus);
-                    s.p[e] = pe;
-                    extra += 1;
-                    if a.is_err() {
+                    Diff::Up
+                } else {
+                    Diff::Down
+                };
+                let (n_eval, finite) = difference_column(model, setup.weights, s, j, e, h0, diff);
+                extra += n_eval;
+                let col = &s.j_ext[j * setup.m..(j + 1) * setup.m];
+                if finite && col.iter().any(|&c| c != 0.0) {
+                    continue;
+                }
+                // An all-zero or non-finite column: retried with larger steps.
+                let (n_eval, rescued) = retry_column(
+                    model,
+                    setup.weights,
+                    s,
+                    j,
+                    e,
+                    h0,
+                    RETRY_CAP * h0 / rel,
+                    (lo, hi),
+                    central,
+                );
+                extra += n_eval;
+                if !rescued {
+                    if !finite {
                         return Err(JacError::NonFinite);
                     }
-                    let h = pd - pe;
-                    for ((c, &rp), &r0) in col.iter_mut().zip(&s.r_plus).zip(&s.r) {
-                        *c = (rp - r0) / h;
-                    }
+                    // Zero at every step tried: the parameter does not enter
+                    // the model here; the column stays zero (rank deficiency).
+                    s.j_ext[j * setup.m..(j + 1) * setup.m].fill(0.0);
                 }
             }
         }
@@ -256,6 +268,125 @@ fn external_jacobian<M: Model + ?Sized>(
     } else {
         Err(JacError::NonFinite)
     }
+}
+
+/// A finite-difference quotient.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Diff {
+    /// `(r(p + h) − r(p − h)) / 2h`.
+    Central,
+    /// `(r(p + h) − r(p)) / h`.
+    Up,
+    /// `(r(p − h) − r(p)) / (−h)`.
+    Down,
+}
+
+/// Writes column `j` of `s.j_ext`: the difference quotient of the weighted
+/// residuals with respect to external parameter `e` with step `h`, from the
+/// base residuals `s.r` at `s.p`. Returns the number of evaluations and
+/// whether every displaced residual and every quotient is finite (if not,
+/// the column's content is unspecified).
+fn difference_column<M: Model + ?Sized>(
+    model: &M,
+    weights: Option<&[f64]>,
+    s: &mut Scratch,
+    j: usize,
+    e: usize,
+    h: f64,
+    diff: Diff,
+) -> (usize, bool) {
+    let m = s.r.len();
+    let pe = s.p[e];
+    let col = &mut s.j_ext[j * m..(j + 1) * m];
+    match diff {
+        Diff::Central => {
+            let (pp, pm) = (pe + h, pe - h);
+            s.p[e] = pp;
+            let a = eval_weighted(model, weights, &s.p, &mut s.r_plus);
+            s.p[e] = pm;
+            let b = eval_weighted(model, weights, &s.p, &mut s.r_minus);
+            s.p[e] = pe;
+            if a.is_err() || b.is_err() {
+                return (2, false);
+            }
+            let h = pp - pm;
+            for ((c, &rp), &rm) in col.iter_mut().zip(&s.r_plus).zip(&s.r_minus) {
+                *c = (rp - rm) / h;
+            }
+            (2, all_finite(col))
+        }
+        Diff::Up | Diff::Down => {
+            let pd = if diff == Diff::Up { pe + h } else { pe - h };
+            s.p[e] = pd;
+            let a = eval_weighted(model, weights, &s.p, &mut s.r_plus);
+            s.p[e] = pe;
+            if a.is_err() {
+                return (1, false);
+            }
+            let h = pd - pe;
+            for ((c, &rp), &r0) in col.iter_mut().zip(&s.r_plus).zip(&s.r) {
+                *c = (rp - r0) / h;
+            }
+            (1, all_finite(col))
+        }
+    }
+}
+
+/// Retries finite-difference column `j` (external parameter `e`), which came
+/// out all zero or not finite with the standard step `h0`, with the steps
+/// `h0·10^k` (k = 1, 2, …) up to `cap` (the last step is `cap`; `cap` is
+/// [`RETRY_CAP`]·|p|: 8 steps after a forward difference, 6 after a central
+/// one). The standard step resolves the slope only where the model changes
+/// by more than its rounding over `h0`; a model that saturates in floating
+/// point (`1 − exp(−b·x)` is exactly 1 once `b·x > 37`) has a zero
+/// difference there and a non-zero one over a larger step. Increasing the
+/// interval by factors of 10 until the difference is well above the
+/// rounding of the function is the step selection of Gill, Murray & Wright,
+/// *Practical Optimization* (1981), §8.6 (see also Dennis & Schnabel,
+/// *Numerical Methods for Unconstrained Optimization and Nonlinear
+/// Equations*, 1983, §5.4); here it is taken only when the standard step
+/// sees nothing, so every other column is the standard one, bit for bit.
+/// At each step: a central difference if `central` and both sides lie in
+/// `bounds`, otherwise one-sided into the box, upward first, then downward;
+/// the retry stops where neither side fits. A displaced residual that is not
+/// finite only skips that side. The first column that is finite and not all
+/// zero is kept: `(evaluations, true)`; `(evaluations, false)` if none is
+/// (the column's content is then unspecified).
+#[allow(clippy::too_many_arguments)]
+fn retry_column<M: Model + ?Sized>(
+    model: &M,
+    weights: Option<&[f64]>,
+    s: &mut Scratch,
+    j: usize,
+    e: usize,
+    h0: f64,
+    cap: f64,
+    (lo, hi): (f64, f64),
+    central: bool,
+) -> (usize, bool) {
+    let m = s.r.len();
+    let pe = s.p[e];
+    let mut n_eval = 0;
+    let mut h = h0;
+    while h < cap {
+        h = (h * 10.0).min(cap);
+        let (up_ok, down_ok) = (pe + h <= hi, pe - h >= lo);
+        let sides: &[Diff] = match (central && up_ok && down_ok, up_ok, down_ok) {
+            (true, _, _) => &[Diff::Central],
+            (false, true, true) => &[Diff::Up, Diff::Down],
+            (false, true, false) => &[Diff::Up],
+            (false, false, true) => &[Diff::Down],
+            (false, false, false) => return (n_eval, false),
+        };
+        for &diff in sides {
+            let (n, finite) = difference_column(model, weights, s, j, e, h, diff);
+            n_eval += n;
+            if finite && s.j_ext[j * m..(j + 1) * m].iter().any(|&c| c != 0.0) {
+                return (n_eval, true);
+            }
+        }
+    }
+    (n_eval, false)
 }
 
 /// The problem as seen by the Levenberg–Marquardt core (internal
@@ -944,7 +1075,9 @@ pub fn fit<M: Model + ?Sized>(
 /// The finite-difference Jacobian `∂r_i/∂p_j` of `model` at `p`
 /// (row-major `n_points × n_params`, unweighted, no bounds), with the same
 /// steps the solver uses: central (`h = ε^(1/3)|p|`) if `central`, else
-/// forward (`h = sqrt(ε)|p|`). Use it to check an analytic Jacobian.
+/// forward (`h = sqrt(ε)|p|`), and a column that comes out all zero or not
+/// finite retried with larger steps (see [`JacobianMode::Forward`]). Use it
+/// to check an analytic Jacobian.
 ///
 /// # Errors
 /// [`FitError::InvalidInput`] if `p` has the wrong length,

@@ -370,6 +370,110 @@ fn rank_deficient_model_reports_singular_jacobian() {
     assert_relative_eq!(r.value("b").unwrap(), 3.0, max_relative = 1e-10);
 }
 
+/// BoxBOD's model `b1·(1 − exp(−b2·x))` at b2 ≈ 111 (where BoxBOD's start 1
+/// takes the fit in one step): `exp(−b2·x)` is below the rounding of 1 for
+/// every x, so the standard difference step leaves the residuals unchanged
+/// and the b2 column is exactly zero. It is retried with larger steps.
+#[test]
+fn finite_difference_retries_a_zero_column_with_larger_steps() {
+    // The data of NIST StRD BoxBOD (Box, Hunter & Hunter 1978).
+    let x = [1.0, 2.0, 3.0, 5.0, 7.0, 10.0];
+    let y = [109.0, 149.0, 149.0, 191.0, 213.0, 224.0];
+    let model = Curve::new(&x, &y, 2, |x, b| b[0] * (1.0 - (-b[1] * x).exp())).unwrap();
+    let at = [172.5, 110.949];
+    for central in [false, true] {
+        let jac = numerical_jacobian(&model, &at, central).unwrap();
+        let (c1, c2): (Vec<f64>, Vec<f64>) = jac.chunks_exact(2).map(|r| (r[0], r[1])).unzip();
+        // b1's column is the standard difference: 1 − exp(−b2·x) = 1.
+        for v in &c1 {
+            assert_relative_eq!(*v, 1.0, max_relative = 1e-7);
+        }
+        // b2's: finite, non-negative (the slope b1·x·exp(−b2·x) is), and
+        // non-zero at the first point (x = 1), so not collinear with b1's.
+        assert!(c2.iter().all(|v| v.is_finite() && *v >= 0.0), "{c2:?}");
+        assert!(c2[0] > 0.0, "central={central}: {c2:?}");
+        assert!(c2[0] > c2[5], "central={central}: {c2:?}");
+    }
+    // Where no column is zero the retry does nothing: the Jacobian is the
+    // standard forward difference, bit for bit.
+    let at = [2.1380940889e2, 5.4723748542e-1];
+    let jac = numerical_jacobian(&model, &at, false).unwrap();
+    let mut r0 = vec![0.0; x.len()];
+    let mut r1 = vec![0.0; x.len()];
+    model.residuals(&at, &mut r0);
+    for j in 0..2 {
+        let mut q = at;
+        let h0 = f64::EPSILON.sqrt() * at[j].abs();
+        q[j] += h0;
+        model.residuals(&q, &mut r1);
+        let h = q[j] - at[j];
+        for i in 0..x.len() {
+            assert_eq!(jac[i * 2 + j].to_bits(), ((r1[i] - r0[i]) / h).to_bits());
+        }
+    }
+}
+
+/// The zero-column retry does not hide a rank deficiency: with finite
+/// differences, a product a·b is still singular (no column is zero), and a
+/// parameter the model ignores has a zero column at every step tried.
+#[test]
+fn finite_differences_keep_the_singular_verdict() {
+    let x: Vec<f64> = (0..20).map(f64::from).collect();
+    let y: Vec<f64> = x.iter().map(|x| 6.0 * x + 1.0).collect();
+    let product = Curve::new(&x, &y, 3, |x, p| p[0] * p[1] * x + p[2]).unwrap();
+    let ignored = Curve::new(&x, &y, 2, |x, p| p[0] * x + 1.0).unwrap();
+    for mode in [JacobianMode::Forward, JacobianMode::Central] {
+        let opts = FitOptions {
+            jacobian: mode,
+            ..Default::default()
+        };
+        let params = [
+            Parameter::new("a", 1.0),
+            Parameter::new("b", 1.0),
+            Parameter::new("c", 0.0),
+        ];
+        match fit(&product, &params, None, &opts).unwrap_err() {
+            FitError::SingularJacobian {
+                rank,
+                n_free,
+                involved,
+                ..
+            } => {
+                assert_eq!((rank, n_free), (2, 3), "{mode:?}");
+                assert_eq!(involved, ["a", "b"], "{mode:?}");
+            }
+            other => panic!("{mode:?}: expected SingularJacobian, got {other:?}"),
+        }
+        let params = [Parameter::new("s", 1.0), Parameter::new("unused", 1.0)];
+        match fit(&ignored, &params, None, &opts).unwrap_err() {
+            FitError::SingularJacobian {
+                rank,
+                n_free,
+                involved,
+                report_so_far,
+                ..
+            } => {
+                assert_eq!((rank, n_free), (1, 2), "{mode:?}");
+                assert_eq!(involved, ["unused"], "{mode:?}");
+                assert_relative_eq!(report_so_far.params[0].value, 6.0, max_relative = 1e-7);
+                // The retries are counted with the finite-difference
+                // evaluations: each Jacobian (one per iteration, one at the
+                // solution) takes the standard differences (1 evaluation per
+                // parameter forward, 2 central), then, for the ignored
+                // parameter, 8 larger steps on both sides (forward) or 6
+                // central ones (2 evaluations each).
+                let per_jacobian = match mode {
+                    JacobianMode::Forward => 2 + 8 * 2,
+                    _ => 4 + 6 * 2,
+                };
+                let n_jac = report_so_far.n_iterations + 1;
+                assert_eq!(report_so_far.n_fd_evals, n_jac * per_jacobian, "{mode:?}");
+            }
+            other => panic!("{mode:?}: expected SingularJacobian, got {other:?}"),
+        }
+    }
+}
+
 #[test]
 fn finite_difference_jacobian_matches_analytic() {
     for name in ["Gauss1", "Eckerle4", "Hahn1", "ENSO"] {
