@@ -96,8 +96,11 @@ struct Case {
 
 /// The benchmark set. BRDF curves go here (one `Case` each).
 fn cases() -> Vec<Case> {
+    // The 18 problems of the benchmark tables; BoxBOD, shipped later for
+    // the certification (6 points, the model of Misra1a), is not timed.
     let mut cases: Vec<Case> = nist::all()
         .into_iter()
+        .filter(|p| p.name != "BoxBOD")
         .map(|p| Case {
             model: p.name.clone(),
             f: nist::model_fn(&p.name),

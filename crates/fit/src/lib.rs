@@ -45,10 +45,13 @@
 //!
 //! ## Certification
 //!
-//! The test suite fits the 18 NIST StRD nonlinear regression datasets
-//! shipped in `tests/data/nist-strd/` from both certified starting points
-//! and checks parameters (LRE ≥ 6), standard errors (LRE ≥ 3) and residual
-//! sum of squares (LRE ≥ 6) against the certified values.
+//! The test suite fits the 19 NIST StRD nonlinear regression datasets
+//! shipped in `tests/data/nist-strd/` from both certified starting points,
+//! each with a single start, and checks parameters (LRE ≥ 6), standard
+//! errors (LRE ≥ 3) and residual sum of squares (LRE ≥ 6) against the
+//! certified values: with the analytic Jacobian, central differences and
+//! forward differences (except Lanczos3 with forward differences, whose
+//! parameters reach LRE 5.5–5.9: an explicit exclusion in `tests/nist.rs`).
 //!
 //! ## Example
 //!

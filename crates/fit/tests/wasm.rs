@@ -11,30 +11,23 @@ wasm_bindgen_test_configure!(run_in_browser);
 
 fn certify_both_starts(name: &str) {
     let p = nist::problem(name);
+    let opts = specula_fit::FitOptions::default();
     for start in 0..2 {
-        let c = nist::certify_with_fallback(&p, start).unwrap_or_else(|e| panic!("{e}"));
-        let how = match c.multistart {
-            Some(n) => format!("multistart {n} starts"),
-            None => "single start".into(),
-        };
+        let c = nist::certify(&p, start, &opts).unwrap_or_else(|e| panic!("{name}: {e}"));
         console_log!(
-            "wasm {name} start {}: LRE(b) {:.2} LRE(sd) {:.2} LRE(SSE) {:.2} ({how})",
+            "wasm {name} start {}: LRE(b) {:.2} LRE(sd) {:.2} LRE(SSE) {:.2} (single start)",
             start + 1,
-            c.cert.min_lre_params,
-            c.cert.min_lre_sd,
-            c.cert.lre_sse
+            c.min_lre_params,
+            c.min_lre_sd,
+            c.lre_sse
         );
         assert!(
-            c.cert.min_lre_params >= 6.0,
+            c.min_lre_params >= 6.0,
             "{name} start {}: params",
             start + 1
         );
-        assert!(
-            c.cert.min_lre_sd >= 3.0,
-            "{name} start {}: stderr",
-            start + 1
-        );
-        assert!(c.cert.lre_sse >= 6.0, "{name} start {}: SSE", start + 1);
+        assert!(c.min_lre_sd >= 3.0, "{name} start {}: stderr", start + 1);
+        assert!(c.lre_sse >= 6.0, "{name} start {}: SSE", start + 1);
     }
 }
 
@@ -68,6 +61,7 @@ certify! {
     enso => "ENSO",
     eckerle4 => "Eckerle4",
     rat42 => "Rat42",
+    boxbod => "BoxBOD",
 }
 
 #[wasm_bindgen_test]
@@ -76,7 +70,7 @@ fn central_differences_in_the_browser() {
         jacobian: specula_fit::JacobianMode::Central,
         ..Default::default()
     };
-    for name in ["Misra1a", "Eckerle4", "MGH17", "Rat42"] {
+    for name in ["Misra1a", "Eckerle4", "MGH17", "Rat42", "BoxBOD"] {
         let p = nist::problem(name);
         for start in 0..2 {
             let c = nist::certify(&p, start, &opts).unwrap_or_else(|e| panic!("{name}: {e}"));

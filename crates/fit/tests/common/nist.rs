@@ -5,7 +5,7 @@
 #![allow(dead_code)]
 
 use super::dd::Dd;
-use specula_fit::{FitError, FitOptions, FitReport, JacobianMode, Model, MultiStart, Parameter};
+use specula_fit::{FitError, FitOptions, FitReport, JacobianMode, Model, Parameter};
 
 macro_rules! dat {
     ($name:literal) => {
@@ -16,8 +16,8 @@ macro_rules! dat {
     };
 }
 
-/// The 18 datasets, by name, with their file contents.
-pub const FILES: [(&str, &str); 18] = [
+/// The 19 datasets, by name, with their file contents.
+pub const FILES: [(&str, &str); 19] = [
     dat!("Misra1a"),
     dat!("Chwirut1"),
     dat!("Lanczos3"),
@@ -36,6 +36,7 @@ pub const FILES: [(&str, &str); 18] = [
     dat!("ENSO"),
     dat!("Eckerle4"),
     dat!("Rat42"),
+    dat!("BoxBOD"),
 ];
 
 /// A parsed NIST StRD dataset.
@@ -130,7 +131,7 @@ pub fn parse(name: &str, text: &str) -> Result<NistProblem, String> {
     })
 }
 
-/// All 18 datasets, parsed.
+/// All 19 datasets, parsed.
 pub fn all() -> Vec<NistProblem> {
     FILES
         .iter()
@@ -157,7 +158,7 @@ const PI: f64 = core::f64::consts::PI;
 pub fn model_fn(name: &str) -> ModelFn {
     match name {
         // y = b1*(1-exp[-b2*x])
-        "Misra1a" => |x, b, g| {
+        "Misra1a" | "BoxBOD" => |x, b, g| {
             let e = (-b[1] * x[0]).exp();
             g[0] = 1.0 - e;
             g[1] = b[0] * x[0] * e;
@@ -454,7 +455,10 @@ pub fn params_from(p: &NistProblem, start: usize) -> Vec<Parameter> {
         .collect()
 }
 
-/// Fits `p` from start `start` (0 or 1) and compares with the certified values.
+/// Fits `p` from start `start` (0 or 1) with `opts` and compares the result
+/// with the certified values. The fit is whatever the fitter returns for
+/// those options, by its own criteria: there is no retry, and nothing here
+/// looks at the certified values before the comparison.
 pub fn certify(p: &NistProblem, start: usize, opts: &FitOptions) -> Result<Cert, FitError> {
     let model = NistModel::precise(
         p,
@@ -480,47 +484,4 @@ pub fn certify(p: &NistProblem, start: usize, opts: &FitOptions) -> Result<Cert,
         lre_sse,
         report,
     })
-}
-
-/// How a certified fit was obtained.
-#[derive(Debug)]
-pub struct Certified {
-    pub cert: Cert,
-    /// `Some(n)` if multi-start with `n` starts was needed.
-    pub multistart: Option<usize>,
-}
-
-/// The multi-start used when a plain fit does not certify.
-pub const FALLBACK_STARTS: usize = 16;
-pub const FALLBACK_SEED: u64 = 20_240_601;
-
-/// Plain fit first; multi-start (16 starts, fixed seed) only if the plain
-/// fit fails or does not meet the certification tolerances.
-pub fn certify_with_fallback(p: &NistProblem, start: usize) -> Result<Certified, String> {
-    let opts = FitOptions::default();
-    let plain = certify(p, start, &opts);
-    if let Ok(c) = &plain {
-        if c.passes() {
-            return Ok(Certified {
-                cert: plain.map_err(|e| e.to_string())?,
-                multistart: None,
-            });
-        }
-    }
-    let ms_opts = FitOptions {
-        multistart: Some(MultiStart::new(FALLBACK_STARTS, FALLBACK_SEED)),
-        ..opts
-    };
-    match certify(p, start, &ms_opts) {
-        Ok(c) => Ok(Certified {
-            cert: c,
-            multistart: Some(FALLBACK_STARTS),
-        }),
-        Err(e) => Err(format!(
-            "{} start {}: plain {:?}; multistart error {e}",
-            p.name,
-            start + 1,
-            plain.map(|c| (c.min_lre_params, c.min_lre_sd, c.lre_sse))
-        )),
-    }
 }
