@@ -413,6 +413,24 @@ fn finite_difference_retries_a_zero_column_with_larger_steps() {
     }
 }
 
+/// A displaced residual that is not finite is retried the same way: just
+/// below the edge of a NaN region the forward step crosses it, and a larger
+/// step downward gives the slope.
+#[test]
+fn finite_difference_retries_a_non_finite_column() {
+    let x: Vec<f64> = (1..10).map(f64::from).collect();
+    let y: Vec<f64> = x.iter().map(|x| 2.0 * x).collect();
+    let m = Nasty {
+        x: x.clone(),
+        y,
+        nan_above: 1.5,
+    };
+    let jac = numerical_jacobian(&m, &[1.5 - 1e-12], false).unwrap();
+    for (j, x) in jac.iter().zip(&x) {
+        assert_relative_eq!(*j, *x, max_relative = 1e-9);
+    }
+}
+
 /// The zero-column retry does not hide a rank deficiency: with finite
 /// differences, a product a·b is still singular (no column is zero), and a
 /// parameter the model ignores has a zero column at every step tried.
