@@ -20,9 +20,11 @@
 //! * **Fixed parameters** are removed from the iteration altogether.
 //! * **Jacobian**: the model's analytic one when it supplies it
 //!   ([`JacobianMode::Auto`]), otherwise central differences
-//!   (`h = ε^(1/3)|p|`), or forward differences on request. Derivatives are
-//!   always taken with respect to the external parameters and chained with
-//!   `dp/dq` for the iteration.
+//!   (`h = ε^(1/3)|p|`), or forward differences on request; a difference
+//!   column that comes out exactly zero or not finite (a model flat in
+//!   floating point over `h`) is retried with steps `h·10^k` up to `0.9|p|`.
+//!   Derivatives are always taken with respect to the external parameters
+//!   and chained with `dp/dq` for the iteration.
 //! * **Uncertainties** come from the Jacobian with respect to the
 //!   *external* parameters at the solution (lmfit's approach), so they are
 //!   correct even where `dp/dq` is ill-conditioned (near a bound), and from
@@ -43,10 +45,13 @@
 //!
 //! ## Certification
 //!
-//! The test suite fits the 18 NIST StRD nonlinear regression datasets
-//! shipped in `tests/data/nist-strd/` from both certified starting points
-//! and checks parameters (LRE ≥ 6), standard errors (LRE ≥ 3) and residual
-//! sum of squares (LRE ≥ 6) against the certified values.
+//! The test suite fits the 19 NIST StRD nonlinear regression datasets
+//! shipped in `tests/data/nist-strd/` from both certified starting points,
+//! each with a single start, and checks parameters (LRE ≥ 6), standard
+//! errors (LRE ≥ 3) and residual sum of squares (LRE ≥ 6) against the
+//! certified values: with the analytic Jacobian, central differences and
+//! forward differences (except Lanczos3 with forward differences, whose
+//! parameters reach LRE 5.5–5.9: an explicit exclusion in `tests/nist.rs`).
 //!
 //! ## Example
 //!
