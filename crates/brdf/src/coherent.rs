@@ -7,10 +7,34 @@
 //!                                           Beckmann & Spizzichino 1963, ch. 5)
 //! ```
 //!
-//! of its Fresnel reflectance coherently, into the mirror direction; the remaining (1 − DW)
-//! is scattered incoherently (the microfacet lobes). Because DW grows with λ, the
-//! near-specular BRDF grows with wavelength while the wide-angle BRDF barely changes — the
+//! of its Fresnel reflectance coherently, into the mirror direction. Because DW grows with λ,
+//! the near-specular BRDF grows with wavelength while the wide-angle BRDF barely changes — the
 //! trend the paper reports (its finding 4).
+//!
+//! **The incoherent part.** Kirchhoff scattering from a Gaussian surface depends on the pair of
+//! directions through the Rayleigh roughness parameter
+//!
+//! ```text
+//! g(θi, θr) = (2π σ (cos θi + cos θr) / λ)²   (Beckmann & Spizzichino 1963, ch. 5;
+//!                                              Ogilvy 1991, ch. 4; He et al. 1991)
+//! ```
+//!
+//! (σ times the change of the wave vector's normal component): the coherent field is
+//! attenuated by exp(−g/2), so the diffusely scattered intensity carries 1 − exp(−g), which
+//! tends to 1 for g ≫ 1, the geometric-optics (facet) limit. The model therefore scales its
+//! microfacet lobes by ([`incoherent_fraction`])
+//!
+//! ```text
+//! 1 − exp(−g(θi, θr)),
+//! ```
+//!
+//! which is symmetric in θi and θr, so the incoherent part stays reciprocal. In the mirror
+//! direction (θr = θi) g = (4π σ cos θi/λ)² and 1 − exp(−g) = 1 − DW: the spike and the lobe
+//! share the specular reflectance there exactly. (Scaling the lobe by 1 − DW(θi), from θi
+//! alone, would break reciprocity: exchanging source and detector would change the lobe.)
+//! Away from the mirror direction the lobe keeps what g says, so energy is kept only to the
+//! extent that the lobe's weight lies where cos θr ≈ cos θi (a narrow lobe); the directional
+//! albedo is ρd + ∫ (1 − e^{−g}) f_lobe cos θr dω + DW ρ F(θi).
 //!
 //! A delta function cannot be measured; the instrument sees it spread over its angular
 //! resolution. We model the spike as a normalized Gaussian in the angle β between ωr and the
@@ -64,6 +88,12 @@ impl CoherentSpecular {
         debye_waller(self.rms_height_nm, cos_theta_i, lambda_nm)
     }
 
+    /// 1 − exp(−g(θi, θr)) for this surface ([`incoherent_fraction`]): the factor of the
+    /// microfacet lobes.
+    pub fn incoherent_fraction(&self, cos_theta_i: f64, cos_theta_r: f64, lambda_nm: f64) -> f64 {
+        incoherent_fraction(self.rms_height_nm, cos_theta_i, cos_theta_r, lambda_nm)
+    }
+
     /// g(β) / cos θr for the pair (ωi, ωr): the angular factor of f_coh.
     pub fn angular_factor(&self, wi: Vec3, wr: Vec3) -> f64 {
         let w = self.resolution_deg.to_radians();
@@ -77,6 +107,50 @@ impl CoherentSpecular {
 pub fn debye_waller(rms_height_nm: f64, cos_theta_i: f64, lambda_nm: f64) -> f64 {
     let g = 4.0 * PI * rms_height_nm * cos_theta_i / lambda_nm;
     (-g * g).exp()
+}
+
+/// The Rayleigh roughness parameter g = (2π σ (cos θi + cos θr) / λ)² of a Gaussian surface
+/// of rms height σ for the pair of directions (θi, θr) (Beckmann & Spizzichino 1963, ch. 5;
+/// Ogilvy 1991, ch. 4; He, Torrance, Sillion & Greenberg 1991). Symmetric in θi, θr; in the
+/// mirror direction g = (4π σ cos θi / λ)², the exponent of [`debye_waller`]. σ and λ in nm.
+pub fn roughness_parameter(
+    rms_height_nm: f64,
+    cos_theta_i: f64,
+    cos_theta_r: f64,
+    lambda_nm: f64,
+) -> f64 {
+    let q = 2.0 * PI * rms_height_nm * (cos_theta_i + cos_theta_r) / lambda_nm;
+    q * q
+}
+
+/// The fraction 1 − exp(−g) of the microfacet lobes that is scattered incoherently, with g the
+/// two-angle [`roughness_parameter`] (see the module docs): reciprocal, and 1 − DW(θi) in the
+/// mirror direction. Computed as −expm1(−g), accurate for a smooth surface (g → 0).
+pub fn incoherent_fraction(
+    rms_height_nm: f64,
+    cos_theta_i: f64,
+    cos_theta_r: f64,
+    lambda_nm: f64,
+) -> f64 {
+    -libm::expm1(-roughness_parameter(
+        rms_height_nm,
+        cos_theta_i,
+        cos_theta_r,
+        lambda_nm,
+    ))
+}
+
+/// ∂/∂σ of [`incoherent_fraction`]: with k = 2π (cos θi + cos θr)/λ and g = (kσ)²,
+/// ∂(1 − e^{−g})/∂σ = e^{−g} ∂g/∂σ = 2 k² σ e^{−g} (0 at σ = 0).
+pub fn incoherent_fraction_dsigma(
+    rms_height_nm: f64,
+    cos_theta_i: f64,
+    cos_theta_r: f64,
+    lambda_nm: f64,
+) -> f64 {
+    let k = 2.0 * PI * (cos_theta_i + cos_theta_r) / lambda_nm;
+    let q = k * rms_height_nm;
+    2.0 * k * q * (-q * q).exp()
 }
 
 /// rms height σ of a Gaussian surface from its arithmetic mean roughness Ra:
@@ -136,6 +210,30 @@ mod tests {
         let dw = debye_waller(100.0, 0.5, 1000.0);
         assert!((dw - (-0.04 * PI * PI).exp()).abs() < 1e-15);
         assert!((dw - 0.673_825).abs() < 1e-6);
+    }
+
+    #[test]
+    fn incoherent_fraction_hand_value() {
+        // σ = 100 nm, λ = 1500 nm, cos θi = 0.5, cos θr = 1: g = (2π·100·1.5/1500)² = (0.2π)²
+        // = 0.3947842, 1 − e^{−g} = 0.3261745; symmetric; 1 − DW in the mirror direction.
+        let g = roughness_parameter(100.0, 0.5, 1.0, 1500.0);
+        assert!((g - 0.04 * PI * PI).abs() < 1e-15);
+        let f = incoherent_fraction(100.0, 0.5, 1.0, 1500.0);
+        assert!((f - 0.326_174_5).abs() < 1e-7, "{f}");
+        assert_eq!(f, incoherent_fraction(100.0, 1.0, 0.5, 1500.0));
+        let mirror = incoherent_fraction(100.0, 0.5, 0.5, 1000.0);
+        assert!((mirror - (1.0 - debye_waller(100.0, 0.5, 1000.0))).abs() < 1e-15);
+        // A smooth surface: 1 − e^{−g} ≈ g without cancellation.
+        let tiny = incoherent_fraction(1e-6, 1.0, 1.0, 1000.0);
+        let g = (4.0 * PI * 1e-9_f64).powi(2);
+        assert!((tiny / g - 1.0).abs() < 1e-12);
+        // ∂/∂σ by a central difference.
+        let h = 1e-4;
+        let fd = (incoherent_fraction(100.0 + h, 0.5, 0.8, 1500.0)
+            - incoherent_fraction(100.0 - h, 0.5, 0.8, 1500.0))
+            / (2.0 * h);
+        let d = incoherent_fraction_dsigma(100.0, 0.5, 0.8, 1500.0);
+        assert!((d / fd - 1.0).abs() < 1e-7, "{d} vs {fd}");
     }
 
     #[test]

@@ -15,7 +15,7 @@
 //! | [`shadowing`] | G: V-cavity, height-correlated Smith (Beckmann, GGX) | Torrance & Sparrow 1967, Walter et al. 2007, Heitz 2014 |
 //! | [`model`] | the model family ([`Model`], [`ModelParams`]) | the paper's Eq. (2), Walter et al. 2007 Eq. 20 |
 //! | [`mueller`] | Mueller-matrix (polarimetric) microfacet BRDF | Priest & Germer 2000 |
-//! | [`coherent`] | Debye–Waller coherent-specular spike | Beckmann & Spizzichino 1963 |
+//! | [`coherent`] | Debye–Waller coherent-specular spike, the lobes' two-angle 1 − e^{−g} | Beckmann & Spizzichino 1963 |
 //! | [`optical_constants`] | Al n, k: Lorentz–Drude formula and table [`AL_RAKIC_1998`] | Rakić et al. 1998 |
 //! | [`reduction`] | the measurement equation, Eq. (1) | the paper |
 //! | [`error`] | [`BrdfError`] | — |

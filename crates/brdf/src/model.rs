@@ -2,9 +2,15 @@
 //! specular spike), with every combination of D, G, normalization and refractive index.
 //!
 //! ```text
-//! f = ρd/π + (1 − DW) Σ_j ρs_j F(θ0) D_j(α; m_j) G(ωi, ωr; m_j) / N(ωi, ωr)
+//! f = ρd/π + (1 − e^{−g}) Σ_j ρs_j F(θ0) D_j(α; m_j) G(ωi, ωr; m_j) / N(ωi, ωr)
 //!          + DW · (Σ_j ρs_j) · F(θi) · g(β) / cos θr          (only with `coherent`)
 //! ```
+//!
+//! with, for a coherent term of rms height σ, the two-angle Rayleigh parameter
+//! g = (2πσ(cos θi + cos θr)/λ)² (so that the incoherent part stays reciprocal) and the
+//! Debye–Waller factor DW = exp(−(4πσ cos θi/λ)²) of the spike, which equals e^{−g} in the
+//! mirror direction (Beckmann & Spizzichino 1963 ch. 5; [`crate::coherent`]); without a
+//! coherent term the lobes are not scaled. (β and g(β) are the spike's angle and kernel.)
 //!
 //! with N the [`Normalization`]: the paper's Eq. (2) as printed,
 //! N = π cos θi cos θr sin(θi + θr), or the standard microfacet N = 4 cos θi cos θr.
@@ -407,7 +413,8 @@ pub struct InPlanePoint {
 pub struct BrdfParts {
     /// ρd/π.
     pub diffuse: f64,
-    /// The microfacet lobes, already multiplied by (1 − DW).
+    /// The microfacet lobes, already multiplied by 1 − exp(−g(θi, θr)) of the coherent term
+    /// ([`crate::coherent::incoherent_fraction`]).
     pub incoherent: f64,
     /// The coherent spike (0 without a coherent term).
     pub coherent: f64,
@@ -528,7 +535,7 @@ impl Model {
         self.params.normalization.denominator(a)
     }
 
-    /// Σ_j ρs_j D_j G_j / N: the microfacet lobes without F and without (1 − DW).
+    /// Σ_j ρs_j D_j G_j / N: the microfacet lobes without F and without 1 − e^{−g}.
     #[inline]
     fn lobe_scale(&self, a: &LocalAngles) -> Result<f64, BrdfError> {
         let denom = self.denominator(a)?;
@@ -542,18 +549,20 @@ impl Model {
         Ok(sum * inv_denom)
     }
 
-    /// (DW, Σ ρs · g(β)/cos θr) of the coherent term, or None without one.
+    /// (1 − e^{−g(θi, θr)}, DW(θi), Σ ρs · g(β)/cos θr) of the coherent term — the lobes'
+    /// factor, the spike's weight and its angular factor — or None without one.
     fn coherent_factors(
         &self,
         a: &LocalAngles,
         beta_rad: f64,
         lambda_nm: f64,
-    ) -> Option<(f64, f64)> {
+    ) -> Option<(f64, f64, f64)> {
         let c = self.params.coherent.as_ref()?;
+        let keep = c.incoherent_fraction(a.cos_i, a.cos_r, lambda_nm);
         let dw = c.debye_waller(a.cos_i, lambda_nm);
         let rho: f64 = self.lobes().iter().map(|l| l.rho_s).sum();
         let g = crate::coherent::spike_kernel(beta_rad, c.resolution_deg.to_radians());
-        Some((dw, rho * g / a.cos_r))
+        Some((keep, dw, rho * g / a.cos_r))
     }
 
     /// Assemble the parts and refuse a non-finite result.
@@ -574,9 +583,9 @@ impl Model {
                 incoherent: scale * lobe_f,
                 coherent: 0.0,
             },
-            Some((dw, spike)) => BrdfParts {
+            Some((keep, dw, spike)) => BrdfParts {
                 diffuse,
-                incoherent: (1.0 - dw) * scale * lobe_f,
+                incoherent: keep * scale * lobe_f,
                 coherent: dw * spike * spike_f(),
             },
         };
@@ -757,7 +766,7 @@ impl Model {
     }
 
     /// The Mueller-matrix BRDF (sr⁻¹) at a general geometry ([`crate::mueller`]):
-    /// M = (ρd/π) E00 + (1 − DW) · [Σ ρs D G / N] · M(J_facet) + DW · spike · M(J_mirror).
+    /// M = (ρd/π) E00 + (1 − e^{−g}) · [Σ ρs D G / N] · M(J_facet) + DW · spike · M(J_mirror).
     pub fn mueller(&self, geom: &Geometry, lambda_nm: f64) -> Result<Mueller, BrdfError> {
         let lambda_nm = error::wavelength_nm(lambda_nm)?;
         let eps = self.eps(lambda_nm)?;
@@ -768,12 +777,10 @@ impl Model {
         let beta = crate::coherent::angle_to_specular(geom.wi(), geom.wr());
         let mut m = match self.coherent_factors(a, beta, lambda_nm) {
             None => facet.scaled(scale),
-            Some((dw, spike)) => {
+            Some((keep, dw, spike)) => {
                 let mirror = fresnel::fresnel_amplitudes_eps(a.cos_i, eps);
                 let mirror = mueller::mueller_from_jones(&mueller::specular_jones(&mirror));
-                facet
-                    .scaled((1.0 - dw) * scale)
-                    .plus(&mirror.scaled(dw * spike))
+                facet.scaled(keep * scale).plus(&mirror.scaled(dw * spike))
             }
         };
         m.0[0][0] += self.params.rho_d * FRAC_1_PI;

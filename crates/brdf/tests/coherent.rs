@@ -90,9 +90,11 @@ fn spike_integrates_to_f_times_dw() {
 
 #[test]
 fn energy_is_kept() {
-    // With the coherent term the lobe loses (1 − DW) and the spike gains DW·ρs·F(θi):
-    // A_with = ρd + (1 − DW)·A_lobe + DW·ρs·F(θi), and A_with − A_without = DW·(ρs F − A_lobe),
-    // small wherever the lobe albedo is close to ρs F (moderate θi, small m).
+    // With the coherent term the spike gains DW·ρs·F(θi) and the lobe keeps 1 − e^{−g} of
+    // itself, g = (2πσ(cos θi + cos θr)/λ)² (equal to 1 − DW in the mirror direction):
+    // A_with = ρd + ∫ (1 − e^{−g}) f_lobe cos θr dω + DW·ρs·F(θi). The factor is computed here
+    // by hand from θr; A_with − A_without is small wherever the lobe albedo is close to ρs F
+    // and its weight lies near the mirror direction (moderate θi, small m).
     let (ti, m_rough, sigma, w_deg, lambda) = (30.0, 0.1, 150.0, 0.2, 2000.0);
     let c = CoherentSpecular {
         rms_height_nm: sigma,
@@ -113,7 +115,21 @@ fn energy_is_kept() {
         &breaks,
         1e-8,
     );
-    let dw = debye_waller(sigma, f64::to_radians(ti).cos(), lambda);
+    let cos_i = f64::to_radians(ti).cos();
+    let k = 2.0 * std::f64::consts::PI * sigma / lambda;
+    let a_lobe_kept = albedo(
+        &|g: &Geometry| {
+            let cos_r = g.theta_r_deg().to_radians().cos();
+            let keep = 1.0 - (-(k * (cos_i + cos_r)).powi(2)).exp();
+            without
+                .eval_parts(g, lambda, Polarization::Unpolarized)
+                .map(|p| keep * p.incoherent)
+        },
+        ti,
+        &breaks,
+        1e-8,
+    );
+    let dw = debye_waller(sigma, cos_i, lambda);
     assert!(
         dw > 0.3 && dw < 0.9,
         "DW = {dw}: the test should exercise both parts"
@@ -122,13 +138,14 @@ fn energy_is_kept() {
         .reflectance(ti, lambda)
         .unwrap()
         .unpolarized();
-    let a_lobe = a_without - 0.05;
-    let predicted = 0.05 + (1.0 - dw) * a_lobe + dw * 0.9 * f;
+    let predicted = 0.05 + a_lobe_kept + dw * 0.9 * f;
     assert!((a_with - predicted).abs() < 1e-4, "{a_with} vs {predicted}");
-    let bound = dw * (0.9 * f - a_lobe).abs();
+    // The lobe keeps about 1 − DW of its albedo (its weight is near the mirror direction).
+    let a_lobe = a_without - 0.05;
     assert!(
-        (a_with - a_without).abs() <= bound + 1e-4,
-        "{a_with} vs {a_without}, bound {bound}"
+        (a_lobe_kept / a_lobe - (1.0 - dw)).abs() < 0.05,
+        "{a_lobe_kept} / {a_lobe} vs 1 − DW = {}",
+        1.0 - dw
     );
     assert!((a_with - a_without).abs() < 0.01, "{a_with} vs {a_without}");
 }
@@ -169,5 +186,94 @@ fn coherent_term_needs_valid_parameters() {
             ..*model(0.0, 0.1, None).params()
         };
         assert!(Model::new(p).is_err());
+    }
+}
+
+/// The case of issue #14: Beckmann m = 0.2, the standard normalization, aluminium (Rakić),
+/// σ = 100 nm, the instrument's 2′ resolution.
+fn issue_14_model(shadowing: Shadowing) -> Model {
+    Model::new(ModelParams {
+        rho_d: 0.0,
+        lobe: Lobe {
+            rho_s: 0.9,
+            distribution: Distribution::Beckmann,
+            m: 0.2,
+        },
+        lobe2: None,
+        index: Index::AluminiumRakic,
+        shadowing,
+        normalization: Normalization::Microfacet,
+        coherent: Some(CoherentSpecular {
+            rms_height_nm: 100.0,
+            resolution_deg: TWO_ARCMIN_DEG,
+        }),
+    })
+    .unwrap()
+}
+
+#[test]
+fn incoherent_part_is_reciprocal_with_the_coherent_term() {
+    // Exchanging source and detector leaves the incoherent lobe unchanged (Helmholtz
+    // reciprocity; Beckmann & Spizzichino 1963 ch. 5: the Rayleigh parameter
+    // g = (2πσ(cos θi + cos θr)/λ)² is symmetric). The issue's pair is (10°, 70°) at 1550 nm.
+    for shadowing in [Shadowing::SmithBeckmann, Shadowing::VCavity] {
+        let m = issue_14_model(shadowing);
+        for pol in Polarization::ALL {
+            for (ti, tr) in [(10.0, 70.0), (10.0, -70.0), (25.0, 40.0), (-30.0, 5.0)] {
+                let a = m.eval_parts_in_plane(ti, tr, 1550.0, pol).unwrap();
+                let b = m.eval_parts_in_plane(tr, ti, 1550.0, pol).unwrap();
+                assert!(a.incoherent > 0.0);
+                assert!(
+                    rel(a.incoherent, b.incoherent) < 1e-12,
+                    "{shadowing:?} {pol:?} f({ti}°, {tr}°) = {:e} vs f({tr}°, {ti}°) = {:e}",
+                    a.incoherent,
+                    b.incoherent
+                );
+            }
+        }
+        // Out of the plane of incidence (the unpolarized BRDF, M00).
+        let g = Geometry::new(10.0, 20.0, 70.0, 250.0).unwrap();
+        let a = m.eval_parts(&g, 1550.0, Polarization::Unpolarized).unwrap();
+        let b = m
+            .eval_parts(&g.swapped(), 1550.0, Polarization::Unpolarized)
+            .unwrap();
+        assert!(a.incoherent > 0.0);
+        assert!(
+            rel(a.incoherent, b.incoherent) < 1e-12,
+            "{shadowing:?} out of plane: {:e} vs {:e}",
+            a.incoherent,
+            b.incoherent
+        );
+        let (ma, mb) = (
+            m.mueller(&g, 1550.0).unwrap(),
+            m.mueller(&g.swapped(), 1550.0).unwrap(),
+        );
+        assert!(rel(ma.0[0][0], mb.0[0][0]) < 1e-12);
+    }
+}
+
+#[test]
+fn incoherent_factor_hand_value() {
+    // σ = 100 nm, λ = 1500 nm, in plane θi = 60°, θr = 0°: g = (2π·100·(0.5 + 1)/1500)²
+    // = (0.2π)² = 0.3947842, so the lobe keeps 1 − e^{−g} = 1 − 0.6738255 = 0.3261745 of
+    // itself. (θi alone, 1 − exp(−(4π·100·0.5/1500)²) = 0.1609287, is the non-reciprocal factor.)
+    let c = CoherentSpecular {
+        rms_height_nm: 100.0,
+        resolution_deg: TWO_ARCMIN_DEG,
+    };
+    let with = model(0.0, 0.3, Some(c));
+    let without = model(0.0, 0.3, None);
+    let expected = 1.0 - (-0.04 * std::f64::consts::PI * std::f64::consts::PI).exp();
+    assert!((expected - 0.326_174_5).abs() < 1e-7);
+    for pol in Polarization::ALL {
+        for (ti, tr) in [(60.0, 0.0), (0.0, 60.0), (60.0, -0.0)] {
+            let a = with.eval_parts_in_plane(ti, tr, 1500.0, pol).unwrap();
+            let b = without.eval_parts_in_plane(ti, tr, 1500.0, pol).unwrap();
+            assert!(
+                rel(a.incoherent / b.incoherent, expected) < 1e-12,
+                "{pol:?} ({ti}°, {tr}°): {}",
+                a.incoherent / b.incoherent
+            );
+        }
     }
 }

@@ -2,24 +2,28 @@
 //! ([`ModelParams::param_names`]), for the Jacobian of a fit.
 //!
 //! With S_j = ρs_j D_j G_j / N (lobe j without F), S = Σ_j S_j, F0 = F(θ0), Fi = F(θi),
-//! DW the Debye–Waller factor and K = g(β)/cos θr the spike's angular factor
-//! ([`crate::coherent`]), the model of [`crate::model`] is
+//! DW = exp(−(4πσ cos θi/λ)²) the Debye–Waller factor, E = 1 − exp(−g) with the two-angle
+//! Rayleigh parameter g = (2πσ(cos θi + cos θr)/λ)² (Beckmann & Spizzichino 1963 ch. 5) and
+//! K = g(β)/cos θr the spike's angular factor ([`crate::coherent`]), the model of
+//! [`crate::model`] is
 //!
 //! ```text
-//! f = ρd/π + (1 − DW) S F0 + DW (Σ_j ρs_j) K Fi
+//! f = ρd/π + E S F0 + DW (Σ_j ρs_j) K Fi
 //! ```
 //!
-//! (DW = 0 without a coherent term). N does not depend on any parameter — the paper's
+//! (E = 1, DW = 0 without a coherent term). N does not depend on any parameter — the paper's
 //! Eq. (2), N = π cos θi cos θr sin(θi + θr), and the microfacet (Walter et al. 2007 Eq. 20)
 //! N = 4 cos θi cos θr alike — so
 //!
 //! ```text
 //! ∂f/∂ρd   = 1/π
-//! ∂f/∂ρs_j = (1 − DW) D_j G_j F0 / N + DW K Fi
-//! ∂f/∂m_j  = (1 − DW) ρs_j (∂D_j/∂m_j G_j + D_j ∂G_j/∂m_j) F0 / N
-//! ∂f/∂t    = (1 − DW) S ∂F0/∂t + DW (Σ ρs) K ∂Fi/∂t,     t = n or k,
-//! ∂f/∂σ    = ∂DW/∂σ · ((Σ ρs) K Fi − S F0),   ∂DW/∂σ = −2 DW q · 4π cos θi/λ,
-//!            q = 4π σ cos θi/λ,
+//! ∂f/∂ρs_j = E D_j G_j F0 / N + DW K Fi
+//! ∂f/∂m_j  = E ρs_j (∂D_j/∂m_j G_j + D_j ∂G_j/∂m_j) F0 / N
+//! ∂f/∂t    = E S ∂F0/∂t + DW (Σ ρs) K ∂Fi/∂t,     t = n or k,
+//! ∂f/∂σ    = ∂E/∂σ · S F0 + ∂DW/∂σ · (Σ ρs) K Fi,
+//!            ∂E/∂σ = 2 k² σ e^{−g}, k = 2π (cos θi + cos θr)/λ
+//!            ([`crate::coherent::incoherent_fraction_dsigma`]),
+//!            ∂DW/∂σ = −2 DW q · 4π cos θi/λ, q = 4π σ cos θi/λ,
 //! ```
 //!
 //! with ∂D/∂m of each distribution from [`crate::distribution::PreparedDm::dln_d_dm`]
@@ -247,11 +251,18 @@ impl Model {
         }
         let scale = sum * inv_denom;
         let diffuse = p.rho_d * FRAC_1_PI;
-        // (1 − DW), the incoherent and coherent terms, and for a coherent term
-        // (DW, K Fi, ρ K with ρ = Σ ρs, ∂Fi/∂ε, ∂DW/∂σ, Fi).
+        // E = 1 − e^{−g}, the incoherent and coherent terms, and for a coherent term
+        // (DW, K Fi, ρ K with ρ = Σ ρs, ∂Fi/∂ε, ∂DW/∂σ, Fi, ∂E/∂σ).
         let (keep, incoherent, coherent_part, coh) = match &p.coherent {
             None => (1.0, scale * f0, 0.0, None),
             Some(c) => {
+                let keep = c.incoherent_fraction(a.cos_i, a.cos_r, lambda_nm);
+                let dkeep = coherent::incoherent_fraction_dsigma(
+                    c.rms_height_nm,
+                    a.cos_i,
+                    a.cos_r,
+                    lambda_nm,
+                );
                 let dw = c.debye_waller(a.cos_i, lambda_nm);
                 let rho: f64 = self.lobes().iter().map(|l| l.rho_s).sum();
                 let kernel = coherent::spike_kernel(beta_rad, c.resolution_deg.to_radians());
@@ -262,10 +273,10 @@ impl Model {
                 let ddw = -2.0 * (c.rms_height_nm * dq) * dw * dq;
                 let k_fi = kernel / a.cos_r * fi;
                 (
-                    1.0 - dw,
-                    (1.0 - dw) * scale * f0,
+                    keep,
+                    keep * scale * f0,
                     dw * spike * fi,
-                    Some((dw, k_fi, spike, g_fi, ddw, fi)),
+                    Some((dw, k_fi, spike, g_fi, ddw, fi, dkeep)),
                 )
             }
         };
@@ -290,8 +301,8 @@ impl Model {
         if let Some(e) = s.deps_dk {
             grad[s.col_n + 1] = dt(e);
         }
-        if let Some((_, _, spike, _, ddw, fi)) = coh {
-            grad[s.col_sigma] = ddw * (spike * fi - scale * f0);
+        if let Some((_, _, spike, _, ddw, fi, dkeep)) = coh {
+            grad[s.col_sigma] = dkeep * scale * f0 + ddw * spike * fi;
         }
         if f.is_finite() && grad[..s.n_params].iter().all(|g| g.is_finite()) {
             Ok(f)
