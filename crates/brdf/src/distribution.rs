@@ -75,50 +75,122 @@ impl Distribution {
     }
 }
 
+/// Below this m, Beckmann and SCATMECH's exponential are evaluated in log form
+/// ([`Prepared`]): their leading constant 1/(πm²) overflows for m < ~1e-154.
+pub const NARROW_M: f64 = 1e-100;
+
+/// Above this m, GGX and the paper's exponential are evaluated in their scaled forms
+/// ([`Prepared`]): m² (and c(m) ~ m²) overflow for m > ~1e154, and the scaled forms' ∂ ln D/∂m
+/// is free of the cancellation of the plain ones at m ≫ tan α.
+pub const WIDE_M: f64 = 1e3;
+
+/// How [`Prepared::d_tan2`] evaluates a distribution: the plain form, or for extreme m an
+/// algebraically equal form whose constants neither overflow nor underflow (so that the
+/// limits m → 0 and m → ∞ come out as the finite values they are, not 0·∞).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Form {
+    /// k0 exp(−k1 t²) sec⁴α, k0 = 1/(πm²), k1 = 1/m².
+    Beckmann,
+    /// exp(k0 − k1 t²) sec⁴α, k0 = −ln(πm²), k1 = 1/m² (m < [`NARROW_M`]).
+    BeckmannNarrow,
+    /// k0 / (4t² + k1), k0 = c(m)/π, k1 = m².
+    PaperExponential,
+    /// k0 / (k2 t² + 1), k0 = ĉ(m)/π with ĉ = c/m² ([`paper_exponential_c_over_m2`]),
+    /// k2 = 4/m² (m > [`WIDE_M`]).
+    PaperExponentialWide,
+    /// k0 exp(−k1 t) sec⁴α, k0 = 3/(πm²), k1 = √6/m.
+    ScatmechExponential,
+    /// exp(k0 − k1 t) sec⁴α, k0 = ln(3/(πm²)), k1 = √6/m (m < [`NARROW_M`]).
+    ScatmechExponentialNarrow,
+    /// k0 (sec²α / (k1 + t²))², k0 = m²/π, k1 = m².
+    Ggx,
+    /// k0 (sec²α / (k1 + k2 t²))², k0 = 1/π, k1 = m, k2 = 1/m (m > [`WIDE_M`]):
+    /// m²/(m² + t²)² = 1/(m + t²/m)².
+    GgxWide,
+}
+
 /// A distribution with its m-dependent constants precomputed, for evaluating D many times at
 /// one m (a model keeps one per lobe). `Prepared::new(d, m).d_tan2(t²)` is D(α; m) of
-/// [`beckmann`], [`paper_exponential`], [`scatmech_exponential`] or [`ggx`].
+/// [`beckmann`], [`paper_exponential`], [`scatmech_exponential`] or [`ggx`], for every finite
+/// m > 0: at extreme m ([`NARROW_M`], [`WIDE_M`]) in a form whose constants stay finite, so
+/// that D tends to its limit — 0 away from α = 0 for m → 0 (the paper's exponential only
+/// logarithmically, c(m) ~ 4/ln(4/m²)); 0 for m → ∞ (Beckmann, SCATMECH, GGX:
+/// sec⁴α/(πm²)·{1, 3, 1}), except the paper's exponential, which tends to the uniform 1/π
+/// (c(m) → m²). At α = 0 for m → 0 D overflows, as the delta function it tends to must.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prepared {
-    distribution: Distribution,
-    /// The leading constant of each form (see [`Prepared::d_tan2`]).
+    form: Form,
+    /// The leading constant of each form (see [`Form`]).
     k0: f64,
     /// The width constant of each form.
     k1: f64,
+    /// The t² coefficient of the wide forms (unused otherwise).
+    k2: f64,
 }
 
 impl Prepared {
     /// Precompute the constants of `distribution` at roughness `m`.
     pub fn new(distribution: Distribution, m: f64) -> Self {
         let m2 = m * m;
-        let (k0, k1) = match distribution {
-            Distribution::Beckmann => (1.0 / (PI * m2), 1.0 / m2),
-            Distribution::PaperExponential => (paper_exponential_c(m) / PI, m2),
-            Distribution::ScatmechExponential => (3.0 / (PI * m2), 6.0_f64.sqrt() / m),
-            Distribution::Ggx => (m2 / PI, m2),
+        let (form, k0, k1, k2) = match distribution {
+            Distribution::Beckmann if m < NARROW_M => {
+                (Form::BeckmannNarrow, -PI.ln() - 2.0 * m.ln(), 1.0 / m2, 0.0)
+            }
+            Distribution::Beckmann => (Form::Beckmann, 1.0 / (PI * m2), 1.0 / m2, 0.0),
+            Distribution::PaperExponential if m > WIDE_M => {
+                let y = (2.0 / m) * (2.0 / m);
+                (
+                    Form::PaperExponentialWide,
+                    paper_exponential_c_over_m2(m) / PI,
+                    1.0,
+                    y,
+                )
+            }
+            Distribution::PaperExponential => {
+                (Form::PaperExponential, paper_exponential_c(m) / PI, m2, 4.0)
+            }
+            Distribution::ScatmechExponential if m < NARROW_M => (
+                Form::ScatmechExponentialNarrow,
+                (3.0 / PI).ln() - 2.0 * m.ln(),
+                6.0_f64.sqrt() / m,
+                0.0,
+            ),
+            Distribution::ScatmechExponential => (
+                Form::ScatmechExponential,
+                3.0 / (PI * m2),
+                6.0_f64.sqrt() / m,
+                0.0,
+            ),
+            Distribution::Ggx if m > WIDE_M => (Form::GgxWide, 1.0 / PI, m, 1.0 / m),
+            Distribution::Ggx => (Form::Ggx, m2 / PI, m2, 0.0),
         };
-        Self {
-            distribution,
-            k0,
-            k1,
-        }
+        Self { form, k0, k1, k2 }
     }
 
     /// D from t² = tan²α, with sec⁴α = (1 + t²)².
     #[inline]
     pub fn d_tan2(&self, t2: f64) -> f64 {
-        let (k0, k1) = (self.k0, self.k1);
+        let (k0, k1, k2) = (self.k0, self.k1, self.k2);
         let sec2 = 1.0 + t2;
-        match self.distribution {
+        match self.form {
             // exp(−t²/m²) sec⁴α / (π m²)
-            Distribution::Beckmann => k0 * (-t2 * k1).exp() * (sec2 * sec2),
+            Form::Beckmann => k0 * (-t2 * k1).exp() * (sec2 * sec2),
+            Form::BeckmannNarrow => (k0 - t2 * k1).exp() * (sec2 * sec2),
             // (c/π) / (4t² + m²)
-            Distribution::PaperExponential => k0 / (4.0 * t2 + k1),
+            Form::PaperExponential => k0 / (4.0 * t2 + k1),
+            // (ĉ/π) / (4t²/m² + 1)
+            Form::PaperExponentialWide => k0 / (k2 * t2 + k1),
             // (3/(π m²)) exp(−√6 t / m) sec⁴α
-            Distribution::ScatmechExponential => k0 * (-k1 * t2.sqrt()).exp() * (sec2 * sec2),
+            Form::ScatmechExponential => k0 * (-k1 * t2.sqrt()).exp() * (sec2 * sec2),
+            Form::ScatmechExponentialNarrow => (k0 - k1 * t2.sqrt()).exp() * (sec2 * sec2),
             // (m²/π) (sec²α / (m² + t²))²
-            Distribution::Ggx => {
+            Form::Ggx => {
                 let r = sec2 / (k1 + t2);
+                k0 * r * r
+            }
+            // (1/π) (sec²α / (m + t²/m))²
+            Form::GgxWide => {
+                let r = sec2 / (k1 + k2 * t2);
                 k0 * r * r
             }
         }
@@ -127,15 +199,17 @@ impl Prepared {
     /// The constants of ∂ ln D/∂m at roughness `m` (the `m` this was prepared with), for
     /// the analytic Jacobian of a fit ([`PreparedDm::dln_d_dm`]).
     pub fn dm(&self, m: f64) -> PreparedDm {
-        let c = match self.distribution {
-            Distribution::PaperExponential => paper_exponential_dln_c_dm(m),
+        let c = match self.form {
+            Form::PaperExponential => paper_exponential_dln_c_dm(m),
+            Form::PaperExponentialWide => paper_exponential_dln_c_over_m2_dm(m),
             _ => 0.0,
         };
         PreparedDm {
-            distribution: self.distribution,
+            form: self.form,
             m,
             inv_m: 1.0 / m,
             k1: self.k1,
+            k2: self.k2,
             dln_c: c,
         }
     }
@@ -144,36 +218,57 @@ impl Prepared {
 /// The per-m constants of ∂ ln D(α; m)/∂m for one distribution ([`Prepared::dm`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PreparedDm {
-    distribution: Distribution,
+    form: Form,
     m: f64,
     inv_m: f64,
     /// The width constant of [`Prepared`].
     k1: f64,
-    /// d ln c/dm of the paper's exponential ([`paper_exponential_dln_c_dm`]).
+    /// The t² coefficient of [`Prepared`]'s wide forms.
+    k2: f64,
+    /// d ln c/dm of the paper's exponential ([`paper_exponential_dln_c_dm`]), or d ln ĉ/dm
+    /// in its wide form ([`paper_exponential_dln_c_over_m2_dm`]).
     dln_c: f64,
 }
 
 impl PreparedDm {
-    /// ∂ ln D/∂m at t² = tan²α, so that ∂D/∂m = D · this (finite wherever D is):
+    /// ∂ ln D/∂m at t² = tan²α, so that ∂D/∂m = D · this (finite wherever D is; where D
+    /// underflows to 0 at extreme m this stays finite too, so that D · this is 0):
     ///
     /// * Beckmann ([`beckmann`]): ln D = −t²/m² − 2 ln m + const, so 2(t²/m² − 1)/m;
     /// * the paper's exponential ([`paper_exponential`]): ln D = ln c(m) − ln(4t² + m²) +
-    ///   const, so c′/c − 2m/(4t² + m²) ([`paper_exponential_dln_c_dm`]);
+    ///   const, so c′/c − 2m/(4t² + m²) ([`paper_exponential_dln_c_dm`]); in the wide form
+    ///   ln D = ln ĉ(m) − ln(1 + u) + const with u = 4t²/m², so (ln ĉ)′ + (2/m) u/(1 + u)
+    ///   ([`paper_exponential_dln_c_over_m2_dm`]);
     /// * SCATMECH exponential ([`scatmech_exponential`]): ln D = −2 ln m − √6 t/m + const,
     ///   so (√6 t/m − 2)/m;
-    /// * GGX ([`ggx`]): ln D = 2 ln m − 2 ln(m² + t²) + const, so 2/m − 4m/(m² + t²).
+    /// * GGX ([`ggx`]): ln D = 2 ln m − 2 ln(m² + t²) + const, so 2/m − 4m/(m² + t²); in the
+    ///   wide form with v = t²/m² the same as −2(1 − v)/(m(1 + v)).
     #[inline]
     pub fn dln_d_dm(&self, t2: f64) -> f64 {
         let m = self.m;
-        match self.distribution {
-            // k1 = 1/m².
-            Distribution::Beckmann => 2.0 * (t2 * self.k1 - 1.0) * self.inv_m,
+        match self.form {
+            // k1 = 1/m²; clamped so that an overflow (D = 0 there) stays finite.
+            Form::Beckmann | Form::BeckmannNarrow => {
+                (2.0 * (t2 * self.k1 - 1.0) * self.inv_m).clamp(-f64::MAX, f64::MAX)
+            }
             // k1 = m².
-            Distribution::PaperExponential => self.dln_c - 2.0 * m / (4.0 * t2 + self.k1),
+            Form::PaperExponential => self.dln_c - 2.0 * m / (4.0 * t2 + self.k1),
+            // k2 = 4/m².
+            Form::PaperExponentialWide => {
+                let u = self.k2 * t2;
+                self.dln_c + 2.0 * self.inv_m * (u / (1.0 + u))
+            }
             // k1 = √6/m.
-            Distribution::ScatmechExponential => (self.k1 * t2.sqrt() - 2.0) * self.inv_m,
+            Form::ScatmechExponential | Form::ScatmechExponentialNarrow => {
+                ((self.k1 * t2.sqrt() - 2.0) * self.inv_m).clamp(-f64::MAX, f64::MAX)
+            }
             // k1 = m².
-            Distribution::Ggx => 2.0 * self.inv_m - 4.0 * m / (self.k1 + t2),
+            Form::Ggx => 2.0 * self.inv_m - 4.0 * m / (self.k1 + t2),
+            // k2 = 1/m.
+            Form::GgxWide => {
+                let v = t2 * self.k2 * self.k2;
+                -2.0 * (1.0 - v) / (m * (1.0 + v))
+            }
         }
     }
 }
@@ -242,11 +337,41 @@ pub fn paper_exponential_dln_c_dm(m: f64) -> f64 {
         }
         -0.5 * m * di / i
     } else {
+        // −(m/2)(x²/(1 + x) − 2(x − L)) with 1 + x = m²/4 multiplied out, so that it stays
+        // finite as m → 0 (where m²/4 underflows): −(2x²/m − m(x − L)).
         let l = 2.0 * (m / 2.0).ln();
-        let one_plus_x = 0.25 * m * m;
         let xl = x - l;
-        -0.5 * m * (x * x / one_plus_x - 2.0 * xl) / (x * xl)
+        -(2.0 * x * x / m - m * xl) / (x * xl)
     }
+}
+
+/// ĉ(m) = c(m)/m² of the paper's exponential ([`paper_exponential_c`]), for large m, where
+/// m² and c overflow. With y = 4/m² (x = (1 − y)/y, ln(1 + x) = −ln y), c = 1/I and
+/// I = (x − ln(1 + x))/(4x²):
+///
+/// ```text
+/// m² I = ((1 − y) + y ln y) / (1 − y)²,   ĉ = (1 − y)² / ((1 − y) + y ln y)  → 1 (m → ∞),
+/// ```
+///
+/// so D = c/(π(4t² + m²)) = ĉ/(π(4t²/m² + 1)) → 1/π. Accurate for m ≫ 2 (y ≪ 1; the model
+/// uses it above [`WIDE_M`]); y ln y is taken as 0 where y underflows to 0.
+pub fn paper_exponential_c_over_m2(m: f64) -> f64 {
+    let y = (2.0 / m) * (2.0 / m);
+    let w = if y > 0.0 { y * y.ln() } else { 0.0 };
+    (1.0 - y) * (1.0 - y) / ((1.0 - y) + w)
+}
+
+/// d ln ĉ/dm of [`paper_exponential_c_over_m2`]. With y = 4/m² (dy/dm = −2y/m) and
+/// w = y ln y:
+///
+/// ```text
+/// d ln ĉ/dy = −2/(1 − y) − ln y/((1 − y) + w),
+/// d ln ĉ/dm = (2/m) (2y/(1 − y) + w/((1 − y) + w))  → (2y/m)(2 + ln y) (m → ∞).
+/// ```
+pub fn paper_exponential_dln_c_over_m2_dm(m: f64) -> f64 {
+    let y = (2.0 / m) * (2.0 / m);
+    let w = if y > 0.0 { y * y.ln() } else { 0.0 };
+    (2.0 / m) * (2.0 * y / (1.0 - y) + w / ((1.0 - y) + w))
 }
 
 /// The paper's exponential distribution, Eq. (2) text, made a density:
@@ -310,6 +435,49 @@ mod tests {
             assert_eq!(d.d(-0.1, 0.3), 0.0);
             assert_eq!(d.d(PI / 2.0, 0.3), 0.0);
             assert_eq!(d.d(2.0, 0.3), 0.0);
+        }
+    }
+
+    #[test]
+    fn wide_forms_equal_the_plain_ones() {
+        // At m = 10 and 1e3 (below the switch) the plain and scaled forms are the same
+        // function; ĉ = c/m² and its log-derivative d ln c/dm − 2/m.
+        for m in [10.0, 1e3] {
+            let plain = paper_exponential_c(m) / (m * m);
+            assert!((paper_exponential_c_over_m2(m) / plain - 1.0).abs() < 1e-13);
+            let dplain = paper_exponential_dln_c_dm(m) - 2.0 / m;
+            let dwide = paper_exponential_dln_c_over_m2_dm(m);
+            assert!(
+                (dwide - dplain).abs() < 1e-9 * (2.0 / m),
+                "{dwide} vs {dplain}"
+            );
+        }
+        for t2 in [0.0, 0.3, 4.0, 1e6] {
+            let m = WIDE_M;
+            let just_above = m * (1.0 + 1e-15);
+            for d in [Distribution::PaperExponential, Distribution::Ggx] {
+                let a = Prepared::new(d, m).d_tan2(t2);
+                let b = Prepared::new(d, just_above).d_tan2(t2);
+                assert!((a / b - 1.0).abs() < 1e-12, "{d:?} t² = {t2}: {a} vs {b}");
+                let da = Prepared::new(d, m).dm(m).dln_d_dm(t2);
+                let db = Prepared::new(d, just_above).dm(just_above).dln_d_dm(t2);
+                assert!(
+                    (da - db).abs() < 1e-12 * da.abs() + 1e-13 * (4.0 / m),
+                    "{d:?}: {da} vs {db}"
+                );
+            }
+        }
+        for t2 in [0.0, 1e-210, 1e-200, 1e-198] {
+            let m = NARROW_M;
+            let just_below = m * (1.0 - 1e-15);
+            for d in [Distribution::Beckmann, Distribution::ScatmechExponential] {
+                let a = Prepared::new(d, m).d_tan2(t2);
+                let b = Prepared::new(d, just_below).d_tan2(t2);
+                assert!(
+                    (a - b).abs() <= 1e-12 * a.abs().max(b.abs()),
+                    "{d:?} t² = {t2}: {a} vs {b}"
+                );
+            }
         }
     }
 

@@ -121,16 +121,17 @@ pub fn smith_lambda_beckmann(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
 ///
 /// ```text
 /// dΛ/da = −exp(−a²) / (2√π a²)   (the erfc and exp terms' derivatives cancel but one),
-/// da/dm = −a/m,   so   ∂Λ/∂m = exp(−a²) / (2√π a m).
+/// da/dm = −a/m,   so   ∂Λ/∂m = exp(−a²) / (2√π a m) = exp(−a²) tan θ / (2√π),
 /// ```
 ///
-/// 0 at normal incidence (Λ ≡ 0 there).
+/// the last form (a m = 1/tan θ) finite for every m, also where a underflows (m → ∞, where
+/// ∂Λ/∂m → tan θ/(2√π)). 0 at normal incidence (Λ ≡ 0 there).
 pub fn smith_lambda_beckmann_dm(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
     if sin_theta <= 0.0 {
         return 0.0;
     }
     let a = cos_theta / (m * sin_theta);
-    (-a * a).exp() / (2.0 * PI.sqrt() * a * m)
+    (-a * a).exp() * (sin_theta / cos_theta) / (2.0 * PI.sqrt())
 }
 
 /// Smith's Λ for GGX (Walter et al. 2007, Eq. 34 in Λ form; Heitz 2014, Eq. 72):
@@ -138,12 +139,17 @@ pub fn smith_lambda_beckmann_dm(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
 /// ```text
 /// Λ(θ) = (−1 + √(1 + m² tan²θ)) / 2
 /// ```
+///
+/// Where t = m tan θ is so large that t² overflows (t > 1.3e154) Λ = t/2 to the last bit.
 pub fn smith_lambda_ggx(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
     if sin_theta <= 0.0 {
         return 0.0;
     }
     let t = m * sin_theta / cos_theta;
     let t2 = t * t;
+    if t2.is_infinite() {
+        return 0.5 * t;
+    }
     // (√(1 + t²) − 1)/2 = t² / (2(√(1 + t²) + 1)), free of cancellation at small t.
     t2 / (2.0 * ((1.0 + t2).sqrt() + 1.0))
 }
@@ -151,15 +157,21 @@ pub fn smith_lambda_ggx(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
 /// ∂Λ/∂m of the GGX Λ ([`smith_lambda_ggx`]). With t = m tan θ, Λ = (√(1 + t²) − 1)/2:
 ///
 /// ```text
-/// ∂Λ/∂m = (t / (2√(1 + t²))) · tan θ = t² / (2m √(1 + t²)).
+/// ∂Λ/∂m = (t / (2√(1 + t²))) · tan θ = t² / (2m √(1 + t²)),
 /// ```
+///
+/// → tan θ/2 where t² overflows (t/√(1 + t²) = 1 in f64 there).
 pub fn smith_lambda_ggx_dm(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
     if sin_theta <= 0.0 {
         return 0.0;
     }
     let tan = sin_theta / cos_theta;
     let t = m * tan;
-    0.5 * t * tan / (1.0 + t * t).sqrt()
+    let t2 = t * t;
+    if t2.is_infinite() {
+        return 0.5 * tan;
+    }
+    0.5 * t * tan / (1.0 + t2).sqrt()
 }
 
 /// Height-correlated Smith masking-shadowing (Heitz 2014, Eq. 99; Walter et al. 2007 note

@@ -491,3 +491,171 @@ fn names_round_trip() {
     }
     assert_eq!(Distribution::from_name("nope"), None);
 }
+
+/// Textbook Fresnel reflectance of a real index n at incidence cos θ (Born & Wolf §1.5.2),
+/// written here independently of the library: (R_s, R_p).
+fn fresnel_real(n: f64, cos_t: f64) -> (f64, f64) {
+    let w = (n * n - (1.0 - cos_t * cos_t)).sqrt();
+    let rs = ((cos_t - w) / (cos_t + w)).powi(2);
+    let rp = ((n * n * cos_t - w) / (n * n * cos_t + w)).powi(2);
+    (rs, rp)
+}
+
+/// The Smith shadowing functions derived for `d`'s slope distribution, plus the two that
+/// go with any distribution.
+fn shadowing_for(d: Distribution) -> Vec<Shadowing> {
+    let mut g = vec![Shadowing::VCavity, Shadowing::Unity];
+    match d {
+        Distribution::Beckmann => g.push(Shadowing::SmithBeckmann),
+        Distribution::Ggx => g.push(Shadowing::SmithGgx),
+        _ => {}
+    }
+    g
+}
+
+#[test]
+fn vanishing_roughness_leaves_the_diffuse_term_off_specular() {
+    // m → 0: Beckmann exp(−t²/m²)/(πm²), SCATMECH (3/(πm²)) exp(−√6 t/m) and GGX
+    // m²/(π cos⁴α (m² + t²)²) all → 0 for tan α = t > 0, so f → ρd/π, and every derivative
+    // but ∂f/∂ρd = 1/π → 0. At the exact specular direction D = 1/(πm²) (·3) overflows: the
+    // lobe is a delta function there, which no f64 holds — an error, not a value.
+    let m = 1e-300;
+    for d in [
+        Distribution::Beckmann,
+        Distribution::ScatmechExponential,
+        Distribution::Ggx,
+    ] {
+        for g in shadowing_for(d) {
+            for norm in [Normalization::Microfacet, Normalization::Paper] {
+                let mut p = params(d, g, norm, Index::Real(1.5), m);
+                p.rho_d = 0.05;
+                let model = Model::new(p).unwrap();
+                let what = format!("{} {} {norm:?}", d.name(), g.name());
+                for tr in [-60.0, 0.0, 29.0, 31.0, 60.0] {
+                    let mut grad = [f64::NAN; 4];
+                    let f = model
+                        .eval_in_plane_with_gradient(30.0, tr, 1550.0, Polarization::S, &mut grad)
+                        .unwrap_or_else(|e| panic!("{what} θr {tr}: {e}"));
+                    assert_eq!(f, 0.05 / std::f64::consts::PI, "{what} θr {tr}");
+                    assert_eq!(grad, [1.0 / std::f64::consts::PI, 0.0, 0.0, 0.0], "{what}");
+                }
+                let geom = Geometry::new(30.0, 0.0, 30.0, 170.0).unwrap();
+                let f = model
+                    .eval(&geom, 1550.0, Polarization::Unpolarized)
+                    .unwrap();
+                assert_eq!(f, 0.05 / std::f64::consts::PI, "{what} out of plane");
+                assert!(matches!(
+                    model.eval_in_plane(30.0, 30.0, 1550.0, Polarization::S),
+                    Err(BrdfError::SingularGeometry { .. })
+                ));
+            }
+        }
+    }
+}
+
+#[test]
+fn paper_exponential_at_vanishing_roughness() {
+    // The paper's exponential c(m)/(π(4t² + m²)) vanishes only logarithmically as m → 0:
+    // x = (m² − 4)/4 → −1, I = (x − ln(1 + x))/(4x²) → (−1 − 2 ln(m/2))/4, so at m = 1e-300
+    // c = 4/(2 ln(2/m) − 1) = 4/1381.937 = 2.894487e-3, and d ln c/dm = 2/(m (2 ln(2/m) − 1)).
+    // In plane θi = 30°, θr = 50°: α = 10°, θ0 = 40°, V-cavity G = 1 (2 cos α cos θ/cos θ0 =
+    // 2.227, 1.653), N = 4 cos 30° cos 50°.
+    let m = 1e-300_f64;
+    let big_l = 2.0 * (2.0 / m).ln() - 1.0;
+    let c = 4.0 / big_l;
+    assert!((c - 2.894_487e-3).abs() < 1e-9, "{c}");
+    let t2 = 10f64.to_radians().tan().powi(2);
+    let d = c / (std::f64::consts::PI * 4.0 * t2);
+    let (rs, _) = fresnel_real(1.5, 40f64.to_radians().cos());
+    let n = 4.0 * 30f64.to_radians().cos() * 50f64.to_radians().cos();
+    let mut p = params(
+        Distribution::PaperExponential,
+        Shadowing::VCavity,
+        Normalization::Microfacet,
+        Index::Real(1.5),
+        m,
+    );
+    p.rho_d = 0.0;
+    let model = Model::new(p).unwrap();
+    let mut grad = [f64::NAN; 4];
+    let f = model
+        .eval_in_plane_with_gradient(30.0, 50.0, 1550.0, Polarization::S, &mut grad)
+        .unwrap();
+    let expected = 0.9 * rs * d / n;
+    assert!(rel(f, expected) < 1e-12, "{f} vs {expected}");
+    assert!(rel(grad[1], rs * d / n) < 1e-12);
+    // ∂f/∂m = ρs (∂ ln D/∂m) D G F/N, ∂ ln D/∂m = d ln c/dm − 2m/(4t² + m²).
+    let dln_d = 2.0 / (m * big_l);
+    assert!(
+        rel(grad[2] / grad[1], 0.9 * dln_d) < 1e-12,
+        "{} vs {}",
+        grad[2] / grad[1],
+        0.9 * dln_d
+    );
+}
+
+#[test]
+fn huge_roughness_limits() {
+    // m → ∞: Beckmann sec⁴α exp(−t²/m²)/(πm²), SCATMECH 3 sec⁴α exp(−√6 t/m)/(πm²) and
+    // GGX sec⁴α m²/(π(m² + t²)²) → sec⁴α/(πm²)·{1, 3, 1} → 0 at every α < 90° (the facet
+    // normals spread towards the horizon), so f → ρd/π with ∂f/∂ρs = ∂f/∂m = ∂f/∂n = 0.
+    let m = 1e300;
+    let diffuse = 0.05 / std::f64::consts::PI;
+    for d in [
+        Distribution::Beckmann,
+        Distribution::ScatmechExponential,
+        Distribution::Ggx,
+    ] {
+        for g in shadowing_for(d) {
+            let model =
+                Model::new(params(d, g, Normalization::Microfacet, Index::Real(1.5), m)).unwrap();
+            let what = format!("{} {}", d.name(), g.name());
+            for (ti, tr) in [(0.0, 0.0), (30.0, 30.0), (30.0, 50.0), (60.0, -20.0)] {
+                let mut grad = [f64::NAN; 4];
+                let f = model
+                    .eval_in_plane_with_gradient(ti, tr, 1550.0, Polarization::P, &mut grad)
+                    .unwrap_or_else(|e| panic!("{what} ({ti}, {tr}): {e}"));
+                assert_eq!(f, diffuse, "{what} ({ti}, {tr})");
+                assert_eq!(grad, [1.0 / std::f64::consts::PI, 0.0, 0.0, 0.0], "{what}");
+            }
+            let geom = Geometry::new(40.0, 10.0, 20.0, 120.0).unwrap();
+            let f = model.eval(&geom, 1550.0, Polarization::S).unwrap();
+            assert_eq!(f, diffuse, "{what} out of plane");
+        }
+    }
+    // The paper's exponential is the exception: c(m) → m² (I(m) → 1/m²), so
+    // D = c/(π(4t² + m²)) → 1/π, the uniform distribution of facet normals
+    // (2π ∫ cos α sin α dα/π = 1), and f → ρd/π + ρs F(θ0) G/(π N). By hand, n = 1.5:
+    // normal incidence and exit, θ0 = α = 0, G = 1, N = 4: f = ρd/π + ρs 0.04/(4π);
+    // θi = 30°, θr = 50°: θ0 = 40°, G = 1, N = 4 cos 30° cos 50°.
+    let model = Model::new(params(
+        Distribution::PaperExponential,
+        Shadowing::VCavity,
+        Normalization::Microfacet,
+        Index::Real(1.5),
+        m,
+    ))
+    .unwrap();
+    let pi = std::f64::consts::PI;
+    let (rs, rp) = fresnel_real(1.5, 40f64.to_radians().cos());
+    let n_30_50 = 4.0 * 30f64.to_radians().cos() * 50f64.to_radians().cos();
+    for (ti, tr, pol, fresnel, n) in [
+        (0.0, 0.0, Polarization::S, 0.04, 4.0),
+        (0.0, 0.0, Polarization::P, 0.04, 4.0),
+        (30.0, 50.0, Polarization::S, rs, n_30_50),
+        (30.0, 50.0, Polarization::P, rp, n_30_50),
+    ] {
+        let mut grad = [f64::NAN; 4];
+        let f = model
+            .eval_in_plane_with_gradient(ti, tr, 1550.0, pol, &mut grad)
+            .unwrap();
+        let lobe = fresnel / (pi * n);
+        assert!(
+            rel(f, diffuse + 0.9 * lobe) < 1e-12,
+            "({ti}, {tr}) {pol:?}: {f}"
+        );
+        assert!(rel(grad[1], lobe) < 1e-12, "{}", grad[1]);
+        assert!(grad[2].abs() < 1e-290, "∂f/∂m = {}", grad[2]);
+        assert!(grad[3].is_finite());
+    }
+}

@@ -114,6 +114,33 @@ proptest! {
     }
 
     #[test]
+    fn extreme_roughness_gives_finite_values_and_gradients(
+        p in params(),
+        m in prop::sample::select(vec![1e-300, 1e-160, 1e-120, 1e-90, 1e90, 1e160, 1e300, f64::MAX]),
+        ti in zenith(), tr in zenith(), phi_r in -720.0f64..720.0,
+        lambda in 1000.0f64..2600.0, pol in polarization()
+    ) {
+        let mut q = p;
+        q.lobe.m = m;
+        if let Some(l) = &mut q.lobe2 {
+            l.m = m;
+        }
+        let model = Model::new(q).unwrap();
+        acceptable(model.eval_in_plane(ti, tr, lambda, pol))?;
+        let geom = Geometry::new(ti, 0.0, tr, phi_r).unwrap();
+        acceptable(model.eval(&geom, lambda, pol))?;
+        let mut grad = vec![f64::NAN; q.n_params()];
+        match model.eval_in_plane_with_gradient(ti, tr, lambda, pol, &mut grad) {
+            Ok(v) => {
+                prop_assert!(v.is_finite() && v >= 0.0, "value {v}");
+                prop_assert!(grad.iter().all(|g| g.is_finite()), "gradient {grad:?}");
+            }
+            Err(BrdfError::SingularGeometry { .. }) => {}
+            Err(e) => return Err(TestCaseError::fail(format!("unexpected error {e}"))),
+        }
+    }
+
+    #[test]
     fn bad_roughness_is_a_typed_error(p in params(), m in prop_oneof![-10.0f64..=0.0, Just(f64::NAN), Just(f64::INFINITY)]) {
         let mut p = p;
         p.lobe.m = m;
