@@ -50,6 +50,16 @@ pub enum BrdfError {
         /// Number of output slots.
         outputs: usize,
     },
+    /// A Smith shadowing function combined with a distribution it is not derived for
+    /// ([`crate::Shadowing::compatible_with`]).
+    IncompatibleShadowing {
+        /// The shadowing function's name, e.g. `smith-ggx`.
+        shadowing: &'static str,
+        /// The distribution it is derived for, e.g. `ggx`.
+        derived_for: &'static str,
+        /// The lobe's distribution, e.g. `paper-exponential`.
+        distribution: &'static str,
+    },
     /// The model is singular (infinite or undefined) at this geometry.
     SingularGeometry {
         /// Why, in words.
@@ -85,6 +95,16 @@ impl fmt::Display for BrdfError {
             Self::LengthMismatch { inputs, outputs } => write!(
                 f,
                 "output slice must have one slot per input ({inputs}), got {outputs}"
+            ),
+            Self::IncompatibleShadowing {
+                shadowing,
+                derived_for,
+                distribution,
+            } => write!(
+                f,
+                "{shadowing} shadowing is derived for the {derived_for} distribution and is \
+                 inconsistent with {distribution}: use v-cavity (or unity) shadowing with \
+                 {distribution}, or {shadowing} with the {derived_for} distribution"
             ),
             Self::SingularGeometry { reason } => write!(f, "model is singular here: {reason}"),
         }

@@ -237,6 +237,19 @@ impl Lobe {
         error::positive(m_name, self.m)?;
         Ok(())
     }
+
+    /// Refuse a Smith G that is not derived for this lobe's distribution
+    /// ([`Shadowing::compatible_with`]).
+    fn check_shadowing(&self, shadowing: Shadowing) -> Result<(), BrdfError> {
+        match shadowing.derived_for() {
+            Some(own) if own != self.distribution => Err(BrdfError::IncompatibleShadowing {
+                shadowing: shadowing.name(),
+                derived_for: own.name(),
+                distribution: self.distribution.name(),
+            }),
+            _ => Ok(()),
+        }
+    }
 }
 
 /// All parameters of a model, as one plain struct shared by the CLI, the web page and the
@@ -281,12 +294,15 @@ impl ModelParams {
         }
     }
 
-    /// Check every parameter; the error names the first bad one.
+    /// Check every parameter; the error names the first bad one. A Smith shadowing function
+    /// must be the one of every lobe's distribution ([`Shadowing::compatible_with`]).
     pub fn validate(&self) -> Result<(), BrdfError> {
         error::non_negative("rho_d", self.rho_d)?;
         self.lobe.validate("rho_s", "m")?;
+        self.lobe.check_shadowing(self.shadowing)?;
         if let Some(l) = &self.lobe2 {
             l.validate("rho_s2", "m2")?;
+            l.check_shadowing(self.shadowing)?;
         }
         self.index.validate()?;
         if let Some(c) = &self.coherent {

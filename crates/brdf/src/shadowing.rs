@@ -3,6 +3,7 @@
 //! All take the [`LocalAngles`] of the geometry; cosines are with respect to the mean surface
 //! normal (θi, θr, α) or the half vector (θ0 = ∠(ωi, h) = ∠(ωr, h)).
 
+use crate::distribution::Distribution;
 use crate::geometry::LocalAngles;
 use core::f64::consts::PI;
 
@@ -13,9 +14,11 @@ use core::f64::consts::PI;
 pub enum Shadowing {
     /// Torrance–Sparrow V-cavity (classic Cook–Torrance), [`v_cavity`]. Independent of m.
     VCavity,
-    /// Height-correlated Smith with the Beckmann Λ, [`smith_lambda_beckmann`].
+    /// Height-correlated Smith with the Beckmann Λ, [`smith_lambda_beckmann`]; only with
+    /// Beckmann lobes ([`Shadowing::compatible_with`]).
     SmithBeckmann,
-    /// Height-correlated Smith with the GGX Λ, [`smith_lambda_ggx`].
+    /// Height-correlated Smith with the GGX Λ, [`smith_lambda_ggx`]; only with GGX lobes
+    /// ([`Shadowing::compatible_with`]).
     SmithGgx,
     /// G = 1 (no shadowing), for comparison.
     Unity,
@@ -43,6 +46,30 @@ impl Shadowing {
     /// The shadowing function called `name` (as returned by [`Shadowing::name`]).
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|g| g.name() == name)
+    }
+
+    /// The distribution whose slope statistics this G is derived from, if any: Smith's G is
+    /// built from one distribution's Λ (Walter et al. 2007 Eqs. 27 and 34; Heitz 2014 §5), so
+    /// Smith-Beckmann belongs to [`Distribution::Beckmann`] and Smith-GGX to
+    /// [`Distribution::Ggx`]. The V-cavity (a geometric construction, Torrance & Sparrow
+    /// 1967) and G = 1 assume no distribution.
+    pub fn derived_for(&self) -> Option<Distribution> {
+        match self {
+            Self::SmithBeckmann => Some(Distribution::Beckmann),
+            Self::SmithGgx => Some(Distribution::Ggx),
+            Self::VCavity | Self::Unity => None,
+        }
+    }
+
+    /// Whether this G may be used with distribution `d`: a Smith G only with its own
+    /// distribution ([`Shadowing::derived_for`]). With any other D (the paper's exponential,
+    /// SCATMECH's, or the other Smith's) Smith's Λ is not that surface's, the projected-area
+    /// identity ∫ G1(ω, h) ⟨ω·h⟩ D(h) dh = cos θ it rests on (Heitz 2014 Eq. 2) fails, and
+    /// for the paper's exponential, which is no slope density at all
+    /// ([`crate::distribution::paper_exponential`]), no Smith Λ exists. The model refuses
+    /// such combinations ([`crate::BrdfError::IncompatibleShadowing`]).
+    pub fn compatible_with(&self, d: Distribution) -> bool {
+        self.derived_for().is_none_or(|own| own == d)
     }
 
     /// G for the geometry `a` and roughness `m` (the lobe's m; unused by the V-cavity).

@@ -133,6 +133,9 @@ fn every_distribution_normalization_index_and_analyzer() {
 fn every_shadowing_function() {
     for g in Shadowing::ALL {
         for d in [Distribution::Beckmann, Distribution::Ggx] {
+            if !g.compatible_with(d) {
+                continue;
+            }
             for m in [0.05, 0.3, 1.2] {
                 let p = one_lobe(
                     d,
@@ -155,16 +158,27 @@ fn every_shadowing_function() {
 
 #[test]
 fn two_lobes_and_the_coherent_term() {
+    // Beckmann + the paper's exponential with the V-cavity, and two Beckmann lobes with
+    // Smith-Beckmann (∂G/∂m per lobe).
+    for (d2, shadowing) in [
+        (Distribution::PaperExponential, Shadowing::VCavity),
+        (Distribution::Beckmann, Shadowing::SmithBeckmann),
+    ] {
+        two_lobes_and_the_coherent_term_with(d2, shadowing);
+    }
+}
+
+fn two_lobes_and_the_coherent_term_with(d2: Distribution, shadowing: Shadowing) {
     let mut p = one_lobe(
         Distribution::Beckmann,
         0.08,
-        Shadowing::SmithBeckmann,
+        shadowing,
         Normalization::Paper,
         Index::Complex { n: 2.2, k: 20.0 },
     );
     p.lobe2 = Some(Lobe {
         rho_s: 0.15,
-        distribution: Distribution::PaperExponential,
+        distribution: d2,
         m: 0.5,
     });
     p.coherent = Some(CoherentSpecular {
@@ -203,7 +217,7 @@ fn scans_match_points_and_check_lengths() {
     let model = Model::new(one_lobe(
         Distribution::ScatmechExponential,
         0.25,
-        Shadowing::SmithGgx,
+        Shadowing::Unity,
         Normalization::Microfacet,
         Index::Complex { n: 1.5, k: 15.0 },
     ))

@@ -132,7 +132,7 @@ fn rng(state: &mut u64) -> f64 {
 fn reciprocity() {
     let mut s = 0x9E37_79B9_7F4A_7C15u64;
     for d in Distribution::ALL {
-        for g in Shadowing::ALL {
+        for g in shadowing_for(d) {
             for norm in [Normalization::Microfacet, Normalization::Paper] {
                 let m = Model::new(params(d, g, norm, AL, 0.3)).unwrap();
                 for _ in 0..25 {
@@ -168,6 +168,9 @@ fn albedo_at_most_one_for_standard_normalization() {
             (Shadowing::SmithBeckmann, 60.0, 0.3),
             (Shadowing::SmithGgx, 75.0, 0.6),
         ] {
+            if !g.compatible_with(d) {
+                continue;
+            }
             let mut p = params(
                 d,
                 g,
@@ -218,7 +221,7 @@ fn diffuse_albedo_is_rho_d() {
 #[test]
 fn fast_in_plane_path_equals_general_path() {
     for d in Distribution::ALL {
-        for g in Shadowing::ALL {
+        for g in shadowing_for(d) {
             for norm in [Normalization::Microfacet, Normalization::Paper] {
                 let m = Model::new(params(d, g, norm, Index::AluminiumRakic, 0.25)).unwrap();
                 for (ti, tr) in [
@@ -266,9 +269,20 @@ fn s_exceeds_p_and_peak_is_specular() {
 
 #[test]
 fn two_lobes_add() {
+    // Two distributions with the V-cavity, and two Beckmann lobes with Smith-Beckmann (each
+    // lobe's G with its own m).
+    for (d1, shadowing) in [
+        (Distribution::PaperExponential, Shadowing::VCavity),
+        (Distribution::Beckmann, Shadowing::SmithBeckmann),
+    ] {
+        two_lobes_add_with(d1, shadowing);
+    }
+}
+
+fn two_lobes_add_with(d1: Distribution, shadowing: Shadowing) {
     let lobe1 = Lobe {
         rho_s: 0.4,
-        distribution: Distribution::PaperExponential,
+        distribution: d1,
         m: 0.4,
     };
     let lobe2 = Lobe {
@@ -281,7 +295,7 @@ fn two_lobes_add() {
         lobe: lobe1,
         lobe2: Some(lobe2),
         index: AL,
-        shadowing: Shadowing::SmithBeckmann,
+        shadowing,
         normalization: Normalization::Paper,
         coherent: None,
     };
@@ -335,7 +349,7 @@ fn flat_parameter_vector_round_trip() {
             m: 0.05,
         }),
         index: Index::Complex { n: 1.5, k: 15.0 },
-        shadowing: Shadowing::SmithGgx,
+        shadowing: Shadowing::VCavity,
         normalization: Normalization::Microfacet,
         coherent: Some(specula_brdf::CoherentSpecular {
             rms_height_nm: 100.0,
@@ -658,4 +672,43 @@ fn huge_roughness_limits() {
         assert!(grad[2].abs() < 1e-290, "∂f/∂m = {}", grad[2]);
         assert!(grad[3].is_finite());
     }
+}
+
+#[test]
+fn smith_shadowing_needs_its_own_distribution() {
+    // Smith's G is derived from one slope distribution (its Λ: Walter et al. 2007 Eqs. 27,
+    // 34; Heitz 2014 §5): the Beckmann Λ for Beckmann slopes, the GGX Λ for GGX. With any
+    // other D it violates the projected-area constraint it is built on, so such a model is
+    // refused; the V-cavity and G = 1 go with any distribution.
+    for d in Distribution::ALL {
+        for g in Shadowing::ALL {
+            let r = Model::new(params(d, g, Normalization::Microfacet, AL, 0.2));
+            let ok = shadowing_for(d).contains(&g);
+            assert_eq!(r.is_ok(), ok, "{} with {}", d.name(), g.name());
+            if let Err(e) = r {
+                let msg = e.to_string();
+                for part in [g.name(), d.name(), "v-cavity"] {
+                    assert!(msg.contains(part), "{msg:?} should name {part}");
+                }
+            }
+        }
+    }
+    // Each lobe of a mixture: the second lobe's GGX refuses Smith-Beckmann.
+    let mut p = params(
+        Distribution::Beckmann,
+        Shadowing::SmithBeckmann,
+        Normalization::Microfacet,
+        AL,
+        0.2,
+    );
+    p.lobe2 = Some(Lobe {
+        rho_s: 0.1,
+        distribution: Distribution::Ggx,
+        m: 0.5,
+    });
+    let msg = Model::new(p).unwrap_err().to_string();
+    assert!(
+        msg.contains("ggx") && msg.contains("smith-beckmann"),
+        "{msg}"
+    );
 }

@@ -63,7 +63,11 @@ fn jones_to_mueller_matches_definition() {
 #[test]
 fn in_plane_reduces_to_scalar_rs_rp() {
     for d in Distribution::ALL {
+        // (The second lobe is Beckmann, so Smith-Beckmann goes with a Beckmann first lobe.)
         for g in [Shadowing::VCavity, Shadowing::SmithBeckmann] {
+            if !g.compatible_with(d) {
+                continue;
+            }
             for norm in [Normalization::Microfacet, Normalization::Paper] {
                 for coherent in [false, true] {
                     let m = model(d, g, norm, coherent);
@@ -156,12 +160,13 @@ fn out_of_plane_is_realizable_and_m00_is_scalar() {
     let mut s = 7u64;
     for d in Distribution::ALL {
         for coherent in [false, true] {
-            let m = model(
-                d,
-                Shadowing::SmithBeckmann,
-                Normalization::Microfacet,
-                coherent,
-            );
+            // Smith-Beckmann where the first lobe is Beckmann too (the second always is).
+            let g = if Shadowing::SmithBeckmann.compatible_with(d) {
+                Shadowing::SmithBeckmann
+            } else {
+                Shadowing::VCavity
+            };
+            let m = model(d, g, Normalization::Microfacet, coherent);
             for _ in 0..100 {
                 let geom = Geometry::new(
                     170.0 * rng(&mut s) - 85.0,

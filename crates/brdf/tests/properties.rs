@@ -51,7 +51,12 @@ fn params() -> impl Strategy<Value = ModelParams> {
                 lobe,
                 lobe2,
                 index,
-                shadowing,
+                // A Smith G only with its own distribution (refused otherwise, tested below).
+                shadowing: if compatible(shadowing, &lobe, lobe2.as_ref()) {
+                    shadowing
+                } else {
+                    Shadowing::VCavity
+                },
                 normalization,
                 coherent: c.map(|(rms_height_nm, resolution_deg)| CoherentSpecular {
                     rms_height_nm,
@@ -59,6 +64,9 @@ fn params() -> impl Strategy<Value = ModelParams> {
                 }),
             },
         )
+}
+fn compatible(g: Shadowing, lobe: &Lobe, lobe2: Option<&Lobe>) -> bool {
+    g.compatible_with(lobe.distribution) && lobe2.is_none_or(|l| g.compatible_with(l.distribution))
 }
 fn zenith() -> impl Strategy<Value = f64> {
     prop_oneof![
@@ -109,6 +117,19 @@ proptest! {
                 prop_assert!((0.0..=1.0 + 1e-9).contains(&dop), "DoP {dop}");
             }
             Err(BrdfError::SingularGeometry { .. }) => {}
+            Err(e) => return Err(TestCaseError::fail(format!("unexpected error {e}"))),
+        }
+    }
+
+    #[test]
+    fn smith_with_another_distribution_is_a_typed_error(p in params(), g in shadowing()) {
+        let q = ModelParams { shadowing: g, ..p };
+        match Model::new(q) {
+            Ok(_) => prop_assert!(compatible(g, &q.lobe, q.lobe2.as_ref())),
+            Err(BrdfError::IncompatibleShadowing { shadowing, .. }) => {
+                prop_assert!(!compatible(g, &q.lobe, q.lobe2.as_ref()));
+                prop_assert_eq!(shadowing, g.name());
+            }
             Err(e) => return Err(TestCaseError::fail(format!("unexpected error {e}"))),
         }
     }
