@@ -3,6 +3,7 @@
 //! All take the [`LocalAngles`] of the geometry; cosines are with respect to the mean surface
 //! normal (θi, θr, α) or the half vector (θ0 = ∠(ωi, h) = ∠(ωr, h)).
 
+use crate::distribution::Distribution;
 use crate::geometry::LocalAngles;
 use core::f64::consts::PI;
 
@@ -13,9 +14,11 @@ use core::f64::consts::PI;
 pub enum Shadowing {
     /// Torrance–Sparrow V-cavity (classic Cook–Torrance), [`v_cavity`]. Independent of m.
     VCavity,
-    /// Height-correlated Smith with the Beckmann Λ, [`smith_lambda_beckmann`].
+    /// Height-correlated Smith with the Beckmann Λ, [`smith_lambda_beckmann`]; only with
+    /// Beckmann lobes ([`Shadowing::compatible_with`]).
     SmithBeckmann,
-    /// Height-correlated Smith with the GGX Λ, [`smith_lambda_ggx`].
+    /// Height-correlated Smith with the GGX Λ, [`smith_lambda_ggx`]; only with GGX lobes
+    /// ([`Shadowing::compatible_with`]).
     SmithGgx,
     /// G = 1 (no shadowing), for comparison.
     Unity,
@@ -43,6 +46,30 @@ impl Shadowing {
     /// The shadowing function called `name` (as returned by [`Shadowing::name`]).
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|g| g.name() == name)
+    }
+
+    /// The distribution whose slope statistics this G is derived from, if any: Smith's G is
+    /// built from one distribution's Λ (Walter et al. 2007 Eqs. 27 and 34; Heitz 2014 §5), so
+    /// Smith-Beckmann belongs to [`Distribution::Beckmann`] and Smith-GGX to
+    /// [`Distribution::Ggx`]. The V-cavity (a geometric construction, Torrance & Sparrow
+    /// 1967) and G = 1 assume no distribution.
+    pub fn derived_for(&self) -> Option<Distribution> {
+        match self {
+            Self::SmithBeckmann => Some(Distribution::Beckmann),
+            Self::SmithGgx => Some(Distribution::Ggx),
+            Self::VCavity | Self::Unity => None,
+        }
+    }
+
+    /// Whether this G may be used with distribution `d`: a Smith G only with its own
+    /// distribution ([`Shadowing::derived_for`]). With any other D (the paper's exponential,
+    /// SCATMECH's, or the other Smith's) Smith's Λ is not that surface's, the projected-area
+    /// identity ∫ G1(ω, h) ⟨ω·h⟩ D(h) dh = cos θ it rests on (Heitz 2014 Eq. 2) fails, and
+    /// for the paper's exponential, which is no slope density at all
+    /// ([`crate::distribution::paper_exponential`]), no Smith Λ exists. The model refuses
+    /// such combinations ([`crate::BrdfError::IncompatibleShadowing`]).
+    pub fn compatible_with(&self, d: Distribution) -> bool {
+        self.derived_for().is_none_or(|own| own == d)
     }
 
     /// G for the geometry `a` and roughness `m` (the lobe's m; unused by the V-cavity).
@@ -121,16 +148,17 @@ pub fn smith_lambda_beckmann(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
 ///
 /// ```text
 /// dΛ/da = −exp(−a²) / (2√π a²)   (the erfc and exp terms' derivatives cancel but one),
-/// da/dm = −a/m,   so   ∂Λ/∂m = exp(−a²) / (2√π a m).
+/// da/dm = −a/m,   so   ∂Λ/∂m = exp(−a²) / (2√π a m) = exp(−a²) tan θ / (2√π),
 /// ```
 ///
-/// 0 at normal incidence (Λ ≡ 0 there).
+/// the last form (a m = 1/tan θ) finite for every m, also where a underflows (m → ∞, where
+/// ∂Λ/∂m → tan θ/(2√π)). 0 at normal incidence (Λ ≡ 0 there).
 pub fn smith_lambda_beckmann_dm(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
     if sin_theta <= 0.0 {
         return 0.0;
     }
     let a = cos_theta / (m * sin_theta);
-    (-a * a).exp() / (2.0 * PI.sqrt() * a * m)
+    (-a * a).exp() * (sin_theta / cos_theta) / (2.0 * PI.sqrt())
 }
 
 /// Smith's Λ for GGX (Walter et al. 2007, Eq. 34 in Λ form; Heitz 2014, Eq. 72):
@@ -138,12 +166,17 @@ pub fn smith_lambda_beckmann_dm(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
 /// ```text
 /// Λ(θ) = (−1 + √(1 + m² tan²θ)) / 2
 /// ```
+///
+/// Where t = m tan θ is so large that t² overflows (t > 1.3e154) Λ = t/2 to the last bit.
 pub fn smith_lambda_ggx(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
     if sin_theta <= 0.0 {
         return 0.0;
     }
     let t = m * sin_theta / cos_theta;
     let t2 = t * t;
+    if t2.is_infinite() {
+        return 0.5 * t;
+    }
     // (√(1 + t²) − 1)/2 = t² / (2(√(1 + t²) + 1)), free of cancellation at small t.
     t2 / (2.0 * ((1.0 + t2).sqrt() + 1.0))
 }
@@ -151,15 +184,21 @@ pub fn smith_lambda_ggx(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
 /// ∂Λ/∂m of the GGX Λ ([`smith_lambda_ggx`]). With t = m tan θ, Λ = (√(1 + t²) − 1)/2:
 ///
 /// ```text
-/// ∂Λ/∂m = (t / (2√(1 + t²))) · tan θ = t² / (2m √(1 + t²)).
+/// ∂Λ/∂m = (t / (2√(1 + t²))) · tan θ = t² / (2m √(1 + t²)),
 /// ```
+///
+/// → tan θ/2 where t² overflows (t/√(1 + t²) = 1 in f64 there).
 pub fn smith_lambda_ggx_dm(sin_theta: f64, cos_theta: f64, m: f64) -> f64 {
     if sin_theta <= 0.0 {
         return 0.0;
     }
     let tan = sin_theta / cos_theta;
     let t = m * tan;
-    0.5 * t * tan / (1.0 + t * t).sqrt()
+    let t2 = t * t;
+    if t2.is_infinite() {
+        return 0.5 * tan;
+    }
+    0.5 * t * tan / (1.0 + t2).sqrt()
 }
 
 /// Height-correlated Smith masking-shadowing (Heitz 2014, Eq. 99; Walter et al. 2007 note

@@ -51,7 +51,12 @@ fn params() -> impl Strategy<Value = ModelParams> {
                 lobe,
                 lobe2,
                 index,
-                shadowing,
+                // A Smith G only with its own distribution (refused otherwise, tested below).
+                shadowing: if compatible(shadowing, &lobe, lobe2.as_ref()) {
+                    shadowing
+                } else {
+                    Shadowing::VCavity
+                },
                 normalization,
                 coherent: c.map(|(rms_height_nm, resolution_deg)| CoherentSpecular {
                     rms_height_nm,
@@ -59,6 +64,9 @@ fn params() -> impl Strategy<Value = ModelParams> {
                 }),
             },
         )
+}
+fn compatible(g: Shadowing, lobe: &Lobe, lobe2: Option<&Lobe>) -> bool {
+    g.compatible_with(lobe.distribution) && lobe2.is_none_or(|l| g.compatible_with(l.distribution))
 }
 fn zenith() -> impl Strategy<Value = f64> {
     prop_oneof![
@@ -107,6 +115,46 @@ proptest! {
                 prop_assert!(mm.brdf_s() >= -1e-12 * mm.get(0, 0) && mm.brdf_p() >= -1e-12 * mm.get(0, 0));
                 let dop = mm.degree_of_polarization();
                 prop_assert!((0.0..=1.0 + 1e-9).contains(&dop), "DoP {dop}");
+            }
+            Err(BrdfError::SingularGeometry { .. }) => {}
+            Err(e) => return Err(TestCaseError::fail(format!("unexpected error {e}"))),
+        }
+    }
+
+    #[test]
+    fn smith_with_another_distribution_is_a_typed_error(p in params(), g in shadowing()) {
+        let q = ModelParams { shadowing: g, ..p };
+        match Model::new(q) {
+            Ok(_) => prop_assert!(compatible(g, &q.lobe, q.lobe2.as_ref())),
+            Err(BrdfError::IncompatibleShadowing { shadowing, .. }) => {
+                prop_assert!(!compatible(g, &q.lobe, q.lobe2.as_ref()));
+                prop_assert_eq!(shadowing, g.name());
+            }
+            Err(e) => return Err(TestCaseError::fail(format!("unexpected error {e}"))),
+        }
+    }
+
+    #[test]
+    fn extreme_roughness_gives_finite_values_and_gradients(
+        p in params(),
+        m in prop::sample::select(vec![1e-300, 1e-160, 1e-120, 1e-90, 1e90, 1e160, 1e300, f64::MAX]),
+        ti in zenith(), tr in zenith(), phi_r in -720.0f64..720.0,
+        lambda in 1000.0f64..2600.0, pol in polarization()
+    ) {
+        let mut q = p;
+        q.lobe.m = m;
+        if let Some(l) = &mut q.lobe2 {
+            l.m = m;
+        }
+        let model = Model::new(q).unwrap();
+        acceptable(model.eval_in_plane(ti, tr, lambda, pol))?;
+        let geom = Geometry::new(ti, 0.0, tr, phi_r).unwrap();
+        acceptable(model.eval(&geom, lambda, pol))?;
+        let mut grad = vec![f64::NAN; q.n_params()];
+        match model.eval_in_plane_with_gradient(ti, tr, lambda, pol, &mut grad) {
+            Ok(v) => {
+                prop_assert!(v.is_finite() && v >= 0.0, "value {v}");
+                prop_assert!(grad.iter().all(|g| g.is_finite()), "gradient {grad:?}");
             }
             Err(BrdfError::SingularGeometry { .. }) => {}
             Err(e) => return Err(TestCaseError::fail(format!("unexpected error {e}"))),
