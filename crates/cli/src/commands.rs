@@ -7,60 +7,30 @@ use serde::Serialize;
 use serde_json::{Value, json};
 use specula_analysis::{
     BatchControl, CurveData, FitConfig, FresnelSpec, ModelSpec, ResidualScale,
-    comparison_from_fits, curves, fit_curves, fit_curves_models, fit_joint_groups, pair_sp,
+    comparison_from_fits, fit_curves, fit_curves_models, fit_joint_groups, pair_sp,
 };
 use specula_brdf::{Distribution, Model, ModelParams, Normalization};
-use specula_data::{Dataset, Selection};
+use specula_data::Dataset;
 use specula_fit::MultiStart;
 
+use crate::input::{
+    Filtered, NeedLambda, apply_filters, assumed_lambda_note, load_with, param_limits, select,
+};
 use crate::{
     CliError, CompareArgs, ConvertArgs, DemoArgs, EvalArgs, FitArgs, FitOpts, FresnelArg, NormArg,
-    SelectionArgs,
+    ReadArgs,
 };
 
 /// Version of the JSON documents the CLI writes (`docs/cli.md`).
 pub const SCHEMA_VERSION: u32 = 1;
 
-/// Reads a dataset; warnings go to stderr as one summary line.
-pub fn load(path: &Path) -> Result<Dataset, CliError> {
-    let report = specula_data::read_path(path, None)?;
-    if report.total_warnings() > 0 {
-        eprintln!("{}: {}", path.display(), report.summary());
-    }
-    Ok(report.dataset)
-}
-
-/// The curves selected by the arguments; an empty selection is bad input.
-pub fn select(ds: &Dataset, file: &Path, sel: &SelectionArgs) -> Result<Vec<CurveData>, CliError> {
-    let sample = match &sel.sample {
-        None => None,
-        Some(id) => Some(ds.sample_by_id(id).ok_or_else(|| {
-            let ids: Vec<&str> = ds.samples().iter().map(|s| s.id.as_str()).collect();
-            CliError::Input(format!(
-                "{}: no sample {id:?} (samples: {})",
-                file.display(),
-                ids.join(", ")
-            ))
-        })?),
-    };
-    let selection = Selection {
-        sample,
-        polarization: sel.pol.map(|p| p.pol()),
-        lambda_nm: sel.wavelength,
-        theta_i_deg: sel.theta_i,
-    };
-    let cs = curves(ds, &selection);
-    if cs.is_empty() {
-        return Err(CliError::Input(format!(
-            "{}: no curve matches the selection (sample {}, pol {}, λ {}, θi {})",
-            file.display(),
-            sel.sample.as_deref().unwrap_or("any"),
-            sel.pol.map_or("any", |p| p.pol().name()),
-            sel.wavelength.map_or("any".into(), |v| format!("{v} nm")),
-            sel.theta_i.map_or("any".into(), |v| format!("{v}°")),
-        )));
-    }
-    Ok(cs)
+/// Reads a dataset with the reading options (see [`crate::input::load_with`]).
+pub fn load(
+    path: &Path,
+    read: &ReadArgs,
+    default_lambda: Option<f64>,
+) -> Result<Dataset, CliError> {
+    Ok(load_with(path, read, default_lambda, NeedLambda::Required)?.ds)
 }
 
 fn normalization(n: NormArg) -> Normalization {
@@ -90,8 +60,10 @@ pub fn spec_named(name: &str, opts: &FitOpts) -> Result<ModelSpec, CliError> {
         .with_fresnel(fresnel(opts.fresnel)))
 }
 
-/// The fit configuration of the options.
-pub fn config(opts: &FitOpts) -> Result<FitConfig, CliError> {
+/// The fit configuration of the options, for the models `specs` (which `--bound` and `--fix`
+/// are checked against), and notes for stderr.
+pub fn config(opts: &FitOpts, specs: &[ModelSpec]) -> Result<(FitConfig, Vec<String>), CliError> {
+    let (limits, notes) = param_limits(&opts.bound, &opts.fix, specs)?;
     let mut cfg = FitConfig {
         scale: if opts.linear {
             ResidualScale::Linear
@@ -99,6 +71,7 @@ pub fn config(opts: &FitOpts) -> Result<FitConfig, CliError> {
             ResidualScale::Log
         },
         use_sigma: !opts.unweighted,
+        limits,
         ..FitConfig::default()
     };
     if opts.starts == 0 {
@@ -107,7 +80,7 @@ pub fn config(opts: &FitOpts) -> Result<FitConfig, CliError> {
     if opts.starts > 1 {
         cfg.options.multistart = Some(MultiStart::new(opts.starts, 0x5EED));
     }
-    Ok(cfg)
+    Ok((cfg, notes))
 }
 
 /// A progress bar on stderr for batches of more than a few fits (hidden when stderr is not
@@ -195,7 +168,7 @@ pub fn demo(a: &DemoArgs) -> Result<(), CliError> {
 }
 
 pub fn convert(a: &ConvertArgs) -> Result<(), CliError> {
-    let ds = load(&a.input)?;
+    let ds = load(&a.input, &a.read, None)?;
     specula_data::write_path(&ds, &a.output, None)?;
     eprintln!(
         "{} -> {}: {} points",
@@ -214,25 +187,70 @@ fn run_with_progress<T>(total: usize, what: &str, f: impl FnOnce(&BatchControl<'
     out
 }
 
+/// Whether every model of `specs` gives the same values at every λ (no Rakić table).
+fn lambda_free(specs: &[ModelSpec]) -> NeedLambda {
+    if specs
+        .iter()
+        .all(|s| s.fresnel != FresnelSpec::AluminiumRakic)
+    {
+        NeedLambda::Placeholder
+    } else {
+        NeedLambda::Required
+    }
+}
+
+/// Reads, selects and filters the curves of a fit or a comparison; then prints `notes` and
+/// the placeholder-λ note on stderr (after every check, so that bad input gets one line).
+fn fit_input(
+    file: &Path,
+    select_args: &crate::SelectionArgs,
+    opts: &FitOpts,
+    specs: &[ModelSpec],
+    notes: &[String],
+) -> Result<(Vec<CurveData>, Filtered, Option<f64>), CliError> {
+    let loaded = load_with(
+        file,
+        &select_args.read,
+        select_args.wavelength,
+        lambda_free(specs),
+    )?;
+    let mut cs = select(&loaded.ds, file, &select_args.read, select_args.wavelength)?;
+    let filtered = apply_filters(&mut cs, &opts.filter)?;
+    if let Some(l) = loaded.assumed_lambda_nm {
+        eprintln!("{}", assumed_lambda_note(file, l));
+    }
+    for n in notes {
+        eprintln!("{n}");
+    }
+    Ok((cs, filtered, loaded.assumed_lambda_nm))
+}
+
+fn scale_name(s: ResidualScale) -> &'static str {
+    match s {
+        ResidualScale::Log => "log",
+        ResidualScale::Linear => "linear",
+    }
+}
+
 pub fn fit(a: &FitArgs) -> Result<(), CliError> {
-    let ds = load(&a.file)?;
-    let cs = select(&ds, &a.file, &a.select)?;
     let spec = spec_named(&a.distribution, &a.opts)?;
-    let cfg = config(&a.opts)?;
+    let (cfg, notes) = config(&a.opts, &[spec])?;
+    let (cs, filtered, assumed) = fit_input(&a.file, &a.select, &a.opts, &[spec], &notes)?;
     if a.joint {
-        return fit_joint_cmd(a, &cs, &spec, &cfg);
+        return fit_joint_cmd(a, &cs, &spec, &cfg, &filtered, assumed);
     }
     let out = run_with_progress(cs.len(), "fitting", |c| fit_curves(&cs, &spec, &cfg, c));
     let mut fits = Vec::new();
     let mut failures = Vec::new();
-    for (c, r) in cs.iter().zip(&out.results) {
+    for (i, (c, r)) in cs.iter().zip(&out.results).enumerate() {
         match r {
-            Some(Ok(f)) => fits.push(f.clone()),
-            Some(Err(e)) => failures.push((c.id.clone(), e.to_string())),
-            None => failures.push((c.id.clone(), "cancelled".into())),
+            Some(Ok(f)) => fits.push((i, f.clone())),
+            Some(Err(e)) => failures.push((i, c.id.clone(), e.to_string())),
+            None => failures.push((i, c.id.clone(), "cancelled".into())),
         }
     }
     if a.opts.json {
+        let ids: Vec<_> = cs.iter().map(|c| &c.id).collect();
         print_json(&json!({
             "schema": "specula-fit",
             "version": SCHEMA_VERSION,
@@ -241,33 +259,45 @@ pub fn fit(a: &FitArgs) -> Result<(), CliError> {
             "spec": spec,
             "residuals": cfg.scale,
             "n_curves": cs.len(),
-            "fits": fits,
-            "failures": failures.iter().map(|(id, e)| json!({"curve": id, "error": e})).collect::<Vec<_>>(),
+            "assumed_lambda_nm": assumed,
+            "filters": filtered.json(&ids),
+            "fits": fits.iter().map(|(_, f)| f).collect::<Vec<_>>(),
+            "failures": failures.iter().map(|(_, id, e)| json!({"curve": id, "error": e})).collect::<Vec<_>>(),
         }))?;
     } else {
         let mut o = std::io::stdout().lock();
-        for f in &fits {
+        for (i, f) in &fits {
             let _ = writeln!(
                 o,
-                "== {} — {} ({} residuals{}; {} points used, excluded: {})",
+                "== {} — {} ({} residuals{}; {} points used, excluded: {}{})",
                 f.id,
                 f.model_name,
-                match f.scale {
-                    ResidualScale::Log => "log",
-                    ResidualScale::Linear => "linear",
-                },
+                scale_name(f.scale),
                 if f.weighted {
                     ", σ-weighted"
                 } else {
                     ", unweighted"
                 },
                 f.n_used,
-                f.excluded
+                f.excluded,
+                filtered
+                    .curve_text(*i)
+                    .map_or(String::new(), |t| format!("; filtered: {t}"))
             );
             let _ = writeln!(o, "{}", f.report);
         }
-        for (id, e) in &failures {
-            let _ = writeln!(o, "== {id} — {}: FAILED: {e}", spec.name());
+        for (i, id, e) in &failures {
+            let _ = writeln!(
+                o,
+                "== {id} — {}: FAILED: {e}{}",
+                spec.name(),
+                filtered
+                    .curve_text(*i)
+                    .map_or(String::new(), |t| format!(" (filtered: {t})"))
+            );
+        }
+        if let Some(line) = filtered.summary() {
+            let _ = writeln!(o, "{line}");
         }
         let _ = writeln!(o, "{} of {} fits converged", fits.len(), cs.len());
     }
@@ -275,7 +305,7 @@ pub fn fit(a: &FitArgs) -> Result<(), CliError> {
         return Err(CliError::Internal(format!(
             "no fit converged ({} curves; first error: {})",
             cs.len(),
-            failures.first().map_or("-", |f| f.1.as_str())
+            failures.first().map_or("-", |f| f.2.as_str())
         )));
     }
     Ok(())
@@ -286,6 +316,8 @@ fn fit_joint_cmd(
     cs: &[CurveData],
     spec: &ModelSpec,
     cfg: &FitConfig,
+    filtered: &Filtered,
+    assumed: Option<f64>,
 ) -> Result<(), CliError> {
     let groups = pair_sp(cs);
     if groups.is_empty() {
@@ -307,6 +339,7 @@ fn fit_joint_cmd(
         }
     }
     if a.opts.json {
+        let ids: Vec<_> = cs.iter().map(|c| &c.id).collect();
         print_json(&json!({
             "schema": "specula-fit-joint",
             "version": SCHEMA_VERSION,
@@ -314,6 +347,8 @@ fn fit_joint_cmd(
             "model": spec.name(),
             "spec": spec,
             "residuals": cfg.scale,
+            "assumed_lambda_nm": assumed,
+            "filters": filtered.json(&ids),
             "fits": fits,
             "failures": failures.iter().map(|(id, e)| json!({"curve": id, "error": e})).collect::<Vec<_>>(),
         }))?;
@@ -326,6 +361,9 @@ fn fit_joint_cmd(
         for (id, e) in &failures {
             let _ = writeln!(o, "== joint s+p {id}: FAILED: {e}");
         }
+        if let Some(line) = filtered.summary() {
+            let _ = writeln!(o, "{line}");
+        }
     }
     if fits.is_empty() {
         return Err(CliError::Internal("no joint fit converged".into()));
@@ -333,23 +371,57 @@ fn fit_joint_cmd(
     Ok(())
 }
 
-/// The specs of `--distributions`.
-pub fn specs_named(names: &[String], opts: &FitOpts) -> Result<Vec<ModelSpec>, CliError> {
-    let mut out = Vec::new();
+/// The four single-lobe distributions by short name, in `Distribution::ALL`'s order
+/// (beckmann, paper-exp, scatmech-exp, ggx).
+fn singles() -> Vec<&'static str> {
+    Distribution::ALL
+        .into_iter()
+        .map(specula_analysis::distribution_short_name)
+        .collect()
+}
+
+/// The names of `--distributions` with the keywords expanded: `all` → the four
+/// distributions and `mix`; `pairs` → the ten two-lobe pairs `a+b` with a ≤ b in the order
+/// beckmann, paper-exp, scatmech-exp, ggx (a+a included). Repeated names are kept once.
+pub fn expand_distributions(names: &[String]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    let mut push = |n: String| {
+        if !out.contains(&n) {
+            out.push(n);
+        }
+    };
     for n in names {
-        if n == "all" {
-            for d in Distribution::ALL {
-                out.push(spec_named(
-                    specula_analysis::distribution_short_name(d),
-                    opts,
-                )?);
+        match n.trim() {
+            "all" => {
+                for d in singles() {
+                    push(d.to_string());
+                }
+                push("mix".to_string());
             }
-            out.push(spec_named("mix", opts)?);
-        } else {
-            out.push(spec_named(n, opts)?);
+            "pairs" => {
+                let s = singles();
+                for (i, a) in s.iter().enumerate() {
+                    for b in &s[i..] {
+                        push(format!("{a}+{b}"));
+                    }
+                }
+            }
+            other => push(other.to_string()),
         }
     }
-    out.dedup();
+    out
+}
+
+/// The specs of `--distributions` (keywords expanded by [`expand_distributions`]); a model
+/// named twice (`mix` and `beckmann+paper-exp`) is kept once.
+pub fn specs_named(names: &[String], opts: &FitOpts) -> Result<Vec<ModelSpec>, CliError> {
+    let mut out: Vec<ModelSpec> = Vec::new();
+    for n in expand_distributions(names) {
+        let spec = spec_named(&n, opts)?;
+        if !out.contains(&spec) {
+            out.push(spec);
+        }
+    }
     if out.is_empty() {
         return Err(CliError::Input("--distributions: none given".into()));
     }
@@ -357,21 +429,23 @@ pub fn specs_named(names: &[String], opts: &FitOpts) -> Result<Vec<ModelSpec>, C
 }
 
 pub fn compare(a: &CompareArgs) -> Result<(), CliError> {
-    let ds = load(&a.file)?;
-    let cs = select(&ds, &a.file, &a.select)?;
     let specs = specs_named(&a.distributions, &a.opts)?;
-    let cfg = config(&a.opts)?;
+    let (cfg, notes) = config(&a.opts, &specs)?;
+    let (cs, filtered, assumed) = fit_input(&a.file, &a.select, &a.opts, &specs, &notes)?;
     let fits = run_with_progress(cs.len() * specs.len(), "comparing", |c| {
         fit_curves_models(&cs, &specs, &cfg, c)
     });
     let cmp = comparison_from_fits(&cs, &specs, &fits);
     if a.opts.json {
+        let ids: Vec<_> = cs.iter().map(|c| &c.id).collect();
         print_json(&json!({
             "schema": "specula-compare",
             "version": SCHEMA_VERSION,
             "input": a.file.display().to_string(),
             "residuals": cfg.scale,
             "weighted": cfg.use_sigma,
+            "assumed_lambda_nm": assumed,
+            "filters": filtered.json(&ids),
             "comparison": cmp,
         }))?;
     } else {
@@ -382,62 +456,129 @@ pub fn compare(a: &CompareArgs) -> Result<(), CliError> {
             a.file.display(),
             cs.len(),
             specs.len(),
-            match cfg.scale {
-                ResidualScale::Log => "log",
-                ResidualScale::Linear => "linear",
-            },
+            scale_name(cfg.scale),
             if cfg.use_sigma {
                 "σ-weighted when σ is given"
             } else {
                 "unweighted"
             }
         );
+        if let Some(line) = filtered.summary() {
+            let _ = writeln!(o, "{line}");
+        }
         let _ = write!(o, "{}", cmp.table());
     }
     Ok(())
 }
 
+/// What a model file says besides the model: the λ and θi of the fit, when it is one.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ModelFileDefaults {
+    pub lambda_nm: Option<f64>,
+    pub theta_i_deg: Option<f64>,
+    /// The fit document's `assumed_lambda_nm` (its file had no λ).
+    pub lambda_assumed: bool,
+}
+
+/// The value of `key` in a fit's `id`, or in every one of its `ids` if they agree.
+fn fit_id_value(fit: &Value, key: &str) -> Option<f64> {
+    if let Some(v) = fit
+        .get("id")
+        .and_then(|id| id.get(key))
+        .and_then(Value::as_f64)
+    {
+        return Some(v);
+    }
+    let ids = fit.get("ids")?.as_array()?;
+    let vals: Vec<f64> = ids
+        .iter()
+        .map(|id| id.get(key).and_then(Value::as_f64))
+        .collect::<Option<_>>()?;
+    let first = *vals.first()?;
+    vals.iter().all(|&v| v == first).then_some(first)
+}
+
 /// Reads a model file: `fit --json` output (`fits[index].params`), one fit object
-/// (`params`), or bare [`ModelParams`].
-pub fn read_model(path: &Path, index: usize) -> Result<Model, CliError> {
+/// (`params`), or bare [`ModelParams`]; with the fit's λ and θi (from its `id`).
+pub fn read_model(path: &Path, index: usize) -> Result<(Model, ModelFileDefaults), CliError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path)
         .map_err(|e| CliError::Input(format!("{name}: cannot read: {e}")))?;
     let v: Value = serde_json::from_str(&text)
         .map_err(|e| CliError::Input(format!("{name}:{}:{}: {e}", e.line(), e.column())))?;
-    let params = if let Some(fits) = v.get("fits").and_then(Value::as_array) {
-        fits.get(index)
-            .and_then(|f| f.get("params"))
-            .cloned()
-            .ok_or_else(|| {
-                CliError::Input(format!(
-                    "{name}: no fit {index} with \"params\" ({} fits in the file)",
-                    fits.len()
-                ))
-            })?
-    } else if let Some(p) = v.get("params") {
-        p.clone()
+    let mut d = ModelFileDefaults::default();
+    let fit = if let Some(fits) = v.get("fits").and_then(Value::as_array) {
+        d.lambda_assumed = v.get("assumed_lambda_nm").is_some_and(|a| !a.is_null());
+        Some(
+            fits.get(index)
+                .filter(|f| f.get("params").is_some())
+                .ok_or_else(|| {
+                    CliError::Input(format!(
+                        "{name}: no fit {index} with \"params\" ({} fits in the file)",
+                        fits.len()
+                    ))
+                })?,
+        )
+    } else if v.get("params").is_some() {
+        Some(&v)
     } else {
-        v
+        None
+    };
+    let params = match fit {
+        Some(f) => {
+            d.lambda_nm = fit_id_value(f, "lambda_nm");
+            d.theta_i_deg = fit_id_value(f, "theta_i_deg");
+            f["params"].clone()
+        }
+        None => v.clone(),
     };
     let p: ModelParams = serde_json::from_value(params)
         .map_err(|e| CliError::Input(format!("{name}: not a model: {e}")))?;
-    Model::new(p).map_err(|e| CliError::Input(format!("{name}: invalid model: {e}")))
+    let model =
+        Model::new(p).map_err(|e| CliError::Input(format!("{name}: invalid model: {e}")))?;
+    Ok((model, d))
 }
 
 pub fn eval(a: &EvalArgs) -> Result<(), CliError> {
-    let model = read_model(&a.model, a.index)?;
+    let (model, d) = read_model(&a.model, a.index)?;
+    let name = a.model.display();
+    let lambda = match (a.wavelength, d.lambda_nm) {
+        (Some(l), _) => l,
+        (None, Some(l)) => {
+            eprintln!(
+                "{name}: λ = {l} nm, the fit's{}",
+                if d.lambda_assumed {
+                    " (assumed: its data had no wavelength)"
+                } else {
+                    ""
+                }
+            );
+            l
+        }
+        (None, None) => {
+            return Err(CliError::Input(format!(
+                "{name}: the model file records no wavelength: give --wavelength NM"
+            )));
+        }
+    };
+    let theta_i = match (a.theta_i, d.theta_i_deg) {
+        (Some(t), _) => t,
+        (None, Some(t)) => {
+            eprintln!("{name}: θi = {t}°, the fit's");
+            t
+        }
+        (None, None) => {
+            return Err(CliError::Input(format!(
+                "{name}: the model file records no θi: give --theta-i DEG"
+            )));
+        }
+    };
     let pol = a.pol.pol();
     let mut rows = Vec::with_capacity(a.theta_r.len());
     for &tr in &a.theta_r {
         let f = model
-            .eval_in_plane(a.theta_i, tr, a.wavelength, pol)
-            .map_err(|e| {
-                CliError::Input(format!(
-                    "θi {}°, θr {tr}°, λ {} nm: {e}",
-                    a.theta_i, a.wavelength
-                ))
-            })?;
+            .eval_in_plane(theta_i, tr, lambda, pol)
+            .map_err(|e| CliError::Input(format!("θi {theta_i}°, θr {tr}°, λ {lambda} nm: {e}")))?;
         rows.push((tr, f));
     }
     if a.json {
@@ -445,8 +586,8 @@ pub fn eval(a: &EvalArgs) -> Result<(), CliError> {
             "schema": "specula-eval",
             "version": SCHEMA_VERSION,
             "model": model.params(),
-            "theta_i_deg": a.theta_i,
-            "lambda_nm": a.wavelength,
+            "theta_i_deg": theta_i,
+            "lambda_nm": lambda,
             "polarization": pol,
             "points": rows.iter().map(|(tr, f)| json!({"theta_r_deg": tr, "brdf_sr": f})).collect::<Vec<_>>(),
         }))?;
@@ -458,4 +599,45 @@ pub fn eval(a: &EvalArgs) -> Result<(), CliError> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(s: &[&str]) -> Vec<String> {
+        s.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn distribution_keywords_expand() {
+        assert_eq!(
+            expand_distributions(&names(&["all"])),
+            names(&["beckmann", "paper-exp", "scatmech-exp", "ggx", "mix"])
+        );
+        let pairs = expand_distributions(&names(&["pairs"]));
+        assert_eq!(
+            pairs,
+            names(&[
+                "beckmann+beckmann",
+                "beckmann+paper-exp",
+                "beckmann+scatmech-exp",
+                "beckmann+ggx",
+                "paper-exp+paper-exp",
+                "paper-exp+scatmech-exp",
+                "paper-exp+ggx",
+                "scatmech-exp+scatmech-exp",
+                "scatmech-exp+ggx",
+                "ggx+ggx",
+            ])
+        );
+        let both = expand_distributions(&names(&["all", "pairs", "ggx", "beckmann+ggx"]));
+        assert_eq!(both.len(), 15);
+        assert_eq!(&both[..5], &expand_distributions(&names(&["all"]))[..]);
+        assert_eq!(&both[5..], &pairs[..]);
+        assert_eq!(
+            expand_distributions(&names(&["ggx", "beckmann"])),
+            names(&["ggx", "beckmann"])
+        );
+    }
 }

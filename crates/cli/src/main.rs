@@ -18,6 +18,7 @@
 //! `docs/cli.md`.
 
 mod commands;
+mod input;
 mod plot;
 
 use std::path::PathBuf;
@@ -137,20 +138,64 @@ enum FresnelArg {
     AlRakic,
 }
 
-#[derive(Debug, Args, Clone)]
-struct SelectionArgs {
-    /// Sample id (e.g. 1#).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum AngleArg {
+    /// Degrees.
+    Deg,
+    /// Radians.
+    Rad,
+}
+
+/// How a file is read: what a column file lacks, and how its columns map to fields. Every
+/// command that reads a dataset takes these. `--sample`, `--pol` and `--theta-i` are also
+/// the selection of `fit` and `compare` (and the figure's choice in `plot`): a value given
+/// there labels the rows the file leaves unlabelled and then selects the curves.
+#[derive(Debug, Args, Clone, Default)]
+struct ReadArgs {
+    /// Column mapping for a column file, e.g. `theta_r=1,brdf=2` (1-based column numbers or
+    /// header names, optionally `:deg`/`:rad`); only mapped columns are read, and the file is
+    /// read as a column file.
+    #[arg(long, value_name = "MAPPING")]
+    columns: Option<String>,
+    /// Wavelength, nm, of the rows a column file gives none (no λ column, no `# lambda`
+    /// line); default `--wavelength`. For .bsdf and .astm files it replaces the file's own.
+    #[arg(long, value_name = "NM")]
+    lambda: Option<f64>,
+    /// Unit of the angles of a column or ASTM file (a header unit, a mapping suffix or a
+    /// `# angles =` line of the file still wins in a column file).
+    #[arg(long = "angle-unit", value_enum)]
+    angle_unit: Option<AngleArg>,
+    /// Sample id (e.g. 1#): selects it; also the sample of a column file's unlabelled rows.
     #[arg(long)]
     sample: Option<String>,
-    /// Analyzer.
+    /// Analyzer: selects it; also the polarization of a column file's unlabelled rows.
     #[arg(long, value_enum)]
     pol: Option<PolArg>,
-    /// Wavelength, nm.
-    #[arg(long)]
-    wavelength: Option<f64>,
-    /// Incidence angle θi, degrees.
-    #[arg(long = "theta-i")]
+    /// Incidence angle θi, degrees: selects it (plot: the nearest present); also the θi of a
+    /// column file's rows with none (no θi column, no `# theta_i` line).
+    #[arg(long = "theta-i", value_name = "DEG")]
     theta_i: Option<f64>,
+}
+
+/// Points left out of the selected curves before fitting (counted in the output).
+#[derive(Debug, Args, Clone, Default)]
+struct FilterArgs {
+    /// Drop the points with |θr| ≥ DEG.
+    #[arg(long = "theta-r-max", value_name = "DEG")]
+    theta_r_max: Option<f64>,
+    /// Drop the points with BRDF < V, sr⁻¹ (e.g. just above an instrument floor written
+    /// into the file: points exactly at V are kept).
+    #[arg(long = "min-brdf", value_name = "V", allow_negative_numbers = true)]
+    min_brdf: Option<f64>,
+}
+
+#[derive(Debug, Args, Clone)]
+struct SelectionArgs {
+    #[command(flatten)]
+    read: ReadArgs,
+    /// Wavelength, nm: selects it; also the default of `--lambda`.
+    #[arg(long, value_name = "NM")]
+    wavelength: Option<f64>,
 }
 
 #[derive(Debug, Args, Clone)]
@@ -170,6 +215,15 @@ struct FitOpts {
     /// Multi-start: number of starts (1 = the estimated start only).
     #[arg(long, default_value_t = 1)]
     starts: usize,
+    /// Bounds of a parameter, `NAME=LO:HI` (either side may be empty: `m=:0.3`, `n=1.2:`);
+    /// repeatable. Names: rho_d, rho_s, m, rho_s2, m2, n, k, rms_height_nm.
+    #[arg(long, value_name = "NAME=LO:HI")]
+    bound: Vec<String>,
+    /// Hold a parameter at a value, `NAME=VALUE` (not fitted, not counted free); repeatable.
+    #[arg(long, value_name = "NAME=VALUE")]
+    fix: Vec<String>,
+    #[command(flatten)]
+    filter: FilterArgs,
     /// Print JSON on stdout instead of text.
     #[arg(long)]
     json: bool,
@@ -182,7 +236,7 @@ struct FitArgs {
     #[command(flatten)]
     select: SelectionArgs,
     /// Distribution: beckmann, paper-exp, scatmech-exp, ggx, or mix (Beckmann + paper-exp).
-    #[arg(long, default_value = "beckmann")]
+    #[arg(long, visible_alias = "lobes", default_value = "beckmann")]
     distribution: String,
     /// Fit the s and p curves of each sample, λ and θi jointly (shared ρd, ρs, m, index).
     #[arg(long)]
@@ -198,7 +252,7 @@ struct CompareArgs {
     #[command(flatten)]
     select: SelectionArgs,
     /// Distributions to compare, comma-separated (default: the paper's beckmann,paper-exp;
-    /// `all` = the four distributions and mix).
+    /// `all` = the four distributions and mix; `pairs` = the ten two-lobe pairs a+b).
     #[arg(long, value_delimiter = ',', default_value = "beckmann,paper-exp")]
     distributions: Vec<String>,
     #[command(flatten)]
@@ -212,15 +266,12 @@ struct PlotArgs {
     /// The paper's figure number.
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=5))]
     figure: u8,
-    /// Only this sample (default: all).
-    #[arg(long)]
-    sample: Option<String>,
-    /// Wavelength, nm (default: the figure's: 1550 for Figs. 1, 5; 1500 for Figs. 3, 4).
-    #[arg(long)]
+    #[command(flatten)]
+    read: ReadArgs,
+    /// Wavelength, nm (default: the figure's: 1550 for Figs. 1, 5; 1500 for Figs. 3, 4); also
+    /// the default of `--lambda`.
+    #[arg(long, value_name = "NM")]
     wavelength: Option<f64>,
-    /// Incidence angle, degrees (default 30° for Figs. 1, 2, 5).
-    #[arg(long = "theta-i")]
-    theta_i: Option<f64>,
     /// Output file: .png or .svg.
     #[arg(long)]
     out: PathBuf,
@@ -232,6 +283,8 @@ struct ConvertArgs {
     input: PathBuf,
     /// Output dataset (format by extension).
     output: PathBuf,
+    #[command(flatten)]
+    read: ReadArgs,
 }
 
 #[derive(Debug, Args)]
@@ -243,9 +296,9 @@ struct EvalArgs {
     /// Which fit of a `fit --json` file (0-based).
     #[arg(long, default_value_t = 0)]
     index: usize,
-    /// Incidence angle θi, degrees.
+    /// Incidence angle θi, degrees (default: the θi of the fit, for a fit document).
     #[arg(long = "theta-i", allow_negative_numbers = true)]
-    theta_i: f64,
+    theta_i: Option<f64>,
     /// Reflection angles θr, degrees, comma-separated (signed; θr = θi is specular).
     #[arg(
         long = "theta-r",
@@ -254,9 +307,9 @@ struct EvalArgs {
         allow_hyphen_values = true
     )]
     theta_r: Vec<f64>,
-    /// Wavelength, nm.
+    /// Wavelength, nm (default: the λ of the fit, `id.lambda_nm`, for a fit document).
     #[arg(long)]
-    wavelength: f64,
+    wavelength: Option<f64>,
     /// Analyzer (default u: no analyzer).
     #[arg(long, value_enum, default_value = "u")]
     pol: PolArg,

@@ -46,10 +46,18 @@ fn theme() -> Theme {
 fn samples(ds: &Dataset, only: Option<&str>, file: &Path) -> Result<Vec<SampleIdx>, CliError> {
     match only {
         None => Ok(ds.samples_present()),
-        Some(id) => ds
-            .sample_by_id(id)
-            .map(|i| vec![i])
-            .ok_or_else(|| CliError::Input(format!("{}: no sample {id:?}", file.display()))),
+        Some(id) => ds.sample_by_id(id).map(|i| vec![i]).ok_or_else(|| {
+            let ids: Vec<String> = ds
+                .samples_present()
+                .iter()
+                .map(|&i| ds.samples()[i as usize].id.clone())
+                .collect();
+            CliError::Input(format!(
+                "{}: no sample {id:?} (samples in the file: {})",
+                file.display(),
+                crate::input::abbreviate(&ids)
+            ))
+        }),
     }
 }
 
@@ -311,12 +319,12 @@ pub fn plot(a: &PlotArgs) -> Result<(), CliError> {
             a.out.display()
         )));
     }
-    let ds = load(&a.file)?;
+    let ds = load(&a.file, &a.read, a.wavelength)?;
     let cx = Ctx {
         ds: &ds,
-        samples: samples(&ds, a.sample.as_deref(), &a.file)?,
+        samples: samples(&ds, a.read.sample.as_deref(), &a.file)?,
         wavelength: a.wavelength,
-        theta_i: a.theta_i,
+        theta_i: a.read.theta_i,
     };
     let size = match a.figure {
         2 => (1800, 900),
