@@ -438,3 +438,499 @@ fn bad_input_exits_2_with_the_place() {
     let out = specula(&["fit", s(&data), "--wavelength", "999"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+// ---- Real files as they come (issue #14, item 5) ----------------------------------------
+
+/// The model the raw files are generated with (the paper's Beckmann model).
+fn truth() -> Model {
+    Model::beckmann(0.02, 0.8, 0.15, 1.6).unwrap()
+}
+
+/// θr of the raw files: −89° … 89° in 1° steps (179 points).
+fn raw_theta_r() -> Vec<f64> {
+    (-89..=89).map(f64::from).collect()
+}
+
+/// Points planted at grazing angles (|θr| ≥ 88°: ten times too bright, an edge artefact).
+const GRAZING: [f64; 4] = [-89.0, -88.0, 88.0, 89.0];
+/// Points planted at the instrument floor 1e-4 written into the file.
+const FLOOR: [f64; 5] = [-70.0, -60.0, -50.0, -30.0, -20.0];
+
+/// A measured in-plane file as an instrument writes it: a comment header, then θr and BRDF
+/// in two whitespace-separated columns; no σ, no λ; θi = 41.4° by a `# theta_i` line (or not
+/// at all). `extra` adds two more numeric columns (detector and reference volts).
+fn raw_file(dir: &Path, name: &str, theta_i_line: bool, extra: bool) -> PathBuf {
+    let model = truth();
+    let mut text = String::from("# goniometer export 2026-11-30, sample A, in-plane\n");
+    text.push_str("# detector InGaAs, source 1550 nm laser, no analyzer\n");
+    if theta_i_line {
+        text.push_str("# theta_i = 41.4\n");
+    }
+    for tr in raw_theta_r() {
+        let mut f = model
+            .eval_in_plane(41.4, tr, 1550.0, Polarization::Unpolarized)
+            .unwrap();
+        assert!(
+            f > 2e-4,
+            "the true values must stay above the test's --min-brdf"
+        );
+        if GRAZING.contains(&tr) {
+            f *= 10.0;
+        }
+        if FLOOR.contains(&tr) {
+            f = 1e-4;
+        }
+        if extra {
+            text.push_str(&format!("{tr}\t{f}\t0.731\t1.002\n"));
+        } else {
+            text.push_str(&format!("{tr}  {f}\n"));
+        }
+    }
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn fail(out: &Output) -> String {
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "expected bad input; stdout: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(err.lines().count(), 1, "one line expected: {err}");
+    err
+}
+
+fn param<'a>(fit: &'a Value, name: &str) -> &'a Value {
+    fit["report"]["params"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == name)
+        .unwrap_or_else(|| panic!("no parameter {name} in {fit}"))
+}
+
+#[test]
+fn a_raw_column_file_without_lambda_fits_with_filters() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = raw_file(dir.path(), "scan.txt", true, false);
+    let args = [
+        "fit",
+        s(&raw),
+        "--theta-r-max",
+        "88",
+        "--min-brdf",
+        "2e-4",
+        "--json",
+    ];
+    let out = specula(&args);
+    let v: Value = serde_json::from_str(&ok(&out)).unwrap();
+    // No λ in the file: a real-n fit runs with the placeholder λ and says so.
+    assert_eq!(v["assumed_lambda_nm"], 1550.0);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no wavelength in the file"));
+    let fit = &v["fits"][0];
+    assert_eq!(fit["id"]["lambda_nm"], 1550.0);
+    assert_eq!(fit["id"]["theta_i_deg"], 41.4);
+    // The filters dropped exactly the planted points, and say so.
+    let f = &v["filters"];
+    assert_eq!(f["theta_r_max_deg"], 88.0);
+    assert_eq!(f["min_brdf_sr"], 2e-4);
+    assert_eq!(f["dropped"]["theta_r_max"], GRAZING.len());
+    assert_eq!(f["dropped"]["min_brdf"], FLOOR.len());
+    assert_eq!(f["curves"][0]["kept"], 179 - 4 - 5);
+    assert_eq!(fit["n_used"], 179 - 4 - 5);
+    // What is left is the model: the fit finds it.
+    for (name, want) in [("rho_d", 0.02), ("rho_s", 0.8), ("m", 0.15), ("n", 1.6)] {
+        let got = param(fit, name)["value"].as_f64().unwrap();
+        assert!((got - want).abs() <= 1e-6 * want, "{name}: {got} vs {want}");
+    }
+    // Without the filters the planted points pull the fit off.
+    let v: Value = serde_json::from_str(&ok(&specula(&["fit", s(&raw), "--json"]))).unwrap();
+    let m = param(&v["fits"][0], "m")["value"].as_f64().unwrap();
+    assert!(
+        (m - 0.15).abs() > 1e-3,
+        "m = {m} despite the planted points"
+    );
+    assert_eq!(v["filters"]["dropped"]["theta_r_max"], 0);
+    assert!(v["filters"]["theta_r_max_deg"].is_null());
+    // The text output counts the dropped points per curve and in total.
+    let text = ok(&specula(&args[..6]));
+    assert!(
+        text.contains("filtered: 4 at |θr| ≥ 88°, 5 with BRDF < 0.0002"),
+        "{text}"
+    );
+    assert!(
+        text.contains("filters dropped 4 at |θr| ≥ 88°, 5 with BRDF < 0.0002 (179 points in 1 curve, 170 kept)"),
+        "{text}"
+    );
+    // `--min-brdf` at the floor itself keeps the floor points (BRDF < V is dropped) and
+    // says so.
+    let out = specula(&["fit", s(&raw), "--min-brdf", "1e-4", "--json"]);
+    let v: Value = serde_json::from_str(&ok(&out)).unwrap();
+    assert_eq!(v["filters"]["dropped"]["min_brdf"], 0);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("5 points are exactly at --min-brdf"));
+    // --lambda labels the curve; no placeholder then.
+    let v: Value = serde_json::from_str(&ok(&specula(&[
+        "fit",
+        s(&raw),
+        "--lambda",
+        "633",
+        "--json",
+    ])))
+    .unwrap();
+    assert!(v["assumed_lambda_nm"].is_null());
+    assert_eq!(v["fits"][0]["id"]["lambda_nm"], 633.0);
+    // Aluminium from the Rakić table needs λ: bad input naming --lambda.
+    let err = fail(&specula(&["fit", s(&raw), "--fresnel", "al-rakic"]));
+    assert!(
+        err.contains("no wavelength") && err.contains("--lambda"),
+        "{err}"
+    );
+    // compare filters the same way and reports it.
+    let v: Value = serde_json::from_str(&ok(&specula(&[
+        "compare",
+        s(&raw),
+        "--theta-r-max",
+        "88",
+        "--min-brdf",
+        "2e-4",
+        "--json",
+    ])))
+    .unwrap();
+    assert_eq!(v["filters"]["dropped"]["theta_r_max"], 4);
+    assert_eq!(v["filters"]["dropped"]["min_brdf"], 5);
+    assert_eq!(v["comparison"]["curves"][0]["outcomes"][0]["n_used"], 170);
+}
+
+#[test]
+fn columns_and_theta_i_come_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    // Four columns: the reader cannot tell them apart and points to --columns.
+    let four = raw_file(dir.path(), "four.txt", true, true);
+    let err = fail(&specula(&["fit", s(&four)]));
+    assert!(err.contains("cannot tell which of the 4 columns"), "{err}");
+    assert!(err.contains("--columns theta_r=1,brdf=2"), "{err}");
+    let v: Value = serde_json::from_str(&ok(&specula(&[
+        "fit",
+        s(&four),
+        "--columns",
+        "theta_r=1,brdf=2",
+        "--theta-r-max",
+        "88",
+        "--min-brdf",
+        "2e-4",
+        "--lobes",
+        "beckmann",
+        "--json",
+    ])))
+    .unwrap();
+    assert_eq!(v["model"], "beckmann");
+    let m = param(&v["fits"][0], "m")["value"].as_f64().unwrap();
+    assert!((m - 0.15).abs() <= 1e-6, "m = {m}");
+    // A malformed mapping, and one that does not fit the file: bad input, one line each.
+    let err = fail(&specula(&["fit", s(&four), "--columns", "theta_r"]));
+    assert!(
+        err.contains("--columns") && err.contains("theta_r"),
+        "{err}"
+    );
+    let err = fail(&specula(&[
+        "fit",
+        s(&four),
+        "--columns",
+        "theta_r=1,brdf=7",
+    ]));
+    assert!(
+        err.contains("column 7") && err.contains("4 columns"),
+        "{err}"
+    );
+    // No θi anywhere in the file: --theta-i gives it (and selects it).
+    let bare = raw_file(dir.path(), "bare.txt", false, false);
+    let err = fail(&specula(&["fit", s(&bare)]));
+    assert!(err.contains("no θi") && err.contains("--theta-i"), "{err}");
+    let v: Value = serde_json::from_str(&ok(&specula(&[
+        "fit",
+        s(&bare),
+        "--theta-i",
+        "41.4",
+        "--wavelength",
+        "1550",
+        "--pol",
+        "s",
+        "--sample",
+        "A",
+        "--json",
+    ])))
+    .unwrap();
+    let id = &v["fits"][0]["id"];
+    assert_eq!(id["theta_i_deg"], 41.4);
+    assert_eq!(id["lambda_nm"], 1550.0);
+    assert_eq!(id["polarization"], "s");
+    assert_eq!(id["sample"], "A");
+    assert!(v["assumed_lambda_nm"].is_null());
+    // convert labels the rows the same way; --angle-unit reads radians.
+    let csv = dir.path().join("bare.csv");
+    ok(&specula(&[
+        "convert",
+        s(&bare),
+        s(&csv),
+        "--theta-i",
+        "41.4",
+        "--lambda",
+        "1550",
+        "--sample",
+        "A",
+    ]));
+    let ds = specula_data::read_path(&csv, None).unwrap().dataset;
+    assert_eq!(ds.len(), 179);
+    assert_eq!(ds.wavelengths_nm(), vec![1550.0]);
+    assert_eq!(ds.theta_i_values_deg(), vec![41.4]);
+    assert_eq!(ds.samples()[0].id, "A");
+    let rad = dir.path().join("rad.txt");
+    std::fs::write(&rad, "0.5\t0.1\n0.6\t0.2\n").unwrap();
+    let csv = dir.path().join("rad.csv");
+    ok(&specula(&[
+        "convert",
+        s(&rad),
+        s(&csv),
+        "--angle-unit",
+        "rad",
+        "--theta-i",
+        "30",
+        "--lambda",
+        "633",
+    ]));
+    let ds = specula_data::read_path(&csv, None).unwrap().dataset;
+    assert_eq!(
+        ds.theta_r_deg(),
+        &[0.5f64.to_degrees(), 0.6f64.to_degrees()]
+    );
+    assert_eq!(ds.theta_i_deg(), &[30.0, 30.0]);
+}
+
+#[test]
+fn bounds_and_fixed_parameters_reach_the_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = raw_file(dir.path(), "scan.txt", true, false);
+    let filt = ["--theta-r-max", "88", "--min-brdf", "2e-4"];
+    let run = |extra: &[&str]| -> Value {
+        let mut args = vec!["fit", s(&raw), "--json"];
+        args.extend_from_slice(&filt);
+        args.extend_from_slice(extra);
+        serde_json::from_str(&ok(&specula(&args))).unwrap()
+    };
+    // n held at 1.5 (the truth is 1.6): reported as 1.5, fixed, not counted free.
+    let v = run(&["--fix", "n=1.5"]);
+    let fit = &v["fits"][0];
+    let n = param(fit, "n");
+    assert_eq!(n["value"], 1.5);
+    assert_eq!(n["fixed"], true);
+    assert!(n["stderr"].is_null());
+    assert_eq!(fit["params"]["index"]["Real"], 1.5);
+    let free: Vec<&str> = fit["report"]["params"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["fixed"] == false)
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(free, ["rho_d", "rho_s", "m"]);
+    assert_eq!(fit["report"]["n_free"], 3);
+    // m bounded above by 0.1 (the truth is 0.15): the fit stays inside.
+    let v = run(&["--bound", "m=:0.1", "--bound", "n=1.2:"]);
+    let fit = &v["fits"][0];
+    let m = param(fit, "m");
+    assert!(m["value"].as_f64().unwrap() <= 0.1, "{m}");
+    assert_eq!(m["max"], 0.1);
+    assert!(fit["params"]["lobe"]["m"].as_f64().unwrap() <= 0.1);
+    assert_eq!(param(fit, "n")["min"], 1.2);
+    assert!(param(fit, "n")["value"].as_f64().unwrap() >= 1.2);
+    // Bad limits: bad input with one line saying what.
+    let err = fail(&specula(&["fit", s(&raw), "--fix", "q=1"]));
+    assert!(
+        err.contains("\"q\"") && err.contains("rho_d, rho_s, m, rho_s2, m2, n, k, rms_height_nm"),
+        "{err}"
+    );
+    let err = fail(&specula(&["fit", s(&raw), "--fix", "k=3"]));
+    assert!(err.contains("beckmann has no parameter k"), "{err}");
+    let err = fail(&specula(&["fit", s(&raw), "--bound", "m=abc:0.3"]));
+    assert!(err.contains("\"abc\""), "{err}");
+    let err = fail(&specula(&["fit", s(&raw), "--bound", "m0.3"]));
+    assert!(err.contains("\"m0.3\""), "{err}");
+    let err = fail(&specula(&["fit", s(&raw), "--bound", "m=0.3:0.1"]));
+    assert!(err.contains("empty"), "{err}");
+    let err = fail(&specula(&["fit", s(&raw), "--fix", "n=0.5"]));
+    assert!(err.contains("outside"), "{err}");
+    // With n + ik, k exists; in a comparison a name one of the models has is accepted.
+    ok(&specula(&[
+        "fit",
+        s(&raw),
+        "--fresnel",
+        "nk",
+        "--fix",
+        "k=3",
+        "--starts",
+        "1",
+    ]));
+    ok(&specula(&[
+        "compare",
+        s(&raw),
+        "--distributions",
+        "beckmann,mix",
+        "--fix",
+        "m2=0.5",
+    ]));
+}
+
+#[test]
+fn a_selection_miss_lists_the_values_in_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    // The demo file: samples and θi listed (today: "no curve matches the selection").
+    let data = small_demo(dir.path());
+    let err = fail(&specula(&["fit", s(&data), "--sample", "9#"]));
+    assert!(err.contains("1#, 2#, 3#, 4#"), "{err}");
+    let err = fail(&specula(&["fit", s(&data), "--theta-i", "20"]));
+    assert!(err.contains("10, 30"), "{err}");
+    let png = dir.path().join("x.png");
+    let err = fail(&specula(&[
+        "plot",
+        s(&data),
+        "--figure",
+        "1",
+        "--sample",
+        "5#",
+        "--out",
+        s(&png),
+    ]));
+    assert!(err.contains("1#, 2#, 3#, 4#"), "{err}");
+    // A raw file: θi 41.4 by its `# theta_i` line, λ by --lambda.
+    let raw = raw_file(dir.path(), "scan.txt", true, false);
+    let err = fail(&specula(&["fit", s(&raw), "--theta-i", "41"]));
+    assert!(err.contains("θi 41°") && err.contains("41.4"), "{err}");
+    let err = fail(&specula(&[
+        "compare",
+        s(&raw),
+        "--lambda",
+        "633",
+        "--wavelength",
+        "1500",
+    ]));
+    assert!(err.contains("λ 1500 nm") && err.contains("633"), "{err}");
+    let p = dir.path().join("p.txt");
+    let text = std::fs::read_to_string(&raw).unwrap();
+    std::fs::write(&p, format!("# polarization = p\n{text}")).unwrap();
+    let err = fail(&specula(&["fit", s(&p), "--pol", "s"]));
+    assert!(err.contains("no s curve") && err.contains(": p"), "{err}");
+}
+
+#[test]
+fn eval_takes_lambda_and_theta_i_from_the_fit_document() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = small_demo(dir.path());
+    // Aluminium from the Rakić table: the model depends on λ.
+    let fit_json = dir.path().join("fit.json");
+    let out = ok(&specula(&[
+        "fit",
+        s(&data),
+        "--sample",
+        "2#",
+        "--pol",
+        "s",
+        "--wavelength",
+        "1500",
+        "--theta-i",
+        "30",
+        "--fresnel",
+        "al-rakic",
+        "--json",
+    ]));
+    std::fs::write(&fit_json, &out).unwrap();
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let params: ModelParams = serde_json::from_value(v["fits"][0]["params"].clone()).unwrap();
+    let model = Model::new(params).unwrap();
+    let brdf = |e: &Value| -> Vec<f64> {
+        e["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["brdf_sr"].as_f64().unwrap())
+            .collect()
+    };
+    let e: Value = serde_json::from_str(&ok(&specula(&[
+        "eval",
+        "--model",
+        s(&fit_json),
+        "--theta-r",
+        "0,20,29,45",
+        "--pol",
+        "s",
+        "--json",
+    ])))
+    .unwrap();
+    assert_eq!(e["lambda_nm"], 1500.0);
+    assert_eq!(e["theta_i_deg"], 30.0);
+    let want: Vec<f64> = [0.0, 20.0, 29.0, 45.0]
+        .iter()
+        .map(|&tr| {
+            model
+                .eval_in_plane(30.0, tr, 1500.0, Polarization::S)
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(brdf(&e), want);
+    // --wavelength and --theta-i still override.
+    let e: Value = serde_json::from_str(&ok(&specula(&[
+        "eval",
+        "--model",
+        s(&fit_json),
+        "--theta-r",
+        "0,20",
+        "--wavelength",
+        "2200",
+        "--theta-i",
+        "10",
+        "--pol",
+        "s",
+        "--json",
+    ])))
+    .unwrap();
+    let want: Vec<f64> = [0.0, 20.0]
+        .iter()
+        .map(|&tr| {
+            model
+                .eval_in_plane(10.0, tr, 2200.0, Polarization::S)
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(brdf(&e), want);
+    assert_ne!(
+        want[1],
+        model
+            .eval_in_plane(10.0, 20.0, 1500.0, Polarization::S)
+            .unwrap()
+    );
+    // Bare parameters record no λ: bad input naming --wavelength.
+    let bare = dir.path().join("model.json");
+    std::fs::write(&bare, serde_json::to_string(&params).unwrap()).unwrap();
+    let err = fail(&specula(&[
+        "eval",
+        "--model",
+        s(&bare),
+        "--theta-i",
+        "30",
+        "--theta-r",
+        "10",
+    ]));
+    assert!(err.contains("--wavelength"), "{err}");
+    let err = fail(&specula(&[
+        "eval",
+        "--model",
+        s(&bare),
+        "--wavelength",
+        "1500",
+        "--theta-r",
+        "10",
+    ]));
+    assert!(err.contains("--theta-i"), "{err}");
+}
