@@ -2,16 +2,19 @@
 //!
 //! ```text
 //! specula demo    --out FILE [--wavelengths LIST] [--theta-i LIST] [--samples LIST] [--seed N] [--no-noise]
-//! specula fit     FILE [selection] [model] [--linear] [--unweighted] [--json]
-//! specula compare FILE [selection] [--distributions LIST] [--normalization N] [--fresnel F] [--json]
-//! specula plot    FILE --figure 1|2|3|4|5 [--sample S] [--wavelength NM] [--theta-i DEG] --out fig.png|fig.svg
-//! specula convert IN OUT
-//! specula eval    --model MODEL.json --theta-i DEG --theta-r DEG[,DEG…] --wavelength NM [--pol s|p|u] [--json]
+//! specula fit     FILE [reading] [selection] [filters] [--distribution|--lobes D] [model] [limits] [--joint] [--json] …
+//! specula compare FILE [reading] [selection] [filters] [--distributions LIST|all|pairs] [model] [limits] [--json] …
+//! specula plot    FILE [reading] --figure 1|2|3|4|5 [--wavelength NM] --out fig.png|fig.svg
+//! specula convert IN OUT [reading]
+//! specula eval    --model MODEL.json [--theta-i DEG] --theta-r DEG[,DEG…] [--wavelength NM] [--pol s|p|u] [--json]
 //! ```
 //!
-//! selection: `--sample S --pol s|p|u --wavelength NM --theta-i DEG` (each optional; the
-//! curves matching all given ones). model: `--distribution beckmann|paper-exp|scatmech-exp|ggx|mix
-//! --normalization paper|standard --fresnel n|nk|al-rakic`.
+//! reading: `--columns MAPPING --lambda NM --angle-unit deg|rad --sample S --pol s|p|u
+//! --theta-i DEG` (what a column file lacks; the last three also select). selection:
+//! those and `--wavelength NM` (each optional; the curves matching all given ones). filters:
+//! `--theta-r-max DEG --min-brdf V`. model: `--distribution beckmann|paper-exp|scatmech-exp|ggx|mix
+//! --normalization paper|standard --fresnel n|nk|al-rakic`. limits: `--bound NAME=LO:HI
+//! --fix NAME=VALUE` (repeatable). All in `docs/cli.md`.
 //!
 //! Exit status: 0 success; 2 bad input (one line on stderr, `file:line:col: what` where the
 //! input has a place); 1 internal failure. The `--json` outputs are documented in
