@@ -124,7 +124,7 @@
       shadowing: $('shadowing').value,
       scale: $('scale').value,
       weighted: $('weighted').checked,
-      starts: Math.max(1, Number($('starts').value) || 1),
+      starts: Math.max(0, Math.floor(Number($('starts').value)) || 0),
       limits: limits(),
     });
   }

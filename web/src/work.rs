@@ -6,11 +6,10 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 use specula_analysis::{
     BatchControl, CurveComparison, CurveData, CurveFit, FitConfig, FresnelSpec, ModelSpec,
-    ParamLimits, ResidualScale, comparison_from_fits, estimate_start, fit_curves_models,
+    ParamLimits, ResidualScale, Search, comparison_from_fits, estimate_start, fit_curves_models,
 };
 use specula_brdf::{Model, ModelParams, Normalization, Polarization};
 use specula_data::{AngleUnit, ColumnMapping, Format, ReadOptions};
-use specula_fit::MultiStart;
 use wasm_bindgen::prelude::*;
 
 use crate::js_error;
@@ -195,7 +194,8 @@ pub struct FitRequest {
     pub scale: String,
     /// Weight by σ where the data have it.
     pub weighted: bool,
-    /// Starts (1 = the data-estimated start only).
+    /// Levenberg–Marquardt starts of the global search; 0 (the default): the library's
+    /// default search, which stops once two starts agree.
     pub starts: usize,
     /// Bounds replacing the defaults and parameters held fixed, by name
     /// (`{"m": {"max": 0.3}, "n": {"fixed": 1.5}}`).
@@ -211,7 +211,7 @@ impl Default for FitRequest {
             shadowing: "v-cavity".into(),
             scale: "log".into(),
             weighted: true,
-            starts: 1,
+            starts: 0,
             limits: ParamLimits::default(),
         }
     }
@@ -247,7 +247,10 @@ impl FitRequest {
                         ..s.with_normalization(normalization).with_fresnel(fresnel)
                     })
                     .ok_or_else(|| {
-                        format!("unknown model {m:?} (beckmann, paper-exp, scatmech-exp, ggx, mix)")
+                        format!(
+                            "unknown model {m:?} (beckmann, paper-exp, scatmech-exp, ggx, mix, \
+                             or a pair a+b such as beckmann+ggx)"
+                        )
                     })
             })
             .collect::<Result<Vec<_>, _>>()?;
@@ -264,8 +267,8 @@ impl FitRequest {
             limits: self.limits,
             ..FitConfig::default()
         };
-        if self.starts > 1 {
-            cfg.options.multistart = Some(MultiStart::new(self.starts, 0x5EED));
+        if self.starts > 0 {
+            cfg.search = Search::with_starts(self.starts);
         }
         Ok((specs, cfg))
     }
@@ -474,7 +477,7 @@ mod tests {
         }
         assert_eq!(cfg.scale, ResidualScale::Linear);
         assert!(!cfg.use_sigma);
-        assert_eq!(cfg.options.multistart.map(|m| m.n_starts), Some(4));
+        assert_eq!(cfg.search, specula_analysis::Search::with_starts(4));
         let r: FitRequest =
             serde_json::from_str(r#"{"limits":{"m":{"max":0.3},"n":{"fixed":1.5}}}"#).unwrap();
         let (_, cfg) = r.resolve().unwrap();

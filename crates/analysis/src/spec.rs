@@ -333,12 +333,41 @@ impl ModelSpec {
     /// The paper's model with the distribution or mixture `name` — `beckmann`, `paper-exp`,
     /// `scatmech-exp`, `ggx` ([`distribution_from_short_name`]) or `mix`
     /// ([`ModelSpec::paper_mix`]) — as the CLI's `--distribution` and the explorer name them.
+    ///
+    /// A two-lobe mixture of any two distributions is written `a+b` (`beckmann+ggx`,
+    /// `ggx+ggx`): lobe 1 of distribution a, lobe 2 of distribution b; `mix` is
+    /// `beckmann+paper-exp`.
     pub fn named(name: &str) -> Option<ModelSpec> {
         if name == "mix" {
-            Some(ModelSpec::paper_mix())
-        } else {
-            distribution_from_short_name(name).map(ModelSpec::paper)
+            return Some(ModelSpec::paper_mix());
         }
+        if let Some((a, b)) = name.split_once('+') {
+            let (a, b) = (
+                distribution_from_short_name(a.trim())?,
+                distribution_from_short_name(b.trim())?,
+            );
+            return Some(ModelSpec {
+                family: Family::Mix(a, b),
+                ..ModelSpec::paper(a)
+            });
+        }
+        distribution_from_short_name(name).map(ModelSpec::paper)
+    }
+
+    /// Every single lobe and every pair `a+b` (a ≤ b in the order of [`Distribution::ALL`],
+    /// both lobes of one distribution included): the models `compare` can rank. 4 + 10.
+    pub fn singles_and_pairs() -> Vec<ModelSpec> {
+        let all = Distribution::ALL;
+        let mut out: Vec<ModelSpec> = all.iter().map(|&d| ModelSpec::paper(d)).collect();
+        for (i, &a) in all.iter().enumerate() {
+            for &b in &all[i..] {
+                out.push(ModelSpec {
+                    family: Family::Mix(a, b),
+                    ..ModelSpec::paper(a)
+                });
+            }
+        }
+        out
     }
 }
 
@@ -358,6 +387,17 @@ mod tests {
             Some(ModelSpec::paper(Distribution::Ggx))
         );
         assert_eq!(ModelSpec::named("nope"), None);
+        // Any pair of the four distributions.
+        assert_eq!(
+            ModelSpec::named("beckmann+ggx").map(|s| s.family),
+            Some(Family::Mix(Distribution::Beckmann, Distribution::Ggx))
+        );
+        assert_eq!(
+            ModelSpec::named("ggx+paper-exp").map(|s| s.family_name()),
+            Some("mix(ggx+paper-exp)".to_string())
+        );
+        assert_eq!(ModelSpec::named("beckmann+nope"), None);
+        assert_eq!(ModelSpec::singles_and_pairs().len(), 14);
     }
 
     #[test]

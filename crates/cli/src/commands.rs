@@ -6,12 +6,12 @@ use std::path::Path;
 use serde::Serialize;
 use serde_json::{Value, json};
 use specula_analysis::{
-    BatchControl, CurveData, FitConfig, FresnelSpec, ModelSpec, ResidualScale,
-    comparison_from_fits, fit_curves, fit_curves_models, fit_joint_groups, pair_sp,
+    BatchControl, CurveData, FitConfig, FitWarning, FresnelSpec, ModelSpec, ResidualScale, Search,
+    SearchSummary, StartOrigin, comparison_from_fits, fit_curves, fit_curves_models,
+    fit_joint_groups, pair_sp,
 };
 use specula_brdf::{Distribution, Model, ModelParams, Normalization};
 use specula_data::Dataset;
-use specula_fit::MultiStart;
 
 use crate::input::{
     Filtered, NeedLambda, apply_filters, assumed_lambda_note, load_with, param_limits, select,
@@ -74,13 +74,44 @@ pub fn config(opts: &FitOpts, specs: &[ModelSpec]) -> Result<(FitConfig, Vec<Str
         limits,
         ..FitConfig::default()
     };
-    if opts.starts == 0 {
-        return Err(CliError::Input("--starts must be at least 1".into()));
-    }
-    if opts.starts > 1 {
-        cfg.options.multistart = Some(MultiStart::new(opts.starts, 0x5EED));
+    match opts.starts {
+        Some(0) => return Err(CliError::Input("--starts must be at least 1".into())),
+        Some(n) => cfg.search = Search::with_starts(n),
+        None if opts.single_start => cfg.search = Search::single(),
+        None => {}
     }
     Ok((cfg, notes))
+}
+
+/// The lines after a fit's report: how the search went, then every warning.
+fn search_and_warnings(search: &SearchSummary, warnings: &[FitWarning]) -> String {
+    let mut s = String::new();
+    if let Some(best) = search.starts.get(search.best) {
+        s.push_str(&format!(
+            "search: {} start{} ({} at the best SSE within {:e}), {} candidates screened; best from {}\n",
+            search.starts.len(),
+            if search.starts.len() == 1 { "" } else { "s" },
+            search.n_at_best,
+            search.sse_rtol,
+            search.screened,
+            origin_text(&best.origin),
+        ));
+    }
+    for w in warnings {
+        s.push_str(&format!("warning: {w}\n"));
+    }
+    s
+}
+
+fn origin_text(o: &StartOrigin) -> String {
+    match o {
+        StartOrigin::Estimate => "the estimate from the data".into(),
+        StartOrigin::Given => "the given start".into(),
+        StartOrigin::Nested(n) => format!("the {n} optimum"),
+        StartOrigin::NestedExact(n) => format!("the {n} optimum, held on it"),
+        StartOrigin::Screen => "the screen".into(),
+        StartOrigin::Fill => "the fill".into(),
+    }
 }
 
 /// A progress bar on stderr for batches of more than a few fits (hidden when stderr is not
@@ -285,6 +316,7 @@ pub fn fit(a: &FitArgs) -> Result<(), CliError> {
                     .map_or(String::new(), |t| format!("; filtered: {t}"))
             );
             let _ = writeln!(o, "{}", f.report);
+            let _ = write!(o, "{}", search_and_warnings(&f.search, &f.warnings));
         }
         for (i, id, e) in &failures {
             let _ = writeln!(
@@ -357,6 +389,7 @@ fn fit_joint_cmd(
         for f in &fits {
             let _ = writeln!(o, "== joint s+p {} — {}", f.ids[0], f.model_name);
             let _ = writeln!(o, "{}", f.report);
+            let _ = write!(o, "{}", search_and_warnings(&f.search, &f.warnings));
         }
         for (id, e) in &failures {
             let _ = writeln!(o, "== joint s+p {id}: FAILED: {e}");

@@ -215,9 +215,14 @@ struct FitOpts {
     /// Ignore σ (unweighted fit).
     #[arg(long)]
     unweighted: bool,
-    /// Multi-start: number of starts (1 = the estimated start only).
-    #[arg(long, default_value_t = 1)]
-    starts: usize,
+    /// Levenberg–Marquardt starts of the global search (default 4, stopping early once
+    /// two agree; a given N runs all N). 1: the estimate from the data and the nested
+    /// models' optima only.
+    #[arg(long)]
+    starts: Option<usize>,
+    /// One Levenberg–Marquardt run from the estimate only: no screen, no nested models.
+    #[arg(long, conflicts_with = "starts")]
+    single_start: bool,
     /// Bounds of a parameter, `NAME=LO:HI` (either side may be empty: `m=:0.3`, `n=1.2:`);
     /// repeatable. Names: rho_d, rho_s, m, rho_s2, m2, n, k, rms_height_nm.
     #[arg(long, value_name = "NAME=LO:HI")]
