@@ -31,7 +31,18 @@ fn lobe_share(fit: &CurveFit, which: usize) -> f64 {
     let (full, lobe) = (Model::new(p).unwrap(), Model::new(q).unwrap());
     let id = &fit.id;
     let mut share: f64 = 0.0;
-    for &t in &[-60.0, -30.0, 0.0, 10.0, 20.0, 30.0, 45.0, 60.0, 75.0, id.theta_i_deg] {
+    for &t in &[
+        -60.0,
+        -30.0,
+        0.0,
+        10.0,
+        20.0,
+        30.0,
+        45.0,
+        60.0,
+        75.0,
+        id.theta_i_deg,
+    ] {
         if let (Ok(a), Ok(b)) = (
             lobe.eval_in_plane(id.theta_i_deg, t, id.lambda_nm, id.polarization),
             full.eval_in_plane(id.theta_i_deg, t, id.lambda_nm, id.polarization),
@@ -91,7 +102,9 @@ fn main() {
         };
         let (d, default_s) = time(&cfg);
         let (s, single_s) = time(&single);
-        let best = fit_curve(&c.curve, &c.spec, &reference).ok().map(|f| f.sse());
+        let best = fit_curve(&c.curve, &c.spec, &reference)
+            .ok()
+            .map(|f| f.sse());
         let (nk, n) = if c.truth.lobe2.is_none() {
             (
                 fit_curve(&c.curve, &c.spec.with_fresnel(FresnelSpec::ComplexNk), &cfg)
@@ -105,12 +118,19 @@ fn main() {
         let collapsed_unreported = d.as_ref().is_ok_and(|f| {
             let lobes = if f.params.lobe2.is_some() { 2 } else { 1 };
             (0..lobes).any(|w| lobe_share(f, w) < 1e-3)
-                && !f.warnings.iter().any(|w| w.kind == WarningKind::LobeCollapsed)
+                && !f
+                    .warnings
+                    .iter()
+                    .any(|w| w.kind == WarningKind::LobeCollapsed)
         });
         Row {
             name: c.name.clone(),
             class: c.name.split(" θi").next().unwrap_or("").to_string()
-                + if c.name.contains("sub-sample") { " sub-sample" } else { "" },
+                + if c.name.contains("sub-sample") {
+                    " sub-sample"
+                } else {
+                    ""
+                },
             default_sse: d.as_ref().ok().map(|f| f.sse()),
             single_sse: s.ok().map(|f| f.sse()),
             best_sse: best,
@@ -131,16 +151,29 @@ fn main() {
         "fit-trust corpus: {} curves, {:.1} s (load {})",
         rows.len(),
         t0.elapsed().as_secs_f64(),
-        std::fs::read_to_string("/proc/loadavg").unwrap_or_default().split(' ').next().unwrap_or("?")
+        std::fs::read_to_string("/proc/loadavg")
+            .unwrap_or_default()
+            .split(' ')
+            .next()
+            .unwrap_or("?")
     );
-    println!("{:<34} {:>6} {:>14} {:>14} {:>10} {:>10}", "class", "curves", "default ≤0.5%", "single ≤0.5%", "default ms", "single ms");
+    println!(
+        "{:<34} {:>6} {:>14} {:>14} {:>10} {:>10}",
+        "class", "curves", "default ≤0.5%", "single ≤0.5%", "default ms", "single ms"
+    );
     let mut classes: Vec<String> = rows.iter().map(|r| r.class.clone()).collect();
     classes.sort();
     classes.dedup();
     for class in &classes {
         let rs: Vec<&Row> = rows.iter().filter(|r| &r.class == class).collect();
-        let nd = rs.iter().filter(|r| within(r.default_sse, r.best_sse)).count();
-        let ns = rs.iter().filter(|r| within(r.single_sse, r.best_sse)).count();
+        let nd = rs
+            .iter()
+            .filter(|r| within(r.default_sse, r.best_sse))
+            .count();
+        let ns = rs
+            .iter()
+            .filter(|r| within(r.single_sse, r.best_sse))
+            .count();
         let med = |f: &dyn Fn(&Row) -> f64| {
             let mut v: Vec<f64> = rs.iter().map(|r| f(r)).collect();
             v.sort_by(f64::total_cmp);
@@ -165,8 +198,14 @@ fn main() {
         }
     }
     let n = rows.len();
-    let nd = rows.iter().filter(|r| within(r.default_sse, r.best_sse)).count();
-    let ns = rows.iter().filter(|r| within(r.single_sse, r.best_sse)).count();
+    let nd = rows
+        .iter()
+        .filter(|r| within(r.default_sse, r.best_sse))
+        .count();
+    let ns = rows
+        .iter()
+        .filter(|r| within(r.single_sse, r.best_sse))
+        .count();
     let worst = rows
         .iter()
         .filter_map(|r| Some(r.default_sse? / r.best_sse?))
@@ -180,7 +219,10 @@ fn main() {
         })
         .count();
     let unreported = rows.iter().filter(|r| r.collapsed_unreported).count();
-    let hundred: Vec<&Row> = rows.iter().filter(|r| (150..=200).contains(&r.n_points)).collect();
+    let hundred: Vec<&Row> = rows
+        .iter()
+        .filter(|r| (150..=200).contains(&r.n_points))
+        .collect();
     let med = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v.get(v.len() / 2).copied().unwrap_or(f64::NAN) * 1e3
@@ -191,11 +233,22 @@ fn main() {
         100.0 * ns as f64 / n as f64,
         worst
     );
-    println!("n + ik worse than real n: {nk_worse}/{}; collapsed lobes without a warning: {unreported}", nk_rows.len());
+    println!(
+        "n + ik worse than real n: {nk_worse}/{}; collapsed lobes without a warning: {unreported}",
+        nk_rows.len()
+    );
     println!(
         "single-lobe default fit, median: {:.3} ms (single start {:.3} ms) over {} curves of 150-200 points",
-        med(&mut hundred.iter().filter(|r| !r.class.contains('+')).map(|r| r.default_s).collect()),
-        med(&mut hundred.iter().filter(|r| !r.class.contains('+')).map(|r| r.single_s).collect()),
+        med(&mut hundred
+            .iter()
+            .filter(|r| !r.class.contains('+'))
+            .map(|r| r.default_s)
+            .collect()),
+        med(&mut hundred
+            .iter()
+            .filter(|r| !r.class.contains('+'))
+            .map(|r| r.single_s)
+            .collect()),
         hundred.iter().filter(|r| !r.class.contains('+')).count()
     );
 }

@@ -203,3 +203,88 @@ impl std::fmt::Display for Exclusions {
         f.write_str(&parts.join(", "))
     }
 }
+
+/// Points to leave out of a curve before it is fitted: grazing angles (|θr| ≥
+/// `theta_r_max_deg`) and values below an instrument floor (BRDF < `min_brdf_sr`; a point
+/// exactly at the value is kept). The CLI's `--theta-r-max` / `--min-brdf` and the
+/// explorer's filter fields.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PointFilter {
+    /// Drop points with |θr| ≥ this, degrees.
+    pub theta_r_max_deg: Option<f64>,
+    /// Drop points with BRDF < this, sr⁻¹.
+    pub min_brdf_sr: Option<f64>,
+}
+
+/// What a [`PointFilter`] did to one curve.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FilterCounts {
+    /// Dropped by `theta_r_max_deg`.
+    pub theta_r_max: usize,
+    /// Dropped by `min_brdf_sr` (a point both would drop counts here only if the angle kept it).
+    pub min_brdf: usize,
+    /// Kept although exactly at `min_brdf_sr`.
+    pub at_min_brdf: usize,
+    /// Points kept.
+    pub kept: usize,
+}
+
+impl PointFilter {
+    /// Whether any filter is set.
+    pub fn is_active(&self) -> bool {
+        self.theta_r_max_deg.is_some() || self.min_brdf_sr.is_some()
+    }
+
+    /// Checks the values: an angle in (0°, 90°], a finite BRDF.
+    ///
+    /// # Errors
+    /// A message naming the bad value.
+    pub fn validate(&self) -> Result<(), String> {
+        if let Some(t) = self.theta_r_max_deg {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(format!("theta_r_max: {t} is not an angle > 0°"));
+            }
+        }
+        if let Some(v) = self.min_brdf_sr {
+            if !v.is_finite() {
+                return Err(format!("min_brdf: {v} is not a finite number"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Drops the filtered points of `c` (θr first, then the floor) and counts them.
+    pub fn apply(&self, c: &mut CurveData) -> FilterCounts {
+        let mut n = FilterCounts::default();
+        let keep: Vec<bool> = (0..c.len())
+            .map(|i| {
+                if self
+                    .theta_r_max_deg
+                    .is_some_and(|t| c.theta_r_deg[i].abs() >= t)
+                {
+                    n.theta_r_max += 1;
+                    false
+                } else if self.min_brdf_sr.is_some_and(|v| c.brdf[i] < v) {
+                    n.min_brdf += 1;
+                    false
+                } else {
+                    if self.min_brdf_sr == Some(c.brdf[i]) {
+                        n.at_min_brdf += 1;
+                    }
+                    true
+                }
+            })
+            .collect();
+        if n.theta_r_max + n.min_brdf > 0 {
+            let mut k = keep.iter();
+            c.theta_r_deg.retain(|_| *k.next().unwrap_or(&true));
+            let mut k = keep.iter();
+            c.brdf.retain(|_| *k.next().unwrap_or(&true));
+            let mut k = keep.iter();
+            c.sigma.retain(|_| *k.next().unwrap_or(&true));
+        }
+        n.kept = c.len();
+        n
+    }
+}

@@ -129,7 +129,11 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
     for q in &r.params {
         if q.fixed && q.at_bound {
             let side = match (q.min, q.max) {
-                (Some(lo), _) if (q.value - lo).abs() <= (q.value - q.max.unwrap_or(f64::INFINITY)).abs() => "lower",
+                (Some(lo), _)
+                    if (q.value - lo).abs() <= (q.value - q.max.unwrap_or(f64::INFINITY)).abs() =>
+                {
+                    "lower"
+                }
                 _ => "upper",
             };
             out.push(FitWarning {

@@ -952,18 +952,17 @@ pub(crate) fn polish(
         })
     };
     loop {
-        let (r_u, singular) =
-            match specula_fit::fit(&objective, &params, weights, &opts) {
-                Ok(r) => (r, None),
-                Err(FitError::SingularJacobian {
-                    rank,
-                    involved,
-                    report_so_far,
-                    ..
-                }) => (*report_so_far, Some((rank, involved))),
-                Err(FitError::IterationLimit { report_so_far }) => (*report_so_far, None),
-                Err(e) => return Err(AnalysisError::Fit(fit_error_to_p(e, &objective))),
-            };
+        let (r_u, singular) = match specula_fit::fit(&objective, &params, weights, &opts) {
+            Ok(r) => (r, None),
+            Err(FitError::SingularJacobian {
+                rank,
+                involved,
+                report_so_far,
+                ..
+            }) => (*report_so_far, Some((rank, involved))),
+            Err(FitError::IterationLimit { report_so_far }) => (*report_so_far, None),
+            Err(e) => return Err(AnalysisError::Fit(fit_error_to_p(e, &objective))),
+        };
         iterations += r_u.n_iterations;
         evals += r_u.n_evals;
         fd_evals += r_u.n_fd_evals;
@@ -988,7 +987,11 @@ pub(crate) fn polish(
                 return finish(report, singular, und, iterations, evals, fd_evals);
             }
         }
-        let involved = |name: &str| singular.as_ref().is_some_and(|(_, v)| v.iter().any(|n| n == name));
+        let involved = |name: &str| {
+            singular
+                .as_ref()
+                .is_some_and(|(_, v)| v.iter().any(|n| n == name))
+        };
         let mut pinned = 0;
         if r_p.termination.is_converged() {
             for j in 0..params.len() {
@@ -1018,7 +1021,11 @@ pub(crate) fn polish(
                 for j in 0..params.len() {
                     let name = params[j].name.clone();
                     let Some(rj) = rho_of_m(&name) else { continue };
-                    if !params[j].fixed && involved(&name) && params[rj].fixed && r_p.params[rj].value == 0.0 {
+                    if !params[j].fixed
+                        && involved(&name)
+                        && params[rj].fixed
+                        && r_p.params[rj].value == 0.0
+                    {
                         params[j].value = objective.pin(j, r_p.params[j].value);
                         params[j].fixed = true;
                         undetermined.push(name);
@@ -1121,7 +1128,13 @@ pub fn fit_curve(
     let prepared = prepare(curve, &template, cfg)?;
     check_points(std::slice::from_ref(&prepared), &template, cfg)?;
     let start = estimate_for(spec, std::slice::from_ref(&prepared));
-    finish_curve(curve, spec, start.map(|s| (StartOrigin::Estimate, s)), prepared, cfg)
+    finish_curve(
+        curve,
+        spec,
+        start.map(|s| (StartOrigin::Estimate, s)),
+        prepared,
+        cfg,
+    )
 }
 
 /// [`fit_curve`] from given starting values (`start` also fixes the family: its
@@ -1138,7 +1151,13 @@ pub fn fit_curve_from(
     let spec = spec_of(start);
     let prepared = prepare(curve, start, cfg)?;
     check_points(std::slice::from_ref(&prepared), start, cfg)?;
-    finish_curve(curve, &spec, Ok((StartOrigin::Given, *start)), prepared, cfg)
+    finish_curve(
+        curve,
+        &spec,
+        Ok((StartOrigin::Given, *start)),
+        prepared,
+        cfg,
+    )
 }
 
 /// `TooFewPoints` unless the used points outnumber the free parameters.
@@ -1291,7 +1310,13 @@ pub fn fit_joint(
         .collect::<Result<_, _>>()?;
     check_points(&prepared, &template, cfg)?;
     let start = estimate_for(spec, &prepared);
-    finish_joint(curves, spec, start.map(|s| (StartOrigin::Estimate, s)), prepared, cfg)
+    finish_joint(
+        curves,
+        spec,
+        start.map(|s| (StartOrigin::Estimate, s)),
+        prepared,
+        cfg,
+    )
 }
 
 /// [`fit_joint`] from given starting values (which also fix the family).
@@ -1313,7 +1338,13 @@ pub fn fit_joint_from(
         .map(|c| prepare(c, start, cfg))
         .collect::<Result<_, _>>()?;
     check_points(&prepared, start, cfg)?;
-    finish_joint(curves, &spec_of(start), Ok((StartOrigin::Given, *start)), prepared, cfg)
+    finish_joint(
+        curves,
+        &spec_of(start),
+        Ok((StartOrigin::Given, *start)),
+        prepared,
+        cfg,
+    )
 }
 
 fn finish_joint(

@@ -95,7 +95,7 @@ pub use compare::{
     Comparison, CurveComparison, GroupSummary, ModelOutcome, ModelTotals, compare,
     comparison_from_fits,
 };
-pub use curve::{CurveData, CurveId, Exclusions, curves};
+pub use curve::{CurveData, CurveId, Exclusions, FilterCounts, PointFilter, curves};
 pub use diagnose::{
     COLLAPSED_SHARE, CORRELATION_LIMIT, F0_NEAR_ONE, FitWarning, N_NEAR_ONE, POOR_FIT_CHI2,
     WarningKind, f0_of,
@@ -105,11 +105,11 @@ pub use fitting::{
     CurveFit, Differences, FitConfig, JointFit, LOG_FLOOR, ResidualScale, fit_curve,
     fit_curve_from, fit_joint, fit_joint_from, spec_of,
 };
+pub use search::{AT_BEST_RTOL, Search, SearchStart, SearchSummary, StartOrigin};
 pub use spec::{
     Family, FresnelSpec, K_MAX, Limit, M_BOUNDS, ModelSpec, N_BOUNDS, ParamLimits, apply_params,
     default_bounds, distribution_from_short_name, distribution_short_name,
 };
-pub use search::{AT_BEST_RTOL, Search, SearchStart, SearchSummary, StartOrigin};
 pub use spectra::{
     ParameterSeries, ParameterSpectrum, joint_parameter_spectra, pair_sp, parameter_spectra,
 };

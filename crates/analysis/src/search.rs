@@ -209,7 +209,10 @@ pub(crate) fn search(
                 } else {
                     StartOrigin::Nested(name.clone())
                 };
-                let pins = pins.iter().filter_map(|(n, v)| idx(n).map(|j| (j, *v))).collect();
+                let pins = pins
+                    .iter()
+                    .filter_map(|(n, v)| idx(n).map(|j| (j, *v)))
+                    .collect();
                 plan.push((origin, start, pins));
             }
         }
@@ -272,7 +275,10 @@ pub(crate) fn search(
         if cfg.search.agree > 0 {
             if let Some((_, b)) = &best {
                 let b = b.report.sse;
-                let agreeing = own_sse.iter().filter(|&&s| s - b <= AGREE_RTOL * b.abs()).count();
+                let agreeing = own_sse
+                    .iter()
+                    .filter(|&&s| s - b <= AGREE_RTOL * b.abs())
+                    .count();
                 if agreeing >= cfg.search.agree {
                     break;
                 }
@@ -314,7 +320,9 @@ pub(crate) fn search(
         });
         match outcome {
             Ok(l) => {
-                let better = best.as_ref().is_none_or(|(_, b)| l.report.sse < b.report.sse);
+                let better = best
+                    .as_ref()
+                    .is_none_or(|(_, b)| l.report.sse < b.report.sse);
                 if better && l.report.sse.is_finite() {
                     best = Some((starts.len() - 1, l));
                 }
@@ -330,7 +338,10 @@ pub(crate) fn search(
     let best_sse = local.report.sse;
     let n_at_best = starts
         .iter()
-        .filter(|s| s.sse.is_some_and(|v| v - best_sse <= AT_BEST_RTOL * best_sse.abs()))
+        .filter(|s| {
+            s.sse
+                .is_some_and(|v| v - best_sse <= AT_BEST_RTOL * best_sse.abs())
+        })
         .count();
     local.report.n_iterations = iterations;
     local.report.n_evals = evals;
@@ -657,7 +668,13 @@ impl Grid {
                     continue;
                 }
                 for (j2, &m2) in self.m2.iter().enumerate() {
-                    if !ok2[j2] || (template.lobe.distribution == template.lobe2.map_or(template.lobe.distribution, |l| l.distribution) && m2 <= m1) {
+                    if !ok2[j2]
+                        || (template.lobe.distribution
+                            == template
+                                .lobe2
+                                .map_or(template.lobe.distribution, |l| l.distribution)
+                            && m2 <= m1)
+                    {
                         continue;
                     }
                     total += 1;
@@ -784,7 +801,10 @@ impl Linear {
                 c * c
             })
             .collect();
-        let t = segments.iter().flat_map(|s| s.target.iter().copied()).collect();
+        let t = segments
+            .iter()
+            .flat_map(|s| s.target.iter().copied())
+            .collect();
         Self {
             y,
             t,
@@ -805,14 +825,20 @@ impl Linear {
     fn solve(&self, g1: &[f64], g2: Option<&[f64]>, _cfg: &FitConfig) -> Option<(f64, [f64; 3])> {
         let inv_pi = core::f64::consts::FRAC_1_PI;
         let n = self.y.len();
-        let fixed = [self.rho_d.fixed, self.rho_s.fixed, g2.and(self.rho_s2.fixed)];
+        let fixed = [
+            self.rho_d.fixed,
+            self.rho_s.fixed,
+            g2.and(self.rho_s2.fixed),
+        ];
         let present = [true, true, g2.is_some()];
         let col = |j: usize, i: usize| match j {
             0 => inv_pi,
             1 => g1[i],
             _ => g2.map_or(0.0, |g| g[i]),
         };
-        let free: Vec<usize> = (0..3).filter(|&j| present[j] && fixed[j].is_none()).collect();
+        let free: Vec<usize> = (0..3)
+            .filter(|&j| present[j] && fixed[j].is_none())
+            .collect();
         let mut gram = [[0.0; 3]; 3];
         let mut h = [0.0; 3];
         let mut bb = 0.0;
@@ -961,6 +987,13 @@ mod tests {
         let g = [[2.0, 1.0, 0.0], [1.0, 3.0, 0.0], [0.0, 0.0, 1.0]];
         let x = solve_small(&g, &[3.0, 5.0, 0.0], &[0, 1]).unwrap();
         assert!((x[0] - 0.8).abs() < 1e-15 && (x[1] - 1.4).abs() < 1e-15);
-        assert!(solve_small(&[[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0; 3]], &[1.0, 1.0, 0.0], &[0, 1]).is_none());
+        assert!(
+            solve_small(
+                &[[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0; 3]],
+                &[1.0, 1.0, 0.0],
+                &[0, 1]
+            )
+            .is_none()
+        );
     }
 }

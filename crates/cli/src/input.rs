@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use serde_json::{Value, json};
-use specula_analysis::{CurveData, Limit, ModelSpec, ParamLimits, curves};
+use specula_analysis::{CurveData, Limit, ModelSpec, ParamLimits, PointFilter, curves};
 use specula_data::{
     AngleUnit, ColumnMapping, DataError, Dataset, Format, ReadOptions, Selection, value_key,
 };
@@ -322,53 +322,22 @@ impl Filtered {
 /// Drops the points of `--theta-r-max` (|θr| ≥ DEG) and then of `--min-brdf` (BRDF < V)
 /// from every curve; a point both would drop is counted by the first.
 pub fn apply_filters(cs: &mut [CurveData], f: &FilterArgs) -> Result<Filtered, CliError> {
-    if let Some(t) = f.theta_r_max {
-        if !(t.is_finite() && t > 0.0) {
-            return Err(CliError::Input(format!(
-                "--theta-r-max: {t} is not an angle > 0°"
-            )));
-        }
-    }
-    if let Some(v) = f.min_brdf {
-        if !v.is_finite() {
-            return Err(CliError::Input(format!(
-                "--min-brdf: {v} is not a finite number"
-            )));
-        }
-    }
+    let filter = PointFilter {
+        theta_r_max_deg: f.theta_r_max,
+        min_brdf_sr: f.min_brdf,
+    };
+    filter
+        .validate()
+        .map_err(|e| CliError::Input(format!("--{}", e.replacen('_', "-", 2))))?;
     let mut out = Filtered {
         theta_r_max_deg: f.theta_r_max,
         min_brdf_sr: f.min_brdf,
         ..Filtered::default()
     };
     for c in cs.iter_mut() {
-        let (mut a, mut b) = (0, 0);
-        let n = c.len();
-        let mut keep = Vec::with_capacity(n);
-        for i in 0..n {
-            let k = if f.theta_r_max.is_some_and(|t| c.theta_r_deg[i].abs() >= t) {
-                a += 1;
-                false
-            } else if f.min_brdf.is_some_and(|v| c.brdf[i] < v) {
-                b += 1;
-                false
-            } else {
-                if f.min_brdf == Some(c.brdf[i]) {
-                    out.at_min_brdf += 1;
-                }
-                true
-            };
-            keep.push(k);
-        }
-        if a + b > 0 {
-            let mut it = keep.iter();
-            c.theta_r_deg.retain(|_| *it.next().unwrap_or(&true));
-            let mut it = keep.iter();
-            c.brdf.retain(|_| *it.next().unwrap_or(&true));
-            let mut it = keep.iter();
-            c.sigma.retain(|_| *it.next().unwrap_or(&true));
-        }
-        out.per_curve.push((a, b, c.len()));
+        let n = filter.apply(c);
+        out.at_min_brdf += n.at_min_brdf;
+        out.per_curve.push((n.theta_r_max, n.min_brdf, n.kept));
     }
     if out.at_min_brdf > 0 {
         eprintln!(

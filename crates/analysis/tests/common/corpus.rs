@@ -98,7 +98,13 @@ fn single(d: Distribution, rho_d: f64, rho_s: f64, m: f64, n: f64) -> ModelParam
 pub fn corpus() -> Vec<CorpusCurve> {
     let mut out = Vec::new();
     let mut seed = 0x0C0_2B05_u64;
-    let mut push = |out: &mut Vec<CorpusCurve>, truth: ModelParams, ti: f64, step: f64, noise: f64, floor: Option<f64>, tag: String| {
+    let mut push = |out: &mut Vec<CorpusCurve>,
+                    truth: ModelParams,
+                    ti: f64,
+                    step: f64,
+                    noise: f64,
+                    floor: Option<f64>,
+                    tag: String| {
         seed += 1;
         let family = match truth.lobe2 {
             None => Family::Single(truth.lobe.distribution),
@@ -121,17 +127,53 @@ pub fn corpus() -> Vec<CorpusCurve> {
     // Single lobes: narrow / medium / broad, clean-ish and with a floor, four incidences.
     for d in DISTRIBUTIONS {
         for &ti in &[10.0, 30.0, 60.0, 78.0] {
-            for &(m, rho_d, rho_s, n) in &[(0.03, 0.02, 0.6, 1.6), (0.12, 0.08, 0.9, 2.5), (0.4, 0.2, 0.5, 1.3)] {
+            for &(m, rho_d, rho_s, n) in &[
+                (0.03, 0.02, 0.6, 1.6),
+                (0.12, 0.08, 0.9, 2.5),
+                (0.4, 0.2, 0.5, 1.3),
+            ] {
                 let truth = single(d, rho_d, rho_s, m, n);
-                push(&mut out, truth, ti, 1.0, 0.03, None, format!("m={m} step 1° 3% noise"));
-                push(&mut out, truth, ti, 1.0, 0.05, Some(1e-2 * rho_d), format!("m={m} step 1° 5% noise floor"));
+                push(
+                    &mut out,
+                    truth,
+                    ti,
+                    1.0,
+                    0.03,
+                    None,
+                    format!("m={m} step 1° 3% noise"),
+                );
+                push(
+                    &mut out,
+                    truth,
+                    ti,
+                    1.0,
+                    0.05,
+                    Some(1e-2 * rho_d),
+                    format!("m={m} step 1° 5% noise floor"),
+                );
             }
         }
         // Peaks narrower than the sampling.
         for &ti in &[11.25, 45.0] {
             let truth = single(d, 0.01, 0.8, 0.006, 1.5);
-            push(&mut out, truth, ti, 0.7, 0.02, None, "sub-sample peak step 0.7°".into());
-            push(&mut out, truth, ti, 2.0, 0.02, Some(1e-4), "sub-sample peak step 2° floor 1e-4".into());
+            push(
+                &mut out,
+                truth,
+                ti,
+                0.7,
+                0.02,
+                None,
+                "sub-sample peak step 0.7°".into(),
+            );
+            push(
+                &mut out,
+                truth,
+                ti,
+                2.0,
+                0.02,
+                Some(1e-4),
+                "sub-sample peak step 2° floor 1e-4".into(),
+            );
         }
     }
     // Every pair (a ≤ b): a narrow lobe over a broad one.
@@ -145,7 +187,15 @@ pub fn corpus() -> Vec<CorpusCurve> {
                         distribution: *b,
                         m: m2,
                     });
-                    push(&mut out, truth, ti, 1.0, 0.03, None, format!("m={m1}+{m2} 3% noise"));
+                    push(
+                        &mut out,
+                        truth,
+                        ti,
+                        1.0,
+                        0.03,
+                        None,
+                        format!("m={m1}+{m2} 3% noise"),
+                    );
                 }
             }
         }
