@@ -11,6 +11,9 @@ use crate::fitting::{FitConfig, Local, Prepared};
 /// A lobe whose largest share of the model over the curve's points is below this has
 /// collapsed: the data would be described as well without it.
 pub const COLLAPSED_SHARE: f64 = 1e-3;
+/// A lobe whose weight is below this many standard errors is not significant: the data do
+/// not show it (a two-sided test at about 95 %).
+pub const SIGNIFICANCE: f64 = 2.0;
 /// Correlations of magnitude above this mean only a combination of the two parameters is
 /// determined.
 pub const CORRELATION_LIMIT: f64 = 0.9999;
@@ -30,7 +33,8 @@ pub enum WarningKind {
     /// A parameter ended on its bound and is held there (fixed, no standard error, not
     /// counted free).
     AtBound,
-    /// A lobe contributes less than [`COLLAPSED_SHARE`] of the model at every point.
+    /// A lobe contributes less than [`COLLAPSED_SHARE`] of the model at every point, or its
+    /// weight is within [`SIGNIFICANCE`] standard errors of 0.
     LobeCollapsed,
     /// The Jacobian is singular: the named parameters are not separately determined.
     Undetermined,
@@ -174,7 +178,9 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
             .as_ref()
             .and_then(|t| lobe_share(p, *which, t, segments))
             .unwrap_or(0.0);
-        if *rho_s == 0.0 || share < COLLAPSED_SHARE {
+        // Not significant: its weight is within two standard errors of 0.
+        let insignificant = r.stderr(rho).is_some_and(|se| *rho_s < SIGNIFICANCE * se);
+        if *rho_s == 0.0 || share < COLLAPSED_SHARE || insignificant {
             collapsed.extend([*rho, *m]);
             let rest = if lobes.len() == 1 {
                 "the fit is a Lambertian (ρd/π) alone".to_string()
@@ -185,10 +191,12 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
                 WarningKind::LobeCollapsed,
                 &[rho, m],
                 format!(
-                    "lobe {} ({dist}) collapsed: {rho} = {} and it is at most {:.2}% of the model \
-                     at any point, so {m} is not determined; {rest}",
+                    "lobe {} ({dist}) collapsed: {rho} = {}{} and it is at most {:.2}% of the \
+                     model at any point, so {m} is not determined; {rest}",
                     which + 1,
                     fmt(*rho_s),
+                    r.stderr(rho)
+                        .map_or(String::new(), |se| format!(" ± {}", fmt(se))),
                     100.0 * share,
                 ),
             ));
