@@ -73,6 +73,7 @@ fn main() {
     let filter = std::env::var("CORPUS_FILTER").unwrap_or_default();
     let curves: Vec<corpus::CorpusCurve> = corpus::corpus()
         .into_iter()
+        .chain(corpus::demo_corpus())
         .filter(|c| c.name.contains(filter.as_str()))
         .collect();
     let cfg = FitConfig {
@@ -105,7 +106,7 @@ fn main() {
         let best = fit_curve(&c.curve, &c.spec, &reference)
             .ok()
             .map(|f| f.sse());
-        let (nk, n) = if c.truth.lobe2.is_none() {
+        let (nk, n) = if c.spec.distributions().1.is_none() {
             (
                 fit_curve(&c.curve, &c.spec.with_fresnel(FresnelSpec::ComplexNk), &cfg)
                     .ok()

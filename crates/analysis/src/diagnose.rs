@@ -6,14 +6,16 @@ use serde::{Deserialize, Serialize};
 use specula_brdf::{Index, Model, ModelParams};
 
 use crate::distribution_short_name;
-use crate::fitting::{FitConfig, Local, Prepared};
+use crate::fitting::{FitConfig, Local, Prepared, ResidualScale, weights_of};
 
 /// A lobe whose largest share of the model over the curve's points is below this has
 /// collapsed: the data would be described as well without it.
 pub const COLLAPSED_SHARE: f64 = 1e-3;
-/// A lobe whose weight is below this many standard errors is not significant: the data do
-/// not show it (a two-sided test at about 95 %).
-pub const SIGNIFICANCE: f64 = 2.0;
+/// A lobe is not supported by the data when a Lambertian alone fits them as well: the F
+/// statistic F = ((SSE₀ − SSE)/q) / (SSE/(N − k)) of the nested models (SSE₀ of ρd alone, q
+/// the lobe's free parameters) is below this — about the 1 % point of F(q, ∞) for q = 2–4
+/// (e.g. Bevington & Robinson, *Data Reduction and Error Analysis*, 3rd ed., §11.4).
+pub const F_LIMIT: f64 = 3.8;
 /// Correlations of magnitude above this mean only a combination of the two parameters is
 /// determined.
 pub const CORRELATION_LIMIT: f64 = 0.9999;
@@ -33,8 +35,8 @@ pub enum WarningKind {
     /// A parameter ended on its bound and is held there (fixed, no standard error, not
     /// counted free).
     AtBound,
-    /// A lobe contributes less than [`COLLAPSED_SHARE`] of the model at every point, or its
-    /// weight is within [`SIGNIFICANCE`] standard errors of 0.
+    /// A lobe contributes less than [`COLLAPSED_SHARE`] of the model at every point, or (one
+    /// lobe) a Lambertian alone fits as well ([`F_LIMIT`]).
     LobeCollapsed,
     /// The Jacobian is singular: the named parameters are not separately determined.
     Undetermined,
@@ -108,6 +110,35 @@ fn lobe_share(p: &ModelParams, which: usize, total: &[f64], segments: &[Prepared
     )
 }
 
+/// The F statistic of one lobe against a Lambertian alone (ρd/π, whose least-squares fit is
+/// closed-form: in log space ln(ρd/π) = Σ w² ln y / Σ w², linearly ρd/π = Σ w² y / Σ w²);
+/// `None` without the degrees of freedom.
+fn lambertian_f(r: &specula_fit::FitReport, segments: &[Prepared], cfg: &FitConfig) -> Option<f64> {
+    let w = weights_of(segments, cfg.scale);
+    let t: Vec<f64> = segments
+        .iter()
+        .flat_map(|s| s.target.iter().copied())
+        .collect();
+    let w2 = |i: usize| w.as_ref().map_or(1.0, |w| w[i] * w[i]);
+    let sw: f64 = (0..t.len()).map(w2).sum();
+    let mut c = (0..t.len()).map(|i| w2(i) * t[i]).sum::<f64>() / sw;
+    if cfg.scale == ResidualScale::Linear {
+        c = c.max(0.0);
+    }
+    let sse0: f64 = (0..t.len()).map(|i| w2(i) * (c - t[i]).powi(2)).sum();
+    let n = r.n_points as f64;
+    let k = r.n_free as f64;
+    let q = k - if r.params.first().is_some_and(|p| !p.fixed) {
+        1.0
+    } else {
+        0.0
+    };
+    if q < 1.0 || n - k < 1.0 || !(r.sse > 0.0) {
+        return None;
+    }
+    Some(((sse0 - r.sse) / q) / (r.sse / (n - k)))
+}
+
 /// Normal-incidence reflectance ((n − 1)² + k²)/((n + 1)² + k²) (e.g. Born & Wolf,
 /// *Principles of Optics*, 7th ed., §14.2).
 pub fn f0_of(n: f64, k: f64) -> f64 {
@@ -178,9 +209,10 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
             .as_ref()
             .and_then(|t| lobe_share(p, *which, t, segments))
             .unwrap_or(0.0);
-        // Not significant: its weight is within two standard errors of 0.
-        let insignificant = r.stderr(rho).is_some_and(|se| *rho_s < SIGNIFICANCE * se);
-        if *rho_s == 0.0 || share < COLLAPSED_SHARE || insignificant {
+        // One lobe that a Lambertian alone fits as well (the F test below).
+        let unsupported =
+            lobes.len() == 1 && lambertian_f(r, segments, cfg).is_some_and(|f| f < F_LIMIT);
+        if *rho_s == 0.0 || share < COLLAPSED_SHARE || unsupported {
             collapsed.extend([*rho, *m]);
             let rest = if lobes.len() == 1 {
                 "the fit is a Lambertian (ρd/π) alone".to_string()
@@ -190,15 +222,22 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
             out.push(warn(
                 WarningKind::LobeCollapsed,
                 &[rho, m],
-                format!(
-                    "lobe {} ({dist}) collapsed: {rho} = {}{} and it is at most {:.2}% of the \
-                     model at any point, so {m} is not determined; {rest}",
-                    which + 1,
-                    fmt(*rho_s),
-                    r.stderr(rho)
-                        .map_or(String::new(), |se| format!(" ± {}", fmt(se))),
-                    100.0 * share,
-                ),
+                if unsupported && share >= COLLAPSED_SHARE {
+                    format!(
+                        "lobe {} ({dist}) is not supported by the data: a Lambertian (ρd/π) \
+                         alone fits them as well (F test, p > 1%), so {rho} and {m} describe \
+                         noise",
+                        which + 1
+                    )
+                } else {
+                    format!(
+                        "lobe {} ({dist}) collapsed: {rho} = {} and it is at most {:.2}% of \
+                         the model at any point, so {m} is not determined; {rest}",
+                        which + 1,
+                        fmt(*rho_s),
+                        100.0 * share,
+                    )
+                },
             ));
         }
     }

@@ -994,8 +994,31 @@ pub(crate) fn polish(
         };
         let mut pinned = 0;
         if r_p.termination.is_converged() {
+            // ρ and m first; the index only when nothing else is on a bound (holding n on 1
+            // can cost SSE, and must not undo the others' holds).
+            let any_weight_or_m = (0..params.len()).any(|j| {
+                !params[j].fixed
+                    && objective.tf[j] != Tf::Identity
+                    && on_bound(
+                        r_p.params[j].value,
+                        objective.bounds[j],
+                        tol_of(
+                            j,
+                            if involved(&params[j].name) {
+                                1e-4
+                            } else {
+                                AT_BOUND_RTOL
+                            },
+                        ),
+                    )
+                    .is_some()
+            });
             for j in 0..params.len() {
                 if params[j].fixed {
+                    continue;
+                }
+                if any_weight_or_m && objective.tf[j] == Tf::Identity {
+                    params[j].value = reached[j];
                     continue;
                 }
                 let p = r_p.params[j].value;

@@ -97,8 +97,8 @@ pub use compare::{
 };
 pub use curve::{CurveData, CurveId, Exclusions, FilterCounts, PointFilter, curves};
 pub use diagnose::{
-    COLLAPSED_SHARE, CORRELATION_LIMIT, F0_NEAR_ONE, FitWarning, N_NEAR_ONE, POOR_FIT_CHI2,
-    SIGNIFICANCE, WarningKind, f0_of,
+    COLLAPSED_SHARE, CORRELATION_LIMIT, F_LIMIT, F0_NEAR_ONE, FitWarning, N_NEAR_ONE,
+    POOR_FIT_CHI2, WarningKind, f0_of,
 };
 pub use error::AnalysisError;
 pub use fitting::{

@@ -143,7 +143,7 @@ pub struct SearchSummary {
 const M_GRID_SINGLE: usize = 10;
 const M_GRID_MIX: usize = 7;
 /// Real indices of the screen.
-const N_GRID: [f64; 5] = [1.05, 1.3, 1.8, 3.0, 8.0];
+const N_GRID: [f64; 6] = [1.05, 1.3, 1.8, 3.0, 6.0, 16.0];
 /// Complex indices of the screen (besides aluminium's at the curve's λ).
 const NK_GRID: [(f64, f64); 4] = [(1.3, 0.5), (2.0, 3.0), (1.5, 10.0), (3.0, 30.0)];
 /// Candidates kept from the screen, best first.

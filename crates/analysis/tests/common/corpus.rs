@@ -16,8 +16,9 @@ use specula_fit::SplitMix64;
 pub struct CorpusCurve {
     /// A readable tag: family, θi, shape, spacing, noise, floor.
     pub name: String,
-    /// The model the points were drawn from.
-    pub truth: ModelParams,
+    /// The model the points were drawn from (`None`: the demo generator, none of the
+    /// fitted families).
+    pub truth: Option<ModelParams>,
     /// The family fitted to it (the truth's).
     pub spec: ModelSpec,
     /// The points.
@@ -94,7 +95,36 @@ fn single(d: Distribution, rho_d: f64, rho_s: f64, m: f64, n: f64) -> ModelParam
     }
 }
 
-/// The whole corpus.
+/// The demo dataset's curves at 1250, 1550 and 2250 nm and θi = 10°, 30°, 50°, 70°, both
+/// analyzers, every sample (Student-t facet slopes with a coherent spike: a model mismatch
+/// like a measured curve's), to be fitted with the paper's two distributions, unweighted.
+pub fn demo_corpus() -> Vec<CorpusCurve> {
+    let ds = specula_demo::generate(&specula_demo::DemoConfig::default()).expect("demo");
+    let mut out = Vec::new();
+    for lambda in [1250.0, 1550.0, 2250.0] {
+        for ti in [10.0, 30.0, 50.0, 70.0] {
+            let sel = specula_data::Selection {
+                lambda_nm: Some(lambda),
+                theta_i_deg: Some(ti),
+                ..specula_data::Selection::default()
+            };
+            for curve in specula_analysis::curves(&ds, &sel) {
+                for d in [Distribution::Beckmann, Distribution::PaperExponential] {
+                    let spec = ModelSpec::paper(d);
+                    out.push(CorpusCurve {
+                        name: format!("demo {} {}", spec.family_name(), curve.id),
+                        truth: None,
+                        spec,
+                        curve: curve.clone(),
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The synthetic corpus.
 pub fn corpus() -> Vec<CorpusCurve> {
     let mut out = Vec::new();
     let mut seed = 0x0C0_2B05_u64;
@@ -118,7 +148,7 @@ pub fn corpus() -> Vec<CorpusCurve> {
         if let Some(curve) = draw(&truth, ti, step, noise, floor, seed, &name) {
             out.push(CorpusCurve {
                 name,
-                truth,
+                truth: Some(truth),
                 spec,
                 curve,
             });
