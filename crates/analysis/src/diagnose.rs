@@ -133,7 +133,7 @@ fn lambertian_f(r: &specula_fit::FitReport, segments: &[Prepared], cfg: &FitConf
     } else {
         0.0
     };
-    if q < 1.0 || n - k < 1.0 || !(r.sse > 0.0) {
+    if q < 1.0 || n - k < 1.0 || r.sse.is_nan() || r.sse <= 0.0 {
         return None;
     }
     Some(((sse0 - r.sse) / q) / (r.sse / (n - k)))

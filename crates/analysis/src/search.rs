@@ -176,10 +176,12 @@ pub(crate) fn search(
     let template = start0.1;
     let names = template.param_names();
     let idx = |n: &str| names.iter().position(|x| *x == n);
-    let mut plan: Vec<(StartOrigin, ModelParams, Vec<(usize, f64)>)> = Vec::new();
+    // Each start with its pins and its group for the early stop: starts of one group (one
+    // index value of the screen) agreeing count once.
+    let mut plan: Vec<Planned> = Vec::new();
     let mut nested_counts = (0, 0, 0);
     if no_start.is_none() {
-        plan.push((start0.0, template, Vec::new()));
+        plan.push((start0.0, template, Vec::new(), -1));
     }
     if cfg.search.nested {
         for (name, sub_spec, limits) in nested_models(spec, &cfg.limits) {
@@ -213,7 +215,7 @@ pub(crate) fn search(
                     .iter()
                     .filter_map(|(n, v)| idx(n).map(|j| (j, *v)))
                     .collect();
-                plan.push((origin, start, pins));
+                plan.push((origin, start, pins, -2));
             }
         }
     }
@@ -238,7 +240,8 @@ pub(crate) fn search(
                     .all(|k| k.iter().zip(&c.key).any(|(a, b)| (a - b).abs() >= 2))
                 {
                     picked.push(c.key.clone());
-                    plan.push((StartOrigin::Screen, c.params, Vec::new()));
+                    let g = grid.group(&c.key);
+                    plan.push((StartOrigin::Screen, c.params, Vec::new(), g));
                     own += 1;
                 } else {
                     rest.push(c);
@@ -248,7 +251,8 @@ pub(crate) fn search(
                 if own >= wanted {
                     break;
                 }
-                plan.push((StartOrigin::Screen, c.params, Vec::new()));
+                let g = grid.group(&c.key);
+                plan.push((StartOrigin::Screen, c.params, Vec::new(), g));
                 own += 1;
             }
         }
@@ -258,7 +262,7 @@ pub(crate) fn search(
             h += 1;
             match grid.fill_point(h, &template, p.segments, weights.as_deref(), cfg) {
                 Some(start) => {
-                    plan.push((StartOrigin::Fill, start, Vec::new()));
+                    plan.push((StartOrigin::Fill, start, Vec::new(), 1000 + h as i64));
                     own += 1;
                 }
                 None => misses += 1,
@@ -270,16 +274,19 @@ pub(crate) fn search(
     let mut best: Option<(usize, Local)> = None;
     let mut first_err = None;
     let (mut iterations, mut evals, mut fd_evals) = nested_counts;
-    let mut own_sse: Vec<f64> = Vec::new();
-    for (origin, start, pins) in plan {
+    let mut own_sse: Vec<(f64, i64)> = Vec::new();
+    for (origin, start, pins, group) in plan {
         if cfg.search.agree > 0 {
             if let Some((_, b)) = &best {
                 let b = b.report.sse;
-                let agreeing = own_sse
+                let mut groups: Vec<i64> = own_sse
                     .iter()
-                    .filter(|&&s| s - b <= AGREE_RTOL * b.abs())
-                    .count();
-                if agreeing >= cfg.search.agree {
+                    .filter(|(s, _)| s - b <= AGREE_RTOL * b.abs())
+                    .map(|&(_, g)| g)
+                    .collect();
+                groups.sort_unstable();
+                groups.dedup();
+                if groups.len() >= cfg.search.agree {
                     break;
                 }
             }
@@ -293,7 +300,7 @@ pub(crate) fn search(
         // evidence for the minimum: it does not count towards the early stop.
         if let (true, Ok(l)) = (own_start, &outcome) {
             if l.singular.is_none() {
-                own_sse.push(l.report.sse);
+                own_sse.push((l.report.sse, group));
             }
         }
         let (sse, text) = match &outcome {
@@ -394,13 +401,16 @@ fn nested_models(spec: &ModelSpec, limits: &ParamLimits) -> Vec<(String, ModelSp
     out
 }
 
+/// (exact, start, pins by name) of [`embed`].
+type Embedded = (bool, ModelParams, Vec<(&'static str, f64)>);
+
 /// Starts of `template`'s family from the optimum `q` of a nested model: (exact, start,
 /// pins by name). The exact one holds the extra parameters where the nested model is.
 fn embed(
     template: &ModelParams,
     q: &ModelParams,
     limits: &ParamLimits,
-) -> Vec<(bool, ModelParams, Vec<(&'static str, f64)>)> {
+) -> Vec<Embedded> {
     let mut out = Vec::new();
     match (template.lobe2, q.lobe2) {
         (None, None) => {
@@ -463,6 +473,9 @@ fn embed(
     out
 }
 
+/// A start of the plan: where from, the parameters, the pins, the early-stop group.
+type Planned = (StartOrigin, ModelParams, Vec<(usize, f64)>, i64);
+
 /// A screened candidate.
 struct Candidate {
     params: ModelParams,
@@ -502,6 +515,16 @@ fn limit_box(l: &Limit, default: (f64, f64)) -> (f64, f64) {
 }
 
 impl Grid {
+    /// The early-stop group of a screened candidate: its index value (its m with one index).
+    fn group(&self, key: &[i32]) -> i64 {
+        let k = if self.indices.len() > 1 {
+            key[0]
+        } else {
+            key.get(1).copied().unwrap_or(0)
+        };
+        i64::from(k)
+    }
+
     fn new(template: &ModelParams, limits: &ParamLimits, segments: &[Prepared]) -> Self {
         let mix = template.lobe2.is_some();
         let count = if mix { M_GRID_MIX } else { M_GRID_SINGLE };
@@ -822,6 +845,7 @@ impl Linear {
     /// solution is positive kept (with ≤ 3 unknowns this enumeration is the exact NNLS).
     /// The lobes must keep a positive weight (a start without its lobe is no start).
     /// Returns the linearised SSE and (ρd, ρs, ρs2).
+    #[allow(clippy::needless_range_loop)] // a 3 × 3 system: indices read best
     fn solve(&self, g1: &[f64], g2: Option<&[f64]>, _cfg: &FitConfig) -> Option<(f64, [f64; 3])> {
         let inv_pi = core::f64::consts::FRAC_1_PI;
         let n = self.y.len();
@@ -879,7 +903,7 @@ impl Linear {
             let Some(x) = solve_small(&gram, &h, &sel) else {
                 continue;
             };
-            if x.iter().any(|&v| !(v > 0.0)) {
+            if x.iter().any(|&v| v.is_nan() || v <= 0.0) {
                 continue;
             }
             let sse = bb - sel.iter().zip(&x).map(|(&a, v)| v * h[a]).sum::<f64>();
@@ -940,6 +964,7 @@ impl Linear {
 
 /// Solves the normal equations of the selected unknowns (Gaussian elimination with partial
 /// pivoting on at most 3 × 3); `None` if singular.
+#[allow(clippy::needless_range_loop)] // a 3 × 3 system: indices read best
 fn solve_small(gram: &[[f64; 3]; 3], h: &[f64; 3], sel: &[usize]) -> Option<Vec<f64>> {
     let k = sel.len();
     let mut a = [[0.0; 4]; 3];
@@ -952,7 +977,7 @@ fn solve_small(gram: &[[f64; 3]; 3], h: &[f64; 3], sel: &[usize]) -> Option<Vec<
     let scale = (0..k).map(|r| a[r][r].abs()).fold(0.0, f64::max);
     for col in 0..k {
         let piv = (col..k).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))?;
-        if !(a[piv][col].abs() > 1e-14 * scale) {
+        if a[piv][col].is_nan() || a[piv][col].abs() <= 1e-14 * scale {
             return None;
         }
         a.swap(col, piv);
