@@ -114,6 +114,8 @@ struct Batch {
     failures: Vec<serde_json::Value>,
     comparison: Vec<specula_analysis::CurveComparison>,
     models: Vec<String>,
+    filter: specula_analysis::PointFilter,
+    filtered: Vec<specula_analysis::FilterCounts>,
 }
 
 /// One part of a batch as a worker returns it (`work::fit_batch`).
@@ -123,6 +125,48 @@ struct BatchPart {
     failures: Vec<serde_json::Value>,
     comparison: Vec<specula_analysis::CurveComparison>,
     models: Vec<String>,
+    #[serde(default)]
+    filter: specula_analysis::PointFilter,
+    #[serde(default)]
+    filtered: Vec<specula_analysis::FilterCounts>,
+}
+
+/// A fit as the page shows it: the fit's JSON with `search_text`, the line on how its
+/// search went.
+fn fit_shown(f: &CurveFit) -> Result<serde_json::Value, JsError> {
+    let mut v = serde_json::to_value(f).map_err(js_error)?;
+    if let Some(o) = v.as_object_mut() {
+        o.insert(
+            "search_text".into(),
+            crate::work::search_line(&f.search).into(),
+        );
+    }
+    Ok(v)
+}
+
+/// How many of `fits` carry warnings, by kind, in one line (`None` when none does).
+fn warned_line(fits: &[CurveFit]) -> Option<String> {
+    let warned = fits.iter().filter(|f| !f.warnings.is_empty()).count();
+    if warned == 0 {
+        return None;
+    }
+    let mut kinds: Vec<(String, usize)> = Vec::new();
+    for w in fits.iter().flat_map(|f| &f.warnings) {
+        let k = serde_json::to_value(w.kind)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default();
+        match kinds.iter_mut().find(|(n, _)| *n == k) {
+            Some(e) => e.1 += 1,
+            None => kinds.push((k, 1)),
+        }
+    }
+    let kinds: Vec<String> = kinds.iter().map(|(k, n)| format!("{k} {n}")).collect();
+    Some(format!(
+        "{warned} of {} fits have warnings ({}); export the fits for every message",
+        fits.len(),
+        kinds.join(", ")
+    ))
 }
 
 /// The explorer's state in the page's wasm instance.
@@ -793,13 +837,17 @@ impl Explorer {
         b.failures.extend(p.failures);
         b.comparison.extend(p.comparison);
         b.models = p.models;
+        b.filter = p.filter;
+        b.filtered.extend(p.filtered);
         Ok(serde_json::json!({"fits": b.fits.len(), "failures": b.failures.len()}).to_string())
     }
 
     /// Ends the batch: its fits become those the fit and spectra views show, and the result
-    /// is returned as JSON — `fits` (only when there are at most `detail_up_to`),
-    /// `n_fits`, `failures` (the first few), `n_failures` and `comparison` (the per sample
-    /// × analyzer and per sample summaries, without the per-curve rows; `null` for a
+    /// is returned as JSON — `fits` (only when there are at most `detail_up_to`; each with
+    /// `search_text`, the line on its search) and `first`, `n_fits`, `failures` (the first
+    /// few), `n_failures`, `filtered` (what the point filter dropped, a line, or `null`),
+    /// `warned` (how many fits carry warnings, a line, or `null`) and `comparison` (the per
+    /// sample × analyzer and per sample summaries, without the per-curve rows; `null` for a
     /// one-curve batch).
     ///
     /// # Errors
@@ -827,9 +875,16 @@ impl Explorer {
                 "table": c.table(),
             })
         });
+        let shown = if b.fits.len() <= detail_up_to {
+            serde_json::Value::Array(b.fits.iter().map(fit_shown).collect::<Result<_, _>>()?)
+        } else {
+            serde_json::Value::Null
+        };
         let out = serde_json::json!({
-            "fits": if b.fits.len() <= detail_up_to { serde_json::to_value(&b.fits).map_err(js_error)? } else { serde_json::Value::Null },
-            "first": b.fits.first(),
+            "fits": shown,
+            "first": b.fits.first().map(fit_shown).transpose()?,
+            "filtered": crate::work::filter_line(&b.filter, &b.filtered),
+            "warned": warned_line(&b.fits),
             "n_fits": b.fits.len(),
             "failures": b.failures.iter().take(5).collect::<Vec<_>>(),
             "n_failures": b.failures.len(),

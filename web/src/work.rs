@@ -5,8 +5,9 @@
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 use specula_analysis::{
-    BatchControl, CurveComparison, CurveData, CurveFit, FitConfig, FresnelSpec, ModelSpec,
-    ParamLimits, ResidualScale, Search, comparison_from_fits, estimate_start, fit_curves_models,
+    BatchControl, CurveComparison, CurveData, CurveFit, FilterCounts, FitConfig, FresnelSpec,
+    ModelSpec, ParamLimits, PointFilter, ResidualScale, Search, SearchSummary, StartOrigin,
+    comparison_from_fits, estimate_start, fit_curves_models,
 };
 use specula_brdf::{Model, ModelParams, Normalization, Polarization};
 use specula_data::{AngleUnit, ColumnMapping, Format, ReadOptions};
@@ -181,7 +182,9 @@ pub fn generate_demo() -> Result<Vec<u8>, JsError> {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(default)]
 pub struct FitRequest {
-    /// `beckmann`, `paper-exp`, `scatmech-exp`, `ggx`, `mix`.
+    /// `beckmann`, `paper-exp`, `scatmech-exp`, `ggx`, `mix`, any pair `a+b` of the four
+    /// (`beckmann+ggx`: lobe 1 Beckmann, lobe 2 GGX), or `all`: every single lobe and
+    /// every pair ([`ModelSpec::singles_and_pairs`], 14 models).
     pub models: Vec<String>,
     /// `paper` (Eq. 2 as printed) or `standard` (microfacet).
     pub normalization: String,
@@ -200,6 +203,9 @@ pub struct FitRequest {
     /// Bounds replacing the defaults and parameters held fixed, by name
     /// (`{"m": {"max": 0.3}, "n": {"fixed": 1.5}}`).
     pub limits: ParamLimits,
+    /// Points left out of every curve before it is fitted (grazing θr, an instrument
+    /// floor): `{"theta_r_max_deg": 80, "min_brdf_sr": 1e-4}`, either optional.
+    pub filter: PointFilter,
 }
 
 impl Default for FitRequest {
@@ -213,6 +219,7 @@ impl Default for FitRequest {
             weighted: true,
             starts: 0,
             limits: ParamLimits::default(),
+            filter: PointFilter::default(),
         }
     }
 }
@@ -222,7 +229,7 @@ impl FitRequest {
     /// the same choices, so the page's SSE equals the CLI's.
     ///
     /// # Errors
-    /// An unknown model, normalization, Fresnel model or residual scale.
+    /// An unknown model, normalization, Fresnel model or residual scale, or a bad filter.
     pub fn resolve(&self) -> Result<(Vec<ModelSpec>, FitConfig), String> {
         let normalization = match self.normalization.as_str() {
             "paper" => Normalization::Paper,
@@ -237,26 +244,35 @@ impl FitRequest {
                 self.shadowing
             )
         })?;
-        let specs = self
-            .models
-            .iter()
-            .map(|m| {
-                ModelSpec::named(m)
-                    .map(|s| ModelSpec {
-                        shadowing,
-                        ..s.with_normalization(normalization).with_fresnel(fresnel)
-                    })
-                    .ok_or_else(|| {
-                        format!(
-                            "unknown model {m:?} (beckmann, paper-exp, scatmech-exp, ggx, mix, \
-                             or a pair a+b such as beckmann+ggx)"
-                        )
-                    })
+        let mut named = Vec::new();
+        for m in &self.models {
+            let these = if m == "all" {
+                ModelSpec::singles_and_pairs()
+            } else {
+                vec![ModelSpec::named(m).ok_or_else(|| {
+                    format!(
+                        "unknown model {m:?} (beckmann, paper-exp, scatmech-exp, ggx, mix, \
+                         a pair a+b such as beckmann+ggx, or all)"
+                    )
+                })?]
+            };
+            for spec in these {
+                if !named.contains(&spec) {
+                    named.push(spec);
+                }
+            }
+        }
+        let specs: Vec<ModelSpec> = named
+            .into_iter()
+            .map(|s| ModelSpec {
+                shadowing,
+                ..s.with_normalization(normalization).with_fresnel(fresnel)
             })
-            .collect::<Result<Vec<_>, _>>()?;
+            .collect();
         if specs.is_empty() {
             return Err("choose at least one model".into());
         }
+        self.filter.validate()?;
         let mut cfg = FitConfig {
             scale: match self.scale.as_str() {
                 "log" => ResidualScale::Log,
@@ -282,10 +298,15 @@ struct BatchResult {
     /// Per-curve comparison of the models (join the parts with [`join_comparison`]).
     comparison: Vec<CurveComparison>,
     models: Vec<String>,
+    /// The request's point filter and, when it is active, what it did to each curve (in
+    /// the order of the curves).
+    filter: PointFilter,
+    filtered: Vec<FilterCounts>,
 }
 
 /// Fits every requested model to every curve (a JSON array of curves, as
-/// `Explorer::curves_json` gives them); the fits, failures and per-curve comparison (JSON).
+/// `Explorer::curves_json` gives them), after the request's point filter; the fits,
+/// failures, per-curve comparison and the filter's counts (JSON).
 ///
 /// # Errors
 /// Bad JSON or a bad request.
@@ -300,9 +321,14 @@ pub fn fit_batch(curves: &str, request: &str) -> Result<String, JsError> {
 /// Bad JSON or a bad request.
 pub fn fit_batch_native(curves: &str, request: &str) -> Result<String, String> {
     let js_error = |e: serde_json::Error| e.to_string();
-    let curves: Vec<CurveData> = serde_json::from_str(curves).map_err(js_error)?;
+    let mut curves: Vec<CurveData> = serde_json::from_str(curves).map_err(js_error)?;
     let request: FitRequest = serde_json::from_str(request).map_err(js_error)?;
     let (specs, cfg) = request.resolve()?;
+    let filtered = if request.filter.is_active() {
+        curves.iter_mut().map(|c| request.filter.apply(c)).collect()
+    } else {
+        Vec::new()
+    };
     let out = fit_curves_models(&curves, &specs, &cfg, &BatchControl::none());
     let comparison = comparison_from_fits(&curves, &specs, &out);
     let k = specs.len();
@@ -324,8 +350,68 @@ pub fn fit_batch_native(curves: &str, request: &str) -> Result<String, String> {
         failures,
         comparison: comparison.curves,
         models: comparison.models,
+        filter: request.filter,
+        filtered,
     })
     .map_err(js_error)
+}
+
+/// One line on how a fit's search went, as `specula fit` prints it: the starts, how many
+/// reached the best SSE, the candidates screened and where the best came from.
+pub fn search_line(search: &SearchSummary) -> Option<String> {
+    let best = search.starts.get(search.best)?;
+    let n = search.starts.len();
+    Some(format!(
+        "search: {n} start{} ({} at the best SSE within {:e}), {} candidates screened; best from {}",
+        if n == 1 { "" } else { "s" },
+        search.n_at_best,
+        search.sse_rtol,
+        search.screened,
+        match &best.origin {
+            StartOrigin::Estimate => "the estimate from the data".to_string(),
+            StartOrigin::Given => "the given start".to_string(),
+            StartOrigin::Nested(m) => format!("the {m} optimum"),
+            StartOrigin::NestedExact(m) => format!("the {m} optimum, held on it"),
+            StartOrigin::Screen => "the screen".to_string(),
+            StartOrigin::Fill => "the fill".to_string(),
+        }
+    ))
+}
+
+/// What a point filter dropped over a batch's curves, in one line (`None` when no filter
+/// is set): `filters dropped 12 at |θr| ≥ 80°, 3 with BRDF < 0.0001 (… points in 2 curves,
+/// 160 kept)`.
+pub fn filter_line(filter: &PointFilter, counts: &[FilterCounts]) -> Option<String> {
+    if !filter.is_active() {
+        return None;
+    }
+    let sum = |f: fn(&FilterCounts) -> usize| counts.iter().map(f).sum::<usize>();
+    let (a, b, kept, at) = (
+        sum(|c| c.theta_r_max),
+        sum(|c| c.min_brdf),
+        sum(|c| c.kept),
+        sum(|c| c.at_min_brdf),
+    );
+    let mut parts = Vec::new();
+    if let Some(t) = filter.theta_r_max_deg {
+        parts.push(format!("{a} at |θr| ≥ {t}°"));
+    }
+    if let Some(v) = filter.min_brdf_sr {
+        parts.push(format!("{b} with BRDF < {v} sr⁻¹"));
+    }
+    let n = counts.len();
+    let mut s = format!(
+        "filters dropped {} ({} points in {n} curve{}, {kept} kept)",
+        parts.join(", "),
+        a + b + kept,
+        if n == 1 { "" } else { "s" }
+    );
+    if at > 0 {
+        s.push_str(&format!(
+            "; {at} points exactly at the floor are kept (give a value just above it to drop them)"
+        ));
+    }
+    Some(s)
 }
 
 /// Starting parameters for `model` on a curve (JSON), estimated from its shape — where the
@@ -491,6 +577,139 @@ mod tests {
             vec![ModelSpec::paper(specula_brdf::Distribution::Beckmann)]
         );
         assert_eq!(cfg, FitConfig::default());
+    }
+
+    #[test]
+    fn any_pair_and_all_resolve_to_two_lobe_specs() {
+        use specula_analysis::Family;
+        use specula_brdf::Distribution::{
+            Beckmann, Ggx, PaperExponential as PaperExp, ScatmechExponential as ScatmechExp,
+        };
+        let r: FitRequest = serde_json::from_str(
+            r#"{"models":["beckmann+ggx","ggx+scatmech-exp","mix"],"normalization":"standard","fresnel":"nk"}"#,
+        )
+        .unwrap();
+        let (specs, _) = r.resolve().unwrap();
+        let families: Vec<Family> = specs.iter().map(|s| s.family).collect();
+        assert_eq!(
+            families,
+            vec![
+                Family::Mix(Beckmann, Ggx),
+                Family::Mix(Ggx, ScatmechExp),
+                Family::Mix(Beckmann, PaperExp)
+            ]
+        );
+        for s in &specs {
+            assert_eq!(s.normalization, Normalization::Microfacet);
+            assert_eq!(s.fresnel, FresnelSpec::ComplexNk);
+            // Two lobes: the second lobe's ρs2 and m2 are parameters like the others.
+            let names = s.template().param_names();
+            for p in ["rho_d", "rho_s", "m", "rho_s2", "m2", "n", "k"] {
+                assert!(names.contains(&p), "{}: {names:?}", s.name());
+            }
+        }
+        // `all`: the 4 single lobes and the C(4,2) + 4 = 10 pairs, each once (a model also
+        // named on its own is not repeated).
+        let r: FitRequest = serde_json::from_str(r#"{"models":["ggx","all"]}"#).unwrap();
+        let (specs, _) = r.resolve().unwrap();
+        assert_eq!(specs.len(), 14);
+        assert_eq!(specs[0].family, Family::Single(Ggx));
+        let singles = specs
+            .iter()
+            .filter(|s| matches!(s.family, Family::Single(_)))
+            .count();
+        assert_eq!(singles, 4);
+        assert!(
+            specs
+                .iter()
+                .any(|s| s.family == Family::Mix(PaperExp, PaperExp))
+        );
+        for bad in [r#"["beckmann+voigt"]"#, r#"["beckmann+ggx+ggx"]"#] {
+            let r: FitRequest = serde_json::from_str(&format!(r#"{{"models":{bad}}}"#)).unwrap();
+            assert!(r.resolve().unwrap_err().contains("a+b"), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_point_filter_is_read_checked_and_applied_before_fitting() {
+        let r: FitRequest =
+            serde_json::from_str(r#"{"filter":{"theta_r_max_deg":80,"min_brdf_sr":1e-4}}"#)
+                .unwrap();
+        assert_eq!(r.filter.theta_r_max_deg, Some(80.0));
+        assert_eq!(r.filter.min_brdf_sr, Some(1e-4));
+        r.resolve().unwrap();
+        assert!(!FitRequest::default().filter.is_active());
+        let r: FitRequest = serde_json::from_str(r#"{"filter":{"theta_r_max_deg":0}}"#).unwrap();
+        assert!(r.resolve().unwrap_err().contains("theta_r_max"));
+
+        // Five points, by hand: ±85° go (|θr| ≥ 80°), 1e-5 sr⁻¹ at -60° goes (< 1e-4), and
+        // 0° and 60° stay, 60° exactly at the floor.
+        let curve = serde_json::json!([{
+            "id": {"sample": "A", "polarization": "s", "lambda_nm": 1550.0, "theta_i_deg": 30.0},
+            "theta_r_deg": [-85.0, -60.0, 0.0, 60.0, 85.0],
+            "brdf": [1.0, 1e-5, 1.0, 1e-4, 1.0],
+            "sigma": [null, null, null, null, null],
+            "out_of_plane": 0
+        }]);
+        let out = fit_batch_native(
+            &curve.to_string(),
+            r#"{"models":["beckmann"],"filter":{"theta_r_max_deg":80,"min_brdf_sr":1e-4}}"#,
+        )
+        .unwrap();
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(
+            v["filtered"],
+            serde_json::json!([{"theta_r_max": 2, "min_brdf": 1, "at_min_brdf": 1, "kept": 2}])
+        );
+        // Two points are too few for a five-parameter model: a failure, not a panic.
+        assert_eq!(v["fits"].as_array().unwrap().len(), 0);
+        assert_eq!(v["failures"].as_array().unwrap().len(), 1);
+        let counts: Vec<FilterCounts> = serde_json::from_value(v["filtered"].clone()).unwrap();
+        let filter: PointFilter = serde_json::from_value(v["filter"].clone()).unwrap();
+        assert_eq!(
+            filter_line(&filter, &counts).unwrap(),
+            "filters dropped 2 at |θr| ≥ 80°, 1 with BRDF < 0.0001 sr⁻¹ (5 points in 1 curve, \
+             2 kept); 1 points exactly at the floor are kept (give a value just above it to \
+             drop them)"
+        );
+        assert_eq!(filter_line(&PointFilter::default(), &[]), None);
+    }
+
+    #[test]
+    fn a_filtered_fit_uses_only_the_points_kept() {
+        let ds = crate::Figure1::default().dataset().unwrap();
+        let mut ex = crate::Explorer::new();
+        let h = ex.add("demo", ds, String::new());
+        let sel = crate::explorer::CurveSelection {
+            samples: vec!["4#".into()],
+            pols: vec!["s".into()],
+            lambda_nm: Some(1550.0),
+            theta_i_deg: Some(30.0),
+        };
+        let curves = ex.curves_of(h, &sel).unwrap();
+        let grazing = curves[0]
+            .theta_r_deg
+            .iter()
+            .filter(|t| t.abs() >= 70.0)
+            .count();
+        assert!(grazing > 0);
+        let n = curves[0].len();
+        let out = fit_batch_native(
+            &serde_json::to_string(&curves).unwrap(),
+            r#"{"models":["beckmann"],"starts":1,"filter":{"theta_r_max_deg":70}}"#,
+        )
+        .unwrap();
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["filtered"][0]["theta_r_max"], grazing);
+        assert_eq!(v["filtered"][0]["kept"], n - grazing);
+        let used = v["fits"][0]["n_used"].as_u64().unwrap() as usize;
+        assert!(used <= n - grazing, "{used} used of {} kept", n - grazing);
+        let fit: CurveFit = serde_json::from_value(v["fits"][0].clone()).unwrap();
+        let line = search_line(&fit.search).unwrap();
+        assert!(
+            line.starts_with("search: 1 start (1 at the best SSE"),
+            "{line}"
+        );
     }
 
     #[test]
