@@ -96,7 +96,8 @@
     if (h.has('theta_i')) state.thetaI = Number(h.get('theta_i'));
     if (h.has('param')) state.param = h.get('param');
     if (h.has('models')) {
-      const want = h.get('models').split(',');
+      const want = h.get('models').split(',').filter(Boolean);
+      for (const m of want) if (m.includes('+')) pairBox(m);
       for (const box of document.querySelectorAll('input[name=model]')) box.checked = want.includes(box.value);
     }
   }
@@ -116,6 +117,26 @@
   function selectedModels() {
     return [...document.querySelectorAll('input[name=model]:checked')].map((b) => b.value);
   }
+  // The checkbox of the two-lobe model `a+b` (lobe 1 a, lobe 2 b), added to the model
+  // choices if it is not there yet.
+  function pairBox(name) {
+    let box = [...document.querySelectorAll('input[name=model]')].find((b) => b.value === name);
+    if (box) return box;
+    const [a, b] = name.split('+');
+    const text = (v) => [...$('pair-a').options].find((o) => o.value === v)?.textContent ?? v;
+    const label = document.createElement('label');
+    box = document.createElement('input');
+    box.type = 'checkbox';
+    box.name = 'model';
+    box.value = name;
+    label.append(box, ` ${text(a)} + ${text(b)}`);
+    $('models').append(label);
+    return box;
+  }
+  function modelsChanged() {
+    writeHash();
+    slidersFromData();
+  }
   function request(models = selectedModels()) {
     return JSON.stringify({
       models,
@@ -126,6 +147,10 @@
       weighted: $('weighted').checked,
       starts: Math.max(0, Math.floor(Number($('starts').value)) || 0),
       limits: limits(),
+      filter: {
+        theta_r_max_deg: $('theta-r-max').value === '' ? undefined : Number($('theta-r-max').value),
+        min_brdf_sr: $('min-brdf').value === '' ? undefined : Number($('min-brdf').value),
+      },
     });
   }
   // Bounds and fixed values from the parameter rows: {name: {min, max, fixed}}.
@@ -411,9 +436,10 @@
     if (kind === 'one') sel = { samples: [s0], pols: [p0], lambda_nm: state.lambda, theta_i_deg: state.thetaI };
     else if (kind === 'lambda') sel = { samples: [s0], pols: [p0], theta_i_deg: state.thetaI };
     else sel = { samples: state.samples, pols: state.pols, theta_i_deg: state.thetaI };
+    const models = kind === 'all' && $('compare-set').value === 'all' ? ['all'] : selectedModels();
     busy(true, 'fitting…');
     try {
-      const out = await runBatch(sel);
+      const out = await runBatch(sel, models);
       fits = out.fits ?? [];
       firstFit = out.first;
       fitNames = firstFit ? firstFit.report.params.map((p) => p.name) : [];
@@ -423,7 +449,12 @@
       $('fit-status').textContent = out.cancelled ? `Cancelled: ${what}` : what;
       $('fit-status').dataset.ms = out.ms.toFixed(0);
       setView(kind === 'lambda' ? 'spectra' : 'fit');
-      if (kind === 'one' && firstFit) startSliders(JSON.stringify(firstFit.params));
+      // The sliders and parameter rows: the fit with the most parameters (a pair's, if one
+      // was fitted), so that every bound stays in view.
+      if (kind === 'one' && firstFit) {
+        const richest = fits.reduce((a, f) => (f.report.params.length > a.report.params.length ? f : a), firstFit);
+        startSliders(JSON.stringify(richest.params));
+      }
     } catch (error) {
       $('fit-status').textContent = `Fit failed: ${error.message ?? error}`;
     } finally {
@@ -480,6 +511,29 @@
         td.dataset.sse = String(f.report.sse);
         stats.append(td);
         t.append(stats);
+        if (f.search_text) {
+          const sr = document.createElement('tr');
+          const c = cell('td', f.search_text, 'search');
+          c.colSpan = 3;
+          sr.append(c);
+          t.append(sr);
+        }
+        if (f.warnings?.length) {
+          const wr = document.createElement('tr');
+          const c = document.createElement('td');
+          c.colSpan = 3;
+          const list = document.createElement('ul');
+          list.className = 'warnings';
+          list.setAttribute('role', 'alert');
+          list.append(...f.warnings.map((w) => {
+            const li = cell('li', `⚠ ${w.message}`, 'warning');
+            li.dataset.kind = w.kind;
+            return li;
+          }));
+          c.append(list);
+          wr.append(c);
+          t.append(wr);
+        }
         const corr = f.report.correlation;
         if (corr) {
           const names = f.report.params.map((p) => p.name);
@@ -498,7 +552,16 @@
     } else if (out?.n_fits) {
       box.append(cell('p', `${out.n_fits} fits; see the Fit and Spectra views, or export them.`));
     }
-    if (out?.n_failures) box.append(cell('p', `${out.n_failures} fits failed, e.g. ${out.failures[0].model} on ${out.failures[0].curve.sample}: ${out.failures[0].error}`));
+    if (out?.filtered) box.append(cell('p', out.filtered, 'filtered'));
+    if (out?.warned && !(fits.length && fits.length <= 12)) box.append(cell('p', `⚠ ${out.warned}`, 'warned'));
+    if (out?.n_failures) {
+      const p = cell('div', `${out.n_failures} fit${out.n_failures === 1 ? '' : 's'} failed${out.n_failures > out.failures.length ? ', e.g.' : ':'}`, 'failures');
+      p.setAttribute('role', 'alert');
+      const list = document.createElement('ul');
+      list.append(...out.failures.map((f) => cell('li', `${f.model} on ${f.curve.sample} ${f.curve.polarization}, λ ${f.curve.lambda_nm} nm, θi ${f.curve.theta_i_deg}°: ${f.error}`)));
+      p.append(list);
+      box.append(p);
+    }
   }
 
   // ---- sliders ----------------------------------------------------------------------------
@@ -573,7 +636,10 @@
     try {
       const curves = explorer.curves_json(state.dataset, JSON.stringify({ samples: [state.samples[0]], pols: [state.pols[0]], lambda_nm: state.lambda, theta_i_deg: state.thetaI }));
       const c = JSON.parse(curves)[0];
-      if (c) startSliders(wasm_bindgen.start_params(JSON.stringify(c), request([selectedModels()[0] ?? 'beckmann'])));
+      // The rows of the model with the most parameters: a pair's if one is chosen.
+      const chosen = selectedModels();
+      const model = chosen.find((m) => m.includes('+') || m === 'mix') ?? chosen[0] ?? 'beckmann';
+      if (c) startSliders(wasm_bindgen.start_params(JSON.stringify(c), request([model])));
     } catch (error) {
       say(`No starting model for this curve: ${error.message ?? error}`);
     }
@@ -657,7 +723,11 @@
     $('fit-all-lambda').addEventListener('click', () => fitAction('lambda'));
     $('cancel').addEventListener('click', () => { cancelAll(); busy(false, 'Cancelled.'); });
     for (const id of ['normalization', 'fresnel', 'shadowing']) $(id).addEventListener('change', slidersFromData);
-    for (const box of document.querySelectorAll('input[name=model]')) box.addEventListener('change', writeHash);
+    $('models').addEventListener('change', modelsChanged);
+    $('add-pair').addEventListener('click', () => {
+      pairBox(`${$('pair-a').value}+${$('pair-b').value}`).checked = true;
+      modelsChanged();
+    });
     canvas.addEventListener('mousemove', (e) => {
       if (state.dataset === null) return;
       const r = canvas.getBoundingClientRect();

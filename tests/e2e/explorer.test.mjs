@@ -1,14 +1,16 @@
 // The explorer end to end in real Chromium: the demo opens, a file uploaded through the
 // file input is fitted in a worker and gives the same SSE as `specula fit --json` on that
 // file, a malformed file shows where it is wrong and the page keeps working, the sliders
-// move the model curve, every export downloads a file of its type, and the URL hash
-// restores the view.
+// move the model curve, every export downloads a file of its type, the URL hash
+// restores the view, a lobe pair fits within a bound after a point filter, and a fit's
+// warnings and failures are shown as the library words them.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
+import { execFileSync } from 'node:child_process';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { baseUrl, launch, nativeDemoFit, openPage, canvasStats, screenshotPath } from './browser.mjs';
+import { baseUrl, cli, launch, nativeDemoFit, openPage, canvasStats, screenshotPath } from './browser.mjs';
 
 const work = mkdtempSync(join(tmpdir(), 'specula-explorer-'));
 let browser;
@@ -249,6 +251,100 @@ test('Cancel stops a batch, the page keeps working, and later batches reuse thei
   assert.equal(await page.evaluate(() => window.workersMade), made + cores);
   await fitAndWait(page, '#compare');
   assert.equal(await page.evaluate(() => window.workersMade), made + cores);
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+// The fit tables as a user reads them: caption, then [parameter, value, ± s.e.] rows.
+async function fitTables(page) {
+  return page.$$eval('#results table.fit', (ts) => ts.map((t) => ({
+    caption: t.querySelector('caption').textContent,
+    rows: [...t.querySelectorAll('tr')].map((r) => [...r.children].map((c) => c.textContent)),
+    search: t.querySelector('td.search')?.textContent ?? null,
+    warnings: [...t.querySelectorAll('ul.warnings[role=alert] li')].map((li) => ({ kind: li.dataset.kind, text: li.textContent })),
+  })));
+}
+
+test('a lobe pair fits within a bound, after a filter, and shows its second lobe', async () => {
+  const { context, page, errors } = await openExplorer();
+  await page.uncheck('input[name=model][value=beckmann]');
+  await page.uncheck('input[name=model][value=paper-exp]');
+  await page.selectOption('#pair-a', 'beckmann');
+  await page.selectOption('#pair-b', 'ggx');
+  await page.click('#add-pair');
+  assert.equal(await page.isChecked('input[name=model][value="beckmann+ggx"]'), true);
+  assert.match(await page.evaluate(() => location.hash), /models=beckmann%2Bggx/);
+  // The parameter rows are the pair's: the second lobe's ρs2 and m2 have bounds too.
+  await page.waitForSelector('#sliders .param[data-param=m2] .max');
+  assert.ok(await page.$('#sliders .param[data-param=rho_s2] .min'));
+  await page.fill('#sliders .param[data-param=m] .max', '0.1');
+  await page.fill('#theta-r-max', '80');
+  await fitAndWait(page);
+  assert.match(await page.textContent('#fit-status'), /^1 fits, 0 failed/);
+  const [t] = await fitTables(page);
+  assert.match(t.caption, /1# s, λ 1550 nm, θi 30° — mix\(beckmann\+ggx\)/);
+  const row = (name) => t.rows.find((r) => r[0] === name);
+  for (const name of ['rho_d', 'rho_s', 'm', 'rho_s2', 'm2', 'n']) {
+    assert.ok(row(name) && Number.isFinite(Number(row(name)[1])), `${name}: ${row(name)}`);
+  }
+  assert.ok(Number(row('m')[1]) <= 0.1, `m within its bound: ${row('m')[1]}`);
+  assert.ok(Number(row('m2')[1]) > 0, `m2 fitted: ${row('m2')[1]}`);
+  assert.match(t.search, /^search: \d+ starts? \(\d+ at the best SSE within 1e-9\), \d+ candidates screened; best from /);
+  // The filter's counts, and the fit used no more than the points it kept.
+  const filtered = await page.textContent('#results p.filtered');
+  const m = filtered.match(/^filters dropped (\d+) at \|θr\| ≥ 80° \((\d+) points in 1 curve, (\d+) kept\)/);
+  assert.ok(m, filtered);
+  assert.ok(Number(m[1]) > 0 && Number(m[1]) + Number(m[3]) === Number(m[2]), filtered);
+  const used = Number(t.rows.flat().join(' ').match(/· (\d+) points/)[1]);
+  assert.ok(used <= Number(m[3]), `${used} points used of ${m[3]} kept`);
+  // After the fit the rows are still the pair's, with the bound kept.
+  assert.equal(await page.inputValue('#sliders .param[data-param=m] .max'), '0.1');
+  assert.ok(await page.$('#sliders .param[data-param=m2]'));
+  await page.screenshot({ path: screenshotPath('explorer-pair'), fullPage: true });
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('a fit with warnings shows every one, as `specula fit` words them', async () => {
+  // The demo's 2# s curve at 1550 nm, θi 30°, Beckmann, σ-weighted: a poor fit.
+  const csv = join(work, 'demo-2.csv');
+  execFileSync(cli, ['demo', '--out', csv, '--samples', '2#', '--wavelengths', '1550', '--theta-i', '30']);
+  const native = JSON.parse(execFileSync(cli, [
+    'fit', csv, '--sample', '2#', '--pol', 's', '--wavelength', '1550', '--theta-i', '30',
+    '--distribution', 'beckmann', '--json',
+  ]).toString()).fits[0];
+  assert.ok(native.warnings.some((w) => w.kind === 'poor_fit'), JSON.stringify(native.warnings));
+
+  // The page's first fit as it opens (demo 1# s, 1550 nm, θi 30°, Beckmann and the
+  // paper's exponential, σ-weighted) says that it is a poor fit.
+  const { context, page, errors } = await openExplorer();
+  assert.equal(await page.isChecked('#weighted'), true, 'the demo has σ: weighted by default');
+  await fitAndWait(page);
+  const first = await fitTables(page);
+  assert.equal(first.length, 2);
+  for (const t of first) {
+    assert.match(t.caption, /^1# s, λ 1550 nm, θi 30° — /);
+    assert.ok(t.warnings.some((w) => w.kind === 'poor_fit' && /^⚠ reduced χ² = /.test(w.text)), `${t.caption}: ${JSON.stringify(t.warnings)}`);
+  }
+  assert.ok(await page.isVisible('#results ul.warnings li[data-kind=poor_fit]'));
+  await page.screenshot({ path: screenshotPath('explorer-warnings'), fullPage: true });
+
+  // The same warnings as the CLI's, word for word, on the same file.
+  await upload(page, csv);
+  await page.uncheck('input[name=model][value=paper-exp]');
+  await fitAndWait(page);
+  const [t] = await fitTables(page);
+  assert.match(t.caption, /2# s, λ 1550 nm, θi 30° — beckmann$/);
+  assert.deepEqual(t.warnings, native.warnings.map((w) => ({ kind: w.kind, text: `⚠ ${w.message}` })));
+
+  // A Smith G with a distribution it is not derived for: the library's refusal, shown.
+  await page.selectOption('#shadowing', 'smith-ggx');
+  await fitAndWait(page);
+  assert.match(await page.textContent('#fit-status'), /^0 fits, 1 failed/);
+  const failure = await page.textContent('#results div.failures[role=alert]');
+  assert.match(failure, /beckmann\/smith-ggx on 2# s, λ 1550 nm, θi 30°: .*smith-ggx shadowing is derived for the ggx distribution/);
+  assert.ok(await page.isVisible('#results div.failures'));
+  // Errors of the sliders' model (it cannot be drawn) go to the message line, not the console.
   assert.deepEqual(errors, []);
   await context.close();
 });
