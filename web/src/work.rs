@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 use specula_analysis::{
     BatchControl, CurveComparison, CurveData, CurveFit, FilterCounts, FitConfig, FresnelSpec,
-    ModelSpec, ParamLimits, PointFilter, ResidualScale, Search, SearchSummary, StartOrigin,
+    ModelSpec, ParamLimits, PointFilter, ResidualScale, Search, SearchSummary,
     comparison_from_fits, estimate_start, fit_curves_models,
 };
 use specula_brdf::{Model, ModelParams, Normalization, Polarization};
@@ -359,23 +359,7 @@ pub fn fit_batch_native(curves: &str, request: &str) -> Result<String, String> {
 /// One line on how a fit's search went, as `specula fit` prints it: the starts, how many
 /// reached the best SSE, the candidates screened and where the best came from.
 pub fn search_line(search: &SearchSummary) -> Option<String> {
-    let best = search.starts.get(search.best)?;
-    let n = search.starts.len();
-    Some(format!(
-        "search: {n} start{} ({} at the best SSE within {:e}), {} candidates screened; best from {}",
-        if n == 1 { "" } else { "s" },
-        search.n_at_best,
-        search.sse_rtol,
-        search.screened,
-        match &best.origin {
-            StartOrigin::Estimate => "the estimate from the data".to_string(),
-            StartOrigin::Given => "the given start".to_string(),
-            StartOrigin::Nested(m) => format!("the {m} optimum"),
-            StartOrigin::NestedExact(m) => format!("the {m} optimum, held on it"),
-            StartOrigin::Screen => "the screen".to_string(),
-            StartOrigin::Fill => "the fill".to_string(),
-        }
-    ))
+    search.line()
 }
 
 /// What a point filter dropped over a batch's curves, in one line (`None` when no filter

@@ -139,6 +139,38 @@ pub struct SearchSummary {
     pub sse_rtol: f64,
 }
 
+impl SearchSummary {
+    /// One line for a report: `search: 3 starts (2 at the best SSE within 1e-9), 60
+    /// candidates screened; best from the screen` (`None` for an empty search).
+    pub fn line(&self) -> Option<String> {
+        let best = self.starts.get(self.best)?;
+        let n = self.starts.len();
+        Some(format!(
+            "search: {n} start{} ({} at the best SSE within {:e}), {} candidates screened; best \
+             from {}",
+            if n == 1 { "" } else { "s" },
+            self.n_at_best,
+            self.sse_rtol,
+            self.screened,
+            best.origin.describe()
+        ))
+    }
+}
+
+impl StartOrigin {
+    /// Where the start came from, in words.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Estimate => "the estimate from the data".into(),
+            Self::Given => "the given start".into(),
+            Self::Nested(m) => format!("the {m} optimum"),
+            Self::NestedExact(m) => format!("the {m} optimum, held on it"),
+            Self::Screen => "the screen".into(),
+            Self::Fill => "the fill".into(),
+        }
+    }
+}
+
 /// m grid points per lobe of one-lobe and two-lobe screens.
 const M_GRID_SINGLE: usize = 10;
 const M_GRID_MIX: usize = 7;
@@ -406,11 +438,7 @@ type Embedded = (bool, ModelParams, Vec<(&'static str, f64)>);
 
 /// Starts of `template`'s family from the optimum `q` of a nested model: (exact, start,
 /// pins by name). The exact one holds the extra parameters where the nested model is.
-fn embed(
-    template: &ModelParams,
-    q: &ModelParams,
-    limits: &ParamLimits,
-) -> Vec<Embedded> {
+fn embed(template: &ModelParams, q: &ModelParams, limits: &ParamLimits) -> Vec<Embedded> {
     let mut out = Vec::new();
     match (template.lobe2, q.lobe2) {
         (None, None) => {

@@ -7,8 +7,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 use specula_analysis::{
     BatchControl, CurveData, FitConfig, FitWarning, FresnelSpec, ModelSpec, ResidualScale, Search,
-    SearchSummary, StartOrigin, comparison_from_fits, fit_curves, fit_curves_models,
-    fit_joint_groups, pair_sp,
+    SearchSummary, comparison_from_fits, fit_curves, fit_curves_models, fit_joint_groups, pair_sp,
 };
 use specula_brdf::{Distribution, Model, ModelParams, Normalization};
 use specula_data::Dataset;
@@ -85,33 +84,11 @@ pub fn config(opts: &FitOpts, specs: &[ModelSpec]) -> Result<(FitConfig, Vec<Str
 
 /// The lines after a fit's report: how the search went, then every warning.
 fn search_and_warnings(search: &SearchSummary, warnings: &[FitWarning]) -> String {
-    let mut s = String::new();
-    if let Some(best) = search.starts.get(search.best) {
-        s.push_str(&format!(
-            "search: {} start{} ({} at the best SSE within {:e}), {} candidates screened; best from {}\n",
-            search.starts.len(),
-            if search.starts.len() == 1 { "" } else { "s" },
-            search.n_at_best,
-            search.sse_rtol,
-            search.screened,
-            origin_text(&best.origin),
-        ));
-    }
+    let mut s = search.line().map_or(String::new(), |l| l + "\n");
     for w in warnings {
         s.push_str(&format!("warning: {w}\n"));
     }
     s
-}
-
-fn origin_text(o: &StartOrigin) -> String {
-    match o {
-        StartOrigin::Estimate => "the estimate from the data".into(),
-        StartOrigin::Given => "the given start".into(),
-        StartOrigin::Nested(n) => format!("the {n} optimum"),
-        StartOrigin::NestedExact(n) => format!("the {n} optimum, held on it"),
-        StartOrigin::Screen => "the screen".into(),
-        StartOrigin::Fill => "the fill".into(),
-    }
 }
 
 /// A progress bar on stderr for batches of more than a few fits (hidden when stderr is not
