@@ -328,7 +328,6 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
             ),
         ));
     }
-    let _ = cfg;
     out
 }
 

@@ -55,7 +55,16 @@
 //! parameter whose optimum is on its bound converges geometrically onto it instead of
 //! creeping (the MINUIT transforms' dp/dq vanishes at the bound); a parameter that ends on its
 //! bound is held there (reported `at_bound`, no standard error, not counted as free) and the
-//! rest refitted. The index n, k keeps specula-fit's bounded transform.
+//! rest refitted, unless holding it costs SSE. The index n, k keeps specula-fit's bounded
+//! transform.
+//!
+//! ## The search and the warnings
+//!
+//! Every fit searches for the global minimum ([`search`]: the estimate, the nested models'
+//! optima, a variable-projection screen of the nonlinear parameters; [`Search`] sets it,
+//! [`Search::single`] is one local fit) and says what the reader must know before trusting
+//! the result ([`FitWarning`]: parameters on bounds, a collapsed lobe, undetermined or
+//! correlated parameters, an index near 1, a weighted fit outside its σ).
 //!
 //! No I/O. Builds for `wasm32-unknown-unknown` with `--no-default-features` (no rayon:
 //! batches run sequentially, with the same cancellation and progress).

@@ -21,10 +21,14 @@
 //!    term of ln f − ln y). Each candidate costs one model scan per lobe; the best by the
 //!    true objective, at least two grid steps apart, are starts 1, 2, ….
 //! 4. **Fill** (more starts than distinct candidates): points of a Halton sequence
-//!    (bases 2, 3, 5; Halton 1960) over the same box, weights again from the linear solve.
+//!    (bases 2, 3, 5, 7 for m, m2, n, k; J. H. Halton, *Numer. Math.* 2, 1960) over the same
+//!    box, weights again from the linear solve.
 //!
 //! Every start is polished by Levenberg–Marquardt ([`crate::fitting::polish`]); the lowest
-//! SSE is kept. The list of starts for N is a prefix of the list for N + 1, so more starts
+//! SSE is kept. With [`Search::agree`] the search stops early once that many of its own
+//! starts from different index values of the screen (or different m, for a tabulated
+//! index) have reached the best SSE within [`AGREE_RTOL`]; a local fit that ended singular
+//! does not count. The list of starts for N is a prefix of the list for N + 1, so more starts
 //! are never worse, and the result is never worse than any start's. The report's
 //! iteration counts are totals over every start; [`SearchSummary`] lists the starts, how
 //! many reached the best SSE (within [`AT_BEST_RTOL`]) and how many candidates were screened.
@@ -707,7 +711,7 @@ impl Grid {
                 }
                 if template.lobe2.is_none() {
                     total += 1;
-                    if let Some((_, x)) = lin.solve(&g1[j1], None, cfg) {
+                    if let Some((_, x)) = lin.solve(&g1[j1], None) {
                         let mut q = *template;
                         q.index = index;
                         q.lobe.m = m1;
@@ -729,7 +733,7 @@ impl Grid {
                         continue;
                     }
                     total += 1;
-                    if let Some((_, x)) = lin.solve(&g1[j1], Some(&g2[j2]), cfg) {
+                    if let Some((_, x)) = lin.solve(&g1[j1], Some(&g2[j2])) {
                         let mut q = *template;
                         q.index = index;
                         q.lobe.m = m1;
@@ -803,9 +807,9 @@ impl Grid {
             if !Self::lobe_values(template, 1, l2.m, q.index, segments, &mut g2) {
                 return None;
             }
-            lin.solve(&g1, Some(&g2), cfg)?.1
+            lin.solve(&g1, Some(&g2))?.1
         } else {
-            lin.solve(&g1, None, cfg)?.1
+            lin.solve(&g1, None)?.1
         };
         lin.apply(&mut q, &x);
         Some(q)
@@ -874,7 +878,7 @@ impl Linear {
     /// The lobes must keep a positive weight (a start without its lobe is no start).
     /// Returns the linearised SSE and (ρd, ρs, ρs2).
     #[allow(clippy::needless_range_loop)] // a 3 × 3 system: indices read best
-    fn solve(&self, g1: &[f64], g2: Option<&[f64]>, _cfg: &FitConfig) -> Option<(f64, [f64; 3])> {
+    fn solve(&self, g1: &[f64], g2: Option<&[f64]>) -> Option<(f64, [f64; 3])> {
         let inv_pi = core::f64::consts::FRAC_1_PI;
         let n = self.y.len();
         let fixed = [
