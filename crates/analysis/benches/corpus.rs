@@ -238,6 +238,18 @@ fn main() {
         "n + ik worse than real n: {nk_worse}/{}; collapsed lobes without a warning: {unreported}",
         nk_rows.len()
     );
+    let demo: Vec<&Row> = rows.iter().filter(|r| r.name.starts_with("demo")).collect();
+    let np = {
+        let mut v: Vec<usize> = demo.iter().map(|r| r.n_points).collect();
+        v.sort_unstable();
+        v.get(v.len() / 2).copied().unwrap_or(0)
+    };
+    println!(
+        "demo curves (median {np} points), default fit median: {:.3} ms (single start {:.3} ms) over {} fits",
+        med(&mut demo.iter().map(|r| r.default_s).collect()),
+        med(&mut demo.iter().map(|r| r.single_s).collect()),
+        demo.len()
+    );
     println!(
         "single-lobe default fit, median: {:.3} ms (single start {:.3} ms) over {} curves of 150-200 points",
         med(&mut hundred

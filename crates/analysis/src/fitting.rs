@@ -494,6 +494,13 @@ impl<'a> Objective<'a> {
             .collect()
     }
 
+    /// Releases a pin of [`Objective::pin`].
+    fn unpin(&self, j: usize) {
+        if let Some(c) = self.pins.get(j) {
+            c.set(None);
+        }
+    }
+
     /// Pins parameter `j` at `value`; returns the (ignored) solver variable to hold fixed.
     fn pin(&self, j: usize, value: f64) -> f64 {
         if let Some(c) = self.pins.get(j) {
@@ -951,8 +958,23 @@ pub(crate) fn polish(
             undetermined,
         })
     };
+    // The index's bounded transform creeps onto a bound (hundreds of iterations towards
+    // n = 20): a first run on a short budget, then the index held on the bound it creeps to.
+    let mut creep_watch = cfg.options.max_evals.is_none()
+        && params
+            .iter()
+            .zip(&objective.tf)
+            .any(|(p, t)| !p.fixed && *t == Tf::Identity);
     loop {
-        let (r_u, singular) = match specula_fit::fit(&objective, &params, weights, &opts) {
+        let run_opts = if creep_watch {
+            FitOptions {
+                max_evals: Some(CREEP_EVALS_PER_PARAM * (params.len() + 1)),
+                ..opts
+            }
+        } else {
+            opts
+        };
+        let (r_u, singular) = match specula_fit::fit(&objective, &params, weights, &run_opts) {
             Ok(r) => (r, None),
             Err(FitError::SingularJacobian {
                 rank,
@@ -973,11 +995,27 @@ pub(crate) fn polish(
         // removes the lobe), and the fit before the hold is the result.
         if let Some(prev) = previous.take() {
             if r_p.sse > prev.report.sse * (1.0 + PIN_RTOL) {
+                if !prev.report.termination.is_converged() {
+                    // A creeping index held too early: let it go on, on the full budget.
+                    for name in &prev.just_pinned {
+                        if let Some(j) = params.iter().position(|p| &p.name == name) {
+                            objective.unpin(j);
+                            params[j].fixed = false;
+                        }
+                    }
+                    for (par, &u) in params.iter_mut().zip(&prev.reached) {
+                        if !par.fixed {
+                            par.value = u;
+                        }
+                    }
+                    continue;
+                }
                 let Previous {
                     mut report,
                     singular,
                     just_pinned,
                     undetermined: und,
+                    ..
                 } = prev;
                 for p in &mut report.params {
                     if just_pinned.contains(&p.name) {
@@ -993,6 +1031,46 @@ pub(crate) fn polish(
                 .is_some_and(|(_, v)| v.iter().any(|n| n == name))
         };
         let mut pinned = 0;
+        if creep_watch && !r_p.termination.is_converged() {
+            creep_watch = false;
+            for j in 0..params.len() {
+                if params[j].fixed {
+                    continue;
+                }
+                let b = (objective.tf[j] == Tf::Identity)
+                    .then(|| {
+                        on_bound(
+                            r_p.params[j].value,
+                            objective.bounds[j],
+                            tol_of(j, CREEP_RTOL),
+                        )
+                    })
+                    .flatten();
+                if let Some(b) = b {
+                    params[j].value = objective.pin(j, b);
+                    params[j].fixed = true;
+                } else {
+                    params[j].value = reached[j];
+                }
+            }
+            let just_pinned: Vec<String> = params
+                .iter()
+                .zip(&r_p.params)
+                .filter(|(now, before)| now.fixed && !before.fixed)
+                .map(|(now, _)| now.name.clone())
+                .collect();
+            if !just_pinned.is_empty() {
+                previous = Some(Previous {
+                    report: r_p,
+                    singular,
+                    just_pinned,
+                    undetermined: undetermined.clone(),
+                    reached,
+                });
+            }
+            // Nothing creeping onto a bound: go on from the point reached, full budget.
+            continue;
+        }
         if r_p.termination.is_converged() {
             // ρ and m first; the index only when nothing else is on a bound (holding n on 1
             // can cost SSE, and must not undo the others' holds).
@@ -1071,9 +1149,17 @@ pub(crate) fn polish(
             singular,
             just_pinned,
             undetermined: undetermined.clone(),
+            reached,
         });
     }
 }
+
+/// The first run of a fit with a free index stops after this many evaluations per
+/// parameter (plus one) to see whether the index creeps onto a bound.
+const CREEP_EVALS_PER_PARAM: usize = 30;
+/// An index within this (relative to its box) of a bound when the first run stops is
+/// creeping onto it.
+const CREEP_RTOL: f64 = 1e-2;
 
 /// Holding parameters on their bounds may raise the SSE by at most this (relative).
 const PIN_RTOL: f64 = 1e-6;
@@ -1084,6 +1170,8 @@ struct Previous {
     singular: Option<(usize, Vec<String>)>,
     just_pinned: Vec<String>,
     undetermined: Vec<String>,
+    /// The solver's variables at the point reached.
+    reached: Vec<f64>,
 }
 
 /// `at_bound` tolerance of ρ, m (relative to the box width; to the start for a one-sided
