@@ -4,7 +4,7 @@ use specula_analysis::*;
 fn main() {
     let filter = std::env::args().nth(1).unwrap_or_default();
     let cfg = FitConfig {
-        use_sigma: false,
+        use_sigma: std::env::var("W").is_ok(),
         ..FitConfig::default()
     };
     for c in corpus::corpus()
