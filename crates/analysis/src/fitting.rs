@@ -1053,12 +1053,7 @@ pub(crate) fn polish(
                     params[j].value = reached[j];
                 }
             }
-            let just_pinned: Vec<String> = params
-                .iter()
-                .zip(&r_p.params)
-                .filter(|(now, before)| now.fixed && !before.fixed)
-                .map(|(now, _)| now.name.clone())
-                .collect();
+            let just_pinned = newly_fixed(&params, &r_p);
             if !just_pinned.is_empty() {
                 previous = Some(Previous {
                     report: r_p,
@@ -1138,12 +1133,7 @@ pub(crate) fn polish(
         if pinned == 0 {
             return finish(r_p, singular, undetermined, iterations, evals, fd_evals);
         }
-        let just_pinned = params
-            .iter()
-            .zip(&r_p.params)
-            .filter(|(now, before)| now.fixed && !before.fixed)
-            .map(|(now, _)| now.name.clone())
-            .collect();
+        let just_pinned = newly_fixed(&params, &r_p);
         previous = Some(Previous {
             report: r_p,
             singular,
@@ -1152,6 +1142,15 @@ pub(crate) fn polish(
             reached,
         });
     }
+}
+
+/// The parameters held now that were free in the report `before`.
+fn newly_fixed(now: &[Parameter], before: &FitReport) -> Vec<String> {
+    now.iter()
+        .zip(&before.params)
+        .filter(|(now, before)| now.fixed && !before.fixed)
+        .map(|(now, _)| now.name.clone())
+        .collect()
 }
 
 /// The first run of a fit with a free index stops after this many evaluations per
