@@ -420,6 +420,10 @@ fn nested_models(spec: &ModelSpec, limits: &ParamLimits) -> Vec<(String, ModelSp
                 ..*spec
             };
             out.push((sa.name(), sa, *limits));
+            if a == b {
+                // One single-lobe optimum serves both lobes (`embed` places it in each).
+                return out;
+            }
             let sb = ModelSpec {
                 family: Family::Single(b),
                 ..*spec
