@@ -116,8 +116,8 @@ pub use fitting::{
 };
 pub use search::{AT_BEST_RTOL, Search, SearchStart, SearchSummary, StartOrigin};
 pub use spec::{
-    Family, FresnelSpec, K_MAX, Limit, M_BOUNDS, ModelSpec, N_BOUNDS, ParamLimits, apply_params,
-    default_bounds, distribution_from_short_name, distribution_short_name,
+    Family, FresnelSpec, K_MAX, Limit, M_BOUNDS, ModelSpec, N_BOUNDS, PARAM_NAMES, ParamLimits,
+    apply_params, default_bounds, distribution_from_short_name, distribution_short_name,
 };
 pub use spectra::{
     ParameterSeries, ParameterSpectrum, joint_parameter_spectra, pair_sp, parameter_spectra,

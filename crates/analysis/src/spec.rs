@@ -206,6 +206,19 @@ pub const N_BOUNDS: (f64, f64) = (1.0, 20.0);
 /// Upper bound of the extinction coefficient k (aluminium has k ≈ 24 at 2.4 µm).
 pub const K_MAX: f64 = 200.0;
 
+/// Every flat parameter name a model can have (the union of [`ModelParams::param_names`]),
+/// the names [`ParamLimits`] and [`default_bounds`] take.
+pub const PARAM_NAMES: [&str; 8] = [
+    "rho_d",
+    "rho_s",
+    "m",
+    "rho_s2",
+    "m2",
+    "n",
+    "k",
+    "rms_height_nm",
+];
+
 /// The default bounds of a flat parameter by name (see [`ModelParams::param_names`]):
 /// ρd, ρs, ρs2 ≥ 0; m, m2 ∈ [0.005, 2]; n ∈ [1, 20]; k ∈ [0, 200]; rms height ≥ 0.
 /// `None` for an unknown name.
@@ -398,6 +411,17 @@ mod tests {
         );
         assert_eq!(ModelSpec::named("beckmann+nope"), None);
         assert_eq!(ModelSpec::singles_and_pairs().len(), 14);
+        // Every name of every family is one ParamLimits knows.
+        for spec in ModelSpec::singles_and_pairs() {
+            for f in [FresnelSpec::RealN, FresnelSpec::ComplexNk] {
+                for n in spec.with_fresnel(f).template().param_names() {
+                    assert!(
+                        PARAM_NAMES.contains(&n) && default_bounds(n).is_some(),
+                        "{n}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -4,7 +4,9 @@
 use std::path::Path;
 
 use serde_json::{Value, json};
-use specula_analysis::{CurveData, Limit, ModelSpec, ParamLimits, PointFilter, curves};
+use specula_analysis::{
+    CurveData, Limit, ModelSpec, PARAM_NAMES, ParamLimits, PointFilter, curves,
+};
 use specula_data::{
     AngleUnit, ColumnMapping, DataError, Dataset, Format, ReadOptions, Selection, value_key,
 };
@@ -349,18 +351,6 @@ pub fn apply_filters(cs: &mut [CurveData], f: &FilterArgs) -> Result<Filtered, C
     }
     Ok(out)
 }
-
-/// The parameter names of `--bound` and `--fix`.
-pub const PARAM_NAMES: [&str; 8] = [
-    "rho_d",
-    "rho_s",
-    "m",
-    "rho_s2",
-    "m2",
-    "n",
-    "k",
-    "rms_height_nm",
-];
 
 fn limit_mut<'a>(l: &'a mut ParamLimits, name: &str) -> Option<&'a mut Limit> {
     Some(match name {
