@@ -4,6 +4,7 @@
 //! ```text
 //! cargo xtask serve [--port N]   build the explorer and serve it with the bridge
 //! cargo xtask test               install what is missing, then run every test stage
+//! cargo xtask e2e [NAME…]        only the browser tests (files of tests/e2e/ naming NAME)
 //! cargo xtask bench              run the benchmarks
 //! cargo xtask dist               dist/specula-bridge, the page embedded, and
 //!                                dist/specula-explorer.html, the page as one file
@@ -22,6 +23,7 @@ fn main() -> ExitCode {
     let result = match args.first().map(String::as_str) {
         Some("serve") => serve(&root, &args[1..]),
         Some("test") => stages::test(&root),
+        Some("e2e") => stages::e2e_only(&root, &args[1..]),
         Some("bench") => bench(&root),
         Some("dist") => dist(&root),
         _ => {
@@ -42,8 +44,7 @@ fn main() -> ExitCode {
     }
 }
 
-const USAGE: &str =
-    "usage: cargo xtask <serve [--port N] [--listen ADDR] [bridge options] | test | bench | dist>";
+const USAGE: &str = "usage: cargo xtask <serve [--port N] [--listen ADDR] [bridge options] | test | e2e [NAME…] | bench | dist>";
 
 /// Errors of the xtask are human-readable sentences.
 pub type Result<T = ()> = std::result::Result<T, String>;

@@ -19,6 +19,10 @@ struct Tally {
     passed: u64,
     failed: u64,
     failed_stages: Vec<String>,
+    /// When the stage being run began (set by [`Tally::begin`]).
+    began: Option<std::time::Instant>,
+    /// Each stage's wall time, in the order run.
+    durations: Vec<(String, std::time::Duration)>,
 }
 
 /// What one stage's output said about its tests.
@@ -29,7 +33,18 @@ struct Counts {
 }
 
 impl Tally {
+    /// Announces a stage by name and starts its clock.
+    fn begin(&mut self, stage: &str, what: &str) {
+        println!("\n==> stage {stage}: {what}");
+        self.began = Some(std::time::Instant::now());
+    }
+
     fn record(&mut self, stage: &str, success: bool, counts: Counts) {
+        if let Some(t0) = self.began.take() {
+            let d = t0.elapsed();
+            println!("==> stage {stage}: {:.1} s", d.as_secs_f64());
+            self.durations.push((stage.to_string(), d));
+        }
         self.passed += counts.passed;
         self.failed += counts.failed;
         if !success {
@@ -39,10 +54,6 @@ impl Tally {
             self.failed_stages.push(stage.to_string());
         }
     }
-}
-
-fn announce(stage: &str, what: &str) {
-    println!("\n==> stage {stage}: {what}");
 }
 
 /// Runs a command, streaming its stdout through while parsing it.
@@ -112,7 +123,7 @@ fn parse_nothing(_: &str, _: &mut Counts) {}
 
 /// A command whose only outcome is its exit status (a lint, a build).
 fn check(tally: &mut Tally, root: &Path, stage: &str, args: &[&str]) {
-    announce(stage, &format!("cargo {}", args.join(" ")));
+    tally.begin(stage, &format!("cargo {}", args.join(" ")));
     let (success, _) = run_counted(root, "cargo", args, &[], parse_nothing);
     let counts = if success {
         Counts {
@@ -139,7 +150,7 @@ fn wasm_test_env() -> Vec<(&'static str, String)> {
 
 pub fn test(root: &Path) -> Result {
     let mut tally = Tally::default();
-    announce("setup", "install what is missing");
+    tally.begin("setup", "install what is missing");
     let setup = tools::ensure_rust_components()
         .and_then(|()| tools::ensure_wasm_toolchain(root))
         .and_then(|()| tools::ensure_wasm_pack())
@@ -151,6 +162,7 @@ pub fn test(root: &Path) -> Result {
         tally.record("setup", false, Counts::default());
         return finish(&tally);
     }
+    tally.record("setup", true, Counts::default());
 
     check(&mut tally, root, "fmt", &["fmt", "--all", "--check"]);
     check(
@@ -212,7 +224,7 @@ pub fn test(root: &Path) -> Result {
     );
 
     let args = ["test", "--workspace", "--no-fail-fast"];
-    announce("test", &format!("cargo {}", args.join(" ")));
+    tally.begin("test", &format!("cargo {}", args.join(" ")));
     let (ok, counts) = run_counted(root, "cargo", &args, &[], parse_libtest);
     tally.record("test", ok, counts);
 
@@ -228,7 +240,7 @@ pub fn test(root: &Path) -> Result {
         "--test",
         "wasm",
     ];
-    announce(
+    tally.begin(
         "wasm",
         &format!(
             "cargo {} (wasm-bindgen-test in headless Chromium)",
@@ -248,16 +260,16 @@ pub fn test(root: &Path) -> Result {
         tools::CHROMEDRIVER,
         "web",
     ];
-    announce("wasm-pack", &format!("wasm-pack {}", args.join(" ")));
+    tally.begin("wasm-pack", &format!("wasm-pack {}", args.join(" ")));
     let (ok, counts) = run_counted(root, "wasm-pack", &args, &wasm_test_env(), parse_libtest);
     tally.record("wasm-pack", ok, counts);
 
-    announce(
+    tally.begin(
         "e2e",
         "Playwright (playwright-core, Debian Chromium) against a bridge; the single \
          file from file:// in Debian Firefox ESR through geckodriver",
     );
-    match e2e(root) {
+    match e2e(root, &[]) {
         Ok((ok, counts)) => tally.record("e2e", ok, counts),
         Err(e) => {
             eprintln!("xtask: e2e: {e}");
@@ -265,7 +277,7 @@ pub fn test(root: &Path) -> Result {
         }
     }
 
-    announce(
+    tally.begin(
         "dist",
         "cargo xtask dist, then the one-file bridge serves its embedded page and the single-file explorer is self-contained",
     );
@@ -425,6 +437,19 @@ fn dist_smoke(root: &Path) -> Result<Counts> {
 /// Prints the summary, which is always the last line of `cargo xtask test`.
 fn finish(tally: &Tally) -> Result {
     println!();
+    if !tally.durations.is_empty() {
+        let all: f64 = tally.durations.iter().map(|(_, d)| d.as_secs_f64()).sum();
+        let each: Vec<String> = tally
+            .durations
+            .iter()
+            .map(|(s, d)| format!("{s} {:.0} s", d.as_secs_f64()))
+            .collect();
+        println!(
+            "stage times: {} (total {:.1} min)",
+            each.join(", "),
+            all / 60.0
+        );
+    }
     if !tally.failed_stages.is_empty() {
         println!("failed stages: {}", tally.failed_stages.join(", "));
     }
@@ -508,7 +533,24 @@ impl Drop for Bridge {
     }
 }
 
-fn e2e(root: &Path) -> Result<(bool, Counts)> {
+/// `cargo xtask e2e [NAME…]`: the browser tests alone — those of `tests/e2e/` whose
+/// file name contains one of `names` (all when none is given) — with the same build,
+/// bridge and environment as the e2e stage of `cargo xtask test`.
+pub fn e2e_only(root: &Path, names: &[String]) -> Result {
+    let mut tally = Tally::default();
+    tools::ensure_wasm_toolchain(root)?;
+    tally.begin("e2e", &format!("tests/e2e matching {names:?}"));
+    match e2e(root, names) {
+        Ok((ok, counts)) => tally.record("e2e", ok, counts),
+        Err(e) => {
+            eprintln!("xtask: e2e: {e}");
+            tally.record("e2e", false, Counts::default());
+        }
+    }
+    finish(&tally)
+}
+
+fn e2e(root: &Path, names: &[String]) -> Result<(bool, Counts)> {
     web::build_pkg(root, web::Profile::Release)?;
     // The single-file explorer, for the tests that open it from file:// (in
     // Chromium and in Firefox).
@@ -529,10 +571,17 @@ fn e2e(root: &Path) -> Result<(bool, Counts)> {
         .map_err(|e| format!("tests/e2e: {e}"))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.to_string_lossy().ends_with(".test.mjs"))
+        .filter(|p| {
+            let file = p.file_name().map(|f| f.to_string_lossy().into_owned());
+            names.is_empty()
+                || names
+                    .iter()
+                    .any(|n| file.as_deref().is_some_and(|f| f.contains(n.as_str())))
+        })
         .collect();
     files.sort();
     if files.is_empty() {
-        return Err("no tests/e2e/*.test.mjs".to_string());
+        return Err(format!("no tests/e2e/*.test.mjs matches {names:?}"));
     }
     let mut args = vec!["--test".to_string(), "--test-reporter=tap".to_string()];
     args.extend(files.iter().map(|p| p.display().to_string()));
@@ -563,7 +612,7 @@ pub fn browser_bench(root: &Path) -> Result {
     web::build_pkg(root, web::Profile::Release)?;
     let binary = web::build_bridge(root, web::Profile::Debug)?;
     let bridge = Bridge::start_dev(&binary, root)?;
-    announce("explorer (Chromium)", "node tests/bench/explorer.mjs");
+    println!("\n==> stage explorer (Chromium): node tests/bench/explorer.mjs");
     let status = Command::new("node")
         .arg("bench/explorer.mjs")
         .current_dir(root.join("tests"))
@@ -581,7 +630,7 @@ pub fn browser_bench(root: &Path) -> Result {
 
 /// A stage outside the test tally (benchmarks).
 pub fn run_plain(root: &Path, stage: &str, program: &str, args: &[&str]) -> Result {
-    announce(stage, &format!("{program} {}", args.join(" ")));
+    println!("\n==> stage {stage}: {program} {}", args.join(" "));
     let (ok, _) = run_counted(root, program, args, &[], parse_nothing);
     if ok {
         Ok(())
