@@ -539,6 +539,9 @@ impl Drop for Bridge {
 pub fn e2e_only(root: &Path, names: &[String]) -> Result {
     let mut tally = Tally::default();
     tools::ensure_wasm_toolchain(root)?;
+    tools::ensure_browser()?;
+    tools::ensure_firefox()?;
+    tools::ensure_npm_packages(root)?;
     tally.begin("e2e", &format!("tests/e2e matching {names:?}"));
     match e2e(root, names) {
         Ok((ok, counts)) => tally.record("e2e", ok, counts),
