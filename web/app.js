@@ -173,9 +173,7 @@
       pols: state.pols,
       lambda_nm: state.lambda,
       theta_i_deg: state.thetaI,
-      theta_r_min_deg: state.view === 'polar' ? -90 : 0,
       dark: dark.matches,
-      model: state.model ? JSON.parse(state.model) : null,
       param: state.param,
       overlay: state.overlay,
       ...extra,
@@ -190,6 +188,7 @@
 
   // ---- drawing --------------------------------------------------------------------------
   let frame = 0;
+  let lastDrawn = null; // what the last drawing resolved (series, θr axis, notes)
   function redraw() {
     cancelAnimationFrame(frame);
     frame = requestAnimationFrame(drawNow);
@@ -205,7 +204,11 @@
       const ms = performance.now() - t0;
       canvas.dataset.drawMs = ms.toFixed(1);
       const s = sets.get(state.dataset);
-      status.textContent = `${s.name}: ${drawn.series} series, ${drawn.points} points at θi = ${drawn.theta_i_deg}°, λ = ${drawn.lambda_nm} nm (drawn in ${ms.toFixed(0)} ms).`;
+      const where = `${drawn.points} points at θi = ${drawn.theta_i_deg}°, λ = ${drawn.lambda_nm} nm`;
+      status.textContent = `${s.name}: ${drawn.series} series, ${where} (drawn in ${ms.toFixed(0)} ms).`;
+      $('notes').replaceChildren(...drawn.notes.map((n) => cell('li', n)));
+      lastDrawn = drawn;
+      focusMark(null);
     } catch (error) {
       say(`Cannot draw this view: ${error.message ?? error}`);
     }
@@ -230,6 +233,7 @@
 
   function showDataset(handle) {
     state.dataset = handle;
+    loading(false);
     const s = sets.get(handle);
     $('dataset').value = String(handle);
     const ids = s.samples.map((x) => x.id);
@@ -257,7 +261,7 @@
     fitNames = [];
     comparison = null;
     renderResults();
-    redraw();
+    setView(state.view);
   }
 
   // Opens a dataset the worker encoded a step per turn of the event loop, each sized to
@@ -453,7 +457,10 @@
       // was fitted), so that every bound stays in view.
       if (kind === 'one' && firstFit) {
         const richest = fits.reduce((a, f) => (f.report.params.length > a.report.params.length ? f : a), firstFit);
-        startSliders(JSON.stringify(richest.params));
+        startSliders(JSON.stringify(richest.params), `the ${richest.model_name} fit`);
+      } else {
+        // The fits the sliders came from are replaced: their model is no longer drawn.
+        explorer.clear_slider_model();
       }
     } catch (error) {
       $('fit-status').textContent = `Fit failed: ${error.message ?? error}`;
@@ -501,11 +508,18 @@
         t.append(head);
         for (const p of f.report.params) {
           const r = document.createElement('tr');
-          r.append(cell('td', p.name), cell('td', num(p.value)), cell('td', num(p.stderr)));
+          // A parameter a warning names (on its bound, undetermined…) is flagged in its row.
+          const flags = f.flags?.[p.name] ?? [];
+          const se = cell('td', flags.length ? `${num(p.stderr)} ⚠ ${flags.join(', ').replaceAll('_', ' ')}` : num(p.stderr));
+          if (flags.length) {
+            r.className = 'flagged';
+            r.dataset.flags = flags.join(' ');
+          }
+          r.append(cell('td', p.name), cell('td', num(p.value)), se);
           t.append(r);
         }
         const stats = document.createElement('tr');
-        const td = cell('td', `SSE ${num(f.report.sse)} · RMSE ${num(f.report.rmse)} · AIC ${num(f.report.aic)} · BIC ${num(f.report.bic)} · ${f.n_used} points`);
+        const td = cell('td', f.stats_text);
         td.colSpan = 3;
         td.className = 'stats';
         td.dataset.sse = String(f.report.sse);
@@ -555,10 +569,19 @@
     if (out?.filtered) box.append(cell('p', out.filtered, 'filtered'));
     if (out?.warned && !(fits.length && fits.length <= 12)) box.append(cell('p', `⚠ ${out.warned}`, 'warned'));
     if (out?.n_failures) {
-      const p = cell('div', `${out.n_failures} fit${out.n_failures === 1 ? '' : 's'} failed${out.n_failures > out.failures.length ? ', e.g.' : ':'}`, 'failures');
+      // Grouped by what went wrong, in words; each group lists every curve it hit.
+      const p = cell('div', `${out.n_failures} fit${out.n_failures === 1 ? '' : 's'} failed:`, 'failures');
       p.setAttribute('role', 'alert');
       const list = document.createElement('ul');
-      list.append(...out.failures.map((f) => cell('li', `${f.model} on ${f.curve.sample} ${f.curve.polarization}, λ ${f.curve.lambda_nm} nm, θi ${f.curve.theta_i_deg}°: ${f.error}`)));
+      list.append(...out.failure_groups.map((g) => {
+        const li = cell('li', g.count === 1 ? `${g.curves[0]}: ${g.reason}` : `${g.count} × ${g.reason} `);
+        li.dataset.kind = g.kind;
+        if (g.count === 1) return li;
+        const more = document.createElement('details');
+        more.append(cell('summary', `which ${g.count}`), cell('p', g.curves.join('; ')));
+        li.append(more);
+        return li;
+      }));
       p.append(list);
       box.append(p);
     }
@@ -566,8 +589,20 @@
 
   // ---- sliders ----------------------------------------------------------------------------
   const logParams = new Set(['rho_d', 'rho_s', 'rho_s2', 'm', 'm2', 'rms_height_nm']);
-  function startSliders(paramsJson) {
+  let sliderOrigin = '';
+  // The sliders' model belongs to the curve shown now: it is drawn over that curve only.
+  function attachSliders() {
+    if (state.dataset === null || !state.model) return;
+    try {
+      explorer.set_slider_model(state.dataset, state.samples[0], state.pols[0], state.lambda, state.thetaI, state.model, sliderOrigin);
+    } catch (error) {
+      say(`The sliders' model cannot be drawn: ${error.message ?? error}`);
+    }
+  }
+  function startSliders(paramsJson, origin) {
     state.model = paramsJson;
+    sliderOrigin = origin;
+    attachSliders();
     const { names, values } = JSON.parse(wasm_bindgen.model_parameters(paramsJson));
     const box = $('sliders');
     // Keep the user's bounds and fixed choices across refits.
@@ -601,6 +636,7 @@
         const vals = [...box.querySelectorAll('input[type=range]')].map((x) => (logParams.has(x.dataset.param) ? 10 ** Number(x.value) : Number(x.value)));
         try {
           state.model = wasm_bindgen.model_with(state.model, new Float64Array(vals));
+          attachSliders();
           out.textContent = num(vals[i]);
           out.dataset.value = String(vals[i]);
           redraw();
@@ -639,7 +675,7 @@
       // The rows of the model with the most parameters: a pair's if one is chosen.
       const chosen = selectedModels();
       const model = chosen.find((m) => m.includes('+') || m === 'mix') ?? chosen[0] ?? 'beckmann';
-      if (c) startSliders(wasm_bindgen.start_params(JSON.stringify(c), request([model])));
+      if (c) startSliders(wasm_bindgen.start_params(JSON.stringify(c), request([model])), `the ${model} start`);
     } catch (error) {
       say(`No starting model for this curve: ${error.message ?? error}`);
     }
@@ -669,6 +705,24 @@
     a.remove();
     setTimeout(() => URL.revokeObjectURL(url), 10000);
   }
+  // The chart as a PNG of the chosen size and resolution (a 300 dpi figure draws its text
+  // and lines 300/96 times their screen size), with its dpi written in.
+  function exportPng(name) {
+    const dpi = Number($('png-dpi').value) || 96;
+    const w = Math.round(Number($('png-width').value) || canvas.clientWidth * dpi / 96);
+    const h = Math.round(Number($('png-height').value) || w * canvas.clientHeight / Math.max(canvas.clientWidth, 1));
+    const out = document.createElement('canvas');
+    explorer.draw_image(out, view({ dark: false }), w, h, dpi / 96);
+    out.toBlob(async (b) => {
+      try {
+        const bytes = wasm_bindgen.png_with_dpi(new Uint8Array(await b.arrayBuffer()), dpi);
+        download(name, new Blob([bytes], { type: 'image/png' }), 'image/png');
+      } catch (error) {
+        say(`Export failed: ${error.message ?? error}`);
+      }
+    }, 'image/png');
+  }
+
   function exportAs(kind) {
     if (state.dataset === null) return say('Nothing to export yet.');
     const base = sets.get(state.dataset).name.replace(/\.[^.]*$/, '');
@@ -676,7 +730,7 @@
       switch (kind) {
         case 'fits-json': return download(`${base}-fits.json`, explorer.export_fits(state.dataset, 'json'), 'application/json');
         case 'fits-csv': return download(`${base}-fits.csv`, explorer.export_fits(state.dataset, 'csv'), 'text/csv');
-        case 'png': return canvas.toBlob((b) => download(`${base}-${state.view}.png`, b, 'image/png'), 'image/png');
+        case 'png': return exportPng(`${base}-${state.view}.png`);
         case 'svg': return download(`${base}-${state.view}.svg`, explorer.svg(view({ dark: false }), 1200, 750), 'image/svg+xml');
         case 'bsdf': {
           const model = firstFit ? JSON.stringify(firstFit.params) : state.model;
@@ -712,7 +766,13 @@
     });
     $('theta-i').addEventListener('change', () => { state.thetaI = Number($('theta-i').value); redraw(); });
     $('weighted').addEventListener('change', () => { $('weighted').dataset.touched = 'true'; });
-    $('file').addEventListener('change', () => openFiles([...$('file').files]));
+    // Emptied after each choice, so that choosing the same file again (after changing the
+    // reading options) opens it again.
+    $('file').addEventListener('change', () => {
+      const files = [...$('file').files];
+      $('file').value = '';
+      openFiles(files);
+    });
     const drop = $('drop');
     drop.addEventListener('dragover', (e) => { e.preventDefault(); drop.classList.add('over'); });
     drop.addEventListener('dragleave', () => drop.classList.remove('over'));
@@ -734,9 +794,59 @@
       $('readout').textContent = explorer.hover(e.clientX - r.left, e.clientY - r.top) ?? '';
     });
     canvas.addEventListener('mouseleave', () => { $('readout').textContent = ''; });
+    // The keyboard's read-out: arrow keys step through the drawn points along θr (or λ).
+    canvas.addEventListener('keydown', (e) => {
+      if (state.dataset === null) return;
+      const step = { ArrowRight: 1, ArrowUp: 1, ArrowLeft: -1, ArrowDown: -1, PageUp: 10, PageDown: -10, Home: -1e9, End: 1e9 }[e.key];
+      if (step === undefined) return;
+      e.preventDefault();
+      const at = explorer.focus_move(step);
+      const h = at ? JSON.parse(at) : null;
+      $('readout').textContent = h?.text ?? '';
+      focusMark(h);
+    });
+    canvas.addEventListener('blur', () => focusMark(null));
+    for (const list of document.querySelectorAll('[role=tablist]')) tabKeys(list);
     dark.addEventListener('change', redraw);
     new ResizeObserver(redraw).observe(canvas);
     window.addEventListener('hashchange', () => { readHash(); if (state.dataset !== null) showDataset(state.dataset); });
+  }
+
+  // The keyboard's point on the chart, ringed (null: none).
+  function focusMark(h) {
+    const mark = $('focus-mark');
+    mark.hidden = !h;
+    if (h) {
+      mark.style.left = `${canvas.offsetLeft + h.x}px`;
+      mark.style.top = `${canvas.offsetTop + h.y}px`;
+    }
+  }
+
+  // WAI-ARIA tabs: one tab of a list in the tab order; arrow keys, Home and End move
+  // between tabs and select the one reached.
+  function tabKeys(list) {
+    const tabs = () => [...list.querySelectorAll('[role=tab]')].filter((t) => !t.disabled);
+    const rove = () => { for (const t of list.querySelectorAll('[role=tab]')) t.tabIndex = t.getAttribute('aria-selected') === 'true' ? 0 : -1; };
+    rove();
+    new MutationObserver(rove).observe(list, { attributes: true, subtree: true, attributeFilter: ['aria-selected'] });
+    list.addEventListener('keydown', (e) => {
+      const all = tabs();
+      const i = all.indexOf(document.activeElement);
+      if (i < 0) return;
+      const to = { ArrowRight: i + 1, ArrowLeft: i - 1, Home: 0, End: all.length - 1 }[e.key];
+      if (to === undefined) return;
+      e.preventDefault();
+      const t = all[(to + all.length) % all.length];
+      t.focus();
+      t.click();
+    });
+  }
+
+  // Until a dataset is open, the controls that need one are off, and the chart is the
+  // first paint (the paper's Fig. 1, a BRDF vs θr view).
+  function loading(on) {
+    for (const el of document.querySelectorAll('[data-view], [data-export], #fit, #compare, #fit-all-lambda')) el.disabled = on;
+    document.body.dataset.loading = String(on);
   }
 
   function showTab(id) {
@@ -755,6 +865,8 @@
 
   async function main() {
     readHash();
+    loading(true);
+    for (const b of document.querySelectorAll('[data-view]')) b.setAttribute('aria-selected', String(b.dataset.view === 'curves'));
     await wasm_bindgen({ module_or_path: inline ? wasmBytes() : wasmUrl });
     explorer = new wasm_bindgen.Explorer();
     resolveWasm();
@@ -789,6 +901,11 @@
     ready: wasmReady,
     // Resolves when the full demo dataset is open.
     demo: ready,
+    // The hover targets of the chart drawn last: [{x, y, text}] in CSS pixels.
+    hoverTargets: () => (explorer ? JSON.parse(explorer.hover_targets()) : []),
+    // What the chart drawn last resolved: {lambda_nm, theta_i_deg, series, points,
+    // theta_r_range_deg, notes}.
+    drawn: () => lastDrawn,
     async openFile(name, bytes) {
       await wasmReady;
       const handle = await openBytes(name, bytes);

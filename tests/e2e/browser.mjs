@@ -79,6 +79,52 @@ export function countPixels(canvas) {
   return { width, height, opaque, nonWhite, colours: colours.size };
 }
 
+// The explorer in a new context of `browser` (options: Playwright's context options,
+// `url`, and `waitDemo: false` to return before the demo dataset is open), counting the
+// workers the page starts (window.workersMade); `readyMs`, the time to its first chart.
+export async function openExplorerIn(browser, options = {}) {
+  const { url, waitDemo, ...contextOptions } = options;
+  const opened = await openPage(browser, { viewport: { width: 1200, height: 900 }, acceptDownloads: true, ...contextOptions });
+  await opened.page.addInitScript(() => {
+    window.workersMade = 0;
+    window.Worker = class extends window.Worker {
+      constructor(...args) {
+        super(...args);
+        window.workersMade += 1;
+      }
+    };
+  });
+  const t0 = Date.now();
+  await opened.page.goto(url ?? baseUrl);
+  await opened.page.waitForFunction(() => document.body.dataset.ready, null, { timeout: 20000 });
+  opened.readyMs = Date.now() - t0;
+  if (waitDemo !== false) await opened.page.waitForFunction(() => document.body.dataset.demo, null, { timeout: 60000 });
+  return opened;
+}
+
+// Chooses `path` in the explorer's file input; resolves when it is open (a new dataset) or
+// refused (the message line says so).
+export async function upload(page, path) {
+  const before = await page.$$eval('#dataset option', (o) => o.length);
+  await page.setInputFiles('#file', path);
+  await page.waitForFunction(
+    (n) => document.querySelectorAll('#dataset option').length > n || /Cannot open/.test(document.getElementById('message').textContent),
+    before,
+    { timeout: 30000 },
+  );
+}
+
+// Clicks a fit button (`#fit`, `#compare`, `#fit-all-lambda`); resolves when the batch
+// has ended.
+export async function fitAndWait(page, button = '#fit') {
+  await page.click(button);
+  await page.waitForFunction(
+    () => !document.getElementById('fit').disabled && /fits, \d+ failed|failed:/.test(document.getElementById('fit-status').textContent),
+    null,
+    { timeout: 120000 },
+  );
+}
+
 export async function canvasStats(page, selector) {
   return page.$eval(selector, countPixels);
 }

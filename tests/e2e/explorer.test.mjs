@@ -10,7 +10,7 @@ import { execFileSync } from 'node:child_process';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { baseUrl, cli, launch, nativeDemoFit, openPage, canvasStats, screenshotPath } from './browser.mjs';
+import { baseUrl, cli, fitAndWait, launch, nativeDemoFit, openExplorerIn, canvasStats, screenshotPath, upload } from './browser.mjs';
 
 const work = mkdtempSync(join(tmpdir(), 'specula-explorer-'));
 let browser;
@@ -22,44 +22,7 @@ after(async () => {
   await browser?.close();
 });
 
-async function openExplorer(options = {}) {
-  const opened = await openPage(browser, { viewport: { width: 1200, height: 900 }, acceptDownloads: true, ...options });
-  // Counts the workers the page starts (window.workersMade).
-  await opened.page.addInitScript(() => {
-    window.workersMade = 0;
-    window.Worker = class extends window.Worker {
-      constructor(...args) {
-        super(...args);
-        window.workersMade += 1;
-      }
-    };
-  });
-  const t0 = Date.now();
-  await opened.page.goto(options.url ?? baseUrl);
-  await opened.page.waitForFunction(() => document.body.dataset.ready, null, { timeout: 20000 });
-  opened.readyMs = Date.now() - t0;
-  await opened.page.waitForFunction(() => document.body.dataset.demo, null, { timeout: 60000 });
-  return opened;
-}
-
-async function upload(page, path) {
-  const before = await page.$$eval('#dataset option', (o) => o.length);
-  await page.setInputFiles('#file', path);
-  await page.waitForFunction(
-    (n) => document.querySelectorAll('#dataset option').length > n || /Cannot open/.test(document.getElementById('message').textContent),
-    before,
-    { timeout: 30000 },
-  );
-}
-
-async function fitAndWait(page, button = '#fit') {
-  await page.click(button);
-  await page.waitForFunction(
-    () => !document.getElementById('fit').disabled && /fits, \d+ failed|failed:/.test(document.getElementById('fit-status').textContent),
-    null,
-    { timeout: 120000 },
-  );
-}
+const openExplorer = (options = {}) => openExplorerIn(browser, options);
 
 test('the demo opens and every view draws', async () => {
   const { context, page, errors, readyMs } = await openExplorer();

@@ -36,13 +36,11 @@ pub struct View {
     pub pols: Vec<String>,
     pub lambda_nm: f64,
     pub theta_i_deg: f64,
-    /// Smallest θr drawn (the paper draws θr ≥ 0).
-    pub theta_r_min_deg: f64,
+    /// The θr axis, when a figure asks for a fixed one (the paper draws 0..90°); `None`
+    /// draws the data's whole θr range, both sides of the normal.
+    pub theta_r_range_deg: Option<(f64, f64)>,
     /// Dark theme.
     pub dark: bool,
-    /// A model drawn over the data (the parameter sliders), for the first sample and
-    /// analyzer of the view.
-    pub model: Option<ModelParams>,
     /// The parameter of the spectra view (`rho_d`, `rho_s`, `m`, `n`, `k`, …).
     pub param: String,
     /// Another open dataset whose curves of the same samples, analyzers, λ and θi are
@@ -59,22 +57,69 @@ impl Default for View {
             pols: Vec::new(),
             lambda_nm: 1550.0,
             theta_i_deg: 30.0,
-            theta_r_min_deg: 0.0,
+            theta_r_range_deg: None,
             dark: false,
-            model: None,
             param: "m".into(),
             overlay: None,
         }
     }
 }
 
-/// What [`Explorer::draw`] resolved: the grid point drawn and how many series.
+/// What [`Explorer::draw`] resolved: the grid point drawn, how many series, the θr axis,
+/// and what the page should tell the user about the drawing.
 #[derive(Debug, Clone, Serialize)]
 pub struct Drawn {
     pub lambda_nm: f64,
     pub theta_i_deg: f64,
     pub series: usize,
     pub points: usize,
+    /// The θr axis drawn (`None` for views over λ).
+    pub theta_r_range_deg: Option<(f64, f64)>,
+    /// Sentences on what was drawn in place of what was asked for (a compared dataset
+    /// without these samples, a view with nothing to draw yet).
+    pub notes: Vec<String>,
+}
+
+/// The model of the parameter sliders, and the one curve it belongs to: it is drawn
+/// over that curve only, labelled as the sliders' model.
+#[derive(Debug, Clone)]
+struct SliderModel {
+    handle: u32,
+    sample: String,
+    pol: Polarization,
+    lambda_nm: f64,
+    theta_i_deg: f64,
+    model: Model,
+    /// What the sliders started from ("the beckmann fit", "the beckmann start").
+    origin: String,
+}
+
+impl SliderModel {
+    fn label(&self) -> String {
+        format!("sliders (from {})", self.origin)
+    }
+}
+
+/// The θr axis of a view of `series`: the data's whole range, rounded out to 10°, from
+/// 0° when every θr ≥ 0 (the paper's figures) and through the other side of the normal
+/// when some θr < 0.
+pub fn theta_r_axis_deg(series: &[Series]) -> (f64, f64) {
+    let (lo, hi) = series
+        .iter()
+        .flat_map(|s| &s.points)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.0), b.max(p.0))
+        });
+    if !(lo.is_finite() && hi.is_finite()) {
+        return (0.0, 90.0);
+    }
+    let lo = if lo >= 0.0 {
+        0.0
+    } else {
+        ((lo / 10.0).floor() * 10.0).max(-90.0)
+    };
+    let hi = ((hi / 10.0).ceil() * 10.0).clamp(lo + 10.0, 90.0_f64.max(lo + 10.0));
+    (lo, hi)
 }
 
 /// A dataset's summary for the page's controls.
@@ -131,17 +176,109 @@ struct BatchPart {
     filtered: Vec<specula_analysis::FilterCounts>,
 }
 
-/// A fit as the page shows it: the fit's JSON with `search_text`, the line on how its
-/// search went.
+/// What a fit's sum of squares is: with weights, the weighted χ² = Σ (r/σ)²; without,
+/// the SSE of its residuals.
+fn sse_name(f: &CurveFit) -> &'static str {
+    if f.weighted { "χ²" } else { "SSE" }
+}
+
+/// A fit's statistics in one line, each named for what it is: the weighted χ² and
+/// χ²/(N − k) of a weighted fit; the SSE and RMSE of the log (ln f) or linear (sr⁻¹)
+/// residuals of an unweighted one.
+pub fn stats_line(f: &CurveFit) -> String {
+    use specula_analysis::ResidualScale;
+    use specula_charts::fmt_value as v;
+    let r = &f.report;
+    let what = match f.scale {
+        ResidualScale::Log => "ln f_model − ln f",
+        ResidualScale::Linear => "f_model − f",
+    };
+    let head = if f.weighted {
+        format!(
+            "χ² = Σ(r/σ)² {} · χ²/(N − k) {} · RMS r/σ {}",
+            v(r.sse),
+            v(r.reduced_chi_square),
+            v(r.rmse)
+        )
+    } else {
+        let unit = match f.scale {
+            ResidualScale::Log => "",
+            ResidualScale::Linear => " sr⁻¹",
+        };
+        format!("SSE {} · RMSE {}{unit}", v(r.sse), v(r.rmse))
+    };
+    format!(
+        "{head} (residuals r = {what}) · AIC {} · BIC {} · {} points",
+        v(r.aic),
+        v(r.bic),
+        f.n_used
+    )
+}
+
+/// A fit as the page shows it: the fit's JSON with `search_text` (the line on how its
+/// search went), `stats_text` ([`stats_line`]) and `flags` (parameter name → the kinds of
+/// the warnings that name it, such as `at_bound`).
 fn fit_shown(f: &CurveFit) -> Result<serde_json::Value, JsError> {
     let mut v = serde_json::to_value(f).map_err(js_error)?;
+    let mut flags = serde_json::Map::new();
+    for w in &f.warnings {
+        let kind = serde_json::to_value(w.kind).map_err(js_error)?;
+        for p in &w.params {
+            let list = flags
+                .entry(p.clone())
+                .or_insert_with(|| serde_json::Value::Array(Vec::new()));
+            if let Some(a) = list.as_array_mut().filter(|a| !a.contains(&kind)) {
+                a.push(kind.clone());
+            }
+        }
+    }
     if let Some(o) = v.as_object_mut() {
         o.insert(
             "search_text".into(),
             crate::work::search_line(&f.search).into(),
         );
+        o.insert("stats_text".into(), stats_line(f).into());
+        o.insert("flags".into(), flags.into());
     }
     Ok(v)
+}
+
+/// Failures grouped by kind (`AnalysisError::kind`), most frequent first: each group's
+/// count, the reason in words (its first failure's) and the curves it hit, as lines.
+fn failure_groups(failures: &[serde_json::Value]) -> Vec<serde_json::Value> {
+    let mut groups: Vec<(String, String, Vec<String>)> = Vec::new();
+    for f in failures {
+        let kind = f["kind"].as_str().unwrap_or("failed").to_string();
+        let c = &f["curve"];
+        let num = |v: &serde_json::Value| v.as_f64().map_or("?".into(), |x| format!("{x}"));
+        let line = format!(
+            "{} on {} {}, λ {} nm, θi {}°",
+            f["model"].as_str().unwrap_or("?"),
+            c["sample"].as_str().unwrap_or("?"),
+            c["polarization"].as_str().unwrap_or("?"),
+            num(&c["lambda_nm"]),
+            num(&c["theta_i_deg"])
+        );
+        match groups.iter_mut().find(|g| g.0 == kind) {
+            Some(g) => g.2.push(line),
+            None => groups.push((
+                kind,
+                f["reason"]
+                    .as_str()
+                    .or(f["error"].as_str())
+                    .unwrap_or("")
+                    .to_string(),
+                vec![line],
+            )),
+        }
+    }
+    groups.sort_by_key(|g| std::cmp::Reverse(g.2.len()));
+    groups
+        .into_iter()
+        .map(|(kind, reason, curves)| {
+            serde_json::json!({"kind": kind, "reason": reason, "count": curves.len(), "curves": curves})
+        })
+        .collect()
 }
 
 /// How many of `fits` carry warnings, by kind, in one line (`None` when none does).
@@ -181,6 +318,9 @@ pub struct Explorer {
     hovers: Vec<Hover>,
     /// Backend pixels per CSS pixel of the last drawing.
     scale: f64,
+    slider: Option<SliderModel>,
+    /// The hover target the keyboard is on (an index into `hovers` ordered by x).
+    focus: Option<usize>,
 }
 
 impl Default for Explorer {
@@ -308,7 +448,11 @@ impl Explorer {
         let l = nearest(&ds.wavelengths_nm(), view.lambda_nm).ok_or("the dataset is empty")?;
         let ti =
             nearest(&ds.theta_i_values_deg(), view.theta_i_deg).ok_or("the dataset is empty")?;
-        let tmin = view.theta_r_min_deg;
+        // Every θr the data have; the axis is chosen from what is drawn.
+        let tmin = -90.0;
+        let fixed_axis = view.theta_r_range_deg;
+        let mut notes = Vec::new();
+        let mut axis = None;
         let first = samples.first().copied().ok_or("no sample selected")?;
         let pol = pols.first().copied().ok_or("no analyzer selected")?;
         let name = sample_label(ds, first);
@@ -323,16 +467,32 @@ impl Explorer {
             "curves" | "polar" => {
                 let mut series = brdf_vs_theta_r(ds, &samples, &pols, l, ti, tmin);
                 if let Some(other) = view.overlay.filter(|o| *o != view.dataset) {
-                    series.extend(self.overlay_series(other, &view.samples, &pols, l, ti, tmin)?);
+                    series.extend(self.overlay_series(
+                        other,
+                        &view.samples,
+                        &pols,
+                        l,
+                        ti,
+                        &mut notes,
+                    )?);
                 }
-                if let Some(p) = &view.model {
-                    series.push(model_series(p, ti, l, pol, tmin, &theme)?);
+                let x = fixed_axis.unwrap_or_else(|| theta_r_axis_deg(&series));
+                if let Some(m) =
+                    self.slider_for(e.handle, &ds.samples()[first as usize].id, pol, l, ti)
+                {
+                    series.push(Series {
+                        label: m.label(),
+                        color: theme.foreground,
+                        mark: Mark::Dashed,
+                        points: model_curve(&m.model, ti, l, pol, x),
+                    });
                 }
                 count(&series);
                 if view.kind == "curves" {
                     let title = format!("BRDF vs θr — θi = {ti}°, λ = {l} nm");
                     let mut chart = CurvesChart::log_brdf_vs_theta_r(title, series);
-                    chart.x_range = Some((tmin.max(-90.0), 90.0));
+                    chart.x_range = Some(x);
+                    axis = Some(x);
                     hovers = draw_curves(root, &theme, &chart)?;
                 } else {
                     let chart = PolarChart {
@@ -347,14 +507,24 @@ impl Explorer {
                 let tis = ds.theta_i_values_deg();
                 let series = family_over_theta_i(ds, first, pol, l, &tis, tmin);
                 count(&series);
+                let x = fixed_axis.unwrap_or_else(|| theta_r_axis_deg(&series));
                 let title = format!("{name} BRDF^{} vs θr over θi — λ = {l} nm", pol.name());
                 let mut chart = CurvesChart::log_brdf_vs_theta_r(title, series);
-                chart.x_range = Some((tmin.max(-90.0), 90.0));
+                chart.x_range = Some(x);
+                axis = Some(x);
                 hovers = draw_curves(root, &theme, &chart)?;
             }
             "map" => {
                 let cells = theta_r_lambda_cells(ds, first, pol, ti, tmin);
                 points = cells.len();
+                axis = Some(
+                    cells
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, c| {
+                            (a.0.min(c.x0), a.1.max(c.x1))
+                        }),
+                )
+                .filter(|a| a.0 <= a.1);
                 series_count = 1;
                 let chart = MapChart {
                     title: format!("{name} log₁₀ BRDF^{} over θr × λ — θi = {ti}°", pol.name()),
@@ -368,17 +538,10 @@ impl Explorer {
                 hovers = draw_map(root, &theme, &chart)?;
             }
             "fit" => {
-                let chart = fit_chart(
-                    ds,
-                    &e.fits,
-                    first,
-                    pol,
-                    l,
-                    ti,
-                    tmin,
-                    view.model.as_ref(),
-                    &theme,
-                )?;
+                let slider =
+                    self.slider_for(e.handle, &ds.samples()[first as usize].id, pol, l, ti);
+                let chart = fit_chart(ds, &e.fits, first, pol, l, ti, fixed_axis, slider, &theme)?;
+                axis = chart.x_range;
                 count(&chart.series);
                 hovers = draw_curves(root, &theme, &chart)?;
             }
@@ -391,6 +554,14 @@ impl Explorer {
                     &view.param,
                 )?;
                 count(&chart.series);
+                if chart.series.is_empty() {
+                    notes.push(format!(
+                        "No per-λ fits of {name} {} at θi = {ti}° yet: run Fit all λ to draw \
+                         {} against λ.",
+                        pol.name(),
+                        view.param
+                    ));
+                }
                 hovers = draw_curves(root, &theme, &chart)?;
             }
             other => {
@@ -406,14 +577,47 @@ impl Explorer {
                 theta_i_deg: ti,
                 series: series_count,
                 points,
+                theta_r_range_deg: axis,
+                notes,
             },
         ))
+    }
+
+    fn ordered_hovers(&self) -> Vec<&Hover> {
+        let mut v: Vec<&Hover> = self.hovers.iter().collect();
+        v.sort_by_key(|h| (h.x, h.y));
+        v
+    }
+
+    fn hover_json(&self, h: &Hover) -> serde_json::Value {
+        let s = self.scale;
+        serde_json::json!({"x": f64::from(h.x) / s, "y": f64::from(h.y) / s, "text": h.text})
+    }
+
+    /// The sliders' model if it belongs to this curve (dataset, sample, analyzer, λ, θi).
+    fn slider_for(
+        &self,
+        handle: u32,
+        sample: &str,
+        pol: Polarization,
+        lambda_nm: f64,
+        theta_i_deg: f64,
+    ) -> Option<&SliderModel> {
+        self.slider.as_ref().filter(|m| {
+            m.handle == handle
+                && m.sample == sample
+                && m.pol == pol
+                && m.lambda_nm == lambda_nm
+                && m.theta_i_deg == theta_i_deg
+        })
     }
 }
 
 impl Explorer {
-    /// The curves of dataset `other` for the same sample ids (those it has), analyzers and
-    /// (nearest) λ and θi, as markers labelled with its name.
+    /// The curves of dataset `other` for the same sample ids, analyzers and (nearest) λ and
+    /// θi, as markers labelled with its name. When it has none of these sample ids, its own
+    /// samples are drawn; that, and a λ or θi other than the one asked for, is said in
+    /// `notes`.
     fn overlay_series(
         &self,
         other: u32,
@@ -421,22 +625,50 @@ impl Explorer {
         pols: &[Polarization],
         l: f64,
         ti: f64,
-        tmin: f64,
+        notes: &mut Vec<String>,
     ) -> Result<Vec<Series>, String> {
         let e = self.entry(other)?;
         let ds = &e.ds;
-        let samples: Vec<SampleIdx> = if ids.is_empty() {
+        let mut samples: Vec<SampleIdx> = if ids.is_empty() {
             ds.samples_present()
         } else {
             ids.iter().filter_map(|id| ds.sample_by_id(id)).collect()
         };
-        let (Some(l), Some(ti)) = (
+        if samples.is_empty() {
+            samples = ds.samples_present();
+            let theirs: Vec<&str> = samples
+                .iter()
+                .map(|&s| ds.samples()[s as usize].id.as_str())
+                .collect();
+            notes.push(format!(
+                "{} has no sample {}; its samples {} are drawn instead.",
+                e.name,
+                ids.join(", "),
+                theirs.join(", ")
+            ));
+        }
+        let (Some(l2), Some(ti2)) = (
             nearest(&ds.wavelengths_nm(), l),
             nearest(&ds.theta_i_values_deg(), ti),
         ) else {
+            notes.push(format!("{} has no curves to compare.", e.name));
             return Ok(Vec::new());
         };
-        let mut series = brdf_vs_theta_r(ds, &samples, pols, l, ti, tmin);
+        if l2 != l || ti2 != ti {
+            notes.push(format!(
+                "{} is drawn at its nearest curve: λ = {l2} nm, θi = {ti2}°.",
+                e.name
+            ));
+        }
+        let mut series = brdf_vs_theta_r(ds, &samples, pols, l2, ti2, -90.0);
+        if series.is_empty() {
+            let names: Vec<&str> = pols.iter().map(|p| p.name()).collect();
+            notes.push(format!(
+                "{} has no {} curve of these samples at λ = {l2} nm, θi = {ti2}°.",
+                e.name,
+                names.join(" or ")
+            ));
+        }
         for s in &mut series {
             s.label = format!("{}: {}", e.name, s.label);
             s.mark = Mark::Markers;
@@ -477,12 +709,14 @@ fn resolve_pols(ds: &Dataset, names: &[String]) -> Result<Vec<Polarization>, Str
         .collect()
 }
 
-/// The model curve over θr from `tmin` to 89.5° in 0.5° steps (points where the model is
-/// undefined, such as retro-reflection under the paper's normalization, are skipped).
-fn model_curve(m: &Model, ti: f64, l: f64, pol: Polarization, tmin: f64) -> Vec<(f64, f64)> {
-    let n = ((89.5 - tmin.max(-89.5)) / 0.5).floor().max(0.0) as usize;
+/// The model curve over the θr axis `x` (within ±89.5°) in 0.5° steps (points where the
+/// model is undefined, such as retro-reflection under the paper's normalization, are
+/// skipped).
+fn model_curve(m: &Model, ti: f64, l: f64, pol: Polarization, x: (f64, f64)) -> Vec<(f64, f64)> {
+    let (lo, hi) = (x.0.max(-89.5), x.1.min(89.5));
+    let n = ((hi - lo) / 0.5).floor().max(0.0) as usize;
     (0..=n)
-        .map(|i| tmin.max(-89.5) + 0.5 * i as f64)
+        .map(|i| lo + 0.5 * i as f64)
         .filter_map(|tr| {
             m.eval_in_plane(ti, tr, l, pol)
                 .ok()
@@ -492,25 +726,9 @@ fn model_curve(m: &Model, ti: f64, l: f64, pol: Polarization, tmin: f64) -> Vec<
         .collect()
 }
 
-fn model_series(
-    p: &ModelParams,
-    ti: f64,
-    l: f64,
-    pol: Polarization,
-    tmin: f64,
-    theme: &Theme,
-) -> Result<Series, String> {
-    let m = Model::new(*p).map_err(|e| e.to_string())?;
-    Ok(Series {
-        label: "model (sliders)".into(),
-        color: theme.foreground,
-        mark: Mark::Dashed,
-        points: model_curve(&m, ti, l, pol, tmin),
-    })
-}
-
-/// Measured points, each fit of this curve (with its SSE) and the slider model, and the
-/// log residuals ln f_model − ln f_measured of each below — the paper's Fig. 5 / S4.
+/// Measured points, each fit of this curve (with its SSE) and the sliders' model if it
+/// belongs to this curve, and the log residuals ln f_model − ln f_measured of each below —
+/// the paper's Fig. 5 / S4 — over the data's whole θr range unless `fixed_axis`.
 #[allow(clippy::too_many_arguments)]
 fn fit_chart(
     ds: &Dataset,
@@ -519,12 +737,12 @@ fn fit_chart(
     pol: Polarization,
     l: f64,
     ti: f64,
-    tmin: f64,
-    slider: Option<&ModelParams>,
+    fixed_axis: Option<(f64, f64)>,
+    slider: Option<&SliderModel>,
     theme: &Theme,
 ) -> Result<CurvesChart, String> {
     let id = &ds.samples()[s as usize].id;
-    let measured = curve_points(ds, s, pol, l, ti, tmin).unwrap_or_default();
+    let measured = curve_points(ds, s, pol, l, ti, -90.0).unwrap_or_default();
     let mut series = vec![Series {
         label: "measured".into(),
         color: theme.foreground,
@@ -532,7 +750,8 @@ fn fit_chart(
         points: measured.clone(),
     }];
     let mut residuals = Vec::new();
-    let mut models: Vec<(String, Model)> = fits
+    let mut models: Vec<(String, &Model)> = Vec::new();
+    let fitted: Vec<(String, Model)> = fits
         .iter()
         .filter(|f| {
             &f.id.sample == id
@@ -542,18 +761,17 @@ fn fit_chart(
         })
         .filter_map(|f| {
             Some((
-                format!("{} (SSE {:.4e})", f.model_name, f.sse()),
+                format!("{} ({} {:.4e})", f.model_name, sse_name(f), f.sse()),
                 f.model().ok()?,
             ))
         })
         .collect();
-    if let Some(p) = slider {
-        models.push((
-            "model (sliders)".into(),
-            Model::new(*p).map_err(|e| e.to_string())?,
-        ));
+    models.extend(fitted.iter().map(|(l, m)| (l.clone(), m)));
+    if let Some(m) = slider {
+        models.push((m.label(), &m.model));
     }
     let n_fits = models.len() - usize::from(slider.is_some());
+    let x = fixed_axis.unwrap_or_else(|| theta_r_axis_deg(std::slice::from_ref(&series[0])));
     for (k, (label, m)) in models.iter().enumerate() {
         let is_slider = k == n_fits;
         let c = if is_slider {
@@ -565,7 +783,7 @@ fn fit_chart(
             label: label.clone(),
             color: c,
             mark: if is_slider { Mark::Dashed } else { Mark::Line },
-            points: model_curve(m, ti, l, pol, tmin),
+            points: model_curve(m, ti, l, pol, x),
         });
         let r: Vec<(f64, f64)> = measured
             .iter()
@@ -589,7 +807,7 @@ fn fit_chart(
         ),
         series,
     );
-    chart.x_range = Some((tmin.max(-90.0), 90.0));
+    chart.x_range = Some(x);
     chart.residuals = Some((Axis::new("ln f_model − ln f", ""), residuals));
     Ok(chart)
 }
@@ -665,7 +883,95 @@ impl Explorer {
             opening: None,
             hovers: Vec::new(),
             scale: 1.0,
+            slider: None,
+            focus: None,
         }
+    }
+
+    /// Sets the sliders' model (JSON model parameters) and the curve it belongs to: the
+    /// curve of `sample` and analyzer `pol` nearest (`lambda_nm`, `theta_i_deg`) of dataset
+    /// `handle`. It is drawn over that curve only, labelled "sliders (from `origin`)".
+    ///
+    /// # Errors
+    /// Bad JSON, an invalid model, no such dataset, sample or analyzer.
+    #[allow(clippy::too_many_arguments)]
+    pub fn set_slider_model(
+        &mut self,
+        handle: u32,
+        sample: &str,
+        pol: &str,
+        lambda_nm: f64,
+        theta_i_deg: f64,
+        params: &str,
+        origin: &str,
+    ) -> Result<(), JsError> {
+        let p: ModelParams = serde_json::from_str(params).map_err(js_error)?;
+        let model = Model::new(p).map_err(js_error)?;
+        let ds = self.dataset(handle).map_err(|e| JsError::new(&e))?;
+        if ds.sample_by_id(sample).is_none() {
+            return Err(JsError::new(&format!(
+                "no sample {sample:?} in the dataset"
+            )));
+        }
+        let pol = pol_named(pol)
+            .ok_or_else(|| JsError::new(&format!("no analyzer {pol:?} (s, p, unpolarized)")))?;
+        let (Some(l), Some(ti)) = (
+            nearest(&ds.wavelengths_nm(), lambda_nm),
+            nearest(&ds.theta_i_values_deg(), theta_i_deg),
+        ) else {
+            return Err(JsError::new("the dataset is empty"));
+        };
+        self.slider = Some(SliderModel {
+            handle,
+            sample: sample.to_string(),
+            pol,
+            lambda_nm: l,
+            theta_i_deg: ti,
+            model,
+            origin: origin.to_string(),
+        });
+        Ok(())
+    }
+
+    /// Stops drawing the sliders' model (its fits were replaced, or it was reset).
+    pub fn clear_slider_model(&mut self) {
+        self.slider = None;
+    }
+
+    /// The hover targets of the last drawing, ordered by x then y, as JSON
+    /// `[{x, y, text}]` in CSS pixels of the canvas.
+    ///
+    /// # Errors
+    /// Never in practice (serializing into memory).
+    pub fn hover_targets(&self) -> Result<String, JsError> {
+        let out: Vec<serde_json::Value> = self
+            .ordered_hovers()
+            .iter()
+            .map(|h| self.hover_json(h))
+            .collect();
+        serde_json::to_string(&out).map_err(js_error)
+    }
+
+    /// Moves the keyboard's point `step` hover targets along x (−1 left, +1 right, a large
+    /// step to either end; 0 the first), and returns it as JSON `{x, y, text}` in CSS pixels, or `None` when the
+    /// drawing has no targets.
+    pub fn focus_move(&mut self, step: i32) -> Option<String> {
+        let n = self.hovers.len();
+        if n == 0 {
+            self.focus = None;
+            return None;
+        }
+        // With no point yet, stepping right starts before the first, left after the last.
+        let from = match (self.focus, step) {
+            (_, 0) => 0,
+            (None, s) if s > 0 => -1,
+            (None, _) => n as i64,
+            (Some(i), _) => i as i64,
+        };
+        let i = (from + i64::from(step)).clamp(0, n as i64 - 1) as usize;
+        self.focus = Some(i);
+        let ordered = self.ordered_hovers();
+        Some(self.hover_json(ordered[i]).to_string())
     }
 
     /// Opens a dataset encoded by the worker (`transfer`); returns its handle.
@@ -769,7 +1075,40 @@ impl Explorer {
         root.present().map_err(js_error)?;
         self.hovers = hovers;
         self.scale = scale;
+        self.focus = self
+            .focus
+            .map(|i| i.min(self.hovers.len().saturating_sub(1)));
         serde_json::to_string(&drawn).map_err(js_error)
+    }
+
+    /// Draws a view into `canvas` at `width_px` × `height_px` pixels, with text and lines
+    /// `scale` times their size on a 96 dpi screen (300 dpi: 3.125) — an image of a chosen
+    /// size for a paper. The page's hover targets stay those of its own canvas.
+    ///
+    /// # Errors
+    /// As [`Explorer::draw`], and a size or scale that is not positive.
+    pub fn draw_image(
+        &self,
+        canvas: &HtmlCanvasElement,
+        view: &str,
+        width_px: u32,
+        height_px: u32,
+        scale: f64,
+    ) -> Result<(), JsError> {
+        if width_px == 0 || height_px == 0 || !(scale.is_finite() && scale > 0.0) {
+            return Err(JsError::new(&format!(
+                "an image needs a positive size and scale, not {width_px} × {height_px} px at ×{scale}"
+            )));
+        }
+        let view: View = serde_json::from_str(view).map_err(js_error)?;
+        canvas.set_width(width_px);
+        canvas.set_height(height_px);
+        let backend = CanvasBackend::with_canvas_object(canvas.clone())
+            .ok_or_else(|| JsError::new("the canvas has no 2D context"))?;
+        let root = backend.into_drawing_area();
+        self.draw_on(&root, &view, scale)
+            .map_err(|e| JsError::new(&e))?;
+        root.present().map_err(js_error)
     }
 
     /// The view as an SVG document of `width` × `height` px.
@@ -887,6 +1226,7 @@ impl Explorer {
             "warned": warned_line(&b.fits),
             "n_fits": b.fits.len(),
             "failures": b.failures.iter().take(5).collect::<Vec<_>>(),
+            "failure_groups": failure_groups(&b.failures),
             "n_failures": b.failures.len(),
             "comparison": comparison,
         });

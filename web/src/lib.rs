@@ -14,6 +14,7 @@
 
 mod chart;
 pub mod explorer;
+pub mod png;
 pub mod transfer;
 pub mod work;
 
@@ -54,6 +55,16 @@ pub(crate) fn fit_backing_store(canvas: &HtmlCanvasElement) -> f64 {
     } else {
         1.0
     }
+}
+
+/// A canvas's PNG (`toBlob`) with its physical resolution, `dpi`, written in: the
+/// chart export at a chosen size for a paper (see [`png::with_dpi`]).
+///
+/// # Errors
+/// Bytes that are not a PNG, or a `dpi` that is not > 0.
+#[wasm_bindgen]
+pub fn png_with_dpi(png: &[u8], dpi: f64) -> Result<Vec<u8>, JsError> {
+    png::with_dpi(png, dpi).map_err(|e| JsError::new(&e))
 }
 
 /// Draws the demo chart — log BRDF^s and BRDF^p against θr for the four

@@ -340,6 +340,8 @@ pub fn fit_batch_native(curves: &str, request: &str) -> Result<String, String> {
             Some(Err(e)) => failures.push(json!({
                 "curve": curves[i / k].id,
                 "model": specs[i % k].name(),
+                "kind": e.kind(),
+                "reason": e.plain(),
                 "error": e.to_string(),
             })),
             None => {}
@@ -645,9 +647,19 @@ mod tests {
             v["filtered"],
             serde_json::json!([{"theta_r_max": 2, "min_brdf": 1, "at_min_brdf": 1, "kept": 2}])
         );
-        // Two points are too few for a five-parameter model: a failure, not a panic.
+        // Two points are too few for the four free parameters (ρd, ρs, m, n): a failure, not a panic.
         assert_eq!(v["fits"].as_array().unwrap().len(), 0);
         assert_eq!(v["failures"].as_array().unwrap().len(), 1);
+        // Said in a scientist's words, with the kind to group many failures by.
+        assert_eq!(v["failures"][0]["kind"], "too_few_points");
+        assert!(
+            v["failures"][0]["reason"]
+                .as_str()
+                .unwrap()
+                .starts_with("too few points: 2 left for 4 free parameters — relax"),
+            "{}",
+            v["failures"][0]["reason"]
+        );
         let counts: Vec<FilterCounts> = serde_json::from_value(v["filtered"].clone()).unwrap();
         let filter: PointFilter = serde_json::from_value(v["filter"].clone()).unwrap();
         assert_eq!(

@@ -2,7 +2,9 @@
 //! wasm-bindgen-test-runner, or `wasm-pack test --headless --chrome web`).
 #![cfg(target_arch = "wasm32")]
 
-use specula_data::{Dataset, DatasetBuilder, Format, Point, Polarization, Sample};
+mod common;
+
+use specula_data::{Dataset, Format, Point, Polarization};
 use specula_web::{Explorer, Figure1, transfer, work};
 use wasm_bindgen::JsCast;
 use wasm_bindgen_test::{wasm_bindgen_test, wasm_bindgen_test_configure};
@@ -91,28 +93,7 @@ fn demo_chart_draws_axes_and_every_samples_curves() {
 }
 
 fn small_dataset() -> Dataset {
-    let mut b = DatasetBuilder::new();
-    let mut s = Sample::new("A1");
-    s.ra_um = Some(0.2);
-    let a = b.add_sample(s).unwrap();
-    for pol in [Polarization::S, Polarization::P] {
-        for tr in (0..=80).step_by(5) {
-            let tr = f64::from(tr);
-            b.push(Point {
-                sample: a,
-                theta_i_deg: 30.0,
-                phi_i_deg: 0.0,
-                theta_r_deg: tr,
-                phi_r_deg: 180.0,
-                lambda_nm: 1550.0,
-                polarization: pol,
-                brdf: 0.05 + 3.0 * (-((tr - 30.0) / 8.0).powi(2)).exp(),
-                sigma: None,
-            })
-            .unwrap();
-        }
-    }
-    b.finish()
+    common::lobe_scan(&["A1"], Some(0.2), 0, 80, 5)
 }
 
 fn parse(name: &str, bytes: &[u8], options: &str) -> Dataset {
@@ -248,11 +229,10 @@ fn every_view_draws_into_a_canvas() {
     ex.draw(&canvas, &format!("{{\"kind\":\"curves\",{base}}}"))
         .unwrap();
     let without = pixels(&canvas);
-    ex.draw(
-        &canvas,
-        &format!("{{\"kind\":\"curves\",{base},\"model\":{start}}}"),
-    )
-    .unwrap();
+    ex.set_slider_model(h, "2#", "s", 1550.0, 30.0, &start, "the beckmann start")
+        .unwrap();
+    ex.draw(&canvas, &format!("{{\"kind\":\"curves\",{base}}}"))
+        .unwrap();
     let with = pixels(&canvas);
     assert_ne!(without, with, "the slider model is drawn");
     // The hover read-out names a drawn point somewhere on the chart, and nothing far away.

@@ -1,0 +1,264 @@
+// The explorer on a scientist's own data (issue #15), in real Chromium: a scan from −60°
+// to 60° drawn whole in every view, a file chosen again after changing the reading
+// options, the sliders' model only over its own curve, a compared dataset with other
+// sample ids, an empty view that says what to run, the controls while the demo loads,
+// keyboard use, a chart that fills its pane, PNG at a chosen size and dpi, and fit
+// reports that name what they show.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { baseUrl, fitAndWait, launch, openExplorerIn, screenshotPath, upload } from './browser.mjs';
+
+const work = mkdtempSync(join(tmpdir(), 'specula-explorer-data-'));
+let browser;
+
+before(async () => {
+  browser = await launch();
+});
+after(async () => {
+  await browser?.close();
+});
+
+const openExplorer = (options = {}) => openExplorerIn(browser, options);
+
+// Shows view `kind` and waits for its drawing; what it resolved.
+async function showView(page, kind) {
+  await page.click(`[data-view=${kind}]`);
+  await page.waitForFunction((k) => location.hash.includes(`view=${k}`), kind);
+  await page.waitForTimeout(250);
+  return page.evaluate(() => window.specula.drawn());
+}
+
+// The θr of the chart's hover targets (the read-out's "θr = …°"): min and max.
+async function hoverSpan(page) {
+  const t = await page.evaluate(() => window.specula.hoverTargets().map((h) => h.text));
+  const th = t.map((s) => Number(s.match(/θr = (-?[\d.]+)°/)?.[1])).filter(Number.isFinite);
+  return [Math.min(...th), Math.max(...th)];
+}
+
+// Two samples scanned from θr = −60° to 60° in 2° steps at θi = 30°, 1550 nm, s and p: a
+// specular lobe at +30° over a diffuse floor, in the project's CSV.
+function writeScan(path) {
+  const rows = ['sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr'];
+  for (const [id, w] of [['S1', 6], ['S2', 12]]) {
+    for (const pol of ['s', 'p']) {
+      for (let tr = -60; tr <= 60; tr += 2) {
+        const f = 0.03 + (pol === 's' ? 2 : 1.4) * (6 / w) * Math.exp(-(((tr - 30) / w) ** 2));
+        rows.push(`${id},30,0,${tr},180,1550,${pol},${f.toPrecision(8)}`);
+      }
+    }
+  }
+  writeFileSync(path, `${rows.join('\n')}\n`);
+}
+
+test('a scan from −60° to 60° is drawn whole in every view, fitted, and exported', async () => {
+  const csv = join(work, 'scan.csv');
+  writeScan(csv);
+  const { context, page, errors } = await openExplorer();
+  await upload(page, csv);
+  assert.match(await page.textContent('#message'), /scan\.csv opened/);
+  for (const kind of ['curves', 'family', 'polar']) {
+    const drawn = await showView(page, kind);
+    assert.deepEqual(await hoverSpan(page), [-60, 60], `${kind}: the hover targets cover −60..60`);
+    if (kind !== 'polar') assert.deepEqual(drawn.theta_r_range_deg, [-60, 60], `${kind}: axis`);
+  }
+  const map = await showView(page, 'map');
+  assert.ok(map.theta_r_range_deg[0] <= -60 && map.theta_r_range_deg[1] >= 60, `map axis ${map.theta_r_range_deg}`);
+  await page.uncheck('input[name=model][value=paper-exp]');
+  await fitAndWait(page);
+  assert.match(await page.textContent('#fit-status'), /^1 fits, 0 failed/);
+  const fit = await page.evaluate(() => window.specula.drawn());
+  assert.deepEqual(fit.theta_r_range_deg, [-60, 60], 'the Fit view and its residuals');
+  assert.deepEqual(await hoverSpan(page), [-60, 60], 'fit: measured points and residuals on both sides');
+  await page.screenshot({ path: screenshotPath('explorer-scan-fit'), fullPage: true });
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('a file chosen again after changing the reading options opens again', async () => {
+  // Two columns, θr and BRDF: the reader needs θi and λ from the reading options.
+  const cols = join(work, 'two-columns.txt');
+  writeFileSync(cols, Array.from({ length: 30 }, (_, i) => `${2 * i + 2} ${(0.02 + Math.exp(-(((2 * i + 2 - 30) / 6) ** 2))).toFixed(6)}`).join('\n'));
+  const { context, page, errors } = await openExplorer();
+  await upload(page, cols);
+  assert.match(await page.textContent('#message'), /Cannot open/);
+  // The input is emptied after each choice: the browser fires its change event for the
+  // same file again (it does not for an unchanged value).
+  assert.equal(await page.$eval('#file', (i) => i.value), '');
+  await page.click('#read-options summary');
+  await page.fill('#opt-theta-i', '30');
+  await page.fill('#opt-lambda', '1550');
+  await page.setInputFiles('#file', cols);
+  await page.waitForFunction(() => /two-columns\.txt opened/.test(document.getElementById('message').textContent), null, { timeout: 30000 });
+  assert.equal(await page.$eval('#file', (i) => i.value), '');
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('the sliders draw their model over their own curve only, and not after Compare all', async () => {
+  const { context, page, errors } = await openExplorer();
+  const start = await showView(page, 'curves');
+  // The demo at θi 30°, 1550 nm: 4 samples × s, p, and the sliders' start model on 1# s.
+  assert.equal(start.series, 9);
+  assert.match(await page.textContent('#status'), /9 series/);
+  await page.uncheck('#samples input[value="1#"]');
+  await page.waitForTimeout(250);
+  assert.equal((await page.evaluate(() => window.specula.drawn())).series, 6, 'not over 2# s');
+  await page.check('#samples input[value="1#"]');
+  await fitAndWait(page, '#compare');
+  const after = await showView(page, 'curves');
+  assert.equal(after.series, 8, 'Compare all replaced the fits the sliders came from');
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('a compared dataset with other sample ids is drawn, and the page says so', async () => {
+  const csv = join(work, 'scan-ids.csv');
+  writeScan(csv);
+  const { context, page, errors } = await openExplorer();
+  await upload(page, csv);
+  await showView(page, 'curves');
+  const alone = (await page.evaluate(() => window.specula.drawn())).series;
+  await page.selectOption('#overlay', { label: 'demo' });
+  await page.waitForTimeout(300);
+  const drawn = await page.evaluate(() => window.specula.drawn());
+  assert.ok(drawn.series > alone, `${drawn.series} series with the demo, ${alone} alone`);
+  const notes = await page.$$eval('#notes li', (l) => l.map((x) => x.textContent));
+  assert.ok(notes.some((n) => /demo has no sample S1, S2; its samples 1#, 2#, 3#, 4# are drawn instead/.test(n)), notes.join(' | '));
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('the Spectra view before any per-λ fit says to run Fit all λ', async () => {
+  const { context, page, errors } = await openExplorer();
+  const drawn = await showView(page, 'spectra');
+  assert.equal(drawn.series, 0);
+  assert.match(await page.textContent('#notes'), /No per-λ fits of 1# \(Ra [\d.]+ µm\) s at θi = 30° yet: run Fit all λ/);
+  assert.ok(await page.isVisible('#notes li'));
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('while the demo loads, the controls that need it are off and the tab matches the chart', async () => {
+  const url = new URL(baseUrl);
+  url.hash = 'view=map';
+  const { context, page, errors } = await openExplorer({ url: url.href, waitDemo: false });
+  const during = await page.evaluate(() => ({
+    demo: document.body.dataset.demo === 'true',
+    fit: document.getElementById('fit').disabled,
+    compare: document.getElementById('compare').disabled,
+    exportCsv: document.querySelector('[data-export=csv]').disabled,
+    selected: document.querySelector('[data-view][aria-selected=true]').dataset.view,
+  }));
+  assert.equal(during.demo, false, 'the demo takes seconds to generate');
+  assert.deepEqual(during, { demo: false, fit: true, compare: true, exportCsv: true, selected: 'curves' });
+  await page.waitForFunction(() => document.body.dataset.demo, null, { timeout: 60000 });
+  assert.equal(await page.isDisabled('#fit'), false);
+  assert.equal(await page.$eval('[data-view][aria-selected=true]', (b) => b.dataset.view), 'map');
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('the keyboard moves between view tabs and through the chart’s points', async () => {
+  const { context, page, errors } = await openExplorer();
+  await showView(page, 'curves');
+  // One tab of the list in the tab order; arrows select the next and previous.
+  assert.deepEqual(await page.$$eval('.views [role=tab]', (t) => t.map((x) => x.tabIndex)), [0, -1, -1, -1, -1, -1]);
+  await page.focus('[data-view=curves]');
+  await page.keyboard.press('ArrowRight');
+  await page.waitForFunction(() => location.hash.includes('view=map'));
+  assert.equal(await page.evaluate(() => document.activeElement.dataset.view), 'map');
+  await page.keyboard.press('End');
+  await page.waitForFunction(() => location.hash.includes('view=polar'));
+  await page.keyboard.press('ArrowRight');
+  await page.waitForFunction(() => location.hash.includes('view=curves'));
+  await page.waitForTimeout(250);
+  // The read-out follows the keyboard's point.
+  await page.focus('#chart-brdf');
+  await page.keyboard.press('Home');
+  const first = await page.textContent('#readout');
+  assert.match(first, /θr = .*BRDF = .* sr⁻¹/);
+  assert.ok(await page.isVisible('#focus-mark'));
+  await page.keyboard.press('ArrowRight');
+  const second = await page.textContent('#readout');
+  assert.match(second, /θr = .*BRDF = /);
+  assert.notEqual(second, first);
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+// Width, height and pixels per metre of a PNG's IHDR and pHYs.
+function pngInfo(bytes) {
+  const width = bytes.readUInt32BE(16);
+  const height = bytes.readUInt32BE(20);
+  const at = bytes.indexOf('pHYs');
+  return { width, height, ppm: at < 0 ? null : bytes.readUInt32BE(at + 4) };
+}
+
+test('the chart fills its pane at any window size and exports a PNG at a chosen dpi', async () => {
+  // A wide screen: the chart takes the width beside the fit panel; crisp at 2 device
+  // pixels per CSS pixel.
+  const wide = await openExplorer({ viewport: { width: 1920, height: 1080 }, deviceScaleFactor: 2 });
+  const w = await wide.page.evaluate(() => {
+    const c = document.getElementById('chart-brdf').getBoundingClientRect();
+    const p = document.querySelector('.fit-panel').getBoundingClientRect();
+    const canvas = document.getElementById('chart-brdf');
+    return { cw: c.width, ch: c.height, right: c.right, panelLeft: p.left, store: canvas.width, css: canvas.clientWidth };
+  });
+  assert.ok(w.cw >= 1150, `chart ${w.cw} px wide of 1920`);
+  assert.ok(w.panelLeft >= w.right, `the fit panel (at ${w.panelLeft}) beside the chart (to ${w.right})`);
+  assert.ok(w.ch <= 1080, `chart ${w.ch} px high`);
+  assert.equal(w.store, Math.round(2 * w.css), 'backing store at the device pixel ratio');
+  await wide.page.screenshot({ path: screenshotPath('explorer-1920') });
+  // A PNG for a paper: 2100 × 1300 px at 300 dpi.
+  await wide.page.fill('#png-width', '2100');
+  await wide.page.fill('#png-height', '1300');
+  await wide.page.fill('#png-dpi', '300');
+  const [download] = await Promise.all([wide.page.waitForEvent('download'), wide.page.click('[data-export=png]')]);
+  const path = join(work, download.suggestedFilename());
+  await download.saveAs(path);
+  // 300 dpi = 300 / 0.0254 = 11811 pixels per metre.
+  assert.deepEqual(pngInfo(readFileSync(path)), { width: 2100, height: 1300, ppm: 11811 });
+  assert.deepEqual(wide.errors, []);
+  await wide.context.close();
+
+  // A small screen: the whole chart fits in the window.
+  const small = await openExplorer({ viewport: { width: 1024, height: 768 } });
+  const s = await small.page.evaluate(() => document.getElementById('chart-brdf').getBoundingClientRect());
+  assert.ok(s.height <= 768 - 80, `chart ${s.height} px high in a 768 px window`);
+  assert.ok(s.width >= 900, `chart ${s.width} px wide of 1024`);
+  assert.deepEqual(small.errors, []);
+  await small.context.close();
+});
+
+test('fit reports name their statistics, flag a bound parameter, and group failures', async () => {
+  const { context, page, errors } = await openExplorer();
+  await page.uncheck('input[name=model][value=paper-exp]');
+  assert.equal(await page.isChecked('#weighted'), true, 'the demo has σ');
+  await page.fill('#sliders .param[data-param=m] .max', '0.02');
+  await fitAndWait(page);
+  const stats = await page.textContent('#results td.stats');
+  assert.match(stats, /^χ² = Σ\(r\/σ\)² [\d.e+-]+ · χ²\/\(N − k\) [\d.e+-]+ · RMS r\/σ [\d.e+-]+ \(residuals r = ln f_model − ln f\) · AIC/);
+  const flagged = await page.$$eval('#results tr.flagged', (r) => r.map((x) => [x.children[0].textContent, x.dataset.flags, x.children[2].textContent]));
+  assert.ok(flagged.some(([name, flags, se]) => name === 'm' && flags.includes('at_bound') && /⚠ at bound/.test(se)), JSON.stringify(flagged));
+  // Unweighted: an SSE, named as one.
+  await page.uncheck('#weighted');
+  await fitAndWait(page);
+  assert.match(await page.textContent('#results td.stats'), /^SSE [\d.e+-]+ · RMSE [\d.e+-]+ \(residuals r = ln f_model − ln f\)/);
+  // Failures in words, grouped, with every curve they hit.
+  await page.fill('#sliders .param[data-param=m] .max', '');
+  await page.fill('#theta-r-max', '1');
+  await page.check('input[name=model][value=paper-exp]');
+  await fitAndWait(page);
+  assert.match(await page.textContent('#fit-status'), /^0 fits, 2 failed/);
+  const groups = await page.$$eval('#results div.failures li', (l) => l.map((x) => ({ kind: x.dataset.kind, text: x.textContent })));
+  assert.equal(groups.length, 1, JSON.stringify(groups));
+  assert.equal(groups[0].kind, 'too_few_points');
+  assert.match(groups[0].text, /^2 × too few points: \d+ left for \d+ free parameters — relax the point filter, or fix some parameters/);
+  assert.match(groups[0].text, /beckmann on 1# s, λ 1550 nm, θi 30°; paper-exp on 1# s, λ 1550 nm, θi 30°/);
+  await page.screenshot({ path: screenshotPath('explorer-failures'), fullPage: true });
+  assert.deepEqual(errors, []);
+  await context.close();
+});

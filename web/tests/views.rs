@@ -1,0 +1,161 @@
+//! The explorer's views natively (plotters' SVG backend): what each view draws from a
+//! scientist's own data — both sides of the normal, a compared dataset with other sample
+//! ids, the sliders' model on its own curve only, an empty view that says why.
+
+use plotters::prelude::*;
+use specula_data::{Dataset, DatasetBuilder, Point, Polarization, Sample};
+use specula_web::explorer::{Drawn, Explorer, View};
+
+mod common;
+
+/// A scan of `ids` from θr = −60° to 60° in 5° steps (a specular lobe at +30°).
+fn scan(ids: &[&str]) -> Dataset {
+    common::lobe_scan(ids, None, -60, 60, 5)
+}
+
+fn view(kind: &str, dataset: u32) -> View {
+    View {
+        kind: kind.into(),
+        dataset,
+        ..View::default()
+    }
+}
+
+/// Draws `v`, and the θr of every hover target (the read-out's "θr = …°").
+fn draw(ex: &Explorer, v: &View) -> (Drawn, Vec<f64>) {
+    let mut svg = String::new();
+    let root = SVGBackend::with_string(&mut svg, (900, 560)).into_drawing_area();
+    let (hovers, drawn) = ex.draw_on(&root, v, 1.0).unwrap();
+    let theta_r = hovers
+        .iter()
+        .filter_map(|h| {
+            let t = h.text.split("θr = ").nth(1)?;
+            t.split('°').next()?.parse().ok()
+        })
+        .collect();
+    (drawn, theta_r)
+}
+
+fn span(v: &[f64]) -> (f64, f64) {
+    v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, &x| {
+        (a.0.min(x), a.1.max(x))
+    })
+}
+
+#[test]
+fn every_theta_r_view_draws_both_sides_of_the_normal() {
+    let mut ex = Explorer::new();
+    let h = ex.add("scan.csv", scan(&["A", "B"]), String::new());
+    for kind in ["curves", "family", "fit", "map", "polar"] {
+        let (drawn, theta_r) = draw(&ex, &view(kind, h));
+        let axis = drawn.theta_r_range_deg;
+        if kind != "polar" {
+            let (lo, hi) = axis.unwrap_or_else(|| panic!("{kind}: no θr axis"));
+            assert!(lo <= -60.0 && hi >= 60.0, "{kind}: θr axis {lo}..{hi}");
+            assert!(lo >= -90.0 && hi <= 90.0, "{kind}: θr axis {lo}..{hi}");
+        }
+        if kind != "map" {
+            // Read from what the pointer can reach: every measured θr, −60 through 60.
+            assert_eq!(span(&theta_r), (-60.0, 60.0), "{kind}: hover targets");
+        }
+    }
+    // Data on one side only keep the paper's 0..90°.
+    let mut one = DatasetBuilder::new();
+    let a = one.add_sample(Sample::new("C")).unwrap();
+    for tr in (0..=88).step_by(2) {
+        one.push(Point {
+            sample: a,
+            theta_i_deg: 30.0,
+            phi_i_deg: 0.0,
+            theta_r_deg: f64::from(tr),
+            phi_r_deg: 180.0,
+            lambda_nm: 1550.0,
+            polarization: Polarization::S,
+            brdf: 1.0,
+            sigma: None,
+        })
+        .unwrap();
+    }
+    let h1 = ex.add("one-side", one.finish(), String::new());
+    assert_eq!(
+        draw(&ex, &view("curves", h1)).0.theta_r_range_deg,
+        Some((0.0, 90.0))
+    );
+    // A figure that asks for its own range gets it.
+    let mut paper = view("curves", h);
+    paper.theta_r_range_deg = Some((0.0, 90.0));
+    assert_eq!(draw(&ex, &paper).0.theta_r_range_deg, Some((0.0, 90.0)));
+}
+
+#[test]
+fn a_compared_dataset_without_these_samples_is_drawn_and_said_so() {
+    let mut ex = Explorer::new();
+    let h = ex.add("ours", scan(&["A"]), String::new());
+    let other = ex.add("theirs", scan(&["Z1", "Z2"]), String::new());
+    let mut v = view("curves", h);
+    v.samples = vec!["A".into()];
+    v.pols = vec!["s".into()];
+    let alone = draw(&ex, &v).0;
+    v.overlay = Some(other);
+    let (drawn, _) = draw(&ex, &v);
+    // A's s curve and theirs: Z1 s and Z2 s.
+    assert_eq!((alone.series, drawn.series), (1, 3));
+    assert_eq!(drawn.notes.len(), 1, "{:?}", drawn.notes);
+    assert!(
+        drawn.notes[0].contains("theirs has no sample A") && drawn.notes[0].contains("Z1, Z2"),
+        "{:?}",
+        drawn.notes
+    );
+}
+
+#[test]
+fn the_sliders_model_is_drawn_over_its_own_curve_only() {
+    let mut ex = Explorer::new();
+    let h = ex.add("ours", scan(&["A", "B"]), String::new());
+    let other = ex.add("other", scan(&["A"]), String::new());
+    let curves: serde_json::Value = serde_json::from_str(
+        &ex.curves_json(h, r#"{"samples":["A"],"pols":["s"]}"#)
+            .unwrap(),
+    )
+    .unwrap();
+    let params =
+        specula_web::work::start_params(&curves[0].to_string(), r#"{"models":["beckmann"]}"#)
+            .unwrap();
+    let before: Vec<usize> = ["curves", "fit"]
+        .iter()
+        .map(|k| draw(&ex, &view(k, h)).0.series)
+        .collect();
+    ex.set_slider_model(h, "A", "s", 1550.0, 30.0, &params, "the beckmann start")
+        .unwrap();
+    for (k, n) in ["curves", "fit"].iter().zip(&before) {
+        assert_eq!(draw(&ex, &view(k, h)).0.series, n + 1, "{k}: its own curve");
+    }
+    // Not over another sample, analyzer or dataset.
+    let mut b = view("fit", h);
+    b.samples = vec!["B".into()];
+    assert_eq!(draw(&ex, &b).0.series, 1, "sample B: measured only");
+    let mut p = view("fit", h);
+    p.pols = vec!["p".into()];
+    assert_eq!(draw(&ex, &p).0.series, 1, "analyzer p: measured only");
+    assert_eq!(
+        draw(&ex, &view("fit", other)).0.series,
+        1,
+        "another dataset"
+    );
+    // Cleared (its fits were replaced), it is drawn nowhere.
+    ex.clear_slider_model();
+    assert_eq!(draw(&ex, &view("curves", h)).0.series, before[0]);
+}
+
+#[test]
+fn the_spectra_view_before_any_fit_says_what_to_run() {
+    let mut ex = Explorer::new();
+    let h = ex.add("ours", scan(&["A"]), String::new());
+    let (drawn, _) = draw(&ex, &view("spectra", h));
+    assert_eq!(drawn.series, 0);
+    assert!(
+        drawn.notes.iter().any(|n| n.contains("run Fit all λ")),
+        "{:?}",
+        drawn.notes
+    );
+}
