@@ -364,6 +364,7 @@ impl Explorer {
                     cells,
                     v_range: None,
                     colour_bar: true,
+                    x_marks: Vec::new(),
                 };
                 hovers = draw_map(root, &theme, &chart)?;
             }
@@ -651,6 +652,8 @@ fn spectra_chart(
         x_range: None,
         series,
         residuals: None,
+        x_marks: Vec::new(),
+        empty_hint: None,
     })
 }
 

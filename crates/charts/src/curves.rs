@@ -5,7 +5,14 @@ use plotters::coord::Shift;
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::prelude::*;
 
-use crate::{Hover, Mark, Series, Theme, err, fmt_tick, fmt_value, linear_range, log_range};
+use plotters::coord::ranged1d::{AsRangedCoord, DefaultFormatting, KeyPointHint};
+use plotters::coord::types::RangedCoordf64;
+
+use crate::layout::{Legend, Occupancy, dash_pattern, frame, plot_rect};
+use crate::marks::{self, XMark};
+use crate::{
+    Hover, Mark, Series, Theme, err, finite_bounds, fmt_tick, fmt_value, linear_range, log_range,
+};
 
 /// A named axis with its unit: labelled "name (unit)", read out as "name = v unit".
 #[derive(Clone, Debug, PartialEq)]
@@ -49,11 +56,17 @@ pub struct CurvesChart {
     pub y: Axis,
     /// Log y axis (whole decades) or linear.
     pub log_y: bool,
-    /// The x range; `None` fits the data.
+    /// The x range; `None` fits the data (an angle axis, unit "°", to whole 5° within
+    /// ±90° and not across 0 unless the data is).
     pub x_range: Option<(f64, f64)>,
     pub series: Vec<Series>,
     /// Residual series (same x), drawn in a panel below when present.
     pub residuals: Option<(Axis, Vec<Series>)>,
+    /// Marked x positions (e.g. [`XMark::specular_and_retro`]): dashed lines, labelled
+    /// above the plot.
+    pub x_marks: Vec<XMark>,
+    /// Drawn centred instead of an empty frame when no series has a point to draw.
+    pub empty_hint: Option<String>,
 }
 
 impl CurvesChart {
@@ -67,11 +80,50 @@ impl CurvesChart {
             x_range: Some((0.0, 90.0)),
             series,
             residuals: None,
+            x_marks: Vec::new(),
+            empty_hint: None,
         }
+    }
+
+    /// The same chart with these x marks.
+    #[must_use]
+    pub fn with_x_marks(mut self, marks: Vec<XMark>) -> Self {
+        self.x_marks = marks;
+        self
+    }
+
+    /// The same chart with a message for when it has nothing to draw.
+    #[must_use]
+    pub fn with_empty_hint(mut self, hint: impl Into<String>) -> Self {
+        self.empty_hint = Some(hint.into());
+        self
+    }
+
+    /// The x range drawn: [`CurvesChart::x_range`] or the data's.
+    pub fn drawn_x_range(&self) -> (f64, f64) {
+        self.x_range.unwrap_or_else(|| {
+            data_range(
+                &self.x,
+                self.series
+                    .iter()
+                    .chain(self.residuals.iter().flat_map(|r| &r.1))
+                    .flat_map(|s| s.points.iter().map(|p| p.0)),
+            )
+        })
     }
 }
 
-/// Draws `chart` on `area` (filled with the theme's background first).
+/// Some series has a point with finite x and y.
+fn has_points(series: &[Series]) -> bool {
+    series
+        .iter()
+        .flat_map(|s| &s.points)
+        .any(|p| p.0.is_finite() && p.1.is_finite())
+}
+
+/// Draws `chart` on `area` (filled with the theme's background first). The legend goes
+/// where it covers no curve, marker or mark label, nearest a corner; when there is no
+/// such place inside the plot, beside it on the right.
 ///
 /// # Errors
 /// The backend's drawing errors, as text.
@@ -81,102 +133,316 @@ pub fn draw_curves<DB: DrawingBackend>(
     chart: &CurvesChart,
 ) -> Result<Vec<Hover>, String> {
     area.fill(&theme.background).map_err(err)?;
-    let all_x = || {
-        chart
-            .series
-            .iter()
-            .flat_map(|s| s.points.iter().map(|p| p.0))
+    if let Some(hint) = &chart.empty_hint {
+        if !has_points(&chart.series) {
+            draw_message(area, theme, &chart.title, hint)?;
+            return Ok(Vec::new());
+        }
+    }
+    let x_range = chart.drawn_x_range();
+    let legend = Legend::new(area, theme, &chart.series, Vec::new());
+    let ys: Vec<f64> = chart
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .collect();
+    let mut reserve = 0;
+    loop {
+        let drawn = if chart.log_y {
+            let (lo, hi) = log_range(ys.iter().copied());
+            let fmt = |v: &f64| format!("{v:.0e}");
+            let y = (lo..hi).log_scale();
+            draw_panels(
+                area,
+                theme,
+                chart,
+                x_range,
+                y,
+                fmt,
+                legend.as_ref(),
+                reserve,
+            )?
+        } else {
+            let (lo, hi) = linear_range(ys.iter().copied());
+            let fmt = |v: &f64| fmt_value(*v);
+            draw_panels(
+                area,
+                theme,
+                chart,
+                x_range,
+                lo..hi,
+                fmt,
+                legend.as_ref(),
+                reserve,
+            )?
+        };
+        match drawn {
+            Drawn::Done(hovers) => return Ok(hovers),
+            Drawn::NeedsRoom(w) => {
+                area.fill(&theme.background).map_err(err)?;
+                reserve = w;
+            }
+        }
+    }
+}
+
+/// A centred message under a title, in place of a chart with nothing to draw (e.g. "No
+/// per-λ fits yet: run Fit all λ").
+///
+/// # Errors
+/// The backend's drawing errors, as text.
+pub fn draw_message<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    theme: &Theme,
+    title: &str,
+    text: &str,
+) -> Result<(), String> {
+    area.fill(&theme.background).map_err(err)?;
+    let inner = frame(area, theme, Some(title), theme.px(12.0), 0)?;
+    let (w, h) = inner.dim_in_pixel();
+    inner
+        .draw(&Text::new(
+            text.to_string(),
+            (w as i32 / 2, h as i32 / 2),
+            theme.text_centered(14.0),
+        ))
+        .map_err(err)
+}
+
+/// The data's range on an axis: for angles (unit "°") padded 3 % and widened to whole
+/// 5°, within ±90° and not across 0 unless the data is; otherwise [`linear_range`].
+pub(crate) fn data_range(axis: &Axis, xs: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    if axis.unit != "°" {
+        return linear_range(xs);
+    }
+    let Some((lo, hi)) = finite_bounds(xs) else {
+        return (0.0, 90.0);
     };
-    let x_range = chart.x_range.unwrap_or_else(|| {
-        let (lo, hi) = linear_range(all_x());
-        (lo, hi)
-    });
-    let (main, resid) = match &chart.residuals {
-        Some(r) if !r.1.is_empty() => {
+    let pad = 0.03 * (hi - lo).max(10.0);
+    let (mut a, mut b) = (
+        ((lo - pad) / 5.0).floor() * 5.0,
+        ((hi + pad) / 5.0).ceil() * 5.0,
+    );
+    if lo >= -90.0 && hi <= 90.0 {
+        a = a.max(if lo >= 0.0 { 0.0 } else { -90.0 });
+        b = b.min(if hi <= 0.0 { 0.0 } else { 90.0 });
+    }
+    (a, b)
+}
+
+/// The tick values (bold) and grid values (light) of an x axis `plot_w` pixels wide: an
+/// angle axis (unit "°") every 1, 2, 5, 10, 15, 30, 45 or 90° (multiples, so 0 is one),
+/// at most one per 64 CSS pixels and 9 in all; any other axis plotters' round values.
+pub(crate) fn x_ticks(
+    axis: &Axis,
+    range: (f64, f64),
+    plot_w: f64,
+    theme: &Theme,
+) -> (Vec<f64>, Vec<f64>) {
+    let (lo, hi) = (range.0.min(range.1), range.0.max(range.1));
+    let max_n = ((plot_w / (64.0 * theme.scale)).floor() as usize).clamp(2, 9);
+    if axis.unit == "°" {
+        let multiples = |step: f64| -> Vec<f64> {
+            let (a, b) = ((lo / step - 1e-9).ceil(), (hi / step + 1e-9).floor());
+            (0..)
+                .map(|k| (a + f64::from(k)) * step)
+                .take_while(|v| *v <= b * step + 1e-9)
+                .collect()
+        };
+        for (step, minor) in [
+            (1.0, 1.0),
+            (2.0, 1.0),
+            (5.0, 1.0),
+            (10.0, 5.0),
+            (15.0, 5.0),
+            (30.0, 10.0),
+            (45.0, 15.0),
+            (90.0, 30.0),
+        ] {
+            let bold = multiples(step);
+            if bold.len() <= max_n {
+                return (bold, multiples(minor));
+            }
+        }
+    }
+    let coord = RangedCoordf64::from(lo..hi);
+    let bold = coord.key_points(max_n.min(10));
+    let light = coord.key_points(bold.len() * 5);
+    (bold, light)
+}
+
+/// A linear f64 axis with given tick and grid values.
+#[derive(Clone)]
+pub(crate) struct Ticked {
+    inner: RangedCoordf64,
+    bold: Vec<f64>,
+    light: Vec<f64>,
+}
+
+impl Ticked {
+    pub(crate) fn new(range: (f64, f64), bold: Vec<f64>, light: Vec<f64>) -> Self {
+        Ticked {
+            inner: (range.0..range.1).into(),
+            bold,
+            light,
+        }
+    }
+}
+
+impl Ranged for Ticked {
+    type ValueType = f64;
+    type FormatOption = DefaultFormatting;
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.inner.range()
+    }
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        self.inner.map(value, limit)
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            self.light.clone()
+        } else {
+            self.bold.clone()
+        }
+    }
+}
+
+/// What drawing the panels came to.
+enum Drawn {
+    Done(Vec<Hover>),
+    /// The legend fits nowhere inside: draw again with this many pixels on the right.
+    NeedsRoom(i32),
+}
+
+#[allow(clippy::too_many_arguments)]
+fn draw_panels<DB: DrawingBackend, Y>(
+    area: &DrawingArea<DB, Shift>,
+    theme: &Theme,
+    chart: &CurvesChart,
+    x_range: (f64, f64),
+    y: Y,
+    y_fmt: impl Fn(&f64) -> String,
+    legend: Option<&Legend>,
+    reserve: i32,
+) -> Result<Drawn, String>
+where
+    Y: AsRangedCoord<Value = f64>,
+    Y::CoordDescType: ValueFormatter<f64>,
+{
+    let resid = chart.residuals.as_ref().filter(|r| !r.1.is_empty());
+    let (main, lower) = match resid {
+        Some(r) => {
             let h = area.dim_in_pixel().1;
             let (a, b) = area.split_vertically((f64::from(h) * 0.72).round() as u32);
             (a, Some((b, r)))
         }
-        _ => (area.clone(), None),
+        None => (area.clone(), None),
     };
-    let ys = chart
+    let marks = marks::visible(&chart.x_marks, x_range);
+    let plot_w = f64::from(area.dim_in_pixel().0)
+        - f64::from(theme.px(64.0) + 2 * theme.px(12.0))
+        - f64::from(reserve);
+    let (bold, light) = x_ticks(&chart.x, x_range, plot_w, theme);
+    let x_spec = || Ticked::new(x_range, bold.clone(), light.clone());
+    let top = theme.px(12.0);
+    let inner = frame(&main, theme, Some(&chart.title), top, reserve)?;
+    let mut cc = ChartBuilder::on(&inner)
+        .margin_top(marks::strip_height(theme, !marks.is_empty()))
+        .margin_bottom(theme.px(12.0))
+        .x_label_area_size(theme.px(if lower.is_some() { 20.0 } else { 40.0 }))
+        .y_label_area_size(theme.px(64.0))
+        .build_cartesian_2d(x_spec(), y)
+        .map_err(err)?;
+    let plot = plot_rect(cc.plotting_area());
+    let pixels: Vec<Vec<(i32, i32)>> = chart
         .series
         .iter()
-        .flat_map(|s| s.points.iter().map(|p| p.1));
+        .map(|s| {
+            s.points
+                .iter()
+                .filter(|p| p.0.is_finite() && p.1.is_finite())
+                .map(|p| cc.backend_coord(p))
+                .collect()
+        })
+        .collect();
+    let legend_at = match legend {
+        None => None,
+        Some(l) if reserve == 0 => {
+            let mut occ = Occupancy::new(plot, theme.px(4.0) as i32);
+            for (s, px) in chart.series.iter().zip(&pixels) {
+                occ.series(s.mark, px);
+            }
+            match occ.place(l.size(), theme.px(4.0) as i32, theme.px(6.0) as i32) {
+                Some(at) => Some((l.clone(), at)),
+                None => {
+                    let beside = l.fit_height(plot.3 - plot.1);
+                    return Ok(Drawn::NeedsRoom(beside.size().0 + theme.px(10.0) as i32));
+                }
+            }
+        }
+        Some(l) => Some((
+            l.fit_height(plot.3 - plot.1),
+            (plot.2 + theme.px(10.0) as i32, plot.1),
+        )),
+    };
+    let mark_px: Vec<i32> = marks
+        .iter()
+        .map(|m| cc.backend_coord(&(m.x, 0.0)).0)
+        .collect();
+    mesh(
+        &mut cc,
+        theme,
+        &chart.x,
+        &chart.y,
+        lower.is_some(),
+        10,
+        y_fmt,
+    )?;
+    marks::draw_lines(area, theme, &mark_px, plot, false)?;
     let mut hovers = Vec::new();
-    if chart.log_y {
-        let (lo, hi) = log_range(ys);
-        let mut cc = builder(&main, theme, &chart.title, resid.is_some())
-            .build_cartesian_2d(x_range.0..x_range.1, (lo..hi).log_scale())
-            .map_err(err)?;
-        mesh(&mut cc, theme, &chart.x, &chart.y, resid.is_some(), |v| {
-            format!("{v:.0e}")
-        })?;
-        draw_series(
-            &mut cc,
-            theme,
-            &chart.series,
-            &chart.x,
-            &chart.y,
-            &mut hovers,
-        )?;
-    } else {
-        let (lo, hi) = linear_range(ys);
-        let mut cc = builder(&main, theme, &chart.title, resid.is_some())
-            .build_cartesian_2d(x_range.0..x_range.1, lo..hi)
-            .map_err(err)?;
-        mesh(&mut cc, theme, &chart.x, &chart.y, resid.is_some(), |v| {
-            fmt_value(*v)
-        })?;
-        draw_series(
-            &mut cc,
-            theme,
-            &chart.series,
-            &chart.x,
-            &chart.y,
-            &mut hovers,
-        )?;
+    draw_series(
+        &mut cc,
+        theme,
+        &chart.series,
+        &chart.x,
+        &chart.y,
+        &mut hovers,
+    )?;
+    if let Some((l, at)) = legend_at {
+        l.draw(area, theme, at)?;
     }
-    if let Some((area, (axis, series))) = resid {
+    marks::draw_labels(area, theme, &mark_px, &marks, plot)?;
+    if let Some((lower, (axis, series))) = lower {
         let (lo, hi) = linear_range(
             series
                 .iter()
                 .flat_map(|s| s.points.iter().map(|p| p.1))
                 .chain([0.0]),
         );
-        let mut cc = ChartBuilder::on(&area)
-            .margin_left(theme.px(12.0))
-            .margin_right(theme.px(12.0))
+        let inner = frame(&lower, theme, None, 0, reserve)?;
+        let mut cc = ChartBuilder::on(&inner)
             .margin_bottom(theme.px(8.0))
             .x_label_area_size(theme.px(40.0))
             .y_label_area_size(theme.px(64.0))
-            .build_cartesian_2d(x_range.0..x_range.1, lo..hi)
+            .build_cartesian_2d(x_spec(), lo..hi)
             .map_err(err)?;
-        mesh(&mut cc, theme, &chart.x, axis, false, |v| fmt_tick(*v))?;
+        let h = f64::from(inner.dim_in_pixel().1);
+        let y_labels = ((h / (28.0 * theme.scale)) as usize).clamp(2, 10);
+        mesh(&mut cc, theme, &chart.x, axis, false, y_labels, |v| {
+            fmt_tick(*v)
+        })?;
+        marks::draw_lines(area, theme, &mark_px, plot_rect(cc.plotting_area()), false)?;
         cc.draw_series(LineSeries::new(
             [(x_range.0, 0.0), (x_range.1, 0.0)],
             theme.foreground.mix(0.6).stroke_width(theme.px(1.0)),
         ))
         .map_err(err)?;
-        let mut ignored = Vec::new();
-        draw_series(&mut cc, theme, series, &chart.x, axis, &mut ignored)?;
-        hovers.extend(ignored);
+        draw_series(&mut cc, theme, series, &chart.x, axis, &mut hovers)?;
     }
-    Ok(hovers)
-}
-
-fn builder<'a, 'b, DB: DrawingBackend>(
-    area: &'a DrawingArea<DB, Shift>,
-    theme: &Theme,
-    title: &str,
-    above_residuals: bool,
-) -> ChartBuilder<'a, 'b, DB> {
-    let mut b = ChartBuilder::on(area);
-    b.caption(title, theme.text(16.0))
-        .margin(theme.px(12.0))
-        .x_label_area_size(theme.px(if above_residuals { 20.0 } else { 40.0 }))
-        .y_label_area_size(theme.px(64.0));
-    b
+    Ok(Drawn::Done(hovers))
 }
 
 fn mesh<DB: DrawingBackend, X, Y>(
@@ -185,6 +451,7 @@ fn mesh<DB: DrawingBackend, X, Y>(
     x: &Axis,
     y: &Axis,
     hide_x_desc: bool,
+    y_labels: usize,
     y_fmt: impl Fn(&Y::ValueType) -> String,
 ) -> Result<(), String>
 where
@@ -195,6 +462,7 @@ where
     cc.configure_mesh()
         .x_desc(x_desc)
         .y_desc(y.desc())
+        .y_labels(y_labels)
         .label_style(theme.text(12.0))
         .axis_desc_style(theme.text(13.0))
         .axis_style(theme.foreground.stroke_width(theme.px(1.0)))
@@ -204,15 +472,6 @@ where
         .y_label_formatter(&y_fmt)
         .draw()
         .map_err(err)
-}
-
-/// The legend sample of a mark: a dot, a short dash, or a line segment.
-fn legend_path(mark: Mark, x: i32, y: i32, w: i32) -> Vec<(i32, i32)> {
-    match mark {
-        Mark::Markers => vec![(x + w / 2 - 1, y), (x + w / 2 + 1, y)],
-        Mark::Dashed => vec![(x, y), (x + w / 2, y)],
-        Mark::Line => vec![(x, y), (x + w, y)],
-    }
 }
 
 fn draw_series<'a, DB: DrawingBackend + 'a, X, Y>(
@@ -228,7 +487,7 @@ where
     Y: Ranged<ValueType = f64>,
 {
     let width = theme.px(2.0);
-    let mut labelled = false;
+    let (dash, gap) = dash_pattern(theme);
     for s in series {
         let c = s.color;
         let style = c.stroke_width(width);
@@ -237,31 +496,15 @@ where
             .iter()
             .copied()
             .filter(|p| p.0.is_finite() && p.1.is_finite());
-        let anno = match s.mark {
+        match s.mark {
             Mark::Line => cc.draw_series(LineSeries::new(pts, style)).map_err(err)?,
             Mark::Dashed => cc
-                .draw_series(DashedLineSeries::new(
-                    pts,
-                    theme.px(6.0),
-                    theme.px(4.0),
-                    style,
-                ))
+                .draw_series(DashedLineSeries::new(pts, dash, gap, style))
                 .map_err(err)?,
             Mark::Markers => cc
                 .draw_series(pts.map(|p| Circle::new(p, theme.px(2.5), c.filled())))
                 .map_err(err)?,
         };
-        if !s.label.is_empty() {
-            labelled = true;
-            let w = theme.px(20.0) as i32;
-            // Markers: a short thick stroke, reading as a dot.
-            let (mark, legend_style) = match s.mark {
-                Mark::Markers => (Mark::Markers, c.stroke_width(theme.px(5.0))),
-                m => (m, style),
-            };
-            anno.label(s.label.clone())
-                .legend(move |(x, y)| PathElement::new(legend_path(mark, x, y, w), legend_style));
-        }
         for &(px, py) in &s.points {
             if px.is_finite() && py.is_finite() {
                 let (bx, by) = cc.backend_coord(&(px, py));
@@ -272,15 +515,6 @@ where
                 });
             }
         }
-    }
-    if labelled {
-        cc.configure_series_labels()
-            .label_font(theme.text(12.0))
-            .background_style(theme.background.mix(0.85))
-            .border_style(theme.foreground)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(err)?;
     }
     Ok(())
 }

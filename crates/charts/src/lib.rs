@@ -22,12 +22,15 @@
 //! files or the web; the callers bring the backend.
 
 mod curves;
+mod layout;
 mod map;
+mod marks;
 mod polar;
 pub mod scenes;
 
-pub use curves::{Axis, CurvesChart, draw_curves};
+pub use curves::{Axis, CurvesChart, draw_curves, draw_message};
 pub use map::{MapCell, MapChart, cell_edges, draw_colour_bar, draw_map, merge_runs};
+pub use marks::XMark;
 pub use polar::{PolarChart, draw_polar, polar_radius};
 
 use plotters::prelude::*;
@@ -133,8 +136,23 @@ pub fn nearest_hover(targets: &[Hover], x: f64, y: f64, radius: f64) -> Option<&
 }
 
 /// One colour per sample: the colour-blind-safe palette of Okabe & Ito (2008), which reads
-/// on light and dark backgrounds.
-pub const PALETTE: [RGBColor; 8] = [
+/// on light and dark backgrounds — the first eight of [`QUALITATIVE`].
+pub const PALETTE: [RGBColor; 8] = {
+    let mut p = [RGBColor(0, 0, 0); 8];
+    let mut i = 0;
+    while i < p.len() {
+        p[i] = QUALITATIVE[i];
+        i += 1;
+    }
+    p
+};
+
+/// 24 colours for unordered sets (samples, models): Okabe & Ito's eight, then sixteen
+/// more, each chosen in turn (greedily, from the sRGB grid of step 15) as the farthest in
+/// Oklab from those before it among the colours of lightness 0.45–0.75 and chroma ≥ 0.06
+/// (they read on white and on near-black). Any two of the 24 are ≥ 0.11 apart in Oklab
+/// (a just-noticeable difference is about 0.02).
+pub const QUALITATIVE: [RGBColor; 24] = [
     RGBColor(0xd5, 0x5e, 0x00),
     RGBColor(0x00, 0x72, 0xb2),
     RGBColor(0x00, 0x9e, 0x73),
@@ -143,11 +161,41 @@ pub const PALETTE: [RGBColor; 8] = [
     RGBColor(0x56, 0xb4, 0xe9),
     RGBColor(0xf0, 0xe4, 0x42),
     RGBColor(0x99, 0x99, 0x99),
+    RGBColor(0x96, 0x00, 0xff),
+    RGBColor(0x96, 0x0f, 0x69),
+    RGBColor(0x00, 0x00, 0xff),
+    RGBColor(0xff, 0x0f, 0xff),
+    RGBColor(0x5a, 0x5a, 0x00),
+    RGBColor(0x0f, 0xd2, 0x00),
+    RGBColor(0xff, 0x00, 0x69),
+    RGBColor(0x78, 0x78, 0xff),
+    RGBColor(0xc3, 0x2d, 0xb4),
+    RGBColor(0x96, 0x2d, 0x00),
+    RGBColor(0x5a, 0x3c, 0xb4),
+    RGBColor(0x96, 0x87, 0x00),
+    RGBColor(0x87, 0x5a, 0x78),
+    RGBColor(0xd2, 0x78, 0xff),
+    RGBColor(0x69, 0xc3, 0x87),
+    RGBColor(0xff, 0x78, 0x69),
 ];
 
-/// The `i`-th palette colour (cycling).
+/// The `i`-th colour of an unordered set: [`QUALITATIVE`] (24 distinct colours, cycling
+/// after that).
 pub fn color(i: usize) -> RGBColor {
-    PALETTE[i % PALETTE.len()]
+    QUALITATIVE[i % QUALITATIVE.len()]
+}
+
+/// The `i`-th of `n` colours of an ordered family (curves over θi, over λ): viridis from
+/// 0.1 to 0.9, evenly spaced, so the order reads from dark blue to yellow-green and every
+/// member differs (20 members are ≥ 0.029 apart in Oklab); the ends of viridis are left
+/// out, too dark on a dark background and too light on white.
+pub fn sequential(i: usize, n: usize) -> RGBColor {
+    let t = if n > 1 {
+        i.min(n - 1) as f64 / (n - 1) as f64
+    } else {
+        0.5
+    };
+    viridis(0.1 + 0.8 * t)
 }
 
 /// Viridis (van der Walt & Smith 2015), interpolated between five of its anchors; `t` in
@@ -192,16 +240,21 @@ pub fn log_range(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
     }
 }
 
+/// The least and greatest finite value, if any.
+pub(crate) fn finite_bounds(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
+    values
+        .into_iter()
+        .filter(|v| v.is_finite())
+        .fold(None, |b, v| {
+            Some(b.map_or((v, v), |(lo, hi): (f64, f64)| (lo.min(v), hi.max(v))))
+        })
+}
+
 /// The finite range of `values`, padded by 5 % (and widened when flat); (0, 1) when empty.
 pub fn linear_range(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.into_iter().filter(|v| v.is_finite()) {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    if !(lo.is_finite() && hi.is_finite()) {
+    let Some((lo, hi)) = finite_bounds(values) else {
         return (0.0, 1.0);
-    }
+    };
     let pad = if hi > lo {
         0.05 * (hi - lo)
     } else {

@@ -3,6 +3,12 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use plotters::coord::types::RangedCoordf64;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use crate::curves::{Ticked, x_ticks};
+use crate::layout::{PxRect, frame, plot_rect, text_size};
+use crate::marks::{self, XMark};
 use crate::{Axis, Hover, Theme, err, fmt_tick, fmt_value, viridis};
 
 /// One rectangle of the map: x from x0 to x1, y from y0 to y1, value v.
@@ -29,9 +35,19 @@ pub struct MapChart {
     /// Draw the colour bar to the right (figures of several maps share one instead:
     /// [`draw_colour_bar`]).
     pub colour_bar: bool,
+    /// Marked x positions (e.g. [`XMark::specular_and_retro`]): dashed lines over the
+    /// map, labelled above it.
+    pub x_marks: Vec<XMark>,
 }
 
 impl MapChart {
+    /// The same chart with these x marks.
+    #[must_use]
+    pub fn with_x_marks(mut self, marks: Vec<XMark>) -> Self {
+        self.x_marks = marks;
+        self
+    }
+
     /// The value range the colours span.
     pub fn value_range(&self) -> (f64, f64) {
         if let Some(r) = self.v_range {
@@ -141,12 +157,16 @@ pub fn draw_map<DB: DrawingBackend>(
     } else {
         (area.clone(), None)
     };
-    let mut cc = ChartBuilder::on(&maps)
-        .caption(&chart.title, theme.text(16.0))
-        .margin(theme.px(12.0))
+    let marks = marks::visible(&chart.x_marks, (x0, x1));
+    let plot_w = f64::from(maps.dim_in_pixel().0) - f64::from(theme.px(64.0) + 2 * theme.px(12.0));
+    let (bold, light) = x_ticks(&chart.x, (x0, x1), plot_w, theme);
+    let inner = frame(&maps, theme, Some(&chart.title), theme.px(12.0), 0)?;
+    let mut cc = ChartBuilder::on(&inner)
+        .margin_top(marks::strip_height(theme, !marks.is_empty()))
+        .margin_bottom(theme.px(12.0))
         .x_label_area_size(theme.px(40.0))
         .y_label_area_size(theme.px(64.0))
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .build_cartesian_2d(Ticked::new((x0, x1), bold, light), y0..y1)
         .map_err(err)?;
     cc.configure_mesh()
         .disable_mesh()
@@ -167,6 +187,13 @@ pub fn draw_map<DB: DrawingBackend>(
         )
     }))
     .map_err(err)?;
+    let plot = plot_rect(cc.plotting_area());
+    let mark_px: Vec<i32> = marks
+        .iter()
+        .map(|m| cc.backend_coord(&(m.x, y0)).0)
+        .collect();
+    marks::draw_lines(area, theme, &mark_px, plot, true)?;
+    marks::draw_labels(area, theme, &mark_px, &marks, plot)?;
     let hovers = chart
         .cells
         .iter()
@@ -191,7 +218,10 @@ pub fn draw_map<DB: DrawingBackend>(
         })
         .collect();
     if let Some(bar) = bar {
-        draw_colour_bar(&bar, theme, &chart.value, (vmin, vmin + span))?;
+        // The bar spans the map's height, beside it.
+        let left = bar.get_base_pixel().0 + theme.px(12.0) as i32;
+        let rect = (left, plot.1, left + theme.px(18.0) as i32, plot.3);
+        colour_bar_at(&bar, theme, &chart.value, (vmin, vmin + span), rect)?;
     }
     Ok(hovers)
 }
@@ -206,35 +236,76 @@ pub fn draw_colour_bar<DB: DrawingBackend>(
     value: &Axis,
     range: (f64, f64),
 ) -> Result<(), String> {
-    let span = range.1 - range.0;
-    let mut cb = ChartBuilder::on(bar)
-        .margin_top(theme.px(40.0))
-        .margin_bottom(theme.px(52.0))
-        .margin_left(theme.px(8.0))
-        .margin_right(theme.px(8.0))
-        .y_label_area_size(theme.px(64.0))
-        .build_cartesian_2d(0f64..1f64, range.0..range.1)
-        .map_err(err)?;
-    cb.configure_mesh()
-        .disable_mesh()
-        .disable_x_axis()
-        .y_desc(value.desc())
-        .label_style(theme.text(12.0))
-        .axis_desc_style(theme.text(13.0))
-        .axis_style(theme.foreground.stroke_width(theme.px(1.0)))
-        .y_label_formatter(&|v| fmt_tick(*v))
-        .draw()
-        .map_err(err)?;
+    let (bx, by) = bar.get_base_pixel();
+    let (_, h) = bar.dim_in_pixel();
+    let left = bx + theme.px(12.0) as i32;
+    let rect = (
+        left,
+        by + theme.px(40.0) as i32,
+        left + theme.px(18.0) as i32,
+        by + h as i32 - theme.px(52.0) as i32,
+    );
+    colour_bar_at(bar, theme, value, range, rect)
+}
+
+/// The colour bar in backend pixel rectangle `rect` (top = high values), its ticks and
+/// labels to the right of it, clear of the bar, and the value's name right of those.
+fn colour_bar_at<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    theme: &Theme,
+    value: &Axis,
+    range: (f64, f64),
+    rect: PxRect,
+) -> Result<(), String> {
+    let base = area.get_base_pixel();
+    let (x0, y0, x1, y1) = (
+        rect.0 - base.0,
+        rect.1 - base.1,
+        rect.2 - base.0,
+        rect.3 - base.1,
+    );
+    if y1 <= y0 || range.1.partial_cmp(&range.0) != Some(std::cmp::Ordering::Greater) {
+        return Ok(());
+    }
+    let h = f64::from(y1 - y0);
+    let y_of = |v: f64| y1 - ((v - range.0) / (range.1 - range.0) * h).round() as i32;
     let steps = 128;
-    cb.draw_series((0..steps).map(|i| {
-        let a = range.0 + span * f64::from(i) / f64::from(steps);
-        let b = range.0 + span * f64::from(i + 1) / f64::from(steps);
-        Rectangle::new(
-            [(0.0, a), (1.0, b)],
+    for i in 0..steps {
+        let (a, b) = (
+            f64::from(i) / f64::from(steps),
+            f64::from(i + 1) / f64::from(steps),
+        );
+        let top = y1 - (b * h).round() as i32;
+        let bottom = y1 - (a * h).round() as i32;
+        area.draw(&Rectangle::new(
+            [(x0, top), (x1, bottom)],
             viridis((f64::from(i) + 0.5) / f64::from(steps)).filled(),
-        )
-    }))
-    .map_err(err)?;
+        ))
+        .map_err(err)?;
+    }
+    let fg = theme.foreground.stroke_width(theme.px(1.0));
+    area.draw(&Rectangle::new([(x0, y0), (x1, y1)], fg))
+        .map_err(err)?;
+    let tick = theme.px(4.0) as i32;
+    let label = theme.text(12.0).pos(Pos::new(HPos::Left, VPos::Center));
+    let n = ((h / (36.0 * theme.scale)) as usize).clamp(2, 10);
+    let mut widest = 0;
+    for v in RangedCoordf64::from(range.0..range.1).key_points(n) {
+        let y = y_of(v);
+        area.draw(&PathElement::new(vec![(x1, y), (x1 + tick, y)], fg))
+            .map_err(err)?;
+        let text = fmt_tick(v);
+        widest = widest.max(text_size(area, &text, &label).0);
+        area.draw(&Text::new(text, (x1 + 2 * tick, y), label.clone()))
+            .map_err(err)?;
+    }
+    let desc = theme
+        .text(13.0)
+        .transform(FontTransform::Rotate270)
+        .pos(Pos::new(HPos::Center, VPos::Top));
+    let dx = x1 + 3 * tick + widest;
+    area.draw(&Text::new(value.desc(), (dx, (y0 + y1) / 2), desc))
+        .map_err(err)?;
     Ok(())
 }
 

@@ -5,7 +5,8 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::{Hover, Mark, Series, Theme, err, fmt_value, log_range};
+use crate::layout::{Legend, Occupancy, dash_pattern, plot_rect, text_size};
+use crate::{Hover, Mark, Series, Theme, err, fmt_tick, fmt_value, log_range};
 
 /// A polar chart of curves whose points are (θr in degrees, BRDF in sr⁻¹).
 #[derive(Clone, Debug, PartialEq)]
@@ -66,6 +67,18 @@ pub fn draw_polar<DB: DrawingBackend>(
         .build_cartesian_2d(-xs / 2.0..xs / 2.0, -0.12..ys - 0.12)
         .map_err(err)?;
     let grid = theme.grid.stroke_width(theme.px(1.0));
+    let plot = plot_rect(cc.plotting_area());
+    // What the legend must not cover: the labels, then the curves.
+    let mut occ = Occupancy::new(plot, theme.px(4.0) as i32);
+    let mut label = |cc: &mut ChartContext<'_, DB, _>, text: String, at: (f64, f64), size: f64| {
+        let style = theme.text_centered(size);
+        let (w, h) = text_size(area, &text, &style);
+        let (x, y) = cc.backend_coord(&at);
+        occ.rect((x - w / 2, y - h / 2, x + w / 2, y + h / 2));
+        cc.draw_series([Text::new(text, at, style)])
+            .map(|_| ())
+            .map_err(err)
+    };
     let decades = (hi.log10() - lo.log10()).round().max(1.0) as i32;
     for k in 1..=decades {
         let r = f64::from(k) / f64::from(decades);
@@ -75,32 +88,29 @@ pub fn draw_polar<DB: DrawingBackend>(
         });
         cc.draw_series(LineSeries::new(ring, grid)).map_err(err)?;
         let v = lo * 10f64.powi(k);
-        cc.draw_series([Text::new(
-            format!("{v:.0e}"),
-            (r, -0.06),
-            theme.text_centered(11.0),
-        )])
-        .map_err(err)?;
+        label(&mut cc, format!("{v:.0e}"), (r, -0.06), 11.0)?;
     }
     for deg in (-90..=90).step_by(30) {
         let t = f64::from(deg).to_radians();
         cc.draw_series(LineSeries::new([(0.0, 0.0), (t.sin(), t.cos())], grid))
             .map_err(err)?;
-        let label = (1.08 * t.sin(), 1.06 * t.cos());
-        cc.draw_series([Text::new(
+        label(
+            &mut cc,
             format!("{deg}°"),
-            label,
-            theme.text_centered(11.0),
-        )])
-        .map_err(err)?;
+            (1.08 * t.sin(), 1.06 * t.cos()),
+            11.0,
+        )?;
     }
-    cc.draw_series([Text::new(
+    label(
+        &mut cc,
         format!("θr; radius log₁₀ BRDF (sr⁻¹) from {lo:.0e}"),
         (0.0, -0.1),
-        theme.text_centered(12.0),
-    )])
-    .map_err(err)?;
+        12.0,
+    )?;
+    let mut extra = Vec::new();
     if let Some(ti) = chart.theta_i_deg {
+        // The arrow along −θi, named in the legend (a label beside it would meet the
+        // angle labels at the rim).
         let t = (-ti).to_radians();
         let fg = theme.foreground.stroke_width(theme.px(2.0));
         let tip = (0.15 * t.sin(), 0.15 * t.cos());
@@ -108,37 +118,38 @@ pub fn draw_polar<DB: DrawingBackend>(
             .map_err(err)?;
         cc.draw_series([Circle::new(tip, theme.px(3.0), theme.foreground.filled())])
             .map_err(err)?;
-        cc.draw_series([Text::new(
-            format!("incident, θi = {}°", fmt_value(ti)),
-            (1.0 * t.sin(), 1.0 * t.cos() + 0.05),
-            theme.text_centered(11.0),
-        )])
-        .map_err(err)?;
+        let ends = [
+            cc.backend_coord(&(t.sin(), t.cos())),
+            cc.backend_coord(&tip),
+        ];
+        occ.polyline(&ends);
+        extra.push((
+            format!("incident, θi = {}°", fmt_tick(ti)),
+            theme.foreground,
+            Mark::Line,
+        ));
     }
     let mut hovers = Vec::new();
+    let (dash, gap) = dash_pattern(theme);
     for s in &chart.series {
         let style = s.color.stroke_width(theme.px(2.0));
         let pts = s.points.iter().map(|&(t, f)| to_xy(t, f, lo, hi));
-        let anno = match s.mark {
+        match s.mark {
             Mark::Line => cc.draw_series(LineSeries::new(pts, style)).map_err(err)?,
             Mark::Dashed => cc
-                .draw_series(DashedLineSeries::new(
-                    pts,
-                    theme.px(6.0),
-                    theme.px(4.0),
-                    style,
-                ))
+                .draw_series(DashedLineSeries::new(pts, dash, gap, style))
                 .map_err(err)?,
             Mark::Markers => cc
                 .draw_series(pts.map(|p| Circle::new(p, theme.px(2.5), s.color.filled())))
                 .map_err(err)?,
         };
-        let c = s.color;
-        let w = theme.px(20.0) as i32;
-        anno.label(s.label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + w, y)], c.stroke_width(2)));
-        for &(t, f) in &s.points {
-            let (bx, by) = cc.backend_coord(&to_xy(t, f, lo, hi));
+        let px: Vec<(i32, i32)> = s
+            .points
+            .iter()
+            .map(|&(t, f)| cc.backend_coord(&to_xy(t, f, lo, hi)))
+            .collect();
+        occ.series(s.mark, &px);
+        for (&(t, f), &(bx, by)) in s.points.iter().zip(&px) {
             hovers.push(Hover {
                 x: bx,
                 y: by,
@@ -151,14 +162,13 @@ pub fn draw_polar<DB: DrawingBackend>(
             });
         }
     }
-    if !chart.series.is_empty() {
-        cc.configure_series_labels()
-            .label_font(theme.text(12.0))
-            .background_style(theme.background.mix(0.85))
-            .border_style(theme.foreground)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(err)?;
+    if let Some(legend) = Legend::new(area, theme, &chart.series, extra) {
+        let gap = theme.px(4.0) as i32;
+        // Nowhere free (a crowded chart): the upper right corner, as before.
+        let at = occ
+            .place(legend.size(), gap, gap)
+            .unwrap_or((plot.2 - legend.size().0 - gap, plot.1 + gap));
+        legend.draw(area, theme, at)?;
     }
     Ok(hovers)
 }

@@ -3,7 +3,7 @@
 
 use specula_data::{Dataset, Polarization, SampleIdx};
 
-use crate::{MapCell, Mark, Series, cell_edges, color};
+use crate::{MapCell, Mark, Series, cell_edges, color, sequential};
 
 /// The value of `values` nearest `target` (the grid point a requested λ or θi falls on).
 pub fn nearest(values: &[f64], target: f64) -> Option<f64> {
@@ -78,7 +78,8 @@ pub fn brdf_vs_theta_r(
 }
 
 /// BRDF against θr for one sample and analyzer at each of `theta_is_deg` (one colour
-/// each) — the paper's Figs. 3 and 4.
+/// each, in order along [`sequential`]: the family reads from low θi, dark, to high θi,
+/// light) — the paper's Figs. 3 and 4.
 pub fn family_over_theta_i(
     ds: &Dataset,
     s: SampleIdx,
@@ -87,13 +88,14 @@ pub fn family_over_theta_i(
     theta_is_deg: &[f64],
     theta_r_min_deg: f64,
 ) -> Vec<Series> {
+    let n = theta_is_deg.len();
     theta_is_deg
         .iter()
         .enumerate()
         .filter_map(|(i, &ti)| {
             Some(Series {
                 label: format!("θi = {ti}°"),
-                color: color(i),
+                color: sequential(i, n),
                 mark: pol_mark(pol),
                 points: curve_points(ds, s, pol, lambda_nm, ti, theta_r_min_deg)?,
             })
@@ -114,7 +116,8 @@ pub fn paper_family_theta_i(ds: &Dataset) -> Vec<f64> {
 }
 
 /// The θr × λ cells of log₁₀ BRDF for one sample and analyzer at θi (θr ≥
-/// `theta_r_min_deg`), each cell reaching halfway to its neighbours — the paper's Fig. 2.
+/// `theta_r_min_deg`, which may be negative: both sides of the normal), each cell reaching
+/// halfway to its neighbours and no further than ±90° — the paper's Fig. 2.
 pub fn theta_r_lambda_cells(
     ds: &Dataset,
     s: SampleIdx,
@@ -133,7 +136,7 @@ pub fn theta_r_lambda_cells(
         for (k, &(_, f)) in pts.iter().enumerate() {
             let (x0, x1) = cell_edges(&trs, k);
             cells.push(MapCell {
-                x0: x0.max(theta_r_min_deg),
+                x0: x0.max(theta_r_min_deg.max(-90.0)),
                 x1: x1.min(90.0),
                 y0,
                 y1,
@@ -149,6 +152,20 @@ mod tests {
     use super::*;
     use specula_data::{DatasetBuilder, Point, Sample};
 
+    fn point(sample: SampleIdx, tr: f64, l: f64, pol: Polarization, brdf: f64) -> Point {
+        Point {
+            sample,
+            theta_i_deg: 30.0,
+            phi_i_deg: 0.0,
+            theta_r_deg: tr,
+            phi_r_deg: 180.0,
+            lambda_nm: l,
+            polarization: pol,
+            brdf,
+            sigma: None,
+        }
+    }
+
     fn tiny() -> Dataset {
         let mut b = DatasetBuilder::new();
         let s = b.add_sample(Sample::new("A")).unwrap();
@@ -160,18 +177,7 @@ mod tests {
                     } else {
                         base * k * (1.0 + tr / 100.0)
                     };
-                    b.push(Point {
-                        sample: s,
-                        theta_i_deg: 30.0,
-                        phi_i_deg: 0.0,
-                        theta_r_deg: tr,
-                        phi_r_deg: 180.0,
-                        lambda_nm: l,
-                        polarization: pol,
-                        brdf: f,
-                        sigma: None,
-                    })
-                    .unwrap();
+                    b.push(point(s, tr, l, pol, f)).unwrap();
                 }
             }
         }
@@ -207,6 +213,24 @@ mod tests {
         // 30° neighbours 10° once 20° (f ≤ 0) is left out.
         assert_eq!((cells[2].x0, cells[2].x1), (20.0, 40.0));
         assert!((cells[5].v - 2.6f64.log10()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn map_cells_cover_negative_theta_r_within_the_horizon() {
+        let ds = tiny();
+        // Both sides of the normal: −10° is a cell, from −15° to −5°.
+        let cells = theta_r_lambda_cells(&ds, 0, Polarization::S, 30.0, -90.0);
+        assert_eq!(cells.len(), 8);
+        assert_eq!((cells[0].x0, cells[0].x1), (-15.0, -5.0));
+        assert!((cells[0].v - 0.9f64.log10()).abs() < 1e-15);
+        // A grazing first point: its cell stops at −90°, whatever the θr limit asked.
+        let mut b = DatasetBuilder::new();
+        let s = b.add_sample(Sample::new("G")).unwrap();
+        for tr in [-88.0, -80.0, -72.0] {
+            b.push(point(s, tr, 1550.0, Polarization::S, 1.0)).unwrap();
+        }
+        let cells = theta_r_lambda_cells(&b.finish(), 0, Polarization::S, 30.0, -180.0);
+        assert_eq!((cells[0].x0, cells[0].x1), (-90.0, -84.0));
     }
 
     #[test]

@@ -259,6 +259,7 @@ fn fig2<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, cx: &Ctx<'_>) -> Plot
                 cells: theta_r_lambda_cells(cx.ds, s, *pol, ti, 0.0),
                 v_range: None,
                 colour_bar: false,
+                x_marks: Vec::new(),
             });
         }
     }
