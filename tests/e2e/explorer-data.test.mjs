@@ -62,7 +62,10 @@ test('a scan from −60° to 60° is drawn whole in every view, fitted, and expo
   for (const kind of ['curves', 'family', 'polar']) {
     const drawn = await showView(page, kind);
     assert.deepEqual(await hoverSpan(page), [-60, 60], `${kind}: the hover targets cover −60..60`);
-    if (kind !== 'polar') assert.deepEqual(drawn.theta_r_range_deg, [-60, 60], `${kind}: axis`);
+    if (kind !== 'polar') {
+      const [lo, hi] = drawn.theta_r_range_deg;
+      assert.ok(lo <= -60 && lo >= -70 && hi >= 60 && hi <= 70, `${kind}: axis ${lo}..${hi}`);
+    }
   }
   const map = await showView(page, 'map');
   assert.ok(map.theta_r_range_deg[0] <= -60 && map.theta_r_range_deg[1] >= 60, `map axis ${map.theta_r_range_deg}`);
@@ -70,8 +73,10 @@ test('a scan from −60° to 60° is drawn whole in every view, fitted, and expo
   await fitAndWait(page);
   assert.match(await page.textContent('#fit-status'), /^1 fits, 0 failed/);
   const fit = await page.evaluate(() => window.specula.drawn());
-  assert.deepEqual(fit.theta_r_range_deg, [-60, 60], 'the Fit view and its residuals');
-  assert.deepEqual(await hoverSpan(page), [-60, 60], 'fit: measured points and residuals on both sides');
+  assert.ok(fit.theta_r_range_deg[0] <= -60 && fit.theta_r_range_deg[1] >= 60, `the Fit view and its residuals: ${fit.theta_r_range_deg}`);
+  // Measured points and residuals on both sides, and the fitted curve across the axis.
+  const [lo, hi] = await hoverSpan(page);
+  assert.ok(lo <= -60 && hi >= 60, `fit: hover targets over ${lo}..${hi}`);
   await page.screenshot({ path: screenshotPath('explorer-scan-fit'), fullPage: true });
   assert.deepEqual(errors, []);
   await context.close();

@@ -12,7 +12,7 @@ use specula_charts::scenes::{
     brdf_vs_theta_r, curve_points, family_over_theta_i, nearest, sample_label, theta_r_lambda_cells,
 };
 use specula_charts::{
-    Axis, CurvesChart, Hover, MapChart, Mark, PolarChart, Series, Theme, color, draw_curves,
+    Axis, CurvesChart, Hover, MapChart, Mark, PolarChart, Series, Theme, XMark, color, draw_curves,
     draw_map, draw_polar, nearest_hover,
 };
 use specula_data::{Dataset, SampleIdx, Selection};
@@ -100,26 +100,14 @@ impl SliderModel {
     }
 }
 
-/// The θr axis of a view of `series`: the data's whole range, rounded out to 10°, from
-/// 0° when every θr ≥ 0 (the paper's figures) and through the other side of the normal
-/// when some θr < 0.
-pub fn theta_r_axis_deg(series: &[Series]) -> (f64, f64) {
-    let (lo, hi) = series
-        .iter()
-        .flat_map(|s| &s.points)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.0), b.max(p.0))
-        });
-    if !(lo.is_finite() && hi.is_finite()) {
-        return (0.0, 90.0);
-    }
-    let lo = if lo >= 0.0 {
-        0.0
-    } else {
-        ((lo / 10.0).floor() * 10.0).max(-90.0)
-    };
-    let hi = ((hi / 10.0).ceil() * 10.0).clamp(lo + 10.0, 90.0_f64.max(lo + 10.0));
-    (lo, hi)
+/// The θr axis of a view of `series`: the data's whole range, both sides of the normal
+/// when some θr < 0, by the charts' rule for an angle axis drawn from its data
+/// ([`CurvesChart::drawn_x_range`]: rounded out to 5° past a small margin, from 0° when
+/// every θr ≥ 0, within ±90°). Known before the chart is built, so model curves span it.
+fn theta_r_axis_deg(series: &[Series]) -> (f64, f64) {
+    let mut chart = CurvesChart::log_brdf_vs_theta_r("", series.to_vec());
+    chart.x_range = None;
+    chart.drawn_x_range()
 }
 
 /// A dataset's summary for the page's controls.
@@ -490,7 +478,8 @@ impl Explorer {
                 count(&series);
                 if view.kind == "curves" {
                     let title = format!("BRDF vs θr — θi = {ti}°, λ = {l} nm");
-                    let mut chart = CurvesChart::log_brdf_vs_theta_r(title, series);
+                    let mut chart = CurvesChart::log_brdf_vs_theta_r(title, series)
+                        .with_x_marks(XMark::specular_and_retro(ti, x));
                     chart.x_range = Some(x);
                     axis = Some(x);
                     hovers = draw_curves(root, &theme, &chart)?;
@@ -534,7 +523,7 @@ impl Explorer {
                     cells,
                     v_range: None,
                     colour_bar: true,
-                    x_marks: Vec::new(),
+                    x_marks: axis.map_or_else(Vec::new, |x| XMark::specular_and_retro(ti, x)),
                 };
                 hovers = draw_map(root, &theme, &chart)?;
             }
@@ -555,15 +544,16 @@ impl Explorer {
                     &view.param,
                 )?;
                 count(&chart.series);
+                let hint = format!(
+                    "No per-λ fits of {name} {} at θi = {ti}° yet: run Fit all λ to draw {} \
+                     against λ.",
+                    pol.name(),
+                    view.param
+                );
                 if chart.series.is_empty() {
-                    notes.push(format!(
-                        "No per-λ fits of {name} {} at θi = {ti}° yet: run Fit all λ to draw \
-                         {} against λ.",
-                        pol.name(),
-                        view.param
-                    ));
+                    notes.push(hint.clone());
                 }
-                hovers = draw_curves(root, &theme, &chart)?;
+                hovers = draw_curves(root, &theme, &chart.with_empty_hint(hint))?;
             }
             other => {
                 return Err(format!(
@@ -809,6 +799,7 @@ fn fit_chart(
         series,
     );
     chart.x_range = Some(x);
+    chart.x_marks = XMark::specular_and_retro(ti, x);
     chart.residuals = Some((Axis::new("ln f_model − ln f", ""), residuals));
     Ok(chart)
 }
