@@ -574,11 +574,12 @@
       p.setAttribute('role', 'alert');
       const list = document.createElement('ul');
       list.append(...out.failure_groups.map((g) => {
-        const li = cell('li', g.count === 1 ? `${g.curves[0]}: ${g.reason}` : `${g.count} × ${g.reason} `);
+        const n = g.fits.length;
+        const li = cell('li', n === 1 ? `${g.fits[0]}: ${g.reason}` : `${n} × ${g.reason} `);
         li.dataset.kind = g.kind;
-        if (g.count === 1) return li;
+        if (n === 1) return li;
         const more = document.createElement('details');
-        more.append(cell('summary', `which ${g.count}`), cell('p', g.curves.join('; ')));
+        more.append(cell('summary', `which ${n}`), cell('p', g.fits.join('; ')));
         li.append(more);
         return li;
       }));

@@ -262,7 +262,7 @@ test('fit reports name their statistics, flag a bound parameter, and group failu
   assert.equal(groups.length, 1, JSON.stringify(groups));
   assert.equal(groups[0].kind, 'too_few_points');
   assert.match(groups[0].text, /^2 × too few points: \d+ left for \d+ free parameters — relax the point filter, or fix some parameters/);
-  assert.match(groups[0].text, /beckmann on 1# s, λ 1550 nm, θi 30°; paper-exp on 1# s, λ 1550 nm, θi 30°/);
+  assert.match(groups[0].text, /beckmann on 1# s λ=1550 nm θi=30°; paper-exp on 1# s λ=1550 nm θi=30°/);
   await page.screenshot({ path: screenshotPath('explorer-failures'), fullPage: true });
   assert.deepEqual(errors, []);
   await context.close();

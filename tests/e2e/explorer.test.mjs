@@ -305,7 +305,7 @@ test('a fit with warnings shows every one, as `specula fit` words them', async (
   await fitAndWait(page);
   assert.match(await page.textContent('#fit-status'), /^0 fits, 1 failed/);
   const failure = await page.textContent('#results div.failures[role=alert]');
-  assert.match(failure, /beckmann\/smith-ggx on 2# s, λ 1550 nm, θi 30°: .*smith-ggx shadowing is derived for the ggx distribution/);
+  assert.match(failure, /beckmann\/smith-ggx on 2# s λ=1550 nm θi=30°: the model cannot be evaluated here: .*smith-ggx shadowing is derived for the ggx distribution/);
   assert.ok(await page.isVisible('#results div.failures'));
   // Errors of the sliders' model (it cannot be drawn) go to the message line, not the console.
   assert.deepEqual(errors, []);

@@ -231,44 +231,6 @@ fn fit_shown(f: &CurveFit) -> Result<serde_json::Value, JsError> {
     Ok(v)
 }
 
-/// Failures grouped by kind (`AnalysisError::kind`), most frequent first: each group's
-/// count, the reason in words (its first failure's) and the curves it hit, as lines.
-fn failure_groups(failures: &[serde_json::Value]) -> Vec<serde_json::Value> {
-    let mut groups: Vec<(String, String, Vec<String>)> = Vec::new();
-    for f in failures {
-        let kind = f["kind"].as_str().unwrap_or("failed").to_string();
-        let c = &f["curve"];
-        let num = |v: &serde_json::Value| v.as_f64().map_or("?".into(), |x| format!("{x}"));
-        let line = format!(
-            "{} on {} {}, λ {} nm, θi {}°",
-            f["model"].as_str().unwrap_or("?"),
-            c["sample"].as_str().unwrap_or("?"),
-            c["polarization"].as_str().unwrap_or("?"),
-            num(&c["lambda_nm"]),
-            num(&c["theta_i_deg"])
-        );
-        match groups.iter_mut().find(|g| g.0 == kind) {
-            Some(g) => g.2.push(line),
-            None => groups.push((
-                kind,
-                f["reason"]
-                    .as_str()
-                    .or(f["error"].as_str())
-                    .unwrap_or("")
-                    .to_string(),
-                vec![line],
-            )),
-        }
-    }
-    groups.sort_by_key(|g| std::cmp::Reverse(g.2.len()));
-    groups
-        .into_iter()
-        .map(|(kind, reason, curves)| {
-            serde_json::json!({"kind": kind, "reason": reason, "count": curves.len(), "curves": curves})
-        })
-        .collect()
-}
-
 /// How many of `fits` carry warnings, by kind, in one line (`None` when none does).
 fn warned_line(fits: &[CurveFit]) -> Option<String> {
     let warned = fits.iter().filter(|f| !f.warnings.is_empty()).count();
@@ -1177,8 +1139,9 @@ impl Explorer {
 
     /// Ends the batch: its fits become those the fit and spectra views show, and the result
     /// is returned as JSON — `fits` (only when there are at most `detail_up_to`; each with
-    /// `search_text`, the line on its search) and `first`, `n_fits`, `failures` (the first
-    /// few), `n_failures`, `filtered` (what the point filter dropped, a line, or `null`),
+    /// `search_text`, the line on its search, `stats_text` and `flags`) and `first`, `n_fits`,
+    /// `failure_groups` (the failed fits by kind, in words, each with every fit it hit:
+    /// [`specula_analysis::Comparison::failure_groups`]), `n_failures`, `filtered` (what the point filter dropped, a line, or `null`),
     /// `warned` (how many fits carry warnings, a line, or `null`) and `comparison` (the per
     /// sample × analyzer and per sample summaries, without the per-curve rows; `null` for a
     /// one-curve batch).
@@ -1188,15 +1151,17 @@ impl Explorer {
     pub fn batch_end(&mut self, detail_up_to: usize, cancelled: bool) -> Result<String, JsError> {
         let b = std::mem::take(&mut self.batch);
         let n_total = b.curves.len() * b.models.len().max(1);
-        let comparison = (b.curves.len() > 1).then(|| {
-            let n_done = b.comparison.len() * b.models.len();
-            let c = specula_analysis::Comparison::from_curves(
-                b.models.clone(),
-                b.comparison,
-                n_done,
-                n_total,
-                cancelled,
-            );
+        let n_curves = b.curves.len();
+        let n_done = b.comparison.len() * b.models.len();
+        let c = specula_analysis::Comparison::from_curves(
+            b.models.clone(),
+            b.comparison,
+            n_done,
+            n_total,
+            cancelled,
+        );
+        let failure_groups = c.failure_groups();
+        let comparison = (n_curves > 1).then(|| {
             serde_json::json!({
                 "models": c.models,
                 "groups": c.groups,
@@ -1219,8 +1184,7 @@ impl Explorer {
             "filtered": crate::work::filter_line(&b.filter, &b.filtered),
             "warned": warned_line(&b.fits),
             "n_fits": b.fits.len(),
-            "failures": b.failures.iter().take(5).collect::<Vec<_>>(),
-            "failure_groups": failure_groups(&b.failures),
+            "failure_groups": failure_groups,
             "n_failures": b.failures.len(),
             "comparison": comparison,
         });

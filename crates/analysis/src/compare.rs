@@ -15,6 +15,9 @@ use specula_brdf::Polarization;
 use crate::batch::{BatchControl, BatchOutcome, fit_curves_models};
 use crate::{AnalysisError, CurveData, CurveFit, CurveId, FitConfig, ModelSpec};
 
+/// How many failed fits of a group the text table names.
+const FAILURES_LISTED: usize = 6;
+
 /// One model's result on one curve.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelOutcome {
@@ -32,6 +35,24 @@ pub struct ModelOutcome {
     pub params: Vec<(String, f64, Option<f64>)>,
     /// Why the fit failed (or was not run), if it did.
     pub error: Option<String>,
+    /// The failure's kind ([`AnalysisError::kind`]), if it failed.
+    #[serde(default)]
+    pub kind: Option<String>,
+    /// The failure in words ([`AnalysisError::plain`]), if it failed.
+    #[serde(default)]
+    pub reason: Option<String>,
+}
+
+/// The failed fits of a batch that failed the same way: what went wrong in words, and
+/// every fit it hit ("model on curve").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FailureGroup {
+    /// [`AnalysisError::kind`].
+    pub kind: String,
+    /// [`AnalysisError::plain`] of the group's first failure.
+    pub reason: String,
+    /// "model on curve" for each failed fit, in batch order.
+    pub fits: Vec<String>,
 }
 
 /// All models on one curve.
@@ -132,6 +153,8 @@ fn outcome(model: &str, r: Option<&Result<CurveFit, AnalysisError>>) -> ModelOut
                 .map(|p| (p.name.clone(), p.value, p.stderr))
                 .collect(),
             error: None,
+            kind: None,
+            reason: None,
         },
         Some(Err(e)) => ModelOutcome {
             model: model.to_string(),
@@ -141,6 +164,8 @@ fn outcome(model: &str, r: Option<&Result<CurveFit, AnalysisError>>) -> ModelOut
             n_used: 0,
             params: Vec::new(),
             error: Some(e.to_string()),
+            kind: Some(e.kind().into()),
+            reason: Some(e.plain()),
         },
         None => ModelOutcome {
             model: model.to_string(),
@@ -150,6 +175,8 @@ fn outcome(model: &str, r: Option<&Result<CurveFit, AnalysisError>>) -> ModelOut
             n_used: 0,
             params: Vec::new(),
             error: Some(AnalysisError::Cancelled.to_string()),
+            kind: Some(AnalysisError::Cancelled.kind().into()),
+            reason: Some(AnalysisError::Cancelled.plain()),
         },
     }
 }
@@ -373,11 +400,108 @@ impl Comparison {
         if failed > 0 || self.cancelled {
             let _ = writeln!(
                 s,
-                "\n{failed} of {} fits failed or did not run{}",
+                "\n{failed} of {} fits failed or did not run{}:",
                 self.n_total,
                 if self.cancelled { " (cancelled)" } else { "" }
             );
+            for g in self.failure_groups() {
+                let shown = g.fits.len().min(FAILURES_LISTED);
+                let more = g.fits.len() - shown;
+                let _ = writeln!(
+                    s,
+                    "  {} × {}\n    {}{}",
+                    g.fits.len(),
+                    g.reason,
+                    g.fits[..shown].join("; "),
+                    if more > 0 {
+                        format!("; and {more} more")
+                    } else {
+                        String::new()
+                    }
+                );
+            }
         }
         s
+    }
+
+    /// The failed (or not run) fits grouped by kind, the largest group first.
+    pub fn failure_groups(&self) -> Vec<FailureGroup> {
+        let mut groups: Vec<FailureGroup> = Vec::new();
+        for c in &self.curves {
+            for o in c.outcomes.iter().filter(|o| o.sse.is_none()) {
+                let kind = o.kind.clone().unwrap_or_else(|| "failed".into());
+                let fit = format!("{} on {}", o.model, c.id);
+                match groups.iter_mut().find(|g| g.kind == kind) {
+                    Some(g) => g.fits.push(fit),
+                    None => groups.push(FailureGroup {
+                        kind,
+                        reason: o
+                            .reason
+                            .clone()
+                            .or_else(|| o.error.clone())
+                            .unwrap_or_default(),
+                        fits: vec![fit],
+                    }),
+                }
+            }
+        }
+        groups.sort_by_key(|g| std::cmp::Reverse(g.fits.len()));
+        groups
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn curve(sample: &str, n: usize) -> CurveData {
+        let id = CurveId {
+            sample: sample.into(),
+            polarization: Polarization::S,
+            lambda_nm: 1550.0,
+            theta_i_deg: 30.0,
+        };
+        let theta_r_deg: Vec<f64> = (0..n).map(|i| 10.0 + 5.0 * i as f64).collect();
+        let brdf = theta_r_deg
+            .iter()
+            .map(|t| 0.05 + 3.0 * (-((t - 30.0) / 8.0).powi(2)).exp())
+            .collect();
+        CurveData::new(id, theta_r_deg, brdf, Vec::new()).unwrap()
+    }
+
+    #[test]
+    fn the_table_says_which_fits_failed_and_why() {
+        // Two curves of three points: too few for the four free parameters of either model;
+        // one curve of 13 points that both fit.
+        let curves = [curve("A", 3), curve("B", 13), curve("C", 3)];
+        let specs = ModelSpec::paper_pair();
+        let cmp = compare(
+            &curves,
+            &specs,
+            &FitConfig::default(),
+            &BatchControl::none(),
+        );
+        let groups = cmp.failure_groups();
+        assert_eq!(groups.len(), 1, "{groups:?}");
+        assert_eq!(groups[0].kind, "too_few_points");
+        assert_eq!(
+            groups[0].fits,
+            [
+                "beckmann on A s λ=1550 nm θi=30°",
+                "paper-exp on A s λ=1550 nm θi=30°",
+                "beckmann on C s λ=1550 nm θi=30°",
+                "paper-exp on C s λ=1550 nm θi=30°",
+            ]
+        );
+        let table = cmp.table();
+        assert!(
+            table.contains(
+                "4 of 6 fits failed or did not run:\n  4 × too few points: 3 left for 4 free \
+                 parameters — relax the point filter, or fix some parameters\n    beckmann on A \
+                 s λ=1550 nm θi=30°; paper-exp on A s λ=1550 nm θi=30°; beckmann on C s \
+                 λ=1550 nm θi=30°; paper-exp on C s λ=1550 nm θi=30°\n"
+            ),
+            "{table}"
+        );
     }
 }

@@ -101,7 +101,7 @@ pub use batch::{
     run_batch,
 };
 pub use compare::{
-    Comparison, CurveComparison, GroupSummary, ModelOutcome, ModelTotals, compare,
+    Comparison, CurveComparison, FailureGroup, GroupSummary, ModelOutcome, ModelTotals, compare,
     comparison_from_fits,
 };
 pub use curve::{CurveData, CurveId, Exclusions, FilterCounts, PointFilter, curves};
