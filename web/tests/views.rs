@@ -1,6 +1,7 @@
 //! The explorer's views natively (plotters' SVG backend): what each view draws from a
 //! scientist's own data — both sides of the normal, a compared dataset with other sample
 //! ids, the sliders' model on its own curve only, an empty view that says why.
+#![cfg(not(target_arch = "wasm32"))]
 
 use plotters::prelude::*;
 use specula_data::{Dataset, DatasetBuilder, Point, Polarization, Sample};
