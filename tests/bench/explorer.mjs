@@ -4,8 +4,11 @@
 // load, and the wasm bundle's gzip size. Run by `cargo xtask bench` against a bridge
 // serving the page (SPECULA_URL).
 import { gzipSync } from 'node:zlib';
-import { readFileSync } from 'node:fs';
-import { launch } from '../e2e/browser.mjs';
+import { execFileSync } from 'node:child_process';
+import { readFileSync, statSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { cli, launch } from '../e2e/browser.mjs';
 
 const url = process.env.SPECULA_URL ?? 'http://127.0.0.1:8080/';
 const pkg = new URL('../../web/pkg/', import.meta.url);
@@ -96,4 +99,45 @@ const workers = await page.evaluate(() => navigator.hardwareConcurrency);
 console.log(`explorer/Compare all at θi = 30° (3856 fits, ${workers} workers): median ${runs[1]} ms (runs ${runs.join(', ')} ms)`);
 const long = await page.evaluate(() => window.benchLongTasks);
 console.log(`explorer/main-thread tasks over 50 ms during the three Compare all runs: ${long.length ? long.join(', ') + ' ms' : 'none'}`);
+
+// Fit all λ: one sample and analyzer at θi = 30° over the 241 wavelengths, both models.
+const lambdaRuns = [];
+for (let i = 0; i < 3; i += 1) {
+  await page.click('#fit-all-lambda');
+  await page.waitForFunction(() => !document.getElementById('fit').disabled && /fits, \d+ failed/.test(document.getElementById('fit-status').textContent), null, { timeout: 300000 });
+  lambdaRuns.push(Number(await page.$eval('#fit-status', (s) => s.dataset.ms)));
+}
+lambdaRuns.sort((a, b) => a - b);
+console.log(`explorer/Fit all λ (1# s, θi = 30°, 241 λ × 2 models): median ${lambdaRuns[1]} ms (runs ${lambdaRuns.join(', ')} ms)`);
+
+// A slider drag: each step redraws the Fit view with the sliders' model.
+await page.click('#fit');
+await page.waitForFunction(() => !document.getElementById('fit').disabled && /fits, \d+ failed/.test(document.getElementById('fit-status').textContent), null, { timeout: 60000 });
+await page.click('[data-view=fit]');
+await page.focus('#sliders input[data-param=m]');
+const drag = [];
+for (let i = 0; i < 21; i += 1) {
+  await page.keyboard.press(i % 2 ? 'ArrowLeft' : 'ArrowRight');
+  await page.waitForTimeout(60);
+  drag.push(Number(await page.$eval('#chart-brdf', (c) => c.dataset.drawMs)));
+}
+drag.sort((a, b) => a - b);
+console.log(`explorer/slider redraw (Fit view with residuals): median ${drag[10]} ms, slowest ${drag[20]} ms`);
+
+// A large CSV of one's own: the demo's 1# sample (about 46 MB), opened through the file
+// input; the page's longest task meanwhile.
+const csv = join(tmpdir(), 'specula-bench-1.csv');
+try {
+  execFileSync(cli, ['demo', '--out', csv, '--samples', '1#']);
+  await page.evaluate(() => { window.benchLongTasks = []; });
+  const before = await page.$$eval('#dataset option', (o) => o.length);
+  const t = Date.now();
+  await page.setInputFiles('#file', csv);
+  await page.waitForFunction((n) => document.querySelectorAll('#dataset option').length > n, before, { timeout: 120000 });
+  const openMs = Date.now() - t;
+  const stalls = await page.evaluate(() => window.benchLongTasks);
+  console.log(`explorer/open a ${(statSync(csv).size / 1e6).toFixed(0)} MB CSV: ${openMs} ms; main-thread tasks over 50 ms: ${stalls.length ? stalls.join(', ') + ' ms' : 'none'}`);
+} catch (error) {
+  console.log(`explorer/open a large CSV: not measured (${error.message})`);
+}
 await browser.close();

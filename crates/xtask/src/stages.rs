@@ -614,12 +614,15 @@ pub fn browser_bench(root: &Path) -> Result {
     tools::ensure_npm_packages(root)?;
     web::build_pkg(root, web::Profile::Release)?;
     let binary = web::build_bridge(root, web::Profile::Debug)?;
+    // The CLI writes the large CSV the bench opens.
+    let cli = web::build_cli(root, web::Profile::Release)?;
     let bridge = Bridge::start_dev(&binary, root)?;
     println!("\n==> stage explorer (Chromium): node tests/bench/explorer.mjs");
     let status = Command::new("node")
         .arg("bench/explorer.mjs")
         .current_dir(root.join("tests"))
         .env("SPECULA_URL", &bridge.url)
+        .env("SPECULA_CLI", &cli)
         .env("SPECULA_CHROMIUM", tools::CHROMIUM)
         .status()
         .map_err(|e| format!("cannot run node: {e}"))?;
