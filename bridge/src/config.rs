@@ -17,6 +17,10 @@ pub struct Config {
     /// The secret that `hello{token}` must present before any control
     /// command. Random (≥128 bits from the OS) unless given with `--token`.
     pub token: String,
+    /// The read-only token: `hello{token}` with it makes a viewer, never an
+    /// operator (the page's viewer link carries it). Random (192 bits) at
+    /// every start.
+    pub viewer_token: String,
     /// Allow clients without the token to connect read-only.
     pub allow_anonymous_viewers: bool,
     /// Extra origins (besides the bridge's own) whose pages may open the
@@ -83,6 +87,7 @@ impl Config {
             data_dir: PathBuf::from("scans"),
             listen: SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), 8080),
             token: crate::security::random_token()?,
+            viewer_token: crate::security::random_token()?,
             allow_anonymous_viewers: false,
             allow_origins: Vec::new(),
             allow_hosts: Vec::new(),

@@ -35,14 +35,18 @@ pub struct InstrumentDevice {
 impl InstrumentDevice {
     /// Opens `profile` (at `port_override` if given). `profile_source` names
     /// it (the file, or `built-in`); `profile_text` is stored in each scan's
-    /// `run.json`.
+    /// `run.json`. The duration estimate's timing is the profile's
+    /// ([`Profile::timing`]) plus [`STORE_S_PER_POINT`]; `time_scale` is the
+    /// simulator's `--sim-fast` factor (1 for a real instrument), which
+    /// speeds up its motions and integration but not the commands.
     pub async fn open(
         profile: Profile,
         port_override: Option<String>,
         profile_source: String,
         profile_text: Option<String>,
-        timing: Timing,
+        time_scale: f64,
     ) -> anyhow::Result<InstrumentDevice> {
+        let timing = scan_timing(&profile, time_scale);
         let inst = Instrument::open(profile, port_override.clone())
             .await
             .map_err(|e| {
@@ -68,6 +72,25 @@ impl InstrumentDevice {
     }
 }
 
+/// What storing one point costs a scan besides the instrument's time: the
+/// append and `fdatasync` of `events.jsonl` and the broadcast (measured on
+/// the simulator: 1.5–30 ms, mostly the fsync). The last run's measured time
+/// per point corrects it ([`crate::scan::Engine::estimate`]).
+pub const STORE_S_PER_POINT: f64 = 0.005;
+
+/// The duration estimate's timing for `profile` with the simulator's
+/// `time_scale` (1: real time).
+pub fn scan_timing(profile: &Profile, time_scale: f64) -> Timing {
+    let t = profile.timing();
+    Timing {
+        axis_deg_per_s: t.axis_deg_per_s * time_scale,
+        wavelength_nm_per_s: t.wavelength_nm_per_s * time_scale,
+        integration_scale: t.integration_scale / time_scale,
+        point_overhead_s: t.point_overhead_s + STORE_S_PER_POINT,
+        ..t
+    }
+}
+
 /// Parses a sample label: `4#`, `4`, `S4`.
 pub fn parse_sample(text: &str) -> Option<Sample> {
     let t = text
@@ -85,20 +108,12 @@ pub async fn simulate(config: SimConfig) -> anyhow::Result<(SimHandle, Instrumen
         .await
         .map_err(|e| anyhow::anyhow!("cannot start the simulator: {e}"))?;
     tracing::info!(path = %sim.path(), sample = sim.sample().id(), fast, "simulator running");
-    let d = Timing::default();
-    let timing = Timing {
-        axis_deg_per_s: d.axis_deg_per_s * fast,
-        settle_s: d.settle_s / fast,
-        wavelength_change_s: d.wavelength_change_s / fast,
-        analyzer_change_s: d.analyzer_change_s / fast,
-        read_overhead_s: d.read_overhead_s / fast,
-    };
     let dev = InstrumentDevice::open(
         Profile::default_sim(),
         Some(sim.path()),
         "built-in default profile (simulator)".into(),
         None,
-        timing,
+        fast,
     )
     .await?;
     Ok((sim, dev))

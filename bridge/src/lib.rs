@@ -129,27 +129,39 @@ fn query_token(uri: &Uri) -> Option<&str> {
         .find_map(|kv| kv.strip_prefix("token="))
 }
 
-/// True when an HTTP request carries the start-up token, as `?token=` or
-/// `Authorization: Bearer`.
-pub(crate) fn has_token(state: &AppState, headers: &HeaderMap, uri: &Uri) -> bool {
+/// The token an HTTP request carries, as `?token=` or `Authorization: Bearer`.
+fn given_token<'a>(headers: &'a HeaderMap, uri: &'a Uri) -> &'a str {
     let bearer = headers
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "));
-    let given = query_token(uri).or(bearer).unwrap_or("");
+    query_token(uri).or(bearer).unwrap_or("")
+}
+
+/// True when an HTTP request carries the start-up token, as `?token=` or
+/// `Authorization: Bearer`.
+pub(crate) fn has_token(state: &AppState, headers: &HeaderMap, uri: &Uri) -> bool {
+    security::token_matches(&state.config.token, given_token(headers, uri))
+}
+
+/// True when an HTTP request carries the start-up token or the read-only
+/// viewer token (what reading the scans needs).
+pub(crate) fn has_view_token(state: &AppState, headers: &HeaderMap, uri: &Uri) -> bool {
+    let given = given_token(headers, uri);
     security::token_matches(&state.config.token, given)
+        || security::token_matches(&state.config.viewer_token, given)
 }
 
 /// `GET /scans/<id>/export.csv` and `/export.json`: the scan's points in
-/// the explorer's formats. Needs the token (`?token=` or
-/// `Authorization: Bearer`) unless anonymous viewers are allowed.
+/// the explorer's formats. Needs the token or the viewer token (`?token=`
+/// or `Authorization: Bearer`) unless anonymous viewers are allowed.
 async fn export(
     State(state): State<Arc<AppState>>,
     Path((id, file)): Path<(String, String)>,
     headers: HeaderMap,
     uri: Uri,
 ) -> Response {
-    if !state.config.allow_anonymous_viewers && !has_token(&state, &headers, &uri) {
+    if !state.config.allow_anonymous_viewers && !has_view_token(&state, &headers, &uri) {
         return (
             StatusCode::UNAUTHORIZED,
             "export needs ?token= from the bridge's start URL\n",

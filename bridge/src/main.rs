@@ -129,14 +129,8 @@ async fn main() -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let name = path.display().to_string();
         let profile = Profile::from_toml_str(&text, &name).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let dev = InstrumentDevice::open(
-            profile,
-            args.serial.clone(),
-            name,
-            Some(text),
-            Default::default(),
-        )
-        .await?;
+        let dev =
+            InstrumentDevice::open(profile, args.serial.clone(), name, Some(text), 1.0).await?;
         Some(Box::new(dev))
     } else {
         tracing::warn!("no --profile and no --simulate: serving the page and stored scans only");

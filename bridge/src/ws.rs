@@ -8,7 +8,8 @@
 //! up lags and gets a `resync`, the scan never waits for it).
 //!
 //! Roles: a connection starts with none. `hello{token}` with the start-up
-//! token makes it an operator (and the controller if nobody controls);
+//! token makes it an operator (and the controller if nobody controls); with
+//! the read-only viewer token, a viewer;
 //! `hello` without a token makes it a viewer only with
 //! `--allow-anonymous-viewers`. With `--allow-anonymous-viewers` a connection
 //! is a viewer from the start. Only a role-holder receives events.
@@ -340,8 +341,12 @@ async fn dispatch(
             Ok(Reply::Reading { value })
         }
         Command::EstimateScan { plan } => {
-            let (points, duration_s) = state.engine.estimate(&plan).await?;
-            Ok(Reply::Estimate { points, duration_s })
+            let (points, duration_s, calibration) = state.engine.estimate(&plan).await?;
+            Ok(Reply::Estimate {
+                points,
+                duration_s,
+                calibration,
+            })
         }
         Command::StartScan { plan } => Ok(Reply::ScanStarted {
             scan_id: state.engine.start(plan, client).await?,
@@ -392,9 +397,11 @@ fn hello(
     session: &mut Session,
     token: Option<String>,
 ) -> Result<Reply, ProtocolError> {
+    let mut viewer_token = None;
     match token {
         Some(t) if token_matches(&state.config.token, &t) => {
             session.role = Some(Role::Operator);
+            viewer_token = Some(state.config.viewer_token.clone());
             let (_, changed) = state.control.claim_if_free(session.client);
             if changed {
                 state.hub.send(Event::Control {
@@ -402,10 +409,19 @@ fn hello(
                 });
             }
         }
+        Some(t) if token_matches(&state.config.viewer_token, &t) => {
+            // The read-only token: a viewer, even after an operator's hello
+            // on the same connection (it asked to be one).
+            session.role = Some(Role::Viewer);
+            if state.control.release(session.client) {
+                state.hub.send(Event::Control { controller: None });
+            }
+            viewer_token = Some(t);
+        }
         Some(_) => {
             return Err(err(
                 ErrorCode::Unauthorized,
-                "hello: wrong token (use the one in the bridge's start URL)",
+                "hello: wrong token (use the one in the bridge's start URL or a viewer link)",
             ));
         }
         None if state.config.allow_anonymous_viewers || session.role.is_some() => {
@@ -424,6 +440,7 @@ fn hello(
         role: session.role.unwrap_or(Role::Viewer),
         controller: state.control.controller(),
         active_scan: state.engine.active(),
+        viewer_token,
     })
 }
 

@@ -14,14 +14,36 @@ async fn a_small_scan_lands_on_disk_exactly_as_clients_received_it() {
     let total = plan.count();
     assert_eq!(total, 24);
     match c.ok(Command::EstimateScan { plan: plan.clone() }).await {
-        Reply::Estimate { points, duration_s } => {
+        Reply::Estimate {
+            points,
+            duration_s,
+            calibration,
+        } => {
             assert_eq!(points, 24);
             assert!(duration_s > 0.0);
+            assert_eq!(calibration, None, "no run yet: the profile's timing alone");
         }
         r => panic!("{r:?}"),
     }
+    let started = std::time::Instant::now();
     let id = start_scan(&mut c, plan.clone()).await;
     let (summary, events) = c.until_state(ScanState::Finished).await;
+    let took = started.elapsed().as_secs_f64();
+    // The next estimate is calibrated on this run: its 23 points after the
+    // first, measured in no more time than the whole run took.
+    match c.ok(Command::EstimateScan { plan: plan.clone() }).await {
+        Reply::Estimate {
+            calibration: Some(k),
+            ..
+        } => {
+            assert_eq!((k.scan_id.as_str(), k.points), (id.as_str(), 23));
+            assert!(
+                k.s_per_point > 0.0 && k.s_per_point * 23.0 <= took,
+                "{k:?}, run {took} s"
+            );
+        }
+        r => panic!("{r:?}"),
+    }
     assert_eq!((summary.done, summary.total), (total, total));
     let received = points_of(&events);
     assert_exact_seqs(&received, total);

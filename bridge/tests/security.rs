@@ -166,6 +166,68 @@ async fn anonymous_viewers_only_view_and_only_with_the_flag() {
     assert_eq!(status, 200);
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_viewer_token_views_and_never_controls() {
+    let b = start(Options::default()).await;
+    let mut op = operator(b.addr).await;
+    // The operator learns the read-only token (for the page's viewer link).
+    let viewer_token = match op.hello(Some(TOKEN)).await {
+        Reply::Welcome {
+            viewer_token: Some(t),
+            ..
+        } => t,
+        r => panic!("{r:?}"),
+    };
+    assert_ne!(viewer_token, TOKEN);
+    assert!(viewer_token.len() >= 32, "{viewer_token}");
+    let mut v = connect(b.addr).await;
+    match v.hello(Some(&viewer_token)).await {
+        Reply::Welcome {
+            role, controller, ..
+        } => {
+            assert_eq!(role, Role::Viewer);
+            assert_ne!(controller, None, "the operator still controls");
+        }
+        r => panic!("{r:?}"),
+    }
+    assert!(matches!(
+        v.ok(Command::ListScans).await,
+        Reply::Scans { .. }
+    ));
+    for cmd in [
+        Command::TakeControl,
+        Command::Move {
+            axis: Axis::ThetaR,
+            deg: 10.0,
+        },
+        Command::StartScan {
+            plan: plan(3, &[1550.0]),
+        },
+    ] {
+        let e = v.err(cmd).await;
+        assert_eq!(e.code, ErrorCode::Unauthorized, "{e}");
+        assert!(e.message.contains("read-only viewer"), "{e}");
+    }
+    // It reads the exports.
+    let id = start_scan(&mut op, plan(3, &[1550.0])).await;
+    op.until_state(ScanState::Finished).await;
+    let export = format!("/scans/{id}/export.csv");
+    assert_eq!(reqwest_status(b.addr, &export).await, 401);
+    assert_eq!(
+        reqwest_status(b.addr, &format!("{export}?token={viewer_token}")).await,
+        200
+    );
+    // A made-up token is refused.
+    let mut x = connect(b.addr).await;
+    assert!(matches!(
+        x.request(Command::Hello {
+            token: Some("not-the-viewer-token-0000".into())
+        })
+        .await,
+        Outcome::Error(e) if e.code == ErrorCode::Unauthorized
+    ));
+}
+
 async fn reqwest_status(addr: std::net::SocketAddr, path: &str) -> u16 {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();

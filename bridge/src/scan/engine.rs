@@ -33,8 +33,8 @@ use crate::device::{DevError, DevErrorKind, DeviceSlot};
 use crate::hub::Hub;
 use specula_brdf::Eq1Reference;
 use specula_protocol::{
-    Axis, ErrorCode, Event, PlanPoint, Polarization, ProtocolError, ReferenceReading, ScanPlan,
-    ScanPoint, ScanState, ScanSummary,
+    Axis, Calibration, ErrorCode, Event, PlanPoint, Polarization, ProtocolError, ReferenceReading,
+    ScanPlan, ScanPoint, ScanState, ScanSummary, Timing,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -134,8 +134,47 @@ struct Job {
     start_seq: u64,
     total: u64,
     omega_r_sr: f64,
+    /// The timing the scan was estimated with (its `run.json`'s).
+    timing: Timing,
     references: Vec<ReferenceReading>,
     ctl: Arc<RunControl>,
+}
+
+/// The fewest points (after a run's first) whose measured time calibrates
+/// the next estimates.
+const CALIBRATION_MIN_POINTS: u64 = 3;
+
+/// When a run stored its points: the first one's seq and time, the last's.
+#[derive(Debug, Default)]
+struct Meter {
+    first: Option<(u64, Instant)>,
+    last: Option<(u64, Instant)>,
+}
+
+impl Meter {
+    fn stored(&mut self, seq: u64) {
+        let now = Instant::now();
+        self.first.get_or_insert((seq, now));
+        self.last = Some((seq, now));
+    }
+
+    /// The calibration this run gives: its time from the first stored point
+    /// to the last, per point, against the model's for the same points.
+    fn calibration(&self, job: &Job) -> Option<Calibration> {
+        let ((s0, t0), (s1, t1)) = (self.first?, self.last?);
+        let points = s1.checked_sub(s0)?;
+        if points < CALIBRATION_MIN_POINTS {
+            return None;
+        }
+        let measured = t1.duration_since(t0).as_secs_f64() / points as f64;
+        let modelled = job.plan.points_s(&job.timing, s0 + 1, s1 + 1) / points as f64;
+        Some(Calibration {
+            scan_id: job.id.clone(),
+            points,
+            s_per_point: measured,
+            overhead_s: measured - modelled,
+        })
+    }
 }
 
 /// The scans of this bridge: the registry of stored scans and the open one.
@@ -145,6 +184,8 @@ pub struct Engine {
     hub: Hub,
     device: Arc<DeviceSlot>,
     inner: Mutex<Inner>,
+    /// What the last run in this process measured, for the estimates.
+    calibration: Mutex<Option<Calibration>>,
 }
 
 fn lock(m: &Mutex<Inner>) -> std::sync::MutexGuard<'_, Inner> {
@@ -181,6 +222,7 @@ impl Engine {
             hub,
             device,
             inner: Mutex::new(inner),
+            calibration: Mutex::new(None),
         }))
     }
 
@@ -232,18 +274,38 @@ impl Engine {
     }
 
     /// Validates `plan` against itself and the instrument's soft limits and
-    /// returns its size and estimated duration in seconds.
-    pub async fn estimate(&self, plan: &ScanPlan) -> PResult<(u64, f64)> {
+    /// returns its size and estimated duration in seconds: from where the
+    /// instrument is, with its timing (its profile's), each point corrected
+    /// by what the last run measured beyond that timing, if a run has
+    /// measured enough points (the calibration returned).
+    pub async fn estimate(&self, plan: &ScanPlan) -> PResult<(u64, f64, Option<Calibration>)> {
         plan.validate()
             .map_err(|e| perr(ErrorCode::BadPlan, e.to_string()))?;
-        let timing = match self.device.lock().await {
+        let mut timing = match self.device.lock().await {
             Ok(d) => {
                 check_limits(plan, |a| d.limits(a))?;
                 d.timing()
             }
-            Err(_) => specula_protocol::Timing::default(),
+            Err(_) => Timing::default(),
         };
-        Ok((plan.count(), plan.estimate_s(&timing, 0)))
+        let calibration = self
+            .calibration
+            .lock()
+            .map(|c| c.clone())
+            .unwrap_or_default();
+        if let Some(c) = &calibration {
+            timing.point_overhead_s += c.overhead_s;
+        }
+        // The references start with every axis going to 0° from where it is.
+        let st = self.device.cached_status();
+        let at = [st.theta_i_deg, st.phi_i_deg, st.theta_r_deg, st.phi_r_deg];
+        let to_reference = if at.iter().all(|v| v.is_finite()) {
+            timing.moves_s(at, [0.0; 4])
+        } else {
+            0.0
+        };
+        let duration = (to_reference + plan.estimate_s(&timing, 0)).max(0.0);
+        Ok((plan.count(), duration, calibration))
     }
 
     /// Starts a new scan; returns its id.
@@ -322,6 +384,7 @@ impl Engine {
             plan: run.plan,
             start_seq: 0,
             omega_r_sr,
+            timing,
             references: Vec::new(),
             ctl,
         };
@@ -478,6 +541,7 @@ impl Engine {
                 start_seq: e.run.done,
                 total: e.run.total,
                 omega_r_sr: e.run.omega_r_sr,
+                timing: e.run.timing,
                 references: e.run.references.clone(),
                 ctl,
             };
@@ -516,7 +580,14 @@ impl Engine {
 
     /// The run task: measure, then record how it ended.
     async fn run(self: Arc<Self>, job: Job) {
-        let end = self.measure(&job).await;
+        let mut meter = Meter::default();
+        let end = self.measure(&job, &mut meter).await;
+        if let Some(c) = meter.calibration(&job) {
+            tracing::info!(scan = %job.id, points = c.points, s_per_point = c.s_per_point, overhead_s = c.overhead_s, "measured time per point");
+            if let Ok(mut slot) = self.calibration.lock() {
+                *slot = Some(c);
+            }
+        }
         self.finish(&job, end).await;
     }
 
@@ -631,7 +702,7 @@ impl Engine {
         }
     }
 
-    async fn measure(&self, job: &Job) -> End {
+    async fn measure(&self, job: &Job, meter: &mut Meter) -> End {
         let fault = |what: String, e: DevError| -> End {
             if matches!(e.kind, DevErrorKind::Limit | DevErrorKind::OutOfRange) {
                 End::Failed(format!("{what}: {e}"))
@@ -671,7 +742,7 @@ impl Engine {
         }
         // References, unless this scan has them all.
         let mut refs = job.references.clone();
-        let pairs = reference_pairs(plan);
+        let pairs = plan.reference_pairs();
         if !pairs.iter().all(|(l, p)| find_ref(&refs, *l, *p).is_some()) {
             refs.clear();
             for (l, p) in pairs {
@@ -835,7 +906,10 @@ impl Engine {
                 .await
             };
             match stored {
-                Ok((l, Ok(()))) => log = l,
+                Ok((l, Ok(()))) => {
+                    log = l;
+                    meter.stored(p.seq);
+                }
                 Ok((_, Err(e))) => {
                     return End::Failed(format!("cannot store point {}: {e}", p.seq));
                 }
@@ -902,22 +976,6 @@ fn pol_name(p: Polarization) -> &'static str {
         Polarization::P => "p",
         Polarization::Unpolarized => "none",
     }
-}
-
-/// Every (λ, analyzer) pair of a plan, λ-major.
-fn reference_pairs(plan: &ScanPlan) -> Vec<(f64, Polarization)> {
-    let mut out = Vec::new();
-    for l in plan.wavelengths_nm.values() {
-        for &p in &plan.polarizations {
-            if !out
-                .iter()
-                .any(|(l2, p2): &(f64, Polarization)| same(*l2, l) && *p2 == p)
-            {
-                out.push((l, p));
-            }
-        }
-    }
-    out
 }
 
 fn same(a: f64, b: f64) -> bool {

@@ -86,15 +86,9 @@ pub async fn simulated_instrument(sample: Sample, fast: f64) -> (SimHandle, Inst
     )
     .await
     .unwrap();
-    let dev = InstrumentDevice::open(
-        fast_profile(),
-        Some(sim.path()),
-        "test".into(),
-        None,
-        Timing::default(),
-    )
-    .await
-    .unwrap();
+    let dev = InstrumentDevice::open(fast_profile(), Some(sim.path()), "test".into(), None, fast)
+        .await
+        .unwrap();
     (sim, dev)
 }
 

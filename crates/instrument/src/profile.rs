@@ -88,6 +88,29 @@ pub struct Constants {
     pub source: String,
 }
 
+/// The instrument's speeds from the optional `[timing]` table: what a scan's
+/// duration estimate needs besides the devices' `settle_ms` and the plan's
+/// integration time. Defaults: the simulator's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TimingConstants {
+    /// Goniometer speed, degrees per second (axes move one at a time).
+    pub axis_deg_per_s: f64,
+    /// Wavelength selector slew speed, nm per second.
+    pub wavelength_nm_per_s: f64,
+    /// One command's round trip on the port (send, reply), ms.
+    pub command_ms: f64,
+}
+
+impl Default for TimingConstants {
+    fn default() -> Self {
+        TimingConstants {
+            axis_deg_per_s: 20.0,
+            wavelength_nm_per_s: 1000.0,
+            command_ms: 1.0,
+        }
+    }
+}
+
 /// Parity of a serial port.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Parity {
@@ -349,6 +372,8 @@ pub struct Profile {
     pub source: String,
     /// Instrument constants.
     pub constants: Constants,
+    /// The instrument's speeds, for scan duration estimates (`[timing]`).
+    pub timing: TimingConstants,
     /// Serial ports by name.
     pub ports: BTreeMap<String, PortSpec>,
     /// Devices.
@@ -408,6 +433,50 @@ impl Profile {
             .expect("the built-in default profile is valid (checked by the crate's tests)")
     }
 
+    /// The speeds and fixed costs of this instrument for a scan's duration
+    /// estimate, as the driver spends its time: an operation costs one
+    /// `timing.command_ms` per command it sends (the command, the error-queue
+    /// query after a set, the first `done` query), and a waited-for one its
+    /// device's `settle_ms`; motions take their distance over
+    /// `timing.axis_deg_per_s` / `timing.wavelength_nm_per_s`. The bridge
+    /// adds the cost of storing a point.
+    pub fn timing(&self) -> specula_protocol::Timing {
+        let shutter_s = self.timing.command_ms / 1000.0;
+        let op_s = |kind: DeviceKind, name: &str| -> f64 {
+            let Some(device) = self.device(kind) else {
+                return 0.0;
+            };
+            let Some(op) = device.op(name) else {
+                return 0.0;
+            };
+            let error_query = device.error_query.is_some()
+                && match device.error_check {
+                    ErrorCheck::Never => false,
+                    ErrorCheck::AfterSet => op.reply.is_none(),
+                    ErrorCheck::Always => true,
+                };
+            let waits = op.wait_done && device.done.is_some();
+            let commands = 1 + u32::from(error_query) + u32::from(waits);
+            let settle = if waits {
+                device.settle_ms as f64 / 1000.0
+            } else {
+                0.0
+            };
+            f64::from(commands) * shutter_s + settle
+        };
+        specula_protocol::Timing {
+            axis_deg_per_s: self.timing.axis_deg_per_s,
+            settle_s: op_s(DeviceKind::Goniometer, "move"),
+            wavelength_change_s: op_s(DeviceKind::Wavelength, "set"),
+            analyzer_change_s: op_s(DeviceKind::Analyzer, "set"),
+            read_overhead_s: op_s(DeviceKind::Detector, "read"),
+            wavelength_nm_per_s: self.timing.wavelength_nm_per_s,
+            shutter_s: op_s(DeviceKind::Shutter, "set"),
+            point_overhead_s: 0.0,
+            integration_scale: 1.0,
+        }
+    }
+
     /// The example GRBL profile: the goniometer on a GRBL-style motion controller (port
     /// `motion`), the optics on a SCPI port (`optics`).
     pub fn example_grbl() -> Profile {
@@ -458,6 +527,8 @@ impl Profile {
 struct RawProfile {
     profile: RawMeta,
     constants: Spanned<RawConstants>,
+    #[serde(default)]
+    timing: Option<RawTiming>,
     ports: Spanned<BTreeMap<String, Spanned<RawPort>>>,
     devices: Spanned<RawDevices>,
 }
@@ -487,6 +558,14 @@ struct RawConstants {
     detector: String,
     #[serde(default)]
     source: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTiming {
+    axis_deg_per_s: Option<Spanned<f64>>,
+    wavelength_nm_per_s: Option<Spanned<f64>>,
+    command_ms: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -696,6 +775,23 @@ impl Validator<'_> {
             );
         }
 
+        let d = TimingConstants::default();
+        let mut timing = d;
+        if let Some(t) = &raw.timing {
+            let pick = |key: &str, v: &Option<Spanned<f64>>, default: f64| {
+                v.as_ref().map_or(Ok(default), |v| self.positive(key, v))
+            };
+            timing = TimingConstants {
+                axis_deg_per_s: pick("timing.axis_deg_per_s", &t.axis_deg_per_s, d.axis_deg_per_s)?,
+                wavelength_nm_per_s: pick(
+                    "timing.wavelength_nm_per_s",
+                    &t.wavelength_nm_per_s,
+                    d.wavelength_nm_per_s,
+                )?,
+                command_ms: pick("timing.command_ms", &t.command_ms, d.command_ms)?,
+            };
+        }
+
         if raw.ports.get_ref().is_empty() {
             return self.err(
                 "ports",
@@ -734,6 +830,7 @@ impl Validator<'_> {
             description: raw.profile.description,
             source: self.source.to_string(),
             constants,
+            timing,
             ports,
             devices,
         })

@@ -16,6 +16,40 @@ fn line_of(text: &str, needle: &str) -> usize {
 }
 
 #[test]
+fn the_default_profile_times_scans_as_the_simulator_runs_them() {
+    let p = Profile::default_sim();
+    let sim = SimConfig::default();
+    // The simulator's speeds.
+    assert_eq!(p.timing.axis_deg_per_s, sim.speed_deg_s);
+    assert_eq!(p.timing.wavelength_nm_per_s, sim.wavelength_speed_nm_s);
+    let t = p.timing();
+    assert_eq!(t.axis_deg_per_s, 20.0);
+    assert_eq!(t.wavelength_nm_per_s, 1000.0);
+    // Commands per operation, 1 ms each, no settle_ms: a move is MOVE, SYST:ERR?
+    // and *OPC?; λ is WAV, SYST:ERR? and *OPC?; the analyzer and the shutter are
+    // the set and SYST:ERR?; a read is READ? alone.
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+    assert!(close(t.settle_s, 0.003), "{}", t.settle_s);
+    assert!(close(t.wavelength_change_s, 0.003));
+    assert!(close(t.analyzer_change_s, 0.002));
+    assert!(close(t.shutter_s, 0.002));
+    assert!(close(t.read_overhead_s, 0.001));
+    assert_eq!(t.integration_scale, 1.0);
+    // A goniometer with settle_ms = 250 and 5 ms per command.
+    let slow = DEFAULT_PROFILE_TOML
+        .replace("settle_ms = 0", "settle_ms = 250")
+        .replace("command_ms = 1.0", "command_ms = 5.0");
+    let t = Profile::from_toml_str(&slow, "slow.toml").unwrap().timing();
+    assert!(close(t.settle_s, 0.25 + 3.0 * 0.005), "{}", t.settle_s);
+    assert!(close(t.read_overhead_s, 0.005));
+    // Bad values name their key.
+    let e = err(&DEFAULT_PROFILE_TOML.replace("axis_deg_per_s = 20.0", "axis_deg_per_s = -1"));
+    assert!(e.to_string().contains("timing.axis_deg_per_s"), "{e}");
+    let e = err(&DEFAULT_PROFILE_TOML.replace("command_ms = 1.0", "command_ms = 1.0\nspeed = 3"));
+    assert!(e.to_string().contains("speed"), "{e}");
+}
+
+#[test]
 fn the_default_profile_parses_and_matches_the_simulator() {
     let p = Profile::default_sim();
     assert_eq!(p.ports.len(), 1);

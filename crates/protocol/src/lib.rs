@@ -10,7 +10,7 @@ mod messages;
 mod plan;
 
 pub use messages::{
-    AxisLimits, Command, ErrorCode, Event, InstrumentStatus, MAX_MESSAGE_BYTES,
+    AxisLimits, Calibration, Command, ErrorCode, Event, InstrumentStatus, MAX_MESSAGE_BYTES,
     MAX_POINTS_PER_REPLY, Outcome, ProtocolError, ReferenceReading, Reply, Request, Role,
     ScanPoint, ScanState, ScanSummary, ServerMessage, decode_request, encode,
 };

@@ -184,6 +184,11 @@ pub enum Reply {
         /// The scan that is running or paused in this bridge, if any.
         #[serde(default)]
         active_scan: Option<ScanSummary>,
+        /// The bridge's read-only token, for a viewer link (`?token=…` that
+        /// lets a second browser watch, never control); sent to clients that
+        /// presented a token.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        viewer_token: Option<String>,
     },
     /// The command was carried out.
     Done,
@@ -196,6 +201,11 @@ pub enum Reply {
     Estimate {
         points: u64,
         duration_s: f64,
+        /// What the estimate is calibrated on beyond the instrument
+        /// profile's timing: the last scan's measured time per point, or
+        /// `None` (the profile's timing alone).
+        #[serde(default)]
+        calibration: Option<Calibration>,
     },
     ScanStarted {
         scan_id: String,
@@ -236,6 +246,19 @@ pub struct ReferenceReading {
 }
 
 /// What a client may do.
+/// A duration estimate's calibration on the last run of a scan: that run
+/// measured `s_per_point` from one stored point to the next, the profile's
+/// timing predicted `s_per_point - overhead_s` for the same points, and the
+/// estimate adds `overhead_s` to every point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    pub scan_id: String,
+    /// Points (after the run's first) the measurement covers.
+    pub points: u64,
+    pub s_per_point: f64,
+    pub overhead_s: f64,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Role {

@@ -237,30 +237,121 @@ impl std::fmt::Display for PlanError {
 
 impl std::error::Error for PlanError {}
 
-/// The instrument's speeds, for the duration estimate.
+/// The instrument's speeds and fixed costs, for the duration estimate
+/// ([`ScanPlan::estimate_s`]). The bridge builds it from the instrument
+/// profile's `[timing]` table and its devices' `settle_ms`
+/// (`specula_instrument::Profile::timing`); the last run's measured time per
+/// point corrects `point_overhead_s`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
     /// Goniometer speed; axes move one after another.
     pub axis_deg_per_s: f64,
-    /// Wait after each move before reading.
+    /// Fixed cost of each axis move besides the motion: the commands'
+    /// round trips and the wait after it (`settle_ms`).
     pub settle_s: f64,
-    /// Time to change the wavelength.
+    /// Fixed cost of a wavelength change besides the slew.
     pub wavelength_change_s: f64,
     /// Time to change the analyzer.
     pub analyzer_change_s: f64,
     /// Fixed cost of one detector read besides integration.
     pub read_overhead_s: f64,
+    /// Wavelength selector slew speed; 0: a change costs
+    /// `wavelength_change_s` whatever its size.
+    #[serde(default)]
+    pub wavelength_nm_per_s: f64,
+    /// Time to open or close the shutter (around each reference).
+    #[serde(default)]
+    pub shutter_s: f64,
+    /// Fixed cost of every point besides its moves, changes and read:
+    /// storing it (fsync) and whatever the model misses.
+    #[serde(default)]
+    pub point_overhead_s: f64,
+    /// A reading takes integration time × averages × this: 1 for a real
+    /// detector, 1/N for the simulator at `--sim-fast N`.
+    #[serde(default = "unit")]
+    pub integration_scale: f64,
+}
+
+fn unit() -> f64 {
+    1.0
 }
 
 impl Default for Timing {
+    /// The built-in profile's: the simulator in real time (20°/s,
+    /// 1000 nm/s, instant analyzer and shutter, about 1 ms per command).
     fn default() -> Self {
         Timing {
             axis_deg_per_s: 20.0,
-            settle_s: 0.2,
-            wavelength_change_s: 0.1,
-            analyzer_change_s: 0.5,
-            read_overhead_s: 0.02,
+            settle_s: 0.003,
+            wavelength_change_s: 0.003,
+            analyzer_change_s: 0.002,
+            read_overhead_s: 0.001,
+            wavelength_nm_per_s: 1000.0,
+            shutter_s: 0.002,
+            point_overhead_s: 0.005,
+            integration_scale: 1.0,
         }
+    }
+}
+
+impl Timing {
+    fn read_s(&self, plan: &ScanPlan) -> f64 {
+        plan.integration_ms / 1000.0 * f64::from(plan.averages) * self.integration_scale
+            + self.read_overhead_s
+    }
+
+    /// Seconds to move the axes (θi, φi, θr, φr) from `from` to `to`, one
+    /// after another, each that moves with its settling.
+    pub fn moves_s(&self, from: [f64; 4], to: [f64; 4]) -> f64 {
+        from.iter()
+            .zip(to)
+            .filter(|(a, b)| **a != *b)
+            .map(|(a, b)| (b - a).abs() / self.axis_deg_per_s + self.settle_s)
+            .sum()
+    }
+
+    fn wavelength_s(&self, from_nm: Option<f64>, to_nm: f64) -> f64 {
+        let slew = match from_nm {
+            Some(f) if self.wavelength_nm_per_s > 0.0 => {
+                (to_nm - f).abs() / self.wavelength_nm_per_s
+            }
+            _ => 0.0,
+        };
+        slew + self.wavelength_change_s
+    }
+}
+
+/// Where the instrument is between two points: axes (θi, φi, θr, φr), λ
+/// and analyzer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Setting {
+    axes: [f64; 4],
+    lambda_nm: Option<f64>,
+    polarization: Option<Polarization>,
+}
+
+impl Setting {
+    fn of(p: &PlanPoint) -> Setting {
+        Setting {
+            axes: [p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg],
+            lambda_nm: Some(p.lambda_nm),
+            polarization: Some(p.polarization),
+        }
+    }
+
+    /// Seconds to go from `self` to point `p` and measure it, as the
+    /// bridge's run loop does: each axis that differs moves on its own, then
+    /// λ, then the analyzer, then one read.
+    fn step_s(&self, plan: &ScanPlan, timing: &Timing, p: &PlanPoint) -> f64 {
+        let to = Setting::of(p);
+        let mut t = timing.moves_s(self.axes, to.axes);
+        if self.lambda_nm != to.lambda_nm {
+            t += timing.wavelength_s(self.lambda_nm, p.lambda_nm);
+        }
+        if self.polarization != to.polarization {
+            t += timing.analyzer_change_s;
+        }
+        t + timing.read_s(plan) + timing.point_overhead_s
     }
 }
 
@@ -492,40 +583,82 @@ impl ScanPlan {
         }
     }
 
-    /// Estimated duration in seconds of the points from `from_seq` on, with
-    /// the reference and dark readings per wavelength and analyzer first.
+    /// Estimated duration in seconds of the points from `from_seq` on; from
+    /// 0, with the reference and dark readings per wavelength and analyzer
+    /// first (at the reference position, all axes at 0°: the move there from
+    /// where the instrument is is [`Timing::moves_s`]), and the move from
+    /// there to the first point. From a later point (a resume), the
+    /// instrument is taken to be at the point before it.
     pub fn estimate_s(&self, timing: &Timing, from_seq: u64) -> f64 {
-        let read = self.integration_ms / 1000.0 * f64::from(self.averages) + timing.read_overhead_s;
-        let n_lambda = self.wavelengths_nm.values().len() as f64;
-        let n_pol = self.polarizations.len() as f64;
-        // Reference (mirror) and dark per λ and analyzer.
-        let mut total = if from_seq == 0 {
-            n_lambda * n_pol * (2.0 * read + timing.wavelength_change_s)
+        let refs = if from_seq == 0 {
+            self.references_s(timing)
         } else {
             0.0
         };
-        let mut prev: Option<PlanPoint> = None;
+        refs + self.points_s(timing, from_seq, u64::MAX)
+    }
+
+    /// Estimated seconds of the points with `from_seq <= seq < to_seq`, each
+    /// with the move into it from the point before (point 0: from the
+    /// reference position, after the references); no references.
+    pub fn points_s(&self, timing: &Timing, from_seq: u64, to_seq: u64) -> f64 {
+        let mut at = self.reference_end();
+        let mut total = 0.0;
         self.for_each_point(|p| {
-            if p.seq < from_seq {
-                return;
+            if p.seq >= from_seq && p.seq < to_seq {
+                total += at.step_s(self, timing, &p);
             }
-            total += read;
-            if let Some(q) = prev {
-                let moved = (p.theta_i_deg - q.theta_i_deg).abs()
-                    + (p.theta_r_deg - q.theta_r_deg).abs()
-                    + (p.phi_i_deg - q.phi_i_deg).abs();
-                if moved > 0.0 {
-                    total += moved / timing.axis_deg_per_s + timing.settle_s;
-                }
-                if p.lambda_nm != q.lambda_nm {
-                    total += timing.wavelength_change_s;
-                }
-                if p.polarization != q.polarization {
-                    total += timing.analyzer_change_s;
-                }
-            }
-            prev = Some(p);
+            at = Setting::of(&p);
         });
         total
+    }
+
+    /// The (λ, analyzer) pairs the references are measured at, λ-major, as
+    /// the bridge measures them.
+    pub fn reference_pairs(&self) -> Vec<(f64, Polarization)> {
+        let mut out: Vec<(f64, Polarization)> = Vec::new();
+        for l in self.wavelengths_nm.values() {
+            for &p in &self.polarizations {
+                let same = |(l2, p2): &(f64, Polarization)| {
+                    (l2 - l).abs() <= 1e-9 * l.abs().max(1.0) && *p2 == p
+                };
+                if !out.iter().any(same) {
+                    out.push((l, p));
+                }
+            }
+        }
+        out
+    }
+
+    /// Seconds of the references: per (λ, analyzer) pair, the changes, the
+    /// shutter opened, L_o read, shutter closed, L_dark read; then the
+    /// shutter opened for the points.
+    fn references_s(&self, timing: &Timing) -> f64 {
+        let mut lambda = None;
+        let mut pol = None;
+        let mut total = timing.shutter_s;
+        for (l, p) in self.reference_pairs() {
+            if lambda != Some(l) {
+                total += timing.wavelength_s(lambda, l);
+                lambda = Some(l);
+            }
+            if pol != Some(p) {
+                total += timing.analyzer_change_s;
+                pol = Some(p);
+            }
+            total += 2.0 * (timing.shutter_s + timing.read_s(self));
+        }
+        total
+    }
+
+    /// Where the references leave the instrument: every axis at 0°, the last
+    /// pair's λ and analyzer.
+    fn reference_end(&self) -> Setting {
+        let last = self.reference_pairs().last().copied();
+        Setting {
+            axes: [0.0; 4],
+            lambda_nm: last.map(|(l, _)| l),
+            polarization: last.map(|(_, p)| p),
+        }
     }
 }

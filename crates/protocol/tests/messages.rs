@@ -191,6 +191,7 @@ fn replies_and_events_have_their_documented_shape() {
                 role: Role::Viewer,
                 controller: None,
                 active_scan: None,
+                viewer_token: None,
             },
         ),
         ServerMessage::ok(
@@ -201,6 +202,7 @@ fn replies_and_events_have_their_documented_shape() {
                 role: Role::Operator,
                 controller: Some(4),
                 active_scan: Some(summary.clone()),
+                viewer_token: Some("0123456789abcdef0123".into()),
             },
         ),
         ServerMessage::ok(

@@ -71,41 +71,87 @@ fn the_estimate_adds_integration_moves_and_changes() {
         wavelengths_nm: Steps::List(vec![1550.0]),
         theta_i_deg: Steps::List(vec![30.0]),
         theta_r: ThetaRGrid {
-            min_deg: 0.0,
-            max_deg: 4.0,
+            min_deg: 10.0,
+            max_deg: 14.0,
             fine_step_deg: 1.0,
             coarse_step_deg: 2.0,
             fine_half_width_deg: 0.0,
         },
         phi_i_deg: Steps::List(vec![0.0]),
-        polarizations: vec![Polarization::S],
+        polarizations: vec![Polarization::S, Polarization::P],
         order: vec![
+            Dim::Polarization,
             Dim::ThetaI,
             Dim::PhiI,
             Dim::ThetaR,
-            Dim::Polarization,
             Dim::Wavelength,
         ],
-        integration_ms: 100.0,
+        integration_ms: 10.0,
         averages: 2,
         repeats: 1,
     };
-    // θr = 0, 2, 4 (30 is outside 0..4, so no fine window).
-    assert_eq!(plan.theta_r.values(30.0), vec![0.0, 2.0, 4.0]);
+    // θr = 10, 12, 14 with s, then again with p.
+    assert_eq!(plan.theta_r.values(30.0), vec![10.0, 12.0, 14.0]);
     let t = Timing {
-        axis_deg_per_s: 10.0,
-        settle_s: 0.5,
-        wavelength_change_s: 1.0,
-        analyzer_change_s: 3.0,
-        read_overhead_s: 0.05,
+        axis_deg_per_s: 20.0,
+        settle_s: 0.01,
+        wavelength_change_s: 0.003,
+        analyzer_change_s: 0.002,
+        read_overhead_s: 0.001,
+        wavelength_nm_per_s: 1000.0,
+        shutter_s: 0.001,
+        point_overhead_s: 0.004,
+        integration_scale: 1.0,
     };
-    let read = 0.2 + 0.05;
-    // Reference + dark for one (λ, pol): 2 reads + one λ change; 3 points;
-    // two 2° moves at 10°/s with settle.
-    let expected = (2.0 * read + 1.0) + 3.0 * read + 2.0 * (0.2 + 0.5);
-    assert!((plan.estimate_s(&t, 0) - expected).abs() < 1e-12);
-    // From seq 1 on: no reference phase, two reads and one move.
-    assert!((plan.estimate_s(&t, 1) - (2.0 * read + 0.7)).abs() < 1e-12);
+    // By hand. A read: 10 ms × 2 averages + 1 ms; a point adds 4 ms.
+    let read = 0.021;
+    let point = read + 0.004;
+    // References: (1550, s): λ set (no slew from an unknown λ) 3 ms, analyzer
+    // 2 ms, shutter + read twice; (1550, p): analyzer, shutter + read twice;
+    // then the shutter opened: 1 ms.
+    let refs = (0.003 + 0.002 + 2.0 * (0.001 + read)) + (0.002 + 2.0 * (0.001 + read)) + 0.001;
+    // Point 0 from the reference position (0, 0, 0, 0) at p: θi 30° (1.5 s),
+    // θr 10° (0.5 s), φr 180° (9 s), each + 10 ms; the analyzer to s.
+    let p0 = 1.5 + 0.5 + 9.0 + 3.0 * 0.01 + 0.002 + point;
+    // Points 1, 2, 4, 5: a 2° step (0.1 s + 10 ms); point 3: θr back 4° and
+    // the analyzer to p.
+    let step = 0.1 + 0.01 + point;
+    let p3 = 0.2 + 0.01 + 0.002 + point;
+    let expected = refs + p0 + 4.0 * step + p3;
+    assert!(
+        (plan.estimate_s(&t, 0) - expected).abs() < 1e-12,
+        "{} vs {expected}",
+        plan.estimate_s(&t, 0)
+    );
+    // From seq 3 on (a resume): at point 2, no references.
+    assert!((plan.estimate_s(&t, 3) - (p3 + 2.0 * step)).abs() < 1e-12);
+    // The move to the reference position from where the last scan ended
+    // (θi 30°, θr 50°, φr 180°): one axis after another.
+    let back = t.moves_s([30.0, 0.0, 50.0, 180.0], [0.0; 4]);
+    assert!((back - (1.5 + 2.5 + 9.0 + 3.0 * 0.01)).abs() < 1e-12);
+    assert_eq!(t.moves_s([0.0; 4], [0.0; 4]), 0.0);
+    // Points 1..3 alone.
+    assert!((plan.points_s(&t, 1, 3) - 2.0 * step).abs() < 1e-12);
+    // Two wavelengths 500 nm apart: one slew of 0.5 s + 3 ms more per change.
+    let mut two = plan.clone();
+    two.wavelengths_nm = Steps::List(vec![1550.0, 2050.0]);
+    two.polarizations = vec![Polarization::S];
+    two.order = vec![
+        Dim::Wavelength,
+        Dim::ThetaI,
+        Dim::PhiI,
+        Dim::ThetaR,
+        Dim::Polarization,
+    ];
+    // refs: λ 1550 (3 ms), s (2 ms), 2 reads; λ 2050 (0.5 s + 3 ms), 2 reads; shutter.
+    let refs2 = 0.003 + 0.002 + 2.0 * (0.001 + read) + (0.5 + 0.003) + 2.0 * (0.001 + read) + 0.001;
+    // The references end at 2050 nm; λ is the slowest loop, so point 0 is at
+    // 1550 nm: a slew back.
+    let first = 1.5 + 0.5 + 9.0 + 3.0 * 0.01 + (0.5 + 0.003) + point;
+    // Point 3: to 2050 nm and θr back 4°.
+    let change = 0.2 + 0.01 + 0.5 + 0.003 + point;
+    let expected2 = refs2 + first + 4.0 * step + change;
+    assert!((two.estimate_s(&t, 0) - expected2).abs() < 1e-12);
 }
 
 #[test]
