@@ -200,6 +200,10 @@
     ui.role = h('p', { id: 'lab-role', class: 'lab-role', role: 'status', 'aria-live': 'polite', text: 'Not connected.' });
     ui.takeControl = h('button', { type: 'button', id: 'lab-take-control', dataset: { needs: 'operator' }, onclick: takeControl }, 'Take control');
     ui.controlMsg = h('span', { class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+    ui.viewerLink = h('button', { type: 'button', id: 'lab-viewer-link', disabled: true, onclick: copyViewerLink }, 'Copy viewer link');
+    ui.viewerLinkMsg = h('span', { id: 'lab-viewer-link-msg', class: 'lab-msg', role: 'status', 'aria-live': 'polite' });
+    ui.viewerLinkNote = h('small', { id: 'lab-viewer-link-note', class: 'lab-hint' },
+      'A second browser that opens this link can watch the instrument and the scans live and download them; it cannot move anything or take control. It works until the bridge restarts.');
 
     // Plan form.
     const field = (id, label, attrs, help) => {
@@ -299,7 +303,8 @@
         h('section', { class: 'lab-card', 'aria-labelledby': 'lab-h-status' },
           h('h3', { id: 'lab-h-status' }, 'Instrument'),
           ui.status, ui.deviceError,
-          h('div', { class: 'lab-control' }, ui.role, ui.takeControl, ui.controlMsg)),
+          h('div', { class: 'lab-control' }, ui.role, ui.takeControl, ui.controlMsg),
+          h('div', { class: 'lab-control lab-share' }, ui.viewerLink, ui.viewerLinkMsg, ui.viewerLinkNote)),
         h('section', { class: 'lab-card', 'aria-labelledby': 'lab-h-manual' },
           h('h3', { id: 'lab-h-manual' }, 'Manual control'),
           h('p', { class: 'lab-hint' }, 'Soft limits are shown in brackets; the bridge refuses moves outside them. ',
@@ -359,6 +364,7 @@
     pending: new Map(),
     clientId: null,
     role: null, // 'operator' | 'viewer'
+    viewerToken: null, // the bridge's read-only token, for the viewer link
     controller: null,
     status: null,
     scans: new Map(), // scan_id → ScanSummary
@@ -522,6 +528,7 @@
     state.clientId = w.client_id;
     state.role = w.role;
     state.controller = w.controller;
+    state.viewerToken = w.viewer_token || null;
     ui.help.hidden = true;
     ui.tokenForm.hidden = true;
     banner(`Connected to the bridge at ${location.host}.`, 'ok');
@@ -690,11 +697,13 @@
 
     let text;
     if (!state.connected) text = 'Not connected.';
-    else if (state.role !== 'operator') text = 'Read-only viewer (this page has no token): you see scans live but cannot control the instrument.';
+    else if (state.role !== 'operator') text = 'Read-only viewer: you see the instrument and the scans live but cannot control the instrument.';
     else if (ctl) text = `You control the instrument (client ${state.clientId}).`;
     else if (state.controller === null || state.controller === undefined) text = 'View only: nobody controls the instrument. Take control to use it.';
     else text = `View only: client ${state.controller} controls the instrument. Take control to use it.`;
     ui.role.textContent = text;
+    ui.viewerLink.disabled = !(state.connected && state.viewerToken);
+    ui.viewerLink.dataset.link = state.viewerToken ? viewerLink() : '';
     ui.role.dataset.role = !state.connected ? 'none' : ctl ? 'controller' : 'viewer';
     root.dataset.role = ui.role.dataset.role;
   }
@@ -705,10 +714,46 @@
       const r = await request('take_control', {});
       state.controller = r.controller;
       updateControls();
-      say(ui.controlMsg, 'You took control.', 'ok');
+      outcome(ui.controlMsg, 'You took control.', 'ok');
     } catch (e) {
-      say(ui.controlMsg, errorText(e), 'error');
+      outcome(ui.controlMsg, errorText(e), 'error');
     }
+  }
+
+  // The page's address with the bridge's read-only token: what a second
+  // viewer opens. Never the operator token.
+  function viewerLink() {
+    const u = new URL(location.pathname, location.origin);
+    u.searchParams.set('token', state.viewerToken);
+    return u.href;
+  }
+
+  async function copyViewerLink() {
+    const link = viewerLink();
+    try {
+      await navigator.clipboard.writeText(link);
+      say(ui.viewerLinkMsg, 'Copied the viewer link.', 'ok');
+    } catch {
+      // No clipboard (not allowed here): show the link to copy by hand.
+      say(ui.viewerLinkMsg, `Copy this link: ${link}`, 'ok');
+    }
+  }
+
+  // The outcome messages by the controls. An error there is about the state
+  // the instrument was in when its control was used: once another command
+  // succeeds, that state is gone, and so is the message.
+  function clearStale(except) {
+    for (const el of root.querySelectorAll('.lab-msg.lab-msg-error[data-outcome]')) {
+      if (el !== except) say(el, '');
+    }
+  }
+
+  // Shows a command's outcome by its control; a success clears the stale
+  // refusals elsewhere.
+  function outcome(msg, text, kind) {
+    say(msg, text, kind);
+    if (msg) msg.dataset.outcome = '';
+    if (kind === 'ok') clearStale(msg);
   }
 
   // A device command; its outcome is shown in `msg` next to the control.
@@ -716,13 +761,13 @@
     say(msg, '…', 'busy');
     try {
       const r = await request(cmd, fields);
-      say(msg, okText ? okText(r) : 'done', 'ok');
+      outcome(msg, okText ? okText(r) : 'done', 'ok');
       if (r.reply === 'reading' && state.status) {
         state.status.last_reading = r.value;
         setStatus(state.status);
       }
     } catch (e) {
-      say(msg, errorText(e), 'error');
+      outcome(msg, errorText(e), 'error');
     }
   }
 
@@ -849,7 +894,15 @@
         if (mine !== estimateSeq) return;
         ui.estimate.dataset.points = String(r.points);
         ui.estimate.dataset.durationS = String(r.duration_s);
-        ui.estimate.textContent = `${r.points.toLocaleString('en')} points · about ${fmtDuration(r.duration_s)} with this instrument`;
+        const c = r.calibration;
+        ui.estimate.dataset.basis = c ? 'last_scan' : 'profile';
+        const basis = c
+          ? `from the last scan’s ${fmtNum(c.s_per_point, c.s_per_point < 0.1 ? 3 : 2)} s per point`
+          : 'from the profile’s timing';
+        ui.estimate.title = c
+          ? `The instrument profile’s speeds and settling, plus ${fmtNum(c.overhead_s * 1000, 1)} ms per point that scan ${c.scan_id} measured beyond them (over ${c.points} points).`
+          : 'The instrument profile’s speeds and settling, the plan’s integration time, and the cost of storing each point; after a scan, also what it measured.';
+        ui.estimate.textContent = `${r.points.toLocaleString('en')} points · about ${fmtDuration(r.duration_s)} (${basis})`;
       } catch (e) {
         if (mine !== estimateSeq) return;
         ui.estimate.textContent = `${n.toLocaleString('en')} points`;
@@ -894,19 +947,25 @@
     say(ui.scanMsg, 'Starting…', 'busy');
     try {
       const r = await request('start_scan', { plan });
-      say(ui.scanMsg, `Scan ${r.scan_id} started.`, 'ok');
+      outcome(ui.scanMsg, `Scan ${r.scan_id} started.`, 'ok');
       state.pinned = false;
       await show(r.scan_id, false);
     } catch (e) {
-      say(ui.scanMsg, errorText(e), 'error');
+      outcome(ui.scanMsg, errorText(e), 'error');
     }
   }
 
   async function scanCommand(cmd, fields) {
-    say(ui.scanMsg, '…', 'busy');
+    // A resume after a device fault first reopens the instrument's ports,
+    // which takes as long as the instrument needs to answer (or to time out).
+    say(ui.scanMsg, {
+      pause_scan: 'Pausing…',
+      abort_scan: 'Aborting…',
+      resume_scan: 'Resuming: reconnecting to the instrument…',
+    }[cmd] || '…', 'busy');
     try {
       const r = await request(cmd, fields);
-      say(ui.scanMsg, {
+      outcome(ui.scanMsg, {
         pause_scan: 'Pausing after the current point.',
         abort_scan: 'Aborted.',
         resume_scan: 'Resumed.',
@@ -916,7 +975,7 @@
         await show(r.scan_id, false);
       }
     } catch (e) {
-      say(ui.scanMsg, errorText(e), 'error');
+      outcome(ui.scanMsg, errorText(e), 'error');
     }
   }
 

@@ -615,3 +615,135 @@ test('a page that falls behind the events to the end of a scan is resynced to ex
     await context.close();
   });
 });
+
+// --------------------------------------------------- issue #15, item 11
+
+test('a refusal by one control goes once a later command succeeds', async () => {
+  const { context, page, errors } = await openLab();
+  await ensureControl(page);
+  await page.waitForFunction(() => /\[/.test(document.getElementById('lab-lim-theta_r').textContent));
+  await page.fill('#lab-jog-step', '500');
+  await page.click('[data-jog="theta_r+"]');
+  await page.waitForFunction(() => /outside the soft limits/.test(document.getElementById('lab-msg-theta_r').textContent), null, { timeout: 15000 });
+  await page.fill('#lab-target-theta_i', '-120');
+  await page.click('#lab-move-theta_i');
+  await page.waitForFunction(() => /outside the soft limits/.test(document.getElementById('lab-msg-theta_i').textContent), null, { timeout: 15000 });
+  // A later command by another control succeeds: the instrument has moved
+  // on, the refusals are about a state that is gone.
+  await page.click('#lab-shutter-close');
+  await page.waitForFunction(() => /done/.test(document.getElementById('lab-shutter-open').parentElement.textContent), null, { timeout: 15000 });
+  assert.equal(await page.textContent('#lab-msg-theta_r'), '', 'the θr refusal is gone');
+  assert.equal(await page.textContent('#lab-msg-theta_i'), '', 'the θi refusal is gone');
+  // A new action by the refused control replaces its message.
+  await page.click('[data-jog="theta_r+"]');
+  await page.waitForFunction(() => /outside the soft limits/.test(document.getElementById('lab-msg-theta_r').textContent), null, { timeout: 15000 });
+  await page.fill('#lab-jog-step', '1');
+  await page.click('[data-jog="theta_r+"]');
+  await page.waitForFunction(() => document.getElementById('lab-msg-theta_r').textContent === 'done', null, { timeout: 15000 });
+  assert.deepEqual(realErrors(errors), []);
+  await context.close();
+});
+
+test('the README names the control button as the page does', async () => {
+  const { context, page } = await openLab();
+  const label = (await page.textContent('#lab-take-control')).trim();
+  const readme = readFileSync(join(repoRoot, 'README.md'), 'utf8');
+  assert.ok(readme.includes(`*${label}*`), `README.md names the button *${label}*`);
+  assert.doesNotMatch(readme, /take over/i, 'README.md has no other wording for it');
+  await context.close();
+});
+
+test('Copy viewer link: a link that shows the lab read-only, never the control token', async () => {
+  const { context, page, errors } = await openLab(baseUrl, { permissions: ['clipboard-read', 'clipboard-write'] });
+  await ensureControl(page);
+  const operatorToken = new URL(baseUrl).searchParams.get('token');
+  await page.waitForSelector('#lab-viewer-link:enabled', { timeout: 15000 });
+  // What sharing grants is said next to the control.
+  const note = await page.textContent('#lab-viewer-link-note');
+  assert.match(note, /watch/i);
+  assert.match(note, /cannot (move|control)/i);
+  await page.click('#lab-viewer-link');
+  await page.waitForFunction(() => /Copied/.test(document.getElementById('lab-viewer-link-msg').textContent), null, { timeout: 5000 });
+  const link = await page.evaluate(() => navigator.clipboard.readText());
+  assert.equal(link, await page.getAttribute('#lab-viewer-link', 'data-link'), 'the clipboard holds the link shown');
+  const u = new URL(link);
+  assert.equal(u.origin, new URL(baseUrl).origin);
+  assert.ok(u.searchParams.get('token'), 'the link carries a token');
+  assert.notEqual(u.searchParams.get('token'), operatorToken, 'not the operator token');
+  assert.ok(!link.includes(operatorToken), 'the operator token is nowhere in the link');
+
+  // A second viewer opens it: it sees the lab, read-only; taking control is refused.
+  const b = await openLab(link);
+  const sb = await snapshot(b.page);
+  assert.equal(sb.role, 'viewer');
+  assert.match(await b.page.textContent('#lab-role'), /Read-only viewer/);
+  for (const sel of ['#lab-start', '#lab-take-control', '#lab-move-theta_r', '#lab-read']) {
+    assert.equal(await b.page.isDisabled(sel), true, `${sel} is disabled for the link's viewer`);
+  }
+  const refused = await b.page.evaluate(() => new Promise((resolve) => {
+    const ws = new WebSocket(`ws://${location.host}/ws`);
+    ws.onopen = () => {
+      ws.send(JSON.stringify({ v: 1, id: 1, cmd: 'hello', token: new URL(document.getElementById('lab-viewer-link').dataset.link || location.href).searchParams.get('token') || sessionStorage.getItem('specula.token') }));
+      ws.send(JSON.stringify({ v: 1, id: 2, cmd: 'take_control' }));
+    };
+    ws.onmessage = (m) => { const r = JSON.parse(m.data); if (r.id === 2) { ws.close(); resolve(r); } };
+  }));
+  assert.equal(refused.error?.code, 'unauthorized', JSON.stringify(refused));
+  assert.equal((await snapshot(page)).controller, (await snapshot(page)).clientId, 'the operator still controls');
+  assert.deepEqual(realErrors(errors), []);
+  assert.deepEqual(realErrors(b.errors), []);
+  await b.context.close();
+  await context.close();
+});
+
+test('Resume while the instrument still fails ends in a visible outcome', { skip: noBridge }, async () => {
+  await withOwnBridge(['--sim-fast', '20', '--sim-exact'], async ({ url }) => {
+    const { context, page, errors } = await openLab(url);
+    await ensureControl(page);
+    await fillSmallPlan(page, { name: 'lab e2e resume fault', min: -80, max: 80, step: 1 });
+    await startScan(page, 'lab e2e resume fault');
+    await waitForPoints(page, 5, 30000);
+    assert.equal(await simFault(url, 'STALL 3'), 'STALL 3');
+    await waitForState(page, 'paused', 60000);
+    await page.click('#lab-resume');
+    // Said at once that it is working on it, then an outcome: never a bare "…".
+    await page.waitForFunction(() => /resum/i.test(document.getElementById('lab-scan-msg').textContent), null, { timeout: 5000 });
+    await page.waitForFunction(() => !/busy/.test(document.getElementById('lab-scan-msg').className), null, { timeout: 90000 });
+    const msg = await page.textContent('#lab-scan-msg');
+    assert.match(msg, /^(Instrument error: resume failed: .*|Resumed\..*)$/, msg);
+    if (/failed/.test(msg)) assert.equal((await snapshot(page)).shown.state, 'paused');
+    assert.equal(await simFault(url, 'NONE'), 'NONE');
+    assert.deepEqual(realErrors(errors), []);
+    await context.close();
+  });
+});
+
+// The run's duration as the bridge measured it: run.json's creation to its
+// last update (the end of the run).
+function runSeconds(data, id) {
+  const run = JSON.parse(readFileSync(join(data, id, 'run.json'), 'utf8'));
+  assert.equal(run.state, 'finished');
+  return (run.updated_unix_ms - run.created_unix_ms) / 1000;
+}
+
+test('the plan estimate matches the scan: from the profile, then from the last scan', { skip: noBridge }, async (t) => {
+  await withOwnBridge(['--sim-fast', '3', '--sim-exact'], async ({ url, data }) => {
+    const { context, page, errors } = await openLab(url);
+    await ensureControl(page);
+    const plan = { min: 10, max: 50, step: 2, integration: 20 };
+    for (const [round, basis] of [[1, 'profile'], [2, 'last_scan']]) {
+      await fillSmallPlan(page, { name: `lab e2e estimate ${round}`, ...plan });
+      await page.waitForFunction((b) => document.getElementById('lab-estimate').dataset.basis === b, basis, { timeout: 10000 });
+      const estimate = Number(await page.getAttribute('#lab-estimate', 'data-duration-s'));
+      const text = await page.textContent('#lab-estimate');
+      assert.match(text, basis === 'profile' ? /\(from the profile’s timing\)/ : /\(from the last scan’s [\d.]+ s per point\)/, text);
+      const id = await startScan(page, `lab e2e estimate ${round}`);
+      await waitForState(page, 'finished', 90000);
+      const actual = runSeconds(data, id);
+      t.diagnostic(`round ${round} (${basis}): estimate ${estimate.toFixed(2)} s, actual ${actual.toFixed(2)} s (${text})`);
+      assert.ok(Math.abs(estimate - actual) <= 0.2 * actual, `estimate ${estimate} s within 20 % of the actual ${actual} s`);
+    }
+    assert.deepEqual(realErrors(errors), []);
+    await context.close();
+  });
+});
