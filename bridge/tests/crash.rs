@@ -6,72 +6,7 @@ mod common;
 
 use common::*;
 use specula_protocol::*;
-use std::io::{BufRead, BufReader, Write};
-use std::net::SocketAddr;
-use std::path::Path;
-use std::process::{Child, Command as Proc, Stdio};
-
-struct Running {
-    child: Child,
-    addr: SocketAddr,
-    _stdout: Option<BufReader<std::process::ChildStdout>>,
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        // Never leave a bridge behind, whatever the test did.
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn spawn_bridge(data: &Path) -> Running {
-    let child = Proc::new(env!("CARGO_BIN_EXE_specula-bridge"))
-        .args([
-            "--simulate",
-            "--sim-exact",
-            "--sim-sample",
-            "4#",
-            "--sim-fast",
-            "100",
-            "--port",
-            "0",
-            "--token",
-            TOKEN,
-        ])
-        .arg("--root")
-        .arg(repo_root())
-        .arg("--data-dir")
-        .arg(data)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
-    // From here on, Drop kills and reaps the child whatever happens.
-    let mut running = Running {
-        child,
-        addr: ([0, 0, 0, 0], 0).into(),
-        _stdout: None,
-    };
-    let mut stdout = BufReader::new(running.child.stdout.take().unwrap());
-    let mut line = String::new();
-    loop {
-        line.clear();
-        assert!(
-            stdout.read_line(&mut line).unwrap() > 0,
-            "the bridge exited before printing its URL"
-        );
-        if let Some(url) = line.split_whitespace().find(|w| w.starts_with("http://")) {
-            // http://127.0.0.1:PORT/?token=…
-            assert!(url.ends_with(&format!("/?token={TOKEN}")), "{url}");
-            let hostport = url.trim_start_matches("http://").split('/').next().unwrap();
-            running.addr = hostport.parse().unwrap();
-            running._stdout = Some(stdout);
-            return running;
-        }
-    }
-}
+use std::io::Write;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn kill_9_mid_scan_then_restart_and_resume_loses_and_duplicates_nothing() {

@@ -393,3 +393,94 @@ pub fn assert_exact_seqs(points: &[ScanPoint], n: u64) {
         "every seq exactly once, in order"
     );
 }
+
+/// The real `specula-bridge` binary (`--simulate`), on a free port and
+/// `data` as its data directory. Its stderr (the log) is echoed and kept in
+/// `log`. Dropping it kills and reaps the process.
+pub struct Running {
+    pub child: std::process::Child,
+    pub addr: SocketAddr,
+    pub log: Arc<std::sync::Mutex<Vec<String>>>,
+    _stdout: Option<std::io::BufReader<std::process::ChildStdout>>,
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        // Never leave a bridge behind, whatever the test did.
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Running {
+    /// SIGKILL, and wait until the process is gone.
+    pub fn kill_9(&mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+    }
+
+    /// The log lines so far that contain `needle`.
+    pub fn log_lines(&self, needle: &str) -> Vec<String> {
+        let log = self.log.lock().unwrap();
+        log.iter().filter(|l| l.contains(needle)).cloned().collect()
+    }
+}
+
+pub fn spawn_bridge(data: &Path) -> Running {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command as Proc, Stdio};
+    let child = Proc::new(env!("CARGO_BIN_EXE_specula-bridge"))
+        .args([
+            "--simulate",
+            "--sim-exact",
+            "--sim-sample",
+            "4#",
+            "--sim-fast",
+            "100",
+            "--port",
+            "0",
+            "--token",
+            TOKEN,
+        ])
+        .arg("--root")
+        .arg(repo_root())
+        .arg("--data-dir")
+        .arg(data)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // From here on, Drop kills and reaps the child whatever happens.
+    let mut running = Running {
+        child,
+        addr: ([0, 0, 0, 0], 0).into(),
+        log: Default::default(),
+        _stdout: None,
+    };
+    let stderr = BufReader::new(running.child.stderr.take().unwrap());
+    let log = running.log.clone();
+    std::thread::spawn(move || {
+        for line in stderr.lines().map_while(Result::ok) {
+            eprintln!("bridge: {line}");
+            log.lock().unwrap().push(line);
+        }
+    });
+    let mut stdout = BufReader::new(running.child.stdout.take().unwrap());
+    let mut line = String::new();
+    loop {
+        line.clear();
+        assert!(
+            stdout.read_line(&mut line).unwrap() > 0,
+            "the bridge exited before printing its URL"
+        );
+        if let Some(url) = line.split_whitespace().find(|w| w.starts_with("http://")) {
+            // http://127.0.0.1:PORT/?token=…
+            assert!(url.ends_with(&format!("/?token={TOKEN}")), "{url}");
+            let hostport = url.trim_start_matches("http://").split('/').next().unwrap();
+            running.addr = hostport.parse().unwrap();
+            running._stdout = Some(stdout);
+            return running;
+        }
+    }
+}
