@@ -342,12 +342,20 @@ pub struct ScanSummary {
     /// resume, a disk error, the bridge stopping mid-scan).
     #[serde(default)]
     pub stopped_by_client: Option<u64>,
-    /// Points on disk (seq 0..done).
+    /// Points on disk (seq 0..done + missing_seqs.len(), less `missing_seqs`).
     pub done: u64,
     pub total: u64,
     /// When the scan was created, milliseconds since the Unix epoch.
     #[serde(default)]
     pub created_unix_ms: u64,
+    /// Points within the stored range that are not on disk: their lines were
+    /// damaged and set aside. A resume measures them again.
+    #[serde(default)]
+    pub missing_seqs: Vec<u64>,
+    /// What the bridge found damaged in this scan's files and what it did,
+    /// in words for the page; `None` when nothing was.
+    #[serde(default)]
+    pub damage: Option<String>,
 }
 
 /// One measured point. `seq` numbers the plan's points from 0; a resumed

@@ -160,6 +160,8 @@ fn replies_and_events_have_their_documented_shape() {
         done: 3,
         total: 9,
         created_unix_ms: 1_700_000_000_000,
+        missing_seqs: vec![],
+        damage: None,
     };
     let ev = encode(&ServerMessage::event(Event::Scan {
         scan: summary.clone(),
