@@ -11,18 +11,7 @@ use std::io::Write;
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn kill_9_mid_scan_then_restart_and_resume_loses_and_duplicates_nothing() {
     let data = tempfile::tempdir().unwrap();
-    let mut bridge = spawn_bridge(data.path());
-    let mut c = operator(bridge.addr).await;
-    let plan = plan(45, &[1300.0, 1550.0]);
-    let total = plan.count();
-    let id = start_scan(&mut c, plan).await;
-    let (p, mut before) = c
-        .until(|e| matches!(e, Event::Point { point, .. } if point.seq == 20))
-        .await;
-    before.push(p);
-    bridge.child.kill().unwrap(); // SIGKILL
-    bridge.child.wait().unwrap();
-    drop(c);
+    let (id, total, before) = kill_9_at_point(data.path(), 20).await;
     let seen = points_of(&before);
 
     let dir = data.path().join(&id);

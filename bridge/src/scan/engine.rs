@@ -132,6 +132,8 @@ struct Job {
     dir: PathBuf,
     plan: ScanPlan,
     start_seq: u64,
+    /// Seqs below `start_seq` to measure again (damaged lines), ascending.
+    missing: Vec<u64>,
     total: u64,
     omega_r_sr: f64,
     references: Vec<ReferenceReading>,
@@ -272,6 +274,8 @@ impl Engine {
             omega_r_sr,
             timing,
             references: Vec::new(),
+            missing_seqs: Vec::new(),
+            damage: Vec::new(),
         };
         let ctl = RunControl::new();
         {
@@ -321,6 +325,7 @@ impl Engine {
             total: run.total,
             plan: run.plan,
             start_seq: 0,
+            missing: Vec::new(),
             omega_r_sr,
             references: Vec::new(),
             ctl,
@@ -476,6 +481,7 @@ impl Engine {
                 dir: e.dir.clone(),
                 plan: e.run.plan.clone(),
                 start_seq: e.run.done,
+                missing: e.run.missing_seqs.clone(),
                 total: e.run.total,
                 omega_r_sr: e.run.omega_r_sr,
                 references: e.run.references.clone(),
@@ -605,6 +611,9 @@ impl Engine {
         let mut inner = lock(&self.inner);
         let e = inner.scans.get_mut(id)?;
         e.run.done = e.run.done.max(seq + 1);
+        if let Ok(i) = e.run.missing_seqs.binary_search(&seq) {
+            e.run.missing_seqs.remove(i);
+        }
         if write_run {
             e.run.updated_unix_ms = store::now_ms();
             Some((e.dir.clone(), e.run.clone()))
@@ -745,7 +754,7 @@ impl Engine {
         }
         let mut todo: Vec<PlanPoint> = Vec::new();
         plan.for_each_point(|p| {
-            if p.seq >= job.start_seq {
+            if p.seq >= job.start_seq || job.missing.binary_search(&p.seq).is_ok() {
                 todo.push(p);
             }
         });

@@ -3,6 +3,7 @@
 
 pub mod engine;
 pub mod export;
+pub mod recover;
 pub mod store;
 
 pub use engine::Engine;

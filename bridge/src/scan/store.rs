@@ -1,8 +1,10 @@
 //! Scan persistence: one directory per scan under the data directory.
 //!
 //! ```text
-//! scans/<scan_id>/run.json      plan, instrument, constants, references, state, counts
-//! scans/<scan_id>/events.jsonl  one ScanPoint per line, seq 0, 1, 2, … in order
+//! scans/<scan_id>/plan.json               what was asked: plan, instrument, constants (written once)
+//! scans/<scan_id>/run.json                plan.json's content + state, counts, references, damage
+//! scans/<scan_id>/events.jsonl            one ScanPoint per line, in the order measured
+//! scans/<scan_id>/events.quarantine.jsonl lines of events.jsonl that were damaged, set aside
 //! ```
 //!
 //! - A point is appended to `events.jsonl` and `fdatasync`ed before anybody
@@ -13,21 +15,27 @@
 //!   either the old or the new file, never a torn one.
 //! - `events.jsonl` is the truth for which points exist; the `done` count in
 //!   `run.json` is refreshed at state changes and every few seconds.
-//! - After a crash, [`recover_events`] keeps the longest prefix of complete,
-//!   parseable lines numbered 0, 1, 2, … and truncates the rest (a torn last
-//!   line from a crash mid-write: that point was never acknowledged, and is
-//!   measured again on resume).
+//! - At start-up [`load_all`] (in [`super::recover`]) checks every scan's
+//!   files, sets damaged lines aside, rebuilds a damaged `run.json` and says
+//!   what it found and did.
 
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use specula_protocol::{ReferenceReading, ScanPlan, ScanPoint, ScanState, ScanSummary, Timing};
+use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
-use std::io::{self, BufRead, BufReader, Read, Write};
+use std::io::{self, BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
+
+pub use super::recover::{load_all, recover_events};
 
 /// The `format` value of a `run.json`.
 pub const RUN_FORMAT: &str = "specula-scan-run v1";
 pub const RUN_FILE: &str = "run.json";
 pub const EVENTS_FILE: &str = "events.jsonl";
+/// The `format` value of a `plan.json`.
+pub const PLAN_FORMAT: &str = "specula-scan-plan v1";
+pub const PLAN_FILE: &str = "plan.json";
 
 /// The content of `run.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -54,9 +62,119 @@ pub struct RunFile {
     /// L_o and L_dark per (λ, analyzer), once measured.
     #[serde(default)]
     pub references: Vec<ReferenceReading>,
+    /// Seqs below `done` that are not stored (damaged lines set aside),
+    /// ascending. `done` is one past the highest stored seq, so the points
+    /// stored are `done − missing_seqs.len()`; a resume measures these first.
+    #[serde(default)]
+    pub missing_seqs: Vec<u64>,
+    /// What was found damaged in this scan's files and what was done, oldest
+    /// first (kept after the missing points are measured again).
+    #[serde(default)]
+    pub damage: Vec<Damage>,
+}
+
+/// One thing found damaged in a scan's files, and what the bridge did.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Damage {
+    pub found_unix_ms: u64,
+    /// The damaged file (`events.jsonl`, `run.json`, `plan.json`).
+    pub file: String,
+    /// The line (from 1) and its first byte (from 0), as the file was then.
+    pub line: Option<u64>,
+    pub byte_offset: Option<u64>,
+    /// What was wrong.
+    pub what: String,
+    /// What the bridge did about it.
+    pub action: String,
+}
+
+impl Damage {
+    /// `file line L, byte B: what; action`.
+    pub fn sentence(&self) -> String {
+        let mut at = self.file.clone();
+        if let Some(l) = self.line {
+            at += &format!(" line {l}");
+        }
+        if let Some(b) = self.byte_offset {
+            at += &format!(", byte {b}");
+        }
+        format!("{at}: {}; {}", self.what, self.action)
+    }
+
+    /// The same finding (whenever it was found).
+    pub fn same_as(&self, other: &Damage) -> bool {
+        (&self.file, self.line, self.byte_offset, &self.what)
+            == (&other.file, other.line, other.byte_offset, &other.what)
+    }
+}
+
+/// At most this many damage findings and missing seqs are spelled out in a
+/// scan's note (the rest are counted).
+const NOTE_ITEMS: usize = 10;
+
+/// `4`, `4, 9 and 12`, `4, 9, … (and 90 more)`.
+fn seq_list(seqs: &[u64]) -> String {
+    let shown: Vec<String> = seqs.iter().take(NOTE_ITEMS).map(u64::to_string).collect();
+    match seqs.len() {
+        n if n > NOTE_ITEMS => format!("{}, … (and {} more)", shown.join(", "), n - NOTE_ITEMS),
+        1 => shown.join(""),
+        _ => {
+            let (last, rest) = shown.split_last().expect("two or more");
+            format!("{} and {last}", rest.join(", "))
+        }
+    }
+}
+
+/// The sentence on missing points: `Point 4 is missing; …`.
+pub fn missing_sentence(missing: &[u64], resumable: bool) -> String {
+    let (it, them) = if resumable {
+        (
+            "; a resume measures it again",
+            "; a resume measures them again",
+        )
+    } else {
+        ("", "")
+    };
+    match missing.len() {
+        0 => String::new(),
+        1 => format!("Point {} is missing{it}.", missing[0]),
+        n => format!("Points {} are missing ({n}){them}.", seq_list(missing)),
+    }
 }
 
 impl RunFile {
+    /// Points stored.
+    pub fn stored(&self) -> u64 {
+        self.done.saturating_sub(self.missing_seqs.len() as u64)
+    }
+
+    /// A resume can continue it (paused or interrupted).
+    pub fn resumable(&self) -> bool {
+        matches!(self.state, ScanState::Paused | ScanState::Interrupted)
+    }
+
+    /// What the page shows about damage: each finding, then the missing points.
+    pub fn damage_note(&self) -> Option<String> {
+        if self.damage.is_empty() && self.missing_seqs.is_empty() {
+            return None;
+        }
+        let mut parts: Vec<String> = self
+            .damage
+            .iter()
+            .take(NOTE_ITEMS)
+            .map(|d| format!("{}.", d.sentence()))
+            .collect();
+        if self.damage.len() > NOTE_ITEMS {
+            parts.push(format!(
+                "({} more findings in {RUN_FILE}.)",
+                self.damage.len() - NOTE_ITEMS
+            ));
+        }
+        parts.push(missing_sentence(&self.missing_seqs, self.resumable()));
+        parts.retain(|p| !p.is_empty());
+        Some(parts.join(" "))
+    }
+
     pub fn summary(&self) -> ScanSummary {
         ScanSummary {
             scan_id: self.scan_id.clone(),
@@ -65,9 +183,64 @@ impl RunFile {
             state: self.state,
             reason: self.reason.clone(),
             stopped_by_client: self.stopped_by_client,
-            done: self.done,
+            done: self.stored(),
             total: self.total,
             created_unix_ms: self.created_unix_ms,
+            missing_seqs: self.missing_seqs.clone(),
+            damage: self.damage_note(),
+        }
+    }
+
+    /// The part of this scan that never changes, for `plan.json`.
+    pub fn plan_file(&self) -> PlanFile {
+        PlanFile {
+            format: PLAN_FORMAT.into(),
+            scan_id: self.scan_id.clone(),
+            created_unix_ms: self.created_unix_ms,
+            total: self.total,
+            plan: self.plan.clone(),
+            instrument: self.instrument.clone(),
+            omega_r_sr: self.omega_r_sr,
+            timing: self.timing,
+        }
+    }
+}
+
+/// The content of `plan.json`: what a scan was asked to do and with what,
+/// written once when it is created, so that a damaged `run.json` can be
+/// rebuilt from it and `events.jsonl`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanFile {
+    pub format: String,
+    pub scan_id: String,
+    pub created_unix_ms: u64,
+    pub total: u64,
+    pub plan: ScanPlan,
+    pub instrument: serde_json::Value,
+    pub omega_r_sr: f64,
+    pub timing: Timing,
+}
+
+impl PlanFile {
+    /// A fresh `run.json` for this plan: nothing measured, `state`.
+    pub fn run_file(&self, state: ScanState) -> RunFile {
+        RunFile {
+            format: RUN_FORMAT.into(),
+            scan_id: self.scan_id.clone(),
+            created_unix_ms: self.created_unix_ms,
+            updated_unix_ms: now_ms(),
+            state,
+            reason: None,
+            stopped_by_client: None,
+            done: 0,
+            total: self.total,
+            plan: self.plan.clone(),
+            instrument: self.instrument.clone(),
+            omega_r_sr: self.omega_r_sr,
+            timing: self.timing,
+            references: vec![],
+            missing_seqs: vec![],
+            damage: vec![],
         }
     }
 }
@@ -119,47 +292,71 @@ fn fsync_dir(dir: &Path) -> io::Result<()> {
     File::open(dir)?.sync_all()
 }
 
-/// Replaces `dir/run.json` atomically (temp file, fsync, rename, fsync dir).
-pub fn write_run(dir: &Path, run: &RunFile) -> io::Result<()> {
-    let tmp = dir.join("run.json.tmp");
-    let text = serde_json::to_vec_pretty(run).map_err(io::Error::other)?;
+/// Replaces `dir/name` with `bytes` atomically (temp file, fsync, rename,
+/// fsync of the directory).
+pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> io::Result<()> {
+    let tmp = dir.join(format!("{name}.tmp"));
     {
         let mut f = File::create(&tmp)?;
-        f.write_all(&text)?;
-        f.write_all(b"\n")?;
+        f.write_all(bytes)?;
         f.sync_all()?;
     }
-    fs::rename(&tmp, dir.join(RUN_FILE))?;
+    fs::rename(&tmp, dir.join(name))?;
     fsync_dir(dir)
+}
+
+fn write_json(dir: &Path, name: &str, value: &impl Serialize) -> io::Result<()> {
+    let mut text = serde_json::to_vec_pretty(value).map_err(io::Error::other)?;
+    text.push(b'\n');
+    write_atomic(dir, name, &text)
+}
+
+/// Reads `dir/name` as JSON with the `format` value `format`; errors name
+/// the file and what is wrong with it.
+fn read_json<T: DeserializeOwned>(dir: &Path, name: &str, format: &str) -> io::Result<T> {
+    let path = dir.join(name);
+    let text = fs::read(&path)?;
+    let bad = |what: String| {
+        io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("{}: {what}", path.display()),
+        )
+    };
+    let value: serde_json::Value = serde_json::from_slice(&text).map_err(|e| bad(e.to_string()))?;
+    let found = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
+    if found != format {
+        return Err(bad(format!("format {found:?}, expected {format:?}")));
+    }
+    serde_json::from_value(value).map_err(|e| bad(e.to_string()))
+}
+
+/// Replaces `dir/run.json` atomically (temp file, fsync, rename, fsync dir).
+pub fn write_run(dir: &Path, run: &RunFile) -> io::Result<()> {
+    write_json(dir, RUN_FILE, run)
 }
 
 /// Reads `dir/run.json`.
 pub fn read_run(dir: &Path) -> io::Result<RunFile> {
-    let text = fs::read(dir.join(RUN_FILE))?;
-    let run: RunFile = serde_json::from_slice(&text).map_err(|e| {
-        io::Error::new(
-            io::ErrorKind::InvalidData,
-            format!("{}: {e}", dir.join(RUN_FILE).display()),
-        )
-    })?;
-    if run.format != RUN_FORMAT {
-        return Err(io::Error::new(
-            io::ErrorKind::InvalidData,
-            format!(
-                "{}: format {:?}, expected {RUN_FORMAT:?}",
-                dir.join(RUN_FILE).display(),
-                run.format
-            ),
-        ));
-    }
-    Ok(run)
+    read_json(dir, RUN_FILE, RUN_FORMAT)
 }
 
-/// Creates `data_dir/<id>/` with an empty `events.jsonl` and `run.json`.
+/// Writes `dir/plan.json` (atomically).
+pub fn write_plan(dir: &Path, plan: &PlanFile) -> io::Result<()> {
+    write_json(dir, PLAN_FILE, plan)
+}
+
+/// Reads `dir/plan.json`.
+pub fn read_plan(dir: &Path) -> io::Result<PlanFile> {
+    read_json(dir, PLAN_FILE, PLAN_FORMAT)
+}
+
+/// Creates `data_dir/<id>/` with `plan.json`, an empty `events.jsonl` and
+/// `run.json`.
 pub fn create_scan(data_dir: &Path, run: &RunFile) -> io::Result<PathBuf> {
     fs::create_dir_all(data_dir)?;
     let dir = data_dir.join(&run.scan_id);
     fs::create_dir(&dir)?;
+    write_plan(&dir, &run.plan_file())?;
     File::create(dir.join(EVENTS_FILE))?.sync_all()?;
     write_run(&dir, run)?;
     fsync_dir(data_dir)?;
@@ -191,136 +388,80 @@ impl EventLog {
     }
 }
 
-/// Parses one stored line (without its newline).
-fn parse_line(line: &[u8]) -> Option<ScanPoint> {
-    serde_json::from_slice(line).ok()
+/// Parses one stored line (without its newline). The error says what is
+/// wrong and at which column.
+pub fn parse_line(line: &[u8]) -> Result<ScanPoint, String> {
+    serde_json::from_slice(line).map_err(|e| {
+        let text = e.to_string();
+        let what = text
+            .rsplit_once(" at line ")
+            .map_or(text.as_str(), |(what, _)| what);
+        format!("not a point ({what} at column {})", e.column())
+    })
 }
 
-/// After a crash: keeps the longest prefix of complete lines that parse as
-/// points numbered 0, 1, 2, …; truncates anything after it (and fsyncs).
-/// Returns the number of points kept and the bytes cut.
-pub fn recover_events(dir: &Path) -> io::Result<(u64, u64)> {
-    let path = dir.join(EVENTS_FILE);
-    let mut bytes = Vec::new();
-    match File::open(&path) {
-        Ok(mut f) => {
-            f.read_to_end(&mut bytes)?;
-        }
-        Err(e) if e.kind() == io::ErrorKind::NotFound => {
-            File::create(&path)?.sync_all()?;
-            return Ok((0, 0));
-        }
-        Err(e) => return Err(e),
+/// The seq of a line as this bridge writes it (`{"seq":N,…`), without
+/// parsing the rest; `None` for any other line.
+fn quick_seq(line: &[u8]) -> Option<u64> {
+    let rest = line.strip_prefix(br#"{"seq":"#)?;
+    let end = rest.iter().position(|b| !b.is_ascii_digit())?;
+    if end == 0 || rest[end] != b',' {
+        return None;
     }
-    let mut good_len = 0usize;
-    let mut count = 0u64;
-    let mut rest = &bytes[..];
-    while let Some(nl) = rest.iter().position(|b| *b == b'\n') {
-        match parse_line(&rest[..nl]) {
-            Some(p) if p.seq == count => {
-                count += 1;
-                good_len += nl + 1;
-                rest = &rest[nl + 1..];
-            }
-            _ => break,
-        }
-    }
-    let cut = (bytes.len() - good_len) as u64;
-    if cut > 0 {
-        let f = OpenOptions::new().write(true).open(&path)?;
-        f.set_len(good_len as u64)?;
-        f.sync_all()?;
-    }
-    Ok((count, cut))
+    std::str::from_utf8(&rest[..end]).ok()?.parse().ok()
 }
 
-/// Stored points with `from_seq ≤ seq < upto`, at most `limit` of them.
-/// Lines still being written (no newline yet) are ignored.
+/// Stored points with `from_seq ≤ seq < upto`, at most `limit` of them (the
+/// lowest seqs), ascending. The file's lines may be in any order (a resumed
+/// damaged scan appends the missing points after the others); a second copy
+/// of a seq is ignored. Lines still being written (no newline yet) are
+/// ignored; a line that does not parse is skipped and logged (the next
+/// start sets it aside).
 pub fn read_points(dir: &Path, from_seq: u64, upto: u64, limit: u64) -> io::Result<Vec<ScanPoint>> {
     let f = File::open(dir.join(EVENTS_FILE))?;
     let mut reader = BufReader::new(f);
-    let mut out = Vec::new();
+    let limit = usize::try_from(limit).unwrap_or(usize::MAX);
+    if limit == 0 {
+        return Ok(vec![]);
+    }
+    let mut found: BTreeMap<u64, ScanPoint> = BTreeMap::new();
     let mut line = Vec::new();
-    let mut index = 0u64;
-    while index < upto && (out.len() as u64) < limit {
+    let (mut number, mut offset) = (0u64, 0u64);
+    loop {
         line.clear();
         let n = reader.read_until(b'\n', &mut line)?;
         if n == 0 || line.last() != Some(&b'\n') {
             break;
         }
-        if index >= from_seq {
-            let p = parse_line(&line[..line.len() - 1]).ok_or_else(|| {
-                io::Error::new(
-                    io::ErrorKind::InvalidData,
-                    format!("{}: line {} is not a point", EVENTS_FILE, index + 1),
-                )
-            })?;
-            out.push(p);
+        number += 1;
+        let at = offset;
+        offset += n as u64;
+        let body = &line[..n - 1];
+        if let Some(seq) = quick_seq(body) {
+            let full =
+                found.len() >= limit && found.last_key_value().is_some_and(|(k, _)| *k < seq);
+            if seq < from_seq || seq >= upto || full || found.contains_key(&seq) {
+                continue;
+            }
         }
-        index += 1;
-    }
-    Ok(out)
-}
-
-/// Every scan directory under `data_dir` with a readable `run.json`, its
-/// point log recovered. Scans that were running or paused when the bridge
-/// stopped are marked interrupted (and `run.json` rewritten). Unreadable
-/// directories are logged and left alone.
-pub fn load_all(data_dir: &Path) -> io::Result<Vec<(PathBuf, RunFile)>> {
-    let mut out = Vec::new();
-    let entries = match fs::read_dir(data_dir) {
-        Ok(e) => e,
-        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(out),
-        Err(e) => return Err(e),
-    };
-    for entry in entries {
-        let entry = entry?;
-        let dir = entry.path();
-        if !dir.is_dir() || !dir.join(RUN_FILE).is_file() {
-            continue;
-        }
-        let mut run = match read_run(&dir) {
-            Ok(r) => r,
-            Err(e) => {
-                tracing::warn!("skipping scan directory {}: {e}", dir.display());
+        let p = match parse_line(body) {
+            Ok(p) => p,
+            Err(what) => {
+                tracing::warn!(
+                    "{} line {number}, byte {at}: {what}; skipped",
+                    dir.join(EVENTS_FILE).display()
+                );
                 continue;
             }
         };
-        if !is_valid_id(&run.scan_id) || entry.file_name().to_str() != Some(run.scan_id.as_str()) {
-            tracing::warn!(
-                "skipping {}: scan_id {:?} does not match the directory",
-                dir.display(),
-                run.scan_id
-            );
-            continue;
+        if (from_seq..upto).contains(&p.seq) && !found.contains_key(&p.seq) {
+            found.insert(p.seq, p);
+            if found.len() > limit {
+                found.pop_last();
+            }
         }
-        let (count, cut) = recover_events(&dir)?;
-        if cut > 0 {
-            tracing::warn!(scan = %run.scan_id, "cut {cut} bytes of an unfinished point from {EVENTS_FILE}");
-        }
-        let mut changed = run.done != count;
-        run.done = count;
-        if matches!(run.state, ScanState::Running | ScanState::Paused) {
-            run.state = ScanState::Interrupted;
-            run.stopped_by_client = None;
-            run.reason = Some(format!(
-                "the bridge stopped while the scan was open; resume continues at point {count} of {}",
-                run.total
-            ));
-            changed = true;
-        }
-        if changed {
-            run.updated_unix_ms = now_ms();
-            write_run(&dir, &run)?;
-        }
-        out.push((dir, run));
     }
-    out.sort_by(|a, b| {
-        a.1.created_unix_ms
-            .cmp(&b.1.created_unix_ms)
-            .then(a.1.scan_id.cmp(&b.1.scan_id))
-    });
-    Ok(out)
+    Ok(found.into_values().collect())
 }
 
 #[cfg(test)]
@@ -361,6 +502,8 @@ mod tests {
             omega_r_sr: 1e-3,
             timing: Timing::default(),
             references: vec![],
+            missing_seqs: vec![],
+            damage: vec![],
         }
     }
 
@@ -404,14 +547,24 @@ mod tests {
     }
 
     #[test]
-    fn a_duplicate_or_out_of_order_seq_ends_the_kept_prefix() {
+    fn points_are_read_by_seq_in_any_line_order() {
         let tmp = tempfile::tempdir().unwrap();
         let dir = create_scan(tmp.path(), &run("s-2")).unwrap();
         let mut log = EventLog::open(&dir).unwrap();
-        for seq in [0, 1, 1, 2] {
+        for seq in [0, 1, 3, 5, 2, 3] {
             log.append(&point(seq)).unwrap();
         }
-        assert_eq!(recover_events(&dir).unwrap().0, 2);
+        drop(log);
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(dir.join(EVENTS_FILE))
+            .unwrap();
+        f.write_all(b"garbage\n").unwrap();
+        drop(f);
+        let all = read_points(&dir, 0, 6, 100).unwrap();
+        assert_eq!(all, [0, 1, 2, 3, 5].map(point));
+        assert_eq!(read_points(&dir, 1, 6, 2).unwrap(), [1, 2].map(point));
+        assert_eq!(read_points(&dir, 3, 5, 100).unwrap(), [3].map(point));
     }
 
     #[test]

@@ -484,3 +484,20 @@ pub fn spawn_bridge(data: &Path) -> Running {
         }
     }
 }
+
+/// Starts a 180-point scan on a bridge binary over `data` and kills it
+/// (SIGKILL) as soon as point `seq` is announced: the scan's id, its total,
+/// and the events received up to and including that point's.
+pub async fn kill_9_at_point(data: &Path, seq: u64) -> (String, u64, Vec<Event>) {
+    let mut bridge = spawn_bridge(data);
+    let mut c = operator(bridge.addr).await;
+    let plan = plan(45, &[1300.0, 1550.0]);
+    let total = plan.count();
+    let id = start_scan(&mut c, plan).await;
+    let (p, mut before) = c
+        .until(|e| matches!(e, Event::Point { point, .. } if point.seq == seq))
+        .await;
+    before.push(p);
+    bridge.kill_9();
+    (id, total, before)
+}
