@@ -568,3 +568,301 @@ pub fn load_all(data_dir: &Path) -> io::Result<Vec<(PathBuf, RunFile)>> {
     });
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scan::store::tests::{point, run};
+    use crate::scan::store::{EventLog, create_scan, read_points};
+
+    /// A scan `id` in `data` in `state` with points `seqs` stored (of 10).
+    fn scan(data: &Path, id: &str, state: ScanState, seqs: &[u64]) -> PathBuf {
+        let mut r = run(id);
+        r.state = state;
+        r.done = seqs.iter().max().map_or(0, |m| m + 1);
+        let dir = create_scan(data, &r).unwrap();
+        let mut log = EventLog::open(&dir).unwrap();
+        for s in seqs {
+            log.append(&point(*s)).unwrap();
+        }
+        dir
+    }
+
+    fn events(dir: &Path) -> Vec<u8> {
+        fs::read(dir.join(EVENTS_FILE)).unwrap()
+    }
+
+    fn append(dir: &Path, bytes: &[u8]) {
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(dir.join(EVENTS_FILE))
+            .unwrap();
+        f.write_all(bytes).unwrap();
+    }
+
+    fn only(data: &Path) -> RunFile {
+        let mut all = load_all(data).unwrap();
+        assert_eq!(all.len(), 1);
+        all.remove(0).1
+    }
+
+    fn line(seq: u64) -> Vec<u8> {
+        let mut l = serde_json::to_vec(&point(seq)).unwrap();
+        l.push(b'\n');
+        l
+    }
+
+    #[test]
+    fn quarantine_records_read_back_byte_for_byte_and_are_never_doubled() {
+        let tmp = tempfile::tempdir().unwrap();
+        let lines: [&[u8]; 4] = [
+            b"{\"seq\":4,#theta\"}",
+            b"\t \"quoted\" \\ \x01 \xc3\xa9",
+            b"\xff\xfe not UTF-8 \x00",
+            b"",
+        ];
+        let records: Vec<QuarantineRecord> = lines
+            .iter()
+            .enumerate()
+            .map(|(i, l)| QuarantineRecord::new(i as u64 + 1, 10 * i as u64, l, "why".into()))
+            .collect();
+        append_quarantine(tmp.path(), &records).unwrap();
+        append_quarantine(tmp.path(), &records[1..]).unwrap();
+        let back = read_quarantine(tmp.path()).unwrap();
+        assert_eq!(back, records);
+        for (r, l) in back.iter().zip(lines) {
+            assert_eq!(r.bytes().unwrap(), l);
+        }
+        assert!(
+            back[2].text.is_none()
+                && back[2].hex.as_deref() == Some("fffe206e6f74205554462d382000")
+        );
+        // A damaged quarantine file is an error naming its line, not a panic.
+        let path = tmp.path().join(QUARANTINE_FILE);
+        let mut f = OpenOptions::new().append(true).open(&path).unwrap();
+        f.write_all(b"{\"found_unix_ms\":1,\"file\":\"events.jsonl\",\"line\":1,\"byte_offset\":0,\"reason\":\"r\",\"hex\":\"abc\"}\n").unwrap();
+        let e = read_quarantine(tmp.path()).unwrap_err().to_string();
+        assert!(e.contains("line 5") && e.contains("hex"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_line_is_set_aside_and_every_later_point_kept() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = scan(tmp.path(), "s-1", ScanState::Paused, &[0, 1]);
+        append(&dir, b"{\"seq\":2,\"theta_i_deg\":3#.0}\n");
+        for s in [3, 4] {
+            append(&dir, &line(s));
+        }
+        let r = only(tmp.path());
+        assert_eq!(
+            (r.state, r.done, r.stored()),
+            (ScanState::Interrupted, 5, 4)
+        );
+        assert_eq!(r.missing_seqs, vec![2]);
+        assert!(
+            r.reason.as_deref().unwrap().contains("the 1 missing first"),
+            "{:?}",
+            r.reason
+        );
+        assert_eq!(events(&dir), [0, 1, 3, 4].map(line).concat());
+        let q = read_quarantine(&dir).unwrap();
+        assert_eq!(
+            (q.len(), q[0].line, q[0].byte_offset),
+            (1, 3, 2 * line(0).len() as u64)
+        );
+        assert_eq!(r.damage, vec![q[0].damage()]);
+        assert_eq!(read_run(&dir).unwrap(), r, "run.json says so too");
+        assert_eq!(
+            read_points(&dir, 0, r.done, 100).unwrap(),
+            [0, 1, 3, 4].map(point)
+        );
+        // Found once: a second start changes nothing.
+        assert_eq!(only(tmp.path()), r);
+        assert_eq!(read_quarantine(&dir).unwrap(), q);
+    }
+
+    #[test]
+    fn a_crash_between_quarantine_and_rewrite_finds_the_line_once() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = scan(tmp.path(), "s-1", ScanState::Interrupted, &[0]);
+        append(&dir, b"junk\n");
+        append(&dir, &line(2));
+        let damaged = events(&dir);
+        let first = recover_events(&dir, 10, false).unwrap();
+        assert_eq!(
+            (first.stored, first.next, first.missing.clone()),
+            (2, 3, vec![1])
+        );
+        // As if the bridge died before events.jsonl was replaced.
+        fs::write(dir.join(EVENTS_FILE), &damaged).unwrap();
+        let r = only(tmp.path());
+        assert_eq!(read_quarantine(&dir).unwrap().len(), 1);
+        assert_eq!(r.damage.len(), 1);
+        assert_eq!(events(&dir), [0, 2].map(line).concat());
+    }
+
+    #[test]
+    fn second_copies_and_seqs_outside_the_plan_are_set_aside() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = scan(tmp.path(), "s-1", ScanState::Aborted, &[0, 1, 1, 2, 10]);
+        let r = only(tmp.path());
+        assert_eq!((r.state, r.done, r.stored()), (ScanState::Aborted, 3, 3));
+        assert!(r.missing_seqs.is_empty());
+        let q = read_quarantine(&dir).unwrap();
+        let why: Vec<_> = q.iter().map(|q| (q.line, q.reason.as_str())).collect();
+        assert_eq!(
+            why,
+            [
+                (3, "a second copy of point 1 (the first is kept)"),
+                (5, "point 10 is outside the plan's 10 points")
+            ]
+        );
+        assert_eq!(q[1].bytes().unwrap(), &line(10)[..line(10).len() - 1]);
+    }
+
+    #[test]
+    fn a_finished_scan_is_never_cut_and_a_lost_tail_is_measured_again() {
+        let tmp = tempfile::tempdir().unwrap();
+        let all: Vec<u64> = (0..10).collect();
+        let dir = scan(tmp.path(), "s-1", ScanState::Finished, &all);
+        // The last newline lost: the point is kept, the newline restored.
+        let full = events(&dir);
+        fs::write(dir.join(EVENTS_FILE), &full[..full.len() - 1]).unwrap();
+        let r = only(tmp.path());
+        assert_eq!(
+            (r.state, r.stored(), r.damage.len()),
+            (ScanState::Finished, 10, 0)
+        );
+        assert_eq!(events(&dir), full);
+        // An unterminated tail that is not a point is set aside, not cut.
+        append(&dir, b"{\"seq\":10,\"th");
+        let r = only(tmp.path());
+        assert_eq!((r.state, r.stored()), (ScanState::Finished, 10));
+        let q = read_quarantine(&dir).unwrap();
+        assert_eq!(q[0].bytes().unwrap(), b"{\"seq\":10,\"th");
+        assert!(
+            q[0].reason.starts_with("an unterminated last line"),
+            "{q:?}"
+        );
+        // Points 7..9 gone from the file: interrupted, resumed from 7.
+        fs::write(
+            dir.join(EVENTS_FILE),
+            [0, 1, 2, 3, 4, 5, 6].map(line).concat(),
+        )
+        .unwrap();
+        let r = only(tmp.path());
+        assert_eq!(
+            (r.state, r.done, r.stored()),
+            (ScanState::Interrupted, 7, 7)
+        );
+        let d = r.damage.last().unwrap();
+        assert!(
+            d.what.contains("counted 10") && d.action.contains("7.."),
+            "{d:?}"
+        );
+    }
+
+    #[test]
+    fn a_missing_or_damaged_run_json_is_rebuilt_from_plan_json() {
+        for damage in [
+            None,
+            Some(&b"{not json"[..]),
+            Some(&b"{\n  \"format\": \"specula"[..]),
+        ] {
+            let tmp = tempfile::tempdir().unwrap();
+            let dir = scan(tmp.path(), "s-1", ScanState::Finished, &[0, 1, 2]);
+            let want = read_run(&dir).unwrap();
+            match damage {
+                None => fs::remove_file(dir.join(RUN_FILE)).unwrap(),
+                Some(b) => fs::write(dir.join(RUN_FILE), b).unwrap(),
+            }
+            let r = only(tmp.path());
+            assert_eq!((r.state, r.done, r.total), (ScanState::Interrupted, 3, 10));
+            assert_eq!(
+                (&r.plan, r.omega_r_sr, &r.instrument),
+                (&want.plan, want.omega_r_sr, &want.instrument)
+            );
+            let p = point(0);
+            assert_eq!(
+                r.references,
+                vec![ReferenceReading {
+                    lambda_nm: p.lambda_nm,
+                    polarization: p.polarization,
+                    l_o: p.reference,
+                    l_dark: p.dark
+                }]
+            );
+            assert_eq!(r.damage.len(), 1);
+            assert!(
+                r.damage_note().unwrap().starts_with("run.json: "),
+                "{:?}",
+                r.damage_note()
+            );
+            let aside: Vec<Vec<u8>> = fs::read_dir(&dir)
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .filter(|p| p.to_string_lossy().contains("run.json.damaged-"))
+                .map(|p| fs::read(p).unwrap())
+                .collect();
+            assert_eq!(
+                aside,
+                damage.into_iter().map(<[u8]>::to_vec).collect::<Vec<_>>()
+            );
+            assert_eq!(read_run(&dir).unwrap(), r);
+        }
+    }
+
+    #[test]
+    fn a_scan_from_before_plan_json_gets_one_and_is_salvaged_from_a_cut_run_json() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = scan(
+            tmp.path(),
+            "s-1",
+            ScanState::Finished,
+            &(0..10).collect::<Vec<_>>(),
+        );
+        fs::remove_file(dir.join(PLAN_FILE)).unwrap();
+        let r = only(tmp.path());
+        assert!(r.damage.is_empty(), "{:?}", r.damage);
+        assert_eq!(read_plan(&dir).unwrap(), r.plan_file());
+        // Before plan.json, run.json cut after Ω_r: rebuilt from what parses.
+        fs::remove_file(dir.join(PLAN_FILE)).unwrap();
+        let text = fs::read_to_string(dir.join(RUN_FILE)).unwrap();
+        fs::write(
+            dir.join(RUN_FILE),
+            &text[..text.find("\"references\"").unwrap()],
+        )
+        .unwrap();
+        let s = only(tmp.path());
+        // The fixture's total (10) is not its plan's: the plan's count wins.
+        assert_eq!(
+            (s.state, s.stored(), &s.plan, s.omega_r_sr),
+            (ScanState::Interrupted, 10, &r.plan, r.omega_r_sr)
+        );
+        assert_eq!(s.total, r.plan.count(), "the plan's own count");
+        // A damaged plan.json is kept aside and rewritten from run.json.
+        fs::write(dir.join(PLAN_FILE), b"{\"format\":").unwrap();
+        let t = only(tmp.path());
+        assert_eq!(read_plan(&dir).unwrap(), t.plan_file());
+        assert_eq!(t.damage.last().unwrap().file, PLAN_FILE);
+    }
+
+    #[test]
+    fn the_note_spells_out_a_few_missing_points_and_counts_the_rest() {
+        let mut r = run("s-1");
+        r.state = ScanState::Interrupted;
+        r.done = 100;
+        r.missing_seqs = vec![4, 9, 12];
+        assert_eq!(
+            r.damage_note().unwrap(),
+            "Points 4, 9 and 12 are missing (3); a resume measures them again."
+        );
+        assert_eq!(r.summary().done, 97);
+        r.missing_seqs = (0..25).collect();
+        r.state = ScanState::Aborted;
+        assert_eq!(
+            r.damage_note().unwrap(),
+            "Points 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, … (and 15 more) are missing (25)."
+        );
+    }
+}

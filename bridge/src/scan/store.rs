@@ -465,11 +465,11 @@ pub fn read_points(dir: &Path, from_seq: u64, upto: u64, limit: u64) -> io::Resu
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use specula_protocol::Polarization;
 
-    fn point(seq: u64) -> ScanPoint {
+    pub(crate) fn point(seq: u64) -> ScanPoint {
         ScanPoint {
             seq,
             theta_i_deg: 30.0,
@@ -486,7 +486,7 @@ mod tests {
         }
     }
 
-    fn run(id: &str) -> RunFile {
+    pub(crate) fn run(id: &str) -> RunFile {
         RunFile {
             format: RUN_FORMAT.into(),
             scan_id: id.into(),
