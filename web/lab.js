@@ -1123,7 +1123,9 @@
         h('td', {}, fmtDate(s.created_unix_ms)),
         h('td', {}, s.name || s.scan_id),
         h('td', {}, s.sample),
-        h('td', { class: `lab-state lab-state-${s.state}`, title: s.reason || '' }, s.state, s.reason ? h('small', {}, ` — ${s.reason}`) : null),
+        h('td', { class: `lab-state lab-state-${s.state}`, title: s.reason || '' }, s.state, s.reason ? h('small', {}, ` — ${s.reason}`) : null,
+          // What the bridge found damaged on disk and did about it (kept as a record).
+          s.damage ? h('p', { class: 'lab-damage', role: 'note' }, `⚠ ${s.damage}`) : null),
         h('td', { class: 'lab-num' }, `${s.done} / ${s.total}`),
         h('td', { class: 'lab-actions' },
           h('button', { type: 'button', 'data-show': s.scan_id, onclick: () => show(s.scan_id, true) }, 'Show'),

@@ -747,3 +747,43 @@ test('the plan estimate matches the scan: from the profile, then from the last s
     await context.close();
   });
 });
+
+test('a scan damaged on disk says so in the list, and Resume measures the lost point again', { skip: noBridge }, async () => {
+  const data = mkdtempSync(join(tmpdir(), 'specula-lab-e2e-'));
+  const common = ownArgs(data, ['--sim-fast', '3']);
+  let bridge = await startBridge([...common, '--port', '0']);
+  try {
+    let { context, page, errors } = await openLab(bridge.url);
+    await ensureControl(page);
+    const total = await fillSmallPlan(page, { name: 'lab e2e damage', min: 0, max: 20, step: 2 });
+    const id = await startScan(page, 'lab e2e damage');
+    await waitForState(page, 'finished', 60000);
+    assert.deepEqual(realErrors(errors), []);
+    await context.close();
+    await stop(bridge.child);
+
+    // One byte of the 5th stored point (seq 4) overwritten, as a bad sector would.
+    const file = join(data, id, 'events.jsonl');
+    const lines = readFileSync(file, 'utf8').split('\n');
+    lines[4] = `${lines[4].slice(0, 10)}#${lines[4].slice(11)}`;
+    writeFileSync(file, lines.join('\n'));
+
+    bridge = await startBridge([...common, '--port', '0']);
+    ({ context, page, errors } = await openLab(bridge.url));
+    const row = `#lab-scans-body tr[data-scan-id="${id}"]`;
+    await page.waitForSelector(`${row} .lab-damage`);
+    assert.match(await page.textContent(`${row} .lab-damage`), /line 5/);
+    assert.match(await page.textContent(`${row} td.lab-num`), new RegExp(`^${total - 1} / ${total}$`));
+    await ensureControl(page);
+    await page.click(`${row} [data-resume]`);
+    await page.waitForFunction(([sel, t]) => document.querySelector(sel)?.querySelector('td.lab-num')?.textContent === `${t} / ${t}`
+      && document.querySelector(sel)?.dataset.state === 'finished', [row, total], { timeout: 60000 });
+    assert.deepEqual(storedPoints(data, id).map((p) => p.seq).sort((a, b) => a - b), [...Array(total).keys()]);
+    await page.screenshot({ path: screenshotPath('lab-damaged-scan'), fullPage: true });
+    assert.deepEqual(realErrors(errors), []);
+    await context.close();
+  } finally {
+    await stop(bridge.child);
+    rmSync(data, { recursive: true, force: true });
+  }
+});
