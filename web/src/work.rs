@@ -450,6 +450,7 @@ pub fn model_bsdf(params: &str, lambda_nm: f64, pol: &str) -> Result<String, JsE
     let az: Vec<f64> = (0..=36).map(|i| f64::from(i) * 5.0).collect();
     let radial: Vec<f64> = (0..=89).map(f64::from).collect();
     let table = specula_data::BsdfTable::from_model(
+        lambda_nm,
         &aoi,
         &az,
         &radial,

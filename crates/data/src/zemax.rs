@@ -221,6 +221,13 @@ fn norm_az(a: f64) -> f64 {
     crate::dataset::normalize_azimuth_deg(a)
 }
 
+/// A number as the writer writes it.
+fn num_text(v: f64) -> String {
+    let mut s = String::new();
+    fmt_num(&mut s, v);
+    s
+}
+
 /// (θi, φi, θr, φr) in degrees → (radial, azimuth in degrees) about the specular
 /// direction. θr may be signed (in-plane convention).
 pub fn to_specular_coords(
@@ -988,7 +995,7 @@ impl BsdfTable {
                 BlockLabel::WavelengthUm(l) => l * 1000.0,
                 BlockLabel::Monochrome => match zo.lambda_nm.or(meta_lambda) {
                     Some(l) => l,
-                    None => return Err(e("Monochrome data has no wavelength: give one (ZemaxReadOptions::lambda_nm, or a \"#specula lambda_nm <nm>\" comment)".into()).with_field("lambda_nm")),
+                    None => return Err(e("no wavelength: the file's data are Monochrome; give the wavelength in the reading options, or add a line `#specula lambda_nm 1550` to the file".into()).with_field("lambda")),
                 },
                 _ => return Err(e("tristimulus (XYZ) data has no wavelength and cannot become a spectral dataset".into()).with_field("SpectralContent")),
             };
@@ -1045,10 +1052,13 @@ impl BsdfTable {
         Ok(warnings.into_report(ds))
     }
 
-    /// Tabulates a model f(θi, φi, θr, φr) (degrees; sr⁻¹) on a grid — the way to put
-    /// a fitted model into optical design software. Cells below the horizon are 0.
-    /// The TIS of each incidence is computed with [`BsdfTable::compute_tis`].
+    /// Tabulates a model f(θi, φi, θr, φr) (degrees; sr⁻¹) at `lambda_nm` on a grid — the
+    /// way to put a fitted model into optical design software. Cells below the horizon are
+    /// 0. The table is `Monochrome` and says its λ in a `#specula lambda_nm` comment, so
+    /// that it reads back into a dataset without options. The TIS of each incidence is
+    /// computed with [`BsdfTable::compute_tis`].
     pub fn from_model(
+        lambda_nm: f64,
         angle_of_incidence_deg: &[f64],
         scatter_azimuth_deg: &[f64],
         scatter_radial: &[f64],
@@ -1083,14 +1093,17 @@ impl BsdfTable {
                 tis: Vec::new(),
                 data,
             }],
-            comments: vec![format!(
-                "specula radial {}",
-                if conv == RadialConvention::Projected {
-                    "projected"
-                } else {
-                    "angle"
-                }
-            )],
+            comments: vec![
+                format!("specula lambda_nm {}", num_text(lambda_nm)),
+                format!(
+                    "specula radial {}",
+                    if conv == RadialConvention::Projected {
+                        "projected"
+                    } else {
+                        "angle"
+                    }
+                ),
+            ],
         };
         t.blocks[0].tis = (0..angle_of_incidence_deg.len())
             .map(|a| Some(t.compute_tis(0, 0, a, conv)))
@@ -1211,8 +1224,7 @@ impl BsdfTable {
             .comments
             .push(format!("specula polarization {}", pols[0].name()));
         if lambdas.len() == 1 {
-            let mut l = String::new();
-            fmt_num(&mut l, lambdas[0]);
+            let l = num_text(lambdas[0]);
             exp.table.comments.push(format!("specula lambda_nm {l}"));
         }
         exp.table.comments.push(format!(

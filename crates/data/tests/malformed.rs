@@ -88,8 +88,9 @@ const CASES: &[Case] = &[
         "bsdf_monochrome_no_lambda.bsdf",
         None,
         None,
-        Some("lambda_nm"),
-        "no wavelength",
+        Some("lambda"),
+        "no wavelength: the file's data are Monochrome; give the wavelength in the reading \
+         options, or add a line `#specula lambda_nm 1550` to the file",
     ),
     (
         "bsdf_nan.bsdf",

@@ -289,32 +289,31 @@ fn zemax_roundtrip_angle_and_projected() {
     same_points(&ds, &back, 1e-7);
 }
 
+/// f = 0.8/π tabulated at 1550 nm.
+fn lambertian_table(aoi: &[f64], az: &[f64], radial: &[f64], conv: RadialConvention) -> BsdfTable {
+    BsdfTable::from_model(
+        1550.0,
+        aoi,
+        az,
+        radial,
+        conv,
+        specula_data::zemax::Symmetry::PlaneSymmetrical,
+        |_, _, _, _| 0.8 / std::f64::consts::PI,
+    )
+}
+
 #[test]
 fn zemax_tis_of_lambertian_is_albedo() {
     // f = ρ/π everywhere: TIS = ρ (the integral of cos θ dΩ/π over the hemisphere).
     let radial: Vec<f64> = (0..=360).map(|i| i as f64 * 0.5).collect();
     let az: Vec<f64> = (0..=36).map(|i| i as f64 * 5.0).collect();
-    let t = BsdfTable::from_model(
-        &[0.0, 30.0],
-        &az,
-        &radial,
-        RadialConvention::AngleDeg,
-        specula_data::zemax::Symmetry::PlaneSymmetrical,
-        |_, _, _, _| 0.8 / std::f64::consts::PI,
-    );
+    let t = lambertian_table(&[0.0, 30.0], &az, &radial, RadialConvention::AngleDeg);
     for a in 0..2 {
         let tis = t.blocks[0].tis[a].unwrap();
         assert!((tis - 0.8).abs() < 0.02, "θi index {a}: TIS {tis}");
     }
     let radial: Vec<f64> = (0..=200).map(|i| i as f64 * 0.01).collect();
-    let t = BsdfTable::from_model(
-        &[30.0],
-        &az,
-        &radial,
-        RadialConvention::Projected,
-        specula_data::zemax::Symmetry::PlaneSymmetrical,
-        |_, _, _, _| 0.8 / std::f64::consts::PI,
-    );
+    let t = lambertian_table(&[30.0], &az, &radial, RadialConvention::Projected);
     let tis = t.blocks[0].tis[0].unwrap();
     assert!((tis - 0.8).abs() < 0.03, "projected TIS {tis}");
     // Written and read back, the table is the same.
@@ -322,6 +321,33 @@ fn zemax_tis_of_lambertian_is_albedo() {
     t.write(&mut buf).unwrap();
     let back = BsdfTable::parse(&buf[..], "m.bsdf").unwrap();
     assert_eq!(back, t);
+}
+
+#[test]
+fn zemax_a_model_table_carries_its_wavelength_and_reads_back() {
+    // A Lambertian f = 0.8/π tabulated at 1550 nm: the file says its λ, so it reopens with
+    // no reading options, every point at 1550 nm with the value tabulated.
+    let radial: Vec<f64> = (0..=8).map(|i| f64::from(i) * 10.0).collect();
+    let az: Vec<f64> = (0..=4).map(|i| f64::from(i) * 45.0).collect();
+    let t = lambertian_table(&[0.0, 30.0], &az, &radial, RadialConvention::AngleDeg);
+    let mut buf = Vec::new();
+    t.write(&mut buf).unwrap();
+    let text = String::from_utf8(buf.clone()).unwrap();
+    assert!(
+        text.lines().any(|l| l == "#specula lambda_nm 1550"),
+        "{text}"
+    );
+    let ds = read_bytes(&buf, "model.bsdf", None, &ReadOptions::default())
+        .unwrap()
+        .dataset;
+    assert!(!ds.is_empty());
+    assert_eq!(ds.wavelengths_nm(), vec![1550.0]);
+    assert!(ds.brdf().iter().all(|&f| f == 0.8 / std::f64::consts::PI));
+    // The reading options' λ replaces the file's own.
+    let mut o = ReadOptions::default();
+    o.zemax.lambda_nm = Some(633.0);
+    let ds = read_bytes(&buf, "model.bsdf", None, &o).unwrap().dataset;
+    assert_eq!(ds.wavelengths_nm(), vec![633.0]);
 }
 
 #[test]
