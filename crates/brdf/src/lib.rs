@@ -18,6 +18,7 @@
 //! | [`coherent`] | Debye–Waller coherent-specular spike, the lobes' two-angle 1 − e^{−g} | Beckmann & Spizzichino 1963 |
 //! | [`optical_constants`] | Al n, k: Lorentz–Drude formula and table [`AL_RAKIC_1998`] | Rakić et al. 1998 |
 //! | [`reduction`] | the measurement equation, Eq. (1) | the paper |
+//! | [`albedo`] | directional albedo ρ(θi) = ∫ f cos θr dΩr ([`Model::directional_albedo`]) | Nicodemus et al. 1977 (NBS Monograph 160) |
 //! | [`error`] | [`BrdfError`] | — |
 //!
 //! ## Conventions
@@ -73,6 +74,7 @@
 //! # Ok::<(), specula_brdf::BrdfError>(())
 //! ```
 
+pub mod albedo;
 pub mod coherent;
 pub mod distribution;
 pub mod error;
@@ -84,6 +86,7 @@ pub mod optical_constants;
 pub mod reduction;
 pub mod shadowing;
 
+pub use albedo::Albedo;
 pub use coherent::CoherentSpecular;
 pub use distribution::Distribution;
 pub use error::BrdfError;
