@@ -702,26 +702,45 @@ pub(crate) fn fmt_num(out: &mut String, v: f64) {
 pub fn write_csv<W: Write>(ds: &Dataset, w: W) -> Result<(), DataError> {
     let io = |e: std::io::Error| DataError::new(format!("write error: {e}"));
     let mut w = std::io::BufWriter::new(w);
+    write_csv_header(ds.samples(), &mut w)?;
+    write_csv_rows(ds.samples(), ds.points(), &mut w)?;
+    w.flush().map_err(io)
+}
+
+/// The CSV's comment lines (`#@sample` per sample) and column header.
+pub(crate) fn write_csv_header<W: Write>(samples: &[Sample], mut w: W) -> Result<(), DataError> {
+    let io = |e: std::io::Error| DataError::new(format!("write error: {e}"));
     writeln!(
         w,
         "# specula-data CSV v1 (columns and units: docs/formats.md)"
     )
     .map_err(io)?;
-    for s in ds.samples() {
+    for s in samples {
         let j =
             serde_json::to_string(s).map_err(|e| DataError::new(format!("write error: {e}")))?;
         writeln!(w, "#@sample {j}").map_err(io)?;
     }
     let mut cw = csv::WriterBuilder::new().from_writer(w);
-    let cerr = |e: csv::Error| DataError::new(format!("write error: {e}"));
     cw.write_record(Field::ALL.iter().map(|f| f.csv_name()))
-        .map_err(cerr)?;
+        .map_err(|e| DataError::new(format!("write error: {e}")))?;
+    cw.flush().map_err(io)
+}
+
+/// One CSV row per point; `samples` are the table the points' sample indices refer to.
+pub(crate) fn write_csv_rows<W: Write>(
+    samples: &[Sample],
+    points: impl IntoIterator<Item = Point>,
+    w: W,
+) -> Result<(), DataError> {
+    let io = |e: std::io::Error| DataError::new(format!("write error: {e}"));
+    let mut cw = csv::WriterBuilder::new().from_writer(w);
+    let cerr = |e: csv::Error| DataError::new(format!("write error: {e}"));
     let mut buf = String::new();
     let mut rec = csv::ByteRecord::new();
-    for r in 0..ds.len() {
-        let p = ds.point(r);
+    for p in points {
+        let sample = crate::stream::sample_of(samples, &p)?;
         rec.clear();
-        rec.push_field(ds.samples()[p.sample as usize].id.as_bytes());
+        rec.push_field(sample.id.as_bytes());
         for v in [
             p.theta_i_deg,
             p.phi_i_deg,
@@ -744,6 +763,5 @@ pub fn write_csv<W: Write>(ds: &Dataset, w: W) -> Result<(), DataError> {
         rec.push_field(buf.as_bytes());
         cw.write_byte_record(&rec).map_err(cerr)?;
     }
-    cw.flush().map_err(io)?;
-    Ok(())
+    cw.flush().map_err(io)
 }

@@ -255,19 +255,39 @@ pub fn read_json(bytes: &[u8], name: &str, opts: &ReadOptions) -> Result<ReadRep
 /// Writes the JSON format, one point per line.
 pub fn write_json<W: Write>(ds: &Dataset, w: W) -> Result<(), DataError> {
     let io = |e: std::io::Error| DataError::new(format!("write error: {e}"));
-    let je = |e: serde_json::Error| DataError::new(format!("write error: {e}"));
     let mut w = std::io::BufWriter::new(w);
+    write_json_header(ds.samples(), &mut w)?;
+    write_json_points(ds.samples(), ds.points(), true, &mut w)?;
+    write_json_end(&mut w)?;
+    w.flush().map_err(io)
+}
+
+/// The JSON up to the opening of the points array.
+pub(crate) fn write_json_header<W: Write>(samples: &[Sample], mut w: W) -> Result<(), DataError> {
+    let io = |e: std::io::Error| DataError::new(format!("write error: {e}"));
     write!(
         w,
         "{{\"format\":\"{JSON_FORMAT_TAG}\",\"version\":1,\n\"samples\":"
     )
     .map_err(io)?;
-    serde_json::to_writer(&mut w, ds.samples()).map_err(je)?;
-    write!(w, ",\n\"points\":[").map_err(io)?;
-    for r in 0..ds.len() {
-        let p = ds.point(r);
+    serde_json::to_writer(&mut w, samples)
+        .map_err(|e| DataError::new(format!("write error: {e}")))?;
+    write!(w, ",\n\"points\":[").map_err(io)
+}
+
+/// Points of the array, one a line; `first`: these begin the array (no comma before).
+pub(crate) fn write_json_points<W: Write>(
+    samples: &[Sample],
+    points: impl IntoIterator<Item = Point>,
+    first: bool,
+    mut w: W,
+) -> Result<(), DataError> {
+    let io = |e: std::io::Error| DataError::new(format!("write error: {e}"));
+    let je = |e: serde_json::Error| DataError::new(format!("write error: {e}"));
+    for (r, p) in points.into_iter().enumerate() {
+        let sample = crate::stream::sample_of(samples, &p)?;
         let jp = JsonPoint {
-            sample: Some(ds.samples()[p.sample as usize].id.clone()),
+            sample: Some(sample.id.clone()),
             theta_i_deg: p.theta_i_deg,
             phi_i_deg: Some(p.phi_i_deg),
             theta_r_deg: p.theta_r_deg,
@@ -277,11 +297,15 @@ pub fn write_json<W: Write>(ds: &Dataset, w: W) -> Result<(), DataError> {
             brdf_sr: p.brdf,
             sigma_sr: p.sigma,
         };
-        w.write_all(if r == 0 { b"\n" } else { b",\n" })
+        w.write_all(if first && r == 0 { b"\n" } else { b",\n" })
             .map_err(io)?;
         serde_json::to_writer(&mut w, &jp).map_err(je)?;
     }
-    w.write_all(b"\n]}\n").map_err(io)?;
-    w.flush().map_err(io)?;
     Ok(())
+}
+
+/// The end of the points array and of the file.
+pub(crate) fn write_json_end<W: Write>(mut w: W) -> Result<(), DataError> {
+    w.write_all(b"\n]}\n")
+        .map_err(|e| DataError::new(format!("write error: {e}")))
 }

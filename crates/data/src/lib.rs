@@ -31,6 +31,7 @@ mod dataset;
 mod error;
 pub mod json;
 mod polarization;
+pub mod stream;
 mod text;
 pub mod zemax;
 
@@ -45,6 +46,7 @@ pub use dataset::{
 };
 pub use error::{DataError, ReadReport, Warning, WarningKind};
 pub use polarization::{Polarization, parse_polarization, polarization_index};
+pub use stream::PointWriter;
 pub use zemax::{BsdfTable, RadialConvention, ZemaxReadOptions, ZemaxWriteOptions};
 
 use std::io::{BufRead, BufReader, Read, Write};

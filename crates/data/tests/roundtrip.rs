@@ -504,3 +504,36 @@ fn azimuth_normalization() {
     assert_eq!(ds.point(0).phi_i_deg, 270.0);
     assert_eq!(ds.point(0).phi_r_deg, 180.0);
 }
+
+#[test]
+fn a_file_written_in_pieces_is_the_file_written_at_once() {
+    let ds = common::paper_like();
+    let points: Vec<Point> = ds.points().collect();
+    for f in [Format::Csv, Format::Json] {
+        let mut whole = Vec::new();
+        write(&ds, f, &mut whole).unwrap();
+        for piece in [1, 7, points.len()] {
+            let mut w = specula_data::PointWriter::new(f, ds.samples().to_vec()).unwrap();
+            let mut out = Vec::new();
+            w.header(&mut out).unwrap();
+            for chunk in points.chunks(piece) {
+                w.points(chunk, &mut out).unwrap();
+            }
+            w.end(&mut out).unwrap();
+            assert_eq!(w.written(), points.len());
+            assert!(out == whole, "{f:?} in pieces of {piece}");
+        }
+        // No points at all: still a file that reads back (empty).
+        let w = specula_data::PointWriter::new(f, ds.samples().to_vec()).unwrap();
+        let mut out = Vec::new();
+        w.header(&mut out).unwrap();
+        w.end(&mut out).unwrap();
+        let name = format!("empty.{}", f.extension());
+        let back = read_bytes(&out, &name, Some(f), &ReadOptions::default());
+        assert!(back.is_ok_and(|r| r.dataset.is_empty()), "{f:?}");
+    }
+    assert!(specula_data::PointWriter::new(Format::Astm, vec![]).is_err());
+    // A point of a sample the writer does not have is an error, not a panic.
+    let mut w = specula_data::PointWriter::new(Format::Csv, vec![]).unwrap();
+    assert!(w.points(&points[..1], Vec::new()).is_err());
+}
