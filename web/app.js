@@ -669,8 +669,84 @@
     a.remove();
     setTimeout(() => URL.revokeObjectURL(url), 10000);
   }
-  function exportAs(kind) {
+  // Exports that take long run in a worker (web/src/export.rs): the dataset's rows go to it
+  // piece by piece, each piece a short step on this thread, and it writes the file; the
+  // bar follows the rows and Cancel terminates it. One export at a time.
+  let exportJob = null;
+  function exportBusy(on, total = 0) {
+    for (const b of document.querySelectorAll('[data-export]')) b.disabled = on;
+    const bar = $('export-progress');
+    bar.hidden = !on;
+    bar.max = Math.max(total, 1);
+    bar.value = 0;
+    $('export-cancel').hidden = !on;
+  }
+  function cancelExport() {
+    if (!exportJob) return;
+    exportJob.cancelled = true;
+    exportJob.worker.terminate();
+  }
+  async function inWorker(label, total, job) {
+    const worker = makeWorker();
+    const me = { worker, cancelled: false };
+    exportJob = me;
+    exportBusy(true, total);
+    const t0 = performance.now();
+    try {
+      await worker.ready;
+      return await job(worker, $('export-progress'));
+    } catch (error) {
+      if (me.cancelled) {
+        say(`${label}: export cancelled.`, 'info');
+        return null;
+      }
+      throw error;
+    } finally {
+      document.body.dataset.exportMs = (performance.now() - t0).toFixed(0);
+      worker.terminate();
+      if (exportJob === me) exportJob = null;
+      exportBusy(false);
+    }
+  }
+  const EXPORT_PIECE_ROWS = 65536;
+  function exportDataset(handle, format, name, type) {
+    const total = sets.get(handle).points;
+    return inWorker(name, total, async (w, bar) => {
+      await w.call({ op: 'export-begin', format });
+      // Two pieces in flight: the page encodes the next while the worker writes one.
+      const inFlight = [];
+      let longest = 0;
+      for (let start = 0; start < total; start += EXPORT_PIECE_ROWS) {
+        const t = performance.now();
+        const bytes = explorer.export_rows(handle, start, EXPORT_PIECE_ROWS);
+        longest = Math.max(longest, performance.now() - t);
+        const piece = w.call({ op: 'export-piece', bytes: bytes.buffer }, [bytes.buffer]).then((written) => { bar.value = written; });
+        piece.catch(() => {}); // a cancel rejects every piece; the first awaited reports it
+        inFlight.push(piece);
+        if (inFlight.length >= 2) await inFlight.shift();
+      }
+      await Promise.all(inFlight);
+      document.body.dataset.exportStepMs = longest.toFixed(0);
+      const blob = await w.call({ op: 'export-end', type });
+      download(name, blob, type);
+      say(`${name}: ${total.toLocaleString()} points exported.`, 'info');
+    });
+  }
+  function exportModel(name) {
+    const model = firstFit ? JSON.stringify(firstFit.params) : state.model;
+    if (!model) return say('Fit a curve (or start the sliders) first: the .bsdf tabulates a model.');
+    const pol = firstFit?.id.polarization ?? state.pols[0] ?? 's';
+    const lam = firstFit?.id.lambda_nm ?? state.lambda;
+    return inWorker(name, 0, async (w) => {
+      const out = await w.call({ op: 'model-bsdf', params: model, lambda_nm: lam, pol });
+      download(name, out.text, 'text/plain');
+      if (out.warning) say(`${name}: ${out.warning}`, 'warning');
+      else say(`${name} exported.`, 'info');
+    });
+  }
+  async function exportAs(kind) {
     if (state.dataset === null) return say('Nothing to export yet.');
+    if (exportJob) return say('An export is running: wait for it or cancel it.');
     const base = sets.get(state.dataset).name.replace(/\.[^.]*$/, '');
     try {
       switch (kind) {
@@ -678,15 +754,9 @@
         case 'fits-csv': return download(`${base}-fits.csv`, explorer.export_fits(state.dataset, 'csv'), 'text/csv');
         case 'png': return canvas.toBlob((b) => download(`${base}-${state.view}.png`, b, 'image/png'), 'image/png');
         case 'svg': return download(`${base}-${state.view}.svg`, explorer.svg(view({ dark: false }), 1200, 750), 'image/svg+xml');
-        case 'bsdf': {
-          const model = firstFit ? JSON.stringify(firstFit.params) : state.model;
-          if (!model) return say('Fit a curve (or start the sliders) first: the .bsdf tabulates a model.');
-          const pol = firstFit?.id.polarization ?? state.pols[0] ?? 's';
-          const lam = firstFit?.id.lambda_nm ?? state.lambda;
-          return download(`${base}-model.bsdf`, wasm_bindgen.model_bsdf(model, lam, pol), 'text/plain');
-        }
-        case 'csv': return download(`${base}.csv`, explorer.export_dataset(state.dataset, 'csv'), 'text/csv');
-        case 'json': return download(`${base}.json`, explorer.export_dataset(state.dataset, 'json'), 'application/json');
+        case 'bsdf': return await exportModel(`${base}-model.bsdf`);
+        case 'csv': return await exportDataset(state.dataset, 'csv', `${base}.csv`, 'text/csv');
+        case 'json': return await exportDataset(state.dataset, 'json', `${base}.json`, 'application/json');
         default: return undefined;
       }
     } catch (error) {
@@ -698,6 +768,7 @@
   function wire() {
     for (const b of document.querySelectorAll('[data-view]')) b.addEventListener('click', () => setView(b.dataset.view));
     for (const b of document.querySelectorAll('[data-export]')) b.addEventListener('click', () => exportAs(b.dataset.export));
+    $('export-cancel').addEventListener('click', cancelExport);
     $('param').addEventListener('change', () => { state.param = $('param').value; redraw(); });
     $('dataset').addEventListener('change', () => showDataset(Number($('dataset').value)));
     $('overlay').addEventListener('change', () => {

@@ -3,7 +3,11 @@
 // (web/src/work.rs); this file only passes messages.
 //
 // In: {type: 'init', wasm: ArrayBuffer | undefined, url: string | undefined}, then
-//     {id, op: 'parse', name, bytes, options} | {id, op: 'demo'} | {id, op: 'fit', curves, request}.
+//     {id, op: 'parse', name, bytes, options} | {id, op: 'demo'} | {id, op: 'fit', curves, request}
+//     | {id, op: 'model-bsdf', params, lambda_nm, pol}
+//     | {id, op: 'export-begin', format} then {id, op: 'export-piece', bytes}… then
+//       {id, op: 'export-end', type}: a dataset export, the page handing the rows piece by
+//       piece (web/src/export.rs); the result of 'export-end' is the file as a Blob.
 // Out: {type: 'ready'} | {type: 'failed', error}, then {type: 'progress', id, done, total}…
 //      and {id, ok: true, result} | {id, ok: false, error}.
 // Dataset results are transferred (an ArrayBuffer), not copied.
@@ -15,6 +19,8 @@ if (typeof wasm_bindgen === 'undefined') {
 }
 
 let ready = null;
+// The dataset export in progress: the writer and the file's pieces so far.
+let exporting = null;
 
 function run(msg) {
   switch (msg.op) {
@@ -29,6 +35,25 @@ function run(msg) {
     }
     case 'fit':
       return { value: wasm_bindgen.fit_batch(msg.curves, msg.request), transfer: [] };
+    case 'model-bsdf': {
+      const file = wasm_bindgen.model_bsdf(msg.params, msg.lambda_nm, msg.pol);
+      const value = { text: file.text(), warning: file.warning() ?? null };
+      file.free();
+      return { value, transfer: [] };
+    }
+    case 'export-begin':
+      exporting = { writer: new wasm_bindgen.DatasetWriter(msg.format), parts: [] };
+      return { value: 0, transfer: [] };
+    case 'export-piece':
+      exporting.parts.push(exporting.writer.add(new Uint8Array(msg.bytes)));
+      return { value: exporting.writer.written(), transfer: [] };
+    case 'export-end': {
+      exporting.parts.push(exporting.writer.finish());
+      const blob = new Blob(exporting.parts, { type: msg.type });
+      exporting.writer.free();
+      exporting = null;
+      return { value: blob, transfer: [] };
+    }
     default:
       throw new Error(`unknown operation ${msg.op}`);
   }

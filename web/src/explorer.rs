@@ -915,24 +915,4 @@ impl Explorer {
             ))),
         }
     }
-
-    /// The dataset as a file: `csv` (the project's CSV) or `json`.
-    ///
-    /// # Errors
-    /// No such dataset or an unknown format.
-    pub fn export_dataset(&self, handle: u32, format: &str) -> Result<Vec<u8>, JsError> {
-        let ds = self.dataset(handle).map_err(|e| JsError::new(&e))?;
-        let mut out = Vec::new();
-        match format {
-            "csv" => specula_data::csvfmt::write_csv(ds, &mut out),
-            "json" => specula_data::json::write_json(ds, &mut out),
-            other => {
-                return Err(JsError::new(&format!(
-                    "no dataset format {other:?} (csv, json)"
-                )));
-            }
-        }
-        .map_err(js_error)?;
-        Ok(out)
-    }
 }

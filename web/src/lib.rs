@@ -4,7 +4,8 @@
 //!   every view with specula-charts into a canvas (or SVG), and answers the hover read-out.
 //! * [`work`] (the Web Workers' instances) parses files and generates the demo dataset
 //!   ([`transfer`] carries the result to the page as one transferable buffer), and fits
-//!   batches of curves with specula-analysis.
+//!   batches of curves with specula-analysis; [`export`] writes the exports (a model
+//!   `.bsdf` with its albedo, the dataset CSV / JSON piece by piece).
 //! * [`draw_demo_chart`] draws the paper's Fig. 1 from a one-wavelength slice of the demo,
 //!   generated on the spot — the page's first paint, before the worker delivers the rest.
 //!
@@ -14,6 +15,7 @@
 
 mod chart;
 pub mod explorer;
+pub mod export;
 pub mod transfer;
 pub mod work;
 

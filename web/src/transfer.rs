@@ -8,6 +8,8 @@
 //! (u8: 0 s, 1 p, 2 unpolarized), and θi, φi, θr, φr, λ, BRDF, σ (f64 LE; σ only when
 //! present, NaN where unknown).
 
+use std::ops::Range;
+
 use serde::{Deserialize, Serialize};
 use specula_data::{Dataset, DatasetBuilder, Point, Polarization, Sample, polarization_index};
 
@@ -23,7 +25,14 @@ struct Header {
 
 /// Encodes `ds` (and the reader's warning summary, shown by the page).
 pub fn encode(ds: &Dataset, summary: &str) -> Vec<u8> {
-    let n = ds.len();
+    encode_rows(ds, summary, 0..ds.len())
+}
+
+/// Encodes the rows `rows` of `ds` (with all its samples): a piece of the dataset, as the
+/// page hands an export to its worker.
+pub fn encode_rows(ds: &Dataset, summary: &str, rows: Range<usize>) -> Vec<u8> {
+    let rows = rows.start.min(ds.len())..rows.end.min(ds.len());
+    let n = rows.len();
     let header = Header {
         samples: ds.samples().to_vec(),
         n,
@@ -36,10 +45,10 @@ pub fn encode(ds: &Dataset, summary: &str) -> Vec<u8> {
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&u32::try_from(h.len()).unwrap_or(u32::MAX).to_le_bytes());
     out.extend_from_slice(&h);
-    for &s in ds.sample_column() {
+    for &s in &ds.sample_column()[rows.clone()] {
         out.extend_from_slice(&s.to_le_bytes());
     }
-    for &p in ds.polarization() {
+    for &p in &ds.polarization()[rows.clone()] {
         out.push(polarization_index(p) as u8);
     }
     for col in [
@@ -50,12 +59,12 @@ pub fn encode(ds: &Dataset, summary: &str) -> Vec<u8> {
         ds.lambda_nm(),
         ds.brdf(),
     ] {
-        for v in col {
+        for v in &col[rows.clone()] {
             out.extend_from_slice(&v.to_le_bytes());
         }
     }
     if header.sigma {
-        for r in 0..n {
+        for r in rows {
             out.extend_from_slice(&ds.sigma(r).unwrap_or(f64::NAN).to_le_bytes());
         }
     }
@@ -75,6 +84,7 @@ pub struct Decoder {
     f64_at: usize,
     next: usize,
     builder: DatasetBuilder,
+    samples: Vec<Sample>,
     summary: String,
 }
 
@@ -101,8 +111,8 @@ impl Decoder {
         }
         let samples_at = MAGIC.len() + 4 + len;
         let mut builder = DatasetBuilder::with_capacity(n);
-        for s in header.samples {
-            builder.add_sample(s).map_err(|e| bad(&e))?;
+        for s in &header.samples {
+            builder.add_sample(s.clone()).map_err(|e| bad(&e))?;
         }
         Ok(Decoder {
             bytes,
@@ -113,6 +123,7 @@ impl Decoder {
             f64_at: samples_at + 3 * n,
             next: 0,
             builder,
+            samples: header.samples,
             summary: header.summary,
         })
     }
@@ -138,6 +149,59 @@ impl Decoder {
         f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
     }
 
+    /// The samples the rows refer to.
+    pub fn samples(&self) -> &[Sample] {
+        &self.samples
+    }
+
+    /// Row `r` (< [`Decoder::len`]) as a point.
+    fn point(&self, r: usize) -> Point {
+        let polarization = match self.bytes[self.pols_at + r] {
+            0 => Polarization::S,
+            1 => Polarization::P,
+            _ => Polarization::Unpolarized,
+        };
+        let sigma = if self.sigma {
+            Some(self.f64_at(6, r)).filter(|s| !s.is_nan())
+        } else {
+            None
+        };
+        let sa = self.samples_at + 2 * r;
+        Point {
+            sample: u16::from_le_bytes([self.bytes[sa], self.bytes[sa + 1]]),
+            theta_i_deg: self.f64_at(0, r),
+            phi_i_deg: self.f64_at(1, r),
+            theta_r_deg: self.f64_at(2, r),
+            phi_r_deg: self.f64_at(3, r),
+            lambda_nm: self.f64_at(4, r),
+            polarization,
+            brdf: self.f64_at(5, r),
+            sigma,
+        }
+    }
+
+    /// Every row as a point, in order, without building a dataset (an export's piece).
+    ///
+    /// # Errors
+    /// A row of a sample the header does not have.
+    pub fn points(&self) -> Result<Vec<Point>, String> {
+        (0..self.n)
+            .map(|r| {
+                let p = self.point(r);
+                if usize::from(p.sample) < self.samples.len() {
+                    Ok(p)
+                } else {
+                    Err(format!(
+                        "not an explorer dataset transfer: row {}: sample {} of {}",
+                        r + 1,
+                        p.sample,
+                        self.samples.len()
+                    ))
+                }
+            })
+            .collect()
+    }
+
     /// Decodes up to `max_rows` more rows; the rows decoded so far.
     ///
     /// # Errors
@@ -145,28 +209,7 @@ impl Decoder {
     pub fn step(&mut self, max_rows: usize) -> Result<usize, String> {
         let end = self.next.saturating_add(max_rows).min(self.n);
         for r in self.next..end {
-            let polarization = match self.bytes[self.pols_at + r] {
-                0 => Polarization::S,
-                1 => Polarization::P,
-                _ => Polarization::Unpolarized,
-            };
-            let sigma = if self.sigma {
-                Some(self.f64_at(6, r)).filter(|s| !s.is_nan())
-            } else {
-                None
-            };
-            let sa = self.samples_at + 2 * r;
-            let point = Point {
-                sample: u16::from_le_bytes([self.bytes[sa], self.bytes[sa + 1]]),
-                theta_i_deg: self.f64_at(0, r),
-                phi_i_deg: self.f64_at(1, r),
-                theta_r_deg: self.f64_at(2, r),
-                phi_r_deg: self.f64_at(3, r),
-                lambda_nm: self.f64_at(4, r),
-                polarization,
-                brdf: self.f64_at(5, r),
-                sigma,
-            };
+            let point = self.point(r);
             self.builder.push(point).map_err(|e| {
                 format!(
                     "not an explorer dataset transfer: row {}: {}",
@@ -257,6 +300,22 @@ mod tests {
             back.points().collect::<Vec<_>>(),
             ds.points().collect::<Vec<_>>()
         );
+    }
+
+    #[test]
+    fn pieces_of_rows_carry_every_sample_and_their_rows() {
+        let ds = crate::Figure1::default().dataset().unwrap();
+        let all: Vec<Point> = ds.points().collect();
+        let mut got = Vec::new();
+        for start in (0..ds.len()).step_by(50) {
+            let d = Decoder::new(encode_rows(&ds, "", start..start + 50)).unwrap();
+            assert_eq!(d.samples(), ds.samples());
+            got.extend(d.points().unwrap());
+        }
+        assert_eq!(got, all);
+        // Beyond the end: an empty piece.
+        let d = Decoder::new(encode_rows(&ds, "", ds.len() + 5..ds.len() + 9)).unwrap();
+        assert!(d.is_empty() && d.points().unwrap().is_empty());
     }
 
     #[test]

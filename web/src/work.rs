@@ -9,7 +9,7 @@ use specula_analysis::{
     ModelSpec, ParamLimits, PointFilter, ResidualScale, Search, SearchSummary,
     comparison_from_fits, estimate_start, fit_curves_models,
 };
-use specula_brdf::{Model, ModelParams, Normalization, Polarization};
+use specula_brdf::{Model, ModelParams, Normalization};
 use specula_data::{AngleUnit, ColumnMapping, Format, ReadOptions};
 use wasm_bindgen::prelude::*;
 
@@ -65,6 +65,10 @@ impl ParseOptions {
         }
         c.defaults.theta_i_deg = self.theta_i_deg.or(c.defaults.theta_i_deg);
         c.defaults.lambda_nm = self.lambda_nm.or(c.defaults.lambda_nm);
+        // As the CLI's --lambda: the wavelength of a Monochrome .bsdf or of an ASTM file's
+        // single value column, replacing the file's own.
+        opts.zemax.lambda_nm = self.lambda_nm;
+        opts.astm.lambda_nm = self.lambda_nm;
         if let Some(p) = self.polarization.as_deref().filter(|p| !p.is_empty()) {
             c.defaults.polarization = specula_data::parse_polarization(p.as_bytes())
                 .ok_or_else(|| format!("unknown analyzer {p:?} (s, p, unpolarized)"))?;
@@ -159,13 +163,24 @@ pub fn parse_with(
         step: 4 << 20,
         report,
     };
-    let report = specula_data::read(input, name, format, &opts).map_err(|e| e.to_string())?;
+    let report = specula_data::read(input, name, format, &opts).map_err(with_hint)?;
     let summary = if report.total_warnings() > 0 {
         report.summary()
     } else {
         String::new()
     };
     Ok(crate::transfer::encode(&report.dataset, &summary))
+}
+
+/// The reader's error with the control of the page that would settle it.
+fn with_hint(e: specula_data::DataError) -> String {
+    let mut msg = e.to_string();
+    if e.field.as_deref() == Some("lambda") && e.message.starts_with("no wavelength") {
+        msg.push_str(" (on this page: Reading options → λ (nm))");
+    } else if e.field.as_deref() == Some("theta_i") && e.message.starts_with("no θi") {
+        msg.push_str(" (on this page: Reading options → θi (°))");
+    }
+    msg
 }
 
 /// The full demo dataset (docs/demo-data.md), in the transfer encoding.
@@ -434,39 +449,6 @@ pub fn model_with(params: &str, values: &[f64]) -> Result<String, JsError> {
     serde_json::to_string(&p).map_err(js_error)
 }
 
-/// A fitted model tabulated as a Zemax/Ansys `.bsdf` (θi 0–80° step 5, azimuth 0–180°
-/// step 5 about the specular direction, radial angle 0–89° step 1) at `lambda_nm` for one
-/// analyzer — for optical design software.
-///
-/// # Errors
-/// Bad JSON, an invalid model or analyzer.
-#[wasm_bindgen]
-pub fn model_bsdf(params: &str, lambda_nm: f64, pol: &str) -> Result<String, JsError> {
-    let p: ModelParams = serde_json::from_str(params).map_err(js_error)?;
-    let model = Model::new(p).map_err(js_error)?;
-    let pol: Polarization = specula_data::parse_polarization(pol.as_bytes())
-        .ok_or_else(|| JsError::new(&format!("unknown analyzer {pol:?}")))?;
-    let aoi: Vec<f64> = (0..=16).map(|i| f64::from(i) * 5.0).collect();
-    let az: Vec<f64> = (0..=36).map(|i| f64::from(i) * 5.0).collect();
-    let radial: Vec<f64> = (0..=89).map(f64::from).collect();
-    let table = specula_data::BsdfTable::from_model(
-        lambda_nm,
-        &aoi,
-        &az,
-        &radial,
-        specula_data::RadialConvention::AngleDeg,
-        specula_data::zemax::Symmetry::PlaneSymmetrical,
-        |ti, pi, tr, pr| {
-            specula_brdf::Geometry::new(ti, pi, tr, pr)
-                .and_then(|g| model.eval(&g, lambda_nm, pol))
-                .unwrap_or(0.0)
-        },
-    );
-    let mut out = Vec::new();
-    table.write(&mut out).map_err(js_error)?;
-    String::from_utf8(out).map_err(js_error)
-}
-
 /// Fits as CSV, one row per fit: the curve, the model, each parameter and its standard
 /// error, and the statistics.
 ///
@@ -719,6 +701,32 @@ mod tests {
             text.len(),
             "the last report is the whole file"
         );
+    }
+
+    #[test]
+    fn the_reading_options_wavelength_applies_to_a_bsdf_and_its_absence_says_where_to_give_it() {
+        // A Monochrome table without a `#specula lambda_nm` line.
+        let bsdf = "Source Measured\nSymmetry PlaneSymmetrical\nSpectralContent Monochrome\n\
+                    ScatterType BRDF\nSampleRotation 1\n0\nAngleOfIncidence 1\n30\n\
+                    ScatterAzimuth 2\n0 180\nScatterRadial 2\n0 5\n\nMonochrome\nDataBegin\n\
+                    1 0.5\n1 0.5\nDataEnd\n";
+        let e = parse_with("scan.bsdf", bsdf.as_bytes(), "", &mut |_| {}).unwrap_err();
+        assert!(
+            e.contains("no wavelength") && e.contains("Reading options → λ (nm)"),
+            "{e}"
+        );
+        assert!(e.contains("#specula lambda_nm 1550"), "{e}");
+        assert!(!e.contains("ZemaxReadOptions"), "{e}");
+        let out = parse_with(
+            "scan.bsdf",
+            bsdf.as_bytes(),
+            r#"{"lambda_nm": 633}"#,
+            &mut |_| {},
+        )
+        .unwrap();
+        let (ds, _) = crate::transfer::decode(&out).unwrap();
+        assert_eq!(ds.wavelengths_nm(), vec![633.0]);
+        assert_eq!(ds.len(), 3);
     }
 
     #[test]
