@@ -744,14 +744,34 @@
       else say(`${name} exported.`, 'info');
     });
   }
+  // The fits are the page's own: written here, 50 a turn of the event loop.
+  async function exportFits(handle, format, name, type) {
+    const parts = [];
+    let longest = 0;
+    for (let start = 0; ; start += 50) {
+      const t = performance.now();
+      const piece = explorer.export_fits(handle, format, start, 50);
+      parts.push(new Blob([piece.text()]));
+      const done = piece.done();
+      piece.free();
+      longest = Math.max(longest, performance.now() - t);
+      if (done) break;
+      await new Promise((resolve) => { setTimeout(resolve, 0); });
+    }
+    const t = performance.now();
+    const blob = new Blob(parts, { type });
+    download(name, blob, type);
+    document.body.dataset.exportStepMs = longest.toFixed(0);
+    document.body.dataset.exportEndMs = (performance.now() - t).toFixed(0);
+  }
   async function exportAs(kind) {
     if (state.dataset === null) return say('Nothing to export yet.');
     if (exportJob) return say('An export is running: wait for it or cancel it.');
     const base = sets.get(state.dataset).name.replace(/\.[^.]*$/, '');
     try {
       switch (kind) {
-        case 'fits-json': return download(`${base}-fits.json`, explorer.export_fits(state.dataset, 'json'), 'application/json');
-        case 'fits-csv': return download(`${base}-fits.csv`, explorer.export_fits(state.dataset, 'csv'), 'text/csv');
+        case 'fits-json': return await exportFits(state.dataset, 'json', `${base}-fits.json`, 'application/json');
+        case 'fits-csv': return await exportFits(state.dataset, 'csv', `${base}-fits.csv`, 'text/csv');
         case 'png': return canvas.toBlob((b) => download(`${base}-${state.view}.png`, b, 'image/png'), 'image/png');
         case 'svg': return download(`${base}-${state.view}.svg`, explorer.svg(view({ dark: false }), 1200, 750), 'image/svg+xml');
         case 'bsdf': return await exportModel(`${base}-model.bsdf`);

@@ -224,6 +224,21 @@ test('the demo dataset CSV streams from a worker without stalling the page, and 
   // The issue measured 10.7 s of frozen page for this export: now no task is long.
   assert.ok(stall.max < 500, `the page's thread stalled ${stall.max.toFixed(0)} ms`);
 
+  // The fits of Compare all (3,856 on the demo, 20 MB of JSON) are written on the page in
+  // pieces between turns of its event loop.
+  await page.click('#compare');
+  await page.waitForFunction(() => !document.getElementById('fit').disabled && /fits, \d+ failed|failed:/.test(document.getElementById('fit-status').textContent), null, { timeout: 300000 });
+  await probe();
+  const [fd] = await Promise.all([page.waitForEvent('download'), page.click('[data-export=fits-json]')]);
+  const fstall = await stopProbe();
+  const fpath = join(work, 'demo-compare-fits.json');
+  await fd.saveAs(fpath);
+  const doc = JSON.parse(readFileSync(fpath, 'utf8'));
+  assert.equal(doc.schema, 'specula-fit');
+  assert.ok(doc.fits.length > 3000, `${doc.fits.length} fits`);
+  timings.compare_all_fits_json = { fits: doc.fits.length, bytes: statSync(fpath).size, longest_main_thread_gap_ms: Math.round(fstall.max), longest_task_ms: Math.round(fstall.longtask), longest_piece_ms: Number(await page.evaluate(() => document.body.dataset.exportStepMs)), blob_and_download_ms: Number(await page.evaluate(() => document.body.dataset.exportEndMs)) };
+  assert.ok(fstall.max < 500, `the fits export stalled the page ${fstall.max.toFixed(0)} ms`);
+
   // Cancel: the JSON export stops, nothing is downloaded, its worker is terminated.
   let downloads = 0;
   page.on('download', () => { downloads += 1; });

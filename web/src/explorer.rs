@@ -895,24 +895,23 @@ impl Explorer {
         Ok(out.to_string())
     }
 
-    /// The fits shown for `handle`, as JSON (the export) or CSV (`format` `json` | `csv`).
+    /// The fits shown for `handle` as a file — JSON (`specula-fit`, what `specula eval`
+    /// reads) or CSV (`format` `json` | `csv`) — in pieces, so that no step on the page's
+    /// thread writes them all: the piece of fits `start .. start + count`
+    /// ([`crate::export::fits_piece`]); concatenated, the pieces up to the one that is
+    /// `done` are the file.
     ///
     /// # Errors
     /// No such dataset or an unknown format.
-    pub fn export_fits(&self, handle: u32, format: &str) -> Result<String, JsError> {
+    pub fn export_fits(
+        &self,
+        handle: u32,
+        format: &str,
+        start: usize,
+        count: usize,
+    ) -> Result<crate::export::ExportPiece, JsError> {
         let e = self.entry(handle).map_err(|e| JsError::new(&e))?;
-        match format {
-            "json" => serde_json::to_string_pretty(&serde_json::json!({
-                "schema": "specula-fit",
-                "version": 1,
-                "input": e.name,
-                "fits": e.fits,
-            }))
-            .map_err(js_error),
-            "csv" => crate::work::fits_csv_of(&e.fits).map_err(|e| JsError::new(&e)),
-            other => Err(JsError::new(&format!(
-                "no fits format {other:?} (json, csv)"
-            ))),
-        }
+        crate::export::fits_piece(&e.name, &e.fits, format, start, count)
+            .map_err(|e| JsError::new(&e))
     }
 }

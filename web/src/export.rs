@@ -261,6 +261,84 @@ pub fn model_albedo_text(
     )
 }
 
+/// A piece of an export written on the page's thread: its text, and whether it is the last.
+#[wasm_bindgen]
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExportPiece {
+    text: String,
+    done: bool,
+}
+
+#[wasm_bindgen]
+impl ExportPiece {
+    /// The piece's text.
+    pub fn text(&self) -> String {
+        self.text.clone()
+    }
+
+    /// Whether this piece ends the file.
+    pub fn done(&self) -> bool {
+        self.done
+    }
+}
+
+/// Fits `start .. start + count` of `fits` (of the dataset `input`) as a piece of their
+/// file: `json` — the document `{"fits": [...], "input", "schema": "specula-fit",
+/// "version": 1}`, pretty-printed as `serde_json::to_string_pretty` does, the first piece
+/// opening it and the last closing it — or `csv` ([`crate::work::fits_csv_of`], whole in
+/// the first piece: a row per fit is small).
+///
+/// # Errors
+/// An unknown format.
+pub fn fits_piece(
+    input: &str,
+    fits: &[specula_analysis::CurveFit],
+    format: &str,
+    start: usize,
+    count: usize,
+) -> Result<ExportPiece, String> {
+    match format {
+        "json" => {
+            let end = start.saturating_add(count).min(fits.len());
+            let start = start.min(end);
+            let mut text = String::new();
+            if start == 0 {
+                text.push_str(if fits.is_empty() {
+                    "{\n  \"fits\": []"
+                } else {
+                    "{\n  \"fits\": ["
+                });
+            }
+            for (i, f) in fits[start..end].iter().enumerate() {
+                text.push_str(if start + i == 0 { "\n    " } else { ",\n    " });
+                let one = serde_json::to_string_pretty(f).map_err(|e| e.to_string())?;
+                // JSON strings hold no raw newline: each line is indented two levels.
+                text.push_str(&one.replace('\n', "\n    "));
+            }
+            let done = end == fits.len();
+            if done {
+                if !fits.is_empty() {
+                    text.push_str("\n  ]");
+                }
+                let input = serde_json::to_string(input).map_err(|e| e.to_string())?;
+                text.push_str(&format!(
+                    ",\n  \"input\": {input},\n  \"schema\": \"specula-fit\",\n  \"version\": 1\n}}"
+                ));
+            }
+            Ok(ExportPiece { text, done })
+        }
+        "csv" => Ok(ExportPiece {
+            text: if start == 0 {
+                crate::work::fits_csv_of(fits)?
+            } else {
+                String::new()
+            },
+            done: true,
+        }),
+        other => Err(format!("no fits format {other:?} (json, csv)")),
+    }
+}
+
 #[wasm_bindgen]
 impl Explorer {
     /// Rows `start .. start + count` of a dataset (clamped to its length) in the
@@ -439,6 +517,55 @@ mod tests {
         }
         assert!(PieceWriter::new("bsdf").is_err());
         assert!(PieceWriter::new("csv").unwrap().add(vec![1, 2, 3]).is_err());
+    }
+
+    #[test]
+    fn the_fits_json_in_pieces_is_the_pretty_document() {
+        let ds = demo_slice();
+        let mut ex = Explorer::new();
+        let h = ex.add("demo \"4#\"", ds, String::new());
+        let sel = crate::explorer::CurveSelection {
+            samples: vec!["4#".into()],
+            pols: vec![],
+            lambda_nm: Some(1550.0),
+            theta_i_deg: Some(30.0),
+        };
+        let curves = ex.curves_of(h, &sel).unwrap();
+        let out = crate::work::fit_batch_native(
+            &serde_json::to_string(&curves).unwrap(),
+            r#"{"models":["beckmann","ggx"],"starts":1}"#,
+        )
+        .unwrap();
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let fits: Vec<specula_analysis::CurveFit> =
+            serde_json::from_value(v["fits"].clone()).unwrap();
+        assert_eq!(fits.len(), 4);
+        for n in 0..=fits.len() {
+            let whole = serde_json::json!({
+                "schema": "specula-fit",
+                "version": 1,
+                "input": "demo \"4#\"",
+                "fits": &fits[..n],
+            });
+            for step in [1, 3, 10] {
+                let mut file = String::new();
+                let mut start = 0;
+                loop {
+                    let p = fits_piece("demo \"4#\"", &fits[..n], "json", start, step).unwrap();
+                    file.push_str(&p.text());
+                    if p.done() {
+                        break;
+                    }
+                    start += step;
+                }
+                // The same document (the pieces keep the fits' field order).
+                let file: serde_json::Value = serde_json::from_str(&file).unwrap();
+                assert_eq!(file, whole, "{n} fits in pieces of {step}");
+            }
+        }
+        let csv = fits_piece("demo", &fits, "csv", 0, 1).unwrap();
+        assert!(csv.done() && csv.text().starts_with("sample,polarization,lambda_nm"));
+        assert!(fits_piece("demo", &fits, "xml", 0, 1).is_err());
     }
 
     /// The paper's Beckmann model with a narrow lobe and an aluminium-like index.
