@@ -113,6 +113,19 @@ test('a fitted model .bsdf says its λ, warns about its energy and reopens as th
   assert.match(message, new RegExp(`reflects ${warning[1].replace('.', '\\.')} % of the incident light at θi = ${warning[2]}° \\(s, 1550 nm`));
   assert.match(message, /the paper's Eq\. \(2\) normalization does not conserve energy/);
   timings.model_bsdf_ms = Number(await page.evaluate(() => document.body.dataset.exportMs));
+  // The fit panel's albedo is the file's.
+  const fitted = JSON.stringify(JSON.parse(readFileSync(fits, 'utf8')).fits[0].params);
+  const [rho30, rhoText, albedoMs] = await page.evaluate((p) => {
+    /* global wasm_bindgen */
+    const t0 = performance.now();
+    const r = wasm_bindgen.model_albedo(p, 1550, 30, 's');
+    const ms = performance.now() - t0;
+    return [r, wasm_bindgen.model_albedo_text(p, 1550, 30, 's'), ms];
+  }, fitted);
+  const inFile = Number(text.match(/^# albedo .* 30:([\d.]+) /m)[1]);
+  assert.ok(Math.abs(rho30 - inFile) <= 5e-5, `model_albedo ${rho30}, the file's ${inFile}`);
+  assert.match(rhoText, /^this model reflects \d+ % of the incident light at θi = 30° \(s, 1550 nm; directional albedo [\d.]+\): /);
+  timings.model_albedo_theta_i_30_ms = Math.round(albedoMs);
   timings.model_bsdf_albedo_max_percent = Number(warning[1]);
 
   // Reopened in the page with no reading options: one analyzer at the file's λ.

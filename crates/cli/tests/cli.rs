@@ -934,3 +934,33 @@ fn eval_takes_lambda_and_theta_i_from_the_fit_document() {
     ]));
     assert!(err.contains("--theta-i"), "{err}");
 }
+
+#[test]
+fn a_monochrome_bsdf_without_a_wavelength_says_how_to_give_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let bsdf = dir.path().join("scan.bsdf");
+    std::fs::write(
+        &bsdf,
+        "Source Measured\nSymmetry PlaneSymmetrical\nSpectralContent Monochrome\nScatterType BRDF\n\
+         SampleRotation 1\n0\nAngleOfIncidence 1\n30\nScatterAzimuth 2\n0 180\nScatterRadial 3\n\
+         0 5 10\n\nMonochrome\nDataBegin\n1 0.5 0.1\n1 0.5 0.1\nDataEnd\n",
+    )
+    .unwrap();
+    let out = dir.path().join("scan.csv");
+    let err = fail(&specula(&["convert", s(&bsdf), s(&out)]));
+    assert!(
+        err.contains("no wavelength")
+            && err.contains("#specula lambda_nm 1550")
+            && err.contains("(command line: --lambda NM)"),
+        "{err}"
+    );
+    assert!(!err.contains("ZemaxReadOptions"), "{err}");
+    ok(&specula(&[
+        "convert",
+        s(&bsdf),
+        s(&out),
+        "--lambda",
+        "1310",
+    ]));
+    assert!(std::fs::read_to_string(&out).unwrap().contains(",1310,"));
+}
