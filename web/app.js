@@ -679,6 +679,7 @@
     bar.hidden = !on;
     bar.max = Math.max(total, 1);
     bar.value = 0;
+    if (!total) bar.removeAttribute('value'); // indeterminate: a model .bsdf
     $('export-cancel').hidden = !on;
   }
   function cancelExport() {
