@@ -525,6 +525,29 @@
         td.dataset.sse = String(f.report.sse);
         stats.append(td);
         t.append(stats);
+        // The model's directional albedo at the fitted θi (and a warning above 1): computed
+        // at once for one or two fits, on request for more (3–60 ms each).
+        const ar = document.createElement('tr');
+        const ac = cell('td', '', 'albedo');
+        ac.colSpan = 3;
+        const showAlbedo = () => {
+          try {
+            const text = wasm_bindgen.model_albedo_text(JSON.stringify(f.params), f.id.lambda_nm, f.id.theta_i_deg, f.id.polarization);
+            ac.textContent = text;
+            ac.dataset.over = String(/^this model reflects/.test(text));
+          } catch (error) {
+            ac.textContent = `albedo: ${error.message ?? error}`;
+          }
+        };
+        if (fits.length <= 2) showAlbedo();
+        else {
+          const b = cell('button', 'directional albedo');
+          b.type = 'button';
+          b.addEventListener('click', showAlbedo);
+          ac.append(b);
+        }
+        ar.append(ac);
+        t.append(ar);
         if (f.search_text) {
           const sr = document.createElement('tr');
           const c = cell('td', f.search_text, 'search');

@@ -80,17 +80,23 @@ export function countPixels(canvas) {
 }
 
 // The explorer in a new context of `browser` (options: Playwright's context options,
-// `url`, and `waitDemo: false` to return before the demo dataset is open), counting the
-// workers the page starts (window.workersMade); `readyMs`, the time to its first chart.
+// `url`, `waitDemo: false` to return before the demo dataset is open, `waitDemoMs`),
+// counting the workers the page starts and terminates (window.workersMade,
+// window.workersEnded); `readyMs`, the time to its first chart.
 export async function openExplorerIn(browser, options = {}) {
-  const { url, waitDemo, ...contextOptions } = options;
+  const { url, waitDemo, waitDemoMs = 60000, ...contextOptions } = options;
   const opened = await openPage(browser, { viewport: { width: 1200, height: 900 }, acceptDownloads: true, ...contextOptions });
   await opened.page.addInitScript(() => {
     window.workersMade = 0;
+    window.workersEnded = 0;
     window.Worker = class extends window.Worker {
       constructor(...args) {
         super(...args);
         window.workersMade += 1;
+      }
+      terminate() {
+        window.workersEnded += 1;
+        super.terminate();
       }
     };
   });
@@ -98,7 +104,7 @@ export async function openExplorerIn(browser, options = {}) {
   await opened.page.goto(url ?? baseUrl);
   await opened.page.waitForFunction(() => document.body.dataset.ready, null, { timeout: 20000 });
   opened.readyMs = Date.now() - t0;
-  if (waitDemo !== false) await opened.page.waitForFunction(() => document.body.dataset.demo, null, { timeout: 60000 });
+  if (waitDemo !== false) await opened.page.waitForFunction(() => document.body.dataset.demo, null, { timeout: waitDemoMs });
   return opened;
 }
 
@@ -123,6 +129,14 @@ export async function fitAndWait(page, button = '#fit') {
     null,
     { timeout: 120000 },
   );
+}
+
+// Clicks the explorer's export `kind` and saves the download into `dir`; its path.
+export async function exportTo(page, kind, dir, timeout = 60000) {
+  const [download] = await Promise.all([page.waitForEvent('download', { timeout }), page.click(`[data-export=${kind}]`)]);
+  const path = join(dir, download.suggestedFilename());
+  await download.saveAs(path);
+  return path;
 }
 
 export async function canvasStats(page, selector) {

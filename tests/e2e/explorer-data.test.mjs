@@ -9,7 +9,7 @@ import assert from 'node:assert/strict';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { baseUrl, fitAndWait, launch, openExplorerIn, screenshotPath, upload } from './browser.mjs';
+import { baseUrl, exportTo, fitAndWait, launch, openExplorerIn, screenshotPath, upload } from './browser.mjs';
 
 const work = mkdtempSync(join(tmpdir(), 'specula-explorer-data-'));
 let browser;
@@ -53,7 +53,7 @@ function writeScan(path) {
   writeFileSync(path, `${rows.join('\n')}\n`);
 }
 
-test('a scan from −60° to 60° is drawn whole in every view, fitted, and exported', async () => {
+test('a first real scan: −60° to 60° drawn whole in every view, fitted, its model exported as .bsdf and re-opened as the same curve', async () => {
   const csv = join(work, 'scan.csv');
   writeScan(csv);
   const { context, page, errors } = await openExplorer();
@@ -78,6 +78,30 @@ test('a scan from −60° to 60° is drawn whole in every view, fitted, and expo
   const [lo, hi] = await hoverSpan(page);
   assert.ok(lo <= -60 && hi >= 60, `fit: hover targets over ${lo}..${hi}`);
   await page.screenshot({ path: screenshotPath('explorer-scan-fit'), fullPage: true });
+  // The fitted curve, as the Fit view's read-out gives it: θr → BRDF.
+  const curveOf = (targets, label) => new Map(targets.filter((t) => t.startsWith(label)).map((t) => {
+    const m = t.match(/θr = (-?[\d.]+)°, BRDF = ([\d.e+-]+) sr⁻¹/);
+    return [Number(m[1]), Number(m[2])];
+  }));
+  const fitted = curveOf(await page.evaluate(() => window.specula.hoverTargets().map((h) => h.text)), 'beckmann (');
+  assert.ok(fitted.size > 100, `${fitted.size} points of the fitted curve`);
+
+  // Its model as a .bsdf, re-opened in the page: the same curve at θi = 30°.
+  const bsdf = await exportTo(page, 'bsdf', work);
+  assert.match(readFileSync(bsdf, 'utf8'), /#specula lambda_nm 1550/);
+  await upload(page, bsdf);
+  assert.match(await page.textContent('#message'), /-model\.bsdf opened/);
+  await page.selectOption('#theta-i', '30');
+  await showView(page, 'curves');
+  const reopened = curveOf(await page.evaluate(() => window.specula.hoverTargets().map((h) => h.text)), '');
+  let compared = 0;
+  for (const [tr, f] of reopened) {
+    if (!fitted.has(tr) || Math.abs(tr) > 60) continue;
+    // Both read-outs give 4 significant digits.
+    assert.ok(Math.abs(f - fitted.get(tr)) <= 1.5e-3 * f, `θr = ${tr}°: .bsdf ${f}, fit ${fitted.get(tr)}`);
+    compared += 1;
+  }
+  assert.ok(compared >= 100, `${compared} θr compared`);
   assert.deepEqual(errors, []);
   await context.close();
 });
@@ -244,6 +268,8 @@ test('fit reports name their statistics, flag a bound parameter, and group failu
   assert.equal(await page.isChecked('#weighted'), true, 'the demo has σ');
   await page.fill('#sliders .param[data-param=m] .max', '0.02');
   await fitAndWait(page);
+  // The fit's directional albedo, and the energy warning when it exceeds 1.
+  assert.match(await page.textContent('#results td.albedo'), /^(directional albedo \d\.\d{3} at θi = 30°|this model reflects [\d.]+ % of the incident light at θi = 30°)/);
   const stats = await page.textContent('#results td.stats');
   assert.match(stats, /^χ² = Σ\(r\/σ\)² [\d.e+-]+ · χ²\/\(N − k\) [\d.e+-]+ · RMS r\/σ [\d.e+-]+ \(residuals r = ln f_model − ln f\) · AIC/);
   const flagged = await page.$$eval('#results tr.flagged', (r) => r.map((x) => [x.children[0].textContent, x.dataset.flags, x.children[2].textContent]));

@@ -11,7 +11,7 @@ import { execFileSync } from 'node:child_process';
 import { mkdirSync, mkdtempSync, readFileSync, writeFileSync, statSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { baseUrl, cli, launch, openPage, outDir } from './browser.mjs';
+import { cli, exportTo, fitAndWait, launch, openExplorerIn, outDir, upload } from './browser.mjs';
 
 const work = mkdtempSync(join(tmpdir(), 'specula-exports-'));
 const timings = {};
@@ -25,51 +25,11 @@ after(async () => {
   writeFileSync(join(outDir, 'exports-timings.json'), `${JSON.stringify(timings, null, 2)}\n`);
 });
 
-async function openExplorer() {
-  const opened = await openPage(browser, { viewport: { width: 1200, height: 900 }, acceptDownloads: true });
-  // Counts the workers the page starts and terminates.
-  await opened.page.addInitScript(() => {
-    window.workersMade = 0;
-    window.workersEnded = 0;
-    window.Worker = class extends window.Worker {
-      constructor(...args) {
-        super(...args);
-        window.workersMade += 1;
-      }
-      terminate() {
-        window.workersEnded += 1;
-        super.terminate();
-      }
-    };
-  });
-  await opened.page.goto(baseUrl);
-  await opened.page.waitForFunction(() => document.body.dataset.ready, null, { timeout: 20000 });
-  await opened.page.waitForFunction(() => document.body.dataset.demo, null, { timeout: 90000 });
-  return opened;
-}
+const openExplorer = () => openExplorerIn(browser, { waitDemoMs: 90000 });
 
-async function upload(page, path) {
-  const before = await page.$$eval('#dataset option', (o) => o.length);
-  await page.setInputFiles('#file', path);
-  await page.waitForFunction((n) => document.querySelectorAll('#dataset option').length > n, before, { timeout: 30000 });
-}
-
-async function fitAndWait(page) {
-  await page.click('#fit');
-  await page.waitForFunction(
-    () => !document.getElementById('fit').disabled && /fits, \d+ failed|failed:/.test(document.getElementById('fit-status').textContent),
-    null,
-    { timeout: 120000 },
-  );
-}
 
 // Clicks an export and saves the download; its path.
-async function exportFile(page, kind, timeout = 60000) {
-  const [download] = await Promise.all([page.waitForEvent('download', { timeout }), page.click(`[data-export=${kind}]`)]);
-  const path = join(work, download.suggestedFilename());
-  await download.saveAs(path);
-  return path;
-}
+const exportFile = (page, kind, timeout = 60000) => exportTo(page, kind, work, timeout);
 
 // Opens bytes in the page as a user's file would be (a worker parses them).
 async function reopen(page, name, path) {
