@@ -90,7 +90,9 @@ test('a first real scan: −60° to 60° drawn whole in every view, fitted, its 
   const bsdf = await exportTo(page, 'bsdf', work);
   assert.match(readFileSync(bsdf, 'utf8'), /#specula lambda_nm 1550/);
   await upload(page, bsdf);
-  assert.match(await page.textContent('#message'), /-model\.bsdf opened/);
+  // It opens (the retro-reflection cells, where the paper's normalization is undefined, are
+  // tabulated 0 and said so).
+  assert.match(await page.textContent('#message'), /^scan-model\.bsdf(: \d+ points, 1 samples; warnings: \d+ non_positive_brdf| opened\.)$/);
   await page.selectOption('#theta-i', '30');
   await showView(page, 'curves');
   const reopened = curveOf(await page.evaluate(() => window.specula.hoverTargets().map((h) => h.text)), '');

@@ -1024,9 +1024,14 @@ impl BsdfTable {
                                 self.scatter_azimuth_deg[ia],
                                 conv,
                             ) else {
-                                warnings.push(None, WarningKind::IgnoredContent, || {
-                                    format!("θi {ti}°, azimuth {}°, radial {r}: below the horizon; not a point", self.scatter_azimuth_deg[ia])
-                                });
+                                // A full grid has cells below the horizon; 0 there is the
+                                // fill (ours, and the usual one) and says nothing. A value
+                                // there is content that cannot be a point.
+                                if f != 0.0 {
+                                    warnings.push(None, WarningKind::IgnoredContent, || {
+                                        format!("θi {ti}°, azimuth {}°, radial {r}: below the horizon, value {f}; not a point", self.scatter_azimuth_deg[ia])
+                                    });
+                                }
                                 continue;
                             };
                             let p = Point {
