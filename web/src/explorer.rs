@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 use specula_analysis::{CurveData, CurveFit, ParameterSpectrum, parameter_spectra};
 use specula_brdf::{Model, ModelParams, Polarization};
 use specula_charts::scenes::{
-    brdf_vs_theta_r, curve_points, family_over_theta_i, nearest, sample_label, theta_r_lambda_cells,
+    brdf_vs_theta_r, curve_points, family_over_theta_i, nearest, out_of_plane_points, sample_label,
+    theta_r_lambda_cells,
 };
 use specula_charts::{
     Axis, CurvesChart, Hover, MapChart, Mark, PolarChart, Series, Theme, XMark, color, draw_curves,
@@ -413,6 +414,22 @@ impl Explorer {
             series_count += s.len();
             points += s.iter().map(|s| s.points.len()).sum::<usize>();
         };
+        // The θr views show the plane of incidence: say what of a 4-D dataset is not drawn.
+        let in_plane_views = ["curves", "polar", "fit"];
+        if in_plane_views.contains(&view.kind.as_str()) {
+            let (s, p): (&[SampleIdx], &[Polarization]) = if view.kind == "fit" {
+                (std::slice::from_ref(&first), std::slice::from_ref(&pol))
+            } else {
+                (&samples, &pols)
+            };
+            let n = out_of_plane_points(ds, s, p, l, ti);
+            if n > 0 {
+                notes.push(format!(
+                    "{n} points of these curves lie out of the plane of incidence and are not \
+                     drawn: the θr views show the plane of incidence."
+                ));
+            }
+        }
         match view.kind.as_str() {
             "curves" | "polar" => {
                 let mut series = brdf_vs_theta_r(ds, &samples, &pols, l, ti, tmin);

@@ -160,3 +160,45 @@ fn the_spectra_view_before_any_fit_says_what_to_run() {
         drawn.notes
     );
 }
+
+#[test]
+fn theta_r_views_draw_the_plane_of_incidence_and_say_what_is_left_out() {
+    // At θi = 30°: θr = 20° at φr = 180° (specular side), θr = 40° stored at φr = 0° (the
+    // source's side: θr = −40°), and two points out of the plane (φr = 90°, 270°).
+    let mut b = DatasetBuilder::new();
+    let a = b.add_sample(Sample::new("H")).unwrap();
+    for (tr, pr, f) in [
+        (20.0, 180.0, 1.0),
+        (40.0, 0.0, 0.5),
+        (30.0, 90.0, 7.0),
+        (50.0, 270.0, 9.0),
+    ] {
+        b.push(Point {
+            sample: a,
+            theta_i_deg: 30.0,
+            phi_i_deg: 0.0,
+            theta_r_deg: tr,
+            phi_r_deg: pr,
+            lambda_nm: 1550.0,
+            polarization: Polarization::S,
+            brdf: f,
+            sigma: None,
+        })
+        .unwrap();
+    }
+    let mut ex = Explorer::new();
+    let h = ex.add("hemisphere", b.finish(), String::new());
+    let (drawn, theta_r) = draw(&ex, &view("curves", h));
+    let mut theta_r = theta_r;
+    theta_r.sort_by(f64::total_cmp);
+    assert_eq!(theta_r, [-40.0, 20.0]);
+    assert_eq!(drawn.points, 2);
+    assert!(
+        drawn
+            .notes
+            .iter()
+            .any(|n| n.starts_with("2 points of these curves lie out of the plane")),
+        "{:?}",
+        drawn.notes
+    );
+}

@@ -97,10 +97,9 @@ impl CurveData {
         self.brdf.is_empty()
     }
 
-    /// The in-plane points of a dataset curve. specula-data stores an in-plane point as
-    /// (θr, φr = φi + 180°) with θr signed; a point stored at φr = φi (the source's side with
-    /// θr ≥ 0) becomes θr → −θr; any other azimuth is out of plane, left out and counted in
-    /// [`CurveData::out_of_plane`].
+    /// The in-plane points of a dataset curve, at their signed θr
+    /// ([`specula_data::Point::in_plane_theta_r_deg`]); any other azimuth is out of plane,
+    /// left out and counted in [`CurveData::out_of_plane`].
     pub fn from_view(ds: &Dataset, view: &CurveView<'_>) -> Self {
         let sample = ds
             .samples()
@@ -112,13 +111,7 @@ impl CurveData {
         let mut sigma = Vec::with_capacity(n);
         let mut out_of_plane = 0;
         for p in view.points() {
-            let dphi = (p.phi_r_deg - p.phi_i_deg).rem_euclid(360.0);
-            let near = |a: f64| (dphi - a).abs() < 1e-6;
-            let tr = if near(180.0) {
-                p.theta_r_deg
-            } else if near(0.0) || near(360.0) {
-                -p.theta_r_deg
-            } else {
+            let Some(tr) = p.in_plane_theta_r_deg() else {
                 out_of_plane += 1;
                 continue;
             };

@@ -31,7 +31,10 @@ pub fn pol_mark(pol: Polarization) -> Mark {
     }
 }
 
-/// (θr, BRDF) of one curve with f > 0 (log axes) and θr ≥ `theta_r_min_deg`.
+/// (θr, BRDF) of one curve in the plane of incidence (signed θr,
+/// [`specula_data::Point::in_plane_theta_r_deg`]; points out of the plane are not drawn
+/// here — [`out_of_plane_points`] counts them), with f > 0 (log axes) and θr ≥
+/// `theta_r_min_deg`, in θr order.
 pub fn curve_points(
     ds: &Dataset,
     s: SampleIdx,
@@ -41,13 +44,35 @@ pub fn curve_points(
     theta_r_min_deg: f64,
 ) -> Option<Vec<(f64, f64)>> {
     let c = ds.curve(s, pol, lambda_nm, theta_i_deg)?;
-    Some(
-        c.theta_r_deg()
-            .into_iter()
-            .zip(c.brdf())
-            .filter(|&(t, f)| t >= theta_r_min_deg && f > 0.0 && f.is_finite())
-            .collect(),
-    )
+    let mut pts: Vec<(f64, f64)> = c
+        .points()
+        .filter_map(|p| Some((p.in_plane_theta_r_deg()?, p.brdf)))
+        .filter(|&(t, f)| t >= theta_r_min_deg && f > 0.0 && f.is_finite())
+        .collect();
+    // A point stored at φr = φi turns to −θr: keep the curve in θr order.
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Some(pts)
+}
+
+/// How many points of the curves of `samples` × `pols` at (λ, θi) lie out of the plane of
+/// incidence (which the θr views do not draw).
+pub fn out_of_plane_points(
+    ds: &Dataset,
+    samples: &[SampleIdx],
+    pols: &[Polarization],
+    lambda_nm: f64,
+    theta_i_deg: f64,
+) -> usize {
+    samples
+        .iter()
+        .flat_map(|&s| pols.iter().map(move |&p| (s, p)))
+        .filter_map(|(s, p)| ds.curve(s, p, lambda_nm, theta_i_deg))
+        .map(|c| {
+            c.points()
+                .filter(|p| p.in_plane_theta_r_deg().is_none())
+                .count()
+        })
+        .sum()
 }
 
 /// BRDF against θr for each of `samples` × `pols` at (λ, θi): one colour per sample

@@ -144,6 +144,21 @@ pub fn normalize_azimuth_deg(phi: f64) -> f64 {
 }
 
 impl Point {
+    /// The point's signed θr in the plane of incidence, degrees (the in-plane convention
+    /// above): θr at φr = φi + 180°, −θr at φr = φi (the source's side stored with θr ≥ 0);
+    /// `None` out of the plane of incidence (any other azimuth, to 1e-6°).
+    pub fn in_plane_theta_r_deg(&self) -> Option<f64> {
+        let dphi = (self.phi_r_deg - self.phi_i_deg).rem_euclid(360.0);
+        let near = |a: f64| (dphi - a).abs() < 1e-6;
+        if near(180.0) {
+            Some(self.theta_r_deg)
+        } else if near(0.0) || near(360.0) {
+            Some(-self.theta_r_deg)
+        } else {
+            None
+        }
+    }
+
     /// Checks the ranges of the issue (θi ∈ [0, 90), θr ∈ [−90, 90], φ finite,
     /// λ > 0, σ > 0 if present, BRDF finite) and normalizes φi, φr to [0, 360).
     /// BRDF ≤ 0 is not an error here (readers warn).

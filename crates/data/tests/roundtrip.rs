@@ -269,13 +269,24 @@ fn zemax_roundtrip_angle_and_projected() {
     assert_eq!(rep.dataset.samples()[0].id, "4#");
     // Grid cells below the horizon (θi 60°, azimuth 180°, radial 40°) are the writer's 0
     // fill: not points, and nothing to warn about.
-    assert_eq!(rep.count(WarningKind::IgnoredContent), 0, "{:?}", rep.warnings);
+    assert_eq!(
+        rep.count(WarningKind::IgnoredContent),
+        0,
+        "{:?}",
+        rep.warnings
+    );
     // A value there is content that cannot be a point: said so.
     let text = String::from_utf8(buf.clone()).unwrap();
     let mut t = specula_data::BsdfTable::parse(text.as_bytes(), "m.bsdf").unwrap();
     let (aoi, az, rad) = (
-        t.angle_of_incidence_deg.iter().position(|&a| a == 60.0).unwrap(),
-        t.scatter_azimuth_deg.iter().position(|&a| a == 180.0).unwrap(),
+        t.angle_of_incidence_deg
+            .iter()
+            .position(|&a| a == 60.0)
+            .unwrap(),
+        t.scatter_azimuth_deg
+            .iter()
+            .position(|&a| a == 180.0)
+            .unwrap(),
         t.scatter_radial.iter().position(|&r| r == 40.0).unwrap(),
     );
     let per_aoi = t.scatter_azimuth_deg.len() * t.scatter_radial.len();
@@ -283,7 +294,12 @@ fn zemax_roundtrip_angle_and_projected() {
     let mut edited = Vec::new();
     t.write(&mut edited).unwrap();
     let rep = read_bytes(&edited, "m.bsdf", None, &ReadOptions::default()).unwrap();
-    assert_eq!(rep.count(WarningKind::IgnoredContent), 1, "{:?}", rep.warnings);
+    assert_eq!(
+        rep.count(WarningKind::IgnoredContent),
+        1,
+        "{:?}",
+        rep.warnings
+    );
 
     // Projected convention.
     let ds = in_plane_grid(
