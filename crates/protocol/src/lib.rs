@@ -6,6 +6,7 @@
 //! plain data with serde: it builds for wasm32 (the web crate) and native (the
 //! bridge, the instrument drivers) alike, and does no I/O.
 
+mod expand;
 mod messages;
 mod plan;
 
@@ -14,7 +15,10 @@ pub use messages::{
     MAX_POINTS_PER_REPLY, Outcome, ProtocolError, ReferenceReading, Reply, Request, Role,
     ScanPoint, ScanState, ScanSummary, ServerMessage, decode_request, encode,
 };
-pub use plan::{Dim, MAX_PLAN_POINTS, PlanError, PlanPoint, ScanPlan, Steps, ThetaRGrid, Timing};
+pub use plan::{
+    Dim, MAX_ANGLES, MAX_PLAN_POINTS, MAX_WAVELENGTHS, MIN_STEP_DEG, PlanError, PlanIter,
+    PlanLimits, PlanPoint, ScanPlan, Steps, ThetaRGrid, ThetaRRun, Timing,
+};
 /// The analyzer state and the polarization of a measured BRDF are one idea:
 /// `s`, `p`, or `unpolarized` (no analyzer).
 pub use specula_brdf::Polarization;

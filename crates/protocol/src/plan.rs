@@ -6,6 +6,7 @@
 //! mean the same thing everywhere.
 
 use crate::Polarization;
+pub use crate::expand::{PlanIter, ThetaRRun};
 use serde::{Deserialize, Serialize};
 
 /// A list of values, given either explicitly or as an inclusive range.
@@ -32,28 +33,48 @@ impl Steps {
         }
     }
 
+    /// Checks the list or range without listing a range's values: a range's
+    /// values ascend, so its first and last are its extremes.
     fn validate(&self, field: &str, max_len: usize) -> Result<(), PlanError> {
-        if let Steps::Range { start, stop, step } = self {
-            if !(start.is_finite() && stop.is_finite() && step.is_finite() && *step > 0.0) {
-                return Err(PlanError::new(
-                    field,
-                    format!(
-                        "a range needs finite start/stop and step > 0, got {start}..{stop} step {step}"
-                    ),
-                ));
+        match self {
+            Steps::Range { start, stop, step } => {
+                if !(start.is_finite() && stop.is_finite() && step.is_finite() && *step > 0.0) {
+                    return Err(PlanError::new(
+                        field,
+                        format!(
+                            "a range needs finite start/stop and step > 0, got {start}..{stop} step {step}"
+                        ),
+                    ));
+                }
+                if (stop - start) / step > max_len as f64 {
+                    return Err(PlanError::new(field, format!("more than {max_len} values")));
+                }
             }
-            if (stop - start) / step > max_len as f64 {
-                return Err(PlanError::new(field, format!("more than {max_len} values")));
+            Steps::List(v) => {
+                if v.len() > max_len {
+                    return Err(PlanError::new(field, format!("more than {max_len} values")));
+                }
+                if let Some(v) = v.iter().find(|v| !v.is_finite()) {
+                    return Err(PlanError::new(field, format!("not a finite number: {v}")));
+                }
             }
         }
-        let values = self.values();
-        if values.is_empty() {
+        if self.is_empty() {
             return Err(PlanError::new(field, "no values"));
         }
-        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
-            return Err(PlanError::new(field, format!("not a finite number: {v}")));
-        }
         Ok(())
+    }
+
+    /// The smallest and largest value (of a non-empty list).
+    pub fn span(&self) -> (f64, f64) {
+        match self {
+            Steps::Range { start, .. } => (*start, self.value_at(self.len().saturating_sub(1))),
+            Steps::List(v) => v
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                    (a.min(*x), b.max(*x))
+                }),
+        }
     }
 }
 
@@ -73,7 +94,7 @@ impl ThetaRGrid {
     /// The θr values for incidence `theta_i_deg`, ascending. The coarse grid
     /// is anchored at `min_deg`, the fine one at the specular angle.
     pub fn values(&self, theta_i_deg: f64) -> Vec<f64> {
-        let key = |v: f64| (v * 1e6).round() as i64;
+        let key = crate::expand::key;
         let lo = theta_i_deg - self.fine_half_width_deg;
         let hi = theta_i_deg + self.fine_half_width_deg;
         let in_range = |v: f64| v >= self.min_deg - 1e-9 && v <= self.max_deg + 1e-9;
@@ -123,19 +144,25 @@ impl ThetaRGrid {
                 ),
             ));
         }
-        if self.fine_step_deg <= 0.0
-            || self.coarse_step_deg <= 0.0
+        if self.fine_step_deg < MIN_STEP_DEG
+            || self.coarse_step_deg < MIN_STEP_DEG
             || self.fine_half_width_deg < 0.0
         {
             return Err(PlanError::new(
                 "theta_r",
-                "steps must be > 0 and the fine half-width ≥ 0",
+                format!(
+                    "steps must be ≥ {MIN_STEP_DEG}° and the fine half-width ≥ 0, got fine {}°, coarse {}°, half-width {}°",
+                    self.fine_step_deg, self.coarse_step_deg, self.fine_half_width_deg
+                ),
             ));
         }
-        if (self.max_deg - self.min_deg) / self.coarse_step_deg > 100_000.0
-            || self.fine_half_width_deg / self.fine_step_deg > 100_000.0
+        if (self.max_deg - self.min_deg) / self.coarse_step_deg > MAX_ANGLES as f64
+            || self.fine_half_width_deg / self.fine_step_deg > MAX_ANGLES as f64
         {
-            return Err(PlanError::new("theta_r", "more than 100000 angles"));
+            return Err(PlanError::new(
+                "theta_r",
+                format!("more than {MAX_ANGLES} angles"),
+            ));
         }
         Ok(())
     }
@@ -193,11 +220,49 @@ fn one() -> u32 {
     1
 }
 
-/// The value lists of a plan, computed once per expansion.
-struct Axes {
-    lambdas: Vec<f64>,
-    theta_is: Vec<f64>,
-    phis: Vec<f64>,
+/// An f64 ordered by `total_cmp`, for ordered sets of wavelengths.
+#[derive(Clone, Copy, Debug)]
+struct OrdF64(f64);
+
+impl PartialEq for OrdF64 {
+    fn eq(&self, o: &Self) -> bool {
+        self.0.total_cmp(&o.0).is_eq()
+    }
+}
+impl Eq for OrdF64 {}
+impl PartialOrd for OrdF64 {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for OrdF64 {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&o.0)
+    }
+}
+
+/// What an instrument can do, as far as a plan is concerned (from its
+/// profile): soft limits `(min, max)` of θi, φi, θr, φr in degrees, the
+/// wavelength range, the detector's integration times and most averages.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanLimits {
+    pub axes: [(f64, f64); 4],
+    pub wavelength_nm: (f64, f64),
+    pub integration_ms: (f64, f64),
+    pub averages_max: u32,
+}
+
+impl Default for PlanLimits {
+    /// No limits.
+    fn default() -> Self {
+        let all = (f64::NEG_INFINITY, f64::INFINITY);
+        PlanLimits {
+            axes: [all; 4],
+            wavelength_nm: all,
+            integration_ms: all,
+            averages_max: u32::MAX,
+        }
+    }
 }
 
 /// One point of an expanded plan.
@@ -295,7 +360,7 @@ impl Default for Timing {
 }
 
 impl Timing {
-    fn read_s(&self, plan: &ScanPlan) -> f64 {
+    pub(crate) fn read_s(&self, plan: &ScanPlan) -> f64 {
         plan.integration_ms / 1000.0 * f64::from(plan.averages) * self.integration_scale
             + self.read_overhead_s
     }
@@ -310,7 +375,7 @@ impl Timing {
             .sum()
     }
 
-    fn wavelength_s(&self, from_nm: Option<f64>, to_nm: f64) -> f64 {
+    pub(crate) fn wavelength_s(&self, from_nm: Option<f64>, to_nm: f64) -> f64 {
         let slew = match from_nm {
             Some(f) if self.wavelength_nm_per_s > 0.0 => {
                 (to_nm - f).abs() / self.wavelength_nm_per_s
@@ -324,10 +389,10 @@ impl Timing {
 /// Where the instrument is between two points: axes (θi, φi, θr, φr), λ
 /// and analyzer.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Setting {
-    axes: [f64; 4],
-    lambda_nm: Option<f64>,
-    polarization: Option<Polarization>,
+pub(crate) struct Setting {
+    pub(crate) axes: [f64; 4],
+    pub(crate) lambda_nm: Option<f64>,
+    pub(crate) polarization: Option<Polarization>,
 }
 
 impl Setting {
@@ -354,6 +419,18 @@ impl Setting {
         t + timing.read_s(plan) + timing.point_overhead_s
     }
 }
+
+/// The finest θr step accepted, in degrees: finer than any goniometer
+/// resolves, and coarse enough that two grid angles never share the grid's
+/// micro-degree key (what keeps the closed-form count exact).
+pub const MIN_STEP_DEG: f64 = 1e-4;
+
+/// The most θr angles of the coarse grid, and of the fine one per half
+/// width; the most θi and φi values.
+pub const MAX_ANGLES: usize = 100_000;
+
+/// The most wavelengths.
+pub const MAX_WAVELENGTHS: usize = 1_000_000;
 
 /// Plans with more points than this are refused (a typo guard: the paper's
 /// full grid has about 0.7 million per sample).
@@ -421,17 +498,18 @@ impl ScanPlan {
         if self.sample.trim().is_empty() {
             return Err(PlanError::new("sample", "empty"));
         }
-        self.wavelengths_nm.validate("wavelengths_nm", 1_000_000)?;
-        if let Some(v) = self.wavelengths_nm.values().into_iter().find(|v| *v <= 0.0) {
+        self.wavelengths_nm
+            .validate("wavelengths_nm", MAX_WAVELENGTHS)?;
+        let (l_min, _) = self.wavelengths_nm.span();
+        if l_min <= 0.0 {
             return Err(PlanError::new(
                 "wavelengths_nm",
-                format!("must be > 0 nm, got {v}"),
+                format!("must be > 0 nm, got {l_min}"),
             ));
         }
-        self.theta_i_deg.validate("theta_i_deg", 100_000)?;
-        if let Some(v) = self
-            .theta_i_deg
-            .values()
+        self.theta_i_deg.validate("theta_i_deg", MAX_ANGLES)?;
+        let (t_min, t_max) = self.theta_i_deg.span();
+        if let Some(v) = [t_min, t_max]
             .into_iter()
             .find(|v| !(0.0..90.0).contains(v))
         {
@@ -440,7 +518,7 @@ impl ScanPlan {
                 format!("must be in [0, 90), got {v}"),
             ));
         }
-        self.phi_i_deg.validate("phi_i_deg", 100_000)?;
+        self.phi_i_deg.validate("phi_i_deg", MAX_ANGLES)?;
         self.theta_r.validate()?;
         if self.polarizations.is_empty() {
             return Err(PlanError::new("polarizations", "no values"));
@@ -474,113 +552,115 @@ impl ScanPlan {
         if self.repeats == 0 {
             return Err(PlanError::new("repeats", "must be ≥ 1"));
         }
+        if self.polarizations.len() > 3 {
+            return Err(PlanError::new(
+                "polarizations",
+                "more than 3 values (s, p, unpolarized)",
+            ));
+        }
         let n = self.count();
         if n > MAX_PLAN_POINTS {
+            let shown = if n == u64::MAX {
+                format!("more than {}", u64::MAX - 1)
+            } else {
+                n.to_string()
+            };
             return Err(PlanError::new(
                 "plan",
-                format!("{n} points; the limit is {MAX_PLAN_POINTS}"),
+                format!("{shown} points; the limit is {MAX_PLAN_POINTS}"),
+            ));
+        }
+        if n == 0 {
+            return Err(PlanError::new(
+                "theta_r",
+                "no θr angle for any θi: the fine window and the range [min, max] leave nothing",
             ));
         }
         Ok(())
     }
 
-    /// The number of points, without expanding the plan.
+    /// Checks a valid plan against what the instrument can do (its soft
+    /// limits, including 0° on every axis for the reference, its wavelength
+    /// range, integration times and averages), without expanding it; the
+    /// error names the field.
+    pub fn check_limits(&self, limits: &PlanLimits) -> Result<(), PlanError> {
+        let Some(extent) = crate::expand::extent(self) else {
+            return Ok(());
+        };
+        let names = ["theta_i_deg", "phi_i_deg", "theta_r", "phi_i_deg"];
+        for (i, axis) in crate::Axis::ALL.into_iter().enumerate() {
+            let (lo, hi) = (extent[i].0.min(0.0), extent[i].1.max(0.0));
+            let (min, max) = limits.axes[i];
+            if lo < min - 1e-9 || hi > max + 1e-9 {
+                return Err(PlanError::new(
+                    names[i],
+                    format!(
+                        "the plan moves {axis} over [{lo}°, {hi}°] (including 0° for the reference), outside its soft limits [{min}°, {max}°]"
+                    ),
+                ));
+            }
+        }
+        let (l_min, l_max) = self.wavelengths_nm.span();
+        let (w_min, w_max) = limits.wavelength_nm;
+        if l_min < w_min || l_max > w_max {
+            let v = if l_min < w_min { l_min } else { l_max };
+            return Err(PlanError::new(
+                "wavelengths_nm",
+                format!("{v} nm is outside the instrument's range [{w_min}, {w_max}] nm"),
+            ));
+        }
+        let (i_min, i_max) = limits.integration_ms;
+        if !(i_min..=i_max).contains(&self.integration_ms) {
+            return Err(PlanError::new(
+                "integration_ms",
+                format!(
+                    "{} ms is outside the detector's range [{i_min}, {i_max}] ms",
+                    self.integration_ms
+                ),
+            ));
+        }
+        if self.averages > limits.averages_max {
+            return Err(PlanError::new(
+                "averages",
+                format!(
+                    "{} is more than the detector's {}",
+                    self.averages, limits.averages_max
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The points from `seq` on, one at a time, in measurement order (see
+    /// [`PlanIter`]): memory independent of the plan's size, and no walk
+    /// over the points before `seq`.
+    pub fn iter_from(&self, seq: u64) -> PlanIter<'_> {
+        PlanIter::new(self, seq)
+    }
+
+    /// Each axis's range over the plan's points, `[min, max]` for (θi, φi,
+    /// θr, φr), without expanding it; `None` for a plan without points.
+    pub fn extent(&self) -> Option<[(f64, f64); 4]> {
+        crate::expand::extent(self)
+    }
+
+    /// The number of points, without expanding the plan (in O(values of
+    /// each axis); saturates at `u64::MAX`).
     pub fn count(&self) -> u64 {
-        let n_theta_r: u64 = self
-            .theta_i_deg
-            .values()
-            .iter()
-            .map(|&ti| self.theta_r.values(ti).len() as u64)
-            .sum();
-        n_theta_r
-            * self.wavelengths_nm.values().len() as u64
-            * self.phi_i_deg.values().len() as u64
-            * self.polarizations.len() as u64
-            * u64::from(self.repeats)
+        crate::expand::count(self)
     }
 
     /// Every point in measurement order, numbered by `seq` from 0. Repeats
-    /// are the innermost loop.
+    /// are the innermost loop. (A list: for small plans and tests; a scan
+    /// walks [`ScanPlan::iter_from`].)
     pub fn points(&self) -> Vec<PlanPoint> {
-        let mut out = Vec::new();
-        self.for_each_point(|p| out.push(p));
-        out
+        self.iter_from(0).collect()
     }
 
     /// Calls `f` with every point in measurement order, without building the
-    /// list (the paper's grid has ~10⁶ points; the page estimates it live).
-    pub fn for_each_point(&self, mut f: impl FnMut(PlanPoint)) {
-        let axes = Axes {
-            lambdas: self.wavelengths_nm.values(),
-            theta_is: self.theta_i_deg.values(),
-            phis: self.phi_i_deg.values(),
-        };
-        let mut current = PlanPoint {
-            seq: 0,
-            theta_i_deg: 0.0,
-            phi_i_deg: 0.0,
-            theta_r_deg: 0.0,
-            phi_r_deg: 180.0,
-            lambda_nm: 0.0,
-            polarization: Polarization::Unpolarized,
-            repeat: 0,
-        };
-        let mut seq = 0;
-        self.expand(0, &axes, &mut current, &mut seq, &mut f);
-    }
-
-    fn expand(
-        &self,
-        level: usize,
-        axes: &Axes,
-        p: &mut PlanPoint,
-        seq: &mut u64,
-        f: &mut dyn FnMut(PlanPoint),
-    ) {
-        let Some(dim) = self.order.get(level) else {
-            for repeat in 0..self.repeats {
-                f(PlanPoint {
-                    seq: *seq,
-                    repeat,
-                    ..*p
-                });
-                *seq += 1;
-            }
-            return;
-        };
-        match dim {
-            Dim::Wavelength => {
-                for &l in &axes.lambdas {
-                    p.lambda_nm = l;
-                    self.expand(level + 1, axes, p, seq, f);
-                }
-            }
-            Dim::ThetaI => {
-                for &t in &axes.theta_is {
-                    p.theta_i_deg = t;
-                    self.expand(level + 1, axes, p, seq, f);
-                }
-            }
-            Dim::PhiI => {
-                for &phi in &axes.phis {
-                    p.phi_i_deg = phi;
-                    p.phi_r_deg = (phi + 180.0).rem_euclid(360.0);
-                    self.expand(level + 1, axes, p, seq, f);
-                }
-            }
-            Dim::Polarization => {
-                for &pol in &self.polarizations {
-                    p.polarization = pol;
-                    self.expand(level + 1, axes, p, seq, f);
-                }
-            }
-            Dim::ThetaR => {
-                for t in self.theta_r.values(p.theta_i_deg) {
-                    p.theta_r_deg = t;
-                    self.expand(level + 1, axes, p, seq, f);
-                }
-            }
-        }
+    /// list.
+    pub fn for_each_point(&self, f: impl FnMut(PlanPoint)) {
+        self.iter_from(0).for_each(f);
     }
 
     /// Estimated duration in seconds of the points from `from_seq` on; from
@@ -589,40 +669,58 @@ impl ScanPlan {
     /// where the instrument is is [`Timing::moves_s`]), and the move from
     /// there to the first point. From a later point (a resume), the
     /// instrument is taken to be at the point before it.
+    ///
+    /// From 0 it is computed in closed form (O(values of each axis)); from a
+    /// later point it walks the points from there.
     pub fn estimate_s(&self, timing: &Timing, from_seq: u64) -> f64 {
-        let refs = if from_seq == 0 {
-            self.references_s(timing)
-        } else {
-            0.0
-        };
-        refs + self.points_s(timing, from_seq, u64::MAX)
+        if from_seq == 0 {
+            return self.references_s(timing)
+                + crate::expand::points_duration_s(self, timing, self.reference_end());
+        }
+        self.points_s(timing, from_seq, u64::MAX)
     }
 
     /// Estimated seconds of the points with `from_seq <= seq < to_seq`, each
     /// with the move into it from the point before (point 0: from the
-    /// reference position, after the references); no references.
+    /// reference position, after the references); no references. Walks
+    /// those points (O(to_seq − from_seq)).
     pub fn points_s(&self, timing: &Timing, from_seq: u64, to_seq: u64) -> f64 {
-        let mut at = self.reference_end();
+        let mut at = match from_seq.checked_sub(1) {
+            None => self.reference_end(),
+            Some(prev) => match self.iter_from(prev).next() {
+                Some(p) => Setting::of(&p),
+                None => return 0.0,
+            },
+        };
         let mut total = 0.0;
-        self.for_each_point(|p| {
-            if p.seq >= from_seq && p.seq < to_seq {
-                total += at.step_s(self, timing, &p);
+        for p in self.iter_from(from_seq) {
+            if p.seq >= to_seq {
+                break;
             }
+            total += at.step_s(self, timing, &p);
             at = Setting::of(&p);
-        });
+        }
         total
     }
 
     /// The (λ, analyzer) pairs the references are measured at, λ-major, as
     /// the bridge measures them.
     pub fn reference_pairs(&self) -> Vec<(f64, Polarization)> {
+        // Per analyzer, the wavelengths taken so far, ordered, so that a
+        // wavelength is compared with its neighbours only (O(n log n), not
+        // O(n²) for a million wavelengths).
+        let mut taken: Vec<std::collections::BTreeSet<OrdF64>> =
+            vec![Default::default(); self.polarizations.len()];
         let mut out: Vec<(f64, Polarization)> = Vec::new();
-        for l in self.wavelengths_nm.values() {
-            for &p in &self.polarizations {
-                let same = |(l2, p2): &(f64, Polarization)| {
-                    (l2 - l).abs() <= 1e-9 * l.abs().max(1.0) && *p2 == p
-                };
-                if !out.iter().any(same) {
+        for l in self.wavelengths_nm.iter() {
+            let same = |l2: &OrdF64| (l2.0 - l).abs() <= 1e-9 * l.abs().max(1.0);
+            for (k, &p) in self.polarizations.iter().enumerate() {
+                let first = self.polarizations.iter().position(|q| *q == p).unwrap_or(k);
+                let set = &mut taken[first];
+                let below = set.range(..=OrdF64(l)).next_back().is_some_and(same);
+                let above = set.range(OrdF64(l)..).next().is_some_and(same);
+                if !below && !above {
+                    set.insert(OrdF64(l));
                     out.push((l, p));
                 }
             }

@@ -1,0 +1,569 @@
+//! A plan's size, extent and duration in closed form, and its points as a
+//! lazy iterator that starts at any `seq`.
+//!
+//! Nothing here expands the plan: the point count, each axis's range and the
+//! duration estimate cost O(values of each axis) — never O(points) — and
+//! [`PlanIter`] holds one θr list (at most [`crate::MAX_ANGLES`] × 2 angles)
+//! whatever the plan's size. `tests/plan.rs` checks every function against a
+//! plain nested-loop expansion of small plans, and against random ones.
+
+use crate::Polarization;
+use crate::plan::{Dim, PlanPoint, ScanPlan, Setting, Steps, ThetaRGrid, Timing};
+
+/// The θr key the grid de-duplicates on (a micro-degree).
+pub(crate) fn key(v: f64) -> i64 {
+    (v * 1e6).round() as i64
+}
+
+/// The smallest `i` in `0..=n` with `pred(i)` (n when none), for a
+/// predicate that is false then true along `i` (the grid values are
+/// monotone in their index in floating point too: `a + s·i` with `s > 0`).
+/// `guess` is where the answer should be; it is verified, so a wrong guess
+/// costs a binary search, never a wrong answer.
+fn first_true(n: u64, guess: f64, pred: impl Fn(u64) -> bool) -> u64 {
+    let holds = |i: u64| i >= n || pred(i);
+    let g = if guess.is_finite() {
+        guess.clamp(0.0, n as f64) as u64
+    } else {
+        0
+    };
+    for i in g.saturating_sub(2)..=(g + 2).min(n) {
+        if holds(i) && (i == 0 || !holds(i - 1)) {
+            return i;
+        }
+    }
+    let (mut lo, mut hi) = (0u64, n);
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if holds(mid) {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    lo
+}
+
+impl Steps {
+    /// How many values, without listing them (what [`Steps::values`]
+    /// returns the length of).
+    pub fn len(&self) -> u64 {
+        match self {
+            Steps::List(v) => v.len() as u64,
+            Steps::Range { start, stop, step } => {
+                let n = ((stop - start) / step + 1e-9).floor();
+                if !(n.is_finite() && n >= 0.0) {
+                    return 0;
+                }
+                // Beyond 2^53 the index is not exact; validation refuses
+                // such ranges long before.
+                (n.min(9.0e15) as u64).saturating_add(1)
+            }
+        }
+    }
+
+    /// True when there are no values.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Value `i` (`i < len()`), as [`Steps::values`] computes it.
+    pub fn value_at(&self, i: u64) -> f64 {
+        match self {
+            Steps::List(v) => v[i as usize],
+            Steps::Range { start, step, .. } => start + step * i as f64,
+        }
+    }
+
+    /// The values in order, one at a time.
+    pub fn iter(&self) -> impl Iterator<Item = f64> + '_ {
+        (0..self.len()).map(|i| self.value_at(i))
+    }
+}
+
+/// A grid's value at an index.
+type Value<'a> = &'a dyn Fn(u64) -> f64;
+
+/// The θr angles for one θi, described without listing them: how many, the
+/// first and the last (they ascend).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ThetaRRun {
+    pub len: u64,
+    pub first: f64,
+    pub last: f64,
+}
+
+impl ThetaRGrid {
+    fn coarse(&self) -> Steps {
+        Steps::Range {
+            start: self.min_deg,
+            stop: self.max_deg,
+            step: self.coarse_step_deg,
+        }
+    }
+
+    /// The number of fine steps, as [`ThetaRGrid::values`] counts them.
+    pub(crate) fn n_fine(&self) -> u64 {
+        let n = ((2.0 * self.fine_half_width_deg) / self.fine_step_deg + 1e-9).floor();
+        if n.is_finite() && n >= 0.0 {
+            n.min(9.0e15) as u64 + 1
+        } else {
+            0
+        }
+    }
+
+    /// [`ThetaRGrid::values`]`(theta_i_deg)` without listing them: its
+    /// length, first and last angle (`None` when it is empty). Exact for
+    /// a valid grid (steps ≥ [`crate::MIN_STEP_DEG`]), in O(1): the coarse
+    /// angles kept are a prefix and a suffix of the coarse grid, the fine
+    /// ones a contiguous run, and the de-duplication can only join a
+    /// coarse angle with a fine one where they meet.
+    pub fn run(&self, theta_i_deg: f64) -> Option<ThetaRRun> {
+        let lo = theta_i_deg - self.fine_half_width_deg;
+        let hi = theta_i_deg + self.fine_half_width_deg;
+        let coarse = self.coarse();
+        let n_c = coarse.len();
+        let cv = |i: u64| coarse.value_at(i);
+        let cguess = |x: f64| (x - self.min_deg) / self.coarse_step_deg;
+        // Coarse angles kept: [0, a) below the window and [b, n_c) above it.
+        let a = first_true(n_c, cguess(lo), |i| cv(i) >= lo - 1e-9);
+        let b = first_true(n_c, cguess(hi), |i| cv(i) > hi + 1e-9).max(a);
+        // Fine angles kept: [c, d), those within [min, max].
+        let n_f = self.n_fine();
+        let fv = |i: u64| lo + self.fine_step_deg * i as f64;
+        let fguess = |x: f64| (x - lo) / self.fine_step_deg;
+        let c = first_true(n_f, fguess(self.min_deg), |i| fv(i) >= self.min_deg - 1e-9);
+        let d = first_true(n_f, fguess(self.max_deg), |i| fv(i) > self.max_deg + 1e-9).max(c);
+        // The angles next to the seams (where a coarse and a fine angle may
+        // fall on one key), in index order, with where they come from.
+        let mut seam: Vec<(u8, u64, f64)> = Vec::with_capacity(12);
+        let mut add = |run: u8, from: u64, to: u64, v: &dyn Fn(u64) -> f64| {
+            let head = (from..to).take(3);
+            let tail = to.saturating_sub(3).max(from)..to;
+            for i in head.chain(tail) {
+                if !seam.iter().any(|s| s.0 == run && s.1 == i) {
+                    seam.push((run, i, v(i)));
+                }
+            }
+        };
+        add(0, 0, a, &cv);
+        add(1, c, d, &fv);
+        add(2, b, n_c, &cv);
+        let total = a + (d - c) + (n_c - b);
+        if total == 0 {
+            return None;
+        }
+        seam.sort_by(|x, y| x.2.total_cmp(&y.2));
+        let mut joined = 0;
+        let mut kept: Vec<(u8, u64, f64)> = Vec::with_capacity(seam.len());
+        for s in seam {
+            match kept.last() {
+                Some(k) if key(k.2) == key(s.2) => joined += 1,
+                _ => kept.push(s),
+            }
+        }
+        // The first angle is the smallest (a de-duplication keeps the first
+        // of equal keys); the last is the largest unless it was joined to a
+        // smaller one, which the seam list shows (it holds every angle that
+        // can be joined).
+        let mut first = f64::INFINITY;
+        let mut last = f64::NEG_INFINITY;
+        let runs: [(u64, u64, Value<'_>); 3] = [(0, a, &cv), (c, d, &fv), (b, n_c, &cv)];
+        for (from, to, v) in runs {
+            if to > from {
+                first = first.min(v(from));
+                last = last.max(v(to - 1));
+            }
+        }
+        if let Some(k) = kept.last() {
+            if key(k.2) == key(last) {
+                last = k.2;
+            }
+        }
+        Some(ThetaRRun {
+            len: total - joined,
+            first,
+            last,
+        })
+    }
+}
+
+/// A plan's θi values that have θr angles (the others contribute no
+/// point), each with its θr run.
+pub(crate) fn theta_i_runs(plan: &ScanPlan) -> Vec<(f64, ThetaRRun)> {
+    plan.theta_i_deg
+        .iter()
+        .filter_map(|t| plan.theta_r.run(t).map(|r| (t, r)))
+        .collect()
+}
+
+/// The sizes of the loop levels, with the θi level counted over the θi
+/// values that have points and θr's size per θi.
+struct Shape {
+    order: Vec<Dim>,
+    /// Per level, its size (θr: 0, it varies).
+    sizes: Vec<u64>,
+    runs: Vec<(f64, ThetaRRun)>,
+    /// Σ over θi of the θr count.
+    sum_r: u64,
+    repeats: u64,
+}
+
+impl Shape {
+    fn new(plan: &ScanPlan) -> Shape {
+        let runs = theta_i_runs(plan);
+        let sum_r = runs.iter().fold(0u64, |s, r| s.saturating_add(r.1.len));
+        let sizes = plan
+            .order
+            .iter()
+            .map(|d| match d {
+                Dim::Wavelength => plan.wavelengths_nm.len(),
+                Dim::ThetaI => runs.len() as u64,
+                Dim::PhiI => plan.phi_i_deg.len(),
+                Dim::Polarization => plan.polarizations.len() as u64,
+                Dim::ThetaR => 0,
+            })
+            .collect();
+        Shape {
+            order: plan.order.clone(),
+            sizes,
+            runs,
+            sum_r,
+            repeats: u64::from(plan.repeats),
+        }
+    }
+
+    fn level(&self, d: Dim) -> usize {
+        self.order.iter().position(|x| *x == d).unwrap_or(0)
+    }
+
+    /// Points below one value of level `k` (levels after it and repeats),
+    /// with θi's value `ti` when θi is at `k` or above. Saturates.
+    fn block(&self, k: Option<usize>, ti: Option<usize>) -> u64 {
+        let from = k.map_or(0, |k| k + 1);
+        let li = self.level(Dim::ThetaI);
+        let mut n = self.repeats;
+        for j in from..self.order.len() {
+            let f = match self.order[j] {
+                Dim::ThetaI => self.sum_r,
+                // Counted with θi when θi is below `k` too.
+                Dim::ThetaR if li >= from => 1,
+                Dim::ThetaR => ti.map_or(0, |t| self.runs[t].1.len),
+                _ => self.sizes[j],
+            };
+            n = n.saturating_mul(f);
+        }
+        n
+    }
+
+    /// How many combinations of the levels before `k` there are (once θr
+    /// is among them, each (θi, θr) pair counts). Saturates.
+    fn outer(&self, k: usize) -> u64 {
+        let lr = self.level(Dim::ThetaR);
+        let mut n = 1u64;
+        for j in 0..k {
+            let f = match self.order[j] {
+                Dim::ThetaI if lr < k => self.sum_r,
+                Dim::ThetaI => self.runs.len() as u64,
+                Dim::ThetaR => 1,
+                _ => self.sizes[j],
+            };
+            n = n.saturating_mul(f);
+        }
+        n
+    }
+}
+
+/// The number of points of a plan, in closed form (saturating at u64::MAX).
+pub(crate) fn count(plan: &ScanPlan) -> u64 {
+    if plan.order.len() != 5 {
+        return 0;
+    }
+    Shape::new(plan).block(None, None)
+}
+
+/// The duration of every point (moves, changes, reads, per-point cost)
+/// from the references' end on, in closed form: each axis, λ and the
+/// analyzer move independently, so the run loop's time is, per quantity,
+/// the changes along its own sequence of values, and that sequence is one
+/// list repeated once per combination of the slower loops.
+pub(crate) fn points_duration_s(plan: &ScanPlan, timing: &Timing, start: Setting) -> f64 {
+    let shape = Shape::new(plan);
+    let n = shape.block(None, None);
+    if n == 0 || plan.order.len() != 5 {
+        return 0.0;
+    }
+    let axis = |a: f64, b: f64| {
+        if a == b {
+            0.0
+        } else {
+            (b - a).abs() / timing.axis_deg_per_s + timing.settle_s
+        }
+    };
+    let lambda = |a: f64, b: f64| {
+        if a == b {
+            0.0
+        } else {
+            timing.wavelength_s(Some(a), b)
+        }
+    };
+    let analyzer = |a: Polarization, b: Polarization| {
+        if a == b {
+            0.0
+        } else {
+            timing.analyzer_change_s
+        }
+    };
+    let mut total = n as f64 * (timing.read_s(plan) + timing.point_overhead_s);
+    // A list cycled `c` times (one pass per combination of the slower
+    // loops, the last value back to the first in between).
+    fn cycled<T: Copy>(values: &[T], c: u64, cost: &dyn Fn(T, T) -> f64) -> f64 {
+        let (Some(&v0), Some(&vl)) = (values.first(), values.last()) else {
+            return 0.0;
+        };
+        let inner: f64 = values.windows(2).map(|w| cost(w[0], w[1])).sum();
+        let c = c as f64;
+        c * inner + (c - 1.0).max(0.0) * cost(vl, v0)
+    }
+    for (k, d) in shape.order.iter().enumerate() {
+        let c = shape.outer(k);
+        match d {
+            Dim::Wavelength => {
+                let v: Vec<f64> = plan.wavelengths_nm.iter().collect();
+                total += cycled(&v, c, &lambda)
+                    + match start.lambda_nm {
+                        Some(a) => lambda(a, v[0]),
+                        None => timing.wavelength_s(None, v[0]),
+                    };
+            }
+            Dim::Polarization => {
+                let v = &plan.polarizations;
+                total += cycled(v, c, &analyzer)
+                    + start
+                        .polarization
+                        .map_or(timing.analyzer_change_s, |a| analyzer(a, v[0]));
+            }
+            Dim::PhiI => {
+                let v: Vec<f64> = plan.phi_i_deg.iter().collect();
+                let r: Vec<f64> = v.iter().map(|p| phi_r(*p)).collect();
+                total += cycled(&v, c, &axis) + axis(start.axes[1], v[0]);
+                total += cycled(&r, c, &axis) + axis(start.axes[3], r[0]);
+            }
+            Dim::ThetaI => {
+                let v: Vec<f64> = shape.runs.iter().map(|r| r.0).collect();
+                total += cycled(&v, c, &axis) + axis(start.axes[0], v[0]);
+            }
+            Dim::ThetaR => {
+                // Levels before θi: A combinations; between θi and θr: B.
+                let li = shape.level(Dim::ThetaI);
+                let a = shape.outer(li) as f64;
+                let b = (li + 1..k).fold(1u64, |n, j| n.saturating_mul(shape.sizes[j])) as f64;
+                let runs: Vec<ThetaRRun> = shape.runs.iter().map(|r| r.1).collect();
+                let inner: f64 = runs
+                    .iter()
+                    .map(|r| {
+                        (r.last - r.first) / timing.axis_deg_per_s
+                            + (r.len - 1) as f64 * timing.settle_s
+                    })
+                    .sum();
+                let back: f64 = runs.iter().map(|r| axis(r.last, r.first)).sum();
+                let next: f64 = runs.windows(2).map(|w| axis(w[0].last, w[1].first)).sum();
+                let (r0, rl) = (runs[0], runs[runs.len() - 1]);
+                total += axis(start.axes[2], r0.first)
+                    + a * b * inner
+                    + a * (b - 1.0) * back
+                    + a * next
+                    + (a - 1.0).max(0.0) * axis(rl.last, r0.first);
+            }
+        }
+    }
+    total
+}
+
+/// φr for an incident azimuth: in plane, opposite.
+pub(crate) fn phi_r(phi_i: f64) -> f64 {
+    (phi_i + 180.0).rem_euclid(360.0)
+}
+
+/// Each axis's range over the plan's points, `[min, max]` for (θi, φi, θr,
+/// φr), in O(values); `None` when the plan has no point.
+pub(crate) fn extent(plan: &ScanPlan) -> Option<[(f64, f64); 4]> {
+    let runs = theta_i_runs(plan);
+    if runs.is_empty() || plan.phi_i_deg.is_empty() {
+        return None;
+    }
+    let span = |it: &mut dyn Iterator<Item = f64>| {
+        it.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        })
+    };
+    Some([
+        span(&mut runs.iter().map(|r| r.0)),
+        span(&mut plan.phi_i_deg.iter()),
+        span(&mut runs.iter().flat_map(|r| [r.1.first, r.1.last])),
+        span(&mut plan.phi_i_deg.iter().map(phi_r)),
+    ])
+}
+
+/// The points of a plan in measurement order from a given `seq` on, one at
+/// a time. It holds the θr angles of the current θi and a few indices —
+/// never the plan's points — and starts at any `seq` without walking the
+/// points before it.
+#[derive(Clone, Debug)]
+pub struct PlanIter<'a> {
+    plan: &'a ScanPlan,
+    runs: Vec<(f64, ThetaRRun)>,
+    /// Per level of `plan.order`, the index into its values (θi: into
+    /// `runs`).
+    idx: [u64; 5],
+    repeat: u32,
+    /// θr angles of `runs[theta_r_for]`.
+    theta_r: Vec<f64>,
+    theta_r_for: Option<u64>,
+    seq: u64,
+    total: u64,
+}
+
+impl<'a> PlanIter<'a> {
+    /// The iterator positioned at point `seq` (past the end: empty).
+    pub(crate) fn new(plan: &'a ScanPlan, seq: u64) -> PlanIter<'a> {
+        let shape = Shape::new(plan);
+        let total = if plan.order.len() == 5 {
+            shape.block(None, None)
+        } else {
+            0
+        };
+        let mut it = PlanIter {
+            plan,
+            runs: Vec::new(),
+            idx: [0; 5],
+            repeat: 0,
+            theta_r: Vec::new(),
+            theta_r_for: None,
+            seq,
+            total,
+        };
+        if seq >= total {
+            return it;
+        }
+        // Mixed-radix decomposition of seq, level by level; only θi's values
+        // have blocks of different sizes (their θr counts differ).
+        let mut rest = seq;
+        let mut ti: Option<usize> = None;
+        for k in 0..5 {
+            if plan.order[k] == Dim::ThetaI {
+                for t in 0..shape.runs.len() {
+                    let b = shape.block(Some(k), Some(t));
+                    if rest < b {
+                        ti = Some(t);
+                        it.idx[k] = t as u64;
+                        break;
+                    }
+                    rest -= b;
+                }
+            } else {
+                let b = shape.block(Some(k), ti).max(1);
+                it.idx[k] = rest / b;
+                rest %= b;
+            }
+        }
+        it.repeat = rest as u32;
+        it.runs = shape.runs;
+        it.load_theta_r();
+        it
+    }
+
+    fn level(&self, d: Dim) -> usize {
+        self.plan.order.iter().position(|x| *x == d).unwrap_or(0)
+    }
+
+    fn load_theta_r(&mut self) {
+        let t = self.idx[self.level(Dim::ThetaI)];
+        if self.theta_r_for != Some(t) {
+            if let Some(&(ti, _)) = self.runs.get(t as usize) {
+                self.theta_r = self.plan.theta_r.values(ti);
+            }
+            self.theta_r_for = Some(t);
+        }
+    }
+
+    fn len(&self, k: usize) -> u64 {
+        match self.plan.order[k] {
+            Dim::Wavelength => self.plan.wavelengths_nm.len(),
+            Dim::ThetaI => self.runs.len() as u64,
+            Dim::PhiI => self.plan.phi_i_deg.len(),
+            Dim::Polarization => self.plan.polarizations.len() as u64,
+            Dim::ThetaR => self.theta_r.len() as u64,
+        }
+    }
+
+    /// Moves to the next combination of the levels (odometer).
+    fn advance(&mut self) {
+        self.repeat += 1;
+        if self.repeat < self.plan.repeats {
+            return;
+        }
+        self.repeat = 0;
+        let mut k = 4;
+        loop {
+            self.idx[k] += 1;
+            if self.idx[k] < self.len(k) || k == 0 {
+                break;
+            }
+            self.idx[k] = 0;
+            k -= 1;
+        }
+        for j in k + 1..5 {
+            self.idx[j] = 0;
+        }
+        self.load_theta_r();
+    }
+
+    fn point(&self) -> PlanPoint {
+        let mut p = PlanPoint {
+            seq: self.seq,
+            theta_i_deg: 0.0,
+            phi_i_deg: 0.0,
+            theta_r_deg: 0.0,
+            phi_r_deg: 180.0,
+            lambda_nm: 0.0,
+            polarization: Polarization::Unpolarized,
+            repeat: self.repeat,
+        };
+        for (k, d) in self.plan.order.iter().enumerate() {
+            let i = self.idx[k];
+            match d {
+                Dim::Wavelength => p.lambda_nm = self.plan.wavelengths_nm.value_at(i),
+                Dim::ThetaI => p.theta_i_deg = self.runs[i as usize].0,
+                Dim::PhiI => {
+                    p.phi_i_deg = self.plan.phi_i_deg.value_at(i);
+                    p.phi_r_deg = phi_r(p.phi_i_deg);
+                }
+                Dim::Polarization => p.polarization = self.plan.polarizations[i as usize],
+                Dim::ThetaR => p.theta_r_deg = self.theta_r[i as usize],
+            }
+        }
+        p
+    }
+}
+
+impl Iterator for PlanIter<'_> {
+    type Item = PlanPoint;
+
+    fn next(&mut self) -> Option<PlanPoint> {
+        if self.seq >= self.total {
+            return None;
+        }
+        let p = self.point();
+        self.seq += 1;
+        if self.seq < self.total {
+            self.advance();
+        }
+        Some(p)
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let n = usize::try_from(self.total.saturating_sub(self.seq)).unwrap_or(usize::MAX);
+        (n, Some(n))
+    }
+}
