@@ -88,6 +88,7 @@
         scan_state: 'Not now',
         device: 'Instrument error',
         bad_plan: 'Plan error',
+        rate_limited: 'Too many requests',
         not_found: 'Not found',
         disconnected: 'Not sent',
       }[e.code] || `Error (${e.code})`;

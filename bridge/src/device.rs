@@ -8,7 +8,9 @@
 //! crate's details, nothing more: tests always run the real driver against
 //! the simulator over a pty.
 
-use specula_protocol::{Axis, ErrorCode, InstrumentStatus, Polarization, ProtocolError, Timing};
+use specula_protocol::{
+    Axis, ErrorCode, InstrumentStatus, PlanLimits, Polarization, ProtocolError, Timing,
+};
 use std::future::Future;
 use std::pin::Pin;
 use std::sync::Arc;
@@ -95,6 +97,15 @@ pub trait Device: Send + 'static {
     fn omega_r_sr(&self) -> f64;
     /// Speeds for the duration estimate.
     fn timing(&self) -> Timing;
+    /// What a plan must stay within: the soft limits, and (from the
+    /// profile) the wavelength range, integration times and averages.
+    fn plan_limits(&self) -> PlanLimits {
+        let mut l = PlanLimits::default();
+        for (i, axis) in Axis::ALL.into_iter().enumerate() {
+            l.axes[i] = self.limits(axis);
+        }
+        l
+    }
     /// What to record in a scan's `run.json`: profile name and text,
     /// instrument constants.
     fn describe(&self) -> serde_json::Value;
@@ -105,6 +116,9 @@ pub trait Device: Send + 'static {
 #[derive(Debug)]
 pub struct DeviceSlot {
     device: Option<tokio::sync::Mutex<Box<dyn Device>>>,
+    /// The device's fixed facts, read once: checking or estimating a plan
+    /// never waits for the instrument (a running scan holds it).
+    fixed: Option<(PlanLimits, Timing)>,
     status: std::sync::Mutex<InstrumentStatus>,
 }
 
@@ -119,6 +133,7 @@ impl DeviceSlot {
     /// stored scans, and device commands fail with a clear message).
     pub fn new(device: Option<Box<dyn Device>>) -> Arc<DeviceSlot> {
         Arc::new(DeviceSlot {
+            fixed: device.as_ref().map(|d| (d.plan_limits(), d.timing())),
             device: device.map(tokio::sync::Mutex::new),
             status: std::sync::Mutex::new(InstrumentStatus {
                 identity: "no instrument".into(),
@@ -140,6 +155,12 @@ impl DeviceSlot {
                 "no instrument: start the bridge with --profile FILE or --simulate",
             )),
         }
+    }
+
+    /// The plan limits and timing of the instrument, without its lock
+    /// (`None`: no instrument).
+    pub fn fixed(&self) -> Option<(PlanLimits, Timing)> {
+        self.fixed
     }
 
     /// The last status (cheap; no serial traffic).

@@ -5,9 +5,9 @@
 
 use crate::device::{DevError, DevErrorKind, DevFuture, DevResult, Device};
 use specula_instrument::{
-    DeviceError, Instrument, Profile, Sample, SimConfig, SimHandle, spawn_simulator,
+    DeviceError, DeviceKind, Instrument, Profile, Sample, SimConfig, SimHandle, spawn_simulator,
 };
-use specula_protocol::{Axis, AxisLimits, InstrumentStatus, Polarization, Timing};
+use specula_protocol::{Axis, AxisLimits, InstrumentStatus, PlanLimits, Polarization, Timing};
 
 /// Maps the driver's error to the bridge's.
 pub fn dev_error(e: DeviceError) -> DevError {
@@ -189,6 +189,21 @@ impl Device for InstrumentDevice {
     }
     fn timing(&self) -> Timing {
         self.timing
+    }
+    fn plan_limits(&self) -> PlanLimits {
+        let c = self.inst.constants();
+        let mut l = PlanLimits {
+            wavelength_nm: (c.wavelength_min_nm, c.wavelength_max_nm),
+            ..PlanLimits::default()
+        };
+        for (i, axis) in Axis::ALL.into_iter().enumerate() {
+            l.axes[i] = self.limits(axis);
+        }
+        if let Some(d) = self.inst.profile().device(DeviceKind::Detector) {
+            l.integration_ms = (d.integration_min_ms, d.integration_max_ms);
+            l.averages_max = d.averages_max;
+        }
+        l
     }
     fn describe(&self) -> serde_json::Value {
         let c = self.inst.constants();

@@ -24,7 +24,8 @@ use axum::response::Response;
 use futures_util::{SinkExt, StreamExt};
 use specula_protocol::{
     Axis, Command, ErrorCode, Event, InstrumentStatus, MAX_MESSAGE_BYTES, MAX_POINTS_PER_REPLY,
-    PROTOCOL_VERSION, ProtocolError, Reply, Request, Role, ServerMessage, decode_request, encode,
+    PROTOCOL_VERSION, ProtocolError, RATE_LIMIT_BURST, RATE_LIMIT_PER_S, Reply, Request, Role,
+    ServerMessage, decode_request, encode,
 };
 use std::sync::Arc;
 use tokio::sync::{broadcast, mpsc};
@@ -53,6 +54,57 @@ struct Session {
     client: u64,
     role: Option<Role>,
     subscribed: bool,
+    /// The allowance of costly requests.
+    costly: TokenBucket,
+}
+
+/// Frames a connection may send at once; past that its frames are read
+/// at [`FRAMES_PER_S`] (the reader waits: TCP pushes back on the client),
+/// so that no client can take the CPU a running scan needs.
+pub const FRAME_BURST: u32 = 200;
+/// See [`FRAME_BURST`].
+pub const FRAMES_PER_S: f64 = 100.0;
+
+/// A token bucket: `burst` tokens, refilled at `per_s`; one connection's
+/// (owned by its reader task, so no lock).
+struct TokenBucket {
+    burst: f64,
+    per_s: f64,
+    tokens: f64,
+    at: tokio::time::Instant,
+}
+
+impl TokenBucket {
+    fn full(burst: u32, per_s: f64) -> TokenBucket {
+        TokenBucket {
+            burst: f64::from(burst),
+            per_s,
+            tokens: f64::from(burst),
+            at: tokio::time::Instant::now(),
+        }
+    }
+
+    /// Takes a token, or says in how many seconds one is there.
+    fn take(&mut self) -> Result<(), f64> {
+        let now = tokio::time::Instant::now();
+        let refill = now.duration_since(self.at).as_secs_f64() * self.per_s;
+        self.tokens = (self.tokens + refill).min(self.burst);
+        self.at = now;
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            Ok(())
+        } else {
+            Err((1.0 - self.tokens) / self.per_s)
+        }
+    }
+}
+
+/// The requests that cost CPU or the disk (plan checks, a scan's files).
+fn costly(command: &Command) -> bool {
+    matches!(
+        command,
+        Command::EstimateScan { .. } | Command::StartScan { .. } | Command::ResumeScan { .. }
+    )
 }
 
 async fn connection(socket: WebSocket, state: Arc<AppState>) {
@@ -65,7 +117,9 @@ async fn connection(socket: WebSocket, state: Arc<AppState>) {
         client,
         role: None,
         subscribed: false,
+        costly: TokenBucket::full(RATE_LIMIT_BURST, RATE_LIMIT_PER_S),
     };
+    let mut frames = TokenBucket::full(FRAME_BURST, FRAMES_PER_S);
     if state.config.allow_anonymous_viewers {
         session.role = Some(Role::Viewer);
         subscribe(&state, &mut session, &tx).await;
@@ -77,6 +131,10 @@ async fn connection(socket: WebSocket, state: Arc<AppState>) {
             Ok(Message::Close(_)) | Err(_) => break,
             Ok(_) => continue,
         };
+        if let Err(wait_s) = frames.take() {
+            tokio::time::sleep(std::time::Duration::from_secs_f64(wait_s)).await;
+            let _ = frames.take();
+        }
         let reply = match decode_request(&bytes) {
             Ok(request) => handle(&state, &mut session, request).await,
             Err((id, error)) => ServerMessage::error(id, error),
@@ -190,6 +248,20 @@ fn err(code: ErrorCode, message: impl Into<String>) -> ProtocolError {
 /// One request → one reply.
 async fn handle(state: &Arc<AppState>, session: &mut Session, request: Request) -> ServerMessage {
     let id = request.id;
+    if costly(&request.command) {
+        if let Err(wait_s) = session.costly.take() {
+            return ServerMessage::error(
+                Some(id),
+                err(
+                    ErrorCode::RateLimited,
+                    format!(
+                        "{}: more than {RATE_LIMIT_PER_S} per second ({RATE_LIMIT_BURST} at once) from this connection; try again in {wait_s:.2} s",
+                        name(&request.command)
+                    ),
+                ),
+            );
+        }
+    }
     match dispatch(state, session, request.command).await {
         Ok(reply) => ServerMessage::ok(id, reply),
         Err(e) => ServerMessage::error(Some(id), e),
@@ -217,12 +289,8 @@ fn need(command: &Command) -> Need {
     }
 }
 
-fn name(command: &Command) -> String {
-    // The wire name, from the serialized tag.
-    serde_json::to_value(command)
-        .ok()
-        .and_then(|v| v.get("cmd").and_then(|c| c.as_str().map(str::to_string)))
-        .unwrap_or_else(|| "command".into())
+fn name(command: &Command) -> &'static str {
+    command.name()
 }
 
 async fn dispatch(
@@ -341,7 +409,7 @@ async fn dispatch(
             Ok(Reply::Reading { value })
         }
         Command::EstimateScan { plan } => {
-            let (points, duration_s, calibration) = state.engine.estimate(&plan).await?;
+            let (points, duration_s, calibration) = state.engine.estimate(plan).await?;
             Ok(Reply::Estimate {
                 points,
                 duration_s,

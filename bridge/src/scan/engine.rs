@@ -33,7 +33,7 @@ use crate::device::{DevError, DevErrorKind, DeviceSlot};
 use crate::hub::Hub;
 use specula_brdf::Eq1Reference;
 use specula_protocol::{
-    Axis, Calibration, ErrorCode, Event, PlanPoint, Polarization, ProtocolError, ReferenceReading,
+    Axis, Calibration, ErrorCode, Event, PlanLimits, Polarization, ProtocolError, ReferenceReading,
     ScanPlan, ScanPoint, ScanState, ScanSummary, Timing,
 };
 use std::collections::BTreeMap;
@@ -186,6 +186,8 @@ pub struct Engine {
     inner: Mutex<Inner>,
     /// What the last run in this process measured, for the estimates.
     calibration: Mutex<Option<Calibration>>,
+    /// One plan check or estimate at a time on the blocking threads.
+    plan_permits: tokio::sync::Semaphore,
 }
 
 fn lock(m: &Mutex<Inner>) -> std::sync::MutexGuard<'_, Inner> {
@@ -223,6 +225,7 @@ impl Engine {
             device,
             inner: Mutex::new(inner),
             calibration: Mutex::new(None),
+            plan_permits: tokio::sync::Semaphore::new(1),
         }))
     }
 
@@ -278,16 +281,12 @@ impl Engine {
     /// instrument is, with its timing (its profile's), each point corrected
     /// by what the last run measured beyond that timing, if a run has
     /// measured enough points (the calibration returned).
-    pub async fn estimate(&self, plan: &ScanPlan) -> PResult<(u64, f64, Option<Calibration>)> {
-        plan.validate()
-            .map_err(|e| perr(ErrorCode::BadPlan, e.to_string()))?;
-        let mut timing = match self.device.lock().await {
-            Ok(d) => {
-                check_limits(plan, |a| d.limits(a))?;
-                d.timing()
-            }
-            Err(_) => Timing::default(),
-        };
+    ///
+    /// Nothing here expands the plan or waits for the instrument (a running
+    /// scan holds it); the checks run on a blocking thread, one at a time.
+    pub async fn estimate(&self, plan: ScanPlan) -> PResult<(u64, f64, Option<Calibration>)> {
+        let fixed = self.device.fixed();
+        let mut timing = fixed.map_or_else(Timing::default, |f| f.1);
         let calibration = self
             .calibration
             .lock()
@@ -304,17 +303,41 @@ impl Engine {
         } else {
             0.0
         };
-        let duration = (to_reference + plan.estimate_s(&timing, 0)).max(0.0);
-        Ok((plan.count(), duration, calibration))
+        let (n, duration) = self
+            .plan_work(move || {
+                let n = check_plan(&plan, fixed.map(|f| f.0).as_ref())?;
+                Ok((n, plan.estimate_s(&timing, 0)))
+            })
+            .await?;
+        Ok((n, (to_reference + duration).max(0.0), calibration))
+    }
+
+    /// Runs CPU work on a plan off the async workers, one job at a time.
+    async fn plan_work<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> PResult<T> + Send + 'static,
+    ) -> PResult<T> {
+        let _permit = self
+            .plan_permits
+            .acquire()
+            .await
+            .map_err(|e| perr(ErrorCode::Internal, e.to_string()))?;
+        tokio::task::spawn_blocking(f)
+            .await
+            .map_err(|e| perr(ErrorCode::Internal, format!("checking the plan: {e}")))?
     }
 
     /// Starts a new scan; returns its id.
     pub async fn start(self: &Arc<Self>, plan: ScanPlan, by: u64) -> PResult<String> {
-        plan.validate()
-            .map_err(|e| perr(ErrorCode::BadPlan, e.to_string()))?;
+        let limits = self.device.fixed().map(|f| f.0);
+        let (plan, total) = self
+            .plan_work(move || {
+                let n = check_plan(&plan, limits.as_ref())?;
+                Ok((plan, n))
+            })
+            .await?;
         let (omega_r_sr, timing, instrument) = {
             let d = self.device.lock().await.map_err(|e| e.to_protocol())?;
-            check_limits(&plan, |a| d.limits(a))?;
             (d.omega_r_sr(), d.timing(), d.describe())
         };
         let id = store::new_scan_id();
@@ -328,7 +351,7 @@ impl Engine {
             reason: None,
             stopped_by_client: None,
             done: 0,
-            total: plan.count(),
+            total,
             plan,
             instrument,
             omega_r_sr,
@@ -814,17 +837,14 @@ impl Engine {
                 return fault("opening the shutter".into(), e);
             }
         }
-        let mut todo: Vec<PlanPoint> = Vec::new();
-        plan.for_each_point(|p| {
-            if p.seq >= job.start_seq {
-                todo.push(p);
-            }
-        });
+        // From the first point not on disk, one at a time: memory does not
+        // grow with the plan.
+        let todo = plan.iter_from(job.start_seq);
         let started = Instant::now();
         let mut last_progress = Instant::now() - PROGRESS_EVERY;
         let mut last_run_write = Instant::now();
-        let n_todo = todo.len() as u64;
-        for (k, p) in todo.into_iter().enumerate() {
+        let n_todo = todo.size_hint().0 as u64;
+        for (k, p) in todo.enumerate() {
             if let Some(end) = self.check(job) {
                 return end;
             }
@@ -992,33 +1012,18 @@ fn find_ref(
         .find(|r| same(r.lambda_nm, lambda_nm) && r.polarization == p)
 }
 
-/// Refuses a plan that would move an axis outside its soft limits (the
-/// references need 0° on every axis).
-fn check_limits(plan: &ScanPlan, limits: impl Fn(Axis) -> (f64, f64)) -> PResult<()> {
-    let mut lo = [0.0f64; 4];
-    let mut hi = [0.0f64; 4];
-    plan.for_each_point(|p| {
-        for (i, v) in [p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg]
-            .into_iter()
-            .enumerate()
-        {
-            lo[i] = lo[i].min(v);
-            hi[i] = hi[i].max(v);
-        }
-    });
-    for (i, axis) in Axis::ALL.into_iter().enumerate() {
-        let (min, max) = limits(axis);
-        if lo[i] < min - 1e-9 || hi[i] > max + 1e-9 {
-            return Err(perr(
-                ErrorCode::Limit,
-                format!(
-                    "the plan moves {axis} over [{}°, {}°] (including 0° for the reference), outside its soft limits [{min}°, {max}°]",
-                    lo[i], hi[i]
-                ),
-            ));
-        }
+/// Validates `plan` and checks it against the instrument's limits (when
+/// there is one) without expanding it; returns its point count. A plan
+/// outside the instrument's range is a `limit` error, any other fault a
+/// `bad_plan`; the message names the field.
+fn check_plan(plan: &ScanPlan, limits: Option<&PlanLimits>) -> PResult<u64> {
+    plan.validate()
+        .map_err(|e| perr(ErrorCode::BadPlan, e.to_string()))?;
+    if let Some(l) = limits {
+        plan.check_limits(l)
+            .map_err(|e| perr(ErrorCode::Limit, e.to_string()))?;
     }
-    Ok(())
+    Ok(plan.count())
 }
 
 /// Where a scan's directory is (for the export handlers).

@@ -135,31 +135,28 @@ impl ThetaRGrid {
         let c = first_true(n_f, fguess(self.min_deg), |i| fv(i) >= self.min_deg - 1e-9);
         let d = first_true(n_f, fguess(self.max_deg), |i| fv(i) > self.max_deg + 1e-9).max(c);
         // The angles next to the seams (where a coarse and a fine angle may
-        // fall on one key), in index order, with where they come from.
-        let mut seam: Vec<(u8, u64, f64)> = Vec::with_capacity(12);
-        let mut add = |run: u8, from: u64, to: u64, v: &dyn Fn(u64) -> f64| {
-            let head = (from..to).take(3);
-            let tail = to.saturating_sub(3).max(from)..to;
-            for i in head.chain(tail) {
-                if !seam.iter().any(|s| s.0 == run && s.1 == i) {
-                    seam.push((run, i, v(i)));
-                }
+        // fall on one key): each run's first and last three.
+        let mut seam = [0f64; 18];
+        let mut n_seam = 0;
+        for (from, to, v) in [(0, a, &cv as Value<'_>), (c, d, &fv), (b, n_c, &cv)] {
+            let head_end = to.min(from + 3);
+            for i in (from..head_end).chain(to.saturating_sub(3).max(head_end)..to) {
+                seam[n_seam] = v(i);
+                n_seam += 1;
             }
-        };
-        add(0, 0, a, &cv);
-        add(1, c, d, &fv);
-        add(2, b, n_c, &cv);
+        }
         let total = a + (d - c) + (n_c - b);
         if total == 0 {
             return None;
         }
-        seam.sort_by(|x, y| x.2.total_cmp(&y.2));
+        let seam = &mut seam[..n_seam];
+        seam.sort_unstable_by(f64::total_cmp);
         let mut joined = 0;
-        let mut kept: Vec<(u8, u64, f64)> = Vec::with_capacity(seam.len());
-        for s in seam {
-            match kept.last() {
-                Some(k) if key(k.2) == key(s.2) => joined += 1,
-                _ => kept.push(s),
+        let mut kept: Option<f64> = None;
+        for s in seam.iter() {
+            match kept {
+                Some(k) if key(k) == key(*s) => joined += 1,
+                _ => kept = Some(*s),
             }
         }
         // The first angle is the smallest (a de-duplication keeps the first
@@ -175,9 +172,9 @@ impl ThetaRGrid {
                 last = last.max(v(to - 1));
             }
         }
-        if let Some(k) = kept.last() {
-            if key(k.2) == key(last) {
-                last = k.2;
+        if let Some(k) = kept {
+            if key(k) == key(last) {
+                last = k;
             }
         }
         Some(ThetaRRun {

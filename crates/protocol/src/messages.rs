@@ -18,6 +18,15 @@ use std::fmt;
 /// `too_large` error and the connection stays open.
 pub const MAX_MESSAGE_BYTES: usize = 256 * 1024;
 
+/// How many costly requests (plan checks: `estimate_scan`, `start_scan`,
+/// `resume_scan`) one connection may send at once; past it, they are
+/// answered `rate_limited` until the allowance refills.
+pub const RATE_LIMIT_BURST: u32 = 8;
+
+/// How fast a connection's allowance of costly requests refills, per
+/// second (the page estimates at most every 250 ms).
+pub const RATE_LIMIT_PER_S: f64 = 4.0;
+
 /// A request from the page.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Request {
@@ -107,6 +116,31 @@ pub enum Command {
     GetScan {
         scan_id: String,
     },
+}
+
+impl Command {
+    /// The wire name (`hello`, `estimate_scan`, …), the `cmd` field.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Command::Hello { .. } => "hello",
+            Command::GetStatus => "get_status",
+            Command::TakeControl => "take_control",
+            Command::Move { .. } => "move",
+            Command::Home { .. } => "home",
+            Command::SetWavelength { .. } => "set_wavelength",
+            Command::SetAnalyzer { .. } => "set_analyzer",
+            Command::SetShutter { .. } => "set_shutter",
+            Command::ReadDetector => "read_detector",
+            Command::EstimateScan { .. } => "estimate_scan",
+            Command::StartScan { .. } => "start_scan",
+            Command::PauseScan => "pause_scan",
+            Command::ResumeScan { .. } => "resume_scan",
+            Command::AbortScan => "abort_scan",
+            Command::ListScans => "list_scans",
+            Command::GetPoints { .. } => "get_points",
+            Command::GetScan { .. } => "get_scan",
+        }
+    }
 }
 
 /// The most points one `get_points` reply carries.
@@ -453,6 +487,11 @@ pub enum ErrorCode {
     ScanState,
     /// An invalid scan plan.
     BadPlan,
+    /// Too many costly requests (`estimate_scan`, `start_scan`,
+    /// `resume_scan`) from this connection: more than
+    /// [`RATE_LIMIT_PER_S`] per second after a burst of
+    /// [`RATE_LIMIT_BURST`]. Nothing was done; try again later.
+    RateLimited,
     NotFound,
     Internal,
 }
@@ -469,6 +508,7 @@ impl ErrorCode {
             ErrorCode::Device => "device",
             ErrorCode::ScanState => "scan_state",
             ErrorCode::BadPlan => "bad_plan",
+            ErrorCode::RateLimited => "rate_limited",
             ErrorCode::NotFound => "not_found",
             ErrorCode::Internal => "internal",
         }

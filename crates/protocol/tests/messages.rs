@@ -110,6 +110,8 @@ fn every_request_round_trips() {
         let request = Request::new(i as u64, command);
         let json = serde_json::to_vec(&request).unwrap();
         assert_eq!(decode_request(&json).unwrap(), request);
+        let value: serde_json::Value = serde_json::from_slice(&json).unwrap();
+        assert_eq!(value["cmd"], request.command.name(), "Command::name");
     }
 }
 
