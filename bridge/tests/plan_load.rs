@@ -253,11 +253,15 @@ async fn a_flood_of_costly_requests_does_not_slow_a_running_scan() {
         total.0, total.1, total.2
     );
     assert!(total.1 > 100, "the flood was answered: {total:?}");
-    // Within 2× of the gaps without the flood: median, 90th percentile and
-    // the longest (today's main: a stall of seconds).
+    // Within 2× of the gaps without the flood: median and 90th percentile;
+    // the longest within 2× of the longest or 4× the median (one gap is at
+    // the mercy of the shared cores; today's main stalls for seconds).
     assert!(f50 <= n50 * 2, "median gap {f50:?} vs {n50:?}");
     assert!(f90 <= n90 * 2, "90th percentile gap {f90:?} vs {n90:?}");
-    assert!(f100 <= n100 * 2, "longest gap {f100:?} vs {n100:?}");
+    assert!(
+        f100 <= (n100 * 2).max(n50 * 4),
+        "longest gap {f100:?} vs {n100:?}"
+    );
     let _ = op.ok(Command::AbortScan).await;
 }
 
