@@ -24,6 +24,7 @@ fn view(kind: &str, dataset: u32) -> View {
 
 /// Draws `v`, and the θr of every hover target (the read-out's "θr = …°").
 fn draw(ex: &Explorer, v: &View) -> (Drawn, Vec<f64>) {
+    specula_charts::register_embedded_font();
     let mut svg = String::new();
     let root = SVGBackend::with_string(&mut svg, (900, 560)).into_drawing_area();
     let (hovers, drawn) = ex.draw_on(&root, v, 1.0).unwrap();
