@@ -536,9 +536,49 @@ pub fn decode_request(frame: &[u8]) -> Result<Request, (Option<u64>, ProtocolErr
             ProtocolError::new(ErrorCode::BadMessage, format!("not JSON: {e}")),
         )
     })?;
-    let id = value.get("id").and_then(serde_json::Value::as_u64);
-    match value.get("v").and_then(serde_json::Value::as_u64) {
+    let bad = |id, message: String| Err((id, ProtocolError::new(ErrorCode::BadMessage, message)));
+    let Some(object) = value.as_object() else {
+        return bad(
+            None,
+            format!("a request is a JSON object, got {}", kind(&value)),
+        );
+    };
+    let id = match object.get("id") {
+        None => None,
+        Some(v) => match v.as_u64() {
+            Some(id) => Some(id),
+            None => {
+                return bad(
+                    None,
+                    format!("field \"id\" must be an unsigned integer, got {}", shown(v)),
+                );
+            }
+        },
+    };
+    match object.get("cmd") {
+        Some(serde_json::Value::String(_)) | None => {}
+        Some(other) => {
+            return bad(
+                id,
+                format!(
+                    "field \"cmd\" must be a command name (a string such as \"get_status\"), got {}",
+                    shown(other)
+                ),
+            );
+        }
+    }
+    let v = object.get("v");
+    match v.and_then(serde_json::Value::as_u64) {
         Some(v) if v == u64::from(PROTOCOL_VERSION) => {}
+        None if v.is_some() => {
+            return bad(
+                id,
+                format!(
+                    "field \"v\" (the protocol version) must be an integer, {PROTOCOL_VERSION}; got {}",
+                    shown(v.unwrap_or(&serde_json::Value::Null))
+                ),
+            );
+        }
         Some(v) => {
             return Err((
                 id,
@@ -558,8 +598,36 @@ pub fn decode_request(frame: &[u8]) -> Result<Request, (Option<u64>, ProtocolErr
             ));
         }
     }
+    // (serde buffers a tagged, flattened request before its fields are
+    // typed, so a type error there cannot say its path; it says what.)
     serde_json::from_value(value)
         .map_err(|e| (id, ProtocolError::new(ErrorCode::BadMessage, e.to_string())))
+}
+
+/// What kind of JSON value this is, for an error message.
+fn kind(v: &serde_json::Value) -> &'static str {
+    match v {
+        serde_json::Value::Null => "null",
+        serde_json::Value::Bool(_) => "a boolean",
+        serde_json::Value::Number(_) => "a number",
+        serde_json::Value::String(_) => "a string",
+        serde_json::Value::Array(_) => "an array",
+        serde_json::Value::Object(_) => "an object",
+    }
+}
+
+/// A JSON value as it was sent, shortened for an error message.
+fn shown(v: &serde_json::Value) -> String {
+    let text = v.to_string();
+    if text.len() <= 40 {
+        text
+    } else {
+        let cut = (0..=37)
+            .rev()
+            .find(|i| text.is_char_boundary(*i))
+            .unwrap_or(0);
+        format!("{}…", &text[..cut])
+    }
 }
 
 /// Encodes a message as one JSON text frame.

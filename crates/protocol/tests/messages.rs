@@ -262,6 +262,65 @@ fn bad_frames_get_typed_errors_with_the_id_when_readable() {
     assert_eq!(code(&big).1.code, ErrorCode::TooLarge);
 }
 
+#[test]
+fn only_documented_forms_decode_and_errors_name_the_field() {
+    let code = |frame: &str| decode_request(frame.as_bytes()).unwrap_err();
+    // Issue #16: serde's variant index 3 was `move`, and it moved the axis.
+    for cmd in ["3", "0", "16", "3.0", "true", "null", "[\"move\"]"] {
+        let (id, e) = code(&format!(
+            r#"{{"v":1,"id":4,"cmd":{cmd},"axis":"theta_r","deg":30}}"#
+        ));
+        assert_eq!((id, e.code), (Some(4), ErrorCode::BadMessage), "{cmd}");
+        assert!(
+            e.message.contains("\"cmd\"") && e.message.contains("command name"),
+            "{cmd}: {}",
+            e.message
+        );
+    }
+    // Enum fields take their names only, never indices (serde_json refuses
+    // a number for an enum; a tagged enum's tag was the hole).
+    for (field, frame) in [
+        ("axis", r#"{"v":1,"id":5,"cmd":"move","axis":2,"deg":30}"#),
+        (
+            "analyzer",
+            r#"{"v":1,"id":5,"cmd":"set_analyzer","analyzer":0}"#,
+        ),
+    ] {
+        let (_, e) = code(frame);
+        assert_eq!(e.code, ErrorCode::BadMessage);
+        assert!(
+            e.message.contains("expected string"),
+            "{field}: {}",
+            e.message
+        );
+    }
+    let mut plan = serde_json::to_value(ScanPlan::quick_survey_1550("4#")).unwrap();
+    plan["order"][0] = 1.into();
+    let frame = serde_json::json!({"v":1,"id":6,"cmd":"start_scan","plan":plan}).to_string();
+    let (_, e) = code(&frame);
+    assert!(e.message.contains("expected string"), "{}", e.message);
+    // "v": 1.0 is a version in the wrong form, not a missing one.
+    for v in ["1.0", "\"1\"", "1e0", "-1", "null"] {
+        let (id, e) = code(&format!(r#"{{"v":{v},"id":7,"cmd":"get_status"}}"#));
+        assert_eq!((id, e.code), (Some(7), ErrorCode::BadMessage), "{v}");
+        assert!(
+            e.message.contains("\"v\"") && e.message.contains("must be an integer"),
+            "{v}: {}",
+            e.message
+        );
+        assert!(!e.message.contains("missing"), "{v}: {}", e.message);
+    }
+    let (id, e) = code(r#"{"v":1,"id":1.5,"cmd":"get_status"}"#);
+    assert_eq!(id, None);
+    assert!(
+        e.message.contains("\"id\" must be an unsigned integer"),
+        "{}",
+        e.message
+    );
+    let (_, e) = code(r#"[1,2]"#);
+    assert!(e.message.contains("JSON object"), "{}", e.message);
+}
+
 mod decoder_never_panics {
     use super::*;
     use proptest::prelude::*;
