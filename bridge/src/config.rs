@@ -34,6 +34,29 @@ pub struct Config {
     pub event_capacity: usize,
 }
 
+/// Makes what the bridge writes private: the process's umask becomes 077
+/// (027 with `group_readable`, for a shared lab group), so every scan
+/// directory is created 0700 (0750) and every file 0600 (0640), and the
+/// data directory itself is created, or set, 0700 (0750). Unix only.
+pub fn private_files(data_dir: &std::path::Path, group_readable: bool) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        use nix::sys::stat::{Mode, umask};
+        use std::os::unix::fs::PermissionsExt;
+        let (mask, dir) = if group_readable {
+            (0o027, 0o750)
+        } else {
+            (0o077, 0o700)
+        };
+        umask(Mode::from_bits_truncate(mask));
+        std::fs::create_dir_all(data_dir)?;
+        std::fs::set_permissions(data_dir, std::fs::Permissions::from_mode(dir))?;
+    }
+    #[cfg(not(unix))]
+    let _ = (data_dir, group_readable);
+    Ok(())
+}
+
 /// Where the page (`index.html` and `web/`) is served from.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Site {

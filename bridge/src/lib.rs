@@ -131,10 +131,13 @@ fn query_token(uri: &Uri) -> Option<&str> {
 
 /// The token an HTTP request carries, as `?token=` or `Authorization: Bearer`.
 fn given_token<'a>(headers: &'a HeaderMap, uri: &'a Uri) -> &'a str {
+    // RFC 7235: the scheme name is case-insensitive (`bearer`, `BEARER`).
     let bearer = headers
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "));
+        .and_then(|v| v.split_once(' '))
+        .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
+        .map(|(_, token)| token.trim());
     query_token(uri).or(bearer).unwrap_or("")
 }
 

@@ -55,6 +55,10 @@ struct Args {
         requires = "simulate"
     )]
     sim_fast: f64,
+    /// Let the lab's group read the scans: the data directory 0750 and its
+    /// files 0640 (default: 0700 and 0600, the owner only).
+    #[arg(long)]
+    group_readable: bool,
     /// No simulated noise or drift (exact readings).
     #[arg(long, requires = "simulate")]
     sim_exact: bool,
@@ -87,11 +91,16 @@ struct Args {
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
+    use std::io::IsTerminal;
+    // Colours only on a terminal: a log file gets plain lines.
     tracing_subscriber::fmt()
         .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .init();
     let args = Args::parse();
+    specula_bridge::config::private_files(&args.data_dir, args.group_readable)
+        .map_err(|e| anyhow::anyhow!("data directory {}: {e}", args.data_dir.display()))?;
     let mut config = match &args.root {
         Some(root) => Config::new(root)?,
         None if specula_bridge::site::EMBEDDED => Config::embedded()?,
@@ -149,9 +158,25 @@ async fn main() -> anyhow::Result<()> {
     );
     std::io::stdout().flush()?;
     tracing::info!(site = %state.config.site, data = %state.config.data_dir.display(), %addr, "serving");
-    axum::serve(listener, specula_bridge::router(state))
-        .with_graceful_shutdown(shutdown_signal())
-        .await?;
+    // On SIGTERM / Ctrl-C: pause a running scan (after its current point,
+    // reason "bridge stopped"), then stop serving; connections still open 2 s
+    // later are dropped.
+    let engine = state.engine.clone();
+    let (stopped, mut stopping) = tokio::sync::watch::channel(false);
+    let shutdown = async move {
+        shutdown_signal().await;
+        engine.stop(std::time::Duration::from_secs(60)).await;
+        let _ = stopped.send(true);
+    };
+    let serve =
+        axum::serve(listener, specula_bridge::router(state)).with_graceful_shutdown(shutdown);
+    tokio::select! {
+        r = serve.into_future() => r?,
+        () = async {
+            let _ = stopping.wait_for(|s| *s).await;
+            tokio::time::sleep(std::time::Duration::from_secs(2)).await;
+        } => tracing::info!("closing the connections still open"),
+    }
     Ok(())
 }
 

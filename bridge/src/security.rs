@@ -107,18 +107,24 @@ fn forbidden(why: String) -> Response {
 /// The middleware applying the `Host` check to every request and the
 /// `Origin` check to WebSocket upgrades.
 pub async fn guard(State(guard): State<Arc<Guard>>, request: Request, next: Next) -> Response {
-    let host = request
-        .headers()
-        .get(header::HOST)
-        .and_then(|v| v.to_str().ok())
-        .map(str::to_string)
-        .or_else(|| request.uri().authority().map(|a| a.to_string()));
-    let Some(host) = host else {
+    // Every Host header (and the URI's authority) must name this bridge: a
+    // proxy or a server may read another one than the first.
+    let mut hosts: Vec<String> = Vec::new();
+    for v in request.headers().get_all(header::HOST) {
+        match v.to_str() {
+            Ok(h) => hosts.push(h.to_string()),
+            Err(_) => return forbidden("a Host header that is not text".into()),
+        }
+    }
+    if let Some(a) = request.uri().authority() {
+        hosts.push(a.to_string());
+    }
+    let Some(host) = hosts.first().cloned() else {
         return forbidden("no Host header".into());
     };
-    if !guard.host_allowed(&host) {
+    if let Some(bad) = hosts.iter().find(|h| !guard.host_allowed(h)) {
         return forbidden(format!(
-            "Host {host:?} is not this bridge (DNS rebinding guard)"
+            "Host {bad:?} is not this bridge (DNS rebinding guard)"
         ));
     }
     let is_upgrade = request
@@ -127,7 +133,7 @@ pub async fn guard(State(guard): State<Arc<Guard>>, request: Request, next: Next
         .and_then(|v| v.to_str().ok())
         .is_some_and(|v| v.eq_ignore_ascii_case("websocket"));
     if is_upgrade {
-        if let Some(origin) = request.headers().get(header::ORIGIN) {
+        for origin in request.headers().get_all(header::ORIGIN) {
             let origin = origin.to_str().unwrap_or("<not text>");
             if !guard.origin_allowed(&host, origin) {
                 return forbidden(format!(

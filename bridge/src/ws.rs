@@ -40,6 +40,8 @@ const REPLY_QUEUE: usize = 64;
 
 enum Outgoing {
     Text(String),
+    /// Close with this code and reason, then stop.
+    Close(u16, String),
     Subscribe(broadcast::Receiver<Arc<Frame>>, Forwarder),
 }
 
@@ -128,7 +130,25 @@ async fn connection(socket: WebSocket, state: Arc<AppState>) {
         let bytes = match message {
             Ok(Message::Text(t)) => t.as_bytes().to_vec(),
             Ok(Message::Binary(b)) => b.to_vec(),
-            Ok(Message::Close(_)) | Err(_) => break,
+            Ok(Message::Close(_)) => break,
+            Err(e) => {
+                // Past WS_MAX_FRAME_BYTES the WebSocket layer stops reading:
+                // say so with 1009 (message too big) instead of vanishing.
+                let text = e.to_string();
+                if text.contains("too long") || text.contains("Space limit") {
+                    tracing::info!(
+                        client,
+                        "frame over {WS_MAX_FRAME_BYTES} bytes: closing with 1009"
+                    );
+                    let _ = tx
+                        .send(Outgoing::Close(
+                            axum::extract::ws::close_code::SIZE,
+                            format!("message too big: the limit is {WS_MAX_FRAME_BYTES} bytes"),
+                        ))
+                        .await;
+                }
+                break;
+            }
             Ok(_) => continue,
         };
         if let Err(wait_s) = frames.take() {
@@ -194,6 +214,14 @@ async fn writer(
         let texts: Vec<String> = match next {
             Next::Out(None) => break,
             Next::Out(Some(Outgoing::Text(t))) => vec![t],
+            Next::Out(Some(Outgoing::Close(code, reason))) => {
+                let frame = axum::extract::ws::CloseFrame {
+                    code,
+                    reason: reason.into(),
+                };
+                let _ = sink.send(Message::Close(Some(frame))).await;
+                return;
+            }
             Next::Out(Some(Outgoing::Subscribe(r, f))) => {
                 events = Some((r, f));
                 continue;

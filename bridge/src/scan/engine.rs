@@ -72,9 +72,9 @@ impl RunControl {
             reason: Mutex::new((String::new(), None)),
         })
     }
-    fn request(&self, what: u8, reason: String, by: u64) {
+    fn request(&self, what: u8, reason: String, by: Option<u64>) {
         if let Ok(mut r) = self.reason.lock() {
-            *r = (reason, Some(by));
+            *r = (reason, by);
         }
         // Abort wins over pause.
         let _ = self.flag.fetch_max(what, Ordering::SeqCst);
@@ -420,7 +420,8 @@ impl Engine {
         let inner = lock(&self.inner);
         match &inner.active {
             Some(a) if a.task => {
-                a.ctl.request(PAUSE, format!("paused by client {by}"), by);
+                a.ctl
+                    .request(PAUSE, format!("paused by client {by}"), Some(by));
                 Ok(())
             }
             Some(a) => Err(perr(
@@ -428,6 +429,25 @@ impl Engine {
                 format!("scan {} is already paused", a.id),
             )),
             None => Err(perr(ErrorCode::ScanState, "no scan is running")),
+        }
+    }
+
+    /// The bridge is stopping (SIGTERM, Ctrl-C): pauses a running scan after
+    /// its current point with the reason "bridge stopped" and waits (at most
+    /// `limit`) until that is recorded, so that the scan is resumable and no
+    /// device fault is blamed.
+    pub async fn stop(&self, limit: Duration) {
+        {
+            let inner = lock(&self.inner);
+            match &inner.active {
+                Some(a) if a.task => a.ctl.request(PAUSE, "bridge stopped".into(), None),
+                _ => return,
+            }
+        }
+        tracing::info!("pausing the running scan: the bridge is stopping");
+        let until = Instant::now() + limit;
+        while self.is_running() && Instant::now() < until {
+            tokio::time::sleep(Duration::from_millis(20)).await;
         }
     }
 
@@ -441,7 +461,7 @@ impl Engine {
                 return Err(perr(ErrorCode::ScanState, "no scan is open"));
             };
             if a.task {
-                a.ctl.request(ABORT, reason, by);
+                a.ctl.request(ABORT, reason, Some(by));
                 return Ok(());
             }
             let id = a.id.clone();

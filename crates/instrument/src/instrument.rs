@@ -322,13 +322,21 @@ impl Instrument {
             Duration::from_millis(op.timeout_ms.unwrap_or(device.timeout_ms)) + extra_timeout;
         let text = op.send.render(axis_code, value);
         let mut attempt = 0;
+        // A device that stalls answers late: the reply to a timed-out
+        // attempt then arrives during a retry, where it is not the expected
+        // one. The fault is the timeout, not a garbled line.
+        let mut timed_out: Option<DeviceError> = None;
         loop {
             match self.attempt(&device, op_name, op, &text, timeout).await {
                 Ok(r) => return Ok(r),
                 Err(e) if e.is_transient() && attempt < retries => {
                     attempt += 1;
                     tracing::warn!(device = kind.name(), op = op_name, attempt, error = %e, "retrying");
+                    if matches!(e, DeviceError::Timeout { .. }) {
+                        timed_out = Some(e);
+                    }
                 }
+                Err(e @ DeviceError::Garbled { .. }) => return Err(timed_out.unwrap_or(e)),
                 Err(e) => return Err(e),
             }
         }
@@ -389,13 +397,19 @@ impl Instrument {
             }
             Err(ExchangeError::Timeout) if device.error_check != ErrorCheck::Never => {
                 // A query that got no answer: ask the error queue why (SCPI devices answer a
-                // failed query with silence and an error-queue entry).
-                self.check_errors(device, op_name).await?;
-                Err(DeviceError::Timeout {
+                // failed query with silence and an error-queue entry). Only an entry explains
+                // it: a stalled device answers the queue late too, or with the late reply to
+                // the query — then the fault is still the timeout.
+                let timed_out = DeviceError::Timeout {
                     device: dname.to_string(),
                     op: op_name.to_string(),
                     after_ms: timeout.as_millis() as u64,
-                })
+                };
+                match self.check_errors(device, op_name).await {
+                    Err(e @ DeviceError::Device { .. }) => Err(e),
+                    Err(e @ DeviceError::Disconnected { .. }) => Err(e),
+                    _ => Err(timed_out),
+                }
             }
             Err(e) => Err(to_device_error(dname, op_name, timeout, e, Some(device))),
         }
