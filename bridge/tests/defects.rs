@@ -118,7 +118,10 @@ async fn a_stall_pauses_the_scan_as_a_timeout() {
 }
 
 /// The bridge binary, simulating, on a free port, with `args`.
-fn spawn_bridge(data: &std::path::Path, args: &[&str]) -> (std::process::Child, String) {
+fn spawn_bridge(
+    data: &std::path::Path,
+    args: &[&str],
+) -> (std::process::Child, std::net::SocketAddr) {
     use std::io::BufRead;
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_specula-bridge"))
         .args([
@@ -143,8 +146,9 @@ fn spawn_bridge(data: &std::path::Path, args: &[&str]) -> (std::process::Child, 
     std::io::BufReader::new(child.stdout.take().unwrap())
         .read_line(&mut line)
         .unwrap();
-    let url = line.trim().rsplit(' ').next().unwrap().to_string();
-    (child, url)
+    let url = line.trim().rsplit(' ').next().unwrap();
+    let addr = url.trim_start_matches("http://").split('/').next().unwrap();
+    (child, addr.parse().unwrap())
 }
 
 #[cfg(unix)]
@@ -153,14 +157,7 @@ async fn sigterm_pauses_the_scan_cleanly_files_are_private_and_the_log_plain() {
     use std::os::unix::fs::PermissionsExt;
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("scans");
-    let (mut child, url) = spawn_bridge(&data, &[]);
-    let addr: std::net::SocketAddr = url
-        .trim_start_matches("http://")
-        .split('/')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let (mut child, addr) = spawn_bridge(&data, &[]);
     let mut c = operator(addr).await;
     let id = start_scan(&mut c, plan(45, &[1550.0, 1600.0])).await;
     let _ = c
@@ -208,14 +205,7 @@ async fn sigterm_pauses_the_scan_cleanly_files_are_private_and_the_log_plain() {
     }
     // --group-readable: the lab's group may read.
     let shared = tmp.path().join("shared");
-    let (mut child, url) = spawn_bridge(&shared, &["--group-readable"]);
-    let addr: std::net::SocketAddr = url
-        .trim_start_matches("http://")
-        .split('/')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let (mut child, addr) = spawn_bridge(&shared, &["--group-readable"]);
     let mut c = operator(addr).await;
     let id = start_scan(&mut c, plan(3, &[1550.0])).await;
     let _ = c.until_state(ScanState::Finished).await;
