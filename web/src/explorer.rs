@@ -103,12 +103,13 @@ impl SliderModel {
 
 /// The θr axis of a view of `series`: the data's whole range, both sides of the normal
 /// when some θr < 0, by the charts' rule for an angle axis drawn from its data
-/// ([`CurvesChart::drawn_x_range`]: rounded out to 5° past a small margin, from 0° when
+/// ([`specula_charts::data_range`]: rounded out to 5° past a small margin, from 0° when
 /// every θr ≥ 0, within ±90°). Known before the chart is built, so model curves span it.
 fn theta_r_axis_deg(series: &[Series]) -> (f64, f64) {
-    let mut chart = CurvesChart::log_brdf_vs_theta_r("", series.to_vec());
-    chart.x_range = None;
-    chart.drawn_x_range()
+    specula_charts::data_range(
+        &Axis::new("θr", "°"),
+        series.iter().flat_map(|s| s.points.iter().map(|p| p.0)),
+    )
 }
 
 /// A dataset's summary for the page's controls.

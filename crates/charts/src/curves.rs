@@ -211,7 +211,7 @@ pub fn draw_message<DB: DrawingBackend>(
 
 /// The data's range on an axis: for angles (unit "°") padded 3 % and widened to whole
 /// 5°, within ±90° and not across 0 unless the data is; otherwise [`linear_range`].
-pub(crate) fn data_range(axis: &Axis, xs: impl IntoIterator<Item = f64>) -> (f64, f64) {
+pub fn data_range(axis: &Axis, xs: impl IntoIterator<Item = f64>) -> (f64, f64) {
     if axis.unit != "°" {
         return linear_range(xs);
     }

@@ -28,7 +28,7 @@ mod marks;
 mod polar;
 pub mod scenes;
 
-pub use curves::{Axis, CurvesChart, draw_curves, draw_message};
+pub use curves::{Axis, CurvesChart, data_range, draw_curves, draw_message};
 pub use map::{MapCell, MapChart, cell_edges, draw_colour_bar, draw_map, merge_runs};
 pub use marks::XMark;
 pub use polar::{PolarChart, draw_polar, polar_radius};
