@@ -403,9 +403,13 @@
 
   // ------------------------------------------------------------ connection
 
+  // The token also goes in the upgrade request: a connection that shows it
+  // there may send frames up to 1 MiB, one without it 64 KiB (the bridge's
+  // limit for strangers). The hello still decides the role.
   function wsUrl() {
     const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
-    return `${proto}//${location.host}/ws`;
+    const t = currentToken();
+    return `${proto}//${location.host}/ws${t ? `?token=${encodeURIComponent(t)}` : ''}`;
   }
 
   function connect() {

@@ -32,6 +32,39 @@ pub struct Config {
     /// Capacity of the broadcast channel: how many events a slow client
     /// may fall behind before it is told to resync.
     pub event_capacity: usize,
+    /// True when the page is served over TLS (`https://`, `wss://`): the
+    /// bridge's own `Origin` is then `https://` + its host.
+    pub tls: bool,
+    /// Timeouts and caps on connections (docs/protocol.md, "Limits").
+    pub limits: Limits,
+}
+
+/// What a connection may cost before it has proved anything: the
+/// defaults hold a flood of silent or oversized connections to a bounded
+/// memory and let the page in beside it (docs/protocol.md, "Connections").
+#[derive(Clone, Debug)]
+pub struct Limits {
+    /// Open connections at most (`--max-connections`); past it a new one
+    /// is closed at once and a line is logged.
+    pub max_connections: usize,
+    /// A connection must complete its TLS handshake and each request's
+    /// headers within this (`--request-timeout`); an idle keep-alive
+    /// connection is closed after it.
+    pub request_timeout: std::time::Duration,
+    /// A WebSocket must send its `hello` within this (`--hello-timeout`),
+    /// or it is closed with 1008 (unless anonymous viewers are allowed: it
+    /// is a viewer from the start).
+    pub hello_timeout: std::time::Duration,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_connections: 4096,
+            request_timeout: std::time::Duration::from_secs(10),
+            hello_timeout: std::time::Duration::from_secs(10),
+        }
+    }
 }
 
 /// Makes what the bridge writes private: the process's umask becomes 077
@@ -115,6 +148,8 @@ impl Config {
             allow_origins: Vec::new(),
             allow_hosts: Vec::new(),
             event_capacity: 1024,
+            tls: false,
+            limits: Limits::default(),
         })
     }
 }

@@ -26,8 +26,10 @@ pub mod hub;
 pub mod instrument;
 pub mod scan;
 pub mod security;
+pub mod serve;
 pub mod sim;
 pub mod site;
+pub mod tls;
 pub mod ws;
 
 pub use config::Config;
@@ -105,8 +107,9 @@ pub fn app(config: &Config) -> anyhow::Result<Router> {
     Ok(router(AppState::new(config.clone(), None)?))
 }
 
-/// The URL a browser on this machine should open for a bound address.
-pub fn page_url(addr: std::net::SocketAddr) -> String {
+/// The URL a browser on this machine should open for a bound address
+/// (`https://` when the page is served over TLS).
+pub fn page_url(addr: std::net::SocketAddr, tls: bool) -> String {
     let host = if addr.ip().is_unspecified() {
         "127.0.0.1".to_string()
     } else {
@@ -115,12 +118,13 @@ pub fn page_url(addr: std::net::SocketAddr) -> String {
             std::net::SocketAddr::V6(a) => format!("[{}]", a.ip()),
         }
     };
-    format!("http://{host}:{}/", addr.port())
+    let scheme = if tls { "https" } else { "http" };
+    format!("{scheme}://{host}:{}/", addr.port())
 }
 
 /// The start URL with the token, Jupyter style: `http://127.0.0.1:8080/?token=…`.
-pub fn start_url(addr: std::net::SocketAddr, token: &str) -> String {
-    format!("{}?token={token}", page_url(addr))
+pub fn start_url(addr: std::net::SocketAddr, tls: bool, token: &str) -> String {
+    format!("{}?token={token}", page_url(addr, tls))
 }
 
 fn query_token(uri: &Uri) -> Option<&str> {
@@ -130,7 +134,7 @@ fn query_token(uri: &Uri) -> Option<&str> {
 }
 
 /// The token an HTTP request carries, as `?token=` or `Authorization: Bearer`.
-fn given_token<'a>(headers: &'a HeaderMap, uri: &'a Uri) -> &'a str {
+pub(crate) fn given_token<'a>(headers: &'a HeaderMap, uri: &'a Uri) -> &'a str {
     // RFC 7235: the scheme name is case-insensitive (`bearer`, `BEARER`).
     let bearer = headers
         .get(header::AUTHORIZATION)

@@ -87,6 +87,47 @@ struct Args {
     #[arg(long, value_name = "BYTES",
           value_parser = clap::value_parser!(u32).range(4096..=67_108_864))]
     send_buffer: Option<u32>,
+    /// Serve over TLS (https://, wss://) with a self-signed certificate
+    /// generated on first start and kept in <data-dir>/tls (its fingerprint
+    /// is printed beside the start URL). The default when --listen is not a
+    /// loopback address.
+    #[arg(long, conflicts_with = "no_tls")]
+    tls: bool,
+    /// Serve plain HTTP even when --listen is not a loopback address (the
+    /// page, the token and every command then cross the network in clear).
+    #[arg(long)]
+    no_tls: bool,
+    /// Serve over TLS with the lab's own certificate chain (PEM).
+    #[arg(
+        long,
+        value_name = "FILE",
+        requires = "tls_key",
+        conflicts_with = "no_tls"
+    )]
+    tls_cert: Option<PathBuf>,
+    /// The private key (PEM) of --tls-cert.
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+    /// Open connections at most; past it new ones are closed at once (and
+    /// a line is logged). The open-file limit is raised to fit it.
+    #[arg(long, value_name = "N", default_value_t = 4096,
+          value_parser = clap::value_parser!(u32).range(8..=1_000_000))]
+    max_connections: u32,
+    /// Seconds a connection has for its TLS handshake and each request's
+    /// headers; an idle keep-alive connection is closed after it.
+    #[arg(long, value_name = "SECONDS", default_value_t = 10.0, value_parser = positive_seconds)]
+    request_timeout: f64,
+    /// Seconds a WebSocket has to send its hello with a token before it is
+    /// closed (1008).
+    #[arg(long, value_name = "SECONDS", default_value_t = 10.0, value_parser = positive_seconds)]
+    hello_timeout: f64,
+}
+
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 86_400.0 => Ok(v),
+        _ => Err(format!("{s:?}: give seconds, > 0 and ≤ 86400")),
+    }
 }
 
 #[tokio::main]
@@ -111,6 +152,7 @@ async fn main() -> anyhow::Result<()> {
     config.allow_hosts = args.allow_host.clone();
     config.allow_anonymous_viewers = args.allow_anonymous_viewers;
     config.event_capacity = args.event_capacity as usize;
+    config.limits = limits(&args);
     if let Some(t) = &args.token {
         if t.len() < 16 {
             anyhow::bail!("--token: use at least 16 characters");
@@ -145,57 +187,96 @@ async fn main() -> anyhow::Result<()> {
         tracing::warn!("no --profile and no --simulate: serving the page and stored scans only");
         None
     };
-    let listener = listen(SocketAddr::new(args.listen, args.port), args.send_buffer)
-        .map_err(|e| anyhow::anyhow!("cannot listen on {}:{}: {e}", args.listen, args.port))?;
+    let listener =
+        specula_bridge::serve::listen(SocketAddr::new(args.listen, args.port), args.send_buffer)
+            .map_err(|e| anyhow::anyhow!("cannot listen on {}:{}: {e}", args.listen, args.port))?;
     let addr = listener.local_addr()?;
     config.listen = addr;
+    let tls = tls_source(&args, &config)
+        .map(|s| specula_bridge::tls::load(&s))
+        .transpose()?;
+    config.tls = tls.is_some();
     let token = config.token.clone();
+    let limits = config.limits.clone();
     let state = AppState::with_sim(config, device, sim)?;
     // The start line goes to stdout, where `cargo xtask` looks for the URL.
     println!(
         "Specula bridge listening on {}",
-        specula_bridge::start_url(addr, &token)
+        specula_bridge::start_url(addr, tls.is_some(), &token)
     );
+    if let Some(t) = &tls {
+        println!(
+            "TLS certificate SHA-256 fingerprint: {}",
+            t.fingerprint_sha256
+        );
+        tracing::info!("TLS: {}", t.described);
+    } else if !args.listen.is_loopback() {
+        tracing::warn!(
+            "listening on {} without TLS (--no-tls): the page, the token and every command \
+             cross the network in clear, readable by anyone on it",
+            args.listen
+        );
+    }
     std::io::stdout().flush()?;
-    tracing::info!(site = %state.config.site, data = %state.config.data_dir.display(), %addr, "serving");
+    tracing::info!(site = %state.config.site, data = %state.config.data_dir.display(), %addr,
+        max_connections = limits.max_connections, "serving");
     // On SIGTERM / Ctrl-C: pause a running scan (after its current point,
     // reason "bridge stopped"), then stop serving; connections still open 2 s
     // later are dropped.
     let engine = state.engine.clone();
-    let (stopped, mut stopping) = tokio::sync::watch::channel(false);
-    let shutdown = async move {
+    let handle = axum_server::Handle::new();
+    let stopping = handle.clone();
+    tokio::spawn(async move {
         shutdown_signal().await;
         engine.stop(std::time::Duration::from_secs(60)).await;
-        let _ = stopped.send(true);
-    };
-    let serve =
-        axum::serve(listener, specula_bridge::router(state)).with_graceful_shutdown(shutdown);
-    tokio::select! {
-        r = serve.into_future() => r?,
-        () = async {
-            let _ = stopping.wait_for(|s| *s).await;
-            tokio::time::sleep(std::time::Duration::from_secs(2)).await;
-        } => tracing::info!("closing the connections still open"),
-    }
+        tracing::info!("closing the connections still open in 2 s");
+        stopping.graceful_shutdown(Some(std::time::Duration::from_secs(2)));
+    });
+    let app = specula_bridge::router(state);
+    specula_bridge::serve::serve(listener, app, &limits, tls.map(|t| t.config), handle).await?;
     Ok(())
 }
 
-/// The listening socket; with `send_buffer`, every connection accepted on it
-/// inherits that kernel send buffer (instead of the OS's autotuned one).
-fn listen(addr: SocketAddr, send_buffer: Option<u32>) -> std::io::Result<tokio::net::TcpListener> {
-    let socket = if addr.is_ipv4() {
-        tokio::net::TcpSocket::new_v4()?
-    } else {
-        tokio::net::TcpSocket::new_v6()?
-    };
-    // As TcpListener::bind does: a restarted bridge gets its port back at once.
-    #[cfg(unix)]
-    socket.set_reuseaddr(true)?;
-    if let Some(bytes) = send_buffer {
-        socket.set_send_buffer_size(bytes)?;
+/// The connection limits from the flags, the cap lowered to what the
+/// open-file limit allows.
+fn limits(args: &Args) -> specula_bridge::config::Limits {
+    use specula_bridge::serve::{RESERVED_FILES, raise_open_files};
+    let mut max = u64::from(args.max_connections);
+    if let Some(files) = raise_open_files(max + RESERVED_FILES) {
+        let fit = files.saturating_sub(RESERVED_FILES).max(8);
+        if fit < max {
+            tracing::warn!(
+                "--max-connections {max}: the open-file limit is {files}; capping connections at {fit}"
+            );
+            max = fit;
+        }
     }
-    socket.bind(addr)?;
-    socket.listen(1024)
+    specula_bridge::config::Limits {
+        max_connections: usize::try_from(max).unwrap_or(usize::MAX),
+        request_timeout: std::time::Duration::from_secs_f64(args.request_timeout),
+        hello_timeout: std::time::Duration::from_secs_f64(args.hello_timeout),
+    }
+}
+
+/// Where the TLS certificate comes from, or `None` for plain HTTP: the
+/// lab's files, or the self-signed one with --tls or by default off
+/// loopback.
+fn tls_source(args: &Args, config: &Config) -> Option<specula_bridge::tls::Source> {
+    use specula_bridge::tls::{Source, names_for};
+    if let (Some(cert), Some(key)) = (&args.tls_cert, &args.tls_key) {
+        return Some(Source::Files {
+            cert: cert.clone(),
+            key: key.clone(),
+        });
+    }
+    let wanted = args.tls || !args.listen.is_loopback();
+    if args.no_tls || !wanted {
+        return None;
+    }
+    Some(Source::SelfSigned {
+        dir: config.data_dir.join("tls"),
+        names: names_for(args.listen, &config.allow_hosts),
+    })
 }
 
 /// Ctrl-C or SIGTERM.

@@ -7,7 +7,7 @@
 //!   rebinds its name to 127.0.0.1 sends its own name as `Host` and is refused
 //!   (cf. Vite CVE-2025-24010).
 //! - A WebSocket upgrade whose `Origin` is neither the bridge's own
-//!   (`http://` + the accepted `Host`, or a loopback name with the port) nor an
+//!   (`http://` or, over TLS, `https://` + the accepted `Host`, or a loopback name with the port) nor an
 //!   `--allow-origin` value gets 403. Requests without `Origin` (not from a
 //!   browser) pass; they still need the token to control anything.
 //! - The token: ≥128 bits from the OS RNG, printed in the start URL; compared
@@ -44,6 +44,8 @@ pub fn token_matches(expected: &str, given: &str) -> bool {
 pub struct Guard {
     hosts: Vec<String>,
     origins: Vec<String>,
+    /// `https` when the page is served over TLS, else `http`.
+    scheme: &'static str,
 }
 
 fn normalize(s: &str) -> String {
@@ -80,9 +82,17 @@ impl Guard {
             }
             hosts.push(h);
         }
-        let mut origins: Vec<String> = names.iter().map(|n| format!("http://{n}:{port}")).collect();
+        let scheme = if config.tls { "https" } else { "http" };
+        let mut origins: Vec<String> = names
+            .iter()
+            .map(|n| format!("{scheme}://{n}:{port}"))
+            .collect();
         origins.extend(config.allow_origins.iter().map(|o| normalize(o)));
-        Guard { hosts, origins }
+        Guard {
+            hosts,
+            origins,
+            scheme,
+        }
     }
 
     /// True when `host` (a `Host` header value) names this bridge.
@@ -95,7 +105,7 @@ impl Guard {
     /// is the request's (already accepted) `Host`.
     pub fn origin_allowed(&self, host: &str, origin: &str) -> bool {
         let origin = normalize(origin);
-        origin == format!("http://{}", normalize(host)) || self.origins.contains(&origin)
+        origin == format!("{}://{}", self.scheme, normalize(host)) || self.origins.contains(&origin)
     }
 }
 
@@ -193,6 +203,20 @@ mod tests {
         ] {
             assert!(!g.origin_allowed("127.0.0.1:8123", bad), "{bad}");
         }
+    }
+
+    #[test]
+    fn over_tls_the_own_origin_is_https() {
+        let mut c = Config::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).unwrap();
+        c.listen = "0.0.0.0:8443".parse().unwrap();
+        c.allow_hosts = vec!["lab-pc.local".into()];
+        c.tls = true;
+        let g = Guard::new(&c);
+        assert!(g.origin_allowed("lab-pc.local:8443", "https://lab-pc.local:8443"));
+        assert!(g.origin_allowed("localhost:8443", "https://localhost:8443"));
+        // A plain-HTTP page is not this bridge's page (a downgrade).
+        assert!(!g.origin_allowed("lab-pc.local:8443", "http://lab-pc.local:8443"));
+        assert!(!g.origin_allowed("localhost:8443", "http://localhost:8443"));
     }
 
     #[test]

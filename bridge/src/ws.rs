@@ -20,6 +20,7 @@ use crate::hub::{Forwarder, Frame};
 use crate::security::token_matches;
 use axum::extract::State;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::http::{HeaderMap, Uri};
 use axum::response::Response;
 use futures_util::{SinkExt, StreamExt};
 use specula_protocol::{
@@ -30,10 +31,18 @@ use specula_protocol::{
 use std::sync::Arc;
 use tokio::sync::{broadcast, mpsc};
 
-/// Frames larger than this close the connection (the WebSocket layer's
-/// limit). Between [`MAX_MESSAGE_BYTES`] and this, a frame gets a
-/// `too_large` error reply and the connection stays open.
-pub const WS_MAX_FRAME_BYTES: usize = 16 * 1024 * 1024;
+/// Frames larger than this close a connection that gave no token in its
+/// upgrade request, with 1009 (message too big): enough for a `hello` and
+/// every request a viewer sends, and what a stranger's connection may make
+/// the bridge buffer.
+pub const PRE_AUTH_FRAME_BYTES: usize = 64 * 1024;
+
+/// Frames larger than this close a connection whose upgrade request carried
+/// the token or the viewer token (`/ws?token=`, as the page sends, or
+/// `Authorization: Bearer`), with 1009. Between [`MAX_MESSAGE_BYTES`] and
+/// this, a frame gets a `too_large` error reply and the connection stays
+/// open.
+pub const WS_MAX_FRAME_BYTES: usize = 1024 * 1024;
 
 /// Replies queued per connection before its reader waits.
 const REPLY_QUEUE: usize = 64;
@@ -45,11 +54,23 @@ enum Outgoing {
     Subscribe(broadcast::Receiver<Arc<Frame>>, Forwarder),
 }
 
-/// The upgrade handler (the `Host` and `Origin` checks ran before it).
-pub async fn handler(ws: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
-    ws.max_message_size(WS_MAX_FRAME_BYTES)
-        .max_frame_size(WS_MAX_FRAME_BYTES)
-        .on_upgrade(move |socket| connection(socket, state))
+/// The upgrade handler (the `Host` and `Origin` checks ran before it). The
+/// frame limit is fixed here, before the first frame: [`WS_MAX_FRAME_BYTES`]
+/// when the upgrade request carries a token, else [`PRE_AUTH_FRAME_BYTES`].
+pub async fn handler(
+    ws: WebSocketUpgrade,
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    uri: Uri,
+) -> Response {
+    let limit = if crate::has_view_token(&state, &headers, &uri) {
+        WS_MAX_FRAME_BYTES
+    } else {
+        PRE_AUTH_FRAME_BYTES
+    };
+    ws.max_message_size(limit)
+        .max_frame_size(limit)
+        .on_upgrade(move |socket| connection(socket, state, limit))
 }
 
 struct Session {
@@ -109,7 +130,7 @@ fn costly(command: &Command) -> bool {
     )
 }
 
-async fn connection(socket: WebSocket, state: Arc<AppState>) {
+async fn connection(socket: WebSocket, state: Arc<AppState>, frame_limit: usize) {
     let client = state.control.new_client();
     tracing::debug!(client, "connected");
     let (sink, mut stream) = socket.split();
@@ -126,24 +147,50 @@ async fn connection(socket: WebSocket, state: Arc<AppState>) {
         session.role = Some(Role::Viewer);
         subscribe(&state, &mut session, &tx).await;
     }
-    while let Some(message) = stream.next().await {
+    // A connection without a role must earn one (a hello with a token)
+    // within the hello timeout.
+    let hello_timeout = state.config.limits.hello_timeout;
+    let hello_by = tokio::time::Instant::now() + hello_timeout;
+    loop {
+        let next = if session.role.is_none() {
+            match tokio::time::timeout_at(hello_by, stream.next()).await {
+                Ok(next) => next,
+                Err(_) => {
+                    tracing::info!(
+                        client,
+                        "no hello with a token within {hello_timeout:?}: closing with 1008"
+                    );
+                    let _ = tx
+                        .send(Outgoing::Close(
+                            axum::extract::ws::close_code::POLICY,
+                            format!(
+                                "no hello with a token within {} s",
+                                hello_timeout.as_secs_f64()
+                            ),
+                        ))
+                        .await;
+                    break;
+                }
+            }
+        } else {
+            stream.next().await
+        };
+        let Some(message) = next else { break };
         let bytes = match message {
             Ok(Message::Text(t)) => t.as_bytes().to_vec(),
             Ok(Message::Binary(b)) => b.to_vec(),
             Ok(Message::Close(_)) => break,
             Err(e) => {
-                // Past WS_MAX_FRAME_BYTES the WebSocket layer stops reading:
-                // say so with 1009 (message too big) instead of vanishing.
+                // Past the frame limit the WebSocket layer stops reading
+                // (from the frame's header, before buffering it): say so
+                // with 1009 (message too big) instead of vanishing.
                 let text = e.to_string();
                 if text.contains("too long") || text.contains("Space limit") {
-                    tracing::info!(
-                        client,
-                        "frame over {WS_MAX_FRAME_BYTES} bytes: closing with 1009"
-                    );
+                    tracing::info!(client, "frame over {frame_limit} bytes: closing with 1009");
                     let _ = tx
                         .send(Outgoing::Close(
                             axum::extract::ws::close_code::SIZE,
-                            format!("message too big: the limit is {WS_MAX_FRAME_BYTES} bytes"),
+                            format!("message too big: the limit is {frame_limit} bytes"),
                         ))
                         .await;
                 }

@@ -7,26 +7,16 @@ use futures_util::{SinkExt, StreamExt};
 use specula_instrument::Fault;
 use specula_protocol::*;
 use std::time::Duration;
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio_tungstenite::tungstenite::Message;
 
 /// The status code of a raw HTTP/1.1 request with these header lines.
 async fn status_of(addr: std::net::SocketAddr, path: &str, headers: &[String]) -> u16 {
-    let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
-    let mut req = format!("GET {path} HTTP/1.1\r\n");
-    for h in headers {
-        req.push_str(h);
-        req.push_str("\r\n");
-    }
-    req.push_str("Connection: close\r\n\r\n");
-    s.write_all(req.as_bytes()).await.unwrap();
-    let mut buf = Vec::new();
-    let _ = tokio::time::timeout(WAIT, s.read_to_end(&mut buf)).await;
-    String::from_utf8_lossy(&buf)
-        .split_whitespace()
-        .nth(1)
-        .and_then(|c| c.parse().ok())
-        .unwrap_or(0)
+    http_status(
+        tokio::net::TcpStream::connect(addr).await.unwrap(),
+        path,
+        headers,
+    )
+    .await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -117,74 +107,38 @@ async fn a_stall_pauses_the_scan_as_a_timeout() {
     assert!(!reason.contains("unexpected reply"), "{reason}");
 }
 
-/// The bridge binary, simulating, on a free port, with `args`.
-fn spawn_bridge(
-    data: &std::path::Path,
-    args: &[&str],
-) -> (std::process::Child, std::net::SocketAddr) {
-    use std::io::BufRead;
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_specula-bridge"))
-        .args([
-            "--simulate",
-            "--sim-fast",
-            "20",
-            "--port",
-            "0",
-            "--token",
-            TOKEN,
-        ])
-        .arg("--root")
-        .arg(repo_root())
-        .arg("--data-dir")
-        .arg(data)
-        .args(args)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    std::io::BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let url = line.trim().rsplit(' ').next().unwrap();
-    let addr = url.trim_start_matches("http://").split('/').next().unwrap();
-    (child, addr.parse().unwrap())
-}
-
 #[cfg(unix)]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigterm_pauses_the_scan_cleanly_files_are_private_and_the_log_plain() {
     use std::os::unix::fs::PermissionsExt;
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("scans");
-    let (mut child, addr) = spawn_bridge(&data, &[]);
-    let mut c = operator(addr).await;
+    let mut bridge = spawn_bridge_with(&data, &["--sim-fast", "20"], "info");
+    let mut c = operator(bridge.addr).await;
     let id = start_scan(&mut c, plan(45, &[1550.0, 1600.0])).await;
     let _ = c
         .until(|e| matches!(e, Event::Point { point, .. } if point.seq == 3))
         .await;
-    let pid = child.id().to_string();
+    let pid = bridge.child.id().to_string();
     let st = std::process::Command::new("kill")
         .args(["-TERM", &pid])
         .status()
         .unwrap();
     assert!(st.success());
     let exit = tokio::task::spawn_blocking(move || {
-        let status = child.wait().unwrap();
-        let mut err = String::new();
-        use std::io::Read;
-        child
-            .stderr
-            .take()
-            .unwrap()
-            .read_to_string(&mut err)
-            .unwrap();
-        (status, err)
+        let status = bridge.child.wait().unwrap();
+        (status, bridge)
     });
-    let (status, log) = tokio::time::timeout(Duration::from_secs(30), exit)
+    let (status, bridge) = tokio::time::timeout(Duration::from_secs(30), exit)
         .await
         .unwrap()
         .unwrap();
+    // The log is read by a thread until the pipe closes.
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    while bridge.log_lines("shutting down").is_empty() && std::time::Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let log = bridge.log.lock().unwrap().join("\n");
     assert!(status.success(), "{status:?}\n{log}");
     let run: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(data.join(&id).join("run.json")).unwrap())
@@ -205,12 +159,11 @@ async fn sigterm_pauses_the_scan_cleanly_files_are_private_and_the_log_plain() {
     }
     // --group-readable: the lab's group may read.
     let shared = tmp.path().join("shared");
-    let (mut child, addr) = spawn_bridge(&shared, &["--group-readable"]);
-    let mut c = operator(addr).await;
+    let mut bridge = spawn_bridge_with(&shared, &["--sim-fast", "20", "--group-readable"], "warn");
+    let mut c = operator(bridge.addr).await;
     let id = start_scan(&mut c, plan(3, &[1550.0])).await;
     let _ = c.until_state(ScanState::Finished).await;
-    let _ = child.kill();
-    let _ = child.wait();
+    bridge.kill_9();
     assert_eq!(mode(&shared), 0o750);
     assert_eq!(mode(&shared.join(&id).join("events.jsonl")), 0o640);
 }

@@ -310,7 +310,8 @@ async fn an_out_of_limit_move_is_refused_and_never_written_to_the_port() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn garbage_frames_get_error_replies_and_the_connection_stays_usable() {
     let b = start(Options::default()).await;
-    let mut c = connect(b.addr).await;
+    // With the token in the upgrade request: frames up to 1 MiB are read.
+    let mut c = connect_authed(b.addr).await;
     let mut rng = 0x2545_f491_4f6c_dd1du64;
     let mut next = || {
         rng ^= rng << 13;

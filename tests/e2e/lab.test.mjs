@@ -365,7 +365,7 @@ function startBridge(args) {
     const timer = setTimeout(() => reject(new Error('the bridge did not print its URL within 30 s')), 30000);
     child.on('error', (e) => { clearTimeout(timer); reject(e); });
     createInterface({ input: child.stdout }).on('line', (line) => {
-      const m = line.match(/http:\/\/\S+/);
+      const m = line.match(/https?:\/\/\S+/);
       if (m) { clearTimeout(timer); resolve({ child, url: m[0] }); }
     });
   });
@@ -780,6 +780,29 @@ test('a scan damaged on disk says so in the list, and Resume measures the lost p
       && document.querySelector(sel)?.dataset.state === 'finished', [row, total], { timeout: 60000 });
     assert.deepEqual(storedPoints(data, id).map((p) => p.seq).sort((a, b) => a - b), [...Array(total).keys()]);
     await page.screenshot({ path: screenshotPath('lab-damaged-scan'), fullPage: true });
+    assert.deepEqual(realErrors(errors), []);
+    await context.close();
+  } finally {
+    await stop(bridge.child);
+    rmSync(data, { recursive: true, force: true });
+  }
+});
+
+test('LAN mode over TLS: the page and its WebSocket are encrypted, and a scan runs from it', { skip: noBridge }, async () => {
+  const data = mkdtempSync(join(tmpdir(), 'specula-lab-e2e-'));
+  // --tls: the self-signed certificate LAN mode uses, on loopback.
+  const bridge = await startBridge([...ownArgs(data, ['--sim-fast', '20', '--tls']), '--port', '0']);
+  try {
+    assert.match(bridge.url, /^https:\/\/127\.0\.0\.1:\d+\/\?token=/);
+    // The user accepts the self-signed certificate (after comparing its fingerprint).
+    const { context, page, errors } = await openLab(bridge.url, { ignoreHTTPSErrors: true });
+    assert.equal(await page.evaluate(() => location.protocol), 'https:');
+    assert.equal((await snapshot(page)).role, 'operator');
+    await ensureControl(page);
+    const total = await fillSmallPlan(page, { name: 'lab e2e tls', min: 0, max: 10, step: 2 });
+    const id = await startScan(page, 'lab e2e tls');
+    await waitForState(page, 'finished', 60000);
+    assert.equal(storedPoints(data, id).length, total);
     assert.deepEqual(realErrors(errors), []);
     await context.close();
   } finally {

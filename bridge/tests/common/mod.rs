@@ -95,7 +95,9 @@ pub async fn simulated_instrument(sample: Sample, fast: f64) -> (SimHandle, Inst
 pub async fn start(opts: Options) -> Bridge {
     let (sim, dev) = simulated_instrument(opts.sample, opts.fast).await;
     let data = tempfile::tempdir().unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let send_buffer = opts.tiny_send_buffers.then_some(4096);
+    let listener =
+        specula_bridge::serve::listen("127.0.0.1:0".parse().unwrap(), send_buffer).unwrap();
     let addr = listener.local_addr().unwrap();
     let mut config = Config::new(repo_root()).unwrap();
     config.data_dir = data.path().join("scans");
@@ -105,15 +107,10 @@ pub async fn start(opts: Options) -> Bridge {
     config.event_capacity = opts.event_capacity;
     let state = AppState::new(config, Some(Box::new(dev))).unwrap();
     let router = specula_bridge::router(state.clone());
-    let tiny = opts.tiny_send_buffers;
+    let limits = state.config.limits.clone();
     let server = tokio::spawn(async move {
-        use axum::serve::ListenerExt;
-        let listener = listener.tap_io(move |tcp| {
-            if tiny {
-                let _ = socket2::SockRef::from(&*tcp).set_send_buffer_size(4096);
-            }
-        });
-        let _ = axum::serve(listener, router).await;
+        let handle = axum_server::Handle::new();
+        let _ = specula_bridge::serve::serve(listener, router, &limits, None, handle).await;
     });
     Bridge {
         addr,
@@ -122,6 +119,37 @@ pub async fn start(opts: Options) -> Bridge {
         data,
         server,
     }
+}
+
+/// The status code of a raw HTTP/1.1 `GET path` on `s` with these header
+/// lines (0: no status line within [`WAIT`]).
+pub async fn http_status<S>(mut s: S, path: &str, headers: &[String]) -> u16
+where
+    S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin,
+{
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut req = format!("GET {path} HTTP/1.1\r\n");
+    for h in headers {
+        req.push_str(h);
+        req.push_str("\r\n");
+    }
+    req.push_str("Connection: close\r\n\r\n");
+    if s.write_all(req.as_bytes()).await.is_err() {
+        return 0;
+    }
+    let mut buf = Vec::new();
+    let _ = tokio::time::timeout(WAIT, s.read_to_end(&mut buf)).await;
+    String::from_utf8_lossy(&buf)
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0)
+}
+
+/// `GET /` on the bridge at `addr` with its own Host: the status code.
+pub async fn page_status(addr: SocketAddr) -> u16 {
+    let s = TcpStream::connect(addr).await.unwrap();
+    http_status(s, "/", &[format!("Host: {addr}")]).await
 }
 
 pub type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
@@ -139,7 +167,19 @@ pub fn ws_url(addr: SocketAddr) -> String {
 
 /// Opens `/ws` with extra headers; the HTTP status on refusal.
 pub async fn connect_with(addr: SocketAddr, headers: &[(&str, &str)]) -> Result<Client, u16> {
-    let mut req = ws_url(addr).into_client_request().unwrap();
+    connect_url(&ws_url(addr), headers).await
+}
+
+/// Opens `/ws?token=` (as the page does: frames up to 1 MiB).
+pub async fn connect_authed(addr: SocketAddr) -> Client {
+    connect_url(&format!("{}?token={TOKEN}", ws_url(addr)), &[])
+        .await
+        .unwrap()
+}
+
+/// Opens a WebSocket `url` with extra headers; the HTTP status on refusal.
+pub async fn connect_url(url: &str, headers: &[(&str, &str)]) -> Result<Client, u16> {
+    let mut req = url.into_client_request().unwrap();
     for (k, v) in headers {
         req.headers_mut().insert(
             tungstenite::http::HeaderName::from_bytes(k.as_bytes()).unwrap(),
@@ -311,7 +351,7 @@ impl Client {
 
 /// An operator that controls the instrument.
 pub async fn operator(addr: SocketAddr) -> Client {
-    let mut c = connect(addr).await;
+    let mut c = connect_authed(addr).await;
     match c.hello(Some(TOKEN)).await {
         Reply::Welcome {
             role: Role::Operator,
@@ -395,6 +435,10 @@ pub struct Running {
     pub child: std::process::Child,
     pub addr: SocketAddr,
     pub log: Arc<std::sync::Mutex<Vec<String>>>,
+    /// The start URL it printed (`http://…/?token=…`, or `https://`).
+    pub start_url: String,
+    /// The TLS fingerprint it printed beside the URL, when serving TLS.
+    pub fingerprint: Option<String>,
     _stdout: Option<std::io::BufReader<std::process::ChildStdout>>,
 }
 
@@ -413,6 +457,17 @@ impl Running {
         self.child.wait().unwrap();
     }
 
+    /// Resident memory of the bridge process, in bytes (Linux).
+    pub fn rss_bytes(&self) -> u64 {
+        let status = std::fs::read_to_string(format!("/proc/{}/status", self.child.id())).unwrap();
+        let kb: u64 = status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmRSS:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            .unwrap();
+        kb * 1024
+    }
+
     /// The log lines so far that contain `needle`.
     pub fn log_lines(&self, needle: &str) -> Vec<String> {
         let log = self.log.lock().unwrap();
@@ -421,26 +476,26 @@ impl Running {
 }
 
 pub fn spawn_bridge(data: &Path) -> Running {
+    spawn_bridge_with(
+        data,
+        &["--sim-exact", "--sim-sample", "4#", "--sim-fast", "100"],
+        "warn",
+    )
+}
+
+/// As [`spawn_bridge`], with these arguments after `--simulate`, `--port 0`
+/// and the token, and this `RUST_LOG`.
+pub fn spawn_bridge_with(data: &Path, args: &[&str], log: &str) -> Running {
     use std::io::{BufRead, BufReader};
     use std::process::{Command as Proc, Stdio};
     let child = Proc::new(env!("CARGO_BIN_EXE_specula-bridge"))
-        .args([
-            "--simulate",
-            "--sim-exact",
-            "--sim-sample",
-            "4#",
-            "--sim-fast",
-            "100",
-            "--port",
-            "0",
-            "--token",
-            TOKEN,
-        ])
+        .args(["--simulate", "--port", "0", "--token", TOKEN])
+        .args(args)
         .arg("--root")
         .arg(repo_root())
         .arg("--data-dir")
         .arg(data)
-        .env("RUST_LOG", "warn")
+        .env("RUST_LOG", log)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -450,6 +505,8 @@ pub fn spawn_bridge(data: &Path) -> Running {
         child,
         addr: ([0, 0, 0, 0], 0).into(),
         log: Default::default(),
+        start_url: String::new(),
+        fingerprint: None,
         _stdout: None,
     };
     let stderr = BufReader::new(running.child.stderr.take().unwrap());
@@ -468,11 +525,21 @@ pub fn spawn_bridge(data: &Path) -> Running {
             stdout.read_line(&mut line).unwrap() > 0,
             "the bridge exited before printing its URL"
         );
-        if let Some(url) = line.split_whitespace().find(|w| w.starts_with("http://")) {
+        let url = line
+            .split_whitespace()
+            .find(|w| w.starts_with("http://") || w.starts_with("https://"));
+        if let Some(url) = url {
             // http://127.0.0.1:PORT/?token=…
             assert!(url.ends_with(&format!("/?token={TOKEN}")), "{url}");
-            let hostport = url.trim_start_matches("http://").split('/').next().unwrap();
+            let hostport = url.split("://").nth(1).unwrap().split('/').next().unwrap();
             running.addr = hostport.parse().unwrap();
+            running.start_url = url.to_string();
+            if url.starts_with("https://") {
+                // Beside the URL: "TLS certificate SHA-256 fingerprint: AB:…".
+                let mut l = String::new();
+                stdout.read_line(&mut l).unwrap();
+                running.fingerprint = l.split_whitespace().last().map(str::to_string);
+            }
             running._stdout = Some(stdout);
             return running;
         }
