@@ -13,6 +13,11 @@
 //! `hello` without a token makes it a viewer only with
 //! `--allow-anonymous-viewers`. With `--allow-anonymous-viewers` a connection
 //! is a viewer from the start. Only a role-holder receives events.
+//!
+//! Limits (docs/protocol.md, "Connections"): a connection without a role is
+//! closed (1008) after the hello timeout; frames over
+//! [`PRE_AUTH_FRAME_BYTES`] close (1009) a connection whose upgrade request
+//! showed no token, frames over [`WS_MAX_FRAME_BYTES`] any other.
 
 use crate::AppState;
 use crate::device::DevError;

@@ -68,6 +68,11 @@ async fn silent_connections_and_half_sent_headers_time_out_and_the_page_stays_us
     assert_eq!(page_status(addr).await, 200);
     let mut op = operator(addr).await;
     let rss_during = bridge.rss_bytes();
+    eprintln!(
+        "RSS {:.1} MB before, {:.1} MB with 2,050 idle connections open",
+        rss_before as f64 / MB as f64,
+        rss_during as f64 / MB as f64
+    );
     assert!(
         rss_during <= 100 * MB,
         "RSS {} MB with 2,050 idle connections (before: {} MB)",
@@ -208,6 +213,7 @@ async fn oversized_frames_from_strangers_close_with_1009_and_memory_stays_bounde
         assert_eq!(code.unwrap(), Some(1009));
     }
     peak = peak.max(bridge.rss_bytes());
+    eprintln!("RSS peak {:.1} MB while 100 strangers sent 16 MiB frames", peak as f64 / MB as f64);
     assert!(peak <= 100 * MB, "RSS peaked at {} MB", peak / MB);
     // A stranger's 100 KB frame is over its 64 KiB limit too.
     let s = raw_upgrade(addr, "").await;
