@@ -440,7 +440,7 @@
     if (kind === 'one') sel = { samples: [s0], pols: [p0], lambda_nm: state.lambda, theta_i_deg: state.thetaI };
     else if (kind === 'lambda') sel = { samples: [s0], pols: [p0], theta_i_deg: state.thetaI };
     else sel = { samples: state.samples, pols: state.pols, theta_i_deg: state.thetaI };
-    const models = kind === 'all' && $('compare-set').value === 'all' ? ['all'] : selectedModels();
+    const models = kind === 'all' && $('compare-set').value === 'all' ? ['all', 'pairs'] : selectedModels();
     busy(true, 'fitting…');
     try {
       const out = await runBatch(sel, models);

@@ -5,6 +5,8 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters_canvas::CanvasBackend;
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 use specula_analysis::{CurveData, CurveFit, ParameterSpectrum, parameter_spectra};
 use specula_brdf::{Model, ModelParams, Polarization};
@@ -146,7 +148,7 @@ struct Batch {
     /// The selected curves, handed out in chunks.
     curves: Vec<CurveData>,
     fits: Vec<CurveFit>,
-    failures: Vec<serde_json::Value>,
+    failures: Vec<crate::work::FitFailure>,
     comparison: Vec<specula_analysis::CurveComparison>,
     models: Vec<String>,
     filter: specula_analysis::PointFilter,
@@ -157,7 +159,7 @@ struct Batch {
 #[derive(Deserialize)]
 struct BatchPart {
     fits: Vec<CurveFit>,
-    failures: Vec<serde_json::Value>,
+    failures: Vec<crate::work::FitFailure>,
     comparison: Vec<specula_analysis::CurveComparison>,
     models: Vec<String>,
     #[serde(default)]
@@ -208,29 +210,73 @@ pub fn stats_line(f: &CurveFit) -> String {
 /// A fit as the page shows it: the fit's JSON with `search_text` (the line on how its
 /// search went), `stats_text` ([`stats_line`]) and `flags` (parameter name → the kinds of
 /// the warnings that name it, such as `at_bound`).
-fn fit_shown(f: &CurveFit) -> Result<serde_json::Value, JsError> {
-    let mut v = serde_json::to_value(f).map_err(js_error)?;
-    let mut flags = serde_json::Map::new();
+fn fit_shown(f: &CurveFit) -> FitShown<'_> {
+    let mut flags: BTreeMap<&str, Vec<specula_analysis::WarningKind>> = BTreeMap::new();
     for w in &f.warnings {
-        let kind = serde_json::to_value(w.kind).map_err(js_error)?;
         for p in &w.params {
-            let list = flags
-                .entry(p.clone())
-                .or_insert_with(|| serde_json::Value::Array(Vec::new()));
-            if let Some(a) = list.as_array_mut().filter(|a| !a.contains(&kind)) {
-                a.push(kind.clone());
+            let list = flags.entry(p.as_str()).or_default();
+            if !list.contains(&w.kind) {
+                list.push(w.kind);
             }
         }
     }
-    if let Some(o) = v.as_object_mut() {
-        o.insert(
-            "search_text".into(),
-            crate::work::search_line(&f.search).into(),
-        );
-        o.insert("stats_text".into(), stats_line(f).into());
-        o.insert("flags".into(), flags.into());
+    FitShown {
+        fit: f,
+        search_text: crate::work::search_line(&f.search),
+        stats_text: stats_line(f),
+        flags,
     }
-    Ok(v)
+}
+
+/// A fit as the fit panel shows it: the fit's own fields and the lines worded here.
+#[derive(Debug, Serialize)]
+struct FitShown<'a> {
+    #[serde(flatten)]
+    fit: &'a CurveFit,
+    /// The line on its search ([`crate::work::search_line`]).
+    search_text: Option<String>,
+    /// Its statistics, named ([`stats_line`]).
+    stats_text: String,
+    /// The warnings' kinds per parameter.
+    flags: BTreeMap<&'a str, Vec<specula_analysis::WarningKind>>,
+}
+
+/// The fits and failures of a batch gathered so far ([`Explorer::batch_add`]).
+#[derive(Debug, Serialize)]
+struct BatchCounts {
+    fits: usize,
+    failures: usize,
+}
+
+/// A batch's summaries without the per-curve rows ([`Explorer::batch_end`]).
+#[derive(Debug, Serialize)]
+struct ComparisonShown<'a> {
+    models: &'a [String],
+    groups: &'a [specula_analysis::GroupSummary],
+    samples: &'a [specula_analysis::GroupSummary],
+    n_curves: usize,
+    n_done: usize,
+    n_total: usize,
+    cancelled: bool,
+    /// [`specula_analysis::Comparison::table`].
+    table: String,
+}
+
+/// What [`Explorer::batch_end`] answers.
+#[derive(Debug, Serialize)]
+struct BatchEnd<'a> {
+    /// Every fit, when there are at most `detail_up_to`.
+    fits: Option<Vec<FitShown<'a>>>,
+    first: Option<FitShown<'a>>,
+    /// What the point filter dropped, a line.
+    filtered: Option<String>,
+    /// How many fits carry warnings, a line.
+    warned: Option<String>,
+    n_fits: usize,
+    failure_groups: Vec<specula_analysis::FailureGroup>,
+    n_failures: usize,
+    /// `None` for a one-curve batch.
+    comparison: Option<ComparisonShown<'a>>,
 }
 
 /// How many of `fits` carry warnings, by kind, in one line (`None` when none does).
@@ -1152,7 +1198,11 @@ impl Explorer {
         b.models = p.models;
         b.filter = p.filter;
         b.filtered.extend(p.filtered);
-        Ok(serde_json::json!({"fits": b.fits.len(), "failures": b.failures.len()}).to_string())
+        let counts = BatchCounts {
+            fits: b.fits.len(),
+            failures: b.failures.len(),
+        };
+        serde_json::to_string(&counts).map_err(js_error)
     }
 
     /// Ends the batch: its fits become those the fit and spectra views show, and the result
@@ -1178,37 +1228,29 @@ impl Explorer {
             n_total,
             cancelled,
         );
-        let failure_groups = c.failure_groups();
-        let comparison = (n_curves > 1).then(|| {
-            serde_json::json!({
-                "models": c.models,
-                "groups": c.groups,
-                "samples": c.samples,
-                "n_curves": c.curves.len(),
-                "n_done": c.n_done,
-                "n_total": c.n_total,
-                "cancelled": c.cancelled,
-                "table": c.table(),
-            })
-        });
-        let shown = if b.fits.len() <= detail_up_to {
-            serde_json::Value::Array(b.fits.iter().map(fit_shown).collect::<Result<_, _>>()?)
-        } else {
-            serde_json::Value::Null
+        let out = BatchEnd {
+            fits: (b.fits.len() <= detail_up_to).then(|| b.fits.iter().map(fit_shown).collect()),
+            first: b.fits.first().map(fit_shown),
+            filtered: crate::work::filter_line(&b.filter, &b.filtered),
+            warned: warned_line(&b.fits),
+            n_fits: b.fits.len(),
+            failure_groups: c.failure_groups(),
+            n_failures: b.failures.len(),
+            comparison: (n_curves > 1).then(|| ComparisonShown {
+                models: &c.models,
+                groups: &c.groups,
+                samples: &c.samples,
+                n_curves: c.curves.len(),
+                n_done: c.n_done,
+                n_total: c.n_total,
+                cancelled: c.cancelled,
+                table: c.table(),
+            }),
         };
-        let out = serde_json::json!({
-            "fits": shown,
-            "first": b.fits.first().map(fit_shown).transpose()?,
-            "filtered": crate::work::filter_line(&b.filter, &b.filtered),
-            "warned": warned_line(&b.fits),
-            "n_fits": b.fits.len(),
-            "failure_groups": failure_groups,
-            "n_failures": b.failures.len(),
-            "comparison": comparison,
-        });
+        let out = serde_json::to_string(&out).map_err(js_error)?;
         self.set_fits_of(b.handle, b.fits)
             .map_err(|e| JsError::new(&e))?;
-        Ok(out.to_string())
+        Ok(out)
     }
 
     /// The fits shown for `handle` as a file — JSON (`specula-fit`, what `specula eval`

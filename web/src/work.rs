@@ -3,13 +3,11 @@
 //! instance; everything here is stateless and takes and returns JSON or bytes.
 
 use serde::{Deserialize, Serialize};
-use serde_json::json;
 use specula_analysis::{
-    BatchControl, CurveComparison, CurveData, CurveFit, FilterCounts, FitConfig, FresnelSpec,
-    ModelSpec, ParamLimits, PointFilter, ResidualScale, Search, SearchSummary,
-    comparison_from_fits, estimate_start, fit_curves_models,
+    BatchControl, CurveComparison, CurveData, CurveFit, CurveId, FilterCounts, PointFilter,
+    SearchSummary, comparison_from_fits, estimate_start, fit_curves_models,
 };
-use specula_brdf::{Model, ModelParams, Normalization};
+use specula_brdf::{Model, ModelParams};
 use specula_data::{AngleUnit, ColumnMapping, Format, ReadOptions};
 use wasm_bindgen::prelude::*;
 
@@ -193,123 +191,39 @@ pub fn generate_demo() -> Result<Vec<u8>, JsError> {
     Ok(crate::transfer::encode(&ds, ""))
 }
 
-/// Which models to fit and how, as the page's fit controls give it.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(default)]
-pub struct FitRequest {
-    /// `beckmann`, `paper-exp`, `scatmech-exp`, `ggx`, `mix`, any pair `a+b` of the four
-    /// (`beckmann+ggx`: lobe 1 Beckmann, lobe 2 GGX), or `all`: every single lobe and
-    /// every pair ([`ModelSpec::singles_and_pairs`], 14 models).
-    pub models: Vec<String>,
-    /// `paper` (Eq. 2 as printed) or `standard` (microfacet).
-    pub normalization: String,
-    /// `n`, `nk` or `al-rakic`.
-    pub fresnel: String,
-    /// Shadowing/masking G: `v-cavity` (the paper's), `smith-beckmann`, `smith-ggx`,
-    /// `unity`.
-    pub shadowing: String,
-    /// `log` or `linear` residuals.
-    pub scale: String,
-    /// Weight by σ where the data have it.
-    pub weighted: bool,
-    /// Levenberg–Marquardt starts of the global search; 0 (the default): the library's
-    /// default search, which stops once two starts agree.
-    pub starts: usize,
-    /// Bounds replacing the defaults and parameters held fixed, by name
-    /// (`{"m": {"max": 0.3}, "n": {"fixed": 1.5}}`).
-    pub limits: ParamLimits,
-    /// Points left out of every curve before it is fitted (grazing θr, an instrument
-    /// floor): `{"theta_r_max_deg": 80, "min_brdf_sr": 1e-4}`, either optional.
-    pub filter: PointFilter,
+/// Which models to fit and how, as the page's fit controls give it (JSON): the request of
+/// `specula fit` / `specula compare`, resolved by specula-analysis, so the page's SSE
+/// equals the CLI's for the same choices.
+pub use specula_analysis::FitRequest;
+
+/// Reads a [`FitRequest`] from the page's JSON.
+///
+/// # Errors
+/// Bad JSON, an unknown field or an unknown name (the message lists the valid ones).
+pub fn fit_request(json: &str) -> Result<FitRequest, String> {
+    serde_json::from_str(json).map_err(|e| format!("fit request: {e}"))
 }
 
-impl Default for FitRequest {
-    fn default() -> Self {
-        FitRequest {
-            models: vec!["beckmann".into()],
-            normalization: "paper".into(),
-            fresnel: "n".into(),
-            shadowing: "v-cavity".into(),
-            scale: "log".into(),
-            weighted: true,
-            starts: 0,
-            limits: ParamLimits::default(),
-            filter: PointFilter::default(),
-        }
-    }
-}
-
-impl FitRequest {
-    /// The model specs and the fit configuration — the same as `specula fit` builds from
-    /// the same choices, so the page's SSE equals the CLI's.
-    ///
-    /// # Errors
-    /// An unknown model, normalization, Fresnel model or residual scale, or a bad filter.
-    pub fn resolve(&self) -> Result<(Vec<ModelSpec>, FitConfig), String> {
-        let normalization = match self.normalization.as_str() {
-            "paper" => Normalization::Paper,
-            "standard" => Normalization::Microfacet,
-            o => return Err(format!("unknown normalization {o:?} (paper, standard)")),
-        };
-        let fresnel = FresnelSpec::from_name(&self.fresnel)
-            .ok_or_else(|| format!("unknown Fresnel model {:?} (n, nk, al-rakic)", self.fresnel))?;
-        let shadowing = specula_brdf::Shadowing::from_name(&self.shadowing).ok_or_else(|| {
-            format!(
-                "unknown shadowing {:?} (v-cavity, smith-beckmann, smith-ggx, unity)",
-                self.shadowing
-            )
-        })?;
-        let mut named = Vec::new();
-        for m in &self.models {
-            let these = if m == "all" {
-                ModelSpec::singles_and_pairs()
-            } else {
-                vec![ModelSpec::named(m).ok_or_else(|| {
-                    format!(
-                        "unknown model {m:?} (beckmann, paper-exp, scatmech-exp, ggx, mix, \
-                         a pair a+b such as beckmann+ggx, or all)"
-                    )
-                })?]
-            };
-            for spec in these {
-                if !named.contains(&spec) {
-                    named.push(spec);
-                }
-            }
-        }
-        let specs: Vec<ModelSpec> = named
-            .into_iter()
-            .map(|s| ModelSpec {
-                shadowing,
-                ..s.with_normalization(normalization).with_fresnel(fresnel)
-            })
-            .collect();
-        if specs.is_empty() {
-            return Err("choose at least one model".into());
-        }
-        self.filter.validate()?;
-        let mut cfg = FitConfig {
-            scale: match self.scale.as_str() {
-                "log" => ResidualScale::Log,
-                "linear" => ResidualScale::Linear,
-                o => return Err(format!("unknown residual scale {o:?} (log, linear)")),
-            },
-            use_sigma: self.weighted,
-            limits: self.limits,
-            ..FitConfig::default()
-        };
-        if self.starts > 0 {
-            cfg.search = Search::with_starts(self.starts);
-        }
-        Ok((specs, cfg))
-    }
+/// A fit that failed, as the page lists it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitFailure {
+    /// The curve.
+    pub curve: CurveId,
+    /// The model's name ([`specula_analysis::ModelSpec::name`]).
+    pub model: String,
+    /// The kind of failure, to group many by ([`specula_analysis::AnalysisError::kind`]).
+    pub kind: String,
+    /// The failure in words, with what to try ([`specula_analysis::AnalysisError::plain`]).
+    pub reason: String,
+    /// The technical error.
+    pub error: String,
 }
 
 /// The result of one [`fit_batch`] call.
 #[derive(Debug, Serialize)]
 struct BatchResult {
     fits: Vec<CurveFit>,
-    failures: Vec<serde_json::Value>,
+    failures: Vec<FitFailure>,
     /// Per-curve comparison of the models (join the parts with [`join_comparison`]).
     comparison: Vec<CurveComparison>,
     models: Vec<String>,
@@ -337,7 +251,7 @@ pub fn fit_batch(curves: &str, request: &str) -> Result<String, JsError> {
 pub fn fit_batch_native(curves: &str, request: &str) -> Result<String, String> {
     let js_error = |e: serde_json::Error| e.to_string();
     let mut curves: Vec<CurveData> = serde_json::from_str(curves).map_err(js_error)?;
-    let request: FitRequest = serde_json::from_str(request).map_err(js_error)?;
+    let request = fit_request(request)?;
     let (specs, cfg) = request.resolve()?;
     let filtered = if request.filter.is_active() {
         curves.iter_mut().map(|c| request.filter.apply(c)).collect()
@@ -352,13 +266,13 @@ pub fn fit_batch_native(curves: &str, request: &str) -> Result<String, String> {
     for (i, r) in out.results.into_iter().enumerate() {
         match r {
             Some(Ok(f)) => fits.push(f),
-            Some(Err(e)) => failures.push(json!({
-                "curve": curves[i / k].id,
-                "model": specs[i % k].name(),
-                "kind": e.kind(),
-                "reason": e.plain(),
-                "error": e.to_string(),
-            })),
+            Some(Err(e)) => failures.push(FitFailure {
+                curve: curves[i / k].id.clone(),
+                model: specs[i % k].name(),
+                kind: e.kind().to_string(),
+                reason: e.plain(),
+                error: e.to_string(),
+            }),
             None => {}
         }
     }
@@ -423,20 +337,35 @@ pub fn filter_line(filter: &PointFilter, counts: &[FilterCounts]) -> Option<Stri
 #[wasm_bindgen]
 pub fn start_params(curve: &str, request: &str) -> Result<String, JsError> {
     let curve: CurveData = serde_json::from_str(curve).map_err(js_error)?;
-    let request: FitRequest = serde_json::from_str(request).map_err(js_error)?;
-    let (specs, _) = request.resolve().map_err(|e| JsError::new(&e))?;
+    let specs = fit_request(request)
+        .and_then(|r| r.specs())
+        .map_err(|e| JsError::new(&e))?;
     let p = estimate_start(&curve, &specs[0]).map_err(js_error)?;
     serde_json::to_string(&p).map_err(js_error)
 }
 
-/// The free parameters of a model (JSON): `{"names": [...], "values": [...]}`.
+/// The free parameters of a model, by name, in the order of [`ModelParams::param_names`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModelParameters {
+    /// The names (`rho_d`, `rho_s`, `m`, …).
+    pub names: Vec<&'static str>,
+    /// Their values.
+    pub values: Vec<f64>,
+}
+
+/// The free parameters of a model (JSON): [`ModelParameters`], `{"names": [...],
+/// "values": [...]}`.
 ///
 /// # Errors
 /// Bad JSON or an invalid model.
 #[wasm_bindgen]
 pub fn model_parameters(params: &str) -> Result<String, JsError> {
     let p: ModelParams = serde_json::from_str(params).map_err(js_error)?;
-    Ok(json!({"names": p.param_names(), "values": p.params()}).to_string())
+    let out = ModelParameters {
+        names: p.param_names(),
+        values: p.params(),
+    };
+    serde_json::to_string(&out).map_err(js_error)
 }
 
 /// The model with its free parameters replaced by `values` (validated), as JSON.
@@ -517,35 +446,22 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_request_resolves_to_the_cli_s_specs_and_config() {
-        let r: FitRequest = serde_json::from_str(
-            r#"{"models":["beckmann","mix"],"normalization":"standard","fresnel":"nk","shadowing":"smith-ggx","scale":"linear","weighted":false,"starts":4}"#,
+    fn the_page_s_request_is_the_library_s() {
+        // The fields app.js's `request()` sends, as it sends them.
+        let r = fit_request(
+            r#"{"models":["beckmann","mix"],"normalization":"standard","fresnel":"nk","shadowing":"smith-ggx","scale":"linear","weighted":false,"starts":4,"limits":{"m":{"max":0.3}},"filter":{}}"#,
         )
         .unwrap();
         let (specs, cfg) = r.resolve().unwrap();
         assert_eq!(specs.len(), 2);
-        assert_eq!(specs[1].family, ModelSpec::paper_mix().family);
-        for s in &specs {
-            assert_eq!(s.normalization, Normalization::Microfacet);
-            assert_eq!(s.fresnel, FresnelSpec::ComplexNk);
-            assert_eq!(s.shadowing, specula_brdf::Shadowing::SmithGgx);
-        }
-        assert_eq!(cfg.scale, ResidualScale::Linear);
-        assert!(!cfg.use_sigma);
-        assert_eq!(cfg.search, specula_analysis::Search::with_starts(4));
-        let r: FitRequest =
-            serde_json::from_str(r#"{"limits":{"m":{"max":0.3},"n":{"fixed":1.5}}}"#).unwrap();
-        let (_, cfg) = r.resolve().unwrap();
-        assert_eq!(cfg.limits.m.max, Some(0.3));
-        assert_eq!(cfg.limits.n.fixed, Some(1.5));
-        assert_eq!(cfg.limits.rho_d, specula_analysis::Limit::default());
-        // The defaults are `specula fit`'s.
-        let (specs, cfg) = FitRequest::default().resolve().unwrap();
         assert_eq!(
-            specs,
-            vec![ModelSpec::paper(specula_brdf::Distribution::Beckmann)]
+            specs[1].name(),
+            "mix(beckmann+paper-exp)/standard/nk/smith-ggx"
         );
-        assert_eq!(cfg, FitConfig::default());
+        assert_eq!(cfg.search, specula_analysis::Search::with_starts(4));
+        assert_eq!(cfg.limits.m.max, Some(0.3));
+        // The defaults are `specula fit`'s.
+        assert_eq!(fit_request("{}").unwrap(), FitRequest::default());
     }
 
     #[test]
@@ -569,17 +485,18 @@ mod tests {
             ]
         );
         for s in &specs {
-            assert_eq!(s.normalization, Normalization::Microfacet);
-            assert_eq!(s.fresnel, FresnelSpec::ComplexNk);
+            assert_eq!(s.normalization, specula_brdf::Normalization::Microfacet);
+            assert_eq!(s.fresnel, specula_analysis::FresnelSpec::ComplexNk);
             // Two lobes: the second lobe's ρs2 and m2 are parameters like the others.
             let names = s.template().param_names();
             for p in ["rho_d", "rho_s", "m", "rho_s2", "m2", "n", "k"] {
                 assert!(names.contains(&p), "{}: {names:?}", s.name());
             }
         }
-        // `all`: the 4 single lobes and the C(4,2) + 4 = 10 pairs, each once (a model also
-        // named on its own is not repeated).
-        let r: FitRequest = serde_json::from_str(r#"{"models":["ggx","all"]}"#).unwrap();
+        // `all` and `pairs` (the page's "all single lobes and pairs"): the 4 single lobes
+        // and the C(4,2) + 4 = 10 pairs, each once (a model also named on its own, and mix,
+        // the pair beckmann+paper-exp, are not repeated).
+        let r = fit_request(r#"{"models":["ggx","all","pairs"]}"#).unwrap();
         let (specs, _) = r.resolve().unwrap();
         assert_eq!(specs.len(), 14);
         assert_eq!(specs[0].family, Family::Single(Ggx));
@@ -594,21 +511,19 @@ mod tests {
                 .any(|s| s.family == Family::Mix(PaperExp, PaperExp))
         );
         for bad in [r#"["beckmann+voigt"]"#, r#"["beckmann+ggx+ggx"]"#] {
-            let r: FitRequest = serde_json::from_str(&format!(r#"{{"models":{bad}}}"#)).unwrap();
-            assert!(r.resolve().unwrap_err().contains("a+b"), "{bad}");
+            let e = fit_request(&format!(r#"{{"models":{bad}}}"#)).unwrap_err();
+            assert!(e.contains("a pair a+b"), "{bad}: {e}");
         }
     }
 
     #[test]
     fn the_point_filter_is_read_checked_and_applied_before_fitting() {
-        let r: FitRequest =
-            serde_json::from_str(r#"{"filter":{"theta_r_max_deg":80,"min_brdf_sr":1e-4}}"#)
-                .unwrap();
+        let r = fit_request(r#"{"filter":{"theta_r_max_deg":80,"min_brdf_sr":1e-4}}"#).unwrap();
         assert_eq!(r.filter.theta_r_max_deg, Some(80.0));
         assert_eq!(r.filter.min_brdf_sr, Some(1e-4));
         r.resolve().unwrap();
         assert!(!FitRequest::default().filter.is_active());
-        let r: FitRequest = serde_json::from_str(r#"{"filter":{"theta_r_max_deg":0}}"#).unwrap();
+        let r = fit_request(r#"{"filter":{"theta_r_max_deg":0}}"#).unwrap();
         assert!(r.resolve().unwrap_err().contains("theta_r_max"));
 
         // Five points, by hand: ±85° go (|θr| ≥ 80°), 1e-5 sr⁻¹ at -60° goes (< 1e-4), and
@@ -743,21 +658,119 @@ mod tests {
 
     #[test]
     fn unknown_choices_are_named_in_the_error() {
-        for (field, bad) in [
-            ("models", r#"["voigt"]"#),
-            ("normalization", r#""odd""#),
-            ("fresnel", r#""x""#),
-            ("shadowing", r#""y""#),
-            ("scale", r#""z""#),
+        let curve = r#"[{"id": {"sample": "A", "polarization": "s", "lambda_nm": 1550.0, "theta_i_deg": 30.0},
+            "theta_r_deg": [0.0], "brdf": [1.0], "sigma": [null], "out_of_plane": 0}]"#;
+        for (field, bad, valid) in [
+            (
+                "models",
+                r#"["voigt"]"#,
+                "beckmann, paper-exp, scatmech-exp, ggx, mix",
+            ),
+            ("normalization", r#""odd""#, "`paper` or `standard`"),
+            ("fresnel", r#""x""#, "`n`, `nk`, `al-rakic`"),
+            ("shadowing", r#""y""#, "`v-cavity`, `smith-beckmann`"),
+            ("scale", r#""z""#, "`log` or `linear`"),
         ] {
-            let r: FitRequest = serde_json::from_str(&format!("{{\"{field}\":{bad}}}")).unwrap();
-            let e = r.resolve().unwrap_err();
-            assert!(e.contains("unknown"), "{field}: {e}");
+            let e = fit_batch_native(curve, &format!("{{\"{field}\":{bad}}}")).unwrap_err();
+            assert!(e.starts_with("fit request: unknown"), "{field}: {e}");
+            assert!(e.contains(valid), "{field}: {e}");
         }
-        let r = FitRequest {
-            models: vec![],
-            ..FitRequest::default()
+        let e = fit_batch_native(curve, r#"{"models":[]}"#).unwrap_err();
+        assert_eq!(e, "models: choose at least one model");
+    }
+
+    #[test]
+    fn a_failure_and_the_model_parameters_are_typed_answers() {
+        // Two points for four free parameters: one failure, with the shape explorer.rs reads.
+        let curve = r#"[{"id": {"sample": "A", "polarization": "s", "lambda_nm": 1550.0, "theta_i_deg": 30.0},
+            "theta_r_deg": [0.0, 10.0], "brdf": [1.0, 0.5], "sigma": [null, null], "out_of_plane": 0}]"#;
+        let out = fit_batch_native(curve, r#"{"models":["paper-exponential"]}"#).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let f: FitFailure = serde_json::from_value(v["failures"][0].clone()).unwrap();
+        assert_eq!(
+            f.model, "paper-exp",
+            "the canonical name, not the alias asked for"
+        );
+        assert_eq!(f.kind, "too_few_points");
+        assert_eq!(f.curve.sample, "A");
+        assert_eq!(v["models"], serde_json::json!(["paper-exp"]));
+        let p = ModelParams::paper(specula_brdf::Distribution::Beckmann, 0.01, 0.3, 0.1, 2.0);
+        let out = model_parameters(&serde_json::to_string(&p).unwrap()).unwrap();
+        assert_eq!(
+            serde_json::from_str::<serde_json::Value>(&out).unwrap(),
+            serde_json::json!({"names": ["rho_d", "rho_s", "m", "n"], "values": [0.01, 0.3, 0.1, 2.0]})
+        );
+    }
+
+    /// The batch answers keep the shape app.js reads (`batch_add`'s counts, `batch_end`'s
+    /// fits with their worded lines and the comparison without per-curve rows).
+    #[test]
+    fn a_batch_s_answers_keep_the_page_s_shape() {
+        let ds = crate::Figure1::default().dataset().unwrap();
+        let mut ex = crate::Explorer::new();
+        let h = ex.add("demo", ds, String::new());
+        let n = ex
+            .batch_begin(
+                h,
+                r#"{"samples":["4#"],"pols":["s","p"],"lambda_nm":1550,"theta_i_deg":30}"#,
+            )
+            .unwrap();
+        assert_eq!(n, 2);
+        let curves = ex.batch_curves(0, n).unwrap();
+        let part =
+            fit_batch_native(&curves, r#"{"models":["beckmann","paper-exp"],"starts":1}"#).unwrap();
+        let counts: serde_json::Value =
+            serde_json::from_str(&ex.batch_add(&part).unwrap()).unwrap();
+        assert_eq!(counts, serde_json::json!({"fits": 4, "failures": 0}));
+        let end: serde_json::Value =
+            serde_json::from_str(&ex.batch_end(10, false).unwrap()).unwrap();
+        let keys = |v: &serde_json::Value| -> Vec<String> {
+            v.as_object().unwrap().keys().cloned().collect()
         };
-        assert!(r.resolve().unwrap_err().contains("at least one"));
+        assert_eq!(
+            keys(&end),
+            [
+                "comparison",
+                "failure_groups",
+                "filtered",
+                "first",
+                "fits",
+                "n_failures",
+                "n_fits",
+                "warned"
+            ]
+        );
+        assert_eq!(end["n_fits"], 4);
+        assert_eq!(end["fits"].as_array().unwrap().len(), 4);
+        let fit = &end["first"];
+        assert!(
+            fit["search_text"]
+                .as_str()
+                .unwrap()
+                .starts_with("search: 1 start")
+        );
+        assert!(fit["stats_text"].is_string() && fit["flags"].is_object());
+        assert_eq!(fit["model_name"], "beckmann");
+        // The fit's own fields, flattened beside the worded ones.
+        let _: CurveFit = serde_json::from_value(fit.clone()).unwrap();
+        let c = &end["comparison"];
+        assert_eq!(
+            keys(c),
+            [
+                "cancelled",
+                "groups",
+                "models",
+                "n_curves",
+                "n_done",
+                "n_total",
+                "samples",
+                "table"
+            ]
+        );
+        assert_eq!(c["models"], serde_json::json!(["beckmann", "paper-exp"]));
+        assert_eq!(
+            (c["n_curves"].as_u64(), c["n_done"].as_u64()),
+            (Some(2), Some(4))
+        );
     }
 }

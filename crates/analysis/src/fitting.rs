@@ -62,6 +62,7 @@ pub const LOG_FLOOR: f64 = 1e-300;
 
 /// Residuals in log space (default) or linear space.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum ResidualScale {
     /// r = ln f_model − ln f_measured, w = f/σ.

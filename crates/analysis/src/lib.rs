@@ -91,6 +91,7 @@ mod curve;
 mod diagnose;
 mod error;
 mod fitting;
+mod request;
 pub mod search;
 mod spec;
 mod spectra;
@@ -114,10 +115,14 @@ pub use fitting::{
     CurveFit, Differences, FitConfig, JointFit, LOG_FLOOR, ResidualScale, fit_curve,
     fit_curve_from, fit_joint, fit_joint_from, spec_of,
 };
+pub use request::{
+    Choice, ChoiceError, DistributionChoice, FitRequest, FresnelChoice, ModelChoice, ModelSet,
+    NormalizationChoice, PolarizationChoice, ShadowingChoice,
+};
 pub use search::{AT_BEST_RTOL, Search, SearchStart, SearchSummary, StartOrigin};
 pub use spec::{
     Family, FresnelSpec, K_MAX, Limit, M_BOUNDS, ModelSpec, N_BOUNDS, PARAM_NAMES, ParamLimits,
-    apply_params, default_bounds, distribution_from_short_name, distribution_short_name,
+    apply_params, default_bounds, distribution_short_name,
 };
 pub use spectra::{
     ParameterSeries, ParameterSpectrum, joint_parameter_spectra, pair_sp, parameter_spectra,

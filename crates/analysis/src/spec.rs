@@ -29,23 +29,10 @@ pub enum FresnelSpec {
 }
 
 impl FresnelSpec {
-    /// `"n"`, `"nk"`, `"al-rakic"` (the CLI's `--fresnel` values).
+    /// `"n"`, `"nk"`, `"al-rakic"`: the name of its [`crate::FresnelChoice`].
     pub fn name(&self) -> &'static str {
-        match self {
-            Self::RealN => "n",
-            Self::ComplexNk => "nk",
-            Self::AluminiumRakic => "al-rakic",
-        }
-    }
-
-    /// The inverse of [`FresnelSpec::name`].
-    pub fn from_name(s: &str) -> Option<Self> {
-        match s {
-            "n" => Some(Self::RealN),
-            "nk" => Some(Self::ComplexNk),
-            "al-rakic" => Some(Self::AluminiumRakic),
-            _ => None,
-        }
+        use crate::Choice;
+        crate::FresnelChoice::of(*self).name()
     }
 }
 
@@ -62,28 +49,12 @@ pub struct ModelSpec {
     pub shadowing: Shadowing,
 }
 
-/// A short name for a distribution (the CLI's `--distribution` values):
-/// `beckmann`, `paper-exp`, `scatmech-exp`, `ggx`.
+/// A short name for a distribution (the CLI's `--distribution` values): the name of its
+/// [`crate::DistributionChoice`], `beckmann`, `paper-exp`, `scatmech-exp`, `ggx`.
 pub fn distribution_short_name(d: Distribution) -> &'static str {
-    match d {
-        Distribution::Beckmann => "beckmann",
-        Distribution::PaperExponential => "paper-exp",
-        Distribution::ScatmechExponential => "scatmech-exp",
-        Distribution::Ggx => "ggx",
-        // `Distribution` is non-exhaustive; a future variant goes by its own name.
-        _ => d.name(),
-    }
-}
-
-/// The inverse of [`distribution_short_name`]; also accepts [`Distribution::name`].
-pub fn distribution_from_short_name(s: &str) -> Option<Distribution> {
-    match s {
-        "beckmann" => Some(Distribution::Beckmann),
-        "paper-exp" => Some(Distribution::PaperExponential),
-        "scatmech-exp" => Some(Distribution::ScatmechExponential),
-        "ggx" => Some(Distribution::Ggx),
-        other => Distribution::from_name(other),
-    }
+    use crate::Choice;
+    // `Distribution` is non-exhaustive; a future variant goes by its own name.
+    crate::DistributionChoice::of(d).map_or(d.name(), |c| c.name())
 }
 
 impl ModelSpec {
@@ -343,28 +314,13 @@ pub fn apply_params(template: &ModelParams, p: &[f64]) -> ModelParams {
 }
 
 impl ModelSpec {
-    /// The paper's model with the distribution or mixture `name` — `beckmann`, `paper-exp`,
-    /// `scatmech-exp`, `ggx` ([`distribution_from_short_name`]) or `mix`
-    /// ([`ModelSpec::paper_mix`]) — as the CLI's `--distribution` and the explorer name them.
-    ///
-    /// A two-lobe mixture of any two distributions is written `a+b` (`beckmann+ggx`,
-    /// `ggx+ggx`): lobe 1 of distribution a, lobe 2 of distribution b; `mix` is
-    /// `beckmann+paper-exp`.
+    /// The paper's model named `name` ([`crate::ModelChoice`]): a distribution
+    /// (`beckmann`, `paper-exp`, `scatmech-exp`, `ggx`), `mix` ([`ModelSpec::paper_mix`]) or
+    /// a pair `a+b` (`beckmann+ggx`: lobe 1 of distribution a, lobe 2 of b).
     pub fn named(name: &str) -> Option<ModelSpec> {
-        if name == "mix" {
-            return Some(ModelSpec::paper_mix());
-        }
-        if let Some((a, b)) = name.split_once('+') {
-            let (a, b) = (
-                distribution_from_short_name(a.trim())?,
-                distribution_from_short_name(b.trim())?,
-            );
-            return Some(ModelSpec {
-                family: Family::Mix(a, b),
-                ..ModelSpec::paper(a)
-            });
-        }
-        distribution_from_short_name(name).map(ModelSpec::paper)
+        name.parse::<crate::ModelChoice>()
+            .ok()
+            .map(crate::ModelChoice::spec)
     }
 
     /// Every single lobe and every pair `a+b` (a ≤ b in the order of [`Distribution::ALL`],
@@ -442,8 +398,8 @@ mod tests {
     fn names_round_trip() {
         for d in Distribution::ALL {
             assert_eq!(
-                distribution_from_short_name(distribution_short_name(d)),
-                Some(d)
+                ModelSpec::named(distribution_short_name(d)),
+                Some(ModelSpec::paper(d))
             );
         }
         assert_eq!(ModelSpec::paper_mix().name(), "mix(beckmann+paper-exp)");

@@ -6,19 +6,17 @@ use std::path::Path;
 use serde::Serialize;
 use serde_json::{Value, json};
 use specula_analysis::{
-    BatchControl, CurveData, FitConfig, FitWarning, FresnelSpec, ModelSpec, ResidualScale, Search,
-    SearchSummary, comparison_from_fits, fit_curves, fit_curves_models, fit_joint_groups, pair_sp,
+    BatchControl, Choice, CurveData, FitConfig, FitRequest, FitWarning, FresnelSpec, ModelSet,
+    ModelSpec, ParamLimits, ResidualScale, SearchSummary, comparison_from_fits, fit_curves,
+    fit_curves_models, fit_joint_groups, pair_sp,
 };
-use specula_brdf::{Distribution, Model, ModelParams, Normalization};
+use specula_brdf::{Model, ModelParams};
 use specula_data::Dataset;
 
 use crate::input::{
     Filtered, NeedLambda, apply_filters, assumed_lambda_note, load_with, param_limits, select,
 };
-use crate::{
-    CliError, CompareArgs, ConvertArgs, DemoArgs, EvalArgs, FitArgs, FitOpts, FresnelArg, NormArg,
-    ReadArgs,
-};
+use crate::{CliError, CompareArgs, ConvertArgs, DemoArgs, EvalArgs, FitArgs, FitOpts, ReadArgs};
 
 /// Version of the JSON documents the CLI writes (`docs/cli.md`).
 pub const SCHEMA_VERSION: u32 = 1;
@@ -32,54 +30,45 @@ pub fn load(
     Ok(load_with(path, read, default_lambda, NeedLambda::Required)?.ds)
 }
 
-fn normalization(n: NormArg) -> Normalization {
-    match n {
-        NormArg::Paper => Normalization::Paper,
-        NormArg::Standard => Normalization::Microfacet,
+impl FitOpts {
+    /// The request of these options for `models`, with the limits of `--bound` / `--fix`
+    /// checked against the models' parameters; and notes for stderr.
+    pub fn request(&self, models: &[ModelSet]) -> Result<(FitRequest, Vec<String>), CliError> {
+        let mut req = FitRequest {
+            models: models.to_vec(),
+            normalization: self.normalization,
+            fresnel: self.fresnel,
+            shadowing: self.shadowing,
+            scale: if self.linear {
+                ResidualScale::Linear
+            } else {
+                ResidualScale::Log
+            },
+            weighted: !self.unweighted,
+            starts: match self.starts {
+                Some(0) => return Err(CliError::Input("--starts must be at least 1".into())),
+                Some(n) => n,
+                None => 0,
+            },
+            single_start: self.single_start,
+            limits: ParamLimits::default(),
+            filter: self.filter.point_filter()?,
+        };
+        let specs = req.specs().map_err(CliError::Input)?;
+        let (limits, notes) = param_limits(&self.bound, &self.fix, &specs)?;
+        req.limits = limits;
+        Ok((req, notes))
     }
 }
 
-fn fresnel(f: FresnelArg) -> FresnelSpec {
-    match f {
-        FresnelArg::N => FresnelSpec::RealN,
-        FresnelArg::Nk => FresnelSpec::ComplexNk,
-        FresnelArg::AlRakic => FresnelSpec::AluminiumRakic,
-    }
-}
-
-/// The model spec named `name` (`beckmann`, `paper-exp`, `scatmech-exp`, `ggx`, `mix`).
-pub fn spec_named(name: &str, opts: &FitOpts) -> Result<ModelSpec, CliError> {
-    let base = ModelSpec::named(name).ok_or_else(|| {
-        CliError::Input(format!(
-            "unknown distribution {name:?} (beckmann, paper-exp, scatmech-exp, ggx, mix)"
-        ))
-    })?;
-    Ok(base
-        .with_normalization(normalization(opts.normalization))
-        .with_fresnel(fresnel(opts.fresnel)))
-}
-
-/// The fit configuration of the options, for the models `specs` (which `--bound` and `--fix`
-/// are checked against), and notes for stderr.
-pub fn config(opts: &FitOpts, specs: &[ModelSpec]) -> Result<(FitConfig, Vec<String>), CliError> {
-    let (limits, notes) = param_limits(&opts.bound, &opts.fix, specs)?;
-    let mut cfg = FitConfig {
-        scale: if opts.linear {
-            ResidualScale::Linear
-        } else {
-            ResidualScale::Log
-        },
-        use_sigma: !opts.unweighted,
-        limits,
-        ..FitConfig::default()
-    };
-    match opts.starts {
-        Some(0) => return Err(CliError::Input("--starts must be at least 1".into())),
-        Some(n) => cfg.search = Search::with_starts(n),
-        None if opts.single_start => cfg.search = Search::single(),
-        None => {}
-    }
-    Ok((cfg, notes))
+/// The model specs and the fit configuration of a request, and the notes for stderr.
+pub fn resolve(
+    opts: &FitOpts,
+    models: &[ModelSet],
+) -> Result<(Vec<ModelSpec>, FitConfig, Vec<String>), CliError> {
+    let (req, notes) = opts.request(models)?;
+    let (specs, cfg) = req.resolve().map_err(CliError::Input)?;
+    Ok((specs, cfg, notes))
 }
 
 /// The lines after a fit's report: how the search went, then every warning.
@@ -233,16 +222,15 @@ fn fit_input(
     Ok((cs, filtered, loaded.assumed_lambda_nm))
 }
 
-fn scale_name(s: ResidualScale) -> &'static str {
-    match s {
-        ResidualScale::Log => "log",
-        ResidualScale::Linear => "linear",
-    }
-}
-
 pub fn fit(a: &FitArgs) -> Result<(), CliError> {
-    let spec = spec_named(&a.distribution, &a.opts)?;
-    let (cfg, notes) = config(&a.opts, &[spec])?;
+    let (specs, cfg, notes) = resolve(&a.opts, &[ModelSet::One(a.distribution)])?;
+    let [spec] = specs[..] else {
+        return Err(CliError::Internal(format!(
+            "--distribution {}: {} models, not one",
+            a.distribution,
+            specs.len()
+        )));
+    };
     let (cs, filtered, assumed) = fit_input(&a.file, &a.select, &a.opts, &[spec], &notes)?;
     if a.joint {
         return fit_joint_cmd(a, &cs, &spec, &cfg, &filtered, assumed);
@@ -280,7 +268,7 @@ pub fn fit(a: &FitArgs) -> Result<(), CliError> {
                 "== {} — {} ({} residuals{}; {} points used, excluded: {}{})",
                 f.id,
                 f.model_name,
-                scale_name(f.scale),
+                f.scale.name(),
                 if f.weighted {
                     ", σ-weighted"
                 } else {
@@ -381,66 +369,11 @@ fn fit_joint_cmd(
     Ok(())
 }
 
-/// The four single-lobe distributions by short name, in `Distribution::ALL`'s order
-/// (beckmann, paper-exp, scatmech-exp, ggx).
-fn singles() -> Vec<&'static str> {
-    Distribution::ALL
-        .into_iter()
-        .map(specula_analysis::distribution_short_name)
-        .collect()
-}
-
-/// The names of `--distributions` with the keywords expanded: `all` → the four
-/// distributions and `mix`; `pairs` → the ten two-lobe pairs `a+b` with a ≤ b in the order
-/// beckmann, paper-exp, scatmech-exp, ggx (a+a included). Repeated names are kept once.
-pub fn expand_distributions(names: &[String]) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    let mut push = |n: String| {
-        if !out.contains(&n) {
-            out.push(n);
-        }
-    };
-    for n in names {
-        match n.trim() {
-            "all" => {
-                for d in singles() {
-                    push(d.to_string());
-                }
-                push("mix".to_string());
-            }
-            "pairs" => {
-                let s = singles();
-                for (i, a) in s.iter().enumerate() {
-                    for b in &s[i..] {
-                        push(format!("{a}+{b}"));
-                    }
-                }
-            }
-            other => push(other.to_string()),
-        }
-    }
-    out
-}
-
-/// The specs of `--distributions` (keywords expanded by [`expand_distributions`]); a model
-/// named twice (`mix` and `beckmann+paper-exp`) is kept once.
-pub fn specs_named(names: &[String], opts: &FitOpts) -> Result<Vec<ModelSpec>, CliError> {
-    let mut out: Vec<ModelSpec> = Vec::new();
-    for n in expand_distributions(names) {
-        let spec = spec_named(&n, opts)?;
-        if !out.contains(&spec) {
-            out.push(spec);
-        }
-    }
-    if out.is_empty() {
+pub fn compare(a: &CompareArgs) -> Result<(), CliError> {
+    if a.distributions.is_empty() {
         return Err(CliError::Input("--distributions: none given".into()));
     }
-    Ok(out)
-}
-
-pub fn compare(a: &CompareArgs) -> Result<(), CliError> {
-    let specs = specs_named(&a.distributions, &a.opts)?;
-    let (cfg, notes) = config(&a.opts, &specs)?;
+    let (specs, cfg, notes) = resolve(&a.opts, &a.distributions)?;
     let (cs, filtered, assumed) = fit_input(&a.file, &a.select, &a.opts, &specs, &notes)?;
     let fits = run_with_progress(cs.len() * specs.len(), "comparing", |c| {
         fit_curves_models(&cs, &specs, &cfg, c)
@@ -466,7 +399,7 @@ pub fn compare(a: &CompareArgs) -> Result<(), CliError> {
             a.file.display(),
             cs.len(),
             specs.len(),
-            scale_name(cfg.scale),
+            cfg.scale.name(),
             if cfg.use_sigma {
                 "σ-weighted when σ is given"
             } else {
@@ -583,7 +516,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), CliError> {
             )));
         }
     };
-    let pol = a.pol.pol();
+    let pol = a.pol.polarization();
     let mut rows = Vec::with_capacity(a.theta_r.len());
     for &tr in &a.theta_r {
         let f = model
@@ -609,45 +542,4 @@ pub fn eval(a: &EvalArgs) -> Result<(), CliError> {
         }
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn names(s: &[&str]) -> Vec<String> {
-        s.iter().map(|s| s.to_string()).collect()
-    }
-
-    #[test]
-    fn distribution_keywords_expand() {
-        assert_eq!(
-            expand_distributions(&names(&["all"])),
-            names(&["beckmann", "paper-exp", "scatmech-exp", "ggx", "mix"])
-        );
-        let pairs = expand_distributions(&names(&["pairs"]));
-        assert_eq!(
-            pairs,
-            names(&[
-                "beckmann+beckmann",
-                "beckmann+paper-exp",
-                "beckmann+scatmech-exp",
-                "beckmann+ggx",
-                "paper-exp+paper-exp",
-                "paper-exp+scatmech-exp",
-                "paper-exp+ggx",
-                "scatmech-exp+scatmech-exp",
-                "scatmech-exp+ggx",
-                "ggx+ggx",
-            ])
-        );
-        let both = expand_distributions(&names(&["all", "pairs", "ggx", "beckmann+ggx"]));
-        assert_eq!(both.len(), 15);
-        assert_eq!(&both[..5], &expand_distributions(&names(&["all"]))[..]);
-        assert_eq!(&both[5..], &pairs[..]);
-        assert_eq!(
-            expand_distributions(&names(&["ggx", "beckmann"])),
-            names(&["ggx", "beckmann"])
-        );
-    }
 }

@@ -80,7 +80,7 @@ impl ReadArgs {
             o.columns.defaults.sample.clone_from(id);
         }
         if let Some(p) = self.pol {
-            o.columns.defaults.polarization = p.pol();
+            o.columns.defaults.polarization = p.polarization();
         }
         o.columns.defaults.theta_i_deg = self.theta_i;
         Ok(o)
@@ -201,7 +201,7 @@ pub fn select(
     };
     let selection = Selection {
         sample,
-        polarization: read.pol.map(|p| p.pol()),
+        polarization: read.pol.map(|p| p.polarization()),
         lambda_nm: wavelength,
         theta_i_deg: read.theta_i,
     };
@@ -238,7 +238,7 @@ pub fn select(
         "{f}: no curve matches the selection (sample {}, pol {}, λ {}, θi {}) although each value \
          is in the file; curves: {}",
         read.sample.as_deref().unwrap_or("any"),
-        read.pol.map_or("any", |p| p.pol().name()),
+        read.pol.map_or("any", |p| p.polarization().name()),
         wavelength.map_or("any".into(), |v| format!("{v} nm")),
         read.theta_i.map_or("any".into(), |v| format!("{v}°")),
         abbreviate(&ids)
@@ -321,16 +321,27 @@ impl Filtered {
     }
 }
 
+impl FilterArgs {
+    /// The filter of `--theta-r-max` and `--min-brdf`, checked.
+    ///
+    /// # Errors
+    /// A value [`PointFilter::validate`] refuses, under its option's name.
+    pub fn point_filter(&self) -> Result<PointFilter, CliError> {
+        let filter = PointFilter {
+            theta_r_max_deg: self.theta_r_max,
+            min_brdf_sr: self.min_brdf,
+        };
+        filter
+            .validate()
+            .map_err(|e| CliError::Input(format!("--{}", e.replacen('_', "-", 2))))?;
+        Ok(filter)
+    }
+}
+
 /// Drops the points of `--theta-r-max` (|θr| ≥ DEG) and then of `--min-brdf` (BRDF < V)
 /// from every curve; a point both would drop is counted by the first.
 pub fn apply_filters(cs: &mut [CurveData], f: &FilterArgs) -> Result<Filtered, CliError> {
-    let filter = PointFilter {
-        theta_r_max_deg: f.theta_r_max,
-        min_brdf_sr: f.min_brdf,
-    };
-    filter
-        .validate()
-        .map_err(|e| CliError::Input(format!("--{}", e.replacen('_', "-", 2))))?;
+    let filter = f.point_filter()?;
     let mut out = Filtered {
         theta_r_max_deg: f.theta_r_max,
         min_brdf_sr: f.min_brdf,

@@ -6,14 +6,15 @@
 //! specula compare FILE [reading] [selection] [filters] [--distributions LIST|all|pairs] [model] [limits] [--json] …
 //! specula plot    FILE [reading] --figure 1|2|3|4|5 [--wavelength NM] --out fig.png|fig.svg
 //! specula convert IN OUT [reading]
-//! specula eval    --model MODEL.json [--theta-i DEG] --theta-r DEG[,DEG…] [--wavelength NM] [--pol s|p|u] [--json]
+//! specula eval    --model MODEL.json [--theta-i DEG] --theta-r DEG[,DEG…] [--wavelength NM] [--pol s|p|unpolarized] [--json]
 //! ```
 //!
-//! reading: `--columns MAPPING --lambda NM --angle-unit deg|rad --sample S --pol s|p|u
+//! reading: `--columns MAPPING --lambda NM --angle-unit deg|rad --sample S --pol s|p|unpolarized
 //! --theta-i DEG` (what a column file lacks; the last three also select). selection:
 //! those and `--wavelength NM` (each optional; the curves matching all given ones). filters:
-//! `--theta-r-max DEG --min-brdf V`. model: `--distribution beckmann|paper-exp|scatmech-exp|ggx|mix
-//! --normalization paper|standard --fresnel n|nk|al-rakic`. limits: `--bound NAME=LO:HI
+//! `--theta-r-max DEG --min-brdf V`. model: `--distribution beckmann|paper-exp|scatmech-exp|ggx|mix|A+B
+//! --normalization paper|standard --fresnel n|nk|al-rakic --shadowing v-cavity|…` (specula-analysis's
+//! `FitRequest`, whose enums give the names, the aliases and the errors' lists). limits: `--bound NAME=LO:HI
 //! --fix NAME=VALUE` (repeatable). All in `docs/cli.md`.
 //!
 //! Exit status: 0 success; 2 bad input (one line on stderr, `file:line:col: what` where the
@@ -28,6 +29,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use specula_analysis::{
+    FresnelChoice, ModelChoice, ModelSet, NormalizationChoice, PolarizationChoice, ShadowingChoice,
+};
 
 /// Why a command failed.
 #[derive(Debug)]
@@ -104,43 +108,6 @@ struct DemoArgs {
     no_noise: bool,
 }
 
-/// Polarization on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum PolArg {
-    S,
-    P,
-    U,
-}
-
-impl PolArg {
-    fn pol(self) -> specula_brdf::Polarization {
-        match self {
-            Self::S => specula_brdf::Polarization::S,
-            Self::P => specula_brdf::Polarization::P,
-            Self::U => specula_brdf::Polarization::Unpolarized,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum NormArg {
-    /// The paper's Eq. (2): π cos θi cos θr sin(θi + θr).
-    Paper,
-    /// The standard microfacet 4 cos θi cos θr.
-    Standard,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum FresnelArg {
-    /// A real index n, fitted.
-    N,
-    /// A complex index n + ik, fitted.
-    Nk,
-    /// Aluminium (Rakić 1998 table), nothing fitted.
-    #[value(name = "al-rakic")]
-    AlRakic,
-}
-
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum AngleArg {
     /// Degrees.
@@ -171,9 +138,10 @@ struct ReadArgs {
     /// Sample id (e.g. 1#): selects it; also the sample of a column file's unlabelled rows.
     #[arg(long)]
     sample: Option<String>,
-    /// Analyzer: selects it; also the polarization of a column file's unlabelled rows.
+    /// Analyzer: selects it; also the polarization of a column file's unlabelled rows
+    /// (`u` and `none` are aliases of `unpolarized`).
     #[arg(long, value_enum)]
-    pol: Option<PolArg>,
+    pol: Option<PolarizationChoice>,
     /// Incidence angle θi, degrees: selects it (plot: the nearest present); also the θi of a
     /// column file's rows with none (no θi column, no `# theta_i` line).
     #[arg(long = "theta-i", value_name = "DEG")]
@@ -204,11 +172,14 @@ struct SelectionArgs {
 #[derive(Debug, Args, Clone)]
 struct FitOpts {
     /// Normalization of the specular lobe.
-    #[arg(long, value_enum, default_value = "paper")]
-    normalization: NormArg,
+    #[arg(long, value_enum, default_value_t = NormalizationChoice::Paper)]
+    normalization: NormalizationChoice,
     /// Refractive-index model in the Fresnel factor.
-    #[arg(long, value_enum, default_value = "n")]
-    fresnel: FresnelArg,
+    #[arg(long, value_enum, default_value_t = FresnelChoice::N)]
+    fresnel: FresnelChoice,
+    /// Shadowing/masking G.
+    #[arg(long, value_enum, default_value_t = ShadowingChoice::VCavity)]
+    shadowing: ShadowingChoice,
     /// Linear residuals instead of log-space residuals.
     #[arg(long)]
     linear: bool,
@@ -243,9 +214,14 @@ struct FitArgs {
     file: PathBuf,
     #[command(flatten)]
     select: SelectionArgs,
-    /// Distribution: beckmann, paper-exp, scatmech-exp, ggx, or mix (Beckmann + paper-exp).
-    #[arg(long, visible_alias = "lobes", default_value = "beckmann")]
-    distribution: String,
+    // The help lists the names of specula-analysis's `ModelChoice`.
+    #[arg(
+        long,
+        visible_alias = "lobes",
+        default_value = "beckmann",
+        help = distribution_help()
+    )]
+    distribution: ModelChoice,
     /// Fit the s and p curves of each sample, λ and θi jointly (shared ρd, ρs, m, index).
     #[arg(long)]
     joint: bool,
@@ -259,10 +235,14 @@ struct CompareArgs {
     file: PathBuf,
     #[command(flatten)]
     select: SelectionArgs,
-    /// Distributions to compare, comma-separated (default: the paper's beckmann,paper-exp;
-    /// `all` = the four distributions and mix; `pairs` = the ten two-lobe pairs a+b).
-    #[arg(long, value_delimiter = ',', default_value = "beckmann,paper-exp")]
-    distributions: Vec<String>,
+    // The help lists the names of specula-analysis's `ModelSet`.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "beckmann,paper-exp",
+        help = distributions_help()
+    )]
+    distributions: Vec<ModelSet>,
     #[command(flatten)]
     opts: FitOpts,
 }
@@ -318,12 +298,26 @@ struct EvalArgs {
     /// Wavelength, nm (default: the λ of the fit, `id.lambda_nm`, for a fit document).
     #[arg(long)]
     wavelength: Option<f64>,
-    /// Analyzer (default u: no analyzer).
-    #[arg(long, value_enum, default_value = "u")]
-    pol: PolArg,
+    /// Analyzer (default: none; `u` and `none` are aliases of `unpolarized`).
+    #[arg(long, value_enum, default_value_t = PolarizationChoice::Unpolarized)]
+    pol: PolarizationChoice,
     /// Print JSON.
     #[arg(long)]
     json: bool,
+}
+
+/// `fit --distribution`'s help, the names from the request's enums.
+fn distribution_help() -> String {
+    format!("The model: {}", ModelChoice::names())
+}
+
+/// `compare --distributions`' help, the names from the request's enums.
+fn distributions_help() -> String {
+    format!(
+        "Models to compare, comma-separated (default: the paper's beckmann,paper-exp): {}; \
+         all = the four distributions and mix, pairs = the ten pairs a+b (a+a included)",
+        ModelChoice::names()
+    )
 }
 
 fn main() -> ExitCode {
@@ -342,5 +336,119 @@ fn main() -> ExitCode {
             eprintln!("{}", e.message());
             ExitCode::from(e.code())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use specula_analysis::FitRequest;
+
+    fn compare_args(args: &[&str]) -> CompareArgs {
+        let argv = ["specula", "compare", "data.csv"].iter().chain(args);
+        match Cli::try_parse_from(argv).unwrap().command {
+            Command::Compare(a) => a,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    /// `specula compare`'s options and the page's fit controls (JSON) resolve to the same
+    /// request, specs and configuration.
+    #[test]
+    fn the_command_line_and_the_page_s_json_make_the_same_request() {
+        let a = compare_args(&[
+            "--distributions",
+            "ggx+beckmann,mix,paper-exponential,pairs",
+            "--normalization",
+            "standard",
+            "--fresnel",
+            "nk",
+            "--shadowing",
+            "unity",
+            "--linear",
+            "--unweighted",
+            "--starts",
+            "3",
+            "--theta-r-max",
+            "80",
+            "--fix",
+            "n=1.5",
+        ]);
+        let (cli, notes) = a.opts.request(&a.distributions).unwrap();
+        assert!(notes.is_empty(), "{notes:?}");
+        let page: FitRequest = serde_json::from_str(
+            r#"{"models": ["ggx+beckmann", "mix", "paper-exp", "pairs"],
+                "normalization": "standard", "fresnel": "nk", "shadowing": "unity",
+                "scale": "linear", "weighted": false, "starts": 3,
+                "limits": {"n": {"fixed": 1.5}}, "filter": {"theta_r_max_deg": 80}}"#,
+        )
+        .unwrap();
+        assert_eq!(cli, page);
+        let (specs, cfg) = cli.resolve().unwrap();
+        assert_eq!((specs.clone(), cfg), page.resolve().unwrap());
+        // ggx+beckmann, mix, paper-exp and the ten pairs, mix (beckmann+paper-exp) once.
+        assert_eq!(specs.len(), 12);
+        assert_eq!(specs[0].name(), "mix(ggx+beckmann)/standard/nk/unity");
+        // Written back with the canonical names only.
+        let json = serde_json::to_value(&cli).unwrap();
+        assert_eq!(
+            json["models"],
+            serde_json::json!(["ggx+beckmann", "mix", "paper-exp", "pairs"])
+        );
+    }
+
+    #[test]
+    fn the_defaults_are_the_page_s_defaults() {
+        let a = compare_args(&["--distributions", "beckmann"]);
+        let (cli, _) = a.opts.request(&a.distributions).unwrap();
+        assert_eq!(cli, FitRequest::default());
+    }
+
+    #[test]
+    fn the_analyzer_s_old_spellings_are_aliases() {
+        for (given, want) in [
+            ("u", PolarizationChoice::Unpolarized),
+            ("none", PolarizationChoice::Unpolarized),
+            ("unpolarized", PolarizationChoice::Unpolarized),
+            ("s", PolarizationChoice::S),
+        ] {
+            assert_eq!(compare_args(&["--pol", given]).select.read.pol, Some(want));
+        }
+        let e = Cli::try_parse_from(["specula", "compare", "d.csv", "--pol", "x"]).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("[possible values: s, p, unpolarized]"),
+            "{e}"
+        );
+    }
+}
+
+#[cfg(test)]
+mod doc_tests {
+    use specula_analysis::{
+        Choice, DistributionChoice, FresnelChoice, NormalizationChoice, PolarizationChoice,
+        ShadowingChoice,
+    };
+
+    /// `a|b|c` of the canonical names, as docs/cli.md writes an option's values.
+    fn bar<T: Choice>() -> String {
+        let names: Vec<&str> = T::ALL.iter().map(|c| c.name()).collect();
+        names.join("|")
+    }
+
+    /// docs/cli.md lists the options' values as the enums name them.
+    #[test]
+    fn the_cli_docs_name_every_choice_as_the_enums_do() {
+        let doc = include_str!("../../../docs/cli.md");
+        for want in [
+            format!("`--distribution {}|mix|A+B`", bar::<DistributionChoice>()),
+            format!("`--normalization {}`", bar::<NormalizationChoice>()),
+            format!("`--fresnel {}`", bar::<FresnelChoice>()),
+            format!("`--shadowing {}`", bar::<ShadowingChoice>()),
+            format!("`--pol {}`", bar::<PolarizationChoice>()),
+        ] {
+            assert!(doc.contains(&want), "docs/cli.md lacks {want}");
+        }
+        assert!(!doc.contains("s|p|u`"), "the old analyzer spelling");
     }
 }
