@@ -94,7 +94,9 @@ pub enum Command {
         plan: ScanPlan,
     },
     PauseScan,
-    /// Resume the paused scan, or an interrupted one by id.
+    /// Resume the paused scan, or by id any scan with points still to
+    /// measure: interrupted, aborted, failed, or finished with points
+    /// missing (docs/protocol.md, "States").
     ResumeScan {
         #[serde(default)]
         scan_id: Option<String>,
@@ -606,10 +608,139 @@ pub fn decode_request(frame: &[u8]) -> Result<Request, (Option<u64>, ProtocolErr
             ));
         }
     }
-    // (serde buffers a tagged, flattened request before its fields are
-    // typed, so a type error there cannot say its path; it says what.)
-    serde_json::from_value(value)
-        .map_err(|e| (id, ProtocolError::new(ErrorCode::BadMessage, e.to_string())))
+    let Some(serde_json::Value::String(cmd)) = object.get("cmd") else {
+        return bad(
+            id,
+            "missing field \"cmd\" (the command name, such as \"get_status\")".into(),
+        );
+    };
+    let cmd = cmd.clone();
+    let Some(id) = id else {
+        return bad(
+            None,
+            "missing field \"id\" (an unsigned integer the reply echoes)".into(),
+        );
+    };
+    let mut args = value;
+    if let Some(args) = args.as_object_mut() {
+        for envelope in ["v", "id", "cmd"] {
+            args.remove(envelope);
+        }
+    }
+    match decode_command(&cmd, args) {
+        Ok(command) => Ok(Request::new(id, command)),
+        Err(message) => bad(Some(id), message),
+    }
+}
+
+/// The arguments of each [`Command`], in serde's externally tagged form
+/// `{"<cmd>": {…fields}}`. The request decodes through this after its `cmd`
+/// is read: serde buffers an internally tagged enum (`Command`'s wire form)
+/// before its fields are typed, so a type error there could not say where
+/// it is; here every field is typed in place and `serde_path_to_error`
+/// records the path (`plan.theta_r.min_deg`). Unknown fields are ignored,
+/// as in `Command` (the unit commands are empty struct variants for that).
+#[derive(Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Args {
+    Hello {
+        #[serde(default)]
+        token: Option<String>,
+    },
+    GetStatus {},
+    TakeControl {},
+    Move {
+        axis: Axis,
+        deg: f64,
+    },
+    Home {
+        axis: Axis,
+    },
+    SetWavelength {
+        nm: f64,
+    },
+    SetAnalyzer {
+        analyzer: Polarization,
+    },
+    SetShutter {
+        open: bool,
+    },
+    ReadDetector {},
+    EstimateScan {
+        plan: ScanPlan,
+    },
+    StartScan {
+        plan: ScanPlan,
+    },
+    PauseScan {},
+    ResumeScan {
+        #[serde(default)]
+        scan_id: Option<String>,
+    },
+    AbortScan {},
+    ListScans {},
+    GetPoints {
+        scan_id: String,
+        #[serde(default)]
+        from_seq: u64,
+        #[serde(default)]
+        limit: Option<u64>,
+    },
+    GetScan {
+        scan_id: String,
+    },
+}
+
+impl From<Args> for Command {
+    fn from(args: Args) -> Command {
+        match args {
+            Args::Hello { token } => Command::Hello { token },
+            Args::GetStatus {} => Command::GetStatus,
+            Args::TakeControl {} => Command::TakeControl,
+            Args::Move { axis, deg } => Command::Move { axis, deg },
+            Args::Home { axis } => Command::Home { axis },
+            Args::SetWavelength { nm } => Command::SetWavelength { nm },
+            Args::SetAnalyzer { analyzer } => Command::SetAnalyzer { analyzer },
+            Args::SetShutter { open } => Command::SetShutter { open },
+            Args::ReadDetector {} => Command::ReadDetector,
+            Args::EstimateScan { plan } => Command::EstimateScan { plan },
+            Args::StartScan { plan } => Command::StartScan { plan },
+            Args::PauseScan {} => Command::PauseScan,
+            Args::ResumeScan { scan_id } => Command::ResumeScan { scan_id },
+            Args::AbortScan {} => Command::AbortScan,
+            Args::ListScans {} => Command::ListScans,
+            Args::GetPoints {
+                scan_id,
+                from_seq,
+                limit,
+            } => Command::GetPoints {
+                scan_id,
+                from_seq,
+                limit,
+            },
+            Args::GetScan { scan_id } => Command::GetScan { scan_id },
+        }
+    }
+}
+
+/// Types the fields of command `cmd` (the request without `v`, `id` and
+/// `cmd`). The error names the field's path from the request's top level,
+/// `field "plan.theta_r.min_deg": invalid type: string "a", expected f64`,
+/// or says what is wrong with the command itself (an unknown name).
+fn decode_command(cmd: &str, args: serde_json::Value) -> Result<Command, String> {
+    let tagged = serde_json::Value::Object([(cmd.to_string(), args)].into_iter().collect());
+    serde_path_to_error::deserialize::<_, Args>(tagged)
+        .map(Command::from)
+        .map_err(|e| {
+            // The first segment is the variant, `cmd` itself.
+            let path = e.path().to_string();
+            let path = path.strip_prefix(cmd).unwrap_or(&path);
+            let path = path.strip_prefix('.').unwrap_or(path);
+            match path {
+                "" | "." => e.into_inner().to_string(),
+                p => format!("field \"{p}\": {}", e.into_inner()),
+            }
+        })
 }
 
 /// What kind of JSON value this is, for an error message.

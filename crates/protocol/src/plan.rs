@@ -10,11 +10,48 @@ pub use crate::expand::{PlanIter, ThetaRRun};
 use serde::{Deserialize, Serialize};
 
 /// A list of values, given either explicitly or as an inclusive range.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum Steps {
     List(Vec<f64>),
     Range { start: f64, stop: f64, step: f64 },
+}
+
+/// `[…]` is a list, `{"start","stop","step"}` a range — chosen by the JSON
+/// type, then typed in place, so that an error names the element or field
+/// (`wavelengths_nm[1]: … expected f64`) where serde's untagged enum would
+/// only say that no variant matched (docs/protocol.md, "Security").
+impl<'de> Deserialize<'de> for Steps {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Steps, D::Error> {
+        use serde::de::value::{MapAccessDeserializer, SeqAccessDeserializer};
+        use serde::de::{MapAccess, SeqAccess, Visitor};
+
+        #[derive(Deserialize)]
+        struct Range {
+            start: f64,
+            stop: f64,
+            step: f64,
+        }
+        struct StepsVisitor;
+        impl<'de> Visitor<'de> for StepsVisitor {
+            type Value = Steps;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(r#"a list of numbers or a range {"start", "stop", "step"}"#)
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<Steps, A::Error> {
+                Vec::deserialize(SeqAccessDeserializer::new(seq)).map(Steps::List)
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<Steps, A::Error> {
+                let r = Range::deserialize(MapAccessDeserializer::new(map))?;
+                Ok(Steps::Range {
+                    start: r.start,
+                    stop: r.stop,
+                    step: r.step,
+                })
+            }
+        }
+        deserializer.deserialize_any(StepsVisitor)
+    }
 }
 
 impl Steps {

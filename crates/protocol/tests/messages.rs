@@ -339,3 +339,103 @@ mod decoder_never_panics {
         }
     }
 }
+
+/// Issue #16: a type error deep in a request names its path from the
+/// request's arguments (`plan.theta_r.min_deg`) and what was expected.
+#[test]
+fn type_errors_deep_in_a_request_name_their_path() {
+    let plan = || serde_json::to_value(ScanPlan::quick_survey_1550("4#")).unwrap();
+    let with = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut p = plan();
+        edit(&mut p);
+        p
+    };
+    let cases: Vec<(serde_json::Value, &str, &str)> = vec![
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"start_scan",
+                "plan": with(&|p| p["theta_r"]["min_deg"] = "a".into())}),
+            "plan.theta_r.min_deg",
+            "expected f64",
+        ),
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"estimate_scan",
+                "plan": with(&|p| p["integration_ms"] = serde_json::json!({"ms": 5}))}),
+            "plan.integration_ms",
+            "expected f64",
+        ),
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"estimate_scan",
+                "plan": with(&|p| p["averages"] = 1.5.into())}),
+            "plan.averages",
+            "expected u32",
+        ),
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"start_scan",
+                "plan": with(&|p| p["wavelengths_nm"] = serde_json::json!([1550, "x"]))}),
+            "plan.wavelengths_nm[1]",
+            "expected f64",
+        ),
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"start_scan",
+                "plan": with(&|p| p["theta_i_deg"] = serde_json::json!({"start":0,"stop":10,"step":"x"}))}),
+            "plan.theta_i_deg.step",
+            "expected f64",
+        ),
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"start_scan",
+                "plan": with(&|p| p["phi_i_deg"] = "all".into())}),
+            "plan.phi_i_deg",
+            "a list of numbers or a range",
+        ),
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"start_scan",
+                "plan": with(&|p| p["polarizations"][1] = 7.into())}),
+            "plan.polarizations[1]",
+            "expected",
+        ),
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"start_scan",
+                "plan": with(&|p| p["order"][0] = 1.into())}),
+            "plan.order[0]",
+            "expected string",
+        ),
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"move","axis":"theta_r","deg":"far"}),
+            "deg",
+            "expected f64",
+        ),
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"get_points","scan_id":"x","from_seq":-1}),
+            "from_seq",
+            "expected u64",
+        ),
+        (
+            serde_json::json!({"v":1,"id":3,"cmd":"start_scan","plan":{"theta_r":{"min":"a"}}}),
+            "plan.theta_r",
+            "missing field `min_deg`",
+        ),
+    ];
+    for (frame, path, expected) in cases {
+        let (id, e) = decode_request(frame.to_string().as_bytes()).unwrap_err();
+        assert_eq!((id, e.code), (Some(3), ErrorCode::BadMessage), "{frame}");
+        assert!(
+            e.message.contains(&format!("field \"{path}\"")) && e.message.contains(expected),
+            "{path}: {}",
+            e.message
+        );
+    }
+    // Unknown fields are ignored, as before; an unknown command says its name.
+    let ok = serde_json::json!({"v":1,"id":3,"cmd":"get_status","extra":[1,2]});
+    assert_eq!(
+        decode_request(ok.to_string().as_bytes()).unwrap().command,
+        Command::GetStatus
+    );
+    let (_, e) = decode_request(br#"{"v":1,"id":3,"cmd":"fly","plan":1}"#).unwrap_err();
+    assert!(
+        e.message.contains("unknown") && e.message.contains("fly"),
+        "{}",
+        e.message
+    );
+    let (_, e) = decode_request(br#"{"v":1,"id":3}"#).unwrap_err();
+    assert!(e.message.contains("\"cmd\""), "{}", e.message);
+}
