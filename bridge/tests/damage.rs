@@ -235,3 +235,48 @@ async fn a_truncated_run_json_is_rebuilt_and_the_scan_stays_listed() {
     assert_eq!(rebuilt["done"], 110);
     assert!(!bridge.log_lines("run.json").is_empty());
 }
+
+/// Issue #16: after a resume that measures lost points out of order, each
+/// progress event's `done` is the number of points stored, not one past
+/// the seq just measured.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn progress_after_a_damaged_resume_counts_the_points_stored() {
+    let data = tempfile::tempdir().unwrap();
+    let (id, total, _) = kill_9_at_point(data.path(), 30).await;
+    let dir = data.path().join(&id);
+    // Points 9 and 19 lose their closing brace.
+    for line in [10, 20] {
+        let len = lines(&dir)[line - 1].len();
+        let _ = corrupt(&dir, line, len - 2, b' ');
+    }
+
+    let bridge = spawn_bridge(data.path());
+    let mut c = operator(bridge.addr).await;
+    let s = scans(&mut c).await.remove(0);
+    assert_eq!(s.missing_seqs, vec![9, 19]);
+    let _ = c
+        .ok(Command::ResumeScan {
+            scan_id: Some(id.clone()),
+        })
+        .await;
+    let (f, events) = c.until_state(ScanState::Finished).await;
+    assert_eq!(f.done, total);
+    // Walk the events in order: each point adds one to what is stored.
+    let mut stored = s.done;
+    let mut progress = Vec::new();
+    for e in &events {
+        match e {
+            Event::Point { .. } => stored += 1,
+            Event::Progress { done, total: t, .. } => {
+                assert_eq!(*t, total);
+                progress.push((*done, stored));
+            }
+            _ => {}
+        }
+    }
+    assert!(progress.len() >= 2, "{progress:?}");
+    let wrong: Vec<_> = progress.iter().filter(|(d, s)| d != s).collect();
+    assert!(wrong.is_empty(), "progress done ≠ stored count: {wrong:?}");
+    assert_eq!(progress.last(), Some(&(total, total)));
+    assert_eq!(file_points(&dir).len() as u64, total);
+}

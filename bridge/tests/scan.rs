@@ -241,16 +241,8 @@ async fn abort_stops_the_scan_and_keeps_what_was_measured() {
     assert!(aborted.done < total);
     let file = file_points(&b.data.path().join("scans").join(&id));
     assert_exact_seqs(&file, aborted.done);
-    let e = c
-        .err(Command::ResumeScan {
-            scan_id: Some(id.clone()),
-        })
-        .await;
-    assert_eq!(
-        e.code,
-        ErrorCode::ScanState,
-        "an aborted scan does not resume"
-    );
+    // (An aborted scan with points left resumes by id since issue #16:
+    // tests/resume.rs.)
     // A paused scan aborts at once.
     let id2 = start_scan(&mut c, common::plan(45, &[1550.0])).await;
     let _ = c

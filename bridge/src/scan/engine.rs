@@ -1,14 +1,16 @@
 //! The scan state machine and its run loop.
 //!
 //! ```text
-//!            start                 pause (after the current point) / device fault
+//!            start          pause (after the current point) / device fault / storage error
 //!   idle ───────────► running ◄──────────────────────────────► paused
-//!                       │  ▲            resume (reconnects the port after a fault)
-//!                       │  └──────────────────────────── interrupted (found open on disk
-//!                       │          resume{scan_id}              after a restart)
+//!                       │  ▲     resume (reopens the port after a device fault, checks
+//!                       │  │             events.jsonl after a storage error)
+//!                       │  └──────────── resume{scan_id}: interrupted (found open on disk
+//!                       │                after a restart); aborted, failed or finished
+//!                       │                with points still to measure
 //!                       ├──► finished   (every point stored)
 //!                       ├──► aborted    (abort; also from paused)
-//!                       └──► failed     (disk error, invalid reference, plan outside limits)
+//!                       └──► failed     (invalid reference, plan outside the device's range)
 //! ```
 //!
 //! One scan is open (running or paused) at a time; it runs in its own task,
@@ -20,6 +22,14 @@
 //! not stored and is measured again on resume, so no point is lost or
 //! duplicated.
 //!
+//! A storage error (a full disk: the append of a point or the write of the
+//! references to `run.json` fails) pauses the scan too, with the error and
+//! what to do as the reason (issue #16). The points stored are kept; the
+//! resume checks `events.jsonl` first as a start-up would
+//! ([`recover::recheck_events`]: a line the failed append left torn is cut)
+//! and must write `run.json` before it measures anything, so that while the
+//! disk is still full it is refused and nothing changes.
+//!
 //! References (Eq. (1)): for every wavelength and analyzer setting of the
 //! plan, with all four axes at 0° (the reference mirror at (0, 0, 0, 0)):
 //! L_o with the shutter open, then L_dark with it closed. L_o is taken per
@@ -28,8 +38,9 @@
 //! it; the dark signal is a detector property, but is read alongside (it
 //! costs one read and catches stray light that leaks past the analyzer).
 
+use super::recover;
 use super::store::{self, EventLog, RunFile};
-use crate::device::{DevError, DevErrorKind, DeviceSlot};
+use crate::device::{DevError, DevErrorKind, Device, DeviceSlot};
 use crate::hub::Hub;
 use specula_brdf::Eq1Reference;
 use specula_protocol::{
@@ -88,6 +99,11 @@ impl RunControl {
 struct Entry {
     dir: PathBuf,
     run: RunFile,
+    /// A run of this scan stopped at a storage error, so `events.jsonl` may
+    /// end in a torn line (an append cut short) or hold a point that was
+    /// written but not acknowledged: a resume checks the file first
+    /// ([`recover::recheck_events`]).
+    events_unchecked: bool,
 }
 
 /// The open scan.
@@ -124,6 +140,9 @@ enum End {
         by: Option<u64>,
     },
     Failed(String),
+    /// Writing a point or `run.json` failed (a full disk): paused, not
+    /// failed — a resume retries once the cause is fixed (issue #16).
+    Storage(String),
 }
 
 /// Everything a run task needs, copied out of the registry at its start.
@@ -219,7 +238,14 @@ impl Engine {
             if run.state == ScanState::Interrupted {
                 tracing::info!(scan = %run.scan_id, done = run.done, total = run.total, "interrupted scan found");
             }
-            inner.scans.insert(run.scan_id.clone(), Entry { dir, run });
+            inner.scans.insert(
+                run.scan_id.clone(),
+                Entry {
+                    dir,
+                    run,
+                    events_unchecked: false,
+                },
+            );
         }
         Ok(Arc::new(Engine {
             data_dir,
@@ -386,6 +412,7 @@ impl Engine {
                 Entry {
                     dir: self.data_dir.join(&id),
                     run: run.clone(),
+                    events_unchecked: false,
                 },
             );
         }
@@ -486,58 +513,17 @@ impl Engine {
         Ok(())
     }
 
-    /// Resumes the paused scan, or (with its id) an interrupted one. After a
-    /// device fault the port is reopened first.
+    /// Resumes a scan (docs/protocol.md, "States"): the paused one, or by id
+    /// any scan with points still to measure — interrupted, aborted, failed,
+    /// or finished with points missing ([`RunFile::resumable`]); a finished,
+    /// complete scan is a `scan_state` error. After a device fault the port
+    /// is reopened first; after a storage error `events.jsonl` is checked
+    /// first (a torn tail cut, the stored points counted again). `run.json`
+    /// must be written before anything is measured: while the disk is still
+    /// full the resume is refused and nothing changes.
     pub async fn resume(self: &Arc<Self>, scan_id: Option<&str>, by: u64) -> PResult<String> {
         let ctl = RunControl::new();
-        let (id, reconnect) = {
-            let mut inner = lock(&self.inner);
-            let (id, reconnect) = match (&inner.active, scan_id) {
-                (Some(a), _) if a.task => {
-                    return Err(perr(
-                        ErrorCode::ScanState,
-                        format!("scan {} is already running", a.id),
-                    ));
-                }
-                (Some(a), Some(want)) if a.id != want => {
-                    return Err(perr(
-                        ErrorCode::ScanState,
-                        format!(
-                            "scan {} is paused; resume or abort it before resuming {want}",
-                            a.id
-                        ),
-                    ));
-                }
-                (Some(a), _) => (a.id.clone(), a.needs_reconnect),
-                (None, None) => {
-                    return Err(perr(
-                        ErrorCode::ScanState,
-                        "no paused scan; give scan_id to resume an interrupted one",
-                    ));
-                }
-                (None, Some(want)) => {
-                    let e = inner.scans.get(want).ok_or_else(|| not_found(want))?;
-                    if e.run.state != ScanState::Interrupted {
-                        return Err(perr(
-                            ErrorCode::ScanState,
-                            format!(
-                                "scan {want} is {}; only a paused or interrupted scan resumes",
-                                e.run.state.as_str()
-                            ),
-                        ));
-                    }
-                    (want.to_string(), false)
-                }
-            };
-            inner.active = Some(Active {
-                id: id.clone(),
-                task: true,
-                needs_reconnect: reconnect,
-                ctl: ctl.clone(),
-            });
-            inner.latest = Some(id.clone());
-            (id, reconnect)
-        };
+        let (id, reconnect) = self.claim_for_resume(scan_id, &ctl)?;
         if reconnect || !self.device.present() {
             let result = match self.device.lock().await {
                 Ok(mut d) => d.reconnect().await,
@@ -546,64 +532,163 @@ impl Engine {
             if let Err(e) = result {
                 let reason = format!("resume failed: reconnect: {e}");
                 self.device_error(Some(reason.clone()));
-                let summary = {
-                    let mut inner = lock(&self.inner);
-                    if let Some(a) = inner.active.as_mut() {
-                        a.task = false;
-                    }
-                    // An interrupted scan stays interrupted (not open here).
-                    let interrupted = inner
-                        .scans
-                        .get(&id)
-                        .is_some_and(|e| e.run.state == ScanState::Interrupted);
-                    if interrupted {
-                        inner.active = None;
-                    }
-                    inner.scans.get_mut(&id).map(|e| {
-                        e.run.reason = Some(reason.clone());
-                        e.run.stopped_by_client = None;
-                        e.run.summary()
-                    })
-                };
-                if let Some(s) = summary {
-                    self.hub.send(Event::Scan { scan: s });
-                }
-                return Err(perr(ErrorCode::Device, reason));
+                return Err(self.resume_failed(&id, ErrorCode::Device, reason));
             }
             if reconnect {
                 // The instrument answers again: its fault is over.
                 self.device_error(None);
             }
         }
-        let (job, dir, run) = {
+        let storage = |what: &str, e: std::io::Error| {
+            let reason = format!(
+                "resume failed: {what}: {e}; {}, and resume again (nothing was measured)",
+                storage_fix(&e)
+            );
+            self.resume_failed(&id, ErrorCode::Internal, reason)
+        };
+        if let Err(e) = self.recheck_events(&id).await {
+            return Err(storage("checking events.jsonl", e));
+        }
+        let (dir, mut run) = {
+            let inner = lock(&self.inner);
+            let e = inner.scans.get(&id).ok_or_else(|| not_found(&id))?;
+            (e.dir.clone(), e.run.clone())
+        };
+        run.state = ScanState::Running;
+        run.reason = None;
+        run.stopped_by_client = None;
+        run.updated_unix_ms = store::now_ms();
+        let written = run.clone();
+        if let Err(e) = blocking(move || store::write_run(&dir, &written)).await {
+            return Err(storage("cannot write run.json", e));
+        }
+        let job = {
             let mut inner = lock(&self.inner);
             let e = inner.scans.get_mut(&id).ok_or_else(|| not_found(&id))?;
-            e.run.state = ScanState::Running;
-            e.run.reason = None;
-            e.run.stopped_by_client = None;
-            e.run.updated_unix_ms = store::now_ms();
-            let job = Job {
+            e.run = run.clone();
+            Job {
                 id: id.clone(),
                 dir: e.dir.clone(),
-                plan: e.run.plan.clone(),
-                start_seq: e.run.done,
-                missing: e.run.missing_seqs.clone(),
-                total: e.run.total,
-                omega_r_sr: e.run.omega_r_sr,
-                timing: e.run.timing,
-                references: e.run.references.clone(),
+                plan: run.plan.clone(),
+                start_seq: run.done,
+                missing: run.missing_seqs.clone(),
+                total: run.total,
+                omega_r_sr: run.omega_r_sr,
+                timing: run.timing,
+                references: run.references.clone(),
                 ctl,
-            };
-            (job, e.dir.clone(), e.run.clone())
+            }
         };
-        let summary = run.summary();
-        if let Err(e) = blocking(move || store::write_run(&dir, &run)).await {
-            tracing::error!(scan = %id, "cannot write run.json: {e}");
-        }
         tracing::info!(scan = %id, by, from = job.start_seq, "scan resumed");
-        self.hub.send(Event::Scan { scan: summary });
+        self.hub.send(Event::Scan {
+            scan: run.summary(),
+        });
         tokio::spawn(self.clone().run(job));
         Ok(id)
+    }
+
+    /// Picks the scan a resume continues and makes it the open one (its run
+    /// about to start); returns its id and whether the port needs reopening.
+    fn claim_for_resume(
+        &self,
+        scan_id: Option<&str>,
+        ctl: &Arc<RunControl>,
+    ) -> PResult<(String, bool)> {
+        let mut inner = lock(&self.inner);
+        let (id, reconnect) = match (&inner.active, scan_id) {
+            (Some(a), _) if a.task => {
+                return Err(perr(
+                    ErrorCode::ScanState,
+                    format!("scan {} is already running", a.id),
+                ));
+            }
+            (Some(a), Some(want)) if a.id != want => {
+                return Err(perr(
+                    ErrorCode::ScanState,
+                    format!(
+                        "scan {} is paused; resume or abort it before resuming {want}",
+                        a.id
+                    ),
+                ));
+            }
+            (Some(a), _) => (a.id.clone(), a.needs_reconnect),
+            (None, None) => {
+                return Err(perr(
+                    ErrorCode::ScanState,
+                    "no paused scan; give scan_id to resume an interrupted, aborted or failed one",
+                ));
+            }
+            (None, Some(want)) => {
+                let e = inner.scans.get(want).ok_or_else(|| not_found(want))?;
+                if !e.run.resumable() {
+                    return Err(not_resumable(&e.run));
+                }
+                (want.to_string(), false)
+            }
+        };
+        inner.active = Some(Active {
+            id: id.clone(),
+            task: true,
+            needs_reconnect: reconnect,
+            ctl: ctl.clone(),
+        });
+        inner.latest = Some(id.clone());
+        Ok((id, reconnect))
+    }
+
+    /// A resume of `id` could not start: the scan keeps its state (a paused
+    /// one stays open, any other is closed again), `reason` says why, and
+    /// every client hears of it. Returns the error for the reply.
+    fn resume_failed(&self, id: &str, code: ErrorCode, reason: String) -> ProtocolError {
+        let summary = {
+            let mut inner = lock(&self.inner);
+            let paused = inner
+                .scans
+                .get(id)
+                .is_some_and(|e| e.run.state == ScanState::Paused);
+            if paused {
+                if let Some(a) = inner.active.as_mut() {
+                    a.task = false;
+                }
+            } else {
+                inner.active = None;
+            }
+            inner.scans.get_mut(id).map(|e| {
+                e.run.reason = Some(reason.clone());
+                e.run.stopped_by_client = None;
+                e.run.summary()
+            })
+        };
+        if let Some(s) = summary {
+            self.hub.send(Event::Scan { scan: s });
+        }
+        perr(code, reason)
+    }
+
+    /// After a storage error: checks `events.jsonl` of scan `id` the way a
+    /// start-up does ([`recover::recheck_events`]) and takes its counts.
+    async fn recheck_events(&self, id: &str) -> std::io::Result<()> {
+        let (dir, mut run) = {
+            let inner = lock(&self.inner);
+            match inner.scans.get(id) {
+                Some(e) if e.events_unchecked => (e.dir.clone(), e.run.clone()),
+                _ => return Ok(()),
+            }
+        };
+        let (run, cut) = blocking(move || {
+            let rec = recover::recheck_events(&dir, &mut run)?;
+            Ok((run, rec.cut))
+        })
+        .await?;
+        tracing::info!(scan = %id, stored = run.stored(), cut_bytes = cut, "events.jsonl checked after a storage error");
+        let mut inner = lock(&self.inner);
+        if let Some(e) = inner.scans.get_mut(id) {
+            e.run.done = run.done;
+            e.run.missing_seqs = run.missing_seqs;
+            e.run.damage = run.damage;
+            e.events_unchecked = false;
+        }
+        Ok(())
     }
 
     /// Stored points `from_seq ..` of a scan (at most `limit`), the next seq
@@ -648,6 +733,7 @@ impl Engine {
     }
 
     async fn finish(&self, job: &Job, end: End) {
+        let storage_error = matches!(end, End::Storage(_));
         let (state, reason, reconnect, by) = match end {
             End::Finished => (ScanState::Finished, None, false, None),
             End::Paused {
@@ -657,6 +743,7 @@ impl Engine {
             } => (ScanState::Paused, Some(reason), reconnect, by),
             End::Aborted { reason, by } => (ScanState::Aborted, Some(reason), false, by),
             End::Failed(r) => (ScanState::Failed, Some(r), false, None),
+            End::Storage(r) => (ScanState::Paused, Some(r), false, None),
         };
         if reconnect {
             // A device fault: the instrument's status says so too (the
@@ -676,6 +763,7 @@ impl Engine {
             let Some(e) = inner.scans.get_mut(&job.id) else {
                 return;
             };
+            e.events_unchecked |= storage_error;
             e.run.state = state;
             e.run.reason = reason.clone();
             e.run.stopped_by_client = by;
@@ -720,19 +808,28 @@ impl Engine {
         blocking(move || store::write_run(&dir, &run)).await
     }
 
-    /// Records a stored point; returns the summary when `run.json` is due.
-    fn point_stored(&self, id: &str, seq: u64, write_run: bool) -> Option<(PathBuf, RunFile)> {
+    /// Records a stored point; returns the number of points now stored and,
+    /// when `write_run`, what to write to `run.json`.
+    fn point_stored(
+        &self,
+        id: &str,
+        seq: u64,
+        write_run: bool,
+    ) -> (u64, Option<(PathBuf, RunFile)>) {
         let mut inner = lock(&self.inner);
-        let e = inner.scans.get_mut(id)?;
+        let Some(e) = inner.scans.get_mut(id) else {
+            return (0, None);
+        };
         e.run.done = e.run.done.max(seq + 1);
         if let Ok(i) = e.run.missing_seqs.binary_search(&seq) {
             e.run.missing_seqs.remove(i);
         }
+        let stored = e.run.stored();
         if write_run {
             e.run.updated_unix_ms = store::now_ms();
-            Some((e.dir.clone(), e.run.clone()))
+            (stored, Some((e.dir.clone(), e.run.clone())))
         } else {
-            None
+            (stored, None)
         }
     }
 
@@ -755,31 +852,15 @@ impl Engine {
     }
 
     async fn measure(&self, job: &Job, meter: &mut Meter) -> End {
-        let fault = |what: String, e: DevError| -> End {
-            if matches!(e.kind, DevErrorKind::Limit | DevErrorKind::OutOfRange) {
-                End::Failed(format!("{what}: {e}"))
-            } else {
-                End::Paused {
-                    reason: format!("device fault {what}: {e}; fix it and resume"),
-                    reconnect: e.wants_reconnect(),
-                    by: None,
-                }
-            }
-        };
         let dir = job.dir.clone();
         let mut log = match blocking(move || EventLog::open(&dir)).await {
             Ok(l) => l,
             Err(e) => {
-                return End::Failed(format!(
-                    "cannot open {}: {e}",
-                    job.dir.join(store::EVENTS_FILE).display()
-                ));
+                return End::Storage(storage_reason("the next point", store::EVENTS_FILE, &e));
             }
         };
         let plan = &job.plan;
-        let mut pos: [Option<f64>; 4] = [None; 4];
-        let mut lambda: Option<f64> = None;
-        let mut analyzer: Option<Polarization> = None;
+        let mut at = Setting::default();
         {
             let mut d = match self.device.lock().await {
                 Ok(d) => d,
@@ -792,70 +873,10 @@ impl Engine {
                 return fault("configuring the detector".into(), e);
             }
         }
-        // References, unless this scan has them all.
-        let mut refs = job.references.clone();
-        let pairs = plan.reference_pairs();
-        if !pairs.iter().all(|(l, p)| find_ref(&refs, *l, *p).is_some()) {
-            refs.clear();
-            for (l, p) in pairs {
-                if let Some(end) = self.check(job) {
-                    return end;
-                }
-                let mut d = match self.device.lock().await {
-                    Ok(d) => d,
-                    Err(e) => return fault("before the references".into(), e),
-                };
-                let what = format!(
-                    "measuring the reference at {l} nm, analyzer {}",
-                    pol_name(p)
-                );
-                let r: Result<ReferenceReading, DevError> = async {
-                    for (i, axis) in Axis::ALL.into_iter().enumerate() {
-                        if pos[i] != Some(0.0) {
-                            d.move_axis(axis, 0.0).await?;
-                            pos[i] = Some(0.0);
-                        }
-                    }
-                    if lambda != Some(l) {
-                        d.set_wavelength(l).await?;
-                        lambda = Some(l);
-                    }
-                    if analyzer != Some(p) {
-                        d.set_analyzer(p).await?;
-                        analyzer = Some(p);
-                    }
-                    d.set_shutter(true).await?;
-                    let l_o = d.read_detector().await?;
-                    d.set_shutter(false).await?;
-                    let l_dark = d.read_detector().await?;
-                    Ok(ReferenceReading {
-                        lambda_nm: l,
-                        polarization: p,
-                        l_o,
-                        l_dark,
-                    })
-                }
-                .await;
-                drop(d);
-                match r {
-                    Ok(r) => {
-                        if let Err(e) = Eq1Reference::new(r.l_o, r.l_dark, job.omega_r_sr) {
-                            return End::Failed(format!(
-                                "unusable reference at {l} nm, analyzer {}: L_o = {}, L_dark = {}: {e}",
-                                pol_name(p),
-                                r.l_o,
-                                r.l_dark
-                            ));
-                        }
-                        refs.push(r);
-                    }
-                    Err(e) => return fault(what, e),
-                }
-            }
-            if let Err(e) = self.store_references(&job.id, &refs).await {
-                return End::Failed(format!("cannot store the references in run.json: {e}"));
-            }
-        }
+        let refs = match self.references(job, &mut at).await {
+            Ok(refs) => refs,
+            Err(end) => return end,
+        };
         // The points.
         {
             let mut d = match self.device.lock().await {
@@ -896,24 +917,8 @@ impl Engine {
                     Err(e) => return fault(format!("at point {}", p.seq), e),
                 };
                 let target = [p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg];
-                let r: Result<f64, DevError> = async {
-                    for (i, axis) in Axis::ALL.into_iter().enumerate() {
-                        if pos[i] != Some(target[i]) {
-                            pos[i] = None;
-                            d.move_axis(axis, target[i]).await?;
-                            pos[i] = Some(target[i]);
-                        }
-                    }
-                    if lambda != Some(p.lambda_nm) {
-                        lambda = None;
-                        d.set_wavelength(p.lambda_nm).await?;
-                        lambda = Some(p.lambda_nm);
-                    }
-                    if analyzer != Some(p.polarization) {
-                        analyzer = None;
-                        d.set_analyzer(p.polarization).await?;
-                        analyzer = Some(p.polarization);
-                    }
+                let r = async {
+                    at.go(&mut **d, target, p.lambda_nm, p.polarization).await?;
                     d.read_detector().await
                 }
                 .await;
@@ -952,31 +957,17 @@ impl Engine {
                 brdf,
             };
             // On disk before anybody hears of it.
-            let stored = {
-                let pt = point.clone();
-                tokio::task::spawn_blocking(move || {
-                    let r = log.append(&pt);
-                    (log, r)
-                })
+            let stored = match self
+                .store_point(job, log, &point, &mut last_run_write)
                 .await
-            };
-            match stored {
-                Ok((l, Ok(()))) => {
+            {
+                Ok((l, stored)) => {
                     log = l;
                     meter.stored(p.seq);
+                    stored
                 }
-                Ok((_, Err(e))) => {
-                    return End::Failed(format!("cannot store point {}: {e}", p.seq));
-                }
-                Err(e) => return End::Failed(format!("cannot store point {}: {e}", p.seq)),
-            }
-            let due = last_run_write.elapsed() >= RUN_FILE_EVERY;
-            if let Some((dir, run)) = self.point_stored(&job.id, p.seq, due) {
-                last_run_write = Instant::now();
-                if let Err(e) = blocking(move || store::write_run(&dir, &run)).await {
-                    tracing::warn!(scan = %job.id, "cannot refresh run.json: {e}");
-                }
-            }
+                Err(end) => return end,
+            };
             self.device.update_status(|s| {
                 s.theta_i_deg = p.theta_i_deg;
                 s.phi_i_deg = p.phi_i_deg;
@@ -997,7 +988,9 @@ impl Engine {
                 let per_point = started.elapsed().as_secs_f64() / done_here as f64;
                 self.hub.send(Event::Progress {
                     scan_id: job.id.clone(),
-                    done: p.seq + 1,
+                    // The points on disk, not one past this seq: a resume
+                    // measures lost seqs out of order (issue #16).
+                    done: stored,
                     total: job.total,
                     eta_s: per_point * (n_todo - done_here) as f64,
                 });
@@ -1005,10 +998,200 @@ impl Engine {
         }
         End::Finished
     }
+
+    /// The run's references (Eq. (1)): the scan's own when it has one for
+    /// every (λ, analyzer) pair of the plan, otherwise all of them measured
+    /// anew (see the module docs) and stored in `run.json`. A storage error
+    /// pauses the run with the readings kept in memory, so that a resume
+    /// stores them and does not measure them again.
+    async fn references(&self, job: &Job, at: &mut Setting) -> Result<Vec<ReferenceReading>, End> {
+        let mut refs = job.references.clone();
+        let pairs = job.plan.reference_pairs();
+        if pairs.iter().all(|(l, p)| find_ref(&refs, *l, *p).is_some()) {
+            return Ok(refs);
+        }
+        refs.clear();
+        for (l, p) in pairs {
+            if let Some(end) = self.check(job) {
+                return Err(end);
+            }
+            let mut d = match self.device.lock().await {
+                Ok(d) => d,
+                Err(e) => return Err(fault("before the references".into(), e)),
+            };
+            let what = format!(
+                "measuring the reference at {l} nm, analyzer {}",
+                pol_name(p)
+            );
+            let r: Result<ReferenceReading, DevError> = async {
+                at.go(&mut **d, [0.0; 4], l, p).await?;
+                d.set_shutter(true).await?;
+                let l_o = d.read_detector().await?;
+                d.set_shutter(false).await?;
+                let l_dark = d.read_detector().await?;
+                Ok(ReferenceReading {
+                    lambda_nm: l,
+                    polarization: p,
+                    l_o,
+                    l_dark,
+                })
+            }
+            .await;
+            drop(d);
+            let r = r.map_err(|e| fault(what, e))?;
+            if let Err(e) = Eq1Reference::new(r.l_o, r.l_dark, job.omega_r_sr) {
+                return Err(End::Failed(format!(
+                    "unusable reference at {l} nm, analyzer {}: L_o = {}, L_dark = {}: {e}",
+                    pol_name(p),
+                    r.l_o,
+                    r.l_dark
+                )));
+            }
+            refs.push(r);
+        }
+        if let Err(e) = self.store_references(&job.id, &refs).await {
+            return Err(End::Storage(storage_reason(
+                "the references",
+                store::RUN_FILE,
+                &e,
+            )));
+        }
+        Ok(refs)
+    }
+
+    /// Appends `point` to `events.jsonl` (fsynced) and counts it; refreshes
+    /// `run.json` when that is due. Returns the log and the number of points
+    /// the scan now has stored; a storage error pauses the run
+    /// ([`End::Storage`]: a resume cuts what the failed append left).
+    async fn store_point(
+        &self,
+        job: &Job,
+        mut log: EventLog,
+        point: &ScanPoint,
+        last_run_write: &mut Instant,
+    ) -> Result<(EventLog, u64), End> {
+        let seq = point.seq;
+        let what = format!("point {seq}");
+        let pt = point.clone();
+        let appended = tokio::task::spawn_blocking(move || {
+            let r = log.append(&pt);
+            (log, r)
+        })
+        .await;
+        let log = match appended {
+            Ok((log, Ok(()))) => log,
+            Ok((_, Err(e))) => {
+                return Err(End::Storage(storage_reason(&what, store::EVENTS_FILE, &e)));
+            }
+            Err(e) => {
+                let e = std::io::Error::other(e);
+                return Err(End::Storage(storage_reason(&what, store::EVENTS_FILE, &e)));
+            }
+        };
+        let due = last_run_write.elapsed() >= RUN_FILE_EVERY;
+        let (stored, run) = self.point_stored(&job.id, seq, due);
+        if let Some((dir, run)) = run {
+            *last_run_write = Instant::now();
+            // events.jsonl is the truth; a late run.json only lags.
+            if let Err(e) = blocking(move || store::write_run(&dir, &run)).await {
+                tracing::warn!(scan = %job.id, "cannot refresh run.json: {e}");
+            }
+        }
+        Ok((log, stored))
+    }
+}
+
+/// Where a run has set the instrument (`None`: not known, e.g. after a
+/// failed command), so that only what changes is sent.
+#[derive(Debug, Default)]
+struct Setting {
+    pos: [Option<f64>; 4],
+    lambda: Option<f64>,
+    analyzer: Option<Polarization>,
+}
+
+impl Setting {
+    /// Moves each axis to `target` (θi, φi, θr, φr), then sets λ and the
+    /// analyzer, each only if it differs from where it is.
+    async fn go(
+        &mut self,
+        d: &mut dyn Device,
+        target: [f64; 4],
+        lambda_nm: f64,
+        analyzer: Polarization,
+    ) -> Result<(), DevError> {
+        for (i, axis) in Axis::ALL.into_iter().enumerate() {
+            if self.pos[i] != Some(target[i]) {
+                self.pos[i] = None;
+                d.move_axis(axis, target[i]).await?;
+                self.pos[i] = Some(target[i]);
+            }
+        }
+        if self.lambda != Some(lambda_nm) {
+            self.lambda = None;
+            d.set_wavelength(lambda_nm).await?;
+            self.lambda = Some(lambda_nm);
+        }
+        if self.analyzer != Some(analyzer) {
+            self.analyzer = None;
+            d.set_analyzer(analyzer).await?;
+            self.analyzer = Some(analyzer);
+        }
+        Ok(())
+    }
+}
+
+/// How a device error ends a run: a request outside the instrument's range
+/// fails it, anything else pauses it with the fault as the reason.
+fn fault(what: String, e: DevError) -> End {
+    if matches!(e.kind, DevErrorKind::Limit | DevErrorKind::OutOfRange) {
+        End::Failed(format!("{what}: {e}"))
+    } else {
+        End::Paused {
+            reason: format!("device fault {what}: {e}; fix it and resume"),
+            reconnect: e.wants_reconnect(),
+            by: None,
+        }
+    }
+}
+
+/// Why a run stopped at a storage error (`what`: what was being stored,
+/// in `file`), and what a resume does about it (issue #16: a full disk
+/// pauses, it does not fail).
+fn storage_reason(what: &str, file: &str, e: &std::io::Error) -> String {
+    format!(
+        "cannot store {what} in {file}: {e}; every point stored so far is kept; {}, then resume: it retries {what}",
+        storage_fix(e)
+    )
+}
+
+/// What to do about a storage error.
+fn storage_fix(e: &std::io::Error) -> &'static str {
+    if e.kind() == std::io::ErrorKind::StorageFull {
+        "the disk is full: free space"
+    } else {
+        "fix the storage (or free space)"
+    }
 }
 
 fn not_found(scan_id: &str) -> ProtocolError {
     perr(ErrorCode::NotFound, format!("no scan {scan_id:?}"))
+}
+
+/// Why scan `run` does not resume: it has every point stored.
+fn not_resumable(run: &RunFile) -> ProtocolError {
+    let why = if run.stored() >= run.total {
+        format!(
+            "all {} points are stored; there is nothing to resume",
+            run.total
+        )
+    } else {
+        "only a paused scan, or one with points still to measure, resumes".into()
+    };
+    perr(
+        ErrorCode::ScanState,
+        format!("scan {} is {}: {why}", run.scan_id, run.state.as_str()),
+    )
 }
 
 fn open_scan_error(inner: &Inner, a: &Active) -> ProtocolError {

@@ -454,12 +454,7 @@ fn load_scan(dir: &Path, id: &str) -> io::Result<Option<RunFile>> {
     if rec.cut > 0 {
         tracing::warn!(scan = %id, "cut {} bytes of a torn last line from {EVENTS_FILE} (a point being written when the bridge stopped; it is measured again)", rec.cut);
     }
-    for q in read_quarantine(dir)? {
-        let d = q.damage();
-        if !run.damage.iter().any(|have| have.same_as(&d)) {
-            run.damage.push(d);
-        }
-    }
+    note_quarantine(dir, &mut run)?;
     let counted = was.done.max(if was.state == ScanState::Finished {
         was.total
     } else {
@@ -526,6 +521,40 @@ fn load_scan(dir: &Path, id: &str) -> io::Result<Option<RunFile>> {
         write_run(dir, &run)?;
     }
     Ok(Some(run))
+}
+
+/// Adds the records of `dir/events.quarantine.jsonl` not yet in `run`'s
+/// damage to it.
+fn note_quarantine(dir: &Path, run: &mut RunFile) -> io::Result<()> {
+    for q in read_quarantine(dir)? {
+        let d = q.damage();
+        if !run.damage.iter().any(|have| have.same_as(&d)) {
+            run.damage.push(d);
+        }
+    }
+    Ok(())
+}
+
+/// After a storage error in a running scan (a full disk, issue #16):
+/// checks `dir/events.jsonl` as a start-up checks a scan that was running
+/// ([`recover_events`]: a torn last line — an append cut short — is cut,
+/// any damaged line set aside) and takes `run`'s `done` and `missing_seqs`
+/// from what the file holds, so that a resume measures exactly the points
+/// not stored. A point whose append was written but whose fsync failed is
+/// kept if its line is whole, as after a crash. Changes nothing else of
+/// `run` and does not write `run.json`.
+pub fn recheck_events(dir: &Path, run: &mut RunFile) -> io::Result<Recovered> {
+    let rec = recover_events(dir, run.total, true)?;
+    if rec.cut > 0 {
+        tracing::warn!(scan = %run.scan_id, "cut {} bytes of a torn last line from {EVENTS_FILE} (an append that failed; that point is measured again)", rec.cut);
+    }
+    for q in &rec.quarantined {
+        tracing::warn!(scan = %run.scan_id, "damaged: {}", q.damage().sentence());
+    }
+    note_quarantine(dir, run)?;
+    run.done = rec.next;
+    run.missing_seqs = rec.missing.clone();
+    Ok(rec)
 }
 
 /// Every scan directory under `data_dir`, checked and repaired (see the

@@ -148,9 +148,18 @@ impl RunFile {
         self.done.saturating_sub(self.missing_seqs.len() as u64)
     }
 
-    /// A resume can continue it (paused or interrupted).
+    /// A resume can continue it (docs/protocol.md, "States"): paused or
+    /// interrupted, or aborted, failed or finished with points not stored
+    /// (the rest of an aborted plan, points lost to damage). A finished,
+    /// complete scan does not resume, nor does a running one.
     pub fn resumable(&self) -> bool {
-        matches!(self.state, ScanState::Paused | ScanState::Interrupted)
+        match self.state {
+            ScanState::Paused | ScanState::Interrupted => true,
+            ScanState::Aborted | ScanState::Failed | ScanState::Finished => {
+                self.stored() < self.total
+            }
+            ScanState::Running => false,
+        }
     }
 
     /// What the page shows about damage: each finding, then the missing points.
@@ -294,12 +303,17 @@ fn fsync_dir(dir: &Path) -> io::Result<()> {
 
 /// Replaces `dir/name` with `bytes` atomically (temp file, fsync, rename,
 /// fsync of the directory).
+/// A failed write (a full disk) removes its temp file, so that it holds no
+/// space, and leaves `dir/name` as it was.
 pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> io::Result<()> {
     let tmp = dir.join(format!("{name}.tmp"));
-    {
-        let mut f = File::create(&tmp)?;
+    let written = File::create(&tmp).and_then(|mut f| {
         f.write_all(bytes)?;
-        f.sync_all()?;
+        f.sync_all()
+    });
+    if let Err(e) = written {
+        let _ = fs::remove_file(&tmp);
+        return Err(e);
     }
     fs::rename(&tmp, dir.join(name))?;
     fsync_dir(dir)
@@ -565,6 +579,26 @@ pub(crate) mod tests {
         assert_eq!(all, [0, 1, 2, 3, 5].map(point));
         assert_eq!(read_points(&dir, 1, 6, 2).unwrap(), [1, 2].map(point));
         assert_eq!(read_points(&dir, 3, 5, 100).unwrap(), [3].map(point));
+    }
+
+    /// docs/protocol.md, "States": what `resume_scan{scan_id}` continues.
+    #[test]
+    fn a_scan_resumes_while_it_has_points_to_measure() {
+        let mut r = run("s-3");
+        let cases = [
+            (ScanState::Paused, 10, vec![], true),
+            (ScanState::Interrupted, 3, vec![], true),
+            (ScanState::Aborted, 4, vec![], true),
+            (ScanState::Failed, 0, vec![], true),
+            (ScanState::Finished, 10, vec![2], true),
+            (ScanState::Finished, 10, vec![], false),
+            (ScanState::Aborted, 10, vec![], false),
+            (ScanState::Running, 4, vec![], false),
+        ];
+        for (state, done, missing, want) in cases {
+            (r.state, r.done, r.missing_seqs) = (state, done, missing.clone());
+            assert_eq!(r.resumable(), want, "{state:?} {done} {missing:?}");
+        }
     }
 
     #[test]
