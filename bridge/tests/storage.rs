@@ -229,6 +229,7 @@ async fn a_full_disk_while_storing_the_references_pauses_and_resume_keeps_them()
     let Event::Scan { scan: s } = e else {
         unreachable!()
     };
+    eprintln!("paused {:?} after the start", started.elapsed());
     let reason = s.reason.clone().unwrap_or_default();
     assert_eq!(s.state, ScanState::Paused, "{reason}");
     assert!(
