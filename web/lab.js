@@ -696,7 +696,7 @@
     const open = state.active;
     ui.start.disabled = !ctl || !!open;
     ui.pause.disabled = !ctl || !(open && open.state === 'running');
-    ui.resume.disabled = !ctl || !((open && open.state === 'paused') || (!open && shown && shown.state === 'interrupted'));
+    ui.resume.disabled = !ctl || !((open && open.state === 'paused') || (!open && shown && shown.resumable));
     ui.abort.disabled = !ctl || !open;
     for (const b of ui.scansBody.querySelectorAll('button[data-resume]')) b.disabled = !ctl || !!open;
 
@@ -1123,7 +1123,7 @@
     const rows = list.map((s) => {
       const base = `scans/${encodeURIComponent(s.scan_id)}/export`;
       const q = t ? `?token=${t}` : '';
-      const resumable = s.state === 'interrupted' || s.state === 'paused';
+      const resumable = s.resumable; // the bridge's rule (ScanSummary::resumable)
       return h('tr', { dataset: { scanId: s.scan_id, state: s.state }, class: state.shown && state.shown.id === s.scan_id ? 'lab-current' : '' },
         h('td', {}, fmtDate(s.created_unix_ms)),
         h('td', {}, s.name || s.scan_id),

@@ -213,7 +213,10 @@ async fn oversized_frames_from_strangers_close_with_1009_and_memory_stays_bounde
         assert_eq!(code.unwrap(), Some(1009));
     }
     peak = peak.max(bridge.rss_bytes());
-    eprintln!("RSS peak {:.1} MB while 100 strangers sent 16 MiB frames", peak as f64 / MB as f64);
+    eprintln!(
+        "RSS peak {:.1} MB while 100 strangers sent 16 MiB frames",
+        peak as f64 / MB as f64
+    );
     assert!(peak <= 100 * MB, "RSS peaked at {} MB", peak / MB);
     // A stranger's 100 KB frame is over its 64 KiB limit too.
     let s = raw_upgrade(addr, "").await;

@@ -197,6 +197,7 @@ impl RunFile {
             created_unix_ms: self.created_unix_ms,
             missing_seqs: self.missing_seqs.clone(),
             damage: self.damage_note(),
+            resumable: self.resumable(),
         }
     }
 

@@ -415,6 +415,11 @@ pub struct ScanSummary {
     /// in words for the page; `None` when nothing was.
     #[serde(default)]
     pub damage: Option<String>,
+    /// True when `resume_scan` would continue this scan: paused or
+    /// interrupted, or aborted, failed or finished with points not stored
+    /// (docs/protocol.md, "Resuming"). The page enables Resume by it.
+    #[serde(default)]
+    pub resumable: bool,
 }
 
 /// One measured point. `seq` numbers the plan's points from 0; a resumed

@@ -164,6 +164,7 @@ fn replies_and_events_have_their_documented_shape() {
         created_unix_ms: 1_700_000_000_000,
         missing_seqs: vec![],
         damage: None,
+        resumable: true,
     };
     let ev = encode(&ServerMessage::event(Event::Scan {
         scan: summary.clone(),
