@@ -1,14 +1,25 @@
 #!/usr/bin/env python3
 """scipy side of `cargo bench -p specula-fit --bench vs_scipy`.
 
-Usage: python3 scipy_lm.py CASES.json
+Usage: python3 scipy_lm.py   (a server on stdin/stdout, driven by vs_scipy.rs)
 
-Reads the cases written by benches/vs_scipy.rs (same data, same starts,
-same tolerances), fits each with scipy.optimize.least_squares(method='lm')
--- MINPACK lmder with x_scale='jac', the same algorithm and scaling as
-specula-fit -- using the analytic Jacobians below, times each fit with
-time.perf_counter (median of `samples` batches), and prints a JSON list of
-results on stdout.
+The first line on stdin is the JSON of the cases written by benches/vs_scipy.rs
+(same data, same starts, same tolerances) and the settings; it answers with
+one line {"scipy": version}. Then each line on stdin asks for one round of
+one fit, {"case": i, "start": j, "call": "like" | "default", "batches": k},
+and it answers with one line: an untimed fit first (which sets the batch
+size so that a batch lasts at least min_batch_seconds, and counts the
+model's calls), then k batches timed with time.perf_counter; the answer
+holds the k times per fit, the SSE, SciPy's own nfev and status, and the
+calls: fun_calls (every call of the residual function, finite differences
+included), jac_calls, and model_evals = fun_calls + the jac calls that
+evaluated the model (not those that returned the Jacobian kept at the same
+point). vs_scipy.rs sends the requests interleaved with its own timings of
+the same fit, so both sides see the same load.
+
+"call": "like" fits with scipy.optimize.least_squares(method='lm') --
+MINPACK lmder with x_scale='jac', the same algorithm and scaling as
+specula-fit -- using the analytic Jacobians below.
 
 Adding a problem: add a function to MODELS with the same name as the
 `model` field of the Rust case; it maps (b, X) to (f, J) where X is the
@@ -24,20 +35,24 @@ the same point returns it (MINPACK asks for the Jacobian only where it has
 just evaluated the residuals); settings "reuse_jacobian": false (the bench's
 VS_SCIPY_SEPARATE_JAC=1) calls values and jac separately instead.
 
-Settings "call": "default" fits the CURVES only (the other cases are skipped)
+"call": "default" fits the CURVES only (the others answer {"skipped": true})
 the way the function is called when nothing but the method is given --
 least_squares(fun, x0, method='lm'), where fun computes the values alone --
-so with SciPy's defaults: jac='2-point' (forward differences; MINPACK lmdif),
-x_scale=1, ftol = xtol = gtol = 1e-8, its default max_nfev.
+so with SciPy's defaults (as of SciPy 1.16 and in 1.17.1, read from its
+least_squares): jac='2-point' (forward differences, computed by SciPy's
+own VectorFunction in Python, one call of fun per column, and handed to
+MINPACK lmder; SciPy no longer calls lmdif), x_scale=None, which for 'lm'
+means x_scale='jac' (MINPACK's scaling by the Jacobian's column norms; it
+was x_scale=1 before 1.16), ftol = xtol = gtol = 1e-8, max_nfev = 100 n.
 
 Exit status 3 (with a message on stderr) if numpy/scipy are missing.
 """
 
 import json
 import math
-import statistics
 import sys
 import time
+import warnings
 
 try:
     import numpy as np
@@ -251,89 +266,128 @@ CURVES = {
 }
 
 
-def run_case(case, settings):
+def prepare(case, settings, call):
+    """fit(b0) -> result of one fit of `case` from b0, and the counters of the model's
+    calls it makes: [calls of fun, calls of jac, calls of jac that evaluated the model]
+    (a jac call that returns the Jacobian kept by fun at the same point evaluates
+    nothing). Every call of fun counts, the finite-difference calls of SciPy's
+    jac='2-point' included. None if the case is not fitted that way."""
     X = np.asarray(case["x"], dtype=float)
     y = np.asarray(case["y"], dtype=float)
-    default_call = settings.get("call") == "default"
-    if default_call and case["model"] not in CURVES:
-        return []
+    calls = [0, 0, 0]
+    if call == "default":
+        if case["model"] not in CURVES:
+            return None
+        values, _, _ = CURVES[case["model"]](X)
+
+        def fun(b):
+            calls[0] += 1
+            return values(b) - y
+
+        def fit(b0):
+            return least_squares(fun, b0, method="lm")
+
+        return fit, calls
     if case["model"] in CURVES:
         values, jac_alone, both = CURVES[case["model"]](X)
-        if default_call:
-            def fun(b):
-                return values(b) - y
-        elif settings.get("reuse_jacobian", True):
+        if settings.get("reuse_jacobian", True):
             kept = {}
 
             def fun(b):
+                calls[0] += 1
                 v, J = both(b)
                 kept["x"], kept["J"] = b.copy(), J
                 return v - y
 
             def jac(b):
+                calls[1] += 1
                 if "x" in kept and np.array_equal(kept["x"], b):
                     return kept["J"]
+                calls[2] += 1
                 return jac_alone(b)
         else:
-            jac = jac_alone
-
             def fun(b):
+                calls[0] += 1
                 return values(b) - y
+
+            def jac(b):
+                calls[1] += 1
+                calls[2] += 1
+                return jac_alone(b)
     else:
         model = MODELS[case["model"]]
 
         def fun(b):
+            calls[0] += 1
             return model(b, X)[0] - y
 
         def jac(b):
+            calls[1] += 1
+            calls[2] += 1
             return model(b, X)[1]
 
-    out = []
-    for label, start in case["starts"]:
-        b0 = np.asarray(start, dtype=float)
-        n = len(b0)
+    def fit(b0):
+        return least_squares(
+            fun, b0, jac=jac, method="lm", x_scale="jac",
+            ftol=settings["ftol"], xtol=settings["xtol"], gtol=settings["gtol"],
+            max_nfev=settings["max_evals_per_param"] * (len(b0) + 1),
+        )
 
-        def fit():
-            if default_call:
-                return least_squares(fun, b0, method="lm")
-            return least_squares(
-                fun, b0, jac=jac, method="lm", x_scale="jac",
-                ftol=settings["ftol"], xtol=settings["xtol"], gtol=settings["gtol"],
-                max_nfev=settings["max_evals_per_param"] * (n + 1),
-            )
+    return fit, calls
 
+
+def run_fit(prepared, start, settings, batches):
+    """One round of one fit: an untimed fit (which sets the batch size and counts the
+    model's calls), then `batches` timed batches of fits."""
+    fit, calls = prepared
+    b0 = np.asarray(start, dtype=float)
+    calls[:] = [0, 0, 0]
+    t0 = time.perf_counter()
+    res = fit(b0)
+    t1 = time.perf_counter() - t0
+    fun_calls, jac_calls, jac_evals = calls
+    inner = max(1, int(settings["min_batch_seconds"] / max(t1, 1e-9)))
+    samples = []
+    for _ in range(batches):
         t0 = time.perf_counter()
-        res = fit()
-        t1 = time.perf_counter() - t0
-        inner = max(1, int(settings["min_batch_seconds"] / max(t1, 1e-9)))
-        samples = []
-        for _ in range(settings["samples"]):
-            t0 = time.perf_counter()
-            for _ in range(inner):
-                res = fit()
-            samples.append((time.perf_counter() - t0) / inner)
-        sse = float(np.sum(res.fun**2))
-        out.append({
-            "name": case["name"], "start": label,
-            "seconds": statistics.median(samples),
-            "best_seconds": min(samples),
-            "sse": sse if math.isfinite(sse) else None,
-            "nfev": int(res.nfev), "status": int(res.status),
-            "params": [float(v) for v in res.x],
-        })
-    return out
+        for _ in range(inner):
+            res = fit(b0)
+        samples.append((time.perf_counter() - t0) / inner)
+    sse = float(np.sum(res.fun**2))
+    return {
+        "samples": samples,
+        "sse": sse if math.isfinite(sse) else None,
+        "nfev": int(res.nfev), "status": int(res.status),
+        "fun_calls": fun_calls, "jac_calls": jac_calls,
+        "model_evals": fun_calls + jac_evals,
+        "params": [float(v) for v in res.x],
+    }
 
 
 def main():
-    if len(sys.argv) != 2:
+    if len(sys.argv) != 1:
         print(__doc__, file=sys.stderr)
         return 2
-    with open(sys.argv[1], encoding="utf-8") as fh:
-        spec = json.load(fh)
-    results = []
-    for case in spec["cases"]:
-        results.extend(run_case(case, spec["settings"]))
-    json.dump({"scipy": __import__("scipy").__version__, "results": results}, sys.stdout)
+    # Trial steps with invalid parameters (log of a negative number) are rejected by the
+    # solver; their RuntimeWarnings would only clutter the bench's output.
+    warnings.simplefilter("ignore", RuntimeWarning)
+    spec = json.loads(sys.stdin.readline())
+    settings, cases = spec["settings"], spec["cases"]
+    print(json.dumps({"scipy": __import__("scipy").__version__}), flush=True)
+    prepared = {}
+    for line in sys.stdin:
+        if not line.strip():
+            continue
+        req = json.loads(line)
+        key = (req["case"], req["call"])
+        if key not in prepared:
+            prepared[key] = prepare(cases[req["case"]], settings, req["call"])
+        if prepared[key] is None:
+            out = {"skipped": True}
+        else:
+            start = cases[req["case"]]["starts"][req["start"]][1]
+            out = run_fit(prepared[key], start, settings, req["batches"])
+        print(json.dumps(out), flush=True)
     return 0
 
 

@@ -1,13 +1,19 @@
 //! specula-fit vs `scipy.optimize.least_squares(method='lm')`.
 //!
-//! Fits a fixed set of curves (the 18 NIST StRD problems from both starts)
-//! with specula-fit, timing each (median and fastest of 15 batches), writes the
-//! identical data, starts and tolerances as JSON to a temp dir, runs
-//! `python3 benches/scipy_lm.py <json>` (same MINPACK algorithm, same
-//! Jacobian scaling, same analytic Jacobians), and prints per problem:
-//! specula time, scipy time, ratio scipy/specula, relative SSE difference,
-//! and the geometric-mean ratio. If python3/scipy is missing it prints the
-//! specula side only and says how to install scipy; it never fails for that.
+//! Fits a fixed set of curves (the 18 NIST StRD problems from both starts, and the BRDF
+//! curves) with specula-fit and with `benches/scipy_lm.py` (same MINPACK algorithm, same
+//! Jacobian scaling, same analytic Jacobians, same data, starts and tolerances), which runs
+//! as a server beside the bench: the two sides are timed **interleaved**, fit by fit, in
+//! several rounds (the order of the two sides swapped every other round), so both see the
+//! same load. Per round and fit each side times a few batches (each ≥ 10 ms) after one
+//! untimed fit; the bench prints per fit the median over the rounds of each side's median
+//! batch, every evaluation of the model in one fit on each side (specula: the calls of
+//! `residuals`, `jacobian` and `residuals_and_jacobian`; SciPy: the calls of `fun`, its own
+//! finite differences included, and of `jac` where it evaluated the model), the median and
+//! the range of the per-round ratios scipy/specula, the relative SSE difference, the fastest
+//! batches, the geometric-mean ratio and its value per round, and `/proc/loadavg` before and
+//! after. If python3/scipy is missing it prints the specula side only and says how to install
+//! scipy; it never fails for that.
 //!
 //! Adding a problem (e.g. a BRDF curve) = one more [`Case`] in [`cases`]
 //! (name, predictors, data, starts, and a Rust model fn with its gradient)
@@ -23,15 +29,18 @@
 //!
 //! For the BRDF curves it also times the model alone (the same calls of the model as the
 //! fit made) and prints the difference, the fitter's own share; and then compares the same
-//! specula fits of the BRDF curves with SciPy called as nothing but the method is given,
-//! `least_squares(fun, x0, method='lm')` with `fun` computing the values alone (SciPy's
-//! defaults: forward-difference Jacobian, `x_scale=1`, `ftol = xtol = gtol = 1e-8`) — what
-//! a user who does not write out the model's derivatives gets.
+//! specula fits of the BRDF curves (timed in the same rounds) with SciPy called as nothing
+//! but the method is given, `least_squares(fun, x0, method='lm')` with `fun` computing the
+//! values alone — with SciPy 1.17.1's defaults: `jac='2-point'` (forward differences in
+//! Python, SciPy's `VectorFunction`, then MINPACK `lmder`), `x_scale=None`, which for `lm`
+//! is `'jac'` since SciPy 1.16 (it was `1` before), `ftol = xtol = gtol = 1e-8` — what a
+//! user who does not write out the model's derivatives gets. (SciPy's own `nfev` leaves the
+//! difference calls out since 1.16; the bench counts the calls of `fun` itself.)
 //!
 //! Run: `cargo bench -p specula-fit --bench vs_scipy` (append `-- BRDF` to run only the
-//! problems whose name contains `BRDF`). Environment: `VS_SCIPY_SAMPLES=n` times `n`
-//! batches instead of 15 (on a loaded machine the fastest of many batches is the
-//! steadier figure); `VS_SCIPY_RUST_ONLY=1` skips the SciPy side;
+//! problems whose name contains `BRDF`). Environment: `VS_SCIPY_ROUNDS=n` runs `n` rounds
+//! instead of 5, `VS_SCIPY_SAMPLES=n` times `n` batches per fit and round instead of 3;
+//! `VS_SCIPY_RUST_ONLY=1` skips the SciPy side;
 //! `VS_SCIPY_SEPARATE_JAC=1` has the SciPy side compute values and Jacobian in
 //! separate calls (no reuse), as the bench did before specula-fit reused them.
 
@@ -39,15 +48,18 @@
 mod common;
 
 use std::cell::Cell;
-use std::process::Command;
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::time::Instant;
 
 use common::nist;
 use serde_json::{Value, json};
 use specula_fit::{FitOptions, Model, Parameter, fit};
 
-/// Default number of timed batches per fit (`VS_SCIPY_SAMPLES` overrides it).
-const DEFAULT_SAMPLES: usize = 15;
+/// Default number of timed batches per fit and round (`VS_SCIPY_SAMPLES` overrides it).
+const DEFAULT_SAMPLES: usize = 3;
+/// Default number of rounds (`VS_SCIPY_ROUNDS` overrides it).
+const DEFAULT_ROUNDS: usize = 5;
 const MIN_BATCH_SECONDS: f64 = 0.01;
 const MAX_EVALS_PER_PARAM: usize = 1000;
 
@@ -501,127 +513,235 @@ impl Model for CaseModel<'_> {
     }
 }
 
-/// Timed batches per fit: `VS_SCIPY_SAMPLES`, else [`DEFAULT_SAMPLES`].
-fn samples_n() -> usize {
-    std::env::var("VS_SCIPY_SAMPLES")
+/// A positive integer from the environment variable `var`, else `default`.
+fn env_count(var: &str, default: usize) -> usize {
+    std::env::var(var)
         .ok()
         .and_then(|v| v.parse().ok())
         .filter(|&n| n > 0)
-        .unwrap_or(DEFAULT_SAMPLES)
+        .unwrap_or(default)
+}
+
+/// Timed batches per fit and round: `VS_SCIPY_SAMPLES`, else [`DEFAULT_SAMPLES`].
+fn samples_n() -> usize {
+    env_count("VS_SCIPY_SAMPLES", DEFAULT_SAMPLES)
+}
+
+/// Rounds: `VS_SCIPY_ROUNDS`, else [`DEFAULT_ROUNDS`].
+fn rounds_n() -> usize {
+    env_count("VS_SCIPY_ROUNDS", DEFAULT_ROUNDS)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
 }
 
+/// `/proc/loadavg`'s three load averages (empty where there is none).
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_default()
+}
+
+/// One side's round of one fit: the times of its batches and what the fit gave.
+struct Round {
+    samples: Vec<f64>,
+    sse: Option<f64>,
+    /// Every evaluation of the model the fit made (values, Jacobians, or both in one
+    /// call; finite-difference calls included).
+    evals: Option<usize>,
+}
+
+/// One round of one specula fit: an untimed fit (which sets the batch size and counts
+/// the model's calls), then the timed batches; for the BRDF curves also the model alone
+/// (the same calls of the model as the fit made, at the start point, timed in a batch
+/// right after each batch of fits so both see the same load): the fastest such batch and
+/// the calls of `residuals`, `jacobian`, `residuals_and_jacobian`.
+fn rust_round(
+    case: &Case,
+    start: &[f64],
+    opts: &FitOptions,
+    batches: usize,
+) -> (Round, Option<(f64, [usize; 3])>) {
+    let model = CaseModel::new(case);
+    let params: Vec<Parameter> = start
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| Parameter::new(format!("b{}", i + 1), v))
+        .collect();
+    let once = || fit(&model, &params, None, opts);
+    let t0 = Instant::now();
+    let mut res = once();
+    let t1 = t0.elapsed().as_secs_f64();
+    let calls = model.take_calls();
+    let inner = ((MIN_BATCH_SECONDS / t1.max(1e-9)) as usize).max(1);
+    let counts = match (&res, case.curve) {
+        (Ok(_), Some(_)) => Some(calls),
+        _ => None,
+    };
+    let (m, n) = (model.n_points(), model.n_params());
+    let (mut out, mut jac) = (vec![0.0; m], vec![0.0; m * n]);
+    let mut samples = Vec::with_capacity(batches);
+    let mut model_best = f64::INFINITY;
+    for _ in 0..batches {
+        let t0 = Instant::now();
+        for _ in 0..inner {
+            res = std::hint::black_box(once());
+        }
+        samples.push(t0.elapsed().as_secs_f64() / inner as f64);
+        if let Some([nr, nj, nb]) = counts {
+            let t0 = Instant::now();
+            for _ in 0..inner {
+                for _ in 0..nr {
+                    model.residuals(std::hint::black_box(start), &mut out);
+                }
+                for _ in 0..nj {
+                    model.jacobian(std::hint::black_box(start), &mut jac);
+                }
+                for _ in 0..nb {
+                    model.residuals_and_jacobian(std::hint::black_box(start), &mut out, &mut jac);
+                }
+            }
+            model_best = model_best.min(t0.elapsed().as_secs_f64() / inner as f64);
+        }
+    }
+    let round = Round {
+        samples,
+        sse: res.as_ref().ok().map(|r| r.sse),
+        evals: Some(calls.iter().sum()),
+    };
+    (round, counts.map(|c| (model_best, c)))
+}
+
+/// `scipy_lm.py` running as a server: one request per round of one fit.
+struct Scipy {
+    child: Child,
+    /// `None` once closed (which ends the server's loop).
+    stdin: Option<ChildStdin>,
+    stdout: BufReader<ChildStdout>,
+    version: String,
+}
+
+impl Scipy {
+    /// Starts `python3 benches/scipy_lm.py` and hands it the cases and settings.
+    fn start(spec: &Value) -> Result<Self, String> {
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/scipy_lm.py");
+        let mut child = Command::new("python3")
+            .arg(script)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .map_err(|e| {
+                format!("cannot run python3 ({e}); install Python 3 and `pip install scipy`")
+            })?;
+        let stdin = child.stdin.take().ok_or("no stdin")?;
+        let stdout = BufReader::new(child.stdout.take().ok_or("no stdout")?);
+        let mut s = Self {
+            child,
+            stdin: Some(stdin),
+            stdout,
+            version: String::new(),
+        };
+        let hello = s.ask(spec)?;
+        s.version = hello["scipy"].as_str().unwrap_or("?").to_string();
+        Ok(s)
+    }
+
+    fn ask(&mut self, request: &Value) -> Result<Value, String> {
+        let stdin = self.stdin.as_mut().ok_or("scipy_lm.py closed")?;
+        let sent = writeln!(stdin, "{request}").and_then(|()| stdin.flush());
+        let mut line = String::new();
+        let read = sent.and_then(|()| self.stdout.read_line(&mut line));
+        if matches!(read, Ok(n) if n > 0) {
+            return serde_json::from_str(&line)
+                .map_err(|e| format!("bad output from scipy_lm.py: {e}"));
+        }
+        match self.child.wait() {
+            Ok(status) if status.code() == Some(3) => {
+                Err("scipy_lm.py: numpy/scipy missing -> run `pip install scipy numpy`".into())
+            }
+            Ok(status) => Err(format!(
+                "scipy_lm.py stopped ({status}); see its stderr above"
+            )),
+            Err(e) => Err(format!("scipy_lm.py: {e}")),
+        }
+    }
+
+    /// One round of fit `start` of case `case`, called `call` ("like" or "default").
+    fn round(
+        &mut self,
+        case: usize,
+        start: usize,
+        call: &str,
+        batches: usize,
+    ) -> Result<Option<Round>, String> {
+        let v =
+            self.ask(&json!({"case": case, "start": start, "call": call, "batches": batches}))?;
+        if v["skipped"].as_bool() == Some(true) {
+            return Ok(None);
+        }
+        let samples = v["samples"]
+            .as_array()
+            .map(|a| a.iter().filter_map(Value::as_f64).collect())
+            .unwrap_or_default();
+        Ok(Some(Round {
+            samples,
+            sse: v["sse"].as_f64(),
+            evals: v["model_evals"].as_u64().map(|n| n as usize),
+        }))
+    }
+}
+
+impl Drop for Scipy {
+    fn drop(&mut self) {
+        // Closing stdin ends the server's loop.
+        drop(self.stdin.take());
+        let _ = self.child.wait();
+    }
+}
+
+/// One side of one fit over all rounds.
+#[derive(Clone, Default)]
+struct Side {
+    /// The median batch of each round.
+    medians: Vec<f64>,
+    /// The fastest batch of all rounds.
+    best: f64,
+    sse: Option<f64>,
+    evals: Option<usize>,
+}
+
+impl Side {
+    fn add(&mut self, r: Round) {
+        if self.medians.is_empty() {
+            self.best = f64::INFINITY;
+        }
+        self.best = r.samples.iter().copied().fold(self.best, f64::min);
+        self.medians.push(median(r.samples));
+        self.sse = r.sse;
+        self.evals = r.evals;
+    }
+}
+
+/// One fit (problem and start) over all rounds.
 #[derive(Clone)]
-struct RustResult {
+struct Row {
     name: String,
     start: String,
-    seconds: f64,
-    /// The fastest batch (less sensitive to other processes' load).
-    best_seconds: f64,
-    sse: Option<f64>,
-    nfev: usize,
-    /// BRDF curves: (fastest batch of the model's evaluations alone, the fit's calls of
-    /// `residuals`, `jacobian` and `residuals_and_jacobian`).
+    rust: Side,
+    /// SciPy like with like.
+    like: Option<Side>,
+    /// SciPy called by default (the BRDF curves).
+    default: Option<Side>,
+    /// BRDF curves: (fastest batch of the model alone, the fit's calls of `residuals`,
+    /// `jacobian`, `residuals_and_jacobian`).
     model_seconds: Option<(f64, [usize; 3])>,
-}
-
-fn run_rust(case: &Case, opts: &FitOptions) -> Vec<RustResult> {
-    let model = CaseModel::new(case);
-    case.starts
-        .iter()
-        .map(|(label, start)| {
-            let params: Vec<Parameter> = start
-                .iter()
-                .enumerate()
-                .map(|(i, &v)| Parameter::new(format!("b{}", i + 1), v))
-                .collect();
-            let once = || fit(&model, &params, None, opts);
-            model.take_calls();
-            let t0 = Instant::now();
-            let mut res = once();
-            let t1 = t0.elapsed().as_secs_f64();
-            let calls = model.take_calls();
-            let inner = ((MIN_BATCH_SECONDS / t1.max(1e-9)) as usize).max(1);
-            // The BRDF curves: also the model's share of the fit, i.e. the same calls of
-            // the model as the fit made (residuals, Jacobians, residuals with Jacobian:
-            // the iteration's, plus the final Jacobian for the covariance unless the
-            // solver kept it) at the start point, timed in a batch right after each batch
-            // of fits (so both see the same load).
-            let counts = match (&res, case.curve) {
-                (Ok(_), Some(_)) => Some(calls),
-                _ => None,
-            };
-            let (m, n) = (model.n_points(), model.n_params());
-            let (mut out, mut jac) = (vec![0.0; m], vec![0.0; m * n]);
-            let mut samples = Vec::with_capacity(samples_n());
-            let mut model_best = f64::INFINITY;
-            for _ in 0..samples_n() {
-                let t0 = Instant::now();
-                for _ in 0..inner {
-                    res = std::hint::black_box(once());
-                }
-                samples.push(t0.elapsed().as_secs_f64() / inner as f64);
-                if let Some([nr, nj, nb]) = counts {
-                    let t0 = Instant::now();
-                    for _ in 0..inner {
-                        for _ in 0..nr {
-                            model.residuals(std::hint::black_box(start), &mut out);
-                        }
-                        for _ in 0..nj {
-                            model.jacobian(std::hint::black_box(start), &mut jac);
-                        }
-                        for _ in 0..nb {
-                            model.residuals_and_jacobian(
-                                std::hint::black_box(start),
-                                &mut out,
-                                &mut jac,
-                            );
-                        }
-                    }
-                    model_best = model_best.min(t0.elapsed().as_secs_f64() / inner as f64);
-                }
-            }
-            let best_seconds = samples.iter().copied().fold(f64::INFINITY, f64::min);
-            let model_seconds = counts.map(|c| (model_best, c));
-            RustResult {
-                name: case.name.clone(),
-                start: label.clone(),
-                seconds: median(samples),
-                best_seconds,
-                sse: res.as_ref().ok().map(|r| r.sse),
-                nfev: res.as_ref().map_or(0, |r| r.n_evals),
-                model_seconds,
-            }
-        })
-        .collect()
-}
-
-fn run_scipy(spec: &Value) -> Result<Value, String> {
-    let dir = std::env::temp_dir().join(format!("specula-fit-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
-    let path = dir.join("cases.json");
-    std::fs::write(&path, spec.to_string()).map_err(|e| e.to_string())?;
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/scipy_lm.py");
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(&path)
-        .output()
-        .map_err(|e| {
-            format!("cannot run python3 ({e}); install Python 3 and `pip install scipy`")
-        })?;
-    let _ = std::fs::remove_dir_all(&dir);
-    if !out.status.success() {
-        let msg = String::from_utf8_lossy(&out.stderr);
-        if out.status.code() == Some(3) {
-            return Err(format!("{}  -> run `pip install scipy numpy`", msg.trim()));
-        }
-        return Err(format!("scipy_lm.py failed: {}", msg.trim()));
-    }
-    serde_json::from_slice(&out.stdout).map_err(|e| format!("bad output from scipy_lm.py: {e}"))
 }
 
 fn fmt_time(s: f64) -> String {
@@ -644,13 +764,13 @@ fn main() {
     if !filters.is_empty() {
         cases.retain(|c| filters.iter().any(|f| c.name.contains(f.as_str())));
     }
-    let rust: Vec<RustResult> = cases.iter().flat_map(|c| run_rust(c, &opts)).collect();
+    let (rounds, batches) = (rounds_n(), samples_n());
 
     let spec = json!({
         "settings": {
             "ftol": opts.ftol, "xtol": opts.xtol, "gtol": opts.gtol,
             "max_evals_per_param": MAX_EVALS_PER_PARAM,
-            "samples": samples_n(), "min_batch_seconds": MIN_BATCH_SECONDS,
+            "min_batch_seconds": MIN_BATCH_SECONDS,
             "reuse_jacobian": std::env::var_os("VS_SCIPY_SEPARATE_JAC").is_none(),
         },
         "cases": cases.iter().map(|c| json!({
@@ -659,36 +779,100 @@ fn main() {
         })).collect::<Vec<_>>(),
     });
     let rust_only = std::env::var_os("VS_SCIPY_RUST_ONLY").is_some();
-    let scipy = if rust_only {
+    let mut scipy = if rust_only {
         Err("VS_SCIPY_RUST_ONLY is set".to_string())
     } else {
-        run_scipy(&spec)
+        Scipy::start(&spec)
     };
-    let py_results: Vec<Value> = match &scipy {
-        Ok(v) => v["results"].as_array().cloned().unwrap_or_default(),
-        Err(e) => {
-            println!("scipy comparison skipped: {e}");
-            if !rust_only {
-                println!("(install scipy with `pip install scipy numpy` to compare)");
-            }
-            println!();
-            Vec::new()
+    if let Err(e) = &scipy {
+        println!("scipy comparison skipped: {e}");
+        if !rust_only {
+            println!("(install scipy with `pip install scipy numpy` to compare)");
         }
-    };
-    if let Ok(v) = &scipy {
+        println!();
+    }
+
+    let mut rows: Vec<Row> = cases
+        .iter()
+        .flat_map(|c| {
+            c.starts.iter().map(|(label, _)| Row {
+                name: c.name.clone(),
+                start: label.clone(),
+                rust: Side::default(),
+                like: None,
+                default: None,
+                model_seconds: None,
+            })
+        })
+        .collect();
+    let load_before = loadavg();
+    // Round by round, fit by fit: specula's batches, then SciPy's of the same fit (like
+    // with like, then for the BRDF curves the default call), the order of the two sides
+    // swapped every other round, so both see the same load.
+    for round in 0..rounds {
+        let mut row = 0;
+        for (ci, case) in cases.iter().enumerate() {
+            for (si, (_, start)) in case.starts.iter().enumerate() {
+                let r = &mut rows[row];
+                row += 1;
+                let mut run_scipy = |r: &mut Row| {
+                    let Ok(py) = &mut scipy else { return };
+                    let like = py.round(ci, si, "like", batches);
+                    let default = like
+                        .and_then(|l| {
+                            if let Some(l) = l {
+                                r.like.get_or_insert_with(Side::default).add(l);
+                            }
+                            if case.curve.is_some() {
+                                py.round(ci, si, "default", batches)
+                            } else {
+                                Ok(None)
+                            }
+                        })
+                        .map(|d| {
+                            if let Some(d) = d {
+                                r.default.get_or_insert_with(Side::default).add(d);
+                            }
+                        });
+                    if let Err(e) = default {
+                        println!("scipy comparison stopped: {e}");
+                        scipy = Err(e);
+                    }
+                };
+                if round % 2 == 1 {
+                    run_scipy(r);
+                }
+                let (rr, split) = rust_round(case, start, &opts, batches);
+                r.rust.add(rr);
+                if let Some((t, calls)) = split {
+                    let best = r.model_seconds.map_or(t, |(b, _)| b.min(t));
+                    r.model_seconds = Some((best, calls));
+                }
+                if round % 2 == 0 {
+                    run_scipy(r);
+                }
+            }
+        }
+    }
+    let load_after = loadavg();
+
+    let version = scipy.as_ref().map(|s| s.version.clone()).ok();
+    drop(scipy);
+    if let Some(v) = &version {
+        println!("specula-fit (own MINPACK lmder core) vs scipy {v} least_squares(method='lm')");
         println!(
-            "specula-fit (own MINPACK lmder core) vs scipy {} least_squares(method='lm')",
-            v["scipy"].as_str().unwrap_or("?")
-        );
-        println!(
-            "like with like: same data, starts, analytic Jacobians, x_scale='jac', ftol=xtol=gtol={:.2e}; median (and fastest) of {} batches\n",
-            opts.ftol,
-            samples_n()
+            "like with like: same data, starts, analytic Jacobians, x_scale='jac', ftol=xtol=gtol={:.2e}",
+            opts.ftol
         );
     }
-    print_table(&rust, &py_results);
+    println!(
+        "{rounds} rounds, the two sides interleaved fit by fit (their order swapped every other round); \
+         per round {batches} batches of each fit, times = median over the rounds of each round's median batch"
+    );
+    println!("load (/proc/loadavg) before: {load_before}; after: {load_after}\n");
+    print_table(&rows, |r| r.like.as_ref());
 
-    let split: Vec<&RustResult> = rust.iter().filter(|r| r.model_seconds.is_some()).collect();
+    let split: Vec<&Row> = rows.iter().filter(|r| r.model_seconds.is_some()).collect();
     if !split.is_empty() {
         println!(
             "\nwhere specula's time goes (fastest batches; the model alone = the same evaluations at the start):"
@@ -701,106 +885,128 @@ fn main() {
                 "{:<14} {:<7} fit {}  model alone {} ({nb} residual+Jacobian, {nr} residual, {nj} Jacobian evaluations)  fitter {}",
                 r.name,
                 r.start,
-                fmt_time(r.best_seconds),
+                fmt_time(r.rust.best),
                 fmt_time(t),
-                fmt_time(r.best_seconds - t)
+                fmt_time(r.rust.best - t)
             );
         }
     }
 
     // The BRDF curves against SciPy as called with nothing but the method: what a user
     // who does not write out the model's derivatives gets.
-    if scipy.is_ok() && !split.is_empty() {
-        let mut spec = spec;
-        spec["settings"]["call"] = json!("default");
-        match run_scipy(&spec) {
-            Ok(v) => {
-                let py: Vec<Value> = v["results"].as_array().cloned().unwrap_or_default();
-                println!(
-                    "\nthe BRDF curves against SciPy as called by default: least_squares(fun, x0, method='lm'),"
-                );
-                println!(
-                    "fun computing the values only (jac='2-point': forward differences, x_scale=1, ftol=xtol=gtol=1e-8);"
-                );
-                println!(
-                    "specula as above (its defaults: the model's analytic gradient, ftol=xtol=gtol={:.2e})\n",
-                    opts.ftol
-                );
-                let curves: Vec<RustResult> = split.into_iter().cloned().collect();
-                print_table(&curves, &py);
-            }
-            Err(e) => println!("\nscipy default-call comparison failed: {e}"),
-        }
+    if version.is_some() && split.iter().any(|r| r.default.is_some()) {
+        println!(
+            "\nthe BRDF curves against SciPy as called by default: least_squares(fun, x0, method='lm'),"
+        );
+        println!(
+            "fun computing the values only (SciPy {}'s defaults: jac='2-point', forward differences in Python,",
+            version.as_deref().unwrap_or("?")
+        );
+        println!(
+            "x_scale='jac' for 'lm', ftol=xtol=gtol=1e-8); specula as above (its defaults: the model's analytic"
+        );
+        println!(
+            "gradient, ftol=xtol=gtol={:.2e}); interleaved with the rounds above\n",
+            opts.ftol
+        );
+        let curves: Vec<Row> = split.into_iter().cloned().collect();
+        print_table(&curves, |r| r.default.as_ref());
     }
 }
 
-/// Prints one row per Rust result with the SciPy result of the same name and start (if
-/// any), then the geometric-mean ratio.
-fn print_table(rust: &[RustResult], py_results: &[Value]) {
+/// Prints one row per fit with the SciPy side that `scipy` picks (if any): the medians
+/// over the rounds, every evaluation of the model on each side, the median and range of the
+/// per-round ratios, the fastest batches; then the geometric-mean ratio of each round.
+fn print_table(rows: &[Row], scipy: impl Fn(&Row) -> Option<&Side>) {
     println!(
-        "{:<14} {:<7} {:>11} {:>5} {:>11} {:>5} {:>8} {:>10} {:>11} {:>11} {:>8}",
+        "evals = every evaluation of the model in one fit: specula's calls of residuals, jacobian and residuals_and_jacobian;"
+    );
+    println!(
+        "SciPy's calls of fun (its finite differences included) and of jac where it evaluated (not the kept Jacobian)"
+    );
+    println!(
+        "{:<14} {:<7} {:>11} {:>5} {:>11} {:>5} {:>7} {:>15} {:>9} {:>11} {:>11} {:>8}",
         "problem",
         "start",
         "specula",
-        "nfev",
+        "evals",
         "scipy",
-        "nfev",
+        "evals",
         "ratio",
+        "ratio range",
         "rel dSSE",
         "specula min",
         "scipy min",
         "ratio min"
     );
-    let mut log_sum = 0.0;
-    let mut log_sum_best = 0.0;
-    let mut count = 0usize;
-    for r in rust {
-        let py = py_results
-            .iter()
-            .find(|p| p["name"] == r.name.as_str() && p["start"] == r.start.as_str());
-        let (py_t, py_best, py_n, py_sse) = match py {
-            Some(p) => (
-                p["seconds"].as_f64(),
-                p["best_seconds"].as_f64(),
-                p["nfev"].as_u64(),
-                p["sse"].as_f64(),
-            ),
-            None => (None, None, None, None),
-        };
-        let ratio = py_t.map(|t| t / r.seconds);
-        let ratio_best = py_best.map(|t| t / r.best_seconds);
+    let rounds = rows.iter().map(|r| r.rust.medians.len()).max().unwrap_or(0);
+    let mut log_round = vec![(0.0, 0usize); rounds];
+    let (mut log_med, mut log_best, mut count) = (0.0, 0.0, 0usize);
+    for r in rows {
+        let py = scipy(r);
+        let ratios: Vec<f64> = py.map_or_else(Vec::new, |p| {
+            p.medians
+                .iter()
+                .zip(&r.rust.medians)
+                .map(|(a, b)| a / b)
+                .collect()
+        });
+        for (acc, q) in log_round.iter_mut().zip(&ratios) {
+            acc.0 += q.ln();
+            acc.1 += 1;
+        }
+        let ratio = (!ratios.is_empty()).then(|| median(ratios.clone()));
+        let range = (!ratios.is_empty()).then(|| {
+            let lo = ratios.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = ratios.iter().copied().fold(0.0, f64::max);
+            format!("{lo:.1}–{hi:.1}x")
+        });
+        let ratio_best = py.map(|p| p.best / r.rust.best);
         if let (Some(q), Some(qb)) = (ratio, ratio_best) {
-            log_sum += q.ln();
-            log_sum_best += qb.ln();
+            log_med += q.ln();
+            log_best += qb.ln();
             count += 1;
         }
-        let dsse = match (r.sse, py_sse) {
-            (Some(a), Some(b)) if b != 0.0 => format!("{:10.1e}", ((a - b) / b).abs()),
-            _ => format!("{:>10}", "-"),
+        let dsse = match (r.rust.sse, py.and_then(|p| p.sse)) {
+            (Some(a), Some(b)) if b != 0.0 => format!("{:9.1e}", ((a - b) / b).abs()),
+            _ => format!("{:>9}", "-"),
         };
+        let evals = |n: Option<usize>| n.map_or("-".to_string(), |n| n.to_string());
         println!(
-            "{:<14} {:<7} {} {:>5} {} {:>5} {:>8} {} {} {} {:>8}",
+            "{:<14} {:<7} {} {:>5} {} {:>5} {:>7} {:>15} {} {} {} {:>8}",
             r.name,
             r.start,
-            fmt_time(r.seconds),
-            r.nfev,
-            py_t.map_or(format!("{:>11}", "-"), fmt_time),
-            py_n.map_or("-".to_string(), |n| n.to_string()),
+            fmt_time(median(r.rust.medians.clone())),
+            evals(r.rust.evals),
+            py.map_or(format!("{:>11}", "-"), |p| fmt_time(median(
+                p.medians.clone()
+            ))),
+            evals(py.and_then(|p| p.evals)),
             ratio.map_or("-".to_string(), |q| format!("{q:.1}x")),
+            range.unwrap_or_else(|| "-".to_string()),
             dsse,
-            fmt_time(r.best_seconds),
-            py_best.map_or(format!("{:>11}", "-"), fmt_time),
+            fmt_time(r.rust.best),
+            py.map_or(format!("{:>11}", "-"), |p| fmt_time(p.best)),
             ratio_best.map_or("-".to_string(), |q| format!("{q:.1}x")),
         );
-        if r.sse.is_none() {
+        if r.rust.sse.is_none() {
             println!("          (specula-fit did not converge)");
         }
     }
     if count > 0 {
         println!(
-            "\ngeometric-mean speed ratio scipy/specula over {count} fits: {:.1}x (fastest batches: {:.1}x)",
-            (log_sum / count as f64).exp(),
-            (log_sum_best / count as f64).exp()
+            "\ngeometric-mean speed ratio scipy/specula over {count} fits: {:.1}x of the per-fit median ratios (fastest batches: {:.1}x)",
+            (log_med / count as f64).exp(),
+            (log_best / count as f64).exp()
+        );
+        let per_round: Vec<String> = log_round
+            .iter()
+            .filter(|(_, n)| *n > 0)
+            .map(|(s, n)| format!("{:.1}x", (s / *n as f64).exp()))
+            .collect();
+        println!(
+            "per round (geometric mean over the fits): {}",
+            per_round.join(", ")
         );
     }
 }
