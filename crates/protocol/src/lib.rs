@@ -6,10 +6,12 @@
 //! plain data with serde: it builds for wasm32 (the web crate) and native (the
 //! bridge, the instrument drivers) alike, and does no I/O.
 
+mod dataset;
 mod expand;
 mod messages;
 mod plan;
 
+pub use dataset::scan_dataset;
 pub use messages::{
     AxisLimits, Calibration, Command, ErrorCode, Event, InstrumentStatus, MAX_MESSAGE_BYTES,
     MAX_POINTS_PER_REPLY, Outcome, ProtocolError, RATE_LIMIT_BURST, RATE_LIMIT_PER_S,
