@@ -1,9 +1,10 @@
 // The Lab view: run and watch scans on the instrument through specula-bridge
 // (docs/protocol.md). A classic script: it builds its own markup inside
-// <section id="lab">, talks to the bridge over one WebSocket, and draws the
-// live charts with the explorer's wasm module (window.specula / wasm_bindgen).
-// It must work even when the explorer failed to start: every use of the wasm
-// module is optional.
+// <section id="lab">, talks to the bridge over one WebSocket, and leaves every
+// decision to the wasm module (web/src/lab.rs): the protocol version, the
+// error headlines, the plan form ↔ plan, presets and counts, the points kept
+// by seq and the live chart's dataset. It works when the explorer failed to
+// start (it then initialises the module itself); without the module it says so.
 /* global wasm_bindgen */
 (function () {
   'use strict';
@@ -11,7 +12,6 @@
   const root = document.getElementById('lab');
   if (!root) return;
 
-  const PROTOCOL = 1;
   const TOKEN_KEY = 'specula.token';
   const AXES = [
     { axis: 'theta_i', label: 'θi', field: 'theta_i_deg' },
@@ -19,8 +19,6 @@
     { axis: 'theta_r', label: 'θr', field: 'theta_r_deg' },
     { axis: 'phi_r', label: 'φr', field: 'phi_r_deg' },
   ];
-  const DEFAULT_ORDER = ['theta_i', 'phi_i', 'theta_r', 'polarization', 'wavelength'];
-  const CSV_HEADER = 'sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr,sigma_sr';
   const REDRAW_MS = 500; // at most two redraws per second
 
   // ---------------------------------------------------------------- helpers
@@ -79,61 +77,11 @@
     el.className = 'lab-msg' + (kind ? ` lab-msg-${kind}` : '');
   }
 
+  // An error reply (or the page's own `disconnected`) as the page words it:
+  // the headline of its code (ErrorCode::headline), then the message.
   function errorText(e) {
-    if (e && e.code) {
-      const lead = {
-        limit: 'Refused (outside the limits)',
-        not_controller: 'Refused (not in control)',
-        unauthorized: 'Refused (no access)',
-        scan_state: 'Not now',
-        device: 'Instrument error',
-        bad_plan: 'Plan error',
-        rate_limited: 'Too many requests',
-        not_found: 'Not found',
-        disconnected: 'Not sent',
-      }[e.code] || `Error (${e.code})`;
-      return `${lead}: ${e.message}`;
-    }
+    if (e && e.code) return wasm_bindgen.error_text(String(e.code), String(e.message || ''));
     return String(e && e.message ? e.message : e);
-  }
-
-  // ------------------------------------------------------------ plan maths
-  // Ports of crates/protocol/src/plan.rs, so the form shows the point count
-  // (and an estimate with default speeds) even before the bridge answers.
-
-  function stepsValues(s) {
-    if (Array.isArray(s)) return s.slice();
-    if (s && typeof s === 'object') {
-      const n = Math.floor((s.stop - s.start) / s.step + 1e-9);
-      if (!(Number.isFinite(n) && n >= 0)) return [];
-      const out = [];
-      for (let i = 0; i <= n; i++) out.push(s.start + s.step * i);
-      return out;
-    }
-    return [];
-  }
-
-  function thetaRValues(g, ti) {
-    const lo = ti - g.fine_half_width_deg;
-    const hi = ti + g.fine_half_width_deg;
-    const inRange = (v) => v >= g.min_deg - 1e-9 && v <= g.max_deg + 1e-9;
-    const out = stepsValues({ start: g.min_deg, stop: g.max_deg, step: g.coarse_step_deg })
-      .filter((v) => v < lo - 1e-9 || v > hi + 1e-9);
-    const nFine = Math.floor((2 * g.fine_half_width_deg) / g.fine_step_deg + 1e-9);
-    for (let i = 0; i <= nFine; i++) {
-      const v = lo + g.fine_step_deg * i;
-      if (inRange(v)) out.push(v);
-    }
-    out.sort((a, b) => a - b);
-    const key = (v) => Math.round(v * 1e6);
-    return out.filter((v, i) => i === 0 || key(v) !== key(out[i - 1]));
-  }
-
-  function planCount(plan) {
-    let nTr = 0;
-    for (const ti of stepsValues(plan.theta_i_deg)) nTr += thetaRValues(plan.theta_r, ti).length;
-    return nTr * stepsValues(plan.wavelengths_nm).length * stepsValues(plan.phi_i_deg).length *
-      plan.polarizations.length * (plan.repeats || 1);
   }
 
   // ---------------------------------------------------------------- markup
@@ -419,6 +367,14 @@
       showNoBridge(`This page was opened from ${location.protocol.replace(':', '')}, not from a bridge.`);
       return;
     }
+    if (!wasm) {
+      banner('Starting the Lab view…', 'busy');
+      startWasm().then(() => {
+        if (wasm) connect();
+        else showNoBridge(`The Lab view cannot start: its wasm module failed: ${wasmFailed}`);
+      });
+      return;
+    }
     let ws;
     try {
       ws = new WebSocket(wsUrl());
@@ -444,6 +400,9 @@
     };
     ws.onmessage = (m) => {
       if (ws !== state.ws) return;
+      // The shown scan's points (events and get_points replies) go to its
+      // follower, by seq, before the frame is routed.
+      if (state.shown && state.shown.follower) state.shown.follower.take_frame(m.data);
       let msg;
       try { msg = JSON.parse(m.data); } catch { return; }
       if (msg.type === 'reply') onReply(msg);
@@ -502,7 +461,8 @@
     ui.banner.className = `lab-banner lab-banner-${kind || 'ok'}`;
   }
 
-  function request(cmd, fields) {
+  // Sends a request; `plan` (a LabPlan) goes in its wire form from Rust.
+  function request(cmd, fields, plan) {
     return new Promise((resolve, reject) => {
       const ws = state.ws;
       if (!ws || ws.readyState !== WebSocket.OPEN) {
@@ -511,7 +471,8 @@
       }
       const id = state.nextId++;
       state.pending.set(id, { resolve, reject });
-      ws.send(JSON.stringify(Object.assign({ v: PROTOCOL, id, cmd }, fields)));
+      const head = JSON.stringify(Object.assign({ v: wasm_bindgen.protocol_version(), id, cmd }, fields));
+      ws.send(plan ? `${head.slice(0, -1)},"plan":${plan.to_json(false)}}` : head);
     });
   }
 
@@ -587,7 +548,7 @@
       case 'point': {
         livePosition(msg.point);
         const s = state.shown;
-        if (s && s.id === msg.scan_id) addPoint(s, msg.point, true);
+        if (s && s.id === msg.scan_id) tookPoints(s, true);
         else if (!state.pinned && (!s || s.id !== msg.scan_id)) show(msg.scan_id, false);
         break;
       }
@@ -798,79 +759,36 @@
     return vals;
   }
 
-  const PRESETS = {
-    quick: (sample) => ({
-      name: `quick 1550 nm survey, ${sample}`, sample,
-      wavelengths_nm: [1550], theta_i_deg: [30], phi_i_deg: [0],
-      theta_r: { min_deg: 0, max_deg: 88, fine_step_deg: 1, coarse_step_deg: 2, fine_half_width_deg: 10 },
-      polarizations: ['s', 'p'], order: DEFAULT_ORDER.slice(), integration_ms: 50, averages: 1, repeats: 1,
-    }),
-    paper: (sample) => ({
-      name: `paper full grid, ${sample}`, sample,
-      wavelengths_nm: { start: 1200, stop: 2400, step: 5 }, theta_i_deg: { start: 5, stop: 75, step: 5 }, phi_i_deg: [0],
-      theta_r: { min_deg: -90, max_deg: 90, fine_step_deg: 1, coarse_step_deg: 2, fine_half_width_deg: 10 },
-      polarizations: ['s', 'p'], order: DEFAULT_ORDER.slice(), integration_ms: 100, averages: 1, repeats: 1,
-    }),
-  };
-
   function val(id) { return document.getElementById(id).value; }
   function setVal(id, v) { document.getElementById(id).value = v ?? ''; }
 
+  // The form's inputs, by the keys of LabPlan.from_form / LabPlan.form.
+  const FORM_INPUTS = {
+    name: 'lab-plan-name', sample: 'lab-plan-sample', lambda: 'lab-plan-lambda',
+    theta_i: 'lab-plan-theta-i', phi_i: 'lab-plan-phi-i', tr_min: 'lab-plan-tr-min',
+    tr_max: 'lab-plan-tr-max', tr_fine: 'lab-plan-tr-fine', tr_half: 'lab-plan-tr-half',
+    tr_coarse: 'lab-plan-tr-coarse', order: 'lab-plan-order', integration: 'lab-plan-integration',
+    averages: 'lab-plan-averages', repeats: 'lab-plan-repeats',
+  };
+
+  // Shows a LabPlan in the form.
   function fillForm(plan) {
-    setVal('lab-plan-name', plan.name || '');
-    setVal('lab-plan-sample', plan.sample || '');
-    setVal('lab-plan-lambda', stepsText(plan.wavelengths_nm));
-    setVal('lab-plan-theta-i', stepsText(plan.theta_i_deg));
-    setVal('lab-plan-phi-i', stepsText(plan.phi_i_deg ?? [0]));
-    const g = plan.theta_r || {};
-    setVal('lab-plan-tr-min', g.min_deg);
-    setVal('lab-plan-tr-max', g.max_deg);
-    setVal('lab-plan-tr-fine', g.fine_step_deg);
-    setVal('lab-plan-tr-half', g.fine_half_width_deg);
-    setVal('lab-plan-tr-coarse', g.coarse_step_deg);
-    for (const p of Object.keys(ui.pol)) ui.pol[p].checked = (plan.polarizations || []).includes(p);
-    setVal('lab-plan-order', (plan.order || DEFAULT_ORDER).join(', '));
-    setVal('lab-plan-integration', plan.integration_ms);
-    setVal('lab-plan-averages', plan.averages ?? 1);
-    setVal('lab-plan-repeats', plan.repeats ?? 1);
+    const f = plan.form();
+    for (const [key, id] of Object.entries(FORM_INPUTS)) setVal(id, f[key]);
+    for (const p of Object.keys(ui.pol)) ui.pol[p].checked = f.polarizations.includes(p);
   }
 
+  // The form as a LabPlan; throws an Error naming the wrong field.
   function readForm() {
-    const num = (id, name) => {
-      const v = val(id).trim();
-      const n = Number(v);
-      if (v === '' || !Number.isFinite(n)) throw new Error(`${name}: enter a number`);
-      return n;
-    };
-    const sample = val('lab-plan-sample').trim();
-    if (!sample) throw new Error('Sample: enter the sample’s id, e.g. 4#');
-    const polarizations = Object.keys(ui.pol).filter((p) => ui.pol[p].checked);
-    if (!polarizations.length) throw new Error('Analyzers: choose at least one');
-    return {
-      name: val('lab-plan-name').trim(),
-      sample,
-      wavelengths_nm: parseSteps(val('lab-plan-lambda'), 'λ'),
-      theta_i_deg: parseSteps(val('lab-plan-theta-i'), 'θi'),
-      phi_i_deg: parseSteps(val('lab-plan-phi-i') || '0', 'φi'),
-      theta_r: {
-        min_deg: num('lab-plan-tr-min', 'θr min'),
-        max_deg: num('lab-plan-tr-max', 'θr max'),
-        fine_step_deg: num('lab-plan-tr-fine', 'θr fine step'),
-        coarse_step_deg: num('lab-plan-tr-coarse', 'θr coarse step'),
-        fine_half_width_deg: num('lab-plan-tr-half', 'θr fine half-width'),
-      },
-      polarizations,
-      order: val('lab-plan-order').split(/[,\s]+/).filter(Boolean),
-      integration_ms: num('lab-plan-integration', 'Integration'),
-      averages: Math.round(num('lab-plan-averages', 'Averages')),
-      repeats: Math.round(num('lab-plan-repeats', 'Repeats')),
-    };
+    const f = { polarizations: Object.keys(ui.pol).filter((p) => ui.pol[p].checked) };
+    for (const [key, id] of Object.entries(FORM_INPUTS)) f[key] = val(id);
+    return wasm_bindgen.LabPlan.from_form(f);
   }
 
   function applyPreset(name) {
-    const f = PRESETS[name];
-    if (!f) return;
-    fillForm(f(val('lab-plan-sample').trim() || '4#'));
+    if (!wasm) return;
+    if (name === 'custom') return;
+    fillForm(wasm_bindgen.LabPlan.preset(name, val('lab-plan-sample').trim() || '4#'));
     ui.preset.value = name;
     planChanged();
   }
@@ -879,6 +797,7 @@
   let estimateSeq = 0;
   function planChanged() {
     clearTimeout(estimateTimer);
+    if (!wasm) return;
     let plan;
     try {
       plan = readForm();
@@ -888,14 +807,14 @@
       return;
     }
     say(ui.planMsg, '');
-    const n = planCount(plan);
+    const n = plan.count();
     ui.estimate.dataset.points = String(n);
     ui.estimate.textContent = `${n.toLocaleString('en')} points${state.connected ? ' · estimating the duration…' : ''}`;
     if (!state.connected) return;
     const mine = ++estimateSeq;
     estimateTimer = setTimeout(async () => {
       try {
-        const r = await request('estimate_scan', { plan });
+        const r = await request('estimate_scan', {}, plan);
         if (mine !== estimateSeq) return;
         ui.estimate.dataset.points = String(r.points);
         ui.estimate.dataset.durationS = String(r.duration_s);
@@ -919,7 +838,7 @@
   function savePlan() {
     let plan;
     try { plan = readForm(); } catch (e) { say(ui.planMsg, e.message, 'error'); return; }
-    const blob = new Blob([JSON.stringify(plan, null, 2) + '\n'], { type: 'application/json' });
+    const blob = new Blob([plan.to_json(true) + '\n'], { type: 'application/json' });
     const a = h('a', { href: URL.createObjectURL(blob), download: `${(plan.name || 'plan').replace(/[^\w.-]+/g, '_')}.json` });
     document.body.append(a);
     a.click();
@@ -933,9 +852,7 @@
     e.target.value = '';
     if (!file) return;
     try {
-      const plan = JSON.parse(await file.text());
-      if (!plan || typeof plan !== 'object' || !plan.theta_r) throw new Error('not a scan plan (no theta_r)');
-      fillForm(plan);
+      fillForm(wasm_bindgen.LabPlan.from_json(await file.text()));
       ui.preset.value = 'custom';
       planChanged();
       say(ui.planMsg, `Loaded ${file.name}.`, 'ok');
@@ -951,7 +868,7 @@
     try { plan = readForm(); } catch (e) { say(ui.scanMsg, e.message, 'error'); return; }
     say(ui.scanMsg, 'Starting…', 'busy');
     try {
-      const r = await request('start_scan', { plan });
+      const r = await request('start_scan', {}, plan);
       outcome(ui.scanMsg, `Scan ${r.scan_id} started.`, 'ok');
       state.pinned = false;
       await show(r.scan_id, false);
@@ -1000,8 +917,12 @@
     state.pinned = pinned;
     let s = state.shown;
     if (!s || s.id !== id) {
-      s = { id, summary: state.scans.get(id) || null, plan: null, pts: [], have: 0, contig: 0, max: -1, lambdas: new Set(), thetaIs: new Set(), filling: false, again: false };
+      const old = state.shown;
+      s = { id, summary: state.scans.get(id) || null, plan: null, follower: new wasm_bindgen.ScanFollower(id), have: 0, contig: 0, filling: false, again: false };
+      if (s.summary) s.follower.set_sample(s.summary.sample);
       state.shown = s;
+      // Nothing uses a follower once its scan is no longer shown.
+      if (old && old.follower) { old.follower.free(); old.follower = null; }
       resetChartOptions();
       renderScan();
       scheduleDraw();
@@ -1012,6 +933,7 @@
       if (state.shown !== s) return;
       s.summary = r.scan;
       s.plan = r.plan;
+      s.follower.set_sample(r.scan.sample);
       state.scans.set(id, r.scan);
       renderScan();
       renderScans();
@@ -1037,13 +959,13 @@
         for (;;) {
           const r = await request('get_points', { scan_id: s.id, from_seq: seq, limit: 5000 });
           if (state.shown !== s) return;
-          for (const p of r.points) addPoint(s, p, false);
+          tookPoints(s, false); // the follower took them from the reply's frame
           seq = r.next_seq;
           if (!r.more) break;
         }
         rounds += 1;
         // A point event past a hole (a dropped event) asks for another round.
-      } while ((s.again || s.contig <= s.max) && rounds < 5 && state.shown === s);
+      } while ((s.again || (state.shown === s && s.follower.has_gap())) && rounds < 5 && state.shown === s);
       renderScan();
       scheduleDraw();
     } catch (e) {
@@ -1054,23 +976,12 @@
     }
   }
 
-  function csvField(v) {
-    const t = String(v);
-    return /[",\n]/.test(t) ? `"${t.replace(/"/g, '""')}"` : t;
-  }
-
-  function addPoint(s, p, live) {
-    if (s.pts[p.seq] !== undefined) return; // already have it (de-duplicate by seq)
-    s.pts[p.seq] = p;
-    s.have += 1;
-    if (p.seq > s.max) s.max = p.seq;
-    while (s.pts[s.contig] !== undefined) s.contig += 1;
-    s.lambdas.add(p.lambda_nm);
-    s.thetaIs.add(p.theta_i_deg);
-    // The newest measured point (the chart's "latest" λ and θi), not the
-    // last one fetched: a refill after a resync or a reload adds older ones.
-    if (!s.last || p.seq > s.last.seq) s.last = p;
-    if (live && s.contig <= s.max) fill(s); // a hole before this point: fetch it
+  // After the follower took points: what the page shows of it; a hole
+  // before a live point (a lost event) starts a fill.
+  function tookPoints(s, live) {
+    s.have = s.follower.have();
+    s.contig = s.follower.contig();
+    if (live && s.follower.has_gap()) fill(s);
     if (live) { renderScan(); scheduleDraw(); }
   }
 
@@ -1241,8 +1152,10 @@
       if (!s) ui.chartCaption.textContent = 'Points appear here as they are measured.';
       return;
     }
-    syncOptions(ui.chartLambda, s.lambdas, 'nm');
-    syncOptions(ui.chartThetaI, s.thetaIs, '°');
+    const lambdas = new Set(s.follower.lambdas_nm());
+    const thetaIs = new Set(s.follower.theta_is_deg());
+    syncOptions(ui.chartLambda, lambdas, 'nm');
+    syncOptions(ui.chartThetaI, thetaIs, '°');
     if (!s.have) {
       ui.chartCaption.textContent = 'No points yet: the plot fills as they are measured.';
       ui.canvas.dataset.points = '0';
@@ -1257,28 +1170,18 @@
       startWasm().then(scheduleDraw);
       return;
     }
-    const last = s.last || {};
-    const lambda = pick(ui.chartLambda, s.lambdas, last.lambda_nm);
-    const thetaI = pick(ui.chartThetaI, s.thetaIs, last.theta_i_deg);
-    const sample = (s.summary && s.summary.sample) || (s.plan && s.plan.sample) || 'sample';
+    const lambda = pick(ui.chartLambda, lambdas, s.follower.last_lambda_nm());
+    const thetaI = pick(ui.chartThetaI, thetaIs, s.follower.last_theta_i_deg());
     const kind = state.view;
-    const lines = [CSV_HEADER];
-    let n = 0;
-    const sampleField = csvField(sample);
-    for (const p of s.pts) {
-      if (!p || !(p.brdf > 0) || !Number.isFinite(p.brdf)) continue; // log axes
-      if (p.theta_i_deg !== thetaI) continue;
-      if (kind === 'curves' && p.lambda_nm !== lambda) continue;
-      lines.push(`${sampleField},${p.theta_i_deg},${p.phi_i_deg},${p.theta_r_deg},${p.phi_r_deg},${p.lambda_nm},${p.polarization},${p.brdf},`);
-      n += 1;
-    }
-    if (!n) {
-      ui.chartCaption.textContent = `${s.have} points; none positive to draw at this λ and θi yet.`;
-      return;
-    }
     try {
-      const bytes = wasm_bindgen.parse_file('scan.csv', new TextEncoder().encode(lines.join('\n') + '\n'), '{}');
-      const handle = wasm.ex.open_encoded(`scan ${s.id}`, bytes);
+      // What the export has at this θi (and λ): repeats averaged (lab.rs).
+      let handle;
+      try {
+        handle = wasm.ex.open_scan(s.follower, thetaI, kind === 'curves' ? lambda : undefined);
+      } catch (e) {
+        ui.chartCaption.textContent = `${s.have} points; ${e && e.message ? e.message : e}.`;
+        return;
+      }
       if (wasm.handle !== null) wasm.ex.close(wasm.handle);
       wasm.handle = handle;
       const pol = ui.chartPol.value;
@@ -1325,7 +1228,7 @@
   function init() {
     build();
     adoptUrlToken();
-    applyPreset('quick');
+    startWasm().then(() => { if (wasm && !val('lab-plan-sample')) applyPreset('quick'); });
     renderScan();
     renderScans();
     updateControls();
@@ -1360,11 +1263,22 @@
           have: state.shown.have,
           contig: state.shown.contig,
           total: state.shown.summary && state.shown.summary.total,
-          seqs: state.shown.pts.map((p, i) => (p ? i : -1)).filter((i) => i >= 0),
-          brdf: state.shown.pts.map((p) => (p ? p.brdf : null)),
+          seqs: state.shown.follower ? [...state.shown.follower.seqs()] : [],
+          // By seq: brdf[seq].
+          brdf: (() => {
+            const f = state.shown.follower;
+            const out = [];
+            if (f) {
+              const vals = f.brdf_values();
+              f.seqs().forEach((q, i) => { out[q] = vals[i]; });
+            }
+            return out;
+          })(),
         },
       }),
       reconnect: reconnectNow,
+      // The live chart's rows at θi (and λ) in the export's CSV form.
+      chartRows: (thetaI, lambda) => state.shown.follower.chart_rows_csv(thetaI, lambda),
     };
     tabFallback();
     banner('Not connected yet.', 'busy');

@@ -72,7 +72,7 @@ async function ensureControl(page) {
 
 // A small in-plane plan: λ 1550 nm (or `lambdas`), θi 30°, θr min..max in
 // `step`° steps, s then p (the analyzer is the slow loop, so it changes once).
-async function fillSmallPlan(page, { name, min, max, step = 2, integration = 10, lambdas = [1550] }) {
+async function fillSmallPlan(page, { name, min, max, step = 2, integration = 10, lambdas = [1550], repeats = 1 }) {
   await page.selectOption('#lab-preset', 'quick');
   await page.click('#lab-apply-preset');
   await page.fill('#lab-plan-name', name);
@@ -86,7 +86,8 @@ async function fillSmallPlan(page, { name, min, max, step = 2, integration = 10,
   await page.fill('#lab-plan-tr-half', '0');
   await page.fill('#lab-plan-order', 'polarization, theta_i, phi_i, theta_r, wavelength');
   await page.fill('#lab-plan-integration', String(integration));
-  const n = (Math.floor((max - min) / step) + 1) * 2 * lambdas.length;
+  await page.fill('#lab-plan-repeats', String(repeats));
+  const n = (Math.floor((max - min) / step) + 1) * 2 * lambdas.length * repeats;
   // The page's own count, then the bridge's estimate with this instrument.
   await page.waitForFunction((n) => {
     const e = document.getElementById('lab-estimate');
@@ -803,10 +804,37 @@ test('LAN mode over TLS: the page and its WebSocket are encrypted, and a scan ru
     const id = await startScan(page, 'lab e2e tls');
     await waitForState(page, 'finished', 60000);
     assert.equal(storedPoints(data, id).length, total);
-    assert.deepEqual(realErrors(errors), []);
+    // A certificate the user merely accepted cannot register the offline
+    // service worker (Chromium says so itself; README, "The explorer offline").
+    const swRefused = /An SSL certificate error occurred when fetching the script/;
+    assert.deepEqual(realErrors(errors).filter((e) => !swRefused.test(e)), []);
     await context.close();
   } finally {
     await stop(bridge.child);
     rmSync(data, { recursive: true, force: true });
   }
+});
+
+test('with repeats the live chart has the export\'s rows: one per geometry, the mean and its σ', { skip: noBridge }, async () => {
+  await withOwnBridge(['--sim-fast', '20'], async ({ url, data }) => {
+    const { context, page, errors } = await openLab(url);
+    await ensureControl(page);
+    const total = await fillSmallPlan(page, { name: 'lab e2e repeats', min: 0, max: 20, step: 4, repeats: 3 });
+    const id = await startScan(page, 'lab e2e repeats');
+    await waitForState(page, 'finished', 60000);
+    assert.equal(storedPoints(data, id).length, total);
+    const live = (await page.evaluate(() => window.speculaLab.chartRows(30, 1550))).trim().split('\n');
+    const res = await fetch(new URL(`scans/${id}/export.csv`, url), { headers: { Authorization: `Bearer ${ownToken}` } });
+    assert.equal(res.status, 200);
+    const lines = (await res.text()).trim().split('\n').filter((l) => !l.startsWith('#'));
+    const header = lines[0].split(',');
+    const at = (row, col) => row.split(',')[header.indexOf(col)];
+    const exported = lines.slice(1).filter((r) => Number(at(r, 'theta_i_deg')) === 30 && Number(at(r, 'lambda_nm')) === 1550 && Number(at(r, 'brdf_sr')) > 0);
+    assert.equal(exported.length, total / 3, 'the export has one row per geometry');
+    assert.ok(exported.every((r) => at(r, 'sigma_sr') !== ''), 'each with the σ of its three repeats');
+    assert.deepEqual(live.filter((l) => !l.startsWith('#')).slice(1), exported, 'the live chart has the same rows');
+    await page.waitForFunction((n) => document.getElementById('lab-chart').dataset.points === String(n), total / 3, { timeout: 15000 });
+    assert.deepEqual(realErrors(errors), []);
+    await context.close();
+  });
 });

@@ -16,6 +16,7 @@
 mod chart;
 pub mod explorer;
 pub mod export;
+pub mod lab;
 pub mod png;
 pub mod transfer;
 pub mod work;

@@ -512,6 +512,46 @@ pub enum ErrorCode {
 }
 
 impl ErrorCode {
+    /// What the page puts before an error's message, in a user's words
+    /// ("Refused (outside the limits): θr 95° …").
+    pub fn headline(self) -> &'static str {
+        match self {
+            ErrorCode::BadMessage => "Not understood",
+            ErrorCode::UnsupportedVersion => "Another protocol version",
+            ErrorCode::TooLarge => "Too large",
+            ErrorCode::Unauthorized => "Refused (no access)",
+            ErrorCode::NotController => "Refused (not in control)",
+            ErrorCode::Limit => "Refused (outside the limits)",
+            ErrorCode::Device => "Instrument error",
+            ErrorCode::ScanState => "Not now",
+            ErrorCode::BadPlan => "Plan error",
+            ErrorCode::RateLimited => "Too many requests",
+            ErrorCode::NotFound => "Not found",
+            ErrorCode::Internal => "Bridge error",
+        }
+    }
+
+    /// The code of a wire name (`limit`, `scan_state`, …).
+    pub fn from_wire(name: &str) -> Option<ErrorCode> {
+        ErrorCode::ALL.into_iter().find(|c| c.as_str() == name)
+    }
+
+    /// Every code.
+    pub const ALL: [ErrorCode; 12] = [
+        ErrorCode::BadMessage,
+        ErrorCode::UnsupportedVersion,
+        ErrorCode::TooLarge,
+        ErrorCode::Unauthorized,
+        ErrorCode::NotController,
+        ErrorCode::Limit,
+        ErrorCode::Device,
+        ErrorCode::ScanState,
+        ErrorCode::BadPlan,
+        ErrorCode::RateLimited,
+        ErrorCode::NotFound,
+        ErrorCode::Internal,
+    ];
+
     pub fn as_str(self) -> &'static str {
         match self {
             ErrorCode::BadMessage => "bad_message",

@@ -440,3 +440,31 @@ fn type_errors_deep_in_a_request_name_their_path() {
     let (_, e) = decode_request(br#"{"v":1,"id":3}"#).unwrap_err();
     assert!(e.message.contains("\"cmd\""), "{}", e.message);
 }
+
+#[test]
+fn every_error_code_is_listed_once_named_in_the_docs_and_has_a_headline() {
+    let docs = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../docs/protocol.md"
+    ))
+    .unwrap();
+    let listed = docs
+        .split("Error codes:")
+        .nth(1)
+        .and_then(|t| t.split("\n\n").next())
+        .unwrap();
+    // The documented names, in order.
+    let documented: Vec<&str> = listed.split('`').skip(1).step_by(2).collect();
+    let ours: Vec<&str> = ErrorCode::ALL.iter().map(|c| c.as_str()).collect();
+    assert_eq!(ours, documented);
+    for c in ErrorCode::ALL {
+        // The wire name is serde's, and it reads back.
+        assert_eq!(
+            serde_json::to_string(&c).unwrap(),
+            format!("\"{}\"", c.as_str())
+        );
+        assert_eq!(ErrorCode::from_wire(c.as_str()), Some(c));
+        assert!(!c.headline().is_empty());
+    }
+    assert_eq!(ErrorCode::from_wire("no_such_code"), None);
+}
