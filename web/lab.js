@@ -5,6 +5,7 @@
 // error headlines, the plan form ↔ plan, presets and counts, the points kept
 // by seq and the live chart's dataset. It works when the explorer failed to
 // start (it then initialises the module itself); without the module it says so.
+// @ts-check
 /* global wasm_bindgen */
 (function () {
   'use strict';
@@ -411,12 +412,11 @@
     ws.onclose = () => {
       if (ws !== state.ws) return;
       state.ws = null;
-      const was = state.connected;
       state.connected = false;
       for (const [, p] of state.pending) p.reject({ code: 'disconnected', message: 'the connection to the bridge was lost' });
       state.pending.clear();
       updateControls();
-      scheduleReconnect(was);
+      scheduleReconnect();
     };
     ws.onerror = () => { /* onclose follows */ };
   }
@@ -644,7 +644,7 @@
   function updateControls() {
     const ctl = isController();
     const running = !!(state.active && state.active.state === 'running');
-    for (const el of root.querySelectorAll('[data-needs]')) {
+    for (const el of /** @type {NodeListOf<HTMLButtonElement>} */ (root.querySelectorAll('[data-needs]'))) {
       const need = el.dataset.needs;
       let on = false;
       if (need === 'control') on = ctl;
@@ -759,8 +759,12 @@
     return vals;
   }
 
-  function val(id) { return document.getElementById(id).value; }
-  function setVal(id, v) { document.getElementById(id).value = v ?? ''; }
+  /** @param {string} id */
+  function input(id) { return /** @type {HTMLInputElement} */ (document.getElementById(id)); }
+  /** @param {string} id */
+  function val(id) { return input(id).value; }
+  /** @param {string} id @param {unknown} v */
+  function setVal(id, v) { input(id).value = v == null ? '' : String(v); }
 
   // The form's inputs, by the keys of LabPlan.from_form / LabPlan.form.
   const FORM_INPUTS = {

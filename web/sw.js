@@ -23,7 +23,12 @@
 // staged file, so any change to the app changes this file's bytes: the
 // browser then installs the new worker, which fills a fresh cache
 // `specula-<hash>` and, when it takes over, deletes every other specula cache.
+// @ts-check
+/// <reference lib="webworker" />
 'use strict';
+
+/** This script's global scope, typed as what it is (tsc would take it for a page's). */
+const sw = /** @type {ServiceWorkerGlobalScope} */ (/** @type {unknown} */ (self));
 
 const VERSION = 'dev';
 const CACHE = `specula-${VERSION}`;
@@ -41,25 +46,27 @@ const SHELL = [
   'web/offline.js',
   'web/pkg/specula_web.js',
   'web/pkg/specula_web_bg.wasm',
-].map((path) => new URL(path, self.location).href);
+].map((path) => new URL(path, sw.location.href).href);
 
 const SHELL_PATHS = new Set(SHELL.map((href) => new URL(href).pathname));
 
 // The cache key of a request: origin and path only. The query (the start
 // URL's ?token=…) and the fragment (the view) do not select another file.
+/** @param {URL} url */
 function keyOf(url) {
   return url.origin + url.pathname;
 }
 
+/** @param {Request} request @param {URL} url */
 function handled(request, url) {
   return (
     request.method === 'GET' &&
-    url.origin === self.location.origin &&
+    url.origin === sw.location.origin &&
     (SHELL_PATHS.has(url.pathname) || url.pathname.startsWith('/web/'))
   );
 }
 
-self.addEventListener('install', (event) => {
+sw.addEventListener('install', (event) => {
   event.waitUntil(
     (async () => {
       const cache = await caches.open(CACHE);
@@ -77,12 +84,12 @@ self.addEventListener('install', (event) => {
       );
       // Both versions fetch network first, so the new one may take over an
       // open page at once.
-      await self.skipWaiting();
+      await sw.skipWaiting();
     })(),
   );
 });
 
-self.addEventListener('activate', (event) => {
+sw.addEventListener('activate', (event) => {
   event.waitUntil(
     (async () => {
       for (const name of await caches.keys()) {
@@ -90,17 +97,18 @@ self.addEventListener('activate', (event) => {
       }
       // Control the page of the first visit too, so it works offline without
       // a second load.
-      await self.clients.claim();
+      await sw.clients.claim();
     })(),
   );
 });
 
-self.addEventListener('fetch', (event) => {
+sw.addEventListener('fetch', (event) => {
   const url = new URL(event.request.url);
   if (!handled(event.request, url)) return;
   event.respondWith(networkFirst(event, url));
 });
 
+/** @param {FetchEvent} event @param {URL} url */
 async function networkFirst(event, url) {
   const { request } = event;
   const key = keyOf(url);

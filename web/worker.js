@@ -11,6 +11,8 @@
 // Out: {type: 'ready'} | {type: 'failed', error}, then {type: 'progress', id, done, total}…
 //      and {id, ok: true, result} | {id, ok: false, error}.
 // Dataset results are transferred (an ArrayBuffer), not copied.
+// @ts-check
+/// <reference lib="webworker" />
 /* global wasm_bindgen, importScripts */
 'use strict';
 

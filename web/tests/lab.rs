@@ -218,7 +218,10 @@ fn script(name: &str) -> String {
 fn the_scripts_keep_no_protocol_of_their_own_and_parse_files_only_in_workers() {
     let lab = script("lab.js");
     // Protocol constants and tables come from Rust (lab.rs).
-    assert!(!lab.contains("PROTOCOL"), "lab.js defines the protocol version");
+    assert!(
+        !lab.contains("PROTOCOL"),
+        "lab.js defines the protocol version"
+    );
     assert!(!lab.contains("v: 1"), "lab.js writes the protocol version");
     for code in specula_protocol::ErrorCode::ALL {
         assert!(
@@ -229,7 +232,10 @@ fn the_scripts_keep_no_protocol_of_their_own_and_parse_files_only_in_workers() {
     }
     // No CSV writer, no plan arithmetic, no preset values of its own.
     assert!(!lab.contains("brdf_sr"), "lab.js writes CSV");
-    assert!(!lab.contains("fine_half_width_deg"), "lab.js does plan arithmetic");
+    assert!(
+        !lab.contains("fine_half_width_deg"),
+        "lab.js does plan arithmetic"
+    );
     assert!(!lab.contains("1550]"), "lab.js has a preset of its own");
     // "The page's main thread never parses a file": only the worker does.
     for page in ["app.js", "lab.js", "offline.js"] {

@@ -264,6 +264,31 @@ pub fn test(root: &Path) -> Result {
     let (ok, counts) = run_counted(root, "wasm-pack", &args, &wasm_test_env(), parse_libtest);
     tally.record("wasm-pack", ok, counts);
 
+    // The page's scripts with `// @ts-check`, against the wasm module's
+    // declarations generated from the Rust (tests/tsconfig.*.json): one check
+    // per project.
+    tally.begin(
+        "ts-check",
+        "tsc --checkJs: the page's scripts and its workers",
+    );
+    let built = web::build_pkg(root, web::Profile::Release);
+    if let Err(e) = &built {
+        eprintln!("xtask: ts-check: {e}");
+    }
+    let tsc = root.join("tests/node_modules/typescript/bin/tsc");
+    let tsc = tsc.to_string_lossy();
+    let mut counts = Counts::default();
+    for project in ["tests/tsconfig.page.json", "tests/tsconfig.workers.json"] {
+        let ok = built.is_ok()
+            && run_counted(root, "node", &[&tsc, "-p", project], &[], parse_nothing).0;
+        if ok {
+            counts.passed += 1;
+        } else {
+            counts.failed += 1;
+        }
+    }
+    tally.record("ts-check", counts.failed == 0, counts);
+
     tally.begin(
         "e2e",
         "Playwright (playwright-core, Debian Chromium) against a bridge; the single \

@@ -67,10 +67,11 @@ pub fn build_pkg(root: &Path, profile: Profile) -> Result {
         "xtask: wasm-bindgen --target no-modules -> {}",
         out.display()
     );
+    // With its TypeScript declarations (`specula_web.d.ts`): `tsc` checks the
+    // page's scripts against the Rust signatures (the `ts-check` stage).
     let status = Command::new("wasm-bindgen")
         .arg("--target")
         .arg("no-modules")
-        .arg("--no-typescript")
         .arg("--out-dir")
         .arg(&out)
         .arg(&wasm)
