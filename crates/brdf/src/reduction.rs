@@ -78,3 +78,38 @@ pub fn reduce_eq1(
     }
     .brdf(l_r, theta_i_deg)
 }
+
+/// Eq. (1) run forward, the paper's Eq. (1) solved for the signal: what the detector sees
+/// above its dark signal, L_r − L_dark = (L_o − L_dark) · f · Ω_r · cos θi, for a surface of
+/// BRDF `brdf` under a source whose reference-mirror signal above dark is `source`
+/// (L_o − L_dark). `cos_theta_i` is cos θi of the incidence. A simulated instrument adds its
+/// dark signal and its own noise to this.
+pub fn eq1_signal(brdf: f64, source: f64, omega_r_sr: f64, cos_theta_i: f64) -> f64 {
+    source * brdf * omega_r_sr * cos_theta_i
+}
+
+/// The σ of a BRDF reduced by Eq. (1) from a signal L_r of standard deviation `sigma_l_r`:
+/// f is linear in L_r, so σ_f = σ_{L_r} / ((L_o − L_dark) · Ω_r · cos θi) (the references taken
+/// as exact: their noise is common to a whole curve, a scale and not a scatter).
+pub fn eq1_sigma(sigma_l_r: f64, l_o: f64, l_dark: f64, omega_r_sr: f64, cos_theta_i: f64) -> f64 {
+    sigma_l_r / ((l_o - l_dark) * omega_r_sr * cos_theta_i)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The forward equation and the reduction are inverses (hand values: L_o − L_dark = 200,
+    /// Ω_r = 10⁻³ sr, θi = 60° so cos θi = ½, f = 0.4 sr⁻¹ → L_r − L_dark = 0.04).
+    #[test]
+    fn forward_and_reduction_are_inverse_and_sigma_scales_like_f() {
+        let (l_o, l_dark, omega) = (205.0, 5.0, 1e-3);
+        let above = eq1_signal(0.4, l_o - l_dark, omega, 0.5);
+        assert!((above - 0.04).abs() < 1e-15, "{above}");
+        let f = reduce_eq1(l_dark + above, l_o, l_dark, omega, 60.0).unwrap();
+        assert!((f - 0.4).abs() < 1e-12, "{f}");
+        // σ_L = 0.004 (a tenth of the signal) is a tenth of f.
+        let s = eq1_sigma(0.004, l_o, l_dark, omega, 0.5);
+        assert!((s - 0.04).abs() < 1e-15, "{s}");
+    }
+}

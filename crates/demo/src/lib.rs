@@ -36,7 +36,7 @@ use specula_brdf::coherent::{debye_waller, rms_height_from_ra, spike_kernel};
 use specula_brdf::fresnel::fresnel_reflectance;
 use specula_brdf::optical_constants::aluminium_rakic_table;
 use specula_brdf::shadowing::v_cavity;
-use specula_brdf::{BrdfError, Reflectance, reduce_eq1};
+use specula_brdf::{BrdfError, Reflectance, eq1_sigma, eq1_signal, reduce_eq1};
 use specula_data::{Dataset, DatasetBuilder, Point, Polarization, Sample};
 use specula_protocol::ScanPlan;
 use std::f64::consts::{FRAC_1_PI, PI};
@@ -405,11 +405,11 @@ pub fn generate(config: &DemoConfig) -> Result<Dataset, DemoError> {
                         done += 1;
                         let (l_o, l_dark) = refs[pi * lambdas.len() + li];
                         let f = brdf_from_terms(s, &terms, index[li], lambda_nm, pol);
-                        let signal = lamp[li] * drift * f * inst.omega_r_sr * terms.cos_i;
+                        let signal = eq1_signal(f, lamp[li] * drift, inst.omega_r_sr, terms.cos_i);
                         let l_r = read(signal + inst.dark_counts, 1, inst, &mut rng, config.noise);
                         let brdf = reduce_eq1(l_r, l_o, l_dark, inst.omega_r_sr, theta_i_deg)?;
-                        let sigma = reading_sd(signal + inst.dark_counts, inst)
-                            / ((l_o - l_dark) * inst.omega_r_sr * terms.cos_i);
+                        let sd = reading_sd(signal + inst.dark_counts, inst);
+                        let sigma = eq1_sigma(sd, l_o, l_dark, inst.omega_r_sr, terms.cos_i);
                         builder
                             .push(Point {
                                 sample: idx,

@@ -3,7 +3,7 @@
 use super::{Fault, Sample, SimConfig, sample_model};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
-use specula_brdf::{Geometry, Model, Polarization};
+use specula_brdf::{Geometry, Model, Polarization, eq1_signal};
 use std::collections::VecDeque;
 use std::time::Duration;
 use tokio::time::Instant;
@@ -294,9 +294,9 @@ impl State {
             .unwrap_or(0.0)
     }
 
-    /// The noiseless reading at `now`:
-    /// L = L_dark + (L_o − L_dark) · f · Ω_r · cos θi, the mirror's L_o at (0,0,0,0), the dark
-    /// signal with the shutter closed.
+    /// The noiseless reading at `now`: the dark signal plus Eq. (1) run forward
+    /// ([`eq1_signal`]: (L_o − L_dark) · f · Ω_r · cos θi), the mirror's L_o at (0,0,0,0), the
+    /// dark signal with the shutter closed.
     pub fn ideal_reading(&self, now: Instant) -> f64 {
         let dark = self.cfg.dark_signal;
         if !self.shutter_open {
@@ -309,7 +309,7 @@ impl State {
             return dark + s;
         }
         let cos_i = p[0].to_radians().cos().max(0.0);
-        dark + s * self.brdf(&p, lambda) * self.cfg.omega_r_sr * cos_i
+        dark + eq1_signal(self.brdf(&p, lambda), s, self.cfg.omega_r_sr, cos_i)
     }
 
     /// A reading with noise: Gaussian, σ = √((rel·signal)² + abs²) / √averages.
