@@ -66,6 +66,13 @@ impl Hub {
     }
 }
 
+/// The scan engine's events go to every client.
+impl specula_scan::EventSink for Hub {
+    fn send(&self, event: Event) {
+        Hub::send(self, event);
+    }
+}
+
 /// Per-connection bookkeeping of which points were sent, to compute the
 /// `from_seq` of a resync after a lag.
 #[derive(Debug, Default)]

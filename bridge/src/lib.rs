@@ -2,29 +2,26 @@
 //!
 //! It serves the explorer page (`index.html` and `web/`, from disk or
 //! embedded in the binary — [`site`]), speaks
-//! the `specula-protocol` messages over the WebSocket `GET /ws`, drives the
-//! serial instruments through `specula-instrument`, and owns the running
-//! scan (the browser only watches and commands it). Scans live under the
-//! data directory and export at `GET /scans/<id>/export.csv` and `.json`.
+//! the `specula-protocol` messages over the WebSocket `GET /ws`, and hands
+//! the instrument and scan commands to `specula-scan`'s engine, which drives
+//! the instrument and owns the running scan (the browser only watches and
+//! commands it). Scans live under the data directory and export at
+//! `GET /scans/<id>/export.csv` and `.json`.
 //!
 //! Modules: [`config`] (settings), [`security`] (Host/Origin/token),
-//! [`ws`] (one task per connection), [`hub`] (event broadcast and resync),
-//! [`control`] (who controls), [`device`] (the instrument behind a mutex),
-//! [`instrument`] (the real driver and the in-process simulator),
-//! [`scan`] (state machine, run loop, files, export), [`sim`] (the
-//! simulator's fault control, with `--simulate` only).
+//! [`ws`] (one task per connection: roles, rate limits, dispatch), [`hub`]
+//! (event broadcast and resync), [`control`] (who controls), [`serve`] and
+//! [`tls`] (connections), [`site`] (the page), [`sim`] (the simulator's
+//! fault control, with `--simulate` only).
 //!
-//! Architecture invariant: the bridge is a thin shell. Physics lives in
-//! `specula-brdf`, wire messages in `specula-protocol`, file formats in
-//! `specula-data`; nothing here computes a BRDF or defines a message of its
-//! own.
+//! Architecture invariant: the bridge is a thin shell. Scans, their files
+//! and the instrument are `specula-scan`'s, physics `specula-brdf`'s, wire
+//! messages `specula-protocol`'s; nothing here computes a BRDF, touches a
+//! scan file or defines a message of its own.
 
 pub mod config;
 pub mod control;
-pub mod device;
 pub mod hub;
-pub mod instrument;
-pub mod scan;
 pub mod security;
 pub mod serve;
 pub mod sim;
@@ -39,7 +36,8 @@ use axum::extract::{Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, Uri, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
-use device::{Device, DeviceSlot};
+use specula_protocol::ErrorCode;
+use specula_scan::{DeviceSlot, Opened};
 use std::sync::Arc;
 use tower_http::trace::TraceLayer;
 
@@ -50,7 +48,7 @@ pub struct AppState {
     pub hub: hub::Hub,
     pub control: control::Control,
     pub device: Arc<DeviceSlot>,
-    pub engine: Arc<scan::Engine>,
+    pub engine: Arc<specula_scan::Engine>,
     /// The in-process simulator (`--simulate`), whose faults `/sim/fault`
     /// sets; `None` with a real instrument.
     pub sim: Option<specula_instrument::SimHandle>,
@@ -59,7 +57,7 @@ pub struct AppState {
 impl AppState {
     /// Loads the stored scans (marking open ones interrupted) and wraps the
     /// instrument, if any.
-    pub fn new(config: Config, device: Option<Box<dyn Device>>) -> anyhow::Result<Arc<AppState>> {
+    pub fn new(config: Config, device: Option<Opened>) -> anyhow::Result<Arc<AppState>> {
         AppState::with_sim(config, device, None)
     }
 
@@ -67,12 +65,13 @@ impl AppState {
     /// fault control is then served at `/sim/fault`).
     pub fn with_sim(
         config: Config,
-        device: Option<Box<dyn Device>>,
+        device: Option<Opened>,
         sim: Option<specula_instrument::SimHandle>,
     ) -> anyhow::Result<Arc<AppState>> {
         let hub = hub::Hub::new(config.event_capacity);
         let device = DeviceSlot::new(device);
-        let engine = scan::Engine::open(config.data_dir.clone(), hub.clone(), device.clone())
+        let events = Arc::new(hub.clone());
+        let engine = specula_scan::Engine::open(config.data_dir.clone(), events, device.clone())
             .map_err(|e| anyhow::anyhow!("data directory {}: {e}", config.data_dir.display()))?;
         Ok(Arc::new(AppState {
             config,
@@ -177,11 +176,15 @@ async fn export(
     }
     let (format, mime, ext) = match file.as_str() {
         "export.csv" => (
-            scan::export::ExportFormat::Csv,
+            specula_scan::export::ExportFormat::Csv,
             "text/csv; charset=utf-8",
             "csv",
         ),
-        "export.json" => (scan::export::ExportFormat::Json, "application/json", "json"),
+        "export.json" => (
+            specula_scan::export::ExportFormat::Json,
+            "application/json",
+            "json",
+        ),
         _ => {
             return (
                 StatusCode::NOT_FOUND,
@@ -190,19 +193,8 @@ async fn export(
                 .into_response();
         }
     };
-    let Ok((dir, run)) = state.engine.run_file(&id) else {
-        return (StatusCode::NOT_FOUND, format!("no scan {id:?}\n")).into_response();
-    };
-    let done = run.done;
-    let sample = run.plan.sample.clone();
-    let result = tokio::task::spawn_blocking(move || {
-        let points =
-            scan::store::read_points(&dir, 0, done, u64::MAX).map_err(|e| e.to_string())?;
-        scan::export::export(&sample, &points, format).map_err(|e| e.to_string())
-    })
-    .await;
-    match result {
-        Ok(Ok(bytes)) => {
+    match state.engine.export(&id, format).await {
+        Ok(bytes) => {
             let mut r = bytes.into_response();
             r.headers_mut()
                 .insert(header::CONTENT_TYPE, HeaderValue::from_static(mime));
@@ -211,14 +203,12 @@ async fn export(
             }
             r
         }
-        Ok(Err(e)) => (
-            StatusCode::INTERNAL_SERVER_ERROR,
-            format!("export of {id}: {e}\n"),
-        )
-            .into_response(),
+        Err(e) if e.code == ErrorCode::NotFound => {
+            (StatusCode::NOT_FOUND, format!("no scan {id:?}\n")).into_response()
+        }
         Err(e) => (
             StatusCode::INTERNAL_SERVER_ERROR,
-            format!("export of {id}: {e}\n"),
+            format!("export of {id}: {}\n", e.message),
         )
             .into_response(),
     }

@@ -2,9 +2,10 @@
 //! serial instruments (or to the in-process simulator with `--simulate`).
 
 use clap::Parser;
-use specula_bridge::instrument::{InstrumentDevice, parse_sample, simulate};
-use specula_bridge::{AppState, Config, device::Device};
+use specula_bridge::{AppState, Config};
 use specula_instrument::{Profile, SimConfig};
+use specula_scan::Opened;
+use specula_scan::device::{parse_sample, simulate};
 use std::io::Write;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::PathBuf;
@@ -160,7 +161,7 @@ async fn main() -> anyhow::Result<()> {
         config.token = t.clone();
     }
     let mut sim = None;
-    let device: Option<Box<dyn Device>> = if args.simulate {
+    let device: Option<Opened> = if args.simulate {
         let sample = parse_sample(&args.sim_sample).ok_or_else(|| {
             anyhow::anyhow!("--sim-sample {}: use 1#, 2#, 3# or 4#", args.sim_sample)
         })?;
@@ -174,15 +175,13 @@ async fn main() -> anyhow::Result<()> {
         };
         let (handle, dev) = simulate(SimConfig { sample, ..base }.fast(args.sim_fast)).await?;
         sim = Some(handle);
-        Some(Box::new(dev))
+        Some(dev)
     } else if let Some(path) = &args.profile {
         let text = std::fs::read_to_string(path)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let name = path.display().to_string();
         let profile = Profile::from_toml_str(&text, &name).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let dev =
-            InstrumentDevice::open(profile, args.serial.clone(), name, Some(text), 1.0).await?;
-        Some(Box::new(dev))
+        Some(Opened::open(profile, args.serial.clone(), name, Some(text), 1.0).await?)
     } else {
         tracing::warn!("no --profile and no --simulate: serving the page and stored scans only");
         None

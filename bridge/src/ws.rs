@@ -20,7 +20,6 @@
 //! showed no token, frames over [`WS_MAX_FRAME_BYTES`] any other.
 
 use crate::AppState;
-use crate::device::DevError;
 use crate::hub::{Forwarder, Frame};
 use crate::security::token_matches;
 use axum::extract::State;
@@ -29,9 +28,9 @@ use axum::http::{HeaderMap, Uri};
 use axum::response::Response;
 use futures_util::{SinkExt, StreamExt};
 use specula_protocol::{
-    Axis, Command, ErrorCode, Event, InstrumentStatus, MAX_MESSAGE_BYTES, MAX_POINTS_PER_REPLY,
-    PROTOCOL_VERSION, ProtocolError, RATE_LIMIT_BURST, RATE_LIMIT_PER_S, Reply, Request, Role,
-    ServerMessage, decode_request, encode,
+    Command, ErrorCode, Event, MAX_MESSAGE_BYTES, PROTOCOL_VERSION, ProtocolError,
+    RATE_LIMIT_BURST, RATE_LIMIT_PER_S, Reply, Request, Role, ServerMessage, decode_request,
+    encode,
 };
 use std::sync::Arc;
 use tokio::sync::{broadcast, mpsc};
@@ -424,9 +423,6 @@ async fn dispatch(
     }
     match command {
         Command::Hello { token } => hello(state, session, token),
-        Command::GetStatus => Ok(Reply::Status {
-            status: status(state).await,
-        }),
         Command::TakeControl => {
             if state.control.take(client) {
                 state.hub.send(Event::Control {
@@ -437,106 +433,7 @@ async fn dispatch(
                 controller: Some(client),
             })
         }
-        Command::Move { axis, deg } => {
-            manual(state, "move", |d| {
-                Box::pin(async move {
-                    if !deg.is_finite() {
-                        return Err(DevError::new(crate::device::DevErrorKind::OutOfRange, format!("{axis}: {deg} is not a number")));
-                    }
-                    let (min, max) = d.limits(axis);
-                    if !(min..=max).contains(&deg) {
-                        return Err(DevError::new(
-                            crate::device::DevErrorKind::Limit,
-                            format!("{axis}: {deg}° is outside the soft limits [{min}°, {max}°]; nothing was sent"),
-                        ));
-                    }
-                    d.move_axis(axis, deg).await
-                })
-            })
-            .await?;
-            set_status(state, |s| *axis_field(s, axis) = deg);
-            Ok(Reply::Done)
-        }
-        Command::Home { axis } => {
-            manual(state, "home", |d| d.home(axis)).await?;
-            set_status(state, |s| *axis_field(s, axis) = 0.0);
-            Ok(Reply::Done)
-        }
-        Command::SetWavelength { nm } => {
-            if !(nm.is_finite() && nm > 0.0) {
-                return Err(err(
-                    ErrorCode::Limit,
-                    format!("set_wavelength: {nm} nm is not a wavelength; nothing was sent"),
-                ));
-            }
-            manual(state, "set_wavelength", |d| d.set_wavelength(nm)).await?;
-            set_status(state, |s| s.wavelength_nm = nm);
-            Ok(Reply::Done)
-        }
-        Command::SetAnalyzer { analyzer } => {
-            manual(state, "set_analyzer", |d| d.set_analyzer(analyzer)).await?;
-            set_status(state, |s| s.analyzer = Some(analyzer));
-            Ok(Reply::Done)
-        }
-        Command::SetShutter { open } => {
-            manual(state, "set_shutter", |d| d.set_shutter(open)).await?;
-            set_status(state, |s| s.shutter_open = open);
-            Ok(Reply::Done)
-        }
-        Command::ReadDetector => {
-            let value = manual(state, "read_detector", |d| d.read_detector()).await?;
-            state.device.update_status(|s| s.last_reading = Some(value));
-            Ok(Reply::Reading { value })
-        }
-        Command::EstimateScan { plan } => {
-            let (points, duration_s, calibration) = state.engine.estimate(plan).await?;
-            Ok(Reply::Estimate {
-                points,
-                duration_s,
-                calibration,
-            })
-        }
-        Command::StartScan { plan } => Ok(Reply::ScanStarted {
-            scan_id: state.engine.start(plan, client).await?,
-        }),
-        Command::PauseScan => {
-            state.engine.pause(client)?;
-            Ok(Reply::Done)
-        }
-        Command::ResumeScan { scan_id } => Ok(Reply::ScanStarted {
-            scan_id: state.engine.resume(scan_id.as_deref(), client).await?,
-        }),
-        Command::AbortScan => {
-            state.engine.abort(client).await?;
-            Ok(Reply::Done)
-        }
-        Command::ListScans => Ok(Reply::Scans {
-            scans: state.engine.list(),
-        }),
-        Command::GetPoints {
-            scan_id,
-            from_seq,
-            limit,
-        } => {
-            let limit = limit
-                .unwrap_or(MAX_POINTS_PER_REPLY)
-                .min(MAX_POINTS_PER_REPLY);
-            let (points, next_seq, more) = state.engine.points(&scan_id, from_seq, limit).await?;
-            Ok(Reply::Points {
-                scan_id,
-                points,
-                next_seq,
-                more,
-            })
-        }
-        Command::GetScan { scan_id } => {
-            let (scan, plan, references) = state.engine.get(&scan_id)?;
-            Ok(Reply::Scan {
-                scan,
-                plan,
-                references,
-            })
-        }
+        command => state.engine.execute(command, client).await,
     }
 }
 
@@ -589,75 +486,6 @@ fn hello(
         controller: state.control.controller(),
         active_scan: state.engine.active(),
         viewer_token,
-    })
-}
-
-fn axis_field(s: &mut InstrumentStatus, axis: Axis) -> &mut f64 {
-    match axis {
-        Axis::ThetaI => &mut s.theta_i_deg,
-        Axis::PhiI => &mut s.phi_i_deg,
-        Axis::ThetaR => &mut s.theta_r_deg,
-        Axis::PhiR => &mut s.phi_r_deg,
-    }
-}
-
-fn set_status(state: &AppState, f: impl FnOnce(&mut InstrumentStatus)) {
-    let status = state.device.update_status(|s| {
-        f(s);
-        s.error = None;
-    });
-    state.hub.send(Event::Status { status });
-}
-
-/// The status: from the instrument when no scan holds it, else the last known.
-async fn status(state: &AppState) -> InstrumentStatus {
-    if state.engine.is_running() || !state.device.present() {
-        return state.device.cached_status();
-    }
-    let fresh = match state.device.lock().await {
-        Ok(mut d) => d.status().await,
-        Err(e) => Err(e),
-    };
-    match fresh {
-        Ok(s) => state.device.update_status(|c| *c = s),
-        Err(e) => state
-            .device
-            .update_status(|c| c.error = Some(e.message.clone())),
-    }
-}
-
-/// A manual device command: refused while a scan runs; device errors are
-/// recorded in the status.
-async fn manual<T>(
-    state: &AppState,
-    what: &str,
-    op: impl for<'a> FnOnce(&'a mut Box<dyn crate::device::Device>) -> crate::device::DevFuture<'a, T>,
-) -> Result<T, ProtocolError> {
-    if state.engine.is_running() {
-        return Err(err(
-            ErrorCode::ScanState,
-            format!("{what}: a scan is running; pause it first"),
-        ));
-    }
-    let mut d = state.device.lock().await.map_err(|e| e.to_protocol())?;
-    // Re-check under the device lock: a scan may have started meanwhile.
-    if state.engine.is_running() {
-        return Err(err(
-            ErrorCode::ScanState,
-            format!("{what}: a scan is running; pause it first"),
-        ));
-    }
-    let r = op(&mut d).await;
-    drop(d);
-    r.map_err(|e| {
-        let message = format!("{what}: {e}");
-        if e.wants_reconnect() {
-            let status = state
-                .device
-                .update_status(|s| s.error = Some(message.clone()));
-            state.hub.send(Event::Status { status });
-        }
-        ProtocolError::new(e.to_protocol().code, message)
     })
 }
 

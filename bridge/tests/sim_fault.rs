@@ -21,7 +21,7 @@ async fn simulated() -> (Arc<AppState>, tempfile::TempDir) {
     let mut config = Config::new(repo_root()).unwrap();
     config.data_dir = data.path().join("scans");
     config.token = TOKEN.into();
-    let state = AppState::with_sim(config, Some(Box::new(dev)), Some(sim)).unwrap();
+    let state = AppState::with_sim(config, Some(dev), Some(sim)).unwrap();
     (state, data)
 }
 

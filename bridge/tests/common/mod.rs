@@ -4,10 +4,10 @@
 #![allow(dead_code)]
 
 use futures_util::{SinkExt, StreamExt};
-use specula_bridge::instrument::InstrumentDevice;
 use specula_bridge::{AppState, Config};
 use specula_instrument::{Profile, Sample, SimConfig, SimHandle, spawn_simulator};
 use specula_protocol::*;
+use specula_scan::Opened;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -76,7 +76,7 @@ impl Drop for Bridge {
 
 /// The exact simulator with `sample` on the stage, `fast` times faster, and
 /// the real driver opened on its pty with [`fast_profile`].
-pub async fn simulated_instrument(sample: Sample, fast: f64) -> (SimHandle, InstrumentDevice) {
+pub async fn simulated_instrument(sample: Sample, fast: f64) -> (SimHandle, Opened) {
     let sim = spawn_simulator(
         SimConfig {
             sample,
@@ -86,7 +86,7 @@ pub async fn simulated_instrument(sample: Sample, fast: f64) -> (SimHandle, Inst
     )
     .await
     .unwrap();
-    let dev = InstrumentDevice::open(fast_profile(), Some(sim.path()), "test".into(), None, fast)
+    let dev = Opened::open(fast_profile(), Some(sim.path()), "test".into(), None, fast)
         .await
         .unwrap();
     (sim, dev)
@@ -105,7 +105,7 @@ pub async fn start(opts: Options) -> Bridge {
     config.token = TOKEN.into();
     config.allow_anonymous_viewers = opts.anonymous_viewers;
     config.event_capacity = opts.event_capacity;
-    let state = AppState::new(config, Some(Box::new(dev))).unwrap();
+    let state = AppState::new(config, Some(dev)).unwrap();
     let router = specula_bridge::router(state.clone());
     let limits = state.config.limits.clone();
     let server = tokio::spawn(async move {

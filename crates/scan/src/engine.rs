@@ -38,14 +38,15 @@
 //! it; the dark signal is a detector property, but is read alongside (it
 //! costs one read and catches stray light that leaks past the analyzer).
 
-use super::recover;
-use super::store::{self, EventLog, RunFile};
-use crate::device::{DevError, DevErrorKind, Device, DeviceSlot};
-use crate::hub::Hub;
+use crate::EventSink;
+use crate::device::{DeviceSlot, refused};
+use crate::recover;
+use crate::store::{self, EventLog, RunFile};
 use specula_brdf::Eq1Reference;
+use specula_instrument::{DeviceError, Instrument};
 use specula_protocol::{
-    Axis, Calibration, ErrorCode, Event, PlanLimits, Polarization, ProtocolError, ReferenceReading,
-    ScanPlan, ScanPoint, ScanState, ScanSummary, Timing,
+    Axis, Calibration, ErrorCode, Event, PlanLimits, PlanPoint, Polarization, ProtocolError,
+    ReferenceReading, ScanPlan, ScanPoint, ScanState, ScanSummary, Timing,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -202,7 +203,7 @@ impl Meter {
 #[derive(Debug)]
 pub struct Engine {
     data_dir: PathBuf,
-    hub: Hub,
+    events: Arc<dyn EventSink>,
     device: Arc<DeviceSlot>,
     inner: Mutex<Inner>,
     /// What the last run in this process measured, for the estimates.
@@ -229,7 +230,7 @@ impl Engine {
     /// Loads the scans stored in `data_dir` (marking open ones interrupted).
     pub fn open(
         data_dir: PathBuf,
-        hub: Hub,
+        events: Arc<dyn EventSink>,
         device: Arc<DeviceSlot>,
     ) -> std::io::Result<Arc<Engine>> {
         std::fs::create_dir_all(&data_dir)?;
@@ -249,12 +250,22 @@ impl Engine {
         }
         Ok(Arc::new(Engine {
             data_dir,
-            hub,
+            events,
             device,
             inner: Mutex::new(inner),
             calibration: Mutex::new(None),
             plan_permits: tokio::sync::Semaphore::new(1),
         }))
+    }
+
+    /// The instrument this engine measures with.
+    pub fn device(&self) -> &Arc<DeviceSlot> {
+        &self.device
+    }
+
+    /// Where this engine's events go.
+    pub(crate) fn events(&self) -> &dyn EventSink {
+        &*self.events
     }
 
     /// Every stored scan, oldest first.
@@ -365,8 +376,13 @@ impl Engine {
             })
             .await?;
         let (omega_r_sr, timing, instrument) = {
-            let d = self.device.lock().await.map_err(|e| e.to_protocol())?;
-            (d.omega_r_sr(), d.timing(), d.describe())
+            let d = self
+                .device
+                .lock()
+                .await
+                .map_err(|m| perr(ErrorCode::Device, m))?;
+            let timing = self.device.fixed().map_or_else(Timing::default, |f| f.1);
+            (d.constants().omega_r_sr, timing, self.device.describe(&d))
         };
         let id = store::new_scan_id();
         let now = store::now_ms();
@@ -428,7 +444,7 @@ impl Engine {
             ));
         }
         tracing::info!(scan = %id, by, points = run.total, "scan started");
-        self.hub.send(Event::Scan {
+        self.events.send(Event::Scan {
             scan: run.summary(),
         });
         let job = Job {
@@ -509,7 +525,7 @@ impl Engine {
         if let Err(e) = blocking(move || store::write_run(&dir, &run)).await {
             tracing::error!(scan = %summary.scan_id, "cannot write run.json: {e}");
         }
-        self.hub.send(Event::Scan { scan: summary });
+        self.events.send(Event::Scan { scan: summary });
         Ok(())
     }
 
@@ -526,8 +542,8 @@ impl Engine {
         let (id, reconnect) = self.claim_for_resume(scan_id, &ctl)?;
         if reconnect || !self.device.present() {
             let result = match self.device.lock().await {
-                Ok(mut d) => d.reconnect().await,
-                Err(e) => Err(e),
+                Ok(mut d) => d.reconnect().await.map_err(|e| e.to_string()),
+                Err(m) => Err(m),
             };
             if let Err(e) = result {
                 let reason = format!("resume failed: reconnect: {e}");
@@ -580,7 +596,7 @@ impl Engine {
             }
         };
         tracing::info!(scan = %id, by, from = job.start_seq, "scan resumed");
-        self.hub.send(Event::Scan {
+        self.events.send(Event::Scan {
             scan: run.summary(),
         });
         tokio::spawn(self.clone().run(job));
@@ -660,7 +676,7 @@ impl Engine {
             })
         };
         if let Some(s) = summary {
-            self.hub.send(Event::Scan { scan: s });
+            self.events.send(Event::Scan { scan: s });
         }
         perr(code, reason)
     }
@@ -729,7 +745,7 @@ impl Engine {
     /// tells them.
     fn device_error(&self, error: Option<String>) {
         let status = self.device.update_status(|s| s.error = error);
-        self.hub.send(Event::Status { status });
+        self.events.send(Event::Status { status });
     }
 
     async fn finish(&self, job: &Job, end: End) {
@@ -782,14 +798,14 @@ impl Engine {
         if let Err(e) = blocking(move || store::write_run(&dir, &run)).await {
             tracing::error!(scan = %job.id, "cannot write run.json: {e}");
         }
-        self.hub.send(Event::Progress {
+        self.events.send(Event::Progress {
             scan_id: job.id.clone(),
             done: summary.done,
             total: summary.total,
             eta_s: 0.0,
         });
-        self.hub.send(Event::Scan { scan: summary });
-        self.hub.send(Event::Status {
+        self.events.send(Event::Scan { scan: summary });
+        self.events.send(Event::Status {
             status: self.device.cached_status(),
         });
     }
@@ -852,41 +868,11 @@ impl Engine {
     }
 
     async fn measure(&self, job: &Job, meter: &mut Meter) -> End {
-        let dir = job.dir.clone();
-        let mut log = match blocking(move || EventLog::open(&dir)).await {
-            Ok(l) => l,
-            Err(e) => {
-                return End::Storage(storage_reason("the next point", store::EVENTS_FILE, &e));
-            }
-        };
-        let plan = &job.plan;
-        let mut at = Setting::default();
-        {
-            let mut d = match self.device.lock().await {
-                Ok(d) => d,
-                Err(e) => return fault("before the first point".into(), e),
-            };
-            if let Err(e) = d
-                .configure_detector(plan.integration_ms, plan.averages)
-                .await
-            {
-                return fault("configuring the detector".into(), e);
-            }
-        }
-        let refs = match self.references(job, &mut at).await {
-            Ok(refs) => refs,
+        let (mut log, mut at, refs) = match self.prepare(job).await {
+            Ok(ready) => ready,
             Err(end) => return end,
         };
-        // The points.
-        {
-            let mut d = match self.device.lock().await {
-                Ok(d) => d,
-                Err(e) => return fault("before the first point".into(), e),
-            };
-            if let Err(e) = d.set_shutter(true).await {
-                return fault("opening the shutter".into(), e);
-            }
-        }
+        let plan = &job.plan;
         // The points a damaged file lost (below the resume point: recover.rs), then from the
         // first point not on disk, one at a time: memory does not grow with the plan.
         let lost: Vec<_> = job
@@ -911,21 +897,9 @@ impl Engine {
                     pol_name(p.polarization)
                 ));
             };
-            let signal = {
-                let mut d = match self.device.lock().await {
-                    Ok(d) => d,
-                    Err(e) => return fault(format!("at point {}", p.seq), e),
-                };
-                let target = [p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg];
-                let r = async {
-                    at.go(&mut **d, target, p.lambda_nm, p.polarization).await?;
-                    d.read_detector().await
-                }
-                .await;
-                match r {
-                    Ok(v) => v,
-                    Err(e) => return fault(format!("at point {}", p.seq), e),
-                }
+            let signal = match self.signal_at(&mut at, &p).await {
+                Ok(v) => v,
+                Err(end) => return end,
             };
             let brdf = match Eq1Reference::new(reference.l_o, reference.l_dark, job.omega_r_sr)
                 .and_then(|r| r.brdf(signal, p.theta_i_deg))
@@ -978,7 +952,7 @@ impl Engine {
                 s.shutter_open = true;
                 s.last_reading = Some(signal);
             });
-            self.hub.send(Event::Point {
+            self.events.send(Event::Point {
                 scan_id: job.id.clone(),
                 point,
             });
@@ -986,7 +960,7 @@ impl Engine {
             if last_progress.elapsed() >= PROGRESS_EVERY || done_here == n_todo {
                 last_progress = Instant::now();
                 let per_point = started.elapsed().as_secs_f64() / done_here as f64;
-                self.hub.send(Event::Progress {
+                self.events.send(Event::Progress {
                     scan_id: job.id.clone(),
                     // The points on disk, not one past this seq: a resume
                     // measures lost seqs out of order (issue #16).
@@ -997,6 +971,46 @@ impl Engine {
             }
         }
         End::Finished
+    }
+
+    /// A run's steps before its first point: the event log opened, the
+    /// detector configured, the references (measured if the scan has none),
+    /// the shutter opened. Returns the log, where the instrument is set, and
+    /// the references.
+    async fn prepare(&self, job: &Job) -> Result<(EventLog, Setting, Vec<ReferenceReading>), End> {
+        let dir = job.dir.clone();
+        let log = blocking(move || EventLog::open(&dir))
+            .await
+            .map_err(|e| End::Storage(storage_reason("the next point", store::EVENTS_FILE, &e)))?;
+        let plan = &job.plan;
+        let mut at = Setting::default();
+        {
+            let mut d =
+                (self.device.lock().await).map_err(|m| absent("before the first point", m))?;
+            d.configure_detector(plan.integration_ms, plan.averages)
+                .await
+                .map_err(|e| fault("configuring the detector".into(), e))?;
+        }
+        let refs = self.references(job, &mut at).await?;
+        let mut d = (self.device.lock().await).map_err(|m| absent("before the first point", m))?;
+        d.set_shutter(true)
+            .await
+            .map_err(|e| fault("opening the shutter".into(), e))?;
+        Ok((log, at, refs))
+    }
+
+    /// The instrument set to point `p` (only what changes is sent) and its
+    /// detector read.
+    async fn signal_at(&self, at: &mut Setting, p: &PlanPoint) -> Result<f64, End> {
+        let what = || format!("at point {}", p.seq);
+        let mut d = (self.device.lock().await).map_err(|m| absent(&what(), m))?;
+        let target = [p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg];
+        let r = async {
+            at.go(&mut d, target, p.lambda_nm, p.polarization).await?;
+            d.read_detector().await
+        }
+        .await;
+        r.map_err(|e| fault(what(), e))
     }
 
     /// The run's references (Eq. (1)): the scan's own when it has one for
@@ -1017,14 +1031,14 @@ impl Engine {
             }
             let mut d = match self.device.lock().await {
                 Ok(d) => d,
-                Err(e) => return Err(fault("before the references".into(), e)),
+                Err(m) => return Err(absent("before the references", m)),
             };
             let what = format!(
                 "measuring the reference at {l} nm, analyzer {}",
                 pol_name(p)
             );
-            let r: Result<ReferenceReading, DevError> = async {
-                at.go(&mut **d, [0.0; 4], l, p).await?;
+            let r: Result<ReferenceReading, DeviceError> = async {
+                at.go(&mut d, [0.0; 4], l, p).await?;
                 d.set_shutter(true).await?;
                 let l_o = d.read_detector().await?;
                 d.set_shutter(false).await?;
@@ -1115,11 +1129,11 @@ impl Setting {
     /// analyzer, each only if it differs from where it is.
     async fn go(
         &mut self,
-        d: &mut dyn Device,
+        d: &mut Instrument,
         target: [f64; 4],
         lambda_nm: f64,
         analyzer: Polarization,
-    ) -> Result<(), DevError> {
+    ) -> Result<(), DeviceError> {
         for (i, axis) in Axis::ALL.into_iter().enumerate() {
             if self.pos[i] != Some(target[i]) {
                 self.pos[i] = None;
@@ -1141,17 +1155,27 @@ impl Setting {
     }
 }
 
-/// How a device error ends a run: a request outside the instrument's range
-/// fails it, anything else pauses it with the fault as the reason.
-fn fault(what: String, e: DevError) -> End {
-    if matches!(e.kind, DevErrorKind::Limit | DevErrorKind::OutOfRange) {
+/// How a device error ends a run: a request the driver refused (outside
+/// the instrument's range; nothing was written) fails it, anything else
+/// pauses it with the fault as the reason, to reopen the port on resume.
+fn fault(what: String, e: DeviceError) -> End {
+    if refused(&e) {
         End::Failed(format!("{what}: {e}"))
     } else {
         End::Paused {
             reason: format!("device fault {what}: {e}; fix it and resume"),
-            reconnect: e.wants_reconnect(),
+            reconnect: true,
             by: None,
         }
+    }
+}
+
+/// A run on a bridge whose instrument is gone: paused, as a fault.
+fn absent(what: &str, message: String) -> End {
+    End::Paused {
+        reason: format!("device fault {what}: {message}; fix it and resume"),
+        reconnect: true,
+        by: None,
     }
 }
 

@@ -15,7 +15,7 @@
 //!   either the old or the new file, never a torn one.
 //! - `events.jsonl` is the truth for which points exist; the `done` count in
 //!   `run.json` is refreshed at state changes and every few seconds.
-//! - At start-up [`load_all`] (in [`super::recover`]) checks every scan's
+//! - At start-up [`load_all`] (in [`crate::recover`]) checks every scan's
 //!   files, sets damaged lines aside, rebuilds a damaged `run.json` and says
 //!   what it found and did.
 
@@ -27,7 +27,7 @@ use std::fs::{self, File, OpenOptions};
 use std::io::{self, BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 
-pub use super::recover::{load_all, recover_events};
+pub use crate::recover::{load_all, recover_events};
 
 /// The `format` value of a `run.json`.
 pub const RUN_FORMAT: &str = "specula-scan-run v1";

@@ -21,7 +21,7 @@
 //!   offset, what, what was done) and a [`Damage`] in `run.json`, shown in
 //!   the scan's summary.
 
-use super::store::{
+use crate::store::{
     Damage, EVENTS_FILE, PLAN_FILE, PLAN_FORMAT, PlanFile, RUN_FILE, RunFile, is_valid_id,
     missing_sentence, now_ms, parse_line, read_plan, read_run, write_atomic, write_plan, write_run,
 };
@@ -601,8 +601,8 @@ pub fn load_all(data_dir: &Path) -> io::Result<Vec<(PathBuf, RunFile)>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scan::store::tests::{point, run};
-    use crate::scan::store::{EventLog, create_scan, read_points};
+    use crate::store::tests::{point, run};
+    use crate::store::{EventLog, create_scan, read_points};
 
     /// A scan `id` in `data` in `state` with points `seqs` stored (of 10).
     fn scan(data: &Path, id: &str, state: ScanState, seqs: &[u64]) -> PathBuf {

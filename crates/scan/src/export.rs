@@ -28,3 +28,27 @@ pub fn export(
     }
     Ok(out)
 }
+
+impl crate::Engine {
+    /// Scan `scan_id`'s stored points in `format` (a `not_found` error when
+    /// there is no such scan), read and written on a blocking thread.
+    pub async fn export(
+        &self,
+        scan_id: &str,
+        format: ExportFormat,
+    ) -> Result<Vec<u8>, specula_protocol::ProtocolError> {
+        let (dir, run) = self.run_file(scan_id)?;
+        let (done, sample) = (run.done, run.plan.sample);
+        let internal = |e: String| {
+            specula_protocol::ProtocolError::new(specula_protocol::ErrorCode::Internal, e)
+        };
+        tokio::task::spawn_blocking(move || {
+            let points =
+                crate::store::read_points(&dir, 0, done, u64::MAX).map_err(|e| e.to_string())?;
+            export(&sample, &points, format).map_err(|e| e.to_string())
+        })
+        .await
+        .map_err(|e| internal(e.to_string()))?
+        .map_err(internal)
+    }
+}
