@@ -10,6 +10,10 @@
 //! * [`draw_map`] — a θr × λ map of log₁₀ BRDF with its colour bar (Fig. 2; view 2);
 //! * [`draw_polar`] — the in-plane BRDF as a polar plot, radius in decades (view 6).
 //!
+//! [`Chart`] is any of them as one value (or [`Panels`] of them under one title, with a
+//! shared colour bar), drawn by [`draw_chart`]: what the figure layer (specula-figures)
+//! builds and the callers draw on their backends.
+//!
 //! [`scenes`] builds those descriptions from a [`specula_data::Dataset`]: which curves,
 //! labelled how, in which colour.
 //!
@@ -21,6 +25,7 @@
 //! Architecture invariant: drawing only. No I/O, no fitting, no knowledge of the canvas,
 //! files or the web; the callers bring the backend.
 
+mod chart;
 mod curves;
 mod layout;
 mod map;
@@ -28,6 +33,7 @@ mod marks;
 mod polar;
 pub mod scenes;
 
+pub use chart::{Chart, ColourBar, Panels, draw_chart};
 pub use curves::{Axis, CurvesChart, data_range, draw_curves, draw_message};
 pub use map::{MapCell, MapChart, cell_edges, draw_colour_bar, draw_map, merge_runs};
 pub use marks::XMark;
