@@ -1,6 +1,7 @@
 //! The page's state: the open datasets, the fits shown, and what was last drawn (for the
-//! hover read-out). Views are described by JSON from the page ([`View`]) and drawn by
-//! specula-charts.
+//! hover read-out). Views are described by JSON from the page ([`PageView`]: a
+//! specula-figures [`View`], the dataset and the theme), assembled by specula-figures and
+//! drawn by specula-charts.
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -8,110 +9,57 @@ use plotters_canvas::CanvasBackend;
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use specula_analysis::{CurveData, CurveFit, ParameterSpectrum, parameter_spectra};
+use specula_analysis::{CurveData, CurveFit};
 use specula_brdf::{Model, ModelParams, Polarization};
-use specula_charts::scenes::{
-    brdf_vs_theta_r, curve_points, family_over_theta_i, nearest, out_of_plane_points, sample_label,
-    theta_r_lambda_cells,
-};
-use specula_charts::{
-    Axis, CurvesChart, Hover, MapChart, Mark, PolarChart, Series, Theme, XMark, color, draw_curves,
-    draw_map, draw_polar, nearest_hover,
-};
-use specula_data::{Dataset, SampleIdx, Selection};
+use specula_charts::scenes::nearest;
+use specula_charts::{Hover, Theme, draw_chart, nearest_hover};
+use specula_data::{Dataset, Selection};
+use specula_figures::{Data, ExtraModel, Overlay, resolve_pols, resolve_samples};
+pub use specula_figures::{Drawn, View};
 use wasm_bindgen::prelude::*;
 use web_sys::HtmlCanvasElement;
 
 use crate::{fit_backing_store, js_error};
 
-/// One view of the explorer, as the page describes it.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(default)]
-pub struct View {
-    /// `curves` (Fig. 1), `map` (Fig. 2), `family` (Figs. 3–4), `fit` (Fig. 5 / S4),
-    /// `spectra` (parameter spectra) or `polar`.
-    pub kind: String,
+/// One drawing the page asks for, as JSON: the figure (a [`View`], tagged by `kind`, its
+/// fields beside the tag), the dataset it is drawn from, the theme, and another open
+/// dataset whose curves of the same samples, analyzers, λ and θi are drawn as markers over
+/// these (curves and polar views: comparing datasets).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PageView {
     /// Dataset handle.
+    #[serde(default)]
     pub dataset: u32,
-    /// Sample ids; empty = every sample.
-    pub samples: Vec<String>,
-    /// Analyzers (`s`, `p`, `unpolarized`); empty = every one present.
-    pub pols: Vec<String>,
-    pub lambda_nm: f64,
-    pub theta_i_deg: f64,
-    /// The θr axis, when a figure asks for a fixed one (the paper draws 0..90°); `None`
-    /// draws the data's whole θr range, both sides of the normal.
-    pub theta_r_range_deg: Option<(f64, f64)>,
     /// Dark theme.
+    #[serde(default)]
     pub dark: bool,
-    /// The parameter of the spectra view (`rho_d`, `rho_s`, `m`, `n`, `k`, …).
-    pub param: String,
-    /// Another open dataset whose curves of the same samples, analyzers, λ and θi are
-    /// drawn as markers over these (curves and polar views): comparing datasets.
+    #[serde(default)]
     pub overlay: Option<u32>,
+    #[serde(flatten)]
+    pub view: View,
 }
 
-impl Default for View {
-    fn default() -> Self {
-        View {
-            kind: "curves".into(),
-            dataset: 0,
-            samples: Vec::new(),
-            pols: Vec::new(),
-            lambda_nm: 1550.0,
-            theta_i_deg: 30.0,
-            theta_r_range_deg: None,
+impl PageView {
+    /// The view `kind` (`curves`, `map`, …) of dataset `dataset` with every default.
+    ///
+    /// # Errors
+    /// An unknown kind.
+    pub fn of_kind(kind: &str, dataset: u32) -> Result<Self, String> {
+        Ok(PageView {
+            dataset,
             dark: false,
-            param: "m".into(),
             overlay: None,
-        }
+            view: View::of_kind(kind)?,
+        })
     }
 }
 
-/// What [`Explorer::draw`] resolved: the grid point drawn, how many series, the θr axis,
-/// and what the page should tell the user about the drawing.
-#[derive(Debug, Clone, Serialize)]
-pub struct Drawn {
-    pub lambda_nm: f64,
-    pub theta_i_deg: f64,
-    pub series: usize,
-    pub points: usize,
-    /// The θr axis drawn (`None` for views over λ).
-    pub theta_r_range_deg: Option<(f64, f64)>,
-    /// Sentences on what was drawn in place of what was asked for (a compared dataset
-    /// without these samples, a view with nothing to draw yet).
-    pub notes: Vec<String>,
-}
-
-/// The model of the parameter sliders, and the one curve it belongs to: it is drawn
-/// over that curve only, labelled as the sliders' model.
+/// The model of the parameter sliders, and the one curve it belongs to (in dataset
+/// `handle`): it is drawn over that curve only, labelled as the sliders' model.
 #[derive(Debug, Clone)]
 struct SliderModel {
     handle: u32,
-    sample: String,
-    pol: Polarization,
-    lambda_nm: f64,
-    theta_i_deg: f64,
-    model: Model,
-    /// What the sliders started from ("the beckmann fit", "the beckmann start").
-    origin: String,
-}
-
-impl SliderModel {
-    fn label(&self) -> String {
-        format!("sliders (from {})", self.origin)
-    }
-}
-
-/// The θr axis of a view of `series`: the data's whole range, both sides of the normal
-/// when some θr < 0, by the charts' rule for an angle axis drawn from its data
-/// ([`specula_charts::data_range`]: rounded out to 5° past a small margin, from 0° when
-/// every θr ≥ 0, within ±90°). Known before the chart is built, so model curves span it.
-fn theta_r_axis_deg(series: &[Series]) -> (f64, f64) {
-    specula_charts::data_range(
-        &Axis::new("θr", "°"),
-        series.iter().flat_map(|s| s.points.iter().map(|p| p.0)),
-    )
+    model: ExtraModel,
 }
 
 /// A dataset's summary for the page's controls.
@@ -166,12 +114,6 @@ struct BatchPart {
     filter: specula_analysis::PointFilter,
     #[serde(default)]
     filtered: Vec<specula_analysis::FilterCounts>,
-}
-
-/// What a fit's sum of squares is: with weights, the weighted χ² = Σ (r/σ)²; without,
-/// the SSE of its residuals.
-fn sse_name(f: &CurveFit) -> &'static str {
-    if f.weighted { "χ²" } else { "SSE" }
 }
 
 /// A fit's statistics in one line, each named for what it is: the weighted χ² and
@@ -427,177 +369,43 @@ impl Explorer {
     /// Draws `view` on `root`; the hover targets and what was drawn.
     ///
     /// # Errors
-    /// An unknown view, dataset, sample or analyzer, or a drawing failure.
+    /// An unknown dataset, sample or analyzer, or a drawing failure.
     pub fn draw_on<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
-        view: &View,
+        view: &PageView,
         scale: f64,
     ) -> Result<(Vec<Hover>, Drawn), String> {
         let e = self.entry(view.dataset)?;
-        let ds = &e.ds;
         let theme = if view.dark {
             Theme::dark(scale)
         } else {
             Theme::light(scale)
         };
-        let samples = resolve_samples(ds, &view.samples)?;
-        let pols = resolve_pols(ds, &view.pols)?;
-        let l = nearest(&ds.wavelengths_nm(), view.lambda_nm).ok_or("the dataset is empty")?;
-        let ti =
-            nearest(&ds.theta_i_values_deg(), view.theta_i_deg).ok_or("the dataset is empty")?;
-        // Every θr the data have; the axis is chosen from what is drawn.
-        let tmin = -90.0;
-        let fixed_axis = view.theta_r_range_deg;
-        let mut notes = Vec::new();
-        let mut axis = None;
-        let first = samples.first().copied().ok_or("no sample selected")?;
-        let pol = pols.first().copied().ok_or("no analyzer selected")?;
-        let name = sample_label(ds, first);
-        let hovers;
-        let mut series_count = 0;
-        let mut points = 0;
-        let mut count = |s: &[Series]| {
-            series_count += s.len();
-            points += s.iter().map(|s| s.points.len()).sum::<usize>();
+        let compares = matches!(view.view, View::Curves(_) | View::Polar(_));
+        let overlay = match view.overlay.filter(|o| *o != view.dataset && compares) {
+            Some(o) => {
+                let o = self.entry(o)?;
+                Some(Overlay {
+                    name: &o.name,
+                    dataset: &o.ds,
+                })
+            }
+            None => None,
         };
-        // The θr views show the plane of incidence: say what of a 4-D dataset is not drawn.
-        let in_plane_views = ["curves", "polar", "fit"];
-        if in_plane_views.contains(&view.kind.as_str()) {
-            let (s, p): (&[SampleIdx], &[Polarization]) = if view.kind == "fit" {
-                (std::slice::from_ref(&first), std::slice::from_ref(&pol))
-            } else {
-                (&samples, &pols)
-            };
-            let n = out_of_plane_points(ds, s, p, l, ti);
-            if n > 0 {
-                notes.push(format!(
-                    "{n} points of these curves lie out of the plane of incidence and are not \
-                     drawn: the θr views show the plane of incidence."
-                ));
-            }
-        }
-        match view.kind.as_str() {
-            "curves" | "polar" => {
-                let mut series = brdf_vs_theta_r(ds, &samples, &pols, l, ti, tmin);
-                if let Some(other) = view.overlay.filter(|o| *o != view.dataset) {
-                    series.extend(self.overlay_series(
-                        other,
-                        &view.samples,
-                        &pols,
-                        l,
-                        ti,
-                        &mut notes,
-                    )?);
-                }
-                let x = fixed_axis.unwrap_or_else(|| theta_r_axis_deg(&series));
-                if let Some(m) =
-                    self.slider_for(e.handle, &ds.samples()[first as usize].id, pol, l, ti)
-                {
-                    series.push(Series {
-                        label: m.label(),
-                        color: theme.foreground,
-                        mark: Mark::Dashed,
-                        points: model_curve(&m.model, ti, l, pol, x),
-                    });
-                }
-                count(&series);
-                if view.kind == "curves" {
-                    let title = format!("BRDF vs θr — θi = {ti}°, λ = {l} nm");
-                    let mut chart = CurvesChart::log_brdf_vs_theta_r(title, series)
-                        .with_x_marks(XMark::specular_and_retro(ti, x));
-                    chart.x_range = Some(x);
-                    axis = Some(x);
-                    hovers = draw_curves(root, &theme, &chart)?;
-                } else {
-                    let chart = PolarChart {
-                        title: format!("In-plane BRDF — θi = {ti}°, λ = {l} nm"),
-                        series,
-                        theta_i_deg: Some(ti),
-                    };
-                    hovers = draw_polar(root, &theme, &chart)?;
-                }
-            }
-            "family" => {
-                let tis = ds.theta_i_values_deg();
-                let series = family_over_theta_i(ds, first, pol, l, &tis, tmin);
-                count(&series);
-                let x = fixed_axis.unwrap_or_else(|| theta_r_axis_deg(&series));
-                let title = format!("{name} BRDF^{} vs θr over θi — λ = {l} nm", pol.name());
-                let mut chart = CurvesChart::log_brdf_vs_theta_r(title, series);
-                chart.x_range = Some(x);
-                axis = Some(x);
-                hovers = draw_curves(root, &theme, &chart)?;
-            }
-            "map" => {
-                let cells = theta_r_lambda_cells(ds, first, pol, ti, tmin);
-                points = cells.len();
-                axis = Some(
-                    cells
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, c| {
-                            (a.0.min(c.x0), a.1.max(c.x1))
-                        }),
-                )
-                .filter(|a| a.0 <= a.1);
-                series_count = 1;
-                let chart = MapChart {
-                    title: format!("{name} log₁₀ BRDF^{} over θr × λ — θi = {ti}°", pol.name()),
-                    x: Axis::new("θr", "°"),
-                    y: Axis::new("λ", "nm"),
-                    value: Axis::new("log₁₀ BRDF", "log₁₀ sr⁻¹"),
-                    cells,
-                    v_range: None,
-                    colour_bar: true,
-                    x_marks: axis.map_or_else(Vec::new, |x| XMark::specular_and_retro(ti, x)),
-                };
-                hovers = draw_map(root, &theme, &chart)?;
-            }
-            "fit" => {
-                let slider =
-                    self.slider_for(e.handle, &ds.samples()[first as usize].id, pol, l, ti);
-                let chart = fit_chart(ds, &e.fits, first, pol, l, ti, fixed_axis, slider, &theme)?;
-                axis = chart.x_range;
-                count(&chart.series);
-                hovers = draw_curves(root, &theme, &chart)?;
-            }
-            "spectra" => {
-                let chart = spectra_chart(
-                    &e.fits,
-                    &ds.samples()[first as usize].id,
-                    pol,
-                    ti,
-                    &view.param,
-                )?;
-                count(&chart.series);
-                let hint = format!(
-                    "No per-λ fits of {name} {} at θi = {ti}° yet: run Fit all λ to draw {} \
-                     against λ.",
-                    pol.name(),
-                    view.param
-                );
-                if chart.series.is_empty() {
-                    notes.push(hint.clone());
-                }
-                hovers = draw_curves(root, &theme, &chart.with_empty_hint(hint))?;
-            }
-            other => {
-                return Err(format!(
-                    "no view {other:?} (curves, map, family, fit, spectra, polar)"
-                ));
-            }
-        }
-        Ok((
-            hovers,
-            Drawn {
-                lambda_nm: l,
-                theta_i_deg: ti,
-                series: series_count,
-                points,
-                theta_r_range_deg: axis,
-                notes,
-            },
-        ))
+        let data = Data {
+            dataset: &e.ds,
+            fits: &e.fits,
+            overlay,
+            extra: self
+                .slider
+                .as_ref()
+                .filter(|m| m.handle == e.handle)
+                .map(|m| &m.model),
+        };
+        let scene = specula_figures::scene(&view.view, &data, &theme)?;
+        let hovers = draw_chart(root, &theme, &scene.chart)?;
+        Ok((hovers, scene.drawn))
     }
 
     fn ordered_hovers(&self) -> Vec<&Hover> {
@@ -610,88 +418,6 @@ impl Explorer {
         let s = self.scale;
         serde_json::json!({"x": f64::from(h.x) / s, "y": f64::from(h.y) / s, "text": h.text})
     }
-
-    /// The sliders' model if it belongs to this curve (dataset, sample, analyzer, λ, θi).
-    fn slider_for(
-        &self,
-        handle: u32,
-        sample: &str,
-        pol: Polarization,
-        lambda_nm: f64,
-        theta_i_deg: f64,
-    ) -> Option<&SliderModel> {
-        self.slider.as_ref().filter(|m| {
-            m.handle == handle
-                && m.sample == sample
-                && m.pol == pol
-                && m.lambda_nm == lambda_nm
-                && m.theta_i_deg == theta_i_deg
-        })
-    }
-}
-
-impl Explorer {
-    /// The curves of dataset `other` for the same sample ids, analyzers and (nearest) λ and
-    /// θi, as markers labelled with its name. When it has none of these sample ids, its own
-    /// samples are drawn; that, and a λ or θi other than the one asked for, is said in
-    /// `notes`.
-    fn overlay_series(
-        &self,
-        other: u32,
-        ids: &[String],
-        pols: &[Polarization],
-        l: f64,
-        ti: f64,
-        notes: &mut Vec<String>,
-    ) -> Result<Vec<Series>, String> {
-        let e = self.entry(other)?;
-        let ds = &e.ds;
-        let mut samples: Vec<SampleIdx> = if ids.is_empty() {
-            ds.samples_present()
-        } else {
-            ids.iter().filter_map(|id| ds.sample_by_id(id)).collect()
-        };
-        if samples.is_empty() {
-            samples = ds.samples_present();
-            let theirs: Vec<&str> = samples
-                .iter()
-                .map(|&s| ds.samples()[s as usize].id.as_str())
-                .collect();
-            notes.push(format!(
-                "{} has no sample {}; its samples {} are drawn instead.",
-                e.name,
-                ids.join(", "),
-                theirs.join(", ")
-            ));
-        }
-        let (Some(l2), Some(ti2)) = (
-            nearest(&ds.wavelengths_nm(), l),
-            nearest(&ds.theta_i_values_deg(), ti),
-        ) else {
-            notes.push(format!("{} has no curves to compare.", e.name));
-            return Ok(Vec::new());
-        };
-        if l2 != l || ti2 != ti {
-            notes.push(format!(
-                "{} is drawn at its nearest curve: λ = {l2} nm, θi = {ti2}°.",
-                e.name
-            ));
-        }
-        let mut series = brdf_vs_theta_r(ds, &samples, pols, l2, ti2, -90.0);
-        if series.is_empty() {
-            let names: Vec<&str> = pols.iter().map(|p| p.name()).collect();
-            notes.push(format!(
-                "{} has no {} curve of these samples at λ = {l2} nm, θi = {ti2}°.",
-                e.name,
-                names.join(" or ")
-            ));
-        }
-        for s in &mut series {
-            s.label = format!("{}: {}", e.name, s.label);
-            s.mark = Mark::Markers;
-        }
-        Ok(series)
-    }
 }
 
 /// A selection of curves as the page sends it.
@@ -702,194 +428,6 @@ pub struct CurveSelection {
     pub pols: Vec<String>,
     pub lambda_nm: Option<f64>,
     pub theta_i_deg: Option<f64>,
-}
-
-fn resolve_samples(ds: &Dataset, ids: &[String]) -> Result<Vec<SampleIdx>, String> {
-    if ids.is_empty() {
-        return Ok(ds.samples_present());
-    }
-    ids.iter()
-        .map(|id| {
-            ds.sample_by_id(id)
-                .ok_or_else(|| format!("no sample {id:?} in the dataset"))
-        })
-        .collect()
-}
-
-fn resolve_pols(ds: &Dataset, names: &[String]) -> Result<Vec<Polarization>, String> {
-    if names.is_empty() {
-        return Ok(ds.polarizations_present());
-    }
-    names
-        .iter()
-        .map(|n| pol_named(n).ok_or_else(|| format!("no analyzer {n:?} (s, p, unpolarized)")))
-        .collect()
-}
-
-/// The model curve over the θr axis `x` (within ±89.5°) in 0.5° steps (points where the
-/// model is undefined, such as retro-reflection under the paper's normalization, are
-/// skipped).
-fn model_curve(m: &Model, ti: f64, l: f64, pol: Polarization, x: (f64, f64)) -> Vec<(f64, f64)> {
-    let (lo, hi) = (x.0.max(-89.5), x.1.min(89.5));
-    let n = ((hi - lo) / 0.5).floor().max(0.0) as usize;
-    (0..=n)
-        .map(|i| lo + 0.5 * i as f64)
-        .filter_map(|tr| {
-            m.eval_in_plane(ti, tr, l, pol)
-                .ok()
-                .filter(|f| *f > 0.0 && f.is_finite())
-                .map(|f| (tr, f))
-        })
-        .collect()
-}
-
-/// Measured points, each fit of this curve (with its SSE) and the sliders' model if it
-/// belongs to this curve, and the log residuals ln f_model − ln f_measured of each below —
-/// the paper's Fig. 5 / S4 — over the data's whole θr range unless `fixed_axis`.
-#[allow(clippy::too_many_arguments)]
-fn fit_chart(
-    ds: &Dataset,
-    fits: &[CurveFit],
-    s: SampleIdx,
-    pol: Polarization,
-    l: f64,
-    ti: f64,
-    fixed_axis: Option<(f64, f64)>,
-    slider: Option<&SliderModel>,
-    theme: &Theme,
-) -> Result<CurvesChart, String> {
-    let id = &ds.samples()[s as usize].id;
-    let measured = curve_points(ds, s, pol, l, ti, -90.0).unwrap_or_default();
-    let mut series = vec![Series {
-        label: "measured".into(),
-        color: theme.foreground,
-        mark: Mark::Markers,
-        points: measured.clone(),
-    }];
-    let mut residuals = Vec::new();
-    let mut models: Vec<(String, &Model)> = Vec::new();
-    let fitted: Vec<(String, Model)> = fits
-        .iter()
-        .filter(|f| {
-            &f.id.sample == id
-                && f.id.polarization == pol
-                && f.id.lambda_nm == l
-                && f.id.theta_i_deg == ti
-        })
-        .filter_map(|f| {
-            Some((
-                format!("{} ({} {:.4e})", f.model_name, sse_name(f), f.sse()),
-                f.model().ok()?,
-            ))
-        })
-        .collect();
-    models.extend(fitted.iter().map(|(l, m)| (l.clone(), m)));
-    if let Some(m) = slider {
-        models.push((m.label(), &m.model));
-    }
-    let n_fits = models.len() - usize::from(slider.is_some());
-    let x = fixed_axis.unwrap_or_else(|| theta_r_axis_deg(std::slice::from_ref(&series[0])));
-    for (k, (label, m)) in models.iter().enumerate() {
-        let is_slider = k == n_fits;
-        let c = if is_slider {
-            theme.foreground
-        } else {
-            color(k)
-        };
-        series.push(Series {
-            label: label.clone(),
-            color: c,
-            mark: if is_slider { Mark::Dashed } else { Mark::Line },
-            points: model_curve(m, ti, l, pol, x),
-        });
-        let r: Vec<(f64, f64)> = measured
-            .iter()
-            .filter_map(|&(tr, f)| {
-                let fm = m.eval_in_plane(ti, tr, l, pol).ok().filter(|v| *v > 0.0)?;
-                Some((tr, fm.ln() - f.ln()))
-            })
-            .collect();
-        residuals.push(Series {
-            label: String::new(),
-            color: c,
-            mark: Mark::Markers,
-            points: r,
-        });
-    }
-    let mut chart = CurvesChart::log_brdf_vs_theta_r(
-        format!(
-            "{} BRDF^{} and fits — θi = {ti}°, λ = {l} nm",
-            sample_label(ds, s),
-            pol.name()
-        ),
-        series,
-    );
-    chart.x_range = Some(x);
-    chart.x_marks = XMark::specular_and_retro(ti, x);
-    chart.residuals = Some((Axis::new("ln f_model − ln f", ""), residuals));
-    Ok(chart)
-}
-
-/// One parameter against λ for each model fitted to this sample, analyzer and θi, from
-/// the per-λ fits ("Fit all λ"), with ±1 standard error as a thin band of markers.
-fn spectra_chart(
-    fits: &[CurveFit],
-    sample: &str,
-    pol: Polarization,
-    ti: f64,
-    param: &str,
-) -> Result<CurvesChart, String> {
-    let spectra: Vec<ParameterSpectrum> = parameter_spectra(fits.iter())
-        .into_iter()
-        .filter(|s| s.sample == sample && s.polarization == Some(pol) && s.theta_i_deg == ti)
-        .collect();
-    let mut series = Vec::new();
-    for (k, sp) in spectra.iter().enumerate() {
-        let Some(p) = sp.params.iter().find(|p| p.name == param) else {
-            continue;
-        };
-        let c = color(k);
-        series.push(Series {
-            label: sp.model.clone(),
-            color: c,
-            mark: Mark::Line,
-            points: sp
-                .lambda_nm
-                .iter()
-                .copied()
-                .zip(p.value.iter().copied())
-                .collect(),
-        });
-        let band: Vec<(f64, f64)> = sp
-            .lambda_nm
-            .iter()
-            .zip(p.value.iter().zip(&p.stderr))
-            .filter_map(|(&l, (&v, e))| e.map(|e| [(l, v - e), (l, v + e)]))
-            .flatten()
-            .collect();
-        if !band.is_empty() {
-            series.push(Series {
-                label: format!("{} ± 1 s.e.", sp.model),
-                color: c,
-                mark: Mark::Markers,
-                points: band,
-            });
-        }
-    }
-    Ok(CurvesChart {
-        title: format!(
-            "{param}(λ) — {sample} {}, θi = {ti}° (per-λ fits)",
-            pol.name()
-        ),
-        x: Axis::new("λ", "nm"),
-        y: Axis::new(param, ""),
-        log_y: false,
-        x_range: None,
-        series,
-        residuals: None,
-        x_marks: Vec::new(),
-        empty_hint: None,
-    })
 }
 
 #[wasm_bindgen]
@@ -943,12 +481,14 @@ impl Explorer {
         };
         self.slider = Some(SliderModel {
             handle,
-            sample: sample.to_string(),
-            pol,
-            lambda_nm: l,
-            theta_i_deg: ti,
-            model,
-            origin: origin.to_string(),
+            model: ExtraModel {
+                label: format!("sliders (from {origin})"),
+                sample: sample.to_string(),
+                pol,
+                lambda_nm: l,
+                theta_i_deg: ti,
+                model,
+            },
         });
         Ok(())
     }
@@ -1084,7 +624,7 @@ impl Explorer {
     /// # Errors
     /// Bad JSON, an unknown view, dataset, sample or analyzer, or a drawing failure.
     pub fn draw(&mut self, canvas: &HtmlCanvasElement, view: &str) -> Result<String, JsError> {
-        let view: View = serde_json::from_str(view).map_err(js_error)?;
+        let view: PageView = serde_json::from_str(view).map_err(js_error)?;
         let scale = fit_backing_store(canvas);
         let backend = CanvasBackend::with_canvas_object(canvas.clone())
             .ok_or_else(|| JsError::new("the canvas has no 2D context"))?;
@@ -1120,7 +660,7 @@ impl Explorer {
                 "an image needs a positive size and scale, not {width_px} × {height_px} px at ×{scale}"
             )));
         }
-        let view: View = serde_json::from_str(view).map_err(js_error)?;
+        let view: PageView = serde_json::from_str(view).map_err(js_error)?;
         canvas.set_width(width_px);
         canvas.set_height(height_px);
         let backend = CanvasBackend::with_canvas_object(canvas.clone())
@@ -1136,7 +676,7 @@ impl Explorer {
     /// # Errors
     /// As [`Explorer::draw`].
     pub fn svg(&self, view: &str, width: u32, height: u32) -> Result<String, JsError> {
-        let view: View = serde_json::from_str(view).map_err(js_error)?;
+        let view: PageView = serde_json::from_str(view).map_err(js_error)?;
         let mut out = String::new();
         {
             let root = SVGBackend::with_string(&mut out, (width, height)).into_drawing_area();

@@ -13,16 +13,15 @@
 //! `specula-brdf`, `specula-analysis` and `specula-data`; this crate turns them into pixels
 //! and JSON for the page.
 
-mod chart;
 pub mod explorer;
 pub mod export;
 pub mod png;
 pub mod transfer;
 pub mod work;
 
-pub use chart::{Figure1, figure1_series};
-pub use explorer::{Explorer, View};
+pub use explorer::{Explorer, PageView, View};
 pub use specula_charts::PALETTE as SAMPLE_COLORS;
+pub use specula_figures::first_paint::{Figure1, figure1_series};
 
 use plotters::prelude::*;
 use plotters_canvas::CanvasBackend;

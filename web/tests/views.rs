@@ -5,7 +5,7 @@
 
 use plotters::prelude::*;
 use specula_data::{Dataset, DatasetBuilder, Point, Polarization, Sample};
-use specula_web::explorer::{Drawn, Explorer, View};
+use specula_web::explorer::{Drawn, Explorer, PageView};
 
 mod common;
 
@@ -14,16 +14,12 @@ fn scan(ids: &[&str]) -> Dataset {
     common::lobe_scan(ids, None, -60, 60, 5)
 }
 
-fn view(kind: &str, dataset: u32) -> View {
-    View {
-        kind: kind.into(),
-        dataset,
-        ..View::default()
-    }
+fn view(kind: &str, dataset: u32) -> PageView {
+    PageView::of_kind(kind, dataset).unwrap()
 }
 
 /// Draws `v`, and the θr of every hover target (the read-out's "θr = …°").
-fn draw(ex: &Explorer, v: &View) -> (Drawn, Vec<f64>) {
+fn draw(ex: &Explorer, v: &PageView) -> (Drawn, Vec<f64>) {
     specula_charts::register_embedded_font();
     let mut svg = String::new();
     let root = SVGBackend::with_string(&mut svg, (900, 560)).into_drawing_area();
@@ -85,7 +81,7 @@ fn every_theta_r_view_draws_both_sides_of_the_normal() {
     );
     // A figure that asks for its own range gets it.
     let mut paper = view("curves", h);
-    paper.theta_r_range_deg = Some((0.0, 90.0));
+    paper.view.at_mut().unwrap().theta_r_range_deg = Some((0.0, 90.0));
     assert_eq!(draw(&ex, &paper).0.theta_r_range_deg, Some((0.0, 90.0)));
 }
 
@@ -95,8 +91,8 @@ fn a_compared_dataset_without_these_samples_is_drawn_and_said_so() {
     let h = ex.add("ours", scan(&["A"]), String::new());
     let other = ex.add("theirs", scan(&["Z1", "Z2"]), String::new());
     let mut v = view("curves", h);
-    v.samples = vec!["A".into()];
-    v.pols = vec!["s".into()];
+    v.view.at_mut().unwrap().samples = vec!["A".into()];
+    v.view.at_mut().unwrap().pols = vec!["s".into()];
     let alone = draw(&ex, &v).0;
     v.overlay = Some(other);
     let (drawn, _) = draw(&ex, &v);
@@ -134,10 +130,10 @@ fn the_sliders_model_is_drawn_over_its_own_curve_only() {
     }
     // Not over another sample, analyzer or dataset.
     let mut b = view("fit", h);
-    b.samples = vec!["B".into()];
+    b.view.at_mut().unwrap().samples = vec!["B".into()];
     assert_eq!(draw(&ex, &b).0.series, 1, "sample B: measured only");
     let mut p = view("fit", h);
-    p.pols = vec!["p".into()];
+    p.view.at_mut().unwrap().pols = vec!["p".into()];
     assert_eq!(draw(&ex, &p).0.series, 1, "analyzer p: measured only");
     assert_eq!(
         draw(&ex, &view("fit", other)).0.series,
