@@ -75,8 +75,8 @@
     dataset: null,
     samples: [],
     pols: [],
-    lambda: 1550,
-    thetaI: 30,
+    lambda: null, // the defaults come from Rust (Explorer.default_view) once wasm is in
+    thetaI: null,
     view: 'curves',
     param: 'm',
     model: null, // slider model (JSON string)
@@ -985,6 +985,9 @@
     for (const b of document.querySelectorAll('[data-view]')) b.setAttribute('aria-selected', String(b.dataset.view === 'curves'));
     await wasm_bindgen({ module_or_path: inline ? wasmBytes() : wasmUrl });
     explorer = new wasm_bindgen.Explorer();
+    const start = JSON.parse(wasm_bindgen.Explorer.default_view());
+    state.lambda ??= start.lambda_nm;
+    state.thetaI ??= start.theta_i_deg;
     resolveWasm();
     wire();
     // First paint: Fig. 1 from a one-wavelength slice of the demo, made on the spot.

@@ -432,6 +432,13 @@ pub struct CurveSelection {
 
 #[wasm_bindgen]
 impl Explorer {
+    /// The view the page starts from, as JSON (`kind`, `samples`, `pols`, `lambda_nm`,
+    /// `theta_i_deg`, …): specula-figures' defaults, the paper's Fig. 1 geometry.
+    pub fn default_view() -> String {
+        let view = View::Curves(specula_figures::At::default());
+        serde_json::to_string(&view).unwrap_or_default()
+    }
+
     #[wasm_bindgen(constructor)]
     pub fn new() -> Explorer {
         Explorer {
