@@ -199,3 +199,29 @@ fn theta_r_views_draw_the_plane_of_incidence_and_say_what_is_left_out() {
         drawn.notes
     );
 }
+
+#[test]
+fn the_pages_view_json_reads_with_its_dataset_theme_and_comparison() {
+    let page = r#"{"kind":"fit","dataset":3,"samples":["A"],"pols":["s"],"lambda_nm":1550,
+        "theta_i_deg":30,"dark":true,"param":"m","overlay":1}"#;
+    let v: PageView = serde_json::from_str(page).unwrap();
+    assert_eq!((v.dataset, v.dark, v.overlay), (3, true, Some(1)));
+    let at = v.view.at().unwrap();
+    assert!(matches!(v.view, specula_web::View::Fit(_)));
+    assert_eq!(
+        (at.samples.as_slice(), at.lambda_nm),
+        (&["A".to_string()][..], 1550.0)
+    );
+    // An unknown kind is an error that names it and the valid ones.
+    let e = serde_json::from_str::<PageView>(r#"{"kind":"histogram","dataset":0}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("histogram") && e.contains("curves"), "{e}");
+    // The page starts from the figure layer's defaults: Fig. 1's 1550 nm and 30°.
+    let start: serde_json::Value = serde_json::from_str(&Explorer::default_view()).unwrap();
+    assert_eq!(start["kind"], "curves");
+    assert_eq!(
+        (start["lambda_nm"].as_f64(), start["theta_i_deg"].as_f64()),
+        (Some(1550.0), Some(30.0))
+    );
+}

@@ -214,6 +214,8 @@ pub fn test(root: &Path) -> Result {
             "specula-demo",
             "-p",
             "specula-protocol",
+            "-p",
+            "specula-figures",
             "--target",
             "wasm32-unknown-unknown",
             "--lib",
