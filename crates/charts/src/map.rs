@@ -41,6 +41,21 @@ pub struct MapChart {
 }
 
 impl MapChart {
+    /// log₁₀ BRDF over θr (°) × λ (nm), with its colour bar, spanning the cells' values —
+    /// the paper's Fig. 2 panel.
+    pub fn log_brdf_over_theta_r_lambda(title: impl Into<String>, cells: Vec<MapCell>) -> Self {
+        MapChart {
+            title: title.into(),
+            x: Axis::new("θr", "°"),
+            y: Axis::new("λ", "nm"),
+            value: Axis::new("log₁₀ BRDF", "log₁₀ sr⁻¹"),
+            cells,
+            v_range: None,
+            colour_bar: true,
+            x_marks: Vec::new(),
+        }
+    }
+
     /// The same chart with these x marks.
     #[must_use]
     pub fn with_x_marks(mut self, marks: Vec<XMark>) -> Self {

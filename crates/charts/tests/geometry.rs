@@ -80,16 +80,7 @@ fn family(tis: &[f64]) -> Vec<Series> {
 
 /// A θr × λ map with its colour bar.
 fn theta_r_map(cells: Vec<MapCell>, x_marks: Vec<XMark>) -> MapChart {
-    MapChart {
-        title: "map".into(),
-        x: Axis::new("θr", "°"),
-        y: Axis::new("λ", "nm"),
-        value: Axis::new("log₁₀ BRDF", "log₁₀ sr⁻¹"),
-        cells,
-        v_range: None,
-        colour_bar: true,
-        x_marks,
-    }
+    MapChart::log_brdf_over_theta_r_lambda("map", cells).with_x_marks(x_marks)
 }
 
 // (a) The map's colour bar: its tick labels stand clear of the bar and of each other.

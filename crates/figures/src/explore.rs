@@ -173,14 +173,11 @@ impl Cx<'_> {
 
     fn family(&self) -> Chart {
         let tis = self.ds.theta_i_values_deg();
-        let series = family_over_theta_i(self.ds, self.first, self.pol, self.l, &tis, -90.0);
+        let series =
+            family_over_theta_i(self.ds, self.first, self.pol, self.l, &tis, THETA_R_MIN_DEG);
         let x = self.fixed_axis.unwrap_or_else(|| theta_r_axis_deg(&series));
-        let title = format!(
-            "{} BRDF^{} vs θr over θi — λ = {} nm",
-            self.name(),
-            self.pol.name(),
-            self.l
-        );
+        let (name, pol, l) = (self.name(), self.pol.name(), self.l);
+        let title = format!("{name} BRDF^{pol} vs θr over θi — λ = {l} nm");
         let mut chart = CurvesChart::log_brdf_vs_theta_r(title, series);
         chart.x_range = Some(x);
         Chart::Curves(chart)
@@ -188,21 +185,9 @@ impl Cx<'_> {
 
     fn map(&self) -> Chart {
         let cells = theta_r_lambda_cells(self.ds, self.first, self.pol, self.ti, THETA_R_MIN_DEG);
-        let mut chart = MapChart {
-            title: format!(
-                "{} log₁₀ BRDF^{} over θr × λ — θi = {}°",
-                self.name(),
-                self.pol.name(),
-                self.ti
-            ),
-            x: Axis::new("θr", "°"),
-            y: Axis::new("λ", "nm"),
-            value: Axis::new("log₁₀ BRDF", "log₁₀ sr⁻¹"),
-            cells,
-            v_range: None,
-            colour_bar: true,
-            x_marks: Vec::new(),
-        };
+        let (name, pol, ti) = (self.name(), self.pol.name(), self.ti);
+        let title = format!("{name} log₁₀ BRDF^{pol} over θr × λ — θi = {ti}°");
+        let mut chart = MapChart::log_brdf_over_theta_r_lambda(title, cells);
         if let Some(x) = cells_span(&chart) {
             chart.x_marks = XMark::specular_and_retro(self.ti, x);
         }

@@ -251,22 +251,17 @@ fn fig2(cx: &Ctx<'_>) -> Result<Panels, String> {
     if cx.ds.wavelengths_nm().is_empty() {
         return Err("no wavelengths in the data".into());
     }
-    let value = Axis::new("log₁₀ BRDF", "log₁₀ sr⁻¹");
     let n = cx.samples.len();
     let mut maps: Vec<MapChart> = Vec::new();
     for (pi, pol) in [Polarization::S, Polarization::P].iter().enumerate() {
         for (si, &s) in cx.samples.iter().enumerate() {
             let letter = char::from(b'a' + u8::try_from(pi * n + si).unwrap_or(25));
-            maps.push(MapChart {
-                title: format!("({letter}) {} {}", sample_label(cx.ds, s), pol.name()),
-                x: Axis::new("θr", "°"),
-                y: Axis::new("λ", "nm"),
-                value: value.clone(),
-                cells: theta_r_lambda_cells(cx.ds, s, *pol, ti, 0.0),
-                v_range: None,
-                colour_bar: false,
-                x_marks: Vec::new(),
-            });
+            let title = format!("({letter}) {} {}", sample_label(cx.ds, s), pol.name());
+            let cells = theta_r_lambda_cells(cx.ds, s, *pol, ti, 0.0);
+            let mut m = MapChart::log_brdf_over_theta_r_lambda(title, cells);
+            // One colour bar beside the figure instead.
+            m.colour_bar = false;
+            maps.push(m);
         }
     }
     // One colour scale for every panel.
@@ -289,7 +284,7 @@ fn fig2(cx: &Ctx<'_>) -> Result<Panels, String> {
     let title = format!("Fig. 2 — log₁₀ BRDF over θr × λ at θi = {ti}° (top: s, bottom: p)");
     let mut p = panels(title, 19.0, (2, n.max(1)), charts);
     p.colour_bar = Some(ColourBar {
-        value,
+        value: Axis::new("log₁₀ BRDF", "log₁₀ sr⁻¹"),
         range: (vmin, vmax),
         width_px: 150,
     });

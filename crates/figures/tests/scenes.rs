@@ -23,6 +23,15 @@ fn curves(chart: &Chart) -> &CurvesChart {
     }
 }
 
+/// The paper's figure `figure` of `ds`, with its defaults.
+fn paper(ds: &Dataset, figure: u8) -> Result<specula_figures::Scene, String> {
+    let view = View::Paper(PaperView {
+        figure,
+        ..PaperView::default()
+    });
+    scene(&view, &Data::of(ds), &theme())
+}
+
 /// θr ≥ 0 of the demo grid at θi = 30°: 0..18 and 42..88 in 2° steps (10 + 24), 20..40
 /// in 1° steps (21).
 const THETA_R_GE_0: usize = 55;
@@ -30,11 +39,7 @@ const THETA_R_GE_0: usize = 55;
 #[test]
 fn fig1_has_the_four_samples_s_and_p_at_30_deg_and_1550_nm() {
     let ds = demo();
-    let view = View::Paper(PaperView {
-        figure: 1,
-        ..PaperView::default()
-    });
-    let sc = scene(&view, &Data::of(&ds), &theme()).unwrap();
+    let sc = paper(&ds, 1).unwrap();
     let Chart::Panels(p) = &sc.chart else {
         panic!("Fig. 1 is two panels")
     };
@@ -183,11 +188,7 @@ fn model_curves_step_a_quarter_degree_from_the_axis_low_end() {
 #[test]
 fn fig2_shares_one_colour_scale_over_eight_maps() {
     let ds = demo();
-    let view = View::Paper(PaperView {
-        figure: 2,
-        ..PaperView::default()
-    });
-    let sc = scene(&view, &Data::of(&ds), &theme()).unwrap();
+    let sc = paper(&ds, 2).unwrap();
     let Chart::Panels(p) = &sc.chart else {
         panic!("Fig. 2 is panels")
     };
@@ -222,12 +223,7 @@ fn fig2_shares_one_colour_scale_over_eight_maps() {
 
 #[test]
 fn a_paper_figure_outside_1_to_5_is_an_error() {
-    let ds = demo();
-    let view = View::Paper(PaperView {
-        figure: 7,
-        ..PaperView::default()
-    });
-    let e = scene(&view, &Data::of(&ds), &theme()).unwrap_err();
+    let e = paper(&demo(), 7).unwrap_err();
     assert_eq!(e, "no figure 7 (1–5)");
 }
 
