@@ -5,7 +5,7 @@
 
 use plotters::prelude::*;
 use specula_data::{Dataset, DatasetBuilder, Point, Polarization, Sample};
-use specula_web::explorer::{Drawn, Explorer, View};
+use specula_web::explorer::{Drawn, Explorer, PageView};
 
 mod common;
 
@@ -14,16 +14,12 @@ fn scan(ids: &[&str]) -> Dataset {
     common::lobe_scan(ids, None, -60, 60, 5)
 }
 
-fn view(kind: &str, dataset: u32) -> View {
-    View {
-        kind: kind.into(),
-        dataset,
-        ..View::default()
-    }
+fn view(kind: &str, dataset: u32) -> PageView {
+    PageView::of_kind(kind, dataset).unwrap()
 }
 
 /// Draws `v`, and the θr of every hover target (the read-out's "θr = …°").
-fn draw(ex: &Explorer, v: &View) -> (Drawn, Vec<f64>) {
+fn draw(ex: &Explorer, v: &PageView) -> (Drawn, Vec<f64>) {
     specula_charts::register_embedded_font();
     let mut svg = String::new();
     let root = SVGBackend::with_string(&mut svg, (900, 560)).into_drawing_area();
@@ -85,7 +81,7 @@ fn every_theta_r_view_draws_both_sides_of_the_normal() {
     );
     // A figure that asks for its own range gets it.
     let mut paper = view("curves", h);
-    paper.theta_r_range_deg = Some((0.0, 90.0));
+    paper.view.at_mut().unwrap().theta_r_range_deg = Some((0.0, 90.0));
     assert_eq!(draw(&ex, &paper).0.theta_r_range_deg, Some((0.0, 90.0)));
 }
 
@@ -95,8 +91,8 @@ fn a_compared_dataset_without_these_samples_is_drawn_and_said_so() {
     let h = ex.add("ours", scan(&["A"]), String::new());
     let other = ex.add("theirs", scan(&["Z1", "Z2"]), String::new());
     let mut v = view("curves", h);
-    v.samples = vec!["A".into()];
-    v.pols = vec!["s".into()];
+    v.view.at_mut().unwrap().samples = vec!["A".into()];
+    v.view.at_mut().unwrap().pols = vec!["s".into()];
     let alone = draw(&ex, &v).0;
     v.overlay = Some(other);
     let (drawn, _) = draw(&ex, &v);
@@ -134,10 +130,10 @@ fn the_sliders_model_is_drawn_over_its_own_curve_only() {
     }
     // Not over another sample, analyzer or dataset.
     let mut b = view("fit", h);
-    b.samples = vec!["B".into()];
+    b.view.at_mut().unwrap().samples = vec!["B".into()];
     assert_eq!(draw(&ex, &b).0.series, 1, "sample B: measured only");
     let mut p = view("fit", h);
-    p.pols = vec!["p".into()];
+    p.view.at_mut().unwrap().pols = vec!["p".into()];
     assert_eq!(draw(&ex, &p).0.series, 1, "analyzer p: measured only");
     assert_eq!(
         draw(&ex, &view("fit", other)).0.series,
@@ -201,5 +197,31 @@ fn theta_r_views_draw_the_plane_of_incidence_and_say_what_is_left_out() {
             .any(|n| n.starts_with("2 points of these curves lie out of the plane")),
         "{:?}",
         drawn.notes
+    );
+}
+
+#[test]
+fn the_pages_view_json_reads_with_its_dataset_theme_and_comparison() {
+    let page = r#"{"kind":"fit","dataset":3,"samples":["A"],"pols":["s"],"lambda_nm":1550,
+        "theta_i_deg":30,"dark":true,"param":"m","overlay":1}"#;
+    let v: PageView = serde_json::from_str(page).unwrap();
+    assert_eq!((v.dataset, v.dark, v.overlay), (3, true, Some(1)));
+    let at = v.view.at().unwrap();
+    assert!(matches!(v.view, specula_web::View::Fit(_)));
+    assert_eq!(
+        (at.samples.as_slice(), at.lambda_nm),
+        (&["A".to_string()][..], 1550.0)
+    );
+    // An unknown kind is an error that names it and the valid ones.
+    let e = serde_json::from_str::<PageView>(r#"{"kind":"histogram","dataset":0}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("histogram") && e.contains("curves"), "{e}");
+    // The page starts from the figure layer's defaults: Fig. 1's 1550 nm and 30°.
+    let start: serde_json::Value = serde_json::from_str(&Explorer::default_view()).unwrap();
+    assert_eq!(start["kind"], "curves");
+    assert_eq!(
+        (start["lambda_nm"].as_f64(), start["theta_i_deg"].as_f64()),
+        (Some(1550.0), Some(30.0))
     );
 }

@@ -1,10 +1,13 @@
-//! The first paint: the paper's Fig. 1 from a one-wavelength, one-angle slice of the demo.
+//! The explorer's first paint: the paper's Fig. 1 from a one-wavelength, one-angle slice
+//! of the demo, generated on the spot (before the worker delivers the rest), on one axis.
 
-use specula_charts::Series;
 use specula_charts::scenes::brdf_vs_theta_r;
+use specula_charts::{Chart, CurvesChart, Series};
 use specula_data::{Dataset, Polarization};
 use specula_demo::{DemoConfig, generate};
 use specula_protocol::Steps;
+
+use crate::{DEFAULT_LAMBDA_NM, DEFAULT_THETA_I_DEG};
 
 /// The paper's Fig. 1 geometry: θi = 30°, λ = 1550 nm.
 #[derive(Clone, Debug, PartialEq)]
@@ -16,8 +19,8 @@ pub struct Figure1 {
 impl Default for Figure1 {
     fn default() -> Self {
         Figure1 {
-            theta_i_deg: 30.0,
-            lambda_nm: 1550.0,
+            theta_i_deg: DEFAULT_THETA_I_DEG,
+            lambda_nm: DEFAULT_LAMBDA_NM,
         }
     }
 }
@@ -38,6 +41,18 @@ impl Figure1 {
         config.plan.theta_i_deg = Steps::List(vec![self.theta_i_deg]);
         generate(&config).map_err(|e| e.to_string())
     }
+}
+
+/// The first paint: [`figure1_series`] of the demo slice, titled, on 0..90°.
+///
+/// # Errors
+/// The demo generator's (none for the default configuration).
+pub fn chart(fig: &Figure1) -> Result<Chart, String> {
+    let ds = fig.dataset()?;
+    Ok(Chart::Curves(CurvesChart::log_brdf_vs_theta_r(
+        fig.title(),
+        figure1_series(&ds, fig),
+    )))
 }
 
 /// BRDF^s (solid) and BRDF^p (dashed) against θr > 0 for every sample of `ds` at
