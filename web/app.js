@@ -1,11 +1,25 @@
 // The explorer's page script: wires the controls to the wasm module. Everything computed
 // — parsing, the demo dataset, fits, charts, read-outs, exports — is Rust (web/src); this
 // file keeps the page's state, talks to the workers and moves bytes around.
+// @ts-check
 /* global wasm_bindgen */
 'use strict';
 
 (() => {
+  /**
+   * An element of the page by id, as the markup (index.html) makes it: an input, a
+   * select, a canvas… (`any`: tsc checks the calls into the wasm module, not the markup).
+   * @param {string} id
+   * @returns {any}
+   */
   const $ = (id) => document.getElementById(id);
+  /**
+   * The elements under `root` matching `selector` (the page's inputs and buttons).
+   * @param {string} selector
+   * @param {ParentNode} [root]
+   * @returns {any[]}
+   */
+  const all = (selector, root = document) => [...root.querySelectorAll(selector)];
   const canvas = $('chart-brdf');
   const status = $('status');
   const message = $('message');
@@ -98,7 +112,7 @@
     if (h.has('models')) {
       const want = h.get('models').split(',').filter(Boolean);
       for (const m of want) if (m.includes('+')) pairBox(m);
-      for (const box of document.querySelectorAll('input[name=model]')) box.checked = want.includes(box.value);
+      for (const box of all('input[name=model]')) box.checked = want.includes(box.value);
     }
   }
   function writeHash() {
@@ -115,12 +129,12 @@
   }
 
   function selectedModels() {
-    return [...document.querySelectorAll('input[name=model]:checked')].map((b) => b.value);
+    return all('input[name=model]:checked').map((b) => b.value);
   }
   // The checkbox of the two-lobe model `a+b` (lobe 1 a, lobe 2 b), added to the model
   // choices if it is not there yet.
   function pairBox(name) {
-    let box = [...document.querySelectorAll('input[name=model]')].find((b) => b.value === name);
+    let box = all('input[name=model]').find((b) => b.value === name);
     if (box) return box;
     const [a, b] = name.split('+');
     const text = (v) => [...$('pair-a').options].find((o) => o.value === v)?.textContent ?? v;
@@ -156,11 +170,11 @@
   // Bounds and fixed values from the parameter rows: {name: {min, max, fixed}}.
   function limits() {
     const out = {};
-    for (const row of document.querySelectorAll('#sliders .param')) {
+    for (const row of all('#sliders .param')) {
       const name = row.dataset.param;
-      const val = (sel) => { const v = row.querySelector(sel).value; return v === '' ? undefined : Number(v); };
+      const val = (sel) => { const v = /** @type {HTMLInputElement} */ (row.querySelector(sel)).value; return v === '' ? undefined : Number(v); };
       const l = { min: val('.min'), max: val('.max') };
-      if (row.querySelector('.fixed').checked) l.fixed = Number(row.querySelector('output').dataset.value);
+      if (/** @type {HTMLInputElement} */ (row.querySelector('.fixed')).checked) l.fixed = Number(row.querySelector('output').dataset.value);
       if (l.min !== undefined || l.max !== undefined || l.fixed !== undefined) out[name] = l;
     }
     return out;
@@ -224,7 +238,7 @@
         box.type = 'checkbox';
         box.value = v;
         box.checked = chosen.includes(v);
-        box.addEventListener('change', () => onChange([...container.querySelectorAll('input:checked')].map((b) => b.value)));
+        box.addEventListener('change', () => onChange(all('input:checked', container).map((b) => b.value)));
         label.append(box, ` ${labelOf(v)}`);
         return label;
       }),
@@ -643,21 +657,21 @@
       const v = values[i];
       if (logParams.has(name)) {
         const lv = Math.log10(Math.max(v, 1e-9));
-        input.min = lv - 2;
-        input.max = lv + 2;
-        input.step = 0.005;
-        input.value = lv;
+        input.min = String(lv - 2);
+        input.max = String(lv + 2);
+        input.step = '0.005';
+        input.value = String(lv);
       } else {
-        input.min = name === 'k' ? 0 : 1;
-        input.max = name === 'k' ? Math.max(20, 2 * v) : Math.max(6, 2 * v);
-        input.step = 0.001;
-        input.value = v;
+        input.min = name === 'k' ? '0' : '1';
+        input.max = String(name === 'k' ? Math.max(20, 2 * v) : Math.max(6, 2 * v));
+        input.step = '0.001';
+        input.value = String(v);
       }
       const out = document.createElement('output');
       out.textContent = num(v);
       out.dataset.value = String(v);
       input.addEventListener('input', () => {
-        const vals = [...box.querySelectorAll('input[type=range]')].map((x) => (logParams.has(x.dataset.param) ? 10 ** Number(x.value) : Number(x.value)));
+        const vals = all('input[type=range]', box).map((x) => (logParams.has(x.dataset.param) ? 10 ** Number(x.value) : Number(x.value)));
         try {
           state.model = wasm_bindgen.model_with(state.model, new Float64Array(vals));
           attachSliders();
@@ -708,7 +722,7 @@
   // ---- views and exports ------------------------------------------------------------------
   function setView(v) {
     state.view = v;
-    for (const b of document.querySelectorAll('[data-view]')) b.setAttribute('aria-selected', String(b.dataset.view === v));
+    for (const b of all('[data-view]')) b.setAttribute('aria-selected', String(b.dataset.view === v));
     $('param-choice').hidden = v !== 'spectra';
     if (v === 'spectra') {
       const names = new Set(fitNames);
@@ -740,7 +754,7 @@
     out.toBlob(async (b) => {
       try {
         const bytes = wasm_bindgen.png_with_dpi(new Uint8Array(await b.arrayBuffer()), dpi);
-        download(name, new Blob([bytes], { type: 'image/png' }), 'image/png');
+        download(name, new Blob([/** @type {BlobPart} */ (bytes)], { type: 'image/png' }), 'image/png');
       } catch (error) {
         say(`Export failed: ${error.message ?? error}`);
       }
@@ -752,7 +766,7 @@
   // bar follows the rows and Cancel terminates it. One export at a time.
   let exportJob = null;
   function exportBusy(on, total = 0) {
-    for (const b of document.querySelectorAll('[data-export]')) b.disabled = on;
+    for (const b of all('[data-export]')) b.disabled = on;
     const bar = $('export-progress');
     bar.hidden = !on;
     bar.max = Math.max(total, 1);
@@ -865,8 +879,8 @@
 
   // ---- wiring -------------------------------------------------------------------------------
   function wire() {
-    for (const b of document.querySelectorAll('[data-view]')) b.addEventListener('click', () => setView(b.dataset.view));
-    for (const b of document.querySelectorAll('[data-export]')) b.addEventListener('click', () => exportAs(b.dataset.export));
+    for (const b of all('[data-view]')) b.addEventListener('click', () => setView(b.dataset.view));
+    for (const b of all('[data-export]')) b.addEventListener('click', () => exportAs(b.dataset.export));
     $('export-cancel').addEventListener('click', cancelExport);
     $('param').addEventListener('change', () => { state.param = $('param').value; redraw(); });
     $('dataset').addEventListener('change', () => showDataset(Number($('dataset').value)));
@@ -922,7 +936,7 @@
       focusMark(h);
     });
     canvas.addEventListener('blur', () => focusMark(null));
-    for (const list of document.querySelectorAll('[role=tablist]')) tabKeys(list);
+    for (const list of all('[role=tablist]')) tabKeys(list);
     dark.addEventListener('change', redraw);
     new ResizeObserver(redraw).observe(canvas);
     window.addEventListener('hashchange', () => { readHash(); if (state.dataset !== null) showDataset(state.dataset); });
@@ -941,18 +955,18 @@
   // WAI-ARIA tabs: one tab of a list in the tab order; arrow keys, Home and End move
   // between tabs and select the one reached.
   function tabKeys(list) {
-    const tabs = () => [...list.querySelectorAll('[role=tab]')].filter((t) => !t.disabled);
-    const rove = () => { for (const t of list.querySelectorAll('[role=tab]')) t.tabIndex = t.getAttribute('aria-selected') === 'true' ? 0 : -1; };
+    const tabs = () => all('[role=tab]', list).filter((t) => !t.disabled);
+    const rove = () => { for (const t of all('[role=tab]', list)) t.tabIndex = t.getAttribute('aria-selected') === 'true' ? 0 : -1; };
     rove();
     new MutationObserver(rove).observe(list, { attributes: true, subtree: true, attributeFilter: ['aria-selected'] });
     list.addEventListener('keydown', (e) => {
-      const all = tabs();
-      const i = all.indexOf(document.activeElement);
+      const order = tabs();
+      const i = order.indexOf(document.activeElement);
       if (i < 0) return;
-      const to = { ArrowRight: i + 1, ArrowLeft: i - 1, Home: 0, End: all.length - 1 }[e.key];
+      const to = { ArrowRight: i + 1, ArrowLeft: i - 1, Home: 0, End: order.length - 1 }[e.key];
       if (to === undefined) return;
       e.preventDefault();
-      const t = all[(to + all.length) % all.length];
+      const t = order[(to + order.length) % order.length];
       t.focus();
       t.click();
     });
@@ -961,12 +975,12 @@
   // Until a dataset is open, the controls that need one are off, and the chart is the
   // first paint (the paper's Fig. 1, a BRDF vs θr view).
   function loading(on) {
-    for (const el of document.querySelectorAll('[data-view], [data-export], #fit, #compare, #fit-all-lambda')) el.disabled = on;
+    for (const el of all('[data-view], [data-export], #fit, #compare, #fit-all-lambda')) el.disabled = on;
     document.body.dataset.loading = String(on);
   }
 
   function showTab(id) {
-    for (const tab of document.querySelectorAll('nav [role=tab]')) {
+    for (const tab of all('nav [role=tab]')) {
       const mine = tab.getAttribute('aria-controls') === id;
       tab.setAttribute('aria-selected', String(mine));
       $(tab.getAttribute('aria-controls')).hidden = !mine;
@@ -975,14 +989,14 @@
   }
 
   // The tabs work before (and without) wasm: the Lab view needs no explorer.
-  for (const tab of document.querySelectorAll('nav [role=tab]')) {
+  for (const tab of all('nav [role=tab]')) {
     tab.addEventListener('click', () => showTab(tab.getAttribute('aria-controls')));
   }
 
   async function main() {
     readHash();
     loading(true);
-    for (const b of document.querySelectorAll('[data-view]')) b.setAttribute('aria-selected', String(b.dataset.view === 'curves'));
+    for (const b of all('[data-view]')) b.setAttribute('aria-selected', String(b.dataset.view === 'curves'));
     await wasm_bindgen({ module_or_path: inline ? wasmBytes() : wasmUrl });
     explorer = new wasm_bindgen.Explorer();
     const start = JSON.parse(wasm_bindgen.Explorer.default_view());

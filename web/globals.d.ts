@@ -17,6 +17,8 @@ interface SpeculaExplorerApi {
 
 interface Window {
   specula?: SpeculaExplorerApi;
+  /** The single-file explorer's inlined module (written by `cargo xtask dist`). */
+  SPECULA_INLINE?: { pkg: string; worker: string; wasm: string };
   /** The Lab view's handle (lab.js), for tests and the console. */
   speculaLab?: {
     snapshot(): unknown;

@@ -75,10 +75,8 @@ pub fn png_with_dpi(png: &[u8], dpi: f64) -> Result<Vec<u8>, JsError> {
 #[wasm_bindgen]
 pub fn draw_demo_chart(canvas: &HtmlCanvasElement, dark: bool) -> Result<(), JsError> {
     let scale = fit_backing_store(canvas);
-    let fig = Figure1::default();
-    let ds = fig.dataset().map_err(|e| JsError::new(&e))?;
     let chart =
-        specula_charts::CurvesChart::log_brdf_vs_theta_r(fig.title(), figure1_series(&ds, &fig));
+        specula_figures::first_paint::chart(&Figure1::default()).map_err(|e| JsError::new(&e))?;
     let theme = if dark {
         specula_charts::Theme::dark(scale)
     } else {
@@ -87,6 +85,6 @@ pub fn draw_demo_chart(canvas: &HtmlCanvasElement, dark: bool) -> Result<(), JsE
     let backend = CanvasBackend::with_canvas_object(canvas.clone())
         .ok_or_else(|| JsError::new("the canvas has no 2D context"))?;
     let root = backend.into_drawing_area();
-    specula_charts::draw_curves(&root, &theme, &chart).map_err(|e| JsError::new(&e))?;
+    specula_charts::draw_chart(&root, &theme, &chart).map_err(|e| JsError::new(&e))?;
     root.present().map_err(js_error)
 }
