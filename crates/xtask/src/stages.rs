@@ -164,66 +164,7 @@ pub fn test(root: &Path) -> Result {
     }
     tally.record("setup", true, Counts::default());
 
-    check(&mut tally, root, "fmt", &["fmt", "--all", "--check"]);
-    check(
-        &mut tally,
-        root,
-        "clippy",
-        &[
-            "clippy",
-            "--workspace",
-            "--all-targets",
-            "--",
-            "-D",
-            "warnings",
-        ],
-    );
-    // The crates that run in the browser, linted for wasm32: the libraries,
-    // plus the in-browser test suites of the two crates that have them (the
-    // others' native test dependencies, such as proptest, do not build there).
-    check(
-        &mut tally,
-        root,
-        "clippy-wasm",
-        &[
-            "clippy",
-            "-p",
-            "specula-web",
-            "-p",
-            "specula-fit",
-            "--target",
-            "wasm32-unknown-unknown",
-            "--lib",
-            "--tests",
-            "--",
-            "-D",
-            "warnings",
-        ],
-    );
-    check(
-        &mut tally,
-        root,
-        "clippy-wasm-libs",
-        &[
-            "clippy",
-            "-p",
-            "specula-brdf",
-            "-p",
-            "specula-data",
-            "-p",
-            "specula-demo",
-            "-p",
-            "specula-protocol",
-            "-p",
-            "specula-figures",
-            "--target",
-            "wasm32-unknown-unknown",
-            "--lib",
-            "--",
-            "-D",
-            "warnings",
-        ],
-    );
+    lints(&mut tally, root);
 
     let args = ["test", "--workspace", "--no-fail-fast"];
     tally.begin("test", &format!("cargo {}", args.join(" ")));
@@ -266,30 +207,7 @@ pub fn test(root: &Path) -> Result {
     let (ok, counts) = run_counted(root, "wasm-pack", &args, &wasm_test_env(), parse_libtest);
     tally.record("wasm-pack", ok, counts);
 
-    // The page's scripts with `// @ts-check`, against the wasm module's
-    // declarations generated from the Rust (tests/tsconfig.*.json): one check
-    // per project.
-    tally.begin(
-        "ts-check",
-        "tsc --checkJs: the page's scripts and its workers",
-    );
-    let built = web::build_pkg(root, web::Profile::Release);
-    if let Err(e) = &built {
-        eprintln!("xtask: ts-check: {e}");
-    }
-    let tsc = root.join("tests/node_modules/typescript/bin/tsc");
-    let tsc = tsc.to_string_lossy();
-    let mut counts = Counts::default();
-    for project in ["tests/tsconfig.page.json", "tests/tsconfig.workers.json"] {
-        let ok = built.is_ok()
-            && run_counted(root, "node", &[&tsc, "-p", project], &[], parse_nothing).0;
-        if ok {
-            counts.passed += 1;
-        } else {
-            counts.failed += 1;
-        }
-    }
-    tally.record("ts-check", counts.failed == 0, counts);
+    ts_check(&mut tally, root);
 
     tally.begin(
         "e2e",
@@ -320,6 +238,97 @@ pub fn test(root: &Path) -> Result {
     }
 
     finish(&tally)
+}
+
+/// fmt, then clippy natively and for wasm32 (one check each).
+fn lints(tally: &mut Tally, root: &Path) {
+    check(tally, root, "fmt", &["fmt", "--all", "--check"]);
+    check(
+        tally,
+        root,
+        "clippy",
+        &[
+            "clippy",
+            "--workspace",
+            "--all-targets",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    );
+    // The crates that run in the browser, linted for wasm32: the libraries,
+    // plus the in-browser test suites of the two crates that have them (the
+    // others' native test dependencies, such as proptest, do not build there).
+    check(
+        tally,
+        root,
+        "clippy-wasm",
+        &[
+            "clippy",
+            "-p",
+            "specula-web",
+            "-p",
+            "specula-fit",
+            "--target",
+            "wasm32-unknown-unknown",
+            "--lib",
+            "--tests",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    );
+    check(
+        tally,
+        root,
+        "clippy-wasm-libs",
+        &[
+            "clippy",
+            "-p",
+            "specula-brdf",
+            "-p",
+            "specula-data",
+            "-p",
+            "specula-demo",
+            "-p",
+            "specula-protocol",
+            "-p",
+            "specula-figures",
+            "--target",
+            "wasm32-unknown-unknown",
+            "--lib",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    );
+}
+
+/// The page's scripts with `// @ts-check`, against the wasm module's
+/// declarations generated from the Rust (tests/tsconfig.*.json): one check
+/// per project.
+fn ts_check(tally: &mut Tally, root: &Path) {
+    tally.begin(
+        "ts-check",
+        "tsc --checkJs: the page's scripts and its workers",
+    );
+    let built = web::build_pkg(root, web::Profile::Release);
+    if let Err(e) = &built {
+        eprintln!("xtask: ts-check: {e}");
+    }
+    let tsc = root.join("tests/node_modules/typescript/bin/tsc");
+    let tsc = tsc.to_string_lossy();
+    let mut counts = Counts::default();
+    for project in ["tests/tsconfig.page.json", "tests/tsconfig.workers.json"] {
+        let ok = built.is_ok()
+            && run_counted(root, "node", &[&tsc, "-p", project], &[], parse_nothing).0;
+        if ok {
+            counts.passed += 1;
+        } else {
+            counts.failed += 1;
+        }
+    }
+    tally.record("ts-check", counts.failed == 0, counts);
 }
 
 /// A plain HTTP/1.1 GET on loopback: the status code and the body.
