@@ -1140,54 +1140,19 @@ impl BsdfTable {
         let mut rots: Vec<f64> = ds.phi_i_deg().to_vec();
         rots.sort_by(f64::total_cmp);
         rots.dedup_by(|a, b| value_key(*a) == value_key(*b));
-        let key9 = |v: f64| (v * 1e9).round() as i64;
         // Specular coordinates of every row.
-        let n = ds.len();
-        let mut coords = Vec::with_capacity(n);
-        for r in 0..n {
-            coords.push(to_specular_coords(
-                ds.theta_i_deg()[r],
-                ds.phi_i_deg()[r],
-                ds.theta_r_deg()[r],
-                ds.phi_r_deg()[r],
-                conv,
-            ));
-        }
-        let az_grid: Vec<f64> = match &o.azimuth_grid_deg {
-            Some(g) => g.clone(),
-            None => {
-                let mut m: BTreeMap<i64, f64> = BTreeMap::new();
-                for &(rho, az) in &coords {
-                    if key9(rho) != 0 {
-                        m.entry(key9(az)).or_insert(az);
-                    }
-                }
-                if m.is_empty() {
-                    m.insert(0, 0.0);
-                }
-                m.into_values().collect()
-            }
-        };
-        let rad_grid: Vec<f64> = match &o.radial_grid {
-            Some(g) => g.clone(),
-            None => {
-                let mut m: BTreeMap<i64, f64> = BTreeMap::new();
-                for &(rho, _) in &coords {
-                    m.entry(key9(rho)).or_insert(rho);
-                }
-                m.into_values().collect()
-            }
-        };
-        for (name, g) in [("azimuth", &az_grid), ("radial", &rad_grid)] {
-            if g.is_empty()
-                || g.windows(2).any(|w| w[1] <= w[0])
-                || g.iter().any(|v| !v.is_finite())
-            {
-                return Err(DataError::new(format!(
-                    "the {name} grid must be non-empty, finite and increasing"
-                )));
-            }
-        }
+        let coords: Vec<(f64, f64)> = (0..ds.len())
+            .map(|r| {
+                to_specular_coords(
+                    ds.theta_i_deg()[r],
+                    ds.phi_i_deg()[r],
+                    ds.theta_r_deg()[r],
+                    ds.phi_r_deg()[r],
+                    conv,
+                )
+            })
+            .collect();
+        let (az_grid, rad_grid) = export_grids(&coords, o)?;
         let symmetry =
             o.symmetry
                 .unwrap_or(if az_grid.iter().all(|&a| (0.0..=180.0).contains(&a)) {
@@ -1195,7 +1160,7 @@ impl BsdfTable {
                 } else {
                     Symmetry::Asymmetrical
                 });
-        let (naz, nrad) = (az_grid.len(), rad_grid.len());
+        let s = &ds.samples()[samples[0] as usize];
         let mut exp = BsdfExport {
             table: BsdfTable {
                 source: "Measured".into(),
@@ -1211,59 +1176,17 @@ impl BsdfTable {
                 scatter_azimuth_deg: az_grid.clone(),
                 scatter_radial: rad_grid.clone(),
                 blocks: Vec::new(),
-                comments: Vec::new(),
+                comments: export_comments(s, pols[0], &lambdas, conv)?,
             },
             exact: 0,
             interpolated: 0,
             extrapolated: 0,
             below_horizon: 0,
         };
-        let s = &ds.samples()[samples[0] as usize];
-        let sj =
-            serde_json::to_string(s).map_err(|e| DataError::new(format!("write error: {e}")))?;
-        exp.table
-            .comments
-            .push(" Written by specula-data (docs/formats.md)".into());
-        exp.table.comments.push(format!("specula sample {sj}"));
-        exp.table
-            .comments
-            .push(format!("specula polarization {}", pols[0].name()));
-        if lambdas.len() == 1 {
-            let l = num_text(lambdas[0]);
-            exp.table.comments.push(format!("specula lambda_nm {l}"));
-        }
-        exp.table.comments.push(format!(
-            "specula radial {}",
-            if conv == RadialConvention::Projected {
-                "projected"
-            } else {
-                "angle"
-            }
-        ));
-        // Group rows by (λ, rotation, aoi, azimuth key) → (radial, value).
-        type LineKey = (i64, i64, i64, i64);
-        let mut lines: BTreeMap<LineKey, Vec<(f64, f64)>> = BTreeMap::new();
-        let mut specular: BTreeMap<(i64, i64, i64), f64> = BTreeMap::new();
-        for (r, &(rho, az)) in coords.iter().enumerate() {
-            let base = (
-                value_key(ds.lambda_nm()[r]),
-                value_key(ds.phi_i_deg()[r]),
-                value_key(ds.theta_i_deg()[r]),
-            );
-            if key9(rho) == 0 {
-                specular.insert(base, ds.brdf()[r]);
-            } else {
-                lines
-                    .entry((base.0, base.1, base.2, key9(az)))
-                    .or_default()
-                    .push((rho, ds.brdf()[r]));
-            }
-        }
-        for l in lines.values_mut() {
-            l.sort_by(|a, b| a.0.total_cmp(&b.0));
-        }
+        let (lines, specular) = radial_lines(ds, &coords);
         for &lam in &lambdas {
-            let mut data = Vec::with_capacity(rots.len() * aois.len() * naz * nrad);
+            let mut data =
+                Vec::with_capacity(rots.len() * aois.len() * az_grid.len() * rad_grid.len());
             for &rot in &rots {
                 for &ti in &aois {
                     let base = (value_key(lam), value_key(rot), value_key(ti));
@@ -1280,31 +1203,7 @@ impl BsdfTable {
                                 "no data at λ {lam} nm, φi {rot}°, θi {ti}°, azimuth {az}°: cannot fill the grid; give an azimuth grid that the data covers"
                             )));
                         }
-                        for &rg in &rad_grid {
-                            if from_specular_coords(ti, rot, rg, az, conv).is_none() {
-                                exp.below_horizon += 1;
-                                data.push(0.0);
-                                continue;
-                            }
-                            let k = key9(rg);
-                            let i = pts.partition_point(|p| key9(p.0) < k);
-                            let v = if i < pts.len() && key9(pts[i].0) == k {
-                                exp.exact += 1;
-                                pts[i].1
-                            } else if i == 0 {
-                                exp.extrapolated += 1;
-                                pts[0].1
-                            } else if i == pts.len() {
-                                exp.extrapolated += 1;
-                                pts[pts.len() - 1].1
-                            } else {
-                                exp.interpolated += 1;
-                                let (x0, y0) = pts[i - 1];
-                                let (x1, y1) = pts[i];
-                                y0 + (y1 - y0) * (rg - x0) / (x1 - x0)
-                            };
-                            data.push(v);
-                        }
+                        exp.fill_radials(&pts, &rad_grid, (ti, rot, az, conv), &mut data);
                     }
                 }
             }
@@ -1329,6 +1228,151 @@ impl BsdfTable {
             exp.table.blocks[bi].tis = tis;
         }
         Ok(exp)
+    }
+}
+
+/// A radial or azimuth value as a key (1e-9 resolution).
+fn key9(v: f64) -> i64 {
+    (v * 1e9).round() as i64
+}
+
+/// The export's azimuth and radial grids: the options', else every azimuth off
+/// specular and every radial of the data; each non-empty, finite and increasing.
+fn export_grids(
+    coords: &[(f64, f64)],
+    o: &ZemaxWriteOptions,
+) -> Result<(Vec<f64>, Vec<f64>), DataError> {
+    let az_grid: Vec<f64> = match &o.azimuth_grid_deg {
+        Some(g) => g.clone(),
+        None => {
+            let mut m: BTreeMap<i64, f64> = BTreeMap::new();
+            for &(rho, az) in coords {
+                if key9(rho) != 0 {
+                    m.entry(key9(az)).or_insert(az);
+                }
+            }
+            if m.is_empty() {
+                m.insert(0, 0.0);
+            }
+            m.into_values().collect()
+        }
+    };
+    let rad_grid: Vec<f64> = match &o.radial_grid {
+        Some(g) => g.clone(),
+        None => {
+            let mut m: BTreeMap<i64, f64> = BTreeMap::new();
+            for &(rho, _) in coords {
+                m.entry(key9(rho)).or_insert(rho);
+            }
+            m.into_values().collect()
+        }
+    };
+    for (name, g) in [("azimuth", &az_grid), ("radial", &rad_grid)] {
+        if g.is_empty() || g.windows(2).any(|w| w[1] <= w[0]) || g.iter().any(|v| !v.is_finite()) {
+            return Err(DataError::new(format!(
+                "the {name} grid must be non-empty, finite and increasing"
+            )));
+        }
+    }
+    Ok((az_grid, rad_grid))
+}
+
+/// The `#specula` comments that let [`read_bsdf`] restore what the table lacks.
+fn export_comments(
+    s: &Sample,
+    pol: Polarization,
+    lambdas: &[f64],
+    conv: RadialConvention,
+) -> Result<Vec<String>, DataError> {
+    let sj = serde_json::to_string(s).map_err(|e| DataError::new(format!("write error: {e}")))?;
+    let mut comments = vec![
+        " Written by specula-data (docs/formats.md)".to_string(),
+        format!("specula sample {sj}"),
+        format!("specula polarization {}", pol.name()),
+    ];
+    if lambdas.len() == 1 {
+        let l = num_text(lambdas[0]);
+        comments.push(format!("specula lambda_nm {l}"));
+    }
+    comments.push(format!(
+        "specula radial {}",
+        if conv == RadialConvention::Projected {
+            "projected"
+        } else {
+            "angle"
+        }
+    ));
+    Ok(comments)
+}
+
+/// (λ, rotation, θi, azimuth) keys of the rows off specular, each with its
+/// (radial, value) pairs by radial.
+type RadialLines = BTreeMap<(i64, i64, i64, i64), Vec<(f64, f64)>>;
+
+/// Groups the rows by (λ, rotation, θi, azimuth) → (radial, value), and the
+/// specular rows by (λ, rotation, θi).
+fn radial_lines(
+    ds: &Dataset,
+    coords: &[(f64, f64)],
+) -> (RadialLines, BTreeMap<(i64, i64, i64), f64>) {
+    let mut lines: RadialLines = BTreeMap::new();
+    let mut specular: BTreeMap<(i64, i64, i64), f64> = BTreeMap::new();
+    for (r, &(rho, az)) in coords.iter().enumerate() {
+        let base = (
+            value_key(ds.lambda_nm()[r]),
+            value_key(ds.phi_i_deg()[r]),
+            value_key(ds.theta_i_deg()[r]),
+        );
+        if key9(rho) == 0 {
+            specular.insert(base, ds.brdf()[r]);
+        } else {
+            lines
+                .entry((base.0, base.1, base.2, key9(az)))
+                .or_default()
+                .push((rho, ds.brdf()[r]));
+        }
+    }
+    for l in lines.values_mut() {
+        l.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    (lines, specular)
+}
+
+impl BsdfExport {
+    /// One azimuth's cells from its measured (radial, value) pairs: exact,
+    /// interpolated, extrapolated or (below the horizon) 0, each counted.
+    fn fill_radials(
+        &mut self,
+        pts: &[(f64, f64)],
+        rad_grid: &[f64],
+        (ti, rot, az, conv): (f64, f64, f64, RadialConvention),
+        data: &mut Vec<f64>,
+    ) {
+        for &rg in rad_grid {
+            if from_specular_coords(ti, rot, rg, az, conv).is_none() {
+                self.below_horizon += 1;
+                data.push(0.0);
+                continue;
+            }
+            let k = key9(rg);
+            let i = pts.partition_point(|p| key9(p.0) < k);
+            let v = if i < pts.len() && key9(pts[i].0) == k {
+                self.exact += 1;
+                pts[i].1
+            } else if i == 0 {
+                self.extrapolated += 1;
+                pts[0].1
+            } else if i == pts.len() {
+                self.extrapolated += 1;
+                pts[pts.len() - 1].1
+            } else {
+                self.interpolated += 1;
+                let (x0, y0) = pts[i - 1];
+                let (x1, y1) = pts[i];
+                y0 + (y1 - y0) * (rg - x0) / (x1 - x0)
+            };
+            data.push(v);
+        }
     }
 }
 

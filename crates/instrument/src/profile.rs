@@ -1011,6 +1011,8 @@ impl Validator<'_> {
         })
     }
 
+    /// `[devices.<kind>]`: its port, error handling, done query, operations, axes,
+    /// values and integration range, each checked by its own step in that order.
     fn device(
         &self,
         kind: DeviceKind,
@@ -1019,18 +1021,60 @@ impl Validator<'_> {
     ) -> R<Device> {
         let key = format!("devices.{}", kind.name());
         let r = raw.get_ref();
-        if !ports.contains_key(r.port.get_ref()) {
-            let known: Vec<_> = ports.keys().cloned().collect();
-            return self.err(
-                &format!("{key}.port"),
-                Some(r.port.span()),
-                format!(
-                    "no port named \"{}\" (the profile defines: {})",
-                    r.port.get_ref(),
-                    known.join(", ")
-                ),
-            );
+        self.device_port(&key, r, ports)?;
+        let (error_query, error_reply, error_check) = self.device_errors(&key, r)?;
+        let done = self.device_done(&key, r)?;
+        let ops = self.device_ops(&key, kind, raw, done.is_some())?;
+        let axes = self.device_axes(&key, kind, raw, &ops)?;
+        let values = self.device_values(&key, kind, raw, &ops)?;
+        let (integration_min_ms, integration_max_ms) = self.device_integration(&key, r)?;
+        Ok(Device {
+            kind,
+            port: r.port.get_ref().clone(),
+            timeout_ms: r.timeout_ms.unwrap_or(2000),
+            retries: r.retries.unwrap_or(2),
+            error_check,
+            error_query,
+            no_error_code: r.no_error_code.unwrap_or(0),
+            error_reply,
+            ack_reply: self.opt_regex(&format!("{key}.ack_reply"), &r.ack_reply)?,
+            ignore_reply: self.opt_regex(&format!("{key}.ignore_reply"), &r.ignore_reply)?,
+            error_messages: r.error_messages.clone(),
+            done,
+            settle_ms: r.settle_ms,
+            ops,
+            axes,
+            values,
+            integration_min_ms,
+            integration_max_ms,
+            averages_max: r.averages_max.unwrap_or(100_000).max(1),
+        })
+    }
+
+    /// The device's `port` names one of the profile's ports.
+    fn device_port(&self, key: &str, r: &RawDevice, ports: &BTreeMap<String, PortSpec>) -> R<()> {
+        if ports.contains_key(r.port.get_ref()) {
+            return Ok(());
         }
+        let known: Vec<_> = ports.keys().cloned().collect();
+        self.err(
+            &format!("{key}.port"),
+            Some(r.port.span()),
+            format!(
+                "no port named \"{}\" (the profile defines: {})",
+                r.port.get_ref(),
+                known.join(", ")
+            ),
+        )
+    }
+
+    /// `error_query` (a reply with a group `code`), `error_reply` (likewise) and
+    /// `error_check` (which needs the query unless it is `never`).
+    fn device_errors(
+        &self,
+        key: &str,
+        r: &RawDevice,
+    ) -> R<(Option<Op>, Option<Regex>, ErrorCheck)> {
         let error_query = r
             .error_query
             .as_ref()
@@ -1087,40 +1131,53 @@ impl Validator<'_> {
                 "needs an error_query",
             );
         }
+        Ok((error_query, error_reply, error_check))
+    }
 
-        let done = match &r.done {
-            None => None,
-            Some(raw_done) => {
-                let dk = format!("{key}.done");
-                let op = self.op(&dk, raw_done, &[], None)?;
-                let rd = raw_done.get_ref();
-                let done_when = match (&rd.done_when, &op.reply) {
-                    (Some(s), _) => self.regex(&format!("{dk}.done_when"), s)?,
-                    (None, Some(re)) => re.clone(),
-                    (None, None) => {
-                        return self.err(
-                            &format!("{dk}.reply"),
-                            Some(raw_done.span()),
-                            "missing: the done query needs a reply pattern",
-                        );
-                    }
-                };
-                if op.reply.is_none() {
-                    return self.err(
-                        &format!("{dk}.reply"),
-                        Some(raw_done.span()),
-                        "missing: the done query needs a reply pattern",
-                    );
-                }
-                Some(DoneOp {
-                    op,
-                    done_when,
-                    poll_interval_ms: rd.poll_interval_ms.unwrap_or(50),
-                    settle_timeout_ms: rd.settle_timeout_ms.unwrap_or(120_000),
-                })
+    /// `done`: the query that says a move has finished, with a reply pattern.
+    fn device_done(&self, key: &str, r: &RawDevice) -> R<Option<DoneOp>> {
+        let Some(raw_done) = &r.done else {
+            return Ok(None);
+        };
+        let dk = format!("{key}.done");
+        let op = self.op(&dk, raw_done, &[], None)?;
+        let rd = raw_done.get_ref();
+        let done_when = match (&rd.done_when, &op.reply) {
+            (Some(s), _) => self.regex(&format!("{dk}.done_when"), s)?,
+            (None, Some(re)) => re.clone(),
+            (None, None) => {
+                return self.err(
+                    &format!("{dk}.reply"),
+                    Some(raw_done.span()),
+                    "missing: the done query needs a reply pattern",
+                );
             }
         };
+        if op.reply.is_none() {
+            return self.err(
+                &format!("{dk}.reply"),
+                Some(raw_done.span()),
+                "missing: the done query needs a reply pattern",
+            );
+        }
+        Ok(Some(DoneOp {
+            op,
+            done_when,
+            poll_interval_ms: rd.poll_interval_ms.unwrap_or(50),
+            settle_timeout_ms: rd.settle_timeout_ms.unwrap_or(120_000),
+        }))
+    }
 
+    /// The operations: each one the kind has, with its placeholders and
+    /// `wait_done`, queries with a reply pattern, the required ones present.
+    fn device_ops(
+        &self,
+        key: &str,
+        kind: DeviceKind,
+        raw: &Spanned<RawDevice>,
+        has_done: bool,
+    ) -> R<BTreeMap<String, Op>> {
+        let r = raw.get_ref();
         // Which raw tables are present, by op name.
         let present: [(&str, &Option<Spanned<RawOp>>); 8] = [
             ("move", &r.move_),
@@ -1152,15 +1209,12 @@ impl Validator<'_> {
                 "move" => (&["axis", "value"], Some(true)),
                 "home" => (&["axis"], Some(true)),
                 "position" => (&["axis"], None),
-                "set" => (
-                    &["value"],
-                    Some(kind == DeviceKind::Wavelength && done.is_some()),
-                ),
+                "set" => (&["value"], Some(kind == DeviceKind::Wavelength && has_done)),
                 "set_integration" | "set_averages" => (&["value"], None),
                 _ => (&[], None),
             };
             let mut op = self.op(&format!("{key}.{name}"), raw_op, placeholders, wait)?;
-            if op.wait_done && done.is_none() {
+            if op.wait_done && !has_done {
                 if raw_op.get_ref().wait_done == Some(true) {
                     return self.err(
                         &format!("{key}.{name}.wait_done"),
@@ -1189,8 +1243,19 @@ impl Validator<'_> {
                 );
             }
         }
+        Ok(ops)
+    }
 
-        // Axes.
+    /// The axes: the goniometer's four, each with a table, their codes read back
+    /// by the `position` reply; no other device has axes.
+    fn device_axes(
+        &self,
+        key: &str,
+        kind: DeviceKind,
+        raw: &Spanned<RawDevice>,
+        ops: &BTreeMap<String, Op>,
+    ) -> R<BTreeMap<Axis, AxisSpec>> {
+        let r = raw.get_ref();
         let mut axes = BTreeMap::new();
         match (&r.axes, kind) {
             (Some(a), DeviceKind::Goniometer) => {
@@ -1214,27 +1279,7 @@ impl Validator<'_> {
                         );
                     }
                 }
-                if let Some(pos) = ops.get("position")
-                    && let Some(re) = &pos.reply
-                {
-                    let names: Vec<&str> = re.capture_names().flatten().collect();
-                    for (axis, spec) in &axes {
-                        if spec.code.is_some()
-                            && !names.contains(&"value")
-                            && !names.contains(&axis.name())
-                        {
-                            return self.err(
-                                &format!("{key}.position.reply"),
-                                r.position.as_ref().map(|s| s.span()),
-                                format!(
-                                    "needs a named group `value` or `{}` for the axis {}",
-                                    axis.name(),
-                                    axis.name()
-                                ),
-                            );
-                        }
-                    }
-                }
+                self.position_groups(key, r, ops, &axes)?;
             }
             (None, DeviceKind::Goniometer) => {
                 return self.err(
@@ -1252,8 +1297,48 @@ impl Validator<'_> {
             }
             (None, _) => {}
         }
+        Ok(axes)
+    }
 
-        // Values.
+    /// The `position` reply has a group `value`, or one named after each axis
+    /// that has a code.
+    fn position_groups(
+        &self,
+        key: &str,
+        r: &RawDevice,
+        ops: &BTreeMap<String, Op>,
+        axes: &BTreeMap<Axis, AxisSpec>,
+    ) -> R<()> {
+        let Some(re) = ops.get("position").and_then(|pos| pos.reply.as_ref()) else {
+            return Ok(());
+        };
+        let names: Vec<&str> = re.capture_names().flatten().collect();
+        for (axis, spec) in axes {
+            if spec.code.is_some() && !names.contains(&"value") && !names.contains(&axis.name()) {
+                return self.err(
+                    &format!("{key}.position.reply"),
+                    r.position.as_ref().map(|s| s.span()),
+                    format!(
+                        "needs a named group `value` or `{}` for the axis {}",
+                        axis.name(),
+                        axis.name()
+                    ),
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// The values: the analyzer's s, p (and none), the shutter's open and closed;
+    /// with values, the `get` reply needs a group `value`.
+    fn device_values(
+        &self,
+        key: &str,
+        kind: DeviceKind,
+        raw: &Spanned<RawDevice>,
+        ops: &BTreeMap<String, Op>,
+    ) -> R<BTreeMap<String, String>> {
+        let r = raw.get_ref();
         let values = r
             .values
             .as_ref()
@@ -1314,7 +1399,11 @@ impl Validator<'_> {
                 );
             }
         }
+        Ok(values)
+    }
 
+    /// `integration_min_ms` ≤ `integration_max_ms`, both positive.
+    fn device_integration(&self, key: &str, r: &RawDevice) -> R<(f64, f64)> {
         let integration_min_ms = match &r.integration_min_ms {
             Some(v) => self.positive(&format!("{key}.integration_min_ms"), v)?,
             None => 0.01,
@@ -1330,28 +1419,7 @@ impl Validator<'_> {
                 "must be >= integration_min_ms",
             );
         }
-
-        Ok(Device {
-            kind,
-            port: r.port.get_ref().clone(),
-            timeout_ms: r.timeout_ms.unwrap_or(2000),
-            retries: r.retries.unwrap_or(2),
-            error_check,
-            error_query,
-            no_error_code: r.no_error_code.unwrap_or(0),
-            error_reply,
-            ack_reply: self.opt_regex(&format!("{key}.ack_reply"), &r.ack_reply)?,
-            ignore_reply: self.opt_regex(&format!("{key}.ignore_reply"), &r.ignore_reply)?,
-            error_messages: r.error_messages.clone(),
-            done,
-            settle_ms: r.settle_ms,
-            ops,
-            axes,
-            values,
-            integration_min_ms,
-            integration_max_ms,
-            averages_max: r.averages_max.unwrap_or(100_000).max(1),
-        })
+        Ok((integration_min_ms, integration_max_ms))
     }
 
     fn axis(&self, key: &str, spec: &Spanned<RawAxis>) -> R<AxisSpec> {
