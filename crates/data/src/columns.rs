@@ -8,10 +8,11 @@
 //! [`ColumnDefaults`]. See `docs/formats.md`.
 
 use crate::ReadOptions;
-use crate::dataset::{Dataset, DatasetBuilder, Field, Point, SampleIdx};
-use crate::error::{DataError, ReadReport, WarningKind, Warnings};
+use crate::dataset::{Dataset, Field, Point, RangeError, SampleIdx};
+use crate::error::{DataError, ReadReport, WarningKind};
 use crate::polarization::Polarization;
-use crate::text::{LineReader, normalize_name, parse_num, shown, split_fields, warn_brdf};
+use crate::rows::{LineFormat, Rows, read_lines};
+use crate::text::{normalize_name, parse_num, shown, split_fields};
 use std::io::{BufRead, Write};
 use std::str::FromStr;
 
@@ -251,106 +252,84 @@ pub fn read_columns<R: BufRead>(
     opts: &ReadOptions,
 ) -> Result<ReadReport, DataError> {
     let co = &opts.columns;
-    let mut warnings = Warnings::new(opts.max_warnings_per_kind);
-    let mut b = DatasetBuilder::new();
-    let err = |line: u64, msg: String| DataError::new(msg).in_file(name).at_line(line);
-    let mut lines = LineReader::new(input, name);
+    let reader = ColumnReader {
+        co,
+        dir: Directives {
+            unit: co.angle_unit,
+            theta_i: co.defaults.theta_i_deg,
+            phi_i: co.defaults.phi_i_deg,
+            phi_r: co.defaults.phi_r_deg,
+            lambda: co.defaults.lambda_nm,
+            pol: co.defaults.polarization,
+            sample_id: co.defaults.sample.clone(),
+            sample: None,
+        },
+        layout: None,
+        delim: co.delimiter.map(Some),
+        fields: Vec::new(),
+        data_rows: 0,
+    };
+    read_lines(input, name, opts, reader)
+}
 
-    // Current directive state.
-    let mut unit = co.angle_unit;
-    let mut cur_theta_i: Option<f64> = co.defaults.theta_i_deg;
-    let mut cur_phi_i = co.defaults.phi_i_deg;
-    let mut cur_phi_r = co.defaults.phi_r_deg;
-    let mut cur_lambda: Option<f64> = co.defaults.lambda_nm;
-    let mut cur_pol = co.defaults.polarization;
-    let mut cur_sample_id = co.defaults.sample.clone();
-    let mut cur_sample: Option<SampleIdx> = None;
+/// What the directives (`# theta_i = 30`, …) and the defaults set for the rows
+/// that follow.
+struct Directives {
+    unit: AngleUnit,
+    theta_i: Option<f64>,
+    phi_i: f64,
+    phi_r: f64,
+    lambda: Option<f64>,
+    pol: Polarization,
+    sample_id: String,
+    /// `sample_id`'s index, once a row has used it.
+    sample: Option<SampleIdx>,
+}
 
-    let mut slots: Option<[Option<Slot>; NF]> = None;
-    let mut names: Vec<String> = Vec::new();
-    let mut ncols = 0usize;
-    let mut delim: Option<Option<char>> = co.delimiter.map(Some);
-    let mut fields = Vec::new();
-    let mut data_rows = 0u64;
+/// Which column holds which field, from the first content line.
+struct Layout {
+    slots: [Option<Slot>; NF],
+    /// The header's names (empty without a header line).
+    names: Vec<String>,
+    ncols: usize,
+}
 
-    while let Some((ln, raw)) = lines.next_line()? {
+impl Layout {
+    /// The name of the field at `pos` in messages: the header's, else the field's.
+    fn name(&self, f: Field, pos: usize) -> String {
+        if self.names.is_empty() {
+            f.short_name().to_string()
+        } else {
+            self.names[pos].clone()
+        }
+    }
+}
+
+/// The column reader's phases: comments and directives, the first content line
+/// (header or data) deciding the layout, data rows.
+struct ColumnReader<'o> {
+    co: &'o ColumnOptions,
+    dir: Directives,
+    layout: Option<Layout>,
+    /// The separator, once known (`Some(None)`: whitespace).
+    delim: Option<Option<char>>,
+    fields: Vec<(u64, (usize, usize))>,
+    data_rows: u64,
+}
+
+impl LineFormat for ColumnReader<'_> {
+    fn line(&mut self, rows: &mut Rows<'_>, ln: u64, raw: &str) -> Result<(), DataError> {
         let t = raw.trim();
         if t.is_empty() {
-            continue;
+            return Ok(());
         }
         if let Some(c) = t.strip_prefix('#') {
             if let Some(meta) = c.strip_prefix("@sample") {
-                let s = crate::csvfmt::parse_sample_meta(meta).map_err(|m| err(ln, m))?;
-                b.add_sample(s).map_err(|m| err(ln, m))?;
-                continue;
+                return rows.sample_meta(ln, meta);
             }
-            // Directive `# key = value` / `# key: value`.
-            let c = c.trim();
-            let kv = c.split_once('=').or_else(|| c.split_once(':'));
-            let Some((k, v)) = kv else { continue };
-            let (k, v) = (k.trim(), v.trim());
-            let kn = normalize_name(k).0;
-            if matches!(
-                kn.as_str(),
-                "angles" | "angle_unit" | "angle_units" | "units"
-            ) {
-                match AngleUnit::parse(v) {
-                    Some(u) => unit = u,
-                    None => {
-                        return Err(err(
-                            ln,
-                            format!("unknown angle unit \"{}\" (use deg or rad)", shown(v)),
-                        )
-                        .with_field(k));
-                    }
-                }
-                continue;
-            }
-            let Some((field, nunit, scale)) = classify(k) else {
-                continue;
-            };
-            let num = |v: &str| -> Result<(f64, Option<AngleUnit>), DataError> {
-                let mut it = v.split_whitespace();
-                let n = it.next().unwrap_or("");
-                let u = it.next().and_then(AngleUnit::parse);
-                parse_num(n)
-                    .map(|x| (x, u))
-                    .map_err(|m| err(ln, m).with_field(k))
-            };
-            match field {
-                Field::ThetaI => {
-                    let (x, u) = num(v)?;
-                    cur_theta_i = Some(u.or(nunit).unwrap_or(unit).to_deg(x));
-                }
-                Field::PhiI => {
-                    let (x, u) = num(v)?;
-                    cur_phi_i = u.or(nunit).unwrap_or(unit).to_deg(x);
-                }
-                Field::PhiR => {
-                    let (x, u) = num(v)?;
-                    cur_phi_r = u.or(nunit).unwrap_or(unit).to_deg(x);
-                }
-                Field::Lambda => cur_lambda = Some(num(v)?.0 * scale),
-                Field::Polarization => {
-                    cur_pol =
-                        crate::polarization::parse_polarization(v.as_bytes()).ok_or_else(|| {
-                            err(
-                                ln,
-                                format!("expected s, p or unpolarized, found \"{}\"", shown(v)),
-                            )
-                            .with_field(k)
-                        })?;
-                }
-                Field::Sample => {
-                    cur_sample_id = v.to_string();
-                    cur_sample = None;
-                }
-                // `# theta_r = …`, `# brdf = …` are not directives: plain comments.
-                _ => {}
-            }
-            continue;
+            return self.dir.directive(rows, ln, c);
         }
-        let d = *delim.get_or_insert_with(|| {
+        let d = *self.delim.get_or_insert_with(|| {
             if t.contains(',') {
                 Some(',')
             } else if t.contains(';') {
@@ -359,263 +338,429 @@ pub fn read_columns<R: BufRead>(
                 None
             }
         });
-        split_fields(raw, d, &mut fields);
+        split_fields(raw, d, &mut self.fields);
         let tok = |i: usize| -> &str {
-            let (a, z) = fields[i].1;
+            let (a, z) = self.fields[i].1;
             &raw[a..z]
         };
-        if slots.is_none() {
+        if self.layout.is_none() {
             // First content line: header or data?
-            let is_header =
-                (0..fields.len()).any(|i| tok(i).parse::<f64>().is_err() && !is_missing(tok(i)));
-            ncols = fields.len();
-            let mut s: [Option<Slot>; NF] = [None; NF];
-            if is_header {
-                names = (0..fields.len()).map(|i| tok(i).to_string()).collect();
-            }
-            if let Some(m) = &co.mapping {
-                for e in &m.entries {
-                    let pos = match &e.column {
-                        ColumnRef::Index(i) => {
-                            if *i as usize > ncols {
-                                return Err(err(ln, format!(
-                                    "column mapping puts {} in column {i}, but the file has {ncols} columns",
-                                    e.field.short_name()
-                                ))
-                                .with_field("--columns"));
-                            }
-                            *i as usize - 1
-                        }
-                        ColumnRef::Name(n) => {
-                            if !is_header {
-                                return Err(err(ln, format!(
-                                    "column mapping names column \"{}\", but the file has no header line",
-                                    shown(n)
-                                ))
-                                .with_field("--columns"));
-                            }
-                            let nn = normalize_name(n).0;
-                            match names.iter().position(|h| {
-                                h.eq_ignore_ascii_case(n) || normalize_name(h).0 == nn
-                            }) {
-                                Some(p) => p,
-                                None => {
-                                    return Err(err(ln, format!(
-                                        "column mapping names column \"{}\", but the header has: {}",
-                                        shown(n),
-                                        names.join(", ")
-                                    ))
-                                    .with_field("--columns"));
-                                }
-                            }
-                        }
-                    };
-                    let (hu, hs) = if is_header {
-                        classify(&names[pos])
-                            .map(|(_, u, sc)| (u, sc))
-                            .unwrap_or((None, 1.0))
-                    } else {
-                        (None, 1.0)
-                    };
-                    s[fi(e.field)] = Some(Slot {
-                        pos,
-                        unit: e.unit.or(hu),
-                        scale: hs,
-                    });
-                }
-            } else if is_header {
-                for (i, h) in names.iter().enumerate() {
-                    match classify(h) {
-                        Some((f, u, sc)) => {
-                            if let Some(prev) = s[fi(f)] {
-                                return Err(err(ln, format!(
-                                    "columns \"{}\" and \"{}\" both look like {}; give a column mapping",
-                                    names[prev.pos],
-                                    h,
-                                    f.short_name()
-                                ))
-                                .at_column(i as u64 + 1)
-                                .with_field(h));
-                            }
-                            s[fi(f)] = Some(Slot {
-                                pos: i,
-                                unit: u,
-                                scale: sc,
-                            });
-                        }
-                        None => {
-                            let h = h.clone();
-                            warnings.push(Some(ln), WarningKind::UnknownColumn, || {
-                                format!("unknown column \"{}\" ignored", shown(&h))
-                            });
-                        }
-                    }
-                }
+            let is_header = (0..self.fields.len())
+                .any(|i| tok(i).parse::<f64>().is_err() && !is_missing(tok(i)));
+            let names = if is_header {
+                (0..self.fields.len()).map(|i| tok(i).to_string()).collect()
             } else {
-                let order: &[Field] = match ncols {
-                    2 => &[Field::ThetaR, Field::Brdf],
-                    3 => &[Field::ThetaR, Field::Brdf, Field::Sigma],
-                    _ => {
-                        return Err(err(
+                Vec::new()
+            };
+            self.layout = Some(layout(self.co, rows, ln, self.fields.len(), names)?);
+            if is_header {
+                return Ok(());
+            }
+        }
+        let Some(layout) = &self.layout else {
+            return Ok(());
+        };
+        self.data_rows += 1;
+        data_row(layout, &mut self.dir, rows, ln, &Toks(raw, &self.fields))
+    }
+
+    fn end(self, rows: &mut Rows<'_>, last: u64) -> Result<(), DataError> {
+        if self.data_rows > 0 {
+            return Ok(());
+        }
+        let l = last.max(1);
+        Err(if self.layout.is_some() {
+            rows.err(l, "no data rows after the header")
+        } else {
+            rows.err(l, "empty file: no data rows")
+        })
+    }
+}
+
+impl Directives {
+    /// A comment line (after its `#`): a directive `key = value` / `key: value`
+    /// for a field the rows may lack, an angle unit, or a plain comment.
+    fn directive(&mut self, rows: &Rows<'_>, ln: u64, c: &str) -> Result<(), DataError> {
+        let c = c.trim();
+        let kv = c.split_once('=').or_else(|| c.split_once(':'));
+        let Some((k, v)) = kv else { return Ok(()) };
+        let (k, v) = (k.trim(), v.trim());
+        let kn = normalize_name(k).0;
+        if matches!(
+            kn.as_str(),
+            "angles" | "angle_unit" | "angle_units" | "units"
+        ) {
+            match AngleUnit::parse(v) {
+                Some(u) => self.unit = u,
+                None => {
+                    return Err(rows
+                        .err(
+                            ln,
+                            format!("unknown angle unit \"{}\" (use deg or rad)", shown(v)),
+                        )
+                        .with_field(k));
+                }
+            }
+            return Ok(());
+        }
+        let Some((field, nunit, scale)) = classify(k) else {
+            return Ok(());
+        };
+        let num = |v: &str| -> Result<(f64, Option<AngleUnit>), DataError> {
+            let mut it = v.split_whitespace();
+            let n = it.next().unwrap_or("");
+            let u = it.next().and_then(AngleUnit::parse);
+            parse_num(n)
+                .map(|x| (x, u))
+                .map_err(|m| rows.err(ln, m).with_field(k))
+        };
+        let unit = self.unit;
+        match field {
+            Field::ThetaI => {
+                let (x, u) = num(v)?;
+                self.theta_i = Some(u.or(nunit).unwrap_or(unit).to_deg(x));
+            }
+            Field::PhiI => {
+                let (x, u) = num(v)?;
+                self.phi_i = u.or(nunit).unwrap_or(unit).to_deg(x);
+            }
+            Field::PhiR => {
+                let (x, u) = num(v)?;
+                self.phi_r = u.or(nunit).unwrap_or(unit).to_deg(x);
+            }
+            Field::Lambda => self.lambda = Some(num(v)?.0 * scale),
+            Field::Polarization => {
+                self.pol =
+                    crate::polarization::parse_polarization(v.as_bytes()).ok_or_else(|| {
+                        rows.err(
+                            ln,
+                            format!("expected s, p or unpolarized, found \"{}\"", shown(v)),
+                        )
+                        .with_field(k)
+                    })?;
+            }
+            Field::Sample => {
+                self.sample_id = v.to_string();
+                self.sample = None;
+            }
+            // `# theta_r = …`, `# brdf = …` are not directives: plain comments.
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// A data line's fields: the line and their spans.
+struct Toks<'a>(&'a str, &'a [(u64, (usize, usize))]);
+
+impl<'a> Toks<'a> {
+    fn get(&self, i: usize) -> &'a str {
+        let (a, z) = self.1[i].1;
+        &self.0[a..z]
+    }
+    fn len(&self) -> usize {
+        self.1.len()
+    }
+}
+
+/// The layout from the first content line of `ncols` fields (`names`: its
+/// header names, empty for a data line): the mapping's, the header's, or by
+/// the number of columns; θr and BRDF must have one.
+fn layout(
+    co: &ColumnOptions,
+    rows: &mut Rows<'_>,
+    ln: u64,
+    ncols: usize,
+    names: Vec<String>,
+) -> Result<Layout, DataError> {
+    let s = if let Some(m) = &co.mapping {
+        mapped_slots(m, rows, ln, ncols, &names)?
+    } else if !names.is_empty() {
+        header_slots(rows, ln, &names)?
+    } else {
+        positional_slots(rows, ln, ncols)?
+    };
+    for f in [Field::ThetaR, Field::Brdf] {
+        if s[fi(f)].is_none() {
+            return Err(rows.err(ln, format!(
+                "bad header: no column for {}; name it in the header (e.g. {}) or give a column mapping",
+                f.short_name(),
+                f.csv_name()
+            ))
+            .with_field(f.short_name()));
+        }
+    }
+    Ok(Layout {
+        slots: s,
+        names,
+        ncols,
+    })
+}
+
+/// The slots of a user mapping, by position or by header name.
+fn mapped_slots(
+    m: &ColumnMapping,
+    rows: &Rows<'_>,
+    ln: u64,
+    ncols: usize,
+    names: &[String],
+) -> Result<[Option<Slot>; NF], DataError> {
+    let is_header = !names.is_empty();
+    let mut s: [Option<Slot>; NF] = [None; NF];
+    for e in &m.entries {
+        let pos = match &e.column {
+            ColumnRef::Index(i) => {
+                if *i as usize > ncols {
+                    return Err(rows
+                        .err(
                             ln,
                             format!(
-                                "cannot tell which of the {ncols} columns is which: add a header line naming them or give a column mapping such as \"theta_r=1,brdf=2\""
+                                "column mapping puts {} in column {i}, but the file has {ncols} columns",
+                                e.field.short_name()
                             ),
-                        ));
+                        )
+                        .with_field("--columns"));
+                }
+                *i as usize - 1
+            }
+            ColumnRef::Name(n) => {
+                if !is_header {
+                    return Err(rows
+                        .err(
+                            ln,
+                            format!(
+                                "column mapping names column \"{}\", but the file has no header line",
+                                shown(n)
+                            ),
+                        )
+                        .with_field("--columns"));
+                }
+                let nn = normalize_name(n).0;
+                match names
+                    .iter()
+                    .position(|h| h.eq_ignore_ascii_case(n) || normalize_name(h).0 == nn)
+                {
+                    Some(p) => p,
+                    None => {
+                        return Err(rows
+                            .err(
+                                ln,
+                                format!(
+                                    "column mapping names column \"{}\", but the header has: {}",
+                                    shown(n),
+                                    names.join(", ")
+                                ),
+                            )
+                            .with_field("--columns"));
                     }
-                };
-                for (i, f) in order.iter().enumerate() {
-                    s[fi(*f)] = Some(Slot {
-                        pos: i,
-                        unit: None,
-                        scale: 1.0,
-                    });
                 }
             }
-            for f in [Field::ThetaR, Field::Brdf] {
-                if s[fi(f)].is_none() {
-                    return Err(err(ln, format!(
-                        "bad header: no column for {}; name it in the header (e.g. {}) or give a column mapping",
-                        f.short_name(),
-                        f.csv_name()
-                    ))
-                    .with_field(f.short_name()));
-                }
-            }
-            slots = Some(s);
-            if is_header {
-                continue;
-            }
-        }
-        let s = slots.as_ref().copied().unwrap_or([None; NF]);
-        if fields.len() != ncols {
-            let what = if names.is_empty() {
-                "as in the first data line"
-            } else {
-                "as in the header"
-            };
-            let col = fields.len().min(ncols) as u64 + 1;
-            return Err(err(
-                ln,
-                format!(
-                    "wrong number of fields: expected {ncols} ({what}), found {}",
-                    fields.len()
-                ),
-            )
-            .at_column(col));
-        }
-        data_rows += 1;
-        let fname = |f: Field, pos: usize| -> String {
-            if names.is_empty() {
-                f.short_name().to_string()
-            } else {
-                names[pos].clone()
-            }
         };
-        let get = |f: Field| -> Result<Option<f64>, DataError> {
-            let Some(sl) = s[fi(f)] else { return Ok(None) };
-            let t = tok(sl.pos);
-            if is_missing(t)
-                && !matches!(
-                    f,
-                    Field::ThetaR | Field::Brdf | Field::ThetaI | Field::Lambda
-                )
-            {
-                return Ok(None);
-            }
-            let v = parse_num(t).map_err(|m| {
-                err(ln, m)
-                    .at_column(sl.pos as u64 + 1)
-                    .with_field(&fname(f, sl.pos))
-            })?;
-            Ok(Some(match f {
-                Field::ThetaI | Field::ThetaR | Field::PhiI | Field::PhiR => {
-                    sl.unit.unwrap_or(unit).to_deg(v)
-                }
-                _ => v * sl.scale,
-            }))
-        };
-        let theta_i = match get(Field::ThetaI)?.or(cur_theta_i) {
-            Some(v) => v,
-            None => {
-                return Err(err(ln, "no θi for this row: add a theta_i column, a \"# theta_i = <deg>\" line before the block, or a default".into())
-                    .with_field("theta_i"));
-            }
-        };
-        let lambda = match get(Field::Lambda)?.or(cur_lambda) {
-            Some(v) => v,
-            None => {
-                return Err(err(ln, "no wavelength for this row: add a lambda column, a \"# lambda = <nm>\" line, or a default".into())
-                    .with_field("lambda"));
-            }
-        };
-        let pol = match s[fi(Field::Polarization)] {
-            Some(sl) if !is_missing(tok(sl.pos)) => crate::polarization::parse_polarization(
-                tok(sl.pos).as_bytes(),
-            )
-            .ok_or_else(|| {
-                err(
-                    ln,
-                    format!(
-                        "expected s, p or unpolarized, found \"{}\"",
-                        shown(tok(sl.pos))
-                    ),
-                )
-                .at_column(sl.pos as u64 + 1)
-                .with_field(&fname(Field::Polarization, sl.pos))
-            })?,
-            _ => cur_pol,
-        };
-        let sample = match s[fi(Field::Sample)] {
-            Some(sl) if !is_missing(tok(sl.pos)) => {
-                b.sample_index(tok(sl.pos)).map_err(|m| err(ln, m))?
-            }
-            _ => match cur_sample {
-                Some(i) => i,
-                None => {
-                    let i = b.sample_index(&cur_sample_id).map_err(|m| err(ln, m))?;
-                    cur_sample = Some(i);
-                    i
-                }
-            },
-        };
-        let pt = Point {
-            sample,
-            theta_i_deg: theta_i,
-            phi_i_deg: get(Field::PhiI)?.unwrap_or(cur_phi_i),
-            theta_r_deg: get(Field::ThetaR)?.unwrap_or(f64::NAN),
-            phi_r_deg: get(Field::PhiR)?.unwrap_or(cur_phi_r),
-            lambda_nm: lambda,
-            polarization: pol,
-            brdf: get(Field::Brdf)?.unwrap_or(f64::NAN),
-            sigma: get(Field::Sigma)?,
-        };
-        let brdf = pt.brdf;
-        b.push(pt).map_err(|e| {
-            let mut de = err(ln, e.message);
-            match s[fi(e.field)] {
-                Some(sl) => {
-                    de = de
-                        .at_column(sl.pos as u64 + 1)
-                        .with_field(&fname(e.field, sl.pos))
-                }
-                None => de = de.with_field(e.field.short_name()),
-            }
-            de
-        })?;
-        warn_brdf(&mut warnings, Some(ln), brdf, opts.brdf_floor);
-    }
-    if data_rows == 0 {
-        let l = lines.line().max(1);
-        return Err(if slots.is_some() {
-            err(l, "no data rows after the header".into())
+        let (hu, hs) = if is_header {
+            classify(&names[pos])
+                .map(|(_, u, sc)| (u, sc))
+                .unwrap_or((None, 1.0))
         } else {
-            err(l, "empty file: no data rows".into())
+            (None, 1.0)
+        };
+        s[fi(e.field)] = Some(Slot {
+            pos,
+            unit: e.unit.or(hu),
+            scale: hs,
         });
     }
-    let ds = b.finish();
-    crate::warn_duplicates(&ds, &mut warnings);
-    Ok(warnings.into_report(ds))
+    Ok(s)
+}
+
+/// The slots the header names give; an unknown name is a warning.
+fn header_slots(
+    rows: &mut Rows<'_>,
+    ln: u64,
+    names: &[String],
+) -> Result<[Option<Slot>; NF], DataError> {
+    let mut s: [Option<Slot>; NF] = [None; NF];
+    for (i, h) in names.iter().enumerate() {
+        match classify(h) {
+            Some((f, u, sc)) => {
+                if let Some(prev) = s[fi(f)] {
+                    return Err(rows
+                        .err(
+                            ln,
+                            format!(
+                                "columns \"{}\" and \"{}\" both look like {}; give a column mapping",
+                                names[prev.pos],
+                                h,
+                                f.short_name()
+                            ),
+                        )
+                        .at_column(i as u64 + 1)
+                        .with_field(h));
+                }
+                s[fi(f)] = Some(Slot {
+                    pos: i,
+                    unit: u,
+                    scale: sc,
+                });
+            }
+            None => {
+                rows.warnings
+                    .push(Some(ln), WarningKind::UnknownColumn, || {
+                        format!("unknown column \"{}\" ignored", shown(h))
+                    });
+            }
+        }
+    }
+    Ok(s)
+}
+
+/// Without a header or a mapping: 2 columns are θr, BRDF; 3 are θr, BRDF, σ.
+fn positional_slots(
+    rows: &Rows<'_>,
+    ln: u64,
+    ncols: usize,
+) -> Result<[Option<Slot>; NF], DataError> {
+    let order: &[Field] = match ncols {
+        2 => &[Field::ThetaR, Field::Brdf],
+        3 => &[Field::ThetaR, Field::Brdf, Field::Sigma],
+        _ => {
+            return Err(rows.err(
+                ln,
+                format!(
+                    "cannot tell which of the {ncols} columns is which: add a header line naming them or give a column mapping such as \"theta_r=1,brdf=2\""
+                ),
+            ));
+        }
+    };
+    let mut s: [Option<Slot>; NF] = [None; NF];
+    for (i, f) in order.iter().enumerate() {
+        s[fi(*f)] = Some(Slot {
+            pos: i,
+            unit: None,
+            scale: 1.0,
+        });
+    }
+    Ok(s)
+}
+
+/// One data row: its fields through the layout, the directives for the rest,
+/// into a point.
+fn data_row(
+    layout: &Layout,
+    dir: &mut Directives,
+    rows: &mut Rows<'_>,
+    ln: u64,
+    tok: &Toks<'_>,
+) -> Result<(), DataError> {
+    let (s, ncols) = (&layout.slots, layout.ncols);
+    let loc = rows.loc;
+    if tok.len() != ncols {
+        let what = if layout.names.is_empty() {
+            "as in the first data line"
+        } else {
+            "as in the header"
+        };
+        return Err(loc.wrong_count(ln, ncols, tok.len(), what));
+    }
+    let unit = dir.unit;
+    let get = |f: Field| -> Result<Option<f64>, DataError> {
+        let Some(sl) = s[fi(f)] else { return Ok(None) };
+        let t = tok.get(sl.pos);
+        if is_missing(t)
+            && !matches!(
+                f,
+                Field::ThetaR | Field::Brdf | Field::ThetaI | Field::Lambda
+            )
+        {
+            return Ok(None);
+        }
+        let v = parse_num(t).map_err(|m| loc.field_err(ln, sl.pos, &layout.name(f, sl.pos), m))?;
+        Ok(Some(match f {
+            Field::ThetaI | Field::ThetaR | Field::PhiI | Field::PhiR => {
+                sl.unit.unwrap_or(unit).to_deg(v)
+            }
+            _ => v * sl.scale,
+        }))
+    };
+    let theta_i = match get(Field::ThetaI)?.or(dir.theta_i) {
+        Some(v) => v,
+        None => {
+            return Err(loc.err(ln, "no θi for this row: add a theta_i column, a \"# theta_i = <deg>\" line before the block, or a default")
+                .with_field("theta_i"));
+        }
+    };
+    let lambda = match get(Field::Lambda)?.or(dir.lambda) {
+        Some(v) => v,
+        None => {
+            return Err(loc.err(ln, "no wavelength for this row: add a lambda column, a \"# lambda = <nm>\" line, or a default")
+                .with_field("lambda"));
+        }
+    };
+    let pol = match s[fi(Field::Polarization)] {
+        Some(sl) if !is_missing(tok.get(sl.pos)) => crate::polarization::parse_polarization(
+            tok.get(sl.pos).as_bytes(),
+        )
+        .ok_or_else(|| {
+            loc.field_err(
+                ln,
+                sl.pos,
+                &layout.name(Field::Polarization, sl.pos),
+                format!(
+                    "expected s, p or unpolarized, found \"{}\"",
+                    shown(tok.get(sl.pos))
+                ),
+            )
+        })?,
+        _ => dir.pol,
+    };
+    let sample = row_sample(s, dir, rows, ln, tok)?;
+    let pt = Point {
+        sample,
+        theta_i_deg: theta_i,
+        phi_i_deg: get(Field::PhiI)?.unwrap_or(dir.phi_i),
+        theta_r_deg: get(Field::ThetaR)?.unwrap_or(f64::NAN),
+        phi_r_deg: get(Field::PhiR)?.unwrap_or(dir.phi_r),
+        lambda_nm: lambda,
+        polarization: pol,
+        brdf: get(Field::Brdf)?.unwrap_or(f64::NAN),
+        sigma: get(Field::Sigma)?,
+    };
+    let located = |e: RangeError| {
+        let de = loc.err(ln, e.message);
+        match s[fi(e.field)] {
+            Some(sl) => de
+                .at_column(sl.pos as u64 + 1)
+                .with_field(&layout.name(e.field, sl.pos)),
+            None => de.with_field(e.field.short_name()),
+        }
+    };
+    rows.push(ln, pt, true, located)
+}
+
+/// The row's sample: its sample column's, else the directives' (indexed once).
+fn row_sample(
+    s: &[Option<Slot>; NF],
+    dir: &mut Directives,
+    rows: &mut Rows<'_>,
+    ln: u64,
+    tok: &Toks<'_>,
+) -> Result<SampleIdx, DataError> {
+    match s[fi(Field::Sample)] {
+        Some(sl) if !is_missing(tok.get(sl.pos)) => rows
+            .b
+            .sample_index(tok.get(sl.pos))
+            .map_err(|m| rows.err(ln, m)),
+        _ => match dir.sample {
+            Some(i) => Ok(i),
+            None => {
+                let i = rows
+                    .b
+                    .sample_index(&dir.sample_id)
+                    .map_err(|m| rows.err(ln, m))?;
+                dir.sample = Some(i);
+                Ok(i)
+            }
+        },
+    }
 }
 
 /// Options of the column-file writer.

@@ -31,6 +31,7 @@ mod dataset;
 mod error;
 pub mod json;
 mod polarization;
+mod rows;
 pub mod stream;
 mod text;
 pub mod zemax;
