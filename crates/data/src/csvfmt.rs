@@ -11,9 +11,10 @@
 
 use crate::ReadOptions;
 use crate::dataset::{Dataset, DatasetBuilder, Field, Point, Sample, SampleIdx};
-use crate::error::{DataError, ReadReport, WarningKind, Warnings};
+use crate::error::{DataError, ReadReport, WarningKind};
 use crate::polarization::Polarization;
-use crate::text::{parse_num_bytes, shown, warn_brdf};
+use crate::rows::Rows;
+use crate::text::{parse_num_bytes, shown};
 use std::io::{BufRead, Read, Write};
 
 /// The sample id used when the CSV has no `sample` column.
@@ -132,292 +133,360 @@ fn read_csv_impl<R: BufRead>(
     store: bool,
     size: u64,
 ) -> Result<Scanned, DataError> {
-    let mut warnings = Warnings::new(opts.max_warnings_per_kind);
     // About 30 bytes a row at the least: reserve for the rows the input can hold.
-    let mut b = if store {
+    let b = if store {
         DatasetBuilder::with_capacity((size / 30).min(1 << 27) as usize)
     } else {
         DatasetBuilder::new()
     };
-    let mut rows = 0u64;
-    let err = |line: u64, msg: String| DataError::new(msg).in_file(name).at_line(line);
-
-    // Leading comments (with `#@sample` metadata) and the header line.
+    let mut rows = Rows::with_builder(name, opts, b);
     let mut recs = Records::new(input, name);
-    let header_line = loop {
-        match recs.next()? {
-            None => {
-                return Err(DataError::new(
-                    "empty file: no header line (expected a line naming the columns, e.g. \"sample,theta_i_deg,...\")",
-                )
-                .in_file(name)
-                .at_line(recs.line.max(1)));
-            }
-            Some(Item::Meta(ln, meta)) => {
-                let s = parse_sample_meta(&meta).map_err(|m| err(ln, m))?;
-                b.add_sample(s).map_err(|m| err(ln, m))?;
-            }
-            Some(Item::Record(ln)) => break ln,
-        }
-    };
-    let names: Vec<String> = (0..recs.rec.len())
-        .map(|i| String::from_utf8_lossy(&recs.rec[i]).into_owned())
-        .collect();
-    let cols: Vec<Col> = names.iter().map(|n| column_of(n)).collect();
-    let mut pos = [None::<usize>; 9];
-    let mut meta_pos = [None::<usize>; 3];
-    for (i, c) in cols.iter().enumerate() {
-        let slot = match c {
-            Col::F(f) => &mut pos[Field::ALL.iter().position(|g| g == f).unwrap_or(0)],
-            Col::Material => &mut meta_pos[0],
-            Col::RaUm => &mut meta_pos[1],
-            Col::Notes => &mut meta_pos[2],
-            Col::Unknown => {
-                let n = names[i].clone();
-                warnings.push(Some(header_line), WarningKind::UnknownColumn, || {
-                    format!("unknown column \"{}\" ignored", shown(&n))
-                });
-                continue;
-            }
-        };
-        if slot.is_some() {
-            return Err(err(
-                header_line,
-                format!("column \"{}\" appears twice", names[i]),
-            )
-            .at_column(i as u64 + 1)
-            .with_field(&names[i]));
-        }
-        *slot = Some(i);
-    }
-    let p = |f: Field| pos[Field::ALL.iter().position(|g| *g == f).unwrap_or(0)];
-    for f in [Field::ThetaI, Field::ThetaR, Field::Lambda, Field::Brdf] {
-        if p(f).is_none() {
-            let found = if names.iter().all(|n| n.parse::<f64>().is_ok()) {
-                " (the first line holds numbers: is the header missing?)".to_string()
-            } else {
-                String::new()
-            };
-            return Err(err(header_line, format!(
-                "bad header: required column \"{}\" is missing; the header must name at least theta_i_deg, theta_r_deg, lambda_nm, brdf_sr{found}",
-                f.csv_name()
-            ))
-            .with_field(f.csv_name()));
-        }
-    }
-    let ncols = names.len();
-    let (c_sample, c_ti, c_pi, c_tr, c_pr, c_l, c_pol, c_f, c_s) = (
-        p(Field::Sample),
-        p(Field::ThetaI).unwrap_or(0),
-        p(Field::PhiI),
-        p(Field::ThetaR).unwrap_or(0),
-        p(Field::PhiR),
-        p(Field::Lambda).unwrap_or(0),
-        p(Field::Polarization),
-        p(Field::Brdf).unwrap_or(0),
-        p(Field::Sigma),
-    );
-
-    let mut caches: Vec<NumCache> = (0..ncols).map(|_| NumCache::new()).collect();
-    let mut last_sample: Option<(Vec<u8>, SampleIdx)> = None;
-    let mut last_pol: Option<(Vec<u8>, Polarization)> = None;
-    let default_sample = if c_sample.is_none() {
-        Some(match b.find_sample(DEFAULT_SAMPLE_ID) {
-            Some(i) => i,
-            None => b
-                .sample_index(DEFAULT_SAMPLE_ID)
-                .map_err(|m| err(header_line, m))?,
-        })
-    } else {
-        None
-    };
+    let header_line = preamble(&mut recs, &mut rows)?;
+    let layout = CsvLayout::from_header(&recs.rec, header_line, &mut rows)?;
+    let mut reader = CsvRows::new(&layout, &mut rows, header_line)?;
+    let mut n_rows = 0u64;
     loop {
         let line = match recs.next()? {
             None => break,
             Some(Item::Meta(ln, meta)) => {
-                let s = parse_sample_meta(&meta).map_err(|m| err(ln, m))?;
-                b.add_sample(s).map_err(|m| err(ln, m))?;
+                rows.sample_meta(ln, &meta)?;
                 continue;
             }
             Some(Item::Record(ln)) => ln,
         };
-        let rec = &recs.rec;
-        if rec.len() != ncols {
-            let (col, field) = if rec.len() < ncols {
-                (rec.len() as u64 + 1, Some(names[rec.len()].as_str()))
-            } else {
-                (ncols as u64 + 1, None)
-            };
-            let mut e = err(
-                line,
-                format!(
-                    "wrong number of fields: expected {ncols} (as in the header), found {}",
-                    rec.len()
-                ),
-            )
-            .at_column(col);
-            if let Some(f) = field {
-                e = e.with_field(f);
+        n_rows += 1;
+        reader.row(&mut rows, line, &recs.rec, store)?;
+    }
+    if !store {
+        let samples = rows.b.finish().samples().to_vec();
+        return Ok(Scanned::Scan(ScanReport {
+            rows: n_rows,
+            samples,
+            warnings: rows.warnings.list,
+            counts: rows.warnings.counts,
+        }));
+    }
+    Ok(Scanned::Read(Box::new(rows.finish())))
+}
+
+/// The leading comments (with `#@sample` metadata) up to the header line; the
+/// header is then `recs.rec`, and its line is returned.
+fn preamble<R: BufRead>(recs: &mut Records<'_, R>, rows: &mut Rows<'_>) -> Result<u64, DataError> {
+    loop {
+        match recs.next()? {
+            None => {
+                return Err(rows.err(
+                    recs.line.max(1),
+                    "empty file: no header line (expected a line naming the columns, e.g. \"sample,theta_i_deg,...\")",
+                ));
             }
-            return Err(e);
+            Some(Item::Meta(ln, meta)) => rows.sample_meta(ln, &meta)?,
+            Some(Item::Record(ln)) => return Ok(ln),
         }
-        let fe =
-            |i: usize, msg: String| err(line, msg).at_column(i as u64 + 1).with_field(&names[i]);
-        let num = |caches: &mut Vec<NumCache>, i: usize| -> Result<f64, DataError> {
-            caches[i].get(&rec[i]).map_err(|m| fe(i, m))
-        };
-        let opt_num = |caches: &mut Vec<NumCache>,
-                       i: Option<usize>,
-                       default: f64|
-         -> Result<f64, DataError> {
-            match i {
-                Some(i) if !rec[i].is_empty() => caches[i].get(&rec[i]).map_err(|m| fe(i, m)),
-                _ => Ok(default),
-            }
-        };
-        let sample = match c_sample {
-            None => default_sample.unwrap_or(0),
-            Some(i) => {
-                let raw = &rec[i];
-                match &last_sample {
-                    Some((r, s)) if r.as_slice() == raw => *s,
-                    _ => {
-                        let id = std::str::from_utf8(raw)
-                            .map_err(|_| fe(i, "sample id is not valid UTF-8".into()))?;
-                        let id = if id.is_empty() { DEFAULT_SAMPLE_ID } else { id };
-                        let s = b.sample_index(id).map_err(|m| fe(i, m))?;
-                        last_sample = Some((raw.to_vec(), s));
-                        s
-                    }
+    }
+}
+
+/// Which column holds what, from the header line.
+struct CsvLayout {
+    names: Vec<String>,
+    ncols: usize,
+    sample: Option<usize>,
+    theta_i: usize,
+    phi_i: Option<usize>,
+    theta_r: usize,
+    phi_r: Option<usize>,
+    lambda: usize,
+    pol: Option<usize>,
+    brdf: usize,
+    sigma: Option<usize>,
+    /// The per-row sample metadata columns: material, ra_um, notes.
+    meta: [Option<usize>; 3],
+}
+
+impl CsvLayout {
+    /// The header's columns: each known at most once (an unknown one is a
+    /// warning), θi, θr, λ and BRDF present.
+    fn from_header(rec: &Rec, header_line: u64, rows: &mut Rows<'_>) -> Result<Self, DataError> {
+        let names: Vec<String> = (0..rec.len())
+            .map(|i| String::from_utf8_lossy(&rec[i]).into_owned())
+            .collect();
+        let mut pos = [None::<usize>; 9];
+        let mut meta = [None::<usize>; 3];
+        for (i, n) in names.iter().enumerate() {
+            let slot = match column_of(n) {
+                Col::F(f) => &mut pos[Field::ALL.iter().position(|g| *g == f).unwrap_or(0)],
+                Col::Material => &mut meta[0],
+                Col::RaUm => &mut meta[1],
+                Col::Notes => &mut meta[2],
+                Col::Unknown => {
+                    rows.warnings
+                        .push(Some(header_line), WarningKind::UnknownColumn, || {
+                            format!("unknown column \"{}\" ignored", shown(n))
+                        });
+                    continue;
                 }
-            }
-        };
-        // Per-row sample metadata columns.
-        for (k, mp) in meta_pos.iter().enumerate() {
-            let Some(i) = *mp else { continue };
-            if rec[i].is_empty() {
-                continue;
-            }
-            let v = String::from_utf8_lossy(&rec[i]).into_owned();
-            let sm = b
-                .sample_mut(sample)
-                .ok_or_else(|| fe(i, "no sample".into()))?;
-            let id = sm.id.clone();
-            let conflict = |old: &str| {
-                fe(
+            };
+            if slot.is_some() {
+                return Err(rows.loc.field_err(
+                    header_line,
                     i,
-                    format!(
-                        "sample \"{id}\" has {} \"{}\" here but \"{}\" earlier",
-                        names[i],
-                        shown(&v),
-                        shown(old)
-                    ),
-                )
-            };
-            match k {
-                0 => match &sm.material {
-                    None => sm.material = Some(v.clone()),
-                    Some(o) if *o != v => return Err(conflict(o)),
-                    _ => {}
-                },
-                1 => {
-                    let r = parse_num_bytes(&rec[i]).map_err(|m| fe(i, m))?;
-                    if r < 0.0 {
-                        return Err(fe(i, format!("Ra must be ≥ 0 µm, found {r}")));
-                    }
-                    match sm.ra_um {
-                        None => sm.ra_um = Some(r),
-                        Some(o) if o != r => return Err(conflict(&o.to_string())),
-                        _ => {}
-                    }
-                }
-                _ => match &sm.notes {
-                    None => sm.notes = Some(v.clone()),
-                    Some(o) if *o != v => return Err(conflict(o)),
-                    _ => {}
-                },
+                    n,
+                    format!("column \"{n}\" appears twice"),
+                ));
+            }
+            *slot = Some(i);
+        }
+        let p = |f: Field| pos[Field::ALL.iter().position(|g| *g == f).unwrap_or(0)];
+        for f in [Field::ThetaI, Field::ThetaR, Field::Lambda, Field::Brdf] {
+            if p(f).is_none() {
+                let found = if names.iter().all(|n| n.parse::<f64>().is_ok()) {
+                    " (the first line holds numbers: is the header missing?)".to_string()
+                } else {
+                    String::new()
+                };
+                return Err(rows.err(header_line, format!(
+                    "bad header: required column \"{}\" is missing; the header must name at least theta_i_deg, theta_r_deg, lambda_nm, brdf_sr{found}",
+                    f.csv_name()
+                ))
+                .with_field(f.csv_name()));
             }
         }
-        let polarization = match c_pol {
-            None => Polarization::Unpolarized,
-            Some(i) => {
-                let raw = &rec[i];
-                match &last_pol {
-                    Some((r, p)) if r.as_slice() == raw => *p,
-                    _ => {
-                        let p = if raw.is_empty() {
-                            Polarization::Unpolarized
-                        } else {
-                            crate::polarization::parse_polarization(raw).ok_or_else(|| {
-                                fe(
-                                    i,
-                                    format!(
-                                        "expected s, p or unpolarized, found \"{}\"",
-                                        shown(&String::from_utf8_lossy(raw))
-                                    ),
-                                )
-                            })?
-                        };
-                        last_pol = Some((raw.to_vec(), p));
-                        p
-                    }
-                }
-            }
+        Ok(CsvLayout {
+            ncols: names.len(),
+            names,
+            sample: p(Field::Sample),
+            theta_i: p(Field::ThetaI).unwrap_or(0),
+            phi_i: p(Field::PhiI),
+            theta_r: p(Field::ThetaR).unwrap_or(0),
+            phi_r: p(Field::PhiR),
+            lambda: p(Field::Lambda).unwrap_or(0),
+            pol: p(Field::Polarization),
+            brdf: p(Field::Brdf).unwrap_or(0),
+            sigma: p(Field::Sigma),
+            meta,
+        })
+    }
+
+    /// The column of a field, if the file has one.
+    fn column(&self, f: Field) -> Option<usize> {
+        match f {
+            Field::ThetaI => Some(self.theta_i),
+            Field::PhiI => self.phi_i,
+            Field::ThetaR => Some(self.theta_r),
+            Field::PhiR => self.phi_r,
+            Field::Lambda => Some(self.lambda),
+            Field::Brdf => Some(self.brdf),
+            Field::Sigma => self.sigma,
+            Field::Sample => self.sample,
+            Field::Polarization => self.pol,
+        }
+    }
+}
+
+/// The data rows' phase: fields to a point, with the last sample id,
+/// polarization and each column's last number remembered (a curve repeats them).
+struct CsvRows<'l> {
+    l: &'l CsvLayout,
+    caches: Vec<NumCache>,
+    last_sample: Option<(Vec<u8>, SampleIdx)>,
+    last_pol: Option<(Vec<u8>, Polarization)>,
+    /// The sample of every row when there is no sample column.
+    default_sample: Option<SampleIdx>,
+}
+
+impl<'l> CsvRows<'l> {
+    fn new(l: &'l CsvLayout, rows: &mut Rows<'_>, header_line: u64) -> Result<Self, DataError> {
+        let default_sample = if l.sample.is_none() {
+            Some(match rows.b.find_sample(DEFAULT_SAMPLE_ID) {
+                Some(i) => i,
+                None => rows
+                    .b
+                    .sample_index(DEFAULT_SAMPLE_ID)
+                    .map_err(|m| rows.err(header_line, m))?,
+            })
+        } else {
+            None
         };
-        let sigma = match c_s {
-            Some(i) if !rec[i].is_empty() => Some(num(&mut caches, i)?),
+        Ok(CsvRows {
+            l,
+            caches: (0..l.ncols).map(|_| NumCache::new()).collect(),
+            last_sample: None,
+            last_pol: None,
+            default_sample,
+        })
+    }
+
+    /// One data record of `line`: stored (or only checked when `store` is false).
+    #[inline]
+    fn row(
+        &mut self,
+        rows: &mut Rows<'_>,
+        line: u64,
+        rec: &Rec,
+        store: bool,
+    ) -> Result<(), DataError> {
+        let l = self.l;
+        let (loc, ncols) = (rows.loc, l.ncols);
+        if rec.len() != ncols {
+            let e = loc.wrong_count(line, ncols, rec.len(), "as in the header");
+            return Err(if rec.len() < ncols {
+                e.with_field(&l.names[rec.len()])
+            } else {
+                e
+            });
+        }
+        let fe = |i: usize, msg: String| loc.field_err(line, i, &l.names[i], msg);
+        let sample = self.sample(rows, rec, &fe)?;
+        sample_columns(l, rows, rec, sample, &fe)?;
+        let polarization = self.polarization(rec, &fe)?;
+        let caches = &mut self.caches;
+        let mut num =
+            |i: usize| -> Result<f64, DataError> { caches[i].get(&rec[i]).map_err(|m| fe(i, m)) };
+        let sigma = match l.sigma {
+            Some(i) if !rec[i].is_empty() => Some(num(i)?),
             _ => None,
+        };
+        let theta_i_deg = num(l.theta_i)?;
+        let phi_i_deg = match l.phi_i {
+            Some(i) if !rec[i].is_empty() => num(i)?,
+            _ => 0.0,
+        };
+        let theta_r_deg = num(l.theta_r)?;
+        let phi_r_deg = match l.phi_r {
+            Some(i) if !rec[i].is_empty() => num(i)?,
+            _ => 180.0,
         };
         let pt = Point {
             sample,
-            theta_i_deg: num(&mut caches, c_ti)?,
-            phi_i_deg: opt_num(&mut caches, c_pi, 0.0)?,
-            theta_r_deg: num(&mut caches, c_tr)?,
-            phi_r_deg: opt_num(&mut caches, c_pr, 180.0)?,
-            lambda_nm: num(&mut caches, c_l)?,
+            theta_i_deg,
+            phi_i_deg,
+            theta_r_deg,
+            phi_r_deg,
+            lambda_nm: num(l.lambda)?,
             polarization,
-            brdf: num(&mut caches, c_f)?,
+            brdf: num(l.brdf)?,
             sigma,
         };
-        let brdf = pt.brdf;
-        let res = if store {
-            b.push(pt)
-        } else {
-            let mut pt = pt;
-            pt.check()
+        rows.push(line, pt, store, |e| match l.column(e.field) {
+            Some(i) => fe(i, e.message),
+            None => loc.err(line, e.message).with_field(e.field.csv_name()),
+        })
+    }
+
+    /// The row's sample: the sample column's id (empty: the default), else the
+    /// default sample.
+    fn sample(
+        &mut self,
+        rows: &mut Rows<'_>,
+        rec: &Rec,
+        fe: &impl Fn(usize, String) -> DataError,
+    ) -> Result<SampleIdx, DataError> {
+        let Some(i) = self.l.sample else {
+            return Ok(self.default_sample.unwrap_or(0));
         };
-        rows += 1;
-        res.map_err(|e| {
-            let i = match e.field {
-                Field::ThetaI => Some(c_ti),
-                Field::PhiI => c_pi,
-                Field::ThetaR => Some(c_tr),
-                Field::PhiR => c_pr,
-                Field::Lambda => Some(c_l),
-                Field::Brdf => Some(c_f),
-                Field::Sigma => c_s,
-                Field::Sample => c_sample,
-                Field::Polarization => c_pol,
-            };
-            match i {
-                Some(i) => fe(i, e.message),
-                None => err(line, e.message).with_field(e.field.csv_name()),
+        let raw = &rec[i];
+        match &self.last_sample {
+            Some((r, s)) if r.as_slice() == raw => Ok(*s),
+            _ => {
+                let id = std::str::from_utf8(raw)
+                    .map_err(|_| fe(i, "sample id is not valid UTF-8".into()))?;
+                let id = if id.is_empty() { DEFAULT_SAMPLE_ID } else { id };
+                let s = rows.b.sample_index(id).map_err(|m| fe(i, m))?;
+                self.last_sample = Some((raw.to_vec(), s));
+                Ok(s)
             }
-        })?;
-        warn_brdf(&mut warnings, Some(line), brdf, opts.brdf_floor);
+        }
     }
-    if !store {
-        let samples = b.finish().samples().to_vec();
-        return Ok(Scanned::Scan(ScanReport {
-            rows,
-            samples,
-            warnings: warnings.list,
-            counts: warnings.counts,
-        }));
+
+    /// The row's polarization (no column or an empty field: unpolarized).
+    fn polarization(
+        &mut self,
+        rec: &Rec,
+        fe: &impl Fn(usize, String) -> DataError,
+    ) -> Result<Polarization, DataError> {
+        let Some(i) = self.l.pol else {
+            return Ok(Polarization::Unpolarized);
+        };
+        let raw = &rec[i];
+        match &self.last_pol {
+            Some((r, p)) if r.as_slice() == raw => Ok(*p),
+            _ => {
+                let p = if raw.is_empty() {
+                    Polarization::Unpolarized
+                } else {
+                    crate::polarization::parse_polarization(raw).ok_or_else(|| {
+                        fe(
+                            i,
+                            format!(
+                                "expected s, p or unpolarized, found \"{}\"",
+                                shown(&String::from_utf8_lossy(raw))
+                            ),
+                        )
+                    })?
+                };
+                self.last_pol = Some((raw.to_vec(), p));
+                Ok(p)
+            }
+        }
     }
-    let ds = b.finish();
-    crate::warn_duplicates(&ds, &mut warnings);
-    Ok(Scanned::Read(Box::new(warnings.into_report(ds))))
+}
+
+/// The per-row sample metadata columns (material, ra_um, notes): each sets the
+/// sample's value once; a different value later is an error.
+fn sample_columns(
+    l: &CsvLayout,
+    rows: &mut Rows<'_>,
+    rec: &Rec,
+    sample: SampleIdx,
+    fe: &impl Fn(usize, String) -> DataError,
+) -> Result<(), DataError> {
+    for (k, mp) in l.meta.iter().enumerate() {
+        let Some(i) = *mp else { continue };
+        if rec[i].is_empty() {
+            continue;
+        }
+        let v = String::from_utf8_lossy(&rec[i]).into_owned();
+        let sm = rows
+            .b
+            .sample_mut(sample)
+            .ok_or_else(|| fe(i, "no sample".into()))?;
+        let id = sm.id.clone();
+        let conflict = |old: &str| {
+            fe(
+                i,
+                format!(
+                    "sample \"{id}\" has {} \"{}\" here but \"{}\" earlier",
+                    l.names[i],
+                    shown(&v),
+                    shown(old)
+                ),
+            )
+        };
+        match k {
+            0 => match &sm.material {
+                None => sm.material = Some(v.clone()),
+                Some(o) if *o != v => return Err(conflict(o)),
+                _ => {}
+            },
+            1 => {
+                let r = parse_num_bytes(&rec[i]).map_err(|m| fe(i, m))?;
+                if r < 0.0 {
+                    return Err(fe(i, format!("Ra must be ≥ 0 µm, found {r}")));
+                }
+                match sm.ra_um {
+                    None => sm.ra_um = Some(r),
+                    Some(o) if o != r => return Err(conflict(&o.to_string())),
+                    _ => {}
+                }
+            }
+            _ => match &sm.notes {
+                None => sm.notes = Some(v.clone()),
+                Some(o) if *o != v => return Err(conflict(o)),
+                _ => {}
+            },
+        }
+    }
+    Ok(())
 }
 
 /// The index of the next byte at or after `i` that is a comma, a quote or a
