@@ -421,192 +421,360 @@ fn block_label<R: BufRead>(
     }))
 }
 
-impl BsdfTable {
-    /// Parses a tabular BSDF file.
-    pub fn parse<R: BufRead>(input: R, name: &str) -> Result<BsdfTable, DataError> {
-        let mut t = Toks {
-            lr: LineReader::new(input, name),
-            line: String::new(),
-            spans: Vec::new(),
-            i: 0,
-            ln: 0,
-            comments: Vec::new(),
-            name,
-        };
-        let mut source = None;
-        let mut symmetry = None;
-        let mut spectral = None;
-        let mut scatter = None;
-        let mut lists: [Option<Vec<f64>>; 4] = [None, None, None, None];
-        const LIST_NAMES: [&str; 4] = [
-            "SampleRotation",
-            "AngleOfIncidence",
-            "ScatterAzimuth",
-            "ScatterRadial",
-        ];
+/// The list keywords, in the order of [`TableHeader::lists`].
+const LIST_NAMES: [&str; 4] = [
+    "SampleRotation",
+    "AngleOfIncidence",
+    "ScatterAzimuth",
+    "ScatterRadial",
+];
+
+/// What the header before the first block label said.
+#[derive(Default)]
+struct TableHeader {
+    source: Option<String>,
+    symmetry: Option<Symmetry>,
+    spectral: Option<SpectralContent>,
+    scatter: Option<ScatterType>,
+    /// SampleRotation, AngleOfIncidence, ScatterAzimuth, ScatterRadial.
+    lists: [Option<Vec<f64>>; 4],
+}
+
+/// The table's grid: its axes and how many values each block holds.
+struct Grid {
+    sample_rotation_deg: Vec<f64>,
+    angle_of_incidence_deg: Vec<f64>,
+    scatter_azimuth_deg: Vec<f64>,
+    scatter_radial: Vec<f64>,
+    /// Values per incidence (azimuths × radials).
+    per: usize,
+    /// Values per block.
+    total: usize,
+}
+
+impl<R: BufRead> Toks<'_, R> {
+    /// The next token as a keyword's value, or the error that the file ends.
+    fn value(&mut self, what: &str) -> Result<((u64, u64), String), DataError> {
+        match self.next()? {
+            Some(p) => Ok((p, self.text().to_string())),
+            None => Err(self.eof_err(format!("file ends after \"{what}\": expected its value"))),
+        }
+    }
+
+    /// The header: keywords and lists up to the first block label, returned.
+    fn header(&mut self, h: &mut TableHeader) -> Result<BlockLabel, DataError> {
         let mut seen_any = false;
-        let first_label;
         loop {
-            let Some(at) = t.next()? else {
+            let Some(at) = self.next()? else {
                 return Err(if seen_any {
-                    t.eof_err("file ends in the header: no data block (expected Monochrome, then DataBegin … DataEnd)".into())
+                    self.eof_err("file ends in the header: no data block (expected Monochrome, then DataBegin … DataEnd)".into())
                 } else {
-                    t.eof_err("empty file: expected a tabular BSDF header (Source, Symmetry, SpectralContent, ScatterType, …)".into())
+                    self.eof_err("empty file: expected a tabular BSDF header (Source, Symmetry, SpectralContent, ScatterType, …)".into())
                 });
             };
             seen_any = true;
-            let kw = t.text().to_string();
-            let k = kw.to_ascii_lowercase();
-            let value = |t: &mut Toks<'_, R>,
-                         what: &str|
-             -> Result<((u64, u64), String), DataError> {
-                match t.next()? {
-                    Some(p) => Ok((p, t.text().to_string())),
-                    None => {
-                        Err(t.eof_err(format!("file ends after \"{what}\": expected its value")))
-                    }
-                }
-            };
-            match k.as_str() {
-                "source" => {
-                    let (_, v) = value(&mut t, &kw)?;
-                    source = Some(v);
-                }
-                "symmetry" => {
-                    let (p, v) = value(&mut t, &kw)?;
-                    symmetry = Some(match v.to_ascii_lowercase().as_str() {
-                        "planesymmetrical" => Symmetry::PlaneSymmetrical,
-                        "asymmetrical" => Symmetry::Asymmetrical,
-                        "asymmetrical4d" => Symmetry::Asymmetrical4D,
-                        _ => {
-                            return Err(t
-                                .err(p, format!("unknown Symmetry \"{}\"; expected PlaneSymmetrical, Asymmetrical or Asymmetrical4D", shown(&v)))
-                                .with_field("Symmetry"));
-                        }
-                    });
-                }
-                "spectralcontent" => {
-                    let (p, v) = value(&mut t, &kw)?;
-                    spectral = Some(match v.to_ascii_lowercase().as_str() {
-                        "monochrome" => SpectralContent::Monochrome,
-                        "xyz" | "tristimulus" => SpectralContent::Xyz,
-                        "wavelength" => SpectralContent::Wavelength,
-                        _ => {
-                            return Err(t
-                                .err(p, format!("unknown SpectralContent \"{}\"; expected Monochrome, XYZ or Wavelength", shown(&v)))
-                                .with_field("SpectralContent"));
-                        }
-                    });
-                }
-                "scattertype" => {
-                    let (p, v) = value(&mut t, &kw)?;
-                    scatter = Some(match v.to_ascii_uppercase().as_str() {
-                        "BRDF" => ScatterType::Brdf,
-                        "BTDF" => ScatterType::Btdf,
-                        _ => {
-                            return Err(t
-                                .err(
-                                    p,
-                                    format!(
-                                        "unknown ScatterType \"{}\"; expected BRDF or BTDF",
-                                        shown(&v)
-                                    ),
-                                )
-                                .with_field("ScatterType"));
-                        }
-                    });
-                }
-                "samplerotation" | "angleofincidence" | "scatterazimuth" | "scatterradial" => {
-                    let li = [
-                        "samplerotation",
-                        "angleofincidence",
-                        "scatterazimuth",
-                        "scatterradial",
-                    ]
-                    .iter()
-                    .position(|x| *x == k)
-                    .unwrap_or(0);
-                    let lname = LIST_NAMES[li];
-                    if lists[li].is_some() {
-                        return Err(t
-                            .err(at, format!("{lname} appears twice"))
-                            .with_field(lname));
-                    }
-                    let (p, v) = value(&mut t, &kw)?;
-                    let n: usize = match v.parse::<u64>() {
-                        Ok(n) if (1..=1_000_000).contains(&n) => n as usize,
-                        _ => return Err(t.err(p, format!("{lname}: expected the number of values (1 to 1000000), found \"{}\"", shown(&v))).with_field(lname)),
-                    };
-                    let mut vals = Vec::with_capacity(n.min(4096));
-                    for j in 0..n {
-                        let Some(p) = t.next()? else {
-                            return Err(t
-                                .eof_err(format!(
-                                    "file ends in the {lname} list: expected {n} values, found {j}"
-                                ))
-                                .with_field(lname));
-                        };
-                        let x = crate::text::parse_num(t.text()).map_err(|m| {
-                            let m = if is_keyword(t.text()) {
-                                format!(
-                                    "expected {n} values, found {j} before \"{}\"",
-                                    shown(t.text())
-                                )
-                            } else {
-                                m
-                            };
-                            t.err(p, m).with_field(lname)
-                        })?;
-                        let bad = match li {
-                            1 if !(0.0..90.0).contains(&x) => {
-                                Some("an angle of incidence must be in [0, 90) degrees")
-                            }
-                            3 if x < 0.0 => Some("a radial value must be ≥ 0"),
-                            _ => None,
-                        };
-                        if let Some(b) = bad {
-                            return Err(t.err(p, format!("{b}, found {x}")).with_field(lname));
-                        }
-                        if j > 0 && li > 0 && x <= vals[j - 1] {
-                            return Err(t
-                                .err(
-                                    p,
-                                    format!(
-                                        "{lname} values must increase, found {x} after {}",
-                                        vals[j - 1]
-                                    ),
-                                )
-                                .with_field(lname));
-                        }
-                        vals.push(x);
-                    }
-                    lists[li] = Some(vals);
-                }
-                "databegin" => {
-                    return Err(t.err(at, "DataBegin without a block label before it (Monochrome, TristimulusX, TristimulusY, TristimulusZ)".into()).with_field("DataBegin"));
-                }
-                _ => match block_label(&mut t, at)? {
-                    Some(l) => {
-                        first_label = l;
-                        break;
-                    }
-                    None => {
-                        let msg = if kw.parse::<f64>().is_ok() {
-                            format!("unexpected number \"{}\" in the header", shown(&kw))
-                        } else {
-                            format!(
-                                "unknown keyword \"{}\"; expected Source, Symmetry, SpectralContent, ScatterType, SampleRotation, AngleOfIncidence, ScatterAzimuth, ScatterRadial or a block label",
-                                shown(&kw)
-                            )
-                        };
-                        return Err(t.err(at, msg));
-                    }
-                },
+            if let Some(l) = self.header_keyword(h, at)? {
+                return Ok(l);
             }
         }
-        let sample_rotation_deg = lists[0].take().unwrap_or_else(|| vec![0.0]);
+    }
+
+    /// One header keyword at `at` with its value; a block label ends the header.
+    fn header_keyword(
+        &mut self,
+        h: &mut TableHeader,
+        at: (u64, u64),
+    ) -> Result<Option<BlockLabel>, DataError> {
+        let kw = self.text().to_string();
+        let k = kw.to_ascii_lowercase();
+        match k.as_str() {
+            "source" => h.source = Some(self.value(&kw)?.1),
+            "symmetry" => {
+                let (p, v) = self.value(&kw)?;
+                h.symmetry = Some(match v.to_ascii_lowercase().as_str() {
+                    "planesymmetrical" => Symmetry::PlaneSymmetrical,
+                    "asymmetrical" => Symmetry::Asymmetrical,
+                    "asymmetrical4d" => Symmetry::Asymmetrical4D,
+                    _ => {
+                        return Err(self
+                            .err(p, format!("unknown Symmetry \"{}\"; expected PlaneSymmetrical, Asymmetrical or Asymmetrical4D", shown(&v)))
+                            .with_field("Symmetry"));
+                    }
+                });
+            }
+            "spectralcontent" => {
+                let (p, v) = self.value(&kw)?;
+                h.spectral = Some(match v.to_ascii_lowercase().as_str() {
+                    "monochrome" => SpectralContent::Monochrome,
+                    "xyz" | "tristimulus" => SpectralContent::Xyz,
+                    "wavelength" => SpectralContent::Wavelength,
+                    _ => {
+                        return Err(self
+                            .err(p, format!("unknown SpectralContent \"{}\"; expected Monochrome, XYZ or Wavelength", shown(&v)))
+                            .with_field("SpectralContent"));
+                    }
+                });
+            }
+            "scattertype" => {
+                let (p, v) = self.value(&kw)?;
+                h.scatter = Some(match v.to_ascii_uppercase().as_str() {
+                    "BRDF" => ScatterType::Brdf,
+                    "BTDF" => ScatterType::Btdf,
+                    _ => {
+                        return Err(self
+                            .err(
+                                p,
+                                format!(
+                                    "unknown ScatterType \"{}\"; expected BRDF or BTDF",
+                                    shown(&v)
+                                ),
+                            )
+                            .with_field("ScatterType"));
+                    }
+                });
+            }
+            "samplerotation" | "angleofincidence" | "scatterazimuth" | "scatterradial" => {
+                let li = [
+                    "samplerotation",
+                    "angleofincidence",
+                    "scatterazimuth",
+                    "scatterradial",
+                ]
+                .iter()
+                .position(|x| *x == k)
+                .unwrap_or(0);
+                if h.lists[li].is_some() {
+                    let lname = LIST_NAMES[li];
+                    return Err(self
+                        .err(at, format!("{lname} appears twice"))
+                        .with_field(lname));
+                }
+                h.lists[li] = Some(self.list(li, &kw)?);
+            }
+            "databegin" => {
+                return Err(self.err(at, "DataBegin without a block label before it (Monochrome, TristimulusX, TristimulusY, TristimulusZ)".into()).with_field("DataBegin"));
+            }
+            _ => match block_label(self, at)? {
+                Some(l) => return Ok(Some(l)),
+                None => {
+                    let msg = if kw.parse::<f64>().is_ok() {
+                        format!("unexpected number \"{}\" in the header", shown(&kw))
+                    } else {
+                        format!(
+                            "unknown keyword \"{}\"; expected Source, Symmetry, SpectralContent, ScatterType, SampleRotation, AngleOfIncidence, ScatterAzimuth, ScatterRadial or a block label",
+                            shown(&kw)
+                        )
+                    };
+                    return Err(self.err(at, msg));
+                }
+            },
+        }
+        Ok(None)
+    }
+
+    /// A list (`li`: its index in [`LIST_NAMES`]): its count, then the values,
+    /// checked (incidences in [0, 90), radials ≥ 0, all but rotations increasing).
+    fn list(&mut self, li: usize, kw: &str) -> Result<Vec<f64>, DataError> {
+        let lname = LIST_NAMES[li];
+        let (p, v) = self.value(kw)?;
+        let n: usize =
+            match v.parse::<u64>() {
+                Ok(n) if (1..=1_000_000).contains(&n) => n as usize,
+                _ => return Err(self
+                    .err(
+                        p,
+                        format!(
+                            "{lname}: expected the number of values (1 to 1000000), found \"{}\"",
+                            shown(&v)
+                        ),
+                    )
+                    .with_field(lname)),
+            };
+        let mut vals = Vec::with_capacity(n.min(4096));
+        for j in 0..n {
+            let Some(p) = self.next()? else {
+                return Err(self
+                    .eof_err(format!(
+                        "file ends in the {lname} list: expected {n} values, found {j}"
+                    ))
+                    .with_field(lname));
+            };
+            let x = crate::text::parse_num(self.text()).map_err(|m| {
+                let m = if is_keyword(self.text()) {
+                    format!(
+                        "expected {n} values, found {j} before \"{}\"",
+                        shown(self.text())
+                    )
+                } else {
+                    m
+                };
+                self.err(p, m).with_field(lname)
+            })?;
+            let bad = match li {
+                1 if !(0.0..90.0).contains(&x) => {
+                    Some("an angle of incidence must be in [0, 90) degrees")
+                }
+                3 if x < 0.0 => Some("a radial value must be ≥ 0"),
+                _ => None,
+            };
+            if let Some(b) = bad {
+                return Err(self.err(p, format!("{b}, found {x}")).with_field(lname));
+            }
+            if j > 0 && li > 0 && x <= vals[j - 1] {
+                return Err(self
+                    .err(
+                        p,
+                        format!(
+                            "{lname} values must increase, found {x} after {}",
+                            vals[j - 1]
+                        ),
+                    )
+                    .with_field(lname));
+            }
+            vals.push(x);
+        }
+        Ok(vals)
+    }
+
+    /// A block after its label: DataBegin, per rotation and incidence an
+    /// optional TIS and the values, DataEnd.
+    fn block(&mut self, label: BlockLabel, g: &Grid) -> Result<BsdfBlock, DataError> {
+        let lname = match label {
+            BlockLabel::Monochrome => "Monochrome".to_string(),
+            BlockLabel::TristimulusX => "TristimulusX".into(),
+            BlockLabel::TristimulusY => "TristimulusY".into(),
+            BlockLabel::TristimulusZ => "TristimulusZ".into(),
+            BlockLabel::WavelengthUm(w) => format!("Wavelength {w}"),
+        };
+        let Some(p) = self.next()? else {
+            return Err(self
+                .eof_err(format!("file ends after \"{lname}\": expected DataBegin"))
+                .with_field("DataBegin"));
+        };
+        if !self.text().eq_ignore_ascii_case("databegin") {
+            return Err(self
+                .err(
+                    p,
+                    format!(
+                        "expected DataBegin after \"{lname}\", found \"{}\"",
+                        shown(self.text())
+                    ),
+                )
+                .with_field("DataBegin"));
+        }
+        let (nrot, naoi) = (g.sample_rotation_deg.len(), g.angle_of_incidence_deg.len());
+        let mut data = Vec::with_capacity(g.total.min(1 << 22));
+        let mut tis = Vec::with_capacity(nrot * naoi);
+        for &rot in &g.sample_rotation_deg {
+            for &aoi in &g.angle_of_incidence_deg {
+                let where_ = || {
+                    format!(
+                        "angle of incidence {}°{}",
+                        aoi,
+                        if nrot > 1 {
+                            format!(", sample rotation {}°", rot)
+                        } else {
+                            String::new()
+                        }
+                    )
+                };
+                tis.push(self.incidence(g, &where_, &mut data)?);
+            }
+        }
+        self.data_end(g.per * nrot * naoi)?;
+        Ok(BsdfBlock { label, tis, data })
+    }
+
+    /// One incidence's optional `TIS <value>` and its values, appended to `data`.
+    fn incidence(
+        &mut self,
+        g: &Grid,
+        where_: &dyn Fn() -> String,
+        data: &mut Vec<f64>,
+    ) -> Result<Option<f64>, DataError> {
+        let (per, naz, nrad) = (g.per, g.scatter_azimuth_deg.len(), g.scatter_radial.len());
+        let Some(mut p) = self.next()? else {
+            return Err(self
+                .eof_err(format!(
+                    "file ends inside the data: expected TIS and {per} values for {}",
+                    where_()
+                ))
+                .with_field("data"));
+        };
+        let tis = if self.text().eq_ignore_ascii_case("tis") {
+            let Some(q) = self.next()? else {
+                return Err(self
+                    .eof_err("file ends after TIS: expected its value".into())
+                    .with_field("TIS"));
+            };
+            let v = crate::text::parse_num(self.text())
+                .map_err(|m| self.err(q, m).with_field("TIS"))?;
+            let Some(q) = self.next()? else {
+                return Err(self
+                    .eof_err(format!(
+                        "file ends inside the data: expected {per} values for {}, found 0",
+                        where_()
+                    ))
+                    .with_field("data"));
+            };
+            p = q;
+            Some(v)
+        } else {
+            None
+        };
+        for j in 0..per {
+            if j > 0 {
+                match self.next()? {
+                    Some(q) => p = q,
+                    None => {
+                        return Err(self
+                            .eof_err(format!("file ends inside the data (truncated?): expected {per} values ({naz} azimuths × {nrad} radials) for {}, found {j}", where_()))
+                            .with_field("data"));
+                    }
+                }
+            }
+            let v = crate::text::parse_num(self.text()).map_err(|m| {
+                let m = if is_keyword(self.text()) {
+                    format!("expected {per} values ({naz} azimuths × {nrad} radials) for {}, found {j} before \"{}\"", where_(), shown(self.text()))
+                } else {
+                    m
+                };
+                self.err(p, m).with_field("data")
+            })?;
+            data.push(v);
+        }
+        Ok(tis)
+    }
+
+    /// The block's DataEnd, after its `n` values.
+    fn data_end(&mut self, n: usize) -> Result<(), DataError> {
+        let Some(p) = self.next()? else {
+            return Err(self
+                .eof_err("file ends without DataEnd".into())
+                .with_field("DataEnd"));
+        };
+        if self.text().eq_ignore_ascii_case("dataend") {
+            return Ok(());
+        }
+        let m = if self.text().parse::<f64>().is_ok() || self.text().eq_ignore_ascii_case("tis") {
+            format!(
+                "too many values: expected DataEnd after {n} values, found \"{}\"",
+                shown(self.text())
+            )
+        } else {
+            format!("expected DataEnd, found \"{}\"", shown(self.text()))
+        };
+        Err(self.err(p, m).with_field("DataEnd"))
+    }
+}
+
+impl TableHeader {
+    /// The grid from the lists (SampleRotation defaults to one 0° rotation; the
+    /// others are required), within the size limits.
+    fn grid(&mut self, name: &str) -> Result<Grid, DataError> {
+        let sample_rotation_deg = self.lists[0].take().unwrap_or_else(|| vec![0.0]);
         let mut need = |i: usize| -> Result<Vec<f64>, DataError> {
-            lists[i].take().ok_or_else(|| {
+            self.lists[i].take().ok_or_else(|| {
                 DataError::new(format!("the header has no {} list", LIST_NAMES[i]))
                     .in_file(name)
                     .with_field(LIST_NAMES[i])
@@ -629,123 +797,36 @@ impl BsdfTable {
             .checked_mul(nrot * naoi)
             .filter(|&x| x <= 100_000_000)
             .ok_or_else(|| DataError::new("grid too large").in_file(name))?;
+        Ok(Grid {
+            sample_rotation_deg,
+            angle_of_incidence_deg,
+            scatter_azimuth_deg,
+            scatter_radial,
+            per,
+            total,
+        })
+    }
+}
 
+impl BsdfTable {
+    /// Parses a tabular BSDF file: the header, the grid it gives, then the blocks.
+    pub fn parse<R: BufRead>(input: R, name: &str) -> Result<BsdfTable, DataError> {
+        let mut t = Toks {
+            lr: LineReader::new(input, name),
+            line: String::new(),
+            spans: Vec::new(),
+            i: 0,
+            ln: 0,
+            comments: Vec::new(),
+            name,
+        };
+        let mut h = TableHeader::default();
+        let first_label = t.header(&mut h)?;
+        let g = h.grid(name)?;
         let mut blocks = Vec::new();
         let mut label = Some(first_label);
         while let Some(l) = label.take() {
-            let lname = match l {
-                BlockLabel::Monochrome => "Monochrome".to_string(),
-                BlockLabel::TristimulusX => "TristimulusX".into(),
-                BlockLabel::TristimulusY => "TristimulusY".into(),
-                BlockLabel::TristimulusZ => "TristimulusZ".into(),
-                BlockLabel::WavelengthUm(w) => format!("Wavelength {w}"),
-            };
-            let Some(p) = t.next()? else {
-                return Err(t
-                    .eof_err(format!("file ends after \"{lname}\": expected DataBegin"))
-                    .with_field("DataBegin"));
-            };
-            if !t.text().eq_ignore_ascii_case("databegin") {
-                return Err(t
-                    .err(
-                        p,
-                        format!(
-                            "expected DataBegin after \"{lname}\", found \"{}\"",
-                            shown(t.text())
-                        ),
-                    )
-                    .with_field("DataBegin"));
-            }
-            let mut data = Vec::with_capacity(total.min(1 << 22));
-            let mut tis = Vec::with_capacity(nrot * naoi);
-            for &rot in &sample_rotation_deg {
-                for &aoi in &angle_of_incidence_deg {
-                    let where_ = || {
-                        format!(
-                            "angle of incidence {}°{}",
-                            aoi,
-                            if nrot > 1 {
-                                format!(", sample rotation {}°", rot)
-                            } else {
-                                String::new()
-                            }
-                        )
-                    };
-                    let Some(mut p) = t.next()? else {
-                        return Err(t
-                            .eof_err(format!(
-                                "file ends inside the data: expected TIS and {per} values for {}",
-                                where_()
-                            ))
-                            .with_field("data"));
-                    };
-                    if t.text().eq_ignore_ascii_case("tis") {
-                        let Some(q) = t.next()? else {
-                            return Err(t
-                                .eof_err("file ends after TIS: expected its value".into())
-                                .with_field("TIS"));
-                        };
-                        let v = crate::text::parse_num(t.text())
-                            .map_err(|m| t.err(q, m).with_field("TIS"))?;
-                        tis.push(Some(v));
-                        let Some(q) = t.next()? else {
-                            return Err(t.eof_err(format!("file ends inside the data: expected {per} values for {}, found 0", where_())).with_field("data"));
-                        };
-                        p = q;
-                    } else {
-                        tis.push(None);
-                    }
-                    for j in 0..per {
-                        if j > 0 {
-                            match t.next()? {
-                                Some(q) => p = q,
-                                None => {
-                                    return Err(t
-                                        .eof_err(format!("file ends inside the data (truncated?): expected {per} values ({naz} azimuths × {nrad} radials) for {}, found {j}", where_()))
-                                        .with_field("data"));
-                                }
-                            }
-                        }
-                        let v = crate::text::parse_num(t.text()).map_err(|m| {
-                            let m = if is_keyword(t.text()) {
-                                format!("expected {per} values ({naz} azimuths × {nrad} radials) for {}, found {j} before \"{}\"", where_(), shown(t.text()))
-                            } else {
-                                m
-                            };
-                            t.err(p, m).with_field("data")
-                        })?;
-                        data.push(v);
-                    }
-                }
-            }
-            match t.next()? {
-                None => {
-                    return Err(t
-                        .eof_err("file ends without DataEnd".into())
-                        .with_field("DataEnd"));
-                }
-                Some(p) => {
-                    if !t.text().eq_ignore_ascii_case("dataend") {
-                        let m = if t.text().parse::<f64>().is_ok()
-                            || t.text().eq_ignore_ascii_case("tis")
-                        {
-                            format!(
-                                "too many values: expected DataEnd after {} values, found \"{}\"",
-                                per * nrot * naoi,
-                                shown(t.text())
-                            )
-                        } else {
-                            format!("expected DataEnd, found \"{}\"", shown(t.text()))
-                        };
-                        return Err(t.err(p, m).with_field("DataEnd"));
-                    }
-                }
-            }
-            blocks.push(BsdfBlock {
-                label: l,
-                tis,
-                data,
-            });
+            blocks.push(t.block(l, &g)?);
             if let Some(p) = t.next()? {
                 match block_label(&mut t, p)? {
                     Some(l) => label = Some(l),
@@ -754,14 +835,14 @@ impl BsdfTable {
             }
         }
         Ok(BsdfTable {
-            source: source.unwrap_or_else(|| "Measured".into()),
-            symmetry: symmetry.unwrap_or(Symmetry::PlaneSymmetrical),
-            spectral_content: spectral.unwrap_or(SpectralContent::Monochrome),
-            scatter_type: scatter.unwrap_or(ScatterType::Brdf),
-            sample_rotation_deg,
-            angle_of_incidence_deg,
-            scatter_azimuth_deg,
-            scatter_radial,
+            source: h.source.unwrap_or_else(|| "Measured".into()),
+            symmetry: h.symmetry.unwrap_or(Symmetry::PlaneSymmetrical),
+            spectral_content: h.spectral.unwrap_or(SpectralContent::Monochrome),
+            scatter_type: h.scatter.unwrap_or(ScatterType::Brdf),
+            sample_rotation_deg: g.sample_rotation_deg,
+            angle_of_incidence_deg: g.angle_of_incidence_deg,
+            scatter_azimuth_deg: g.scatter_azimuth_deg,
+            scatter_radial: g.scatter_radial,
             blocks,
             comments: t.comments,
         })
