@@ -345,7 +345,7 @@ impl AstmRow<'_> {
                 brdf: f,
                 sigma,
             };
-            rows.push(ln, p, true, |e| {
+            rows.push(Some(ln), p, true, |e| {
                 let (col, fname) = match e.field {
                     Field::ThetaI => (col_of[0], v[col_of[0].saturating_sub(1) as usize].0.clone()),
                     Field::PhiI => (col_of[1], v[col_of[1].saturating_sub(1) as usize].0.clone()),

@@ -733,7 +733,7 @@ fn data_row(
             None => de.with_field(e.field.short_name()),
         }
     };
-    rows.push(ln, pt, true, located)
+    rows.push(Some(ln), pt, true, located)
 }
 
 /// The row's sample: its sample column's, else the directives' (indexed once).

@@ -367,7 +367,7 @@ impl<'l> CsvRows<'l> {
             brdf: num(l.brdf)?,
             sigma,
         };
-        rows.push(line, pt, store, |e| match l.column(e.field) {
+        rows.push(Some(line), pt, store, |e| match l.column(e.field) {
             Some(i) => fe(i, e.message),
             None => loc.err(line, e.message).with_field(e.field.csv_name()),
         })

@@ -54,12 +54,13 @@ impl<'n> Rows<'n> {
         Ok(())
     }
 
-    /// Stores a point of `line`, or checks it only when `store` is false; a value
-    /// out of range is the error `locate` makes of it. Then warns about its BRDF.
+    /// Stores a point of `line` (if it has one), or checks it only when `store`
+    /// is false; a value out of range is the error `locate` makes of it. Then
+    /// warns about its BRDF.
     #[inline]
     pub(crate) fn push(
         &mut self,
-        line: u64,
+        line: Option<u64>,
         mut pt: Point,
         store: bool,
         locate: impl FnOnce(RangeError) -> DataError,
@@ -67,7 +68,7 @@ impl<'n> Rows<'n> {
         let brdf = pt.brdf;
         let res = if store { self.b.push(pt) } else { pt.check() };
         res.map_err(locate)?;
-        warn_brdf(&mut self.warnings, Some(line), brdf, self.floor);
+        warn_brdf(&mut self.warnings, line, brdf, self.floor);
         Ok(())
     }
 

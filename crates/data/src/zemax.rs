@@ -47,10 +47,11 @@
 
 use crate::ReadOptions;
 use crate::csvfmt::fmt_num;
-use crate::dataset::{Dataset, DatasetBuilder, Point, Sample, SampleIdx, value_key};
-use crate::error::{DataError, ReadReport, WarningKind, Warnings};
+use crate::dataset::{Dataset, Point, Sample, SampleIdx, value_key};
+use crate::error::{DataError, ReadReport, WarningKind};
 use crate::polarization::Polarization;
-use crate::text::{LineReader, shown, split_fields, warn_brdf};
+use crate::rows::Rows;
+use crate::text::{LineReader, shown, split_fields};
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 
@@ -1067,9 +1068,8 @@ impl BsdfTable {
             }
             None => None,
         };
-        let mut warnings = Warnings::new(opts.max_warnings_per_kind);
-        let mut b = DatasetBuilder::new();
-        let si: SampleIdx = b.add_sample(sample).map_err(e)?;
+        let mut rows = Rows::new(name, opts);
+        let si: SampleIdx = rows.b.add_sample(sample).map_err(e)?;
         let (naz, nrad) = (self.scatter_azimuth_deg.len(), self.scatter_radial.len());
         for (bi, blk) in self.blocks.iter().enumerate() {
             let lambda = match blk.label {
@@ -1090,7 +1090,7 @@ impl BsdfTable {
                             if r == 0.0 {
                                 if let Some(s0) = specular {
                                     if s0 != f {
-                                        warnings.push(None, WarningKind::IgnoredContent, || {
+                                        rows.warnings.push(None, WarningKind::IgnoredContent, || {
                                             format!("θi {ti}°: specular value {f} at azimuth {}° differs from {s0} at the first azimuth; the first is kept", self.scatter_azimuth_deg[ia])
                                         });
                                     }
@@ -1109,7 +1109,7 @@ impl BsdfTable {
                                 // fill (ours, and the usual one) and says nothing. A value
                                 // there is content that cannot be a point.
                                 if f != 0.0 {
-                                    warnings.push(None, WarningKind::IgnoredContent, || {
+                                    rows.warnings.push(None, WarningKind::IgnoredContent, || {
                                         format!("θi {ti}°, azimuth {}°, radial {r}: below the horizon, value {f}; not a point", self.scatter_azimuth_deg[ia])
                                     });
                                 }
@@ -1126,16 +1126,13 @@ impl BsdfTable {
                                 brdf: f,
                                 sigma: None,
                             };
-                            b.push(p).map_err(|er| e(er.message).with_field("data"))?;
-                            warn_brdf(&mut warnings, None, f, opts.brdf_floor);
+                            rows.push(None, p, true, |er| e(er.message).with_field("data"))?;
                         }
                     }
                 }
             }
         }
-        let ds = b.finish();
-        crate::warn_duplicates(&ds, &mut warnings);
-        Ok(warnings.into_report(ds))
+        Ok(rows.finish())
     }
 
     /// Tabulates a model f(θi, φi, θr, φr) (degrees; sr⁻¹) at `lambda_nm` on a grid — the
