@@ -430,6 +430,33 @@ const LIST_NAMES: [&str; 4] = [
     "ScatterRadial",
 ];
 
+/// A keyword's values (lowercase) and the list of them in messages.
+type Choices<T> = (&'static [(&'static str, T)], &'static str);
+
+const SYMMETRIES: Choices<Symmetry> = (
+    &[
+        ("planesymmetrical", Symmetry::PlaneSymmetrical),
+        ("asymmetrical", Symmetry::Asymmetrical),
+        ("asymmetrical4d", Symmetry::Asymmetrical4D),
+    ],
+    "PlaneSymmetrical, Asymmetrical or Asymmetrical4D",
+);
+
+const SPECTRAL: Choices<SpectralContent> = (
+    &[
+        ("monochrome", SpectralContent::Monochrome),
+        ("xyz", SpectralContent::Xyz),
+        ("tristimulus", SpectralContent::Xyz),
+        ("wavelength", SpectralContent::Wavelength),
+    ],
+    "Monochrome, XYZ or Wavelength",
+);
+
+const SCATTER: Choices<ScatterType> = (
+    &[("brdf", ScatterType::Brdf), ("btdf", ScatterType::Btdf)],
+    "BRDF or BTDF",
+);
+
 /// What the header before the first block label said.
 #[derive(Default)]
 struct TableHeader {
@@ -462,6 +489,26 @@ impl<R: BufRead> Toks<'_, R> {
         }
     }
 
+    /// A keyword's value, one of `options` (compared case-insensitively).
+    fn choice<T: Copy>(
+        &mut self,
+        kw: &str,
+        field: &str,
+        (options, expected): Choices<T>,
+    ) -> Result<T, DataError> {
+        let (p, v) = self.value(kw)?;
+        let l = v.to_ascii_lowercase();
+        match options.iter().find(|(n, _)| *n == l) {
+            Some((_, t)) => Ok(*t),
+            None => Err(self
+                .err(
+                    p,
+                    format!("unknown {field} \"{}\"; expected {expected}", shown(&v)),
+                )
+                .with_field(field)),
+        }
+    }
+
     /// The header: keywords and lists up to the first block label, returned.
     fn header(&mut self, h: &mut TableHeader) -> Result<BlockLabel, DataError> {
         let mut seen_any = false;
@@ -490,50 +537,11 @@ impl<R: BufRead> Toks<'_, R> {
         let k = kw.to_ascii_lowercase();
         match k.as_str() {
             "source" => h.source = Some(self.value(&kw)?.1),
-            "symmetry" => {
-                let (p, v) = self.value(&kw)?;
-                h.symmetry = Some(match v.to_ascii_lowercase().as_str() {
-                    "planesymmetrical" => Symmetry::PlaneSymmetrical,
-                    "asymmetrical" => Symmetry::Asymmetrical,
-                    "asymmetrical4d" => Symmetry::Asymmetrical4D,
-                    _ => {
-                        return Err(self
-                            .err(p, format!("unknown Symmetry \"{}\"; expected PlaneSymmetrical, Asymmetrical or Asymmetrical4D", shown(&v)))
-                            .with_field("Symmetry"));
-                    }
-                });
-            }
+            "symmetry" => h.symmetry = Some(self.choice(&kw, "Symmetry", SYMMETRIES)?),
             "spectralcontent" => {
-                let (p, v) = self.value(&kw)?;
-                h.spectral = Some(match v.to_ascii_lowercase().as_str() {
-                    "monochrome" => SpectralContent::Monochrome,
-                    "xyz" | "tristimulus" => SpectralContent::Xyz,
-                    "wavelength" => SpectralContent::Wavelength,
-                    _ => {
-                        return Err(self
-                            .err(p, format!("unknown SpectralContent \"{}\"; expected Monochrome, XYZ or Wavelength", shown(&v)))
-                            .with_field("SpectralContent"));
-                    }
-                });
+                h.spectral = Some(self.choice(&kw, "SpectralContent", SPECTRAL)?)
             }
-            "scattertype" => {
-                let (p, v) = self.value(&kw)?;
-                h.scatter = Some(match v.to_ascii_uppercase().as_str() {
-                    "BRDF" => ScatterType::Brdf,
-                    "BTDF" => ScatterType::Btdf,
-                    _ => {
-                        return Err(self
-                            .err(
-                                p,
-                                format!(
-                                    "unknown ScatterType \"{}\"; expected BRDF or BTDF",
-                                    shown(&v)
-                                ),
-                            )
-                            .with_field("ScatterType"));
-                    }
-                });
-            }
+            "scattertype" => h.scatter = Some(self.choice(&kw, "ScatterType", SCATTER)?),
             "samplerotation" | "angleofincidence" | "scatterazimuth" | "scatterradial" => {
                 let li = [
                     "samplerotation",

@@ -606,6 +606,15 @@ struct RawDevices {
     detector: Option<Spanned<RawDevice>>,
 }
 
+/// A device's table as the per-section checks see it: its key
+/// (`devices.<kind>`), its kind and the table.
+#[derive(Clone, Copy)]
+struct DeviceTable<'a> {
+    key: &'a str,
+    kind: DeviceKind,
+    raw: &'a Spanned<RawDevice>,
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawDevice {
@@ -1024,9 +1033,14 @@ impl Validator<'_> {
         self.device_port(&key, r, ports)?;
         let (error_query, error_reply, error_check) = self.device_errors(&key, r)?;
         let done = self.device_done(&key, r)?;
-        let ops = self.device_ops(&key, kind, raw, done.is_some())?;
-        let axes = self.device_axes(&key, kind, raw, &ops)?;
-        let values = self.device_values(&key, kind, raw, &ops)?;
+        let d = DeviceTable {
+            key: &key,
+            kind,
+            raw,
+        };
+        let ops = self.device_ops(&d, done.is_some())?;
+        let axes = self.device_axes(&d, &ops)?;
+        let values = self.device_values(&d, ops.get("get"))?;
         let (integration_min_ms, integration_max_ms) = self.device_integration(&key, r)?;
         Ok(Device {
             kind,
@@ -1170,13 +1184,8 @@ impl Validator<'_> {
 
     /// The operations: each one the kind has, with its placeholders and
     /// `wait_done`, queries with a reply pattern, the required ones present.
-    fn device_ops(
-        &self,
-        key: &str,
-        kind: DeviceKind,
-        raw: &Spanned<RawDevice>,
-        has_done: bool,
-    ) -> R<BTreeMap<String, Op>> {
+    fn device_ops(&self, d: &DeviceTable<'_>, has_done: bool) -> R<BTreeMap<String, Op>> {
+        let DeviceTable { key, kind, raw } = *d;
         let r = raw.get_ref();
         // Which raw tables are present, by op name.
         let present: [(&str, &Option<Spanned<RawOp>>); 8] = [
@@ -1250,11 +1259,10 @@ impl Validator<'_> {
     /// by the `position` reply; no other device has axes.
     fn device_axes(
         &self,
-        key: &str,
-        kind: DeviceKind,
-        raw: &Spanned<RawDevice>,
+        d: &DeviceTable<'_>,
         ops: &BTreeMap<String, Op>,
     ) -> R<BTreeMap<Axis, AxisSpec>> {
+        let DeviceTable { key, kind, raw } = *d;
         let r = raw.get_ref();
         let mut axes = BTreeMap::new();
         match (&r.axes, kind) {
@@ -1331,13 +1339,8 @@ impl Validator<'_> {
 
     /// The values: the analyzer's s, p (and none), the shutter's open and closed;
     /// with values, the `get` reply needs a group `value`.
-    fn device_values(
-        &self,
-        key: &str,
-        kind: DeviceKind,
-        raw: &Spanned<RawDevice>,
-        ops: &BTreeMap<String, Op>,
-    ) -> R<BTreeMap<String, String>> {
+    fn device_values(&self, d: &DeviceTable<'_>, get: Option<&Op>) -> R<BTreeMap<String, String>> {
+        let (key, kind, raw) = (d.key, d.kind, d.raw);
         let r = raw.get_ref();
         let values = r
             .values
@@ -1383,21 +1386,18 @@ impl Validator<'_> {
                 );
             }
         }
-        for (name, requires_value) in [("get", true)] {
-            if let Some(op) = ops.get(name)
-                && requires_value
-                && !values.is_empty()
-                && op
-                    .reply
-                    .as_ref()
-                    .is_some_and(|re| !re.capture_names().flatten().any(|n| n == "value"))
-            {
-                return self.err(
-                    &format!("{key}.{name}.reply"),
-                    None,
-                    "needs a named group `value`",
-                );
-            }
+        if let Some(op) = get
+            && !values.is_empty()
+            && op
+                .reply
+                .as_ref()
+                .is_some_and(|re| !re.capture_names().flatten().any(|n| n == "value"))
+        {
+            return self.err(
+                &format!("{key}.get.reply"),
+                None,
+                "needs a named group `value`",
+            );
         }
         Ok(values)
     }
