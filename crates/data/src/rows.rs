@@ -150,3 +150,102 @@ pub(crate) fn read_lines<R: BufRead, F: LineFormat>(
     format.end(&mut rows, lines.line())?;
     Ok(rows.finish())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::Field;
+    use crate::error::WarningKind;
+    use crate::polarization::Polarization;
+
+    fn point(theta_i_deg: f64, brdf: f64) -> Point {
+        Point {
+            sample: 0,
+            theta_i_deg,
+            phi_i_deg: 0.0,
+            theta_r_deg: 20.0,
+            phi_r_deg: 180.0,
+            lambda_nm: 1550.0,
+            polarization: Polarization::S,
+            brdf,
+            sigma: None,
+        }
+    }
+
+    #[test]
+    fn wrong_count_points_at_the_first_missing_or_extra_field() {
+        let loc = Locator { name: "f.txt" };
+        let short = loc.wrong_count(7, 4, 2, "as in the header");
+        assert_eq!(
+            short.to_string(),
+            "f.txt:7:3: wrong number of fields: expected 4 (as in the header), found 2"
+        );
+        let long = loc.wrong_count(7, 4, 6, "as in VARS");
+        assert_eq!((long.line, long.column), (Some(7), Some(5)));
+        assert_eq!(
+            loc.field_err(3, 0, "brdf", "bad").to_string(),
+            "f.txt:3:1: field \"brdf\": bad"
+        );
+    }
+
+    #[test]
+    fn push_stores_or_only_checks_and_warns_with_the_line() {
+        let opts = ReadOptions {
+            brdf_floor: Some(0.5),
+            ..ReadOptions::default()
+        };
+        let mut rows = Rows::new("f.csv", &opts);
+        rows.b.sample_index("a").unwrap();
+        rows.push(Some(4), point(30.0, 0.25), true, |_| unreachable!())
+            .unwrap();
+        rows.push(None, point(30.0, -1.0), false, |_| unreachable!())
+            .unwrap();
+        // θi = 95° is out of range: the format's locator says where.
+        let e = rows
+            .push(Some(9), point(95.0, 1.0), true, |e| {
+                assert_eq!(e.field, Field::ThetaI);
+                rows_err("f.csv", 9, 2)
+            })
+            .unwrap_err();
+        assert_eq!((e.line, e.column), (Some(9), Some(2)));
+        let r = rows.finish();
+        assert_eq!(
+            r.dataset.len(),
+            1,
+            "only the stored point is in the dataset"
+        );
+        assert_eq!(r.count(WarningKind::AtInstrumentFloor), 1);
+        assert_eq!(r.count(WarningKind::NonPositiveBrdf), 1);
+        let lines: Vec<Option<u64>> = r.warnings.iter().map(|w| w.line).collect();
+        assert_eq!(lines, vec![Some(4), None]);
+    }
+
+    fn rows_err(name: &str, line: u64, col: u64) -> DataError {
+        DataError::new("out of range").in_file(name).at(line, col)
+    }
+
+    /// Counts the lines a format sees and the last line number its end gets.
+    struct Count(u64, Option<u64>);
+
+    impl LineFormat for &mut Count {
+        fn line(&mut self, _: &mut Rows<'_>, _: u64, _: &str) -> Result<(), DataError> {
+            self.0 += 1;
+            Ok(())
+        }
+        fn end(self, _: &mut Rows<'_>, last: u64) -> Result<(), DataError> {
+            self.1 = Some(last);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn read_lines_gives_every_line_and_the_last_line_number() {
+        let opts = ReadOptions::default();
+        let mut c = Count(0, None);
+        read_lines(&b"a\n\n# c\r\nb"[..], "f", &opts, &mut c).unwrap();
+        assert_eq!((c.0, c.1), (4, Some(4)));
+        let mut c = Count(0, None);
+        read_lines(&b""[..], "f", &opts, &mut c).unwrap();
+        assert_eq!((c.0, c.1), (0, Some(0)));
+    }
+}
