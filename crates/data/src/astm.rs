@@ -330,7 +330,7 @@ impl AstmRow<'_> {
             return Err(loc.wrong_count(ln, v.len(), self.fields.len(), "as in VARS"));
         }
         let u = self.head.unit.unwrap_or(AngleUnit::Radians);
-        let (ang, col_of, sigma) = self.geometry(rows, ln, u)?;
+        let RowGeometry { ang, col_of, sigma } = self.geometry(rows, ln, u)?;
         for (i, (n, var)) in v.iter().enumerate() {
             let Var::Value(l) = var else { continue };
             let f = parse_num(self.tok(i)).map_err(|m| loc.field_err(ln, i, n, m))?;
@@ -372,15 +372,8 @@ impl AstmRow<'_> {
         Ok(())
     }
 
-    /// The row's angles in degrees (θi, φi, θs, φs), their 1-based columns (0:
-    /// none) and σ.
-    #[allow(clippy::type_complexity)]
-    fn geometry(
-        &self,
-        rows: &Rows<'_>,
-        ln: u64,
-        u: AngleUnit,
-    ) -> Result<([f64; 4], [u64; 4], Option<f64>), DataError> {
+    /// The row's angles and σ.
+    fn geometry(&self, rows: &Rows<'_>, ln: u64, u: AngleUnit) -> Result<RowGeometry, DataError> {
         let mut ang = [0.0f64; 4];
         let mut sigma = None;
         let mut col_of = [0u64; 4];
@@ -408,6 +401,14 @@ impl AstmRow<'_> {
                 _ => {}
             }
         }
-        Ok((ang, col_of, sigma))
+        Ok(RowGeometry { ang, col_of, sigma })
     }
+}
+
+/// A data row's angles in degrees (θi, φi, θs, φs), their 1-based columns (0:
+/// none) and σ.
+struct RowGeometry {
+    ang: [f64; 4],
+    col_of: [u64; 4],
+    sigma: Option<f64>,
 }
