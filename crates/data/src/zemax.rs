@@ -47,10 +47,11 @@
 
 use crate::ReadOptions;
 use crate::csvfmt::fmt_num;
-use crate::dataset::{Dataset, DatasetBuilder, Point, Sample, SampleIdx, value_key};
-use crate::error::{DataError, ReadReport, WarningKind, Warnings};
+use crate::dataset::{Dataset, Point, Sample, SampleIdx, value_key};
+use crate::error::{DataError, ReadReport, WarningKind};
 use crate::polarization::Polarization;
-use crate::text::{LineReader, shown, split_fields, warn_brdf};
+use crate::rows::Rows;
+use crate::text::{LineReader, shown, split_fields};
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 
@@ -421,192 +422,368 @@ fn block_label<R: BufRead>(
     }))
 }
 
-impl BsdfTable {
-    /// Parses a tabular BSDF file.
-    pub fn parse<R: BufRead>(input: R, name: &str) -> Result<BsdfTable, DataError> {
-        let mut t = Toks {
-            lr: LineReader::new(input, name),
-            line: String::new(),
-            spans: Vec::new(),
-            i: 0,
-            ln: 0,
-            comments: Vec::new(),
-            name,
-        };
-        let mut source = None;
-        let mut symmetry = None;
-        let mut spectral = None;
-        let mut scatter = None;
-        let mut lists: [Option<Vec<f64>>; 4] = [None, None, None, None];
-        const LIST_NAMES: [&str; 4] = [
-            "SampleRotation",
-            "AngleOfIncidence",
-            "ScatterAzimuth",
-            "ScatterRadial",
-        ];
+/// The list keywords, in the order of [`TableHeader::lists`].
+const LIST_NAMES: [&str; 4] = [
+    "SampleRotation",
+    "AngleOfIncidence",
+    "ScatterAzimuth",
+    "ScatterRadial",
+];
+
+/// A keyword's values (lowercase) and the list of them in messages.
+type Choices<T> = (&'static [(&'static str, T)], &'static str);
+
+const SYMMETRIES: Choices<Symmetry> = (
+    &[
+        ("planesymmetrical", Symmetry::PlaneSymmetrical),
+        ("asymmetrical", Symmetry::Asymmetrical),
+        ("asymmetrical4d", Symmetry::Asymmetrical4D),
+    ],
+    "PlaneSymmetrical, Asymmetrical or Asymmetrical4D",
+);
+
+const SPECTRAL: Choices<SpectralContent> = (
+    &[
+        ("monochrome", SpectralContent::Monochrome),
+        ("xyz", SpectralContent::Xyz),
+        ("tristimulus", SpectralContent::Xyz),
+        ("wavelength", SpectralContent::Wavelength),
+    ],
+    "Monochrome, XYZ or Wavelength",
+);
+
+const SCATTER: Choices<ScatterType> = (
+    &[("brdf", ScatterType::Brdf), ("btdf", ScatterType::Btdf)],
+    "BRDF or BTDF",
+);
+
+/// What the header before the first block label said.
+#[derive(Default)]
+struct TableHeader {
+    source: Option<String>,
+    symmetry: Option<Symmetry>,
+    spectral: Option<SpectralContent>,
+    scatter: Option<ScatterType>,
+    /// SampleRotation, AngleOfIncidence, ScatterAzimuth, ScatterRadial.
+    lists: [Option<Vec<f64>>; 4],
+}
+
+/// The table's grid: its axes and how many values each block holds.
+struct Grid {
+    sample_rotation_deg: Vec<f64>,
+    angle_of_incidence_deg: Vec<f64>,
+    scatter_azimuth_deg: Vec<f64>,
+    scatter_radial: Vec<f64>,
+    /// Values per incidence (azimuths × radials).
+    per: usize,
+    /// Values per block.
+    total: usize,
+}
+
+impl<R: BufRead> Toks<'_, R> {
+    /// The next token as a keyword's value, or the error that the file ends.
+    fn value(&mut self, what: &str) -> Result<((u64, u64), String), DataError> {
+        match self.next()? {
+            Some(p) => Ok((p, self.text().to_string())),
+            None => Err(self.eof_err(format!("file ends after \"{what}\": expected its value"))),
+        }
+    }
+
+    /// A keyword's value, one of `options` (compared case-insensitively).
+    fn choice<T: Copy>(
+        &mut self,
+        kw: &str,
+        field: &str,
+        (options, expected): Choices<T>,
+    ) -> Result<T, DataError> {
+        let (p, v) = self.value(kw)?;
+        let l = v.to_ascii_lowercase();
+        match options.iter().find(|(n, _)| *n == l) {
+            Some((_, t)) => Ok(*t),
+            None => Err(self
+                .err(
+                    p,
+                    format!("unknown {field} \"{}\"; expected {expected}", shown(&v)),
+                )
+                .with_field(field)),
+        }
+    }
+
+    /// The header: keywords and lists up to the first block label, returned.
+    fn header(&mut self, h: &mut TableHeader) -> Result<BlockLabel, DataError> {
         let mut seen_any = false;
-        let first_label;
         loop {
-            let Some(at) = t.next()? else {
+            let Some(at) = self.next()? else {
                 return Err(if seen_any {
-                    t.eof_err("file ends in the header: no data block (expected Monochrome, then DataBegin … DataEnd)".into())
+                    self.eof_err("file ends in the header: no data block (expected Monochrome, then DataBegin … DataEnd)".into())
                 } else {
-                    t.eof_err("empty file: expected a tabular BSDF header (Source, Symmetry, SpectralContent, ScatterType, …)".into())
+                    self.eof_err("empty file: expected a tabular BSDF header (Source, Symmetry, SpectralContent, ScatterType, …)".into())
                 });
             };
             seen_any = true;
-            let kw = t.text().to_string();
-            let k = kw.to_ascii_lowercase();
-            let value = |t: &mut Toks<'_, R>,
-                         what: &str|
-             -> Result<((u64, u64), String), DataError> {
-                match t.next()? {
-                    Some(p) => Ok((p, t.text().to_string())),
-                    None => {
-                        Err(t.eof_err(format!("file ends after \"{what}\": expected its value")))
-                    }
-                }
-            };
-            match k.as_str() {
-                "source" => {
-                    let (_, v) = value(&mut t, &kw)?;
-                    source = Some(v);
-                }
-                "symmetry" => {
-                    let (p, v) = value(&mut t, &kw)?;
-                    symmetry = Some(match v.to_ascii_lowercase().as_str() {
-                        "planesymmetrical" => Symmetry::PlaneSymmetrical,
-                        "asymmetrical" => Symmetry::Asymmetrical,
-                        "asymmetrical4d" => Symmetry::Asymmetrical4D,
-                        _ => {
-                            return Err(t
-                                .err(p, format!("unknown Symmetry \"{}\"; expected PlaneSymmetrical, Asymmetrical or Asymmetrical4D", shown(&v)))
-                                .with_field("Symmetry"));
-                        }
-                    });
-                }
-                "spectralcontent" => {
-                    let (p, v) = value(&mut t, &kw)?;
-                    spectral = Some(match v.to_ascii_lowercase().as_str() {
-                        "monochrome" => SpectralContent::Monochrome,
-                        "xyz" | "tristimulus" => SpectralContent::Xyz,
-                        "wavelength" => SpectralContent::Wavelength,
-                        _ => {
-                            return Err(t
-                                .err(p, format!("unknown SpectralContent \"{}\"; expected Monochrome, XYZ or Wavelength", shown(&v)))
-                                .with_field("SpectralContent"));
-                        }
-                    });
-                }
-                "scattertype" => {
-                    let (p, v) = value(&mut t, &kw)?;
-                    scatter = Some(match v.to_ascii_uppercase().as_str() {
-                        "BRDF" => ScatterType::Brdf,
-                        "BTDF" => ScatterType::Btdf,
-                        _ => {
-                            return Err(t
-                                .err(
-                                    p,
-                                    format!(
-                                        "unknown ScatterType \"{}\"; expected BRDF or BTDF",
-                                        shown(&v)
-                                    ),
-                                )
-                                .with_field("ScatterType"));
-                        }
-                    });
-                }
-                "samplerotation" | "angleofincidence" | "scatterazimuth" | "scatterradial" => {
-                    let li = [
-                        "samplerotation",
-                        "angleofincidence",
-                        "scatterazimuth",
-                        "scatterradial",
-                    ]
-                    .iter()
-                    .position(|x| *x == k)
-                    .unwrap_or(0);
-                    let lname = LIST_NAMES[li];
-                    if lists[li].is_some() {
-                        return Err(t
-                            .err(at, format!("{lname} appears twice"))
-                            .with_field(lname));
-                    }
-                    let (p, v) = value(&mut t, &kw)?;
-                    let n: usize = match v.parse::<u64>() {
-                        Ok(n) if (1..=1_000_000).contains(&n) => n as usize,
-                        _ => return Err(t.err(p, format!("{lname}: expected the number of values (1 to 1000000), found \"{}\"", shown(&v))).with_field(lname)),
-                    };
-                    let mut vals = Vec::with_capacity(n.min(4096));
-                    for j in 0..n {
-                        let Some(p) = t.next()? else {
-                            return Err(t
-                                .eof_err(format!(
-                                    "file ends in the {lname} list: expected {n} values, found {j}"
-                                ))
-                                .with_field(lname));
-                        };
-                        let x = crate::text::parse_num(t.text()).map_err(|m| {
-                            let m = if is_keyword(t.text()) {
-                                format!(
-                                    "expected {n} values, found {j} before \"{}\"",
-                                    shown(t.text())
-                                )
-                            } else {
-                                m
-                            };
-                            t.err(p, m).with_field(lname)
-                        })?;
-                        let bad = match li {
-                            1 if !(0.0..90.0).contains(&x) => {
-                                Some("an angle of incidence must be in [0, 90) degrees")
-                            }
-                            3 if x < 0.0 => Some("a radial value must be ≥ 0"),
-                            _ => None,
-                        };
-                        if let Some(b) = bad {
-                            return Err(t.err(p, format!("{b}, found {x}")).with_field(lname));
-                        }
-                        if j > 0 && li > 0 && x <= vals[j - 1] {
-                            return Err(t
-                                .err(
-                                    p,
-                                    format!(
-                                        "{lname} values must increase, found {x} after {}",
-                                        vals[j - 1]
-                                    ),
-                                )
-                                .with_field(lname));
-                        }
-                        vals.push(x);
-                    }
-                    lists[li] = Some(vals);
-                }
-                "databegin" => {
-                    return Err(t.err(at, "DataBegin without a block label before it (Monochrome, TristimulusX, TristimulusY, TristimulusZ)".into()).with_field("DataBegin"));
-                }
-                _ => match block_label(&mut t, at)? {
-                    Some(l) => {
-                        first_label = l;
-                        break;
-                    }
-                    None => {
-                        let msg = if kw.parse::<f64>().is_ok() {
-                            format!("unexpected number \"{}\" in the header", shown(&kw))
-                        } else {
-                            format!(
-                                "unknown keyword \"{}\"; expected Source, Symmetry, SpectralContent, ScatterType, SampleRotation, AngleOfIncidence, ScatterAzimuth, ScatterRadial or a block label",
-                                shown(&kw)
-                            )
-                        };
-                        return Err(t.err(at, msg));
-                    }
-                },
+            if let Some(l) = self.header_keyword(h, at)? {
+                return Ok(l);
             }
         }
-        let sample_rotation_deg = lists[0].take().unwrap_or_else(|| vec![0.0]);
+    }
+
+    /// One header keyword at `at` with its value; a block label ends the header.
+    fn header_keyword(
+        &mut self,
+        h: &mut TableHeader,
+        at: (u64, u64),
+    ) -> Result<Option<BlockLabel>, DataError> {
+        let kw = self.text().to_string();
+        let k = kw.to_ascii_lowercase();
+        match k.as_str() {
+            "source" => h.source = Some(self.value(&kw)?.1),
+            "symmetry" => h.symmetry = Some(self.choice(&kw, "Symmetry", SYMMETRIES)?),
+            "spectralcontent" => {
+                h.spectral = Some(self.choice(&kw, "SpectralContent", SPECTRAL)?)
+            }
+            "scattertype" => h.scatter = Some(self.choice(&kw, "ScatterType", SCATTER)?),
+            "samplerotation" | "angleofincidence" | "scatterazimuth" | "scatterradial" => {
+                let li = [
+                    "samplerotation",
+                    "angleofincidence",
+                    "scatterazimuth",
+                    "scatterradial",
+                ]
+                .iter()
+                .position(|x| *x == k)
+                .unwrap_or(0);
+                if h.lists[li].is_some() {
+                    let lname = LIST_NAMES[li];
+                    return Err(self
+                        .err(at, format!("{lname} appears twice"))
+                        .with_field(lname));
+                }
+                h.lists[li] = Some(self.list(li, &kw)?);
+            }
+            "databegin" => {
+                return Err(self.err(at, "DataBegin without a block label before it (Monochrome, TristimulusX, TristimulusY, TristimulusZ)".into()).with_field("DataBegin"));
+            }
+            _ => match block_label(self, at)? {
+                Some(l) => return Ok(Some(l)),
+                None => {
+                    let msg = if kw.parse::<f64>().is_ok() {
+                        format!("unexpected number \"{}\" in the header", shown(&kw))
+                    } else {
+                        format!(
+                            "unknown keyword \"{}\"; expected Source, Symmetry, SpectralContent, ScatterType, SampleRotation, AngleOfIncidence, ScatterAzimuth, ScatterRadial or a block label",
+                            shown(&kw)
+                        )
+                    };
+                    return Err(self.err(at, msg));
+                }
+            },
+        }
+        Ok(None)
+    }
+
+    /// A list (`li`: its index in [`LIST_NAMES`]): its count, then the values,
+    /// checked (incidences in [0, 90), radials ≥ 0, all but rotations increasing).
+    fn list(&mut self, li: usize, kw: &str) -> Result<Vec<f64>, DataError> {
+        let lname = LIST_NAMES[li];
+        let (p, v) = self.value(kw)?;
+        let n: usize =
+            match v.parse::<u64>() {
+                Ok(n) if (1..=1_000_000).contains(&n) => n as usize,
+                _ => return Err(self
+                    .err(
+                        p,
+                        format!(
+                            "{lname}: expected the number of values (1 to 1000000), found \"{}\"",
+                            shown(&v)
+                        ),
+                    )
+                    .with_field(lname)),
+            };
+        let mut vals = Vec::with_capacity(n.min(4096));
+        for j in 0..n {
+            let Some(p) = self.next()? else {
+                return Err(self
+                    .eof_err(format!(
+                        "file ends in the {lname} list: expected {n} values, found {j}"
+                    ))
+                    .with_field(lname));
+            };
+            let x = crate::text::parse_num(self.text()).map_err(|m| {
+                let m = if is_keyword(self.text()) {
+                    format!(
+                        "expected {n} values, found {j} before \"{}\"",
+                        shown(self.text())
+                    )
+                } else {
+                    m
+                };
+                self.err(p, m).with_field(lname)
+            })?;
+            let bad = match li {
+                1 if !(0.0..90.0).contains(&x) => {
+                    Some("an angle of incidence must be in [0, 90) degrees")
+                }
+                3 if x < 0.0 => Some("a radial value must be ≥ 0"),
+                _ => None,
+            };
+            if let Some(b) = bad {
+                return Err(self.err(p, format!("{b}, found {x}")).with_field(lname));
+            }
+            if j > 0 && li > 0 && x <= vals[j - 1] {
+                return Err(self
+                    .err(
+                        p,
+                        format!(
+                            "{lname} values must increase, found {x} after {}",
+                            vals[j - 1]
+                        ),
+                    )
+                    .with_field(lname));
+            }
+            vals.push(x);
+        }
+        Ok(vals)
+    }
+
+    /// A block after its label: DataBegin, per rotation and incidence an
+    /// optional TIS and the values, DataEnd.
+    fn block(&mut self, label: BlockLabel, g: &Grid) -> Result<BsdfBlock, DataError> {
+        let lname = match label {
+            BlockLabel::Monochrome => "Monochrome".to_string(),
+            BlockLabel::TristimulusX => "TristimulusX".into(),
+            BlockLabel::TristimulusY => "TristimulusY".into(),
+            BlockLabel::TristimulusZ => "TristimulusZ".into(),
+            BlockLabel::WavelengthUm(w) => format!("Wavelength {w}"),
+        };
+        let Some(p) = self.next()? else {
+            return Err(self
+                .eof_err(format!("file ends after \"{lname}\": expected DataBegin"))
+                .with_field("DataBegin"));
+        };
+        if !self.text().eq_ignore_ascii_case("databegin") {
+            return Err(self
+                .err(
+                    p,
+                    format!(
+                        "expected DataBegin after \"{lname}\", found \"{}\"",
+                        shown(self.text())
+                    ),
+                )
+                .with_field("DataBegin"));
+        }
+        let (nrot, naoi) = (g.sample_rotation_deg.len(), g.angle_of_incidence_deg.len());
+        let mut data = Vec::with_capacity(g.total.min(1 << 22));
+        let mut tis = Vec::with_capacity(nrot * naoi);
+        for &rot in &g.sample_rotation_deg {
+            for &aoi in &g.angle_of_incidence_deg {
+                let where_ = || {
+                    format!(
+                        "angle of incidence {}°{}",
+                        aoi,
+                        if nrot > 1 {
+                            format!(", sample rotation {}°", rot)
+                        } else {
+                            String::new()
+                        }
+                    )
+                };
+                tis.push(self.incidence(g, &where_, &mut data)?);
+            }
+        }
+        self.data_end(g.per * nrot * naoi)?;
+        Ok(BsdfBlock { label, tis, data })
+    }
+
+    /// One incidence's optional `TIS <value>` and its values, appended to `data`.
+    fn incidence(
+        &mut self,
+        g: &Grid,
+        where_: &dyn Fn() -> String,
+        data: &mut Vec<f64>,
+    ) -> Result<Option<f64>, DataError> {
+        let (per, naz, nrad) = (g.per, g.scatter_azimuth_deg.len(), g.scatter_radial.len());
+        let Some(mut p) = self.next()? else {
+            return Err(self
+                .eof_err(format!(
+                    "file ends inside the data: expected TIS and {per} values for {}",
+                    where_()
+                ))
+                .with_field("data"));
+        };
+        let tis = if self.text().eq_ignore_ascii_case("tis") {
+            let Some(q) = self.next()? else {
+                return Err(self
+                    .eof_err("file ends after TIS: expected its value".into())
+                    .with_field("TIS"));
+            };
+            let v = crate::text::parse_num(self.text())
+                .map_err(|m| self.err(q, m).with_field("TIS"))?;
+            let Some(q) = self.next()? else {
+                return Err(self
+                    .eof_err(format!(
+                        "file ends inside the data: expected {per} values for {}, found 0",
+                        where_()
+                    ))
+                    .with_field("data"));
+            };
+            p = q;
+            Some(v)
+        } else {
+            None
+        };
+        for j in 0..per {
+            if j > 0 {
+                match self.next()? {
+                    Some(q) => p = q,
+                    None => {
+                        return Err(self
+                            .eof_err(format!("file ends inside the data (truncated?): expected {per} values ({naz} azimuths × {nrad} radials) for {}, found {j}", where_()))
+                            .with_field("data"));
+                    }
+                }
+            }
+            let v = crate::text::parse_num(self.text()).map_err(|m| {
+                let m = if is_keyword(self.text()) {
+                    format!("expected {per} values ({naz} azimuths × {nrad} radials) for {}, found {j} before \"{}\"", where_(), shown(self.text()))
+                } else {
+                    m
+                };
+                self.err(p, m).with_field("data")
+            })?;
+            data.push(v);
+        }
+        Ok(tis)
+    }
+
+    /// The block's DataEnd, after its `n` values.
+    fn data_end(&mut self, n: usize) -> Result<(), DataError> {
+        let Some(p) = self.next()? else {
+            return Err(self
+                .eof_err("file ends without DataEnd".into())
+                .with_field("DataEnd"));
+        };
+        if self.text().eq_ignore_ascii_case("dataend") {
+            return Ok(());
+        }
+        let m = if self.text().parse::<f64>().is_ok() || self.text().eq_ignore_ascii_case("tis") {
+            format!(
+                "too many values: expected DataEnd after {n} values, found \"{}\"",
+                shown(self.text())
+            )
+        } else {
+            format!("expected DataEnd, found \"{}\"", shown(self.text()))
+        };
+        Err(self.err(p, m).with_field("DataEnd"))
+    }
+}
+
+impl TableHeader {
+    /// The grid from the lists (SampleRotation defaults to one 0° rotation; the
+    /// others are required), within the size limits.
+    fn grid(&mut self, name: &str) -> Result<Grid, DataError> {
+        let sample_rotation_deg = self.lists[0].take().unwrap_or_else(|| vec![0.0]);
         let mut need = |i: usize| -> Result<Vec<f64>, DataError> {
-            lists[i].take().ok_or_else(|| {
+            self.lists[i].take().ok_or_else(|| {
                 DataError::new(format!("the header has no {} list", LIST_NAMES[i]))
                     .in_file(name)
                     .with_field(LIST_NAMES[i])
@@ -629,123 +806,36 @@ impl BsdfTable {
             .checked_mul(nrot * naoi)
             .filter(|&x| x <= 100_000_000)
             .ok_or_else(|| DataError::new("grid too large").in_file(name))?;
+        Ok(Grid {
+            sample_rotation_deg,
+            angle_of_incidence_deg,
+            scatter_azimuth_deg,
+            scatter_radial,
+            per,
+            total,
+        })
+    }
+}
 
+impl BsdfTable {
+    /// Parses a tabular BSDF file: the header, the grid it gives, then the blocks.
+    pub fn parse<R: BufRead>(input: R, name: &str) -> Result<BsdfTable, DataError> {
+        let mut t = Toks {
+            lr: LineReader::new(input, name),
+            line: String::new(),
+            spans: Vec::new(),
+            i: 0,
+            ln: 0,
+            comments: Vec::new(),
+            name,
+        };
+        let mut h = TableHeader::default();
+        let first_label = t.header(&mut h)?;
+        let g = h.grid(name)?;
         let mut blocks = Vec::new();
         let mut label = Some(first_label);
         while let Some(l) = label.take() {
-            let lname = match l {
-                BlockLabel::Monochrome => "Monochrome".to_string(),
-                BlockLabel::TristimulusX => "TristimulusX".into(),
-                BlockLabel::TristimulusY => "TristimulusY".into(),
-                BlockLabel::TristimulusZ => "TristimulusZ".into(),
-                BlockLabel::WavelengthUm(w) => format!("Wavelength {w}"),
-            };
-            let Some(p) = t.next()? else {
-                return Err(t
-                    .eof_err(format!("file ends after \"{lname}\": expected DataBegin"))
-                    .with_field("DataBegin"));
-            };
-            if !t.text().eq_ignore_ascii_case("databegin") {
-                return Err(t
-                    .err(
-                        p,
-                        format!(
-                            "expected DataBegin after \"{lname}\", found \"{}\"",
-                            shown(t.text())
-                        ),
-                    )
-                    .with_field("DataBegin"));
-            }
-            let mut data = Vec::with_capacity(total.min(1 << 22));
-            let mut tis = Vec::with_capacity(nrot * naoi);
-            for &rot in &sample_rotation_deg {
-                for &aoi in &angle_of_incidence_deg {
-                    let where_ = || {
-                        format!(
-                            "angle of incidence {}°{}",
-                            aoi,
-                            if nrot > 1 {
-                                format!(", sample rotation {}°", rot)
-                            } else {
-                                String::new()
-                            }
-                        )
-                    };
-                    let Some(mut p) = t.next()? else {
-                        return Err(t
-                            .eof_err(format!(
-                                "file ends inside the data: expected TIS and {per} values for {}",
-                                where_()
-                            ))
-                            .with_field("data"));
-                    };
-                    if t.text().eq_ignore_ascii_case("tis") {
-                        let Some(q) = t.next()? else {
-                            return Err(t
-                                .eof_err("file ends after TIS: expected its value".into())
-                                .with_field("TIS"));
-                        };
-                        let v = crate::text::parse_num(t.text())
-                            .map_err(|m| t.err(q, m).with_field("TIS"))?;
-                        tis.push(Some(v));
-                        let Some(q) = t.next()? else {
-                            return Err(t.eof_err(format!("file ends inside the data: expected {per} values for {}, found 0", where_())).with_field("data"));
-                        };
-                        p = q;
-                    } else {
-                        tis.push(None);
-                    }
-                    for j in 0..per {
-                        if j > 0 {
-                            match t.next()? {
-                                Some(q) => p = q,
-                                None => {
-                                    return Err(t
-                                        .eof_err(format!("file ends inside the data (truncated?): expected {per} values ({naz} azimuths × {nrad} radials) for {}, found {j}", where_()))
-                                        .with_field("data"));
-                                }
-                            }
-                        }
-                        let v = crate::text::parse_num(t.text()).map_err(|m| {
-                            let m = if is_keyword(t.text()) {
-                                format!("expected {per} values ({naz} azimuths × {nrad} radials) for {}, found {j} before \"{}\"", where_(), shown(t.text()))
-                            } else {
-                                m
-                            };
-                            t.err(p, m).with_field("data")
-                        })?;
-                        data.push(v);
-                    }
-                }
-            }
-            match t.next()? {
-                None => {
-                    return Err(t
-                        .eof_err("file ends without DataEnd".into())
-                        .with_field("DataEnd"));
-                }
-                Some(p) => {
-                    if !t.text().eq_ignore_ascii_case("dataend") {
-                        let m = if t.text().parse::<f64>().is_ok()
-                            || t.text().eq_ignore_ascii_case("tis")
-                        {
-                            format!(
-                                "too many values: expected DataEnd after {} values, found \"{}\"",
-                                per * nrot * naoi,
-                                shown(t.text())
-                            )
-                        } else {
-                            format!("expected DataEnd, found \"{}\"", shown(t.text()))
-                        };
-                        return Err(t.err(p, m).with_field("DataEnd"));
-                    }
-                }
-            }
-            blocks.push(BsdfBlock {
-                label: l,
-                tis,
-                data,
-            });
+            blocks.push(t.block(l, &g)?);
             if let Some(p) = t.next()? {
                 match block_label(&mut t, p)? {
                     Some(l) => label = Some(l),
@@ -754,14 +844,14 @@ impl BsdfTable {
             }
         }
         Ok(BsdfTable {
-            source: source.unwrap_or_else(|| "Measured".into()),
-            symmetry: symmetry.unwrap_or(Symmetry::PlaneSymmetrical),
-            spectral_content: spectral.unwrap_or(SpectralContent::Monochrome),
-            scatter_type: scatter.unwrap_or(ScatterType::Brdf),
-            sample_rotation_deg,
-            angle_of_incidence_deg,
-            scatter_azimuth_deg,
-            scatter_radial,
+            source: h.source.unwrap_or_else(|| "Measured".into()),
+            symmetry: h.symmetry.unwrap_or(Symmetry::PlaneSymmetrical),
+            spectral_content: h.spectral.unwrap_or(SpectralContent::Monochrome),
+            scatter_type: h.scatter.unwrap_or(ScatterType::Brdf),
+            sample_rotation_deg: g.sample_rotation_deg,
+            angle_of_incidence_deg: g.angle_of_incidence_deg,
+            scatter_azimuth_deg: g.scatter_azimuth_deg,
+            scatter_radial: g.scatter_radial,
             blocks,
             comments: t.comments,
         })
@@ -986,9 +1076,8 @@ impl BsdfTable {
             }
             None => None,
         };
-        let mut warnings = Warnings::new(opts.max_warnings_per_kind);
-        let mut b = DatasetBuilder::new();
-        let si: SampleIdx = b.add_sample(sample).map_err(e)?;
+        let mut rows = Rows::new(name, opts);
+        let si: SampleIdx = rows.b.add_sample(sample).map_err(e)?;
         let (naz, nrad) = (self.scatter_azimuth_deg.len(), self.scatter_radial.len());
         for (bi, blk) in self.blocks.iter().enumerate() {
             let lambda = match blk.label {
@@ -1009,7 +1098,7 @@ impl BsdfTable {
                             if r == 0.0 {
                                 if let Some(s0) = specular {
                                     if s0 != f {
-                                        warnings.push(None, WarningKind::IgnoredContent, || {
+                                        rows.warnings.push(None, WarningKind::IgnoredContent, || {
                                             format!("θi {ti}°: specular value {f} at azimuth {}° differs from {s0} at the first azimuth; the first is kept", self.scatter_azimuth_deg[ia])
                                         });
                                     }
@@ -1028,7 +1117,7 @@ impl BsdfTable {
                                 // fill (ours, and the usual one) and says nothing. A value
                                 // there is content that cannot be a point.
                                 if f != 0.0 {
-                                    warnings.push(None, WarningKind::IgnoredContent, || {
+                                    rows.warnings.push(None, WarningKind::IgnoredContent, || {
                                         format!("θi {ti}°, azimuth {}°, radial {r}: below the horizon, value {f}; not a point", self.scatter_azimuth_deg[ia])
                                     });
                                 }
@@ -1045,16 +1134,13 @@ impl BsdfTable {
                                 brdf: f,
                                 sigma: None,
                             };
-                            b.push(p).map_err(|er| e(er.message).with_field("data"))?;
-                            warn_brdf(&mut warnings, None, f, opts.brdf_floor);
+                            rows.push(None, p, true, |er| e(er.message).with_field("data"))?;
                         }
                     }
                 }
             }
         }
-        let ds = b.finish();
-        crate::warn_duplicates(&ds, &mut warnings);
-        Ok(warnings.into_report(ds))
+        Ok(rows.finish())
     }
 
     /// Tabulates a model f(θi, φi, θr, φr) (degrees; sr⁻¹) at `lambda_nm` on a grid — the
@@ -1140,54 +1226,19 @@ impl BsdfTable {
         let mut rots: Vec<f64> = ds.phi_i_deg().to_vec();
         rots.sort_by(f64::total_cmp);
         rots.dedup_by(|a, b| value_key(*a) == value_key(*b));
-        let key9 = |v: f64| (v * 1e9).round() as i64;
         // Specular coordinates of every row.
-        let n = ds.len();
-        let mut coords = Vec::with_capacity(n);
-        for r in 0..n {
-            coords.push(to_specular_coords(
-                ds.theta_i_deg()[r],
-                ds.phi_i_deg()[r],
-                ds.theta_r_deg()[r],
-                ds.phi_r_deg()[r],
-                conv,
-            ));
-        }
-        let az_grid: Vec<f64> = match &o.azimuth_grid_deg {
-            Some(g) => g.clone(),
-            None => {
-                let mut m: BTreeMap<i64, f64> = BTreeMap::new();
-                for &(rho, az) in &coords {
-                    if key9(rho) != 0 {
-                        m.entry(key9(az)).or_insert(az);
-                    }
-                }
-                if m.is_empty() {
-                    m.insert(0, 0.0);
-                }
-                m.into_values().collect()
-            }
-        };
-        let rad_grid: Vec<f64> = match &o.radial_grid {
-            Some(g) => g.clone(),
-            None => {
-                let mut m: BTreeMap<i64, f64> = BTreeMap::new();
-                for &(rho, _) in &coords {
-                    m.entry(key9(rho)).or_insert(rho);
-                }
-                m.into_values().collect()
-            }
-        };
-        for (name, g) in [("azimuth", &az_grid), ("radial", &rad_grid)] {
-            if g.is_empty()
-                || g.windows(2).any(|w| w[1] <= w[0])
-                || g.iter().any(|v| !v.is_finite())
-            {
-                return Err(DataError::new(format!(
-                    "the {name} grid must be non-empty, finite and increasing"
-                )));
-            }
-        }
+        let coords: Vec<(f64, f64)> = (0..ds.len())
+            .map(|r| {
+                to_specular_coords(
+                    ds.theta_i_deg()[r],
+                    ds.phi_i_deg()[r],
+                    ds.theta_r_deg()[r],
+                    ds.phi_r_deg()[r],
+                    conv,
+                )
+            })
+            .collect();
+        let (az_grid, rad_grid) = export_grids(&coords, o)?;
         let symmetry =
             o.symmetry
                 .unwrap_or(if az_grid.iter().all(|&a| (0.0..=180.0).contains(&a)) {
@@ -1195,7 +1246,7 @@ impl BsdfTable {
                 } else {
                     Symmetry::Asymmetrical
                 });
-        let (naz, nrad) = (az_grid.len(), rad_grid.len());
+        let s = &ds.samples()[samples[0] as usize];
         let mut exp = BsdfExport {
             table: BsdfTable {
                 source: "Measured".into(),
@@ -1211,59 +1262,17 @@ impl BsdfTable {
                 scatter_azimuth_deg: az_grid.clone(),
                 scatter_radial: rad_grid.clone(),
                 blocks: Vec::new(),
-                comments: Vec::new(),
+                comments: export_comments(s, pols[0], &lambdas, conv)?,
             },
             exact: 0,
             interpolated: 0,
             extrapolated: 0,
             below_horizon: 0,
         };
-        let s = &ds.samples()[samples[0] as usize];
-        let sj =
-            serde_json::to_string(s).map_err(|e| DataError::new(format!("write error: {e}")))?;
-        exp.table
-            .comments
-            .push(" Written by specula-data (docs/formats.md)".into());
-        exp.table.comments.push(format!("specula sample {sj}"));
-        exp.table
-            .comments
-            .push(format!("specula polarization {}", pols[0].name()));
-        if lambdas.len() == 1 {
-            let l = num_text(lambdas[0]);
-            exp.table.comments.push(format!("specula lambda_nm {l}"));
-        }
-        exp.table.comments.push(format!(
-            "specula radial {}",
-            if conv == RadialConvention::Projected {
-                "projected"
-            } else {
-                "angle"
-            }
-        ));
-        // Group rows by (λ, rotation, aoi, azimuth key) → (radial, value).
-        type LineKey = (i64, i64, i64, i64);
-        let mut lines: BTreeMap<LineKey, Vec<(f64, f64)>> = BTreeMap::new();
-        let mut specular: BTreeMap<(i64, i64, i64), f64> = BTreeMap::new();
-        for (r, &(rho, az)) in coords.iter().enumerate() {
-            let base = (
-                value_key(ds.lambda_nm()[r]),
-                value_key(ds.phi_i_deg()[r]),
-                value_key(ds.theta_i_deg()[r]),
-            );
-            if key9(rho) == 0 {
-                specular.insert(base, ds.brdf()[r]);
-            } else {
-                lines
-                    .entry((base.0, base.1, base.2, key9(az)))
-                    .or_default()
-                    .push((rho, ds.brdf()[r]));
-            }
-        }
-        for l in lines.values_mut() {
-            l.sort_by(|a, b| a.0.total_cmp(&b.0));
-        }
+        let (lines, specular) = radial_lines(ds, &coords);
         for &lam in &lambdas {
-            let mut data = Vec::with_capacity(rots.len() * aois.len() * naz * nrad);
+            let mut data =
+                Vec::with_capacity(rots.len() * aois.len() * az_grid.len() * rad_grid.len());
             for &rot in &rots {
                 for &ti in &aois {
                     let base = (value_key(lam), value_key(rot), value_key(ti));
@@ -1280,31 +1289,7 @@ impl BsdfTable {
                                 "no data at λ {lam} nm, φi {rot}°, θi {ti}°, azimuth {az}°: cannot fill the grid; give an azimuth grid that the data covers"
                             )));
                         }
-                        for &rg in &rad_grid {
-                            if from_specular_coords(ti, rot, rg, az, conv).is_none() {
-                                exp.below_horizon += 1;
-                                data.push(0.0);
-                                continue;
-                            }
-                            let k = key9(rg);
-                            let i = pts.partition_point(|p| key9(p.0) < k);
-                            let v = if i < pts.len() && key9(pts[i].0) == k {
-                                exp.exact += 1;
-                                pts[i].1
-                            } else if i == 0 {
-                                exp.extrapolated += 1;
-                                pts[0].1
-                            } else if i == pts.len() {
-                                exp.extrapolated += 1;
-                                pts[pts.len() - 1].1
-                            } else {
-                                exp.interpolated += 1;
-                                let (x0, y0) = pts[i - 1];
-                                let (x1, y1) = pts[i];
-                                y0 + (y1 - y0) * (rg - x0) / (x1 - x0)
-                            };
-                            data.push(v);
-                        }
+                        exp.fill_radials(&pts, &rad_grid, (ti, rot, az, conv), &mut data);
                     }
                 }
             }
@@ -1329,6 +1314,151 @@ impl BsdfTable {
             exp.table.blocks[bi].tis = tis;
         }
         Ok(exp)
+    }
+}
+
+/// A radial or azimuth value as a key (1e-9 resolution).
+fn key9(v: f64) -> i64 {
+    (v * 1e9).round() as i64
+}
+
+/// The export's azimuth and radial grids: the options', else every azimuth off
+/// specular and every radial of the data; each non-empty, finite and increasing.
+fn export_grids(
+    coords: &[(f64, f64)],
+    o: &ZemaxWriteOptions,
+) -> Result<(Vec<f64>, Vec<f64>), DataError> {
+    let az_grid: Vec<f64> = match &o.azimuth_grid_deg {
+        Some(g) => g.clone(),
+        None => {
+            let mut m: BTreeMap<i64, f64> = BTreeMap::new();
+            for &(rho, az) in coords {
+                if key9(rho) != 0 {
+                    m.entry(key9(az)).or_insert(az);
+                }
+            }
+            if m.is_empty() {
+                m.insert(0, 0.0);
+            }
+            m.into_values().collect()
+        }
+    };
+    let rad_grid: Vec<f64> = match &o.radial_grid {
+        Some(g) => g.clone(),
+        None => {
+            let mut m: BTreeMap<i64, f64> = BTreeMap::new();
+            for &(rho, _) in coords {
+                m.entry(key9(rho)).or_insert(rho);
+            }
+            m.into_values().collect()
+        }
+    };
+    for (name, g) in [("azimuth", &az_grid), ("radial", &rad_grid)] {
+        if g.is_empty() || g.windows(2).any(|w| w[1] <= w[0]) || g.iter().any(|v| !v.is_finite()) {
+            return Err(DataError::new(format!(
+                "the {name} grid must be non-empty, finite and increasing"
+            )));
+        }
+    }
+    Ok((az_grid, rad_grid))
+}
+
+/// The `#specula` comments that let [`read_bsdf`] restore what the table lacks.
+fn export_comments(
+    s: &Sample,
+    pol: Polarization,
+    lambdas: &[f64],
+    conv: RadialConvention,
+) -> Result<Vec<String>, DataError> {
+    let sj = serde_json::to_string(s).map_err(|e| DataError::new(format!("write error: {e}")))?;
+    let mut comments = vec![
+        " Written by specula-data (docs/formats.md)".to_string(),
+        format!("specula sample {sj}"),
+        format!("specula polarization {}", pol.name()),
+    ];
+    if lambdas.len() == 1 {
+        let l = num_text(lambdas[0]);
+        comments.push(format!("specula lambda_nm {l}"));
+    }
+    comments.push(format!(
+        "specula radial {}",
+        if conv == RadialConvention::Projected {
+            "projected"
+        } else {
+            "angle"
+        }
+    ));
+    Ok(comments)
+}
+
+/// (λ, rotation, θi, azimuth) keys of the rows off specular, each with its
+/// (radial, value) pairs by radial.
+type RadialLines = BTreeMap<(i64, i64, i64, i64), Vec<(f64, f64)>>;
+
+/// Groups the rows by (λ, rotation, θi, azimuth) → (radial, value), and the
+/// specular rows by (λ, rotation, θi).
+fn radial_lines(
+    ds: &Dataset,
+    coords: &[(f64, f64)],
+) -> (RadialLines, BTreeMap<(i64, i64, i64), f64>) {
+    let mut lines: RadialLines = BTreeMap::new();
+    let mut specular: BTreeMap<(i64, i64, i64), f64> = BTreeMap::new();
+    for (r, &(rho, az)) in coords.iter().enumerate() {
+        let base = (
+            value_key(ds.lambda_nm()[r]),
+            value_key(ds.phi_i_deg()[r]),
+            value_key(ds.theta_i_deg()[r]),
+        );
+        if key9(rho) == 0 {
+            specular.insert(base, ds.brdf()[r]);
+        } else {
+            lines
+                .entry((base.0, base.1, base.2, key9(az)))
+                .or_default()
+                .push((rho, ds.brdf()[r]));
+        }
+    }
+    for l in lines.values_mut() {
+        l.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    (lines, specular)
+}
+
+impl BsdfExport {
+    /// One azimuth's cells from its measured (radial, value) pairs: exact,
+    /// interpolated, extrapolated or (below the horizon) 0, each counted.
+    fn fill_radials(
+        &mut self,
+        pts: &[(f64, f64)],
+        rad_grid: &[f64],
+        (ti, rot, az, conv): (f64, f64, f64, RadialConvention),
+        data: &mut Vec<f64>,
+    ) {
+        for &rg in rad_grid {
+            if from_specular_coords(ti, rot, rg, az, conv).is_none() {
+                self.below_horizon += 1;
+                data.push(0.0);
+                continue;
+            }
+            let k = key9(rg);
+            let i = pts.partition_point(|p| key9(p.0) < k);
+            let v = if i < pts.len() && key9(pts[i].0) == k {
+                self.exact += 1;
+                pts[i].1
+            } else if i == 0 {
+                self.extrapolated += 1;
+                pts[0].1
+            } else if i == pts.len() {
+                self.extrapolated += 1;
+                pts[pts.len() - 1].1
+            } else {
+                self.interpolated += 1;
+                let (x0, y0) = pts[i - 1];
+                let (x1, y1) = pts[i];
+                y0 + (y1 - y0) * (rg - x0) / (x1 - x0)
+            };
+            data.push(v);
+        }
     }
 }
 
