@@ -82,6 +82,27 @@ pub(crate) async fn handle(shared: &Shared, line: &str) -> Option<String> {
     }
 }
 
+/// `ANA`'s argument: S, P, NONE/OFF (−109 missing, −224 another value).
+fn analyzer(arg: &str) -> Result<Polarization, i32> {
+    match arg.to_ascii_uppercase().as_str() {
+        "S" => Ok(Polarization::S),
+        "P" => Ok(Polarization::P),
+        "NONE" | "OFF" => Ok(Polarization::Unpolarized),
+        "" => Err(-109),
+        _ => Err(-224),
+    }
+}
+
+/// `SHUT`'s argument: open or closed (−109 missing, −224 another value).
+fn shutter(arg: &str) -> Result<bool, i32> {
+    match arg.to_ascii_uppercase().as_str() {
+        "OPEN" | "1" | "ON" => Ok(true),
+        "CLOSE" | "CLOSED" | "0" | "OFF" => Ok(false),
+        "" => Err(-109),
+        _ => Err(-224),
+    }
+}
+
 async fn execute(shared: &Shared, header: &str, arg: &str) -> Result<Option<String>, i32> {
     match header {
         "*IDN?" => {
@@ -137,14 +158,7 @@ async fn execute(shared: &Shared, header: &str, arg: &str) -> Result<Option<Stri
             Ok(Some(if busy { "1" } else { "0" }.into()))
         }
         "ANA" => {
-            let a = match arg.to_ascii_uppercase().as_str() {
-                "S" => Polarization::S,
-                "P" => Polarization::P,
-                "NONE" | "OFF" => Polarization::Unpolarized,
-                "" => return Err(-109),
-                _ => return Err(-224),
-            };
-            shared.lock().analyzer = a;
+            shared.lock().analyzer = analyzer(arg)?;
             Ok(None)
         }
         "ANA?" => Ok(Some(
@@ -156,13 +170,7 @@ async fn execute(shared: &Shared, header: &str, arg: &str) -> Result<Option<Stri
             .into(),
         )),
         "SHUT" => {
-            let open = match arg.to_ascii_uppercase().as_str() {
-                "OPEN" | "1" | "ON" => true,
-                "CLOSE" | "CLOSED" | "0" | "OFF" => false,
-                "" => return Err(-109),
-                _ => return Err(-224),
-            };
-            shared.lock().shutter_open = open;
+            shared.lock().shutter_open = shutter(arg)?;
             Ok(None)
         }
         "SHUT?" => Ok(Some(
@@ -201,40 +209,44 @@ async fn execute(shared: &Shared, header: &str, arg: &str) -> Result<Option<Stri
             let v = shared.lock().reading(Instant::now());
             Ok(Some(format!("{v:e}")))
         }
-        h => {
-            if let Some(ax) = h.strip_prefix("MOVE:") {
-                if let Some(ax) = ax.strip_suffix('?') {
-                    let i = axis_index(ax).ok_or(-113)?;
-                    return Ok(Some(fmt_pos(shared.lock().axes[i].target())));
-                }
-                let i = axis_index(ax).ok_or(-113)?;
-                let deg = number(arg)?;
-                if !State::axis_in_range(i, deg) {
-                    return Err(-222);
-                }
-                shared.lock().move_axis(i, deg);
-                return Ok(None);
-            }
-            if let Some(ax) = h.strip_prefix("POS:").and_then(|a| a.strip_suffix('?')) {
-                let i = axis_index(ax).ok_or(-113)?;
-                no_arg(arg)?;
-                return Ok(Some(fmt_pos(shared.lock().axes[i].pos(Instant::now()))));
-            }
-            if let Some(ax) = h.strip_prefix("HOME:") {
-                let i = axis_index(ax).ok_or(-113)?;
-                shared.lock().move_axis(i, 0.0);
-                return Ok(None);
-            }
-            if let Some(ax) = h.strip_prefix("LIM:").and_then(|a| a.strip_suffix('?')) {
-                let i = axis_index(ax).ok_or(-113)?;
-                let lim = if i % 2 == 0 {
-                    super::state::ZENITH_LIMIT_DEG
-                } else {
-                    super::state::AZIMUTH_LIMIT_DEG
-                };
-                return Ok(Some(format!("{:.3},{:.3}", -lim, lim)));
-            }
-            Err(-113)
-        }
+        h => axis_command(shared, h, arg),
     }
+}
+
+/// The per-axis commands: `MOVE:<ax>`, `MOVE:<ax>?`, `POS:<ax>?`, `HOME:<ax>`,
+/// `LIM:<ax>?`; anything else is an undefined header (−113).
+fn axis_command(shared: &Shared, h: &str, arg: &str) -> Result<Option<String>, i32> {
+    if let Some(ax) = h.strip_prefix("MOVE:") {
+        if let Some(ax) = ax.strip_suffix('?') {
+            let i = axis_index(ax).ok_or(-113)?;
+            return Ok(Some(fmt_pos(shared.lock().axes[i].target())));
+        }
+        let i = axis_index(ax).ok_or(-113)?;
+        let deg = number(arg)?;
+        if !State::axis_in_range(i, deg) {
+            return Err(-222);
+        }
+        shared.lock().move_axis(i, deg);
+        return Ok(None);
+    }
+    if let Some(ax) = h.strip_prefix("POS:").and_then(|a| a.strip_suffix('?')) {
+        let i = axis_index(ax).ok_or(-113)?;
+        no_arg(arg)?;
+        return Ok(Some(fmt_pos(shared.lock().axes[i].pos(Instant::now()))));
+    }
+    if let Some(ax) = h.strip_prefix("HOME:") {
+        let i = axis_index(ax).ok_or(-113)?;
+        shared.lock().move_axis(i, 0.0);
+        return Ok(None);
+    }
+    if let Some(ax) = h.strip_prefix("LIM:").and_then(|a| a.strip_suffix('?')) {
+        let i = axis_index(ax).ok_or(-113)?;
+        let lim = if i % 2 == 0 {
+            super::state::ZENITH_LIMIT_DEG
+        } else {
+            super::state::AZIMUTH_LIMIT_DEG
+        };
+        return Ok(Some(format!("{:.3},{:.3}", -lim, lim)));
+    }
+    Err(-113)
 }
