@@ -1125,6 +1125,8 @@
       const sp = window.specula;
       await (sp && sp.ready ? Promise.race([sp.ready, own]) : wasm_bindgen());
       wasm = { ex: new wasm_bindgen.Explorer(), handle: null };
+      // The plan form starts from the quick preset once the module is up.
+      if (!val('lab-plan-sample')) applyPreset('quick');
     })().catch((e) => {
       wasmFailed = String(e && e.message ? e.message : e);
       scheduleDraw();
@@ -1232,7 +1234,7 @@
   function init() {
     build();
     adoptUrlToken();
-    startWasm().then(() => { if (wasm && !val('lab-plan-sample')) applyPreset('quick'); });
+
     renderScan();
     renderScans();
     updateControls();
