@@ -150,6 +150,18 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
     let r = &local.report;
     let p = &local.fitted;
     let mut out = Vec::new();
+    not_converged(r, &mut out);
+    held_at_bound(r, &mut out);
+    let collapsed = collapsed_lobes(r, p, segments, cfg, &mut out);
+    undetermined(local, r, &collapsed, &mut out);
+    correlated(r, &collapsed, &mut out);
+    index_products(p, &mut out);
+    poor_fit(r, &mut out);
+    out
+}
+
+/// A fit that did not converge.
+fn not_converged(r: &specula_fit::FitReport, out: &mut Vec<FitWarning>) {
     if !r.termination.is_converged() {
         out.push(warn(
             WarningKind::NotConverged,
@@ -161,6 +173,10 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
             ),
         ));
     }
+}
+
+/// Parameters held on their bounds.
+fn held_at_bound(r: &specula_fit::FitReport, out: &mut Vec<FitWarning>) {
     for q in &r.params {
         if q.fixed && q.at_bound {
             let side = match (q.min, q.max) {
@@ -183,8 +199,18 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
             });
         }
     }
+}
+
+/// Lobes that collapsed or that the data do not support; returns their parameters.
+fn collapsed_lobes(
+    r: &specula_fit::FitReport,
+    p: &ModelParams,
+    segments: &[Prepared],
+    cfg: &FitConfig,
+    out: &mut Vec<FitWarning>,
+) -> Vec<&'static str> {
     let total = values(p, segments);
-    let lobes: Vec<(usize, &str, &str, f64, String)> = {
+    let lobes: Vec<(usize, &'static str, &'static str, f64, String)> = {
         let mut v = vec![(
             0,
             "rho_s",
@@ -241,6 +267,17 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
             ));
         }
     }
+    collapsed
+}
+
+/// Parameters the data do not determine (a singular Jacobian, or held at the value
+/// reached), except those of a collapsed lobe.
+fn undetermined(
+    local: &Local,
+    r: &specula_fit::FitReport,
+    collapsed: &[&str],
+    out: &mut Vec<FitWarning>,
+) {
     if let Some((rank, involved)) = &local.singular {
         out.push(FitWarning {
             kind: WarningKind::Undetermined,
@@ -264,6 +301,10 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
             });
         }
     }
+}
+
+/// Pairs of free parameters of which only a combination is determined.
+fn correlated(r: &specula_fit::FitReport, collapsed: &[&str], out: &mut Vec<FitWarning>) {
     if let Some(c) = &r.correlation {
         let free = r.free_names();
         for a in 0..free.len() {
@@ -285,6 +326,10 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
             }
         }
     }
+}
+
+/// An index at which only a product of parameters is determined.
+fn index_products(p: &ModelParams, out: &mut Vec<FitWarning>) {
     match p.index {
         Index::Real(n) if n - 1.0 < N_NEAR_ONE => {
             let rho_f0 = p.lobe.rho_s * f0_of(n, 0.0);
@@ -316,6 +361,10 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
         }
         _ => {}
     }
+}
+
+/// A weighted fit far outside its σ.
+fn poor_fit(r: &specula_fit::FitReport, out: &mut Vec<FitWarning>) {
     if r.weighted && r.reduced_chi_square > POOR_FIT_CHI2 {
         out.push(warn(
             WarningKind::PoorFit,
@@ -328,7 +377,6 @@ pub(crate) fn diagnose(local: &Local, segments: &[Prepared], cfg: &FitConfig) ->
             ),
         ));
     }
-    out
 }
 
 /// Four significant digits.

@@ -6,7 +6,7 @@ use core::cell::Cell;
 
 use nalgebra::DMatrix;
 
-use crate::lm::{Lm, LmConfig, LmProblem, LmStop};
+use crate::lm::{Lm, LmConfig, LmOutcome, LmProblem, LmStop};
 
 use crate::multistart::{self, SplitMix64};
 use crate::{
@@ -600,13 +600,82 @@ fn fit_from<M: Model + ?Sized>(
     start: &[f64],
     opts: &FitOptions,
 ) -> Result<FitReport, FitError> {
-    let (m, n, k) = (setup.m, setup.n, setup.k());
+    let (m, k) = (setup.m, setup.k());
     let q0: Vec<f64> = setup
         .free
         .iter()
         .zip(&setup.transforms)
         .map(|(&e, t)| t.to_internal(start[e]))
         .collect();
+    let mut problem = new_problem(model, setup, start, opts);
+    let cfg = lm_config(opts, k);
+    let mut q = q0;
+    let mut lm = Lm::new(m, k);
+    let outcome = lm.minimize(&mut problem, &mut q, &cfg);
+
+    let termination = termination_of(outcome.stop, &mut problem)?;
+
+    // Statistics at the solution, in external parameters.
+    let n_iterations = problem.n_jac;
+    let n_evals = problem.n_evals;
+    let mut n_fd = problem.n_fd;
+    let mut s = problem.scratch;
+    setup.fill_external(&q, start, &mut s.p);
+    solution_residuals(model, setup, &lm, &outcome, &mut s, n_evals)?;
+    let sse = sum_sq(&s.r);
+    match external_jacobian(model, setup, &mut s) {
+        Ok(extra) => n_fd += extra,
+        Err(e) => return Err(jac_error(e, &s.p)),
+    }
+    let rtol = opts.singular_rtol.unwrap_or(m.max(k) as f64 * f64::EPSILON);
+    let inv = inverse_normal(&s.j_ext, m, k, rtol);
+
+    let dof = (m - k) as f64;
+    let reduced = sse / dof;
+    let scale = if opts.scale_covar { reduced } else { 1.0 };
+    let (covariance, correlation) = covariance_and_correlation(&inv, scale, k);
+
+    let nf = m as f64;
+    let chi = sse.max(1e-250 * nf);
+    let neg2ll = nf * (chi / nf).ln();
+    let aic = neg2ll + 2.0 * k as f64;
+    let bic = neg2ll + nf.ln() * k as f64;
+    let r_squared = r_squared(model, setup, sse);
+
+    let params = fitted_params(setup, &s, start, &covariance);
+
+    let report = FitReport {
+        params,
+        n_points: m,
+        n_free: k,
+        sse,
+        reduced_chi_square: reduced,
+        rmse: (sse / nf).sqrt(),
+        r_squared,
+        aic,
+        bic,
+        covariance,
+        correlation,
+        scale_covar: opts.scale_covar,
+        weighted: setup.weights.is_some(),
+        n_iterations,
+        n_evals,
+        n_fd_evals: n_fd,
+        jacobian: setup.jac.get().label().to_string(),
+        termination,
+        multistart: None,
+    };
+    finish(report, inv, setup, &s, sse)
+}
+
+/// The problem of one start: its buffers, counters and options.
+fn new_problem<'a, M: Model + ?Sized>(
+    model: &'a M,
+    setup: &'a Setup<'a>,
+    start: &'a [f64],
+    opts: &FitOptions,
+) -> Problem<'a, M> {
+    let (m, n, k) = (setup.m, setup.n, setup.k());
     let scratch = Scratch {
         p: start.to_vec(),
         r: vec![0.0; m],
@@ -622,7 +691,7 @@ fn fit_from<M: Model + ?Sized>(
         p_j: vec![0.0; n],
         j_kept: false,
     };
-    let mut problem = Problem {
+    Problem {
         model,
         setup,
         base: start,
@@ -634,21 +703,28 @@ fn fit_from<M: Model + ?Sized>(
         last_nonfinite: None,
         reject_nonfinite: opts.reject_nonfinite_steps,
         with_jacobian: true,
-    };
+    }
+}
+
+/// The core's tolerances and evaluation budget for `k` free parameters.
+fn lm_config(opts: &FitOptions, k: usize) -> LmConfig {
     let max_evals = opts.max_evals.unwrap_or(1000 * (k + 1)).max(1);
     let patience = max_evals.div_ceil(k + 1).max(1);
-    let cfg = LmConfig {
+    LmConfig {
         ftol: opts.ftol,
         xtol: opts.xtol,
         gtol: opts.gtol,
         stepbound: opts.stepbound,
         max_fev: patience * (k + 1),
-    };
-    let mut q = q0;
-    let mut lm = Lm::new(m, k);
-    let outcome = lm.minimize(&mut problem, &mut q, &cfg);
+    }
+}
 
-    let termination = match outcome.stop {
+/// The termination of the core as a [`Termination`], or the failure it stands for.
+fn termination_of<M: Model + ?Sized>(
+    stop: LmStop,
+    problem: &mut Problem<'_, M>,
+) -> Result<Termination, FitError> {
+    let termination = match stop {
         LmStop::User => {
             return Err(problem
                 .failure
@@ -681,13 +757,18 @@ fn fit_from<M: Model + ?Sized>(
             return Err(e);
         }
     }
+    Ok(termination)
+}
 
-    // Statistics at the solution, in external parameters.
-    let n_iterations = problem.n_jac;
-    let n_evals = problem.n_evals;
-    let mut n_fd = problem.n_fd;
-    let mut s = problem.scratch;
-    setup.fill_external(&q, start, &mut s.p);
+/// The weighted residuals at the solution `s.p`, in `s.r`.
+fn solution_residuals<M: Model + ?Sized>(
+    model: &M,
+    setup: &Setup<'_>,
+    lm: &Lm,
+    outcome: &LmOutcome,
+    s: &mut Scratch,
+    n_evals: usize,
+) -> Result<(), FitError> {
     // The core keeps the residuals of the point it returns (finite: the start
     // is checked, and a step is accepted only if it reduced the norm); reuse
     // them instead of evaluating the model again.
@@ -702,18 +783,20 @@ fn fit_from<M: Model + ?Sized>(
         });
     }
     s.p_r = Some(s.p.clone());
-    let sse = sum_sq(&s.r);
-    match external_jacobian(model, setup, &mut s) {
-        Ok(extra) => n_fd += extra,
-        Err(e) => return Err(jac_error(e, &s.p)),
-    }
-    let rtol = opts.singular_rtol.unwrap_or(m.max(k) as f64 * f64::EPSILON);
-    let inv = inverse_normal(&s.j_ext, m, k, rtol);
+    Ok(())
+}
 
-    let dof = (m - k) as f64;
-    let reduced = sse / dof;
-    let scale = if opts.scale_covar { reduced } else { 1.0 };
-    let covariance = match &inv {
+/// A `k × k` matrix, row by row.
+type Matrix = Vec<Vec<f64>>;
+
+/// The covariance (scaled by `scale`) and the correlation matrix, if the
+/// Jacobian at the solution has full rank.
+fn covariance_and_correlation(
+    inv: &Inverse,
+    scale: f64,
+    k: usize,
+) -> (Option<Matrix>, Option<Matrix>) {
+    let covariance = match inv {
         Inverse::Ok(c) => Some(
             c.iter()
                 .map(|row| row.iter().map(|v| v * scale).collect::<Vec<_>>())
@@ -739,13 +822,13 @@ fn fit_from<M: Model + ?Sized>(
             })
             .collect::<Vec<_>>()
     });
+    (covariance, correlation)
+}
 
-    let nf = m as f64;
-    let chi = sse.max(1e-250 * nf);
-    let neg2ll = nf * (chi / nf).ln();
-    let aic = neg2ll + 2.0 * k as f64;
-    let bic = neg2ll + nf.ln() * k as f64;
-    let r_squared = model.observations().and_then(|y| {
+/// The (weighted) coefficient of determination, if the model has observations.
+fn r_squared<M: Model + ?Sized>(model: &M, setup: &Setup<'_>, sse: f64) -> Option<f64> {
+    let m = setup.m;
+    model.observations().and_then(|y| {
         if y.len() != m {
             return None;
         }
@@ -754,10 +837,18 @@ fn fit_from<M: Model + ?Sized>(
         let ybar = (0..m).map(|i| w2(i) * y[i]).sum::<f64>() / sw;
         let sst: f64 = (0..m).map(|i| w2(i) * (y[i] - ybar).powi(2)).sum();
         (sst > 0.0 && sst.is_finite()).then(|| 1.0 - sse / sst)
-    });
+    })
+}
 
+/// The fitted parameters at `s.p`, with their standard errors.
+fn fitted_params(
+    setup: &Setup<'_>,
+    s: &Scratch,
+    start: &[f64],
+    covariance: &Option<Matrix>,
+) -> Vec<FittedParameter> {
     let mut free_pos = 0;
-    let params = setup
+    setup
         .params
         .iter()
         .enumerate()
@@ -784,29 +875,18 @@ fn fit_from<M: Model + ?Sized>(
                 at_bound: !par.fixed && (near(par.min) || near(par.max)),
             }
         })
-        .collect();
+        .collect()
+}
 
-    let report = FitReport {
-        params,
-        n_points: m,
-        n_free: k,
-        sse,
-        reduced_chi_square: reduced,
-        rmse: (sse / nf).sqrt(),
-        r_squared,
-        aic,
-        bic,
-        covariance,
-        correlation,
-        scale_covar: opts.scale_covar,
-        weighted: setup.weights.is_some(),
-        n_iterations,
-        n_evals,
-        n_fd_evals: n_fd,
-        jacobian: setup.jac.get().label().to_string(),
-        termination,
-        multistart: None,
-    };
+/// The report, or the error that carries it (iteration limit, singular Jacobian).
+fn finish(
+    report: FitReport,
+    inv: Inverse,
+    setup: &Setup<'_>,
+    s: &Scratch,
+    sse: f64,
+) -> Result<FitReport, FitError> {
+    let k = setup.k();
     if report.termination == Termination::IterationLimit {
         return Err(FitError::IterationLimit {
             report_so_far: Box::new(report),
