@@ -884,6 +884,172 @@ pub(crate) fn polish(
         cfg.differences,
         &cfg.limits,
     )?;
+    let mut params = initial_params(start, pins, &objective);
+    // specula-analysis runs its own search (crate::search); each local fit is one start.
+    let opts = FitOptions {
+        multistart: None,
+        ..cfg.options
+    };
+    let scales: Vec<f64> = start.params();
+    let tol_of = |j: usize, rel: f64| {
+        let (lo, hi) = objective.bounds[j];
+        rel * if lo.is_finite() && hi.is_finite() {
+            hi - lo
+        } else {
+            scales[j].abs().max(1e-12)
+        }
+    };
+    let rho_of_m = |name: &str| match name {
+        "m" => names.iter().position(|n| *n == "rho_s"),
+        "m2" => names.iter().position(|n| *n == "rho_s2"),
+        _ => None,
+    };
+    let (mut iterations, mut evals, mut fd_evals) = (0, 0, 0);
+    let mut undetermined: Vec<String> = Vec::new();
+    let mut previous: Option<Previous> = None;
+    // The index's bounded transform creeps onto a bound (hundreds of iterations towards
+    // n = 20): a first run on a short budget, then the index held on the bound it creeps to.
+    let mut creep_watch = cfg.options.max_evals.is_none()
+        && params
+            .iter()
+            .zip(&objective.tf)
+            .any(|(p, t)| !p.fixed && *t == Tf::Identity);
+    loop {
+        let (r_u, singular) = run_local(&objective, &params, weights, &opts, creep_watch)?;
+        iterations += r_u.n_iterations;
+        evals += r_u.n_evals;
+        fd_evals += r_u.n_fd_evals;
+        let reached = r_u.values();
+        let r_p = to_parameter_space(r_u, &objective);
+        if let Some(prev) = previous.take() {
+            match check_hold(prev, &r_p, &mut params, &objective) {
+                Hold::Kept => {}
+                Hold::Retry => continue,
+                Hold::Undone(report, singular, und) => {
+                    return finish(start, *report, singular, und, iterations, evals, fd_evals);
+                }
+            }
+        }
+        let involved = |name: &str| {
+            singular
+                .as_ref()
+                .is_some_and(|(_, v)| v.iter().any(|n| n == name))
+        };
+        let mut pinned = 0;
+        if creep_watch && !r_p.termination.is_converged() {
+            creep_watch = false;
+            hold_creeping(&mut params, &objective, &r_p, &reached, &tol_of);
+            let just_pinned = newly_fixed(&params, &r_p);
+            if !just_pinned.is_empty() {
+                previous = Some(Previous {
+                    report: r_p,
+                    singular,
+                    just_pinned,
+                    undetermined: undetermined.clone(),
+                    reached,
+                });
+            }
+            // Nothing creeping onto a bound: go on from the point reached, full budget.
+            continue;
+        }
+        if r_p.termination.is_converged() {
+            // ρ and m first; the index only when nothing else is on a bound (holding n on 1
+            // can cost SSE, and must not undo the others' holds).
+            pinned += hold_on_bounds(&mut params, &objective, &r_p, &reached, &tol_of, &involved);
+            if pinned == 0 && singular.is_some() {
+                // The roughness of a lobe whose weight is held at 0 is not determined.
+                pinned += hold_undetermined(
+                    &mut params,
+                    &objective,
+                    &r_p,
+                    &rho_of_m,
+                    &involved,
+                    &mut undetermined,
+                );
+            }
+        }
+        if pinned == 0 {
+            return finish(
+                start,
+                r_p,
+                singular,
+                undetermined,
+                iterations,
+                evals,
+                fd_evals,
+            );
+        }
+        let just_pinned = newly_fixed(&params, &r_p);
+        previous = Some(Previous {
+            report: r_p,
+            singular,
+            just_pinned,
+            undetermined: undetermined.clone(),
+            reached,
+        });
+    }
+}
+
+/// What became of the last hold on a bound (see [`check_hold`]).
+enum Hold {
+    /// It cost no SSE: go on from the run after it.
+    Kept,
+    /// A creeping index held too early, let go: run again.
+    Retry,
+    /// It cost SSE: the fit before it (report, singular, undetermined) is the result.
+    Undone(Box<FitReport>, Option<Singular>, Vec<String>),
+}
+
+/// Holding a parameter on its bound must not cost SSE: if it does, it was not on its
+/// bound in the sense of the optimum (n → 1, where ρs grows as F → 0 and n = 1 exactly
+/// removes the lobe), and the fit before the hold is the result.
+fn check_hold(
+    prev: Previous,
+    r_p: &FitReport,
+    params: &mut [Parameter],
+    objective: &Objective<'_>,
+) -> Hold {
+    if r_p.sse > prev.report.sse * (1.0 + PIN_RTOL) {
+        if !prev.report.termination.is_converged() {
+            // A creeping index held too early: let it go on, on the full budget.
+            for name in &prev.just_pinned {
+                if let Some(j) = params.iter().position(|p| &p.name == name) {
+                    objective.unpin(j);
+                    params[j].fixed = false;
+                }
+            }
+            for (par, &u) in params.iter_mut().zip(&prev.reached) {
+                if !par.fixed {
+                    par.value = u;
+                }
+            }
+            return Hold::Retry;
+        }
+        let Previous {
+            mut report,
+            singular,
+            just_pinned,
+            undetermined: und,
+            ..
+        } = prev;
+        for p in &mut report.params {
+            if just_pinned.contains(&p.name) {
+                p.at_bound = false;
+            }
+        }
+        return Hold::Undone(Box::new(report), singular, und);
+    }
+    Hold::Kept
+}
+
+/// The solver's parameters of a local fit from `start`: in the variables u, the index's
+/// bounds on the parameter itself; the limits' held parameters and the `pins` fixed.
+fn initial_params(
+    start: &ModelParams,
+    pins: &[(usize, f64)],
+    objective: &Objective<'_>,
+) -> Vec<Parameter> {
+    let names = start.param_names();
     let mut params: Vec<Parameter> = names
         .iter()
         .zip(start.params())
@@ -915,234 +1081,183 @@ pub(crate) fn polish(
             }
         }
     }
-    // specula-analysis runs its own search (crate::search); each local fit is one start.
-    let opts = FitOptions {
-        multistart: None,
-        ..cfg.options
-    };
-    let scales: Vec<f64> = start.params();
-    let tol_of = |j: usize, rel: f64| {
-        let (lo, hi) = objective.bounds[j];
-        rel * if lo.is_finite() && hi.is_finite() {
-            hi - lo
-        } else {
-            scales[j].abs().max(1e-12)
+    params
+}
+
+/// The result of [`polish`] from the report `r` in the parameters, with the totals of
+/// every refit.
+fn finish(
+    start: &ModelParams,
+    mut r: FitReport,
+    singular: Option<(usize, Vec<String>)>,
+    undetermined: Vec<String>,
+    iterations: usize,
+    evals: usize,
+    fd_evals: usize,
+) -> Result<Local, AnalysisError> {
+    r.n_iterations = iterations;
+    r.n_evals = evals;
+    r.n_fd_evals = fd_evals;
+    for p in &mut r.params {
+        if undetermined.contains(&p.name) {
+            p.at_bound = false;
         }
-    };
-    let rho_of_m = |name: &str| match name {
-        "m" => names.iter().position(|n| *n == "rho_s"),
-        "m2" => names.iter().position(|n| *n == "rho_s2"),
-        _ => None,
-    };
-    let (mut iterations, mut evals, mut fd_evals) = (0, 0, 0);
-    let mut undetermined: Vec<String> = Vec::new();
-    let mut previous: Option<Previous> = None;
-    let finish = |mut r: FitReport,
-                  singular: Option<(usize, Vec<String>)>,
-                  undetermined: Vec<String>,
-                  iterations,
-                  evals,
-                  fd_evals| {
-        r.n_iterations = iterations;
-        r.n_evals = evals;
-        r.n_fd_evals = fd_evals;
-        for p in &mut r.params {
-            if undetermined.contains(&p.name) {
-                p.at_bound = false;
-            }
+    }
+    let fitted = start.with_params(&r.values())?;
+    Ok(Local {
+        report: r,
+        fitted,
+        singular,
+        undetermined,
+    })
+}
+
+/// The rank of a singular Jacobian and the parameters it involves.
+type Singular = (usize, Vec<String>);
+
+/// One run of the solver from `params` (on the short budget of the creep watch if
+/// `creep_watch`): the report in the variables and, if the Jacobian is singular, its rank
+/// and the parameters it involves.
+fn run_local(
+    objective: &Objective<'_>,
+    params: &[Parameter],
+    weights: Option<&[f64]>,
+    opts: &FitOptions,
+    creep_watch: bool,
+) -> Result<(FitReport, Option<Singular>), AnalysisError> {
+    let opts = *opts;
+    let run_opts = if creep_watch {
+        FitOptions {
+            max_evals: Some(CREEP_EVALS_PER_PARAM * (params.len() + 1)),
+            ..opts
         }
-        let fitted = start.with_params(&r.values())?;
-        Ok(Local {
-            report: r,
-            fitted,
-            singular,
-            undetermined,
-        })
+    } else {
+        opts
     };
-    // The index's bounded transform creeps onto a bound (hundreds of iterations towards
-    // n = 20): a first run on a short budget, then the index held on the bound it creeps to.
-    let mut creep_watch = cfg.options.max_evals.is_none()
-        && params
-            .iter()
-            .zip(&objective.tf)
-            .any(|(p, t)| !p.fixed && *t == Tf::Identity);
-    loop {
-        let run_opts = if creep_watch {
-            FitOptions {
-                max_evals: Some(CREEP_EVALS_PER_PARAM * (params.len() + 1)),
-                ..opts
-            }
-        } else {
-            opts
-        };
-        let (r_u, singular) = match specula_fit::fit(&objective, &params, weights, &run_opts) {
-            Ok(r) => (r, None),
-            Err(FitError::SingularJacobian {
-                rank,
-                involved,
-                report_so_far,
-                ..
-            }) => (*report_so_far, Some((rank, involved))),
-            Err(FitError::IterationLimit { report_so_far }) => (*report_so_far, None),
-            Err(e) => return Err(AnalysisError::Fit(fit_error_to_p(e, &objective))),
-        };
-        iterations += r_u.n_iterations;
-        evals += r_u.n_evals;
-        fd_evals += r_u.n_fd_evals;
-        let reached = r_u.values();
-        let r_p = to_parameter_space(r_u, &objective);
-        // Holding a parameter on its bound must not cost SSE: if it does, it was not on its
-        // bound in the sense of the optimum (n → 1, where ρs grows as F → 0 and n = 1 exactly
-        // removes the lobe), and the fit before the hold is the result.
-        if let Some(prev) = previous.take() {
-            if r_p.sse > prev.report.sse * (1.0 + PIN_RTOL) {
-                if !prev.report.termination.is_converged() {
-                    // A creeping index held too early: let it go on, on the full budget.
-                    for name in &prev.just_pinned {
-                        if let Some(j) = params.iter().position(|p| &p.name == name) {
-                            objective.unpin(j);
-                            params[j].fixed = false;
-                        }
-                    }
-                    for (par, &u) in params.iter_mut().zip(&prev.reached) {
-                        if !par.fixed {
-                            par.value = u;
-                        }
-                    }
-                    continue;
-                }
-                let Previous {
-                    mut report,
-                    singular,
-                    just_pinned,
-                    undetermined: und,
-                    ..
-                } = prev;
-                for p in &mut report.params {
-                    if just_pinned.contains(&p.name) {
-                        p.at_bound = false;
-                    }
-                }
-                return finish(report, singular, und, iterations, evals, fd_evals);
-            }
-        }
-        let involved = |name: &str| {
-            singular
-                .as_ref()
-                .is_some_and(|(_, v)| v.iter().any(|n| n == name))
-        };
-        let mut pinned = 0;
-        if creep_watch && !r_p.termination.is_converged() {
-            creep_watch = false;
-            for j in 0..params.len() {
-                if params[j].fixed {
-                    continue;
-                }
-                let b = (objective.tf[j] == Tf::Identity)
-                    .then(|| {
-                        on_bound(
-                            r_p.params[j].value,
-                            objective.bounds[j],
-                            tol_of(j, CREEP_RTOL),
-                        )
-                    })
-                    .flatten();
-                if let Some(b) = b {
-                    params[j].value = objective.pin(j, b);
-                    params[j].fixed = true;
-                } else {
-                    params[j].value = reached[j];
-                }
-            }
-            let just_pinned = newly_fixed(&params, &r_p);
-            if !just_pinned.is_empty() {
-                previous = Some(Previous {
-                    report: r_p,
-                    singular,
-                    just_pinned,
-                    undetermined: undetermined.clone(),
-                    reached,
-                });
-            }
-            // Nothing creeping onto a bound: go on from the point reached, full budget.
+    let (r_u, singular) = match specula_fit::fit(objective, params, weights, &run_opts) {
+        Ok(r) => (r, None),
+        Err(FitError::SingularJacobian {
+            rank,
+            involved,
+            report_so_far,
+            ..
+        }) => (*report_so_far, Some((rank, involved))),
+        Err(FitError::IterationLimit { report_so_far }) => (*report_so_far, None),
+        Err(e) => return Err(AnalysisError::Fit(fit_error_to_p(e, objective))),
+    };
+    Ok((r_u, singular))
+}
+
+/// The creep watch, after a first run that stopped on its short budget: each free index
+/// within [`CREEP_RTOL`] of a bound held there, the others from the point `reached`.
+fn hold_creeping(
+    params: &mut [Parameter],
+    objective: &Objective<'_>,
+    r_p: &FitReport,
+    reached: &[f64],
+    tol_of: &impl Fn(usize, f64) -> f64,
+) {
+    for j in 0..params.len() {
+        if params[j].fixed {
             continue;
         }
-        if r_p.termination.is_converged() {
-            // ρ and m first; the index only when nothing else is on a bound (holding n on 1
-            // can cost SSE, and must not undo the others' holds).
-            let any_weight_or_m = (0..params.len()).any(|j| {
-                !params[j].fixed
-                    && objective.tf[j] != Tf::Identity
-                    && on_bound(
-                        r_p.params[j].value,
-                        objective.bounds[j],
-                        tol_of(
-                            j,
-                            if involved(&params[j].name) {
-                                1e-4
-                            } else {
-                                AT_BOUND_RTOL
-                            },
-                        ),
-                    )
-                    .is_some()
-            });
-            for j in 0..params.len() {
-                if params[j].fixed {
-                    continue;
-                }
-                if any_weight_or_m && objective.tf[j] == Tf::Identity {
-                    params[j].value = reached[j];
-                    continue;
-                }
-                let p = r_p.params[j].value;
-                let rel = if involved(&params[j].name) {
-                    1e-4
-                } else if objective.tf[j] == Tf::Identity {
-                    AT_BOUND_RTOL_INDEX
-                } else {
-                    AT_BOUND_RTOL
-                };
-                if let Some(b) = on_bound(p, objective.bounds[j], tol_of(j, rel)) {
-                    // The variable of a value exactly on the bound is ±∞; the parameter map
-                    // takes the fixed value through `pin`.
-                    params[j].value = objective.pin(j, b);
-                    params[j].fixed = true;
-                    pinned += 1;
-                } else {
-                    params[j].value = reached[j];
-                }
-            }
-            if pinned == 0 && singular.is_some() {
-                // The roughness of a lobe whose weight is held at 0 is not determined.
-                for j in 0..params.len() {
-                    let name = params[j].name.clone();
-                    let Some(rj) = rho_of_m(&name) else { continue };
-                    if !params[j].fixed
-                        && involved(&name)
-                        && params[rj].fixed
-                        && r_p.params[rj].value == 0.0
-                    {
-                        params[j].value = objective.pin(j, r_p.params[j].value);
-                        params[j].fixed = true;
-                        undetermined.push(name);
-                        pinned += 1;
-                    }
-                }
-            }
+        let b = (objective.tf[j] == Tf::Identity)
+            .then(|| {
+                on_bound(
+                    r_p.params[j].value,
+                    objective.bounds[j],
+                    tol_of(j, CREEP_RTOL),
+                )
+            })
+            .flatten();
+        if let Some(b) = b {
+            params[j].value = objective.pin(j, b);
+            params[j].fixed = true;
+        } else {
+            params[j].value = reached[j];
         }
-        if pinned == 0 {
-            return finish(r_p, singular, undetermined, iterations, evals, fd_evals);
-        }
-        let just_pinned = newly_fixed(&params, &r_p);
-        previous = Some(Previous {
-            report: r_p,
-            singular,
-            just_pinned,
-            undetermined: undetermined.clone(),
-            reached,
-        });
     }
+}
+
+/// After a converged run, each free parameter that ended on its bound held there, the
+/// others from the point `reached`; the number held.
+fn hold_on_bounds(
+    params: &mut [Parameter],
+    objective: &Objective<'_>,
+    r_p: &FitReport,
+    reached: &[f64],
+    tol_of: &impl Fn(usize, f64) -> f64,
+    involved: &impl Fn(&str) -> bool,
+) -> usize {
+    let mut pinned = 0;
+    let any_weight_or_m = (0..params.len()).any(|j| {
+        !params[j].fixed
+            && objective.tf[j] != Tf::Identity
+            && on_bound(
+                r_p.params[j].value,
+                objective.bounds[j],
+                tol_of(
+                    j,
+                    if involved(&params[j].name) {
+                        1e-4
+                    } else {
+                        AT_BOUND_RTOL
+                    },
+                ),
+            )
+            .is_some()
+    });
+    for j in 0..params.len() {
+        if params[j].fixed {
+            continue;
+        }
+        if any_weight_or_m && objective.tf[j] == Tf::Identity {
+            params[j].value = reached[j];
+            continue;
+        }
+        let p = r_p.params[j].value;
+        let rel = if involved(&params[j].name) {
+            1e-4
+        } else if objective.tf[j] == Tf::Identity {
+            AT_BOUND_RTOL_INDEX
+        } else {
+            AT_BOUND_RTOL
+        };
+        if let Some(b) = on_bound(p, objective.bounds[j], tol_of(j, rel)) {
+            // The variable of a value exactly on the bound is ±∞; the parameter map
+            // takes the fixed value through `pin`.
+            params[j].value = objective.pin(j, b);
+            params[j].fixed = true;
+            pinned += 1;
+        } else {
+            params[j].value = reached[j];
+        }
+    }
+    pinned
+}
+
+/// After a singular run in which nothing could be held on a bound: the roughness of a lobe
+/// whose weight is held at 0 held at its value, and named in `undetermined`; the number held.
+fn hold_undetermined(
+    params: &mut [Parameter],
+    objective: &Objective<'_>,
+    r_p: &FitReport,
+    rho_of_m: &impl Fn(&str) -> Option<usize>,
+    involved: &impl Fn(&str) -> bool,
+    undetermined: &mut Vec<String>,
+) -> usize {
+    let mut pinned = 0;
+    for j in 0..params.len() {
+        let name = params[j].name.clone();
+        let Some(rj) = rho_of_m(&name) else { continue };
+        if !params[j].fixed && involved(&name) && params[rj].fixed && r_p.params[rj].value == 0.0 {
+            params[j].value = objective.pin(j, r_p.params[j].value);
+            params[j].fixed = true;
+            undetermined.push(name);
+            pinned += 1;
+        }
+    }
+    pinned
 }
 
 /// The parameters held now that were free in the report `before`.

@@ -210,8 +210,6 @@ pub(crate) fn search(
         Err(e) => return Err(e),
     };
     let template = start0.1;
-    let names = template.param_names();
-    let idx = |n: &str| names.iter().position(|x| *x == n);
     // Each start with its pins and its group for the early stop: starts of one group (one
     // index value of the screen) agreeing count once.
     let mut plan: Vec<Planned> = Vec::new();
@@ -220,49 +218,108 @@ pub(crate) fn search(
         plan.push((start0.0, template, Vec::new(), -1));
     }
     if cfg.search.nested {
-        for (name, sub_spec, limits) in nested_models(spec, &cfg.limits) {
-            let sub_cfg = FitConfig {
-                limits,
-                search: Search {
-                    nested: false,
-                    ..cfg.search
-                },
-                ..*cfg
+        plan_nested(p, spec, &template, &mut plan, &mut nested_counts);
+    }
+    let own = usize::from(no_start.is_none());
+    let screened = plan_own(p, &template, weights.as_deref(), own, &mut plan);
+
+    let Runs {
+        starts,
+        best,
+        first_err,
+        counts: (iterations, evals, fd_evals),
+    } = run_plan(p, plan, weights.as_deref(), nested_counts);
+    let Some((best_i, mut local)) = best else {
+        return Err(first_err.or(no_start).unwrap_or(AnalysisError::NoPeak));
+    };
+    let best_sse = local.report.sse;
+    let n_at_best = starts
+        .iter()
+        .filter(|s| {
+            s.sse
+                .is_some_and(|v| v - best_sse <= AT_BEST_RTOL * best_sse.abs())
+        })
+        .count();
+    local.report.n_iterations = iterations;
+    local.report.n_evals = evals;
+    local.report.n_fd_evals = fd_evals;
+    Ok((
+        local,
+        SearchSummary {
+            screened,
+            starts,
+            best: best_i,
+            n_at_best,
+            sse_rtol: AT_BEST_RTOL,
+        },
+    ))
+}
+
+/// The starts from the optima of the nested models of `spec` (each found by its own search,
+/// `nested` off inside), embedded in `template`; their counts are added to `nested_counts`.
+fn plan_nested(
+    p: &Problem<'_>,
+    spec: &ModelSpec,
+    template: &ModelParams,
+    plan: &mut Vec<Planned>,
+    nested_counts: &mut (usize, usize, usize),
+) {
+    let cfg = p.cfg;
+    let names = template.param_names();
+    let idx = |n: &str| names.iter().position(|x| *x == n);
+    for (name, sub_spec, limits) in nested_models(spec, &cfg.limits) {
+        let sub_cfg = FitConfig {
+            limits,
+            search: Search {
+                nested: false,
+                ..cfg.search
+            },
+            ..*cfg
+        };
+        let sub = Problem {
+            segments: p.segments,
+            cfg: &sub_cfg,
+            estimate: p.estimate,
+        };
+        let est = (p.estimate)(&sub_spec).map(|e| (StartOrigin::Estimate, e));
+        let Ok((local, _)) = search(&sub, &sub_spec, est) else {
+            continue;
+        };
+        nested_counts.0 += local.report.n_iterations;
+        nested_counts.1 += local.report.n_evals;
+        nested_counts.2 += local.report.n_fd_evals;
+        for (exact, start, pins) in embed(template, &local.fitted, &cfg.limits) {
+            let origin = if exact {
+                StartOrigin::NestedExact(name.clone())
+            } else {
+                StartOrigin::Nested(name.clone())
             };
-            let sub = Problem {
-                segments: p.segments,
-                cfg: &sub_cfg,
-                estimate: p.estimate,
-            };
-            let est = (p.estimate)(&sub_spec).map(|e| (StartOrigin::Estimate, e));
-            let Ok((local, _)) = search(&sub, &sub_spec, est) else {
-                continue;
-            };
-            nested_counts.0 += local.report.n_iterations;
-            nested_counts.1 += local.report.n_evals;
-            nested_counts.2 += local.report.n_fd_evals;
-            for (exact, start, pins) in embed(&template, &local.fitted, &cfg.limits) {
-                let origin = if exact {
-                    StartOrigin::NestedExact(name.clone())
-                } else {
-                    StartOrigin::Nested(name.clone())
-                };
-                let pins = pins
-                    .iter()
-                    .filter_map(|(n, v)| idx(n).map(|j| (j, *v)))
-                    .collect();
-                plan.push((origin, start, pins, -2));
-            }
+            let pins = pins
+                .iter()
+                .filter_map(|(n, v)| idx(n).map(|j| (j, *v)))
+                .collect();
+            plan.push((origin, start, pins, -2));
         }
     }
+}
+
+/// The search's own starts after start 0, up to `cfg.search.starts` in all (`own` already
+/// planned): the screen's candidates, then the fill. The number of candidates screened.
+fn plan_own(
+    p: &Problem<'_>,
+    template: &ModelParams,
+    weights: Option<&[f64]>,
+    mut own: usize,
+    plan: &mut Vec<Planned>,
+) -> usize {
+    let cfg = p.cfg;
     let mut screened = 0;
     let wanted = cfg.search.starts.max(1);
-    let mut own = usize::from(no_start.is_none());
     if wanted > 1 {
-        let grid = Grid::new(&template, &cfg.limits, p.segments);
+        let grid = Grid::new(template, &cfg.limits, p.segments);
         let mut picked: Vec<Vec<i32>> = Vec::new();
         if cfg.search.screen {
-            let cands = grid.screen(&template, p.segments, weights.as_deref(), cfg);
+            let cands = grid.screen(template, p.segments, weights, cfg);
             screened = cands.total;
             // Distinct grid points first (two grid steps apart in some parameter), then
             // the rest in order.
@@ -296,7 +353,7 @@ pub(crate) fn search(
         let mut misses = 0;
         while own < wanted && misses < 4 * wanted {
             h += 1;
-            match grid.fill_point(h, &template, p.segments, weights.as_deref(), cfg) {
+            match grid.fill_point(h, template, p.segments, weights, cfg) {
                 Some(start) => {
                     plan.push((StartOrigin::Fill, start, Vec::new(), 1000 + h as i64));
                     own += 1;
@@ -305,7 +362,28 @@ pub(crate) fn search(
             }
         }
     }
+    screened
+}
 
+/// What the local fits of a plan came to.
+struct Runs {
+    starts: Vec<SearchStart>,
+    /// The index of the best start and its fit.
+    best: Option<(usize, Local)>,
+    first_err: Option<AnalysisError>,
+    /// Iterations, evaluations and finite-difference evaluations in all.
+    counts: (usize, usize, usize),
+}
+
+/// The local fits of the `plan` in order, until enough of the search's own starts agree on
+/// the best SSE; the counts start from `nested_counts` (the nested searches').
+fn run_plan(
+    p: &Problem<'_>,
+    plan: Vec<Planned>,
+    weights: Option<&[f64]>,
+    nested_counts: (usize, usize, usize),
+) -> Runs {
+    let cfg = p.cfg;
     let mut starts = Vec::with_capacity(plan.len());
     let mut best: Option<(usize, Local)> = None;
     let mut first_err = None;
@@ -331,7 +409,7 @@ pub(crate) fn search(
             origin,
             StartOrigin::Estimate | StartOrigin::Given | StartOrigin::Screen | StartOrigin::Fill
         );
-        let outcome = polish(&start, &pins, p.segments, weights.as_deref(), cfg);
+        let outcome = polish(&start, &pins, p.segments, weights, cfg);
         // A local fit that ended singular (a collapsed lobe, an undetermined index) is no
         // evidence for the minimum: it does not count towards the early stop.
         if let (true, Ok(l)) = (own_start, &outcome) {
@@ -375,30 +453,12 @@ pub(crate) fn search(
             }
         }
     }
-    let Some((best_i, mut local)) = best else {
-        return Err(first_err.or(no_start).unwrap_or(AnalysisError::NoPeak));
-    };
-    let best_sse = local.report.sse;
-    let n_at_best = starts
-        .iter()
-        .filter(|s| {
-            s.sse
-                .is_some_and(|v| v - best_sse <= AT_BEST_RTOL * best_sse.abs())
-        })
-        .count();
-    local.report.n_iterations = iterations;
-    local.report.n_evals = evals;
-    local.report.n_fd_evals = fd_evals;
-    Ok((
-        local,
-        SearchSummary {
-            screened,
-            starts,
-            best: best_i,
-            n_at_best,
-            sse_rtol: AT_BEST_RTOL,
-        },
-    ))
+    Runs {
+        starts,
+        best,
+        first_err,
+        counts: (iterations, evals, fd_evals),
+    }
 }
 
 /// The nested models of `spec` with the limits they inherit: real n inside n + ik, each
