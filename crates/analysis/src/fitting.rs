@@ -926,7 +926,7 @@ pub(crate) fn polish(
                 Hold::Kept => {}
                 Hold::Retry => continue,
                 Hold::Undone(report, singular, und) => {
-                    return finish(start, *report, singular, und, iterations, evals, fd_evals);
+                    return finish(start, *report, singular, und, (iterations, evals, fd_evals));
                 }
             }
         }
@@ -939,15 +939,9 @@ pub(crate) fn polish(
         if creep_watch && !r_p.termination.is_converged() {
             creep_watch = false;
             hold_creeping(&mut params, &objective, &r_p, &reached, &tol_of);
-            let just_pinned = newly_fixed(&params, &r_p);
-            if !just_pinned.is_empty() {
-                previous = Some(Previous {
-                    report: r_p,
-                    singular,
-                    just_pinned,
-                    undetermined: undetermined.clone(),
-                    reached,
-                });
+            let held = Previous::after(&params, r_p, singular, &undetermined, reached);
+            if !held.just_pinned.is_empty() {
+                previous = Some(held);
             }
             // Nothing creeping onto a bound: go on from the point reached, full budget.
             continue;
@@ -974,19 +968,16 @@ pub(crate) fn polish(
                 r_p,
                 singular,
                 undetermined,
-                iterations,
-                evals,
-                fd_evals,
+                (iterations, evals, fd_evals),
             );
         }
-        let just_pinned = newly_fixed(&params, &r_p);
-        previous = Some(Previous {
-            report: r_p,
+        previous = Some(Previous::after(
+            &params,
+            r_p,
             singular,
-            just_pinned,
-            undetermined: undetermined.clone(),
+            &undetermined,
             reached,
-        });
+        ));
     }
 }
 
@@ -1091,9 +1082,7 @@ fn finish(
     mut r: FitReport,
     singular: Option<(usize, Vec<String>)>,
     undetermined: Vec<String>,
-    iterations: usize,
-    evals: usize,
-    fd_evals: usize,
+    (iterations, evals, fd_evals): (usize, usize, usize),
 ) -> Result<Local, AnalysisError> {
     r.n_iterations = iterations;
     r.n_evals = evals;
@@ -1287,6 +1276,26 @@ struct Previous {
     undetermined: Vec<String>,
     /// The solver's variables at the point reached.
     reached: Vec<f64>,
+}
+
+impl Previous {
+    /// The fit `report` (at the variables `reached`) before the holds that `params` now have.
+    fn after(
+        params: &[Parameter],
+        report: FitReport,
+        singular: Option<Singular>,
+        undetermined: &[String],
+        reached: Vec<f64>,
+    ) -> Self {
+        let just_pinned = newly_fixed(params, &report);
+        Self {
+            report,
+            singular,
+            just_pinned,
+            undetermined: undetermined.to_vec(),
+            reached,
+        }
+    }
 }
 
 /// `at_bound` tolerance of ρ, m (relative to the box width; to the start for a one-sided
