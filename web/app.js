@@ -35,6 +35,11 @@
   }
   const wasmUrl = new URL('web/pkg/specula_web_bg.wasm', document.baseURI).href;
   let workerUrl = null;
+  // The module, compiled once by the page and handed to every worker (a
+  // WebAssembly.Module is structured-cloneable): no worker fetches or compiles
+  // it again — offline, nothing but the page's own first fetch is needed.
+  /** @type {WebAssembly.Module | null} */
+  let wasmModule = null;
 
   // A worker with its own wasm instance, ready when the promise resolves.
   function makeWorker() {
@@ -42,10 +47,10 @@
     if (inline) {
       workerUrl ??= URL.createObjectURL(new Blob([inline.pkg, '\n', inline.worker], { type: 'text/javascript' }));
       worker = new Worker(workerUrl);
-      worker.postMessage({ type: 'init', wasm: wasmBytes().buffer });
+      worker.postMessage(wasmModule ? { type: 'init', module: wasmModule } : { type: 'init', wasm: wasmBytes().buffer });
     } else {
       worker = new Worker(new URL('web/worker.js', document.baseURI));
-      worker.postMessage({ type: 'init', url: wasmUrl });
+      worker.postMessage(wasmModule ? { type: 'init', module: wasmModule } : { type: 'init', url: wasmUrl });
     }
     const pending = new Map();
     let nextId = 0;
@@ -993,11 +998,24 @@
     tab.addEventListener('click', () => showTab(tab.getAttribute('aria-controls')));
   }
 
+  // Compiles the module as it downloads; a server that does not say
+  // application/wasm gets the bytes compiled whole (as wasm-bindgen's loader does).
+  async function compileWasm(url) {
+    const response = await fetch(url);
+    try {
+      return await WebAssembly.compileStreaming(response.clone());
+    } catch (e) {
+      if (response.headers.get('Content-Type') === 'application/wasm') throw e;
+      return WebAssembly.compile(await response.arrayBuffer());
+    }
+  }
+
   async function main() {
     readHash();
     loading(true);
     for (const b of all('[data-view]')) b.setAttribute('aria-selected', String(b.dataset.view === 'curves'));
-    await wasm_bindgen({ module_or_path: inline ? wasmBytes() : wasmUrl });
+    wasmModule = inline ? await WebAssembly.compile(wasmBytes()) : await compileWasm(wasmUrl);
+    await wasm_bindgen({ module_or_path: wasmModule });
     explorer = new wasm_bindgen.Explorer();
     const start = JSON.parse(wasm_bindgen.Explorer.default_view());
     state.lambda ??= start.lambda_nm;

@@ -2,7 +2,8 @@
 // and fits batches of curves, so the page never blocks. Everything computed is Rust
 // (web/src/work.rs); this file only passes messages.
 //
-// In: {type: 'init', wasm: ArrayBuffer | undefined, url: string | undefined}, then
+// In: {type: 'init', module: WebAssembly.Module | undefined, wasm: ArrayBuffer | undefined,
+//      url: string | undefined} (the page's compiled module when it has one), then
 //     {id, op: 'parse', name, bytes, options} | {id, op: 'demo'} | {id, op: 'fit', curves, request}
 //     | {id, op: 'model-bsdf', params, lambda_nm, pol}
 //     | {id, op: 'export-begin', format} then {id, op: 'export-piece', bytes}… then
@@ -64,7 +65,7 @@ function run(msg) {
 self.onmessage = async (event) => {
   const msg = event.data;
   if (msg.type === 'init') {
-    ready = wasm_bindgen({ module_or_path: msg.wasm ?? msg.url });
+    ready = wasm_bindgen({ module_or_path: msg.module ?? msg.wasm ?? msg.url });
     try {
       await ready;
       self.postMessage({ type: 'ready' });
