@@ -284,9 +284,12 @@ test('an out-of-limit jog shows the refusal next to the control', async () => {
   await page.waitForFunction(() => /\[/.test(document.getElementById('lab-lim-theta_r').textContent));
   assert.equal(await page.textContent('#lab-lim-theta_r'), '[-90°, 90°]');
   // A jog within the limits moves the axis.
+  const before = await page.textContent('#lab-pos-theta_r');
   await page.fill('#lab-jog-step', '5');
   await page.click('[data-jog="theta_r+"]');
   await page.waitForFunction(() => document.getElementById('lab-msg-theta_r').textContent === 'done', null, { timeout: 15000 });
+  // The new position comes in the status event, which may follow the reply.
+  await page.waitForFunction((b) => document.getElementById('lab-pos-theta_r').textContent !== b, before, { timeout: 15000 });
   const moved = await page.textContent('#lab-pos-theta_r');
   // A jog past the limit is refused by the bridge, and the page says so.
   await page.fill('#lab-jog-step', '200');
