@@ -36,35 +36,11 @@ pub struct Config {
     /// bridge's own `Origin` is then `https://` + its host.
     pub tls: bool,
     /// Timeouts and caps on connections (docs/protocol.md, "Limits").
-    pub limits: Limits,
-}
-
-/// What a connection may cost before it has proved anything: the
-/// defaults hold a flood of silent or oversized connections to a bounded
-/// memory and let the page in beside it (docs/protocol.md, "Connections").
-#[derive(Clone, Debug)]
-pub struct Limits {
-    /// Open connections at most (`--max-connections`); past it a new one
-    /// is closed at once and a line is logged.
-    pub max_connections: usize,
-    /// A connection must complete its TLS handshake and each request's
-    /// headers within this (`--request-timeout`); an idle keep-alive
-    /// connection is closed after it.
-    pub request_timeout: std::time::Duration,
+    pub limits: specula_serve::Limits,
     /// A WebSocket must send its `hello` within this (`--hello-timeout`),
     /// or it is closed with 1008 (unless anonymous viewers are allowed: it
     /// is a viewer from the start).
     pub hello_timeout: std::time::Duration,
-}
-
-impl Default for Limits {
-    fn default() -> Self {
-        Limits {
-            max_connections: 4096,
-            request_timeout: std::time::Duration::from_secs(10),
-            hello_timeout: std::time::Duration::from_secs(10),
-        }
-    }
 }
 
 /// Makes what the bridge writes private: the process's umask becomes 077
@@ -142,14 +118,15 @@ impl Config {
             site,
             data_dir: PathBuf::from("scans"),
             listen: SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), 8080),
-            token: crate::security::random_token()?,
-            viewer_token: crate::security::random_token()?,
+            token: specula_serve::random_token()?,
+            viewer_token: specula_serve::random_token()?,
             allow_anonymous_viewers: false,
             allow_origins: Vec::new(),
             allow_hosts: Vec::new(),
             event_capacity: 1024,
             tls: false,
-            limits: Limits::default(),
+            limits: specula_serve::Limits::default(),
+            hello_timeout: std::time::Duration::from_secs(10),
         })
     }
 }

@@ -8,11 +8,11 @@
 //! commands it). Scans live under the data directory and export at
 //! `GET /scans/<id>/export.csv` and `.json`.
 //!
-//! Modules: [`config`] (settings), [`security`] (Host/Origin/token),
-//! [`ws`] (one task per connection: roles, rate limits, dispatch), [`hub`]
-//! (event broadcast and resync), [`control`] (who controls), [`serve`] and
-//! [`tls`] (connections), [`site`] (the page), [`sim`] (the simulator's
-//! fault control, with `--simulate` only).
+//! Modules: [`config`] (settings), [`ws`] (one task per connection: roles,
+//! rate limits, dispatch), [`hub`] (event broadcast and resync), [`control`]
+//! (who controls), [`site`] (the page), [`sim`] (the simulator's fault
+//! control, with `--simulate` only). Sockets, timeouts, TLS and the
+//! Host/Origin guard are `specula-serve`'s.
 //!
 //! Architecture invariant: the bridge is a thin shell. Scans, their files
 //! and the instrument are `specula-scan`'s, physics `specula-brdf`'s, wire
@@ -22,11 +22,8 @@
 pub mod config;
 pub mod control;
 pub mod hub;
-pub mod security;
-pub mod serve;
 pub mod sim;
 pub mod site;
-pub mod tls;
 pub mod ws;
 
 pub use config::Config;
@@ -38,6 +35,7 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use specula_protocol::ErrorCode;
 use specula_scan::{DeviceSlot, Opened};
+use specula_serve::{Guard, token_matches};
 use std::sync::Arc;
 use tower_http::trace::TraceLayer;
 
@@ -88,7 +86,13 @@ impl AppState {
 /// WebSocket at `/ws`, exports under `/scans/`, and with the simulator its
 /// fault control at `/sim/fault`; all behind the Host/Origin guard.
 pub fn router(state: Arc<AppState>) -> Router {
-    let guard = Arc::new(security::Guard::new(&state.config));
+    let c = &state.config;
+    let guard = Arc::new(Guard::new(
+        c.listen,
+        c.tls,
+        &c.allow_hosts,
+        &c.allow_origins,
+    ));
     let mut routes = site::routes(&state.config.site)
         .route("/ws", get(ws::handler))
         .route("/scans/{id}/{file}", get(export));
@@ -97,7 +101,10 @@ pub fn router(state: Arc<AppState>) -> Router {
     }
     routes
         .with_state(state)
-        .layer(axum::middleware::from_fn_with_state(guard, security::guard))
+        .layer(axum::middleware::from_fn_with_state(
+            guard,
+            specula_serve::guard::guard,
+        ))
         .layer(TraceLayer::new_for_http())
 }
 
@@ -147,15 +154,14 @@ pub(crate) fn given_token<'a>(headers: &'a HeaderMap, uri: &'a Uri) -> &'a str {
 /// True when an HTTP request carries the start-up token, as `?token=` or
 /// `Authorization: Bearer`.
 pub(crate) fn has_token(state: &AppState, headers: &HeaderMap, uri: &Uri) -> bool {
-    security::token_matches(&state.config.token, given_token(headers, uri))
+    token_matches(&state.config.token, given_token(headers, uri))
 }
 
 /// True when an HTTP request carries the start-up token or the read-only
 /// viewer token (what reading the scans needs).
 pub(crate) fn has_view_token(state: &AppState, headers: &HeaderMap, uri: &Uri) -> bool {
     let given = given_token(headers, uri);
-    security::token_matches(&state.config.token, given)
-        || security::token_matches(&state.config.viewer_token, given)
+    token_matches(&state.config.token, given) || token_matches(&state.config.viewer_token, given)
 }
 
 /// `GET /scans/<id>/export.csv` and `/export.json`: the scan's points in

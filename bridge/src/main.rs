@@ -9,6 +9,7 @@ use specula_scan::device::{parse_sample, simulate};
 use std::io::Write;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::PathBuf;
+use std::time::Duration;
 use tracing_subscriber::EnvFilter;
 
 #[derive(Debug, Parser)]
@@ -153,7 +154,11 @@ async fn main() -> anyhow::Result<()> {
     config.allow_hosts = args.allow_host.clone();
     config.allow_anonymous_viewers = args.allow_anonymous_viewers;
     config.event_capacity = args.event_capacity as usize;
-    config.limits = limits(&args);
+    config.limits = specula_serve::Limits::fitted(
+        u64::from(args.max_connections),
+        Duration::from_secs_f64(args.request_timeout),
+    );
+    config.hello_timeout = Duration::from_secs_f64(args.hello_timeout);
     if let Some(t) = &args.token {
         if t.len() < 16 {
             anyhow::bail!("--token: use at least 16 characters");
@@ -187,12 +192,12 @@ async fn main() -> anyhow::Result<()> {
         None
     };
     let listener =
-        specula_bridge::serve::listen(SocketAddr::new(args.listen, args.port), args.send_buffer)
+        specula_serve::conn::listen(SocketAddr::new(args.listen, args.port), args.send_buffer)
             .map_err(|e| anyhow::anyhow!("cannot listen on {}:{}: {e}", args.listen, args.port))?;
     let addr = listener.local_addr()?;
     config.listen = addr;
     let tls = tls_source(&args, &config)
-        .map(|s| specula_bridge::tls::load(&s))
+        .map(|s| specula_serve::tls::load(&s))
         .transpose()?;
     config.tls = tls.is_some();
     let token = config.token.clone();
@@ -223,45 +228,24 @@ async fn main() -> anyhow::Result<()> {
     // reason "bridge stopped"), then stop serving; connections still open 2 s
     // later are dropped.
     let engine = state.engine.clone();
-    let handle = axum_server::Handle::new();
+    let handle = specula_serve::conn::Handle::new();
     let stopping = handle.clone();
     tokio::spawn(async move {
-        shutdown_signal().await;
-        engine.stop(std::time::Duration::from_secs(60)).await;
+        specula_serve::shutdown_signal().await;
+        engine.stop(Duration::from_secs(60)).await;
         tracing::info!("closing the connections still open in 2 s");
-        stopping.graceful_shutdown(Some(std::time::Duration::from_secs(2)));
+        stopping.graceful_shutdown(Some(Duration::from_secs(2)));
     });
     let app = specula_bridge::router(state);
-    specula_bridge::serve::serve(listener, app, &limits, tls.map(|t| t.config), handle).await?;
+    specula_serve::serve(listener, app, &limits, tls.map(|t| t.config), handle).await?;
     Ok(())
-}
-
-/// The connection limits from the flags, the cap lowered to what the
-/// open-file limit allows.
-fn limits(args: &Args) -> specula_bridge::config::Limits {
-    use specula_bridge::serve::{RESERVED_FILES, raise_open_files};
-    let mut max = u64::from(args.max_connections);
-    if let Some(files) = raise_open_files(max + RESERVED_FILES) {
-        let fit = files.saturating_sub(RESERVED_FILES).max(8);
-        if fit < max {
-            tracing::warn!(
-                "--max-connections {max}: the open-file limit is {files}; capping connections at {fit}"
-            );
-            max = fit;
-        }
-    }
-    specula_bridge::config::Limits {
-        max_connections: usize::try_from(max).unwrap_or(usize::MAX),
-        request_timeout: std::time::Duration::from_secs_f64(args.request_timeout),
-        hello_timeout: std::time::Duration::from_secs_f64(args.hello_timeout),
-    }
 }
 
 /// Where the TLS certificate comes from, or `None` for plain HTTP: the
 /// lab's files, or the self-signed one with --tls or by default off
 /// loopback.
-fn tls_source(args: &Args, config: &Config) -> Option<specula_bridge::tls::Source> {
-    use specula_bridge::tls::{Source, names_for};
+fn tls_source(args: &Args, config: &Config) -> Option<specula_serve::tls::Source> {
+    use specula_serve::tls::{Source, names_for};
     if let (Some(cert), Some(key)) = (&args.tls_cert, &args.tls_key) {
         return Some(Source::Files {
             cert: cert.clone(),
@@ -276,27 +260,4 @@ fn tls_source(args: &Args, config: &Config) -> Option<specula_bridge::tls::Sourc
         dir: config.data_dir.join("tls"),
         names: names_for(args.listen, &config.allow_hosts),
     })
-}
-
-/// Ctrl-C or SIGTERM.
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let terminate = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let terminate = std::future::pending::<()>();
-    tokio::select! {
-        () = ctrl_c => {},
-        () = terminate => {},
-    }
-    tracing::info!("shutting down");
 }

@@ -21,17 +21,17 @@
 
 use crate::AppState;
 use crate::hub::{Forwarder, Frame};
-use crate::security::token_matches;
 use axum::extract::State;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::http::{HeaderMap, Uri};
 use axum::response::Response;
 use futures_util::{SinkExt, StreamExt};
 use specula_protocol::{
-    Command, ErrorCode, Event, MAX_MESSAGE_BYTES, PROTOCOL_VERSION, ProtocolError,
+    Access, Command, ErrorCode, Event, MAX_MESSAGE_BYTES, PROTOCOL_VERSION, ProtocolError,
     RATE_LIMIT_BURST, RATE_LIMIT_PER_S, Reply, Request, Role, ServerMessage, decode_request,
     encode,
 };
+use specula_serve::token_matches;
 use std::sync::Arc;
 use tokio::sync::{broadcast, mpsc};
 
@@ -126,14 +126,6 @@ impl TokenBucket {
     }
 }
 
-/// The requests that cost CPU or the disk (plan checks, a scan's files).
-fn costly(command: &Command) -> bool {
-    matches!(
-        command,
-        Command::EstimateScan { .. } | Command::StartScan { .. } | Command::ResumeScan { .. }
-    )
-}
-
 async fn connection(socket: WebSocket, state: Arc<AppState>, frame_limit: usize) {
     let client = state.control.new_client();
     tracing::debug!(client, "connected");
@@ -153,7 +145,7 @@ async fn connection(socket: WebSocket, state: Arc<AppState>, frame_limit: usize)
     }
     // A connection without a role must earn one (a hello with a token)
     // within the hello timeout.
-    let hello_timeout = state.config.limits.hello_timeout;
+    let hello_timeout = state.config.hello_timeout;
     let hello_by = tokio::time::Instant::now() + hello_timeout;
     loop {
         let next = if session.role.is_none() {
@@ -327,7 +319,7 @@ fn err(code: ErrorCode, message: impl Into<String>) -> ProtocolError {
 /// One request → one reply.
 async fn handle(state: &Arc<AppState>, session: &mut Session, request: Request) -> ServerMessage {
     let id = request.id;
-    if costly(&request.command) {
+    if request.command.is_rate_limited() {
         if let Err(wait_s) = session.costly.take() {
             return ServerMessage::error(
                 Some(id),
@@ -335,7 +327,7 @@ async fn handle(state: &Arc<AppState>, session: &mut Session, request: Request) 
                     ErrorCode::RateLimited,
                     format!(
                         "{}: more than {RATE_LIMIT_PER_S} per second ({RATE_LIMIT_BURST} at once) from this connection; try again in {wait_s:.2} s",
-                        name(&request.command)
+                        request.command.name()
                     ),
                 ),
             );
@@ -347,57 +339,33 @@ async fn handle(state: &Arc<AppState>, session: &mut Session, request: Request) 
     }
 }
 
-/// What a command needs.
-enum Need {
-    Nothing,
-    View,
-    Operator,
-    Control,
-}
-
-fn need(command: &Command) -> Need {
-    match command {
-        Command::Hello { .. } => Need::Nothing,
-        Command::GetStatus
-        | Command::EstimateScan { .. }
-        | Command::ListScans
-        | Command::GetPoints { .. }
-        | Command::GetScan { .. } => Need::View,
-        Command::TakeControl => Need::Operator,
-        _ => Need::Control,
-    }
-}
-
-fn name(command: &Command) -> &'static str {
-    command.name()
-}
-
 async fn dispatch(
     state: &Arc<AppState>,
     session: &mut Session,
     command: Command,
 ) -> Result<Reply, ProtocolError> {
     let client = session.client;
-    match need(&command) {
-        Need::Nothing => {}
-        Need::View => {
+    let needs = command.needs();
+    match needs {
+        Access::Anyone => {}
+        Access::Viewer => {
             if session.role.is_none() {
                 return Err(err(
                     ErrorCode::Unauthorized,
                     format!(
                         "{}: say hello with the token from the bridge's start URL first",
-                        name(&command)
+                        command.name()
                     ),
                 ));
             }
         }
-        Need::Operator | Need::Control => {
+        Access::Operator | Access::Controller => {
             if session.role != Some(Role::Operator) {
                 return Err(err(
                     ErrorCode::Unauthorized,
                     format!(
                         "{}: control needs the token from the bridge's start URL (hello with token); this client is {}",
-                        name(&command),
+                        command.name(),
                         if session.role.is_some() {
                             "a read-only viewer"
                         } else {
@@ -406,12 +374,12 @@ async fn dispatch(
                     ),
                 ));
             }
-            if matches!(need(&command), Need::Control) && !state.control.is_controller(client) {
+            if needs == Access::Controller && !state.control.is_controller(client) {
                 return Err(err(
                     ErrorCode::NotController,
                     format!(
                         "{}: client {} controls the instrument; send take_control to take over",
-                        name(&command),
+                        command.name(),
                         state
                             .control
                             .controller()

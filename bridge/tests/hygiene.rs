@@ -21,7 +21,7 @@ const MB: u64 = 1024 * 1024;
 /// Lets this test process hold thousands of sockets (the OS default soft
 /// limit is often 1,024).
 fn many_files() {
-    specula_bridge::serve::raise_open_files(10_000);
+    specula_serve::conn::raise_open_files(10_000);
 }
 
 /// True when the server closed `s` (EOF or reset) before `deadline`.

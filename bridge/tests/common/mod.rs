@@ -97,7 +97,7 @@ pub async fn start(opts: Options) -> Bridge {
     let data = tempfile::tempdir().unwrap();
     let send_buffer = opts.tiny_send_buffers.then_some(4096);
     let listener =
-        specula_bridge::serve::listen("127.0.0.1:0".parse().unwrap(), send_buffer).unwrap();
+        specula_serve::conn::listen("127.0.0.1:0".parse().unwrap(), send_buffer).unwrap();
     let addr = listener.local_addr().unwrap();
     let mut config = Config::new(repo_root()).unwrap();
     config.data_dir = data.path().join("scans");
@@ -109,8 +109,8 @@ pub async fn start(opts: Options) -> Bridge {
     let router = specula_bridge::router(state.clone());
     let limits = state.config.limits.clone();
     let server = tokio::spawn(async move {
-        let handle = axum_server::Handle::new();
-        let _ = specula_bridge::serve::serve(listener, router, &limits, None, handle).await;
+        let handle = specula_serve::conn::Handle::new();
+        let _ = specula_serve::serve(listener, router, &limits, None, handle).await;
     });
     Bridge {
         addr,

@@ -13,10 +13,10 @@ mod plan;
 
 pub use dataset::scan_dataset;
 pub use messages::{
-    AxisLimits, Calibration, Command, ErrorCode, Event, InstrumentStatus, MAX_MESSAGE_BYTES,
-    MAX_POINTS_PER_REPLY, Outcome, ProtocolError, RATE_LIMIT_BURST, RATE_LIMIT_PER_S,
-    ReferenceReading, Reply, Request, Role, ScanPoint, ScanState, ScanSummary, ServerMessage,
-    decode_request, encode,
+    Access, AxisLimits, Calibration, Command, ErrorCode, Event, InstrumentStatus,
+    MAX_MESSAGE_BYTES, MAX_POINTS_PER_REPLY, Outcome, ProtocolError, RATE_LIMIT_BURST,
+    RATE_LIMIT_PER_S, ReferenceReading, Reply, Request, Role, ScanPoint, ScanState, ScanSummary,
+    ServerMessage, decode_request, encode,
 };
 pub use plan::{
     Dim, MAX_ANGLES, MAX_PLAN_POINTS, MAX_WAVELENGTHS, MIN_STEP_DEG, PlanError, PlanIter,

@@ -143,6 +143,55 @@ impl Command {
             Command::GetScan { .. } => "get_scan",
         }
     }
+
+    /// Who may send it (docs/protocol.md, the commands table's "needs").
+    pub fn needs(&self) -> Access {
+        match self {
+            Command::Hello { .. } => Access::Anyone,
+            Command::GetStatus
+            | Command::EstimateScan { .. }
+            | Command::ListScans
+            | Command::GetPoints { .. }
+            | Command::GetScan { .. } => Access::Viewer,
+            Command::TakeControl => Access::Operator,
+            _ => Access::Controller,
+        }
+    }
+
+    /// True for the requests that cost CPU or the disk (plan checks, a
+    /// scan's files): a connection may send [`RATE_LIMIT_BURST`] at once and
+    /// [`RATE_LIMIT_PER_S`] after that.
+    pub fn is_rate_limited(&self) -> bool {
+        matches!(
+            self,
+            Command::EstimateScan { .. } | Command::StartScan { .. } | Command::ResumeScan { .. }
+        )
+    }
+}
+
+/// What a connection must be to send a command (docs/protocol.md, "Roles").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Access {
+    /// Before any hello: `hello` itself.
+    Anyone,
+    /// Any role: a viewer or an operator.
+    Viewer,
+    /// An operator (the start URL's token), controlling or not.
+    Operator,
+    /// The one operator who controls the instrument.
+    Controller,
+}
+
+impl Access {
+    /// The word of docs/protocol.md's table (`—`, `viewer`, `operator`, `controller`).
+    pub fn doc_word(self) -> &'static str {
+        match self {
+            Access::Anyone => "—",
+            Access::Viewer => "viewer",
+            Access::Operator => "operator",
+            Access::Controller => "controller",
+        }
+    }
 }
 
 /// The most points one `get_points` reply carries.

@@ -106,6 +106,27 @@ fn every_request_round_trips() {
             scan_id: "s".into(),
         },
     ];
+    // The "needs" column of docs/protocol.md's commands table, row by row,
+    // is what each command's `needs()` says (and every command is in it).
+    let doc = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../docs/protocol.md"
+    ))
+    .unwrap();
+    let needs_in_doc = |name: &str| -> Option<String> {
+        doc.lines().find_map(|l| {
+            let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+            (cells.len() >= 5 && cells[1] == format!("`{name}`")).then(|| cells[3].to_string())
+        })
+    };
+    for command in &commands {
+        assert_eq!(
+            needs_in_doc(command.name()).as_deref(),
+            Some(command.needs().doc_word()),
+            "docs/protocol.md's needs for {}",
+            command.name()
+        );
+    }
     for (i, command) in commands.into_iter().enumerate() {
         let request = Request::new(i as u64, command);
         let json = serde_json::to_vec(&request).unwrap();

@@ -8,12 +8,11 @@
 //! [`Handle`] shuts down gracefully. What axum-server lacks is a cap on
 //! open connections; [`CappedAcceptor`] adds it as the innermost acceptor,
 //! holding a semaphore permit for as long as the TCP stream lives (an
-//! upgraded WebSocket included). The WebSocket's own limits (frame sizes,
-//! the hello deadline) are in [`crate::ws`].
+//! upgraded WebSocket included). A WebSocket's own limits (frame sizes, a
+//! hello deadline) are the application's.
 
-use crate::config::Limits;
 use axum::Router;
-use axum_server::Handle;
+pub use axum_server::Handle;
 use axum_server::accept::Accept;
 use axum_server::tls_rustls::{RustlsAcceptor, RustlsConfig};
 use std::io;
@@ -27,6 +26,51 @@ use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::net::TcpStream;
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
+/// What a connection may cost before it has proved anything: the
+/// defaults hold a flood of silent connections to a bounded memory and let
+/// the page in beside it (docs/protocol.md, "Connections").
+#[derive(Clone, Debug)]
+pub struct Limits {
+    /// Open connections at most (`--max-connections`); past it a new one
+    /// is closed at once and a line is logged.
+    pub max_connections: usize,
+    /// A connection must complete its TLS handshake and each request's
+    /// headers within this (`--request-timeout`); an idle keep-alive
+    /// connection is closed after it.
+    pub request_timeout: Duration,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_connections: 4096,
+            request_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+impl Limits {
+    /// `max_connections` and `request_timeout`, after raising the
+    /// open-file limit to fit the cap ([`raise_open_files`]); where the OS
+    /// allows fewer descriptors, the cap is lowered to fit and a line says so.
+    pub fn fitted(max_connections: u64, request_timeout: Duration) -> Limits {
+        let mut max = max_connections;
+        if let Some(files) = raise_open_files(max + RESERVED_FILES) {
+            let fit = files.saturating_sub(RESERVED_FILES).max(8);
+            if fit < max {
+                tracing::warn!(
+                    "--max-connections {max}: the open-file limit is {files}; capping connections at {fit}"
+                );
+                max = fit;
+            }
+        }
+        Limits {
+            max_connections: usize::try_from(max).unwrap_or(usize::MAX),
+            request_timeout,
+        }
+    }
+}
+
 /// The listening socket; with `send_buffer`, every connection accepted on it
 /// inherits that kernel send buffer (instead of the OS's autotuned one).
 pub fn listen(addr: SocketAddr, send_buffer: Option<u32>) -> io::Result<tokio::net::TcpListener> {
@@ -35,7 +79,7 @@ pub fn listen(addr: SocketAddr, send_buffer: Option<u32>) -> io::Result<tokio::n
     } else {
         tokio::net::TcpSocket::new_v6()?
     };
-    // As TcpListener::bind does: a restarted bridge gets its port back at once.
+    // As TcpListener::bind does: a restarted server gets its port back at once.
     #[cfg(unix)]
     socket.set_reuseaddr(true)?;
     if let Some(bytes) = send_buffer {
@@ -224,4 +268,27 @@ impl<S: AsyncWrite + Unpin> AsyncWrite for Capped<S> {
     fn is_write_vectored(&self) -> bool {
         self.inner.is_write_vectored()
     }
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = terminate => {},
+    }
+    tracing::info!("shutting down");
 }

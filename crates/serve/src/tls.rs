@@ -3,7 +3,7 @@
 //!
 //! rustls (ring provider) serves it through axum-server; rcgen generates the
 //! self-signed certificate. A browser cannot check a self-signed
-//! certificate against an authority, so the bridge prints its SHA-256
+//! certificate against an authority, so the server prints its SHA-256
 //! fingerprint beside the start URL: the user compares it with what the
 //! browser shows before accepting the certificate (RFC 6125 has no place
 //! for a self-signed server; this is the SSH-style "trust on first use",
@@ -181,7 +181,7 @@ fn write_private(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
-/// The names a self-signed certificate for this bridge should carry: the
+/// The names a self-signed certificate for this server should carry: the
 /// loopback names, the listen address when it is a specific one, every
 /// `--allow-host` name (without its port), and this machine's host name.
 pub fn names_for(listen: std::net::IpAddr, allow_hosts: &[String]) -> Vec<String> {

@@ -1,24 +1,24 @@
-//! The bridge's three locks: `Host` (DNS rebinding), `Origin` on WebSocket
-//! upgrades (cross-site WebSocket hijacking) and the start-up token (control).
+//! The three locks of a page served to a lab: `Host` (DNS rebinding),
+//! `Origin` on WebSocket upgrades (cross-site WebSocket hijacking) and the
+//! start-up token (control).
 //!
-//! - Every HTTP request whose `Host` is not a loopback name with the bridge's
+//! - Every HTTP request whose `Host` is not a loopback name with the server's
 //!   port (`localhost`, `127.0.0.1`, `[::1]`), the configured listen address,
 //!   or an `--allow-host` value gets 403. A page on an attacker's domain that
 //!   rebinds its name to 127.0.0.1 sends its own name as `Host` and is refused
 //!   (cf. Vite CVE-2025-24010).
-//! - A WebSocket upgrade whose `Origin` is neither the bridge's own
+//! - A WebSocket upgrade whose `Origin` is neither the server's own
 //!   (`http://` or, over TLS, `https://` + the accepted `Host`, or a loopback name with the port) nor an
 //!   `--allow-origin` value gets 403. Requests without `Origin` (not from a
 //!   browser) pass; they still need the token to control anything.
 //! - The token: ≥128 bits from the OS RNG, printed in the start URL; compared
-//!   in constant time.
+//!   in constant time. What a token unlocks is the application's.
 
-use crate::config::Config;
 use axum::extract::{Request, State};
 use axum::http::{StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use std::net::IpAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
 
 /// A fresh random token: 24 bytes (192 bits) from the OS RNG, as hex.
@@ -53,15 +53,22 @@ fn normalize(s: &str) -> String {
 }
 
 impl Guard {
-    /// The lists for `config` (its `listen` port is the one accepted).
-    pub fn new(config: &Config) -> Guard {
-        let port = config.listen.port();
+    /// The lists for a server bound to `listen` (its port is the one
+    /// accepted), serving over TLS or not, with the extra `Host` values
+    /// (`--allow-host`) and page origins (`--allow-origin`) allowed.
+    pub fn new(
+        listen: SocketAddr,
+        tls: bool,
+        allow_hosts: &[String],
+        allow_origins: &[String],
+    ) -> Guard {
+        let port = listen.port();
         let mut names = vec![
             "localhost".to_string(),
             "127.0.0.1".to_string(),
             "[::1]".to_string(),
         ];
-        let ip = config.listen.ip();
+        let ip = listen.ip();
         if !ip.is_unspecified() {
             names.push(match ip {
                 IpAddr::V4(a) => a.to_string(),
@@ -75,19 +82,19 @@ impl Guard {
                 hosts.push(n.clone());
             }
         }
-        for h in &config.allow_hosts {
+        for h in allow_hosts {
             let h = normalize(h);
             if !h.contains(':') || h.ends_with(']') {
                 hosts.push(format!("{h}:{port}"));
             }
             hosts.push(h);
         }
-        let scheme = if config.tls { "https" } else { "http" };
+        let scheme = if tls { "https" } else { "http" };
         let mut origins: Vec<String> = names
             .iter()
             .map(|n| format!("{scheme}://{n}:{port}"))
             .collect();
-        origins.extend(config.allow_origins.iter().map(|o| normalize(o)));
+        origins.extend(allow_origins.iter().map(|o| normalize(o)));
         Guard {
             hosts,
             origins,
@@ -95,7 +102,7 @@ impl Guard {
         }
     }
 
-    /// True when `host` (a `Host` header value) names this bridge.
+    /// True when `host` (a `Host` header value) names this server.
     pub fn host_allowed(&self, host: &str) -> bool {
         let host = normalize(host);
         self.hosts.contains(&host)
@@ -117,7 +124,7 @@ fn forbidden(why: String) -> Response {
 /// The middleware applying the `Host` check to every request and the
 /// `Origin` check to WebSocket upgrades.
 pub async fn guard(State(guard): State<Arc<Guard>>, request: Request, next: Next) -> Response {
-    // Every Host header (and the URI's authority) must name this bridge: a
+    // Every Host header (and the URI's authority) must name this server: a
     // proxy or a server may read another one than the first.
     let mut hosts: Vec<String> = Vec::new();
     for v in request.headers().get_all(header::HOST) {
@@ -134,7 +141,7 @@ pub async fn guard(State(guard): State<Arc<Guard>>, request: Request, next: Next
     };
     if let Some(bad) = hosts.iter().find(|h| !guard.host_allowed(h)) {
         return forbidden(format!(
-            "Host {bad:?} is not this bridge (DNS rebinding guard)"
+            "Host {bad:?} is not this server (DNS rebinding guard)"
         ));
     }
     let is_upgrade = request
@@ -147,7 +154,7 @@ pub async fn guard(State(guard): State<Arc<Guard>>, request: Request, next: Next
             let origin = origin.to_str().unwrap_or("<not text>");
             if !guard.origin_allowed(&host, origin) {
                 return forbidden(format!(
-                    "WebSocket from Origin {origin:?} refused (not this bridge's page; see --allow-origin)"
+                    "WebSocket from Origin {origin:?} refused (not this server's page; see --allow-origin)"
                 ));
             }
         }
@@ -160,10 +167,12 @@ mod tests {
     use super::*;
 
     fn guard_for(listen: &str) -> Guard {
-        let mut c = Config::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).unwrap();
-        c.listen = listen.parse().unwrap();
-        c.allow_origins = vec!["http://localhost:5173/".into()];
-        Guard::new(&c)
+        Guard::new(
+            listen.parse().unwrap(),
+            false,
+            &[],
+            &["http://localhost:5173/".into()],
+        )
     }
 
     #[test]
@@ -207,14 +216,15 @@ mod tests {
 
     #[test]
     fn over_tls_the_own_origin_is_https() {
-        let mut c = Config::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).unwrap();
-        c.listen = "0.0.0.0:8443".parse().unwrap();
-        c.allow_hosts = vec!["lab-pc.local".into()];
-        c.tls = true;
-        let g = Guard::new(&c);
+        let g = Guard::new(
+            "0.0.0.0:8443".parse().unwrap(),
+            true,
+            &["lab-pc.local".into()],
+            &[],
+        );
         assert!(g.origin_allowed("lab-pc.local:8443", "https://lab-pc.local:8443"));
         assert!(g.origin_allowed("localhost:8443", "https://localhost:8443"));
-        // A plain-HTTP page is not this bridge's page (a downgrade).
+        // A plain-HTTP page is not this server's page (a downgrade).
         assert!(!g.origin_allowed("lab-pc.local:8443", "http://lab-pc.local:8443"));
         assert!(!g.origin_allowed("localhost:8443", "http://localhost:8443"));
     }
