@@ -11,6 +11,8 @@
 
 use crate::error::{self, BrdfError};
 
+pub mod budget;
+
 /// The reference part of Eq. (1): mirror signal, dark signal and detector solid angle,
 /// validated once for a whole scan.
 #[derive(Debug, Clone, Copy, PartialEq)]

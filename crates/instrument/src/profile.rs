@@ -88,6 +88,54 @@ pub struct Constants {
     pub source: String,
 }
 
+/// The Type B constants of Eq. (1)'s uncertainty budget (JCGM 100 §4.3) from the optional
+/// `[uncertainty]` table (docs/instrument-protocol.md): standard uncertainties, `None`
+/// where the instrument is not characterised (specula-brdf's `reduction::budget`).
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct UncertaintyConstants {
+    /// u(Ω_r)/Ω_r.
+    pub omega_r_rel: Option<f64>,
+    /// The θi, θr, φr encoders, degrees.
+    pub theta_i_deg: Option<f64>,
+    pub theta_r_deg: Option<f64>,
+    pub phi_r_deg: Option<f64>,
+    /// The monochromator's band, FWHM, nm.
+    pub bandwidth_nm: Option<f64>,
+    /// Half-width of the detector's relative non-linearity (rectangular).
+    pub nonlinearity_rel: Option<f64>,
+    /// The reference mirror's reflectance and its standard uncertainty by wavelength,
+    /// `(λ_nm, R, u(R))`, λ strictly increasing.
+    pub mirror: Vec<(f64, f64, f64)>,
+}
+
+impl UncertaintyConstants {
+    /// The constants at `lambda_nm`: the mirror's reflectance and its uncertainty
+    /// interpolated linearly in λ between the table's rows, `None` outside the table
+    /// (not characterised there).
+    pub fn at(&self, lambda_nm: f64) -> specula_brdf::InstrumentUncertainty {
+        let mirror = self.mirror.windows(2).find_map(|w| {
+            let ((l0, r0, u0), (l1, r1, u1)) = (w[0], w[1]);
+            (l0..=l1).contains(&lambda_nm).then(|| {
+                let t = (lambda_nm - l0) / (l1 - l0);
+                (r0 + t * (r1 - r0), u0 + t * (u1 - u0))
+            })
+        });
+        let mirror = match self.mirror.as_slice() {
+            [(l, r, u)] if *l == lambda_nm => Some((*r, *u)),
+            _ => mirror,
+        };
+        specula_brdf::InstrumentUncertainty {
+            omega_r_rel: self.omega_r_rel,
+            mirror_reflectance: mirror,
+            theta_i_deg: self.theta_i_deg,
+            theta_r_deg: self.theta_r_deg,
+            phi_r_deg: self.phi_r_deg,
+            bandwidth_nm: self.bandwidth_nm,
+            nonlinearity_rel: self.nonlinearity_rel,
+        }
+    }
+}
+
 /// The instrument's speeds from the optional `[timing]` table: what a scan's
 /// duration estimate needs besides the devices' `settle_ms` and the plan's
 /// integration time. Defaults: the simulator's.
@@ -374,6 +422,9 @@ pub struct Profile {
     pub constants: Constants,
     /// The instrument's speeds, for scan duration estimates (`[timing]`).
     pub timing: TimingConstants,
+    /// The Type B constants of the uncertainty budget (`[uncertainty]`); all "not
+    /// characterised" without the table.
+    pub uncertainty: UncertaintyConstants,
     /// Serial ports by name.
     pub ports: BTreeMap<String, PortSpec>,
     /// Devices.
@@ -529,6 +580,8 @@ struct RawProfile {
     constants: Spanned<RawConstants>,
     #[serde(default)]
     timing: Option<RawTiming>,
+    #[serde(default)]
+    uncertainty: Option<RawUncertainty>,
     ports: Spanned<BTreeMap<String, Spanned<RawPort>>>,
     devices: Spanned<RawDevices>,
 }
@@ -558,6 +611,19 @@ struct RawConstants {
     detector: String,
     #[serde(default)]
     source: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawUncertainty {
+    omega_r_rel: Option<Spanned<f64>>,
+    theta_i_deg: Option<Spanned<f64>>,
+    theta_r_deg: Option<Spanned<f64>>,
+    phi_r_deg: Option<Spanned<f64>>,
+    bandwidth_nm: Option<Spanned<f64>>,
+    nonlinearity_rel: Option<Spanned<f64>>,
+    #[serde(default)]
+    mirror: Option<Spanned<Vec<[f64; 3]>>>,
 }
 
 #[derive(Deserialize)]
@@ -741,6 +807,52 @@ impl Validator<'_> {
         }
     }
 
+    /// The `[uncertainty]` table: each a finite standard uncertainty ≥ 0, relative ones
+    /// below 1, the mirror's rows by increasing λ with R in (0, 1].
+    fn uncertainty(&self, u: &RawUncertainty) -> R<UncertaintyConstants> {
+        let pick = |key: &str, v: &Option<Spanned<f64>>, below: f64| -> R<Option<f64>> {
+            let Some(v) = v else { return Ok(None) };
+            let x = *v.get_ref();
+            if x.is_finite() && x >= 0.0 && x < below {
+                Ok(Some(x))
+            } else {
+                self.err(
+                    key,
+                    Some(v.span()),
+                    format!("must be a standard uncertainty ≥ 0 and < {below}, got {x}"),
+                )
+            }
+        };
+        let mut mirror = Vec::new();
+        if let Some(rows) = &u.mirror {
+            for &[l, r, ur] in rows.get_ref() {
+                let last = mirror.last().map_or(0.0, |m: &(f64, f64, f64)| m.0);
+                let ok =
+                    l.is_finite() && l > last && r > 0.0 && r <= 1.0 && (0.0..1.0).contains(&ur);
+                if !ok {
+                    return self.err(
+                        "uncertainty.mirror",
+                        Some(rows.span()),
+                        format!(
+                            "row [{l}, {r}, {ur}]: give [wavelength_nm, reflectance, u(reflectance)] \
+                             with wavelengths increasing, 0 < reflectance ≤ 1 and 0 ≤ u < 1"
+                        ),
+                    );
+                }
+                mirror.push((l, r, ur));
+            }
+        }
+        Ok(UncertaintyConstants {
+            omega_r_rel: pick("uncertainty.omega_r_rel", &u.omega_r_rel, 1.0)?,
+            theta_i_deg: pick("uncertainty.theta_i_deg", &u.theta_i_deg, 90.0)?,
+            theta_r_deg: pick("uncertainty.theta_r_deg", &u.theta_r_deg, 90.0)?,
+            phi_r_deg: pick("uncertainty.phi_r_deg", &u.phi_r_deg, 180.0)?,
+            bandwidth_nm: pick("uncertainty.bandwidth_nm", &u.bandwidth_nm, 1000.0)?,
+            nonlinearity_rel: pick("uncertainty.nonlinearity_rel", &u.nonlinearity_rel, 1.0)?,
+            mirror,
+        })
+    }
+
     fn finite(&self, key: &str, v: &Spanned<f64>) -> R<f64> {
         let x = *v.get_ref();
         if x.is_finite() {
@@ -801,6 +913,11 @@ impl Validator<'_> {
             };
         }
 
+        let uncertainty = match &raw.uncertainty {
+            Some(u) => self.uncertainty(u)?,
+            None => UncertaintyConstants::default(),
+        };
+
         if raw.ports.get_ref().is_empty() {
             return self.err(
                 "ports",
@@ -840,6 +957,7 @@ impl Validator<'_> {
             source: self.source.to_string(),
             constants,
             timing,
+            uncertainty,
             ports,
             devices,
         })

@@ -232,3 +232,72 @@ fn a_lab_profile_with_a_fixed_axis_parses() {
     let a = &p.device(DeviceKind::Goniometer).unwrap().axes[&Axis::PhiI];
     assert_eq!((a.code.as_deref(), a.min_deg, a.max_deg), (None, 0.0, 0.0));
 }
+
+/// The default profile plus an `[uncertainty]` table (before `[ports…]`).
+fn with_uncertainty(table: &str) -> String {
+    let at = DEFAULT_PROFILE_TOML
+        .find("\n[ports")
+        .expect("a [ports] table");
+    let mut text = DEFAULT_PROFILE_TOML.to_string();
+    text.insert_str(at, &format!("\n[uncertainty]\n{table}\n"));
+    text
+}
+
+#[test]
+fn the_uncertainty_table_is_optional_and_interpolates_the_mirror() {
+    // Without the table: nothing characterised.
+    let p = Profile::default_sim();
+    let u = p.uncertainty.at(1550.0);
+    assert_eq!(u, specula_brdf::InstrumentUncertainty::default());
+    let text = with_uncertainty(
+        "omega_r_rel = 0.005\ntheta_i_deg = 0.02\ntheta_r_deg = 0.03\nphi_r_deg = 0.05\n\
+         bandwidth_nm = 5.0\nnonlinearity_rel = 0.002\n\
+         mirror = [[1200.0, 0.970, 0.004], [2400.0, 0.982, 0.002]]",
+    );
+    let p = Profile::from_toml_str(&text, "lab.toml").unwrap();
+    let u = p.uncertainty.at(1500.0);
+    assert_eq!(u.omega_r_rel, Some(0.005));
+    assert_eq!(u.theta_r_deg, Some(0.03));
+    assert_eq!(u.bandwidth_nm, Some(5.0));
+    // 1500 nm is a quarter of the way: R = 0.970 + 0.25 · 0.012 = 0.973, u = 0.0035.
+    let (r, ur) = u.mirror_reflectance.unwrap();
+    assert!(
+        (r - 0.973).abs() < 1e-12 && (ur - 0.0035).abs() < 1e-12,
+        "{r} {ur}"
+    );
+    // Outside the mirror's table it is not characterised.
+    assert_eq!(p.uncertainty.at(2500.0).mirror_reflectance, None);
+}
+
+#[test]
+fn bad_uncertainty_constants_are_named_with_their_line() {
+    for (table, key, needle) in [
+        (
+            "theta_i_deg = -0.1",
+            "uncertainty.theta_i_deg",
+            "theta_i_deg = -0.1",
+        ),
+        (
+            "omega_r_rel = 1.5",
+            "uncertainty.omega_r_rel",
+            "omega_r_rel = 1.5",
+        ),
+        (
+            "mirror = [[2400.0, 0.98, 0.002], [1200.0, 0.97, 0.004]]",
+            "uncertainty.mirror",
+            "mirror = ",
+        ),
+        (
+            "mirror = [[1200.0, 1.2, 0.004]]",
+            "uncertainty.mirror",
+            "mirror = ",
+        ),
+    ] {
+        let text = with_uncertainty(table);
+        let e = err(&text);
+        assert_eq!(e.key, key, "{e}");
+        assert_eq!(e.line, Some(line_of(&text, needle)), "{e}");
+    }
+    let e = err(&with_uncertainty("theta_deg = 0.1"));
+    assert!(e.to_string().contains("theta_deg"), "{e}");
+}
