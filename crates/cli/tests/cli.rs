@@ -277,7 +277,17 @@ fn convert_round_trips() {
     ok(&specula(&["convert", s(&csv), s(&json)]));
     ok(&specula(&["convert", s(&json), s(&back)]));
     ok(&specula(&["convert", s(&back), s(&txt)]));
+    // The binary format, written and read by convert (detected by its magic,
+    // whatever the name).
+    let sdb = dir.path().join("one.sdb");
+    let renamed = dir.path().join("one.data");
+    let from_sdb = dir.path().join("from-sdb.csv");
+    ok(&specula(&["convert", s(&csv), s(&sdb)]));
+    std::fs::copy(&sdb, &renamed).unwrap();
+    ok(&specula(&["convert", s(&renamed), s(&from_sdb)]));
     let a = specula_data::read_path(&csv, None).unwrap().dataset;
+    let d = specula_data::read_path(&from_sdb, None).unwrap().dataset;
+    assert!(a == d, "CSV → binary → CSV changed the dataset");
     let b = specula_data::read_path(&back, None).unwrap().dataset;
     let c = specula_data::read_path(&json, None).unwrap().dataset;
     assert_eq!(

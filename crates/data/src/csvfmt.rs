@@ -60,6 +60,9 @@ impl NumCache {
     }
     #[inline]
     fn get(&mut self, b: &[u8]) -> Result<f64, String> {
+        if let Some(v) = parse_integer(b) {
+            return Ok(v);
+        }
         if self.valid && self.raw == b {
             return Ok(self.val);
         }
@@ -142,7 +145,7 @@ fn read_csv_impl<R: BufRead>(
     let mut rows = Rows::with_builder(name, opts, b);
     let mut recs = Records::new(input, name);
     let header_line = preamble(&mut recs, &mut rows)?;
-    let layout = CsvLayout::from_header(&recs.rec, header_line, &mut rows)?;
+    let layout = CsvLayout::from_header(&recs.rec.fields(), header_line, &mut rows)?;
     let mut reader = CsvRows::new(&layout, &mut rows, header_line)?;
     let mut n_rows = 0u64;
     loop {
@@ -155,7 +158,7 @@ fn read_csv_impl<R: BufRead>(
             Some(Item::Record(ln)) => ln,
         };
         n_rows += 1;
-        reader.row(&mut rows, line, &recs.rec, store)?;
+        reader.row(&mut rows, line, &recs.rec.fields(), store)?;
     }
     if !store {
         let samples = rows.b.finish().samples().to_vec();
@@ -171,7 +174,10 @@ fn read_csv_impl<R: BufRead>(
 
 /// The leading comments (with `#@sample` metadata) up to the header line; the
 /// header is then `recs.rec`, and its line is returned.
-fn preamble<R: BufRead>(recs: &mut Records<'_, R>, rows: &mut Rows<'_>) -> Result<u64, DataError> {
+pub(crate) fn preamble<R: BufRead>(
+    recs: &mut Records<'_, R>,
+    rows: &mut Rows<'_>,
+) -> Result<u64, DataError> {
     loop {
         match recs.next()? {
             None => {
@@ -187,9 +193,9 @@ fn preamble<R: BufRead>(recs: &mut Records<'_, R>, rows: &mut Rows<'_>) -> Resul
 }
 
 /// Which column holds what, from the header line.
-struct CsvLayout {
+pub(crate) struct CsvLayout {
     names: Vec<String>,
-    ncols: usize,
+    pub(crate) ncols: usize,
     sample: Option<usize>,
     theta_i: usize,
     phi_i: Option<usize>,
@@ -200,13 +206,17 @@ struct CsvLayout {
     brdf: usize,
     sigma: Option<usize>,
     /// The per-row sample metadata columns: material, ra_um, notes.
-    meta: [Option<usize>; 3],
+    pub(crate) meta: [Option<usize>; 3],
 }
 
 impl CsvLayout {
     /// The header's columns: each known at most once (an unknown one is a
     /// warning), θi, θr, λ and BRDF present.
-    fn from_header(rec: &Rec, header_line: u64, rows: &mut Rows<'_>) -> Result<Self, DataError> {
+    pub(crate) fn from_header(
+        rec: &Fields<'_>,
+        header_line: u64,
+        rows: &mut Rows<'_>,
+    ) -> Result<Self, DataError> {
         let names: Vec<String> = (0..rec.len())
             .map(|i| String::from_utf8_lossy(&rec[i]).into_owned())
             .collect();
@@ -285,7 +295,7 @@ impl CsvLayout {
 
 /// The data rows' phase: fields to a point, with the last sample id,
 /// polarization and each column's last number remembered (a curve repeats them).
-struct CsvRows<'l> {
+pub(crate) struct CsvRows<'l> {
     l: &'l CsvLayout,
     caches: Vec<NumCache>,
     last_sample: Option<(Vec<u8>, SampleIdx)>,
@@ -295,7 +305,11 @@ struct CsvRows<'l> {
 }
 
 impl<'l> CsvRows<'l> {
-    fn new(l: &'l CsvLayout, rows: &mut Rows<'_>, header_line: u64) -> Result<Self, DataError> {
+    pub(crate) fn new(
+        l: &'l CsvLayout,
+        rows: &mut Rows<'_>,
+        header_line: u64,
+    ) -> Result<Self, DataError> {
         let default_sample = if l.sample.is_none() {
             Some(match rows.b.find_sample(DEFAULT_SAMPLE_ID) {
                 Some(i) => i,
@@ -318,11 +332,11 @@ impl<'l> CsvRows<'l> {
 
     /// One data record of `line`: stored (or only checked when `store` is false).
     #[inline]
-    fn row(
+    pub(crate) fn row(
         &mut self,
         rows: &mut Rows<'_>,
         line: u64,
-        rec: &Rec,
+        rec: &Fields<'_>,
         store: bool,
     ) -> Result<(), DataError> {
         let l = self.l;
@@ -342,8 +356,15 @@ impl<'l> CsvRows<'l> {
         let caches = &mut self.caches;
         let mut num =
             |i: usize| -> Result<f64, DataError> { caches[i].get(&rec[i]).map_err(|m| fe(i, m)) };
+        // BRDF and σ differ from row to row: parsed without the cache.
+        let measured = |i: usize| -> Result<f64, DataError> {
+            let b = &rec[i];
+            parse_integer(b)
+                .map_or_else(|| parse_field(b), Ok)
+                .map_err(|m| fe(i, m))
+        };
         let sigma = match l.sigma {
-            Some(i) if !rec[i].is_empty() => Some(num(i)?),
+            Some(i) if !rec[i].is_empty() => Some(measured(i)?),
             _ => None,
         };
         let theta_i_deg = num(l.theta_i)?;
@@ -364,7 +385,7 @@ impl<'l> CsvRows<'l> {
             phi_r_deg,
             lambda_nm: num(l.lambda)?,
             polarization,
-            brdf: num(l.brdf)?,
+            brdf: measured(l.brdf)?,
             sigma,
         };
         rows.push(Some(line), pt, store, |e| match l.column(e.field) {
@@ -378,7 +399,7 @@ impl<'l> CsvRows<'l> {
     fn sample(
         &mut self,
         rows: &mut Rows<'_>,
-        rec: &Rec,
+        rec: &Fields<'_>,
         fe: &impl Fn(usize, String) -> DataError,
     ) -> Result<SampleIdx, DataError> {
         let Some(i) = self.l.sample else {
@@ -401,7 +422,7 @@ impl<'l> CsvRows<'l> {
     /// The row's polarization (no column or an empty field: unpolarized).
     fn polarization(
         &mut self,
-        rec: &Rec,
+        rec: &Fields<'_>,
         fe: &impl Fn(usize, String) -> DataError,
     ) -> Result<Polarization, DataError> {
         let Some(i) = self.l.pol else {
@@ -436,7 +457,7 @@ impl<'l> CsvRows<'l> {
 fn sample_columns(
     l: &CsvLayout,
     rows: &mut Rows<'_>,
-    rec: &Rec,
+    rec: &Fields<'_>,
     sample: SampleIdx,
     fe: &impl Fn(usize, String) -> DataError,
 ) -> Result<(), DataError> {
@@ -521,6 +542,31 @@ fn next_special(b: &[u8], mut i: usize) -> usize {
     n
 }
 
+/// A field of at most 15 decimal digits with an optional sign, as the exact
+/// `f64` it denotes (below 2⁵³, so the same value `str::parse` gives, `-0` as
+/// −0.0); `None` for anything else. Most angle and λ fields are such integers.
+#[inline]
+fn parse_integer(b: &[u8]) -> Option<f64> {
+    let (neg, digits) = match b {
+        [b'-', rest @ ..] => (true, rest),
+        [b'+', rest @ ..] => (false, rest),
+        _ => (false, b),
+    };
+    if digits.is_empty() || digits.len() > 15 {
+        return None;
+    }
+    let mut v = 0u64;
+    for &c in digits {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
+            return None;
+        }
+        v = v * 10 + u64::from(d);
+    }
+    let f = v as f64;
+    Some(if neg { -f } else { f })
+}
+
 /// Parses an already trimmed field as a finite number.
 #[inline]
 fn parse_field(b: &[u8]) -> Result<f64, String> {
@@ -535,23 +581,80 @@ fn parse_field(b: &[u8]) -> Result<f64, String> {
 
 /// One record: the bytes and the spans of its fields.
 #[derive(Default)]
-struct Rec {
+pub(crate) struct Rec {
     buf: Vec<u8>,
     spans: Vec<(usize, usize)>,
 }
 
 impl Rec {
+    /// The record's fields, borrowed.
+    pub(crate) fn fields(&self) -> Fields<'_> {
+        Fields {
+            buf: &self.buf,
+            spans: &self.spans,
+        }
+    }
+}
+
+/// The fields of one record: a line's bytes (or a record's, unquoted) and the
+/// spans of its fields in them, so that a line read in place is not copied.
+#[derive(Clone, Copy)]
+pub(crate) struct Fields<'a> {
+    pub(crate) buf: &'a [u8],
+    pub(crate) spans: &'a [(usize, usize)],
+}
+
+impl Fields<'_> {
     fn len(&self) -> usize {
         self.spans.len()
     }
 }
 
-impl std::ops::Index<usize> for Rec {
+impl std::ops::Index<usize> for Fields<'_> {
     type Output = [u8];
     fn index(&self, i: usize) -> &[u8] {
         let (a, z) = self.spans[i];
         &self.buf[a..z]
     }
+}
+
+/// How a line split into fields.
+pub(crate) enum Split {
+    /// Unquoted: the spans are its fields (trimmed).
+    Plain,
+    /// It has a `"`: the `csv` crate must read the record (maybe over several lines).
+    Quoted,
+    /// A control byte (other than tab) at this 0-based position.
+    Control(usize, u8),
+}
+
+/// Splits an unquoted line on commas into trimmed field spans (one pass: field
+/// spans, quotes, control bytes; a plain loop: `memchr` per field costs more than
+/// it saves on short lines).
+#[inline]
+pub(crate) fn split_line(raw: &[u8], spans: &mut Vec<(usize, usize)>) -> Split {
+    spans.clear();
+    let mut a = 0;
+    let mut i = 0;
+    let n = raw.len();
+    while i < n {
+        i = next_special(raw, i);
+        if i >= n {
+            break;
+        }
+        let c = raw[i];
+        if c == b',' {
+            spans.push(trim_span(raw, a, i));
+            a = i + 1;
+        } else if c == b'"' {
+            return Split::Quoted;
+        } else if c != b'\t' {
+            return Split::Control(i, c);
+        }
+        i += 1;
+    }
+    spans.push(trim_span(raw, a, n));
+    Split::Plain
 }
 
 enum Item {
@@ -564,12 +667,12 @@ enum Item {
 /// Streams records line by line. Lines without a `"` are split on commas here
 /// (the fast path); a record with quotes (possibly over several lines) is parsed
 /// by the `csv` crate. Comment lines start with `#`; blank lines are skipped.
-struct Records<'n, R> {
+pub(crate) struct Records<'n, R> {
     r: R,
     name: &'n str,
     raw: Vec<u8>,
-    rec: Rec,
-    line: u64,
+    pub(crate) rec: Rec,
+    pub(crate) line: u64,
 }
 
 fn trim_span(b: &[u8], mut a: usize, mut z: usize) -> (usize, usize) {
@@ -583,7 +686,7 @@ fn trim_span(b: &[u8], mut a: usize, mut z: usize) -> (usize, usize) {
 }
 
 impl<'n, R: BufRead> Records<'n, R> {
-    fn new(r: R, name: &'n str) -> Self {
+    pub(crate) fn new(r: R, name: &'n str) -> Self {
         Records {
             r,
             name,
@@ -655,30 +758,14 @@ impl<'n, R: BufRead> Records<'n, R> {
                 }
                 continue;
             }
-            let rec = &mut self.rec;
-            rec.spans.clear();
-            rec.buf.clear();
-            // One pass: field spans, quotes, control bytes (a plain loop: `memchr`
-            // per field costs more than it saves on short lines).
-            let mut quoted = false;
-            let mut a = 0;
-            let mut i = 0;
-            let n = self.raw.len();
-            while i < n {
-                i = next_special(&self.raw, i);
-                if i >= n {
-                    break;
+            match split_line(&self.raw, &mut self.rec.spans) {
+                Split::Plain => {
+                    self.rec.buf.clear();
+                    std::mem::swap(&mut self.rec.buf, &mut self.raw);
+                    return Ok(Some(Item::Record(first)));
                 }
-                let c = self.raw[i];
-                i += 1;
-                let i = i - 1;
-                if c == b',' {
-                    rec.spans.push(trim_span(&self.raw, a, i));
-                    a = i + 1;
-                } else if c == b'"' {
-                    quoted = true;
-                    break;
-                } else if c < 0x20 && c != b'\t' {
+                Split::Quoted => {}
+                Split::Control(i, c) => {
                     let col = crate::text::check_text(&self.raw)
                         .err()
                         .map(|e| e.0)
@@ -693,11 +780,8 @@ impl<'n, R: BufRead> Records<'n, R> {
                         .at_column(col));
                 }
             }
-            if !quoted {
-                rec.spans.push(trim_span(&self.raw, a, self.raw.len()));
-                std::mem::swap(&mut rec.buf, &mut self.raw);
-                return Ok(Some(Item::Record(first)));
-            }
+            let rec = &mut self.rec;
+            rec.buf.clear();
             rec.spans.clear();
             // Quoted fields: gather lines until the quotes balance.
             while self.raw.iter().filter(|&&c| c == b'"').count() % 2 == 1 {

@@ -263,7 +263,9 @@ struct Curve {
 #[derive(Debug, Clone, Default)]
 struct Index {
     curves: Vec<Curve>,
-    by_key: HashMap<CurveKey, u32>,
+    /// Fx-hashed: one lookup per row whose curve differs from the previous row's
+    /// (every row of a file written λ by λ, as the demo is).
+    by_key: rustc_hash::FxHashMap<CurveKey, u32>,
     by_sample: Vec<Vec<u32>>,
     by_pol: [Vec<u32>; 3],
     by_lambda: BTreeMap<i64, (f64, Vec<u32>)>,
@@ -356,7 +358,12 @@ impl DatasetBuilder {
     /// An empty builder with room for `n` rows.
     pub fn with_capacity(n: usize) -> Self {
         let mut b = Self::default();
-        let d = &mut b.ds;
+        b.reserve(n);
+        b
+    }
+    /// Makes room for `n` more rows.
+    pub(crate) fn reserve(&mut self, n: usize) {
+        let d = &mut self.ds;
         d.sample.reserve(n);
         d.theta_i.reserve(n);
         d.phi_i.reserve(n);
@@ -366,7 +373,6 @@ impl DatasetBuilder {
         d.pol.reserve(n);
         d.brdf.reserve(n);
         d.sigma.reserve(n);
-        b
     }
     /// Adds a sample; an id already present is an error.
     pub fn add_sample(&mut self, sample: Sample) -> Result<SampleIdx, String> {
@@ -440,6 +446,50 @@ impl DatasetBuilder {
         let row = d.brdf.len() - 1;
         self.last = Some(d.index_row(row, self.last));
     }
+    /// Appends the rows of another builder (a chunk of the same file read on its
+    /// own): its samples are found or added here by id (bare samples: a chunk's
+    /// have no metadata), its rows follow this builder's, and its curves join
+    /// theirs (order and duplicates checked where they meet), so that the result
+    /// is what pushing the same rows here one by one gives.
+    pub(crate) fn append(&mut self, part: DatasetBuilder) -> Result<(), String> {
+        let map = part
+            .ds
+            .samples
+            .iter()
+            .map(|s| self.sample_index(&s.id))
+            .collect::<Result<Vec<SampleIdx>, String>>()?;
+        let base = self.ds.len();
+        if base + part.len() >= u32::MAX as usize {
+            return Err("more than 2^32 - 1 points".into());
+        }
+        let p = part.ds;
+        let d = &mut self.ds;
+        d.sample.extend(p.sample.iter().map(|&s| map[s as usize]));
+        d.theta_i.extend_from_slice(&p.theta_i);
+        d.phi_i.extend_from_slice(&p.phi_i);
+        d.theta_r.extend_from_slice(&p.theta_r);
+        d.phi_r.extend_from_slice(&p.phi_r);
+        d.lambda.extend_from_slice(&p.lambda);
+        d.pol.extend_from_slice(&p.pol);
+        d.brdf.extend_from_slice(&p.brdf);
+        d.sigma.extend_from_slice(&p.sigma);
+        let base = base as u32;
+        let mut curve_of = Vec::with_capacity(p.index.curves.len());
+        for c in p.index.curves {
+            let mut key = c.key.expect("curve key set on creation");
+            key.sample = map[key.sample as usize];
+            curve_of.push(d.join_curve(key, c, base));
+        }
+        d.index.arrived_dups.extend(
+            p.index
+                .arrived_dups
+                .iter()
+                .map(|&(ci, row)| (curve_of[ci as usize], row + base)),
+        );
+        self.last = None;
+        Ok(())
+    }
+
     /// Orders each curve, builds the lookup tables and returns the dataset.
     pub fn finish(mut self) -> Dataset {
         self.ds.finish_index();
@@ -503,6 +553,36 @@ impl Dataset {
         }
         idx.curves[ci as usize].rows.push(row as u32);
         (key, ci)
+    }
+
+    /// A curve of an appended part (rows numbered from `base` here) joins the curve
+    /// of its key, or becomes a new one; returns the curve's index.
+    fn join_curve(&mut self, key: CurveKey, mut c: Curve, base: u32) -> u32 {
+        for r in &mut c.rows {
+            *r += base;
+        }
+        c.key = Some(key);
+        let next = self.index.curves.len() as u32;
+        let ci = *self.index.by_key.entry(key).or_insert(next);
+        if ci == next {
+            self.index.curves.push(c);
+            return ci;
+        }
+        let g = &self.index.curves[ci as usize];
+        let (last, first) = (g.rows.last().copied(), c.rows.first().copied());
+        let order = match (last, first) {
+            (Some(a), Some(b)) if g.in_order => Some((self.row_order(a, b), b)),
+            _ => None,
+        };
+        match order {
+            Some((Ordering::Equal, b)) => self.index.arrived_dups.push((ci, b)),
+            Some((Ordering::Greater, _)) => self.index.curves[ci as usize].in_order = false,
+            _ => {}
+        }
+        let g = &mut self.index.curves[ci as usize];
+        g.in_order &= c.in_order;
+        g.rows.extend_from_slice(&c.rows);
+        ci
     }
 
     /// The order of two rows within a curve: by θr, then φr, then φi.
@@ -643,6 +723,10 @@ impl Dataset {
     pub fn sigma(&self, row: usize) -> Option<f64> {
         let s = self.sigma[row];
         if s.is_nan() { None } else { Some(s) }
+    }
+    /// σ column, sr⁻¹, NaN where a row has none.
+    pub fn sigma_column(&self) -> &[f64] {
+        &self.sigma
     }
     /// True if any row has a σ.
     pub fn has_sigma(&self) -> bool {

@@ -179,6 +179,24 @@ impl Warnings {
             });
         }
     }
+    /// Takes in the warnings of a later part of the same input (lines counted from
+    /// `line_offset` there): all are counted, and kept while their kind has room,
+    /// as if pushed here one by one.
+    pub(crate) fn absorb(&mut self, other: Warnings, line_offset: u64) {
+        let before = self.counts.clone();
+        let mut seen: BTreeMap<WarningKind, u64> = BTreeMap::new();
+        for mut w in other.list {
+            let j = seen.entry(w.kind).or_insert(0);
+            *j += 1;
+            if before.get(&w.kind).copied().unwrap_or(0) + *j <= self.cap {
+                w.line = w.line.map(|l| l + line_offset);
+                self.list.push(w);
+            }
+        }
+        for (k, n) in other.counts {
+            *self.counts.entry(k).or_insert(0) += n;
+        }
+    }
     pub(crate) fn into_report(self, dataset: Dataset) -> ReadReport {
         ReadReport {
             dataset,

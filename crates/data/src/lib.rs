@@ -17,7 +17,8 @@
 //! - [`Format::Columns`] — instrument column files ([`columns`]);
 //! - [`Format::Json`] — the same table as JSON ([`json`]);
 //! - [`Format::ZemaxBsdf`] — Zemax/Ansys tabular BSDF, read and write ([`zemax`]);
-//! - [`Format::Astm`] — ASTM E1392-style tables, read ([`astm`]).
+//! - [`Format::Astm`] — ASTM E1392-style tables, read ([`astm`]);
+//! - [`Format::Binary`] — the project's binary columns (`.sdb`), read and write ([`binary`]).
 //!
 //! Every column, unit, default, the error format and the warning kinds are in
 //! `docs/formats.md`. Errors are one type, [`DataError`], located by file, line,
@@ -25,7 +26,9 @@
 //! rows are kept and counted as [`Warning`]s in the [`ReadReport`].
 
 pub mod astm;
+pub mod binary;
 pub mod columns;
+mod csvchunks;
 pub mod csvfmt;
 mod dataset;
 mod error;
@@ -65,6 +68,8 @@ pub enum Format {
     ZemaxBsdf,
     /// ASTM E1392-style (`.astm`).
     Astm,
+    /// The project's binary dataset (`.sdb`, [`binary`]).
+    Binary,
 }
 
 impl Format {
@@ -77,6 +82,7 @@ impl Format {
             "json" => Some(Format::Json),
             "bsdf" => Some(Format::ZemaxBsdf),
             "astm" => Some(Format::Astm),
+            "sdb" => Some(Format::Binary),
             "txt" | "dat" | "tsv" | "asc" | "tab" => Some(Format::Columns),
             _ => None,
         }
@@ -84,6 +90,9 @@ impl Format {
 
     /// Guesses the format from the first bytes of a file.
     pub fn sniff(head: &[u8]) -> Option<Format> {
+        if binary::is_binary(head) {
+            return Some(Format::Binary);
+        }
         let text = String::from_utf8_lossy(&head[..head.len().min(8192)]);
         let t = text.trim_start_matches('\u{feff}').trim_start();
         if t.starts_with('{') {
@@ -128,6 +137,7 @@ impl Format {
             Format::Json => "json",
             Format::ZemaxBsdf => "bsdf",
             Format::Astm => "astm",
+            Format::Binary => "sdb",
         }
     }
 }
@@ -137,6 +147,9 @@ impl Format {
 pub fn detect(name: &str, head: &[u8], hint: Option<Format>) -> Format {
     if let Some(h) = hint {
         return h;
+    }
+    if binary::is_binary(head) {
+        return Format::Binary;
     }
     let ext = name.rsplit_once('.').map(|(_, e)| e).unwrap_or("");
     match Format::from_extension(ext) {
@@ -242,12 +255,16 @@ fn read_format<R: BufRead>(
         Format::Columns => columns::read_columns(r, name, opts),
         Format::Astm => astm::read_astm(r, name, opts),
         Format::ZemaxBsdf => zemax::read_bsdf(r, name, opts),
-        Format::Json => {
+        Format::Json | Format::Binary => {
             let mut v = Vec::new();
             let mut r = r;
             r.read_to_end(&mut v)
                 .map_err(|e| DataError::new(format!("read error: {e}")))?;
-            json::read_json(&v, name, opts)
+            if fmt == Format::Json {
+                json::read_json(&v, name, opts)
+            } else {
+                binary::read_binary(&v, name, opts)
+            }
         }
     };
     res.map_err(|e| e.or_file(name))
@@ -261,8 +278,19 @@ pub fn read_bytes(
     opts: &ReadOptions,
 ) -> Result<ReadReport, DataError> {
     let fmt = format.unwrap_or_else(|| detect(name, bytes, None));
+    if fmt == Format::Csv {
+        let chunks = csvchunks::chunk_count(bytes.len());
+        if let Some(r) =
+            csvchunks::read_csv_in_chunks(bytes, name, opts, chunks).map_err(|e| e.or_file(name))?
+        {
+            return Ok(r);
+        }
+    }
     if fmt == Format::Json {
         return json::read_json(bytes, name, opts).map_err(|e| e.or_file(name));
+    }
+    if fmt == Format::Binary {
+        return binary::read_binary(bytes, name, opts);
     }
     read_format(bytes, name, fmt, opts, bytes.len() as u64)
 }
@@ -276,6 +304,7 @@ pub fn write<W: Write>(ds: &Dataset, format: Format, w: W) -> Result<(), DataErr
         Format::Columns => columns::write_columns(ds, w, &ColumnWriteOptions::default()),
         Format::Json => json::write_json(ds, w),
         Format::ZemaxBsdf => zemax::write_bsdf(ds, w, &ZemaxWriteOptions::default()).map(|_| ()),
+        Format::Binary => binary::write_binary(ds, w),
         Format::Astm => Err(DataError::new(
             "writing ASTM E1392 files is not supported (read only)",
         )),
@@ -309,6 +338,13 @@ pub fn read_path_with(
         .fill_buf()
         .map_err(|e| DataError::new(format!("read error: {e}")).in_file(&name))?;
     let fmt = detect(&name, head, hint);
+    if matches!(fmt, Format::Csv | Format::Binary) {
+        // Whole into memory (in pieces on every core), then in chunks on every
+        // core (see `read_bytes`).
+        let bytes = csvchunks::read_file(br.into_inner(), size)
+            .map_err(|e| DataError::new(format!("read error: {e}")).in_file(&name))?;
+        return read_bytes(&bytes, &name, Some(fmt), opts);
+    }
     read_format(br, &name, fmt, opts, size)
 }
 

@@ -1,0 +1,408 @@
+//! The project CSV read from memory in chunks cut at line boundaries: each chunk
+//! on its own core (the `parallel` feature; in turn without it), its lines split
+//! in place (no copy, no allocation per row), its points range-checked into its
+//! own columns and curve index as the rows arrive; then the chunks are joined in
+//! file order ([`DatasetBuilder::append`]), their line numbers shifted, so that
+//! the dataset, the warnings and the first error (file, line, column, field) are
+//! exactly those of the streaming reader ([`crate::csvfmt::read_csv`]).
+//!
+//! A file this path cannot cut safely goes to the streaming reader instead: a
+//! quoted field (a record may span lines), a `#@sample` line after the header
+//! (it changes the sample table mid-file), the per-row sample columns (material,
+//! ra_um, notes: one sample's metadata across chunks), a line over the length
+//! limit, a control byte or invalid UTF-8 (the streaming reader says where).
+
+use crate::ReadOptions;
+use crate::csvfmt::{CsvLayout, CsvRows, Fields, Records, Split, preamble, split_line};
+use crate::dataset::DatasetBuilder;
+use crate::error::{DataError, ReadReport, Warnings};
+use crate::rows::Rows;
+
+/// The smallest chunk worth a core, bytes.
+const MIN_CHUNK_BYTES: usize = 1 << 20;
+
+/// What one chunk gave.
+enum Chunk {
+    /// Its rows, its warnings and its number of lines.
+    Read(Box<DatasetBuilder>, Warnings, u64),
+    /// Its first error (line counted from the chunk's start).
+    Failed(DataError),
+    /// Something only the streaming reader handles (see the module's text).
+    Streaming,
+}
+
+/// How many chunks to cut `len` bytes into: one per core (the first chunk's
+/// columns become the dataset's, the others are copied after them), none under
+/// a MiB.
+pub(crate) fn chunk_count(len: usize) -> usize {
+    #[cfg(feature = "parallel")]
+    let cores = rayon::current_num_threads();
+    #[cfg(not(feature = "parallel"))]
+    let cores = 1;
+    (len / MIN_CHUNK_BYTES).clamp(1, cores)
+}
+
+/// Reads the project CSV `bytes` in `chunks` chunks; `None` if the file needs the
+/// streaming reader (see the module's text).
+pub(crate) fn read_csv_in_chunks(
+    bytes: &[u8],
+    name: &str,
+    opts: &ReadOptions,
+    chunks: usize,
+) -> Result<Option<ReadReport>, DataError> {
+    let mut rest = bytes;
+    let mut rows = Rows::new(name, opts);
+    let mut recs = Records::new(&mut rest, name);
+    let header_line = preamble(&mut recs, &mut rows)?;
+    let layout = CsvLayout::from_header(&recs.rec.fields(), header_line, &mut rows)?;
+    let header_end = recs.line;
+    drop(recs);
+    if layout.meta.iter().any(Option::is_some) {
+        return Ok(None);
+    }
+    // As the streaming reader does: the default sample joins right after the header.
+    CsvRows::new(&layout, &mut rows, header_line)?;
+    let parts = cut(rest, chunks.max(1));
+    // The first chunk goes on from the header (its builder and warnings, its line
+    // numbers); the others start empty, their lines counted from their start.
+    let start = |k: usize| {
+        if k == 0 {
+            let cap = (rest.len() / parts.len().max(1) / 50).min(1 << 27);
+            let mut b = rows.b.clone();
+            b.reserve(cap);
+            (b, rows.warnings.clone(), header_end)
+        } else {
+            (
+                DatasetBuilder::with_capacity(parts[k].len() / 50),
+                Warnings::new(opts.max_warnings_per_kind),
+                0,
+            )
+        }
+    };
+    let read = |k: usize| read_chunk(parts[k], &layout, name, opts, header_line, start(k));
+    #[cfg(feature = "parallel")]
+    let outs: Vec<Chunk> = {
+        use rayon::prelude::*;
+        (0..parts.len()).into_par_iter().map(read).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let outs: Vec<Chunk> = (0..parts.len()).map(read).collect();
+    let mut offset = header_end;
+    let mut read_parts = Vec::with_capacity(outs.len());
+    for (k, out) in outs.into_iter().enumerate() {
+        match out {
+            Chunk::Streaming => return Ok(None),
+            Chunk::Failed(mut e) => {
+                if k > 0 {
+                    e.line = e.line.map(|l| l + offset);
+                }
+                return Err(e);
+            }
+            Chunk::Read(b, w, lines) => {
+                read_parts.push((b, w, offset));
+                offset += lines - if k == 0 { header_end } else { 0 };
+            }
+        }
+    }
+    let mut read_parts = read_parts.into_iter();
+    let Some((b, w, _)) = read_parts.next() else {
+        return Ok(Some(rows.finish()));
+    };
+    let (b0, w0) = (&mut rows.b, &mut rows.warnings);
+    (*b0, *w0) = (*b, w);
+    rows.b
+        .reserve(read_parts.as_slice().iter().map(|p| p.0.len()).sum());
+    for (b, w, offset) in read_parts {
+        if rows.b.append(*b).is_err() {
+            // Past the sample or row limit: the streaming reader says at which line.
+            return Ok(None);
+        }
+        rows.warnings.absorb(w, offset);
+    }
+    Ok(Some(rows.finish()))
+}
+
+/// The whole of a file of `size` bytes (as its metadata says; read on to the end
+/// if it has grown since): with the `parallel` feature on Unix, one piece per core
+/// read at its offset, so that the copy from the page cache runs on every core.
+#[cfg(not(target_arch = "wasm32"))]
+pub(crate) fn read_file(mut f: std::fs::File, size: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut bytes = vec![0u8; size as usize];
+    #[cfg(all(unix, feature = "parallel"))]
+    {
+        use rayon::prelude::*;
+        use std::os::unix::fs::FileExt;
+        let piece = (bytes.len() / rayon::current_num_threads()).max(MIN_CHUNK_BYTES);
+        bytes
+            .par_chunks_mut(piece)
+            .enumerate()
+            .try_for_each(|(k, buf)| f.read_exact_at(buf, (k * piece) as u64))?;
+    }
+    #[cfg(not(all(unix, feature = "parallel")))]
+    {
+        f.seek(SeekFrom::Start(0))?;
+        f.read_exact(&mut bytes)?;
+    }
+    f.seek(SeekFrom::Start(size))?;
+    f.read_to_end(&mut bytes)?;
+    Ok(bytes)
+}
+
+/// Cuts `data` into about `n` pieces, each ending just after a line feed (the
+/// last at the end of the data).
+fn cut(data: &[u8], n: usize) -> Vec<&[u8]> {
+    let mut parts = Vec::with_capacity(n);
+    let mut start = 0;
+    for k in 1..n {
+        let target = (data.len() / n * k).max(start);
+        let Some(i) = memchr::memchr(b'\n', &data[target..]) else {
+            break;
+        };
+        let end = target + i + 1;
+        parts.push(&data[start..end]);
+        start = end;
+    }
+    if start < data.len() {
+        parts.push(&data[start..]);
+    }
+    parts
+}
+
+/// Reads one chunk's lines (numbered on from `first_line`) into the builder and
+/// warnings given.
+fn read_chunk(
+    data: &[u8],
+    layout: &CsvLayout,
+    name: &str,
+    opts: &ReadOptions,
+    header_line: u64,
+    (b, warnings, first_line): (DatasetBuilder, Warnings, u64),
+) -> Chunk {
+    if std::str::from_utf8(data).is_err() {
+        return Chunk::Streaming;
+    }
+    let mut rows = Rows::with_builder(name, opts, b);
+    rows.warnings = warnings;
+    let mut reader = match CsvRows::new(layout, &mut rows, header_line) {
+        Ok(r) => r,
+        Err(e) => return Chunk::Failed(e),
+    };
+    let mut spans = Vec::with_capacity(layout.ncols + 1);
+    let (mut pos, mut line) = (0usize, first_line);
+    while pos < data.len() {
+        let end = memchr::memchr(b'\n', &data[pos..]).map_or(data.len(), |i| pos + i);
+        let mut raw = &data[pos..end];
+        pos = end + 1;
+        line += 1;
+        if raw.len() > crate::text::MAX_LINE {
+            return Chunk::Streaming;
+        }
+        if let [head @ .., b'\r'] = raw {
+            raw = head;
+        }
+        match raw.trim_ascii_start() {
+            [] => continue,
+            t @ [b'#', ..] if t.starts_with(b"#@sample") => return Chunk::Streaming,
+            [b'#', ..] => continue,
+            _ => {}
+        }
+        match split_line(raw, &mut spans) {
+            Split::Plain => {}
+            Split::Quoted | Split::Control(..) => return Chunk::Streaming,
+        }
+        let fields = Fields {
+            buf: raw,
+            spans: &spans,
+        };
+        if let Err(e) = reader.row(&mut rows, line, &fields, true) {
+            return Chunk::Failed(e);
+        }
+    }
+    Chunk::Read(Box::new(rows.b), rows.warnings, line)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::csvfmt::read_csv;
+    use crate::{Dataset, Format, read_bytes};
+    use std::fmt::Write as _;
+
+    /// A file with what the chunks must agree on: samples from `#@sample` lines,
+    /// from the column and the empty field (the default sample); curves split
+    /// across chunks, some rows out of θr order, duplicates (one pair across
+    /// chunks), comments, blank and CRLF lines, BRDF ≤ 0 and at the floor (more
+    /// warnings than are kept), σ present and absent.
+    fn mixed_file(rows: usize) -> String {
+        let mut s = String::from("# specula-data CSV v1\n#@sample {\"id\":\"B\",\"ra_um\":0.2}\n");
+        s.push_str("#@sample {\"id\":\"A\",\"material\":\"Al\"}\n");
+        s.push_str("sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr,sigma_sr\n");
+        let mut x = 12345u64;
+        let mut next = |m: u64| {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 33) % m
+        };
+        for r in 0..rows {
+            let sample = ["A", "B", "C", "", "A"][next(5) as usize];
+            let pol = ["s", "p", ""][next(3) as usize];
+            let ti = 10 * next(4);
+            let lambda = 1500.0 + 2.5 * next(3) as f64;
+            // Mostly rising θr within a curve, sometimes back (out of order) or repeated.
+            let tr = (r as f64 * 0.37) % 140.0 - 59.5 - if next(50) == 0 { 30.0 } else { 0.0 };
+            let brdf = match next(40) {
+                0 => "-0.002".to_string(),
+                1 => "0.0005".to_string(),
+                _ => format!("{:.6e}", 0.01 + next(1000) as f64 * 1e-3),
+            };
+            let sigma = if next(4) == 0 {
+                String::new()
+            } else {
+                "1.5e-4".into()
+            };
+            let _ = write!(
+                s,
+                "{sample},{ti},0,{tr:.2},180,{lambda},{pol},{brdf},{sigma}"
+            );
+            s.push_str(if next(9) == 0 { "\r\n" } else { "\n" });
+            match next(60) {
+                0 => s.push_str("# a comment\n"),
+                1 => s.push('\n'),
+                2 => {
+                    // The same point again: a duplicate (kept and warned about).
+                    let _ = writeln!(
+                        s,
+                        "{sample},{ti},0,{tr:.2},180,{lambda},{pol},{brdf},{sigma}"
+                    );
+                }
+                _ => {}
+            }
+        }
+        s
+    }
+
+    fn opts() -> ReadOptions {
+        ReadOptions {
+            brdf_floor: Some(0.001),
+            max_warnings_per_kind: 7,
+            ..ReadOptions::default()
+        }
+    }
+
+    fn curves(ds: &Dataset) -> Vec<(crate::CurveKey, Vec<u32>)> {
+        ds.curves().map(|c| (c.key(), c.rows().to_vec())).collect()
+    }
+
+    fn assert_same(a: &ReadReport, b: &ReadReport, what: &str) {
+        assert_eq!(a.dataset, b.dataset, "{what}: rows");
+        assert_eq!(a.dataset.samples(), b.dataset.samples(), "{what}: samples");
+        assert_eq!(curves(&a.dataset), curves(&b.dataset), "{what}: curves");
+        assert_eq!(
+            a.dataset.duplicate_rows(),
+            b.dataset.duplicate_rows(),
+            "{what}: duplicates"
+        );
+        assert_eq!(a.warnings, b.warnings, "{what}: warnings kept");
+        assert_eq!(a.counts, b.counts, "{what}: warnings counted");
+    }
+
+    #[test]
+    fn chunks_give_the_streaming_readers_dataset_and_warnings() {
+        let text = mixed_file(4000);
+        let serial = read_csv(text.as_bytes(), "m.csv", &opts()).unwrap();
+        assert!(
+            serial.dataset.duplicate_rows().len() > 10,
+            "the file has duplicates"
+        );
+        assert!(
+            serial.counts.values().any(|&n| n > 7),
+            "more warnings than kept"
+        );
+        assert_eq!(serial.dataset.samples().len(), 4, "B, A, C and the default");
+        for n in [1, 2, 3, 5, 8, 13] {
+            let chunked = read_csv_in_chunks(text.as_bytes(), "m.csv", &opts(), n)
+                .unwrap()
+                .expect("no quotes, no #@sample after the header: chunks");
+            assert_same(&chunked, &serial, &format!("{n} chunks"));
+        }
+    }
+
+    #[test]
+    fn an_error_in_a_later_chunk_is_reported_at_its_line() {
+        let mut lines: Vec<String> = mixed_file(3000).lines().map(String::from).collect();
+        // θi out of range on line 2500 (1-based), and a bad number further on.
+        let at = 2499;
+        lines[at] = "A,95,0,10,180,1500,s,0.5,".into();
+        lines[2800] = "A,10,0,1x0,180,1500,s,0.5,".into();
+        let text = lines.join("\n");
+        let serial = read_csv(text.as_bytes(), "m.csv", &opts()).unwrap_err();
+        assert_eq!((serial.line, serial.column), (Some(2500), Some(2)));
+        for n in [1, 2, 4, 7] {
+            let e = read_csv_in_chunks(text.as_bytes(), "m.csv", &opts(), n).unwrap_err();
+            assert_eq!(e.to_string(), serial.to_string(), "{n} chunks");
+            assert_eq!(e.field.as_deref(), Some("theta_i_deg"));
+        }
+    }
+
+    #[test]
+    fn quotes_and_late_sample_lines_go_to_the_streaming_reader() {
+        let base = mixed_file(500);
+        let quoted = base.replacen("\nA,", "\n\"A\",", 1);
+        let late = format!("{base}#@sample {{\"id\":\"D\"}}\nD,10,0,5,180,1500,s,0.5,\n");
+        for text in [quoted, late] {
+            assert!(
+                read_csv_in_chunks(text.as_bytes(), "m.csv", &opts(), 3)
+                    .unwrap()
+                    .is_none()
+            );
+            let serial = read_csv(text.as_bytes(), "m.csv", &opts()).unwrap();
+            let via_bytes =
+                read_bytes(text.as_bytes(), "m.csv", Some(Format::Csv), &opts()).unwrap();
+            assert_same(&via_bytes, &serial, "fallback");
+        }
+    }
+
+    #[test]
+    fn appended_parts_meet_as_pushed_rows_do() {
+        use crate::{Point, Polarization};
+        let pt = |tr: f64, s: u16| Point {
+            sample: s,
+            theta_i_deg: 30.0,
+            phi_i_deg: 0.0,
+            theta_r_deg: tr,
+            phi_r_deg: 180.0,
+            lambda_nm: 1550.0,
+            polarization: Polarization::S,
+            brdf: 1.0,
+            sigma: None,
+        };
+        // One curve over the cut: in order with a duplicate where the parts meet
+        // (row 2 repeats row 1); another whose second part goes back (sorted at the end).
+        let first = [(1.0, "a"), (2.0, "a"), (5.0, "b")];
+        let second = [(2.0, "a"), (3.0, "a"), (4.0, "b")];
+        let mut whole = DatasetBuilder::new();
+        let mut parts = [DatasetBuilder::new(), DatasetBuilder::new()];
+        for (k, half) in [&first, &second].into_iter().enumerate() {
+            for &(tr, id) in half {
+                let s = whole.sample_index(id).unwrap();
+                whole.push(pt(tr, s)).unwrap();
+                let s = parts[k].sample_index(id).unwrap();
+                parts[k].push(pt(tr, s)).unwrap();
+            }
+        }
+        let [mut joined, second] = parts;
+        joined.append(second).unwrap();
+        let (whole, joined) = (whole.finish(), joined.finish());
+        assert_eq!(joined, whole);
+        assert_eq!(
+            joined.duplicate_rows(),
+            &[3],
+            "row 3 repeats row 1 across the cut"
+        );
+        assert_eq!(whole.duplicate_rows(), &[3]);
+        assert_eq!(curves(&joined), curves(&whole));
+        assert_eq!(curves(&joined)[1].1, vec![5, 2], "curve b sorted by θr");
+    }
+}

@@ -1,0 +1,192 @@
+//! The demo CSV (2 878 504 rows, 185 MB, written by `specula demo --out demo.csv`)
+//! parsed by specula (`specula_data::read_path`, as `specula` reads a file: the
+//! whole file into an indexed, range-checked dataset) and by
+//! `pandas.read_csv(path, comment="#")`, interleaved round by round on the same
+//! file so that both sides see the same load.
+//!
+//! Run: `cargo bench -p specula-demo --bench parse_vs_pandas` (needs python3 and
+//! `pip install pandas`; without pandas only specula's side runs).
+//! Environment: `PARSE_ROUNDS=n` (default 7), `PARSE_CSV=path` (an existing CSV
+//! instead of the generated demo).
+//!
+//! Each round times specula's parallel reader (the `parallel` feature: chunks at
+//! line boundaries on every core), specula's streaming serial reader
+//! (`specula_data::read`, one thread, what a non-file stream gets) and pandas,
+//! the order rotated every round. It prints medians, ranges and the per-round
+//! ratio pandas / specula, and `/proc/loadavg` before and after.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+use specula_data::{Format, ReadOptions};
+
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".into())
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        (s[n / 2 - 1] + s[n / 2]) / 2.0
+    }
+}
+
+fn range(v: &[f64]) -> (f64, f64) {
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    (lo, hi)
+}
+
+/// The demo CSV in the temporary directory (removed at the end), or `PARSE_CSV`.
+fn csv_path() -> (PathBuf, bool) {
+    if let Ok(p) = std::env::var("PARSE_CSV") {
+        return (PathBuf::from(p), false);
+    }
+    let path = std::env::temp_dir().join(format!("specula-parse-bench-{}.csv", std::process::id()));
+    let ds = specula_demo::generate(&specula_demo::DemoConfig::default()).expect("demo");
+    specula_data::write_path(&ds, &path, Some(Format::Csv)).expect("write demo CSV");
+    (path, true)
+}
+
+struct Pandas {
+    child: std::process::Child,
+    stdin: std::process::ChildStdin,
+    stdout: BufReader<std::process::ChildStdout>,
+}
+
+impl Pandas {
+    fn start() -> Option<(Self, String)> {
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/pandas_read.py");
+        let mut child = Command::new("python3")
+            .arg(script)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .ok()?;
+        let stdin = child.stdin.take()?;
+        let mut stdout = BufReader::new(child.stdout.take()?);
+        let mut hello = String::new();
+        if stdout.read_line(&mut hello).ok()? == 0 {
+            return None;
+        }
+        Some((
+            Pandas {
+                child,
+                stdin,
+                stdout,
+            },
+            hello.trim().to_string(),
+        ))
+    }
+
+    /// Seconds and rows of one `read_csv`.
+    fn read(&mut self, path: &std::path::Path) -> (f64, usize) {
+        writeln!(self.stdin, "{}", path.display()).expect("to pandas");
+        self.stdin.flush().expect("to pandas");
+        let mut line = String::new();
+        self.stdout.read_line(&mut line).expect("from pandas");
+        let mut it = line.split_whitespace();
+        let t = it.next().and_then(|s| s.parse().ok()).expect("pandas time");
+        let n = it.next().and_then(|s| s.parse().ok()).expect("pandas rows");
+        (t, n)
+    }
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        println!("parse_vs_pandas: bench");
+        return;
+    }
+    let rounds: usize = std::env::var("PARSE_ROUNDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(7);
+    let (path, generated) = csv_path();
+    let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    let mut pandas = Pandas::start();
+    match &pandas {
+        Some((_, v)) => println!("{v}"),
+        None => println!("(pandas missing: `pip install pandas` to compare; specula only)"),
+    }
+    let opts = ReadOptions::default();
+    let specula_parallel = || {
+        let t = Instant::now();
+        let r = specula_data::read_path(&path, Some(Format::Csv)).expect("parse");
+        (t.elapsed().as_secs_f64(), r.dataset.len())
+    };
+    let specula_serial = || {
+        let t = Instant::now();
+        let f = std::fs::File::open(&path).expect("open");
+        let r = specula_data::read(f, "demo.csv", Some(Format::Csv), &opts).expect("parse");
+        (t.elapsed().as_secs_f64(), r.dataset.len())
+    };
+    // One untimed run each (page cache, pandas' imports).
+    let (_, rows) = specula_parallel();
+    if let Some((p, _)) = pandas.as_mut() {
+        let (_, n) = p.read(&path);
+        assert_eq!(n, rows, "pandas and specula read different row counts");
+    }
+    println!(
+        "{} rows, {:.0} MB; {rounds} rounds; load before: {}",
+        rows,
+        bytes as f64 / 1e6,
+        loadavg()
+    );
+    let (mut par, mut ser, mut pd, mut ratio) = (vec![], vec![], vec![], vec![]);
+    for round in 0..rounds {
+        let mut t = [None::<f64>; 3];
+        for k in 0..3 {
+            match (round + k) % 3 {
+                0 => t[0] = Some(specula_parallel().0),
+                1 => t[1] = Some(specula_serial().0),
+                _ => t[2] = pandas.as_mut().map(|(p, _)| p.read(&path).0),
+            }
+        }
+        par.push(t[0].unwrap_or(f64::NAN));
+        ser.push(t[1].unwrap_or(f64::NAN));
+        if let Some(p) = t[2] {
+            pd.push(p);
+            ratio.push(p / par[round]);
+        }
+    }
+    let show = |name: &str, v: &[f64]| {
+        if v.is_empty() {
+            return;
+        }
+        let (lo, hi) = range(v);
+        println!(
+            "{name:<40} median {:>7.3} s  range {:.3}–{:.3} s",
+            median(v),
+            lo,
+            hi
+        );
+    };
+    show("specula read_path (parallel)", &par);
+    show("specula read (serial stream)", &ser);
+    show("pandas.read_csv(comment='#')", &pd);
+    if !ratio.is_empty() {
+        let (lo, hi) = range(&ratio);
+        println!(
+            "pandas / specula (parallel): median {:.2}× (rounds {:.2}–{:.2}×)",
+            median(&ratio),
+            lo,
+            hi
+        );
+    }
+    println!("load after: {}", loadavg());
+    if let Some((mut p, _)) = pandas {
+        drop(p.stdin);
+        let _ = p.child.wait();
+    }
+    if generated {
+        let _ = std::fs::remove_file(&path);
+    }
+}
