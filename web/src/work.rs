@@ -39,9 +39,10 @@ impl ParseOptions {
             Some("json") => Some(Format::Json),
             Some("bsdf") => Some(Format::ZemaxBsdf),
             Some("astm") => Some(Format::Astm),
+            Some("sdb") => Some(Format::Binary),
             Some(other) => {
                 return Err(format!(
-                    "unknown format {other:?} (csv, columns, json, bsdf, astm)"
+                    "unknown format {other:?} (csv, columns, json, bsdf, astm, sdb)"
                 ));
             }
         };
@@ -444,6 +445,35 @@ pub fn fits_csv_of(fits: &[CurveFit]) -> Result<String, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The worker's parse of the binary export (detected by its magic, or named)
+    /// gives the page the very dataset, bytes for bytes, that the CSV gives.
+    #[test]
+    fn the_binary_file_opens_as_the_csv_does() {
+        let mut cfg = specula_demo::DemoConfig::default();
+        cfg.plan.wavelengths_nm = specula_protocol::Steps::List(vec![1200.0, 1550.0]);
+        let ds = specula_demo::generate(&cfg).unwrap();
+        let (mut csv, mut sdb) = (Vec::new(), Vec::new());
+        specula_data::write(&ds, Format::Csv, &mut csv).unwrap();
+        specula_data::write(&ds, Format::Binary, &mut sdb).unwrap();
+        let from_csv = parse_with("demo.csv", &csv, "", &mut |_| {}).unwrap();
+        let rows = crate::transfer::Decoder::new(from_csv.clone())
+            .unwrap()
+            .len();
+        assert_eq!(
+            rows,
+            4 * 2 * 2 * 1493,
+            "4 samples × 2 analyzers × 2 λ × 1493 angle pairs"
+        );
+        for (name, options) in [
+            ("demo.sdb", ""),
+            ("upload", ""),
+            ("x", r#"{"format":"sdb"}"#),
+        ] {
+            let got = parse_with(name, &sdb, options, &mut |_| {}).unwrap();
+            assert!(got == from_csv, "{name} {options}: not the CSV's dataset");
+        }
+    }
 
     #[test]
     fn the_page_s_request_is_the_library_s() {

@@ -280,22 +280,62 @@ fn layout<'a>(b: &'a [u8], name: &str) -> Result<Layout<'a>, DataError> {
 }
 
 /// Reads the binary format from bytes: the dataset, range-checked and indexed as
-/// from CSV, with the same BRDF and duplicate warnings.
+/// from CSV, with the same BRDF and duplicate warnings. The rows are checked and
+/// indexed in one range per core (the `parallel` feature), then joined in order.
 pub fn read_binary(b: &[u8], name: &str, opts: &ReadOptions) -> Result<ReadReport, DataError> {
     let l = layout(b, name)?;
-    let mut builder = DatasetBuilder::with_capacity(l.rows);
-    for s in l.samples {
+    let ranges = crate::csvchunks::chunk_count(l.rows * 60);
+    let per = l.rows.div_ceil(ranges.max(1)).max(1);
+    let ranges: Vec<(usize, usize)> = (0..l.rows)
+        .step_by(per)
+        .map(|a| (a, (a + per).min(l.rows)))
+        .collect();
+    let read = |&(a, z): &(usize, usize)| read_rows(&l, a, z, name, opts);
+    #[cfg(feature = "parallel")]
+    let parts: Vec<_> = {
+        use rayon::prelude::*;
+        ranges.par_iter().map(read).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let parts: Vec<_> = ranges.iter().map(read).collect();
+    let mut parts = parts.into_iter();
+    let (mut builder, mut warnings) = match parts.next() {
+        Some(first) => first?,
+        None => read_rows(&l, 0, 0, name, opts)?,
+    };
+    for part in parts {
+        let (b, w) = part?;
         builder
-            .add_sample(s)
+            .append(b)
+            .map_err(|m| DataError::new(m).in_file(name))?;
+        warnings.absorb(w, 0);
+    }
+    let ds = builder.finish();
+    crate::warn_duplicates(&ds, &mut warnings);
+    Ok(warnings.into_report(ds))
+}
+
+/// Rows `a..z` of a checked file into a builder holding the whole sample table.
+fn read_rows(
+    l: &Layout<'_>,
+    a: usize,
+    z: usize,
+    name: &str,
+    opts: &ReadOptions,
+) -> Result<(DatasetBuilder, Warnings), DataError> {
+    let mut builder = DatasetBuilder::with_capacity(z - a);
+    for s in &l.samples {
+        builder
+            .add_sample(s.clone())
             .map_err(|m| DataError::new(format!("corrupt sample table: {m}")).in_file(name))?;
     }
     let f = |k: usize, r: usize| {
-        let mut a = [0u8; 8];
-        a.copy_from_slice(&l.columns[k][r * 8..r * 8 + 8]);
-        f64::from_le_bytes(a)
+        let mut v = [0u8; 8];
+        v.copy_from_slice(&l.columns[k][r * 8..r * 8 + 8]);
+        f64::from_le_bytes(v)
     };
     let mut warnings = Warnings::new(opts.max_warnings_per_kind);
-    for r in 0..l.rows {
+    for r in a..z {
         let polarization = match l.columns[6][r] {
             0 => Polarization::S,
             1 => Polarization::P,
@@ -328,7 +368,5 @@ pub fn read_binary(b: &[u8], name: &str, opts: &ReadOptions) -> Result<ReadRepor
         })?;
         warn_brdf(&mut warnings, None, pt.brdf, opts.brdf_floor);
     }
-    let ds = builder.finish();
-    crate::warn_duplicates(&ds, &mut warnings);
-    Ok(warnings.into_report(ds))
+    Ok((builder, warnings))
 }

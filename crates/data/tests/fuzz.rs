@@ -7,18 +7,19 @@ use proptest::prelude::*;
 use specula_data::zemax::{RadialConvention, from_specular_coords, to_specular_coords};
 use specula_data::{Format, ReadOptions, read_bytes, write};
 
-const FORMATS: [Format; 5] = [
+const FORMATS: [Format; 6] = [
     Format::Csv,
     Format::Columns,
     Format::Json,
     Format::ZemaxBsdf,
     Format::Astm,
+    Format::Binary,
 ];
 
 fn seeds() -> Vec<Vec<u8>> {
     let ds = common::paper_like().subset(&(0..40).collect::<Vec<u32>>());
     let mut v = Vec::new();
-    for f in [Format::Csv, Format::Columns, Format::Json] {
+    for f in [Format::Csv, Format::Columns, Format::Json, Format::Binary] {
         let mut b = Vec::new();
         write(&ds, f, &mut b).unwrap();
         v.push(b);
@@ -50,7 +51,7 @@ proptest! {
     }
 
     #[test]
-    fn mutated_valid_files_never_panic(seed in 0usize..5, edits in proptest::collection::vec((any::<u16>(), any::<u8>(), 0u8..3), 1..8)) {
+    fn mutated_valid_files_never_panic(seed in 0usize..6, edits in proptest::collection::vec((any::<u16>(), any::<u8>(), 0u8..3), 1..8)) {
         let mut b = seeds()[seed].clone();
         for (pos, byte, op) in edits {
             if b.is_empty() { break; }
@@ -61,6 +62,26 @@ proptest! {
                 _ => { b.truncate(p); }
             }
         }
+        read_all(&b);
+    }
+
+    /// The binary format with its checksum made right again after the edits, so
+    /// that the header, the tables and the values behind the CRC check are fuzzed.
+    #[test]
+    fn resealed_binary_files_never_panic(edits in proptest::collection::vec((any::<u16>(), any::<u8>(), 0u8..3), 1..8)) {
+        let mut b = seeds()[3].clone();
+        for (pos, byte, op) in edits {
+            if b.len() <= 8 { break; }
+            let p = 8 + pos as usize % (b.len() - 8);
+            match op {
+                0 => b[p] = byte,
+                1 => { b.insert(p, byte); }
+                _ => { b.truncate(p.max(40)); }
+            }
+        }
+        let n = b.len() - 4;
+        let crc = crc32fast::hash(&b[..n]);
+        b[n..].copy_from_slice(&crc.to_le_bytes());
         read_all(&b);
     }
 

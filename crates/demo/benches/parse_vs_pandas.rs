@@ -9,6 +9,9 @@
 //! Environment: `PARSE_ROUNDS=n` (default 7), `PARSE_CSV=path` (an existing CSV
 //! instead of the generated demo).
 //!
+//! The same dataset is also written once in the binary format (`.sdb`) and
+//! opened from it each round (`specula_data::read_path`: checked and indexed).
+//!
 //! Each round times specula's parallel reader (the `parallel` feature: chunks at
 //! line boundaries on every core), specula's streaming serial reader
 //! (`specula_data::read`, one thread, what a non-file stream gets) and pandas,
@@ -128,8 +131,20 @@ fn main() {
         let r = specula_data::read(f, "demo.csv", Some(Format::Csv), &opts).expect("parse");
         (t.elapsed().as_secs_f64(), r.dataset.len())
     };
+    let sdb = std::env::temp_dir().join(format!("specula-parse-bench-{}.sdb", std::process::id()));
+    let ds = specula_data::read_path(&path, Some(Format::Csv))
+        .expect("parse")
+        .dataset;
+    specula_data::write_path(&ds, &sdb, Some(Format::Binary)).expect("write .sdb");
+    drop(ds);
+    let binary = || {
+        let t = Instant::now();
+        let r = specula_data::read_path(&sdb, None).expect("open .sdb");
+        (t.elapsed().as_secs_f64(), r.dataset.len())
+    };
     // One untimed run each (page cache, pandas' imports).
     let (_, rows) = specula_parallel();
+    assert_eq!(binary().1, rows);
     if let Some((p, _)) = pandas.as_mut() {
         let (_, n) = p.read(&path);
         assert_eq!(n, rows, "pandas and specula read different row counts");
@@ -140,18 +155,20 @@ fn main() {
         bytes as f64 / 1e6,
         loadavg()
     );
-    let (mut par, mut ser, mut pd, mut ratio) = (vec![], vec![], vec![], vec![]);
+    let (mut par, mut ser, mut pd, mut ratio, mut bin) = (vec![], vec![], vec![], vec![], vec![]);
     for round in 0..rounds {
-        let mut t = [None::<f64>; 3];
-        for k in 0..3 {
-            match (round + k) % 3 {
+        let mut t = [None::<f64>; 4];
+        for k in 0..4 {
+            match (round + k) % 4 {
                 0 => t[0] = Some(specula_parallel().0),
                 1 => t[1] = Some(specula_serial().0),
+                2 => t[3] = Some(binary().0),
                 _ => t[2] = pandas.as_mut().map(|(p, _)| p.read(&path).0),
             }
         }
         par.push(t[0].unwrap_or(f64::NAN));
         ser.push(t[1].unwrap_or(f64::NAN));
+        bin.push(t[3].unwrap_or(f64::NAN));
         if let Some(p) = t[2] {
             pd.push(p);
             ratio.push(p / par[round]);
@@ -172,6 +189,7 @@ fn main() {
     show("specula read_path (parallel)", &par);
     show("specula read (serial stream)", &ser);
     show("pandas.read_csv(comment='#')", &pd);
+    show("specula read_path of the .sdb", &bin);
     if !ratio.is_empty() {
         let (lo, hi) = range(&ratio);
         println!(
@@ -186,6 +204,7 @@ fn main() {
         drop(p.stdin);
         let _ = p.child.wait();
     }
+    let _ = std::fs::remove_file(&sdb);
     if generated {
         let _ = std::fs::remove_file(&path);
     }
