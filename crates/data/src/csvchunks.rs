@@ -327,6 +327,25 @@ mod tests {
                 .expect("no quotes, no #@sample after the header: chunks");
             assert_same(&chunked, &serial, &format!("{n} chunks"));
         }
+        // No line feed after the last row; no rows at all (the default sample only).
+        let header_end = text.find("sigma_sr\n").unwrap() + 9;
+        for t in [
+            text.trim_end(),
+            &text[..header_end],
+            "theta_i_deg,theta_r_deg,lambda_nm,brdf_sr",
+        ] {
+            let serial = read_csv(t.as_bytes(), "m.csv", &opts()).unwrap();
+            for n in [1, 3] {
+                let chunked = read_csv_in_chunks(t.as_bytes(), "m.csv", &opts(), n)
+                    .unwrap()
+                    .unwrap();
+                assert_same(
+                    &chunked,
+                    &serial,
+                    &format!("{n} chunks of {} bytes", t.len()),
+                );
+            }
+        }
     }
 
     #[test]
