@@ -875,6 +875,7 @@
         case 'bsdf': return await exportModel(`${base}-model.bsdf`);
         case 'csv': return await exportDataset(state.dataset, 'csv', `${base}.csv`, 'text/csv');
         case 'json': return await exportDataset(state.dataset, 'json', `${base}.json`, 'application/json');
+        case 'sdb': return await exportDataset(state.dataset, 'sdb', `${base}.sdb`, 'application/octet-stream');
         default: return undefined;
       }
     } catch (error) {

@@ -122,6 +122,18 @@ test('a fitted model .bsdf says its λ, warns about its energy and reopens as th
   // And the reopened JSON, exported again as CSV, is the original file.
   const again = await exportFile(page, 'csv');
   assert.ok(readFileSync(again).equals(readFileSync(csv)), 'CSV of the reopened JSON');
+  // The binary .sdb: the bytes `specula convert` writes from the CSV; reopened (known by
+  // its magic), the CSV's rows; exported again as CSV, the original file.
+  await page.selectOption('#dataset', original);
+  const outSdb = await exportFile(page, 'sdb');
+  const cliSdb = join(work, 'demo-4-cli.sdb');
+  execFileSync(cli, ['convert', csv, cliSdb]);
+  assert.ok(readFileSync(outSdb).equals(readFileSync(cliSdb)), 'the page writes the .sdb the CLI writes');
+  const backSdb = await reopen(page, 'demo-4-back.sdb', outSdb);
+  assert.match(backSdb.label, new RegExp(`demo-4-back\\.sdb \\(${n.toLocaleString('en-US')} points\\)`));
+  assert.deepEqual(await curvesOf(page, 'a.sdb', outSdb, sel), await curvesOf(page, 'a.csv', csv, sel));
+  const fromSdb = await exportFile(page, 'csv');
+  assert.ok(readFileSync(fromSdb).equals(readFileSync(csv)), 'CSV of the reopened .sdb');
   assert.deepEqual(errors, []);
   await context.close();
 });

@@ -6,7 +6,7 @@
 //! whole dataset.
 
 use specula_brdf::{Model, ModelParams, Normalization, Polarization};
-use specula_data::{Format, PointWriter, Sample};
+use specula_data::{DatasetBuilder, Format, PointWriter, Sample};
 use wasm_bindgen::prelude::*;
 
 use crate::explorer::Explorer;
@@ -353,15 +353,17 @@ impl Explorer {
     }
 }
 
-/// The worker's side of a dataset export: the file (`csv` or `json`), a piece per call.
+/// The worker's side of a dataset export: the file (`csv`, `json` or `sdb`), a piece per
+/// call. The binary `.sdb` is columnar: its rows gather until [`PieceWriter::finish`].
 #[derive(Debug, Default)]
 pub struct PieceWriter {
     format: Option<Format>,
     writer: Option<(Vec<Sample>, PointWriter)>,
+    columns: Option<(Vec<Sample>, DatasetBuilder)>,
 }
 
 impl PieceWriter {
-    /// A writer of `format` (`csv` or `json`).
+    /// A writer of `format` (`csv`, `json` or `sdb`).
     ///
     /// # Errors
     /// Another format.
@@ -369,12 +371,31 @@ impl PieceWriter {
         let format = match format {
             "csv" => Format::Csv,
             "json" => Format::Json,
-            other => return Err(format!("no dataset format {other:?} (csv, json)")),
+            "sdb" => Format::Binary,
+            other => return Err(format!("no dataset format {other:?} (csv, json, sdb)")),
         };
         Ok(PieceWriter {
             format: Some(format),
-            writer: None,
+            ..PieceWriter::default()
         })
+    }
+
+    /// A piece of the binary export: its rows join the columns (nothing to write yet).
+    fn gather(&mut self, d: &crate::transfer::Decoder) -> Result<Vec<u8>, String> {
+        let (samples, b) = self.columns.get_or_insert_with(|| {
+            let mut b = DatasetBuilder::new();
+            for s in d.samples() {
+                let _ = b.add_sample(s.clone());
+            }
+            (d.samples().to_vec(), b)
+        });
+        if samples.as_slice() != d.samples() {
+            return Err("a piece of the export has other samples than the first".into());
+        }
+        for p in d.points()? {
+            b.push(p).map_err(|e| e.message)?;
+        }
+        Ok(Vec::new())
     }
 
     /// The file's bytes for the rows of `piece` (what [`Explorer::export_rows`] gave); the
@@ -384,6 +405,9 @@ impl PieceWriter {
     /// A piece that is not such an encoding, or of other samples than the first.
     pub fn add(&mut self, piece: Vec<u8>) -> Result<Vec<u8>, String> {
         let d = crate::transfer::Decoder::new(piece)?;
+        if self.format == Some(Format::Binary) {
+            return self.gather(&d);
+        }
         let points = d.points()?;
         let mut out = Vec::new();
         if self.writer.is_none() {
@@ -404,7 +428,10 @@ impl PieceWriter {
 
     /// Points written so far.
     pub fn written(&self) -> usize {
-        self.writer.as_ref().map_or(0, |(_, w)| w.written())
+        match &self.columns {
+            Some((_, b)) => b.len(),
+            None => self.writer.as_ref().map_or(0, |(_, w)| w.written()),
+        }
     }
 
     /// The file's end (and its header, when no piece came).
@@ -414,6 +441,11 @@ impl PieceWriter {
     pub fn finish(&mut self) -> Result<Vec<u8>, String> {
         let format = self.format.take().ok_or("the export is finished")?;
         let mut out = Vec::new();
+        if format == Format::Binary {
+            let (_, b) = self.columns.take().unwrap_or_default();
+            specula_data::write(&b.finish(), format, &mut out).map_err(|e| e.to_string())?;
+            return Ok(out);
+        }
         let w = match self.writer.take() {
             Some((_, w)) => w,
             None => {
@@ -435,7 +467,7 @@ pub struct DatasetWriter(PieceWriter);
 
 #[wasm_bindgen]
 impl DatasetWriter {
-    /// A writer of `format`: `csv` (the project's CSV) or `json`.
+    /// A writer of `format`: `csv` (the project's CSV), `json` or `sdb` (binary columns).
     ///
     /// # Errors
     /// Another format.
@@ -481,11 +513,11 @@ mod tests {
         let ds = demo_slice();
         let mut ex = Explorer::new();
         let h = ex.add("demo", ds.clone(), String::new());
-        for format in ["csv", "json"] {
-            let f = if format == "csv" {
-                Format::Csv
-            } else {
-                Format::Json
+        for format in ["csv", "json", "sdb"] {
+            let f = match format {
+                "csv" => Format::Csv,
+                "json" => Format::Json,
+                _ => Format::Binary,
             };
             let mut whole = Vec::new();
             specula_data::write(&ds, f, &mut whole).unwrap();
