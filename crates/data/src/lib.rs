@@ -30,6 +30,7 @@ pub mod csvfmt;
 mod dataset;
 mod error;
 pub mod json;
+pub mod merl;
 mod polarization;
 mod rows;
 pub mod stream;
