@@ -32,6 +32,7 @@ mod error;
 pub mod json;
 pub mod merl;
 mod polarization;
+pub mod resample;
 mod rows;
 pub mod stream;
 mod text;
