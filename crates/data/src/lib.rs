@@ -19,6 +19,11 @@
 //! - [`Format::ZemaxBsdf`] — Zemax/Ansys tabular BSDF, read and write ([`zemax`]);
 //! - [`Format::Astm`] — ASTM E1392-style tables, read ([`astm`]).
 //!
+//! 4-D data: MERL isotropic `.binary` files are read and written as a grid
+//! ([`merl::MerlGrid`], not a `Format`: 1.46 M cells per channel are a lookup table,
+//! not rows), and [`resample`] turns a MERL grid or a dataset's hemisphere curves into
+//! an in-plane slice, a hemisphere image or a MERL grid.
+//!
 //! Every column, unit, default, the error format and the warning kinds are in
 //! `docs/formats.md`. Errors are one type, [`DataError`], located by file, line,
 //! column and field; readers never panic and never drop a row silently: suspicious

@@ -143,7 +143,7 @@ pub fn half_diff_to_vectors(hd: &HalfDiff) -> (V3, V3) {
 
 /// The reference's `theta_half_index`: θh (radians) → ih in [0, 89], non-linear.
 pub fn theta_half_index(theta_h_rad: f64) -> usize {
-    if !(theta_h_rad > 0.0) {
+    if theta_h_rad.is_nan() || theta_h_rad <= 0.0 {
         return 0;
     }
     let deg = theta_h_rad / FRAC_PI_2 * THETA_H_RES as f64;
@@ -154,7 +154,7 @@ pub fn theta_half_index(theta_h_rad: f64) -> usize {
 /// The reference's `theta_diff_index`: θd (radians) → id in [0, 89].
 pub fn theta_diff_index(theta_d_rad: f64) -> usize {
     let t = theta_d_rad / FRAC_PI_2 * THETA_D_RES as f64;
-    if !(t > 0.0) {
+    if t.is_nan() || t <= 0.0 {
         return 0;
     }
     (t as usize).min(THETA_D_RES - 1)
@@ -169,7 +169,7 @@ pub fn phi_diff_index(phi_d_rad: f64) -> usize {
         phi_d_rad
     };
     let t = p / PI * PHI_D_RES as f64;
-    if !(t > 0.0) {
+    if t.is_nan() || t <= 0.0 {
         return 0;
     }
     (t as usize).min(PHI_D_RES - 1)
@@ -192,7 +192,7 @@ pub fn node_half_diff(ih: usize, id: usize, ip: usize) -> HalfDiff {
 }
 
 /// Directions as (θi, φi, θr, φr) in degrees; `None` if either is below the horizon.
-fn vectors_to_angles_deg(wi: V3, wo: V3) -> Option<[f64; 4]> {
+pub(crate) fn vectors_to_angles_deg(wi: V3, wo: V3) -> Option<[f64; 4]> {
     if wi[2] < 0.0 || wo[2] < 0.0 {
         return None;
     }
@@ -558,8 +558,8 @@ mod tests {
         let g = tiny_grid();
         // Light (20.6°, 0), viewer (40°, 0): ih 52, id 9, φd = π → ip 179 (the clamp).
         let c = cell_index(52, 9, 179);
-        for ch in 0..3 {
-            let want = g.raw()[ch * CELLS + c] * MERL_SCALE[ch];
+        for (ch, scale) in MERL_SCALE.iter().enumerate() {
+            let want = g.raw()[ch * CELLS + c] * scale;
             let got = g
                 .eval(ch, MerlInterp::Nearest, 20.6, 0.0, 40.0, 0.0)
                 .unwrap();

@@ -308,7 +308,10 @@ impl DatasetSource {
 
     /// The frame each curve's table uses, by θi.
     pub fn frames(&self) -> Vec<(f64, PolarFrame)> {
-        self.curves.iter().map(|c| (c.theta_i_deg, c.frame)).collect()
+        self.curves
+            .iter()
+            .map(|c| (c.theta_i_deg, c.frame))
+            .collect()
     }
 }
 
@@ -360,9 +363,7 @@ pub fn in_plane_slice(
     label: &SliceLabel,
 ) -> Result<Slice, DataError> {
     let mut b = DatasetBuilder::with_capacity(theta_r_deg.len());
-    let s = b
-        .add_sample(label.sample.clone())
-        .map_err(DataError::new)?;
+    let s = b.add_sample(label.sample.clone()).map_err(DataError::new)?;
     let mut missing = Vec::new();
     for &tr in theta_r_deg {
         let (t, pr) = if tr < 0.0 { (-tr, 0.0) } else { (tr, 180.0) };
@@ -473,7 +474,7 @@ pub fn merl_to_dataset(
 ) -> Result<Dataset, DataError> {
     use crate::merl::{
         CHANNEL_LABEL_NM, PHI_D_RES, THETA_D_RES, THETA_H_RES, half_diff_to_vectors,
-        node_half_diff,
+        node_half_diff, vectors_to_angles_deg,
     };
     if let Some(c) = channels.iter().find(|&&c| c > 2) {
         return Err(DataError::new(format!(
@@ -482,10 +483,6 @@ pub fn merl_to_dataset(
     }
     let mut b = DatasetBuilder::with_capacity(channels.len() * crate::merl::CELLS);
     let s = b.add_sample(sample).map_err(DataError::new)?;
-    let deg = |v: [f64; 3]| {
-        let t = v[2].clamp(-1.0, 1.0).acos().to_degrees();
-        (t, v[1].atan2(v[0]).to_degrees())
-    };
     for &ch in channels {
         for ih in 0..THETA_H_RES {
             for id in 0..THETA_D_RES {
@@ -494,10 +491,9 @@ pub fn merl_to_dataset(
                         continue;
                     };
                     let (wi, wo) = half_diff_to_vectors(&node_half_diff(ih, id, ip));
-                    if wi[2] < 0.0 || wo[2] < 0.0 {
+                    let Some([ti, pi, tr, pr]) = vectors_to_angles_deg(wi, wo) else {
                         continue;
-                    }
-                    let ((ti, pi), (tr, pr)) = (deg(wi), deg(wo));
+                    };
                     if ti >= 90.0 {
                         continue;
                     }

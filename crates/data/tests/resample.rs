@@ -37,13 +37,15 @@ impl Lcg {
     }
 }
 
-fn phong_grid(n: f64) -> MerlGrid {
-    MerlGrid::from_fn(|_, a| Some(phong(n, a[0], a[1], a[2], a[3])))
+/// The Phong n = 20 grid, built once for the tests that share it.
+fn phong20() -> &'static MerlGrid {
+    static GRID: std::sync::OnceLock<MerlGrid> = std::sync::OnceLock::new();
+    GRID.get_or_init(|| MerlGrid::from_fn(|_, a| Some(phong(20.0, a[0], a[1], a[2], a[3]))))
 }
 
 #[test]
 fn merl_lookup_matches_an_analytic_brdf_within_the_grid_error_and_is_reciprocal() {
-    let g = phong_grid(20.0);
+    let g = phong20();
     let mut rng = Lcg(7);
     let (mut worst_lin, mut worst_near) = (0.0f64, 0.0f64);
     for _ in 0..4000 {
@@ -73,7 +75,7 @@ fn merl_lookup_matches_an_analytic_brdf_within_the_grid_error_and_is_reciprocal(
 fn merl_nearest_lookup_is_the_value_at_the_reference_cells_node() {
     // The cell the reference's formulas give for (θi 35°, φi 10°, θr 60°, φr 250°) holds f
     // at that cell's node directions; check by recomputing the node by hand.
-    let g = phong_grid(20.0);
+    let g = phong20();
     let hd = std_to_half_diff(
         35f64.to_radians(),
         10f64.to_radians(),
@@ -113,11 +115,11 @@ fn merl_nearest_lookup_is_the_value_at_the_reference_cells_node() {
 
 #[test]
 fn merl_cells_below_the_horizon_are_missing_and_survive_the_file() {
-    let g = phong_grid(20.0);
+    let g = phong20();
     let mut bytes = Vec::new();
-    write_merl(&g, &mut bytes).unwrap();
+    write_merl(g, &mut bytes).unwrap();
     let back = read_merl(&bytes, "phong.binary").unwrap();
-    assert!(back == g);
+    assert!(back == *g);
     // θh 80°, θd 80° at φd 0: ωi is 160° from the normal: missing.
     assert_eq!(g.cell(0, 84, 80, 0), None);
     let valid = g.valid_cells();
@@ -134,9 +136,9 @@ fn label(lambda_nm: f64) -> SliceLabel {
 
 #[test]
 fn in_plane_slice_of_a_merl_grid_is_a_fittable_curve_of_the_analytic_values() {
-    let g = phong_grid(20.0);
+    let g = phong20();
     let src = MerlChannel {
-        grid: &g,
+        grid: g,
         channel: 0,
         interp: MerlInterp::Linear,
     };
@@ -161,18 +163,15 @@ fn in_plane_slice_of_a_merl_grid_is_a_fittable_curve_of_the_analytic_values() {
         assert!((p.brdf - want).abs() < 0.01 * want, "{p:?} {want}");
     }
     // The peak is at the specular direction.
-    let peak = c
-        .points()
-        .max_by(|a, b| a.brdf.total_cmp(&b.brdf))
-        .unwrap();
+    let peak = c.points().max_by(|a, b| a.brdf.total_cmp(&b.brdf)).unwrap();
     assert_eq!(peak.theta_r_deg, 30.0);
 }
 
 #[test]
 fn hemisphere_image_of_a_merl_grid_matches_the_analytic_brdf() {
-    let g = phong_grid(20.0);
+    let g = phong20();
     let src = MerlChannel {
-        grid: &g,
+        grid: g,
         channel: 2,
         interp: MerlInterp::Linear,
     };
@@ -227,8 +226,8 @@ fn dataset_source_interpolates_bilinearly_and_linearly_in_theta_i_by_hand() {
     let prs: Vec<f64> = (0..12).map(|k| 30.0 * k as f64).collect();
     let f = |ti: f64, tr: f64, pr: f64| 1.0 + 0.01 * ti + 0.02 * tr + 0.001 * pr;
     let ds = hemisphere_dataset(&[20.0, 40.0], &trs, &prs, f);
-    let src = DatasetSource::new(&ds, 0, Polarization::S, 550.0, ResampleOptions::default())
-        .unwrap();
+    let src =
+        DatasetSource::new(&ds, 0, Polarization::S, 550.0, ResampleOptions::default()).unwrap();
     assert_eq!(
         src.frames(),
         vec![(20.0, PolarFrame::Normal), (40.0, PolarFrame::Normal)]
@@ -256,7 +255,9 @@ fn dataset_source_interpolates_bilinearly_and_linearly_in_theta_i_by_hand() {
     .unwrap();
     assert_eq!(tight.brdf_sr(30.0, 0.0, 20.0, 0.0), None);
     assert!(tight.brdf_sr(20.0, 0.0, 25.0, 0.0).is_some());
-    assert!(DatasetSource::new(&ds, 0, Polarization::P, 550.0, ResampleOptions::default()).is_err());
+    assert!(
+        DatasetSource::new(&ds, 0, Polarization::P, 550.0, ResampleOptions::default()).is_err()
+    );
 }
 
 #[test]
@@ -264,8 +265,8 @@ fn an_in_plane_only_curve_resamples_in_plane_and_is_missing_out_of_plane() {
     // Signed θr at φr = 180 (the paper's scans): f = 2 + 0.01 θr (signed).
     let trs: Vec<f64> = (-8..=8).map(|k| 10.0 * k as f64).collect();
     let ds = hemisphere_dataset(&[30.0], &trs, &[180.0], |_, tr, _| 2.0 + 0.01 * tr);
-    let src = DatasetSource::new(&ds, 0, Polarization::S, 550.0, ResampleOptions::default())
-        .unwrap();
+    let src =
+        DatasetSource::new(&ds, 0, Polarization::S, 550.0, ResampleOptions::default()).unwrap();
     let s = in_plane_slice(&src, 30.0, &[-35.0, 0.0, 35.0, 85.0], &label(550.0)).unwrap();
     let got: Vec<(f64, f64)> = s
         .dataset
@@ -307,11 +308,18 @@ ScatterAzimuth 4\n0 90 180 270\nScatterRadial 3\n0 5 10\n\nMonochrome\nDataBegin
             specula_data::RadialConvention::AngleDeg,
         )
         .unwrap();
-        let (t, p) = if tr < 0.0 { (-tr, pr - 180.0) } else { (tr, pr) };
+        let (t, p) = if tr < 0.0 {
+            (-tr, pr - 180.0)
+        } else {
+            (tr, pr)
+        };
         let v = src
             .brdf_sr(30.0, 0.0, t, p)
             .unwrap_or_else(|| panic!("no value at radial {radial}, azimuth {az}"));
-        assert!((v - (1.0 + 0.1 * radial)).abs() < 1e-9, "{radial} {az}: {v}");
+        assert!(
+            (v - (1.0 + 0.1 * radial)).abs() < 1e-9,
+            "{radial} {az}: {v}"
+        );
     }
     // The specular direction itself is the pole.
     assert!((src.brdf_sr(30.0, 0.0, 30.0, 180.0).unwrap() - 1.0).abs() < 1e-9);
@@ -328,8 +336,8 @@ fn a_dataset_hemisphere_resampled_to_a_merl_grid_looks_up_the_analytic_brdf() {
     let trs: Vec<f64> = (0..=44).map(|k| 2.0 * k as f64).collect();
     let prs: Vec<f64> = (0..72).map(|k| 5.0 * k as f64).collect();
     let ds = hemisphere_dataset(&tis, &trs, &prs, f);
-    let src = DatasetSource::new(&ds, 0, Polarization::S, 550.0, ResampleOptions::default())
-        .unwrap();
+    let src =
+        DatasetSource::new(&ds, 0, Polarization::S, 550.0, ResampleOptions::default()).unwrap();
     let g = to_merl_grid([&src, &src, &src]);
     let mut bytes = Vec::new();
     write_merl(&g, &mut bytes).unwrap();
@@ -349,8 +357,8 @@ fn a_dataset_hemisphere_resampled_to_a_merl_grid_looks_up_the_analytic_brdf() {
 
 #[test]
 fn merl_rows_carry_the_analytic_value_at_their_own_angles() {
-    let g = phong_grid(20.0);
-    let ds = merl_to_dataset(&g, &[1], Sample::new("phong")).unwrap();
+    let g = phong20();
+    let ds = merl_to_dataset(g, &[1], Sample::new("phong")).unwrap();
     assert!(ds.len() > CELLS / 2);
     assert_eq!(ds.wavelengths_nm(), vec![546.1]);
     for r in (0..ds.len()).step_by(997) {
@@ -358,5 +366,5 @@ fn merl_rows_carry_the_analytic_value_at_their_own_angles() {
         let want = phong(20.0, p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg);
         assert!((p.brdf - want).abs() <= 1e-9 * want, "{p:?} {want}");
     }
-    assert!(merl_to_dataset(&g, &[3], Sample::new("x")).is_err());
+    assert!(merl_to_dataset(g, &[3], Sample::new("x")).is_err());
 }
