@@ -81,4 +81,23 @@ fn main() {
         "explorer/compare all at θi = 30° ({n} curves × 2 models, one core): median {:.0} ms",
         median(times)
     );
+
+    // Opening a dropped MERL file (issue #18: ≤ 1.5 s in the page): the worker's
+    // `parse_file_with_progress` path, natively — read the 34 992 012-byte grid and slice
+    // it into the in-plane curves the charts show. The file is synthetic (a constant
+    // 0.1 sr⁻¹ grid; no real MERL file is on this machine).
+    let grid = specula_data::merl::MerlGrid::from_fn(|_, _| Some(0.1));
+    let mut merl = Vec::new();
+    specula_data::merl::write_merl(&grid, &mut merl).expect("write");
+    let times: Vec<f64> = (0..5)
+        .map(|_| {
+            let t = Instant::now();
+            work::parse_with("synthetic.binary", &merl, "", &mut |_| {}).expect("merl");
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    println!(
+        "explorer/open a MERL file (35 MB, 45 in-plane curves): median {:.0} ms",
+        median(times)
+    );
 }

@@ -153,6 +153,9 @@ pub fn parse_with(
         serde_json::from_str(options).map_err(|e| format!("{name}: reading options: {e}"))?
     };
     let (format, opts) = o.read_options().map_err(|e| format!("{name}: {e}"))?;
+    if format.is_none() && is_merl(name, bytes) {
+        return merl_in_plane(name, bytes, report);
+    }
     let input = Progress {
         inner: bytes,
         done: 0,
@@ -168,6 +171,51 @@ pub fn parse_with(
         String::new()
     };
     Ok(crate::transfer::encode(&report.dataset, &summary))
+}
+
+/// A MERL isotropic `.binary` file: by its extension or its header (int32 90, 90, 180).
+pub fn is_merl(name: &str, bytes: &[u8]) -> bool {
+    let ext = name.rsplit_once('.').map(|(_, e)| e).unwrap_or("");
+    ext.eq_ignore_ascii_case("binary") || specula_data::merl::looks_like_merl(bytes)
+}
+
+/// The θi of the in-plane curves a MERL file opens as: the paper's grid, 5°–75° by 5°.
+const MERL_THETA_I_DEG: [f64; 15] = [
+    5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0, 55.0, 60.0, 65.0, 70.0, 75.0,
+];
+
+/// Reads a MERL file (its grid, `specula_data::merl`) and opens it as the in-plane curves
+/// of its three channels at [`MERL_THETA_I_DEG`], θr −89°..89° by 1°, trilinear
+/// (`specula_data::resample::merl_in_plane_dataset`), in the transfer encoding. The
+/// summary says what the curves are. Progress: the bytes of each channel as it is read.
+fn merl_in_plane(
+    name: &str,
+    bytes: &[u8],
+    report: &mut dyn FnMut(usize),
+) -> Result<Vec<u8>, String> {
+    use specula_data::merl::{MerlInterp, read_merl_with_progress};
+    let total = bytes.len() as f64;
+    let grid = read_merl_with_progress(bytes, name, |f| report((f * total) as usize))
+        .map_err(|e| e.to_string())?;
+    let stem = name.rsplit(['/', '\\']).next().unwrap_or(name);
+    let stem = stem.rsplit_once('.').map_or(stem, |(s, _)| s);
+    let mut sample = specula_data::Sample::new(if stem.is_empty() { "merl" } else { stem });
+    sample.notes = Some("MERL isotropic BRDF (RGB channels labelled 700, 546.1, 435.8 nm)".into());
+    let trs: Vec<f64> = (-89..=89).map(f64::from).collect();
+    let (ds, missing) = specula_data::resample::merl_in_plane_dataset(
+        &grid,
+        MerlInterp::Linear,
+        sample,
+        &MERL_THETA_I_DEG,
+        &trs,
+    )
+    .map_err(|e| e.to_string().replace("the MERL grid", name))?;
+    let summary = format!(
+        "MERL file: in-plane curves at θi 5°–75° (trilinear in the MERL grid); channels red, \
+         green, blue labelled 700, 546.1, 435.8 nm (not spectral bands); {missing} points \
+         without data left out"
+    );
+    Ok(crate::transfer::encode(&ds, &summary))
 }
 
 /// The reader's error with the control of the page that would settle it.
@@ -444,6 +492,31 @@ pub fn fits_csv_of(fits: &[CurveFit]) -> Result<String, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_dropped_merl_file_opens_as_in_plane_curves_with_progress() {
+        use specula_data::merl::{FILE_BYTES, MerlGrid, write_merl};
+        // A full-size synthetic MERL file (no real one is on this machine): a constant
+        // 0.1 sr⁻¹ wherever the cell's directions are above the horizon.
+        let grid = MerlGrid::from_fn(|_, _| Some(0.1));
+        let mut bytes = Vec::new();
+        write_merl(&grid, &mut bytes).unwrap();
+        let mut seen = Vec::new();
+        let out = parse_with("gold-paint.binary", &bytes, "", &mut |d| seen.push(d)).unwrap();
+        assert_eq!(seen.last(), Some(&FILE_BYTES));
+        assert_eq!(seen.len(), 3);
+        let (ds, summary) = crate::transfer::decode(&out).unwrap();
+        assert_eq!(ds.samples()[0].id, "gold-paint");
+        assert_eq!(ds.wavelengths_nm(), vec![435.8, 546.1, 700.0]);
+        assert_eq!(ds.theta_i_values_deg().len(), 15);
+        assert!(summary.contains("MERL"), "{summary}");
+        assert!(ds.brdf().iter().all(|&f| (f - 0.1).abs() < 1e-12));
+        // Detected by its header under another name; a .binary that is not MERL is a
+        // located error.
+        assert!(parse_with("upload", &bytes, "", &mut |_| {}).is_ok());
+        let e = parse_with("x.binary", &bytes[..100], "", &mut |_| {}).unwrap_err();
+        assert!(e.contains("x.binary") && e.contains("truncated"), "{e}");
+    }
 
     #[test]
     fn the_page_s_request_is_the_library_s() {

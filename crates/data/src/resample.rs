@@ -365,28 +365,8 @@ pub fn in_plane_slice(
     let mut b = DatasetBuilder::with_capacity(theta_r_deg.len());
     let s = b.add_sample(label.sample.clone()).map_err(DataError::new)?;
     let mut missing = Vec::new();
-    for &tr in theta_r_deg {
-        let (t, pr) = if tr < 0.0 { (-tr, 0.0) } else { (tr, 180.0) };
-        let Some(f) = src.brdf_sr(theta_i_deg, 0.0, t, pr) else {
-            missing.push(tr);
-            continue;
-        };
-        b.push(Point {
-            sample: s,
-            theta_i_deg,
-            phi_i_deg: 0.0,
-            theta_r_deg: tr,
-            phi_r_deg: 180.0,
-            lambda_nm: label.lambda_nm,
-            polarization: label.polarization,
-            brdf: f,
-            sigma: None,
-        })
-        .map_err(|e| {
-            DataError::new(format!("in-plane slice at θr {tr}°: {}", e.message))
-                .with_field(e.field.csv_name())
-        })?;
-    }
+    let at = (label.lambda_nm, label.polarization);
+    push_slice(&mut b, src, s, at, theta_i_deg, theta_r_deg, &mut missing)?;
     if b.is_empty() {
         return Err(DataError::new(format!(
             "the source has no value in the plane of incidence at θi {theta_i_deg}° \
@@ -398,6 +378,78 @@ pub fn in_plane_slice(
         dataset: b.finish(),
         missing_theta_r_deg: missing,
     })
+}
+
+/// Appends the in-plane points of `src` at θi (φi = 0, signed θr at φr = 180°) labelled
+/// (λ, polarization); the θr without a value go to `missing`.
+fn push_slice(
+    b: &mut DatasetBuilder,
+    src: &dyn Reflectance4d,
+    sample: SampleIdx,
+    (lambda_nm, polarization): (f64, Polarization),
+    theta_i_deg: f64,
+    theta_r_deg: &[f64],
+    missing: &mut Vec<f64>,
+) -> Result<(), DataError> {
+    for &tr in theta_r_deg {
+        let (t, pr) = if tr < 0.0 { (-tr, 0.0) } else { (tr, 180.0) };
+        let Some(f) = src.brdf_sr(theta_i_deg, 0.0, t, pr) else {
+            missing.push(tr);
+            continue;
+        };
+        b.push(Point {
+            sample,
+            theta_i_deg,
+            phi_i_deg: 0.0,
+            theta_r_deg: tr,
+            phi_r_deg: 180.0,
+            lambda_nm,
+            polarization,
+            brdf: f,
+            sigma: None,
+        })
+        .map_err(|e| {
+            DataError::new(format!(
+                "in-plane slice at θi {theta_i_deg}°, θr {tr}°: {}",
+                e.message
+            ))
+            .with_field(e.field.csv_name())
+        })?;
+    }
+    Ok(())
+}
+
+/// The in-plane slices of all three channels of a MERL grid at each θi over signed θr,
+/// as one dataset — the curves the explorer's charts show for a MERL file: λ the channel
+/// labels ([`crate::merl::CHANNEL_LABEL_NM`]), unpolarized. Also the number of (channel,
+/// θi, θr) without a value (left out). An error if no slice has a value.
+pub fn merl_in_plane_dataset(
+    grid: &MerlGrid,
+    interp: MerlInterp,
+    sample: Sample,
+    theta_i_deg: &[f64],
+    theta_r_deg: &[f64],
+) -> Result<(Dataset, usize), DataError> {
+    let mut b = DatasetBuilder::with_capacity(3 * theta_i_deg.len() * theta_r_deg.len());
+    let s = b.add_sample(sample).map_err(DataError::new)?;
+    let mut missing = Vec::new();
+    for (channel, &lambda_nm) in crate::merl::CHANNEL_LABEL_NM.iter().enumerate() {
+        let src = MerlChannel {
+            grid,
+            channel,
+            interp,
+        };
+        let at = (lambda_nm, Polarization::Unpolarized);
+        for &ti in theta_i_deg {
+            push_slice(&mut b, &src, s, at, ti, theta_r_deg, &mut missing)?;
+        }
+    }
+    if b.is_empty() {
+        return Err(DataError::new(
+            "the MERL grid has no value in the plane of incidence at the θi asked",
+        ));
+    }
+    Ok((b.finish(), missing.len()))
 }
 
 /// A hemisphere image at one θi (φi = 0): BRDF over a θr × φr grid.

@@ -6,7 +6,7 @@ use specula_data::merl::{
 };
 use specula_data::resample::{
     DatasetSource, MerlChannel, PolarFrame, Reflectance4d, ResampleOptions, SliceLabel,
-    hemisphere_image, in_plane_slice, merl_to_dataset, to_merl_grid,
+    hemisphere_image, in_plane_slice, merl_in_plane_dataset, merl_to_dataset, to_merl_grid,
 };
 use specula_data::{Dataset, Point, Polarization, ReadOptions, Sample, read_bytes};
 use std::f64::consts::PI;
@@ -367,4 +367,31 @@ fn merl_rows_carry_the_analytic_value_at_their_own_angles() {
         assert!((p.brdf - want).abs() <= 1e-9 * want, "{p:?} {want}");
     }
     assert!(merl_to_dataset(g, &[3], Sample::new("x")).is_err());
+}
+
+#[test]
+fn a_merl_grid_opens_as_in_plane_curves_of_its_three_channels() {
+    let g = phong20();
+    let tis = [10.0, 40.0, 70.0];
+    let trs: Vec<f64> = (-89..=89).map(f64::from).collect();
+    let (ds, missing) =
+        merl_in_plane_dataset(g, MerlInterp::Linear, Sample::new("phong"), &tis, &trs).unwrap();
+    assert_eq!(ds.curve_count(), 9);
+    assert_eq!(ds.wavelengths_nm(), vec![435.8, 546.1, 700.0]);
+    assert_eq!(ds.theta_i_values_deg(), tis.to_vec());
+    assert_eq!(ds.len() + missing, 3 * 3 * trs.len());
+    let c = ds.curve(0, Polarization::Unpolarized, 546.1, 40.0).unwrap();
+    for p in c.points() {
+        let (t, pr) = if p.theta_r_deg < 0.0 {
+            (-p.theta_r_deg, 0.0)
+        } else {
+            (p.theta_r_deg, 180.0)
+        };
+        let want = phong(20.0, 40.0, 0.0, t, pr);
+        assert!((p.brdf - want).abs() < 0.01 * want, "{p:?} {want}");
+    }
+    let empty = MerlGrid::from_fn(|_, _| None);
+    assert!(
+        merl_in_plane_dataset(&empty, MerlInterp::Linear, Sample::new("e"), &tis, &trs).is_err()
+    );
 }
