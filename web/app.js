@@ -341,8 +341,8 @@
     const w = makeWorker();
     try {
       await w.ready;
-      // Large files: the bar follows the parser through the file.
-      const onProgress = bytes.byteLength >= 50e6 ? (done, total) => { progress.max = total; progress.value = done; } : undefined;
+      // Large files (a MERL file is 35 MB): the bar follows the parser through the file.
+      const onProgress = bytes.byteLength >= 30e6 ? (done, total) => { progress.max = total; progress.value = done; } : undefined;
       const encoded = await w.call({ op: 'parse', name, bytes, options: readOptions() }, [bytes.buffer ?? bytes], onProgress);
       const handle = await addDataset(name, encoded);
       say(sets.get(handle).warnings ? `${name}: ${sets.get(handle).warnings}` : `${name} opened.`, sets.get(handle).warnings ? 'warning' : 'info');
@@ -362,7 +362,7 @@
     return new Promise((resolve, reject) => {
       const reader = new FileReader();
       const progress = $('read-progress');
-      if (file.size >= 50e6) {
+      if (file.size >= 30e6) {
         progress.hidden = false;
         progress.max = file.size;
       }

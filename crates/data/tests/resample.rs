@@ -126,6 +126,16 @@ fn merl_cells_below_the_horizon_are_missing_and_survive_the_file() {
     assert!(valid > CELLS / 2 && valid < CELLS, "{valid}");
 }
 
+/// A signed in-plane θr as a direction (θr, φr) with φi = 0: θr < 0 is the source's side
+/// (φr = φi there).
+fn in_plane_direction(theta_r_deg: f64) -> (f64, f64) {
+    if theta_r_deg < 0.0 {
+        (-theta_r_deg, 0.0)
+    } else {
+        (theta_r_deg, 180.0)
+    }
+}
+
 fn label(lambda_nm: f64) -> SliceLabel {
     SliceLabel {
         sample: Sample::new("phong"),
@@ -153,12 +163,7 @@ fn in_plane_slice_of_a_merl_grid_is_a_fittable_curve_of_the_analytic_values() {
     assert_eq!(c.len(), trs.len());
     for p in c.points() {
         assert_eq!(p.phi_r_deg, 180.0);
-        // Signed θr: θr < 0 is the source's side, φr = φi there.
-        let (t, pr) = if p.theta_r_deg < 0.0 {
-            (-p.theta_r_deg, 0.0)
-        } else {
-            (p.theta_r_deg, 180.0)
-        };
+        let (t, pr) = in_plane_direction(p.theta_r_deg);
         let want = phong(20.0, 30.0, 0.0, t, pr);
         assert!((p.brdf - want).abs() < 0.01 * want, "{p:?} {want}");
     }
@@ -382,11 +387,7 @@ fn a_merl_grid_opens_as_in_plane_curves_of_its_three_channels() {
     assert_eq!(ds.len() + missing, 3 * 3 * trs.len());
     let c = ds.curve(0, Polarization::Unpolarized, 546.1, 40.0).unwrap();
     for p in c.points() {
-        let (t, pr) = if p.theta_r_deg < 0.0 {
-            (-p.theta_r_deg, 0.0)
-        } else {
-            (p.theta_r_deg, 180.0)
-        };
+        let (t, pr) = in_plane_direction(p.theta_r_deg);
         let want = phong(20.0, 40.0, 0.0, t, pr);
         assert!((p.brdf - want).abs() < 0.01 * want, "{p:?} {want}");
     }
