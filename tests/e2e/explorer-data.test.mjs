@@ -295,3 +295,41 @@ test('fit reports name their statistics, flag a bound parameter, and group failu
   assert.deepEqual(errors, []);
   await context.close();
 });
+
+// A full-size MERL isotropic .binary file (issue #18), synthetic: no real one is on this
+// machine. Header int32 90 90 180, then 3 × 1 458 000 doubles; every red cell stores 150
+// (× 1/1500 = 0.1 sr⁻¹), green 150 / 1.15, blue 150 / 1.66, so every channel is 0.1 sr⁻¹.
+function writeMerl(path) {
+  const n = 90 * 90 * 180;
+  const buf = Buffer.alloc(12 + 3 * n * 8);
+  [90, 90, 180].forEach((d, k) => buf.writeInt32LE(d, 4 * k));
+  [150, 150 / 1.15, 150 / 1.66].forEach((v, ch) => {
+    for (let c = 0; c < n; c += 1) buf.writeDoubleLE(v, 12 + (ch * n + c) * 8);
+  });
+  writeFileSync(path, buf);
+}
+
+test('a dropped 35 MB MERL file opens in the worker as in-plane curves of its three channels', async () => {
+  const file = join(work, 'synthetic.binary');
+  writeMerl(file);
+  const { context, page, errors } = await openExplorer();
+  const t0 = Date.now();
+  await upload(page, file);
+  const ms = Date.now() - t0;
+  assert.match(await page.textContent('#message'), /synthetic\.binary/);
+  assert.doesNotMatch(await page.textContent('#message'), /Cannot open/);
+  const summary = await page.evaluate(() => {
+    const sel = document.getElementById('dataset');
+    return sel.options[sel.options.length - 1].textContent;
+  });
+  assert.match(summary, /^synthetic\.binary \([\d,]+ points\)$/);
+  const drawn = await showView(page, 'curves');
+  const [lo, hi] = drawn.theta_r_range_deg;
+  assert.ok(lo <= -80 && hi >= 80, `curves: axis ${lo}..${hi}`);
+  // The parse runs in the worker; the page's longest step of opening (the dataset's rows
+  // taken in in steps) is what could block it.
+  const stepMs = await page.evaluate(() => document.body.dataset.openMs);
+  console.log(`e2e: the 35 MB MERL file opened in ${ms} ms (page to dataset list), longest page step ${stepMs} ms (load-dependent)`);
+  assert.deepEqual(errors, []);
+  await context.close();
+});
