@@ -5,7 +5,7 @@
 //! file so that both sides see the same load.
 //!
 //! Run: `cargo bench -p specula-demo --bench parse_vs_pandas` (needs python3 and
-//! `pip install pandas`; without pandas only specula's side runs).
+//! pandas, which `cargo xtask bench` installs; without pandas only specula's side runs).
 //! Environment: `PARSE_ROUNDS=n` (default 7), `PARSE_CSV=path` (an existing CSV
 //! instead of the generated demo).
 //!

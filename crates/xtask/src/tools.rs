@@ -196,17 +196,18 @@ pub fn ensure_npm_packages(root: &Path) -> Result {
     std::fs::write(&stamp, &lock).map_err(|e| format!("{}: {e}", stamp.display()))
 }
 
-/// SciPy for the fitter's comparison benchmark. Best effort: without it the
-/// benchmark reports SciPy as missing instead of failing.
+/// SciPy and pandas for the comparison benchmarks (the fitter, the CSV parser).
+/// Best effort: without them the benchmarks report them missing instead of
+/// failing.
 pub fn ensure_scipy() {
-    let probe = ["-c", "import scipy, numpy"];
+    let probe = ["-c", "import scipy, numpy, pandas"];
     if output_of("python3", &probe).is_some() {
         return;
     }
     if let Err(e) = run(
         "python3",
-        &["-m", "pip", "install", "--quiet", "scipy", "numpy"],
+        &["-m", "pip", "install", "--quiet", "scipy", "numpy", "pandas"],
     ) {
-        eprintln!("xtask: {e}; the SciPy comparison will be skipped");
+        eprintln!("xtask: {e}; the SciPy and pandas comparisons will be skipped");
     }
 }
