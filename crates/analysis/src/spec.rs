@@ -156,6 +156,7 @@ impl ModelSpec {
                 distribution: d,
                 m: 0.6,
             }),
+            lobe3: None,
             index: match self.fresnel {
                 FresnelSpec::RealN => Index::Real(2.0),
                 FresnelSpec::ComplexNk => Index::Complex { n: 1.5, k: 15.0 },

@@ -17,6 +17,7 @@ fn model(distribution: Distribution, shadowing: Shadowing, index: Index) -> Mode
             m: 0.2,
         },
         lobe2: None,
+        lobe3: None,
         index,
         shadowing,
         normalization: Normalization::Microfacet,

@@ -218,7 +218,7 @@ impl Model {
         // The widths the β panels must resolve.
         let p = self.params();
         let mut width = p.lobe.m;
-        if let Some(l) = &p.lobe2 {
+        for l in [&p.lobe2, &p.lobe3].into_iter().flatten() {
             width = width.min(l.m);
         }
         if let Some(c) = &p.coherent {

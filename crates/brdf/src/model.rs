@@ -1,4 +1,4 @@
-//! The model family: Lambertian diffuse + one or two microfacet lobes (+ an optional coherent
+//! The model family: Lambertian diffuse + one, two or three microfacet lobes (+ an optional coherent
 //! specular spike), with every combination of D, G, normalization and refractive index.
 //!
 //! ```text
@@ -264,6 +264,13 @@ pub struct ModelParams {
     /// An optional second lobe with its own D and m (the paper's "multi-model combination").
     #[cfg_attr(feature = "serde", serde(default))]
     pub lobe2: Option<Lobe>,
+    /// An optional third lobe (only with a second one), its own D and m. Not written when
+    /// absent, so one- and two-lobe model files read and write as before.
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, skip_serializing_if = "Option::is_none")
+    )]
+    pub lobe3: Option<Lobe>,
     /// Refractive index used in F.
     pub index: Index,
     /// Shadowing/masking function (each lobe evaluates it with its own m).
@@ -287,6 +294,7 @@ impl ModelParams {
                 m,
             },
             lobe2: None,
+            lobe3: None,
             index: Index::Real(n),
             shadowing: Shadowing::VCavity,
             normalization: Normalization::Paper,
@@ -304,6 +312,17 @@ impl ModelParams {
             l.validate("rho_s2", "m2")?;
             l.check_shadowing(self.shadowing)?;
         }
+        if let Some(l) = &self.lobe3 {
+            if self.lobe2.is_none() {
+                return Err(BrdfError::InvalidParameter {
+                    name: "lobe3",
+                    requirement: "a third lobe needs a second lobe (lobe2)",
+                    value: l.rho_s,
+                });
+            }
+            l.validate("rho_s3", "m3")?;
+            l.check_shadowing(self.shadowing)?;
+        }
         self.index.validate()?;
         if let Some(c) = &self.coherent {
             c.validate()?;
@@ -312,14 +331,18 @@ impl ModelParams {
     }
 
     /// Names of the flat parameter vector, in order:
-    /// `rho_d, rho_s, m, [rho_s2, m2], [n | n, k], [rms_height_nm]` — the bracketed groups
-    /// appear when the model has a second lobe, a real / complex index, a coherent term.
+    /// `rho_d, rho_s, m, [rho_s2, m2], [rho_s3, m3], [n | n, k], [rms_height_nm]` — the
+    /// bracketed groups appear when the model has a second lobe, a third lobe, a real /
+    /// complex index, a coherent term.
     /// (The tabulated aluminium index has no free parameter; the coherent term's angular
     /// resolution is an instrument constant, not fitted.)
     pub fn param_names(&self) -> Vec<&'static str> {
         let mut names = vec!["rho_d", "rho_s", "m"];
         if self.lobe2.is_some() {
             names.extend(["rho_s2", "m2"]);
+        }
+        if self.lobe3.is_some() {
+            names.extend(["rho_s3", "m3"]);
         }
         match self.index {
             Index::Real(_) => names.push("n"),
@@ -335,7 +358,7 @@ impl ModelParams {
     /// The flat parameter vector, in the order of [`Self::param_names`].
     pub fn params(&self) -> Vec<f64> {
         let mut p = vec![self.rho_d, self.lobe.rho_s, self.lobe.m];
-        if let Some(l) = &self.lobe2 {
+        for l in [&self.lobe2, &self.lobe3].into_iter().flatten() {
             p.extend([l.rho_s, l.m]);
         }
         match self.index {
@@ -366,7 +389,7 @@ impl ModelParams {
         out.rho_d = next();
         out.lobe.rho_s = next();
         out.lobe.m = next();
-        if let Some(l) = &mut out.lobe2 {
+        for l in [&mut out.lobe2, &mut out.lobe3].into_iter().flatten() {
             l.rho_s = next();
             l.m = next();
         }
@@ -454,7 +477,7 @@ impl BrdfParts {
 )]
 pub struct Model {
     params: ModelParams,
-    lobes: [PreparedLobe; 2],
+    lobes: [PreparedLobe; 3],
     n_lobes: usize,
     fixed_eps: Option<Complex64>,
 }
@@ -477,13 +500,12 @@ impl Model {
     pub fn new(params: ModelParams) -> Result<Self, BrdfError> {
         params.validate()?;
         let first = PreparedLobe::new(&params.lobe);
-        let (second, n_lobes) = match &params.lobe2 {
-            Some(l) => (PreparedLobe::new(l), 2),
-            None => (first, 1),
-        };
+        // Unused slots repeat the first lobe (never read: `lobes()` stops at `n_lobes`).
+        let prepared = |l: &Option<Lobe>| l.as_ref().map_or(first, PreparedLobe::new);
+        let n_lobes = 1 + usize::from(params.lobe2.is_some()) + usize::from(params.lobe3.is_some());
         Ok(Self {
             params,
-            lobes: [first, second],
+            lobes: [first, prepared(&params.lobe2), prepared(&params.lobe3)],
             n_lobes,
             fixed_eps: params.index.fixed_eps(),
         })

@@ -29,6 +29,7 @@ fn lobe_model(
             m,
         },
         lobe2: None,
+        lobe3: None,
         index: MIRROR,
         shadowing: Shadowing::Unity,
         normalization,

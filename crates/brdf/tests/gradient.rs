@@ -84,6 +84,7 @@ fn one_lobe(
             m,
         },
         lobe2: None,
+        lobe3: None,
         index,
         shadowing,
         normalization,
@@ -210,6 +211,50 @@ fn two_lobes_and_the_coherent_term_with(d2: Distribution, shadowing: Shadowing) 
             }
         }
     }
+}
+
+#[test]
+fn three_lobes_with_and_without_the_coherent_term() {
+    // Beckmann + GGX + the paper's exponential: ∂f/∂ρs3 and ∂f/∂m3 in columns 5 and 6, the
+    // index after them.
+    let mut p = one_lobe(
+        Distribution::Beckmann,
+        0.06,
+        Shadowing::VCavity,
+        Normalization::Microfacet,
+        Index::Real(1.7),
+    );
+    p.lobe2 = Some(Lobe {
+        rho_s: 0.15,
+        distribution: Distribution::Ggx,
+        m: 0.3,
+    });
+    p.lobe3 = Some(Lobe {
+        rho_s: 0.05,
+        distribution: Distribution::PaperExponential,
+        m: 0.9,
+    });
+    assert_eq!(
+        p.param_names(),
+        ["rho_d", "rho_s", "m", "rho_s2", "m2", "rho_s3", "m3", "n"]
+    );
+    let mut coherent = p;
+    coherent.index = Index::Complex { n: 2.2, k: 20.0 };
+    coherent.coherent = Some(CoherentSpecular {
+        rms_height_nm: 120.0,
+        resolution_deg: 3.0,
+    });
+    let mut checked = 0;
+    for params in [p, coherent] {
+        for pol in Polarization::ALL {
+            for ti in THETA_I {
+                for tr in theta_r().chain([ti - 1.0, ti + 0.5, ti]) {
+                    checked += check(&params, ti, tr, 2000.0, pol);
+                }
+            }
+        }
+    }
+    assert!(checked > 2_000, "{checked}");
 }
 
 #[test]

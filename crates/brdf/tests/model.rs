@@ -24,6 +24,7 @@ fn params(
             m,
         },
         lobe2: None,
+        lobe3: None,
         index,
         shadowing,
         normalization,
@@ -294,6 +295,7 @@ fn two_lobes_add_with(d1: Distribution, shadowing: Shadowing) {
         rho_d: 0.02,
         lobe: lobe1,
         lobe2: Some(lobe2),
+        lobe3: None,
         index: AL,
         shadowing,
         normalization: Normalization::Paper,
@@ -348,6 +350,7 @@ fn flat_parameter_vector_round_trip() {
             distribution: Distribution::Beckmann,
             m: 0.05,
         }),
+        lobe3: None,
         index: Index::Complex { n: 1.5, k: 15.0 },
         shadowing: Shadowing::VCavity,
         normalization: Normalization::Microfacet,
@@ -710,5 +713,99 @@ fn smith_shadowing_needs_its_own_distribution() {
     assert!(
         msg.contains("ggx") && msg.contains("smith-beckmann"),
         "{msg}"
+    );
+}
+
+/// Three lobes are the sum of the three one-lobe models (each evaluated alone), their flat
+/// vector is `rho_s3, m3` after `rho_s2, m2`, a third lobe without a second is refused, and
+/// a model file of one or two lobes has no `lobe3` key (it reads and writes as before).
+#[test]
+fn three_lobes_add_and_round_trip() {
+    let lobes = [
+        (Distribution::Beckmann, 0.5, 0.05),
+        (Distribution::Ggx, 0.2, 0.25),
+        (Distribution::PaperExponential, 0.08, 0.8),
+    ]
+    .map(|(distribution, rho_s, m)| Lobe {
+        rho_s,
+        distribution,
+        m,
+    });
+    let three = ModelParams {
+        rho_d: 0.03,
+        lobe: lobes[0],
+        lobe2: Some(lobes[1]),
+        lobe3: Some(lobes[2]),
+        index: Index::Real(1.6),
+        shadowing: Shadowing::VCavity,
+        normalization: Normalization::Microfacet,
+        coherent: None,
+    };
+    let model = Model::new(three).unwrap();
+    let alone = |l: Lobe, rho_d: f64| {
+        Model::new(ModelParams {
+            rho_d,
+            lobe: l,
+            lobe2: None,
+            lobe3: None,
+            ..three
+        })
+        .unwrap()
+    };
+    let singles = [
+        alone(lobes[0], 0.03),
+        alone(lobes[1], 0.0),
+        alone(lobes[2], 0.0),
+    ];
+    for ti in [10.0, 45.0] {
+        for tr in [-70.0, -20.0, 0.0, 9.0, 10.0, 44.0, 45.0, 80.0] {
+            for pol in Polarization::ALL {
+                let f = model.eval_in_plane(ti, tr, 1550.0, pol).unwrap();
+                let sum: f64 = singles
+                    .iter()
+                    .map(|m| m.eval_in_plane(ti, tr, 1550.0, pol).unwrap())
+                    .sum();
+                assert!(rel(f, sum) < 1e-14, "{ti} {tr} {pol:?}: {f} vs {sum}");
+            }
+        }
+    }
+    assert_eq!(
+        model.param_names(),
+        ["rho_d", "rho_s", "m", "rho_s2", "m2", "rho_s3", "m3", "n"]
+    );
+    assert_eq!(
+        model.param_values(),
+        [0.03, 0.5, 0.05, 0.2, 0.25, 0.08, 0.8, 1.6]
+    );
+    let moved = model
+        .with_params(&[0.01, 0.4, 0.06, 0.3, 0.2, 0.1, 0.7, 1.5])
+        .unwrap();
+    assert_eq!(
+        moved.params().lobe3.map(|l| (l.rho_s, l.m)),
+        Some((0.1, 0.7))
+    );
+    let e = Model::new(ModelParams {
+        lobe2: None,
+        ..three
+    })
+    .unwrap_err();
+    assert!(e.to_string().contains("lobe3"), "{e}");
+    let e = Model::new(ModelParams {
+        lobe3: Some(Lobe { m: 0.0, ..lobes[2] }),
+        ..three
+    })
+    .unwrap_err();
+    assert!(e.to_string().contains("m3"), "{e}");
+    // JSON: a three-lobe model reads back; a two-lobe one has no lobe3 key.
+    let text = serde_json::to_string(&model).unwrap();
+    assert_eq!(serde_json::from_str::<Model>(&text).unwrap(), model);
+    let two = serde_json::to_value(ModelParams {
+        lobe3: None,
+        ..three
+    })
+    .unwrap();
+    assert!(
+        two.get("lobe3").is_none() && two.get("lobe2").is_some(),
+        "{two}"
     );
 }

@@ -28,6 +28,7 @@ fn model(d: Distribution, g: Shadowing, norm: Normalization, coherent: bool) -> 
             distribution: Distribution::Beckmann,
             m: 0.08,
         }),
+        lobe3: None,
         index: Index::AluminiumRakic,
         shadowing: g,
         normalization: norm,
@@ -130,6 +131,7 @@ fn in_plane_specular_matches_hand_formula() {
             m: 0.2,
         },
         lobe2: None,
+        lobe3: None,
         index: Index::Complex {
             n: 1.5399,
             k: 15.368,
@@ -225,6 +227,7 @@ fn pure_specular_part_is_non_depolarizing() {
             m: 0.4,
         },
         lobe2: None,
+        lobe3: None,
         index: Index::Complex { n: 1.5, k: 0.0 },
         shadowing: Shadowing::VCavity,
         normalization: Normalization::Microfacet,

@@ -40,19 +40,22 @@ fn params() -> impl Strategy<Value = ModelParams> {
         0.0f64..1.0,
         lobe(),
         prop::option::of(lobe()),
+        prop::option::of(lobe()),
         index(),
         shadowing(),
         prop::sample::select(vec![Normalization::Paper, Normalization::Microfacet]),
         prop::option::of((0.0f64..2000.0, 0.01f64..10.0)),
     )
         .prop_map(
-            |(rho_d, lobe, lobe2, index, shadowing, normalization, c)| ModelParams {
+            |(rho_d, lobe, lobe2, lobe3, index, shadowing, normalization, c)| ModelParams {
                 rho_d,
                 lobe,
                 lobe2,
+                // A third lobe only with a second one (refused otherwise, tested in model.rs).
+                lobe3: lobe2.and(lobe3),
                 index,
                 // A Smith G only with its own distribution (refused otherwise, tested below).
-                shadowing: if compatible(shadowing, &lobe, lobe2.as_ref()) {
+                shadowing: if compatible(shadowing, &[Some(lobe), lobe2, lobe2.and(lobe3)]) {
                     shadowing
                 } else {
                     Shadowing::VCavity
@@ -65,8 +68,11 @@ fn params() -> impl Strategy<Value = ModelParams> {
             },
         )
 }
-fn compatible(g: Shadowing, lobe: &Lobe, lobe2: Option<&Lobe>) -> bool {
-    g.compatible_with(lobe.distribution) && lobe2.is_none_or(|l| g.compatible_with(l.distribution))
+fn compatible(g: Shadowing, lobes: &[Option<Lobe>]) -> bool {
+    lobes
+        .iter()
+        .flatten()
+        .all(|l| g.compatible_with(l.distribution))
 }
 fn zenith() -> impl Strategy<Value = f64> {
     prop_oneof![
@@ -125,9 +131,9 @@ proptest! {
     fn smith_with_another_distribution_is_a_typed_error(p in params(), g in shadowing()) {
         let q = ModelParams { shadowing: g, ..p };
         match Model::new(q) {
-            Ok(_) => prop_assert!(compatible(g, &q.lobe, q.lobe2.as_ref())),
+            Ok(_) => prop_assert!(compatible(g, &[Some(q.lobe), q.lobe2, q.lobe3])),
             Err(BrdfError::IncompatibleShadowing { shadowing, .. }) => {
-                prop_assert!(!compatible(g, &q.lobe, q.lobe2.as_ref()));
+                prop_assert!(!compatible(g, &[Some(q.lobe), q.lobe2, q.lobe3]));
                 prop_assert_eq!(shadowing, g.name());
             }
             Err(e) => return Err(TestCaseError::fail(format!("unexpected error {e}"))),
@@ -143,7 +149,7 @@ proptest! {
     ) {
         let mut q = p;
         q.lobe.m = m;
-        if let Some(l) = &mut q.lobe2 {
+        for l in [&mut q.lobe2, &mut q.lobe3].into_iter().flatten() {
             l.m = m;
         }
         let model = Model::new(q).unwrap();

@@ -88,6 +88,7 @@ fn single(d: Distribution, rho_d: f64, rho_s: f64, m: f64, n: f64) -> ModelParam
             m,
         },
         lobe2: None,
+        lobe3: None,
         index: Index::Real(n),
         shadowing: specula_brdf::Shadowing::VCavity,
         normalization: Normalization::Paper,

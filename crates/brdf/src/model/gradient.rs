@@ -46,6 +46,7 @@ impl ModelParams {
     /// allocating.
     pub fn n_params(&self) -> usize {
         3 + if self.lobe2.is_some() { 2 } else { 0 }
+            + if self.lobe3.is_some() { 2 } else { 0 }
             + match self.index {
                 Index::Real(_) => 1,
                 Index::Complex { .. } => 2,
@@ -92,7 +93,7 @@ struct Setup {
     deps_dn: Option<Complex64>,
     deps_dk: Option<Complex64>,
     /// ∂ ln D/∂m constants of each lobe.
-    dm: [PreparedDm; 2],
+    dm: [PreparedDm; 3],
     /// Column of n (k follows it) and of the rms height, if any.
     col_n: usize,
     col_sigma: usize,
@@ -104,14 +105,15 @@ impl Model {
         let p = &self.params;
         let eps = self.eps(lambda_nm)?;
         let (deps_dn, deps_dk) = p.index.deps();
-        let [l1, l2] = &self.lobes;
-        let col_n = if p.lobe2.is_some() { 5 } else { 3 };
+        let [l1, l2, l3] = &self.lobes;
+        // rho_d, then (rho_s_j, m_j) per lobe.
+        let col_n = 1 + 2 * self.n_lobes;
         let n_index = usize::from(deps_dn.is_some()) + usize::from(deps_dk.is_some());
         Ok(Setup {
             eps,
             deps_dn,
             deps_dk,
-            dm: [l1.d.dm(l1.m), l2.d.dm(l2.m)],
+            dm: [l1.d.dm(l1.m), l2.d.dm(l2.m), l3.d.dm(l3.m)],
             col_n,
             col_sigma: col_n + n_index,
             n_params: p.n_params(),
@@ -119,8 +121,8 @@ impl Model {
     }
 
     /// The in-plane BRDF (sr⁻¹) and its gradient with respect to the flat parameter vector
-    /// ([`ModelParams::param_names`]: `rho_d, rho_s, m, [rho_s2, m2], [n | n, k],
-    /// [rms_height_nm]`) into `grad` (of length [`ModelParams::n_params`]). Angles as
+    /// ([`ModelParams::param_names`]: `rho_d, rho_s, m, [rho_s2, m2], [rho_s3, m3],
+    /// [n | n, k], [rms_height_nm]`) into `grad` (of length [`ModelParams::n_params`]). Angles as
     /// [`Model::eval_in_plane`], whose value this returns bit for bit. The derivatives are
     /// analytic for every distribution, shadowing function, normalization, index model and
     /// the coherent term (the formulas are in the source module's docs).
@@ -241,7 +243,7 @@ impl Model {
         let shadowing = p.shadowing;
         let mut sum = 0.0;
         // ∂S/∂ρs_j and ∂S/∂m_j.
-        let mut ds = [(0.0, 0.0); 2];
+        let mut ds = [(0.0, 0.0); 3];
         for ((l, dm), d_out) in self.lobes().iter().zip(&s.dm).zip(&mut ds) {
             let d = l.d(a);
             let (g, dg) = shadowing.g_and_dm(a, l.m);
