@@ -21,12 +21,10 @@ fn lobe_share(fit: &CurveFit, which: usize) -> f64 {
     let p = fit.params;
     let mut q: ModelParams = p;
     q.rho_d = 0.0;
-    if which == 0 {
-        if let Some(l2) = &mut q.lobe2 {
-            l2.rho_s = 0.0;
+    for j in (0..3).filter(|&j| j != which) {
+        if let Some(l) = q.lobe_at_mut(j) {
+            l.rho_s = 0.0;
         }
-    } else {
-        q.lobe.rho_s = 0.0;
     }
     let (full, lobe) = (Model::new(p).unwrap(), Model::new(q).unwrap());
     let id = &fit.id;
@@ -106,7 +104,7 @@ fn main() {
         let best = fit_curve(&c.curve, &c.spec, &reference)
             .ok()
             .map(|f| f.sse());
-        let (nk, n) = if c.spec.distributions().1.is_none() {
+        let (nk, n) = if c.spec.lobe_distributions().len() == 1 {
             (
                 fit_curve(&c.curve, &c.spec.with_fresnel(FresnelSpec::ComplexNk), &cfg)
                     .ok()
@@ -117,8 +115,7 @@ fn main() {
             (None, None)
         };
         let collapsed_unreported = d.as_ref().is_ok_and(|f| {
-            let lobes = if f.params.lobe2.is_some() { 2 } else { 1 };
-            (0..lobes).any(|w| lobe_share(f, w) < 1e-3)
+            (0..f.params.n_lobes()).any(|w| lobe_share(f, w) < 1e-3)
                 && !f
                     .warnings
                     .iter()

@@ -89,17 +89,15 @@ fn values(q: &ModelParams, segments: &[Prepared]) -> Option<Vec<f64>> {
     Some(out)
 }
 
-/// The largest share of lobe `which` (0, 1) of `p` in the model over the points.
+/// The largest share of lobe `which` (0, 1, 2) of `p` in the model over the points.
 fn lobe_share(p: &ModelParams, which: usize, total: &[f64], segments: &[Prepared]) -> Option<f64> {
     let mut q = *p;
     q.rho_d = 0.0;
     q.coherent = None;
-    if which == 0 {
-        if let Some(l2) = &mut q.lobe2 {
-            l2.rho_s = 0.0;
+    for j in (0..3).filter(|&j| j != which) {
+        if let Some(l) = q.lobe_at_mut(j) {
+            l.rho_s = 0.0;
         }
-    } else {
-        q.lobe.rho_s = 0.0;
     }
     let lobe = values(&q, segments)?;
     Some(
@@ -211,23 +209,19 @@ fn collapsed_lobes(
 ) -> Vec<&'static str> {
     let total = values(p, segments);
     let lobes: Vec<(usize, &'static str, &'static str, f64, String)> = {
-        let mut v = vec![(
-            0,
-            "rho_s",
-            "m",
-            p.lobe.rho_s,
-            distribution_short_name(p.lobe.distribution).to_string(),
-        )];
-        if let Some(l2) = p.lobe2 {
-            v.push((
-                1,
-                "rho_s2",
-                "m2",
-                l2.rho_s,
-                distribution_short_name(l2.distribution).to_string(),
-            ));
-        }
-        v
+        p.lobes()
+            .zip(ModelParams::LOBE_PARAM_NAMES)
+            .enumerate()
+            .map(|(j, (l, (rho, m)))| {
+                (
+                    j,
+                    rho,
+                    m,
+                    l.rho_s,
+                    distribution_short_name(l.distribution).to_string(),
+                )
+            })
+            .collect()
     };
     let mut collapsed: Vec<&str> = Vec::new();
     for (which, rho, m, rho_s, dist) in &lobes {

@@ -453,7 +453,7 @@ impl<'a> Objective<'a> {
             n_params,
             log,
             differences,
-            rho_s_exact: template.lobe2.is_none() && template.coherent.is_none(),
+            rho_s_exact: template.n_lobes() == 1 && template.coherent.is_none(),
             bounds,
             tf,
             pins: names
@@ -899,10 +899,11 @@ pub(crate) fn polish(
             scales[j].abs().max(1e-12)
         }
     };
-    let rho_of_m = |name: &str| match name {
-        "m" => names.iter().position(|n| *n == "rho_s"),
-        "m2" => names.iter().position(|n| *n == "rho_s2"),
-        _ => None,
+    let rho_of_m = |name: &str| {
+        let (rho, _) = ModelParams::LOBE_PARAM_NAMES
+            .iter()
+            .find(|(_, m)| *m == name)?;
+        names.iter().position(|n| n == rho)
     };
     let (mut iterations, mut evals, mut fd_evals) = (0, 0, 0);
     let mut undetermined: Vec<String> = Vec::new();
@@ -1470,9 +1471,12 @@ pub fn spec_of(p: &ModelParams) -> ModelSpec {
     use crate::{Family, FresnelSpec};
     use specula_brdf::Index;
     ModelSpec {
-        family: match p.lobe2 {
-            None => Family::Single(p.lobe.distribution),
-            Some(l2) => Family::Mix(p.lobe.distribution, l2.distribution),
+        family: match (p.lobe2, p.lobe3) {
+            (None, _) => Family::Single(p.lobe.distribution),
+            (Some(l2), None) => Family::Mix(p.lobe.distribution, l2.distribution),
+            (Some(l2), Some(l3)) => {
+                Family::Triple(p.lobe.distribution, l2.distribution, l3.distribution)
+            }
         },
         normalization: p.normalization,
         fresnel: match p.index {

@@ -320,7 +320,8 @@ impl PolarizationChoice {
 
 /// One model to fit: a single lobe (`ggx`), the paper's combination `mix` (a Beckmann lobe
 /// and a paper-exponential lobe, the same model as the pair `beckmann+paper-exp`), or any
-/// pair `a+b` (lobe 1 of a, lobe 2 of b). Read and written as that text.
+/// pair `a+b` (lobe 1 of a, lobe 2 of b), or any triple `a+b+c` (lobes 1, 2, 3). Read and
+/// written as that text.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
 pub enum ModelChoice {
@@ -330,14 +331,17 @@ pub enum ModelChoice {
     Mix,
     /// `a+b`: two lobes.
     Pair(DistributionChoice, DistributionChoice),
+    /// `a+b+c`: three lobes.
+    Triple(DistributionChoice, DistributionChoice, DistributionChoice),
 }
 
 impl ModelChoice {
     /// What the names can be, from the enums: `beckmann, paper-exp, scatmech-exp, ggx, mix,
-    /// or a pair a+b of them (beckmann+ggx: lobe 1 beckmann, lobe 2 ggx)`.
+    /// or two or three of them joined by + (beckmann+ggx: lobe 1 beckmann, lobe 2 ggx)`.
     pub fn names() -> String {
         format!(
-            "{}, mix, or a pair a+b of them (beckmann+ggx: lobe 1 beckmann, lobe 2 ggx)",
+            "{}, mix, or two or three of them joined by + (beckmann+ggx: lobe 1 beckmann, \
+             lobe 2 ggx)",
             DistributionChoice::names()
         )
     }
@@ -345,15 +349,26 @@ impl ModelChoice {
     /// The paper's model (V-cavity, Eq. (2), a real n) of these lobes; [`FitRequest`]
     /// sets the rest.
     pub fn spec(self) -> ModelSpec {
-        let (d, pair) = match self {
+        let (d, family) = match self {
             Self::Single(d) => (d.distribution(), None),
             Self::Mix => return ModelSpec::paper_mix(),
-            Self::Pair(a, b) => (a.distribution(), Some(b.distribution())),
+            Self::Pair(a, b) => (
+                a.distribution(),
+                Some(Family::Mix(a.distribution(), b.distribution())),
+            ),
+            Self::Triple(a, b, c) => (
+                a.distribution(),
+                Some(Family::Triple(
+                    a.distribution(),
+                    b.distribution(),
+                    c.distribution(),
+                )),
+            ),
         };
-        match pair {
+        match family {
             None => ModelSpec::paper(d),
-            Some(b) => ModelSpec {
-                family: Family::Mix(d, b),
+            Some(family) => ModelSpec {
+                family,
                 ..ModelSpec::paper(d)
             },
         }
@@ -372,10 +387,16 @@ impl FromStr for ModelChoice {
         if s == "mix" {
             return Ok(Self::Mix);
         }
-        if let Some((a, b)) = s.split_once('+') {
-            let a = DistributionChoice::parse(a).map_err(|_| unknown())?;
-            let b = DistributionChoice::parse(b).map_err(|_| unknown())?;
-            return Ok(Self::Pair(a, b));
+        if s.contains('+') {
+            let lobes = s
+                .split('+')
+                .map(|d| DistributionChoice::parse(d).map_err(|_| unknown()))
+                .collect::<Result<Vec<_>, _>>()?;
+            return match *lobes {
+                [a, b] => Ok(Self::Pair(a, b)),
+                [a, b, c] => Ok(Self::Triple(a, b, c)),
+                _ => Err(unknown()),
+            };
         }
         DistributionChoice::parse(s)
             .map(Self::Single)
@@ -389,6 +410,7 @@ impl fmt::Display for ModelChoice {
             Self::Single(d) => f.write_str(d.name()),
             Self::Mix => f.write_str("mix"),
             Self::Pair(a, b) => write!(f, "{}+{}", a.name(), b.name()),
+            Self::Triple(a, b, c) => write!(f, "{}+{}+{}", a.name(), b.name(), c.name()),
         }
     }
 }
@@ -408,8 +430,9 @@ impl From<ModelChoice> for String {
 
 /// An entry of a model list (`compare --distributions`, the page's `models`): one model, or
 /// a keyword — `all` (the four single lobes and `mix`) or `pairs` (the ten pairs `a+b`,
-/// a ≤ b in the order of [`DistributionChoice::ALL`], `a+a` included). `all,pairs` is every
-/// single lobe and every pair, [`ModelSpec::singles_and_pairs`].
+/// a ≤ b in the order of [`DistributionChoice::ALL`], `a+a` included) or `triples` (the 20
+/// triples `a+b+c`, a ≤ b ≤ c, [`ModelSpec::triples`]). `all,pairs` is every single lobe and
+/// every pair, [`ModelSpec::singles_and_pairs`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
 pub enum ModelSet {
@@ -419,12 +442,14 @@ pub enum ModelSet {
     All,
     /// `pairs`: the ten two-lobe pairs.
     Pairs,
+    /// `triples`: the twenty three-lobe triples.
+    Triples,
 }
 
 impl ModelSet {
-    /// What the entries can be: the model names, `all` or `pairs`.
+    /// What the entries can be: the model names, `all`, `pairs` or `triples`.
     pub fn names() -> String {
-        format!("{}; or all, pairs", ModelChoice::names())
+        format!("{}; or all, pairs, triples", ModelChoice::names())
     }
 
     /// The models of the entry, in order.
@@ -442,6 +467,17 @@ impl ModelSet {
                 .enumerate()
                 .flat_map(|(i, &a)| singles[i..].iter().map(move |&b| ModelChoice::Pair(a, b)))
                 .collect(),
+            Self::Triples => singles
+                .iter()
+                .enumerate()
+                .flat_map(|(i, &a)| {
+                    singles.iter().enumerate().skip(i).flat_map(move |(j, &b)| {
+                        singles[j..]
+                            .iter()
+                            .map(move |&c| ModelChoice::Triple(a, b, c))
+                    })
+                })
+                .collect(),
         }
     }
 }
@@ -452,6 +488,7 @@ impl FromStr for ModelSet {
         match s.trim() {
             "all" => Ok(Self::All),
             "pairs" => Ok(Self::Pairs),
+            "triples" => Ok(Self::Triples),
             other => other.parse().map(Self::One).map_err(|e| ChoiceError {
                 valid: Self::names(),
                 ..e
@@ -466,6 +503,7 @@ impl fmt::Display for ModelSet {
             Self::One(m) => m.fmt(f),
             Self::All => f.write_str("all"),
             Self::Pairs => f.write_str("pairs"),
+            Self::Triples => f.write_str("triples"),
         }
     }
 }
@@ -728,14 +766,21 @@ mod tests {
         let e = "voigt".parse::<ModelChoice>().unwrap_err();
         assert_eq!(
             e.to_string(),
-            "unknown model \"voigt\" (valid: beckmann, paper-exp, scatmech-exp, ggx, mix, or a \
-             pair a+b of them (beckmann+ggx: lobe 1 beckmann, lobe 2 ggx))"
+            "unknown model \"voigt\" (valid: beckmann, paper-exp, scatmech-exp, ggx, mix, or two \
+             or three of them joined by + (beckmann+ggx: lobe 1 beckmann, lobe 2 ggx))"
         );
-        for bad in ["beckmann+voigt", "beckmann+ggx+ggx", "+", ""] {
+        for bad in [
+            "beckmann+voigt",
+            "beckmann+ggx+ggx+ggx",
+            "beckmann+ggx+",
+            "mix+ggx",
+            "+",
+            "",
+        ] {
             assert!(bad.parse::<ModelChoice>().is_err(), "{bad}");
         }
         let e = "everything".parse::<ModelSet>().unwrap_err();
-        assert!(e.to_string().ends_with("; or all, pairs)"), "{e}");
+        assert!(e.to_string().ends_with("; or all, pairs, triples)"), "{e}");
         // In a request (the page's JSON), serde says which names it expected.
         for (field, bad, valid) in [
             ("normalization", "odd", "`paper`"),
@@ -756,6 +801,29 @@ mod tests {
         }
         let e = serde_json::from_str::<FitRequest>(r#"{"model": ["ggx"]}"#).unwrap_err();
         assert!(e.to_string().contains("unknown field `model`"), "{e}");
+    }
+
+    #[test]
+    fn triples_parse_write_back_and_expand() {
+        let t: ModelChoice = "beckmann+ggx+paper-exponential".parse().unwrap();
+        assert_eq!(t.to_string(), "beckmann+ggx+paper-exp");
+        assert_eq!(t.to_string().parse::<ModelChoice>(), Ok(t));
+        assert_eq!(
+            t.spec().family,
+            Family::Triple(
+                Distribution::Beckmann,
+                Distribution::Ggx,
+                Distribution::PaperExponential
+            )
+        );
+        let all = ModelSet::Triples.expand();
+        // a ≤ b ≤ c of four: C(6, 3) = 20, first and last by hand.
+        assert_eq!(all.len(), 20);
+        assert_eq!(all[0].to_string(), "beckmann+beckmann+beckmann");
+        assert_eq!(all[19].to_string(), "ggx+ggx+ggx");
+        let specs: Vec<ModelSpec> = all.into_iter().map(ModelChoice::spec).collect();
+        assert_eq!(specs, ModelSpec::triples());
+        assert_eq!("triples".parse::<ModelSet>(), Ok(ModelSet::Triples));
     }
 
     #[test]

@@ -10,13 +10,16 @@
 //! 2. **Nested models** (with [`Search::nested`]): the optimum of the simpler model the family
 //!    contains is a start, and also a result held exactly on the simpler model — the real-n
 //!    optimum for n + ik (as n + 0i: k held on its bound 0), the optimum of each single lobe
-//!    for a two-lobe mixture (the other lobe's weight held at 0). So an n + ik fit is never
-//!    worse than the real-n fit, nor a mixture worse than either of its lobes alone.
+//!    for a two-lobe mixture and of each pair of lobes for a triple (the left-out lobe's
+//!    weight held at 0). One table, `nested_models`, lists them; one rule, `embed`, places a
+//!    nested optimum back in every slot of the larger model its distributions fit. So an
+//!    n + ik fit is never worse than the real-n fit, nor a mixture worse than any model of
+//!    its lobes that it contains.
 //! 3. **Screen** (with [`Search::screen`]): the model is linear in its weights,
-//!    f = ρd/π + ρs g₁(m, n) [+ ρs2 g₂(m2, n)], so for every point of a grid of the other
-//!    parameters — m (and m2) log-spaced over their bounds, n (or n + ik) over a fixed
-//!    set of values — the weights follow from one scan per lobe and a non-negative least
-//!    squares solve of the linearised objective (variable projection: Golub & Pereyra,
+//!    f = ρd/π + ρs g₁(m, n) [+ ρs2 g₂(m2, n) [+ ρs3 g₃(m3, n)]], so for every point of a
+//!    grid of the other parameters — m (m2, m3) log-spaced over their bounds, n (or n + ik)
+//!    over a fixed set of values — the weights follow from one scan per lobe and a
+//!    non-negative least squares solve (≤ 4 unknowns) of the linearised objective (variable projection: Golub & Pereyra,
 //!    *SIAM J. Numer. Anal.* 10, 1973; in log space the residual (f − y)/y, the first-order
 //!    term of ln f − ln y). Each candidate costs one model scan per lobe; the best by the
 //!    true objective, at least two grid steps apart, are starts 1, 2, ….
@@ -38,7 +41,7 @@ use specula_brdf::{Index, Model, ModelParams};
 
 use crate::fitting::{FitConfig, LOG_FLOOR, Local, Prepared, ResidualScale, polish, weights_of};
 use crate::spec::{K_MAX, Limit, M_BOUNDS, N_BOUNDS, ParamLimits};
-use crate::{AnalysisError, Family, FresnelSpec, ModelSpec};
+use crate::{AnalysisError, FresnelSpec, ModelSpec};
 
 /// How a fit looks for the global minimum (see the module documentation).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -178,6 +181,8 @@ impl StartOrigin {
 /// m grid points per lobe of one-lobe and two-lobe screens.
 const M_GRID_SINGLE: usize = 10;
 const M_GRID_MIX: usize = 7;
+/// m grid points per lobe of three-lobe screens (5³ m combinations per index value).
+const M_GRID_TRIPLE: usize = 5;
 /// Real indices of the screen.
 const N_GRID: [f64; 6] = [1.05, 1.3, 1.8, 3.0, 6.0, 16.0];
 /// Complex indices of the screen (besides aluminium's at the curve's λ).
@@ -256,7 +261,9 @@ pub(crate) fn search(
 }
 
 /// The starts from the optima of the nested models of `spec` (each found by its own search,
-/// `nested` off inside), embedded in `template`; their counts are added to `nested_counts`.
+/// `nested` off inside a single lobe's, on inside a pair's: a triple's pairs are searched as
+/// a pair fit is, from their own single lobes), embedded in `template`; their counts are
+/// added to `nested_counts`.
 fn plan_nested(
     p: &Problem<'_>,
     spec: &ModelSpec,
@@ -271,7 +278,7 @@ fn plan_nested(
         let sub_cfg = FitConfig {
             limits,
             search: Search {
-                nested: false,
+                nested: sub_spec.lobe_distributions().len() > 1,
                 ..cfg.search
             },
             ..*cfg
@@ -462,43 +469,58 @@ fn run_plan(
 }
 
 /// The nested models of `spec` with the limits they inherit: real n inside n + ik, each
-/// lobe alone inside a two-lobe mixture.
+/// lobe alone inside a two-lobe mixture, each pair of lobes inside a triple. Each entry is
+/// (name, spec, limits): the table from which [`embed`] places the nested optimum back.
 fn nested_models(spec: &ModelSpec, limits: &ParamLimits) -> Vec<(String, ModelSpec, ParamLimits)> {
-    let mut out = Vec::new();
-    match spec.family {
-        Family::Single(_) => {
-            if spec.fresnel == FresnelSpec::ComplexNk {
-                let s = spec.with_fresnel(FresnelSpec::RealN);
-                out.push((s.name(), s, *limits));
-            }
+    let mut out: Vec<(String, ModelSpec, ParamLimits)> = Vec::new();
+    let lobes = spec.lobe_distributions();
+    if lobes.len() == 1 {
+        if spec.fresnel == FresnelSpec::ComplexNk {
+            let s = spec.with_fresnel(FresnelSpec::RealN);
+            out.push((s.name(), s, *limits));
         }
-        Family::Mix(a, b) => {
-            // A mixture n + ik nests its lobes with n + ik (whose own search nests nothing
-            // further here: `nested` is off inside).
-            let sa = ModelSpec {
-                family: Family::Single(a),
-                ..*spec
-            };
-            out.push((sa.name(), sa, *limits));
-            if a == b {
-                // One single-lobe optimum serves both lobes (`embed` places it in each).
-                return out;
-            }
-            let sb = ModelSpec {
-                family: Family::Single(b),
-                ..*spec
-            };
-            let lb = ParamLimits {
-                rho_s: limits.rho_s2,
-                m: limits.m2,
-                rho_s2: Limit::default(),
-                m2: Limit::default(),
-                ..*limits
-            };
-            out.push((sb.name(), sb, lb));
+        return out;
+    }
+    // Every way of leaving one lobe out, the later lobes dropped first (a pair: lobe 1
+    // alone, then lobe 2 alone). A mixture n + ik nests its lobes with n + ik.
+    for left_out in (0..lobes.len()).rev() {
+        let kept: Vec<usize> = (0..lobes.len()).filter(|&j| j != left_out).collect();
+        let dists: Vec<_> = kept.iter().map(|&j| lobes[j]).collect();
+        let Some(family) = ModelSpec::family_of(&dists) else {
+            continue;
+        };
+        let sub = ModelSpec { family, ..*spec };
+        let sub_limits = lobe_limits(limits, &kept);
+        // One optimum of each nested model (with its limits) serves every place it fits:
+        // [`embed`] places it in each.
+        if !out.iter().any(|(_, s, l)| *s == sub && *l == sub_limits) {
+            out.push((sub.name(), sub, sub_limits));
         }
     }
     out
+}
+
+/// The limits of a model made of the lobes `kept` of a larger one (in order): lobe slot i
+/// takes the limits of lobe `kept[i]`; slots not kept get the defaults.
+fn lobe_limits(limits: &ParamLimits, kept: &[usize]) -> ParamLimits {
+    let of = |j: usize| -> (Limit, Limit) {
+        let (rho, m) = ModelParams::LOBE_PARAM_NAMES[j];
+        (limits.get(rho), limits.get(m))
+    };
+    let slot = |i: usize| {
+        kept.get(i)
+            .map_or((Limit::default(), Limit::default()), |&j| of(j))
+    };
+    let ((rho_s, m), (rho_s2, m2), (rho_s3, m3)) = (slot(0), slot(1), slot(2));
+    ParamLimits {
+        rho_s,
+        m,
+        rho_s2,
+        m2,
+        rho_s3,
+        m3,
+        ..*limits
+    }
 }
 
 /// (exact, start, pins by name) of [`embed`].
@@ -508,63 +530,66 @@ type Embedded = (bool, ModelParams, Vec<(&'static str, f64)>);
 /// pins by name). The exact one holds the extra parameters where the nested model is.
 fn embed(template: &ModelParams, q: &ModelParams, limits: &ParamLimits) -> Vec<Embedded> {
     let mut out = Vec::new();
-    match (template.lobe2, q.lobe2) {
-        (None, None) => {
-            // Real n inside n + ik: n + 0i is the nested model exactly.
-            if let (Index::Complex { .. }, Index::Real(n)) = (template.index, q.index) {
-                let k0 = limits.k.fixed;
-                let mut s = *template;
-                s.rho_d = q.rho_d;
-                s.lobe = q.lobe;
-                s.index = Index::Complex {
-                    n,
-                    k: k0.unwrap_or(0.0),
-                };
-                if k0.is_none() {
-                    out.push((true, s, vec![("k", 0.0)]));
-                    // Free from the same point, k a little inside its box.
-                    s.index = Index::Complex { n, k: 0.05 };
-                }
-                out.push((false, s, Vec::new()));
-            }
-        }
-        (Some(l2), None) => {
+    let (k, j) = (template.n_lobes(), q.n_lobes());
+    if k == 1 && j == 1 {
+        // Real n inside n + ik: n + 0i is the nested model exactly.
+        if let (Index::Complex { .. }, Index::Real(n)) = (template.index, q.index) {
+            let k0 = limits.k.fixed;
             let mut s = *template;
             s.rho_d = q.rho_d;
-            s.index = q.index;
-            if q.lobe.distribution == template.lobe.distribution {
-                // The first lobe alone; the second starts broader and small.
-                s.lobe = q.lobe;
-                let mut b = l2;
-                b.m = (2.0 * q.lobe.m).clamp(M_BOUNDS.0 * 1.5, M_BOUNDS.1 * 0.9);
-                b.rho_s = 0.0;
-                s.lobe2 = Some(b);
-                if limits.rho_s2.fixed.is_none() {
-                    out.push((true, s, vec![("rho_s2", 0.0)]));
-                }
-                b.rho_s = 0.05 * q.lobe.rho_s;
-                s.lobe2 = Some(b);
-                out.push((false, s, Vec::new()));
+            s.lobe = q.lobe;
+            s.index = Index::Complex {
+                n,
+                k: k0.unwrap_or(0.0),
+            };
+            if k0.is_none() {
+                out.push((true, s, vec![("k", 0.0)]));
+                // Free from the same point, k a little inside its box.
+                s.index = Index::Complex { n, k: 0.05 };
             }
-            if q.lobe.distribution == l2.distribution {
-                // The second lobe alone; the first starts narrower and small.
-                let mut s = *template;
-                s.rho_d = q.rho_d;
-                s.index = q.index;
-                s.lobe2 = Some(q.lobe);
-                let mut a = template.lobe;
-                a.m = (0.5 * q.lobe.m).clamp(M_BOUNDS.0 * 1.5, M_BOUNDS.1 * 0.9);
-                a.rho_s = 0.0;
-                s.lobe = a;
-                if limits.rho_s.fixed.is_none() {
-                    out.push((true, s, vec![("rho_s", 0.0)]));
-                }
-                a.rho_s = 0.05 * q.lobe.rho_s;
-                s.lobe = a;
-                out.push((false, s, Vec::new()));
+            out.push((false, s, Vec::new()));
+        }
+        return out;
+    }
+    if j + 1 != k {
+        return out;
+    }
+    // One lobe more: the nested lobes fill the other slots in order (where the
+    // distributions match), the free slot starts next to its neighbour — broader after it,
+    // narrower before it — first at weight 0 (exact), then small. The last slot is left
+    // free first (a pair: lobe 1 is the single lobe, then lobe 2 is).
+    for free in (0..k).rev() {
+        let slots: Vec<usize> = (0..k).filter(|&s| s != free).collect();
+        let fits = slots.iter().enumerate().all(|(i, &s)| {
+            q.lobe_at(i).map(|l| l.distribution) == template.lobe_at(s).map(|l| l.distribution)
+        });
+        if !fits {
+            continue;
+        }
+        let mut s = *template;
+        s.rho_d = q.rho_d;
+        s.index = q.index;
+        for (i, &slot) in slots.iter().enumerate() {
+            if let (Some(dst), Some(src)) = (s.lobe_at_mut(slot), q.lobe_at(i)) {
+                *dst = src;
             }
         }
-        _ => {}
+        let (next_to, factor) = if free > 0 { (free - 1, 2.0) } else { (1, 0.5) };
+        let Some(near) = s.lobe_at(next_to) else {
+            continue;
+        };
+        let rho_name = ModelParams::LOBE_PARAM_NAMES[free].0;
+        if let Some(l) = s.lobe_at_mut(free) {
+            l.m = (factor * near.m).clamp(M_BOUNDS.0 * 1.5, M_BOUNDS.1 * 0.9);
+            l.rho_s = 0.0;
+        }
+        if limits.get(rho_name).fixed.is_none() {
+            out.push((true, s, vec![(rho_name, 0.0)]));
+        }
+        if let Some(l) = s.lobe_at_mut(free) {
+            l.rho_s = 0.05 * near.rho_s;
+        }
+        out.push((false, s, Vec::new()));
     }
     out
 }
@@ -575,7 +600,7 @@ type Planned = (StartOrigin, ModelParams, Vec<(usize, f64)>, i64);
 /// A screened candidate.
 struct Candidate {
     params: ModelParams,
-    /// Grid indices (index, m, m2).
+    /// Grid indices (index, m, m2, m3).
     key: Vec<i32>,
 }
 
@@ -587,11 +612,10 @@ struct Screened {
 /// The screen's grid over the nonlinear parameters.
 struct Grid {
     indices: Vec<Index>,
-    m: Vec<f64>,
-    m2: Vec<f64>,
-    /// log m box of the fill.
-    m_box: (f64, f64),
-    m2_box: (f64, f64),
+    /// The m values of each lobe.
+    m: Vec<Vec<f64>>,
+    /// log m box of the fill, per lobe.
+    m_box: Vec<(f64, f64)>,
     /// Box of n (and k) for the fill, if fitted.
     n_box: Option<(f64, f64)>,
     k_box: Option<(f64, f64)>,
@@ -610,6 +634,9 @@ fn limit_box(l: &Limit, default: (f64, f64)) -> (f64, f64) {
     (l.min.unwrap_or(default.0), l.max.unwrap_or(default.1))
 }
 
+/// Halton bases of each lobe's m in the fill (n and k take 5 and 7).
+const M_HALTON_BASES: [u64; 3] = [2, 3, 11];
+
 impl Grid {
     /// The early-stop group of a screened candidate: its index value (its m with one index).
     fn group(&self, key: &[i32]) -> i64 {
@@ -622,8 +649,12 @@ impl Grid {
     }
 
     fn new(template: &ModelParams, limits: &ParamLimits, segments: &[Prepared]) -> Self {
-        let mix = template.lobe2.is_some();
-        let count = if mix { M_GRID_MIX } else { M_GRID_SINGLE };
+        let n_lobes = template.n_lobes();
+        let count = match n_lobes {
+            1 => M_GRID_SINGLE,
+            2 => M_GRID_MIX,
+            _ => M_GRID_TRIPLE,
+        };
         let m_axis = |l: &Limit| -> ((f64, f64), Vec<f64>) {
             let (lo, hi) = limit_box(l, M_BOUNDS);
             let bx = (lo.max(1e-6), hi.min(1e3));
@@ -632,15 +663,31 @@ impl Grid {
                 None => (bx, log_grid(bx.0, bx.1, count)),
             }
         };
-        let (m_box, m) = m_axis(&limits.m);
-        let (m2_box, m2) = if mix {
-            m_axis(&limits.m2)
-        } else {
-            ((1.0, 1.0), Vec::new())
-        };
+        let (m_box, m): (Vec<_>, Vec<_>) = ModelParams::LOBE_PARAM_NAMES[..n_lobes]
+            .iter()
+            .map(|(_, name)| m_axis(&limits.get(name)))
+            .unzip();
+        let (indices, n_box, k_box) = Self::index_axis(template, limits, segments);
+        Self {
+            indices,
+            m,
+            m_box,
+            n_box,
+            k_box,
+            n_points: segments.iter().map(|s| s.theta_r.len()).sum(),
+        }
+    }
+
+    /// The index values of the screen, and the boxes of n and k for the fill.
+    #[allow(clippy::type_complexity)] // (values, n box, k box), named at the one call
+    fn index_axis(
+        template: &ModelParams,
+        limits: &ParamLimits,
+        segments: &[Prepared],
+    ) -> (Vec<Index>, Option<(f64, f64)>, Option<(f64, f64)>) {
         let n_lim = limit_box(&limits.n, N_BOUNDS);
         let inside = |v: f64, (lo, hi): (f64, f64)| v > lo && v < hi;
-        let (indices, n_box, k_box) = match template.index {
+        match template.index {
             Index::Real(_) => {
                 let vals: Vec<Index> = match limits.n.fixed {
                     Some(v) => vec![Index::Real(v)],
@@ -688,21 +735,12 @@ impl Grid {
                 )
             }
             other => (vec![other], None, None),
-        };
-        Self {
-            indices,
-            m,
-            m2,
-            m_box,
-            m2_box,
-            n_box,
-            k_box,
-            n_points: segments.iter().map(|s| s.theta_r.len()).sum(),
         }
     }
 
-    /// The unit-weight lobe `which` (0 or 1) of `template` with roughness `m` and `index`,
-    /// over every point of the segments, into `out`; false where the model fails.
+    /// The unit-weight lobe `which` (0, 1 or 2) of `template` with roughness `m` and
+    /// `index` (the other lobes at weight 0), over every point of the segments, into `out`;
+    /// false where the model fails.
     fn lobe_values(
         template: &ModelParams,
         which: usize,
@@ -715,16 +753,13 @@ impl Grid {
         q.rho_d = 0.0;
         q.index = index;
         q.coherent = None;
-        if which == 0 {
-            q.lobe.rho_s = 1.0;
-            q.lobe.m = m;
-            if let Some(l2) = &mut q.lobe2 {
-                l2.rho_s = 0.0;
+        for j in 0..3 {
+            if let Some(l) = q.lobe_at_mut(j) {
+                l.rho_s = if j == which { 1.0 } else { 0.0 };
+                if j == which {
+                    l.m = m;
+                }
             }
-        } else if let Some(l2) = &mut q.lobe2 {
-            q.lobe.rho_s = 0.0;
-            l2.rho_s = 1.0;
-            l2.m = m;
         }
         let Ok(model) = Model::new(q) else {
             return false;
@@ -743,6 +778,40 @@ impl Grid {
         out.iter().all(|v| v.is_finite())
     }
 
+    /// Every combination of one m per lobe (the first lobe's m outermost), without those
+    /// where a later lobe of the same distribution is not broader than an earlier one (the
+    /// same model with the lobes exchanged).
+    fn m_combinations(&self, template: &ModelParams) -> Vec<Vec<usize>> {
+        let dists: Vec<_> = template.lobes().map(|l| l.distribution).collect();
+        let mut out = Vec::new();
+        let mut idx = vec![0usize; self.m.len()];
+        if self.m.iter().any(Vec::is_empty) {
+            return out;
+        }
+        loop {
+            let ordered = (0..idx.len()).all(|a| {
+                (a + 1..idx.len())
+                    .all(|b| dists[a] != dists[b] || self.m[b][idx[b]] > self.m[a][idx[a]])
+            });
+            if ordered {
+                out.push(idx.clone());
+            }
+            // The odometer, last lobe fastest.
+            let mut pos = idx.len();
+            loop {
+                if pos == 0 {
+                    return out;
+                }
+                pos -= 1;
+                idx[pos] += 1;
+                if idx[pos] < self.m[pos].len() {
+                    break;
+                }
+                idx[pos] = 0;
+            }
+        }
+    }
+
     fn screen(
         &self,
         template: &ModelParams,
@@ -752,62 +821,50 @@ impl Grid {
     ) -> Screened {
         let n = self.n_points;
         let lin = Linear::new(segments, weights, cfg);
-        let mut g1 = vec![vec![0.0; n]; self.m.len()];
-        let mut g2 = vec![vec![0.0; n]; self.m2.len()];
+        let mut g: Vec<Vec<Vec<f64>>> = self
+            .m
+            .iter()
+            .map(|ms| vec![vec![0.0; n]; ms.len()])
+            .collect();
+        let combos = self.m_combinations(template);
         let mut scored: Vec<(f64, ModelParams, Vec<i32>)> = Vec::new();
         let mut total = 0;
         for (ii, &index) in self.indices.iter().enumerate() {
-            let ok1: Vec<bool> = self
+            let ok: Vec<Vec<bool>> = self
                 .m
                 .iter()
-                .zip(g1.iter_mut())
-                .map(|(&m, g)| Self::lobe_values(template, 0, m, index, segments, g))
+                .zip(g.iter_mut())
+                .enumerate()
+                .map(|(which, (ms, gs))| {
+                    ms.iter()
+                        .zip(gs.iter_mut())
+                        .map(|(&m, gv)| Self::lobe_values(template, which, m, index, segments, gv))
+                        .collect()
+                })
                 .collect();
-            let ok2: Vec<bool> = self
-                .m2
-                .iter()
-                .zip(g2.iter_mut())
-                .map(|(&m, g)| Self::lobe_values(template, 1, m, index, segments, g))
-                .collect();
-            for (j1, &m1) in self.m.iter().enumerate() {
-                if !ok1[j1] {
+            for combo in &combos {
+                if combo.iter().enumerate().any(|(l, &j)| !ok[l][j]) {
                     continue;
                 }
-                if template.lobe2.is_none() {
-                    total += 1;
-                    if let Some((_, x)) = lin.solve(&g1[j1], None) {
-                        let mut q = *template;
-                        q.index = index;
-                        q.lobe.m = m1;
-                        let x = lin.apply(&mut q, &x);
-                        if let Some(sse) = lin.objective_from(&x, &g1[j1], None) {
-                            scored.push((sse, q, vec![ii as i32, j1 as i32]));
+                total += 1;
+                let cols: Vec<&[f64]> = combo
+                    .iter()
+                    .enumerate()
+                    .map(|(l, &j)| g[l][j].as_slice())
+                    .collect();
+                if let Some((_, x)) = lin.solve(&cols) {
+                    let mut q = *template;
+                    q.index = index;
+                    for (l, &j) in combo.iter().enumerate() {
+                        if let Some(lobe) = q.lobe_at_mut(l) {
+                            lobe.m = self.m[l][j];
                         }
                     }
-                    continue;
-                }
-                for (j2, &m2) in self.m2.iter().enumerate() {
-                    if !ok2[j2]
-                        || (template.lobe.distribution
-                            == template
-                                .lobe2
-                                .map_or(template.lobe.distribution, |l| l.distribution)
-                            && m2 <= m1)
-                    {
-                        continue;
-                    }
-                    total += 1;
-                    if let Some((_, x)) = lin.solve(&g1[j1], Some(&g2[j2])) {
-                        let mut q = *template;
-                        q.index = index;
-                        q.lobe.m = m1;
-                        if let Some(l2) = &mut q.lobe2 {
-                            l2.m = m2;
-                        }
-                        let x = lin.apply(&mut q, &x);
-                        if let Some(sse) = lin.objective_from(&x, &g1[j1], Some(&g2[j2])) {
-                            scored.push((sse, q, vec![ii as i32, j1 as i32, j2 as i32]));
-                        }
+                    let x = lin.apply(&mut q, &x);
+                    if let Some(sse) = lin.objective_from(&x, &cols) {
+                        let mut key = vec![ii as i32];
+                        key.extend(combo.iter().map(|&j| j as i32));
+                        scored.push((sse, q, key));
                     }
                 }
             }
@@ -824,7 +881,7 @@ impl Grid {
     }
 
     /// Point `h` of the fill: the nonlinear parameters from the Halton sequence over the
-    /// box (log m, n, k), the weights from the linear solve.
+    /// box (log m of each lobe, n, k), the weights from the linear solve.
     fn fill_point(
         &self,
         h: u64,
@@ -836,17 +893,25 @@ impl Grid {
         let mut q = *template;
         let log_in = |(lo, hi): (f64, f64), u: f64| (lo.ln() + u * (hi.ln() - lo.ln())).exp();
         let lin_in = |(lo, hi): (f64, f64), u: f64| lo + u * (hi - lo);
-        q.lobe.m = if cfg.limits.m.fixed.is_some() {
-            self.m[0]
-        } else {
-            log_in(self.m_box, halton(h, 2))
-        };
-        if let Some(l2) = &mut q.lobe2 {
-            l2.m = if cfg.limits.m2.fixed.is_some() {
-                self.m2[0]
-            } else {
-                log_in(self.m2_box, halton(h, 3))
-            };
+        for (j, ((ms, bx), base)) in self
+            .m
+            .iter()
+            .zip(&self.m_box)
+            .zip(M_HALTON_BASES)
+            .enumerate()
+        {
+            let fixed = cfg
+                .limits
+                .get(ModelParams::LOBE_PARAM_NAMES[j].1)
+                .fixed
+                .is_some();
+            if let Some(l) = q.lobe_at_mut(j) {
+                l.m = if fixed {
+                    ms[0]
+                } else {
+                    log_in(*bx, halton(h, base))
+                };
+            }
         }
         q.index = match (self.indices.first().copied()?, self.n_box, self.k_box) {
             (Index::Real(v), nb, _) => Index::Real(nb.map_or(v, |b| {
@@ -861,20 +926,16 @@ impl Grid {
             (other, _, _) => other,
         };
         let n = self.n_points;
-        let mut g1 = vec![0.0; n];
-        if !Self::lobe_values(template, 0, q.lobe.m, q.index, segments, &mut g1) {
-            return None;
-        }
-        let lin = Linear::new(segments, weights, cfg);
-        let x = if let Some(l2) = q.lobe2 {
-            let mut g2 = vec![0.0; n];
-            if !Self::lobe_values(template, 1, l2.m, q.index, segments, &mut g2) {
+        let mut g = vec![vec![0.0; n]; self.m.len()];
+        for (j, gv) in g.iter_mut().enumerate() {
+            let m = q.lobe_at(j)?.m;
+            if !Self::lobe_values(template, j, m, q.index, segments, gv) {
                 return None;
             }
-            lin.solve(&g1, Some(&g2))?.1
-        } else {
-            lin.solve(&g1, None)?.1
-        };
+        }
+        let cols: Vec<&[f64]> = g.iter().map(Vec::as_slice).collect();
+        let lin = Linear::new(segments, weights, cfg);
+        let x = lin.solve(&cols)?.1;
         lin.apply(&mut q, &x);
         Some(q)
     }
@@ -892,9 +953,12 @@ fn halton(mut i: u64, base: u64) -> f64 {
     r
 }
 
-/// The linearised objective in the weights ρd, ρs, ρs2: Σ cᵢ² (Σⱼ xⱼ Aⱼᵢ + offᵢ − yᵢ)², with
-/// cᵢ = wᵢ / yᵢ in log space (the first-order term of ln f − ln y, times the weight) and
-/// cᵢ = wᵢ in linear space; parameters held by the user enter the offset.
+/// Unknowns of the linear solve: ρd and up to three lobe weights.
+const N_LIN: usize = 4;
+
+/// The linearised objective in the weights ρd, ρs, ρs2, ρs3: Σ cᵢ² (Σⱼ xⱼ Aⱼᵢ + offᵢ − yᵢ)²,
+/// with cᵢ = wᵢ / yᵢ in log space (the first-order term of ln f − ln y, times the weight)
+/// and cᵢ = wᵢ in linear space; parameters held by the user enter the offset.
 struct Linear {
     y: Vec<f64>,
     /// ln y (log space) or y: the fit's targets.
@@ -902,9 +966,8 @@ struct Linear {
     log: bool,
     c2: Vec<f64>,
     w: Option<Vec<f64>>,
-    rho_d: Limit,
-    rho_s: Limit,
-    rho_s2: Limit,
+    /// Limits of ρd, ρs, ρs2, ρs3.
+    limits: [Limit; N_LIN],
 }
 
 impl Linear {
@@ -924,47 +987,42 @@ impl Linear {
             .iter()
             .flat_map(|s| s.target.iter().copied())
             .collect();
+        let l = &cfg.limits;
         Self {
             y,
             t,
             log,
             c2,
             w: weights.map(<[f64]>::to_vec),
-            rho_d: cfg.limits.rho_d,
-            rho_s: cfg.limits.rho_s,
-            rho_s2: cfg.limits.rho_s2,
+            limits: [l.rho_d, l.rho_s, l.rho_s2, l.rho_s3],
         }
     }
 
-    /// Non-negative least squares for (ρd, ρs[, ρs2]) with unit-weight lobes `g1`, `g2`:
-    /// every subset of the free weights solved by its normal equations, the best whose
-    /// solution is positive kept (with ≤ 3 unknowns this enumeration is the exact NNLS).
-    /// The lobes must keep a positive weight (a start without its lobe is no start).
-    /// Returns the linearised SSE and (ρd, ρs, ρs2).
-    #[allow(clippy::needless_range_loop)] // a 3 × 3 system: indices read best
-    fn solve(&self, g1: &[f64], g2: Option<&[f64]>) -> Option<(f64, [f64; 3])> {
+    /// Non-negative least squares for (ρd, ρs[, ρs2[, ρs3]]) with the unit-weight lobes `g`
+    /// (one to three): every subset of the free weights solved by its normal equations,
+    /// the best whose solution is positive kept (with ≤ 4 unknowns this enumeration is the
+    /// exact NNLS). The lobes must keep a positive weight (a start without its lobe is no
+    /// start). Returns the linearised SSE and (ρd, ρs, ρs2, ρs3).
+    #[allow(clippy::needless_range_loop)] // a 4 × 4 system: indices read best
+    fn solve(&self, g: &[&[f64]]) -> Option<(f64, [f64; N_LIN])> {
         let inv_pi = core::f64::consts::FRAC_1_PI;
         let n = self.y.len();
-        let fixed = [
-            self.rho_d.fixed,
-            self.rho_s.fixed,
-            g2.and(self.rho_s2.fixed),
-        ];
-        let present = [true, true, g2.is_some()];
+        let present: [bool; N_LIN] = core::array::from_fn(|j| j == 0 || j <= g.len());
+        let fixed: [Option<f64>; N_LIN] =
+            core::array::from_fn(|j| self.limits[j].fixed.filter(|_| present[j]));
         let col = |j: usize, i: usize| match j {
             0 => inv_pi,
-            1 => g1[i],
-            _ => g2.map_or(0.0, |g| g[i]),
+            _ => g.get(j - 1).map_or(0.0, |g| g[i]),
         };
-        let free: Vec<usize> = (0..3)
+        let free: Vec<usize> = (0..N_LIN)
             .filter(|&j| present[j] && fixed[j].is_none())
             .collect();
-        let mut gram = [[0.0; 3]; 3];
-        let mut h = [0.0; 3];
+        let mut gram = [[0.0; N_LIN]; N_LIN];
+        let mut h = [0.0; N_LIN];
         let mut bb = 0.0;
         for i in 0..n {
             let mut b = self.y[i];
-            for j in 0..3 {
+            for j in 0..N_LIN {
                 if let (true, Some(v)) = (present[j], fixed[j]) {
                     b -= v * col(j, i);
                 }
@@ -985,7 +1043,8 @@ impl Linear {
             }
         }
         let k = free.len();
-        let mut best: Option<(f64, [f64; 3])> = None;
+        let held = || -> [f64; N_LIN] { core::array::from_fn(|j| fixed[j].unwrap_or(0.0)) };
+        let mut best: Option<(f64, [f64; N_LIN])> = None;
         for mask in 1u32..(1 << k) {
             let sel: Vec<usize> = (0..k).filter(|a| mask & (1 << a) != 0).collect();
             // The lobes stay in.
@@ -1004,10 +1063,7 @@ impl Linear {
             }
             let sse = bb - sel.iter().zip(&x).map(|(&a, v)| v * h[a]).sum::<f64>();
             if best.as_ref().is_none_or(|(s, _)| sse < *s) {
-                let mut out = [0.0; 3];
-                for j in 0..3 {
-                    out[j] = fixed[j].unwrap_or(0.0);
-                }
+                let mut out = held();
                 for (&a, v) in sel.iter().zip(&x) {
                     out[free[a]] = *v;
                 }
@@ -1015,37 +1071,39 @@ impl Linear {
             }
         }
         if k == 0 {
-            let mut out = [0.0; 3];
-            for j in 0..3 {
-                out[j] = fixed[j].unwrap_or(0.0);
-            }
-            best = Some((bb, out));
+            best = Some((bb, held()));
         }
         best
     }
 
     /// Writes the weights into `q`, kept inside the user's bounds; returns them.
-    fn apply(&self, q: &mut ModelParams, x: &[f64; 3]) -> [f64; 3] {
+    fn apply(&self, q: &mut ModelParams, x: &[f64; N_LIN]) -> [f64; N_LIN] {
         let clamp = |v: f64, l: &Limit| {
             let lo = l.min.unwrap_or(0.0);
             let hi = l.max.unwrap_or(f64::INFINITY);
             v.clamp(lo, hi.max(lo))
         };
-        q.rho_d = clamp(x[0], &self.rho_d);
-        q.lobe.rho_s = clamp(x[1], &self.rho_s);
-        if let Some(l2) = &mut q.lobe2 {
-            l2.rho_s = clamp(x[2], &self.rho_s2);
+        q.rho_d = clamp(x[0], &self.limits[0]);
+        let mut out = [q.rho_d, 0.0, 0.0, 0.0];
+        for j in 0..3 {
+            if let Some(l) = q.lobe_at_mut(j) {
+                l.rho_s = clamp(x[j + 1], &self.limits[j + 1]);
+                out[j + 1] = l.rho_s;
+            }
         }
-        [q.rho_d, q.lobe.rho_s, q.lobe2.map_or(0.0, |l| l.rho_s)]
+        out
     }
 
-    /// The fit's objective Σ (wᵢ rᵢ)² of the weights `x` on the unit lobes `g1`, `g2`
-    /// (f = ρd/π + ρs g₁ + ρs2 g₂: no model evaluation).
-    fn objective_from(&self, x: &[f64; 3], g1: &[f64], g2: Option<&[f64]>) -> Option<f64> {
+    /// The fit's objective Σ (wᵢ rᵢ)² of the weights `x` on the unit lobes `g`
+    /// (f = ρd/π + Σⱼ ρsⱼ gⱼ: no model evaluation).
+    fn objective_from(&self, x: &[f64; N_LIN], g: &[&[f64]]) -> Option<f64> {
         let d = x[0] * core::f64::consts::FRAC_1_PI;
         let mut sse = 0.0;
         for i in 0..self.t.len() {
-            let f = d + x[1] * g1[i] + g2.map_or(0.0, |g| x[2] * g[i]);
+            let mut f = d + x[1] * g[0][i];
+            for (j, gj) in g.iter().enumerate().skip(1) {
+                f += x[j + 1] * gj[i];
+            }
             let r = if self.log {
                 f.max(LOG_FLOOR).ln() - self.t[i]
             } else {
@@ -1059,11 +1117,11 @@ impl Linear {
 }
 
 /// Solves the normal equations of the selected unknowns (Gaussian elimination with partial
-/// pivoting on at most 3 × 3); `None` if singular.
-#[allow(clippy::needless_range_loop)] // a 3 × 3 system: indices read best
-fn solve_small(gram: &[[f64; 3]; 3], h: &[f64; 3], sel: &[usize]) -> Option<Vec<f64>> {
+/// pivoting on at most 4 × 4); `None` if singular.
+#[allow(clippy::needless_range_loop)] // a 4 × 4 system: indices read best
+fn solve_small(gram: &[[f64; N_LIN]; N_LIN], h: &[f64; N_LIN], sel: &[usize]) -> Option<Vec<f64>> {
     let k = sel.len();
-    let mut a = [[0.0; 4]; 3];
+    let mut a = [[0.0; N_LIN + 1]; N_LIN];
     for (r, &i) in sel.iter().enumerate() {
         for (c, &j) in sel.iter().enumerate() {
             a[r][c] = gram[i][j];
@@ -1093,6 +1151,75 @@ fn solve_small(gram: &[[f64; 3]; 3], h: &[f64; 3], sel: &[usize]) -> Option<Vec<
 mod tests {
     use super::*;
 
+    fn lobe(distribution: specula_brdf::Distribution, rho_s: f64, m: f64) -> specula_brdf::Lobe {
+        specula_brdf::Lobe {
+            rho_s,
+            distribution,
+            m,
+        }
+    }
+
+    #[test]
+    fn nested_optima_are_placed_in_every_slot_they_fit() {
+        use specula_brdf::Distribution::{Beckmann, Ggx, PaperExponential};
+        let limits = ParamLimits::default();
+        // A single Beckmann lobe inside beckmann+beckmann: as lobe 1 (lobe 2 twice as broad,
+        // at 0 and at 5 % of its weight), then as lobe 2 (lobe 1 half as broad).
+        let pair = ModelSpec::named("beckmann+beckmann").unwrap().template();
+        let mut single = ModelSpec::named("beckmann").unwrap().template();
+        single.lobe = lobe(Beckmann, 0.4, 0.1);
+        let e = embed(&pair, &single, &limits);
+        let got: Vec<(bool, [f64; 4], &str)> = e
+            .iter()
+            .map(|(exact, s, pins)| {
+                let l2 = s.lobe2.unwrap();
+                (
+                    *exact,
+                    [s.lobe.rho_s, s.lobe.m, l2.rho_s, l2.m],
+                    pins.first().map_or("", |p| p.0),
+                )
+            })
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (true, [0.4, 0.1, 0.0, 0.2], "rho_s2"),
+                (false, [0.4, 0.1, 0.05 * 0.4, 0.2], ""),
+                (true, [0.0, 0.05, 0.4, 0.1], "rho_s"),
+                (false, [0.05 * 0.4, 0.05, 0.4, 0.1], ""),
+            ]
+        );
+        // The pair beckmann+ggx inside beckmann+ggx+paper-exp fits one way only: lobes 1
+        // and 2, the third twice as broad as the second.
+        let triple = ModelSpec::named("beckmann+ggx+paper-exp")
+            .unwrap()
+            .template();
+        let mut q = ModelSpec::named("beckmann+ggx").unwrap().template();
+        q.lobe = lobe(Beckmann, 0.5, 0.04);
+        q.lobe2 = Some(lobe(Ggx, 0.3, 0.3));
+        let e = embed(&triple, &q, &limits);
+        assert_eq!(e.len(), 2);
+        assert_eq!(e[0].2, [("rho_s3", 0.0)]);
+        assert_eq!(e[0].1.lobe3, Some(lobe(PaperExponential, 0.0, 0.6)));
+        assert_eq!(e[1].1.lobe3.map(|l| l.rho_s), Some(0.3 * 0.05));
+        assert_eq!((e[1].1.lobe, e[1].1.lobe2), (q.lobe, q.lobe2));
+        // The triple's nested models: its three pairs, each once, with the limits of the
+        // lobes they keep.
+        let spec = ModelSpec::named("ggx+ggx+beckmann").unwrap();
+        let limits = ParamLimits {
+            m3: Limit {
+                max: Some(0.5),
+                ..Limit::default()
+            },
+            ..ParamLimits::default()
+        };
+        let nested = nested_models(&spec, &limits);
+        let names: Vec<&str> = nested.iter().map(|(n, ..)| n.as_str()).collect();
+        assert_eq!(names, ["mix(ggx+ggx)", "mix(ggx+beckmann)"]);
+        assert_eq!(nested[1].2.m2.max, Some(0.5));
+        assert_eq!(nested[0].2.m2.max, None);
+    }
+
     #[test]
     fn halton_is_van_der_corput() {
         // Base 2: 1/2, 1/4, 3/4, 1/8; base 3: 1/3, 2/3, 1/9.
@@ -1105,13 +1232,23 @@ mod tests {
     #[test]
     fn small_normal_equations_by_hand() {
         // [[2, 1], [1, 3]] x = [3, 5] → x = (4/5, 7/5).
-        let g = [[2.0, 1.0, 0.0], [1.0, 3.0, 0.0], [0.0, 0.0, 1.0]];
-        let x = solve_small(&g, &[3.0, 5.0, 0.0], &[0, 1]).unwrap();
+        let g = [
+            [2.0, 1.0, 0.0, 0.0],
+            [1.0, 3.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0; 4],
+        ];
+        let x = solve_small(&g, &[3.0, 5.0, 0.0, 0.0], &[0, 1]).unwrap();
         assert!((x[0] - 0.8).abs() < 1e-15 && (x[1] - 1.4).abs() < 1e-15);
         assert!(
             solve_small(
-                &[[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0; 3]],
-                &[1.0, 1.0, 0.0],
+                &[
+                    [1.0, 1.0, 0.0, 0.0],
+                    [1.0, 1.0, 0.0, 0.0],
+                    [0.0; 4],
+                    [0.0; 4]
+                ],
+                &[1.0, 1.0, 0.0, 0.0],
                 &[0, 1]
             )
             .is_none()

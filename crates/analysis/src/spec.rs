@@ -5,8 +5,8 @@
 use serde::{Deserialize, Serialize};
 use specula_brdf::{Distribution, Index, Lobe, ModelParams, Normalization, Shadowing};
 
-/// The facet-distribution family of a model: one lobe, or a two-lobe mixture (the paper's
-/// "multi-model combination"), each lobe with its own ρs and m.
+/// The facet-distribution family of a model: one lobe, or a two- or three-lobe mixture (the
+/// paper's "multi-model combination"), each lobe with its own ρs and m.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Family {
@@ -14,6 +14,8 @@ pub enum Family {
     Single(Distribution),
     /// Two lobes: a narrow first lobe and a broad second lobe.
     Mix(Distribution, Distribution),
+    /// Three lobes (ρs, m; ρs2, m2; ρs3, m3), narrow to broad in the starting values.
+    Triple(Distribution, Distribution, Distribution),
 }
 
 /// How the refractive index in the Fresnel factor is modelled.
@@ -100,15 +102,19 @@ impl ModelSpec {
         self
     }
 
-    /// The distribution name of the family: `beckmann`, …, or `mix(beckmann+paper-exp)`.
+    /// The distribution name of the family: `beckmann`, …, `mix(beckmann+paper-exp)` or
+    /// `mix(beckmann+ggx+paper-exp)`.
     pub fn family_name(&self) -> String {
         match self.family {
             Family::Single(d) => distribution_short_name(d).to_string(),
-            Family::Mix(a, b) => format!(
-                "mix({}+{})",
-                distribution_short_name(a),
-                distribution_short_name(b)
-            ),
+            Family::Mix(..) | Family::Triple(..) => {
+                let names: Vec<&str> = self
+                    .lobe_distributions()
+                    .into_iter()
+                    .map(distribution_short_name)
+                    .collect();
+                format!("mix({})", names.join("+"))
+            }
         }
     }
 
@@ -131,19 +137,31 @@ impl ModelSpec {
         s
     }
 
-    /// The distribution(s) of the lobes.
-    pub fn distributions(&self) -> (Distribution, Option<Distribution>) {
+    /// The distribution of each lobe, in order (one to three).
+    pub fn lobe_distributions(&self) -> Vec<Distribution> {
         match self.family {
-            Family::Single(d) => (d, None),
-            Family::Mix(a, b) => (a, Some(b)),
+            Family::Single(d) => vec![d],
+            Family::Mix(a, b) => vec![a, b],
+            Family::Triple(a, b, c) => vec![a, b, c],
+        }
+    }
+
+    /// The family of these lobe distributions (one to three; `None` otherwise).
+    pub fn family_of(lobes: &[Distribution]) -> Option<Family> {
+        match *lobes {
+            [a] => Some(Family::Single(a)),
+            [a, b] => Some(Family::Mix(a, b)),
+            [a, b, c] => Some(Family::Triple(a, b, c)),
+            _ => None,
         }
     }
 
     /// A [`ModelParams`] of this family with placeholder values (ρd = 0.01, ρs = 0.5,
-    /// m = 0.2 (m2 = 0.6), n = 2 / n + ik = 1.5 + 15i); [`crate::estimate_start`] gives
-    /// values from the data.
+    /// m = 0.2 (m2 = 0.6, m3 = 1.2), n = 2 / n + ik = 1.5 + 15i); [`crate::estimate_start`]
+    /// gives values from the data.
     pub fn template(&self) -> ModelParams {
-        let (d1, d2) = self.distributions();
+        let d = self.lobe_distributions();
+        let (d1, d2, d3) = (d[0], d.get(1).copied(), d.get(2).copied());
         ModelParams {
             rho_d: 0.01,
             lobe: Lobe {
@@ -156,7 +174,11 @@ impl ModelSpec {
                 distribution: d,
                 m: 0.6,
             }),
-            lobe3: None,
+            lobe3: d3.map(|d| Lobe {
+                rho_s: 0.1,
+                distribution: d,
+                m: 1.2,
+            }),
             index: match self.fresnel {
                 FresnelSpec::RealN => Index::Real(2.0),
                 FresnelSpec::ComplexNk => Index::Complex { n: 1.5, k: 15.0 },
@@ -169,7 +191,7 @@ impl ModelSpec {
     }
 }
 
-/// Lower and upper bound of m (and m2): the open interval (0.005, 2), applied as the
+/// Lower and upper bound of m (and m2, m3): the open interval (0.005, 2), applied as the
 /// closed box [0.005, 2] of the MINUIT transform (a fit that ends on a bound is flagged
 /// `at_bound` in its report).
 pub const M_BOUNDS: (f64, f64) = (0.005, 2.0);
@@ -180,24 +202,26 @@ pub const K_MAX: f64 = 200.0;
 
 /// Every flat parameter name a model can have (the union of [`ModelParams::param_names`]),
 /// the names [`ParamLimits`] and [`default_bounds`] take.
-pub const PARAM_NAMES: [&str; 8] = [
+pub const PARAM_NAMES: [&str; 10] = [
     "rho_d",
     "rho_s",
     "m",
     "rho_s2",
     "m2",
+    "rho_s3",
+    "m3",
     "n",
     "k",
     "rms_height_nm",
 ];
 
 /// The default bounds of a flat parameter by name (see [`ModelParams::param_names`]):
-/// ρd, ρs, ρs2 ≥ 0; m, m2 ∈ [0.005, 2]; n ∈ [1, 20]; k ∈ [0, 200]; rms height ≥ 0.
-/// `None` for an unknown name.
+/// ρd, ρs, ρs2, ρs3 ≥ 0; m, m2, m3 ∈ [0.005, 2]; n ∈ [1, 20]; k ∈ [0, 200]; rms
+/// height ≥ 0. `None` for an unknown name.
 pub fn default_bounds(name: &str) -> Option<(f64, f64)> {
     match name {
-        "rho_d" | "rho_s" | "rho_s2" | "rms_height_nm" => Some((0.0, f64::INFINITY)),
-        "m" | "m2" => Some(M_BOUNDS),
+        "rho_d" | "rho_s" | "rho_s2" | "rho_s3" | "rms_height_nm" => Some((0.0, f64::INFINITY)),
+        "m" | "m2" | "m3" => Some(M_BOUNDS),
         "n" => Some(N_BOUNDS),
         "k" => Some((0.0, K_MAX)),
         _ => None,
@@ -227,6 +251,8 @@ pub struct ParamLimits {
     pub m: Limit,
     pub rho_s2: Limit,
     pub m2: Limit,
+    pub rho_s3: Limit,
+    pub m3: Limit,
     pub n: Limit,
     pub k: Limit,
     pub rms_height_nm: Limit,
@@ -241,6 +267,8 @@ impl ParamLimits {
             "m" => self.m,
             "rho_s2" => self.rho_s2,
             "m2" => self.m2,
+            "rho_s3" => self.rho_s3,
+            "m3" => self.m3,
             "n" => self.n,
             "k" => self.k,
             "rms_height_nm" => self.rms_height_nm,
@@ -260,7 +288,7 @@ impl ParamLimits {
         let lo = l.min.unwrap_or(dlo);
         let hi = l.max.unwrap_or(dhi);
         let domain_lo = match name {
-            "m" | "m2" => 1e-6,
+            "m" | "m2" | "m3" => 1e-6,
             "n" => 1.0,
             _ => dlo,
         };
@@ -282,8 +310,8 @@ impl ParamLimits {
 }
 
 /// Writes the flat parameters `p` into a copy of `template`, in the order of
-/// [`ModelParams::param_names`] (`rho_d, rho_s, m, [rho_s2, m2], [n | n, k],
-/// [rms_height_nm]`), without allocating and without validating (the caller builds a
+/// [`ModelParams::param_names`] (`rho_d, rho_s, m, [rho_s2, m2], [rho_s3, m3],
+/// [n | n, k], [rms_height_nm]`), without allocating and without validating (the caller builds a
 /// [`specula_brdf::Model`], which validates). Missing values leave the template's.
 pub fn apply_params(template: &ModelParams, p: &[f64]) -> ModelParams {
     let mut out = *template;
@@ -296,7 +324,7 @@ pub fn apply_params(template: &ModelParams, p: &[f64]) -> ModelParams {
     set(&mut out.rho_d);
     set(&mut out.lobe.rho_s);
     set(&mut out.lobe.m);
-    if let Some(l) = &mut out.lobe2 {
+    for l in [&mut out.lobe2, &mut out.lobe3].into_iter().flatten() {
         set(&mut l.rho_s);
         set(&mut l.m);
     }
@@ -317,7 +345,8 @@ pub fn apply_params(template: &ModelParams, p: &[f64]) -> ModelParams {
 impl ModelSpec {
     /// The paper's model named `name` ([`crate::ModelChoice`]): a distribution
     /// (`beckmann`, `paper-exp`, `scatmech-exp`, `ggx`), `mix` ([`ModelSpec::paper_mix`]) or
-    /// a pair `a+b` (`beckmann+ggx`: lobe 1 of distribution a, lobe 2 of b).
+    /// a pair `a+b` (`beckmann+ggx`: lobe 1 of distribution a, lobe 2 of b) or a triple
+    /// `a+b+c` (lobes 1, 2, 3).
     pub fn named(name: &str) -> Option<ModelSpec> {
         name.parse::<crate::ModelChoice>()
             .ok()
@@ -335,6 +364,24 @@ impl ModelSpec {
                     family: Family::Mix(a, b),
                     ..ModelSpec::paper(a)
                 });
+            }
+        }
+        out
+    }
+
+    /// Every triple `a+b+c` (a ≤ b ≤ c in the order of [`Distribution::ALL`], repeats
+    /// included): 20 three-lobe models, which `compare` ranks only when asked.
+    pub fn triples() -> Vec<ModelSpec> {
+        let all = Distribution::ALL;
+        let mut out = Vec::new();
+        for (i, &a) in all.iter().enumerate() {
+            for (j, &b) in all.iter().enumerate().skip(i) {
+                for &c in &all[j..] {
+                    out.push(ModelSpec {
+                        family: Family::Triple(a, b, c),
+                        ..ModelSpec::paper(a)
+                    });
+                }
             }
         }
         out
@@ -367,9 +414,29 @@ mod tests {
             Some("mix(ggx+paper-exp)".to_string())
         );
         assert_eq!(ModelSpec::named("beckmann+nope"), None);
+        // Any triple, named as it was given.
+        let t = ModelSpec::named("beckmann+ggx+paper-exp").unwrap();
+        assert_eq!(
+            t.family,
+            Family::Triple(
+                Distribution::Beckmann,
+                Distribution::Ggx,
+                Distribution::PaperExponential
+            )
+        );
+        assert_eq!(t.family_name(), "mix(beckmann+ggx+paper-exp)");
+        assert_eq!(
+            t.template().param_names(),
+            ["rho_d", "rho_s", "m", "rho_s2", "m2", "rho_s3", "m3", "n"]
+        );
+        assert_eq!(ModelSpec::named("ggx+ggx+ggx+ggx"), None);
+        assert_eq!(ModelSpec::triples().len(), 20);
         assert_eq!(ModelSpec::singles_and_pairs().len(), 14);
         // Every name of every family is one ParamLimits knows.
-        for spec in ModelSpec::singles_and_pairs() {
+        for spec in ModelSpec::singles_and_pairs()
+            .into_iter()
+            .chain(ModelSpec::triples())
+        {
             for f in [FresnelSpec::RealN, FresnelSpec::ComplexNk] {
                 for n in spec.with_fresnel(f).template().param_names() {
                     assert!(
@@ -386,6 +453,9 @@ mod tests {
         for spec in [
             ModelSpec::paper(Distribution::Ggx),
             ModelSpec::paper_mix().with_fresnel(FresnelSpec::ComplexNk),
+            ModelSpec::named("ggx+beckmann+scatmech-exp")
+                .unwrap()
+                .with_fresnel(FresnelSpec::ComplexNk),
             ModelSpec::paper(Distribution::Beckmann).with_fresnel(FresnelSpec::AluminiumRakic),
         ] {
             let t = spec.template();

@@ -149,14 +149,12 @@ fn unit_lobe(
 ) -> Result<f64, AnalysisError> {
     let mut q = *p;
     q.rho_d = 0.0;
-    if which == 0 {
-        q.lobe.rho_s = 1.0;
-        q.lobe2 = None;
-    } else if let Some(l2) = p.lobe2 {
-        q.lobe = l2;
-        q.lobe.rho_s = 1.0;
-        q.lobe2 = None;
+    if let Some(l) = p.lobe_at(which) {
+        q.lobe = l;
     }
+    q.lobe.rho_s = 1.0;
+    q.lobe2 = None;
+    q.lobe3 = None;
     let f = Model::new(q)?.eval_in_plane(theta_i_deg, theta_r_deg, lambda_nm, pol)?;
     if f > 0.0 && f.is_finite() {
         Ok(f)
@@ -197,11 +195,22 @@ pub fn estimate_start_from(
                 m2 = (2.0 * p.lobe.m).min(M_BOUNDS.1 * 0.9);
             }
             l2.m = m2;
-            let f1 = unit_lobe(&p, 0, theta_i_deg, tr, lambda_nm, pol)?;
-            let f2 = unit_lobe(&p, 1, theta_i_deg, tr, lambda_nm, pol)?;
-            p.lobe.rho_s = 0.8 * amp / f1;
-            if let Some(l2) = &mut p.lobe2 {
-                l2.rho_s = 0.2 * amp / f2;
+            // A third lobe starts twice as broad as the second (at most 0.9 of the bound).
+            let m3 = (2.0 * m2).min(M_BOUNDS.1 * 0.9);
+            if let Some(l3) = &mut p.lobe3 {
+                l3.m = m3;
+            }
+            // Shares of the peak: 80/20 for a pair, 70/20/10 for a triple.
+            let shares: &[f64] = if p.lobe3.is_some() {
+                &[0.7, 0.2, 0.1]
+            } else {
+                &[0.8, 0.2]
+            };
+            for (j, share) in shares.iter().enumerate() {
+                let f = unit_lobe(&p, j, theta_i_deg, tr, lambda_nm, pol)?;
+                if let Some(l) = p.lobe_at_mut(j) {
+                    l.rho_s = share * amp / f;
+                }
             }
         }
     }

@@ -326,3 +326,58 @@ fn any_two_distributions_make_a_mixture() {
         );
     }
 }
+
+#[test]
+fn three_distributions_make_a_triple() {
+    // Beckmann + GGX + the paper's exponential, narrow to broad: a noise-free curve built
+    // from three known lobes is fitted back to them by the default fit.
+    let truth = ModelParams {
+        rho_d: 0.02,
+        lobe: Lobe {
+            rho_s: 0.5,
+            distribution: Distribution::Beckmann,
+            m: 0.04,
+        },
+        lobe2: Some(Lobe {
+            rho_s: 0.25,
+            distribution: Distribution::Ggx,
+            m: 0.2,
+        }),
+        lobe3: Some(Lobe {
+            rho_s: 0.15,
+            distribution: Distribution::PaperExponential,
+            m: 0.8,
+        }),
+        ..ModelParams::paper(Distribution::Beckmann, 0.02, 0.5, 0.04, 1.7)
+    };
+    let model = Model::new(truth).unwrap();
+    // θr = −25° is the retro-reflection point, where the paper's Eq. (2) is undefined.
+    let theta_r: Vec<f64> = (-160..=160)
+        .map(|t| 0.5 * f64::from(t))
+        .filter(|&t| t != -25.0)
+        .collect();
+    let mut brdf = vec![0.0; theta_r.len()];
+    model
+        .eval_in_plane_scan(25.0, &theta_r, 1550.0, Polarization::S, &mut brdf)
+        .unwrap();
+    let id = CurveId {
+        sample: "triple".into(),
+        polarization: Polarization::S,
+        lambda_nm: 1550.0,
+        theta_i_deg: 25.0,
+    };
+    let c = CurveData::new(id, theta_r, brdf, vec![]).unwrap();
+    let spec = ModelSpec::named("beckmann+ggx+paper-exp").unwrap();
+    assert_eq!(spec.family_name(), "mix(beckmann+ggx+paper-exp)");
+    let fit = fit_curve(&c, &spec, &unweighted()).unwrap();
+    assert_eq!(fit.params.param_names(), truth.param_names());
+    let got = fit.params.params();
+    for (g, t) in got.iter().zip(truth.params()) {
+        assert!(
+            (g / t - 1.0).abs() < 1e-5,
+            "{got:?} vs {:?}\n{:?}",
+            truth.params(),
+            fit.search
+        );
+    }
+}

@@ -330,6 +330,40 @@ impl ModelParams {
         Ok(())
     }
 
+    /// The names of each lobe's weight and roughness in the flat vector, by lobe.
+    pub const LOBE_PARAM_NAMES: [(&'static str, &'static str); 3] =
+        [("rho_s", "m"), ("rho_s2", "m2"), ("rho_s3", "m3")];
+
+    /// The number of lobes (1 to 3).
+    pub fn n_lobes(&self) -> usize {
+        1 + usize::from(self.lobe2.is_some()) + usize::from(self.lobe3.is_some())
+    }
+
+    /// Lobe `j` (0 = [`Self::lobe`], 1 = [`Self::lobe2`], 2 = [`Self::lobe3`]), if present.
+    pub fn lobe_at(&self, j: usize) -> Option<Lobe> {
+        match j {
+            0 => Some(self.lobe),
+            1 => self.lobe2,
+            2 => self.lobe3,
+            _ => None,
+        }
+    }
+
+    /// Lobe `j` to change, if present ([`Self::lobe_at`]).
+    pub fn lobe_at_mut(&mut self, j: usize) -> Option<&mut Lobe> {
+        match j {
+            0 => Some(&mut self.lobe),
+            1 => self.lobe2.as_mut(),
+            2 => self.lobe3.as_mut(),
+            _ => None,
+        }
+    }
+
+    /// The lobes in order.
+    pub fn lobes(&self) -> impl Iterator<Item = Lobe> + '_ {
+        (0..3).filter_map(|j| self.lobe_at(j))
+    }
+
     /// Names of the flat parameter vector, in order:
     /// `rho_d, rho_s, m, [rho_s2, m2], [rho_s3, m3], [n | n, k], [rms_height_nm]` — the
     /// bracketed groups appear when the model has a second lobe, a third lobe, a real /
@@ -502,7 +536,7 @@ impl Model {
         let first = PreparedLobe::new(&params.lobe);
         // Unused slots repeat the first lobe (never read: `lobes()` stops at `n_lobes`).
         let prepared = |l: &Option<Lobe>| l.as_ref().map_or(first, PreparedLobe::new);
-        let n_lobes = 1 + usize::from(params.lobe2.is_some()) + usize::from(params.lobe3.is_some());
+        let n_lobes = params.n_lobes();
         Ok(Self {
             params,
             lobes: [first, prepared(&params.lobe2), prepared(&params.lobe3)],
