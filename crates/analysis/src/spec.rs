@@ -276,6 +276,23 @@ impl ParamLimits {
         }
     }
 
+    /// The limit of parameter `name` to change (`None` for a name not in [`PARAM_NAMES`]).
+    pub fn get_mut(&mut self, name: &str) -> Option<&mut Limit> {
+        Some(match name {
+            "rho_d" => &mut self.rho_d,
+            "rho_s" => &mut self.rho_s,
+            "m" => &mut self.m,
+            "rho_s2" => &mut self.rho_s2,
+            "m2" => &mut self.m2,
+            "rho_s3" => &mut self.rho_s3,
+            "m3" => &mut self.m3,
+            "n" => &mut self.n,
+            "k" => &mut self.k,
+            "rms_height_nm" => &mut self.rms_height_nm,
+            _ => return None,
+        })
+    }
+
     /// The bounds of `name`: the default ones with the user's min and max in their place.
     ///
     /// # Errors
@@ -446,6 +463,19 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn every_parameter_name_has_its_own_limit() {
+        for (i, name) in PARAM_NAMES.iter().enumerate() {
+            let mut l = ParamLimits::default();
+            l.get_mut(name).unwrap().fixed = Some(i as f64);
+            for other in PARAM_NAMES {
+                let want = (other == *name).then_some(i as f64);
+                assert_eq!(l.get(other).fixed, want, "{name} / {other}");
+            }
+        }
+        assert!(ParamLimits::default().get_mut("m4").is_none());
     }
 
     #[test]

@@ -4,9 +4,7 @@
 use std::path::Path;
 
 use serde_json::{Value, json};
-use specula_analysis::{
-    CurveData, Limit, ModelSpec, PARAM_NAMES, ParamLimits, PointFilter, curves,
-};
+use specula_analysis::{CurveData, ModelSpec, PARAM_NAMES, ParamLimits, PointFilter, curves};
 use specula_data::{
     AngleUnit, ColumnMapping, DataError, Dataset, Format, ReadOptions, Selection, value_key,
 };
@@ -363,20 +361,6 @@ pub fn apply_filters(cs: &mut [CurveData], f: &FilterArgs) -> Result<Filtered, C
     Ok(out)
 }
 
-fn limit_mut<'a>(l: &'a mut ParamLimits, name: &str) -> Option<&'a mut Limit> {
-    Some(match name {
-        "rho_d" => &mut l.rho_d,
-        "rho_s" => &mut l.rho_s,
-        "m" => &mut l.m,
-        "rho_s2" => &mut l.rho_s2,
-        "m2" => &mut l.m2,
-        "n" => &mut l.n,
-        "k" => &mut l.k,
-        "rms_height_nm" => &mut l.rms_height_nm,
-        _ => return None,
-    })
-}
-
 fn number(opt: &str, arg: &str, t: &str) -> Result<f64, CliError> {
     t.trim()
         .parse::<f64>()
@@ -429,7 +413,7 @@ pub fn param_limits(
                 "--bound {arg:?}: neither bound given"
             )));
         }
-        let l = limit_mut(&mut limits, name).expect("a checked name");
+        let l = limits.get_mut(name).expect("a checked name");
         if l.min.is_some() || l.max.is_some() {
             return Err(CliError::Input(format!(
                 "--bound {arg:?}: {name} is bounded twice"
@@ -442,7 +426,7 @@ pub fn param_limits(
     for arg in fixes {
         let (name, v) = split_name("--fix", arg, "NAME=VALUE, e.g. n=1.5")?;
         let v = number("--fix", arg, v)?;
-        let l = limit_mut(&mut limits, name).expect("a checked name");
+        let l = limits.get_mut(name).expect("a checked name");
         if l.fixed.is_some() {
             return Err(CliError::Input(format!(
                 "--fix {arg:?}: {name} is fixed twice"
@@ -514,7 +498,7 @@ mod tests {
         .unwrap();
         assert_eq!(
             l.m,
-            Limit {
+            specula_analysis::Limit {
                 min: None,
                 max: Some(0.3),
                 fixed: None
@@ -532,7 +516,8 @@ mod tests {
             }
         };
         assert!(
-            err(&["q=1:2"], &[], &[b]).contains("rho_d, rho_s, m, rho_s2, m2, n, k, rms_height_nm")
+            err(&["q=1:2"], &[], &[b])
+                .contains("rho_d, rho_s, m, rho_s2, m2, rho_s3, m3, n, k, rms_height_nm")
         );
         assert!(err(&[], &["m2=0.5"], &[b]).contains("the model beckmann has no parameter m2"));
         assert!(err(&["m=abc:0.3"], &[], &[b]).contains("\"abc\""));

@@ -3,7 +3,7 @@
 //! ```text
 //! specula demo    --out FILE [--wavelengths LIST] [--theta-i LIST] [--samples LIST] [--seed N] [--no-noise]
 //! specula fit     FILE [reading] [selection] [filters] [--distribution|--lobes D] [model] [limits] [--joint] [--json] …
-//! specula compare FILE [reading] [selection] [filters] [--distributions LIST|all|pairs] [model] [limits] [--json] …
+//! specula compare FILE [reading] [selection] [filters] [--distributions LIST|all|pairs|triples] [model] [limits] [--json] …
 //! specula plot    FILE [reading] --figure 1|2|3|4|5 [--wavelength NM] --out fig.png|fig.svg
 //! specula convert IN OUT [reading]
 //! specula eval    --model MODEL.json [--theta-i DEG] --theta-r DEG[,DEG…] [--wavelength NM] [--pol s|p|unpolarized] [--json]
@@ -315,7 +315,8 @@ fn distribution_help() -> String {
 fn distributions_help() -> String {
     format!(
         "Models to compare, comma-separated (default: the paper's beckmann,paper-exp): {}; \
-         all = the four distributions and mix, pairs = the ten pairs a+b (a+a included)",
+         all = the four distributions and mix, pairs = the ten pairs a+b (a+a included), \
+         triples = the twenty triples a+b+c (only when asked)",
         ModelChoice::names()
     )
 }
@@ -398,6 +399,34 @@ mod tests {
     }
 
     #[test]
+    fn three_lobes_are_asked_for_by_name_or_by_the_triples_keyword() {
+        let argv = [
+            "specula",
+            "fit",
+            "data.csv",
+            "--lobes",
+            "beckmann+ggx+paper-exponential",
+            "--bound",
+            "m3=0.3:1.5",
+        ];
+        let Command::Fit(a) = Cli::try_parse_from(argv).unwrap().command else {
+            panic!("not fit");
+        };
+        assert_eq!(a.distribution.to_string(), "beckmann+ggx+paper-exp");
+        let (cli, _) = a.opts.request(&[ModelSet::One(a.distribution)]).unwrap();
+        let (specs, cfg) = cli.resolve().unwrap();
+        assert_eq!(specs[0].family_name(), "mix(beckmann+ggx+paper-exp)");
+        assert_eq!(
+            (cfg.limits.m3.min, cfg.limits.m3.max),
+            (Some(0.3), Some(1.5))
+        );
+        // `all,pairs` stays 14 models; `triples` adds the 20 three-lobe ones.
+        let a = compare_args(&["--distributions", "all,pairs,triples"]);
+        let (cli, _) = a.opts.request(&a.distributions).unwrap();
+        assert_eq!(cli.resolve().unwrap().0.len(), 34);
+    }
+
+    #[test]
     fn the_defaults_are_the_page_s_defaults() {
         let a = compare_args(&["--distributions", "beckmann"]);
         let (cli, _) = a.opts.request(&a.distributions).unwrap();
@@ -441,7 +470,10 @@ mod doc_tests {
     fn the_cli_docs_name_every_choice_as_the_enums_do() {
         let doc = include_str!("../../../docs/cli.md");
         for want in [
-            format!("`--distribution {}|mix|A+B`", bar::<DistributionChoice>()),
+            format!(
+                "`--distribution {}|mix|A+B|A+B+C`",
+                bar::<DistributionChoice>()
+            ),
             format!("`--normalization {}`", bar::<NormalizationChoice>()),
             format!("`--fresnel {}`", bar::<FresnelChoice>()),
             format!("`--shadowing {}`", bar::<ShadowingChoice>()),

@@ -749,7 +749,8 @@ fn bounds_and_fixed_parameters_reach_the_fit() {
     // Bad limits: bad input with one line saying what.
     let err = fail(&specula(&["fit", s(&raw), "--fix", "q=1"]));
     assert!(
-        err.contains("\"q\"") && err.contains("rho_d, rho_s, m, rho_s2, m2, n, k, rms_height_nm"),
+        err.contains("\"q\"")
+            && err.contains("rho_d, rho_s, m, rho_s2, m2, rho_s3, m3, n, k, rms_height_nm"),
         "{err}"
     );
     let err = fail(&specula(&["fit", s(&raw), "--fix", "k=3"]));
