@@ -51,6 +51,7 @@ use serde::{Deserialize, Serialize};
 use specula_brdf::{BrdfError, InPlaneScan, Model, ModelParams, Polarization};
 use specula_fit::{FitError, FitOptions, FitReport, Parameter};
 
+use crate::derived::{Derived, specular_f0_weights};
 use crate::diagnose::{FitWarning, diagnose};
 use crate::search::{Problem, Search, SearchSummary, StartOrigin, search};
 use crate::spec::ParamLimits;
@@ -159,6 +160,11 @@ pub struct CurveFit {
     /// The starts of the search and where each ended.
     #[serde(default)]
     pub search: SearchSummary,
+    /// ρs·F(0°) of each lobe with its propagated standard error
+    /// ([`crate::specular_f0_weights`]): what is determined when n → 1 leaves ρs alone
+    /// meaningless.
+    #[serde(default)]
+    pub derived: Vec<Derived>,
 }
 
 impl CurveFit {
@@ -212,6 +218,9 @@ pub struct JointFit {
     /// As [`CurveFit::search`].
     #[serde(default)]
     pub search: SearchSummary,
+    /// As [`CurveFit::derived`] (at the first curve's λ).
+    #[serde(default)]
+    pub derived: Vec<Derived>,
 }
 
 /// A curve's usable points.
@@ -1499,6 +1508,7 @@ fn finish_curve(
     let (local, search, warnings) = run(spec, start0, &segments, cfg)?;
     let [prepared] = segments;
     let weighted = local.report.weighted;
+    let derived = specular_f0_weights(&local.fitted, &local.report, curve.id.lambda_nm);
     Ok(CurveFit {
         id: curve.id.clone(),
         model_name: spec.name(),
@@ -1512,6 +1522,7 @@ fn finish_curve(
         report: local.report,
         warnings,
         search,
+        derived,
     })
 }
 
@@ -1594,6 +1605,8 @@ fn finish_joint(
     cfg: &FitConfig,
 ) -> Result<JointFit, AnalysisError> {
     let (local, search, warnings) = run(spec, start0, &prepared, cfg)?;
+    let lambda_nm = curves.first().map_or(f64::NAN, |c| c.id.lambda_nm);
+    let derived = specular_f0_weights(&local.fitted, &local.report, lambda_nm);
     Ok(JointFit {
         ids: curves.iter().map(|c| c.id.clone()).collect(),
         model_name: spec.name(),
@@ -1607,5 +1620,6 @@ fn finish_joint(
         report: local.report,
         warnings,
         search,
+        derived,
     })
 }

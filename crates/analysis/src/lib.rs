@@ -88,6 +88,7 @@
 mod batch;
 mod compare;
 mod curve;
+mod derived;
 mod diagnose;
 mod error;
 mod fitting;
@@ -106,6 +107,7 @@ pub use compare::{
     comparison_from_fits,
 };
 pub use curve::{CurveData, CurveId, Exclusions, FilterCounts, PointFilter, curves};
+pub use derived::{Derived, specular_f0_weights};
 pub use diagnose::{
     COLLAPSED_SHARE, CORRELATION_LIMIT, F_LIMIT, F0_NEAR_ONE, FitWarning, N_NEAR_ONE,
     POOR_FIT_CHI2, WarningKind, f0_of,

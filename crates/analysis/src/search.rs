@@ -966,8 +966,10 @@ struct Linear {
     log: bool,
     c2: Vec<f64>,
     w: Option<Vec<f64>>,
-    /// Limits of ρd, ρs, ρs2, ρs3.
+    /// Limits of ρd, ρs, ρs2, ρs3 (the user's holds).
     limits: [Limit; N_LIN],
+    /// Their bounds: the defaults ([`crate::default_bounds`]) with the user's in place.
+    bounds: [(f64, f64); N_LIN],
 }
 
 impl Linear {
@@ -995,6 +997,8 @@ impl Linear {
             c2,
             w: weights.map(<[f64]>::to_vec),
             limits: [l.rho_d, l.rho_s, l.rho_s2, l.rho_s3],
+            bounds: ["rho_d", "rho_s", "rho_s2", "rho_s3"]
+                .map(|n| l.bounds(n).unwrap_or((0.0, f64::INFINITY))),
         }
     }
 
@@ -1076,18 +1080,14 @@ impl Linear {
         best
     }
 
-    /// Writes the weights into `q`, kept inside the user's bounds; returns them.
+    /// Writes the weights into `q`, kept inside their bounds; returns them.
     fn apply(&self, q: &mut ModelParams, x: &[f64; N_LIN]) -> [f64; N_LIN] {
-        let clamp = |v: f64, l: &Limit| {
-            let lo = l.min.unwrap_or(0.0);
-            let hi = l.max.unwrap_or(f64::INFINITY);
-            v.clamp(lo, hi.max(lo))
-        };
-        q.rho_d = clamp(x[0], &self.limits[0]);
+        let clamp = |v: f64, (lo, hi): (f64, f64)| v.clamp(lo, hi.max(lo));
+        q.rho_d = clamp(x[0], self.bounds[0]);
         let mut out = [q.rho_d, 0.0, 0.0, 0.0];
         for j in 0..3 {
             if let Some(l) = q.lobe_at_mut(j) {
-                l.rho_s = clamp(x[j + 1], &self.limits[j + 1]);
+                l.rho_s = clamp(x[j + 1], self.bounds[j + 1]);
                 out[j + 1] = l.rho_s;
             }
         }

@@ -199,6 +199,20 @@ pub const M_BOUNDS: (f64, f64) = (0.005, 2.0);
 pub const N_BOUNDS: (f64, f64) = (1.0, 20.0);
 /// Upper bound of the extinction coefficient k (aluminium has k ≈ 24 at 2.4 µm).
 pub const K_MAX: f64 = 200.0;
+/// Upper bound of ρd: the Lambertian term ρd/π reflects ∫ (ρd/π) cos θr dω = ρd of the
+/// incident flux (its directional-hemispherical reflectance), which energy conservation
+/// keeps ≤ 1 (Nicodemus et al., *Geometrical Considerations and Nomenclature for
+/// Reflectance*, NBS Monograph 160, 1977). A weighted fit that gives up the wings (the demo's
+/// 2#: ρd ≈ 14) ends on this bound, flagged `at_bound`, instead of reporting an albedo of 14.
+pub const RHO_D_MAX: f64 = 1.0;
+/// Upper bound of ρs, ρs2, ρs3: a documented cap, not a physical bound. Energy conservation
+/// bounds the product ρs·F (a lobe reflects at most about ρs·F with the standard
+/// normalization, Walter et al. 2007), not ρs: as n → 1, F(0°) → 0 and ρs → ∞ along a valley
+/// where only ρs·F(0°) is determined (reported as [`crate::Derived`] `rho_s_f0`). At
+/// ρs = 1000 and ρs·F(0°) ≤ 1, F(0°) ≤ 10⁻³, i.e. n ≤ 1.065, already inside the `index`
+/// warning's n − 1 < 0.05 region in practice (ρs·F(0°) of the curves seen is 0.01–0.1): the
+/// cap ends the valley where n is not determined anyway, and a fit on it says so (`at_bound`).
+pub const RHO_S_MAX: f64 = 1000.0;
 
 /// Every flat parameter name a model can have (the union of [`ModelParams::param_names`]),
 /// the names [`ParamLimits`] and [`default_bounds`] take.
@@ -216,11 +230,13 @@ pub const PARAM_NAMES: [&str; 10] = [
 ];
 
 /// The default bounds of a flat parameter by name (see [`ModelParams::param_names`]):
-/// ρd, ρs, ρs2, ρs3 ≥ 0; m, m2, m3 ∈ [0.005, 2]; n ∈ [1, 20]; k ∈ [0, 200]; rms
-/// height ≥ 0. `None` for an unknown name.
+/// ρd ∈ [0, 1] ([`RHO_D_MAX`]); ρs, ρs2, ρs3 ∈ [0, 1000] ([`RHO_S_MAX`]); m, m2, m3 ∈
+/// [0.005, 2]; n ∈ [1, 20]; k ∈ [0, 200]; rms height ≥ 0. `None` for an unknown name.
 pub fn default_bounds(name: &str) -> Option<(f64, f64)> {
     match name {
-        "rho_d" | "rho_s" | "rho_s2" | "rho_s3" | "rms_height_nm" => Some((0.0, f64::INFINITY)),
+        "rho_d" => Some((0.0, RHO_D_MAX)),
+        "rho_s" | "rho_s2" | "rho_s3" => Some((0.0, RHO_S_MAX)),
+        "rms_height_nm" => Some((0.0, f64::INFINITY)),
         "m" | "m2" | "m3" => Some(M_BOUNDS),
         "n" => Some(N_BOUNDS),
         "k" => Some((0.0, K_MAX)),

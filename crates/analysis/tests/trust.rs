@@ -381,3 +381,107 @@ fn three_distributions_make_a_triple() {
         );
     }
 }
+
+#[test]
+fn the_default_bounds_keep_the_diffuse_albedo_physical() {
+    // The page's first fit (demo 2#, s, 1550 nm, θi = 30°, Beckmann, weighted by σ) returned
+    // ρd = 13.9: a Lambertian albedo of 13.9 (∫ ρd/π cos θ dω = ρd ≤ 1, Nicodemus 1977).
+    let c = demo_curve("2#", Polarization::S, 1550.0, 30.0);
+    let spec = ModelSpec::paper(Distribution::Beckmann);
+    let fit = fit_curve(&c, &spec, &FitConfig::default()).unwrap();
+    assert!(fit.params.rho_d <= 1.0, "ρd = {}", fit.params.rho_d);
+    assert!(
+        fit.params.lobe.rho_s <= 1000.0,
+        "ρs = {}",
+        fit.params.lobe.rho_s
+    );
+    let rho_d = fit
+        .report
+        .params
+        .iter()
+        .find(|p| p.name == "rho_d")
+        .unwrap();
+    assert_eq!(rho_d.max, Some(1.0));
+    // On the bound it says so (held there, as docs/cli.md says).
+    if rho_d.at_bound {
+        assert!(rho_d.fixed && rho_d.stderr.is_none());
+        assert!(
+            fit.warnings
+                .iter()
+                .any(|w| w.kind == WarningKind::AtBound && w.params.contains(&"rho_d".into()))
+        );
+    }
+    // Still the poor-fit warning: the bound does not make the model describe the spike.
+    assert!(fit.warnings.iter().any(|w| w.kind == WarningKind::PoorFit));
+}
+
+#[test]
+fn the_f0_scaled_specular_weight_is_reported_with_its_error() {
+    // A corpus curve whose n ends near 1 (only ρs·F is determined): the report carries
+    // ρs·F(0°) close to the truth's, with a standard error from the covariance that agrees
+    // with a first-order propagation by central differences of ρs·F0(n) computed here.
+    let c = corpus_curve("scatmech-exp θi=11.25 sub-sample peak step 0.7°");
+    let fit = fit_curve(&c.curve, &c.spec, &unweighted()).unwrap();
+    let Index::Real(n) = fit.params.index else {
+        panic!()
+    };
+    let d = fit
+        .derived
+        .iter()
+        .find(|d| d.name == "rho_s_f0")
+        .expect("rho_s_f0");
+    let t = c.truth.unwrap();
+    let Index::Real(n0) = t.index else { panic!() };
+    let truth = t.lobe.rho_s * f0_of(n0, 0.0);
+    assert!(
+        (d.value / truth - 1.0).abs() < 0.1,
+        "{} vs {truth}",
+        d.value
+    );
+    assert!((d.value - fit.params.lobe.rho_s * f0_of(n, 0.0)).abs() <= 1e-15 * d.value);
+    let free: Vec<&str> = fit
+        .report
+        .params
+        .iter()
+        .filter(|p| !p.fixed)
+        .map(|p| p.name.as_str())
+        .collect();
+    if let (Some(cov), Some(se)) = (&fit.report.covariance, d.stderr) {
+        let rho = fit.params.lobe.rho_s;
+        let h = 1e-6 * n;
+        let df0_dn = (f0_of(n + h, 0.0) - f0_of(n - h, 0.0)) / (2.0 * h);
+        let g: Vec<f64> = free
+            .iter()
+            .map(|&p| match p {
+                "rho_s" => f0_of(n, 0.0),
+                "n" => rho * df0_dn,
+                _ => 0.0,
+            })
+            .collect();
+        let var: f64 = (0..g.len())
+            .flat_map(|i| (0..g.len()).map(move |j| (i, j)))
+            .map(|(i, j)| g[i] * g[j] * cov[i][j])
+            .sum();
+        assert!(
+            (se / var.max(0.0).sqrt() - 1.0).abs() < 1e-4,
+            "{se} vs {}",
+            var.sqrt()
+        );
+        // Far better determined than ρs itself.
+        if let Some(se_rho) = fit
+            .report
+            .params
+            .iter()
+            .find(|p| p.name == "rho_s")
+            .and_then(|p| p.stderr)
+        {
+            assert!(
+                se / d.value < se_rho / rho,
+                "{se} / {} vs {se_rho} / {rho}",
+                d.value
+            );
+        }
+    } else {
+        panic!("no covariance: {:?}", fit.warnings);
+    }
+}

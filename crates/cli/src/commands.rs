@@ -6,9 +6,9 @@ use std::path::Path;
 use serde::Serialize;
 use serde_json::{Value, json};
 use specula_analysis::{
-    BatchControl, Choice, CurveData, FitConfig, FitRequest, FitWarning, FresnelSpec, ModelSet,
-    ModelSpec, ParamLimits, ResidualScale, SearchSummary, comparison_from_fits, fit_curves,
-    fit_curves_models, fit_joint_groups, pair_sp,
+    BatchControl, Choice, CurveData, Derived, FitConfig, FitRequest, FitWarning, FresnelSpec,
+    ModelSet, ModelSpec, ParamLimits, ResidualScale, SearchSummary, comparison_from_fits,
+    fit_curves, fit_curves_models, fit_joint_groups, pair_sp,
 };
 use specula_brdf::{Model, ModelParams};
 use specula_data::Dataset;
@@ -71,9 +71,23 @@ pub fn resolve(
     Ok((specs, cfg, notes))
 }
 
-/// The lines after a fit's report: how the search went, then every warning.
-fn search_and_warnings(search: &SearchSummary, warnings: &[FitWarning]) -> String {
-    let mut s = search.line().map_or(String::new(), |l| l + "\n");
+/// The lines after a fit's report: the derived quantities (`derived: ρs·F(0°) = v ± se`),
+/// how the search went, then every warning.
+fn search_and_warnings(
+    derived: &[Derived],
+    search: &SearchSummary,
+    warnings: &[FitWarning],
+) -> String {
+    let mut s = String::new();
+    for d in derived {
+        let lobe = d.name.trim_end_matches("_f0").replace("rho_s", "ρs");
+        s.push_str(&format!("derived: {lobe}·F(0°) = {:.6e}", d.value));
+        match d.stderr {
+            Some(e) => s.push_str(&format!(" ± {e:.2e}\n")),
+            None => s.push_str(" (no standard error)\n"),
+        }
+    }
+    s.push_str(&search.line().map_or(String::new(), |l| l + "\n"));
     for w in warnings {
         s.push_str(&format!("warning: {w}\n"));
     }
@@ -281,7 +295,11 @@ pub fn fit(a: &FitArgs) -> Result<(), CliError> {
                     .map_or(String::new(), |t| format!("; filtered: {t}"))
             );
             let _ = writeln!(o, "{}", f.report);
-            let _ = write!(o, "{}", search_and_warnings(&f.search, &f.warnings));
+            let _ = write!(
+                o,
+                "{}",
+                search_and_warnings(&f.derived, &f.search, &f.warnings)
+            );
         }
         for (i, id, e) in &failures {
             let _ = writeln!(
@@ -354,7 +372,11 @@ fn fit_joint_cmd(
         for f in &fits {
             let _ = writeln!(o, "== joint s+p {} — {}", f.ids[0], f.model_name);
             let _ = writeln!(o, "{}", f.report);
-            let _ = write!(o, "{}", search_and_warnings(&f.search, &f.warnings));
+            let _ = write!(
+                o,
+                "{}",
+                search_and_warnings(&f.derived, &f.search, &f.warnings)
+            );
         }
         for (id, e) in &failures {
             let _ = writeln!(o, "== joint s+p {id}: FAILED: {e}");
