@@ -136,19 +136,18 @@
   function selectedModels() {
     return all('input[name=model]:checked').map((b) => b.value);
   }
-  // The checkbox of the two-lobe model `a+b` (lobe 1 a, lobe 2 b), added to the model
-  // choices if it is not there yet.
+  // The checkbox of the two- or three-lobe model `a+b` / `a+b+c` (lobe 1 a, lobe 2 b,
+  // lobe 3 c), added to the model choices if it is not there yet.
   function pairBox(name) {
     let box = all('input[name=model]').find((b) => b.value === name);
     if (box) return box;
-    const [a, b] = name.split('+');
     const text = (v) => [...$('pair-a').options].find((o) => o.value === v)?.textContent ?? v;
     const label = document.createElement('label');
     box = document.createElement('input');
     box.type = 'checkbox';
     box.name = 'model';
     box.value = name;
-    label.append(box, ` ${text(a)} + ${text(b)}`);
+    label.append(box, ` ${name.split('+').map(text).join(' + ')}`);
     $('models').append(label);
     return box;
   }
@@ -631,7 +630,7 @@
   }
 
   // ---- sliders ----------------------------------------------------------------------------
-  const logParams = new Set(['rho_d', 'rho_s', 'rho_s2', 'm', 'm2', 'rms_height_nm']);
+  const logParams = new Set(['rho_d', 'rho_s', 'rho_s2', 'rho_s3', 'm', 'm2', 'm3', 'rms_height_nm']);
   let sliderOrigin = '';
   // The sliders' model belongs to the curve shown now: it is drawn over that curve only.
   function attachSliders() {
@@ -715,9 +714,11 @@
     try {
       const curves = explorer.curves_json(state.dataset, JSON.stringify({ samples: [state.samples[0]], pols: [state.pols[0]], lambda_nm: state.lambda, theta_i_deg: state.thetaI }));
       const c = JSON.parse(curves)[0];
-      // The rows of the model with the most parameters: a pair's if one is chosen.
+      // The rows of the model with the most parameters: a triple's, else a pair's if one
+      // is chosen.
       const chosen = selectedModels();
-      const model = chosen.find((m) => m.includes('+') || m === 'mix') ?? chosen[0] ?? 'beckmann';
+      const lobes = (m) => (m === 'mix' ? 2 : m.split('+').length);
+      const model = chosen.reduce((best, m) => (best === null || lobes(m) > lobes(best) ? m : best), null) ?? 'beckmann';
       if (c) startSliders(wasm_bindgen.start_params(JSON.stringify(c), request([model])), `the ${model} start`);
     } catch (error) {
       say(`No starting model for this curve: ${error.message ?? error}`);
@@ -920,7 +921,8 @@
     for (const id of ['normalization', 'fresnel', 'shadowing']) $(id).addEventListener('change', slidersFromData);
     $('models').addEventListener('change', modelsChanged);
     $('add-pair').addEventListener('click', () => {
-      pairBox(`${$('pair-a').value}+${$('pair-b').value}`).checked = true;
+      const third = $('pair-c').value;
+      pairBox([$('pair-a').value, $('pair-b').value, third].filter(Boolean).join('+')).checked = true;
       modelsChanged();
     });
     canvas.addEventListener('mousemove', (e) => {

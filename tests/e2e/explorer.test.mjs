@@ -268,6 +268,36 @@ test('a lobe pair fits within a bound, after a filter, and shows its second lobe
   await context.close();
 });
 
+test('a three-lobe model fits from the picker and shows its third lobe', async () => {
+  const { context, page, errors } = await openExplorer();
+  await page.uncheck('input[name=model][value=beckmann]');
+  await page.uncheck('input[name=model][value=paper-exp]');
+  await page.selectOption('#pair-a', 'beckmann');
+  await page.selectOption('#pair-b', 'ggx');
+  await page.selectOption('#pair-c', 'paper-exp');
+  await page.click('#add-pair');
+  assert.equal(await page.isChecked('input[name=model][value="beckmann+ggx+paper-exp"]'), true);
+  assert.match(await page.evaluate(() => location.hash), /models=beckmann%2Bggx%2Bpaper-exp/);
+  // The parameter rows are the triple's: the third lobe's ρs3 and m3, with bounds.
+  await page.waitForSelector('#sliders .param[data-param=m3] .max');
+  assert.ok(await page.$('#sliders .param[data-param=rho_s3] .min'));
+  await page.fill('#sliders .param[data-param=m3] .min', '0.3');
+  await fitAndWait(page);
+  assert.match(await page.textContent('#fit-status'), /^1 fits, 0 failed/);
+  const [t] = await fitTables(page);
+  assert.match(t.caption, /mix\(beckmann\+ggx\+paper-exp\)/);
+  const row = (name) => t.rows.find((r) => r[0] === name);
+  for (const name of ['rho_d', 'rho_s', 'm', 'rho_s2', 'm2', 'rho_s3', 'm3', 'n']) {
+    assert.ok(row(name) && Number.isFinite(Number(row(name)[1])), `${name}: ${row(name)}`);
+  }
+  assert.ok(Number(row('m3')[1]) >= 0.3, `m3 within its bound: ${row('m3')[1]}`);
+  assert.ok(Number(row('rho_d')[1]) <= 1, `ρd within its default bound: ${row('rho_d')[1]}`);
+  // After the fit the rows are still the triple's, with the bound kept.
+  assert.equal(await page.inputValue('#sliders .param[data-param=m3] .min'), '0.3');
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
 test('a fit with warnings shows every one, as `specula fit` words them', async () => {
   // The demo's 2# s curve at 1550 nm, θi 30°, Beckmann, σ-weighted: a poor fit.
   const csv = join(work, 'demo-2.csv');

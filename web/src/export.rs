@@ -28,7 +28,7 @@ fn parse_pol(pol: &str) -> Result<Polarization, String> {
 
 /// Why a model's albedo exceeds 1, in words: each cause that applies.
 fn why_not_conserved(p: &ModelParams) -> String {
-    let rho_s = p.lobe.rho_s + p.lobe2.map_or(0.0, |l| l.rho_s);
+    let rho_s: f64 = p.lobes().map(|l| l.rho_s).sum();
     let mut why = Vec::new();
     if p.rho_d > 1.0 {
         why.push(format!(

@@ -510,10 +510,20 @@ mod tests {
                 .iter()
                 .any(|s| s.family == Family::Mix(PaperExp, PaperExp))
         );
-        for bad in [r#"["beckmann+voigt"]"#, r#"["beckmann+ggx+ggx"]"#] {
+        for bad in [r#"["beckmann+voigt"]"#, r#"["beckmann+ggx+ggx+ggx"]"#] {
             let e = fit_request(&format!(r#"{{"models":{bad}}}"#)).unwrap_err();
-            assert!(e.contains("a pair a+b"), "{bad}: {e}");
+            assert!(e.contains("two or three of them joined by +"), "{bad}: {e}");
         }
+        // A triple, as the page's three-lobe picker sends it: ρs3 and m3 after m2.
+        let r = fit_request(r#"{"models":["beckmann+ggx+paper-exp"],"limits":{"m3":{"min":0.3}}}"#)
+            .unwrap();
+        let (specs, cfg) = r.resolve().unwrap();
+        assert_eq!(specs[0].family, Family::Triple(Beckmann, Ggx, PaperExp));
+        assert_eq!(
+            specs[0].template().param_names(),
+            ["rho_d", "rho_s", "m", "rho_s2", "m2", "rho_s3", "m3", "n"]
+        );
+        assert_eq!(cfg.limits.m3.min, Some(0.3));
     }
 
     #[test]
