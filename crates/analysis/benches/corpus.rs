@@ -65,6 +65,8 @@ struct Row {
     default_s: f64,
     single_s: f64,
     n_points: usize,
+    /// Iterations and model evaluations of the default fit (totals over its search).
+    default_work: (usize, usize),
 }
 
 fn main() {
@@ -130,6 +132,9 @@ fn main() {
                     ""
                 },
             default_sse: d.as_ref().ok().map(|f| f.sse()),
+            default_work: d
+                .as_ref()
+                .map_or((0, 0), |f| (f.report.n_iterations, f.report.n_evals)),
             single_sse: s.ok().map(|f| f.sse()),
             best_sse: best,
             nk_sse: nk,
@@ -235,6 +240,11 @@ fn main() {
         "n + ik worse than real n: {nk_worse}/{}; collapsed lobes without a warning: {unreported}",
         nk_rows.len()
     );
+    // The work of the default fits, which the load does not change.
+    let (iterations, evals) = rows.iter().fold((0, 0), |(i, e), r| {
+        (i + r.default_work.0, e + r.default_work.1)
+    });
+    println!("default fits in all: {iterations} iterations, {evals} model evaluations");
     let demo: Vec<&Row> = rows.iter().filter(|r| r.name.starts_with("demo")).collect();
     let np = {
         let mut v: Vec<usize> = demo.iter().map(|r| r.n_points).collect();
