@@ -104,6 +104,18 @@ fn demo_fit_json_matches_the_analysis_crate() {
         );
     }
     assert_eq!(fit["excluded"]["undefined_geometry"], 1);
+    // ρs·F(0°) with its standard error, as the library derives it, and F(0°) of the fitted
+    // n by hand ((n − 1)/(n + 1))².
+    let d = &fit["derived"][0];
+    assert_eq!(d["name"], "rho_s_f0");
+    let n = param(fit, "n")["value"].as_f64().unwrap();
+    let rho_s = param(fit, "rho_s")["value"].as_f64().unwrap();
+    let f0 = ((n - 1.0) / (n + 1.0)).powi(2);
+    assert!(
+        (d["value"].as_f64().unwrap() / (rho_s * f0) - 1.0).abs() < 1e-12,
+        "{d}"
+    );
+    assert_eq!(d["value"], serde_json::json!(lib.derived[0].value));
 
     // Text output of several curves, with a summary line.
     let text = ok(&specula(&[
@@ -116,6 +128,7 @@ fn demo_fit_json_matches_the_analysis_crate() {
     ]));
     assert!(text.contains("[[Fit Statistics]]") && text.contains("rho_d:"));
     assert!(text.contains("of 8 fits converged"), "{text}");
+    assert!(text.contains("derived: ρs·F(0°) = "), "{text}");
 
     // A joint s + p fit with a complex index.
     let v: Value = serde_json::from_str(&ok(&specula(&[
