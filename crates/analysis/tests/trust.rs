@@ -282,6 +282,29 @@ fn a_weighted_fit_far_outside_its_sigma_says_so() {
     assert!((fit.params.rho_d / demo_rho_d("2#") - 1.0).abs() < 0.5);
 }
 
+/// The noise-free s curve of `truth` at θi = 25°, 1550 nm, θr from −80° to 80° every
+/// `step_deg` (θr = −25° left out: the retro-reflection point, where the paper's Eq. (2) is
+/// undefined).
+fn noise_free_curve(truth: &ModelParams, sample: &str, step_deg: f64) -> CurveData {
+    let model = Model::new(*truth).unwrap();
+    let steps = (80.0 / step_deg).round() as i32;
+    let theta_r: Vec<f64> = (-steps..=steps)
+        .map(|t| step_deg * f64::from(t))
+        .filter(|&t| t != -25.0)
+        .collect();
+    let mut brdf = vec![0.0; theta_r.len()];
+    model
+        .eval_in_plane_scan(25.0, &theta_r, 1550.0, Polarization::S, &mut brdf)
+        .unwrap();
+    let id = CurveId {
+        sample: sample.into(),
+        polarization: Polarization::S,
+        lambda_nm: 1550.0,
+        theta_i_deg: 25.0,
+    };
+    CurveData::new(id, theta_r, brdf, vec![]).unwrap()
+}
+
 #[test]
 fn any_two_distributions_make_a_mixture() {
     // Beckmann + GGX, which the CLI could not ask for: a noise-free curve of known
@@ -300,20 +323,7 @@ fn any_two_distributions_make_a_mixture() {
         }),
         ..ModelParams::paper(Distribution::Beckmann, 0.02, 0.5, 0.05, 1.7)
     };
-    let model = Model::new(truth).unwrap();
-    // θr = −25° is the retro-reflection point, where the paper's Eq. (2) is undefined.
-    let theta_r: Vec<f64> = (-80..=80).map(f64::from).filter(|&t| t != -25.0).collect();
-    let mut brdf = vec![0.0; theta_r.len()];
-    model
-        .eval_in_plane_scan(25.0, &theta_r, 1550.0, Polarization::S, &mut brdf)
-        .unwrap();
-    let id = CurveId {
-        sample: "pair".into(),
-        polarization: Polarization::S,
-        lambda_nm: 1550.0,
-        theta_i_deg: 25.0,
-    };
-    let c = CurveData::new(id, theta_r, brdf, vec![]).unwrap();
+    let c = noise_free_curve(&truth, "pair", 1.0);
     let spec = ModelSpec::named("beckmann+ggx").unwrap();
     assert_eq!(spec.family_name(), "mix(beckmann+ggx)");
     let fit = fit_curve(&c, &spec, &unweighted()).unwrap();
@@ -350,23 +360,7 @@ fn three_distributions_make_a_triple() {
         }),
         ..ModelParams::paper(Distribution::Beckmann, 0.02, 0.5, 0.04, 1.7)
     };
-    let model = Model::new(truth).unwrap();
-    // θr = −25° is the retro-reflection point, where the paper's Eq. (2) is undefined.
-    let theta_r: Vec<f64> = (-160..=160)
-        .map(|t| 0.5 * f64::from(t))
-        .filter(|&t| t != -25.0)
-        .collect();
-    let mut brdf = vec![0.0; theta_r.len()];
-    model
-        .eval_in_plane_scan(25.0, &theta_r, 1550.0, Polarization::S, &mut brdf)
-        .unwrap();
-    let id = CurveId {
-        sample: "triple".into(),
-        polarization: Polarization::S,
-        lambda_nm: 1550.0,
-        theta_i_deg: 25.0,
-    };
-    let c = CurveData::new(id, theta_r, brdf, vec![]).unwrap();
+    let c = noise_free_curve(&truth, "triple", 0.5);
     let spec = ModelSpec::named("beckmann+ggx+paper-exp").unwrap();
     assert_eq!(spec.family_name(), "mix(beckmann+ggx+paper-exp)");
     let fit = fit_curve(&c, &spec, &unweighted()).unwrap();
