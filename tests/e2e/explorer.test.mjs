@@ -228,13 +228,19 @@ async function fitTables(page) {
   })));
 }
 
-test('a lobe pair fits within a bound, after a filter, and shows its second lobe', async () => {
-  const { context, page, errors } = await openExplorer();
+// The paper's two models unchecked and the lobes a+b (+c) added from the picker.
+async function onlyLobes(page, a, b, c = '') {
   await page.uncheck('input[name=model][value=beckmann]');
   await page.uncheck('input[name=model][value=paper-exp]');
-  await page.selectOption('#pair-a', 'beckmann');
-  await page.selectOption('#pair-b', 'ggx');
+  await page.selectOption('#pair-a', a);
+  await page.selectOption('#pair-b', b);
+  await page.selectOption('#pair-c', c);
   await page.click('#add-pair');
+}
+
+test('a lobe pair fits within a bound, after a filter, and shows its second lobe', async () => {
+  const { context, page, errors } = await openExplorer();
+  await onlyLobes(page, 'beckmann', 'ggx');
   assert.equal(await page.isChecked('input[name=model][value="beckmann+ggx"]'), true);
   assert.match(await page.evaluate(() => location.hash), /models=beckmann%2Bggx/);
   // The parameter rows are the pair's: the second lobe's ρs2 and m2 have bounds too.
@@ -270,12 +276,7 @@ test('a lobe pair fits within a bound, after a filter, and shows its second lobe
 
 test('a three-lobe model fits from the picker and shows its third lobe', async () => {
   const { context, page, errors } = await openExplorer();
-  await page.uncheck('input[name=model][value=beckmann]');
-  await page.uncheck('input[name=model][value=paper-exp]');
-  await page.selectOption('#pair-a', 'beckmann');
-  await page.selectOption('#pair-b', 'ggx');
-  await page.selectOption('#pair-c', 'paper-exp');
-  await page.click('#add-pair');
+  await onlyLobes(page, 'beckmann', 'ggx', 'paper-exp');
   assert.equal(await page.isChecked('input[name=model][value="beckmann+ggx+paper-exp"]'), true);
   assert.match(await page.evaluate(() => location.hash), /models=beckmann%2Bggx%2Bpaper-exp/);
   // The parameter rows are the triple's: the third lobe's ρs3 and m3, with bounds.
