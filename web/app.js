@@ -718,7 +718,7 @@
       // is chosen.
       const chosen = selectedModels();
       const lobes = (m) => (m === 'mix' ? 2 : m.split('+').length);
-      const model = chosen.reduce((best, m) => (best === null || lobes(m) > lobes(best) ? m : best), null) ?? 'beckmann';
+      const model = chosen.length > 0 ? chosen.reduce((best, m) => (lobes(m) > lobes(best) ? m : best)) : 'beckmann';
       if (c) startSliders(wasm_bindgen.start_params(JSON.stringify(c), request([model])), `the ${model} start`);
     } catch (error) {
       say(`No starting model for this curve: ${error.message ?? error}`);
