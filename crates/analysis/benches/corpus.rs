@@ -21,12 +21,10 @@ fn lobe_share(fit: &CurveFit, which: usize) -> f64 {
     let p = fit.params;
     let mut q: ModelParams = p;
     q.rho_d = 0.0;
-    if which == 0 {
-        if let Some(l2) = &mut q.lobe2 {
-            l2.rho_s = 0.0;
+    for j in (0..3).filter(|&j| j != which) {
+        if let Some(l) = q.lobe_at_mut(j) {
+            l.rho_s = 0.0;
         }
-    } else {
-        q.lobe.rho_s = 0.0;
     }
     let (full, lobe) = (Model::new(p).unwrap(), Model::new(q).unwrap());
     let id = &fit.id;
@@ -67,6 +65,8 @@ struct Row {
     default_s: f64,
     single_s: f64,
     n_points: usize,
+    /// Iterations and model evaluations of the default fit (totals over its search).
+    default_work: (usize, usize),
 }
 
 fn main() {
@@ -106,7 +106,7 @@ fn main() {
         let best = fit_curve(&c.curve, &c.spec, &reference)
             .ok()
             .map(|f| f.sse());
-        let (nk, n) = if c.spec.distributions().1.is_none() {
+        let (nk, n) = if c.spec.lobe_distributions().len() == 1 {
             (
                 fit_curve(&c.curve, &c.spec.with_fresnel(FresnelSpec::ComplexNk), &cfg)
                     .ok()
@@ -117,8 +117,7 @@ fn main() {
             (None, None)
         };
         let collapsed_unreported = d.as_ref().is_ok_and(|f| {
-            let lobes = if f.params.lobe2.is_some() { 2 } else { 1 };
-            (0..lobes).any(|w| lobe_share(f, w) < 1e-3)
+            (0..f.params.n_lobes()).any(|w| lobe_share(f, w) < 1e-3)
                 && !f
                     .warnings
                     .iter()
@@ -133,6 +132,9 @@ fn main() {
                     ""
                 },
             default_sse: d.as_ref().ok().map(|f| f.sse()),
+            default_work: d
+                .as_ref()
+                .map_or((0, 0), |f| (f.report.n_iterations, f.report.n_evals)),
             single_sse: s.ok().map(|f| f.sse()),
             best_sse: best,
             nk_sse: nk,
@@ -238,6 +240,11 @@ fn main() {
         "n + ik worse than real n: {nk_worse}/{}; collapsed lobes without a warning: {unreported}",
         nk_rows.len()
     );
+    // The work of the default fits, which the load does not change.
+    let (iterations, evals) = rows.iter().fold((0, 0), |(i, e), r| {
+        (i + r.default_work.0, e + r.default_work.1)
+    });
+    println!("default fits in all: {iterations} iterations, {evals} model evaluations");
     let demo: Vec<&Row> = rows.iter().filter(|r| r.name.starts_with("demo")).collect();
     let np = {
         let mut v: Vec<usize> = demo.iter().map(|r| r.n_points).collect();
