@@ -416,7 +416,7 @@ impl Explorer {
 
     fn hover_json(&self, h: &Hover) -> serde_json::Value {
         let s = self.scale;
-        serde_json::json!({"x": f64::from(h.x) / s, "y": f64::from(h.y) / s, "text": h.text})
+        serde_json::json!({"x": f64::from(h.x) / s, "y": f64::from(h.y) / s, "text": h.text()})
     }
 }
 
@@ -698,7 +698,7 @@ impl Explorer {
     /// drawn point is within 12 px.
     pub fn hover(&self, css_x: f64, css_y: f64) -> Option<String> {
         let s = self.scale;
-        nearest_hover(&self.hovers, css_x * s, css_y * s, 12.0 * s).map(|h| h.text.clone())
+        nearest_hover(&self.hovers, css_x * s, css_y * s, 12.0 * s).map(Hover::text)
     }
 
     /// Starts a batch over the curves matching `selection` (as [`Explorer::curves_json`]);

@@ -27,7 +27,8 @@ fn draw(ex: &Explorer, v: &PageView) -> (Drawn, Vec<f64>) {
     let theta_r = hovers
         .iter()
         .filter_map(|h| {
-            let t = h.text.split("θr = ").nth(1)?;
+            let text = h.text();
+            let t = text.split("θr = ").nth(1)?;
             t.split('°').next()?.parse().ok()
         })
         .collect();

@@ -11,8 +11,10 @@ use plotters::coord::types::RangedCoordf64;
 use crate::layout::{Legend, Occupancy, dash_pattern, frame, plot_rect};
 use crate::marks::{self, XMark};
 use crate::{
-    Hover, Mark, Series, Theme, err, finite_bounds, fmt_tick, fmt_value, linear_range, log_range,
+    Hover, Mark, Piece, Readout, Series, Theme, err, finite_bounds, fmt_tick, fmt_value,
+    linear_range, log_range,
 };
+use std::sync::Arc;
 
 /// A named axis with its unit: labelled "name (unit)", read out as "name = v unit".
 #[derive(Clone, Debug, PartialEq)]
@@ -38,13 +40,18 @@ impl Axis {
         }
     }
 
-    fn read(&self, v: f64) -> String {
+    /// The read-out of value `k` on this axis: `name = value unit` (no space before `°`).
+    fn read(&self, k: usize) -> [Piece; 3] {
         let sep = if self.unit == "°" || self.unit.is_empty() {
             ""
         } else {
             " "
         };
-        format!("{} = {}{sep}{}", self.name, fmt_value(v), self.unit)
+        [
+            Piece::Text(format!("{} = ", self.name)),
+            Piece::Value(k),
+            Piece::Text(format!("{sep}{}", self.unit)),
+        ]
     }
 }
 
@@ -505,13 +512,18 @@ where
                 .draw_series(pts.map(|p| Circle::new(p, theme.px(2.5), c.filled())))
                 .map_err(err)?,
         };
+        let mut template = vec![Piece::Text(format!("{}: ", s.label))];
+        template.extend(x.read(0));
+        template.push(Piece::Text(", ".into()));
+        template.extend(y.read(1));
+        let template: Arc<[Piece]> = template.into();
         for &(px, py) in &s.points {
             if px.is_finite() && py.is_finite() {
                 let (bx, by) = cc.backend_coord(&(px, py));
                 hovers.push(Hover {
                     x: bx,
                     y: by,
-                    text: format!("{}: {}, {}", s.label, x.read(px), y.read(py)),
+                    readout: Readout::new(template.clone(), [px, py, 0.0]),
                 });
             }
         }

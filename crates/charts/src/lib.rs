@@ -128,7 +128,56 @@ pub struct Series {
 pub struct Hover {
     pub x: i32,
     pub y: i32,
-    pub text: String,
+    pub readout: Readout,
+}
+
+impl Hover {
+    /// What the target reads, formatted now.
+    pub fn text(&self) -> String {
+        self.readout.text()
+    }
+}
+
+/// A hover target's read-out: a template shared by every target of a series (or a map)
+/// and this target's values, formatted only when read. A chart has a target per drawn
+/// point — a model curve's 720, a map's thousands of cells — and formatting every one on
+/// each redraw cost more than drawing them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Readout {
+    template: std::sync::Arc<[Piece]>,
+    values: [f64; 3],
+}
+
+/// A piece of a [`Readout`] template.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Piece {
+    Text(String),
+    /// The target's value number `k` (0…2), as [`fmt_value`] writes it.
+    Value(usize),
+}
+
+impl Readout {
+    /// `template` filled with `values`.
+    pub fn new(template: std::sync::Arc<[Piece]>, values: [f64; 3]) -> Readout {
+        Readout { template, values }
+    }
+
+    /// A fixed text.
+    pub fn fixed(text: impl Into<String>) -> Readout {
+        Readout::new(std::sync::Arc::new([Piece::Text(text.into())]), [0.0; 3])
+    }
+
+    /// The read-out as text.
+    pub fn text(&self) -> String {
+        let mut s = String::new();
+        for p in self.template.iter() {
+            match p {
+                Piece::Text(t) => s.push_str(t),
+                Piece::Value(k) => s.push_str(&fmt_value(self.values[*k])),
+            }
+        }
+        s
+    }
 }
 
 /// The nearest hover target within `radius` backend pixels of (x, y).
@@ -355,15 +404,15 @@ mod tests {
             Hover {
                 x: 0,
                 y: 0,
-                text: "a".into(),
+                readout: Readout::fixed("a"),
             },
             Hover {
                 x: 10,
                 y: 0,
-                text: "b".into(),
+                readout: Readout::fixed("b"),
             },
         ];
-        assert_eq!(nearest_hover(&t, 7.0, 1.0, 5.0).unwrap().text, "b");
+        assert_eq!(nearest_hover(&t, 7.0, 1.0, 5.0).unwrap().text(), "b");
         assert!(nearest_hover(&t, 50.0, 50.0, 5.0).is_none());
     }
 

@@ -9,7 +9,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use crate::curves::{Ticked, x_ticks};
 use crate::layout::{PxRect, frame, plot_rect, text_size};
 use crate::marks::{self, XMark};
-use crate::{Axis, Hover, Theme, err, fmt_tick, fmt_value, viridis};
+use crate::{Axis, Hover, Piece, Readout, Theme, err, fmt_tick, viridis};
 
 /// One rectangle of the map: x from x0 to x1, y from y0 to y1, value v.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -209,6 +209,15 @@ pub fn draw_map<DB: DrawingBackend>(
         .collect();
     marks::draw_lines(area, theme, &mark_px, plot, true)?;
     marks::draw_labels(area, theme, &mark_px, &marks, plot)?;
+    let template: std::sync::Arc<[Piece]> = vec![
+        Piece::Text(format!("{} = ", chart.x.name)),
+        Piece::Value(0),
+        Piece::Text(format!("{}, {} = ", chart.x.unit, chart.y.name)),
+        Piece::Value(1),
+        Piece::Text(format!(" {}, {} = ", chart.y.unit, chart.value.name)),
+        Piece::Value(2),
+    ]
+    .into();
     let hovers = chart
         .cells
         .iter()
@@ -218,17 +227,7 @@ pub fn draw_map<DB: DrawingBackend>(
             Hover {
                 x: bx,
                 y: by,
-                text: format!(
-                    "{} = {}{}, {} = {} {}, {} = {}",
-                    chart.x.name,
-                    fmt_value(x),
-                    chart.x.unit,
-                    chart.y.name,
-                    fmt_value(y),
-                    chart.y.unit,
-                    chart.value.name,
-                    fmt_value(c.v)
-                ),
+                readout: Readout::new(template.clone(), [x, y, c.v]),
             }
         })
         .collect();

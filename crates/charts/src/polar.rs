@@ -6,7 +6,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::layout::{Legend, Occupancy, dash_pattern, plot_rect, text_size};
-use crate::{Hover, Mark, Series, Theme, err, fmt_tick, fmt_value, log_range};
+use crate::{Hover, Mark, Piece, Readout, Series, Theme, err, fmt_tick, log_range};
 
 /// A polar chart of curves whose points are (θr in degrees, BRDF in sr⁻¹).
 #[derive(Clone, Debug, PartialEq)]
@@ -149,16 +149,19 @@ pub fn draw_polar<DB: DrawingBackend>(
             .map(|&(t, f)| cc.backend_coord(&to_xy(t, f, lo, hi)))
             .collect();
         occ.series(s.mark, &px);
+        let template: std::sync::Arc<[Piece]> = vec![
+            Piece::Text(format!("{}: θr = ", s.label)),
+            Piece::Value(0),
+            Piece::Text("°, BRDF = ".into()),
+            Piece::Value(1),
+            Piece::Text(" sr⁻¹".into()),
+        ]
+        .into();
         for (&(t, f), &(bx, by)) in s.points.iter().zip(&px) {
             hovers.push(Hover {
                 x: bx,
                 y: by,
-                text: format!(
-                    "{}: θr = {}°, BRDF = {} sr⁻¹",
-                    s.label,
-                    fmt_value(t),
-                    fmt_value(f)
-                ),
+                readout: Readout::new(template.clone(), [t, f, 0.0]),
             });
         }
     }

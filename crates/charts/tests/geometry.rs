@@ -494,14 +494,14 @@ fn direction_marks_are_dashed_lines_labelled_above_the_plot() {
     let (_, h0) = record(960, 600, |a| draw_curves(a, &theme, &plain));
     let (rec, h1) = record(960, 600, |a| draw_curves(a, &theme, &marked));
     let (h0, h1) = (h0.unwrap(), h1.unwrap());
-    let texts = |h: &[Hover]| h.iter().map(|h| h.text.clone()).collect::<Vec<_>>();
+    let texts = |h: &[Hover]| h.iter().map(Hover::text).collect::<Vec<_>>();
     assert_eq!(texts(&h0), texts(&h1), "marks add no hover target");
     let legend = legend_box(&rec);
     let top_of_data = h1.iter().map(|h| h.y).min().unwrap();
     for (deg, name) in [(-30.0, "retro"), (30.0, "specular")] {
         let x = h1
             .iter()
-            .find(|h| h.text.contains(&format!("θr = {}°", fmt_value(deg))))
+            .find(|h| h.text().contains(&format!("θr = {}°", fmt_value(deg))))
             .unwrap()
             .x;
         let (n, top, bottom) = dashes_at(&rec, x);
@@ -543,7 +543,7 @@ fn map_marks_are_drawn_over_the_cells() {
     for (deg, name) in [(-30.0, "retro"), (30.0, "specular")] {
         let x = h
             .iter()
-            .find(|h| h.text.contains(&format!("θr = {}°", fmt_value(deg))))
+            .find(|h| h.text().contains(&format!("θr = {}°", fmt_value(deg))))
             .unwrap()
             .x;
         assert!(dashes_at(&rec, x).0 >= 10, "{name}");

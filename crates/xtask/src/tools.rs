@@ -206,7 +206,9 @@ pub fn ensure_scipy() {
     }
     if let Err(e) = run(
         "python3",
-        &["-m", "pip", "install", "--quiet", "scipy", "numpy", "pandas"],
+        &[
+            "-m", "pip", "install", "--quiet", "scipy", "numpy", "pandas",
+        ],
     ) {
         eprintln!("xtask: {e}; the SciPy and pandas comparisons will be skipped");
     }
