@@ -33,16 +33,18 @@
 //! `fitting::shared_components`); the bounds of [`crate::default_bounds`] or
 //! [`FitConfig::limits`] (which also hold parameters fixed — in every band). Model values
 //! are [`Model::eval`] at each point's [`Geometry`]: the s/p analyzer in the scattered beam's
-//! frame, the facet reflection rotated into it out of plane (specula-brdf's Mueller path);
-//! each curve's in-plane points (φr = φi + 180°, or φr = φi with θr negated, exactly) go
-//! through the in-plane scan kernel instead ([`Model::eval_scan`] on an [`InPlaneScan`]: the
-//! same values, the angles computed once).
+//! frame, the facet reflection rotated into it out of plane (specula-brdf's Mueller path).
+//! The points are prepared once, in pieces of [`PIECE`] spread over the cores: each a
+//! [`GeometryScan`] (angles, the angle to the specular direction and the analyzer's weights
+//! of R_s and R_p computed once), evaluated with [`Model::eval_points`] — `eval`'s values to
+//! rounding, through specula-brdf's one-lobe kernel where the model is of its kind.
 //!
-//! The Jacobian: ∂f/∂ρd = 1/π exactly, ∂f/∂ρs = (f − ρd/π)/ρs exactly for one lobe (f is
-//! linear in ρs), the other columns central differences (h = ε^(1/3)·max(|p|, 10⁻³),
-//! one-sided into the box at a bound) — a per-band column over its band's points only, so a
-//! Jacobian costs (1 + 2 × the non-linear parameters of one band and the shared ones) scans of
-//! the points, whatever the number of bands. specula-brdf has no out-of-plane gradient.
+//! The Jacobian is analytic: specula-brdf's gradient at any geometry
+//! ([`Model::eval_points_with_gradient`]: ∂f/∂ρd, ∂f/∂ρs, ∂f/∂m from D's and G's derivatives,
+//! ∂f/∂n, ∂f/∂k through the rotated analyzer's Fresnel factor), each template column placed
+//! in its material column — a shared parameter's for every band, a per-band one's for its
+//! band's points only — and divided by f for log residuals. One Jacobian costs one scan of
+//! the points with the gradient, whatever the number of bands or parameters.
 //!
 //! ## The start
 //!
@@ -71,7 +73,7 @@ use std::collections::BTreeMap;
 use std::ops::Range;
 
 use serde::{Deserialize, Serialize};
-use specula_brdf::{BrdfError, Geometry, InPlaneScan, Model, ModelParams, Polarization};
+use specula_brdf::{BrdfError, Geometry, GeometryScan, Model, ModelParams, Polarization};
 use specula_data::{Dataset, SampleIdx, Selection, value_key};
 use specula_fit::{FitError, FitOptions, FitReport, Parameter, SharedComponent};
 
@@ -402,12 +404,9 @@ struct Problem {
     shared_idx: Vec<usize>,
     band_idx: Vec<usize>,
     bands: Vec<BandPoints>,
-    /// The in-plane runs of the curves, evaluated by specula-brdf's scan kernel.
-    scans: Vec<ScanRun>,
-    /// Whether a point is in one of `scans` (otherwise: [`Model::eval`] at its geometry).
-    in_scan: Vec<bool>,
-    geom: Vec<Geometry>,
-    pol: Vec<Polarization>,
+    /// The points in pieces of at most [`PIECE`], in order, none across a band's end: each
+    /// a [`GeometryScan`] (angles and analyzer weights computed once).
+    pieces: Vec<Piece>,
     theta_i_deg: Vec<f64>,
     y: Vec<f64>,
     target: Vec<f64>,
@@ -421,38 +420,51 @@ struct Problem {
 struct BandPoints {
     lambda_nm: f64,
     points: Range<usize>,
-    /// Its in-plane runs, indices into [`Problem::scans`].
-    scans: Range<usize>,
+    /// Its pieces, indices into [`Problem::pieces`].
+    pieces: Range<usize>,
 }
 
-/// The in-plane points of one curve (φr = φi + 180°, or φr = φi with θr negated, exactly):
-/// their angles computed once ([`InPlaneScan`]), evaluated with [`Model::eval_scan`] — the
-/// in-plane path, equal to [`Model::eval`] there (rotation of the s/p frames the identity).
-struct ScanRun {
+/// Points per [`Piece`]: the unit of work spread over the cores.
+const PIECE: usize = 1024;
+
+/// Consecutive points of one band, prepared for [`Model::eval_points`].
+struct Piece {
     points: Range<usize>,
-    scan: InPlaneScan,
-    pol: Polarization,
+    set: GeometryScan,
 }
 
 impl Problem {
     /// Every `stride`-th point of each band (at least one per band), without the run-shared
     /// components: for the start's screen.
     fn thinned(&self, stride: usize) -> Problem {
-        let keep: Vec<usize> = self
-            .bands
-            .iter()
-            .flat_map(|b| b.points.clone().step_by(stride))
-            .collect();
+        let mut keep: Vec<usize> = Vec::new();
         let mut bands = Vec::with_capacity(self.bands.len());
-        let mut start = 0;
+        let mut pieces = Vec::new();
         for b in &self.bands {
-            let len = b.points.clone().step_by(stride).count();
+            let (start, first_piece) = (keep.len(), pieces.len());
+            for piece in &self.pieces[b.pieces.clone()] {
+                let local: Vec<usize> = piece
+                    .points
+                    .clone()
+                    .enumerate()
+                    .filter(|&(_, i)| (i - b.points.start) % stride == 0)
+                    .map(|(l, _)| l)
+                    .collect();
+                if local.is_empty() {
+                    continue;
+                }
+                let at = keep.len();
+                keep.extend(local.iter().map(|&l| piece.points.start + l));
+                pieces.push(Piece {
+                    points: at..keep.len(),
+                    set: piece.set.gather(&local),
+                });
+            }
             bands.push(BandPoints {
                 lambda_nm: b.lambda_nm,
-                points: start..start + len,
-                scans: 0..0,
+                points: start..keep.len(),
+                pieces: first_piece..pieces.len(),
             });
-            start += len;
         }
         let pick = |v: &[f64]| keep.iter().map(|&i| v[i]).collect::<Vec<f64>>();
         Problem {
@@ -460,10 +472,7 @@ impl Problem {
             shared_idx: self.shared_idx.clone(),
             band_idx: self.band_idx.clone(),
             bands,
-            scans: Vec::new(),
-            in_scan: vec![false; keep.len()],
-            geom: keep.iter().map(|&i| self.geom[i]).collect(),
-            pol: keep.iter().map(|&i| self.pol[i]).collect(),
+            pieces,
             theta_i_deg: pick(&self.theta_i_deg),
             y: pick(&self.y),
             target: pick(&self.target),
@@ -500,65 +509,136 @@ impl Problem {
         Model::new(apply_params(&self.template, &q[..n]))
     }
 
-    /// Model values of band `b` at `p` into `out` (the band's points); NaN where invalid.
-    fn eval_band(&self, p: &[f64], b: usize, out: &mut [f64]) {
+    /// Band `b`'s pieces, each with its slice of `out` (`width` entries per point; `out`
+    /// covers the band's points).
+    fn band_jobs<'a>(
+        &'a self,
+        b: usize,
+        out: &'a mut [f64],
+        width: usize,
+    ) -> Vec<(&'a Piece, &'a mut [f64])> {
         let band = &self.bands[b];
-        let lambda = band.lambda_nm;
+        let mut rest = out;
+        let mut jobs = Vec::with_capacity(band.pieces.len());
+        for piece in &self.pieces[band.pieces.clone()] {
+            let (mine, tail) = core::mem::take(&mut rest).split_at_mut(piece.points.len() * width);
+            jobs.push((piece, mine));
+            rest = tail;
+        }
+        jobs
+    }
+
+    /// Model values of band `b` at `p` into `out` (the band's points); NaN for a piece with
+    /// an invalid point.
+    fn eval_band(&self, p: &[f64], b: usize, out: &mut [f64]) {
+        let lambda = self.bands[b].lambda_nm;
         let Ok(model) = self.band_model(p, b) else {
             out.fill(f64::NAN);
             return;
         };
-        let geom = &self.geom[band.points.clone()];
-        let pol = &self.pol[band.points.clone()];
-        let in_scan = &self.in_scan[band.points.clone()];
-        let one = |g: &Geometry, pl: Polarization| model.eval(g, lambda, pl).unwrap_or(f64::NAN);
-        let general = |o: &mut [f64], g: &[Geometry], pl: &[Polarization], skip: &[bool]| {
-            for (((o, g), pl), &skip) in o.iter_mut().zip(g).zip(pl).zip(skip) {
-                if !skip {
-                    *o = one(g, *pl);
-                }
-            }
-        };
-        // The in-plane runs' slices of `out`, disjoint and in order.
-        let base = band.points.start;
-        let mut jobs: Vec<(&ScanRun, &mut [f64])> = Vec::new();
-        let mut rest: &mut [f64] = out;
-        let mut offset = base;
-        for run in &self.scans[band.scans.clone()] {
-            let (_, tail) = core::mem::take(&mut rest).split_at_mut(run.points.start - offset);
-            let (mine, tail) = tail.split_at_mut(run.points.len());
-            jobs.push((run, mine));
-            rest = tail;
-            offset = run.points.end;
-        }
-        let scan = |(run, o): &mut (&ScanRun, &mut [f64])| {
-            if model.eval_scan(&run.scan, lambda, run.pol, o).is_err() {
+        let run = |(piece, o): &mut (&Piece, &mut [f64])| {
+            if model.eval_points(&piece.set, lambda, o).is_err() {
                 o.fill(f64::NAN);
             }
         };
+        let mut jobs = self.band_jobs(b, out, 1);
         #[cfg(feature = "parallel")]
         {
             use rayon::prelude::*;
-            jobs.par_iter_mut().for_each(scan);
-            drop(jobs);
-            const CHUNK: usize = 4096;
-            out.par_chunks_mut(CHUNK)
-                .zip(geom.par_chunks(CHUNK))
-                .zip(pol.par_chunks(CHUNK).zip(in_scan.par_chunks(CHUNK)))
-                .for_each(|((o, g), (pl, skip))| general(o, g, pl, skip));
+            jobs.par_iter_mut().for_each(run);
         }
         #[cfg(not(feature = "parallel"))]
-        {
-            jobs.iter_mut().for_each(scan);
-            drop(jobs);
-            general(out, geom, pol, in_scan);
-        }
+        jobs.iter_mut().for_each(run);
     }
 
     fn values(&self, p: &[f64], out: &mut [f64]) {
         for (b, band) in self.bands.iter().enumerate() {
             self.eval_band(p, b, &mut out[band.points.clone()]);
         }
+    }
+
+    /// The model values into `f` and the Jacobian of the residuals with respect to the
+    /// material's parameters into `jac` (row-major, [`Problem::n_params`] per point): the
+    /// template's analytic gradient ([`Model::eval_points_with_gradient`]) with each template
+    /// column put in its material column — a shared parameter's in one column for every
+    /// band, a per-band one's in its band's column only — and, for log residuals, each row
+    /// divided by f (∂ ln f/∂p = (∂f/∂p)/f). `false` if a point's value or gradient is not
+    /// finite.
+    fn values_and_jacobian(&self, p: &[f64], f: &mut [f64], jac: &mut [f64]) -> bool {
+        let n = self.n_params();
+        let nt = self.template.n_params();
+        let ns = self.shared_idx.len();
+        let nb = self.band_idx.len();
+        // Material column of each template column, per band.
+        let mut ok = true;
+        let mut jac_rest = jac;
+        for (b, band) in self.bands.iter().enumerate() {
+            let (jac_band, tail) =
+                core::mem::take(&mut jac_rest).split_at_mut(band.points.len() * n);
+            jac_rest = tail;
+            let Ok(model) = self.band_model(p, b) else {
+                return false;
+            };
+            let mut column = vec![usize::MAX; nt];
+            for (k, &ti) in self.shared_idx.iter().enumerate() {
+                column[ti] = k;
+            }
+            for (k, &ti) in self.band_idx.iter().enumerate() {
+                column[ti] = ns + b * nb + k;
+            }
+            let lambda = band.lambda_nm;
+            let fb = &mut f[band.points.clone()];
+            let mut f_jobs = self.band_jobs(b, fb, 1);
+            let mut rows = Vec::with_capacity(f_jobs.len());
+            let mut rest = jac_band;
+            for (piece, _) in &f_jobs {
+                let (mine, tail) = core::mem::take(&mut rest).split_at_mut(piece.points.len() * n);
+                rows.push(mine);
+                rest = tail;
+            }
+            let log = self.log;
+            let run = |((piece, fo), jo): (&mut (&Piece, &mut [f64]), &mut &mut [f64])| -> bool {
+                let mut g = vec![0.0; piece.points.len() * nt];
+                if model
+                    .eval_points_with_gradient(&piece.set, lambda, fo, &mut g)
+                    .is_err()
+                {
+                    return false;
+                }
+                jo.fill(0.0);
+                for ((row, gi), &fi) in jo
+                    .chunks_exact_mut(n)
+                    .zip(g.chunks_exact(nt))
+                    .zip(fo.iter())
+                {
+                    let inv = if !log {
+                        1.0
+                    } else if fi > LOG_FLOOR {
+                        1.0 / fi
+                    } else {
+                        0.0
+                    };
+                    for (t, &c) in column.iter().enumerate() {
+                        row[c] = gi[t] * inv;
+                    }
+                }
+                true
+            };
+            #[cfg(feature = "parallel")]
+            {
+                use rayon::prelude::*;
+                ok &= f_jobs
+                    .par_iter_mut()
+                    .zip(rows.par_iter_mut())
+                    .map(run)
+                    .reduce(|| true, |a, b| a && b);
+            }
+            #[cfg(not(feature = "parallel"))]
+            {
+                ok &= f_jobs.iter_mut().zip(rows.iter_mut()).all(run);
+            }
+        }
+        ok
     }
 
     fn residuals_from(&self, f: &mut [f64]) {
@@ -601,63 +681,8 @@ impl specula_fit::Model for Objective<'_> {
         self.problem.residuals_from(out);
     }
     fn jacobian(&self, p: &[f64], out: &mut [f64]) -> bool {
-        let pr = self.problem;
-        let (n, m) = (p.len(), pr.y.len());
-        out.fill(0.0);
-        let mut f = vec![0.0; m];
-        pr.values(p, &mut f);
-        let single = pr.template.n_lobes() == 1 && pr.template.coherent.is_none();
-        let mut q = p.to_vec();
-        let mut plus = vec![0.0; m];
-        let mut minus = vec![0.0; m];
-        for j in 0..n {
-            let (name, band) = self.role(j);
-            let bands: Vec<usize> = match band {
-                Some(b) => vec![b],
-                None => (0..pr.bands.len()).collect(),
-            };
-            let rho_d = |b: usize| pr.band_params(p, b)[0];
-            if name == "rho_d" || (name == "rho_s" && single && p[j] > 0.0) {
-                for &b in &bands {
-                    let rd = rho_d(b);
-                    for i in pr.bands[b].points.clone() {
-                        out[i * n + j] = if name == "rho_d" {
-                            FRAC_1_PI
-                        } else {
-                            (f[i] - rd * FRAC_1_PI) / p[j]
-                        };
-                    }
-                }
-                continue;
-            }
-            let pj = p[j];
-            let h0 = f64::EPSILON.cbrt() * pj.abs().max(1e-3);
-            let (lo, hi) = self.bounds[j];
-            let (up, down) = (pj + h0 <= hi, pj - h0 >= lo);
-            let (pp, pm) = match (up, down) {
-                (true, true) | (false, false) => (pj + h0, pj - h0),
-                (true, false) => (pj + h0, pj),
-                (false, true) => (pj, pj - h0),
-            };
-            for &b in &bands {
-                let r = pr.bands[b].points.clone();
-                q[j] = pp;
-                pr.eval_band(&q, b, &mut plus[r.clone()]);
-                q[j] = pm;
-                pr.eval_band(&q, b, &mut minus[r.clone()]);
-                for i in r {
-                    out[i * n + j] = (plus[i] - minus[i]) / (pp - pm);
-                }
-            }
-            q[j] = pj;
-        }
-        if pr.log {
-            for (row, &fi) in out.chunks_exact_mut(n).zip(&f) {
-                let inv = if fi > LOG_FLOOR { 1.0 / fi } else { 0.0 };
-                row.iter_mut().for_each(|v| *v *= inv);
-            }
-        }
-        true
+        let mut f = vec![0.0; self.problem.y.len()];
+        self.problem.values_and_jacobian(p, &mut f, out)
     }
     fn observations(&self) -> Option<&[f64]> {
         Some(&self.problem.target)
@@ -696,8 +721,9 @@ fn prepare(
     let model = Model::new(template)?;
     let log = cfg.scale == ResidualScale::Log;
     let mut ex = Exclusions::default();
-    // (λ key, polarization, θi key) → the kept points of that curve.
-    let mut curves: BTreeMap<(i64, u8, i64), Vec<(usize, Geometry)>> = BTreeMap::new();
+    // Each usable point's curve (λ key, polarization, θi key), then band by band, curve by
+    // curve, each curve in the input's order ((key, index) pairs are unique).
+    let mut keyed: Vec<((i64, u8, i64), usize)> = Vec::with_capacity(pts.len());
     for i in 0..pts.len() {
         let f = pts.brdf[i];
         let angles = [
@@ -715,27 +741,52 @@ fn prepare(
             ex.non_positive += 1;
             continue;
         }
-        let geom = match Geometry::new(angles[0], angles[1], angles[2], angles[3]) {
+        let pol = specula_data::polarization_index(pts.polarization[i]) as u8;
+        keyed.push((
+            (
+                value_key(pts.lambda_nm[i]),
+                pol,
+                value_key(pts.theta_i_deg[i]),
+            ),
+            i,
+        ));
+    }
+    keyed.sort_unstable();
+    // Whether each point's geometry is usable (one model value per point, on every core).
+    let geometry_of = |i: usize| -> Result<Geometry, BrdfError> {
+        Geometry::new(
+            pts.theta_i_deg[i],
+            pts.phi_i_deg[i],
+            pts.theta_r_deg[i],
+            pts.phi_r_deg[i],
+        )
+    };
+    let usable = |&(_, i): &((i64, u8, i64), usize)| -> Result<bool, BrdfError> {
+        let geom = match geometry_of(i) {
             Ok(g) => g,
-            Err(e) if undefined(&e) => {
-                ex.undefined_geometry += 1;
-                continue;
-            }
-            Err(e) => return Err(AnalysisError::Model(e)),
+            Err(e) if undefined(&e) => return Ok(false),
+            Err(e) => return Err(e),
         };
-        match model.eval(&geom, angles[4], pts.polarization[i]) {
-            Ok(_) => {}
-            Err(e) if undefined(&e) => {
-                ex.undefined_geometry += 1;
-                continue;
-            }
+        match model.eval(&geom, pts.lambda_nm[i], pts.polarization[i]) {
+            Ok(_) => Ok(true),
+            Err(e) if undefined(&e) => Ok(false),
+            Err(e) => Err(e),
+        }
+    };
+    #[cfg(feature = "parallel")]
+    let checked: Vec<Result<bool, BrdfError>> = {
+        use rayon::prelude::*;
+        keyed.par_iter().map(usable).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let checked: Vec<Result<bool, BrdfError>> = keyed.iter().map(usable).collect();
+    let mut kept: Vec<usize> = Vec::with_capacity(keyed.len());
+    for (k, ok) in checked.into_iter().enumerate() {
+        match ok {
+            Ok(true) => kept.push(k),
+            Ok(false) => ex.undefined_geometry += 1,
             Err(e) => return Err(AnalysisError::Model(e)),
         }
-        let pol = specula_data::polarization_index(pts.polarization[i]) as u8;
-        curves
-            .entry((value_key(angles[4]), pol, value_key(angles[0])))
-            .or_default()
-            .push((i, geom));
     }
     let shared_idx: Vec<usize> = (0..names.len())
         .filter(|&j| sharing.of(names[j]) == Sharing::Shared)
@@ -747,9 +798,8 @@ fn prepare(
         .iter()
         .filter(|&&j| cfg.limits.get(names[j]).fixed.is_none())
         .count();
-    let n = curves.values().map(Vec::len).sum();
-    let (mut geom, mut pol, mut theta_i, mut y, mut sigma, mut run) = (
-        Vec::with_capacity(n),
+    let n = kept.len();
+    let (mut src, mut theta_i, mut y, mut sigma, mut run) = (
         Vec::with_capacity(n),
         Vec::with_capacity(n),
         Vec::with_capacity(n),
@@ -757,63 +807,64 @@ fn prepare(
         Vec::with_capacity(n),
     );
     let mut bands: Vec<BandPoints> = Vec::new();
-    let mut scans: Vec<ScanRun> = Vec::new();
-    let mut in_scan: Vec<bool> = Vec::with_capacity(n);
     let mut curve_ranges: Vec<Range<usize>> = Vec::new();
-    let mut last_band = None;
-    for ((lk, _, _), list) in &curves {
-        if last_band != Some(*lk) {
-            let start = y.len();
+    let mut last: Option<(i64, u8, i64)> = None;
+    for &k in &kept {
+        let (key, i) = keyed[k];
+        if last.is_none_or(|l| l.0 != key.0) {
             bands.push(BandPoints {
-                lambda_nm: pts.lambda_nm[list[0].0],
-                points: start..start,
-                scans: scans.len()..scans.len(),
+                lambda_nm: pts.lambda_nm[i],
+                points: y.len()..y.len(),
+                pieces: 0..0,
             });
-            last_band = Some(*lk);
         }
-        let start = y.len();
-        // The curve's in-plane points first (signed θr), as one scan; then the others.
-        let signed = |i: usize| {
-            let dphi = (pts.phi_r_deg[i] - pts.phi_i_deg[i]).rem_euclid(360.0);
-            if dphi == 180.0 {
-                Some(pts.theta_r_deg[i])
-            } else if dphi == 0.0 {
-                Some(-pts.theta_r_deg[i])
-            } else {
-                None
-            }
-        };
-        let (plane, other): (Vec<_>, Vec<_>) = list.iter().partition(|(i, _)| signed(*i).is_some());
-        let theta_r: Vec<f64> = plane.iter().filter_map(|(i, _)| signed(*i)).collect();
-        let in_plane_run = match plane.first() {
-            Some(&(i0, _)) => InPlaneScan::new(pts.theta_i_deg[i0], &theta_r)
-                .ok()
-                .map(|scan| ScanRun {
-                    points: start..start + plane.len(),
-                    scan,
-                    pol: pts.polarization[i0],
-                }),
-            None => None,
-        };
-        let scanned = in_plane_run.is_some();
-        if let Some(r) = in_plane_run {
-            scans.push(r);
+        if last != Some(key) {
+            curve_ranges.push(y.len()..y.len());
+            last = Some(key);
         }
-        for (k, &(i, g)) in plane.iter().chain(other.iter()).enumerate() {
-            in_scan.push(scanned && k < plane.len());
-            geom.push(g);
-            pol.push(pts.polarization[i]);
-            theta_i.push(pts.theta_i_deg[i]);
-            y.push(pts.brdf[i]);
-            sigma.push(pts.sigma.get(i).copied().flatten());
-            run.push(pts.sigma_run.get(i).copied().flatten());
+        src.push(i);
+        theta_i.push(pts.theta_i_deg[i]);
+        y.push(pts.brdf[i]);
+        sigma.push(pts.sigma.get(i).copied().flatten());
+        run.push(pts.sigma_run.get(i).copied().flatten());
+        if let Some(c) = curve_ranges.last_mut() {
+            c.end = y.len();
         }
-        curve_ranges.push(start..y.len());
         if let Some(b) = bands.last_mut() {
             b.points.end = y.len();
-            b.scans.end = scans.len();
         }
     }
+    // Each band's points in pieces of at most PIECE, prepared on every core.
+    let mut cuts: Vec<Range<usize>> = Vec::new();
+    for b in &mut bands {
+        let first = cuts.len();
+        cuts.extend(
+            b.points
+                .clone()
+                .step_by(PIECE)
+                .map(|s| s..(s + PIECE).min(b.points.end)),
+        );
+        b.pieces = first..cuts.len();
+    }
+    let piece = |r: &Range<usize>| -> Result<Piece, BrdfError> {
+        let idx = &src[r.clone()];
+        let geoms = idx
+            .iter()
+            .map(|&i| geometry_of(i))
+            .collect::<Result<Vec<_>, _>>()?;
+        let pols: Vec<Polarization> = idx.iter().map(|&i| pts.polarization[i]).collect();
+        Ok(Piece {
+            points: r.clone(),
+            set: GeometryScan::new(&geoms, &pols)?,
+        })
+    };
+    #[cfg(feature = "parallel")]
+    let pieces: Vec<Piece> = {
+        use rayon::prelude::*;
+        cuts.par_iter().map(piece).collect::<Result<_, _>>()?
+    };
+    #[cfg(not(feature = "parallel"))]
+    let pieces: Vec<Piece> = cuts.iter().map(piece).collect::<Result<_, _>>()?;
     if y.is_empty() {
         return Err(AnalysisError::TooFewPoints {
             used: 0,
@@ -888,10 +939,7 @@ fn prepare(
         shared_idx,
         band_idx,
         bands,
-        scans,
-        in_scan,
-        geom,
-        pol,
+        pieces,
         theta_i_deg: theta_i,
         y,
         target,
@@ -1100,7 +1148,9 @@ pub fn fit_material(
     let mut last_err = None;
     let (mut iterations, mut evals) = (0, 0);
     let n_starts = starts.len();
-    for s in &starts {
+    // The starts side by side (each fit's model evaluations spread over the cores too), so
+    // that one fit's serial steps (the QR of its Jacobian) overlap the other's.
+    let run_start = |s: &Vec<f64>| {
         let params: Vec<Parameter> = (0..n)
             .map(|j| {
                 let (lo, hi) = bounds[j];
@@ -1115,11 +1165,19 @@ pub fn fit_material(
                 if fixed[j].is_some() { p.fixed() } else { p }
             })
             .collect();
-        let result =
-            match specula_fit::fit_shared(&obj, &params, weights.as_deref(), &pr.shared, &opts) {
-                Err(FitError::IterationLimit { report_so_far }) => Ok(*report_so_far),
-                other => other,
-            };
+        match specula_fit::fit_shared(&obj, &params, weights.as_deref(), &pr.shared, &opts) {
+            Err(FitError::IterationLimit { report_so_far }) => Ok(*report_so_far),
+            other => other,
+        }
+    };
+    #[cfg(feature = "parallel")]
+    let results: Vec<Result<FitReport, FitError>> = {
+        use rayon::prelude::*;
+        starts.par_iter().map(run_start).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let results: Vec<Result<FitReport, FitError>> = starts.iter().map(run_start).collect();
+    for result in results {
         match result {
             Ok(r) if r.sse.is_finite() => {
                 iterations += r.n_iterations;
@@ -1552,10 +1610,43 @@ mod tests {
     use super::*;
     use specula_brdf::Distribution;
 
-    /// The in-plane runs (scan kernel) give the general path's values at the same points, and
-    /// cover exactly the in-plane points.
+    /// Points in and out of plane, both analyzers, two bands and two θi, with the BRDF of
+    /// `truth` at 1300 nm and 1600 nm.
+    fn two_band_points(truth: &Model) -> MaterialPoints {
+        let mut pts = MaterialPoints {
+            sample: "x".into(),
+            ..MaterialPoints::default()
+        };
+        for lambda in [1300.0, 1600.0] {
+            for (ti, tr, pr) in [
+                (30.0, 10.0, 180.0),
+                (30.0, 30.0, 180.0),
+                (30.0, 50.0, 0.0),
+                (30.0, 40.0, 90.0),
+                (30.0, -20.0, 180.0),
+                (60.0, 60.0, 180.0),
+                (60.0, 30.0, 45.0),
+                (60.0, 70.0, 200.0),
+            ] {
+                for pol in [Polarization::S, Polarization::P] {
+                    let g = Geometry::new(ti, 0.0, tr, pr).unwrap();
+                    pts.theta_i_deg.push(ti);
+                    pts.phi_i_deg.push(0.0);
+                    pts.theta_r_deg.push(tr);
+                    pts.phi_r_deg.push(pr);
+                    pts.lambda_nm.push(lambda);
+                    pts.polarization.push(pol);
+                    pts.brdf.push(truth.eval(&g, lambda, pol).unwrap());
+                }
+            }
+        }
+        pts
+    }
+
+    /// The pieces' values are the general path's ([`Model::eval`]) at every point, in and
+    /// out of plane.
     #[test]
-    fn in_plane_runs_equal_the_general_path() {
+    fn the_pieces_give_the_general_paths_values() {
         let spec = ModelSpec::paper(Distribution::Beckmann);
         let truth = Model::new(ModelParams::paper(
             Distribution::Beckmann,
@@ -1565,29 +1656,90 @@ mod tests {
             1.7,
         ))
         .unwrap();
-        let mut pts = MaterialPoints {
-            sample: "x".into(),
-            ..MaterialPoints::default()
-        };
-        for (ti, tr, pr) in [
-            (30.0, 10.0, 180.0),
-            (30.0, 30.0, 180.0),
-            (30.0, 50.0, 0.0),
-            (30.0, 40.0, 90.0),
-            (30.0, -20.0, 180.0),
-            (60.0, 60.0, 180.0),
-            (60.0, 30.0, 45.0),
-        ] {
-            for pol in [Polarization::S, Polarization::P] {
-                pts.theta_i_deg.push(ti);
-                pts.phi_i_deg.push(0.0);
-                pts.theta_r_deg.push(tr);
-                pts.phi_r_deg.push(pr);
-                pts.lambda_nm.push(1550.0);
-                pts.polarization.push(pol);
-                pts.brdf.push(1.0);
+        let pts = two_band_points(&truth);
+        let sharing = MaterialSharing::parse(&spec, "rho_d=shared,rho_s=shared,n=shared").unwrap();
+        let pr = prepare(&pts, &spec, &sharing, &FitConfig::default()).unwrap();
+        assert_eq!(pr.y.len(), pts.len());
+        assert_eq!(pr.bands.len(), 2);
+        // Shared: m, ρd, ρs, n in template order (ρd, ρs, m, n).
+        let p = [0.02, 0.8, 0.2, 1.7];
+        let mut f = vec![0.0; pr.y.len()];
+        pr.values(&p, &mut f);
+        for (i, (v, y)) in f.iter().zip(&pr.y).enumerate() {
+            assert!((v - y).abs() <= 1e-12 * y, "point {i}: {v} vs {y}");
+        }
+    }
+
+    /// The material Jacobian (the template's analytic gradient placed in shared and per-band
+    /// columns, divided by f for log residuals) against central differences of the residuals,
+    /// computed here.
+    #[test]
+    fn the_material_jacobian_equals_differences_of_the_residuals() {
+        let spec = ModelSpec::paper(Distribution::Beckmann);
+        let truth = Model::new(ModelParams::paper(
+            Distribution::Beckmann,
+            0.02,
+            0.8,
+            0.2,
+            1.7,
+        ))
+        .unwrap();
+        let pts = two_band_points(&truth);
+        for scale in [ResidualScale::Log, ResidualScale::Linear] {
+            let cfg = FitConfig {
+                scale,
+                ..FitConfig::default()
+            };
+            let pr = prepare(&pts, &spec, &MaterialSharing::physical(&spec), &cfg).unwrap();
+            // m shared; (ρd, ρs, n) per band: 1 + 2 × 3.
+            let n = pr.n_params();
+            assert_eq!(n, 7);
+            let p = [0.25, 0.03, 0.7, 1.6, 0.01, 0.9, 1.8];
+            let m = pr.y.len();
+            let (mut f, mut jac) = (vec![0.0; m], vec![0.0; m * n]);
+            assert!(pr.values_and_jacobian(&p, &mut f, &mut jac));
+            let residuals = |q: &[f64]| {
+                let mut r = vec![0.0; m];
+                pr.values(q, &mut r);
+                pr.residuals_from(&mut r);
+                r
+            };
+            for j in 0..n {
+                let h = 1e-6 * p[j];
+                let (mut up, mut down) = (p.to_vec(), p.to_vec());
+                up[j] += h;
+                down[j] -= h;
+                let (ru, rd) = (residuals(&up), residuals(&down));
+                for i in 0..m {
+                    let fd = (ru[i] - rd[i]) / (2.0 * h);
+                    let scale_i = if scale == ResidualScale::Log {
+                        1.0
+                    } else {
+                        f[i] / p[j]
+                    };
+                    assert!(
+                        (jac[i * n + j] - fd).abs() <= 1e-6 * (fd.abs() + scale_i.abs() * 1e-3),
+                        "{scale:?} ∂r{i}/∂p{j}: {} vs {fd}",
+                        jac[i * n + j]
+                    );
+                }
+            }
+            // A per-band column is zero outside its band.
+            let b0 = pr.bands[0].points.clone();
+            for i in b0 {
+                for j in [4, 5, 6] {
+                    assert_eq!(jac[i * n + j], 0.0);
+                }
             }
         }
+    }
+
+    /// The screen's thinned problem keeps every `stride`-th point of each band, with its values.
+    #[test]
+    fn the_thinned_problem_keeps_every_kth_point_of_each_band() {
+        let spec = ModelSpec::paper(Distribution::Beckmann);
+        let truth = Model::beckmann(0.02, 0.8, 0.2, 1.7).unwrap();
+        let pts = two_band_points(&truth);
         let pr = prepare(
             &pts,
             &spec,
@@ -1595,14 +1747,25 @@ mod tests {
             &FitConfig::default(),
         )
         .unwrap();
-        assert_eq!(pr.in_scan.iter().filter(|&&b| b).count(), 10);
-        assert_eq!(pr.scans.len(), 4);
-        let p = [0.2, 0.02, 0.8, 1.7];
-        let mut f = vec![0.0; pr.y.len()];
-        pr.values(&p, &mut f);
-        for (i, v) in f.iter().enumerate() {
-            let g = truth.eval(&pr.geom[i], 1550.0, pr.pol[i]).unwrap();
-            assert!((v - g).abs() <= 1e-12 * g, "point {i}: {v} vs {g}");
+        let thin = pr.thinned(3);
+        // 16 points per band → indices 0, 3, …, 15 of each: 6 per band.
+        assert_eq!(thin.bands.len(), 2);
+        assert_eq!(thin.bands[0].points, 0..6);
+        assert_eq!(thin.bands[1].points, 6..12);
+        let keep: Vec<usize> = (0..16).step_by(3).chain((16..32).step_by(3)).collect();
+        let p = [0.02, 0.8, 1.7, 0.02, 0.8, 1.7, 0.2];
+        let p = {
+            // Template order per band: shared m first, then (ρd, ρs, n) per band.
+            let mut q = vec![p[6]];
+            q.extend_from_slice(&p[..6]);
+            q
+        };
+        let (mut all, mut some) = (vec![0.0; pr.y.len()], vec![0.0; thin.y.len()]);
+        pr.values(&p, &mut all);
+        thin.values(&p, &mut some);
+        for (k, &i) in keep.iter().enumerate() {
+            assert_eq!(thin.y[k], pr.y[i]);
+            assert!((some[k] - all[i]).abs() <= 1e-15 * all[i]);
         }
     }
 }

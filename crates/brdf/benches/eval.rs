@@ -3,8 +3,8 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use specula_brdf::{
-    Distribution, Geometry, InPlaneScan, Index, Lobe, Model, ModelParams, Normalization,
-    Polarization, Shadowing,
+    Distribution, Geometry, GeometryScan, InPlaneScan, Index, Lobe, Model, ModelParams,
+    Normalization, Polarization, Shadowing,
 };
 use std::hint::black_box;
 
@@ -168,6 +168,57 @@ fn bench_in_plane(c: &mut Criterion) {
             m.mueller(black_box(&geoms[i]), 1550.0)
         })
     });
+    group.finish();
+
+    // A material fit's point set: 4096 hemisphere points (θi, θr, φr spread, each analyzer)
+    // prepared once ([`GeometryScan`]), values and values with the gradient (ρd, ρs, m, n,
+    // k), against `eval` point by point. Per point: the time / 4096.
+    let geoms: Vec<Geometry> = (0..4096)
+        .map(|i| {
+            let f = f64::from(i);
+            Geometry::new(
+                1.0 + (f * 0.37) % 80.0,
+                0.0,
+                1.0 + (f * 1.13) % 84.0,
+                (f * 7.31) % 360.0,
+            )
+            .expect("valid")
+        })
+        .collect();
+    let pols: Vec<Polarization> = (0..4096).map(|i| Polarization::ALL[i % 3]).collect();
+    let set = GeometryScan::new(&geoms, &pols).expect("valid");
+    let mut group = c.benchmark_group("eval_points_4096");
+    group.throughput(criterion::Throughput::Elements(4096));
+    for (name, m) in [
+        (
+            "complex",
+            model(
+                Distribution::Beckmann,
+                Shadowing::VCavity,
+                Index::Complex { n: 1.5, k: 12.0 },
+            ),
+        ),
+        (
+            "real-n",
+            model(Distribution::Beckmann, Shadowing::VCavity, Index::Real(1.6)),
+        ),
+    ] {
+        let n = m.params().n_params();
+        let (mut out, mut jac) = (vec![0.0; geoms.len()], vec![0.0; geoms.len() * n]);
+        group.bench_function(format!("beckmann/{name}/eval per point"), |b| {
+            b.iter(|| {
+                for ((g, p), o) in geoms.iter().zip(&pols).zip(out.iter_mut()) {
+                    *o = m.eval(black_box(g), 1550.0, *p).unwrap_or(f64::NAN);
+                }
+            })
+        });
+        group.bench_function(format!("beckmann/{name}/values"), |b| {
+            b.iter(|| m.eval_points(black_box(&set), 1550.0, &mut out))
+        });
+        group.bench_function(format!("beckmann/{name}/gradient"), |b| {
+            b.iter(|| m.eval_points_with_gradient(black_box(&set), 1550.0, &mut out, &mut jac))
+        });
+    }
     group.finish();
 }
 

@@ -113,6 +113,15 @@ impl fmt::Display for BrdfError {
 
 impl std::error::Error for BrdfError {}
 
+/// [`BrdfError::LengthMismatch`] unless a batch's `outputs` slots match its `inputs`.
+pub(crate) fn same_length(inputs: usize, outputs: usize) -> Result<(), BrdfError> {
+    if inputs == outputs {
+        Ok(())
+    } else {
+        Err(BrdfError::LengthMismatch { inputs, outputs })
+    }
+}
+
 /// `value` if it is finite and > 0.
 pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64, BrdfError> {
     if value.is_finite() && value > 0.0 {

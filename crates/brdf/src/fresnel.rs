@@ -237,6 +237,38 @@ fn reflectance_p_deps_w(c: f64, eps: Complex64, w: Complex64) -> Complex64 {
     (ec - w).conj() * (eps - 2.0 * sin2) * z.conj() * k
 }
 
+/// The Fresnel factor a facet contributes through a rotated analyzer, for unpolarized
+/// illumination: with the facet's reflectances R_s, R_p at `cos_theta` (its local incidence
+/// θ0) and the analyzer's weights `a` ([`crate::mueller::FacetColumn::analyzer`]),
+///
+/// ```text
+/// F = a₀ R_s + a₁ R_p
+/// ```
+///
+/// (Priest & Germer 2000: the analyzer sees the facet's s and p reflections projected onto
+/// its own axis, a₀ + a₁ = 1 for the s and p analyzers). In the plane of incidence
+/// a = (1, 0) for s, (0, 1) for p and (½, ½) unpolarized, so F is R_s, R_p or their mean —
+/// bit for bit [`fresnel_reflectance_eps`]'s, with R_s and R_p from [`reflectance_s_w`] and
+/// [`reflectance_p_w`].
+pub fn facet_factor(cos_theta: f64, eps: Complex64, a: [f64; 2]) -> f64 {
+    let c = cos_theta.clamp(0.0, 1.0);
+    let w = transmitted_w(c, eps);
+    a[0] * reflectance_s_w(c, w) + a[1] * reflectance_p_w(c, eps, w)
+}
+
+/// [`facet_factor`] and its derivative with respect to ε = N²: (F, g) with
+/// dF/dt = Re(g · dε/dt) for a real parameter t of ε, g = a₀ g_s + a₁ g_p with the g of
+/// [`fresnel_reflectance_s_deps`] and [`fresnel_reflectance_p_deps`] (F is linear in R_s
+/// and R_p).
+pub fn facet_factor_deps(cos_theta: f64, eps: Complex64, a: [f64; 2]) -> (f64, Complex64) {
+    let c = cos_theta.clamp(0.0, 1.0);
+    let w = transmitted_w(c, eps);
+    (
+        a[0] * reflectance_s_w(c, w) + a[1] * reflectance_p_w(c, eps, w),
+        reflectance_s_deps_w(c, w) * a[0] + reflectance_p_deps_w(c, eps, w) * a[1],
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

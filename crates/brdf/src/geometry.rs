@@ -17,6 +17,8 @@
 //! * Degrees at the API edge (`_deg`), radians inside (`_rad`).
 
 use crate::error::{self, BrdfError};
+use crate::model::Polarization;
+use crate::mueller::FacetColumn;
 
 /// A 3-vector in the surface frame (normal = +z).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -264,6 +266,104 @@ impl InPlaneScan {
     /// The angles and β of each point.
     pub(crate) fn points(&self) -> &[(LocalAngles, f64)] {
         &self.points
+    }
+
+    /// The points' parameter-independent factors, in columns.
+    pub(crate) fn columns(&self) -> &crate::model::ScanColumns {
+        &self.columns
+    }
+}
+
+/// Points at any geometries, each with its analyzer, with everything the directions alone
+/// determine computed once: the point set of a material fit, for evaluating many models on
+/// it ([`crate::Model::eval_points`], [`crate::Model::eval_points_with_gradient`]).
+///
+/// Per point it keeps the [`LocalAngles`], the angle β to the specular direction
+/// ([`crate::coherent::angle_to_specular`]), the analyzer's coefficients of the facet's
+/// Fresnel factor ([`crate::mueller::FacetColumn::analyzer`]: out of plane the facet's s/p
+/// frame is rotated against the detector's) and the one-lobe kernel's columns. Its values
+/// are those of [`crate::Model::eval`] at each point's [`Geometry`] (to rounding: the
+/// analyzer's rotation is applied as two weights instead of a Jones product).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GeometryScan {
+    points: Vec<(LocalAngles, f64)>,
+    pol: Vec<Polarization>,
+    analyzer: Vec<[f64; 2]>,
+    columns: crate::model::ScanColumns,
+}
+
+impl GeometryScan {
+    /// The points `geoms`, point `i` seen through analyzer `pols[i]`.
+    ///
+    /// # Errors
+    /// [`BrdfError::LengthMismatch`] if the two slices differ in length.
+    pub fn new(geoms: &[Geometry], pols: &[Polarization]) -> Result<Self, BrdfError> {
+        if geoms.len() != pols.len() {
+            return Err(BrdfError::LengthMismatch {
+                inputs: geoms.len(),
+                outputs: pols.len(),
+            });
+        }
+        let points: Vec<(LocalAngles, f64)> = geoms
+            .iter()
+            .map(|g| (g.local, crate::coherent::angle_to_specular(g.wi, g.wr)))
+            .collect();
+        let analyzer = geoms
+            .iter()
+            .zip(pols)
+            .map(|(g, &pol)| match pol {
+                // (½, ½) at every geometry: no rotation to compute.
+                Polarization::Unpolarized => [0.5, 0.5],
+                _ => FacetColumn::new(g).analyzer(pol),
+            })
+            .collect();
+        let columns = crate::model::ScanColumns::new(points.iter().map(|(a, _)| a));
+        Ok(Self {
+            points,
+            pol: pols.to_vec(),
+            analyzer,
+            columns,
+        })
+    }
+
+    /// The points at indices `idx` (in that order), as a scan of their own.
+    ///
+    /// # Panics
+    /// If an index is out of range.
+    pub fn gather(&self, idx: &[usize]) -> Self {
+        let points: Vec<(LocalAngles, f64)> = idx.iter().map(|&i| self.points[i]).collect();
+        let columns = crate::model::ScanColumns::new(points.iter().map(|(a, _)| a));
+        Self {
+            pol: idx.iter().map(|&i| self.pol[i]).collect(),
+            analyzer: idx.iter().map(|&i| self.analyzer[i]).collect(),
+            points,
+            columns,
+        }
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// No points.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Per point: the angles and β.
+    pub(crate) fn points(&self) -> &[(LocalAngles, f64)] {
+        &self.points
+    }
+
+    /// Per point: the analyzer.
+    pub(crate) fn polarizations(&self) -> &[Polarization] {
+        &self.pol
+    }
+
+    /// Per point: the analyzer's weights of R_s and R_p.
+    pub(crate) fn weights(&self) -> &[[f64; 2]] {
+        &self.analyzer
     }
 
     /// The points' parameter-independent factors, in columns.

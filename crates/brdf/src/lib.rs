@@ -93,7 +93,7 @@ pub use coherent::CoherentSpecular;
 pub use distribution::Distribution;
 pub use error::BrdfError;
 pub use fresnel::{FresnelAmplitudes, Reflectance};
-pub use geometry::{Geometry, InPlaneScan, Vec3};
+pub use geometry::{Geometry, GeometryScan, InPlaneScan, Vec3};
 pub use model::{
     BrdfParts, InPlanePoint, Index, Lobe, Model, ModelParams, Normalization, Polarization,
 };

@@ -22,7 +22,7 @@ use crate::coherent::CoherentSpecular;
 use crate::distribution::{self, Distribution};
 use crate::error::{self, BrdfError};
 use crate::fresnel::{self, Reflectance};
-use crate::geometry::{self, Geometry, InPlaneScan, LocalAngles};
+use crate::geometry::{self, Geometry, GeometryScan, InPlaneScan, LocalAngles};
 use crate::mueller::{self, Mueller};
 use crate::optical_constants;
 use crate::shadowing::Shadowing;
@@ -32,6 +32,7 @@ use num_complex::Complex64;
 mod gradient;
 mod scan;
 
+use scan::FacetFresnel;
 pub(crate) use scan::ScanColumns;
 
 /// Which BRDF is asked for: the paper's s- or p-analysed BRDF (unpolarized illumination), or
@@ -771,12 +772,7 @@ impl Model {
         points: &[InPlanePoint],
         out: &mut [f64],
     ) -> Result<(), BrdfError> {
-        if points.len() != out.len() {
-            return Err(BrdfError::LengthMismatch {
-                inputs: points.len(),
-                outputs: out.len(),
-            });
-        }
+        error::same_length(points.len(), out.len())?;
         for (p, o) in points.iter().zip(out.iter_mut()) {
             *o = self.eval_in_plane(p.theta_i_deg, p.theta_r_deg, p.lambda_nm, p.pol)?;
         }
@@ -793,12 +789,7 @@ impl Model {
         pol: Polarization,
         out: &mut [f64],
     ) -> Result<(), BrdfError> {
-        if theta_r_deg.len() != out.len() {
-            return Err(BrdfError::LengthMismatch {
-                inputs: theta_r_deg.len(),
-                outputs: out.len(),
-            });
-        }
+        error::same_length(theta_r_deg.len(), out.len())?;
         let ti = error::zenith_deg("theta_i_deg", theta_i_deg)?;
         let lambda_nm = error::wavelength_nm(lambda_nm)?;
         let eps = self.eps(lambda_nm)?;
@@ -819,20 +810,43 @@ impl Model {
         pol: Polarization,
         out: &mut [f64],
     ) -> Result<(), BrdfError> {
-        if scan.len() != out.len() {
-            return Err(BrdfError::LengthMismatch {
-                inputs: scan.len(),
-                outputs: out.len(),
-            });
-        }
+        error::same_length(scan.len(), out.len())?;
         let lambda_nm = error::wavelength_nm(lambda_nm)?;
         let eps = self.eps(lambda_nm)?;
         // The one-lobe model of a fit: the kernel of `scan` (the same values).
-        if self.scan_kernel::<false>(scan.columns(), eps, pol, out, &mut []) {
+        if self.scan_kernel::<false>(scan.columns(), eps, FacetFresnel::Plane(pol), out, &mut []) {
             return Ok(());
         }
         for ((a, beta), o) in scan.points().iter().zip(out.iter_mut()) {
             *o = self.in_plane_at(a, *beta, lambda_nm, eps, pol)?.total();
+        }
+        Ok(())
+    }
+
+    /// Evaluate a prepared point set ([`GeometryScan`]: any geometries and analyzers, their
+    /// angles and analyzer coefficients computed once) at `lambda_nm` into `out` (same length
+    /// as the scan): [`Model::eval`] at each point's geometry, to rounding. The one-lobe model
+    /// of a fit goes through the kernel of [`Model::eval_scan`] with each point's rotated
+    /// analyzer; every other model point by point. Stops at the first invalid point.
+    pub fn eval_points(
+        &self,
+        scan: &GeometryScan,
+        lambda_nm: f64,
+        out: &mut [f64],
+    ) -> Result<(), BrdfError> {
+        error::same_length(scan.len(), out.len())?;
+        let lambda_nm = error::wavelength_nm(lambda_nm)?;
+        let eps = self.eps(lambda_nm)?;
+        let (points, pols, analyzer) = (scan.points(), scan.polarizations(), scan.weights());
+        let fresnel = FacetFresnel::Rotated(analyzer);
+        if self.scan_kernel::<false>(scan.columns(), eps, fresnel, out, &mut []) {
+            return Ok(());
+        }
+        for ((((a, beta), pol), an), o) in points.iter().zip(pols).zip(analyzer).zip(out) {
+            let lobe_f = fresnel::facet_factor(a.cos_theta0, eps, *an);
+            *o = self
+                .parts(a, *beta, lambda_nm, lobe_f, || pol.fresnel(a.cos_i, eps))?
+                .total();
         }
         Ok(())
     }

@@ -45,6 +45,7 @@
 
 use crate::fresnel::FresnelAmplitudes;
 use crate::geometry::{Geometry, Vec3};
+use crate::model::Polarization;
 use num_complex::Complex64;
 
 /// A 2×2 Jones matrix, rows = output (s, p), columns = input (s, p).
@@ -271,6 +272,22 @@ impl FacetColumn {
         };
         FacetColumn {
             rows: [half(|x, y| x + y), half(|x, y| x - y), m20],
+        }
+    }
+
+    /// The weights a of (R_s, R_p) = (|r_s|², |r_p|²) in the Fresnel factor the analyzer
+    /// `pol` sees ([`crate::fresnel::facet_factor`]): BRDF^s = M00 + M10, BRDF^p = M00 − M10
+    /// (the module docs), and with no analyzer M00. R_in's rows are orthonormal (it maps one
+    /// orthonormal basis of the plane ⊥ k_in onto another), so q0 = q1 = 1 and q01 = 0: the
+    /// X = Re(r_s r̄_p) coefficient of every row is zero for unpolarized illumination, and
+    /// a = (o_00², o_01²) for s, (o_10², o_11²) for p. With no analyzer the weights are
+    /// exactly (½, ½), since R_out is orthogonal too: M00 = (R_s + R_p)/2 at every geometry.
+    pub fn analyzer(&self, pol: Polarization) -> [f64; 2] {
+        let [m00, m10, _] = self.rows;
+        match pol {
+            Polarization::S => [m00[0] + m10[0], m00[1] + m10[1]],
+            Polarization::P => [m00[0] - m10[0], m00[1] - m10[1]],
+            Polarization::Unpolarized => [0.5, 0.5],
         }
     }
 

@@ -1,12 +1,13 @@
 //! The analytic gradient of the in-plane BRDF against Richardson-extrapolated central
 //! differences of the values alone (computed here, not by the library): every distribution,
 //! shadowing function, normalization, index model and analyzer, mixtures and the coherent
-//! term, over a grid of angles and roughnesses.
+//! term, over a grid of angles and roughnesses; in the plane of incidence and out of it
+//! (the rotated analyzer's Fresnel factor).
 
 use specula_brdf::distribution::{paper_exponential_c, paper_exponential_dln_c_dm};
 use specula_brdf::{
-    BrdfError, CoherentSpecular, Distribution, InPlaneScan, Index, Lobe, Model, ModelParams,
-    Normalization, Polarization, Shadowing,
+    BrdfError, CoherentSpecular, Distribution, Geometry, InPlaneScan, Index, Lobe, Model,
+    ModelParams, Normalization, Polarization, Shadowing,
 };
 
 /// ∂f/∂p_j by central differences on a Richardson tableau (steps h, h/2, h/4, h/8 with
@@ -28,21 +29,65 @@ fn richardson<F: Fn(f64) -> f64>(f: &F, x: f64, h0: f64) -> (f64, f64) {
     (best, (best - t[LEVELS - 2][LEVELS - 2]).abs())
 }
 
-/// Checks every gradient component of `params` at (θi, θr) against [`richardson`]. The
-/// tolerance is 1e-7 relative, or 1e-10 · f/|p_j| for a component much smaller than f/|p_j|
-/// (where the derivative crosses zero).
+/// Where a gradient is checked: an in-plane pair (θi, θr) through
+/// [`Model::eval_in_plane_with_gradient`], or any geometry through
+/// [`Model::eval_with_gradient`].
+#[derive(Clone, Copy, Debug)]
+enum At {
+    InPlane(f64, f64),
+    Geometry(Geometry),
+}
+
+impl At {
+    fn value(&self, m: &Model, lambda: f64, pol: Polarization) -> Result<f64, BrdfError> {
+        match self {
+            At::InPlane(ti, tr) => m.eval_in_plane(*ti, *tr, lambda, pol),
+            At::Geometry(g) => m.eval(g, lambda, pol),
+        }
+    }
+
+    fn with_gradient(
+        &self,
+        m: &Model,
+        lambda: f64,
+        pol: Polarization,
+        grad: &mut [f64],
+    ) -> Result<f64, BrdfError> {
+        match self {
+            At::InPlane(ti, tr) => m.eval_in_plane_with_gradient(*ti, *tr, lambda, pol, grad),
+            At::Geometry(g) => m.eval_with_gradient(g, lambda, pol, grad),
+        }
+    }
+}
+
+/// Checks every gradient component of `params` at (θi, θr) against [`richardson`].
 fn check(params: &ModelParams, ti: f64, tr: f64, lambda: f64, pol: Polarization) -> usize {
+    check_at(params, At::InPlane(ti, tr), lambda, pol)
+}
+
+/// Checks every gradient component of `params` at `at` against [`richardson`] on the
+/// values alone. The tolerance is 1e-7 relative, or 1e-10 · f/|p_j| for a component much
+/// smaller than f/|p_j| (where the derivative crosses zero). In plane the value is the fast
+/// path's bit for bit; at a general geometry `eval`'s to 1e-13 (the analyzer's rotation
+/// applied as two weights instead of a Jones product).
+fn check_at(params: &ModelParams, at: At, lambda: f64, pol: Polarization) -> usize {
     let model = Model::new(*params).unwrap();
     let names = params.param_names();
     let mut grad = vec![f64::NAN; params.n_params()];
     assert_eq!(grad.len(), names.len());
-    let f = match model.eval_in_plane_with_gradient(ti, tr, lambda, pol, &mut grad) {
+    let f = match at.with_gradient(&model, lambda, pol, &mut grad) {
         Ok(f) => f,
         Err(BrdfError::SingularGeometry { .. }) => return 0,
         Err(e) => panic!("{e}"),
     };
-    // The value is the fast path's, bit for bit.
-    assert_eq!(f, model.eval_in_plane(ti, tr, lambda, pol).unwrap());
+    let reference = at.value(&model, lambda, pol).unwrap();
+    match at {
+        At::InPlane(..) => assert_eq!(f, reference),
+        At::Geometry(_) => assert!(
+            (f - reference).abs() <= 1e-13 * reference.abs(),
+            "value {f} vs eval {reference} at {at:?} {pol:?} for {params:?}"
+        ),
+    }
     let p0 = params.params();
     for (j, name) in names.iter().enumerate() {
         let value_at = |x: f64| {
@@ -50,18 +95,18 @@ fn check(params: &ModelParams, ti: f64, tr: f64, lambda: f64, pol: Polarization)
             p[j] = x;
             model
                 .with_params(&p)
-                .and_then(|m| m.eval_in_plane(ti, tr, lambda, pol))
+                .and_then(|m| at.value(&m, lambda, pol))
                 .unwrap()
         };
         let (fd, est) = richardson(&value_at, p0[j], 0.004 * p0[j].abs());
         let tol = 1e-7 * fd.abs() + 1e-10 * f / p0[j].abs();
         assert!(
             est < 0.1 * tol.max(1e-300) || est < 1e-13 * f / p0[j].abs(),
-            "reference not converged: {name} {params:?} θi {ti} θr {tr} {pol:?}: {fd} ± {est}"
+            "reference not converged: {name} {params:?} {at:?} {pol:?}: {fd} ± {est}"
         );
         assert!(
             (grad[j] - fd).abs() <= tol,
-            "∂f/∂{name} = {} vs {fd} (rel {:.1e}) for {params:?} θi {ti} θr {tr} {pol:?}",
+            "∂f/∂{name} = {} vs {fd} (rel {:.1e}) for {params:?} at {at:?} {pol:?}",
             grad[j],
             (grad[j] - fd).abs() / fd.abs()
         );
@@ -403,4 +448,95 @@ fn scan_kernel_matches_the_general_path_bit_for_bit() {
         }
     }
     assert!(checked > 200, "{checked}");
+}
+
+/// Out-of-plane geometries: θi × θr × φr (φi = 0, and one at φi = 40°), none in plane.
+fn geometries() -> Vec<Geometry> {
+    let mut out = Vec::new();
+    for ti in [10.0, 35.0, 65.0] {
+        for tr in [5.0, 28.0, 55.0, 80.0] {
+            for pr in [30.0, 95.0, 150.0, 170.0, 215.0, 300.0] {
+                out.push(Geometry::new(ti, 0.0, tr, pr).unwrap());
+            }
+        }
+    }
+    out.push(Geometry::new(40.0, 40.0, 33.0, 250.0).unwrap());
+    out
+}
+
+const INDICES_OUT_OF_PLANE: [Index; 4] = [
+    // A dielectric: ε real above every sin²θ0, the kernel's real Fresnel arithmetic.
+    Index::Real(1.6),
+    Index::Complex {
+        n: 1.5399,
+        k: 15.368,
+    },
+    Index::AluminiumRakic,
+    // Below 1: total reflection at some facets, the complex arithmetic with a real ε.
+    Index::Real(0.8),
+];
+
+#[test]
+fn the_one_lobe_kernel_out_of_plane_every_distribution_normalization_index_and_analyzer() {
+    let mut checked = 0;
+    for d in Distribution::ALL {
+        for m in [0.05, 0.3, 1.1] {
+            for norm in [Normalization::Paper, Normalization::Microfacet] {
+                for index in INDICES_OUT_OF_PLANE {
+                    let p = one_lobe(d, m, Shadowing::VCavity, norm, index);
+                    for pol in Polarization::ALL {
+                        for g in &geometries() {
+                            checked += check_at(&p, At::Geometry(*g), 1550.0, pol);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 40_000, "{checked}");
+}
+
+#[test]
+fn the_point_by_point_path_out_of_plane_mixtures_shadowing_and_the_coherent_term() {
+    let mut checked = 0;
+    for shadowing in [Shadowing::VCavity, Shadowing::SmithBeckmann] {
+        let mut p = one_lobe(
+            Distribution::Beckmann,
+            0.08,
+            shadowing,
+            Normalization::Microfacet,
+            Index::Complex { n: 2.2, k: 20.0 },
+        );
+        p.lobe2 = Some(Lobe {
+            rho_s: 0.15,
+            distribution: Distribution::Beckmann,
+            m: 0.5,
+        });
+        p.coherent = Some(CoherentSpecular {
+            rms_height_nm: 120.0,
+            resolution_deg: 3.0,
+        });
+        let mut real = p;
+        real.index = Index::Real(1.8);
+        let mut smith_one = one_lobe(
+            Distribution::Ggx,
+            0.2,
+            Shadowing::SmithGgx,
+            Normalization::Microfacet,
+            Index::Real(1.5),
+        );
+        smith_one.rho_d = 0.05;
+        for params in [p, real, smith_one] {
+            for pol in Polarization::ALL {
+                for g in geometries()
+                    .iter()
+                    // Near the specular direction, where the spike is.
+                    .chain(&[Geometry::new(30.0, 0.0, 31.0, 181.0).unwrap()])
+                {
+                    checked += check_at(&params, At::Geometry(*g), 2000.0, pol);
+                }
+            }
+        }
+    }
+    assert!(checked > 3_000, "{checked}");
 }

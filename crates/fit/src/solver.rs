@@ -187,16 +187,23 @@ fn external_jacobian<M: Model + ?Sized>(
     }
     match setup.jac.get() {
         Jac::Analytic => {
-            // Row-major m × n → weighted column-major m × k.
+            // Row-major m × n → weighted column-major m × k, a block of rows at a time (the
+            // block's rows stay in cache while every column is written: one pass over J
+            // instead of one per column).
+            const BLOCK: usize = 256;
             let src = &s.j_full[..m * n];
-            for (j, &e) in setup.free.iter().enumerate() {
-                let col = &mut s.j_ext[j * m..(j + 1) * m];
-                for (c, row) in col.iter_mut().zip(src.chunks_exact(n)) {
-                    *c = row[e];
-                }
-                if let Some(w) = setup.weights {
-                    for (c, &wi) in col.iter_mut().zip(w) {
-                        *c *= wi;
+            for start in (0..m).step_by(BLOCK) {
+                let end = (start + BLOCK).min(m);
+                let rows = &src[start * n..end * n];
+                for (j, &e) in setup.free.iter().enumerate() {
+                    let col = &mut s.j_ext[j * m + start..j * m + end];
+                    for (c, row) in col.iter_mut().zip(rows.chunks_exact(n)) {
+                        *c = row[e];
+                    }
+                    if let Some(w) = setup.weights {
+                        for (c, &wi) in col.iter_mut().zip(&w[start..end]) {
+                            *c *= wi;
+                        }
                     }
                 }
             }

@@ -32,12 +32,12 @@
 //! ε = N², ∂ε/∂n = 2N, ∂ε/∂k = 2iN and g_F the ε-derivative of R_s, R_p or their mean
 //! ([`crate::fresnel::fresnel_reflectance_s_deps`], Fresnel with w = √(ε − sin²θ0)).
 
-use super::{Index, Model, ModelParams, Polarization};
+use super::{FacetFresnel, Index, Model, ModelParams, Polarization};
 use crate::coherent;
 use crate::distribution::PreparedDm;
 use crate::error::{self, BrdfError};
 use crate::fresnel;
-use crate::geometry::{self, InPlaneScan, LocalAngles};
+use crate::geometry::{self, Geometry, GeometryScan, InPlaneScan, LocalAngles};
 use core::f64::consts::{FRAC_1_PI, PI};
 use num_complex::Complex64;
 
@@ -160,16 +160,7 @@ impl Model {
         jac: &mut [f64],
     ) -> Result<(), BrdfError> {
         let n_params = self.params.n_params();
-        if theta_r_deg.len() != out.len() || jac.len() != theta_r_deg.len() * n_params {
-            return Err(BrdfError::LengthMismatch {
-                inputs: theta_r_deg.len(),
-                outputs: if theta_r_deg.len() != out.len() {
-                    out.len()
-                } else {
-                    jac.len()
-                },
-            });
-        }
+        gradient_lengths(theta_r_deg.len(), n_params, out, jac)?;
         let ti = error::zenith_deg("theta_i_deg", theta_i_deg)?;
         let lambda_nm = error::wavelength_nm(lambda_nm)?;
         let setup = self.gradient_setup(lambda_nm)?;
@@ -181,7 +172,8 @@ impl Model {
         {
             let tr = error::zenith_deg("theta_r_deg", *tr)?;
             let (a, beta) = geometry::in_plane_point(ti, ti_rad, tr);
-            *o = self.point_with_gradient(&a, beta, lambda_nm, pol, &setup, row)?;
+            let f0 = pol.fresnel_deps(a.cos_theta0, setup.eps);
+            *o = self.point_with_gradient((&a, beta), lambda_nm, pol, f0, &setup, row)?;
         }
         Ok(())
     }
@@ -198,20 +190,17 @@ impl Model {
         jac: &mut [f64],
     ) -> Result<(), BrdfError> {
         let n_params = self.params.n_params();
-        if scan.len() != out.len() || jac.len() != scan.len() * n_params {
-            return Err(BrdfError::LengthMismatch {
-                inputs: scan.len(),
-                outputs: if scan.len() != out.len() {
-                    out.len()
-                } else {
-                    jac.len()
-                },
-            });
-        }
+        gradient_lengths(scan.len(), n_params, out, jac)?;
         let lambda_nm = error::wavelength_nm(lambda_nm)?;
         let setup = self.gradient_setup(lambda_nm)?;
         // The one-lobe model of a fit: the kernel of `scan` (the same values and gradient).
-        if self.scan_kernel::<true>(scan.columns(), setup.eps, pol, out, jac) {
+        if self.scan_kernel::<true>(
+            scan.columns(),
+            setup.eps,
+            FacetFresnel::Plane(pol),
+            out,
+            jac,
+        ) {
             return Ok(());
         }
         for (((a, beta), o), row) in scan
@@ -220,25 +209,79 @@ impl Model {
             .zip(out.iter_mut())
             .zip(jac.chunks_exact_mut(n_params))
         {
-            *o = self.point_with_gradient(a, *beta, lambda_nm, pol, &setup, row)?;
+            let f0 = pol.fresnel_deps(a.cos_theta0, setup.eps);
+            *o = self.point_with_gradient((a, *beta), lambda_nm, pol, f0, &setup, row)?;
         }
         Ok(())
     }
 
-    /// f and ∂f/∂p at one geometry (the formulas of the module docs).
+    /// The BRDF (sr⁻¹) at a general geometry, as [`Model::eval`] (to rounding), and its
+    /// gradient with respect to the flat parameter vector into `grad` (of length
+    /// [`ModelParams::n_params`], the order of [`Model::eval_in_plane_with_gradient`]). Out of
+    /// the plane of incidence the lobes' F0 is the rotated analyzer's
+    /// [`fresnel::facet_factor`], whose ε-derivative is [`fresnel::facet_factor_deps`]; the
+    /// other formulas are the module docs'.
+    pub fn eval_with_gradient(
+        &self,
+        geom: &Geometry,
+        lambda_nm: f64,
+        pol: Polarization,
+        grad: &mut [f64],
+    ) -> Result<f64, BrdfError> {
+        let n_params = self.params.n_params();
+        error::same_length(n_params, grad.len())?;
+        let scan = GeometryScan::new(core::slice::from_ref(geom), &[pol])?;
+        let mut f = [0.0];
+        self.eval_points_with_gradient(&scan, lambda_nm, &mut f, grad)?;
+        Ok(f[0])
+    }
+
+    /// [`Model::eval_points`] with the analytic gradient ([`Model::eval_with_gradient`]): the
+    /// values into `out` and ∂f_i/∂p_j into `jac`, row-major, one row of
+    /// [`ModelParams::n_params`] per point. Stops at the first invalid point.
+    pub fn eval_points_with_gradient(
+        &self,
+        scan: &GeometryScan,
+        lambda_nm: f64,
+        out: &mut [f64],
+        jac: &mut [f64],
+    ) -> Result<(), BrdfError> {
+        let n_params = self.params.n_params();
+        gradient_lengths(scan.len(), n_params, out, jac)?;
+        let lambda_nm = error::wavelength_nm(lambda_nm)?;
+        let setup = self.gradient_setup(lambda_nm)?;
+        let (points, pols, analyzer) = (scan.points(), scan.polarizations(), scan.weights());
+        let fresnel = FacetFresnel::Rotated(analyzer);
+        if self.scan_kernel::<true>(scan.columns(), setup.eps, fresnel, out, jac) {
+            return Ok(());
+        }
+        for (((((a, beta), pol), an), o), row) in points
+            .iter()
+            .zip(pols)
+            .zip(analyzer)
+            .zip(out.iter_mut())
+            .zip(jac.chunks_exact_mut(n_params))
+        {
+            let f0 = fresnel::facet_factor_deps(a.cos_theta0, setup.eps, *an);
+            *o = self.point_with_gradient((a, *beta), lambda_nm, *pol, f0, &setup, row)?;
+        }
+        Ok(())
+    }
+
+    /// f and ∂f/∂p at one geometry (the formulas of the module docs), given the lobes'
+    /// Fresnel factor F0 and its ε-derivative g (∂F0/∂t = Re(g ∂ε/∂t)).
     #[inline]
     fn point_with_gradient(
         &self,
-        a: &LocalAngles,
-        beta_rad: f64,
+        (a, beta_rad): (&LocalAngles, f64),
         lambda_nm: f64,
         pol: Polarization,
+        (f0, g_f0): (f64, Complex64),
         s: &Setup,
         grad: &mut [f64],
     ) -> Result<f64, BrdfError> {
         let p = &self.params;
         let inv_denom = 1.0 / self.denominator(a)?;
-        let (f0, g_f0) = pol.fresnel_deps(a.cos_theta0, s.eps);
         // S = Σ ρs D G / N, accumulated exactly as `lobe_scale` does.
         let shadowing = p.shadowing;
         let mut sum = 0.0;
@@ -314,4 +357,22 @@ impl Model {
             })
         }
     }
+}
+
+/// `out` has one value per point and `jac` one row of `n_params` per point (the error names
+/// the first that does not).
+fn gradient_lengths(
+    points: usize,
+    n_params: usize,
+    out: &[f64],
+    jac: &[f64],
+) -> Result<(), BrdfError> {
+    error::same_length(points, out.len())?;
+    if jac.len() != points * n_params {
+        return Err(BrdfError::LengthMismatch {
+            inputs: points,
+            outputs: jac.len(),
+        });
+    }
+    Ok(())
 }

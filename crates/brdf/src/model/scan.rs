@@ -30,6 +30,7 @@
 //! Fresnel functions are called per point.
 
 use super::{Model, Normalization, Polarization};
+use crate::fresnel;
 use crate::geometry::LocalAngles;
 use crate::shadowing::{self, Shadowing};
 use core::f64::consts::FRAC_1_PI;
@@ -129,6 +130,35 @@ fn drp(c: f64, eps: f64, w: f64, sin2: f64) -> f64 {
     2.0 * c * (ec - w) * (eps - 2.0 * sin2) / (w * epw * epw * epw)
 }
 
+/// How the kernel forms each point's Fresnel factor F0.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum FacetFresnel<'a> {
+    /// In the plane of incidence: R_s, R_p or their mean for one analyzer.
+    Plane(Polarization),
+    /// At any geometry: each point's analyzer coefficients ([`fresnel::facet_factor`]).
+    Rotated(&'a [[f64; 2]]),
+}
+
+/// [`fresnel::facet_factor_deps`] for a real ε and w: F = a₀ R_s + a₁ R_p and
+/// dF/dε = a₀ dR_s/dε + a₁ dR_p/dε, in the real arithmetic above.
+#[inline(always)]
+fn rotated_real<const GRAD: bool>(
+    c: f64,
+    e: f64,
+    w: f64,
+    sin2: f64,
+    a: [f64; 2],
+) -> (f64, Complex64) {
+    let f = a[0] * rs(c, w) + a[1] * rp(c, e, w);
+    if !GRAD {
+        return (f, Complex64::ZERO);
+    }
+    (
+        f,
+        Complex64::new(a[0] * drs(c, w) + a[1] * drp(c, e, w, sin2), 0.0),
+    )
+}
+
 impl Model {
     /// The kernel's values into `out` (and with `GRAD` the gradient into `jac`, row-major, as
     /// [`Model::eval_scan_with_gradient`]), or `false` if the model is not of the kernel's
@@ -138,7 +168,7 @@ impl Model {
         &self,
         cols: &ScanColumns,
         eps: Complex64,
-        pol: Polarization,
+        fresnel: FacetFresnel<'_>,
         out: &mut [f64],
         jac: &mut [f64],
     ) -> bool {
@@ -195,29 +225,61 @@ impl Model {
             // F0 = F(θ0) and g_F with ∂F/∂t = Re(g_F ∂ε/∂t).
             if real {
                 let e = eps.re;
-                for (((fi, dfi), &c), &s2) in f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(sin2) {
-                    let w = (e - s2).sqrt();
-                    let (v, dv) = match pol {
-                        Polarization::S => (rs(c, w), if GRAD { drs(c, w) } else { 0.0 }),
-                        Polarization::P => (rp(c, e, w), if GRAD { drp(c, e, w, s2) } else { 0.0 }),
-                        Polarization::Unpolarized => (
-                            0.5 * (rs(c, w) + rp(c, e, w)),
-                            if GRAD {
-                                0.5 * (drs(c, w) + drp(c, e, w, s2))
-                            } else {
-                                0.0
-                            },
-                        ),
-                    };
-                    *fi = v;
-                    *dfi = Complex64::new(dv, 0.0);
+                match fresnel {
+                    FacetFresnel::Plane(pol) => {
+                        for (((fi, dfi), &c), &s2) in
+                            f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(sin2)
+                        {
+                            let w = (e - s2).sqrt();
+                            let (v, dv) = match pol {
+                                Polarization::S => (rs(c, w), if GRAD { drs(c, w) } else { 0.0 }),
+                                Polarization::P => {
+                                    (rp(c, e, w), if GRAD { drp(c, e, w, s2) } else { 0.0 })
+                                }
+                                Polarization::Unpolarized => (
+                                    0.5 * (rs(c, w) + rp(c, e, w)),
+                                    if GRAD {
+                                        0.5 * (drs(c, w) + drp(c, e, w, s2))
+                                    } else {
+                                        0.0
+                                    },
+                                ),
+                            };
+                            *fi = v;
+                            *dfi = Complex64::new(dv, 0.0);
+                        }
+                    }
+                    FacetFresnel::Rotated(a) => {
+                        let a = &a[r.clone()];
+                        for ((((fi, dfi), &c), &s2), a) in
+                            f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(sin2).zip(a)
+                        {
+                            let w = (e - s2).sqrt();
+                            (*fi, *dfi) = rotated_real::<GRAD>(c, e, w, s2, *a);
+                        }
+                    }
                 }
             } else {
-                for ((fi, dfi), &c) in f0.iter_mut().zip(df.iter_mut()).zip(c0) {
-                    if GRAD {
-                        (*fi, *dfi) = pol.fresnel_deps(c, eps);
-                    } else {
-                        *fi = pol.fresnel(c, eps);
+                match fresnel {
+                    FacetFresnel::Plane(pol) => {
+                        for ((fi, dfi), &c) in f0.iter_mut().zip(df.iter_mut()).zip(c0) {
+                            if GRAD {
+                                (*fi, *dfi) = pol.fresnel_deps(c, eps);
+                            } else {
+                                *fi = pol.fresnel(c, eps);
+                            }
+                        }
+                    }
+                    FacetFresnel::Rotated(a) => {
+                        let a = &a[r.clone()];
+                        for (((fi, dfi), &c), a) in f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(a)
+                        {
+                            if GRAD {
+                                (*fi, *dfi) = fresnel::facet_factor_deps(c, eps, *a);
+                            } else {
+                                *fi = fresnel::facet_factor(c, eps, *a);
+                            }
+                        }
                     }
                 }
             }
