@@ -381,3 +381,71 @@ fn exact_two_lobe_material_recovers_both_roughnesses() {
         assert!((got - v).abs() < 1e-6 * v, "{name}: {got} vs {v}");
     }
 }
+
+/// A synthetic isotropic model tabulated as a full-hemisphere Zemax table (the way a user
+/// brings one from optical design software or a scatterometer), written as text, read back
+/// into a dataset and material-fitted: the four parameters (shared m; ρd, ρs, n of the one
+/// band) come back to 1e-6 relative. The table's cells are in the specular frame (radial
+/// angle × azimuth about the specular direction), so the fitted points are the reader's
+/// conversion back to (θr, φr), none of them on a grid the fitter knows.
+#[test]
+fn a_zemax_hemisphere_of_a_known_model_is_fitted_back_to_its_parameters() {
+    use specula_data::zemax::{BsdfTable, RadialConvention, Symmetry, read_bsdf};
+    let (lambda, n, rd, rs) = BANDS[1];
+    let model = truth(1);
+    let aoi = [10.0, 30.0, 50.0, 70.0];
+    let azimuth: Vec<f64> = (0..24).map(|k| 15.0 * f64::from(k)).collect();
+    let radial: Vec<f64> = (0..=16).map(|k| 1.0 + 5.0 * f64::from(k)).collect();
+    let table = BsdfTable::from_model(
+        lambda,
+        &aoi,
+        &azimuth,
+        &radial,
+        RadialConvention::AngleDeg,
+        Symmetry::Asymmetrical,
+        |ti, pi, tr, pr| {
+            Geometry::new(ti, pi, tr, pr)
+                .and_then(|g| model.eval(&g, lambda, Polarization::Unpolarized))
+                .unwrap_or(0.0)
+        },
+    );
+    let mut text = Vec::new();
+    table.write(&mut text).unwrap();
+    let report = read_bsdf(&text[..], "hemisphere", &Default::default()).unwrap();
+    let ds = report.dataset;
+    let (pts, dropped) =
+        MaterialPoints::from_dataset(&ds, 0, &Selection::default(), &PointFilter::default())
+            .unwrap();
+    assert_eq!(dropped, 0);
+    // Off the plane of incidence for most cells.
+    let out_of_plane = (0..pts.len())
+        .filter(|&i| {
+            let d = (pts.phi_r_deg[i] - pts.phi_i_deg[i]).rem_euclid(180.0);
+            d > 1e-6 && d < 180.0 - 1e-6
+        })
+        .count();
+    assert!(
+        out_of_plane > pts.len() / 2,
+        "{out_of_plane} of {}",
+        pts.len()
+    );
+    let s = spec();
+    let fit = fit_material(
+        &pts,
+        &s,
+        &MaterialSharing::physical(&s),
+        &FitConfig::default(),
+    )
+    .unwrap();
+    assert_eq!(fit.bands.len(), 1);
+    // Every point the reader made is used (the table's cells below the horizon are not
+    // points: the reader sets them aside).
+    assert_eq!(fit.n_used, pts.len());
+    let rel = |got: f64, want: f64| (got - want).abs() / want;
+    let (m, _) = fit.param("m").unwrap();
+    assert!(rel(m, M_TRUE) <= 1e-6, "m {m}");
+    for (name, want) in [("n", n), ("rho_d", rd), ("rho_s", rs)] {
+        let (got, _) = fit.param(&fit.param_name(name, lambda)).unwrap();
+        assert!(rel(got, want) <= 1e-6, "{name} {got} vs {want}");
+    }
+}
