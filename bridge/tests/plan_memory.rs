@@ -42,6 +42,7 @@ async fn a_fifty_million_point_plan_starts_in_constant_memory() {
             stop: 359.0,
             step: 1.0,
         },
+        phi_r: None,
         polarizations: vec![Polarization::S],
         order: vec![
             Dim::Wavelength,

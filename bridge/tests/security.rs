@@ -281,6 +281,7 @@ async fn an_out_of_limit_move_is_refused_and_never_written_to_the_port() {
         .err(Command::StartScan {
             plan: ScanPlan {
                 phi_i_deg: Steps::List(vec![-10.0]),
+                phi_r: None,
                 ..p
             },
         })

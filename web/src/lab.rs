@@ -12,9 +12,9 @@ use crate::budget::PointBudget;
 use specula_brdf::UncertaintyConstants;
 use specula_data::Dataset;
 use specula_protocol::{
-    Dim, ErrorCode, Event, Geometry, GeometryBudget, Outcome, PROTOCOL_VERSION, Polarization,
-    ReferenceReading, Reply, RunReduction, ScanPlan, ScanPoint, ServerMessage, Steps, ThetaRGrid,
-    reference_for, scan_budgets, scan_dataset, scan_geometries,
+    Dim, ErrorCode, Event, Geometry, GeometryBudget, Outcome, PROTOCOL_VERSION, PhiRArc, PhiRGrid,
+    Polarization, ReferenceReading, Reply, RunReduction, ScanPlan, ScanPoint, ServerMessage, Steps,
+    ThetaRGrid, reference_for, scan_budgets, scan_dataset, scan_geometries,
 };
 use std::cell::RefCell;
 use std::collections::BTreeMap;
@@ -54,6 +54,11 @@ pub struct PlanForm {
     pub tr_fine: String,
     pub tr_coarse: String,
     pub tr_half: String,
+    /// The detector's azimuths: `in_plane` (or empty), `hemisphere` (every
+    /// θr at every offset) or `cross_plane` (θr = θi at every offset).
+    pub phi_r_arc: String,
+    /// The azimuth offsets from φi + 180° in degrees (out of plane).
+    pub phi_r: String,
     /// The analyzers ticked: `s`, `p`, `unpolarized`.
     pub polarizations: Vec<String>,
     /// The loop order, outermost first, e.g. `theta_i, phi_i, theta_r, …`.
@@ -64,7 +69,7 @@ pub struct PlanForm {
 }
 
 /// The form's text fields, by the key lab.js uses.
-const TEXT_FIELDS: [&str; 14] = [
+const TEXT_FIELDS: [&str; 16] = [
     "name",
     "sample",
     "lambda",
@@ -75,6 +80,8 @@ const TEXT_FIELDS: [&str; 14] = [
     "tr_fine",
     "tr_coarse",
     "tr_half",
+    "phi_r_arc",
+    "phi_r",
     "order",
     "integration",
     "averages",
@@ -94,6 +101,8 @@ impl PlanForm {
             "tr_fine" => &mut self.tr_fine,
             "tr_coarse" => &mut self.tr_coarse,
             "tr_half" => &mut self.tr_half,
+            "phi_r_arc" => &mut self.phi_r_arc,
+            "phi_r" => &mut self.phi_r,
             "order" => &mut self.order,
             "integration" => &mut self.integration,
             "averages" => &mut self.averages,
@@ -138,6 +147,7 @@ impl PlanForm {
                 coarse_step_deg: number(&self.tr_coarse, "θr coarse step")?,
                 fine_half_width_deg: number(&self.tr_half, "θr fine half-width")?,
             },
+            phi_r: self.phi_r_grid()?,
             polarizations,
             order: parse_order(&self.order)?,
             integration_ms: number(&self.integration, "Integration")?,
@@ -148,9 +158,31 @@ impl PlanForm {
         Ok(plan)
     }
 
+    /// The out-of-plane grid the two φr fields describe (`None`: in plane).
+    fn phi_r_grid(&self) -> Result<Option<PhiRGrid>, String> {
+        let arc = match self.phi_r_arc.trim() {
+            "" | "in_plane" => return Ok(None),
+            "hemisphere" => PhiRArc::Hemisphere,
+            "cross_plane" => PhiRArc::CrossPlane,
+            other => {
+                return Err(format!(
+                    "φr: “{other}” is not in_plane, hemisphere or cross_plane"
+                ));
+            }
+        };
+        Ok(Some(PhiRGrid {
+            offsets_deg: parse_steps(&self.phi_r, "φr offsets")?,
+            arc,
+        }))
+    }
+
     /// The form showing `plan`.
     pub fn from_plan(plan: &ScanPlan) -> PlanForm {
         let g = &plan.theta_r;
+        let (phi_r_arc, phi_r) = match &plan.phi_r {
+            None => ("in_plane".to_string(), String::new()),
+            Some(p) => (wire_name(&p.arc), steps_text(&p.offsets_deg)),
+        };
         PlanForm {
             name: plan.name.clone(),
             sample: plan.sample.clone(),
@@ -162,6 +194,8 @@ impl PlanForm {
             tr_fine: g.fine_step_deg.to_string(),
             tr_coarse: g.coarse_step_deg.to_string(),
             tr_half: g.fine_half_width_deg.to_string(),
+            phi_r_arc,
+            phi_r,
             polarizations: plan.polarizations.iter().map(wire_name).collect(),
             order: plan
                 .order
@@ -232,7 +266,7 @@ fn parse_order(text: &str) -> Result<Vec<Dim>, String> {
         .map(|x| {
             serde_json::from_value::<Dim>(serde_json::Value::String(x.to_string())).map_err(|_| {
                 format!(
-                    "Order: “{x}” is not one of theta_i, phi_i, theta_r, polarization, wavelength"
+                    "Order: “{x}” is not one of theta_i, phi_i, theta_r, phi_r, polarization, wavelength"
                 )
             })
         })
@@ -257,7 +291,7 @@ pub struct LabPlan {
 #[wasm_bindgen]
 impl LabPlan {
     /// The plan the form's fields describe (`{name, sample, lambda, theta_i,
-    /// phi_i, tr_min, tr_max, tr_fine, tr_coarse, tr_half, order,
+    /// phi_i, tr_min, tr_max, tr_fine, tr_coarse, tr_half, phi_r_arc, phi_r, order,
     /// integration, averages, repeats}` as strings, `polarizations` an array
     /// of the ticked analyzers).
     ///
@@ -285,8 +319,9 @@ impl LabPlan {
             .map_err(|e| JsError::new(&e))
     }
 
-    /// A preset for `sample`: `quick` (the 1550 nm survey) or `paper` (the
-    /// paper's full grid).
+    /// A preset for `sample`: `quick` (the 1550 nm survey), `paper` (the
+    /// paper's full grid), `hemisphere` (θr × φr at θi = 30°, 1550 nm) or
+    /// `cross_plane` (the azimuth arc through the specular direction).
     ///
     /// # Errors
     /// Another name.
@@ -294,7 +329,13 @@ impl LabPlan {
         let plan = match name {
             "quick" => ScanPlan::quick_survey_1550(sample),
             "paper" => ScanPlan::paper_full_grid(sample),
-            _ => return Err(JsError::new(&format!("no preset {name:?}: quick or paper"))),
+            "hemisphere" => ScanPlan::hemisphere_1550(sample),
+            "cross_plane" => ScanPlan::cross_plane_1550(sample),
+            _ => {
+                return Err(JsError::new(&format!(
+                    "no preset {name:?}: quick, paper, hemisphere or cross_plane"
+                )));
+            }
         };
         Ok(LabPlan { plan })
     }

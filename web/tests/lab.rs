@@ -55,6 +55,7 @@ fn random_plans_survive_the_form_with_their_count() {
             wavelengths_nm: lambdas,
             theta_i_deg: Steps::List((0..1 + next(3)).map(|i| 10.0 + 15.0 * i as f64).collect()),
             phi_i_deg: Steps::List(vec![0.0]),
+            phi_r: None,
             theta_r: ThetaRGrid {
                 min_deg: -(next(90) as f64),
                 max_deg: 1.0 + next(89) as f64,

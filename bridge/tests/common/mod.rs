@@ -379,6 +379,7 @@ pub fn plan(n_theta_r: usize, lambdas: &[f64]) -> ScanPlan {
             fine_half_width_deg: 0.0,
         },
         phi_i_deg: Steps::List(vec![0.0]),
+        phi_r: None,
         polarizations: vec![Polarization::S, Polarization::P],
         order: vec![
             Dim::Wavelength,

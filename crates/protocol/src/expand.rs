@@ -190,7 +190,7 @@ impl ThetaRGrid {
 pub(crate) fn theta_i_runs(plan: &ScanPlan) -> Vec<(f64, ThetaRRun)> {
     plan.theta_i_deg
         .iter()
-        .filter_map(|t| plan.theta_r.run(t).map(|r| (t, r)))
+        .filter_map(|t| plan.theta_r_run(t).map(|r| (t, r)))
         .collect()
 }
 
@@ -210,8 +210,9 @@ impl Shape {
     fn new(plan: &ScanPlan) -> Shape {
         let runs = theta_i_runs(plan);
         let sum_r = runs.iter().fold(0u64, |s, r| s.saturating_add(r.1.len));
-        let sizes = plan
-            .order
+        let order = plan.loop_order();
+        let offsets = plan.phi_r_offsets().len();
+        let sizes = order
             .iter()
             .map(|d| match d {
                 Dim::Wavelength => plan.wavelengths_nm.len(),
@@ -219,10 +220,11 @@ impl Shape {
                 Dim::PhiI => plan.phi_i_deg.len(),
                 Dim::Polarization => plan.polarizations.len() as u64,
                 Dim::ThetaR => 0,
+                Dim::PhiR => offsets,
             })
             .collect();
         Shape {
-            order: plan.order.clone(),
+            order,
             sizes,
             runs,
             sum_r,
@@ -273,11 +275,15 @@ impl Shape {
 
 /// The number of points of a plan, in closed form (saturating at u64::MAX).
 pub(crate) fn count(plan: &ScanPlan) -> u64 {
-    if plan.order.len() != 5 {
+    let shape = Shape::new(plan);
+    if shape.order.len() != LEVELS {
         return 0;
     }
-    Shape::new(plan).block(None, None)
+    shape.block(None, None)
 }
+
+/// The loop levels of a valid plan ([`ScanPlan::loop_order`]).
+const LEVELS: usize = 6;
 
 /// The duration of every point (moves, changes, reads, per-point cost)
 /// from the references' end on, in closed form: each axis, λ and the
@@ -287,7 +293,7 @@ pub(crate) fn count(plan: &ScanPlan) -> u64 {
 pub(crate) fn points_duration_s(plan: &ScanPlan, timing: &Timing, start: Setting) -> f64 {
     let shape = Shape::new(plan);
     let n = shape.block(None, None);
-    if n == 0 || plan.order.len() != 5 {
+    if n == 0 || shape.order.len() != LEVELS {
         return 0.0;
     }
     // A move of axis `i` (θi, φi, θr, φr = 0..3) at its own speed.
@@ -347,9 +353,34 @@ pub(crate) fn points_duration_s(plan: &ScanPlan, timing: &Timing, start: Setting
             }
             Dim::PhiI => {
                 let v: Vec<f64> = plan.phi_i_deg.iter().collect();
-                let r: Vec<f64> = v.iter().map(|p| phi_r(*p)).collect();
                 total += cycled(&v, c, &move_phi_i) + move_phi_i(start.axes[1], v[0]);
-                total += cycled(&r, c, &move_phi_r) + move_phi_r(start.axes[3], r[0]);
+            }
+            Dim::PhiR => {
+                // φr = phi_r(φi) + offset, two levels: along the inner one's
+                // values, back to its first at each change of a level between
+                // them, and across a step (or the wrap) of the outer one.
+                // Level j's value changes outer(j + 1) − outer(j) times.
+                let r: Vec<f64> = plan.phi_i_deg.iter().map(phi_r).collect();
+                let d: Vec<f64> = plan.phi_r_offsets().iter().collect();
+                let (lr, ld) = (shape.level(Dim::PhiI), k);
+                let (lo, outer_v, li, inner_v) = if lr < ld {
+                    (lr, &r, ld, &d)
+                } else {
+                    (ld, &d, lr, &r)
+                };
+                let (o0, ol) = (outer_v[0], outer_v[outer_v.len() - 1]);
+                let (i0, il) = (inner_v[0], inner_v[inner_v.len() - 1]);
+                let along: f64 = inner_v.windows(2).map(|w| move_phi_r(w[0], w[1])).sum();
+                let across: f64 = outer_v
+                    .windows(2)
+                    .map(|w| move_phi_r(w[0] + il, w[1] + i0))
+                    .sum();
+                let n_at = |j: usize| shape.outer(j) as f64;
+                total += move_phi_r(start.axes[3], o0 + i0)
+                    + n_at(li) * along
+                    + (n_at(li) - n_at(lo + 1)) * move_phi_r(il, i0)
+                    + n_at(lo) * across
+                    + (n_at(lo) - 1.0) * move_phi_r(ol + il, o0 + i0);
             }
             Dim::ThetaI => {
                 let v: Vec<f64> = shape.runs.iter().map(|r| r.0).collect();
@@ -402,11 +433,13 @@ pub(crate) fn extent(plan: &ScanPlan) -> Option<[(f64, f64); 4]> {
             (lo.min(v), hi.max(v))
         })
     };
+    let (r_min, r_max) = span(&mut plan.phi_i_deg.iter().map(phi_r));
+    let (d_min, d_max) = plan.phi_r_offsets().span();
     Some([
         span(&mut runs.iter().map(|r| r.0)),
         span(&mut plan.phi_i_deg.iter()),
         span(&mut runs.iter().flat_map(|r| [r.1.first, r.1.last])),
-        span(&mut plan.phi_i_deg.iter().map(phi_r)),
+        (r_min + d_min, r_max + d_max),
     ])
 }
 
@@ -417,10 +450,13 @@ pub(crate) fn extent(plan: &ScanPlan) -> Option<[(f64, f64); 4]> {
 #[derive(Clone, Debug)]
 pub struct PlanIter<'a> {
     plan: &'a ScanPlan,
+    /// [`ScanPlan::loop_order`].
+    order: Vec<Dim>,
     runs: Vec<(f64, ThetaRRun)>,
-    /// Per level of `plan.order`, the index into its values (θi: into
-    /// `runs`).
-    idx: [u64; 5],
+    /// The detector's azimuth offsets ([`ScanPlan::phi_r_offsets`]).
+    offsets: Steps,
+    /// Per level of `order`, the index into its values (θi: into `runs`).
+    idx: [u64; LEVELS],
     repeat: u32,
     /// θr angles of `runs[theta_r_for]`.
     theta_r: Vec<f64>,
@@ -433,15 +469,17 @@ impl<'a> PlanIter<'a> {
     /// The iterator positioned at point `seq` (past the end: empty).
     pub(crate) fn new(plan: &'a ScanPlan, seq: u64) -> PlanIter<'a> {
         let shape = Shape::new(plan);
-        let total = if plan.order.len() == 5 {
+        let total = if shape.order.len() == LEVELS {
             shape.block(None, None)
         } else {
             0
         };
         let mut it = PlanIter {
             plan,
+            order: shape.order.clone(),
             runs: Vec::new(),
-            idx: [0; 5],
+            offsets: plan.phi_r_offsets(),
+            idx: [0; LEVELS],
             repeat: 0,
             theta_r: Vec::new(),
             theta_r_for: None,
@@ -455,8 +493,8 @@ impl<'a> PlanIter<'a> {
         // have blocks of different sizes (their θr counts differ).
         let mut rest = seq;
         let mut ti: Option<usize> = None;
-        for k in 0..5 {
-            if plan.order[k] == Dim::ThetaI {
+        for k in 0..LEVELS {
+            if shape.order[k] == Dim::ThetaI {
                 for t in 0..shape.runs.len() {
                     let b = shape.block(Some(k), Some(t));
                     if rest < b {
@@ -479,26 +517,27 @@ impl<'a> PlanIter<'a> {
     }
 
     fn level(&self, d: Dim) -> usize {
-        self.plan.order.iter().position(|x| *x == d).unwrap_or(0)
+        self.order.iter().position(|x| *x == d).unwrap_or(0)
     }
 
     fn load_theta_r(&mut self) {
         let t = self.idx[self.level(Dim::ThetaI)];
         if self.theta_r_for != Some(t) {
             if let Some(&(ti, _)) = self.runs.get(t as usize) {
-                self.theta_r = self.plan.theta_r.values(ti);
+                self.theta_r = self.plan.theta_r_values(ti);
             }
             self.theta_r_for = Some(t);
         }
     }
 
     fn len(&self, k: usize) -> u64 {
-        match self.plan.order[k] {
+        match self.order[k] {
             Dim::Wavelength => self.plan.wavelengths_nm.len(),
             Dim::ThetaI => self.runs.len() as u64,
             Dim::PhiI => self.plan.phi_i_deg.len(),
             Dim::Polarization => self.plan.polarizations.len() as u64,
             Dim::ThetaR => self.theta_r.len() as u64,
+            Dim::PhiR => self.offsets.len(),
         }
     }
 
@@ -509,7 +548,7 @@ impl<'a> PlanIter<'a> {
             return;
         }
         self.repeat = 0;
-        let mut k = 4;
+        let mut k = LEVELS - 1;
         loop {
             self.idx[k] += 1;
             if self.idx[k] < self.len(k) || k == 0 {
@@ -518,7 +557,7 @@ impl<'a> PlanIter<'a> {
             self.idx[k] = 0;
             k -= 1;
         }
-        for j in k + 1..5 {
+        for j in k + 1..LEVELS {
             self.idx[j] = 0;
         }
         self.load_theta_r();
@@ -535,19 +574,19 @@ impl<'a> PlanIter<'a> {
             polarization: Polarization::Unpolarized,
             repeat: self.repeat,
         };
-        for (k, d) in self.plan.order.iter().enumerate() {
+        let mut offset = 0.0;
+        for (k, d) in self.order.iter().enumerate() {
             let i = self.idx[k];
             match d {
                 Dim::Wavelength => p.lambda_nm = self.plan.wavelengths_nm.value_at(i),
                 Dim::ThetaI => p.theta_i_deg = self.runs[i as usize].0,
-                Dim::PhiI => {
-                    p.phi_i_deg = self.plan.phi_i_deg.value_at(i);
-                    p.phi_r_deg = phi_r(p.phi_i_deg);
-                }
+                Dim::PhiI => p.phi_i_deg = self.plan.phi_i_deg.value_at(i),
                 Dim::Polarization => p.polarization = self.plan.polarizations[i as usize],
                 Dim::ThetaR => p.theta_r_deg = self.theta_r[i as usize],
+                Dim::PhiR => offset = self.offsets.value_at(i),
             }
         }
+        p.phi_r_deg = phi_r(p.phi_i_deg) + offset;
         p
     }
 }

@@ -22,8 +22,8 @@ pub use messages::{
     ServerMessage, decode_request, encode,
 };
 pub use plan::{
-    Dim, MAX_ANGLES, MAX_PLAN_POINTS, MAX_WAVELENGTHS, MIN_STEP_DEG, PlanError, PlanIter,
-    PlanLimits, PlanPoint, ScanPlan, Steps, ThetaRGrid, ThetaRRun, Timing,
+    Dim, MAX_ANGLES, MAX_PLAN_POINTS, MAX_WAVELENGTHS, MIN_STEP_DEG, PhiRArc, PhiRGrid, PlanError,
+    PlanIter, PlanLimits, PlanPoint, ScanPlan, Steps, ThetaRGrid, ThetaRRun, Timing,
 };
 /// The analyzer state and the polarization of a measured BRDF are one idea:
 /// `s`, `p`, or `unpolarized` (no analyzer).

@@ -226,6 +226,39 @@ pub enum Dim {
     PhiI,
     Polarization,
     ThetaR,
+    /// The detector's azimuth offsets ([`PhiRGrid::offsets_deg`]); optional in
+    /// [`ScanPlan::order`]: left out, it is the loop right inside θr.
+    PhiR,
+}
+
+/// Out of the plane of incidence: the detector's azimuths, as offsets from
+/// the forward half of the plane of incidence, and which θr go with them.
+///
+/// Each point's detector azimuth is φr = ((φi + 180°) mod 360°) + offset:
+/// offset 0 is in plane (the only offset of a plan without `phi_r`), ±90°
+/// perpendicular to it, ±180° the back-scatter half of the plane.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PhiRGrid {
+    /// φr − (φi + 180°) in degrees, each in [−180, 180].
+    pub offsets_deg: Steps,
+    /// Which θr go with each offset.
+    #[serde(default)]
+    pub arc: PhiRArc,
+}
+
+/// The θr that go with the azimuth offsets of a [`PhiRGrid`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PhiRArc {
+    /// A θr × φr hemisphere at each θi: every θr of [`ScanPlan::theta_r`]
+    /// (which must then be ≥ 0: the offsets give the other side) at every
+    /// offset.
+    #[default]
+    Hemisphere,
+    /// The cross-plane arc: the detector at the specular zenith θr = θi,
+    /// swept in azimuth through the specular direction (offset 0);
+    /// [`ScanPlan::theta_r`] is not used (still checked). Needs θi > 0.
+    CrossPlane,
 }
 
 /// What to measure.
@@ -238,12 +271,18 @@ pub struct ScanPlan {
     pub wavelengths_nm: Steps,
     pub theta_i_deg: Steps,
     pub theta_r: ThetaRGrid,
-    /// Incident azimuths; the detector sits in plane at φr = φi + 180°.
+    /// Incident azimuths; without [`ScanPlan::phi_r`] the detector sits in
+    /// plane at φr = φi + 180°.
     #[serde(default = "default_phi")]
     pub phi_i_deg: Steps,
+    /// Out of plane: the detector's azimuth grid. Absent (every plan written
+    /// before it): in plane.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phi_r: Option<PhiRGrid>,
     pub polarizations: Vec<Polarization>,
     /// Loop order, slowest first; every [`Dim`] exactly once, θr after θi
-    /// (its fine region follows the specular angle).
+    /// (its fine region follows the specular angle), [`Dim::PhiR`] optional
+    /// (see [`ScanPlan::loop_order`]).
     #[serde(default = "default_order")]
     pub order: Vec<Dim>,
     pub integration_ms: f64,
@@ -526,6 +565,7 @@ impl ScanPlan {
                 fine_half_width_deg: 10.0,
             },
             phi_i_deg: default_phi(),
+            phi_r: None,
             polarizations: vec![Polarization::S, Polarization::P],
             order: default_order(),
             integration_ms: 100.0,
@@ -549,11 +589,48 @@ impl ScanPlan {
                 fine_half_width_deg: 10.0,
             },
             phi_i_deg: default_phi(),
+            phi_r: None,
             polarizations: vec![Polarization::S, Polarization::P],
             order: default_order(),
             integration_ms: 50.0,
             averages: 1,
             repeats: 1,
+        }
+    }
+
+    /// A quick hemisphere at 1550 nm, θi = 30°: θr 0..80° step 10° at every
+    /// azimuth offset −180..150° step 30°, s and p (216 points).
+    pub fn hemisphere_1550(sample: &str) -> ScanPlan {
+        ScanPlan {
+            name: format!("hemisphere 1550 nm, {sample}"),
+            theta_r: ThetaRGrid::even(0.0, 80.0, 10.0),
+            phi_r: Some(PhiRGrid {
+                offsets_deg: Steps::Range {
+                    start: -180.0,
+                    stop: 150.0,
+                    step: 30.0,
+                },
+                arc: PhiRArc::Hemisphere,
+            }),
+            ..ScanPlan::quick_survey_1550(sample)
+        }
+    }
+
+    /// The cross-plane arc at 1550 nm, θi = 30°: the detector at θr = 30°,
+    /// azimuth offsets −60..60° step 5° through the specular direction, s and
+    /// p (50 points).
+    pub fn cross_plane_1550(sample: &str) -> ScanPlan {
+        ScanPlan {
+            name: format!("cross-plane arc 1550 nm, {sample}"),
+            phi_r: Some(PhiRGrid {
+                offsets_deg: Steps::Range {
+                    start: -60.0,
+                    stop: 60.0,
+                    step: 5.0,
+                },
+                arc: PhiRArc::CrossPlane,
+            }),
+            ..ScanPlan::quick_survey_1550(sample)
         }
     }
 
@@ -584,6 +661,39 @@ impl ScanPlan {
         }
         self.phi_i_deg.validate("phi_i_deg", MAX_ANGLES)?;
         self.theta_r.validate()?;
+        if let Some(g) = &self.phi_r {
+            g.offsets_deg.validate("phi_r.offsets_deg", MAX_ANGLES)?;
+            let (o_min, o_max) = g.offsets_deg.span();
+            if let Some(v) = [o_min, o_max]
+                .into_iter()
+                .find(|v| !(-180.0..=180.0).contains(v))
+            {
+                return Err(PlanError::new(
+                    "phi_r.offsets_deg",
+                    format!("each offset from φi + 180° must be in [−180, 180], got {v}"),
+                ));
+            }
+            match g.arc {
+                PhiRArc::Hemisphere if self.theta_r.min_deg < 0.0 => {
+                    return Err(PlanError::new(
+                        "theta_r",
+                        format!(
+                            "a hemisphere (phi_r) needs θr ≥ 0, got min {}: the azimuth offsets reach the other side",
+                            self.theta_r.min_deg
+                        ),
+                    ));
+                }
+                PhiRArc::CrossPlane if t_min <= 0.0 => {
+                    return Err(PlanError::new(
+                        "theta_i_deg",
+                        format!(
+                            "the cross-plane arc (θr = θi) needs θi > 0, got {t_min}: at normal incidence it is one direction"
+                        ),
+                    ));
+                }
+                _ => {}
+            }
+        }
         if self.polarizations.is_empty() {
             return Err(PlanError::new("polarizations", "no values"));
         }
@@ -594,10 +704,10 @@ impl ScanPlan {
             }
             seen.push(*d);
         }
-        if seen.len() != 5 {
+        if seen.len() != 5 + usize::from(seen.contains(&Dim::PhiR)) {
             return Err(PlanError::new(
                 "order",
-                "must name wavelength, theta_i, phi_i, polarization and theta_r once each",
+                "must name wavelength, theta_i, phi_i, polarization and theta_r once each (and phi_r at most once)",
             ));
         }
         let pos = |d| seen.iter().position(|x| *x == d);
@@ -651,7 +761,13 @@ impl ScanPlan {
         let Some(extent) = crate::expand::extent(self) else {
             return Ok(());
         };
-        let names = ["theta_i_deg", "phi_i_deg", "theta_r", "phi_i_deg"];
+        // In plane φr follows φi; out of plane it is the azimuth grid's.
+        let phi_r = if self.phi_r.is_some() {
+            "phi_r"
+        } else {
+            "phi_i_deg"
+        };
+        let names = ["theta_i_deg", "phi_i_deg", "theta_r", phi_r];
         for (i, axis) in crate::Axis::ALL.into_iter().enumerate() {
             let (lo, hi) = (extent[i].0.min(0.0), extent[i].1.max(0.0));
             let (min, max) = limits.axes[i];
@@ -693,6 +809,60 @@ impl ScanPlan {
             ));
         }
         Ok(())
+    }
+
+    /// The loop order as the plan is run, slowest first, all six [`Dim`]s:
+    /// [`ScanPlan::order`], with [`Dim::PhiR`] right after [`Dim::ThetaR`]
+    /// when it does not name it (in plane it has one value and changes
+    /// nothing).
+    pub fn loop_order(&self) -> Vec<Dim> {
+        let mut order = self.order.clone();
+        if !order.contains(&Dim::PhiR) {
+            let at = order
+                .iter()
+                .position(|d| *d == Dim::ThetaR)
+                .map_or(order.len(), |k| k + 1);
+            order.insert(at, Dim::PhiR);
+        }
+        order
+    }
+
+    /// The detector's azimuth offsets from φi + 180° (in plane: `[0]`).
+    pub fn phi_r_offsets(&self) -> Steps {
+        match &self.phi_r {
+            Some(g) => g.offsets_deg.clone(),
+            None => Steps::List(vec![0.0]),
+        }
+    }
+
+    /// Whether the plan is the cross-plane arc (θr = θi at every offset).
+    pub(crate) fn cross_plane(&self) -> bool {
+        self.phi_r
+            .as_ref()
+            .is_some_and(|g| g.arc == PhiRArc::CrossPlane)
+    }
+
+    /// The θr angles measured at incidence `theta_i_deg`, ascending: the θr
+    /// grid's ([`ThetaRGrid::values`]), or θi alone on the cross-plane arc.
+    pub fn theta_r_values(&self, theta_i_deg: f64) -> Vec<f64> {
+        if self.cross_plane() {
+            vec![theta_i_deg]
+        } else {
+            self.theta_r.values(theta_i_deg)
+        }
+    }
+
+    /// [`ScanPlan::theta_r_values`] without listing them ([`ThetaRGrid::run`]).
+    pub fn theta_r_run(&self, theta_i_deg: f64) -> Option<ThetaRRun> {
+        if self.cross_plane() {
+            Some(ThetaRRun {
+                len: 1,
+                first: theta_i_deg,
+                last: theta_i_deg,
+            })
+        } else {
+            self.theta_r.run(theta_i_deg)
+        }
     }
 
     /// The points from `seq` on, one at a time, in measurement order (see

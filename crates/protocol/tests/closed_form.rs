@@ -6,15 +6,38 @@
 use proptest::prelude::*;
 use specula_protocol::*;
 
-/// The plan's points by its definition: nested loops in `order`, θr's list
-/// per θi from `ThetaRGrid::values`, repeats innermost.
+/// The plan's points by its definition: nested loops in `order` (φr's
+/// offsets right inside θr when it does not name them), θr's list per θi
+/// from `ThetaRGrid::values` (on the cross-plane arc θi itself), φr =
+/// φi + 180° (mod 360°) + the offset, repeats innermost.
 fn reference_points(plan: &ScanPlan) -> Vec<PlanPoint> {
-    fn rec(plan: &ScanPlan, level: usize, p: &mut PlanPoint, out: &mut Vec<PlanPoint>) {
-        let Some(dim) = plan.order.get(level) else {
+    let mut order = plan.order.clone();
+    if !order.contains(&Dim::PhiR) {
+        let r = order.iter().position(|d| *d == Dim::ThetaR).unwrap();
+        order.insert(r + 1, Dim::PhiR);
+    }
+    let cross = plan
+        .phi_r
+        .as_ref()
+        .is_some_and(|g| g.arc == PhiRArc::CrossPlane);
+    let offsets = match &plan.phi_r {
+        Some(g) => g.offsets_deg.values(),
+        None => vec![0.0],
+    };
+    struct Ctx<'a> {
+        plan: &'a ScanPlan,
+        order: Vec<Dim>,
+        cross: bool,
+        offsets: Vec<f64>,
+    }
+    fn rec(c: &Ctx<'_>, level: usize, p: &mut PlanPoint, offset: f64, out: &mut Vec<PlanPoint>) {
+        let plan = c.plan;
+        let Some(dim) = c.order.get(level) else {
             for repeat in 0..plan.repeats {
                 out.push(PlanPoint {
                     seq: out.len() as u64,
                     repeat,
+                    phi_r_deg: (p.phi_i_deg + 180.0).rem_euclid(360.0) + offset,
                     ..*p
                 });
             }
@@ -24,36 +47,51 @@ fn reference_points(plan: &ScanPlan) -> Vec<PlanPoint> {
             Dim::Wavelength => {
                 for l in plan.wavelengths_nm.values() {
                     p.lambda_nm = l;
-                    rec(plan, level + 1, p, out);
+                    rec(c, level + 1, p, offset, out);
                 }
             }
             Dim::ThetaI => {
                 for t in plan.theta_i_deg.values() {
                     p.theta_i_deg = t;
-                    rec(plan, level + 1, p, out);
+                    rec(c, level + 1, p, offset, out);
                 }
             }
             Dim::PhiI => {
                 for phi in plan.phi_i_deg.values() {
                     p.phi_i_deg = phi;
-                    p.phi_r_deg = (phi + 180.0).rem_euclid(360.0);
-                    rec(plan, level + 1, p, out);
+                    rec(c, level + 1, p, offset, out);
                 }
             }
             Dim::Polarization => {
                 for &pol in &plan.polarizations {
                     p.polarization = pol;
-                    rec(plan, level + 1, p, out);
+                    rec(c, level + 1, p, offset, out);
                 }
             }
             Dim::ThetaR => {
-                for t in plan.theta_r.values(p.theta_i_deg) {
+                let list = if c.cross {
+                    vec![p.theta_i_deg]
+                } else {
+                    plan.theta_r.values(p.theta_i_deg)
+                };
+                for t in list {
                     p.theta_r_deg = t;
-                    rec(plan, level + 1, p, out);
+                    rec(c, level + 1, p, offset, out);
+                }
+            }
+            Dim::PhiR => {
+                for &o in &c.offsets {
+                    rec(c, level + 1, p, o, out);
                 }
             }
         }
     }
+    let ctx = Ctx {
+        plan,
+        order,
+        cross,
+        offsets,
+    };
     let mut out = Vec::new();
     let mut p = PlanPoint {
         seq: 0,
@@ -65,7 +103,7 @@ fn reference_points(plan: &ScanPlan) -> Vec<PlanPoint> {
         polarization: Polarization::Unpolarized,
         repeat: 0,
     };
-    rec(plan, 0, &mut p, &mut out);
+    rec(&ctx, 0, &mut p, 0.0, &mut out);
     out
 }
 
@@ -196,6 +234,16 @@ fn check_against_reference(plan: &ScanPlan) {
     }
 }
 
+/// Every loop level, φr's offsets included.
+const SIX_DIMS: [Dim; 6] = [
+    Dim::Wavelength,
+    Dim::ThetaI,
+    Dim::PhiI,
+    Dim::Polarization,
+    Dim::ThetaR,
+    Dim::PhiR,
+];
+
 fn base() -> ScanPlan {
     ScanPlan::quick_survey_1550("4#")
 }
@@ -246,6 +294,55 @@ fn closed_forms_match_the_expansion_on_hand_picked_plans() {
             }
         }
     }
+    // Out of plane, every loop order of the six levels with θr after θi,
+    // φi and the φr offsets nested either way.
+    let mut out_plan = order_plan.clone();
+    out_plan.theta_r = ThetaRGrid {
+        min_deg: 0.0,
+        max_deg: 20.0,
+        fine_step_deg: 1.0,
+        coarse_step_deg: 5.0,
+        fine_half_width_deg: 2.0,
+    };
+    out_plan.repeats = 1;
+    let six = SIX_DIMS;
+    let mut perm: Vec<usize> = (0..6).collect();
+    let mut orders = Vec::new();
+    // Heap's algorithm, all 720 orders.
+    fn heap(k: usize, a: &mut Vec<usize>, out: &mut Vec<Vec<usize>>) {
+        if k == 1 {
+            out.push(a.clone());
+            return;
+        }
+        for i in 0..k {
+            heap(k - 1, a, out);
+            let j = if k % 2 == 0 { i } else { 0 };
+            a.swap(j, k - 1);
+        }
+    }
+    heap(6, &mut perm, &mut orders);
+    assert_eq!(orders.len(), 720);
+    for (n, idx) in orders.iter().enumerate() {
+        let order: Vec<Dim> = idx.iter().map(|&i| six[i]).collect();
+        let pi = order.iter().position(|d| *d == Dim::ThetaI);
+        let pr = order.iter().position(|d| *d == Dim::ThetaR);
+        if pr < pi || n % 3 != 0 {
+            continue;
+        }
+        let mut p = out_plan.clone();
+        p.order = order;
+        p.phi_r = Some(PhiRGrid {
+            offsets_deg: Steps::List(vec![-30.0, 0.0, 45.0]),
+            arc: if n % 2 == 0 {
+                PhiRArc::Hemisphere
+            } else {
+                PhiRArc::CrossPlane
+            },
+        });
+        plans.push(p);
+    }
+    plans.push(ScanPlan::hemisphere_1550("1#"));
+    plans.push(ScanPlan::cross_plane_1550("1#"));
     // θi where the fine window leaves no θr angle at all (θi 80: the window
     // 79.5..80.5 is past max; the coarse angle 0 is kept), windows that
     // clip the range, a coarse angle a hair below the window (joined with
@@ -367,17 +464,23 @@ fn plan_strategy() -> impl Strategy<Value = ScanPlan> {
             coarse_step_deg: coarse,
             fine_half_width_deg: half,
         });
-    let dims = Just(vec![
-        Dim::Wavelength,
-        Dim::ThetaI,
-        Dim::PhiI,
-        Dim::Polarization,
-        Dim::ThetaR,
-    ])
-    .prop_shuffle()
-    .prop_filter("θr after θi", |o| {
-        o.iter().position(|d| *d == Dim::ThetaR) > o.iter().position(|d| *d == Dim::ThetaI)
-    });
+    let dims = (Just(SIX_DIMS.to_vec()).prop_shuffle(), proptest::bool::ANY)
+        .prop_map(|(mut o, named)| {
+            if !named {
+                o.retain(|d| *d != Dim::PhiR);
+            }
+            o
+        })
+        .prop_filter("θr after θi", |o| {
+            o.iter().position(|d| *d == Dim::ThetaR) > o.iter().position(|d| *d == Dim::ThetaI)
+        });
+    let phi_r = proptest::option::of(
+        (
+            steps(prop_oneof![-180.0f64..0.0, Just(-90.0), Just(0.0)], 4),
+            prop_oneof![Just(PhiRArc::Hemisphere), Just(PhiRArc::CrossPlane)],
+        )
+            .prop_map(|(offsets_deg, arc)| PhiRGrid { offsets_deg, arc }),
+    );
     let pols = proptest::collection::vec(
         prop_oneof![
             Just(Polarization::S),
@@ -394,15 +497,17 @@ fn plan_strategy() -> impl Strategy<Value = ScanPlan> {
         pols,
         dims,
         1u32..3,
+        phi_r,
     )
         .prop_map(
-            |(l, ti, phi, theta_r, polarizations, order, repeats)| ScanPlan {
+            |(l, ti, phi, theta_r, polarizations, order, repeats, phi_r)| ScanPlan {
                 name: String::new(),
                 sample: "x".into(),
                 wavelengths_nm: l,
                 theta_i_deg: ti,
                 theta_r,
                 phi_i_deg: phi,
+                phi_r,
                 polarizations,
                 order,
                 integration_ms: 10.0,

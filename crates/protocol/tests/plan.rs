@@ -78,6 +78,7 @@ fn the_estimate_adds_integration_moves_and_changes() {
             fine_half_width_deg: 0.0,
         },
         phi_i_deg: Steps::List(vec![0.0]),
+        phi_r: None,
         polarizations: vec![Polarization::S, Polarization::P],
         order: vec![
             Dim::Polarization,
@@ -222,4 +223,254 @@ fn plans_round_trip_through_json_and_read_ranges_and_lists() {
     );
     assert_eq!((minimal.averages, minimal.repeats), (1, 1));
     assert_eq!(minimal.count(), 3 * 6);
+}
+
+/// A one-λ, one-analyzer plan at θi = 30° with the given out-of-plane grid.
+fn out_of_plane(theta_r: ThetaRGrid, offsets: Vec<f64>, arc: PhiRArc) -> ScanPlan {
+    let mut plan = ScanPlan::quick_survey_1550("4#");
+    plan.polarizations = vec![Polarization::S];
+    plan.theta_r = theta_r;
+    plan.phi_r = Some(PhiRGrid {
+        offsets_deg: Steps::List(offsets),
+        arc,
+    });
+    plan
+}
+
+/// (θi, φi, θr, φr) of each point.
+fn geometries(plan: &ScanPlan) -> Vec<[f64; 4]> {
+    plan.points()
+        .iter()
+        .map(|p| [p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg])
+        .collect()
+}
+
+#[test]
+fn a_hemisphere_is_every_theta_r_at_every_azimuth_offset() {
+    // θr 0, 10, 20 (the specular 30° is outside the grid's 0..20) × offsets
+    // −90, 0, 90 from φi + 180° = 180°: φr 90, 180, 270; φr inside θr.
+    let plan = out_of_plane(
+        ThetaRGrid::even(0.0, 20.0, 10.0),
+        vec![-90.0, 0.0, 90.0],
+        PhiRArc::Hemisphere,
+    );
+    plan.validate().unwrap();
+    assert_eq!(plan.count(), 9);
+    let want: Vec<[f64; 4]> = [0.0, 10.0, 20.0]
+        .iter()
+        .flat_map(|&tr| [90.0, 180.0, 270.0].map(|pr| [30.0, 0.0, tr, pr]))
+        .collect();
+    assert_eq!(geometries(&plan), want);
+    assert_eq!(
+        plan.extent(),
+        Some([(30.0, 30.0), (0.0, 0.0), (0.0, 20.0), (90.0, 270.0)])
+    );
+    // φr named first: the azimuth is the slow loop.
+    let mut slow = plan.clone();
+    slow.order = vec![
+        Dim::PhiR,
+        Dim::ThetaI,
+        Dim::PhiI,
+        Dim::ThetaR,
+        Dim::Polarization,
+        Dim::Wavelength,
+    ];
+    slow.validate().unwrap();
+    let want: Vec<[f64; 4]> = [90.0, 180.0, 270.0]
+        .iter()
+        .flat_map(|&pr| [0.0, 10.0, 20.0].map(|tr| [30.0, 0.0, tr, pr]))
+        .collect();
+    assert_eq!(geometries(&slow), want);
+    // Seeking into the middle gives the same points.
+    assert_eq!(slow.iter_from(4).next().unwrap().phi_r_deg, 180.0);
+    assert_eq!(slow.iter_from(4).next().unwrap().theta_r_deg, 10.0);
+    // An incident azimuth of 90° turns the detector's with it: 270 + offset.
+    let mut turned = plan.clone();
+    turned.phi_i_deg = Steps::List(vec![90.0]);
+    assert_eq!(
+        geometries(&turned)[..3],
+        [
+            [30.0, 90.0, 0.0, 180.0],
+            [30.0, 90.0, 0.0, 270.0],
+            [30.0, 90.0, 0.0, 360.0]
+        ]
+    );
+}
+
+#[test]
+fn the_cross_plane_arc_sweeps_the_azimuth_at_the_specular_zenith() {
+    let mut plan = out_of_plane(
+        ThetaRGrid::even(0.0, 80.0, 10.0),
+        vec![-10.0, 0.0, 10.0],
+        PhiRArc::CrossPlane,
+    );
+    plan.theta_i_deg = Steps::List(vec![20.0, 40.0]);
+    plan.validate().unwrap();
+    assert_eq!(plan.count(), 6);
+    assert_eq!(
+        geometries(&plan),
+        vec![
+            [20.0, 0.0, 20.0, 170.0],
+            [20.0, 0.0, 20.0, 180.0],
+            [20.0, 0.0, 20.0, 190.0],
+            [40.0, 0.0, 40.0, 170.0],
+            [40.0, 0.0, 40.0, 180.0],
+            [40.0, 0.0, 40.0, 190.0],
+        ]
+    );
+    // The presets: 9 θr × 12 offsets × 2 analyzers; 25 offsets × 2.
+    assert_eq!(ScanPlan::hemisphere_1550("1#").count(), 216);
+    assert_eq!(ScanPlan::cross_plane_1550("1#").count(), 50);
+    ScanPlan::hemisphere_1550("1#").validate().unwrap();
+    ScanPlan::cross_plane_1550("1#").validate().unwrap();
+}
+
+#[test]
+fn the_estimate_includes_the_detector_azimuth_moves() {
+    // Only the moves cost time: θi, φi, θr at 10°/s, φr at 5°/s, 0.5 s of
+    // settling per axis move; no read, change or per-point cost.
+    let timing = Timing {
+        axis_deg_per_s: 10.0,
+        axis_speeds_deg_per_s: [10.0, 10.0, 10.0, 5.0],
+        settle_s: 0.5,
+        wavelength_change_s: 0.0,
+        analyzer_change_s: 0.0,
+        read_overhead_s: 0.0,
+        wavelength_nm_per_s: 0.0,
+        shutter_s: 0.0,
+        point_overhead_s: 0.0,
+        integration_scale: 0.0,
+    };
+    // Cross-plane, θi 30°, offsets −10, 0, 10: from the reference (0,0,0,0)
+    // to (30, 0, 30, 170): θi 3 + 0.5, θr 3 + 0.5, φr 34 + 0.5; then φr
+    // 170 → 180 → 190, 2 + 0.5 each: 46.5 s.
+    let arc = out_of_plane(
+        ThetaRGrid::even(0.0, 80.0, 10.0),
+        vec![-10.0, 0.0, 10.0],
+        PhiRArc::CrossPlane,
+    );
+    assert!(
+        (arc.estimate_s(&timing, 0) - 46.5).abs() < 1e-9,
+        "{}",
+        arc.estimate_s(&timing, 0)
+    );
+    // In plane the same θi and θr: 3.5 + 3.5 + φr 0 → 180 (36.5) = 43.5 s.
+    let mut in_plane = arc.clone();
+    in_plane.phi_r = None;
+    in_plane.theta_r = ThetaRGrid::even(30.0, 30.0, 1.0);
+    assert!((in_plane.estimate_s(&timing, 0) - 43.5).abs() < 1e-9);
+    // Hemisphere θr 0, 10 × offsets 0, 90: (30,0,0,180): θi 3.5, φr 36.5;
+    // → (…,0,270): 18.5; → (…,10,180): θr 1.5 + φr 18.5; → (…,10,270):
+    // 18.5. 97 s.
+    let hemi = out_of_plane(
+        ThetaRGrid::even(0.0, 10.0, 10.0),
+        vec![0.0, 90.0],
+        PhiRArc::Hemisphere,
+    );
+    assert_eq!(hemi.count(), 4);
+    assert!(
+        (hemi.estimate_s(&timing, 0) - 97.0).abs() < 1e-9,
+        "{}",
+        hemi.estimate_s(&timing, 0)
+    );
+    // From point 2 on (a resume): at (…,0,270), → (…,10,180) and (…,10,270).
+    assert!((hemi.estimate_s(&timing, 2) - 38.5).abs() < 1e-9);
+}
+
+#[test]
+fn out_of_plane_plans_refuse_what_cannot_be_measured_by_field() {
+    let arc = |offsets: Vec<f64>| {
+        out_of_plane(
+            ThetaRGrid::even(0.0, 80.0, 10.0),
+            offsets,
+            PhiRArc::Hemisphere,
+        )
+    };
+    let e = arc(vec![0.0, 190.0]).validate().unwrap_err();
+    assert_eq!(e.field, "phi_r.offsets_deg", "{e}");
+    assert!(e.message.contains("190"), "{e}");
+    let e = arc(vec![f64::NAN]).validate().unwrap_err();
+    assert_eq!(e.field, "phi_r.offsets_deg", "{e}");
+    let e = arc(vec![]).validate().unwrap_err();
+    assert_eq!(e.field, "phi_r.offsets_deg", "{e}");
+    // A hemisphere over signed θr would measure every direction twice.
+    let mut p = arc(vec![0.0]);
+    p.theta_r = ThetaRGrid::even(-10.0, 80.0, 10.0);
+    assert_eq!(p.validate().unwrap_err().field, "theta_r");
+    // The cross-plane arc at normal incidence is one direction.
+    let mut p = arc(vec![0.0, 10.0]);
+    p.phi_r.as_mut().unwrap().arc = PhiRArc::CrossPlane;
+    p.theta_i_deg = Steps::List(vec![0.0, 30.0]);
+    assert_eq!(p.validate().unwrap_err().field, "theta_i_deg");
+    // φr named twice in the order.
+    let mut p = arc(vec![0.0]);
+    p.order.push(Dim::PhiR);
+    p.order.push(Dim::PhiR);
+    assert_eq!(p.validate().unwrap_err().field, "order");
+    // Soft limits: φi 90° puts φr at 270 + 120 = 390°, past [0, 360].
+    let mut p = arc(vec![0.0, 120.0]);
+    p.phi_i_deg = Steps::List(vec![90.0]);
+    p.validate().unwrap();
+    let limits = PlanLimits {
+        axes: [(-90.0, 90.0), (0.0, 360.0), (-90.0, 90.0), (0.0, 360.0)],
+        ..PlanLimits::default()
+    };
+    let e = p.check_limits(&limits).unwrap_err();
+    assert_eq!(e.field, "phi_r", "{e}");
+    assert!(e.message.contains("390"), "{e}");
+    p.phi_i_deg = Steps::List(vec![0.0]);
+    p.check_limits(&limits).unwrap();
+}
+
+#[test]
+fn a_plan_without_phi_r_reads_as_before_and_out_of_plane_plans_round_trip() {
+    // A plan file as written before φr existed.
+    let old = r#"{"name":"quick","sample":"4#","wavelengths_nm":[1550.0],
+        "theta_i_deg":[30.0],
+        "theta_r":{"min_deg":28.0,"max_deg":32.0,"fine_step_deg":1.0,"coarse_step_deg":2.0,"fine_half_width_deg":0.0},
+        "phi_i_deg":[0.0],"polarizations":["s"],
+        "order":["theta_i","phi_i","theta_r","polarization","wavelength"],
+        "integration_ms":50.0,"averages":1,"repeats":1}"#;
+    let plan: ScanPlan = serde_json::from_str(old).unwrap();
+    assert_eq!(plan.phi_r, None);
+    plan.validate().unwrap();
+    assert_eq!(
+        geometries(&plan),
+        vec![
+            [30.0, 0.0, 28.0, 180.0],
+            [30.0, 0.0, 30.0, 180.0],
+            [30.0, 0.0, 32.0, 180.0]
+        ]
+    );
+    // Written again, it has no φr field (older readers still read it).
+    let again = serde_json::to_string(&plan).unwrap();
+    assert!(!again.contains("phi_r"), "{again}");
+    // Out of plane, the JSON form and back.
+    let json = r#"{"sample":"4#","wavelengths_nm":[1550.0],"theta_i_deg":[30.0],
+        "theta_r":{"min_deg":0.0,"max_deg":80.0,"fine_step_deg":10.0,"coarse_step_deg":10.0,"fine_half_width_deg":0.0},
+        "phi_r":{"offsets_deg":{"start":-60.0,"stop":60.0,"step":30.0},"arc":"cross_plane"},
+        "polarizations":["s","p"],"integration_ms":50.0}"#;
+    let plan: ScanPlan = serde_json::from_str(json).unwrap();
+    assert_eq!(
+        plan.phi_r,
+        Some(PhiRGrid {
+            offsets_deg: Steps::Range {
+                start: -60.0,
+                stop: 60.0,
+                step: 30.0
+            },
+            arc: PhiRArc::CrossPlane
+        })
+    );
+    assert_eq!(plan.count(), 10);
+    let back: ScanPlan = serde_json::from_str(&serde_json::to_string(&plan).unwrap()).unwrap();
+    assert_eq!(back, plan);
+    // `arc` defaults to the hemisphere.
+    let hemi: PhiRGrid = serde_json::from_str(r#"{"offsets_deg":[0.0,90.0]}"#).unwrap();
+    assert_eq!(hemi.arc, PhiRArc::Hemisphere);
+    // A bad arc names itself.
+    let e = serde_json::from_str::<PhiRGrid>(r#"{"offsets_deg":[0.0],"arc":"sideways"}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sideways"), "{e}");
 }
