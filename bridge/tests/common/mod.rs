@@ -551,9 +551,17 @@ pub fn spawn_bridge_with(data: &Path, args: &[&str], log: &str) -> Running {
 /// (SIGKILL) as soon as point `seq` is announced: the scan's id, its total,
 /// and the events received up to and including that point's.
 pub async fn kill_9_at_point(data: &Path, seq: u64) -> (String, u64, Vec<Event>) {
+    kill_9_at_point_of(data, plan(45, &[1300.0, 1550.0]), seq).await
+}
+
+/// [`kill_9_at_point`] with this plan.
+pub async fn kill_9_at_point_of(
+    data: &Path,
+    plan: ScanPlan,
+    seq: u64,
+) -> (String, u64, Vec<Event>) {
     let mut bridge = spawn_bridge(data);
     let mut c = operator(bridge.addr).await;
-    let plan = plan(45, &[1300.0, 1550.0]);
     let total = plan.count();
     let id = start_scan(&mut c, plan).await;
     let (p, mut before) = c

@@ -157,6 +157,13 @@ async fn finished_scan(
     plan: ScanPlan,
 ) -> (Arc<Engine>, String, tempfile::TempDir) {
     let (engine, sim, _sink, data) = engine_on_sim(profile, SimConfig::default()).await;
+    let id = run_to_end(&engine, plan).await;
+    drop(sim);
+    (engine, id, data)
+}
+
+/// Starts `plan` and waits (up to a minute) until the engine is idle again: the scan's id.
+async fn run_to_end(engine: &Arc<Engine>, plan: ScanPlan) -> String {
     let id = match engine.execute(Command::StartScan { plan }, 1).await {
         Ok(Reply::ScanStarted { scan_id }) => scan_id,
         r => panic!("{r:?}"),
@@ -166,8 +173,122 @@ async fn finished_scan(
         assert!(tokio::time::Instant::now() < until, "the scan did not end");
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    drop(sim);
-    (engine, id, data)
+    id
+}
+
+/// A hemisphere at θi = 30°, φi = 0 (θr 20°, 30°, 50° × azimuth offsets whose φr = 180° + offset
+/// come in mirror pairs about the plane of incidence), and the same directions with source
+/// and detector swapped (θi 20°, 50° at φi 120°, 225° with the detector at θr = 30°, φr = 0 ≡
+/// 360°), on the exact simulator over its pty: every stored BRDF is the sample model's at its
+/// 4-D geometry, reciprocal (no analyzer: f(i, r) = f(r, i)) and, for an isotropic surface,
+/// the same at φr and 2φi − φr for each analyzer, to 1e-12; the detector's φr axis was moved
+/// there; the export carries the real φr.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_out_of_plane_scan_is_the_model_reciprocal_and_mirror_symmetric() {
+    let (engine, sim, _sink, _data) =
+        engine_on_sim(Profile::default_sim(), SimConfig::exact()).await;
+    let mut forward = plan();
+    forward.repeats = 1;
+    forward.theta_r = ThetaRGrid::even(20.0, 50.0, 30.0);
+    forward.polarizations = vec![Polarization::Unpolarized, Polarization::S, Polarization::P];
+    forward.phi_r = Some(PhiRGrid {
+        offsets_deg: Steps::List(vec![-135.0, -60.0, -45.0, 45.0, 60.0, 135.0]),
+        arc: PhiRArc::Hemisphere,
+    });
+    // θr 20°, 50° and the specular 30° (always on the grid) × 6 offsets × 3 analyzers.
+    assert_eq!(forward.count(), 3 * 6 * 3);
+    sim.clear_received();
+    let a = run_to_end(&engine, forward.clone()).await;
+    // The φr axis went to 180 − 135 = 45° (and the others): moved, not assumed.
+    let moves: Vec<String> = sim
+        .received()
+        .into_iter()
+        .map(|r| r.text)
+        .filter(|t| t.starts_with("MOVE:PHIR"))
+        .collect();
+    for want in [
+        "45.0000", "120.0000", "135.0000", "225.0000", "240.0000", "315.0000",
+    ] {
+        assert!(
+            moves.iter().any(|m| m.ends_with(want)),
+            "no MOVE:PHIR {want} in {moves:?}"
+        );
+    }
+    let mut swapped = forward.clone();
+    swapped.theta_i_deg = Steps::List(vec![20.0, 50.0]);
+    swapped.phi_i_deg = Steps::List(vec![120.0, 225.0]);
+    swapped.theta_r = ThetaRGrid::even(30.0, 30.0, 1.0);
+    swapped.polarizations = vec![Polarization::Unpolarized];
+    // φi 120°: φr 300 + 60 = 360°; φi 225°: 45 − 45 = 0°.
+    swapped.phi_r = Some(PhiRGrid {
+        offsets_deg: Steps::List(vec![-45.0, 60.0]),
+        arc: PhiRArc::Hemisphere,
+    });
+    let b = run_to_end(&engine, swapped).await;
+    let stored =
+        |id: &str| store::read_points(&data_dir(&engine, id), 0, u64::MAX, u64::MAX).unwrap();
+    let (pa, pb) = (stored(&a), stored(&b));
+    assert_eq!(pa.len(), 54);
+    assert_eq!(pb.len(), 2 * 2 * 2);
+    let model = specula_instrument::sim::sample_model(Sample::S4);
+    for p in pa.iter().chain(&pb) {
+        let g = specula_brdf::Geometry::new(p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg)
+            .unwrap();
+        let want = model.eval(&g, p.lambda_nm, p.polarization).unwrap();
+        assert!(want > 0.0, "{p:?}");
+        assert!(
+            ((p.brdf - want) / want).abs() < 1e-12,
+            "seq {}: {} vs the model's {want}",
+            p.seq,
+            p.brdf
+        );
+    }
+    let same_phi = |x: f64, y: f64| (x - y).rem_euclid(360.0).min((y - x).rem_euclid(360.0)) < 1e-9;
+    let find = |set: &[ScanPoint], g: [f64; 4], pol: Polarization| -> f64 {
+        let hits: Vec<f64> = set
+            .iter()
+            .filter(|p| {
+                p.theta_i_deg == g[0]
+                    && same_phi(p.phi_i_deg, g[1])
+                    && p.theta_r_deg == g[2]
+                    && same_phi(p.phi_r_deg, g[3])
+                    && p.polarization == pol
+            })
+            .map(|p| p.brdf)
+            .collect();
+        assert_eq!(hits.len(), 1, "{g:?} {pol:?}");
+        hits[0]
+    };
+    let close = |x: f64, y: f64| ((x - y) / y).abs() < 1e-12;
+    let mut reciprocal = 0;
+    for tr in [20.0, 50.0] {
+        for phi_r in [120.0, 225.0] {
+            let f_ir = find(&pa, [30.0, 0.0, tr, phi_r], Polarization::Unpolarized);
+            let f_ri = find(&pb, [tr, phi_r, 30.0, 0.0], Polarization::Unpolarized);
+            assert!(close(f_ir, f_ri), "θr {tr} φr {phi_r}: {f_ir} vs {f_ri}");
+            reciprocal += 1;
+        }
+    }
+    assert_eq!(reciprocal, 4);
+    // φr → 2φi − φr (φi = 0): 180 + o ↔ 180 − o.
+    for p in &pa {
+        let mirror = find(
+            &pa,
+            [30.0, 0.0, p.theta_r_deg, -p.phi_r_deg],
+            p.polarization,
+        );
+        assert!(close(p.brdf, mirror), "{p:?} vs {mirror}");
+    }
+    // Out of plane the three analyzers differ (the test above is not vacuous).
+    let s = find(&pa, [30.0, 0.0, 30.0, 225.0], Polarization::S);
+    let pp = find(&pa, [30.0, 0.0, 30.0, 225.0], Polarization::P);
+    assert!(((s - pp) / s).abs() > 1e-3, "{s} {pp}");
+    // The export's φr column is the points' φr.
+    let (_, ds) = exported(&engine, &a).await;
+    let mut phis: Vec<f64> = ds.phi_r_deg().to_vec();
+    phis.sort_by(f64::total_cmp);
+    phis.dedup();
+    assert_eq!(phis, vec![45.0, 120.0, 135.0, 225.0, 240.0, 315.0]);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
