@@ -163,7 +163,13 @@
     ui.preset = h('select', { id: 'lab-preset', 'aria-label': 'preset' },
       h('option', { value: 'quick' }, 'Quick 1550 nm survey'),
       h('option', { value: 'paper' }, 'Paper’s full grid'),
+      h('option', { value: 'hemisphere' }, 'Hemisphere at 1550 nm (θr × φr)'),
+      h('option', { value: 'cross_plane' }, 'Cross-plane arc at 1550 nm'),
       h('option', { value: 'custom' }, 'Custom'));
+    ui.phiRArc = h('select', { id: 'lab-plan-phi-r-arc', name: 'lab-plan-phi-r-arc' },
+      h('option', { value: 'in_plane' }, 'In plane (φr = φi + 180°)'),
+      h('option', { value: 'hemisphere' }, 'Hemisphere: every θr at every φr'),
+      h('option', { value: 'cross_plane' }, 'Cross-plane arc: θr = θi, φr swept'));
     ui.pol = {};
     const pols = h('span', { class: 'lab-field lab-pols', role: 'group', 'aria-label': 'analyzers' },
       ...['s', 'p', 'unpolarized'].map((p) => {
@@ -188,8 +194,10 @@
         ...field('lab-plan-tr-fine', 'θr fine step (°)', { type: 'number', step: 'any', min: '0' }),
         ...field('lab-plan-tr-half', '… within ± (°) of specular', { type: 'number', step: 'any', min: '0' }),
         ...field('lab-plan-tr-coarse', 'θr coarse step (°)', { type: 'number', step: 'any', min: '0' }),
+        h('label', { for: 'lab-plan-phi-r-arc' }, 'Detector azimuth'), h('span', { class: 'lab-field' }, ui.phiRArc),
+        ...field('lab-plan-phi-r', 'φr offsets (°)', { type: 'text', spellcheck: 'false' }, 'from φi + 180°, each in −180..180: list or start:stop:step'),
         h('span', { class: 'lab-label' }, 'Analyzers'), pols,
-        ...field('lab-plan-order', 'Loop order', { type: 'text', spellcheck: 'false' }, 'slowest first; θr after θi'),
+        ...field('lab-plan-order', 'Loop order', { type: 'text', spellcheck: 'false' }, 'slowest first; θr after θi; phi_r optional (default: inside θr)'),
         ...field('lab-plan-integration', 'Integration (ms)', { type: 'number', step: 'any', min: '0' }),
         ...field('lab-plan-averages', 'Averages', { type: 'number', step: '1', min: '1' }),
         ...field('lab-plan-repeats', 'Repeats', { type: 'number', step: '1', min: '1' })),
@@ -197,6 +205,13 @@
       ui.planMsg = h('p', { id: 'lab-plan-msg', class: 'lab-msg', role: 'status', 'aria-live': 'polite' }));
     ui.planForm.addEventListener('input', (e) => {
       if (e.target !== ui.preset && e.target.id !== 'lab-load-plan') ui.preset.value = 'custom';
+      if (e.target === ui.phiRArc) {
+        showPhiR();
+        // Out of plane for the first time: the offsets of that arc's preset to start from.
+        if (wasm && ui.phiRArc.value !== 'in_plane' && val('lab-plan-phi-r').trim() === '') {
+          setVal('lab-plan-phi-r', wasm_bindgen.LabPlan.preset(ui.phiRArc.value, '4#').form().phi_r);
+        }
+      }
       planChanged();
     });
 
@@ -787,7 +802,8 @@
     name: 'lab-plan-name', sample: 'lab-plan-sample', lambda: 'lab-plan-lambda',
     theta_i: 'lab-plan-theta-i', phi_i: 'lab-plan-phi-i', tr_min: 'lab-plan-tr-min',
     tr_max: 'lab-plan-tr-max', tr_fine: 'lab-plan-tr-fine', tr_half: 'lab-plan-tr-half',
-    tr_coarse: 'lab-plan-tr-coarse', order: 'lab-plan-order', integration: 'lab-plan-integration',
+    tr_coarse: 'lab-plan-tr-coarse', phi_r_arc: 'lab-plan-phi-r-arc', phi_r: 'lab-plan-phi-r',
+    order: 'lab-plan-order', integration: 'lab-plan-integration',
     averages: 'lab-plan-averages', repeats: 'lab-plan-repeats',
   };
 
@@ -796,6 +812,17 @@
     const f = plan.form();
     for (const [key, id] of Object.entries(FORM_INPUTS)) setVal(id, f[key]);
     for (const p of Object.keys(ui.pol)) ui.pol[p].checked = f.polarizations.includes(p);
+    showPhiR();
+  }
+
+  // The φr offsets matter out of plane only; on the cross-plane arc θr is θi, so the θr
+  // grid's fields are not used either.
+  function showPhiR() {
+    const arc = ui.phiRArc.value;
+    input('lab-plan-phi-r').disabled = arc === 'in_plane';
+    for (const id of ['lab-plan-tr-min', 'lab-plan-tr-max', 'lab-plan-tr-fine', 'lab-plan-tr-half', 'lab-plan-tr-coarse']) {
+      input(id).title = arc === 'cross_plane' ? 'Not used on the cross-plane arc (θr = θi), still checked' : '';
+    }
   }
 
   // The form as a LabPlan; throws an Error naming the wrong field.

@@ -27,6 +27,61 @@ fn the_presets_count_what_a_hand_count_gives_and_survive_the_form() {
 }
 
 #[test]
+fn the_out_of_plane_presets_count_by_hand_and_survive_the_form() {
+    // Hemisphere: θr 0..80° by 10° (9; the specular 30° is on that grid) × offsets
+    // −180..150° by 30° (12) × s, p = 216. Cross-plane arc: −60..60° by 5° (25) × 2 = 50.
+    let hemi = ScanPlan::hemisphere_1550("4#");
+    assert_eq!(hemi.count(), 216);
+    let form = PlanForm::from_plan(&hemi);
+    assert_eq!(
+        (form.phi_r_arc.as_str(), form.phi_r.as_str()),
+        ("hemisphere", "-180:150:30")
+    );
+    assert_eq!(form.to_plan().unwrap(), hemi);
+    let arc = ScanPlan::cross_plane_1550("4#");
+    assert_eq!(arc.count(), 50);
+    let form = PlanForm::from_plan(&arc);
+    assert_eq!(
+        (form.phi_r_arc.as_str(), form.phi_r.as_str()),
+        ("cross_plane", "-60:60:5")
+    );
+    assert_eq!(form.to_plan().unwrap(), arc);
+    // The quick survey's form with a typed cross-plane arc of three offsets: 3 × 2.
+    let mut f = PlanForm::from_plan(&ScanPlan::quick_survey_1550("4#"));
+    assert_eq!(f.phi_r_arc, "in_plane");
+    f.phi_r_arc = "cross_plane".into();
+    f.phi_r = "-20, 0, 20".into();
+    let plan = f.to_plan().unwrap();
+    assert_eq!(plan.count(), 6);
+    assert_eq!(
+        plan.points()
+            .iter()
+            .map(|p| (p.theta_r_deg, p.phi_r_deg))
+            .collect::<Vec<_>>(),
+        [
+            (30.0, 160.0),
+            (30.0, 160.0),
+            (30.0, 180.0),
+            (30.0, 180.0),
+            (30.0, 200.0),
+            (30.0, 200.0)
+        ]
+    );
+    // Errors name the form's field, or the plan's.
+    f.phi_r = "-20, x".into();
+    assert!(
+        f.to_plan()
+            .unwrap_err()
+            .starts_with("φr offsets: not a list")
+    );
+    f.phi_r = "200".into();
+    let e = f.to_plan().unwrap_err();
+    assert!(e.contains("phi_r.offsets_deg"), "{e}");
+    f.phi_r_arc = "sideways".into();
+    assert!(f.to_plan().unwrap_err().starts_with("φr: “sideways”"));
+}
+
+#[test]
 fn random_plans_survive_the_form_with_their_count() {
     let mut rng = 0x9e37_79b9_7f4a_7c15u64;
     let mut next = |n: u64| {
@@ -209,6 +264,56 @@ fn the_live_chart_has_the_exports_rows_repeats_averaged() {
     assert_eq!(ds.samples()[0].id, "4#");
     // Nothing at another θi.
     assert!(f.chart_dataset(45.0, None).unwrap().is_empty());
+}
+
+#[test]
+fn out_of_plane_points_reach_the_live_chart_with_their_azimuths_and_draw() {
+    use plotters::prelude::*;
+    // A hemisphere's first points: θr 10°, 20° at φr 150°, 180° (in plane), 210°.
+    let mut f = ScanFollower::new("a");
+    f.set_sample("4#");
+    let mut seq = 0;
+    for tr in [10.0, 20.0] {
+        for phi_r in [150.0, 180.0, 210.0] {
+            let mut p = point(seq, tr, 0, (seq + 1) as f64);
+            p.phi_r_deg = phi_r;
+            f.take_frame(&event("a", p));
+            seq += 1;
+        }
+    }
+    let ds = f.chart_dataset(30.0, Some(1550.0)).unwrap();
+    let rows: Vec<_> = ds.points().collect();
+    assert_eq!(rows.len(), 6, "one row per geometry: {rows:?}");
+    let got: Vec<(f64, f64, f64)> = rows
+        .iter()
+        .map(|r| (r.theta_r_deg, r.phi_r_deg, r.brdf))
+        .collect();
+    assert_eq!(
+        got,
+        [
+            (10.0, 150.0, 1.0),
+            (10.0, 180.0, 2.0),
+            (10.0, 210.0, 3.0),
+            (20.0, 150.0, 4.0),
+            (20.0, 180.0, 5.0),
+            (20.0, 210.0, 6.0),
+        ]
+    );
+    // The curve view draws them without an error (its in-plane curves are its business).
+    let mut ex = specula_web::Explorer::new();
+    let h = ex.add("scan a", ds, String::new());
+    let mut view = specula_web::PageView::of_kind("curves", h).unwrap();
+    if let specula_web::View::Curves(at) = &mut view.view {
+        at.lambda_nm = 1550.0;
+        at.theta_i_deg = 30.0;
+    }
+    specula_charts::register_embedded_font();
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 560)).into_drawing_area();
+        ex.draw_kept(&root, &view, 1.0).unwrap();
+    }
+    assert!(svg.contains("<svg"));
 }
 
 /// The page's scripts, by name.
