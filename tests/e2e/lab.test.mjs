@@ -217,6 +217,53 @@ test('a small scan from the page: estimate, the plot grows, pause and resume, co
   await context.close();
 });
 
+test('out of plane from the page: the hemisphere preset\'s count, a cross-plane arc runs and exports its φr', async () => {
+  const { context, page, errors } = await openLab();
+  await ensureControl(page);
+  // Hemisphere at 1550 nm: θr 0..80° by 10° (9) × 12 azimuths × s, p = 216 points.
+  await page.selectOption('#lab-preset', 'hemisphere');
+  await page.click('#lab-apply-preset');
+  assert.equal(await page.inputValue('#lab-plan-phi-r-arc'), 'hemisphere');
+  assert.equal(await page.inputValue('#lab-plan-phi-r'), '-180:150:30');
+  await page.waitForFunction(() => {
+    const e = document.getElementById('lab-estimate');
+    return e.dataset.points === '216' && /about/.test(e.textContent);
+  }, null, { timeout: 10000 });
+  // A signed θr grid is refused for a hemisphere, naming the field.
+  await page.fill('#lab-plan-tr-min', '-10');
+  await page.waitForFunction(() => /theta_r/.test(document.getElementById('lab-plan-msg').textContent), null, { timeout: 10000 });
+  // The quick survey turned into a cross-plane arc of 3 azimuths: θr = θi = 30°, 3 × s, p.
+  await page.selectOption('#lab-preset', 'quick');
+  await page.click('#lab-apply-preset');
+  assert.equal(await page.isDisabled('#lab-plan-phi-r'), true, 'no offsets in plane');
+  await page.fill('#lab-plan-name', 'lab e2e arc');
+  await page.fill('#lab-plan-integration', '10');
+  await page.selectOption('#lab-plan-phi-r-arc', 'cross_plane');
+  await page.fill('#lab-plan-phi-r', '-20, 0, 20');
+  await page.waitForFunction(() => {
+    const e = document.getElementById('lab-estimate');
+    return e.dataset.points === '6' && /about/.test(e.textContent);
+  }, null, { timeout: 10000 });
+  await startScan(page, 'lab e2e arc');
+  await waitForState(page, 'finished', 60000);
+  const shown = (await snapshot(page)).shown;
+  assertComplete(shown, 6);
+  const row = page.locator(`#lab-scans-body tr[data-scan-id="${shown.id}"]`);
+  const csvHref = await row.locator('a', { hasText: 'CSV' }).getAttribute('href');
+  const csv = await page.request.get(new URL(csvHref, page.url()).href);
+  const lines = (await csv.text()).split('\n').filter((l) => l && !l.startsWith('#'));
+  const header = lines[0].split(',');
+  const at = (l, col) => Number(l.split(',')[header.indexOf(col)]);
+  const geometry = lines.slice(1).map((l) => [at(l, 'theta_r_deg'), at(l, 'phi_r_deg')]);
+  assert.deepEqual(geometry.map((g) => g[0]), [30, 30, 30, 30, 30, 30]);
+  assert.deepEqual([...new Set(geometry.map((g) => g[1]))].sort((a, b) => a - b), [160, 180, 200]);
+  // The live view keeps working with out-of-plane points (its caption says what it drew).
+  assert.doesNotMatch(await page.textContent('#lab-chart-caption'), /failed/);
+  await page.screenshot({ path: screenshotPath('lab-cross-plane'), fullPage: true });
+  assert.deepEqual(realErrors(errors), []);
+  await context.close();
+});
+
 test('reloading mid-scan continues with the same points', async () => {
   const { context, page, errors } = await openLab();
   await ensureControl(page);
