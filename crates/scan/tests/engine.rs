@@ -197,6 +197,18 @@ async fn an_out_of_plane_scan_is_the_model_reciprocal_and_mirror_symmetric() {
     });
     // θr 20°, 50° and the specular 30° (always on the grid) × 6 offsets × 3 analyzers.
     assert_eq!(forward.count(), 3 * 6 * 3);
+    // The profile's φr soft limits [0°, 360°]: φi 90° turns the detector to 270 + 135 = 405°.
+    let mut turned = forward.clone();
+    turned.phi_i_deg = Steps::List(vec![90.0]);
+    let e = engine
+        .execute(Command::StartScan { plan: turned }, 1)
+        .await
+        .unwrap_err();
+    assert_eq!(e.code, ErrorCode::Limit, "{e}");
+    assert!(
+        e.message.contains("\"phi_r\"") && e.message.contains("405"),
+        "{e}"
+    );
     sim.clear_received();
     let a = run_to_end(&engine, forward.clone()).await;
     // The φr axis went to 180 − 135 = 45° (and the others): moved, not assumed.
@@ -213,6 +225,14 @@ async fn an_out_of_plane_scan_is_the_model_reciprocal_and_mirror_symmetric() {
             moves.iter().any(|m| m.ends_with(want)),
             "no MOVE:PHIR {want} in {moves:?}"
         );
+    }
+    // …and is there, read back through the driver: the last point's φr = 180 + 135°.
+    let last = forward.points().last().copied().unwrap();
+    assert_eq!(last.phi_r_deg, 315.0);
+    assert_eq!(sim.true_positions()[3], 315.0);
+    match engine.execute(Command::GetStatus, 1).await {
+        Ok(Reply::Status { status }) => assert_eq!(status.phi_r_deg, 315.0, "{status:?}"),
+        r => panic!("{r:?}"),
     }
     let mut swapped = forward.clone();
     swapped.theta_i_deg = Steps::List(vec![20.0, 50.0]);
