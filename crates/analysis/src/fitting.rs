@@ -76,14 +76,15 @@
 //!
 //! With [`FitConfig::response`] a curve's values are the instrument's average of the model
 //! over its beam and aperture (`crate::response`, nodes computed once per curve when it is
-//! prepared), and the analytic Jacobian is replaced by that module's semi-analytic one.
+//! prepared and read through its analyzer as a point set), and the analytic Jacobian is the
+//! average of the nodes' analytic gradients.
 
 use core::cell::{Cell, RefCell};
 use core::f64::consts::FRAC_1_PI;
 
 use serde::{Deserialize, Serialize};
 use specula_brdf::{
-    BrdfError, InPlaneScan, Model, ModelParams, Polarization, ResponseScan, ResponseSpec,
+    BrdfError, InPlaneScan, Model, ModelParams, Polarization, ResponsePoints, ResponseSpec,
 };
 use specula_fit::{FitError, FitOptions, FitReport, Parameter, SharedComponent, ShiftKind};
 
@@ -134,9 +135,8 @@ pub struct FitConfig {
     pub search: Search,
     /// The instrument's response (finite aperture, beam divergence) the model is convolved
     /// with: each curve's model values are the model averaged over the beam's cone and the
-    /// detector's aperture (`specula_brdf::response`), with a semi-analytic Jacobian (ρd and
-    /// ρs exact, the other columns central differences). Default `None`: the point model,
-    /// bit for bit as before.
+    /// detector's aperture (`specula_brdf::response`), its Jacobian the average of the
+    /// nodes' analytic gradients. Default `None`: the point model, bit for bit as before.
     pub response: Option<ResponseSpec>,
 }
 
@@ -293,8 +293,9 @@ pub(crate) struct Prepared {
     /// used point has one ([`CurveData::sigma_run`]).
     pub sigma_run: Option<Vec<f64>>,
     pub excluded: Exclusions,
-    /// The instrument response's nodes of the used points ([`FitConfig::response`]).
-    pub response: Option<ResponseScan>,
+    /// The instrument response's nodes of the used points, read through the curve's
+    /// analyzer ([`FitConfig::response`]).
+    pub response: Option<ResponsePoints>,
 }
 
 impl Prepared {
@@ -392,7 +393,12 @@ pub(crate) fn prepare(
         InPlaneScan::new(id.theta_i_deg, &theta_r)?
     };
     let response = match &response {
-        Some(r) => Some(crate::response::scan(r, id.theta_i_deg, &theta_r)?),
+        Some(r) => Some(crate::response::scan(
+            r,
+            id.theta_i_deg,
+            &theta_r,
+            id.polarization,
+        )?),
         None => None,
     };
     Ok(Prepared {
@@ -705,24 +711,10 @@ impl Objective<'_> {
         let Ok(model) = Model::new(apply_params(&self.template, p)) else {
             return false;
         };
-        let mut off = 0;
-        // With the instrument's response: its semi-analytic convolved Jacobian.
-        let convolved = self.segments.iter().any(|s| s.response.is_some());
-        if convolved
-            && !crate::response::jacobian(&self.template, p, &self.bounds, self.segments, f, out)
-        {
+        // Each segment's analytic gradient: of the point values, or of the instrument's
+        // response average.
+        if !crate::response::jacobian(&model, self.segments, f, out) {
             return false;
-        }
-        for seg in self.segments.iter().filter(|_| !convolved) {
-            let len = seg.theta_r.len();
-            let (fs, js) = (&mut f[off..off + len], &mut out[off * n..(off + len) * n]);
-            if model
-                .eval_scan_with_gradient(&seg.scan, seg.lambda_nm, seg.pol, fs, js)
-                .is_err()
-            {
-                return false;
-            }
-            off += len;
         }
         if self.log {
             for (row, &fi) in out.chunks_exact_mut(n).zip(f.iter()) {

@@ -4,24 +4,21 @@
 //! ([`specula_brdf::response`]: projected-solid-angle average, Nicodemus et al. 1977; polar
 //! product rule, Stroud 1971; the analyzer fixed on the detector) — instead of the point value.
 //!
-//! The nodes of every point are computed once, when the curve is prepared
-//! ([`ResponseScan`], like [`specula_brdf::InPlaneScan`]); an evaluation is then
-//! (nodes per point) × (one out-of-plane model evaluation: the Mueller first column for an
-//! analyzer, the scalar BRDF without one) per point.
+//! The nodes of every point are computed once, when the curve is prepared, and read
+//! through the curve's analyzer as a point set ([`ResponsePoints`]: each node's facet term
+//! and spike with the analyzer's weights of R_s and R_p at its angle to the ray); an
+//! evaluation is then (nodes per point) × (one evaluation of specula-brdf's point kernel)
+//! per point.
 //!
-//! **The Jacobian.** specula-brdf has no out-of-plane gradient, so the convolved Jacobian is
-//! semi-analytic, as [`crate::Differences::Central`]: the average is linear in the model, so
-//! ∂f̄/∂ρd = 1/π exactly (the weights sum to 1) and, for one lobe without a coherent term,
-//! ∂f̄/∂ρs = (f̄ − ρd/π)/ρs exactly; every other column is a central difference
-//! (f̄(p + h) − f̄(p − h))/2h with specula-fit's step h = ε^(1/3)|p| (~10 digits), one-sided
-//! into the box at a bound.
+//! **The Jacobian** is analytic: the average is linear in the model, so ∂f̄/∂p = Σ_k w_k
+//! ∂f_k/∂p with the nodes' gradients at any geometry
+//! ([`specula_brdf::Model::eval_points_with_gradient`]).
 
-use core::f64::consts::FRAC_1_PI;
-
-use specula_brdf::{BrdfError, Geometry, Model, ModelParams, Response, ResponseScan, ResponseSpec};
+use specula_brdf::{
+    BrdfError, Geometry, Model, Polarization, Response, ResponsePoints, ResponseSpec,
+};
 
 use crate::fitting::Prepared;
-use crate::spec::apply_params;
 
 /// Whether every ray of the response's beam and aperture at the in-plane point
 /// (`theta_i_deg`, `theta_r_deg`) is above the horizon; a point where one is not is excluded
@@ -32,13 +29,16 @@ pub(crate) fn usable(response: &Response, theta_i_deg: f64, theta_r_deg: f64) ->
         .is_ok()
 }
 
-/// The response's node scan of a prepared curve's points.
+/// The response's nodes of a prepared curve's points, read through its analyzer `pol`.
 pub(crate) fn scan(
     response: &Response,
     theta_i_deg: f64,
     theta_r_deg: &[f64],
-) -> Result<ResponseScan, BrdfError> {
-    response.in_plane_scan(theta_i_deg, theta_r_deg)
+    pol: Polarization,
+) -> Result<ResponsePoints, BrdfError> {
+    response
+        .in_plane_scan(theta_i_deg, theta_r_deg)?
+        .points(pol)
 }
 
 /// The built response of `spec`, if any.
@@ -54,7 +54,7 @@ pub(crate) fn values(model: &Model, segments: &[Prepared], out: &mut [f64]) -> b
         let len = seg.theta_r.len();
         let o = &mut out[off..off + len];
         let ok = match &seg.response {
-            Some(r) => r.eval(model, seg.lambda_nm, seg.pol, o).is_ok(),
+            Some(r) => r.eval(model, seg.lambda_nm, o).is_ok(),
             None => model
                 .eval_scan(&seg.scan, seg.lambda_nm, seg.pol, o)
                 .is_ok(),
@@ -67,61 +67,31 @@ pub(crate) fn values(model: &Model, segments: &[Prepared], out: &mut [f64]) -> b
     true
 }
 
-/// The convolved values `f` and Jacobian ∂f/∂p (row-major, `p.len()` columns) at `p` (module
-/// docs); false where the model fails at `p` or at a step.
+/// The convolved values `f` and Jacobian ∂f/∂p (row-major, the model's
+/// [`specula_brdf::ModelParams::n_params`] columns) of `model` over every segment (module
+/// docs; the point values and their gradient where a segment has no response); false where
+/// the model fails at a point.
 pub(crate) fn jacobian(
-    template: &ModelParams,
-    p: &[f64],
-    bounds: &[(f64, f64)],
+    model: &Model,
     segments: &[Prepared],
     f: &mut [f64],
     out: &mut [f64],
 ) -> bool {
-    let n = p.len();
-    let eval = |q: &[f64], o: &mut [f64]| {
-        Model::new(apply_params(template, q)).is_ok_and(|m| values(&m, segments, o))
-    };
-    if !eval(p, f) {
-        return false;
-    }
-    let exact_rho_s = template.n_lobes() == 1 && template.coherent.is_none() && p[1] > 0.0;
-    for (i, &fi) in f.iter().enumerate() {
-        out[i * n] = FRAC_1_PI;
-        if exact_rho_s {
-            out[i * n + 1] = (fi - p[0] * FRAC_1_PI) / p[1];
-        }
-    }
-    let first = if exact_rho_s { 2 } else { 1 };
-    let rel = f64::EPSILON.cbrt();
-    let mut q = p.to_vec();
-    let (mut plus, mut minus) = (vec![0.0; f.len()], vec![0.0; f.len()]);
-    for j in first..n {
-        let pj = p[j];
-        let h0 = rel * if pj == 0.0 { 1.0 } else { pj.abs() };
-        let (lo, hi) = bounds[j];
-        let (up, down) = (pj + h0 <= hi, pj - h0 >= lo);
-        let h = if up && down {
-            q[j] = pj + h0;
-            let a = eval(&q, &mut plus);
-            q[j] = pj - h0;
-            let b = eval(&q, &mut minus);
-            if !(a && b) {
-                return false;
-            }
-            2.0 * h0
-        } else {
-            let pd = if up || !down { pj + h0 } else { pj - h0 };
-            q[j] = pd;
-            if !eval(&q, &mut plus) {
-                return false;
-            }
-            minus.copy_from_slice(f);
-            pd - pj
+    let n = model.params().n_params();
+    let mut off = 0;
+    for seg in segments {
+        let len = seg.theta_r.len();
+        let (fs, js) = (&mut f[off..off + len], &mut out[off * n..(off + len) * n]);
+        let ok = match &seg.response {
+            Some(r) => r.eval_with_gradient(model, seg.lambda_nm, fs, js).is_ok(),
+            None => model
+                .eval_scan_with_gradient(&seg.scan, seg.lambda_nm, seg.pol, fs, js)
+                .is_ok(),
         };
-        q[j] = pj;
-        for i in 0..f.len() {
-            out[i * n + j] = (plus[i] - minus[i]) / h;
+        if !ok {
+            return false;
         }
+        off += len;
     }
-    out.iter().all(|v| v.is_finite())
+    true
 }

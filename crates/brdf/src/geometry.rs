@@ -275,20 +275,21 @@ impl InPlaneScan {
 }
 
 /// Points at any geometries, each with its analyzer, with everything the directions alone
-/// determine computed once: the point set of a material fit, for evaluating many models on
-/// it ([`crate::Model::eval_points`], [`crate::Model::eval_points_with_gradient`]).
+/// determine computed once: the point set of a material fit, or the nodes of an
+/// instrument's response, for evaluating many models on it ([`crate::Model::eval_points`],
+/// [`crate::Model::eval_points_with_gradient`]).
 ///
 /// Per point it keeps the [`LocalAngles`], the angle β to the specular direction
-/// ([`crate::coherent::angle_to_specular`]), the analyzer's coefficients of the facet's
-/// Fresnel factor ([`crate::mueller::FacetColumn::analyzer`]: out of plane the facet's s/p
-/// frame is rotated against the detector's) and the one-lobe kernel's columns. Its values
-/// are those of [`crate::Model::eval`] at each point's [`Geometry`] (to rounding: the
-/// analyzer's rotation is applied as two weights instead of a Jones product).
+/// ([`crate::coherent::angle_to_specular`]), the analyzer's weights of R_s and R_p in the
+/// facet term ([`crate::mueller::FacetColumn::analyzer`]: out of plane the facet's s/p frame
+/// is rotated against the detector's) and in the coherent spike, and the one-lobe kernel's
+/// columns. Its values are those of [`crate::Model::eval`] at each point's [`Geometry`] (to
+/// rounding: the analyzer's rotation is applied as two weights instead of a Jones product).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct GeometryScan {
     points: Vec<(LocalAngles, f64)>,
-    pol: Vec<Polarization>,
-    analyzer: Vec<[f64; 2]>,
+    facet: Vec<[f64; 2]>,
+    spike: Vec<[f64; 2]>,
     columns: crate::model::ScanColumns,
 }
 
@@ -298,17 +299,8 @@ impl GeometryScan {
     /// # Errors
     /// [`BrdfError::LengthMismatch`] if the two slices differ in length.
     pub fn new(geoms: &[Geometry], pols: &[Polarization]) -> Result<Self, BrdfError> {
-        if geoms.len() != pols.len() {
-            return Err(BrdfError::LengthMismatch {
-                inputs: geoms.len(),
-                outputs: pols.len(),
-            });
-        }
-        let points: Vec<(LocalAngles, f64)> = geoms
-            .iter()
-            .map(|g| (g.local, crate::coherent::angle_to_specular(g.wi, g.wr)))
-            .collect();
-        let analyzer = geoms
+        error::same_length(geoms.len(), pols.len())?;
+        let facet: Vec<[f64; 2]> = geoms
             .iter()
             .zip(pols)
             .map(|(g, &pol)| match pol {
@@ -317,11 +309,33 @@ impl GeometryScan {
                 _ => FacetColumn::new(g).analyzer(pol),
             })
             .collect();
+        let spike: Vec<[f64; 2]> = pols.iter().map(|&p| plane_weights(p)).collect();
+        Self::weighted(geoms, &facet, &spike)
+    }
+
+    /// The points `geoms` read with explicit weights: point `i`'s facet term sees
+    /// `facet[i][0]` R_s + `facet[i][1]` R_p (at the facet's θ0), its coherent spike
+    /// `spike[i][0]` R_s + `spike[i][1]` R_p (at θi) — an analyzer at any angle to the ray's
+    /// s/p frame (as the nodes of an instrument's response see it).
+    ///
+    /// # Errors
+    /// [`BrdfError::LengthMismatch`] if the slices differ in length.
+    pub fn weighted(
+        geoms: &[Geometry],
+        facet: &[[f64; 2]],
+        spike: &[[f64; 2]],
+    ) -> Result<Self, BrdfError> {
+        error::same_length(geoms.len(), facet.len())?;
+        error::same_length(geoms.len(), spike.len())?;
+        let points: Vec<(LocalAngles, f64)> = geoms
+            .iter()
+            .map(|g| (g.local, crate::coherent::angle_to_specular(g.wi, g.wr)))
+            .collect();
         let columns = crate::model::ScanColumns::new(points.iter().map(|(a, _)| a));
         Ok(Self {
             points,
-            pol: pols.to_vec(),
-            analyzer,
+            facet: facet.to_vec(),
+            spike: spike.to_vec(),
             columns,
         })
     }
@@ -334,8 +348,8 @@ impl GeometryScan {
         let points: Vec<(LocalAngles, f64)> = idx.iter().map(|&i| self.points[i]).collect();
         let columns = crate::model::ScanColumns::new(points.iter().map(|(a, _)| a));
         Self {
-            pol: idx.iter().map(|&i| self.pol[i]).collect(),
-            analyzer: idx.iter().map(|&i| self.analyzer[i]).collect(),
+            facet: idx.iter().map(|&i| self.facet[i]).collect(),
+            spike: idx.iter().map(|&i| self.spike[i]).collect(),
             points,
             columns,
         }
@@ -356,19 +370,29 @@ impl GeometryScan {
         &self.points
     }
 
-    /// Per point: the analyzer.
-    pub(crate) fn polarizations(&self) -> &[Polarization] {
-        &self.pol
+    /// Per point: the facet term's weights of R_s and R_p.
+    pub(crate) fn weights(&self) -> &[[f64; 2]] {
+        &self.facet
     }
 
-    /// Per point: the analyzer's weights of R_s and R_p.
-    pub(crate) fn weights(&self) -> &[[f64; 2]] {
-        &self.analyzer
+    /// Per point: the coherent spike's weights of R_s and R_p.
+    pub(crate) fn spike_weights(&self) -> &[[f64; 2]] {
+        &self.spike
     }
 
     /// The points' parameter-independent factors, in columns.
     pub(crate) fn columns(&self) -> &crate::model::ScanColumns {
         &self.columns
+    }
+}
+
+/// The weights of R_s and R_p an analyzer sees of a reflection in its own plane of
+/// incidence: (1, 0) for s, (0, 1) for p, (½, ½) for none.
+pub fn plane_weights(pol: Polarization) -> [f64; 2] {
+    match pol {
+        Polarization::S => [1.0, 0.0],
+        Polarization::P => [0.0, 1.0],
+        Polarization::Unpolarized => [0.5, 0.5],
     }
 }
 

@@ -93,7 +93,7 @@ pub use coherent::CoherentSpecular;
 pub use distribution::Distribution;
 pub use error::BrdfError;
 pub use fresnel::{FresnelAmplitudes, Reflectance};
-pub use geometry::{Geometry, GeometryScan, InPlaneScan, Vec3};
+pub use geometry::{Geometry, GeometryScan, InPlaneScan, Vec3, plane_weights};
 pub use model::{
     BrdfParts, InPlanePoint, Index, Lobe, Model, ModelParams, Normalization, Polarization,
 };
@@ -104,5 +104,5 @@ pub use reduction::budget::{
     eq1_budget,
 };
 pub use reduction::{Eq1Reference, eq1_sigma, eq1_signal, reduce_eq1};
-pub use response::{Response, ResponseNode, ResponseScan, ResponseSpec};
+pub use response::{Response, ResponseNode, ResponsePoints, ResponseScan, ResponseSpec};
 pub use shadowing::Shadowing;

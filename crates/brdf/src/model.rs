@@ -837,15 +837,17 @@ impl Model {
         error::same_length(scan.len(), out.len())?;
         let lambda_nm = error::wavelength_nm(lambda_nm)?;
         let eps = self.eps(lambda_nm)?;
-        let (points, pols, analyzer) = (scan.points(), scan.polarizations(), scan.weights());
-        let fresnel = FacetFresnel::Rotated(analyzer);
+        let (points, facet, spike) = (scan.points(), scan.weights(), scan.spike_weights());
+        let fresnel = FacetFresnel::Rotated(facet);
         if self.scan_kernel::<false>(scan.columns(), eps, fresnel, out, &mut []) {
             return Ok(());
         }
-        for ((((a, beta), pol), an), o) in points.iter().zip(pols).zip(analyzer).zip(out) {
-            let lobe_f = fresnel::facet_factor(a.cos_theta0, eps, *an);
+        for ((((a, beta), fw), sw), o) in points.iter().zip(facet).zip(spike).zip(out) {
+            let lobe_f = fresnel::facet_factor(a.cos_theta0, eps, *fw);
             *o = self
-                .parts(a, *beta, lambda_nm, lobe_f, || pol.fresnel(a.cos_i, eps))?
+                .parts(a, *beta, lambda_nm, lobe_f, || {
+                    fresnel::facet_factor(a.cos_i, eps, *sw)
+                })?
                 .total();
         }
         Ok(())

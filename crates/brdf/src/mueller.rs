@@ -283,10 +283,19 @@ impl FacetColumn {
     /// a = (o_00², o_01²) for s, (o_10², o_11²) for p. With no analyzer the weights are
     /// exactly (½, ½), since R_out is orthogonal too: M00 = (R_s + R_p)/2 at every geometry.
     pub fn analyzer(&self, pol: Polarization) -> [f64; 2] {
-        let [m00, m10, _] = self.rows;
+        self.analyzer_at(pol, 1.0, 0.0)
+    }
+
+    /// [`FacetColumn::analyzer`] for an analyzer at angle ψ to the ray's s vector (given as
+    /// cos 2ψ, sin 2ψ): it reads M00 ± (M10 cos 2ψ + M20 sin 2ψ)
+    /// ([`crate::response::ResponseNode::analyzed`]), so its weights are the rows' sums with
+    /// those factors (ψ = 0 is [`FacetColumn::analyzer`]).
+    pub fn analyzer_at(&self, pol: Polarization, cos_2psi: f64, sin_2psi: f64) -> [f64; 2] {
+        let [m00, m10, m20] = self.rows;
+        let lin = |k: usize| m10[k] * cos_2psi + m20[k] * sin_2psi;
         match pol {
-            Polarization::S => [m00[0] + m10[0], m00[1] + m10[1]],
-            Polarization::P => [m00[0] - m10[0], m00[1] - m10[1]],
+            Polarization::S => [m00[0] + lin(0), m00[1] + lin(1)],
+            Polarization::P => [m00[0] - lin(0), m00[1] - lin(1)],
             Polarization::Unpolarized => [0.5, 0.5],
         }
     }

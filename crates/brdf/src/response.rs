@@ -66,9 +66,9 @@
 //! No I/O; angles in degrees at the edge, radians inside.
 
 use crate::error::BrdfError;
-use crate::geometry::{Geometry, Vec3};
+use crate::geometry::{Geometry, GeometryScan, Vec3};
 use crate::model::{Model, Polarization};
-use crate::mueller::s_vector;
+use crate::mueller::{FacetColumn, s_vector};
 use core::f64::consts::PI;
 
 /// Largest accepted node count of a rule, per variable.
@@ -440,6 +440,114 @@ impl ResponseScan {
         }
         for (i, o) in out.iter_mut().enumerate() {
             *o = measure(self.point(i), model, lambda_nm, pol)?;
+        }
+        Ok(())
+    }
+}
+
+impl ResponseScan {
+    /// The nodes as a point set for analyzer `pol` ([`ResponsePoints`]): each node's facet
+    /// term read through the analyzer at its angle ψ ([`FacetColumn::analyzer_at`]) and its
+    /// coherent spike through the mirror's column ((R_s + R_p)/2, (R_s − R_p)/2, 0) — the
+    /// weights under which [`Model::eval_points`] gives [`ResponseNode::analyzed`] of
+    /// [`Model::mueller`] (and M00 without an analyzer), with the one-lobe kernel and its
+    /// analytic gradient.
+    ///
+    /// # Errors
+    /// None in practice (the node slices have equal lengths).
+    pub fn points(&self, pol: Polarization) -> Result<ResponsePoints, BrdfError> {
+        let geoms: Vec<Geometry> = self.nodes.iter().map(|n| n.geometry).collect();
+        let facet: Vec<[f64; 2]> = self
+            .nodes
+            .iter()
+            .map(|n| match pol {
+                Polarization::Unpolarized => [0.5, 0.5],
+                _ => FacetColumn::new(&n.geometry).analyzer_at(pol, n.cos_2psi, n.sin_2psi),
+            })
+            .collect();
+        let spike: Vec<[f64; 2]> = self
+            .nodes
+            .iter()
+            .map(|n| {
+                let c = 0.5 * n.cos_2psi;
+                match pol {
+                    Polarization::S => [0.5 + c, 0.5 - c],
+                    Polarization::P => [0.5 - c, 0.5 + c],
+                    Polarization::Unpolarized => [0.5, 0.5],
+                }
+            })
+            .collect();
+        Ok(ResponsePoints {
+            per: self.per,
+            weight: self.nodes.iter().map(|n| n.weight).collect(),
+            set: GeometryScan::weighted(&geoms, &facet, &spike)?,
+        })
+    }
+}
+
+/// A response scan's nodes for one analyzer, prepared for repeated evaluation
+/// ([`ResponseScan::points`]): the measured value of a point is Σ_k w_k f_k over its nodes,
+/// and its gradient Σ_k w_k ∇f_k (the average is linear in the model).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResponsePoints {
+    per: usize,
+    weight: Vec<f64>,
+    set: GeometryScan,
+}
+
+impl ResponsePoints {
+    /// Number of measured points.
+    pub fn len(&self) -> usize {
+        self.weight.len().checked_div(self.per).unwrap_or(0)
+    }
+
+    /// No point.
+    pub fn is_empty(&self) -> bool {
+        self.weight.is_empty()
+    }
+
+    /// The measured values of `model` at `lambda_nm` into `out` (one per point):
+    /// [`ResponseScan::eval`] to rounding.
+    pub fn eval(&self, model: &Model, lambda_nm: f64, out: &mut [f64]) -> Result<(), BrdfError> {
+        crate::error::same_length(self.len(), out.len())?;
+        let mut nodes = vec![0.0; self.set.len()];
+        model.eval_points(&self.set, lambda_nm, &mut nodes)?;
+        for ((o, f), w) in out
+            .iter_mut()
+            .zip(nodes.chunks_exact(self.per))
+            .zip(self.weight.chunks_exact(self.per))
+        {
+            *o = f.iter().zip(w).map(|(f, w)| w * f).sum();
+        }
+        Ok(())
+    }
+
+    /// [`ResponsePoints::eval`] with the gradient with respect to the flat parameter
+    /// vector ([`crate::ModelParams::n_params`] per point, row-major into `jac`): the
+    /// weighted sum of the nodes' analytic gradients ([`Model::eval_points_with_gradient`]).
+    pub fn eval_with_gradient(
+        &self,
+        model: &Model,
+        lambda_nm: f64,
+        out: &mut [f64],
+        jac: &mut [f64],
+    ) -> Result<(), BrdfError> {
+        let np = model.params().n_params();
+        crate::error::same_length(self.len(), out.len())?;
+        crate::error::same_length(self.len() * np, jac.len())?;
+        let mut nodes = vec![0.0; self.set.len()];
+        let mut grads = vec![0.0; self.set.len() * np];
+        model.eval_points_with_gradient(&self.set, lambda_nm, &mut nodes, &mut grads)?;
+        for (i, (o, row)) in out.iter_mut().zip(jac.chunks_exact_mut(np)).enumerate() {
+            let r = i * self.per..(i + 1) * self.per;
+            let w = &self.weight[r.clone()];
+            *o = nodes[r.clone()].iter().zip(w).map(|(f, w)| w * f).sum();
+            row.fill(0.0);
+            for (g, w) in grads[r.start * np..r.end * np].chunks_exact(np).zip(w) {
+                for (a, b) in row.iter_mut().zip(g) {
+                    *a += w * b;
+                }
+            }
         }
         Ok(())
     }

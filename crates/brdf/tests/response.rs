@@ -430,3 +430,96 @@ fn lambertian_and_point_limits() {
     .unwrap();
     assert!(wide.in_plane_scan(30.0, &[89.0]).is_err());
 }
+
+/// The response's nodes as a point set ([`ResponseScan::points`]: the analyzer's angle to
+/// each ray folded into the weights of R_s and R_p) give [`ResponseScan::eval`]'s measured
+/// values — the Mueller matrix of every node through the fixed analyzer — to 1e-12, for the
+/// one-lobe kernel's models and a two-lobe model with a coherent spike (the point-by-point
+/// path); and their gradient is the central difference of [`ResponseScan::eval`] in every
+/// parameter.
+#[test]
+fn response_point_sets_equal_the_mueller_average_and_their_gradient_its_differences() {
+    use specula_brdf::{CoherentSpecular, Index, Lobe, ModelParams, Normalization, Shadowing};
+    let response = Response::new(ResponseSpec {
+        omega_r_sr: 2e-3,
+        beam_divergence_deg: 0.3,
+        radial_nodes: 3,
+        azimuthal_nodes: 8,
+    })
+    .unwrap();
+    let theta_r: Vec<f64> = (0..12).map(|k| -60.0 + 11.0 * f64::from(k)).collect();
+    let scan = response.in_plane_scan(35.0, &theta_r).unwrap();
+    let one = ModelParams {
+        rho_d: 0.02,
+        lobe: Lobe {
+            rho_s: 0.8,
+            distribution: Distribution::Beckmann,
+            m: 0.05,
+        },
+        lobe2: None,
+        lobe3: None,
+        index: Index::Complex { n: 1.5, k: 12.0 },
+        shadowing: Shadowing::VCavity,
+        normalization: Normalization::Microfacet,
+        coherent: None,
+    };
+    let mut real = one;
+    real.index = Index::Real(1.6);
+    let mut mixture = one;
+    mixture.lobe2 = Some(Lobe {
+        rho_s: 0.1,
+        distribution: Distribution::Ggx,
+        m: 0.4,
+    });
+    mixture.coherent = Some(CoherentSpecular {
+        rms_height_nm: 40.0,
+        resolution_deg: 0.5,
+    });
+    for params in [one, real, mixture] {
+        let model = Model::new(params).unwrap();
+        for pol in Polarization::ALL {
+            let set = scan.points(pol).unwrap();
+            assert_eq!(set.len(), theta_r.len());
+            let mut want = vec![0.0; theta_r.len()];
+            scan.eval(&model, 1550.0, pol, &mut want).unwrap();
+            let mut got = vec![0.0; theta_r.len()];
+            set.eval(&model, 1550.0, &mut got).unwrap();
+            let np = params.n_params();
+            let (mut with, mut jac) = (vec![0.0; theta_r.len()], vec![0.0; theta_r.len() * np]);
+            set.eval_with_gradient(&model, 1550.0, &mut with, &mut jac)
+                .unwrap();
+            for i in 0..theta_r.len() {
+                for v in [got[i], with[i]] {
+                    assert!(
+                        (v - want[i]).abs() <= 1e-12 * want[i],
+                        "{pol:?} θr {}: {v} vs {}",
+                        theta_r[i],
+                        want[i]
+                    );
+                }
+            }
+            let p0 = params.params();
+            for j in 0..np {
+                let h = 1e-4 * p0[j].abs();
+                let at = |x: f64| {
+                    let mut p = p0.clone();
+                    p[j] = x;
+                    let m = model.with_params(&p).unwrap();
+                    let mut o = vec![0.0; theta_r.len()];
+                    scan.eval(&m, 1550.0, pol, &mut o).unwrap();
+                    o
+                };
+                let (up, down) = (at(p0[j] + h), at(p0[j] - h));
+                for i in 0..theta_r.len() {
+                    let fd = (up[i] - down[i]) / (2.0 * h);
+                    let g = jac[i * np + j];
+                    assert!(
+                        (g - fd).abs() <= 1e-6 * fd.abs() + 1e-8 * want[i] / p0[j].abs(),
+                        "{pol:?} θr {} ∂/∂p{j}: {g} vs {fd}",
+                        theta_r[i]
+                    );
+                }
+            }
+        }
+    }
+}

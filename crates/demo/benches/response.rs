@@ -50,6 +50,21 @@ fn bench(c: &mut Criterion) {
         group.bench_function(format!("beam_aperture_576_{name}"), |b| {
             b.iter(|| both.eval(&model, 1550.0, pol, &mut out).unwrap())
         });
+        // The nodes as a point set read through the analyzer (what a fit evaluates).
+        let set = both.points(pol).unwrap();
+        group.bench_function(format!("beam_aperture_576_{name}_point_set"), |b| {
+            b.iter(|| set.eval(&model, 1550.0, &mut out).unwrap())
+        });
+        let mut jac = vec![0.0; theta_r.len() * model.params().n_params()];
+        group.bench_function(
+            format!("beam_aperture_576_{name}_point_set_gradient"),
+            |b| {
+                b.iter(|| {
+                    set.eval_with_gradient(&model, 1550.0, &mut out, &mut jac)
+                        .unwrap()
+                })
+            },
+        );
     }
     group.bench_function("nodes_once_per_curve_24", |b| {
         b.iter(|| {

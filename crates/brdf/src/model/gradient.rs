@@ -173,7 +173,14 @@ impl Model {
             let tr = error::zenith_deg("theta_r_deg", *tr)?;
             let (a, beta) = geometry::in_plane_point(ti, ti_rad, tr);
             let f0 = pol.fresnel_deps(a.cos_theta0, setup.eps);
-            *o = self.point_with_gradient((&a, beta), lambda_nm, pol, f0, &setup, row)?;
+            *o = self.point_with_gradient(
+                (&a, beta),
+                lambda_nm,
+                |c, e| pol.fresnel_deps(c, e),
+                f0,
+                &setup,
+                row,
+            )?;
         }
         Ok(())
     }
@@ -210,7 +217,14 @@ impl Model {
             .zip(jac.chunks_exact_mut(n_params))
         {
             let f0 = pol.fresnel_deps(a.cos_theta0, setup.eps);
-            *o = self.point_with_gradient((a, *beta), lambda_nm, pol, f0, &setup, row)?;
+            *o = self.point_with_gradient(
+                (a, *beta),
+                lambda_nm,
+                |c, e| pol.fresnel_deps(c, e),
+                f0,
+                &setup,
+                row,
+            )?;
         }
         Ok(())
     }
@@ -250,32 +264,34 @@ impl Model {
         gradient_lengths(scan.len(), n_params, out, jac)?;
         let lambda_nm = error::wavelength_nm(lambda_nm)?;
         let setup = self.gradient_setup(lambda_nm)?;
-        let (points, pols, analyzer) = (scan.points(), scan.polarizations(), scan.weights());
-        let fresnel = FacetFresnel::Rotated(analyzer);
+        let (points, facet, spike) = (scan.points(), scan.weights(), scan.spike_weights());
+        let fresnel = FacetFresnel::Rotated(facet);
         if self.scan_kernel::<true>(scan.columns(), setup.eps, fresnel, out, jac) {
             return Ok(());
         }
-        for (((((a, beta), pol), an), o), row) in points
+        for (((((a, beta), fw), sw), o), row) in points
             .iter()
-            .zip(pols)
-            .zip(analyzer)
+            .zip(facet)
+            .zip(spike)
             .zip(out.iter_mut())
             .zip(jac.chunks_exact_mut(n_params))
         {
-            let f0 = fresnel::facet_factor_deps(a.cos_theta0, setup.eps, *an);
-            *o = self.point_with_gradient((a, *beta), lambda_nm, *pol, f0, &setup, row)?;
+            let f0 = fresnel::facet_factor_deps(a.cos_theta0, setup.eps, *fw);
+            let spike = |c: f64, eps: Complex64| fresnel::facet_factor_deps(c, eps, *sw);
+            *o = self.point_with_gradient((a, *beta), lambda_nm, spike, f0, &setup, row)?;
         }
         Ok(())
     }
 
     /// f and ∂f/∂p at one geometry (the formulas of the module docs), given the lobes'
-    /// Fresnel factor F0 and its ε-derivative g (∂F0/∂t = Re(g ∂ε/∂t)).
+    /// Fresnel factor F0 and its ε-derivative g (∂F0/∂t = Re(g ∂ε/∂t)) and the spike's
+    /// Fresnel factor at (cos θi, ε) with its ε-derivative.
     #[inline]
     fn point_with_gradient(
         &self,
         (a, beta_rad): (&LocalAngles, f64),
         lambda_nm: f64,
-        pol: Polarization,
+        spike_fresnel: impl FnOnce(f64, Complex64) -> (f64, Complex64),
         (f0, g_f0): (f64, Complex64),
         s: &Setup,
         grad: &mut [f64],
@@ -312,7 +328,7 @@ impl Model {
                 let rho: f64 = self.lobes().iter().map(|l| l.rho_s).sum();
                 let kernel = coherent::spike_kernel(beta_rad, c.resolution_deg.to_radians());
                 let spike = rho * kernel / a.cos_r;
-                let (fi, g_fi) = pol.fresnel_deps(a.cos_i, s.eps);
+                let (fi, g_fi) = spike_fresnel(a.cos_i, s.eps);
                 // q = 4π σ cos θi / λ, DW = exp(−q²): ∂DW/∂σ = −2 q DW · 4π cos θi / λ.
                 let dq = 4.0 * PI * a.cos_i / lambda_nm;
                 let ddw = -2.0 * (c.rms_height_nm * dq) * dw * dq;
