@@ -8,7 +8,13 @@
 //!   residual panel below (the paper's Figs. 1, 3–5; the explorer's views 1, 3, 4 and the
 //!   parameter spectra, view 5);
 //! * [`draw_map`] — a θr × λ map of log₁₀ BRDF with its colour bar (Fig. 2; view 2);
-//! * [`draw_polar`] — the in-plane BRDF as a polar plot, radius in decades (view 6).
+//! * [`draw_polar`] — the in-plane BRDF as a polar plot, radius in decades (view 6);
+//! * [`draw_hemisphere`] — a hemisphere image (θr × φr at one θi) as a disc heatmap of
+//!   BRDF or of a log residual, with its colour bar;
+//! * [`draw_lobe`] — the same image as a 3-D lobe, turned by yaw and pitch.
+//!
+//! The hemisphere and lobe charts are drawn by their own functions, not through
+//! [`Chart`] (whose variants the figure layer matches exhaustively).
 //!
 //! [`Chart`] is any of them as one value (or [`Panels`] of them under one title, with a
 //! shared colour bar), drawn by [`draw_chart`]: what the figure layer (specula-figures)
@@ -27,7 +33,9 @@
 
 mod chart;
 mod curves;
+pub mod hemisphere;
 mod layout;
+pub mod lobe;
 mod map;
 mod marks;
 mod polar;
@@ -35,6 +43,8 @@ pub mod scenes;
 
 pub use chart::{Chart, ColourBar, Panels, draw_chart};
 pub use curves::{Axis, CurvesChart, data_range, draw_curves, draw_message};
+pub use hemisphere::{DiscLayout, HemiScale, HemisphereChart, draw_hemisphere};
+pub use lobe::{LobeChart, draw_lobe};
 pub use map::{MapCell, MapChart, cell_edges, draw_colour_bar, draw_map, merge_runs};
 pub use marks::XMark;
 pub use polar::{PolarChart, draw_polar, polar_radius};

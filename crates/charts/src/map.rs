@@ -271,6 +271,19 @@ fn colour_bar_at<DB: DrawingBackend>(
     range: (f64, f64),
     rect: PxRect,
 ) -> Result<(), String> {
+    colour_bar_with(area, theme, value, range, rect, &viridis)
+}
+
+/// [`colour_bar_at`] with the colour of each fraction `t` ∈ [0, 1] of the range given
+/// (viridis for the maps, a diverging scale for residuals).
+pub(crate) fn colour_bar_with<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    theme: &Theme,
+    value: &Axis,
+    range: (f64, f64),
+    rect: PxRect,
+    colour: &dyn Fn(f64) -> RGBColor,
+) -> Result<(), String> {
     let base = area.get_base_pixel();
     let (x0, y0, x1, y1) = (
         rect.0 - base.0,
@@ -293,7 +306,7 @@ fn colour_bar_at<DB: DrawingBackend>(
         let bottom = y1 - (a * h).round() as i32;
         area.draw(&Rectangle::new(
             [(x0, top), (x1, bottom)],
-            viridis((f64::from(i) + 0.5) / f64::from(steps)).filled(),
+            colour((f64::from(i) + 0.5) / f64::from(steps)).filled(),
         ))
         .map_err(err)?;
     }

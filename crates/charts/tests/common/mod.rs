@@ -41,6 +41,8 @@ pub struct Recording {
     pub rects: Vec<RectEl>,
     pub paths: Vec<PathEl>,
     pub circles: Vec<CircleEl>,
+    /// Filled polygons (vertices and colour).
+    pub polygons: Vec<PathEl>,
 }
 
 pub struct Recorder<'a> {
@@ -113,6 +115,17 @@ impl DrawingBackend for Recorder<'_> {
     ) -> Result<(), DrawingErrorKind<NoError>> {
         self.out.paths.push(PathEl {
             points: path.into_iter().collect(),
+            color: rgb(style.color()),
+        });
+        Ok(())
+    }
+    fn fill_polygon<S: BackendStyle, I: IntoIterator<Item = BackendCoord>>(
+        &mut self,
+        vert: I,
+        style: &S,
+    ) -> Result<(), DrawingErrorKind<NoError>> {
+        self.out.polygons.push(PathEl {
+            points: vert.into_iter().collect(),
             color: rgb(style.color()),
         });
         Ok(())
