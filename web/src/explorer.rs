@@ -86,6 +86,10 @@ struct Entry {
     warnings: String,
     /// Fits of this dataset's curves (the last batch the page ran).
     fits: Vec<CurveFit>,
+    /// A MERL file's grid (the 4-D source of its hemisphere view and material fit).
+    grid: Option<specula_data::merl::MerlGrid>,
+    /// The last material fit of this dataset.
+    material: Option<MaterialKept>,
 }
 
 /// A batch of fits being gathered from the workers, part by part, so that no step on the
@@ -264,6 +268,8 @@ pub struct Explorer {
     slider: Option<SliderModel>,
     /// The hover target the keyboard is on (an index into `hovers` ordered by x).
     focus: Option<usize>,
+    /// The disc of the last hemisphere drawing (a click's direction), if it was one.
+    disc: Option<specula_charts::DiscLayout>,
 }
 
 impl Default for Explorer {
@@ -287,6 +293,8 @@ impl Explorer {
             ds,
             warnings,
             fits: Vec::new(),
+            grid: None,
+            material: None,
         });
         handle
     }
@@ -575,6 +583,7 @@ impl Explorer {
             scale: 1.0,
             slider: None,
             focus: None,
+            disc: None,
         }
     }
 
@@ -764,6 +773,7 @@ impl Explorer {
         let drawn = self
             .draw_kept(&root, &view, scale)
             .map_err(|e| JsError::new(&e))?;
+        self.disc = None;
         root.present().map_err(js_error)?;
         serde_json::to_string(&drawn).map_err(js_error)
     }
@@ -979,5 +989,1018 @@ impl Explorer {
         let e = self.entry(handle).map_err(|e| JsError::new(&e))?;
         crate::export::fits_piece(&e.name, &e.fits, format, start, count)
             .map_err(|e| JsError::new(&e))
+    }
+}
+
+// ---- the hemisphere view and the material fit ---------------------------------------------
+
+/// The θr centres of the hemisphere view's grid: 1° … 89° by 2°.
+pub fn hemisphere_theta_r_deg() -> Vec<f64> {
+    (0..45).map(|i| 1.0 + 2.0 * f64::from(i)).collect()
+}
+
+/// The φr centres of the hemisphere view's grid: 0° … 356° by 4°.
+pub fn hemisphere_phi_r_deg() -> Vec<f64> {
+    (0..90).map(|j| 4.0 * f64::from(j)).collect()
+}
+
+/// What a hemisphere view shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HemiShow {
+    /// The data (a MERL grid, or the dataset's curves as polar tables).
+    Data,
+    /// The material fit's model.
+    Model,
+    /// log₁₀(model / data).
+    Residual,
+}
+
+impl HemiShow {
+    fn parse(s: &str) -> Result<HemiShow, String> {
+        match s {
+            "data" => Ok(HemiShow::Data),
+            "model" => Ok(HemiShow::Model),
+            "residual" => Ok(HemiShow::Residual),
+            _ => Err(format!(
+                "hemisphere view: show {s:?} is not one of data, model, residual"
+            )),
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            HemiShow::Data => "data",
+            HemiShow::Model => "model",
+            HemiShow::Residual => "residual",
+        }
+    }
+}
+
+/// One hemisphere drawing the page asks for: which dataset, sample, analyzer, λ (a MERL
+/// file's channel label) and θi, what to show (`data`, `model`, `residual`), as a disc or
+/// a 3-D lobe (`disc`, `lobe`) turned by yaw and pitch, and the theme.
+#[wasm_bindgen]
+#[derive(Debug, Clone, PartialEq)]
+pub struct HemisphereView {
+    pub dataset: u32,
+    sample: String,
+    pol: String,
+    pub lambda_nm: f64,
+    pub theta_i_deg: f64,
+    show: HemiShow,
+    lobe: bool,
+    pub yaw_deg: f64,
+    pub pitch_deg: f64,
+    pub dark: bool,
+}
+
+#[wasm_bindgen]
+impl HemisphereView {
+    /// A view; an error names a `show` or `kind` that is not one of the choices, or a θi,
+    /// λ, yaw or pitch that is not a finite number (θi in [0, 90)).
+    ///
+    /// # Errors
+    /// As said.
+    #[wasm_bindgen(constructor)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        dataset: u32,
+        sample: &str,
+        pol: &str,
+        lambda_nm: f64,
+        theta_i_deg: f64,
+        show: &str,
+        kind: &str,
+        yaw_deg: f64,
+        pitch_deg: f64,
+        dark: bool,
+    ) -> Result<HemisphereView, JsError> {
+        Self::build(
+            dataset,
+            sample,
+            pol,
+            (lambda_nm, theta_i_deg),
+            show,
+            kind,
+            (yaw_deg, pitch_deg),
+            dark,
+        )
+        .map_err(|e| JsError::new(&e))
+    }
+
+    /// What it shows: `data`, `model` or `residual`.
+    #[wasm_bindgen(getter)]
+    pub fn show(&self) -> String {
+        self.show.name().into()
+    }
+
+    /// `disc` or `lobe`.
+    #[wasm_bindgen(getter)]
+    pub fn kind(&self) -> String {
+        if self.lobe { "lobe" } else { "disc" }.into()
+    }
+}
+
+impl HemisphereView {
+    /// [`HemisphereView::new`] with its errors as text.
+    ///
+    /// # Errors
+    /// As [`HemisphereView::new`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(
+        dataset: u32,
+        sample: &str,
+        pol: &str,
+        (lambda_nm, theta_i_deg): (f64, f64),
+        show: &str,
+        kind: &str,
+        (yaw_deg, pitch_deg): (f64, f64),
+        dark: bool,
+    ) -> Result<HemisphereView, String> {
+        let show = HemiShow::parse(show)?;
+        let lobe = match kind {
+            "disc" => false,
+            "lobe" => true,
+            _ => {
+                return Err(format!(
+                    "hemisphere view: kind {kind:?} is not one of disc, lobe"
+                ));
+            }
+        };
+        if !(0.0..90.0).contains(&theta_i_deg) {
+            return Err(format!(
+                "hemisphere view: θi must be in [0, 90) degrees, not {theta_i_deg}"
+            ));
+        }
+        for (name, v) in [("λ", lambda_nm), ("yaw", yaw_deg), ("pitch", pitch_deg)] {
+            if !v.is_finite() {
+                return Err(format!("hemisphere view: {name} must be a number, not {v}"));
+            }
+        }
+        Ok(HemisphereView {
+            dataset,
+            sample: sample.to_string(),
+            pol: pol.to_string(),
+            lambda_nm,
+            theta_i_deg,
+            show,
+            lobe,
+            yaw_deg,
+            pitch_deg,
+            dark,
+        })
+    }
+}
+
+/// What a hemisphere drawing resolved: the θi and λ drawn, the cells with and without a
+/// value, where the data came from and the model's origin, in words.
+#[wasm_bindgen]
+#[derive(Debug, Clone, PartialEq)]
+pub struct HemisphereDrawn {
+    pub theta_i_deg: f64,
+    pub lambda_nm: f64,
+    pub cells: usize,
+    pub missing: usize,
+    source: String,
+}
+
+#[wasm_bindgen]
+impl HemisphereDrawn {
+    /// Where the values came from (the MERL channel, the dataset's curves, the material
+    /// fit), a sentence.
+    #[wasm_bindgen(getter)]
+    pub fn source(&self) -> String {
+        self.source.clone()
+    }
+}
+
+/// The MERL channel of a channel label λ (700, 546.1, 435.8 nm).
+fn merl_channel(lambda_nm: f64) -> Result<usize, String> {
+    specula_data::merl::CHANNEL_LABEL_NM
+        .iter()
+        .position(|l| (l - lambda_nm).abs() < 1e-6)
+        .ok_or_else(|| {
+            format!("λ {lambda_nm} nm is not a MERL channel (red 700, green 546.1, blue 435.8 nm)")
+        })
+}
+
+/// The θi of the points a MERL file's material fit takes: 5° … 75° by 10°.
+pub const MATERIAL_THETA_I_DEG: [f64; 8] = [5.0, 15.0, 25.0, 35.0, 45.0, 55.0, 65.0, 75.0];
+
+/// The θr of those points: 1.5° … 88.5° by 3°.
+pub fn material_theta_r_deg() -> Vec<f64> {
+    (0..30).map(|i| 1.5 + 3.0 * f64::from(i)).collect()
+}
+
+/// The φr of those points: 0° … 354° by 6°.
+pub fn material_phi_r_deg() -> Vec<f64> {
+    (0..60).map(|j| 6.0 * f64::from(j)).collect()
+}
+
+/// A material fit's points as the page hands them to a worker, and what they are.
+#[wasm_bindgen]
+#[derive(Debug, Clone)]
+pub struct MaterialInput {
+    points: specula_analysis::MaterialPoints,
+    note: String,
+}
+
+#[wasm_bindgen]
+impl MaterialInput {
+    /// The points as JSON (`specula_analysis::MaterialPoints`), what the worker fits.
+    ///
+    /// # Errors
+    /// Never in practice (serializing into memory).
+    pub fn json(&self) -> Result<String, JsError> {
+        serde_json::to_string(&self.points).map_err(js_error)
+    }
+
+    /// Which points, in words.
+    #[wasm_bindgen(getter)]
+    pub fn note(&self) -> String {
+        self.note.clone()
+    }
+
+    /// Number of points.
+    #[wasm_bindgen(getter)]
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// No points.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+}
+
+impl MaterialInput {
+    /// The points.
+    pub fn points(&self) -> &specula_analysis::MaterialPoints {
+        &self.points
+    }
+}
+
+/// A material fit as the fit panel shows it: its parameters with their uncertainties, the
+/// residuals per θi, and its lines of text.
+#[wasm_bindgen]
+#[derive(Debug, Clone)]
+pub struct MaterialShown {
+    names: Vec<String>,
+    values: Vec<f64>,
+    stderrs: Vec<f64>,
+    expanded: Vec<f64>,
+    theta_i_deg: Vec<f64>,
+    residual_n: Vec<usize>,
+    residual_mean: Vec<f64>,
+    residual_rms: Vec<f64>,
+    title: String,
+    stats: String,
+    points: String,
+}
+
+#[wasm_bindgen]
+impl MaterialShown {
+    /// The report's parameter names (`m`, `rho_d@546.1nm`, …).
+    #[wasm_bindgen(getter)]
+    pub fn names(&self) -> Vec<String> {
+        self.names.clone()
+    }
+    /// Their fitted values.
+    #[wasm_bindgen(getter)]
+    pub fn values(&self) -> Vec<f64> {
+        self.values.clone()
+    }
+    /// Their standard errors (NaN where the fit has none: fixed, or no covariance).
+    #[wasm_bindgen(getter)]
+    pub fn stderrs(&self) -> Vec<f64> {
+        self.stderrs.clone()
+    }
+    /// Their expanded uncertainties U (k = 2) of the combined standard uncertainty (NaN
+    /// where none).
+    #[wasm_bindgen(getter)]
+    pub fn expanded(&self) -> Vec<f64> {
+        self.expanded.clone()
+    }
+    /// The θi of the residual rows.
+    #[wasm_bindgen(getter)]
+    pub fn theta_i_deg(&self) -> Vec<f64> {
+        self.theta_i_deg.clone()
+    }
+    /// Points per θi.
+    #[wasm_bindgen(getter)]
+    pub fn residual_n(&self) -> Vec<usize> {
+        self.residual_n.clone()
+    }
+    /// Mean residual per θi (the fit's scale: ln f_model − ln f for log residuals).
+    #[wasm_bindgen(getter)]
+    pub fn residual_mean(&self) -> Vec<f64> {
+        self.residual_mean.clone()
+    }
+    /// RMS residual per θi.
+    #[wasm_bindgen(getter)]
+    pub fn residual_rms(&self) -> Vec<f64> {
+        self.residual_rms.clone()
+    }
+    /// The caption: sample and model.
+    #[wasm_bindgen(getter)]
+    pub fn title(&self) -> String {
+        self.title.clone()
+    }
+    /// The statistics line (SSE or χ², points, starts).
+    #[wasm_bindgen(getter)]
+    pub fn stats(&self) -> String {
+        self.stats.clone()
+    }
+    /// Which points were fitted, in words.
+    #[wasm_bindgen(getter)]
+    pub fn points(&self) -> String {
+        self.points.clone()
+    }
+}
+
+/// A material fit kept with the points it was made from.
+#[derive(Debug, Clone)]
+pub struct MaterialKept {
+    pub fit: specula_analysis::MaterialFit,
+    /// Which points, in words.
+    pub note: String,
+    /// The residual scale and filter of the request (for the export).
+    pub request: specula_analysis::FitRequest,
+}
+
+/// The isotropic plane through φr = `phi_deg` as a source in the in-plane convention:
+/// a query at (θi, 0, θr, 180°) is the source's value at (θi, 0, θr, φr); at (θi, 0, θr, 0°)
+/// its value at (θi, 0, θr, φr + 180°).
+struct Plane<'a> {
+    src: &'a dyn specula_data::resample::Reflectance4d,
+    phi_deg: f64,
+}
+
+impl specula_data::resample::Reflectance4d for Plane<'_> {
+    fn brdf_sr(&self, ti: f64, pi: f64, tr: f64, pr: f64) -> Option<f64> {
+        self.src.brdf_sr(ti, pi, tr, pr - 180.0 + self.phi_deg)
+    }
+}
+
+impl Explorer {
+    /// Keeps a MERL file's grid with its dataset (the hemisphere view and the material
+    /// fit read it).
+    ///
+    /// # Errors
+    /// No such dataset, or not 3 × 1 458 000 values.
+    pub fn attach_grid(
+        &mut self,
+        handle: u32,
+        grid: specula_data::merl::MerlGrid,
+    ) -> Result<(), String> {
+        let e = self
+            .sets
+            .iter_mut()
+            .find(|e| e.handle == handle)
+            .ok_or_else(|| format!("no dataset {handle} is open"))?;
+        e.grid = Some(grid);
+        Ok(())
+    }
+
+    /// The data source of a hemisphere view, and where it comes from in words.
+    fn hemi_source<'a>(
+        &'a self,
+        e: &'a Entry,
+        v: &HemisphereView,
+    ) -> Result<(Box<dyn specula_data::resample::Reflectance4d + 'a>, String), String> {
+        if let Some(grid) = &e.grid {
+            let channel = merl_channel(v.lambda_nm)?;
+            let src = specula_data::resample::MerlChannel {
+                grid,
+                channel,
+                interp: specula_data::merl::MerlInterp::Linear,
+            };
+            let what = format!(
+                "MERL channel {} ({} nm), trilinear in the grid",
+                specula_data::merl::CHANNEL_NAMES[channel],
+                v.lambda_nm
+            );
+            return Ok((Box::new(src), what));
+        }
+        let sample =
+            e.ds.sample_by_id(&v.sample)
+                .ok_or_else(|| format!("no sample {:?} in {}", v.sample, e.name))?;
+        let pol = pol_named(&v.pol)
+            .ok_or_else(|| format!("no analyzer {:?} (s, p, unpolarized)", v.pol))?;
+        let src = specula_data::resample::DatasetSource::new(
+            &e.ds,
+            sample,
+            pol,
+            v.lambda_nm,
+            specula_data::resample::ResampleOptions::default(),
+        )
+        .map_err(|e| e.to_string())?;
+        let what = format!(
+            "{} {}, λ {} nm: its curves as polar tables, bilinear, no gap over 30° bridged",
+            v.sample, v.pol, v.lambda_nm
+        );
+        Ok((Box::new(src), what))
+    }
+
+    /// The material fit's model at (θi, θr, φr) of view `v`, per cell of the grid.
+    fn model_image(
+        e: &Entry,
+        v: &HemisphereView,
+        theta_r: &[f64],
+        phi_r: &[f64],
+    ) -> Result<(Vec<f64>, String), String> {
+        let kept = e.material.as_ref().ok_or_else(|| {
+            format!(
+                "{}: no material fit yet — run “Material fit” to see the model",
+                e.name
+            )
+        })?;
+        let band = kept
+            .fit
+            .bands
+            .iter()
+            .min_by(|a, b| {
+                (a.lambda_nm - v.lambda_nm)
+                    .abs()
+                    .total_cmp(&(b.lambda_nm - v.lambda_nm).abs())
+            })
+            .ok_or("the material fit has no band")?;
+        let model = Model::new(band.params.clone()).map_err(|e| e.to_string())?;
+        let pol = if e.grid.is_some() {
+            Polarization::Unpolarized
+        } else {
+            pol_named(&v.pol).unwrap_or(Polarization::Unpolarized)
+        };
+        let mut out = Vec::with_capacity(theta_r.len() * phi_r.len());
+        for &tr in theta_r {
+            for &pr in phi_r {
+                let f = specula_brdf::Geometry::new(v.theta_i_deg, 0.0, tr, pr)
+                    .ok()
+                    .and_then(|g| model.eval(&g, band.lambda_nm, pol).ok())
+                    .unwrap_or(f64::NAN);
+                out.push(f);
+            }
+        }
+        let what = format!(
+            "the material fit of {} ({}, band {} nm)",
+            kept.fit.sample, kept.fit.model_name, band.lambda_nm
+        );
+        Ok((out, what))
+    }
+
+    /// The chart of hemisphere view `v` (data, model or residual on the view's grid).
+    ///
+    /// # Errors
+    /// No such dataset, sample, analyzer or channel; no material fit for a model view.
+    pub fn hemisphere_chart(
+        &self,
+        v: &HemisphereView,
+    ) -> Result<(specula_charts::HemisphereChart, HemisphereDrawn), String> {
+        use specula_charts::{HemiScale, HemisphereChart};
+        let e = self.entry(v.dataset)?;
+        let (tr, pr) = (hemisphere_theta_r_deg(), hemisphere_phi_r_deg());
+        let data = || -> Result<(Vec<f64>, String), String> {
+            let (src, what) = self.hemi_source(e, v)?;
+            let im =
+                specula_data::resample::hemisphere_image(src.as_ref(), v.theta_i_deg, &tr, &pr)
+                    .map_err(|e| e.to_string())?;
+            Ok((im.values, what))
+        };
+        let (values, source, scale) = match v.show {
+            HemiShow::Data => {
+                let (d, w) = data()?;
+                (d, w, HemiScale::LogBrdf)
+            }
+            HemiShow::Model => {
+                let (m, w) = Self::model_image(e, v, &tr, &pr)?;
+                (m, w, HemiScale::LogBrdf)
+            }
+            HemiShow::Residual => {
+                let (d, wd) = data()?;
+                let (m, wm) = Self::model_image(e, v, &tr, &pr)?;
+                let r = d
+                    .iter()
+                    .zip(&m)
+                    .map(|(&d, &m)| {
+                        if d > 0.0 && m > 0.0 {
+                            (m / d).log10()
+                        } else {
+                            f64::NAN
+                        }
+                    })
+                    .collect();
+                (r, format!("{wm} against {wd}"), HemiScale::Residual)
+            }
+        };
+        let what = match v.show {
+            HemiShow::Data => "BRDF",
+            HemiShow::Model => "model BRDF",
+            HemiShow::Residual => "log₁₀(model / data)",
+        };
+        let missing = values
+            .iter()
+            .filter(|x| match scale {
+                HemiScale::LogBrdf => !(**x > 0.0 && x.is_finite()),
+                HemiScale::Residual => !x.is_finite(),
+            })
+            .count();
+        let title = format!(
+            "{}: {what} over the hemisphere, θi = {}°, λ = {} nm",
+            e.name, v.theta_i_deg, v.lambda_nm
+        );
+        let chart = HemisphereChart {
+            title,
+            theta_i_deg: v.theta_i_deg,
+            theta_r_deg: tr,
+            phi_r_deg: pr,
+            values,
+            scale,
+        };
+        let drawn = HemisphereDrawn {
+            theta_i_deg: v.theta_i_deg,
+            lambda_nm: v.lambda_nm,
+            cells: chart.values.len(),
+            missing,
+            source,
+        };
+        Ok((chart, drawn))
+    }
+}
+
+impl Explorer {
+    /// Draws hemisphere view `v` on `root`: its hover targets, what it resolved, and the
+    /// disc's layout (none for the lobe).
+    ///
+    /// # Errors
+    /// As [`Explorer::hemisphere_chart`]; a residual asked as a lobe; a drawing failure.
+    pub fn draw_hemisphere_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        v: &HemisphereView,
+        scale: f64,
+    ) -> Result<
+        (
+            Vec<Hover>,
+            HemisphereDrawn,
+            Option<specula_charts::DiscLayout>,
+        ),
+        String,
+    > {
+        let theme = if v.dark {
+            Theme::dark(scale)
+        } else {
+            Theme::light(scale)
+        };
+        let (chart, drawn) = self.hemisphere_chart(v)?;
+        if v.lobe {
+            if v.show == HemiShow::Residual {
+                return Err(
+                    "the 3-D lobe shows the data or the model; see the residual on the disc".into(),
+                );
+            }
+            let lobe = specula_charts::LobeChart {
+                image: chart,
+                yaw_deg: v.yaw_deg,
+                pitch_deg: v.pitch_deg,
+            };
+            let hovers = specula_charts::draw_lobe(root, &theme, &lobe)?;
+            return Ok((hovers, drawn, None));
+        }
+        let hovers = specula_charts::draw_hemisphere(root, &theme, &chart)?;
+        let disc =
+            specula_charts::DiscLayout::of(root.dim_in_pixel(), root.get_base_pixel(), &theme);
+        Ok((hovers, drawn, Some(disc)))
+    }
+
+    /// Draws `v` as the page's canvas does: keeps its hover targets and its disc.
+    ///
+    /// # Errors
+    /// As [`Explorer::draw_hemisphere_on`].
+    pub fn draw_hemisphere_kept<DB: DrawingBackend>(
+        &mut self,
+        root: &DrawingArea<DB, Shift>,
+        v: &HemisphereView,
+        scale: f64,
+    ) -> Result<HemisphereDrawn, String> {
+        let (hovers, drawn, disc) = self.draw_hemisphere_on(root, v, scale)?;
+        self.hovers = hovers;
+        self.drawn_points = DrawnPoints::default();
+        self.scale = scale;
+        self.focus = None;
+        self.disc = disc;
+        Ok(drawn)
+    }
+
+    /// The direction (θr, φr) under CSS pixel (x, y) of the last drawn disc.
+    pub fn direction_under(&self, css_x: f64, css_y: f64) -> Option<(f64, f64)> {
+        let d = self.disc?;
+        d.direction(css_x * self.scale, css_y * self.scale)
+    }
+
+    /// The plane through φr = `phi_r_deg` of view `v`'s data as a new one-curve dataset
+    /// (θr −89° … 89° by 1°; negative on the φr + 180° side), for the curve view: written
+    /// in the in-plane convention of an isotropic surface, φi = 180° − φr so that φr − φi
+    /// is the plane's azimuth. Its handle.
+    ///
+    /// # Errors
+    /// As [`Explorer::hemisphere_chart`]'s data; no value in that plane.
+    pub fn add_plane_slice(&mut self, v: &HemisphereView, phi_r_deg: f64) -> Result<u32, String> {
+        let (name, ds, note) = self.plane_slice_of(v, phi_r_deg)?;
+        Ok(self.add(&name, ds, note))
+    }
+
+    fn plane_slice_of(
+        &self,
+        v: &HemisphereView,
+        phi_r_deg: f64,
+    ) -> Result<(String, Dataset, String), String> {
+        let phi = phi_r_deg.rem_euclid(180.0);
+        let e = self.entry(v.dataset)?;
+        let (src, _) = self.hemi_source(e, v)?;
+        let plane = Plane {
+            src: src.as_ref(),
+            phi_deg: phi,
+        };
+        let base =
+            e.ds.sample_by_id(&v.sample)
+                .and_then(|s| e.ds.samples().get(s as usize).cloned())
+                .unwrap_or_else(|| specula_data::Sample::new(&v.sample));
+        let mut sample = base.clone();
+        sample.id = format!("{} φr {}°|{}°", base.id, phi, phi + 180.0);
+        let pol = if e.grid.is_some() {
+            Polarization::Unpolarized
+        } else {
+            pol_named(&v.pol).unwrap_or(Polarization::Unpolarized)
+        };
+        let label = specula_data::resample::SliceLabel {
+            sample: sample.clone(),
+            lambda_nm: v.lambda_nm,
+            polarization: pol,
+        };
+        let trs: Vec<f64> = (-89..=89).map(f64::from).collect();
+        let slice = specula_data::resample::in_plane_slice(&plane, v.theta_i_deg, &trs, &label)
+            .map_err(|e| e.to_string())?;
+        let mut b = specula_data::DatasetBuilder::with_capacity(slice.dataset.len());
+        let s = b.add_sample(sample).map_err(|e| e.to_string())?;
+        for mut p in slice.dataset.points() {
+            p.sample = s;
+            p.phi_i_deg = 180.0 - phi;
+            b.push(p).map_err(|e| e.message)?;
+        }
+        let name = format!(
+            "{} — plane φr {}°|{}° at θi {}°",
+            e.name,
+            phi,
+            phi + 180.0,
+            v.theta_i_deg
+        );
+        let missing = slice.missing_theta_r_deg.len();
+        let note = if missing > 0 {
+            format!("{missing} θr without data left out")
+        } else {
+            String::new()
+        };
+        Ok((name, b.finish(), note))
+    }
+
+    /// The points a material fit of `sample`'s `pol` at λ takes: for a MERL file, its
+    /// channel at λ resampled (trilinear) over [`MATERIAL_THETA_I_DEG`] ×
+    /// [`material_theta_r_deg`] × [`material_phi_r_deg`]; otherwise every point of the
+    /// sample at that λ and analyzer, any geometry.
+    ///
+    /// # Errors
+    /// No such dataset, sample, analyzer or channel; no points.
+    pub fn material_input_of(
+        &self,
+        handle: u32,
+        sample: &str,
+        pol: &str,
+        lambda_nm: f64,
+    ) -> Result<MaterialInput, String> {
+        let e = self.entry(handle)?;
+        if let Some(grid) = &e.grid {
+            let channel = merl_channel(lambda_nm)?;
+            let src = specula_data::resample::MerlChannel {
+                grid,
+                channel,
+                interp: specula_data::merl::MerlInterp::Linear,
+            };
+            use specula_data::resample::Reflectance4d;
+            let (trs, prs) = (material_theta_r_deg(), material_phi_r_deg());
+            let mut pts = specula_analysis::MaterialPoints {
+                sample: e
+                    .ds
+                    .samples()
+                    .first()
+                    .map_or_else(|| "merl".into(), |s| s.id.clone()),
+                ..Default::default()
+            };
+            for &ti in &MATERIAL_THETA_I_DEG {
+                for &tr in &trs {
+                    for &pr in &prs {
+                        let Some(f) = src.brdf_sr(ti, 0.0, tr, pr).filter(|f| *f > 0.0) else {
+                            continue;
+                        };
+                        pts.theta_i_deg.push(ti);
+                        pts.phi_i_deg.push(0.0);
+                        pts.theta_r_deg.push(tr);
+                        pts.phi_r_deg.push(pr);
+                        pts.lambda_nm.push(lambda_nm);
+                        pts.polarization.push(Polarization::Unpolarized);
+                        pts.brdf.push(f);
+                    }
+                }
+            }
+            let asked = MATERIAL_THETA_I_DEG.len() * trs.len() * prs.len();
+            let note = format!(
+                "MERL channel {} ({lambda_nm} nm) resampled (trilinear) at θi 5°, 15° … 75°, \
+                 θr 1.5° … 88.5° by 3°, φr 0° … 354° by 6°: {} points ({} without data left out)",
+                specula_data::merl::CHANNEL_NAMES[channel],
+                pts.len(),
+                asked - pts.len()
+            );
+            if pts.is_empty() {
+                return Err(format!("{}: {note}", e.name));
+            }
+            return Ok(MaterialInput { points: pts, note });
+        }
+        let s =
+            e.ds.sample_by_id(sample)
+                .ok_or_else(|| format!("no sample {sample:?} in {}", e.name))?;
+        let p = pol_named(pol).ok_or_else(|| format!("no analyzer {pol:?} (s, p, unpolarized)"))?;
+        let sel = Selection {
+            sample: None,
+            polarization: Some(p),
+            lambda_nm: Some(lambda_nm),
+            theta_i_deg: None,
+        };
+        let (pts, _) = specula_analysis::MaterialPoints::from_dataset(
+            &e.ds,
+            s,
+            &sel,
+            &specula_analysis::PointFilter::default(),
+        )
+        .map_err(|e| e.to_string())?;
+        if pts.is_empty() {
+            return Err(format!(
+                "{}: no point of {sample} {pol} at λ {lambda_nm} nm",
+                e.name
+            ));
+        }
+        let note = format!(
+            "every point of {sample} {pol} at λ {lambda_nm} nm, any θi and geometry: {} points",
+            pts.len()
+        );
+        Ok(MaterialInput { points: pts, note })
+    }
+
+    /// Keeps a material fit of `handle` (its model is then drawn in the hemisphere view).
+    ///
+    /// # Errors
+    /// No such dataset.
+    pub fn set_material(&mut self, handle: u32, kept: MaterialKept) -> Result<(), String> {
+        let e = self
+            .sets
+            .iter_mut()
+            .find(|e| e.handle == handle)
+            .ok_or_else(|| format!("no dataset {handle} is open"))?;
+        e.material = Some(kept);
+        Ok(())
+    }
+
+    /// The material fit of `handle` as `specula fit --material --json` writes it (one
+    /// material, no per-curve comparison: as with `--no-curves`).
+    ///
+    /// # Errors
+    /// No such dataset or no material fit; a request that does not resolve.
+    pub fn material_document(&self, handle: u32) -> Result<serde_json::Value, String> {
+        let e = self.entry(handle)?;
+        let kept = e
+            .material
+            .as_ref()
+            .ok_or_else(|| format!("{}: no material fit to export", e.name))?;
+        let (_, cfg) = kept.request.resolve()?;
+        let m = &kept.fit;
+        let comparison = specula_analysis::MaterialComparison {
+            material: m.clone(),
+            curves: Vec::new(),
+            rows: Vec::new(),
+            drift: None,
+        };
+        Ok(serde_json::json!({
+            "schema": "specula-fit-material",
+            "version": crate::export::FIT_SCHEMA_VERSION,
+            "input": e.name,
+            "model": m.spec.name(),
+            "spec": m.spec,
+            "residuals": cfg.scale,
+            "sharing": m.sharing,
+            "assumed_lambda_nm": null,
+            "filter": kept.request.filter,
+            "materials": [comparison],
+            "failures": [],
+        }))
+    }
+}
+
+/// The panel's view of a material fit.
+pub fn material_shown(kept: &MaterialKept) -> MaterialShown {
+    let f = &kept.fit;
+    let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
+    let expanded = f
+        .report
+        .params
+        .iter()
+        .map(|p| {
+            f.uncertainty
+                .params
+                .iter()
+                .find(|u| u.name == p.name)
+                .and_then(|u| u.expanded)
+                .unwrap_or(f64::NAN)
+        })
+        .collect();
+    let what = if f.weighted { "χ²" } else { "SSE" };
+    MaterialShown {
+        names: f.report.params.iter().map(|p| p.name.clone()).collect(),
+        values: f.report.params.iter().map(|p| p.value).collect(),
+        stderrs: f.report.params.iter().map(|p| nan(p.stderr)).collect(),
+        expanded,
+        theta_i_deg: f.per_theta_i.iter().map(|r| r.at).collect(),
+        residual_n: f.per_theta_i.iter().map(|r| r.n).collect(),
+        residual_mean: f.per_theta_i.iter().map(|r| r.mean).collect(),
+        residual_rms: f.per_theta_i.iter().map(|r| r.rms).collect(),
+        title: format!("Material fit of {} — {}", f.sample, f.model_name),
+        stats: format!(
+            "{what} {} (residuals {}), {} points used, {} start{}",
+            specula_charts::fmt_value(f.report.sse),
+            specula_analysis::Choice::name(f.scale),
+            f.n_used,
+            f.n_starts,
+            if f.n_starts == 1 { "" } else { "s" }
+        ),
+        points: kept.note.clone(),
+    }
+}
+
+#[wasm_bindgen]
+impl Explorer {
+    /// Keeps a MERL file's grid (its 3 × 1 458 000 stored values, as the worker's parse
+    /// returns them) with dataset `handle`.
+    ///
+    /// # Errors
+    /// No such dataset, or not 3 × 1 458 000 values.
+    pub fn attach_merl(&mut self, handle: u32, raw: Vec<f64>) -> Result<(), JsError> {
+        let grid = specula_data::merl::MerlGrid::from_raw(raw).map_err(js_error)?;
+        self.attach_grid(handle, grid).map_err(|e| JsError::new(&e))
+    }
+
+    /// Whether dataset `handle` has a MERL grid (a full hemisphere at any θi).
+    pub fn has_grid(&self, handle: u32) -> bool {
+        self.entry(handle).is_ok_and(|e| e.grid.is_some())
+    }
+
+    /// Whether dataset `handle` has a material fit (the hemisphere view can show its model).
+    pub fn has_material(&self, handle: u32) -> bool {
+        self.entry(handle).is_ok_and(|e| e.material.is_some())
+    }
+
+    /// Draws hemisphere view `v` into `canvas` (sized to its CSS box × the device-pixel
+    /// ratio); what was drawn.
+    ///
+    /// # Errors
+    /// No such dataset, sample, analyzer or channel; a model or residual without a
+    /// material fit; a drawing failure.
+    pub fn draw_hemisphere(
+        &mut self,
+        canvas: &HtmlCanvasElement,
+        v: &HemisphereView,
+    ) -> Result<HemisphereDrawn, JsError> {
+        let scale = fit_backing_store(canvas);
+        let backend = CanvasBackend::with_canvas_object(canvas.clone())
+            .ok_or_else(|| JsError::new("the canvas has no 2D context"))?;
+        let root = backend.into_drawing_area();
+        let drawn = self
+            .draw_hemisphere_kept(&root, v, scale)
+            .map_err(|e| JsError::new(&e))?;
+        root.present().map_err(js_error)?;
+        Ok(drawn)
+    }
+
+    /// Hemisphere view `v` into `canvas` at `width_px` × `height_px`, text and lines
+    /// `scale` times their screen size (the PNG export).
+    ///
+    /// # Errors
+    /// As [`Explorer::draw_hemisphere`], and a size or scale that is not positive.
+    pub fn draw_hemisphere_image(
+        &self,
+        canvas: &HtmlCanvasElement,
+        v: &HemisphereView,
+        width_px: u32,
+        height_px: u32,
+        scale: f64,
+    ) -> Result<(), JsError> {
+        if width_px == 0 || height_px == 0 || !(scale.is_finite() && scale > 0.0) {
+            return Err(JsError::new(&format!(
+                "an image needs a positive size and scale, not {width_px} × {height_px} px at ×{scale}"
+            )));
+        }
+        canvas.set_width(width_px);
+        canvas.set_height(height_px);
+        let backend = CanvasBackend::with_canvas_object(canvas.clone())
+            .ok_or_else(|| JsError::new("the canvas has no 2D context"))?;
+        let root = backend.into_drawing_area();
+        self.draw_hemisphere_on(&root, v, scale)
+            .map_err(|e| JsError::new(&e))?;
+        root.present().map_err(js_error)
+    }
+
+    /// Hemisphere view `v` as an SVG document of `width` × `height` px.
+    ///
+    /// # Errors
+    /// As [`Explorer::draw_hemisphere`].
+    pub fn hemisphere_svg(
+        &self,
+        v: &HemisphereView,
+        width: u32,
+        height: u32,
+    ) -> Result<String, JsError> {
+        let mut out = String::new();
+        {
+            let root = SVGBackend::with_string(&mut out, (width, height)).into_drawing_area();
+            self.draw_hemisphere_on(&root, v, 1.0)
+                .map_err(|e| JsError::new(&e))?;
+            root.present().map_err(js_error)?;
+        }
+        Ok(out)
+    }
+
+    /// The direction under CSS pixel (x, y) of the last drawn disc as `[θr, φr]` degrees;
+    /// `None` off the disc or when the last drawing was not a disc.
+    pub fn hemisphere_direction(&self, css_x: f64, css_y: f64) -> Option<Vec<f64>> {
+        self.direction_under(css_x, css_y).map(|(t, p)| vec![t, p])
+    }
+
+    /// Adds the plane through φr of view `v`'s data as a one-curve dataset
+    /// ([`Explorer::add_plane_slice`]); its handle.
+    ///
+    /// # Errors
+    /// As [`Explorer::add_plane_slice`].
+    pub fn plane_slice(&mut self, v: &HemisphereView, phi_r_deg: f64) -> Result<u32, JsError> {
+        self.add_plane_slice(v, phi_r_deg)
+            .map_err(|e| JsError::new(&e))
+    }
+
+    /// The points of a material fit ([`Explorer::material_input_of`]).
+    ///
+    /// # Errors
+    /// As [`Explorer::material_input_of`].
+    pub fn material_input(
+        &self,
+        handle: u32,
+        sample: &str,
+        pol: &str,
+        lambda_nm: f64,
+    ) -> Result<MaterialInput, JsError> {
+        self.material_input_of(handle, sample, pol, lambda_nm)
+            .map_err(|e| JsError::new(&e))
+    }
+
+    /// Keeps the material fit a worker returned (`work::material_fit`'s JSON) for
+    /// `handle`, made from points described by `note` with the fit request `request`
+    /// (JSON); the panel's view of it.
+    ///
+    /// # Errors
+    /// Bad JSON, no such dataset.
+    pub fn set_material_fit(
+        &mut self,
+        handle: u32,
+        fit: &str,
+        note: &str,
+        request: &str,
+    ) -> Result<MaterialShown, JsError> {
+        let fit: specula_analysis::MaterialFit = serde_json::from_str(fit).map_err(js_error)?;
+        let request = crate::work::fit_request(request).map_err(|e| JsError::new(&e))?;
+        let kept = MaterialKept {
+            fit,
+            note: note.to_string(),
+            request,
+        };
+        let shown = material_shown(&kept);
+        self.set_material(handle, kept)
+            .map_err(|e| JsError::new(&e))?;
+        Ok(shown)
+    }
+
+    /// The material fit of `handle` as the JSON file `specula fit --material --json`
+    /// writes ([`Explorer::material_document`]).
+    ///
+    /// # Errors
+    /// As [`Explorer::material_document`].
+    pub fn material_fit_json(&self, handle: u32) -> Result<String, JsError> {
+        let doc = self
+            .material_document(handle)
+            .map_err(|e| JsError::new(&e))?;
+        serde_json::to_string_pretty(&doc).map_err(js_error)
     }
 }

@@ -11,6 +11,10 @@ use wasm_bindgen::prelude::*;
 
 use crate::explorer::Explorer;
 
+/// The version of the fit documents the page writes (`specula-fit`,
+/// `specula-fit-material`): the CLI's `SCHEMA_VERSION`.
+pub const FIT_SCHEMA_VERSION: u32 = 1;
+
 /// The incidences of a model `.bsdf`, degrees: 0–80 step 5.
 fn bsdf_incidences_deg() -> Vec<f64> {
     (0..=16).map(|i| f64::from(i) * 5.0).collect()

@@ -155,7 +155,7 @@ pub fn parse_with(
     };
     let (format, opts) = o.read_options().map_err(|e| format!("{name}: {e}"))?;
     if format.is_none() && specula_data::merl::is_merl(name, bytes) {
-        return merl_in_plane(name, bytes, report);
+        return merl_in_plane(name, bytes, report).map(|(d, _)| d);
     }
     if format.unwrap_or_else(|| specula_data::detect(name, bytes, None)) == Format::Binary {
         // The binary format from the page's bytes as they are: each column copied
@@ -200,7 +200,7 @@ fn merl_in_plane(
     name: &str,
     bytes: &[u8],
     report: &mut dyn FnMut(usize),
-) -> Result<Vec<u8>, String> {
+) -> Result<(Vec<u8>, specula_data::merl::MerlGrid), String> {
     use specula_data::merl::{MerlInterp, read_merl_with_progress};
     let total = bytes.len() as f64;
     let grid = read_merl_with_progress(bytes, name, |f| report((f * total) as usize))
@@ -220,7 +220,145 @@ fn merl_in_plane(
          green, blue labelled 700, 546.1, 435.8 nm (not spectral bands); {missing} points \
          without data left out"
     );
-    Ok(crate::transfer::encode(&ds, &summary))
+    Ok((crate::transfer::encode(&ds, &summary), grid))
+}
+
+/// A parsed file as the worker hands it to the page: the dataset in the transfer
+/// encoding and, for a MERL file, its grid's stored values (the page keeps the 4-D source
+/// for the hemisphere view and the material fit: `Explorer::attach_merl`).
+#[wasm_bindgen]
+#[derive(Debug, Default)]
+pub struct Parsed {
+    dataset: Vec<u8>,
+    grid: Option<Vec<f64>>,
+}
+
+#[wasm_bindgen]
+impl Parsed {
+    /// The dataset's bytes (taken: a second call gives none).
+    pub fn take_dataset(&mut self) -> Vec<u8> {
+        std::mem::take(&mut self.dataset)
+    }
+
+    /// A MERL file's 3 × 1 458 000 stored values (taken), or `None`.
+    pub fn take_grid(&mut self) -> Option<Vec<f64>> {
+        self.grid.take()
+    }
+}
+
+/// [`parse_file_with_progress`], keeping a MERL file's grid beside its curves.
+///
+/// # Errors
+/// As [`parse_file`].
+#[wasm_bindgen]
+pub fn parse_file_parts(
+    name: &str,
+    bytes: &[u8],
+    options: &str,
+    on_progress: &js_sys::Function,
+) -> Result<Parsed, JsError> {
+    let total = bytes.len() as f64;
+    let mut report = |done: usize| {
+        let _ = on_progress.call2(
+            &wasm_bindgen::JsValue::NULL,
+            &(done as f64).into(),
+            &total.into(),
+        );
+    };
+    parse_parts(name, bytes, options, &mut report).map_err(|e| JsError::new(&e))
+}
+
+/// [`parse_with`], keeping a MERL file's grid.
+///
+/// # Errors
+/// As [`parse_file`], as text.
+pub fn parse_parts(
+    name: &str,
+    bytes: &[u8],
+    options: &str,
+    report: &mut dyn FnMut(usize),
+) -> Result<Parsed, String> {
+    let o: ParseOptions = if options.trim().is_empty() {
+        ParseOptions::default()
+    } else {
+        serde_json::from_str(options).map_err(|e| format!("{name}: reading options: {e}"))?
+    };
+    let (format, _) = o.read_options().map_err(|e| format!("{name}: {e}"))?;
+    if format.is_none() && specula_data::merl::is_merl(name, bytes) {
+        let (dataset, grid) = merl_in_plane(name, bytes, report)?;
+        return Ok(Parsed {
+            dataset,
+            grid: Some(grid.raw().to_vec()),
+        });
+    }
+    Ok(Parsed {
+        dataset: parse_with(name, bytes, options, report)?,
+        grid: None,
+    })
+}
+
+/// Fits one material (`specula_analysis::fit_material`) to `points` (JSON
+/// `MaterialPoints`) with the first model of `request` (the page's fit request, JSON),
+/// the request's point filter applied first and the physical sharing (one roughness, the
+/// rest per band) — what `specula fit --material` does with the same points and options;
+/// the fit as JSON (`MaterialFit`, the CLI's `materials[].material`).
+///
+/// # Errors
+/// Bad JSON, a request that does not resolve, a fit that fails (the analysis crate's
+/// message).
+#[wasm_bindgen]
+pub fn material_fit(points: &str, request: &str) -> Result<String, JsError> {
+    let pts: specula_analysis::MaterialPoints =
+        serde_json::from_str(points).map_err(|e| JsError::new(&format!("material points: {e}")))?;
+    let req = fit_request(request).map_err(|e| JsError::new(&e))?;
+    let fit = material_fit_of(&pts, &req).map_err(|e| JsError::new(&e))?;
+    serde_json::to_string(&fit).map_err(js_error)
+}
+
+/// [`material_fit`] on typed values.
+///
+/// # Errors
+/// As [`material_fit`], as text.
+pub fn material_fit_of(
+    pts: &specula_analysis::MaterialPoints,
+    req: &FitRequest,
+) -> Result<specula_analysis::MaterialFit, String> {
+    let (specs, cfg) = req.resolve()?;
+    let spec = specs
+        .first()
+        .ok_or("material fit: the request names no model")?;
+    let sharing = specula_analysis::MaterialSharing::physical(spec);
+    let filter = req.filter;
+    let kept: Vec<usize> = (0..pts.len())
+        .filter(|&i| filter.keeps(pts.theta_r_deg[i], pts.brdf[i]))
+        .collect();
+    let filtered;
+    let pts = if kept.len() == pts.len() {
+        pts
+    } else {
+        let pick = |v: &[f64]| kept.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+        let pick_opt = |v: &[Option<f64>]| {
+            if v.is_empty() {
+                Vec::new()
+            } else {
+                kept.iter().map(|&i| v[i]).collect()
+            }
+        };
+        filtered = specula_analysis::MaterialPoints {
+            sample: pts.sample.clone(),
+            theta_i_deg: pick(&pts.theta_i_deg),
+            phi_i_deg: pick(&pts.phi_i_deg),
+            theta_r_deg: pick(&pts.theta_r_deg),
+            phi_r_deg: pick(&pts.phi_r_deg),
+            lambda_nm: pick(&pts.lambda_nm),
+            polarization: kept.iter().map(|&i| pts.polarization[i]).collect(),
+            brdf: pick(&pts.brdf),
+            sigma: pick_opt(&pts.sigma),
+            sigma_run: pick_opt(&pts.sigma_run),
+        };
+        &filtered
+    };
+    specula_analysis::fit_material(pts, spec, &sharing, &cfg).map_err(|e| e.to_string())
 }
 
 /// The reader's error with the control of the page that would settle it.

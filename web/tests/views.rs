@@ -228,3 +228,258 @@ fn the_pages_view_json_reads_with_its_dataset_theme_and_comparison() {
         (Some(1550.0), Some(30.0))
     );
 }
+
+// ---- the hemisphere view and the material fit ---------------------------------------------
+
+use specula_brdf::{Distribution, Geometry, Model, ModelParams};
+use specula_web::explorer::{HemisphereView, MaterialKept};
+
+/// The truth of the synthetic MERL file: the paper's Beckmann model, ρd 0.2, ρs 1,
+/// m 0.3, n 1.5 (its Eq. (2), V-cavity), unpolarized.
+fn truth() -> Model {
+    Model::new(ModelParams::paper(
+        Distribution::Beckmann,
+        0.2,
+        1.0,
+        0.3,
+        1.5,
+    ))
+    .unwrap()
+}
+
+/// A MERL grid of every channel the truth at each cell's node directions, opened as the
+/// page opens a MERL file (its in-plane curves, the grid kept beside them).
+fn merl_explorer() -> (Explorer, u32) {
+    let model = truth();
+    let grid = specula_data::merl::MerlGrid::from_fn(|ch, [ti, pi, tr, pr]| {
+        let g = Geometry::new(ti, pi, tr, pr).ok()?;
+        let l = specula_data::merl::CHANNEL_LABEL_NM[ch];
+        model.eval(&g, l, Polarization::Unpolarized).ok()
+    });
+    let trs: Vec<f64> = (-89..=89).map(f64::from).collect();
+    let (ds, _) = specula_data::resample::merl_in_plane_dataset(
+        &grid,
+        specula_data::merl::MerlInterp::Linear,
+        Sample::new("synthetic"),
+        &[15.0, 30.0, 45.0],
+        &trs,
+    )
+    .unwrap();
+    let mut ex = Explorer::new();
+    let h = ex.add("synthetic.binary", ds, String::new());
+    ex.attach_grid(h, grid).unwrap();
+    (ex, h)
+}
+
+fn hemi(h: u32, theta_i_deg: f64, show: &str, kind: &str) -> HemisphereView {
+    HemisphereView::build(
+        h,
+        "synthetic",
+        "unpolarized",
+        (546.1, theta_i_deg),
+        show,
+        kind,
+        (30.0, 20.0),
+        false,
+    )
+    .unwrap()
+}
+
+/// The hover target whose read-out starts with `prefix`, and its value after "= ".
+fn hover_value(hovers: &[specula_charts::Hover], prefix: &str) -> f64 {
+    let h = hovers
+        .iter()
+        .find(|h| h.text().starts_with(prefix))
+        .unwrap_or_else(|| panic!("no target {prefix}"));
+    let t = h.text();
+    let v = t.rsplit("= ").next().unwrap();
+    v.trim_end_matches(" sr⁻¹").parse().unwrap()
+}
+
+#[test]
+fn a_merl_files_hemisphere_is_its_grid_at_the_chosen_incidence() {
+    specula_charts::register_embedded_font();
+    let (mut ex, h) = merl_explorer();
+    let mut svg = String::new();
+    let root = SVGBackend::with_string(&mut svg, (900, 600)).into_drawing_area();
+    let v = hemi(h, 30.0, "data", "disc");
+    let drawn = ex.draw_hemisphere_kept(&root, &v, 1.0).unwrap();
+    assert_eq!(drawn.cells, 45 * 90);
+    assert!(
+        drawn.source().contains("MERL channel green"),
+        "{}",
+        drawn.source()
+    );
+    // The grid is the model at its nodes: between them, trilinear, close to the model.
+    let (hovers, _, disc) = ex.draw_hemisphere_on(&root, &v, 1.0).unwrap();
+    for (tr, pr, label) in [
+        (31.0, 180.0, "180.0"),
+        (51.0, 92.0, "92.00"),
+        (11.0, 0.0, "0"),
+    ] {
+        let got = hover_value(&hovers, &format!("θr = {tr:.2}°, φr = {label}°"));
+        let g = Geometry::new(30.0, 0.0, tr, pr).unwrap();
+        let want = truth().eval(&g, 546.1, Polarization::Unpolarized).unwrap();
+        assert!(
+            (got / want - 1.0).abs() < 0.05,
+            "({tr}, {pr}): {got} vs {want}"
+        );
+    }
+    // A click on the disc is the direction under it.
+    let d = disc.unwrap();
+    let (x, y) = d.pixel(31.0, 180.0);
+    let (t, p) = ex.direction_under(x, y).unwrap();
+    assert!((t - 31.0).abs() < 1e-9 && (p - 180.0).abs() < 1e-9);
+    // Another θi draws another image.
+    let (other, _, _) = ex
+        .draw_hemisphere_on(&root, &hemi(h, 60.0, "data", "disc"), 1.0)
+        .unwrap();
+    let a = hover_value(&hovers, "θr = 61.00°, φr = 180.0°");
+    let b = hover_value(&other, "θr = 61.00°, φr = 180.0°");
+    // θr = 61° on the specular side: near the peak at θi = 60°, not at 30°.
+    let g = |ti: f64| {
+        let g = Geometry::new(ti, 0.0, 61.0, 180.0).unwrap();
+        truth().eval(&g, 546.1, Polarization::Unpolarized).unwrap()
+    };
+    assert!((a / g(30.0) - 1.0).abs() < 0.05 && (b / g(60.0) - 1.0).abs() < 0.05);
+    assert!(b > 1.5 * a, "{a} vs {b}");
+    // The lobe draws the same values; a residual without a fit says what to run.
+    ex.draw_hemisphere_on(&root, &hemi(h, 30.0, "data", "lobe"), 1.0)
+        .unwrap();
+    let e = ex
+        .draw_hemisphere_on(&root, &hemi(h, 30.0, "residual", "disc"), 1.0)
+        .unwrap_err();
+    assert!(e.contains("no material fit yet"), "{e}");
+}
+
+#[test]
+fn bad_hemisphere_views_say_what_is_wrong() {
+    let e = HemisphereView::build(
+        0,
+        "a",
+        "s",
+        (1550.0, 30.0),
+        "both",
+        "disc",
+        (0.0, 0.0),
+        false,
+    )
+    .unwrap_err();
+    assert!(
+        e.contains("show \"both\" is not one of data, model, residual"),
+        "{e}"
+    );
+    let e = HemisphereView::build(
+        0,
+        "a",
+        "s",
+        (1550.0, 95.0),
+        "data",
+        "disc",
+        (0.0, 0.0),
+        false,
+    )
+    .unwrap_err();
+    assert!(e.contains("θi must be in [0, 90)"), "{e}");
+    let (ex, h) = merl_explorer();
+    let v = HemisphereView::build(
+        h,
+        "x",
+        "s",
+        (1550.0, 30.0),
+        "data",
+        "disc",
+        (0.0, 0.0),
+        false,
+    )
+    .unwrap();
+    let e = ex.hemisphere_chart(&v).unwrap_err();
+    assert!(e.contains("λ 1550 nm is not a MERL channel"), "{e}");
+}
+
+#[test]
+fn a_plane_slice_goes_to_the_curve_view_with_its_azimuth() {
+    let (mut ex, h) = merl_explorer();
+    let v = hemi(h, 30.0, "data", "disc");
+    let s = ex.add_plane_slice(&v, 60.0).unwrap();
+    let ds = ex.dataset(s).unwrap();
+    assert_eq!(ds.curve_count(), 1);
+    // θr = +40° is φr = 60°; θr = −40° is φr = 240°: φr − φi as an isotropic surface has it.
+    for p in ds.points().filter(|p| p.theta_r_deg.abs() == 40.0) {
+        let phi = if p.theta_r_deg > 0.0 { 60.0 } else { 240.0 };
+        let g = Geometry::new(30.0, 0.0, 40.0, phi).unwrap();
+        let want = truth().eval(&g, 546.1, Polarization::Unpolarized).unwrap();
+        assert!((p.brdf / want - 1.0).abs() < 0.05, "{p:?} vs {want}");
+        assert_eq!(p.phi_i_deg, 120.0);
+    }
+    let (drawn, _) = draw(&ex, &view("curves", s));
+    assert_eq!(drawn.series, 1);
+}
+
+#[test]
+fn a_merl_material_fit_recovers_the_truth_and_exports_what_the_cli_writes() {
+    let (mut ex, h) = merl_explorer();
+    let input = ex
+        .material_input_of(h, "synthetic", "unpolarized", 546.1)
+        .unwrap();
+    // 8 θi × 30 θr × 60 φr, but for the few grazing cells the grid has no value for.
+    let n = input.points().len();
+    assert!(n > 14_000 && n <= 8 * 30 * 60, "{n} points");
+    assert!(
+        input
+            .note()
+            .contains(&format!("{n} points ({} without data", 8 * 30 * 60 - n))
+    );
+    assert!(
+        input.note().contains("θi 5°, 15° … 75°"),
+        "{}",
+        input.note()
+    );
+    let req: specula_analysis::FitRequest =
+        serde_json::from_str(r#"{"models": ["beckmann"], "weighted": false}"#).unwrap();
+    let fit = specula_web::work::material_fit_of(input.points(), &req).unwrap();
+    // The points are the grid interpolated (trilinear), not the model: near the truth.
+    let (m, _) = fit.param("m").unwrap();
+    assert!((m / 0.3 - 1.0).abs() < 0.03, "m {m}");
+    let (rd, _) = fit.param("rho_d@546.1nm").unwrap();
+    assert!((rd / 0.2 - 1.0).abs() < 0.05, "ρd {rd}");
+    assert_eq!(fit.per_theta_i.len(), 8);
+    // The page's fit is the analysis crate's on the same points (what the CLI calls).
+    let (specs, cfg) = req.resolve().unwrap();
+    let direct = specula_analysis::fit_material(
+        input.points(),
+        &specs[0],
+        &specula_analysis::MaterialSharing::physical(&specs[0]),
+        &cfg,
+    )
+    .unwrap();
+    assert_eq!(direct.report.sse, fit.report.sse);
+    ex.set_material(
+        h,
+        MaterialKept {
+            fit: fit.clone(),
+            note: input.note(),
+            request: req,
+        },
+    )
+    .unwrap();
+    // The export reads back as the CLI's document: the same material.
+    let doc = ex.material_document(h).unwrap();
+    let text = serde_json::to_string_pretty(&doc).unwrap();
+    let back: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(back["schema"], "specula-fit-material");
+    assert_eq!(back["version"], 1);
+    assert_eq!(back["model"], fit.spec.name());
+    let mat: specula_analysis::MaterialComparison =
+        serde_json::from_value(back["materials"][0].clone()).unwrap();
+    assert_eq!(mat.material, fit);
+    // The model and the residual now draw; the residual is small where the data are.
+    specula_charts::register_embedded_font();
+    let mut svg = String::new();
+    let root = SVGBackend::with_string(&mut svg, (900, 600)).into_drawing_area();
+    let (hovers, _, _) = ex
+        .draw_hemisphere_on(&root, &hemi(h, 30.0, "residual", "disc"), 1.0)
+        .unwrap();
+    let r = hover_value(&hovers, "θr = 31.00°, φr = 180.0°");
+    assert!(r.abs() < 0.05, "log residual {r}");
+}
