@@ -100,6 +100,9 @@
     param: 'm',
     model: null, // slider model (JSON string)
     overlay: null, // another dataset drawn over this one
+    // The hemisphere view: data, model or residual, as a disc or a 3-D lobe turned by yaw
+    // and pitch (degrees).
+    hemi: { show: 'data', kind: 'disc', yaw: 30, pitch: 20 },
   };
   let fits = []; // the fits shown in the results table (at most 12)
   let firstFit = null; // the first fit of the last batch (sliders, .bsdf export)
@@ -114,6 +117,11 @@
     if (h.has('lambda')) state.lambda = Number(h.get('lambda'));
     if (h.has('theta_i')) state.thetaI = Number(h.get('theta_i'));
     if (h.has('param')) state.param = h.get('param');
+    if (h.has('hemi_show')) state.hemi.show = h.get('hemi_show');
+    if (h.has('hemi_kind')) state.hemi.kind = h.get('hemi_kind');
+    if (h.has('yaw')) state.hemi.yaw = Number(h.get('yaw'));
+    if (h.has('pitch')) state.hemi.pitch = Number(h.get('pitch'));
+    hemiControls();
     if (h.has('models')) {
       const want = h.get('models').split(',').filter(Boolean);
       for (const m of want) if (m.includes('+')) pairBox(m);
@@ -129,6 +137,10 @@
       theta_i: String(state.thetaI),
       param: state.param,
       models: selectedModels().join(','),
+      hemi_show: state.hemi.show,
+      hemi_kind: state.hemi.kind,
+      yaw: String(state.hemi.yaw),
+      pitch: String(state.hemi.pitch),
     });
     history.replaceState(null, '', `#${h}`);
   }
@@ -217,11 +229,47 @@
     cancelAnimationFrame(frame);
     frame = requestAnimationFrame(drawNow);
   }
+  // The hemisphere view's description (HemisphereView, checked in Rust); free it after use.
+  function hemiView(isDark = dark.matches) {
+    return new wasm_bindgen.HemisphereView(state.dataset, state.samples[0] ?? '', state.pols[0] ?? 'unpolarized',
+      state.lambda, state.thetaI, state.hemi.show, state.hemi.kind, state.hemi.yaw, state.hemi.pitch, isDark);
+  }
+  // The hemisphere controls as the state says.
+  function hemiControls() {
+    $('hemi-show').value = state.hemi.show;
+    $('hemi-kind').value = state.hemi.kind;
+    $('hemi-yaw').value = String(state.hemi.yaw);
+    $('hemi-pitch').value = String(state.hemi.pitch);
+    $('hemi-yaw-out').textContent = `${state.hemi.yaw}°`;
+    $('hemi-pitch-out').textContent = `${state.hemi.pitch}°`;
+  }
+  function drawHemisphere() {
+    const t0 = performance.now();
+    let v;
+    try {
+      v = hemiView();
+      const d = explorer.draw_hemisphere(canvas, v);
+      const ms = performance.now() - t0;
+      canvas.dataset.drawMs = ms.toFixed(1);
+      const s = sets.get(state.dataset);
+      status.textContent = `${s.name}: the hemisphere at θi = ${d.theta_i_deg}°, λ = ${d.lambda_nm} nm, ${d.cells - d.missing} of ${d.cells} cells with a value (drawn in ${ms.toFixed(0)} ms).`;
+      $('notes').replaceChildren(cell('li', `Values: ${d.source}.`));
+      lastDrawn = { kind: 'hemisphere', theta_i_deg: d.theta_i_deg, lambda_nm: d.lambda_nm, cells: d.cells, missing: d.missing, source: d.source, notes: [] };
+      d.free();
+      focusMark(null);
+    } catch (error) {
+      say(`Cannot draw this view: ${error.message ?? error}`);
+    } finally {
+      v?.free();
+    }
+    writeHash();
+  }
   function drawNow() {
     if (state.dataset === null) {
       wasm_bindgen.draw_demo_chart(canvas, dark.matches);
       return;
     }
+    if (state.view === 'hemisphere') return drawHemisphere();
     const t0 = performance.now();
     try {
       const drawn = JSON.parse(explorer.draw(canvas, view()));
@@ -317,6 +365,10 @@
     document.body.dataset.openMs = Math.max(longest, finish).toFixed(0);
     document.body.dataset.openStepMs = longest.toFixed(0);
     document.body.dataset.openFinishMs = finish.toFixed(0);
+    return listDataset(handle, name);
+  }
+  // A dataset the page's instance holds, in the dataset choices.
+  function listDataset(handle, name) {
     const summary = JSON.parse(explorer.summary(handle));
     sets.set(handle, summary);
     $('dataset').append(new Option(`${name} (${summary.points.toLocaleString()} points)`, handle));
@@ -348,8 +400,10 @@
       await w.ready;
       // Large files (a MERL file is 35 MB): the bar follows the parser through the file.
       const onProgress = bytes.byteLength >= 30e6 ? (done, total) => { progress.max = total; progress.value = done; } : undefined;
-      const encoded = await w.call({ op: 'parse', name, bytes, options: readOptions() }, [bytes.buffer ?? bytes], onProgress);
-      const handle = await addDataset(name, encoded);
+      const parsed = await w.call({ op: 'parse-parts', name, bytes, options: readOptions() }, [bytes.buffer ?? bytes], onProgress);
+      const handle = await addDataset(name, parsed.dataset);
+      // A MERL file's grid stays with its curves: its hemisphere at any θi, its material fit.
+      if (parsed.grid) explorer.attach_merl(handle, new Float64Array(parsed.grid));
       say(sets.get(handle).warnings ? `${name}: ${sets.get(handle).warnings}` : `${name} opened.`, sets.get(handle).warnings ? 'warning' : 'info');
       showDataset(handle);
       return handle;
@@ -393,17 +447,100 @@
   // fits in baseline code, several times slower). Cancel terminates them.
   let pool = [];
   let batchRun = 0; // bumped by Cancel: a running batch stops handing out curves
+  let materialWorker = null; // the material fit's worker, while it runs
   function cancelAll() {
     batchRun += 1;
     for (const w of pool) w.terminate();
     pool = [];
+    materialWorker?.terminate();
+    materialWorker = null;
+  }
+
+  // The material fit (web/src/explorer.rs material_input, work.rs material_fit): the
+  // sample's points at this λ — a MERL file's channel resampled over its hemisphere — fitted
+  // as one material in a worker with the first chosen model; the page keeps the fit (the
+  // hemisphere view draws its model) and shows its parameters and per-θi residuals.
+  async function materialFit() {
+    if (state.dataset === null) return;
+    const handle = state.dataset;
+    const models = selectedModels();
+    const req = request(models.length ? [models[0]] : ['beckmann']);
+    let input;
+    try {
+      input = explorer.material_input(handle, state.samples[0] ?? '', state.pols[0] ?? 'unpolarized', state.lambda);
+    } catch (error) {
+      $('fit-status').textContent = `Material fit: ${error.message ?? error}`;
+      return;
+    }
+    const note = input.note;
+    const points = input.json();
+    input.free();
+    busy(true, `material fit of ${note}…`);
+    const t0 = performance.now();
+    const w = makeWorker();
+    materialWorker = w;
+    try {
+      await w.ready;
+      const fit = await w.call({ op: 'material-fit', points, request: req });
+      const shown = explorer.set_material_fit(handle, fit, note, req);
+      const ms = performance.now() - t0;
+      renderMaterial(shown, ms);
+      shown.free();
+      $('fit-status').textContent = `Material fit in ${(ms / 1000).toFixed(2)} s.`;
+      $('fit-status').dataset.materialMs = ms.toFixed(0);
+      if (state.view === 'hemisphere') redraw();
+    } catch (error) {
+      $('fit-status').textContent = error.message === 'cancelled' ? 'Material fit cancelled.' : `Material fit failed: ${error.message ?? error}`;
+    } finally {
+      w.terminate();
+      if (materialWorker === w) materialWorker = null;
+      busy(false, $('fit-status').textContent);
+    }
+  }
+  function renderMaterial(m, ms) {
+    const box = $('material-results');
+    const t = document.createElement('table');
+    t.className = 'material';
+    t.append(cell('caption', m.title));
+    const head = document.createElement('tr');
+    head.append(cell('th', 'parameter'), cell('th', 'value'), cell('th', '± s.e.'), cell('th', 'U (k = 2)'));
+    t.append(head);
+    const names = m.names;
+    const values = m.values;
+    const se = m.stderrs;
+    const big = m.expanded;
+    names.forEach((n, i) => {
+      const r = document.createElement('tr');
+      r.dataset.param = n;
+      r.dataset.value = String(values[i]);
+      r.append(cell('td', n), cell('td', num(values[i])), cell('td', Number.isNaN(se[i]) ? '—' : num(se[i])),
+        cell('td', Number.isNaN(big[i]) ? 'not characterised' : num(big[i])));
+      t.append(r);
+    });
+    const res = document.createElement('table');
+    res.className = 'material-residuals';
+    res.append(cell('caption', 'Residuals per θi (the fit\'s scale)'));
+    const rh = document.createElement('tr');
+    rh.append(cell('th', 'θi (°)'), cell('th', 'points'), cell('th', 'mean'), cell('th', 'RMS'));
+    res.append(rh);
+    const ti = m.theta_i_deg;
+    const n = m.residual_n;
+    const mean = m.residual_mean;
+    const rms = m.residual_rms;
+    ti.forEach((x, i) => {
+      const r = document.createElement('tr');
+      r.append(cell('td', String(x)), cell('td', String(n[i])), cell('td', num(mean[i])), cell('td', num(rms[i])));
+      res.append(r);
+    });
+    box.replaceChildren(t, cell('p', m.stats, 'stats'), cell('p', `Points: ${m.points}.`, 'points'), res,
+      cell('p', `Fitted in a worker in ${(ms / 1000).toFixed(2)} s; the Hemisphere view shows its model and residual.`));
   }
   function fitWorkers(n) {
     while (pool.length < n) pool.push(makeWorker());
     return pool.slice(0, n);
   }
   function busy(on, text = '') {
-    for (const id of ['fit', 'compare', 'fit-all-lambda']) $(id).disabled = on;
+    for (const id of ['fit', 'compare', 'fit-all-lambda', 'material-fit']) $(id).disabled = on;
     $('cancel').disabled = !on;
     $('fit-progress').hidden = !on;
     $('fit-status').textContent = text;
@@ -776,6 +913,7 @@
     state.view = v;
     for (const b of all('[data-view]')) b.setAttribute('aria-selected', String(b.dataset.view === v));
     $('param-choice').hidden = v !== 'spectra';
+    $('hemi-controls').hidden = v !== 'hemisphere';
     if (v === 'spectra') {
       const names = new Set(fitNames);
       if (!names.size) ['rho_d', 'rho_s', 'm', 'n'].forEach((n) => names.add(n));
@@ -802,7 +940,14 @@
     const w = Math.round(Number($('png-width').value) || canvas.clientWidth * dpi / 96);
     const h = Math.round(Number($('png-height').value) || w * canvas.clientHeight / Math.max(canvas.clientWidth, 1));
     const out = document.createElement('canvas');
-    explorer.draw_image(out, view({ dark: false }), w, h, dpi / 96);
+    if (state.view === 'hemisphere') {
+      const v = hemiView(false);
+      try {
+        explorer.draw_hemisphere_image(out, v, w, h, dpi / 96);
+      } finally {
+        v.free();
+      }
+    } else explorer.draw_image(out, view({ dark: false }), w, h, dpi / 96);
     out.toBlob(async (b) => {
       try {
         const bytes = wasm_bindgen.png_with_dpi(new Uint8Array(await b.arrayBuffer()), dpi);
@@ -909,6 +1054,15 @@
     document.body.dataset.exportStepMs = longest.toFixed(0);
     document.body.dataset.exportEndMs = (performance.now() - t).toFixed(0);
   }
+  function chartSvg() {
+    if (state.view !== 'hemisphere') return explorer.svg(view({ dark: false }), 1200, 750);
+    const v = hemiView(false);
+    try {
+      return explorer.hemisphere_svg(v, 1200, 750);
+    } finally {
+      v.free();
+    }
+  }
   async function exportAs(kind) {
     if (state.dataset === null) return say('Nothing to export yet.');
     if (exportJob) return say('An export is running: wait for it or cancel it.');
@@ -918,7 +1072,9 @@
         case 'fits-json': return await exportFits(state.dataset, 'json', `${base}-fits.json`, 'application/json');
         case 'fits-csv': return await exportFits(state.dataset, 'csv', `${base}-fits.csv`, 'text/csv');
         case 'png': return exportPng(`${base}-${state.view}.png`);
-        case 'svg': return download(`${base}-${state.view}.svg`, explorer.svg(view({ dark: false }), 1200, 750), 'image/svg+xml');
+        case 'svg': return download(`${base}-${state.view}.svg`, chartSvg(), 'image/svg+xml');
+        case 'material-json': return download(`${base}-material.json`, explorer.material_fit_json(state.dataset), 'application/json');
+        case 'material-points': return download(`${base}-material-points.csv`, explorer.material_points_csv(state.dataset), 'text/csv');
         case 'bsdf': return await exportModel(`${base}-model.bsdf`);
         case 'csv': return await exportDataset(state.dataset, 'csv', `${base}.csv`, 'text/csv');
         case 'json': return await exportDataset(state.dataset, 'json', `${base}.json`, 'application/json');
@@ -964,6 +1120,39 @@
     $('fit').addEventListener('click', () => fitAction('one'));
     $('compare').addEventListener('click', () => fitAction('all'));
     $('fit-all-lambda').addEventListener('click', () => fitAction('lambda'));
+    $('material-fit').addEventListener('click', materialFit);
+    $('hemi-show').addEventListener('change', () => { state.hemi.show = $('hemi-show').value; redraw(); });
+    $('hemi-kind').addEventListener('change', () => { state.hemi.kind = $('hemi-kind').value; redraw(); });
+    for (const [id, key] of [['hemi-yaw', 'yaw'], ['hemi-pitch', 'pitch']]) {
+      $(id).addEventListener('input', () => {
+        state.hemi[key] = Number($(id).value);
+        $(`${id}-out`).textContent = `${state.hemi[key]}°`;
+        redraw();
+      });
+    }
+    // The in-plane slice of the hemisphere is the curve view at this θi and λ.
+    $('hemi-in-plane').addEventListener('click', () => setView('curves'));
+    // A click on the disc: the plane through that φr as a curve of its own.
+    canvas.addEventListener('click', (e) => {
+      if (state.dataset === null || state.view !== 'hemisphere' || state.hemi.kind !== 'disc') return;
+      const r = canvas.getBoundingClientRect();
+      const dir = explorer.hemisphere_direction(e.clientX - r.left, e.clientY - r.top);
+      if (!dir) return;
+      const v = hemiView();
+      try {
+        const handle = explorer.plane_slice(v, dir[1]);
+        const s = JSON.parse(explorer.summary(handle));
+        listDataset(handle, s.name);
+        state.samples = [];
+        showDataset(handle);
+        setView('curves');
+        say(`${s.name} opened in the curve view.`, 'info');
+      } catch (error) {
+        say(`No slice there: ${error.message ?? error}`);
+      } finally {
+        v.free();
+      }
+    });
     $('cancel').addEventListener('click', () => { cancelAll(); busy(false, 'Cancelled.'); });
     for (const id of ['normalization', 'fresnel', 'shadowing']) $(id).addEventListener('change', slidersFromData);
     $('models').addEventListener('change', modelsChanged);
@@ -1032,7 +1221,7 @@
   // Until a dataset is open, the controls that need one are off, and the chart is the
   // first paint (the paper's Fig. 1, a BRDF vs θr view).
   function loading(on) {
-    for (const el of all('[data-view], [data-export], #fit, #compare, #fit-all-lambda')) el.disabled = on;
+    for (const el of all('[data-view], [data-export], #fit, #compare, #fit-all-lambda, #material-fit')) el.disabled = on;
     document.body.dataset.loading = String(on);
   }
 

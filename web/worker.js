@@ -5,6 +5,10 @@
 // In: {type: 'init', module: WebAssembly.Module | undefined, wasm: ArrayBuffer | undefined,
 //      url: string | undefined} (the page's compiled module when it has one), then
 //     {id, op: 'parse', name, bytes, options} | {id, op: 'demo'} | {id, op: 'fit', curves, request}
+//     | {id, op: 'parse-parts', name, bytes, options}: as 'parse', the result
+//       {dataset, grid}: a MERL file's grid values (Float64Array buffer) beside its curves, or null
+//     | {id, op: 'material-fit', points, request}: a material fit (JSON MaterialPoints and
+//       fit request; the result the MaterialFit's JSON, web/src/work.rs material_fit)
 //     | {id, op: 'model-bsdf', params, lambda_nm, pol}
 //     | {id, op: 'export-begin', format} then {id, op: 'export-piece', bytes}… then
 //       {id, op: 'export-end', type}: a dataset export, the page handing the rows piece by
@@ -32,6 +36,17 @@ function run(msg) {
       const out = wasm_bindgen.parse_file_with_progress(msg.name, new Uint8Array(msg.bytes), msg.options || '{}', progress);
       return { value: out.buffer, transfer: [out.buffer] };
     }
+    case 'parse-parts': {
+      const progress = (done, total) => self.postMessage({ type: 'progress', id: msg.id, done, total });
+      const out = wasm_bindgen.parse_file_parts(msg.name, new Uint8Array(msg.bytes), msg.options || '{}', progress);
+      const dataset = out.take_dataset();
+      const grid = out.take_grid();
+      out.free();
+      const transfer = grid ? [dataset.buffer, grid.buffer] : [dataset.buffer];
+      return { value: { dataset: dataset.buffer, grid: grid ? grid.buffer : null }, transfer };
+    }
+    case 'material-fit':
+      return { value: wasm_bindgen.material_fit(msg.points, msg.request), transfer: [] };
     case 'demo': {
       const out = wasm_bindgen.generate_demo();
       return { value: out.buffer, transfer: [out.buffer] };

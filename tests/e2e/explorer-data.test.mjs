@@ -6,10 +6,11 @@
 // reports that name what they show.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
+import { execFileSync } from 'node:child_process';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { baseUrl, exportTo, fitAndWait, launch, openExplorerIn, screenshotPath, upload } from './browser.mjs';
+import { baseUrl, cli, exportTo, fitAndWait, launch, openExplorerIn, screenshotPath, upload } from './browser.mjs';
 
 const work = mkdtempSync(join(tmpdir(), 'specula-explorer-data-'));
 let browser;
@@ -299,14 +300,27 @@ test('fit reports name their statistics, flag a bound parameter, and group failu
 // A full-size MERL isotropic .binary file (issue #18), synthetic: no real one is on this
 // machine. Header int32 90 90 180, then 3 × 1 458 000 doubles; every red cell stores 150
 // (× 1/1500 = 0.1 sr⁻¹), green 150 / 1.15, blue 150 / 1.66, so every channel is 0.1 sr⁻¹.
-function writeMerl(path) {
+// `value(c)`, if given, is the BRDF (sr⁻¹) of cell c = (θh index · 90 + θd index) · 180 + φd
+// index in every channel (stored divided by the channel's scale factor).
+function writeMerl(path, value = undefined) {
   const n = 90 * 90 * 180;
   const buf = Buffer.alloc(12 + 3 * n * 8);
   [90, 90, 180].forEach((d, k) => buf.writeInt32LE(d, 4 * k));
-  [150, 150 / 1.15, 150 / 1.66].forEach((v, ch) => {
-    for (let c = 0; c < n; c += 1) buf.writeDoubleLE(v, 12 + (ch * n + c) * 8);
+  [1 / 1500, 1.15 / 1500, 1.66 / 1500].forEach((scale, ch) => {
+    for (let c = 0; c < n; c += 1) buf.writeDoubleLE((value ? value(c) : 0.1) / scale, 12 + (ch * n + c) * 8);
   });
   writeFileSync(path, buf);
+}
+
+// A hash of the chart canvas's pixels.
+function canvasHash(page) {
+  return page.evaluate(() => {
+    const c = /** @type {HTMLCanvasElement} */ (document.getElementById('chart-brdf'));
+    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let h = 0;
+    for (let i = 0; i < d.length; i += 3) h = (Math.imul(h, 31) + d[i]) >>> 0;
+    return h;
+  });
 }
 
 test('a dropped 35 MB MERL file opens in the worker as in-plane curves of its three channels', async () => {
@@ -391,6 +405,108 @@ test('the budget of the point under the pointer, and the fit panel splits each p
   const m2 = await row();
   assert.deepEqual(m2.slice(4), ['not characterised', '—', '—'], `m: ${m2}`);
   assert.match(await page.textContent('#results td.shared-shift'), /not characterised/);
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+// A glossy synthetic MERL file: BRDF 0.05 + 1.5·exp(−(θh index / 9)²) sr⁻¹ in every channel
+// (a peak about the half vector's normal incidence, the same at every θd and φd).
+test('a dropped MERL file: its hemisphere, a material fit in a worker, the fit exported as the CLI writes it', async () => {
+  const file = join(work, 'glossy.binary');
+  writeMerl(file, (c) => 0.05 + 1.5 * Math.exp(-((Math.floor(c / (90 * 180)) / 9) ** 2)));
+  const { context, page, errors } = await openExplorer();
+  await upload(page, file);
+  assert.match(await page.textContent('#message'), /glossy\.binary opened/);
+  await page.selectOption('#theta-i', '30');
+  // The hemisphere of the green channel at θi = 30°: every cell of the disc drawn.
+  await page.evaluate(() => {
+    const lam = /** @type {HTMLInputElement} */ (document.getElementById('lambda'));
+    lam.value = '1';
+    lam.dispatchEvent(new Event('input'));
+  });
+  const drawn = await showView(page, 'hemisphere');
+  assert.equal(drawn.kind, 'hemisphere');
+  assert.equal(drawn.theta_i_deg, 30);
+  assert.equal(drawn.lambda_nm, 546.1);
+  assert.equal(drawn.cells, 45 * 90);
+  assert.ok(drawn.missing < 0.05 * drawn.cells, `${drawn.missing} cells without data`);
+  assert.match(drawn.source, /MERL channel green/);
+  const at30 = await canvasHash(page);
+  // Another θi, another hemisphere; the URL keeps the view.
+  const ms = [];
+  for (const t of ['60', '45', '30', '15', '60']) {
+    await page.selectOption('#theta-i', t);
+    await page.waitForFunction((x) => window.specula.drawn().theta_i_deg === Number(x), t);
+    ms.push(Number(await page.$eval('#chart-brdf', (c) => c.dataset.drawMs)));
+  }
+  const at60 = await canvasHash(page);
+  assert.notEqual(at30, at60, 'the disc changed with θi');
+  ms.sort((a, b) => a - b);
+  console.log(`e2e: hemisphere disc redraw ${ms.join(', ')} ms (median ${ms[2]}; load-dependent)`);
+  let hash = new URLSearchParams((await page.evaluate(() => location.hash)).slice(1));
+  assert.equal(hash.get('view'), 'hemisphere');
+  assert.equal(hash.get('hemi_kind'), 'disc');
+  // The 3-D lobe, turned by yaw.
+  await page.selectOption('#hemi-kind', 'lobe');
+  await page.waitForFunction(() => location.hash.includes('hemi_kind=lobe'));
+  await page.waitForTimeout(250);
+  const lobe = await canvasHash(page);
+  await page.$eval('#hemi-yaw', (e) => { e.value = '120'; e.dispatchEvent(new Event('input')); });
+  await page.waitForFunction(() => location.hash.includes('yaw=120'));
+  await page.waitForTimeout(250);
+  assert.notEqual(await canvasHash(page), lobe, 'yaw turned the lobe');
+  await page.screenshot({ path: screenshotPath('explorer-hemisphere-lobe'), fullPage: true });
+  // The URL state round-trips: a page opened at this address shows the same view.
+  hash = new URLSearchParams((await page.evaluate(() => location.hash)).slice(1));
+  assert.equal(hash.get('yaw'), '120');
+  await page.selectOption('#hemi-kind', 'disc');
+  await page.waitForFunction(() => location.hash.includes('hemi_kind=disc'));
+  // The material fit, in a worker: the page stays responsive while it runs.
+  await page.click('#material-fit');
+  await page.waitForSelector('#material-results table.material', { timeout: 180000 });
+  const params = await page.$$eval('#material-results table.material tr[data-param]', (r) => r.map((x) => ({ name: x.dataset.param, value: Number(x.dataset.value) })));
+  assert.ok(params.some((p) => p.name === 'm'), JSON.stringify(params));
+  assert.match(await page.textContent('#material-results p.points'), /MERL channel green \(546\.1 nm\) resampled \(trilinear\) at θi 5°, 15° … 75°.*: \d+ points/);
+  const rows = await page.$$eval('#material-results table.material-residuals tr', (r) => r.length);
+  assert.equal(rows, 1 + 8, 'a residual row per θi');
+  const fitMs = await page.$eval('#fit-status', (e) => e.dataset.materialMs);
+  console.log(`e2e: material fit of the resampled MERL hemisphere in ${fitMs} ms (worker, load-dependent)`);
+  // The fit's model and residual on the disc.
+  await page.selectOption('#hemi-show', 'model');
+  await page.waitForFunction(() => /material fit/.test(window.specula.drawn().source));
+  await page.selectOption('#hemi-show', 'residual');
+  await page.waitForFunction(() => /against/.test(window.specula.drawn().source));
+  await page.screenshot({ path: screenshotPath('explorer-hemisphere-residual'), fullPage: true });
+  // The export: the CLI's document, with the page's numbers.
+  const out = await exportTo(page, 'material-json', work);
+  const doc = JSON.parse(readFileSync(out, 'utf8'));
+  assert.equal(doc.schema, 'specula-fit-material');
+  assert.equal(doc.model, 'beckmann');
+  const mat = doc.materials[0].material;
+  for (const p of params) {
+    const q = mat.report.params.find((x) => x.name === p.name);
+    assert.equal(q.value, p.value, p.name);
+  }
+  // The same points through `specula fit --material`: the same fit, to 1e-9.
+  const pointsCsv = await exportTo(page, 'material-points', work);
+  const native = JSON.parse(execFileSync(cli, ['fit', pointsCsv, '--material', '--no-curves', '--distribution', 'beckmann', '--unweighted', '--json']).toString());
+  assert.equal(native.schema, doc.schema);
+  const nat = native.materials[0].material;
+  assert.equal(nat.n_used, mat.n_used);
+  for (const q of mat.report.params) {
+    const r = nat.report.params.find((x) => x.name === q.name);
+    assert.ok(Math.abs(r.value - q.value) <= 1e-9 * Math.abs(q.value), `${q.name}: CLI ${r.value}, page ${q.value}`);
+  }
+  assert.ok(Math.abs(nat.report.sse - mat.report.sse) <= 1e-9 * mat.report.sse, `SSE ${nat.report.sse} vs ${mat.report.sse}`);
+  // A click on the disc: the plane through that φr opens in the curve view.
+  await page.selectOption('#hemi-show', 'data');
+  await page.waitForFunction(() => /MERL channel/.test(window.specula.drawn().source));
+  const box = await page.$eval('#chart-brdf', (c) => { const r = c.getBoundingClientRect(); return { x: r.left, y: r.top }; });
+  const target = await page.evaluate(() => window.specula.hoverTargets().find((h) => /^θr = 41\.00°, φr = 60\.00°/.test(h.text)));
+  assert.ok(target, 'a cell at (41°, 60°)');
+  await page.mouse.click(box.x + target.x, box.y + target.y);
+  await page.waitForFunction(() => location.hash.includes('view=curves'));
+  assert.match(await page.textContent('#message'), /plane φr 60°\|240° at θi 60° opened in the curve view/);
   assert.deepEqual(errors, []);
   await context.close();
 });

@@ -90,6 +90,8 @@ struct Entry {
     grid: Option<specula_data::merl::MerlGrid>,
     /// The last material fit of this dataset.
     material: Option<MaterialKept>,
+    /// The points of the last material fit asked for, as a dataset (their export).
+    material_points: Option<Dataset>,
 }
 
 /// A batch of fits being gathered from the workers, part by part, so that no step on the
@@ -295,6 +297,7 @@ impl Explorer {
             fits: Vec::new(),
             grid: None,
             material: None,
+            material_points: None,
         });
         handle
     }
@@ -1205,6 +1208,41 @@ pub struct MaterialInput {
     note: String,
 }
 
+/// The points of a material fit as a dataset of one sample (what the page's export of
+/// them writes and `specula fit --material` reads back), and those points as the CLI
+/// takes them from it (`MaterialPoints::from_dataset`: the same order, the same values).
+fn points_dataset(
+    pts: &specula_analysis::MaterialPoints,
+    sample: specula_data::Sample,
+) -> Result<(Dataset, specula_analysis::MaterialPoints), String> {
+    let mut b = specula_data::DatasetBuilder::with_capacity(pts.len());
+    let s = b.add_sample(sample)?;
+    for i in 0..pts.len() {
+        b.push(specula_data::Point {
+            sample: s,
+            theta_i_deg: pts.theta_i_deg[i],
+            phi_i_deg: pts.phi_i_deg[i],
+            theta_r_deg: pts.theta_r_deg[i],
+            phi_r_deg: pts.phi_r_deg[i],
+            lambda_nm: pts.lambda_nm[i],
+            polarization: pts.polarization[i],
+            brdf: pts.brdf[i],
+            sigma: pts.sigma.get(i).copied().flatten(),
+            sigma_run: pts.sigma_run.get(i).copied().flatten(),
+        })
+        .map_err(|e| format!("material points: {}", e.message))?;
+    }
+    let ds = b.finish();
+    let (back, _) = specula_analysis::MaterialPoints::from_dataset(
+        &ds,
+        s,
+        &Selection::default(),
+        &specula_analysis::PointFilter::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    Ok((ds, back))
+}
+
 #[wasm_bindgen]
 impl MaterialInput {
     /// The points as JSON (`specula_analysis::MaterialPoints`), what the worker fits.
@@ -1425,7 +1463,7 @@ impl Explorer {
                     .total_cmp(&(b.lambda_nm - v.lambda_nm).abs())
             })
             .ok_or("the material fit has no band")?;
-        let model = Model::new(band.params.clone()).map_err(|e| e.to_string())?;
+        let model = Model::new(band.params).map_err(|e| e.to_string())?;
         let pol = if e.grid.is_some() {
             Polarization::Unpolarized
         } else {
@@ -1722,7 +1760,13 @@ impl Explorer {
             if pts.is_empty() {
                 return Err(format!("{}: {note}", e.name));
             }
-            return Ok(MaterialInput { points: pts, note });
+            let sample =
+                e.ds.samples()
+                    .first()
+                    .cloned()
+                    .unwrap_or_else(|| specula_data::Sample::new("merl"));
+            let (_, points) = points_dataset(&pts, sample)?;
+            return Ok(MaterialInput { points, note });
         }
         let s =
             e.ds.sample_by_id(sample)
@@ -1751,7 +1795,40 @@ impl Explorer {
             "every point of {sample} {pol} at λ {lambda_nm} nm, any θi and geometry: {} points",
             pts.len()
         );
-        Ok(MaterialInput { points: pts, note })
+        let (_, points) = points_dataset(&pts, e.ds.samples()[s as usize].clone())?;
+        Ok(MaterialInput { points, note })
+    }
+
+    /// [`Explorer::material_input_of`], keeping the points as a dataset of `handle` for
+    /// their export ([`Explorer::material_points_of`]).
+    ///
+    /// # Errors
+    /// As [`Explorer::material_input_of`].
+    pub fn take_material_input(
+        &mut self,
+        handle: u32,
+        sample: &str,
+        pol: &str,
+        lambda_nm: f64,
+    ) -> Result<MaterialInput, String> {
+        let input = self.material_input_of(handle, sample, pol, lambda_nm)?;
+        let sample = specula_data::Sample::new(&input.points.sample);
+        let (ds, _) = points_dataset(&input.points, sample)?;
+        if let Some(e) = self.sets.iter_mut().find(|e| e.handle == handle) {
+            e.material_points = Some(ds);
+        }
+        Ok(input)
+    }
+
+    /// The points of `handle`'s last material fit asked for, as a dataset.
+    ///
+    /// # Errors
+    /// No such dataset, or no material fit asked for.
+    pub fn material_points_of(&self, handle: u32) -> Result<&Dataset, String> {
+        let e = self.entry(handle)?;
+        e.material_points
+            .as_ref()
+            .ok_or_else(|| format!("{}: no material fit's points yet", e.name))
     }
 
     /// Keeps a material fit of `handle` (its model is then drawn in the hemisphere view).
@@ -1956,14 +2033,28 @@ impl Explorer {
     /// # Errors
     /// As [`Explorer::material_input_of`].
     pub fn material_input(
-        &self,
+        &mut self,
         handle: u32,
         sample: &str,
         pol: &str,
         lambda_nm: f64,
     ) -> Result<MaterialInput, JsError> {
-        self.material_input_of(handle, sample, pol, lambda_nm)
+        self.take_material_input(handle, sample, pol, lambda_nm)
             .map_err(|e| JsError::new(&e))
+    }
+
+    /// The points of the last material fit of `handle` as the project's CSV (what
+    /// `specula fit --material` reads: the same points in the same order).
+    ///
+    /// # Errors
+    /// No such dataset or points; a write failure.
+    pub fn material_points_csv(&self, handle: u32) -> Result<String, JsError> {
+        let ds = self
+            .material_points_of(handle)
+            .map_err(|e| JsError::new(&e))?;
+        let mut out = Vec::new();
+        specula_data::write(ds, specula_data::Format::Csv, &mut out).map_err(js_error)?;
+        String::from_utf8(out).map_err(js_error)
     }
 
     /// Keeps the material fit a worker returned (`work::material_fit`'s JSON) for

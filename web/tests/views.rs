@@ -483,3 +483,41 @@ fn a_merl_material_fit_recovers_the_truth_and_exports_what_the_cli_writes() {
     let r = hover_value(&hovers, "θr = 31.00°, φr = 180.0°");
     assert!(r.abs() < 0.05, "log residual {r}");
 }
+
+#[test]
+fn a_material_fits_points_export_reads_back_as_the_same_points() {
+    let (mut ex, h) = merl_explorer();
+    let input = ex
+        .take_material_input(h, "synthetic", "unpolarized", 435.8)
+        .unwrap();
+    let ds = ex.material_points_of(h).unwrap();
+    let mut csv = Vec::new();
+    specula_data::write(ds, specula_data::Format::Csv, &mut csv).unwrap();
+    let back = specula_data::read_bytes(
+        &csv,
+        "points.csv",
+        None,
+        &specula_data::ReadOptions::default(),
+    )
+    .unwrap()
+    .dataset;
+    // What `specula fit --material` takes from the file: the page's points, bit for bit.
+    let (pts, dropped) = specula_analysis::MaterialPoints::from_dataset(
+        &back,
+        0,
+        &specula_data::Selection::default(),
+        &specula_analysis::PointFilter::default(),
+    )
+    .unwrap();
+    assert_eq!(dropped, 0);
+    assert_eq!(&pts, input.points());
+    assert!(pts.lambda_nm.iter().all(|l| *l == 435.8));
+}
+
+#[test]
+fn a_click_picks_the_cell_it_falls_in() {
+    use specula_web::explorer::hemisphere_cell;
+    assert_eq!(hemisphere_cell(40.3, 60.9), (41.0, 60.0));
+    assert_eq!(hemisphere_cell(0.2, 358.5), (1.0, 0.0));
+    assert_eq!(hemisphere_cell(90.0, 181.9), (89.0, 180.0));
+}
