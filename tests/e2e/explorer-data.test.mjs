@@ -481,7 +481,6 @@ test('a dropped MERL file: its hemisphere, a material fit in a worker, the fit e
   const out = await exportTo(page, 'material-json', work);
   const doc = JSON.parse(readFileSync(out, 'utf8'));
   assert.equal(doc.schema, 'specula-fit-material');
-  assert.equal(doc.model, 'beckmann');
   const mat = doc.materials[0].material;
   for (const p of params) {
     const q = mat.report.params.find((x) => x.name === p.name);
@@ -491,6 +490,7 @@ test('a dropped MERL file: its hemisphere, a material fit in a worker, the fit e
   const pointsCsv = await exportTo(page, 'material-points', work);
   const native = JSON.parse(execFileSync(cli, ['fit', pointsCsv, '--material', '--no-curves', '--distribution', 'beckmann', '--unweighted', '--json']).toString());
   assert.equal(native.schema, doc.schema);
+  assert.equal(native.model, doc.model);
   const nat = native.materials[0].material;
   assert.equal(nat.n_used, mat.n_used);
   for (const q of mat.report.params) {

@@ -1007,6 +1007,14 @@ pub fn hemisphere_phi_r_deg() -> Vec<f64> {
     (0..90).map(|j| 4.0 * f64::from(j)).collect()
 }
 
+/// The centre of the view's grid cell holding direction (θr, φr): θr to the odd degree
+/// of its 2° ring (89° at the rim), φr to the nearest multiple of 4° (mod 360°).
+pub fn hemisphere_cell(theta_r_deg: f64, phi_r_deg: f64) -> (f64, f64) {
+    let t = ((theta_r_deg / 2.0).floor() * 2.0 + 1.0).clamp(1.0, 89.0);
+    let p = ((phi_r_deg / 4.0).round() * 4.0).rem_euclid(360.0);
+    (t, p)
+}
+
 /// What a hemisphere view shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum HemiShow {
@@ -2012,10 +2020,14 @@ impl Explorer {
         Ok(out)
     }
 
-    /// The direction under CSS pixel (x, y) of the last drawn disc as `[θr, φr]` degrees;
-    /// `None` off the disc or when the last drawing was not a disc.
+    /// The cell under CSS pixel (x, y) of the last drawn disc, as its centre `[θr, φr]`
+    /// in degrees ([`hemisphere_cell`]); `None` off the disc or when the last drawing was
+    /// not a disc.
     pub fn hemisphere_direction(&self, css_x: f64, css_y: f64) -> Option<Vec<f64>> {
-        self.direction_under(css_x, css_y).map(|(t, p)| vec![t, p])
+        self.direction_under(css_x, css_y).map(|(t, p)| {
+            let (t, p) = hemisphere_cell(t, p);
+            vec![t, p]
+        })
     }
 
     /// Adds the plane through φr of view `v`'s data as a one-curve dataset
