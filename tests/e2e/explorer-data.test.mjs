@@ -197,13 +197,13 @@ test('the keyboard moves between view tabs and through the chart’s points', as
   const { context, page, errors } = await openExplorer();
   await showView(page, 'curves');
   // One tab of the list in the tab order; arrows select the next and previous.
-  assert.deepEqual(await page.$$eval('.views [role=tab]', (t) => t.map((x) => x.tabIndex)), [0, -1, -1, -1, -1, -1]);
+  assert.deepEqual(await page.$$eval('.views [role=tab]', (t) => t.map((x) => x.tabIndex)), [0, -1, -1, -1, -1, -1, -1]);
   await page.focus('[data-view=curves]');
   await page.keyboard.press('ArrowRight');
   await page.waitForFunction(() => location.hash.includes('view=map'));
   assert.equal(await page.evaluate(() => document.activeElement.dataset.view), 'map');
   await page.keyboard.press('End');
-  await page.waitForFunction(() => location.hash.includes('view=polar'));
+  await page.waitForFunction(() => location.hash.includes('view=hemisphere'));
   await page.keyboard.press('ArrowRight');
   await page.waitForFunction(() => location.hash.includes('view=curves'));
   await page.waitForTimeout(250);
@@ -409,14 +409,14 @@ test('the budget of the point under the pointer, and the fit panel splits each p
   await context.close();
 });
 
-// A glossy synthetic MERL file: BRDF 0.05 + 1.5·exp(−(θh index / 9)²) sr⁻¹ in every channel
-// (a peak about the half vector's normal incidence, the same at every θd and φd).
+// A glossy synthetic MERL file: BRDF 0.05 + 1.5·exp(−(θh index / 30)²) sr⁻¹ in every channel
+// (a lobe about the specular direction, θh ≈ 10° at 1/e, the same at every θd and φd).
 test('a dropped MERL file: its hemisphere, a material fit in a worker, the fit exported as the CLI writes it', async () => {
   const file = join(work, 'glossy.binary');
-  writeMerl(file, (c) => 0.05 + 1.5 * Math.exp(-((Math.floor(c / (90 * 180)) / 9) ** 2)));
+  writeMerl(file, (c) => 0.05 + 1.5 * Math.exp(-((Math.floor(c / (90 * 180)) / 30) ** 2)));
   const { context, page, errors } = await openExplorer();
   await upload(page, file);
-  assert.match(await page.textContent('#message'), /glossy\.binary opened/);
+  assert.match(await page.textContent('#message'), /^glossy\.binary: MERL file: in-plane curves/);
   await page.selectOption('#theta-i', '30');
   // The hemisphere of the green channel at θi = 30°: every cell of the disc drawn.
   await page.evaluate(() => {
@@ -486,18 +486,25 @@ test('a dropped MERL file: its hemisphere, a material fit in a worker, the fit e
     const q = mat.report.params.find((x) => x.name === p.name);
     assert.equal(q.value, p.value, p.name);
   }
-  // The same points through `specula fit --material`: the same fit, to 1e-9.
+  // The same points through `specula fit --material`: the same minimum — SSE to 1e-9 (as
+  // the curve fits' e2e), the parameters to 1e-5 relative: wasm's libm rounds exp and pow
+  // otherwise than the native one, and Levenberg–Marquardt's stopping point (ftol = xtol
+  // = 1e-8) moves with such rounding by ~1e-6 relative in m (measured: 1.4e-6).
   const pointsCsv = await exportTo(page, 'material-points', work);
   const native = JSON.parse(execFileSync(cli, ['fit', pointsCsv, '--material', '--no-curves', '--distribution', 'beckmann', '--unweighted', '--json']).toString());
   assert.equal(native.schema, doc.schema);
   assert.equal(native.model, doc.model);
   const nat = native.materials[0].material;
   assert.equal(nat.n_used, mat.n_used);
+  assert.ok(Math.abs(nat.report.sse - mat.report.sse) <= 1e-9 * mat.report.sse, `SSE ${nat.report.sse} vs ${mat.report.sse}`);
+  let worst = 0;
   for (const q of mat.report.params) {
     const r = nat.report.params.find((x) => x.name === q.name);
-    assert.ok(Math.abs(r.value - q.value) <= 1e-9 * Math.abs(q.value), `${q.name}: CLI ${r.value}, page ${q.value}`);
+    const rel = Math.abs(r.value - q.value) / Math.abs(q.value);
+    worst = Math.max(worst, rel);
+    assert.ok(rel <= 1e-5, `${q.name}: CLI ${r.value}, page ${q.value}`);
   }
-  assert.ok(Math.abs(nat.report.sse - mat.report.sse) <= 1e-9 * mat.report.sse, `SSE ${nat.report.sse} vs ${mat.report.sse}`);
+  console.log(`e2e: material fit, page vs CLI: SSE ${mat.report.sse} vs ${nat.report.sse}, parameters within ${worst.toExponential(2)} relative`);
   // A click on the disc: the plane through that φr opens in the curve view.
   await page.selectOption('#hemi-show', 'data');
   await page.waitForFunction(() => /MERL channel/.test(window.specula.drawn().source));
