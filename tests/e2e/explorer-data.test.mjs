@@ -451,6 +451,7 @@ test('a dropped MERL file: its hemisphere, a material fit in a worker, the fit e
   await page.waitForFunction(() => location.hash.includes('hemi_kind=lobe'));
   await page.waitForTimeout(250);
   const lobe = await canvasHash(page);
+  console.log(`e2e: 3-D lobe redraw ${await page.$eval('#chart-brdf', (c) => c.dataset.drawMs)} ms (load-dependent)`);
   await page.$eval('#hemi-yaw', (e) => { e.value = '120'; e.dispatchEvent(new Event('input')); });
   await page.waitForFunction(() => location.hash.includes('yaw=120'));
   await page.waitForTimeout(250);
@@ -487,9 +488,10 @@ test('a dropped MERL file: its hemisphere, a material fit in a worker, the fit e
     assert.equal(q.value, p.value, p.name);
   }
   // The same points through `specula fit --material`: the same minimum — SSE to 1e-9 (as
-  // the curve fits' e2e), the parameters to 1e-5 relative: wasm's libm rounds exp and pow
-  // otherwise than the native one, and Levenberg–Marquardt's stopping point (ftol = xtol
-  // = 1e-8) moves with such rounding by ~1e-6 relative in m (measured: 1.4e-6).
+  // the curve fits' e2e), each parameter to 1 % of its standard error: wasm's libm rounds
+  // exp and pow otherwise than the native one, and Levenberg–Marquardt's stopping point
+  // (ftol = xtol = 1e-8) moves with such rounding (measured: m by 1.4e-6 relative, the
+  // poorly determined n by 8.5e-6).
   const pointsCsv = await exportTo(page, 'material-points', work);
   const native = JSON.parse(execFileSync(cli, ['fit', pointsCsv, '--material', '--no-curves', '--distribution', 'beckmann', '--unweighted', '--json']).toString());
   assert.equal(native.schema, doc.schema);
@@ -498,21 +500,27 @@ test('a dropped MERL file: its hemisphere, a material fit in a worker, the fit e
   assert.equal(nat.n_used, mat.n_used);
   assert.ok(Math.abs(nat.report.sse - mat.report.sse) <= 1e-9 * mat.report.sse, `SSE ${nat.report.sse} vs ${mat.report.sse}`);
   let worst = 0;
+  let worstSe = 0;
   for (const q of mat.report.params) {
     const r = nat.report.params.find((x) => x.name === q.name);
     const rel = Math.abs(r.value - q.value) / Math.abs(q.value);
     worst = Math.max(worst, rel);
-    assert.ok(rel <= 1e-5, `${q.name}: CLI ${r.value}, page ${q.value}`);
+    // Within a hundredth of the parameter's own standard error: statistically the same.
+    const inSe = Math.abs(r.value - q.value) / q.stderr;
+    worstSe = Math.max(worstSe, inSe);
+    assert.ok(inSe <= 0.01, `${q.name}: CLI ${r.value}, page ${q.value} ± ${q.stderr}`);
   }
-  console.log(`e2e: material fit, page vs CLI: SSE ${mat.report.sse} vs ${nat.report.sse}, parameters within ${worst.toExponential(2)} relative`);
+  console.log(`e2e: material fit, page vs CLI: SSE ${mat.report.sse} vs ${nat.report.sse}, parameters within ${worst.toExponential(2)} relative, ${worstSe.toExponential(2)} of their standard errors`);
   // A click on the disc: the plane through that φr opens in the curve view.
   await page.selectOption('#hemi-show', 'data');
-  await page.waitForFunction(() => /MERL channel/.test(window.specula.drawn().source));
+  await page.waitForFunction(() => /^MERL channel/.test(window.specula.drawn().source));
+  // The exports scrolled the page: the disc back in the viewport, then where it is.
+  await page.$eval('#chart-brdf', (c) => c.scrollIntoView());
   const box = await page.$eval('#chart-brdf', (c) => { const r = c.getBoundingClientRect(); return { x: r.left, y: r.top }; });
   const target = await page.evaluate(() => window.specula.hoverTargets().find((h) => /^θr = 41\.00°, φr = 60\.00°/.test(h.text)));
   assert.ok(target, 'a cell at (41°, 60°)');
   await page.mouse.click(box.x + target.x, box.y + target.y);
-  await page.waitForFunction(() => location.hash.includes('view=curves'));
+  await page.waitForFunction(() => location.hash.includes('view=curves') || /No slice/.test(document.getElementById('message').textContent));
   assert.match(await page.textContent('#message'), /plane φr 60°\|240° at θi 60° opened in the curve view/);
   assert.deepEqual(errors, []);
   await context.close();

@@ -116,17 +116,11 @@ pub fn draw_lobe<DB: DrawingBackend>(
     }
     // Farthest first: plotters' larger projected depth is farther from the viewer.
     quads.sort_by_key(|q| std::cmp::Reverse(q.0));
-    let edge = theme.background.mix(0.25).stroke_width(1);
+    // Filled quads only: outlining each as well doubled the drawing time in the page.
     cc.draw_series(
         quads
             .iter()
             .map(|(_, q, c)| Polygon::new(q.to_vec(), c.filled())),
-    )
-    .map_err(err)?;
-    cc.draw_series(
-        quads
-            .iter()
-            .map(|(_, q, _)| PathElement::new(vec![q[0], q[1], q[2], q[3], q[0]], edge)),
     )
     .map_err(err)?;
     // The incident direction (θi, φi = 0) as a line to the rim.
