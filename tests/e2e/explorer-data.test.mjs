@@ -525,3 +525,36 @@ test('a dropped MERL file: its hemisphere, a material fit in a worker, the fit e
   assert.deepEqual(errors, []);
   await context.close();
 });
+
+test('the hemisphere view’s URL state opens the same view, and an in-plane dataset’s hemisphere shows what is missing', async () => {
+  const url = new URL(baseUrl);
+  url.hash = 'view=hemisphere&hemi_show=data&hemi_kind=lobe&yaw=45&pitch=10&theta_i=30&lambda=1550';
+  const { context, page, errors } = await openExplorer({ url: url.href });
+  await page.waitForFunction(() => window.specula.drawn()?.kind === 'hemisphere');
+  const controls = await page.evaluate(() => ({
+    kind: document.getElementById('hemi-kind').value,
+    yaw: document.getElementById('hemi-yaw').value,
+    pitch: document.getElementById('hemi-pitch').value,
+    hidden: document.getElementById('hemi-controls').hidden,
+    tab: document.querySelector('[data-view][aria-selected=true]').dataset.view,
+  }));
+  assert.deepEqual(controls, { kind: 'lobe', yaw: '45', pitch: '10', hidden: false, tab: 'hemisphere' });
+  const hash = new URLSearchParams((await page.evaluate(() => location.hash)).slice(1));
+  assert.deepEqual([hash.get('hemi_kind'), hash.get('yaw'), hash.get('pitch')], ['lobe', '45', '10']);
+  // The demo is measured in the plane of incidence only: on the disc, every cell off the
+  // plane (beyond the 30° the resampling bridges) is drawn as missing.
+  await page.selectOption('#hemi-kind', 'disc');
+  await page.waitForFunction(() => location.hash.includes('hemi_kind=disc'));
+  await page.waitForTimeout(250);
+  const drawn = await page.evaluate(() => window.specula.drawn());
+  assert.equal(drawn.cells, 4050);
+  assert.ok(drawn.missing > 0.5 * drawn.cells && drawn.missing < drawn.cells, `${drawn.missing} missing`);
+  assert.match(drawn.source, /its curves as polar tables/);
+  // SVG export of the view.
+  const svg = readFileSync(await exportTo(page, 'svg', work), 'utf8');
+  assert.match(svg, /^<svg/);
+  assert.match(svg, /over the hemisphere, θi = 30°/);
+  assert.match(svg, /no data/);
+  assert.deepEqual(errors, []);
+  await context.close();
+});
