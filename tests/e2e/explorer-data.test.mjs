@@ -555,6 +555,12 @@ test('the hemisphere view’s URL state opens the same view, and an in-plane dat
   assert.match(svg, /^<svg/);
   assert.match(svg, /over the hemisphere, θi = 30°/);
   assert.match(svg, /no data/);
+  // PNG at a chosen size and dpi: 1500 × 1000 px at 300 dpi (11 811 px per metre).
+  await page.fill('#png-width', '1500');
+  await page.fill('#png-height', '1000');
+  await page.fill('#png-dpi', '300');
+  const png = pngInfo(readFileSync(await exportTo(page, 'png', work)));
+  assert.deepEqual(png, { width: 1500, height: 1000, ppm: Math.round(300 / 0.0254) });
   assert.deepEqual(errors, []);
   await context.close();
 });
