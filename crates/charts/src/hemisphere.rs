@@ -149,18 +149,34 @@ pub fn diverging(t: f64) -> RGBColor {
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
-/// The colour of `value` on the chart's scale spanning `range`; `None`: no data.
-pub fn cell_colour(scale: HemiScale, range: (f64, f64), value: f64) -> Option<RGBColor> {
+/// Where `value` falls on the chart's scale spanning `range`, in [0, 1] (clamped);
+/// `None`: no data.
+pub fn scale_position(scale: HemiScale, range: (f64, f64), value: f64) -> Option<f64> {
     let u = match scale {
         HemiScale::LogBrdf if value > 0.0 && value.is_finite() => value.log10(),
         HemiScale::Residual if value.is_finite() => value,
         _ => return None,
     };
-    let t = (u - range.0) / (range.1 - range.0);
-    Some(match scale {
+    Some(((u - range.0) / (range.1 - range.0)).clamp(0.0, 1.0))
+}
+
+/// The scale's colour at position `t` ∈ [0, 1].
+pub fn scale_colour(scale: HemiScale, t: f64) -> RGBColor {
+    match scale {
         HemiScale::LogBrdf => viridis(t),
         HemiScale::Residual => diverging(t),
-    })
+    }
+}
+
+/// The colour of `value` on the chart's scale spanning `range`; `None`: no data.
+pub fn cell_colour(scale: HemiScale, range: (f64, f64), value: f64) -> Option<RGBColor> {
+    scale_position(scale, range, value).map(|t| scale_colour(scale, t))
+}
+
+/// The disc's fill level of `value`: its scale position as one of 256 levels (what a
+/// screen shows apart); `None`: no data.
+pub fn cell_level(scale: HemiScale, range: (f64, f64), value: f64) -> Option<u8> {
+    scale_position(scale, range, value).map(|t| (t * 255.0).round() as u8)
 }
 
 /// The φr edges of column `j` of periodic centres `phi` (midpoints to the neighbours,
@@ -208,7 +224,9 @@ fn sector(
     pts
 }
 
-/// Draws `chart` on `area`; a hover target at each cell's centre.
+/// Draws `chart` on `area`; a hover target at each cell's centre. Neighbouring cells of a
+/// ring at the same colour level ([`cell_level`]) are filled as one sector, coloured at
+/// that level: the same picture with far fewer fills where the data are smooth.
 ///
 /// # Errors
 /// The backend's drawing errors, as text; a chart whose values are not rows × columns.
@@ -275,14 +293,30 @@ pub fn draw_hemisphere<DB: DrawingBackend>(
     for i in 0..nt {
         let (t0, t1) = cell_edges(&chart.theta_r_deg, i);
         let (t0, t1) = (t0.clamp(0.0, 90.0), t1.clamp(0.0, 90.0));
-        for j in 0..np {
-            let v = chart.values[i * np + j];
-            let colour = cell_colour(chart.scale, range, v);
-            let pts = sector(&d, base, (t0, t1), phi_edges(&chart.phi_r_deg, j));
-            area.draw(&Polygon::new(pts, colour.unwrap_or(NO_DATA).filled()))
+        let row = &chart.values[i * np..(i + 1) * np];
+        let levels: Vec<Option<u8>> = row
+            .iter()
+            .map(|&v| cell_level(chart.scale, range, v))
+            .collect();
+        let mut j = 0;
+        while j < np {
+            let mut k = j;
+            while k + 1 < np && levels[k + 1] == levels[j] {
+                k += 1;
+            }
+            let (a0, _) = phi_edges(&chart.phi_r_deg, j);
+            let (_, a1) = phi_edges(&chart.phi_r_deg, k);
+            let colour =
+                levels[j].map_or(NO_DATA, |l| scale_colour(chart.scale, f64::from(l) / 255.0));
+            let pts = sector(&d, base, (t0, t1), (a0, a1));
+            area.draw(&Polygon::new(pts, colour.filled()))
                 .map_err(err)?;
+            j = k + 1;
+        }
+        for j in 0..np {
+            let v = row[j];
             let (x, y) = d.pixel(chart.theta_r_deg[i], chart.phi_r_deg[j]);
-            let readout = match colour {
+            let readout = match levels[j] {
                 Some(_) => Readout::new(
                     template.clone(),
                     [chart.theta_r_deg[i], chart.phi_r_deg[j], v],
@@ -394,10 +428,7 @@ pub fn draw_hemisphere<DB: DrawingBackend>(
         HemiScale::LogBrdf => Axis::new("log₁₀ BRDF", "sr⁻¹"),
         HemiScale::Residual => Axis::new("log₁₀(model / data)", ""),
     };
-    let colour = |t: f64| match chart.scale {
-        HemiScale::LogBrdf => viridis(t),
-        HemiScale::Residual => diverging(t),
-    };
+    let colour = |t: f64| scale_colour(chart.scale, t);
     colour_bar_with(area, theme, &axis, range, rect, &colour)?;
     Ok(hovers)
 }

@@ -81,10 +81,15 @@ fn a_cell_lands_where_computed_by_hand_in_its_colour() {
         .unwrap();
     assert_eq!((h.x, h.y), (250, 134));
     assert!(h.text().ends_with("BRDF = 0.5000 sr⁻¹"), "{}", h.text());
-    // Decades 1e-3 … 1 around 0.005 and 0.5: t = (log₁₀ 0.5 + 3) / 3.
+    // Decades 1e-3 … 1 around 0.005 and 0.5: t = (log₁₀ 0.5 + 3) / 3, filled at its level
+    // of 256.
+    let level = |t: f64| (t * 255.0f64).round() / 255.0;
     let t = (0.5f64.log10() + 3.0) / 3.0;
-    let want = rgb(viridis(t));
-    let cells: Vec<&PathEl> = rec.polygons.iter().take(12).collect();
+    let want = rgb(viridis(level(t)));
+    // Per ring, runs of one level: (15°) grey ×2, 0.005, grey; (45°) grey, 0.5, grey ×2;
+    // (75°) grey ×4 — seven sectors.
+    let cells: Vec<&PathEl> = rec.polygons.iter().collect();
+    assert_eq!(cells.len(), 7);
     let hit: Vec<&&PathEl> = cells
         .iter()
         .filter(|p| contains(&p.points, (250.0, 133.5)))
@@ -96,9 +101,15 @@ fn a_cell_lands_where_computed_by_hand_in_its_colour() {
     let p2 = (250.0 + 139.0 / 6.0, 203.0);
     let hit2: Vec<_> = cells.iter().filter(|p| contains(&p.points, p2)).collect();
     assert_eq!(hit2.len(), 1);
-    assert_eq!(hit2[0].color, rgb(viridis(t2)));
-    // The ten others are grey, and say so.
-    assert_eq!(cells.iter().filter(|p| p.color == rgb(NO_DATA)).count(), 10);
+    assert_eq!(hit2[0].color, rgb(viridis(level(t2))));
+    // The other sectors are grey, and every other cell says so.
+    assert_eq!(cells.iter().filter(|p| p.color == rgb(NO_DATA)).count(), 5);
+    // The outer ring is one grey sector all round: it holds the rim's left and right.
+    for p in [(250.0 - 130.0, 203.0), (250.0 + 130.0, 203.0)] {
+        let hit: Vec<_> = cells.iter().filter(|c| contains(&c.points, p)).collect();
+        assert_eq!(hit.len(), 1);
+        assert_eq!(hit[0].color, rgb(NO_DATA));
+    }
     assert_eq!(
         hovers
             .iter()
@@ -155,10 +166,10 @@ fn residuals_are_symmetric_about_zero() {
     let zero = rec
         .polygons
         .iter()
-        .take(12)
         .find(|p| contains(&p.points, (250.0 + 139.0 / 6.0, 203.0)))
         .unwrap();
-    assert_eq!(zero.color, rgb(diverging(0.5)));
+    // 0 is the scale's middle, level 128 of 255.
+    assert_eq!(zero.color, rgb(diverging(128.0 / 255.0)));
     assert!(rec.texts.iter().any(|t| t.text == "log₁₀(model / data)"));
 }
 
