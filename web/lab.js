@@ -238,9 +238,11 @@
     ui.budget = h('div', { id: 'lab-budget', class: 'lab-budget', 'aria-live': 'polite' });
     ui.viewCurves = h('button', { type: 'button', role: 'tab', id: 'lab-view-curves', 'aria-selected': 'true', onclick: () => setView('curves') }, 'BRDF vs θr');
     ui.viewMap = h('button', { type: 'button', role: 'tab', id: 'lab-view-map', 'aria-selected': 'false', onclick: () => setView('map') }, 'θr × λ map');
+    // An out-of-plane plan's points over the hemisphere (θr radius, φr angle) at one θi and λ.
+    ui.viewHemi = h('button', { type: 'button', role: 'tab', id: 'lab-view-hemisphere', 'aria-selected': 'false', onclick: () => setView('hemisphere') }, 'hemisphere');
     ui.chartLambda = h('select', { id: 'lab-chart-lambda', 'aria-label': 'chart wavelength', onchange: scheduleDraw }, h('option', { value: '' }, 'latest'));
     ui.chartThetaI = h('select', { id: 'lab-chart-theta-i', 'aria-label': 'chart θi', onchange: scheduleDraw }, h('option', { value: '' }, 'latest'));
-    ui.chartPol = h('select', { id: 'lab-chart-pol', 'aria-label': 'analyzer of the map', onchange: scheduleDraw },
+    ui.chartPol = h('select', { id: 'lab-chart-pol', 'aria-label': 'analyzer of the map and the hemisphere', onchange: scheduleDraw },
       h('option', { value: '' }, 'first'), h('option', { value: 's' }, 's'), h('option', { value: 'p' }, 'p'), h('option', { value: 'unpolarized' }, 'none'));
 
     // Scans list.
@@ -318,7 +320,7 @@
         h('section', { class: 'lab-card lab-wide', 'aria-labelledby': 'lab-h-plots' },
           h('h3', { id: 'lab-h-plots' }, 'Live plots'),
           h('div', { class: 'lab-row' },
-            h('span', { role: 'tablist', 'aria-label': 'chart kind', class: 'lab-views' }, ui.viewCurves, ui.viewMap),
+            h('span', { role: 'tablist', 'aria-label': 'chart kind', class: 'lab-views' }, ui.viewCurves, ui.viewMap, ui.viewHemi),
             h('label', {}, 'λ ', ui.chartLambda), h('label', {}, 'θi ', ui.chartThetaI), h('label', {}, 'map analyzer ', ui.chartPol)),
           h('figure', { class: 'lab-chart' }, ui.canvas, ui.chartCaption),
           ui.budget),
@@ -1207,6 +1209,7 @@
     state.view = v;
     ui.viewCurves.setAttribute('aria-selected', String(v === 'curves'));
     ui.viewMap.setAttribute('aria-selected', String(v === 'map'));
+    ui.viewHemi.setAttribute('aria-selected', String(v === 'hemisphere'));
     scheduleDraw();
   }
 
@@ -1336,7 +1339,7 @@
       // What the export has at this θi (and λ): repeats averaged (lab.rs).
       let handle;
       try {
-        handle = wasm.ex.open_scan(s.follower, thetaI, kind === 'curves' ? lambda : undefined);
+        handle = wasm.ex.open_scan(s.follower, thetaI, kind === 'map' ? undefined : lambda);
       } catch (e) {
         ui.chartCaption.textContent = `${s.have} points; ${e && e.message ? e.message : e}.`;
         return;
@@ -1346,6 +1349,14 @@
       const pol = ui.chartPol.value;
       const dark = window.matchMedia && window.matchMedia('(prefers-color-scheme: dark)').matches;
       const trMin = s.plan && s.plan.theta_r ? s.plan.theta_r.min_deg : -90;
+      if (kind === 'hemisphere') {
+        const d = wasm.ex.draw_scan_hemisphere(ui.canvas, handle, pol, lambda, thetaI, dark);
+        ui.canvas.dataset.points = String(d.cells - d.missing);
+        ui.canvas.dataset.draws = String(Number(ui.canvas.dataset.draws || 0) + 1);
+        ui.chartCaption.textContent = `${d.cells - d.missing} of ${d.cells} cells with a value from ${s.have} points: the hemisphere (θr radius, φr angle) at θi = ${d.theta_i_deg}°, λ = ${d.lambda_nm} nm.`;
+        d.free();
+        return;
+      }
       const drawn = JSON.parse(wasm.ex.draw(ui.canvas, JSON.stringify({
         kind, dataset: handle, samples: [], pols: kind === 'map' && pol ? [pol] : [],
         lambda_nm: lambda, theta_i_deg: thetaI, theta_r_min_deg: Math.max(-90, Math.min(0, trMin)), dark,

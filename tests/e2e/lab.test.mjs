@@ -259,6 +259,16 @@ test('out of plane from the page: the hemisphere preset\'s count, a cross-plane 
   assert.deepEqual([...new Set(geometry.map((g) => g[1]))].sort((a, b) => a - b), [160, 180, 200]);
   // The live view keeps working with out-of-plane points (its caption says what it drew).
   assert.doesNotMatch(await page.textContent('#lab-chart-caption'), /failed/);
+  // Its hemisphere view draws over (θr, φr) and says how many of the view's cells the
+  // arc's one ring of points fills (the native test holds the cells' values).
+  const draws = Number(await page.getAttribute('#lab-chart', 'data-draws') || 0);
+  await page.click('#lab-view-hemisphere');
+  await page.waitForFunction((n) => {
+    const c = document.getElementById('lab-chart');
+    return Number(c.dataset.draws || 0) > n
+      && /cells with a value from 6 points: the hemisphere/.test(document.getElementById('lab-chart-caption').textContent);
+  }, draws, { timeout: 15000 });
+  assert.equal(await page.getAttribute('#lab-view-hemisphere', 'aria-selected'), 'true');
   await page.screenshot({ path: screenshotPath('lab-cross-plane'), fullPage: true });
   assert.deepEqual(realErrors(errors), []);
   await context.close();

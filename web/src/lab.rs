@@ -826,4 +826,67 @@ impl Explorer {
         }
         Ok(self.add(&format!("scan {}", follower.scan_id), ds, String::new()))
     }
+
+    /// Draws the live hemisphere of a scan's dataset `handle` (opened by
+    /// [`Explorer::open_scan`] at one θi and λ) on `canvas`: the measured BRDF over
+    /// (θr, φr) as a disc ([`Explorer::scan_hemisphere_view`]).
+    ///
+    /// # Errors
+    /// As [`Explorer::scan_hemisphere_view`] and [`Explorer::draw_hemisphere`].
+    pub fn draw_scan_hemisphere(
+        &mut self,
+        canvas: &web_sys::HtmlCanvasElement,
+        handle: u32,
+        pol: &str,
+        lambda_nm: f64,
+        theta_i_deg: f64,
+        dark: bool,
+    ) -> Result<crate::explorer::HemisphereDrawn, JsError> {
+        let v = self
+            .scan_hemisphere_view(handle, pol, lambda_nm, theta_i_deg, dark)
+            .map_err(|e| JsError::new(&e))?;
+        self.draw_hemisphere(canvas, &v)
+    }
+}
+
+impl Explorer {
+    /// The hemisphere view of a scan's dataset `handle` at (`theta_i_deg`, `lambda_nm`):
+    /// its sample's data as a disc, for analyzer `pol` (`s`, `p`, `unpolarized`; empty:
+    /// the first the dataset has) — an out-of-plane plan's live view.
+    ///
+    /// # Errors
+    /// No such dataset, an empty one, or a bad analyzer name or angle.
+    pub fn scan_hemisphere_view(
+        &self,
+        handle: u32,
+        pol: &str,
+        lambda_nm: f64,
+        theta_i_deg: f64,
+        dark: bool,
+    ) -> Result<crate::explorer::HemisphereView, String> {
+        let ds = self.dataset(handle)?;
+        let sample = ds
+            .samples()
+            .first()
+            .map(|s| s.id.clone())
+            .ok_or("the scan has no sample yet")?;
+        let pol = if pol.is_empty() {
+            ds.points()
+                .next()
+                .map(|p| p.polarization.name().to_string())
+                .ok_or("the scan has no points to draw yet")?
+        } else {
+            pol.to_string()
+        };
+        crate::explorer::HemisphereView::build(
+            handle,
+            &sample,
+            &pol,
+            (lambda_nm, theta_i_deg),
+            "data",
+            "disc",
+            (0.0, 30.0),
+            dark,
+        )
+    }
 }

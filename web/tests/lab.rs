@@ -657,3 +657,53 @@ fn the_followers_conversions_follow_every_new_point_and_reply() {
     f.set_sample("3#");
     assert_eq!(f.chart_dataset(0.0, None).unwrap().samples()[0].id, "3#");
 }
+
+/// An out-of-plane scan's live view: its points over the hemisphere at one θi and λ, drawn
+/// through the explorer's hemisphere view of the scan's dataset. A cell at a measured
+/// direction holds the measured BRDF; the source side, never measured, is empty.
+#[test]
+fn an_out_of_plane_scans_live_hemisphere_shows_its_points_where_they_were_measured() {
+    let mut f = ScanFollower::new("h");
+    f.set_sample("4#");
+    let (theta_r, phi_r) = ([21.0, 41.0, 61.0], [140.0, 160.0, 180.0, 200.0, 220.0]);
+    let brdf = |tr: f64, pr: f64| 0.5 + tr / 40.0 + (pr - 180.0).abs() / 100.0;
+    let mut seq = 0;
+    for tr in theta_r {
+        for pr in phi_r {
+            let mut p = point(seq, tr, 0, brdf(tr, pr));
+            p.phi_r_deg = pr;
+            f.take_frame(&event("h", p));
+            seq += 1;
+        }
+    }
+    let mut ex = specula_web::Explorer::new();
+    let ds = f.chart_dataset(30.0, Some(1550.0)).unwrap();
+    let h = ex.add("scan h", ds, String::new());
+    let v = ex.scan_hemisphere_view(h, "", 1550.0, 30.0, false).unwrap();
+    let (chart, drawn) = ex.hemisphere_chart(&v).unwrap();
+    assert_eq!((drawn.theta_i_deg, drawn.lambda_nm), (30.0, 1550.0));
+    let cell = |tr: f64, pr: f64| {
+        let i = chart.theta_r_deg.iter().position(|&t| t == tr).unwrap();
+        let j = chart.phi_r_deg.iter().position(|&p| p == pr).unwrap();
+        chart.values[i * chart.phi_r_deg.len() + j]
+    };
+    for tr in theta_r {
+        for pr in phi_r {
+            let (got, want) = (cell(tr, pr), brdf(tr, pr));
+            assert!(
+                (got - want).abs() <= 1e-9 * want,
+                "θr {tr} φr {pr}: {got} vs {want}"
+            );
+        }
+    }
+    // The source side (φr = 0) and beyond the measured θr were never measured.
+    assert!(cell(41.0, 0.0).is_nan(), "{}", cell(41.0, 0.0));
+    assert!(cell(85.0, 180.0).is_nan(), "{}", cell(85.0, 180.0));
+    assert!(drawn.missing > 0 && drawn.missing < drawn.cells);
+    // A bad analyzer is named.
+    let e = ex
+        .scan_hemisphere_view(h, "q", 1550.0, 30.0, false)
+        .and_then(|v| ex.hemisphere_chart(&v).map(|_| ()))
+        .unwrap_err();
+    assert!(e.contains("q"), "{e}");
+}
