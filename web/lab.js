@@ -209,7 +209,8 @@
         showPhiR();
         // Out of plane for the first time: the offsets of that arc's preset to start from.
         if (wasm && ui.phiRArc.value !== 'in_plane' && val('lab-plan-phi-r').trim() === '') {
-          setVal('lab-plan-phi-r', wasm_bindgen.LabPlan.preset(ui.phiRArc.value, '4#').form().phi_r);
+          const form = /** @type {Record<string, string>} */ (wasm_bindgen.LabPlan.preset(ui.phiRArc.value, '4#').form());
+          setVal('lab-plan-phi-r', form.phi_r);
         }
       }
       planChanged();
