@@ -202,8 +202,10 @@ fn read_text(path: &Path) -> Result<String> {
 
 /// The single-file explorer's size budget. The wasm bundle is most of it
 /// (base64 adds a third); this leaves room for growth while catching an
-/// accidental debug build or a duplicated bundle.
-pub const SINGLE_FILE_BUDGET: u64 = 4 * 1024 * 1024;
+/// accidental debug build (over 10 MB) or a duplicated bundle. 5 MiB since the
+/// hemisphere view and the page's material fit (a 3.35 MB bundle, a 4.89 MB
+/// file; BENCHMARKS.md, "What the bundle is made of").
+pub const SINGLE_FILE_BUDGET: u64 = 5 * 1024 * 1024;
 
 /// Writes the single-file explorer to `out` (`dist/specula-explorer.html`):
 /// `index.html` with the stylesheets in `<style>`, the classic scripts inlined
