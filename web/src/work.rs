@@ -115,6 +115,19 @@ impl<R: std::io::Read> std::io::Read for Progress<'_, R> {
     }
 }
 
+/// A reader's progress as `on_progress(bytes_read, total)` calls (a failing callback is
+/// ignored: progress is informative).
+fn progress(on_progress: &js_sys::Function, total: usize) -> impl FnMut(usize) + '_ {
+    let total = total as f64;
+    move |done: usize| {
+        let _ = on_progress.call2(
+            &wasm_bindgen::JsValue::NULL,
+            &(done as f64).into(),
+            &total.into(),
+        );
+    }
+}
+
 /// [`parse_file`], calling `on_progress(bytes_read, total)` as the reader goes (every
 /// 4 MiB) — the worker's progress bar for large files.
 ///
@@ -127,14 +140,7 @@ pub fn parse_file_with_progress(
     options: &str,
     on_progress: &js_sys::Function,
 ) -> Result<Vec<u8>, JsError> {
-    let total = bytes.len() as f64;
-    let mut report = |done: usize| {
-        let _ = on_progress.call2(
-            &wasm_bindgen::JsValue::NULL,
-            &(done as f64).into(),
-            &total.into(),
-        );
-    };
+    let mut report = progress(on_progress, bytes.len());
     parse_with(name, bytes, options, &mut report).map_err(|e| JsError::new(&e))
 }
 
@@ -257,14 +263,7 @@ pub fn parse_file_parts(
     options: &str,
     on_progress: &js_sys::Function,
 ) -> Result<Parsed, JsError> {
-    let total = bytes.len() as f64;
-    let mut report = |done: usize| {
-        let _ = on_progress.call2(
-            &wasm_bindgen::JsValue::NULL,
-            &(done as f64).into(),
-            &total.into(),
-        );
-    };
+    let mut report = progress(on_progress, bytes.len());
     parse_parts(name, bytes, options, &mut report).map_err(|e| JsError::new(&e))
 }
 
