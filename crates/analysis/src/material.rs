@@ -53,8 +53,15 @@
 //! template value) each band's (ρd, ρs) ≥ 0 solve the relative-error linear least squares
 //! Σ ((ρd/π + ρs Sᵢ − fᵢ)/fᵢ)² (Sᵢ: the lobe with ρs = 1), the true objective ranks the
 //! grid, and Levenberg–Marquardt runs from the best [`MATERIAL_STARTS`] local minima of the
-//! grid; the lowest SSE is kept. On more than 65 536 points the screen runs on every k-th
-//! point of each band (it only ranks starts; the fit uses every point).
+//! grid; the lowest SSE is kept.
+//!
+//! On more than [`START_POINTS`] points the screen and the starts run on every k-th point of
+//! each band: they only find the basins, which a uniform subset of tens of thousands of
+//! points shows as well as the whole set. The best of their optima — and any other optimum
+//! apart from it, so that a ranking by the subset's SSE decides nothing — is then polished
+//! by Levenberg–Marquardt on every point, with the fit's tolerances: the result is the
+//! whole set's optimum, reached in a few full-size iterations instead of a few dozen
+//! ([`MaterialFit::start_points`] says how many points the starts used).
 //!
 //! ## What is reported
 //!
@@ -93,8 +100,9 @@ pub const MATERIAL_STARTS: usize = 2;
 /// Grid points of the start's screen over m.
 const SCREEN_M: usize = 24;
 
-/// The screen runs on at most about this many points (every k-th of each band).
-const SCREEN_POINTS: usize = 65_536;
+/// The screen and the starts run on at most about this many points (every k-th of each
+/// band); their optima are then polished on every point.
+const START_POINTS: usize = 65_536;
 
 /// A sample's points, any geometry: columns of equal length.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -370,6 +378,10 @@ pub struct MaterialFit {
     pub per_lambda: Vec<ResidualStats>,
     /// Local fits run (the screen's starts).
     pub n_starts: usize,
+    /// Points the starts ran on ([`START_POINTS`]; `n_used` when the starts ran on every
+    /// point, as below that size).
+    #[serde(default)]
+    pub start_points: usize,
 }
 
 impl MaterialFit {
@@ -1116,23 +1128,22 @@ pub fn fit_material(
         .sigma
         .as_ref()
         .map(|s| point_weights(&pr.y, s, cfg.scale));
-    // The screen ranks starts: on a large set, every k-th point of each band is enough.
-    let stride = pr.y.len().div_ceil(SCREEN_POINTS).max(1);
-    let mut starts = if stride > 1 {
-        let thin = pr.thinned(stride);
-        let w = thin
-            .sigma
-            .as_ref()
-            .map(|s| point_weights(&thin.y, s, cfg.scale));
-        let thin_obj = Objective {
-            problem: &thin,
-            names: names.clone(),
-            bounds: bounds.clone(),
-        };
-        screen(&thin, &thin_obj, w.as_deref())
-    } else {
-        screen(&pr, &obj, weights.as_deref())
+    // On a large set the screen and the starts run on every k-th point of each band.
+    let stride = pr.y.len().div_ceil(START_POINTS).max(1);
+    let thin = (stride > 1).then(|| pr.thinned(stride));
+    let thin_weights: Option<Vec<f64>> = thin
+        .as_ref()
+        .and_then(|t| t.sigma.as_ref().map(|s| point_weights(&t.y, s, cfg.scale)));
+    let thin_obj = thin.as_ref().map(|t| Objective {
+        problem: t,
+        names: names.clone(),
+        bounds: bounds.clone(),
+    });
+    let (start_obj, start_weights) = match &thin_obj {
+        Some(o) => (o, thin_weights.as_deref()),
+        None => (&obj, weights.as_deref()),
     };
+    let mut starts = screen(start_obj.problem, start_obj, start_weights);
     for s in &mut starts {
         for (v, f) in s.iter_mut().zip(&fixed) {
             if let Some(f) = f {
@@ -1144,13 +1155,10 @@ pub fn fit_material(
         multistart: None,
         ..cfg.options
     };
-    let mut best: Option<FitReport> = None;
     let mut last_err = None;
     let (mut iterations, mut evals) = (0, 0);
     let n_starts = starts.len();
-    // The starts side by side (each fit's model evaluations spread over the cores too), so
-    // that one fit's serial steps (the QR of its Jacobian) overlap the other's.
-    let run_start = |s: &Vec<f64>| {
+    let run = |o: &Objective<'_>, w: Option<&[f64]>, s: &Vec<f64>| {
         let params: Vec<Parameter> = (0..n)
             .map(|j| {
                 let (lo, hi) = bounds[j];
@@ -1165,36 +1173,58 @@ pub fn fit_material(
                 if fixed[j].is_some() { p.fixed() } else { p }
             })
             .collect();
-        match specula_fit::fit_shared(&obj, &params, weights.as_deref(), &pr.shared, &opts) {
+        match specula_fit::fit_shared(o, &params, w, &o.problem.shared, &opts) {
             Err(FitError::IterationLimit { report_so_far }) => Ok(*report_so_far),
             other => other,
         }
     };
-    #[cfg(feature = "parallel")]
-    let results: Vec<Result<FitReport, FitError>> = {
-        use rayon::prelude::*;
-        starts.par_iter().map(run_start).collect()
+    // The starts side by side (each fit's model evaluations spread over the cores too), so
+    // that one fit's serial steps overlap the other's.
+    let run_all = |o: &Objective<'_>, w: Option<&[f64]>, from: &[Vec<f64>]| {
+        #[cfg(feature = "parallel")]
+        let results: Vec<Result<FitReport, FitError>> = {
+            use rayon::prelude::*;
+            from.par_iter().map(|s| run(o, w, s)).collect()
+        };
+        #[cfg(not(feature = "parallel"))]
+        let results: Vec<Result<FitReport, FitError>> = from.iter().map(|s| run(o, w, s)).collect();
+        results
     };
-    #[cfg(not(feature = "parallel"))]
-    let results: Vec<Result<FitReport, FitError>> = starts.iter().map(run_start).collect();
-    for result in results {
-        match result {
-            Ok(r) if r.sse.is_finite() => {
-                iterations += r.n_iterations;
-                evals += r.n_evals;
-                if best.as_ref().is_none_or(|b| r.sse < b.sse) {
-                    best = Some(r);
+    // Each start's optimum (finite SSE), best first; the iterations counted.
+    let mut optima = |results: Vec<Result<FitReport, FitError>>| {
+        let mut ok = Vec::new();
+        for result in results {
+            match result {
+                Ok(r) if r.sse.is_finite() => {
+                    iterations += r.n_iterations;
+                    evals += r.n_evals;
+                    ok.push(r);
                 }
+                Ok(r) => {
+                    last_err = Some(AnalysisError::InvalidInput(format!(
+                        "material fit: non-finite SSE {} from a start",
+                        r.sse
+                    )));
+                }
+                Err(e) => last_err = Some(AnalysisError::Fit(e)),
             }
-            Ok(r) => {
-                last_err = Some(AnalysisError::InvalidInput(format!(
-                    "material fit: non-finite SSE {} from a start",
-                    r.sse
-                )));
-            }
-            Err(e) => last_err = Some(AnalysisError::Fit(e)),
         }
+        ok.sort_by(|a, b| a.sse.total_cmp(&b.sse));
+        ok
+    };
+    let mut found = optima(run_all(start_obj, start_weights, &starts));
+    if thin.is_some() {
+        // Polish the distinct optima on every point.
+        let mut polish: Vec<Vec<f64>> = Vec::new();
+        for r in &found {
+            let v = r.values();
+            if polish.iter().all(|p| distinct_optima(p, &v)) {
+                polish.push(v);
+            }
+        }
+        found = optima(run_all(&obj, weights.as_deref(), &polish));
     }
+    let best = found.into_iter().next();
     let Some(mut report) = best else {
         return Err(last_err.unwrap_or(AnalysisError::NoPeak));
     };
@@ -1252,7 +1282,16 @@ pub fn fit_material(
         per_theta_i,
         per_lambda,
         n_starts,
+        start_points: start_obj.problem.y.len(),
     })
+}
+
+/// Whether two optima of the starts are apart: a parameter differs by more than 10⁻⁶ of
+/// its size (two starts that reached one optimum agree to the fit's tolerances, 10⁻⁸).
+fn distinct_optima(a: &[f64], b: &[f64]) -> bool {
+    a.iter()
+        .zip(b)
+        .any(|(&x, &y)| (x - y).abs() > 1e-6 * x.abs().max(y.abs()).max(1e-300))
 }
 
 fn stats(at: f64, idx: impl Iterator<Item = usize>, r: &[f64], w: Option<&[f64]>) -> ResidualStats {

@@ -151,6 +151,51 @@ fn exact_out_of_plane_recovers_shared_m_and_band_parameters() {
     check(&pts, |v, _| 1e-6 * v);
 }
 
+/// A hemisphere grid of 13,915 geometries: 83,490 points over the bands and analyzers, more
+/// than the starts run on (65,536), so the starts run on every second point and their
+/// optimum is polished on all of them.
+fn dense_grid() -> Vec<(f64, f64, f64, f64)> {
+    let mut g = Vec::new();
+    for a in 0..10 {
+        let ti = 5.0 + 7.5 * a as f64;
+        for b in 0..29 {
+            let tr = 2.0 + 3.0 * b as f64;
+            for k in 0..48 {
+                let pr = 7.5 * k as f64;
+                if !(pr == 0.0 && (tr - ti).abs() < 1e-9) {
+                    g.push((ti, 0.0, tr, pr));
+                }
+            }
+        }
+    }
+    g
+}
+
+#[test]
+fn a_large_set_polished_on_every_point_recovers_the_truth() {
+    let pts = synthetic(&dense_grid(), 0.0, 0);
+    assert_eq!(pts.len(), 83_490);
+    let fit = fit_physical(&pts);
+    assert_eq!(fit.n_used, pts.len());
+    assert_eq!(fit.start_points, pts.len().div_ceil(2));
+    // The reported fit is the polish, on every point.
+    assert_eq!(fit.report.n_points, pts.len());
+    check(&pts, |v, _| 1e-6 * v);
+    // Noisy, y = f·exp(0.02 z) with σ = 0.02·y: Gaussian in the log residuals with weights
+    // that do not depend on z, so the whole set's optimum is unbiased and within 3 of its
+    // standard errors, which are those of 83,490 points. (Noise f·(1 + 0.02 z) would bias
+    // ln y by −σ²/2 = −2·10⁻⁴, and σ = 0.02·f weights by e^{0.04 z}: each a bias of a few
+    // of these standard errors.)
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(13);
+    let normal = Normal::new(0.0, 1.0).unwrap();
+    let mut noisy = pts.clone();
+    for (y, s) in noisy.brdf.iter_mut().zip(pts.brdf.iter()) {
+        *y = s * (0.02f64 * normal.sample(&mut rng)).exp();
+    }
+    noisy.sigma = noisy.brdf.iter().map(|y| Some(0.02 * y)).collect();
+    check(&noisy, |_, se| 3.0 * se.expect("a standard error"));
+}
+
 #[test]
 fn noisy_fits_cover_the_truth_within_their_uncertainties() {
     for (grid, seed) in [(in_plane_grid(), 7), (out_of_plane_grid(), 11)] {

@@ -81,6 +81,7 @@ mod model;
 mod multistart;
 mod options;
 mod param;
+mod reduce;
 mod report;
 mod shared;
 mod solver;

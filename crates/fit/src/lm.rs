@@ -37,6 +37,12 @@ pub(crate) trait LmProblem {
     /// Writes the `m × n` Jacobian `∂r_i/∂x_j` at `x` into `fjac`,
     /// column-major (`fjac[i + j·m]`); `false` stops the iteration.
     fn jacobian(&mut self, x: &[f64], fjac: &mut [f64]) -> bool;
+    /// For a core built by [`Lm::reduced`]: the Jacobian `J` at `x` as the factors of
+    /// a QR factorization `J = Q R` — the upper-triangular `n × n` `R` into `r`
+    /// (column-major, `r[i + j·n]`) and `(Qᵀ fvec)₁..ₙ` into `qtf`, `fvec` being the
+    /// residuals at `x` ([`crate::reduce`]); `false` stops the iteration.
+    fn reduced_jacobian(&mut self, x: &[f64], fvec: &[f64], r: &mut [f64], qtf: &mut [f64])
+    -> bool;
 }
 
 /// Tolerances and limits, with the meaning of `lmder`'s arguments.
@@ -566,11 +572,15 @@ fn lmpar(
 pub(crate) struct Lm {
     m: usize,
     n: usize,
+    /// Rows of the matrix the pivoted QR is taken of: `m` (the Jacobian), or `n` for
+    /// a core built by [`Lm::reduced`] (the Jacobian's triangular factor).
+    ldr: usize,
     /// Residuals at the current point.
     fvec: Vec<f64>,
     /// Residuals at the trial point; also `Qᵀr` in the making.
     ftrial: Vec<f64>,
-    /// The Jacobian, then its QR factors (column-major `m × n`).
+    /// The Jacobian (or its triangular factor), then its pivoted QR factors
+    /// (column-major `ldr × n`).
     fjac: Vec<f64>,
     /// The trial point.
     xtrial: Vec<f64>,
@@ -592,13 +602,27 @@ pub(crate) struct Lm {
 impl Lm {
     /// Buffers for `m` residuals and `n` parameters.
     pub(crate) fn new(m: usize, n: usize) -> Self {
+        Self::with_rows(m, n, m)
+    }
+
+    /// As [`Lm::new`], for a problem that hands over its Jacobian as a QR factor
+    /// ([`LmProblem::reduced_jacobian`]): the pivoted QR is then that of the `n × n`
+    /// triangle, and no `m × n` matrix is stored. Same iteration, same tests; the
+    /// factors and so the iterates agree with [`Lm::new`]'s up to rounding
+    /// ([`crate::reduce`]).
+    pub(crate) fn reduced(m: usize, n: usize) -> Self {
+        Self::with_rows(m, n, n)
+    }
+
+    fn with_rows(m: usize, n: usize, ldr: usize) -> Self {
         let v = |k: usize| vec![0.0; k];
         Self {
             m,
             n,
+            ldr,
             fvec: v(m),
             ftrial: v(m),
-            fjac: v(m * n),
+            fjac: v(ldr * n),
             xtrial: v(n),
             diag: v(n),
             qtf: v(n),
@@ -633,12 +657,12 @@ impl Lm {
 
     /// `‖R Pᵀ p‖` = `‖J p‖` from the factors (MINPACK `lmder`'s `wa3`).
     fn jac_step_norm(&mut self) -> f64 {
-        let (m, n) = (self.m, self.n);
+        let (ldr, n) = (self.ldr, self.n);
         self.wa3.fill(0.0);
         for j in 0..n {
             let temp = self.step[self.ipvt[j]];
             for i in 0..=j {
-                self.wa3[i] += self.fjac[i + j * m] * temp;
+                self.wa3[i] += self.fjac[i + j * ldr] * temp;
             }
         }
         enorm(&self.wa3)
@@ -682,20 +706,26 @@ impl Lm {
         let mut first_step = true;
         let (mut delta, mut par, mut xnorm) = (0.0f64, 0.0f64, 0.0f64);
         loop {
-            // The Jacobian and its pivoted QR.
+            // The Jacobian (or its triangular factor and Qᵀr) and its pivoted QR.
             out.njev += 1;
-            if !prob.jacobian(x, &mut self.fjac) {
+            let ldr = self.ldr;
+            if ldr == m {
+                if !prob.jacobian(x, &mut self.fjac) {
+                    out.stop = LmStop::User;
+                    return out;
+                }
+                self.ftrial.copy_from_slice(&self.fvec);
+            } else if !prob.reduced_jacobian(x, &self.fvec, &mut self.fjac, &mut self.ftrial[..n]) {
                 out.stop = LmStop::User;
                 return out;
             }
-            // The pivoted QR of J and Qᵀr (first n components into qtf);
-            // R's diagonal into fjac.
-            self.ftrial.copy_from_slice(&self.fvec);
+            // The pivoted QR of J (or of its factor) and Qᵀr (first n components
+            // into qtf); R's diagonal into fjac.
             qrfac(
-                m,
+                ldr,
                 n,
                 &mut self.fjac,
-                &mut self.ftrial,
+                &mut self.ftrial[..ldr],
                 &mut self.ipvt,
                 &mut self.rdiag,
                 &mut self.acnorm,
@@ -704,7 +734,7 @@ impl Lm {
             );
             self.qtf.copy_from_slice(&self.ftrial[..n]);
             for j in 0..n {
-                self.fjac[j + j * m] = self.rdiag[j];
+                self.fjac[j + j * ldr] = self.rdiag[j];
             }
             // The norm of the scaled gradient (cosine test).
             let mut gnorm = 0.0f64;
@@ -715,7 +745,7 @@ impl Lm {
                 }
                 let mut sum = 0.0;
                 for i in 0..=j {
-                    sum += self.fjac[i + j * m] * (self.qtf[i] / fnorm);
+                    sum += self.fjac[i + j * ldr] * (self.qtf[i] / fnorm);
                 }
                 let temp = (sum / scale).abs();
                 if temp.is_nan() {
@@ -754,7 +784,7 @@ impl Lm {
                 let (lambda, pnorm) = lmpar(
                     n,
                     &mut self.fjac,
-                    m,
+                    ldr,
                     &self.ipvt,
                     &self.diag,
                     &self.qtf,

@@ -7,6 +7,7 @@ use core::cell::Cell;
 use nalgebra::DMatrix;
 
 use crate::lm::{Lm, LmConfig, LmOutcome, LmProblem, LmStop};
+use crate::reduce::{self, Rows};
 
 use crate::multistart::{self, SplitMix64};
 use crate::{
@@ -26,6 +27,15 @@ const REJECT_VALUE: f64 = 1e150;
 /// model such as `1 − exp(−b·x)` is constant in `x` and its difference
 /// column is collinear with another.)
 const RETRY_CAP: f64 = 0.9;
+
+/// From this many residuals on (and at least [`TALL_RATIO`] per free parameter) a fit
+/// is solved in reduced form ([`Lm::reduced`]): the Jacobian is reduced to its
+/// triangular factor a block of rows at a time ([`crate::reduce`]) and never stored
+/// column-major, nor factored whole. Below it, the `m × k` QR of MINPACK `lmder` as
+/// written (every NIST problem and every curve fit is far below).
+const TALL_ROWS: usize = 8192;
+/// Residuals per free parameter for the reduced form.
+const TALL_RATIO: usize = 16;
 
 /// Finite-difference scheme actually used.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -60,6 +70,8 @@ struct Setup<'a> {
     /// `JacobianMode::Auto` (fallback allowed).
     auto: bool,
     params: &'a [Parameter],
+    /// Solved in reduced form ([`TALL_ROWS`]).
+    tall: bool,
 }
 
 impl Setup<'_> {
@@ -93,7 +105,9 @@ struct Scratch {
     /// [`Model::residuals_and_jacobian`] evaluation, valid if `j_kept`.
     p_j: Vec<f64>,
     j_kept: bool,
-    /// Weighted Jacobian w.r.t. the free external parameters, column-major `m × k`.
+    /// Weighted Jacobian w.r.t. the free external parameters, column-major `m × k`
+    /// (not filled from an analytic Jacobian in reduced form: [`JacobianRows`] reads
+    /// `j_full` instead).
     j_ext: Vec<f64>,
 }
 
@@ -186,6 +200,9 @@ fn external_jacobian<M: Model + ?Sized>(
         }
     }
     match setup.jac.get() {
+        // In reduced form the rows are read from `j_full` as they are reduced (and
+        // checked there).
+        Jac::Analytic if setup.tall => return Ok(extra),
         Jac::Analytic => {
             // Row-major m × n → weighted column-major m × k, a block of rows at a time (the
             // block's rows stay in cache while every column is written: one pass over J
@@ -210,6 +227,9 @@ fn external_jacobian<M: Model + ?Sized>(
         }
         Jac::Forward | Jac::Central => {
             let central = setup.jac.get() == Jac::Central;
+            if s.j_ext.len() != m * setup.k() {
+                s.j_ext = vec![0.0; m * setup.k()];
+            }
             // Base residuals, reused if already computed at this point.
             if s.p_r.as_deref() != Some(&s.p[..]) {
                 extra += 1;
@@ -274,6 +294,87 @@ fn external_jacobian<M: Model + ?Sized>(
         Ok(extra)
     } else {
         Err(JacError::NonFinite)
+    }
+}
+
+/// The Jacobian [`external_jacobian`] made, as rows for [`crate::reduce`]: the weighted
+/// columns of the free parameters, column `j` multiplied by `scale[j]` (`dp/dq` for the
+/// core's internal parameters, 1 for the external ones), then the residuals `last` as
+/// one more column if given.
+struct JacobianRows<'a> {
+    m: usize,
+    n: usize,
+    free: &'a [usize],
+    weights: Option<&'a [f64]>,
+    /// The analytic Jacobian (row-major `m × n`, unweighted), or else `None` and
+    /// `j_ext` holds the differences (column-major `m × k`, weighted).
+    j_full: Option<&'a [f64]>,
+    j_ext: &'a [f64],
+    scale: &'a [f64],
+    last: Option<&'a [f64]>,
+}
+
+impl<'a> JacobianRows<'a> {
+    fn new(
+        setup: &'a Setup<'_>,
+        s: &'a Scratch,
+        scale: &'a [f64],
+        last: Option<&'a [f64]>,
+    ) -> Self {
+        Self {
+            m: setup.m,
+            n: setup.n,
+            free: &setup.free,
+            weights: setup.weights,
+            j_full: (setup.jac.get() == Jac::Analytic).then_some(&s.j_full[..]),
+            j_ext: &s.j_ext,
+            scale,
+            last,
+        }
+    }
+
+    /// Columns of the reduced matrix.
+    fn columns(&self) -> usize {
+        self.free.len() + usize::from(self.last.is_some())
+    }
+
+    /// Its triangular factor, or `None` if an entry is not finite.
+    fn triangle(&self) -> Option<reduce::Triangle> {
+        reduce::triangle(self, self.m, self.columns())
+    }
+}
+
+impl Rows for JacobianRows<'_> {
+    fn fill(&self, start: usize, len: usize, block: &mut [f64]) -> bool {
+        let k = self.free.len();
+        match self.j_full {
+            Some(j) => {
+                let rows = &j[start * self.n..(start + len) * self.n];
+                for (c, (&e, &d)) in self.free.iter().zip(self.scale).enumerate() {
+                    let col = &mut block[c * len..(c + 1) * len];
+                    for (o, row) in col.iter_mut().zip(rows.chunks_exact(self.n)) {
+                        *o = row[e] * d;
+                    }
+                    if let Some(w) = self.weights {
+                        for (o, &wi) in col.iter_mut().zip(&w[start..start + len]) {
+                            *o *= wi;
+                        }
+                    }
+                }
+            }
+            None => {
+                for (c, &d) in self.scale.iter().enumerate() {
+                    let src = &self.j_ext[c * self.m + start..c * self.m + start + len];
+                    for (o, &v) in block[c * len..(c + 1) * len].iter_mut().zip(src) {
+                        *o = v * d;
+                    }
+                }
+            }
+        }
+        if let Some(r) = self.last {
+            block[k * len..(k + 1) * len].copy_from_slice(&r[start..start + len]);
+        }
+        all_finite(&block[..self.columns() * len])
     }
 }
 
@@ -415,6 +516,26 @@ struct Problem<'a, M: ?Sized> {
     with_jacobian: bool,
 }
 
+impl<M: Model + ?Sized> Problem<'_, M> {
+    /// [`external_jacobian`] at the internal parameters `q` (into the scratch), counted;
+    /// `false` with the failure recorded.
+    fn external_jacobian_at(&mut self, q: &[f64]) -> bool {
+        self.n_jac += 1;
+        let s = &mut self.scratch;
+        self.setup.fill_external(q, self.base, &mut s.p);
+        match external_jacobian(self.model, self.setup, s) {
+            Ok(extra) => {
+                self.n_fd += extra;
+                true
+            }
+            Err(e) => {
+                self.failure = Some(jac_error(e, &s.p));
+                false
+            }
+        }
+    }
+}
+
 impl<M: Model + ?Sized> LmProblem for Problem<'_, M> {
     fn residuals(&mut self, q: &[f64], fvec: &mut [f64]) -> bool {
         self.n_evals += 1;
@@ -479,16 +600,10 @@ impl<M: Model + ?Sized> LmProblem for Problem<'_, M> {
     }
 
     fn jacobian(&mut self, q: &[f64], fjac: &mut [f64]) -> bool {
-        self.n_jac += 1;
-        let s = &mut self.scratch;
-        self.setup.fill_external(q, self.base, &mut s.p);
-        match external_jacobian(self.model, self.setup, s) {
-            Ok(extra) => self.n_fd += extra,
-            Err(e) => {
-                self.failure = Some(jac_error(e, &s.p));
-                return false;
-            }
+        if !self.external_jacobian_at(q) {
+            return false;
         }
+        let s = &self.scratch;
         let m = self.setup.m;
         for (j, (t, &qj)) in self.setup.transforms.iter().zip(q).enumerate() {
             let d = t.dp_dq(qj);
@@ -496,6 +611,39 @@ impl<M: Model + ?Sized> LmProblem for Problem<'_, M> {
             for (o, &v) in fjac[j * m..(j + 1) * m].iter_mut().zip(src) {
                 *o = v * d;
             }
+        }
+        true
+    }
+
+    fn reduced_jacobian(
+        &mut self,
+        q: &[f64],
+        fvec: &[f64],
+        r: &mut [f64],
+        qtf: &mut [f64],
+    ) -> bool {
+        if !self.external_jacobian_at(q) {
+            return false;
+        }
+        let s = &self.scratch;
+        let k = self.setup.k();
+        let scale: Vec<f64> = self
+            .setup
+            .transforms
+            .iter()
+            .zip(q)
+            .map(|(t, &qj)| t.dp_dq(qj))
+            .collect();
+        // [J | r] → its (k + 1)-row triangle: R and Qᵀr.
+        let Some(t) = JacobianRows::new(self.setup, s, &scale, Some(fvec)).triangle() else {
+            self.failure = Some(jac_error(JacError::NonFinite, &s.p));
+            return false;
+        };
+        for j in 0..k {
+            for i in 0..k {
+                r[i + j * k] = if i <= j { t.get(i, j) } else { 0.0 };
+            }
+            qtf[j] = t.get(j, k);
         }
         true
     }
@@ -617,7 +765,11 @@ fn fit_from<M: Model + ?Sized>(
     let mut problem = new_problem(model, setup, start, opts);
     let cfg = lm_config(opts, k);
     let mut q = q0;
-    let mut lm = Lm::new(m, k);
+    let mut lm = if setup.tall {
+        Lm::reduced(m, k)
+    } else {
+        Lm::new(m, k)
+    };
     let outcome = lm.minimize(&mut problem, &mut q, &cfg);
 
     let termination = termination_of(outcome.stop, &mut problem)?;
@@ -635,7 +787,20 @@ fn fit_from<M: Model + ?Sized>(
         Err(e) => return Err(jac_error(e, &s.p)),
     }
     let rtol = opts.singular_rtol.unwrap_or(m.max(k) as f64 * f64::EPSILON);
-    let inv = inverse_normal(&s.j_ext, m, k, rtol);
+    let inv = if setup.tall {
+        // (JᵀJ)⁻¹ = (RᵀR)⁻¹ from the triangular factor of the weighted Jacobian: the same
+        // singular values, k × k instead of m × k.
+        let ones = vec![1.0; k];
+        match JacobianRows::new(setup, &s, &ones, None).triangle() {
+            Some(t) => {
+                let r: Vec<f64> = (0..k * k).map(|e| t.get(e % k, e / k)).collect();
+                inverse_normal(&r, k, k, rtol)
+            }
+            None => return Err(jac_error(JacError::NonFinite, &s.p)),
+        }
+    } else {
+        inverse_normal(&s.j_ext, m, k, rtol)
+    };
 
     let dof = (m - k) as f64;
     let reduced = sse / dof;
@@ -692,7 +857,11 @@ fn new_problem<'a, M: Model + ?Sized>(
         } else {
             Vec::new()
         },
-        j_ext: vec![0.0; m * k],
+        j_ext: if setup.tall && setup.jac.get() == Jac::Analytic {
+            Vec::new()
+        } else {
+            vec![0.0; m * k]
+        },
         p_j: vec![0.0; n],
         j_kept: false,
     };
@@ -1055,6 +1224,7 @@ fn validate<'a, M: Model + ?Sized>(
         jac: Cell::new(jac),
         auto: opts.jacobian == JacobianMode::Auto,
         params,
+        tall: m >= TALL_ROWS && m >= TALL_RATIO * k,
     })
 }
 
@@ -1206,6 +1376,7 @@ pub fn numerical_jacobian<M: Model + ?Sized>(
         jac: Cell::new(if central { Jac::Central } else { Jac::Forward }),
         auto: false,
         params: &params,
+        tall: false,
     };
     let mut s = Scratch {
         p: p.to_vec(),
@@ -1226,4 +1397,35 @@ pub fn numerical_jacobian<M: Model + ?Sized>(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A model of `m` points that is never evaluated.
+    struct Size(usize);
+
+    impl Model for Size {
+        fn n_params(&self) -> usize {
+            2
+        }
+        fn n_points(&self) -> usize {
+            self.0
+        }
+        fn residuals(&self, _: &[f64], out: &mut [f64]) {
+            out.fill(0.0);
+        }
+    }
+
+    /// `tests/tall.rs` certifies the reduced form on problems of 10,000 residuals: they
+    /// must take it, and the NIST problems as published must not.
+    #[test]
+    fn tall_problems_and_only_they_take_the_reduced_form() {
+        let params = [Parameter::new("a", 1.0), Parameter::new("b", 1.0)];
+        let opts = FitOptions::default();
+        let tall = |m| validate(&Size(m), &params, None, &opts).unwrap().tall;
+        assert!(tall(10_000) && tall(TALL_ROWS));
+        assert!(!tall(TALL_ROWS - 1) && !tall(250));
+    }
 }
