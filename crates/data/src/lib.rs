@@ -23,7 +23,9 @@
 //! 4-D data: MERL isotropic `.binary` files are read and written as a grid
 //! ([`merl::MerlGrid`], not a `Format`: 1.46 M cells per channel are a lookup table,
 //! not rows), and [`resample`] turns a MERL grid or a dataset's hemisphere curves into
-//! an in-plane slice, a hemisphere image or a MERL grid.
+//! an in-plane slice, a hemisphere image or a MERL grid. RGL measured BSDFs (Dupuy & Jakob
+//! 2018; Mitsuba's tensor-file `.bsdf`) are read, written and evaluated as Mitsuba 3 does
+//! ([`rgl::RglBsdf`]), and [`resample`] samples them too.
 //!
 //! Every column, unit, default, the error format and the warning kinds are in
 //! `docs/formats.md`. Errors are one type, [`DataError`], located by file, line,
@@ -41,6 +43,7 @@ pub mod json;
 pub mod merl;
 mod polarization;
 pub mod resample;
+pub mod rgl;
 mod rows;
 pub mod stream;
 mod text;
