@@ -258,3 +258,123 @@ fn a_linear_vndf_warps_as_its_cdf() {
     let f = b.eval([0.0, 0.0, 1.0], dir(60.0, -70.0), 1700.0).unwrap();
     assert!((f - want).abs() < 1e-12, "{f} {want}");
 }
+
+fn fixture_file(name: &str) -> TensorFile {
+    read_tensor_file(&std::fs::read(fixture(name)).unwrap(), name).unwrap()
+}
+
+fn rgl_error(tf: &TensorFile) -> specula_data::DataError {
+    let mut out = Vec::new();
+    write_tensor_file(tf, &mut out).unwrap();
+    read_rgl(&out, "bad.bsdf").unwrap_err()
+}
+
+fn set(tf: &mut TensorFile, field: TensorField) {
+    let k = tf.fields.iter().position(|f| f.name == field.name).unwrap();
+    tf.fields[k] = field;
+}
+
+#[test]
+fn every_truncation_is_an_error_without_a_panic() {
+    let bytes = std::fs::read(fixture("iso.bsdf")).unwrap();
+    for n in 0..bytes.len() {
+        let e = read_rgl(&bytes[..n], "cut.bsdf").unwrap_err();
+        assert_eq!(e.file.as_deref(), Some("cut.bsdf"));
+        assert!(e.message.contains("truncated"), "{n}: {e}");
+    }
+    let e = read_rgl(&bytes[..bytes.len() - 1], "cut.bsdf").unwrap_err();
+    assert_eq!(e.field.as_deref(), Some("jacobian"), "{e}");
+    // Extra bytes after the last field are allowed (Mitsuba maps the file and ignores them).
+    let mut long = bytes.clone();
+    long.extend([0u8; 5]);
+    assert!(read_rgl(&long, "long.bsdf").is_ok());
+}
+
+#[test]
+fn a_wrong_magic_version_or_type_is_a_clear_error() {
+    let bytes = std::fs::read(fixture("iso.bsdf")).unwrap();
+    let zemax = b"#BSDF\nSource Measured\nSymmetry PlaneSymmetrical\n";
+    let e = read_rgl(zemax, "z.bsdf").unwrap_err();
+    assert!(e.message.contains("not a tensor file"), "{e}");
+    let mut v = bytes.clone();
+    v[12] = 2;
+    let e = read_rgl(&v, "v.bsdf").unwrap_err();
+    assert!(e.message.contains("version 2.0"), "{e}");
+    assert_eq!(e.field.as_deref(), Some("version"));
+    // The first field's type byte: after magic, version, count, u16 name length, the name
+    // "description", u16 rank.
+    let mut t = bytes.clone();
+    t[18 + 2 + 11 + 2] = 42;
+    let e = read_rgl(&t, "t.bsdf").unwrap_err();
+    assert!(e.message.contains("unknown type code 42"), "{e}");
+    assert_eq!(e.field.as_deref(), Some("description"));
+    // An absurd field count.
+    let mut c = bytes.clone();
+    c[14..18].copy_from_slice(&u32::MAX.to_le_bytes());
+    assert!(read_rgl(&c, "c.bsdf").unwrap_err().message.contains("announces"));
+    // A data offset inside the header.
+    let mut o = bytes;
+    o[18 + 2 + 11 + 2 + 1..18 + 2 + 11 + 2 + 1 + 8].copy_from_slice(&4u64.to_le_bytes());
+    assert!(read_rgl(&o, "o.bsdf").unwrap_err().message.contains("inside the header"));
+}
+
+#[test]
+fn bad_fields_name_the_field() {
+    let base = fixture_file("iso.bsdf");
+    let check = |tf: &TensorFile, field: &str, words: &str| {
+        let e = rgl_error(tf);
+        assert_eq!(e.field.as_deref(), Some(field), "{e}");
+        assert!(e.message.contains(words), "{e}");
+        assert_eq!(e.file.as_deref(), Some("bad.bsdf"));
+    };
+    let mut tf = base.clone();
+    tf.fields.retain(|f| f.name != "sigma");
+    check(&tf, "sigma", "needs the field");
+    let mut tf = base.clone();
+    set(&mut tf, TensorField::f32("vndf", &[1, 3, 7, 6], &[1.0; 126]));
+    check(&tf, "vndf", "Nθ = 4");
+    let mut tf = base.clone();
+    set(&mut tf, TensorField::f32("luminance", &[1, 4, 4, 4], &[1.0; 64]));
+    check(&tf, "luminance", "[1, 4, 5, 5]");
+    let mut tf = base.clone();
+    set(&mut tf, TensorField::f32("ndf", &[1, 6], &[1.0; 6]));
+    check(&tf, "ndf", "2 × 2");
+    let mut tf = base.clone();
+    set(&mut tf, TensorField::f32("wavelengths", &[4], &[1200.0, 1550.0, 1550.0, 2400.0]));
+    check(&tf, "wavelengths", "increase strictly");
+    let mut tf = base.clone();
+    set(&mut tf, TensorField::f32("theta_i", &[4], &[0.0, 0.35, 0.8, 1.7]));
+    check(&tf, "theta_i", "outside");
+    let mut tf = base.clone();
+    let mut s = tf.field("spectra").unwrap().f32_values().unwrap();
+    s[37] = f32::NAN;
+    set(&mut tf, TensorField::f32("spectra", &[1, 4, 4, 5, 5], &s));
+    check(&tf, "spectra", "[0, 0, 1, 2, 2] is NaN");
+    let mut tf = base.clone();
+    set(&mut tf, TensorField::f32("sigma", &[3, 7], &[0.0; 21]));
+    check(&tf, "sigma", "> 0");
+    let mut tf = base.clone();
+    set(&mut tf, TensorField::f32("vndf", &[1, 4, 7, 6], &[0.0; 168]));
+    check(&tf, "vndf", "integrates to 0");
+    let mut tf = base.clone();
+    set(&mut tf, TensorField::u8("jacobian", &[1, 1]));
+    check(&tf, "jacobian", "shape [1]");
+    let mut tf = base.clone();
+    let mut d = tf.field("spectra").unwrap().clone();
+    d.dtype = Dtype::F64;
+    d.shape = vec![1, 4, 2, 5, 5];
+    set(&mut tf, d);
+    check(&tf, "spectra", "float32 of rank 5");
+    // An anisotropic file whose φi span is no symmetry Mitsuba knows (2π / 1.5 ≈ 4.19 → 4
+    // is fine; 2π / 2.5 ≈ 2.51 → 3 is not).
+    let mut tf = fixture_file("aniso.bsdf");
+    set(&mut tf, TensorField::f32("phi_i", &[3], &[-3.0, -2.0, -0.9]));
+    check(&tf, "phi_i", "not 1, 2 or 4");
+    // A repeated name.
+    let mut tf = base;
+    tf.fields.push(TensorField::u8("jacobian", &[1]));
+    let mut out = Vec::new();
+    write_tensor_file(&tf, &mut out).unwrap();
+    let e = read_rgl(&out, "bad.bsdf").unwrap_err();
+    assert!(e.message.contains("twice"), "{e}");
+}
