@@ -355,11 +355,16 @@ impl MerlGrid {
     }
 }
 
+/// A file name's stem: without directories (`/` or `\\`) and without its extension.
+pub(crate) fn file_stem(name: &str) -> &str {
+    let stem = name.rsplit(['/', '\\']).next().unwrap_or(name);
+    stem.rsplit_once('.').map_or(stem, |(s, _)| s)
+}
+
 /// The sample a MERL file's rows belong to: named after the file `name` (its stem without
 /// directories or extension; `merl` when that is empty), with a note of what its channels are.
 pub fn merl_sample(name: &str) -> crate::Sample {
-    let stem = name.rsplit(['/', '\\']).next().unwrap_or(name);
-    let stem = stem.rsplit_once('.').map_or(stem, |(s, _)| s);
+    let stem = file_stem(name);
     let mut sample = crate::Sample::new(if stem.is_empty() { "merl" } else { stem });
     sample.notes = Some("MERL isotropic BRDF (RGB channels labelled 700, 546.1, 435.8 nm)".into());
     sample

@@ -1,6 +1,6 @@
-//! Resampling 4-D reflectance data: a MERL grid or a dataset's hemisphere curves, to an
-//! in-plane slice (a dataset curve the fitter takes), a hemisphere image (θr × φr) or a
-//! MERL grid.
+//! Resampling 4-D reflectance data: a MERL grid, an RGL measured BSDF or a dataset's
+//! hemisphere curves, to an in-plane slice (a dataset curve the fitter takes), a hemisphere
+//! image (θr × φr), dataset rows on a hemisphere grid ([`rgl_to_dataset`]) or a MERL grid.
 //!
 //! Every source answers one question, [`Reflectance4d::brdf_sr`]: the BRDF for light from
 //! (θi, φi) seen from (θr, φr), or `None` where the data does not say. Nothing is
@@ -10,6 +10,8 @@
 //!
 //! Interpolation (documented in docs/formats.md):
 //! - MERL grid: [`MerlInterp`] — the reference's cell lookup, or trilinear between nodes;
+//! - RGL measured BSDF: Mitsuba 3's `measured` evaluation ([`crate::rgl`]), f_r without
+//!   the cosine, one band at a time ([`RglBand`]);
 //! - dataset: each curve (one θi) is a polar table — radius × azimuth, either about the
 //!   surface normal (|θr|, φr − φi) or about the specular direction (the Zemax radial and
 //!   azimuth, [`zemax::to_specular_coords`]), whichever makes the curve's points the smaller
@@ -21,6 +23,7 @@ use crate::dataset::{Dataset, DatasetBuilder, Point, Sample, SampleIdx, Selectio
 use crate::error::DataError;
 use crate::merl::{MerlGrid, MerlInterp};
 use crate::polarization::Polarization;
+use crate::rgl::{RglBands, RglBsdf};
 use crate::zemax::{self, RadialConvention};
 use std::collections::BTreeMap;
 
@@ -52,6 +55,148 @@ impl Reflectance4d for MerlChannel<'_> {
     fn brdf_sr(&self, ti: f64, pi: f64, tr: f64, pr: f64) -> Option<f64> {
         self.grid.eval(self.channel, self.interp, ti, pi, tr, pr)
     }
+}
+
+/// One band of an RGL measured BSDF as a source: λ (nm) of a spectral file, or for an RGB
+/// file a channel's label ([`crate::merl::CHANNEL_LABEL_NM`]: 700 red, 546.1 green,
+/// 435.8 blue). `None` outside the file's wavelengths, for another label, or below the
+/// horizon ([`RglBsdf::eval`]).
+#[derive(Debug, Clone, Copy)]
+pub struct RglBand<'a> {
+    /// The BSDF.
+    pub bsdf: &'a RglBsdf,
+    /// λ, nm (or an RGB channel's label).
+    pub lambda_nm: f64,
+}
+
+impl Reflectance4d for RglBand<'_> {
+    fn brdf_sr(&self, ti: f64, pi: f64, tr: f64, pr: f64) -> Option<f64> {
+        let dir = |t: f64, p: f64| {
+            let (st, ct) = t.to_radians().sin_cos();
+            let (sp, cp) = p.to_radians().sin_cos();
+            [st * cp, st * sp, ct]
+        };
+        match self.bsdf.bands {
+            RglBands::Spectral { .. } => self.bsdf.eval(dir(ti, pi), dir(tr, pr), self.lambda_nm),
+            RglBands::Rgb => {
+                let ch = crate::merl::CHANNEL_LABEL_NM
+                    .iter()
+                    .position(|&l| l == self.lambda_nm)?;
+                self.bsdf.eval_rgb(dir(ti, pi), dir(tr, pr), ch)
+            }
+        }
+    }
+}
+
+/// Where [`rgl_to_dataset`] samples an RGL BSDF: every (θi, θr, φr, λ) of these lists, with
+/// φi = 0 (degrees, nm).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RglSampling {
+    /// θi, degrees.
+    pub theta_i_deg: Vec<f64>,
+    /// θr, degrees, in [0, 90].
+    pub theta_r_deg: Vec<f64>,
+    /// φr, degrees (180° is the specular side).
+    pub phi_r_deg: Vec<f64>,
+    /// λ, nm (RGB files: the channel labels).
+    pub lambda_nm: Vec<f64>,
+}
+
+impl RglSampling {
+    /// The default hemisphere: the file's θi nodes below 90°, θr 1.5°–88.5° by 3°, φr
+    /// 0°–354° by 6° (30 × 60 = 1800 directions per θi and λ, the grid of the explorer's
+    /// material fit), at `lambda_nm` — or, if empty, every wavelength of the file (the three
+    /// channel labels of an RGB file).
+    pub fn hemisphere(bsdf: &RglBsdf, lambda_nm: &[f64]) -> RglSampling {
+        let lambda_nm = if lambda_nm.is_empty() {
+            bsdf.wavelengths_nm()
+                .unwrap_or_else(|| crate::merl::CHANNEL_LABEL_NM.to_vec())
+        } else {
+            lambda_nm.to_vec()
+        };
+        RglSampling {
+            theta_i_deg: bsdf
+                .theta_i_deg()
+                .into_iter()
+                .filter(|&t| t < 90.0)
+                .collect(),
+            theta_r_deg: (0..30).map(|k| 1.5 + 3.0 * k as f64).collect(),
+            phi_r_deg: (0..60).map(|k| 6.0 * k as f64).collect(),
+            lambda_nm,
+        }
+    }
+}
+
+/// An RGL BSDF's f_r at every point of `at` (φi = 0) as dataset rows, unpolarized (the
+/// database's BSDFs are unpolarized); directions without a value are left out. An error
+/// if a λ is outside the file's wavelengths (or not a channel label of an RGB file), an
+/// angle out of range, or no point has a value.
+pub fn rgl_to_dataset(
+    bsdf: &RglBsdf,
+    at: &RglSampling,
+    sample: Sample,
+) -> Result<Dataset, DataError> {
+    let n = at.theta_i_deg.len() * at.theta_r_deg.len() * at.phi_r_deg.len();
+    let mut b = DatasetBuilder::with_capacity(n * at.lambda_nm.len());
+    let s = b.add_sample(sample).map_err(DataError::new)?;
+    if let Some(t) = at
+        .theta_i_deg
+        .iter()
+        .chain(&at.theta_r_deg)
+        .find(|t| !(0.0..=90.0).contains(*t))
+    {
+        return Err(DataError::new(format!(
+            "RGL sampling: θi and θr must be in [0, 90] degrees, found {t}"
+        )));
+    }
+    for &lambda_nm in &at.lambda_nm {
+        let ok = match (&bsdf.bands, bsdf.wavelengths_nm()) {
+            (RglBands::Spectral { .. }, Some(w)) => (w[0]..=w[w.len() - 1]).contains(&lambda_nm),
+            _ => crate::merl::CHANNEL_LABEL_NM.contains(&lambda_nm),
+        };
+        if !ok {
+            return Err(DataError::new(match bsdf.wavelengths_nm() {
+                Some(w) => format!(
+                    "λ {lambda_nm} nm is outside the RGL file's wavelengths, {} to {} nm",
+                    w[0],
+                    w[w.len() - 1]
+                ),
+                None => format!(
+                    "λ {lambda_nm} is not a channel label of an RGB RGL file (700 red,                      546.1 green, 435.8 blue)"
+                ),
+            })
+            .with_field("lambda"));
+        }
+        let src = RglBand { bsdf, lambda_nm };
+        for &ti in &at.theta_i_deg {
+            for &tr in &at.theta_r_deg {
+                for &pr in &at.phi_r_deg {
+                    let Some(f) = src.brdf_sr(ti, 0.0, tr, pr) else {
+                        continue;
+                    };
+                    b.push(Point {
+                        sample: s,
+                        theta_i_deg: ti,
+                        phi_i_deg: 0.0,
+                        theta_r_deg: tr,
+                        phi_r_deg: pr,
+                        lambda_nm,
+                        polarization: Polarization::Unpolarized,
+                        brdf: f,
+                        sigma: None,
+                        sigma_run: None,
+                    })
+                    .map_err(|e| DataError::new(e.message).with_field(e.field.csv_name()))?;
+                }
+            }
+        }
+    }
+    if b.is_empty() {
+        return Err(DataError::new(
+            "the RGL file has no value at the directions asked",
+        ));
+    }
+    Ok(b.finish())
 }
 
 /// Options of the dataset source.

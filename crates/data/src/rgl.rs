@@ -248,6 +248,22 @@ pub fn is_rgl(name: &str, head: &[u8]) -> bool {
     looks_like_tensor_file(head)
 }
 
+/// The sample an RGL file's rows belong to: named after the file `name` (its stem; `rgl`
+/// when that is empty), its description in the notes.
+pub fn rgl_sample(name: &str, bsdf: &RglBsdf) -> crate::Sample {
+    let stem = crate::merl::file_stem(name);
+    let mut sample = crate::Sample::new(if stem.is_empty() { "rgl" } else { stem });
+    let kind = match bsdf.bands {
+        RglBands::Spectral { .. } => "spectral",
+        RglBands::Rgb => "RGB channels labelled 700, 546.1, 435.8 nm",
+    };
+    sample.notes = Some(format!(
+        "RGL measured BSDF ({kind}): {}",
+        bsdf.description_text()
+    ));
+    sample
+}
+
 fn le_u16(b: &[u8], at: usize) -> u16 {
     u16::from_le_bytes([b[at], b[at + 1]])
 }

@@ -311,11 +311,21 @@ fn a_wrong_magic_version_or_type_is_a_clear_error() {
     // An absurd field count.
     let mut c = bytes.clone();
     c[14..18].copy_from_slice(&u32::MAX.to_le_bytes());
-    assert!(read_rgl(&c, "c.bsdf").unwrap_err().message.contains("announces"));
+    assert!(
+        read_rgl(&c, "c.bsdf")
+            .unwrap_err()
+            .message
+            .contains("announces")
+    );
     // A data offset inside the header.
     let mut o = bytes;
     o[18 + 2 + 11 + 2 + 1..18 + 2 + 11 + 2 + 1 + 8].copy_from_slice(&4u64.to_le_bytes());
-    assert!(read_rgl(&o, "o.bsdf").unwrap_err().message.contains("inside the header"));
+    assert!(
+        read_rgl(&o, "o.bsdf")
+            .unwrap_err()
+            .message
+            .contains("inside the header")
+    );
 }
 
 #[test]
@@ -331,19 +341,31 @@ fn bad_fields_name_the_field() {
     tf.fields.retain(|f| f.name != "sigma");
     check(&tf, "sigma", "needs the field");
     let mut tf = base.clone();
-    set(&mut tf, TensorField::f32("vndf", &[1, 3, 7, 6], &[1.0; 126]));
+    set(
+        &mut tf,
+        TensorField::f32("vndf", &[1, 3, 7, 6], &[1.0; 126]),
+    );
     check(&tf, "vndf", "Nθ = 4");
     let mut tf = base.clone();
-    set(&mut tf, TensorField::f32("luminance", &[1, 4, 4, 4], &[1.0; 64]));
+    set(
+        &mut tf,
+        TensorField::f32("luminance", &[1, 4, 4, 4], &[1.0; 64]),
+    );
     check(&tf, "luminance", "[1, 4, 5, 5]");
     let mut tf = base.clone();
     set(&mut tf, TensorField::f32("ndf", &[1, 6], &[1.0; 6]));
     check(&tf, "ndf", "2 × 2");
     let mut tf = base.clone();
-    set(&mut tf, TensorField::f32("wavelengths", &[4], &[1200.0, 1550.0, 1550.0, 2400.0]));
+    set(
+        &mut tf,
+        TensorField::f32("wavelengths", &[4], &[1200.0, 1550.0, 1550.0, 2400.0]),
+    );
     check(&tf, "wavelengths", "increase strictly");
     let mut tf = base.clone();
-    set(&mut tf, TensorField::f32("theta_i", &[4], &[0.0, 0.35, 0.8, 1.7]));
+    set(
+        &mut tf,
+        TensorField::f32("theta_i", &[4], &[0.0, 0.35, 0.8, 1.7]),
+    );
     check(&tf, "theta_i", "outside");
     let mut tf = base.clone();
     let mut s = tf.field("spectra").unwrap().f32_values().unwrap();
@@ -354,7 +376,10 @@ fn bad_fields_name_the_field() {
     set(&mut tf, TensorField::f32("sigma", &[3, 7], &[0.0; 21]));
     check(&tf, "sigma", "> 0");
     let mut tf = base.clone();
-    set(&mut tf, TensorField::f32("vndf", &[1, 4, 7, 6], &[0.0; 168]));
+    set(
+        &mut tf,
+        TensorField::f32("vndf", &[1, 4, 7, 6], &[0.0; 168]),
+    );
     check(&tf, "vndf", "integrates to 0");
     let mut tf = base.clone();
     set(&mut tf, TensorField::u8("jacobian", &[1, 1]));
@@ -368,7 +393,10 @@ fn bad_fields_name_the_field() {
     // An anisotropic file whose φi span is no symmetry Mitsuba knows (2π / 1.5 ≈ 4.19 → 4
     // is fine; 2π / 2.5 ≈ 2.51 → 3 is not).
     let mut tf = fixture_file("aniso.bsdf");
-    set(&mut tf, TensorField::f32("phi_i", &[3], &[-3.0, -2.0, -0.9]));
+    set(
+        &mut tf,
+        TensorField::f32("phi_i", &[3], &[-3.0, -2.0, -0.9]),
+    );
     check(&tf, "phi_i", "not 1, 2 or 4");
     // A repeated name.
     let mut tf = base;
@@ -377,4 +405,62 @@ fn bad_fields_name_the_field() {
     write_tensor_file(&tf, &mut out).unwrap();
     let e = read_rgl(&out, "bad.bsdf").unwrap_err();
     assert!(e.message.contains("twice"), "{e}");
+}
+
+#[test]
+fn resampled_to_dataset_rows_and_a_hemisphere_image() {
+    use specula_data::resample::{
+        RglBand, RglSampling, SliceLabel, hemisphere_image, in_plane_slice, rgl_to_dataset,
+    };
+    use specula_data::rgl::rgl_sample;
+    use specula_data::{Polarization, Selection};
+    let iso = load("iso.bsdf");
+    let at = RglSampling::hemisphere(&iso, &[1550.0, 2000.0]);
+    assert_eq!(at.theta_r_deg.len() * at.phi_r_deg.len(), 1800);
+    assert_eq!(at.theta_i_deg.len(), 4);
+    let sample = rgl_sample("dir/iso.bsdf", &iso);
+    assert_eq!(sample.id, "iso");
+    let ds = rgl_to_dataset(&iso, &at, sample).unwrap();
+    // Every direction above the horizon has a value: 4 θi × 1800 × 2 λ.
+    assert_eq!(ds.len(), 4 * 1800 * 2);
+    assert_eq!(ds.wavelengths_nm(), vec![1550.0, 2000.0]);
+    let sel = Selection {
+        lambda_nm: Some(2000.0),
+        ..Selection::default()
+    };
+    let mut checked = 0;
+    for c in ds.select_curves(&sel) {
+        for p in c.points().step_by(97) {
+            assert_eq!(p.polarization, Polarization::Unpolarized);
+            let want = iso
+                .eval_deg(p.theta_i_deg, 0.0, p.theta_r_deg, p.phi_r_deg, 2000.0)
+                .unwrap();
+            assert_eq!(p.brdf, want);
+            checked += 1;
+        }
+    }
+    assert!(checked > 60);
+    // A λ outside the file: an error naming λ and the file's range.
+    let bad = RglSampling::hemisphere(&iso, &[1000.0]);
+    let e = rgl_to_dataset(&iso, &bad, rgl_sample("iso", &iso)).unwrap_err();
+    assert!(e.message.contains("1200 to 2400"), "{e}");
+    // The hemisphere image and the in-plane slice through the generic source.
+    let band = RglBand {
+        bsdf: &iso,
+        lambda_nm: 1800.0,
+    };
+    let img = hemisphere_image(&band, 30.0, &[10.0, 45.0, 80.0], &[0.0, 90.0, 180.0]).unwrap();
+    assert_eq!(img.missing(), 0);
+    assert_eq!(
+        img.value(1, 2),
+        iso.eval_deg(30.0, 0.0, 45.0, 180.0, 1800.0)
+    );
+    let label = SliceLabel {
+        sample: rgl_sample("iso", &iso),
+        lambda_nm: 1800.0,
+        polarization: Polarization::Unpolarized,
+    };
+    let sl = in_plane_slice(&band, 30.0, &[-60.0, -20.0, 20.0, 60.0], &label).unwrap();
+    assert_eq!(sl.dataset.len(), 4);
+    assert!(sl.missing_theta_r_deg.is_empty());
 }
