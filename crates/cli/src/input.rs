@@ -107,6 +107,12 @@ pub fn load_with(
     default_lambda: Option<f64>,
     need: NeedLambda,
 ) -> Result<Loaded, CliError> {
+    if let Some(ds) = read_rgl(path, read)? {
+        return Ok(Loaded {
+            ds,
+            assumed_lambda_nm: None,
+        });
+    }
     if let Some(ds) = read_merl(path, read)? {
         return Ok(Loaded {
             ds,
@@ -137,6 +143,47 @@ pub fn load_with(
         ds: report.dataset,
         assumed_lambda_nm: assumed,
     })
+}
+
+/// An RGL measured BSDF (a `.bsdf` tensor file, by its magic bytes: a Zemax `.bsdf` is
+/// text) as dataset rows: f_r as Mitsuba's `measured` plugin evaluates it, divided by
+/// cos θo, at the file's θi nodes on the default hemisphere grid and the `--rgl-wavelength`
+/// wavelengths (default the file's; `specula_data::resample::rgl_to_dataset`), the sample
+/// named after the file. `None` for any other file.
+fn read_rgl(path: &Path, read: &ReadArgs) -> Result<Option<Dataset>, CliError> {
+    use specula_data::resample::{RglSampling, rgl_to_dataset};
+    use specula_data::rgl::{is_rgl, read_rgl as read_bsdf, rgl_sample};
+    let name = path.display().to_string();
+    let io = |e: std::io::Error| CliError::Input(format!("{name}: {e}"));
+    let mut head = Vec::with_capacity(12);
+    {
+        use std::io::Read as _;
+        let file = std::fs::File::open(path).map_err(io)?;
+        file.take(12).read_to_end(&mut head).map_err(io)?;
+    }
+    if !is_rgl(&name, &head) {
+        if !read.rgl_wavelength.is_empty() {
+            return Err(CliError::Input(format!(
+                "--rgl-wavelength: {name} is not an RGL measured BSDF (tensor file)"
+            )));
+        }
+        return Ok(None);
+    }
+    let bytes = std::fs::read(path).map_err(io)?;
+    let bsdf = read_bsdf(&bytes, &name).map_err(|e| CliError::Input(e.to_string()))?;
+    let at = RglSampling::hemisphere(&bsdf, &read.rgl_wavelength);
+    let file_name = path
+        .file_name()
+        .map_or(name.clone(), |f| f.to_string_lossy().into_owned());
+    let ds = rgl_to_dataset(&bsdf, &at, rgl_sample(&file_name, &bsdf)).map_err(|e| {
+        let hint = if e.field.as_deref() == Some("lambda") {
+            " (command line: --rgl-wavelength NM)"
+        } else {
+            ""
+        };
+        CliError::Input(format!("{name}: {}{hint}", e.message))
+    })?;
+    Ok(Some(ds))
 }
 
 /// A MERL isotropic `.binary` file (by its extension or its header) as dataset rows: the

@@ -182,6 +182,12 @@ struct ReadArgs {
         value_name = "CHANNEL"
     )]
     merl_channel: Vec<MerlChannel>,
+    /// The wavelengths, nm, at which an RGL measured BSDF (`.bsdf` tensor file) is sampled,
+    /// e.g. `1300,1800` (default every wavelength of the file; an RGB file's channels are
+    /// 700, 546.1, 435.8): each at the file's θi nodes over θr 1.5°–88.5° by 3° × φr by 6°,
+    /// unpolarized, 1800 rows per θi and λ.
+    #[arg(long = "rgl-wavelength", value_delimiter = ',', value_name = "NM")]
+    rgl_wavelength: Vec<f64>,
 }
 
 /// A MERL file's colour channel (`specula_data::merl::CHANNEL_NAMES`).
