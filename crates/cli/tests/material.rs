@@ -1,18 +1,40 @@
 //! `specula fit --material` on an out-of-plane CSV (and the same points as a Zemax table)
-//! of a synthetic model whose shared m and per-band index are known.
+//! of a synthetic model whose shared m and per-band index are known, on a MERL file and on
+//! an RGL measured BSDF.
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use serde_json::Value;
 use specula_brdf::{Distribution, Geometry, Model, ModelParams, Polarization};
+use specula_data::rgl::read_rgl;
 
 fn specula(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_specula"))
         .args(args)
         .output()
         .expect("run specula")
+}
+
+/// [`specula`], which must succeed (else its stderr is the failure).
+fn specula_ok(args: &[&str]) -> Output {
+    let out = specula(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// The data rows of a project CSV, split into fields.
+fn csv_rows(text: &str) -> Vec<Vec<&str>> {
+    text.lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect()
 }
 
 const M_TRUE: f64 = 0.25;
@@ -66,18 +88,13 @@ fn material_fit_of_an_out_of_plane_csv_recovers_the_truth() {
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("hemi.csv");
     write_csv(&csv, &[Polarization::S, Polarization::P]);
-    let out = specula(&[
+    let out = specula_ok(&[
         "fit",
         csv.to_str().unwrap(),
         "--material",
         "--json",
         "--unweighted",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["schema"], "specula-fit-material");
     let c = &v["materials"][0];
@@ -93,7 +110,7 @@ fn material_fit_of_an_out_of_plane_csv_recovers_the_truth() {
     assert_eq!(c["rows"].as_array().unwrap().len(), 3);
 
     // The text output has the per-θi residual and comparison tables.
-    let out = specula(&["fit", csv.to_str().unwrap(), "--material", "--unweighted"]);
+    let out = specula_ok(&["fit", csv.to_str().unwrap(), "--material", "--unweighted"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("residuals per θi:"), "{text}");
     assert!(
@@ -157,25 +174,15 @@ fn a_merl_file_is_read_and_fitted_as_a_material() {
 
     // As CSV rows: the kept red cells, each the model at its angles, named after the file.
     let csv_out = dir.path().join("red.csv");
-    let out = specula(&[
+    specula_ok(&[
         "convert",
         file,
         csv_out.to_str().unwrap(),
         "--merl-channel",
         "red",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let text = std::fs::read_to_string(&csv_out).unwrap();
-    let rows: Vec<Vec<&str>> = text
-        .lines()
-        .filter(|l| !l.starts_with('#'))
-        .skip(1)
-        .map(|l| l.split(',').collect())
-        .collect();
+    let rows = csv_rows(&text);
     assert_eq!(rows.len(), kept);
     for r in &rows {
         assert_eq!(
@@ -211,7 +218,7 @@ fn a_merl_file_is_read_and_fitted_as_a_material() {
     );
     assert!(!green.exists());
 
-    let out = specula(&[
+    let out = specula_ok(&[
         "fit",
         file,
         "--merl-channel",
@@ -221,11 +228,6 @@ fn a_merl_file_is_read_and_fitted_as_a_material() {
         "--unweighted",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     let fit = &v["materials"][0]["material"];
     assert!((param(fit, "m") - m).abs() < 1e-6 * m, "{fit}");
@@ -244,4 +246,112 @@ fn a_merl_file_is_read_and_fitted_as_a_material() {
     ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--merl-channel"));
+}
+
+/// The RGL fixture of specula-data (`crates/data/tests/fixtures/rgl/iso.bsdf`, checked there
+/// against Mitsuba 3.9.1): `convert` lists its points on the hemisphere grid, `fit
+/// --material` takes them, and bad options say what is wrong.
+fn rgl_fixture() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data/tests/fixtures/rgl/iso.bsdf")
+}
+
+#[test]
+fn convert_lists_the_hemisphere_points_of_an_rgl_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_csv = dir.path().join("iso.csv");
+    let file = rgl_fixture();
+    specula_ok(&[
+        "convert",
+        file.to_str().unwrap(),
+        out_csv.to_str().unwrap(),
+        "--rgl-wavelength",
+        "1550,2100",
+    ]);
+    let bsdf = read_rgl(&std::fs::read(&file).unwrap(), "iso.bsdf").unwrap();
+    let text = std::fs::read_to_string(&out_csv).unwrap();
+    let rows = csv_rows(&text);
+    // 4 θi nodes × 30 θr × 60 φr × 2 λ, every one above the horizon.
+    assert_eq!(rows.len(), 4 * 1800 * 2);
+    for r in rows.iter().step_by(131) {
+        assert_eq!((r[0], r[6]), ("iso", "unpolarized"), "{r:?}");
+        let a: Vec<f64> = r[1..6].iter().map(|x| x.parse().unwrap()).collect();
+        assert_eq!(a[1], 0.0);
+        assert!(a[4] == 1550.0 || a[4] == 2100.0);
+        let want = bsdf.eval_deg(a[0], a[1], a[2], a[3], a[4]).unwrap();
+        let got: f64 = r[7].parse().unwrap();
+        assert!((got - want).abs() <= 1e-12 * want, "{r:?}: {want}");
+    }
+}
+
+#[test]
+fn fit_material_takes_an_rgl_file() {
+    let file = rgl_fixture();
+    let out = specula_ok(&[
+        "fit",
+        file.to_str().unwrap(),
+        "--material",
+        "--json",
+        "--unweighted",
+        "--no-curves",
+        "--rgl-wavelength",
+        "1800",
+    ]);
+    // The synthetic file is no microfacet model (random tables): the fit is only asked to
+    // take every point — 4 θi nodes × 1800 directions at one λ — in one band.
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let m = &v["materials"][0]["material"];
+    assert_eq!(m["n_used"], 7200, "{m:.300}");
+    assert_eq!(m["bands"][0]["lambda_nm"], 1800.0);
+    let per_ti: Vec<f64> = m["per_theta_i"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["at"].as_f64().unwrap())
+        .collect();
+    let want: Vec<f64> = read_rgl(&std::fs::read(&file).unwrap(), "iso.bsdf")
+        .unwrap()
+        .theta_i_deg();
+    assert_eq!(per_ti, want);
+}
+
+/// `specula convert IN OUT EXTRA…`: exits 2 and writes nothing; its stderr.
+fn convert_fails(input: &Path, extra: &[&str]) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let o = dir.path().join("x.csv");
+    let mut args = vec!["convert", input.to_str().unwrap(), o.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let out = specula(&args);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!o.exists());
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn bad_rgl_options_are_input_errors() {
+    let file = rgl_fixture();
+    let err = convert_fails(&file, &["--rgl-wavelength", "900"]);
+    assert!(
+        err.contains("outside") && err.contains("1200 to 2400") && err.contains("--rgl-wavelength"),
+        "{err}"
+    );
+    // --rgl-wavelength on a file that is not an RGL tensor file.
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("a.csv");
+    std::fs::write(
+        &csv,
+        "sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr\n\
+         x,10,0,10,180,1500,s,0.5\n",
+    )
+    .unwrap();
+    let err = convert_fails(&csv, &["--rgl-wavelength", "1500"]);
+    assert!(err.contains("not an RGL"), "{err}");
+    // A truncated tensor file: the reader's error, located.
+    let cut = dir.path().join("cut.bsdf");
+    let bytes = std::fs::read(&file).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let err = convert_fails(&cut, &[]);
+    assert!(
+        err.contains("cut.bsdf") && err.contains("truncated"),
+        "{err}"
+    );
 }

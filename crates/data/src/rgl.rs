@@ -573,6 +573,26 @@ fn take<'a>(tf: &'a TensorFile, name: &str) -> Result<&'a TensorField, DataError
     })
 }
 
+/// A `uint8` field of rank 1 (of length `len` if given).
+fn take_u8<'a>(
+    tf: &'a TensorFile,
+    name: &str,
+    len: Option<u64>,
+) -> Result<&'a TensorField, DataError> {
+    let f = take(tf, name)?;
+    let ok = f.dtype == Dtype::U8 && f.shape.len() == 1 && len.is_none_or(|n| f.shape[0] == n);
+    if !ok {
+        let want = len.map_or("rank 1".to_string(), |n| format!("shape [{n}]"));
+        return Err(DataError::new(format!(
+            "expected uint8 of {want}, found {} of shape {}",
+            f.dtype.name(),
+            f.shape_text()
+        ))
+        .with_field(name));
+    }
+    Ok(f)
+}
+
 fn table(f: &TensorField, rank: usize) -> Result<Table, DataError> {
     let ferr = |m: String| DataError::new(m).with_field(&f.name);
     if f.dtype != Dtype::F32 || f.shape.len() != rank {
@@ -652,24 +672,8 @@ impl RglBsdf {
     /// Checks the fields of a tensor file as an RGL measured BSDF and builds its
     /// interpolants. Errors name the field.
     pub fn from_tensor_file(tf: TensorFile) -> Result<RglBsdf, DataError> {
-        let description = take(&tf, "description")?;
-        if description.dtype != Dtype::U8 || description.shape.len() != 1 {
-            return Err(DataError::new(format!(
-                "expected uint8 of rank 1, found {} of shape {}",
-                description.dtype.name(),
-                description.shape_text()
-            ))
-            .with_field("description"));
-        }
-        let jacobian = take(&tf, "jacobian")?;
-        if jacobian.dtype != Dtype::U8 || jacobian.shape != [1] {
-            return Err(DataError::new(format!(
-                "expected uint8 of shape [1], found {} of shape {}",
-                jacobian.dtype.name(),
-                jacobian.shape_text()
-            ))
-            .with_field("jacobian"));
-        }
+        let description = take_u8(&tf, "description", None)?;
+        let jacobian = take_u8(&tf, "jacobian", Some(1))?;
         let f_theta = take(&tf, "theta_i")?;
         let f_phi = take(&tf, "phi_i")?;
         // π and π/2 as the file's f32 round them (both a little above the f64 values).
@@ -1093,7 +1097,7 @@ impl Marginal {
             }
             let x = param[d];
             let first_not_below = (1..nodes.len() - 1)
-                .find(|&k| !(nodes[k] < x))
+                .find(|&k| nodes[k] >= x)
                 .unwrap_or(nodes.len() - 1);
             let i = first_not_below - 1;
             let w1 = ((x - nodes[i]) / (nodes[i + 1] - nodes[i])).clamp(0.0, 1.0);

@@ -340,50 +340,44 @@ fn bad_fields_name_the_field() {
     let mut tf = base.clone();
     tf.fields.retain(|f| f.name != "sigma");
     check(&tf, "sigma", "needs the field");
-    let mut tf = base.clone();
-    set(
-        &mut tf,
-        TensorField::f32("vndf", &[1, 3, 7, 6], &[1.0; 126]),
-    );
-    check(&tf, "vndf", "Nθ = 4");
-    let mut tf = base.clone();
-    set(
-        &mut tf,
-        TensorField::f32("luminance", &[1, 4, 4, 4], &[1.0; 64]),
-    );
-    check(&tf, "luminance", "[1, 4, 5, 5]");
-    let mut tf = base.clone();
-    set(&mut tf, TensorField::f32("ndf", &[1, 6], &[1.0; 6]));
-    check(&tf, "ndf", "2 × 2");
-    let mut tf = base.clone();
-    set(
-        &mut tf,
-        TensorField::f32("wavelengths", &[4], &[1200.0, 1550.0, 1550.0, 2400.0]),
-    );
-    check(&tf, "wavelengths", "increase strictly");
-    let mut tf = base.clone();
-    set(
-        &mut tf,
-        TensorField::f32("theta_i", &[4], &[0.0, 0.35, 0.8, 1.7]),
-    );
-    check(&tf, "theta_i", "outside");
-    let mut tf = base.clone();
-    let mut s = tf.field("spectra").unwrap().f32_values().unwrap();
-    s[37] = f32::NAN;
-    set(&mut tf, TensorField::f32("spectra", &[1, 4, 4, 5, 5], &s));
-    check(&tf, "spectra", "[0, 0, 1, 2, 2] is NaN");
-    let mut tf = base.clone();
-    set(&mut tf, TensorField::f32("sigma", &[3, 7], &[0.0; 21]));
-    check(&tf, "sigma", "> 0");
-    let mut tf = base.clone();
-    set(
-        &mut tf,
-        TensorField::f32("vndf", &[1, 4, 7, 6], &[0.0; 168]),
-    );
-    check(&tf, "vndf", "integrates to 0");
-    let mut tf = base.clone();
-    set(&mut tf, TensorField::u8("jacobian", &[1, 1]));
-    check(&tf, "jacobian", "shape [1]");
+    let mut nan = base.field("spectra").unwrap().f32_values().unwrap();
+    nan[37] = f32::NAN;
+    // Each field replaced in turn, and what the error must say.
+    let cases = [
+        (
+            TensorField::f32("vndf", &[1, 3, 7, 6], &[1.0; 126]),
+            "Nθ = 4",
+        ),
+        (
+            TensorField::f32("luminance", &[1, 4, 4, 4], &[1.0; 64]),
+            "[1, 4, 5, 5]",
+        ),
+        (TensorField::f32("ndf", &[1, 6], &[1.0; 6]), "2 × 2"),
+        (
+            TensorField::f32("wavelengths", &[4], &[1200.0, 1550.0, 1550.0, 2400.0]),
+            "increase strictly",
+        ),
+        (
+            TensorField::f32("theta_i", &[4], &[0.0, 0.35, 0.8, 1.7]),
+            "outside",
+        ),
+        (
+            TensorField::f32("spectra", &[1, 4, 4, 5, 5], &nan),
+            "[0, 0, 1, 2, 2] is NaN",
+        ),
+        (TensorField::f32("sigma", &[3, 7], &[0.0; 21]), "> 0"),
+        (
+            TensorField::f32("vndf", &[1, 4, 7, 6], &[0.0; 168]),
+            "integrates to 0",
+        ),
+        (TensorField::u8("jacobian", &[1, 1]), "shape [1]"),
+    ];
+    for (field, words) in cases {
+        let mut tf = base.clone();
+        let name = field.name.clone();
+        set(&mut tf, field);
+        check(&tf, &name, words);
+    }
     let mut tf = base.clone();
     let mut d = tf.field("spectra").unwrap().clone();
     d.dtype = Dtype::F64;
