@@ -254,12 +254,26 @@ pub fn read<R: Read>(
 }
 
 fn read_format<R: BufRead>(
-    r: R,
+    mut r: R,
     name: &str,
     fmt: Format,
     opts: &ReadOptions,
     size: u64,
 ) -> Result<ReadReport, DataError> {
+    if fmt == Format::ZemaxBsdf {
+        // Both use `.bsdf`: an RGL tensor file is tables, not Zemax rows.
+        let head = r
+            .fill_buf()
+            .map_err(|e| DataError::new(format!("read error: {e}")).in_file(name))?;
+        if rgl::looks_like_tensor_file(head) {
+            return Err(DataError::new(
+                "this .bsdf is an RGL measured BSDF (Mitsuba tensor file), not a Zemax table: \
+                 it is read with specula_data::rgl::read_rgl and sampled with \
+                 resample::rgl_to_dataset",
+            )
+            .in_file(name));
+        }
+    }
     let res = match fmt {
         Format::Csv => csvfmt::read_csv_sized(r, name, opts, size),
         Format::Columns => columns::read_columns(r, name, opts),

@@ -1,9 +1,10 @@
 //! RGL measured BSDFs (`.bsdf` tensor files) against Mitsuba 3.9.1's `measured` plugin, hand
 //! arithmetic, their own writer and malformed files.
 //!
-//! The fixtures in `tests/fixtures/rgl/` (`iso.bsdf`, `aniso.bsdf`, `reference.json`) come from
-//! `make_reference.py` there, run by hand: it packs the files with Python's `struct` (not with
-//! this crate's writer) and evaluates them with Mitsuba (variant `scalar_spectral`).
+//! The fixtures in `tests/fixtures/rgl/` (`iso.bsdf`, `aniso.bsdf`, `rgb.bsdf`,
+//! `reference.json`) come from `make_reference.py` there, run by hand: it packs the files
+//! with Python's `struct` (not with this crate's writer) and evaluates them with Mitsuba
+//! (variants `scalar_spectral` and, for the RGB file, `scalar_rgb`).
 
 use serde_json::Value;
 use specula_data::rgl::{
@@ -31,7 +32,7 @@ fn vec3(v: &Value) -> [f64; 3] {
 /// Mitsuba's scalar variants compute in f32 — the directions' angles, u = √(θ/(π/2)), the
 /// CDFs (summed in f64, stored in f32), the inversion and the interpolation — each step with
 /// a relative error of a few f32 ulps (2⁻²⁴ ≈ 6e-8), and this crate in f64: the largest
-/// difference over the 240 values is 1.35e-6 (printed by the test), about 20 f32 ulps.
+/// difference over the 300 values is 1.35e-6 (printed by the test), about 20 f32 ulps.
 /// 1e-5 leaves a factor 7 of margin and is far below what a wrong weight, a swapped axis,
 /// a missed mirror or the cosine would give (≥ 1e-3; the mutation checks gave 6e-3 to 0.7).
 const REL_TOL: f64 = 1e-5;
@@ -43,33 +44,34 @@ fn eval_matches_mitsuba_measured_plugin() {
     assert_eq!(doc["mitsuba_version"], "3.9.1");
     let iso = load("iso.bsdf");
     let aniso = load("aniso.bsdf");
-    assert!(iso.is_isotropic() && !aniso.is_isotropic());
+    let rgb = load("rgb.bsdf");
+    assert!(iso.is_isotropic() && !aniso.is_isotropic() && !rgb.is_isotropic());
+    assert_eq!(rgb.bands, RglBands::Rgb);
     let cases = doc["cases"].as_array().unwrap();
-    assert_eq!(cases.len(), 60);
+    assert_eq!(cases.len(), 80);
     let mut worst: f64 = 0.0;
     let mut n = 0;
     for c in cases {
-        let bsdf = if c["file"] == "iso.bsdf" {
-            &iso
-        } else {
-            &aniso
-        };
         let wi = vec3(&c["wi"]);
         let wo = vec3(&c["wo"]);
-        let wl = c["wavelengths_nm"].as_array().unwrap();
         let want = c["fr_sr"].as_array().unwrap();
         let mitsuba = c["mitsuba_eval"].as_array().unwrap();
-        for k in 0..4 {
-            let l = wl[k].as_f64().unwrap();
+        for k in 0..want.len() {
+            let (got, at) = match c["file"].as_str().unwrap() {
+                "rgb.bsdf" => (rgb.eval_rgb(wi, wo, k), format!("channel {k}")),
+                file => {
+                    let l = c["wavelengths_nm"][k].as_f64().unwrap();
+                    let b = if file == "iso.bsdf" { &iso } else { &aniso };
+                    (b.eval(wi, wo, l), format!("λ {l}"))
+                }
+            };
+            let got = got.unwrap_or_else(|| panic!("{c}: no value"));
             let w = want[k].as_f64().unwrap();
-            let got = bsdf
-                .eval(wi, wo, l)
-                .unwrap_or_else(|| panic!("{c}: no value"));
             let rel = (got - w).abs() / w.abs();
             worst = worst.max(rel);
             assert!(
                 rel < REL_TOL,
-                "{} wi {wi:?} wo {wo:?} λ {l}: ours {got}, Mitsuba {w} (rel {rel:e})",
+                "{} wi {wi:?} wo {wo:?} {at}: ours {got}, Mitsuba {w} (rel {rel:e})",
                 c["file"]
             );
             // Mitsuba's own value is f_r cos θo (its BSDF::eval convention).
@@ -78,13 +80,13 @@ fn eval_matches_mitsuba_measured_plugin() {
             n += 1;
         }
     }
-    assert_eq!(n, 240);
+    assert_eq!(n, 40 * 4 + 20 * 4 + 20 * 3);
     println!("largest relative difference from Mitsuba over {n} values: {worst:e}");
 }
 
 #[test]
 fn the_writer_reproduces_the_independently_packed_fixtures_byte_for_byte() {
-    for name in ["iso.bsdf", "aniso.bsdf"] {
+    for name in ["iso.bsdf", "aniso.bsdf", "rgb.bsdf"] {
         let bytes = std::fs::read(fixture(name)).unwrap();
         let bsdf = read_rgl(&bytes, name).unwrap();
         let mut out = Vec::new();
@@ -112,6 +114,16 @@ fn the_writer_reproduces_the_independently_packed_fixtures_byte_for_byte() {
         &std::fs::read(fixture("iso.bsdf")).unwrap()
     ));
     assert!(!is_rgl("x.bsdf", b"#BSDF zemax\nSymmetry PlaneSymmetrical"));
+    // The dataset readers (Zemax by the extension) say what the file is instead.
+    let bytes = std::fs::read(fixture("iso.bsdf")).unwrap();
+    let opts = specula_data::ReadOptions::default();
+    for e in [
+        specula_data::read_bytes(&bytes, "iso.bsdf", None, &opts).unwrap_err(),
+        specula_data::read(&bytes[..], "iso.bsdf", None, &opts).unwrap_err(),
+        specula_data::read_path(fixture("iso.bsdf"), None).unwrap_err(),
+    ] {
+        assert!(e.message.contains("RGL measured BSDF"), "{e}");
+    }
 }
 
 #[test]
