@@ -71,9 +71,10 @@
 //! every field and the shapes against each other as `measured.cpp` checks them, every
 //! 2-D table at least 2 × 2 (Mitsuba's `Distribution2D` refuses less), the nodes finite and
 //! strictly increasing (θi in [0, π/2], φi in [−π, π], λ > 0), r ∈ {1, 2, 4}, every value
-//! finite, `ndf`, `vndf` and `luminance` ≥ 0, `sigma` > 0 and every VNDF slice with a
-//! positive integral. `spectra` may be negative (measurement noise); other fields are kept
-//! as they are.
+//! finite, `ndf` and `vndf` ≥ 0, `sigma` > 0 and every VNDF slice with a positive integral
+//! (what the evaluation divides by or inverts). `spectra` and `luminance` may be negative
+//! (measurement noise; `luminance` only steers Mitsuba's sampling, which this module does
+//! not do, so a file is not refused for it); other fields are kept as they are.
 
 use crate::error::DataError;
 use std::f64::consts::PI;
@@ -757,7 +758,6 @@ impl RglBsdf {
         check_min(f_ndf, &ndf, false)?;
         check_min(f_sigma, &sigma, true)?;
         check_min(f_vndf, &vndf, false)?;
-        check_min(f_lum, &luminance, false)?;
         let isotropic = n_phi <= 2;
         let reduction = if isotropic {
             0
