@@ -23,7 +23,9 @@
 //! 4-D data: MERL isotropic `.binary` files are read and written as a grid
 //! ([`merl::MerlGrid`], not a `Format`: 1.46 M cells per channel are a lookup table,
 //! not rows), and [`resample`] turns a MERL grid or a dataset's hemisphere curves into
-//! an in-plane slice, a hemisphere image or a MERL grid.
+//! an in-plane slice, a hemisphere image or a MERL grid. RGL measured BSDFs (Dupuy & Jakob
+//! 2018; Mitsuba's tensor-file `.bsdf`) are read, written and evaluated as Mitsuba 3 does
+//! ([`rgl::RglBsdf`]), and [`resample`] samples them too.
 //!
 //! Every column, unit, default, the error format and the warning kinds are in
 //! `docs/formats.md`. Errors are one type, [`DataError`], located by file, line,
@@ -41,6 +43,7 @@ pub mod json;
 pub mod merl;
 mod polarization;
 pub mod resample;
+pub mod rgl;
 mod rows;
 pub mod stream;
 mod text;
@@ -251,12 +254,26 @@ pub fn read<R: Read>(
 }
 
 fn read_format<R: BufRead>(
-    r: R,
+    mut r: R,
     name: &str,
     fmt: Format,
     opts: &ReadOptions,
     size: u64,
 ) -> Result<ReadReport, DataError> {
+    if fmt == Format::ZemaxBsdf {
+        // Both use `.bsdf`: an RGL tensor file is tables, not Zemax rows.
+        let head = r
+            .fill_buf()
+            .map_err(|e| DataError::new(format!("read error: {e}")).in_file(name))?;
+        if rgl::looks_like_tensor_file(head) {
+            return Err(DataError::new(
+                "this .bsdf is an RGL measured BSDF (Mitsuba tensor file), not a Zemax table: \
+                 it is read with specula_data::rgl::read_rgl and sampled with \
+                 resample::rgl_to_dataset",
+            )
+            .in_file(name));
+        }
+    }
     let res = match fmt {
         Format::Csv => csvfmt::read_csv_sized(r, name, opts, size),
         Format::Columns => columns::read_columns(r, name, opts),
