@@ -465,23 +465,37 @@
     const handle = state.dataset;
     const models = selectedModels();
     const req = request(models.length ? [models[0]] : ['beckmann']);
-    let input;
+    // Every valid cell of a MERL file's channel goes to the worker as the grid itself (a
+    // typed array, transferred); otherwise the points, as JSON.
+    const all = /** @type {HTMLInputElement} */ ($('material-all')).checked;
+    let note;
+    let msg;
+    let transfer = [];
     try {
-      input = explorer.material_input(handle, state.samples[0] ?? '', state.pols[0] ?? 'unpolarized', state.lambda);
+      if (all) {
+        const input = explorer.material_grid_input(handle, state.lambda);
+        const values = input.take_values();
+        msg = { op: 'material-fit-merl', values: values.buffer, channel: input.channel, name: input.name, request: req };
+        transfer = [values.buffer];
+        note = input.note;
+        input.free();
+      } else {
+        const input = explorer.material_input(handle, state.samples[0] ?? '', state.pols[0] ?? 'unpolarized', state.lambda);
+        msg = { op: 'material-fit', points: input.json(), request: req };
+        note = input.note;
+        input.free();
+      }
     } catch (error) {
       $('fit-status').textContent = `Material fit: ${error.message ?? error}`;
       return;
     }
-    const note = input.note;
-    const points = input.json();
-    input.free();
     busy(true, `material fit of ${note}…`);
     const t0 = performance.now();
     const w = makeWorker();
     materialWorker = w;
     try {
       await w.ready;
-      const fit = await w.call({ op: 'material-fit', points, request: req });
+      const fit = await w.call(msg, transfer);
       const shown = explorer.set_material_fit(handle, fit, note, req);
       const ms = performance.now() - t0;
       renderMaterial(shown, ms);

@@ -9,6 +9,9 @@
 //       {dataset, grid}: a MERL file's grid values (Float64Array buffer) beside its curves, or null
 //     | {id, op: 'material-fit', points, request}: a material fit (JSON MaterialPoints and
 //       fit request; the result the MaterialFit's JSON, web/src/work.rs material_fit)
+//     | {id, op: 'material-fit-merl', values, channel, name, request}: a material fit of every
+//       valid cell of a MERL grid's channel (values: the grid, a Float64Array buffer,
+//       transferred; work.rs material_fit_merl)
 //     | {id, op: 'model-bsdf', params, lambda_nm, pol}
 //     | {id, op: 'export-begin', format} then {id, op: 'export-piece', bytes}… then
 //       {id, op: 'export-end', type}: a dataset export, the page handing the rows piece by
@@ -47,6 +50,8 @@ function run(msg) {
     }
     case 'material-fit':
       return { value: wasm_bindgen.material_fit(msg.points, msg.request), transfer: [] };
+    case 'material-fit-merl':
+      return { value: wasm_bindgen.material_fit_merl(new Float64Array(msg.values), msg.channel, msg.name, msg.request), transfer: [] };
     case 'demo': {
       const out = wasm_bindgen.generate_demo();
       return { value: out.buffer, transfer: [out.buffer] };

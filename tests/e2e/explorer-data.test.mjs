@@ -511,6 +511,26 @@ test('a dropped MERL file: its hemisphere, a material fit in a worker, the fit e
     assert.ok(inSe <= 0.01, `${q.name}: CLI ${r.value}, page ${q.value} ± ${q.stderr}`);
   }
   console.log(`e2e: material fit, page vs CLI: SSE ${mat.report.sse} vs ${nat.report.sse}, parameters within ${worst.toExponential(2)} relative, ${worstSe.toExponential(2)} of their standard errors`);
+  // Every valid cell of the channel (the grid handed to the worker as a typed array): the
+  // points of `specula fit --material FILE --merl-channel green`, the same minimum.
+  await page.check('#material-all');
+  await page.click('#material-fit');
+  await page.waitForFunction(() => /every valid cell/.test(document.querySelector('#material-results p.points')?.textContent ?? ''), undefined, { timeout: 300000 });
+  const allMs = Number(await page.$eval('#fit-status', (e) => e.dataset.materialMs));
+  const allOut = await exportTo(page, 'material-json', work);
+  const all = JSON.parse(readFileSync(allOut, 'utf8')).materials[0].material;
+  const t0 = process.hrtime.bigint();
+  const cliAll = JSON.parse(execFileSync(cli, ['fit', file, '--material', '--merl-channel', 'green', '--no-curves', '--distribution', 'beckmann', '--unweighted', '--json'], { maxBuffer: 1 << 26 }).toString()).materials[0].material;
+  const cliMs = Number(process.hrtime.bigint() - t0) / 1e6;
+  assert.equal(all.n_used, cliAll.n_used);
+  assert.ok(all.n_used > 1_000_000, `${all.n_used} points`);
+  assert.ok(Math.abs(all.report.sse - cliAll.report.sse) <= 1e-9 * cliAll.report.sse, `SSE ${all.report.sse} vs ${cliAll.report.sse}`);
+  for (const q of all.report.params) {
+    const r = cliAll.report.params.find((x) => x.name === q.name);
+    assert.ok(Math.abs(r.value - q.value) <= 0.01 * q.stderr, `${q.name}: CLI ${r.value}, page ${q.value} ± ${q.stderr}`);
+  }
+  console.log(`e2e: material fit of every MERL cell (${all.n_used} points): page ${allMs.toFixed(0)} ms (one worker), CLI ${cliMs.toFixed(0)} ms (read, fit, both cores): ${(allMs / cliMs).toFixed(2)}× (load-dependent)`);
+  await page.uncheck('#material-all');
   // A click on the disc: the plane through that φr opens in the curve view.
   await page.selectOption('#hemi-show', 'data');
   await page.waitForFunction(() => /^MERL channel/.test(window.specula.drawn().source));

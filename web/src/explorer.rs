@@ -1208,6 +1208,43 @@ pub fn material_phi_r_deg() -> Vec<f64> {
     (0..60).map(|j| 6.0 * f64::from(j)).collect()
 }
 
+/// A MERL file's grid as the page hands it to a worker for a material fit of every valid
+/// cell of one channel (`work::material_fit_merl`), and what the points are.
+#[wasm_bindgen]
+#[derive(Debug, Clone)]
+pub struct MaterialGridInput {
+    values: Vec<f64>,
+    channel: usize,
+    name: String,
+    note: String,
+}
+
+#[wasm_bindgen]
+impl MaterialGridInput {
+    /// The grid's values (a copy the page transfers to the worker).
+    pub fn take_values(&mut self) -> Vec<f64> {
+        core::mem::take(&mut self.values)
+    }
+
+    /// The channel (0 red, 1 green, 2 blue).
+    #[wasm_bindgen(getter)]
+    pub fn channel(&self) -> usize {
+        self.channel
+    }
+
+    /// The file's name (the sample is named after it).
+    #[wasm_bindgen(getter)]
+    pub fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    /// Which points, in words.
+    #[wasm_bindgen(getter)]
+    pub fn note(&self) -> String {
+        self.note.clone()
+    }
+}
+
 /// A material fit's points as the page hands them to a worker, and what they are.
 #[wasm_bindgen]
 #[derive(Debug, Clone)]
@@ -1828,15 +1865,68 @@ impl Explorer {
         Ok(input)
     }
 
+    /// The grid of `handle` (a MERL file) for a material fit of every valid cell of the
+    /// channel at `lambda_nm` ([`MaterialGridInput`]). The points are the file's own: no
+    /// point set is kept for the points export.
+    ///
+    /// # Errors
+    /// No such dataset, not a MERL file, λ not a channel.
+    pub fn material_grid_input_of(
+        &mut self,
+        handle: u32,
+        lambda_nm: f64,
+    ) -> Result<MaterialGridInput, String> {
+        let e = self
+            .sets
+            .iter_mut()
+            .find(|e| e.handle == handle)
+            .ok_or_else(|| format!("no dataset {handle} is open"))?;
+        let Some(grid) = &e.grid else {
+            return Err(format!(
+                "{}: a material fit of every cell needs a MERL file",
+                e.name
+            ));
+        };
+        let channel = merl_channel(lambda_nm)?;
+        let cells = specula_data::merl::CELLS;
+        let valid = grid.raw()[channel * cells..(channel + 1) * cells]
+            .iter()
+            .filter(|v| **v >= 0.0)
+            .count();
+        let note = format!(
+            "MERL channel {} ({lambda_nm} nm): every valid cell at its node directions, {valid} \
+             cells (as specula fit --material {} --merl-channel {})",
+            specula_data::merl::CHANNEL_NAMES[channel],
+            e.name,
+            specula_data::merl::CHANNEL_NAMES[channel]
+        );
+        let input = MaterialGridInput {
+            values: grid.raw().to_vec(),
+            channel,
+            name: e.name.clone(),
+            note,
+        };
+        e.material_points = None;
+        Ok(input)
+    }
+
     /// The points of `handle`'s last material fit asked for, as a dataset.
     ///
     /// # Errors
     /// No such dataset, or no material fit asked for.
     pub fn material_points_of(&self, handle: u32) -> Result<&Dataset, String> {
         let e = self.entry(handle)?;
-        e.material_points
-            .as_ref()
-            .ok_or_else(|| format!("{}: no material fit's points yet", e.name))
+        e.material_points.as_ref().ok_or_else(|| {
+            if e.grid.is_some() && e.material.is_some() {
+                format!(
+                    "{}: the material fit took every valid cell of the file: the file itself is \
+                     its points (specula fit --material reads it)",
+                    e.name
+                )
+            } else {
+                format!("{}: no material fit's points yet", e.name)
+            }
+        })
     }
 
     /// Keeps a material fit of `handle` (its model is then drawn in the hemisphere view).
@@ -2052,6 +2142,20 @@ impl Explorer {
         lambda_nm: f64,
     ) -> Result<MaterialInput, JsError> {
         self.take_material_input(handle, sample, pol, lambda_nm)
+            .map_err(|e| JsError::new(&e))
+    }
+
+    /// The grid of a MERL file for a material fit of every valid cell
+    /// ([`Explorer::material_grid_input_of`]).
+    ///
+    /// # Errors
+    /// As [`Explorer::material_grid_input_of`].
+    pub fn material_grid_input(
+        &mut self,
+        handle: u32,
+        lambda_nm: f64,
+    ) -> Result<MaterialGridInput, JsError> {
+        self.material_grid_input_of(handle, lambda_nm)
             .map_err(|e| JsError::new(&e))
     }
 

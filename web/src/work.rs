@@ -314,6 +314,59 @@ pub fn material_fit(points: &str, request: &str) -> Result<String, JsError> {
     serde_json::to_string(&fit).map_err(js_error)
 }
 
+/// Fits one material to every valid cell of channel `channel` (0 red, 1 green, 2 blue) of
+/// a MERL grid — `values`, the grid as the page keeps it (`Explorer::material_grid_input`,
+/// handed over as a typed array, not as JSON) — at the cells' node directions
+/// (`resample::merl_to_dataset`), the sample named after the file `name`: the points, model
+/// and options of `specula fit --material NAME --merl-channel C --no-curves`. The fit as
+/// JSON, as [`material_fit`].
+///
+/// # Errors
+/// A grid of the wrong size, a channel beyond 2, a request that does not resolve, a fit
+/// that fails.
+#[wasm_bindgen]
+pub fn material_fit_merl(
+    values: Vec<f64>,
+    channel: usize,
+    name: &str,
+    request: &str,
+) -> Result<String, JsError> {
+    let req = fit_request(request).map_err(|e| JsError::new(&e))?;
+    let fit = material_fit_of_merl(values, channel, name, &req).map_err(|e| JsError::new(&e))?;
+    serde_json::to_string(&fit).map_err(js_error)
+}
+
+/// [`material_fit_merl`] on typed values.
+///
+/// # Errors
+/// As [`material_fit_merl`], as text.
+pub fn material_fit_of_merl(
+    values: Vec<f64>,
+    channel: usize,
+    name: &str,
+    req: &FitRequest,
+) -> Result<specula_analysis::MaterialFit, String> {
+    use specula_data::merl::{CHANNEL_NAMES, MerlGrid, merl_sample};
+    if channel >= CHANNEL_NAMES.len() {
+        return Err(format!(
+            "{name}: MERL channel {channel} (0 red, 1 green, 2 blue)"
+        ));
+    }
+    let grid = MerlGrid::from_raw(values).map_err(|e| format!("{name}: {e}"))?;
+    let ds = specula_data::resample::merl_to_dataset(&grid, &[channel], merl_sample(name))
+        .map_err(|e| format!("{name}: {e}"))?;
+    drop(grid);
+    let (pts, _) = specula_analysis::MaterialPoints::from_dataset(
+        &ds,
+        0,
+        &specula_data::Selection::default(),
+        &specula_analysis::PointFilter::default(),
+    )
+    .map_err(|e| format!("{name}: {e}"))?;
+    drop(ds);
+    material_fit_of(&pts, req)
+}
+
 /// [`material_fit`] on typed values.
 ///
 /// # Errors

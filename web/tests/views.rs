@@ -484,6 +484,69 @@ fn a_merl_material_fit_recovers_the_truth_and_exports_what_the_cli_writes() {
     assert!(r.abs() < 0.05, "log residual {r}");
 }
 
+/// A material fit of every valid cell of a channel (the page hands the grid to a worker as a
+/// typed array): the points are the cells at their node directions, where the grid holds the
+/// truth itself, so the fit recovers it; the points export then says where the points are.
+#[test]
+fn a_material_fit_of_every_merl_cell_recovers_the_truth() {
+    let (mut ex, h) = merl_explorer();
+    let input = ex.material_grid_input_of(h, 546.1).unwrap();
+    assert_eq!(input.channel(), 1);
+    let cells = specula_data::merl::CELLS;
+    let mut values = input.clone().take_values();
+    assert_eq!(values.len(), 3 * cells);
+    // One cell in 40 of the green channel kept (a test in debug builds), the rest missing.
+    let mut kept = 0;
+    for (i, v) in values[cells..2 * cells].iter_mut().enumerate() {
+        if i % 40 != 0 {
+            *v = -1.0;
+        } else if *v >= 0.0 {
+            kept += 1;
+        }
+    }
+    assert!(
+        input.note().contains("every valid cell"),
+        "{}",
+        input.note()
+    );
+    let req: specula_analysis::FitRequest =
+        serde_json::from_str(r#"{"models": ["beckmann"], "weighted": false}"#).unwrap();
+    let fit = specula_web::work::material_fit_of_merl(values, 1, &input.name(), &req).unwrap();
+    assert_eq!(fit.n_used, kept);
+    assert_eq!(fit.sample, "synthetic");
+    // The node directions have a θi each: the residuals per θi come in 1° bins, every
+    // point counted once.
+    assert!(fit.per_theta_i.len() <= 90, "{} rows", fit.per_theta_i.len());
+    assert!(fit.per_theta_i.iter().all(|s| s.at == s.at.round()));
+    assert_eq!(fit.per_theta_i.iter().map(|s| s.n).sum::<usize>(), kept);
+    for (name, truth) in [
+        ("m", 0.3),
+        ("rho_d@546.1nm", 0.2),
+        ("rho_s@546.1nm", 1.0),
+        ("n@546.1nm", 1.5),
+    ] {
+        let (v, _) = fit.param(name).unwrap();
+        assert!((v / truth - 1.0).abs() < 1e-6, "{name} {v} vs {truth}");
+    }
+    ex.set_material(
+        h,
+        MaterialKept {
+            fit,
+            note: input.note(),
+            request: req,
+        },
+    )
+    .unwrap();
+    let err = ex.material_points_of(h).unwrap_err();
+    assert!(err.contains("the file itself is its points"), "{err}");
+    // Not a MERL channel, not a MERL file: named.
+    assert!(
+        ex.material_grid_input_of(h, 1550.0)
+            .unwrap_err()
+            .contains("not a MERL channel")
+    );
+}
+
 #[test]
 fn a_material_fits_points_export_reads_back_as_the_same_points() {
     let (mut ex, h) = merl_explorer();

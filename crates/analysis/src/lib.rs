@@ -134,7 +134,7 @@ pub use fitting::{
 pub use material::{
     CurveRoughness, MATERIAL_STARTS, MAX_JACOBIAN_ENTRIES, MaterialBand, MaterialComparison,
     MaterialFit, MaterialPoints, MaterialSharing, ResidualStats, RoughnessDrift, Sharing,
-    ThetaIComparison, compare_material, fit_material,
+    THETA_I_ROWS, ThetaIComparison, compare_material, fit_material,
 };
 pub use request::{
     Choice, ChoiceError, DistributionChoice, FitRequest, FresnelChoice, ModelChoice, ModelSet,

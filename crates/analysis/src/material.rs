@@ -100,6 +100,9 @@ pub const MATERIAL_STARTS: usize = 2;
 /// Grid points of the start's screen over m.
 const SCREEN_M: usize = 24;
 
+/// Most rows of [`MaterialFit::per_theta_i`] with one row per distinct θi (beyond: 1° bins).
+pub const THETA_I_ROWS: usize = 90;
+
 /// The screen and the starts run on at most about this many points (every k-th of each
 /// band); their optima are then polished on every point.
 const START_POINTS: usize = 65_536;
@@ -372,7 +375,8 @@ pub struct MaterialFit {
     pub report: FitReport,
     /// Statistical / systematic / combined / expanded uncertainties of the free parameters.
     pub uncertainty: Uncertainty,
-    /// Residuals per θi, by increasing θi.
+    /// Residuals per θi, by increasing θi; in 1° bins (`at` the bin's centre) when the
+    /// points have more than [`THETA_I_ROWS`] distinct θi, as a MERL file's node directions.
     pub per_theta_i: Vec<ResidualStats>,
     /// Residuals per λ, by increasing λ.
     pub per_lambda: Vec<ResidualStats>,
@@ -1256,6 +1260,18 @@ pub fn fit_material(
             .or_insert((t, Vec::new()))
             .1
             .push(i);
+    }
+    if by_ti.len() > THETA_I_ROWS {
+        // Not a measured θi grid (a MERL file's node directions: a θi per point): 1° bins.
+        let mut bins: BTreeMap<i64, (f64, Vec<usize>)> = BTreeMap::new();
+        for (t, idx) in by_ti.into_values() {
+            let c = t.round();
+            bins.entry(value_key(c))
+                .or_insert((c, Vec::new()))
+                .1
+                .extend(idx);
+        }
+        by_ti = bins;
     }
     let per_theta_i = by_ti
         .values()
