@@ -8,7 +8,9 @@
 //! plain nested-loop expansion of small plans, and against random ones.
 
 use crate::Polarization;
-use crate::plan::{Dim, PlanPoint, ScanPlan, Setting, Steps, ThetaRGrid, Timing};
+use crate::plan::{
+    Dim, PlanPoint, ScanPlan, Setting, Steps, ThetaRGrid, Timing, great_circle_direction,
+};
 
 /// The θr key the grid de-duplicates on (a micro-degree).
 pub(crate) fn key(v: f64) -> i64 {
@@ -333,9 +335,13 @@ pub(crate) fn points_duration_s(plan: &ScanPlan, timing: &Timing, start: Setting
         let c = c as f64;
         c * inner + (c - 1.0).max(0.0) * cost(vl, v0)
     }
+    let great_circle = plan.great_circle();
     for (k, d) in shape.order.iter().enumerate() {
         let c = shape.outer(k);
         match d {
+            Dim::ThetaR | Dim::PhiR if great_circle => {
+                total += great_circle_moves(plan, &shape, *d, start, &move_theta_r, &move_phi_r);
+            }
             Dim::Wavelength => {
                 let v: Vec<f64> = plan.wavelengths_nm.iter().collect();
                 total += cycled(&v, c, &lambda)
@@ -416,6 +422,107 @@ pub(crate) fn points_duration_s(plan: &ScanPlan, timing: &Timing, start: Setting
     total
 }
 
+/// The great circle's θr (`d` = [`Dim::ThetaR`]) or φr (`d` = [`Dim::PhiR`])
+/// moves over the run: θr depends on two levels (θi and the offset α), φr on
+/// three (φi, θi, α), and θr is not monotone along α (least, θi, at α = 0),
+/// so neither is a list cycled nor a sum of two levels' moves.
+///
+/// Every step of the run loop is one level j stepping (value i → i + 1) with
+/// the levels after it going back from their last value to their first;
+/// it happens once per combination of the levels before j. The quantity's
+/// move at that step depends on j's value (if it depends on j), on the last
+/// and first values of its levels after j, and on the values of its levels
+/// before j, which are summed over; every other level before j only
+/// multiplies. φi enters φr as an added term (φr = φr(φi) + offset), which a
+/// step that leaves φi where it is cancels, so it is not summed over either.
+/// The cost is O(θi values × offsets) for the level inside the other (the
+/// distinct directions of the arc), O(values) for the others — never the
+/// points (λ, analyzers, φi and repeats only multiply).
+fn great_circle_moves(
+    plan: &ScanPlan,
+    shape: &Shape,
+    d: Dim,
+    start: Setting,
+    move_theta_r: &dyn Fn(f64, f64) -> f64,
+    move_phi_r: &dyn Fn(f64, f64) -> f64,
+) -> f64 {
+    let offsets = plan.phi_r_offsets();
+    let (lt, la, lp) = (
+        shape.level(Dim::ThetaI),
+        shape.level(Dim::PhiR),
+        shape.level(Dim::PhiI),
+    );
+    let direction = |idx: &[u64; LEVELS]| {
+        great_circle_direction(shape.runs[idx[lt] as usize].0, offsets.value_at(idx[la]))
+    };
+    let theta_r = move |idx: &[u64; LEVELS]| direction(idx).0;
+    let phi = move |idx: &[u64; LEVELS]| {
+        phi_r(plan.phi_i_deg.value_at(idx[lp])) + direction(idx).1
+    };
+    let (mut deps, additive, value, mv, from): (Vec<usize>, _, &dyn Fn(&[u64; LEVELS]) -> f64, _, _) =
+        if d == Dim::ThetaR {
+            (vec![lt, la], None, &theta_r, move_theta_r, start.axes[2])
+        } else {
+            (vec![lp, lt, la], Some(lp), &phi, move_phi_r, start.axes[3])
+        };
+    deps.sort_unstable();
+    // Each level's number of values (θr: one per θi on the great circle).
+    let n = |j: usize| match shape.order[j] {
+        Dim::ThetaR => 1,
+        _ => shape.sizes[j],
+    };
+    let mut total = mv(from, value(&[0; LEVELS]));
+    for j in 0..LEVELS {
+        let stepping = deps.contains(&j);
+        let after: Vec<usize> = deps.iter().copied().filter(|&l| l > j).collect();
+        if n(j) < 2 || (!stepping && after.is_empty()) {
+            continue;
+        }
+        let free: Vec<usize> = deps
+            .iter()
+            .copied()
+            .filter(|&l| l < j && Some(l) != additive)
+            .collect();
+        let times = (0..j)
+            .filter(|l| !free.contains(l))
+            .fold(1.0, |m, l| m * n(l) as f64);
+        let (mut a, mut b) = ([0u64; LEVELS], [0u64; LEVELS]);
+        for &l in &after {
+            a[l] = n(l) - 1;
+        }
+        let mut sum = 0.0;
+        // Every combination of the free levels (an odometer over them).
+        'combos: loop {
+            for &l in &free {
+                b[l] = a[l];
+            }
+            if stepping {
+                for i in 0..n(j) - 1 {
+                    (a[j], b[j]) = (i, i + 1);
+                    sum += mv(value(&a), value(&b));
+                }
+            } else {
+                sum += (n(j) - 1) as f64 * mv(value(&a), value(&b));
+            }
+            let mut k = free.len();
+            loop {
+                if k == 0 {
+                    break 'combos;
+                }
+                k -= 1;
+                let l = free[k];
+                a[l] += 1;
+                if a[l] < n(l) {
+                    break;
+                }
+                a[l] = 0;
+            }
+        }
+        total += times * sum;
+    }
+    total
+}
+
 /// φr for an incident azimuth: in plane, opposite.
 pub(crate) fn phi_r(phi_i: f64) -> f64 {
     (phi_i + 180.0).rem_euclid(360.0)
@@ -434,6 +541,9 @@ pub(crate) fn extent(plan: &ScanPlan) -> Option<[(f64, f64); 4]> {
         })
     };
     let (r_min, r_max) = span(&mut plan.phi_i_deg.iter().map(phi_r));
+    if plan.great_circle() {
+        return Some(great_circle_extent(plan, &runs, (r_min, r_max)));
+    }
     let (d_min, d_max) = plan.phi_r_offsets().span();
     Some([
         span(&mut runs.iter().map(|r| r.0)),
@@ -441,6 +551,43 @@ pub(crate) fn extent(plan: &ScanPlan) -> Option<[(f64, f64); 4]> {
         span(&mut runs.iter().flat_map(|r| [r.1.first, r.1.last])),
         (r_min + d_min, r_max + d_max),
     ])
+}
+
+/// [`extent`] on the great circle, in O(θi values + offsets): θr =
+/// acos(cos α cos θi) grows with |α| and with θi, so its extremes over a θi
+/// are at the offsets of least and most |α|; the offset from φi + 180°,
+/// atan2(sin α, cos α sin θi), grows with α (|α| < 90°), so its extremes over
+/// a θi are at the least and the most α.
+fn great_circle_extent(
+    plan: &ScanPlan,
+    runs: &[(f64, crate::plan::ThetaRRun)],
+    (r_min, r_max): (f64, f64),
+) -> [(f64, f64); 4] {
+    let offsets = plan.phi_r_offsets();
+    let by_abs = |a: &f64, b: &f64| a.abs().total_cmp(&b.abs());
+    let near = offsets.iter().min_by(by_abs).unwrap_or(0.0);
+    let far = offsets.iter().max_by(by_abs).unwrap_or(0.0);
+    let (d_min, d_max) = offsets.span();
+    let (mut theta_r, mut along) = (
+        (f64::INFINITY, f64::NEG_INFINITY),
+        (f64::INFINITY, f64::NEG_INFINITY),
+    );
+    for &(t, _) in runs {
+        theta_r.0 = theta_r.0.min(great_circle_direction(t, near).0);
+        theta_r.1 = theta_r.1.max(great_circle_direction(t, far).0);
+        along.0 = along.0.min(great_circle_direction(t, d_min).1);
+        along.1 = along.1.max(great_circle_direction(t, d_max).1);
+    }
+    let (t_min, t_max) = runs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+        (a.min(r.0), b.max(r.0))
+    });
+    let (p_min, p_max) = plan.phi_i_deg.span();
+    [
+        (t_min, t_max),
+        (p_min, p_max),
+        theta_r,
+        (r_min + along.0, r_max + along.1),
+    ]
 }
 
 /// The points of a plan in measurement order from a given `seq` on, one at
@@ -455,6 +602,8 @@ pub struct PlanIter<'a> {
     runs: Vec<(f64, ThetaRRun)>,
     /// The detector's azimuth offsets ([`ScanPlan::phi_r_offsets`]).
     offsets: Steps,
+    /// On the great circle the offsets are arc angles ([`great_circle_direction`]).
+    great_circle: bool,
     /// Per level of `order`, the index into its values (θi: into `runs`).
     idx: [u64; LEVELS],
     repeat: u32,
@@ -479,6 +628,7 @@ impl<'a> PlanIter<'a> {
             order: shape.order.clone(),
             runs: Vec::new(),
             offsets: plan.phi_r_offsets(),
+            great_circle: plan.great_circle(),
             idx: [0; LEVELS],
             repeat: 0,
             theta_r: Vec::new(),
@@ -585,6 +735,10 @@ impl<'a> PlanIter<'a> {
                 Dim::ThetaR => p.theta_r_deg = self.theta_r[i as usize],
                 Dim::PhiR => offset = self.offsets.value_at(i),
             }
+        }
+        if self.great_circle {
+            let (theta_r, along) = great_circle_direction(p.theta_i_deg, offset);
+            (p.theta_r_deg, offset) = (theta_r, along);
         }
         p.phi_r_deg = phi_r(p.phi_i_deg) + offset;
         p

@@ -24,6 +24,7 @@ pub use messages::{
 pub use plan::{
     Dim, MAX_ANGLES, MAX_PLAN_POINTS, MAX_WAVELENGTHS, MIN_STEP_DEG, PhiRArc, PhiRGrid, PlanError,
     PlanIter, PlanLimits, PlanPoint, ScanPlan, Steps, ThetaRGrid, ThetaRRun, Timing,
+    great_circle_direction,
 };
 /// The analyzer state and the polarization of a measured BRDF are one idea:
 /// `s`, `p`, or `unpolarized` (no analyzer).

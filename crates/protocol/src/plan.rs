@@ -259,6 +259,47 @@ pub enum PhiRArc {
     /// swept in azimuth through the specular direction (offset 0);
     /// [`ScanPlan::theta_r`] is not used (still checked). Needs θi > 0.
     CrossPlane,
+    /// The great circle through the specular direction perpendicular to the
+    /// plane of incidence: the cross-plane scan of the scattering literature
+    /// (Stover, *Optical Scattering*, 3rd ed., SPIE 2012, its out-of-plane
+    /// scans; ASTM E2387), where [`CrossPlane`](PhiRArc::CrossPlane) is the
+    /// cone of constant zenith. Each offset is then the arc angle α along that
+    /// circle from the specular direction (α = 0 specular, ±90° the horizon
+    /// perpendicular to the plane), not an azimuth; the detector's direction
+    /// is [`great_circle_direction`]. Each |α| must be < 90° (θr < 90°);
+    /// [`ScanPlan::theta_r`] is not used (still checked).
+    GreatCircle,
+}
+
+/// The detector's direction at arc angle `alpha_deg` along the great circle
+/// through the specular direction perpendicular to the plane of incidence
+/// ([`PhiRArc::GreatCircle`]), at incidence `theta_i_deg`: `(θr, offset)` in
+/// degrees, the offset from φi + 180° as [`PhiRGrid::offsets_deg`] means it
+/// elsewhere (φr = ((φi + 180°) mod 360°) + offset).
+///
+/// In the incidence frame — x̂ the forward azimuth φi + 180°, ẑ the surface
+/// normal, ŷ = ẑ × x̂ perpendicular to the plane of incidence — the specular
+/// direction is s = (sin θi, 0, cos θi) and the great circle through s
+/// perpendicular to the plane is s rotated about its normal n = s × ŷ =
+/// (−cos θi, 0, sin θi) (Rodrigues' formula with n ⟂ s, ŷ = n × s):
+///
+/// d(α) = cos α · s + sin α · ŷ = (cos α sin θi, sin α, cos α cos θi),
+///
+/// so d · s = cos α (the arc angle from specular is |α|), d · n = 0 (on the
+/// circle), and
+///
+/// θr = acos(d_z) = acos(cos α cos θi),
+/// φr − (φi + 180°) = atan2(d_y, d_x) = atan2(sin α, cos α sin θi).
+///
+/// θr is not monotone along α: it is θi at α = 0 and grows with |α| on both
+/// sides, reaching 90° at |α| = 90° (why |α| < 90° is required). At θi = 0
+/// the circle is the plane perpendicular to the plane of incidence through
+/// the normal: θr = |α|, offset ±90° (0 at α = 0).
+pub fn great_circle_direction(theta_i_deg: f64, alpha_deg: f64) -> (f64, f64) {
+    let (t, a) = (theta_i_deg.to_radians(), alpha_deg.to_radians());
+    let theta_r = (a.cos() * t.cos()).clamp(-1.0, 1.0).acos().to_degrees();
+    let offset = a.sin().atan2(a.cos() * t.sin()).to_degrees();
+    (theta_r, offset)
 }
 
 /// What to measure.
@@ -634,6 +675,25 @@ impl ScanPlan {
         }
     }
 
+    /// The great circle through the specular direction perpendicular to the
+    /// plane of incidence at 1550 nm, θi = 30° ([`PhiRArc::GreatCircle`]): arc
+    /// angles α −60..60° step 5° from the specular direction (θr 30°…64.3°,
+    /// φr 106.1°…253.9°), s and p (50 points).
+    pub fn great_circle_1550(sample: &str) -> ScanPlan {
+        ScanPlan {
+            name: format!("great circle 1550 nm, {sample}"),
+            phi_r: Some(PhiRGrid {
+                offsets_deg: Steps::Range {
+                    start: -60.0,
+                    stop: 60.0,
+                    step: 5.0,
+                },
+                arc: PhiRArc::GreatCircle,
+            }),
+            ..ScanPlan::quick_survey_1550(sample)
+        }
+    }
+
     /// Checks every field; the error names the field.
     pub fn validate(&self) -> Result<(), PlanError> {
         if self.sample.trim().is_empty() {
@@ -690,6 +750,16 @@ impl ScanPlan {
                             "the cross-plane arc (θr = θi) needs θi > 0, got {t_min}: at normal incidence it is one direction"
                         ),
                     ));
+                }
+                PhiRArc::GreatCircle => {
+                    if let Some(v) = [o_min, o_max].into_iter().find(|v| v.abs() >= 90.0) {
+                        return Err(PlanError::new(
+                            "phi_r.offsets_deg",
+                            format!(
+                                "on the great circle each offset is the arc angle α from the specular direction and must be in (−90°, 90°): at |α| = 90° the detector reaches the horizon (θr = acos(cos α cos θi) = 90°), got {v}"
+                            ),
+                        ));
+                    }
                 }
                 _ => {}
             }
@@ -835,15 +905,26 @@ impl ScanPlan {
         }
     }
 
-    /// Whether the plan is the cross-plane arc (θr = θi at every offset).
+    /// Whether the plan's θr level is one angle per θi instead of the θr
+    /// grid: the cross-plane arc (θr = θi at every offset) and the great
+    /// circle (θr from θi and the offset, [`great_circle_direction`]).
     pub(crate) fn cross_plane(&self) -> bool {
         self.phi_r
             .as_ref()
-            .is_some_and(|g| g.arc == PhiRArc::CrossPlane)
+            .is_some_and(|g| matches!(g.arc, PhiRArc::CrossPlane | PhiRArc::GreatCircle))
+    }
+
+    /// Whether the plan is the great circle ([`PhiRArc::GreatCircle`]).
+    pub(crate) fn great_circle(&self) -> bool {
+        self.phi_r
+            .as_ref()
+            .is_some_and(|g| g.arc == PhiRArc::GreatCircle)
     }
 
     /// The θr angles measured at incidence `theta_i_deg`, ascending: the θr
-    /// grid's ([`ThetaRGrid::values`]), or θi alone on the cross-plane arc.
+    /// grid's ([`ThetaRGrid::values`]), or θi alone on the cross-plane arc
+    /// (and on the great circle, where it stands for the one θr level whose
+    /// angle each offset sets: [`great_circle_direction`]).
     pub fn theta_r_values(&self, theta_i_deg: f64) -> Vec<f64> {
         if self.cross_plane() {
             vec![theta_i_deg]

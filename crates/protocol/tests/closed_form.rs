@@ -9,17 +9,20 @@ use specula_protocol::*;
 /// The plan's points by its definition: nested loops in `order` (φr's
 /// offsets right inside θr when it does not name them), θr's list per θi
 /// from `ThetaRGrid::values` (on the cross-plane arc θi itself), φr =
-/// φi + 180° (mod 360°) + the offset, repeats innermost.
+/// φi + 180° (mod 360°) + the offset, repeats innermost. On the great circle
+/// the offset is the arc angle α and the direction is the specular one
+/// s = (sin θi, 0, cos θi) turned by α towards ŷ, d = cos α·s + sin α·ŷ, in
+/// the incidence frame (x̂ along φi + 180°): θr = acos d_z, the azimuth
+/// from x̂ atan2(d_y, d_x).
 fn reference_points(plan: &ScanPlan) -> Vec<PlanPoint> {
     let mut order = plan.order.clone();
     if !order.contains(&Dim::PhiR) {
         let r = order.iter().position(|d| *d == Dim::ThetaR).unwrap();
         order.insert(r + 1, Dim::PhiR);
     }
-    let cross = plan
-        .phi_r
-        .as_ref()
-        .is_some_and(|g| g.arc == PhiRArc::CrossPlane);
+    let arc = plan.phi_r.as_ref().map(|g| g.arc);
+    let cross = matches!(arc, Some(PhiRArc::CrossPlane | PhiRArc::GreatCircle));
+    let great = arc == Some(PhiRArc::GreatCircle);
     let offsets = match &plan.phi_r {
         Some(g) => g.offsets_deg.values(),
         None => vec![0.0],
@@ -28,16 +31,26 @@ fn reference_points(plan: &ScanPlan) -> Vec<PlanPoint> {
         plan: &'a ScanPlan,
         order: Vec<Dim>,
         cross: bool,
+        great: bool,
         offsets: Vec<f64>,
     }
     fn rec(c: &Ctx<'_>, level: usize, p: &mut PlanPoint, offset: f64, out: &mut Vec<PlanPoint>) {
         let plan = c.plan;
         let Some(dim) = c.order.get(level) else {
+            let (mut theta_r, mut azimuth) = (p.theta_r_deg, offset);
+            if c.great {
+                let (t, a) = (p.theta_i_deg.to_radians(), offset.to_radians());
+                let s = [t.sin(), 0.0, t.cos()];
+                let d = [a.cos() * s[0], a.sin(), a.cos() * s[2]];
+                theta_r = d[2].acos().to_degrees();
+                azimuth = d[1].atan2(d[0]).to_degrees();
+            }
             for repeat in 0..plan.repeats {
                 out.push(PlanPoint {
                     seq: out.len() as u64,
                     repeat,
-                    phi_r_deg: (p.phi_i_deg + 180.0).rem_euclid(360.0) + offset,
+                    theta_r_deg: theta_r,
+                    phi_r_deg: (p.phi_i_deg + 180.0).rem_euclid(360.0) + azimuth,
                     ..*p
                 });
             }
@@ -90,6 +103,7 @@ fn reference_points(plan: &ScanPlan) -> Vec<PlanPoint> {
         plan,
         order,
         cross,
+        great,
         offsets,
     };
     let mut out = Vec::new();
@@ -339,8 +353,16 @@ fn closed_forms_match_the_expansion_on_hand_picked_plans() {
                 PhiRArc::CrossPlane
             },
         });
+        plans.push(p.clone());
+        // The great circle in the same order, over θi 0 (θr = |α|, φr ± 90°) too.
+        p.theta_i_deg = Steps::List(vec![0.0, 30.0, 60.0]);
+        p.phi_r = Some(PhiRGrid {
+            offsets_deg: Steps::List(vec![-30.0, 0.0, 45.0, -60.0]),
+            arc: PhiRArc::GreatCircle,
+        });
         plans.push(p);
     }
+    plans.push(ScanPlan::great_circle_1550("1#"));
     plans.push(ScanPlan::hemisphere_1550("1#"));
     plans.push(ScanPlan::cross_plane_1550("1#"));
     // θi where the fine window leaves no θr angle at all (θi 80: the window
@@ -474,13 +496,21 @@ fn plan_strategy() -> impl Strategy<Value = ScanPlan> {
         .prop_filter("θr after θi", |o| {
             o.iter().position(|d| *d == Dim::ThetaR) > o.iter().position(|d| *d == Dim::ThetaI)
         });
-    let phi_r = proptest::option::of(
+    let phi_r = proptest::option::of(prop_oneof![
         (
             steps(prop_oneof![-180.0f64..0.0, Just(-90.0), Just(0.0)], 4),
             prop_oneof![Just(PhiRArc::Hemisphere), Just(PhiRArc::CrossPlane)],
         )
             .prop_map(|(offsets_deg, arc)| PhiRGrid { offsets_deg, arc }),
-    );
+        // The great circle's arc angles, |α| < 90° (ranges from −89° up by at most
+        // 20° × 4 + 10: < 90°).
+        steps(prop_oneof![-89.0f64..0.0, Just(0.0), Just(-45.0)], 4).prop_map(|offsets_deg| {
+            PhiRGrid {
+                offsets_deg,
+                arc: PhiRArc::GreatCircle,
+            }
+        }),
+    ]);
     let pols = proptest::collection::vec(
         prop_oneof![
             Just(Polarization::S),

@@ -326,6 +326,147 @@ fn the_cross_plane_arc_sweeps_the_azimuth_at_the_specular_zenith() {
 }
 
 #[test]
+fn the_great_circle_crosses_the_plane_of_incidence_through_the_specular_direction() {
+    // θi 30°, arc angles α = −45°, 0, 45° from the specular direction.
+    // cos θr = cos α cos θi = (√2/2)(√3/2) = √6/4 = 0.612372…, θr = 52.238756°;
+    // the offset from φi + 180° is atan2(sin α, cos α sin θi) = atan2(±1, 1/2) =
+    // ±atan 2 = ±63.434949°: φr 116.565051°, 180°, 243.434949°.
+    let mut plan = out_of_plane(
+        ThetaRGrid::even(0.0, 80.0, 10.0),
+        vec![-45.0, 0.0, 45.0],
+        PhiRArc::GreatCircle,
+    );
+    plan.validate().unwrap();
+    assert_eq!(plan.count(), 3);
+    let want = [
+        [30.0, 0.0, 52.238756, 116.565051],
+        [30.0, 0.0, 30.0, 180.0],
+        [30.0, 0.0, 52.238756, 243.434949],
+    ];
+    let got = geometries(&plan);
+    assert_eq!(got.len(), 3);
+    for (g, w) in got.iter().zip(want) {
+        for k in 0..4 {
+            assert!((g[k] - w[k]).abs() < 1e-6, "{g:?} vs {w:?}");
+        }
+    }
+    // θi 0: the circle through the normal perpendicular to the plane, θr = |α|
+    // at φr = 180 ± 90°.
+    plan.theta_i_deg = Steps::List(vec![0.0]);
+    plan.phi_r.as_mut().unwrap().offsets_deg = Steps::List(vec![-20.0, 20.0]);
+    let got = geometries(&plan);
+    assert!((got[0][2] - 20.0).abs() < 1e-12 && (got[0][3] - 90.0).abs() < 1e-12, "{got:?}");
+    assert!((got[1][2] - 20.0).abs() < 1e-12 && (got[1][3] - 270.0).abs() < 1e-12, "{got:?}");
+    // Every point, at any θi and φi: its direction is |α| from the specular one and on the
+    // plane through it perpendicular to the plane of incidence (normal (−cos θi, 0, sin θi)
+    // in the incidence frame, x̂ along φi + 180°), to 1e-12.
+    let mut wide = plan.clone();
+    wide.theta_i_deg = Steps::List(vec![0.0, 5.0, 30.0, 60.0, 85.0]);
+    wide.phi_i_deg = Steps::List(vec![0.0, 37.0, 200.0]);
+    wide.phi_r.as_mut().unwrap().offsets_deg = Steps::Range {
+        start: -89.5,
+        stop: 89.5,
+        step: 0.5,
+    };
+    wide.validate().unwrap();
+    let alphas = wide.phi_r_offsets().values();
+    assert_eq!(wide.count(), 5 * 3 * 359);
+    for (p, &alpha) in wide.points().iter().zip(alphas.iter().cycle()) {
+        let (t, r) = (p.theta_i_deg.to_radians(), p.theta_r_deg.to_radians());
+        let az = (p.phi_r_deg - (p.phi_i_deg + 180.0).rem_euclid(360.0)).to_radians();
+        let d = [r.sin() * az.cos(), r.sin() * az.sin(), r.cos()];
+        let s = [t.sin(), 0.0, t.cos()];
+        let n = [-t.cos(), 0.0, t.sin()];
+        let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        assert!((dot(d, s) - alpha.to_radians().cos()).abs() < 1e-12, "{p:?} α {alpha}");
+        assert!(dot(d, n).abs() < 1e-12, "{p:?} α {alpha}");
+        // The sign of α is the side of the plane of incidence (ŷ).
+        assert!(d[1] * alpha >= 0.0, "{p:?} α {alpha}");
+        assert!(p.theta_r_deg < 90.0 && p.theta_r_deg >= p.theta_i_deg - 1e-12, "{p:?}");
+    }
+    // The extent: θr 0 (θi 0, α 0) … acos(cos 89.5° cos 85°); φr from φi 200's
+    // (200 + 180) mod 360 − 90 = −70 (θi 0, α < 0) to φi 37's 217 + 90 = 307.
+    let e = wide.extent().unwrap();
+    assert!(e[2].0.abs() < 1e-9, "{e:?}");
+    let far = (89.5f64.to_radians().cos() * 85f64.to_radians().cos()).acos().to_degrees();
+    assert!((e[2].1 - far).abs() < 1e-9, "{e:?}");
+    assert!((e[3].0 + 70.0).abs() < 1e-9 && (e[3].1 - 307.0).abs() < 1e-9, "{e:?}");
+    // The preset: 25 arc angles × 2 analyzers; θr up to acos(cos 60° cos 30°) = 64.341094°.
+    let preset = ScanPlan::great_circle_1550("1#");
+    preset.validate().unwrap();
+    assert_eq!(preset.count(), 50);
+    let e = preset.extent().unwrap();
+    assert!((e[2].0 - 30.0).abs() < 1e-9 && (e[2].1 - 64.341_094).abs() < 1e-6, "{e:?}");
+    // atan2(sin 60°, cos 60° sin 30°) = atan(2√3) = 73.897886°: φr 106.102114 … 253.897886.
+    assert!((e[3].0 - 106.102_114).abs() < 1e-6 && (e[3].1 - 253.897_886).abs() < 1e-6, "{e:?}");
+}
+
+#[test]
+fn the_great_circle_estimate_sums_the_theta_r_moves_down_to_specular_and_back_up() {
+    // Only the moves cost time (as below): θi, θr at 10°/s, φr at 5°/s, 0.5 s per move.
+    let timing = Timing {
+        axis_deg_per_s: 10.0,
+        axis_speeds_deg_per_s: [10.0, 10.0, 10.0, 5.0],
+        settle_s: 0.5,
+        wavelength_change_s: 0.0,
+        analyzer_change_s: 0.0,
+        read_overhead_s: 0.0,
+        wavelength_nm_per_s: 0.0,
+        shutter_s: 0.0,
+        point_overhead_s: 0.0,
+        integration_scale: 0.0,
+    };
+    // θi 30°, α −45, 0, 45 (θr 52.238756, 30, 52.238756; φr 116.565051, 180, 243.434949).
+    // From (0,0,0,0): θi 3 + 0.5; θr 5.2238756 + 0.5; φr 23.3130102 + 0.5. Then twice
+    // θr 2.2238756 + 0.5 (down to specular, back up: not 0, the net change) and φr
+    // 12.6869898 + 0.5. Total 3.5 + 5.7238756 + 23.8130102 + 2 × 2.7238756
+    // + 2 × 13.1869898 = 64.8586166 s.
+    let arc = out_of_plane(
+        ThetaRGrid::even(0.0, 80.0, 10.0),
+        vec![-45.0, 0.0, 45.0],
+        PhiRArc::GreatCircle,
+    );
+    let got = arc.estimate_s(&timing, 0);
+    assert!((got - 64.858_616_6).abs() < 1e-6, "{got}");
+    // A resume from point 2 (at α 0): 2.7238756 + 13.1869898.
+    let got = arc.estimate_s(&timing, 2);
+    assert!((got - 15.910_865_4).abs() < 1e-6, "{got}");
+    // Two θi with the arc outside them (order: φr, then θi): α −45 at θi 20, 40, α 45 at
+    // θi 20, 40. cos θr = cos 45° cos 20° → θr 48.367…; at 40°: 57.213…; offsets ±atan2(1,
+    // sin θi) = ±71.120…° (20°), ±57.265…° (40°). Counted by hand from those values below.
+    let mut two = arc.clone();
+    two.theta_i_deg = Steps::List(vec![20.0, 40.0]);
+    two.phi_r.as_mut().unwrap().offsets_deg = Steps::List(vec![-45.0, 45.0]);
+    two.order = vec![
+        Dim::PhiR,
+        Dim::ThetaI,
+        Dim::PhiI,
+        Dim::ThetaR,
+        Dim::Polarization,
+        Dim::Wavelength,
+    ];
+    let dir = |t: f64, a: f64| {
+        let (t, a) = (f64::to_radians(t), f64::to_radians(a));
+        (
+            (a.cos() * t.cos()).acos().to_degrees(),
+            180.0 + a.sin().atan2(a.cos() * t.sin()).to_degrees(),
+        )
+    };
+    let visits = [(20.0, -45.0), (40.0, -45.0), (20.0, 45.0), (40.0, 45.0)];
+    let mut at = [0.0, 0.0, 0.0, 0.0];
+    let mut want = 0.0;
+    for (t, a) in visits {
+        let (r, f) = dir(t, a);
+        let to = [t, 0.0, r, f];
+        want += timing.moves_s(at, to);
+        at = to;
+    }
+    let got = two.estimate_s(&timing, 0);
+    assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+    assert_eq!(two.points().len(), 4);
+}
+
+#[test]
 fn the_estimate_includes_the_detector_azimuth_moves() {
     // Only the moves cost time: θi, φi, θr at 10°/s, φr at 5°/s, 0.5 s of
     // settling per axis move; no read, change or per-point cost.
@@ -402,6 +543,38 @@ fn out_of_plane_plans_refuse_what_cannot_be_measured_by_field() {
     p.phi_r.as_mut().unwrap().arc = PhiRArc::CrossPlane;
     p.theta_i_deg = Steps::List(vec![0.0, 30.0]);
     assert_eq!(p.validate().unwrap_err().field, "theta_i_deg");
+    // The great circle: |α| < 90° (θr reaches 90° at the horizon), at any θi (0 too).
+    let mut p = arc(vec![-10.0, 90.0]);
+    p.phi_r.as_mut().unwrap().arc = PhiRArc::GreatCircle;
+    let e = p.validate().unwrap_err();
+    assert_eq!(e.field, "phi_r.offsets_deg", "{e}");
+    assert!(e.message.contains("90") && e.message.contains("horizon"), "{e}");
+    p.phi_r.as_mut().unwrap().offsets_deg = Steps::List(vec![-90.0, 10.0]);
+    assert_eq!(p.validate().unwrap_err().field, "phi_r.offsets_deg");
+    p.phi_r.as_mut().unwrap().offsets_deg = Steps::List(vec![-89.9, 89.9]);
+    p.theta_i_deg = Steps::List(vec![0.0, 30.0]);
+    p.validate().unwrap();
+    // Its soft limits: θr up to acos(cos 80° cos 30°) = 81.35° against θr ≤ 80°; φr at
+    // φi 120°: 300 + atan2(sin 80°, cos 80° sin 30°) = 300 + 84.96° past 360°.
+    p.phi_r.as_mut().unwrap().offsets_deg = Steps::List(vec![-80.0, 80.0]);
+    p.theta_i_deg = Steps::List(vec![30.0]);
+    let tight = PlanLimits {
+        axes: [(-90.0, 90.0), (0.0, 360.0), (-80.0, 80.0), (0.0, 360.0)],
+        ..PlanLimits::default()
+    };
+    let e = p.check_limits(&tight).unwrap_err();
+    assert_eq!(e.field, "theta_r", "{e}");
+    assert!(e.message.contains("81.35"), "{e}");
+    p.phi_i_deg = Steps::List(vec![120.0]);
+    let loose = PlanLimits {
+        axes: [(-90.0, 90.0), (0.0, 360.0), (-90.0, 90.0), (0.0, 360.0)],
+        ..PlanLimits::default()
+    };
+    let e = p.check_limits(&loose).unwrap_err();
+    assert_eq!(e.field, "phi_r", "{e}");
+    assert!(e.message.contains("384.96"), "{e}");
+    p.phi_i_deg = Steps::List(vec![0.0]);
+    p.check_limits(&loose).unwrap();
     // φr named twice in the order.
     let mut p = arc(vec![0.0]);
     p.order.push(Dim::PhiR);
@@ -465,6 +638,11 @@ fn a_plan_without_phi_r_reads_as_before_and_out_of_plane_plans_round_trip() {
     assert_eq!(plan.count(), 10);
     let back: ScanPlan = serde_json::from_str(&serde_json::to_string(&plan).unwrap()).unwrap();
     assert_eq!(back, plan);
+    // The great circle's name on the wire.
+    let gc: PhiRGrid =
+        serde_json::from_str(r#"{"offsets_deg":[-30.0,30.0],"arc":"great_circle"}"#).unwrap();
+    assert_eq!(gc.arc, PhiRArc::GreatCircle);
+    assert!(serde_json::to_string(&gc).unwrap().contains(r#""arc":"great_circle""#));
     // `arc` defaults to the hemisphere.
     let hemi: PhiRGrid = serde_json::from_str(r#"{"offsets_deg":[0.0,90.0]}"#).unwrap();
     assert_eq!(hemi.arc, PhiRArc::Hemisphere);
