@@ -433,11 +433,13 @@ pub(crate) fn points_duration_s(plan: &ScanPlan, timing: &Timing, start: Setting
 /// move at that step depends on j's value (if it depends on j), on the last
 /// and first values of its levels after j, and on the values of its levels
 /// before j, which are summed over; every other level before j only
-/// multiplies. φi enters φr as an added term (φr = φr(φi) + offset), which a
-/// step that leaves φi where it is cancels, so it is not summed over either.
-/// The cost is O(θi values × offsets) for the level inside the other (the
-/// distinct directions of the arc), O(values) for the others — never the
-/// points (λ, analyzers, φi and repeats only multiply).
+/// multiplies. φi enters φr as an added term (φr = φr(φi) + the offset
+/// [`great_circle_direction`] gives): a step that leaves φi where it is
+/// cancels it, and a step that moves φi alone cancels θi and α, so neither
+/// is summed over then. The directions are computed once per (θi, α) pair;
+/// the sums cost O(θi values × offsets) and O((θi values + offsets) × φi
+/// values), which [`crate::MAX_ARC_DIRECTIONS`] bounds — never the points (λ,
+/// the analyzers and the repeats only multiply).
 fn great_circle_moves(
     plan: &ScanPlan,
     shape: &Shape,
@@ -446,24 +448,28 @@ fn great_circle_moves(
     move_theta_r: &dyn Fn(f64, f64) -> f64,
     move_phi_r: &dyn Fn(f64, f64) -> f64,
 ) -> f64 {
-    let offsets = plan.phi_r_offsets();
+    let offsets: Vec<f64> = plan.phi_r_offsets().iter().collect();
+    let phi: Vec<f64> = plan.phi_i_deg.iter().map(phi_r).collect();
     let (lt, la, lp) = (
         shape.level(Dim::ThetaI),
         shape.level(Dim::PhiR),
         shape.level(Dim::PhiI),
     );
-    let direction = |idx: &[u64; LEVELS]| {
-        great_circle_direction(shape.runs[idx[lt] as usize].0, offsets.value_at(idx[la]))
-    };
-    let theta_r = move |idx: &[u64; LEVELS]| direction(idx).0;
-    let phi = move |idx: &[u64; LEVELS]| {
-        phi_r(plan.phi_i_deg.value_at(idx[lp])) + direction(idx).1
-    };
+    let n_a = offsets.len();
+    // (θr, offset from φi + 180°) per (θi, α), θi-major.
+    let table: Vec<(f64, f64)> = shape
+        .runs
+        .iter()
+        .flat_map(|r| offsets.iter().map(|&a| great_circle_direction(r.0, a)))
+        .collect();
+    let at = |idx: &[u64; LEVELS]| table[idx[lt] as usize * n_a + idx[la] as usize];
+    let theta_r = |idx: &[u64; LEVELS]| at(idx).0;
+    let phi_r_at = |idx: &[u64; LEVELS]| phi[idx[lp] as usize] + at(idx).1;
     let (mut deps, additive, value, mv, from): (Vec<usize>, _, &dyn Fn(&[u64; LEVELS]) -> f64, _, _) =
         if d == Dim::ThetaR {
             (vec![lt, la], None, &theta_r, move_theta_r, start.axes[2])
         } else {
-            (vec![lp, lt, la], Some(lp), &phi, move_phi_r, start.axes[3])
+            (vec![lp, lt, la], Some(lp), &phi_r_at, move_phi_r, start.axes[3])
         };
     deps.sort_unstable();
     // Each level's number of values (θr: one per θi on the great circle).
@@ -478,10 +484,17 @@ fn great_circle_moves(
         if n(j) < 2 || (!stepping && after.is_empty()) {
             continue;
         }
+        // The levels whose change moves the quantity at this step.
+        let changing = |l: usize| l == j || after.contains(&l);
+        let only_added = deps
+            .iter()
+            .all(|&l| !changing(l) || Some(l) == additive);
+        // Summed over: the quantity's levels before j, except an added term that stays
+        // (it cancels) and, when only the added term moves, the others (they cancel).
         let free: Vec<usize> = deps
             .iter()
             .copied()
-            .filter(|&l| l < j && Some(l) != additive)
+            .filter(|&l| l < j && Some(l) != additive && !only_added)
             .collect();
         let times = (0..j)
             .filter(|l| !free.contains(l))

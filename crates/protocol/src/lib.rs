@@ -22,7 +22,7 @@ pub use messages::{
     ServerMessage, decode_request, encode,
 };
 pub use plan::{
-    Dim, MAX_ANGLES, MAX_PLAN_POINTS, MAX_WAVELENGTHS, MIN_STEP_DEG, PhiRArc, PhiRGrid, PlanError,
+    Dim, MAX_ANGLES, MAX_ARC_DIRECTIONS, MAX_PLAN_POINTS, MAX_WAVELENGTHS, MIN_STEP_DEG, PhiRArc, PhiRGrid, PlanError,
     PlanIter, PlanLimits, PlanPoint, ScanPlan, Steps, ThetaRGrid, ThetaRRun, Timing,
     great_circle_direction,
 };

@@ -576,6 +576,11 @@ pub const MAX_ANGLES: usize = 100_000;
 /// The most wavelengths.
 pub const MAX_WAVELENGTHS: usize = 1_000_000;
 
+/// The most detector directions of a great circle ([`PhiRArc::GreatCircle`]):
+/// θi values × φi values × offsets, the positions its estimate sums the θr and
+/// φr moves over (a great circle at 0.1° over ±89.9° is 1 799 per incidence).
+pub const MAX_ARC_DIRECTIONS: u64 = 1_000_000;
+
 /// Plans with more points than this are refused (a typo guard: the paper's
 /// full grid has about 0.7 million per sample).
 pub const MAX_PLAN_POINTS: u64 = 50_000_000;
@@ -757,6 +762,19 @@ impl ScanPlan {
                             "phi_r.offsets_deg",
                             format!(
                                 "on the great circle each offset is the arc angle α from the specular direction and must be in (−90°, 90°): at |α| = 90° the detector reaches the horizon (θr = acos(cos α cos θi) = 90°), got {v}"
+                            ),
+                        ));
+                    }
+                    let n = self
+                        .theta_i_deg
+                        .len()
+                        .saturating_mul(self.phi_i_deg.len())
+                        .saturating_mul(g.offsets_deg.len());
+                    if n > MAX_ARC_DIRECTIONS {
+                        return Err(PlanError::new(
+                            "phi_r.offsets_deg",
+                            format!(
+                                "θi values × φi values × offsets is {n} detector directions on the great circle; the limit is {MAX_ARC_DIRECTIONS}"
                             ),
                         ));
                     }

@@ -555,3 +555,32 @@ proptest! {
         check_against_reference(&plan);
     }
 }
+
+#[test]
+fn a_great_circle_of_a_million_directions_is_estimated_without_its_points() {
+    // θi 0..89.9 step 0.1 (900) × 1111 arc angles −88.8..88.8 step 0.16 = 999 900
+    // directions at one φi (the limit, MAX_ARC_DIRECTIONS, is 10⁶) × 2 analyzers.
+    let mut plan = ScanPlan::great_circle_1550("1#");
+    plan.theta_i_deg = Steps::Range {
+        start: 0.0,
+        stop: 89.9,
+        step: 0.1,
+    };
+    plan.phi_r.as_mut().unwrap().offsets_deg = Steps::Range {
+        start: -88.8,
+        stop: 88.8,
+        step: 0.16,
+    };
+    plan.validate().unwrap();
+    assert_eq!(plan.count(), 900 * 1111 * 2);
+    let started = std::time::Instant::now();
+    let d = plan.estimate_s(&timing(), 0);
+    let took = started.elapsed();
+    assert!(d.is_finite() && d > 0.0, "{d}");
+    assert!(took.as_millis() < 1000, "{took:?}");
+    // One more φi is past the limit, refused by field before anything is summed.
+    plan.phi_i_deg = Steps::List(vec![0.0, 90.0]);
+    let e = plan.validate().unwrap_err();
+    assert_eq!(e.field, "phi_r.offsets_deg", "{e}");
+    assert!(e.message.contains("1999800"), "{e}");
+}
