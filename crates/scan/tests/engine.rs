@@ -311,6 +311,149 @@ async fn an_out_of_plane_scan_is_the_model_reciprocal_and_mirror_symmetric() {
     assert_eq!(phis, vec![45.0, 120.0, 135.0, 225.0, 240.0, 315.0]);
 }
 
+/// The great circle through the specular direction perpendicular to the plane of incidence
+/// (θi 30°, φi 0, arc angles α −45°, −20°, 0, 20°, 45°, three analyzers) on the exact
+/// simulator over its pty: the goniometer is moved to each direction — at α = ±45° θr =
+/// acos(cos 45° cos 30°) = acos(√6/4) = 52.2388° and φr = 180° ± atan2(1, 1/2) = 180° ±
+/// 63.4349° (116.5651°, 243.4349°) — every stored BRDF is the sample model's there, the
+/// arc is mirror-symmetric (α ↔ −α: φr ↔ 360° − φr, same θr) for each analyzer of an
+/// isotropic surface, reciprocal (no analyzer: source and detector swapped, f(i, r) =
+/// f(r, i)), and a scan paused mid-arc resumes at the next α without measuring a point twice.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_great_circle_scan_moves_to_each_arc_direction_and_is_the_model_there() {
+    let (engine, sim, _sink, _data) =
+        engine_on_sim(Profile::default_sim(), SimConfig::exact()).await;
+    let mut arc = plan();
+    arc.repeats = 1;
+    arc.polarizations = vec![Polarization::Unpolarized, Polarization::S, Polarization::P];
+    arc.phi_r = Some(PhiRGrid {
+        offsets_deg: Steps::List(vec![-45.0, -20.0, 0.0, 20.0, 45.0]),
+        arc: PhiRArc::GreatCircle,
+    });
+    assert_eq!(arc.count(), 5 * 3);
+    sim.clear_received();
+    let a = run_to_end(&engine, arc.clone()).await;
+    let moves: Vec<String> = sim.received().into_iter().map(|r| r.text).collect();
+    for want in [
+        "MOVE:THETAR 52.2388",
+        "MOVE:PHIR 116.5651",
+        "MOVE:PHIR 243.4349",
+        "MOVE:THETAR 30.0000",
+    ] {
+        assert!(moves.iter().any(|m| m == want), "no {want} in {moves:?}");
+    }
+    // The last point, α 45°, is where the goniometer is.
+    let at = sim.true_positions();
+    assert!((at[2] - 52.238_756).abs() < 1e-4 && (at[3] - 243.434_949).abs() < 1e-4, "{at:?}");
+    let stored =
+        |id: &str| store::read_points(&data_dir(&engine, id), 0, u64::MAX, u64::MAX).unwrap();
+    let pa = stored(&a);
+    assert_eq!(pa.len(), 15);
+    // The model where the goniometer went: the moves carry 4 decimals.
+    let model = specula_instrument::sim::sample_model(Sample::S4);
+    let sent = |v: f64| (v * 1e4).round() / 1e4;
+    for p in &pa {
+        let g = specula_brdf::Geometry::new(
+            p.theta_i_deg,
+            p.phi_i_deg,
+            sent(p.theta_r_deg),
+            sent(p.phi_r_deg),
+        )
+        .unwrap();
+        let want = model.eval(&g, p.lambda_nm, p.polarization).unwrap();
+        assert!(want > 0.0 && ((p.brdf - want) / want).abs() < 1e-12, "{p:?} vs {want}");
+    }
+    let find = |set: &[ScanPoint], theta_r: f64, phi_r: f64, pol: Polarization| -> f64 {
+        let hits: Vec<f64> = set
+            .iter()
+            .filter(|p| {
+                (p.theta_r_deg - theta_r).abs() < 1e-9
+                    && (p.phi_r_deg - phi_r).abs() < 1e-9
+                    && p.polarization == pol
+            })
+            .map(|p| p.brdf)
+            .collect();
+        assert_eq!(hits.len(), 1, "θr {theta_r} φr {phi_r} {pol:?}");
+        hits[0]
+    };
+    // Mirror symmetry, every point (α 0 is its own mirror).
+    for p in &pa {
+        let mirror = find(&pa, p.theta_r_deg, 360.0 - p.phi_r_deg, p.polarization);
+        assert!(((p.brdf - mirror) / mirror).abs() < 1e-12, "{p:?} vs {mirror}");
+    }
+    // Out of the plane the analyzers differ (the symmetry above is not vacuous).
+    // (At α 20°, within the specular lobe; at 45° the diffuse term is all there is.)
+    let (r20, f20) = great_circle_direction(30.0, 20.0);
+    let s = find(&pa, r20, 180.0 + f20, Polarization::S);
+    let pp = find(&pa, r20, 180.0 + f20, Polarization::P);
+    assert!(((s - pp) / s).abs() > 1e-3, "{s} {pp}");
+    let (r45, f45) = great_circle_direction(30.0, 45.0);
+    // Reciprocity at α 45°: the source where the detector went, (52.2388°, 243.4349°) (the
+    // moves' 4 decimals: Eq. (1) divides by the cos θi of the plan), the detector at θr 30°,
+    // φr ((243.4349 + 180) mod 360) − 63.4349 = 0.
+    let mut swapped = plan();
+    swapped.repeats = 1;
+    swapped.polarizations = vec![Polarization::Unpolarized];
+    swapped.theta_i_deg = Steps::List(vec![sent(r45)]);
+    swapped.phi_i_deg = Steps::List(vec![sent(180.0 + f45)]);
+    swapped.theta_r = ThetaRGrid::even(30.0, 30.0, 1.0);
+    swapped.phi_r = Some(PhiRGrid {
+        offsets_deg: Steps::List(vec![-(sent(180.0 + f45) + 180.0).rem_euclid(360.0)]),
+        arc: PhiRArc::Hemisphere,
+    });
+    let b = run_to_end(&engine, swapped).await;
+    let pb = stored(&b);
+    let back: Vec<&ScanPoint> = pb.iter().filter(|p| p.theta_r_deg == 30.0).collect();
+    assert_eq!(back.len(), 1, "{pb:?}");
+    assert_eq!(back[0].phi_r_deg, 0.0, "{:?}", back[0]);
+    let forward = find(&pa, r45, 180.0 + f45, Polarization::Unpolarized);
+    assert!(((back[0].brdf - forward) / forward).abs() < 1e-9, "{back:?} vs {forward}");
+    // Paused after its 7th point (the analyzers of α −45°, −20° and the first of α 0),
+    // the arc resumes at the 8th and stores each point once, at the same directions.
+    // Reads of 2 × 10 s (20 ms on the simulator at 1000×) leave the pause time to land.
+    arc.integration_ms = 10_000.0;
+    arc.averages = 2;
+    let c = match engine.execute(Command::StartScan { plan: arc.clone() }, 1).await {
+        Ok(Reply::ScanStarted { scan_id }) => scan_id,
+        r => panic!("{r:?}"),
+    };
+    let until = tokio::time::Instant::now() + Duration::from_secs(60);
+    while stored(&c).len() < 7 {
+        assert!(tokio::time::Instant::now() < until, "no 7 points");
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    engine.execute(Command::PauseScan, 1).await.unwrap();
+    while engine.is_running() {
+        assert!(tokio::time::Instant::now() < until, "the pause did not land");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let before = stored(&c).len();
+    assert!(before < 15, "the scan ended before the pause");
+    match engine
+        .execute(
+            Command::ResumeScan {
+                scan_id: Some(c.clone()),
+            },
+            1,
+        )
+        .await
+    {
+        Ok(Reply::ScanStarted { .. }) => {}
+        r => panic!("{r:?}"),
+    }
+    while engine.is_running() {
+        assert!(tokio::time::Instant::now() < until, "the resumed scan did not end");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let mut pc = stored(&c);
+    pc.sort_by_key(|p| p.seq);
+    let seqs: Vec<u64> = pc.iter().map(|p| p.seq).collect();
+    assert_eq!(seqs, (0..15).collect::<Vec<u64>>());
+    for (p, q) in pc.iter().zip(arc.points()) {
+        assert_eq!((p.theta_r_deg, p.phi_r_deg), (q.theta_r_deg, q.phi_r_deg), "seq {}", p.seq);
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_export_carries_each_points_budget_from_repeated_references_and_the_profile() {
     // The simulator's profile with an `[uncertainty]` table: Ω_r known to 1 %, the θr
