@@ -165,11 +165,13 @@
       h('option', { value: 'paper' }, 'Paper’s full grid'),
       h('option', { value: 'hemisphere' }, 'Hemisphere at 1550 nm (θr × φr)'),
       h('option', { value: 'cross_plane' }, 'Cross-plane arc at 1550 nm'),
+      h('option', { value: 'great_circle' }, 'Great circle at 1550 nm (⟂ plane of incidence)'),
       h('option', { value: 'custom' }, 'Custom'));
     ui.phiRArc = h('select', { id: 'lab-plan-phi-r-arc', name: 'lab-plan-phi-r-arc' },
       h('option', { value: 'in_plane' }, 'In plane (φr = φi + 180°)'),
       h('option', { value: 'hemisphere' }, 'Hemisphere: every θr at every φr'),
-      h('option', { value: 'cross_plane' }, 'Cross-plane arc: θr = θi, φr swept'));
+      h('option', { value: 'cross_plane' }, 'Cross-plane arc: θr = θi, φr swept'),
+      h('option', { value: 'great_circle' }, 'Great circle through specular, ⟂ plane of incidence'));
     ui.pol = {};
     const pols = h('span', { class: 'lab-field lab-pols', role: 'group', 'aria-label': 'analyzers' },
       ...['s', 'p', 'unpolarized'].map((p) => {
@@ -818,13 +820,20 @@
     showPhiR();
   }
 
-  // The φr offsets matter out of plane only; on the cross-plane arc θr is θi, so the θr
-  // grid's fields are not used either.
+  // The φr offsets matter out of plane only; on the cross-plane arc θr is θi and on the
+  // great circle θi and the arc angle give θr, so the θr grid's fields are not used either.
   function showPhiR() {
     const arc = ui.phiRArc.value;
     input('lab-plan-phi-r').disabled = arc === 'in_plane';
+    input('lab-plan-phi-r').title = arc === 'great_circle'
+      ? 'Arc angles α from the specular direction along the great circle ⟂ the plane of incidence, each in (−90, 90)'
+      : '';
+    const unused = {
+      cross_plane: 'Not used on the cross-plane arc (θr = θi), still checked',
+      great_circle: 'Not used on the great circle (θr = acos(cos α cos θi)), still checked',
+    }[arc] || '';
     for (const id of ['lab-plan-tr-min', 'lab-plan-tr-max', 'lab-plan-tr-fine', 'lab-plan-tr-half', 'lab-plan-tr-coarse']) {
-      input(id).title = arc === 'cross_plane' ? 'Not used on the cross-plane arc (θr = θi), still checked' : '';
+      input(id).title = unused;
     }
   }
 

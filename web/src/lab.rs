@@ -55,9 +55,12 @@ pub struct PlanForm {
     pub tr_coarse: String,
     pub tr_half: String,
     /// The detector's azimuths: `in_plane` (or empty), `hemisphere` (every
-    /// θr at every offset) or `cross_plane` (θr = θi at every offset).
+    /// θr at every offset), `cross_plane` (θr = θi at every offset) or
+    /// `great_circle` (the great circle through the specular direction
+    /// perpendicular to the plane of incidence).
     pub phi_r_arc: String,
-    /// The azimuth offsets from φi + 180° in degrees (out of plane).
+    /// The azimuth offsets from φi + 180° in degrees (out of plane); on the
+    /// great circle the arc angles α from the specular direction.
     pub phi_r: String,
     /// The analyzers ticked: `s`, `p`, `unpolarized`.
     pub polarizations: Vec<String>,
@@ -164,9 +167,10 @@ impl PlanForm {
             "" | "in_plane" => return Ok(None),
             "hemisphere" => PhiRArc::Hemisphere,
             "cross_plane" => PhiRArc::CrossPlane,
+            "great_circle" => PhiRArc::GreatCircle,
             other => {
                 return Err(format!(
-                    "φr: “{other}” is not in_plane, hemisphere or cross_plane"
+                    "φr: “{other}” is not in_plane, hemisphere, cross_plane or great_circle"
                 ));
             }
         };
@@ -321,7 +325,9 @@ impl LabPlan {
 
     /// A preset for `sample`: `quick` (the 1550 nm survey), `paper` (the
     /// paper's full grid), `hemisphere` (θr × φr at θi = 30°, 1550 nm) or
-    /// `cross_plane` (the azimuth arc through the specular direction).
+    /// `cross_plane` (the azimuth arc through the specular direction) or
+    /// `great_circle` (the great circle through it perpendicular to the plane
+    /// of incidence).
     ///
     /// # Errors
     /// Another name.
@@ -331,9 +337,10 @@ impl LabPlan {
             "paper" => ScanPlan::paper_full_grid(sample),
             "hemisphere" => ScanPlan::hemisphere_1550(sample),
             "cross_plane" => ScanPlan::cross_plane_1550(sample),
+            "great_circle" => ScanPlan::great_circle_1550(sample),
             _ => {
                 return Err(JsError::new(&format!(
-                    "no preset {name:?}: quick, paper, hemisphere or cross_plane"
+                    "no preset {name:?}: quick, paper, hemisphere, cross_plane or great_circle"
                 )));
             }
         };

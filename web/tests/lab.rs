@@ -82,6 +82,46 @@ fn the_out_of_plane_presets_count_by_hand_and_survive_the_form() {
 }
 
 #[test]
+fn the_great_circle_preset_counts_by_hand_and_the_form_types_it() {
+    // Arc angles −60..60° by 5° (25) × s, p = 50.
+    let gc = ScanPlan::great_circle_1550("4#");
+    assert_eq!(gc.count(), 50);
+    let form = PlanForm::from_plan(&gc);
+    assert_eq!(
+        (form.phi_r_arc.as_str(), form.phi_r.as_str()),
+        ("great_circle", "-60:60:5")
+    );
+    assert_eq!(form.to_plan().unwrap(), gc);
+    // Typed on the quick survey's form: α −45, 0, 45 at θi 30°: θr = acos(cos 45° cos 30°)
+    // = acos(√6/4) = 52.238756°, φr = 180 ± atan2(1, 1/2) = 180 ± 63.434949°.
+    let mut f = PlanForm::from_plan(&ScanPlan::quick_survey_1550("4#"));
+    f.phi_r_arc = "great_circle".into();
+    f.phi_r = "-45, 0, 45".into();
+    let plan = f.to_plan().unwrap();
+    let got: Vec<(f64, f64)> = plan
+        .points()
+        .iter()
+        .map(|p| (p.theta_r_deg, p.phi_r_deg))
+        .collect();
+    let want = [
+        (52.238_756, 116.565_051),
+        (52.238_756, 116.565_051),
+        (30.0, 180.0),
+        (30.0, 180.0),
+        (52.238_756, 243.434_949),
+        (52.238_756, 243.434_949),
+    ];
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(want) {
+        assert!((g.0 - w.0).abs() < 1e-6 && (g.1 - w.1).abs() < 1e-6, "{g:?} vs {w:?}");
+    }
+    // |α| = 90° is the horizon: refused by the plan's field.
+    f.phi_r = "-90, 0".into();
+    let e = f.to_plan().unwrap_err();
+    assert!(e.contains("phi_r.offsets_deg") && e.contains("horizon"), "{e}");
+}
+
+#[test]
 fn random_plans_survive_the_form_with_their_count() {
     let mut rng = 0x9e37_79b9_7f4a_7c15u64;
     let mut next = |n: u64| {
