@@ -1362,8 +1362,9 @@
       if (kind === 'hemisphere') {
         const d = wasm.ex.draw_scan_hemisphere(ui.canvas, handle, pol, lambda, thetaI, dark);
         ui.canvas.dataset.points = String(d.cells - d.missing);
+        ui.canvas.dataset.marks = String(d.marks);
         ui.canvas.dataset.draws = String(Number(ui.canvas.dataset.draws || 0) + 1);
-        ui.chartCaption.textContent = `${d.cells - d.missing} of ${d.cells} cells with a value from ${s.have} points: the hemisphere (θr radius, φr angle) at θi = ${d.theta_i_deg}°, λ = ${d.lambda_nm} nm.`;
+        ui.chartCaption.textContent = `${d.marks} measured directions marked; ${d.cells - d.missing} of ${d.cells} cells with a value from ${s.have} points: the hemisphere (θr radius, φr angle) at θi = ${d.theta_i_deg}°, λ = ${d.lambda_nm} nm.`;
         d.free();
         return;
       }

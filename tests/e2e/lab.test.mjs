@@ -259,17 +259,79 @@ test('out of plane from the page: the hemisphere preset\'s count, a cross-plane 
   assert.deepEqual([...new Set(geometry.map((g) => g[1]))].sort((a, b) => a - b), [160, 180, 200]);
   // The live view keeps working with out-of-plane points (its caption says what it drew).
   assert.doesNotMatch(await page.textContent('#lab-chart-caption'), /failed/);
-  // Its hemisphere view draws over (θr, φr) and says how many of the view's cells the
-  // arc's one ring of points fills (the native test holds the cells' values).
+  // Its hemisphere view draws over (θr, φr): the arc's one ring of points at θr = 30° fills
+  // none of the view's 45 × 90 cells (1° … 89° by 2°), so its 3 directions (of the analyzer
+  // shown) are marked over the disc, and the caption says both (the native tests hold the
+  // marks' positions and the cells' values).
   const draws = Number(await page.getAttribute('#lab-chart', 'data-draws') || 0);
   await page.click('#lab-view-hemisphere');
   await page.waitForFunction((n) => {
     const c = document.getElementById('lab-chart');
     return Number(c.dataset.draws || 0) > n
-      && /cells with a value from 6 points: the hemisphere/.test(document.getElementById('lab-chart-caption').textContent);
+      && /^3 measured directions marked; 0 of 4050 cells with a value from 6 points: the hemisphere/.test(document.getElementById('lab-chart-caption').textContent);
   }, draws, { timeout: 15000 });
+  assert.equal(await page.getAttribute('#lab-chart', 'data-marks'), '3');
   assert.equal(await page.getAttribute('#lab-view-hemisphere', 'aria-selected'), 'true');
   await page.screenshot({ path: screenshotPath('lab-cross-plane'), fullPage: true });
+  assert.deepEqual(realErrors(errors), []);
+  await context.close();
+});
+
+test('the great circle from the page: its preset\'s count, a typed arc runs and exports its θr and φr', async () => {
+  const { context, page, errors } = await openLab();
+  await ensureControl(page);
+  // Great circle at 1550 nm: arc angles −60..60° by 5° (25) × s, p = 50 points.
+  await page.selectOption('#lab-preset', 'great_circle');
+  await page.click('#lab-apply-preset');
+  assert.equal(await page.inputValue('#lab-plan-phi-r-arc'), 'great_circle');
+  assert.equal(await page.inputValue('#lab-plan-phi-r'), '-60:60:5');
+  await page.waitForFunction(() => {
+    const e = document.getElementById('lab-estimate');
+    return e.dataset.points === '50' && /about/.test(e.textContent);
+  }, null, { timeout: 10000 });
+  // The horizon is refused, naming the field.
+  await page.fill('#lab-plan-phi-r', '-90, 0');
+  await page.waitForFunction(() => /phi_r\.offsets_deg/.test(document.getElementById('lab-plan-msg').textContent), null, { timeout: 10000 });
+  // The quick survey on the great circle at α −45°, 0, 45° (θi 30°): θr = acos(cos 45° cos 30°)
+  // = 52.238756°, φr = 180 ± atan2(1, 1/2) = 180 ± 63.434949°; 3 × s, p.
+  await page.selectOption('#lab-preset', 'quick');
+  await page.click('#lab-apply-preset');
+  await page.fill('#lab-plan-name', 'lab e2e great circle');
+  await page.fill('#lab-plan-integration', '10');
+  await page.selectOption('#lab-plan-phi-r-arc', 'great_circle');
+  await page.fill('#lab-plan-phi-r', '-45, 0, 45');
+  await page.waitForFunction(() => {
+    const e = document.getElementById('lab-estimate');
+    return e.dataset.points === '6' && /about/.test(e.textContent);
+  }, null, { timeout: 10000 });
+  await startScan(page, 'lab e2e great circle');
+  await waitForState(page, 'finished', 60000);
+  const shown = (await snapshot(page)).shown;
+  assertComplete(shown, 6);
+  const row = page.locator(`#lab-scans-body tr[data-scan-id="${shown.id}"]`);
+  const csvHref = await row.locator('a', { hasText: 'CSV' }).getAttribute('href');
+  const csv = await page.request.get(new URL(csvHref, page.url()).href);
+  const lines = (await csv.text()).split('\n').filter((l) => l && !l.startsWith('#'));
+  const header = lines[0].split(',');
+  const at = (l, col) => Number(l.split(',')[header.indexOf(col)]);
+  const geometry = lines.slice(1).map((l) => [at(l, 'theta_r_deg'), at(l, 'phi_r_deg')]);
+  const want = [[52.238756, 116.565051], [30, 180], [52.238756, 243.434949]];
+  assert.equal(geometry.length, 6);
+  for (const [r, f] of geometry) {
+    assert.ok(want.some(([wr, wf]) => Math.abs(r - wr) < 1e-6 && Math.abs(f - wf) < 1e-6), `${r}, ${f}`);
+  }
+  for (const [wr, wf] of want) {
+    assert.equal(geometry.filter(([r, f]) => Math.abs(r - wr) < 1e-6 && Math.abs(f - wf) < 1e-6).length, 2, `${wr}, ${wf}`);
+  }
+  // The hemisphere view marks the arc's 3 directions (of the analyzer shown).
+  const draws = Number(await page.getAttribute('#lab-chart', 'data-draws') || 0);
+  await page.click('#lab-view-hemisphere');
+  await page.waitForFunction((n) => {
+    const c = document.getElementById('lab-chart');
+    return Number(c.dataset.draws || 0) > n
+      && /^3 measured directions marked; \d+ of 4050 cells with a value from 6 points/.test(document.getElementById('lab-chart-caption').textContent);
+  }, draws, { timeout: 15000 });
+  await page.screenshot({ path: screenshotPath('lab-great-circle'), fullPage: true });
   assert.deepEqual(realErrors(errors), []);
   await context.close();
 });

@@ -1163,8 +1163,16 @@ impl HemisphereView {
     }
 }
 
+/// A hemisphere drawing's hover targets, what it resolved and its disc (none for the lobe).
+pub type HemisphereDrawing = (
+    Vec<Hover>,
+    HemisphereDrawn,
+    Option<specula_charts::DiscLayout>,
+);
+
 /// What a hemisphere drawing resolved: the θi and λ drawn, the cells with and without a
-/// value, where the data came from and the model's origin, in words.
+/// value, the measured directions marked over them (the lab's live view), where the data
+/// came from and the model's origin, in words.
 #[wasm_bindgen]
 #[derive(Debug, Clone, PartialEq)]
 pub struct HemisphereDrawn {
@@ -1172,6 +1180,7 @@ pub struct HemisphereDrawn {
     pub lambda_nm: f64,
     pub cells: usize,
     pub missing: usize,
+    pub marks: usize,
     source: String,
 }
 
@@ -1561,12 +1570,14 @@ impl Explorer {
             phi_r_deg: pr,
             values,
             scale,
+            marks: Vec::new(),
         };
         let drawn = HemisphereDrawn {
             theta_i_deg: v.theta_i_deg,
             lambda_nm: v.lambda_nm,
             cells: chart.values.len(),
             missing,
+            marks: 0,
             source,
         };
         Ok((chart, drawn))
@@ -1574,6 +1585,47 @@ impl Explorer {
 }
 
 impl Explorer {
+    /// [`Explorer::hemisphere_chart`] with every point of view `v`'s dataset at its θi, λ
+    /// and analyzer marked over the cells ([`specula_charts::HemiMark`], its BRDF; the
+    /// lab's live view of a scan, whose dataset holds each measured direction once, its
+    /// repeats averaged): a direction as the cells read it, (θr, φr − φi), or (−θr, φr −
+    /// φi + 180°) for a negative θr of an in-plane curve. `drawn.marks` counts them.
+    ///
+    /// # Errors
+    /// As [`Explorer::hemisphere_chart`].
+    pub fn hemisphere_chart_marked(
+        &self,
+        v: &HemisphereView,
+    ) -> Result<(specula_charts::HemisphereChart, HemisphereDrawn), String> {
+        let (mut chart, mut drawn) = self.hemisphere_chart(v)?;
+        let pol = pol_named(&v.pol)
+            .ok_or_else(|| format!("no analyzer {:?} (s, p, unpolarized)", v.pol))?;
+        let near = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+        chart.marks = self
+            .dataset(v.dataset)?
+            .points()
+            .filter(|p| {
+                p.polarization == pol
+                    && near(p.theta_i_deg, v.theta_i_deg)
+                    && near(p.lambda_nm, v.lambda_nm)
+            })
+            .map(|p| {
+                let (theta_r_deg, phi_r_deg) = if p.theta_r_deg < 0.0 {
+                    (-p.theta_r_deg, p.phi_r_deg - p.phi_i_deg + 180.0)
+                } else {
+                    (p.theta_r_deg, p.phi_r_deg - p.phi_i_deg)
+                };
+                specula_charts::HemiMark {
+                    theta_r_deg,
+                    phi_r_deg,
+                    value: p.brdf,
+                }
+            })
+            .collect();
+        drawn.marks = chart.marks.len();
+        Ok((chart, drawn))
+    }
+
     /// Draws hemisphere view `v` on `root`: its hover targets, what it resolved, and the
     /// disc's layout (none for the lobe).
     ///
@@ -1584,20 +1636,28 @@ impl Explorer {
         root: &DrawingArea<DB, Shift>,
         v: &HemisphereView,
         scale: f64,
-    ) -> Result<
-        (
-            Vec<Hover>,
-            HemisphereDrawn,
-            Option<specula_charts::DiscLayout>,
-        ),
-        String,
-    > {
+    ) -> Result<HemisphereDrawing, String> {
+        let (chart, drawn) = self.hemisphere_chart(v)?;
+        Self::draw_hemisphere_chart_on(root, v, chart, drawn, scale)
+    }
+
+    /// Draws `chart` (of view `v`, which resolved `drawn`) on `root`, as
+    /// [`Explorer::draw_hemisphere_on`] does.
+    ///
+    /// # Errors
+    /// A residual asked as a lobe; a drawing failure.
+    pub fn draw_hemisphere_chart_on<DB: DrawingBackend>(
+        root: &DrawingArea<DB, Shift>,
+        v: &HemisphereView,
+        chart: specula_charts::HemisphereChart,
+        drawn: HemisphereDrawn,
+        scale: f64,
+    ) -> Result<HemisphereDrawing, String> {
         let theme = if v.dark {
             Theme::dark(scale)
         } else {
             Theme::light(scale)
         };
-        let (chart, drawn) = self.hemisphere_chart(v)?;
         if v.lobe {
             if v.show == HemiShow::Residual {
                 return Err(
@@ -1628,13 +1688,22 @@ impl Explorer {
         v: &HemisphereView,
         scale: f64,
     ) -> Result<HemisphereDrawn, String> {
-        let (hovers, drawn, disc) = self.draw_hemisphere_on(root, v, scale)?;
+        let drawing = self.draw_hemisphere_on(root, v, scale)?;
+        Ok(self.keep_hemisphere(drawing, scale))
+    }
+
+    /// Keeps a hemisphere drawing's hover targets and disc, as the page's canvas does.
+    pub(crate) fn keep_hemisphere(
+        &mut self,
+        (hovers, drawn, disc): HemisphereDrawing,
+        scale: f64,
+    ) -> HemisphereDrawn {
         self.hovers = hovers;
         self.drawn_points = DrawnPoints::default();
         self.scale = scale;
         self.focus = None;
         self.disc = disc;
-        Ok(drawn)
+        drawn
     }
 
     /// The direction (θr, φr) under CSS pixel (x, y) of the last drawn disc.
@@ -1961,13 +2030,31 @@ impl Explorer {
         canvas: &HtmlCanvasElement,
         v: &HemisphereView,
     ) -> Result<HemisphereDrawn, JsError> {
+        let (chart, drawn) = self
+            .hemisphere_chart(v)
+            .map_err(|e| JsError::new(&e))?;
+        self.draw_hemisphere_chart(canvas, v, chart, drawn)
+    }
+
+    /// Draws `chart` of view `v` (which resolved `drawn`) on `canvas` and keeps its hover
+    /// targets and disc, as [`Explorer::draw_hemisphere`] does.
+    ///
+    /// # Errors
+    /// As [`Explorer::draw_hemisphere_chart_on`]; no 2D context.
+    pub(crate) fn draw_hemisphere_chart(
+        &mut self,
+        canvas: &HtmlCanvasElement,
+        v: &HemisphereView,
+        chart: specula_charts::HemisphereChart,
+        drawn: HemisphereDrawn,
+    ) -> Result<HemisphereDrawn, JsError> {
         let scale = fit_backing_store(canvas);
         let backend = CanvasBackend::with_canvas_object(canvas.clone())
             .ok_or_else(|| JsError::new("the canvas has no 2D context"))?;
         let root = backend.into_drawing_area();
-        let drawn = self
-            .draw_hemisphere_kept(&root, v, scale)
+        let drawing = Self::draw_hemisphere_chart_on(&root, v, chart, drawn, scale)
             .map_err(|e| JsError::new(&e))?;
+        let drawn = self.keep_hemisphere(drawing, scale);
         root.present().map_err(js_error)?;
         Ok(drawn)
     }

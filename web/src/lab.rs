@@ -836,7 +836,9 @@ impl Explorer {
 
     /// Draws the live hemisphere of a scan's dataset `handle` (opened by
     /// [`Explorer::open_scan`] at one θi and λ) on `canvas`: the measured BRDF over
-    /// (θr, φr) as a disc ([`Explorer::scan_hemisphere_view`]).
+    /// (θr, φr) as a disc ([`Explorer::scan_hemisphere_view`]) with every measured
+    /// direction marked over its cells ([`Explorer::hemisphere_chart_marked`]; `marks` in
+    /// the answer counts them), so that a sparse scan shows where it measured.
     ///
     /// # Errors
     /// As [`Explorer::scan_hemisphere_view`] and [`Explorer::draw_hemisphere`].
@@ -852,7 +854,10 @@ impl Explorer {
         let v = self
             .scan_hemisphere_view(handle, pol, lambda_nm, theta_i_deg, dark)
             .map_err(|e| JsError::new(&e))?;
-        self.draw_hemisphere(canvas, &v)
+        let (chart, drawn) = self
+            .hemisphere_chart_marked(&v)
+            .map_err(|e| JsError::new(&e))?;
+        self.draw_hemisphere_chart(canvas, &v, chart, drawn)
     }
 }
 

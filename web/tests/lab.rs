@@ -7,6 +7,7 @@ use specula_brdf::UncertaintyConstants;
 use specula_protocol::{
     Event, Polarization, Reply, ScanPlan, ScanPoint, ServerMessage, Steps, ThetaRGrid, encode,
 };
+use plotters::prelude::{IntoDrawingArea, SVGBackend};
 use specula_web::lab::{PlanForm, ScanFollower, error_text};
 
 #[test]
@@ -746,4 +747,71 @@ fn an_out_of_plane_scans_live_hemisphere_shows_its_points_where_they_were_measur
         .and_then(|v| ex.hemisphere_chart(&v).map(|_| ()))
         .unwrap_err();
     assert!(e.contains("q"), "{e}");
+}
+
+/// The cross-plane arc at θr = 30° (φr 160°, 180°, 200°, two repeats each) fills no cell of
+/// the live hemisphere's 1° … 89° by 2° grid, so each measured direction is marked over
+/// the disc: one mark per direction, its repeats' mean, where the disc's layout puts it.
+#[test]
+fn the_cross_plane_arcs_live_hemisphere_marks_each_measured_direction() {
+    let mut f = ScanFollower::new("x");
+    f.set_sample("4#");
+    let brdf = |pr: f64, repeat: u32| 2.0 - (pr - 180.0).abs() / 20.0 + f64::from(repeat) * 0.2;
+    let mut seq = 0;
+    for pr in [160.0, 180.0, 200.0] {
+        for repeat in 0..2 {
+            let mut p = point(seq, 30.0, repeat, brdf(pr, repeat));
+            p.phi_r_deg = pr;
+            f.take_frame(&event("x", p));
+            seq += 1;
+        }
+    }
+    let mut ex = specula_web::Explorer::new();
+    let h = ex.add(
+        "scan x",
+        f.chart_dataset(30.0, Some(1550.0)).unwrap(),
+        String::new(),
+    );
+    let v = ex.scan_hemisphere_view(h, "", 1550.0, 30.0, false).unwrap();
+    let (chart, drawn) = ex.hemisphere_chart_marked(&v).unwrap();
+    // 45 θr × 90 φr cells, none with a value; three marks, each the mean of its two
+    // repeats: 1.0 + 0.1 at 160° and 200°, 2.0 + 0.1 at 180°.
+    assert_eq!((drawn.cells, drawn.missing, drawn.marks), (4050, 4050, 3));
+    let mut marks: Vec<(f64, f64, f64)> = chart
+        .marks
+        .iter()
+        .map(|m| (m.theta_r_deg, m.phi_r_deg, m.value))
+        .collect();
+    marks.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let want = [(30.0, 160.0, 1.1), (30.0, 180.0, 2.1), (30.0, 200.0, 1.1)];
+    for (m, w) in marks.iter().zip(want) {
+        assert!(
+            m.0 == w.0 && m.1 == w.1 && (m.2 - w.2).abs() < 1e-12,
+            "{m:?} vs {w:?}"
+        );
+    }
+    // Drawn at 600 × 400 (scale 1): the disc's centre (250, 203), radius 139; θr 30° is
+    // r = 46.333 px. φr 160°: x = 250 − r cos 160° = 293.54, y = 203 − r sin 160° = 187.15
+    // → (294, 187); 180°: (296.33, 203) → (296, 203); 200°: (294, 219).
+    let mut svg = String::new();
+    let root =
+        SVGBackend::with_string(&mut svg, (600, 400)).into_drawing_area();
+    let (hovers, drawn, disc) =
+        specula_web::Explorer::draw_hemisphere_chart_on(&root, &v, chart, drawn, 1.0).unwrap();
+    drop(root);
+    assert_eq!(drawn.marks, 3);
+    assert_eq!(disc.unwrap().radius_px, 139.0);
+    let mut at: Vec<(i32, i32)> = hovers
+        .iter()
+        .filter(|h| h.text().starts_with("measured"))
+        .map(|h| (h.x, h.y))
+        .collect();
+    at.sort();
+    assert_eq!(at, [(294, 187), (294, 219), (296, 203)]);
+    // Each a dot with an outline in the SVG: two circles per mark, at those centres (and at
+    // (296, 203), the specular direction θr = θi = 30°, φr = 180°, the disc's ring too).
+    for (x, y, n) in [(294, 187, 2), (296, 203, 3), (294, 219, 2)] {
+        let got = svg.matches(&format!("<circle cx=\"{x}\" cy=\"{y}\"")).count();
+        assert_eq!(got, n, "circles at ({x}, {y})");
+    }
 }

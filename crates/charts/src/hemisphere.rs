@@ -6,6 +6,10 @@
 //! symmetric about 0. Cells without a value are grey ("no data" in the legend below the
 //! disc), never a colour of the scale.
 //!
+//! A chart may also carry [`HemiMark`]s, measured directions drawn over the disc as dots
+//! in their value's colour on the same scale, each with a thin outline, so that a sparse
+//! scan (one ring of an arc, which fills no cell of the grid) shows where it measured.
+//!
 //! [`DiscLayout`] is the geometry in pixels — what the drawing uses, and what a page uses
 //! to turn a click into a direction ([`DiscLayout::direction`]).
 
@@ -38,7 +42,25 @@ pub struct HemisphereChart {
     /// Row-major (θr, then φr); NaN where there is no value.
     pub values: Vec<f64>,
     pub scale: HemiScale,
+    /// Measured directions drawn over the cells (none: the cells alone).
+    pub marks: Vec<HemiMark>,
 }
+
+/// A measured direction over the disc: a dot of [`MARK_RADIUS_PX`] at
+/// [`DiscLayout::pixel`]`(θr, φr)`, filled with its value's colour on the chart's scale
+/// (at the cells' 256 levels; [`NO_DATA`] grey without one) and outlined in the theme's
+/// foreground, 1 px, so that it shows on a cell of any colour and on the grey of no data.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HemiMark {
+    pub theta_r_deg: f64,
+    /// Any angle (a plan's φr is not wrapped to [0, 360)).
+    pub phi_r_deg: f64,
+    /// In the chart's units (BRDF, sr⁻¹, or a log residual).
+    pub value: f64,
+}
+
+/// A mark's radius, CSS pixels (× the theme's scale).
+pub const MARK_RADIUS_PX: f64 = 4.0;
 
 /// The grey of a cell without a value (no colour of viridis or of the diverging scale).
 pub const NO_DATA: RGBColor = RGBColor(150, 150, 150);
@@ -96,16 +118,21 @@ impl DiscLayout {
 /// (−a, a) for [`HemiScale::Residual`], a the largest |value| rounded up to 1, 2 or 5 × 10ᵏ
 /// (0.1 when every value is 0).
 pub fn colour_range(chart: &HemisphereChart) -> (f64, f64) {
+    let all = || {
+        chart
+            .values
+            .iter()
+            .copied()
+            .chain(chart.marks.iter().map(|m| m.value))
+    };
     match chart.scale {
         HemiScale::LogBrdf => {
-            let (lo, hi) = log_range(chart.values.iter().copied());
+            let (lo, hi) = log_range(all());
             let (lo, hi) = (lo.log10().round(), hi.log10().round());
             (lo.max(hi - MAX_DECADES), hi)
         }
         HemiScale::Residual => {
-            let a = chart
-                .values
-                .iter()
+            let a = all()
                 .filter(|v| v.is_finite())
                 .fold(0.0f64, |a, v| a.max(v.abs()));
             let a = nice_up(a);
@@ -358,6 +385,37 @@ pub fn draw_hemisphere<DB: DrawingBackend>(
         let at = rel((x + ux / d.radius_px * lab, y + uy / d.radius_px * lab));
         area.draw(&Text::new(format!("{}°", fmt_tick(a)), at, small.clone()))
             .map_err(err)?;
+    }
+    // The measured directions, over the cells and the grid.
+    let mark_r = theme.px(MARK_RADIUS_PX);
+    let outline = theme.foreground.stroke_width(theme.px(1.0));
+    let measured: std::sync::Arc<[Piece]> = vec![
+        Piece::Text("measured θr = ".into()),
+        Piece::Value(0),
+        Piece::Text("°, φr = ".into()),
+        Piece::Value(1),
+        Piece::Text(format!("°, {what}")),
+        Piece::Value(2),
+        Piece::Text(unit.into()),
+    ]
+    .into();
+    for m in &chart.marks {
+        let (x, y) = d.pixel(m.theta_r_deg, m.phi_r_deg);
+        let at = rel((x, y));
+        let colour = cell_level(chart.scale, range, m.value)
+            .map_or(NO_DATA, |l| scale_colour(chart.scale, f64::from(l) / 255.0));
+        area.draw(&Circle::new(at, mark_r, colour.filled()))
+            .map_err(err)?;
+        area.draw(&Circle::new(at, mark_r, outline))
+            .map_err(err)?;
+        hovers.push(Hover {
+            x: x.round() as i32,
+            y: y.round() as i32,
+            readout: Readout::new(
+                measured.clone(),
+                [m.theta_r_deg, m.phi_r_deg, m.value],
+            ),
+        });
     }
     // The specular direction (ring) and the source's (cross).
     let fg = theme.foreground.stroke_width(theme.px(2.0));

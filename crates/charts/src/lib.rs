@@ -43,7 +43,7 @@ pub mod scenes;
 
 pub use chart::{Chart, ColourBar, Panels, draw_chart};
 pub use curves::{Axis, CurvesChart, data_range, draw_curves, draw_message};
-pub use hemisphere::{DiscLayout, HemiScale, HemisphereChart, draw_hemisphere};
+pub use hemisphere::{DiscLayout, HemiMark, HemiScale, HemisphereChart, draw_hemisphere};
 pub use lobe::{LobeChart, draw_lobe};
 pub use map::{MapCell, MapChart, cell_edges, draw_colour_bar, draw_map, merge_runs};
 pub use marks::XMark;

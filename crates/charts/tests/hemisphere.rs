@@ -8,7 +8,8 @@ use common::{PathEl, record};
 use plotters::prelude::*;
 use specula_charts::hemisphere::{NO_DATA, colour_range, diverging};
 use specula_charts::{
-    DiscLayout, HemiScale, HemisphereChart, LobeChart, Theme, draw_hemisphere, draw_lobe, viridis,
+    DiscLayout, HemiMark, HemiScale, HemisphereChart, LobeChart, Theme, draw_hemisphere,
+    draw_lobe, viridis,
 };
 
 /// θr centres 15, 45, 75 (edges 0, 30, 60, 90), φr centres 0, 90, 180, 270; every cell
@@ -24,6 +25,7 @@ fn chart() -> HemisphereChart {
         phi_r_deg: vec![0.0, 90.0, 180.0, 270.0],
         values,
         scale: HemiScale::LogBrdf,
+        marks: Vec::new(),
     }
 }
 
@@ -123,6 +125,53 @@ fn a_cell_lands_where_computed_by_hand_in_its_colour() {
         "{:?}",
         rec.circles
     );
+}
+
+#[test]
+fn a_measured_direction_is_a_dot_in_its_colour_where_computed_by_hand() {
+    // Two marks over the chart's grey: (60°, 135°) = 0.05 sr⁻¹ and (20°, 0°) = 0 (no
+    // value on a log scale).
+    let mut c = chart();
+    c.marks = vec![
+        HemiMark {
+            theta_r_deg: 60.0,
+            phi_r_deg: 135.0,
+            value: 0.05,
+        },
+        HemiMark {
+            theta_r_deg: 20.0,
+            phi_r_deg: 0.0,
+            value: 0.0,
+        },
+    ];
+    let theme = Theme::light(1.0);
+    let (rec, hovers) = record(600, 400, |root| draw_hemisphere(root, &theme, &c).unwrap());
+    // The disc of 600 × 400: centre (250, 203), radius 139. (60°, 135°): r = 139 · 60/90 =
+    // 92.667 px at 135° (left of up is φr 90° → 180°: x = 250 − r cos 135° = 315.53,
+    // y = 203 − r sin 135° = 137.47) → (316, 137). (20°, 0°): r = 30.889 to the left →
+    // (219, 203).
+    let at = |p: (i32, i32)| -> Vec<(u8, u8, u8)> {
+        rec.circles
+            .iter()
+            .filter(|c| c.0 == p)
+            .map(|c| c.1)
+            .collect()
+    };
+    // Decades 1e-3 … 1 (the cells' 0.005 and 0.5; 0.05 is inside): t = (log₁₀ 0.05 + 3) / 3
+    // = 0.56633, level round(0.56633 · 255) = 144 of 255. Filled, then outlined.
+    let fg = rgb(theme.foreground);
+    assert_eq!(at((316, 137)), vec![rgb(viridis(144.0 / 255.0)), fg]);
+    assert_eq!(at((219, 203)), vec![rgb(NO_DATA), fg]);
+    // Each mark is a hover target there too, after the 12 cells'.
+    assert_eq!(hovers.len(), 14);
+    let h = hovers
+        .iter()
+        .find(|h| h.text() == "measured θr = 60.00°, φr = 135.0°, BRDF = 0.05000 sr⁻¹")
+        .unwrap();
+    assert_eq!((h.x, h.y), (316, 137));
+    // A mark's value widens the colour scale as a cell's would: 50 sr⁻¹ tops it at 10².
+    c.marks[1].value = 50.0;
+    assert_eq!(colour_range(&c).1, 2.0);
 }
 
 #[test]
