@@ -217,6 +217,17 @@ test('a small scan from the page: estimate, the plot grows, pause and resume, co
   await context.close();
 });
 
+// The (θr, φr) of each row of a scan's CSV export, through its link in the scans table.
+async function exportedDirections(page, id) {
+  const row = page.locator(`#lab-scans-body tr[data-scan-id="${id}"]`);
+  const csvHref = await row.locator('a', { hasText: 'CSV' }).getAttribute('href');
+  const csv = await page.request.get(new URL(csvHref, page.url()).href);
+  const lines = (await csv.text()).split('\n').filter((l) => l && !l.startsWith('#'));
+  const header = lines[0].split(',');
+  const at = (l, col) => Number(l.split(',')[header.indexOf(col)]);
+  return lines.slice(1).map((l) => [at(l, 'theta_r_deg'), at(l, 'phi_r_deg')]);
+}
+
 test('out of plane from the page: the hemisphere preset\'s count, a cross-plane arc runs and exports its φr', async () => {
   const { context, page, errors } = await openLab();
   await ensureControl(page);
@@ -248,13 +259,7 @@ test('out of plane from the page: the hemisphere preset\'s count, a cross-plane 
   await waitForState(page, 'finished', 60000);
   const shown = (await snapshot(page)).shown;
   assertComplete(shown, 6);
-  const row = page.locator(`#lab-scans-body tr[data-scan-id="${shown.id}"]`);
-  const csvHref = await row.locator('a', { hasText: 'CSV' }).getAttribute('href');
-  const csv = await page.request.get(new URL(csvHref, page.url()).href);
-  const lines = (await csv.text()).split('\n').filter((l) => l && !l.startsWith('#'));
-  const header = lines[0].split(',');
-  const at = (l, col) => Number(l.split(',')[header.indexOf(col)]);
-  const geometry = lines.slice(1).map((l) => [at(l, 'theta_r_deg'), at(l, 'phi_r_deg')]);
+  const geometry = await exportedDirections(page, shown.id);
   assert.deepEqual(geometry.map((g) => g[0]), [30, 30, 30, 30, 30, 30]);
   assert.deepEqual([...new Set(geometry.map((g) => g[1]))].sort((a, b) => a - b), [160, 180, 200]);
   // The live view keeps working with out-of-plane points (its caption says what it drew).
@@ -308,13 +313,7 @@ test('the great circle from the page: its preset\'s count, a typed arc runs and 
   await waitForState(page, 'finished', 60000);
   const shown = (await snapshot(page)).shown;
   assertComplete(shown, 6);
-  const row = page.locator(`#lab-scans-body tr[data-scan-id="${shown.id}"]`);
-  const csvHref = await row.locator('a', { hasText: 'CSV' }).getAttribute('href');
-  const csv = await page.request.get(new URL(csvHref, page.url()).href);
-  const lines = (await csv.text()).split('\n').filter((l) => l && !l.startsWith('#'));
-  const header = lines[0].split(',');
-  const at = (l, col) => Number(l.split(',')[header.indexOf(col)]);
-  const geometry = lines.slice(1).map((l) => [at(l, 'theta_r_deg'), at(l, 'phi_r_deg')]);
+  const geometry = await exportedDirections(page, shown.id);
   const want = [[52.238756, 116.565051], [30, 180], [52.238756, 243.434949]];
   assert.equal(geometry.length, 6);
   for (const [r, f] of geometry) {

@@ -2030,9 +2030,7 @@ impl Explorer {
         canvas: &HtmlCanvasElement,
         v: &HemisphereView,
     ) -> Result<HemisphereDrawn, JsError> {
-        let (chart, drawn) = self
-            .hemisphere_chart(v)
-            .map_err(|e| JsError::new(&e))?;
+        let (chart, drawn) = self.hemisphere_chart(v).map_err(|e| JsError::new(&e))?;
         self.draw_hemisphere_chart(canvas, v, chart, drawn)
     }
 

@@ -3,11 +3,11 @@
 //! seq and the live chart's rows against hand-computed means.
 #![cfg(not(target_arch = "wasm32"))]
 
+use plotters::prelude::{IntoDrawingArea, SVGBackend};
 use specula_brdf::UncertaintyConstants;
 use specula_protocol::{
     Event, Polarization, Reply, ScanPlan, ScanPoint, ServerMessage, Steps, ThetaRGrid, encode,
 };
-use plotters::prelude::{IntoDrawingArea, SVGBackend};
 use specula_web::lab::{PlanForm, ScanFollower, error_text};
 
 #[test]
@@ -114,12 +114,18 @@ fn the_great_circle_preset_counts_by_hand_and_the_form_types_it() {
     ];
     assert_eq!(got.len(), want.len());
     for (g, w) in got.iter().zip(want) {
-        assert!((g.0 - w.0).abs() < 1e-6 && (g.1 - w.1).abs() < 1e-6, "{g:?} vs {w:?}");
+        assert!(
+            (g.0 - w.0).abs() < 1e-6 && (g.1 - w.1).abs() < 1e-6,
+            "{g:?} vs {w:?}"
+        );
     }
     // |α| = 90° is the horizon: refused by the plan's field.
     f.phi_r = "-90, 0".into();
     let e = f.to_plan().unwrap_err();
-    assert!(e.contains("phi_r.offsets_deg") && e.contains("horizon"), "{e}");
+    assert!(
+        e.contains("phi_r.offsets_deg") && e.contains("horizon"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -794,8 +800,7 @@ fn the_cross_plane_arcs_live_hemisphere_marks_each_measured_direction() {
     // r = 46.333 px. φr 160°: x = 250 − r cos 160° = 293.54, y = 203 − r sin 160° = 187.15
     // → (294, 187); 180°: (296.33, 203) → (296, 203); 200°: (294, 219).
     let mut svg = String::new();
-    let root =
-        SVGBackend::with_string(&mut svg, (600, 400)).into_drawing_area();
+    let root = SVGBackend::with_string(&mut svg, (600, 400)).into_drawing_area();
     let (hovers, drawn, disc) =
         specula_web::Explorer::draw_hemisphere_chart_on(&root, &v, chart, drawn, 1.0).unwrap();
     drop(root);
@@ -811,7 +816,9 @@ fn the_cross_plane_arcs_live_hemisphere_marks_each_measured_direction() {
     // Each a dot with an outline in the SVG: two circles per mark, at those centres (and at
     // (296, 203), the specular direction θr = θi = 30°, φr = 180°, the disc's ring too).
     for (x, y, n) in [(294, 187, 2), (296, 203, 3), (294, 219, 2)] {
-        let got = svg.matches(&format!("<circle cx=\"{x}\" cy=\"{y}\"")).count();
+        let got = svg
+            .matches(&format!("<circle cx=\"{x}\" cy=\"{y}\""))
+            .count();
         assert_eq!(got, n, "circles at ({x}, {y})");
     }
 }

@@ -298,16 +298,20 @@ pub fn draw_hemisphere<DB: DrawingBackend>(
         HemiScale::LogBrdf => " sr⁻¹",
         HemiScale::Residual => "",
     };
-    let template: std::sync::Arc<[Piece]> = vec![
-        Piece::Text("θr = ".into()),
-        Piece::Value(0),
-        Piece::Text("°, φr = ".into()),
-        Piece::Value(1),
-        Piece::Text(format!("°, {what}")),
-        Piece::Value(2),
-        Piece::Text(unit.into()),
-    ]
-    .into();
+    // A read-out "<lead>θr = …°, φr = …°, <what>…<unit>" of (θr, φr, value).
+    let valued = |lead: &str| -> std::sync::Arc<[Piece]> {
+        vec![
+            Piece::Text(format!("{lead}θr = ")),
+            Piece::Value(0),
+            Piece::Text("°, φr = ".into()),
+            Piece::Value(1),
+            Piece::Text(format!("°, {what}")),
+            Piece::Value(2),
+            Piece::Text(unit.into()),
+        ]
+        .into()
+    };
+    let template = valued("");
     let none: std::sync::Arc<[Piece]> = vec![
         Piece::Text("θr = ".into()),
         Piece::Value(0),
@@ -389,16 +393,7 @@ pub fn draw_hemisphere<DB: DrawingBackend>(
     // The measured directions, over the cells and the grid.
     let mark_r = theme.px(MARK_RADIUS_PX);
     let outline = theme.foreground.stroke_width(theme.px(1.0));
-    let measured: std::sync::Arc<[Piece]> = vec![
-        Piece::Text("measured θr = ".into()),
-        Piece::Value(0),
-        Piece::Text("°, φr = ".into()),
-        Piece::Value(1),
-        Piece::Text(format!("°, {what}")),
-        Piece::Value(2),
-        Piece::Text(unit.into()),
-    ]
-    .into();
+    let measured = valued("measured ");
     for m in &chart.marks {
         let (x, y) = d.pixel(m.theta_r_deg, m.phi_r_deg);
         let at = rel((x, y));
@@ -406,15 +401,11 @@ pub fn draw_hemisphere<DB: DrawingBackend>(
             .map_or(NO_DATA, |l| scale_colour(chart.scale, f64::from(l) / 255.0));
         area.draw(&Circle::new(at, mark_r, colour.filled()))
             .map_err(err)?;
-        area.draw(&Circle::new(at, mark_r, outline))
-            .map_err(err)?;
+        area.draw(&Circle::new(at, mark_r, outline)).map_err(err)?;
         hovers.push(Hover {
             x: x.round() as i32,
             y: y.round() as i32,
-            readout: Readout::new(
-                measured.clone(),
-                [m.theta_r_deg, m.phi_r_deg, m.value],
-            ),
+            readout: Readout::new(measured.clone(), [m.theta_r_deg, m.phi_r_deg, m.value]),
         });
     }
     // The specular direction (ring) and the source's (cross).

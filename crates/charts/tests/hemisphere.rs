@@ -8,8 +8,8 @@ use common::{PathEl, record};
 use plotters::prelude::*;
 use specula_charts::hemisphere::{NO_DATA, colour_range, diverging};
 use specula_charts::{
-    DiscLayout, HemiMark, HemiScale, HemisphereChart, LobeChart, Theme, draw_hemisphere,
-    draw_lobe, viridis,
+    DiscLayout, HemiMark, HemiScale, HemisphereChart, LobeChart, Theme, draw_hemisphere, draw_lobe,
+    viridis,
 };
 
 /// θr centres 15, 45, 75 (edges 0, 30, 60, 90), φr centres 0, 90, 180, 270; every cell

@@ -465,12 +465,14 @@ fn great_circle_moves(
     let at = |idx: &[u64; LEVELS]| table[idx[lt] as usize * n_a + idx[la] as usize];
     let theta_r = |idx: &[u64; LEVELS]| at(idx).0;
     let phi_r_at = |idx: &[u64; LEVELS]| phi[idx[lp] as usize] + at(idx).1;
-    let (mut deps, additive, value, mv, from): (Vec<usize>, _, &dyn Fn(&[u64; LEVELS]) -> f64, _, _) =
-        if d == Dim::ThetaR {
-            (vec![lt, la], None, &theta_r, move_theta_r, start.axes[2])
-        } else {
-            (vec![lp, lt, la], Some(lp), &phi_r_at, move_phi_r, start.axes[3])
-        };
+    let value: &dyn Fn(&[u64; LEVELS]) -> f64;
+    let (mut deps, additive, mv, from) = if d == Dim::ThetaR {
+        value = &theta_r;
+        (vec![lt, la], None, move_theta_r, start.axes[2])
+    } else {
+        value = &phi_r_at;
+        (vec![lp, lt, la], Some(lp), move_phi_r, start.axes[3])
+    };
     deps.sort_unstable();
     // Each level's number of values (θr: one per θi on the great circle).
     let n = |j: usize| match shape.order[j] {
@@ -486,9 +488,7 @@ fn great_circle_moves(
         }
         // The levels whose change moves the quantity at this step.
         let changing = |l: usize| l == j || after.contains(&l);
-        let only_added = deps
-            .iter()
-            .all(|&l| !changing(l) || Some(l) == additive);
+        let only_added = deps.iter().all(|&l| !changing(l) || Some(l) == additive);
         // Summed over: the quantity's levels before j, except an added term that stays
         // (it cancels) and, when only the added term moves, the others (they cancel).
         let free: Vec<usize> = deps
@@ -591,9 +591,11 @@ fn great_circle_extent(
         along.0 = along.0.min(great_circle_direction(t, d_min).1);
         along.1 = along.1.max(great_circle_direction(t, d_max).1);
     }
-    let (t_min, t_max) = runs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
-        (a.min(r.0), b.max(r.0))
-    });
+    let (t_min, t_max) = runs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+            (a.min(r.0), b.max(r.0))
+        });
     let (p_min, p_max) = plan.phi_i_deg.span();
     [
         (t_min, t_max),

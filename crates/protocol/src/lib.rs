@@ -22,9 +22,9 @@ pub use messages::{
     ServerMessage, decode_request, encode,
 };
 pub use plan::{
-    Dim, MAX_ANGLES, MAX_ARC_DIRECTIONS, MAX_PLAN_POINTS, MAX_WAVELENGTHS, MIN_STEP_DEG, PhiRArc, PhiRGrid, PlanError,
-    PlanIter, PlanLimits, PlanPoint, ScanPlan, Steps, ThetaRGrid, ThetaRRun, Timing,
-    great_circle_direction,
+    Dim, MAX_ANGLES, MAX_ARC_DIRECTIONS, MAX_PLAN_POINTS, MAX_WAVELENGTHS, MIN_STEP_DEG, PhiRArc,
+    PhiRGrid, PlanError, PlanIter, PlanLimits, PlanPoint, ScanPlan, Steps, ThetaRGrid, ThetaRRun,
+    Timing, great_circle_direction,
 };
 /// The analyzer state and the polarization of a measured BRDF are one idea:
 /// `s`, `p`, or `unpolarized` (no analyzer).

@@ -237,6 +237,18 @@ fn out_of_plane(theta_r: ThetaRGrid, offsets: Vec<f64>, arc: PhiRArc) -> ScanPla
     plan
 }
 
+/// The default loop order with the φr offsets named first (the slowest loop).
+fn phi_r_first() -> Vec<Dim> {
+    vec![
+        Dim::PhiR,
+        Dim::ThetaI,
+        Dim::PhiI,
+        Dim::ThetaR,
+        Dim::Polarization,
+        Dim::Wavelength,
+    ]
+}
+
 /// (θi, φi, θr, φr) of each point.
 fn geometries(plan: &ScanPlan) -> Vec<[f64; 4]> {
     plan.points()
@@ -267,14 +279,7 @@ fn a_hemisphere_is_every_theta_r_at_every_azimuth_offset() {
     );
     // φr named first: the azimuth is the slow loop.
     let mut slow = plan.clone();
-    slow.order = vec![
-        Dim::PhiR,
-        Dim::ThetaI,
-        Dim::PhiI,
-        Dim::ThetaR,
-        Dim::Polarization,
-        Dim::Wavelength,
-    ];
+    slow.order = phi_r_first();
     slow.validate().unwrap();
     let want: Vec<[f64; 4]> = [90.0, 180.0, 270.0]
         .iter()
@@ -325,17 +330,39 @@ fn the_cross_plane_arc_sweeps_the_azimuth_at_the_specular_zenith() {
     ScanPlan::cross_plane_1550("1#").validate().unwrap();
 }
 
+/// The quick survey (θi 30°, φi 0, s) on the great circle at arc angles `alpha_deg`.
+fn great_circle(alpha_deg: Vec<f64>) -> ScanPlan {
+    out_of_plane(
+        ThetaRGrid::even(0.0, 80.0, 10.0),
+        alpha_deg,
+        PhiRArc::GreatCircle,
+    )
+}
+
+/// Only the moves cost time: θi, φi, θr at 10°/s, φr at 5°/s, 0.5 s of settling per axis
+/// move; no read, change or per-point cost.
+fn moves_only() -> Timing {
+    Timing {
+        axis_deg_per_s: 10.0,
+        axis_speeds_deg_per_s: [10.0, 10.0, 10.0, 5.0],
+        settle_s: 0.5,
+        wavelength_change_s: 0.0,
+        analyzer_change_s: 0.0,
+        read_overhead_s: 0.0,
+        wavelength_nm_per_s: 0.0,
+        shutter_s: 0.0,
+        point_overhead_s: 0.0,
+        integration_scale: 0.0,
+    }
+}
+
 #[test]
 fn the_great_circle_crosses_the_plane_of_incidence_through_the_specular_direction() {
     // θi 30°, arc angles α = −45°, 0, 45° from the specular direction.
     // cos θr = cos α cos θi = (√2/2)(√3/2) = √6/4 = 0.612372…, θr = 52.238756°;
     // the offset from φi + 180° is atan2(sin α, cos α sin θi) = atan2(±1, 1/2) =
     // ±atan 2 = ±63.434949°: φr 116.565051°, 180°, 243.434949°.
-    let mut plan = out_of_plane(
-        ThetaRGrid::even(0.0, 80.0, 10.0),
-        vec![-45.0, 0.0, 45.0],
-        PhiRArc::GreatCircle,
-    );
+    let mut plan = great_circle(vec![-45.0, 0.0, 45.0]);
     plan.validate().unwrap();
     assert_eq!(plan.count(), 3);
     let want = [
@@ -355,8 +382,14 @@ fn the_great_circle_crosses_the_plane_of_incidence_through_the_specular_directio
     plan.theta_i_deg = Steps::List(vec![0.0]);
     plan.phi_r.as_mut().unwrap().offsets_deg = Steps::List(vec![-20.0, 20.0]);
     let got = geometries(&plan);
-    assert!((got[0][2] - 20.0).abs() < 1e-12 && (got[0][3] - 90.0).abs() < 1e-12, "{got:?}");
-    assert!((got[1][2] - 20.0).abs() < 1e-12 && (got[1][3] - 270.0).abs() < 1e-12, "{got:?}");
+    assert!(
+        (got[0][2] - 20.0).abs() < 1e-12 && (got[0][3] - 90.0).abs() < 1e-12,
+        "{got:?}"
+    );
+    assert!(
+        (got[1][2] - 20.0).abs() < 1e-12 && (got[1][3] - 270.0).abs() < 1e-12,
+        "{got:?}"
+    );
     // Every point, at any θi and φi: its direction is |α| from the specular one and on the
     // plane through it perpendicular to the plane of incidence (normal (−cos θi, 0, sin θi)
     // in the incidence frame, x̂ along φi + 180°), to 1e-12.
@@ -378,54 +411,56 @@ fn the_great_circle_crosses_the_plane_of_incidence_through_the_specular_directio
         let s = [t.sin(), 0.0, t.cos()];
         let n = [-t.cos(), 0.0, t.sin()];
         let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-        assert!((dot(d, s) - alpha.to_radians().cos()).abs() < 1e-12, "{p:?} α {alpha}");
+        assert!(
+            (dot(d, s) - alpha.to_radians().cos()).abs() < 1e-12,
+            "{p:?} α {alpha}"
+        );
         assert!(dot(d, n).abs() < 1e-12, "{p:?} α {alpha}");
         // The sign of α is the side of the plane of incidence (ŷ).
         assert!(d[1] * alpha >= 0.0, "{p:?} α {alpha}");
-        assert!(p.theta_r_deg < 90.0 && p.theta_r_deg >= p.theta_i_deg - 1e-12, "{p:?}");
+        assert!(
+            p.theta_r_deg < 90.0 && p.theta_r_deg >= p.theta_i_deg - 1e-12,
+            "{p:?}"
+        );
     }
     // The extent: θr 0 (θi 0, α 0) … acos(cos 89.5° cos 85°); φr from φi 200's
     // (200 + 180) mod 360 − 90 = −70 (θi 0, α < 0) to φi 37's 217 + 90 = 307.
     let e = wide.extent().unwrap();
     assert!(e[2].0.abs() < 1e-9, "{e:?}");
-    let far = (89.5f64.to_radians().cos() * 85f64.to_radians().cos()).acos().to_degrees();
+    let far = (89.5f64.to_radians().cos() * 85f64.to_radians().cos())
+        .acos()
+        .to_degrees();
     assert!((e[2].1 - far).abs() < 1e-9, "{e:?}");
-    assert!((e[3].0 + 70.0).abs() < 1e-9 && (e[3].1 - 307.0).abs() < 1e-9, "{e:?}");
+    assert!(
+        (e[3].0 + 70.0).abs() < 1e-9 && (e[3].1 - 307.0).abs() < 1e-9,
+        "{e:?}"
+    );
     // The preset: 25 arc angles × 2 analyzers; θr up to acos(cos 60° cos 30°) = 64.341094°.
     let preset = ScanPlan::great_circle_1550("1#");
     preset.validate().unwrap();
     assert_eq!(preset.count(), 50);
     let e = preset.extent().unwrap();
-    assert!((e[2].0 - 30.0).abs() < 1e-9 && (e[2].1 - 64.341_094).abs() < 1e-6, "{e:?}");
+    assert!(
+        (e[2].0 - 30.0).abs() < 1e-9 && (e[2].1 - 64.341_094).abs() < 1e-6,
+        "{e:?}"
+    );
     // atan2(sin 60°, cos 60° sin 30°) = atan(2√3) = 73.897886°: φr 106.102114 … 253.897886.
-    assert!((e[3].0 - 106.102_114).abs() < 1e-6 && (e[3].1 - 253.897_886).abs() < 1e-6, "{e:?}");
+    assert!(
+        (e[3].0 - 106.102_114).abs() < 1e-6 && (e[3].1 - 253.897_886).abs() < 1e-6,
+        "{e:?}"
+    );
 }
 
 #[test]
 fn the_great_circle_estimate_sums_the_theta_r_moves_down_to_specular_and_back_up() {
-    // Only the moves cost time (as below): θi, θr at 10°/s, φr at 5°/s, 0.5 s per move.
-    let timing = Timing {
-        axis_deg_per_s: 10.0,
-        axis_speeds_deg_per_s: [10.0, 10.0, 10.0, 5.0],
-        settle_s: 0.5,
-        wavelength_change_s: 0.0,
-        analyzer_change_s: 0.0,
-        read_overhead_s: 0.0,
-        wavelength_nm_per_s: 0.0,
-        shutter_s: 0.0,
-        point_overhead_s: 0.0,
-        integration_scale: 0.0,
-    };
+    // Only the moves cost time: θi, θr at 10°/s, φr at 5°/s, 0.5 s per move.
+    let timing = moves_only();
     // θi 30°, α −45, 0, 45 (θr 52.238756, 30, 52.238756; φr 116.565051, 180, 243.434949).
     // From (0,0,0,0): θi 3 + 0.5; θr 5.2238756 + 0.5; φr 23.3130102 + 0.5. Then twice
     // θr 2.2238756 + 0.5 (down to specular, back up: not 0, the net change) and φr
     // 12.6869898 + 0.5. Total 3.5 + 5.7238756 + 23.8130102 + 2 × 2.7238756
     // + 2 × 13.1869898 = 64.8586166 s.
-    let arc = out_of_plane(
-        ThetaRGrid::even(0.0, 80.0, 10.0),
-        vec![-45.0, 0.0, 45.0],
-        PhiRArc::GreatCircle,
-    );
+    let arc = great_circle(vec![-45.0, 0.0, 45.0]);
     let got = arc.estimate_s(&timing, 0);
     assert!((got - 64.858_616_6).abs() < 1e-6, "{got}");
     // A resume from point 2 (at α 0): 2.7238756 + 13.1869898.
@@ -437,14 +472,7 @@ fn the_great_circle_estimate_sums_the_theta_r_moves_down_to_specular_and_back_up
     let mut two = arc.clone();
     two.theta_i_deg = Steps::List(vec![20.0, 40.0]);
     two.phi_r.as_mut().unwrap().offsets_deg = Steps::List(vec![-45.0, 45.0]);
-    two.order = vec![
-        Dim::PhiR,
-        Dim::ThetaI,
-        Dim::PhiI,
-        Dim::ThetaR,
-        Dim::Polarization,
-        Dim::Wavelength,
-    ];
+    two.order = phi_r_first();
     let dir = |t: f64, a: f64| {
         let (t, a) = (f64::to_radians(t), f64::to_radians(a));
         (
@@ -468,20 +496,7 @@ fn the_great_circle_estimate_sums_the_theta_r_moves_down_to_specular_and_back_up
 
 #[test]
 fn the_estimate_includes_the_detector_azimuth_moves() {
-    // Only the moves cost time: θi, φi, θr at 10°/s, φr at 5°/s, 0.5 s of
-    // settling per axis move; no read, change or per-point cost.
-    let timing = Timing {
-        axis_deg_per_s: 10.0,
-        axis_speeds_deg_per_s: [10.0, 10.0, 10.0, 5.0],
-        settle_s: 0.5,
-        wavelength_change_s: 0.0,
-        analyzer_change_s: 0.0,
-        read_overhead_s: 0.0,
-        wavelength_nm_per_s: 0.0,
-        shutter_s: 0.0,
-        point_overhead_s: 0.0,
-        integration_scale: 0.0,
-    };
+    let timing = moves_only();
     // Cross-plane, θi 30°, offsets −10, 0, 10: from the reference (0,0,0,0)
     // to (30, 0, 30, 170): θi 3 + 0.5, θr 3 + 0.5, φr 34 + 0.5; then φr
     // 170 → 180 → 190, 2 + 0.5 each: 46.5 s.
@@ -548,7 +563,10 @@ fn out_of_plane_plans_refuse_what_cannot_be_measured_by_field() {
     p.phi_r.as_mut().unwrap().arc = PhiRArc::GreatCircle;
     let e = p.validate().unwrap_err();
     assert_eq!(e.field, "phi_r.offsets_deg", "{e}");
-    assert!(e.message.contains("90") && e.message.contains("horizon"), "{e}");
+    assert!(
+        e.message.contains("90") && e.message.contains("horizon"),
+        "{e}"
+    );
     p.phi_r.as_mut().unwrap().offsets_deg = Steps::List(vec![-90.0, 10.0]);
     assert_eq!(p.validate().unwrap_err().field, "phi_r.offsets_deg");
     p.phi_r.as_mut().unwrap().offsets_deg = Steps::List(vec![-89.9, 89.9]);
@@ -558,21 +576,26 @@ fn out_of_plane_plans_refuse_what_cannot_be_measured_by_field() {
     // φi 120°: 300 + atan2(sin 80°, cos 80° sin 30°) = 300 + 84.96° past 360°.
     p.phi_r.as_mut().unwrap().offsets_deg = Steps::List(vec![-80.0, 80.0]);
     p.theta_i_deg = Steps::List(vec![30.0]);
-    let tight = PlanLimits {
-        axes: [(-90.0, 90.0), (0.0, 360.0), (-80.0, 80.0), (0.0, 360.0)],
+    // θr's soft limit ±`theta_r`, the others θi ±90°, φi and φr 0..360°.
+    let limits = |theta_r: f64| PlanLimits {
+        axes: [
+            (-90.0, 90.0),
+            (0.0, 360.0),
+            (-theta_r, theta_r),
+            (0.0, 360.0),
+        ],
         ..PlanLimits::default()
     };
-    let e = p.check_limits(&tight).unwrap_err();
-    assert_eq!(e.field, "theta_r", "{e}");
-    assert!(e.message.contains("81.35"), "{e}");
-    p.phi_i_deg = Steps::List(vec![120.0]);
-    let loose = PlanLimits {
-        axes: [(-90.0, 90.0), (0.0, 360.0), (-90.0, 90.0), (0.0, 360.0)],
-        ..PlanLimits::default()
-    };
-    let e = p.check_limits(&loose).unwrap_err();
-    assert_eq!(e.field, "phi_r", "{e}");
-    assert!(e.message.contains("384.96"), "{e}");
+    let (tight, loose) = (limits(80.0), limits(90.0));
+    for (p_i, lim, field, at) in [
+        (0.0, &tight, "theta_r", "81.35"),
+        (120.0, &loose, "phi_r", "384.96"),
+    ] {
+        p.phi_i_deg = Steps::List(vec![p_i]);
+        let e = p.check_limits(lim).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+        assert!(e.message.contains(at), "{e}");
+    }
     p.phi_i_deg = Steps::List(vec![0.0]);
     p.check_limits(&loose).unwrap();
     // φr named twice in the order.
@@ -642,7 +665,11 @@ fn a_plan_without_phi_r_reads_as_before_and_out_of_plane_plans_round_trip() {
     let gc: PhiRGrid =
         serde_json::from_str(r#"{"offsets_deg":[-30.0,30.0],"arc":"great_circle"}"#).unwrap();
     assert_eq!(gc.arc, PhiRArc::GreatCircle);
-    assert!(serde_json::to_string(&gc).unwrap().contains(r#""arc":"great_circle""#));
+    assert!(
+        serde_json::to_string(&gc)
+            .unwrap()
+            .contains(r#""arc":"great_circle""#)
+    );
     // `arc` defaults to the hemisphere.
     let hemi: PhiRGrid = serde_json::from_str(r#"{"offsets_deg":[0.0,90.0]}"#).unwrap();
     assert_eq!(hemi.arc, PhiRArc::Hemisphere);

@@ -344,7 +344,10 @@ async fn a_great_circle_scan_moves_to_each_arc_direction_and_is_the_model_there(
     }
     // The last point, α 45°, is where the goniometer is.
     let at = sim.true_positions();
-    assert!((at[2] - 52.238_756).abs() < 1e-4 && (at[3] - 243.434_949).abs() < 1e-4, "{at:?}");
+    assert!(
+        (at[2] - 52.238_756).abs() < 1e-4 && (at[3] - 243.434_949).abs() < 1e-4,
+        "{at:?}"
+    );
     let stored =
         |id: &str| store::read_points(&data_dir(&engine, id), 0, u64::MAX, u64::MAX).unwrap();
     let pa = stored(&a);
@@ -361,7 +364,10 @@ async fn a_great_circle_scan_moves_to_each_arc_direction_and_is_the_model_there(
         )
         .unwrap();
         let want = model.eval(&g, p.lambda_nm, p.polarization).unwrap();
-        assert!(want > 0.0 && ((p.brdf - want) / want).abs() < 1e-12, "{p:?} vs {want}");
+        assert!(
+            want > 0.0 && ((p.brdf - want) / want).abs() < 1e-12,
+            "{p:?} vs {want}"
+        );
     }
     let find = |set: &[ScanPoint], theta_r: f64, phi_r: f64, pol: Polarization| -> f64 {
         let hits: Vec<f64> = set
@@ -379,7 +385,10 @@ async fn a_great_circle_scan_moves_to_each_arc_direction_and_is_the_model_there(
     // Mirror symmetry, every point (α 0 is its own mirror).
     for p in &pa {
         let mirror = find(&pa, p.theta_r_deg, 360.0 - p.phi_r_deg, p.polarization);
-        assert!(((p.brdf - mirror) / mirror).abs() < 1e-12, "{p:?} vs {mirror}");
+        assert!(
+            ((p.brdf - mirror) / mirror).abs() < 1e-12,
+            "{p:?} vs {mirror}"
+        );
     }
     // Out of the plane the analyzers differ (the symmetry above is not vacuous).
     // (At α 20°, within the specular lobe; at 45° the diffuse term is all there is.)
@@ -407,13 +416,19 @@ async fn a_great_circle_scan_moves_to_each_arc_direction_and_is_the_model_there(
     assert_eq!(back.len(), 1, "{pb:?}");
     assert_eq!(back[0].phi_r_deg, 0.0, "{:?}", back[0]);
     let forward = find(&pa, r45, 180.0 + f45, Polarization::Unpolarized);
-    assert!(((back[0].brdf - forward) / forward).abs() < 1e-9, "{back:?} vs {forward}");
+    assert!(
+        ((back[0].brdf - forward) / forward).abs() < 1e-9,
+        "{back:?} vs {forward}"
+    );
     // Paused after its 7th point (the analyzers of α −45°, −20° and the first of α 0),
     // the arc resumes at the 8th and stores each point once, at the same directions.
     // Reads of 2 × 10 s (20 ms on the simulator at 1000×) leave the pause time to land.
     arc.integration_ms = 10_000.0;
     arc.averages = 2;
-    let c = match engine.execute(Command::StartScan { plan: arc.clone() }, 1).await {
+    let c = match engine
+        .execute(Command::StartScan { plan: arc.clone() }, 1)
+        .await
+    {
         Ok(Reply::ScanStarted { scan_id }) => scan_id,
         r => panic!("{r:?}"),
     };
@@ -424,7 +439,10 @@ async fn a_great_circle_scan_moves_to_each_arc_direction_and_is_the_model_there(
     }
     engine.execute(Command::PauseScan, 1).await.unwrap();
     while engine.is_running() {
-        assert!(tokio::time::Instant::now() < until, "the pause did not land");
+        assert!(
+            tokio::time::Instant::now() < until,
+            "the pause did not land"
+        );
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
     let before = stored(&c).len();
@@ -442,7 +460,10 @@ async fn a_great_circle_scan_moves_to_each_arc_direction_and_is_the_model_there(
         r => panic!("{r:?}"),
     }
     while engine.is_running() {
-        assert!(tokio::time::Instant::now() < until, "the resumed scan did not end");
+        assert!(
+            tokio::time::Instant::now() < until,
+            "the resumed scan did not end"
+        );
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     let mut pc = stored(&c);
@@ -450,7 +471,12 @@ async fn a_great_circle_scan_moves_to_each_arc_direction_and_is_the_model_there(
     let seqs: Vec<u64> = pc.iter().map(|p| p.seq).collect();
     assert_eq!(seqs, (0..15).collect::<Vec<u64>>());
     for (p, q) in pc.iter().zip(arc.points()) {
-        assert_eq!((p.theta_r_deg, p.phi_r_deg), (q.theta_r_deg, q.phi_r_deg), "seq {}", p.seq);
+        assert_eq!(
+            (p.theta_r_deg, p.phi_r_deg),
+            (q.theta_r_deg, q.phi_r_deg),
+            "seq {}",
+            p.seq
+        );
     }
 }
 
