@@ -165,13 +165,13 @@
       h('option', { value: 'paper' }, 'Paper’s full grid'),
       h('option', { value: 'hemisphere' }, 'Hemisphere at 1550 nm (θr × φr)'),
       h('option', { value: 'cross_plane' }, 'Cross-plane arc at 1550 nm'),
-      h('option', { value: 'great_circle' }, 'Great circle at 1550 nm (⟂ plane of incidence)'),
+      h('option', { value: 'great_circle' }, 'Great circle at 1550 nm'),
       h('option', { value: 'custom' }, 'Custom'));
     ui.phiRArc = h('select', { id: 'lab-plan-phi-r-arc', name: 'lab-plan-phi-r-arc' },
       h('option', { value: 'in_plane' }, 'In plane (φr = φi + 180°)'),
       h('option', { value: 'hemisphere' }, 'Hemisphere: every θr at every φr'),
       h('option', { value: 'cross_plane' }, 'Cross-plane arc: θr = θi, φr swept'),
-      h('option', { value: 'great_circle' }, 'Great circle through specular, ⟂ plane of incidence'));
+      h('option', { value: 'great_circle' }, 'Great circle ⟂ plane, via specular'));
     ui.pol = {};
     const pols = h('span', { class: 'lab-field lab-pols', role: 'group', 'aria-label': 'analyzers' },
       ...['s', 'p', 'unpolarized'].map((p) => {
