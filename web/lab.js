@@ -165,11 +165,13 @@
       h('option', { value: 'paper' }, 'Paper’s full grid'),
       h('option', { value: 'hemisphere' }, 'Hemisphere at 1550 nm (θr × φr)'),
       h('option', { value: 'cross_plane' }, 'Cross-plane arc at 1550 nm'),
+      h('option', { value: 'great_circle' }, 'Great circle at 1550 nm'),
       h('option', { value: 'custom' }, 'Custom'));
     ui.phiRArc = h('select', { id: 'lab-plan-phi-r-arc', name: 'lab-plan-phi-r-arc' },
       h('option', { value: 'in_plane' }, 'In plane (φr = φi + 180°)'),
       h('option', { value: 'hemisphere' }, 'Hemisphere: every θr at every φr'),
-      h('option', { value: 'cross_plane' }, 'Cross-plane arc: θr = θi, φr swept'));
+      h('option', { value: 'cross_plane' }, 'Cross-plane arc: θr = θi, φr swept'),
+      h('option', { value: 'great_circle' }, 'Great circle ⟂ plane, via specular'));
     ui.pol = {};
     const pols = h('span', { class: 'lab-field lab-pols', role: 'group', 'aria-label': 'analyzers' },
       ...['s', 'p', 'unpolarized'].map((p) => {
@@ -818,13 +820,20 @@
     showPhiR();
   }
 
-  // The φr offsets matter out of plane only; on the cross-plane arc θr is θi, so the θr
-  // grid's fields are not used either.
+  // The φr offsets matter out of plane only; on the cross-plane arc θr is θi and on the
+  // great circle θi and the arc angle give θr, so the θr grid's fields are not used either.
   function showPhiR() {
     const arc = ui.phiRArc.value;
     input('lab-plan-phi-r').disabled = arc === 'in_plane';
+    input('lab-plan-phi-r').title = arc === 'great_circle'
+      ? 'Arc angles α from the specular direction along the great circle ⟂ the plane of incidence, each in (−90, 90)'
+      : '';
+    const unused = {
+      cross_plane: 'Not used on the cross-plane arc (θr = θi), still checked',
+      great_circle: 'Not used on the great circle (θr = acos(cos α cos θi)), still checked',
+    }[arc] || '';
     for (const id of ['lab-plan-tr-min', 'lab-plan-tr-max', 'lab-plan-tr-fine', 'lab-plan-tr-half', 'lab-plan-tr-coarse']) {
-      input(id).title = arc === 'cross_plane' ? 'Not used on the cross-plane arc (θr = θi), still checked' : '';
+      input(id).title = unused;
     }
   }
 
@@ -1353,8 +1362,9 @@
       if (kind === 'hemisphere') {
         const d = wasm.ex.draw_scan_hemisphere(ui.canvas, handle, pol, lambda, thetaI, dark);
         ui.canvas.dataset.points = String(d.cells - d.missing);
+        ui.canvas.dataset.marks = String(d.marks);
         ui.canvas.dataset.draws = String(Number(ui.canvas.dataset.draws || 0) + 1);
-        ui.chartCaption.textContent = `${d.cells - d.missing} of ${d.cells} cells with a value from ${s.have} points: the hemisphere (θr radius, φr angle) at θi = ${d.theta_i_deg}°, λ = ${d.lambda_nm} nm.`;
+        ui.chartCaption.textContent = `${d.marks} measured directions marked; ${d.cells - d.missing} of ${d.cells} cells with a value from ${s.have} points: the hemisphere (θr radius, φr angle) at θi = ${d.theta_i_deg}°, λ = ${d.lambda_nm} nm.`;
         d.free();
         return;
       }
