@@ -317,7 +317,7 @@ pub fn material_fit(points: &str, request: &str) -> Result<String, JsError> {
 /// Fits one material to every valid cell of channel `channel` (0 red, 1 green, 2 blue) of
 /// a MERL grid — `values`, the grid as the page keeps it (`Explorer::material_grid_input`,
 /// handed over as a typed array, not as JSON) — at the cells' node directions
-/// (`resample::merl_to_dataset`), the sample named after the file `name`: the points, model
+/// (`MaterialPoints::from_merl`), the sample named after the file `name`: the points, model
 /// and options of `specula fit --material NAME --merl-channel C --no-curves`. The fit as
 /// JSON, as [`material_fit`].
 ///
@@ -353,17 +353,14 @@ pub fn material_fit_of_merl(
         ));
     }
     let grid = MerlGrid::from_raw(values).map_err(|e| format!("{name}: {e}"))?;
-    let ds = specula_data::resample::merl_to_dataset(&grid, &[channel], merl_sample(name))
-        .map_err(|e| format!("{name}: {e}"))?;
-    drop(grid);
-    let (pts, _) = specula_analysis::MaterialPoints::from_dataset(
-        &ds,
-        0,
-        &specula_data::Selection::default(),
+    let (pts, _) = specula_analysis::MaterialPoints::from_merl(
+        &grid,
+        &[channel],
+        &merl_sample(name).id,
         &specula_analysis::PointFilter::default(),
     )
     .map_err(|e| format!("{name}: {e}"))?;
-    drop(ds);
+    drop(grid);
     material_fit_of(&pts, req)
 }
 

@@ -516,7 +516,11 @@ fn a_material_fit_of_every_merl_cell_recovers_the_truth() {
     assert_eq!(fit.sample, "synthetic");
     // The node directions have a θi each: the residuals per θi come in 1° bins, every
     // point counted once.
-    assert!(fit.per_theta_i.len() <= 90, "{} rows", fit.per_theta_i.len());
+    assert!(
+        fit.per_theta_i.len() <= 90,
+        "{} rows",
+        fit.per_theta_i.len()
+    );
     assert!(fit.per_theta_i.iter().all(|s| s.at == s.at.round()));
     assert_eq!(fit.per_theta_i.iter().map(|s| s.n).sum::<usize>(), kept);
     for (name, truth) in [

@@ -8,8 +8,13 @@
 //!   ρd and ρs shared as well (3 parameters; the per-band default would be 483).
 //! * `demo-3-bands`: sample 4# at three wavelengths with the default sharing (7 parameters).
 //!
-//! `MATERIAL_BENCH=synthetic` (or `demo`) runs one of them; `MATERIAL_POINTS=N` sizes the
-//! synthetic set.
+//! * `merl`, with `MATERIAL_MERL=FILE.binary`: every valid cell of the file's green channel at
+//!   its node directions (the points of `specula fit --material FILE --merl-channel green`),
+//!   the paper's Beckmann with a real index, unweighted; the file's reading and its rows are
+//!   timed apart from the fit.
+//!
+//! `MATERIAL_BENCH=synthetic` (or `demo`, `merl`) runs one of them; `MATERIAL_POINTS=N` sizes
+//! the synthetic set.
 
 use std::time::Instant;
 
@@ -99,6 +104,32 @@ fn main() {
             &spec,
             &MaterialSharing::physical(&spec),
         );
+    }
+    if let Ok(path) = std::env::var("MATERIAL_MERL") {
+        if which.is_empty() || which == "merl" {
+            let t = Instant::now();
+            let bytes = std::fs::read(&path).expect("MATERIAL_MERL: a readable file");
+            let grid = specula_data::merl::read_merl(&bytes, &path).expect("a MERL file");
+            let ds = specula_data::resample::merl_to_dataset(
+                &grid,
+                &[1],
+                specula_data::merl::merl_sample(&path),
+            )
+            .unwrap();
+            let (pts, _) = MaterialPoints::from_dataset(
+                &ds,
+                0,
+                &Selection::default(),
+                &PointFilter::default(),
+            )
+            .unwrap();
+            println!(
+                "{path}: read, rows and points in {:.2} s",
+                t.elapsed().as_secs_f64()
+            );
+            let spec = ModelSpec::paper(Distribution::Beckmann);
+            time("merl-green", &pts, &spec, &MaterialSharing::physical(&spec));
+        }
     }
     if which.is_empty() || which == "demo" {
         let cfg = specula_demo::DemoConfig {

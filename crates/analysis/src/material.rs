@@ -199,6 +199,52 @@ impl MaterialPoints {
         Ok((out, dropped))
     }
 
+    /// The valid cells of the MERL grid's `channels` at their node directions
+    /// (`specula_data::resample::merl_cells`), each channel a band at its label λ,
+    /// unpolarized, the sample `sample`, the points `filter` keeps; straight from the grid,
+    /// without dataset rows (whose curve index would hold a curve per cell: every node
+    /// direction has a θi of its own). The same points as
+    /// [`MaterialPoints::from_dataset`] of `specula_data::resample::merl_to_dataset`, in the
+    /// grid's order. Returns the points and how many `filter` dropped.
+    ///
+    /// # Errors
+    /// A channel beyond 2.
+    pub fn from_merl(
+        grid: &specula_data::merl::MerlGrid,
+        channels: &[usize],
+        sample: &str,
+        filter: &PointFilter,
+    ) -> Result<(Self, usize), AnalysisError> {
+        use specula_data::merl::CHANNEL_LABEL_NM;
+        let mut out = Self {
+            sample: sample.to_string(),
+            ..Self::default()
+        };
+        let mut dropped = 0;
+        for &ch in channels {
+            let Some(&lambda) = CHANNEL_LABEL_NM.get(ch) else {
+                return Err(AnalysisError::InvalidInput(format!(
+                    "MERL channel must be 0 (red), 1 (green) or 2 (blue), found {ch}"
+                )));
+            };
+            specula_data::resample::merl_cells(grid, ch, |[ti, pi, tr, pr], f| {
+                if !filter.keeps(tr, f) {
+                    dropped += 1;
+                    return;
+                }
+                out.theta_i_deg.push(ti);
+                out.phi_i_deg.push(pi);
+                out.theta_r_deg.push(tr);
+                out.phi_r_deg.push(pr);
+                out.lambda_nm.push(lambda);
+                out.polarization.push(Polarization::Unpolarized);
+                out.brdf.push(f);
+                out.sigma.push(None);
+            });
+        }
+        Ok((out, dropped))
+    }
+
     fn check(&self) -> Result<(), AnalysisError> {
         let n = self.len();
         let cols = [

@@ -433,17 +433,18 @@ fn exact_two_lobe_material_recovers_both_roughnesses() {
 /// band) come back to 1e-6 relative. The table's cells are in the specular frame (radial
 /// angle × azimuth about the specular direction), so the fitted points are the reader's
 /// conversion back to (θr, φr), none of them on a grid the fitter knows.
-#[test]
-fn a_zemax_hemisphere_of_a_known_model_is_fitted_back_to_its_parameters() {
+/// Band 1's truth tabulated as a full-hemisphere Zemax table (θi 10°, 30°, 50°, 70°; 24
+/// azimuths × 17 radial angles about the specular direction), each value times `noise()`,
+/// written as text and read back: the points and how many the reader's rows lost.
+fn zemax_points(mut noise: impl FnMut() -> f64) -> (MaterialPoints, usize) {
     use specula_data::zemax::{BsdfTable, RadialConvention, Symmetry, read_bsdf};
-    let (lambda, n, rd, rs) = BANDS[1];
+    let lambda = BANDS[1].0;
     let model = truth(1);
-    let aoi = [10.0, 30.0, 50.0, 70.0];
     let azimuth: Vec<f64> = (0..24).map(|k| 15.0 * f64::from(k)).collect();
     let radial: Vec<f64> = (0..=16).map(|k| 1.0 + 5.0 * f64::from(k)).collect();
     let table = BsdfTable::from_model(
         lambda,
-        &aoi,
+        &[10.0, 30.0, 50.0, 70.0],
         &azimuth,
         &radial,
         RadialConvention::AngleDeg,
@@ -451,16 +452,21 @@ fn a_zemax_hemisphere_of_a_known_model_is_fitted_back_to_its_parameters() {
         |ti, pi, tr, pr| {
             Geometry::new(ti, pi, tr, pr)
                 .and_then(|g| model.eval(&g, lambda, Polarization::Unpolarized))
-                .unwrap_or(0.0)
+                .map_or(0.0, |f| f * noise())
         },
     );
     let mut text = Vec::new();
     table.write(&mut text).unwrap();
-    let report = read_bsdf(&text[..], "hemisphere", &Default::default()).unwrap();
-    let ds = report.dataset;
-    let (pts, dropped) =
-        MaterialPoints::from_dataset(&ds, 0, &Selection::default(), &PointFilter::default())
-            .unwrap();
+    let ds = read_bsdf(&text[..], "hemisphere", &Default::default())
+        .unwrap()
+        .dataset;
+    MaterialPoints::from_dataset(&ds, 0, &Selection::default(), &PointFilter::default()).unwrap()
+}
+
+#[test]
+fn a_zemax_hemisphere_of_a_known_model_is_fitted_back_to_its_parameters() {
+    let (lambda, n, rd, rs) = BANDS[1];
+    let (pts, dropped) = zemax_points(|| 1.0);
     assert_eq!(dropped, 0);
     // Off the plane of incidence for most cells.
     let out_of_plane = (0..pts.len())
@@ -474,14 +480,7 @@ fn a_zemax_hemisphere_of_a_known_model_is_fitted_back_to_its_parameters() {
         "{out_of_plane} of {}",
         pts.len()
     );
-    let s = spec();
-    let fit = fit_material(
-        &pts,
-        &s,
-        &MaterialSharing::physical(&s),
-        &FitConfig::default(),
-    )
-    .unwrap();
+    let fit = fit_physical(&pts);
     assert_eq!(fit.bands.len(), 1);
     // Every point the reader made is used (the table's cells below the horizon are not
     // points: the reader sets them aside).
@@ -492,5 +491,95 @@ fn a_zemax_hemisphere_of_a_known_model_is_fitted_back_to_its_parameters() {
     for (name, want) in [("n", n), ("rho_d", rd), ("rho_s", rs)] {
         let (got, _) = fit.param(&fit.param_name(name, lambda)).unwrap();
         assert!(rel(got, want) <= 1e-6, "{name} {got} vs {want}");
+    }
+}
+
+/// Noise y = f·exp(0.02 z) (Gaussian in the log residuals), one draw per call.
+fn log_noise(seed: u64) -> impl FnMut() -> f64 {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let normal = Normal::new(0.0, 1.0).unwrap();
+    move || (0.02f64 * normal.sample(&mut rng)).exp()
+}
+
+/// The fit's m and band parameters against the truth of band `b`: |fit − true| ≤ tol(true,
+/// the fit's standard error).
+fn against_band(
+    fit: &specula_analysis::MaterialFit,
+    b: usize,
+    lambda: f64,
+    tol: impl Fn(f64, Option<f64>) -> f64,
+) {
+    let (_, n, rd, rs) = BANDS[b];
+    for (name, want) in [
+        (String::from("m"), M_TRUE),
+        (fit.param_name("n", lambda), n),
+        (fit.param_name("rho_d", lambda), rd),
+        (fit.param_name("rho_s", lambda), rs),
+    ] {
+        let (got, se) = fit.param(&name).unwrap();
+        assert!(
+            (got - want).abs() <= tol(want, se),
+            "{name} {got} ± {se:?} vs {want}"
+        );
+    }
+}
+
+/// Within 3 of the reported standard errors (unweighted: the residuals' scatter's).
+fn three_se(_: f64, se: Option<f64>) -> f64 {
+    3.0 * se.expect("a standard error")
+}
+
+/// A known model with 2 % noise tabulated as a full-hemisphere Zemax table, written, read
+/// back and material-fitted: the truth within 3 of the reported standard errors.
+#[test]
+fn a_noisy_zemax_hemisphere_is_fitted_within_its_uncertainties() {
+    let lambda = BANDS[1].0;
+    let (pts, _) = zemax_points(log_noise(17));
+    let fit = fit_physical(&pts);
+    assert!(!fit.weighted);
+    against_band(&fit, 1, lambda, three_se);
+}
+
+/// A known model written as a MERL file (one cell in 40 of the red channel kept: 27,389
+/// points above the horizon; 2 % noise;
+/// the rest missing), read back and material-fitted from its grid: noise-free, the truth to
+/// 1e-6; noisy, within 3 of the reported standard errors.
+#[test]
+fn a_merl_file_of_a_known_model_is_fitted_back_noise_free_and_noisy() {
+    use specula_data::merl::{CHANNEL_LABEL_NM, MerlGrid, read_merl, write_merl};
+    let lambda = CHANNEL_LABEL_NM[0];
+    let model = truth(0);
+    for rel in [0.0, 0.02] {
+        let mut noise = log_noise(23);
+        let mut k = 0usize;
+        let grid = MerlGrid::from_fn(|ch, [ti, pi, tr, pr]| {
+            if ch != 0 {
+                return None;
+            }
+            k += 1;
+            if k % 40 != 0 {
+                return None;
+            }
+            let f = model
+                .eval(
+                    &Geometry::new(ti, pi, tr, pr).ok()?,
+                    lambda,
+                    Polarization::Unpolarized,
+                )
+                .ok()?;
+            Some(if rel > 0.0 { f * noise() } else { f })
+        });
+        let mut bytes = Vec::new();
+        write_merl(&grid, &mut bytes).unwrap();
+        let back = read_merl(&bytes, "known.binary").unwrap();
+        let (pts, _) =
+            MaterialPoints::from_merl(&back, &[0], "known", &PointFilter::default()).unwrap();
+        assert!(pts.len() > 25_000, "{} points", pts.len());
+        let fit = fit_physical(&pts);
+        if rel == 0.0 {
+            against_band(&fit, 0, lambda, |v, _| 1e-6 * v);
+        } else {
+            against_band(&fit, 0, lambda, three_se);
+        }
     }
 }

@@ -426,6 +426,50 @@ fn fit_material_cmd(
     let file = a.file.display();
     let sharing = MaterialSharing::parse(spec, a.share.as_deref().unwrap_or(""))
         .map_err(|e| CliError::Input(format!("--share: {e}")))?;
+    let filter = a.opts.filter.point_filter()?;
+    let read = &a.select.read;
+    // A MERL file fitted alone (no curve fits, no θi, analyzer or sample selection): its
+    // points straight from the grid, without dataset rows (a curve per cell).
+    if a.no_curves && read.theta_i.is_none() && read.pol.is_none() && read.sample.is_none() {
+        if let Some(mut m) = crate::input::open_merl(&a.file, read)? {
+            if let Some(l) = a.select.wavelength {
+                m.channels
+                    .retain(|&c| (specula_data::merl::CHANNEL_LABEL_NM[c] - l).abs() < 1e-6);
+                if m.channels.is_empty() {
+                    return Err(CliError::Input(format!(
+                        "{file}: no MERL channel at --wavelength {l} nm (red 700, green 546.1, \
+                         blue 435.8)"
+                    )));
+                }
+            }
+            let (pts, _) = MaterialPoints::from_merl(&m.grid, &m.channels, &m.sample.id, &filter)
+                .map_err(|e| CliError::Input(format!("{file}: {e}")))?;
+            if pts.is_empty() {
+                return Err(m.no_valid_cell());
+            }
+            drop(m);
+            for n in notes {
+                eprintln!("{n}");
+            }
+            let id = pts.sample.clone();
+            let (done, failures) = match fit_material(&pts, spec, &sharing, cfg) {
+                Ok(material) => (
+                    vec![MaterialComparison {
+                        material,
+                        curves: Vec::new(),
+                        rows: Vec::new(),
+                        drift: None,
+                    }],
+                    Vec::new(),
+                ),
+                Err(e @ specula_analysis::AnalysisError::InvalidInput(_)) => {
+                    return Err(CliError::Input(format!("{file}: sample {id}: {e}")));
+                }
+                Err(e) => (Vec::new(), vec![(id, e.to_string())]),
+            };
+            return print_material(a, spec, cfg, &sharing, None, &filter, &done, &failures);
+        }
+    }
     let loaded = load_with(
         &a.file,
         &a.select.read,
@@ -435,8 +479,6 @@ fn fit_material_cmd(
     let ds = &loaded.ds;
     // The selection's misses are reported as for the curve fits.
     select(ds, &a.file, &a.select.read, a.select.wavelength)?;
-    let filter = a.opts.filter.point_filter()?;
-    let read = &a.select.read;
     let sel = Selection {
         sample: None,
         polarization: read.pol.map(|p| p.polarization()),
@@ -477,6 +519,32 @@ fn fit_material_cmd(
             Err(e) => failures.push((id, e.to_string())),
         }
     }
+    print_material(
+        a,
+        spec,
+        cfg,
+        &sharing,
+        loaded.assumed_lambda_nm,
+        &filter,
+        &done,
+        &failures,
+    )
+}
+
+/// The material fits' output: the `specula-fit-material` JSON, or the tables; an error when
+/// none converged.
+#[allow(clippy::too_many_arguments)]
+fn print_material(
+    a: &FitArgs,
+    spec: &ModelSpec,
+    cfg: &FitConfig,
+    sharing: &MaterialSharing,
+    assumed_lambda_nm: Option<f64>,
+    filter: &specula_analysis::PointFilter,
+    done: &[MaterialComparison],
+    failures: &[(String, String)],
+) -> Result<(), CliError> {
+    let file = a.file.display();
     if a.opts.json {
         print_json(&json!({
             "schema": "specula-fit-material",
@@ -486,14 +554,14 @@ fn fit_material_cmd(
             "spec": spec,
             "residuals": cfg.scale,
             "sharing": sharing,
-            "assumed_lambda_nm": loaded.assumed_lambda_nm,
+            "assumed_lambda_nm": assumed_lambda_nm,
             "filter": filter,
             "materials": done,
             "failures": failures.iter().map(|(id, e)| json!({"sample": id, "error": e})).collect::<Vec<_>>(),
         }))?;
     } else {
         let mut o = std::io::stdout().lock();
-        for c in &done {
+        for c in done {
             let _ = write!(
                 o,
                 "{}",
@@ -504,7 +572,7 @@ fn fit_material_cmd(
                 }
             );
         }
-        for (id, e) in &failures {
+        for (id, e) in failures {
             let _ = writeln!(o, "== material {id} — {}: FAILED: {e}", spec.name());
         }
     }

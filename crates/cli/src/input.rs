@@ -191,6 +191,45 @@ fn read_rgl(path: &Path, read: &ReadArgs) -> Result<Option<Dataset>, CliError> {
 /// directions (`specula_data::resample::merl_to_dataset`), the sample named after the
 /// file. `None` for any other file.
 fn read_merl(path: &Path, read: &ReadArgs) -> Result<Option<Dataset>, CliError> {
+    let Some(m) = open_merl(path, read)? else {
+        return Ok(None);
+    };
+    let ds = specula_data::resample::merl_to_dataset(&m.grid, &m.channels, m.sample.clone())
+        .map_err(|e| CliError::Input(format!("{}: {e}", m.name)))?;
+    if ds.is_empty() {
+        return Err(m.no_valid_cell());
+    }
+    Ok(Some(ds))
+}
+
+/// A MERL file opened for its rows or its material points: the grid, the `--merl-channel`
+/// channels (default all three, ascending), the sample named after the file.
+pub struct MerlInput {
+    pub name: String,
+    pub grid: specula_data::merl::MerlGrid,
+    pub channels: Vec<usize>,
+    pub sample: specula_data::Sample,
+}
+
+impl MerlInput {
+    /// The error for channels without a valid cell.
+    pub fn no_valid_cell(&self) -> CliError {
+        let names: Vec<&str> = self
+            .channels
+            .iter()
+            .map(|&c| specula_data::merl::CHANNEL_NAMES[c])
+            .collect();
+        CliError::Input(format!(
+            "{}: no valid cell (all negative: missing) in the MERL channel{} {}",
+            self.name,
+            if names.len() == 1 { "" } else { "s" },
+            names.join(", ")
+        ))
+    }
+}
+
+/// `path` opened as a MERL file (by its extension or its header), `None` for any other file.
+pub fn open_merl(path: &Path, read: &ReadArgs) -> Result<Option<MerlInput>, CliError> {
     use specula_data::merl::{is_merl, merl_sample, read_merl_from};
     use std::io::Read as _;
     let name = path.display().to_string();
@@ -220,20 +259,12 @@ fn read_merl(path: &Path, read: &ReadArgs) -> Result<Option<Dataset>, CliError> 
             .file_name()
             .map_or(name.clone(), |f| f.to_string_lossy().into_owned()),
     );
-    let ds = specula_data::resample::merl_to_dataset(&grid, &channels, sample)
-        .map_err(|e| CliError::Input(format!("{name}: {e}")))?;
-    if ds.is_empty() {
-        let names: Vec<&str> = channels
-            .iter()
-            .map(|&c| specula_data::merl::CHANNEL_NAMES[c])
-            .collect();
-        return Err(CliError::Input(format!(
-            "{name}: no valid cell (all negative: missing) in the MERL channel{} {}",
-            if names.len() == 1 { "" } else { "s" },
-            names.join(", ")
-        )));
-    }
-    Ok(Some(ds))
+    Ok(Some(MerlInput {
+        name,
+        grid,
+        channels,
+        sample,
+    }))
 }
 
 /// A list for a message: all values when there are few, else the first three, the last

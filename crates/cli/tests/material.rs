@@ -233,6 +233,47 @@ fn a_merl_file_is_read_and_fitted_as_a_material() {
     assert!((param(fit, "m") - m).abs() < 1e-6 * m, "{fit}");
     assert!((param(fit, "n@700nm") - n).abs() < 1e-6 * n, "{fit}");
     assert!((param(fit, "rho_d@700nm") - rd).abs() < 1e-6 * rd, "{fit}");
+    assert_eq!(fit["n_used"].as_u64(), Some(kept as u64));
+    // That fit took its points straight from the grid; a sample selection takes them from
+    // the dataset rows instead: the same points, the same minimum.
+    let out = specula_ok(&[
+        "fit",
+        file,
+        "--merl-channel",
+        "red",
+        "--sample",
+        "beckmann-0.25",
+        "--material",
+        "--no-curves",
+        "--unweighted",
+        "--json",
+    ]);
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows_fit = &v["materials"][0]["material"];
+    assert_eq!(rows_fit["n_used"], fit["n_used"]);
+    let (a, b) = (
+        fit["report"]["sse"].as_f64().unwrap(),
+        rows_fit["report"]["sse"].as_f64().unwrap(),
+    );
+    assert!(
+        (a - b).abs() <= 1e-9 * a.max(1e-300) + 1e-30,
+        "SSE {a} vs {b}"
+    );
+    // --wavelength picks the channel by its label; another λ is named.
+    let out = specula(&[
+        "fit",
+        file,
+        "--material",
+        "--no-curves",
+        "--wavelength",
+        "1550",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no MERL channel at --wavelength 1550"),
+        "{err}"
+    );
 
     // --merl-channel on another file is an error that names the option.
     let csv = dir.path().join("x.csv");

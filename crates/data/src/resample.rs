@@ -661,19 +661,43 @@ pub fn to_merl_grid(channels: [&dyn Reflectance4d; 3]) -> MerlGrid {
     MerlGrid::from_fn(|ch, a| channels[ch].brdf_sr(a[0], a[1], a[2], a[3]))
 }
 
+/// The valid cells of channel `ch` of a MERL grid, each at its node directions, in the
+/// grid's order: `visit([θi, φi, θr, φr] in degrees, f_r)` for every cell with a value whose
+/// directions are above the horizon (θi < 90°). What [`merl_to_dataset`] makes rows of.
+pub fn merl_cells(grid: &MerlGrid, ch: usize, mut visit: impl FnMut([f64; 4], f64)) {
+    use crate::merl::{
+        PHI_D_RES, THETA_D_RES, THETA_H_RES, half_diff_to_vectors, node_half_diff,
+        vectors_to_angles_deg,
+    };
+    for ih in 0..THETA_H_RES {
+        for id in 0..THETA_D_RES {
+            for ip in 0..PHI_D_RES {
+                let Some(f) = grid.cell(ch, ih, id, ip) else {
+                    continue;
+                };
+                let (wi, wo) = half_diff_to_vectors(&node_half_diff(ih, id, ip));
+                let Some(a) = vectors_to_angles_deg(wi, wo) else {
+                    continue;
+                };
+                if a[0] < 90.0 {
+                    visit(a, f);
+                }
+            }
+        }
+    }
+}
+
 /// A MERL grid's valid cells as dataset rows, one per cell and channel, at the cell's node
-/// directions; each channel's λ is its label ([`crate::merl::CHANNEL_LABEL_NM`]), the
-/// polarization unpolarized (MERL measured unpolarized light). About 1.4 M rows per
-/// channel: see ARCHITECTURE.md for why the grid stays a grid.
+/// directions ([`merl_cells`]); each channel's λ is its label
+/// ([`crate::merl::CHANNEL_LABEL_NM`]), the polarization unpolarized (MERL measured
+/// unpolarized light). About 1.4 M rows per channel: see ARCHITECTURE.md for why the grid
+/// stays a grid.
 pub fn merl_to_dataset(
     grid: &MerlGrid,
     channels: &[usize],
     sample: Sample,
 ) -> Result<Dataset, DataError> {
-    use crate::merl::{
-        CHANNEL_LABEL_NM, PHI_D_RES, THETA_D_RES, THETA_H_RES, half_diff_to_vectors,
-        node_half_diff, vectors_to_angles_deg,
-    };
+    use crate::merl::CHANNEL_LABEL_NM;
     if let Some(c) = channels.iter().find(|&&c| c > 2) {
         return Err(DataError::new(format!(
             "MERL channel must be 0 (red), 1 (green) or 2 (blue), found {c}"
@@ -681,35 +705,29 @@ pub fn merl_to_dataset(
     }
     let mut b = DatasetBuilder::with_capacity(channels.len() * crate::merl::CELLS);
     let s = b.add_sample(sample).map_err(DataError::new)?;
+    let mut err = None;
     for &ch in channels {
-        for ih in 0..THETA_H_RES {
-            for id in 0..THETA_D_RES {
-                for ip in 0..PHI_D_RES {
-                    let Some(f) = grid.cell(ch, ih, id, ip) else {
-                        continue;
-                    };
-                    let (wi, wo) = half_diff_to_vectors(&node_half_diff(ih, id, ip));
-                    let Some([ti, pi, tr, pr]) = vectors_to_angles_deg(wi, wo) else {
-                        continue;
-                    };
-                    if ti >= 90.0 {
-                        continue;
-                    }
-                    b.push(Point {
-                        sample: s,
-                        theta_i_deg: ti,
-                        phi_i_deg: pi,
-                        theta_r_deg: tr,
-                        phi_r_deg: pr,
-                        lambda_nm: CHANNEL_LABEL_NM[ch],
-                        polarization: Polarization::Unpolarized,
-                        brdf: f,
-                        sigma: None,
-                        sigma_run: None,
-                    })
-                    .map_err(|e| DataError::new(e.message).with_field(e.field.csv_name()))?;
-                }
+        merl_cells(grid, ch, |[ti, pi, tr, pr], f| {
+            if err.is_some() {
+                return;
             }
+            if let Err(e) = b.push(Point {
+                sample: s,
+                theta_i_deg: ti,
+                phi_i_deg: pi,
+                theta_r_deg: tr,
+                phi_r_deg: pr,
+                lambda_nm: CHANNEL_LABEL_NM[ch],
+                polarization: Polarization::Unpolarized,
+                brdf: f,
+                sigma: None,
+                sigma_run: None,
+            }) {
+                err = Some(DataError::new(e.message).with_field(e.field.csv_name()));
+            }
+        });
+        if let Some(e) = err {
+            return Err(e);
         }
     }
     Ok(b.finish())
