@@ -56,11 +56,18 @@ fn f0_and_gradient(index: Index, lambda_nm: f64) -> Option<(f64, Option<f64>, Op
             (z.re, z.im, false, false)
         }
     };
+    let (f0, d_n, d_k) = f0_with_gradient(n, k);
+    Some((f0, dn.then_some(d_n), dk.then_some(d_k)))
+}
+
+/// F(0°) = A/B of n + ik ([`f0_of`]; A = (n − 1)² + k², B = (n + 1)² + k²) with
+/// ∂F/∂n = 2[(n − 1)B − (n + 1)A]/B² and ∂F/∂k = 2k(B − A)/B² = 8nk/B².
+pub(crate) fn f0_with_gradient(n: f64, k: f64) -> (f64, f64, f64) {
     let a = (n - 1.0).powi(2) + k * k;
     let b = (n + 1.0).powi(2) + k * k;
     let d_n = 2.0 * ((n - 1.0) * b - (n + 1.0) * a) / (b * b);
     let d_k = 8.0 * n * k / (b * b);
-    Some((f0_of(n, k), dn.then_some(d_n), dk.then_some(d_k)))
+    (f0_of(n, k), d_n, d_k)
 }
 
 /// ρs·F(0°) of every lobe of `params` (the fitted model of `report`, at `lambda_nm` for a

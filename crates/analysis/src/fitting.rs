@@ -88,7 +88,7 @@ use specula_brdf::{
 };
 use specula_fit::{FitError, FitOptions, FitReport, Parameter, SharedComponent, ShiftKind};
 
-use crate::derived::{Derived, specular_f0_weights};
+use crate::derived::{Derived, f0_with_gradient, specular_f0_weights};
 use crate::diagnose::{FitWarning, diagnose};
 use crate::search::{Problem, Search, SearchSummary, StartOrigin, search};
 use crate::spec::ParamLimits;
@@ -447,6 +447,8 @@ pub(crate) struct Objective<'a> {
     pins: Vec<Cell<Option<f64>>>,
     /// Held at the user's value ([`ParamLimits`]), not pinned on a bound by the fit.
     held: Vec<bool>,
+    /// The lobe weights' solver variables measured against the index's F(0°) ([`Coupling`]).
+    coupling: Option<Coupling>,
     observations: Vec<f64>,
     scratch: RefCell<Scratch>,
 }
@@ -521,6 +523,64 @@ impl Tf {
     }
 }
 
+/// The solver's variables of the lobe weights, measured against the index's normal-incidence
+/// reflectance: for a model with a free index n (or n + ik) the weight ρs of each lobe is
+///
+/// ρs = T(v − L(n, k)),  L = ln(F₀ + F0_FLOOR),  F₀ = ((n − 1)² + k²) / ((n + 1)² + k²),
+///
+/// where T is the weight's own transform ([`Tf`]) and v the solver's variable. The specular
+/// term is ρs·F(θ₀; n, k)·D·G/N (the paper's Eq. (2), `specula_brdf::model`), and
+/// F(θ₀) varies with n mostly through its value at normal incidence F₀ (Born & Wolf,
+/// *Principles of Optics*, 7th ed., §1.5.3 and §14.2): the data fix ρs·F₀ far better than ρs and
+/// n apart — their correlation in a fit of the demo's curves is −0.999 to −0.9998, the
+/// direction [`crate::specular_f0_weights`] reports as determined. Where T is eᵘ
+/// (p = lo + eᵘ with lo = 0), v = ln ρs + L = ln(ρs·(F₀ + floor)): the solver iterates on the
+/// determined combination and on n, along axes it can scale, instead of down a valley. The
+/// map is smooth and one to one for every (v, n, k) and keeps T's bounds exactly; the
+/// floor keeps L finite at n = 1, k = 0 (F₀ = 0), where no lobe can be seen.
+///
+/// Its Jacobian ∂p/∂u ([`Objective::dp_du`]) is the identity but for ∂ρs/∂v = T′ and
+/// ∂ρs/∂n = −T′·∂L/∂n, ∂ρs/∂k = −T′·∂L/∂k, with ∂L/∂x = (∂F₀/∂x)/(F₀ + floor) and ∂F₀/∂x
+/// from [`crate::derived`]'s `f0_with_gradient`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Coupling {
+    /// Flat indices of ρs, ρs2, ρs3 (those the model has).
+    weights: [Option<usize>; 3],
+    /// Flat index of n.
+    n: usize,
+    /// Flat index of k, for a complex index.
+    k: Option<usize>,
+}
+
+/// Floor added to F₀ in [`Coupling`]'s logarithm (F₀ of n = 1.066; below it the weights
+/// are measured as ρs itself): finite at n = 1, and small against the F₀ of any material
+/// the explorer fits (0.04 for glass, ≥ 0.6 for metals).
+const F0_FLOOR: f64 = 1e-3;
+
+impl Coupling {
+    /// For parameter names with an index n (the weights ρs… follow it); `None` without one.
+    fn of(names: &[&str]) -> Option<Self> {
+        let at = |x: &str| names.iter().position(|n| *n == x);
+        Some(Self {
+            n: at("n")?,
+            weights: [at("rho_s"), at("rho_s2"), at("rho_s3")],
+            k: at("k"),
+        })
+    }
+
+    /// L(n, k) = ln(F₀ + floor) and ∂L/∂n, ∂L/∂k at the flat parameters `p`.
+    fn ln_f0(&self, p: &[f64]) -> (f64, f64, f64) {
+        let k = self.k.map_or(0.0, |j| p[j]);
+        let (f0, df0_dn, df0_dk) = f0_with_gradient(p[self.n], k);
+        let g = f0 + F0_FLOOR;
+        (g.ln(), df0_dn / g, df0_dk / g)
+    }
+
+    fn weights(&self) -> impl Iterator<Item = usize> + '_ {
+        self.weights.iter().flatten().copied()
+    }
+}
+
 impl<'a> Objective<'a> {
     pub(crate) fn new(
         template: ModelParams,
@@ -564,6 +624,7 @@ impl<'a> Objective<'a> {
                 .iter()
                 .map(|n| limits.get(n).fixed.is_some())
                 .collect(),
+            coupling: Coupling::of(&names),
             observations,
             scratch: RefCell::new(Scratch {
                 f_cache: vec![0.0; n_points],
@@ -577,22 +638,40 @@ impl<'a> Objective<'a> {
         })
     }
 
-    /// The parameters of the solver's variables `u`, in `buf`.
+    /// The parameters of the solver's variables `u`, in `buf` ([`Tf`], then the weights
+    /// through [`Coupling`] at the index reached).
     fn params_of<'b>(&self, u: &[f64], buf: &'b mut [f64; MAX_PARAMS]) -> &'b [f64] {
         let n = u.len().min(MAX_PARAMS);
         for (((b, tf), &uj), pin) in buf.iter_mut().zip(&self.tf).zip(&u[..n]).zip(&self.pins) {
             *b = pin.get().unwrap_or_else(|| tf.to_p(uj));
+        }
+        if let Some(c) = &self.coupling {
+            let (l, _, _) = c.ln_f0(&buf[..n]);
+            for j in c.weights.into_iter().flatten() {
+                if self.pins[j].get().is_none() {
+                    buf[j] = self.tf[j].to_p(u[j] - l);
+                }
+            }
         }
         &buf[..n]
     }
 
     /// The parameters of solver variables `u` (pinned ones at their pin).
     fn p_of_u(&self, u: &[f64]) -> Vec<f64> {
-        u.iter()
-            .zip(&self.tf)
-            .zip(&self.pins)
-            .map(|((&u, t), pin)| pin.get().unwrap_or_else(|| t.to_p(u)))
-            .collect()
+        let mut buf = [0.0; MAX_PARAMS];
+        self.params_of(u, &mut buf).to_vec()
+    }
+
+    /// The solver variables of parameters `p` (inverse of [`Objective::params_of`]).
+    fn u_of_p(&self, p: &[f64]) -> Vec<f64> {
+        let mut u: Vec<f64> = p.iter().zip(&self.tf).map(|(&v, t)| t.to_u(v)).collect();
+        if let Some(c) = &self.coupling {
+            let (l, _, _) = c.ln_f0(p);
+            for j in c.weights.into_iter().flatten() {
+                u[j] += l;
+            }
+        }
+        u
     }
 
     /// Releases a pin of [`Objective::pin`].
@@ -725,15 +804,70 @@ impl Objective<'_> {
         true
     }
 
-    /// Chain rule from ∂r/∂p to the solver's variables: column j times dp_j/du_j.
+    /// ∂p/∂u at the solver's variables `u` ([`Tf`] and [`Coupling`]), row-major
+    /// (`out[a * n + b]` = ∂p_a/∂u_b); rows and columns of pinned parameters are zero.
+    fn dp_du(&self, u: &[f64]) -> [f64; MAX_PARAMS * MAX_PARAMS] {
+        let n = self.n_params;
+        let mut d = [0.0; MAX_PARAMS * MAX_PARAMS];
+        let mut buf = [0.0; MAX_PARAMS];
+        let p = self.params_of(u, &mut buf);
+        let free = |j: usize| self.pins[j].get().is_none();
+        let (l, dl_dn, dl_dk) = self.coupling.map_or((0.0, 0.0, 0.0), |c| c.ln_f0(p));
+        for (j, (tf, &uj)) in self.tf.iter().zip(u).enumerate() {
+            if free(j) {
+                let weight = self.coupling.is_some_and(|c| c.weights().any(|w| w == j));
+                d[j * n + j] = tf.dp_du(if weight { uj - l } else { uj });
+            }
+        }
+        if let Some(c) = &self.coupling {
+            for w in c.weights().filter(|&w| free(w)) {
+                let t = d[w * n + w];
+                if free(c.n) {
+                    d[w * n + c.n] = -t * dl_dn;
+                }
+                if let Some(k) = c.k.filter(|&k| free(k)) {
+                    d[w * n + k] = -t * dl_dk;
+                }
+            }
+        }
+        d
+    }
+
+    /// Chain rule from ∂r/∂p to the solver's variables: each row times ∂p/∂u
+    /// ([`Objective::dp_du`]; a pinned parameter's column is left as it is, the solver
+    /// does not read it).
     fn chain_rule(&self, u: &[f64], out: &mut [f64]) {
         let n = self.n_params;
-        for (j, (tf, &uj)) in self.tf.iter().zip(u).enumerate() {
-            let d = tf.dp_du(uj);
-            if d != 1.0 {
-                for i in 0..self.n_points {
-                    out[i * n + j] *= d;
+        let d = self.dp_du(u);
+        // ∂p/∂u is diagonal but for the weights' row entries under n and k (at most 6).
+        let mut cross = [(0usize, 0usize, 0.0f64); 6];
+        let mut n_cross = 0;
+        for a in 0..n {
+            for b in (0..n).filter(|&b| b != a && d[a * n + b] != 0.0) {
+                if n_cross < cross.len() {
+                    cross[n_cross] = (a, b, d[a * n + b]);
+                    n_cross += 1;
                 }
+            }
+        }
+        let mut diag = [1.0; MAX_PARAMS];
+        let mut scaled = false;
+        for (j, g) in diag[..n].iter_mut().enumerate() {
+            if self.pins[j].get().is_none() {
+                *g = d[j * n + j];
+                scaled |= *g != 1.0;
+            }
+        }
+        if !scaled && n_cross == 0 {
+            return;
+        }
+        for row in out.chunks_exact_mut(n) {
+            let mut add = [0.0; MAX_PARAMS];
+            for &(a, b, v) in &cross[..n_cross] {
+                add[b] += row[a] * v;
+            }
+            for ((r, g), x) in row.iter_mut().zip(&diag).zip(&add) {
+                *r = *r * g + x;
             }
         }
     }
@@ -821,26 +955,56 @@ fn interior(v: f64, lo: f64, hi: f64) -> f64 {
 }
 
 /// Converts the solver's report in the unbounded variables u back to the parameters p
-/// (see [`Tf`]): values, starting values, standard errors σ_p = (dp/du) σ_u, covariance
-/// C_p = D C_u D; correlations are unchanged (dp/du > 0). `at_bound` is set when a value is
-/// within [`AT_BOUND_RTOL`] ([`AT_BOUND_RTOL_INDEX`] for n, k) of its bound (relative to the
-/// box width, or to its starting value for a one-sided bound).
+/// (see [`Tf`] and [`Coupling`]): values and starting values through the map, the
+/// covariance (and, with shared components, its statistical part) by the chain rule
+/// C_p = D C_u Dᵀ with D = ∂p/∂u of the free parameters ([`Objective::dp_du`]) — exactly the
+/// covariance from the Jacobian in p, since J_u = J_p D — and the standard errors,
+/// correlations and systematic parts from it. `at_bound` is set when a value is within
+/// [`AT_BOUND_RTOL`] ([`AT_BOUND_RTOL_INDEX`] for n, k) of its bound (relative to the box
+/// width, or to its starting value for a one-sided bound).
 fn to_parameter_space(mut r: FitReport, obj: &Objective<'_>) -> FitReport {
     let (tf, bounds) = (&obj.tf[..], &obj.bounds[..]);
-    let d: Vec<f64> = r
-        .params
-        .iter()
-        .zip(tf)
-        .map(|(p, t)| t.dp_du(p.value))
-        .collect();
-    for (((((p, t), d), &(lo, hi)), pin), &held) in r
+    let u: Vec<f64> = r.params.iter().map(|p| p.value).collect();
+    let values = obj.p_of_u(&u);
+    let inits = obj.p_of_u(&r.params.iter().map(|p| p.init).collect::<Vec<_>>());
+    let n = obj.n_params;
+    let d = obj.dp_du(&u);
+    // D restricted to the free parameters, in the covariance's order.
+    let free: Vec<usize> = (0..n).filter(|&j| !r.params[j].fixed).collect();
+    let to_p = |c: &[Vec<f64>]| -> Vec<Vec<f64>> {
+        let k = free.len();
+        let dc: Vec<Vec<f64>> = (0..k)
+            .map(|a| {
+                (0..k)
+                    .map(|b| (0..k).map(|m| d[free[a] * n + free[m]] * c[m][b]).sum())
+                    .collect()
+            })
+            .collect();
+        (0..k)
+            .map(|a| {
+                (0..k)
+                    .map(|b| (0..k).map(|m| dc[a][m] * d[free[b] * n + free[m]]).sum())
+                    .collect()
+            })
+            .collect()
+    };
+    let square =
+        |c: &Vec<Vec<f64>>| c.len() == free.len() && c.iter().all(|r| r.len() == free.len());
+    let covariance = r.covariance.as_ref().filter(|c| square(c)).map(|c| to_p(c));
+    let statistical = r
+        .shared
+        .as_ref()
+        .and_then(|s| s.covariance_statistical.as_ref())
+        .filter(|c| square(c))
+        .map(|c| to_p(c));
+    for (j, ((((p, t), &(lo, hi)), pin), &held)) in r
         .params
         .iter_mut()
         .zip(tf)
-        .zip(&d)
         .zip(bounds)
         .zip(&obj.pins)
         .zip(&obj.held)
+        .enumerate()
     {
         if let Some(v) = pin.get() {
             p.value = v;
@@ -854,12 +1018,31 @@ fn to_parameter_space(mut r: FitReport, obj: &Objective<'_>) -> FitReport {
             p.at_bound = !held;
             continue;
         }
-        let init = t.to_p(p.init);
-        p.value = t.to_p(p.value);
+        let init = inits[j];
+        p.value = values[j];
         p.init = init;
-        p.stderr = p.stderr.map(|s| s * d);
-        p.stderr_statistical = p.stderr_statistical.map(|s| s * d);
-        p.stderr_systematic = p.stderr_systematic.map(|s| s * d);
+        if let Some(a) = free.iter().position(|&f| f == j) {
+            let var = |c: &Option<Vec<Vec<f64>>>| c.as_ref().map(|c| c[a][a].max(0.0));
+            match var(&covariance) {
+                Some(v) => {
+                    p.stderr = p.stderr.map(|_| v.sqrt());
+                    let stat = var(&statistical);
+                    p.stderr_statistical = p.stderr_statistical.and(stat.map(f64::sqrt));
+                    p.stderr_systematic = p
+                        .stderr_systematic
+                        .and(stat.map(|s| (v - s).max(0.0).sqrt()));
+                }
+                // No covariance: only a diagonal D can carry a standard error over.
+                None => {
+                    let dj = d[j * n + j];
+                    let diagonal = (0..n).all(|m| m == j || d[j * n + m] == 0.0);
+                    let scale = |s: f64| diagonal.then_some(s * dj);
+                    p.stderr = p.stderr.and_then(scale);
+                    p.stderr_statistical = p.stderr_statistical.and_then(scale);
+                    p.stderr_systematic = p.stderr_systematic.and_then(scale);
+                }
+            }
+        }
         p.min = lo.is_finite().then_some(lo);
         p.max = hi.is_finite().then_some(hi);
         let scale = if hi.is_finite() && lo.is_finite() {
@@ -876,34 +1059,18 @@ fn to_parameter_space(mut r: FitReport, obj: &Objective<'_>) -> FitReport {
             && ((lo.is_finite() && p.value - lo <= rel * scale)
                 || (hi.is_finite() && hi - p.value <= rel * scale));
     }
-    let free: Vec<f64> = r
-        .params
-        .iter()
-        .zip(&d)
-        .filter(|(p, _)| !p.fixed)
-        .map(|(_, &d)| d)
-        .collect();
-    let statistical = r
-        .shared
-        .as_mut()
-        .and_then(|s| s.covariance_statistical.as_mut());
-    for c in r.covariance.iter_mut().chain(statistical) {
-        for (a, row) in c.iter_mut().enumerate() {
-            for (b, v) in row.iter_mut().enumerate() {
-                *v *= free.get(a).copied().unwrap_or(1.0) * free.get(b).copied().unwrap_or(1.0);
-            }
-        }
+    if let Some(c) = covariance {
+        r.correlation = Some(specula_fit::correlation(&c));
+        r.covariance = Some(c);
+    }
+    if let (Some(c), Some(s)) = (statistical, r.shared.as_mut()) {
+        s.covariance_statistical = Some(c);
     }
     if let Some(ms) = &mut r.multistart {
-        let conv = |v: &mut Vec<f64>| {
-            for ((x, t), pin) in v.iter_mut().zip(tf).zip(&obj.pins) {
-                *x = pin.get().unwrap_or_else(|| t.to_p(*x));
-            }
-        };
         for st in &mut ms.starts {
-            conv(&mut st.start);
+            st.start = obj.p_of_u(&st.start);
             if let Some(p) = &mut st.params {
-                conv(p);
+                *p = obj.p_of_u(p);
             }
         }
     }
@@ -1175,12 +1342,19 @@ fn initial_params(
     objective: &Objective<'_>,
 ) -> Vec<Parameter> {
     let names = start.param_names();
+    let p0: Vec<f64> = start
+        .params()
+        .iter()
+        .zip(&objective.bounds)
+        .map(|(&v, &(lo, hi))| interior(v, lo, hi))
+        .collect();
+    let u0 = objective.u_of_p(&p0);
     let mut params: Vec<Parameter> = names
         .iter()
-        .zip(start.params())
+        .zip(u0)
         .zip(objective.tf.iter().zip(&objective.bounds))
-        .map(|((name, v), (tf, &(lo, hi)))| {
-            let p = Parameter::new(*name, tf.to_u(interior(v, lo, hi)));
+        .map(|((name, u), (tf, &(lo, hi)))| {
+            let p = Parameter::new(*name, u);
             if *tf == Tf::Identity {
                 match (lo.is_finite(), hi.is_finite()) {
                     (true, true) => p.with_bounds(lo, hi),

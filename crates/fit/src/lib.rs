@@ -96,4 +96,4 @@ pub use report::{
     Termination, format_g,
 };
 pub use shared::{SharedComponent, ShiftKind, fit_shared};
-pub use solver::{fit, numerical_jacobian};
+pub use solver::{correlation, fit, numerical_jacobian};

@@ -805,7 +805,7 @@ fn fit_from<M: Model + ?Sized>(
     let dof = (m - k) as f64;
     let reduced = sse / dof;
     let scale = if opts.scale_covar { reduced } else { 1.0 };
-    let (covariance, correlation) = covariance_and_correlation(&inv, scale, k);
+    let (covariance, correlation) = covariance_and_correlation(&inv, scale);
 
     let nf = m as f64;
     let (aic, bic) = information_criteria(sse, m, k);
@@ -965,11 +965,7 @@ type Matrix = Vec<Vec<f64>>;
 
 /// The covariance (scaled by `scale`) and the correlation matrix, if the
 /// Jacobian at the solution has full rank.
-fn covariance_and_correlation(
-    inv: &Inverse,
-    scale: f64,
-    k: usize,
-) -> (Option<Matrix>, Option<Matrix>) {
+fn covariance_and_correlation(inv: &Inverse, scale: f64) -> (Option<Matrix>, Option<Matrix>) {
     let covariance = match inv {
         Inverse::Ok(c) => Some(
             c.iter()
@@ -978,25 +974,30 @@ fn covariance_and_correlation(
         ),
         _ => None,
     };
-    let correlation = covariance.as_ref().map(|c| {
-        (0..k)
-            .map(|a| {
-                (0..k)
-                    .map(|b| {
-                        let d = (c[a][a] * c[b][b]).sqrt();
-                        if a == b {
-                            1.0
-                        } else if d > 0.0 {
-                            (c[a][b] / d).clamp(-1.0, 1.0)
-                        } else {
-                            0.0
-                        }
-                    })
-                    .collect::<Vec<_>>()
-            })
-            .collect::<Vec<_>>()
-    });
+    let correlation = covariance.as_deref().map(correlation);
     (covariance, correlation)
+}
+
+/// The correlation matrix of a covariance matrix: C_ab / √(C_aa C_bb), clamped to
+/// [−1, 1]; 1 on the diagonal, 0 where a variance is 0.
+pub fn correlation(c: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let k = c.len();
+    (0..k)
+        .map(|a| {
+            (0..k)
+                .map(|b| {
+                    let d = (c[a][a] * c[b][b]).sqrt();
+                    if a == b {
+                        1.0
+                    } else if d > 0.0 {
+                        (c[a][b] / d).clamp(-1.0, 1.0)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect()
 }
 
 /// The (weighted) coefficient of determination, if the model has observations.
