@@ -140,4 +140,55 @@ try {
 } catch (error) {
   console.log(`explorer/open a large CSV: not measured (${error.message})`);
 }
+
+// The whole demo (2 878 504 rows) as the CSV and as the binary .sdb (`specula convert`):
+// the worker's parse in wasm (`parse_file`: the file's bytes to the dataset encoded for the
+// page), here in the page's own instance, timed alone, 3 times each alternately; then the
+// whole open through the file input once each (read, parse in a worker, the page's
+// instance indexing it a step at a time).
+const demoCsv = join(tmpdir(), 'specula-bench-demo.csv');
+const demoSdb = join(tmpdir(), 'specula-bench-demo.sdb');
+try {
+  execFileSync(cli, ['demo', '--out', demoCsv]);
+  execFileSync(cli, ['convert', demoCsv, demoSdb]);
+  await page.evaluate(() => {
+    for (const id of ['bench-csv', 'bench-sdb']) {
+      const input = document.createElement('input');
+      input.type = 'file';
+      input.id = id;
+      input.hidden = true;
+      document.body.append(input);
+    }
+  });
+  await page.setInputFiles('#bench-csv', demoCsv);
+  await page.setInputFiles('#bench-sdb', demoSdb);
+  const parse = await page.evaluate(async () => {
+    const read = async (id) => {
+      const f = /** @type {HTMLInputElement} */ (document.getElementById(id)).files[0];
+      return { name: f.name, bytes: new Uint8Array(await f.arrayBuffer()) };
+    };
+    const files = { csv: await read('bench-csv'), sdb: await read('bench-sdb') };
+    const ms = { csv: [], sdb: [] };
+    for (let i = 0; i < 3; i += 1) {
+      for (const k of i % 2 ? ['sdb', 'csv'] : ['csv', 'sdb']) {
+        const t = performance.now();
+        wasm_bindgen.parse_file(files[k].name, files[k].bytes, '{}');
+        ms[k].push(performance.now() - t);
+      }
+    }
+    const median = (v) => [...v].sort((a, b) => a - b)[1];
+    return { csv: median(ms.csv), sdb: median(ms.sdb), all: ms };
+  });
+  const fmt = (v) => v.map((x) => x.toFixed(0)).join(', ');
+  console.log(`explorer/parse the demo in wasm (${(statSync(demoCsv).size / 1e6).toFixed(0)} MB CSV, ${(statSync(demoSdb).size / 1e6).toFixed(0)} MB .sdb): CSV median ${parse.csv.toFixed(0)} ms (${fmt(parse.all.csv)}), .sdb median ${parse.sdb.toFixed(0)} ms (${fmt(parse.all.sdb)})`);
+  for (const file of [demoCsv, demoSdb]) {
+    const before = await page.$$eval('#dataset option', (o) => o.length);
+    const t = Date.now();
+    await page.setInputFiles('#file', file);
+    await page.waitForFunction((n) => document.querySelectorAll('#dataset option').length > n, before, { timeout: 300000 });
+    console.log(`explorer/open the demo from its ${file.endsWith('.sdb') ? '.sdb' : 'CSV'} through the file input: ${Date.now() - t} ms; the longest main-thread step: ${await page.evaluate(() => document.body.dataset.openMs)} ms`);
+  }
+} catch (error) {
+  console.log(`explorer/the demo as CSV and .sdb: not measured (${error.message})`);
+}
 await browser.close();
