@@ -1,7 +1,10 @@
 //! `specula compare` over the demo cube at θi = 30°: 4 samples × 2 analyzers × 241 λ ×
 //! 2 distributions (the paper's Beckmann and exponential) = 3856 curve fits, on all cores
 //! (the `parallel` feature), with the analytic Jacobian (the default) and with the
-//! semi-analytic finite-difference ones. Also one curve fit.
+//! semi-analytic finite-difference ones. Also one curve fit, and first the work of the
+//! default fits (one pass over the 3856 on one thread): starts, iterations and model
+//! evaluations per fit for each distribution — counts that do not depend on the load — and
+//! the mean time per fit, with `/proc/loadavg`.
 //!
 //! Run: `cargo bench -p specula-analysis --bench compare`.
 
@@ -22,11 +25,42 @@ fn demo_curves() -> Vec<CurveData> {
     )
 }
 
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".into())
+}
+
+/// Starts, iterations and evaluations per default fit of each distribution, one thread.
+fn work(cs: &[CurveData], specs: &[ModelSpec], cfg: &FitConfig) {
+    println!("work of the default fits, one thread (load {}):", loadavg());
+    for spec in specs {
+        let t = std::time::Instant::now();
+        let (mut starts, mut iterations, mut evals) = (0, 0, 0);
+        for c in cs {
+            let f = fit_curve(c, spec, cfg).expect("a fit");
+            starts += f.search.starts.len();
+            iterations += f.report.n_iterations;
+            evals += f.report.n_evals + f.report.n_fd_evals;
+        }
+        let n = cs.len() as f64;
+        println!(
+            "  {}: {:.3} ms per fit; per fit {:.2} starts, {:.1} iterations, {:.1} evaluations",
+            spec.name(),
+            t.elapsed().as_secs_f64() * 1e3 / n,
+            starts as f64 / n,
+            iterations as f64 / n,
+            evals as f64 / n
+        );
+    }
+}
+
 fn bench(c: &mut Criterion) {
     let cs = demo_curves();
     assert_eq!(cs.len(), 4 * 2 * 241);
     let specs = ModelSpec::paper_pair();
     let cfg = FitConfig::default();
+    work(&cs, &specs, &cfg);
     let unweighted = FitConfig {
         use_sigma: false,
         ..FitConfig::default()
