@@ -21,6 +21,8 @@
     { axis: 'phi_r', label: 'φr', field: 'phi_r_deg' },
   ];
   const REDRAW_MS = 500; // at most two redraws per second
+  // The φr offsets field's help, in plane, on the hemisphere and on the cross-plane arc.
+  const PHI_R_HELP = 'from φi + 180°, each in −180..180: list or start:stop:step';
 
   // ---------------------------------------------------------------- helpers
 
@@ -197,7 +199,7 @@
         ...field('lab-plan-tr-half', '… within ± (°) of specular', { type: 'number', step: 'any', min: '0' }),
         ...field('lab-plan-tr-coarse', 'θr coarse step (°)', { type: 'number', step: 'any', min: '0' }),
         h('label', { for: 'lab-plan-phi-r-arc' }, 'Detector azimuth'), h('span', { class: 'lab-field' }, ui.phiRArc),
-        ...field('lab-plan-phi-r', 'φr offsets (°)', { type: 'text', spellcheck: 'false' }, 'from φi + 180°, each in −180..180: list or start:stop:step'),
+        ...field('lab-plan-phi-r', 'φr offsets (°)', { type: 'text', spellcheck: 'false' }, PHI_R_HELP),
         h('span', { class: 'lab-label' }, 'Analyzers'), pols,
         ...field('lab-plan-order', 'Loop order', { type: 'text', spellcheck: 'false' }, 'slowest first; θr after θi; phi_r optional (default: inside θr)'),
         ...field('lab-plan-integration', 'Integration (ms)', { type: 'number', step: 'any', min: '0' }),
@@ -828,6 +830,13 @@
     input('lab-plan-phi-r').title = arc === 'great_circle'
       ? 'Arc angles α from the specular direction along the great circle ⟂ the plane of incidence, each in (−90, 90)'
       : '';
+    // The help under the field says what the offsets are on this arc.
+    const help = input('lab-plan-phi-r').parentElement.querySelector('small');
+    if (help) {
+      help.textContent = arc === 'great_circle'
+        ? 'arc angles α from specular, each in (−90, 90): list or start:stop:step'
+        : PHI_R_HELP;
+    }
     const unused = {
       cross_plane: 'Not used on the cross-plane arc (θr = θi), still checked',
       great_circle: 'Not used on the great circle (θr = acos(cos α cos θi)), still checked',

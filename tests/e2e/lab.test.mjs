@@ -290,6 +290,9 @@ test('the great circle from the page: its preset\'s count, a typed arc runs and 
   await page.click('#lab-apply-preset');
   assert.equal(await page.inputValue('#lab-plan-phi-r-arc'), 'great_circle');
   assert.equal(await page.inputValue('#lab-plan-phi-r'), '-60:60:5');
+  // The field's help says what the offsets are on this arc: arc angles, not azimuths.
+  const help = () => page.$eval('#lab-plan-phi-r', (i) => i.parentElement.querySelector('small').textContent);
+  assert.match(await help(), /arc angles α from specular.*\(−90, 90\)/);
   await page.waitForFunction(() => {
     const e = document.getElementById('lab-estimate');
     return e.dataset.points === '50' && /about/.test(e.textContent);
@@ -303,7 +306,9 @@ test('the great circle from the page: its preset\'s count, a typed arc runs and 
   await page.click('#lab-apply-preset');
   await page.fill('#lab-plan-name', 'lab e2e great circle');
   await page.fill('#lab-plan-integration', '10');
+  assert.match(await help(), /from φi \+ 180°/, 'the quick survey is in plane');
   await page.selectOption('#lab-plan-phi-r-arc', 'great_circle');
+  assert.match(await help(), /arc angles α/);
   await page.fill('#lab-plan-phi-r', '-45, 0, 45');
   await page.waitForFunction(() => {
     const e = document.getElementById('lab-estimate');
