@@ -346,12 +346,8 @@ pub fn material_fit_of_merl(
     name: &str,
     req: &FitRequest,
 ) -> Result<specula_analysis::MaterialFit, String> {
-    use specula_data::merl::{CHANNEL_NAMES, MerlGrid, merl_sample};
-    if channel >= CHANNEL_NAMES.len() {
-        return Err(format!(
-            "{name}: MERL channel {channel} (0 red, 1 green, 2 blue)"
-        ));
-    }
+    use specula_data::merl::{MerlGrid, merl_sample};
+    // A channel outside 0..3 is refused by the points' builder, naming it.
     let grid = MerlGrid::from_raw(values).map_err(|e| format!("{name}: {e}"))?;
     let (pts, _) = specula_analysis::MaterialPoints::from_merl(
         &grid,

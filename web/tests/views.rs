@@ -511,6 +511,13 @@ fn a_material_fit_of_every_merl_cell_recovers_the_truth() {
     );
     let req: specula_analysis::FitRequest =
         serde_json::from_str(r#"{"models": ["beckmann"], "weighted": false}"#).unwrap();
+    // A channel the grid does not have: an error naming the file and the channel.
+    let err = specula_web::work::material_fit_of_merl(values.clone(), 3, &input.name(), &req)
+        .unwrap_err();
+    assert!(
+        err.starts_with(&format!("{}: ", input.name())) && err.contains("found 3"),
+        "{err}"
+    );
     let fit = specula_web::work::material_fit_of_merl(values, 1, &input.name(), &req).unwrap();
     assert_eq!(fit.n_used, kept);
     assert_eq!(fit.sample, "synthetic");
