@@ -180,10 +180,29 @@ fn check_plan(plan: &ScanPlan) {
     assert!(plan.iter_from(n).next().is_none());
     let e = plan.extent().expect("an extent");
     let g = &plan.theta_r;
-    assert!(
-        e[2].0 >= g.min_deg - 1e-9 && e[2].1 <= g.max_deg + 1e-9,
-        "{e:?}"
-    );
+    match plan.phi_r.as_ref().map(|p| p.arc) {
+        None | Some(PhiRArc::Hemisphere) => assert!(
+            e[2].0 >= g.min_deg - 1e-9 && e[2].1 <= g.max_deg + 1e-9,
+            "{e:?}"
+        ),
+        // θr = θi.
+        Some(PhiRArc::CrossPlane) => {
+            assert!(e[2].0 >= e[0].0 - 1e-9 && e[2].1 <= e[0].1 + 1e-9, "{e:?}")
+        }
+        // θr = acos(cos α cos θi), above the horizon.
+        Some(PhiRArc::GreatCircle) => assert!(e[2].0 >= 0.0 && e[2].1 < 90.0, "{e:?}"),
+    }
+    // The first points are finite, inside the extent, and numbered in order.
+    for (k, p) in plan.iter_from(0).take(2000).enumerate() {
+        assert_eq!(p.seq, k as u64);
+        let v = [p.theta_i_deg, p.phi_i_deg, p.theta_r_deg, p.phi_r_deg];
+        for (x, (lo, hi)) in v.iter().zip(e) {
+            assert!(
+                x.is_finite() && *x >= lo - 1e-9 && *x <= hi + 1e-9,
+                "{p:?} {e:?}"
+            );
+        }
+    }
     let d = plan.estimate_s(&Timing::default(), 0);
     assert!(d.is_finite() && d >= 0.0, "{d}");
     let _ = plan.check_limits(&PlanLimits::default());
@@ -237,6 +256,16 @@ proptest! {
         ),
         repeats in prop_oneof![0u32..4, any::<u32>()],
         lists in any::<bool>(),
+        phi_r in prop_oneof![
+            Just(None),
+            (
+                prop_oneof![any::<f64>(), -200.0f64..200.0],
+                prop_oneof![any::<f64>(), -200.0f64..200.0],
+                prop_oneof![any::<f64>(), 1e-3f64..50.0],
+                0usize..3,
+            )
+                .prop_map(Some),
+        ],
     ) {
         let steps = |(a, b, c): (f64, f64, f64)| if lists {
             Steps::List(vec![a, b])
@@ -254,6 +283,40 @@ proptest! {
             fine_half_width_deg: grid.4,
         };
         plan.repeats = repeats;
+        plan.phi_r = phi_r.map(|(a, b, c, arc)| PhiRGrid {
+            offsets_deg: steps((a, b, c)),
+            arc: [PhiRArc::Hemisphere, PhiRArc::CrossPlane, PhiRArc::GreatCircle][arc],
+        });
+        check_plan(&plan);
+    }
+
+    // Out-of-plane plans a technician could type (the wild ones above are nearly all
+    // refused): every one is valid, and its expansion keeps the invariants.
+    #[test]
+    fn valid_out_of_plane_plans_expand_consistently(
+        theta_i in proptest::collection::vec(0.5f64..80.0, 1..3),
+        phi_i in -180.0f64..180.0,
+        range in (-180.0f64..0.0, 0.0f64..180.0, 5.0f64..60.0),
+        arc in 0usize..3,
+        repeats in 1u32..3,
+    ) {
+        let mut plan = ScanPlan::quick_survey_1550("4#");
+        plan.theta_i_deg = Steps::List(theta_i);
+        plan.phi_i_deg = Steps::List(vec![phi_i]);
+        plan.theta_r = ThetaRGrid::even(0.0, 80.0, 10.0);
+        plan.repeats = repeats;
+        let arc = [PhiRArc::Hemisphere, PhiRArc::CrossPlane, PhiRArc::GreatCircle][arc];
+        // Great-circle offsets are arc angles in (−90, 90).
+        let (start, stop) = if arc == PhiRArc::GreatCircle {
+            (range.0 / 2.01, range.1 / 2.01)
+        } else {
+            (range.0, range.1)
+        };
+        plan.phi_r = Some(PhiRGrid {
+            offsets_deg: Steps::Range { start, stop, step: range.2 },
+            arc,
+        });
+        prop_assert!(plan.validate().is_ok(), "{:?}", plan.validate());
         check_plan(&plan);
     }
 }
