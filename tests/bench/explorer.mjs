@@ -126,15 +126,19 @@ console.log(`explorer/slider redraw (Fit view with residuals): median ${drag[10]
 
 // A large CSV of one's own: the demo's 1# sample (about 46 MB), opened through the file
 // input; the page's longest task meanwhile.
+// Opens `file` through the page's file input: the time until it is listed.
+async function openThroughInput(file) {
+  const before = await page.$$eval('#dataset option', (o) => o.length);
+  const t = Date.now();
+  await page.setInputFiles('#file', file);
+  await page.waitForFunction((n) => document.querySelectorAll('#dataset option').length > n, before, { timeout: 300000 });
+  return Date.now() - t;
+}
 const csv = join(tmpdir(), 'specula-bench-1.csv');
 try {
   execFileSync(cli, ['demo', '--out', csv, '--samples', '1#']);
   await page.evaluate(() => { window.benchLongTasks = []; });
-  const before = await page.$$eval('#dataset option', (o) => o.length);
-  const t = Date.now();
-  await page.setInputFiles('#file', csv);
-  await page.waitForFunction((n) => document.querySelectorAll('#dataset option').length > n, before, { timeout: 120000 });
-  const openMs = Date.now() - t;
+  const openMs = await openThroughInput(csv);
   const stalls = await page.evaluate(() => window.benchLongTasks);
   console.log(`explorer/open a ${(statSync(csv).size / 1e6).toFixed(0)} MB CSV: ${openMs} ms; main-thread tasks over 50 ms: ${stalls.length ? stalls.join(', ') + ' ms' : 'none'}`);
 } catch (error) {
@@ -182,11 +186,8 @@ try {
   const fmt = (v) => v.map((x) => x.toFixed(0)).join(', ');
   console.log(`explorer/parse the demo in wasm (${(statSync(demoCsv).size / 1e6).toFixed(0)} MB CSV, ${(statSync(demoSdb).size / 1e6).toFixed(0)} MB .sdb): CSV median ${parse.csv.toFixed(0)} ms (${fmt(parse.all.csv)}), .sdb median ${parse.sdb.toFixed(0)} ms (${fmt(parse.all.sdb)})`);
   for (const file of [demoCsv, demoSdb]) {
-    const before = await page.$$eval('#dataset option', (o) => o.length);
-    const t = Date.now();
-    await page.setInputFiles('#file', file);
-    await page.waitForFunction((n) => document.querySelectorAll('#dataset option').length > n, before, { timeout: 300000 });
-    console.log(`explorer/open the demo from its ${file.endsWith('.sdb') ? '.sdb' : 'CSV'} through the file input: ${Date.now() - t} ms; the longest main-thread step: ${await page.evaluate(() => document.body.dataset.openMs)} ms`);
+    const ms = await openThroughInput(file);
+    console.log(`explorer/open the demo from its ${file.endsWith('.sdb') ? '.sdb' : 'CSV'} through the file input: ${ms} ms; the longest main-thread step: ${await page.evaluate(() => document.body.dataset.openMs)} ms`);
   }
 } catch (error) {
   console.log(`explorer/the demo as CSV and .sdb: not measured (${error.message})`);

@@ -839,17 +839,6 @@ impl Objective<'_> {
     fn chain_rule(&self, u: &[f64], out: &mut [f64]) {
         let n = self.n_params;
         let d = self.dp_du(u);
-        // ∂p/∂u is diagonal but for the weights' row entries under n and k (at most 6).
-        let mut cross = [(0usize, 0usize, 0.0f64); 6];
-        let mut n_cross = 0;
-        for a in 0..n {
-            for b in (0..n).filter(|&b| b != a && d[a * n + b] != 0.0) {
-                if n_cross < cross.len() {
-                    cross[n_cross] = (a, b, d[a * n + b]);
-                    n_cross += 1;
-                }
-            }
-        }
         let mut diag = [1.0; MAX_PARAMS];
         let mut scaled = false;
         for (j, g) in diag[..n].iter_mut().enumerate() {
@@ -858,13 +847,19 @@ impl Objective<'_> {
                 scaled |= *g != 1.0;
             }
         }
-        if !scaled && n_cross == 0 {
+        if !scaled && self.coupling.is_none() {
             return;
         }
         for row in out.chunks_exact_mut(n) {
+            // ∂p/∂u is diagonal but for the weights' entries under n and k ([`Coupling`];
+            // zero where either is pinned): ∂r/∂u_n gains Σ_w ∂r/∂p_w ∂p_w/∂u_n.
             let mut add = [0.0; MAX_PARAMS];
-            for &(a, b, v) in &cross[..n_cross] {
-                add[b] += row[a] * v;
+            if let Some(c) = &self.coupling {
+                for w in c.weights() {
+                    for t in [Some(c.n), c.k].into_iter().flatten() {
+                        add[t] += row[w] * d[w * n + t];
+                    }
+                }
             }
             for ((r, g), x) in row.iter_mut().zip(&diag).zip(&add) {
                 *r = *r * g + x;
@@ -1021,26 +1016,21 @@ fn to_parameter_space(mut r: FitReport, obj: &Objective<'_>) -> FitReport {
         let init = inits[j];
         p.value = values[j];
         p.init = init;
-        if let Some(a) = free.iter().position(|&f| f == j) {
-            let var = |c: &Option<Vec<Vec<f64>>>| c.as_ref().map(|c| c[a][a].max(0.0));
-            match var(&covariance) {
-                Some(v) => {
-                    p.stderr = p.stderr.map(|_| v.sqrt());
-                    let stat = var(&statistical);
-                    p.stderr_statistical = p.stderr_statistical.and(stat.map(f64::sqrt));
-                    p.stderr_systematic = p
-                        .stderr_systematic
-                        .and(stat.map(|s| (v - s).max(0.0).sqrt()));
-                }
-                // No covariance: only a diagonal D can carry a standard error over.
-                None => {
-                    let dj = d[j * n + j];
-                    let diagonal = (0..n).all(|m| m == j || d[j * n + m] == 0.0);
-                    let scale = |s: f64| diagonal.then_some(s * dj);
-                    p.stderr = p.stderr.and_then(scale);
-                    p.stderr_statistical = p.stderr_statistical.and_then(scale);
-                    p.stderr_systematic = p.stderr_systematic.and_then(scale);
-                }
+        // Standard errors come from the covariance (specula-fit gives none without one).
+        match (free.iter().position(|&f| f == j), &covariance) {
+            (Some(a), Some(c)) => {
+                let v = c[a][a].max(0.0);
+                let stat = statistical.as_ref().map(|s| s[a][a].max(0.0));
+                p.stderr = p.stderr.map(|_| v.sqrt());
+                p.stderr_statistical = p.stderr_statistical.and(stat.map(f64::sqrt));
+                p.stderr_systematic = p
+                    .stderr_systematic
+                    .and(stat.map(|s| (v - s).max(0.0).sqrt()));
+            }
+            _ => {
+                p.stderr = None;
+                p.stderr_statistical = None;
+                p.stderr_systematic = None;
             }
         }
         p.min = lo.is_finite().then_some(lo);

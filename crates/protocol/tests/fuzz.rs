@@ -219,6 +219,13 @@ fn check_frame(bytes: &[u8]) {
     }
 }
 
+/// The detector arcs, by the index the strategies draw.
+const ARCS: [PhiRArc; 3] = [
+    PhiRArc::Hemisphere,
+    PhiRArc::CrossPlane,
+    PhiRArc::GreatCircle,
+];
+
 fn config() -> ProptestConfig {
     // PROPTEST_CASES overrides (the long run).
     let cases = std::env::var("PROPTEST_CASES")
@@ -285,7 +292,7 @@ proptest! {
         plan.repeats = repeats;
         plan.phi_r = phi_r.map(|(a, b, c, arc)| PhiRGrid {
             offsets_deg: steps((a, b, c)),
-            arc: [PhiRArc::Hemisphere, PhiRArc::CrossPlane, PhiRArc::GreatCircle][arc],
+            arc: ARCS[arc],
         });
         check_plan(&plan);
     }
@@ -305,7 +312,7 @@ proptest! {
         plan.phi_i_deg = Steps::List(vec![phi_i]);
         plan.theta_r = ThetaRGrid::even(0.0, 80.0, 10.0);
         plan.repeats = repeats;
-        let arc = [PhiRArc::Hemisphere, PhiRArc::CrossPlane, PhiRArc::GreatCircle][arc];
+        let arc = ARCS[arc];
         // Great-circle offsets are arc angles in (−90, 90).
         let (start, stop) = if arc == PhiRArc::GreatCircle {
             (range.0 / 2.01, range.1 / 2.01)
