@@ -86,7 +86,9 @@ use serde::{Deserialize, Serialize};
 use specula_brdf::{
     BrdfError, InPlaneScan, Model, ModelParams, Polarization, ResponsePoints, ResponseSpec,
 };
-use specula_fit::{FitError, FitOptions, FitReport, Parameter, SharedComponent, ShiftKind};
+use specula_fit::{
+    FitError, FitOptions, FitReport, Parameter, SharedComponent, ShiftKind, Termination,
+};
 
 use crate::derived::{Derived, f0_with_gradient, specular_f0_weights};
 use crate::diagnose::{FitWarning, diagnose};
@@ -451,10 +453,21 @@ pub(crate) struct Objective<'a> {
     coupling: Option<Coupling>,
     observations: Vec<f64>,
     scratch: RefCell<Scratch>,
+    /// The bound watch of [`polish`] ([`specula_fit::Model::stop_at`]): per parameter, the
+    /// distances from its lower and upper bound within which a run stops once the
+    /// parameter moves closer (0: that bound not watched).
+    watch: Cell<Watch>,
+    /// The free parameters' distances from their lower and upper bounds at the point the
+    /// solver accepted last in this run (`None` before its first), and for how many
+    /// accepted points in a row each has been within its watch distance and falling.
+    watch_last: Cell<Option<(Watch, [[u8; 2]; MAX_PARAMS])>>,
 }
 
 /// Largest flat parameter vector of a [`ModelParams`] (ρd, ρs, m, ρs2, m2, n, k, σ_h).
 const MAX_PARAMS: usize = 8;
+
+/// Per parameter, a distance from its lower and from its upper bound ([`Objective::watch`]).
+type Watch = [[f64; 2]; MAX_PARAMS];
 
 /// The change of variables between a bounded parameter p and the unbounded variable u the
 /// solver iterates on:
@@ -635,7 +648,30 @@ impl<'a> Objective<'a> {
                 r_minus: vec![0.0; n_points],
                 q: vec![0.0; n_params],
             }),
+            watch: Cell::new([[0.0; 2]; MAX_PARAMS]),
+            watch_last: Cell::new(None),
         })
+    }
+
+    /// Sets the bound watch's distances (see [`Objective::watch`]; all 0 turns it off) and
+    /// starts a new run of it.
+    fn set_watch(&self, tol: Watch) {
+        self.watch.set(tol);
+        self.watch_last.set(None);
+    }
+
+    /// The weighted sum of squares at the parameters `p` (`None` where the model is invalid).
+    fn sse_at(&self, p: &[f64], weights: Option<&[f64]>) -> Option<f64> {
+        let mut r = vec![0.0; self.n_points];
+        if !self.values(p, &mut r) {
+            return None;
+        }
+        self.to_residuals(&mut r);
+        let sse = match weights {
+            Some(w) => r.iter().zip(w).map(|(r, w)| (r * w) * (r * w)).sum(),
+            None => r.iter().map(|r| r * r).sum(),
+        };
+        Some(sse).filter(|s: &f64| s.is_finite())
     }
 
     /// The parameters of the solver's variables `u`, in `buf` ([`Tf`], then the weights
@@ -778,6 +814,42 @@ impl specula_fit::Model for Objective<'_> {
     }
     fn observations(&self) -> Option<&[f64]> {
         Some(&self.observations)
+    }
+    /// The bound watch ([`Objective::watch`]): stop where a watched free parameter has come
+    /// within its distance of a bound and is closer to it than at the point before.
+    fn stop_at(&self, u: &[f64]) -> bool {
+        let tol = self.watch.get();
+        if tol.iter().flatten().all(|&t| t <= 0.0) {
+            return false;
+        }
+        let mut buf = [0.0; MAX_PARAMS];
+        let p = self.params_of(u, &mut buf);
+        let mut d = [[f64::INFINITY; 2]; MAX_PARAMS];
+        for (j, &pj) in p.iter().enumerate() {
+            if self.pins[j].get().is_none() {
+                let (lo, hi) = self.bounds[j];
+                d[j] = [pj - lo, hi - pj];
+            }
+        }
+        let Some((last, mut streak)) = self.watch_last.get() else {
+            self.watch_last.set(Some((d, [[0; 2]; MAX_PARAMS])));
+            return false;
+        };
+        let mut stop = false;
+        for j in 0..p.len() {
+            for side in 0..2 {
+                let closing =
+                    tol[j][side] > 0.0 && d[j][side] <= tol[j][side] && d[j][side] < last[j][side];
+                streak[j][side] = if closing {
+                    streak[j][side].saturating_add(1)
+                } else {
+                    0
+                };
+                stop |= streak[j][side] >= WATCH_STEPS;
+            }
+        }
+        self.watch_last.set(Some((d, streak)));
+        stop
     }
 }
 
@@ -1205,13 +1277,27 @@ pub(crate) fn polish(
             .iter()
             .zip(&objective.tf)
             .any(|(p, t)| !p.fixed && *t == Tf::Identity);
+    // Off with run-shared components (its check is of the weighted SSE alone) and on a
+    // caller's evaluation budget.
+    let mut watch = BoundWatch::new(
+        &params,
+        &objective,
+        shared.is_empty() && cfg.options.max_evals.is_none(),
+        &tol_of,
+    );
     loop {
+        watch.arm(&objective);
         let (r_u, singular) = run_local(&objective, &params, weights, &shared, &opts, creep_watch)?;
         iterations += r_u.n_iterations;
         evals += r_u.n_evals;
         fd_evals += r_u.n_fd_evals;
         let reached = r_u.values();
         let r_p = to_parameter_space(r_u, &objective);
+        if r_p.termination == Termination::Stopped {
+            // The watch stopped the run: hold what is on its way onto a bound, go on.
+            watch.hold(&mut params, &objective, &r_p, &reached);
+            continue;
+        }
         if let Some(prev) = previous.take() {
             match check_hold(prev, &r_p, &mut params, &objective) {
                 Hold::Kept => {}
@@ -1220,6 +1306,19 @@ pub(crate) fn polish(
                     return finish(start, *report, singular, und, (iterations, evals, fd_evals));
                 }
             }
+        }
+        if r_p.termination.is_converged()
+            && watch.release(
+                &mut params,
+                &objective,
+                &r_p.values(),
+                &reached,
+                weights,
+                &tol_of,
+            )
+        {
+            // Held too early: the rest from where it was held, without the watch.
+            continue;
         }
         let involved = |name: &str| {
             singular
@@ -1240,7 +1339,15 @@ pub(crate) fn polish(
         if r_p.termination.is_converged() {
             // ρ and m first; the index only when nothing else is on a bound (holding n on 1
             // can cost SSE, and must not undo the others' holds).
+            let free_before: Vec<bool> = params.iter().map(|p| !p.fixed).collect();
             pinned += hold_on_bounds(&mut params, &objective, &r_p, &reached, &tol_of, &involved);
+            let held_weight_or_m = (0..params.len())
+                .any(|j| free_before[j] && params[j].fixed && objective.tf[j] != Tf::Identity);
+            if held_weight_or_m {
+                // The index only when nothing else is on a bound: one the watch held goes
+                // free again.
+                watch.free_index(&mut params, &objective);
+            }
             if pinned == 0 && singular.is_some() {
                 // The roughness of a lobe whose weight is held at 0 is not determined.
                 pinned += hold_undetermined(
@@ -1468,6 +1575,180 @@ fn hold_creeping(
     }
 }
 
+/// Which bounds (lower, upper) of a parameter the bound watch of [`polish`] holds a run
+/// on: ρd's (a curve all lobe, or all floor), k's, and n's upper one. Not n = 1 nor the
+/// lobes' weights and roughness: a weight → 0 or n → 1 removes a lobe, and m on its bound
+/// reshapes one; the others then wander, and a run held there in passing loses the minimum
+/// the free run goes on to (the fit-trust corpus's sub-sampled peaks) — those are held
+/// only from a converged run ([`hold_on_bounds`]).
+fn watched_bounds(name: &str) -> [bool; 2] {
+    match name {
+        "rho_d" | "k" => [true, true],
+        "n" => [false, true],
+        _ => [false, false],
+    }
+}
+
+/// The bound watch of [`polish`]: a run stops once a free parameter is on its way onto a
+/// bound it watches ([`watched_bounds`]; within [`WATCH_RTOL`] of it and closer at
+/// [`WATCH_STEPS`] accepted points in a row: [`Objective::watch`]), the parameter is held
+/// there and the others go on; once they have converged, the data check the hold
+/// ([`BoundWatch::release`]). Levenberg–Marquardt in the unbounded variables otherwise
+/// approaches such a bound one geometric step at a time ([`Tf`]; n's bounded transform
+/// slower still) for tens of iterations before its ftol test stops it.
+struct BoundWatch {
+    /// Whether runs are watched (until a hold is released).
+    on: bool,
+    /// The watch's distances per parameter and bound.
+    tol: Watch,
+    /// Held by the watch, not yet checked: index, value when held.
+    held: Vec<(usize, f64)>,
+    /// n, k held by the watch and kept by the check: index, value when held.
+    kept_index: Vec<(usize, f64)>,
+}
+
+impl BoundWatch {
+    /// The watch of the free `params` (`on` if runs are to be watched at all).
+    fn new(
+        params: &[Parameter],
+        objective: &Objective<'_>,
+        on: bool,
+        tol_of: &impl Fn(usize, f64) -> f64,
+    ) -> Self {
+        let mut tol = [[0.0; 2]; MAX_PARAMS];
+        for (j, (t, par)) in tol.iter_mut().zip(params).enumerate() {
+            let (lo, hi) = objective.bounds[j];
+            let [lo_on, hi_on] = watched_bounds(&par.name);
+            if !par.fixed {
+                if lo_on && lo.is_finite() {
+                    t[0] = tol_of(j, WATCH_RTOL);
+                }
+                if hi_on && hi.is_finite() {
+                    t[1] = tol_of(j, WATCH_RTOL);
+                }
+            }
+        }
+        Self {
+            on,
+            tol,
+            held: Vec::new(),
+            kept_index: Vec::new(),
+        }
+    }
+
+    /// Sets the objective's watch for the next run.
+    fn arm(&self, objective: &Objective<'_>) {
+        objective.set_watch(if self.on {
+            self.tol
+        } else {
+            [[0.0; 2]; MAX_PARAMS]
+        });
+    }
+
+    /// After a run the watch stopped (`r_p`, at the variables `reached`): each free
+    /// parameter within its distance of a watched bound held there, the others from the
+    /// point reached.
+    fn hold(
+        &mut self,
+        params: &mut [Parameter],
+        objective: &Objective<'_>,
+        r_p: &FitReport,
+        reached: &[f64],
+    ) {
+        let mut held = 0;
+        for j in 0..params.len() {
+            if params[j].fixed {
+                continue;
+            }
+            let p = r_p.params[j].value;
+            let (lo, hi) = objective.bounds[j];
+            let [tol_lo, tol_hi] = self.tol[j];
+            let bound = if tol_lo > 0.0 && p - lo <= tol_lo {
+                Some(lo)
+            } else if tol_hi > 0.0 && hi - p <= tol_hi {
+                Some(hi)
+            } else {
+                None
+            };
+            if let Some(b) = bound {
+                params[j].value = objective.pin(j, b);
+                params[j].fixed = true;
+                self.held.push((j, p));
+                held += 1;
+            } else {
+                params[j].value = reached[j];
+            }
+        }
+        // The watch stops only at such a point; if not, it must not stop the next run.
+        self.on &= held > 0;
+    }
+
+    /// The check of the watch's holds once the others have converged (at the parameters
+    /// `at`, the variables `reached`): a bound is where the optimum of the box lies only
+    /// if the sum of squares rises into the box (the Karush–Kuhn–Tucker condition of a
+    /// bound: the gradient points out of it; Nocedal & Wright, *Numerical Optimization*,
+    /// 2nd ed., §12.1). Each hold is tested by a step of [`AT_BOUND_RTOL`] of the box (of
+    /// the start for a one-sided bound) into it: those where the weighted SSE falls are
+    /// released, from their value when held (inside the box, as a start), the others
+    /// start from the point reached, and the watch is off from then on. Whether any was
+    /// released.
+    fn release(
+        &mut self,
+        params: &mut [Parameter],
+        objective: &Objective<'_>,
+        at: &[f64],
+        reached: &[f64],
+        weights: Option<&[f64]>,
+        tol_of: &impl Fn(usize, f64) -> f64,
+    ) -> bool {
+        if self.held.is_empty() {
+            return false;
+        }
+        let Some(sse) = objective.sse_at(at, weights) else {
+            self.held.clear();
+            return false;
+        };
+        let mut released = [false; MAX_PARAMS];
+        for (j, held_at) in self.held.drain(..) {
+            let (lo, hi) = objective.bounds[j];
+            let h = tol_of(j, AT_BOUND_RTOL);
+            let mut inside = at.to_vec();
+            inside[j] += if at[j] == lo { h } else { -h };
+            if objective.sse_at(&inside, weights).is_some_and(|s| s < sse) {
+                objective.unpin(j);
+                params[j].fixed = false;
+                // Not a coupled weight (those are not watched): its variable is its own.
+                params[j].value = objective.tf[j].to_u(interior(held_at, lo, hi));
+                released[j] = true;
+            } else if objective.tf[j] == Tf::Identity {
+                self.kept_index.push((j, held_at));
+            }
+        }
+        if !released.contains(&true) {
+            return false;
+        }
+        for (j, par) in params.iter_mut().enumerate() {
+            if !par.fixed && !released[j] {
+                par.value = reached[j];
+            }
+        }
+        self.on = false;
+        true
+    }
+
+    /// Frees the n, k the watch held, from their values when held: [`hold_on_bounds`] has
+    /// just held a weight or roughness, and the index is held only when nothing else is
+    /// on a bound.
+    fn free_index(&mut self, params: &mut [Parameter], objective: &Objective<'_>) {
+        for (j, v) in self.kept_index.drain(..) {
+            let (lo, hi) = objective.bounds[j];
+            objective.unpin(j);
+            params[j].fixed = false;
+            params[j].value = interior(v, lo, hi);
+        }
+    }
+}
+
 /// After a converged run, each free parameter that ended on its bound held there, the
 /// others from the point `reached`; the number held.
 fn hold_on_bounds(
@@ -1564,6 +1845,13 @@ const CREEP_EVALS_PER_PARAM: usize = 30;
 /// An index within this (relative to its box) of a bound when the first run stops is
 /// creeping onto it.
 const CREEP_RTOL: f64 = 1e-2;
+
+/// The bound watch of [`polish`] stops a run once a free parameter is within this of a
+/// bound (relative to its box; to its start for a one-sided bound) and moving closer.
+const WATCH_RTOL: f64 = 1e-3;
+/// … at this many accepted points in a row (one step that lands near a bound is not an
+/// approach: the first steps of a run can leap across the box).
+const WATCH_STEPS: u8 = 2;
 
 /// Holding parameters on their bounds may raise the SSE by at most this (relative).
 const PIN_RTOL: f64 = 1e-6;
@@ -1883,4 +2171,109 @@ fn finish_joint(
         derived,
         uncertainty,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{CurveData, CurveId};
+    use specula_brdf::{Distribution, Polarization};
+
+    /// A noise-free in-plane curve of `truth` at θi = 25°, 1550 nm.
+    fn noise_free(truth: &ModelParams) -> CurveData {
+        let theta_r: Vec<f64> = (-80..=80).map(f64::from).filter(|&t| t != -25.0).collect();
+        let mut brdf = vec![0.0; theta_r.len()];
+        Model::new(*truth)
+            .unwrap()
+            .eval_in_plane_scan(25.0, &theta_r, 1550.0, Polarization::S, &mut brdf)
+            .unwrap();
+        let id = CurveId {
+            sample: "watch".into(),
+            polarization: Polarization::S,
+            lambda_nm: 1550.0,
+            theta_i_deg: 25.0,
+        };
+        CurveData::new(id, theta_r, brdf, vec![]).unwrap()
+    }
+
+    #[test]
+    fn the_watch_releases_a_hold_the_data_pull_off_its_bound() {
+        // ρd held on 0 with the other parameters at the truth: a truth with a diffuse floor
+        // (ρd = 0.05) pulls it into the box, a truth without one (ρd = 0) keeps it there.
+        for (rho_d, released) in [(0.05, true), (0.0, false)] {
+            let truth = ModelParams::paper(Distribution::Beckmann, rho_d, 0.5, 0.1, 1.7);
+            let cfg = FitConfig {
+                use_sigma: false,
+                ..FitConfig::default()
+            };
+            let segments = [prepare(&noise_free(&truth), &truth, &cfg).unwrap()];
+            let objective = Objective::new(
+                truth,
+                &segments,
+                cfg.scale == ResidualScale::Log,
+                cfg.differences,
+                &cfg.limits,
+            )
+            .unwrap();
+            let tol_of = |j: usize, rel: f64| {
+                let (lo, hi) = objective.bounds[j];
+                rel * if hi.is_finite() { hi - lo } else { 1.0 }
+            };
+            let mut params = initial_params(&truth, &[], &objective);
+            let mut watch = BoundWatch::new(&params, &objective, true, &tol_of);
+            assert!(
+                watch.tol[0][0] > 0.0 && watch.tol[0][1] > 0.0,
+                "ρd is watched"
+            );
+            params[0].value = objective.pin(0, 0.0);
+            params[0].fixed = true;
+            watch.held.push((0, 1e-4));
+            let mut at = truth.params();
+            at[0] = 0.0;
+            let reached: Vec<f64> = params.iter().map(|p| p.value).collect();
+            let got = watch.release(&mut params, &objective, &at, &reached, None, &tol_of);
+            assert_eq!(got, released, "ρd = {rho_d}");
+            assert_eq!(params[0].fixed, !released);
+            assert_eq!(objective.pins[0].get().is_none(), released);
+            assert_eq!(watch.on, !released, "a release ends the watch");
+            if released {
+                // Free again from where it was held.
+                let p = objective.p_of_u(&params.iter().map(|p| p.value).collect::<Vec<_>>());
+                assert!((p[0] - 1e-4).abs() < 1e-12, "{p:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_watch_stops_a_run_only_on_a_steady_approach() {
+        let truth = ModelParams::paper(Distribution::Beckmann, 0.5, 0.5, 0.1, 1.7);
+        let cfg = FitConfig::default();
+        let segments = [prepare(&noise_free(&truth), &truth, &cfg).unwrap()];
+        let objective =
+            Objective::new(truth, &segments, true, cfg.differences, &cfg.limits).unwrap();
+        let mut tol = [[0.0; 2]; MAX_PARAMS];
+        tol[0] = [1e-3, 1e-3];
+        let at = |rho_d: f64| {
+            let mut p = truth.params();
+            p[0] = rho_d;
+            objective.u_of_p(&p)
+        };
+        use specula_fit::Model as _;
+        // Two accepted points in a row within 1e-3 of ρd's bound 1 and closer each time.
+        objective.set_watch(tol);
+        assert!(!objective.stop_at(&at(0.5)));
+        assert!(!objective.stop_at(&at(0.9995)), "one step near the bound");
+        assert!(objective.stop_at(&at(0.9998)));
+        // A leap onto the bound that goes no closer, or back out, does not stop it.
+        objective.set_watch(tol);
+        assert!(!objective.stop_at(&at(0.3)));
+        assert!(!objective.stop_at(&at(0.9995)));
+        assert!(!objective.stop_at(&at(0.9)));
+        assert!(!objective.stop_at(&at(0.9996)));
+        // Unwatched: never.
+        objective.set_watch([[0.0; 2]; MAX_PARAMS]);
+        for r in [0.5, 0.9995, 0.9998, 0.99999] {
+            assert!(!objective.stop_at(&at(r)));
+        }
+    }
 }

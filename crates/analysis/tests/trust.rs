@@ -479,3 +479,39 @@ fn the_f0_scaled_specular_weight_is_reported_with_its_error() {
         panic!("no covariance: {:?}", fit.warnings);
     }
 }
+
+#[test]
+fn a_bound_the_fit_is_on_its_way_to_is_held_early_and_exactly() {
+    // A curve all lobe (ρd = 0) and one all floor but a faint lobe (ρd = 1): the default fit
+    // holds ρd on the bound as soon as it approaches it steadily, recovers the truth, and
+    // needs fewer iterations than Levenberg–Marquardt run to its own convergence (an
+    // evaluation budget of the caller's turns the watch off).
+    for (rho_d, rho_s) in [(0.0, 0.5), (1.0, 0.05)] {
+        let truth = ModelParams::paper(Distribution::Beckmann, rho_d, rho_s, 0.1, 1.7);
+        let c = noise_free_curve(&truth, "bound", 1.0);
+        let spec = ModelSpec::paper(Distribution::Beckmann);
+        let fit = fit_curve(&c, &spec, &unweighted()).unwrap();
+        let d = &fit.report.params[0];
+        assert!(d.fixed && d.at_bound && d.value == rho_d, "{d:?}");
+        for (got, want) in fit.params.params().iter().zip(truth.params()) {
+            assert!(
+                (got - want).abs() <= 1e-6 * want.abs().max(1e-3),
+                "{got} vs {want}"
+            );
+        }
+        let unwatched = FitConfig {
+            options: specula_fit::FitOptions {
+                max_evals: Some(100_000),
+                ..unweighted().options
+            },
+            ..unweighted()
+        };
+        let slow = fit_curve(&c, &spec, &unwatched).unwrap();
+        assert!(
+            fit.report.n_iterations < slow.report.n_iterations,
+            "{} vs {}",
+            fit.report.n_iterations,
+            slow.report.n_iterations
+        );
+    }
+}

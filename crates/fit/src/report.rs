@@ -27,12 +27,15 @@ pub enum Termination {
     /// The evaluation budget ran out (only inside
     /// [`crate::FitError::IterationLimit`]).
     IterationLimit,
+    /// The model asked to stop at the point reached ([`crate::Model::stop_at`]).
+    Stopped,
 }
 
 impl Termination {
-    /// `true` for every variant except [`Termination::IterationLimit`].
+    /// `true` for every variant except [`Termination::IterationLimit`] and
+    /// [`Termination::Stopped`].
     pub fn is_converged(&self) -> bool {
-        !matches!(self, Self::IterationLimit)
+        !matches!(self, Self::IterationLimit | Self::Stopped)
     }
 
     /// A human-readable message.
@@ -55,6 +58,7 @@ impl Termination {
                 "{criterion} test satisfied at machine precision: no further reduction possible"
             ),
             Self::IterationLimit => "evaluation limit reached before convergence".into(),
+            Self::Stopped => "stopped by the model before convergence".into(),
         }
     }
 }

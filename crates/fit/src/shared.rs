@@ -183,6 +183,9 @@ impl<M: Model + ?Sized> Model for WithShared<'_, M> {
         self.shift(p, out);
         true
     }
+    fn stop_at(&self, p: &[f64]) -> bool {
+        self.inner.stop_at(&p[..self.n])
+    }
 }
 
 /// Fits `model` as [`fit`] does, with the shared, fully correlated components `shared`

@@ -508,6 +508,8 @@ struct Problem<'a, M: ?Sized> {
     n_jac: usize,
     n_fd: usize,
     failure: Option<FitError>,
+    /// The model asked to stop at the point accepted last ([`Model::stop_at`]).
+    stopped: bool,
     /// The most recent evaluation was non-finite (and rejected as a step).
     last_nonfinite: Option<FitError>,
     reject_nonfinite: bool,
@@ -520,9 +522,14 @@ impl<M: Model + ?Sized> Problem<'_, M> {
     /// [`external_jacobian`] at the internal parameters `q` (into the scratch), counted;
     /// `false` with the failure recorded.
     fn external_jacobian_at(&mut self, q: &[f64]) -> bool {
-        self.n_jac += 1;
         let s = &mut self.scratch;
         self.setup.fill_external(q, self.base, &mut s.p);
+        // The core asks for the Jacobian at each point it accepts, once.
+        if self.model.stop_at(&s.p) {
+            self.stopped = true;
+            return false;
+        }
+        self.n_jac += 1;
         match external_jacobian(self.model, self.setup, s) {
             Ok(extra) => {
                 self.n_fd += extra;
@@ -874,6 +881,7 @@ fn new_problem<'a, M: Model + ?Sized>(
         n_jac: 0,
         n_fd: 0,
         failure: None,
+        stopped: false,
         last_nonfinite: None,
         reject_nonfinite: opts.reject_nonfinite_steps,
         with_jacobian: true,
@@ -899,6 +907,7 @@ fn termination_of<M: Model + ?Sized>(
     problem: &mut Problem<'_, M>,
 ) -> Result<Termination, FitError> {
     let termination = match stop {
+        LmStop::User if problem.stopped => Termination::Stopped,
         LmStop::User => {
             return Err(problem
                 .failure

@@ -321,6 +321,73 @@ fn iteration_limit_is_a_typed_error() {
     assert!(e.to_string().contains("no convergence"));
 }
 
+/// MGH17 that asks to stop at its `stop_after`-th accepted point, recording each one.
+struct Stopping {
+    inner: nist::NistModel,
+    stop_after: usize,
+    seen: std::cell::RefCell<Vec<Vec<f64>>>,
+}
+
+impl Model for Stopping {
+    fn n_params(&self) -> usize {
+        self.inner.n_params()
+    }
+    fn n_points(&self) -> usize {
+        self.inner.n_points()
+    }
+    fn residuals(&self, p: &[f64], out: &mut [f64]) {
+        self.inner.residuals(p, out);
+    }
+    fn jacobian(&self, p: &[f64], out: &mut [f64]) -> bool {
+        self.inner.jacobian(p, out)
+    }
+    fn stop_at(&self, p: &[f64]) -> bool {
+        let mut seen = self.seen.borrow_mut();
+        seen.push(p.to_vec());
+        seen.len() >= self.stop_after
+    }
+}
+
+#[test]
+fn a_model_can_stop_the_fit_at_an_accepted_point() {
+    let p = nist::problem("MGH17");
+    let start = nist::params_from(&p, 0);
+    let full = fit(
+        &nist::NistModel::new(&p, true),
+        &start,
+        None,
+        &FitOptions::default(),
+    )
+    .unwrap();
+    assert!(full.termination.is_converged() && full.n_iterations > 5);
+    let model = Stopping {
+        inner: nist::NistModel::new(&p, true),
+        stop_after: 4,
+        seen: Default::default(),
+    };
+    let r = fit(&model, &start, None, &FitOptions::default()).unwrap();
+    assert_eq!(r.termination, Termination::Stopped);
+    assert!(!r.termination.is_converged());
+    let seen = model.seen.borrow();
+    // Asked at the start and after each of 3 accepted steps, then stopped at the 4th
+    // point, where the report is: its values, and the Jacobians of the 3 iterations run.
+    assert_eq!(seen.len(), 4);
+    assert_eq!(seen[0], start.iter().map(|q| q.value).collect::<Vec<_>>());
+    assert_eq!(&r.values(), seen.last().unwrap());
+    assert_eq!(r.n_iterations, 3);
+    // Each accepted point lowers the sum of squares; the stopped one is above the optimum.
+    let sse = |q: &[f64]| {
+        let mut out = vec![0.0; model.n_points()];
+        model.residuals(q, &mut out);
+        out.iter().map(|v| v * v).sum::<f64>()
+    };
+    for w in seen.windows(2) {
+        assert!(sse(&w[1]) < sse(&w[0]));
+    }
+    assert_relative_eq!(r.sse, sse(seen.last().unwrap()), max_relative = 1e-12);
+    assert!(r.sse > full.sse * 1.01, "{} vs {}", r.sse, full.sse);
+}
+
 #[test]
 fn rank_deficient_model_reports_singular_jacobian() {
     // a and b only appear as the product a·b.
