@@ -92,7 +92,7 @@ use specula_fit::{
 
 use crate::derived::{Derived, f0_with_gradient, specular_f0_weights};
 use crate::diagnose::{FitWarning, diagnose};
-use crate::search::{Problem, Search, SearchSummary, StartOrigin, search};
+use crate::search::{AGREE_RTOL, Problem, Search, SearchSummary, StartOrigin, search};
 use crate::spec::ParamLimits;
 use crate::start::estimate_start_from;
 use crate::uncertainty::Uncertainty;
@@ -461,6 +461,30 @@ pub(crate) struct Objective<'a> {
     /// solver accepted last in this run (`None` before its first), and for how many
     /// accepted points in a row each has been within its watch distance and falling.
     watch_last: Cell<Option<(Watch, [[u8; 2]; MAX_PARAMS])>>,
+    /// The minimum of the best start so far, which this run need only reach ([`polish`]).
+    agree: Cell<Option<AgreeTarget>>,
+    /// Whether the last run stopped on reaching it.
+    agreed: Cell<bool>,
+}
+
+/// The best start's minimum, for a start whose agreeing with it ends the search: reached
+/// where the SSE is within [`AGREE_RTOL`] above the best's (not below: a lower SSE is a
+/// better minimum, which the run goes on to) and every parameter within `tol` of the best's.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct AgreeTarget {
+    sse: f64,
+    p: [f64; MAX_PARAMS],
+    tol: [f64; MAX_PARAMS],
+}
+
+impl AgreeTarget {
+    fn reached(&self, p: &[f64], sse: f64) -> bool {
+        sse >= self.sse
+            && sse <= self.sse * (1.0 + AGREE_RTOL)
+            && p.iter()
+                .zip(self.p.iter().zip(&self.tol))
+                .all(|(x, (b, t))| (x - b).abs() <= *t)
+    }
 }
 
 /// Largest flat parameter vector of a [`ModelParams`] (ρd, ρs, m, ρs2, m2, n, k, σ_h).
@@ -650,6 +674,8 @@ impl<'a> Objective<'a> {
             }),
             watch: Cell::new([[0.0; 2]; MAX_PARAMS]),
             watch_last: Cell::new(None),
+            agree: Cell::new(None),
+            agreed: Cell::new(false),
         })
     }
 
@@ -815,15 +841,23 @@ impl specula_fit::Model for Objective<'_> {
     fn observations(&self) -> Option<&[f64]> {
         Some(&self.observations)
     }
-    /// The bound watch ([`Objective::watch`]): stop where a watched free parameter has come
-    /// within its distance of a bound and is closer to it than at the point before.
-    fn stop_at(&self, u: &[f64]) -> bool {
+    /// Stop where the run has reached the best start's minimum ([`Objective::agree`]), or
+    /// where the bound watch says so ([`Objective::watch`]): a watched free parameter has
+    /// come within its distance of a bound and closer to it at [`WATCH_STEPS`] accepted
+    /// points in a row.
+    fn stop_at(&self, u: &[f64], sse: f64) -> bool {
+        let mut buf = [0.0; MAX_PARAMS];
+        let p = self.params_of(u, &mut buf);
+        if let Some(a) = self.agree.get() {
+            if a.reached(p, sse) {
+                self.agreed.set(true);
+                return true;
+            }
+        }
         let tol = self.watch.get();
         if tol.iter().flatten().all(|&t| t <= 0.0) {
             return false;
         }
-        let mut buf = [0.0; MAX_PARAMS];
-        let p = self.params_of(u, &mut buf);
         let mut d = [[f64::INFINITY; 2]; MAX_PARAMS];
         for (j, &pj) in p.iter().enumerate() {
             if self.pins[j].get().is_none() {
@@ -1236,6 +1270,7 @@ pub(crate) fn polish(
     segments: &[Prepared],
     weights: Option<&[f64]>,
     cfg: &FitConfig,
+    agree: Option<(f64, &[f64])>,
 ) -> Result<Local, AnalysisError> {
     let names = start.param_names();
     let objective = Objective::new(
@@ -1285,6 +1320,18 @@ pub(crate) fn polish(
         shared.is_empty() && cfg.options.max_evals.is_none(),
         &tol_of,
     );
+    if let Some((sse, best)) = agree.filter(|_| shared.is_empty()) {
+        let mut t = AgreeTarget {
+            sse,
+            p: [0.0; MAX_PARAMS],
+            tol: [0.0; MAX_PARAMS],
+        };
+        for (j, &b) in best.iter().enumerate().take(MAX_PARAMS) {
+            t.p[j] = b;
+            t.tol[j] = tol_of(j, AGREE_PTOL);
+        }
+        objective.agree.set(Some(t));
+    }
     loop {
         watch.arm(&objective);
         let (r_u, singular) = run_local(&objective, &params, weights, &shared, &opts, creep_watch)?;
@@ -1293,6 +1340,16 @@ pub(crate) fn polish(
         fd_evals += r_u.n_fd_evals;
         let reached = r_u.values();
         let r_p = to_parameter_space(r_u, &objective);
+        if r_p.termination == Termination::Stopped && objective.agreed.get() {
+            // At the best start's minimum: this start agrees with it.
+            return finish(
+                start,
+                r_p,
+                singular,
+                undetermined,
+                (iterations, evals, fd_evals),
+            );
+        }
         if r_p.termination == Termination::Stopped {
             // The watch stopped the run: hold what is on its way onto a bound, go on.
             watch.hold(&mut params, &objective, &r_p, &reached);
@@ -1853,6 +1910,11 @@ const WATCH_RTOL: f64 = 1e-3;
 /// approach: the first steps of a run can leap across the box).
 const WATCH_STEPS: u8 = 2;
 
+/// A start that agrees with the best one need only come within this of each of its
+/// parameters (relative to the box; to the start for a one-sided bound), its SSE within
+/// [`AGREE_RTOL`] above the best's ([`AgreeTarget`]).
+const AGREE_PTOL: f64 = 1e-3;
+
 /// Holding parameters on their bounds may raise the SSE by at most this (relative).
 const PIN_RTOL: f64 = 1e-6;
 
@@ -2261,19 +2323,22 @@ mod tests {
         use specula_fit::Model as _;
         // Two accepted points in a row within 1e-3 of ρd's bound 1 and closer each time.
         objective.set_watch(tol);
-        assert!(!objective.stop_at(&at(0.5)));
-        assert!(!objective.stop_at(&at(0.9995)), "one step near the bound");
-        assert!(objective.stop_at(&at(0.9998)));
+        assert!(!objective.stop_at(&at(0.5), 1.0));
+        assert!(
+            !objective.stop_at(&at(0.9995), 1.0),
+            "one step near the bound"
+        );
+        assert!(objective.stop_at(&at(0.9998), 1.0));
         // A leap onto the bound that goes no closer, or back out, does not stop it.
         objective.set_watch(tol);
-        assert!(!objective.stop_at(&at(0.3)));
-        assert!(!objective.stop_at(&at(0.9995)));
-        assert!(!objective.stop_at(&at(0.9)));
-        assert!(!objective.stop_at(&at(0.9996)));
+        assert!(!objective.stop_at(&at(0.3), 1.0));
+        assert!(!objective.stop_at(&at(0.9995), 1.0));
+        assert!(!objective.stop_at(&at(0.9), 1.0));
+        assert!(!objective.stop_at(&at(0.9996), 1.0));
         // Unwatched: never.
         objective.set_watch([[0.0; 2]; MAX_PARAMS]);
         for r in [0.5, 0.9995, 0.9998, 0.99999] {
-            assert!(!objective.stop_at(&at(r)));
+            assert!(!objective.stop_at(&at(r), 1.0));
         }
     }
 }

@@ -140,7 +140,7 @@ pub use request::{
     Choice, ChoiceError, DistributionChoice, FitRequest, FresnelChoice, ModelChoice, ModelSet,
     NormalizationChoice, PolarizationChoice, ResponseRequest, ShadowingChoice,
 };
-pub use search::{AT_BEST_RTOL, Search, SearchStart, SearchSummary, StartOrigin};
+pub use search::{AGREE_RTOL, AT_BEST_RTOL, Search, SearchStart, SearchSummary, StartOrigin};
 pub use spec::{
     Family, FresnelSpec, K_MAX, Limit, M_BOUNDS, ModelSpec, N_BOUNDS, PARAM_NAMES, ParamLimits,
     apply_params, default_bounds, distribution_short_name,

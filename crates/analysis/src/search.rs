@@ -31,7 +31,10 @@
 //! SSE is kept. With [`Search::agree`] the search stops early once that many of its own
 //! starts from different index values of the screen (or different m, for a tabulated
 //! index) have reached the best SSE within [`AGREE_RTOL`]; a local fit that ended singular
-//! does not count. The list of starts for N is a prefix of the list for N + 1, so more starts
+//! does not count. The start whose agreeing would end the search need only reach the best's
+//! minimum — its SSE within [`AGREE_RTOL`] above the best's, each parameter within 10⁻³ of
+//! the box of the best's (`fitting::AgreeTarget`) — and stops there instead of converging
+//! again; a start that goes below the best goes on. The list of starts for N is a prefix of the list for N + 1, so more starts
 //! are never worse, and the result is never worse than any start's. The report's
 //! iteration counts are totals over every start; [`SearchSummary`] lists the starts, how
 //! many reached the best SSE (within [`AT_BEST_RTOL`]) and how many candidates were screened.
@@ -127,7 +130,8 @@ pub struct SearchStart {
     pub start: Vec<f64>,
     /// SSE reached (`None` if the local fit failed).
     pub sse: Option<f64>,
-    /// `"converged"`, `"singular: …"`, `"iteration limit"`, or the error.
+    /// `"converged"`, `"singular: …"`, `"iteration limit"`, `"reached the best start's
+    /// minimum"` (see [`Search::agree`]), or the error.
     pub outcome: String,
 }
 
@@ -397,12 +401,19 @@ fn run_plan(
     let (mut iterations, mut evals, mut fd_evals) = nested_counts;
     let mut own_sse: Vec<(f64, i64)> = Vec::new();
     for (origin, start, pins, group) in plan {
+        let own_start = matches!(
+            origin,
+            StartOrigin::Estimate | StartOrigin::Given | StartOrigin::Screen | StartOrigin::Fill
+        );
+        // A start whose agreeing with the best would end the search need only reach the
+        // best's minimum (`AgreeTarget`): it stops there instead of converging again.
+        let mut target = None;
         if cfg.search.agree > 0 {
             if let Some((_, b)) = &best {
-                let b = b.report.sse;
+                let sse = b.report.sse;
                 let mut groups: Vec<i64> = own_sse
                     .iter()
-                    .filter(|(s, _)| s - b <= AGREE_RTOL * b.abs())
+                    .filter(|(s, _)| s - sse <= AGREE_RTOL * sse.abs())
                     .map(|&(_, g)| g)
                     .collect();
                 groups.sort_unstable();
@@ -410,17 +421,25 @@ fn run_plan(
                 if groups.len() >= cfg.search.agree {
                     break;
                 }
+                if own_start && !groups.contains(&group) && groups.len() + 1 >= cfg.search.agree {
+                    target = Some((sse, b.report.values()));
+                }
             }
         }
-        let own_start = matches!(
-            origin,
-            StartOrigin::Estimate | StartOrigin::Given | StartOrigin::Screen | StartOrigin::Fill
+        let outcome = polish(
+            &start,
+            &pins,
+            p.segments,
+            weights,
+            cfg,
+            target.as_ref().map(|(s, v)| (*s, v.as_slice())),
         );
-        let outcome = polish(&start, &pins, p.segments, weights, cfg);
         // A local fit that ended singular (a collapsed lobe, an undetermined index) is no
-        // evidence for the minimum: it does not count towards the early stop.
+        // evidence for the minimum: it does not count towards the early stop. One stopped
+        // at the best's minimum does (its Jacobian there, short of a bound the best holds,
+        // may well be singular).
         if let (true, Ok(l)) = (own_start, &outcome) {
-            if l.singular.is_none() {
+            if l.singular.is_none() || l.report.termination == specula_fit::Termination::Stopped {
                 own_sse.push((l.report.sse, group));
             }
         }
@@ -430,6 +449,9 @@ fn run_plan(
                 evals += l.report.n_evals;
                 fd_evals += l.report.n_fd_evals;
                 let text = match (&l.singular, l.report.termination.is_converged()) {
+                    _ if l.report.termination == specula_fit::Termination::Stopped => {
+                        "reached the best start's minimum".to_string()
+                    }
                     (_, false) => "iteration limit".to_string(),
                     (Some((rank, inv)), _) => {
                         format!("singular: rank {rank}, not determined: {}", inv.join(", "))

@@ -8,8 +8,8 @@ mod common;
 
 use common::corpus::{CorpusCurve, corpus};
 use specula_analysis::{
-    CurveData, CurveId, FitConfig, FresnelSpec, ModelSpec, Search, StartOrigin, WarningKind,
-    curves, f0_of, fit_curve,
+    AGREE_RTOL, CurveData, CurveId, FitConfig, FresnelSpec, ModelSpec, Search, StartOrigin,
+    WarningKind, curves, f0_of, fit_curve,
 };
 use specula_brdf::{Distribution, Index, Lobe, Model, ModelParams, Polarization};
 use specula_data::Selection;
@@ -512,6 +512,39 @@ fn a_bound_the_fit_is_on_its_way_to_is_held_early_and_exactly() {
             "{} vs {}",
             fit.report.n_iterations,
             slow.report.n_iterations
+        );
+    }
+}
+
+#[test]
+fn a_start_that_reaches_the_best_minimum_stops_there() {
+    // The default search stops once two starts agree; the second need only reach the
+    // first's minimum (SSE within AGREE_RTOL above it, every parameter within 1e-3 of
+    // the box), not converge again. Both starts run to convergence end at the same fit.
+    for spec in ModelSpec::paper_pair() {
+        let c = demo_curve("3#", Polarization::S, 1200.0, 30.0);
+        let fit = fit_curve(&c, &spec, &FitConfig::default()).unwrap();
+        let s = &fit.search.starts;
+        assert_eq!(s.len(), 2, "{s:?}");
+        assert_eq!(s[1].outcome, "reached the best start's minimum", "{s:?}");
+        let (best, second) = (s[0].sse.unwrap(), s[1].sse.unwrap());
+        assert_eq!(fit.search.best, 0);
+        assert!(
+            second >= best && second <= best * (1.0 + AGREE_RTOL),
+            "{s:?}"
+        );
+        let both = FitConfig {
+            search: Search::with_starts(2),
+            ..FitConfig::default()
+        };
+        let full = fit_curve(&c, &spec, &both).unwrap();
+        assert!(full.search.starts.iter().all(|s| s.outcome == "converged"));
+        assert!((fit.sse() - full.sse()).abs() <= 1e-6 * full.sse());
+        assert!(
+            fit.report.n_iterations < full.report.n_iterations,
+            "{} vs {}",
+            fit.report.n_iterations,
+            full.report.n_iterations
         );
     }
 }

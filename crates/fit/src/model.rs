@@ -64,13 +64,15 @@ pub trait Model {
 
     /// Asked at every point the iteration accepts — the start, then after each
     /// successful step, before the Jacobian there is evaluated — with the
-    /// parameters `p` (fixed ones at their values); `true` ends the fit at `p`
-    /// with [`crate::Termination::Stopped`]: a report of the point reached, not
-    /// a convergence. The default never stops. A caller that knows more about
-    /// its problem than the iteration does uses it to cut a run short, e.g.
-    /// once a parameter is on its way onto a bound it will be held on.
-    fn stop_at(&self, p: &[f64]) -> bool {
-        let _ = p;
+    /// parameters `p` (fixed ones at their values) and the sum of squares the
+    /// fit minimises there (weighted; with shared components, the prior rows
+    /// included); `true` ends the fit at `p` with [`crate::Termination::Stopped`]:
+    /// a report of the point reached, not a convergence. The default never
+    /// stops. A caller that knows more about its problem than the iteration does
+    /// uses it to cut a run short, e.g. once a parameter is on its way onto a
+    /// bound it will be held on, or once a start has reached another's minimum.
+    fn stop_at(&self, p: &[f64], sse: f64) -> bool {
+        let _ = (p, sse);
         false
     }
 }
@@ -94,8 +96,8 @@ impl<M: Model + ?Sized> Model for &M {
     fn observations(&self) -> Option<&[f64]> {
         (**self).observations()
     }
-    fn stop_at(&self, p: &[f64]) -> bool {
-        (**self).stop_at(p)
+    fn stop_at(&self, p: &[f64], sse: f64) -> bool {
+        (**self).stop_at(p, sse)
     }
 }
 

@@ -183,8 +183,8 @@ impl<M: Model + ?Sized> Model for WithShared<'_, M> {
         self.shift(p, out);
         true
     }
-    fn stop_at(&self, p: &[f64]) -> bool {
-        self.inner.stop_at(&p[..self.n])
+    fn stop_at(&self, p: &[f64], sse: f64) -> bool {
+        self.inner.stop_at(&p[..self.n], sse)
     }
 }
 

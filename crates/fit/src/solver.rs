@@ -524,8 +524,10 @@ impl<M: Model + ?Sized> Problem<'_, M> {
     fn external_jacobian_at(&mut self, q: &[f64]) -> bool {
         let s = &mut self.scratch;
         self.setup.fill_external(q, self.base, &mut s.p);
-        // The core asks for the Jacobian at each point it accepts, once.
-        if self.model.stop_at(&s.p) {
+        // The core asks for the Jacobian at each point it accepts, once, right after
+        // evaluating the residuals there (into the scratch).
+        let sse = sum_sq(&s.r);
+        if self.model.stop_at(&s.p, sse) {
             self.stopped = true;
             return false;
         }

@@ -325,7 +325,7 @@ fn iteration_limit_is_a_typed_error() {
 struct Stopping {
     inner: nist::NistModel,
     stop_after: usize,
-    seen: std::cell::RefCell<Vec<Vec<f64>>>,
+    seen: std::cell::RefCell<Vec<(Vec<f64>, f64)>>,
 }
 
 impl Model for Stopping {
@@ -341,9 +341,9 @@ impl Model for Stopping {
     fn jacobian(&self, p: &[f64], out: &mut [f64]) -> bool {
         self.inner.jacobian(p, out)
     }
-    fn stop_at(&self, p: &[f64]) -> bool {
+    fn stop_at(&self, p: &[f64], sse: f64) -> bool {
         let mut seen = self.seen.borrow_mut();
-        seen.push(p.to_vec());
+        seen.push((p.to_vec(), sse));
         seen.len() >= self.stop_after
     }
 }
@@ -372,19 +372,24 @@ fn a_model_can_stop_the_fit_at_an_accepted_point() {
     // Asked at the start and after each of 3 accepted steps, then stopped at the 4th
     // point, where the report is: its values, and the Jacobians of the 3 iterations run.
     assert_eq!(seen.len(), 4);
-    assert_eq!(seen[0], start.iter().map(|q| q.value).collect::<Vec<_>>());
-    assert_eq!(&r.values(), seen.last().unwrap());
+    assert_eq!(seen[0].0, start.iter().map(|q| q.value).collect::<Vec<_>>());
+    let (last, last_sse) = seen.last().unwrap();
+    assert_eq!(&r.values(), last);
     assert_eq!(r.n_iterations, 3);
-    // Each accepted point lowers the sum of squares; the stopped one is above the optimum.
+    // The sum of squares it is told is that of the point (recomputed here); each accepted
+    // point lowers it, and the stopped one is above the optimum.
     let sse = |q: &[f64]| {
         let mut out = vec![0.0; model.n_points()];
         model.residuals(q, &mut out);
         out.iter().map(|v| v * v).sum::<f64>()
     };
-    for w in seen.windows(2) {
-        assert!(sse(&w[1]) < sse(&w[0]));
+    for (q, s) in seen.iter() {
+        assert_relative_eq!(*s, sse(q), max_relative = 1e-12);
     }
-    assert_relative_eq!(r.sse, sse(seen.last().unwrap()), max_relative = 1e-12);
+    for w in seen.windows(2) {
+        assert!(w[1].1 < w[0].1);
+    }
+    assert_relative_eq!(r.sse, *last_sse, max_relative = 1e-12);
     assert!(r.sse > full.sse * 1.01, "{} vs {}", r.sse, full.sse);
 }
 
