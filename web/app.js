@@ -338,7 +338,8 @@
 
   // Opens a dataset the worker encoded a step per turn of the event loop, each sized to
   // take about 16 ms by the last one's rate, so the page stays responsive while a large
-  // one (the demo: 2.9 M rows) is indexed, on a slow or busy machine too.
+  // one (the demo: 2.9 M rows) is copied in and checked with its curve index, on a slow
+  // or busy machine too.
   // One at a time: the page's instance opens one dataset in chunks.
   let opening = Promise.resolve();
   function addDataset(name, bytes) {
@@ -347,15 +348,19 @@
     return run;
   }
   async function openInChunks(name, bytes) {
+    const begin = performance.now();
     const total = explorer.open_begin(name, new Uint8Array(bytes));
+    const beginMs = performance.now() - begin;
     let longest = 0;
     let rows = 10000;
     for (let done = 0; done < total;) {
       const t0 = performance.now();
+      const before = done;
       done = explorer.open_step(rows);
       const ms = performance.now() - t0;
       longest = Math.max(longest, ms);
-      rows = Math.min(200000, Math.max(5000, Math.round(rows * 16 / Math.max(ms, 1))));
+      // By the rows this step did (its last one may do fewer than asked).
+      rows = Math.min(1 << 24, Math.max(5000, Math.round((done - before) * 16 / Math.max(ms, 1))));
       await new Promise((resolve) => { setTimeout(resolve, 0); });
     }
     const t0 = performance.now();
@@ -365,6 +370,9 @@
     document.body.dataset.openMs = Math.max(longest, finish).toFixed(0);
     document.body.dataset.openStepMs = longest.toFixed(0);
     document.body.dataset.openFinishMs = finish.toFixed(0);
+    // The bytes' copy into the instance, and the whole open from it to the handle.
+    document.body.dataset.openBeginMs = beginMs.toFixed(0);
+    document.body.dataset.openTotalMs = (performance.now() - begin).toFixed(0);
     return listDataset(handle, name);
   }
   // A dataset the page's instance holds, in the dataset choices.

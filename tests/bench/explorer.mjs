@@ -187,7 +187,8 @@ try {
   console.log(`explorer/parse the demo in wasm (${(statSync(demoCsv).size / 1e6).toFixed(0)} MB CSV, ${(statSync(demoSdb).size / 1e6).toFixed(0)} MB .sdb): CSV median ${parse.csv.toFixed(0)} ms (${fmt(parse.all.csv)}), .sdb median ${parse.sdb.toFixed(0)} ms (${fmt(parse.all.sdb)})`);
   for (const file of [demoCsv, demoSdb]) {
     const ms = await openThroughInput(file);
-    console.log(`explorer/open the demo from its ${file.endsWith('.sdb') ? '.sdb' : 'CSV'} through the file input: ${ms} ms; the longest main-thread step: ${await page.evaluate(() => document.body.dataset.openMs)} ms`);
+    const open = await page.evaluate(() => ({ ...document.body.dataset }));
+    console.log(`explorer/open the demo from its ${file.endsWith('.sdb') ? '.sdb' : 'CSV'} through the file input: ${ms} ms; the longest main-thread step: ${open.openMs} ms; the page's side ${open.openTotalMs} ms (the bytes into its instance ${open.openBeginMs} ms, then the steps)`);
   }
 } catch (error) {
   console.log(`explorer/the demo as CSV and .sdb: not measured (${error.message})`);

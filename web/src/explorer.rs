@@ -688,20 +688,21 @@ impl Explorer {
     }
 
     /// Starts opening a dataset encoded by the worker a chunk at a time (a large one would
-    /// hold the page's thread for most of a second at once): returns its number of rows.
-    /// Then call [`Explorer::open_step`] until it returns that number, and
-    /// [`Explorer::open_finish`].
+    /// hold the page's thread for a long while at once): returns the work in all, in rows
+    /// (the rows copied, then checked with the carried curve index: four times the rows;
+    /// `transfer::Decoder::work`). Then call [`Explorer::open_step`] until it returns that
+    /// number, and [`Explorer::open_finish`].
     ///
     /// # Errors
     /// Bytes that are not such an encoding.
     pub fn open_begin(&mut self, name: &str, bytes: Vec<u8>) -> Result<usize, JsError> {
         let d = crate::transfer::Decoder::new(bytes).map_err(|e| JsError::new(&e))?;
-        let n = d.len();
+        let work = d.work();
         self.opening = Some((name.to_string(), d));
-        Ok(n)
+        Ok(work)
     }
 
-    /// Decodes up to `max_rows` more rows of the dataset being opened; rows done so far.
+    /// Does about `max_rows` rows more of the work of opening; the work done so far.
     ///
     /// # Errors
     /// Nothing is being opened, or a row is out of range.
@@ -713,7 +714,8 @@ impl Explorer {
         d.step(max_rows).map_err(|e| JsError::new(&e))
     }
 
-    /// Finishes opening (builds the index); the new dataset's handle.
+    /// Finishes opening (the checks across curves, the lookups by sample, analyzer, λ,
+    /// θi); the new dataset's handle.
     ///
     /// # Errors
     /// Nothing is being opened, or rows are left.

@@ -3,18 +3,31 @@
 //! (transferred, not copied, by `postMessage`). The layout is private to the explorer —
 //! both ends are this crate — and versioned by its magic:
 //!
-//! `SPECULA-DS1\n`, u32 LE header length, the header (JSON: samples, point count, whether
-//! σ and σ_run are present, the read report's summary), then the columns: sample (u16 LE),
-//! analyzer (u8: 0 s, 1 p, 2 unpolarized), and θi, φi, θr, φr, λ, BRDF, σ, σ_run (f64 LE;
-//! σ and σ_run only when the dataset has them, NaN where unknown). Every piece of one
-//! dataset says the same of σ and σ_run (the dataset's, not the piece's).
+//! `SPECULA-DS2\n`, u32 LE header length, the header (JSON: samples, point count, whether
+//! σ and σ_run are present, the read report's summary, the number of curves when the
+//! curve index is carried), then the columns: sample (u16 LE), analyzer (u8: 0 s, 1 p,
+//! 2 unpolarized), and θi, φi, θr, φr, λ, BRDF, σ, σ_run (f64 LE; σ and σ_run only when
+//! the dataset has them, NaN where unknown); then, when the header gives the number of
+//! curves K, the curve index as the `.sdb` format stores it: `curve_rows` (u32 LE, one
+//! per row: curve 0's rows in order, then curve 1's, …) and `curve_len` (u32 LE, K). A
+//! whole dataset carries its index; a piece of one ([`encode_rows`], an export's) does
+//! not. Every piece of one dataset says the same of σ and σ_run (the dataset's, not the
+//! piece's).
+//!
+//! The page opens a transfer in steps ([`Decoder::step`]): the columns and the index
+//! are copied in bulk a range of rows at a time, then [`IndexedBuilder`] checks the
+//! values and the index a step at a time (the index is taken, not built again). A
+//! transfer without an index is built row by row ([`DatasetBuilder::push`]).
 
 use std::ops::Range;
 
 use serde::{Deserialize, Serialize};
-use specula_data::{Dataset, DatasetBuilder, Point, Polarization, Sample, polarization_index};
+use specula_data::{
+    Columns, Dataset, DatasetBuilder, IndexedBuilder, Point, Polarization, Sample,
+    polarization_index,
+};
 
-const MAGIC: &[u8] = b"SPECULA-DS1\n";
+const MAGIC: &[u8] = b"SPECULA-DS2\n";
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -24,37 +37,57 @@ struct Header {
     #[serde(default)]
     sigma_run: bool,
     summary: String,
+    /// The number of curves of the carried curve index; none without one.
+    #[serde(default)]
+    curves: Option<usize>,
 }
 
-/// Encodes `ds` (and the reader's warning summary, shown by the page).
+/// Encodes `ds` (and the reader's warning summary, shown by the page), with its curve
+/// index.
 pub fn encode(ds: &Dataset, summary: &str) -> Vec<u8> {
     encode_rows(ds, summary, 0..ds.len())
 }
 
+/// `v` appended to `out` as little-endian bytes, `B` bytes each.
+fn put_le<T: Copy, const B: usize>(out: &mut Vec<u8>, v: &[T], to: impl Fn(T) -> [u8; B]) {
+    let at = out.len();
+    out.resize(at + B * v.len(), 0);
+    for (d, &x) in out[at..].chunks_exact_mut(B).zip(v) {
+        d.copy_from_slice(&to(x));
+    }
+}
+
 /// Encodes the rows `rows` of `ds` (with all its samples): a piece of the dataset, as the
-/// page hands an export to its worker.
+/// page hands an export to its worker. All the rows: with the curve index.
 pub fn encode_rows(ds: &Dataset, summary: &str, rows: Range<usize>) -> Vec<u8> {
     let rows = rows.start.min(ds.len())..rows.end.min(ds.len());
     let n = rows.len();
+    let whole = n == ds.len();
     let header = Header {
         samples: ds.samples().to_vec(),
         n,
         sigma: ds.has_sigma(),
         sigma_run: ds.has_sigma_run(),
         summary: summary.to_string(),
+        curves: whole.then(|| ds.curve_count()),
     };
     let h = serde_json::to_vec(&header).unwrap_or_default();
     let cols = 6 + usize::from(header.sigma) + usize::from(header.sigma_run);
-    let mut out = Vec::with_capacity(MAGIC.len() + 4 + h.len() + n * (3 + 8 * cols));
+    let index = header.curves.map_or(0, |k| 4 * (n + k));
+    let mut out = Vec::with_capacity(MAGIC.len() + 4 + h.len() + n * (3 + 8 * cols) + index);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&u32::try_from(h.len()).unwrap_or(u32::MAX).to_le_bytes());
     out.extend_from_slice(&h);
-    for &s in &ds.sample_column()[rows.clone()] {
-        out.extend_from_slice(&s.to_le_bytes());
-    }
-    for &p in &ds.polarization()[rows.clone()] {
-        out.push(polarization_index(p) as u8);
-    }
+    put_le(
+        &mut out,
+        &ds.sample_column()[rows.clone()],
+        u16::to_le_bytes,
+    );
+    out.extend(
+        ds.polarization()[rows.clone()]
+            .iter()
+            .map(|&p| polarization_index(p) as u8),
+    );
     for col in [
         ds.theta_i_deg(),
         ds.phi_i_deg(),
@@ -63,24 +96,63 @@ pub fn encode_rows(ds: &Dataset, summary: &str, rows: Range<usize>) -> Vec<u8> {
         ds.lambda_nm(),
         ds.brdf(),
     ] {
-        for v in &col[rows.clone()] {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
+        put_le(&mut out, &col[rows.clone()], f64::to_le_bytes);
     }
     if header.sigma {
-        for r in rows.clone() {
-            out.extend_from_slice(&ds.sigma(r).unwrap_or(f64::NAN).to_le_bytes());
-        }
+        put_le(&mut out, &ds.sigma_column()[rows.clone()], f64::to_le_bytes);
     }
     if header.sigma_run {
-        for r in rows {
-            out.extend_from_slice(&ds.sigma_run(r).unwrap_or(f64::NAN).to_le_bytes());
+        let run: Vec<f64> = rows
+            .clone()
+            .map(|r| ds.sigma_run(r).unwrap_or(f64::NAN))
+            .collect();
+        put_le(&mut out, &run, f64::to_le_bytes);
+    }
+    if whole {
+        for c in ds.curves() {
+            put_le(&mut out, c.rows(), u32::to_le_bytes);
         }
+        let lens: Vec<u32> = ds.curves().map(|c| c.len() as u32).collect();
+        put_le(&mut out, &lens, u32::to_le_bytes);
     }
     out
 }
 
-/// A decoding in progress: [`Decoder::step`] adds rows a chunk at a time, so that the
+/// `bytes` as little-endian values of `B` bytes each, appended to `to`.
+fn take_le<T, const B: usize>(to: &mut Vec<T>, bytes: &[u8], from: impl Fn([u8; B]) -> T) {
+    to.extend(
+        bytes
+            .chunks_exact(B)
+            .map(|c| from(c.try_into().unwrap_or([0; B]))),
+    );
+}
+
+/// The checking stage of the copied columns and index (`lens`: the bytes of `curve_len`).
+fn checking(
+    samples: &[Sample],
+    cols: Columns,
+    curve_rows: Vec<u32>,
+    lens: &[u8],
+) -> Result<Stage, String> {
+    let mut curve_len = Vec::with_capacity(lens.len() / 4);
+    take_le(&mut curve_len, lens, u32::from_le_bytes);
+    IndexedBuilder::new(samples.to_vec(), cols, curve_rows, &curve_len)
+        .map(Stage::Checking)
+        .map_err(|e| bad(&e.message))
+}
+
+/// Where a decoding is.
+#[derive(Debug)]
+enum Stage {
+    /// Copying the columns and the index (rows copied so far).
+    Copying(Columns, Vec<u32>),
+    /// Checking them (specula-data).
+    Checking(IndexedBuilder),
+    /// Without an index: rows pushed one by one.
+    Pushing(DatasetBuilder),
+}
+
+/// A decoding in progress: [`Decoder::step`] does a chunk of rows at a time, so that the
 /// page's thread can open a large dataset across several turns of its event loop.
 #[derive(Debug)]
 pub struct Decoder {
@@ -88,14 +160,21 @@ pub struct Decoder {
     n: usize,
     sigma: bool,
     sigma_run: bool,
-    /// Offsets of the columns in `bytes`: samples, analyzers, then the f64 columns.
+    /// Offsets of the columns in `bytes`: samples, analyzers, then the f64 columns, then
+    /// the curve index (with the number of curves) if carried.
     samples_at: usize,
     pols_at: usize,
     f64_at: usize,
+    index: Option<(usize, usize)>,
+    /// Rows copied (or pushed) so far.
     next: usize,
-    builder: DatasetBuilder,
+    stage: Stage,
     samples: Vec<Sample>,
     summary: String,
+}
+
+fn bad(what: &str) -> String {
+    format!("not an explorer dataset transfer: {what}")
 }
 
 impl Decoder {
@@ -104,7 +183,6 @@ impl Decoder {
     /// # Errors
     /// A message if the bytes are not such an encoding (wrong magic, truncated).
     pub fn new(bytes: Vec<u8>) -> Result<Decoder, String> {
-        let bad = |what: &str| format!("not an explorer dataset transfer: {what}");
         let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| bad("magic"))?;
         let (len, rest) = rest
             .split_at_checked(4)
@@ -116,14 +194,49 @@ impl Decoder {
         let header: Header = serde_json::from_slice(h).map_err(|e| bad(&e.to_string()))?;
         let n = header.n;
         let cols = 6 + usize::from(header.sigma) + usize::from(header.sigma_run);
-        if rest.len() != n * (3 + 8 * cols) {
+        let body = n.checked_mul(3 + 8 * cols);
+        let index = match header.curves {
+            Some(k) => n.checked_add(k).and_then(|x| x.checked_mul(4)),
+            None => Some(0),
+        };
+        let want = body.zip(index).and_then(|(a, b)| a.checked_add(b));
+        if want != Some(rest.len()) {
             return Err(bad("wrong length"));
         }
         let samples_at = MAGIC.len() + 4 + len;
-        let mut builder = DatasetBuilder::with_capacity(n);
-        for s in &header.samples {
-            builder.add_sample(s.clone()).map_err(|e| bad(&e))?;
-        }
+        let f64_at = samples_at + 3 * n;
+        let stage = match header.curves {
+            Some(_) => Stage::Copying(
+                Columns {
+                    sample: Vec::with_capacity(n),
+                    theta_i: Vec::with_capacity(n),
+                    phi_i: Vec::with_capacity(n),
+                    theta_r: Vec::with_capacity(n),
+                    phi_r: Vec::with_capacity(n),
+                    lambda: Vec::with_capacity(n),
+                    pol: Vec::with_capacity(n),
+                    brdf: Vec::with_capacity(n),
+                    sigma: Vec::with_capacity(n),
+                    sigma_run: Vec::with_capacity(if header.sigma_run { n } else { 0 }),
+                },
+                Vec::with_capacity(n),
+            ),
+            None => {
+                let mut builder = DatasetBuilder::with_capacity(n);
+                for s in &header.samples {
+                    builder.add_sample(s.clone()).map_err(|e| bad(&e))?;
+                }
+                Stage::Pushing(builder)
+            }
+        };
+        let index = header.curves.map(|k| (f64_at + 8 * cols * n, k));
+        let stage = match (stage, index) {
+            // No rows to copy: the (empty) index is checked now.
+            (Stage::Copying(cols, rows), Some((at, _))) if n == 0 => {
+                checking(&header.samples, cols, rows, &bytes[at..])?
+            }
+            (stage, _) => stage,
+        };
         Ok(Decoder {
             bytes,
             n,
@@ -131,9 +244,10 @@ impl Decoder {
             sigma_run: header.sigma_run,
             samples_at,
             pols_at: samples_at + 2 * n,
-            f64_at: samples_at + 3 * n,
+            f64_at,
+            index,
             next: 0,
-            builder,
+            stage,
             samples: header.samples,
             summary: header.summary,
         })
@@ -149,9 +263,36 @@ impl Decoder {
         self.n == 0
     }
 
-    /// Rows decoded so far.
+    /// The work of opening in all, in rows: a transfer with its index is copied, its
+    /// values checked, then its index checked (that at twice the weight: it reads the
+    /// columns in the curves' order, about twice the time a row of the others takes), so
+    /// that steps of equal work take about equal time; one without an index is pushed a
+    /// row at a time (the rows).
+    pub fn work(&self) -> usize {
+        match &self.stage {
+            Stage::Copying(..) | Stage::Checking(_) => 4 * self.n,
+            Stage::Pushing(_) => self.n,
+        }
+    }
+
+    /// The work done so far (of [`Decoder::work`]).
+    pub fn progress(&self) -> usize {
+        match &self.stage {
+            // Values checked (up to n), then rows of the index checked (twice each).
+            Stage::Checking(b) => {
+                self.n + b.done().min(self.n) + 2 * b.done().saturating_sub(self.n)
+            }
+            Stage::Copying(..) | Stage::Pushing(_) => self.next,
+        }
+    }
+
+    /// How far the decoding is, in rows: [`Decoder::len`] once all the work is done.
     pub fn done(&self) -> usize {
-        self.next
+        let (all, done) = (self.work(), self.progress());
+        if all == 0 {
+            return self.n;
+        }
+        (done as u128 * self.n as u128 / all as u128) as usize
     }
 
     fn f64_at(&self, col: usize, row: usize) -> f64 {
@@ -169,7 +310,6 @@ impl Decoder {
     pub fn samples(&self) -> &[Sample] {
         &self.samples
     }
-
     /// Row `r` (< [`Decoder::len`]) as a point.
     fn point(&self, r: usize) -> Point {
         let polarization = match self.bytes[self.pols_at + r] {
@@ -224,38 +364,131 @@ impl Decoder {
             .collect()
     }
 
-    /// Decodes up to `max_rows` more rows; the rows decoded so far.
+    /// Does about `max_rows` rows more of the work ([`Decoder::work`]; at least one):
+    /// copies rows of every column and of the index, then checks them (see
+    /// [`IndexedBuilder::step`], whole curves), or pushes rows, going on from one to the
+    /// next within the step; returns the work done so far ([`Decoder::progress`]).
     ///
     /// # Errors
-    /// A row out of range (the encoding was not made by [`encode`]).
+    /// A bad value or index (the encoding was not made by [`encode`]).
     pub fn step(&mut self, max_rows: usize) -> Result<usize, String> {
-        let end = self.next.saturating_add(max_rows).min(self.n);
-        for r in self.next..end {
-            let point = self.point(r);
-            self.builder.push(point).map_err(|e| {
-                format!(
-                    "not an explorer dataset transfer: row {}: {}",
-                    r + 1,
-                    e.message
-                )
-            })?;
+        let mut left = max_rows.max(1);
+        while left > 0 && self.progress() < self.work() {
+            let before = self.progress();
+            self.step_stage(left)?;
+            left = left.saturating_sub(self.progress() - before);
         }
-        self.next = end;
-        Ok(end)
+        Ok(self.progress())
     }
 
-    /// The dataset (every row must have been decoded) and the warning summary.
+    /// Up to `max_rows` rows of the work of the current stage (some: `max_rows` > 0).
+    fn step_stage(&mut self, max_rows: usize) -> Result<(), String> {
+        let end = self.next.saturating_add(max_rows.max(1)).min(self.n);
+        let rows = self.next..end;
+        match &mut self.stage {
+            Stage::Copying(cols, curve_rows) => {
+                let b = &self.bytes;
+                let f64s = |col: usize| {
+                    let at = self.f64_at + 8 * (col * self.n + rows.start);
+                    &b[at..at + 8 * rows.len()]
+                };
+                let s = self.samples_at;
+                take_le(
+                    &mut cols.sample,
+                    &b[s + 2 * rows.start..s + 2 * end],
+                    u16::from_le_bytes,
+                );
+                let codes = &b[self.pols_at + rows.start..self.pols_at + end];
+                if let Some(k) = codes.iter().position(|&c| c > 2) {
+                    return Err(bad(&format!(
+                        "row {}: polarization code {}",
+                        rows.start + k + 1,
+                        codes[k]
+                    )));
+                }
+                cols.pol.extend(codes.iter().map(|&c| match c {
+                    0 => Polarization::S,
+                    1 => Polarization::P,
+                    _ => Polarization::Unpolarized,
+                }));
+                for (k, to) in [
+                    &mut cols.theta_i,
+                    &mut cols.phi_i,
+                    &mut cols.theta_r,
+                    &mut cols.phi_r,
+                    &mut cols.lambda,
+                    &mut cols.brdf,
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    take_le(to, f64s(k), f64::from_le_bytes);
+                }
+                if self.sigma {
+                    take_le(&mut cols.sigma, f64s(6), f64::from_le_bytes);
+                } else {
+                    cols.sigma.resize(end, f64::NAN);
+                }
+                if self.sigma_run {
+                    take_le(
+                        &mut cols.sigma_run,
+                        f64s(6 + usize::from(self.sigma)),
+                        f64::from_le_bytes,
+                    );
+                }
+                let (at, _) = self.index.unwrap_or_default();
+                take_le(
+                    curve_rows,
+                    &b[at + 4 * rows.start..at + 4 * end],
+                    u32::from_le_bytes,
+                );
+                self.next = end;
+                if end == self.n {
+                    let (cols, rows) = (std::mem::take(cols), std::mem::take(curve_rows));
+                    self.stage = checking(&self.samples, cols, rows, &b[at + 4 * end..])?;
+                }
+            }
+            Stage::Checking(builder) => {
+                // The index's rows count twice (see `work`).
+                let rows = if builder.done() < self.n {
+                    max_rows
+                } else {
+                    max_rows.div_ceil(2)
+                };
+                builder.step(rows).map_err(|e| bad(&e.message))?;
+            }
+            Stage::Pushing(builder) => {
+                let mut builder = std::mem::take(builder);
+                for r in rows {
+                    builder
+                        .push(self.point(r))
+                        .map_err(|e| bad(&format!("row {}: {}", r + 1, e.message)))?;
+                }
+                self.stage = Stage::Pushing(builder);
+                self.next = end;
+            }
+        }
+        Ok(())
+    }
+
+    /// The dataset (every step must have been done) and the warning summary.
     ///
     /// # Errors
-    /// When rows are left.
+    /// When work is left, or the index does not hold across curves.
     pub fn finish(self) -> Result<(Dataset, String), String> {
-        if self.next < self.n {
+        if self.done() < self.n {
             return Err(format!(
                 "the transfer is decoded up to row {} of {}",
-                self.next, self.n
+                self.done(),
+                self.n
             ));
         }
-        Ok((self.builder.finish(), self.summary))
+        let ds = match self.stage {
+            Stage::Copying(..) => return Err(bad("the columns are not copied")),
+            Stage::Checking(b) => b.finish().map_err(|e| bad(&e.message))?,
+            Stage::Pushing(b) => b.finish(),
+        };
+        Ok((ds, self.summary))
     }
 }
 
@@ -349,5 +582,186 @@ mod tests {
         let mut bytes = encode(&b.finish(), "");
         bytes.push(0);
         assert!(decode(&bytes).unwrap_err().contains("length"));
+    }
+
+    /// Two samples, both analyzers, two λ; rows out of θr order within their curves,
+    /// duplicates, σ on some rows and σ_run on others, φ to normalize.
+    fn several_curves() -> Dataset {
+        let mut b = DatasetBuilder::new();
+        let a = b.add_sample(Sample::new("A")).unwrap();
+        let c = b.add_sample(Sample::new("B")).unwrap();
+        let mut k = 0u32;
+        for lambda_nm in [633.0, 1550.0] {
+            for (sample, pol) in [
+                (a, Polarization::S),
+                (c, Polarization::P),
+                (a, Polarization::P),
+            ] {
+                for theta_r_deg in [20.0, -40.0, 60.0, 20.0, 0.0, 20.0] {
+                    k += 1;
+                    b.push(Point {
+                        sample,
+                        theta_i_deg: 30.0,
+                        phi_i_deg: if k % 4 == 0 { 360.0 } else { 0.0 },
+                        theta_r_deg,
+                        phi_r_deg: 180.0,
+                        lambda_nm,
+                        polarization: pol,
+                        brdf: 0.1 * f64::from(k),
+                        sigma: (k % 3 != 0).then_some(1e-3 * f64::from(k)),
+                        sigma_run: (k % 5 == 0).then_some(2e-3),
+                    })
+                    .unwrap();
+                }
+            }
+        }
+        b.finish()
+    }
+
+    fn curves(ds: &Dataset) -> Vec<(u16, Polarization, f64, f64, Vec<u32>)> {
+        ds.curves()
+            .map(|c| {
+                let rows = c.rows().to_vec();
+                (
+                    c.sample(),
+                    c.polarization(),
+                    c.lambda_nm(),
+                    c.theta_i_deg(),
+                    rows,
+                )
+            })
+            .collect()
+    }
+
+    fn stepped(bytes: Vec<u8>, rows: usize) -> Result<(Dataset, String), String> {
+        let mut d = Decoder::new(bytes)?;
+        let mut steps = 0;
+        while d.progress() < d.work() {
+            let before = d.progress();
+            let now = d.step(rows)?;
+            assert!(now > before && now == d.progress(), "a step does work");
+            steps += 1;
+        }
+        assert!(
+            steps >= d.work() / rows.max(1) / 2,
+            "{steps} steps of {rows}"
+        );
+        d.finish()
+    }
+
+    #[test]
+    fn a_dataset_and_its_index_arrive_as_built_in_any_steps() {
+        let ds = several_curves();
+        assert_eq!(ds.curve_count(), 6);
+        assert_eq!(ds.duplicate_rows().len(), 12, "θr 20° three times a curve");
+        assert!(ds.has_sigma() && ds.has_sigma_run());
+        let bytes = encode(&ds, "1 warning");
+        // The index is carried: the number of curves in the header.
+        let len = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
+        let header: Header = serde_json::from_slice(&bytes[16..16 + len]).unwrap();
+        assert_eq!(header.curves, Some(6));
+        assert_eq!(header.n, ds.len());
+        for rows in [1, 5, 17, 1000] {
+            let (back, summary) = stepped(bytes.clone(), rows).unwrap();
+            assert_eq!(summary, "1 warning");
+            assert_eq!(back, ds, "{rows} rows a step");
+            assert_eq!(back.samples(), ds.samples());
+            assert_eq!(
+                back.points().collect::<Vec<_>>(),
+                ds.points().collect::<Vec<_>>()
+            );
+            assert_eq!(back.curve_count(), ds.curve_count());
+            assert_eq!(curves(&back), curves(&ds));
+            assert_eq!(back.duplicate_rows(), ds.duplicate_rows());
+            assert_eq!(back.sigma_run(4), Some(2e-3));
+            assert_eq!(back.sigma(2), None, "σ unknown stays unknown");
+        }
+        // The same as a dataset built from the rows pushed one by one.
+        let rebuilt = Dataset::from_points(ds.samples().to_vec(), ds.points()).unwrap();
+        let (back, _) = decode(&bytes).unwrap();
+        assert_eq!(curves(&back), curves(&rebuilt));
+        // An empty dataset, with its samples.
+        let mut b = DatasetBuilder::new();
+        b.add_sample(Sample::new("A")).unwrap();
+        let (empty, _) = decode(&encode(&b.finish(), "")).unwrap();
+        assert!(empty.is_empty() && empty.curve_count() == 0);
+        assert_eq!(empty.samples().len(), 1);
+    }
+
+    /// The offsets of `curve_rows` and `curve_len` in an encoding of `ds`.
+    fn index_at(bytes: &[u8], ds: &Dataset) -> (usize, usize) {
+        let lens = bytes.len() - 4 * ds.curve_count();
+        (lens - 4 * ds.len(), lens)
+    }
+
+    fn set_u32(bytes: &mut [u8], at: usize, v: u32) {
+        bytes[at..at + 4].copy_from_slice(&v.to_le_bytes());
+    }
+
+    #[test]
+    fn a_wrong_or_truncated_transfer_is_refused() {
+        let ds = several_curves();
+        let good = encode(&ds, "");
+        let (rows_at, lens_at) = index_at(&good, &ds);
+        let refused = |bytes: Vec<u8>| stepped(bytes, 7).unwrap_err();
+        // Two rows of a curve swapped.
+        let mut b = good.clone();
+        let (r0, r1) = (
+            ds.curves().next().unwrap().rows()[0],
+            ds.curves().next().unwrap().rows()[1],
+        );
+        set_u32(&mut b, rows_at, r1);
+        set_u32(&mut b, rows_at + 4, r0);
+        assert!(refused(b).contains("sorts after it"));
+        // A row of the index past the end; a row listed twice.
+        let mut b = good.clone();
+        set_u32(&mut b, rows_at + 8, 500);
+        assert!(refused(b).contains("past the file's 36 rows"));
+        let mut b = good.clone();
+        set_u32(&mut b, rows_at + 4 * 7, r0);
+        assert!(refused(b).contains("curve index"));
+        // Curve lengths that do not add up.
+        let mut b = good.clone();
+        set_u32(&mut b, lens_at, 5);
+        assert!(refused(b).contains("curve index"));
+        // Truncated, or with a byte more.
+        for cut in [1, 4, 4 * ds.curve_count(), 100] {
+            assert!(refused(good[..good.len() - cut].to_vec()).contains("wrong length"));
+        }
+        let mut b = good.clone();
+        b.push(0);
+        assert!(refused(b).contains("wrong length"));
+        // A bad value in the columns, and a bad analyzer code.
+        let f64_at = rows_at - 8 * (6 + 2) * ds.len();
+        let mut b = good.clone();
+        b[f64_at + 8 * 3..f64_at + 8 * 4].copy_from_slice(&f64::NAN.to_le_bytes());
+        assert_eq!(
+            refused(b),
+            "not an explorer dataset transfer: row 4: θi must be a finite number, found NaN"
+        );
+        let pols_at = f64_at - ds.len();
+        let mut b = good.clone();
+        b[pols_at + 9] = 7;
+        assert!(refused(b).contains("row 10: polarization code 7"));
+    }
+
+    /// Every byte of an encoding changed in turn: an error, or a dataset that is the one
+    /// its rows make (pushed one by one); never a panic or another index.
+    #[test]
+    fn no_changed_byte_gives_a_wrong_dataset() {
+        let ds = several_curves();
+        let good = encode(&ds, "");
+        for at in 0..good.len() {
+            for flip in [0x01, 0x80, 0xff] {
+                let mut b = good.clone();
+                b[at] ^= flip;
+                if let Ok((got, _)) = stepped(b, 5) {
+                    let want = Dataset::from_points(got.samples().to_vec(), got.points()).unwrap();
+                    assert_eq!(got, want, "byte {at}");
+                    assert_eq!(curves(&got), curves(&want), "byte {at}");
+                    assert_eq!(got.duplicate_rows(), want.duplicate_rows(), "byte {at}");
+                }
+            }
+        }
     }
 }

@@ -43,7 +43,7 @@
 //! one column per core at a time, its CRC-32 computed piece by piece and combined.
 
 use crate::ReadOptions;
-use crate::dataset::{Columns, Dataset, Field, Point, Sample};
+use crate::dataset::{Columns, Dataset, Field, Point, Sample, azimuth_as_stored, first_bad};
 use crate::error::{DataError, ReadReport, Warnings};
 use crate::polarization::Polarization;
 use crate::text::warn_brdf;
@@ -357,11 +357,6 @@ struct Quick {
     rows: u64,
 }
 
-/// A φ as the dataset keeps it: in [0, 360), +0 for zero.
-fn azimuth_as_stored(p: f64) -> bool {
-    ((p > 0.0) & (p < 360.0)) | (p.to_bits() == 0)
-}
-
 /// Reads `v` from `off` in pieces (see [`Buf::read`]).
 fn read_piece<T: bytemuck::Pod>(
     src: &Source<'_>,
@@ -606,19 +601,6 @@ pub(crate) fn read_binary_file(
     read_source(&Source::File(f, len), name, opts)
 }
 
-/// The index of the first element that fails `ok`: whole blocks checked without
-/// a branch per element (vectorized), the failing block then searched.
-fn first_bad<T: Copy>(v: &[T], ok: impl Fn(T) -> bool) -> Option<usize> {
-    const BLOCK: usize = 4096;
-    v.chunks(BLOCK).enumerate().find_map(|(k, c)| {
-        if c.iter().fold(true, |all, &x| all & ok(x)) {
-            None
-        } else {
-            c.iter().position(|&x| !ok(x)).map(|i| k * BLOCK + i)
-        }
-    })
-}
-
 const MAX: f64 = f64::MAX;
 
 fn read_source(src: &Source<'_>, name: &str, opts: &ReadOptions) -> Result<ReadReport, DataError> {
@@ -711,7 +693,7 @@ fn read_source(src: &Source<'_>, name: &str, opts: &ReadOptions) -> Result<ReadR
         sigma_run,
     };
     let ds = match (curve_rows, curve_len) {
-        (Some(rows), Some(lens)) => Dataset::from_columns_indexed(samples, cols, &rows, &lens)
+        (Some(rows), Some(lens)) => Dataset::from_columns_indexed(samples, cols, rows, &lens)
             .map_err(|m| DataError::new(m).in_file(name))?,
         (None, None) => Dataset::from_columns(samples, cols),
         _ => {

@@ -362,21 +362,32 @@ impl PartialEq for Dataset {
     }
 }
 
-/// A dataset's columns read whole (the binary format), every value already
-/// range-checked and φ normalized as [`Point::check`] does; `sigma_run` empty or
-/// as long as the others (NaN where a row has none).
-#[derive(Debug, Default)]
-pub(crate) struct Columns {
-    pub(crate) sample: Vec<SampleIdx>,
-    pub(crate) theta_i: Vec<f64>,
-    pub(crate) phi_i: Vec<f64>,
-    pub(crate) theta_r: Vec<f64>,
-    pub(crate) phi_r: Vec<f64>,
-    pub(crate) lambda: Vec<f64>,
-    pub(crate) pol: Vec<Polarization>,
-    pub(crate) brdf: Vec<f64>,
-    pub(crate) sigma: Vec<f64>,
-    pub(crate) sigma_run: Vec<f64>,
+/// A dataset's columns, whole, one value per row in each (the binary format reads
+/// them so; [`IndexedBuilder`] takes them with a stored curve index). Inside the
+/// crate (the binary reader), every value is already range-checked and φ normalized
+/// as [`Point::check`] does; [`IndexedBuilder`] checks them itself.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Columns {
+    /// Sample index of each row (into the samples given with the columns).
+    pub sample: Vec<SampleIdx>,
+    /// θi, degrees.
+    pub theta_i: Vec<f64>,
+    /// φi, degrees.
+    pub phi_i: Vec<f64>,
+    /// θr, degrees.
+    pub theta_r: Vec<f64>,
+    /// φr, degrees.
+    pub phi_r: Vec<f64>,
+    /// λ, nm.
+    pub lambda: Vec<f64>,
+    /// Polarization.
+    pub pol: Vec<Polarization>,
+    /// BRDF, sr⁻¹.
+    pub brdf: Vec<f64>,
+    /// σ, sr⁻¹, NaN where a row has none.
+    pub sigma: Vec<f64>,
+    /// σ_run, sr⁻¹, NaN where a row has none; empty when no row has one.
+    pub sigma_run: Vec<f64>,
 }
 
 /// Builds a [`Dataset`] row by row. Each row joins its curve as it is pushed (so the work
@@ -545,6 +556,339 @@ impl DatasetBuilder {
     }
 }
 
+/// Builds a [`Dataset`] from whole [`Columns`] and their stored curve index (as the
+/// binary format stores it: `curve_rows`, the rows of curve 0 in their order, then
+/// curve 1's, …; `curve_len`, each curve's number of rows), checking both a step at
+/// a time, so that a large dataset can be taken over without a long pause (the
+/// explorer's page takes the worker's dataset so) and without indexing it again.
+///
+/// [`IndexedBuilder::step`] first checks the values, rows in order, as
+/// [`DatasetBuilder::push`] does (the same message for the first bad row; φ
+/// normalized to [0, 360)), then the index, whole curves in order: the index is
+/// taken only if it is the one [`DatasetBuilder`] would build from the rows (every
+/// row in exactly one curve, each curve's rows of one key and in order by θr, φr,
+/// φi, equal rows in row order, the curves in order of first appearance, no two of
+/// one key). The dataset is then equal to the one built by pushing the rows, with
+/// the same curves and duplicate rows. Anything else is an error, never a panic.
+#[derive(Debug)]
+pub struct IndexedBuilder {
+    ds: Dataset,
+    rows: Vec<u32>,
+    /// Where each curve starts in `rows`, and `rows.len()` last.
+    starts: Vec<usize>,
+    /// Which rows the curves checked so far list.
+    seen: Vec<AtomicU64>,
+    /// Rows whose values are checked.
+    checked: usize,
+    /// The curves checked, in order.
+    curves: Vec<Curve>,
+    /// Their duplicate rows: (curve, row).
+    dups: Vec<(u32, u32)>,
+}
+
+impl IndexedBuilder {
+    /// Takes the columns (each as long as `brdf`; `sigma_run` empty or as long),
+    /// the samples they refer to (distinct ids) and the stored curve index. Work:
+    /// per curve (and one pass over σ_run), not per row.
+    ///
+    /// # Errors
+    /// Columns of unequal lengths, a sample id twice, or an index whose lengths do
+    /// not add up to the rows.
+    pub fn new(
+        samples: Vec<Sample>,
+        cols: Columns,
+        curve_rows: Vec<u32>,
+        curve_len: &[u32],
+    ) -> Result<IndexedBuilder, DataError> {
+        let n = cols.brdf.len();
+        let lens = [
+            ("sample", cols.sample.len()),
+            ("theta_i_deg", cols.theta_i.len()),
+            ("phi_i_deg", cols.phi_i.len()),
+            ("theta_r_deg", cols.theta_r.len()),
+            ("phi_r_deg", cols.phi_r.len()),
+            ("lambda_nm", cols.lambda.len()),
+            ("polarization", cols.pol.len()),
+            ("sigma_sr", cols.sigma.len()),
+        ];
+        let run = cols.sigma_run.len();
+        if let Some((name, len)) = lens
+            .into_iter()
+            .chain((run != 0).then_some(("sigma_run_sr", run)))
+            .find(|&(_, len)| len != n)
+        {
+            return Err(
+                DataError::new(format!("column {name} has {len} rows, brdf_sr has {n}"))
+                    .with_field(name),
+            );
+        }
+        let mut ids = std::collections::HashSet::with_capacity(samples.len());
+        if let Some(s) = samples.iter().find(|s| !ids.insert(s.id.as_str())) {
+            return Err(DataError::new(format!(
+                "sample \"{}\" is defined twice",
+                s.id
+            )));
+        }
+        IndexedBuilder::start(Dataset::with_columns(samples, cols), curve_rows, curve_len)
+            .map_err(DataError::new)
+    }
+
+    /// The builder of `ds` (its columns, no index yet) with the stored index, its
+    /// lengths checked.
+    fn start(ds: Dataset, rows: Vec<u32>, lens: &[u32]) -> Result<IndexedBuilder, String> {
+        let n = ds.len();
+        if rows.len() != n {
+            return Err(format!(
+                "the curve index lists {} rows, the file has {n}",
+                rows.len()
+            ));
+        }
+        let mut starts = Vec::with_capacity(lens.len() + 1);
+        let mut at = 0usize;
+        for (c, &len) in lens.iter().enumerate() {
+            if len == 0 || at + len as usize > n {
+                return Err(format!(
+                    "curve index: curve {c} has {len} rows after {at} listed, of {n} in all"
+                ));
+            }
+            starts.push(at);
+            at += len as usize;
+        }
+        if at != n {
+            return Err(format!(
+                "curve index: its {} curves list {at} rows, the file has {n}",
+                lens.len()
+            ));
+        }
+        starts.push(n);
+        Ok(IndexedBuilder {
+            // Which rows are listed (each once: n listed, so none missing means none twice).
+            seen: (0..n.div_ceil(64)).map(|_| AtomicU64::new(0)).collect(),
+            curves: Vec::with_capacity(lens.len()),
+            ds,
+            rows,
+            starts,
+            checked: 0,
+            dups: Vec::new(),
+        })
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.ds.len()
+    }
+
+    /// True if there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.ds.is_empty()
+    }
+
+    /// The work in all, in rows: each row's values checked, then each row of the
+    /// index checked (twice the rows).
+    pub fn work(&self) -> usize {
+        2 * self.len()
+    }
+
+    /// The work done so far (see [`IndexedBuilder::work`]).
+    pub fn done(&self) -> usize {
+        self.checked + self.starts[self.curves.len()]
+    }
+
+    /// Does about `max_rows` rows more of the work (see [`IndexedBuilder::work`]):
+    /// the values of that many rows, or else the index's next curves up to that
+    /// many rows (at least one curve, whole); returns the work done so far.
+    ///
+    /// # Errors
+    /// The first bad value (its row and field, as [`DatasetBuilder::push`] says), or
+    /// the first curve of the index that is not the rows' (which curve or row).
+    pub fn step(&mut self, max_rows: usize) -> Result<usize, DataError> {
+        let n = self.len();
+        let max = max_rows.max(1);
+        if self.checked < n {
+            let end = self.checked.saturating_add(max).min(n);
+            self.check_values(self.checked..end)?;
+            self.checked = end;
+        } else if self.curves.len() + 1 < self.starts.len() {
+            let first = self.curves.len();
+            let from = self.starts[first];
+            let last = self.starts[first + 1..]
+                .iter()
+                .position(|&s| s - from > max)
+                .map_or(self.starts.len() - 1, |k| (first + k).max(first + 1));
+            self.verify_curves(last).map_err(DataError::new)?;
+        }
+        Ok(self.done())
+    }
+
+    /// The dataset, once all the work is done ([`IndexedBuilder::step`] returned
+    /// [`IndexedBuilder::work`]).
+    ///
+    /// # Errors
+    /// Work left, a row listed in two curves, curves out of order of first
+    /// appearance, or two curves of one key.
+    pub fn finish(self) -> Result<Dataset, DataError> {
+        if self.done() < self.work() {
+            return Err(DataError::new(format!(
+                "the dataset is checked up to {} of {} (values, then the curve index)",
+                self.done(),
+                self.work()
+            )));
+        }
+        self.finish_checked().map_err(DataError::new)
+    }
+
+    /// Checks the values of `rows` (quick checks over each column, the compiler
+    /// vectorizes them; the first bad row then as [`Point::check`] says) and
+    /// normalizes their φ.
+    // `&` rather than `Range::contains`: no branch per element, so the checks vectorize.
+    #[allow(clippy::manual_range_contains)]
+    fn check_values(&mut self, rows: std::ops::Range<usize>) -> Result<(), DataError> {
+        const MAX: f64 = f64::MAX;
+        let d = &self.ds;
+        let ns = d.samples.len();
+        let finite = |x: f64| x.abs() <= MAX;
+        let sigma = |s: f64| s.is_nan() | ((s > 0.0) & (s <= MAX));
+        let r = rows.clone();
+        let bad = [
+            first_bad(&d.sample[r.clone()], |s| (s as usize) < ns),
+            first_bad(&d.theta_i[r.clone()], |t| (t >= 0.0) & (t < 90.0)),
+            first_bad(&d.phi_i[r.clone()], finite),
+            first_bad(&d.theta_r[r.clone()], |t| (t >= -90.0) & (t <= 90.0)),
+            first_bad(&d.phi_r[r.clone()], finite),
+            first_bad(&d.lambda[r.clone()], |l| (l > 0.0) & (l <= MAX)),
+            first_bad(&d.brdf[r.clone()], finite),
+            first_bad(&d.sigma[r.clone()], sigma),
+            first_bad(d.sigma_run.get(r.clone()).unwrap_or_default(), sigma),
+        ];
+        if let Some(k) = bad.into_iter().flatten().min() {
+            let row = rows.start + k;
+            let mut p = d.point(row);
+            return Err(match p.check() {
+                Err(e) => DataError::new(format!("row {}: {}", row + 1, e.message))
+                    .with_field(e.field.csv_name()),
+                Ok(()) => DataError::new(format!(
+                    "row {}: no sample with index {} (the dataset has {ns})",
+                    row + 1,
+                    p.sample
+                ))
+                .with_field(Field::Sample.csv_name()),
+            });
+        }
+        for v in [&mut self.ds.phi_i[rows.clone()], &mut self.ds.phi_r[rows]] {
+            if first_bad(v, azimuth_as_stored).is_some() {
+                v.iter_mut().for_each(|p| *p = normalize_azimuth_deg(*p));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks the index's curves from the next one up to `last` (excluded), on
+    /// every core with the `parallel` feature.
+    fn verify_curves(&mut self, last: usize) -> Result<(), String> {
+        let (ds, rows, starts, seen) = (&self.ds, &self.rows, &self.starts, &self.seen);
+        let check =
+            |c: usize| ds.check_stored_curve(c as u32, &rows[starts[c]..starts[c + 1]], seen);
+        let first = self.curves.len();
+        #[cfg(feature = "parallel")]
+        let checked: Vec<_> = {
+            use rayon::prelude::*;
+            (first..last).into_par_iter().map(check).collect()
+        };
+        #[cfg(not(feature = "parallel"))]
+        let checked: Vec<_> = (first..last).map(check).collect();
+        for res in checked {
+            let (curve, d) = res?;
+            let ci = self.curves.len() as u32;
+            self.dups.extend(d.into_iter().map(|r| (ci, r)));
+            self.curves.push(curve);
+        }
+        Ok(())
+    }
+
+    /// The dataset, every curve checked: what is left to check is across curves.
+    fn finish_checked(self) -> Result<Dataset, String> {
+        let IndexedBuilder {
+            mut ds,
+            rows,
+            starts,
+            seen,
+            curves,
+            dups,
+            ..
+        } = self;
+        let n = ds.len();
+        let all = |k: usize, w: &AtomicU64| {
+            let want = if (k + 1) * 64 <= n {
+                u64::MAX
+            } else {
+                (1u64 << (n % 64)) - 1
+            };
+            w.load(AtomicOrdering::Relaxed) == want
+        };
+        if !seen.iter().enumerate().all(|(k, w)| all(k, w)) {
+            // A row listed twice: the first one, in curve order, for the message.
+            let mut curve_of = vec![u32::MAX; n];
+            for (c, w) in starts.windows(2).enumerate() {
+                for &r in &rows[w[0]..w[1]] {
+                    if curve_of[r as usize] != u32::MAX {
+                        return Err(format!(
+                            "curve index: row {} is listed in curve {} and in curve {c}",
+                            r + 1,
+                            curve_of[r as usize]
+                        ));
+                    }
+                    curve_of[r as usize] = c as u32;
+                }
+            }
+        }
+        let mut by_key = rustc_hash::FxHashMap::default();
+        by_key.reserve(curves.len());
+        let mut prev_first = None::<u32>;
+        for (ci, (c, w)) in curves.iter().zip(starts.windows(2)).enumerate() {
+            let first = rows[w[0]..w[1]].iter().copied().min().unwrap_or(0);
+            if prev_first.is_some_and(|p| p >= first) {
+                return Err(format!(
+                    "curve index: curve {ci} (first row {}) is not in order of first appearance",
+                    first + 1
+                ));
+            }
+            prev_first = Some(first);
+            let key = c.key.expect("curve key set on creation");
+            if let Some(old) = by_key.insert(key, ci as u32) {
+                return Err(format!(
+                    "curve index: curves {old} and {ci} have the same sample, polarization, λ and θi"
+                ));
+            }
+        }
+        ds.index = Index {
+            curves,
+            by_key,
+            arrived_dups: dups,
+            ..Index::default()
+        };
+        ds.finish_index();
+        Ok(ds)
+    }
+}
+
+/// A φ as the dataset keeps it: in [0, 360), +0 for zero.
+pub(crate) fn azimuth_as_stored(p: f64) -> bool {
+    ((p > 0.0) & (p < 360.0)) | (p.to_bits() == 0)
+}
+
+/// The index of the first element that fails `ok`: whole blocks checked without
+/// a branch per element (vectorized), the failing block then searched.
+pub(crate) fn first_bad<T: Copy>(v: &[T], ok: impl Fn(T) -> bool) -> Option<usize> {
+    const BLOCK: usize = 4096;
+    v.chunks(BLOCK).enumerate().find_map(|(k, c)| {
+        if c.iter().fold(true, |all, &x| all & ok(x)) {
+            None
+        } else {
+            c.iter().position(|&x| !ok(x)).map(|i| k * BLOCK + i)
+        }
+    })
+}
+
 impl Dataset {
     /// Builds a dataset from samples and points (each range-checked).
     pub fn from_points(
@@ -685,111 +1029,20 @@ impl Dataset {
     /// of one key — and the duplicate rows are found on the way. Otherwise the
     /// error says which curve or row disagrees (the first in curve order). Work: one
     /// pass over the listed rows, the curves on every core (the `parallel`
-    /// feature), no hashing per row.
+    /// feature), no hashing per row. [`IndexedBuilder`] does the same in steps.
     pub(crate) fn from_columns_indexed(
         samples: Vec<Sample>,
         cols: Columns,
-        rows: &[u32],
+        rows: Vec<u32>,
         lens: &[u32],
     ) -> Result<Dataset, String> {
-        let mut ds = Dataset::with_columns(samples, cols);
-        let n = ds.len();
-        if rows.len() != n {
-            return Err(format!(
-                "the curve index lists {} rows, the file has {n}",
-                rows.len()
-            ));
-        }
-        let mut starts = Vec::with_capacity(lens.len() + 1);
-        let mut at = 0usize;
-        for (c, &len) in lens.iter().enumerate() {
-            if len == 0 || at + len as usize > n {
-                return Err(format!(
-                    "curve index: curve {c} has {len} rows after {at} listed, of {n} in all"
-                ));
-            }
-            starts.push(at);
-            at += len as usize;
-        }
-        if at != n {
-            return Err(format!(
-                "curve index: its {} curves list {at} rows, the file has {n}",
-                lens.len()
-            ));
-        }
-        starts.push(n);
-        // Which rows are listed (each once: n listed, so none missing means none twice).
-        let seen: Vec<AtomicU64> = (0..n.div_ceil(64)).map(|_| AtomicU64::new(0)).collect();
-        let check =
-            |c: usize| ds.check_stored_curve(c as u32, &rows[starts[c]..starts[c + 1]], &seen);
-        #[cfg(feature = "parallel")]
-        let checked: Vec<_> = {
-            use rayon::prelude::*;
-            (0..lens.len()).into_par_iter().map(check).collect()
-        };
-        #[cfg(not(feature = "parallel"))]
-        let checked: Vec<_> = (0..lens.len()).map(check).collect();
-        let mut curves: Vec<Curve> = Vec::with_capacity(lens.len());
-        let mut dups = Vec::new();
-        for res in checked {
-            let (curve, d) = res?;
-            dups.extend(d.into_iter().map(|r| (curves.len() as u32, r)));
-            curves.push(curve);
-        }
-        let all = |k: usize, w: &AtomicU64| {
-            let want = if (k + 1) * 64 <= n {
-                u64::MAX
-            } else {
-                (1u64 << (n % 64)) - 1
-            };
-            w.load(AtomicOrdering::Relaxed) == want
-        };
-        if !seen.iter().enumerate().all(|(k, w)| all(k, w)) {
-            // A row listed twice: the first one, in curve order, for the message.
-            let mut curve_of = vec![u32::MAX; n];
-            for (c, w) in starts.windows(2).enumerate() {
-                for &r in &rows[w[0]..w[1]] {
-                    if curve_of[r as usize] != u32::MAX {
-                        return Err(format!(
-                            "curve index: row {} is listed in curve {} and in curve {c}",
-                            r + 1,
-                            curve_of[r as usize]
-                        ));
-                    }
-                    curve_of[r as usize] = c as u32;
-                }
-            }
-        }
-        let mut by_key = rustc_hash::FxHashMap::default();
-        by_key.reserve(curves.len());
-        let mut prev_first = None::<u32>;
-        for (ci, (c, w)) in curves.iter().zip(starts.windows(2)).enumerate() {
-            let first = rows[w[0]..w[1]].iter().copied().min().unwrap_or(0);
-            if prev_first.is_some_and(|p| p >= first) {
-                return Err(format!(
-                    "curve index: curve {ci} (first row {}) is not in order of first appearance",
-                    first + 1
-                ));
-            }
-            prev_first = Some(first);
-            let key = c.key.expect("curve key set on creation");
-            if let Some(old) = by_key.insert(key, ci as u32) {
-                return Err(format!(
-                    "curve index: curves {old} and {ci} have the same sample, polarization, λ and θi"
-                ));
-            }
-        }
-        ds.index = Index {
-            curves,
-            by_key,
-            arrived_dups: dups,
-            ..Index::default()
-        };
-        ds.finish_index();
-        Ok(ds)
+        let mut b = IndexedBuilder::start(Dataset::with_columns(samples, cols), rows, lens)?;
+        b.checked = b.ds.len();
+        b.verify_curves(b.starts.len() - 1)?;
+        b.finish_checked()
     }
 
-    /// One stored curve `ci` listing `list` (see [`Dataset::from_columns_indexed`]):
+    /// One stored curve `ci` listing `list` (see [`IndexedBuilder`]):
     /// its rows in range, of one key, in order; marked in `seen`. The curve, and its
     /// duplicate rows (each row equal to the one before it).
     fn check_stored_curve(

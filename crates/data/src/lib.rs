@@ -55,8 +55,8 @@ pub use columns::{
     MappingEntry,
 };
 pub use dataset::{
-    CurveKey, CurveView, Dataset, DatasetBuilder, Field, Point, RangeError, Sample, SampleIdx,
-    Selection, normalize_azimuth_deg, value_key,
+    Columns, CurveKey, CurveView, Dataset, DatasetBuilder, Field, IndexedBuilder, Point,
+    RangeError, Sample, SampleIdx, Selection, normalize_azimuth_deg, value_key,
 };
 pub use error::{DataError, ReadReport, Warning, WarningKind};
 pub use polarization::{Polarization, parse_polarization, polarization_index};
