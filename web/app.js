@@ -359,8 +359,10 @@
       done = explorer.open_step(rows);
       const ms = performance.now() - t0;
       longest = Math.max(longest, ms);
-      // By the rows this step did (its last one may do fewer than asked).
-      rows = Math.min(1 << 24, Math.max(5000, Math.round((done - before) * 16 / Math.max(ms, 1))));
+      // By the rows this step did (the last of a stage may do fewer than asked), at most
+      // twice the last step's (one fast step does not make the next one long).
+      const next = Math.round((done - before) * 16 / Math.max(ms, 1));
+      rows = Math.min(2 * rows, 1 << 24, Math.max(5000, next));
       await new Promise((resolve) => { setTimeout(resolve, 0); });
     }
     const t0 = performance.now();

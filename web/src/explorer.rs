@@ -714,7 +714,7 @@ impl Explorer {
         d.step(max_rows).map_err(|e| JsError::new(&e))
     }
 
-    /// Finishes opening (the checks across curves, the lookups by sample, analyzer, λ,
+    /// Finishes opening (no row listed twice, the lookups by sample, analyzer, λ,
     /// θi); the new dataset's handle.
     ///
     /// # Errors

@@ -584,6 +584,10 @@ pub struct IndexedBuilder {
     curves: Vec<Curve>,
     /// Their duplicate rows: (curve, row).
     dups: Vec<(u32, u32)>,
+    /// The checked curves by key, and the last one's first row (the curves must be in
+    /// order of first appearance).
+    by_key: rustc_hash::FxHashMap<CurveKey, u32>,
+    prev_first: Option<u32>,
 }
 
 impl IndexedBuilder {
@@ -670,6 +674,8 @@ impl IndexedBuilder {
             starts,
             checked: 0,
             dups: Vec::new(),
+            by_key: rustc_hash::FxHashMap::default(),
+            prev_first: None,
         })
     }
 
@@ -700,7 +706,9 @@ impl IndexedBuilder {
     ///
     /// # Errors
     /// The first bad value (its row and field, as [`DatasetBuilder::push`] says), or
-    /// the first curve of the index that is not the rows' (which curve or row).
+    /// the first curve of the index that is not the rows' (which curve or row: one
+    /// of another key or out of order, out of order of first appearance, or of the
+    /// key of an earlier one).
     pub fn step(&mut self, max_rows: usize) -> Result<usize, DataError> {
         let n = self.len();
         let max = max_rows.max(1);
@@ -724,8 +732,7 @@ impl IndexedBuilder {
     /// [`IndexedBuilder::work`]).
     ///
     /// # Errors
-    /// Work left, a row listed in two curves, curves out of order of first
-    /// appearance, or two curves of one key.
+    /// Work left, or a row listed in two curves.
     pub fn finish(self) -> Result<Dataset, DataError> {
         if self.done() < self.work() {
             return Err(DataError::new(format!(
@@ -797,15 +804,29 @@ impl IndexedBuilder {
         #[cfg(not(feature = "parallel"))]
         let checked: Vec<_> = (first..last).map(check).collect();
         for res in checked {
-            let (curve, d) = res?;
+            let (curve, d, first) = res?;
             let ci = self.curves.len() as u32;
+            if self.prev_first.is_some_and(|p| p >= first) {
+                return Err(format!(
+                    "curve index: curve {ci} (first row {}) is not in order of first appearance",
+                    first + 1
+                ));
+            }
+            self.prev_first = Some(first);
+            let key = curve.key.expect("curve key set on creation");
+            if let Some(old) = self.by_key.insert(key, ci) {
+                return Err(format!(
+                    "curve index: curves {old} and {ci} have the same sample, polarization, λ and θi"
+                ));
+            }
             self.dups.extend(d.into_iter().map(|r| (ci, r)));
             self.curves.push(curve);
         }
         Ok(())
     }
 
-    /// The dataset, every curve checked: what is left to check is across curves.
+    /// The dataset, every curve checked (in order, each against the ones before it):
+    /// what is left to check is that no row is listed twice.
     fn finish_checked(self) -> Result<Dataset, String> {
         let IndexedBuilder {
             mut ds,
@@ -814,6 +835,7 @@ impl IndexedBuilder {
             seen,
             curves,
             dups,
+            by_key,
             ..
         } = self;
         let n = ds.len();
@@ -839,25 +861,6 @@ impl IndexedBuilder {
                     }
                     curve_of[r as usize] = c as u32;
                 }
-            }
-        }
-        let mut by_key = rustc_hash::FxHashMap::default();
-        by_key.reserve(curves.len());
-        let mut prev_first = None::<u32>;
-        for (ci, (c, w)) in curves.iter().zip(starts.windows(2)).enumerate() {
-            let first = rows[w[0]..w[1]].iter().copied().min().unwrap_or(0);
-            if prev_first.is_some_and(|p| p >= first) {
-                return Err(format!(
-                    "curve index: curve {ci} (first row {}) is not in order of first appearance",
-                    first + 1
-                ));
-            }
-            prev_first = Some(first);
-            let key = c.key.expect("curve key set on creation");
-            if let Some(old) = by_key.insert(key, ci as u32) {
-                return Err(format!(
-                    "curve index: curves {old} and {ci} have the same sample, polarization, λ and θi"
-                ));
             }
         }
         ds.index = Index {
@@ -1043,14 +1046,14 @@ impl Dataset {
     }
 
     /// One stored curve `ci` listing `list` (see [`IndexedBuilder`]):
-    /// its rows in range, of one key, in order; marked in `seen`. The curve, and its
-    /// duplicate rows (each row equal to the one before it).
+    /// its rows in range, of one key, in order; marked in `seen`. The curve, its
+    /// duplicate rows (each row equal to the one before it) and its first row.
     fn check_stored_curve(
         &self,
         ci: u32,
         list: &[u32],
         seen: &[AtomicU64],
-    ) -> Result<(Curve, Vec<u32>), String> {
+    ) -> Result<(Curve, Vec<u32>, u32), String> {
         let n = self.len();
         let row = |r: u32| {
             (r as usize).lt(&n).then_some(r as usize).ok_or_else(|| {
@@ -1122,7 +1125,7 @@ impl Dataset {
             rows: list.to_vec(),
             in_order: true,
         };
-        Ok((curve, dups))
+        Ok((curve, dups, first))
     }
 
     fn with_columns(samples: Vec<Sample>, c: Columns) -> Dataset {
