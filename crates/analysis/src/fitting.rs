@@ -846,16 +846,19 @@ impl specula_fit::Model for Objective<'_> {
     /// come within its distance of a bound and closer to it at [`WATCH_STEPS`] accepted
     /// points in a row.
     fn stop_at(&self, u: &[f64], sse: f64) -> bool {
+        let agree = self.agree.get();
+        let tol = self.watch.get();
+        let watching = tol.iter().flatten().any(|&t| t > 0.0);
+        if agree.is_none() && !watching {
+            return false;
+        }
         let mut buf = [0.0; MAX_PARAMS];
         let p = self.params_of(u, &mut buf);
-        if let Some(a) = self.agree.get() {
-            if a.reached(p, sse) {
-                self.agreed.set(true);
-                return true;
-            }
+        if agree.is_some_and(|a| a.reached(p, sse)) {
+            self.agreed.set(true);
+            return true;
         }
-        let tol = self.watch.get();
-        if tol.iter().flatten().all(|&t| t <= 0.0) {
+        if !watching {
             return false;
         }
         let mut d = [[f64::INFINITY; 2]; MAX_PARAMS];
@@ -1396,15 +1399,15 @@ pub(crate) fn polish(
         if r_p.termination.is_converged() {
             // ρ and m first; the index only when nothing else is on a bound (holding n on 1
             // can cost SSE, and must not undo the others' holds).
-            let free_before: Vec<bool> = params.iter().map(|p| !p.fixed).collect();
-            pinned += hold_on_bounds(&mut params, &objective, &r_p, &reached, &tol_of, &involved);
-            let held_weight_or_m = (0..params.len())
-                .any(|j| free_before[j] && params[j].fixed && objective.tf[j] != Tf::Identity);
-            if held_weight_or_m {
-                // The index only when nothing else is on a bound: one the watch held goes
-                // free again.
-                watch.free_index(&mut params, &objective);
-            }
+            pinned += hold_on_bounds(
+                &mut params,
+                &objective,
+                &r_p,
+                &reached,
+                &tol_of,
+                &involved,
+                &mut watch,
+            );
             if pinned == 0 && singular.is_some() {
                 // The roughness of a lobe whose weight is held at 0 is not determined.
                 pinned += hold_undetermined(
@@ -1807,7 +1810,8 @@ impl BoundWatch {
 }
 
 /// After a converged run, each free parameter that ended on its bound held there, the
-/// others from the point `reached`; the number held.
+/// others from the point `reached`; the number held. ρ and m first: the index only when
+/// nothing else is on a bound, and then an index the bound `watch` held goes free again.
 fn hold_on_bounds(
     params: &mut [Parameter],
     objective: &Objective<'_>,
@@ -1815,6 +1819,7 @@ fn hold_on_bounds(
     reached: &[f64],
     tol_of: &impl Fn(usize, f64) -> f64,
     involved: &impl Fn(&str) -> bool,
+    watch: &mut BoundWatch,
 ) -> usize {
     let mut pinned = 0;
     let any_weight_or_m = (0..params.len()).any(|j| {
@@ -1859,6 +1864,9 @@ fn hold_on_bounds(
         } else {
             params[j].value = reached[j];
         }
+    }
+    if any_weight_or_m {
+        watch.free_index(params, objective);
     }
     pinned
 }
