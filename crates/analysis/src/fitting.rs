@@ -959,18 +959,26 @@ impl Objective<'_> {
         if !scaled && self.coupling.is_none() {
             return;
         }
-        for row in out.chunks_exact_mut(n) {
-            // ∂p/∂u is diagonal but for the weights' entries under n and k ([`Coupling`];
-            // zero where either is pinned): ∂r/∂u_n gains Σ_w ∂r/∂p_w ∂p_w/∂u_n.
-            let mut add = [0.0; MAX_PARAMS];
-            if let Some(c) = &self.coupling {
-                for w in c.weights() {
-                    for t in [Some(c.n), c.k].into_iter().flatten() {
-                        add[t] += row[w] * d[w * n + t];
-                    }
+        // ∂p/∂u is diagonal but for the weights' entries under n and k ([`Coupling`]; zero
+        // where either is pinned): ∂r/∂u_n gains Σ_w ∂r/∂p_w ∂p_w/∂u_n. Those entries as
+        // (w, t, ∂p_w/∂u_t), once for all rows.
+        let mut off_diag = [(0, 0, 0.0); 6];
+        let mut n_off = 0;
+        if let Some(c) = &self.coupling {
+            for w in c.weights() {
+                for t in [Some(c.n), c.k].into_iter().flatten() {
+                    off_diag[n_off] = (w, t, d[w * n + t]);
+                    n_off += 1;
                 }
             }
-            for ((r, g), x) in row.iter_mut().zip(&diag).zip(&add) {
+        }
+        let (off_diag, diag) = (&off_diag[..n_off], &diag[..n]);
+        for row in out.chunks_exact_mut(n) {
+            let mut add = [0.0; MAX_PARAMS];
+            for &(w, t, dw) in off_diag {
+                add[t] += row[w] * dw;
+            }
+            for ((r, g), x) in row.iter_mut().zip(diag).zip(&add) {
                 *r = *r * g + x;
             }
         }

@@ -21,8 +21,11 @@
 //!    over a fixed set of values — the weights follow from one scan per lobe and a
 //!    non-negative least squares solve (≤ 4 unknowns) of the linearised objective (variable projection: Golub & Pereyra,
 //!    *SIAM J. Numer. Anal.* 10, 1973; in log space the residual (f − y)/y, the first-order
-//!    term of ln f − ln y). Each candidate costs one model scan per lobe; the best by the
-//!    true objective, at least two grid steps apart, are starts 1, 2, ….
+//!    term of ln f − ln y). Each candidate costs one model scan per lobe — for a one-lobe
+//!    model less: its unit lobe factors as S(m)·F0(index) (specula-brdf's
+//!    `Model::eval_scan_lobe` and `Model::eval_scan_fresnel`, the same bits), one scan per m
+//!    and one per index value for the whole grid. The best by the true objective, at least
+//!    two grid steps apart, are starts 1, 2, ….
 //! 4. **Fill** (more starts than distinct candidates): points of a Halton sequence
 //!    (bases 2, 3, 5, 7 for m, m2, n, k; J. H. Halton, *Numer. Math.* 2, 1960) over the same
 //!    box, weights again from the linear solve.
@@ -771,19 +774,7 @@ impl Grid {
         segments: &[Prepared],
         out: &mut [f64],
     ) -> bool {
-        let mut q = *template;
-        q.rho_d = 0.0;
-        q.index = index;
-        q.coherent = None;
-        for j in 0..3 {
-            if let Some(l) = q.lobe_at_mut(j) {
-                l.rho_s = if j == which { 1.0 } else { 0.0 };
-                if j == which {
-                    l.m = m;
-                }
-            }
-        }
-        let Ok(model) = Model::new(q) else {
+        let Ok(model) = Model::new(unit_lobe(template, which, m, index)) else {
             return false;
         };
         let mut off = 0;
@@ -849,21 +840,30 @@ impl Grid {
             .map(|ms| vec![vec![0.0; n]; ms.len()])
             .collect();
         let combos = self.m_combinations(template);
+        let mut factors = LobeFactors::new(template, &self.m, segments, n);
         let mut scored: Vec<(f64, ModelParams, Vec<i32>)> = Vec::new();
         let mut total = 0;
         for (ii, &index) in self.indices.iter().enumerate() {
-            let ok: Vec<Vec<bool>> = self
-                .m
-                .iter()
-                .zip(g.iter_mut())
-                .enumerate()
-                .map(|(which, (ms, gs))| {
-                    ms.iter()
-                        .zip(gs.iter_mut())
-                        .map(|(&m, gv)| Self::lobe_values(template, which, m, index, segments, gv))
-                        .collect()
-                })
-                .collect();
+            let factored = factors
+                .as_mut()
+                .and_then(|f| f.values(template, index, segments, &mut g[0]));
+            let ok: Vec<Vec<bool>> = match factored {
+                Some(ok) => vec![ok],
+                None => self
+                    .m
+                    .iter()
+                    .zip(g.iter_mut())
+                    .enumerate()
+                    .map(|(which, (ms, gs))| {
+                        ms.iter()
+                            .zip(gs.iter_mut())
+                            .map(|(&m, gv)| {
+                                Self::lobe_values(template, which, m, index, segments, gv)
+                            })
+                            .collect()
+                    })
+                    .collect(),
+            };
             for combo in &combos {
                 if combo.iter().enumerate().any(|(l, &j)| !ok[l][j]) {
                     continue;
@@ -963,6 +963,119 @@ impl Grid {
     }
 }
 
+/// The screen's unit-weight lobe values of a one-lobe model from its two factors
+/// ([`Model::eval_scan_lobe`], [`Model::eval_scan_fresnel`]): g(m, index) = S(m)·F0(index),
+/// bit for bit [`Grid::lobe_values`], for one scan per m and one per index instead of one per
+/// pair.
+struct LobeFactors {
+    /// S of each m of the grid over every point of the segments (`None`: the model fails).
+    s: Vec<Option<Vec<f64>>>,
+    /// F0 of the index being screened.
+    f0: Vec<f64>,
+}
+
+/// One factor over every point of the segments: `Some(true)` formed, `Some(false)` the model
+/// fails there, `None` the model does not factor.
+fn factor_over(
+    segments: &[Prepared],
+    out: &mut [f64],
+    mut one: impl FnMut(&Prepared, &mut [f64]) -> Result<bool, specula_brdf::BrdfError>,
+) -> Option<bool> {
+    let mut off = 0;
+    for seg in segments {
+        let len = seg.theta_r.len();
+        match one(seg, &mut out[off..off + len]) {
+            Ok(true) => {}
+            Ok(false) => return None,
+            Err(_) => return Some(false),
+        }
+        off += len;
+    }
+    Some(true)
+}
+
+impl LobeFactors {
+    /// The factors of the grid's m values, or `None` if the template is not a one-lobe
+    /// model that factors on these segments ([`Model::eval_scan_lobe`]).
+    fn new(
+        template: &ModelParams,
+        m: &[Vec<f64>],
+        segments: &[Prepared],
+        n_points: usize,
+    ) -> Option<Self> {
+        let [ms] = m else {
+            return None;
+        };
+        let mut s = Vec::with_capacity(ms.len());
+        for &m in ms {
+            let mut out = vec![0.0; n_points];
+            // A roughness the model rejects: each pair is evaluated (and fails) as before.
+            let model = Model::new(unit_lobe(template, 0, m, template.index)).ok()?;
+            let formed = factor_over(segments, &mut out, |seg, o| {
+                model.eval_scan_lobe(&seg.scan, o)
+            })?;
+            s.push(formed.then_some(out));
+        }
+        Some(Self {
+            s,
+            f0: vec![0.0; n_points],
+        })
+    }
+
+    /// The unit lobe's values of every m at `index` into `g` (one per m), and which are
+    /// usable; `None` if the index's factor cannot be formed this way (then the caller
+    /// evaluates each pair).
+    fn values(
+        &mut self,
+        template: &ModelParams,
+        index: Index,
+        segments: &[Prepared],
+        g: &mut [Vec<f64>],
+    ) -> Option<Vec<bool>> {
+        let f0 = &mut self.f0;
+        let index_ok = match Model::new(unit_lobe(template, 0, template.lobe.m, index)) {
+            Ok(model) => factor_over(segments, f0, |seg, o| {
+                model.eval_scan_fresnel(&seg.scan, seg.lambda_nm, seg.pol, o)
+            })?,
+            Err(_) => false,
+        };
+        Some(
+            self.s
+                .iter()
+                .zip(g.iter_mut())
+                .map(|(s, gv)| {
+                    let Some(s) = s.as_ref().filter(|_| index_ok) else {
+                        return false;
+                    };
+                    for ((o, &s), &f) in gv.iter_mut().zip(s).zip(f0.iter()) {
+                        // f = 0 + S·F0 of the kernel with ρd = 0 (the same bits).
+                        *o = s * f;
+                    }
+                    gv.iter().all(|v| v.is_finite())
+                })
+                .collect(),
+        )
+    }
+}
+
+/// `template` with ρd = 0, no coherent term, `index`, and lobe `which` at unit weight and
+/// roughness `m` (the other lobes at weight 0): one column of the screen's linear solve.
+fn unit_lobe(template: &ModelParams, which: usize, m: f64, index: Index) -> ModelParams {
+    let mut q = *template;
+    q.rho_d = 0.0;
+    q.index = index;
+    q.coherent = None;
+    for j in 0..3 {
+        if let Some(l) = q.lobe_at_mut(j) {
+            l.rho_s = if j == which { 1.0 } else { 0.0 };
+            if j == which {
+                l.m = m;
+            }
+        }
+    }
+    q
+}
+
 /// Element `i` (≥ 1) of the van der Corput sequence in `base` (one axis of Halton's).
 fn halton(mut i: u64, base: u64) -> f64 {
     let mut f = 1.0;
@@ -992,13 +1105,25 @@ struct Linear {
     limits: [Limit; N_LIN],
     /// Their bounds: the defaults ([`crate::default_bounds`]) with the user's in place.
     bounds: [(f64, f64); N_LIN],
+    /// cᵢ²/π (ρd's column times cᵢ²).
+    c2_pi: Vec<f64>,
+    /// ρd's sums when nothing is held.
+    rho_d: RhoDSums,
+}
+
+/// The sums of the normal equations that involve only ρd's column 1/π and the data, when no
+/// weight is held: Σ cᵢ²/π², Σ cᵢ² yᵢ/π and Σ cᵢ² yᵢ².
+struct RhoDSums {
+    gram: f64,
+    h: f64,
+    bb: f64,
 }
 
 impl Linear {
     fn new(segments: &[Prepared], weights: Option<&[f64]>, cfg: &FitConfig) -> Self {
         let y: Vec<f64> = segments.iter().flat_map(|s| s.y.iter().copied()).collect();
         let log = cfg.scale == ResidualScale::Log;
-        let c2 = y
+        let c2: Vec<f64> = y
             .iter()
             .enumerate()
             .map(|(i, &yi)| {
@@ -1012,7 +1137,21 @@ impl Linear {
             .flat_map(|s| s.target.iter().copied())
             .collect();
         let l = &cfg.limits;
+        let inv_pi = core::f64::consts::FRAC_1_PI;
+        let c2_pi: Vec<f64> = c2.iter().map(|&c| inv_pi * c).collect();
+        let mut rho_d = RhoDSums {
+            gram: 0.0,
+            h: 0.0,
+            bb: 0.0,
+        };
+        for ((&cp, &c), &yi) in c2_pi.iter().zip(&c2).zip(&y) {
+            rho_d.gram += cp * inv_pi;
+            rho_d.h += cp * yi;
+            rho_d.bb += c * yi * yi;
+        }
         Self {
+            c2_pi,
+            rho_d,
             y,
             t,
             log,
@@ -1046,20 +1185,49 @@ impl Linear {
         let mut gram = [[0.0; N_LIN]; N_LIN];
         let mut h = [0.0; N_LIN];
         let mut bb = 0.0;
-        for i in 0..n {
-            let mut b = self.y[i];
-            for j in 0..N_LIN {
-                if let (true, Some(v)) = (present[j], fixed[j]) {
-                    b -= v * col(j, i);
+        if fixed.iter().all(Option::is_none) {
+            // Nothing held: ρd's sums are the same for every candidate (`RhoDSums`), the
+            // lobes' accumulated in the order of the general loop below (the same bits).
+            (gram[0][0], h[0], bb) = (self.rho_d.gram, self.rho_d.h, self.rho_d.bb);
+            if let [g1] = g {
+                let (mut g01, mut g11, mut h1) = (0.0, 0.0, 0.0);
+                for (((&gi, &c2), &cp), &y) in g1.iter().zip(&self.c2).zip(&self.c2_pi).zip(&self.y)
+                {
+                    g01 += cp * gi;
+                    let ca = gi * c2;
+                    h1 += ca * y;
+                    g11 += ca * gi;
+                }
+                (gram[0][1], gram[1][1], h[1]) = (g01, g11, h1);
+            } else {
+                for i in 0..n {
+                    let (c2, cp, y) = (self.c2[i], self.c2_pi[i], self.y[i]);
+                    for (a, ga) in g.iter().enumerate() {
+                        gram[0][a + 1] += cp * ga[i];
+                        let ca = ga[i] * c2;
+                        h[a + 1] += ca * y;
+                        for (b, gb) in g.iter().enumerate().skip(a) {
+                            gram[a + 1][b + 1] += ca * gb[i];
+                        }
+                    }
                 }
             }
-            let c2 = self.c2[i];
-            bb += c2 * b * b;
-            for (a, &ja) in free.iter().enumerate() {
-                let ca = col(ja, i) * c2;
-                h[a] += ca * b;
-                for (bi, &jb) in free.iter().enumerate().skip(a) {
-                    gram[a][bi] += ca * col(jb, i);
+        } else {
+            for i in 0..n {
+                let mut b = self.y[i];
+                for j in 0..N_LIN {
+                    if let (true, Some(v)) = (present[j], fixed[j]) {
+                        b -= v * col(j, i);
+                    }
+                }
+                let c2 = self.c2[i];
+                bb += c2 * b * b;
+                for (a, &ja) in free.iter().enumerate() {
+                    let ca = col(ja, i) * c2;
+                    h[a] += ca * b;
+                    for (bi, &jb) in free.iter().enumerate().skip(a) {
+                        gram[a][bi] += ca * col(jb, i);
+                    }
                 }
             }
         }
@@ -1179,6 +1347,104 @@ mod tests {
             distribution,
             m,
         }
+    }
+
+    /// The screen's values from the two factors (one scan per m, one per index) are those
+    /// of one model scan per (m, index) pair, bit for bit, and which pairs are usable; over
+    /// two segments (a joint fit's s and p curves at two wavelengths), a real, a complex and
+    /// a tabulated index, both normalizations and both distributions of the paper. A model
+    /// that does not factor is screened pair by pair.
+    #[test]
+    fn the_factored_screen_is_the_pairwise_screen() {
+        use specula_brdf::{Distribution, Normalization, Polarization, Shadowing};
+        let theta_r: Vec<f64> = (-16..=16)
+            .map(|i| 5.0 * f64::from(i))
+            .filter(|&t| t != -30.0)
+            .collect();
+        let curve = |pol, lambda_nm| {
+            let id = crate::CurveId {
+                sample: "3#".into(),
+                polarization: pol,
+                lambda_nm,
+                theta_i_deg: 30.0,
+            };
+            let brdf = theta_r
+                .iter()
+                .map(|t| 0.1 + (-(t - 30.0) * (t - 30.0) / 50.0).exp())
+                .collect();
+            crate::CurveData::new(id, theta_r.clone(), brdf, vec![]).unwrap()
+        };
+        let curves = [
+            curve(Polarization::S, 1550.0),
+            curve(Polarization::P, 2100.0),
+        ];
+        let cfg = FitConfig::default();
+        let mut checked = 0;
+        for (d, norm, index) in [
+            (
+                Distribution::Beckmann,
+                Normalization::Paper,
+                Index::Real(1.6),
+            ),
+            (
+                Distribution::PaperExponential,
+                Normalization::Microfacet,
+                Index::Complex { n: 1.5, k: 12.0 },
+            ),
+            (
+                Distribution::Beckmann,
+                Normalization::Microfacet,
+                Index::AluminiumRakic,
+            ),
+        ] {
+            let template = ModelParams {
+                rho_d: 0.05,
+                lobe: lobe(d, 0.5, 0.3),
+                lobe2: None,
+                lobe3: None,
+                index,
+                shadowing: Shadowing::VCavity,
+                normalization: norm,
+                coherent: None,
+            };
+            let segs: Vec<Prepared> = curves
+                .iter()
+                .map(|c| crate::fitting::prepare(c, &template, &cfg).unwrap())
+                .collect();
+            let grid = Grid::new(&template, &cfg.limits, &segs);
+            let mut factors = LobeFactors::new(&template, &grid.m, &segs, grid.n_points).unwrap();
+            let mut g = vec![vec![0.0; grid.n_points]; grid.m[0].len()];
+            for &idx in &grid.indices {
+                let ok = factors.values(&template, idx, &segs, &mut g).unwrap();
+                for (j, &m) in grid.m[0].iter().enumerate() {
+                    let mut pair = vec![0.0; grid.n_points];
+                    let pair_ok = Grid::lobe_values(&template, 0, m, idx, &segs, &mut pair);
+                    assert_eq!(ok[j], pair_ok, "{template:?} {idx:?} m {m}");
+                    if pair_ok {
+                        assert_eq!(g[j], pair, "{template:?} {idx:?} m {m}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked >= 100, "{checked}");
+        // Two lobes: screened pair by pair.
+        let mut two = ModelParams {
+            rho_d: 0.05,
+            lobe: lobe(Distribution::Beckmann, 0.5, 0.3),
+            lobe2: Some(lobe(Distribution::Beckmann, 0.2, 0.6)),
+            lobe3: None,
+            index: Index::Real(1.6),
+            shadowing: Shadowing::VCavity,
+            normalization: Normalization::Paper,
+            coherent: None,
+        };
+        let segs = [crate::fitting::prepare(&curves[0], &two, &cfg).unwrap()];
+        let grid = Grid::new(&two, &cfg.limits, &segs);
+        assert!(LobeFactors::new(&two, &grid.m, &segs, grid.n_points).is_none());
+        two.lobe2 = None;
+        let grid = Grid::new(&two, &cfg.limits, &segs);
+        assert!(LobeFactors::new(&two, &grid.m, &segs, grid.n_points).is_some());
     }
 
     #[test]

@@ -450,6 +450,129 @@ fn scan_kernel_matches_the_general_path_bit_for_bit() {
     assert!(checked > 200, "{checked}");
 }
 
+/// The one-lobe model factors as f = ρd/π + S·F0 with S = ρs D G / N of the lobe alone and
+/// F0 = F(θ0) of the index alone (Eq. (2)): the factors of any roughness and any index,
+/// multiplied, give the general point-by-point path's value of the model with both, bit for
+/// bit — every distribution, normalization, index and analyzer, a scan longer than the
+/// kernel's chunk. Where the model does not factor (retro-reflection in a scan under Eq. (2),
+/// two lobes, a coherent term, another shadowing) both say so and write nothing that is used.
+#[test]
+fn the_lobe_and_fresnel_factors_multiply_to_the_model() {
+    let long: Vec<f64> = (0..=178).map(|i| -89.0 + f64::from(i)).collect();
+    let tr: Vec<f64> = long.iter().copied().filter(|&t| t != -30.0).collect();
+    let scan = InPlaneScan::new(30.0, &tr).unwrap();
+    let len = tr.len();
+    let indices = [
+        Index::Real(1.6),
+        Index::Real(0.7),
+        Index::Complex {
+            n: 1.5399,
+            k: 15.368,
+        },
+        Index::AluminiumRakic,
+    ];
+    let mut checked = 0;
+    for d in Distribution::ALL {
+        for norm in [Normalization::Paper, Normalization::Microfacet] {
+            // The lobe factor of one roughness, from a model whose index is any other.
+            let mut lobe = vec![0.0; len];
+            let lobe_model = Model::new(one_lobe(
+                d,
+                0.31,
+                Shadowing::VCavity,
+                norm,
+                Index::Real(3.0),
+            ));
+            assert!(
+                lobe_model
+                    .unwrap()
+                    .eval_scan_lobe(&scan, &mut lobe)
+                    .unwrap()
+            );
+            for index in indices {
+                for pol in Polarization::ALL {
+                    let mut fresnel = vec![0.0; len];
+                    let fresnel_model =
+                        Model::new(one_lobe(d, 0.05, Shadowing::VCavity, norm, index));
+                    let Ok(factored) =
+                        fresnel_model
+                            .unwrap()
+                            .eval_scan_fresnel(&scan, 1550.0, pol, &mut fresnel)
+                    else {
+                        continue;
+                    };
+                    assert!(factored);
+                    let params = one_lobe(d, 0.31, Shadowing::VCavity, norm, index);
+                    let mut f = vec![0.0; len];
+                    let Ok(()) = Model::new(params)
+                        .unwrap()
+                        .eval_in_plane_scan(30.0, &tr, 1550.0, pol, &mut f)
+                    else {
+                        continue;
+                    };
+                    let product: Vec<f64> = lobe
+                        .iter()
+                        .zip(&fresnel)
+                        .map(|(s, f0)| params.rho_d * core::f64::consts::FRAC_1_PI + s * f0)
+                        .collect();
+                    assert_eq!(product, f, "{params:?} {pol:?}");
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked >= 40, "{checked}");
+
+    // Models that do not factor.
+    let base = one_lobe(
+        Distribution::Beckmann,
+        0.3,
+        Shadowing::VCavity,
+        Normalization::Paper,
+        Index::Real(1.6),
+    );
+    let retro = InPlaneScan::new(30.0, &[-30.0, 0.0, 20.0]).unwrap();
+    let mut two = base;
+    two.lobe2 = Some(Lobe {
+        rho_s: 0.1,
+        distribution: Distribution::Beckmann,
+        m: 0.6,
+    });
+    let mut smith = base;
+    smith.shadowing = Shadowing::SmithBeckmann;
+    let mut coherent = base;
+    coherent.coherent = Some(CoherentSpecular {
+        rms_height_nm: 100.0,
+        resolution_deg: 0.5,
+    });
+    let mut out = vec![0.0; 3];
+    let paper = Model::new(base).unwrap();
+    assert!(!paper.eval_scan_lobe(&retro, &mut out).unwrap());
+    assert!(
+        !paper
+            .eval_scan_fresnel(&retro, 1550.0, Polarization::S, &mut out)
+            .unwrap()
+    );
+    let plain = InPlaneScan::new(30.0, &[0.0, 20.0, 45.0]).unwrap();
+    for params in [two, smith, coherent] {
+        let model = Model::new(params).unwrap();
+        assert!(
+            !model.eval_scan_lobe(&plain, &mut out).unwrap(),
+            "{params:?}"
+        );
+        assert!(
+            !model
+                .eval_scan_fresnel(&plain, 1550.0, Polarization::P, &mut out)
+                .unwrap(),
+            "{params:?}"
+        );
+    }
+    assert!(matches!(
+        paper.eval_scan_lobe(&plain, &mut [0.0; 2]),
+        Err(BrdfError::LengthMismatch { .. })
+    ));
+}
+
 /// Out-of-plane geometries: θi × θr × φr (φi = 0, and one at φi = 40°), none in plane.
 fn geometries() -> Vec<Geometry> {
     let mut out = Vec::new();

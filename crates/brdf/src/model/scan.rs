@@ -30,8 +30,9 @@
 //! Fresnel functions are called per point.
 
 use super::{Model, Normalization, Polarization};
+use crate::error::{self, BrdfError};
 use crate::fresnel;
-use crate::geometry::LocalAngles;
+use crate::geometry::{InPlaneScan, LocalAngles};
 use crate::shadowing::{self, Shadowing};
 use core::f64::consts::FRAC_1_PI;
 use num_complex::Complex64;
@@ -159,7 +160,161 @@ fn rotated_real<const GRAD: bool>(
     )
 }
 
+/// F0 = F(θ0) of the points `r` of `cols` into `f0` (their length), and with `GRAD` the
+/// g_F with ∂F/∂t = Re(g_F ∂ε/∂t) into `df`: the real-arithmetic reflectances above for a
+/// real ε above every sin²θ0 of the scan (`REAL_MARGIN`), the complex Fresnel functions
+/// otherwise.
+fn facet_fresnel<const GRAD: bool>(
+    cols: &ScanColumns,
+    eps: Complex64,
+    fresnel: FacetFresnel<'_>,
+    r: core::ops::Range<usize>,
+    f0: &mut [f64],
+    df: &mut [Complex64],
+) {
+    let (c0, sin2) = (&cols.c0[r.clone()], &cols.sin2[r.clone()]);
+    // A real ε above every sin²θ0: real w and the real-arithmetic Fresnel.
+    let real = eps.im == 0.0 && eps.re - cols.sin2_max > REAL_MARGIN;
+    if real {
+        let e = eps.re;
+        match fresnel {
+            FacetFresnel::Plane(pol) => {
+                for (((fi, dfi), &c), &s2) in f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(sin2) {
+                    let w = (e - s2).sqrt();
+                    let (v, dv) = match pol {
+                        Polarization::S => (rs(c, w), if GRAD { drs(c, w) } else { 0.0 }),
+                        Polarization::P => (rp(c, e, w), if GRAD { drp(c, e, w, s2) } else { 0.0 }),
+                        Polarization::Unpolarized => (
+                            0.5 * (rs(c, w) + rp(c, e, w)),
+                            if GRAD {
+                                0.5 * (drs(c, w) + drp(c, e, w, s2))
+                            } else {
+                                0.0
+                            },
+                        ),
+                    };
+                    *fi = v;
+                    *dfi = Complex64::new(dv, 0.0);
+                }
+            }
+            FacetFresnel::Rotated(a) => {
+                let a = &a[r.clone()];
+                for ((((fi, dfi), &c), &s2), a) in
+                    f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(sin2).zip(a)
+                {
+                    let w = (e - s2).sqrt();
+                    (*fi, *dfi) = rotated_real::<GRAD>(c, e, w, s2, *a);
+                }
+            }
+        }
+    } else {
+        match fresnel {
+            FacetFresnel::Plane(pol) => {
+                for ((fi, dfi), &c) in f0.iter_mut().zip(df.iter_mut()).zip(c0) {
+                    if GRAD {
+                        (*fi, *dfi) = pol.fresnel_deps(c, eps);
+                    } else {
+                        *fi = pol.fresnel(c, eps);
+                    }
+                }
+            }
+            FacetFresnel::Rotated(a) => {
+                let a = &a[r.clone()];
+                for (((fi, dfi), &c), a) in f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(a) {
+                    if GRAD {
+                        (*fi, *dfi) = fresnel::facet_factor_deps(c, eps, *a);
+                    } else {
+                        *fi = fresnel::facet_factor(c, eps, *a);
+                    }
+                }
+            }
+        }
+    }
+}
+
 impl Model {
+    /// The 1/N column of the model's normalization if the model is of the kernel's kind (one
+    /// lobe, no coherent term, V-cavity shadowing; for Eq. (2)'s N, N > 0 at every point).
+    fn kernel_inv_n<'c>(&self, cols: &'c ScanColumns) -> Option<&'c [f64]> {
+        let p = &self.params;
+        if self.n_lobes != 1 || p.coherent.is_some() || p.shadowing != Shadowing::VCavity {
+            return None;
+        }
+        match p.normalization {
+            Normalization::Paper if cols.paper_ok => Some(&cols.inv_n_paper),
+            Normalization::Paper => None,
+            Normalization::Microfacet => Some(&cols.inv_n_microfacet),
+        }
+    }
+
+    /// The lobe factor S = ρs D G / N of a one-lobe model at every point of `scan` into
+    /// `out` (same length): the factor of f = ρd/π + S F0 (the paper's Eq. (2); the model's
+    /// docs) that depends on the lobe's weight, distribution and roughness but not on the
+    /// index, the wavelength or the analyzer. With [`Model::eval_scan_fresnel`]'s F0 of any
+    /// index, `ρd/π + S·F0` is bit for bit [`Model::eval_scan`] of the model with that index
+    /// — so a grid of roughnesses × indices costs one scan per roughness and one per index
+    /// (the fitter's screen). Returns `Ok(false)`, leaving `out` unspecified, for a model that
+    /// does not factor this way on this scan: more than one lobe, a coherent term, a
+    /// shadowing other than the V-cavity's, or Eq. (2)'s N ≤ 0 at a point (retro-reflection).
+    ///
+    /// # Errors
+    /// [`BrdfError::LengthMismatch`] if `out` is not the scan's length.
+    pub fn eval_scan_lobe(&self, scan: &InPlaneScan, out: &mut [f64]) -> Result<bool, BrdfError> {
+        error::same_length(scan.len(), out.len())?;
+        let cols = scan.columns();
+        let Some(inv_n) = self.kernel_inv_n(cols) else {
+            return Ok(false);
+        };
+        let lobe = &self.lobes[0];
+        let rho_s = lobe.rho_s;
+        for (((o, &t), &g), &inv_n) in out.iter_mut().zip(&cols.t2).zip(&cols.g_vcavity).zip(inv_n)
+        {
+            // The kernel's S, operation for operation.
+            *o = rho_s * lobe.d.d_tan2(t) * g * inv_n;
+        }
+        Ok(true)
+    }
+
+    /// The facet Fresnel factor F0 = F(θ0) of the model's index at `lambda_nm`, seen through
+    /// analyzer `pol` (R_s, R_p or their mean; Born & Wolf §1.5.2), at every point of `scan`
+    /// into `out` (same length): the other factor of [`Model::eval_scan_lobe`]. Returns
+    /// `Ok(false)` where that one does.
+    ///
+    /// # Errors
+    /// [`BrdfError::LengthMismatch`]; the wavelength's and the index's errors of
+    /// [`Model::eval_scan`].
+    pub fn eval_scan_fresnel(
+        &self,
+        scan: &InPlaneScan,
+        lambda_nm: f64,
+        pol: Polarization,
+        out: &mut [f64],
+    ) -> Result<bool, BrdfError> {
+        error::same_length(scan.len(), out.len())?;
+        let lambda_nm = error::wavelength_nm(lambda_nm)?;
+        let eps = self.eps(lambda_nm)?;
+        let cols = scan.columns();
+        if self.kernel_inv_n(cols).is_none() {
+            return Ok(false);
+        }
+        let mut df = [Complex64::ZERO; CHUNK];
+        let mut start = 0;
+        while start < out.len() {
+            let len = CHUNK.min(out.len() - start);
+            let r = start..start + len;
+            facet_fresnel::<false>(
+                cols,
+                eps,
+                FacetFresnel::Plane(pol),
+                r.clone(),
+                &mut out[r],
+                &mut df[..len],
+            );
+            start += len;
+        }
+        Ok(true)
+    }
+
     /// The kernel's values into `out` (and with `GRAD` the gradient into `jac`, row-major, as
     /// [`Model::eval_scan_with_gradient`]), or `false` if the model is not of the kernel's
     /// kind or a value or derivative is not finite; then the caller takes the general path
@@ -173,16 +328,9 @@ impl Model {
         jac: &mut [f64],
     ) -> bool {
         let p = &self.params;
-        if self.n_lobes != 1 || p.coherent.is_some() || p.shadowing != Shadowing::VCavity {
+        let Some(inv_n) = self.kernel_inv_n(cols) else {
             return false;
-        }
-        let inv_n = match p.normalization {
-            Normalization::Paper if cols.paper_ok => &cols.inv_n_paper,
-            Normalization::Paper => return false,
-            Normalization::Microfacet => &cols.inv_n_microfacet,
         };
-        // A real ε above every sin²θ0: real w and the real-arithmetic Fresnel.
-        let real = eps.im == 0.0 && eps.re - cols.sin2_max > REAL_MARGIN;
         // ∂ε/∂n, ∂ε/∂k as the general gradient forms them.
         let (deps_n, deps_k) = p.index.deps();
         let n_params = p.n_params();
@@ -200,11 +348,7 @@ impl Model {
         while start < out.len() {
             let len = CHUNK.min(out.len() - start);
             let r = start..start + len;
-            let (t2, c0, sin2) = (
-                &cols.t2[r.clone()],
-                &cols.c0[r.clone()],
-                &cols.sin2[r.clone()],
-            );
+            let t2 = &cols.t2[r.clone()];
             let (g, inv_n) = (&cols.g_vcavity[r.clone()], &inv_n[r.clone()]);
             let (d, dlnd, f0, df) = (
                 &mut d[..len],
@@ -223,66 +367,7 @@ impl Model {
                 }
             }
             // F0 = F(θ0) and g_F with ∂F/∂t = Re(g_F ∂ε/∂t).
-            if real {
-                let e = eps.re;
-                match fresnel {
-                    FacetFresnel::Plane(pol) => {
-                        for (((fi, dfi), &c), &s2) in
-                            f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(sin2)
-                        {
-                            let w = (e - s2).sqrt();
-                            let (v, dv) = match pol {
-                                Polarization::S => (rs(c, w), if GRAD { drs(c, w) } else { 0.0 }),
-                                Polarization::P => {
-                                    (rp(c, e, w), if GRAD { drp(c, e, w, s2) } else { 0.0 })
-                                }
-                                Polarization::Unpolarized => (
-                                    0.5 * (rs(c, w) + rp(c, e, w)),
-                                    if GRAD {
-                                        0.5 * (drs(c, w) + drp(c, e, w, s2))
-                                    } else {
-                                        0.0
-                                    },
-                                ),
-                            };
-                            *fi = v;
-                            *dfi = Complex64::new(dv, 0.0);
-                        }
-                    }
-                    FacetFresnel::Rotated(a) => {
-                        let a = &a[r.clone()];
-                        for ((((fi, dfi), &c), &s2), a) in
-                            f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(sin2).zip(a)
-                        {
-                            let w = (e - s2).sqrt();
-                            (*fi, *dfi) = rotated_real::<GRAD>(c, e, w, s2, *a);
-                        }
-                    }
-                }
-            } else {
-                match fresnel {
-                    FacetFresnel::Plane(pol) => {
-                        for ((fi, dfi), &c) in f0.iter_mut().zip(df.iter_mut()).zip(c0) {
-                            if GRAD {
-                                (*fi, *dfi) = pol.fresnel_deps(c, eps);
-                            } else {
-                                *fi = pol.fresnel(c, eps);
-                            }
-                        }
-                    }
-                    FacetFresnel::Rotated(a) => {
-                        let a = &a[r.clone()];
-                        for (((fi, dfi), &c), a) in f0.iter_mut().zip(df.iter_mut()).zip(c0).zip(a)
-                        {
-                            if GRAD {
-                                (*fi, *dfi) = fresnel::facet_factor_deps(c, eps, *a);
-                            } else {
-                                *fi = fresnel::facet_factor(c, eps, *a);
-                            }
-                        }
-                    }
-                }
-            }
+            facet_fresnel::<GRAD>(cols, eps, fresnel, r.clone(), f0, df);
             // f = ρd/π + S F0 with S = ρs D G / N (the model's docs).
             let o = &mut out[r.clone()];
             for i in 0..len {
