@@ -85,6 +85,25 @@ impl ReadArgs {
     }
 }
 
+/// The stderr note for `--lambda L` on a file that gives its own wavelengths: `--lambda`
+/// only labels rows without one, so it selects nothing (`--wavelength` does). `None` when
+/// every row is at L (the file had no λ, or exactly L).
+fn own_lambda_note(path: &Path, lambda_nm: f64, ds: &Dataset) -> Option<String> {
+    let ws = ds.wavelengths_nm();
+    if ws.iter().all(|&w| w == lambda_nm) {
+        return None;
+    }
+    let range = match (ws.first(), ws.last()) {
+        (Some(a), Some(b)) if ws.len() > 1 => format!("{} wavelengths, {a}–{b} nm", ws.len()),
+        _ => format!("λ = {} nm", ws[0]),
+    };
+    Some(format!(
+        "{}: the file gives its own wavelengths ({range}); --lambda {lambda_nm} only labels \
+         rows without one and selects nothing (to use one wavelength: --wavelength NM)",
+        path.display()
+    ))
+}
+
 /// The reader's error with the command-line option that would settle it.
 fn with_hint(e: DataError, read: &ReadArgs) -> CliError {
     let mut msg = e.to_string();
@@ -138,6 +157,12 @@ pub fn load_with(
     };
     if report.total_warnings() > 0 {
         eprintln!("{}: {}", path.display(), report.summary());
+    }
+    if let Some(note) = read
+        .lambda
+        .and_then(|l| own_lambda_note(path, l, &report.dataset))
+    {
+        eprintln!("{note}");
     }
     Ok(Loaded {
         ds: report.dataset,

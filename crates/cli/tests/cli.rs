@@ -46,6 +46,45 @@ fn small_demo(dir: &Path) -> PathBuf {
     path
 }
 
+/// `--lambda` on a file that has its own wavelengths selects nothing: every wavelength is
+/// fitted, and stderr says so and names `--wavelength`, which selects.
+#[test]
+fn lambda_on_a_file_with_its_own_wavelengths_says_it_selects_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = small_demo(dir.path());
+    let args = [
+        "fit",
+        s(&data),
+        "--sample",
+        "2#",
+        "--pol",
+        "s",
+        "--theta-i",
+        "30",
+    ];
+    let out = specula(&[&args[..], &["--lambda", "1550", "--json"]].concat());
+    let v: Value = serde_json::from_str(&ok(&out)).unwrap();
+    let lambdas: Vec<f64> = v["fits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["id"]["lambda_nm"].as_f64().unwrap())
+        .collect();
+    assert_eq!(lambdas, [1500.0, 1550.0]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("the file gives its own wavelengths (2 wavelengths, 1500–1550 nm)")
+            && err.contains("--lambda 1550 only labels rows without one and selects nothing")
+            && err.contains("--wavelength NM"),
+        "{err}"
+    );
+    // --wavelength selects, without the note.
+    let out = specula(&[&args[..], &["--wavelength", "1550", "--json"]].concat());
+    let v: Value = serde_json::from_str(&ok(&out)).unwrap();
+    assert_eq!(v["fits"].as_array().unwrap().len(), 1);
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("selects nothing"));
+}
+
 #[test]
 fn demo_fit_json_matches_the_analysis_crate() {
     let dir = tempfile::tempdir().unwrap();
@@ -605,6 +644,10 @@ fn a_raw_column_file_without_lambda_fits_with_filters() {
     .unwrap();
     assert!(v["assumed_lambda_nm"].is_null());
     assert_eq!(v["fits"][0]["id"]["lambda_nm"], 633.0);
+    // … and says nothing about it.
+    let out = specula(&["fit", s(&raw), "--lambda", "633"]);
+    ok(&out);
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("selects nothing"));
     // Aluminium from the Rakić table needs λ: bad input naming --lambda.
     let err = fail(&specula(&["fit", s(&raw), "--fresnel", "al-rakic"]));
     assert!(
