@@ -589,7 +589,9 @@
     let next = 0;
     let cancelled = false;
     try {
-      await Promise.all(mine.map(async (w) => {
+      // Two chunks in flight per worker: the next one waits in the worker's queue while
+      // this thread takes in the last one's result, so no worker waits on this thread.
+      await Promise.all(mine.flatMap((w) => [w, w]).map(async (w) => {
         await w.ready;
         while (next < total && run === batchRun) {
           const start = next;
