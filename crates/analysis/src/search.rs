@@ -1289,6 +1289,27 @@ impl Linear {
     fn objective_from(&self, x: &[f64; N_LIN], g: &[&[f64]]) -> Option<f64> {
         let d = x[0] * core::f64::consts::FRAC_1_PI;
         let mut sse = 0.0;
+        // One lobe, log space (the screen's usual case): the loop below without its
+        // per-point lookups, the same arithmetic (a weight of 1 squares r exactly).
+        if let ([g0], true) = (g, self.log) {
+            let x1 = x[1];
+            let r_of = |gi: f64, ti: f64| (d + x1 * gi).max(LOG_FLOOR).ln() - ti;
+            match &self.w {
+                Some(w) => {
+                    for ((&gi, &ti), &wi) in g0.iter().zip(&self.t).zip(w) {
+                        let wr = wi * r_of(gi, ti);
+                        sse += wr * wr;
+                    }
+                }
+                None => {
+                    for (&gi, &ti) in g0.iter().zip(&self.t) {
+                        let r = r_of(gi, ti);
+                        sse += r * r;
+                    }
+                }
+            }
+            return sse.is_finite().then_some(sse);
+        }
         for i in 0..self.t.len() {
             let mut f = d + x[1] * g[0][i];
             for (j, gj) in g.iter().enumerate().skip(1) {
