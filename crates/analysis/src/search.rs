@@ -1033,12 +1033,11 @@ impl LobeFactors {
         g: &mut [Vec<f64>],
     ) -> Option<Vec<bool>> {
         let f0 = &mut self.f0;
-        let index_ok = match Model::new(unit_lobe(template, 0, template.lobe.m, index)) {
-            Ok(model) => factor_over(segments, f0, |seg, o| {
-                model.eval_scan_fresnel(&seg.scan, seg.lambda_nm, seg.pol, o)
-            })?,
-            Err(_) => false,
-        };
+        // A model the index makes invalid: each pair is evaluated (and fails) as before.
+        let model = Model::new(unit_lobe(template, 0, template.lobe.m, index)).ok()?;
+        let index_ok = factor_over(segments, f0, |seg, o| {
+            model.eval_scan_fresnel(&seg.scan, seg.lambda_nm, seg.pol, o)
+        })?;
         Some(
             self.s
                 .iter()
