@@ -597,7 +597,9 @@
           const start = next;
           next += chunk;
           const count = Math.min(chunk, total - start);
-          const part = await w.call({ op: 'fit', curves: explorer.batch_curves(start, count), request: req });
+          // The curves as columns, transferred (not copied, not JSON).
+          const curves = explorer.batch_curves_encoded(start, count).buffer;
+          const part = await w.call({ op: 'fit', curves, request: req }, [curves]);
           explorer.batch_add(part);
           done += count;
           bar.value = done;

@@ -57,7 +57,8 @@ function run(msg) {
       return { value: out.buffer, transfer: [out.buffer] };
     }
     case 'fit':
-      return { value: wasm_bindgen.fit_batch(msg.curves, msg.request), transfer: [] };
+      // The batch's curves as columns (`Explorer.batch_curves_encoded`), transferred.
+      return { value: wasm_bindgen.fit_batch_encoded(new Uint8Array(msg.curves), msg.request), transfer: [] };
     case 'model-bsdf': {
       const file = wasm_bindgen.model_bsdf(msg.params, msg.lambda_nm, msg.pol);
       const value = { text: file.text(), warning: file.warning() ?? null };

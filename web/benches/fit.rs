@@ -1,6 +1,6 @@
 //! The native side of the explorer's speed targets (issue #7), measured through the very
-//! entry points the page's workers call (`work::fit_batch_native`, the code `fit_batch`
-//! runs in wasm): one in-plane fit of the demo 4# s curve (θi = 30°, 1550 nm, Beckmann,
+//! entry points the page calls in wasm (`work::fit_batch_native`, the code of `fit_batch`,
+//! and `work::fit_batch_encoded_native`, of the workers' `fit_batch_encoded`): one in-plane fit of the demo 4# s curve (θi = 30°, 1550 nm, Beckmann,
 //! paper model, log residuals, σ-weighted), and "Compare all" — every curve of the demo at
 //! θi = 30° (4 samples × 2 analyzers × 241 λ) with Beckmann and the paper's exponential —
 //! on one core (each of the page's workers is one core). The browser side is
@@ -68,12 +68,13 @@ fn main() {
 
     let all = ex.curves_of(h, &one(vec![], vec![], None)).expect("curves");
     let n = all.len();
-    let all = serde_json::to_string(&all).expect("json");
+    // As the page hands a batch to a worker: the curves as columns.
+    let all = specula_web::transfer::encode_curves(&all);
     let pair = r#"{"models":["beckmann","paper-exp"]}"#;
     let times: Vec<f64> = (0..3)
         .map(|_| {
             let t = Instant::now();
-            work::fit_batch_native(&all, pair).expect("fit");
+            work::fit_batch_encoded_native(&all, pair).expect("fit");
             t.elapsed().as_secs_f64() * 1e3
         })
         .collect();

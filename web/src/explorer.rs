@@ -879,7 +879,7 @@ impl Explorer {
 
     /// Starts a batch over the curves matching `selection` (as [`Explorer::curves_json`]);
     /// returns how many curves there are. Fetch them in chunks with
-    /// [`Explorer::batch_curves`], add each worker's result with [`Explorer::batch_add`],
+    /// [`Explorer::batch_curves_encoded`], add each worker's result with [`Explorer::batch_add`],
     /// and close with [`Explorer::batch_end`].
     ///
     /// # Errors
@@ -896,15 +896,14 @@ impl Explorer {
         Ok(n)
     }
 
-    /// Curves `start .. start + count` of the batch, as the JSON array a worker fits.
-    ///
-    /// # Errors
-    /// Never for a range inside the batch (it is clipped).
-    pub fn batch_curves(&self, start: usize, count: usize) -> Result<String, JsError> {
+    /// Curves `start .. start + count` of the batch (clipped to it) as a worker fits them
+    /// with `work::fit_batch_encoded`: columns ([`crate::transfer::encode_curves`]), which
+    /// the page transfers to the worker instead of a JSON string.
+    pub fn batch_curves_encoded(&self, start: usize, count: usize) -> Vec<u8> {
         let c = &self.batch.curves;
         let a = start.min(c.len());
         let b = start.saturating_add(count).min(c.len());
-        serde_json::to_string(&c[a..b]).map_err(js_error)
+        crate::transfer::encode_curves(&c[a..b])
     }
 
     /// Adds one worker's result (`work::fit_batch`'s JSON); returns the fits and failures

@@ -18,10 +18,18 @@
 //! are copied in bulk a range of rows at a time, then [`IndexedBuilder`] checks the
 //! values and the index a step at a time (the index is taken, not built again). A
 //! transfer without an index is built row by row ([`DatasetBuilder::push`]).
+//!
+//! A batch's curves go from the page to a fitting worker the same way ([`encode_curves`],
+//! [`decode_curves`]), not as JSON: `SPECULA-CV1\n`, u32 LE count, then per curve the
+//! sample (u32 LE byte length, UTF-8), the analyzer (u8, as above), λ and θi (f64 LE), the
+//! points left out of the plane (u64 LE), the point count N (u32 LE), which of σ and σ_run
+//! it has (u8: bit 0 σ, bit 1 σ_run), then θr and BRDF (N f64 LE each) and σ and σ_run when
+//! present (N f64 LE each, NaN where unknown).
 
 use std::ops::Range;
 
 use serde::{Deserialize, Serialize};
+use specula_analysis::{CurveData, CurveId};
 use specula_data::{
     Columns, Dataset, DatasetBuilder, IndexedBuilder, Point, Polarization, Sample,
     polarization_index,
@@ -503,9 +511,215 @@ pub fn decode(bytes: &[u8]) -> Result<(Dataset, String), String> {
     d.finish()
 }
 
+const CURVES_MAGIC: &[u8] = b"SPECULA-CV1\n";
+
+/// A batch's curves as the page hands them to a worker (the layout of the module docs).
+pub fn encode_curves(curves: &[CurveData]) -> Vec<u8> {
+    let points: usize = curves.iter().map(CurveData::len).sum();
+    let mut out = Vec::with_capacity(CURVES_MAGIC.len() + 4 + 40 * curves.len() + 32 * points);
+    out.extend_from_slice(CURVES_MAGIC);
+    out.extend_from_slice(&(curves.len() as u32).to_le_bytes());
+    let optional =
+        |v: &[Option<f64>]| -> Vec<f64> { v.iter().map(|x| x.unwrap_or(f64::NAN)).collect() };
+    for c in curves {
+        let id = &c.id;
+        out.extend_from_slice(&(id.sample.len() as u32).to_le_bytes());
+        out.extend_from_slice(id.sample.as_bytes());
+        out.push(polarization_index(id.polarization) as u8);
+        out.extend_from_slice(&id.lambda_nm.to_le_bytes());
+        out.extend_from_slice(&id.theta_i_deg.to_le_bytes());
+        out.extend_from_slice(&(c.out_of_plane as u64).to_le_bytes());
+        out.extend_from_slice(&(c.len() as u32).to_le_bytes());
+        let (sigma, run) = (!c.sigma.is_empty(), !c.sigma_run.is_empty());
+        out.push(u8::from(sigma) | (u8::from(run) << 1));
+        put_le(&mut out, &c.theta_r_deg, f64::to_le_bytes);
+        put_le(&mut out, &c.brdf, f64::to_le_bytes);
+        if sigma {
+            put_le(&mut out, &optional(&c.sigma), f64::to_le_bytes);
+        }
+        if run {
+            put_le(&mut out, &optional(&c.sigma_run), f64::to_le_bytes);
+        }
+    }
+    out
+}
+
+/// The curves of [`encode_curves`]; an error that says which curve and what is wrong for
+/// anything else.
+///
+/// # Errors
+/// Another magic, a truncated or overlong buffer, a sample that is not UTF-8, an analyzer
+/// code above 2, or σ / σ_run of another length than the curve's points.
+pub fn decode_curves(bytes: &[u8]) -> Result<Vec<CurveData>, String> {
+    let mut r = Reader { bytes, at: 0 };
+    if r.take(CURVES_MAGIC.len(), "the magic")? != CURVES_MAGIC {
+        return Err("not a batch of curves (SPECULA-CV1)".to_string());
+    }
+    let count = r.u32("the curve count")?;
+    let mut out = Vec::with_capacity(count.min(bytes.len() / 40));
+    for k in 0..count {
+        let at = |what: &str| format!("curve {k}: {what}");
+        let len = r.u32(&at("the sample's length"))?;
+        let sample = std::str::from_utf8(r.take(len, &at("the sample"))?)
+            .map_err(|_| at("the sample is not UTF-8"))?
+            .to_string();
+        let code = r.take(1, &at("the analyzer"))?[0];
+        let polarization = *Polarization::ALL
+            .get(usize::from(code))
+            .ok_or_else(|| at(&format!("analyzer code {code} (0 s, 1 p, 2 unpolarized)")))?;
+        let lambda_nm = r.f64(&at("λ"))?;
+        let theta_i_deg = r.f64(&at("θi"))?;
+        let out_of_plane = usize::try_from(u64::from_le_bytes(
+            r.take(8, &at("the out-of-plane count"))?
+                .try_into()
+                .unwrap_or([0; 8]),
+        ))
+        .map_err(|_| at("the out-of-plane count is too large"))?;
+        let n = r.u32(&at("the point count"))?;
+        let flags = r.take(1, &at("the σ flags"))?[0];
+        let theta_r_deg = r.f64s(n, &at("θr"))?;
+        let brdf = r.f64s(n, &at("BRDF"))?;
+        let optional = |v: Vec<f64>| v.into_iter().map(|x| (!x.is_nan()).then_some(x)).collect();
+        let sigma = if flags & 1 != 0 {
+            optional(r.f64s(n, &at("σ"))?)
+        } else {
+            Vec::new()
+        };
+        let sigma_run = if flags & 2 != 0 {
+            optional(r.f64s(n, &at("σ_run"))?)
+        } else {
+            Vec::new()
+        };
+        let id = CurveId {
+            sample,
+            polarization,
+            lambda_nm,
+            theta_i_deg,
+        };
+        let mut c = CurveData::new(id, theta_r_deg, brdf, sigma).map_err(|e| at(&e.to_string()))?;
+        c.sigma_run = sigma_run;
+        c.out_of_plane = out_of_plane;
+        out.push(c);
+    }
+    if r.at != bytes.len() {
+        return Err(format!("{} bytes after the last curve", bytes.len() - r.at));
+    }
+    Ok(out)
+}
+
+/// A cursor over a buffer whose every read names what it reads.
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
+        let end = self
+            .at
+            .checked_add(n)
+            .filter(|&e| e <= self.bytes.len())
+            .ok_or_else(|| format!("{what}: the buffer ends at byte {}", self.bytes.len()))?;
+        let out = &self.bytes[self.at..end];
+        self.at = end;
+        Ok(out)
+    }
+    fn u32(&mut self, what: &str) -> Result<usize, String> {
+        let b = self.take(4, what)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+    }
+    fn f64(&mut self, what: &str) -> Result<f64, String> {
+        Ok(self.f64s(1, what)?[0])
+    }
+    fn f64s(&mut self, n: usize, what: &str) -> Result<Vec<f64>, String> {
+        let b = self.take(
+            n.checked_mul(8)
+                .ok_or_else(|| format!("{what}: too many"))?,
+            what,
+        )?;
+        Ok(b.chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+            .collect())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Curves with and without σ, with σ_run, unknown values among them, a sample name out
+    /// of ASCII, points out of the plane and an empty curve.
+    fn batch() -> Vec<CurveData> {
+        let id = |sample: &str, polarization, lambda_nm| CurveId {
+            sample: sample.to_string(),
+            polarization,
+            lambda_nm,
+            theta_i_deg: 30.0,
+        };
+        let mut a = CurveData::new(
+            id("3#", Polarization::S, 1550.0),
+            vec![-60.0, 0.0, 29.5],
+            vec![0.02, 0.5, 12.25],
+            vec![Some(0.001), None, Some(0.3)],
+        )
+        .unwrap();
+        a.sigma_run = vec![Some(1e-4), Some(2e-4), None];
+        a.out_of_plane = 7;
+        let b = CurveData::new(
+            id("Probe α", Polarization::Unpolarized, 2400.0),
+            vec![10.0, 20.0],
+            vec![1.0, f64::MIN_POSITIVE],
+            vec![],
+        )
+        .unwrap();
+        let c = CurveData::new(id("", Polarization::P, 1200.0), vec![], vec![], vec![]).unwrap();
+        vec![a, b, c]
+    }
+
+    #[test]
+    fn a_batch_of_curves_comes_back_as_it_went() {
+        let curves = batch();
+        let bytes = encode_curves(&curves);
+        assert_eq!(decode_curves(&bytes).unwrap(), curves);
+        assert_eq!(decode_curves(&encode_curves(&[])).unwrap(), []);
+        // 12 + 4 bytes, then per curve 4 + name + 1 + 8 + 8 + 8 + 4 + 1 and 8 per value
+        // (`CurveData::new` keeps no σ as σ unknown at each point: the second curve's 2).
+        let expected = 16 + (34 + 2 + 8 * 12) + (34 + "Probe α".len() + 8 * 6) + 34;
+        assert_eq!(bytes.len(), expected);
+    }
+
+    #[test]
+    fn a_broken_batch_of_curves_is_an_error_that_says_where() {
+        let bytes = encode_curves(&batch());
+        // Every cut short: an error, never a panic.
+        for n in 0..bytes.len() {
+            assert!(decode_curves(&bytes[..n]).is_err(), "cut at {n}");
+        }
+        let err = decode_curves(&bytes[..30]).unwrap_err();
+        assert!(err.starts_with("curve 0: "), "{err}");
+        let mut longer = bytes.clone();
+        longer.push(0);
+        assert_eq!(
+            decode_curves(&longer).unwrap_err(),
+            "1 bytes after the last curve"
+        );
+        let mut magic = bytes.clone();
+        magic[8] = b'X';
+        assert!(decode_curves(&magic).unwrap_err().contains("SPECULA-CV1"));
+        // Curve 0's analyzer (after the count, the name's length and "3#").
+        let mut analyzer = bytes.clone();
+        analyzer[16 + 4 + 2] = 3;
+        let err = decode_curves(&analyzer).unwrap_err();
+        assert!(err.starts_with("curve 0: analyzer code 3"), "{err}");
+        // Every flipped byte: an error or a batch of the same shape, never a panic.
+        for i in 0..bytes.len() {
+            let mut b = bytes.clone();
+            b[i] ^= 0x5a;
+            if let Ok(c) = decode_curves(&b) {
+                assert_eq!(c.len(), 3, "byte {i}");
+            }
+        }
+    }
 
     #[test]
     fn a_dataset_survives_the_transfer_exactly() {

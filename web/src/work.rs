@@ -485,8 +485,31 @@ pub fn fit_batch(curves: &str, request: &str) -> Result<String, JsError> {
 /// # Errors
 /// Bad JSON or a bad request.
 pub fn fit_batch_native(curves: &str, request: &str) -> Result<String, String> {
+    let curves: Vec<CurveData> = serde_json::from_str(curves).map_err(|e| e.to_string())?;
+    fit_curves_batch(curves, request)
+}
+
+/// [`fit_batch`] of a batch's curves as the page hands them to its workers
+/// ([`crate::transfer::encode_curves`]: columns, not JSON).
+///
+/// # Errors
+/// A buffer that is not such a batch, or a bad request.
+#[wasm_bindgen]
+pub fn fit_batch_encoded(curves: &[u8], request: &str) -> Result<String, JsError> {
+    fit_batch_encoded_native(curves, request).map_err(|e| JsError::new(&e))
+}
+
+/// [`fit_batch_encoded`] with a plain error (native tests and benches call it).
+///
+/// # Errors
+/// As [`fit_batch_encoded`].
+pub fn fit_batch_encoded_native(curves: &[u8], request: &str) -> Result<String, String> {
+    fit_curves_batch(crate::transfer::decode_curves(curves)?, request)
+}
+
+/// The fits of [`fit_batch`] and [`fit_batch_encoded`], as JSON.
+fn fit_curves_batch(mut curves: Vec<CurveData>, request: &str) -> Result<String, String> {
     let js_error = |e: serde_json::Error| e.to_string();
-    let mut curves: Vec<CurveData> = serde_json::from_str(curves).map_err(js_error)?;
     let request = fit_request(request)?;
     let (specs, cfg) = request.resolve()?;
     let filtered = if request.filter.is_active() {
@@ -1042,16 +1065,15 @@ mod tests {
         let ds = crate::Figure1::default().dataset().unwrap();
         let mut ex = crate::Explorer::new();
         let h = ex.add("demo", ds, String::new());
-        let n = ex
-            .batch_begin(
-                h,
-                r#"{"samples":["4#"],"pols":["s","p"],"lambda_nm":1550,"theta_i_deg":30}"#,
-            )
-            .unwrap();
+        let sel = r#"{"samples":["4#"],"pols":["s","p"],"lambda_nm":1550,"theta_i_deg":30}"#;
+        let n = ex.batch_begin(h, sel).unwrap();
         assert_eq!(n, 2);
-        let curves = ex.batch_curves(0, n).unwrap();
-        let part =
-            fit_batch_native(&curves, r#"{"models":["beckmann","paper-exp"],"starts":1}"#).unwrap();
+        let curves = ex.batch_curves_encoded(0, n);
+        let request = r#"{"models":["beckmann","paper-exp"],"starts":1}"#;
+        let part = fit_batch_encoded_native(&curves, request).unwrap();
+        // The same fits as from the curves' JSON.
+        let json = ex.curves_json(h, sel).unwrap();
+        assert_eq!(part, fit_batch_native(&json, request).unwrap());
         let counts: serde_json::Value =
             serde_json::from_str(&ex.batch_add(&part).unwrap()).unwrap();
         assert_eq!(counts, serde_json::json!({"fits": 4, "failures": 0}));
