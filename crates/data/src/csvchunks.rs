@@ -297,6 +297,74 @@ fn plain(data: &[u8]) -> bool {
     })
 }
 
+/// The offsets of every comma and line feed of `data`, in order.
+///
+/// Eight bytes at a time (SWAR): the word's bytes equal to `,` or `\n` become a
+/// bit mask, whose set bits are the separators. The fields of a measurement file
+/// are short (≈ 7 bytes between separators), and one `memchr2` call per separator
+/// cost more per row than this word loop (BENCHMARKS.md, the parser section).
+struct Separators<'a> {
+    data: &'a [u8],
+    /// The offset of the word `mask` came from.
+    base: usize,
+    /// The separators of that word not yet returned: bit 8k + 7 for byte k.
+    mask: u64,
+}
+
+impl<'a> Separators<'a> {
+    fn new(data: &'a [u8]) -> Self {
+        let mut s = Separators {
+            data,
+            base: 0,
+            mask: 0,
+        };
+        s.mask = s.word_mask(0);
+        s
+    }
+
+    /// The separator bits of the 8 bytes at `at` (fewer at the end of the data).
+    #[inline]
+    fn word_mask(&self, at: usize) -> u64 {
+        const ONES: u64 = 0x0101_0101_0101_0101;
+        const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+        // A byte's high bit set where it equals `c`, exactly (no carry between bytes:
+        // (t & 0x7f) + 0x7f ≤ 0xfe).
+        let eq = |w: u64, c: u8| {
+            let t = w ^ (u64::from(c) * ONES);
+            !(((t & LOW7) + LOW7) | t | LOW7)
+        };
+        let w = match self.data.get(at..at + 8) {
+            Some(b) => u64::from_le_bytes(b.try_into().unwrap_or_default()),
+            None => {
+                // The last bytes, padded with a byte that is no separator.
+                let mut b = [0u8; 8];
+                let tail = self.data.get(at..).unwrap_or_default();
+                b[..tail.len()].copy_from_slice(tail);
+                u64::from_le_bytes(b)
+            }
+        };
+        eq(w, b',') | eq(w, b'\n')
+    }
+}
+
+impl Iterator for Separators<'_> {
+    type Item = usize;
+
+    #[inline]
+    fn next(&mut self) -> Option<usize> {
+        while self.mask == 0 {
+            self.base += 8;
+            if self.base >= self.data.len() {
+                return None;
+            }
+            self.mask = self.word_mask(self.base);
+        }
+        let at = self.base + (self.mask.trailing_zeros() / 8) as usize;
+        self.mask &= self.mask - 1;
+        Some(at)
+    }
+}
+
 /// The span of the field `a..z` of `data` trimmed of spaces and tabs, relative to
 /// its line's start `line`.
 fn trim_span(data: &[u8], mut a: usize, mut z: usize, line: usize) -> (usize, usize) {
@@ -419,9 +487,9 @@ impl ChunkReader<'_, '_> {
         if plain(data) {
             spans.clear();
             // No quote, no control byte but tab and line feed (so no CR): every comma and
-            // line feed of the chunk found by one SIMD search, fields cut between them.
+            // line feed of the chunk found word by word, fields cut between them.
             let (mut line_start, mut field_start) = (0usize, 0usize);
-            let mut seps = memchr::memchr2_iter(b',', b'\n', data);
+            let mut seps = Separators::new(data);
             loop {
                 let next = seps.next();
                 let at = next.unwrap_or(data.len());
@@ -483,6 +551,38 @@ mod tests {
     use crate::csvfmt::read_csv;
     use crate::{Dataset, Format, read_bytes};
     use std::fmt::Write as _;
+
+    /// Every comma and line feed, and nothing else, at every offset of a word and
+    /// every length of a tail: checked against a byte-by-byte scan, with the bytes
+    /// that differ from a separator in the high bit only (0xac, 0x8a) and its
+    /// neighbours, and separators side by side.
+    #[test]
+    fn the_word_scan_finds_every_separator() {
+        let alphabet = [
+            b',', b'\n', 0xac, 0x8a, b'+', b'-', b'\t', b'\r', b'0', 0xff, 0,
+        ];
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for len in 0..80 {
+            for _ in 0..200 {
+                let data: Vec<u8> = (0..len)
+                    .map(|_| {
+                        x ^= x << 13;
+                        x ^= x >> 7;
+                        x ^= x << 17;
+                        alphabet[(x % alphabet.len() as u64) as usize]
+                    })
+                    .collect();
+                let want: Vec<usize> = data
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, b)| **b == b',' || **b == b'\n')
+                    .map(|(i, _)| i)
+                    .collect();
+                let got: Vec<usize> = Separators::new(&data).collect();
+                assert_eq!(got, want, "{data:?}");
+            }
+        }
+    }
 
     /// A file with what the chunks must agree on: samples from `#@sample` lines,
     /// from the column and the empty field (the default sample); curves split

@@ -150,6 +150,14 @@ pub struct RangeError {
 
 /// Normalizes an azimuth in degrees to [0, 360).
 pub fn normalize_azimuth_deg(phi: f64) -> f64 {
+    // In (0, 360) `rem_euclid` returns φ unchanged (fmod is exact), and ±0 gives +0:
+    // both without fmod's cost on every row a reader takes in.
+    if phi > 0.0 && phi < 360.0 {
+        return phi;
+    }
+    if phi == 0.0 {
+        return 0.0;
+    }
     let r = phi.rem_euclid(360.0);
     if r >= 360.0 || r == 0.0 { 0.0 } else { r }
 }
@@ -1534,5 +1542,35 @@ impl<'a> CurveView<'a> {
     pub fn points(&self) -> impl Iterator<Item = Point> + 'a {
         let ds = self.ds;
         self.rows.iter().map(move |&r| ds.point(r as usize))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::normalize_azimuth_deg;
+
+    /// Azimuths to [0, 360), by hand: the fast path for values already inside, and
+    /// the others (negative, 360 and beyond, both zeros, a value that rounds to 360).
+    #[test]
+    fn azimuths_normalize_to_0_360() {
+        let cases: [(f64, f64); 11] = [
+            (0.0, 0.0),
+            (-0.0, 0.0),
+            (180.0, 180.0),
+            (359.999_999, 359.999_999),
+            (1e-300, 1e-300),
+            (360.0, 0.0),
+            (720.0, 0.0),
+            (370.5, 10.5),
+            (-90.0, 270.0),
+            (-360.0, 0.0),
+            // 360 − 1e-300 rounds to 360: 0, not 360.
+            (-1e-300, 0.0),
+        ];
+        for (phi, want) in cases {
+            let got = normalize_azimuth_deg(phi);
+            assert_eq!(got.to_bits(), want.to_bits(), "φ = {phi}: {got}");
+        }
+        assert!(normalize_azimuth_deg(f64::NAN).is_nan());
     }
 }
