@@ -287,14 +287,32 @@ fn cut(data: &[u8], n: usize) -> Vec<&[u8]> {
     parts
 }
 
-/// True if `data` has no quote and no control byte but tab and line feed: its
-/// lines split on commas alone (checked in blocks without a branch per byte).
-fn plain(data: &[u8]) -> bool {
-    data.chunks(4096).all(|c| {
-        !c.iter().fold(false, |any, &b| {
-            any | (b == b'"') | ((b < 0x20) & (b != b'\t') & (b != b'\n'))
-        })
-    })
+/// What a block of lines holds that decides how its fields are cut.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Block {
+    /// No quote and no control byte but tab and line feed: its lines split on commas
+    /// alone; `blanks` if it has a space or a tab (fields are then trimmed).
+    Plain { blanks: bool },
+    /// A quote or another control byte: line by line.
+    Other,
+}
+
+/// [`Block`] of `data` (checked in blocks without a branch per byte).
+fn block_kind(data: &[u8]) -> Block {
+    let mut blanks = false;
+    for c in data.chunks(4096) {
+        let (odd, blank) = c.iter().fold((false, false), |(odd, blank), &b| {
+            (
+                odd | (b == b'"') | ((b < 0x20) & (b != b'\t') & (b != b'\n')),
+                blank | (b == b' ') | (b == b'\t'),
+            )
+        });
+        if odd {
+            return Block::Other;
+        }
+        blanks |= blank;
+    }
+    Block::Plain { blanks }
 }
 
 /// The offsets of every comma and line feed of `data`, in order.
@@ -484,7 +502,15 @@ impl ChunkReader<'_, '_> {
                 .err()
                 .map(Chunk::Failed)
         };
-        if plain(data) {
+        if let Block::Plain { blanks } = block_kind(data) {
+            // A field's span relative to its line, trimmed only if the block has blanks.
+            let span = |a: usize, z: usize, line_start: usize| {
+                if blanks {
+                    trim_span(data, a, z, line_start)
+                } else {
+                    (a - line_start, z - line_start)
+                }
+            };
             spans.clear();
             // No quote, no control byte but tab and line feed (so no CR): every comma and
             // line feed of the chunk found word by word, fields cut between them.
@@ -494,7 +520,7 @@ impl ChunkReader<'_, '_> {
                 let next = seps.next();
                 let at = next.unwrap_or(data.len());
                 if next.is_some() && data[at] == b',' {
-                    spans.push(trim_span(data, field_start, at, line_start));
+                    spans.push(span(field_start, at, line_start));
                     field_start = at + 1;
                     continue;
                 }
@@ -505,7 +531,7 @@ impl ChunkReader<'_, '_> {
                 if at - line_start > crate::text::MAX_LINE {
                     return Some(Chunk::Streaming);
                 }
-                spans.push(trim_span(data, field_start, at, line_start));
+                spans.push(span(field_start, at, line_start));
                 if let Some(out) = one(&data[line_start..at], line_start, line, &spans[..]) {
                     return Some(out);
                 }
@@ -677,13 +703,26 @@ mod tests {
         );
         assert_eq!(serial.dataset.samples().len(), 4, "B, A, C and the default");
         // With CRLF lines (split line by line) and without (commas and line feeds
-        // found by one search over the chunk, `plain`).
+        // found by one scan over the chunk, `Block::Plain`), and with spaces and tabs
+        // around fields in the first rows only (trimmed in the chunks that have them).
         let lf = text.replace("\r\n", "\n");
+        // The comments without their space: no blank in the file.
+        let bare = lf.replace("# a comment", "#comment");
+        let padded = bare
+            .replacen(",180,", ", 180\t,", 300)
+            .replacen("\nA,", "\n A ,", 200);
         let rows_of = |t: &str| t.as_bytes()[t.find("sigma_sr").unwrap()..].to_vec();
-        assert!(!plain(&rows_of(&text)) && plain(&rows_of(&lf)));
+        assert!(block_kind(&rows_of(&text)) == Block::Other);
+        assert!(block_kind(&rows_of(&lf)) == Block::Plain { blanks: true });
+        assert!(block_kind(&rows_of(&bare)) == Block::Plain { blanks: false });
+        assert!(block_kind(&rows_of(&padded)) == Block::Plain { blanks: true });
         let serial_lf = read_csv(lf.as_bytes(), "m.csv", &opts()).unwrap();
         assert_same(&serial_lf, &serial, "the same rows without CR");
-        for t in [&text, &lf] {
+        for t in [&bare, &padded] {
+            let other = read_csv(t.as_bytes(), "m.csv", &opts()).unwrap();
+            assert_same(&other, &serial, "the same rows with other blanks");
+        }
+        for t in [&text, &lf, &bare, &padded] {
             for n in [1, 2, 3, 5, 8, 13] {
                 let chunked = read_csv_in_chunks(t.as_bytes(), "m.csv", &opts(), n)
                     .unwrap()
@@ -720,7 +759,10 @@ mod tests {
         lines[at] = "A,95,0,10,180,1500,s,0.5,".into();
         lines[2800] = "A,10,0,1x0,180,1500,s,0.5,".into();
         let text = lines.join("\n");
-        assert!(plain(&text.as_bytes()[text.find("sigma_sr").unwrap()..]));
+        assert!(matches!(
+            block_kind(&text.as_bytes()[text.find("sigma_sr").unwrap()..]),
+            Block::Plain { .. }
+        ));
         let serial = read_csv(text.as_bytes(), "m.csv", &opts()).unwrap_err();
         assert_eq!((serial.line, serial.column), (Some(2500), Some(2)));
         for n in [1, 2, 4, 7] {

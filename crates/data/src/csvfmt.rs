@@ -355,7 +355,9 @@ impl<'l> CsvRows<'l> {
         }
         let fe = |i: usize, msg: String| loc.field_err(line, i, &l.names[i], msg);
         let sample = self.sample(rows, rec, &fe)?;
-        sample_columns(l, rows, rec, sample, &fe)?;
+        if l.meta != [None; 3] {
+            sample_columns(l, rows, rec, sample, &fe)?;
+        }
         let polarization = self.polarization(rec, &fe)?;
         let caches = &mut self.caches;
         let mut num =
