@@ -171,6 +171,16 @@ pub fn parse_with(
         report(bytes.len());
         return Ok(transfer_of(&read));
     }
+    if format.unwrap_or_else(|| specula_data::detect(name, bytes, None)) == Format::Csv {
+        // Cut into fields a block of lines at a time (the chunked reader, on this one
+        // core), the progress bar told after each 4 MiB; the streaming reader below
+        // for what it alone reads (quotes, `#@sample` lines after the header, …).
+        if let Some(read) =
+            specula_data::read_csv_with_progress(bytes, name, &opts, report).map_err(with_hint)?
+        {
+            return Ok(transfer_of(&read));
+        }
+    }
     let input = Progress {
         inner: bytes,
         done: 0,

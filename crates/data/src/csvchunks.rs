@@ -111,7 +111,30 @@ pub(crate) fn read_csv_in_chunks(
         return Ok(None);
     };
     let parts = cut(&bytes[h.consumed..], chunks.max(1));
-    read_parts(h, parts.into_iter().map(Part::Bytes).collect(), name, opts)
+    read_parts(
+        h,
+        parts.into_iter().map(Part::Bytes).collect(),
+        name,
+        opts,
+        None,
+    )
+}
+
+/// [`read_csv_in_chunks`] as one chunk read a piece at a time (4 MiB, cut after a line
+/// feed), `progress` told after each piece how many bytes of `bytes` are read (the
+/// explorer's worker, which has one core and shows a progress bar).
+pub(crate) fn read_csv_with_progress(
+    bytes: &[u8],
+    name: &str,
+    opts: &ReadOptions,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Option<ReadReport>, DataError> {
+    let Some(h) = head(bytes, name, opts)? else {
+        return Ok(None);
+    };
+    let (before, rest) = (h.consumed, Part::Bytes(&bytes[h.consumed..]));
+    let mut at = |n: usize| progress(before + n);
+    read_parts(h, vec![rest], name, opts, Some(&mut at))
 }
 
 /// [`read_csv_in_chunks`] of a file of `size` bytes: the start read for the header,
@@ -163,7 +186,7 @@ pub(crate) fn read_csv_file_in_chunks(
     if from < z {
         parts.push(Part::File(f, from, z));
     }
-    read_parts(h, parts, name, opts)
+    read_parts(h, parts, name, opts, None)
 }
 
 /// Reads the parts after the head, each on its own core, and joins them in order.
@@ -172,6 +195,7 @@ fn read_parts(
     parts: Vec<Part<'_>>,
     name: &str,
     opts: &ReadOptions,
+    progress: Option<&mut dyn FnMut(usize)>,
 ) -> Result<Option<ReadReport>, DataError> {
     let Head {
         mut rows,
@@ -197,14 +221,31 @@ fn read_parts(
             )
         }
     };
-    let read = |k: usize| read_chunk(parts[k], &layout, name, opts, header_line, start(k));
-    #[cfg(feature = "parallel")]
-    let outs: Vec<Chunk> = {
-        use rayon::prelude::*;
-        (0..parts.len()).into_par_iter().map(read).collect()
+    let read = |k: usize, progress: Option<&mut dyn FnMut(usize)>| {
+        read_chunk(
+            parts[k],
+            &layout,
+            name,
+            opts,
+            header_line,
+            start(k),
+            progress,
+        )
     };
-    #[cfg(not(feature = "parallel"))]
-    let outs: Vec<Chunk> = (0..parts.len()).map(read).collect();
+    let outs: Vec<Chunk> = match progress {
+        // One chunk, in pieces, saying how far it has got.
+        Some(p) if parts.len() == 1 => vec![read(0, Some(p))],
+        #[cfg(feature = "parallel")]
+        _ => {
+            use rayon::prelude::*;
+            (0..parts.len())
+                .into_par_iter()
+                .map(|k| read(k, None))
+                .collect()
+        }
+        #[cfg(not(feature = "parallel"))]
+        _ => (0..parts.len()).map(|k| read(k, None)).collect(),
+    };
     let mut offset = header_end;
     let mut read_parts = Vec::with_capacity(outs.len());
     for (k, out) in outs.into_iter().enumerate() {
@@ -404,6 +445,7 @@ fn read_chunk(
     opts: &ReadOptions,
     header_line: u64,
     (b, warnings, first_line): (DatasetBuilder, Warnings, u64),
+    progress: Option<&mut dyn FnMut(usize)>,
 ) -> Chunk {
     let mut rows = Rows::with_builder(name, opts, b);
     rows.warnings = warnings;
@@ -417,19 +459,35 @@ fn read_chunk(
         spans: Vec::with_capacity(layout.ncols + 1),
         line: first_line,
     };
-    match part {
-        Part::Bytes(data) => {
+    // Pieces of 4 MiB, each cut after its last line feed (4 KiB in this module's
+    // tests, so that they cross pieces).
+    const PIECE: usize = if cfg!(test) { 4 << 10 } else { 4 << 20 };
+    match (part, progress) {
+        (Part::Bytes(data), None) => {
             if let Some(out) = c.block(data) {
                 return out;
             }
         }
+        (Part::Bytes(data), Some(progress)) => {
+            let mut done = 0;
+            while done < data.len() {
+                let end = match data.get(done + PIECE..) {
+                    None => data.len(),
+                    Some(rest) => {
+                        memchr::memchr(b'\n', rest).map_or(data.len(), |i| done + PIECE + i + 1)
+                    }
+                };
+                if let Some(out) = c.block(&data[done..end]) {
+                    return out;
+                }
+                done = end;
+                progress(done);
+            }
+        }
         #[cfg(all(unix, not(target_arch = "wasm32")))]
-        Part::File(f, a, z) => {
+        (Part::File(f, a, z), _) => {
             use std::os::unix::fs::FileExt;
-            // Pieces of 4 MiB, each cut after its last line feed; the rest of its
-            // last line goes before the next piece.
-            // (4 KiB in this module's tests, so that they cross pieces.)
-            const PIECE: usize = if cfg!(test) { 4 << 10 } else { 4 << 20 };
+            // The rest of a piece's last line goes before the next piece.
             let mut buf = vec![0u8; PIECE];
             let (mut pos, mut carry) = (a, 0usize);
             while pos < z {
@@ -749,6 +807,48 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Read in pieces with a progress bar: the streaming reader's dataset and warnings,
+    /// the bytes read told after every piece (rising, ending at the file's length), the
+    /// same first error, and the files only the streaming reader reads left to it.
+    #[test]
+    fn a_read_in_pieces_says_how_far_it_has_got_and_gives_the_same() {
+        let text = mixed_file(4000);
+        let bare = text
+            .replace("\r\n", "\n")
+            .replace("# a comment", "#comment");
+        for t in [&text, &bare] {
+            let serial = read_csv(t.as_bytes(), "m.csv", &opts()).unwrap();
+            let mut seen = Vec::new();
+            let read = read_csv_with_progress(t.as_bytes(), "m.csv", &opts(), &mut |n| {
+                seen.push(n);
+            })
+            .unwrap()
+            .expect("no quotes: the chunked reader");
+            assert_same(&read, &serial, "in pieces");
+            assert!(
+                seen.len() > 20,
+                "{} pieces of a {} byte file",
+                seen.len(),
+                t.len()
+            );
+            assert!(seen.windows(2).all(|w| w[0] < w[1]), "{seen:?}");
+            assert_eq!(seen.last(), Some(&t.len()));
+        }
+        let mut lines: Vec<String> = bare.lines().map(String::from).collect();
+        lines[2800] = "A,10,0,1x0,180,1500,s,0.5,".into();
+        let broken = lines.join("\n");
+        let serial = read_csv(broken.as_bytes(), "m.csv", &opts()).unwrap_err();
+        let e =
+            read_csv_with_progress(broken.as_bytes(), "m.csv", &opts(), &mut |_| {}).unwrap_err();
+        assert_eq!(e.to_string(), serial.to_string());
+        let quoted = bare.replacen(",s,", ",\"s\",", 1);
+        assert!(
+            read_csv_with_progress(quoted.as_bytes(), "m.csv", &opts(), &mut |_| {})
+                .unwrap()
+                .is_none()
+        );
     }
 
     #[test]

@@ -294,6 +294,24 @@ fn read_format<R: BufRead>(
     res.map_err(|e| e.or_file(name))
 }
 
+/// The project CSV from bytes as [`read_bytes`] reads it, in pieces of 4 MiB cut after a
+/// line feed, `progress` told after each how many bytes of `bytes` are read (for a
+/// progress bar on one core: the explorer's worker). `Ok(None)` if the file needs the
+/// streaming reader ([`read`]: quotes, a `#@sample` line after the header, the per-row
+/// sample columns, an overlong line, a control byte or invalid UTF-8); an error is the
+/// streaming reader's, at the same line and field.
+///
+/// # Errors
+/// As [`read_bytes`].
+pub fn read_csv_with_progress(
+    bytes: &[u8],
+    name: &str,
+    opts: &ReadOptions,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Option<ReadReport>, DataError> {
+    csvchunks::read_csv_with_progress(bytes, name, opts, progress).map_err(|e| e.or_file(name))
+}
+
 /// Reads a dataset from bytes (see [`read`]).
 pub fn read_bytes(
     bytes: &[u8],
