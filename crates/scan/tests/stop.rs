@@ -302,19 +302,36 @@ async fn a_profile_without_a_stop_still_aborts_at_once_and_closes_the_shutter() 
         .await;
     engine.execute(Command::AbortScan, 7).await.unwrap();
     wait_stopped(&engine).await;
+    let stopped = std::time::Instant::now();
     let (summary, _) = engine.get(&id).unwrap();
     assert_eq!((summary.state, summary.done), (ScanState::Aborted, 1));
     let after = since(&sim, at);
     assert!(after.iter().all(|l| l != "MOVE:STOP"), "{after:?}");
     assert!(after.iter().any(|l| l == "SHUT CLOSE"), "{after:?}");
-    // The run did not wait for the motion: with no stop command the axis is still on
-    // its way when the scan is already aborted.
+    // The run did not wait for the motion: with no stop command the scan is aborted
+    // before the axis arrives (the simulator moves in real time: 2 s for the 20°).
+    let moved = sim
+        .received()
+        .iter()
+        .find(|r| r.text.starts_with("MOVE:THETAR 20"))
+        .map(|r| r.at)
+        .unwrap();
+    let arrives = moved + Duration::from_secs(2);
+    assert!(
+        stopped < arrives,
+        "aborted {:?} after the move began: it waited for the motion",
+        stopped - moved
+    );
+    // And the axis is still on its way, when the question gets there in time (not
+    // always so on a loaded machine: the question waits for the device's lock).
     let mut d = engine.device().lock().await.unwrap();
     let busy = d
         .query_raw("main", "MOVE:BUSY?", "^[01]$", Duration::from_secs(5))
         .await
         .unwrap();
-    assert_eq!(busy.last().map(String::as_str), Some("1"), "{after:?}");
+    if std::time::Instant::now() + Duration::from_millis(200) < arrives {
+        assert_eq!(busy.last().map(String::as_str), Some("1"), "{after:?}");
+    }
 }
 
 #[test]
