@@ -163,7 +163,8 @@ pub fn parse_with(
     if format.is_none() && specula_data::merl::is_merl(name, bytes) {
         return merl_in_plane(name, bytes, report).map(|(d, _)| d);
     }
-    if format.unwrap_or_else(|| specula_data::detect(name, bytes, None)) == Format::Binary {
+    let detected = format.unwrap_or_else(|| specula_data::detect(name, bytes, None));
+    if detected == Format::Binary {
         // The binary format from the page's bytes as they are: each column copied
         // whole into the dataset, the stored curve index checked and taken.
         let read = specula_data::read_bytes(bytes, name, Some(Format::Binary), &opts)
@@ -171,7 +172,7 @@ pub fn parse_with(
         report(bytes.len());
         return Ok(transfer_of(&read));
     }
-    if format.unwrap_or_else(|| specula_data::detect(name, bytes, None)) == Format::Csv {
+    if detected == Format::Csv {
         // Cut into fields a block of lines at a time (the chunked reader, on this one
         // core), the progress bar told after each 4 MiB; the streaming reader below
         // for what it alone reads (quotes, `#@sample` lines after the header, …).

@@ -459,16 +459,12 @@ fn read_chunk(
         spans: Vec::with_capacity(layout.ncols + 1),
         line: first_line,
     };
-    // Pieces of 4 MiB, each cut after its last line feed (4 KiB in this module's
-    // tests, so that they cross pieces).
+    // Bytes and file ranges alike are read in pieces of 4 MiB (progress after each),
+    // each cut after its last line feed (4 KiB in this module's tests, so that they
+    // cross pieces).
     const PIECE: usize = if cfg!(test) { 4 << 10 } else { 4 << 20 };
     match (part, progress) {
-        (Part::Bytes(data), None) => {
-            if let Some(out) = c.block(data) {
-                return out;
-            }
-        }
-        (Part::Bytes(data), Some(progress)) => {
+        (Part::Bytes(data), mut progress) => {
             let mut done = 0;
             while done < data.len() {
                 let end = match data.get(done + PIECE..) {
@@ -481,7 +477,9 @@ fn read_chunk(
                     return out;
                 }
                 done = end;
-                progress(done);
+                if let Some(p) = progress.as_mut() {
+                    p(done);
+                }
             }
         }
         #[cfg(all(unix, not(target_arch = "wasm32")))]
