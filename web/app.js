@@ -400,17 +400,77 @@
     });
   }
 
-  // Parses in a fresh worker (a large file never blocks the page) and opens the result.
-  async function openBytes(name, bytes) {
+  // A CSV of at least two parts of this size is parsed in parallel, a part per core.
+  const PART_BYTES = 8e6;
+  // Where a file is cut into `parts`: just after the first line feed at or past each
+  // k/parts of it (web/src/work.rs checks each part but the last ends after one).
+  function csvCuts(bytes, parts) {
+    const at = [0];
+    for (let k = 1; k < parts; k++) {
+      const i = bytes.indexOf(10, Math.max(Math.floor(bytes.length * k / parts), at[at.length - 1]));
+      if (i < 0 || i + 1 >= bytes.length) break;
+      at.push(i + 1);
+    }
+    at.push(bytes.length);
+    return at;
+  }
+  // Parses a large CSV on a worker per core (web/src/work.rs csv_first_part, csv_part): the
+  // first part with the header in one, each later part in its own with a copy of the
+  // file's first MiB for the header, then the later parts' bytes joined in the first, in
+  // file order: the dataset one worker would give, the same warnings and first error.
+  // `null` if the file is not read so (not the project CSV, quotes, too small, one core):
+  // the caller then parses it in one worker.
+  async function parseInParts(name, bytes, options, onProgress) {
+    const cores = Math.min(navigator.hardwareConcurrency || 1, 8);
+    const at = csvCuts(bytes, Math.min(cores, Math.floor(bytes.length / PART_BYTES)));
+    if (at.length < 3) return null;
+    const workers = at.slice(1).map(() => makeWorker());
+    try {
+      const later = workers.slice(1).map(async (w, j) => {
+        await w.ready;
+        const head = bytes.slice(0, Math.min(at[1], 1 << 20));
+        const part = bytes.slice(at[j + 1], at[j + 2]);
+        const msg = { op: 'csv-part', name, head: head.buffer, bytes: part.buffer, options, last: j + 3 === at.length };
+        return w.call(msg, [head.buffer, part.buffer]);
+      });
+      // Not awaited if the first part fails or declines (the workers are then stopped).
+      for (const p of later) p.catch(() => {});
+      await workers[0].ready;
+      const first = bytes.slice(0, at[1]);
+      // The bar follows the first part, which the others keep pace with.
+      const scaled = onProgress && ((done) => onProgress(done * bytes.length / at[1], bytes.length));
+      const msg = { op: 'csv-first', name, bytes: first.buffer, options, last: false };
+      if (!(await workers[0].call(msg, [first.buffer], scaled))) return null;
+      const parts = await Promise.all(later);
+      const dataset = await workers[0].call({ op: 'csv-join', parts }, parts);
+      return dataset && { dataset, grid: null, workers: workers.length };
+    } finally {
+      for (const w of workers) w.terminate();
+    }
+  }
+
+  // Parses in fresh workers (a large file never blocks the page) and opens the result.
+  async function openBytes(name, data) {
     const progress = $('read-progress');
     progress.hidden = false;
     progress.removeAttribute('value');
-    const w = makeWorker();
+    const bytes = data instanceof Uint8Array ? data : new Uint8Array(data);
+    const options = readOptions();
+    let w = null;
     try {
-      await w.ready;
       // Large files (a MERL file is 35 MB): the bar follows the parser through the file.
       const onProgress = bytes.byteLength >= 30e6 ? (done, total) => { progress.max = total; progress.value = done; } : undefined;
-      const parsed = await w.call({ op: 'parse-parts', name, bytes, options: readOptions() }, [bytes.buffer ?? bytes], onProgress);
+      const t0 = performance.now();
+      let parsed = await parseInParts(name, bytes, options, onProgress);
+      if (!parsed) {
+        w = makeWorker();
+        await w.ready;
+        parsed = await w.call({ op: 'parse-parts', name, bytes, options }, [bytes.buffer], onProgress);
+      }
+      // The parse, from the bytes to the dataset encoded for this page (the browser bench
+      // reports it), and the workers it took.
+      document.body.dataset.parseMs = (performance.now() - t0).toFixed(0);
+      document.body.dataset.parseWorkers = String(parsed.workers ?? 1);
       const handle = await addDataset(name, parsed.dataset);
       // A MERL file's grid stays with its curves: its hemisphere at any θi, its material fit.
       if (parsed.grid) explorer.attach_merl(handle, new Float64Array(parsed.grid));
@@ -422,7 +482,7 @@
       say(`Cannot open ${error.message ?? error}`);
       throw error;
     } finally {
-      w.terminate();
+      w?.terminate();
       progress.hidden = true;
     }
   }

@@ -7,6 +7,13 @@
 //     {id, op: 'parse', name, bytes, options} | {id, op: 'demo'} | {id, op: 'fit', curves, request}
 //     | {id, op: 'parse-parts', name, bytes, options}: as 'parse', the result
 //       {dataset, grid}: a MERL file's grid values (Float64Array buffer) beside its curves, or null
+//     | {id, op: 'csv-first', name, bytes, options, last}: the first part of a CSV the page
+//       reads in parallel (web/src/work.rs csv_first_part), kept here; the result true, or
+//       false if the file is to be parsed in one worker ('parse-parts')
+//     | {id, op: 'csv-part', name, head, bytes, options, last}: a later part read on its
+//       own (csv_part); the result the part's bytes (an ArrayBuffer, transferred)
+//     | {id, op: 'csv-join', parts}: the later parts' bytes, in file order, joined to the
+//       first (CsvFirst.add, finish); the result the dataset (ArrayBuffer) or null
 //     | {id, op: 'material-fit', points, request}: a material fit (JSON MaterialPoints and
 //       fit request; the result the MaterialFit's JSON, web/src/work.rs material_fit)
 //     | {id, op: 'material-fit-merl', values, channel, name, request}: a material fit of every
@@ -31,6 +38,8 @@ if (typeof wasm_bindgen === 'undefined') {
 let ready = null;
 // The dataset export in progress: the writer and the file's pieces so far.
 let exporting = null;
+// The first part of a CSV read in parallel, until the later parts join it.
+let csvFirst = null;
 
 function run(msg) {
   switch (msg.op) {
@@ -47,6 +56,26 @@ function run(msg) {
       out.free();
       const transfer = grid ? [dataset.buffer, grid.buffer] : [dataset.buffer];
       return { value: { dataset: dataset.buffer, grid: grid ? grid.buffer : null }, transfer };
+    }
+    case 'csv-first': {
+      const progress = (done, total) => self.postMessage({ type: 'progress', id: msg.id, done, total });
+      csvFirst = wasm_bindgen.csv_first_part(msg.name, new Uint8Array(msg.bytes), msg.options || '{}', msg.last, progress) ?? null;
+      return { value: csvFirst !== null, transfer: [] };
+    }
+    case 'csv-part': {
+      const out = wasm_bindgen.csv_part(msg.name, new Uint8Array(msg.head), new Uint8Array(msg.bytes), msg.options || '{}', msg.last);
+      return { value: out.buffer, transfer: [out.buffer] };
+    }
+    case 'csv-join': {
+      const first = csvFirst;
+      csvFirst = null;
+      try {
+        for (const part of msg.parts) first.add(new Uint8Array(part));
+        const out = first.finish();
+        return out ? { value: out.buffer, transfer: [out.buffer] } : { value: null, transfer: [] };
+      } finally {
+        first.free();
+      }
     }
     case 'material-fit':
       return { value: wasm_bindgen.material_fit(msg.points, msg.request), transfer: [] };

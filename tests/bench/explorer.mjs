@@ -188,7 +188,7 @@ try {
   for (const file of [demoCsv, demoSdb]) {
     const ms = await openThroughInput(file);
     const open = await page.evaluate(() => ({ ...document.body.dataset }));
-    console.log(`explorer/open the demo from its ${file.endsWith('.sdb') ? '.sdb' : 'CSV'} through the file input: ${ms} ms; the longest main-thread step: ${open.openMs} ms; the page's side ${open.openTotalMs} ms (the bytes into its instance ${open.openBeginMs} ms, then the steps)`);
+    console.log(`explorer/open the demo from its ${file.endsWith('.sdb') ? '.sdb' : 'CSV'} through the file input: ${ms} ms (the parse ${open.parseMs} ms in ${open.parseWorkers} worker(s)); the longest main-thread step: ${open.openMs} ms; the page's side ${open.openTotalMs} ms (the bytes into its instance ${open.openBeginMs} ms, then the steps)`);
   }
 } catch (error) {
   console.log(`explorer/the demo as CSV and .sdb: not measured (${error.message})`);

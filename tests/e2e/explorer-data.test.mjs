@@ -6,7 +6,7 @@
 // reports that name what they show.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { execFileSync } from 'node:child_process';
+import { execFileSync, spawnSync } from 'node:child_process';
 import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
@@ -344,6 +344,55 @@ test('a dropped 35 MB MERL file opens in the worker as in-plane curves of its th
   // taken in in steps) is what could block it.
   const stepMs = await page.evaluate(() => document.body.dataset.openMs);
   console.log(`e2e: the 35 MB MERL file opened in ${ms} ms (page to dataset list), longest page step ${stepMs} ms (load-dependent)`);
+  assert.deepEqual(errors, []);
+  await context.close();
+});
+
+test('a large CSV parses on a worker per core, with the rows, warnings and first error of `specula convert`', async () => {
+  // The demo at θi = 30° and 60° (24.5 MB), a BRDF ≤ 0 in its last quarter (a warning
+  // from a later part); the same with a bad number ten lines further on.
+  const csv = join(work, 'demo-two-angles.csv');
+  execFileSync(cli, ['demo', '--out', csv, '--theta-i', '30,60']);
+  const lines = readFileSync(csv, 'utf8').split('\n');
+  const at = Math.floor((lines.length * 3) / 4);
+  const fields = lines[at].split(',');
+  fields[fields.length - 2] = '-0.001';
+  lines[at] = fields.join(',');
+  writeFileSync(csv, lines.join('\n'));
+  lines[at + 10] = lines[at + 10].replace(',180,', ',18O,');
+  const bad = join(work, 'demo-two-angles-bad.csv');
+  writeFileSync(bad, lines.join('\n'));
+  // What the CLI's reader says of both.
+  const said = spawnSync(cli, ['convert', csv, join(work, 'two-angles.sdb')]).stderr.toString();
+  const points = Number(said.match(/: (\d+) points, 4 samples; warnings: 1 non_positive_brdf/)?.[1]);
+  assert.ok(points > 300000, said);
+  let cliError = '';
+  try {
+    execFileSync(cli, ['convert', bad, join(work, 'bad.sdb')], { stdio: 'pipe' });
+  } catch (e) {
+    cliError = e.stderr.toString().trim();
+  }
+  assert.ok(cliError.startsWith(`${bad}:${at + 11}:`), cliError);
+
+  const { context, page, errors } = await openExplorer();
+  const size = readFileSync(csv).length;
+  const parts = await page.evaluate((n) => Math.min(navigator.hardwareConcurrency || 1, 8, Math.floor(n / 8e6)), size);
+  const made = await page.evaluate(() => window.workersMade);
+  await upload(page, csv);
+  const message = await page.textContent('#message');
+  assert.match(message, /demo-two-angles\.csv: .*1 non_positive_brdf/);
+  const summary = await page.evaluate(() => {
+    const sel = document.getElementById('dataset');
+    return sel.options[sel.options.length - 1].textContent;
+  });
+  assert.equal(summary, `demo-two-angles.csv (${points.toLocaleString('en-US')} points)`);
+  // A worker per part (the machine's cores, at most 8, a part per 8 MB), or one.
+  const used = (await page.evaluate(() => window.workersMade)) - made;
+  assert.equal(used, parts >= 2 ? parts : 1, `${parts} parts`);
+  await upload(page, bad);
+  assert.equal(await page.textContent('#message'), `Cannot open demo-two-angles-bad.csv${cliError.slice(bad.length)}`);
+  // Every worker ended.
+  assert.equal(await page.evaluate(() => window.workersMade - window.workersEnded), 0);
   assert.deepEqual(errors, []);
   await context.close();
 });

@@ -1,6 +1,7 @@
 //! The worker's entry points: parse a file or generate the demo (returning the
 //! [`crate::transfer`] encoding), and fit batches of curves. Each worker runs its own wasm
-//! instance; everything here is stateless and takes and returns JSON or bytes.
+//! instance; everything here takes and returns JSON or bytes, stateless but for the first
+//! part of a CSV read on several workers ([`CsvFirst`]), kept until the others join it.
 
 use serde::{Deserialize, Serialize};
 use specula_analysis::{
@@ -144,6 +145,17 @@ pub fn parse_file_with_progress(
     parse_with(name, bytes, options, &mut report).map_err(|e| JsError::new(&e))
 }
 
+/// The page's reading options (JSON, [`ParseOptions`]) as the format asked for and the
+/// readers' options.
+fn options_of(name: &str, options: &str) -> Result<(Option<Format>, ReadOptions), String> {
+    let o: ParseOptions = if options.trim().is_empty() {
+        ParseOptions::default()
+    } else {
+        serde_json::from_str(options).map_err(|e| format!("{name}: reading options: {e}"))?
+    };
+    o.read_options().map_err(|e| format!("{name}: {e}"))
+}
+
 /// Parses `bytes` as [`parse_file`] does, reporting the bytes read to `report`.
 ///
 /// # Errors
@@ -154,12 +166,7 @@ pub fn parse_with(
     options: &str,
     report: &mut dyn FnMut(usize),
 ) -> Result<Vec<u8>, String> {
-    let o: ParseOptions = if options.trim().is_empty() {
-        ParseOptions::default()
-    } else {
-        serde_json::from_str(options).map_err(|e| format!("{name}: reading options: {e}"))?
-    };
-    let (format, opts) = o.read_options().map_err(|e| format!("{name}: {e}"))?;
+    let (format, opts) = options_of(name, options)?;
     if format.is_none() && specula_data::merl::is_merl(name, bytes) {
         return merl_in_plane(name, bytes, report).map(|(d, _)| d);
     }
@@ -192,6 +199,156 @@ pub fn parse_with(
     };
     let report = specula_data::read(input, name, format, &opts).map_err(with_hint)?;
     Ok(transfer_of(&report))
+}
+
+/// The first part of a project CSV that the page's workers read in parallel, read by
+/// one worker with the file's header (`specula_data::CsvFirstPart`): the other workers'
+/// parts ([`csv_part`]) join it in file order ([`CsvFirst::add`]), and
+/// [`CsvFirst::finish`] gives the file's dataset as [`parse_file`] gives it.
+#[wasm_bindgen]
+#[derive(Debug)]
+pub struct CsvFirst {
+    first: Option<specula_data::CsvFirstPart>,
+    later: Vec<specula_data::CsvPart>,
+    name: String,
+    opts: ReadOptions,
+}
+
+/// Reads `bytes`, the first part of a file (the whole file if `last`) cut just after a
+/// line feed, calling `on_progress(bytes_read, bytes.len())` every 4 MiB. `None` if the
+/// file is not to be read in parts: a format other than the project CSV (asked for, or
+/// by extension and content), or a CSV only the streaming reader reads (quotes, …): the
+/// page then parses the whole file in one worker ([`parse_file_parts`]).
+///
+/// # Errors
+/// The file's first error, when it lies in this part, or bad options.
+#[wasm_bindgen]
+pub fn csv_first_part(
+    name: &str,
+    bytes: &[u8],
+    options: &str,
+    last: bool,
+    on_progress: &js_sys::Function,
+) -> Result<Option<CsvFirst>, JsError> {
+    let mut report = progress(on_progress, bytes.len());
+    csv_first(name, bytes, options, last, &mut report).map_err(|e| JsError::new(&e))
+}
+
+/// [`csv_first_part`], reporting the bytes read to `report`.
+///
+/// # Errors
+/// As [`csv_first_part`], as text.
+pub fn csv_first(
+    name: &str,
+    bytes: &[u8],
+    options: &str,
+    last: bool,
+    report: &mut dyn FnMut(usize),
+) -> Result<Option<CsvFirst>, String> {
+    let (format, opts) = options_of(name, options)?;
+    let csv = match format {
+        Some(f) => f == Format::Csv,
+        None => {
+            !specula_data::merl::is_merl(name, bytes)
+                && specula_data::detect(name, bytes, None) == Format::Csv
+        }
+    };
+    if !csv {
+        return Ok(None);
+    }
+    let first =
+        specula_data::CsvFirstPart::read(bytes, last, name, &opts, report).map_err(with_hint)?;
+    Ok(first.map(|f| CsvFirst {
+        first: Some(f),
+        later: Vec::new(),
+        name: name.to_string(),
+        opts,
+    }))
+}
+
+/// A later part of a file (`bytes`, cut just after a line feed, ending after one unless
+/// it is the `last`) read on its own, `head` being the file's first bytes through its
+/// header line: the part as bytes for [`CsvFirst::add`] (its rows, warnings and lines,
+/// or its first error, or that only the streaming reader reads it).
+///
+/// # Errors
+/// Bad options.
+#[wasm_bindgen]
+pub fn csv_part(
+    name: &str,
+    head: &[u8],
+    bytes: &[u8],
+    options: &str,
+    last: bool,
+) -> Result<Vec<u8>, JsError> {
+    csv_part_bytes(name, head, bytes, options, last).map_err(|e| JsError::new(&e))
+}
+
+/// [`csv_part`].
+///
+/// # Errors
+/// As [`csv_part`], as text.
+pub fn csv_part_bytes(
+    name: &str,
+    head: &[u8],
+    bytes: &[u8],
+    options: &str,
+    last: bool,
+) -> Result<Vec<u8>, String> {
+    let (_, opts) = options_of(name, options)?;
+    Ok(specula_data::CsvPart::read(head, bytes, last, name, &opts).to_bytes())
+}
+
+#[wasm_bindgen]
+impl CsvFirst {
+    /// Takes in the next part's bytes from [`csv_part`], in file order.
+    ///
+    /// # Errors
+    /// Bytes that are not a part (what is wrong), or after [`CsvFirst::finish`].
+    pub fn add(&mut self, part: &[u8]) -> Result<(), JsError> {
+        self.add_part(part).map_err(|e| JsError::new(&e))
+    }
+
+    /// The file's dataset in the transfer encoding, the parts joined; `None` if a part
+    /// needs the streaming reader (the page then parses the whole file in one worker).
+    ///
+    /// # Errors
+    /// The file's first error in a later part (at its line in the file), or a second call.
+    pub fn finish(&mut self) -> Result<Option<Vec<u8>>, JsError> {
+        self.finish_parts().map_err(|e| JsError::new(&e))
+    }
+}
+
+impl CsvFirst {
+    /// [`CsvFirst::add`].
+    ///
+    /// # Errors
+    /// As [`CsvFirst::add`], as text.
+    pub fn add_part(&mut self, part: &[u8]) -> Result<(), String> {
+        if self.first.is_none() {
+            return Err(format!("{}: the parts are joined already", self.name));
+        }
+        let p =
+            specula_data::CsvPart::from_bytes(part).map_err(|e| format!("{}: {e}", self.name))?;
+        self.later.push(p);
+        Ok(())
+    }
+
+    /// [`CsvFirst::finish`].
+    ///
+    /// # Errors
+    /// As [`CsvFirst::finish`], as text.
+    pub fn finish_parts(&mut self) -> Result<Option<Vec<u8>>, String> {
+        let first = self
+            .first
+            .take()
+            .ok_or_else(|| format!("{}: the parts are joined already", self.name))?;
+        let later = std::mem::take(&mut self.later);
+        let read = first
+            .join(later, &self.name, &self.opts)
+            .map_err(with_hint)?;
+        Ok(read.map(|r| transfer_of(&r)))
+    }
 }
 
 /// The dataset of a read in the transfer encoding, with its warnings' summary.
@@ -288,12 +445,7 @@ pub fn parse_parts(
     options: &str,
     report: &mut dyn FnMut(usize),
 ) -> Result<Parsed, String> {
-    let o: ParseOptions = if options.trim().is_empty() {
-        ParseOptions::default()
-    } else {
-        serde_json::from_str(options).map_err(|e| format!("{name}: reading options: {e}"))?
-    };
-    let (format, _) = o.read_options().map_err(|e| format!("{name}: {e}"))?;
+    let (format, _) = options_of(name, options)?;
     if format.is_none() && specula_data::merl::is_merl(name, bytes) {
         let (dataset, grid) = merl_in_plane(name, bytes, report)?;
         return Ok(Parsed {
@@ -775,6 +927,99 @@ mod tests {
             let got = parse_with(name, &sdb, options, &mut |_| {}).unwrap();
             assert!(got == from_csv, "{name} {options}: not the CSV's dataset");
         }
+    }
+
+    /// The page's parallel parse: the first part with the header in one worker, the others
+    /// in theirs, their bytes joined in the first: the dataset and summary (warnings) that
+    /// one worker's parse gives, the same first error, and `None` where the page must
+    /// parse in one worker.
+    #[test]
+    fn a_csv_read_in_parts_by_workers_opens_as_one_worker_reads_it() {
+        let mut cfg = specula_demo::DemoConfig::default();
+        cfg.plan.wavelengths_nm = specula_protocol::Steps::List(vec![1200.0, 1550.0]);
+        let ds = specula_demo::generate(&cfg).unwrap();
+        let mut csv = Vec::new();
+        specula_data::write(&ds, Format::Csv, &mut csv).unwrap();
+        // Warnings for the summary: two BRDF ≤ 0, one in each of two later parts.
+        let text = String::from_utf8(csv).unwrap();
+        let mut lines: Vec<String> = text.lines().map(String::from).collect();
+        let n = lines.len();
+        for at in [n / 2, n - 3] {
+            let mut f: Vec<String> = lines[at].split(',').map(String::from).collect();
+            let b = f.len() - 2;
+            f[b] = "-0.01".into();
+            lines[at] = f.join(",");
+        }
+        let csv = (lines.join("\n") + "\n").into_bytes();
+        // As the page cuts (app.js `csvCuts`): just after the first line feed at or past
+        // each k/n of the file.
+        let cut = |bytes: &[u8], parts: usize| -> Vec<usize> {
+            let mut at = vec![0];
+            for k in 1..parts {
+                let t = (bytes.len() * k / parts).max(*at.last().unwrap());
+                if let Some(i) = bytes[t..].iter().position(|&b| b == b'\n') {
+                    at.push(t + i + 1);
+                }
+            }
+            at.push(bytes.len());
+            at
+        };
+        let by_parts = |bytes: &[u8], parts: usize| -> Result<Option<Vec<u8>>, String> {
+            let at = cut(bytes, parts);
+            let last = at.len() - 2;
+            let mut seen = 0;
+            let Some(mut first) =
+                csv_first("m.csv", &bytes[..at[1]], "", last == 0, &mut |d| seen = d)?
+            else {
+                return Ok(None);
+            };
+            assert_eq!(seen, at[1], "progress to the first part's end");
+            let head = &bytes[..at[1].min(1 << 20)];
+            for k in 1..=last {
+                let p = csv_part_bytes("m.csv", head, &bytes[at[k]..at[k + 1]], "", k == last)?;
+                first.add_part(&p)?;
+            }
+            first.finish_parts()
+        };
+        let one = parse_with("m.csv", &csv, "", &mut |_| {}).unwrap();
+        let (_, summary) = crate::transfer::decode(&one).unwrap();
+        assert!(summary.contains("non_positive_brdf"), "{summary}");
+        for parts in [1, 2, 3, 4] {
+            let got = by_parts(&csv, parts)
+                .unwrap()
+                .expect("the demo CSV reads in parts");
+            assert!(got == one, "{parts} parts: not one worker's dataset");
+        }
+        // A bad number in the third of four parts: one worker's message.
+        let mut bad = lines.clone();
+        bad[n * 3 / 4 + 5] = bad[n * 3 / 4 + 5].replacen(",1", ",1x", 1);
+        let bad = (bad.join("\n") + "\n").into_bytes();
+        let want = parse_with("m.csv", &bad, "", &mut |_| {}).unwrap_err();
+        assert!(
+            want.starts_with(&format!("m.csv:{}:", n * 3 / 4 + 6)),
+            "{want}"
+        );
+        assert_eq!(by_parts(&bad, 4).unwrap_err(), want);
+        // A quoted field in a later part; not a CSV (the binary format, asked for as
+        // columns): the page parses in one worker.
+        let quoted = String::from_utf8(csv.clone()).unwrap();
+        let q = quoted.len() * 2 / 3;
+        let q = q + quoted[q..].find(",s,").unwrap();
+        let quoted = format!("{},\"s\",{}", &quoted[..q], &quoted[q + 3..]);
+        assert!(by_parts(quoted.as_bytes(), 2).unwrap().is_none());
+        let mut sdb = Vec::new();
+        specula_data::write(&ds, Format::Binary, &mut sdb).unwrap();
+        assert!(
+            csv_first("m.sdb", &sdb, "", true, &mut |_| {})
+                .unwrap()
+                .is_none()
+        );
+        let cols = r#"{"format":"columns"}"#;
+        assert!(
+            csv_first("m.csv", &csv, cols, true, &mut |_| {})
+                .unwrap()
+                .is_none()
+        );
     }
 
     #[test]

@@ -22,7 +22,8 @@ use crate::rows::Rows;
 const MIN_CHUNK_BYTES: usize = 1 << 20;
 
 /// What one chunk gave.
-enum Chunk {
+#[derive(Debug)]
+pub(crate) enum Chunk {
     /// Its rows, its warnings and its number of lines.
     Read(Box<DatasetBuilder>, Warnings, u64),
     /// Its first error (line counted from the chunk's start).
@@ -45,7 +46,7 @@ pub(crate) fn chunk_count(len: usize) -> usize {
 /// Where a chunk's bytes are: in memory, or (native, Unix) a range of a file, read
 /// a piece at a time into a buffer that stays in cache.
 #[derive(Clone, Copy)]
-enum Part<'a> {
+pub(crate) enum Part<'a> {
     Bytes(&'a [u8]),
     #[cfg(all(unix, not(target_arch = "wasm32")))]
     File(&'a std::fs::File, u64, u64),
@@ -63,17 +64,17 @@ impl Part<'_> {
 
 /// What the lines before the rows gave: the rows so far (samples, warnings), the
 /// layout, the header's line, the lines read and the bytes they took.
-struct Head<'n> {
-    rows: Rows<'n>,
-    layout: CsvLayout,
-    header_line: u64,
-    header_end: u64,
-    consumed: usize,
+pub(crate) struct Head<'n> {
+    pub(crate) rows: Rows<'n>,
+    pub(crate) layout: CsvLayout,
+    pub(crate) header_line: u64,
+    pub(crate) header_end: u64,
+    pub(crate) consumed: usize,
 }
 
 /// Reads the comments, `#@sample` lines and header at the start of `bytes`;
 /// `None` if the file has the per-row sample columns (streaming reader).
-fn head<'n>(
+pub(crate) fn head<'n>(
     bytes: &[u8],
     name: &'n str,
     opts: &ReadOptions,
@@ -198,7 +199,7 @@ fn read_parts(
     progress: Option<&mut dyn FnMut(usize)>,
 ) -> Result<Option<ReadReport>, DataError> {
     let Head {
-        mut rows,
+        rows,
         layout,
         header_line,
         header_end,
@@ -246,7 +247,16 @@ fn read_parts(
         #[cfg(not(feature = "parallel"))]
         _ => (0..parts.len()).map(|k| read(k, None)).collect(),
     };
-    let mut offset = header_end;
+    join(rows, outs)
+}
+
+/// Joins the chunks of one file in order, the first going on from the header (its
+/// builder and warnings, its lines counted from the file's start), the others' lines
+/// counted from their start: the first error in file order at its line, or the
+/// dataset and warnings as the streaming reader gives them. `None` if a chunk needs
+/// the streaming reader, or the rows together pass a sample or row limit.
+pub(crate) fn join(mut rows: Rows<'_>, outs: Vec<Chunk>) -> Result<Option<ReadReport>, DataError> {
+    let mut offset = 0;
     let mut read_parts = Vec::with_capacity(outs.len());
     for (k, out) in outs.into_iter().enumerate() {
         match out {
@@ -259,7 +269,7 @@ fn read_parts(
             }
             Chunk::Read(b, w, lines) => {
                 read_parts.push((b, w, offset));
-                offset += lines - if k == 0 { header_end } else { 0 };
+                offset += lines;
             }
         }
     }
@@ -438,7 +448,7 @@ fn trim_span(data: &[u8], mut a: usize, mut z: usize, line: usize) -> (usize, us
 
 /// Reads one chunk's lines (numbered on from `first_line`) into the builder and
 /// warnings given.
-fn read_chunk(
+pub(crate) fn read_chunk(
     part: Part<'_>,
     layout: &CsvLayout,
     name: &str,
@@ -628,7 +638,7 @@ impl ChunkReader<'_, '_> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::csvfmt::read_csv;
     use crate::{Dataset, Format, read_bytes};
@@ -671,7 +681,7 @@ mod tests {
     /// across chunks, some rows out of θr order, duplicates (one pair across
     /// chunks), comments, blank and CRLF lines, BRDF ≤ 0 and at the floor (more
     /// warnings than are kept), σ present and absent.
-    fn mixed_file(rows: usize) -> String {
+    pub(crate) fn mixed_file(rows: usize) -> String {
         let mut s = String::from("# specula-data CSV v1\n#@sample {\"id\":\"B\",\"ra_um\":0.2}\n");
         s.push_str("#@sample {\"id\":\"A\",\"material\":\"Al\"}\n");
         s.push_str("sample,theta_i_deg,phi_i_deg,theta_r_deg,phi_r_deg,lambda_nm,polarization,brdf_sr,sigma_sr\n");
@@ -720,7 +730,7 @@ mod tests {
         s
     }
 
-    fn opts() -> ReadOptions {
+    pub(crate) fn opts() -> ReadOptions {
         ReadOptions {
             brdf_floor: Some(0.001),
             max_warnings_per_kind: 7,
@@ -732,7 +742,7 @@ mod tests {
         ds.curves().map(|c| (c.key(), c.rows().to_vec())).collect()
     }
 
-    fn assert_same(a: &ReadReport, b: &ReadReport, what: &str) {
+    pub(crate) fn assert_same(a: &ReadReport, b: &ReadReport, what: &str) {
         assert_eq!(a.dataset, b.dataset, "{what}: rows");
         assert_eq!(a.dataset.samples(), b.dataset.samples(), "{what}: samples");
         assert_eq!(curves(&a.dataset), curves(&b.dataset), "{what}: curves");

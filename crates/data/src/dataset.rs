@@ -469,6 +469,11 @@ impl DatasetBuilder {
     pub fn len(&self) -> usize {
         self.ds.brdf.len()
     }
+    /// The rows so far, as a dataset whose curve index is not built yet (its columns
+    /// and samples only).
+    pub(crate) fn rows(&self) -> &Dataset {
+        &self.ds
+    }
     /// True if no rows yet.
     pub fn is_empty(&self) -> bool {
         self.ds.brdf.is_empty()

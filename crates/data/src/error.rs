@@ -163,6 +163,15 @@ impl Warnings {
             cap: cap as u64,
         }
     }
+    /// Warnings as another reader kept them (each kind already within its cap), to be
+    /// taken in with [`Warnings::absorb`].
+    pub(crate) fn kept(list: Vec<Warning>, counts: BTreeMap<WarningKind, u64>) -> Self {
+        Warnings {
+            list,
+            counts,
+            cap: u64::MAX,
+        }
+    }
     pub(crate) fn push(
         &mut self,
         line: Option<u64>,

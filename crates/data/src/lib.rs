@@ -37,6 +37,7 @@ pub mod binary;
 pub mod columns;
 mod csvchunks;
 pub mod csvfmt;
+mod csvparts;
 mod dataset;
 mod error;
 pub mod json;
@@ -54,6 +55,7 @@ pub use columns::{
     AngleUnit, ColumnDefaults, ColumnMapping, ColumnOptions, ColumnRef, ColumnWriteOptions,
     MappingEntry,
 };
+pub use csvparts::{CsvFirstPart, CsvPart};
 pub use dataset::{
     Columns, CurveKey, CurveView, Dataset, DatasetBuilder, Field, IndexedBuilder, Point,
     RangeError, Sample, SampleIdx, Selection, normalize_azimuth_deg, value_key,

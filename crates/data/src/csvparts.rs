@@ -1,0 +1,618 @@
+//! The project CSV read by workers that share no memory (the explorer's page: one
+//! wasm instance per Web Worker, each given its own copy of its bytes). The file is
+//! cut just after line feeds into parts; the first part is read with the header
+//! ([`CsvFirstPart::read`]); each later one is read on its own, with a copy of the
+//! file's first bytes for the header ([`CsvPart::read`]), and sent back as bytes
+//! ([`CsvPart::to_bytes`], [`CsvPart::from_bytes`]); the first part's reader then
+//! joins them in file order ([`CsvFirstPart::join`]) as [`crate::read_bytes`] joins
+//! its chunks on several cores: the dataset, the warnings and the first error (file,
+//! line, column, field) are exactly the streaming reader's ([`crate::csvfmt::read_csv`]).
+//! What only the streaming reader reads (quotes, a `#@sample` line after the header,
+//! the per-row sample columns, …) makes a part say so, and the caller reads the
+//! whole file with [`crate::read_bytes`] instead.
+//!
+//! A part's bytes, little-endian (a message between the workers of one page, not a
+//! file format):
+//! - `SPCSVPT1` (8 bytes), the metadata's length (u64), the metadata as JSON: what the
+//!   part gave (`"kind"`: `read`, `failed` with the error's file, line, column, field
+//!   and message, or `streaming`); for `read`, its lines, rows, sample ids (in the
+//!   part's order), warnings kept and counted, and whether it has σ_run;
+//! - zero bytes to a multiple of 8; then the columns, `rows` values each, each padded
+//!   with zero bytes to a multiple of 8: sample (u16, into the ids), θi, φi, θr, φr, λ
+//!   (f64), polarization (u8: 0 s, 1 p, 2 unpolarized), BRDF, σ (f64, NaN for none),
+//!   and, if it has σ_run, σ_run (f64, NaN for none).
+
+use crate::ReadOptions;
+use crate::csvchunks::{Chunk, Part, head, join, read_chunk};
+use crate::dataset::{DatasetBuilder, Point, Sample};
+use crate::error::{DataError, ReadReport, Warning, WarningKind, Warnings};
+use crate::polarization::Polarization;
+use crate::rows::Rows;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// The first bytes of a part's encoding.
+const MAGIC: &[u8; 8] = b"SPCSVPT1";
+
+/// Whether the header that [`head`] read from `bytes` in `consumed` bytes is whole: it
+/// ended with a line feed (else `bytes` may stop inside the preamble or the header).
+fn header_whole(bytes: &[u8], consumed: usize) -> bool {
+    consumed > 0 && bytes[consumed - 1] == b'\n'
+}
+
+/// The first part of a project CSV, read with its header: it joins the later parts.
+#[derive(Debug)]
+pub struct CsvFirstPart(Chunk);
+
+impl CsvFirstPart {
+    /// Reads `bytes`, the start of a project CSV (the whole file if `last`), cut just
+    /// after a line feed, in pieces of 4 MiB, `progress` told after each how many bytes
+    /// of `bytes` are read. `Ok(None)` if the file needs the streaming reader (see the
+    /// module's text), or if the header does not end within `bytes`.
+    ///
+    /// # Errors
+    /// The file's first error when it lies in `bytes` (as the streaming reader says it).
+    pub fn read(
+        bytes: &[u8],
+        last: bool,
+        name: &str,
+        opts: &ReadOptions,
+        progress: &mut dyn FnMut(usize),
+    ) -> Result<Option<CsvFirstPart>, DataError> {
+        let h = match head(bytes, name, opts) {
+            Ok(Some(h)) => h,
+            Ok(None) => return Ok(None),
+            Err(e) if last => return Err(e.or_file(name)),
+            // Perhaps the header goes on past this part: the streaming reader says.
+            Err(_) => return Ok(None),
+        };
+        if !last && (!header_whole(bytes, h.consumed) || bytes.last() != Some(&b'\n')) {
+            return Ok(None);
+        }
+        let mut b = h.rows.b;
+        b.reserve((bytes.len() - h.consumed) / 50);
+        let start = (b, h.rows.warnings, h.header_end);
+        let consumed = h.consumed;
+        let mut at = |n: usize| progress(consumed + n);
+        let chunk = read_chunk(
+            Part::Bytes(&bytes[consumed..]),
+            &h.layout,
+            name,
+            opts,
+            h.header_line,
+            start,
+            Some(&mut at),
+        );
+        match chunk {
+            Chunk::Failed(e) => Err(e.or_file(name)),
+            Chunk::Streaming => Ok(None),
+            read => Ok(Some(CsvFirstPart(read))),
+        }
+    }
+
+    /// Joins the later parts, in file order, after this one: the file's dataset and
+    /// warnings, as [`crate::read_bytes`] reads them. `Ok(None)` if one of them needs
+    /// the streaming reader, or together they pass the sample or row limit.
+    ///
+    /// # Errors
+    /// The first error in the later parts, at its line in the file.
+    pub fn join(
+        self,
+        later: Vec<CsvPart>,
+        name: &str,
+        opts: &ReadOptions,
+    ) -> Result<Option<ReadReport>, DataError> {
+        let outs = std::iter::once(self.0)
+            .chain(later.into_iter().map(|p| p.0))
+            .collect();
+        join(Rows::new(name, opts), outs).map_err(|e| e.or_file(name))
+    }
+}
+
+/// A later part of a project CSV, read on its own.
+#[derive(Debug)]
+pub struct CsvPart(Chunk);
+
+impl CsvPart {
+    /// Reads `part`, a part of a project CSV after its first, cut just after a line
+    /// feed and ending just after one unless it is the file's `last`; `head` is the
+    /// file's start, at least through its header line (the first MiB, say). A part
+    /// that needs the streaming reader, or whose `head` stops before the header's end,
+    /// says so ([`CsvFirstPart::join`] then gives `None`); an error is kept, its line
+    /// counted from the part's start, for the join to place.
+    pub fn read(
+        head_bytes: &[u8],
+        part: &[u8],
+        last: bool,
+        name: &str,
+        opts: &ReadOptions,
+    ) -> Self {
+        let h = match head(head_bytes, name, opts) {
+            Ok(Some(h)) if header_whole(head_bytes, h.consumed) => h,
+            // A head error is the first part's to report (or the streaming reader's).
+            _ => return CsvPart(Chunk::Streaming),
+        };
+        if !last && !part.is_empty() && part.last() != Some(&b'\n') {
+            return CsvPart(Chunk::Streaming);
+        }
+        let start = (
+            DatasetBuilder::with_capacity(part.len() / 50),
+            Warnings::new(opts.max_warnings_per_kind),
+            0,
+        );
+        CsvPart(read_chunk(
+            Part::Bytes(part),
+            &h.layout,
+            name,
+            opts,
+            h.header_line,
+            start,
+            None,
+        ))
+    }
+
+    /// The number of rows read (0 for a part that failed or needs the streaming reader).
+    pub fn len(&self) -> usize {
+        match &self.0 {
+            Chunk::Read(b, ..) => b.len(),
+            _ => 0,
+        }
+    }
+
+    /// True if no rows were read.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The part as bytes (see the module's text), for [`CsvPart::from_bytes`] in another
+    /// worker.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let (meta, rows) = match &self.0 {
+            Chunk::Streaming => (Meta::Streaming, None),
+            Chunk::Failed(e) => (
+                Meta::Failed {
+                    file: e.file.clone(),
+                    line: e.line,
+                    column: e.column,
+                    field: e.field.clone(),
+                    message: e.message.clone(),
+                },
+                None,
+            ),
+            Chunk::Read(b, w, lines) => {
+                let ds = b.rows();
+                (
+                    Meta::Read {
+                        lines: *lines,
+                        rows: ds.len() as u64,
+                        samples: ds.samples().iter().map(|s| s.id.clone()).collect(),
+                        sigma_run: ds.has_sigma_run(),
+                        warnings: w.list.clone(),
+                        counts: w.counts.clone(),
+                    },
+                    Some(ds),
+                )
+            }
+        };
+        let json = serde_json::to_vec(&meta).expect("the metadata serializes");
+        let n = rows.map_or(0, |d| d.len());
+        let mut out = Vec::with_capacity(32 + json.len() + n * 70);
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+        out.extend_from_slice(&json);
+        pad_to_8(&mut out);
+        let Some(ds) = rows else {
+            return out;
+        };
+        put(&mut out, ds.sample_column(), u16::to_le_bytes);
+        for c in [
+            ds.theta_i_deg(),
+            ds.phi_i_deg(),
+            ds.theta_r_deg(),
+            ds.phi_r_deg(),
+            ds.lambda_nm(),
+        ] {
+            put(&mut out, c, f64::to_le_bytes);
+        }
+        let pol: Vec<u8> = ds.polarization().iter().map(|&p| pol_code(p)).collect();
+        put(&mut out, &pol, |b: u8| [b]);
+        put(&mut out, ds.brdf(), f64::to_le_bytes);
+        put(&mut out, ds.sigma_column(), f64::to_le_bytes);
+        if let Some(run) = ds.sigma_run_column() {
+            put(&mut out, &run, f64::to_le_bytes);
+        }
+        out
+    }
+
+    /// A part from [`CsvPart::to_bytes`]. Its rows are checked again as they join a
+    /// builder (as [`DatasetBuilder::push`] checks them) and indexed in their order.
+    ///
+    /// # Errors
+    /// Bytes that are not a part: what is wrong, and where.
+    pub fn from_bytes(bytes: &[u8]) -> Result<CsvPart, DataError> {
+        let bad = |what: String| DataError::new(format!("a CSV part from a worker: {what}"));
+        let mut r = Reader { bytes, at: 0 };
+        if r.take(8).map_err(bad)? != MAGIC {
+            return Err(bad("it does not start with SPCSVPT1".into()));
+        }
+        let len = u64::from_le_bytes(r.take(8).map_err(bad)?.try_into().expect("8 bytes"));
+        let json = r
+            .take(usize::try_from(len).unwrap_or(usize::MAX))
+            .map_err(bad)?;
+        let meta: Meta = serde_json::from_slice(json).map_err(|e| bad(format!("metadata: {e}")))?;
+        r.align();
+        let (lines, rows, samples, sigma_run, warnings, counts) = match meta {
+            Meta::Streaming => return Ok(CsvPart(Chunk::Streaming)),
+            Meta::Failed {
+                file,
+                line,
+                column,
+                field,
+                message,
+            } => {
+                return Ok(CsvPart(Chunk::Failed(DataError {
+                    file,
+                    line,
+                    column,
+                    field,
+                    message,
+                })));
+            }
+            Meta::Read {
+                lines,
+                rows,
+                samples,
+                sigma_run,
+                warnings,
+                counts,
+            } => (lines, rows, samples, sigma_run, warnings, counts),
+        };
+        let n = usize::try_from(rows).map_err(|_| bad(format!("{rows} rows")))?;
+        // Every column is there before any is read (no allocation for rows that are not).
+        let need =
+            n.div_ceil(4) * 8 + 7 * n * 8 + n.div_ceil(8) * 8 + usize::from(sigma_run) * n * 8;
+        if bytes.len() - r.at < need {
+            return Err(bad(format!(
+                "{n} rows need {need} bytes of columns, {} follow",
+                bytes.len() - r.at
+            )));
+        }
+        let sample: Vec<u16> = r
+            .column(n, 2, |b| u16::from_le_bytes([b[0], b[1]]))
+            .map_err(bad)?;
+        let f64s = |r: &mut Reader<'_>| {
+            r.column(n, 8, |b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
+                .map_err(bad)
+        };
+        let [ti, pi, tr, pr, lambda] = [(); 5].map(|_| f64s(&mut r));
+        let (ti, pi, tr, pr, lambda) = (ti?, pi?, tr?, pr?, lambda?);
+        let pol = r.column(n, 1, |b| b[0]).map_err(bad)?;
+        let (brdf, sigma) = (f64s(&mut r)?, f64s(&mut r)?);
+        let run = if sigma_run { Some(f64s(&mut r)?) } else { None };
+        let mut b = DatasetBuilder::with_capacity(n);
+        for id in samples {
+            b.add_sample(Sample::new(id)).map_err(bad)?;
+        }
+        let some = |v: f64| (!v.is_nan()).then_some(v);
+        for i in 0..n {
+            let polarization = match pol[i] {
+                0 => Polarization::S,
+                1 => Polarization::P,
+                2 => Polarization::Unpolarized,
+                c => return Err(bad(format!("row {i}: polarization code {c}"))),
+            };
+            b.push(Point {
+                sample: sample[i],
+                theta_i_deg: ti[i],
+                phi_i_deg: pi[i],
+                theta_r_deg: tr[i],
+                phi_r_deg: pr[i],
+                lambda_nm: lambda[i],
+                polarization,
+                brdf: brdf[i],
+                sigma: some(sigma[i]),
+                sigma_run: run.as_ref().and_then(|r| some(r[i])),
+            })
+            .map_err(|e| bad(format!("row {i}: {}: {}", e.field.csv_name(), e.message)))?;
+        }
+        Ok(CsvPart(Chunk::Read(
+            Box::new(b),
+            Warnings::kept(warnings, counts),
+            lines,
+        )))
+    }
+}
+
+/// A part's metadata (see the module's text).
+#[derive(Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+enum Meta {
+    Read {
+        lines: u64,
+        rows: u64,
+        samples: Vec<String>,
+        sigma_run: bool,
+        warnings: Vec<Warning>,
+        counts: BTreeMap<WarningKind, u64>,
+    },
+    Failed {
+        file: Option<String>,
+        line: Option<u64>,
+        column: Option<u64>,
+        field: Option<String>,
+        message: String,
+    },
+    Streaming,
+}
+
+fn pol_code(p: Polarization) -> u8 {
+    match p {
+        Polarization::S => 0,
+        Polarization::P => 1,
+        Polarization::Unpolarized => 2,
+    }
+}
+
+fn pad_to_8(out: &mut Vec<u8>) {
+    out.resize(out.len().div_ceil(8) * 8, 0);
+}
+
+/// Appends `v` as little-endian bytes, then pads to 8.
+fn put<T: Copy, const B: usize>(out: &mut Vec<u8>, v: &[T], to: impl Fn(T) -> [u8; B]) {
+    out.reserve(v.len() * B + 8);
+    for &x in v {
+        out.extend_from_slice(&to(x));
+    }
+    pad_to_8(out);
+}
+
+/// Reads a part's bytes in order.
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+        let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
+        let Some(end) = end else {
+            return Err(format!(
+                "{n} bytes at {} of {}: past the end",
+                self.at,
+                self.bytes.len()
+            ));
+        };
+        let s = &self.bytes[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    fn align(&mut self) {
+        self.at = self.at.div_ceil(8) * 8;
+    }
+    /// `n` values of `size` bytes each, then the padding to 8.
+    fn column<T>(
+        &mut self,
+        n: usize,
+        size: usize,
+        of: impl Fn(&[u8]) -> T,
+    ) -> Result<Vec<T>, String> {
+        let v = self.take(n * size)?.chunks_exact(size).map(of).collect();
+        self.align();
+        Ok(v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::csvchunks::tests::{assert_same, mixed_file, opts};
+    use crate::csvfmt::read_csv;
+
+    /// The file cut into `n` parts just after line feeds at about equal sizes, as the
+    /// page cuts it: the byte ranges.
+    fn cuts(t: &[u8], n: usize) -> Vec<std::ops::Range<usize>> {
+        let mut at = vec![0];
+        for k in 1..n {
+            let target = (t.len() * k / n).max(*at.last().unwrap());
+            match t[target..].iter().position(|&b| b == b'\n') {
+                Some(i) if target + i + 1 < t.len() => at.push(target + i + 1),
+                _ => break,
+            }
+        }
+        at.push(t.len());
+        at.windows(2).map(|w| w[0]..w[1]).collect()
+    }
+
+    /// The parts read as the page's workers read them, each later one through its
+    /// bytes, then joined.
+    fn by_parts(t: &[u8], n: usize) -> Result<Option<ReadReport>, DataError> {
+        let parts = cuts(t, n);
+        let last = parts.len() - 1;
+        let head = &t[..parts[0].end.min(1 << 20)];
+        let mut seen = Vec::new();
+        let Some(first) = CsvFirstPart::read(
+            &t[parts[0].clone()],
+            last == 0,
+            "m.csv",
+            &opts(),
+            &mut |b| seen.push(b),
+        )?
+        else {
+            return Ok(None);
+        };
+        assert!(seen.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(
+            seen.last(),
+            Some(&parts[0].len()),
+            "progress to the part's end"
+        );
+        let later = parts[1..]
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                let p = CsvPart::read(head, &t[r.clone()], k + 1 == last, "m.csv", &opts());
+                CsvPart::from_bytes(&p.to_bytes()).expect("the part's bytes read back")
+            })
+            .collect();
+        first.join(later, "m.csv", &opts())
+    }
+
+    /// The streaming reader's dataset, samples, curves, duplicates and warnings from the
+    /// parts of a file with samples from `#@sample` lines and from rows, curves and
+    /// duplicates across the cuts, CRLF and LF lines, σ present and absent, σ_run in some
+    /// rows, more warnings than are kept.
+    #[test]
+    fn parts_read_apart_and_joined_give_the_streaming_readers_dataset() {
+        let text = mixed_file(4000);
+        let lf = text.replace("\r\n", "\n");
+        // σ_run in the rows of sample C only (its first after the first cut).
+        let mut run = String::new();
+        for l in lf.lines() {
+            run.push_str(l);
+            if l.starts_with("sample,") {
+                run.push_str(",sigma_run_sr");
+            } else if l.starts_with("C,") {
+                run.push_str(",2.5e-4");
+            } else if !l.starts_with('#') && !l.is_empty() {
+                run.push(',');
+            }
+            run.push('\n');
+        }
+        for t in [&text, &lf, &run] {
+            let serial = read_csv(t.as_bytes(), "m.csv", &opts()).unwrap();
+            for n in [1, 2, 3, 7] {
+                let joined = by_parts(t.as_bytes(), n)
+                    .unwrap()
+                    .expect("no quotes, no #@sample after the header: parts");
+                assert_same(&joined, &serial, &format!("{n} parts"));
+            }
+        }
+        let serial = read_csv(run.as_bytes(), "m.csv", &opts()).unwrap();
+        assert!(serial.dataset.has_sigma_run(), "the file has σ_run");
+        assert!(serial.dataset.sigma_run(0).is_none(), "not in every row");
+    }
+
+    /// The file's first error, wherever it lies: in the first part (from its read), in
+    /// a later one (from the join, at its line in the file), before a later error.
+    #[test]
+    fn the_first_error_is_the_streaming_readers_from_any_part() {
+        let lines: Vec<String> = mixed_file(3000)
+            .replace("\r\n", "\n")
+            .lines()
+            .map(String::from)
+            .collect();
+        for (first, then) in [(200, 2800), (1700, 2800), (2500, 2900)] {
+            let mut l = lines.clone();
+            l[first] = "A,95,0,10,180,1500,s,0.5,".into();
+            l[then] = "A,10,0,1x0,180,1500,s,0.5,".into();
+            let t = l.join("\n");
+            let serial = read_csv(t.as_bytes(), "m.csv", &opts()).unwrap_err();
+            assert_eq!(serial.line, Some(first as u64 + 1));
+            for n in [2, 3, 5] {
+                let Err(e) = by_parts(t.as_bytes(), n) else {
+                    panic!("line {first}, {n} parts: no error");
+                };
+                assert_eq!(e.to_string(), serial.to_string(), "line {first}, {n} parts");
+                assert_eq!(e.field.as_deref(), Some("theta_i_deg"));
+            }
+        }
+    }
+
+    /// Quotes (in the first part or a later one), a `#@sample` line after the header, a
+    /// head that stops before the header's end: the parts say so, and the join gives
+    /// `None` (the page then reads the file in one worker).
+    #[test]
+    fn what_only_the_streaming_reader_reads_is_left_to_it() {
+        let base = mixed_file(3000).replace("\r\n", "\n");
+        let at = base.len() * 3 / 4 + base[base.len() * 3 / 4..].find("\nA,").unwrap();
+        let quoted_late = format!("{}\n\"A\",{}", &base[..at], &base[at + 3..]);
+        let quoted_early = base.replacen("\nA,", "\n\"A\",", 1);
+        let late_sample = format!("{base}#@sample {{\"id\":\"D\"}}\nD,10,0,5,180,1500,s,0.5,\n");
+        for t in [&quoted_late, &quoted_early, &late_sample] {
+            assert!(read_csv(t.as_bytes(), "m.csv", &opts()).is_ok());
+            for n in [2, 3] {
+                assert!(by_parts(t.as_bytes(), n).unwrap().is_none(), "{n} parts");
+            }
+        }
+        // The head given to a later part stops inside the header line.
+        let b = base.as_bytes();
+        let header_end = base.find("sigma_sr\n").unwrap() + 9;
+        let p = CsvPart::read(
+            &b[..header_end - 4],
+            &b[header_end..],
+            true,
+            "m.csv",
+            &opts(),
+        );
+        let first = CsvFirstPart::read(&b[..header_end], false, "m.csv", &opts(), &mut |_| {})
+            .unwrap()
+            .unwrap();
+        assert!(first.join(vec![p], "m.csv", &opts()).unwrap().is_none());
+        // A later part that does not end after a line feed (and is not the last).
+        let cut = header_end + base[header_end + 100..].find('\n').unwrap() + 101;
+        let p = CsvPart::read(
+            &b[..header_end],
+            &b[header_end..cut - 3],
+            false,
+            "m.csv",
+            &opts(),
+        );
+        assert!(matches!(p.0, Chunk::Streaming));
+    }
+
+    /// A part's bytes read back: every kind, and anything else refused with what is
+    /// wrong (never a panic).
+    #[test]
+    fn a_parts_bytes_read_back_and_bad_bytes_are_refused() {
+        let t = mixed_file(500).replace("\r\n", "\n");
+        let b = t.as_bytes();
+        let header_end = t.find("sigma_sr\n").unwrap() + 9;
+        let read = CsvPart::read(&b[..header_end], &b[header_end..], true, "m.csv", &opts());
+        let n = read.len();
+        assert!(n > 400, "{n} rows");
+        let bytes = read.to_bytes();
+        let back = CsvPart::from_bytes(&bytes).unwrap();
+        assert_eq!(back.len(), n);
+        assert_eq!(back.to_bytes(), bytes, "the same bytes again");
+        let failed = CsvPart(Chunk::Failed(
+            DataError::new("expected a number")
+                .at_line(7)
+                .with_field("brdf_sr"),
+        ));
+        match CsvPart::from_bytes(&failed.to_bytes()).unwrap().0 {
+            Chunk::Failed(e) => {
+                assert_eq!((e.line, e.field.as_deref()), (Some(7), Some("brdf_sr")))
+            }
+            _ => panic!("not the error"),
+        }
+        let streaming = CsvPart(Chunk::Streaming).to_bytes();
+        assert!(matches!(
+            CsvPart::from_bytes(&streaming).unwrap().0,
+            Chunk::Streaming
+        ));
+        // Cut short anywhere, a wrong start, a bad polarization code, a bad value.
+        for end in [0, 5, 12, 40, bytes.len() / 2, bytes.len() - 1] {
+            let e = CsvPart::from_bytes(&bytes[..end]).expect_err("refused");
+            assert!(e.message.starts_with("a CSV part from a worker: "), "{e}");
+        }
+        let mut wrong = bytes.clone();
+        wrong[0] = b'X';
+        assert!(
+            CsvPart::from_bytes(&wrong)
+                .unwrap_err()
+                .message
+                .contains("SPCSVPT1")
+        );
+        let cols = bytes.len() - (n.div_ceil(4) * 8 + 7 * n * 8 + n.div_ceil(8) * 8);
+        let pol_at = cols + n.div_ceil(4) * 8 + 5 * n * 8;
+        let mut pol = bytes.clone();
+        pol[pol_at + 3] = 9;
+        let e = CsvPart::from_bytes(&pol).unwrap_err();
+        assert!(e.message.ends_with("row 3: polarization code 9"), "{e}");
+        let mut theta = bytes.clone();
+        let ti_at = cols + n.div_ceil(4) * 8;
+        theta[ti_at..ti_at + 8].copy_from_slice(&95f64.to_le_bytes());
+        let e = CsvPart::from_bytes(&theta).unwrap_err();
+        assert!(e.message.contains("row 0: theta_i_deg"), "{e}");
+    }
+}
