@@ -12,15 +12,18 @@
 //! whole file with [`crate::read_bytes`] instead.
 //!
 //! A part's bytes, little-endian (a message between the workers of one page, not a
-//! file format):
-//! - `SPCSVPT1` (8 bytes), the metadata's length (u64), the metadata as JSON: what the
-//!   part gave (`"kind"`: `read`, `failed` with the error's file, line, column, field
-//!   and message, or `streaming`); for `read`, its lines, rows, sample ids (in the
-//!   part's order), warnings kept and counted, and whether it has σ_run;
-//! - zero bytes to a multiple of 8; then the columns, `rows` values each, each padded
-//!   with zero bytes to a multiple of 8: sample (u16, into the ids), θi, φi, θr, φr, λ
-//!   (f64), polarization (u8: 0 s, 1 p, 2 unpolarized), BRDF, σ (f64, NaN for none),
-//!   and, if it has σ_run, σ_run (f64, NaN for none).
+//! file format): `SPCSVPT1` (8 bytes); then numbers as u64 and strings as their byte
+//! length (u64) and UTF-8, an absent number or string as 2⁶⁴ − 1:
+//! - what the part gave: 0 read, 1 failed, 2 streaming;
+//! - failed: the error's file, line, column, field and message (the end);
+//! - read: its lines, rows, whether it has σ_run (0, 1), its sample ids (their number,
+//!   then each, in the part's order), the warnings kept (their number, then each one's
+//!   line, kind — [`WarningKind::ALL`]'s index — and message), the warnings counted
+//!   (the number of kinds, then each one's kind and count); then zero bytes to a
+//!   multiple of 8 and the columns, `rows` values each, each padded with zero bytes to
+//!   a multiple of 8: sample (u16, into the ids), θi, φi, θr, φr, λ (f64), polarization
+//!   (u8: 0 s, 1 p, 2 unpolarized), BRDF, σ (f64, NaN for none), and, if it has σ_run,
+//!   σ_run (f64, NaN for none).
 
 use crate::ReadOptions;
 use crate::csvchunks::{Chunk, Part, head, join, read_chunk};
@@ -28,7 +31,6 @@ use crate::dataset::{DatasetBuilder, Point, Sample};
 use crate::error::{DataError, ReadReport, Warning, WarningKind, Warnings};
 use crate::polarization::Polarization;
 use crate::rows::Rows;
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// The first bytes of a part's encoding.
@@ -167,43 +169,47 @@ impl CsvPart {
     /// The part as bytes (see the module's text), for [`CsvPart::from_bytes`] in another
     /// worker.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let (meta, rows) = match &self.0 {
-            Chunk::Streaming => (Meta::Streaming, None),
-            Chunk::Failed(e) => (
-                Meta::Failed {
-                    file: e.file.clone(),
-                    line: e.line,
-                    column: e.column,
-                    field: e.field.clone(),
-                    message: e.message.clone(),
-                },
-                None,
-            ),
-            Chunk::Read(b, w, lines) => {
-                let ds = b.rows();
-                (
-                    Meta::Read {
-                        lines: *lines,
-                        rows: ds.len() as u64,
-                        samples: ds.samples().iter().map(|s| s.id.clone()).collect(),
-                        sigma_run: ds.has_sigma_run(),
-                        warnings: w.list.clone(),
-                        counts: w.counts.clone(),
-                    },
-                    Some(ds),
-                )
-            }
-        };
-        let json = serde_json::to_vec(&meta).expect("the metadata serializes");
-        let n = rows.map_or(0, |d| d.len());
-        let mut out = Vec::with_capacity(32 + json.len() + n * 70);
+        let mut out = Vec::new();
         out.extend_from_slice(MAGIC);
-        out.extend_from_slice(&(json.len() as u64).to_le_bytes());
-        out.extend_from_slice(&json);
-        pad_to_8(&mut out);
-        let Some(ds) = rows else {
-            return out;
+        let (b, w, lines) = match &self.0 {
+            Chunk::Streaming => {
+                num(&mut out, Some(2));
+                return out;
+            }
+            Chunk::Failed(e) => {
+                num(&mut out, Some(1));
+                text(&mut out, e.file.as_deref());
+                num(&mut out, e.line);
+                num(&mut out, e.column);
+                text(&mut out, e.field.as_deref());
+                text(&mut out, Some(&e.message));
+                return out;
+            }
+            Chunk::Read(b, w, lines) => (b, w, *lines),
         };
+        let ds = b.rows();
+        let n = ds.len();
+        out.reserve(n * 70 + 4096);
+        num(&mut out, Some(0));
+        num(&mut out, Some(lines));
+        num(&mut out, Some(n as u64));
+        num(&mut out, Some(u64::from(ds.has_sigma_run())));
+        num(&mut out, Some(ds.samples().len() as u64));
+        for s in ds.samples() {
+            text(&mut out, Some(&s.id));
+        }
+        num(&mut out, Some(w.list.len() as u64));
+        for x in &w.list {
+            num(&mut out, x.line);
+            num(&mut out, Some(kind_code(x.kind)));
+            text(&mut out, Some(&x.message));
+        }
+        num(&mut out, Some(w.counts.len() as u64));
+        for (&k, &c) in &w.counts {
+            num(&mut out, Some(kind_code(k)));
+            num(&mut out, Some(c));
+        }
+        pad_to_8(&mut out);
         put(&mut out, ds.sample_column(), u16::to_le_bytes);
         for c in [
             ds.theta_i_deg(),
@@ -235,38 +241,59 @@ impl CsvPart {
         if r.take(8).map_err(bad)? != MAGIC {
             return Err(bad("it does not start with SPCSVPT1".into()));
         }
-        let len = u64::from_le_bytes(r.take(8).map_err(bad)?.try_into().expect("8 bytes"));
-        let json = r
-            .take(usize::try_from(len).unwrap_or(usize::MAX))
-            .map_err(bad)?;
-        let meta: Meta = serde_json::from_slice(json).map_err(|e| bad(format!("metadata: {e}")))?;
-        r.align();
-        let (lines, rows, samples, sigma_run, warnings, counts) = match meta {
-            Meta::Streaming => return Ok(CsvPart(Chunk::Streaming)),
-            Meta::Failed {
-                file,
-                line,
-                column,
-                field,
-                message,
-            } => {
-                return Ok(CsvPart(Chunk::Failed(DataError {
-                    file,
-                    line,
-                    column,
-                    field,
-                    message,
-                })));
+        match r.num().map_err(bad)? {
+            Some(0) => {}
+            Some(1) => {
+                let mut e = DataError::new(String::new());
+                e.file = r.text().map_err(bad)?;
+                e.line = r.num().map_err(bad)?;
+                e.column = r.num().map_err(bad)?;
+                e.field = r.text().map_err(bad)?;
+                e.message = r.text().map_err(bad)?.unwrap_or_default();
+                return Ok(CsvPart(Chunk::Failed(e)));
             }
-            Meta::Read {
-                lines,
-                rows,
-                samples,
-                sigma_run,
-                warnings,
-                counts,
-            } => (lines, rows, samples, sigma_run, warnings, counts),
+            Some(2) => return Ok(CsvPart(Chunk::Streaming)),
+            other => return Err(bad(format!("what the part gave: {other:?}"))),
+        }
+        let mut count = |r: &mut Reader<'_>, what: &str| -> Result<u64, DataError> {
+            r.num()
+                .map_err(bad)?
+                .ok_or_else(|| bad(format!("no {what}")))
         };
+        let lines = count(&mut r, "line count")?;
+        let rows = count(&mut r, "row count")?;
+        let sigma_run = count(&mut r, "σ_run flag")? == 1;
+        let mut samples = Vec::new();
+        for _ in 0..count(&mut r, "sample count")? {
+            samples.push(
+                r.text()
+                    .map_err(bad)?
+                    .ok_or_else(|| bad("a sample without an id".into()))?,
+            );
+        }
+        let kind = |c: u64| {
+            usize::try_from(c)
+                .ok()
+                .and_then(|c| WarningKind::ALL.get(c).copied())
+                .ok_or_else(|| bad(format!("warning kind {c}")))
+        };
+        let mut warnings = Vec::new();
+        for _ in 0..count(&mut r, "warning count")? {
+            let line = r.num().map_err(bad)?;
+            let kind = kind(count(&mut r, "warning kind")?)?;
+            let message = r.text().map_err(bad)?.unwrap_or_default();
+            warnings.push(Warning {
+                line,
+                kind,
+                message,
+            });
+        }
+        let mut counts = BTreeMap::new();
+        for _ in 0..count(&mut r, "count of kinds")? {
+            let k = kind(count(&mut r, "warning kind")?)?;
+            counts.insert(k, count(&mut r, "warnings of a kind")?);
+        }
+        r.align();
         let n = usize::try_from(rows).map_err(|_| bad(format!("{rows} rows")))?;
         // Every column is there before any is read (no allocation for rows that are not).
         let need =
@@ -323,26 +350,23 @@ impl CsvPart {
     }
 }
 
-/// A part's metadata (see the module's text).
-#[derive(Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-enum Meta {
-    Read {
-        lines: u64,
-        rows: u64,
-        samples: Vec<String>,
-        sigma_run: bool,
-        warnings: Vec<Warning>,
-        counts: BTreeMap<WarningKind, u64>,
-    },
-    Failed {
-        file: Option<String>,
-        line: Option<u64>,
-        column: Option<u64>,
-        field: Option<String>,
-        message: String,
-    },
-    Streaming,
+/// The index of `k` in [`WarningKind::ALL`].
+fn kind_code(k: WarningKind) -> u64 {
+    WarningKind::ALL
+        .iter()
+        .position(|&x| x == k)
+        .expect("every kind is in ALL") as u64
+}
+
+/// A number, or 2⁶⁴ − 1 for none.
+fn num(out: &mut Vec<u8>, v: Option<u64>) {
+    out.extend_from_slice(&v.unwrap_or(u64::MAX).to_le_bytes());
+}
+
+/// A string as its length and bytes, or 2⁶⁴ − 1 for none.
+fn text(out: &mut Vec<u8>, v: Option<&str>) {
+    num(out, v.map(|s| s.len() as u64));
+    out.extend_from_slice(v.unwrap_or("").as_bytes());
 }
 
 fn pol_code(p: Polarization) -> u8 {
@@ -385,6 +409,20 @@ impl<'a> Reader<'a> {
         let s = &self.bytes[self.at..end];
         self.at = end;
         Ok(s)
+    }
+    fn num(&mut self) -> Result<Option<u64>, String> {
+        let v = u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes"));
+        Ok((v != u64::MAX).then_some(v))
+    }
+    fn text(&mut self) -> Result<Option<String>, String> {
+        let Some(len) = self.num()? else {
+            return Ok(None);
+        };
+        let at = self.at;
+        let b = self.take(usize::try_from(len).unwrap_or(usize::MAX))?;
+        String::from_utf8(b.to_vec())
+            .map(Some)
+            .map_err(|_| format!("the string at {at} is not UTF-8"))
     }
     fn align(&mut self) {
         self.at = self.at.div_ceil(8) * 8;

@@ -109,6 +109,15 @@ pub enum WarningKind {
 }
 
 impl WarningKind {
+    /// Every kind, in the order of their declaration.
+    pub const ALL: [WarningKind; 5] = [
+        WarningKind::NonPositiveBrdf,
+        WarningKind::AtInstrumentFloor,
+        WarningKind::UnknownColumn,
+        WarningKind::DuplicatePoint,
+        WarningKind::IgnoredContent,
+    ];
+
     /// The snake_case name.
     pub fn as_str(self) -> &'static str {
         match self {
