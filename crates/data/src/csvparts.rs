@@ -255,7 +255,7 @@ impl CsvPart {
             Some(2) => return Ok(CsvPart(Chunk::Streaming)),
             other => return Err(bad(format!("what the part gave: {other:?}"))),
         }
-        let mut count = |r: &mut Reader<'_>, what: &str| -> Result<u64, DataError> {
+        let count = |r: &mut Reader<'_>, what: &str| -> Result<u64, DataError> {
             r.num()
                 .map_err(bad)?
                 .ok_or_else(|| bad(format!("no {what}")))
