@@ -23,11 +23,20 @@
 //!   multiple of 8 and the columns, `rows` values each, each padded with zero bytes to
 //!   a multiple of 8: sample (u16, into the ids), θi, φi, θr, φr, λ (f64), polarization
 //!   (u8: 0 s, 1 p, 2 unpolarized), BRDF, σ (f64, NaN for none), and, if it has σ_run,
-//!   σ_run (f64, NaN for none).
+//!   σ_run (f64, NaN for none); then the curve index as the rows arrived: the number of
+//!   curves, eight u64 per curve (its sample, polarization, λ key, θi key, first row's λ
+//!   and θi as f64 bits, whether its rows arrived in order, its number of rows), every
+//!   curve's rows in turn (u32), the number of duplicate rows found as they arrived and
+//!   each one's curve and row (u32 pairs).
+//!
+//! The join takes a part's columns and curve index as they are (the reader that read the
+//! part checked its values): a part's bytes are checked for what the join looks up (the
+//! samples of rows and curves, every row in exactly one curve), never for the values
+//! again.
 
 use crate::ReadOptions;
 use crate::csvchunks::{Chunk, Part, head, join, read_chunk};
-use crate::dataset::{DatasetBuilder, Point, Sample};
+use crate::dataset::{Columns, CurveKey, DatasetBuilder, Sample};
 use crate::error::{DataError, ReadReport, Warning, WarningKind, Warnings};
 use crate::polarization::Polarization;
 use crate::rows::Rows;
@@ -210,7 +219,7 @@ impl CsvPart {
             num(&mut out, Some(c));
         }
         pad_to_8(&mut out);
-        put(&mut out, ds.sample_column(), u16::to_le_bytes);
+        put(&mut out, ds.sample_column());
         for c in [
             ds.theta_i_deg(),
             ds.phi_i_deg(),
@@ -218,15 +227,38 @@ impl CsvPart {
             ds.phi_r_deg(),
             ds.lambda_nm(),
         ] {
-            put(&mut out, c, f64::to_le_bytes);
+            put(&mut out, c);
         }
         let pol: Vec<u8> = ds.polarization().iter().map(|&p| pol_code(p)).collect();
-        put(&mut out, &pol, |b: u8| [b]);
-        put(&mut out, ds.brdf(), f64::to_le_bytes);
-        put(&mut out, ds.sigma_column(), f64::to_le_bytes);
+        put(&mut out, &pol);
+        put(&mut out, ds.brdf());
+        put(&mut out, ds.sigma_column());
         if let Some(run) = ds.sigma_run_column() {
-            put(&mut out, &run, f64::to_le_bytes);
+            put(&mut out, &run);
         }
+        let (curves, dups) = b.arrived_index();
+        num(&mut out, Some(curves.len() as u64));
+        let table: Vec<u64> = curves
+            .iter()
+            .flat_map(|c| {
+                [
+                    u64::from(c.key.sample),
+                    u64::from(pol_code(c.key.polarization)),
+                    c.key.lambda_key as u64,
+                    c.key.theta_i_key as u64,
+                    c.lambda_nm.to_bits(),
+                    c.theta_i_deg.to_bits(),
+                    u64::from(c.in_order),
+                    c.rows.len() as u64,
+                ]
+            })
+            .collect();
+        put(&mut out, &table);
+        let rows: Vec<u32> = curves.iter().flat_map(|c| c.rows.iter().copied()).collect();
+        put(&mut out, &rows);
+        num(&mut out, Some(dups.len() as u64));
+        let dups: Vec<u32> = dups.iter().flat_map(|&(c, r)| [c, r]).collect();
+        put(&mut out, &dups);
         out
     }
 
@@ -236,64 +268,12 @@ impl CsvPart {
     /// # Errors
     /// Bytes that are not a part: what is wrong, and where.
     pub fn from_bytes(bytes: &[u8]) -> Result<CsvPart, DataError> {
-        let bad = |what: String| DataError::new(format!("a CSV part from a worker: {what}"));
         let mut r = Reader { bytes, at: 0 };
-        if r.take(8).map_err(bad)? != MAGIC {
-            return Err(bad("it does not start with SPCSVPT1".into()));
-        }
-        match r.num().map_err(bad)? {
-            Some(0) => {}
-            Some(1) => {
-                let mut e = DataError::new(String::new());
-                e.file = r.text().map_err(bad)?;
-                e.line = r.num().map_err(bad)?;
-                e.column = r.num().map_err(bad)?;
-                e.field = r.text().map_err(bad)?;
-                e.message = r.text().map_err(bad)?.unwrap_or_default();
-                return Ok(CsvPart(Chunk::Failed(e)));
-            }
-            Some(2) => return Ok(CsvPart(Chunk::Streaming)),
-            other => return Err(bad(format!("what the part gave: {other:?}"))),
-        }
-        let count = |r: &mut Reader<'_>, what: &str| -> Result<u64, DataError> {
-            r.num()
-                .map_err(bad)?
-                .ok_or_else(|| bad(format!("no {what}")))
+        let meta = match read_meta(&mut r)? {
+            Ok(meta) => meta,
+            Err(chunk) => return Ok(CsvPart(chunk)),
         };
-        let lines = count(&mut r, "line count")?;
-        let rows = count(&mut r, "row count")?;
-        let sigma_run = count(&mut r, "σ_run flag")? == 1;
-        let mut samples = Vec::new();
-        for _ in 0..count(&mut r, "sample count")? {
-            samples.push(
-                r.text()
-                    .map_err(bad)?
-                    .ok_or_else(|| bad("a sample without an id".into()))?,
-            );
-        }
-        let kind = |c: u64| {
-            usize::try_from(c)
-                .ok()
-                .and_then(|c| WarningKind::ALL.get(c).copied())
-                .ok_or_else(|| bad(format!("warning kind {c}")))
-        };
-        let mut warnings = Vec::new();
-        for _ in 0..count(&mut r, "warning count")? {
-            let line = r.num().map_err(bad)?;
-            let kind = kind(count(&mut r, "warning kind")?)?;
-            let message = r.text().map_err(bad)?.unwrap_or_default();
-            warnings.push(Warning {
-                line,
-                kind,
-                message,
-            });
-        }
-        let mut counts = BTreeMap::new();
-        for _ in 0..count(&mut r, "count of kinds")? {
-            let k = kind(count(&mut r, "warning kind")?)?;
-            counts.insert(k, count(&mut r, "warnings of a kind")?);
-        }
-        r.align();
+        let (rows, sigma_run) = (meta.rows, meta.sigma_run);
         let n = usize::try_from(rows).map_err(|_| bad(format!("{rows} rows")))?;
         // Every column is there before any is read (no allocation for rows that are not).
         let need =
@@ -304,50 +284,175 @@ impl CsvPart {
                 bytes.len() - r.at
             )));
         }
-        let sample: Vec<u16> = r
-            .column(n, 2, |b| u16::from_le_bytes([b[0], b[1]]))
-            .map_err(bad)?;
-        let f64s = |r: &mut Reader<'_>| {
-            r.column(n, 8, |b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
-                .map_err(bad)
+        let sample: Vec<u16> = r.column(n).map_err(bad)?;
+        let mut f64s = || r.column::<f64>(n).map_err(bad);
+        let (theta_i, phi_i, theta_r, phi_r, lambda) =
+            (f64s()?, f64s()?, f64s()?, f64s()?, f64s()?);
+        let pol = r
+            .column::<u8>(n)
+            .map_err(bad)?
+            .into_iter()
+            .enumerate()
+            .map(|(i, c)| pol_of(c).ok_or_else(|| bad(format!("row {i}: polarization code {c}"))))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut f64s = || r.column::<f64>(n).map_err(bad);
+        let (brdf, sigma) = (f64s()?, f64s()?);
+        let sigma_run = if sigma_run { f64s()? } else { Vec::new() };
+        let cols = Columns {
+            sample,
+            theta_i,
+            phi_i,
+            theta_r,
+            phi_r,
+            lambda,
+            pol,
+            brdf,
+            sigma,
+            sigma_run,
         };
-        let [ti, pi, tr, pr, lambda] = [(); 5].map(|_| f64s(&mut r));
-        let (ti, pi, tr, pr, lambda) = (ti?, pi?, tr?, pr?, lambda?);
-        let pol = r.column(n, 1, |b| b[0]).map_err(bad)?;
-        let (brdf, sigma) = (f64s(&mut r)?, f64s(&mut r)?);
-        let run = if sigma_run { Some(f64s(&mut r)?) } else { None };
-        let mut b = DatasetBuilder::with_capacity(n);
-        for id in samples {
-            b.add_sample(Sample::new(id)).map_err(bad)?;
+        let nc = r.num().map_err(bad)?.unwrap_or(u64::MAX);
+        let nc = usize::try_from(nc)
+            .ok()
+            .filter(|&c| c <= n)
+            .ok_or_else(|| bad(format!("{nc} curves for {n} rows")))?;
+        let table: Vec<u64> = r.column(nc * 8).map_err(bad)?;
+        let listed: u64 = table.chunks_exact(8).map(|t| t[7]).sum();
+        if listed != n as u64 {
+            return Err(bad(format!(
+                "the curves list {listed} rows, the part has {n}"
+            )));
         }
-        let some = |v: f64| (!v.is_nan()).then_some(v);
-        for i in 0..n {
-            let polarization = match pol[i] {
-                0 => Polarization::S,
-                1 => Polarization::P,
-                2 => Polarization::Unpolarized,
-                c => return Err(bad(format!("row {i}: polarization code {c}"))),
+        let mut rows = r.column::<u32>(n).map_err(bad)?.into_iter();
+        let mut curves = Vec::with_capacity(nc);
+        for (c, t) in table.chunks_exact(8).enumerate() {
+            let (sample, polarization) = (
+                u16::try_from(t[0]).ok(),
+                u8::try_from(t[1]).ok().and_then(pol_of),
+            );
+            let (Some(sample), Some(polarization)) = (sample, polarization) else {
+                return Err(bad(format!(
+                    "curve {c}: sample {} and polarization {}",
+                    t[0], t[1]
+                )));
             };
-            b.push(Point {
-                sample: sample[i],
-                theta_i_deg: ti[i],
-                phi_i_deg: pi[i],
-                theta_r_deg: tr[i],
-                phi_r_deg: pr[i],
-                lambda_nm: lambda[i],
+            let key = CurveKey {
+                sample,
                 polarization,
-                brdf: brdf[i],
-                sigma: some(sigma[i]),
-                sigma_run: run.as_ref().and_then(|r| some(r[i])),
-            })
-            .map_err(|e| bad(format!("row {i}: {}: {}", e.field.csv_name(), e.message)))?;
+                lambda_key: t[2] as i64,
+                theta_i_key: t[3] as i64,
+            };
+            let len = t[7] as usize;
+            curves.push((
+                key,
+                f64::from_bits(t[4]),
+                f64::from_bits(t[5]),
+                t[6] == 1,
+                rows.by_ref().take(len).collect(),
+            ));
         }
+        let nd = r.num().map_err(bad)?.unwrap_or(u64::MAX);
+        let nd = usize::try_from(nd)
+            .ok()
+            .filter(|&d| d <= n)
+            .ok_or_else(|| bad(format!("{nd} duplicates of {n} rows")))?;
+        let dups = r
+            .column::<u32>(2 * nd)
+            .map_err(bad)?
+            .chunks_exact(2)
+            .map(|d| (d[0], d[1]))
+            .collect();
+        let samples = meta.samples.into_iter().map(Sample::new).collect();
+        let b = DatasetBuilder::from_arrived(samples, cols, curves, dups).map_err(bad)?;
         Ok(CsvPart(Chunk::Read(
             Box::new(b),
-            Warnings::kept(warnings, counts),
-            lines,
+            Warnings::kept(meta.warnings, meta.counts),
+            meta.lines,
         )))
     }
+}
+
+/// What precedes a part's columns.
+struct Meta {
+    lines: u64,
+    rows: u64,
+    sigma_run: bool,
+    samples: Vec<String>,
+    warnings: Vec<Warning>,
+    counts: BTreeMap<WarningKind, u64>,
+}
+
+/// The message's error: what is wrong with a part's bytes.
+fn bad(what: String) -> DataError {
+    DataError::new(format!("a CSV part from a worker: {what}"))
+}
+
+/// Reads a part's bytes up to its columns (`r` then at their start): the metadata of
+/// a part that was read, or the whole of one that failed or needs the streaming reader.
+fn read_meta(r: &mut Reader<'_>) -> Result<Result<Meta, Chunk>, DataError> {
+    if r.take(8).map_err(bad)? != MAGIC {
+        return Err(bad("it does not start with SPCSVPT1".into()));
+    }
+    match r.num().map_err(bad)? {
+        Some(0) => {}
+        Some(1) => {
+            let mut e = DataError::new(String::new());
+            e.file = r.text().map_err(bad)?;
+            e.line = r.num().map_err(bad)?;
+            e.column = r.num().map_err(bad)?;
+            e.field = r.text().map_err(bad)?;
+            e.message = r.text().map_err(bad)?.unwrap_or_default();
+            return Ok(Err(Chunk::Failed(e)));
+        }
+        Some(2) => return Ok(Err(Chunk::Streaming)),
+        other => return Err(bad(format!("what the part gave: {other:?}"))),
+    }
+    let count = |r: &mut Reader<'_>, what: &str| -> Result<u64, DataError> {
+        r.num()
+            .map_err(bad)?
+            .ok_or_else(|| bad(format!("no {what}")))
+    };
+    let lines = count(r, "line count")?;
+    let rows = count(r, "row count")?;
+    let sigma_run = count(r, "σ_run flag")? == 1;
+    let mut samples = Vec::new();
+    for _ in 0..count(r, "sample count")? {
+        samples.push(
+            r.text()
+                .map_err(bad)?
+                .ok_or_else(|| bad("a sample without an id".into()))?,
+        );
+    }
+    let kind = |c: u64| {
+        usize::try_from(c)
+            .ok()
+            .and_then(|c| WarningKind::ALL.get(c).copied())
+            .ok_or_else(|| bad(format!("warning kind {c}")))
+    };
+    let mut warnings = Vec::new();
+    for _ in 0..count(r, "warning count")? {
+        let line = r.num().map_err(bad)?;
+        let kind = kind(count(r, "warning kind")?)?;
+        let message = r.text().map_err(bad)?.unwrap_or_default();
+        warnings.push(Warning {
+            line,
+            kind,
+            message,
+        });
+    }
+    let mut counts = BTreeMap::new();
+    for _ in 0..count(r, "count of kinds")? {
+        let k = kind(count(r, "warning kind")?)?;
+        counts.insert(k, count(r, "warnings of a kind")?);
+    }
+    r.align();
+    Ok(Ok(Meta {
+        lines,
+        rows,
+        sigma_run,
+        samples,
+        warnings,
+        counts,
+    }))
 }
 
 /// The index of `k` in [`WarningKind::ALL`].
@@ -369,6 +474,15 @@ fn text(out: &mut Vec<u8>, v: Option<&str>) {
     out.extend_from_slice(v.unwrap_or("").as_bytes());
 }
 
+fn pol_of(c: u8) -> Option<Polarization> {
+    match c {
+        0 => Some(Polarization::S),
+        1 => Some(Polarization::P),
+        2 => Some(Polarization::Unpolarized),
+        _ => None,
+    }
+}
+
 fn pol_code(p: Polarization) -> u8 {
     match p {
         Polarization::S => 0,
@@ -382,11 +496,14 @@ fn pad_to_8(out: &mut Vec<u8>) {
 }
 
 /// Appends `v` as little-endian bytes, then pads to 8.
-fn put<T: Copy, const B: usize>(out: &mut Vec<u8>, v: &[T], to: impl Fn(T) -> [u8; B]) {
-    out.reserve(v.len() * B + 8);
-    for &x in v {
-        out.extend_from_slice(&to(x));
+fn put<T: bytemuck::Pod>(out: &mut Vec<u8>, v: &[T]) {
+    let start = out.len();
+    out.extend_from_slice(bytemuck::cast_slice(v));
+    #[cfg(target_endian = "big")]
+    for e in out[start..].chunks_exact_mut(std::mem::size_of::<T>()) {
+        e.reverse();
     }
+    let _ = start;
     pad_to_8(out);
 }
 
@@ -427,14 +544,17 @@ impl<'a> Reader<'a> {
     fn align(&mut self) {
         self.at = self.at.div_ceil(8) * 8;
     }
-    /// `n` values of `size` bytes each, then the padding to 8.
-    fn column<T>(
-        &mut self,
-        n: usize,
-        size: usize,
-        of: impl Fn(&[u8]) -> T,
-    ) -> Result<Vec<T>, String> {
-        let v = self.take(n * size)?.chunks_exact(size).map(of).collect();
+    /// `n` values, little-endian, then the padding to 8.
+    fn column<T: bytemuck::Pod>(&mut self, n: usize) -> Result<Vec<T>, String> {
+        let size = std::mem::size_of::<T>();
+        let bytes = self.take(n.saturating_mul(size))?;
+        let mut v = vec![T::zeroed(); n];
+        let dst: &mut [u8] = bytemuck::cast_slice_mut(&mut v);
+        dst.copy_from_slice(bytes);
+        #[cfg(target_endian = "big")]
+        for e in dst.chunks_exact_mut(size) {
+            e.reverse();
+        }
         self.align();
         Ok(v)
     }
@@ -641,16 +761,39 @@ mod tests {
                 .message
                 .contains("SPCSVPT1")
         );
-        let cols = bytes.len() - (n.div_ceil(4) * 8 + 7 * n * 8 + n.div_ceil(8) * 8);
+        // Where the columns start, and the curve index after them.
+        let mut r = Reader {
+            bytes: &bytes,
+            at: 0,
+        };
+        assert!(matches!(read_meta(&mut r), Ok(Ok(Meta { rows, .. })) if rows == n as u64));
+        let cols = r.at;
+        let index = cols + n.div_ceil(4) * 8 + 7 * n * 8 + n.div_ceil(8) * 8;
         let pol_at = cols + n.div_ceil(4) * 8 + 5 * n * 8;
         let mut pol = bytes.clone();
         pol[pol_at + 3] = 9;
         let e = CsvPart::from_bytes(&pol).unwrap_err();
         assert!(e.message.ends_with("row 3: polarization code 9"), "{e}");
-        let mut theta = bytes.clone();
-        let ti_at = cols + n.div_ceil(4) * 8;
-        theta[ti_at..ti_at + 8].copy_from_slice(&95f64.to_le_bytes());
-        let e = CsvPart::from_bytes(&theta).unwrap_err();
-        assert!(e.message.contains("row 0: theta_i_deg"), "{e}");
+        // The curve index: a row listed twice (so another in no curve), a sample past the
+        // part's, more rows listed than the part has.
+        let nc = u64::from_le_bytes(bytes[index..index + 8].try_into().unwrap()) as usize;
+        assert!(nc > 10, "{nc} curves");
+        let rows_at = index + 8 + nc * 64;
+        let mut twice = bytes.clone();
+        twice.copy_within(rows_at + 4..rows_at + 8, rows_at);
+        let e = CsvPart::from_bytes(&twice).unwrap_err();
+        assert!(e.message.contains("or listed twice"), "{e}");
+        let mut sample = bytes.clone();
+        sample[index + 8] = 77;
+        let e = CsvPart::from_bytes(&sample).unwrap_err();
+        assert!(e.message.contains("curve 0: sample 77 of"), "{e}");
+        let mut more = bytes.clone();
+        more[index + 8 + 56] += 1;
+        let e = CsvPart::from_bytes(&more).unwrap_err();
+        assert!(
+            e.message
+                .contains(&format!("list {} rows, the part has {n}", n + 1)),
+            "{e}"
+        );
     }
 }

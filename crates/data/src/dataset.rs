@@ -562,11 +562,118 @@ impl DatasetBuilder {
         Ok(())
     }
 
+    /// The curves so far as the rows arrived ([`ArrivedCurve`], in order of first row)
+    /// and the duplicate rows found as they arrived: (curve, row).
+    pub(crate) fn arrived_index(&self) -> (Vec<ArrivedCurve<'_>>, &[(u32, u32)]) {
+        let curves = self
+            .ds
+            .index
+            .curves
+            .iter()
+            .map(|c| ArrivedCurve {
+                key: c.key.expect("curve key set on creation"),
+                lambda_nm: c.lambda_nm,
+                theta_i_deg: c.theta_i_deg,
+                in_order: c.in_order,
+                rows: &c.rows,
+            })
+            .collect();
+        (curves, &self.ds.index.arrived_dups)
+    }
+
+    /// The builder that pushing a part's rows gives, from its columns (each as long
+    /// as `brdf`; `sigma_run` empty or as long) and its [`DatasetBuilder::arrived_index`],
+    /// read in another wasm instance: for [`DatasetBuilder::append`]. The values are
+    /// not checked again (the reader that pushed them did); what the index and the
+    /// join look up is: every row's and curve's sample within `samples`, every row in
+    /// exactly one curve, each duplicate's curve and row within range.
+    ///
+    /// # Errors
+    /// What does not hold, in words.
+    pub(crate) fn from_arrived(
+        samples: Vec<Sample>,
+        cols: Columns,
+        curves: Vec<(CurveKey, f64, f64, bool, Vec<u32>)>,
+        dups: Vec<(u32, u32)>,
+    ) -> Result<DatasetBuilder, String> {
+        let n = cols.brdf.len();
+        let lens = [
+            cols.sample.len(),
+            cols.theta_i.len(),
+            cols.phi_i.len(),
+            cols.theta_r.len(),
+            cols.phi_r.len(),
+            cols.lambda.len(),
+            cols.pol.len(),
+            cols.sigma.len(),
+        ];
+        if lens.iter().any(|&l| l != n) || !(cols.sigma_run.is_empty() || cols.sigma_run.len() == n)
+        {
+            return Err(format!("columns of unequal lengths ({lens:?}, brdf {n})"));
+        }
+        let ns = samples.len();
+        if let Some(r) = cols.sample.iter().position(|&s| s as usize >= ns) {
+            return Err(format!("row {r}: sample {} of {ns}", cols.sample[r]));
+        }
+        let mut b = DatasetBuilder::new();
+        for s in samples {
+            b.add_sample(s)?;
+        }
+        let mut seen = vec![false; n];
+        let mut index = Index::default();
+        for (c, (key, lambda_nm, theta_i_deg, in_order, rows)) in curves.into_iter().enumerate() {
+            if key.sample as usize >= ns {
+                return Err(format!("curve {c}: sample {} of {ns}", key.sample));
+            }
+            for &r in &rows {
+                match seen.get_mut(r as usize) {
+                    Some(s @ false) => *s = true,
+                    _ => return Err(format!("curve {c}: row {r} of {n}, or listed twice")),
+                }
+            }
+            if index.by_key.insert(key, c as u32).is_some() {
+                return Err(format!("curve {c}: the key of an earlier curve"));
+            }
+            index.curves.push(Curve {
+                key: Some(key),
+                lambda_nm,
+                theta_i_deg,
+                rows,
+                in_order,
+            });
+        }
+        if let Some(r) = seen.iter().position(|&s| !s) {
+            return Err(format!("row {r} is in no curve"));
+        }
+        let nc = index.curves.len();
+        if let Some(&(c, r)) = dups
+            .iter()
+            .find(|&&(c, r)| c as usize >= nc || r as usize >= n)
+        {
+            return Err(format!("duplicate row {r} of curve {c}: out of range"));
+        }
+        index.arrived_dups = dups;
+        let samples = std::mem::take(&mut b.ds.samples);
+        b.ds = Dataset::with_columns(samples, cols);
+        b.ds.index = index;
+        Ok(b)
+    }
+
     /// Orders each curve, builds the lookup tables and returns the dataset.
     pub fn finish(mut self) -> Dataset {
         self.ds.finish_index();
         self.ds
     }
+}
+
+/// A curve of a [`DatasetBuilder`] as its rows arrived: its key, the λ and θi of its
+/// first row, its rows in arrival order, and whether they arrived in order (θr, φr, φi).
+pub(crate) struct ArrivedCurve<'a> {
+    pub(crate) key: CurveKey,
+    pub(crate) lambda_nm: f64,
+    pub(crate) theta_i_deg: f64,
+    pub(crate) in_order: bool,
+    pub(crate) rows: &'a [u32],
 }
 
 /// Builds a [`Dataset`] from whole [`Columns`] and their stored curve index (as the
