@@ -391,6 +391,27 @@ test('a large CSV parses on a worker per core, with the rows, warnings and first
   assert.equal(used, parts >= 2 ? parts : 1, `${parts} parts`);
   await upload(page, bad);
   assert.equal(await page.textContent('#message'), `Cannot open demo-two-angles-bad.csv${cliError.slice(bad.length)}`);
+  // A quoted analyzer in the last quarter: the parts leave the file to one worker's reader,
+  // which opens it with the same rows.
+  lines[at + 10] = lines[at + 10].replace(',18O,', ',180,').replace(/,([sp]),/, ',"$1",');
+  const quoted = join(work, 'demo-two-angles-quoted.csv');
+  writeFileSync(quoted, lines.join('\n'));
+  const madeBefore = await page.evaluate(() => window.workersMade);
+  // (`upload` would take the last file's "Cannot open" for this one's answer.)
+  const listed = await page.$$eval('#dataset option', (o) => o.length);
+  await page.setInputFiles('#file', quoted);
+  await page.waitForFunction(
+    (n) => document.querySelectorAll('#dataset option').length > n || /Cannot open demo-two-angles-quoted/.test(document.getElementById('message').textContent),
+    listed,
+    { timeout: 60000 },
+  );
+  assert.match(await page.textContent('#message'), /demo-two-angles-quoted\.csv: .*1 non_positive_brdf/);
+  const quotedSummary = await page.evaluate(() => {
+    const sel = document.getElementById('dataset');
+    return sel.options[sel.options.length - 1].textContent;
+  });
+  assert.equal(quotedSummary, `demo-two-angles-quoted.csv (${points.toLocaleString('en-US')} points)`);
+  assert.equal((await page.evaluate(() => window.workersMade)) - madeBefore, parts >= 2 ? parts + 1 : 1);
   // Every worker ended.
   assert.equal(await page.evaluate(() => window.workersMade - window.workersEnded), 0);
   assert.deepEqual(errors, []);
