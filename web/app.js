@@ -415,35 +415,36 @@
     return at;
   }
   // Parses a large CSV on a worker per core (web/src/work.rs csv_first_part, csv_part): the
-  // first part with the header in one, each later part in its own with a copy of the
-  // file's first MiB for the header, then the later parts' bytes joined in the first, in
-  // file order: the dataset one worker would give, the same warnings and first error.
-  // `null` if the file is not read so (not the project CSV, quotes, too small, one core):
-  // the caller then parses it in one worker.
+  // whole file to the first worker, which reads the first part with the header; each later
+  // part copied to its own worker with the file's first MiB for the header; then the later
+  // parts' bytes joined in the first, in file order: the dataset one worker would give,
+  // the same warnings and first error. What the parts cannot read (not the project CSV,
+  // quotes, …) the first worker parses whole. `null` if the file is not the project CSV
+  // (web/src/work.rs reads_as_csv), too small for two parts, or there is one core: the
+  // caller then parses it in one worker.
   async function parseInParts(name, bytes, options, onProgress) {
     const cores = Math.min(navigator.hardwareConcurrency || 1, 8);
-    const at = csvCuts(bytes, Math.min(cores, Math.floor(bytes.length / PART_BYTES)));
+    const n = Math.min(cores, Math.floor(bytes.length / PART_BYTES));
+    if (n < 2 || !wasm_bindgen.reads_as_csv(name, bytes.subarray(0, 1 << 16), options)) return null;
+    const at = csvCuts(bytes, n);
     if (at.length < 3) return null;
     const workers = at.slice(1).map(() => makeWorker());
     try {
+      // The later parts are copied before the whole file goes to the first worker.
+      const head = bytes.slice(0, Math.min(at[1], 1 << 20));
       const later = workers.slice(1).map(async (w, j) => {
+        const msg = { op: 'csv-part', name, head: head.slice().buffer, bytes: bytes.slice(at[j + 1], at[j + 2]).buffer, options, last: j + 3 === at.length };
         await w.ready;
-        const head = bytes.slice(0, Math.min(at[1], 1 << 20));
-        const part = bytes.slice(at[j + 1], at[j + 2]);
-        const msg = { op: 'csv-part', name, head: head.buffer, bytes: part.buffer, options, last: j + 3 === at.length };
-        return w.call(msg, [head.buffer, part.buffer]);
+        return w.call(msg, [msg.head, msg.bytes]);
       });
-      // Not awaited if the first part fails or declines (the workers are then stopped).
+      // Not awaited if the first part fails or is parsed whole (the workers are then stopped).
       for (const p of later) p.catch(() => {});
       await workers[0].ready;
-      const first = bytes.slice(0, at[1]);
-      // The bar follows the first part, which the others keep pace with.
-      const scaled = onProgress && ((done) => onProgress(done * bytes.length / at[1], bytes.length));
-      const msg = { op: 'csv-first', name, bytes: first.buffer, options, last: false };
-      if (!(await workers[0].call(msg, [first.buffer], scaled))) return null;
+      const whole = await workers[0].call({ op: 'csv-first', name, bytes, end: at[1], options }, [bytes.buffer], onProgress);
+      if (whole) return { ...whole, workers: 1 };
       const parts = await Promise.all(later);
-      const dataset = await workers[0].call({ op: 'csv-join', parts }, parts);
-      return dataset && { dataset, grid: null, workers: workers.length };
+      const parsed = await workers[0].call({ op: 'csv-join', parts }, parts, onProgress);
+      return { ...parsed, workers: workers.length };
     } finally {
       for (const w of workers) w.terminate();
     }

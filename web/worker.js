@@ -7,13 +7,16 @@
 //     {id, op: 'parse', name, bytes, options} | {id, op: 'demo'} | {id, op: 'fit', curves, request}
 //     | {id, op: 'parse-parts', name, bytes, options}: as 'parse', the result
 //       {dataset, grid}: a MERL file's grid values (Float64Array buffer) beside its curves, or null
-//     | {id, op: 'csv-first', name, bytes, options, last}: the first part of a CSV the page
-//       reads in parallel (web/src/work.rs csv_first_part), kept here; the result true, or
-//       false if the file is to be parsed in one worker ('parse-parts')
+//     | {id, op: 'csv-first', name, bytes, end, options}: a CSV the page reads in parallel,
+//       the whole file (transferred), of which this worker reads the first `end` bytes
+//       (web/src/work.rs csv_first_part) and keeps them for 'csv-join'; the result null,
+//       or, if the file is not to be read in parts, the whole file parsed here as by
+//       'parse-parts'
 //     | {id, op: 'csv-part', name, head, bytes, options, last}: a later part read on its
 //       own (csv_part); the result the part's bytes (an ArrayBuffer, transferred)
 //     | {id, op: 'csv-join', parts}: the later parts' bytes, in file order, joined to the
-//       first (CsvFirst.add, finish); the result the dataset (ArrayBuffer) or null
+//       first (CsvFirst.add, finish); the result as 'parse-parts' gives it (the whole file
+//       parsed here if a part needs the streaming reader)
 //     | {id, op: 'material-fit', points, request}: a material fit (JSON MaterialPoints and
 //       fit request; the result the MaterialFit's JSON, web/src/work.rs material_fit)
 //     | {id, op: 'material-fit-merl', values, channel, name, request}: a material fit of every
@@ -41,6 +44,22 @@ let exporting = null;
 // The first part of a CSV read in parallel, until the later parts join it.
 let csvFirst = null;
 
+// A message's bytes as a Uint8Array (an ArrayBuffer viewed, a Uint8Array as it is).
+function bytesOf(b) {
+  return b instanceof Uint8Array ? b : new Uint8Array(b);
+}
+
+// A file parsed whole: {dataset, grid} (web/src/work.rs parse_file_parts), transferred.
+function parseParts(msg) {
+  const progress = (done, total) => self.postMessage({ type: 'progress', id: msg.id, done, total });
+  const out = wasm_bindgen.parse_file_parts(msg.name, bytesOf(msg.bytes), msg.options || '{}', progress);
+  const dataset = out.take_dataset();
+  const grid = out.take_grid();
+  out.free();
+  const transfer = grid ? [dataset.buffer, grid.buffer] : [dataset.buffer];
+  return { value: { dataset: dataset.buffer, grid: grid ? grid.buffer : null }, transfer };
+}
+
 function run(msg) {
   switch (msg.op) {
     case 'parse': {
@@ -48,34 +67,34 @@ function run(msg) {
       const out = wasm_bindgen.parse_file_with_progress(msg.name, new Uint8Array(msg.bytes), msg.options || '{}', progress);
       return { value: out.buffer, transfer: [out.buffer] };
     }
-    case 'parse-parts': {
-      const progress = (done, total) => self.postMessage({ type: 'progress', id: msg.id, done, total });
-      const out = wasm_bindgen.parse_file_parts(msg.name, new Uint8Array(msg.bytes), msg.options || '{}', progress);
-      const dataset = out.take_dataset();
-      const grid = out.take_grid();
-      out.free();
-      const transfer = grid ? [dataset.buffer, grid.buffer] : [dataset.buffer];
-      return { value: { dataset: dataset.buffer, grid: grid ? grid.buffer : null }, transfer };
-    }
+    case 'parse-parts':
+      return parseParts(msg);
     case 'csv-first': {
-      const progress = (done, total) => self.postMessage({ type: 'progress', id: msg.id, done, total });
-      csvFirst = wasm_bindgen.csv_first_part(msg.name, new Uint8Array(msg.bytes), msg.options || '{}', msg.last, progress) ?? null;
-      return { value: csvFirst !== null, transfer: [] };
+      // The bar follows the first part, which the others keep pace with.
+      const whole = bytesOf(msg.bytes);
+      const scale = whole.length / Math.max(msg.end, 1);
+      const progress = (done) => self.postMessage({ type: 'progress', id: msg.id, done: done * scale, total: whole.length });
+      const first = wasm_bindgen.csv_first_part(msg.name, whole.subarray(0, msg.end), msg.options || '{}', false, progress);
+      if (!first) return parseParts(msg);
+      csvFirst = { first, msg };
+      return { value: null, transfer: [] };
     }
     case 'csv-part': {
-      const out = wasm_bindgen.csv_part(msg.name, new Uint8Array(msg.head), new Uint8Array(msg.bytes), msg.options || '{}', msg.last);
+      const out = wasm_bindgen.csv_part(msg.name, bytesOf(msg.head), bytesOf(msg.bytes), msg.options || '{}', msg.last);
       return { value: out.buffer, transfer: [out.buffer] };
     }
     case 'csv-join': {
-      const first = csvFirst;
+      const { first, msg: whole } = csvFirst;
       csvFirst = null;
+      let out;
       try {
         for (const part of msg.parts) first.add(new Uint8Array(part));
-        const out = first.finish();
-        return out ? { value: out.buffer, transfer: [out.buffer] } : { value: null, transfer: [] };
+        out = first.finish();
       } finally {
         first.free();
       }
+      if (!out) return parseParts({ ...whole, id: msg.id });
+      return { value: { dataset: out.buffer, grid: null }, transfer: [out.buffer] };
     }
     case 'material-fit':
       return { value: wasm_bindgen.material_fit(msg.points, msg.request), transfer: [] };

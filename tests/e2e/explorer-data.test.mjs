@@ -391,8 +391,8 @@ test('a large CSV parses on a worker per core, with the rows, warnings and first
   assert.equal(used, parts >= 2 ? parts : 1, `${parts} parts`);
   await upload(page, bad);
   assert.equal(await page.textContent('#message'), `Cannot open demo-two-angles-bad.csv${cliError.slice(bad.length)}`);
-  // A quoted analyzer in the last quarter: the parts leave the file to one worker's reader,
-  // which opens it with the same rows.
+  // A quoted analyzer in the last quarter: the parts leave the file to the streaming
+  // reader, in the first worker, which opens it with the same rows.
   lines[at + 10] = lines[at + 10].replace(',18O,', ',180,').replace(/,([sp]),/, ',"$1",');
   const quoted = join(work, 'demo-two-angles-quoted.csv');
   writeFileSync(quoted, lines.join('\n'));
@@ -411,7 +411,8 @@ test('a large CSV parses on a worker per core, with the rows, warnings and first
     return sel.options[sel.options.length - 1].textContent;
   });
   assert.equal(quotedSummary, `demo-two-angles-quoted.csv (${points.toLocaleString('en-US')} points)`);
-  assert.equal((await page.evaluate(() => window.workersMade)) - madeBefore, parts >= 2 ? parts + 1 : 1);
+  // The first worker reads it whole.
+  assert.equal((await page.evaluate(() => window.workersMade)) - madeBefore, parts >= 2 ? parts : 1);
   // Every worker ended.
   assert.equal(await page.evaluate(() => window.workersMade - window.workersEnded), 0);
   assert.deepEqual(errors, []);

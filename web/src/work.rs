@@ -214,6 +214,26 @@ pub struct CsvFirst {
     opts: ReadOptions,
 }
 
+/// Whether a file read with the page's `options` (JSON, as [`parse_file`] takes them)
+/// is the project CSV, by the format asked for or else by its name and `head` (its first
+/// bytes: 64 KiB say) as [`parse_file`] tells: the page reads only such a file in parts.
+/// Bad options: false (the parse in one worker then says what is wrong).
+#[wasm_bindgen]
+pub fn reads_as_csv(name: &str, head: &[u8], options: &str) -> bool {
+    options_of(name, options).is_ok_and(|(format, _)| is_csv(name, head, format))
+}
+
+/// Whether `bytes` (the file's start) of `name` read as `format` is the project CSV.
+fn is_csv(name: &str, bytes: &[u8], format: Option<Format>) -> bool {
+    match format {
+        Some(f) => f == Format::Csv,
+        None => {
+            !specula_data::merl::is_merl(name, bytes)
+                && specula_data::detect(name, bytes, None) == Format::Csv
+        }
+    }
+}
+
 /// Reads `bytes`, the first part of a file (the whole file if `last`) cut just after a
 /// line feed, calling `on_progress(bytes_read, bytes.len())` every 4 MiB. `None` if the
 /// file is not to be read in parts: a format other than the project CSV (asked for, or
@@ -246,14 +266,7 @@ pub fn csv_first(
     report: &mut dyn FnMut(usize),
 ) -> Result<Option<CsvFirst>, String> {
     let (format, opts) = options_of(name, options)?;
-    let csv = match format {
-        Some(f) => f == Format::Csv,
-        None => {
-            !specula_data::merl::is_merl(name, bytes)
-                && specula_data::detect(name, bytes, None) == Format::Csv
-        }
-    };
-    if !csv {
+    if !is_csv(name, bytes, format) {
         return Ok(None);
     }
     let first =
@@ -1014,6 +1027,22 @@ mod tests {
                 .unwrap()
                 .is_none()
         );
+        assert!(reads_as_csv("m.csv", &csv[..1 << 16], ""));
+        assert!(
+            reads_as_csv("upload", &csv[..1 << 16], ""),
+            "by its content"
+        );
+        assert!(!reads_as_csv("m.sdb", &sdb[..1 << 16], ""));
+        assert!(!reads_as_csv(
+            "m.csv",
+            &csv[..1 << 16],
+            r#"{"format":"columns"}"#
+        ));
+        assert!(!reads_as_csv(
+            "m.csv",
+            &csv[..1 << 16],
+            r#"{"format":"nope"}"#
+        ));
         let cols = r#"{"format":"columns"}"#;
         assert!(
             csv_first("m.csv", &csv, cols, true, &mut |_| {})
