@@ -402,45 +402,64 @@
 
   // A CSV of at least two parts of this size is parsed in parallel, a part per core.
   const PART_BYTES = 8e6;
+  // A file to parse is its bytes (a Uint8Array) or the File itself (a Blob, which the
+  // workers read themselves, each its own range: no copy of a large file through this page).
+  const sizeOf = (src) => (src instanceof Blob ? src.size : src.length);
+  // What a message carrying `x` (bytes or a Blob) transfers: the bytes' buffer.
+  const transferOf = (x) => (x instanceof Blob ? [] : [x.buffer]);
+  // The first `n` bytes of `src`.
+  async function headOf(src, n) {
+    return src instanceof Blob ? new Uint8Array(await src.slice(0, n).arrayBuffer()) : src.subarray(0, n);
+  }
+  // Where the first line feed at or after `t` in `src` is, or -1.
+  async function lineFeedFrom(src, t) {
+    if (!(src instanceof Blob)) return src.indexOf(10, t);
+    for (let at = t; at < src.size; at += 1 << 16) {
+      const i = new Uint8Array(await src.slice(at, at + (1 << 16)).arrayBuffer()).indexOf(10);
+      if (i >= 0) return at + i;
+    }
+    return -1;
+  }
   // Where a file is cut into `parts`: just after the first line feed at or past each
   // k/parts of it (web/src/work.rs checks each part but the last ends after one).
-  function csvCuts(bytes, parts) {
+  async function csvCuts(src, parts) {
+    const size = sizeOf(src);
     const at = [0];
     for (let k = 1; k < parts; k++) {
-      const i = bytes.indexOf(10, Math.max(Math.floor(bytes.length * k / parts), at[at.length - 1]));
-      if (i < 0 || i + 1 >= bytes.length) break;
+      const i = await lineFeedFrom(src, Math.max(Math.floor(size * k / parts), at[at.length - 1]));
+      if (i < 0 || i + 1 >= size) break;
       at.push(i + 1);
     }
-    at.push(bytes.length);
+    at.push(size);
     return at;
   }
   // Parses a large CSV on a worker per core (web/src/work.rs csv_first_part, csv_part): the
   // whole file to the first worker, which reads the first part with the header; each later
-  // part copied to its own worker with the file's first MiB for the header; then the later
+  // part to its own worker with the file's first MiB for the header; then the later
   // parts' bytes joined in the first, in file order: the dataset one worker would give,
-  // the same warnings and first error. What the parts cannot read (not the project CSV,
-  // quotes, …) the first worker parses whole. `null` if the file is not the project CSV
-  // (web/src/work.rs reads_as_csv), too small for two parts, or there is one core: the
-  // caller then parses it in one worker.
-  async function parseInParts(name, bytes, options, onProgress) {
+  // the same warnings and first error. What the parts cannot read (quotes, …) the first
+  // worker parses whole. `null` if the file is not the project CSV (web/src/work.rs
+  // reads_as_csv), too small for two parts, or there is one core: the caller then parses
+  // it in one worker.
+  async function parseInParts(name, src, options, onProgress) {
     const cores = Math.min(navigator.hardwareConcurrency || 1, 8);
-    const n = Math.min(cores, Math.floor(bytes.length / PART_BYTES));
-    if (n < 2 || !wasm_bindgen.reads_as_csv(name, bytes.subarray(0, 1 << 16), options)) return null;
-    const at = csvCuts(bytes, n);
+    const n = Math.min(cores, Math.floor(sizeOf(src) / PART_BYTES));
+    if (n < 2 || !wasm_bindgen.reads_as_csv(name, await headOf(src, 1 << 16), options)) return null;
+    const at = await csvCuts(src, n);
     if (at.length < 3) return null;
     const workers = at.slice(1).map(() => makeWorker());
     try {
-      // The later parts are copied before the whole file goes to the first worker.
-      const head = bytes.slice(0, Math.min(at[1], 1 << 20));
+      // The later parts are sliced (bytes: copied) before the whole goes to the first worker.
+      const head = src.slice(0, Math.min(at[1], 1 << 20));
       const later = workers.slice(1).map(async (w, j) => {
-        const msg = { op: 'csv-part', name, head: head.slice().buffer, bytes: bytes.slice(at[j + 1], at[j + 2]).buffer, options, last: j + 3 === at.length };
+        const msg = { op: 'csv-part', name, head: head.slice(), bytes: src.slice(at[j + 1], at[j + 2]), options, last: j + 3 === at.length };
         await w.ready;
-        return w.call(msg, [msg.head, msg.bytes]);
+        return w.call(msg, [...transferOf(msg.head), ...transferOf(msg.bytes)]);
       });
       // Not awaited if the first part fails or is parsed whole (the workers are then stopped).
       for (const p of later) p.catch(() => {});
       await workers[0].ready;
-      const whole = await workers[0].call({ op: 'csv-first', name, bytes, end: at[1], options }, [bytes.buffer], onProgress);
+      const whole = await workers[0].call({ op: 'csv-first', name, bytes: src, end: at[1], options }, transferOf(src), onProgress);
       if (whole) return { ...whole, workers: 1 };
       const parts = await Promise.all(later);
       const parsed = await workers[0].call({ op: 'csv-join', parts }, parts, onProgress);
@@ -450,25 +469,26 @@
     }
   }
 
-  // Parses in fresh workers (a large file never blocks the page) and opens the result.
+  // Parses `data` (bytes, or a File the workers read) in fresh workers (a large file never
+  // blocks the page) and opens the result.
   async function openBytes(name, data) {
     const progress = $('read-progress');
     progress.hidden = false;
     progress.removeAttribute('value');
-    const bytes = data instanceof Uint8Array ? data : new Uint8Array(data);
+    const src = data instanceof Blob || data instanceof Uint8Array ? data : new Uint8Array(data);
     const options = readOptions();
     let w = null;
     try {
       // Large files (a MERL file is 35 MB): the bar follows the parser through the file.
-      const onProgress = bytes.byteLength >= 30e6 ? (done, total) => { progress.max = total; progress.value = done; } : undefined;
+      const onProgress = sizeOf(src) >= 30e6 ? (done, total) => { progress.max = total; progress.value = done; } : undefined;
       const t0 = performance.now();
-      let parsed = await parseInParts(name, bytes, options, onProgress);
+      let parsed = await parseInParts(name, src, options, onProgress);
       if (!parsed) {
         w = makeWorker();
         await w.ready;
-        parsed = await w.call({ op: 'parse-parts', name, bytes, options }, [bytes.buffer], onProgress);
+        parsed = await w.call({ op: 'parse-parts', name, bytes: src, options }, transferOf(src), onProgress);
       }
-      // The parse, from the bytes to the dataset encoded for this page (the browser bench
+      // The parse, from the file to the dataset encoded for this page (the browser bench
       // reports it), and the workers it took.
       document.body.dataset.parseMs = (performance.now() - t0).toFixed(0);
       document.body.dataset.parseWorkers = String(parsed.workers ?? 1);
@@ -488,29 +508,17 @@
     }
   }
 
-  function readFile(file) {
-    return new Promise((resolve, reject) => {
-      const reader = new FileReader();
-      const progress = $('read-progress');
-      if (file.size >= 30e6) {
-        progress.hidden = false;
-        progress.max = file.size;
-      }
-      reader.onprogress = (e) => { progress.value = e.loaded; };
-      reader.onload = () => resolve(reader.result);
-      reader.onerror = () => reject(reader.error);
-      reader.readAsArrayBuffer(file);
-    });
-  }
+  // Files chosen or dropped: each to the workers as it is (they read it).
   async function openFiles(files) {
     for (const f of files) {
       try {
-        await openBytes(f.name, new Uint8Array(await readFile(f)));
+        await openBytes(f.name, f);
       } catch {
         // Shown in the message line.
       }
     }
   }
+
 
   // ---- fitting --------------------------------------------------------------------------
   // The fitting workers, kept from one batch to the next: each keeps its wasm instance

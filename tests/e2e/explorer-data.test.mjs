@@ -389,6 +389,24 @@ test('a large CSV parses on a worker per core, with the rows, warnings and first
   // A worker per part (the machine's cores, at most 8, a part per 8 MB), or one.
   const used = (await page.evaluate(() => window.workersMade)) - made;
   assert.equal(used, parts >= 2 ? parts : 1, `${parts} parts`);
+  // The same bytes handed to the page (as the Lab view hands a scan over): read in parts
+  // too, with the same rows.
+  await page.evaluate(() => {
+    const input = document.createElement('input');
+    input.type = 'file';
+    input.id = 'test-bytes';
+    input.hidden = true;
+    document.body.append(input);
+  });
+  await page.setInputFiles('#test-bytes', csv);
+  const viaBytes = await page.evaluate(async () => {
+    const f = /** @type {HTMLInputElement} */ (document.getElementById('test-bytes')).files[0];
+    const made = window.workersMade;
+    await window.specula.openFile(`bytes-${f.name}`, new Uint8Array(await f.arrayBuffer()));
+    const sel = /** @type {HTMLSelectElement} */ (document.getElementById('dataset'));
+    return { summary: sel.options[sel.options.length - 1].textContent, workers: window.workersMade - made };
+  });
+  assert.deepEqual(viaBytes, { summary: `bytes-demo-two-angles.csv (${points.toLocaleString('en-US')} points)`, workers: used });
   await upload(page, bad);
   assert.equal(await page.textContent('#message'), `Cannot open demo-two-angles-bad.csv${cliError.slice(bad.length)}`);
   // A quoted analyzer in the last quarter: the parts leave the file to the streaming
