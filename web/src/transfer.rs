@@ -31,7 +31,7 @@ use std::ops::Range;
 use serde::{Deserialize, Serialize};
 use specula_analysis::{CurveData, CurveId};
 use specula_data::{
-    Columns, Dataset, DatasetBuilder, IndexedBuilder, Point, Polarization, Sample,
+    Columns, Dataset, DatasetBuilder, IndexedBuilder, Point, Polarization, Sample, le,
     polarization_index,
 };
 
@@ -56,15 +56,6 @@ pub fn encode(ds: &Dataset, summary: &str) -> Vec<u8> {
     encode_rows(ds, summary, 0..ds.len())
 }
 
-/// `v` appended to `out` as little-endian bytes, `B` bytes each.
-fn put_le<T: Copy, const B: usize>(out: &mut Vec<u8>, v: &[T], to: impl Fn(T) -> [u8; B]) {
-    let at = out.len();
-    out.resize(at + B * v.len(), 0);
-    for (d, &x) in out[at..].chunks_exact_mut(B).zip(v) {
-        d.copy_from_slice(&to(x));
-    }
-}
-
 /// Encodes the rows `rows` of `ds` (with all its samples): a piece of the dataset, as the
 /// page hands an export to its worker. All the rows: with the curve index.
 pub fn encode_rows(ds: &Dataset, summary: &str, rows: Range<usize>) -> Vec<u8> {
@@ -86,11 +77,7 @@ pub fn encode_rows(ds: &Dataset, summary: &str, rows: Range<usize>) -> Vec<u8> {
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&u32::try_from(h.len()).unwrap_or(u32::MAX).to_le_bytes());
     out.extend_from_slice(&h);
-    put_le(
-        &mut out,
-        &ds.sample_column()[rows.clone()],
-        u16::to_le_bytes,
-    );
+    le::put(&mut out, &ds.sample_column()[rows.clone()]);
     out.extend(
         ds.polarization()[rows.clone()]
             .iter()
@@ -104,35 +91,26 @@ pub fn encode_rows(ds: &Dataset, summary: &str, rows: Range<usize>) -> Vec<u8> {
         ds.lambda_nm(),
         ds.brdf(),
     ] {
-        put_le(&mut out, &col[rows.clone()], f64::to_le_bytes);
+        le::put(&mut out, &col[rows.clone()]);
     }
     if header.sigma {
-        put_le(&mut out, &ds.sigma_column()[rows.clone()], f64::to_le_bytes);
+        le::put(&mut out, &ds.sigma_column()[rows.clone()]);
     }
     if header.sigma_run {
         let run: Vec<f64> = rows
             .clone()
             .map(|r| ds.sigma_run(r).unwrap_or(f64::NAN))
             .collect();
-        put_le(&mut out, &run, f64::to_le_bytes);
+        le::put(&mut out, &run);
     }
     if whole {
         for c in ds.curves() {
-            put_le(&mut out, c.rows(), u32::to_le_bytes);
+            le::put(&mut out, c.rows());
         }
         let lens: Vec<u32> = ds.curves().map(|c| c.len() as u32).collect();
-        put_le(&mut out, &lens, u32::to_le_bytes);
+        le::put(&mut out, &lens);
     }
     out
-}
-
-/// `bytes` as little-endian values of `B` bytes each, appended to `to`.
-fn take_le<T, const B: usize>(to: &mut Vec<T>, bytes: &[u8], from: impl Fn([u8; B]) -> T) {
-    to.extend(
-        bytes
-            .chunks_exact(B)
-            .map(|c| from(c.try_into().unwrap_or([0; B]))),
-    );
 }
 
 /// The checking stage of the copied columns and index (`lens`: the bytes of `curve_len`).
@@ -143,7 +121,7 @@ fn checking(
     lens: &[u8],
 ) -> Result<Stage, String> {
     let mut curve_len = Vec::with_capacity(lens.len() / 4);
-    take_le(&mut curve_len, lens, u32::from_le_bytes);
+    le::take(&mut curve_len, lens);
     IndexedBuilder::new(samples.to_vec(), cols, curve_rows, &curve_len)
         .map(Stage::Checking)
         .map_err(|e| bad(&e.message))
@@ -401,11 +379,7 @@ impl Decoder {
                     &b[at..at + 8 * rows.len()]
                 };
                 let s = self.samples_at;
-                take_le(
-                    &mut cols.sample,
-                    &b[s + 2 * rows.start..s + 2 * end],
-                    u16::from_le_bytes,
-                );
+                le::take(&mut cols.sample, &b[s + 2 * rows.start..s + 2 * end]);
                 let codes = &b[self.pols_at + rows.start..self.pols_at + end];
                 if let Some(k) = codes.iter().position(|&c| c > 2) {
                     return Err(bad(&format!(
@@ -430,26 +404,18 @@ impl Decoder {
                 .into_iter()
                 .enumerate()
                 {
-                    take_le(to, f64s(k), f64::from_le_bytes);
+                    le::take(to, f64s(k));
                 }
                 if self.sigma {
-                    take_le(&mut cols.sigma, f64s(6), f64::from_le_bytes);
+                    le::take(&mut cols.sigma, f64s(6));
                 } else {
                     cols.sigma.resize(end, f64::NAN);
                 }
                 if self.sigma_run {
-                    take_le(
-                        &mut cols.sigma_run,
-                        f64s(6 + usize::from(self.sigma)),
-                        f64::from_le_bytes,
-                    );
+                    le::take(&mut cols.sigma_run, f64s(6 + usize::from(self.sigma)));
                 }
                 let (at, _) = self.index.unwrap_or_default();
-                take_le(
-                    curve_rows,
-                    &b[at + 4 * rows.start..at + 4 * end],
-                    u32::from_le_bytes,
-                );
+                le::take(curve_rows, &b[at + 4 * rows.start..at + 4 * end]);
                 self.next = end;
                 if end == self.n {
                     let (cols, rows) = (std::mem::take(cols), std::mem::take(curve_rows));
@@ -532,13 +498,13 @@ pub fn encode_curves(curves: &[CurveData]) -> Vec<u8> {
         out.extend_from_slice(&(c.len() as u32).to_le_bytes());
         let (sigma, run) = (!c.sigma.is_empty(), !c.sigma_run.is_empty());
         out.push(u8::from(sigma) | (u8::from(run) << 1));
-        put_le(&mut out, &c.theta_r_deg, f64::to_le_bytes);
-        put_le(&mut out, &c.brdf, f64::to_le_bytes);
+        le::put(&mut out, &c.theta_r_deg);
+        le::put(&mut out, &c.brdf);
         if sigma {
-            put_le(&mut out, &optional(&c.sigma), f64::to_le_bytes);
+            le::put(&mut out, &optional(&c.sigma));
         }
         if run {
-            put_le(&mut out, &optional(&c.sigma_run), f64::to_le_bytes);
+            le::put(&mut out, &optional(&c.sigma_run));
         }
     }
     out

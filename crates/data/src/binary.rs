@@ -129,12 +129,9 @@ impl<W: Write> Crc<W> {
 }
 
 /// One entry's payload as little-endian bytes.
-fn le_bytes<T: Copy, const B: usize>(v: &[T], to: impl Fn(T) -> [u8; B], out: &mut Vec<u8>) {
+fn le_bytes<T: bytemuck::Pod>(v: &[T], out: &mut Vec<u8>) {
     out.clear();
-    out.reserve(v.len() * B);
-    for &x in v {
-        out.extend_from_slice(&to(x));
-    }
+    crate::le::put(out, v);
 }
 
 /// Writes the binary format, version 2 (see the module's text): the columns and
@@ -188,12 +185,12 @@ pub fn write_binary<W: Write>(ds: &Dataset, w: W) -> Result<(), DataError> {
         e[24..32].copy_from_slice(&off.to_le_bytes());
         out.put(&e).map_err(io)?;
     }
-    let f64s = |v: &[f64], buf: &mut Vec<u8>| le_bytes(v, f64::to_le_bytes, buf);
+    let f64s = |v: &[f64], buf: &mut Vec<u8>| le_bytes(v, buf);
     let mut buf = Vec::new();
     for &s in &slots {
         out.pad_to_8().map_err(io)?;
         match s {
-            SAMPLE => le_bytes(ds.sample_column(), u16::to_le_bytes, &mut buf),
+            SAMPLE => le_bytes(ds.sample_column(), &mut buf),
             1 => f64s(ds.theta_i_deg(), &mut buf),
             2 => f64s(ds.phi_i_deg(), &mut buf),
             3 => f64s(ds.theta_r_deg(), &mut buf),

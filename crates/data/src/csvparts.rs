@@ -497,13 +497,7 @@ fn pad_to_8(out: &mut Vec<u8>) {
 
 /// Appends `v` as little-endian bytes, then pads to 8.
 fn put<T: bytemuck::Pod>(out: &mut Vec<u8>, v: &[T]) {
-    let start = out.len();
-    out.extend_from_slice(bytemuck::cast_slice(v));
-    #[cfg(target_endian = "big")]
-    for e in out[start..].chunks_exact_mut(std::mem::size_of::<T>()) {
-        e.reverse();
-    }
-    let _ = start;
+    crate::le::put(out, v);
     pad_to_8(out);
 }
 
@@ -546,15 +540,9 @@ impl<'a> Reader<'a> {
     }
     /// `n` values, little-endian, then the padding to 8.
     fn column<T: bytemuck::Pod>(&mut self, n: usize) -> Result<Vec<T>, String> {
-        let size = std::mem::size_of::<T>();
-        let bytes = self.take(n.saturating_mul(size))?;
-        let mut v = vec![T::zeroed(); n];
-        let dst: &mut [u8] = bytemuck::cast_slice_mut(&mut v);
-        dst.copy_from_slice(bytes);
-        #[cfg(target_endian = "big")]
-        for e in dst.chunks_exact_mut(size) {
-            e.reverse();
-        }
+        let bytes = self.take(n.saturating_mul(std::mem::size_of::<T>()))?;
+        let mut v = Vec::with_capacity(n);
+        crate::le::take(&mut v, bytes);
         self.align();
         Ok(v)
     }

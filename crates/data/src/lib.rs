@@ -41,6 +41,7 @@ mod csvparts;
 mod dataset;
 mod error;
 pub mod json;
+pub mod le;
 pub mod merl;
 mod polarization;
 pub mod resample;
