@@ -6,10 +6,12 @@
 //! the reply parser decides. The port is marked *dirty* from the moment a command is written
 //! until its reply has been read completely. A dirty port — the previous exchange timed out,
 //! got garbage, or its future was dropped half way — is *resynchronized* before the next
-//! command: the partial line is dropped; if the unfinished exchange was cut off before its
-//! deadline (a dropped future), input is discarded until one complete line (its late reply)
-//! has arrived or that deadline has passed; then input is discarded until the line has been
-//! quiet for the port's `resync_quiet_ms`. A clean port
+//! command: if the unfinished exchange was cut off before its deadline (a dropped future),
+//! input is discarded until one complete line (its late reply) has been seen or that deadline
+//! has passed — counting what the exchange had read and what already waits in the input
+//! queue, which is read, not flushed (else the reply that came just before the cut would be
+//! waited for until the deadline); then input is discarded until the line has been quiet for
+//! the port's `resync_quiet_ms`. A clean port
 //! just flushes the OS input queue (`tcflush`). So a cancelled `read_detector` can never leave
 //! half a reading that the next command would take for its own reply. The one residual risk,
 //! inherent to protocols without sequence numbers, is a device that answers *after* the
@@ -158,24 +160,34 @@ impl Port {
 
     /// Drop stale input (see the module documentation).
     async fn prepare(&mut self, device: &str) -> Result<(), DeviceError> {
-        self.lines.clear();
         let quiet = Duration::from_millis(self.spec.resync_quiet_ms.max(1));
-        let dirty = self.dirty;
+        // What the unfinished exchange had read of its reply.
+        let mut probe = self.lines.empty_like();
+        probe.push(self.lines.pending_bytes());
+        self.lines.clear();
+        let mut outstanding = self
+            .pending_until
+            .filter(|d| self.dirty && *d > Instant::now());
         let Some(stream) = self.stream.as_mut() else {
             return Err(self.disconnected(device));
         };
-        if let Err(e) = stream.clear(tokio_serial::ClearBuffer::Input) {
+        // A late reply may already wait in the input queue: it is read below, not
+        // flushed (else the resynchronization would wait out the deadline for it).
+        if outstanding.is_none()
+            && let Err(e) = stream.clear(tokio_serial::ClearBuffer::Input)
+        {
             // tcflush fails only on a port that is gone (EIO after a hang-up, EBADF) or
             // not a terminal at all; serialport's error loses the errno, so all mean gone.
             tracing::debug!(port = %self.name, error = %e, "flush failed");
             return Err(self.disconnected(device));
         }
-        if dirty {
+        if self.dirty {
             // An exchange was left unfinished. If its reply may still be on its way (it was
             // cancelled before its deadline), wait for one complete line or that deadline;
             // then wait for the line to be quiet.
-            let mut probe = self.lines.empty_like();
-            let mut outstanding = self.pending_until.filter(|d| *d > Instant::now());
+            if probe.next_line().is_some() {
+                outstanding = None;
+            }
             let mut tmp = [0u8; 512];
             let mut windows = 0;
             loop {
@@ -198,6 +210,8 @@ impl Port {
                         }
                         windows += 1;
                         if windows > 64 {
+                            // A device that does not stop talking: drop what is queued.
+                            let _ = stream.clear(tokio_serial::ClearBuffer::Input);
                             break;
                         }
                     }

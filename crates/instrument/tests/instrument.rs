@@ -261,6 +261,40 @@ async fn a_cancelled_read_leaves_no_stale_reply() {
     assert!(v > sim.config().dark_signal);
 }
 
+/// An exchange dropped after its reply had come back, but before the driver read it (an
+/// abort while the driver polls an axis): the reply waits in the port's input queue. The
+/// next command takes it for the late reply it waits for, and does not wait out the
+/// dropped exchange's deadline (the resynchronization used to flush the queue first, and
+/// then waited the whole deadline for a reply it had just thrown away).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_reply_that_came_before_its_exchange_was_dropped_is_not_waited_for() {
+    use std::future::Future;
+    let (sim, mut inst) = sim_and_instrument(SimConfig::exact()).await;
+    let before = sim.received().len();
+    {
+        let query = inst.query_raw(
+            "main",
+            "POS:THETAR?",
+            "^[-+0-9.]+$",
+            Duration::from_secs(60),
+        );
+        let mut query = std::pin::pin!(query);
+        let mut cx = std::task::Context::from_waker(std::task::Waker::noop());
+        // One poll writes the question (a clean port: a flush, then the write) and
+        // waits for the answer; it is not polled again, so the answer stays unread.
+        assert!(query.as_mut().poll(&mut cx).is_pending());
+        sim.received_in_order(before, &["POS:THETAR?"], Duration::from_secs(10))
+            .await;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    let p = tokio::time::timeout(Duration::from_secs(20), inst.position(Axis::ThetaR))
+        .await
+        .expect("the next command waited for the dropped exchange's 60 s deadline")
+        .unwrap();
+    assert_eq!(p, 0.0);
+    assert_eq!(count(&sim, "POS:THETAR?"), 2);
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_device_error_from_the_real_error_queue() {
     // A lab profile that allows more than the simulated monochromator can do: the
