@@ -159,6 +159,40 @@ fn a_malformed_file_is_refused_with_its_location() {
     assert!(msg.contains("theta_r_deg") && msg.contains("abc"), "{msg}");
 }
 
+/// The fitter's `exp` and `ln` in the browser are specula-brdf's table-driven ones (not
+/// libm's fdlibm port), and agree with fdlibm's — an independent implementation, within
+/// 1 ulp of the truth — to 2 ulp over the range the fits use and beyond.
+#[wasm_bindgen_test]
+fn the_browsers_exp_and_ln_are_the_tabled_ones_within_2_ulp_of_fdlibm() {
+    use specula_brdf::elementary::{exp, exp_tabled, ln, ln_tabled};
+    let ulps = |got: f64, want: f64| {
+        if got == want {
+            return 0.0;
+        }
+        (got - want).abs() / (f64::from_bits(want.abs().to_bits() + 1) - want.abs())
+    };
+    let mut worst = (0.0f64, 0.0f64);
+    for i in 0..200_000 {
+        let u = (i as f64 + 0.5) / 200_000.0;
+        let x = (u - 0.5) * 1400.0;
+        assert_eq!(exp(x).to_bits(), exp_tabled(x).to_bits());
+        if x.exp().is_normal() {
+            worst.0 = worst.0.max(ulps(exp(x), x.exp()));
+        }
+        let y = (u * 1400.0 - 700.0).exp();
+        assert_eq!(ln(y).to_bits(), ln_tabled(y).to_bits());
+        worst.1 = worst.1.max(ulps(ln(y), y.ln()));
+        let near_one = 0.9 + 0.2 * u;
+        worst.1 = worst.1.max(ulps(ln(near_one), near_one.ln()));
+    }
+    assert!(
+        worst.0 <= 2.0 && worst.1 <= 2.0,
+        "worst exp, ln: {worst:?} ulp"
+    );
+    assert_eq!(exp(1.0), std::f64::consts::E);
+    assert_eq!(ln(10.0), std::f64::consts::LN_10);
+}
+
 #[wasm_bindgen_test]
 fn the_demo_4s_fit_equals_the_native_one() {
     let reference: serde_json::Value =

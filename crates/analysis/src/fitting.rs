@@ -83,6 +83,7 @@ use core::cell::{Cell, RefCell};
 use core::f64::consts::FRAC_1_PI;
 
 use serde::{Deserialize, Serialize};
+use specula_brdf::elementary;
 use specula_brdf::{
     BrdfError, InPlaneScan, Model, ModelParams, Polarization, ResponsePoints, ResponseSpec,
 };
@@ -535,17 +536,17 @@ impl Tf {
     fn to_p(self, u: f64) -> f64 {
         match self {
             Self::Identity => u,
-            Self::Exp { lo } => lo + u.exp(),
-            Self::Logistic { lo, hi } => lo + (hi - lo) / (1.0 + (-u).exp()),
+            Self::Exp { lo } => lo + elementary::exp(u),
+            Self::Logistic { lo, hi } => lo + (hi - lo) / (1.0 + elementary::exp(-u)),
         }
     }
     #[inline]
     fn dp_du(self, u: f64) -> f64 {
         match self {
             Self::Identity => 1.0,
-            Self::Exp { .. } => u.exp(),
+            Self::Exp { .. } => elementary::exp(u),
             Self::Logistic { lo, hi } => {
-                let e = (-u.abs()).exp();
+                let e = elementary::exp(-u.abs());
                 (hi - lo) * e / ((1.0 + e) * (1.0 + e))
             }
         }
@@ -768,7 +769,7 @@ impl<'a> Objective<'a> {
             let o = &mut out[off..off + len];
             if self.log {
                 for (v, t) in o.iter_mut().zip(&seg.target) {
-                    *v = v.max(LOG_FLOOR).ln() - t;
+                    *v = elementary::ln(v.max(LOG_FLOOR)) - t;
                 }
             } else {
                 for (v, t) in o.iter_mut().zip(&seg.target) {

@@ -43,7 +43,7 @@
 //! many reached the best SSE (within [`AT_BEST_RTOL`]) and how many candidates were screened.
 
 use serde::{Deserialize, Serialize};
-use specula_brdf::{Index, Model, ModelParams};
+use specula_brdf::{Index, Model, ModelParams, elementary};
 
 use crate::fitting::{FitConfig, LOG_FLOOR, Local, Prepared, ResidualScale, polish, weights_of};
 use crate::spec::{K_MAX, Limit, M_BOUNDS, N_BOUNDS, ParamLimits};
@@ -1292,7 +1292,7 @@ impl Linear {
         // per-point lookups, the same arithmetic (a weight of 1 squares r exactly).
         if let ([g0], true) = (g, self.log) {
             let x1 = x[1];
-            let r_of = |gi: f64, ti: f64| (d + x1 * gi).max(LOG_FLOOR).ln() - ti;
+            let r_of = |gi: f64, ti: f64| elementary::ln((d + x1 * gi).max(LOG_FLOOR)) - ti;
             match &self.w {
                 Some(w) => {
                     for ((&gi, &ti), &wi) in g0.iter().zip(&self.t).zip(w) {
@@ -1315,7 +1315,7 @@ impl Linear {
                 f += x[j + 1] * gj[i];
             }
             let r = if self.log {
-                f.max(LOG_FLOOR).ln() - self.t[i]
+                elementary::ln(f.max(LOG_FLOOR)) - self.t[i]
             } else {
                 f - self.t[i]
             };

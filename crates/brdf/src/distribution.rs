@@ -17,6 +17,7 @@
 //! directly from the half vector, without a square root or an inverse trigonometric function,
 //! and accurately at both ends of the range. [`Distribution::d`] is the form in radians.
 
+use crate::elementary::exp;
 use core::f64::consts::PI;
 
 /// The facet-normal distributions offered. New variants can be added without touching
@@ -174,15 +175,15 @@ impl Prepared {
         let sec2 = 1.0 + t2;
         match self.form {
             // exp(−t²/m²) sec⁴α / (π m²)
-            Form::Beckmann => k0 * (-t2 * k1).exp() * (sec2 * sec2),
-            Form::BeckmannNarrow => (k0 - t2 * k1).exp() * (sec2 * sec2),
+            Form::Beckmann => k0 * exp(-t2 * k1) * (sec2 * sec2),
+            Form::BeckmannNarrow => exp(k0 - t2 * k1) * (sec2 * sec2),
             // (c/π) / (4t² + m²)
             Form::PaperExponential => k0 / (4.0 * t2 + k1),
             // (ĉ/π) / (4t²/m² + 1)
             Form::PaperExponentialWide => k0 / (k2 * t2 + k1),
             // (3/(π m²)) exp(−√6 t / m) sec⁴α
-            Form::ScatmechExponential => k0 * (-k1 * t2.sqrt()).exp() * (sec2 * sec2),
-            Form::ScatmechExponentialNarrow => (k0 - k1 * t2.sqrt()).exp() * (sec2 * sec2),
+            Form::ScatmechExponential => k0 * exp(-k1 * t2.sqrt()) * (sec2 * sec2),
+            Form::ScatmechExponentialNarrow => exp(k0 - k1 * t2.sqrt()) * (sec2 * sec2),
             // (m²/π) (sec²α / (m² + t²))²
             Form::Ggx => {
                 let r = sec2 / (k1 + t2);

@@ -78,6 +78,7 @@
 pub mod albedo;
 pub mod coherent;
 pub mod distribution;
+pub mod elementary;
 pub mod error;
 pub mod fresnel;
 pub mod geometry;
