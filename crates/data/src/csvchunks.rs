@@ -20,6 +20,9 @@ use crate::rows::Rows;
 
 /// The smallest chunk worth a core, bytes.
 const MIN_CHUNK_BYTES: usize = 1 << 20;
+/// The most rows a chunk reserves room for before it reads (its bytes / 50, at most
+/// this: 2²⁷ rows), so that a huge input does not ask for all its memory up front.
+pub(crate) const MAX_RESERVE_ROWS: usize = 1 << 27;
 
 /// What one chunk gave.
 #[derive(Debug)]
@@ -112,30 +115,7 @@ pub(crate) fn read_csv_in_chunks(
         return Ok(None);
     };
     let parts = cut(&bytes[h.consumed..], chunks.max(1));
-    read_parts(
-        h,
-        parts.into_iter().map(Part::Bytes).collect(),
-        name,
-        opts,
-        None,
-    )
-}
-
-/// [`read_csv_in_chunks`] as one chunk read a piece at a time (4 MiB, cut after a line
-/// feed), `progress` told after each piece how many bytes of `bytes` are read (the
-/// explorer's worker, which has one core and shows a progress bar).
-pub(crate) fn read_csv_with_progress(
-    bytes: &[u8],
-    name: &str,
-    opts: &ReadOptions,
-    progress: &mut dyn FnMut(usize),
-) -> Result<Option<ReadReport>, DataError> {
-    let Some(h) = head(bytes, name, opts)? else {
-        return Ok(None);
-    };
-    let (before, rest) = (h.consumed, Part::Bytes(&bytes[h.consumed..]));
-    let mut at = |n: usize| progress(before + n);
-    read_parts(h, vec![rest], name, opts, Some(&mut at))
+    read_parts(h, parts.into_iter().map(Part::Bytes).collect(), name, opts)
 }
 
 /// [`read_csv_in_chunks`] of a file of `size` bytes: the start read for the header,
@@ -187,7 +167,7 @@ pub(crate) fn read_csv_file_in_chunks(
     if from < z {
         parts.push(Part::File(f, from, z));
     }
-    read_parts(h, parts, name, opts, None)
+    read_parts(h, parts, name, opts)
 }
 
 /// Reads the parts after the head, each on its own core, and joins them in order.
@@ -196,7 +176,6 @@ fn read_parts(
     parts: Vec<Part<'_>>,
     name: &str,
     opts: &ReadOptions,
-    progress: Option<&mut dyn FnMut(usize)>,
 ) -> Result<Option<ReadReport>, DataError> {
     let Head {
         rows,
@@ -210,7 +189,7 @@ fn read_parts(
     // numbers); the others start empty, their lines counted from their start.
     let start = |k: usize| {
         if k == 0 {
-            let cap = (total / parts.len().max(1) / 50).min(1 << 27);
+            let cap = (total / parts.len().max(1) / 50).min(MAX_RESERVE_ROWS);
             let mut b = rows.b.clone();
             b.reserve(cap);
             (b, rows.warnings.clone(), header_end)
@@ -222,31 +201,14 @@ fn read_parts(
             )
         }
     };
-    let read = |k: usize, progress: Option<&mut dyn FnMut(usize)>| {
-        read_chunk(
-            parts[k],
-            &layout,
-            name,
-            opts,
-            header_line,
-            start(k),
-            progress,
-        )
+    let read = |k: usize| read_chunk(parts[k], &layout, name, opts, header_line, start(k), None);
+    #[cfg(feature = "parallel")]
+    let outs: Vec<Chunk> = {
+        use rayon::prelude::*;
+        (0..parts.len()).into_par_iter().map(read).collect()
     };
-    let outs: Vec<Chunk> = match progress {
-        // One chunk, in pieces, saying how far it has got.
-        Some(p) if parts.len() == 1 => vec![read(0, Some(p))],
-        #[cfg(feature = "parallel")]
-        _ => {
-            use rayon::prelude::*;
-            (0..parts.len())
-                .into_par_iter()
-                .map(|k| read(k, None))
-                .collect()
-        }
-        #[cfg(not(feature = "parallel"))]
-        _ => (0..parts.len()).map(|k| read(k, None)).collect(),
-    };
+    #[cfg(not(feature = "parallel"))]
+    let outs: Vec<Chunk> = (0..parts.len()).map(read).collect();
     join(rows, outs)
 }
 
@@ -829,7 +791,7 @@ pub(crate) mod tests {
         for t in [&text, &bare] {
             let serial = read_csv(t.as_bytes(), "m.csv", &opts()).unwrap();
             let mut seen = Vec::new();
-            let read = read_csv_with_progress(t.as_bytes(), "m.csv", &opts(), &mut |n| {
+            let read = crate::read_csv_with_progress(t.as_bytes(), "m.csv", &opts(), &mut |n| {
                 seen.push(n);
             })
             .unwrap()
@@ -848,12 +810,12 @@ pub(crate) mod tests {
         lines[2800] = "A,10,0,1x0,180,1500,s,0.5,".into();
         let broken = lines.join("\n");
         let serial = read_csv(broken.as_bytes(), "m.csv", &opts()).unwrap_err();
-        let e =
-            read_csv_with_progress(broken.as_bytes(), "m.csv", &opts(), &mut |_| {}).unwrap_err();
+        let e = crate::read_csv_with_progress(broken.as_bytes(), "m.csv", &opts(), &mut |_| {})
+            .unwrap_err();
         assert_eq!(e.to_string(), serial.to_string());
         let quoted = bare.replacen(",s,", ",\"s\",", 1);
         assert!(
-            read_csv_with_progress(quoted.as_bytes(), "m.csv", &opts(), &mut |_| {})
+            crate::read_csv_with_progress(quoted.as_bytes(), "m.csv", &opts(), &mut |_| {})
                 .unwrap()
                 .is_none()
         );

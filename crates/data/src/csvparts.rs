@@ -35,7 +35,7 @@
 //! again.
 
 use crate::ReadOptions;
-use crate::csvchunks::{Chunk, Part, head, join, read_chunk};
+use crate::csvchunks::{Chunk, MAX_RESERVE_ROWS, Part, head, join, read_chunk};
 use crate::dataset::{Columns, CurveKey, DatasetBuilder, Sample};
 use crate::error::{DataError, ReadReport, Warning, WarningKind, Warnings};
 use crate::polarization::Polarization;
@@ -81,7 +81,7 @@ impl CsvFirstPart {
             return Ok(None);
         }
         let mut b = h.rows.b;
-        b.reserve((bytes.len() - h.consumed) / 50);
+        b.reserve(((bytes.len() - h.consumed) / 50).min(MAX_RESERVE_ROWS));
         let start = (b, h.rows.warnings, h.header_end);
         let consumed = h.consumed;
         let mut at = |n: usize| progress(consumed + n);

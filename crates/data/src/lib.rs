@@ -312,7 +312,10 @@ pub fn read_csv_with_progress(
     opts: &ReadOptions,
     progress: &mut dyn FnMut(usize),
 ) -> Result<Option<ReadReport>, DataError> {
-    csvchunks::read_csv_with_progress(bytes, name, opts, progress).map_err(|e| e.or_file(name))
+    match CsvFirstPart::read(bytes, true, name, opts, progress)? {
+        Some(whole) => whole.join(Vec::new(), name, opts),
+        None => Ok(None),
+    }
 }
 
 /// Reads a dataset from bytes (see [`read`]).
