@@ -43,13 +43,16 @@ const fit = await page.evaluate(async () => {
   const bytes = wasm_bindgen.generate_demo();
   const ex = new wasm_bindgen.Explorer();
   const h = ex.open_encoded('demo', bytes);
-  const curve = ex.curves_json(h, sel);
+  // As the Fit button hands its curve to a worker: the batch's columns, not JSON.
+  ex.batch_begin(h, sel);
+  const curve = ex.batch_curves_encoded(0, 1);
+  ex.batch_end(0, true);
   const cfg = '{"models":["beckmann"]}';
   // performance.now() is coarse (0.1 ms) without cross-origin isolation: time batches of
   // 40 fits and take the median per fit.
   const batch = () => {
     const t = performance.now();
-    for (let i = 0; i < 40; i += 1) wasm_bindgen.fit_batch(curve, cfg);
+    for (let i = 0; i < 40; i += 1) wasm_bindgen.fit_batch_encoded(curve, cfg);
     return (performance.now() - t) / 40;
   };
   // Cold: the first batch this instance runs, in V8's baseline (Liftoff) code.

@@ -1,6 +1,7 @@
 //! The native side of the explorer's speed targets (issue #7), measured through the very
-//! entry points the page calls in wasm (`work::fit_batch_native`, the code of `fit_batch`,
-//! and `work::fit_batch_encoded_native`, of the workers' `fit_batch_encoded`): one in-plane fit of the demo 4# s curve (θi = 30°, 1550 nm, Beckmann,
+//! entry point the page's workers call in wasm (`work::fit_batch_encoded_native`, the code
+//! of `fit_batch_encoded`, with the curves as the page encodes them): one in-plane fit of
+//! the demo 4# s curve (θi = 30°, 1550 nm, Beckmann,
 //! paper model, log residuals, σ-weighted), and "Compare all" — every curve of the demo at
 //! θi = 30° (4 samples × 2 analyzers × 241 λ) with Beckmann and the paper's exponential —
 //! on one core (each of the page's workers is one core). The browser side is
@@ -34,7 +35,8 @@ fn main() {
     let curve = ex
         .curves_of(h, &one(vec!["4#".into()], vec!["s".into()], Some(1550.0)))
         .expect("curve");
-    let curve = serde_json::to_string(&curve).expect("json");
+    // As the page hands the Fit button's curve to a worker: encoded, not JSON.
+    let curve = specula_web::transfer::encode_curves(&curve);
     let beckmann = r#"{"models":["beckmann"]}"#;
     // Warm up as the browser side does (there, for V8 to finish optimising the hot
     // functions; here, caches and branch predictors), then time fits for 3 s in six
@@ -42,7 +44,7 @@ fn main() {
     // tests/bench/explorer.mjs reports the wasm side.
     let fit_ms = || {
         let t = Instant::now();
-        work::fit_batch_native(&curve, beckmann).expect("fit");
+        work::fit_batch_encoded_native(&curve, beckmann).expect("fit");
         t.elapsed().as_secs_f64() * 1e3
     };
     let until = Instant::now() + Duration::from_secs(1);
