@@ -1,11 +1,13 @@
 //! `exp` and `ln` for the fitter's hot loops, table-driven where the platform's are slow.
 //!
-//! Natively these are the platform's own (glibc's are table-driven, with FMA where the CPU
-//! has it). On `wasm32`, Rust's `f64::exp` and `f64::ln` are compiler-builtins' libm, a
-//! port of fdlibm: a rational approximation with a division, and `scalbn` through
-//! branches. In Chromium they were 9.0 % and 4.6 % of a fit's time (more, inlined, in the
-//! search's screen; BENCHMARKS.md, the explorer section), so the wasm build uses the two
-//! table-driven functions below instead. Neither needs a division or FMA:
+//! On `wasm32`, Rust's `f64::exp` and `f64::ln` are compiler-builtins' libm, a port of
+//! fdlibm: a rational approximation with a division, and `scalbn` through branches. In
+//! Chromium they were 9.0 % and 4.6 % of a fit's time (more, inlined, in the search's
+//! screen; BENCHMARKS.md, the explorer section), so the wasm build uses the two
+//! table-driven functions below instead. Natively [`exp`] is the table-driven one too:
+//! inlined into its loop it takes 5.5 ns against 8.5 ns for a call to glibc's on this
+//! project's x86-64 machines (the Beckmann fits −5 %); [`ln`] stays glibc's there (7.8
+//! against 9.8 ns). Neither needs a division or FMA:
 //!
 //! - [`exp_tabled`]: Tang's method (P. T. P. Tang, "Table-driven implementation of the
 //!   exponential function in IEEE floating-point arithmetic", ACM TOMS 15(2), 144–157,
@@ -28,17 +30,10 @@
 //! wasm: the `libm` crate is the fdlibm port itself. In V8 they take 6.5 and 10 ns
 //! against fdlibm's 17.7 and 14.5 (BENCHMARKS.md, the explorer section).
 
-/// eˣ: [`exp_tabled`] on wasm32, the platform's `f64::exp` elsewhere.
+/// eˣ: [`exp_tabled`] on every target (inlined, it is faster than a call to glibc's).
 #[inline]
 pub fn exp(x: f64) -> f64 {
-    #[cfg(target_arch = "wasm32")]
-    {
-        exp_tabled(x)
-    }
-    #[cfg(not(target_arch = "wasm32"))]
-    {
-        x.exp()
-    }
+    exp_tabled(x)
 }
 
 /// ln x: [`ln_tabled`] on wasm32, the platform's `f64::ln` elsewhere.
