@@ -619,6 +619,46 @@ impl Coupling {
     }
 }
 
+/// [`Objective::chain_rule`]'s factors, the same for every row.
+struct Chain<'f> {
+    /// ∂p_j/∂u_j (1 for a pinned parameter).
+    diag: [f64; MAX_PARAMS],
+    /// (w, 0 for n or 1 for k, ∂p_w/∂u_t) of [`Coupling`].
+    off_diag: [(usize, usize, f64); 6],
+    n_off: usize,
+    /// The flat indices of n and k (`usize::MAX`: none).
+    targets: [usize; 2],
+    /// The model values, when the rows are ∂f/∂p of a log-space fit.
+    inv: Option<&'f [f64]>,
+}
+
+impl Chain<'_> {
+    /// Every row of `out` (N entries each): (∂f/∂p)/f in log space, then times ∂p/∂u.
+    fn rows<const N: usize>(&self, out: &mut [f64]) {
+        let off = &self.off_diag[..self.n_off];
+        let diag: [f64; N] = core::array::from_fn(|j| self.diag[j]);
+        for (i, row) in out.chunks_exact_mut(N).enumerate() {
+            let s = self.inv.map_or(1.0, |f| {
+                let fi = f[i];
+                if fi > LOG_FLOOR { 1.0 / fi } else { 0.0 }
+            });
+            let v: [f64; N] = core::array::from_fn(|j| row[j] * s);
+            let mut add = [0.0; 2];
+            for &(w, a, dw) in off {
+                add[a] += v[w] * dw;
+            }
+            for ((r, &vj), &g) in row.iter_mut().zip(&v).zip(&diag) {
+                *r = vj * g;
+            }
+            for (&t, &x) in self.targets.iter().zip(&add) {
+                if t < N {
+                    row[t] = v[t] * diag[t] + x;
+                }
+            }
+        }
+    }
+}
+
 impl<'a> Objective<'a> {
     pub(crate) fn new(
         template: ModelParams,
@@ -815,11 +855,13 @@ impl specula_fit::Model for Objective<'_> {
                 out.fill(f64::NAN);
                 return true;
             }
+            self.chain_rule(u, p, Some(&s.f), out);
         } else if !self.differences_jacobian(u, p, s, out) {
             out.fill(f64::NAN);
             return true;
+        } else {
+            self.chain_rule(u, p, None, out);
         }
-        self.chain_rule(u, out);
         true
     }
     /// With the analytic Jacobian, both from the one gradient scan per segment (its values
@@ -831,8 +873,8 @@ impl specula_fit::Model for Objective<'_> {
         let mut buf = [0.0; MAX_PARAMS];
         let p = self.params_of(u, &mut buf);
         if self.gradient(p, out, jac) {
+            self.chain_rule(u, p, Some(out), jac);
             self.to_residuals(out);
-            self.chain_rule(u, jac);
         } else {
             out.fill(f64::NAN);
             jac.fill(f64::NAN);
@@ -892,35 +934,29 @@ impl specula_fit::Model for Objective<'_> {
 }
 
 impl Objective<'_> {
-    /// The analytic Jacobian ∂r/∂p at `p` into `out` (model values into `f`); false if the
-    /// model is invalid there. In log space ∂ ln f/∂p = (∂f/∂p)/f (0 below [`LOG_FLOOR`],
-    /// where the floored residual is constant).
+    /// The model's gradient ∂f/∂p at `p` into `out` (model values into `f`); false if the
+    /// model is invalid there. [`Objective::chain_rule`] with `f` makes it ∂r/∂u.
     fn gradient(&self, p: &[f64], f: &mut [f64], out: &mut [f64]) -> bool {
-        let n = self.n_params;
         let Ok(model) = Model::new(apply_params(&self.template, p)) else {
             return false;
         };
         // Each segment's analytic gradient: of the point values, or of the instrument's
         // response average.
-        if !crate::response::jacobian(&model, self.segments, f, out) {
-            return false;
-        }
-        if self.log {
-            for (row, &fi) in out.chunks_exact_mut(n).zip(f.iter()) {
-                let inv = if fi > LOG_FLOOR { 1.0 / fi } else { 0.0 };
-                row.iter_mut().for_each(|v| *v *= inv);
-            }
-        }
-        true
+        crate::response::jacobian(&model, self.segments, f, out)
     }
 
     /// ∂p/∂u at the solver's variables `u` ([`Tf`] and [`Coupling`]), row-major
     /// (`out[a * n + b]` = ∂p_a/∂u_b); rows and columns of pinned parameters are zero.
     fn dp_du(&self, u: &[f64]) -> [f64; MAX_PARAMS * MAX_PARAMS] {
-        let n = self.n_params;
-        let mut d = [0.0; MAX_PARAMS * MAX_PARAMS];
         let mut buf = [0.0; MAX_PARAMS];
         let p = self.params_of(u, &mut buf);
+        self.dp_du_at(u, p)
+    }
+
+    /// [`Objective::dp_du`] with the parameters `p` of `u` already at hand.
+    fn dp_du_at(&self, u: &[f64], p: &[f64]) -> [f64; MAX_PARAMS * MAX_PARAMS] {
+        let n = self.n_params;
+        let mut d = [0.0; MAX_PARAMS * MAX_PARAMS];
         let free = |j: usize| self.pins[j].get().is_none();
         let (l, dl_dn, dl_dk) = self.coupling.map_or((0.0, 0.0, 0.0), |c| c.ln_f0(p));
         for (j, (tf, &uj)) in self.tf.iter().zip(u).enumerate() {
@@ -943,12 +979,15 @@ impl Objective<'_> {
         d
     }
 
-    /// Chain rule from ∂r/∂p to the solver's variables: each row times ∂p/∂u
-    /// ([`Objective::dp_du`]; a pinned parameter's column is left as it is, the solver
-    /// does not read it).
-    fn chain_rule(&self, u: &[f64], out: &mut [f64]) {
+    /// Chain rule to the solver's variables, in place, one pass over the rows: with `f`
+    /// (the model values of the analytic gradient ∂f/∂p) each row first becomes ∂r/∂p, in
+    /// log space ∂ ln f/∂p = (∂f/∂p)/f (0 below [`LOG_FLOOR`], where the floored residual is
+    /// constant); then each row times ∂p/∂u at `u` (`p` its parameters;
+    /// [`Objective::dp_du`]). A pinned parameter's column is left as it is: the solver does
+    /// not read it.
+    fn chain_rule(&self, u: &[f64], p: &[f64], f: Option<&[f64]>, out: &mut [f64]) {
         let n = self.n_params;
-        let d = self.dp_du(u);
+        let d = self.dp_du_at(u, p);
         let mut diag = [1.0; MAX_PARAMS];
         let mut scaled = false;
         for (j, g) in diag[..n].iter_mut().enumerate() {
@@ -957,31 +996,41 @@ impl Objective<'_> {
                 scaled |= *g != 1.0;
             }
         }
-        if !scaled && self.coupling.is_none() {
-            return;
-        }
         // ∂p/∂u is diagonal but for the weights' entries under n and k ([`Coupling`]; zero
-        // where either is pinned): ∂r/∂u_n gains Σ_w ∂r/∂p_w ∂p_w/∂u_n. Those entries as
-        // (w, t, ∂p_w/∂u_t), once for all rows.
+        // where either is pinned): ∂r/∂u_n gains Σ_w ∂r/∂p_w ∂p_w/∂u_n (and ∂r/∂u_k
+        // likewise). Those entries as (w, 0 for n or 1 for k, ∂p_w/∂u_t), once for all rows.
         let mut off_diag = [(0, 0, 0.0); 6];
         let mut n_off = 0;
+        let mut targets = [usize::MAX; 2];
         if let Some(c) = &self.coupling {
+            targets = [c.n, c.k.unwrap_or(usize::MAX)];
             for w in c.weights() {
-                for t in [Some(c.n), c.k].into_iter().flatten() {
-                    off_diag[n_off] = (w, t, d[w * n + t]);
+                for (a, &t) in targets.iter().enumerate().filter(|(_, t)| **t < n) {
+                    off_diag[n_off] = (w, a, d[w * n + t]);
                     n_off += 1;
                 }
             }
         }
-        let (off_diag, diag) = (&off_diag[..n_off], &diag[..n]);
-        for row in out.chunks_exact_mut(n) {
-            let mut add = [0.0; MAX_PARAMS];
-            for &(w, t, dw) in off_diag {
-                add[t] += row[w] * dw;
-            }
-            for ((r, g), x) in row.iter_mut().zip(diag).zip(&add) {
-                *r = *r * g + x;
-            }
+        if !scaled && self.coupling.is_none() && !(self.log && f.is_some()) {
+            return;
+        }
+        let chain = Chain {
+            diag,
+            off_diag,
+            n_off,
+            targets,
+            inv: f.filter(|_| self.log),
+        };
+        // The row length a constant: each row's loop unrolled.
+        match n {
+            1 => chain.rows::<1>(out),
+            2 => chain.rows::<2>(out),
+            3 => chain.rows::<3>(out),
+            4 => chain.rows::<4>(out),
+            5 => chain.rows::<5>(out),
+            6 => chain.rows::<6>(out),
+            7 => chain.rows::<7>(out),
+            _ => chain.rows::<MAX_PARAMS>(out),
         }
     }
 

@@ -869,12 +869,12 @@ impl Grid {
                     continue;
                 }
                 total += 1;
-                let cols: Vec<&[f64]> = combo
-                    .iter()
-                    .enumerate()
-                    .map(|(l, &j)| g[l][j].as_slice())
-                    .collect();
-                if let Some((_, x)) = lin.solve(&cols) {
+                let mut cols_at: [&[f64]; 3] = [&[]; 3];
+                for (l, &j) in combo.iter().enumerate() {
+                    cols_at[l] = g[l][j].as_slice();
+                }
+                let cols = &cols_at[..combo.len()];
+                if let Some((_, x)) = lin.solve(cols) {
                     let mut q = *template;
                     q.index = index;
                     for (l, &j) in combo.iter().enumerate() {
@@ -883,7 +883,7 @@ impl Grid {
                         }
                     }
                     let x = lin.apply(&mut q, &x);
-                    if let Some(sse) = lin.objective_from(&x, &cols) {
+                    if let Some(sse) = lin.objective_from(&x, cols) {
                         let mut key = vec![ii as i32];
                         key.extend(combo.iter().map(|&j| j as i32));
                         scored.push((sse, q, key));
@@ -1178,9 +1178,15 @@ impl Linear {
             0 => inv_pi,
             _ => g.get(j - 1).map_or(0.0, |g| g[i]),
         };
-        let free: Vec<usize> = (0..N_LIN)
-            .filter(|&j| present[j] && fixed[j].is_none())
-            .collect();
+        // The free weights' indices (at most N_LIN: fixed arrays, no allocation per
+        // candidate).
+        let mut free_at = [0usize; N_LIN];
+        let mut n_free = 0;
+        for j in (0..N_LIN).filter(|&j| present[j] && fixed[j].is_none()) {
+            free_at[n_free] = j;
+            n_free += 1;
+        }
+        let free = &free_at[..n_free];
         let mut gram = [[0.0; N_LIN]; N_LIN];
         let mut h = [0.0; N_LIN];
         let mut bb = 0.0;
@@ -1239,7 +1245,13 @@ impl Linear {
         let held = || -> [f64; N_LIN] { core::array::from_fn(|j| fixed[j].unwrap_or(0.0)) };
         let mut best: Option<(f64, [f64; N_LIN])> = None;
         for mask in 1u32..(1 << k) {
-            let sel: Vec<usize> = (0..k).filter(|a| mask & (1 << a) != 0).collect();
+            let mut sel_at = [0usize; N_LIN];
+            let mut n_sel = 0;
+            for a in (0..k).filter(|a| mask & (1 << a) != 0) {
+                sel_at[n_sel] = a;
+                n_sel += 1;
+            }
+            let sel = &sel_at[..n_sel];
             // The lobes stay in.
             if free
                 .iter()
@@ -1248,16 +1260,17 @@ impl Linear {
             {
                 continue;
             }
-            let Some(x) = solve_small(&gram, &h, &sel) else {
+            let Some(x) = solve_small(&gram, &h, sel) else {
                 continue;
             };
+            let x = &x[..n_sel];
             if x.iter().any(|&v| v.is_nan() || v <= 0.0) {
                 continue;
             }
-            let sse = bb - sel.iter().zip(&x).map(|(&a, v)| v * h[a]).sum::<f64>();
+            let sse = bb - sel.iter().zip(x).map(|(&a, v)| v * h[a]).sum::<f64>();
             if best.as_ref().is_none_or(|(s, _)| sse < *s) {
                 let mut out = held();
-                for (&a, v) in sel.iter().zip(&x) {
+                for (&a, v) in sel.iter().zip(x) {
                     out[free[a]] = *v;
                 }
                 best = Some((sse, out));
@@ -1327,9 +1340,14 @@ impl Linear {
 }
 
 /// Solves the normal equations of the selected unknowns (Gaussian elimination with partial
-/// pivoting on at most 4 × 4); `None` if singular.
+/// pivoting on at most 4 × 4); `None` if singular. The solution is in the first
+/// `sel.len()` entries.
 #[allow(clippy::needless_range_loop)] // a 4 × 4 system: indices read best
-fn solve_small(gram: &[[f64; N_LIN]; N_LIN], h: &[f64; N_LIN], sel: &[usize]) -> Option<Vec<f64>> {
+fn solve_small(
+    gram: &[[f64; N_LIN]; N_LIN],
+    h: &[f64; N_LIN],
+    sel: &[usize],
+) -> Option<[f64; N_LIN]> {
     let k = sel.len();
     let mut a = [[0.0; N_LIN + 1]; N_LIN];
     for (r, &i) in sel.iter().enumerate() {
@@ -1354,7 +1372,11 @@ fn solve_small(gram: &[[f64; N_LIN]; N_LIN], h: &[f64; N_LIN], sel: &[usize]) ->
             }
         }
     }
-    Some((0..k).map(|r| a[r][k] / a[r][r]).collect())
+    let mut x = [0.0; N_LIN];
+    for r in 0..k {
+        x[r] = a[r][k] / a[r][r];
+    }
+    Some(x)
 }
 
 #[cfg(test)]

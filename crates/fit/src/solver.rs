@@ -214,12 +214,17 @@ fn external_jacobian<M: Model + ?Sized>(
                 let rows = &src[start * n..end * n];
                 for (j, &e) in setup.free.iter().enumerate() {
                     let col = &mut s.j_ext[j * m + start..j * m + end];
-                    for (c, row) in col.iter_mut().zip(rows.chunks_exact(n)) {
-                        *c = row[e];
-                    }
-                    if let Some(w) = setup.weights {
-                        for (c, &wi) in col.iter_mut().zip(&w[start..end]) {
-                            *c *= wi;
+                    let col_rows = col.iter_mut().zip(rows.chunks_exact(n));
+                    match setup.weights {
+                        Some(w) => {
+                            for ((c, row), &wi) in col_rows.zip(&w[start..end]) {
+                                *c = row[e] * wi;
+                            }
+                        }
+                        None => {
+                            for (c, row) in col_rows {
+                                *c = row[e];
+                            }
                         }
                     }
                 }
