@@ -69,9 +69,17 @@ pub(crate) struct ScanColumns {
 impl ScanColumns {
     /// The columns of the points `points` (their [`LocalAngles`]).
     pub(crate) fn new<'a>(points: impl ExactSizeIterator<Item = &'a LocalAngles>) -> Self {
+        let n = points.len();
+        let column = || Vec::with_capacity(n);
         let mut s = Self {
+            c0: column(),
+            sin2: column(),
+            t2: column(),
+            g_vcavity: column(),
+            inv_n_paper: column(),
+            inv_n_microfacet: column(),
             paper_ok: true,
-            ..Self::default()
+            sin2_max: 0.0,
         };
         for a in points {
             let c = a.cos_theta0.clamp(0.0, 1.0);
