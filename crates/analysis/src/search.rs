@@ -1178,14 +1178,7 @@ impl Linear {
             0 => inv_pi,
             _ => g.get(j - 1).map_or(0.0, |g| g[i]),
         };
-        // The free weights' indices (at most N_LIN: fixed arrays, no allocation per
-        // candidate).
-        let mut free_at = [0usize; N_LIN];
-        let mut n_free = 0;
-        for j in (0..N_LIN).filter(|&j| present[j] && fixed[j].is_none()) {
-            free_at[n_free] = j;
-            n_free += 1;
-        }
+        let (free_at, n_free) = indices_where(N_LIN, |j| present[j] && fixed[j].is_none());
         let free = &free_at[..n_free];
         let mut gram = [[0.0; N_LIN]; N_LIN];
         let mut h = [0.0; N_LIN];
@@ -1245,12 +1238,7 @@ impl Linear {
         let held = || -> [f64; N_LIN] { core::array::from_fn(|j| fixed[j].unwrap_or(0.0)) };
         let mut best: Option<(f64, [f64; N_LIN])> = None;
         for mask in 1u32..(1 << k) {
-            let mut sel_at = [0usize; N_LIN];
-            let mut n_sel = 0;
-            for a in (0..k).filter(|a| mask & (1 << a) != 0) {
-                sel_at[n_sel] = a;
-                n_sel += 1;
-            }
+            let (sel_at, n_sel) = indices_where(k, |a| mask & (1 << a) != 0);
             let sel = &sel_at[..n_sel];
             // The lobes stay in.
             if free
@@ -1337,6 +1325,18 @@ impl Linear {
         }
         sse.is_finite().then_some(sse)
     }
+}
+
+/// The indices of `0..n` (n ≤ [`N_LIN`]) that `keep` accepts, in order, in a fixed array
+/// (no allocation per candidate of the screen), and how many there are.
+fn indices_where(n: usize, keep: impl Fn(usize) -> bool) -> ([usize; N_LIN], usize) {
+    let mut at = [0usize; N_LIN];
+    let mut len = 0;
+    for j in (0..n).filter(|&j| keep(j)) {
+        at[len] = j;
+        len += 1;
+    }
+    (at, len)
 }
 
 /// Solves the normal equations of the selected unknowns (Gaussian elimination with partial
