@@ -972,7 +972,9 @@ impl ScanPlan {
     }
 
     /// Each axis's range over the plan's points, `[min, max]` for (θi, φi,
-    /// θr, φr), without expanding it; `None` for a plan without points.
+    /// θr, φr), without expanding it; `None` for a plan without points. For
+    /// a plan that validates ([`ScanPlan::validate`]): on the great circle
+    /// the θr extremes are taken where θr grows with θi, i.e. θi < 90°.
     pub fn extent(&self) -> Option<[(f64, f64); 4]> {
         crate::expand::extent(self)
     }

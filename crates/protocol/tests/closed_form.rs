@@ -4,6 +4,7 @@
 //! point by point.
 
 use proptest::prelude::*;
+use proptest::strategy::ValueTree;
 use specula_protocol::*;
 
 /// The plan's points by its definition: nested loops in `order` (φr's
@@ -471,6 +472,15 @@ fn steps(values: impl Strategy<Value = f64> + Clone, max: usize) -> impl Strateg
     ]
 }
 
+/// θi lists and ranges inside [0, 90), as [`ScanPlan::validate`] requires: a range from
+/// below 60° by up to two steps of 20° could pass 90°, where the great circle's closed
+/// forms (θr = acos(cos α cos θi) growing with θi) no longer hold, and no plan the bridge
+/// runs goes.
+fn theta_i_steps() -> impl Strategy<Value = Steps> {
+    steps(prop_oneof![0.0f64..60.0, Just(30.0)], 3)
+        .prop_filter("θi in [0, 90)", |s| s.span().1 < 90.0)
+}
+
 fn plan_strategy() -> impl Strategy<Value = ScanPlan> {
     let grid = (
         -90.0f64..90.0,
@@ -521,7 +531,7 @@ fn plan_strategy() -> impl Strategy<Value = ScanPlan> {
     );
     (
         steps(prop_oneof![1000.0f64..2000.0, Just(1550.0)], 3),
-        steps(prop_oneof![0.0f64..60.0, Just(30.0)], 3),
+        theta_i_steps(),
         steps(prop_oneof![0.0f64..360.0, Just(0.0), Just(180.0)], 3),
         grid,
         pols,
@@ -545,6 +555,21 @@ fn plan_strategy() -> impl Strategy<Value = ScanPlan> {
                 repeats,
             },
         )
+}
+
+/// The random plans' θi stays where a plan validates (see [`theta_i_steps`]): without
+/// the filter about one θi draw in 575 passes 90° (a range from above 50° by two steps of
+/// over 15°; CI once drew θi = 51.1° to 91.05° by
+/// 19.97° on the great circle, and the closed-form θr extent missed 91.046° by 2e-6°).
+#[test]
+fn the_random_plans_keep_theta_i_below_90() {
+    let mut runner = proptest::test_runner::TestRunner::deterministic();
+    let strategy = theta_i_steps();
+    for _ in 0..2000 {
+        let steps = strategy.new_tree(&mut runner).unwrap().current();
+        let (lo, hi) = steps.span();
+        assert!((0.0..90.0).contains(&lo) && hi < 90.0, "{steps:?}");
+    }
 }
 
 proptest! {
